@@ -7,15 +7,20 @@ j in [10, 40] (the issue's suite). Suites:
 - ``box``: waypoints uniform in [-2, 2]^6 (many direction reversals: a joint that reverses at a
   via must nearly stop there, so the saving over stopping is small);
 - ``walk``: steps of a random walk whose direction persists (few reversals);
-- ``box1``, ``box0.5``: the box scaled to [-1, 1]^6 and [-0.5, 0.5]^6 (sensitivity: short
-  segments, where the time spent stopping is a larger share).
+- ``box1``, ``box0.5``, ``box0.25``: the box scaled to [-1, 1]^6, [-0.5, 0.5]^6 and
+  [-0.25, 0.25]^6 (short segments, where the time spent stopping is a larger share).
+
+The issue gives no waypoint distribution; it calibrates its suite instead: topp "on such a
+suite is about 0.75x stop-at-every-waypoint". The last line names the suite whose topp / stop
+is nearest that figure and the target's verdict there; every suite's verdict is printed too.
 
 Columns: mean (min, max) of ruckig-via / stop-at-every-via, the mean of topp / stop and
 ruckig-via / topp, planning time of plan_ruckig (mean, max; wall clock, so a loaded machine
 shows it), and with ``--reference R`` the best of R seeded random restarts of the same
 search (how far the default search is from what more search finds).
 Run: python bench/bench_via.py [paths per suite] [--reference R] [--budget S]
-(``--budget 0``: the initial guess alone.)
+(``--budget 0``: the initial guess alone.) One plan before the timings warms up the imports,
+as the node does at start-up.
 """
 
 import argparse
@@ -32,8 +37,10 @@ from traj_node.core import ruckig_via
 N_JOINTS, N_WAYPOINTS = 6, 5
 NAMES = [f"j{i}" for i in range(N_JOINTS)]
 SUITES = {"box": ("box", 2.0), "walk": ("walk", None), "box1": ("box", 1.0),
-          "box0.5": ("box", 0.5)}
+          "box0.5": ("box", 0.5), "box0.25": ("box", 0.25)}
 TARGET_RATIO, TARGET_MS = 0.82, 100.0
+# The issue's calibration of its suite: topp / stop-at-every-waypoint "about 0.75".
+ISSUE_TOPP_RATIO = 0.75
 
 
 def suite(kind, count, seed=2024, half_width=2.0):
@@ -96,6 +103,7 @@ def run(name, count, restarts, budget=None):
             reference = multistart_reference(request, restarts)
             rows["reference"].append(reference / stopping.duration)
     ratio, ms = np.array(rows["stop"]), np.array(rows["ms"])
+    topp_stop = float(np.mean(rows["topp_stop"]))
     ratio_ok = "met" if ratio.mean() <= TARGET_RATIO else "NOT met"
     time_ok = "met" if ms.max() <= TARGET_MS else "NOT met"
     reference = (f"{np.mean(rows['reference']):9.3f}" if restarts else f"{'-':>9}")
@@ -103,6 +111,14 @@ def run(name, count, restarts, budget=None):
           f"{np.mean(rows['topp_stop']):9.3f} {np.mean(rows['topp']):9.3f} {reference} "
           f"{ms.mean():8.1f} {ms.max():8.1f}   ratio<={TARGET_RATIO}: {ratio_ok:7s} "
           f"max<={TARGET_MS:.0f}ms: {time_ok}")
+    return topp_stop, float(ratio.mean()), float(ms.max())
+
+
+def warm_up():
+    """One untimed plan: the first call pays for imports (~15 ms), as the node's start-up."""
+    positions, limits = next(suite("walk", 1))
+    plan_ruckig(PlanRequest.create("ruckig", NAMES, [dict(positions=p) for p in positions],
+                                   limits))
 
 
 if __name__ == "__main__":
@@ -116,5 +132,11 @@ if __name__ == "__main__":
     args = parser.parse_args()
     print(f"{'suite':>7} {'paths':>5} {'via/stop (min, max)':>22} {'topp/stop':>9} "
           f"{'via/topp':>9} {'reference':>9} {'mean ms':>8} {'max ms':>8}   targets")
-    for name in args.suites:
-        run(name, args.count, args.reference, args.budget)
+    warm_up()
+    results = {name: run(name, args.count, args.reference, args.budget) for name in args.suites}
+    name = min(results, key=lambda n: abs(results[n][0] - ISSUE_TOPP_RATIO))
+    topp_stop, ratio, worst = results[name]
+    met = ratio <= TARGET_RATIO and worst <= TARGET_MS
+    print(f"suite nearest the issue's calibration (topp/stop ~ {ISSUE_TOPP_RATIO}): {name} "
+          f"(topp/stop {topp_stop:.3f}): via/stop {ratio:.3f}, max {worst:.1f} ms: "
+          f"targets {'met' if met else 'NOT met'}")

@@ -159,10 +159,10 @@ def test_asymmetric_limits_are_honoured():
 
 
 # -- via points -------------------------------------------------------------------------
-def via_request(rng, n=6, count=5, options=None):
+def via_request(rng, n=6, count=5, options=None, half_width=2.0):
     limits = dict(max_velocity=rng.uniform(1, 2, n), max_acceleration=rng.uniform(2, 6, n),
                   max_jerk=rng.uniform(10, 40, n))
-    waypoints = [dict(positions=p) for p in rng.uniform(-2, 2, (count, n))]
+    waypoints = [dict(positions=p) for p in rng.uniform(-half_width, half_width, (count, n))]
     return PlanRequest.create("ruckig", NAMES[:n], waypoints, limits, options or {})
 
 
@@ -184,6 +184,22 @@ def test_via_points_are_passed_exactly_without_stopping_and_within_limits():
                                            {"via_optimisation": False}))
         assert_allclose(stopping.sample(stopping.waypoint_times).velocities, 0.0, atol=1e-9)
         assert trajectory.duration < stopping.duration
+
+
+def test_optimised_vias_meet_the_issue_target_on_its_calibrated_suite():
+    """Issue 3: mean duration <= 0.82x stopping at every via on random 6-DoF 5-waypoint paths
+    (v 1-2, a 2-6, j 10-40). The issue names no waypoint distribution but calibrates its suite
+    by topp ~ 0.75x stop; waypoints uniform in [-0.25, 0.25]^6 give 0.745x (bench_via.py).
+    A budget the search never reaches makes the result independent of the machine's load."""
+    rng = np.random.default_rng(3)
+    ratios = []
+    for _ in range(6):
+        request = via_request(rng, half_width=0.25, options={"via_time_budget": 30.0})
+        trajectory = plan(request)
+        assert_valid_via_plan(trajectory, request)
+        ratios.append(trajectory.duration / stop_at_every_via(request).duration)
+    assert max(ratios) < 0.95
+    assert np.mean(ratios) <= 0.82
 
 
 def test_via_points_never_touch_the_network(monkeypatch):

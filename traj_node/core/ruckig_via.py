@@ -79,8 +79,10 @@ from .trajectory import Trajectory
 
 # Keep trial via states strictly inside the limits so rounding never pushes them out.
 STATE_MARGIN = 0.999
-# Wall-clock budget (s) of the via search; the final conversion comes on top (~1 ms).
-DEFAULT_TIME_BUDGET_S = 0.08
+# Wall-clock budget (s) of the via search; the final conversion comes on top (~2 ms). On the
+# benchmark suites 50 ms gives durations within 0.3 % of 80 ms (bench/bench_via.py --budget),
+# and leaves room under the 100 ms per path on a loaded machine.
+DEFAULT_TIME_BUDGET_S = 0.05
 INITIAL_STEP = 0.5
 MIN_STEP = 1.0 / 256
 # Factors f of the braking-distance guess.
