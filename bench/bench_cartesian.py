@@ -15,7 +15,7 @@ import yaml
 
 from traj_node.cartesian.ik import solve_dls
 from traj_node.core.errors import InvalidInputError
-from traj_node.tools.cartesian_cli import load_chain, plan_request
+from traj_node.tools.cartesian_cli import plan_request
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

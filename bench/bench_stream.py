@@ -11,8 +11,9 @@ separate process (multiprocessing, spawn) and measures, per control rate (100, 5
   motion arriving there (CLOCK_MONOTONIC is shared by processes): median, p99.
 
 The peer row drives the same tick from an rclpy timer on the node's executor instead of the
-streaming thread. Each rate runs with normal scheduling and with the streaming thread at SCHED_FIFO priority 80
-(``--realtime-priority``; the node's ``realtime_priority`` parameter), as on a robot PC.
+streaming thread. Each rate runs with normal scheduling and with the streaming thread at
+SCHED_FIFO priority 80 (``--realtime-priority``; the node's ``realtime_priority`` parameter),
+as on a robot PC.
 Targets: 1000 Hz within 0.2 %, publisher p99 jitter <= 250 us, goal -> first setpoint median
 <= 2 ms.
 """

@@ -389,8 +389,8 @@ def test_sample_times_helper():
 
 
 def test_write_result_rejects_an_unknown_format():
-    with pytest.raises(cli.InvalidInputError, match=r"format 'yaml' is unknown: must be one of "
-                                                     r"json, csv"):
+    with pytest.raises(cli.InvalidInputError,
+                       match=r"format 'yaml' is unknown: must be one of json, csv"):
         cli.write_result({}, "yaml", io.StringIO())
 
 

@@ -45,7 +45,8 @@ def from_message(msg):
 @pytest.mark.parametrize("make", [
     moving_ruckig_plan,
     lambda: plan({"method": "quintic", "joint_names": ["a", "b"],
-                  "waypoints": [{"positions": [0, 1], "time": 0}, {"positions": [2, -1], "time": 1},
+                  "waypoints": [{"positions": [0, 1], "time": 0},
+                                {"positions": [2, -1], "time": 1},
                                 {"positions": [1, 0], "time": 2.5}],
                   "options": {"via_velocity": "continuous"}}),
 ], ids=["ruckig-cubic-pieces", "quintic-spline"])

@@ -115,6 +115,7 @@ def niku_line_points():
     a = np.radians([20.0, 30.0])
     b = np.radians([40.0, 80.0])
     link = 1.0
+
     def tip(q):
         return link * np.array([np.cos(q[0]) + np.cos(q[0] + q[1]),
                                 np.sin(q[0]) + np.sin(q[0] + q[1])])

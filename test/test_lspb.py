@@ -155,7 +155,7 @@ def test_bangbang_above_max_velocity_says_use_lspb():
         plan_bangbang(req)
 
 
-# -- minimum-time LSPB with synchronisation --------------------------------------------------------
+# -- minimum-time LSPB with synchronisation -------------------------------------------------------
 def test_minimum_time_lspb_trapezoid_triangle_and_synchronised_durations():
     # j1: trapezoid, 3 at v=1, a=2: t_f = 3 + 0.5 = 3.5. j2: triangle, 0.5 at a=1: t_f = 1.414.
     limits = {"max_velocity": [1.0, 2.0, 1.0], "max_acceleration": [2.0, 1.0, 1.0]}
@@ -220,8 +220,8 @@ def test_asymmetric_limits_use_the_direction_bounds():
 def test_lspb_holds_equal_joints_and_zero_motion_goal_is_a_short_hold():
     traj = plan_lspb(request("lspb", [[1, 2], [1, 4]], [0, 4], options={"acceleration": 1}))
     assert_allclose(traj.sample([0, 1, 2, 4]).positions[:, 0], 1.0)
-    hold = plan_lspb(request("lspb", [[1, 2], [1, 2]], limits={"max_velocity": 1,
-                                                                "max_acceleration": 1}))
+    hold = plan_lspb(request("lspb", [[1, 2], [1, 2]],
+                             limits={"max_velocity": 1, "max_acceleration": 1}))
     assert hold.duration > 0
     assert_allclose(hold.at_time(hold.end_time)[0], [1, 2])
     assert_allclose(hold.coefficients[..., 1:], 0.0)
@@ -232,7 +232,8 @@ def test_lspb_holds_equal_joints_and_zero_motion_goal_is_a_short_hold():
                   r"velocity\)"),
     ({"acceleration": 1, "velocity": 1}, "are both given"),
     ({"acceleration": [1, -1]}, "options.acceleration of joint 'j2' is -1.0: must be > 0"),
-    ({"acceleration": [1, 1, 1]}, r"options.acceleration has 3 values: expected 2 \(one per joint"),
+    ({"acceleration": [1, 1, 1]},
+     r"options.acceleration has 3 values: expected 2 \(one per joint"),
 ])
 def test_lspb_rejects_bad_options(options, message):
     with pytest.raises(InvalidInputError, match=message):
@@ -251,8 +252,8 @@ def test_lspb_rejects_wrong_waypoint_count_and_moving_start():
 
 
 def test_planner_stretch_slows_a_timed_lspb_to_the_velocity_limit():
-    req = request("lspb", [0.0, 4.0], [0.0, 2.0], limits={"max_velocity": 1.0,
-                                                         "max_acceleration": 100.0},
+    req = request("lspb", [0.0, 4.0], [0.0, 2.0],
+                  limits={"max_velocity": 1.0, "max_acceleration": 100.0},
                   options={"acceleration": 4.0})
     with pytest.raises(LimitViolationError, match="velocity of joint 'j1'"):
         plan(req)
@@ -371,7 +372,8 @@ def test_lspb_via_acceleration_per_point_from_limits_and_errors():
     with pytest.raises(InvalidInputError, match="options.acceleration is missing"):
         plan_lspb_via(request("lspb_via", positions, times))
     with pytest.raises(InvalidInputError, match=r"options.acceleration has shape \(2, 2\)"):
-        plan_lspb_via(request("lspb_via", positions, times, options={"acceleration": [[1, 1]] * 2}))
+        plan_lspb_via(request("lspb_via", positions, times,
+                              options={"acceleration": [[1, 1]] * 2}))
     with pytest.raises(InvalidInputError, match=r"at waypoints\[1\] of joint 'j2' is 0.0"):
         plan_lspb_via(request("lspb_via", positions, times,
                               options={"acceleration": [[1, 1], [1, 0], [1, 1]]}))

@@ -233,7 +233,9 @@ def test_splice_too_late_or_from_the_wrong_state_is_rejected():
     with pytest.raises(InvalidInputError, match="splice time .* has passed"):
         gen.splice(stale, gen.time)
     wrong = plan_from(gen.state_at(gen.time + 5 * PERIOD), [0.0, 0.0, 0.0])
-    with pytest.raises(InvalidInputError, match=r"trajectory start positions of joint 'c' is .* but the commanded state is"):
+    with pytest.raises(InvalidInputError,
+                       match=r"trajectory start positions of joint 'c' is .* "
+                             r"but the commanded state is"):
         gen.splice(wrong, gen.time + 9 * PERIOD)
 
 

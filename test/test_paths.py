@@ -1,4 +1,4 @@
-"""Paths on one parameter: lines, arcs, pure rotations and blended corners (traj_node.cartesian.paths)."""
+"""Paths on one parameter: lines, arcs, pure rotations and blended corners (cartesian.paths)."""
 
 import numpy as np
 import pytest
@@ -119,8 +119,8 @@ def test_blend_is_tangent_continuous_never_stops_and_stays_in_the_radius():
 
 def test_blend_of_orientations_has_a_continuous_angular_rate():
     rotations = [I3, poses.rotation_about_axis([0, 0, 1], 0.5),
-                 poses.rotation_about_axis([0, 0, 1], 0.5) @ poses.rotation_about_axis([1, 0, 0],
-                                                                                      0.4)]
+                 poses.rotation_about_axis([0, 0, 1], 0.5)
+                 @ poses.rotation_about_axis([1, 0, 0], 0.4)]
     path = line_path([[0, 0, 0], [0.3, 0, 0], [0.3, 0.3, 0]], [0.05], rotations)
     s = np.linspace(0, path.length, 4001)
     st = path.state(s)
@@ -131,8 +131,8 @@ def test_blend_of_orientations_has_a_continuous_angular_rate():
     assert_allclose(np.einsum("tij,tkj->tik", st.rotations, st.rotations),
                     np.broadcast_to(I3, st.rotations.shape), atol=1e-13)
     # The angular rate never exceeds the faster of the two segments' rates.
-    segment_rates = [seg.rotation_angle / length for seg, length in zip(path.segments,
-                                                                         path.lengths)]
+    segment_rates = [seg.rotation_angle / length
+                     for seg, length in zip(path.segments, path.lengths)]
     assert np.linalg.norm(st.angular_rates, axis=1).max() <= max(segment_rates) * (1 + 1e-9)
 
 

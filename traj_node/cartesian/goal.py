@@ -9,10 +9,10 @@ path and its time law, solve the inverse kinematics, send the joints. Here, offl
    Cartesian ones (below); or, with ``time_law="velocity_profile"``, the fastest
    :math:`s(t)` under limits that vary along the path (:mod:`.speed_profile`: full speed on
    straight parts, :math:`v^2 / \\rho \\le a` in blends and arcs; C1, no jerk limit);
-3. at every control period (:mod:`.ik_loop`): pose, twist :math:`\\nu = x'(s) \\dot s` and its derivative
-   :math:`\\dot\\nu = x''(s) \\dot s^2 + x'(s) \\ddot s`; IK warm-started from the previous
-   samples (:func:`.ik.solve_dls` on the chain's scalar kernel, :mod:`.kernel`); joint
-   velocities :math:`\\dot q = J^+ \\nu`, accelerations
+3. at every control period (:mod:`.ik_loop`): pose, twist :math:`\\nu = x'(s) \\dot s` and
+   its derivative :math:`\\dot\\nu = x''(s) \\dot s^2 + x'(s) \\ddot s`; IK warm-started
+   from the previous samples (:func:`.ik.solve_dls` on the chain's scalar kernel,
+   :mod:`.kernel`); joint velocities :math:`\\dot q = J^+ \\nu`, accelerations
    :math:`\\ddot q = J^+ (\\dot\\nu - \\dot J \\dot q)` (batched);
 4. a quintic Hermite :class:`Trajectory` through the samples (C2; a cubic one, C1, for the
    cubic, lspb and velocity_profile laws whose path acceleration jumps), checked against
@@ -274,7 +274,7 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
         t = timing.sample_times(period_s)
         positions, rotations, twist, twist_rate = timing.states(t)
         q, qd, qdd = solve_samples(chain, q_start, t, (positions, rotations), twist,
-                                    twist_rate, rows, ik, speed_limits, singularity_threshold)
+                                   twist_rate, rows, ik, speed_limits, singularity_threshold)
         # The cubic and lspb laws' path acceleration jumps (at the stops, at lspb's blend
         # ends): a C1 cubic Hermite through the samples follows it without overshoot; the C2
         # laws (quintic, ruckig) get the C2 quintic Hermite with the IK accelerations.

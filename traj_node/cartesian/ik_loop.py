@@ -148,7 +148,7 @@ def _rates(chain, q, twist, twist_rate, rows):
 
 
 def solve_samples(chain, q_start, t, poses, twist, twist_rate, rows, ik, speed_limits,
-                   singularity_threshold):
+                  singularity_threshold):
     """IK at every sample; (q, qd, qdd) each (T, n).
 
     Positions are solved one sample after the other (each seeds the next); velocities,

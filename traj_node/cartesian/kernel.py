@@ -34,16 +34,16 @@ def _cross_matrix(k):
     return np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
 
 
-def compose(t, l):
-    """The product of two 12-tuple transforms ``t @ l``."""
+def compose(t, r):
+    """The product of two 12-tuple transforms ``t @ r``."""
     t00, t01, t02, t03, t10, t11, t12, t13, t20, t21, t22, t23 = t
-    l00, l01, l02, l03, l10, l11, l12, l13, l20, l21, l22, l23 = l
-    return (t00 * l00 + t01 * l10 + t02 * l20, t00 * l01 + t01 * l11 + t02 * l21,
-            t00 * l02 + t01 * l12 + t02 * l22, t00 * l03 + t01 * l13 + t02 * l23 + t03,
-            t10 * l00 + t11 * l10 + t12 * l20, t10 * l01 + t11 * l11 + t12 * l21,
-            t10 * l02 + t11 * l12 + t12 * l22, t10 * l03 + t11 * l13 + t12 * l23 + t13,
-            t20 * l00 + t21 * l10 + t22 * l20, t20 * l01 + t21 * l11 + t22 * l21,
-            t20 * l02 + t21 * l12 + t22 * l22, t20 * l03 + t21 * l13 + t22 * l23 + t23)
+    r00, r01, r02, r03, r10, r11, r12, r13, r20, r21, r22, r23 = r
+    return (t00 * r00 + t01 * r10 + t02 * r20, t00 * r01 + t01 * r11 + t02 * r21,
+            t00 * r02 + t01 * r12 + t02 * r22, t00 * r03 + t01 * r13 + t02 * r23 + t03,
+            t10 * r00 + t11 * r10 + t12 * r20, t10 * r01 + t11 * r11 + t12 * r21,
+            t10 * r02 + t11 * r12 + t12 * r22, t10 * r03 + t11 * r13 + t12 * r23 + t13,
+            t20 * r00 + t21 * r10 + t22 * r20, t20 * r01 + t21 * r11 + t22 * r21,
+            t20 * r02 + t21 * r12 + t22 * r22, t20 * r03 + t21 * r13 + t22 * r23 + t23)
 
 
 def transform12(T):

@@ -129,8 +129,8 @@ class Arc:
                 f"{field}: start {start.tolist()}, interim {interim.tolist()} and end "
                 f"{end.tolist()} are collinear (or coincide): no circle passes through them")
         # Circumcentre of a triangle (start, interim, end) relative to start.
-        centre = start + (np.dot(a, a) * np.cross(b, normal) + np.dot(b, b) * np.cross(normal, a)) \
-            / (2.0 * area ** 2)
+        centre = start + (np.dot(a, a) * np.cross(b, normal)
+                          + np.dot(b, b) * np.cross(normal, a)) / (2.0 * area ** 2)
         axis = normal / area
         radius = float(np.linalg.norm(start - centre))
         e1 = (start - centre) / radius

@@ -110,7 +110,10 @@ def relative_transform(initial, final):
 
 
 def single_axis_rotation(initial, final):
-    """``(axis, angle)`` of the rotation part of :math:`T_i^{-1} T_f` (axis in the frame of T_i)."""
+    """``(axis, angle)`` of the rotation part of :math:`T_i^{-1} T_f`.
+
+    The axis is expressed in the frame of :math:`T_i`.
+    """
     return axis_angle(relative_transform(initial, final)[:3, :3])
 
 
@@ -133,7 +136,8 @@ def interpolate_pose(initial, final, u):
 def slerp(q0, q1, u):
     """Spherical linear interpolation of quaternions (x, y, z, w) along the shorter arc.
 
-    .. math:: q(u) = \\frac{\\sin((1-u)\\Omega)}{\\sin\\Omega} q_0 + \\frac{\\sin(u\\Omega)}{\\sin\\Omega} q_1,
+    .. math:: q(u) = \\frac{\\sin((1-u)\\Omega)}{\\sin\\Omega} q_0
+              + \\frac{\\sin(u\\Omega)}{\\sin\\Omega} q_1,
               \\quad \\cos\\Omega = |q_0 \\cdot q_1|
 
     ``u`` scalar → (4,), (T,) → (T, 4).

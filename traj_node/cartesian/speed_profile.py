@@ -51,7 +51,7 @@ def _interval_maxima(path, grid):
     # Central differences (one-sided at the path ends, where state() clips s).
     angular_second = (hi.angular_rates - lo.angular_rates) / (hi.s - lo.s)[:, None]
     values = [np.linalg.norm(x, axis=1) for x in (st.tangents, st.curvatures,
-                                                   st.angular_rates, angular_second)]
+                                                  st.angular_rates, angular_second)]
     return [v.reshape(len(grid) - 1, SUBSAMPLES).max(axis=1) for v in values]
 
 

@@ -49,7 +49,8 @@ def _interior_critical_points(derivative, widths):
     ``derivative``: (M, m + 1) ascending; ``widths``: (M,). Rows are grouped by their true
     degree and each group solved at once: in closed form for degrees 1 and 2 (the velocity of
     cubic pieces, as ruckig and cubic plans make), through the eigenvalues of the companion
-    matrices above. Returns (rows, taus): flat arrays of the row index and local time of every root found.
+    matrices above. Returns (rows, taus): flat arrays of the row index and local time of every
+    root found.
     """
     degrees = _effective_degrees(derivative)
     rows_out, taus_out = [], []

@@ -15,12 +15,13 @@ between grid points is :math:`\\Delta t_k = 2 \\Delta s_k / (\\dot s_k + \\dot s
 The core trajectory is built from the exact joint states at the grid points (which include
 every waypoint, so the waypoints are passed exactly): :math:`\\dot q = q'\\dot s`,
 :math:`\\ddot q = q'\\ddot s + q''\\dot s^2` (the mean of the two one-sided values where
-:math:`\\ddot s` switches), joined by quintic Hermite segments (C2 inside; without a jerk limit the start and end
-keep toppra's one-sided acceleration step, as any velocity/acceleration-limited profile does;
-with ``max_jerk`` they start and end at zero acceleration). Toppra is given the limits
-times ``limit_margin`` (default 1: the exact stretch below is what guarantees the limits); the result is then checked exactly and, if any
-velocity, acceleration or (optional) jerk limit is still exceeded, uniformly slowed by the
-smallest factor that meets every limit (:func:`stretch_to_limits`), so the returned
+:math:`\\ddot s` switches), joined by quintic Hermite segments (C2 inside; without a jerk
+limit the start and end keep toppra's one-sided acceleration step, as any
+velocity/acceleration-limited profile does; with ``max_jerk`` they start and end at zero
+acceleration). Toppra is given the limits times ``limit_margin`` (default 1: the exact
+stretch below is what guarantees the limits); the result is then checked exactly and, if
+any velocity, acceleration or (optional) jerk limit is still exceeded, uniformly slowed by
+the smallest factor that meets every limit (:func:`stretch_to_limits`), so the returned
 trajectory provably meets them. Motion is rest to rest.
 
 Options: ``gridpoints`` (int >= 10, default 100: grid points of the uniform part of the

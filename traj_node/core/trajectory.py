@@ -259,5 +259,6 @@ class Trajectory:
     def __repr__(self):
         return (
             f"Trajectory(method={self.method!r}, joints={self.joint_names}, "
-            f"duration={self.duration:.6g} s, segments={len(self.breaks) - 1}, degree={self.degree})"
+            f"duration={self.duration:.6g} s, segments={len(self.breaks) - 1}, "
+            f"degree={self.degree})"
         )

@@ -50,8 +50,10 @@ PARAMETERS = {
                          {"floating_point_range": _range(0.0, 1.0)}),
     "acceleration_scaling": (1.0, "Factor (0, 1] on max_acceleration and max_jerk.", False,
                              {"floating_point_range": _range(0.0, 1.0)}),
-    "robot_description": ("", "URDF XML: velocity and position limits, Cartesian chain.", True, {}),
-    "base_link": ("", "Base frame of the Cartesian chain (frame_id of cartesian goals).", True, {}),
+    "robot_description": ("", "URDF XML: velocity and position limits, Cartesian chain.",
+                          True, {}),
+    "base_link": ("", "Base frame of the Cartesian chain (frame_id of cartesian goals).",
+                  True, {}),
     "tip_link": ("", "Tip frame of the Cartesian chain.", True, {}),
     "setpoint_type": ("joint_state", "Message type of ~/setpoint: " + " | ".join(SETPOINT_TYPES)
                       + ".", True, {}),

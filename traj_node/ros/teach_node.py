@@ -41,7 +41,8 @@ PROG = "traj-teach"
 
 def build_parser():
     parser = argparse.ArgumentParser(
-        prog=PROG, description="teach poses from the joint states, play them back through the node")
+        prog=PROG,
+        description="teach poses from the joint states, play them back through the node")
     commands = parser.add_subparsers(dest="command", required=True)
     record = commands.add_parser("record", help="record taught poses from joint_states")
     record.add_argument("--out", required=True, help="file to write (YAML request)")

@@ -78,7 +78,8 @@ def segment_specs(segments):
         unknown = sorted(set(segment) - set(SEGMENT_FIELDS))
         if unknown:
             raise InvalidInputError(
-                f"{field}.{unknown[0]} is not a segment field (known: {', '.join(SEGMENT_FIELDS)})")
+                f"{field}.{unknown[0]} is not a segment field "
+                f"(known: {', '.join(SEGMENT_FIELDS)})")
         target = _mapping(segment.get("pose"), f"{field}.pose")
         if "position" not in target:
             raise InvalidInputError(f"{field}.pose.position is missing")
