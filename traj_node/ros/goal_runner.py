@@ -9,8 +9,15 @@ slow plan never stalls the setpoint stream: while moving, the runner picks a swi
 little ahead (``lead``: a few control periods, more when recent plans were slow), plans from
 the state the generator will command then (:meth:`OnlineGenerator.state_at`) and splices the
 plan in at that time, so position, velocity and acceleration stay continuous. A plan that comes
-back after its switch time is re-planned with twice the lead; a stop, pause or other goal that
-lands meanwhile (the ``epoch`` changes) makes the runner plan again from the new state.
+back after its switch time is re-planned with twice the lead; another change of what the
+generator plays meanwhile (the ``epoch`` changes) makes the runner plan again from the new
+state.
+
+Plans run one at a time (a second lock, held only by planners, serialises goals and resumes
+whatever thread they come from), while :meth:`GoalRunner.stop` and :meth:`GoalRunner.pause`
+never wait for one: a stop or pause that lands while a goal is being planned (or waits to be)
+CANCELS it. The goal is reported ``stopped`` at once (by the stop or pause: its only status)
+and is never started; a resume being planned is dropped, and a pause leaves its goal paused.
 
 Goal states, each emitted once as a :class:`GoalStatus`: ``accepted`` (with the planned
 duration) or ``rejected`` (with the reason); then ``executing``; then ``succeeded``,
@@ -89,6 +96,17 @@ class _ActiveGoal:
     kind: str = "joint"      # "joint" or "cartesian" (a paused Cartesian goal is not resumed)
 
 
+@dataclass
+class _Planning:
+    """A goal in the planner's hands (planned outside the lock, or waiting for the plan before
+    it); ``cancelled`` is set, under the lock, by a stop or pause that lands meanwhile: the
+    status the planner returns instead of starting it."""
+
+    goal_id: str
+    outcome: str             # "accepted", or "resumed" for a paused goal being re-planned
+    cancelled: GoalStatus = None
+
+
 class GoalRunner:
     """Owns the :class:`~traj_node.core.online.OnlineGenerator` and the goal lifecycle.
 
@@ -115,6 +133,10 @@ class GoalRunner:
         self._preempted = []             # ids of the goals the last accepted one replaced
         self._epoch = 0                  # bumped by every change of what the generator plays
         self._plan_time_s = 0.0          # recent planning time (decaying maximum), s
+        self._planning_lock = threading.Lock()  # held by the one plan in progress, never by
+        # stop/pause/step; it is always taken before self.lock, never while holding it
+        self._plans = []                 # the _Planning of every goal in the planner's hands
+        self._resuming = False           # a resume is waiting for or in planning
         if config.initial_positions is not None:
             self._new_generator(config.initial_positions)
 
@@ -218,11 +240,36 @@ class GoalRunner:
         outside it from the state the motion will start from and returns ``(trajectory,
         points (N, n), waypoint_times (N,) on the trajectory's clock)``. ``outcome`` is the
         status on success ("accepted", or "resumed" when re-planning a paused goal). Raises
-        TrajectoryError for a goal that cannot run.
+        TrajectoryError for a goal that cannot run. A stop or pause while it plans cancels
+        it: the status they set (already emitted by them) is returned, nothing is started.
         """
+        planning = _Planning(goal_id, outcome)
+        with self.lock:
+            self._plans.append(planning)  # a stop or pause from now on cancels it
+        try:
+            with self._planning_lock:
+                return self._plan_and_splice(planning, prepare, build, kind)
+        except Exception:
+            with self.lock:
+                cancelled = planning.cancelled
+            if cancelled is not None:
+                return cancelled  # a failed plan of a cancelled goal: it is stopped already
+            raise
+        finally:
+            with self.lock:
+                self._plans.remove(planning)
+
+    def _plan_and_splice(self, planning, prepare, build, kind):
+        """The attempts of :meth:`_plan_outside_lock` (its planning lock held)."""
+        goal_id, outcome = planning.goal_id, planning.outcome
         lead = None
         for _ in range(MAX_PLAN_ATTEMPTS):
             with self.lock:
+                if planning.cancelled is not None:
+                    return planning.cancelled
+                if outcome == "resumed" and (self.paused is None or self.paused[0] != goal_id):
+                    # It waited for another plan (a goal) that took over, or a stop came.
+                    raise InvalidInputError(f"goal {goal_id} is no longer paused")
                 state = self._start_state()
                 start_time, payload = prepare(state)
                 if lead is None:
@@ -245,8 +292,10 @@ class GoalRunner:
             with self.lock:
                 # A decaying maximum: one slow plan raises the lead, fast ones lower it again.
                 self._plan_time_s = max(elapsed, 0.9 * self._plan_time_s)
+                if planning.cancelled is not None:
+                    return planning.cancelled  # a stop or pause came in: never start it
                 if epoch != self._epoch:
-                    continue  # a stop, pause or other goal came in meanwhile: plan again
+                    continue  # the generator changed meanwhile (a new generator): plan again
                 if switch_time is None:
                     if start_time is not None and start_time <= self.generator.time + 1e-12:
                         start_time = None  # the stamp passed while planning: start now
@@ -261,12 +310,33 @@ class GoalRunner:
                 times = np.asarray(waypoint_times) + (played.start_time - trajectory.start_time)
                 status = self._activate(goal_id, played, points, times, outcome, kind,
                                         switch_time)
-                # Under the lock, so that the stream's "executing" cannot overtake "accepted".
+                # Under the lock, so that the stream's "executing" cannot overtake "accepted"
+                # (nor a stop's "stopped" come before it).
                 self._emit_accepted(status)
                 return status
         raise InfeasibleError(
             f"planning did not keep up with the motion: {MAX_PLAN_ATTEMPTS} plans each came "
             f"back after their switch time (last lead {lead:.3f} s)")
+
+    def _cancel_plans(self, service):
+        """Under the lock: cancel every goal in the planner's hands (each once) for ``service``
+        ("stop" or "pause"); their statuses. A resume cancelled by a pause is ``paused`` (its
+        goal stays paused: not to be reported again), every other one ``stopped``."""
+        cancelled = []
+        for planning in self._plans:
+            if planning.cancelled is not None:
+                continue
+            if planning.outcome != "resumed":
+                planning.cancelled = GoalStatus(
+                    planning.goal_id, "stopped", WARN,
+                    reason=f"{service} requested while it was being planned: not started")
+            else:
+                planning.cancelled = GoalStatus(
+                    planning.goal_id, "paused" if service == "pause" else "stopped",
+                    OK if service == "pause" else WARN,
+                    reason=f"{service} requested while its resume was being planned")
+            cancelled.append(planning.cancelled)
+        return cancelled
 
     def reject(self, reason, goal_id=None):
         """Emit a rejected status for a goal that never reached planning (bad message)."""
@@ -300,7 +370,8 @@ class GoalRunner:
         positions = np.tile(start_positions, (count, 1))
         positions[:, columns] = goal.positions
         lower, upper = self.config.position_limits.T
-        outside = (positions < lower - POSITION_TOLERANCE) | (positions > upper + POSITION_TOLERANCE)
+        outside = ((positions < lower - POSITION_TOLERANCE)
+                   | (positions > upper + POSITION_TOLERANCE))
         if outside.any():
             k, j = np.argwhere(outside)[0]
             raise InvalidInputError(
@@ -356,7 +427,8 @@ class GoalRunner:
             return
         lows, low_times, highs, high_times = extrema(trajectory, "position")
         for j, name in enumerate(trajectory.joint_names):
-            for value, when, limit, beyond in ((lows[j], low_times[j], lower[j], lows[j] < lower[j]),
+            for value, when, limit, beyond in ((lows[j], low_times[j], lower[j],
+                                                lows[j] < lower[j]),
                                                (highs[j], high_times[j], upper[j],
                                                 highs[j] > upper[j])):
                 if beyond and abs(value - limit) > POSITION_TOLERANCE:
@@ -433,59 +505,94 @@ class GoalRunner:
 
     # -- services ---------------------------------------------------------------------------
     def stop(self):
-        """Jerk-limited stop; the running (or paused) goal is reported ``stopped``."""
+        """Jerk-limited stop; the running (or paused, queued) goal is reported ``stopped``, and
+        a goal being planned is cancelled (``stopped``, never started). Never waits for a plan.
+        """
         with self.lock:
-            if self.generator is None:
+            cancelled = self._cancel_plans("stop")
+            replaced = []
+            if self.generator is not None:
+                replaced = self._take_over()
+                self._epoch += 1
+                if self.generator.working:
+                    self.generator.stop()  # also cancels a motion spliced in for later
+            elif not cancelled:
                 return False, "nothing to stop: no start state yet"
-            replaced = self._take_over()
-            self._epoch += 1
-            if self.generator.working:
-                self.generator.stop()  # also cancels a motion spliced in for later
+        planned = [status.goal_id for status in cancelled]
+        # A paused goal whose resume was being planned is reported once, as cancelled.
         for previous in replaced:
-            self.emit(GoalStatus(previous, "stopped", WARN, reason="stop requested"))
-        if replaced:
-            return True, f"stopping goal {', '.join(replaced)}"
-        return True, "at rest: nothing was running"
+            if previous not in planned:
+                self.emit(GoalStatus(previous, "stopped", WARN, reason="stop requested"))
+        for status in cancelled:
+            self.emit(status)
+        notes = [f"stopping goal {', '.join(replaced)}"] if replaced else []
+        notes += [f"goal {goal_id} was being planned: cancelled" for goal_id in planned
+                  if goal_id not in replaced]
+        return True, "; ".join(notes) if notes else "at rest: nothing was running"
 
     def pause(self):
-        """Decelerate to rest and remember the waypoints not yet passed."""
+        """Decelerate to rest and remember the waypoints not yet passed. A goal being planned
+        is cancelled (``stopped``, never started); a resume being planned is dropped and its
+        goal stays paused (not reported again). Never waits for a plan."""
         with self.lock:
+            cancelled = self._cancel_plans("pause")
             # The running goal, else one queued for a later start (paused before it began).
             goal = self.active if self.active is not None else self.queued
-            if goal is None or self.generator is None:
-                return False, "nothing to pause: no goal is running"
-            now = self.generator.time
-            remaining = goal.points[goal.waypoint_times > now + 1e-9]
-            if len(remaining) == 0:
-                remaining = goal.points[-1:]
-            self.generator.stop()  # also cancels a goal queued for later
-            self._epoch += 1
-            queued, self.active, self.queued = self.queued, None, None
-            self.paused = (goal.goal_id, remaining, goal.kind)
-        self.emit(GoalStatus(goal.goal_id, "paused", OK,
-                             reason=f"{len(remaining)} waypoint(s) remain"))
-        if queued is not None and queued is not goal:
-            self.emit(GoalStatus(queued.goal_id, "stopped", WARN,
-                                 reason=f"goal {goal.goal_id} was paused before it started"))
-        return True, f"pausing goal {goal.goal_id}"
+            if goal is not None and self.generator is not None:
+                now = self.generator.time
+                remaining = goal.points[goal.waypoint_times > now + 1e-9]
+                if len(remaining) == 0:
+                    remaining = goal.points[-1:]
+                self.generator.stop()  # also cancels a goal queued for later
+                self._epoch += 1
+                queued, self.active, self.queued = self.queued, None, None
+                self.paused = (goal.goal_id, remaining, goal.kind)
+            else:
+                goal = None
+        notes = []
+        if goal is not None:
+            notes.append(f"pausing goal {goal.goal_id}")
+            self.emit(GoalStatus(goal.goal_id, "paused", OK,
+                                 reason=f"{len(remaining)} waypoint(s) remain"))
+            if queued is not None and queued is not goal:
+                self.emit(GoalStatus(queued.goal_id, "stopped", WARN,
+                                     reason=f"goal {goal.goal_id} was paused before it started"))
+        for status in cancelled:
+            if status.state == "stopped":
+                notes.append(f"goal {status.goal_id} was being planned: cancelled")
+                self.emit(status)
+            else:
+                notes.append(f"goal {status.goal_id} stays paused: its resume was being planned")
+        if not notes:
+            return False, "nothing to pause: no goal is running"
+        return True, "; ".join(notes)
 
     def resume(self):
         """Re-plan from the held state through the remembered waypoints (timed by ``method``).
 
         Planned like a new goal (outside the lock); reported ``resumed`` under its own id.
+        One resume at a time: another while one is planned is refused at once.
         """
         with self.lock:
             if self.paused is None:
                 return False, "not paused"
             goal_id, remaining, kind = self.paused
-        if kind == "cartesian":
-            return False, (f"cannot resume goal {goal_id}: a paused Cartesian goal is not "
-                           "re-planned on its path; send it again (it starts from here)")
-        goal = JointGoal(tuple(self.config.joint_names), remaining)
+            if kind == "cartesian":
+                return False, (f"cannot resume goal {goal_id}: a paused Cartesian goal is not "
+                               "re-planned on its path; send it again (it starts from here)")
+            if self._resuming:
+                return False, f"goal {goal_id} is already being resumed"
+            self._resuming = True
         try:
+            goal = JointGoal(tuple(self.config.joint_names), remaining)
             status = self._start_joint_goal(goal, goal_id, "resumed")
         except TrajectoryError as error:
             return False, f"cannot resume goal {goal_id}: {error}"
+        finally:
+            with self.lock:
+                self._resuming = False
+        if status.state != "resumed":  # a stop or pause came in while it was planned
+            return False, f"cannot resume goal {goal_id}: {status.reason}"
         return True, f"resumed goal {goal_id} ({status.duration:.3f} s)"
 
     # -- streaming --------------------------------------------------------------------------

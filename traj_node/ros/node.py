@@ -3,7 +3,19 @@
 Thin glue: callbacks convert the message (:mod:`.conversions`), hand it to the
 :class:`~.goal_runner.GoalRunner` (planning through the core), and publish what comes back.
 The setpoint stream runs in its own thread (:mod:`.streamer`) on absolute deadlines; the
-runner's lock is the only state shared with the executor thread.
+runner's lock is the only state shared with the executor threads.
+
+Callback groups, spun by a :class:`~rclpy.executors.MultiThreadedExecutor`
+(:func:`make_executor`) so that a stop never waits for a plan:
+
+- ``planning`` (mutually exclusive): ``~/joint_goal`` and ``~/cartesian_goal``, planned one
+  at a time in arrival order (a ruckig goal takes up to ~100 ms).
+- ``control`` (reentrant): ``~/stop``, ``~/pause`` and ``joint_states``. Stop, pause and a
+  joint state only take the runner's lock for a moment, so they run at once, on a free
+  thread, whatever is being planned; a stop or pause then cancels the goal being planned
+  (see :mod:`.goal_runner`). Resume (``~/pause`` with data false) plans in this group:
+  reentrant, so that a stop or pause is still served while it plans; the runner serialises it
+  with the goals' plans and runs one resume at a time.
 
 Run: ``traj_node --ros-args --params-file config/traj_node.yaml`` (``ros2 run traj_node
 traj_node`` on a real install), or ``traj_node sim ...`` for the simulated robot alone.
@@ -15,8 +27,9 @@ import sys
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -38,6 +51,14 @@ from .goal_runner import GoalRunner
 from .streamer import Streamer
 
 STATUS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# One thread plans a goal, one may plan a resume (waiting for the goal's plan first), one stays
+# free for stop / pause / joint_states (and an in-process simulated robot's short callbacks).
+EXECUTOR_THREADS = 3
+
+
+def make_executor(context=None):
+    """The executor for a :class:`TrajNode` (and nodes sharing its process)."""
+    return MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=context)
 
 
 def _guarded(callback):
@@ -70,12 +91,18 @@ class TrajNode(Node):
         self.setpoint_pub = self.create_publisher(self.writer.message_type, "~/setpoint", 10)
         self.trajectory_pub = self.create_publisher(JointTrajectory, "~/joint_trajectory", 10)
         self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS)
-        self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, 10)
-        self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal, 10)
+        # See the module docstring: goals plan in one group, stop and pause never wait for it.
+        self.planning_group = MutuallyExclusiveCallbackGroup()
+        self.control_group = ReentrantCallbackGroup()
+        self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, 10,
+                                 callback_group=self.planning_group)
+        self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal, 10,
+                                 callback_group=self.planning_group)
         self.create_subscription(JointState, self.config.joint_states_topic,
-                                 self._on_joint_states, 10)
-        self.create_service(Trigger, "~/stop", self._on_stop)
-        self.create_service(SetBool, "~/pause", self._on_pause)
+                                 self._on_joint_states, 10, callback_group=self.control_group)
+        self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
+        self.create_service(SetBool, "~/pause", self._on_pause,
+                            callback_group=self.control_group)
 
         self.streamer = Streamer(self.config.period_s, self._tick, on_error=self._on_tick_error,
                                  realtime_priority=self.config.realtime_priority)
@@ -257,7 +284,7 @@ def main(args=None):
             print(f"traj_node: {type(error).__name__}: {error}".splitlines()[0], file=sys.stderr)
             return 2
         nodes.append(node)
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         if node.config.simulate:
             from .sim import SimulatedRobot
