@@ -10,10 +10,12 @@ separate process (multiprocessing, spawn) and measures, per control rate (100, 5
 - latency from a goal published (by the subscriber process) to the first setpoint of the new
   motion arriving there (CLOCK_MONOTONIC is shared by processes): median, p99.
 
-The peer row drives the same tick from an rclpy timer on the node's executor instead of the
-streaming thread. Each rate runs with normal scheduling and with the streaming thread at
+The peer row drives the same tick from an rclpy timer on a single-threaded executor instead
+of the streaming thread. Each rate runs with normal scheduling and with the streaming thread at
 SCHED_FIFO priority 80 (``--realtime-priority``; the node's ``realtime_priority`` parameter),
-as on a robot PC.
+as on a robot PC. The node's rows spin it as ``traj_node`` does (``make_executor``: a
+3-thread MultiThreadedExecutor, so that ~/stop is served while a goal plans); the ``single``
+rows spin it on a SingleThreadedExecutor instead, for comparison (``--executors``).
 Targets: 1000 Hz within 0.2 %, publisher p99 jitter <= 250 us, goal -> first setpoint median
 <= 2 ms.
 """
@@ -79,13 +81,13 @@ def subscriber(namespace, window_s, goals, queue):
     rclpy.try_shutdown()
 
 
-def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer="thread"):
+def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer="thread", executor="node"):
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from traj_node.ros.node import TrajNode
+    from traj_node.ros.node import TrajNode, make_executor
 
     context = Context()
     rclpy.init(context=context)
@@ -108,7 +110,9 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer="thread"):
         # The peer: the same tick driven by an rclpy timer on the node's executor.
         node.streamer.stop()
         node.create_timer(1.0 / rate_hz, timed_tick)
-    executor = SingleThreadedExecutor(context=context)
+    kind = executor
+    executor = (make_executor(context) if kind == "node"
+                else SingleThreadedExecutor(context=context))
     executor.add_node(node)
     spawn = multiprocessing.get_context("spawn")
     queue = spawn.Queue()
@@ -158,21 +162,29 @@ def main(args=None):
                         help="skip the peer run with an rclpy timer instead of the thread")
     parser.add_argument("--realtime-priority", default="0,80",
                         help="streaming-thread SCHED_FIFO priorities to compare (0 = normal)")
+    parser.add_argument("--executors", default="node,single",
+                        help="node: the executor traj_node spins (multi-threaded); "
+                             "single: a SingleThreadedExecutor (normal scheduling only)")
     options = parser.parse_args(args)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    header = (f"{'timer':>6} {'prio':>4} {'rate Hz':>8} {'achieved':>9} {'err %':>7} | "
+    header = (f"{'timer':>6} {'exec':>6} {'prio':>4} {'rate Hz':>8} {'achieved':>9} "
+              f"{'err %':>7} | "
               f"{'sub jitter us mean/p99/max':>27} | "
               f"{'pub jitter us mean/p99/max':>27} | {'CPU %':>6} {'overrun':>7} | "
               f"{'goal->setpoint ms med/p99':>25}")
     print(header)
     print("-" * len(header))
-    runs = [("thread", int(p)) for p in options.realtime_priority.split(",")]
+    executors = options.executors.split(",")
+    runs = [("thread", int(p), "node") for p in options.realtime_priority.split(",")
+            if "node" in executors]
+    if "single" in executors:
+        runs.append(("thread", 0, "single"))
     if options.rclpy_timer:
-        runs.append(("rclpy", 0))
-    for timer, priority in runs:
+        runs.append(("rclpy", 0, "single"))
+    for timer, priority, executor in runs:
         for rate in (float(r) for r in options.rates.split(",")):
-            r = run_rate(rate, options.window, options.goals, priority, timer)
-            print(f"{timer:>6} {priority:4d} {r['rate']:8.0f} {r['achieved']:9.2f} "
+            r = run_rate(rate, options.window, options.goals, priority, timer, executor)
+            print(f"{timer:>6} {executor:>6} {priority:4d} {r['rate']:8.0f} {r['achieved']:9.2f} "
                   f"{r['error_pct']:7.3f} | "
                   f"{r['sub_mean_us']:8.1f} {r['sub_p99_us']:8.1f} {r['sub_max_us']:9.1f} | "
                   f"{r['pub_mean_us']:8.1f} {r['pub_p99_us']:8.1f} {r['pub_max_us']:9.1f} | "

@@ -60,7 +60,8 @@ class RosHarness:
         node = TrajNode(context=self.context, namespace=self.namespace, parameter_overrides=[
             Parameter(name, value=value) for name, value in values.items() if value is not None])
         self.node = self.add(node)
-        self.record(node.writer.message_type, wait_setpoints=values["initial_positions"] is not None)
+        self.record(node.writer.message_type,
+                    wait_setpoints=values["initial_positions"] is not None)
         return node
 
     def record(self, setpoint_type, wait_setpoints=True):

@@ -158,8 +158,9 @@ def test_stop_is_jerk_limited_and_holds(ros):
     assert response.success and goal["goal_id"] in response.message
     ros.wait_state(goal["goal_id"], "stopped")
     ros.spin_until(lambda: len(ros.setpoints) > start + 20 and np.allclose(
-        [m.points[0].positions for m in ros.setpoints[-20:]], ros.setpoints[-1].points[0].positions,
-        atol=1e-12, rtol=0), timeout=3, what="rest after stop")
+        [m.points[0].positions for m in ros.setpoints[-20:]],
+        ros.setpoints[-1].points[0].positions, atol=1e-12, rtol=0),
+        timeout=3, what="rest after stop")
     positions, velocities, accelerations = stream(ros, start)
     assert_continuous(positions, velocities, accelerations)
     assert_allclose(velocities[-1], 0.0, atol=1e-9)
@@ -312,9 +313,11 @@ def test_parameters_are_validated_on_set(ros):
     cases = [
         (Parameter("method", value="warp_drive"), "method is 'warp_drive': must be one of"),
         (Parameter("timed_method", value="nope"), "timed_method is 'nope'"),
-        (Parameter("velocity_scaling", value=0.0), r"velocity_scaling is 0.0: must be in \(0, 1\]"),
+        (Parameter("velocity_scaling", value=0.0),
+         r"velocity_scaling is 0.0: must be in \(0, 1\]"),
         (Parameter("acceleration_scaling", value=1.5), "out of range"),
-        (Parameter("max_velocity", value=[1.0, 2.0]), "max_velocity has 2 values: expected 1 or 3"),
+        (Parameter("max_velocity", value=[1.0, 2.0]),
+         "max_velocity has 2 values: expected 1 or 3"),
         (Parameter("max_jerk", value=[-1.0]), "max_jerk of joint 'j1' is -1.0"),
         (Parameter("control_rate", value=50.0), "read-only"),
         (Parameter("joint_names", value=["a"]), "read-only"),

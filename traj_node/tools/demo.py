@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+
 def examples_folder():
     """msg_examples/ of the source tree, else of the installed package (share/traj_node)."""
     source = Path(__file__).resolve().parents[2] / "msg_examples"
