@@ -13,6 +13,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/msg_examples", glob("msg_examples/*.yaml")),
+        ("share/" + package_name + "/examples", glob("examples/*.yaml")),
+        ("share/" + package_name + "/urdf", glob("urdf/*.urdf")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "ruckig", "toppra",
                       "urdf-parser-py"],

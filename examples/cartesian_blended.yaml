@@ -1,5 +1,5 @@
 # Three lines with blended corners (no stop at the corners) and a ruckig (jerk-limited) time law.
-robot: {urdf: ../test/fixtures/arm6.urdf, base_link: base_link, tip_link: tool0}
+robot: {urdf: ../urdf/arm6.urdf, base_link: base_link, tip_link: tool0}
 start_positions: [0.0, -1.2, 1.5, -1.87, -1.5708, 0.0]
 segments:
   - {type: line, pose: {position: [-0.52, -0.13, 0.343]}, blend_radius: 0.03}

@@ -1,7 +1,7 @@
 # The blended corners of cartesian_blended.yaml with the velocity_profile time law: the straight
 # parts run at max_linear_velocity and each blend only as slow as v^2/r <= max_linear_acceleration
 # asks (jerk limits do not apply to this law).  traj-plan cartesian examples/cartesian_blended_profile.yaml --dt 0.05
-robot: {urdf: ../test/fixtures/arm6.urdf, base_link: base_link, tip_link: tool0}
+robot: {urdf: ../urdf/arm6.urdf, base_link: base_link, tip_link: tool0}
 start_positions: [0.0, -1.2, 1.5, -1.87, -1.5708, 0.0]
 segments:
   - {type: line, pose: {position: [-0.52, -0.13, 0.343]}, blend_radius: 0.03}

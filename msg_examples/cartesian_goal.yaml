@@ -1,5 +1,5 @@
 # geometry_msgs/PoseArray -> /traj_node/cartesian_goal  (frame_id must be the base_link parameter)
-# For the planar 2R arm of test/fixtures/planar_2r.urdf (joints alpha, beta; tip_link tool).
+# For the planar 2R arm of urdf/planar_2r.urdf (joints alpha, beta; tip_link tool).
 header: {frame_id: base_link}
 poses:
   - position: {x: 0.6, y: 0.5, z: 0.0}

@@ -18,7 +18,8 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 # The venv is the ROS prefix here (rclpy from PyPI wheels); on a real install it is already set.
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
-FIXTURES = os.path.join(os.path.dirname(__file__), "fixtures")
+# The URDFs shipped with the package (share/traj_node/urdf), written for this project.
+FIXTURES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf")
 
 JOINTS = ["j1", "j2", "j3"]
 LIMITS = {"max_velocity": [1.0, 1.0, 1.5], "max_acceleration": [4.0, 4.0, 6.0],

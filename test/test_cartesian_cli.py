@@ -12,7 +12,7 @@ from traj_node.tools import cli
 
 HERE = os.path.dirname(__file__)
 EXAMPLES = os.path.join(HERE, "..", "examples")
-ARM6 = os.path.abspath(os.path.join(HERE, "fixtures", "arm6.urdf"))
+ARM6 = os.path.abspath(os.path.join(HERE, os.pardir, "urdf", "arm6.urdf"))
 START = [0.0, -1.2, 1.5, -1.87, -1.5708, 0.0]
 # FK of START (tool0 of arm6.urdf).
 START_POSITION = np.array([-0.62830567, -0.13329963, 0.34303422])

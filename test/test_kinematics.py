@@ -11,7 +11,7 @@ from traj_node.core.errors import InvalidInputError, KinematicsError
 from traj_node.cartesian.chain import KinematicChain
 from traj_node.cartesian.ik import POSITION_ROWS, planar_2r_ik, solve_dls
 
-FIXTURES = os.path.join(os.path.dirname(__file__), "fixtures")
+FIXTURES = os.path.join(os.path.dirname(__file__), os.pardir, "urdf")
 ARM6 = os.path.join(FIXTURES, "arm6.urdf")
 # UR5e standard DH (Universal Robots' published table): (a, alpha, d, theta offset).
 UR5E_DH = [(0, np.pi / 2, 0.1625, 0), (-0.425, 0, 0, 0), (-0.3922, 0, 0, 0),

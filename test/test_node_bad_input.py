@@ -113,7 +113,7 @@ def planar_pose(alpha, beta):
 def test_cartesian_goals_planned_through_the_chain_or_rejected_with_the_reason(ros):
     from geometry_msgs.msg import Pose, PoseArray
 
-    urdf = (Path(__file__).parent / "fixtures" / "planar_2r.urdf").read_text()
+    urdf = (Path(__file__).parent.parent / "urdf" / "planar_2r.urdf").read_text()
     ros.start_node(joint_names=["alpha", "beta"], initial_positions=[0.3, 1.2],
                    max_velocity=[2.0], max_acceleration=[8.0], max_jerk=[80.0],
                    robot_description=urdf, base_link="base_link", tip_link="tool")

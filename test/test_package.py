@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", "traj_node", "config",
-                 "msg_examples", "examples", "README.md")
+                 "msg_examples", "examples", "urdf", "README.md")
 BUILD_TIMEOUT_S = 240
 
 
@@ -127,6 +127,23 @@ def test_installed_traj_plan_runs_from_the_install_tree(colcon_workspace):
     assert planned.returncode == 0, planned.stderr
     positions = [row[0] for row in json.loads(planned.stdout)["positions"]]
     assert positions == pytest.approx([34.68, 45.84, 59.16, 70.32], abs=1e-9)
+
+
+def test_installed_cartesian_example_runs_from_the_share_directory(colcon_workspace):
+    """examples/ and the urdf/ they name are installed side by side: an installed example
+    plans with the installed model, from any working directory."""
+    workspace, env, _ = colcon_workspace
+    install = workspace / "install" / "traj_node"
+    share = install / "share" / "traj_node"
+    site = _installed_site_packages(install)
+    env = dict(env, PYTHONPATH=os.pathsep.join(filter(None, [str(site), env.get("PYTHONPATH")])))
+    assert sorted(p.name for p in (share / "urdf").glob("*.urdf")) == sorted(
+        p.name for p in (ROOT / "urdf").glob("*.urdf"))
+    example = share / "examples" / "cartesian_line.yaml"
+    planned = _run([str(install / "lib" / "traj_node" / "traj-plan"), "cartesian", str(example)],
+                   workspace, env, timeout=120)
+    assert planned.returncode == 0, planned.stderr
+    assert json.loads(planned.stdout)["max_position_deviation"] < 1e-6
 
 
 def test_installed_demo_finds_msg_examples_in_the_share_directory(colcon_workspace):

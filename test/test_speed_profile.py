@@ -12,7 +12,7 @@ from traj_node.cartesian.goal import build_paths, plan_cartesian_goal
 from traj_node.cartesian.ik_loop import Timing
 from traj_node.cartesian.speed_profile import velocity_profile
 
-FIXTURES = os.path.join(os.path.dirname(__file__), "fixtures")
+FIXTURES = os.path.join(os.path.dirname(__file__), os.pardir, "urdf")
 LIMITS = {"max_linear_velocity": 0.25, "max_linear_acceleration": 1.0,
           "max_angular_velocity": 1.0, "max_angular_acceleration": 4.0,
           "max_linear_jerk": None, "max_angular_jerk": None}
