@@ -260,13 +260,20 @@ def threaded(ros):
     node = ros.start_node(setpoint_type="joint_trajectory")
     executor = make_executor(context=ros.context)
     executor.add_node(node)  # leaves the harness executor
-    thread = threading.Thread(target=executor.spin, daemon=True)
+    done = threading.Event()
+
+    def spin():
+        while not done.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     try:
         yield ros
     finally:
-        executor.shutdown()
+        done.set()
         thread.join(BLOCK_TIMEOUT_S)
+        executor.shutdown()  # after the spinning ended, as main() does
 
 
 def held_still(ros, count=20):
@@ -317,3 +324,48 @@ def test_node_serves_stop_and_pause_while_a_goal_is_being_planned(threaded, monk
     rest = np.array(ros.setpoints[-1].points[0].positions)
     assert (np.abs(rest) < 0.5).all()  # short of both goals' targets
     assert len(ros.trajectories) == 1  # the cancelled goal's plan was never published
+
+
+# -- the console script ends cleanly on SIGINT / SIGTERM while callbacks run ------------------
+@pytest.mark.parametrize("signum", ["SIGINT", "SIGTERM"])
+def test_traj_node_exits_cleanly_on_a_signal_while_its_threads_publish(signum):
+    """``traj_node`` with the simulated robot (its 100 Hz timer publishes on an executor
+    thread): a signal ends it with status 0 and no traceback or unretrieved exception (rclpy's
+    own handler shut the context down under such a callback: "Failed to publish: publisher's
+    context is invalid ... never retrieved")."""
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import uuid
+
+    script = shutil.which("traj_node")
+    if script is None:
+        pytest.skip("the traj_node console script is not installed")
+    namespace = "/exit_" + uuid.uuid4().hex[:8]
+    process = subprocess.Popen(
+        [script, "--ros-args", "-r", f"__ns:={namespace}", "-p", "simulate:=true",
+         "-p", "joint_names:=[a, b]", "-p", "initial_positions:=[0.0, 0.0]",
+         "-p", "max_velocity:=[1.0]", "-p", "max_acceleration:=[2.0]", "-p", "max_jerk:=[10.0]"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
+    try:
+        lines = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # until the node says it streams
+            line = process.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "streaming 2 joints" in line:
+                break
+        assert "streaming 2 joints" in "".join(lines), "".join(lines)
+        time.sleep(0.5)  # let the simulated robot's timer run: the state the signal must meet
+        process.send_signal(getattr(signal, signum))
+        rest, _ = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    output = "".join(lines) + rest
+    assert process.returncode == 0, output
+    assert "Traceback" not in output and "never retrieved" not in output, output

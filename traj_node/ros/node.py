@@ -9,19 +9,23 @@ Callback groups, spun by a :class:`~rclpy.executors.MultiThreadedExecutor`
 (:func:`make_executor`) so that a stop never waits for a plan:
 
 - ``planning`` (mutually exclusive): ``~/joint_goal`` and ``~/cartesian_goal``, planned one
-  at a time in arrival order (a ruckig goal takes up to ~100 ms).
-- ``control`` (reentrant): ``~/stop``, ``~/pause`` and ``joint_states``. Stop, pause and a
-  joint state only take the runner's lock for a moment, so they run at once, on a free
-  thread, whatever is being planned; a stop or pause then cancels the goal being planned
-  (see :mod:`.goal_runner`). Resume (``~/pause`` with data false) plans in this group:
-  reentrant, so that a stop or pause is still served while it plans; the runner serialises it
-  with the goals' plans and runs one resume at a time.
+  at a time in arrival order (a ruckig via goal takes up to ~60 ms).
+- ``control`` (reentrant): ``~/stop`` and ``~/pause``. They only take the runner's lock for
+  a moment, so they run at once, on a free thread, whatever is being planned; a stop or pause
+  then cancels the goal being planned (see :mod:`.goal_runner`). Resume (``~/pause`` with data
+  false) plans in this group: reentrant, so that a stop or pause is still served while it
+  plans; the runner serialises it with the goals' plans and runs one resume at a time.
+- ``measurement`` (mutually exclusive): ``joint_states``, one reading at a time, in order.
+
+SIGINT and SIGTERM end :func:`main` cleanly: the callbacks still running on the executor's
+threads finish before the nodes are destroyed (:class:`NodeExecutor`).
 
 Run: ``traj_node --ros-args --params-file config/traj_node.yaml`` (``ros2 run traj_node
 traj_node`` on a real install), or ``traj_node sim ...`` for the simulated robot alone.
 """
 
 import functools
+import signal
 import sys
 
 import rclpy
@@ -32,6 +36,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -56,9 +61,26 @@ STATUS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 EXECUTOR_THREADS = 3
 
 
+class NodeExecutor(MultiThreadedExecutor):
+    """A MultiThreadedExecutor whose :meth:`shutdown` waits for the callbacks still running.
+
+    rclpy 7.1's ``Executor.shutdown`` skips its own wait (it sets ``_is_shutdown`` just before
+    testing it) and destroys its guard condition under callbacks that still trigger it, and
+    nodes destroyed right after it meet callbacks still publishing ("cannot use Destroyable
+    because destruction was requested", "never retrieved"). Call it once spinning has ended.
+    """
+
+    def shutdown(self, timeout_sec=None):
+        pool = getattr(self, "_executor", None)  # the thread pool running the callbacks
+        if pool is not None:
+            # Let the running callbacks finish; drop the ones not started yet.
+            pool.shutdown(wait=True, cancel_futures=True)
+        return super().shutdown(timeout_sec)
+
+
 def make_executor(context=None):
     """The executor for a :class:`TrajNode` (and nodes sharing its process)."""
-    return MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=context)
+    return NodeExecutor(num_threads=EXECUTOR_THREADS, context=context)
 
 
 def _guarded(callback):
@@ -94,12 +116,15 @@ class TrajNode(Node):
         # See the module docstring: goals plan in one group, stop and pause never wait for it.
         self.planning_group = MutuallyExclusiveCallbackGroup()
         self.control_group = ReentrantCallbackGroup()
+        # joint_states in order: two readings handled at once could store the older one last.
+        self.measurement_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, 10,
                                  callback_group=self.planning_group)
         self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal, 10,
                                  callback_group=self.planning_group)
         self.create_subscription(JointState, self.config.joint_states_topic,
-                                 self._on_joint_states, 10, callback_group=self.control_group)
+                                 self._on_joint_states, 10,
+                                 callback_group=self.measurement_group)
         self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
         self.create_service(SetBool, "~/pause", self._on_pause,
                             callback_group=self.control_group)
@@ -266,15 +291,25 @@ class TrajNode(Node):
         return super().destroy_node()
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(args=None):
-    """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone."""
+    """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
+
+    SIGINT and SIGTERM end the spin in the main thread; the executor then lets the callbacks
+    running on its other threads finish before the nodes and the context go. (rclpy's own
+    handlers shut the context down at once, under callbacks still publishing on it.)
+    """
     argv = list(sys.argv if args is None else args)
     if len(argv) > 1 and argv[1] == "sim":
         from .sim import main as sim_main
 
         return sim_main([argv[0]] + argv[2:])
-    rclpy.init(args=argv)
-    nodes = []
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    previous_term = signal.signal(signal.SIGTERM, _interrupt)
+    nodes, executor = [], None
     try:
         try:
             node = TrajNode()
@@ -296,9 +331,12 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        signal.signal(signal.SIGTERM, previous_term)
     return 0
 
 
