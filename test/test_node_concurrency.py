@@ -368,4 +368,5 @@ def test_traj_node_exits_cleanly_on_a_signal_while_its_threads_publish(signum):
             process.communicate()
     output = "".join(lines) + rest
     assert process.returncode == 0, output
-    assert "Traceback" not in output and "never retrieved" not in output, output
+    for trouble in ("Traceback", "never retrieved", "never awaited"):
+        assert trouble not in output, output

@@ -73,8 +73,9 @@ class NodeExecutor(MultiThreadedExecutor):
     def shutdown(self, timeout_sec=None):
         pool = getattr(self, "_executor", None)  # the thread pool running the callbacks
         if pool is not None:
-            # Let the running callbacks finish; drop the ones not started yet.
-            pool.shutdown(wait=True, cancel_futures=True)
+            # Let the callbacks finish, the queued ones too (a handler dropped unstarted is a
+            # coroutine never awaited: a RuntimeWarning at exit).
+            pool.shutdown(wait=True)
         return super().shutdown(timeout_sec)
 
 

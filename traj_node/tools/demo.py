@@ -45,10 +45,9 @@ class Demo:
     def __init__(self, examples):
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
 
-        from ..ros.node import TrajNode
+        from ..ros.node import TrajNode, make_executor
         from ..ros.sim import SimulatedRobot
 
         self.examples = Path(examples)
@@ -66,17 +65,17 @@ class Demo:
                                           namespace=namespace)
         self.samples, self.statuses, self.lock = [], [], threading.Lock()
         self._subscribe()
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # The executor traj_node itself spins (multi-threaded, see traj_node.ros.node).
+        self.executor = make_executor(context=self.context)
         for node in (self.node, self.sim, self.recorder):
             self.executor.add_node(node)
+        self.done = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self):
-        try:
-            self.executor.spin()
-        except Exception:  # shutdown while spinning
-            pass
+        while not self.done.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
 
     def _subscribe(self):
         from diagnostic_msgs.msg import DiagnosticStatus
@@ -160,7 +159,9 @@ class Demo:
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     def close(self):
-        self.executor.shutdown()
+        self.done.set()
+        self.thread.join(5.0)
+        self.executor.shutdown()  # after the spinning ended: running callbacks finish first
         for node in (self.node, self.sim, self.recorder):
             node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
