@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from traj_node.core.errors import LimitViolationError
+from traj_node.core.errors import InvalidInputError, LimitViolationError
 from traj_node.core.limits import (
     check_limits,
+    checked_part,
+    checked_segments,
     extrema,
     required_time_scale,
     stretch_to_limits,
@@ -199,3 +201,82 @@ def test_limits_hold_from_skips_exactly_the_segments_that_end_by_then():
         check_limits(braking, limits)
     late.limits_hold_from = 3.0
     assert violations(late, limits) == []
+
+
+# -- per-joint limits_hold_from: a braking joint does not hide the others --------------------
+HOLD_LIMITS = dict(max_velocity=1.0, max_acceleration=1.0, max_jerk=10.0)
+
+
+def brake_and_surge():
+    """Joint a brakes from v = 2 (twice its limit) on [0, 1]; b starts at rest and surges.
+
+    a: q = 2t - t²/2 (v = 2 - t, acceleration -1) on [0, 1], v = 1 - (t - 1) on [1, 2].
+    b: q = t³ - t⁴/2: v = 3t² - 2t³, acceleration 6t(1 - t) peaks at 1.5 at t = 1/2 (jerk
+    6 - 12t, within 10), v(1) = 1; then v = 1, acceleration 0 on [1, 2].
+    """
+    coefficients = np.array([
+        [[0.0, 2.0, -0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, -0.5]],
+        [[1.5, 1.0, -0.5, 0.0, 0.0], [0.5, 1.0, 0.0, 0.0, 0.0]],
+    ])
+    return Trajectory([0.0, 1.0, 2.0], coefficients, ["a", "b"])
+
+
+def test_a_joint_within_its_limits_is_checked_while_another_brakes():
+    limits = Limits.create(["a", "b"], **HOLD_LIMITS)
+    traj = brake_and_surge()
+    # Unheld, the worst is a's starting velocity 2 (ratio 2 > b's 1.5).
+    with pytest.raises(LimitViolationError, match="velocity of joint 'a' reaches 2 at t = 0 s"):
+        check_limits(traj, limits)
+    # Per joint: a from the end of its brake (t = 1), b from the start (it needs no brake).
+    traj.limits_hold_from = [1.0, 0.0]
+    with pytest.raises(LimitViolationError, match=r"acceleration of joint 'b' reaches 1.5 at "
+                                                  r"t = 0.5 s: limit is 1") as error:
+        check_limits(traj, limits)
+    assert error.value.joint == "b" and error.value.quantity == "acceleration"
+    assert_allclose([error.value.time, error.value.value], [0.5, 1.5], rtol=0, atol=1e-15)
+    assert 0.0 < error.value.time < traj.limits_hold_from[0]        # inside a's brake
+    assert [(e.joint, e.quantity) for _, e, _ in violations(traj, limits)] == [
+        ("b", "acceleration")]                                      # a's brake is not checked
+    assert_allclose(required_time_scale(traj, limits), np.sqrt(1.5), rtol=1e-15)
+    stretched = stretch_to_limits(traj, limits)                     # the holds scale along
+    check_limits(stretched, limits)
+    assert_allclose(stretched.limits_hold_from, [np.sqrt(1.5), 0.0], rtol=1e-11)
+    # The old semantics (one time, the longest brake, for every joint) miss the violation:
+    # b's surge is over by t = 1.
+    traj.limits_hold_from = 1.0
+    assert_allclose(traj.limits_hold_from, [1.0, 1.0], rtol=0, atol=0)
+    assert violations(traj, limits) == []
+    check_limits(traj, limits)
+
+
+def test_extrema_mask_ignores_excluded_pieces_and_empty_joints_are_nan():
+    traj = brake_and_surge()
+    lows, low_times, highs, high_times = extrema(traj, "acceleration",
+                                                 mask=[[False, True], [True, True]])
+    assert_allclose([lows, low_times, highs, high_times],
+                    [[-1.0, 0.0], [1.0, 0.0], [-1.0, 1.5], [1.0, 0.5]], rtol=0, atol=1e-15)
+    lows, low_times, highs, high_times = extrema(traj, "velocity",
+                                                 mask=[[True, False], [False, False]])
+    assert_allclose([lows[0], low_times[0], highs[0], high_times[0]], [1.0, 1.0, 2.0, 0.0],
+                    rtol=0, atol=1e-15)
+    assert np.isnan([lows[1], low_times[1], highs[1], high_times[1]]).all()
+    assert np.isnan(extrema(traj, "jerk", mask=np.zeros((2, 1), bool))).all()  # broadcast
+    with pytest.raises(InvalidInputError, match=r"mask has shape \(3,\): expected \(2, 2\)"):
+        extrema(traj, "velocity", mask=[True, True, True])
+
+
+def test_checked_segments_and_checked_part_follow_each_joints_hold():
+    traj = brake_and_surge()
+    assert checked_segments(traj) is None and checked_part(traj) is traj
+    traj.limits_hold_from = [1.0, 0.0]
+    assert checked_segments(traj).tolist() == [[False, True], [True, True]]
+    assert checked_part(traj) is traj                 # b is checked from the start
+    traj.limits_hold_from = [1.0 + 1e-13, 2.0]        # within the break tolerance of t = 1
+    assert checked_segments(traj).tolist() == [[False, False], [True, False]]
+    rest = checked_part(traj)
+    assert_allclose(rest.breaks, [1.0, 2.0], rtol=0, atol=0)
+    assert_allclose(rest.limits_hold_from, [1.0 + 1e-13, 2.0], rtol=0, atol=0)
+    limits = Limits.create(["a", "b"], **HOLD_LIMITS)
+    assert violations(rest, limits) == violations(traj, limits) == []
+    traj.limits_hold_from = [2.0, 5.0]
+    assert checked_part(traj) is None and violations(traj, limits) == []

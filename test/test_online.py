@@ -293,3 +293,38 @@ def test_set_limits_applies_to_the_next_stop():
     # so the stop takes longer than with the old limits.
     assert (lows >= -AMAX * 0.25 * (1 + 1e-9)).all()
     assert new.duration > old.duration * 1.2
+
+
+def test_lowering_one_joints_limit_mid_motion_holds_only_that_joint():
+    gen = generator()
+    gen.retarget([1.0, 1.0, 1.0])
+    run(gen, 300)                                     # a cruises at its limit 1 by now
+    state, now = gen.state, gen.time
+    assert state.velocities[0] == pytest.approx(1.0, abs=1e-9)
+    lowered = VMAX * np.array([0.5, 1.0, 1.0])        # a at twice its new limit, b, c within
+    gen.set_limits(Limits.create(NAMES, max_velocity=lowered, max_acceleration=AMAX,
+                                 max_jerk=JMAX))
+    trajectory = gen.retarget([1.0, 1.0, 1.0])
+    # The same problem in ruckig itself: only a needs a brake pre-profile.
+    otg, inp, out = ruckig.Ruckig(3), ruckig.InputParameter(3), ruckig.Trajectory(3)
+    inp.current_position = state.positions.tolist()
+    inp.current_velocity = state.velocities.tolist()
+    inp.current_acceleration = state.accelerations.tolist()
+    inp.target_position = [1.0, 1.0, 1.0]
+    inp.max_velocity, inp.max_acceleration = lowered.tolist(), AMAX.tolist()
+    inp.max_jerk = JMAX.tolist()
+    assert otg.calculate(inp, out) == ruckig.Result.Working
+    brakes = np.array([profile.brake.duration for profile in out.profiles[0]])
+    assert brakes[0] > 0.0 and (brakes[1:] == 0.0).all()
+    assert_allclose(trajectory.limits_hold_from, now + brakes, rtol=0, atol=1e-12)
+    assert (trajectory.limits_hold_from[1:] == now).all()   # b, c checked while a brakes
+    check_limits(trajectory, gen.limits)
+    # The stream: b and c within their limits throughout, a within its new one after its brake.
+    setpoints = run(gen, int(trajectory.duration / PERIOD) + 5)
+    times = np.array([s.time for s in setpoints])
+    _, velocities, accelerations = stream_arrays(setpoints)
+    assert (np.abs(velocities) <= VMAX * (1 + 1e-9)).all()
+    assert (np.abs(accelerations) <= AMAX * (1 + 1e-9)).all()
+    after = times >= trajectory.limits_hold_from[0]
+    assert (np.abs(velocities[after, 0]) <= lowered[0] * (1 + 1e-9)).all()
+    assert_allclose(setpoints[-1].positions, [1.0, 1.0, 1.0], atol=1e-9)

@@ -10,9 +10,10 @@ import ruckig
 from numpy.testing import assert_allclose
 
 from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
-from traj_node.core.limits import check_limits, checked_part
+from traj_node.core.limits import check_limits, checked_part, violations
 from traj_node.core.planner import plan
 from traj_node.core.request import Limits, PlanRequest
+from traj_node.core.ruckig_convert import to_trajectory
 from traj_node.core.ruckig_method import plan_ruckig
 
 N = 7
@@ -465,8 +466,40 @@ def test_braking_start_with_waypoint_times_and_through_vias():
         dict(positions=[0.0, 0.0], velocities=[2.0, -0.5], accelerations=[0.0, 3.0]),
         dict(positions=[1.0, 1.0]), dict(positions=[0.0, 2.0])], limits)
     chained = plan(via)
-    assert 0 < chained.limits_hold_from < chained.waypoint_times[1]
+    # Both joints start beyond their limits (a's velocity, b's acceleration): each its own brake.
+    hold = chained.limits_hold_from
+    assert ((0 < hold) & (hold < chained.waypoint_times[1])).all() and hold[0] > hold[1]
     assert_allclose(chained(chained.waypoint_times), via.positions, atol=1e-9)
+
+
+def test_each_joint_is_checked_from_the_end_of_its_own_brake():
+    # a starts at twice its velocity limit, b above its acceleration limit, c within all.
+    problem = dict(p0=[0.0, 0.0, 0.0], v0=[2.0, 0.5, 0.0], a0=[0.0, 3.0, 0.0],
+                   p1=[1.0, 1.0, 1.0], vmax=[1.0] * 3, amax=[2.0] * 3, jmax=[10.0] * 3)
+    reference = ruckig_reference(problem)
+    brakes = np.array([profile.brake.duration for profile in reference.profiles[0]])
+    assert brakes[0] > brakes[1] > 0.0 == brakes[2]
+    names = ["a", "b", "c"]
+    trajectory = to_trajectory(reference, names, start_time=5.0)
+    hold = trajectory.limits_hold_from
+    assert_allclose(hold, 5.0 + brakes, rtol=0, atol=1e-12)
+    assert hold[2] == 5.0                                    # no brake: checked from the start
+    assert np.abs(trajectory.breaks[:, None] - hold).min(axis=0).max() <= 1e-12  # breaks
+    assert_matches_ruckig(trajectory.shifted(-5.0), reference)
+    limits = Limits.create(names, max_velocity=1.0, max_acceleration=2.0, max_jerk=10.0)
+    check_limits(trajectory, limits)
+    # c ramps its acceleration to 2 (0 + 10 t) by t = 5.2, inside a's brake (to 5.6): a lower
+    # limit for c is caught there, at its exact time and value ...
+    tight = Limits.create(names, max_velocity=1.0, max_acceleration=[2.0, 2.0, 1.9],
+                          min_acceleration=-2.0, max_jerk=10.0)
+    with pytest.raises(LimitViolationError, match=r"acceleration of joint 'c' reaches 2 at "
+                                                  r"t = 5.2 s: limit is 1.9") as error:
+        check_limits(trajectory, tight)
+    assert_allclose([error.value.time, error.value.value], [5.2, 2.0], rtol=0, atol=1e-12)
+    assert error.value.time < hold[0]
+    # ... and missed by the old semantics (every joint from the longest brake's end on).
+    trajectory.limits_hold_from = hold.max()
+    assert violations(trajectory, tight) == []
 
 
 # -- via states: both acceleration ramps must fit; unknown ruckig result codes --------------

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from traj_node.core import InvalidInputError, Limits, LimitViolationError, Trajectory
 from traj_node.core.limits import check_limits, extrema, stretch_to_limits
@@ -81,3 +81,45 @@ def test_limits_hold_from_is_carried_through_shift_scale_and_concatenation():
     tail = Trajectory([2.0, 3.0], np.zeros((1, 1, 4)), ["j1"])
     assert Trajectory.concatenate([base, tail]).limits_hold_from == pytest.approx(1.0)
     assert Trajectory([0.0, 1.0], np.zeros((1, 1, 2)), ["j1"]).limits_hold_from is None
+
+
+def test_per_joint_limits_hold_from_is_carried_exactly():
+    base = Trajectory([0.0, 1.0, 2.0], np.zeros((2, 2, 4)), ["a", "b"],
+                      limits_hold_from=[1.0, 0.0])
+    assert_array_equal(base.limits_hold_from, [1.0, 0.0])
+    assert_array_equal(base.shifted(3.0).limits_hold_from, [4.0, 3.0])
+    assert_array_equal(base.time_scaled(2.0).limits_hold_from, [2.0, 0.0])
+    # Scaling is about the start: 3 + (h - 3) * 2 for the shifted copy.
+    assert_array_equal(base.shifted(3.0).time_scaled(2.0).limits_hold_from, [5.0, 3.0])
+    tail = Trajectory([2.0, 3.0], np.zeros((1, 2, 4)), ["a", "b"], limits_hold_from=[2.5, 2.5])
+    assert_array_equal(Trajectory.concatenate([base, tail]).limits_hold_from, [1.0, 0.0])
+    # Only the first part's holds count: a later part is within the limits by contract.
+    first = Trajectory([-1.0, 0.0], np.zeros((1, 2, 4)), ["a", "b"])
+    assert Trajectory.concatenate([first, base]).limits_hold_from is None
+    # A scalar is every joint's hold; the stored array is a read-only copy.
+    times = np.array([1.0, 0.0])
+    held = Trajectory([0.0, 1.0, 2.0], np.zeros((2, 2, 4)), ["a", "b"], limits_hold_from=times)
+    times[0] = 7.0
+    assert_array_equal(held.limits_hold_from, [1.0, 0.0])
+    with pytest.raises(ValueError, match="read-only"):
+        held.limits_hold_from[0] = 0.5
+    scalar = Trajectory([0.0, 1.0], np.zeros((1, 2, 2)), ["a", "b"], limits_hold_from=0.25)
+    assert scalar.limits_hold_from.dtype == float
+    assert_array_equal(scalar.limits_hold_from, [0.25, 0.25])
+
+
+@pytest.mark.parametrize("value, message", [
+    ([1.0, 2.0, 3.0], r"limits_hold_from has shape \(3,\): expected a scalar or \(2,\), one "
+                      r"time per joint of \['a', 'b'\]"),
+    ([[1.0, 2.0]], r"limits_hold_from has shape \(1, 2\)"),
+    ([0.0, np.nan], r"limits_hold_from of joint 'b' is nan: must be a finite time \(s\)"),
+    (np.inf, r"limits_hold_from of joint 'a' is inf: must be a finite time"),
+    ("soon", r"limits_hold_from must be a time or one time per joint \(s\), got 'soon'"),
+])
+def test_bad_limits_hold_from_names_the_field(value, message):
+    with pytest.raises(InvalidInputError, match=message):
+        Trajectory([0.0, 1.0], np.zeros((1, 2, 2)), ["a", "b"], limits_hold_from=value)
+    traj = Trajectory([0.0, 1.0], np.zeros((1, 2, 2)), ["a", "b"])
+    with pytest.raises(InvalidInputError, match=message):
+        traj.limits_hold_from = value                  # the setter validates as well
+    assert traj.limits_hold_from is None

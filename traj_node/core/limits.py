@@ -3,20 +3,22 @@
 The check is analytic, not sampled: on each segment the extrema of a derivative polynomial lie
 at the segment ends or at the real roots of the next derivative inside the segment.
 
-A trajectory may carry ``limits_hold_from`` (absolute time, s; a break): the limits are only
-checked from there on. Ruckig plans from *any* current state; from a state beyond the limits
-it first brakes back into them (Berscheid & Kröger, RSS 2021, §III-A) and
-:func:`traj_node.core.ruckig_convert.to_trajectory` sets ``limits_hold_from`` to the end of
-that brake. Segments ending at or before it are skipped by :func:`violations`,
-:func:`check_limits` and :func:`required_time_scale`; without the attribute every segment is
-checked.
+A trajectory may carry ``limits_hold_from``: per joint ``j`` an absolute time :math:`h_j` (s;
+a break) from which that joint's limits are checked. Ruckig plans from *any* current state;
+a joint that starts beyond its limits is first braked back into them (Berscheid & Kröger,
+RSS 2021, §III-A) and :func:`traj_node.core.ruckig_convert.to_trajectory` sets :math:`h_j`
+to the end of *that joint's* brake (its start when it needs none), so the other joints stay
+checked while one brakes. Joint ``j`` is checked on the segments :math:`[t_k, t_{k+1}]` with
+:math:`t_{k+1} > h_j`: a (K, n) segment mask (:func:`checked_segments`) that
+:func:`extrema` applies to all joints at once, used by :func:`violations`,
+:func:`check_limits` and :func:`required_time_scale`. Without holds every segment is checked.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import LimitViolationError
+from .errors import InvalidInputError, LimitViolationError
 from .trajectory import Trajectory, derivative_coefficients, polyval_ascending
 
 QUANTITIES = ("velocity", "acceleration", "jerk")
@@ -87,32 +89,55 @@ def _interior_critical_points(derivative, widths):
     return np.concatenate(rows_out), np.concatenate(taus_out)
 
 
-def extrema(trajectory, quantity):
-    """Per joint ``(min, t_min, max, t_max)`` of a quantity over the whole trajectory.
+def extrema(trajectory, quantity, mask=None):
+    """Per joint ``(min, t_min, max, t_max)`` of a quantity over the (masked) trajectory.
 
     Returns four (n,) arrays. ``quantity`` is "position", "velocity", "acceleration" or "jerk".
-    Candidates are every segment's two ends and the interior real roots of the next derivative,
-    evaluated exactly; the whole trajectory is handled in a few batched numpy calls.
+    ``mask``: optional (K, n) bool (or broadcastable to it, e.g. (K, 1) for every joint),
+    True where segment k of joint j counts (None: all); a joint with no segment left gets
+    NaN in all four. Candidates are every counted segment's two ends and the interior real
+    roots of the next derivative, evaluated exactly; the whole trajectory is handled in a
+    few batched numpy calls.
     """
     order = 0 if quantity == "position" else ORDER[quantity]
     coefficients = _derivative(trajectory, order)
     segments, n, width = coefficients.shape
-    widths = np.diff(trajectory.breaks)
-    flat = coefficients.reshape(segments * n, width)
-    flat_widths = np.repeat(widths, n)
-    rows, taus = _interior_critical_points(
-        _derivative(trajectory, order + 1).reshape(segments * n, width), flat_widths)
-    all_rows = np.concatenate([np.arange(segments * n), np.arange(segments * n), rows])
-    all_taus = np.concatenate([np.zeros(segments * n), flat_widths, taus])
+    if mask is None:
+        selected = np.arange(segments * n)
+    else:
+        mask = np.asarray(mask, dtype=bool)
+        try:
+            mask = np.broadcast_to(mask, (segments, n))
+        except ValueError:
+            raise InvalidInputError(
+                f"mask has shape {mask.shape}: expected ({segments}, {n}) (segments, joints) "
+                "or a shape that broadcasts to it") from None
+        selected = np.flatnonzero(mask)       # row k * n + j of the flattened (K * n) pieces
+    missing = np.full(n, np.nan)
+    if len(selected) == 0:
+        return missing, missing.copy(), missing.copy(), missing.copy()
+    flat = coefficients.reshape(segments * n, width)[selected]
+    flat_widths = np.repeat(np.diff(trajectory.breaks), n)[selected]
+    next_derivative = _derivative(trajectory, order + 1).reshape(segments * n, width)
+    rows, taus = _interior_critical_points(next_derivative[selected], flat_widths)
+    pieces = np.arange(len(selected))
+    all_rows = np.concatenate([pieces, pieces, rows])
+    all_taus = np.concatenate([np.zeros(len(selected)), flat_widths, taus])
     values = polyval_ascending(flat[all_rows][:, None, :], all_taus)[:, 0]
-    joints = all_rows % n
-    times = trajectory.breaks[all_rows // n] + all_taus
+    source = selected[all_rows]
+    joints = source % n
+    times = trajectory.breaks[source // n] + all_taus
     # Stable sorts by (joint, value) and (joint, -value): each joint's group starts at its
-    # minimum (resp. maximum), its earliest occurrence on ties.
-    starts = np.searchsorted(np.sort(joints), np.arange(n))
+    # minimum (resp. maximum), its earliest occurrence on ties. A joint without candidates
+    # has an empty group (its start index is clipped, then its result set to NaN).
+    starts = np.minimum(np.searchsorted(np.sort(joints), np.arange(n)), len(values) - 1)
     low_index = np.lexsort((values, joints))[starts]
     high_index = np.lexsort((-values, joints))[starts]
-    return values[low_index], times[low_index], values[high_index], times[high_index]
+    empty = np.bincount(joints, minlength=n) == 0
+    results = [values[low_index], times[low_index], values[high_index], times[high_index]]
+    for result in results:
+        result[empty] = np.nan
+    return tuple(results)
 
 
 def _derivative(trajectory, order):
@@ -136,43 +161,63 @@ def _bounds(limits, quantity):
 BREAK_TOLERANCE = 1e-12
 
 
-def checked_part(trajectory):
-    """The part of ``trajectory`` the limits apply to: from ``limits_hold_from`` on.
+def checked_segments(trajectory):
+    """(K, n) bool: True where segment k of joint j ends after that joint's hold time.
 
-    Returns the trajectory itself when it has no ``limits_hold_from`` (or it is at the
-    start), None when every segment ends by then, otherwise a :class:`Trajectory` of the
-    segments that end after it.
+    None when the trajectory has no ``limits_hold_from`` (every segment is checked). A hold
+    time inside a segment keeps that segment checked; breaks within :data:`BREAK_TOLERANCE`
+    (relative) of a hold time count as equal to it.
     """
     hold_from = trajectory.limits_hold_from
     if hold_from is None:
+        return None
+    slack = BREAK_TOLERANCE * np.maximum(1.0, np.abs(hold_from))
+    return trajectory.breaks[1:, None] > (hold_from + slack)[None, :]
+
+
+def checked_part(trajectory):
+    """The part of ``trajectory`` any joint's limits apply to: from the earliest hold on.
+
+    Returns the trajectory itself when it has no ``limits_hold_from`` (or the earliest is at
+    the start), None when every segment of every joint ends by its hold time, otherwise a
+    :class:`Trajectory` of the segments from the first one that some joint checks, carrying
+    the same per-joint ``limits_hold_from`` (so joints that brake longer stay unchecked there).
+    """
+    mask = checked_segments(trajectory)
+    if mask is None:
         return trajectory
-    breaks = trajectory.breaks
-    slack = BREAK_TOLERANCE * max(1.0, abs(float(hold_from)))
-    first = int(np.searchsorted(breaks[1:], float(hold_from) + slack, side="right"))
+    checked = np.flatnonzero(mask.any(axis=1))
+    if len(checked) == 0:
+        return None
+    first = int(checked[0])
     if first == 0:
         return trajectory
-    if first >= len(breaks) - 1:
-        return None
-    return Trajectory(breaks[first:], trajectory.coefficients[first:],
-                      trajectory.joint_names, method=trajectory.method)
+    return Trajectory(trajectory.breaks[first:], trajectory.coefficients[first:],
+                      trajectory.joint_names, method=trajectory.method,
+                      limits_hold_from=trajectory.limits_hold_from)
 
 
 def violations(trajectory, limits):
     """Every (quantity, joint) whose extremum breaks its limit, worst ratio first.
 
-    Each item is ``(ratio, Extremum, limit)``; ratio = |value| / |limit| > 1. Only the part
-    from ``trajectory.limits_hold_from`` on is checked (see :func:`checked_part`).
+    Each item is ``(ratio, Extremum, limit)``; ratio = |value| / |limit| > 1. Each joint is
+    checked from its own ``trajectory.limits_hold_from`` on (see :func:`checked_segments`).
     """
-    trajectory = checked_part(trajectory)
-    if trajectory is None:
-        return []
+    mask = checked_segments(trajectory)
+    if mask is not None:
+        if not mask.any():
+            return []
+        if mask.all():
+            mask = None
     found = []
     for quantity in QUANTITIES:
         lower, upper = _bounds(limits, quantity)
         if upper is None:
             continue
-        lows, low_times, highs, high_times = extrema(trajectory, quantity)
+        lows, low_times, highs, high_times = extrema(trajectory, quantity, mask)
         for j, name in enumerate(trajectory.joint_names):
+            if np.isnan(highs[j]):
+                continue                     # every segment of this joint is before its hold
             for value, time, bound in ((highs[j], high_times[j], upper[j]),
                                        (lows[j], low_times[j], lower[j])):
                 ratio = value / bound
@@ -223,6 +268,6 @@ def stretch_to_limits(trajectory, limits):
 
 
 __all__ = [
-    "Extremum", "check_limits", "checked_part", "extrema", "required_time_scale",
-    "stretch_to_limits", "violations", "Trajectory",
+    "Extremum", "check_limits", "checked_part", "checked_segments", "extrema",
+    "required_time_scale", "stretch_to_limits", "violations", "Trajectory",
 ]

@@ -24,8 +24,9 @@ Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via
    piece every DoF's cubic is re-expanded about the piece start. After a DoF's own profile
    ends (``synchronization: none``) ruckig keeps its final acceleration with zero jerk,
    and so does the tail piece here. The converted trajectory carries ``limits_hold_from``:
-   the absolute time at which the last joint's brake ends (its start time when none brakes);
-   :mod:`limits` checks the limits from there on, since the brake itself starts outside them.
+   per joint, the absolute time at which *its own* brake ends (its start time when it needs
+   none); :mod:`limits` checks each joint from there on, since its brake starts outside
+   the limits, while the joints that start within theirs stay checked during it.
 """
 
 import re
@@ -274,8 +275,9 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
     """The exact core :class:`Trajectory` of a single-section ruckig trajectory.
 
     The result is cubic, its duration is ruckig's (or 1e-9 s when ruckig's is zero) and its
-    samples equal ``ruckig_trajectory.at_time`` to rounding. Its ``limits_hold_from`` is
-    ``start_time`` plus the longest brake pre-profile (0 when the start is within limits).
+    samples equal ``ruckig_trajectory.at_time`` to rounding. Its ``limits_hold_from`` is, per
+    joint, ``start_time`` plus that joint's brake pre-profile duration (0 when its start is
+    within its limits), at most the duration.
     """
     profiles = ruckig_trajectory.profiles
     if len(profiles) != 1:
@@ -308,6 +310,7 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
         coefficients[:, dof, 2] = (aj + tau * jj) / 2
         coefficients[:, dof, 3] = jj / 6
     waypoint_times = np.array([0.0, end]) + start_time
-    brake = max(max(float(profile.brake.duration), 0.0) for profile in profiles[0])
+    brakes = np.array([max(float(profile.brake.duration), 0.0) for profile in profiles[0]])
     return Trajectory(breaks + start_time, coefficients, joint_names, method=method,
-                      waypoint_times=waypoint_times, limits_hold_from=start_time + min(brake, end))
+                      waypoint_times=waypoint_times,
+                      limits_hold_from=start_time + np.minimum(brakes, end))

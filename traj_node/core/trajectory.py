@@ -57,6 +57,32 @@ def polyval_ascending(coefficients, tau):
     return result
 
 
+def hold_times(value, joint_names, field="limits_hold_from"):
+    """``value`` as a read-only (n,) array of finite times (a scalar is broadcast), or None."""
+    if value is None:
+        return None
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{field} must be a time or one time per joint (s), "
+                                f"got {value!r}") from None
+    if array.ndim == 0:
+        array = np.full(len(joint_names), float(array))
+    if array.shape != (len(joint_names),):
+        raise InvalidInputError(
+            f"{field} has shape {array.shape}: expected a scalar or ({len(joint_names)},), "
+            f"one time per joint of {list(joint_names)}"
+        )
+    bad = ~np.isfinite(array)
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise InvalidInputError(
+            f"{field} of joint '{joint_names[j]}' is {array[j]}: must be a finite time (s)"
+        )
+    array.flags.writeable = False  # a copy, read-only: set a new value to change it
+    return array
+
+
 class Trajectory:
     """Piecewise-polynomial joint trajectory (see the module docstring for the contract).
 
@@ -66,9 +92,11 @@ class Trajectory:
     :param method: the planner method that made it (informative).
     :param waypoint_times: the times at which the waypoints are passed, when they differ from
         the breaks (e.g. ruckig adds breaks at every jerk switch); defaults to the breaks.
-    :param limits_hold_from: the time (a break) from which the kinematic limits apply, when the
-        trajectory starts beyond them (ruckig first brakes back into the limits); None: from
-        the start. Carried through shifting, scaling and concatenation.
+    :param limits_hold_from: per joint, the absolute time (s; a break) from which that joint's
+        kinematic limits apply, when it starts beyond them (ruckig first brakes the joint back
+        into its limits); (n,) or a scalar for every joint; None: every joint from the start.
+        Stored as a read-only (n,) float array or None; carried through shifting, scaling and
+        concatenation.
     """
 
     def __init__(self, breaks, coefficients, joint_names, *, method="", waypoint_times=None,
@@ -87,10 +115,20 @@ class Trajectory:
         self.waypoint_times = (
             self.breaks.copy() if waypoint_times is None else np.asarray(waypoint_times, float)
         )
-        self.limits_hold_from = None if limits_hold_from is None else float(limits_hold_from)
+        self.limits_hold_from = limits_hold_from
         self._derivatives = [coefficients] + [
             derivative_coefficients(coefficients, order) for order in (1, 2, 3)
         ]
+
+    # -- where the limits apply -------------------------------------------------------------
+    @property
+    def limits_hold_from(self):
+        """(n,) absolute times from which each joint's limits are checked, or None (all)."""
+        return self._limits_hold_from
+
+    @limits_hold_from.setter
+    def limits_hold_from(self, value):
+        self._limits_hold_from = hold_times(value, self.joint_names)
 
     # -- shape and timing ------------------------------------------------------------------
     @property
