@@ -339,7 +339,12 @@ def test_traj_node_exits_cleanly_on_a_signal_while_its_threads_publish(signum):
     import subprocess
     import uuid
 
-    script = shutil.which("traj_node")
+    import sys
+    from pathlib import Path
+
+    # The console script next to this interpreter (a venv's bin/), else on PATH.
+    beside = Path(sys.executable).parent / "traj_node"
+    script = str(beside) if beside.is_file() else shutil.which("traj_node")
     if script is None:
         pytest.skip("the traj_node console script is not installed")
     namespace = "/exit_" + uuid.uuid4().hex[:8]

@@ -29,6 +29,7 @@ preempted at the switch (by :meth:`step`) if it is still running then, else it s
 import threading
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -85,12 +86,44 @@ class GoalStatus:
         return f"{self.state}: {self.reason}" if self.reason else self.state
 
 
+@dataclass(frozen=True)
+class _Waypoints:
+    """A goal's waypoints over every joint, as a resume re-plans them: ``positions`` (N, n);
+    ``velocities``/``accelerations`` (N, n) as the goal gave them, or None; ``timed``: the
+    goal carried times (a resume keeps its timing, see :meth:`GoalRunner.resume`)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray = None
+    accelerations: np.ndarray = None
+    timed: bool = False
+
+    def from_index(self, k):
+        """The waypoints from index ``k`` on."""
+        def rows(values):
+            return None if values is None else values[k:]
+
+        return _Waypoints(self.positions[k:], rows(self.velocities), rows(self.accelerations),
+                          self.timed)
+
+
+class _PausedGoal(NamedTuple):
+    """What a resume re-plans: the waypoints not yet passed (M rows) and, for a timed goal,
+    their times (M,) after the resume's start (None: the planner times them)."""
+
+    goal_id: str
+    positions: np.ndarray        # (M, n)
+    kind: str                    # "joint" or "cartesian" (a paused Cartesian goal is not resumed)
+    velocities: np.ndarray = None
+    accelerations: np.ndarray = None
+    times: np.ndarray = None
+
+
 @dataclass
 class _ActiveGoal:
     goal_id: str
     start_time: float        # generator clock, s
     end_time: float
-    points: np.ndarray       # (N, n) full-joint positions of the goal's waypoints
+    waypoints: _Waypoints    # N full-joint waypoints of the goal
     waypoint_times: np.ndarray  # (N,) generator clock time each waypoint is passed
     executing: bool = False
     kind: str = "joint"      # "joint" or "cartesian" (a paused Cartesian goal is not resumed)
@@ -126,7 +159,7 @@ class GoalRunner:
         self.measured_at = None          # time.monotonic() when they arrived
         self.clock_offset = 0.0          # ROS time - generator time, s (updated every step)
         self.active = None
-        self.paused = None               # (goal_id, remaining (M, n) positions, kind)
+        self.paused = None               # a _PausedGoal (goal_id, remaining, kind, ...)
         self._goal_count = 0
         self.last_trajectory = None      # the latest plan (generator clock), for publishing
         self.queued = None               # a goal spliced in at a future switch time
@@ -228,7 +261,9 @@ class GoalRunner:
             method = config.method if goal.times is None else config.timed_method
             trajectory = self._plan(method, state, positions, velocities, accelerations,
                                     goal.times, config)
-            return trajectory, positions, trajectory.waypoint_times[1:]
+            waypoints = _Waypoints(positions, velocities, accelerations,
+                                   timed=goal.times is not None)
+            return trajectory, waypoints, trajectory.waypoint_times[1:]
 
         return self._plan_outside_lock(goal_id, prepare, build, outcome)
 
@@ -238,10 +273,11 @@ class GoalRunner:
         ``prepare(state)`` runs under the lock with the commanded state and returns
         ``(start_time or None, payload)``; ``build(state, config, generator, payload)`` runs
         outside it from the state the motion will start from and returns ``(trajectory,
-        points (N, n), waypoint_times (N,) on the trajectory's clock)``. ``outcome`` is the
-        status on success ("accepted", or "resumed" when re-planning a paused goal). Raises
-        TrajectoryError for a goal that cannot run. A stop or pause while it plans cancels
-        it: the status they set (already emitted by them) is returned, nothing is started.
+        waypoints (a _Waypoints of N), waypoint_times (N,) on the trajectory's clock)``.
+        ``outcome`` is the status on success ("accepted", or "resumed" when re-planning a
+        paused goal). Raises TrajectoryError for a goal that cannot run. A stop or pause while
+        it plans cancels it: the status they set (already emitted by them) is returned,
+        nothing is started.
         """
         planning = _Planning(goal_id, outcome)
         with self.lock:
@@ -286,7 +322,7 @@ class GoalRunner:
                     state = self.generator.state_at(switch_time)
                 epoch, config, generator = self._epoch, self.config, self.generator
             began = time.perf_counter()
-            trajectory, points, waypoint_times = build(state, config, generator, payload)
+            trajectory, waypoints, waypoint_times = build(state, config, generator, payload)
             self._check_positions(trajectory, config)
             elapsed = time.perf_counter() - began
             with self.lock:
@@ -308,7 +344,7 @@ class GoalRunner:
                     played = self.generator.splice(trajectory, switch_time)
                 # The plan runs on the generator clock now; its waypoints shift with it.
                 times = np.asarray(waypoint_times) + (played.start_time - trajectory.start_time)
-                status = self._activate(goal_id, played, points, times, outcome, kind,
+                status = self._activate(goal_id, played, waypoints, times, outcome, kind,
                                         switch_time)
                 # Under the lock, so that the stream's "executing" cannot overtake "accepted"
                 # (nor a stop's "stopped" come before it).
@@ -438,7 +474,7 @@ class GoalRunner:
                         f"{limit:.6g}"
                     )
 
-    def _activate(self, goal_id, trajectory, points, waypoint_times, outcome="accepted",
+    def _activate(self, goal_id, trajectory, waypoints, waypoint_times, outcome="accepted",
                   kind="joint", switch_time=None):
         """Make the planned goal the active one (now), or the queued one (``switch_time``: the
         running goal goes on until then and :meth:`step` reports it preempted at the switch,
@@ -447,7 +483,7 @@ class GoalRunner:
         self._epoch += 1
         self.last_trajectory = trajectory
         new = _ActiveGoal(goal_id, trajectory.start_time, trajectory.end_time,
-                          np.asarray(points), np.asarray(waypoint_times, dtype=float), kind=kind)
+                          waypoints, np.asarray(waypoint_times, dtype=float), kind=kind)
         if switch_time is None:
             replaced = self._take_over()
             self.active = new
@@ -498,7 +534,7 @@ class GoalRunner:
             if stop is not None:
                 full = Trajectory.concatenate([stop, full.shifted(stop.end_time)],
                                               method=full.method)
-            return full, full(full.end_time)[None, :], [full.end_time]
+            return full, _Waypoints(full(full.end_time)[None, :]), [full.end_time]
 
         return self._submit(goal_id, lambda: self._plan_outside_lock(
             goal_id, lambda state: (None, None), build, "accepted", kind="cartesian"))
@@ -539,14 +575,11 @@ class GoalRunner:
             # The running goal, else one queued for a later start (paused before it began).
             goal = self.active if self.active is not None else self.queued
             if goal is not None and self.generator is not None:
-                now = self.generator.time
-                remaining = goal.points[goal.waypoint_times > now + 1e-9]
-                if len(remaining) == 0:
-                    remaining = goal.points[-1:]
+                self.paused = _paused_goal(goal, self.generator.time)
+                remaining = self.paused.positions
                 self.generator.stop()  # also cancels a goal queued for later
                 self._epoch += 1
                 queued, self.active, self.queued = self.queued, None, None
-                self.paused = (goal.goal_id, remaining, goal.kind)
             else:
                 goal = None
         notes = []
@@ -568,7 +601,15 @@ class GoalRunner:
         return True, "; ".join(notes)
 
     def resume(self):
-        """Re-plan from the held state through the remembered waypoints (timed by ``method``).
+        """Re-plan from the held state through the remembered waypoints.
+
+        An untimed goal is timed by ``method`` again. A timed goal keeps its timing and is
+        planned by ``timed_method``: the first remaining waypoint :math:`T_0` after the
+        resume's start, then the goal's own intervals between the remaining waypoints, with
+        its given velocities/accelerations there (see :func:`_paused_goal` for :math:`T_0`).
+        Like any timed goal, a timing that breaks a limit is stretched when
+        ``scale_infeasible_timing`` is set, else the resume is refused with the planner's
+        reason and the goal stays paused (resume it later, e.g. with scaling on, or stop it).
 
         Planned like a new goal (outside the lock); reported ``resumed`` under its own id.
         One resume at a time: another while one is planned is refused at once.
@@ -576,7 +617,8 @@ class GoalRunner:
         with self.lock:
             if self.paused is None:
                 return False, "not paused"
-            goal_id, remaining, kind = self.paused
+            paused = self.paused
+            goal_id, kind = paused.goal_id, paused.kind
             if kind == "cartesian":
                 return False, (f"cannot resume goal {goal_id}: a paused Cartesian goal is not "
                                "re-planned on its path; send it again (it starts from here)")
@@ -584,7 +626,8 @@ class GoalRunner:
                 return False, f"goal {goal_id} is already being resumed"
             self._resuming = True
         try:
-            goal = JointGoal(tuple(self.config.joint_names), remaining)
+            goal = JointGoal(tuple(self.config.joint_names), paused.positions,
+                             paused.velocities, paused.accelerations, paused.times)
             status = self._start_joint_goal(goal, goal_id, "resumed")
         except TrajectoryError as error:
             return False, f"cannot resume goal {goal_id}: {error}"
@@ -631,6 +674,38 @@ class GoalRunner:
             for event in events:
                 self.emit(event)
         return setpoint
+
+
+def _paused_goal(goal, now):
+    """The :class:`_PausedGoal` of ``goal`` (an _ActiveGoal) paused at generator time ``now``.
+
+    The remaining waypoints are those not yet passed (the last one if all were: a pause in
+    the final stop); an untimed goal keeps only their positions. For a timed goal with
+    waypoint times :math:`t_k` (generator clock) and first remaining waypoint :math:`k_0`,
+    the resume's times are, after its start,
+
+    .. math::
+
+        \\tau_k = t_k - t_{k_0 - 1}, \\quad k \\ge k_0, \\qquad t_{-1} = t_\\text{start},
+
+    i.e. :math:`T_0 = \\tau_{k_0}` is the FULL original duration of the segment the pause
+    interrupted, and the original intervals follow (the resume's start is its plan's start:
+    now at rest, or its switch time when resumed while still braking). Why the full
+    duration: the robot braked to rest close to where it was and restarts that segment from
+    rest, so the time the segment was given is the natural budget, and a conservative one:
+    more than the part of it left took originally, which a standing start needs. Should even
+    that break a limit (a long brake, lowered limits), the plan is stretched or refused like
+    any infeasible timing (:meth:`GoalRunner.resume`).
+    """
+    times = goal.waypoint_times
+    ahead = np.flatnonzero(times > now + 1e-9)
+    first = int(ahead[0]) if len(ahead) else len(times) - 1
+    remaining = goal.waypoints.from_index(first)
+    if not remaining.timed:  # re-timed by ``method`` through the positions, as always
+        return _PausedGoal(goal.goal_id, remaining.positions, goal.kind)
+    before = times[first - 1] if first > 0 else goal.start_time
+    return _PausedGoal(goal.goal_id, remaining.positions, goal.kind, remaining.velocities,
+                       remaining.accelerations, times[first:] - before)
 
 
 def expand_trajectory(trajectory, joint_names, hold_positions):
