@@ -154,15 +154,23 @@ def test_cartesian_goals_planned_through_the_chain_or_rejected_with_the_reason(r
                    timeout=3, what="the stream to end at the IK solution")
     assert ros.states(good["goal_id"]) == ["accepted", "executing", "succeeded"]
 
-    # A paused Cartesian goal is held, but not resumed off its path in joint space.
+    # A paused Cartesian goal resumes on its path: a LIN from where it came to rest to its pose
+    # (asked for at once: planned from where the pause's brake comes to rest), published.
     from std_srvs.srv import SetBool
 
     paused = send([planar_pose(0.1, 1.5)])
     ros.wait_state(paused["goal_id"], "executing")
+    published = len(ros.trajectories)
     assert ros.call(SetBool, "traj_node/pause", SetBool.Request(data=True)).success
     resumed = ros.call(SetBool, "traj_node/pause", SetBool.Request(data=False))
-    assert not resumed.success
-    assert "a paused Cartesian goal is not re-planned on its path" in resumed.message
+    assert resumed.success, resumed.message
+    assert resumed.message.startswith(f"resumed goal {paused['goal_id']} (")
+    ros.spin_until(lambda: len(ros.trajectories) > published, what="the resumed plan")
+    ros.wait_state(paused["goal_id"], "succeeded", timeout=8)
+    ros.spin_until(lambda: np.allclose(final_positions(ros), [0.1, 1.5], atol=1e-4, rtol=0),
+                   timeout=3, what="the stream to end at the paused goal's IK solution")
+    assert ros.states(paused["goal_id"]) == ["accepted", "executing", "paused", "resumed",
+                                             "executing", "succeeded"]
     start = len(ros.setpoints)
 
     # A reachable goal during motion takes over: jerk-limited stop, then the line from there.

@@ -8,12 +8,15 @@ with its remaining waypoints at
     t_\\text{resume} + (t_k - t_{k_0 - 1}), \\qquad k \\ge k_0,
 
 i.e. the interrupted segment gets its full original duration :math:`T_0`, then the original
-intervals follow; the given via velocities still hold there. The runner is driven alone (no
-rclpy context), stepped by the test like in test_node_concurrency; one node test checks the
-resumed plan as the node reports and publishes it.
+intervals follow; the given via velocities still hold there. A paused Cartesian goal resumes
+on its path: a LIN from the held tool pose to the first pose not yet passed, then the rest
+as before. The runner is driven alone (no rclpy context), stepped by the test like in
+test_node_concurrency; one node test checks the resumed plan as the node reports and
+publishes it (the Cartesian one: test_node_bad_input).
 """
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -233,3 +236,246 @@ def test_node_resumes_a_timed_goal_with_its_timing_and_publishes_it(ros):
         2.5, abs=1e-9)
     assert float(resumed["duration"]) == pytest.approx(2.5, abs=1e-6)
     ros.wait_state(goal["goal_id"], "succeeded", timeout=5)
+
+
+# -- Cartesian goals: resumed along the remaining path ------------------------------------------
+# The planar 2R fixture (links 0.5 m, joints alpha/beta): three poses, the tool stopping at
+# each (blend radius 0), so each pose is reached exactly at its planned time.
+PLANAR_JOINTS = ["alpha", "beta"]
+PLANAR_START = [0.3, 1.2]
+PLANAR_GOALS = [[0.2, 1.4], [0.5, 1.0], [0.6, 0.9]]   # joint positions of the three poses
+
+
+def planar_runner(chain, **overrides):
+    """A runner on the planar arm and the ``plan_poses`` a node would give it (the runner's
+    current config each call; ``options`` extra keywords of plan_cartesian_goal)."""
+    from traj_node.cartesian.goal import plan_cartesian_goal
+
+    runner, statuses = make_runner(
+        joint_names=PLANAR_JOINTS, initial_positions=PLANAR_START, max_velocity=[2.0],
+        max_acceleration=[8.0], max_jerk=[80.0], **overrides)
+    options, calls = {}, []
+
+    def plan_poses(positions, poses, resuming):
+        calls.append((np.array(positions), len(poses), resuming))
+        config = runner.config
+        result = plan_cartesian_goal(
+            chain, positions, poses, cartesian_limits=config.cartesian_limits,
+            joint_limits=config.limits, period_s=config.period_s,
+            blend_radius=config.blend_radius, time_law=config.cartesian_time_law,
+            resuming=resuming, **options)
+        return result.trajectory, result.pose_times
+
+    return runner, statuses, plan_poses, options, calls
+
+
+def planar_poses(chain):
+    from traj_node.cartesian import poses
+
+    return [poses.pose(chain.forward(np.array(q))) for q in PLANAR_GOALS]
+
+
+def tip(chain, positions):
+    """(T, 3) tool positions of joint positions (T, 2)."""
+    return chain.forward(np.atleast_2d(positions))[:, :3, 3]
+
+
+def start_and_pause_cartesian(chain, segment, **overrides):
+    """A 3-pose Cartesian goal from rest, paused half-way through segment ``segment`` (0-based,
+    segment k ends at pose k), stepped to rest."""
+    runner, statuses, plan_poses, options, calls = planar_runner(chain, **overrides)
+    goals = planar_poses(chain)
+    accepted = runner.submit_cartesian_goal("7", goals, plan_poses)
+    assert accepted.state == "accepted", accepted
+    times = runner.active.waypoint_times
+    assert len(times) == 3 and times[-1] == runner.last_trajectory.end_time
+    # The planned pose times: the tool is at each pose then (it stops there).
+    assert_allclose(tip(chain, runner.last_trajectory(times)), [g[0] for g in goals],
+                    atol=1e-9, rtol=0)
+    before = times[segment - 1] if segment else 0.0
+    run_until(runner, 0.5 * (before + times[segment]))
+    assert runner.pause() == (True, "pausing goal 7")
+    assert statuses[-1].reason == f"{3 - segment} waypoint(s) remain"
+    held = step_to_rest(runner)
+    return runner, statuses, plan_poses, options, calls, goals, held
+
+
+@pytest.mark.parametrize("segment", [1, 2], ids=["second-segment", "last-segment"])
+def test_a_paused_cartesian_goal_resumes_on_a_line_then_through_the_remaining_poses(
+        planar, segment):
+    runner, statuses, _, _, calls, goals, held = start_and_pause_cartesian(planar, segment)
+    remaining = goals[segment:]
+    assert len(runner.paused.poses) == len(remaining)
+    resumed_at = runner.generator.time
+
+    success, message = runner.resume()
+    assert success, message
+    trajectory = runner.last_trajectory
+    assert message == f"resumed goal 7 ({trajectory.duration:.3f} s)"
+    assert trajectory.method == "cartesian/quintic"
+    assert trajectory.start_time == resumed_at
+    assert_allclose(calls[-1][0], held, atol=0)          # planned from the held joint state
+    assert calls[-1][1:] == (len(remaining), True)       # through what remains, resuming
+    check_limits(trajectory, runner.config.limits)
+    pose_times = runner.active.waypoint_times
+    assert len(pose_times) == len(remaining)
+    # Each remaining pose at its planned time (the last one at the end).
+    assert_allclose(tip(planar, trajectory(pose_times)), [g[0] for g in remaining],
+                    atol=1e-6, rtol=0)
+    assert pose_times[-1] == trajectory.end_time
+
+    setpoints = run_until(runner, trajectory.end_time + 0.1)
+    assert_allclose(tip(planar, setpoints[-1].positions)[0], remaining[-1][0],
+                    atol=1e-9, rtol=0)
+    # From the held tool pose to the first remaining pose on a straight line (a joint-space
+    # re-plan would bow off it by centimetres).
+    start, end = tip(planar, held)[0], np.asarray(remaining[0][0])
+    direction = (end - start) / np.linalg.norm(end - start)
+    on_segment = [s.positions for s in setpoints if s.time <= pose_times[0] + 1e-9]
+    assert len(on_segment) > 20
+    offsets = tip(planar, on_segment) - start
+    off_line = offsets - np.outer(offsets @ direction, direction)
+    assert np.linalg.norm(off_line, axis=1).max() < 1e-6
+    assert states(statuses, "7") == ["accepted", "executing", "paused", "resumed",
+                                     "executing", "succeeded"]
+    resumed = next(s for s in statuses if s.state == "resumed")
+    assert resumed.duration == pytest.approx(trajectory.duration)
+
+
+@pytest.mark.parametrize("case", ["singular", "position-limit"])
+def test_a_cartesian_resume_whose_path_cannot_be_planned_is_refused_and_stays_paused(
+        planar, case):
+    runner, statuses, _, options, _, goals, held = start_and_pause_cartesian(planar, 1)
+    count, config = len(statuses), runner.config
+    if case == "singular":
+        # Every sample then counts as singular: a KinematicsError from the real IK loop.
+        options["singularity_threshold"] = 10.0
+        reason = r"cannot resume goal 7: .*singular"
+    else:
+        # The remaining path needs beta down to 0.9 rad: a limit of 1.0 refuses it.
+        runner.reconfigure(dataclasses.replace(
+            config, position_limits=np.array([[-3.0, 3.0], [1.0, 3.0]])))
+        reason = (r"cannot resume goal 7: planned position of joint 'beta' reaches 0\.9 at "
+                  r"t = [0-9.]+ s: beyond its position limit 1$")
+    for _ in range(2):   # refused, still paused: it can be tried again
+        success, message = runner.resume()
+        assert not success
+        assert re.search(reason, message), message
+        assert runner.paused.goal_id == "7" and len(runner.paused.poses) == 2
+        assert len(statuses) == count   # neither rejected nor resumed
+        assert_allclose(step_to_rest(runner), held, atol=0)   # nothing started
+
+    options.clear()
+    runner.reconfigure(config)
+    assert runner.resume()[0]
+    run_until(runner, runner.last_trajectory.end_time + 0.1)
+    assert states(statuses, "7")[-3:] == ["resumed", "executing", "succeeded"]
+    assert_allclose(tip(planar, runner.generator.state.positions)[0], goals[-1][0],
+                    atol=1e-9, rtol=0)
+
+
+def test_a_pause_while_a_cartesian_resume_is_planned_drops_it_and_keeps_the_goal_paused(
+        planar):
+    import threading
+
+    runner, statuses, plan_poses, _, _, goals, held = start_and_pause_cartesian(planar, 1)
+    entered, release = threading.Event(), threading.Event()
+
+    def blocking(positions, poses, resuming):
+        entered.set()
+        release.wait(10.0)
+        return plan_poses(positions, poses, resuming)
+
+    runner.paused = runner.paused._replace(plan_poses=blocking)
+    result = []
+    worker = threading.Thread(target=lambda: result.append(runner.resume()), daemon=True)
+    worker.start()
+    assert entered.wait(10.0)
+    try:
+        # Served while the resume is parked in its plan (outside the lock).
+        assert runner.pause() == (True, "goal 7 stays paused: its resume was being planned")
+    finally:
+        release.set()
+    worker.join(10.0)
+    assert result == [(False, "cannot resume goal 7: pause requested while its resume was "
+                              "being planned")]
+    assert runner.paused.goal_id == "7" and len(runner.paused.poses) == 2
+    assert_allclose(step_to_rest(runner), held, atol=0)   # nothing started
+    assert states(statuses, "7") == ["accepted", "executing", "paused"]
+    assert runner.resume()[0]
+
+
+def test_a_motion_from_rest_without_poses_is_still_not_resumed(planar):
+    runner, statuses = make_runner()
+    target = np.array([0.3, -0.2, 0.1])
+    path = goal_runner.Trajectory.from_hermite(
+        [0.0, 1.0], [[0.0, 0.0, 0.0], target], np.zeros((2, 3)), np.zeros((2, 3)),
+        joint_names=JOINTS)
+    assert runner.submit_from_rest("3", lambda rest: path).state == "accepted"
+    run_until(runner, 0.5)
+    assert runner.pause()[0]
+    step_to_rest(runner)
+    assert runner.resume() == (False, "cannot resume goal 3: a motion from rest without its "
+                                      "poses is not re-planned; send it again (it starts from "
+                                      "here)")
+    assert runner.paused.goal_id == "3"
+
+
+# -- plan_cartesian_goal(resuming=True): the start is a held pose near the path --------------
+LIMITS_CARTESIAN = {"max_linear_velocity": 0.25, "max_linear_acceleration": 1.0,
+                    "max_angular_velocity": 1.0, "max_angular_acceleration": 4.0}
+
+
+def test_a_resume_held_at_its_next_pose_skips_it(planar):
+    from traj_node.cartesian.goal import plan_cartesian_goal
+    from traj_node.core.errors import InvalidInputError
+
+    goals = planar_poses(planar)
+    at_first = np.array(PLANAR_GOALS[0])
+    with pytest.raises(InvalidInputError, match=r"segments\[0\]: the pose .* equals the "
+                                                r"previous pose: the segment does not move"):
+        plan_cartesian_goal(planar, at_first, goals, cartesian_limits=LIMITS_CARTESIAN)
+    for offset in (0.0, 4e-7):   # held exactly at the pose, or a brake's hair short of it
+        start = at_first + [offset, 0.0]
+        result = plan_cartesian_goal(planar, start, goals, cartesian_limits=LIMITS_CARTESIAN,
+                                     resuming=True)
+        direct = plan_cartesian_goal(planar, start, goals[1:],
+                                     cartesian_limits=LIMITS_CARTESIAN)
+        assert result.pose_times[0] == 0.0   # skipped: reached at the start
+        assert_allclose(result.pose_times[1:], direct.pose_times, atol=0)
+        assert_allclose(result.trajectory.breaks, direct.trajectory.breaks, atol=0)
+    # Nothing left (held at the last pose): one period at rest there.
+    at_last = np.array(PLANAR_GOALS[-1])
+    held = plan_cartesian_goal(planar, at_last, goals[-1:], cartesian_limits=LIMITS_CARTESIAN,
+                               period_s=PERIOD, resuming=True)
+    assert held.trajectory.duration == PERIOD and held.path_length == 0.0
+    assert_allclose(held.trajectory.sample([0.0, PERIOD / 2, PERIOD]).positions,
+                    [at_last] * 3, atol=0)
+    assert_allclose(held.pose_times, [0.0])
+
+
+def test_a_resume_inside_a_blend_zone_stops_at_that_corner_instead(planar):
+    from traj_node.cartesian.goal import plan_cartesian_goal
+    from traj_node.cartesian.paths import Line
+    from traj_node.core.errors import InvalidInputError
+
+    goals = planar_poses(planar)
+    first = np.asarray(goals[0][0])
+    # Held 5 mm before pose 0 on the line towards it, blend radius 2 cm: the corner's window
+    # does not fit on that first LIN.
+    start_tip = tip(planar, PLANAR_START)[0]
+    near = first + 0.005 * (start_tip - first) / Line(start_tip, first).length
+    from traj_node.cartesian.ik import planar_2r_ik
+
+    q_near = planar_2r_ik(near[:1], near[1:2], 0.5, 0.5)[0]
+    assert_allclose(tip(planar, q_near)[0], near, atol=1e-12)
+    blended = dict(cartesian_limits=LIMITS_CARTESIAN, blend_radius=0.02)
+    with pytest.raises(InvalidInputError, match="blend zones of its corners"):
+        plan_cartesian_goal(planar, q_near, goals, **blended)
+    result = plan_cartesian_goal(planar, q_near, goals, resuming=True, **blended)
+    # Pose 0 unblended (reached exactly, at rest), pose 1 still blended (passed within 2 cm).
+    tips = tip(planar, result.trajectory(result.pose_times))
+    assert_allclose(tips[0], first, atol=1e-9)
+    assert 1e-4 < np.linalg.norm(tips[1] - goals[1][0]) <= 0.02
+    assert_allclose(tips[2], goals[2][0], atol=1e-9)
+    assert_allclose(result.trajectory.at_time(result.pose_times[0])[1], 0.0, atol=1e-9)

@@ -36,7 +36,7 @@ branch flip (a joint moves between samples by more than its velocity limit allow
 period beyond what its velocity explains).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -48,7 +48,7 @@ from ..core.validation import finite_array
 from .ik import ALL_ROWS, POSITION_ROWS
 from .ik_loop import Timing, joint_speed_limits, solve_samples
 from .paths import Arc, Line, Path, make_segment
-from .poses import orientation_error, quaternion, rotation_matrix, unit_quaternion
+from .poses import axis_angle, orientation_error, quaternion, rotation_matrix, unit_quaternion
 from .speed_profile import velocity_profile
 from .timelaw import TIME_LAWS, plan_time_law
 
@@ -57,6 +57,8 @@ REQUIRED_LIMITS = ("max_linear_velocity", "max_linear_acceleration", "max_angula
 OPTIONAL_LIMITS = ("max_linear_jerk", "max_angular_jerk")
 DEFAULT_SINGULARITY_THRESHOLD = 1e-3
 MAX_STRETCH_ITERATIONS = 6
+# A resume whose held pose is this close (m, and rad) to the next pose is already there.
+REACHED_TOLERANCE = 1e-6
 # The core time laws (one speed per motion) and the speed profile along s (:mod:`.speed_profile`).
 CARTESIAN_TIME_LAWS = TIME_LAWS + ("velocity_profile",)
 
@@ -68,6 +70,9 @@ class CartesianResult:
     ``t`` (T,) sample times; ``tip_positions`` (T, 3) and ``tip_orientations`` (T, 4, x y z w)
     by forward kinematics of the joint samples; deviations (m, rad) are maxima over the
     samples and the midpoints between them. ``path_positions`` (T, 3) is the ideal path.
+    ``pose_times`` (K,): the time (s, trajectory clock) at which the path reaches the end
+    pose of each of the K segments (:func:`segment_end_times`; for :func:`plan_cartesian_goal`
+    one per pose).
     """
 
     trajectory: Trajectory
@@ -78,6 +83,7 @@ class CartesianResult:
     max_orientation_deviation: float
     path_positions: np.ndarray
     path_length: float
+    pose_times: np.ndarray = None
 
 
 def cartesian_limit_values(limits):
@@ -294,6 +300,33 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     return _result(chain, trajectory, timing, t, positions, paths)
 
 
+def segment_end_times(timing, iterations=64):
+    """(K,) time at which the path parameter reaches the end of each of the K segments.
+
+    Motion ``g`` starts at :math:`T_g` (``timing.offsets``) and its segment ``k`` ends at
+    :math:`\\sigma_{k+1}` (``path.breaks``); with :math:`s_g(t)` non-decreasing, the time is
+
+    .. math:: t_k = T_g + \\min\\{\\tau : s_g(\\tau) \\ge \\sigma_{k+1}\\}
+
+    found by bisection (an unblended end, where a motion stops, is exactly :math:`T_{g+1}`).
+    At a blended corner the tool does not pass the pose itself but, at :math:`t_k`, is within
+    the blend radius of it (:mod:`.paths`).
+    """
+    times = []
+    for path, law, offset, end in zip(timing.paths, timing.laws, timing.offsets[:-1],
+                                      timing.offsets[1:]):
+        inner = path.breaks[1:-1]
+        low = np.full(len(inner), float(law.start_time))
+        high = np.full(len(inner), float(law.end_time))
+        for _ in range(iterations if len(inner) else 0):
+            middle = 0.5 * (low + high)
+            below = law.sample(middle).positions[:, 0] < inner
+            low, high = np.where(below, middle, low), np.where(below, high, middle)
+        times.extend(offset + high)
+        times.append(end)
+    return np.array(times, dtype=float)
+
+
 def _result(chain, trajectory, timing, t, path_positions, paths):
     tips = chain.forward(trajectory(t))
     fine = np.sort(np.concatenate([t, 0.5 * (t[1:] + t[:-1])]))
@@ -307,17 +340,24 @@ def _result(chain, trajectory, timing, t, path_positions, paths):
         tip_orientations=quaternion(tips[:, :3, :3]),
         max_position_deviation=float(position_deviation.max()),
         max_orientation_deviation=float(orientation_deviation.max()),
-        path_positions=path_positions, path_length=float(sum(p.length for p in paths)))
+        path_positions=path_positions, path_length=float(sum(p.length for p in paths)),
+        pose_times=segment_end_times(timing))
 
 
 def plan_cartesian_goal(chain, start_positions, poses, *, cartesian_limits, joint_limits=None,
                         period_s=0.01, blend_radius=0.0, time_law="quintic",
-                        scale_infeasible_timing=False, **options):
+                        scale_infeasible_timing=False, resuming=False, **options):
     """LIN sequence from the start pose (FK of ``start_positions``) through ``poses``.
 
     :param poses: list of ``(position (3,), quaternion (4,) x y z w)``.
     :param blend_radius: m, the same for every inner corner (0: stop at each pose).
-    :returns: :class:`CartesianResult`; ``trajectory`` starts at rest at ``start_positions``.
+    :param resuming: the start is where a paused goal came to rest, ``poses`` what remained
+        of it (:func:`_resumed_segments`): a first pose already reached is skipped, a first
+        corner too close to blend is not blended, and the time laws are stretched when the
+        joints break a limit (as with ``scale_infeasible_timing``): the pause left a shorter
+        first LIN, whose time law, sized by the Cartesian limits, asks more joint jerk.
+    :returns: :class:`CartesianResult`; ``trajectory`` starts at rest at ``start_positions``;
+        ``pose_times`` (len(poses),), a skipped pose's is 0.
     Further keywords go to :func:`plan_cartesian_path`.
     """
     if poses is None or len(poses) == 0:
@@ -328,10 +368,77 @@ def plan_cartesian_goal(chain, start_positions, poses, *, cartesian_limits, join
             raise InvalidInputError(f"poses[{k}] must be (position, orientation), got {item!r}")
         segments.append({"type": "line", "position": item[0], "orientation": item[1],
                          "blend_radius": blend_radius if k < len(poses) - 1 else 0.0})
-    return plan_cartesian_path(chain, start_positions, segments,
-                               cartesian_limits=cartesian_limits, joint_limits=joint_limits,
-                               period_s=period_s, time_law=time_law,
-                               scale_infeasible_timing=scale_infeasible_timing, **options)
+    skipped = 0
+    if resuming:
+        segments, skipped = _resumed_segments(chain, start_positions, segments,
+                                              cartesian_limits, options.get("track_orientation"))
+        if not segments:
+            return _holding(chain, start_positions, len(poses), period_s, time_law)
+    result = plan_cartesian_path(chain, start_positions, segments,
+                                 cartesian_limits=cartesian_limits, joint_limits=joint_limits,
+                                 period_s=period_s, time_law=time_law,
+                                 scale_infeasible_timing=scale_infeasible_timing or resuming,
+                                 **options)
+    if skipped:
+        result = replace(result, pose_times=np.r_[np.zeros(skipped), result.pose_times])
+    return result
 
 
-__all__ = ["CartesianResult", "plan_cartesian_goal", "plan_cartesian_path", "build_paths"]
+def _resumed_segments(chain, start_positions, segments, cartesian_limits, track_orientation):
+    """The LIN specs of a resume from the held pose :math:`T_h = FK(q_h)`, and how many of the
+    first were skipped (0 or 1).
+
+    A pause brakes in joint space, so the tool comes to rest near the path, possibly right at
+    the next pose: within :data:`REACHED_TOLERANCE` (m, and rad when the orientation is
+    followed) it is skipped, not planned as a LIN of (almost) zero length. The first LIN then
+    has the path length :math:`S_0 = \\max(\\ell_0, c\\,\\theta_0)` (:mod:`.paths`); when it is
+    shorter than the blend radius (a pause inside a blend zone) its corner's window does not
+    fit on it, so that corner is not blended: the tool stops at the pose, then goes on.
+    """
+    q_held = chain.check_positions(start_positions)
+    held = chain.forward(q_held) if q_held.ndim == 1 else None
+    if held is None:
+        return segments, 0  # plan_cartesian_path names the bad shape
+    if track_orientation is None:
+        track_orientation = chain.n_joints >= 6
+    limits = cartesian_limit_values(cartesian_limits)
+    rotation_scale = limits["max_linear_velocity"] / limits["max_angular_velocity"]
+    segments = [dict(spec) for spec in segments]
+    skipped = 0
+    for attempt in range(2):
+        first = segments[0]
+        position = _vector(first["position"], f"poses[{skipped}].position")
+        rotation = held[:3, :3] if first["orientation"] is None else rotation_matrix(
+            unit_quaternion(first["orientation"], f"poses[{skipped}].orientation"))
+        distance = float(np.linalg.norm(position - held[:3, 3]))
+        angle = axis_angle(held[:3, :3].T @ rotation)[1]
+        if attempt == 0 and distance < REACHED_TOLERANCE and (
+                not track_orientation or angle < REACHED_TOLERANCE):
+            skipped, segments = 1, segments[1:]
+            if not segments:
+                return segments, skipped
+            continue
+        if max(distance, rotation_scale * angle) < first["blend_radius"]:
+            first["blend_radius"] = 0.0
+        return segments, skipped
+
+
+def _holding(chain, start_positions, count, period_s, time_law):
+    """The result of a resume with nothing left to do: one period at rest at the start."""
+    q = chain.check_positions(start_positions)
+    zeros = np.zeros((2, chain.n_joints))
+    trajectory = Trajectory.from_hermite([0.0, period_s], [q, q], zeros, zeros,
+                                         joint_names=chain.joint_names,
+                                         method=f"cartesian/{time_law}")
+    tip = chain.forward(q)
+    return CartesianResult(
+        trajectory=trajectory, t=np.array([0.0, period_s]),
+        tip_positions=np.tile(tip[:3, 3], (2, 1)),
+        tip_orientations=np.tile(quaternion(tip[:3, :3]), (2, 1)),
+        max_position_deviation=0.0, max_orientation_deviation=0.0,
+        path_positions=np.tile(tip[:3, 3], (2, 1)), path_length=0.0,
+        pose_times=np.zeros(count))
+
+
+__all__ = ["CartesianResult", "plan_cartesian_goal", "plan_cartesian_path", "build_paths",
+           "segment_end_times"]

@@ -90,12 +90,17 @@ class GoalStatus:
 class _Waypoints:
     """A goal's waypoints over every joint, as a resume re-plans them: ``positions`` (N, n);
     ``velocities``/``accelerations`` (N, n) as the goal gave them, or None; ``timed``: the
-    goal carried times (a resume keeps its timing, see :meth:`GoalRunner.resume`)."""
+    goal carried times (a resume keeps its timing, see :meth:`GoalRunner.resume`). A
+    Cartesian goal's are its N ``poses`` (the joint positions: where the plan reaches them)
+    and the ``plan_poses`` callable that planned them (see
+    :meth:`GoalRunner.submit_cartesian_goal`)."""
 
     positions: np.ndarray
     velocities: np.ndarray = None
     accelerations: np.ndarray = None
     timed: bool = False
+    poses: tuple = None
+    plan_poses: object = None
 
     def from_index(self, k):
         """The waypoints from index ``k`` on."""
@@ -103,7 +108,7 @@ class _Waypoints:
             return None if values is None else values[k:]
 
         return _Waypoints(self.positions[k:], rows(self.velocities), rows(self.accelerations),
-                          self.timed)
+                          self.timed, rows(self.poses), self.plan_poses)
 
 
 class _PausedGoal(NamedTuple):
@@ -112,10 +117,12 @@ class _PausedGoal(NamedTuple):
 
     goal_id: str
     positions: np.ndarray        # (M, n)
-    kind: str                    # "joint" or "cartesian" (a paused Cartesian goal is not resumed)
+    kind: str                    # "joint" or "cartesian"
     velocities: np.ndarray = None
     accelerations: np.ndarray = None
     times: np.ndarray = None
+    poses: tuple = None          # a Cartesian goal's M remaining poses
+    plan_poses: object = None    # and its planner (GoalRunner.submit_cartesian_goal)
 
 
 @dataclass
@@ -126,7 +133,7 @@ class _ActiveGoal:
     waypoints: _Waypoints    # N full-joint waypoints of the goal
     waypoint_times: np.ndarray  # (N,) generator clock time each waypoint is passed
     executing: bool = False
-    kind: str = "joint"      # "joint" or "cartesian" (a paused Cartesian goal is not resumed)
+    kind: str = "joint"      # "joint" or "cartesian"
 
 
 @dataclass
@@ -521,23 +528,56 @@ class GoalRunner:
         TrajectoryError it raises rejects the goal (its message is the reason) and leaves the
         running motion untouched. While moving, the motion in progress is stopped jerk-limited
         from the state at a switch time (planned and spliced like a joint goal) and the new
-        motion starts where that stop comes to rest; at rest it starts at once.
+        motion starts where that stop comes to rest; at rest it starts at once. A pause holds
+        such a motion, but without its poses (:meth:`submit_cartesian_goal`) it cannot resume.
         """
+        return self._submit(goal_id, lambda: self._start_from_rest(
+            goal_id, lambda rest: (plan_from_rest(rest), None), "accepted"))
+
+    def submit_cartesian_goal(self, goal_id, poses, plan_poses):
+        """Start a Cartesian goal through ``poses`` (M) like :meth:`submit_from_rest`, and
+        remember its poses so that a pause can resume it through those not yet passed.
+
+        ``plan_poses(positions, poses, resuming)`` plans from the (n,) joint positions (at
+        rest) through the poses and returns ``(trajectory, pose_times)``: a Trajectory over a
+        subset of the joints starting at rest there, and the (M,) times on its clock at which
+        it reaches each pose. ``resuming`` is False for the goal, True for a resume (the
+        positions are then where the pause came to rest, near the path:
+        :func:`traj_node.cartesian.goal.plan_cartesian_goal`). It must read the current
+        configuration (blend radius, limits, time law) each time it is called.
+        """
+        return self._submit(goal_id, lambda: self._start_cartesian(
+            goal_id, tuple(poses), plan_poses, "accepted"))
+
+    def _start_cartesian(self, goal_id, poses, plan_poses, outcome):
+        resuming = outcome == "resumed"
+        return self._start_from_rest(goal_id, lambda rest: plan_poses(rest, poses, resuming),
+                                     outcome, poses, plan_poses)
+
+    def _start_from_rest(self, goal_id, plan_from_rest, outcome, poses=None, plan_poses=None):
+        """A motion from rest through :meth:`_plan_outside_lock`. ``plan_from_rest(rest)``
+        returns ``(trajectory, pose_times or None)``; its waypoints are the poses (at their
+        times), else the motion's end."""
         def build(state, config, generator, _):
             moving = max(np.abs(state.velocities).max(), np.abs(state.accelerations).max())
             stop = generator.stopping_trajectory(state) if moving > 1e-9 else None
             rest = (stop.at_time(stop.end_time)[0] if stop is not None
                     else np.asarray(state.positions, dtype=float))
-            path = plan_from_rest(rest.copy())
+            path, pose_times = plan_from_rest(rest.copy())
             full = expand_trajectory(path, config.joint_names, rest)
             full = full.shifted(-full.start_time)
             if stop is not None:
                 full = Trajectory.concatenate([stop, full.shifted(stop.end_time)],
                                               method=full.method)
-            return full, _Waypoints(full(full.end_time)[None, :]), [full.end_time]
+            if pose_times is None:
+                return full, _Waypoints(full(full.end_time)[None, :]), [full.end_time]
+            # On the clock of ``full``: the path starts where the stop (if any) ends.
+            times = (np.asarray(pose_times, dtype=float) - path.start_time
+                     + (stop.end_time if stop is not None else 0.0))
+            return full, _Waypoints(full(times), poses=poses, plan_poses=plan_poses), times
 
-        return self._submit(goal_id, lambda: self._plan_outside_lock(
-            goal_id, lambda state: (None, None), build, "accepted", kind="cartesian"))
+        return self._plan_outside_lock(goal_id, lambda state: (None, None), build, outcome,
+                                       kind="cartesian")
 
     # -- services ---------------------------------------------------------------------------
     def stop(self):
@@ -601,7 +641,7 @@ class GoalRunner:
         return True, "; ".join(notes)
 
     def resume(self):
-        """Re-plan from the held state through the remembered waypoints.
+        """Re-plan from the held state through the remembered waypoints (or poses).
 
         An untimed goal is timed by ``method`` again. A timed goal keeps its timing and is
         planned by ``timed_method``: the first remaining waypoint :math:`T_0` after the
@@ -611,6 +651,13 @@ class GoalRunner:
         ``scale_infeasible_timing`` is set, else the resume is refused with the planner's
         reason and the goal stays paused (resume it later, e.g. with scaling on, or stop it).
 
+        A Cartesian goal is planned again by its ``plan_poses`` from the held joint state,
+        through the poses not yet passed (those it reaches after the pause's time): a LIN from
+        the held tool pose to the first of them, then as before, with the current blend radius,
+        limits and time law (:meth:`submit_cartesian_goal`; its time laws are stretched when
+        the shorter first LIN would break a joint limit). A remaining path that is unreachable
+        or singular refuses the resume with the reason; the goal stays paused.
+
         Planned like a new goal (outside the lock); reported ``resumed`` under its own id.
         One resume at a time: another while one is planned is refused at once.
         """
@@ -619,16 +666,20 @@ class GoalRunner:
                 return False, "not paused"
             paused = self.paused
             goal_id, kind = paused.goal_id, paused.kind
-            if kind == "cartesian":
-                return False, (f"cannot resume goal {goal_id}: a paused Cartesian goal is not "
-                               "re-planned on its path; send it again (it starts from here)")
+            if kind == "cartesian" and paused.plan_poses is None:
+                return False, (f"cannot resume goal {goal_id}: a motion from rest without its "
+                               "poses is not re-planned; send it again (it starts from here)")
             if self._resuming:
                 return False, f"goal {goal_id} is already being resumed"
             self._resuming = True
         try:
-            goal = JointGoal(tuple(self.config.joint_names), paused.positions,
-                             paused.velocities, paused.accelerations, paused.times)
-            status = self._start_joint_goal(goal, goal_id, "resumed")
+            if kind == "cartesian":
+                status = self._start_cartesian(goal_id, paused.poses, paused.plan_poses,
+                                               "resumed")
+            else:
+                goal = JointGoal(tuple(self.config.joint_names), paused.positions,
+                                 paused.velocities, paused.accelerations, paused.times)
+                status = self._start_joint_goal(goal, goal_id, "resumed")
         except TrajectoryError as error:
             return False, f"cannot resume goal {goal_id}: {error}"
         finally:
@@ -680,7 +731,8 @@ def _paused_goal(goal, now):
     """The :class:`_PausedGoal` of ``goal`` (an _ActiveGoal) paused at generator time ``now``.
 
     The remaining waypoints are those not yet passed (the last one if all were: a pause in
-    the final stop); an untimed goal keeps only their positions. For a timed goal with
+    the final stop); an untimed goal keeps only their positions, a Cartesian one its poses
+    (passed: the plan reached them at or before ``now``) and their planner. For a timed goal with
     waypoint times :math:`t_k` (generator clock) and first remaining waypoint :math:`k_0`,
     the resume's times are, after its start,
 
@@ -701,6 +753,9 @@ def _paused_goal(goal, now):
     ahead = np.flatnonzero(times > now + 1e-9)
     first = int(ahead[0]) if len(ahead) else len(times) - 1
     remaining = goal.waypoints.from_index(first)
+    if remaining.poses is not None:  # a Cartesian goal: re-planned through its poses
+        return _PausedGoal(goal.goal_id, remaining.positions, goal.kind,
+                           poses=remaining.poses, plan_poses=remaining.plan_poses)
     if not remaining.timed:  # re-timed by ``method`` through the positions, as always
         return _PausedGoal(goal.goal_id, remaining.positions, goal.kind)
     before = times[first - 1] if first > 0 else goal.start_time

@@ -217,17 +217,16 @@ class TrajNode(Node):
     def _on_cartesian_goal(self, msg):
         goal_id = self.runner.next_goal_id()
         try:
-            plan_from_rest = self._cartesian_planner(msg)
+            poses = self._cartesian_poses(msg)
         except TrajectoryError as error:
             self.runner.reject(str(error), goal_id)
             return
-        if self.runner.submit_from_rest(goal_id, plan_from_rest).state == "accepted":
+        if self.runner.submit_cartesian_goal(goal_id, poses,
+                                             self._plan_cartesian).state == "accepted":
             self._publish_plan()
 
-    def _cartesian_planner(self, msg):
-        """Check the PoseArray and the robot model now; return ``plan(start_positions)`` that
-        plans the LIN sequence through the chain from a standing pose (the runner calls it
-        with the positions the motion will start from, after a stop when moving)."""
+    def _cartesian_poses(self, msg):
+        """Check the PoseArray and the robot model now; the goal's poses."""
         config = self.config
         if not (config.robot_description and config.base_link and config.tip_link):
             raise InvalidInputError(
@@ -237,24 +236,29 @@ class TrajNode(Node):
                 f"header.frame_id is '{msg.header.frame_id}': cartesian goals must be given in "
                 f"base_link '{config.base_link}'")
         poses = poses_from_msg(msg)
+        self._kinematic_chain()
+        return poses
+
+    def _plan_cartesian(self, start_positions, poses, resuming=False):
+        """The LIN sequence through the chain from a standing pose at ``start_positions``
+        (n,) through ``poses``, with the configuration of now: ``(trajectory, pose_times)``.
+        The runner calls it for a goal (after a stop when moving) and, with the poses that
+        remain and ``resuming``, to resume it after a pause (:mod:`.goal_runner`)."""
         from ..cartesian.goal import plan_cartesian_goal  # lazily: only Cartesian users pay
 
+        config = self.config
         chain = self._kinematic_chain()
         columns = [config.joint_names.index(name) for name in chain.joint_names]
         limits = config.limits
         subset = Limits(*(None if value is None else value[columns] for value in (
             limits.max_velocity, limits.max_acceleration, limits.max_jerk,
             limits.min_velocity, limits.min_acceleration)))
-
-        def plan(start_positions):
-            result = plan_cartesian_goal(
-                chain, start_positions[columns], poses, cartesian_limits=config.cartesian_limits,
-                joint_limits=subset, period_s=config.period_s, blend_radius=config.blend_radius,
-                time_law=config.cartesian_time_law,
-                scale_infeasible_timing=config.scale_infeasible_timing)
-            return result.trajectory
-
-        return plan
+        result = plan_cartesian_goal(
+            chain, start_positions[columns], poses, cartesian_limits=config.cartesian_limits,
+            joint_limits=subset, period_s=config.period_s, blend_radius=config.blend_radius,
+            time_law=config.cartesian_time_law,
+            scale_infeasible_timing=config.scale_infeasible_timing, resuming=resuming)
+        return result.trajectory, result.pose_times
 
     def _kinematic_chain(self):
         if self._chain is None:
