@@ -280,3 +280,12 @@ def test_checked_segments_and_checked_part_follow_each_joints_hold():
     assert violations(rest, limits) == violations(traj, limits) == []
     traj.limits_hold_from = [2.0, 5.0]
     assert checked_part(traj) is None and violations(traj, limits) == []
+
+
+def test_a_one_dimensional_mask_is_refused_even_when_segments_equal_joints():
+    """(K,) would broadcast along the joints when K == n: refused, (K, 1) is the way."""
+    traj = Trajectory([0.0, 1.0, 2.0], np.zeros((2, 2, 2)), ["a", "b"])
+    with pytest.raises(InvalidInputError, match=r"mask has shape \(2,\): expected \(2, 2\)"):
+        extrema(traj, "velocity", mask=[True, False])
+    lows = extrema(traj, "velocity", mask=[[True], [False]])[0]
+    assert_allclose(lows, [0.0, 0.0])

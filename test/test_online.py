@@ -328,3 +328,25 @@ def test_lowering_one_joints_limit_mid_motion_holds_only_that_joint():
     after = times >= trajectory.limits_hold_from[0]
     assert (np.abs(velocities[after, 0]) <= lowered[0] * (1 + 1e-9)).all()
     assert_allclose(setpoints[-1].positions, [1.0, 1.0, 1.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("clock", [0.0, 100.0, 16568.87, 1.0e6])
+def test_stop_after_hours_of_generator_clock_keeps_its_tiny_phases(clock):
+    """A held state keeps a rounding-level acceleration (here -1.455e-10, captured from the
+    node's own stream); its stop starts with a phase of a/j = 3.6e-12 s. Above 1e-12 s it is a
+    break of its own, but after 16384 s of generator clock one ulp of the time is 3.6e-12 s:
+    merged on local times only, the two breaks became one absolute time and the stop raised
+    ("breaks[2] ... is not after breaks[1]"). Breaks are merged on the absolute clock now."""
+    names = ["j1", "j2", "j3"]
+    limits = Limits.create(names, max_velocity=[1.0, 1.0, 1.5],
+                           max_acceleration=[4.0, 4.0, 6.0], max_jerk=[40.0, 40.0, 60.0])
+    gen = OnlineGenerator(names, limits, 0.005, [0.00402, 0.0, 0.0])
+    gen.time = clock
+    gen.state = State(np.array([0.00402, 0.0, 0.0]), np.zeros(3),
+                      np.array([-1.45519152e-10, 0.0, 0.0]))
+    stop = gen.stop()
+    assert (np.diff(stop.breaks) > 0).all()
+    end = stop.sample([stop.end_time])
+    assert_allclose(end.velocities, 0.0, atol=1e-12)
+    assert_allclose(end.accelerations, 0.0, atol=1e-12)
+    assert_allclose(end.positions, [[0.00402, 0.0, 0.0]], atol=1e-12)

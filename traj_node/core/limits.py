@@ -93,7 +93,7 @@ def extrema(trajectory, quantity, mask=None):
     """Per joint ``(min, t_min, max, t_max)`` of a quantity over the (masked) trajectory.
 
     Returns four (n,) arrays. ``quantity`` is "position", "velocity", "acceleration" or "jerk".
-    ``mask``: optional (K, n) bool (or broadcastable to it, e.g. (K, 1) for every joint),
+    ``mask``: optional (K, n) bool (or 2-D and broadcastable to it, e.g. (K, 1): every joint),
     True where segment k of joint j counts (None: all); a joint with no segment left gets
     NaN in all four. Candidates are every counted segment's two ends and the interior real
     roots of the next derivative, evaluated exactly; the whole trajectory is handled in a
@@ -107,6 +107,8 @@ def extrema(trajectory, quantity, mask=None):
     else:
         mask = np.asarray(mask, dtype=bool)
         try:
+            if mask.ndim != 2:  # a (K,) mask would be read per joint when K == n
+                raise ValueError
             mask = np.broadcast_to(mask, (segments, n))
         except ValueError:
             raise InvalidInputError(

@@ -37,7 +37,9 @@ from .errors import InfeasibleError, InvalidInputError
 from .trajectory import Trajectory
 from .validation import joint_vector
 
-# Switch times closer than this (s) are merged: a zero-width piece carries no motion.
+# Switch times closer than this (s) are merged: a zero-width piece carries no motion. Two
+# switches that are one absolute time once the start time is added (after hours of generator
+# clock one ulp is ~4e-12 s) are merged too: the breaks must stay strictly increasing.
 MERGE_TOLERANCE_S = 1e-12
 # A zero-duration motion (already at the target) still needs one piece to be a Trajectory.
 ZERO_MOTION_DURATION_S = 1e-9
@@ -271,6 +273,26 @@ def _dof_phases(profile):
     return (np.array(starts), np.array(p), np.array(v), np.array(a), np.array(j))
 
 
+def _distinct_switches(switches, start_time):
+    """``(breaks, phase_times)``: the sorted ``switches`` (local, from 0) without
+    near-coincident ones (apart by more than MERGE_TOLERANCE_S, and distinct once
+    ``start_time`` is added), and per piece the time whose phase it follows.
+
+    Of switches that coincide the earliest stays the break and the latest phase runs on (the
+    earlier ones lasted no longer than the gap): a piece follows the phase of the latest
+    switch merged into it, extended back to its break.
+    """
+    breaks, phase_times = [float(switches[0])], [float(switches[0])]
+    for switch in switches[1:]:
+        last = breaks[-1]
+        if switch - last > MERGE_TOLERANCE_S and (switch + start_time) > (last + start_time):
+            breaks.append(float(switch))
+            phase_times.append(float(switch))
+        else:
+            phase_times[-1] = float(switch)
+    return np.array(breaks), np.array(phase_times)
+
+
 def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time=0.0):
     """The exact core :class:`Trajectory` of a single-section ruckig trajectory.
 
@@ -290,18 +312,17 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
     end = max(duration, ZERO_MOTION_DURATION_S)
     switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
     switches = np.unique(switches[(switches >= 0) & (switches <= end)])
-    keep = np.concatenate([[True], np.diff(switches) > MERGE_TOLERANCE_S])
-    breaks = switches[keep]
+    breaks, phase_times = _distinct_switches(switches, start_time)
     breaks[-1] = end
     if len(breaks) < 2:
-        breaks = np.array([0.0, end])
+        breaks, phase_times = np.array([0.0, end]), np.array([phase_times[0], end])
     n = len(phases)
     coefficients = np.zeros((len(breaks) - 1, n, 4))
     piece_starts = breaks[:-1]
     for dof, (starts, p, v, a, j) in enumerate(phases):
-        # The phase that contains each piece: the last phase starting at or before it
-        # (with the merge tolerance, so a merged switch counts as passed).
-        index = np.searchsorted(starts, piece_starts + MERGE_TOLERANCE_S, side="right") - 1
+        # The phase that each piece follows: the last phase starting at or before its phase
+        # time (with the merge tolerance, so a merged switch counts as passed).
+        index = np.searchsorted(starts, phase_times[:-1] + MERGE_TOLERANCE_S, side="right") - 1
         index = np.clip(index, 0, len(starts) - 1)
         tau = piece_starts - starts[index]
         pj, vj, aj, jj = p[index], v[index], a[index], j[index]

@@ -27,6 +27,7 @@ traj_node`` on a real install), or ``traj_node sim ...`` for the simulated robot
 import functools
 import signal
 import sys
+import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -279,33 +280,49 @@ class TrajNode(Node):
 
     # -- services ---------------------------------------------------------------------------
     def _on_stop(self, request, response):
-        response.success, response.message = self.runner.stop()
+        try:
+            response.success, response.message = self.runner.stop()
+        except Exception as error:  # answer, log, and keep the node up (a bug, not an input)
+            response.success, response.message = self._service_error("stop", error)
         return response
 
     def _on_pause(self, request, response):
-        if request.data:
-            response.success, response.message = self.runner.pause()
-        else:
-            response.success, response.message = self.runner.resume()
-            if response.success:
-                self._publish_plan()
+        try:
+            if request.data:
+                response.success, response.message = self.runner.pause()
+            else:
+                response.success, response.message = self.runner.resume()
+                if response.success:
+                    self._publish_plan()
+        except Exception as error:
+            response.success, response.message = self._service_error(
+                "pause" if request.data else "resume", error)
         return response
+
+    def _service_error(self, service, error):
+        self.get_logger().error(f"{service}: {type(error).__name__}: {error}")
+        return False, f"internal error: {type(error).__name__}: {error}"
 
     def destroy_node(self):
         self.streamer.stop()
         return super().destroy_node()
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
+# The main thread's spin wakes this often to see a signal (s): without a timer (no simulated
+# robot) nothing else may wake rcl's wait.
+SIGNAL_POLL_S = 0.1
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def main(args=None):
     """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
 
-    SIGINT and SIGTERM end the spin in the main thread; the executor then lets the callbacks
-    running on its other threads finish before the nodes and the context go. (rclpy's own
-    handlers shut the context down at once, under callbacks still publishing on it.)
+    SIGINT and SIGTERM (also when SIGINT was ignored at start, as for a background job) set a
+    flag the main thread's spin sees within :data:`SIGNAL_POLL_S`. Then goals being planned are
+    cancelled and the motion is stopped, the executor lets the callbacks still running on its
+    other threads finish, and only then do the nodes and the context go. (rclpy's own handlers
+    shut the context down at once, under callbacks still publishing on it.) Further signals
+    during that shutdown are ignored.
     """
     argv = list(sys.argv if args is None else args)
     if len(argv) > 1 and argv[1] == "sim":
@@ -313,7 +330,9 @@ def main(args=None):
 
         return sim_main([argv[0]] + argv[2:])
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    previous_term = signal.signal(signal.SIGTERM, _interrupt)
+    stop_requested = threading.Event()
+    previous = {signum: signal.signal(signum, lambda *_: stop_requested.set())
+                for signum in STOP_SIGNALS}
     nodes, executor = [], None
     try:
         try:
@@ -332,16 +351,24 @@ def main(args=None):
             sim = SimulatedRobot.for_node(node)
             nodes.append(sim)
             executor.add_node(sim)
-        executor.spin()
+        while not stop_requested.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SIGNAL_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, signal.SIG_IGN)  # a second Ctrl-C must not break the cleanup
+        for node in nodes:
+            if isinstance(node, TrajNode):
+                node.runner.stop()  # a plan in progress is cancelled: nothing starts now
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGTERM, previous_term)
+        for signum, handler in previous.items():
+            if handler is not None:  # None: not a Python handler, nothing to restore
+                signal.signal(signum, handler)
     return 0
 
 
