@@ -40,6 +40,52 @@ class BlockedPlanner:
         return self.real(request, stretch=stretch)
 
 
+class ProbedLock:
+    """A drop-in for the runner's ``threading.Lock`` (it only uses ``with``) that knows its
+    owner, records the threads that had to wait for it (``waited_by``: their names), and runs
+    ``after_release()`` (when set) in the releasing thread just after each release, to force
+    an interleaving exactly at a lock section's end."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self.owner = None
+        self.waited_by = set()
+        self.after_release = None
+
+    def __enter__(self):
+        if not self._lock.acquire(blocking=False):
+            self.waited_by.add(threading.current_thread().name)
+            self._lock.acquire()
+        self.owner = threading.get_ident()
+        return self
+
+    def __exit__(self, *exc):
+        self.owner = None
+        self._lock.release()
+        hook = self.after_release
+        if hook is not None:
+            hook()
+
+    def held_here(self):
+        return self.owner == threading.get_ident()
+
+
+def serve_once_after(lock, ready, service):
+    """Arm ``lock`` to call ``service()`` once, in another thread (joined), just after the first
+    section the current thread leaves with ``ready()`` true; the list that gets its result."""
+    caller, results = threading.get_ident(), []
+
+    def after_release():
+        if threading.get_ident() == caller and lock.after_release is not None and ready():
+            lock.after_release = None
+            worker, result = in_thread(service)
+            worker.join(BLOCK_TIMEOUT_S)
+            results.extend(result)
+
+    lock.after_release = after_release
+    return results
+
+
 # -- the runner alone -------------------------------------------------------------------------
 def make_runner():
     from rclpy.parameter import Parameter
@@ -248,6 +294,111 @@ def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):
     worker.join(BLOCK_TIMEOUT_S)
     assert result[0].state == "stopped"
     assert [s.state for s in statuses] == ["stopped"]
+
+
+@pytest.mark.parametrize("service", ["stop", "pause"])
+def test_a_stop_or_pause_right_after_a_goal_started_meets_it_running(service):
+    # Served just after the section that started the goal and emitted "accepted", before
+    # submit_joint_goal returns: the goal runs, it is no longer a plan to cancel.
+    runner, statuses = make_runner()
+    lock = runner.lock = ProbedLock()
+    served = serve_once_after(lock, lambda: bool(statuses), getattr(runner, service))
+    accepted = runner.submit_joint_goal(goal(0.5, 0.5, 0.5))
+    assert accepted.state == "accepted"
+    goal_id = accepted.goal_id
+    assert lock.after_release is None and not runner._plans
+    if service == "stop":
+        assert served == [(True, f"stopping goal {goal_id}")]
+        assert [(s.goal_id, s.state, s.reason) for s in statuses] == [
+            (goal_id, "accepted", ""), (goal_id, "stopped", "stop requested")]
+        assert runner.paused is None and runner.active is None
+        return
+    assert served == [(True, f"pausing goal {goal_id}")]
+    assert [(s.goal_id, s.state, s.reason) for s in statuses] == [
+        (goal_id, "accepted", ""), (goal_id, "paused", "1 waypoint(s) remain")]
+    step_to_rest(runner)
+    assert runner.resume() == (True, f"resumed goal {goal_id} ({statuses[-1].duration:.3f} s)")
+    step_to_rest(runner, steps=1000)
+    assert states(statuses, goal_id) == ["accepted", "paused", "resumed", "executing",
+                                         "succeeded"]
+    assert_allclose(runner.generator.state.positions, [0.5, 0.5, 0.5], atol=1e-9)
+
+
+def test_a_stop_right_after_a_plan_failed_leaves_the_goal_rejected_only(monkeypatch):
+    # Served just after the first section the failed plan's thread leaves: the goal has
+    # failed already, so the stop finds nothing to cancel and the goal is only "rejected".
+    runner, statuses = make_runner()
+    lock = runner.lock = ProbedLock()
+    failed = []
+
+    def failing(request, stretch=False):
+        failed.append(request)
+        raise goal_runner.InfeasibleError("no plan")
+
+    monkeypatch.setattr(goal_runner, "plan", failing)
+    served = serve_once_after(lock, lambda: bool(failed), runner.stop)
+    rejected = runner.submit_joint_goal(goal(0.5, 0.5, 0.5))
+    assert (rejected.state, rejected.reason) == ("rejected", "no plan")
+    assert served == [(True, "at rest: nothing was running")]
+    assert [(s.goal_id, s.state, s.reason) for s in statuses] == [
+        (rejected.goal_id, "rejected", "no plan")]
+    assert not runner._plans
+
+
+@pytest.mark.parametrize("service", ["stop", "pause"])
+def test_stop_and_pause_emit_their_statuses_under_the_lock(monkeypatch, service):
+    # The running goal's status and the cancelled plan's, in today's order, each published
+    # while the service still holds the lock: nothing reported later can overtake them.
+    runner, statuses = make_runner()
+    lock = runner.lock = ProbedLock()
+    first = start_running_goal(runner, statuses)
+    emitted = []
+
+    def emit(status):
+        emitted.append((status.goal_id, status.state, lock.held_here()))
+        statuses.append(status)
+
+    runner.emit = emit
+    planner = BlockedPlanner(monkeypatch)
+    worker, result = in_thread(runner.submit_joint_goal, goal(-0.5, 0.4, -0.3))
+    assert planner.entered.wait(BLOCK_TIMEOUT_S)
+    try:
+        assert getattr(runner, service)()[0]
+    finally:
+        planner.release.set()
+    worker.join(BLOCK_TIMEOUT_S)
+    second = result[0].goal_id
+    assert emitted == [(first, "stopped" if service == "stop" else "paused", True),
+                       (second, "stopped", True)]
+
+
+def test_a_resume_requested_while_the_pause_publishes_is_reported_after_it():
+    # Another thread asks to resume while the pause publishes "paused" (a descheduled thread,
+    # a slow publish): the resume waits for the lock, so "resumed" cannot come first.
+    runner, statuses = make_runner()
+    lock = runner.lock = ProbedLock()
+    first = start_running_goal(runner, statuses)
+    published, resumer = [], []
+
+    def emit(status):
+        if status.state == "paused":
+            worker, result = in_thread(runner.resume)
+            resumer.extend([worker, result])
+            deadline = time.monotonic() + BLOCK_TIMEOUT_S
+            # Until the resume is done, or blocked behind the pause (no timing threshold).
+            while worker.is_alive() and worker.name not in lock.waited_by:
+                assert time.monotonic() < deadline
+                time.sleep(0.001)
+        published.append((status.goal_id, status.state))
+
+    runner.emit = emit
+    pauser, paused = in_thread(runner.pause)
+    pauser.join(BLOCK_TIMEOUT_S)
+    worker, resumed = resumer
+    worker.join(BLOCK_TIMEOUT_S)
+    assert paused == [(True, f"pausing goal {first}")]
+    assert resumed[0][0] and resumed[0][1].startswith(f"resumed goal {first} (")
+    assert published == [(first, "paused"), (first, "resumed")]
 
 
 # -- the node, spun by its own MultiThreadedExecutor -------------------------------------------

@@ -8,11 +8,13 @@ with its remaining waypoints at
     t_\\text{resume} + (t_k - t_{k_0 - 1}), \\qquad k \\ge k_0,
 
 i.e. the interrupted segment gets its full original duration :math:`T_0`, then the original
-intervals follow; the given via velocities still hold there. A paused Cartesian goal resumes
-on its path: a LIN from the held tool pose to the first pose not yet passed, then the rest
-as before. The runner is driven alone (no rclpy context), stepped by the test like in
-test_node_concurrency; one node test checks the resumed plan as the node reports and
-publishes it (the Cartesian one: test_node_bad_input).
+intervals follow; the given via velocities still hold there (an untimed goal's too, re-timed
+by ``method``). A pause before a queued newer goal's switch time pauses that goal (all its
+waypoints) and preempts the running one. A paused Cartesian goal resumes on its path: a
+LIN from the held tool pose to the first pose not yet passed, then the rest as before. The
+runner is driven alone (no rclpy context), stepped by the test like in test_node_concurrency;
+one node test checks the resumed plan as the node reports and publishes it (the Cartesian
+one: test_node_bad_input).
 """
 
 import dataclasses
@@ -209,6 +211,91 @@ def test_an_untimed_goal_still_resumes_through_its_remaining_waypoints_with_meth
     run_until(runner, trajectory.end_time + 0.1)
     assert states(statuses, accepted.goal_id)[-3:] == ["resumed", "executing", "succeeded"]
     assert_allclose(runner.generator.state.positions, POSITIONS[2], atol=1e-9)
+
+
+# An untimed goal with via velocities and accelerations (ruckig passes each exactly).
+VIA_POSITIONS = np.array([[0.3, 0.2, 0.1], [0.6, 0.4, 0.2], [0.8, 0.5, 0.3]])
+VIA_VELOCITIES = np.array([[0.5, 0.3, 0.2], [0.4, 0.2, 0.1], [0.0, 0.0, 0.0]])
+VIA_ACCELERATIONS = np.array([[0.5, 0.2, -0.3], [-0.4, 0.1, 0.2], [0.0, 0.0, 0.0]])
+
+
+def test_an_untimed_goal_resumes_with_its_given_via_velocities_and_accelerations():
+    runner, statuses = make_runner()
+    goal = goal_runner.JointGoal(tuple(JOINTS), VIA_POSITIONS, VIA_VELOCITIES,
+                                 VIA_ACCELERATIONS)
+    accepted = runner.submit_joint_goal(goal)
+    passed = runner.last_trajectory.waypoint_times[1:]
+    run_until(runner, 0.5 * (passed[0] + passed[1]))   # between waypoints 0 and 1
+    assert runner.pause()[0]
+    step_to_rest(runner)
+    paused = runner.paused
+    assert paused.times is None
+    assert_allclose(paused.velocities, VIA_VELOCITIES[1:], atol=0)
+    assert_allclose(paused.accelerations, VIA_ACCELERATIONS[1:], atol=0)
+
+    assert runner.resume()[0]
+    trajectory = runner.last_trajectory
+    assert trajectory.method == "ruckig"   # timed by ``method`` again
+    sample = trajectory.sample(trajectory.waypoint_times[1:])
+    assert_allclose(sample.positions, VIA_POSITIONS[1:], atol=1e-9)
+    assert_allclose(sample.velocities, VIA_VELOCITIES[1:], atol=1e-9)
+    assert_allclose(sample.accelerations, VIA_ACCELERATIONS[1:], atol=1e-9)
+    check_limits(trajectory, runner.config.limits)
+    run_until(runner, trajectory.end_time + 0.1)
+    assert states(statuses, accepted.goal_id)[-3:] == ["resumed", "executing", "succeeded"]
+    assert_allclose(runner.generator.state.positions, VIA_POSITIONS[-1], atol=1e-9)
+
+
+# A newer goal B, accepted while A runs, waits in ``queued`` for its switch time.
+NEWER_POSITIONS = np.array([[-0.2, 0.2, -0.1], [-0.5, 0.4, -0.3]])
+NEWER_VELOCITIES = np.array([[-0.3, 0.2, -0.2], [0.0, 0.0, 0.0]])
+NEWER_TIMES = np.array([1.2, 2.1])
+
+
+@pytest.mark.parametrize("timed", [False, True], ids=["untimed", "timed"])
+def test_a_pause_before_a_queued_goals_switch_pauses_that_goal_and_preempts_the_running_one(
+        timed):
+    runner, statuses = make_runner()
+    first = runner.submit_joint_goal(goal_runner.JointGoal(tuple(JOINTS),
+                                                           np.array([[0.8, -0.6, 0.5]])))
+    run_until(runner, 0.1)
+    newer = runner.submit_joint_goal(goal_runner.JointGoal(
+        tuple(JOINTS), NEWER_POSITIONS, NEWER_VELOCITIES, None,
+        NEWER_TIMES if timed else None))
+    a, b = first.goal_id, newer.goal_id
+    assert newer.state == "accepted", newer
+    assert runner.queued.goal_id == b and runner.active.goal_id == a   # before the switch
+
+    assert runner.pause() == (True, f"pausing goal {b} (queued to take over; goal {a} "
+                                    "preempted)")
+    assert [(s.goal_id, s.state, s.reason) for s in statuses[-2:]] == [
+        (a, "preempted", f"goal {b} took over (paused before its switch time)"),
+        (b, "paused", "2 waypoint(s) remain")]
+    paused = runner.paused   # all of B's waypoints; a timed one keeps its own times (T0 first)
+    assert paused.goal_id == b
+    assert_allclose(paused.positions, NEWER_POSITIONS, atol=0)
+    assert_allclose(paused.velocities, NEWER_VELOCITIES, atol=0)
+    if timed:
+        assert_allclose(paused.times, NEWER_TIMES, atol=1e-12, rtol=0)
+    else:
+        assert paused.times is None
+    step_to_rest(runner)
+    resumed_at = runner.generator.time
+
+    success, message = runner.resume()
+    assert success and message.startswith(f"resumed goal {b} (")
+    trajectory = runner.last_trajectory
+    if timed:
+        assert_allclose(trajectory.waypoint_times, np.r_[resumed_at, resumed_at + NEWER_TIMES],
+                        atol=1e-12, rtol=0)
+    sample = trajectory.sample(trajectory.waypoint_times[1:])
+    assert_allclose(sample.positions, NEWER_POSITIONS, atol=1e-9)
+    assert_allclose(sample.velocities, NEWER_VELOCITIES, atol=1e-9)
+    check_limits(trajectory, runner.config.limits)
+    run_until(runner, trajectory.end_time + 0.1)
+    assert_allclose(runner.generator.state.positions, NEWER_POSITIONS[-1], atol=1e-9)
+    assert states(statuses, a) == ["accepted", "executing", "preempted"]
+    assert states(statuses, b) == ["accepted", "paused", "resumed", "executing", "succeeded"]
 
 
 def test_node_resumes_a_timed_goal_with_its_timing_and_publishes_it(ros):

@@ -104,7 +104,7 @@ class OnlineGenerator:
         if start > self.time + 1e-12:
             self._require_rest("follow(start_time in the future)")
         shifted = trajectory.shifted(start - trajectory.start_time)
-        self._load(self._ending_at_rest(shifted))
+        self._load(self.ending_at_rest(shifted))
 
     def state_at(self, time):
         """The commanded state at generator time ``time`` (>= now) if no new command comes.
@@ -141,7 +141,7 @@ class OnlineGenerator:
         self._check_joints(trajectory)
         expected = self.state_at(at_time)
         self._check_start(trajectory, expected)
-        shifted = self._ending_at_rest(trajectory.shifted(at_time - trajectory.start_time))
+        shifted = self.ending_at_rest(trajectory.shifted(at_time - trajectory.start_time))
         self._pending = (at_time, shifted)
         self.working = True
         return shifted
@@ -154,8 +154,8 @@ class OnlineGenerator:
         target = check_target(positions, velocities, accelerations, self.bounds,
                               self.joint_names, "target")
         result = self._target_problem.calculate(self._commanded(), target)
-        trajectory = self._ending_at_rest(to_trajectory(result, self.joint_names,
-                                                        method="ruckig", start_time=self.time))
+        trajectory = self.ending_at_rest(to_trajectory(result, self.joint_names,
+                                                       method="ruckig", start_time=self.time))
         self._load(trajectory)
         return trajectory
 
@@ -245,10 +245,12 @@ class OnlineGenerator:
         s = self.state
         return (s.positions.tolist(), s.velocities.tolist(), s.accelerations.tolist())
 
-    def _ending_at_rest(self, trajectory):
+    def ending_at_rest(self, trajectory):
         """``trajectory``, followed by a jerk-limited stop when it ends moving (e.g. a target
         with a velocity): past the end the generator holds, which needs rest, so the stream
-        never shows a fixed position with a non-zero velocity. Runs outside step()."""
+        never shows a fixed position with a non-zero velocity. Runs outside step(). Public so
+        that a caller can check what will really be played (e.g. against position limits)
+        before :meth:`follow` or :meth:`splice`."""
         p, v, a, _ = trajectory.at_time(trajectory.end_time)
         if max(np.abs(v).max(), np.abs(a).max()) <= REST_TOLERANCE:
             return trajectory

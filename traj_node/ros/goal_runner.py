@@ -18,12 +18,18 @@ whatever thread they come from), while :meth:`GoalRunner.stop` and :meth:`GoalRu
 never wait for one: a stop or pause that lands while a goal is being planned (or waits to be)
 CANCELS it. The goal is reported ``stopped`` at once (by the stop or pause: its only status)
 and is never started; a resume being planned is dropped, and a pause leaves its goal paused.
+A planning is decided (started, cancelled or failed) and leaves the planner's hands in one
+lock section, so a stop or pause after a goal started meets it running, never as a plan.
+Stop and pause emit their statuses under the lock, like the stream and an acceptance, so the
+statuses are published in the order their transitions happened.
 
 Goal states, each emitted once as a :class:`GoalStatus`: ``accepted`` (with the planned
 duration) or ``rejected`` (with the reason); then ``executing``; then ``succeeded``,
 ``preempted`` (a newer goal took over), ``stopped`` (~/stop), ``paused`` / ``resumed``.
 A goal spliced in at a later switch time waits in ``queued``; the running goal is reported
-preempted at the switch (by :meth:`step`) if it is still running then, else it succeeds.
+preempted at the switch (by :meth:`step`) if it is still running then, else it succeeds. A
+pause before the switch pauses the queued goal (the running one is reported preempted), so a
+resume drives the newer goal.
 """
 
 import threading
@@ -112,8 +118,9 @@ class _Waypoints:
 
 
 class _PausedGoal(NamedTuple):
-    """What a resume re-plans: the waypoints not yet passed (M rows) and, for a timed goal,
-    their times (M,) after the resume's start (None: the planner times them)."""
+    """What a resume re-plans: the waypoints not yet passed (M rows, with the goal's given
+    velocities/accelerations there or None) and, for a timed goal, their times (M,) after the
+    resume's start (None: the planner times them)."""
 
     goal_id: str
     positions: np.ndarray        # (M, n)
@@ -285,6 +292,10 @@ class GoalRunner:
         paused goal). Raises TrajectoryError for a goal that cannot run. A stop or pause while
         it plans cancels it: the status they set (already emitted by them) is returned,
         nothing is started.
+
+        The planning leaves ``self._plans`` in the same lock section that decides its outcome
+        (started, cancelled, or failed): a stop or pause is served either before it (and
+        cancels it) or after it (and meets the started goal, or none), never in between.
         """
         planning = _Planning(goal_id, outcome)
         with self.lock:
@@ -292,15 +303,14 @@ class GoalRunner:
         try:
             with self._planning_lock:
                 return self._plan_and_splice(planning, prepare, build, kind)
-        except Exception:
+        except BaseException as error:
             with self.lock:
+                if planning in self._plans:  # not yet decided under the lock: it failed
+                    self._plans.remove(planning)
                 cancelled = planning.cancelled
-            if cancelled is not None:
+            if cancelled is not None and isinstance(error, Exception):
                 return cancelled  # a failed plan of a cancelled goal: it is stopped already
             raise
-        finally:
-            with self.lock:
-                self._plans.remove(planning)
 
     def _plan_and_splice(self, planning, prepare, build, kind):
         """The attempts of :meth:`_plan_outside_lock` (its planning lock held)."""
@@ -309,6 +319,7 @@ class GoalRunner:
         for _ in range(MAX_PLAN_ATTEMPTS):
             with self.lock:
                 if planning.cancelled is not None:
+                    self._plans.remove(planning)
                     return planning.cancelled
                 if outcome == "resumed" and (self.paused is None or self.paused[0] != goal_id):
                     # It waited for another plan (a goal) that took over, or a stop came.
@@ -330,12 +341,15 @@ class GoalRunner:
                 epoch, config, generator = self._epoch, self.config, self.generator
             began = time.perf_counter()
             trajectory, waypoints, waypoint_times = build(state, config, generator, payload)
-            self._check_positions(trajectory, config)
+            # What will really be played: a plan ending in motion gets a stop appended, and
+            # that brake must stay within the position limits too.
+            self._check_positions(generator.ending_at_rest(trajectory), config)
             elapsed = time.perf_counter() - began
             with self.lock:
                 # A decaying maximum: one slow plan raises the lead, fast ones lower it again.
                 self._plan_time_s = max(elapsed, 0.9 * self._plan_time_s)
                 if planning.cancelled is not None:
+                    self._plans.remove(planning)
                     return planning.cancelled  # a stop or pause came in: never start it
                 if epoch != self._epoch:
                     continue  # the generator changed meanwhile (a new generator): plan again
@@ -353,6 +367,10 @@ class GoalRunner:
                 times = np.asarray(waypoint_times) + (played.start_time - trajectory.start_time)
                 status = self._activate(goal_id, played, waypoints, times, outcome, kind,
                                         switch_time)
+                # Started: no longer the planner's. A stop or pause after this section meets
+                # the running goal, not a planning to cancel (it must not report it "not
+                # started").
+                self._plans.remove(planning)
                 # Under the lock, so that the stream's "executing" cannot overtake "accepted"
                 # (nor a stop's "stopped" come before it).
                 self._emit_accepted(status)
@@ -583,6 +601,9 @@ class GoalRunner:
     def stop(self):
         """Jerk-limited stop; the running (or paused, queued) goal is reported ``stopped``, and
         a goal being planned is cancelled (``stopped``, never started). Never waits for a plan.
+
+        The statuses are emitted under the lock (``emit`` only publishes), so that nothing a
+        later call reports (a resume, the stream's events) can be published before them.
         """
         with self.lock:
             cancelled = self._cancel_plans("stop")
@@ -594,48 +615,57 @@ class GoalRunner:
                     self.generator.stop()  # also cancels a motion spliced in for later
             elif not cancelled:
                 return False, "nothing to stop: no start state yet"
-        planned = [status.goal_id for status in cancelled]
-        # A paused goal whose resume was being planned is reported once, as cancelled.
-        for previous in replaced:
-            if previous not in planned:
-                self.emit(GoalStatus(previous, "stopped", WARN, reason="stop requested"))
-        for status in cancelled:
-            self.emit(status)
+            planned = [status.goal_id for status in cancelled]
+            # A paused goal whose resume was being planned is reported once, as cancelled.
+            for previous in replaced:
+                if previous not in planned:
+                    self.emit(GoalStatus(previous, "stopped", WARN, reason="stop requested"))
+            for status in cancelled:
+                self.emit(status)
         notes = [f"stopping goal {', '.join(replaced)}"] if replaced else []
         notes += [f"goal {goal_id} was being planned: cancelled" for goal_id in planned
                   if goal_id not in replaced]
         return True, "; ".join(notes) if notes else "at rest: nothing was running"
 
     def pause(self):
-        """Decelerate to rest and remember the waypoints not yet passed. A goal being planned
-        is cancelled (``stopped``, never started); a resume being planned is dropped and its
-        goal stays paused (not reported again). Never waits for a plan."""
+        """Decelerate to rest and remember the waypoints not yet passed (see
+        :func:`_paused_goal`). A goal being planned is cancelled (``stopped``, never started);
+        a resume being planned is dropped and its goal stays paused (not reported again).
+        Never waits for a plan.
+
+        The goal paused is the one the motion was heading for: the running goal, or, when a
+        newer goal is queued for its switch time (accepted, not yet started), that newer
+        goal, with all its waypoints; the running goal is then reported ``preempted`` (the
+        newer one took over; its waypoints are not remembered), and a resume drives the newer
+        goal. The statuses are emitted under the lock, like :meth:`stop`'s.
+        """
+        notes = []
         with self.lock:
             cancelled = self._cancel_plans("pause")
-            # The running goal, else one queued for a later start (paused before it began).
-            goal = self.active if self.active is not None else self.queued
+            # The goal the motion was heading for: one queued to take over at a later switch
+            # time (accepted: the running goal was going to end there), else the running one.
+            goal = self.queued if self.queued is not None else self.active
             if goal is not None and self.generator is not None:
                 self.paused = _paused_goal(goal, self.generator.time)
-                remaining = self.paused.positions
-                self.generator.stop()  # also cancels a goal queued for later
+                self.generator.stop()  # also cancels the switch to a goal queued for later
                 self._epoch += 1
-                queued, self.active, self.queued = self.queued, None, None
-            else:
-                goal = None
-        notes = []
-        if goal is not None:
-            notes.append(f"pausing goal {goal.goal_id}")
-            self.emit(GoalStatus(goal.goal_id, "paused", OK,
-                                 reason=f"{len(remaining)} waypoint(s) remain"))
-            if queued is not None and queued is not goal:
-                self.emit(GoalStatus(queued.goal_id, "stopped", WARN,
-                                     reason=f"goal {goal.goal_id} was paused before it started"))
-        for status in cancelled:
-            if status.state == "stopped":
-                notes.append(f"goal {status.goal_id} was being planned: cancelled")
-                self.emit(status)
-            else:
-                notes.append(f"goal {status.goal_id} stays paused: its resume was being planned")
+                superseded = self.active if self.active is not goal else None
+                self.active = self.queued = None
+                notes.append(f"pausing goal {goal.goal_id}")
+                if superseded is not None:
+                    notes[-1] += f" (queued to take over; goal {superseded.goal_id} preempted)"
+                    self.emit(GoalStatus(superseded.goal_id, "preempted", WARN,
+                                         reason=f"goal {goal.goal_id} took over (paused before "
+                                                "its switch time)"))
+                self.emit(GoalStatus(goal.goal_id, "paused", OK,
+                                     reason=f"{len(self.paused.positions)} waypoint(s) remain"))
+            for status in cancelled:
+                if status.state == "stopped":
+                    notes.append(f"goal {status.goal_id} was being planned: cancelled")
+                    self.emit(status)
+                else:
+                    notes.append(f"goal {status.goal_id} stays paused: its resume was being "
+                                 "planned")
         if not notes:
             return False, "nothing to pause: no goal is running"
         return True, "; ".join(notes)
@@ -643,7 +673,8 @@ class GoalRunner:
     def resume(self):
         """Re-plan from the held state through the remembered waypoints (or poses).
 
-        An untimed goal is timed by ``method`` again. A timed goal keeps its timing and is
+        An untimed goal is timed by ``method`` again, through its remaining waypoints with
+        the velocities/accelerations it gave there. A timed goal keeps its timing and is
         planned by ``timed_method``: the first remaining waypoint :math:`T_0` after the
         resume's start, then the goal's own intervals between the remaining waypoints, with
         its given velocities/accelerations there (see :func:`_paused_goal` for :math:`T_0`).
@@ -731,8 +762,11 @@ def _paused_goal(goal, now):
     """The :class:`_PausedGoal` of ``goal`` (an _ActiveGoal) paused at generator time ``now``.
 
     The remaining waypoints are those not yet passed (the last one if all were: a pause in
-    the final stop); an untimed goal keeps only their positions, a Cartesian one its poses
-    (passed: the plan reached them at or before ``now``) and their planner. For a timed goal with
+    the final stop) with the velocities/accelerations the goal gave there (timed or not: an
+    untimed goal is re-timed by ``method`` through them); a Cartesian goal keeps its poses
+    (passed: the plan reached them at or before ``now``) and their planner. A goal queued for
+    a later switch time (``now`` before its start) keeps all its waypoints, and for a timed
+    one :math:`k_0 = 0`, so :math:`T_0` is its first segment's time. For a timed goal with
     waypoint times :math:`t_k` (generator clock) and first remaining waypoint :math:`k_0`,
     the resume's times are, after its start,
 
@@ -756,11 +790,14 @@ def _paused_goal(goal, now):
     if remaining.poses is not None:  # a Cartesian goal: re-planned through its poses
         return _PausedGoal(goal.goal_id, remaining.positions, goal.kind,
                            poses=remaining.poses, plan_poses=remaining.plan_poses)
-    if not remaining.timed:  # re-timed by ``method`` through the positions, as always
-        return _PausedGoal(goal.goal_id, remaining.positions, goal.kind)
+    # Its given via velocities/accelerations hold at the waypoints either way.
+    velocities, accelerations = remaining.velocities, remaining.accelerations
+    if not remaining.timed:  # re-timed by ``method`` through the waypoints
+        return _PausedGoal(goal.goal_id, remaining.positions, goal.kind, velocities,
+                           accelerations)
     before = times[first - 1] if first > 0 else goal.start_time
-    return _PausedGoal(goal.goal_id, remaining.positions, goal.kind, remaining.velocities,
-                       remaining.accelerations, times[first:] - before)
+    return _PausedGoal(goal.goal_id, remaining.positions, goal.kind, velocities, accelerations,
+                       times[first:] - before)
 
 
 def expand_trajectory(trajectory, joint_names, hold_positions):
