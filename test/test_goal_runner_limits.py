@@ -44,3 +44,71 @@ def test_a_goal_whose_final_stop_overshoots_the_position_limit_is_rejected():
             break
     assert "succeeded" in states(statuses, status.goal_id)
     assert 1.0 < highest <= 1.2
+
+
+# -- shutdown and the end of a goal ----------------------------------------------------------
+def test_close_refuses_new_goals_and_the_shutdown_streams_the_stop_to_rest():
+    """At shutdown the node closes the runner (new goals and resumes refused, the motion
+    stopped) and keeps streaming until it is at rest, so the last setpoint is a standstill."""
+    import threading
+    import types
+
+    from test_node_concurrency import start_running_goal
+    from traj_node.ros.node import _brake_to_rest
+
+    runner, statuses = make_runner()
+    first = start_running_goal(runner, statuses)
+    last = []
+    done, closed = threading.Event(), threading.Event()
+    real_close = runner.close
+
+    def close():
+        result = real_close()
+        closed.set()
+        return result
+
+    runner.close = close
+
+    def stream():  # the streaming thread's part, from the moment the shutdown closed the runner
+        closed.wait(5.0)
+        while not done.is_set():
+            last[:] = [runner.step(0.0)]
+
+    streamer = threading.Thread(target=stream, daemon=True)
+    streamer.start()
+    logged = []
+    node = types.SimpleNamespace(
+        runner=runner, config=runner.config, streamer=types.SimpleNamespace(running=True),
+        get_logger=lambda: types.SimpleNamespace(warning=logged.append, error=logged.append))
+    try:
+        _brake_to_rest(node)
+        assert not runner.moving
+    finally:
+        done.set()
+        streamer.join(5.0)
+    assert logged == []
+    assert states(statuses, first)[-1] == "stopped"
+    np.testing.assert_allclose(last[0].velocities, 0.0, atol=1e-12)
+    refused = runner.submit_joint_goal(goal_runner.JointGoal(tuple(JOINTS), np.array([[0.1] * 3])))
+    assert refused.state == "rejected"
+    assert refused.reason == "the node is shutting down: no new motion starts"
+
+
+def test_a_pause_after_every_waypoint_was_passed_ends_the_goal_instead_of_backing_up():
+    """During the stop appended to a goal that ends with a velocity, every waypoint is passed:
+    a pause ends the goal (succeeded) and leaves nothing to resume, where a resume would have
+    driven back to pass the last waypoint again."""
+    runner, statuses = runner_with_upper_limit(np.inf)
+    status = runner.submit_joint_goal(goal_through(0.5, 0.8))
+    end = runner.active.waypoint_times[-1]
+    while runner.generator.time < end + 0.05:  # into the appended stop
+        runner.step(0.0)
+    ok, message = runner.pause()
+    assert ok and message == f"goal {status.goal_id} had passed all its waypoints: stopping"
+    assert states(statuses, status.goal_id) == ["accepted", "executing", "succeeded"]
+    assert runner.paused is None
+    assert runner.resume() == (False, "not paused")
+    positions = []
+    while runner.moving:
+        positions.append(runner.step(0.0).positions[0])
+    assert min(positions) > 0.5  # never back over the waypoint

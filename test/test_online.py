@@ -350,3 +350,15 @@ def test_stop_after_hours_of_generator_clock_keeps_its_tiny_phases(clock):
     assert_allclose(end.velocities, 0.0, atol=1e-12)
     assert_allclose(end.accelerations, 0.0, atol=1e-12)
     assert_allclose(end.positions, [[0.00402, 0.0, 0.0]], atol=1e-12)
+
+
+def test_a_stop_at_rest_converts_even_after_half_a_year_of_generator_clock():
+    """At 2**24 s (~194 days) the 1e-9 s of a zero-duration motion is below half an ulp of the
+    clock: the end is kept apart from the start by the clock's own resolution."""
+    names = ["j1"]
+    limits = Limits.create(names, max_velocity=1.0, max_acceleration=4.0, max_jerk=40.0)
+    gen = OnlineGenerator(names, limits, 0.005, [0.3])
+    gen.time = 2.0e7
+    stop = gen.stop()
+    assert stop.end_time > stop.start_time == 2.0e7
+    assert_allclose(stop.sample([stop.end_time]).positions, [[0.3]], atol=0)

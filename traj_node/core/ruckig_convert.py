@@ -310,6 +310,9 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
     duration = float(ruckig_trajectory.duration)
     phases = [_dof_phases(profile) for profile in profiles[0]]
     end = max(duration, ZERO_MOTION_DURATION_S)
+    # The end must stay a time of its own on the absolute clock (after ~194 days of generator
+    # clock 1e-9 s is below half an ulp).
+    end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
     switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
     switches = np.unique(switches[(switches >= 0) & (switches <= end)])
     breaks, phase_times = _distinct_switches(switches, start_time)

@@ -184,6 +184,7 @@ class GoalRunner:
         # stop/pause/step; it is always taken before self.lock, never while holding it
         self._plans = []                 # the _Planning of every goal in the planner's hands
         self._resuming = False           # a resume is waiting for or in planning
+        self._closed = False             # close(): shutting down, no new motion
         if config.initial_positions is not None:
             self._new_generator(config.initial_positions)
 
@@ -299,6 +300,8 @@ class GoalRunner:
         """
         planning = _Planning(goal_id, outcome)
         with self.lock:
+            if self._closed:
+                raise InvalidInputError("the node is shutting down: no new motion starts")
             self._plans.append(planning)  # a stop or pause from now on cancels it
         try:
             with self._planning_lock:
@@ -598,6 +601,14 @@ class GoalRunner:
                                        kind="cartesian")
 
     # -- services ---------------------------------------------------------------------------
+    def close(self):
+        """Shutting down: from now on every goal and resume is refused, the goals being
+        planned are cancelled and the motion is stopped (:meth:`stop`). The stream must keep
+        running until :attr:`moving` is False for the brake to be played."""
+        with self.lock:
+            self._closed = True
+        return self.stop()
+
     def stop(self):
         """Jerk-limited stop; the running (or paused, queued) goal is reported ``stopped``, and
         a goal being planned is cancelled (``stopped``, never started). Never waits for a plan.
@@ -645,7 +656,18 @@ class GoalRunner:
             # The goal the motion was heading for: one queued to take over at a later switch
             # time (accepted: the running goal was going to end there), else the running one.
             goal = self.queued if self.queued is not None else self.active
-            if goal is not None and self.generator is not None:
+            if (goal is not None and self.generator is not None and goal is self.active
+                    and not (goal.waypoint_times > self.generator.time + 1e-9).any()):
+                # Every waypoint is passed: only the stop after a final velocity is left. The
+                # goal is done; nothing to resume (a resume would back up to pass it again).
+                self.generator.stop()
+                self._epoch += 1
+                self.active = None
+                notes.append(f"goal {goal.goal_id} had passed all its waypoints: stopping")
+                self.emit(GoalStatus(goal.goal_id, "succeeded", OK,
+                                     duration=goal.end_time - goal.start_time,
+                                     reason="paused in its final stop: every waypoint passed"))
+            elif goal is not None and self.generator is not None:
                 self.paused = _paused_goal(goal, self.generator.time)
                 self.generator.stop()  # also cancels the switch to a goal queued for later
                 self._epoch += 1

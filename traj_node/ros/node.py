@@ -28,6 +28,7 @@ import functools
 import signal
 import sys
 import threading
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -311,16 +312,35 @@ class TrajNode(Node):
 # The main thread's spin wakes this often to see a signal (s): without a timer (no simulated
 # robot) nothing else may wake rcl's wait.
 SIGNAL_POLL_S = 0.1
+# At shutdown the stream plays the stop for at most this long (s) before it ends.
+SHUTDOWN_BRAKE_S = 3.0
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _brake_to_rest(node):
+    """Shutdown: refuse new goals, cancel the ones being planned, and stream the jerk-limited
+    stop until the robot is at rest (at most :data:`SHUTDOWN_BRAKE_S`), so the last setpoint
+    sent is a standstill, not a cruise velocity."""
+    try:
+        node.runner.close()
+        deadline = time.monotonic() + SHUTDOWN_BRAKE_S
+        while node.runner.moving and node.streamer.running and time.monotonic() < deadline:
+            time.sleep(node.config.period_s)
+        if node.runner.moving:
+            node.get_logger().warning(
+                f"shutdown: still moving after {SHUTDOWN_BRAKE_S:g} s of braking")
+    except Exception as error:  # the cleanup after this must run whatever happens here
+        node.get_logger().error(f"shutdown: {type(error).__name__}: {error}")
 
 
 def main(args=None):
     """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
 
     SIGINT and SIGTERM (also when SIGINT was ignored at start, as for a background job) set a
-    flag the main thread's spin sees within :data:`SIGNAL_POLL_S`. Then goals being planned are
-    cancelled and the motion is stopped, the executor lets the callbacks still running on its
-    other threads finish, and only then do the nodes and the context go. (rclpy's own handlers
+    flag the main thread's spin sees within :data:`SIGNAL_POLL_S`. Then new goals are refused,
+    goals being planned are cancelled, and the jerk-limited stop is streamed until the robot is
+    at rest (:func:`_brake_to_rest`); the executor lets the callbacks still running on its other
+    threads finish, and only then do the nodes and the context go. (rclpy's own handlers
     shut the context down at once, under callbacks still publishing on it.) Further signals
     during that shutdown are ignored.
     """
@@ -360,7 +380,7 @@ def main(args=None):
             signal.signal(signum, signal.SIG_IGN)  # a second Ctrl-C must not break the cleanup
         for node in nodes:
             if isinstance(node, TrajNode):
-                node.runner.stop()  # a plan in progress is cancelled: nothing starts now
+                _brake_to_rest(node)
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)
         for node in nodes:
