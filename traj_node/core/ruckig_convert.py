@@ -315,10 +315,9 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
     end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
     switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
     switches = np.unique(switches[(switches >= 0) & (switches <= end)])
+    # 0 and end are always distinct (end >= 1e-9 and two ulps of the clock): >= 2 breaks.
     breaks, phase_times = _distinct_switches(switches, start_time)
     breaks[-1] = end
-    if len(breaks) < 2:
-        breaks, phase_times = np.array([0.0, end]), np.array([phase_times[0], end])
     n = len(phases)
     coefficients = np.zeros((len(breaks) - 1, n, 4))
     piece_starts = breaks[:-1]

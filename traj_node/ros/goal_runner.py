@@ -344,9 +344,11 @@ class GoalRunner:
                 epoch, config, generator = self._epoch, self.config, self.generator
             began = time.perf_counter()
             trajectory, waypoints, waypoint_times = build(state, config, generator, payload)
-            # What will really be played: a plan ending in motion gets a stop appended, and
-            # that brake must stay within the position limits too.
-            self._check_positions(generator.ending_at_rest(trajectory), config)
+            # What will really be played: a plan ending in motion gets its stop appended here
+            # (follow/splice then find it at rest), and that brake must stay within the
+            # position limits too.
+            trajectory = generator.ending_at_rest(trajectory)
+            self._check_positions(trajectory, config)
             elapsed = time.perf_counter() - began
             with self.lock:
                 # A decaying maximum: one slow plan raises the lead, fast ones lower it again.
