@@ -362,3 +362,82 @@ def test_a_stop_at_rest_converts_even_after_half_a_year_of_generator_clock():
     stop = gen.stop()
     assert stop.end_time > stop.start_time == 2.0e7
     assert_allclose(stop.sample([stop.end_time]).positions, [[0.3]], atol=0)
+
+
+def test_a_later_splice_keeps_the_pending_one_and_starts_where_it_will_be():
+    """Two splices pending in order: the second was planned from state_at its switch time,
+    which includes the first, and both are played: no step in the stream."""
+    gen = generator()
+    gen.retarget([0.9, -0.7, 0.8])
+    before = run(gen, 300)
+    now = gen.time
+    first_switch, second_switch = now + 10.5 * PERIOD, now + 60.5 * PERIOD
+    first = plan_from(gen.state_at(first_switch), [-0.6, 0.5, -0.9])
+    gen.splice(first, first_switch)
+    second = plan_from(gen.state_at(second_switch), [0.2, 0.1, 0.3])
+    played = gen.splice(second, second_switch)
+    assert gen.pending_switch_times == [first_switch, second_switch]
+    after = run(gen, int((second_switch + played.duration - now) / PERIOD) + 20)
+    assert_continuous(before + after)
+    # The first splice was played from its switch to the second one, then the second.
+    k = int(np.ceil((0.5 * (first_switch + second_switch) - now) / PERIOD)) - 1
+    assert_allclose(after[k].positions, first(after[k].time - first_switch),
+                    atol=1e-12)
+    assert_allclose(after[-1].positions, [0.2, 0.1, 0.3], atol=1e-9)
+
+
+def test_an_earlier_splice_drops_the_ones_pending_after_it():
+    gen = generator()
+    gen.retarget([0.9, -0.7, 0.8])
+    before = run(gen, 100)
+    late = gen.time + 60.5 * PERIOD
+    gen.splice(plan_from(gen.state_at(late), [-0.6, 0.5, -0.9]), late)
+    early = gen.time + 10.5 * PERIOD
+    gen.splice(plan_from(gen.state_at(early), [0.1, 0.1, 0.1]), early)
+    assert gen.pending_switch_times == [early]
+    after = run(gen, 1500)
+    assert_continuous(before + after)
+    assert_allclose(after[-1].positions, [0.1, 0.1, 0.1], atol=1e-9)
+
+
+def test_a_splice_that_disagrees_with_a_pending_one_is_refused_and_changes_nothing():
+    gen = generator()
+    gen.retarget([0.9, -0.7, 0.8])
+    run(gen, 100)
+    first = gen.time + 10.5 * PERIOD
+    gen.splice(plan_from(gen.state_at(first), [-0.6, 0.5, -0.9]), first)
+    later = gen.time + 60.5 * PERIOD
+    # Planned from the motion being played, ignoring the pending splice: refused.
+    p, v, a, _ = gen.trajectory.at_time(later)
+    stale = plan_from(State(p, v, a), [0.2, 0.1, 0.3])
+    with pytest.raises(InvalidInputError, match="trajectory start .* commanded state"):
+        gen.splice(stale, later)
+    assert gen.pending_switch_times == [first]
+
+
+def test_a_multi_period_step_samples_the_motion_at_its_real_time():
+    """A late caller steps several periods at once: the generator clock follows the wall
+    clock and the sample is the plan's value at that time, not a delayed one."""
+    gen = generator()
+    trajectory = gen.retarget([0.5, -0.4, 0.8])
+    run(gen, 10)
+    setpoint = gen.step(7)
+    assert setpoint.time == pytest.approx(17 * PERIOD, abs=1e-15)
+    p, v, a, _ = trajectory.at_time(17 * PERIOD)
+    assert_allclose(setpoint.positions, p, atol=1e-12)
+    assert_allclose(setpoint.velocities, v, atol=1e-12)
+    assert_allclose(setpoint.accelerations, a, atol=1e-12)
+    with pytest.raises(InvalidInputError, match="periods is 0: must be >= 1"):
+        gen.step(0)
+
+
+def test_a_multi_period_step_across_pending_switches_loads_the_last_one_due():
+    gen = generator()
+    gen.retarget([0.9, -0.7, 0.8])
+    run(gen, 100)
+    first, second = gen.time + 3 * PERIOD, gen.time + 6 * PERIOD
+    gen.splice(plan_from(gen.state_at(first), [-0.6, 0.5, -0.9]), first)
+    last = gen.splice(plan_from(gen.state_at(second), [0.2, 0.1, 0.3]), second)
+    setpoint = gen.step(10)
+    assert gen.trajectory is last and gen.pending_switch_times == []
+    assert_allclose(setpoint.positions, last.at_time(setpoint.time)[0], atol=1e-12)

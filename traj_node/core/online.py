@@ -107,42 +107,58 @@ class OnlineGenerator:
         self._load(self.ending_at_rest(shifted))
 
     def state_at(self, time):
-        """The commanded state at generator time ``time`` (>= now) if no new command comes.
+        """The commanded state at generator time ``time`` (>= now) if no new command comes,
+        pending splices included: the state the stream will really reach then.
 
         Pure look-ahead for planning outside the caller's lock: plan from
         ``state_at(t_switch)``, then :meth:`splice` the plan in at ``t_switch``.
         """
-        time = float(time)
-        if self._pending is not None and time >= self._pending[0]:
-            trajectory = self._pending[1]
-        elif self._matrices is not None:
-            trajectory = self.trajectory
-        else:
-            trajectory = None
+        return self._state_at(float(time), self._pending)
+
+    def _state_at(self, time, pending):
+        """:meth:`state_at` with ``pending`` ([(switch time, trajectory)]) still to come."""
+        trajectory = self._playing_at(time, pending)
         if trajectory is None or time < trajectory.start_time:
             s = self.state
             return State(s.positions.copy(), s.velocities.copy(), s.accelerations.copy())
         p, v, a, _ = trajectory.at_time(min(time, trajectory.end_time))
         return State(p, v, a)
 
+    def _playing_at(self, time, pending):
+        """The trajectory that will be played at ``time``: the latest of ``pending`` due by
+        then, else the one being played (None when holding)."""
+        for at_time, trajectory in reversed(pending):
+            if time >= at_time:
+                return trajectory
+        return self.trajectory if self._matrices is not None else None
+
+    @property
+    def pending_switch_times(self):
+        """Generator times of the splices still to come, in order."""
+        return [at_time for at_time, _ in self._pending]
+
     def splice(self, trajectory, at_time):
         """Switch to ``trajectory`` at generator time ``at_time`` (strictly after now).
 
-        The motion being played continues until then; ``trajectory`` (shifted to start at
-        ``at_time``) must start at :meth:`state_at` ``(at_time)`` within 1e-6, so the stream
-        stays continuous in position, velocity and acceleration. Raises InvalidInputError when
-        ``at_time`` has already passed (the caller planned too slowly: retry later).
-        Returns the trajectory as it will be played (on the generator clock).
+        The motion being played, and the splices already pending before ``at_time``, continue
+        until then; splices pending at or after ``at_time`` are dropped (they were planned from
+        a state this switch replaces). ``trajectory`` (shifted to start at ``at_time``) must
+        start at :meth:`state_at` ``(at_time)`` within 1e-6, so the stream stays continuous
+        in position, velocity and acceleration whatever the order of the splices. Raises
+        InvalidInputError when ``at_time`` has already passed (the caller planned too slowly:
+        retry later); nothing changes then. Returns the trajectory as it will be played (on
+        the generator clock).
         """
         at_time = float(finite_array(at_time, "at_time", ndim=0))
         if at_time <= self.time + 1e-12:
             raise InvalidInputError(
                 f"splice time {at_time:.6f} s has passed (generator time {self.time:.6f} s)")
         self._check_joints(trajectory)
-        expected = self.state_at(at_time)
+        kept = [entry for entry in self._pending if entry[0] < at_time]
+        expected = self._state_at(at_time, kept)
         self._check_start(trajectory, expected)
         shifted = self.ending_at_rest(trajectory.shifted(at_time - trajectory.start_time))
-        self._pending = (at_time, shifted)
+        self._pending = kept + [(at_time, shifted)]
         self.working = True
         return shifted
 
@@ -202,17 +218,28 @@ class OnlineGenerator:
         self._clear_cache()
 
     # -- the cycle -------------------------------------------------------------------------
-    def step(self):
-        """Advance the clock by ``period_s`` and return the setpoint at the new time."""
-        self._steps += 1
+    def step(self, periods=1):
+        """Advance the clock by ``periods`` control periods (default one) and return the
+        setpoint at the new time.
+
+        A caller that missed deadlines passes how many periods really elapsed, so the
+        generator clock keeps following the wall clock and the motion is sampled at its real
+        time (the setpoints skipped are simply not commanded); the clock stays an exact
+        multiple of ``period_s``.
+        """
+        if periods != 1:
+            periods = int(periods)
+            if periods < 1:
+                raise InvalidInputError(f"periods is {periods}: must be >= 1")
+        self._steps += periods
         t = self._steps * self.period_s
         self.time = t
-        if self._pending is not None and t >= self._pending[0]:
-            self._load(self._pending[1])
+        while self._pending and t >= self._pending[0][0]:
+            self._load(self._pending.pop(0)[1], keep_pending=True)
         if self._matrices is None:
             s = self.state
             return Setpoint(t, s.positions, s.velocities, s.accelerations,
-                            self._pending is not None)
+                            bool(self._pending))
         if t < self._start:
             # Scheduled start not reached: hold (at rest, checked in follow()).
             s = self.state
@@ -235,7 +262,7 @@ class OnlineGenerator:
         working = t < self._end - 1e-12
         if not working:
             self._matrices = None  # past the end: hold the final state from now on
-            working = self._pending is not None  # a spliced motion is still to come
+            working = bool(self._pending)  # a spliced motion is still to come
         self.state = State(positions, velocities, accelerations)
         self.working = working
         return Setpoint(t, positions, velocities, accelerations, working)
@@ -290,21 +317,23 @@ class OnlineGenerator:
                 f"{self.state.accelerations[j]:.6g} (stop() first)")
 
     def _clear_cache(self):
-        self._pending = None
+        self._pending = []  # [(switch time, trajectory)], in time order
         self._matrices = None
         self._breaks = None
         self._segment = 0
         self._start = self._end = 0.0
 
-    def _load(self, trajectory):
-        """Cache per-segment (d + 1, 3n) matrices of [q, q', q''] and start playing."""
+    def _load(self, trajectory, keep_pending=False):
+        """Cache per-segment (d + 1, 3n) matrices of [q, q', q''] and start playing; a new
+        command (not a due splice) cancels the splices pending."""
         c = trajectory.coefficients  # (K, n, d + 1)
         stacked = np.concatenate(
             [c, derivative_coefficients(c, 1), derivative_coefficients(c, 2)], axis=1)
         self._matrices = np.ascontiguousarray(np.transpose(stacked, (0, 2, 1)))  # (K, d+1, 3n)
         self._breaks = trajectory.breaks.tolist()
         self._powers = np.empty(c.shape[-1])
-        self._pending = None
+        if not keep_pending:
+            self._pending = []
         self._segment = 0
         self._start = trajectory.start_time
         self._end = trajectory.end_time
