@@ -67,6 +67,228 @@ def table(header, rows):
     print()
 
 
+# -- 0. the targets: each workload against its peer, same inputs, same process -------------
+TARGET_JOINTS = 7
+TARGET_TIMES = 1000
+
+
+def paired_times(ours, peer, repeats):
+    """Median seconds per call of ``ours()`` and ``peer()``, timed in alternating batches.
+
+    Each repeat times a batch of calls of one, then of the other (a batch lasts ~2 ms, so
+    that the clock's resolution and one-off stalls do not count), so a change of machine
+    load hits both alike.
+    """
+    ours(), peer()
+    start = time.perf_counter()
+    ours(), peer()
+    inner = max(1, int(2e-3 / max(time.perf_counter() - start, 1e-7)))
+    ours_times, peer_times = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(inner):
+            ours()
+        middle = time.perf_counter()
+        for _ in range(inner):
+            peer()
+        ours_times.append((middle - start) / inner)
+        peer_times.append((time.perf_counter() - middle) / inner)
+    return statistics.median(ours_times), statistics.median(peer_times)
+
+
+def jtraj_peer():
+    """``(function, label)``: roboticstoolbox's jtraj, or the same quintic in numpy.
+
+    The numpy stand-in is jtraj's formula line for line (normalised time, three products
+    with the power matrix), for machines where roboticstoolbox-python does not install.
+    """
+    try:
+        from roboticstoolbox import jtraj
+
+        def peer(q0, qf, t):
+            result = jtraj(q0, qf, t)
+            return result.q, result.qd, result.qdd
+
+        return peer, "roboticstoolbox jtraj"
+    except Exception:  # not installed, or its import fails: use the formula
+        pass
+
+    def peer(q0, qf, t):
+        tv = np.asarray(t, dtype=float).flatten()
+        tscal = float(np.max(tv))
+        ts = tv / tscal
+        q0, qf = np.asarray(q0, dtype=float), np.asarray(qf, dtype=float)
+        qd0 = qd1 = np.zeros(q0.shape)
+        a = 6 * (qf - q0) - 3 * (qd1 + qd0) * tscal
+        b = -15 * (qf - q0) + (8 * qd0 + 7 * qd1) * tscal
+        c = 10 * (qf - q0) - (6 * qd0 + 4 * qd1) * tscal
+        e, f, zero = qd0 * tscal, q0, np.zeros(a.shape)
+        tt = np.array([ts**5, ts**4, ts**3, ts**2, ts, np.ones(ts.shape)]).T
+        q = tt @ np.array([a, b, c, zero, e, f])
+        qd = tt @ np.array([zero, 5 * a, 4 * b, 3 * c, zero, e]) / tscal
+        qdd = tt @ np.array([zero, zero, 20 * a, 12 * b, 6 * c, zero]) / tscal**2
+        return q, qd, qdd
+
+    return peer, "jtraj formula in numpy (roboticstoolbox-python not installed)"
+
+
+def ppoly_of(trajectory):
+    """scipy's PPoly of a Trajectory (same breaks and coefficients, descending powers)."""
+    from scipy.interpolate import PPoly
+
+    return PPoly(np.transpose(trajectory.coefficients[..., ::-1], (2, 0, 1)),
+                 trajectory.breaks)
+
+
+def pva(sample):
+    """Touch positions, velocities and accelerations of a Sample (jerk is not asked for)."""
+    return sample.positions, sample.velocities, sample.accelerations
+
+
+def method_trajectories(rng):
+    """One Trajectory of every method family, 7 joints: {label: Trajectory}."""
+    from traj_node.core.planner import plan
+    from traj_node.core.request import PlanRequest
+
+    names = [f"j{i}" for i in range(TARGET_JOINTS)]
+    positions = np.cumsum(rng.normal(0, 0.5, (10, TARGET_JOINTS)), axis=0)
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, 9))])
+    limits = {"max_velocity": rng.uniform(1, 2, TARGET_JOINTS),
+              "max_acceleration": rng.uniform(2, 6, TARGET_JOINTS),
+              "max_jerk": rng.uniform(10, 40, TARGET_JOINTS)}
+    timed = [{"positions": p, "time": t} for p, t in zip(positions, times)]
+    untimed = [{"positions": p} for p in positions]
+    requests = {
+        "cubic C2 (10 wp)": ("cubic", timed, None, {"via_velocity": "continuous"}),
+        "quintic (10 wp)": ("quintic", timed, None, {"via_velocity": "continuous"}),
+        "lspb_via (10 wp)": ("lspb_via", timed, None, {"acceleration": 200.0}),
+        "poly434 (4 wp)": ("poly434", timed[:4], None, {}),
+        "ruckig (2 wp)": ("ruckig", untimed[:2], limits, {}),
+        "topp (10 wp)": ("topp", untimed, {k: limits[k] for k in
+                                           ("max_velocity", "max_acceleration")}, {}),
+    }
+    found = {}
+    for label, (method, waypoints, method_limits, options) in requests.items():
+        try:
+            found[label] = plan(PlanRequest.create(method, names, waypoints, method_limits,
+                                                   options))
+        except Exception as error:  # a method's own limits: report, do not stop the bench
+            print(f"({label}: not planned: {error})")
+    return found
+
+
+def bench_targets(repeats, rng):
+    """Every target row: ours, the peer, the ratio and whether the target is met."""
+    print("## targets: ours against the peer on the same inputs, same process\n")
+    import ruckig
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+    from scipy.interpolate import CubicSpline
+
+    from traj_node.core.planner import plan
+    from traj_node.core.request import PlanRequest
+    from traj_node.core.topp import path_parameter
+
+    n = TARGET_JOINTS
+    names = [f"j{i}" for i in range(n)]
+    rows = []
+
+    def row(label, peer_label, times, target):
+        ours, peer = times
+        ratio = ours / peer
+        rows.append([label, f"{ours * 1e6:.1f}", peer_label, f"{peer * 1e6:.1f}",
+                     f"{ratio:.2f}", f"<= {target:g}", "met" if ratio <= target else "NOT met"])
+
+    # Quintic rest-to-rest from a dict request, sampled at 1000 times, against jtraj.
+    jtraj, jtraj_label = jtraj_peer()
+    q0, qf = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
+    duration = 2.0
+    t = np.linspace(0.0, duration, TARGET_TIMES)
+    data = {"method": "quintic", "joint_names": names,
+            "waypoints": [{"positions": q0.tolist(), "time": 0.0},
+                          {"positions": qf.tolist(), "time": duration}]}
+    row("quintic 7-DoF: plan(dict) + sample p,v,a x1000", jtraj_label,
+        paired_times(lambda: pva(plan(data).sample(t)), lambda: jtraj(q0, qf, t), repeats),
+        1.0)
+
+    # Clamped C2 cubic through 10 x 7 waypoints against CubicSpline.
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, 9))])
+    positions = np.cumsum(rng.normal(0, 0.3, (10, n)), axis=0)
+    request = PlanRequest.create("cubic", names,
+                                 [{"positions": p, "time": s} for p, s in zip(positions, times)],
+                                 options={"via_velocity": "continuous"})
+    row("C2 cubic 10x7: plan(request)", "CubicSpline clamped",
+        paired_times(lambda: plan(request),
+                     lambda: CubicSpline(times, positions, bc_type="clamped"), repeats), 1.0)
+
+    # Sampling every method's trajectory against PPoly on the same coefficients.
+    sorted_t = np.linspace(times[0] - 0.1, times[-1] + 0.1, TARGET_TIMES)
+    for label, trajectory in method_trajectories(rng).items():
+        spline = ppoly_of(trajectory)
+        start, end = trajectory.start_time, trajectory.end_time
+        sorted_t = np.linspace(start - 0.01 * (end - start), end * 1.01, TARGET_TIMES)
+        shuffled = rng.permutation(sorted_t)
+        for order, samples in (("sorted", sorted_t), ("unsorted", shuffled)):
+            row(f"{label}: sample p,v,a x1000 {order}", "PPoly x3",
+                paired_times(lambda: pva(trajectory.sample(samples)),
+                             lambda: [spline(samples, d) for d in range(3)], repeats), 1.0)
+        row(f"{label}: sample p,v,a,j x1000 sorted", "PPoly x4",
+            paired_times(lambda: trajectory.sample(sorted_t).jerks,
+                         lambda: [spline(sorted_t, d) for d in range(4)], repeats), 1.0)
+        instant = float(start + 0.37 * (end - start))
+        row(f"{label}: at_time p,v,a,j", "PPoly x3 at one t",
+            paired_times(lambda: trajectory.at_time(instant),
+                         lambda: [spline(instant, d) for d in range(3)], repeats), 1.0)
+
+    # Ruckig from a moving state against raw Ruckig.calculate.
+    vmax, amax, jmax = rng.uniform(1, 2, n), rng.uniform(2, 6, n), rng.uniform(10, 40, n)
+    start = {"positions": rng.uniform(-1, 1, n), "velocities": rng.uniform(-0.5, 0.5, n),
+             "accelerations": rng.uniform(-1, 1, n)}
+    target = {"positions": rng.uniform(-1, 1, n)}
+    ruckig_request = PlanRequest.create("ruckig", names, [start, target], limits={
+        "max_velocity": vmax, "max_acceleration": amax, "max_jerk": jmax})
+    otg, parameters, output = ruckig.Ruckig(n), ruckig.InputParameter(n), ruckig.Trajectory(n)
+    parameters.current_position = list(start["positions"])
+    parameters.current_velocity = list(start["velocities"])
+    parameters.current_acceleration = list(start["accelerations"])
+    parameters.target_position = list(target["positions"])
+    parameters.max_velocity, parameters.max_acceleration = list(vmax), list(amax)
+    parameters.max_jerk = list(jmax)
+    row("ruckig 7-DoF from a moving state: plan(request)", "Ruckig.calculate",
+        paired_times(lambda: plan(ruckig_request),
+                     lambda: otg.calculate(parameters, output), repeats), 10.0)
+
+    # Topp through 10 x 7 waypoints against raw toppra (N = 100, constant acceleration).
+    import logging
+
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    path_positions = np.cumsum(rng.normal(0, 0.5, (10, n)), axis=0)
+    topp_request = PlanRequest.create(
+        "topp", names, [{"positions": p} for p in path_positions],
+        limits={"max_velocity": vmax, "max_acceleration": amax})
+
+    def raw_toppra():
+        s = path_parameter(path_positions)
+        path = toppra.SplineInterpolator(s, path_positions, bc_type="natural")
+        constraints = [
+            toppra.constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
+            toppra.constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
+        grid = np.union1d(np.linspace(0, 1, 100), s)
+        instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
+                                           parametrizer="ParametrizeConstAccel")
+        return instance.compute_trajectory(0, 0)
+
+    row("topp 10x7: plan(request)", "toppra N=100 ConstAccel",
+        paired_times(lambda: plan(topp_request), raw_toppra, max(5, repeats // 3)), 1.5)
+
+    table(["workload", "ours us", "peer", "peer us", "ratio", "target", ""], rows)
+    missed = [r[0] for r in rows if r[-1] != "met"]
+    print(f"targets met: {len(rows) - len(missed)} of {len(rows)}"
+          + (f"; NOT met: {'; '.join(missed)}" if missed else "") + "\n")
+    print("(via points: bench/bench_via.py, target <= 20 ms per 6-DoF 5-waypoint plan)\n")
+
+
 # -- 1. cubic vs scipy CubicSpline ---------------------------------------------------------
 def bench_cubic(sizes, repeats, rng):
     print("## cubic (via_velocity continuous) vs scipy CubicSpline (clamped), 6 joints\n")
@@ -244,10 +466,15 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="fewer repeats and problems")
     parser.add_argument("--repeats", type=int, help="timing repeats (default 15, quick 3)")
     parser.add_argument("--seed", type=int, default=2024)
+    parser.add_argument("--targets-only", action="store_true",
+                        help="only the targets table (ours against each peer)")
     args = parser.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 15)
     rng = np.random.default_rng(args.seed)
     print(f"median of {repeats} repeats; numpy {np.__version__}\n")
+    bench_targets(max(repeats, 11), rng)
+    if args.targets_only:
+        return 0
     bench_cubic((10, 100, 1000), repeats, rng)
     bench_topp(repeats, rng)
     bench_ruckig(repeats, rng)

@@ -15,7 +15,7 @@ the times passed in (the caller owns the clock), vectorised over times and joint
 - outside ``[t_0, t_K]`` the jerk is zero.
 """
 
-from dataclasses import dataclass
+from bisect import bisect_right
 
 import numpy as np
 
@@ -23,15 +23,42 @@ from .errors import InvalidInputError
 from .validation import finite_array, increasing_times, joint_names_list
 
 
-@dataclass(frozen=True)
 class Sample:
-    """Samples at ``t`` (shape ``(T,)``); every other field has shape ``(T, n_joints)``."""
+    """Samples at ``t`` (shape ``(T,)``); every other field has shape ``(T, n_joints)``.
 
-    t: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
-    jerks: np.ndarray
+    ``jerks`` is computed on first access when the sampler left it to a ``jerk_source``
+    (a callable returning the (T, n) array): most callers never read it. The fields are
+    read-only.
+    """
+
+    __slots__ = ("t", "positions", "velocities", "accelerations", "_jerks", "_jerk_source")
+
+    def __init__(self, t, positions, velocities, accelerations, jerks=None, *,
+                 jerk_source=None):
+        if jerks is None and jerk_source is None:
+            raise TypeError("Sample needs jerks or a jerk_source")
+        setter = object.__setattr__
+        setter(self, "t", t)
+        setter(self, "positions", positions)
+        setter(self, "velocities", velocities)
+        setter(self, "accelerations", accelerations)
+        setter(self, "_jerks", jerks)
+        setter(self, "_jerk_source", jerk_source)
+
+    @property
+    def jerks(self):
+        """(T, n) jerks (computed, once, on first access when deferred)."""
+        if self._jerks is None:
+            object.__setattr__(self, "_jerks", self._jerk_source())
+            object.__setattr__(self, "_jerk_source", None)
+        return self._jerks
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"Sample is read-only: cannot set {name!r}")
+
+    def __repr__(self):
+        return (f"Sample(T={len(self.t)}, n_joints="
+                f"{self.positions.shape[1] if self.positions.ndim == 2 else 0})")
 
 
 def derivative_coefficients(coefficients, order=1):
@@ -55,6 +82,126 @@ def polyval_ascending(coefficients, tau):
         result *= tau_column
         result += coefficients[..., i]
     return result
+
+
+def falling_factorials(degree, order):
+    """(degree + 1 - order,) factors :math:`(i + r)! / i!` of the ``order``-th derivative.
+
+    .. math:: \\frac{d^r}{d\\tau^r} \\sum_i c_i \\tau^i = \\sum_i \\frac{(i + r)!}{i!}
+              c_{i + r} \\tau^i
+    """
+    factors = np.ones(degree + 1 - order)
+    for step in range(1, order + 1):
+        factors *= np.arange(step, degree + 1 - order + step)
+    return factors
+
+
+def derivative_table(coefficients, orders):
+    """Per segment, the matrix that maps local-time powers to the derivatives ``orders``.
+
+    ``coefficients``: (K, n, d + 1) ascending. Returns the C-contiguous (K, d + 1, m n)
+    array ``M`` (m = len(orders)) with :math:`M_{k, i, s n + j}` the coefficient of
+    :math:`\\tau^i` in the ``orders[s]``-th derivative of joint j on segment k, so that the
+    row of powers :math:`(1, \\tau, \\dots, \\tau^d)` times :math:`M_k` is every joint's
+    derivatives side by side: one matrix product per segment instead of a Horner loop per
+    derivative.
+    """
+    segments, n, width = coefficients.shape
+    degree = width - 1
+    table = np.zeros((segments, width, len(orders) * n))
+    for slot, order in enumerate(orders):
+        if order > degree:
+            continue
+        block = coefficients[:, :, order:] * falling_factorials(degree, order)
+        table[:, :width - order, slot * n:(slot + 1) * n] = block.transpose(0, 2, 1)
+    return table
+
+
+def power_rows(tau, degree):
+    """(T, degree + 1) rows :math:`(1, \\tau, \\tau^2, \\dots)` of the local times (T,)."""
+    powers = np.empty((len(tau), degree + 1))
+    powers[:, 0] = 1.0
+    if degree >= 1:
+        powers[:, 1] = tau
+        for i in range(2, degree + 1):
+            np.multiply(powers[:, i - 1], tau, out=powers[:, i])
+    return powers
+
+
+# Sorted times over at most this many segments: one matrix product per segment slice. More
+# segments (or unsorted times): the samples are grouped into padded blocks, one batched
+# product over all of them (a Python loop would cost ~1.5 µs per segment).
+LOOP_SEGMENTS = 12
+
+
+class _Layout:
+    """Where the sample times fall, to evaluate any derivative table at them.
+
+    Built once per :meth:`Trajectory.sample` call and kept for the deferred jerk. Three ways:
+    one segment (a single product), sorted times over few segments (a product per segment
+    slice), or samples scattered into blocks of ``width`` rows per segment (a segment with
+    more samples gets several blocks): the block powers (B, width, d + 1) times the blocks'
+    tables (B, d + 1, m n) in one batched product, then each sample's row is gathered back.
+    """
+
+    __slots__ = ("powers", "bounds", "flat", "block_segment", "width")
+
+    def __init__(self, breaks, inner, clamped, degree, is_sorted):
+        self.bounds = self.flat = self.block_segment = None
+        segments = len(breaks) - 1
+        if segments == 1:
+            self.powers = power_rows(clamped - breaks[0], degree)
+            return
+        segment = np.searchsorted(inner, clamped, side="right")
+        tau = clamped - breaks[segment]
+        count = len(clamped)
+        if is_sorted and segments <= LOOP_SEGMENTS:
+            self.powers = power_rows(tau, degree)
+            self.bounds = np.searchsorted(segment, np.arange(segments + 1)).tolist()
+            return
+        counts = np.bincount(segment, minlength=segments)
+        starts = np.cumsum(counts) - counts
+        occupied = np.count_nonzero(counts)
+        # Blocks as wide as the fullest segment unless that wastes more than ~3 rows per
+        # sample; then about twice the mean occupancy (skewed sampling: several blocks).
+        width = int(counts.max())
+        if width * occupied > 3 * count + 64:
+            width = max(1, 2 * (-(-count // occupied)))
+        blocks = -(-counts // width)
+        first_block = np.cumsum(blocks) - blocks
+        if is_sorted:
+            rank = np.arange(count)
+        else:
+            order = np.argsort(segment, kind="stable")
+            rank = np.empty(count, dtype=np.intp)
+            rank[order] = np.arange(count)
+        # Sample i is row (rank_i - starts[s]) of its segment s's run, i.e. flat row
+        # first_block[s] * width + rank_i - starts[s] of the padded blocks.
+        self.flat = rank + (first_block * width - starts)[segment]
+        total = int(blocks.sum())
+        padded = np.zeros(total * width)
+        padded[self.flat] = tau
+        self.powers = power_rows(padded, degree).reshape(total, width, degree + 1)
+        self.width = width
+        # Block b belongs to segment block_segment[b]; None: block k is segment k's only one.
+        self.block_segment = (None if (blocks == 1).all()
+                              else np.repeat(np.arange(segments), blocks))
+
+    def evaluate(self, table):
+        """(T, m n) values of the derivative table (K, d + 1, m n) at the sample times."""
+        if self.flat is not None:
+            blocks = table if self.block_segment is None else table[self.block_segment]
+            values = np.matmul(self.powers, blocks)
+            return values.reshape(-1, table.shape[-1])[self.flat]
+        if self.bounds is None:
+            return self.powers @ table[0]
+        values = np.empty((len(self.powers), table.shape[-1]))
+        bounds = self.bounds
+        for k in range(len(bounds) - 1):
+            low, high = bounds[k], bounds[k + 1]
+            if high > low:
+                np.matmul(self.powers[low:high], table[k], out=values[low:high])
+        return values
 
 
 def hold_times(value, joint_names, field="limits_hold_from"):
@@ -116,9 +263,32 @@ class Trajectory:
             self.breaks.copy() if waypoint_times is None else np.asarray(waypoint_times, float)
         )
         self.limits_hold_from = limits_hold_from
-        self._derivatives = [coefficients] + [
-            derivative_coefficients(coefficients, order) for order in (1, 2, 3)
-        ]
+        self._cache = {}
+
+    # -- cached derivative tables (built on first use) --------------------------------------
+    @property
+    def _derivatives(self):
+        """Coefficients (K, n, d + 1) of the derivatives of order 0..3 (the limit checks)."""
+        found = self._cache.get("derivatives")
+        if found is None:
+            c = self.coefficients
+            found = self._cache["derivatives"] = [c] + [
+                derivative_coefficients(c, order) for order in (1, 2, 3)]
+        return found
+
+    def _tables(self):
+        """``(pva, jerk, all)``: :func:`derivative_table` of orders (0, 1, 2), (3,) and 0..3.
+
+        Also caches the breaks as a list and the interior breaks for the segment search.
+        """
+        found = self._cache.get("tables")
+        if found is None:
+            every = derivative_table(self.coefficients, (0, 1, 2, 3))
+            n = self.n_joints
+            found = self._cache["tables"] = (
+                np.ascontiguousarray(every[..., :3 * n]), np.ascontiguousarray(every[..., 3 * n:]),
+                every, self.breaks.tolist(), np.ascontiguousarray(self.breaks[1:-1]))
+        return found
 
     # -- where the limits apply -------------------------------------------------------------
     @property
@@ -160,27 +330,68 @@ class Trajectory:
     def sample(self, times):
         """Positions, velocities, accelerations and jerks at ``times`` ((T,) or scalar).
 
-        Returns a :class:`Sample` whose arrays are ``(T, n_joints)``.
+        Returns a :class:`Sample` whose arrays are ``(T, n_joints)``; the jerks are computed
+        when first read. Per segment k the samples' rows of local-time powers multiply the
+        cached table of :func:`derivative_table` (one matrix product per segment for sorted
+        times over few segments, one batched product otherwise). :func:`sample_reference`
+        is the plain per-derivative Horner evaluation it equals to rounding.
         """
         t = np.atleast_1d(np.asarray(times, dtype=float))
         if t.ndim != 1:
             raise InvalidInputError(f"times must be a scalar or 1-D, got shape {t.shape}")
         if not np.isfinite(t).all():
             raise InvalidInputError("times must be finite (no NaN or inf)")
-        clamped = np.clip(t, self.breaks[0], self.breaks[-1])
-        segment = np.clip(
-            np.searchsorted(self.breaks, clamped, side="right") - 1, 0, len(self.breaks) - 2
-        )
-        tau = clamped - self.breaks[segment]
-        values = [polyval_ascending(c[segment], tau) for c in self._derivatives]
-        outside = (t < self.breaks[0]) | (t > self.breaks[-1])
-        values[3][outside] = 0.0
-        return Sample(t, *values)
+        pva, jerk_table, _, _, inner = self._tables()
+        breaks = self.breaks
+        n = len(self.joint_names)
+        if len(t) == 0:
+            empty = np.zeros((0, n))
+            return Sample(t, empty, empty.copy(), empty.copy(), empty.copy())
+        start, end = breaks[0], breaks[-1]
+        is_sorted = len(t) < 2 or bool((t[1:] >= t[:-1]).all())
+        if is_sorted:
+            clamped = t if start <= t[0] and t[-1] <= end else np.clip(t, start, end)
+        else:
+            clamped = np.clip(t, start, end)
+        layout = _Layout(breaks, inner, clamped, self.degree, is_sorted)
+        values = layout.evaluate(pva)
+
+        def jerks():
+            # Outside [t_0, t_K] the state is held: zero jerk there.
+            jerk = layout.evaluate(jerk_table)
+            jerk[(t < start) | (t > end)] = 0.0
+            return jerk
+
+        return Sample(t, values[:, :n], values[:, n:2 * n], values[:, 2 * n:],
+                      jerk_source=jerks)
 
     def at_time(self, t):
-        """``(position, velocity, acceleration, jerk)`` at scalar ``t``, each of shape (n,)."""
-        s = self.sample(float(t))
-        return s.positions[0], s.velocities[0], s.accelerations[0], s.jerks[0]
+        """``(position, velocity, acceleration, jerk)`` at scalar ``t``, each of shape (n,).
+
+        The powers of the local time times the segment's cached table (positions,
+        velocities, accelerations and jerks side by side): one small product.
+        """
+        t = float(t)
+        if t - t != 0.0:  # NaN or inf
+            raise InvalidInputError("times must be finite (no NaN or inf)")
+        _, _, every, breaks, _ = self._tables()
+        last = len(breaks) - 2
+        outside = False
+        if t <= breaks[0]:
+            segment, tau, outside = 0, 0.0, t < breaks[0]
+        elif t >= breaks[-1]:
+            segment, tau, outside = last, breaks[-1] - breaks[last], t > breaks[-1]
+        else:
+            segment = bisect_right(breaks, t) - 1
+            tau = t - breaks[segment]
+        powers = [1.0]
+        for _ in range(self.coefficients.shape[-1] - 1):
+            powers.append(powers[-1] * tau)
+        row = np.dot(powers, every[segment])
+        n = len(self.joint_names)
+        if outside:
+            row[3 * n:] = 0.0
+        return row[:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n:]
 
     def __call__(self, times):
         """Positions only: (T, n) for an array, (n,) for a scalar."""
@@ -300,3 +511,31 @@ class Trajectory:
             f"duration={self.duration:.6g} s, segments={len(self.breaks) - 1}, "
             f"degree={self.degree})"
         )
+
+
+def sample_reference(trajectory, times):
+    """The plain evaluation :meth:`Trajectory.sample` is checked against (tests only).
+
+    Per derivative, the segment coefficients are gathered per sample time and evaluated by
+    Horner's rule (:func:`polyval_ascending`): simple, and slower by the gathers of
+    (T, n, d + 1) arrays. Same contract as :meth:`Trajectory.sample`, jerks computed at once.
+    """
+    t = np.atleast_1d(np.asarray(times, dtype=float))
+    if t.ndim != 1:
+        raise InvalidInputError(f"times must be a scalar or 1-D, got shape {t.shape}")
+    if not np.isfinite(t).all():
+        raise InvalidInputError("times must be finite (no NaN or inf)")
+    breaks = trajectory.breaks
+    clamped = np.clip(t, breaks[0], breaks[-1])
+    segment = np.clip(np.searchsorted(breaks, clamped, side="right") - 1, 0, len(breaks) - 2)
+    tau = clamped - breaks[segment]
+    values = [polyval_ascending(c[segment], tau)
+              for c in derivative_coefficients_all(trajectory.coefficients)]
+    outside = (t < breaks[0]) | (t > breaks[-1])
+    values[3][outside] = 0.0
+    return Sample(t, *values)
+
+
+def derivative_coefficients_all(coefficients):
+    """The coefficients of orders 0..3 (see :func:`derivative_coefficients`)."""
+    return [coefficients] + [derivative_coefficients(coefficients, order) for order in (1, 2, 3)]

@@ -1,0 +1,129 @@
+"""Every fast path pinned to its plain reference: the same numbers to 1e-12.
+
+Seeded random inputs; the times include the boundary cases of the sampling contract (exactly
+on every break, before the start, after the end, repeated and unsorted times).
+"""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from traj_node.core import InvalidInputError, Trajectory
+from traj_node.core.trajectory import LOOP_SEGMENTS, Sample, sample_reference
+
+TOLERANCE = 1e-12
+
+
+def random_trajectory(rng, segments, joints, degree):
+    breaks = np.concatenate([[rng.uniform(-3, 3)],
+                             rng.uniform(0.05, 1.5, segments)]).cumsum()
+    coefficients = rng.normal(0.0, 1.0, (segments, joints, degree + 1))
+    return Trajectory(breaks, coefficients, [f"j{i}" for i in range(joints)])
+
+
+def boundary_times(rng, trajectory, count):
+    """Sorted times: random ones, every break, and some before the start and after the end."""
+    start, end = trajectory.start_time, trajectory.end_time
+    inside = rng.uniform(start, end, count)
+    outside = [start - 1.0, start - 1e-9, end + 1e-9, end + 2.0]
+    return np.sort(np.concatenate([inside, trajectory.breaks, outside]))
+
+
+def assert_close(actual, expected):
+    scale = 1.0 + np.max(np.abs(expected), initial=0.0)
+    assert_allclose(actual, expected, rtol=TOLERANCE, atol=TOLERANCE * scale)
+
+
+def assert_same_sample(sample, reference):
+    assert_array_equal(sample.t, reference.t)
+    for field in ("positions", "velocities", "accelerations", "jerks"):
+        actual, expected = getattr(sample, field), getattr(reference, field)
+        assert actual.shape == expected.shape, field
+        assert_close(actual, expected)
+
+
+# Segment counts around every layout: one segment, a loop over few, padded blocks for many.
+SHAPES = [(1, 1, 3), (1, 7, 5), (2, 3, 0), (3, 7, 1), (LOOP_SEGMENTS, 7, 3),
+          (LOOP_SEGMENTS + 1, 7, 5), (40, 2, 2), (130, 7, 5)]
+
+
+@pytest.mark.parametrize("segments, joints, degree", SHAPES)
+@pytest.mark.parametrize("order", ["sorted", "unsorted", "repeated"])
+def test_sample_equals_the_horner_reference(segments, joints, degree, order):
+    rng = np.random.default_rng(segments * 100 + joints * 10 + degree)
+    trajectory = random_trajectory(rng, segments, joints, degree)
+    t = boundary_times(rng, trajectory, 500)
+    if order == "unsorted":
+        t = rng.permutation(t)
+    elif order == "repeated":
+        t = rng.choice(t, 300)
+    assert_same_sample(trajectory.sample(t), sample_reference(trajectory, t))
+
+
+@pytest.mark.parametrize("segments, joints, degree", SHAPES)
+def test_values_on_the_breaks_are_the_later_segments_coefficients_exactly(segments, joints,
+                                                                          degree):
+    rng = np.random.default_rng(7 + segments)
+    trajectory = random_trajectory(rng, segments, joints, degree)
+    sample = trajectory.sample(rng.permutation(trajectory.breaks[:-1]))
+    reference = sample_reference(trajectory, sample.t)
+    # At tau = 0 the powers are (1, 0, 0, ...): position c0, velocity c1, acceleration 2 c2.
+    for field in ("positions", "velocities", "accelerations"):
+        assert_array_equal(getattr(sample, field), getattr(reference, field))
+
+
+def test_skewed_sampling_uses_several_blocks_per_segment_and_stays_exact():
+    rng = np.random.default_rng(3)
+    trajectory = random_trajectory(rng, 60, 4, 5)
+    crowded = rng.uniform(trajectory.breaks[10], trajectory.breaks[11], 2000)
+    t = np.concatenate([crowded, trajectory.breaks, [trajectory.end_time + 1.0]])
+    for times in (np.sort(t), rng.permutation(t)):
+        assert_same_sample(trajectory.sample(times), sample_reference(trajectory, times))
+
+
+@pytest.mark.parametrize("segments, joints, degree", SHAPES)
+def test_at_time_equals_the_reference_at_every_kind_of_instant(segments, joints, degree):
+    rng = np.random.default_rng(11 + segments)
+    trajectory = random_trajectory(rng, segments, joints, degree)
+    for t in boundary_times(rng, trajectory, 20):
+        reference = sample_reference(trajectory, t)
+        p, v, a, j = trajectory.at_time(t)
+        for actual, expected in zip((p, v, a, j), (reference.positions, reference.velocities,
+                                                   reference.accelerations, reference.jerks)):
+            assert actual.shape == (joints,)
+            assert_close(actual, expected[0])
+
+
+def test_scalar_and_empty_times_keep_their_shapes():
+    trajectory = random_trajectory(np.random.default_rng(1), 5, 3, 3)
+    one = trajectory.sample(trajectory.breaks[2])
+    assert one.positions.shape == (1, 3) and one.jerks.shape == (1, 3)
+    assert trajectory(trajectory.breaks[2]).shape == (3,)
+    empty = trajectory.sample([])
+    assert empty.positions.shape == (0, 3) and empty.jerks.shape == (0, 3)
+
+
+def test_jerk_is_computed_on_first_access_only_and_zero_outside():
+    trajectory = random_trajectory(np.random.default_rng(2), 4, 2, 3)
+    t = np.array([trajectory.start_time - 1, trajectory.breaks[1], trajectory.end_time + 1])
+    sample = trajectory.sample(t)
+    assert sample._jerks is None
+    first = sample.jerks
+    assert sample.jerks is first
+    assert_array_equal(first[[0, 2]], 0.0)
+    assert_close(first, sample_reference(trajectory, t).jerks)
+
+
+def test_sample_is_read_only_and_takes_jerks_directly():
+    sample = Sample(np.zeros(1), *(np.zeros((1, 2)) for _ in range(4)))
+    assert_array_equal(sample.jerks, 0.0)
+    with pytest.raises(AttributeError):
+        sample.positions = np.ones((1, 2))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_times_are_rejected_on_every_path(bad):
+    trajectory = random_trajectory(np.random.default_rng(4), 3, 2, 3)
+    for call in (trajectory.sample, trajectory.at_time, lambda t: trajectory.sample([0, t])):
+        with pytest.raises(InvalidInputError, match="finite"):
+            call(bad)
