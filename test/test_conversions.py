@@ -1,5 +1,7 @@
 """Messages <-> core objects: exact plan messages, validated goals, setpoints, statuses."""
 
+import re
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -8,7 +10,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from traj_node.core import InvalidInputError, plan
 from traj_node.core.trajectory import Trajectory
 from traj_node.core.online import Setpoint
+from traj_node.core.request import MAX_GOAL_POINTS, MAX_MAGNITUDE, PlanRequest
 from traj_node.ros.conversions import (
+    MAX_GOAL_POSITION,
     SetpointWriter,
     joint_goal_from_msg,
     seconds_to_duration,
@@ -134,6 +138,89 @@ def test_timed_goal_times_and_velocities():
 def test_bad_goals_name_the_field_and_rule(msg, message):
     with pytest.raises(InvalidInputError, match=message):
         joint_goal_from_msg(msg, 10)
+
+
+def exactly(message):
+    """A pytest ``match`` pattern for exactly ``message``."""
+    return f"^{re.escape(message)}$"
+
+
+def test_a_goal_of_max_goal_points_points_is_accepted_one_more_is_rejected():
+    goal = joint_goal_from_msg(goal_msg(["a"], [[0.5]] * MAX_GOAL_POINTS), MAX_GOAL_POINTS)
+    assert goal.positions.shape == (MAX_GOAL_POINTS, 1)
+    with pytest.raises(InvalidInputError, match=exactly(
+            "points has 10001 points: at most max_goal_points = 10000")):
+        joint_goal_from_msg(goal_msg(["a"], [[0.5]] * (MAX_GOAL_POINTS + 1)), MAX_GOAL_POINTS)
+    # The goal the node plans (start state first) fits the core's bound too.
+    request = PlanRequest.create(
+        "cubic", ["a"], [{"positions": [0.0]}] + [{"positions": p} for p in goal.positions])
+    assert len(request.waypoints) == MAX_GOAL_POINTS + 1
+
+
+def timed_goal(count=4, **stamps):
+    times = [0.5 * (k + 1) for k in range(count)]
+    msg = goal_msg(["a"], [[0.1 * k] for k in range(count)], times)
+    for name, (sec, nanosec) in stamps.items():
+        stamp = msg.header.stamp if name == "header" else msg.points[int(name[1:])].time_from_start
+        stamp.sec, stamp.nanosec = sec, nanosec
+    return msg
+
+
+@pytest.mark.parametrize("msg, message", [
+    (timed_goal(p3=(1, 1_000_000_000)),
+     "points[3].time_from_start.nanosec is 1000000000: must be < 1000000000"),
+    (timed_goal(p0=(0, 4_294_967_295)),
+     "points[0].time_from_start.nanosec is 4294967295: must be < 1000000000"),
+    (timed_goal(header=(5, 1_000_000_000)),
+     "header.stamp.nanosec is 1000000000: must be < 1000000000"),
+    # -1 s + 1e9 ns would add up to a zero time: rejected for its sec, not read as untimed.
+    (timed_goal(p2=(-1, 999_999_999)), "points[2].time_from_start.sec is -1: must be >= 0"),
+    (timed_goal(p0=(-2_147_483_648, 0)),
+     "points[0].time_from_start.sec is -2147483648: must be >= 0"),
+    (timed_goal(p1=(2_000_000_000, 0)),
+     "points[1].time_from_start is 2e+09 s: must be <= 1e+09 s"),
+])
+def test_stamps_out_of_their_range_are_rejected_naming_the_field(msg, message):
+    with pytest.raises(InvalidInputError, match=exactly(message)):
+        joint_goal_from_msg(msg, 10)
+
+
+def test_stamps_at_the_edge_of_their_range_are_accepted():
+    msg = timed_goal(2, p0=(0, 999_999_999), p1=(1, 999_999_999), header=(7, 999_999_999))
+    goal = joint_goal_from_msg(msg, 10)
+    assert goal.times.tolist() == [0.999999999, 1.999999999]
+    assert goal.start_stamp == 7.999999999
+    zero_sec = timed_goal(p0=(0, 1))
+    assert joint_goal_from_msg(zero_sec, 10).times[0] == 1e-9
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("positions", 1e5, "points[1].positions[1] (joint 'b') is 100000: |value| must be <= 10000"),
+    ("positions", -10000.5,
+     "points[1].positions[1] (joint 'b') is -10000.5: |value| must be <= 10000"),
+    ("velocities", 2e9,
+     "points[1].velocities[1] (joint 'b') is 2e+09: |value| must be <= 1e+09"),
+    ("accelerations", -1e12,
+     "points[1].accelerations[1] (joint 'b') is -1e+12: |value| must be <= 1e+09"),
+])
+def test_huge_point_values_name_point_joint_and_bound(field, value, message):
+    msg = goal_msg(["a", "b"], [[0, 0], [1, 1]])
+    for point in msg.points:
+        setattr(point, field, [0.0, 0.0] if field != "positions" else point.positions)
+    getattr(msg.points[1], field)[1] = value
+    with pytest.raises(InvalidInputError, match=exactly(message)):
+        joint_goal_from_msg(msg, 10)
+
+
+def test_point_values_at_their_bound_are_accepted():
+    bound = MAX_GOAL_POSITION
+    assert bound == 1e4
+    msg = goal_msg(["a", "b"], [[-bound, bound]])
+    msg.points[0].velocities = [MAX_MAGNITUDE, -MAX_MAGNITUDE]
+    msg.points[0].accelerations = [-MAX_MAGNITUDE, MAX_MAGNITUDE]
+    goal = joint_goal_from_msg(msg, 10)
+    assert goal.positions.tolist() == [[-1e4, 1e4]]
+    assert goal.velocities.tolist() == [[1e9, -1e9]]
 
 
 @pytest.mark.parametrize("setpoint_type", ["joint_state", "joint_trajectory",

@@ -2,6 +2,7 @@
 goes on untouched and still ends at its own goal; the node stays up."""
 
 import math
+import re
 import time
 from pathlib import Path
 
@@ -27,6 +28,32 @@ GOAL = [0.9, -0.9, 1.2]
 
 def final_positions(ros):
     return np.array(ros.setpoints[-1].position)
+
+
+def exactly(message):
+    """A pattern for ``re.search`` that matches exactly ``message``."""
+    return f"^{re.escape(message)}$"
+
+
+def bad_stamps():
+    """Goals whose stamps are outside builtin_interfaces' ranges, with their reasons."""
+    def timed(**stamps):
+        msg = joint_goal(JOINTS, [[0.1 * k] * 3 for k in range(1, 5)], times=[1, 2, 3, 4])
+        for name, (sec, nanosec) in stamps.items():
+            stamp = (msg.header.stamp if name == "header"
+                     else msg.points[int(name[1:])].time_from_start)
+            stamp.sec, stamp.nanosec = sec, nanosec
+        return msg
+
+    return [
+        (timed(p3=(3, 1_000_000_000)), exactly(
+            "points[3].time_from_start.nanosec is 1000000000: must be < 1000000000")),
+        (timed(header=(1, 1_000_000_000)), exactly(
+            "header.stamp.nanosec is 1000000000: must be < 1000000000")),
+        # -1 s + 1e9 ns (or any negative sec) is refused for its sec.
+        (timed(p0=(-1, 999_999_999)), exactly(
+            "points[0].time_from_start.sec is -1: must be >= 0")),
+    ]
 
 
 def bad_goals():
@@ -55,6 +82,9 @@ def bad_goals():
         (some_velocities, "points\\[1\\].velocities is empty: give velocities for every point"),
         (joint_goal(JOINTS, [[0.1, 0.2, 0.3]], velocities=[[5.0, 0.0, 0.0]]),
          "velocit"),
+        (joint_goal(JOINTS, [[0.1, 0.2, 0.3], [0.1, 1e5, 0.3]]), exactly(
+            "points[1].positions[1] (joint 'j2') is 100000: |value| must be <= 10000")),
+        *bad_stamps(),
     ]
 
 
@@ -69,8 +99,6 @@ def test_every_bad_goal_is_rejected_while_the_motion_continues(ros):
         started = time.monotonic()
         verdict = ros.next_status(ros.send(msg))
         assert verdict["state"] == "rejected", (reason, verdict)
-        import re
-
         assert re.search(reason, verdict["reason"]), (reason, verdict["reason"])
         if len(msg.points) > 1000:
             assert time.monotonic() - started < 3.0
@@ -82,6 +110,46 @@ def test_every_bad_goal_is_rejected_while_the_motion_continues(ros):
                    timeout=3, what=f"the stream to end at {GOAL}")
     ids = [s["goal_id"] for s in ros.statuses if s["state"] == "rejected"]
     assert len(set(ids)) == len(cases)  # one status per bad goal, none dropped
+
+
+def test_a_goal_of_max_goal_points_points_is_accepted_one_more_is_rejected(ros):
+    from std_srvs.srv import Trigger
+
+    ros.start_node()
+    count = ros.node.config.max_goal_points
+    assert count == 10000
+    # A slow half-cosine of 0.01 rad on j1 over 10 s (timed: the quintic plans it in < 1 s).
+    positions = [[0.005 * (1 - math.cos(math.pi * (k + 1) / count)), 0.0, 0.0]
+                 for k in range(count)]
+    times = [1e-3 * (k + 1) for k in range(count)]
+    verdict = ros.next_status(ros.send(joint_goal(JOINTS, positions, times=times)), timeout=10)
+    assert verdict["state"] == "accepted", verdict
+    over = ros.next_status(ros.send(joint_goal(JOINTS, positions + [positions[-1]],
+                                               times=times + [10.001])))
+    assert over["state"] == "rejected", over
+    assert over["reason"] == "points has 10001 points: at most max_goal_points = 10000"
+    assert ros.call(Trigger, "traj_node/stop", Trigger.Request()).success
+    ros.wait_state(verdict["goal_id"], "stopped")
+
+
+def test_a_target_beyond_ruckigs_duration_limit_is_rejected_naming_joint_and_limit(ros):
+    ros.start_node()
+    # Within the position bound, but 9000 rad at 1 rad/s is beyond the 7600 s ruckig plans.
+    verdict = ros.next_status(ros.send(joint_goal(JOINTS, [[9000.0, 0.5, 0.0]])))
+    assert verdict["state"] == "rejected", verdict
+    assert verdict["reason"] == (
+        "ruckig found no trajectory: it returned result code -101 (duration limit): the motion "
+        "would last 9000.35 s, more than the 7600 s ruckig plans; joint 'j1' alone needs "
+        "9000.35 s to move from 0 to 9000 at its velocity limit 1")
+    # The goal a 1e5 rad target came in as is refused before any planning, naming its field.
+    far = ros.next_status(ros.send(joint_goal(JOINTS, [[1e5, 0.5, 0.0]])))
+    assert far["reason"] == "points[0].positions[0] (joint 'j1') is 100000: |value| must be " \
+        "<= 10000"
+    # And the node goes on planning.
+    good = ros.next_status(ros.send(joint_goal(JOINTS, [[0.2, 0.0, 0.0]])))
+    assert good["state"] == "accepted", good
+    ros.wait_state(good["goal_id"], "succeeded")
+    ros.wait_final([0.2, 0.0, 0.0])
 
 
 def test_cartesian_goal_without_a_robot_model_is_rejected(ros):

@@ -1,12 +1,20 @@
-"""core/request.py: typed, named errors for partial timing, lone floors and huge magnitudes."""
+"""core/request.py: typed, named errors for partial timing, lone floors, huge magnitudes and
+too many waypoints; ruckig's duration limit named by ruckig_convert."""
 
 import re
 
 import pytest
 
-from traj_node.core.errors import InvalidInputError
+from traj_node.core.errors import InfeasibleError, InvalidInputError
 from traj_node.core.planner import plan
-from traj_node.core.request import MAX_MAGNITUDE, Limits, PlanRequest
+from traj_node.core.request import (
+    MAX_GOAL_POINTS,
+    MAX_MAGNITUDE,
+    MAX_WAYPOINTS,
+    Limits,
+    PlanRequest,
+)
+from traj_node.core.ruckig_convert import RUCKIG_MAX_DURATION_S
 
 
 def one_joint(waypoints, method="cubic", limits=None):
@@ -65,3 +73,62 @@ def test_the_bound_itself_is_accepted():
     request = PlanRequest.from_dict(one_joint([{"positions": [-MAX_MAGNITUDE], "time": 0},
                                                {"positions": [MAX_MAGNITUDE], "time": 1e9}]))
     assert request.positions.tolist() == [[-1e9], [1e9]]
+
+
+def test_a_goal_of_max_goal_points_plus_its_start_fits_one_more_is_rejected():
+    assert (MAX_GOAL_POINTS, MAX_WAYPOINTS) == (10_000, 10_001)
+    start = [{"positions": [0.0]}]
+    goal = [{"positions": [0.001 * k]} for k in range(1, MAX_GOAL_POINTS + 1)]
+    request = PlanRequest.create("cubic", ["a"], start + goal)
+    assert len(request.waypoints) == 10_001
+    assert request.positions[-1].tolist() == [10.0]
+    message = "waypoints has 10002 points: at most 10001 (a start state and 10000 goal points)"
+    with pytest.raises(InvalidInputError, match=f"^{re.escape(message)}$"):
+        PlanRequest.create("cubic", ["a"], start + goal + [{"positions": [0.0]}])
+
+
+THREE = {"method": "ruckig", "joint_names": ["a", "b", "c"],
+         "limits": {"max_velocity": [1.0, 1.0, 1.5], "max_acceleration": [4.0, 4.0, 6.0],
+                    "max_jerk": [40.0, 40.0, 60.0]}}
+
+
+@pytest.mark.parametrize("target, via, message", [
+    # 9000 at 1 rad/s plus the ramps (v/a + a/j = 0.25 + 0.1 s) is 9000.35 s.
+    ([9000.0, 1.0, 0.0], False,
+     "ruckig found no trajectory: it returned result code -101 (duration limit): the motion "
+     "would last 9000.35 s, more than the 7600 s ruckig plans; joint 'a' alone needs "
+     "9000.35 s to move from 0 to 9000 at its velocity limit 1"),
+    ([0.0, 0.0, -12000.0], False,
+     "ruckig found no trajectory: it returned result code -101 (duration limit): the motion "
+     "would last 8000.35 s, more than the 7600 s ruckig plans; joint 'c' alone needs "
+     "8000.35 s to move from 0 to -12000 at its velocity limit 1.5"),
+    ([9000.0, 1.0, 0.0], True,
+     "ruckig found no trajectory on segment 1 (waypoints[1] to waypoints[2]): it returned "
+     "result code -101 (duration limit): the motion would last 8999.35 s, more than the "
+     "7600 s ruckig plans; joint 'a' alone needs 8999.35 s to move from 1 to 9000 at its "
+     "velocity limit 1"),
+])
+def test_a_motion_beyond_ruckigs_duration_limit_names_the_joint_and_the_limit(
+        target, via, message):
+    assert RUCKIG_MAX_DURATION_S == 7600.0
+    waypoints = [{"positions": [0.0, 0.0, 0.0]}, {"positions": target}]
+    if via:
+        waypoints.insert(1, {"positions": [1.0, 0.0, 0.0]})
+    with pytest.raises(InfeasibleError, match=f"^{re.escape(message)}$"):
+        plan(dict(THREE, waypoints=waypoints))
+
+
+def test_ruckigs_duration_limit_is_the_boundary_and_a_long_minimum_duration_is_named():
+    # 7599.6 + 0.35 s is just within the limit and planned; 7599.7 + 0.35 s is not.
+    within = plan(dict(THREE, waypoints=[{"positions": [0.0, 0.0, 0.0]},
+                                         {"positions": [7599.6, 0.0, 0.0]}]))
+    assert within.duration == pytest.approx(7599.95, abs=1e-6)
+    with pytest.raises(InfeasibleError, match=r"would last 7600.05 s, more than the 7600 s"):
+        plan(dict(THREE, waypoints=[{"positions": [0.0, 0.0, 0.0]},
+                                    {"positions": [7599.7, 0.0, 0.0]}]))
+    message = ("ruckig found no trajectory: it returned result code -101 (duration limit): "
+               "the motion would last 8000 s, more than the 7600 s ruckig plans (its minimum "
+               "duration is 8000 s)")
+    with pytest.raises(InfeasibleError, match=f"^{re.escape(message)}$"):
+        plan(dict(THREE, waypoints=[{"positions": [0.0, 0.0, 0.0]},
+                                    {"positions": [1.0, 1.0, 0.0], "time": 8000.0}]))

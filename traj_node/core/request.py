@@ -18,7 +18,11 @@ from .validation import (
     positive_joint_vector,
 )
 
-MAX_WAYPOINTS = 10_000
+# Largest number of points in one goal (the node's max_goal_points tops out here). A request
+# carries the start state as its first waypoint ahead of the goal's points, so the bound on
+# waypoints is one more: a goal of MAX_GOAL_POINTS points plus its start fits.
+MAX_GOAL_POINTS = 10_000
+MAX_WAYPOINTS = MAX_GOAL_POINTS + 1
 # Largest |value| accepted for waypoint positions, velocities, accelerations and times: far
 # beyond any robot, small enough that squares and cubes in the planners stay finite and
 # well above rounding (1e9 s is ~32 years; 1e9 rad or m is meaningless as a joint value).
@@ -213,7 +217,8 @@ class PlanRequest:
             raise InvalidInputError("waypoints is empty: at least a start and a goal are needed")
         if len(waypoints) > MAX_WAYPOINTS:
             raise InvalidInputError(
-                f"waypoints has {len(waypoints)} points: at most {MAX_WAYPOINTS}"
+                f"waypoints has {len(waypoints)} points: at most {MAX_WAYPOINTS} (a start "
+                f"state and {MAX_GOAL_POINTS} goal points)"
             )
         checked = []
         for i, w in enumerate(waypoints):

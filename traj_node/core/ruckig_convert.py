@@ -45,6 +45,14 @@ MERGE_TOLERANCE_S = 1e-12
 ZERO_MOTION_DURATION_S = 1e-9
 
 SYNCHRONIZATIONS = ("time", "phase", "none")
+# Ruckig refuses a motion that would last longer than this (s) with result code -101
+# (ErrorTrajectoryDuration), which its Python binding does not name; only a single DoF
+# without a minimum duration or discrete durations escapes the check. No position bound can
+# rule it out (1e4 rad at 1 rad/s already takes 1e4 s): a motion lasts at least
+# |distance| / max_velocity, so the limit depends on the limits in use. The error names the
+# duration ruckig computed and the joint that needs the longest.
+RUCKIG_MAX_DURATION_S = 7.6e3
+DURATION_LIMIT_CODE = -101
 
 
 def _ruckig():
@@ -228,6 +236,11 @@ class RuckigProblem:
             code = unknown_result_code(error)
             if code is None:
                 raise
+            if code == DURATION_LIMIT_CODE:
+                raise InfeasibleError(
+                    f"ruckig found no trajectory{where}: it returned result code {code} "
+                    f"(duration limit): {self._too_long(start, target)}"
+                ) from None
             raise InfeasibleError(
                 f"ruckig found no trajectory{where}: it returned result code {code}, which "
                 "its Python binding does not name (a calculation error)"
@@ -236,6 +249,27 @@ class RuckigProblem:
             raise InfeasibleError(
                 f"ruckig found no trajectory{where}: {result.name} ({int(result.value)})")
         return self.output
+
+    def _too_long(self, start, target):
+        """Why the motion from ``start`` to ``target`` exceeds ruckig's duration limit: the
+        duration ruckig computed before refusing it, and the joint that needs the longest."""
+        output = self.output
+        duration = float(output.duration)
+        needs = list(output.independent_min_durations)
+        j = int(np.argmax(needs))
+        text = (f"the motion would last {duration:.6g} s, more than the "
+                f"{RUCKIG_MAX_DURATION_S:g} s ruckig plans")
+        if needs[j] > RUCKIG_MAX_DURATION_S:
+            vmax, vmin = self.bounds[0][j], self.bounds[1][j]
+            p0, p1 = float(start[0][j]), float(target[0][j])
+            velocity = vmax if p1 >= p0 else -vmin
+            return (f"{text}; joint '{self.joint_names[j]}' alone needs {needs[j]:.6g} s to "
+                    f"move from {p0:.6g} to {p1:.6g} at its velocity limit {velocity:.6g}")
+        minimum = self.input.minimum_duration
+        if minimum is not None and minimum > RUCKIG_MAX_DURATION_S:
+            return f"{text} (its minimum duration is {minimum:.6g} s)"
+        return (f"{text} (every joint alone needs at most {needs[j]:.6g} s: synchronising "
+                "the joints or rounding to the control period lengthens it)")
 
     def _named(self, error):
         text = " ".join(str(error).replace("[ruckig]", "").split())

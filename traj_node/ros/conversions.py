@@ -14,11 +14,20 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core.errors import InvalidInputError
+from ..core.request import MAX_MAGNITUDE
 from .goal_runner import JointGoal
 
 LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 SETPOINT_MESSAGES = {"joint_state": JointState, "joint_trajectory": JointTrajectory,
                      "float64_multi_array": Float64MultiArray}
+# builtin_interfaces Time and Duration: nanosec is in [0, 1e9).
+NANOSECONDS_PER_SECOND = 1_000_000_000
+# Largest |position| of a goal point, rad or m: some 1600 turns of a revolute joint or 10 km
+# of a prismatic one, beyond any robot. A larger value is a unit or encoding error, named here
+# rather than deep inside a planner. Within it ruckig's own limit still applies: it plans no
+# motion that lasts longer than 7600 s, so a long move at a low velocity limit is refused by
+# the planner with that reason (see ruckig_convert).
+MAX_GOAL_POSITION = 1e4
 
 
 # -- time --------------------------------------------------------------------------------------
@@ -38,14 +47,15 @@ def seconds_to_time(seconds):
 
 
 # -- goals in ----------------------------------------------------------------------------------
-def _point_array(point_index, field, values, count):
-    """(count,) finite floats, or None for an empty field; InvalidInputError otherwise."""
+def _point_array(point_index, field, values, names, bound):
+    """(len(names),) finite floats with |value| <= ``bound``, or None for an empty field;
+    InvalidInputError otherwise."""
     if len(values) == 0:
         return None
     array = np.asarray(values, dtype=float)
-    if array.shape != (count,):
+    if array.shape != (len(names),):
         raise InvalidInputError(
-            f"points[{point_index}].{field} has {array.size} values: expected {count} "
+            f"points[{point_index}].{field} has {array.size} values: expected {len(names)} "
             "(one per joint_names entry)"
         )
     if not np.isfinite(array).all():
@@ -53,7 +63,25 @@ def _point_array(point_index, field, values, count):
         raise InvalidInputError(
             f"points[{point_index}].{field}[{j}] is {array[j]}: must be finite"
         )
+    too_large = np.abs(array) > bound
+    if too_large.any():
+        j = int(np.argmax(too_large))
+        raise InvalidInputError(
+            f"points[{point_index}].{field}[{j}] (joint '{names[j]}') is {array[j]:.6g}: "
+            f"|value| must be <= {bound:.6g}"
+        )
     return array
+
+
+def _check_stamp(stamp, field, allow_negative=True):
+    """InvalidInputError unless ``stamp`` (Time or Duration) has nanosec < 1e9 (and sec >= 0
+    unless ``allow_negative``)."""
+    if not allow_negative and stamp.sec < 0:
+        raise InvalidInputError(f"{field}.sec is {stamp.sec}: must be >= 0")
+    if stamp.nanosec >= NANOSECONDS_PER_SECOND:
+        raise InvalidInputError(
+            f"{field}.nanosec is {stamp.nanosec}: must be < {NANOSECONDS_PER_SECOND}"
+        )
 
 
 def _all_or_none(arrays, field):
@@ -74,7 +102,9 @@ def joint_goal_from_msg(msg, max_points):
 
     All ``time_from_start`` zero -> ``times`` None (the planner times the goal); otherwise
     every time must be > 0 and strictly increasing. A zero header stamp means "now".
-    The point count is checked first so that a huge goal is rejected in O(1).
+    The point count is checked first so that a huge goal is rejected in O(1). Positions are
+    bounded by MAX_GOAL_POSITION, velocities, accelerations and times by the core's
+    MAX_MAGNITUDE, so that each error names the point as the sender numbered it.
     """
     names = list(msg.joint_names)
     if not names:
@@ -89,15 +119,24 @@ def joint_goal_from_msg(msg, max_points):
         raise InvalidInputError(
             f"points has {count} points: at most max_goal_points = {max_points}"
         )
+    _check_stamp(msg.header.stamp, "header.stamp")
     positions, velocities, accelerations, times = [], [], [], []
     for k, point in enumerate(msg.points):
-        p = _point_array(k, "positions", point.positions, len(names))
+        p = _point_array(k, "positions", point.positions, names, MAX_GOAL_POSITION)
         if p is None:
             raise InvalidInputError(f"points[{k}].positions is empty: every point needs them")
         positions.append(p)
-        velocities.append(_point_array(k, "velocities", point.velocities, len(names)))
-        accelerations.append(_point_array(k, "accelerations", point.accelerations, len(names)))
+        velocities.append(_point_array(k, "velocities", point.velocities, names, MAX_MAGNITUDE))
+        accelerations.append(_point_array(k, "accelerations", point.accelerations, names,
+                                          MAX_MAGNITUDE))
+        _check_stamp(point.time_from_start, f"points[{k}].time_from_start",
+                     allow_negative=False)
         times.append(stamp_seconds(point.time_from_start))
+        if times[-1] > MAX_MAGNITUDE:
+            raise InvalidInputError(
+                f"points[{k}].time_from_start is {times[-1]:.9g} s: must be <= "
+                f"{MAX_MAGNITUDE:.6g} s"
+            )
     times = np.array(times)
     if (times == 0).all():
         times = None
