@@ -32,9 +32,12 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
     assert (np.abs(v) <= vmax * (1 + 1e-9)).all()
     assert (np.abs(a) <= amax * (1 + 1e-9)).all()
     # Continuity from one setpoint to the next, retarget included: no jump beyond what the
-    # limits allow in one period.
-    assert (np.abs(np.diff(p, axis=0)) <= vmax * period * (1 + 1e-6)).all()
-    assert (np.abs(np.diff(v, axis=0)) <= amax * period * (1 + 1e-6)).all()
-    assert (np.abs(np.diff(a, axis=0)) <= jmax * period * (1 + 1e-6)).all()
+    # limits allow in the time between them (one period, or whole periods after a skipped
+    # deadline: the stamps say which).
+    steps = np.diff(np.asarray(captured["t"]))[:, None]
+    assert (steps >= period * (1 - 1e-9)).all()
+    assert (np.abs(np.diff(p, axis=0)) <= vmax * steps * (1 + 1e-6)).all()
+    assert (np.abs(np.diff(v, axis=0)) <= amax * steps * (1 + 1e-6)).all()
+    assert (np.abs(np.diff(a, axis=0)) <= jmax * steps * (1 + 1e-6)).all()
     assert np.abs(v).max() > 0.5 * vmax.min()  # it really moved
     assert np.allclose(v[-1], 0.0, atol=1e-9) and np.allclose(a[-1], 0.0, atol=1e-9)

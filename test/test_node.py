@@ -22,10 +22,13 @@ def positions_of(msg):
 
 
 def stream(ros, start=0):
-    """(positions, velocities, accelerations) (T, n) of the recorded one-point trajectories."""
+    """(positions, velocities, accelerations) (T, n) of the recorded one-point trajectories,
+    and their header stamps (T,), s."""
     points = [m.points[0] for m in ros.setpoints[start:]]
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+              for m in ros.setpoints[start:]]
     return (np.array([p.positions for p in points]), np.array([p.velocities for p in points]),
-            np.array([p.accelerations for p in points]))
+            np.array([p.accelerations for p in points]), np.array(stamps))
 
 
 def feed_joint_states(ros, names, positions):
@@ -53,14 +56,19 @@ def start_then_queue(ros, first_target, second_target, delay):
     return node, first, second, stamp
 
 
-def assert_continuous(positions, velocities, accelerations, slack=1.02):
-    """Consecutive setpoints differ by at most limit x period (no jump in p, v or a)."""
+def assert_continuous(positions, velocities, accelerations, stamps, slack=1.02):
+    """Consecutive setpoints differ by at most limit x the time between them (no jump in p, v
+    or a). Each is stamped with the time it is for, a whole number of periods after the last
+    one (more than one where the stream skipped deadlines)."""
+    periods = np.diff(stamps) / PERIOD
+    assert np.abs(periods - np.round(periods)).max() < 0.05, "stamps off the period grid"
+    periods = np.maximum(np.round(periods), 1.0)[:, None]
     for values, limit, label in ((positions, LIMITS["max_velocity"], "position"),
                                  (velocities, LIMITS["max_acceleration"], "velocity"),
                                  (accelerations, LIMITS["max_jerk"], "acceleration")):
-        steps = np.abs(np.diff(values, axis=0)).max(axis=0)
-        bound = np.array(limit) * PERIOD * slack + 1e-9
-        assert (steps <= bound).all(), f"{label} jumps by {steps} > {bound}"
+        steps = np.abs(np.diff(values, axis=0))
+        bound = np.array(limit) * PERIOD * periods * slack + 1e-9
+        assert (steps <= bound).all(), f"{label} jumps by {steps.max(axis=0)} > {bound.min()}"
 
 
 def test_goal_is_planned_published_and_streamed_to_the_goal(ros):
@@ -121,9 +129,9 @@ def test_retarget_mid_motion_keeps_the_stream_continuous(ros):
     ros.wait_state(first["goal_id"], "preempted")
     ros.wait_state(second["goal_id"], "succeeded", timeout=5)
     ros.wait_final([-0.3, 0.2, 0.1])
-    positions, velocities, accelerations = stream(ros, start)
+    positions, velocities, accelerations, stamps = stream(ros, start)
     assert np.abs(velocities).max() > 0.3  # it really moved fast when retargeted
-    assert_continuous(positions, velocities, accelerations)
+    assert_continuous(positions, velocities, accelerations, stamps)
     assert_allclose(positions[-1], [-0.3, 0.2, 0.1], atol=1e-9)
 
 
@@ -161,8 +169,8 @@ def test_stop_is_jerk_limited_and_holds(ros):
         [m.points[0].positions for m in ros.setpoints[-20:]],
         ros.setpoints[-1].points[0].positions, atol=1e-12, rtol=0),
         timeout=3, what="rest after stop")
-    positions, velocities, accelerations = stream(ros, start)
-    assert_continuous(positions, velocities, accelerations)
+    positions, velocities, accelerations, stamps = stream(ros, start)
+    assert_continuous(positions, velocities, accelerations, stamps)
     assert_allclose(velocities[-1], 0.0, atol=1e-9)
     assert (positions[-1] < 0.9).all()       # stopped short of the goal
     assert_allclose(positions[-1], positions[-20], atol=1e-12)  # and holds
@@ -186,8 +194,8 @@ def test_pause_then_resume_reaches_the_goal(ros):
     assert resumed.success, resumed.message
     ros.wait_state(goal["goal_id"], "succeeded", timeout=5)
     ros.wait_final([0.9, -0.9, 0.5])
-    positions, velocities, accelerations = stream(ros, start)
-    assert_continuous(positions, velocities, accelerations)
+    positions, velocities, accelerations, stamps = stream(ros, start)
+    assert_continuous(positions, velocities, accelerations, stamps)
     assert_allclose(positions[-1], [0.9, -0.9, 0.5], atol=1e-9)
     assert ros.states(goal["goal_id"]) == ["accepted", "executing", "paused", "resumed",
                                            "executing", "succeeded"]
@@ -221,7 +229,7 @@ def test_future_stamped_goal_during_motion_takes_over_at_its_stamp(ros):
     ros.wait_final([-0.2, 0.3, 0.0])
     moving = ros.setpoints[start:]
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in moving])
-    positions, velocities, accelerations = stream(ros, start)
+    positions, velocities, accelerations, stamps = stream(ros, start)
     # Until the stamp the first motion went on as planned: the streamed setpoints follow the
     # first goal's published plan (to the ticks' timing jitter), j1 still rising.
     before = stamps < switch - 2 * PERIOD
@@ -234,7 +242,7 @@ def test_future_stamped_goal_during_motion_takes_over_at_its_stamp(ros):
     plan_start = plan.header.stamp.sec + plan.header.stamp.nanosec * 1e-9
     expected = knots.sample(stamps[before] - plan_start).positions
     assert np.abs(positions[before] - expected).max() < 3 * PERIOD * max(LIMITS["max_velocity"])
-    assert_continuous(positions, velocities, accelerations)
+    assert_continuous(positions, velocities, accelerations, stamps)
     assert_allclose(positions[-1], [-0.2, 0.3, 0.0], atol=1e-9)
 
 
@@ -281,7 +289,7 @@ def test_stop_cancels_a_goal_waiting_for_its_stamp(ros):
     from std_srvs.srv import Trigger
 
     node, first, queued, later = start_then_queue(ros, [0.6, 0.0, 0.0], [0.8, 0.8, 0.8], 2.0)
-    assert ros.node.runner.generator._pending is not None  # spliced, not started at rest
+    assert ros.node.runner.generator.pending_switch_times  # spliced, not started at rest
     # The first motion has ended: the last 20 setpoints hold the target exactly.
     ros.spin_until(lambda: len(ros.setpoints) > 20 and all(
         np.array_equal(positions_of(m), [0.6, 0.0, 0.0]) for m in ros.setpoints[-20:]),

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from traj_node.ros import goal_runner
+from traj_node.ros import goal_runner, plan_jobs
 from conftest import JOINTS, LIMITS, joint_goal
 
 # Only a safety net so that a broken test cannot hang the run; no assertion depends on it.
@@ -27,11 +27,11 @@ class BlockedPlanner:
     waits for ``release`` before planning. ``calls`` counts the plans that went through."""
 
     def __init__(self, monkeypatch):
-        self.real = goal_runner.plan
+        self.real = plan_jobs.plan
         self.entered = threading.Event()
         self.release = threading.Event()
         self.calls = 0
-        monkeypatch.setattr(goal_runner, "plan", self)
+        monkeypatch.setattr(plan_jobs, "plan", self)
 
     def __call__(self, request, stretch=False):
         self.entered.set()
@@ -196,7 +196,7 @@ def test_a_stop_or_pause_during_a_retarget_plan_halts_both_goals(monkeypatch, se
     assert states(statuses, first)[-1] == ("stopped" if service == "stop" else "paused")
     if service == "pause":  # the paused goal is the one remembered, and resumes to its target
         assert runner.paused[0] == first
-        monkeypatch.setattr(goal_runner, "plan", planner.real)
+        monkeypatch.setattr(plan_jobs, "plan", planner.real)
         assert runner.resume()[0]
         step_to_rest(runner, steps=1000)
         assert states(statuses, first)[-3:] == ["resumed", "executing", "succeeded"]
@@ -284,7 +284,7 @@ def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):
         planner(request, stretch)
         raise goal_runner.InfeasibleError("no plan")
 
-    monkeypatch.setattr(goal_runner, "plan", failing)
+    monkeypatch.setattr(plan_jobs, "plan", failing)
     worker, result = in_thread(runner.submit_joint_goal, goal(0.5, 0.5, 0.5))
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
     try:
@@ -335,7 +335,7 @@ def test_a_stop_right_after_a_plan_failed_leaves_the_goal_rejected_only(monkeypa
         failed.append(request)
         raise goal_runner.InfeasibleError("no plan")
 
-    monkeypatch.setattr(goal_runner, "plan", failing)
+    monkeypatch.setattr(plan_jobs, "plan", failing)
     served = serve_once_after(lock, lambda: bool(failed), runner.stop)
     rejected = runner.submit_joint_goal(goal(0.5, 0.5, 0.5))
     assert (rejected.state, rejected.reason) == ("rejected", "no plan")
@@ -408,7 +408,8 @@ def threaded(ros):
     (the test clients stay on the harness executor, spun by the test thread)."""
     from traj_node.ros.node import make_executor
 
-    node = ros.start_node(setpoint_type="joint_trajectory")
+    # Plans in the node's process: the tests park the core planner with a monkeypatch.
+    node = ros.start_node(setpoint_type="joint_trajectory", planning_process=False)
     executor = make_executor(context=ros.context)
     executor.add_node(node)  # leaves the harness executor
     done = threading.Event()

@@ -25,6 +25,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from traj_node.core.limits import check_limits
+from traj_node.core.trajectory import Trajectory
 from traj_node.ros import goal_runner
 from conftest import JOINTS, LIMITS, joint_goal
 from test_node_concurrency import states, step_to_rest
@@ -343,9 +344,8 @@ def planar_runner(chain, **overrides):
         max_acceleration=[8.0], max_jerk=[80.0], **overrides)
     options, calls = {}, []
 
-    def plan_poses(positions, poses, resuming):
+    def plan_poses(config, positions, poses, resuming):
         calls.append((np.array(positions), len(poses), resuming))
-        config = runner.config
         result = plan_cartesian_goal(
             chain, positions, poses, cartesian_limits=config.cartesian_limits,
             joint_limits=config.limits, period_s=config.period_s,
@@ -468,10 +468,10 @@ def test_a_pause_while_a_cartesian_resume_is_planned_drops_it_and_keeps_the_goal
     runner, statuses, plan_poses, _, _, goals, held = start_and_pause_cartesian(planar, 1)
     entered, release = threading.Event(), threading.Event()
 
-    def blocking(positions, poses, resuming):
+    def blocking(config, positions, poses, resuming):
         entered.set()
         release.wait(10.0)
-        return plan_poses(positions, poses, resuming)
+        return plan_poses(config, positions, poses, resuming)
 
     runner.paused = runner.paused._replace(plan_poses=blocking)
     result = []
@@ -495,7 +495,7 @@ def test_a_pause_while_a_cartesian_resume_is_planned_drops_it_and_keeps_the_goal
 def test_a_motion_from_rest_without_poses_is_still_not_resumed(planar):
     runner, statuses = make_runner()
     target = np.array([0.3, -0.2, 0.1])
-    path = goal_runner.Trajectory.from_hermite(
+    path = Trajectory.from_hermite(
         [0.0, 1.0], [[0.0, 0.0, 0.0], target], np.zeros((2, 3)), np.zeros((2, 3)),
         joint_names=JOINTS)
     assert runner.submit_from_rest("3", lambda rest: path).state == "accepted"

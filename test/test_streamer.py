@@ -4,6 +4,8 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 import pytest
 
 from traj_node.ros.streamer import SWITCH_INTERVAL_FRACTION, Streamer
@@ -56,6 +58,31 @@ def test_a_late_tick_skips_missed_deadlines_and_counts_them():
         streamer.stop()
     assert streamer.overruns >= 4
     assert streamer.max_lateness_s >= 4 * PERIOD
+
+
+def test_each_tick_knows_its_deadline_and_the_periods_since_the_last_one():
+    """The periods handed to the ticks add up to the deadlines elapsed, skipped ones
+    included, so a tick can sample its motion at the time it is for."""
+    seen = []
+    streamer = None
+
+    def tick():
+        seen.append((streamer.deadline, streamer.periods))
+        if len(seen) == 3:
+            time.sleep(5.5 * PERIOD)
+
+    streamer = Streamer(PERIOD, tick)
+    streamer.start()
+    try:
+        assert wait_for(lambda: len(seen) >= 10)
+    finally:
+        streamer.stop()
+    deadlines = np.array([d for d, _ in seen])
+    periods = np.array([p for _, p in seen])
+    assert periods[3] >= 5 and (periods[:3] == 1).all()
+    # Consecutive deadlines are exactly ``periods`` control periods apart.
+    np.testing.assert_allclose(np.diff(deadlines), periods[1:] * PERIOD, atol=1e-9)
+    assert periods[1:].sum() - (len(periods) - 1) == streamer.overruns
 
 
 def test_start_lowers_the_gil_switch_interval_to_a_fraction_of_the_period():

@@ -3,33 +3,41 @@
 Pure Python (no rclpy, no messages) so that it is testable on its own; the node converts
 messages to :class:`JointGoal` and publishes the :class:`GoalStatus` events it emits.
 
-One lock guards the online generator: goal callbacks (executor thread) and :meth:`step`
-(streaming thread) both take it, each only briefly. Planning happens OUTSIDE the lock, so a
-slow plan never stalls the setpoint stream: while moving, the runner picks a switch time a
-little ahead (``lead``: a few control periods, more when recent plans were slow), plans from
-the state the generator will command then (:meth:`OnlineGenerator.state_at`) and splices the
-plan in at that time, so position, velocity and acceleration stay continuous. A plan that comes
-back after its switch time is re-planned with twice the lead; another change of what the
-generator plays meanwhile (the ``epoch`` changes) makes the runner plan again from the new
-state.
+**One record per goal, one state machine.** Every goal is a :class:`~.goal_state.Goal` whose
+state changes only through :func:`~.goal_state.transition` (received, planning, scheduled,
+active, paused, resuming, and the final states succeeded, preempted, stopped, rejected,
+superseded); the status each change returns is the one published for it, so every goal gets
+exactly one first status (accepted, rejected or superseded) and exactly one final status.
 
-Plans run one at a time (a second lock, held only by planners, serialises goals and resumes
-whatever thread they come from), while :meth:`GoalRunner.stop` and :meth:`GoalRunner.pause`
-never wait for one: a stop or pause that lands while a goal is being planned (or waits to be)
-CANCELS it. The goal is reported ``stopped`` at once (by the stop or pause: its only status)
-and is never started; a resume being planned is dropped, and a pause leaves its goal paused.
-A planning is decided (started, cancelled or failed) and leaves the planner's hands in one
-lock section, so a stop or pause after a goal started meets it running, never as a plan.
-Stop and pause emit their statuses under the lock, like the stream and an acceptance, so the
-statuses are published in the order their transitions happened.
+**Intake.** :meth:`GoalRunner.enqueue_joint_goal` / :meth:`enqueue_cartesian_goal` only
+number the goal and put it in a one-goal slot; the planning thread (:meth:`start`) takes it
+from there. A goal still in the slot when a newer one arrives is ``superseded`` (never
+planned): under a burst of goals the newest is planned, and the intake never falls behind.
 
-Goal states, each emitted once as a :class:`GoalStatus`: ``accepted`` (with the planned
-duration) or ``rejected`` (with the reason); then ``executing``; then ``succeeded``,
-``preempted`` (a newer goal took over), ``stopped`` (~/stop), ``paused`` / ``resumed``.
-A goal spliced in at a later switch time waits in ``queued``; the running goal is reported
-preempted at the switch (by :meth:`step`) if it is still running then, else it succeeds. A
-pause before the switch pauses the queued goal (the running one is reported preempted), so a
-resume drives the newer goal.
+**Planning off the stream.** One lock guards the online generator: the planner, the services
+and :meth:`step` (streaming thread) each take it only briefly. Plans run outside it, in the
+runner's executor (:mod:`.plan_executor`): in the node a worker process, so that a long plan
+cannot hold the interpreter lock the streaming thread needs. While moving, the runner picks a
+switch time a little ahead (``lead``: a few control periods, more when recent plans were
+slow), plans from the state the generator will command then (:meth:`OnlineGenerator.state_at`,
+which includes the splices already pending) and splices the plan in at that time, so position,
+velocity and acceleration stay continuous. A plan that comes back after its switch time is
+re-planned with twice the lead; another change of what the generator plays meanwhile (the
+``epoch`` changes) makes the runner plan again from the new state.
+
+Plans run one at a time, while :meth:`GoalRunner.stop` and :meth:`GoalRunner.pause` never wait
+for one: a stop or pause that lands while a goal is being planned CANCELS it (the executor
+kills the worker's plan) and reports it ``stopped`` (its only status); a resume being planned
+is dropped, and a pause leaves its goal paused. A planning is decided (started, cancelled or
+failed) in one lock section, so a stop or pause after a goal started meets it running.
+Statuses are handed to ``emit`` under the lock, in the order their transitions happened
+(the node queues them for a publisher thread, off the streaming path).
+
+A goal spliced in at a later switch time is ``scheduled``; goals scheduled at earlier switch
+times still play until it (a newer goal switching before them replaces them: preempted). The
+running goal is reported preempted at the switch (by :meth:`step`) if it is still running
+then, else it succeeds. A pause before the switch pauses the newest scheduled goal (the others
+are preempted), so a resume drives the newer goal.
 """
 
 import threading
@@ -40,13 +48,14 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core.errors import InfeasibleError, InvalidInputError, TrajectoryError
-from ..core.limits import extrema
-from ..core.planner import plan
-from ..core.request import PlanRequest
-from ..core.trajectory import Trajectory
+from . import plan_jobs
+from .goal_state import ERROR, OK, WARN, Goal, GoalEvent, GoalState, GoalStatus
+from .plan_executor import InlineExecutor, PlanCancelled
+from .plan_jobs import POSITION_TOLERANCE, expand_trajectory  # noqa: F401 (re-exported)
 
-OK, WARN, ERROR = 0, 1, 2
-POSITION_TOLERANCE = 1e-9
+__all__ = ["GoalRunner", "GoalStatus", "JointGoal", "OK", "WARN", "ERROR",
+           "expand_trajectory"]
+
 # Planning attempts before a goal is rejected as "planning too slow" (the lead doubles each).
 MAX_PLAN_ATTEMPTS = 5
 # Switch-time lead: at least this many control periods, and this multiple of recent plan times.
@@ -55,6 +64,8 @@ LEAD_PLAN_TIME_FACTOR = 2.0
 # joint_states older than this are not used as a start state (a stale message would make the
 # commanded stream jump); the commanded state is kept instead.
 JOINT_STATES_FRESH_S = 0.5
+# Without position limits, a measured position beyond this (rad or m) is not plausible.
+MAX_PLAUSIBLE_POSITION = 1e4
 # A header stamp further ahead than this is rejected (a stamp in the wrong clock or units).
 MAX_START_DELAY_S = 3600.0
 
@@ -75,21 +86,6 @@ class JointGoal:
     accelerations: np.ndarray = None
     times: np.ndarray = None
     start_stamp: float = None
-
-
-@dataclass(frozen=True)
-class GoalStatus:
-    """One event of a goal's life (see the module docstring for the states)."""
-
-    goal_id: str
-    state: str
-    level: int = OK
-    duration: float = None
-    reason: str = ""
-
-    @property
-    def message(self):
-        return f"{self.state}: {self.reason}" if self.reason else self.state
 
 
 @dataclass(frozen=True)
@@ -132,61 +128,77 @@ class _PausedGoal(NamedTuple):
     plan_poses: object = None    # and its planner (GoalRunner.submit_cartesian_goal)
 
 
-@dataclass
-class _ActiveGoal:
-    goal_id: str
-    start_time: float        # generator clock, s
-    end_time: float
-    waypoints: _Waypoints    # N full-joint waypoints of the goal
-    waypoint_times: np.ndarray  # (N,) generator clock time each waypoint is passed
-    executing: bool = False
-    kind: str = "joint"      # "joint" or "cartesian"
-
-
-@dataclass
-class _Planning:
-    """A goal in the planner's hands (planned outside the lock, or waiting for the plan before
-    it); ``cancelled`` is set, under the lock, by a stop or pause that lands meanwhile: the
-    status the planner returns instead of starting it."""
-
-    goal_id: str
-    outcome: str             # "accepted", or "resumed" for a paused goal being re-planned
-    cancelled: GoalStatus = None
-
-
 class GoalRunner:
     """Owns the :class:`~traj_node.core.online.OnlineGenerator` and the goal lifecycle.
 
     :param config: a :class:`~traj_node.ros.parameters.NodeConfig`.
-    :param emit: called with every :class:`GoalStatus` (from either thread).
+    :param emit: called with every :class:`GoalStatus` (under the runner's lock: it must only
+        hand the status on, e.g. to a queue).
     :param ros_now: returns the ROS time (s); maps header stamps onto a new generator's clock
         before its first step (without it, the first step does).
+    :param executor: where plans run (:mod:`.plan_executor`); default in the calling thread.
+    :param on_measurement: called with a reason (str) when joint_states are refused as a
+        start state, and with None when they are plausible again.
+    :param on_plan: called (under the lock, to hand on) with every plan started or scheduled
+        and the ROS-minus-generator clock offset then: ``on_plan(trajectory, offset)``.
     """
 
-    def __init__(self, config, emit, ros_now=None):
+    def __init__(self, config, emit, ros_now=None, executor=None, on_measurement=None,
+                 on_plan=None):
         self.lock = threading.Lock()
         self.emit = emit
         self.ros_now = ros_now
         self.config = config
+        self.executor = executor or InlineExecutor()
+        self.on_measurement = on_measurement
+        self.on_plan = on_plan
         self.generator = None
-        self.measured_positions = None   # (n,) last joint_states, in config joint order
+        self.measured_positions = None   # (n,) last plausible joint_states, in config order
         self.measured_at = None          # time.monotonic() when they arrived
+        self.measurement_problem = None  # why the last joint_states were refused, or None
         self.clock_offset = 0.0          # ROS time - generator time, s (updated every step)
-        self.active = None
-        self.paused = None               # a _PausedGoal (goal_id, remaining, kind, ...)
+        self.active = None               # the Goal whose motion the generator plays
+        self.scheduled = []              # Goals spliced in for later switch times, in order
+        self.paused_goal = None          # the Goal held by a pause (PAUSED or RESUMING)
         self._goal_count = 0
         self.last_trajectory = None      # the latest plan (generator clock), for publishing
-        self.queued = None               # a goal spliced in at a future switch time
-        self._preempted = []             # ids of the goals the last accepted one replaced
         self._epoch = 0                  # bumped by every change of what the generator plays
         self._plan_time_s = 0.0          # recent planning time (decaying maximum), s
         self._planning_lock = threading.Lock()  # held by the one plan in progress, never by
         # stop/pause/step; it is always taken before self.lock, never while holding it
-        self._plans = []                 # the _Planning of every goal in the planner's hands
-        self._resuming = False           # a resume is waiting for or in planning
+        self._plans = []                 # the Goals in the planner's hands
+        self._intake = None              # the one received goal waiting for the planner
+        self._intake_ready = threading.Condition(self.lock)
+        self._planner_thread = None
         self._closed = False             # close(): shutting down, no new motion
         if config.initial_positions is not None:
             self._new_generator(config.initial_positions)
+
+    # -- views ------------------------------------------------------------------------------
+    @property
+    def queued(self):
+        """The next goal scheduled for a later switch time, or None."""
+        return self.scheduled[0] if self.scheduled else None
+
+    @property
+    def paused(self):
+        """What a resume re-plans (a :class:`_PausedGoal`), or None when nothing is paused."""
+        return None if self.paused_goal is None else self.paused_goal.resume
+
+    @paused.setter
+    def paused(self, resume):
+        self.paused_goal.resume = resume
+
+    @property
+    def moving(self):
+        return self.generator is not None and self.generator.working
+
+    def _fire(self, goal, event, reason="", duration=None):
+        """Apply ``event`` to ``goal`` and emit its status, if the transition has one."""
+        status = goal.fire(event, reason, duration)
+        if status is not None:
+            self.emit(status)
+        return status
 
     # -- configuration and state ------------------------------------------------------------
     def _new_generator(self, positions):
@@ -211,122 +223,201 @@ class GoalRunner:
                 self.generator.set_limits(config.limits)
 
     def update_measured(self, names, positions):
-        """Remember measured positions (a JointState's names/positions; extra joints ignored)."""
+        """Remember measured positions (a JointState's names/positions; extra joints ignored)
+        when they are plausible: finite, within the position limits (or
+        :data:`MAX_PLAUSIBLE_POSITION` without limits). Refused ones are reported through
+        ``on_measurement`` and never become a start state."""
         index = {name: i for i, name in enumerate(names)}
         if len(positions) != len(names) or any(n not in index for n in self.config.joint_names):
             return
         measured = np.array([positions[index[n]] for n in self.config.joint_names], dtype=float)
-        if np.isfinite(measured).all():
-            with self.lock:
+        problem = self._implausible(measured)
+        with self.lock:
+            if problem is None:
                 self.measured_positions = measured
                 self.measured_at = time.monotonic()
+            changed = problem != self.measurement_problem
+            self.measurement_problem = problem
+        if changed and self.on_measurement is not None:
+            self.on_measurement(problem)
+
+    def _implausible(self, measured):
+        """Why ``measured`` (n,) cannot be a start state, or None."""
+        names = self.config.joint_names
+        lower, upper = self.config.position_limits.T
+        lower = np.where(np.isinf(lower), -MAX_PLAUSIBLE_POSITION, lower - POSITION_TOLERANCE)
+        upper = np.where(np.isinf(upper), MAX_PLAUSIBLE_POSITION, upper + POSITION_TOLERANCE)
+        bad = ~np.isfinite(measured) | (measured < lower) | (measured > upper)
+        if not bad.any():
+            return None
+        j = int(np.argmax(bad))
+        rule = ("not finite" if not np.isfinite(measured[j]) else
+                f"outside [{lower[j]:.6g}, {upper[j]:.6g}]")
+        return (f"joint_states position of joint '{names[j]}' is {measured[j]:.6g}: {rule}; "
+                "not used as a start state")
 
     def next_goal_id(self):
         with self.lock:
-            self._goal_count += 1
-            return str(self._goal_count)
+            return self._new_id()
 
-    @property
-    def moving(self):
-        return self.generator is not None and self.generator.working
+    def _new_id(self):
+        self._goal_count += 1
+        return str(self._goal_count)
 
     def _start_state(self):
-        """The commanded state; at rest re-synchronised to fresh joint_states (the robot's
-        measured position is where a new motion really starts; a stale one is ignored)."""
-        if not self.moving and self.measured_positions is not None and (
-                time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S):
-            self._new_generator(self.measured_positions)
+        """The commanded state; at rest re-synchronised to fresh, plausible joint_states
+        within ``max_resync_distance`` of it (the robot's measured position is where a new
+        motion really starts; a stale one is ignored; one further away is refused)."""
+        fresh = self.measured_positions is not None and (
+            time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S)
+        if not self.moving and fresh:
+            if self.generator is None:
+                self._new_generator(self.measured_positions)
+            else:
+                gap = np.abs(self.measured_positions - self.generator.state.positions)
+                limit = self.config.max_resync_distance
+                if gap.max() > limit:
+                    j = int(np.argmax(gap))
+                    raise InvalidInputError(
+                        f"joint_states position of joint '{self.config.joint_names[j]}' is "
+                        f"{self.measured_positions[j]:.6g}, {gap[j]:.6g} from the commanded "
+                        f"{self.generator.state.positions[j]:.6g}: more than "
+                        f"max_resync_distance = {limit:g}; the commanded state holds")
+                self._new_generator(self.measured_positions)
         if self.generator is None:
             topic = self.config.joint_states_topic
-            heard = ("nothing received" if self.measured_positions is None else
-                     f"the last message is {time.monotonic() - self.measured_at:.3g} s old "
-                     f"(at most {JOINT_STATES_FRESH_S:g} s)")
+            if self.measured_positions is None:
+                heard = ("nothing received" if self.measurement_problem is None else
+                         f"nothing plausible received ({self.measurement_problem})")
+            else:
+                heard = (f"the last message is {time.monotonic() - self.measured_at:.3g} s old "
+                         f"(at most {JOINT_STATES_FRESH_S:g} s)")
             raise InvalidInputError(
                 f"no start state: {heard} on '{topic}' and initial_positions is not set")
         return self.generator.state
 
+    # -- intake -----------------------------------------------------------------------------
+    def start(self):
+        """Start the planning thread that takes goals from the intake (:meth:`enqueue_...`)."""
+        if self._planner_thread is None:
+            self._planner_thread = threading.Thread(target=self._plan_intake, daemon=True,
+                                                    name="traj_node_goal_planner")
+            self._planner_thread.start()
+        return self
+
+    def enqueue_joint_goal(self, goal):
+        """Number ``goal`` and hand it to the planning thread; returns its id at once. An
+        older goal still waiting there is superseded."""
+        return self._enqueue("joint", goal)
+
+    def enqueue_cartesian_goal(self, poses, plan_poses):
+        """Like :meth:`enqueue_joint_goal` for a Cartesian goal (see
+        :meth:`submit_cartesian_goal`)."""
+        return self._enqueue("cartesian", (tuple(poses), plan_poses))
+
+    def _enqueue(self, kind, request):
+        with self.lock:
+            goal = Goal(self._new_id(), kind, request=request)
+            if self._closed:
+                self._fire(goal, GoalEvent.FAIL, "the node is shutting down: no new motion "
+                           "starts")
+                return goal.goal_id
+            previous, self._intake = self._intake, goal
+            if previous is not None:
+                self._fire(previous, GoalEvent.SUPERSEDE,
+                           f"goal {goal.goal_id} arrived before it was planned")
+            self._intake_ready.notify()
+            return goal.goal_id
+
+    def _plan_intake(self):
+        while True:
+            with self.lock:
+                while self._intake is None and not self._closed:
+                    self._intake_ready.wait()
+                if self._closed:
+                    return
+                goal, self._intake = self._intake, None
+            if goal.kind == "joint":
+                self._submit(goal, lambda: self._start_joint_goal(goal, goal.request))
+            else:
+                poses, plan_poses = goal.request
+                self._submit(goal, lambda: self._start_cartesian(goal, poses, plan_poses))
+
     # -- goals ------------------------------------------------------------------------------
     def submit_joint_goal(self, goal, goal_id=None):
-        """Plan and start ``goal``; emits accepted (and preempted for the previous goal) or
-        rejected. Never raises for a bad goal. Returns the emitted status."""
-        goal_id = goal_id or self.next_goal_id()
-        return self._submit(goal_id, lambda: self._start_joint_goal(goal, goal_id, "accepted"))
+        """Plan and start ``goal`` in this thread; emits accepted (and preempted for the
+        previous goal) or rejected. Never raises for a bad goal. Returns the status."""
+        with self.lock:
+            record = Goal(goal_id or self._new_id(), "joint", request=goal)
+        return self._submit(record, lambda: self._start_joint_goal(record, goal))
 
-    def _submit(self, goal_id, start):
-        """``start()``'s status, or a rejected status (emitted here) when it raises."""
+    def _submit(self, goal, start):
+        """``start()``'s status, or the goal rejected (emitted here) when it raises."""
         try:
             return start()
         except TrajectoryError as error:
-            status = GoalStatus(goal_id, "rejected", ERROR, reason=str(error))
+            reason = str(error)
         except Exception as error:  # a bug must not take the node down; say what happened
-            status = GoalStatus(goal_id, "rejected", ERROR,
-                                reason=f"internal error: {type(error).__name__}: {error}")
-        self.emit(status)
-        return status
+            reason = f"internal error: {type(error).__name__}: {error}"
+        with self.lock:
+            return self._fire(goal, GoalEvent.FAIL, reason) or goal.status
 
-    def _start_joint_goal(self, goal, goal_id, outcome):
+    def _start_joint_goal(self, goal, request):
         """A joint goal through :meth:`_plan_outside_lock`: its points over every joint are
-        checked under the lock, the core plans it outside."""
+        checked under the lock, the executor plans it outside."""
         def prepare(state):
-            points = self._full_points(goal, state.positions)
-            return self._start_time(goal.start_stamp), points
+            points = self._full_points(request, state.positions)
+            return self._start_time(request.start_stamp), points
 
-        def build(state, config, generator, points):
+        def build(state, config, points):
             positions, velocities, accelerations = points
-            method = config.method if goal.times is None else config.timed_method
-            trajectory = self._plan(method, state, positions, velocities, accelerations,
-                                    goal.times, config)
+            method = config.method if request.times is None else config.timed_method
+            trajectory, waypoint_times = self.executor.run(
+                _plan_joint_job, method, state, positions, velocities, accelerations,
+                request.times, config)
             waypoints = _Waypoints(positions, velocities, accelerations,
-                                   timed=goal.times is not None)
-            return trajectory, waypoints, trajectory.waypoint_times[1:]
+                                   timed=request.times is not None)
+            return trajectory, waypoints, waypoint_times
 
-        return self._plan_outside_lock(goal_id, prepare, build, outcome)
+        return self._plan_outside_lock(goal, prepare, build)
 
-    def _plan_outside_lock(self, goal_id, prepare, build, outcome, kind="joint"):
+    def _plan_outside_lock(self, goal, prepare, build):
         """Plan outside the lock, splice in under it (see the module docstring).
 
         ``prepare(state)`` runs under the lock with the commanded state and returns
-        ``(start_time or None, payload)``; ``build(state, config, generator, payload)`` runs
-        outside it from the state the motion will start from and returns ``(trajectory,
-        waypoints (a _Waypoints of N), waypoint_times (N,) on the trajectory's clock)``.
-        ``outcome`` is the status on success ("accepted", or "resumed" when re-planning a
-        paused goal). Raises TrajectoryError for a goal that cannot run. A stop or pause while
-        it plans cancels it: the status they set (already emitted by them) is returned,
-        nothing is started.
-
-        The planning leaves ``self._plans`` in the same lock section that decides its outcome
-        (started, cancelled, or failed): a stop or pause is served either before it (and
-        cancels it) or after it (and meets the started goal, or none), never in between.
+        ``(start_time or None, payload)``; ``build(state, config, payload)`` runs outside it
+        from the state the motion will start from and returns ``(trajectory (at rest at its
+        end, checked), waypoints (a _Waypoints of N), waypoint_times (N,) on the trajectory's
+        clock)``. ``goal`` is RECEIVED (a new goal) or RESUMING (a paused goal re-planned).
+        Raises TrajectoryError for a goal that cannot run. A stop or pause while it plans
+        cancels it: the status they set (already emitted by them) is returned, nothing is
+        started.
         """
-        planning = _Planning(goal_id, outcome)
         with self.lock:
             if self._closed:
                 raise InvalidInputError("the node is shutting down: no new motion starts")
-            self._plans.append(planning)  # a stop or pause from now on cancels it
+            if goal.state is GoalState.RECEIVED:
+                goal.fire(GoalEvent.PLAN)
+            self._plans.append(goal)  # a stop or pause from now on cancels it
         try:
             with self._planning_lock:
-                return self._plan_and_splice(planning, prepare, build, kind)
+                return self._plan_and_splice(goal, prepare, build)
         except BaseException as error:
             with self.lock:
-                if planning in self._plans:  # not yet decided under the lock: it failed
-                    self._plans.remove(planning)
-                cancelled = planning.cancelled
-            if cancelled is not None and isinstance(error, Exception):
-                return cancelled  # a failed plan of a cancelled goal: it is stopped already
+                if goal in self._plans:  # not yet decided under the lock: it failed
+                    self._plans.remove(goal)
+                cancelled = goal.state not in (GoalState.PLANNING, GoalState.RESUMING)
+            if cancelled and isinstance(error, Exception):
+                return goal.outcome or goal.status  # a stop or pause: reported already
             raise
 
-    def _plan_and_splice(self, planning, prepare, build, kind):
+    def _plan_and_splice(self, goal, prepare, build):
         """The attempts of :meth:`_plan_outside_lock` (its planning lock held)."""
-        goal_id, outcome = planning.goal_id, planning.outcome
         lead = None
         for _ in range(MAX_PLAN_ATTEMPTS):
             with self.lock:
-                if planning.cancelled is not None:
-                    self._plans.remove(planning)
-                    return planning.cancelled
-                if outcome == "resumed" and (self.paused is None or self.paused[0] != goal_id):
-                    # It waited for another plan (a goal) that took over, or a stop came.
-                    raise InvalidInputError(f"goal {goal_id} is no longer paused")
+                if self._cancelled(goal):
+                    return goal.outcome or goal.status
                 state = self._start_state()
                 start_time, payload = prepare(state)
                 if lead is None:
@@ -341,21 +432,20 @@ class GoalRunner:
                     if start_time is not None and start_time > switch_time:
                         switch_time = start_time
                     state = self.generator.state_at(switch_time)
-                epoch, config, generator = self._epoch, self.config, self.generator
+                epoch, config = self._epoch, self.config
             began = time.perf_counter()
-            trajectory, waypoints, waypoint_times = build(state, config, generator, payload)
-            # What will really be played: a plan ending in motion gets its stop appended here
-            # (follow/splice then find it at rest), and that brake must stay within the
-            # position limits too.
-            trajectory = generator.ending_at_rest(trajectory)
-            self._check_positions(trajectory, config)
+            try:
+                trajectory, waypoints, waypoint_times = build(state, config, payload)
+            except PlanCancelled:
+                with self.lock:
+                    self._plans.remove(goal)
+                return goal.outcome or goal.status
             elapsed = time.perf_counter() - began
             with self.lock:
                 # A decaying maximum: one slow plan raises the lead, fast ones lower it again.
                 self._plan_time_s = max(elapsed, 0.9 * self._plan_time_s)
-                if planning.cancelled is not None:
-                    self._plans.remove(planning)
-                    return planning.cancelled  # a stop or pause came in: never start it
+                if self._cancelled(goal):
+                    return goal.outcome or goal.status  # a stop or pause: never start it
                 if epoch != self._epoch:
                     continue  # the generator changed meanwhile (a new generator): plan again
                 if switch_time is None:
@@ -370,45 +460,55 @@ class GoalRunner:
                     played = self.generator.splice(trajectory, switch_time)
                 # The plan runs on the generator clock now; its waypoints shift with it.
                 times = np.asarray(waypoint_times) + (played.start_time - trajectory.start_time)
-                status = self._activate(goal_id, played, waypoints, times, outcome, kind,
-                                        switch_time)
                 # Started: no longer the planner's. A stop or pause after this section meets
-                # the running goal, not a planning to cancel (it must not report it "not
-                # started").
-                self._plans.remove(planning)
-                # Under the lock, so that the stream's "executing" cannot overtake "accepted"
-                # (nor a stop's "stopped" come before it).
-                self._emit_accepted(status)
-                return status
+                # the running goal, not a planning to cancel.
+                self._plans.remove(goal)
+                return self._activate(goal, played, waypoints, times, switch_time)
         raise InfeasibleError(
             f"planning did not keep up with the motion: {MAX_PLAN_ATTEMPTS} plans each came "
             f"back after their switch time (last lead {lead:.3f} s)")
 
+    def _cancelled(self, goal):
+        """Under the lock: True (and out of the planner's hands) when a stop, a pause or a
+        newer goal took ``goal`` out of planning."""
+        if goal.state in (GoalState.PLANNING, GoalState.RESUMING):
+            return False
+        self._plans.remove(goal)
+        return True
+
     def _cancel_plans(self, service):
-        """Under the lock: cancel every goal in the planner's hands (each once) for ``service``
-        ("stop" or "pause"); their statuses. A resume cancelled by a pause is ``paused`` (its
-        goal stays paused: not to be reported again), every other one ``stopped``."""
+        """Under the lock: cancel every goal in the planner's hands and the one waiting in the
+        intake, for ``service`` ("stop" or "pause"); the executor's plan is killed. Returns
+        the cancelled goals; a resume cancelled by a pause stays paused (not reported again),
+        every other one is ``stopped``."""
         cancelled = []
-        for planning in self._plans:
-            if planning.cancelled is not None:
-                continue
-            if planning.outcome != "resumed":
-                planning.cancelled = GoalStatus(
-                    planning.goal_id, "stopped", WARN,
-                    reason=f"{service} requested while it was being planned: not started")
+        if self._intake is not None:
+            goal, self._intake = self._intake, None
+            goal.outcome = self._fire(goal, GoalEvent.STOP,
+                                      f"{service} requested before it was planned: not started")
+            cancelled.append(goal)
+        for goal in self._plans:
+            if goal.state is GoalState.RESUMING:
+                reason = f"{service} requested while its resume was being planned"
+                event = GoalEvent.PAUSE if service == "pause" else GoalEvent.STOP
+                status = self._fire(goal, event, reason)
+                goal.outcome = status or GoalStatus(goal.goal_id, "paused", OK, reason=reason)
+            elif goal.state is GoalState.PLANNING:
+                goal.outcome = self._fire(
+                    goal, GoalEvent.STOP,
+                    f"{service} requested while it was being planned: not started")
             else:
-                planning.cancelled = GoalStatus(
-                    planning.goal_id, "paused" if service == "pause" else "stopped",
-                    OK if service == "pause" else WARN,
-                    reason=f"{service} requested while its resume was being planned")
-            cancelled.append(planning.cancelled)
+                continue
+            cancelled.append(goal)
+        if cancelled:
+            self.executor.cancel()
         return cancelled
 
     def reject(self, reason, goal_id=None):
         """Emit a rejected status for a goal that never reached planning (bad message)."""
-        status = GoalStatus(goal_id or self.next_goal_id(), "rejected", ERROR, reason=reason)
-        self.emit(status)
-        return status
+        with self.lock:
+            goal = Goal(goal_id or self._new_id())
+            return self._fire(goal, GoalEvent.FAIL, reason)
 
     def _full_points(self, goal, start_positions):
         """(N, n) positions/velocities/accelerations over every joint; others hold."""
@@ -467,84 +567,45 @@ class GoalRunner:
                 f"{MAX_START_DELAY_S:g} s (a stamp in another clock?)")
         return start
 
-    def _plan(self, method, state, positions, velocities, accelerations, times, config):
-        """Core plan from ``state`` through the goal's points (local time 0)."""
-        timed = times is not None
-        waypoints = [{"positions": state.positions, "velocities": state.velocities,
-                      "accelerations": state.accelerations, "time": 0.0 if timed else None}]
-        for k in range(len(positions)):
-            waypoints.append({
-                "positions": positions[k],
-                "velocities": None if velocities is None else velocities[k],
-                "accelerations": None if accelerations is None else accelerations[k],
-                "time": float(times[k]) if timed else None,
-            })
-        options = {}
-        if timed and method in ("cubic", "quintic"):
-            options["via_velocity"] = "given" if velocities is not None else "continuous"
-        request = PlanRequest.create(method, config.joint_names, waypoints, config.limits,
-                                     options)
-        return plan(request, stretch=timed and config.scale_infeasible_timing)
-
-    def _check_positions(self, trajectory, config=None):
-        """Reject a plan that overshoots a joint's position limits between waypoints."""
-        lower, upper = (config or self.config).position_limits.T
-        if np.isinf(lower).all() and np.isinf(upper).all():
-            return
-        lows, low_times, highs, high_times = extrema(trajectory, "position")
-        for j, name in enumerate(trajectory.joint_names):
-            for value, when, limit, beyond in ((lows[j], low_times[j], lower[j],
-                                                lows[j] < lower[j]),
-                                               (highs[j], high_times[j], upper[j],
-                                                highs[j] > upper[j])):
-                if beyond and abs(value - limit) > POSITION_TOLERANCE:
-                    raise InvalidInputError(
-                        f"planned position of joint '{name}' reaches {value:.6g} at "
-                        f"t = {when - trajectory.start_time:.3f} s: beyond its position limit "
-                        f"{limit:.6g}"
-                    )
-
-    def _activate(self, goal_id, trajectory, waypoints, waypoint_times, outcome="accepted",
-                  kind="joint", switch_time=None):
-        """Make the planned goal the active one (now), or the queued one (``switch_time``: the
-        running goal goes on until then and :meth:`step` reports it preempted at the switch,
-        or succeeded if it ends first). Replaced goals are reported after this goal's status
-        (see :meth:`_emit_accepted`)."""
+    def _activate(self, goal, trajectory, waypoints, waypoint_times, switch_time=None):
+        """Make the planned goal the one played now, or schedule it (``switch_time``: the
+        motion being played, and the goals scheduled before the switch, go on until then;
+        :meth:`step` reports the running goal preempted at the switch, or succeeded if it ends
+        first). Emits accepted (or resumed), then preempted for the goals it replaced."""
         self._epoch += 1
         self.last_trajectory = trajectory
-        new = _ActiveGoal(goal_id, trajectory.start_time, trajectory.end_time,
-                          waypoints, np.asarray(waypoint_times, dtype=float), kind=kind)
+        if self.on_plan is not None:
+            self.on_plan(trajectory, self.clock_offset)
+        goal.start_time, goal.end_time = trajectory.start_time, trajectory.end_time
+        goal.waypoints = waypoints
+        goal.waypoint_times = np.asarray(waypoint_times, dtype=float)
         if switch_time is None:
             replaced = self._take_over()
-            self.active = new
+            self.active = goal
         else:
-            replaced = [goal.goal_id for goal in (self.queued,) if goal is not None]
-            if self.paused is not None:
-                replaced.append(self.paused[0])
-                self.paused = None
-            self.queued = new
-        # A resumed goal replaces its own paused self: nothing to report as preempted.
-        self._preempted = [previous for previous in replaced if previous != goal_id]
-        return GoalStatus(goal_id, outcome, OK, duration=trajectory.duration)
-
-    def _emit_accepted(self, status):
-        self.emit(status)
-        replaced, self._preempted = self._preempted, []
-        for previous in replaced if status.state in ("accepted", "resumed") else ():
-            self.emit(GoalStatus(previous, "preempted", WARN,
-                                 reason=f"goal {status.goal_id} took over"))
+            # The generator dropped the splices pending at or after this switch.
+            replaced = [g for g in self.scheduled if g.start_time >= switch_time - 1e-12]
+            self.scheduled = [g for g in self.scheduled if g not in replaced] + [goal]
+            if self.paused_goal is not None:
+                replaced.append(self.paused_goal)
+                self.paused_goal = None
+        status = self._fire(goal, GoalEvent.PLANNED, duration=trajectory.duration)
+        for previous in replaced:
+            if previous is not goal:  # a resumed goal replaces its own paused self
+                self._fire(previous, GoalEvent.PREEMPT, f"goal {goal.goal_id} took over")
+        return status
 
     def _take_over(self):
-        """The ids of the goals a new motion replaces (running, queued, paused); clears them."""
-        replaced = [goal.goal_id for goal in (self.active, self.queued) if goal is not None]
-        if self.paused is not None:
-            replaced.append(self.paused[0])
-        self.active = self.queued = self.paused = None
+        """The goals a new motion replaces (running, scheduled, paused); clears them."""
+        replaced = [g for g in [self.active] + self.scheduled + [self.paused_goal]
+                    if g is not None]
+        self.active, self.scheduled, self.paused_goal = None, [], None
         return replaced
 
     def submit_from_rest(self, goal_id, plan_from_rest):
         """Start a motion that must begin at rest (Cartesian goals: the path is planned from a
-        standing pose). Never raises for a bad goal; emits and returns its status.
+        standing pose), in this thread with an inline executor (``plan_from_rest`` need not
+        pickle). Never raises for a bad goal; emits and returns its status.
 
         ``plan_from_rest(positions)`` gets the (n,) joint positions the motion will start from
         and returns a Trajectory over a subset of the joints that starts at rest there; a
@@ -554,53 +615,44 @@ class GoalRunner:
         motion starts where that stop comes to rest; at rest it starts at once. A pause holds
         such a motion, but without its poses (:meth:`submit_cartesian_goal`) it cannot resume.
         """
-        return self._submit(goal_id, lambda: self._start_from_rest(
-            goal_id, lambda rest: (plan_from_rest(rest), None), "accepted"))
+        with self.lock:
+            goal = Goal(goal_id, "cartesian")
+        return self._submit(goal, lambda: self._start_from_rest(
+            goal, lambda config, rest, poses, resuming: (plan_from_rest(rest), None)))
 
     def submit_cartesian_goal(self, goal_id, poses, plan_poses):
         """Start a Cartesian goal through ``poses`` (M) like :meth:`submit_from_rest`, and
         remember its poses so that a pause can resume it through those not yet passed.
 
-        ``plan_poses(positions, poses, resuming)`` plans from the (n,) joint positions (at
-        rest) through the poses and returns ``(trajectory, pose_times)``: a Trajectory over a
-        subset of the joints starting at rest there, and the (M,) times on its clock at which
-        it reaches each pose. ``resuming`` is False for the goal, True for a resume (the
-        positions are then where the pause came to rest, near the path:
-        :func:`traj_node.cartesian.goal.plan_cartesian_goal`). It must read the current
-        configuration (blend radius, limits, time law) each time it is called.
+        ``plan_poses(config, positions, poses, resuming)`` plans with ``config`` (the node's
+        configuration when the plan is made: blend radius, limits, time law) from the (n,)
+        joint positions (at rest) through the poses and returns ``(trajectory, pose_times)``:
+        a Trajectory over a subset of the joints starting at rest there, and the (M,) times on
+        its clock at which it reaches each pose. ``resuming`` is False for the goal, True for a
+        resume (the positions are then where the pause came to rest, near the path:
+        :func:`traj_node.cartesian.goal.plan_cartesian_goal`). With a process executor it must
+        pickle (:func:`.plan_jobs.plan_cartesian_poses`).
         """
-        return self._submit(goal_id, lambda: self._start_cartesian(
-            goal_id, tuple(poses), plan_poses, "accepted"))
+        with self.lock:
+            goal = Goal(goal_id, "cartesian")
+        return self._submit(goal, lambda: self._start_cartesian(goal, tuple(poses), plan_poses))
 
-    def _start_cartesian(self, goal_id, poses, plan_poses, outcome):
-        resuming = outcome == "resumed"
-        return self._start_from_rest(goal_id, lambda rest: plan_poses(rest, poses, resuming),
-                                     outcome, poses, plan_poses)
+    def _start_cartesian(self, goal, poses, plan_poses):
+        return self._start_from_rest(goal, plan_poses, poses)
 
-    def _start_from_rest(self, goal_id, plan_from_rest, outcome, poses=None, plan_poses=None):
-        """A motion from rest through :meth:`_plan_outside_lock`. ``plan_from_rest(rest)``
-        returns ``(trajectory, pose_times or None)``; its waypoints are the poses (at their
-        times), else the motion's end."""
-        def build(state, config, generator, _):
-            moving = max(np.abs(state.velocities).max(), np.abs(state.accelerations).max())
-            stop = generator.stopping_trajectory(state) if moving > 1e-9 else None
-            rest = (stop.at_time(stop.end_time)[0] if stop is not None
-                    else np.asarray(state.positions, dtype=float))
-            path, pose_times = plan_from_rest(rest.copy())
-            full = expand_trajectory(path, config.joint_names, rest)
-            full = full.shifted(-full.start_time)
-            if stop is not None:
-                full = Trajectory.concatenate([stop, full.shifted(stop.end_time)],
-                                              method=full.method)
-            if pose_times is None:
-                return full, _Waypoints(full(full.end_time)[None, :]), [full.end_time]
-            # On the clock of ``full``: the path starts where the stop (if any) ends.
-            times = (np.asarray(pose_times, dtype=float) - path.start_time
-                     + (stop.end_time if stop is not None else 0.0))
-            return full, _Waypoints(full(times), poses=poses, plan_poses=plan_poses), times
+    def _start_from_rest(self, goal, plan_poses, poses=None):
+        """A motion from rest through :meth:`_plan_outside_lock`; its waypoints are the poses
+        (at their times), else the motion's end."""
+        resuming = goal.state is GoalState.RESUMING
 
-        return self._plan_outside_lock(goal_id, lambda state: (None, None), build, outcome,
-                                       kind="cartesian")
+        def build(state, config, _):
+            full, positions, times = self.executor.run(
+                plan_jobs.plan_from_rest, state, config, plan_poses, poses, resuming)
+            if poses is None:
+                return full, _Waypoints(positions), times
+            return full, _Waypoints(positions, poses=poses, plan_poses=plan_poses), times
+
+        return self._plan_outside_lock(goal, lambda state: (None, None), build)
 
     # -- services ---------------------------------------------------------------------------
     def close(self):
@@ -609,35 +661,35 @@ class GoalRunner:
         running until :attr:`moving` is False for the brake to be played."""
         with self.lock:
             self._closed = True
-        return self.stop()
+            self._intake_ready.notify_all()
+        result = self.stop()
+        self.executor.close()
+        return result
 
     def stop(self):
-        """Jerk-limited stop; the running (or paused, queued) goal is reported ``stopped``, and
-        a goal being planned is cancelled (``stopped``, never started). Never waits for a plan.
+        """Jerk-limited stop; the running (or paused, scheduled) goals are reported
+        ``stopped``, and a goal being planned or waiting for the planner is cancelled
+        (``stopped``, never started). Never waits for a plan.
 
-        The statuses are emitted under the lock (``emit`` only publishes), so that nothing a
-        later call reports (a resume, the stream's events) can be published before them.
+        The statuses are emitted under the lock (``emit`` only hands them on), so that nothing
+        a later call reports (a resume, the stream's events) can be published before them.
         """
         with self.lock:
-            cancelled = self._cancel_plans("stop")
             replaced = []
             if self.generator is not None:
                 replaced = self._take_over()
                 self._epoch += 1
                 if self.generator.working:
-                    self.generator.stop()  # also cancels a motion spliced in for later
-            elif not cancelled:
-                return False, "nothing to stop: no start state yet"
-            planned = [status.goal_id for status in cancelled]
-            # A paused goal whose resume was being planned is reported once, as cancelled.
+                    self.generator.stop()  # also cancels the motions spliced in for later
             for previous in replaced:
-                if previous not in planned:
-                    self.emit(GoalStatus(previous, "stopped", WARN, reason="stop requested"))
-            for status in cancelled:
-                self.emit(status)
-        notes = [f"stopping goal {', '.join(replaced)}"] if replaced else []
-        notes += [f"goal {goal_id} was being planned: cancelled" for goal_id in planned
-                  if goal_id not in replaced]
+                if previous not in self._plans:  # a resume being planned: reported below
+                    self._fire(previous, GoalEvent.STOP, "stop requested")
+            cancelled = self._cancel_plans("stop")
+            if self.generator is None and not cancelled:
+                return False, "nothing to stop: no start state yet"
+        notes = [f"stopping goal {', '.join(g.goal_id for g in replaced)}"] if replaced else []
+        notes += [f"goal {g.goal_id} was being planned: cancelled" for g in cancelled
+                  if g not in replaced]
         return True, "; ".join(notes) if notes else "at rest: nothing was running"
 
     def pause(self):
@@ -646,18 +698,15 @@ class GoalRunner:
         a resume being planned is dropped and its goal stays paused (not reported again).
         Never waits for a plan.
 
-        The goal paused is the one the motion was heading for: the running goal, or, when a
-        newer goal is queued for its switch time (accepted, not yet started), that newer
-        goal, with all its waypoints; the running goal is then reported ``preempted`` (the
-        newer one took over; its waypoints are not remembered), and a resume drives the newer
-        goal. The statuses are emitted under the lock, like :meth:`stop`'s.
+        The goal paused is the one the motion was heading for: the newest goal scheduled for a
+        later switch time (accepted, not yet started), with all its waypoints, else the
+        running goal; the goals it was to take over from are reported ``preempted`` (their
+        waypoints are not remembered), and a resume drives the newer goal. The statuses are
+        emitted under the lock, like :meth:`stop`'s.
         """
         notes = []
         with self.lock:
-            cancelled = self._cancel_plans("pause")
-            # The goal the motion was heading for: one queued to take over at a later switch
-            # time (accepted: the running goal was going to end there), else the running one.
-            goal = self.queued if self.queued is not None else self.active
+            goal = self.scheduled[-1] if self.scheduled else self.active
             if (goal is not None and self.generator is not None and goal is self.active
                     and not (goal.waypoint_times > self.generator.time + 1e-9).any()):
                 # Every waypoint is passed: only the stop after a final velocity is left. The
@@ -666,30 +715,32 @@ class GoalRunner:
                 self._epoch += 1
                 self.active = None
                 notes.append(f"goal {goal.goal_id} had passed all its waypoints: stopping")
-                self.emit(GoalStatus(goal.goal_id, "succeeded", OK,
-                                     duration=goal.end_time - goal.start_time,
-                                     reason="paused in its final stop: every waypoint passed"))
+                if goal.state is GoalState.SCHEDULED:
+                    self._fire(goal, GoalEvent.START)
+                self._fire(goal, GoalEvent.FINISH,
+                           "paused in its final stop: every waypoint passed")
             elif goal is not None and self.generator is not None:
-                self.paused = _paused_goal(goal, self.generator.time)
-                self.generator.stop()  # also cancels the switch to a goal queued for later
+                superseded = [g for g in [self.active] + self.scheduled
+                              if g is not None and g is not goal]
+                goal.resume = _paused_goal(goal, self.generator.time)
+                self.generator.stop()  # also cancels the switches to goals scheduled later
                 self._epoch += 1
-                superseded = self.active if self.active is not goal else None
-                self.active = self.queued = None
+                self.active, self.scheduled, self.paused_goal = None, [], goal
                 notes.append(f"pausing goal {goal.goal_id}")
-                if superseded is not None:
-                    notes[-1] += f" (queued to take over; goal {superseded.goal_id} preempted)"
-                    self.emit(GoalStatus(superseded.goal_id, "preempted", WARN,
-                                         reason=f"goal {goal.goal_id} took over (paused before "
-                                                "its switch time)"))
-                self.emit(GoalStatus(goal.goal_id, "paused", OK,
-                                     reason=f"{len(self.paused.positions)} waypoint(s) remain"))
-            for status in cancelled:
-                if status.state == "stopped":
-                    notes.append(f"goal {status.goal_id} was being planned: cancelled")
-                    self.emit(status)
-                else:
-                    notes.append(f"goal {status.goal_id} stays paused: its resume was being "
+                for previous in superseded:
+                    notes[-1] += f" (queued to take over; goal {previous.goal_id} preempted)"
+                    self._fire(previous, GoalEvent.PREEMPT,
+                               f"goal {goal.goal_id} took over (paused before its switch "
+                               "time)")
+                self._fire(goal, GoalEvent.PAUSE,
+                           f"{len(goal.resume.positions)} waypoint(s) remain")
+            cancelled = self._cancel_plans("pause")
+            for planned in cancelled:
+                if planned.state is GoalState.PAUSED:
+                    notes.append(f"goal {planned.goal_id} stays paused: its resume was being "
                                  "planned")
+                else:
+                    notes.append(f"goal {planned.goal_id} was being planned: cancelled")
         if not notes:
             return False, "nothing to pause: no goal is running"
         return True, "; ".join(notes)
@@ -717,69 +768,75 @@ class GoalRunner:
         One resume at a time: another while one is planned is refused at once.
         """
         with self.lock:
-            if self.paused is None:
+            goal = self.paused_goal
+            if goal is None:
                 return False, "not paused"
-            paused = self.paused
-            goal_id, kind = paused.goal_id, paused.kind
-            if kind == "cartesian" and paused.plan_poses is None:
-                return False, (f"cannot resume goal {goal_id}: a motion from rest without its "
-                               "poses is not re-planned; send it again (it starts from here)")
-            if self._resuming:
-                return False, f"goal {goal_id} is already being resumed"
-            self._resuming = True
+            paused = goal.resume
+            if paused.kind == "cartesian" and paused.plan_poses is None:
+                return False, (f"cannot resume goal {goal.goal_id}: a motion from rest without "
+                               "its poses is not re-planned; send it again (it starts from "
+                               "here)")
+            if goal.state is GoalState.RESUMING:
+                return False, f"goal {goal.goal_id} is already being resumed"
+            goal.fire(GoalEvent.RESUME)
         try:
-            if kind == "cartesian":
-                status = self._start_cartesian(goal_id, paused.poses, paused.plan_poses,
-                                               "resumed")
+            if paused.kind == "cartesian":
+                status = self._start_cartesian(goal, paused.poses, paused.plan_poses)
             else:
-                goal = JointGoal(tuple(self.config.joint_names), paused.positions,
-                                 paused.velocities, paused.accelerations, paused.times)
-                status = self._start_joint_goal(goal, goal_id, "resumed")
+                request = JointGoal(tuple(self.config.joint_names), paused.positions,
+                                    paused.velocities, paused.accelerations, paused.times)
+                status = self._start_joint_goal(goal, request)
         except TrajectoryError as error:
-            return False, f"cannot resume goal {goal_id}: {error}"
-        finally:
-            with self.lock:
-                self._resuming = False
-        if status.state != "resumed":  # a stop or pause came in while it was planned
-            return False, f"cannot resume goal {goal_id}: {status.reason}"
-        return True, f"resumed goal {goal_id} ({status.duration:.3f} s)"
+            self._resume_failed(goal)
+            return False, f"cannot resume goal {goal.goal_id}: {error}"
+        except BaseException:
+            self._resume_failed(goal)
+            raise
+        if status is None or status.state != "resumed":  # a stop or pause came in meanwhile
+            return False, f"cannot resume goal {goal.goal_id}: {status.reason}"
+        return True, f"resumed goal {goal.goal_id} ({status.duration:.3f} s)"
+
+    def _resume_failed(self, goal):
+        with self.lock:
+            if goal.state is GoalState.RESUMING:
+                goal.fire(GoalEvent.RESUME_FAILED)
 
     # -- streaming --------------------------------------------------------------------------
-    def step(self, ros_now):
+    def step(self, ros_now, periods=1):
         """One control cycle: the next setpoint (or None before a start state exists).
 
         ``ros_now``: the ROS time (s) this setpoint is for, to map header stamps onto the
-        generator clock. Emits executing/succeeded for the active goal.
+        generator clock; ``periods``: control periods elapsed since the last cycle (more than
+        one after missed deadlines: the motion is sampled at its real time). Emits the goals'
+        executing/succeeded/preempted changes.
         """
-        events = []
         with self.lock:
             if self.generator is None:
                 # A first generator starts its clock at 0 about now: map stamps from now on.
                 self.clock_offset = ros_now
                 return None
-            setpoint = self.generator.step()
+            setpoint = self.generator.step(periods)
             self.clock_offset = ros_now - setpoint.time
-            queued = self.queued
-            if queued is not None and setpoint.time >= queued.start_time - 1e-9:
+            while self.scheduled and setpoint.time >= self.scheduled[0].start_time - 1e-9:
+                goal = self.scheduled.pop(0)
                 if self.active is not None:
-                    events.append(GoalStatus(self.active.goal_id, "preempted", WARN,
-                                             reason=f"goal {queued.goal_id} took over"))
-                self.active, self.queued = queued, None
+                    self._fire(self.active, GoalEvent.PREEMPT, f"goal {goal.goal_id} took over")
+                self.active = goal
             goal = self.active
             if goal is not None:
-                if not goal.executing and setpoint.time >= goal.start_time - 1e-9:
-                    goal.executing = True
-                    events.append(GoalStatus(goal.goal_id, "executing", OK,
-                                             duration=goal.end_time - goal.start_time))
+                if goal.state is GoalState.SCHEDULED and setpoint.time >= goal.start_time - 1e-9:
+                    self._fire(goal, GoalEvent.START)
                 if setpoint.time >= goal.end_time - 1e-9:
                     self.active = None
-                    events.append(GoalStatus(goal.goal_id, "succeeded", OK,
-                                             duration=goal.end_time - goal.start_time))
-            # Under the lock (rarely: on a state change), so a stop or a new goal handled by
-            # the executor meanwhile cannot report its status before this one.
-            for event in events:
-                self.emit(event)
+                    self._fire(goal, GoalEvent.FINISH)
         return setpoint
+
+
+def _plan_joint_job(method, state, positions, velocities, accelerations, times, config):
+    """:func:`.plan_jobs.plan_joint` and the plan's waypoint times (N,) (its own clock)."""
+    trajectory = plan_jobs.plan_joint(method, state, positions, velocities, accelerations,
+                                      times, config)
+    return trajectory, trajectory.waypoint_times[1:len(positions) + 1]
 
 
 def _paused_goal(goal, now):
@@ -822,24 +879,3 @@ def _paused_goal(goal, now):
     before = times[first - 1] if first > 0 else goal.start_time
     return _PausedGoal(goal.goal_id, remaining.positions, goal.kind, velocities, accelerations,
                        times[first:] - before)
-
-
-def expand_trajectory(trajectory, joint_names, hold_positions):
-    """``trajectory`` over a subset of ``joint_names`` as one over all of them; the joints
-    it does not name hold ``hold_positions`` (n,) (constant polynomials)."""
-    index = {name: j for j, name in enumerate(trajectory.joint_names)}
-    unknown = [name for name in trajectory.joint_names if name not in joint_names]
-    if unknown:
-        raise InvalidInputError(
-            f"trajectory joint '{unknown[0]}' is not a joint of this node "
-            f"(known: {', '.join(joint_names)})"
-        )
-    source = trajectory.coefficients
-    coefficients = np.zeros((source.shape[0], len(joint_names), source.shape[2]))
-    for j, name in enumerate(joint_names):
-        if name in index:
-            coefficients[:, j, :] = source[:, index[name], :]
-        else:
-            coefficients[:, j, 0] = hold_positions[j]
-    return Trajectory(trajectory.breaks, coefficients, joint_names, method=trajectory.method,
-                      waypoint_times=trajectory.waypoint_times)

@@ -5,17 +5,23 @@ Thin glue: callbacks convert the message (:mod:`.conversions`), hand it to the
 The setpoint stream runs in its own thread (:mod:`.streamer`) on absolute deadlines; the
 runner's lock is the only state shared with the executor threads.
 
-Callback groups, spun by a :class:`~rclpy.executors.MultiThreadedExecutor`
-(:func:`make_executor`) so that a stop never waits for a plan:
+Threads and who owns what:
 
-- ``planning`` (mutually exclusive): ``~/joint_goal`` and ``~/cartesian_goal``, planned one
-  at a time in arrival order (a ruckig via goal takes up to ~60 ms).
-- ``control`` (reentrant): ``~/stop`` and ``~/pause``. They only take the runner's lock for
-  a moment, so they run at once, on a free thread, whatever is being planned; a stop or pause
-  then cancels the goal being planned (see :mod:`.goal_runner`). Resume (``~/pause`` with data
-  false) plans in this group: reentrant, so that a stop or pause is still served while it
-  plans; the runner serialises it with the goals' plans and runs one resume at a time.
-- ``measurement`` (mutually exclusive): ``joint_states``, one reading at a time, in order.
+- the **streaming thread** (:mod:`.streamer`) steps the runner once per control period and
+  publishes the setpoint, stamped with the time it is for;
+- the **planning thread** (:meth:`.GoalRunner.start`) takes goals from the runner's intake and
+  plans them in a **worker process** (:mod:`.plan_executor`; ``planning_process``), so that no
+  plan holds the interpreter lock the stream needs;
+- the **status thread** publishes the statuses and plans the runner hands it, off the
+  streaming path, in the order they happened;
+- callbacks, spun by a :class:`~rclpy.executors.MultiThreadedExecutor` (:func:`make_executor`)
+  in three groups: ``intake`` (mutually exclusive): ``~/joint_goal`` and ``~/cartesian_goal``
+  are converted and handed to the intake, which takes microseconds, so that a burst of goals
+  is drained as fast as it arrives (subscriptions of depth :data:`GOAL_QUEUE_DEPTH`);
+  ``control`` (reentrant): ``~/stop`` and ``~/pause`` only take the runner's lock for a
+  moment, so they run at once whatever is being planned (a stop or pause cancels the plan in
+  progress); resume plans in this group, serialised with the goals' plans by the runner;
+  ``measurement`` (mutually exclusive): ``joint_states``, one reading at a time, in order.
 
 SIGINT and SIGTERM end :func:`main` cleanly: the callbacks still running on the executor's
 threads finish before the nodes are destroyed (:class:`NodeExecutor`).
@@ -25,6 +31,7 @@ traj_node`` on a real install), or ``traj_node sim ...`` for the simulated robot
 """
 
 import functools
+import queue
 import signal
 import sys
 import threading
@@ -37,7 +44,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -45,22 +52,32 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import InvalidInputError, TrajectoryError
 from ..core.planner import method_function
-from ..core.request import Limits
 from . import parameters
 from .conversions import (
     SetpointWriter,
     joint_goal_from_msg,
     poses_from_msg,
+    seconds_to_time,
     status_to_msg,
     trajectory_to_msg,
 )
-from .goal_runner import GoalRunner
+from .goal_runner import GoalRunner, GoalStatus, WARN
+from .plan_executor import InlineExecutor, ProcessExecutor
+from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .streamer import Streamer
 
-STATUS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-# One thread plans a goal, one may plan a resume (waiting for the goal's plan first), one stays
-# free for stop / pause / joint_states (and an in-process simulated robot's short callbacks).
+STATUS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# Goals are kept until the intake takes them: a burst of 200 goals/s for 5 s fits.
+GOAL_QUEUE_DEPTH = 1000
+GOAL_QOS = QoSProfile(depth=GOAL_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE)
+# One thread for the intake, one may plan a resume, one stays free for stop / pause /
+# joint_states (and an in-process simulated robot's short callbacks).
 EXECUTOR_THREADS = 3
+# A ROS clock that moves this far (s) from the monotonic clock has jumped (see TrajNode._tick).
+CLOCK_JUMP_S = 0.05
+# The id under which refused joint_states are reported on ~/status.
+MEASUREMENT_STATUS_ID = "joint_states"
 
 
 class NodeExecutor(MultiThreadedExecutor):
@@ -107,9 +124,13 @@ class TrajNode(Node):
         parameters.declare(self)
         self.config = parameters.make_config(parameters.values(self))
         self.add_on_set_parameters_callback(parameters.on_set_callback(self, self._apply_config))
-        self.runner = GoalRunner(self.config, self._publish_status,
-                                 ros_now=lambda: self.get_clock().now().nanoseconds * 1e-9)
-        self._chain = None
+        self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
+        executor = (ProcessExecutor().start() if self.config.planning_process
+                    else InlineExecutor())
+        self.runner = GoalRunner(self.config, self._outbox.put,
+                                 ros_now=lambda: self.get_clock().now().nanoseconds * 1e-9,
+                                 executor=executor, on_measurement=self._on_measurement,
+                                 on_plan=self._queue_plan)
         self._warm_up()
 
         self.writer = SetpointWriter(self.config.setpoint_type, self.config.joint_names)
@@ -117,14 +138,14 @@ class TrajNode(Node):
         self.trajectory_pub = self.create_publisher(JointTrajectory, "~/joint_trajectory", 10)
         self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS)
         # See the module docstring: goals plan in one group, stop and pause never wait for it.
-        self.planning_group = MutuallyExclusiveCallbackGroup()
+        self.intake_group = MutuallyExclusiveCallbackGroup()
         self.control_group = ReentrantCallbackGroup()
         # joint_states in order: two readings handled at once could store the older one last.
         self.measurement_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, 10,
-                                 callback_group=self.planning_group)
-        self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal, 10,
-                                 callback_group=self.planning_group)
+        self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, GOAL_QOS,
+                                 callback_group=self.intake_group)
+        self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal,
+                                 GOAL_QOS, callback_group=self.intake_group)
         self.create_subscription(JointState, self.config.joint_states_topic,
                                  self._on_joint_states, 10,
                                  callback_group=self.measurement_group)
@@ -132,6 +153,11 @@ class TrajNode(Node):
         self.create_service(SetBool, "~/pause", self._on_pause,
                             callback_group=self.control_group)
 
+        self._stamp_offset = None  # ROS time - time.monotonic(), s (see _tick)
+        self._status_thread = threading.Thread(target=self._publish_outbox, daemon=True,
+                                               name="traj_node_status")
+        self._status_thread.start()
+        self.runner.start()
         self.streamer = Streamer(self.config.period_s, self._tick, on_error=self._on_tick_error,
                                  realtime_priority=self.config.realtime_priority)
         self.streamer.start()
@@ -160,7 +186,7 @@ class TrajNode(Node):
             # The first Cartesian goal would otherwise import the Cartesian modules and parse
             # the URDF while streaming. A bad model is reported now and again with each goal.
             try:
-                self._kinematic_chain()
+                kinematic_chain(self.config)
                 import traj_node.cartesian.goal  # noqa: F401
             except TrajectoryError as error:
                 self.get_logger().error(f"cartesian goals unavailable: {error}")
@@ -173,14 +199,51 @@ class TrajNode(Node):
 
     # -- streaming --------------------------------------------------------------------------
     def _tick(self):
-        now = self.get_clock().now()
-        setpoint = self.runner.step(now.nanoseconds * 1e-9)
+        # The setpoint is for this tick's deadline: stamped with the ROS time then, and the
+        # motion sampled at it (the generator advances by the periods really elapsed). The
+        # deadline maps to ROS time through an offset measured once, so that the stamps lie
+        # on the period grid whenever the ticking thread is preempted; it is measured again
+        # when the ROS clock jumps (a clock set, or simulated time).
+        now = self.get_clock().now().nanoseconds * 1e-9
+        offset = now - time.monotonic()
+        if self._stamp_offset is None or abs(offset - self._stamp_offset) > CLOCK_JUMP_S:
+            self._stamp_offset = offset
+        stamp = self.streamer.deadline + self._stamp_offset
+        setpoint = self.runner.step(stamp, self.streamer.periods)
         if setpoint is not None:
-            self.setpoint_pub.publish(self.writer.write(setpoint, now.to_msg()))
+            self.setpoint_pub.publish(self.writer.write(setpoint, seconds_to_time(stamp)))
 
     def _on_tick_error(self, error):
         self.get_logger().error(f"streaming: {type(error).__name__}: {error}",
                                 throttle_duration_sec=1.0)
+
+    def _publish_outbox(self):
+        """The status thread: publish what the runner handed on, in order, until None."""
+        while True:
+            item = self._outbox.get()
+            if item is None:
+                return
+            try:
+                if isinstance(item, GoalStatus):
+                    self._publish_status(item)
+                else:
+                    self._publish_plan(*item)
+            except Exception as error:  # keep publishing the next ones
+                self.get_logger().error(f"status: {type(error).__name__}: {error}",
+                                        throttle_duration_sec=1.0)
+
+    def _queue_plan(self, trajectory, clock_offset):
+        if self.config.publish_trajectory:
+            self._outbox.put((trajectory, clock_offset))
+
+    def _on_measurement(self, problem):
+        """joint_states refused as a start state (``problem``), or plausible again (None)."""
+        if problem is None:
+            status = GoalStatus(MEASUREMENT_STATUS_ID, "plausible",
+                                reason="joint_states are used as the start state again")
+        else:
+            status = GoalStatus(MEASUREMENT_STATUS_ID, "refused", WARN, reason=problem)
+        self._outbox.put(status)
 
     def _publish_status(self, status):
         self.status_pub.publish(status_to_msg(status, hardware_id=self.get_fully_qualified_name()))
@@ -192,14 +255,7 @@ class TrajNode(Node):
         else:
             self.get_logger().info(text)
 
-    def _publish_plan(self):
-        if not self.config.publish_trajectory:
-            return
-        with self.runner.lock:
-            trajectory = self.runner.last_trajectory
-            offset = self.runner.clock_offset
-        if trajectory is None:
-            return
+    def _publish_plan(self, trajectory, offset):
         self.trajectory_pub.publish(trajectory_to_msg(
             trajectory, self.config.trajectory_period, offset + trajectory.start_time,
             fallback_period_s=self.config.period_s))
@@ -212,20 +268,16 @@ class TrajNode(Node):
         except InvalidInputError as error:
             self.runner.reject(str(error))
             return
-        if self.runner.submit_joint_goal(goal).state == "accepted":
-            self._publish_plan()
+        self.runner.enqueue_joint_goal(goal)
 
     @_guarded
     def _on_cartesian_goal(self, msg):
-        goal_id = self.runner.next_goal_id()
         try:
             poses = self._cartesian_poses(msg)
         except TrajectoryError as error:
-            self.runner.reject(str(error), goal_id)
+            self.runner.reject(str(error))
             return
-        if self.runner.submit_cartesian_goal(goal_id, poses,
-                                             self._plan_cartesian).state == "accepted":
-            self._publish_plan()
+        self.runner.enqueue_cartesian_goal(poses, plan_cartesian_poses)
 
     def _cartesian_poses(self, msg):
         """Check the PoseArray and the robot model now; the goal's poses."""
@@ -238,43 +290,8 @@ class TrajNode(Node):
                 f"header.frame_id is '{msg.header.frame_id}': cartesian goals must be given in "
                 f"base_link '{config.base_link}'")
         poses = poses_from_msg(msg)
-        self._kinematic_chain()
+        kinematic_chain(config)
         return poses
-
-    def _plan_cartesian(self, start_positions, poses, resuming=False):
-        """The LIN sequence through the chain from a standing pose at ``start_positions``
-        (n,) through ``poses``, with the configuration of now: ``(trajectory, pose_times)``.
-        The runner calls it for a goal (after a stop when moving) and, with the poses that
-        remain and ``resuming``, to resume it after a pause (:mod:`.goal_runner`)."""
-        from ..cartesian.goal import plan_cartesian_goal  # lazily: only Cartesian users pay
-
-        config = self.config
-        chain = self._kinematic_chain()
-        columns = [config.joint_names.index(name) for name in chain.joint_names]
-        limits = config.limits
-        subset = Limits(*(None if value is None else value[columns] for value in (
-            limits.max_velocity, limits.max_acceleration, limits.max_jerk,
-            limits.min_velocity, limits.min_acceleration)))
-        result = plan_cartesian_goal(
-            chain, start_positions[columns], poses, cartesian_limits=config.cartesian_limits,
-            joint_limits=subset, period_s=config.period_s, blend_radius=config.blend_radius,
-            time_law=config.cartesian_time_law,
-            scale_infeasible_timing=config.scale_infeasible_timing, resuming=resuming)
-        return result.trajectory, result.pose_times
-
-    def _kinematic_chain(self):
-        if self._chain is None:
-            from ..cartesian.chain import KinematicChain
-
-            chain = KinematicChain.from_urdf(self.config.robot_description,
-                                             self.config.base_link, self.config.tip_link)
-            missing = [name for name in chain.joint_names if name not in self.config.joint_names]
-            if missing:
-                raise InvalidInputError(
-                    f"chain joint '{missing[0]}' ({self.config.base_link} -> "
-                    f"{self.config.tip_link}) is not in joint_names")
-            self._chain = chain
-        return self._chain
 
     def _on_joint_states(self, msg):
         self.runner.update_measured(list(msg.name), list(msg.position))
@@ -293,8 +310,6 @@ class TrajNode(Node):
                 response.success, response.message = self.runner.pause()
             else:
                 response.success, response.message = self.runner.resume()
-                if response.success:
-                    self._publish_plan()
         except Exception as error:
             response.success, response.message = self._service_error(
                 "pause" if request.data else "resume", error)
@@ -306,6 +321,9 @@ class TrajNode(Node):
 
     def destroy_node(self):
         self.streamer.stop()
+        self.runner.close()
+        self._outbox.put(None)
+        self._status_thread.join(1.0)
         return super().destroy_node()
 
 

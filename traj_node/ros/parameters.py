@@ -76,6 +76,13 @@ PARAMETERS = {
                           {"integer_range": [IntegerRange(from_value=0, to_value=99)]}),
     "max_goal_points": (10000, "Largest number of points in one goal.", False,
                         {"integer_range": [IntegerRange(from_value=1, to_value=10000)]}),
+    "max_resync_distance": (0.1, "At rest, joint_states further than this from the commanded "
+                            "position (rad or m, any joint) are not taken as the start state: "
+                            "the goal is rejected and the commanded state holds.", False,
+                            {"floating_point_range": _range(0.0, 1e4)}),
+    "planning_process": (True, "Plan in a worker process, so that planning never holds the "
+                         "interpreter lock the setpoint stream needs (false: in the node's "
+                         "process).", True, {}),
     "max_linear_velocity": (0.25, "Cartesian goals: tip speed limit, m/s.", False,
                             {"floating_point_range": _range(1e-6, 100.0)}),
     "max_linear_acceleration": (1.0, "Cartesian goals: tip acceleration limit, m/s^2.", False,
@@ -112,6 +119,8 @@ class NodeConfig:
     scale_infeasible_timing: bool
     simulate: bool
     max_goal_points: int
+    max_resync_distance: float
+    planning_process: bool
     realtime_priority: int
     cartesian_limits: dict
     blend_radius: float
@@ -218,6 +227,8 @@ def make_config(params):
         scale_infeasible_timing=bool(params["scale_infeasible_timing"]),
         simulate=bool(params["simulate"]),
         max_goal_points=int(params["max_goal_points"]),
+        max_resync_distance=float(params["max_resync_distance"]),
+        planning_process=bool(params["planning_process"]),
         realtime_priority=int(params["realtime_priority"]),
         cartesian_limits={key: float(params[key]) for key in (
             "max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",

@@ -28,6 +28,9 @@ class Streamer:
     ``realtime_priority`` 1..99 asks for SCHED_FIFO (the usual setting on a PREEMPT_RT robot
     PC); whether it was granted is in ``scheduling`` / ``scheduling_error``.
     Counters: ``ticks``, ``overruns`` (deadlines skipped), ``max_lateness_s``.
+    During a tick, ``deadline`` is its deadline (``time.monotonic()`` s) and ``periods`` the
+    control periods since the previous tick's deadline (1, or more after skipped deadlines),
+    so the tick can sample its motion at the time it is for.
     """
 
     def __init__(self, period_s, tick, *, on_error=None, name="traj_node_streamer",
@@ -44,6 +47,8 @@ class Streamer:
         self.ticks = 0
         self.overruns = 0
         self.max_lateness_s = 0.0
+        self.deadline = None
+        self.periods = 1
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
@@ -82,6 +87,7 @@ class Streamer:
         deadline = time.monotonic()
         while not self._stop.is_set():
             deadline += period
+            periods = 1
             delay = deadline - time.monotonic()
             if delay > 0:
                 # No busy-wait tail: measured here, polling the last 100-200 us lowers p99
@@ -94,8 +100,10 @@ class Streamer:
                     skipped = math.floor(lateness / period)
                     self.overruns += skipped
                     deadline += skipped * period
+                    periods += skipped
             if self._stop.is_set():
                 break
+            self.deadline, self.periods = deadline, periods
             try:
                 self.tick()
             except Exception as error:  # keep streaming: a hold setpoint beats silence

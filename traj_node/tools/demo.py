@@ -170,11 +170,12 @@ class Demo:
         with self.lock:
             t, p, v, a = (np.array(x, dtype=float) for x in zip(*self.samples))
         t0 = t[0]
-        # The generator advances exactly one period per setpoint: that is the commanded time
-        # line (the header stamps carry the wall-clock jitter of the stream).
-        uniform = np.arange(len(t)) / RATE_HZ
-        jerks = np.vstack([np.diff(a, axis=0) * RATE_HZ, np.zeros((1, a.shape[1]))])
-        return {"t": uniform, "joint_names": ["j1", "j2", "j3"], "positions": p,
+        # Each setpoint is stamped with the time it is for, on the period grid (a skipped
+        # deadline leaves a gap of whole periods): that is the commanded time line.
+        times = np.round((t - t0) * RATE_HZ) / RATE_HZ
+        steps = np.maximum(np.diff(times), 1.0 / RATE_HZ)[:, None]
+        jerks = np.vstack([np.diff(a, axis=0) / steps, np.zeros((1, a.shape[1]))])
+        return {"t": times, "joint_names": ["j1", "j2", "j3"], "positions": p,
                 "velocities": v, "accelerations": a, "jerks": jerks,
                 "waypoint_times": [m - t0 for m in marks], "method": "traj_node stream"}
 

@@ -1,0 +1,146 @@
+"""Where plans run: in the calling thread (:class:`InlineExecutor`) or in a worker process
+(:class:`ProcessExecutor`), so that planning never holds the interpreter lock the streaming
+thread needs.
+
+A plan in the node's own process competes with the streaming thread for the GIL: ruckig,
+toppra and numpy calls hold it for as long as they run, so a long plan stalls the setpoint
+stream however it is threaded. A worker process has its own interpreter; the node's thread
+that waits for the result blocks in ``recv`` with the GIL released, and only the result
+(a Trajectory: breaks and coefficients) crosses back, pickled.
+
+The worker is forked from a ``forkserver`` that has imported the planner core once, so that a
+new worker is ready in milliseconds: :meth:`ProcessExecutor.cancel` (a stop, a pause,
+shutdown) kills the worker in the middle of a plan, and the next plan starts a fresh one. The
+fork server itself starts from a clean interpreter, never from the node's threads (forking a
+process that runs DDS threads is unsafe).
+"""
+
+import multiprocessing
+import threading
+
+from ..core.errors import InfeasibleError
+
+# Imported once by the fork server, so that every worker starts with them loaded.
+PRELOAD = ["traj_node.ros.plan_jobs"]
+
+
+class PlanCancelled(Exception):
+    """The plan was cancelled (:meth:`ProcessExecutor.cancel`) before it returned."""
+
+
+class InlineExecutor:
+    """Runs each plan in the calling thread (tests, tools; no isolation from the stream)."""
+
+    def run(self, function, *args):
+        return function(*args)
+
+    def cancel(self):
+        """Nothing to cancel: an inline plan finishes; the caller drops its result."""
+
+    def close(self):
+        pass
+
+
+def _serve(connection):
+    """The worker's loop: ``(function, args)`` in, ``(True, result)`` or ``(False, error)``
+    out, until the pipe closes."""
+    while True:
+        try:
+            function, args = connection.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            reply = (True, function(*args))
+        except Exception as error:  # returned to the caller, which raises it there
+            reply = (False, error)
+        try:
+            connection.send(reply)
+        except Exception as error:  # an unpicklable result or error: say what it was
+            connection.send((False, InfeasibleError(
+                f"planning worker could not return its result: {type(error).__name__}: "
+                f"{error}")))
+
+
+class ProcessExecutor:
+    """Runs each plan in a worker process; one plan at a time (callers serialise).
+
+    ``function`` and its arguments must pickle (module-level functions, plain data). Errors
+    raised by the plan are raised again in the caller; a cancelled plan raises
+    :class:`PlanCancelled`; a worker that died raises InfeasibleError.
+    """
+
+    def __init__(self, preload=PRELOAD):
+        self._context = multiprocessing.get_context("forkserver")
+        self._context.set_forkserver_preload(list(preload))
+        self._lock = threading.Lock()     # guards _process/_connection/_cancelled
+        self._process = None
+        self._connection = None
+        self._cancelled = False
+        self._busy = False
+        self._closed = False
+
+    def start(self):
+        """Start the worker now (else the first plan does): its fork server imports the
+        planner core, which takes about a second once per process."""
+        with self._lock:
+            self._ensure_worker()
+        return self
+
+    def _ensure_worker(self):
+        if self._process is None or not self._process.is_alive():
+            if self._connection is not None:
+                self._connection.close()
+            parent, child = self._context.Pipe()
+            process = self._context.Process(target=_serve, args=(child,), daemon=True,
+                                            name="traj_node_planner")
+            process.start()
+            child.close()
+            self._process, self._connection = process, parent
+        return self._connection
+
+    def run(self, function, *args):
+        with self._lock:
+            if self._closed:
+                raise PlanCancelled("the planning worker is closed")
+            connection = self._ensure_worker()
+            process = self._process
+            self._busy, self._cancelled = True, False
+        try:
+            connection.send((function, args))
+            ok, value = connection.recv()
+        except (EOFError, OSError) as error:
+            with self._lock:
+                cancelled = self._cancelled
+            if cancelled:
+                raise PlanCancelled("cancelled while planning") from None
+            raise InfeasibleError(
+                f"planning worker ended unexpectedly ({type(error).__name__}, exit code "
+                f"{process.exitcode})") from None
+        finally:
+            with self._lock:
+                self._busy = False
+        if not ok:
+            raise value
+        return value
+
+    def cancel(self):
+        """Kill the worker when a plan is running in it: the waiting caller gets
+        PlanCancelled at once, and the next plan starts a fresh worker. Never waits for the
+        plan; an idle worker is kept."""
+        with self._lock:
+            if not self._busy or self._process is None:
+                return
+            self._cancelled = True
+            process = self._process
+        process.kill()
+
+    def close(self):
+        with self._lock:
+            self._closed = True
+            process, connection = self._process, self._connection
+            self._process = self._connection = None
+        if process is not None and process.is_alive():
+            process.kill()
+            process.join(1.0)
+        if connection is not None:
+            connection.close()

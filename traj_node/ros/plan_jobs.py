@@ -1,0 +1,182 @@
+"""The plans the goal runner hands to its executor (:mod:`.plan_executor`): module-level
+functions of plain data, so that they run the same in the node's process or in a worker.
+
+Each returns what will really be played: a plan that ends moving gets its jerk-limited stop
+appended, and the whole of it is checked against the joints' position limits.
+"""
+
+import numpy as np
+
+from ..core.errors import InvalidInputError
+from ..core.limits import extrema
+from ..core.planner import plan
+from ..core.request import PlanRequest
+from ..core.trajectory import Trajectory
+
+POSITION_TOLERANCE = 1e-9
+
+_stoppers = {}
+
+
+def _stopper(config):
+    """An OnlineGenerator for ``config``'s joints and limits, used only for its stops (its
+    ruckig problems are built once per configuration and process)."""
+    from ..core.online import OnlineGenerator  # lazily: the node module loads without ruckig
+
+    limits = config.limits
+    key = (tuple(config.joint_names), config.period_s) + tuple(
+        None if value is None else np.asarray(value).tobytes() for value in (
+            limits.max_velocity, limits.max_acceleration, limits.max_jerk,
+            limits.min_velocity, limits.min_acceleration))
+    stopper = _stoppers.get(key)
+    if stopper is None:
+        _stoppers.clear()
+        stopper = _stoppers[key] = OnlineGenerator(
+            config.joint_names, limits, config.period_s, np.zeros(len(config.joint_names)))
+    return stopper
+
+
+def finish(trajectory, config):
+    """``trajectory`` as it will be played: at rest at its end, within the position limits."""
+    trajectory = _stopper(config).ending_at_rest(trajectory)
+    check_positions(trajectory, config)
+    return trajectory
+
+
+def plan_joint(method, state, positions, velocities, accelerations, times, config):
+    """Core plan from ``state`` through a goal's points (N, n) (local time 0), finished.
+
+    ``times`` (N,) after the start, or None for ``method`` to time the goal. A timed cubic or
+    quintic keeps the goal's velocities at the waypoints when it gives them, else makes them
+    continuous.
+    """
+    timed = times is not None
+    waypoints = [{"positions": state.positions, "velocities": state.velocities,
+                  "accelerations": state.accelerations, "time": 0.0 if timed else None}]
+    for k in range(len(positions)):
+        waypoints.append({
+            "positions": positions[k],
+            "velocities": None if velocities is None else velocities[k],
+            "accelerations": None if accelerations is None else accelerations[k],
+            "time": float(times[k]) if timed else None,
+        })
+    options = {}
+    if timed and method in ("cubic", "quintic"):
+        options["via_velocity"] = "given" if velocities is not None else "continuous"
+    request = PlanRequest.create(method, config.joint_names, waypoints, config.limits, options)
+    trajectory = plan(request, stretch=timed and config.scale_infeasible_timing)
+    return finish(trajectory, config)
+
+
+def plan_from_rest(state, config, plan_poses, poses, resuming):
+    """A motion that must begin at rest (Cartesian goals), finished, with its waypoints.
+
+    When ``state`` moves, the jerk-limited stop from it comes first and the path starts where
+    it comes to rest. ``plan_poses(config, rest, poses, resuming)`` gets those (n,) joint
+    positions and returns ``(trajectory over a subset of the joints starting at rest there,
+    pose_times (M,) or None)`` (:func:`plan_cartesian_poses` in the node).
+    Returns ``(trajectory, waypoint_positions (M, n), waypoint_times (M,))`` on the
+    trajectory's clock: at the pose times, or its end when there are none.
+    """
+    moving = max(np.abs(state.velocities).max(), np.abs(state.accelerations).max())
+    stop = _stopper(config).stopping_trajectory(state) if moving > 1e-9 else None
+    rest = (stop.at_time(stop.end_time)[0] if stop is not None
+            else np.asarray(state.positions, dtype=float))
+    path, pose_times = plan_poses(config, rest.copy(), poses, resuming)
+    full = expand_trajectory(path, config.joint_names, rest)
+    full = full.shifted(-full.start_time)
+    if stop is not None:
+        full = Trajectory.concatenate([stop, full.shifted(stop.end_time)], method=full.method)
+    full = finish(full, config)
+    if pose_times is None:
+        times = np.array([full.end_time])
+    else:
+        # On the clock of ``full``: the path starts where the stop (if any) ends.
+        times = (np.asarray(pose_times, dtype=float) - path.start_time
+                 + (stop.end_time if stop is not None else 0.0))
+    return full, np.atleast_2d(full(times)), times
+
+
+def check_positions(trajectory, config):
+    """Reject a plan that overshoots a joint's position limits between waypoints."""
+    lower, upper = config.position_limits.T
+    if np.isinf(lower).all() and np.isinf(upper).all():
+        return
+    lows, low_times, highs, high_times = extrema(trajectory, "position")
+    for j, name in enumerate(trajectory.joint_names):
+        for value, when, limit, beyond in ((lows[j], low_times[j], lower[j],
+                                            lows[j] < lower[j]),
+                                           (highs[j], high_times[j], upper[j],
+                                            highs[j] > upper[j])):
+            if beyond and abs(value - limit) > POSITION_TOLERANCE:
+                raise InvalidInputError(
+                    f"planned position of joint '{name}' reaches {value:.6g} at "
+                    f"t = {when - trajectory.start_time:.3f} s: beyond its position limit "
+                    f"{limit:.6g}"
+                )
+
+
+def expand_trajectory(trajectory, joint_names, hold_positions):
+    """``trajectory`` over a subset of ``joint_names`` as one over all of them; the joints
+    it does not name hold ``hold_positions`` (n,) (constant polynomials)."""
+    index = {name: j for j, name in enumerate(trajectory.joint_names)}
+    unknown = [name for name in trajectory.joint_names if name not in joint_names]
+    if unknown:
+        raise InvalidInputError(
+            f"trajectory joint '{unknown[0]}' is not a joint of this node "
+            f"(known: {', '.join(joint_names)})"
+        )
+    source = trajectory.coefficients
+    coefficients = np.zeros((source.shape[0], len(joint_names), source.shape[2]))
+    for j, name in enumerate(joint_names):
+        if name in index:
+            coefficients[:, j, :] = source[:, index[name], :]
+        else:
+            coefficients[:, j, 0] = hold_positions[j]
+    return Trajectory(trajectory.breaks, coefficients, joint_names, method=trajectory.method,
+                      waypoint_times=trajectory.waypoint_times)
+
+
+def plan_cartesian_poses(config, start_positions, poses, resuming=False):
+    """The LIN sequence through ``poses`` from a standing pose at ``start_positions`` (n,),
+    planned with ``config`` (blend radius, limits, time law): ``(trajectory over the chain's
+    joints, pose_times)``. ``resuming``: re-planning a paused goal from where it came to rest
+    (:func:`traj_node.cartesian.goal.plan_cartesian_goal`)."""
+    from ..cartesian.goal import plan_cartesian_goal  # lazily: only Cartesian users pay
+    from ..core.request import Limits
+
+    chain = kinematic_chain(config)
+    columns = [config.joint_names.index(name) for name in chain.joint_names]
+    limits = config.limits
+    subset = Limits(*(None if value is None else value[columns] for value in (
+        limits.max_velocity, limits.max_acceleration, limits.max_jerk,
+        limits.min_velocity, limits.min_acceleration)))
+    result = plan_cartesian_goal(
+        chain, np.asarray(start_positions)[columns], poses,
+        cartesian_limits=config.cartesian_limits, joint_limits=subset,
+        period_s=config.period_s, blend_radius=config.blend_radius,
+        time_law=config.cartesian_time_law,
+        scale_infeasible_timing=config.scale_infeasible_timing, resuming=resuming)
+    return result.trajectory, result.pose_times
+
+
+_chains = {}
+
+
+def kinematic_chain(config):
+    """The KinematicChain base_link -> tip_link of ``config.robot_description`` (parsed once
+    per process and model); InvalidInputError when a chain joint is not a node joint."""
+    from ..cartesian.chain import KinematicChain
+
+    key = (config.robot_description, config.base_link, config.tip_link)
+    chain = _chains.get(key)
+    if chain is None:
+        chain = KinematicChain.from_urdf(*key)
+        missing = [name for name in chain.joint_names if name not in config.joint_names]
+        if missing:
+            raise InvalidInputError(
+                f"chain joint '{missing[0]}' ({config.base_link} -> {config.tip_link}) is "
+                "not in joint_names")
+        _chains.clear()
+        _chains[key] = chain
+    return chain
