@@ -127,3 +127,89 @@ def test_non_finite_times_are_rejected_on_every_path(bad):
     for call in (trajectory.sample, trajectory.at_time, lambda t: trajectory.sample([0, t])):
         with pytest.raises(InvalidInputError, match="finite"):
             call(bad)
+
+
+# -- Hermite segments: the batched product against the textbook formulas -------------------
+@pytest.mark.parametrize("segments, joints", [(1, 1), (1, 7), (9, 7), (120, 3)])
+@pytest.mark.parametrize("quintic", [False, True])
+def test_batched_hermite_equals_the_formulas(segments, joints, quintic):
+    from traj_node.core.polynomials import hermite_coefficients, hermite_coefficients_reference
+
+    rng = np.random.default_rng(segments + joints + quintic)
+    h = rng.uniform(0.01, 5.0, (segments, 1))
+    states = [rng.normal(0.0, 2.0, (segments, joints)) for _ in range(6 if quintic else 4)]
+    states[2] += 100.0  # p1 far from 0: the map works on the difference, as the formulas do
+    states[0] += 100.0
+    fast = hermite_coefficients(h, *states)
+    slow = hermite_coefficients_reference(h, *states)
+    assert fast.shape == slow.shape and fast.flags.c_contiguous
+    for i in range(fast.shape[-1]):  # each power relative to its own magnitude
+        assert_close(fast[..., i], slow[..., i])
+
+
+def test_hermite_with_other_shapes_takes_the_formulas():
+    from traj_node.core.polynomials import hermite_coefficients, hermite_coefficients_reference
+
+    args = (5.0, [[30.0]], [[0.0]], [[75.0]], [[0.0]])
+    assert_array_equal(hermite_coefficients(*args), hermite_coefficients_reference(*args))
+
+
+# -- Request validation: the plain-list path against the field-by-field checks -------------
+def _waypoint_dicts(rng, count, joints, fields):
+    waypoints = []
+    for k in range(count):
+        w = {"positions": rng.normal(0, 1, joints).tolist()}
+        if "velocities" in fields:
+            w["velocities"] = rng.normal(0, 1, joints)
+        if "accelerations" in fields:
+            w["accelerations"] = list(rng.normal(0, 1, joints))
+        if "time" in fields:
+            w["time"] = float(k) if k % 2 else k  # ints and floats
+        waypoints.append(w)
+    return waypoints
+
+
+@pytest.mark.parametrize("count", [1, 2, 10, 100])
+@pytest.mark.parametrize("fields", [(), ("time",), ("velocities", "time"),
+                                    ("velocities", "accelerations")])
+def test_plain_waypoints_equal_the_checked_ones(count, fields):
+    from traj_node.core.request import PlanRequest, _checked_waypoints, _plain_waypoints
+
+    rng = np.random.default_rng(count)
+    names = ["a", "b", "c"]
+    waypoints = _waypoint_dicts(rng, count, 3, fields)
+    plain = _plain_waypoints(waypoints, 3)
+    checked = _checked_waypoints(waypoints, names)
+    assert plain is not None and len(plain) == len(checked)
+    for fast, slow in zip(plain, checked):
+        for field in ("positions", "velocities", "accelerations"):
+            a, b = getattr(fast, field), getattr(slow, field)
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert_array_equal(a, b)
+        assert fast.time == slow.time and type(fast.time) is type(slow.time)
+    request = PlanRequest.create("cubic", names, waypoints)
+    assert_array_equal(request.positions, np.array([w.positions for w in checked]))
+
+
+@pytest.mark.parametrize("waypoints", [
+    [{"positions": [0.0, np.nan]}, {"positions": [1.0, 2.0]}],
+    [{"positions": [0.0, 1.0], "time": 0.0}, {"positions": [1.0, 2.0], "time": np.inf}],
+    [{"positions": [0.0, 1.0], "time": 1.0}, {"positions": [1.0, 2.0], "time": 1.0}],
+    [{"positions": [0.0, 1.0]}, {"positions": [1.0, 2.0], "time": 1.0}],
+    [{"positions": [0.0, 1.0]}, {"positions": [1.0, 2.0, 3.0]}],
+    [{"positions": [0.0, 2e9]}, {"positions": [1.0, 2.0]}],
+    [{"positions": [0.0, 1.0], "speed": 1}, {"positions": [1.0, 2.0]}],
+    [{"positions": [0.0, 1.0], "time": [0.0]}, {"positions": [1.0, 2.0], "time": [1.0]}],
+    [{"positions": None}, {"positions": [1.0, 2.0]}],
+])
+def test_anything_unusual_leaves_the_plain_path_for_the_checks(waypoints):
+    from traj_node.core.request import PlanRequest, _checked_waypoints, _plain_waypoints
+
+    assert _plain_waypoints(waypoints, 2) is None
+    try:
+        _checked_waypoints(waypoints, ["a", "b"])
+        PlanRequest.create("cubic", ["a", "b"], waypoints)
+    except InvalidInputError:
+        with pytest.raises(InvalidInputError):
+            PlanRequest.create("cubic", ["a", "b"], waypoints)

@@ -20,6 +20,7 @@ shortest scale whose plan exists and passes the exact limit check.
 """
 
 import importlib
+import sys
 
 from .errors import InfeasibleError, InvalidInputError, LimitViolationError
 from .limits import check_limits, required_time_scale
@@ -52,7 +53,9 @@ def method_function(name):
             f"method '{name}' is unknown (known: {', '.join(sorted(METHODS))})"
         )
     module_name, function_name = METHODS[name]
-    return getattr(importlib.import_module(module_name), function_name)
+    # sys.modules first: import_module's own lookup costs more than a plan of a short move.
+    module = sys.modules.get(module_name) or importlib.import_module(module_name)
+    return getattr(module, function_name)
 
 
 def _with_scaled_times(request, factor):

@@ -8,7 +8,66 @@ in ascending powers of the local time :math:`\\tau \\in [0, h]`.
 import numpy as np
 
 
+# Hermite segments as one linear map per segment. With the scaled boundary values
+# y = (p0, v0 h, a0 h^2, Delta, v1 h, a1 h^2) (quintic; cubic: (p0, v0 h, Delta, v1 h)), the
+# coefficients are c_i = sum_m H[i, m] y_m / h^i, the rows of H being the formulas of
+# :func:`hermite_coefficients_reference` (Craig eq. 7.19, Spong eq. 5.9).
+QUINTIC_MAP = np.array([
+    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
+    [0.0, -6.0, -1.5, 10.0, -4.0, 0.5],
+    [0.0, 8.0, 1.5, -15.0, 7.0, -1.0],
+    [0.0, -3.0, -0.5, 6.0, -3.0, 0.5],
+])
+CUBIC_MAP = np.array([
+    [1.0, 0.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0, 0.0],
+    [0.0, -2.0, 3.0, -1.0],
+    [0.0, 1.0, -2.0, 1.0],
+])
+# Power of h in G[i, m] = H[i, m] h^(s_m - i), s the power of h in y_m.
+QUINTIC_POWERS = np.array([0, 1, 2, 0, 1, 2])[None, :] - np.arange(6)[:, None]
+CUBIC_POWERS = np.array([0, 1, 0, 1])[None, :] - np.arange(4)[:, None]
+
+
 def hermite_coefficients(h, p0, v0, p1, v1, a0=None, a1=None):
+    """Cubic (without accelerations) or quintic (with) Hermite segment coefficients.
+
+    The formulas of :func:`hermite_coefficients_reference`, evaluated for the usual shapes
+    (``h`` (K, 1), states (K, n)) as one batched product: per segment the (d + 1, d + 1)
+    matrix :math:`G_k = H \\circ h_k^{E}` maps the unscaled boundary values
+    :math:`(p_0, v_0, a_0, \\Delta, v_1, a_1)` of every joint to its coefficients. Other
+    shapes (scalars, any broadcasting) take the reference formulas. Same result to rounding.
+    """
+    h = np.asarray(h, dtype=float)
+    p0, v0, p1, v1 = (np.asarray(x, dtype=float) for x in (p0, v0, p1, v1))
+    if a0 is None and a1 is None:
+        states, matrix, powers = (p0, v0, p1 - p0, v1), CUBIC_MAP, CUBIC_POWERS
+    else:
+        a0 = np.zeros_like(p0) if a0 is None else np.asarray(a0, dtype=float)
+        a1 = np.zeros_like(p0) if a1 is None else np.asarray(a1, dtype=float)
+        states, matrix, powers = (p0, v0, a0, p1 - p0, v1, a1), QUINTIC_MAP, QUINTIC_POWERS
+    shape = p0.shape
+    if len(shape) != 2 or h.shape != (shape[0], 1) or len(
+            {x.shape for x in states} | {p1.shape}) != 1:
+        return hermite_coefficients_reference(h, p0, v0, p1, v1, a0, a1)
+    return hermite_batched(h, states, matrix, powers)
+
+
+def hermite_batched(h, states, matrix, powers):
+    """The batched product of :func:`hermite_coefficients` for checked shapes.
+
+    ``h`` (K, 1); ``states`` the (K, n) boundary values in the order of ``matrix``'s
+    columns, :math:`(p_0, v_0, [a_0,] \\Delta, v_1[, a_1])`; returns (K, n, d + 1).
+    """
+    values = np.array(states)                     # (d + 1, K, n)
+    maps = matrix * h[:, :, None] ** powers       # (K, d + 1, d + 1)
+    coefficients = np.matmul(maps, values.transpose(1, 0, 2))  # (K, d + 1, n)
+    return np.ascontiguousarray(coefficients.transpose(0, 2, 1))
+
+
+def hermite_coefficients_reference(h, p0, v0, p1, v1, a0=None, a1=None):
     """Cubic (without accelerations) or quintic (with) Hermite segment coefficients.
 
     Cubic, from :math:`q(0)=p_0, \\dot q(0)=v_0, q(h)=p_1, \\dot q(h)=v_1` (Spong eq. 5.9):

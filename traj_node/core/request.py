@@ -107,6 +107,10 @@ class Limits:
         return None if self.max_acceleration is None else -self.max_acceleration
 
 
+# Shared by every request without limits (a frozen Limits of Nones cannot change).
+NO_LIMITS = Limits()
+
+
 @dataclass(frozen=True)
 class Waypoint:
     """One waypoint: positions (n,), optional velocities/accelerations (n,) and time (s)."""
@@ -220,51 +224,18 @@ class PlanRequest:
                 f"waypoints has {len(waypoints)} points: at most {MAX_WAYPOINTS} (a start "
                 f"state and {MAX_GOAL_POINTS} goal points)"
             )
-        checked = []
-        for i, w in enumerate(waypoints):
-            if isinstance(w, Waypoint):
-                w = {"positions": w.positions, "velocities": w.velocities,
-                     "accelerations": w.accelerations, "time": w.time}
-            if not isinstance(w, dict):
-                raise InvalidInputError(f"waypoints[{i}] must be a mapping, got {w!r}")
-            unknown = sorted(set(w) - {"positions", "velocities", "accelerations", "time"})
-            if unknown:
-                raise InvalidInputError(
-                    f"waypoints[{i}].{unknown[0]} is not a waypoint field "
-                    "(known: positions, velocities, accelerations, time)"
-                )
-            if w.get("positions") is None:
-                raise InvalidInputError(f"waypoints[{i}].positions is missing")
+        checked = _plain_waypoints(waypoints, n)
+        plain = checked is not None
+        if not plain:
+            checked = _checked_waypoints(waypoints, names)
+        return cls._finish(method, names, checked, limits, options, times_checked=plain)
 
-            def vector(key):
-                value = w.get(key)
-                if value is None:
-                    return None
-                array = finite_array(value, f"waypoints[{i}].{key}", ndim=1)
-                if array.shape != (n,):
-                    raise InvalidInputError(
-                        f"waypoints[{i}].{key} has {array.size} values: expected {n} "
-                        f"(one per joint of {names})"
-                    )
-                too_large = np.abs(array) > MAX_MAGNITUDE
-                if too_large.any():
-                    j = int(np.argmax(too_large))
-                    raise InvalidInputError(
-                        f"waypoints[{i}].{key} of joint '{names[j]}' is {array[j]:.6g}: "
-                        f"|value| must be <= {MAX_MAGNITUDE:.0e}"
-                    )
-                return array
+    @classmethod
+    def _finish(cls, method, names, checked, limits, options, *, times_checked=False):
+        """The request from checked waypoints: timing rules, limits and options.
 
-            time = w.get("time")
-            if time is not None:
-                time = float(finite_array(time, f"waypoints[{i}].time", ndim=0))
-                if abs(time) > MAX_MAGNITUDE:
-                    raise InvalidInputError(
-                        f"waypoints[{i}].time is {time:.6g}: |time| must be <= "
-                        f"{MAX_MAGNITUDE:.0e} s"
-                    )
-            checked.append(Waypoint(vector("positions"), vector("velocities"),
-                                    vector("accelerations"), time))
+        ``times_checked``: every waypoint or none has a time, increasing (the plain path).
+        """
         timed = [w.time is not None for w in checked]
         # All or none; only the first may be left out (it then defaults to 0).
         if any(timed) and not all(timed[1:]):
@@ -275,10 +246,10 @@ class PlanRequest:
         if all(timed[1:]) and len(checked) > 1 and checked[0].time is None:
             first = checked[0]
             checked[0] = Waypoint(first.positions, first.velocities, first.accelerations, 0.0)
-        if len(checked) > 1 and checked[0].time is not None:
+        if len(checked) > 1 and checked[0].time is not None and not times_checked:
             increasing_times([w.time for w in checked], "waypoints[*].time")
         if limits is None:
-            limits = Limits()
+            limits = NO_LIMITS
         elif isinstance(limits, dict):
             known = {"max_velocity", "max_acceleration", "max_jerk", "min_velocity",
                      "min_acceleration"}
@@ -312,3 +283,110 @@ class PlanRequest:
             raise InvalidInputError(f"options must be a mapping, got {options!r}")
         return cls.create(data["method"], data["joint_names"], data["waypoints"],
                           data.get("limits"), options)
+
+
+_WAYPOINT_FIELDS = frozenset(("positions", "velocities", "accelerations", "time"))
+
+
+def _plain_waypoints(waypoints, n):
+    """The Waypoints of a well-formed list in a few array operations, or None.
+
+    Well-formed: every waypoint a dict of known fields with ``positions``; ``velocities``,
+    ``accelerations`` and ``time`` each given by every waypoint or by none; each field
+    stacking to (N, n) (times to (N,), strictly increasing) of finite values within
+    MAX_MAGNITUDE. Anything else returns None and :func:`_checked_waypoints` checks field
+    by field, naming the culprit: this path accepts only what that one accepts, with the
+    same values.
+    """
+    count = len(waypoints)
+    given = set()
+    for w in waypoints:
+        if type(w) is not dict:
+            return None
+        given.update(w)
+    if not given <= _WAYPOINT_FIELDS or "positions" not in given:
+        return None
+    columns = {}
+    if "time" in given:
+        times = [w.get("time") for w in waypoints]
+        # Plain Python numbers (most requests): checked without building an array.
+        if count <= 64 and all(type(x) is float or type(x) is int for x in times):
+            times = [float(x) for x in times]
+            if not (all(-MAX_MAGNITUDE <= x <= MAX_MAGNITUDE for x in times)
+                    and all(a < b for a, b in zip(times, times[1:]))):
+                return None
+            columns["time"] = times
+    try:
+        for key in given:
+            if key in columns:
+                continue
+            array = np.asarray([w.get(key) for w in waypoints], dtype=float)
+            # One test for NaN, inf and magnitude: a NaN maximum compares false.
+            if array.shape != ((count,) if key == "time" else (count, n)) or not (
+                    np.abs(array).max() <= MAX_MAGNITUDE):
+                return None
+            columns[key] = array
+    except (TypeError, ValueError):  # ragged, None among numbers, not numbers
+        return None
+    positions = columns["positions"]
+    velocities = columns.get("velocities")
+    accelerations = columns.get("accelerations")
+    times = columns.get("time")
+    if isinstance(times, np.ndarray):
+        if count > 1 and not (times[1:] > times[:-1]).all():
+            return None
+        times = times.tolist()
+    return [Waypoint(positions[i], None if velocities is None else velocities[i],
+                     None if accelerations is None else accelerations[i],
+                     None if times is None else times[i]) for i in range(count)]
+
+
+def _checked_waypoints(waypoints, names):
+    """The Waypoints, each field checked in turn (the error names waypoint, field, joint)."""
+    n = len(names)
+    checked = []
+    for i, w in enumerate(waypoints):
+        if isinstance(w, Waypoint):
+            w = {"positions": w.positions, "velocities": w.velocities,
+                 "accelerations": w.accelerations, "time": w.time}
+        if not isinstance(w, dict):
+            raise InvalidInputError(f"waypoints[{i}] must be a mapping, got {w!r}")
+        unknown = sorted(set(w) - {"positions", "velocities", "accelerations", "time"})
+        if unknown:
+            raise InvalidInputError(
+                f"waypoints[{i}].{unknown[0]} is not a waypoint field "
+                "(known: positions, velocities, accelerations, time)"
+            )
+        if w.get("positions") is None:
+            raise InvalidInputError(f"waypoints[{i}].positions is missing")
+
+        def vector(key):
+            value = w.get(key)
+            if value is None:
+                return None
+            array = finite_array(value, f"waypoints[{i}].{key}", ndim=1)
+            if array.shape != (n,):
+                raise InvalidInputError(
+                    f"waypoints[{i}].{key} has {array.size} values: expected {n} "
+                    f"(one per joint of {names})"
+                )
+            too_large = np.abs(array) > MAX_MAGNITUDE
+            if too_large.any():
+                j = int(np.argmax(too_large))
+                raise InvalidInputError(
+                    f"waypoints[{i}].{key} of joint '{names[j]}' is {array[j]:.6g}: "
+                    f"|value| must be <= {MAX_MAGNITUDE:.0e}"
+                )
+            return array
+
+        time = w.get("time")
+        if time is not None:
+            time = float(finite_array(time, f"waypoints[{i}].time", ndim=0))
+            if abs(time) > MAX_MAGNITUDE:
+                raise InvalidInputError(
+                    f"waypoints[{i}].time is {time:.6g}: |time| must be <= "
+                    f"{MAX_MAGNITUDE:.0e} s"
+                )
+        checked.append(Waypoint(vector("positions"), vector("velocities"),
+                                vector("accelerations"), time))
+    return checked

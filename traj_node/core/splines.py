@@ -33,7 +33,14 @@ import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
 from .limits import ORDER, RELATIVE_TOLERANCE, extrema
-from .polynomials import hermite_coefficients
+from .polynomials import (
+    CUBIC_MAP,
+    CUBIC_POWERS,
+    QUINTIC_MAP,
+    QUINTIC_POWERS,
+    hermite_batched,
+    hermite_coefficients,
+)
 from .trajectory import Trajectory
 from .via_velocities import strategy_option, via_states
 
@@ -61,7 +68,17 @@ def plan_quintic(request):
 
 def spline_coefficients(times, positions, velocities, accelerations=None):
     """(N - 1, n, 4) cubic or (N - 1, n, 6) quintic Hermite coefficients, all segments at once."""
-    h = np.diff(times)[:, None]
+    h = (times[1:] - times[:-1])[:, None]
+    if positions.shape == velocities.shape and (
+            accelerations is None or accelerations.shape == positions.shape):
+        # The request's arrays: (N, n) floats already, straight to the batched product.
+        delta = positions[1:] - positions[:-1]
+        if accelerations is None:
+            return hermite_batched(h, (positions[:-1], velocities[:-1], delta, velocities[1:]),
+                                   CUBIC_MAP, CUBIC_POWERS)
+        return hermite_batched(h, (positions[:-1], velocities[:-1], accelerations[:-1], delta,
+                                   velocities[1:], accelerations[1:]),
+                               QUINTIC_MAP, QUINTIC_POWERS)
     if accelerations is None:
         return hermite_coefficients(h, positions[:-1], velocities[:-1], positions[1:],
                                     velocities[1:])
@@ -141,8 +158,9 @@ def _plan_spline(request, *, quintic):
     def build(times):
         velocities, accelerations = via_states(request, times, with_accelerations=quintic)
         coefficients = spline_coefficients(times, positions, velocities, accelerations)
-        return Trajectory(times, coefficients, request.joint_names, method=request.method,
-                          waypoint_times=times)
+        # The request checked the names and times: only the coefficients are checked here.
+        return Trajectory._from_checked(times, coefficients, request.joint_names,
+                                        method=request.method, waypoint_times=times)
 
     times = request.times
     if times is not None:

@@ -96,25 +96,44 @@ def falling_factorials(degree, order):
     return factors
 
 
+_OPERATORS = {}
+
+
+def _derivative_operator(degree, orders):
+    """(d + 1, (d + 1) m) matrix taking ascending coefficients to :func:`derivative_table`
+    rows: entry (i + r, i * m + s) is :math:`(i + r)! / i!` for order r = orders[s]."""
+    key = (degree, orders)
+    found = _OPERATORS.get(key)
+    if found is None:
+        width, m = degree + 1, len(orders)
+        found = np.zeros((width, width * m))
+        for slot, order in enumerate(orders):
+            if order > degree:
+                continue  # that derivative is zero
+            for i, factor in enumerate(falling_factorials(degree, order)):
+                found[i + order, i * m + slot] = factor
+        _OPERATORS[key] = found
+    return found
+
+
 def derivative_table(coefficients, orders):
     """Per segment, the matrix that maps local-time powers to the derivatives ``orders``.
 
-    ``coefficients``: (K, n, d + 1) ascending. Returns the C-contiguous (K, d + 1, m n)
-    array ``M`` (m = len(orders)) with :math:`M_{k, i, s n + j}` the coefficient of
-    :math:`\\tau^i` in the ``orders[s]``-th derivative of joint j on segment k, so that the
-    row of powers :math:`(1, \\tau, \\dots, \\tau^d)` times :math:`M_k` is every joint's
-    derivatives side by side: one matrix product per segment instead of a Horner loop per
-    derivative.
+    ``coefficients``: (K, n, d + 1) ascending; ``orders``: a tuple of derivative orders.
+    Returns the C-contiguous (K, d + 1, m n) array ``M`` (m = len(orders)) with
+    :math:`M_{k, i, s n + j}` the coefficient of :math:`\\tau^i` in the ``orders[s]``-th
+    derivative of joint j on segment k, so that the row of powers
+    :math:`(1, \\tau, \\dots, \\tau^d)` times :math:`M_k` is every joint's derivatives
+    side by side: one matrix product per segment instead of a Horner loop per derivative.
+    Each entry is one coefficient times its integer factor (the operator's other entries
+    are zeros), so the table is exact to one rounding.
     """
     segments, n, width = coefficients.shape
-    degree = width - 1
-    table = np.zeros((segments, width, len(orders) * n))
-    for slot, order in enumerate(orders):
-        if order > degree:
-            continue
-        block = coefficients[:, :, order:] * falling_factorials(degree, order)
-        table[:, :width - order, slot * n:(slot + 1) * n] = block.transpose(0, 2, 1)
-    return table
+    m = len(orders)
+    rows = coefficients.reshape(segments * n, width) @ _derivative_operator(width - 1, orders)
+    # rows[k n + j, i m + s] -> table[k, i, s n + j]
+    table = rows.reshape(segments, n, width, m).transpose(0, 2, 3, 1)
+    return np.ascontiguousarray(table).reshape(segments, width, m * n)
 
 
 def power_rows(tau, degree):
@@ -125,6 +144,20 @@ def power_rows(tau, degree):
         powers[:, 1] = tau
         for i in range(2, degree + 1):
             np.multiply(powers[:, i - 1], tau, out=powers[:, i])
+    return powers
+
+
+def power_columns(tau, degree, origin=0.0):
+    """(degree + 1, T) powers of the local times ``tau - origin`` (T,), one row per power.
+
+    The transposed layout of :func:`power_rows`: each power is one contiguous product.
+    """
+    powers = np.empty((degree + 1, len(tau)))
+    powers[0] = 1.0
+    if degree >= 1:
+        local = np.subtract(tau, origin, out=powers[1])
+        for i in range(2, degree + 1):
+            np.multiply(powers[i - 1], local, out=powers[i])
     return powers
 
 
@@ -139,9 +172,12 @@ class _Layout:
 
     Built once per :meth:`Trajectory.sample` call and kept for the deferred jerk. Three ways:
     one segment (a single product), sorted times over few segments (a product per segment
-    slice), or samples scattered into blocks of ``width`` rows per segment (a segment with
-    more samples gets several blocks): the block powers (B, width, d + 1) times the blocks'
-    tables (B, d + 1, m n) in one batched product, then each sample's row is gathered back.
+    slice), both on the (d + 1, T) powers of :func:`power_columns` and giving the values
+    transposed, (m n, T); or samples scattered into blocks of ``width`` rows per segment (a
+    segment with more samples gets several blocks): the block powers (B, width, d + 1) times
+    the blocks' tables (B, d + 1, m n) in one batched product, then each sample's row is
+    gathered back. :meth:`evaluate` returns (T, m n) either way (a transposed view for the
+    first two).
     """
 
     __slots__ = ("powers", "bounds", "flat", "block_segment", "width")
@@ -150,13 +186,13 @@ class _Layout:
         self.bounds = self.flat = self.block_segment = None
         segments = len(breaks) - 1
         if segments == 1:
-            self.powers = power_rows(clamped - breaks[0], degree)
+            self.powers = power_columns(clamped, degree, breaks[0])
             return
         segment = np.searchsorted(inner, clamped, side="right")
         tau = clamped - breaks[segment]
         count = len(clamped)
         if is_sorted and segments <= LOOP_SEGMENTS:
-            self.powers = power_rows(tau, degree)
+            self.powers = power_columns(tau, degree)
             self.bounds = np.searchsorted(segment, np.arange(segments + 1)).tolist()
             return
         counts = np.bincount(segment, minlength=segments)
@@ -194,14 +230,14 @@ class _Layout:
             values = np.matmul(self.powers, blocks)
             return values.reshape(-1, table.shape[-1])[self.flat]
         if self.bounds is None:
-            return self.powers @ table[0]
-        values = np.empty((len(self.powers), table.shape[-1]))
+            return (table[0].T @ self.powers).T
+        values = np.empty((table.shape[-1], self.powers.shape[1]))
         bounds = self.bounds
         for k in range(len(bounds) - 1):
             low, high = bounds[k], bounds[k + 1]
             if high > low:
-                np.matmul(self.powers[low:high], table[k], out=values[low:high])
-        return values
+                np.matmul(table[k].T, self.powers[:, low:high], out=values[:, low:high])
+        return values.T
 
 
 def hold_times(value, joint_names, field="limits_hold_from"):
@@ -265,6 +301,34 @@ class Trajectory:
         self.limits_hold_from = limits_hold_from
         self._cache = {}
 
+    @classmethod
+    def _from_checked(cls, breaks, coefficients, joint_names, *, method="",
+                      waypoint_times=None, limits_hold_from=None):
+        """A Trajectory of parts a planner built from an already validated request.
+
+        ``breaks`` a finite float array and ``joint_names`` a checked list (both from the
+        request): the name checks are skipped. The coefficients and the order of the breaks
+        come from the planner's arithmetic (a stretched timing can merge two breaks), so
+        they are still checked, in three array operations; on a failure the full
+        constructor raises its usual error.
+        """
+        if not (coefficients.ndim == 3
+                and coefficients.shape[:2] == (len(breaks) - 1, len(joint_names))
+                and np.isfinite(coefficients).all() and (breaks[1:] > breaks[:-1]).all()):
+            # The full checks, for their message (or scaled times that merged two breaks).
+            return cls(breaks, coefficients, joint_names, method=method,
+                       waypoint_times=waypoint_times, limits_hold_from=limits_hold_from)
+        self = cls.__new__(cls)
+        self.joint_names = joint_names
+        self.breaks = breaks
+        self.coefficients = coefficients
+        self.method = method
+        self.waypoint_times = breaks.copy() if waypoint_times is None else waypoint_times
+        self._limits_hold_from = (None if limits_hold_from is None
+                                  else hold_times(limits_hold_from, joint_names))
+        self._cache = {}
+        return self
+
     # -- cached derivative tables (built on first use) --------------------------------------
     @property
     def _derivatives(self):
@@ -276,18 +340,27 @@ class Trajectory:
                 derivative_coefficients(c, order) for order in (1, 2, 3)]
         return found
 
-    def _tables(self):
-        """``(pva, jerk, all)``: :func:`derivative_table` of orders (0, 1, 2), (3,) and 0..3.
-
-        Also caches the breaks as a list and the interior breaks for the segment search.
-        """
-        found = self._cache.get("tables")
+    def _table(self, name):
+        """The cached :func:`derivative_table` ``name``: "pva" (orders 0, 1, 2), "jerk" (3)
+        or "state" (0 to 3, for :meth:`at_time`)."""
+        found = self._cache.get(name)
         if found is None:
-            every = derivative_table(self.coefficients, (0, 1, 2, 3))
-            n = self.n_joints
-            found = self._cache["tables"] = (
-                np.ascontiguousarray(every[..., :3 * n]), np.ascontiguousarray(every[..., 3 * n:]),
-                every, self.breaks.tolist(), np.ascontiguousarray(self.breaks[1:-1]))
+            orders = {"pva": (0, 1, 2), "jerk": (3,), "state": (0, 1, 2, 3)}[name]
+            found = self._cache[name] = derivative_table(self.coefficients, orders)
+        return found
+
+    def _inner_breaks(self):
+        """The interior breaks (K - 1,), contiguous (the vectorised segment search)."""
+        found = self._cache.get("inner")
+        if found is None:
+            found = self._cache["inner"] = np.ascontiguousarray(self.breaks[1:-1])
+        return found
+
+    def _break_list(self):
+        """The breaks as a list of floats (the scalar segment search)."""
+        found = self._cache.get("break_list")
+        if found is None:
+            found = self._cache["break_list"] = self.breaks.tolist()
         return found
 
     # -- where the limits apply -------------------------------------------------------------
@@ -339,26 +412,28 @@ class Trajectory:
         t = np.atleast_1d(np.asarray(times, dtype=float))
         if t.ndim != 1:
             raise InvalidInputError(f"times must be a scalar or 1-D, got shape {t.shape}")
-        if not np.isfinite(t).all():
-            raise InvalidInputError("times must be finite (no NaN or inf)")
-        pva, jerk_table, _, _, inner = self._tables()
         breaks = self.breaks
         n = len(self.joint_names)
         if len(t) == 0:
             empty = np.zeros((0, n))
             return Sample(t, empty, empty.copy(), empty.copy(), empty.copy())
-        start, end = breaks[0], breaks[-1]
-        is_sorted = len(t) < 2 or bool((t[1:] >= t[:-1]).all())
-        if is_sorted:
-            clamped = t if start <= t[0] and t[-1] <= end else np.clip(t, start, end)
-        else:
-            clamped = np.clip(t, start, end)
-        layout = _Layout(breaks, inner, clamped, self.degree, is_sorted)
-        values = layout.evaluate(pva)
+        # The extremes tell both whether every time is finite (a NaN or inf makes one of
+        # them non-finite) and whether any needs clamping.
+        lowest, highest = float(t.min()), float(t.max())
+        if lowest - lowest != 0.0 or highest - highest != 0.0:
+            raise InvalidInputError("times must be finite (no NaN or inf)")
+        start, end = float(breaks[0]), float(breaks[-1])
+        single = len(breaks) == 2
+        # Sorted times over several segments take the cheapest layout (one run per segment).
+        is_sorted = single or len(t) < 2 or bool((t[1:] >= t[:-1]).all())
+        clamped = t if start <= lowest and highest <= end else np.clip(t, start, end)
+        layout = _Layout(breaks, None if single else self._inner_breaks(), clamped,
+                         self.coefficients.shape[-1] - 1, is_sorted)
+        values = layout.evaluate(self._table("pva"))
 
         def jerks():
             # Outside [t_0, t_K] the state is held: zero jerk there.
-            jerk = layout.evaluate(jerk_table)
+            jerk = layout.evaluate(self._table("jerk"))
             jerk[(t < start) | (t > end)] = 0.0
             return jerk
 
@@ -374,7 +449,7 @@ class Trajectory:
         t = float(t)
         if t - t != 0.0:  # NaN or inf
             raise InvalidInputError("times must be finite (no NaN or inf)")
-        _, _, every, breaks, _ = self._tables()
+        breaks = self._break_list()
         last = len(breaks) - 2
         outside = False
         if t <= breaks[0]:
@@ -387,7 +462,7 @@ class Trajectory:
         powers = [1.0]
         for _ in range(self.coefficients.shape[-1] - 1):
             powers.append(powers[-1] * tau)
-        row = np.dot(powers, every[segment])
+        row = np.dot(powers, self._table("state")[segment])
         n = len(self.joint_names)
         if outside:
             row[3 * n:] = 0.0

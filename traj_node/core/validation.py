@@ -25,6 +25,8 @@ def finite_array(value, field, *, shape=None, ndim=None):
         ):
             want_text = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
             raise InvalidInputError(f"{field} must have shape {want_text}, got {array.shape}")
+    if np.isfinite(array).all():
+        return array
     bad = ~np.isfinite(array)
     if bad.any():
         where = tuple(int(i) for i in np.argwhere(bad)[0])
@@ -64,6 +66,8 @@ def positive_joint_vector(value, field, joint_names, *, allow_zero=False):
 def increasing_times(times, field="times"):
     """A finite 1-D array of strictly increasing times."""
     array = finite_array(times, field, ndim=1)
+    if (array[1:] > array[:-1]).all():
+        return array
     steps = np.diff(array)
     if (steps <= 0).any():
         k = int(np.argmax(steps <= 0))
@@ -79,6 +83,9 @@ def joint_names_list(joint_names, field="joint_names"):
     if isinstance(joint_names, str) or not hasattr(joint_names, "__iter__"):
         raise InvalidInputError(f"{field} must be a list of names, got {joint_names!r}")
     names = list(joint_names)
+    if names and all(type(name) is str and name for name in names) and (
+            len(set(names)) == len(names)):
+        return names
     if not names:
         raise InvalidInputError(f"{field} is empty: at least one joint is needed")
     for k, name in enumerate(names):

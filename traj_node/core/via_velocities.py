@@ -140,8 +140,14 @@ def via_states(request, times, *, with_accelerations):
     the chosen strategy would overwrite.
     """
     strategy = strategy_option(request)
-    positions = request.positions
     start_velocity, end_velocity = _end_values(request, "velocities")
+    if len(request.waypoints) == 2:
+        # No via: every strategy gives the end states (and has no via value to reject).
+        velocities = np.array([start_velocity, end_velocity])
+        if not with_accelerations:
+            return velocities, None
+        return velocities, np.array(_end_values(request, "accelerations"))
+    positions = request.positions
     if strategy == "given":
         velocities = given_velocities(request)
     else:
