@@ -12,16 +12,20 @@ The worker is forked from a ``forkserver`` that has imported the planner core on
 new worker is ready in milliseconds: :meth:`ProcessExecutor.cancel` (a stop, a pause,
 shutdown) kills the worker in the middle of a plan, and the next plan starts a fresh one. The
 fork server itself starts from a clean interpreter, never from the node's threads (forking a
-process that runs DDS threads is unsafe).
+process that runs DDS threads is unsafe). The worker runs at a lower priority
+(:data:`WORKER_NICENESS`), so that on a loaded machine the streaming thread is scheduled first.
 """
 
 import multiprocessing
+import os
 import threading
 
 from ..core.errors import InfeasibleError
 
 # Imported once by the fork server, so that every worker starts with them loaded.
-PRELOAD = ["traj_node.ros.plan_jobs"]
+PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online"]
+# The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
+WORKER_NICENESS = 10
 
 
 class PlanCancelled(Exception):
@@ -44,6 +48,10 @@ class InlineExecutor:
 def _serve(connection):
     """The worker's loop: ``(function, args)`` in, ``(True, result)`` or ``(False, error)``
     out, until the pipe closes."""
+    try:
+        os.nice(WORKER_NICENESS)
+    except OSError:  # not permitted here: plan at the node's priority
+        pass
     while True:
         try:
             function, args = connection.recv()
@@ -111,8 +119,11 @@ class ProcessExecutor:
         except (EOFError, OSError) as error:
             with self._lock:
                 cancelled = self._cancelled
+                if self._process is process:
+                    self._process = None  # dead or dying: the next plan starts a fresh one
             if cancelled:
                 raise PlanCancelled("cancelled while planning") from None
+            process.join(0.5)
             raise InfeasibleError(
                 f"planning worker ended unexpectedly ({type(error).__name__}, exit code "
                 f"{process.exitcode})") from None
@@ -132,6 +143,7 @@ class ProcessExecutor:
                 return
             self._cancelled = True
             process = self._process
+            self._process = None  # the next plan starts a fresh worker (even before it dies)
         process.kill()
 
     def close(self):

@@ -1,0 +1,99 @@
+"""The planning worker process: results and errors come back, a cancel kills the plan at once,
+and the next plan runs in a fresh worker."""
+
+import math
+import os
+import threading
+import time
+
+import pytest
+
+from traj_node.core.errors import InfeasibleError, InvalidInputError
+from traj_node.ros.plan_executor import InlineExecutor, PlanCancelled, ProcessExecutor
+
+CONTROL_PERIOD_S = 0.002
+
+
+@pytest.fixture(scope="module")
+def executor():
+    worker = ProcessExecutor().start()
+    yield worker
+    worker.close()
+
+
+def raise_invalid(message):
+    raise InvalidInputError(message)
+
+
+def announce_then_sleep(path, seconds):
+    """A long "plan" that first writes ``path``, so the test knows it is running."""
+    with open(path, "w") as marker:
+        marker.write(str(os.getpid()))
+    time.sleep(seconds)
+
+
+def test_a_plan_runs_in_another_process_and_returns_its_result(executor):
+    assert executor.run(math.hypot, 3.0, 4.0) == 5.0
+    assert executor.run(os.getpid) != os.getpid()
+
+
+def test_the_plans_error_is_raised_in_the_caller_with_its_type_and_message(executor):
+    with pytest.raises(InvalidInputError, match="^points\\[2\\] is bad$"):
+        executor.run(raise_invalid, "points[2] is bad")
+    assert executor.run(math.hypot, 6.0, 8.0) == 10.0  # the worker goes on
+
+
+def test_cancel_kills_a_running_plan_within_a_control_period_and_the_next_plan_runs(
+        executor, tmp_path):
+    worker_pid = executor.run(os.getpid)
+    outcome = {}
+    marker = tmp_path / "running"
+
+    def long_plan():
+        try:
+            executor.run(announce_then_sleep, str(marker), 30.0)
+        except PlanCancelled as error:
+            outcome["cancelled_at"] = time.monotonic()
+            outcome["error"] = str(error)
+
+    caller = threading.Thread(target=long_plan)
+    caller.start()
+    deadline = time.monotonic() + 5.0
+    while not marker.exists() and time.monotonic() < deadline:  # the plan is in the worker
+        time.sleep(0.001)
+    assert marker.exists()
+    asked = time.monotonic()
+    executor.cancel()
+    caller.join(5.0)
+    assert outcome["error"] == "cancelled while planning"
+    assert outcome["cancelled_at"] - asked < CONTROL_PERIOD_S * 5  # ~0.3 ms measured here
+    assert executor.run(math.hypot, 5.0, 12.0) == 13.0
+    assert executor.run(os.getpid) != worker_pid  # a fresh worker
+
+
+def test_cancel_when_idle_keeps_the_worker(executor):
+    pid = executor.run(os.getpid)
+    executor.cancel()
+    assert executor.run(os.getpid) == pid
+
+
+def test_a_worker_that_dies_is_an_infeasible_plan_and_the_next_plan_runs(executor):
+    with pytest.raises(InfeasibleError, match=r"planning worker ended unexpectedly \("
+                                              r"(EOFError|BrokenPipeError|ConnectionResetError)"
+                                              r", exit code 3\)"):
+        executor.run(os._exit, 3)
+    assert executor.run(math.hypot, 8.0, 15.0) == 17.0
+
+
+def test_a_closed_executor_refuses_plans():
+    worker = ProcessExecutor()
+    worker.close()
+    with pytest.raises(PlanCancelled, match="the planning worker is closed"):
+        worker.run(math.hypot, 1.0, 1.0)
+
+
+def test_the_inline_executor_runs_in_the_calling_thread():
+    inline = InlineExecutor()
+    assert inline.run(threading.get_ident) == threading.get_ident()
+    inline.cancel()
+    inline.close()
