@@ -337,6 +337,8 @@ class GoalRunner:
                 if self._closed:
                     return
                 goal, self._intake = self._intake, None
+                # In the same section: a stop from now on finds it among the plans.
+                self._take_for_planning(goal)
             if goal.kind == "joint":
                 self._submit(goal, lambda: self._start_joint_goal(goal, goal.request))
             else:
@@ -396,9 +398,7 @@ class GoalRunner:
         with self.lock:
             if self._closed:
                 raise InvalidInputError("the node is shutting down: no new motion starts")
-            if goal.state is GoalState.RECEIVED:
-                goal.fire(GoalEvent.PLAN)
-            self._plans.append(goal)  # a stop or pause from now on cancels it
+            self._take_for_planning(goal)
         try:
             with self._planning_lock:
                 return self._plan_and_splice(goal, prepare, build)
@@ -467,6 +467,14 @@ class GoalRunner:
         raise InfeasibleError(
             f"planning did not keep up with the motion: {MAX_PLAN_ATTEMPTS} plans each came "
             f"back after their switch time (last lead {lead:.3f} s)")
+
+    def _take_for_planning(self, goal):
+        """Under the lock: ``goal`` (RECEIVED, or RESUMING) is in the planner's hands from now
+        on, so a stop or pause cancels it."""
+        if goal not in self._plans:
+            if goal.state is GoalState.RECEIVED:
+                goal.fire(GoalEvent.PLAN)
+            self._plans.append(goal)
 
     def _cancelled(self, goal):
         """Under the lock: True (and out of the planner's hands) when a stop, a pause or a
@@ -779,6 +787,7 @@ class GoalRunner:
             if goal.state is GoalState.RESUMING:
                 return False, f"goal {goal.goal_id} is already being resumed"
             goal.fire(GoalEvent.RESUME)
+            self._take_for_planning(goal)
         try:
             if paused.kind == "cartesian":
                 status = self._start_cartesian(goal, paused.poses, paused.plan_poses)
