@@ -137,7 +137,8 @@ class TrajNode(Node):
         self.setpoint_pub = self.create_publisher(self.writer.message_type, "~/setpoint", 10)
         self.trajectory_pub = self.create_publisher(JointTrajectory, "~/joint_trajectory", 10)
         self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS)
-        # See the module docstring: goals plan in one group, stop and pause never wait for it.
+        # See the module docstring: goals are taken in by one group and planned by the planning
+        # thread; stop and pause never wait for a plan.
         self.intake_group = MutuallyExclusiveCallbackGroup()
         self.control_group = ReentrantCallbackGroup()
         # joint_states in order: two readings handled at once could store the older one last.
