@@ -1,0 +1,190 @@
+"""The node's reliability targets under load, on the quick versions of four scenarios of
+``bench/bench_reliability.py`` (the bench prints the same figures for every scenario).
+
+Each scenario runs once per module, through the bench's own functions: the ``traj_node``
+console script in its own process (6 joints, 500 Hz, v 2, a 5, j 50), a recorder process
+recording every setpoint and status, and this process as the driver. Scenarios:
+
+- storm: valid untimed goals (uniform +-2 rad, seeded) at 100 goals/s for 5 s;
+- big plan: an untimed 1000-point goal sent while a long motion runs (window: until its
+  verdict);
+- absurd joint_states: one joint at 1e300 / 1e9 while goals come (no simulated robot);
+- fuzz: 300 seeded goals, mostly malformed, at 100 goals/s.
+
+Targets asserted (each test proves its number): no position step above v_max T and no
+velocity step above a_max T between consecutive setpoints (T the nominal period; and, a weaker
+check, none above v_max dt / a_max dt with dt their header.stamp difference); every goal one
+first and one final
+status; published rate >= 99 % and no gap above 5 periods during the storm and while the big
+goal is planned; absurd joint_states never in the stream. The targets the node does not meet
+yet are marked ``xfail(strict=True)`` with the figure measured when they were written: a fix
+turns them into XPASS, which fails, so the mark is removed with the fix.
+"""
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
+import bench_reliability as rel  # noqa: E402
+
+pytestmark = pytest.mark.reliability
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    if rel.console_script() is None:
+        pytest.skip("the traj_node console script is not installed")
+    return tmp_path_factory.mktemp("reliability")
+
+
+@pytest.fixture(scope="module")
+def storm(workdir):
+    return rel.run_storm(workdir, rate=100.0, duration=5.0, seed=2)
+
+
+@pytest.fixture(scope="module")
+def big_plan(workdir):
+    return rel.run_big_plan(workdir, cartesian=False, points=1000, seed=3)
+
+
+@pytest.fixture(scope="module")
+def absurd(workdir):
+    return rel.run_joint_states_fault(workdir, "absurd", duration=3.0)
+
+
+@pytest.fixture(scope="module")
+def fuzz(workdir):
+    return rel.run_fuzz(workdir, goals=300, rate=100.0, seed=1)
+
+
+def assert_no_steps_per_stamp(result):
+    """No position step above v_max dt, no velocity step above a_max dt, dt the header.stamp
+    difference of the two setpoints: the stream is a consistent sampling of a motion within
+    the limits, whatever periods it skipped."""
+    stream = result.stream
+    assert stream["setpoints"] > 100, stream
+    bound = 1 + rel.STEP_TOLERANCE
+    assert stream["pos_step_stamp"] <= bound and stream["vel_step_stamp"] <= bound, (
+        f"{result.name}: position step {stream['pos_step_stamp']:.4g} x v_max dt, velocity "
+        f"step {stream['vel_step_stamp']:.4g} x a_max dt")
+
+
+def assert_no_steps(result):
+    """No position step above v_max T, no velocity step above a_max T (T nominal)."""
+    stream = result.stream
+    assert stream["setpoints"] > 100, stream
+    bound = 1 + rel.STEP_TOLERANCE
+    assert stream["pos_step_nominal"] <= bound, (
+        f"{result.name}: position step {stream['pos_step_nominal']:.4g} x v_max T "
+        f"({stream['pos_step_count']} above), worst {stream.get('worst_step')}")
+    assert stream["vel_step_nominal"] <= bound, (
+        f"{result.name}: velocity step {stream['vel_step_nominal']:.4g} x a_max T "
+        f"({stream['vel_step_count']} above)")
+
+
+def assert_one_first_one_final(result):
+    goals = result.goals
+    assert goals["sent"] > 0
+    assert (goals["seen"], goals["one_first"], goals["one_final"]) == (goals["sent"],) * 3, (
+        f"{result.name}: {goals['sent']} goals sent, {goals['seen']} ids seen, "
+        f"{goals['one_first']} with one first status, {goals['one_final']} with one final; "
+        f"off the rule: {goals['problems'][:5]}")
+
+
+def assert_rate_and_gaps(result):
+    stream = result.stream
+    assert stream["window_s"] > 0.5, stream
+    assert stream["rate_pct"] >= rel.MIN_RATE_PCT, (
+        f"{result.name}: published {stream['rate_pct']:.2f} % of {rel.RATE_HZ:g} Hz over "
+        f"{stream['window_s']:.2f} s")
+    assert stream["gap_stamp"] <= rel.MAX_GAP_PERIODS, (
+        f"{result.name}: a gap of {stream['gap_stamp']:.1f} periods between setpoint stamps "
+        f"(arrivals {stream['gap_arrival']:.1f})")
+
+
+# -- storm -------------------------------------------------------------------------------------
+def test_storm_stream_has_no_step_above_the_limits_per_stamp(storm):
+    assert_no_steps_per_stamp(storm)
+
+
+@pytest.mark.xfail(strict=True, reason="after missed deadlines the stream samples the motion "
+                   "at its real time: one setpoint then moves k periods' worth (storm: 7x "
+                   "v_max T, 12x a_max T; gaps up to 12 periods)")
+def test_storm_stream_has_no_step_above_one_period_of_the_limits(storm):
+    assert_no_steps(storm)
+
+
+def test_storm_every_goal_has_one_first_and_one_final_status(storm):
+    assert_one_first_one_final(storm)
+
+
+@pytest.mark.xfail(strict=True, reason="the stream thread falls behind while goals plan: "
+                   "66-79 % of 500 Hz, gaps of 7-35 periods during a 100 goals/s storm")
+def test_storm_stream_keeps_its_rate_without_gaps(storm):
+    assert_rate_and_gaps(storm)
+
+
+# -- a 1000-point goal planned while moving ----------------------------------------------------
+def test_big_plan_stream_has_no_step_above_the_limits_per_stamp(big_plan):
+    assert_no_steps_per_stamp(big_plan)
+
+
+@pytest.mark.xfail(strict=True, reason="after missed deadlines the stream samples the motion "
+                   "at its real time: 33x v_max T and 28x a_max T in one setpoint after a "
+                   "33-period gap while the 1000-point goal plans")
+def test_big_plan_stream_has_no_step_above_one_period_of_the_limits(big_plan):
+    assert_no_steps(big_plan)
+
+
+def test_big_plan_goal_has_one_first_and_one_final_status(big_plan):
+    assert big_plan.extra["moving_at_send"]
+    assert_one_first_one_final(big_plan)
+
+
+@pytest.mark.xfail(strict=True, reason="the stream falls behind while a 1000-point goal "
+                   "plans: 85-88 % of 500 Hz and gaps of 16-33 periods")
+def test_big_plan_stream_keeps_its_rate_without_gaps(big_plan):
+    assert_rate_and_gaps(big_plan)
+
+
+# -- absurd joint_states -----------------------------------------------------------------------
+def test_absurd_joint_states_never_reach_the_stream(absurd):
+    stream = absurd.stream
+    assert stream["setpoints"] > 100 and absurd.goals["sent"] > 0
+    assert math.isfinite(stream["max_abs_position"]) and stream["nonfinite"] == 0, stream
+    assert stream["max_abs_position"] < rel.ABSURD_BOUND, (
+        f"max |position| in the stream {stream['max_abs_position']:.3g} with absurd "
+        "joint_states (1e300, 1e9)")
+
+
+def test_absurd_joint_states_every_goal_has_one_first_and_one_final_status(absurd):
+    assert_one_first_one_final(absurd)
+
+
+# -- fuzz --------------------------------------------------------------------------------------
+def test_fuzz_stream_has_no_step_above_the_limits_per_stamp(fuzz):
+    assert_no_steps_per_stamp(fuzz)
+
+
+@pytest.mark.xfail(strict=True, reason="after missed deadlines the stream samples the motion "
+                   "at its real time: 23x v_max T and 27x a_max T in one setpoint after a "
+                   "27-period gap")
+def test_fuzz_stream_has_no_step_above_one_period_of_the_limits(fuzz):
+    assert_no_steps(fuzz)
+
+
+def test_fuzz_every_goal_has_one_first_and_one_final_status(fuzz):
+    assert_one_first_one_final(fuzz)
+
+
+def test_fuzz_mostly_rejected_and_the_node_still_up(fuzz):
+    """The malformed goals are refused with a reason, and the node outlives them."""
+    statuses = fuzz.harness.statuses()
+    rejected = [s for s in statuses if s["state"] == "rejected"]
+    assert len(rejected) >= 0.5 * fuzz.goals["seen"], (len(rejected), fuzz.goals)
+    assert all(s["reason"] for s in rejected)
+    assert fuzz.extra["node_alive"]
+    assert "Traceback" not in fuzz.harness.node_log.read_text(errors="replace")
