@@ -213,3 +213,125 @@ def test_anything_unusual_leaves_the_plain_path_for_the_checks(waypoints):
     except InvalidInputError:
         with pytest.raises(InvalidInputError):
             PlanRequest.create("cubic", ["a", "b"], waypoints)
+
+
+# -- Ruckig conversion: the vectorised pass against the per-DoF reference ------------------
+def reference_conversion(ruckig_trajectory, joint_names, start_time=0.0):
+    """The conversion one DoF at a time (phases of positive duration, sequential merge)."""
+    from traj_node.core import ruckig_convert as rc
+
+    phases = [rc._dof_phases(profile) for profile in ruckig_trajectory.profiles[0]]
+    end = max(float(ruckig_trajectory.duration), rc.ZERO_MOTION_DURATION_S)
+    end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
+    switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
+    switches = np.unique(switches[(switches >= 0) & (switches <= end)])
+    breaks, phase_times = rc._distinct_switches_sequential(switches, start_time)
+    breaks[-1] = end
+    coefficients = np.zeros((len(breaks) - 1, len(phases), 4))
+    for dof, (starts, p, v, a, j) in enumerate(phases):
+        index = np.searchsorted(starts, phase_times[:-1] + rc.MERGE_TOLERANCE_S,
+                                side="right") - 1
+        index = np.clip(index, 0, len(starts) - 1)
+        tau = breaks[:-1] - starts[index]
+        pj, vj, aj, jj = p[index], v[index], a[index], j[index]
+        coefficients[:, dof, 0] = pj + tau * (vj + tau * (aj / 2 + tau * jj / 6))
+        coefficients[:, dof, 1] = vj + tau * (aj + tau * jj / 2)
+        coefficients[:, dof, 2] = (aj + tau * jj) / 2
+        coefficients[:, dof, 3] = jj / 6
+    brakes = np.array([max(float(p.brake.duration), 0.0)
+                       for p in ruckig_trajectory.profiles[0]])
+    return breaks + start_time, coefficients, start_time + np.minimum(brakes, end)
+
+
+def random_ruckig(rng, joints, outside=False, synchronization="time"):
+    import ruckig
+
+    from traj_node.core.ruckig_convert import synchronization_enum
+
+    otg, inp, out = ruckig.Ruckig(joints), ruckig.InputParameter(joints), ruckig.Trajectory(
+        joints)
+    vmax, amax = rng.uniform(0.5, 2, joints), rng.uniform(1, 6, joints)
+    inp.max_velocity, inp.max_acceleration = list(vmax), list(amax)
+    inp.max_jerk = list(rng.uniform(5, 50, joints))
+    scale = 2.0 if outside else 0.5  # beyond the limits: ruckig brakes first
+    inp.current_position = list(rng.uniform(-2, 2, joints))
+    inp.current_velocity = list(rng.uniform(-scale, scale, joints) * vmax)
+    inp.current_acceleration = list(rng.uniform(-scale, scale, joints) * amax)
+    inp.target_position = list(rng.uniform(-2, 2, joints))
+    if rng.random() < 0.5:
+        inp.target_velocity = list(rng.uniform(-0.3, 0.3, joints) * vmax)
+    inp.synchronization = synchronization_enum(synchronization)
+    otg.calculate(inp, out)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
+    from traj_node.core.ruckig_convert import to_trajectory
+
+    rng = np.random.default_rng(seed)
+    joints = int(rng.integers(1, 8))
+    result = random_ruckig(rng, joints, outside=seed % 3 == 0,
+                           synchronization=("time", "phase", "none")[seed % 3])
+    start_time = (0.0, 12.5, 3.6e4)[seed % 3]
+    names = [f"j{i}" for i in range(joints)]
+    fast = to_trajectory(result, names, start_time=start_time)
+    breaks, coefficients, hold = reference_conversion(result, names, start_time)
+    assert_array_equal(fast.breaks, breaks)
+    assert_array_equal(fast.limits_hold_from, hold)
+    for i in range(4):
+        assert_close(fast.coefficients[..., i], coefficients[..., i])
+
+
+@pytest.mark.parametrize("start_time", [0.0, 3.6e4])
+def test_vectorised_merge_of_switches_equals_the_sequential_rule(start_time):
+    from traj_node.core.ruckig_convert import (
+        MERGE_TOLERANCE_S,
+        _distinct_switches,
+        _distinct_switches_sequential,
+    )
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        gaps = rng.choice([0.3 * MERGE_TOLERANCE_S, 0.7 * MERGE_TOLERANCE_S,
+                           2 * MERGE_TOLERANCE_S, 1e-3, 0.2], rng.integers(1, 12))
+        switches = np.concatenate([[0.0], np.cumsum(gaps)])
+        fast = _distinct_switches(switches, start_time)
+        slow = _distinct_switches_sequential(switches, start_time)
+        for a, b in zip(fast, slow):
+            assert_array_equal(a, b)
+
+
+# -- The cubic limit screen never passes what the full check flags --------------------------
+@pytest.mark.parametrize("seed", range(30))
+def test_cubic_screen_passes_only_plans_the_full_check_passes(seed):
+    from traj_node.core import Limits
+    from traj_node.core.limits import checked_segments, exact_violations, within_limits_cubic
+
+    rng = np.random.default_rng(seed)
+    joints = int(rng.integers(1, 6))
+    names = [f"j{i}" for i in range(joints)]
+    degree = int(rng.integers(1, 4))
+    trajectory = random_trajectory(rng, int(rng.integers(1, 30)), joints, degree)
+    if seed % 4 == 0:
+        trajectory.limits_hold_from = trajectory.breaks[int(rng.integers(0, 3))]
+    mask = checked_segments(trajectory)
+    # Limits just around the plan's own peaks: some pass, some fail by a hair.
+    peaks = {}
+    for quantity in ("velocity", "acceleration", "jerk"):
+        from traj_node.core.limits import extrema
+
+        lows, _, highs, _ = extrema(trajectory, quantity, mask)
+        peaks[quantity] = np.maximum(np.nan_to_num(np.maximum(np.abs(lows), np.abs(highs))),
+                                     1e-3)
+    for factor in (0.5, 1 - 1e-8, 1 + 1e-10, 1 + 2e-9, 2.0):
+        limits = Limits.create(names, max_velocity=peaks["velocity"] * factor,
+                               max_acceleration=peaks["acceleration"] * factor,
+                               max_jerk=peaks["jerk"] * factor)
+        screened = within_limits_cubic(trajectory, limits, mask)
+        if screened:
+            assert exact_violations(trajectory, limits) == []
+        if factor < 1:
+            assert not screened
+        if factor == 2.0:
+            assert screened  # comfortably inside: decided by the screen alone

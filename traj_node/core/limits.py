@@ -199,11 +199,80 @@ def checked_part(trajectory):
                       limits_hold_from=trajectory.limits_hold_from)
 
 
+# The screen passes a plan only this far (relative) inside the tolerance, so that its own
+# rounding (a few ulps) can never pass what the full check would flag.
+SCREEN_MARGIN = 1e-12
+
+
+def within_limits_cubic(trajectory, limits, mask=None):
+    """Whether a plan of degree <= 3 certainly meets ``limits``: True, or None (undecided).
+
+    The exact extrema of a cubic piece :math:`q = c_0 + c_1\\tau + c_2\\tau^2 +
+    c_3\\tau^3` in closed form, every piece and joint at once: the velocity at both ends
+    and at its vertex :math:`\\tau^* = -c_2 / (3 c_3)` when inside the piece,
+
+    .. math:: \\dot q(\\tau^*) = c_1 - \\frac{c_2^2}{3 c_3},
+
+    the acceleration :math:`2 c_2 + 6 c_3 \\tau` at both ends, the jerk :math:`6 c_3`. These
+    include every candidate of :func:`extrema` (which may drop a vertex whose leading
+    coefficient is negligible), so a plan this passes has no violation; one it does not
+    pass goes to :func:`violations` for the verdict and the message. ``mask`` as in
+    :func:`extrema`. Elementwise on (K, n) arrays: a dozen array operations in all.
+    """
+    c = trajectory.coefficients
+    width = c.shape[-1]
+    if width > 4:
+        return None
+    upper, lower = _screen_bounds(limits, c.shape[1])
+    zero = np.zeros(c.shape[:2])
+    c1, c2, c3 = (c[..., i] if i < width else zero for i in (1, 2, 3))
+    h = (trajectory.breaks[1:] - trajectory.breaks[:-1])[:, None]
+    # Rows: velocity at 0 and at h, acceleration at 0 and at h, jerk, velocity vertex.
+    values = np.empty((len(c), 6, c.shape[1]))
+    twice_c2 = np.multiply(c2, 2.0, out=values[:, 2])
+    c3_3h = 3 * c3 * h
+    values[:, 0] = c1
+    np.add(c1, h * (twice_c2 + c3_3h), out=values[:, 1])
+    np.add(twice_c2, 2 * c3_3h, out=values[:, 3])
+    np.multiply(c3, 6.0, out=values[:, 4])
+    # The vertex -c2 / (3 c3) lies in (0, h) when c2 and c3 differ in sign and
+    # |c2| < 3 |c3| h, where the velocity is c1 - c2^2 / (3 c3); elsewhere the row is c1.
+    inside = (c2 * c3 < 0) & (np.abs(c2) < np.abs(c3_3h))
+    np.subtract(c1, np.divide(c2 * c2, 3 * c3, out=np.zeros_like(c1), where=inside),
+                out=values[:, 5])
+    ratio = np.maximum(values / upper, values / lower)                 # (K, 6, n)
+    if mask is not None:
+        ratio = np.where(mask[:, None, :], ratio, -np.inf)
+    # A NaN fails too.
+    return True if ratio.max() <= 1 + RELATIVE_TOLERANCE - SCREEN_MARGIN else None
+
+
+def _screen_bounds(limits, n):
+    """(6, n) upper and lower bounds of the rows of the screen (inf where unlimited).
+
+    Kept on the (frozen) Limits object: a plan and its check use the same one.
+    """
+    found = limits.__dict__.get("_screen_bounds")
+    if found is not None and found[0].shape[1] == n:
+        return found
+    rows = []
+    for quantity, count in (("velocity", 2), ("acceleration", 2), ("jerk", 1),
+                            ("velocity", 1)):
+        lower, upper = _bounds(limits, quantity)
+        if upper is None:
+            lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
+        rows += [(upper, lower)] * count
+    found = np.array([u for u, _ in rows]), np.array([lo for _, lo in rows])
+    object.__setattr__(limits, "_screen_bounds", found)
+    return found
+
+
 def violations(trajectory, limits):
     """Every (quantity, joint) whose extremum breaks its limit, worst ratio first.
 
     Each item is ``(ratio, Extremum, limit)``; ratio = |value| / |limit| > 1. Each joint is
     checked from its own ``trajectory.limits_hold_from`` on (see :func:`checked_segments`).
+    Plans of degree <= 3 are first screened by :func:`within_limits_cubic`.
     """
     mask = checked_segments(trajectory)
     if mask is not None:
@@ -211,6 +280,23 @@ def violations(trajectory, limits):
             return []
         if mask.all():
             mask = None
+    if within_limits_cubic(trajectory, limits, mask):
+        return []
+    return _exact_violations(trajectory, limits, mask)
+
+
+def exact_violations(trajectory, limits):
+    """:func:`violations` from the batched extrema alone, without the cubic screen."""
+    mask = checked_segments(trajectory)
+    if mask is not None:
+        if not mask.any():
+            return []
+        if mask.all():
+            mask = None
+    return _exact_violations(trajectory, limits, mask)
+
+
+def _exact_violations(trajectory, limits, mask):
     found = []
     for quantity in QUANTITIES:
         lower, upper = _bounds(limits, quantity)
@@ -270,6 +356,7 @@ def stretch_to_limits(trajectory, limits):
 
 
 __all__ = [
-    "Extremum", "check_limits", "checked_part", "checked_segments", "extrema",
+    "Extremum", "check_limits", "checked_part", "checked_segments", "exact_violations",
+    "extrema", "within_limits_cubic",
     "required_time_scale", "stretch_to_limits", "violations", "Trajectory",
 ]

@@ -79,13 +79,21 @@ class Limits:
                              (scaling_acceleration, "acceleration_scaling")):
             if not (np.isfinite(value) and 0 < value <= 1):
                 raise InvalidInputError(f"{label} is {value}: must be in (0, 1]")
-        return cls(
+        limits = cls(
             max_velocity=positive(max_velocity, "max_velocity", scaling_velocity),
             max_acceleration=positive(max_acceleration, "max_acceleration", scaling_acceleration),
             max_jerk=positive(max_jerk, "max_jerk", scaling_acceleration),
             min_velocity=negative(min_velocity, "min_velocity", scaling_velocity),
             min_acceleration=negative(min_acceleration, "min_acceleration", scaling_acceleration),
         )
+        # Checked here for these joints: the planners need not check the arrays again.
+        object.__setattr__(limits, "checked_for", len(names))
+        return limits
+
+    def checked_for_joints(self, count):
+        """Whether :meth:`create` checked these limits for ``count`` joints (finite (n,)
+        arrays, maxima > 0, minima < 0); False for a Limits built field by field."""
+        return self.__dict__.get("checked_for") == count
 
     def require(self, *quantities, method=""):
         """Raise InvalidInputError unless every named limit ('max_velocity', ...) is set."""

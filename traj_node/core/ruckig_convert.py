@@ -30,6 +30,7 @@ Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via
 """
 
 import re
+from itertools import accumulate
 
 import numpy as np
 
@@ -66,8 +67,13 @@ def check_limits_for_ruckig(limits, joint_names):
     """``(vmax, vmin, amax, amin, jmax)`` as (n,) float arrays, checked for ruckig.
 
     Needs max_velocity, max_acceleration and max_jerk; min_velocity/min_acceleration default to
-    the negated maxima. Every maximum must be finite and > 0, every minimum finite and < 0.
+    the negated maxima. Every maximum must be finite and > 0, every minimum finite and < 0
+    (already so for limits from :meth:`Limits.create` for these joints: not checked again).
     """
+    if (limits.max_velocity is not None and limits.max_acceleration is not None
+            and limits.max_jerk is not None and limits.checked_for_joints(len(joint_names))):
+        return (limits.max_velocity, limits.lower_velocity(), limits.max_acceleration,
+                limits.lower_acceleration(), limits.max_jerk)
     values = {}
     for name in ("max_velocity", "max_acceleration", "max_jerk"):
         value = getattr(limits, name)
@@ -102,6 +108,8 @@ def check_limits_for_ruckig(limits, joint_names):
 def _check_within(values, lower, upper, field, joint_names):
     # Relative slack: a state planned exactly at a limit must not be rejected by rounding.
     slack = 1e-9 * np.maximum(1.0, np.abs(upper))
+    if ((values <= upper + slack) & (values >= lower - slack)).all():
+        return  # the usual case, in three array operations; else find the joint to name
     for j in range(len(joint_names)):
         if values[j] > upper[j] + slack[j] or values[j] < lower[j] - slack[j]:
             raise InvalidInputError(
@@ -151,11 +159,17 @@ def check_state(positions, velocities, accelerations, joint_names, field="start"
     return p, v, a
 
 
+_SYNCHRONIZATION_TABLE = {}
+
+
 def synchronization_enum(name):
     """ruckig's Synchronization for the option value ``time`` | ``phase`` | ``none``."""
-    ruckig = _ruckig()
-    table = {"time": ruckig.Synchronization.Time, "phase": ruckig.Synchronization.Phase,
-             "none": ruckig.Synchronization.No}
+    table = _SYNCHRONIZATION_TABLE
+    if not table:
+        ruckig = _ruckig()
+        table.update({"time": ruckig.Synchronization.Time,
+                      "phase": ruckig.Synchronization.Phase,
+                      "none": ruckig.Synchronization.No})
     if name not in table:
         raise InvalidInputError(
             f"options.synchronization is {name!r}: must be one of {', '.join(SYNCHRONIZATIONS)}"
@@ -278,9 +292,65 @@ class RuckigProblem:
 
 
 # -- conversion ---------------------------------------------------------------------------
+# Per DoF, the phases in order: the two brake phases, the seven profile phases, the tail.
+PHASES = 10
+_NO_BRAKE = ([-np.inf, -np.inf], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+
+
+def _phase_table(dof_profiles):
+    """Every DoF's constant-jerk phases side by side: ``(table, brakes)``.
+
+    ``table`` is (5, n, PHASES): per DoF and phase (two brake phases, seven profile phases,
+    the tail: constant final acceleration, zero jerk, what ruckig's at_time does after a
+    DoF's own profile ends) its local start time and start position, velocity,
+    acceleration and jerk; ``brakes`` (n,) the brake durations (>= 0). Phase starts are
+    nondecreasing along each row; a phase of zero duration starts where the next one does
+    (so it is never the last phase started by a time), and a DoF without brake gets -inf
+    starts for the brake phases.
+    """
+    # One flat list of floats and one array at the end: assigning lists into array slices
+    # (or converting nested lists) would cost more than the whole arithmetic.
+    flat, brakes = [], []
+    for profile in dof_profiles:
+        # Each attribute access of the binding copies a list: read every one once.
+        brake = profile.brake
+        brake_duration = brake.duration
+        if brake_duration > 0:
+            brake_t = brake.t
+            # The brake phases from 0, one after the other; the profile after the brake
+            # (its duration as ruckig reports it).
+            brake_rows = ([0.0, brake_t[0]], brake.p[:2], brake.v[:2], brake.a[:2],
+                          brake.j[:2])
+            clock = brake_duration
+        else:
+            brake_rows, clock = _NO_BRAKE, 0.0
+            brake_duration = 0.0
+        brakes.append(brake_duration)
+        # The profile phases one after the other: sequential sums, as a running clock
+        # adds them (seven starts, then the tail's).
+        flat += brake_rows[0]
+        flat += accumulate(profile.t, initial=clock)
+        flat += brake_rows[1]
+        flat += profile.p
+        flat += brake_rows[2]
+        flat += profile.v
+        flat += brake_rows[3]
+        flat += profile.a
+        flat += brake_rows[4]
+        flat += profile.j
+        flat.append(0.0)
+    n = len(brakes)
+    table = np.fromiter(flat, dtype=float, count=n * 5 * PHASES)
+    table = np.ascontiguousarray(table.reshape(n, 5, PHASES).transpose(1, 0, 2))
+    return table, np.array(brakes)
+
+
 def _dof_phases(profile):
-    """(start times (m,), p, v, a, j (m,) each) of one DoF's constant-jerk phases + tail."""
-    # Each attribute access of the binding copies a list: read every one once.
+    """(start times (m,), p, v, a, j (m,) each) of one DoF's constant-jerk phases + tail.
+
+    The phases of positive duration only, one DoF at a time: the plain form of
+    :func:`_phase_table`, kept as the reference the vectorised conversion is tested against.
+    """
     brake = profile.brake
     brake_t, brake_duration = brake.t, brake.duration
     durations, jerks = profile.t, profile.j
@@ -301,7 +371,6 @@ def _dof_phases(profile):
             starts.append(clock)
             p.append(p_all[k]), v.append(v_all[k]), a.append(a_all[k]), j.append(jerks[k])
         clock += durations[k]
-    # After the profile: constant final acceleration, zero jerk (ruckig's at_time does so).
     starts.append(clock)
     p.append(p_all[7]), v.append(v_all[7]), a.append(a_all[7]), j.append(0.0)
     return (np.array(starts), np.array(p), np.array(v), np.array(a), np.array(j))
@@ -316,6 +385,28 @@ def _distinct_switches(switches, start_time):
     earlier ones lasted no longer than the gap): a piece follows the phase of the latest
     switch merged into it, extended back to its break.
     """
+    # Vectorised: a switch starts a new piece when it is apart from the previous one. That
+    # is the sequential rule below whenever every other switch is also within the tolerance
+    # of the first switch of its run (runs of near-coincident ends, the usual case).
+    count = len(switches)
+    first = np.empty(count, dtype=bool)
+    first[0] = True
+    first[1:] = ((switches[1:] - switches[:-1] > MERGE_TOLERANCE_S)
+                 & (switches[1:] + start_time > switches[:-1] + start_time))
+    if first.all():
+        return switches, switches
+    run_start = switches[np.maximum.accumulate(np.where(first, np.arange(count), 0))]
+    merged = ~first
+    if not ((switches[merged] - run_start[merged] <= MERGE_TOLERANCE_S)
+            | (switches[merged] + start_time <= run_start[merged] + start_time)).all():
+        return _distinct_switches_sequential(switches, start_time)
+    starts = np.flatnonzero(first)
+    return switches[starts], switches[np.append(starts[1:], count) - 1]
+
+
+def _distinct_switches_sequential(switches, start_time):
+    """:func:`_distinct_switches` one switch at a time (the rule itself; also the reference
+    the vectorised form is tested against)."""
     breaks, phase_times = [float(switches[0])], [float(switches[0])]
     for switch in switches[1:]:
         last = breaks[-1]
@@ -342,32 +433,37 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
             "trajectories are converted (intermediate positions are never used)"
         )
     duration = float(ruckig_trajectory.duration)
-    phases = [_dof_phases(profile) for profile in profiles[0]]
+    table, brakes = _phase_table(profiles[0])
+    starts = table[0]
     end = max(duration, ZERO_MOTION_DURATION_S)
     # The end must stay a time of its own on the absolute clock (after ~194 days of generator
     # clock 1e-9 s is below half an ulp).
     end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
-    switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
-    switches = np.unique(switches[(switches >= 0) & (switches <= end)])
+    # Every phase start in [0, end] (a zero-duration phase starts where the next one does,
+    # a missing brake at -inf) and the two ends, sorted and without repeats.
+    switches = np.sort(np.concatenate([starts.ravel(), [0.0, end]]))
+    switches = switches[np.searchsorted(switches, 0.0):np.searchsorted(switches, end, "right")]
+    switches = switches[np.concatenate([[True], switches[1:] != switches[:-1]])]
     # 0 and end are always distinct (end >= 1e-9 and two ulps of the clock): >= 2 breaks.
     breaks, phase_times = _distinct_switches(switches, start_time)
-    breaks[-1] = end
-    n = len(phases)
-    coefficients = np.zeros((len(breaks) - 1, n, 4))
-    piece_starts = breaks[:-1]
-    for dof, (starts, p, v, a, j) in enumerate(phases):
-        # The phase that each piece follows: the last phase starting at or before its phase
-        # time (with the merge tolerance, so a merged switch counts as passed).
-        index = np.searchsorted(starts, phase_times[:-1] + MERGE_TOLERANCE_S, side="right") - 1
-        index = np.clip(index, 0, len(starts) - 1)
-        tau = piece_starts - starts[index]
-        pj, vj, aj, jj = p[index], v[index], a[index], j[index]
-        coefficients[:, dof, 0] = pj + tau * (vj + tau * (aj / 2 + tau * jj / 6))
-        coefficients[:, dof, 1] = vj + tau * (aj + tau * jj / 2)
-        coefficients[:, dof, 2] = (aj + tau * jj) / 2
-        coefficients[:, dof, 3] = jj / 6
+    breaks = np.append(breaks[:-1], end)
+    n = len(starts)
+    # The phase that each piece follows, per DoF: the last phase starting at or before its
+    # phase time (with the merge tolerance, so a merged switch counts as passed). The rows
+    # are sorted, so that is the count of such starts, less one.
+    passed = starts[:, :, None] <= (phase_times[:-1] + MERGE_TOLERANCE_S)[None, None, :]
+    index = np.count_nonzero(passed, axis=1) - 1                     # (n, pieces)
+    t0, p0, v0, a0, j0 = table[:, np.arange(n)[:, None], index]       # (n, pieces) each
+    # The phase's cubic re-expanded about the piece start, tau after the phase start:
+    # q = p + v tau + a tau^2 / 2 + j tau^3 / 6 and its derivatives there.
+    tau = breaks[:-1] - t0
+    coefficients = np.empty((len(breaks) - 1, n, 4))
+    jerk_sixth = j0 / 6
+    coefficients[:, :, 0] = (p0 + tau * (v0 + tau * (a0 / 2 + tau * jerk_sixth))).T
+    coefficients[:, :, 1] = (v0 + tau * (a0 + tau * (j0 / 2))).T
+    coefficients[:, :, 2] = ((a0 + tau * j0) / 2).T
+    coefficients[:, :, 3] = jerk_sixth.T
     waypoint_times = np.array([0.0, end]) + start_time
-    brakes = np.array([max(float(profile.brake.duration), 0.0) for profile in profiles[0]])
-    return Trajectory(breaks + start_time, coefficients, joint_names, method=method,
-                      waypoint_times=waypoint_times,
-                      limits_hold_from=start_time + np.minimum(brakes, end))
+    return Trajectory._from_checked(
+        breaks + start_time, coefficients, joint_names, method=method,
+        waypoint_times=waypoint_times, limits_hold_from=start_time + np.minimum(brakes, end))

@@ -324,8 +324,16 @@ class Trajectory:
         self.coefficients = coefficients
         self.method = method
         self.waypoint_times = breaks.copy() if waypoint_times is None else waypoint_times
-        self._limits_hold_from = (None if limits_hold_from is None
-                                  else hold_times(limits_hold_from, joint_names))
+        if limits_hold_from is None:
+            self._limits_hold_from = None
+        elif (type(limits_hold_from) is np.ndarray and limits_hold_from.dtype == float
+              and limits_hold_from.shape == (len(joint_names),)
+              and np.isfinite(limits_hold_from).all()):
+            # A planner's own fresh (n,) times: kept, read-only like any other.
+            limits_hold_from.flags.writeable = False
+            self._limits_hold_from = limits_hold_from
+        else:
+            self._limits_hold_from = hold_times(limits_hold_from, joint_names)
         self._cache = {}
         return self
 
