@@ -335,3 +335,58 @@ def test_cubic_screen_passes_only_plans_the_full_check_passes(seed):
             assert not screened
         if factor == 2.0:
             assert screened  # comfortably inside: decided by the screen alone
+
+
+# -- Closed-form cubic roots against the companion eigenvalues ------------------------------
+def test_cubic_roots_find_every_real_root_the_eigenvalues_find():
+    from traj_node.core.limits import companion_roots, cubic_roots
+
+    rng = np.random.default_rng(9)
+    c = rng.normal(0, 1, (5000, 4))
+    # Some with repeated or clustered roots: (x - r)^2 (x - s) and (x - r)^3.
+    r, s = rng.normal(0, 1, 200), rng.normal(0, 1, 200)
+    c[:200] = np.stack([-r * r * s, r * r + 2 * r * s, -(2 * r + s), np.ones(200)], axis=1)
+    c[200:300] = np.stack([-r[:100] ** 3, 3 * r[:100] ** 2, -3 * r[:100], np.ones(100)], axis=1)
+    closed = cubic_roots(c)
+    eigen, real = companion_roots(c, 3)
+    for row in range(len(c)):
+        found = closed[row][np.isfinite(closed[row])]
+        # A triple root is only found to about the cube root of the rounding, by either.
+        width = 3e-5 if 200 <= row < 300 else 1e-5  # a near-double pair: ~sqrt(eps)
+        for root in eigen[row][real[row]]:
+            # Every real eigenvalue is matched by a closed-form root (a cluster to its width).
+            assert np.min(np.abs(found - root)) <= width * max(1.0, abs(root)), (row, found)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_extrema_of_quintics_equal_those_from_the_eigenvalues(seed, monkeypatch):
+    from traj_node.core import limits
+
+    rng = np.random.default_rng(seed)
+    trajectory = random_trajectory(rng, int(rng.integers(1, 120)), 7, 5)
+    fast = [limits.extrema(trajectory, q) for q in ("velocity", "acceleration", "jerk")]
+
+    def eigen_roots(c):
+        roots, real = limits.companion_roots(c, 3)
+        return np.where(real, roots, np.nan)
+
+    monkeypatch.setattr(limits, "cubic_roots", eigen_roots)
+    slow = [limits.extrema(trajectory, q) for q in ("velocity", "acceleration", "jerk")]
+    for (low, _, high, _), (low_ref, _, high_ref, _) in zip(fast, slow):
+        assert_close(low, low_ref)
+        assert_close(high, high_ref)
+
+
+def test_the_violations_kept_on_a_trajectory_follow_its_limits_and_hold_times():
+    from traj_node.core import Limits
+    from traj_node.core.limits import exact_violations, violations
+
+    rng = np.random.default_rng(4)
+    trajectory = random_trajectory(rng, 6, 2, 3)
+    tight = Limits.create(["j0", "j1"], max_velocity=0.1)
+    loose = Limits.create(["j0", "j1"], max_velocity=1e6)
+    assert violations(trajectory, tight) == exact_violations(trajectory, tight) != []
+    assert violations(trajectory, tight) == exact_violations(trajectory, tight)  # kept
+    assert violations(trajectory, loose) == []
+    trajectory.limits_hold_from = trajectory.end_time  # nothing left to check
+    assert violations(trajectory, tight) == exact_violations(trajectory, tight) == []

@@ -50,9 +50,9 @@ def _interior_critical_points(derivative, widths):
 
     ``derivative``: (M, m + 1) ascending; ``widths``: (M,). Rows are grouped by their true
     degree and each group solved at once: in closed form for degrees 1 and 2 (the velocity of
-    cubic pieces, as ruckig and cubic plans make), through the eigenvalues of the companion
-    matrices above. Returns (rows, taus): flat arrays of the row index and local time of every
-    root found.
+    cubic pieces, as ruckig and cubic plans make) and 3 (:func:`cubic_roots`), through the
+    eigenvalues of the companion matrices above (:func:`companion_roots`). Returns
+    (rows, taus): flat arrays of the row index and local time of every root found.
     """
     degrees = _effective_degrees(derivative)
     rows_out, taus_out = [], []
@@ -71,14 +71,11 @@ def _interior_critical_points(derivative, widths):
             with np.errstate(divide="ignore", invalid="ignore"):
                 roots = np.stack([q / a, np.where(q != 0, c0 / q, 0.0)], axis=1)
             real = np.repeat((discriminant >= 0)[:, None], 2, axis=1) & np.isfinite(roots)
-        else:                # the eigenvalues of the companion matrices
-            monic = c[:, :degree] / c[:, degree, None]
-            companion = np.zeros((len(rows), degree, degree))
-            companion[:, 0, :] = -monic[:, ::-1]
-            companion[:, np.arange(1, degree), np.arange(degree - 1)] = 1.0
-            eigenvalues = np.linalg.eigvals(companion)
-            real = np.abs(eigenvalues.imag) <= 1e-9 * np.maximum(1.0, np.abs(eigenvalues.real))
-            roots = eigenvalues.real
+        elif degree == 3:    # closed form (the velocity of quintic pieces, as topp makes)
+            roots = cubic_roots(c)
+            real = np.isfinite(roots)
+        else:
+            roots, real = companion_roots(c, degree)
         h = widths[rows, None]
         inside = real & (roots > 0) & (roots < h)
         r, k = np.nonzero(inside)
@@ -87,6 +84,70 @@ def _interior_critical_points(derivative, widths):
     if not rows_out:
         return np.zeros(0, dtype=int), np.zeros(0)
     return np.concatenate(rows_out), np.concatenate(taus_out)
+
+
+def companion_roots(c, degree):
+    """``(roots, real)`` (M, degree): the eigenvalues of the rows' companion matrices.
+
+    ``c``: (M, >= degree + 1) ascending with c[:, degree] != 0. ``roots`` the real parts,
+    ``real`` where the imaginary part is negligible (relative 1e-9).
+    """
+    monic = c[:, :degree] / c[:, degree, None]
+    companion = np.zeros((len(c), degree, degree))
+    companion[:, 0, :] = -monic[:, ::-1]
+    companion[:, np.arange(1, degree), np.arange(degree - 1)] = 1.0
+    eigenvalues = np.linalg.eigvals(companion)
+    real = np.abs(eigenvalues.imag) <= 1e-9 * np.maximum(1.0, np.abs(eigenvalues.real))
+    return eigenvalues.real, real
+
+
+def cubic_roots(c):
+    """(M, 3) real roots of :math:`c_0 + c_1 x + c_2 x^2 + c_3 x^3` (c3 != 0), NaN for none.
+
+    With :math:`x = t - a/3` for the monic :math:`x^3 + a x^2 + b x + d`, the depressed
+    :math:`t^3 + p t + q`, :math:`p = b - a^2/3`, :math:`q = d - ab/3 + 2a^3/27` and
+    :math:`\\Delta = (q/2)^2 + (p/3)^3`: for :math:`\\Delta > 0` one real root
+    (Cardano, in the cancellation-free form :math:`u = \\sqrt[3]{-q/2 - \\operatorname{sgn}(q)
+    \\sqrt\\Delta}`, :math:`t = u - p / (3u)`) and, as a further candidate, the real part
+    :math:`-t/2` of the complex pair (so a double root that rounding turned complex is still
+    tried); otherwise three (Viète):
+
+    .. math:: t_k = 2\\sqrt{-p/3}\\cos\\left(\\tfrac13 \\arccos\\frac{-q/2}{(-p/3)^{3/2}}
+              - \\tfrac{2\\pi k}{3}\\right)
+
+    Each root is then polished by two Newton steps on the original polynomial (a step is kept
+    only when it does not increase the residual). Extra candidates are harmless to
+    :func:`extrema`: every candidate is evaluated exactly, so the largest value found never
+    exceeds the true maximum; a missed root is what would matter.
+    """
+    a, b, d = (c[:, i] / c[:, 3] for i in (2, 1, 0))
+    shift = a / 3
+    p = b - a * shift
+    q = d - shift * b + 2 * shift**3
+    discriminant = (q / 2) ** 2 + (p / 3) ** 3
+    roots = np.full((len(c), 3), np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        one = discriminant > 0
+        u = np.cbrt(-q / 2 - np.copysign(np.sqrt(np.maximum(discriminant, 0.0)), q))
+        single = np.where(u != 0, u - p / (3 * u), 0.0)
+        roots[one, 0] = single[one]
+        roots[one, 1] = -single[one] / 2
+        three = ~one
+        third = -p[three] / 3
+        cosine = np.clip(-q[three] / 2 / np.sqrt(third**3), -1.0, 1.0)
+        angle = np.arccos(np.where(third > 0, cosine, 0.0)) / 3
+        radius = 2 * np.sqrt(np.maximum(third, 0.0))
+        for k in range(3):
+            roots[three, k] = radius * np.cos(angle - 2 * np.pi * k / 3)
+        roots -= shift[:, None]
+        a, b, d = a[:, None], b[:, None], d[:, None]
+        for _ in range(2):
+            value = ((roots + a) * roots + b) * roots + d
+            slope = (3 * roots + 2 * a) * roots + b
+            polished = roots - value / slope
+            better = np.abs(((polished + a) * polished + b) * polished + d) <= np.abs(value)
+            roots = np.where(np.isfinite(polished) & better, polished, roots)
+    return roots
 
 
 def extrema(trajectory, quantity, mask=None):
@@ -272,8 +333,15 @@ def violations(trajectory, limits):
 
     Each item is ``(ratio, Extremum, limit)``; ratio = |value| / |limit| > 1. Each joint is
     checked from its own ``trajectory.limits_hold_from`` on (see :func:`checked_segments`).
-    Plans of degree <= 3 are first screened by :func:`within_limits_cubic`.
+    Plans of degree <= 3 are first screened by :func:`within_limits_cubic`. The result is
+    kept on the trajectory for these limits (a method's own stretch and the planner's check
+    look at the same plan): asked again, it is not computed again.
     """
+    cache = getattr(trajectory, "_cache", None)
+    if cache is not None:
+        found = cache.get("violations")
+        if found is not None and found[0] is limits:
+            return list(found[1])
     mask = checked_segments(trajectory)
     if mask is not None:
         if not mask.any():
@@ -281,8 +349,12 @@ def violations(trajectory, limits):
         if mask.all():
             mask = None
     if within_limits_cubic(trajectory, limits, mask):
-        return []
-    return _exact_violations(trajectory, limits, mask)
+        found = []
+    else:
+        found = _exact_violations(trajectory, limits, mask)
+    if cache is not None:
+        cache["violations"] = (limits, list(found))
+    return found
 
 
 def exact_violations(trajectory, limits):

@@ -380,6 +380,9 @@ class Trajectory:
     @limits_hold_from.setter
     def limits_hold_from(self, value):
         self._limits_hold_from = hold_times(value, self.joint_names)
+        cache = getattr(self, "_cache", None)
+        if cache is not None:
+            cache.pop("violations", None)  # the checked segments change
 
     # -- shape and timing ------------------------------------------------------------------
     @property
