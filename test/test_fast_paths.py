@@ -390,3 +390,75 @@ def test_the_violations_kept_on_a_trajectory_follow_its_limits_and_hold_times():
     assert violations(trajectory, loose) == []
     trajectory.limits_hold_from = trajectory.end_time  # nothing left to check
     assert violations(trajectory, tight) == exact_violations(trajectory, tight) == []
+
+
+# -- Via search: the one-joint bound against the full segment calculations ------------------
+def _via_request(rng, joints, count, half_width):
+    from traj_node.core import PlanRequest
+
+    limits = dict(max_velocity=rng.uniform(1, 2, joints),
+                  max_acceleration=rng.uniform(2, 6, joints),
+                  max_jerk=rng.uniform(10, 40, joints))
+    waypoints = [dict(positions=p)
+                 for p in rng.uniform(-half_width, half_width, (count, joints))]
+    return PlanRequest.create("ruckig", [f"j{i}" for i in range(joints)], waypoints, limits,
+                              {"via_time_budget": 100.0})
+
+
+def _chain(request):
+    from traj_node.core import ruckig_via
+    from traj_node.core.ruckig_convert import check_limits_for_ruckig
+    from traj_node.core.ruckig_method import ruckig_settings
+
+    settings = ruckig_settings(request)
+    settings.pop("minimum_duration")
+    return ruckig_via.ViaChain(request, check_limits_for_ruckig(request.limits,
+                                                                request.joint_names), settings)
+
+
+def test_one_joint_minimum_is_the_full_calculations_independent_duration():
+    rng = np.random.default_rng(12)
+    for _ in range(40):
+        request = _via_request(rng, int(rng.integers(1, 7)), 4, 1.0)
+        chain = _chain(request)
+        for i in chain.free:
+            chain.sv[i] = rng.uniform(-1, 1, chain.n).tolist()
+            chain.sa[i] = rng.uniform(-1, 1, chain.n).tolist()
+            for j in range(chain.n):
+                chain.apply(i, j)
+        for k in range(len(chain.durations)):
+            chain.segment(k)
+            full = list(chain.latest[k])
+            assert [chain.joint_minimum(k, j) for j in range(chain.n)] == full  # bit for bit
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_search_with_the_bound_makes_the_same_plan_as_without(seed, monkeypatch):
+    from traj_node.core import ruckig_via
+    from traj_node.core.ruckig_method import plan_ruckig
+
+    rng = np.random.default_rng(100 + seed)
+    request = _via_request(rng, 3, 4, 0.5)
+    pruned = plan_ruckig(request)  # the budget is never reached: the search ends itself
+    monkeypatch.setattr(ruckig_via, "PRUNE", False)
+    full = plan_ruckig(request)
+    assert_array_equal(pruned.breaks, full.breaks)
+    assert_array_equal(pruned.coefficients, full.coefficients)
+
+
+def test_set_via_in_floats_equals_the_array_form():
+    rng = np.random.default_rng(8)
+    request = _via_request(rng, 6, 5, 1.0)
+    chain = _chain(request)
+    for _ in range(200):
+        i = chain.free[int(rng.integers(len(chain.free)))]
+        velocities = rng.uniform(-3, 3, chain.n)
+        accelerations = rng.uniform(-8, 8, chain.n)
+        chain.set_via(i, velocities, accelerations)
+        # The array form of the same rule.
+        aeff, half = np.array(chain.aeff), np.array(chain.half)
+        sa = np.clip(accelerations / aeff, -1.0, 1.0)
+        a = sa * aeff
+        room = (half - a * a / (2 * np.array(chain.jmax))) * 0.999
+        sv = np.clip((velocities - np.array(chain.centre)) / np.maximum(room, 1e-300), -1, 1)
+        assert chain.sv[i] == sv.tolist() and chain.sa[i] == sa.tolist()

@@ -348,9 +348,13 @@ def count_segment_calls(monkeypatch, request):
 
     calls = []
     original = ruckig_via.ViaChain.segment
+    probe = ruckig_via.ViaChain.joint_minimum
     monkeypatch.setattr(ruckig_via, "time", FakeClock())
     monkeypatch.setattr(ruckig_via.ViaChain, "segment",
                         lambda chain, k: calls.append(k) or original(chain, k))
+    # A one-joint bound that rejects a move without the segments' calculations counts too.
+    monkeypatch.setattr(ruckig_via.ViaChain, "joint_minimum",
+                        lambda chain, k, j: calls.append(k) or probe(chain, k, j))
     trajectory = plan(request)
     monkeypatch.undo()
     return len(calls), trajectory
@@ -362,12 +366,12 @@ def test_time_budget_stops_the_search(monkeypatch):
     guess_only, _ = count_segment_calls(monkeypatch,
                                         with_options(request, {"via_time_budget": 0.0}))
     # 10 readings of the fake clock: the guesses, then at most 10 moves of 2 trials (2
-    # segments each) before the budget is spent.
+    # segments each, and a one-joint bound on each) before the budget is spent.
     limited, trajectory = count_segment_calls(monkeypatch,
                                               with_options(request, {"via_time_budget": 0.01}))
     unlimited, best = count_segment_calls(monkeypatch,
                                           with_options(request, {"via_time_budget": 100.0}))
-    assert guess_only < limited <= guess_only + 10 * 4 < guess_only + 1000 < unlimited
+    assert guess_only < limited <= guess_only + 10 * 8 < guess_only + 1000 < unlimited
     assert_valid_via_plan(trajectory, request)
     assert best.duration <= trajectory.duration <= stop_at_every_via(request).duration
 
@@ -394,9 +398,10 @@ def test_collinear_via_is_as_fast_as_the_direct_motion():
     # Rest to rest over 2 with v 1.5, a 3, j 20: 2/1.5 + 1.5/3 + 3/20 s.
     assert direct.duration == pytest.approx(2 / 1.5 + 1.5 / 3 + 3 / 20, abs=1e-9)
     for middle in (1.0, 0.3, 1.8):
+        # A budget the search never reaches: the result does not depend on the load.
         via = plan(PlanRequest.create("ruckig", NAMES[:2], [
             dict(positions=[0, 0]), dict(positions=[middle, 0]), dict(positions=[2, 0.0])],
-            limits))
+            limits, {"via_time_budget": 10.0}))
         assert direct.duration - 1e-9 <= via.duration <= direct.duration * (1 + 2e-3)
 
 

@@ -30,6 +30,13 @@ shorten the sum of the joints' independent minimum durations (ruckig's
 ``independent_min_durations``), which frees slack for later moves. The total therefore never
 grows during the search.
 
+**Bound.** Most trial moves are rejected. A segment lasts at least its slowest joint's own
+minimum duration, and ruckig's first step is per joint, so one-DoF calculations of the moved
+joint's new minimum durations on the two segments (far cheaper than two full calculations)
+bound :math:`T_{i-1} + T_i` from below and give the new sum of independent durations
+exactly; a move the bound shows to be rejected is rejected without the full calculations
+(:meth:`ViaChain.cannot_shorten`), and the search takes the same steps as without it.
+
 **Search.** Candidate guesses: rest at every via; Craig's
 heuristic via velocities (*Introduction to Robotics*, §7.3: mean of the adjacent average
 slopes, zero where the slope changes sign), on the stop timing and re-evaluated on its own
@@ -79,10 +86,11 @@ from .trajectory import Trajectory
 
 # Keep trial via states strictly inside the limits so rounding never pushes them out.
 STATE_MARGIN = 0.999
-# Wall-clock budget (s) of the via search; the final conversion comes on top (~2 ms). On the
-# benchmark suites 50 ms gives durations within 0.3 % of 80 ms (bench/bench_via.py --budget),
-# and leaves room under the issue's 100 ms per path on a loaded machine.
-DEFAULT_TIME_BUDGET_S = 0.05
+# Wall-clock budget (s) of the via search; the final conversion comes on top (< 1 ms). With
+# the one-joint bound (ViaChain.cannot_shorten) the search on the benchmark's 6-DoF,
+# 5-waypoint paths mostly ends on its own within it, with the durations the unbounded search
+# reaches (bench/bench_via.py --budget).
+DEFAULT_TIME_BUDGET_S = 0.018
 INITIAL_STEP = 0.5
 MIN_STEP = 1.0 / 256
 # Factors f of the braking-distance guess.
@@ -96,6 +104,9 @@ RESTARTS = 3
 RESTART_SEED = 0
 # First steps after a restart: the re-drawn via, its neighbours, the other vias.
 RESTART_STEPS = (INITIAL_STEP, 1.0 / 16, 1.0 / 64)
+# Reject moves by the one-joint bound (ViaChain.cannot_shorten); False: every trial move is
+# calculated in full (the same search, slower: the tests compare the two).
+PRUNE = True
 
 
 def time_budget(request):
@@ -153,6 +164,11 @@ class ViaChain:
         self.sa = {i: [0.0] * self.n for i in self.free}
         self.durations = [0.0] * (count - 1)
         self.independent = [0.0] * (count - 1)
+        # Per segment, the joints' independent minimum durations: of the committed states
+        # (each), of the latest calculation (latest).
+        self.each = [None] * (count - 1)
+        self.latest = [None] * (count - 1)
+        self._probes = None
 
     # -- one segment ----------------------------------------------------------------------
     def segment(self, k):
@@ -177,13 +193,80 @@ class ViaChain:
             return math.inf, math.inf
         if result not in (ruckig.Result.Working, ruckig.Result.Finished):
             return math.inf, math.inf
-        return out.duration, sum(out.independent_min_durations)
+        each = self.latest[k] = out.independent_min_durations
+        return out.duration, sum(each)
+
+    def commit(self, k, duration, independent):
+        """Keep segment k's latest calculation (its duration and independent durations)."""
+        self.durations[k], self.independent[k] = duration, independent
+        self.each[k] = self.latest[k] if math.isfinite(duration) else None
 
     def evaluate(self):
         """Recompute every segment; returns the total duration (s)."""
         for k in range(len(self.durations)):
-            self.durations[k], self.independent[k] = self.segment(k)
+            self.commit(k, *self.segment(k))
         return sum(self.durations)
+
+    # -- a lower bound from one joint ---------------------------------------------------------
+    def joint_minimum(self, k, j):
+        """Joint j's own minimum duration on segment k (s) for the current states, or None.
+
+        A one-DoF ruckig calculation: ruckig's first step is per DoF, so it is the value the
+        whole segment's calculation lists in ``independent_min_durations`` (a test pins
+        that), at a fraction of its cost.
+        """
+        if self._probes is None:
+            ruckig = self.problem.ruckig
+            vmax, vmin, amax, amin, jmax = self.problem.bounds
+            inputs = []
+            for segment in range(len(self.durations)):
+                row = []
+                for joint in range(self.n):
+                    inp = ruckig.InputParameter(1)
+                    inp.max_velocity, inp.min_velocity = [vmax[joint]], [vmin[joint]]
+                    inp.max_acceleration, inp.min_acceleration = [amax[joint]], [amin[joint]]
+                    inp.max_jerk = [jmax[joint]]
+                    inp.current_position = [self.p[segment][joint]]
+                    inp.target_position = [self.p[segment + 1][joint]]
+                    row.append(inp)
+                inputs.append(row)
+            self._probes = (ruckig.Ruckig(1), ruckig.Trajectory(1), inputs)
+        calculator, out, inputs = self._probes
+        inp = inputs[k][j]
+        inp.current_velocity, inp.current_acceleration = [self.v[k][j]], [self.a[k][j]]
+        inp.target_velocity, inp.target_acceleration = [self.v[k + 1][j]], [self.a[k + 1][j]]
+        ruckig = self.problem.ruckig
+        try:
+            result = calculator.calculate(inp, out)
+        except (ruckig.RuckigError, ValueError):
+            return None
+        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+            return None
+        return out.independent_min_durations[0]
+
+    def cannot_shorten(self, i, j, before, slack):
+        """Whether the current trial state of joint j at via i is certainly rejected.
+
+        A segment lasts at least its slowest joint's own minimum duration (and its minimum
+        duration), so with joint j's new minima on segments i - 1 and i (the other joints'
+        are unchanged) the bound :math:`L` on :math:`T_{i-1} + T_i` and the new sum of the
+        independent durations :math:`S` are known without the two full calculations. The
+        move is rejected when :math:`L > ` ``before``, or :math:`L \\ge` ``before`` and
+        :math:`S \\ge` ``slack``: exactly the moves the full calculations would reject.
+        """
+        bound = independent = 0.0
+        for k in (i - 1, i):
+            each = self.each[k]
+            if each is None:
+                return False
+            own = self.joint_minimum(k, j)
+            if own is None:
+                return False
+            each = list(each)
+            each[j] = own
+            bound += max(max(each), self.minimum[k])
+            independent += sum(each)
+        return bound > before or (bound >= before and independent >= slack)
 
     def total(self):
         return sum(self.durations)
@@ -198,12 +281,18 @@ class ViaChain:
 
     def set_via(self, i, velocities, accelerations):
         """Set free via i to the nearest feasible state of velocities/accelerations (n,)."""
-        sa = np.clip(np.asarray(accelerations) / np.array(self.aeff), -1.0, 1.0)
-        a = sa * np.array(self.aeff)
-        room = (np.array(self.half) - a * a / (2 * np.array(self.jmax))) * STATE_MARGIN
-        sv = np.clip((np.asarray(velocities) - np.array(self.centre)) / np.maximum(room, 1e-300),
-                     -1.0, 1.0)
-        self.sv[i], self.sa[i] = sv.tolist(), sa.tolist()
+        # Per joint in plain floats (n is small; array calls would cost more than the
+        # arithmetic): the scaled coordinates clipped to [-1, 1].
+        sv, sa = [], []
+        for j in range(self.n):
+            aeff = self.aeff[j]
+            scaled_a = min(max(float(accelerations[j]) / aeff, -1.0), 1.0)
+            a = scaled_a * aeff
+            room = (self.half[j] - a * a / (2 * self.jmax[j])) * STATE_MARGIN
+            sv.append(min(max((float(velocities[j]) - self.centre[j]) / max(room, 1e-300),
+                              -1.0), 1.0))
+            sa.append(scaled_a)
+        self.sv[i], self.sa[i] = sv, sa
         for j in range(self.n):
             self.apply(i, j)
 
@@ -331,8 +420,8 @@ def best_initial_guess(chain):
         chain.sv[i], chain.sa[i] = keep
         for j in range(chain.n):
             chain.apply(i, j)
-        chain.durations[i - 1], chain.independent[i - 1] = chain.segment(i - 1)
-        chain.durations[i], chain.independent[i] = chain.segment(i)
+        chain.commit(i - 1, *chain.segment(i - 1))
+        chain.commit(i, *chain.segment(i))
     return chain.total()
 
 
@@ -371,12 +460,14 @@ def pattern_search(chain, deadline, first_steps=None):
                     continue
                 table[i][j] = trial
                 chain.apply(i, j)
+                if PRUNE and chain.cannot_shorten(i, j, before, slack):
+                    continue
                 t_in, s_in = chain.segment(i - 1)
                 t_out, s_out = chain.segment(i)
                 after = t_in + t_out
                 if after < before or (after <= before and s_in + s_out < slack):
-                    chain.durations[i - 1], chain.independent[i - 1] = t_in, s_in
-                    chain.durations[i], chain.independent[i] = t_out, s_out
+                    chain.commit(i - 1, t_in, s_in)
+                    chain.commit(i, t_out, s_out)
                     directions[c] = sign
                     steps[c] = min(2 * steps[c], 1.0)
                     accepted = True
