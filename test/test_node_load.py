@@ -135,8 +135,9 @@ def test_joint_states_beyond_max_resync_distance_refuse_the_goal_and_the_command
     assert np.allclose(ros.last_positions(), [0.0, 0.0, 0.0], atol=0)
     # Within the distance the measured state is the start (the robot is where it says).
     feed([0.0, 0.04, 0.0])
-    start = len(ros.setpoints)
+    published = len(ros.trajectories)
     verdict = ros.next_status(ros.send(joint_goal(JOINTS, [[0.1, 0.1, 0.1]])))
     assert verdict["state"] == "accepted", verdict
     ros.wait_state(verdict["goal_id"], "succeeded")
-    assert np.allclose(stream(ros, start)[0][0], [0.0, 0.04, 0.0], atol=0.01)
+    ros.spin_until(lambda: len(ros.trajectories) > published, what="the plan")
+    assert ros.trajectories[-1].points[0].positions.tolist() == [0.0, 0.04, 0.0]

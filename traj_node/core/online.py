@@ -8,9 +8,10 @@ with ruckig from that *commanded* state, so position, velocity and acceleration 
 continuous: consecutive setpoints differ by at most ``max_velocity·T``, ``max_acceleration·T``
 and ``max_jerk·T``.
 
-Per-cycle cost: at follow time each segment's position, velocity and acceleration
-polynomials are stacked into one ``(d + 1, 3n)`` matrix, so a step is one segment look-up
-(monotone index, no search), one powers vector and one small matrix product:
+Per-cycle cost: the position, velocity and acceleration polynomials of the segment being
+played are stacked into one ``(d + 1, 3n)`` matrix when the stream enters it, so a step is one
+segment look-up (monotone index, no search), one powers vector and one small matrix product,
+and loading a plan costs the same whatever its length (no table over all its segments):
 
 .. math:: [q, \\dot q, \\ddot q](t) = [1, \\tau, \\tau^2, \\dots, \\tau^d] \\, M_k,
           \\quad \\tau = t - t_k
@@ -27,7 +28,7 @@ from .ruckig_convert import (
     check_target,
     to_trajectory,
 )
-from .trajectory import Trajectory, derivative_coefficients
+from .trajectory import Trajectory, derivative_table
 from .validation import finite_array, joint_names_list, joint_vector
 
 # A followed trajectory's start state must equal the commanded state within this (abs).
@@ -130,7 +131,7 @@ class OnlineGenerator:
         for at_time, trajectory in reversed(pending):
             if time >= at_time:
                 return trajectory
-        return self.trajectory if self._matrices is not None else None
+        return self.trajectory if self._playing else None
 
     @property
     def pending_switch_times(self):
@@ -236,7 +237,7 @@ class OnlineGenerator:
         self.time = t
         while self._pending and t >= self._pending[0][0]:
             self._load(self._pending.pop(0)[1], keep_pending=True)
-        if self._matrices is None:
+        if not self._playing:
             s = self.state
             return Setpoint(t, s.positions, s.velocities, s.accelerations,
                             bool(self._pending))
@@ -249,19 +250,22 @@ class OnlineGenerator:
         last = len(breaks) - 2
         while k < last and t >= breaks[k + 1]:
             k += 1
+        if k != self._segment or self._matrix is None:
+            # (d + 1, 3n): [q, q', q''] of segment k, built once as the stream enters it.
+            self._matrix = derivative_table(self._coefficients[k:k + 1], (0, 1, 2))[0]
         self._segment = k
-        tau = min(t, self._end) - breaks[k]
+        tau = min(t, self._end) - float(breaks[k])
         powers = self._powers
         power = 1.0
         for i in range(len(powers)):
             powers[i] = power
             power *= tau
-        row = powers @ self._matrices[k]
+        row = powers @ self._matrix
         n = self.n_joints
         positions, velocities, accelerations = row[:n], row[n:2 * n], row[2 * n:]
         working = t < self._end - 1e-12
         if not working:
-            self._matrices = None  # past the end: hold the final state from now on
+            self._playing = False  # past the end: hold the final state from now on
             working = bool(self._pending)  # a spliced motion is still to come
         self.state = State(positions, velocities, accelerations)
         self.working = working
@@ -318,20 +322,19 @@ class OnlineGenerator:
 
     def _clear_cache(self):
         self._pending = []  # [(switch time, trajectory)], in time order
-        self._matrices = None
-        self._breaks = None
+        self._playing = False
+        self._coefficients = self._breaks = self._matrix = None
         self._segment = 0
         self._start = self._end = 0.0
 
     def _load(self, trajectory, keep_pending=False):
-        """Cache per-segment (d + 1, 3n) matrices of [q, q', q''] and start playing; a new
-        command (not a due splice) cancels the splices pending."""
-        c = trajectory.coefficients  # (K, n, d + 1)
-        stacked = np.concatenate(
-            [c, derivative_coefficients(c, 1), derivative_coefficients(c, 2)], axis=1)
-        self._matrices = np.ascontiguousarray(np.transpose(stacked, (0, 2, 1)))  # (K, d+1, 3n)
-        self._breaks = trajectory.breaks.tolist()
-        self._powers = np.empty(c.shape[-1])
+        """Start playing ``trajectory`` (O(1): its segments' matrices are built as the stream
+        reaches them); a new command (not a due splice) cancels the splices pending."""
+        self._coefficients = trajectory.coefficients  # (K, n, d + 1)
+        self._breaks = trajectory.breaks
+        self._matrix = None
+        self._playing = True
+        self._powers = np.empty(self._coefficients.shape[-1])
         if not keep_pending:
             self._pending = []
         self._segment = 0

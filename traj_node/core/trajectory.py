@@ -99,6 +99,10 @@ def falling_factorials(degree, order):
 _OPERATORS = {}
 
 
+# Up to this many segments, a single instant builds (and caches) every segment's table.
+SMALL_TABLE_SEGMENTS = 256
+
+
 def _derivative_operator(degree, orders):
     """(d + 1, (d + 1) m) matrix taking ascending coefficients to :func:`derivative_table`
     rows: entry (i + r, i * m + s) is :math:`(i + r)! / i!` for order r = orders[s]."""
@@ -180,22 +184,30 @@ class _Layout:
     first two).
     """
 
-    __slots__ = ("powers", "bounds", "flat", "block_segment", "width")
+    __slots__ = ("powers", "bounds", "flat", "block_segment", "width", "segment", "count")
 
     def __init__(self, breaks, inner, clamped, degree, is_sorted):
-        self.bounds = self.flat = self.block_segment = None
+        self.bounds = self.flat = self.block_segment = self.segment = None
         segments = len(breaks) - 1
+        count = self.count = len(clamped)
         if segments == 1:
             self.powers = power_columns(clamped, degree, breaks[0])
             return
-        segment = np.searchsorted(inner, clamped, side="right")
+        if is_sorted:
+            # Sorted: where each break falls among the times (K - 1 searches, not T), then
+            # the runs: the same segment index as searching each time among the breaks.
+            runs = np.searchsorted(clamped, inner, side="right")
+            counts = np.diff(runs, prepend=0, append=count)
+            segment = np.repeat(np.arange(segments), counts)
+        else:
+            segment = np.searchsorted(inner, clamped, side="right")
+            counts = np.bincount(segment, minlength=segments)
+        self.segment = segment
         tau = clamped - breaks[segment]
-        count = len(clamped)
         if is_sorted and segments <= LOOP_SEGMENTS:
             self.powers = power_columns(tau, degree)
-            self.bounds = np.searchsorted(segment, np.arange(segments + 1)).tolist()
+            self.bounds = np.concatenate([[0], np.cumsum(counts)]).tolist()
             return
-        counts = np.bincount(segment, minlength=segments)
         starts = np.cumsum(counts) - counts
         occupied = np.count_nonzero(counts)
         # Blocks as wide as the fullest segment unless that wastes more than ~3 rows per
@@ -222,6 +234,12 @@ class _Layout:
         # Block b belongs to segment block_segment[b]; None: block k is segment k's only one.
         self.block_segment = (None if (blocks == 1).all()
                               else np.repeat(np.arange(segments), blocks))
+
+    def constant(self, rows):
+        """(T, m) values of a piecewise-constant quantity, ``rows`` (K, m) per segment."""
+        if self.segment is None:
+            return np.repeat(rows[:1], self.count, axis=0)
+        return rows[self.segment]
 
     def evaluate(self, table):
         """(T, m n) values of the derivative table (K, d + 1, m n) at the sample times."""
@@ -357,6 +375,14 @@ class Trajectory:
             found = self._cache[name] = derivative_table(self.coefficients, orders)
         return found
 
+    def _state_table(self, segment):
+        """The "state" table of one segment (d + 1, 4 n): from the cached table of every
+        segment when there are few, else built for that segment alone, so that one instant
+        of a long plan (a start or end check, a look-ahead) costs O(1), not O(K)."""
+        if "state" in self._cache or len(self.breaks) <= SMALL_TABLE_SEGMENTS + 1:
+            return self._table("state")[segment]
+        return derivative_table(self.coefficients[segment:segment + 1], (0, 1, 2, 3))[0]
+
     def _inner_breaks(self):
         """The interior breaks (K - 1,), contiguous (the vectorised segment search)."""
         found = self._cache.get("inner")
@@ -443,8 +469,13 @@ class Trajectory:
         values = layout.evaluate(self._table("pva"))
 
         def jerks():
+            degree = self.coefficients.shape[-1] - 1
+            if degree < 3:
+                return np.zeros((len(t), n))
+            table = self._table("jerk")
+            # A cubic's jerk is constant per segment: a gather, not a product.
+            jerk = layout.constant(table[:, 0]) if degree == 3 else layout.evaluate(table)
             # Outside [t_0, t_K] the state is held: zero jerk there.
-            jerk = layout.evaluate(self._table("jerk"))
             jerk[(t < start) | (t > end)] = 0.0
             return jerk
 
@@ -473,7 +504,7 @@ class Trajectory:
         powers = [1.0]
         for _ in range(self.coefficients.shape[-1] - 1):
             powers.append(powers[-1] * tau)
-        row = np.dot(powers, self._table("state")[segment])
+        row = np.dot(powers, self._state_table(segment))
         n = len(self.joint_names)
         if outside:
             row[3 * n:] = 0.0

@@ -222,6 +222,16 @@ def trajectory_to_msg(trajectory, period_s, stamp_seconds_value, fallback_period
     return msg
 
 
+def serialized_plan(trajectory, period_s, stamp_seconds_value, fallback_period_s=None):
+    """:func:`trajectory_to_msg`, serialized (CDR bytes, as a publisher sends them): built in a
+    worker process, so that the Python message objects of a long plan and their conversion
+    to C never hold the node's interpreter lock (the node publishes the bytes as they are)."""
+    from rclpy.serialization import serialize_message
+
+    return serialize_message(trajectory_to_msg(trajectory, period_s, stamp_seconds_value,
+                                               fallback_period_s=fallback_period_s))
+
+
 class SetpointWriter:
     """Fills one reusable setpoint message of the configured type (cheap per cycle)."""
 

@@ -58,8 +58,8 @@ from .conversions import (
     joint_goal_from_msg,
     poses_from_msg,
     seconds_to_time,
+    serialized_plan,
     status_to_msg,
-    trajectory_to_msg,
 )
 from .goal_runner import GoalRunner, GoalStatus, WARN
 from .plan_executor import InlineExecutor, ProcessExecutor
@@ -127,6 +127,10 @@ class TrajNode(Node):
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
         executor = (ProcessExecutor().start() if self.config.planning_process
                     else InlineExecutor())
+        # Plans become messages in a worker too: a long plan's JointTrajectory, built and
+        # converted in this process, would hold the interpreter lock for tens of milliseconds.
+        self._message_worker = (ProcessExecutor().start() if self.config.planning_process
+                                else InlineExecutor())
         self.runner = GoalRunner(self.config, self._outbox.put,
                                  ros_now=lambda: self.get_clock().now().nanoseconds * 1e-9,
                                  executor=executor, on_measurement=self._on_measurement,
@@ -257,9 +261,9 @@ class TrajNode(Node):
             self.get_logger().info(text)
 
     def _publish_plan(self, trajectory, offset):
-        self.trajectory_pub.publish(trajectory_to_msg(
-            trajectory, self.config.trajectory_period, offset + trajectory.start_time,
-            fallback_period_s=self.config.period_s))
+        self.trajectory_pub.publish(self._message_worker.run(
+            serialized_plan, trajectory, self.config.trajectory_period,
+            offset + trajectory.start_time, self.config.period_s))
 
     # -- goals ------------------------------------------------------------------------------
     @_guarded
@@ -325,6 +329,7 @@ class TrajNode(Node):
         self.runner.close()
         self._outbox.put(None)
         self._status_thread.join(1.0)
+        self._message_worker.close()
         return super().destroy_node()
 
 

@@ -19,13 +19,42 @@ process that runs DDS threads is unsafe). The worker runs at a lower priority
 import multiprocessing
 import os
 import threading
+from multiprocessing import spawn
 
 from ..core.errors import InfeasibleError
 
 # Imported once by the fork server, so that every worker starts with them loaded.
-PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online"]
+PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online", "traj_node.ros.conversions"]
 # The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
 WORKER_NICENESS = 10
+
+
+_start_lock = threading.Lock()
+
+
+def _start_without_main(process):
+    """``process.start()`` without the caller's ``__main__`` in the child.
+
+    multiprocessing re-runs the parent's main script in a forkserver child (as
+    ``__mp_main__``) so that objects defined there unpickle; a script that creates a node
+    without an ``if __name__ == "__main__"`` guard would then start a second node inside the
+    planning worker. The worker only runs functions of this package, so its preparation
+    data leaves the main module out.
+    """
+    with _start_lock:
+        original = spawn.get_preparation_data
+
+        def without_main(name):
+            data = original(name)
+            data.pop("init_main_from_path", None)
+            data.pop("init_main_from_name", None)
+            return data
+
+        spawn.get_preparation_data = without_main
+        try:
+            process.start()
+        finally:
+            spawn.get_preparation_data = original
 
 
 class PlanCancelled(Exception):
@@ -101,7 +130,7 @@ class ProcessExecutor:
             parent, child = self._context.Pipe()
             process = self._context.Process(target=_serve, args=(child,), daemon=True,
                                             name="traj_node_planner")
-            process.start()
+            _start_without_main(process)
             child.close()
             self._process, self._connection = process, parent
         return self._connection
