@@ -195,8 +195,9 @@ class _Layout:
             return
         if is_sorted:
             # Sorted: where each break falls among the times (K - 1 searches, not T), then
-            # the runs: the same segment index as searching each time among the breaks.
-            runs = np.searchsorted(clamped, inner, side="right")
+            # the runs: the same segment index as searching each time among the breaks (a
+            # time on a break starts the later segment's run).
+            runs = np.searchsorted(clamped, inner, side="left")
             counts = np.diff(runs, prepend=0, append=count)
             segment = np.repeat(np.arange(segments), counts)
         else:
