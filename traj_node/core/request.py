@@ -270,7 +270,16 @@ class PlanRequest:
         elif not isinstance(limits, Limits):
             raise InvalidInputError(f"limits must be a mapping, got {limits!r}")
         options = dict(options or {})
-        return cls(method, names, tuple(checked), limits, options)
+        request = cls(method, names, tuple(checked), limits, options)
+        # Every waypoint array is a finite (n,) float array: planners need not check again.
+        object.__setattr__(request, "_waypoints_checked", True)
+        return request
+
+    @property
+    def waypoints_checked(self):
+        """Whether :meth:`create` checked the waypoints (finite (n,) arrays, times in
+        order); False for a request built field by field."""
+        return self.__dict__.get("_waypoints_checked", False)
 
     @classmethod
     def from_dict(cls, data):

@@ -29,6 +29,7 @@ Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via
    the limits, while the joints that start within theirs stay checked during it.
 """
 
+import math
 import re
 from itertools import accumulate
 
@@ -119,7 +120,7 @@ def _check_within(values, lower, upper, field, joint_names):
 
 
 def check_target(positions, velocities, accelerations, bounds, joint_names, field="target",
-                 *, departure=False):
+                 *, departure=False, checked=False):
     """The target state as three (n,) arrays, checked finite and within the limits.
 
     ``bounds`` is the tuple from :func:`check_limits_for_ruckig`. Velocities/accelerations
@@ -131,7 +132,8 @@ def check_target(positions, velocities, accelerations, bounds, joint_names, fiel
     :math:`v + a|a| / (2 j_{max})`, must be too.
     """
     vmax, vmin, amax, amin, jmax = bounds
-    p, v, a = check_state(positions, velocities, accelerations, joint_names, field)
+    p, v, a = check_state(positions, velocities, accelerations, joint_names, field,
+                          checked=checked)
     _check_within(v, vmin, vmax, f"{field}.velocities", joint_names)
     _check_within(a, amin, amax, f"{field}.accelerations", joint_names)
     # Arriving with acceleration a at velocity v means the velocity was v - a|a|/(2 jmax)
@@ -148,9 +150,17 @@ def check_target(positions, velocities, accelerations, bounds, joint_names, fiel
     return p, v, a
 
 
-def check_state(positions, velocities, accelerations, joint_names, field="start"):
-    """A current state as three finite (n,) arrays (any values: ruckig brakes if needed)."""
+def check_state(positions, velocities, accelerations, joint_names, field="start", *,
+                checked=False):
+    """A current state as three finite (n,) arrays (any values: ruckig brakes if needed).
+
+    ``checked``: the arrays come from a validated request (finite, one per joint), so only
+    the missing ones are filled in.
+    """
     n = len(joint_names)
+    if checked:
+        return (positions, np.zeros(n) if velocities is None else velocities,
+                np.zeros(n) if accelerations is None else accelerations)
     p = joint_vector(positions, f"{field}.positions", joint_names)
     v = np.zeros(n) if velocities is None else joint_vector(
         velocities, f"{field}.velocities", joint_names)
@@ -438,7 +448,7 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
     end = max(duration, ZERO_MOTION_DURATION_S)
     # The end must stay a time of its own on the absolute clock (after ~194 days of generator
     # clock 1e-9 s is below half an ulp).
-    end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
+    end = max(end, 2 * math.ulp(abs(start_time) + end))
     # Every phase start in [0, end] (a zero-duration phase starts where the next one does,
     # a missing brake at -inf) and the two ends, sorted and without repeats.
     switches = np.sort(np.concatenate([starts.ravel(), [0.0, end]]))
@@ -446,23 +456,23 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
     switches = switches[np.concatenate([[True], switches[1:] != switches[:-1]])]
     # 0 and end are always distinct (end >= 1e-9 and two ulps of the clock): >= 2 breaks.
     breaks, phase_times = _distinct_switches(switches, start_time)
-    breaks = np.append(breaks[:-1], end)
+    breaks = breaks.copy()
+    breaks[-1] = end
     n = len(starts)
     # The phase that each piece follows, per DoF: the last phase starting at or before its
     # phase time (with the merge tolerance, so a merged switch counts as passed). The rows
     # are sorted, so that is the count of such starts, less one.
     passed = starts[:, :, None] <= (phase_times[:-1] + MERGE_TOLERANCE_S)[None, None, :]
     index = np.count_nonzero(passed, axis=1) - 1                     # (n, pieces)
-    t0, p0, v0, a0, j0 = table[:, np.arange(n)[:, None], index]       # (n, pieces) each
+    t0, p0, v0, a0, j0 = table[:, np.arange(n), index.T]              # (pieces, n) each
     # The phase's cubic re-expanded about the piece start, tau after the phase start:
     # q = p + v tau + a tau^2 / 2 + j tau^3 / 6 and its derivatives there.
-    tau = breaks[:-1] - t0
+    tau = breaks[:-1, None] - t0
     coefficients = np.empty((len(breaks) - 1, n, 4))
-    jerk_sixth = j0 / 6
-    coefficients[:, :, 0] = (p0 + tau * (v0 + tau * (a0 / 2 + tau * jerk_sixth))).T
-    coefficients[:, :, 1] = (v0 + tau * (a0 + tau * (j0 / 2))).T
-    coefficients[:, :, 2] = ((a0 + tau * j0) / 2).T
-    coefficients[:, :, 3] = jerk_sixth.T
+    jerk_sixth = np.divide(j0, 6, out=coefficients[:, :, 3])
+    coefficients[:, :, 0] = p0 + tau * (v0 + tau * (a0 / 2 + tau * jerk_sixth))
+    coefficients[:, :, 1] = v0 + tau * (a0 + tau * (j0 / 2))
+    coefficients[:, :, 2] = (a0 + tau * j0) / 2
     waypoint_times = np.array([0.0, end]) + start_time
     return Trajectory._from_checked(
         breaks + start_time, coefficients, joint_names, method=method,

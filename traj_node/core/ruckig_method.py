@@ -93,10 +93,11 @@ def plan_ruckig(request):
             raise InvalidInputError(
                 f"options.{name} applies to requests with more than two waypoints")
     first, last = request.waypoints
+    checked = request.waypoints_checked
     start = check_state(first.positions, first.velocities, first.accelerations, names,
-                        "waypoints[0]")
+                        "waypoints[0]", checked=checked)
     target = check_target(last.positions, last.velocities, last.accelerations, bounds, names,
-                          "waypoints[1]")
+                          "waypoints[1]", checked=checked)
     minimum = settings.pop("minimum_duration")
     times = request.times
     if times is not None:
