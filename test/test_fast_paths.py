@@ -314,7 +314,8 @@ def test_cubic_screen_passes_only_plans_the_full_check_passes(seed):
     degree = int(rng.integers(1, 4))
     trajectory = random_trajectory(rng, int(rng.integers(1, 30)), joints, degree)
     if seed % 4 == 0:
-        trajectory.limits_hold_from = trajectory.breaks[int(rng.integers(0, 3))]
+        hold = int(rng.integers(0, 3)) % len(trajectory.breaks)
+        trajectory.limits_hold_from = trajectory.breaks[hold]
     mask = checked_segments(trajectory)
     # Limits just around the plan's own peaks: some pass, some fail by a hair.
     peaks = {}
@@ -462,3 +463,40 @@ def test_set_via_in_floats_equals_the_array_form():
         room = (half - a * a / (2 * np.array(chain.jmax))) * 0.999
         sv = np.clip((velocities - np.array(chain.centre)) / np.maximum(room, 1e-300), -1, 1)
         assert chain.sv[i] == sv.tolist() and chain.sa[i] == sa.tolist()
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_exact_violations_equal_those_from_the_extrema(seed):
+    from traj_node.core import Limits
+    from traj_node.core.limits import (
+        RELATIVE_TOLERANCE,
+        checked_segments,
+        exact_violations,
+        extrema,
+    )
+
+    rng = np.random.default_rng(50 + seed)
+    joints = int(rng.integers(1, 6))
+    trajectory = random_trajectory(rng, int(rng.integers(1, 40)), joints, int(rng.integers(2, 6)))
+    if seed % 3 == 0:
+        hold = int(rng.integers(0, 3)) % len(trajectory.breaks)
+        trajectory.limits_hold_from = trajectory.breaks[hold]
+    names = trajectory.joint_names
+    limits = Limits.create(names, max_velocity=rng.uniform(0.5, 3, joints),
+                           max_acceleration=rng.uniform(1, 10, joints),
+                           max_jerk=rng.uniform(5, 50, joints))
+    mask = checked_segments(trajectory)
+    expected = []
+    for quantity, upper in (("velocity", limits.max_velocity),
+                            ("acceleration", limits.max_acceleration),
+                            ("jerk", limits.max_jerk)):
+        lows, low_times, highs, high_times = extrema(trajectory, quantity, mask)
+        for j, name in enumerate(names):
+            for value, time, bound in ((highs[j], high_times[j], upper[j]),
+                                       (lows[j], low_times[j], -upper[j])):
+                if value / bound > 1 + RELATIVE_TOLERANCE:
+                    expected.append((value / bound, quantity, name, time, value))
+    expected.sort(key=lambda item: -item[0])
+    found = [(r, e.quantity, e.joint, e.time, e.value)
+             for r, e, _ in exact_violations(trajectory, limits)]
+    assert found == expected

@@ -176,9 +176,24 @@ def extrema(trajectory, quantity, mask=None):
                 f"mask has shape {mask.shape}: expected ({segments}, {n}) (segments, joints) "
                 "or a shape that broadcasts to it") from None
         selected = np.flatnonzero(mask)       # row k * n + j of the flattened (K * n) pieces
-    missing = np.full(n, np.nan)
-    if len(selected) == 0:
+    found = _candidates(trajectory, order, coefficients, selected)
+    if found is None:
+        missing = np.full(n, np.nan)
         return missing, missing.copy(), missing.copy(), missing.copy()
+    return _per_joint_extremes(trajectory, n, *found)
+
+
+def _candidates(trajectory, order, coefficients, selected):
+    """``(values, joints, source, taus)`` of every candidate extremum, or None if none.
+
+    The values of the ``order``-th derivative (its coefficients (K, n, d + 1)) at the two
+    ends of every selected piece (flat index k n + j) and at the interior real roots of the
+    next derivative; ``joints`` and ``source`` (the flat piece) and local times ``taus`` of
+    each.
+    """
+    if len(selected) == 0:
+        return None
+    segments, n, width = coefficients.shape
     flat = coefficients.reshape(segments * n, width)[selected]
     flat_widths = np.repeat(np.diff(trajectory.breaks), n)[selected]
     next_derivative = _derivative(trajectory, order + 1).reshape(segments * n, width)
@@ -188,7 +203,11 @@ def extrema(trajectory, quantity, mask=None):
     all_taus = np.concatenate([np.zeros(len(selected)), flat_widths, taus])
     values = polyval_ascending(flat[all_rows][:, None, :], all_taus)[:, 0]
     source = selected[all_rows]
-    joints = source % n
+    return values, source % n, source, all_taus
+
+
+def _per_joint_extremes(trajectory, n, values, joints, source, all_taus):
+    """Per joint ``(min, t_min, max, t_max)`` of the candidates (NaN for a joint without)."""
     times = trajectory.breaks[source // n] + all_taus
     # Stable sorts by (joint, value) and (joint, -value): each joint's group starts at its
     # minimum (resp. maximum), its earliest occurrence on ties. A joint without candidates
@@ -370,11 +389,24 @@ def exact_violations(trajectory, limits):
 
 def _exact_violations(trajectory, limits, mask):
     found = []
+    n = trajectory.n_joints
+    selected = (np.arange(len(trajectory.breaks[1:]) * n) if mask is None
+                else np.flatnonzero(np.broadcast_to(mask, (len(trajectory.breaks) - 1, n))))
     for quantity in QUANTITIES:
         lower, upper = _bounds(limits, quantity)
         if upper is None:
             continue
-        lows, low_times, highs, high_times = extrema(trajectory, quantity, mask)
+        order = ORDER[quantity]
+        candidates = _candidates(trajectory, order, _derivative(trajectory, order), selected)
+        if candidates is None:
+            continue
+        values, joints = candidates[0], candidates[1]
+        # The extremes break a limit only if some candidate does: the per-joint reduction
+        # (two sorts) only then.
+        ratio = np.maximum(values / upper[joints], values / lower[joints])
+        if not ratio.max() > 1 + RELATIVE_TOLERANCE:
+            continue
+        lows, low_times, highs, high_times = _per_joint_extremes(trajectory, n, *candidates)
         for j, name in enumerate(trajectory.joint_names):
             if np.isnan(highs[j]):
                 continue                     # every segment of this joint is before its hold
