@@ -196,8 +196,20 @@ def _candidates(trajectory, order, coefficients, selected):
     segments, n, width = coefficients.shape
     flat = coefficients.reshape(segments * n, width)[selected]
     flat_widths = np.repeat(np.diff(trajectory.breaks), n)[selected]
-    next_derivative = _derivative(trajectory, order + 1).reshape(segments * n, width)
-    rows, taus = _interior_critical_points(next_derivative[selected], flat_widths)
+    # The critical points of every piece are kept on the trajectory (a time-scaled copy
+    # inherits them scaled: see Trajectory.time_scaled); only for all pieces (no mask).
+    cache = getattr(trajectory, "_cache", None) if len(selected) == segments * n else None
+    found = None if cache is None else cache.get(("critical", order))
+    if found is None:
+        next_derivative = _derivative(trajectory, order + 1).reshape(segments * n, width)
+        rows, taus = _interior_critical_points(next_derivative[selected], flat_widths)
+        if cache is not None:
+            cache[("critical", order)] = (rows, taus)
+    else:
+        rows, taus = found
+        inside = (taus > 0) & (taus < flat_widths[rows])  # scaled: still inside its piece
+        if not inside.all():
+            rows, taus = rows[inside], taus[inside]
     pieces = np.arange(len(selected))
     all_rows = np.concatenate([pieces, pieces, rows])
     all_taus = np.concatenate([np.zeros(len(selected)), flat_widths, taus])
@@ -404,9 +416,14 @@ def _exact_violations(trajectory, limits, mask):
         # The extremes break a limit only if some candidate does: the per-joint reduction
         # (two sorts) only then.
         ratio = np.maximum(values / upper[joints], values / lower[joints])
-        if not ratio.max() > 1 + RELATIVE_TOLERANCE:
+        breaking = ratio > 1 + RELATIVE_TOLERANCE
+        if not breaking.any():
             continue
-        lows, low_times, highs, high_times = _per_joint_extremes(trajectory, n, *candidates)
+        # A joint's maximum (minimum) breaks the upper (lower) limit only if it is itself a
+        # breaking candidate: reducing those alone gives the same reported extremes (the
+        # other side of such a joint, if it holds, is not reported).
+        lows, low_times, highs, high_times = _per_joint_extremes(
+            trajectory, n, *(part[breaking] for part in candidates))
         for j, name in enumerate(trajectory.joint_names):
             if np.isnan(highs[j]):
                 continue                     # every segment of this joint is before its hold

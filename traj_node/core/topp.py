@@ -100,14 +100,15 @@ def plan_topp(request):
     import toppra.algorithm
     import toppra.constraint
 
-    logging.getLogger("toppra").setLevel(logging.ERROR)
+    logger = logging.getLogger("toppra")
+    if logger.level != logging.ERROR:  # setting it clears every logger's cache: once
+        logger.setLevel(logging.ERROR)
     bc_type = "natural" if len(positions) > 2 else "not-a-knot"
     path = toppra.SplineInterpolator(s_waypoints, positions, bc_type=bc_type)
     velocity_bounds = np.column_stack([limits.lower_velocity(), limits.max_velocity]) * margin
     acceleration_bounds = np.column_stack(
         [limits.lower_acceleration(), limits.max_acceleration]) * margin
-    constraints = [toppra.constraint.JointVelocityConstraint(velocity_bounds),
-                   toppra.constraint.JointAccelerationConstraint(acceleration_bounds)]
+    constraints = _constraints(velocity_bounds, acceleration_bounds)
     grid = np.union1d(np.linspace(0.0, 1.0, gridpoints), s_waypoints)
     grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
     grid[-1] = 1.0
@@ -121,6 +122,28 @@ def plan_topp(request):
     trajectory = _from_grid(path, grid, np.maximum(path_velocity, 0.0), request.joint_names,
                             s_waypoints, smooth_ends=limits.max_jerk is not None)
     return stretch_to_limits(trajectory, limits)
+
+
+# toppra's joint constraints for recent limits: building one formats its limits into a
+# description string, a good part of a short plan. They hold only the limits (the path and
+# grid come with each use), so the same limits can share them.
+_CONSTRAINTS = {}
+MAX_CACHED_CONSTRAINTS = 32
+
+
+def _constraints(velocity_bounds, acceleration_bounds):
+    """``[JointVelocityConstraint, JointAccelerationConstraint]`` of the (n, 2) bounds."""
+    import toppra.constraint
+
+    key = (velocity_bounds.shape, velocity_bounds.tobytes(), acceleration_bounds.tobytes())
+    found = _CONSTRAINTS.get(key)
+    if found is None:
+        if len(_CONSTRAINTS) >= MAX_CACHED_CONSTRAINTS:
+            _CONSTRAINTS.clear()
+        found = _CONSTRAINTS[key] = (
+            toppra.constraint.JointVelocityConstraint(velocity_bounds.copy()),
+            toppra.constraint.JointAccelerationConstraint(acceleration_bounds.copy()))
+    return list(found)
 
 
 def _from_grid(path, grid, path_velocity, joint_names, s_waypoints, smooth_ends):
@@ -145,5 +168,5 @@ def _from_grid(path, grid, path_velocity, joint_names, s_waypoints, smooth_ends)
     pieces = Trajectory.from_hermite(times, q, velocities, accelerations,
                                      joint_names=joint_names)
     waypoint_times = times[np.searchsorted(grid, s_waypoints - 1e-12)]
-    return Trajectory(pieces.breaks, pieces.coefficients, joint_names, method="topp",
-                      waypoint_times=waypoint_times)
+    return Trajectory._from_checked(pieces.breaks, pieces.coefficients, pieces.joint_names,
+                                    method="topp", waypoint_times=waypoint_times)

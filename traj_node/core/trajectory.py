@@ -547,10 +547,17 @@ class Trajectory:
         waypoint_times = self.breaks[0] + (self.waypoint_times - self.breaks[0]) * factor
         hold_from = (None if self.limits_hold_from is None
                      else self.breaks[0] + (self.limits_hold_from - self.breaks[0]) * factor)
-        return Trajectory(
+        scaled = Trajectory(
             breaks, self.coefficients * powers, self.joint_names,
             method=self.method, waypoint_times=waypoint_times, limits_hold_from=hold_from,
         )
+        # The critical points of the derivatives (kept by the limit check) scale with the
+        # time: q' has them at factor times q's, in local time too.
+        for key, value in self._cache.items():
+            if isinstance(key, tuple) and key[0] == "critical":
+                rows, taus = value
+                scaled._cache[key] = (rows, taus * factor)
+        return scaled
 
     def shifted(self, offset):
         """The same trajectory starting ``offset`` seconds later."""
