@@ -108,6 +108,31 @@ def console_script():
     return str(beside) if beside.is_file() else shutil.which("traj_node")
 
 
+def _proc_stat(pid):
+    """The fields of /proc/<pid>/stat after the command name, None when gone."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as handle:
+            return handle.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+
+
+def proc_tree(pid):
+    """``pid`` and its live descendants (the node plans in worker processes of its own)."""
+    children = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            fields = _proc_stat(entry)
+            if fields is not None:
+                children.setdefault(int(fields[1]), []).append(int(entry))
+    tree, todo = [], [pid]
+    while todo:
+        current = todo.pop()
+        tree.append(current)
+        todo.extend(children.get(current, []))
+    return tree
+
+
 def proc_rss_mb(pid):
     """Resident set size (MB) of process ``pid`` from /proc/<pid>/status, None when gone."""
     try:
@@ -120,14 +145,29 @@ def proc_rss_mb(pid):
     return None
 
 
-def proc_cpu_s(pid):
-    """User + system CPU seconds of process ``pid`` (all its threads), None when gone."""
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii") as handle:
-            fields = handle.read().rsplit(")", 1)[1].split()
-    except OSError:
+def proc_tree_rss_mb(pid):
+    """The RSS (MB) summed over ``pid`` and its live descendants (shared pages counted in
+    each), None when ``pid`` is gone."""
+    if proc_rss_mb(pid) is None:
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return sum(proc_rss_mb(p) or 0.0 for p in proc_tree(pid))
+
+
+def proc_cpu_s(pid, tree=False):
+    """User + system CPU seconds of process ``pid`` (all its threads), None when gone. With
+    ``tree``: also its live descendants and the children they (and it) have reaped."""
+    fields = _proc_stat(pid)
+    if fields is None:
+        return None
+    ticks = os.sysconf("SC_CLK_TCK")
+    if not tree:
+        return (int(fields[11]) + int(fields[12])) / ticks
+    total = 0
+    for member in proc_tree(pid):
+        fields = _proc_stat(member)
+        if fields is not None:
+            total += sum(int(x) for x in fields[11:15])
+    return total / ticks
 
 
 # -- the processes -----------------------------------------------------------------------------
@@ -678,7 +718,7 @@ class Scenario:
     def begin(self):
         """Start of the loaded window: its monotonic ns (and the CPU clocks of the node and
         of the measuring processes)."""
-        self._cpu = (proc_cpu_s(self.harness.node.pid), time.monotonic(),
+        self._cpu = (proc_cpu_s(self.harness.node.pid, tree=True), time.monotonic(),
                      {name: proc_cpu_s(pid) for name, pid in self._helper_pids().items()})
         return time.monotonic_ns()
 
@@ -688,7 +728,7 @@ class Scenario:
         t1_ns = t1_ns or time.monotonic_ns()
         if self._cpu is not None and self._cpu[0] is not None:
             wall = time.monotonic() - self._cpu[1]
-            cpu = proc_cpu_s(h.node.pid)
+            cpu = proc_cpu_s(h.node.pid, tree=True)
             if cpu is not None:
                 self.cpu_pct = 100.0 * (cpu - self._cpu[0]) / wall
             helpers = {}
@@ -1097,7 +1137,7 @@ def run_soak(workdir, minutes=10.0, seed=8, robot="process", warmup_fraction=0.2
         while time.monotonic() < end:
             now = time.monotonic()
             if now >= next_sample:
-                samples.append((now, proc_rss_mb(h.node.pid)))
+                samples.append((now, proc_rss_mb(h.node.pid), proc_tree_rss_mb(h.node.pid)))
                 next_sample += 1.0
             phase = tick % 1500  # 30 s of 20-ms ticks
             if phase < 500:
@@ -1125,17 +1165,25 @@ def run_soak(workdir, minutes=10.0, seed=8, robot="process", warmup_fraction=0.2
         h.driver.stop()
         s.extra["settled"] = h.settle(s.base_id, s.sent)
         s.account()
-        times = np.array([t for t, rss in samples if rss is not None])
-        rss = np.array([rss for _, rss in samples if rss is not None])
-        warm = times[0] + max(warmup_fraction * (times[-1] - times[0]),
-                              min(30.0, 0.5 * (times[-1] - times[0])))
-        keep = times >= warm
-        slope = (float(np.polyfit((times[keep] - times[0]) / 3600.0, rss[keep], 1)[0])
-                 if keep.sum() >= 3 else math.nan)
+        samples = np.array([row for row in samples if None not in row], dtype=float)
+        np.savetxt(h.workdir / f"{h.tag}.rss.csv", samples, delimiter=",", fmt="%.3f",
+                   header="monotonic_s,node_rss_mb,node_and_workers_rss_mb")
+        times, rss, tree = samples[:, 0], samples[:, 1], samples[:, 2]
+        span = times[-1] - times[0]
+        keep = times >= times[0] + max(warmup_fraction * span, min(30.0, 0.5 * span))
+
+        def slope(values):
+            if keep.sum() < 3:
+                return math.nan
+            return float(np.polyfit((times[keep] - times[0]) / 3600.0, values[keep], 1)[0])
+
         s.extra.update(rss_start_mb=float(rss[0]), rss_end_mb=float(rss[-1]),
-                       rss_slope_mb_h=slope, minutes=minutes)
-        s.notes.append(f"RSS {rss[0]:.1f} -> {rss[-1]:.1f} MB over {minutes:g} min; slope after "
-                       f"warm-up {slope:+.2f} MB/h ({keep.sum()} samples)")
+                       rss_slope_mb_h=slope(rss), tree_rss_slope_mb_h=slope(tree),
+                       minutes=minutes)
+        s.notes.append(f"node process RSS {rss[0]:.1f} -> {rss[-1]:.1f} MB over {minutes:g} min, "
+                       f"slope after warm-up {s.extra['rss_slope_mb_h']:+.2f} MB/h; with its "
+                       f"worker processes {tree[0]:.1f} -> {tree[-1]:.1f} MB, "
+                       f"{s.extra['tree_rss_slope_mb_h']:+.2f} MB/h ({keep.sum()} samples)")
         return s
 
 
@@ -1197,7 +1245,7 @@ def figures_table(results):
     """The markdown table of every scenario's figures."""
     lines = ["| scenario | setpoints | rate % | max gap (stamp / arrival) periods | seq missed "
              "| pos step / v dt (/ v T) | vel step / a dt (/ a T) "
-             "| goals sent / first / one final | node CPU % |",
+             "| goals sent / first / one final | node CPU % (with its workers) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for s in results:
         st, g = s.stream or {}, s.goals or {}
