@@ -500,3 +500,36 @@ def test_exact_violations_equal_those_from_the_extrema(seed):
     found = [(r, e.quantity, e.joint, e.time, e.value)
              for r, e, _ in exact_violations(trajectory, limits)]
     assert found == expected
+
+
+@pytest.mark.parametrize("factor", [1.0 + 1e-12, 1.37, 0.61])
+def test_critical_points_carried_through_time_scaling_give_the_fresh_extrema(factor):
+    from traj_node.core.limits import extrema
+
+    rng = np.random.default_rng(21)
+    trajectory = random_trajectory(rng, 80, 7, 5)
+    for quantity in ("velocity", "acceleration", "jerk"):
+        extrema(trajectory, quantity)  # keeps the critical points on the trajectory
+    scaled = trajectory.time_scaled(factor)
+    assert ("critical", 1) in scaled._cache
+    fresh = Trajectory(scaled.breaks, scaled.coefficients, scaled.joint_names)
+    for quantity in ("velocity", "acceleration", "jerk"):
+        carried, computed = extrema(scaled, quantity), extrema(fresh, quantity)
+        for i in (0, 2):  # the minima and maxima
+            assert_close(carried[i], computed[i])
+
+
+def test_topp_plans_with_the_same_limits_share_toppra_constraints():
+    from traj_node.core import PlanRequest, plan
+    from traj_node.core import topp
+
+    rng = np.random.default_rng(2)
+    positions = np.cumsum(rng.normal(0, 0.5, (5, 3)), axis=0)
+    request = PlanRequest.create("topp", ["a", "b", "c"], [{"positions": p} for p in positions],
+                                 limits={"max_velocity": [1, 2, 1.5],
+                                         "max_acceleration": [3, 2, 4]})
+    first = plan(request)
+    cached = dict(topp._CONSTRAINTS)
+    second = plan(request)
+    assert topp._CONSTRAINTS.keys() == cached.keys()
+    assert_array_equal(first.coefficients, second.coefficients)
