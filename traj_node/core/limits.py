@@ -368,6 +368,9 @@ def violations(trajectory, limits):
     kept on the trajectory for these limits (a method's own stretch and the planner's check
     look at the same plan): asked again, it is not computed again.
     """
+    if limits.max_velocity is None and limits.max_acceleration is None and (
+            limits.max_jerk is None):
+        return []  # nothing to break
     cache = getattr(trajectory, "_cache", None)
     if cache is not None:
         found = cache.get("violations")

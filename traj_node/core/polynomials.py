@@ -61,7 +61,7 @@ def hermite_batched(h, states, matrix, powers):
     ``h`` (K, 1); ``states`` the (K, n) boundary values in the order of ``matrix``'s
     columns, :math:`(p_0, v_0, [a_0,] \\Delta, v_1[, a_1])`; returns (K, n, d + 1).
     """
-    values = np.array(states)                     # (d + 1, K, n)
+    values = np.asarray(states)                   # (d + 1, K, n)
     maps = matrix * h[:, :, None] ** powers       # (K, d + 1, d + 1)
     coefficients = np.matmul(maps, values.transpose(1, 0, 2))  # (K, d + 1, n)
     return np.ascontiguousarray(coefficients.transpose(0, 2, 1))

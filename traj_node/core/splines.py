@@ -71,14 +71,17 @@ def spline_coefficients(times, positions, velocities, accelerations=None):
     h = (times[1:] - times[:-1])[:, None]
     if positions.shape == velocities.shape and (
             accelerations is None or accelerations.shape == positions.shape):
-        # The request's arrays: (N, n) floats already, straight to the batched product.
-        delta = positions[1:] - positions[:-1]
+        # The request's arrays: (N, n) floats already, straight to the batched product,
+        # the boundary values stacked as (p0, v0, [a0,] delta, v1[, a1]) per segment.
         if accelerations is None:
-            return hermite_batched(h, (positions[:-1], velocities[:-1], delta, velocities[1:]),
-                                   CUBIC_MAP, CUBIC_POWERS)
-        return hermite_batched(h, (positions[:-1], velocities[:-1], accelerations[:-1], delta,
-                                   velocities[1:], accelerations[1:]),
-                               QUINTIC_MAP, QUINTIC_POWERS)
+            states, matrix, powers = [positions, velocities], CUBIC_MAP, CUBIC_POWERS
+        else:
+            states = [positions, velocities, accelerations]
+            matrix, powers = QUINTIC_MAP, QUINTIC_POWERS
+        states = np.array(states)
+        values = np.concatenate([states[:, :-1], states[:, 1:]])
+        values[len(states)] -= positions[:-1]       # p1 -> delta = p1 - p0
+        return hermite_batched(h, values, matrix, powers)
     if accelerations is None:
         return hermite_coefficients(h, positions[:-1], velocities[:-1], positions[1:],
                                     velocities[1:])

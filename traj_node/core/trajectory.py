@@ -134,7 +134,13 @@ def derivative_table(coefficients, orders):
     """
     segments, n, width = coefficients.shape
     m = len(orders)
-    rows = coefficients.reshape(segments * n, width) @ _derivative_operator(width - 1, orders)
+    operator = _derivative_operator(width - 1, orders)
+    if segments <= 8:
+        # Few segments: per segment the operator's transpose times the (d + 1, n)
+        # coefficients gives the table's rows (i, s) directly, contiguous.
+        table = np.matmul(operator.T, coefficients.transpose(0, 2, 1))
+        return table.reshape(segments, width, m * n)
+    rows = coefficients.reshape(segments * n, width) @ operator
     # rows[k n + j, i m + s] -> table[k, i, s n + j]
     table = rows.reshape(segments, n, width, m).transpose(0, 2, 3, 1)
     return np.ascontiguousarray(table).reshape(segments, width, m * n)
