@@ -134,6 +134,8 @@ def check_target(positions, velocities, accelerations, bounds, joint_names, fiel
     vmax, vmin, amax, amin, jmax = bounds
     p, v, a = check_state(positions, velocities, accelerations, joint_names, field,
                           checked=checked)
+    if velocities is None and accelerations is None:
+        return p, v, a  # at rest: within any limits (minima < 0 < maxima)
     _check_within(v, vmin, vmax, f"{field}.velocities", joint_names)
     _check_within(a, amin, amax, f"{field}.accelerations", joint_names)
     # Arriving with acceleration a at velocity v means the velocity was v - a|a|/(2 jmax)
