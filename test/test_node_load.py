@@ -130,7 +130,8 @@ def test_joint_states_beyond_max_resync_distance_refuse_the_goal_and_the_command
     assert verdict["state"] == "rejected"
     assert verdict["reason"] == (
         "joint_states position of joint 'j2' is 0.3, 0.3 from the commanded 0: more than "
-        "max_resync_distance = 0.05; the commanded state holds")
+        "max_resync_distance = 0.05, so the robot is not where it was commanded; no motion "
+        "starts (the stream holds the commanded state)")
     ros.spin_for(0.1)
     assert np.allclose(ros.last_positions(), [0.0, 0.0, 0.0], atol=0)
     # Within the distance the measured state is the start (the robot is where it says).
@@ -141,3 +142,21 @@ def test_joint_states_beyond_max_resync_distance_refuse_the_goal_and_the_command
     ros.wait_state(verdict["goal_id"], "succeeded")
     ros.spin_until(lambda: len(ros.trajectories) > published, what="the plan")
     assert ros.trajectories[-1].points[0].positions.tolist() == [0.0, 0.04, 0.0]
+
+
+def test_joint_states_stamped_long_ago_are_stale_whenever_they_arrive(ros):
+    from sensor_msgs.msg import JointState
+
+    from traj_node.ros.conversions import seconds_to_time
+
+    ros.start_node(setpoint_type="joint_trajectory", initial_positions=None)
+    driver = ros.client.create_publisher(JointState, "joint_states", 10)
+    ros.spin_until(lambda: driver.get_subscription_count() > 0, what="joint_states subscriber")
+    old = JointState(name=JOINTS, position=[0.1, 0.2, 0.3])
+    old.header.stamp = seconds_to_time(ros.client.get_clock().now().nanoseconds * 1e-9 - 5.0)
+    ros.spin_until(lambda: (driver.publish(old), ros.node.runner.measured_positions)[1]
+                   is not None, what="the reading")
+    verdict = ros.next_status(ros.send(joint_goal(JOINTS, [[0.0, 0.0, 0.0]])))
+    assert verdict["state"] == "rejected"
+    age = float(verdict["reason"].split("the last message is ")[1].split(" s old")[0])
+    assert 5.0 <= age < 7.0, verdict["reason"]

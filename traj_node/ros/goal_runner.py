@@ -156,6 +156,7 @@ class GoalRunner:
         self.measured_positions = None   # (n,) last plausible joint_states, in config order
         self.measured_at = None          # time.monotonic() when they arrived
         self.measurement_problem = None  # why the last joint_states were refused, or None
+        self._measurement_kind = None    # its (joint, rule): what is reported on a change
         self.clock_offset = 0.0          # ROS time - generator time, s (updated every step)
         self.active = None               # the Goal whose motion the generator plays
         self.scheduled = []              # Goals spliced in for later switch times, in order
@@ -222,39 +223,41 @@ class GoalRunner:
             if self.generator is not None:
                 self.generator.set_limits(config.limits)
 
-    def update_measured(self, names, positions):
+    def update_measured(self, names, positions, age_s=0.0):
         """Remember measured positions (a JointState's names/positions; extra joints ignored)
         when they are plausible: finite, within the position limits (or
         :data:`MAX_PLAUSIBLE_POSITION` without limits). Refused ones are reported through
-        ``on_measurement`` and never become a start state."""
+        ``on_measurement`` and never become a start state. ``age_s``: how old the reading
+        was when it arrived (from its header stamp), so that one stamped long ago is stale."""
         index = {name: i for i, name in enumerate(names)}
         if len(positions) != len(names) or any(n not in index for n in self.config.joint_names):
             return
         measured = np.array([positions[index[n]] for n in self.config.joint_names], dtype=float)
-        problem = self._implausible(measured)
+        problem, kind = self._implausible(measured)
         with self.lock:
             if problem is None:
                 self.measured_positions = measured
-                self.measured_at = time.monotonic()
-            changed = problem != self.measurement_problem
-            self.measurement_problem = problem
+                self.measured_at = time.monotonic() - max(0.0, age_s)
+            # Reported once per kind of problem (joint and rule), not once per message.
+            changed = kind != self._measurement_kind
+            self.measurement_problem, self._measurement_kind = problem, kind
         if changed and self.on_measurement is not None:
             self.on_measurement(problem)
 
     def _implausible(self, measured):
-        """Why ``measured`` (n,) cannot be a start state, or None."""
+        """``(why measured (n,) cannot be a start state, (joint, rule))``, or (None, None)."""
         names = self.config.joint_names
         lower, upper = self.config.position_limits.T
         lower = np.where(np.isinf(lower), -MAX_PLAUSIBLE_POSITION, lower - POSITION_TOLERANCE)
         upper = np.where(np.isinf(upper), MAX_PLAUSIBLE_POSITION, upper + POSITION_TOLERANCE)
         bad = ~np.isfinite(measured) | (measured < lower) | (measured > upper)
         if not bad.any():
-            return None
+            return None, None
         j = int(np.argmax(bad))
         rule = ("not finite" if not np.isfinite(measured[j]) else
                 f"outside [{lower[j]:.6g}, {upper[j]:.6g}]")
         return (f"joint_states position of joint '{names[j]}' is {measured[j]:.6g}: {rule}; "
-                "not used as a start state")
+                "not used as a start state"), (names[j], rule)
 
     def next_goal_id(self):
         with self.lock:
@@ -282,7 +285,8 @@ class GoalRunner:
                         f"joint_states position of joint '{self.config.joint_names[j]}' is "
                         f"{self.measured_positions[j]:.6g}, {gap[j]:.6g} from the commanded "
                         f"{self.generator.state.positions[j]:.6g}: more than "
-                        f"max_resync_distance = {limit:g}; the commanded state holds")
+                        f"max_resync_distance = {limit:g}, so the robot is not where it was "
+                        "commanded; no motion starts (the stream holds the commanded state)")
                 self._new_generator(self.measured_positions)
         if self.generator is None:
             topic = self.config.joint_states_topic

@@ -76,6 +76,8 @@ GOAL_QOS = QoSProfile(depth=GOAL_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
 EXECUTOR_THREADS = 3
 # A ROS clock that moves this far (s) from the monotonic clock has jumped (see TrajNode._tick).
 CLOCK_JUMP_S = 0.05
+# A ROS clock reading bracketed by monotonic readings closer than this (s) measures the offset.
+CLOCK_SAMPLE_S = 0.001
 # The id under which refused joint_states are reported on ~/status.
 MEASUREMENT_STATUS_ID = "joint_states"
 
@@ -209,10 +211,16 @@ class TrajNode(Node):
         # deadline maps to ROS time through an offset measured once, so that the stamps lie
         # on the period grid whenever the ticking thread is preempted; it is measured again
         # when the ROS clock jumps (a clock set, or simulated time).
+        before = time.monotonic()
         now = self.get_clock().now().nanoseconds * 1e-9
-        offset = now - time.monotonic()
-        if self._stamp_offset is None or abs(offset - self._stamp_offset) > CLOCK_JUMP_S:
-            self._stamp_offset = offset
+        after = time.monotonic()
+        # A sample taken across a preemption is no measure of the offset: only a quick one is.
+        if after - before < CLOCK_SAMPLE_S:
+            offset = now - 0.5 * (before + after)
+            if self._stamp_offset is None or abs(offset - self._stamp_offset) > CLOCK_JUMP_S:
+                self._stamp_offset = offset
+        elif self._stamp_offset is None:
+            self._stamp_offset = now - after
         stamp = self.streamer.deadline + self._stamp_offset
         setpoint = self.runner.step(stamp, self.streamer.periods)
         if setpoint is not None:
@@ -299,7 +307,11 @@ class TrajNode(Node):
         return poses
 
     def _on_joint_states(self, msg):
-        self.runner.update_measured(list(msg.name), list(msg.position))
+        stamp = msg.header.stamp
+        age = 0.0
+        if stamp.sec or stamp.nanosec:  # a zero stamp says nothing of its age
+            age = self.get_clock().now().nanoseconds * 1e-9 - (stamp.sec + stamp.nanosec * 1e-9)
+        self.runner.update_measured(list(msg.name), list(msg.position), age)
 
     # -- services ---------------------------------------------------------------------------
     def _on_stop(self, request, response):

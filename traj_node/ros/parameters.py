@@ -78,8 +78,8 @@ PARAMETERS = {
                         {"integer_range": [IntegerRange(from_value=1, to_value=10000)]}),
     "max_resync_distance": (0.1, "At rest, joint_states further than this from the commanded "
                             "position (rad or m, any joint) are not taken as the start state: "
-                            "the goal is rejected and the commanded state holds.", False,
-                            {"floating_point_range": _range(0.0, 1e4)}),
+                            "the goal is rejected and the stream holds the commanded state.",
+                            False, {"floating_point_range": _range(0.0, 1e4)}),
     "planning_process": (True, "Plan in a worker process, so that planning never holds the "
                          "interpreter lock the setpoint stream needs (false: in the node's "
                          "process).", True, {}),

@@ -22,9 +22,13 @@ import threading
 from multiprocessing import spawn
 
 from ..core.errors import InfeasibleError
+from ..core.planner import METHODS
 
-# Imported once by the fork server, so that every worker starts with them loaded.
-PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online", "traj_node.ros.conversions"]
+# Imported once by the fork server, so that every worker starts with them loaded: a fresh
+# worker (after a cancel) plans at once instead of importing toppra or scipy for ~0.3 s. A
+# method whose module does not import here is skipped (the fork server ignores ImportError).
+PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online", "traj_node.ros.conversions",
+           *sorted({module for module, _ in METHODS.values()})]
 # The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
 WORKER_NICENESS = 10
 
