@@ -1,6 +1,7 @@
 """The planner core: pure numpy/ruckig/toppra, never rclpy or ROS messages."""
 
 from .errors import (
+    CollisionError,
     InfeasibleError,
     InvalidInputError,
     KinematicsError,
@@ -13,7 +14,8 @@ from .request import Limits, PlanRequest, Waypoint
 from .trajectory import Sample, Trajectory
 
 __all__ = [
-    "InfeasibleError", "InvalidInputError", "KinematicsError", "LimitViolationError",
+    "CollisionError", "InfeasibleError", "InvalidInputError", "KinematicsError",
+    "LimitViolationError",
     "TrajectoryError", "check_limits", "stretch_to_limits", "METHODS", "plan", "Limits",
     "PlanRequest", "Waypoint", "Sample", "Trajectory",
 ]

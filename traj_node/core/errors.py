@@ -45,3 +45,19 @@ class KinematicsError(TrajectoryError):
         super().__init__(message)
         self.sample = sample
         self.pose = pose
+
+
+class CollisionError(InfeasibleError):
+    """A configuration or motion collides, or no collision-free path was found.
+
+    ``time`` (s, or None for a configuration that is not on a trajectory), ``link`` (the
+    robot link, or None when no path was found), ``obstacle`` (the obstacle's name, or None)
+    and ``other_link`` (the second link of a self-collision, or None) name the first contact.
+    """
+
+    def __init__(self, message, *, time=None, link=None, obstacle=None, other_link=None):
+        super().__init__(message)
+        self.time = time
+        self.link = link
+        self.obstacle = obstacle
+        self.other_link = other_link

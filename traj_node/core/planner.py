@@ -37,6 +37,8 @@ METHODS = {
     "polynomial": ("traj_node.core.composite", "plan_polynomial"),
     "ruckig": ("traj_node.core.ruckig_method", "plan_ruckig"),
     "topp": ("traj_node.core.topp", "plan_topp"),
+    # Around obstacles in C-space (OMPL), then timed by ruckig or topp.
+    "collision_free": ("traj_node.collision.method", "plan_collision_free"),
 }
 
 MAX_STRETCH_ITERATIONS = 8

@@ -4,7 +4,11 @@ Usage (SPEC §3)::
 
     traj-plan plan REQUEST.yaml [--times T1,T2,...| --dt DT] [--format json|csv]
                                 [--plot OUT.png] [--stretch]
-    traj-plan cartesian REQUEST.yaml [same flags]
+                                [--plot-scene OUT.png] [--plot-cspace OUT.png]
+    traj-plan cartesian REQUEST.yaml [same flags, without the two collision plots]
+
+A ``plan`` request with ``robot`` and ``scene`` fields is checked against the obstacles, and
+its output adds ``min_clearance`` (see :mod:`traj_node.tools.collision_cli`).
 
 ``plan`` reads a joint-space request (YAML or JSON, told apart by content: ``yaml.safe_load``
 reads both), plans it with :func:`traj_node.core.plan` and writes the samples to stdout.
@@ -118,6 +122,12 @@ def build_parser():
                          help="also write a PNG of position/velocity/acceleration/jerk")
         sub.add_argument("--stretch", action="store_true",
                          help="slow a timed plan down to meet the limits instead of failing")
+        if name == "plan":  # requests with robot and scene (traj_node.tools.collision_cli)
+            sub.add_argument("--plot-scene", metavar="OUT.png",
+                             help="also write a top view of the robot among the obstacles")
+            sub.add_argument("--plot-cspace", metavar="OUT.png",
+                             help="also write the C-space (two joints): obstacles shaded, "
+                                  "the path over them")
     return parser
 
 
@@ -199,9 +209,25 @@ def run_plan(args, stdout=None):
     from ..core import PlanRequest, plan
 
     stdout = sys.stdout if stdout is None else stdout
-    request = PlanRequest.from_dict(load_request_file(args.request))
+    from .recording_files import is_recording_file, run_recording_plan
+
+    if is_recording_file(args.request):   # a continuous recording: plan its replay
+        return run_recording_plan(args, stdout)
+    data = load_request_file(args.request)
+    collision = None
+    if isinstance(data, dict) and ("scene" in data or "robot" in data):
+        from . import collision_cli  # obstacles: every plan is checked against them
+
+        collision = collision_cli.prepare(data, args.request)
+    request = PlanRequest.from_dict(data)
     trajectory = plan(request, stretch=args.stretch)
     result = trajectory_result(trajectory, sample_times(trajectory, args.times, args.dt))
+    if collision is not None:
+        collision.check(trajectory, result)
+    if getattr(args, "plot_scene", None) or getattr(args, "plot_cspace", None):
+        from .collision_cli import write_plots
+
+        write_plots(collision, trajectory, args.plot_scene, args.plot_cspace)
     if args.plot:
         write_plot(trajectory, args.plot, limits=request.limits,
                    title=f"{request.method}: {os.path.basename(args.request)}, "

@@ -1,0 +1,295 @@
+"""The collision engine of one scene: a numpy broad phase and python-fcl's exact distances.
+
+Objects ``0 .. E-1`` are the robot's collision elements, ``E .. E+O-1`` the obstacles. The
+checked pairs (see :mod:`.scene`) come first link-obstacle, then link-link.
+
+**Broad phase** (all pairs and configurations at once). Each robot element is covered by a
+few spheres (:meth:`~.geometry.Shape.covering_spheres`: centres :math:`m_s`, radii
+:math:`\\rho_s`). A lower bound of a pair's clearance :math:`c = d - p_{ab}` is
+
+.. math::
+
+    \\underline{c}_{e,o} = \\min_{s \\in e} \\big(\\operatorname{dist}(m_s, o) - \\rho_s\\big)
+        - p, \\qquad
+    \\underline{c}_{a,b} = \\min_{s \\in a,\\, u \\in b}
+        \\big(\\lVert m_s - m_u \\rVert - \\rho_s - \\rho_u\\big) - 2p,
+
+with :math:`\\operatorname{dist}(m, o)` the exact distance from a point to a box, sphere or
+cylinder obstacle (to the bounding box of a mesh). A pair whose bound is positive cannot
+touch; fcl's exact distance is asked only for the others, in the order of their bounds, and
+only as far as the question needs (any contact; the smallest clearance; a clearance above
+a cap).
+"""
+
+import numpy as np
+
+from ..core.errors import InvalidInputError
+from . import geometry
+
+
+class Engine:
+    """fcl objects, covering spheres and pair tables of a :class:`~.scene.Scene`.
+
+    Per checked pair ``k``: objects ``first[k]`` (always a robot element) and ``second[k]``,
+    the clearance threshold ``padding[k]`` (p, or 2p for two links) and ``movers[k]``: 1
+    for a link and an obstacle, 2 for two links (both move, so their distance shrinks at
+    most twice as fast as a single robot point moves). ``lever_arms`` (n,) is the robot's
+    sweep bound with the padding (:meth:`~.robot.RobotGeometry.lever_arms`).
+    """
+
+    def __init__(self, scene):
+        fcl = geometry.require_fcl()
+        self._fcl = fcl
+        robot = scene.robot
+        self.scene = scene
+        self.robot = robot
+        elements = robot.elements
+        obstacles = scene.obstacles
+        self.n_elements = len(elements)
+        # Covering spheres of the robot's elements, grouped by element.
+        centres, radii, owners = [], [], []
+        for e, element in enumerate(elements):
+            c, r = element.shape.covering_spheres()
+            centres.append(c)
+            radii.append(r)
+            owners.append(np.full(len(r), e))
+        self.sphere_centres = np.concatenate(centres) if centres else np.zeros((0, 3))
+        self.sphere_radii = np.concatenate(radii) if radii else np.zeros(0)
+        self.sphere_owner = np.concatenate(owners) if owners else np.zeros(0, dtype=int)
+        self.element_start = np.searchsorted(self.sphere_owner, np.arange(self.n_elements))
+        self.obstacles = obstacles
+        self._obstacle_frames = [(o.pose[:3, :3].copy(), o.pose[:3, 3].copy())
+                                 for o in obstacles]
+        self.objects = [fcl.CollisionObject(e.shape.fcl_geometry(), fcl.Transform())
+                        for e in elements]
+        for obstacle, (rotation, translation) in zip(obstacles, self._obstacle_frames):
+            self.objects.append(fcl.CollisionObject(obstacle.shape.fcl_geometry(),
+                                                    fcl.Transform(rotation, translation)))
+        self.link_of = [e.link for e in elements]
+        self.obstacle_of = [None] * self.n_elements + [o.name for o in obstacles]
+        disabled = scene.disable_collisions
+        env_e, env_o, self_a, self_b = [], [], [], []
+        links = robot.element_links
+        for a in range(self.n_elements):
+            for o, obstacle in enumerate(obstacles):
+                if frozenset((self.link_of[a], obstacle.name)) not in disabled:
+                    env_e.append(a)
+                    env_o.append(o)
+        for a in range(self.n_elements):
+            for b in range(a + 1, self.n_elements):
+                la, lb = int(links[a]), int(links[b])
+                if (la == lb or frozenset((self.link_of[a], self.link_of[b])) in disabled
+                        or robot.geometry_parent(la) == lb or robot.geometry_parent(lb) == la
+                        or not robot.moves_between(la, lb)):
+                    continue
+                self_a.append(a)
+                self_b.append(b)
+        self.env_element = np.array(env_e, dtype=int)
+        self.env_obstacle = np.array(env_o, dtype=int)
+        self.first = np.array(env_e + self_a, dtype=int)
+        self.second = np.array([self.n_elements + o for o in env_o] + self_b, dtype=int)
+        self.n_env = len(env_e)
+        self.padding = np.array([scene.padding] * len(env_e) + [2.0 * scene.padding]
+                                * len(self_a), dtype=float)
+        self.movers = np.array([1.0] * len(env_e) + [2.0] * len(self_a))
+        # Every (sphere of a, sphere of b) of the link pairs, grouped by pair.
+        combos_s, combos_u, starts, total = [], [], [], 0
+        for a, b in zip(self_a, self_b):
+            sa = np.flatnonzero(self.sphere_owner == a)
+            sb = np.flatnonzero(self.sphere_owner == b)
+            starts.append(total)
+            total += len(sa) * len(sb)
+            combos_s.append(np.repeat(sa, len(sb)))
+            combos_u.append(np.tile(sb, len(sa)))
+        self.combo_s = np.concatenate(combos_s) if combos_s else np.zeros(0, dtype=int)
+        self.combo_u = np.concatenate(combos_u) if combos_u else np.zeros(0, dtype=int)
+        self.combo_start = np.array(starts, dtype=int)
+        self.combo_radii = self.sphere_radii[self.combo_s] + self.sphere_radii[self.combo_u]
+        self._request = fcl.DistanceRequest()
+        arms = robot.lever_arms(scene.padding)
+        if not np.isfinite(arms).all():
+            j = int(np.argmax(~np.isfinite(arms)))
+            raise InvalidInputError(
+                f"joint '{robot.joint_names[j]}' is prismatic without position limits: the "
+                "sweep of the links below it has no bound (give it <limit lower upper>)")
+        self.lever_arms = arms
+
+    @property
+    def n_pairs(self):
+        return len(self.first)
+
+    def pair_contact(self, k, clearance):
+        """The :class:`~.scene.Contact` of pair ``k`` with ``clearance`` (m)."""
+        from .scene import Contact
+
+        a, b = int(self.first[k]), int(self.second[k])
+        if b >= self.n_elements:
+            return Contact(self.link_of[a], obstacle=self.obstacle_of[b],
+                           clearance=float(clearance))
+        return Contact(self.link_of[a], other_link=self.link_of[b], clearance=float(clearance))
+
+    # -- broad phase -----------------------------------------------------------------------
+    def bounds(self, transforms):
+        """(T, P) lower bounds of every pair's clearance for element poses (T, E, 4, 4)."""
+        count = len(transforms)
+        poses = transforms[:, self.sphere_owner]
+        spheres = (np.einsum("tsij,sj->tsi", poses[..., :3, :3], self.sphere_centres)
+                   + poses[..., :3, 3])
+        parts = []
+        if self.n_env:
+            table = np.empty((count, self.n_elements, len(self.obstacles)))
+            for o, obstacle in enumerate(self.obstacles):
+                rotation, translation = self._obstacle_frames[o]
+                local = (spheres - translation) @ rotation
+                gaps = obstacle.shape.distance_bound(local) - self.sphere_radii
+                table[:, :, o] = np.minimum.reduceat(gaps, self.element_start, axis=1)
+            parts.append(table[:, self.env_element, self.env_obstacle])
+        if len(self.combo_start):
+            difference = spheres[:, self.combo_s] - spheres[:, self.combo_u]
+            gaps = np.sqrt(np.einsum("tci,tci->tc", difference, difference)) - self.combo_radii
+            parts.append(np.minimum.reduceat(gaps, self.combo_start, axis=1))
+        if not parts:
+            return np.zeros((count, 0))
+        return np.concatenate(parts, axis=1) - self.padding
+
+    # -- narrow phase ----------------------------------------------------------------------
+    def _clearance(self, transforms, t, k, placed):
+        """Exact clearance of pair ``k`` at sample ``t`` (fcl distance minus padding; fcl
+        measures no depth, so overlapping shapes count as distance 0)."""
+        if placed.get("t") != t:
+            placed.clear()
+            placed["t"] = t
+        for obj in (int(self.first[k]), int(self.second[k])):
+            if obj < self.n_elements and obj not in placed:
+                T = transforms[t, obj]
+                self.objects[obj].setRotation(T[:3, :3])
+                self.objects[obj].setTranslation(T[:3, 3])
+                placed[obj] = True
+        result = self._fcl.DistanceResult()
+        distance = self._fcl.distance(self.objects[self.first[k]],
+                                      self.objects[self.second[k]], self._request, result)
+        return max(distance, 0.0) - self.padding[k]
+
+    def _transforms(self, q):
+        return self.robot.element_transforms(np.atleast_2d(q))
+
+    def first_collision(self, q):
+        """``(sample index, Contact)`` of the first colliding configuration of ``q`` (T, n),
+        or None."""
+        if self.n_pairs == 0:
+            return None
+        transforms = self._transforms(q)
+        bounds = self.bounds(transforms)
+        placed = {}
+        for t in np.flatnonzero((bounds <= 0).any(axis=1)):
+            candidates = np.flatnonzero(bounds[t] <= 0)
+            for k in candidates[np.argsort(bounds[t, candidates])]:
+                clearance = self._clearance(transforms, t, k, placed)
+                if clearance <= 0:
+                    return int(t), self.pair_contact(k, clearance)
+        return None
+
+    def collision_mask(self, q):
+        """(T,) True where configuration ``q[t]`` collides."""
+        mask = np.zeros(len(np.atleast_2d(q)), dtype=bool)
+        if self.n_pairs == 0:
+            return mask
+        transforms = self._transforms(q)
+        bounds = self.bounds(transforms)
+        placed = {}
+        for t in np.flatnonzero((bounds <= 0).any(axis=1)):
+            candidates = np.flatnonzero(bounds[t] <= 0)
+            for k in candidates[np.argsort(bounds[t, candidates])]:
+                if self._clearance(transforms, t, k, placed) <= 0:
+                    mask[t] = True
+                    break
+        return mask
+
+    def clearances(self, q, scaled=False, cap=np.inf):
+        """(T,) clearance of each configuration and its (T,) Contact pairs.
+
+        ``scaled``: each pair's clearance divided by its ``movers`` (1 or 2): how far any
+        robot point may move before that pair can touch (the planner's step). ``cap``: where
+        every remaining lower bound is at least ``cap``, the smallest bound is reported (with
+        its pair) instead of an exact value: the caller needs no more than that.
+        """
+        count = len(np.atleast_2d(q))
+        values = np.full(count, np.inf)
+        contacts = [None] * count
+        if self.n_pairs == 0:
+            return values, contacts
+        transforms = self._transforms(q)
+        scale = self.movers if scaled else np.ones(self.n_pairs)
+        bounds = self.bounds(transforms) / scale
+        order = np.argsort(bounds, axis=1)
+        placed = {}
+        for t in range(count):
+            best, pair = self._smallest(transforms, t, bounds[t], order[t], scale, cap, placed)
+            values[t] = best
+            contacts[t] = self.pair_contact(pair, best * scale[pair])
+        return values, contacts
+
+    def _smallest(self, transforms, t, bounds, order, scale, cap, placed):
+        best, pair = np.inf, -1
+        for k in order:
+            if bounds[k] >= min(best, cap):
+                if pair < 0 or bounds[k] < best:
+                    best, pair = float(bounds[k]), int(k)
+                break
+            clearance = self._clearance(transforms, t, k, placed) / scale[k]
+            if clearance < best:
+                best, pair = clearance, int(k)
+                if clearance <= 0:
+                    break
+        return best, pair
+
+    def clearance_one(self, q, scaled=False, cap=np.inf):
+        """``(clearance, pair)`` of one configuration q (n,) (see :meth:`clearances`); pair
+        -1 when no pair is checked."""
+        if self.n_pairs == 0:
+            return np.inf, -1
+        transforms = self.robot.element_transforms_one(np.asarray(q, dtype=float))[None]
+        bounds = self.bounds(transforms)[0]
+        scale = self.movers if scaled else np.ones(self.n_pairs)
+        if scaled:
+            bounds = bounds / scale
+        return self._smallest(transforms, 0, bounds, np.argsort(bounds), scale, cap, {})
+
+    def clear_of(self, q, margin, scaled=True):
+        """Whether configuration q (n,) has a (scaled) clearance above ``margin`` on every
+        pair: fcl is asked only about the pairs whose bound does not exceed the margin."""
+        if self.n_pairs == 0:
+            return True
+        transforms = self.robot.element_transforms_one(np.asarray(q, dtype=float))[None]
+        bounds = self.bounds(transforms)[0]
+        scale = self.movers if scaled else np.ones(self.n_pairs)
+        if scaled:
+            bounds = bounds / scale
+        candidates = np.flatnonzero(bounds <= margin)
+        placed = {}
+        for k in candidates[np.argsort(bounds[candidates])]:
+            if self._clearance(transforms, 0, k, placed) / scale[k] <= margin:
+                return False
+        return True
+
+    def all_clear(self, q, margin, scaled=True):
+        """Whether every configuration of ``q`` (T, n) has a (scaled) clearance above
+        ``margin``: one broad phase for all of them, then fcl on the undecided (sample,
+        pair) candidates, the most doubtful (smallest bound) first, stopping at the first
+        that fails."""
+        if self.n_pairs == 0:
+            return True
+        transforms = self._transforms(q)
+        bounds = self.bounds(transforms)
+        scale = self.movers if scaled else np.ones(self.n_pairs)
+        if scaled:
+            bounds = bounds / scale
+        rows, pairs = np.nonzero(bounds <= margin)
+        if len(rows) == 0:
+            return True
+        placed = {}
+        for k in np.argsort(bounds[rows, pairs], kind="stable"):
+            t, pair = int(rows[k]), int(pairs[k])
+            if self._clearance(transforms, t, pair, placed) / scale[pair] <= margin:
+                return False
+        return True

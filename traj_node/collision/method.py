@@ -1,0 +1,371 @@
+"""Method ``collision_free``: a path around the obstacles in C-space, timed under the limits.
+
+Steps, for a request of waypoints :math:`q_0` (the start, at rest) … :math:`q_N`:
+
+1. Every waypoint is checked against the scene: one in collision is rejected at once,
+   naming the waypoint, the link and the obstacle.
+2. Between consecutive waypoints, the straight C-space segment when it is free (with the
+   planning margin), else OMPL's RRT-Connect and shortcutting (:mod:`.cspace`) within
+   ``time_budget``; no path in time is rejected naming the budget.
+3. The polyline through all of them (every request waypoint a vertex) is timed by the core
+   planner with ``timing`` (``ruckig``: jerk-limited through the vertices, or ``topp``) under
+   the request's limits.
+4. The timed trajectory is checked against the scene (:func:`.check.find_collision`). Timing
+   rounds the polyline's corners; where that cuts into an obstacle, the polyline is
+   densified around the contact (midpoints on the segments at that corner, so the curve
+   hugs the checked polyline more closely) and timed again, up to
+   :data:`MAX_REFINEMENTS` times. Then, as a last resort, every segment is timed on its
+   straight line (rest to rest at each vertex: a 1-D profile :math:`s(t)` on
+   :math:`q_k + s (q_{k+1} - q_k)`), which is exactly the polyline the planner checked.
+
+The planning margin :math:`\\mu` (default twice the scene's resolution) is what the path
+keeps beyond the padding, so that rounding a corner by less than :math:`\\mu` cannot
+collide; near a start or goal closer than that to an obstacle it shrinks to half their
+clearance.
+
+Options (the request's ``options``):
+
+========================  ===========================================================
+``robot``                 ``{urdf: path or XML, base_link: name}`` (the request's joints must
+                          be movable URDF joints), or a RobotGeometry; not needed with a
+                          Scene
+``scene``                 a Scene, a scene mapping, a scene YAML file path or YAML text
+                          (schema in :mod:`.scene`); required
+``time_budget``           s > 0 of RRT-Connect per waypoint pair (default 2)
+``seed``                  int >= 0 (default 0): same seed, same path
+``timing``                ``ruckig`` (default when ``limits.max_jerk`` is given) or ``topp``
+``planning_margin``       m >= 0 (default 2 x the scene's resolution)
+``simplify``              shorten the RRT-Connect path (default true)
+``position_limits``       (n, 2) joint bounds of the C-space (default the URDF's)
+``planner_range``         RRT-Connect's longest edge, rad or m (default OMPL's)
+========================  ===========================================================
+"""
+
+import numpy as np
+
+from ..core.errors import CollisionError, InvalidInputError
+from ..core.request import PlanRequest
+from ..core.trajectory import Trajectory
+from .check import collision_error, find_collision
+from .cspace import CSpacePath, SegmentChecker, find_path, path_length, planning_bounds
+from .robot import RobotGeometry
+from .scene import Scene, load_scene
+
+OPTIONS = ("robot", "scene", "time_budget", "seed", "timing", "planning_margin", "simplify",
+           "position_limits", "planner_range")
+TIMINGS = ("ruckig", "topp")
+DEFAULT_TIME_BUDGET = 2.0
+# Densify-and-retime rounds before the straight-line fallback.
+MAX_REFINEMENTS = 3
+
+_robots = {}
+
+
+def robot_from_options(robot, joint_names):
+    """A :class:`RobotGeometry` from ``options.robot`` (parsed once per model and process)."""
+    if isinstance(robot, RobotGeometry):
+        return robot
+    if not isinstance(robot, dict):
+        raise InvalidInputError(
+            f"options.robot must be a mapping {{urdf, base_link}}, got {robot!r}")
+    unknown = sorted(set(robot) - {"urdf", "base_link", "tip_link"})
+    if unknown:
+        raise InvalidInputError(
+            f"robot.{unknown[0]} is not a robot field (known: urdf, base_link, tip_link)")
+    for key in ("urdf", "base_link"):
+        if not robot.get(key):
+            raise InvalidInputError(f"robot.{key} is missing")
+    key = (str(robot["urdf"]), robot["base_link"], tuple(joint_names))
+    model = _robots.get(key)
+    if model is None:
+        model = RobotGeometry.from_urdf(robot["urdf"], robot["base_link"], list(joint_names))
+        _robots.clear()
+        _robots[key] = model
+    return model
+
+
+def scene_from_options(options, joint_names):
+    """The :class:`Scene` of ``options`` (``scene``, with ``robot`` unless a Scene)."""
+    source = options.get("scene")
+    if source is None:
+        raise InvalidInputError("options.scene is missing: method 'collision_free' needs the "
+                                "obstacles (a scene file, mapping or Scene)")
+    if isinstance(source, Scene):
+        return source
+    if options.get("robot") is None:
+        raise InvalidInputError("options.robot is missing: a scene file needs the robot's "
+                                "URDF {urdf, base_link} for the robot's collision geometry")
+    return load_scene(source, robot_from_options(options["robot"], joint_names))
+
+
+def _number(options, name, default, *, minimum=0.0, strict=False):
+    value = options.get(name, default)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"options.{name} is {value!r}: must be a number") from None
+    if not np.isfinite(number) or number < minimum or (strict and number <= minimum):
+        rule = f"> {minimum:g}" if strict else f">= {minimum:g}"
+        raise InvalidInputError(f"options.{name} is {value!r}: must be a finite number {rule}")
+    return number
+
+
+class _Settings:
+    """The validated options of a ``collision_free`` request."""
+
+    def __init__(self, request):
+        request.check_options(OPTIONS)
+        options = request.options
+        self.scene = scene_from_options(options, request.joint_names)
+        self.time_budget = _number(options, "time_budget", DEFAULT_TIME_BUDGET, strict=True)
+        seed = options.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InvalidInputError(f"options.seed is {seed!r}: must be an integer >= 0")
+        self.seed = int(seed)
+        limits = request.limits
+        default_timing = "ruckig" if limits.max_jerk is not None else "topp"
+        self.timing = options.get("timing", default_timing)
+        if self.timing not in TIMINGS:
+            raise InvalidInputError(
+                f"options.timing is {self.timing!r}: must be one of {', '.join(TIMINGS)}")
+        self.margin = _number(options, "planning_margin", 2.0 * self.scene.resolution)
+        simplify = options.get("simplify", True)
+        if not isinstance(simplify, bool):
+            raise InvalidInputError(f"options.simplify is {simplify!r}: must be true or false")
+        self.simplify = simplify
+        self.planner_range = (None if options.get("planner_range") is None
+                              else _number(options, "planner_range", None, strict=True))
+        names = request.joint_names
+        robot = self.scene.robot
+        index = {name: j for j, name in enumerate(robot.joint_names)}
+        missing = [name for name in robot.joint_names if name not in names]
+        if missing:
+            raise InvalidInputError(
+                f"joint '{missing[0]}' of the collision model is not a joint of the request "
+                f"({', '.join(names)})")
+        if options.get("position_limits") is not None:
+            bounds = np.asarray(options["position_limits"], dtype=float)
+            if bounds.shape != (len(names), 2) or np.isnan(bounds).any() or (
+                    bounds[:, 0] > bounds[:, 1]).any():
+                raise InvalidInputError(
+                    f"options.position_limits has shape {bounds.shape}: expected "
+                    f"({len(names)}, 2) rows of lower <= upper, one per joint of {names}")
+        else:
+            bounds = np.tile([-np.inf, np.inf], (len(names), 1))
+            for j, name in enumerate(names):
+                if name in index:
+                    bounds[j] = robot.position_limits[index[name]]
+        self.position_limits = bounds
+
+
+class _RequestChecker(SegmentChecker):
+    """A :class:`SegmentChecker` on configurations in the request's joint order (joints the
+    collision model does not have move nothing: lever arm 0)."""
+
+    def __init__(self, scene, margin, columns, n):
+        super().__init__(scene, margin)
+        self.columns = columns
+        arms = np.zeros(n)
+        arms[columns] = self.arms
+        self.arms = arms
+
+    def _robot(self, q):
+        return np.asarray(q, dtype=float)[self.columns]
+
+    def _robot_batch(self, q):
+        return np.asarray(q, dtype=float)[:, self.columns]
+
+
+def _check_waypoints(request, scene, columns):
+    last = len(request.waypoints) - 1
+    for k, waypoint in enumerate(request.waypoints):
+        contact = scene.contact(np.asarray(waypoint.positions)[columns])
+        if contact is not None:
+            role = "the start" if k == 0 else ("the goal" if k == last else "a via point")
+            raise CollisionError(
+                f"waypoints[{k}] ({role}) is in collision: {contact.describe()} "
+                f"(clearance {contact.clearance:.4f} m)",
+                link=contact.link, obstacle=contact.obstacle, other_link=contact.other_link)
+    for k, waypoint in enumerate(request.waypoints):
+        for name, value in (("velocities", waypoint.velocities),
+                            ("accelerations", waypoint.accelerations)):
+            if value is not None and np.any(np.asarray(value) != 0):
+                raise InvalidInputError(
+                    f"waypoints[{k}].{name} is {np.asarray(value).tolist()}: method "
+                    "'collision_free' plans from rest to rest (give no velocities or "
+                    "accelerations)")
+    if request.times is not None:
+        raise InvalidInputError(
+            "waypoints[*].time is given: method 'collision_free' times the path it finds "
+            "from the limits (give no times)")
+
+
+def plan_paths(request, settings=None):
+    """The C-space polyline of ``request``: ``(vertices (M, n), via_indices (N + 1,),
+    paths)`` with ``paths`` the :class:`CSpacePath` of each waypoint pair (None where the
+    straight segment was free)."""
+    settings = settings or _Settings(request)
+    scene = settings.scene
+    names = request.joint_names
+    columns = [names.index(name) for name in scene.robot.joint_names]
+    _check_waypoints(request, scene, columns)
+    points = request.positions
+    bounds = planning_bounds(settings.position_limits, points, names)
+    vertices, vias, paths = [points[0]], [0], []
+    for k in range(len(points) - 1):
+        a, b = points[k], points[k + 1]
+        if np.array_equal(a, b):
+            vias.append(len(vertices) - 1)
+            paths.append(None)
+            continue
+        probe = _RequestChecker(scene, 0.0, columns, len(names))
+        margin = min(settings.margin, 0.5 * probe.clearance(a), 0.5 * probe.clearance(b))
+        checker = _RequestChecker(scene, margin, columns, len(names))
+        if checker.segment_valid(a, b):
+            vertices.append(b)
+            paths.append(None)
+        else:
+            try:
+                path = find_path(scene, a, b, bounds, time_budget=settings.time_budget,
+                                 seed=settings.seed + k, margin=margin,
+                                 simplify=settings.simplify,
+                                 planner_range=settings.planner_range, checker=checker)
+            except CollisionError as error:
+                raise CollisionError(
+                    f"waypoints[{k}] -> waypoints[{k + 1}]: {error}") from None
+            vertices.extend(path.vertices[1:])
+            paths.append(path)
+        vias.append(len(vertices) - 1)
+    return np.array(vertices), np.array(vias), paths
+
+
+def _timed(request, vertices, timing):
+    """The core plan of ``vertices`` with method ``timing`` under the request's limits."""
+    from ..core.planner import plan
+
+    return plan(PlanRequest.create(timing, request.joint_names,
+                                   [{"positions": v} for v in vertices], request.limits))
+
+
+def _densified(vertices, vias, segment):
+    """``vertices`` with midpoints on segments ``segment - 1 .. segment + 1``, and the new
+    indices of the vias."""
+    split = {k for k in (segment - 1, segment, segment + 1) if 0 <= k < len(vertices) - 1}
+    out, new_index = [], []
+    for k, vertex in enumerate(vertices):
+        new_index.append(len(out))
+        out.append(vertex)
+        if k in split:
+            out.append(0.5 * (vertex + vertices[k + 1]))
+    return np.array(out), np.array(new_index)[vias]
+
+
+def straight_line_trajectory(request, vertices):
+    """Each segment of ``vertices`` on its straight line, rest to rest at every vertex.
+
+    A 1-D profile :math:`s(t)` from 0 to 1 (ruckig when ``max_jerk`` is given, else lspb)
+    under the limits scaled to the segment, :math:`v_s = \\min_j v_j / |\\Delta q_j|` (alike
+    for acceleration and jerk, with the tighter of the two signs), then
+    :math:`q(t) = q_k + \\Delta q \\, s(t)`.
+    """
+    from ..core.planner import plan
+
+    limits = request.limits
+    limits.require("max_velocity", "max_acceleration", method="collision_free")
+
+    def symmetric(upper, lower):
+        return upper if lower is None else np.minimum(upper, -lower)
+
+    velocity = symmetric(limits.max_velocity, limits.lower_velocity())
+    acceleration = symmetric(limits.max_acceleration, limits.lower_acceleration())
+    parts, start, times = [], 0.0, [0.0]
+    for a, b in zip(vertices[:-1], vertices[1:]):
+        delta = b - a
+        moving = np.abs(delta) > 0
+        if not moving.any():
+            times.append(start)
+            continue
+        scale = np.abs(delta[moving])
+        one = {"max_velocity": float(np.min(velocity[moving] / scale)),
+               "max_acceleration": float(np.min(acceleration[moving] / scale))}
+        method = "lspb"
+        if limits.max_jerk is not None:
+            one["max_jerk"] = float(np.min(limits.max_jerk[moving] / scale))
+            method = "ruckig"
+        profile = plan(PlanRequest.create(method, ["s"], [{"positions": [0.0]},
+                                                          {"positions": [1.0]}], one))
+        s = profile.coefficients[:, 0, :]                                  # (K, d + 1)
+        coefficients = s[:, None, :] * delta[None, :, None]
+        coefficients[:, :, 0] += a
+        parts.append(Trajectory(profile.breaks - profile.start_time + start, coefficients,
+                                request.joint_names, method="collision_free",
+                                waypoint_times=[start, start + profile.duration]))
+        start += profile.duration
+        times.append(start)
+    if not parts:  # nowhere to go: hold the first vertex for an instant
+        return Trajectory([0.0, 1e-9], np.asarray(vertices[:1])[:, :, None],
+                          request.joint_names, method="collision_free",
+                          waypoint_times=np.zeros(len(vertices)))
+    trajectory = Trajectory.concatenate(parts, method="collision_free")
+    trajectory.waypoint_times = np.array(times)  # one per vertex, zero-length ones included
+    return trajectory
+
+
+class CollisionFreePlan:
+    """What :func:`plan_collision_free_detailed` found.
+
+    ``trajectory``; ``vertices`` (M, n) the polyline it was timed through (after any
+    densification) and ``via_indices`` the request waypoints among them; ``paths`` the
+    :class:`CSpacePath` per waypoint pair (None: straight); ``refinements`` the densify
+    rounds; ``straight`` whether the straight-line fallback timed it.
+    """
+
+    def __init__(self, trajectory, vertices, via_indices, paths, refinements, straight):
+        self.trajectory = trajectory
+        self.vertices = vertices
+        self.via_indices = via_indices
+        self.paths = paths
+        self.refinements = refinements
+        self.straight = straight
+
+    @property
+    def path_length(self):
+        return path_length(self.vertices)
+
+
+def plan_collision_free_detailed(request):
+    """The ``collision_free`` plan of ``request`` with its path (see the module docstring)."""
+    settings = _Settings(request)
+    request.require_waypoints(2)
+    scene = settings.scene
+    vertices, vias, paths = plan_paths(request, settings)
+    if len(vertices) == 1:  # every waypoint the same: stay there
+        trajectory = straight_line_trajectory(request, vertices)
+        return CollisionFreePlan(trajectory, vertices, vias, paths, 0, True)
+    for refinement in range(MAX_REFINEMENTS + 1):
+        trajectory = _timed(request, vertices, settings.timing)
+        hit = find_collision(trajectory, scene)
+        if hit is None:
+            trajectory.waypoint_times = np.asarray(trajectory.waypoint_times)[vias]
+            trajectory.method = "collision_free"  # timed by settings.timing
+            return CollisionFreePlan(trajectory, vertices, vias, paths, refinement, False)
+        # The segment being traversed at the contact: its corners get the midpoints.
+        segment = int(np.clip(np.searchsorted(trajectory.waypoint_times, hit[0]) - 1, 0,
+                              len(vertices) - 2))
+        vertices, vias = _densified(vertices, vias, segment)
+    trajectory = straight_line_trajectory(request, vertices)
+    hit = find_collision(trajectory, scene)
+    if hit is not None:
+        raise collision_error(*hit, prefix="the straight-line timing of the planned path: ")
+    trajectory.waypoint_times = np.asarray(trajectory.waypoint_times)[vias]
+    return CollisionFreePlan(trajectory, vertices, vias, paths, MAX_REFINEMENTS, True)
+
+
+def plan_collision_free(request):
+    """Method ``collision_free`` (see the module docstring): a Trajectory whose
+    ``waypoint_times`` are the times it passes the request's waypoints."""
+    return plan_collision_free_detailed(request).trajectory
+
+
+__all__ = ["CSpacePath", "CollisionFreePlan", "plan_collision_free",
+           "plan_collision_free_detailed", "plan_paths", "straight_line_trajectory"]
