@@ -199,23 +199,26 @@ class _Layout:
         if segments == 1:
             self.powers = power_columns(clamped, degree, breaks[0])
             return
+        edges = np.empty(segments + 1, dtype=np.intp)  # segment k's samples: edges[k:k + 2]
+        edges[0], edges[-1] = 0, count
         if is_sorted:
             # Sorted: where each break falls among the times (K - 1 searches, not T), then
             # the runs: the same segment index as searching each time among the breaks (a
             # time on a break starts the later segment's run).
-            runs = np.searchsorted(clamped, inner, side="left")
-            counts = np.diff(runs, prepend=0, append=count)
+            edges[1:-1] = np.searchsorted(clamped, inner, side="left")
+            counts = edges[1:] - edges[:-1]
             segment = np.repeat(np.arange(segments), counts)
         else:
             segment = np.searchsorted(inner, clamped, side="right")
             counts = np.bincount(segment, minlength=segments)
+            np.cumsum(counts[:-1], out=edges[1:-1])
         self.segment = segment
         tau = clamped - breaks[segment]
         if is_sorted and segments <= LOOP_SEGMENTS:
             self.powers = power_columns(tau, degree)
-            self.bounds = np.concatenate([[0], np.cumsum(counts)]).tolist()
+            self.bounds = edges.tolist()
             return
-        starts = np.cumsum(counts) - counts
+        starts = edges[:-1]
         occupied = np.count_nonzero(counts)
         # Blocks as wide as the fullest segment unless that wastes more than ~3 rows per
         # sample; then about twice the mean occupancy (skewed sampling: several blocks).
@@ -253,7 +256,7 @@ class _Layout:
         if self.flat is not None:
             blocks = table if self.block_segment is None else table[self.block_segment]
             values = np.matmul(self.powers, blocks)
-            return values.reshape(-1, table.shape[-1])[self.flat]
+            return np.take(values.reshape(-1, table.shape[-1]), self.flat, axis=0)
         if self.bounds is None:
             return (table[0].T @ self.powers).T
         values = np.empty((table.shape[-1], self.powers.shape[1]))
