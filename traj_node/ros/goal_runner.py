@@ -10,9 +10,10 @@ superseded); the status each change returns is the one published for it, so ever
 exactly one first status (accepted, rejected or superseded) and exactly one final status.
 
 **Intake.** :meth:`GoalRunner.enqueue_joint_goal` / :meth:`enqueue_cartesian_goal` only
-number the goal and put it in a one-goal slot; the planning thread (:meth:`start`) takes it
-from there. A goal still in the slot when a newer one arrives is ``superseded`` (never
-planned): under a burst of goals the newest is planned, and the intake never falls behind.
+number the goal and queue it; the planning thread (:meth:`start`) takes every goal queued,
+converts them (a malformed one is ``rejected``) and plans the newest valid one. The older
+valid ones are ``superseded`` (never planned): under a burst of goals the newest is planned,
+and the intake never falls behind.
 
 **Planning off the stream.** One lock guards the online generator: the planner, the services
 and :meth:`step` (streaming thread) each take it only briefly. Plans run outside it, in the
@@ -168,7 +169,8 @@ class GoalRunner:
         self._planning_lock = threading.Lock()  # held by the one plan in progress, never by
         # stop/pause/step; it is always taken before self.lock, never while holding it
         self._plans = []                 # the Goals in the planner's hands
-        self._intake = None              # the one received goal waiting for the planner
+        self._intake = []                # goals received, waiting for the planning thread
+        self._parsing = []               # goals the planning thread is converting
         self._intake_ready = threading.Condition(self.lock)
         self._planner_thread = None
         self._closed = False             # close(): shutting down, no new motion
@@ -310,14 +312,19 @@ class GoalRunner:
         return self
 
     def enqueue_joint_goal(self, goal):
-        """Number ``goal`` and hand it to the planning thread; returns its id at once. An
-        older goal still waiting there is superseded."""
+        """Number a joint goal and hand it to the planning thread; returns its id at once.
+
+        ``goal`` is a :class:`JointGoal`, or a callable that returns one (or raises
+        InvalidInputError): the message's conversion then runs on the planning thread, not
+        in the caller's (the node's executor stays free for stop and pause however large the
+        goal)."""
         return self._enqueue("joint", goal)
 
     def enqueue_cartesian_goal(self, poses, plan_poses):
-        """Like :meth:`enqueue_joint_goal` for a Cartesian goal (see
+        """Like :meth:`enqueue_joint_goal` for a Cartesian goal through ``poses`` (or a
+        callable returning them), planned by ``plan_poses`` (see
         :meth:`submit_cartesian_goal`)."""
-        return self._enqueue("cartesian", (tuple(poses), plan_poses))
+        return self._enqueue("cartesian", (poses, plan_poses))
 
     def _enqueue(self, kind, request):
         with self.lock:
@@ -326,21 +333,39 @@ class GoalRunner:
                 self._fire(goal, GoalEvent.FAIL, "the node is shutting down: no new motion "
                            "starts")
                 return goal.goal_id
-            previous, self._intake = self._intake, goal
-            if previous is not None:
-                self._fire(previous, GoalEvent.SUPERSEDE,
-                           f"goal {goal.goal_id} arrived before it was planned")
+            self._intake.append(goal)
             self._intake_ready.notify()
             return goal.goal_id
 
     def _plan_intake(self):
+        """The planning thread: take every goal received, convert them (a malformed one is
+        rejected), supersede all but the newest valid one, plan that one; again."""
         while True:
             with self.lock:
-                while self._intake is None and not self._closed:
+                while not self._intake and not self._closed:
                     self._intake_ready.wait()
                 if self._closed:
                     return
-                goal, self._intake = self._intake, None
+                batch, self._intake = self._intake, []
+                self._parsing = batch  # a stop from now on cancels them
+            parsed = [(goal, _parse(goal)) for goal in batch]
+            with self.lock:
+                self._parsing = []
+                valid = []
+                for goal, (request, error) in parsed:
+                    if goal.state is not GoalState.RECEIVED:
+                        continue  # cancelled by a stop or pause meanwhile
+                    if error is not None:
+                        self._fire(goal, GoalEvent.FAIL, error)
+                    else:
+                        goal.request = request
+                        valid.append(goal)
+                if not valid:
+                    continue
+                goal = valid[-1]
+                for older in valid[:-1]:
+                    self._fire(older, GoalEvent.SUPERSEDE,
+                               f"goal {goal.goal_id} arrived before it was planned")
                 # In the same section: a stop from now on finds it among the plans.
                 self._take_for_planning(goal)
             if goal.kind == "joint":
@@ -494,11 +519,13 @@ class GoalRunner:
         the cancelled goals; a resume cancelled by a pause stays paused (not reported again),
         every other one is ``stopped``."""
         cancelled = []
-        if self._intake is not None:
-            goal, self._intake = self._intake, None
-            goal.outcome = self._fire(goal, GoalEvent.STOP,
-                                      f"{service} requested before it was planned: not started")
-            cancelled.append(goal)
+        for goal in self._intake + self._parsing:
+            if goal.state is GoalState.RECEIVED:
+                goal.outcome = self._fire(
+                    goal, GoalEvent.STOP,
+                    f"{service} requested before it was planned: not started")
+                cancelled.append(goal)
+        self._intake = []
         for goal in self._plans:
             if goal.state is GoalState.RESUMING:
                 reason = f"{service} requested while its resume was being planned"
@@ -843,6 +870,23 @@ class GoalRunner:
                     self.active = None
                     self._fire(goal, GoalEvent.FINISH)
         return setpoint
+
+
+def _parse(goal):
+    """``(request, None)`` for a received goal, its message converted if it came as a
+    callable, or ``(None, reason)`` when the conversion refuses it."""
+    def convert(request):
+        return request() if callable(request) else request
+
+    try:
+        if goal.kind == "joint":
+            return convert(goal.request), None
+        poses, plan_poses = goal.request
+        return (tuple(convert(poses)), plan_poses), None
+    except TrajectoryError as error:
+        return None, str(error)
+    except Exception as error:  # a bug must not take the node down; say what happened
+        return None, f"internal error: {type(error).__name__}: {error}"
 
 
 def _plan_joint_job(method, state, positions, velocities, accelerations, times, config):

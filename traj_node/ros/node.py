@@ -21,7 +21,9 @@ Threads and who owns what:
   ``control`` (reentrant): ``~/stop`` and ``~/pause`` only take the runner's lock for a
   moment, so they run at once whatever is being planned (a stop or pause cancels the plan in
   progress); resume plans in this group, serialised with the goals' plans by the runner;
-  ``measurement`` (mutually exclusive): ``joint_states``, one reading at a time, in order.
+- the **measurement thread** takes ``joint_states`` on an internal node of its own
+  (``<name>_measurement``) with a single-threaded executor, one reading at a time, in order:
+  at a driver's rate they would otherwise keep the node's executor busy.
 
 SIGINT and SIGTERM end :func:`main` cleanly: the callbacks still running on the executor's
 threads finish before the nodes are destroyed (:class:`NodeExecutor`).
@@ -42,7 +44,11 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -62,6 +68,7 @@ from .conversions import (
     status_to_msg,
 )
 from .goal_runner import GoalRunner, GoalStatus, WARN
+from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .streamer import Streamer
@@ -138,6 +145,8 @@ class TrajNode(Node):
                                  executor=executor, on_measurement=self._on_measurement,
                                  on_plan=self._queue_plan)
         self._warm_up()
+        # ~/obstacles (MarkerArray) changes the collision scene of the plans to come.
+        self.obstacles = ObstacleTopic(self, self._apply_config)
 
         self.writer = SetpointWriter(self.config.setpoint_type, self.config.joint_names)
         self.setpoint_pub = self.create_publisher(self.writer.message_type, "~/setpoint", 10)
@@ -147,15 +156,11 @@ class TrajNode(Node):
         # thread; stop and pause never wait for a plan.
         self.intake_group = MutuallyExclusiveCallbackGroup()
         self.control_group = ReentrantCallbackGroup()
-        # joint_states in order: two readings handled at once could store the older one last.
-        self.measurement_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, GOAL_QOS,
                                  callback_group=self.intake_group)
         self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal,
                                  GOAL_QOS, callback_group=self.intake_group)
-        self.create_subscription(JointState, self.config.joint_states_topic,
-                                 self._on_joint_states, 10,
-                                 callback_group=self.measurement_group)
+        self._start_measurement()
         self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
         self.create_service(SetBool, "~/pause", self._on_pause,
                             callback_group=self.control_group)
@@ -200,6 +205,8 @@ class TrajNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _apply_config(self, config):
+        if hasattr(self, "obstacles"):  # keep the obstacles the markers changed
+            config = self.obstacles.configured(config)
         self.config = config
         self._warm_up()
         self.runner.reconfigure(config)
@@ -306,6 +313,43 @@ class TrajNode(Node):
         kinematic_chain(config)
         return poses
 
+    def _start_measurement(self):
+        """``joint_states`` on a node of its own, spun by its own single-threaded executor in
+        its own thread: a robot driver publishes them at hundreds of Hz, and on the node's
+        executor each message costs the executor's dispatch (several times more on a
+        MultiThreadedExecutor), which competes with the streaming thread for the interpreter
+        lock. Readings are handled one at a time, in order."""
+        self._measurement = Node(f"{self.get_name()}_measurement", context=self.context,
+                                 namespace=self.get_namespace(),
+                                 start_parameter_services=False)
+        self._measurement.create_subscription(JointState, self.config.joint_states_topic,
+                                              self._on_joint_states, 10)
+        self._measurement_executor = SingleThreadedExecutor(context=self.context)
+        self._measurement_executor.add_node(self._measurement)
+        self._measuring = threading.Event()
+        self._measuring.set()
+
+        def spin():
+            while self._measuring.is_set():
+                try:
+                    self._measurement_executor.spin_once(timeout_sec=SIGNAL_POLL_S)
+                except Exception as error:  # shutting down (context gone), or a bug: say it
+                    if self._measuring.is_set() and self.context.ok():
+                        self.get_logger().error(f"joint_states: {type(error).__name__}: "
+                                                f"{error}", throttle_duration_sec=1.0)
+                    else:
+                        return
+
+        self._measurement_thread = threading.Thread(target=spin, daemon=True,
+                                                    name="traj_node_measurement")
+        self._measurement_thread.start()
+
+    def _stop_measurement(self):
+        self._measuring.clear()
+        self._measurement_thread.join(2.0)
+        self._measurement_executor.shutdown(timeout_sec=1.0)
+        self._measurement.destroy_node()
+
     def _on_joint_states(self, msg):
         stamp = msg.header.stamp
         age = 0.0
@@ -337,6 +381,7 @@ class TrajNode(Node):
         return False, f"internal error: {type(error).__name__}: {error}"
 
     def destroy_node(self):
+        self._stop_measurement()
         self.streamer.stop()
         self.runner.close()
         self._outbox.put(None)
@@ -369,6 +414,15 @@ def _brake_to_rest(node):
         node.get_logger().error(f"shutdown: {type(error).__name__}: {error}")
 
 
+def _spin_until(executor, stop):
+    """Spin ``executor`` until ``stop`` is set or the context ends."""
+    try:
+        while not stop.is_set() and executor.context.ok():
+            executor.spin_once(timeout_sec=SIGNAL_POLL_S)
+    except Exception:  # the context went down under it: shutting down
+        pass
+
+
 def main(args=None):
     """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
 
@@ -390,6 +444,7 @@ def main(args=None):
     previous = {signum: signal.signal(signum, lambda *_: stop_requested.set())
                 for signum in STOP_SIGNALS}
     nodes, executor = [], None
+    sim_done, sim_thread, sim_executor = threading.Event(), None, None
     try:
         try:
             node = TrajNode()
@@ -406,7 +461,12 @@ def main(args=None):
 
             sim = SimulatedRobot.for_node(node)
             nodes.append(sim)
-            executor.add_node(sim)
+            sim_executor = SingleThreadedExecutor()
+            sim_executor.add_node(sim)
+            # Its own thread: its timer and setpoint subscription run at hundreds of Hz.
+            sim_thread = threading.Thread(target=_spin_until, args=(sim_executor, sim_done),
+                                          daemon=True, name="traj_node_sim")
+            sim_thread.start()
         while not stop_requested.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SIGNAL_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -417,6 +477,10 @@ def main(args=None):
         for node in nodes:
             if isinstance(node, TrajNode):
                 _brake_to_rest(node)
+        sim_done.set()  # the simulated robot followed the brake; now it stops
+        if sim_thread is not None:
+            sim_thread.join(1.0)
+            sim_executor.shutdown(timeout_sec=1.0)
         if executor is not None:
             executor.shutdown(timeout_sec=5.0)
         for node in nodes:
