@@ -417,7 +417,7 @@ def _chain(request):
                                                                 request.joint_names), settings)
 
 
-def test_one_joint_minimum_is_the_full_calculations_independent_duration():
+def test_one_joint_minima_are_the_full_calculations_independent_durations():
     rng = np.random.default_rng(12)
     for _ in range(40):
         request = _via_request(rng, int(rng.integers(1, 7)), 4, 1.0)
@@ -431,6 +431,11 @@ def test_one_joint_minimum_is_the_full_calculations_independent_duration():
             chain.segment(k)
             full = list(chain.latest[k])
             assert [chain.joint_minimum(k, j) for j in range(chain.n)] == full  # bit for bit
+            if k + 1 in chain.free:   # via k + 1: both of its segments in one calculation
+                chain.segment(k + 1)
+                after = list(chain.latest[k + 1])
+                for j in range(chain.n):
+                    assert list(chain.via_minima(k + 1, j)) == [full[j], after[j]]
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -348,13 +348,13 @@ def count_segment_calls(monkeypatch, request):
 
     calls = []
     original = ruckig_via.ViaChain.segment
-    probe = ruckig_via.ViaChain.joint_minimum
+    probe = ruckig_via.ViaChain.via_minima
     monkeypatch.setattr(ruckig_via, "time", FakeClock())
     monkeypatch.setattr(ruckig_via.ViaChain, "segment",
                         lambda chain, k: calls.append(k) or original(chain, k))
     # A one-joint bound that rejects a move without the segments' calculations counts too.
-    monkeypatch.setattr(ruckig_via.ViaChain, "joint_minimum",
-                        lambda chain, k, j: calls.append(k) or probe(chain, k, j))
+    monkeypatch.setattr(ruckig_via.ViaChain, "via_minima",
+                        lambda chain, i, j: calls.append(i) or probe(chain, i, j))
     trajectory = plan(request)
     monkeypatch.undo()
     return len(calls), trajectory
@@ -366,12 +366,12 @@ def test_time_budget_stops_the_search(monkeypatch):
     guess_only, _ = count_segment_calls(monkeypatch,
                                         with_options(request, {"via_time_budget": 0.0}))
     # 10 readings of the fake clock: the guesses, then at most 10 moves of 2 trials (2
-    # segments each, and a one-joint bound on each) before the budget is spent.
+    # segments each, and a one-joint bound before each) before the budget is spent.
     limited, trajectory = count_segment_calls(monkeypatch,
                                               with_options(request, {"via_time_budget": 0.01}))
     unlimited, best = count_segment_calls(monkeypatch,
                                           with_options(request, {"via_time_budget": 100.0}))
-    assert guess_only < limited <= guess_only + 10 * 8 < guess_only + 1000 < unlimited
+    assert guess_only < limited <= guess_only + 10 * 6 < guess_only + 1000 < unlimited
     assert_valid_via_plan(trajectory, request)
     assert best.duration <= trajectory.duration <= stop_at_every_via(request).duration
 

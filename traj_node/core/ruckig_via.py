@@ -215,34 +215,64 @@ class ViaChain:
         whole segment's calculation lists in ``independent_min_durations`` (a test pins
         that), at a fraction of its cost.
         """
-        if self._probes is None:
-            ruckig = self.problem.ruckig
-            vmax, vmin, amax, amin, jmax = self.problem.bounds
-            inputs = []
-            for segment in range(len(self.durations)):
-                row = []
-                for joint in range(self.n):
-                    inp = ruckig.InputParameter(1)
-                    inp.max_velocity, inp.min_velocity = [vmax[joint]], [vmin[joint]]
-                    inp.max_acceleration, inp.min_acceleration = [amax[joint]], [amin[joint]]
-                    inp.max_jerk = [jmax[joint]]
-                    inp.current_position = [self.p[segment][joint]]
-                    inp.target_position = [self.p[segment + 1][joint]]
-                    row.append(inp)
-                inputs.append(row)
-            self._probes = (ruckig.Ruckig(1), ruckig.Trajectory(1), inputs)
-        calculator, out, inputs = self._probes
-        inp = inputs[k][j]
+        ruckig = self.problem.ruckig
+        vmax, vmin, amax, amin, jmax = self.problem.bounds
+        inp = ruckig.InputParameter(1)
+        inp.max_velocity, inp.min_velocity = [vmax[j]], [vmin[j]]
+        inp.max_acceleration, inp.min_acceleration = [amax[j]], [amin[j]]
+        inp.max_jerk = [jmax[j]]
+        inp.current_position, inp.target_position = [self.p[k][j]], [self.p[k + 1][j]]
         inp.current_velocity, inp.current_acceleration = [self.v[k][j]], [self.a[k][j]]
         inp.target_velocity, inp.target_acceleration = [self.v[k + 1][j]], [self.a[k + 1][j]]
-        ruckig = self.problem.ruckig
+        out = ruckig.Trajectory(1)
         try:
-            result = calculator.calculate(inp, out)
+            result = ruckig.Ruckig(1).calculate(inp, out)
         except (ruckig.RuckigError, ValueError):
             return None
         if result not in (ruckig.Result.Working, ruckig.Result.Finished):
             return None
         return out.independent_min_durations[0]
+
+    def via_minima(self, i, j):
+        """Joint j's own minimum durations ``[T_in, T_out]`` on the segments into and out
+        of via i for the current states, or None when ruckig finds none.
+
+        Both in one two-DoF ruckig calculation without synchronisation: ruckig's first step
+        is per DoF, so each is the value the whole segment's calculation lists in
+        ``independent_min_durations`` (a test pins that), at a fraction of its cost.
+        """
+        if self._probes is None:
+            ruckig = self.problem.ruckig
+            vmax, vmin, amax, amin, jmax = self.problem.bounds
+            inputs = {}
+            for via in self.free:
+                for joint in range(self.n):
+                    inp = ruckig.InputParameter(2)
+                    inp.max_velocity = [vmax[joint]] * 2
+                    inp.min_velocity = [vmin[joint]] * 2
+                    inp.max_acceleration = [amax[joint]] * 2
+                    inp.min_acceleration = [amin[joint]] * 2
+                    inp.max_jerk = [jmax[joint]] * 2
+                    inp.synchronization = ruckig.Synchronization.No
+                    inp.current_position = [self.p[via - 1][joint], self.p[via][joint]]
+                    inp.target_position = [self.p[via][joint], self.p[via + 1][joint]]
+                    inputs[via, joint] = inp
+            self._probes = (ruckig.Ruckig(2), ruckig.Trajectory(2), inputs,
+                            (ruckig.Result.Working, ruckig.Result.Finished),
+                            (ruckig.RuckigError, ValueError))
+        calculator, out, inputs, passed, errors = self._probes
+        inp = inputs[i, j]
+        v, a = self.v, self.a
+        inp.current_velocity = [v[i - 1][j], v[i][j]]
+        inp.current_acceleration = [a[i - 1][j], a[i][j]]
+        inp.target_velocity = [v[i][j], v[i + 1][j]]
+        inp.target_acceleration = [a[i][j], a[i + 1][j]]
+        try:
+            if calculator.calculate(inp, out) not in passed:
+                return None
+        except errors:
+            return None
+        return out.independent_min_durations
 
     def cannot_shorten(self, i, j, before, slack):
         """Whether the current trial state of joint j at via i is certainly rejected.
@@ -254,18 +284,21 @@ class ViaChain:
         move is rejected when :math:`L > ` ``before``, or :math:`L \\ge` ``before`` and
         :math:`S \\ge` ``slack``: exactly the moves the full calculations would reject.
         """
+        each_in, each_out = self.each[i - 1], self.each[i]
+        if each_in is None or each_out is None:
+            return False
+        minima = self.via_minima(i, j)
+        if minima is None:
+            return False
         bound = independent = 0.0
-        for k in (i - 1, i):
-            each = self.each[k]
-            if each is None:
-                return False
-            own = self.joint_minimum(k, j)
-            if own is None:
-                return False
-            each = list(each)
-            each[j] = own
-            bound += max(max(each), self.minimum[k])
+        for each, own, minimum in ((each_in, minima[0], self.minimum[i - 1]),
+                                   (each_out, minima[1], self.minimum[i])):
+            # The committed list with joint j's new value, summed in the same order as the
+            # full calculation's list would be (then restored).
+            kept, each[j] = each[j], own
+            bound += max(max(each), minimum)
             independent += sum(each)
+            each[j] = kept
         return bound > before or (bound >= before and independent >= slack)
 
     def total(self):
