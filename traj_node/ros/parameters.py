@@ -95,6 +95,11 @@ PARAMETERS = {
                      {"floating_point_range": _range(0.0, 10.0)}),
     "cartesian_time_law": ("quintic", "Cartesian goals: time law on arc length ("
                            + " | ".join(TIME_LAWS) + ").", False, {}),
+    "scene_file": ("", "Scene YAML of obstacles (traj_node.collision.scene); with it every "
+                   "plan is checked for collisions (robot geometry from robot_description).",
+                   True, {}),
+    "avoid_collisions": (False, "Plan untimed joint goals around the obstacles (method "
+                         "collision_free); needs scene_file.", False, {}),
 }
 
 
@@ -125,6 +130,10 @@ class NodeConfig:
     cartesian_limits: dict
     blend_radius: float
     cartesian_time_law: str
+    # The collision scene (traj_node.collision.Scene, plain data: it pickles into the
+    # planning worker) or None; see traj_node.ros.obstacles.
+    scene: object = None
+    avoid_collisions: bool = False
 
     @property
     def period_s(self):
@@ -209,6 +218,13 @@ def make_config(params):
     limits = Limits.create(names, **arrays, scaling_velocity=params["velocity_scaling"],
                            scaling_acceleration=params["acceleration_scaling"])
     initial = _joint_array(params["initial_positions"], "initial_positions", names)
+    from .obstacles import load_node_scene  # collision checks: only with a scene file
+
+    scene = load_node_scene(params["robot_description"], params["base_link"], names,
+                            params.get("scene_file"))
+    if params.get("avoid_collisions") and scene is None:
+        raise InvalidInputError("avoid_collisions is true without scene_file: there are no "
+                                "obstacles to avoid")
     return NodeConfig(
         joint_names=names,
         control_rate=float(params["control_rate"]),
@@ -235,6 +251,8 @@ def make_config(params):
             "max_angular_acceleration")},
         blend_radius=float(params["blend_radius"]),
         cartesian_time_law=params["cartesian_time_law"],
+        scene=scene,
+        avoid_collisions=bool(params.get("avoid_collisions")),
     )
 
 

@@ -37,10 +37,22 @@ def _stopper(config):
 
 
 def finish(trajectory, config):
-    """``trajectory`` as it will be played: at rest at its end, within the position limits."""
+    """``trajectory`` as it will be played: at rest at its end, within the position limits,
+    and clear of the obstacles when the node has a scene."""
     trajectory = _stopper(config).ending_at_rest(trajectory)
     check_positions(trajectory, config)
+    check_scene(trajectory, config)
     return trajectory
+
+
+def check_scene(trajectory, config):
+    """Reject a plan that collides with ``config.scene`` (CollisionError naming the time, the
+    link and the obstacle; see :mod:`.obstacles`)."""
+    scene = getattr(config, "scene", None)
+    if scene is not None:
+        from ..collision import check_collisions
+
+        check_collisions(trajectory, scene)
 
 
 def plan_joint(method, state, positions, velocities, accelerations, times, config):
@@ -51,6 +63,10 @@ def plan_joint(method, state, positions, velocities, accelerations, times, confi
     continuous.
     """
     timed = times is not None
+    if not timed and (getattr(config, "avoid_collisions", False) or method == "collision_free"):
+        from .collision_jobs import plan_joint_around  # around the scene's obstacles
+
+        return plan_joint_around(state, positions, velocities, accelerations, config)
     waypoints = [{"positions": state.positions, "velocities": state.velocities,
                   "accelerations": state.accelerations, "time": 0.0 if timed else None}]
     for k in range(len(positions)):

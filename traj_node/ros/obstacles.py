@@ -1,0 +1,181 @@
+"""The node's collision scene: loaded from ``scene_file``, changed at run time by markers.
+
+**Parameters.** ``scene_file`` (read-only) names a scene YAML (schema in
+:mod:`traj_node.collision.scene`); the robot's collision geometry comes from
+``robot_description`` (URDF ``<collision>`` elements) below ``base_link``, for the node's
+joints that are movable joints of the URDF (its other movable joints are held at 0). With a
+scene, every plan (joint or Cartesian goal, stops appended included) is checked before it
+is accepted: a colliding one is rejected naming the time, the link and the obstacle, and the
+motion in progress goes on. ``avoid_collisions`` (bool) plans untimed joint goals around the
+obstacles (method ``collision_free`` from the state the goal starts at rest in); timed goals
+keep their timing and are only checked.
+
+**Topic ``~/obstacles``** (visualization_msgs/MarkerArray), in ``base_link`` (or an empty
+``frame_id``). Each marker is an obstacle named ``<ns>/<id>`` (``<id>`` alone for an empty
+``ns``):
+
+- ``ADD`` (= MODIFY) a ``CUBE`` (size = scale), ``SPHERE`` (radius = half the largest
+  scale) or ``CYLINDER`` (radius = half the larger of scale x, y; length = scale z, along
+  the marker's z) at the marker's pose; the same name again replaces it;
+- ``DELETE`` removes the obstacle of that ``ns`` and ``id``;
+- ``DELETEALL`` removes every obstacle in ``ns``, or, with an empty ``ns``, every obstacle
+  (those of the scene file too).
+
+Other marker types, frames and non-positive scales are refused, marker by marker, with a
+reason (the others of the array apply). The lifetime is ignored: an obstacle stays until it
+is deleted. A change applies to the goals planned after it.
+"""
+
+import os
+from dataclasses import replace
+
+import numpy as np
+
+from ..core.errors import InvalidInputError
+
+# visualization_msgs/Marker constants (the message is imported by the node only).
+ADD, DELETE, DELETEALL = 0, 2, 3
+CUBE, SPHERE, CYLINDER = 1, 2, 3
+SHAPE_NAMES = {CUBE: "CUBE", SPHERE: "SPHERE", CYLINDER: "CYLINDER"}
+
+_scenes = {}
+
+
+def load_node_scene(robot_description, base_link, joint_names, scene_file):
+    """The :class:`~traj_node.collision.scene.Scene` of the node's parameters (cached per
+    model, joints and file modification time); None without ``scene_file``."""
+    if not scene_file:
+        return None
+    if not robot_description or not base_link:
+        raise InvalidInputError(
+            "scene_file is set without robot_description and base_link: the collision "
+            "checks need the robot's URDF <collision> geometry")
+    from ..collision import RobotGeometry, load_scene
+    from ..collision.robot import read_urdf
+
+    if not os.path.isfile(scene_file):
+        raise InvalidInputError(f"scene_file '{scene_file}' does not exist")
+    key = (hash(robot_description), base_link, tuple(joint_names), scene_file,
+           os.path.getmtime(scene_file))
+    scene = _scenes.get(key)
+    if scene is None:
+        robot, _ = read_urdf(robot_description)
+        movable = {j.name for j in robot.joints if j.type in ("revolute", "continuous",
+                                                              "prismatic")}
+        planned = [name for name in joint_names if name in movable]
+        geometry = RobotGeometry.from_urdf(robot_description, base_link, planned)
+        scene = load_scene(scene_file, geometry)
+        _scenes.clear()
+        _scenes[key] = scene
+    return scene
+
+
+def marker_name(ns, marker_id):
+    return f"{ns}/{marker_id}" if ns else str(marker_id)
+
+
+def _marker_obstacle(marker, base_link):
+    """The Obstacle of an ADD marker; InvalidInputError with the reason."""
+    from ..cartesian.poses import rotation_matrix
+    from ..collision import Obstacle, geometry
+
+    name = marker_name(marker.ns, marker.id)
+    frame = marker.header.frame_id
+    if frame not in ("", base_link):
+        raise InvalidInputError(
+            f"marker '{name}' is in frame '{frame}': obstacles must be in '{base_link}'")
+    if marker.type not in SHAPE_NAMES:
+        raise InvalidInputError(
+            f"marker '{name}' has type {marker.type}: only CUBE (1), SPHERE (2) and "
+            "CYLINDER (3) are obstacles")
+    scale = np.array([marker.scale.x, marker.scale.y, marker.scale.z], dtype=float)
+    if not (np.isfinite(scale).all() and (scale > 0).all()):
+        raise InvalidInputError(
+            f"marker '{name}' has scale {scale.tolist()}: every component must be > 0")
+    if marker.type == CUBE:
+        shape = geometry.box(scale)
+    elif marker.type == SPHERE:
+        shape = geometry.sphere(0.5 * scale.max())
+    else:
+        shape = geometry.cylinder(0.5 * max(scale[0], scale[1]), scale[2])
+    p, o = marker.pose.position, marker.pose.orientation
+    pose = np.eye(4)
+    pose[:3, 3] = [p.x, p.y, p.z]
+    quaternion = np.array([o.x, o.y, o.z, o.w], dtype=float)
+    if not np.isfinite(np.concatenate([pose[:3, 3], quaternion])).all():
+        raise InvalidInputError(f"marker '{name}' has a pose that is not finite")
+    norm = np.linalg.norm(quaternion)
+    # An all-zero orientation is the message default: the identity, as RViz takes it.
+    if norm > 0:
+        pose[:3, :3] = rotation_matrix(quaternion / norm)
+    return Obstacle(name, shape, pose)
+
+
+def apply_markers(scene, markers, base_link):
+    """``(new scene, refusals)``: ``scene`` changed by ``markers`` (in order), and one
+    reason per refused marker."""
+    refusals = []
+    for marker in markers:
+        name = marker_name(marker.ns, marker.id)
+        if marker.action == DELETEALL:
+            prefix = f"{marker.ns}/" if marker.ns else ""
+            scene = scene.without_obstacles(
+                [n for n in scene.obstacle_names if n.startswith(prefix)])
+        elif marker.action == DELETE:
+            scene = scene.without_obstacles([name])
+        elif marker.action == ADD:
+            try:
+                scene = scene.with_obstacles([_marker_obstacle(marker, base_link)])
+            except InvalidInputError as error:
+                refusals.append(str(error))
+        else:
+            refusals.append(f"marker '{name}' has action {marker.action}: only ADD (0), "
+                            "DELETE (2) and DELETEALL (3)")
+    return scene, refusals
+
+
+class ObstacleTopic:
+    """``~/obstacles`` on ``node`` (a TrajNode): keeps the current scene and hands it to the
+    node's configuration (``apply(config)``) on every change.
+
+    :meth:`configured` puts the current scene into a configuration that parameters rebuilt
+    (the scene file is read-only; only the markers change the scene).
+    """
+
+    def __init__(self, node, apply):
+        self.node = node
+        self.apply = apply
+        self.scene = node.config.scene
+        self.refusals = []
+        self.subscription = None
+        if self.scene is None:
+            return
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+        from visualization_msgs.msg import MarkerArray
+
+        # One array at a time, in order: each change builds on the scene the last one left.
+        self.subscription = node.create_subscription(
+            MarkerArray, "~/obstacles", self._on_markers, 100,
+            callback_group=MutuallyExclusiveCallbackGroup())
+
+    def configured(self, config):
+        if self.scene is None or config.scene is None:
+            return config
+        return replace(config, scene=self.scene)
+
+    def _on_markers(self, message):
+        try:
+            self._update(message)
+        except Exception as error:  # the node stays up whatever a message holds
+            self.node.get_logger().error(f"~/obstacles: {type(error).__name__}: {error}")
+
+    def _update(self, message):
+        scene, refusals = apply_markers(self.scene, message.markers, self.node.config.base_link)
+        self.refusals.extend(refusals)
+        for reason in refusals:
+            self.node.get_logger().warning(f"~/obstacles: {reason}")
+        if scene.key != self.scene.key:
+            self.scene = scene
+            self.apply(replace(self.node.config, scene=scene))
+            self.node.get_logger().info(
+                f"~/obstacles: scene now {', '.join(scene.obstacle_names) or 'empty'}")
