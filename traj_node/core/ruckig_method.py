@@ -18,7 +18,7 @@ Options:
 - ``control_period`` (s): the duration is rounded up to a multiple of it.
 - ``via_optimisation`` (``true``/``false``, >2 waypoints): optimise the via states (default).
 - ``via_time_budget`` (s >= 0, >2 waypoints): wall-clock budget of the via search (default
-  :data:`ruckig_via.DEFAULT_TIME_BUDGET_S`, 0.018); the best via states found by then are used.
+  :data:`ruckig_via.DEFAULT_TIME_BUDGET_S`, 0.017); the best via states found by then are used.
 
 Waypoint times are not needed (the motion is time-optimal). When they are given they are
 used as *minimum* durations: each segment lasts at least its time difference, so a waypoint

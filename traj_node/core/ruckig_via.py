@@ -86,11 +86,12 @@ from .trajectory import Trajectory
 
 # Keep trial via states strictly inside the limits so rounding never pushes them out.
 STATE_MARGIN = 0.999
-# Wall-clock budget (s) of the via search; the final conversion comes on top (< 1 ms). With
-# the one-joint bound (ViaChain.cannot_shorten) the search on the benchmark's 6-DoF,
-# 5-waypoint paths mostly ends on its own within it, with the durations the unbounded search
-# reaches (bench/bench_via.py --budget).
-DEFAULT_TIME_BUDGET_S = 0.018
+# Wall-clock budget (s) of the via search, counted from the call (the initial guesses, ~3 ms,
+# included); the final conversion comes on top (~1.5 ms), so a 6-DoF 5-waypoint plan takes
+# about 20 ms. On the benchmark's paths the search would end on its own after 30-70 ms;
+# within this budget it reaches mean durations within 0.01 of those (bench/bench_via.py
+# --budget prints both).
+DEFAULT_TIME_BUDGET_S = 0.017
 INITIAL_STEP = 0.5
 MIN_STEP = 1.0 / 256
 # Factors f of the braking-distance guess.
@@ -290,15 +291,16 @@ class ViaChain:
         minima = self.via_minima(i, j)
         if minima is None:
             return False
-        bound = independent = 0.0
-        for each, own, minimum in ((each_in, minima[0], self.minimum[i - 1]),
-                                   (each_out, minima[1], self.minimum[i])):
-            # The committed list with joint j's new value, summed in the same order as the
-            # full calculation's list would be (then restored).
-            kept, each[j] = each[j], own
-            bound += max(max(each), minimum)
-            independent += sum(each)
-            each[j] = kept
+        # The committed lists with joint j's new values, summed in the same order as the
+        # full calculations' lists would be (then restored).
+        kept_in, kept_out = each_in[j], each_out[j]
+        each_in[j], each_out[j] = minima
+        low_in, low_out = max(each_in), max(each_out)
+        independent = sum(each_in) + sum(each_out)
+        each_in[j], each_out[j] = kept_in, kept_out
+        minimum_in, minimum_out = self.minimum[i - 1], self.minimum[i]
+        bound = ((low_in if low_in >= minimum_in else minimum_in)
+                 + (low_out if low_out >= minimum_out else minimum_out))
         return bound > before or (bound >= before and independent >= slack)
 
     def total(self):
