@@ -538,3 +538,18 @@ def test_topp_plans_with_the_same_limits_share_toppra_constraints():
     second = plan(request)
     assert topp._CONSTRAINTS.keys() == cached.keys()
     assert_array_equal(first.coefficients, second.coefficients)
+
+
+def test_request_positions_from_the_stacked_rows_are_a_fresh_copy():
+    from traj_node.core import PlanRequest, Waypoint
+
+    waypoints = [{"positions": [0.0, 1.0]}, {"positions": [2.0, 3.0]}]
+    plain = PlanRequest.create("cubic", ["a", "b"], waypoints)
+    objects = [Waypoint(np.array(w["positions"])) for w in waypoints]
+    checked = PlanRequest.create("cubic", ["a", "b"], objects)
+    assert "_stacked_positions" in plain.__dict__
+    assert "_stacked_positions" not in checked.__dict__
+    assert_array_equal(plain.positions, checked.positions)
+    copy = plain.positions
+    copy[0, 0] = 99.0
+    assert plain.positions[0, 0] == 0.0

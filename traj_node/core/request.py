@@ -150,7 +150,10 @@ class PlanRequest:
 
     @property
     def positions(self):
-        """(N, n) waypoint positions."""
+        """(N, n) waypoint positions (a new array each time)."""
+        stacked = self.__dict__.get("_stacked_positions")
+        if stacked is not None:
+            return stacked.copy()  # the waypoints' positions are rows of it
         return np.array([w.positions for w in self.waypoints])
 
     @property
@@ -236,7 +239,12 @@ class PlanRequest:
         plain = checked is not None
         if not plain:
             checked = _checked_waypoints(waypoints, names)
-        return cls._finish(method, names, checked, limits, options, times_checked=plain)
+        request = cls._finish(method, names, checked, limits, options, times_checked=plain)
+        stacked = checked[0].positions.base if plain else None
+        if stacked is not None and stacked.shape == (len(checked), n):
+            # The plain path's waypoint positions are the rows of one (N, n) array.
+            object.__setattr__(request, "_stacked_positions", stacked)
+        return request
 
     @classmethod
     def _finish(cls, method, names, checked, limits, options, *, times_checked=False):
