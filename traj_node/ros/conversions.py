@@ -158,6 +158,14 @@ def joint_goal_from_msg(msg, max_points):
                      _all_or_none(accelerations, "accelerations"), times, stamp or None)
 
 
+def joint_goal_from_bytes(data, max_points):
+    """:func:`joint_goal_from_msg` of a serialized JointTrajectory (a raw subscription's
+    bytes): the node takes goals raw and converts them on its planning thread."""
+    from rclpy.serialization import deserialize_message
+
+    return joint_goal_from_msg(deserialize_message(data, JointTrajectory), max_points)
+
+
 def poses_from_msg(msg):
     """[(position (3,), quaternion xyzw (4,))] of a geometry_msgs/PoseArray, checked finite
     with a unit quaternion."""

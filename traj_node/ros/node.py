@@ -61,7 +61,7 @@ from ..core.planner import method_function
 from . import parameters
 from .conversions import (
     SetpointWriter,
-    joint_goal_from_msg,
+    joint_goal_from_bytes,
     poses_from_msg,
     seconds_to_time,
     serialized_plan,
@@ -156,10 +156,11 @@ class TrajNode(Node):
         # thread; stop and pause never wait for a plan.
         self.intake_group = MutuallyExclusiveCallbackGroup()
         self.control_group = ReentrantCallbackGroup()
+        # Raw: the executor only copies the bytes; the planning thread converts them.
         self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, GOAL_QOS,
-                                 callback_group=self.intake_group)
+                                 callback_group=self.intake_group, raw=True)
         self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal,
-                                 GOAL_QOS, callback_group=self.intake_group)
+                                 GOAL_QOS, callback_group=self.intake_group, raw=True)
         self._start_measurement()
         self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
         self.create_service(SetBool, "~/pause", self._on_pause,
@@ -282,25 +283,21 @@ class TrajNode(Node):
 
     # -- goals ------------------------------------------------------------------------------
     @_guarded
-    def _on_joint_goal(self, msg):
-        try:
-            goal = joint_goal_from_msg(msg, self.config.max_goal_points)
-        except InvalidInputError as error:
-            self.runner.reject(str(error))
-            return
-        self.runner.enqueue_joint_goal(goal)
+    def _on_joint_goal(self, data):
+        self.runner.enqueue_joint_goal(
+            functools.partial(joint_goal_from_bytes, data, self.config.max_goal_points))
 
     @_guarded
-    def _on_cartesian_goal(self, msg):
-        try:
-            poses = self._cartesian_poses(msg)
-        except TrajectoryError as error:
-            self.runner.reject(str(error))
-            return
-        self.runner.enqueue_cartesian_goal(poses, plan_cartesian_poses)
+    def _on_cartesian_goal(self, data):
+        self.runner.enqueue_cartesian_goal(functools.partial(self._cartesian_poses, data),
+                                           plan_cartesian_poses)
 
-    def _cartesian_poses(self, msg):
-        """Check the PoseArray and the robot model now; the goal's poses."""
+    def _cartesian_poses(self, data):
+        """The poses of a serialized PoseArray, checked, with the robot model (on the
+        planning thread)."""
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, PoseArray)
         config = self.config
         if not (config.robot_description and config.base_link and config.tip_link):
             raise InvalidInputError(
