@@ -230,7 +230,9 @@ class _Layout:
         if is_sorted:
             rank = np.arange(count)
         else:
-            order = np.argsort(segment, kind="stable")
+            # A stable sort of small integers is a radix sort (several times faster).
+            keys = segment.astype(np.int16) if segments < 32768 else segment
+            order = np.argsort(keys, kind="stable")
             rank = np.empty(count, dtype=np.intp)
             rank[order] = np.arange(count)
         # Sample i is row (rank_i - starts[s]) of its segment s's run, i.e. flat row
