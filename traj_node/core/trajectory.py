@@ -475,7 +475,9 @@ class Trajectory:
         single = len(breaks) == 2
         # Sorted times over several segments take the cheapest layout (one run per segment).
         is_sorted = single or len(t) < 2 or bool((t[1:] >= t[:-1]).all())
-        clamped = t if start <= lowest and highest <= end else np.clip(t, start, end)
+        # (np.minimum/np.maximum: the same as np.clip for finite times, without its wrapper.)
+        clamped = (t if start <= lowest and highest <= end
+                   else np.minimum(np.maximum(t, start), end))
         layout = _Layout(breaks, None if single else self._inner_breaks(), clamped,
                          self.coefficients.shape[-1] - 1, is_sorted)
         values = layout.evaluate(self._table("pva"))
