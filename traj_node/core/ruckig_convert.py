@@ -203,6 +203,11 @@ def unknown_result_code(error):
     return None if match is None else int(match.group(1))
 
 
+def _floats(values):
+    """``values`` (an array or a sequence) as a list of Python floats."""
+    return values.tolist() if isinstance(values, np.ndarray) else list(values)
+
+
 class RuckigProblem:
     """A reusable ruckig calculator and input for ``n`` DoFs with fixed limits.
 
@@ -243,10 +248,11 @@ class RuckigProblem:
         trajectory found), naming the joint when ruckig names a DoF.
         """
         inp = self.input
+        # Lists of Python floats (tolist for arrays: the binding converts those fastest).
         inp.current_position, inp.current_velocity, inp.current_acceleration = (
-            list(start[0]), list(start[1]), list(start[2]))
+            _floats(start[0]), _floats(start[1]), _floats(start[2]))
         inp.target_position, inp.target_velocity, inp.target_acceleration = (
-            list(target[0]), list(target[1]), list(target[2]))
+            _floats(target[0]), _floats(target[1]), _floats(target[2]))
         if minimum_duration is not None:
             inp.minimum_duration = float(minimum_duration)
         try:
