@@ -316,8 +316,10 @@ def within_limits_cubic(trajectory, limits, mask=None):
     if width > 4:
         return None
     upper, lower = _screen_bounds(limits, c.shape[1])
-    zero = np.zeros(c.shape[:2])
-    c1, c2, c3 = (c[..., i] if i < width else zero for i in (1, 2, 3))
+    # Each power's (K, n) coefficients contiguous: the elementwise steps run faster so.
+    powers = np.zeros((4,) + c.shape[:2])
+    powers[:width] = np.moveaxis(c, -1, 0)
+    c1, c2, c3 = powers[1], powers[2], powers[3]
     h = (trajectory.breaks[1:] - trajectory.breaks[:-1])[:, None]
     # Rows: velocity at 0 and at h, acceleration at 0 and at h, jerk, velocity vertex.
     values = np.empty((len(c), 6, c.shape[1]))
