@@ -277,3 +277,30 @@ def test_the_robot_option_builds_the_scene_from_the_urdf(scene2):
                     "scene": SCENE_2R, "seed": 1, "time_budget": BUDGET}))
     assert min_clearance(trajectory, scene2).value > 0
     assert isinstance(scene2, Scene)
+
+
+def test_segment_checks_agree_with_a_dense_scan(scene2):
+    """A segment passes only if every state on it keeps a clearance above the margin less
+    the resolution (1 mm scan), and fails whenever a state is below it by more: the coarse
+    bounds skip checks only where no pair can come that close."""
+    from traj_node.collision.cspace import SegmentChecker
+
+    checker = SegmentChecker(scene2, margin=0.01)
+    rng = np.random.default_rng(7)
+    verdicts = []
+    for _ in range(40):
+        a = rng.uniform(-3, 3, 2)
+        b = a + rng.normal(scale=1.0, size=2)
+        if not (checker.valid(a) and checker.valid(b)):
+            continue
+        sweep = np.abs(b - a) @ checker.arms
+        s = np.linspace(0, 1, max(2, int(sweep / 0.001)))[:, None]
+        states = a + s * (b - a)
+        lowest = scene2.engine.clearances(states, scaled=True)[0].min()
+        passed = checker.segment_valid(a, b)
+        verdicts.append(passed)
+        if passed:
+            assert lowest > checker.margin - scene2.resolution
+        if lowest < checker.margin - scene2.resolution:
+            assert not passed
+    assert 3 < sum(verdicts) < len(verdicts)  # both kinds of segment were tried

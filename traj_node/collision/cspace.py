@@ -44,6 +44,8 @@ from ..core.errors import CollisionError, InvalidInputError
 SIMPLIFY_ROUNDS = 10
 # States of a segment checked per broad-phase batch.
 SEGMENT_CHUNK = 512
+# Every COARSE_STRIDE-th state of a segment bounds the clearance of its neighbours.
+COARSE_STRIDE = 8
 
 
 def require_ompl():
@@ -111,17 +113,38 @@ class SegmentChecker:
         return self.engine.clear_of(self._robot(q), self.margin)
 
     def segment_valid(self, a, b):
-        """Whether every state of the segment a -> b keeps a clearance above the margin:
-        checked at :math:`N = \\lceil w / \\delta \\rceil + 1` equally spaced states, so
-        no robot point moves more than the resolution between two of them, all through one
-        broad phase (:meth:`Engine.all_clear`)."""
+        """Whether every state of the segment a -> b keeps a clearance above the margin.
+
+        The fine states are :math:`N = \\lceil w / \\delta \\rceil + 1` equally spaced ones,
+        so that no robot point moves more than the resolution between two of them. Every
+        :data:`COARSE_STRIDE`-th of them first gets the broad phase's lower bound
+        :math:`\\underline{c}` of its clearance; a state within a sweep of
+        :math:`\\underline{c} - \\mu` of it is clear without a check of its own (no pair
+        can close that gap in so short a move). The remaining fine states go through one
+        broad phase and fcl (:meth:`Engine.all_clear`).
+        """
         self.segments += 1
         a = np.asarray(a, dtype=float)
         delta = np.asarray(b, dtype=float) - a
         sweep = float(np.abs(delta) @ self.arms)
         steps = max(1, int(math.ceil(sweep / self.resolution)))
-        for first in range(0, steps + 1, SEGMENT_CHUNK):
-            s = np.arange(first, min(first + SEGMENT_CHUNK, steps + 1)) / steps
+        fine = np.arange(steps + 1)
+        if steps >= 2 * COARSE_STRIDE:
+            coarse = np.unique(np.append(fine[::COARSE_STRIDE], steps))
+            states = a + (coarse / steps)[:, None] * delta
+            self.states += len(coarse)
+            reach = (self.engine.lower_bounds(self._robot_batch(states)) - self.margin) \
+                * steps / sweep                                 # in fine steps
+            # Fine state k is covered when |k - coarse_i| < reach_i for some i.
+            covered = np.zeros(steps + 1, dtype=bool)
+            for index, radius in zip(coarse, reach):
+                if radius > 0:
+                    low = int(math.floor(index - radius)) + 1
+                    high = int(math.ceil(index + radius)) - 1
+                    covered[max(low, 0):min(high, steps) + 1] = True
+            fine = fine[~covered]
+        for first in range(0, len(fine), SEGMENT_CHUNK):
+            s = fine[first:first + SEGMENT_CHUNK] / steps
             states = a + s[:, None] * delta
             self.states += len(states)
             if not self.engine.all_clear(self._robot_batch(states), self.margin):

@@ -293,3 +293,13 @@ class Engine:
             if self._clearance(transforms, t, pair, placed) / scale[pair] <= margin:
                 return False
         return True
+
+    def lower_bounds(self, q, scaled=True):
+        """(T,) lower bound of each configuration's (scaled) clearance, from the broad phase
+        alone (no fcl): at most the exact value."""
+        if self.n_pairs == 0:
+            return np.full(len(np.atleast_2d(q)), np.inf)
+        bounds = self.bounds(self._transforms(q))
+        if scaled:
+            bounds = bounds / self.movers
+        return bounds.min(axis=1)
