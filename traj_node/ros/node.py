@@ -1,4 +1,4 @@
-"""The ROS 2 node ``traj_node``: waypoint goals in, a continuous setpoint stream out (SPEC §4).
+"""The ROS 2 node ``traj_node``: waypoint goals in, a continuous setpoint stream out.
 
 Thin glue: callbacks convert the message (:mod:`.conversions`), hand it to the
 :class:`~.goal_runner.GoalRunner` (planning through the core), and publish what comes back.
@@ -67,7 +67,7 @@ from .conversions import (
     serialized_plan,
     status_to_msg,
 )
-from .goal_runner import GoalRunner, GoalStatus, WARN
+from .goal_runner import ERROR, WARN, GoalRunner, GoalStatus
 from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
@@ -85,6 +85,8 @@ EXECUTOR_THREADS = 3
 CLOCK_JUMP_S = 0.05
 # A ROS clock reading bracketed by monotonic readings closer than this (s) measures the offset.
 CLOCK_SAMPLE_S = 0.001
+# In the status thread's queue: the newest plan is waiting to be published.
+PLAN_READY = "plan"
 # The id under which refused joint_states are reported on ~/status.
 MEASUREMENT_STATUS_ID = "joint_states"
 
@@ -134,6 +136,8 @@ class TrajNode(Node):
         self.config = parameters.make_config(parameters.values(self))
         self.add_on_set_parameters_callback(parameters.on_set_callback(self, self._apply_config))
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
+        self._plan_lock = threading.Lock()
+        self._latest_plan = None  # (trajectory, clock offset) waiting to be published
         executor = (ProcessExecutor().start() if self.config.planning_process
                     else InlineExecutor())
         # Plans become messages in a worker too: a long plan's JointTrajectory, built and
@@ -248,14 +252,23 @@ class TrajNode(Node):
                 if isinstance(item, GoalStatus):
                     self._publish_status(item)
                 else:
-                    self._publish_plan(*item)
+                    with self._plan_lock:
+                        plan, self._latest_plan = self._latest_plan, None
+                    if plan is not None:
+                        self._publish_plan(*plan)
             except Exception as error:  # keep publishing the next ones
                 self.get_logger().error(f"status: {type(error).__name__}: {error}",
                                         throttle_duration_sec=1.0)
 
     def _queue_plan(self, trajectory, clock_offset):
+        """Hand the newest plan to the status thread. Plans are coalesced: one planned while
+        an older one waits to be published replaces it (a controller needs the plan being
+        played, not the ones a burst of goals replaced), so the queue never backs up."""
         if self.config.publish_trajectory:
-            self._outbox.put((trajectory, clock_offset))
+            with self._plan_lock:
+                waiting, self._latest_plan = self._latest_plan, (trajectory, clock_offset)
+            if waiting is None:
+                self._outbox.put(PLAN_READY)
 
     def _on_measurement(self, problem):
         """joint_states refused as a start state (``problem``), or plausible again (None)."""
@@ -270,11 +283,14 @@ class TrajNode(Node):
         self.status_pub.publish(status_to_msg(status, hardware_id=self.get_fully_qualified_name()))
         duration = "" if status.duration is None else f" ({status.duration:.3f} s)"
         text = f"goal {status.goal_id} {status.message}{duration}"
-        # rclpy ties a severity to a call site: one call per severity.
-        if status.level:
-            self.get_logger().warning(text)
+        # ~/status is the record of every change. A log line costs ~0.3 ms (console and
+        # rosout), too much for each of a burst's statuses: refusals are logged as warnings
+        # (at most 10 a second), the rest at debug level. rclpy ties a severity to a call
+        # site: one call per severity.
+        if status.level == ERROR or status.state == "refused":
+            self.get_logger().warning(text, throttle_duration_sec=0.1)
         else:
-            self.get_logger().info(text)
+            self.get_logger().debug(text)
 
     def _publish_plan(self, trajectory, offset):
         self.trajectory_pub.publish(self._message_worker.run(
