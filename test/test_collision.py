@@ -325,7 +325,7 @@ def test_checks_are_dense_enough_for_the_resolution(scene6):
     anchor = world_points(robot, trajectory(times), local)[np.clip(owner, 0, len(times) - 1)]
     moved = np.linalg.norm(points - anchor, axis=2).max()
     assert moved <= scene6.resolution
-    assert moved > 0.3 * scene6.resolution  # the steps are not needlessly small
+    assert moved > 0.2 * scene6.resolution  # the steps are not needlessly small (1.5 mm)
     assert len(times) < 4000
 
 

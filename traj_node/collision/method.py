@@ -57,6 +57,8 @@ TIMINGS = ("ruckig", "topp")
 DEFAULT_TIME_BUDGET = 2.0
 # Densify-and-retime rounds before the straight-line fallback.
 MAX_REFINEMENTS = 3
+# ruckig's via-search budget (s) when timing a path (see _timed).
+RUCKIG_VIA_BUDGET = 1.0
 
 _robots = {}
 
@@ -243,8 +245,13 @@ def _timed(request, vertices, timing):
     """The core plan of ``vertices`` with method ``timing`` under the request's limits."""
     from ..core.planner import plan
 
+    # ruckig's via search stops at a wall-clock budget: one it does not reach (it settles in
+    # well under 0.2 s on the examples' paths) keeps the result a function of the seed alone.
+    options = ({"via_time_budget": RUCKIG_VIA_BUDGET}
+               if timing == "ruckig" and len(vertices) > 2 else {})
     return plan(PlanRequest.create(timing, request.joint_names,
-                                   [{"positions": v} for v in vertices], request.limits))
+                                   [{"positions": v} for v in vertices], request.limits,
+                                   options))
 
 
 def _densified(vertices, vias, segment):

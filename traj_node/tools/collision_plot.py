@@ -80,9 +80,11 @@ def plot_scene(trajectory, scene, path, title=None, frames=FRAMES):
     try:
         for axis, (plane, first, second) in zip(axes[0], views):
             for obstacle in scene.obstacles:
-                # Above the robot's shapes, so that an obstacle behind the arm still shows.
-                axis.add_patch(Polygon(_footprint(obstacle.shape, obstacle.pose, plane),
-                                       closed=True, facecolor="tab:red", alpha=0.3,
+                outline = _footprint(obstacle.shape, obstacle.pose, plane)
+                axis.add_patch(Polygon(outline, closed=True, facecolor="tab:red", alpha=0.25,
+                                       edgecolor="none", zorder=1))
+                # The outline above the robot's shapes: an obstacle behind the arm still shows.
+                axis.add_patch(Polygon(outline, closed=True, facecolor="none",
                                        edgecolor="tab:red", lw=1.5, zorder=3))
                 axis.annotate(obstacle.name, obstacle.pose[list(plane), 3], ha="center",
                               va="center", fontsize=8)
@@ -90,7 +92,7 @@ def plot_scene(trajectory, scene, path, title=None, frames=FRAMES):
                 for e, element in enumerate(robot.elements):
                     axis.add_patch(Polygon(_footprint(element.shape, poses[k, e], plane),
                                            closed=True, facecolor=colours[k], alpha=0.5,
-                                           edgecolor=colours[k]))
+                                           edgecolor=colours[k], zorder=2))
             axis.plot(tip_path[:, plane[0]], tip_path[:, plane[1]], "k--", lw=1,
                       label=f"path of '{robot.link_names[tip]}'")
             axis.set_aspect("equal")
