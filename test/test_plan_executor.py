@@ -97,3 +97,26 @@ def test_the_inline_executor_runs_in_the_calling_thread():
     assert inline.run(threading.get_ident) == threading.get_ident()
     inline.cancel()
     inline.close()
+
+
+def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tmp_path):
+    worker = ProcessExecutor(spare=True).start()
+    try:
+        spare_pid = worker.spare_pid  # forked by start(), idle
+        assert spare_pid is not None
+        marker = tmp_path / "running"
+        caller = threading.Thread(target=lambda: pytest.raises(
+            PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
+        caller.start()
+        deadline = time.monotonic() + 5.0
+        while not marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        worker.cancel()
+        caller.join(5.0)
+        assert worker.run(os.getpid) == spare_pid  # no fork on the way to the next plan
+        deadline = time.monotonic() + 5.0
+        while worker.spare_pid is None and time.monotonic() < deadline:  # refilled behind
+            time.sleep(0.01)
+        assert worker.spare_pid not in (None, spare_pid)
+    finally:
+        worker.close()

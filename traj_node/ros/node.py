@@ -138,7 +138,7 @@ class TrajNode(Node):
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
         self._plan_lock = threading.Lock()
         self._latest_plan = None  # (trajectory, clock offset) waiting to be published
-        executor = (ProcessExecutor().start() if self.config.planning_process
+        executor = (ProcessExecutor(spare=True).start() if self.config.planning_process
                     else InlineExecutor())
         # Plans become messages in a worker too: a long plan's JointTrajectory, built and
         # converted in this process, would hold the interpreter lock for tens of milliseconds.

@@ -110,33 +110,68 @@ class ProcessExecutor:
     :class:`PlanCancelled`; a worker that died raises InfeasibleError.
     """
 
-    def __init__(self, preload=PRELOAD):
+    def __init__(self, preload=PRELOAD, spare=False):
+        """``spare``: keep a second worker forked and idle, so that the plan after a
+        :meth:`cancel` starts at once instead of waiting for a fork (tens of milliseconds on
+        a loaded machine)."""
         self._context = multiprocessing.get_context("forkserver")
         self._context.set_forkserver_preload(list(preload))
-        self._lock = threading.Lock()     # guards _process/_connection/_cancelled
+        self._lock = threading.Lock()     # guards the workers and the flags below
         self._process = None
         self._connection = None
+        self._spare = None                # (process, connection) forked ahead, or None
+        self._keep_spare = spare
         self._cancelled = False
         self._busy = False
         self._closed = False
 
     def start(self):
-        """Start the worker now (else the first plan does): its fork server imports the
-        planner core, which takes about a second once per process."""
+        """Start the worker (and the spare) now, else the first plan does: its fork server
+        imports the planner core, which takes about a second once per process."""
         with self._lock:
             self._ensure_worker()
+        self._refill_spare()
         return self
 
+    @property
+    def spare_pid(self):
+        """The process id of the spare worker, or None (none wanted, or being forked)."""
+        with self._lock:
+            return None if self._spare is None else self._spare[0].pid
+
+    def _fork(self):
+        parent, child = self._context.Pipe()
+        process = self._context.Process(target=_serve, args=(child,), daemon=True,
+                                        name="traj_node_planner")
+        _start_without_main(process)
+        child.close()
+        return process, parent
+
+    def _refill_spare(self):
+        """Fork the spare if one is wanted and missing (outside the lock: forking waits for
+        the fork server)."""
+        with self._lock:
+            if not self._keep_spare or self._spare is not None or self._closed:
+                return
+        spare = self._fork()
+        with self._lock:
+            if self._spare is None and not self._closed:
+                self._spare, spare = spare, None
+        if spare is not None:  # closed or refilled meanwhile
+            spare[0].kill()
+            spare[1].close()
+
     def _ensure_worker(self):
+        """Under the lock: the connection of a live worker, the spare's if the worker died."""
         if self._process is None or not self._process.is_alive():
             if self._connection is not None:
                 self._connection.close()
-            parent, child = self._context.Pipe()
-            process = self._context.Process(target=_serve, args=(child,), daemon=True,
-                                            name="traj_node_planner")
-            _start_without_main(process)
-            child.close()
-            self._process, self._connection = process, parent
+            if self._spare is not None and self._spare[0].is_alive():
+                (self._process, self._connection), self._spare = self._spare, None
+                threading.Thread(target=self._refill_spare, daemon=True,
+                                 name="traj_node_spare_planner").start()
+            else:
+                self._process, self._connection = self._fork()
         return self._connection
 
     def run(self, function, *args):
@@ -182,10 +217,13 @@ class ProcessExecutor:
     def close(self):
         with self._lock:
             self._closed = True
-            process, connection = self._process, self._connection
-            self._process = self._connection = None
-        if process is not None and process.is_alive():
-            process.kill()
-            process.join(1.0)
-        if connection is not None:
-            connection.close()
+            workers = [(self._process, self._connection)]
+            if self._spare is not None:
+                workers.append(self._spare)
+            self._process = self._connection = self._spare = None
+        for process, connection in workers:
+            if process is not None and process.is_alive():
+                process.kill()
+                process.join(1.0)
+            if connection is not None:
+                connection.close()
