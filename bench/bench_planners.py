@@ -1,7 +1,17 @@
 """Benchmark: our planners against their peers (a script, not a test; no assertions).
 
-Run: ``python bench/bench_planners.py [--quick] [--repeats R]``. Prints markdown tables:
+Run: ``python bench/bench_planners.py [--quick] [--repeats R] [--targets-only]``. Prints
+markdown tables:
 
+0. The targets: each workload against its peer on the same inputs in the same run, timed in
+   alternating batches (medians; also the ratio of the fastest batches), with ours, the
+   peer, the ratio, the target and met / NOT met: quintic rest-to-rest 7-DoF planned from
+   a dict request and sampled (p, v, a) at 1000 times vs roboticstoolbox ``jtraj`` (its
+   formula in numpy when roboticstoolbox-python is not installed; the row names the peer);
+   the clamped C2 cubic through 10 x 7 waypoints vs ``CubicSpline``; sampling each method
+   family's trajectory at 1000 sorted and unsorted times vs scipy ``PPoly`` on the same
+   coefficients, and one instant vs three ``PPoly`` calls; ``ruckig`` from a moving state
+   vs raw ``Ruckig.calculate``; ``topp`` vs raw toppra.
 1. ``cubic`` (``via_velocity: continuous``, ends at rest) against
    ``scipy.interpolate.CubicSpline(bc_type="clamped")`` — the same C2 clamped spline — for
    N = 10, 100, 1000 waypoints x 6 joints: planning time (ours with and without building the
@@ -72,12 +82,13 @@ TARGET_JOINTS = 7
 TARGET_TIMES = 1000
 
 
-def paired_times(ours, peer, repeats):
+def paired_times(ours, peer, repeats, best=False):
     """Median seconds per call of ``ours()`` and ``peer()``, timed in alternating batches.
 
     Each repeat times a batch of calls of one, then of the other (a batch lasts ~2 ms, so
     that the clock's resolution and one-off stalls do not count), so a change of machine
-    load hits both alike.
+    load hits both alike. With ``best`` also the fastest batch of each (a loaded machine
+    shows in the medians first): ``(ours, peer, ours best, peer best)``.
     """
     ours(), peer()
     start = time.perf_counter()
@@ -93,7 +104,8 @@ def paired_times(ours, peer, repeats):
             peer()
         ours_times.append((middle - start) / inner)
         peer_times.append((time.perf_counter() - middle) / inner)
-    return statistics.median(ours_times), statistics.median(peer_times)
+    medians = statistics.median(ours_times), statistics.median(peer_times)
+    return medians + (min(ours_times), min(peer_times)) if best else medians
 
 
 def jtraj_peer():
@@ -195,10 +207,14 @@ def bench_targets(repeats, rng):
     rows = []
 
     def row(label, peer_label, times, target):
-        ours, peer = times
+        ours, peer, ours_best, peer_best = times
         ratio = ours / peer
         rows.append([label, f"{ours * 1e6:.1f}", peer_label, f"{peer * 1e6:.1f}",
-                     f"{ratio:.2f}", f"<= {target:g}", "met" if ratio <= target else "NOT met"])
+                     f"{ratio:.2f}", f"{ours_best / peer_best:.2f}", f"<= {target:g}",
+                     "met" if ratio <= target else "NOT met"])
+
+    def paired(ours, peer, count=repeats):
+        return paired_times(ours, peer, count, best=True)
 
     # Quintic rest-to-rest from a dict request, sampled at 1000 times, against jtraj.
     jtraj, jtraj_label = jtraj_peer()
@@ -209,7 +225,7 @@ def bench_targets(repeats, rng):
             "waypoints": [{"positions": q0.tolist(), "time": 0.0},
                           {"positions": qf.tolist(), "time": duration}]}
     row("quintic 7-DoF: plan(dict) + sample p,v,a x1000", jtraj_label,
-        paired_times(lambda: pva(plan(data).sample(t)), lambda: jtraj(q0, qf, t), repeats),
+        paired(lambda: pva(plan(data).sample(t)), lambda: jtraj(q0, qf, t)),
         1.0)
 
     # Clamped C2 cubic through 10 x 7 waypoints against CubicSpline.
@@ -219,8 +235,8 @@ def bench_targets(repeats, rng):
                                  [{"positions": p, "time": s} for p, s in zip(positions, times)],
                                  options={"via_velocity": "continuous"})
     row("C2 cubic 10x7: plan(request)", "CubicSpline clamped",
-        paired_times(lambda: plan(request),
-                     lambda: CubicSpline(times, positions, bc_type="clamped"), repeats), 1.0)
+        paired(lambda: plan(request),
+               lambda: CubicSpline(times, positions, bc_type="clamped")), 1.0)
 
     # Sampling every method's trajectory against PPoly on the same coefficients.
     sorted_t = np.linspace(times[0] - 0.1, times[-1] + 0.1, TARGET_TIMES)
@@ -231,15 +247,15 @@ def bench_targets(repeats, rng):
         shuffled = rng.permutation(sorted_t)
         for order, samples in (("sorted", sorted_t), ("unsorted", shuffled)):
             row(f"{label}: sample p,v,a x1000 {order}", "PPoly x3",
-                paired_times(lambda: pva(trajectory.sample(samples)),
-                             lambda: [spline(samples, d) for d in range(3)], repeats), 1.0)
+                paired(lambda: pva(trajectory.sample(samples)),
+                       lambda: [spline(samples, d) for d in range(3)]), 1.0)
         row(f"{label}: sample p,v,a,j x1000 sorted", "PPoly x4",
-            paired_times(lambda: trajectory.sample(sorted_t).jerks,
-                         lambda: [spline(sorted_t, d) for d in range(4)], repeats), 1.0)
+            paired(lambda: trajectory.sample(sorted_t).jerks,
+                   lambda: [spline(sorted_t, d) for d in range(4)]), 1.0)
         instant = float(start + 0.37 * (end - start))
         row(f"{label}: at_time p,v,a,j", "PPoly x3 at one t",
-            paired_times(lambda: trajectory.at_time(instant),
-                         lambda: [spline(instant, d) for d in range(3)], repeats), 1.0)
+            paired(lambda: trajectory.at_time(instant),
+                   lambda: [spline(instant, d) for d in range(3)]), 1.0)
 
     # Ruckig from a moving state against raw Ruckig.calculate.
     vmax, amax, jmax = rng.uniform(1, 2, n), rng.uniform(2, 6, n), rng.uniform(10, 40, n)
@@ -256,8 +272,8 @@ def bench_targets(repeats, rng):
     parameters.max_velocity, parameters.max_acceleration = list(vmax), list(amax)
     parameters.max_jerk = list(jmax)
     row("ruckig 7-DoF from a moving state: plan(request)", "Ruckig.calculate",
-        paired_times(lambda: plan(ruckig_request),
-                     lambda: otg.calculate(parameters, output), repeats), 10.0)
+        paired(lambda: plan(ruckig_request), lambda: otg.calculate(parameters, output)),
+        10.0)
 
     # Topp through 10 x 7 waypoints against raw toppra (N = 100, constant acceleration).
     import logging
@@ -280,9 +296,13 @@ def bench_targets(repeats, rng):
         return instance.compute_trajectory(0, 0)
 
     row("topp 10x7: plan(request)", "toppra N=100 ConstAccel",
-        paired_times(lambda: plan(topp_request), raw_toppra, max(5, repeats // 3)), 1.5)
+        paired(lambda: plan(topp_request), raw_toppra, max(5, repeats // 3)), 1.5)
 
-    table(["workload", "ours us", "peer", "peer us", "ratio", "target", ""], rows)
+    table(["workload", "ours us", "peer", "peer us", "ratio", "ratio of best batches",
+           "target", ""], rows)
+    print("(ours and peer: medians of alternating batches; the verdict is on their ratio. "
+          "The ratio of the fastest batches is less sensitive to other load on the "
+          "machine.)\n")
     missed = [r[0] for r in rows if r[-1] != "met"]
     print(f"targets met: {len(rows) - len(missed)} of {len(rows)}"
           + (f"; NOT met: {'; '.join(missed)}" if missed else "") + "\n")
