@@ -261,10 +261,6 @@ class GoalRunner:
         return (f"joint_states position of joint '{names[j]}' is {measured[j]:.6g}: {rule}; "
                 "not used as a start state"), (names[j], rule)
 
-    def next_goal_id(self):
-        with self.lock:
-            return self._new_id()
-
     def _new_id(self):
         self._goal_count += 1
         return str(self._goal_count)
@@ -372,7 +368,7 @@ class GoalRunner:
                 self._submit(goal, lambda: self._start_joint_goal(goal, goal.request))
             else:
                 poses, plan_poses = goal.request
-                self._submit(goal, lambda: self._start_cartesian(goal, poses, plan_poses))
+                self._submit(goal, lambda: self._start_from_rest(goal, plan_poses, poses))
 
     # -- goals ------------------------------------------------------------------------------
     def submit_joint_goal(self, goal, goal_id=None):
@@ -674,10 +670,7 @@ class GoalRunner:
         """
         with self.lock:
             goal = Goal(goal_id, "cartesian")
-        return self._submit(goal, lambda: self._start_cartesian(goal, tuple(poses), plan_poses))
-
-    def _start_cartesian(self, goal, poses, plan_poses):
-        return self._start_from_rest(goal, plan_poses, poses)
+        return self._submit(goal, lambda: self._start_from_rest(goal, plan_poses, tuple(poses)))
 
     def _start_from_rest(self, goal, plan_poses, poses=None):
         """A motion from rest through :meth:`_plan_outside_lock`; its waypoints are the poses
@@ -821,7 +814,7 @@ class GoalRunner:
             self._take_for_planning(goal)
         try:
             if paused.kind == "cartesian":
-                status = self._start_cartesian(goal, paused.poses, paused.plan_poses)
+                status = self._start_from_rest(goal, paused.plan_poses, paused.poses)
             else:
                 request = JointGoal(tuple(self.config.joint_names), paused.positions,
                                     paused.velocities, paused.accelerations, paused.times)
