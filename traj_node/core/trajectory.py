@@ -221,10 +221,10 @@ class _Layout:
         starts = edges[:-1]
         occupied = np.count_nonzero(counts)
         # Blocks as wide as the fullest segment unless that wastes more than ~3 rows per
-        # sample; then about twice the mean occupancy (skewed sampling: several blocks).
+        # sample; then the mean occupancy (skewed sampling: several blocks per segment).
         width = int(counts.max())
         if width * occupied > 3 * count + 64:
-            width = max(1, 2 * (-(-count // occupied)))
+            width = max(1, -(-count // occupied))
         blocks = -(-counts // width)
         first_block = np.cumsum(blocks) - blocks
         if is_sorted:
