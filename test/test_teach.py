@@ -2,6 +2,7 @@
 the JointTrajectory goal, and ``traj-teach play``/``record`` against a test node."""
 
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -366,3 +367,203 @@ def test_the_pure_teach_module_does_not_import_rclpy():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=60, check=True)
     assert result.stdout.strip() == "False"
+
+
+# -- continuous recording and replay through ROS ---------------------------------------------
+def joint_state(names, positions, stamp_ns, velocities=()):
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=list(names), position=[float(x) for x in positions],
+                     velocity=[float(x) for x in velocities])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return msg
+
+
+def teach_node(ros, **parameters):
+    """A TeachNode in the harness's namespace and executor."""
+    from rclpy.parameter import Parameter
+
+    from traj_node.ros.teach_node import teach_node_class
+
+    node = teach_node_class()("traj_teach", context=ros.context, namespace=ros.namespace,
+                              parameter_overrides=[Parameter(name, value=value)
+                                                   for name, value in parameters.items()])
+    return ros.add(node)
+
+
+def test_record_service_starts_stops_saves_and_never_overwrites(ros, tmp_path):
+    from std_srvs.srv import SetBool
+
+    from traj_node.tools.recording_files import load_recording
+
+    out = tmp_path / "motion.csv"
+    node = teach_node(ros, joint_names=["j1", "j2"], joint_states_topic="js",
+                      output=str(out), gap_threshold=0.05)
+    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), "js", 100)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, "the subscription")
+    service = f"{ros.namespace}/traj_teach/record"
+    stopped = ros.call(SetBool, service, SetBool.Request(data=False))
+    assert not stopped.success and "not recording" in stopped.message
+    assert ros.call(SetBool, service, SetBool.Request(data=True)).success
+    again = ros.call(SetBool, service, SetBool.Request(data=True))
+    assert not again.success and "already recording" in again.message
+    sent = []
+    for k in range(60):
+        stamp = 5_000_000_000 + k * 5_000_000 + (200_000_000 if k >= 40 else 0)   # a gap
+        positions = [0.01 * k, -0.02 * k]
+        messages = [joint_state(["j2", "x", "j1"], [positions[1], 7.0, positions[0]], stamp)]
+        if k == 10:
+            messages.append(messages[0])                                      # duplicate
+        if k == 20:
+            messages.append(joint_state(["j1", "j2"], [0.0, 0.0], stamp - 50_000_000))
+        if k == 30:
+            messages.append(joint_state(["j1"], [0.3], stamp + 1))            # missing j2
+            messages.append(joint_state(["j1", "j2"], [np.nan, 0.0], stamp + 2))
+        for msg in messages:
+            publisher.publish(msg)
+            sent.append(msg)
+        sent_positions = positions
+        ros.spin_for(0.002)
+    ros.spin_until(lambda: node.buffer.counts["received"] == len(sent), 30.0,
+                   "every message at the recorder")
+    response = ros.call(SetBool, service, SetBool.Request(data=False))
+    assert response.success, response.message
+    assert f"wrote 60 samples (0.495 s) to {out}" in response.message
+    assert "1 gap longer than 0.05 s" in response.message
+    recording = load_recording(out)
+    assert recording.joint_names == ["j1", "j2"]
+    assert recording.source_topic == f"{ros.namespace}/js"
+    assert recording.start_stamp_ns == 5_000_000_000
+    assert_allclose(recording.positions[-1], sent_positions)
+    assert recording.counts == {"received": 64, "kept": 60, "duplicate": 1, "out_of_order": 1,
+                                "missing_joint": 1, "non_finite": 1, "malformed": 0}
+    assert [g.after for g in recording.gaps] == [39]
+    # A recording of one sample is refused with its reason and writes nothing ...
+    assert ros.call(SetBool, service, SetBool.Request(data=True)).success
+    publisher.publish(joint_state(["j1", "j2"], [1.0, 1.0], 9_000_000_000))
+    ros.spin_until(lambda: len(node.buffer) == 1, 30.0, "the sample")
+    single = ros.call(SetBool, service, SetBool.Request(data=False))
+    assert not single.success
+    assert "nothing saved: the recording has 1 sample: a replay needs at least 2" in \
+        single.message
+    # ... and the next one gets its own file: the first is never overwritten.
+    assert ros.call(SetBool, service, SetBool.Request(data=True)).success
+    for k in range(3):
+        publisher.publish(joint_state(["j1", "j2"], [2.0, 2.0 + k], 9_000_000_000 + k * 10**7))
+    ros.spin_until(lambda: len(node.buffer) == 3, 30.0, "three samples")
+    second = ros.call(SetBool, service, SetBool.Request(data=False))
+    assert second.success and str(tmp_path / "motion-2.csv") in second.message
+    assert load_recording(tmp_path / "motion-2.csv").n_samples == 3
+    assert load_recording(out).n_samples == 60
+
+
+def teach_script():
+    """The installed ``traj-teach`` console script (next to this interpreter)."""
+    script = os.path.join(os.path.dirname(sys.executable), "traj-teach")
+    assert os.path.exists(script), f"{script} is not installed (pip install -e .)"
+    return script
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGINT])
+def test_an_interrupted_continuous_recording_is_saved(ros, tmp_path, signal_number):
+    out = tmp_path / "motion.yaml"
+    topic = f"{ros.namespace}/joint_states"
+    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), topic, 100)
+    process = subprocess.Popen(
+        [teach_script(), "record", "--continuous", "--out", str(out), "--joints", "a,b",
+         "--joint-states-topic", topic, "--node-name", "rec_" + os.urandom(3).hex()],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ))
+    lines = []
+    collect_lines(process.stdout, lines)
+    try:
+        ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, "the recorder")
+        ros.spin_until(lambda: any("recording" in line for line in lines), 30.0, "its start")
+        published = []
+        deadline = time.monotonic() + 60.0
+        # 200 Hz stamps; the recorder prints a line per second recorded: publish until it
+        # reports two seconds, i.e. it holds at least 401 of the messages.
+        while not any("samples, 2 s" in line for line in lines):
+            assert time.monotonic() < deadline, lines
+            k = len(published)
+            msg = joint_state(["b", "a"], [np.cos(0.01 * k), np.sin(0.01 * k)],
+                              7_000_000_000 + k * 5_000_000)
+            publisher.publish(msg)
+            published.append(msg)
+            ros.spin_for(0.001)
+        process.send_signal(signal_number)
+        process.wait(timeout=30)
+        err = process.stderr.read()
+    finally:
+        process.kill()
+    assert process.returncode == 0, (err, lines)
+    assert any(f"to {out}" in line for line in lines), lines
+    from traj_node.tools.recording_files import load_recording
+
+    recording = load_recording(out)
+    assert recording.joint_names == ["a", "b"]
+    assert recording.n_samples >= 401
+    k = np.arange(recording.n_samples)
+    # Every sample kept is one published, in order, from the first on: nothing was lost.
+    assert recording.start_stamp_ns == 7_000_000_000
+    assert_allclose(recording.times, k * 0.005, atol=1e-9)
+    assert_allclose(recording.positions, np.stack([np.sin(0.01 * k), np.cos(0.01 * k)], 1))
+
+
+def test_a_recording_replays_through_the_node_within_tolerance(ros, tmp_path, capsys):
+    """Record (noisy, quantised, a gap), replay through traj_node with ``traj-teach play``,
+    record the streamed setpoints with a TeachNode while it runs, compare the two files."""
+    from recording_helpers import TOLERANCE, recorded
+
+    from traj_node.core.recording import Recording
+    from traj_node.ros.teach_node import main as traj_teach
+    from traj_node.tools.recording_files import save_recording
+
+    _, recording, _, _, _ = recorded(seed=0, duration=3.0)
+    path = save_recording(recording, tmp_path / "motion.yaml")
+    ros.start_node()                                   # joints j1..j3 at 0, conftest limits
+    replayed_path = tmp_path / "replayed.yaml"
+    recorder = teach_node(ros, joint_states_topic="traj_node/setpoint",
+                          output=str(replayed_path))
+    ros.spin_until(lambda: ros.node.count_publishers(f"{ros.namespace}/traj_node/setpoint")
+                   and recorder.count_publishers(f"{ros.namespace}/traj_node/setpoint"), 30.0,
+                   "the setpoint topic")
+    assert recorder.start()[0]
+    process = subprocess.Popen(
+        teach_command("play", str(path), "--namespace", f"{ros.namespace}/traj_node",
+                      "--timeout", "20", "--status-timeout", "20"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        ros.spin_until(lambda: process.poll() is not None, 60.0, "traj-teach play")
+        out, err = process.communicate(timeout=5)
+    finally:
+        process.kill()
+    assert process.returncode == 0, err
+    assert "replay points to" in out and "accepted (duration" in out, out
+    accepted = next(s for s in ros.statuses if s["state"] == "accepted")
+    ros.wait_state(accepted["goal_id"], "succeeded", timeout=float(accepted["duration"]) + 10)
+    ros.spin_until(lambda: np.abs(ros.setpoints[-1].velocity).max() < 1e-9, 10.0, "rest")
+    saved, message = recorder.stop()
+    assert saved == str(replayed_path), message
+    capsys.readouterr()
+    assert traj_teach(["compare", str(path), str(replayed_path), "--tolerance",
+                       str(1.5 * TOLERANCE)]) == 0
+    report = capsys.readouterr().out
+    deviation = float(report.split("max deviation ")[1].split()[0])
+    assert deviation <= 1.5 * TOLERANCE, report
+    # A recording naming a joint the node does not have is refused before anything is sent.
+    odd = Recording.create(["j1", "j9"], recording.times, recording.positions[:, :2])
+    odd_path = save_recording(odd, tmp_path / "odd.yaml")
+    process = subprocess.Popen(
+        teach_command("play", str(odd_path), "--namespace", f"{ros.namespace}/traj_node",
+                      "--timeout", "20"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:   # the harness spins, so that the node answers the parameter request
+        ros.spin_until(lambda: process.poll() is not None, 60.0, "traj-teach play")
+        out, err = process.communicate(timeout=5)
+    finally:
+        process.kill()
+    assert process.returncode == 2, (out, err)
+    assert "recording joint 'j9' is unknown to the node" in err
+    assert traj_teach(["play", str(path), "--speed", "3"]) == 2
+    assert "--speed is 3.0: must be in [0.1, 2]" in capsys.readouterr().err

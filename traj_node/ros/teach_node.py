@@ -1,11 +1,15 @@
-"""``traj-teach``: teach poses from the joint states, play them back through the node.
+"""``traj-teach``: teach poses or record motions from the joint states, play them back.
 
 Usage::
 
     traj-teach record --out taught.yaml [--auto] [--joint-states-topic joint_states]
                       [--joints j1,j2,...] [--method cubic]
                       [--max-velocity V] [--max-acceleration A]
-    traj-teach play taught.yaml [--namespace /traj_node] [--timeout 10] [--status-timeout 2]
+    traj-teach record --continuous --out motion.yaml|motion.csv [--joints j1,j2,...]
+                      [--gap-threshold 0.05] [--wait] [--max-velocity V ...]
+    traj-teach play FILE [--namespace /traj_node] [--timeout 10] [--status-timeout 2]
+                      [--speed 1] [--tolerance 0.001] [--state-topic TOPIC]
+    traj-teach compare RECORDING REPLAY_FILE [--plot OUT.png] [--tolerance T]
 
 ``record`` subscribes to sensor_msgs/JointState and stores the current pose on every Enter
 (``--auto``: whenever the arm has been still, see :mod:`traj_node.tools.teach`); Ctrl-D or
@@ -16,17 +20,41 @@ trajectory_msgs/JointTrajectory goal on ``<namespace>/joint_goal`` with every
 after waiting for the node's subscription; it then prints the node's accepted/rejected status
 if one comes within ``--status-timeout`` seconds (0: do not wait).
 
-Exit status: 0 done (goal accepted, or no status awaited); 1 no subscriber in time, or the
-node rejected the goal; 2 bad command line or file.
+``record --continuous`` runs a :class:`TeachNode`: every joint-state message is kept with its
+stamp (see :class:`~traj_node.core.recording.RecordingBuffer`) from the start (or from a
+``~/record`` true with ``--wait``) until Ctrl-C, SIGTERM, Ctrl-D on a terminal, or
+``~/record`` false, and saved (YAML, or CSV for a ``.csv`` name). ``play`` of such a
+recording reads the node's limits (its parameters; ``--max-*`` override them) and its current
+state (``--state-topic``, default ``<namespace>/setpoint``), plans the replay
+(:func:`traj_node.core.replay.plan_replay`: jerk-limited approach, the cleaned recording with
+its own timing, slowed where the limits need it, ``--speed`` 0.1-2) and sends it as one timed
+goal whose points carry positions, velocities and accelerations at the replay's breaks, which
+the node's quintic ``timed_method`` reproduces. ``compare`` aligns a replay (a recording made
+while it ran, or ``traj-plan`` output) with the recording, prints the maximum deviation and
+plots both.
+
+Exit status: 0 done (goal accepted, or no status awaited; deviation within ``--tolerance``);
+1 no subscriber in time, the node rejected the goal, nothing recorded, or the deviation beyond
+``--tolerance``; 2 bad command line or file.
 """
 
 import argparse
+import os
 import queue
+import signal
 import sys
 import threading
 import time
 
-from ..core.errors import TrajectoryError
+import numpy as np
+
+from ..core.errors import InvalidInputError, TrajectoryError
+from ..core.recording import (
+    DEFAULT_GAP_THRESHOLD_S,
+    DEFAULT_TOLERANCE,
+    RecordingBuffer,
+    check_speed,
+)
 from ..tools.teach import (
     DEFAULT_MIN_SEPARATION,
     DEFAULT_STILL_TIME_S,
@@ -39,30 +67,76 @@ from ..tools.teach import (
 PROG = "traj-teach"
 
 
+def _values_argument(text):
+    """``"1.5"`` or ``"1,1.2,1.5"``: one value for every joint, or one per joint."""
+    try:
+        values = [float(item) for item in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"got {text!r}: must be a number or comma-separated numbers") from None
+    if not all(np.isfinite(values)) or min(values) <= 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}: every value must be finite and > 0")
+    return values if len(values) > 1 else values[0]
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog=PROG,
-        description="teach poses from the joint states, play them back through the node")
+        description="teach poses or record motions from the joint states, play them back")
     commands = parser.add_subparsers(dest="command", required=True)
-    record = commands.add_parser("record", help="record taught poses from joint_states")
-    record.add_argument("--out", required=True, help="file to write (YAML request)")
+    record = commands.add_parser("record", help="record taught poses (or, with --continuous, "
+                                                "the whole motion) from joint_states")
+    record.add_argument("--out", required=True,
+                        help="file to write (YAML request; --continuous: YAML or .csv)")
+    record.add_argument("--continuous", action="store_true",
+                        help="record every joint state over time (until Ctrl-C or SIGTERM)")
     record.add_argument("--auto", action="store_true", help="store a pose whenever still")
     record.add_argument("--joint-states-topic", default="joint_states")
     record.add_argument("--joints", help="comma-separated joints (default: the first message's)")
     record.add_argument("--method", default="cubic", help="method written into the file")
-    record.add_argument("--max-velocity", type=float, help="limit for every joint, in the file")
-    record.add_argument("--max-acceleration", type=float, help="limit for every joint")
+    record.add_argument("--max-velocity", type=_values_argument,
+                        help="limit for every joint (or one per joint), in the file")
+    record.add_argument("--max-acceleration", type=_values_argument, help="as --max-velocity")
+    record.add_argument("--max-jerk", type=_values_argument,
+                        help="as --max-velocity (--continuous)")
     record.add_argument("--still-velocity", type=float, default=DEFAULT_STILL_VELOCITY)
     record.add_argument("--still-time", type=float, default=DEFAULT_STILL_TIME_S)
     record.add_argument("--min-separation", type=float, default=DEFAULT_MIN_SEPARATION)
+    record.add_argument("--gap-threshold", type=float, default=DEFAULT_GAP_THRESHOLD_S,
+                        help="--continuous: pauses longer than this (s) are marked as gaps")
+    record.add_argument("--wait", action="store_true",
+                        help="--continuous: start on a ~/record true, not at once")
+    record.add_argument("--node-name", default="traj_teach",
+                        help="--continuous: name of the recording node (its ~/record)")
     record.set_defaults(run=run_record)
-    play = commands.add_parser("play", help="send a taught file to the node as one goal")
+    play = commands.add_parser("play", help="send a taught file or a recording to the node")
     play.add_argument("file")
     play.add_argument("--namespace", default="/traj_node", help="the node's namespace+name")
     play.add_argument("--timeout", type=float, default=10.0, help="s to wait for the node")
     play.add_argument("--status-timeout", type=float, default=2.0,
                       help="s to wait for the node's accepted/rejected status (0: none)")
+    play.add_argument("--speed", type=float, default=1.0,
+                      help="recording: 0.1-2; 1 plays as recorded at most (slower where the "
+                           "limits need it), 2 up to twice as fast")
+    play.add_argument("--tolerance", type=float,
+                      help=f"recording: deviation bound of the cleaning (default: the file's, "
+                           f"else {DEFAULT_TOLERANCE:g})")
+    play.add_argument("--state-topic",
+                      help="recording: sensor_msgs/JointState with the current state "
+                           "(default <namespace>/setpoint)")
+    for name in ("velocity", "acceleration", "jerk"):
+        play.add_argument(f"--max-{name}", type=_values_argument,
+                          help=f"recording: max_{name} instead of the node's")
     play.set_defaults(run=run_play)
+    compare = commands.add_parser(
+        "compare", help="align a replay with its recording, print the deviation, plot both")
+    compare.add_argument("recording", help="the recording file")
+    compare.add_argument("replay", help="a recording made while the replay ran, or traj-plan "
+                                        "output (JSON or CSV)")
+    compare.add_argument("--plot", metavar="OUT.png", help="write the picture")
+    compare.add_argument("--tolerance", type=float,
+                         help="exit 1 when a joint deviates more (also drawn)")
+    compare.set_defaults(run=run_compare)
     return parser
 
 
@@ -107,45 +181,223 @@ def goal_message(request):
 
 
 def run_play(args):
+    from ..tools.recording_files import is_recording_file
+
+    if is_recording_file(args.file):
+        return run_play_recording(args)
     request = load_taught_request(args.file)
     message = goal_message(request)
+    namespace = "/" + args.namespace.strip("/")
+    ros = _Ros("traj_teach_play")
+    try:
+        return _send_goal(ros, namespace, message, args, "taught poses")
+    finally:
+        ros.close()
+
+
+def _send_goal(ros, namespace, message, args, what):
+    """Publish ``message`` on ``<namespace>/joint_goal`` once the node subscribes, then
+    report its verdict. Returns the exit status."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from trajectory_msgs.msg import JointTrajectory
 
     from .conversions import status_values
 
+    publisher = ros.node.create_publisher(JointTrajectory, f"{namespace}/joint_goal", 10)
+    statuses = []
+    ros.node.create_subscription(DiagnosticStatus, f"{namespace}/status",
+                                 lambda msg: statuses.append(status_values(msg)), 100)
+    if not ros.spin_until(lambda: publisher.get_subscription_count() > 0, args.timeout):
+        print(f"{PROG}: error: nobody subscribes to {namespace}/joint_goal after "
+              f"{args.timeout:g} s: is traj_node running in that namespace?",
+              file=sys.stderr)
+        return 1
+    statuses.clear()
+    publisher.publish(message)
+    print(f"{PROG}: sent {len(message.points)} {what} to {namespace}/joint_goal", flush=True)
+    if args.status_timeout <= 0:
+        ros.spin_until(lambda: False, 0.2)   # let the reliable publisher deliver
+        return 0
+
+    def verdict():
+        return next((s for s in statuses if s.get("state") in ("accepted", "rejected")),
+                    None)
+
+    if not ros.spin_until(lambda: verdict() is not None, args.status_timeout):
+        print(f"{PROG}: no status from {namespace}/status within "
+              f"{args.status_timeout:g} s")
+        return 0
+    status = verdict()
+    print(f"{PROG}: goal {status.get('goal_id', '?')} {status['state']}"
+          + (f" (duration {status['duration']} s)" if status.get("duration") else "")
+          + (f": {status['reason']}" if status.get("reason") else ""), flush=True)
+    return 0 if status["state"] == "accepted" else 1
+
+
+# -- play a continuous recording ---------------------------------------------------------------
+# The replay is planned this far (relative) inside the node's limits: the node re-derives the
+# pieces from the sent states and checks them against its limits to 1e-9, and the states'
+# rounding (times are whole nanoseconds) must not tip a piece planned exactly at a limit over
+# it. Rounding matters most on the shortest pieces (ruckig's phases can last microseconds):
+# when the re-derived plan still breaks a limit, the next, wider margin is tried.
+NODE_LIMIT_MARGINS = (1e-3, 1e-2, 5e-2)
+NODE_LIMIT_MARGIN = NODE_LIMIT_MARGINS[0]
+
+
+def node_configuration(ros, namespace, timeout_s):
+    """The node's checked configuration (:class:`~traj_node.ros.parameters.NodeConfig`),
+    read through its parameter service; None when no node answers within ``timeout_s``."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    from .parameters import PARAMETERS, make_config
+
+    client = ros.node.create_client(GetParameters, f"{namespace}/get_parameters")
+    if not ros.spin_until(client.service_is_ready, timeout_s):
+        return None
+    names = list(PARAMETERS)
+    future = client.call_async(GetParameters.Request(names=names))
+    if not ros.spin_until(future.done, timeout_s) or future.result() is None:
+        return None
+    values = {name: parameter_value_to_python(value)
+              for name, value in zip(names, future.result().values)}
+    return make_config(values)
+
+
+def _replay_limits(config, joint_names, args):
+    """Per-joint limits (mapping) of the node for ``joint_names``, overridden by the command
+    line."""
+    index = [config.joint_names.index(j) for j in joint_names]
+    limits = {}
+    for quantity in ("velocity", "acceleration", "jerk"):
+        override = getattr(args, f"max_{quantity}", None)
+        if override is not None:
+            values = np.atleast_1d(np.asarray(override, dtype=float))
+            if len(values) not in (1, len(index)):
+                raise InvalidInputError(
+                    f"--max-{quantity} has {len(values)} values: expected 1 or {len(index)} "
+                    f"(one per recorded joint of {list(joint_names)})")
+            # An override is symmetric: the node's asymmetric floor no longer applies.
+            limits[f"max_{quantity}"] = np.broadcast_to(values, (len(index),))
+            continue
+        for name in (f"max_{quantity}", f"min_{quantity}"):
+            value = getattr(config.limits, name, None)
+            if value is not None:
+                limits[name] = np.asarray(value)[index]
+    return {name: [float(x) for x in value] for name, value in limits.items()}
+
+
+def _current_state(ros, topic, joint_names, timeout_s):
+    """(positions, velocities) of ``joint_names`` from the next JointState on ``topic``."""
+    from sensor_msgs.msg import JointState
+
+    latest = []
+    ros.node.create_subscription(JointState, topic, latest.append, 10)
+    if not ros.spin_until(lambda: latest, timeout_s):
+        raise _NoNode(f"no sensor_msgs/JointState on {topic} within {timeout_s:g} s: is the "
+                      "node streaming setpoints (setpoint_type joint_state)? Else give "
+                      "--state-topic")
+    msg = latest[-1]
+    names = list(msg.name)
+    missing = [j for j in joint_names if j not in names]
+    if missing:
+        raise InvalidInputError(
+            f"the state on {topic} has no joint '{missing[0]}' (it names {names})")
+    index = [names.index(j) for j in joint_names]
+    positions = np.array([msg.position[i] for i in index])
+    velocities = (np.array([msg.velocity[i] for i in index])
+                  if len(msg.velocity) == len(names) else np.zeros(len(index)))
+    return positions, velocities
+
+
+class _NoNode(Exception):
+    """The node (or its state) did not answer: exit status 1."""
+
+
+def _replay_within(recording, limits, state, speed, tolerance):
+    """(replay, goal points) whose quintic re-derivation from ``state`` meets ``limits``:
+    planned NODE_LIMIT_MARGINS inside them, the first margin that suffices."""
+    from ..core.errors import LimitViolationError
+    from ..core.limits import check_limits
+    from ..core.replay import goal_points, plan_replay, quintic_through_points
+    from ..core.request import Limits
+
+    names = recording.joint_names
+    full = Limits.create(names, **limits)
+    positions, velocities = state
+    for margin in NODE_LIMIT_MARGINS:
+        inside = {name: [x * (1 - margin) for x in value] for name, value in limits.items()}
+        replay = plan_replay(recording, inside, start=(positions, velocities, None),
+                             speed=speed, tolerance=tolerance)
+        times, p, v, a = goal_points(replay.trajectory)
+        rebuilt = quintic_through_points((positions, velocities, np.zeros(len(names))),
+                                         times, p, v, a, names)
+        try:
+            check_limits(rebuilt, full)
+        except LimitViolationError as error:
+            failure = error
+            continue
+        return replay, (names, times, p, v, a)
+    raise failure
+
+
+def replay_message(points):
+    """The timed JointTrajectory goal of ``(joint_names, times, positions, velocities,
+    accelerations)`` (:func:`~traj_node.core.replay.goal_points`)."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from .conversions import seconds_to_duration
+
+    names, times, positions, velocities, accelerations = points
+    return JointTrajectory(joint_names=list(names), points=[
+        JointTrajectoryPoint(positions=positions[k].tolist(),
+                             velocities=velocities[k].tolist(),
+                             accelerations=accelerations[k].tolist(),
+                             time_from_start=seconds_to_duration(times[k]))
+        for k in range(len(times))])
+
+
+def run_play_recording(args):
+    from ..tools.recording_files import load_recording
+
+    recording = load_recording(args.file)
+    speed = check_speed(args.speed, "--speed")
     namespace = "/" + args.namespace.strip("/")
     ros = _Ros("traj_teach_play")
     try:
-        publisher = ros.node.create_publisher(JointTrajectory, f"{namespace}/joint_goal", 10)
-        statuses = []
-        ros.node.create_subscription(DiagnosticStatus, f"{namespace}/status",
-                                     lambda msg: statuses.append(status_values(msg)), 100)
-        if not ros.spin_until(lambda: publisher.get_subscription_count() > 0, args.timeout):
-            print(f"{PROG}: error: nobody subscribes to {namespace}/joint_goal after "
+        config = node_configuration(ros, namespace, args.timeout)
+        if config is None:
+            print(f"{PROG}: error: no parameter service at {namespace} after "
                   f"{args.timeout:g} s: is traj_node running in that namespace?",
                   file=sys.stderr)
             return 1
-        statuses.clear()
-        publisher.publish(message)
-        print(f"{PROG}: sent {len(message.points)} taught poses to {namespace}/joint_goal")
-        if args.status_timeout <= 0:
-            ros.spin_until(lambda: False, 0.2)   # let the reliable publisher deliver
-            return 0
-
-        def verdict():
-            return next((s for s in statuses if s.get("state") in ("accepted", "rejected")),
-                        None)
-
-        if not ros.spin_until(lambda: verdict() is not None, args.status_timeout):
-            print(f"{PROG}: no status from {namespace}/status within "
-                  f"{args.status_timeout:g} s")
-            return 0
-        status = verdict()
-        print(f"{PROG}: goal {status.get('goal_id', '?')} {status['state']}"
-              + (f" (duration {status['duration']} s)" if status.get("duration") else "")
-              + (f": {status['reason']}" if status.get("reason") else ""))
-        return 0 if status["state"] == "accepted" else 1
+        unknown = [j for j in recording.joint_names if j not in config.joint_names]
+        if unknown:
+            raise InvalidInputError(
+                f"recording joint '{unknown[0]}' is unknown to the node at {namespace} "
+                f"(its joints: {config.joint_names})")
+        if config.timed_method != "quintic":
+            raise InvalidInputError(
+                f"the node's timed_method is '{config.timed_method}': a recording replays "
+                "through 'quintic', which reproduces the sent position, velocity and "
+                "acceleration at every point (set timed_method:=quintic)")
+        limits = _replay_limits(config, recording.joint_names, args)
+        topic = args.state_topic or f"{namespace}/setpoint"
+        try:
+            positions, velocities = _current_state(ros, topic, recording.joint_names,
+                                                   args.timeout)
+        except _NoNode as error:
+            print(f"{PROG}: error: {error}", file=sys.stderr)
+            return 1
+        replay, points = _replay_within(recording, limits, (positions, velocities), speed,
+                                        args.tolerance)
+        message = replay_message(points)
+        if len(message.points) > config.max_goal_points:
+            raise InvalidInputError(
+                f"the replay has {len(message.points)} points: the node takes at most "
+                f"max_goal_points = {config.max_goal_points} (raise it, or the tolerance)")
+        print(f"{PROG}: {replay.summary()}", flush=True)
+        return _send_goal(ros, namespace, message, args, "replay points")
     finally:
         ros.close()
 
@@ -159,6 +411,8 @@ def _read_commands(commands):
 
 
 def run_record(args):
+    if args.continuous:
+        return run_record_continuous(args)
     from sensor_msgs.msg import JointState
 
     settings = {"still_velocity": args.still_velocity, "still_time_s": args.still_time,
@@ -229,6 +483,231 @@ def run_record(args):
               if value is not None}
     recorder.save(args.out, args.method, limits=limits or None)
     print(f"{PROG}: wrote {len(recorder.poses)} poses to {args.out}")
+    return 0
+
+
+# -- continuous recording --------------------------------------------------------------------
+def _make_teach_node_class():
+    """:class:`TeachNode`, defined on first use so that importing this module (for its pure
+    helpers) does not import rclpy."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool
+
+    class TeachNode(Node):
+        """Records ``joint_states`` continuously; ``~/record`` (std_srvs/SetBool) true starts a
+        recording, false stops it and saves it.
+
+        Parameters (ROS): ``joint_names`` (the recording's order; empty: the first message's),
+        ``joint_states_topic`` (``joint_states``), ``gap_threshold`` (s, 0.05), ``output``
+        (the file of the first recording; later ones get ``-2``, ``-3`` ... before the
+        suffix, so none overwrites another), and optional ``max_velocity``,
+        ``max_acceleration``, ``max_jerk`` (written into the file for an offline replay).
+
+        A message stamped 0 is stamped with the node's clock when it arrives.
+        """
+
+        def __init__(self, node_name="traj_teach", **kwargs):
+            super().__init__(node_name, **kwargs)
+            declare = self.declare_parameter
+            self.joint_names = list(declare("joint_names", Parameter.Type.STRING_ARRAY).value
+                                    or []) or None
+            self.topic = declare("joint_states_topic", "joint_states").value
+            self.gap_threshold = declare("gap_threshold", DEFAULT_GAP_THRESHOLD_S).value
+            self.output = declare("output", "recording.yaml").value
+            self.limit_values = {}
+            for name in ("max_velocity", "max_acceleration", "max_jerk"):
+                value = declare(name, Parameter.Type.DOUBLE_ARRAY).value
+                if value:
+                    self.limit_values[name] = list(value) if len(value) > 1 else value[0]
+            RecordingBuffer(self.joint_names, gap_threshold=self.gap_threshold)  # check now
+            self.buffer = None
+            self.saved = []
+            self.create_subscription(JointState, self.topic, self._on_joint_state, 1000)
+            self.create_service(SetBool, "~/record", self._on_record)
+
+        @property
+        def recording(self):
+            return self.buffer is not None
+
+        def start(self):
+            """Start a recording; returns (started, message)."""
+            if self.buffer is not None:
+                return False, (f"already recording ({len(self.buffer)} samples): "
+                               "~/record false stops and saves it")
+            self.buffer = RecordingBuffer(self.joint_names, gap_threshold=self.gap_threshold,
+                                          source_topic=self.resolve_topic_name(self.topic))
+            return True, f"recording {self.resolve_topic_name(self.topic)}"
+
+        def stop(self):
+            """Stop the recording and save it; returns (path or None, message)."""
+            buffer, self.buffer = self.buffer, None
+            if buffer is None:
+                return None, "not recording: ~/record true starts a recording"
+            try:
+                recording = buffer.recording(limits=self.limit_values or None)
+            except InvalidInputError as error:
+                return None, f"nothing saved: {error}"
+            path = self._next_path()
+            from ..tools.recording_files import save_recording
+
+            save_recording(recording, path)
+            self.saved.append(path)
+            gaps = recording.gaps
+            return path, (f"wrote {recording.n_samples} samples ({recording.duration:.4g} s) "
+                          f"to {path}: {buffer.summary()}; {len(gaps)} gap"
+                          f"{'s' if len(gaps) != 1 else ''} longer than "
+                          f"{recording.gap_threshold:g} s")
+
+        def _next_path(self):
+            if not self.saved:
+                return self.output
+            stem, suffix = os.path.splitext(self.output)
+            return f"{stem}-{len(self.saved) + 1}{suffix}"
+
+        def _on_joint_state(self, msg):
+            if self.buffer is None:
+                return
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if stamp == 0:
+                stamp = self.get_clock().now().nanoseconds
+            self.buffer.add(stamp, msg.name, msg.position, msg.velocity)
+
+        def _on_record(self, request, response):
+            try:
+                if request.data:
+                    response.success, response.message = self.start()
+                else:
+                    path, response.message = self.stop()
+                    response.success = path is not None
+            except Exception as error:   # a service never takes the recorder down
+                response.success, response.message = False, f"internal error: {error}"
+            self.get_logger().info(response.message)
+            return response
+
+    return TeachNode
+
+
+_TEACH_NODE = []
+
+
+def teach_node_class():
+    """The rclpy node class of the continuous recorder (see :func:`_make_teach_node_class`)."""
+    if not _TEACH_NODE:
+        _TEACH_NODE.append(_make_teach_node_class())
+    return _TEACH_NODE[0]
+
+
+def run_record_continuous(args):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    if not (np.isfinite(args.gap_threshold) and args.gap_threshold > 0):
+        raise InvalidInputError(f"--gap-threshold is {args.gap_threshold}: must be > 0 (s)")
+    overrides = [Parameter("joint_states_topic", value=args.joint_states_topic),
+                 Parameter("gap_threshold", value=float(args.gap_threshold)),
+                 Parameter("output", value=args.out)]
+    if args.joints:
+        overrides.append(Parameter("joint_names",
+                                   value=[j.strip() for j in args.joints.split(",")]))
+    for name in ("max_velocity", "max_acceleration", "max_jerk"):
+        value = getattr(args, name)
+        if value is not None:
+            overrides.append(Parameter(name, value=[float(x) for x in np.atleast_1d(value)]))
+    directory = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(directory):
+        raise InvalidInputError(f"--out '{args.out}': directory '{directory}' does not exist")
+    stop = threading.Event()
+    # SIGINT and SIGTERM only set the flag: the spin returns within one wait and the
+    # recording is saved outside any callback; a second signal changes nothing.
+    previous = {number: signal.signal(number, lambda *_: stop.set())
+                for number in (signal.SIGINT, signal.SIGTERM)}
+    context = Context()
+    rclpy.init(context=context)
+    node = executor = None
+    try:
+        node = teach_node_class()(args.node_name, context=context,
+                                  parameter_overrides=overrides)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        if sys.stdin is not None and sys.stdin.isatty():
+            threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
+        if args.wait:
+            print(f"{PROG}: waiting for {node.get_fully_qualified_name()}/record true",
+                  flush=True)
+        else:
+            print(f"{PROG}: {node.start()[1]}", flush=True)
+        print(f"{PROG}: Ctrl-C or SIGTERM stops and saves"
+              f"{' (~/record false too)' if args.wait else ''}", flush=True)
+        reported = -1    # whole seconds of recording reported so far (-1: none yet)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+            buffer = node.buffer
+            if buffer is None or not len(buffer):
+                reported = -1
+                continue
+            seconds = int(buffer.duration_ns // 1_000_000_000)
+            if seconds > reported:   # a line per second recorded: the operator sees it runs
+                print(f"{PROG}: {len(buffer)} samples, {seconds} s", flush=True)
+                reported = seconds
+        path, message = node.stop() if node.recording else (None, None)
+        if message:
+            print(f"{PROG}: {message}", flush=True)
+        if not node.saved:
+            print(f"{PROG}: no recording saved", file=sys.stderr)
+            return 1
+        return 0
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+# -- compare -----------------------------------------------------------------------------------
+def run_compare(args):
+    from ..core.alignment import align
+    from ..tools.recording_files import load_motion
+
+    names, recorded_t, recorded_q, gap_threshold = load_motion(args.recording)
+    replay_names, replay_t, replay_q, _ = load_motion(args.replay)
+    missing = [j for j in names if j not in replay_names]
+    if missing:
+        raise InvalidInputError(
+            f"'{args.replay}' has no joint '{missing[0]}' (it names {replay_names})")
+    replay_q = replay_q[:, [replay_names.index(j) for j in names]]
+    alignment = align(recorded_t, recorded_q, replay_t, replay_q, gap_threshold=gap_threshold)
+    worst = int(np.argmax(alignment.joint_deviation))
+    played = alignment.span[1] - alignment.span[0]
+    print(f"{PROG}: max deviation {alignment.joint_deviation.max():.4g} (joint "
+          f"'{names[worst]}'; per joint "
+          + ", ".join(f"{j} {d:.3g}" for j, d in zip(names, alignment.joint_deviation))
+          + f"; {alignment.max_deviation:.4g} in joint space, at recording time "
+          f"{alignment.worst_recording_time:.4g} s)")
+    print(f"{PROG}: the recording's {recorded_t[-1] - recorded_t[0]:.4g} s were played in "
+          f"{played:.4g} s (replay {alignment.span[0]:.4g} to {alignment.span[1]:.4g} s)")
+    if args.plot:
+        from ..tools.recording_plot import plot_comparison
+
+        try:
+            plot_comparison(args.plot, names, (recorded_t, recorded_q), (replay_t, replay_q),
+                            alignment, tolerance=args.tolerance, gap=gap_threshold,
+                            title=f"{os.path.basename(args.recording)} against "
+                                  f"{os.path.basename(args.replay)}: max deviation "
+                                  f"{alignment.joint_deviation.max():.3g}")
+        except OSError as error:
+            raise InvalidInputError(f"--plot '{args.plot}' cannot be written: "
+                                    f"{error.strerror or error}") from None
+        print(f"{PROG}: wrote {args.plot}")
+    if args.tolerance is not None and alignment.joint_deviation.max() > args.tolerance:
+        print(f"{PROG}: deviation beyond --tolerance {args.tolerance:g}", file=sys.stderr)
+        return 1
     return 0
 
 
