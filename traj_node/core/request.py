@@ -5,6 +5,7 @@ validated on construction so a method never sees NaN, wrong lengths or unsorted 
 :meth:`PlanRequest.from_dict` reads the request schema of SPEC §3 (the CLI's YAML/JSON).
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -332,14 +333,19 @@ def _plain_waypoints(waypoints, n):
     if not given <= _WAYPOINT_FIELDS or "positions" not in given:
         return None
     columns = {}
-    if "time" in given:
-        times = [w.get("time") for w in waypoints]
-        # Plain Python numbers (most requests): checked without building an array.
-        if count <= 64 and all(type(x) is float or type(x) is int for x in times):
-            times = [float(x) for x in times]
-            if not (all(-MAX_MAGNITUDE <= x <= MAX_MAGNITUDE for x in times)
-                    and all(a < b for a, b in zip(times, times[1:]))):
-                return None
+    if "time" in given and count <= 64:
+        # Plain Python numbers (most requests): checked in one loop, without an array.
+        times, previous = [], -math.inf
+        for w in waypoints:
+            x = w.get("time")
+            if type(x) is not float and type(x) is not int:
+                break
+            x = float(x)
+            if not (previous < x and -MAX_MAGNITUDE <= x <= MAX_MAGNITUDE):
+                return None  # out of order, out of range or NaN: the checks say which
+            times.append(x)
+            previous = x
+        else:
             columns["time"] = times
     try:
         for key in given:
@@ -361,9 +367,18 @@ def _plain_waypoints(waypoints, n):
         if count > 1 and not (times[1:] > times[:-1]).all():
             return None
         times = times.tolist()
-    return [Waypoint(positions[i], None if velocities is None else velocities[i],
-                     None if accelerations is None else accelerations[i],
-                     None if times is None else times[i]) for i in range(count)]
+    return [_waypoint(positions[i], None if velocities is None else velocities[i],
+                      None if accelerations is None else accelerations[i],
+                      None if times is None else times[i]) for i in range(count)]
+
+
+def _waypoint(positions, velocities, accelerations, time):
+    """``Waypoint(positions, velocities, accelerations, time)`` of checked fields, built
+    without the frozen dataclass's per-field setattr calls (the same object)."""
+    waypoint = object.__new__(Waypoint)
+    waypoint.__dict__.update(positions=positions, velocities=velocities,
+                             accelerations=accelerations, time=time)
+    return waypoint
 
 
 def _checked_waypoints(waypoints, names):
