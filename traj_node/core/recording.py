@@ -22,7 +22,7 @@ The smoothing spline. Each section (samples :math:`(t_i, y_i)`, one joint at a t
 quintic B-spline :math:`s(t) = \\sum_k c_k B_k(t)` on uniform knots of spacing :math:`h`,
 fitted by penalised least squares with a penalty on the third differences of the
 coefficients, which for uniform knots is proportional to the integral of the squared jerk
-(a P-spline, Eilers & Marx 1996):
+(a P-spline):
 
 .. math:: \\min_c \\; \\sum_i (y_i - s(t_i))^2 + \\lambda \\, \\|\\Delta^3 c\\|^2
 
@@ -765,11 +765,11 @@ class _PSpline:
     """Penalised quintic B-spline least squares on ``m`` uniform intervals over the samples.
 
     ``solve`` works on the banded normal equations
-    :math:`(A^T A + \\lambda P) c = A^T y`, with :math:`P = D_3^T D_3` scaled so that
-    :math:`\\mathrm{tr}\\,P = \\mathrm{tr}\\,A^T A` (which makes :math:`\\lambda` dimensionless).
+    :math:`(A^T A + \\lambda P) c = A^T y`: :math:`P` is :math:`D_3^T D_3` scaled to the trace
+    of :math:`A^T A` (which makes :math:`\\lambda` dimensionless), plus the end conditions.
     """
 
-    def __init__(self, local_times, m):
+    def __init__(self, local_times, m, end_conditions=True):
         from scipy.interpolate import BSpline
         from scipy.sparse import diags_array
 
@@ -786,18 +786,21 @@ class _PSpline:
             penalty = (difference.T @ difference).toarray()
         else:
             penalty = np.eye(size)
-        penalty = penalty / np.trace(penalty)
-        # The natural end conditions of a jerk-penalised smoothing spline: jerk and snap
-        # vanish at the section's ends. Near an end few samples hold the fit, and without
-        # them the noise there becomes jerk. Each condition is a heavily weighted penalty row
-        # (it stays within the band: only the first or last k + 1 functions act at an end).
-        ends = BSpline(self.knots, np.eye(size), k)
-        for x in (0.0, span):
-            for order in (3, 4):
-                row = ends(x, nu=order)
-                penalty = penalty + END_CONDITION_WEIGHT * np.outer(row, row) / (row @ row) \
-                    / size
-        self.penalty = penalty * (np.trace(self.gram) / np.trace(penalty))
+        # Scaled to the data's weight, so that lambda means the same on any section or window.
+        penalty = penalty * (np.trace(self.gram) / np.trace(penalty))
+        if end_conditions:
+            # The natural end conditions of a jerk-penalised smoothing spline: jerk and snap
+            # vanish at the section's ends. Near an end few samples hold the fit, and without
+            # them the noise there becomes jerk. Each is a heavily weighted penalty row (it
+            # stays within the band: only the first or last k + 1 functions act at an end).
+            mean = np.trace(penalty) / size
+            ends = BSpline(self.knots, np.eye(size), k)
+            for x in (0.0, span):
+                for order in (3, 4):
+                    row = ends(x, nu=order)
+                    penalty = penalty + (END_CONDITION_WEIGHT * mean / (row @ row)) \
+                        * np.outer(row, row)
+        self.penalty = penalty
         # A touch of penalty keeps knot intervals without samples determined.
         self.ridge = 1e-9
         self.size = size
@@ -866,7 +869,8 @@ class _PSpline:
                 continue
             window_t = local[a:b] - local[a]
             m = max(1, int(round((self.size - SPLINE_DEGREE) * (b - a) / times)))
-            weights.append(_gcv_on(_PSpline(window_t, m), y[a:b]))
+            # A window's own ends are not the section's: no end conditions there.
+            weights.append(_gcv_on(_PSpline(window_t, m, end_conditions=False), y[a:b]))
         return float(np.exp(np.median(np.log(weights)))) if weights else self.ridge
 
 
