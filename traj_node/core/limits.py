@@ -378,7 +378,13 @@ def violations(trajectory, limits):
         found = cache.get("violations")
         if found is not None and found[0] is limits:
             return list(found[1])
-    mask = checked_segments(trajectory)
+    hold_from = trajectory.limits_hold_from
+    if hold_from is not None and float(np.max(
+            hold_from + BREAK_TOLERANCE * np.maximum(1.0, np.abs(hold_from)))) < float(
+            trajectory.breaks[1]):
+        mask = None  # every joint's hold is before the first break: all segments count
+    else:
+        mask = checked_segments(trajectory)
     if mask is not None:
         if not mask.any():
             return []
