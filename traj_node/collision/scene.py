@@ -58,6 +58,8 @@ from ..core.validation import finite_array
 from . import geometry
 
 DEFAULT_RESOLUTION = 0.005
+# A scene source ending so is a file name (else YAML text, unless such a file exists).
+SCENE_SUFFIXES = (".yaml", ".yml", ".json")
 SCENE_KEYS = ("frame", "padding", "resolution", "disable_collisions", "obstacles")
 OBSTACLE_FIELDS = {
     "box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length"),
@@ -345,7 +347,8 @@ class Scene:
 
 
 def load_scene(source, robot, *, directory=None):
-    """A :class:`Scene` from a scene YAML file path, YAML text, or a parsed mapping.
+    """A :class:`Scene` from a scene YAML file path (an existing file, or a name ending in
+    .yaml, .yml or .json), YAML text, or a parsed mapping.
 
     ``robot`` is a :class:`~traj_node.collision.robot.RobotGeometry`. Mesh files are relative
     to the scene file (``directory`` for a mapping). InvalidInputError names the field.
@@ -357,7 +360,7 @@ def load_scene(source, robot, *, directory=None):
         import yaml
 
         text = str(source)
-        if "\n" not in text and not text.lstrip().startswith("{"):
+        if os.path.isfile(text) or text.lower().endswith(SCENE_SUFFIXES):
             if not os.path.isfile(text):
                 raise InvalidInputError(f"scene file '{text}' does not exist")
             directory = os.path.dirname(os.path.abspath(text))  # meshes: beside the file

@@ -78,8 +78,10 @@ def prepare(data, request_path):
 
     request_dir = os.path.dirname(os.path.abspath(request_path))
     geometry = _robot_geometry(robot, request_dir, data.get("joint_names") or [])
-    if isinstance(source, str) and "\n" not in source and not os.path.isabs(source):
-        source = os.path.join(request_dir, source)
+    if isinstance(source, str) and not os.path.isabs(source):
+        beside = os.path.join(request_dir, source)  # a file name relative to the request
+        if os.path.isfile(beside) or source.lower().endswith((".yaml", ".yml", ".json")):
+            source = beside
     scene = load_scene(source, geometry, directory=request_dir)
     if data.get("method") == "collision_free":
         options = data.get("options") or {}
