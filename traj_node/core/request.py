@@ -2,7 +2,7 @@
 
 Plain objects with fields grouped by meaning (in the manner of ruckig's InputParameter), all
 validated on construction so a method never sees NaN, wrong lengths or unsorted times.
-:meth:`PlanRequest.from_dict` reads the request schema of SPEC §3 (the CLI's YAML/JSON).
+:meth:`PlanRequest.from_dict` reads the request schema (the CLI's YAML/JSON, see README).
 """
 
 import math
@@ -292,7 +292,7 @@ class PlanRequest:
 
     @classmethod
     def from_dict(cls, data):
-        """A request from the SPEC §3 mapping (parsed YAML or JSON)."""
+        """A request from its mapping (parsed YAML or JSON)."""
         if not isinstance(data, dict):
             raise InvalidInputError(f"request must be a mapping, got {type(data).__name__}")
         known = {"method", "joint_names", "waypoints", "limits", "options"}

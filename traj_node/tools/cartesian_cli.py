@@ -1,6 +1,6 @@
 """``traj-plan cartesian REQUEST.yaml``: a Cartesian request planned through a URDF chain.
 
-Request (SPEC §3 "Cartesian planning")::
+Request (README, "Cartesian planning")::
 
     robot: {urdf: arm.urdf, base_link: base_link, tip_link: tool0}  # path (relative to the
                                                                     # request file) or XML text

@@ -1,6 +1,6 @@
 """``traj-plan``: plan a trajectory offline from a request file and print its samples.
 
-Usage (SPEC §3)::
+Usage (the request schema: README, "Offline planning")::
 
     traj-plan plan REQUEST.yaml [--times T1,T2,...| --dt DT] [--format json|csv]
                                 [--plot OUT.png] [--stretch]

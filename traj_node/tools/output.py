@@ -1,6 +1,6 @@
 """Trajectory samples as the ``traj-plan`` result: a JSON mapping or a CSV table.
 
-The result mapping (SPEC §3) is::
+The result mapping is::
 
     {"method": str, "joint_names": [n names], "duration": float (s),
      "t": [T times],
@@ -33,7 +33,7 @@ _BASE_KEYS = ("method", "joint_names", "duration", "t") + tuple(q for q, _ in QU
 
 
 def trajectory_result(trajectory, t):
-    """The SPEC §3 result mapping of ``trajectory`` sampled at ``t`` ((T,) s), plain lists."""
+    """The result mapping of ``trajectory`` sampled at ``t`` ((T,) s), plain lists."""
     sample = trajectory.sample(t)
     result = {
         "method": trajectory.method,

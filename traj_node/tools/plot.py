@@ -23,8 +23,8 @@ def _curves(source):
     """``(t (T,), {quantity: (T, n)}, joint_names, waypoint_times or None, method)``.
 
     ``source`` is a Trajectory (sampled densely, breaks included so jumps in acceleration
-    and jerk are drawn where they happen) or a result mapping (SPEC §3 fields, plus an optional
-    ``waypoint_times``).
+    and jerk are drawn where they happen) or a result mapping (the fields of
+    :func:`traj_node.tools.output.trajectory_result`, plus an optional ``waypoint_times``).
     """
     if hasattr(source, "sample"):
         t = np.union1d(np.linspace(source.start_time, source.end_time, PLOT_SAMPLES + 1),

@@ -7,7 +7,7 @@ recorded, so no inverse kinematics is needed.
 
 :class:`TeachRecorder` is fed a stream of joint states (``add_state``) and stores a pose on
 command (``record``) or, in ``auto`` mode, whenever the arm has been held still long enough at
-a pose far enough from the last one. The taught poses become a ``traj-plan`` request (SPEC §3,
+a pose far enough from the last one. The taught poses become a ``traj-plan`` request (README,
 :meth:`TeachRecorder.to_request`, :meth:`TeachRecorder.save`) or a
 ``trajectory_msgs/JointTrajectory`` goal for the node (:func:`joint_trajectory_dict`), and
 :func:`playback` plans a taught file offline through :func:`traj_node.core.plan`.
@@ -202,7 +202,7 @@ class TeachRecorder:
     # -- outputs ---------------------------------------------------------------------------
     def to_request(self, method="cubic", *, via_velocity=None, limits=None, timed=False,
                    options=None):
-        """The taught poses as a ``traj-plan`` request mapping (SPEC §3), validated.
+        """The taught poses as a ``traj-plan`` request mapping, validated.
 
         Untimed by default: the planner times the segments from ``limits`` (cubic/quintic
         need ``max_velocity`` and ``max_acceleration`` for that). ``timed=True`` keeps the
