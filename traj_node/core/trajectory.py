@@ -471,8 +471,9 @@ class Trajectory:
         lowest, highest = float(t.min()), float(t.max())
         if lowest - lowest != 0.0 or highest - highest != 0.0:
             raise InvalidInputError("times must be finite (no NaN or inf)")
-        start, end = float(breaks[0]), float(breaks[-1])
-        single = len(breaks) == 2
+        break_list = self._break_list()
+        start, end = break_list[0], break_list[-1]
+        single = len(break_list) == 2
         # Sorted times over several segments take the cheapest layout (one run per segment).
         is_sorted = single or len(t) < 2 or bool((t[1:] >= t[:-1]).all())
         # (np.minimum/np.maximum: the same as np.clip for finite times, without its wrapper.)

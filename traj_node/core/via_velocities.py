@@ -110,6 +110,14 @@ def _end_values(request, field):
     return (zero if start is None else start), (zero if end is None else end)
 
 
+def _end_rows(request, field):
+    """(2, n): the first and last waypoints' field, 0 where a waypoint gives none."""
+    first, last = getattr(request.waypoints[0], field), getattr(request.waypoints[-1], field)
+    if first is None and last is None:
+        return np.zeros((2, request.n_joints))
+    return np.array(_end_values(request, field))
+
+
 def _reject_via_field(request, field, strategy):
     """A via value the strategy would overwrite is an error, not silently dropped."""
     for k, waypoint in enumerate(request.waypoints[1:-1], start=1):
@@ -140,13 +148,11 @@ def via_states(request, times, *, with_accelerations):
     the chosen strategy would overwrite.
     """
     strategy = strategy_option(request)
-    start_velocity, end_velocity = _end_values(request, "velocities")
     if len(request.waypoints) == 2:
         # No via: every strategy gives the end states (and has no via value to reject).
-        velocities = np.array([start_velocity, end_velocity])
-        if not with_accelerations:
-            return velocities, None
-        return velocities, np.array(_end_values(request, "accelerations"))
+        return _end_rows(request, "velocities"), (
+            _end_rows(request, "accelerations") if with_accelerations else None)
+    start_velocity, end_velocity = _end_values(request, "velocities")
     positions = request.positions
     if strategy == "given":
         velocities = given_velocities(request)
