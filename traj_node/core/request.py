@@ -253,18 +253,21 @@ class PlanRequest:
 
         ``times_checked``: every waypoint or none has a time, increasing (the plain path).
         """
-        timed = [w.time is not None for w in checked]
-        # All or none; only the first may be left out (it then defaults to 0).
-        if any(timed) and not all(timed[1:]):
-            k = timed.index(False, 1)
-            raise InvalidInputError(
-                f"waypoints[{k}].time is missing: give a time for every waypoint or for none"
-            )
-        if all(timed[1:]) and len(checked) > 1 and checked[0].time is None:
-            first = checked[0]
-            checked[0] = Waypoint(first.positions, first.velocities, first.accelerations, 0.0)
-        if len(checked) > 1 and checked[0].time is not None and not times_checked:
-            increasing_times([w.time for w in checked], "waypoints[*].time")
+        if not times_checked:  # (the plain path has every time or none, increasing)
+            timed = [w.time is not None for w in checked]
+            # All or none; only the first may be left out (it then defaults to 0).
+            if any(timed) and not all(timed[1:]):
+                k = timed.index(False, 1)
+                raise InvalidInputError(
+                    f"waypoints[{k}].time is missing: give a time for every waypoint or for "
+                    "none"
+                )
+            if all(timed[1:]) and len(checked) > 1 and checked[0].time is None:
+                first = checked[0]
+                checked[0] = Waypoint(first.positions, first.velocities, first.accelerations,
+                                      0.0)
+            if len(checked) > 1 and checked[0].time is not None:
+                increasing_times([w.time for w in checked], "waypoints[*].time")
         if limits is None:
             limits = NO_LIMITS
         elif isinstance(limits, dict):
