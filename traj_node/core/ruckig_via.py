@@ -212,9 +212,8 @@ class ViaChain:
     def joint_minimum(self, k, j):
         """Joint j's own minimum duration on segment k (s) for the current states, or None.
 
-        A one-DoF ruckig calculation: ruckig's first step is per DoF, so it is the value the
-        whole segment's calculation lists in ``independent_min_durations`` (a test pins
-        that), at a fraction of its cost.
+        A one-DoF ruckig calculation, with fresh ruckig objects: the plain form of
+        :meth:`via_minima` (which the search uses), kept as its reference in the tests.
         """
         ruckig = self.problem.ruckig
         vmax, vmin, amax, amin, jmax = self.problem.bounds
