@@ -71,7 +71,15 @@ def test_a_refused_message_loses_nothing_already_recorded():
     recording = buffer.recording()
     assert recording.n_samples == 5
     assert_allclose(recording.positions[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4])
-    assert "2 positions" not in buffer.summary() and "1 non finite" in buffer.summary()
+    assert "1 non finite" in buffer.summary() and "1 missing joint" in buffer.summary()
+    # Without joint names the first message's are the recording's, in its order.
+    unnamed = RecordingBuffer()
+    assert unnamed.add(0, ["b", "a"], [1.0, 2.0], [0.1, 0.2]) == "kept"
+    assert unnamed.add(10_000_000, ["a", "b"], [3.0, 4.0], [0.3, 0.4]) == "kept"
+    both = unnamed.recording()
+    assert both.joint_names == ["b", "a"]
+    assert_array_equal(both.positions, [[1.0, 2.0], [4.0, 3.0]])
+    assert_array_equal(both.velocities, [[0.1, 0.2], [0.4, 0.3]])
 
 
 def test_the_noisy_quantised_recording_replays_within_tolerance_with_bounded_jerk():
@@ -293,6 +301,14 @@ def test_alignment_finds_the_recording_in_a_slowed_replay_after_an_approach():
     assert known.mean() > 0.99
     assert np.abs(alignment.recording_time[known] - exact[known]).max() < 0.02
     assert alignment.span[0] >= replay.parts[0].end - 0.02     # the approach is left out
+    # A stream that skipped samples (60 ms of every 200 ms) compares the same: its path is
+    # interpolated with its velocities (or central differences), not measured along chords.
+    kept = (np.arange(len(tau)) % 40) >= 12
+    sparse = replay.trajectory.sample(tau[kept])
+    for velocities in (sparse.velocities, None):
+        skipped = align(recording.times, recording.positions, tau[kept], sparse.positions,
+                        gap_threshold=recording.gap_threshold, replay_velocities=velocities)
+        assert_allclose(skipped.joint_deviation, alignment.joint_deviation, atol=5e-5)
     # A replay that skips part of the recording shows it.
     cut = tau < replay.parts[-1].start - 0.5
     short = align(recording.times, recording.positions, tau[cut],

@@ -546,9 +546,10 @@ def test_a_recording_replays_through_the_node_within_tolerance(ros, tmp_path, ca
     saved, message = recorder.stop()
     assert saved == str(replayed_path), message
     capsys.readouterr()
-    assert traj_teach(["compare", str(path), str(replayed_path), "--tolerance",
-                       str(1.5 * TOLERANCE)]) == 0
+    status = traj_teach(["compare", str(path), str(replayed_path), "--tolerance",
+                         str(1.5 * TOLERANCE)])
     report = capsys.readouterr().out
+    assert status == 0, report
     deviation = float(report.split("max deviation ")[1].split()[0])
     assert deviation <= 1.5 * TOLERANCE, report
     # A recording naming a joint the node does not have is refused before anything is sent.

@@ -15,7 +15,8 @@ as *paths*, in joint space, after a monotone alignment:
    with :math:`m_k = \\min(D_{i-1,k-1}, D_{i-1,k})` and :math:`C` the running sum of the row's
    costs.
 2. **Projection**: each replay sample of the matched span is projected onto the segments of
-   the recorded polyline near its match, and each recorded sample onto the replay's. The
+   the recorded polyline near its match, and each recorded sample onto the replay's (where a
+   stream skipped samples, its path is interpolated by cubic Hermite pieces). The
    distance is the deviation; the projection's parameter is the recording time the sample
    plays. The maximum over both directions is the maximum deviation (a Hausdorff distance
    restricted to the alignment, so a part of the recording the replay skips shows too).
@@ -33,6 +34,8 @@ from .validation import finite_array, increasing_times
 MAX_DTW_POINTS = 1500
 # Recorded segments searched either side of a sample's DTW match (in thinned steps).
 WINDOW_STEPS = 3
+# At most this many points are interpolated into one step of a stream that skipped samples.
+MAX_INSERTED = 15
 
 
 @dataclass(frozen=True)
@@ -164,8 +167,44 @@ def _project(points, path, path_times, centre, window, broken=None):
     return distance[rows, best], times, np.abs(points - nearest[rows, best]), outside
 
 
+def _densified(times, positions, velocities, broken):
+    """The path through the samples with points inserted where a step is longer than 1.5
+    times the typical one (a stream that skipped samples): cubic Hermite pieces, with the
+    given velocities or else central-difference tangents, so that a skipped stretch is not
+    measured along its chord. Broken segments (gaps) get none.
+
+    Returns (times, positions, index of each original sample in them, the most pieces a
+    step was cut into).
+    """
+    steps = np.diff(times)
+    typical = float(np.median(steps))
+    inserts = np.clip(np.ceil(steps / (1.5 * typical)).astype(int) - 1, 0, MAX_INSERTED)
+    if broken is not None:
+        inserts[broken] = 0
+    if not inserts.any():
+        return times, positions, np.arange(len(times)), 1
+    if velocities is None:
+        tangents = np.gradient(positions, times, axis=0)
+    else:
+        tangents = velocities
+    parts_t, parts_q = [times[:1]], [positions[:1]]
+    for k in range(len(steps)):
+        s = np.arange(1, inserts[k] + 2)[:, None] / (inserts[k] + 1)   # ends on sample k + 1
+        h = steps[k]
+        h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
+        h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
+        parts_q.append(h00 * positions[k] + h10 * h * tangents[k] + h01 * positions[k + 1]
+                       + h11 * h * tangents[k + 1])
+        parts_t.append(times[k] + s[:, 0] * h)
+    index = np.concatenate([[0], np.cumsum(inserts + 1)])
+    dense_q = np.concatenate(parts_q)
+    dense_q[index] = positions          # the samples themselves, unrounded
+    return np.concatenate(parts_t), dense_q, index, int(inserts.max()) + 1
+
+
 def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
-          gap_threshold=None, max_points=MAX_DTW_POINTS):
+          gap_threshold=None, max_points=MAX_DTW_POINTS, recorded_velocities=None,
+          replay_velocities=None):
     """Match a replay to its recording (module docstring).
 
     Parameters
@@ -179,6 +218,9 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
         Recorded samples further apart than this (s) enclose a gap: the recorded path is
         broken there, and the replay samples between the two samples' best matches (a bridge
         over the gap) are not compared.
+    recorded_velocities, replay_velocities : array_like, shape (N, n) / (M, n), optional
+        Where a stream skipped samples, its path is interpolated with these (else with
+        central differences) rather than along the chord.
 
     Returns
     -------
@@ -195,10 +237,8 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     coarse_r = np.union1d(_thinned(len(rt), max_points), np.concatenate([gaps, gaps + 1]))
     coarse_p = _thinned(len(pt), max_points)
     match = subsequence_dtw(rq[coarse_r], pq[coarse_p])
-    # Fine index pairs (recorded, replay) along the match, monotone in both.
-    pairs_r = np.repeat(coarse_r, 2)
-    pairs_p = coarse_p[match.ravel()]
-    first, last = int(pairs_p[0]), int(pairs_p[-1])
+    # The matched span of the replay: from the first recorded sample's run to the last's.
+    first, last = int(coarse_p[match[0, 0]]), int(coarse_p[match[-1, 1]])
     replay_index = np.arange(first, last + 1)
     stride_p = max(1, int(np.diff(coarse_p).max()))
 
@@ -218,11 +258,34 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     replay_index = replay_index[~bridged]
     window_r = WINDOW_STEPS * max(1, int(np.diff(coarse_r).max()))
     window_p = WINDOW_STEPS * stride_p
-    # Replay -> recording: the recorded sample each replay sample is matched near.
-    order = np.argsort(pairs_p, kind="stable")
-    centre_r = np.round(np.interp(replay_index, pairs_p[order], pairs_r[order])).astype(int)
-    deviation, recording_time, joint_gap, outside = _project(pq[replay_index], rq, rt,
-                                                             centre_r, window_r, broken)
+    # Each sample is projected onto the other's path, densified where that stream skipped.
+    velocity_r = None if recorded_velocities is None else finite_array(
+        recorded_velocities, "recorded velocities", shape=rq.shape)
+    velocity_p = None if replay_velocities is None else finite_array(
+        replay_velocities, "replay velocities", shape=pq.shape)
+    dense_rt, dense_rq, index_r, pieces_r = _densified(rt, rq, velocity_r, broken)
+    dense_broken = None if broken is None else np.diff(dense_rt) > gap_threshold
+    dense_pt, dense_pq, index_p, pieces_p = _densified(pt, pq, velocity_p, None)
+    # Replay -> recording: the recorded samples each replay sample is matched with are those
+    # whose runs hold its thinned neighbours (several, where the replay skipped samples or the
+    # recording is denser); the search covers them and a thinning stride either side.
+    ends_low, ends_high = match[:, 0], match[:, 1]
+    coarse = np.arange(len(coarse_p))
+    first_row = np.clip(np.searchsorted(ends_high, coarse, side="left"), 0, len(match) - 1)
+    last_row = np.maximum(np.clip(np.searchsorted(ends_low, coarse, side="right") - 1, 0,
+                                  len(match) - 1), first_row)
+    before = np.clip(np.searchsorted(coarse_p, replay_index, side="right") - 1, 0,
+                     len(coarse_p) - 1)
+    after = np.where(coarse_p[before] == replay_index, before,
+                     np.minimum(before + 1, len(coarse_p) - 1))
+    stride_r = max(1, int(np.diff(coarse_r).max()))
+    low = coarse_r[first_row[before]] - stride_r
+    high = coarse_r[last_row[after]] + stride_r
+    centre_r = np.clip((low + high) // 2, 0, len(rt) - 1)
+    half = max(window_r, int(((high - low) // 2 + 1).max()))
+    deviation, recording_time, joint_gap, outside = _project(
+        pq[replay_index], dense_rq, dense_rt, index_r[centre_r], half * pieces_r,
+        dense_broken)
     # Replay samples beyond the recording's ends (the end of an approach, the start of a stop
     # or of a bridge) play no recorded state: they are left out, and the recorded side below
     # still sees a replay that falls short of an end.
@@ -234,7 +297,8 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     # samples between on the interpolation of those.
     best = np.array([best_match(row) for row in range(len(coarse_r))], dtype=float)
     centre_p = np.round(np.interp(np.arange(len(rt)), coarse_r, best)).astype(int)
-    recorded_deviation, _, recorded_joint_gap, _ = _project(rq, pq, pt, centre_p, window_p)
+    recorded_deviation, _, recorded_joint_gap, _ = _project(
+        rq, dense_pq, dense_pt, index_p[centre_p], window_p * pieces_p)
     if deviation.max() >= recorded_deviation.max():
         worst = float(recording_time[int(np.argmax(deviation))])
     else:

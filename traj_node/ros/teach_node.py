@@ -675,14 +675,17 @@ def run_compare(args):
     from ..core.alignment import align
     from ..tools.recording_files import load_motion
 
-    names, recorded_t, recorded_q, gap_threshold = load_motion(args.recording)
-    replay_names, replay_t, replay_q, _ = load_motion(args.replay)
+    names, recorded_t, recorded_q, recorded_v, gap_threshold = load_motion(args.recording)
+    replay_names, replay_t, replay_q, replay_v, _ = load_motion(args.replay)
     missing = [j for j in names if j not in replay_names]
     if missing:
         raise InvalidInputError(
             f"'{args.replay}' has no joint '{missing[0]}' (it names {replay_names})")
-    replay_q = replay_q[:, [replay_names.index(j) for j in names]]
-    alignment = align(recorded_t, recorded_q, replay_t, replay_q, gap_threshold=gap_threshold)
+    columns = [replay_names.index(j) for j in names]
+    replay_q = replay_q[:, columns]
+    replay_v = None if replay_v is None else replay_v[:, columns]
+    alignment = align(recorded_t, recorded_q, replay_t, replay_q, gap_threshold=gap_threshold,
+                      recorded_velocities=recorded_v, replay_velocities=replay_v)
     worst = int(np.argmax(alignment.joint_deviation))
     played = alignment.span[1] - alignment.span[0]
     print(f"{PROG}: max deviation {alignment.joint_deviation.max():.4g} (joint "

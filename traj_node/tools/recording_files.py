@@ -228,23 +228,24 @@ def _is_number(text):
 
 
 def load_motion(path):
-    """``(joint_names, t (T,), positions (T, n), gap_threshold or None)`` of a motion file:
-    a recording, or the JSON/CSV output of ``traj-plan`` (t and the ``<joint>_pos``
-    columns)."""
+    """``(joint_names, t (T,), positions (T, n), velocities (T, n) or None, gap_threshold or
+    None)`` of a motion file: a recording, or the JSON/CSV output of ``traj-plan`` (t and the
+    ``<joint>_pos`` and ``<joint>_vel`` columns)."""
     if is_recording_file(path):
         recording = load_recording(path)
-        return recording.joint_names, recording.times, recording.positions, \
-            recording.gap_threshold
+        return (recording.joint_names, recording.times, recording.positions,
+                recording.velocities, recording.gap_threshold)
     text = _read_text(path, "motion file")
     source = f"motion file '{path}'"
-    stripped = text.lstrip()
-    if stripped.startswith("{"):
+    if text.lstrip().startswith("{"):
         import json
 
         try:
             data = json.loads(text)
+            velocities = data.get("velocities")
             return (list(data["joint_names"]), np.asarray(data["t"], dtype=float),
-                    np.asarray(data["positions"], dtype=float), None)
+                    np.asarray(data["positions"], dtype=float),
+                    None if velocities is None else np.asarray(velocities, dtype=float), None)
         except (ValueError, KeyError, TypeError) as error:
             raise InvalidInputError(
                 f"{source} is not traj-plan JSON output (t, joint_names, positions): "
@@ -258,7 +259,9 @@ def load_motion(path):
     if not names:
         raise InvalidInputError(f"{source} has no <joint>_pos column")
     positions = np.stack([table[f"{j}_pos"] for j in names], axis=1)
-    return names, np.asarray(table["t"], dtype=float), positions, None
+    velocities = (np.stack([table[f"{j}_vel"] for j in names], axis=1)
+                  if all(f"{j}_vel" in table.dtype.names for j in names) else None)
+    return names, np.asarray(table["t"], dtype=float), positions, velocities, None
 
 
 # -- traj-plan plan RECORDING ------------------------------------------------------------------
