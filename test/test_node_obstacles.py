@@ -23,6 +23,10 @@ URDF = os.path.join(ROOT, "urdf", "planar_2r_collision.urdf")
 SCENE = os.path.join(ROOT, "examples", "scene_planar_2r.yaml")
 JOINTS = ["alpha", "beta"]
 START, ACROSS, FOLDED = [-1.2, 0.6], [1.2, -0.6], [-1.2, 2.0]
+# Behind the block from every state of the motion START -> FOLDED (checked on 25 of its states
+# and on its neighbours 0.2 rad around), so a goal there collides whenever it is planned; from
+# mid-way through that motion the way to ACROSS passes the block.
+BEHIND = [0.6, -0.6]
 
 
 def collides(obstacle):
@@ -114,7 +118,7 @@ def test_a_colliding_goal_is_rejected_while_the_motion_goes_on(ros):
     ros.wait_state(running["goal_id"], "executing")
     ros.spin_for(0.1)
     moving = ros.last_positions()
-    refused = verdict(ros, ACROSS)
+    refused = verdict(ros, BEHIND)
     assert refused["state"] == "rejected"
     assert re.search(collides("block"), refused["reason"]), refused
     ros.wait_state(running["goal_id"], "succeeded", timeout=10)
