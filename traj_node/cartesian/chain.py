@@ -24,22 +24,9 @@ import numpy as np
 from ..core.errors import InvalidInputError
 from ..core.validation import finite_array
 from .kernel import ChainKernel
-from .poses import rotation_about_axis
+from .poses import origin_transform, rotation_about_axis
 
 REVOLUTE, PRISMATIC = "revolute", "prismatic"
-
-
-def _origin_transform(xyz, rpy):
-    """URDF origin: translation then fixed-axis roll-pitch-yaw, :math:`R_z(y) R_y(p) R_x(r)`."""
-    roll, pitch, yaw = rpy
-    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
-                              np.cos(yaw), np.sin(yaw))
-    T = np.eye(4)
-    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                 [-sp, cp * sr, cp * cr]]
-    T[:3, 3] = xyz
-    return T
 
 
 def _dh_transform(a, alpha, d, theta):
@@ -167,7 +154,7 @@ class KinematicChain:
             origin = joint.origin
             xyz = [0.0, 0.0, 0.0] if origin is None or origin.xyz is None else origin.xyz
             rpy = [0.0, 0.0, 0.0] if origin is None or origin.rpy is None else origin.rpy
-            fixed[-1] = fixed[-1] @ _origin_transform(xyz, rpy)
+            fixed[-1] = fixed[-1] @ origin_transform(xyz, rpy)
             if joint.type == "fixed":
                 continue
             if joint.type not in ("revolute", "continuous", "prismatic"):

@@ -29,6 +29,20 @@ from ..core.validation import finite_array
 ANGLE_EPSILON = 1e-12
 
 
+def origin_transform(xyz, rpy):
+    """URDF origin (4, 4): translation, then fixed-axis roll-pitch-yaw
+    :math:`R_z(y) R_y(p) R_x(r)`."""
+    roll, pitch, yaw = rpy
+    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
+                              np.cos(yaw), np.sin(yaw))
+    T = np.eye(4)
+    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                 [-sp, cp * sr, cp * cr]]
+    T[:3, 3] = xyz
+    return T
+
+
 def unit_quaternion(quaternion, field="orientation"):
     """A validated (4,) unit quaternion (x, y, z, w); a norm far from 1 is rejected."""
     q = finite_array(quaternion, field, shape=(4,))

@@ -31,28 +31,16 @@ import numpy as np
 
 from ..core.errors import InvalidInputError
 from ..core.validation import joint_names_list
+from ..cartesian.poses import origin_transform
 from . import geometry
 
 FIXED, REVOLUTE, PRISMATIC = "fixed", "revolute", "prismatic"
 
 
-def _origin_transform(xyz, rpy):
-    """URDF origin: translation, then fixed-axis roll-pitch-yaw :math:`R_z(y) R_y(p) R_x(r)`."""
-    roll, pitch, yaw = rpy
-    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
-                              np.cos(yaw), np.sin(yaw))
-    T = np.eye(4)
-    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                 [-sp, cp * sr, cp * cr]]
-    T[:3, 3] = xyz
-    return T
-
-
 def _pose_of(origin):
     xyz = [0.0, 0.0, 0.0] if origin is None or origin.xyz is None else origin.xyz
     rpy = [0.0, 0.0, 0.0] if origin is None or origin.rpy is None else origin.rpy
-    return _origin_transform(xyz, rpy)
+    return origin_transform(xyz, rpy)
 
 
 def read_urdf(urdf):

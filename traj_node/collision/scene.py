@@ -184,10 +184,10 @@ def pose_from_dict(data, field):
         T[:3, :3] = rotation_matrix(unit_quaternion(data["orientation"],
                                                     f"{field}.orientation"))
     elif data.get("rpy") is not None:
-        from .robot import _origin_transform
+        from ..cartesian.poses import origin_transform
 
         rpy = finite_array(data["rpy"], f"{field}.rpy", shape=(3,))
-        T[:3, :3] = _origin_transform([0.0, 0.0, 0.0], rpy)[:3, :3]
+        T[:3, :3] = origin_transform([0.0, 0.0, 0.0], rpy)[:3, :3]
     return T
 
 
