@@ -253,6 +253,11 @@ def test_cartesian_goals_planned_through_the_chain_or_rejected_with_the_reason(r
                    timeout=3, what="the stream to end at the second IK solution")
     positions = np.array([m.position for m in ros.setpoints[start:]])
     velocities = np.array([m.velocity for m in ros.setpoints[start:]])
+    # Each setpoint is stamped with the time it is for: steps within the limits over that time
+    # (one period, or whole periods after a skipped deadline).
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+                       for m in ros.setpoints[start:]])
     period = 1.0 / 200.0
-    assert (np.abs(np.diff(positions, axis=0)) <= 2.0 * period * 1.02 + 1e-9).all()
-    assert (np.abs(np.diff(velocities, axis=0)) <= 8.0 * period * 1.02 + 1e-9).all()
+    dt = np.maximum(np.round(np.diff(stamps) / period), 1.0)[:, None] * period
+    assert (np.abs(np.diff(positions, axis=0)) <= 2.0 * dt * 1.02 + 1e-9).all()
+    assert (np.abs(np.diff(velocities, axis=0)) <= 8.0 * dt * 1.02 + 1e-9).all()
