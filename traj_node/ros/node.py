@@ -1,7 +1,7 @@
 """The ROS 2 node ``traj_node``: waypoint goals in, a continuous setpoint stream out.
 
-Thin glue: callbacks convert the message (:mod:`.conversions`), hand it to the
-:class:`~.goal_runner.GoalRunner` (planning through the core), and publish what comes back.
+Thin glue: callbacks hand goals to the :class:`~.goal_runner.GoalRunner` (converted by
+:mod:`.conversions`, planned through the core), and the node publishes what comes back.
 The setpoint stream runs in its own thread (:mod:`.streamer`) on absolute deadlines; the
 runner's lock is the only state shared with the executor threads.
 
@@ -15,9 +15,10 @@ Threads and who owns what:
 - the **status thread** publishes the statuses and plans the runner hands it, off the
   streaming path, in the order they happened;
 - callbacks, spun by a :class:`~rclpy.executors.MultiThreadedExecutor` (:func:`make_executor`)
-  in three groups: ``intake`` (mutually exclusive): ``~/joint_goal`` and ``~/cartesian_goal``
-  are converted and handed to the intake, which takes microseconds, so that a burst of goals
-  is drained as fast as it arrives (subscriptions of depth :data:`GOAL_QUEUE_DEPTH`);
+  in two groups: ``intake`` (mutually exclusive): ``~/joint_goal`` and ``~/cartesian_goal``
+  are taken as raw bytes and handed to the intake (the planning thread converts them), which
+  takes microseconds, so that a burst of goals is drained as fast as it arrives
+  (subscriptions of depth :data:`GOAL_QUEUE_DEPTH`);
   ``control`` (reentrant): ``~/stop`` and ``~/pause`` only take the runner's lock for a
   moment, so they run at once whatever is being planned (a stop or pause cancels the plan in
   progress); resume plans in this group, serialised with the goals' plans by the runner;
