@@ -52,10 +52,9 @@ from ..core.errors import InfeasibleError, InvalidInputError, TrajectoryError
 from . import plan_jobs
 from .goal_state import ERROR, OK, WARN, Goal, GoalEvent, GoalState, GoalStatus
 from .plan_executor import InlineExecutor, PlanCancelled
-from .plan_jobs import POSITION_TOLERANCE, expand_trajectory  # noqa: F401 (re-exported)
+from .plan_jobs import POSITION_TOLERANCE
 
-__all__ = ["GoalRunner", "GoalStatus", "JointGoal", "OK", "WARN", "ERROR",
-           "expand_trajectory"]
+__all__ = ["GoalRunner", "GoalStatus", "JointGoal", "OK", "WARN", "ERROR"]
 
 # Planning attempts before a goal is rejected as "planning too slow" (the lead doubles each).
 MAX_PLAN_ATTEMPTS = 5
