@@ -29,6 +29,34 @@ from .poses import origin_transform, rotation_about_axis
 REVOLUTE, PRISMATIC = "revolute", "prismatic"
 
 
+def read_urdf(urdf):
+    """``(robot, directory)``: the parsed URDF (XML text or a file path) and the directory
+    relative mesh paths start from (the file's, or the working directory for XML text)."""
+    from urdf_parser_py import xml_reflection
+    from urdf_parser_py.urdf import URDF
+
+    text, directory = str(urdf), os.getcwd()
+    if not text.lstrip().startswith("<"):
+        if not os.path.isfile(text):
+            raise InvalidInputError(
+                f"robot.urdf is '{text}': neither URDF XML text nor an existing file")
+        directory = os.path.dirname(os.path.abspath(text))
+        with open(text, encoding="utf-8") as stream:
+            text = stream.read()
+    messages = []
+    previous = xml_reflection.core.on_error
+    # urdf_parser_py writes warnings for tags it does not know (gazebo, ros2_control)
+    # straight to stderr; they are harmless here, so collect them instead.
+    xml_reflection.core.on_error = messages.append
+    try:
+        robot = URDF.from_xml_string(text.encode("utf-8") if text.startswith("<?xml") else text)
+    except Exception as error:  # the parser raises bare exceptions on malformed XML
+        raise InvalidInputError(f"robot.urdf cannot be parsed: {error}") from error
+    finally:
+        xml_reflection.core.on_error = previous
+    return robot, directory
+
+
 def _dh_transform(a, alpha, d, theta):
     """Standard DH link transform :math:`R_z(\\theta) T_z(d) T_x(a) R_x(\\alpha)`."""
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
@@ -110,28 +138,7 @@ class KinematicChain:
     @classmethod
     def from_urdf(cls, urdf, base_link, tip_link):
         """The chain ``base_link`` → ``tip_link`` of a URDF (XML text or a file path)."""
-        from urdf_parser_py import xml_reflection
-        from urdf_parser_py.urdf import URDF
-
-        text = str(urdf)
-        if not text.lstrip().startswith("<"):
-            if not os.path.isfile(text):
-                raise InvalidInputError(
-                    f"robot.urdf is '{text}': neither URDF XML text nor an existing file")
-            with open(text, encoding="utf-8") as stream:
-                text = stream.read()
-        messages = []
-        previous = xml_reflection.core.on_error
-        # urdf_parser_py writes warnings for tags it does not know (gazebo, ros2_control)
-        # straight to stderr; they are harmless for kinematics, so collect them instead.
-        xml_reflection.core.on_error = messages.append
-        try:
-            robot = URDF.from_xml_string(text.encode("utf-8") if text.startswith("<?xml")
-                                         else text)
-        except Exception as error:  # the parser raises bare exceptions on malformed XML
-            raise InvalidInputError(f"robot.urdf cannot be parsed: {error}") from error
-        finally:
-            xml_reflection.core.on_error = previous
+        robot, _ = read_urdf(urdf)
         links = {link.name for link in robot.links}
         for field, name in (("base_link", base_link), ("tip_link", tip_link)):
             if name not in links:

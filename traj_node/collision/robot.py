@@ -31,6 +31,7 @@ import numpy as np
 
 from ..core.errors import InvalidInputError
 from ..core.validation import joint_names_list
+from ..cartesian.chain import read_urdf
 from ..cartesian.poses import origin_transform
 from . import geometry
 
@@ -41,33 +42,6 @@ def _pose_of(origin):
     xyz = [0.0, 0.0, 0.0] if origin is None or origin.xyz is None else origin.xyz
     rpy = [0.0, 0.0, 0.0] if origin is None or origin.rpy is None else origin.rpy
     return origin_transform(xyz, rpy)
-
-
-def read_urdf(urdf):
-    """``(robot, directory)``: the parsed URDF (XML text or a file path) and the directory
-    relative mesh paths start from (the file's, or the working directory for XML text)."""
-    from urdf_parser_py import xml_reflection
-    from urdf_parser_py.urdf import URDF
-
-    text, directory = str(urdf), os.getcwd()
-    if not text.lstrip().startswith("<"):
-        if not os.path.isfile(text):
-            raise InvalidInputError(
-                f"robot.urdf is '{text}': neither URDF XML text nor an existing file")
-        directory = os.path.dirname(os.path.abspath(text))
-        with open(text, encoding="utf-8") as stream:
-            text = stream.read()
-    messages = []
-    previous = xml_reflection.core.on_error
-    # urdf_parser_py writes warnings for tags it does not know straight to stderr.
-    xml_reflection.core.on_error = messages.append
-    try:
-        robot = URDF.from_xml_string(text.encode("utf-8") if text.startswith("<?xml") else text)
-    except Exception as error:  # the parser raises bare exceptions on malformed XML
-        raise InvalidInputError(f"robot.urdf cannot be parsed: {error}") from error
-    finally:
-        xml_reflection.core.on_error = previous
-    return robot, directory
 
 
 def resolve_mesh_path(filename, directory, link):
