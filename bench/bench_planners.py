@@ -144,6 +144,27 @@ def jtraj_peer():
     return peer, "jtraj formula in numpy (roboticstoolbox-python not installed)"
 
 
+def toppra_peer(positions, vmax, amax):
+    """Raw toppra on the same path as the ``topp`` method: a natural cubic spline through
+    ``positions`` (N, n) on its path parameter, velocity and acceleration bounds, 100 grid
+    points plus the waypoints, constant-acceleration parametrisation."""
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    from traj_node.core.topp import path_parameter
+
+    s = path_parameter(positions)
+    path = toppra.SplineInterpolator(s, positions, bc_type="natural")
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
+        toppra.constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
+    grid = np.union1d(np.linspace(0, 1, 100), s)
+    instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
+                                       parametrizer="ParametrizeConstAccel")
+    return instance.compute_trajectory(0, 0)
+
+
 def ppoly_of(trajectory):
     """scipy's PPoly of a Trajectory (same breaks and coefficients, descending powers)."""
     from scipy.interpolate import PPoly
@@ -193,14 +214,10 @@ def bench_targets(repeats, rng):
     """Every target row: ours, the peer, the ratio and whether the target is met."""
     print("## targets: ours against the peer on the same inputs, same process\n")
     import ruckig
-    import toppra
-    import toppra.algorithm
-    import toppra.constraint
     from scipy.interpolate import CubicSpline
 
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
-    from traj_node.core.topp import path_parameter
 
     n = TARGET_JOINTS
     names = [f"j{i}" for i in range(n)]
@@ -285,15 +302,7 @@ def bench_targets(repeats, rng):
         limits={"max_velocity": vmax, "max_acceleration": amax})
 
     def raw_toppra():
-        s = path_parameter(path_positions)
-        path = toppra.SplineInterpolator(s, path_positions, bc_type="natural")
-        constraints = [
-            toppra.constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
-            toppra.constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
-        grid = np.union1d(np.linspace(0, 1, 100), s)
-        instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
-                                           parametrizer="ParametrizeConstAccel")
-        return instance.compute_trajectory(0, 0)
+        return toppra_peer(path_positions, vmax, amax)
 
     row("topp 10x7: plan(request)", "toppra N=100 ConstAccel",
         paired(lambda: plan(topp_request), raw_toppra, max(5, repeats // 3)), 1.5)
@@ -366,13 +375,8 @@ def bench_topp(repeats, rng):
         return
     import logging
 
-    import toppra
-    import toppra.algorithm
-    import toppra.constraint
-
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
-    from traj_node.core.topp import path_parameter
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
     names = [f"j{i}" for i in range(N_JOINTS)]
@@ -382,15 +386,7 @@ def bench_topp(repeats, rng):
                                  limits={"max_velocity": vmax, "max_acceleration": amax})
 
     def raw():
-        s = path_parameter(positions)
-        path = toppra.SplineInterpolator(s, positions, bc_type="natural")
-        constraints = [
-            toppra.constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
-            toppra.constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
-        grid = np.union1d(np.linspace(0, 1, 100), s)
-        instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
-                                           parametrizer="ParametrizeConstAccel")
-        return instance.compute_trajectory(0, 0)
+        return toppra_peer(positions, vmax, amax)
 
     ours = median_time(lambda: plan(request), repeats)
     peer = median_time(raw, repeats)
