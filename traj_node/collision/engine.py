@@ -173,11 +173,12 @@ class Engine:
     def _transforms(self, q):
         return self.robot.element_transforms(np.atleast_2d(q))
 
-    def first_collision(self, q):
-        """``(sample index, Contact)`` of the first colliding configuration of ``q`` (T, n),
-        or None."""
+    def _collisions(self, q):
+        """``(sample index, pair, clearance)`` of each colliding configuration of ``q``
+        (T, n), in order: the first colliding pair found, pairs tried from the smallest
+        bound (the fcl distance only where the first pass cannot decide)."""
         if self.n_pairs == 0:
-            return None
+            return
         transforms = self._transforms(q)
         bounds = self.bounds(transforms)
         placed = {}
@@ -186,23 +187,21 @@ class Engine:
             for k in candidates[np.argsort(bounds[t, candidates])]:
                 clearance = self._clearance(transforms, t, k, placed)
                 if clearance <= 0:
-                    return int(t), self.pair_contact(k, clearance)
+                    yield int(t), k, clearance
+                    break
+
+    def first_collision(self, q):
+        """``(sample index, Contact)`` of the first colliding configuration of ``q`` (T, n),
+        or None."""
+        for t, k, clearance in self._collisions(q):
+            return t, self.pair_contact(k, clearance)
         return None
 
     def collision_mask(self, q):
         """(T,) True where configuration ``q[t]`` collides."""
         mask = np.zeros(len(np.atleast_2d(q)), dtype=bool)
-        if self.n_pairs == 0:
-            return mask
-        transforms = self._transforms(q)
-        bounds = self.bounds(transforms)
-        placed = {}
-        for t in np.flatnonzero((bounds <= 0).any(axis=1)):
-            candidates = np.flatnonzero(bounds[t] <= 0)
-            for k in candidates[np.argsort(bounds[t, candidates])]:
-                if self._clearance(transforms, t, k, placed) <= 0:
-                    mask[t] = True
-                    break
+        for t, _, _ in self._collisions(q):
+            mask[t] = True
         return mask
 
     def clearances(self, q, scaled=False, cap=np.inf):
