@@ -1,9 +1,13 @@
 """Packaging: the core stays free of ROS, and colcon builds the package as ament_python.
 
-The colcon test copies the package into a temporary workspace and builds it there with the
-venv as the ROS prefix (``AMENT_PREFIX_PATH=sys.prefix``), so it proves what a fresh
-``colcon build`` on a clone produces: the console scripts under ``lib/traj_node`` (where
+The colcon test copies the repository into a temporary workspace's ``src`` as a user clones
+it there. ``colcon list`` must find traj_node (ament_python) and traj_node_interfaces
+(ament_cmake), and not the control_msgs stand-in, which a ROS install provides. It then builds
+traj_node with the venv as the ROS prefix (``AMENT_PREFIX_PATH=sys.prefix``), so it proves what
+a fresh ``colcon build`` produces: the console scripts under ``lib/traj_node`` (where
 ``ros2 run`` looks), the ament index marker and ``share/traj_node/package.xml``.
+(traj_node_interfaces and the stand-in are built by ``./dev`` with the same colcon; the
+action and service tests use that build.)
 """
 
 import json
@@ -16,8 +20,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", "traj_node", "config",
-                 "msg_examples", "examples", "urdf", "README.md")
+REPOSITORY = ROOT.parent
+# What a clone holds besides the sources: the venv, git and build output stay out.
+NOT_CLONED = (".venv", ".git", "build", "install", "log", "__pycache__", "*.pyc",
+              "*.egg-info", ".pytest_cache")
 BUILD_TIMEOUT_S = 240
 
 
@@ -54,15 +60,8 @@ def colcon_workspace(tmp_path_factory):
     """``(workspace, env, list output)`` after ``colcon build`` of a copy of this package."""
     pytest.importorskip("colcon_core", reason="colcon is not installed in this environment")
     workspace = tmp_path_factory.mktemp("colcon_ws")
-    source = workspace / "src" / "traj_node"
-    source.mkdir(parents=True)
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
-    for name in PACKAGE_FILES:
-        path = ROOT / name
-        if path.is_dir():
-            shutil.copytree(path, source / name, ignore=ignore)
-        elif path.exists():
-            shutil.copy2(path, source / name)
+    shutil.copytree(REPOSITORY, workspace / "src" / "traj_node_repo",
+                    ignore=shutil.ignore_patterns(*NOT_CLONED))
     env = dict(os.environ, AMENT_PREFIX_PATH=sys.prefix, COLCON_HOME=str(workspace / ".colcon"))
     env.pop("COLCON_PREFIX_PATH", None)
     colcon = [str(Path(sys.executable).parent / "colcon")]
@@ -70,17 +69,25 @@ def colcon_workspace(tmp_path_factory):
         colcon = [shutil.which("colcon") or pytest.skip("no colcon executable")]
     listed = _run(colcon + ["list", "--base-paths", "src"], workspace, env)
     assert listed.returncode == 0, listed.stderr
-    built = _run(colcon + ["build", "--base-paths", "src", "--event-handlers",
-                           "console_direct-"], workspace, env)
+    built = _run(colcon + ["build", "--base-paths", "src", "--packages-select", "traj_node",
+                           "--event-handlers", "console_direct-"], workspace, env)
     assert built.returncode == 0, built.stdout[-3000:] + built.stderr[-3000:]
     return workspace, env, listed.stdout
 
 
-def test_colcon_identifies_an_ament_python_package(colcon_workspace):
+def test_colcon_finds_the_package_and_its_interfaces_but_not_the_stand_in(colcon_workspace):
     # catkin_pkg rejects a malformed package.xml (e.g. a bad maintainer e-mail) and colcon then
     # silently falls back to a plain python package: the type must be ros.ament_python.
     _, _, listed = colcon_workspace
-    assert listed.split() == ["traj_node", "src/traj_node", "(ros.ament_python)"], listed
+    rows = sorted(tuple(line.split()) for line in listed.splitlines() if line.strip())
+    assert rows == [
+        ("traj_node", "src/traj_node_repo/traj_node", "(ros.ament_python)"),
+        ("traj_node_interfaces", "src/traj_node_repo/traj_node_interfaces", "(ros.ament_cmake)"),
+    ], listed
+    # The stand-in is a well-formed package that colcon would build without its ignore marker.
+    assert (REPOSITORY / "standins" / "COLCON_IGNORE").is_file()
+    assert "<name>control_msgs</name>" in (
+        REPOSITORY / "standins" / "control_msgs" / "package.xml").read_text()
 
 
 def test_colcon_install_tree(colcon_workspace):
