@@ -14,8 +14,10 @@ from traj_node.core.request import MAX_GOAL_POINTS, MAX_MAGNITUDE, PlanRequest
 from traj_node.ros.conversions import (
     MAX_GOAL_POSITION,
     SetpointWriter,
+    joint_goal_from_bytes,
     joint_goal_from_msg,
     seconds_to_duration,
+    serialized_point_count,
     setpoint_from_msg,
     stamp_seconds,
     status_to_msg,
@@ -249,3 +251,36 @@ def test_status_message_carries_state_reason_and_duration():
     assert msg.level == bytes([2])
     assert status_values(msg) == {"goal_id": "7", "state": "rejected", "duration": "",
                                   "reason": "no start"}
+
+
+@pytest.mark.parametrize("frame, names, count", [
+    ("", [], 0), ("x", ["a"], 1), ("base_link", ["j1", "jj2", "j333"], 7),
+    ("abcd", ["\u00e9\u00e9e", "b"], 301)])
+def test_the_point_count_is_read_from_the_serialized_bytes(frame, names, count):
+    from rclpy.serialization import serialize_message
+
+    msg = JointTrajectory(joint_names=names)
+    msg.header.frame_id = frame
+    msg.points = [JointTrajectoryPoint(positions=[0.5] * len(names)) for _ in range(count)]
+    data = serialize_message(msg)
+    assert serialized_point_count(data) == count
+    assert serialized_point_count(data[:10]) is None  # cut inside the header: cannot say
+
+
+def test_an_oversize_goal_is_refused_from_its_bytes_before_deserializing():
+    from rclpy.serialization import serialize_message
+
+    msg = JointTrajectory(joint_names=["j1"], points=[JointTrajectoryPoint(positions=[0.1])])
+    data = bytearray(serialize_message(msg))
+    # Claim a million points in bytes that hold one: only the count can have been read. The
+    # count is at byte 32: encapsulation 4, stamp 8, frame_id 4 + 1 (padded to 20), one name
+    # 4 + 4 + 3 ("j1" and its NUL, padded to 32).
+    assert data[32:36] == (1).to_bytes(4, "little")
+    data[32:36] = (1_000_000).to_bytes(4, "little")
+    assert serialized_point_count(bytes(data)) == 1_000_000
+    with pytest.raises(InvalidInputError, match=re.escape(
+            "points has 1000000 points: at most max_goal_points = 10000")):
+        joint_goal_from_bytes(bytes(data), 10000)
+    goal = joint_goal_from_bytes(serialize_message(msg), 10000)  # the real message converts
+    assert list(goal.joint_names) == ["j1"]
+    assert_allclose(goal.positions, [[0.1]])

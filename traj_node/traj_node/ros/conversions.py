@@ -116,28 +116,12 @@ def joint_goal_from_msg(msg, max_points):
     if count == 0:
         raise InvalidInputError("points is empty: a goal needs at least one point")
     if count > max_points:
-        raise InvalidInputError(
-            f"points has {count} points: at most max_goal_points = {max_points}"
-        )
+        raise InvalidInputError(_too_many_points(count, max_points))
     _check_stamp(msg.header.stamp, "header.stamp")
-    positions, velocities, accelerations, times = [], [], [], []
-    for k, point in enumerate(msg.points):
-        p = _point_array(k, "positions", point.positions, names, MAX_GOAL_POSITION)
-        if p is None:
-            raise InvalidInputError(f"points[{k}].positions is empty: every point needs them")
-        positions.append(p)
-        velocities.append(_point_array(k, "velocities", point.velocities, names, MAX_MAGNITUDE))
-        accelerations.append(_point_array(k, "accelerations", point.accelerations, names,
-                                          MAX_MAGNITUDE))
-        _check_stamp(point.time_from_start, f"points[{k}].time_from_start",
-                     allow_negative=False)
-        times.append(stamp_seconds(point.time_from_start))
-        if times[-1] > MAX_MAGNITUDE:
-            raise InvalidInputError(
-                f"points[{k}].time_from_start is {times[-1]:.9g} s: must be <= "
-                f"{MAX_MAGNITUDE:.6g} s"
-            )
-    times = np.array(times)
+    points = _points_at_once(msg.points, len(names))
+    if points is None:  # something is wrong: the point by point checks say what, and where
+        points = _points_one_by_one(msg.points, names)
+    positions, velocities, accelerations, times = points
     if (times == 0).all():
         times = None
     else:
@@ -154,16 +138,117 @@ def joint_goal_from_msg(msg, max_points):
                 "times must be strictly increasing"
             )
     stamp = stamp_seconds(msg.header.stamp)
-    return JointGoal(tuple(names), np.array(positions), _all_or_none(velocities, "velocities"),
-                     _all_or_none(accelerations, "accelerations"), times, stamp or None)
+    return JointGoal(tuple(names), positions, velocities, accelerations, times, stamp or None)
+
+
+def _field_at_once(points, field, m, bound, required):
+    """(N, m) of every point's ``field``, None when no point gives it, or False when any
+    check fails (a length, a finite value, the bound): the caller then checks point by
+    point for the message."""
+    rows = [getattr(point, field) for point in points]
+    lengths = {len(row) for row in rows}
+    if lengths == {0} and not required:
+        return None
+    if lengths != {m}:
+        return False
+    array = np.array(rows, dtype=float)
+    if not np.isfinite(array).all() or (np.abs(array) > bound).any():
+        return False
+    return array
+
+
+def _points_at_once(points, m):
+    """``(positions, velocities, accelerations, times)`` of valid points, checked as whole
+    arrays (a 10 000-point goal in milliseconds, not seconds), or None when a check fails."""
+    fields = [_field_at_once(points, "positions", m, MAX_GOAL_POSITION, True),
+              _field_at_once(points, "velocities", m, MAX_MAGNITUDE, False),
+              _field_at_once(points, "accelerations", m, MAX_MAGNITUDE, False)]
+    if any(field is False for field in fields):
+        return None
+    stamps = np.array([(p.time_from_start.sec, p.time_from_start.nanosec) for p in points],
+                      dtype=np.int64)
+    if (stamps[:, 0] < 0).any() or (stamps[:, 1] >= NANOSECONDS_PER_SECOND).any():
+        return None
+    times = stamps[:, 0] + stamps[:, 1] * 1e-9
+    if (times > MAX_MAGNITUDE).any():
+        return None
+    return (*fields, times)
+
+
+def _points_one_by_one(points, names):
+    """What :func:`_points_at_once` returns, checking each point in turn so that the error
+    names the first bad point and field as the sender numbered them."""
+    positions, velocities, accelerations, times = [], [], [], []
+    for k, point in enumerate(points):
+        p = _point_array(k, "positions", point.positions, names, MAX_GOAL_POSITION)
+        if p is None:
+            raise InvalidInputError(f"points[{k}].positions is empty: every point needs them")
+        positions.append(p)
+        velocities.append(_point_array(k, "velocities", point.velocities, names, MAX_MAGNITUDE))
+        accelerations.append(_point_array(k, "accelerations", point.accelerations, names,
+                                          MAX_MAGNITUDE))
+        _check_stamp(point.time_from_start, f"points[{k}].time_from_start",
+                     allow_negative=False)
+        times.append(stamp_seconds(point.time_from_start))
+        if times[-1] > MAX_MAGNITUDE:
+            raise InvalidInputError(
+                f"points[{k}].time_from_start is {times[-1]:.9g} s: must be <= "
+                f"{MAX_MAGNITUDE:.6g} s"
+            )
+    return (np.array(positions), _all_or_none(velocities, "velocities"),
+            _all_or_none(accelerations, "accelerations"), np.array(times))
+
+
+def serialized_point_count(data):
+    """The number of points of a CDR-serialized JointTrajectory, read from its bytes without
+    deserializing it (rclpy builds a Python object per point: a 100 000-point message takes
+    seconds), or None when the bytes are too short to say.
+
+    Layout after the 4-byte encapsulation header (byte 1: 1 = little endian): header.stamp
+    (int32 sec, uint32 nanosec), header.frame_id (uint32 length with the NUL, then the bytes),
+    joint_names (uint32 count, then each string), points (uint32 count, ...); every uint32
+    is aligned to 4 bytes from the end of the encapsulation header.
+    """
+    data = bytes(data)
+    if len(data) < 4:
+        return None
+    order = "little" if data[1] & 1 else "big"
+    offset = 4 + 8  # encapsulation, stamp
+
+    def uint32():
+        nonlocal offset
+        offset += (-(offset - 4)) % 4
+        if offset + 4 > len(data):
+            raise IndexError
+        value = int.from_bytes(data[offset:offset + 4], order)
+        offset += 4
+        return value
+
+    try:
+        length = uint32()  # frame_id (``offset += uint32()`` would lose uint32's own advance)
+        offset += length
+        for _ in range(uint32()):  # joint_names
+            length = uint32()
+            offset += length
+        return uint32()
+    except IndexError:
+        return None
 
 
 def joint_goal_from_bytes(data, max_points):
     """:func:`joint_goal_from_msg` of a serialized JointTrajectory (a raw subscription's
-    bytes): the node takes goals raw and converts them on its planning thread."""
+    bytes): the node takes goals raw and converts them on its planning thread. A goal of more
+    than ``max_points`` points is refused from its bytes, before any deserialization."""
     from rclpy.serialization import deserialize_message
 
+    count = serialized_point_count(data)
+    if count is not None and count > max_points:
+        raise InvalidInputError(_too_many_points(count, max_points))
     return joint_goal_from_msg(deserialize_message(data, JointTrajectory), max_points)
+
+
+def _too_many_points(count, max_points):
+    return f"points has {count} points: at most max_goal_points = {max_points}"
 
 
 def poses_from_msg(msg):

@@ -121,7 +121,8 @@ class Demo:
                          if s["state"] in ("accepted", "rejected")]
             return found[0] if found else None
 
-        self.wait(verdict, 5.0, f"the verdict on {name}")
+        # The first goal also starts the planning worker: generous on a busy machine.
+        self.wait(verdict, 15.0, f"the verdict on {name}")
         status = verdict()
         print(f"traj-demo: {name}: goal {status['goal_id']} {status['state']}"
               + (f" ({float(status['duration']):.2f} s)" if status["duration"] else "")
@@ -152,8 +153,16 @@ class Demo:
                 marks.append(self.now())
                 status = self.send("joint_goal_retarget")
             self.wait_done(status)
-        time.sleep(0.3)  # a little of the hold setpoint at the end
+        # A little of the hold setpoint at the end: wait for the setpoints stamped 0.3 s after
+        # the last goal ended to arrive (a busy machine delivers them late; a fixed sleep would
+        # cut the recording short).
+        hold_until = self.now() + 0.3
+        self.wait(lambda: self._last_stamp() >= hold_until, 5.0, "the hold setpoints")
         return marks
+
+    def _last_stamp(self):
+        with self.lock:
+            return self.samples[-1][0] if self.samples else float("-inf")
 
     def now(self):
         return self.node.get_clock().now().nanoseconds * 1e-9
