@@ -41,6 +41,7 @@ then, else it succeeds. A pause before the switch pauses the newest scheduled go
 are preempted), so a resume drives the newer goal.
 """
 
+import collections
 import threading
 import time
 from dataclasses import dataclass
@@ -165,6 +166,8 @@ class GoalRunner:
         self.last_trajectory = None      # the latest plan (generator clock), for publishing
         self._epoch = 0                  # bumped by every change of what the generator plays
         self._plan_time_s = 0.0          # recent planning time (decaying maximum), s
+        # (time.monotonic() at the end, s taken) of the latest plans, for the diagnostics
+        self.plan_times = collections.deque(maxlen=256)
         self._planning_lock = threading.Lock()  # held by the one plan in progress, never by
         # stop/pause/step; it is always taken before self.lock, never while holding it
         self._plans = []                 # the Goals in the planner's hands
@@ -468,6 +471,7 @@ class GoalRunner:
             with self.lock:
                 # A decaying maximum: one slow plan raises the lead, fast ones lower it again.
                 self._plan_time_s = max(elapsed, 0.9 * self._plan_time_s)
+                self.plan_times.append((time.monotonic(), elapsed))
                 if self._cancelled(goal):
                     return goal.outcome or goal.status  # a stop or pause: never start it
                 if epoch != self._epoch:

@@ -51,7 +51,6 @@ from rclpy.executors import (
     SingleThreadedExecutor,
 )
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -59,7 +58,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import InvalidInputError, TrajectoryError
 from ..core.planner import method_function
-from . import parameters
+from . import parameters, qos
 from .conversions import (
     SetpointWriter,
     joint_goal_from_bytes,
@@ -68,17 +67,15 @@ from .conversions import (
     serialized_plan,
     status_to_msg,
 )
+from .diagnostics import Diagnostics
 from .goal_runner import ERROR, WARN, GoalRunner, GoalStatus
 from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .streamer import Streamer
 
-STATUS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-# Goals are kept until the intake takes them: a burst of 200 goals/s for 5 s fits.
-GOAL_QUEUE_DEPTH = 1000
-GOAL_QOS = QoSProfile(depth=GOAL_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE)
+# The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
+STATUS_QOS, GOAL_QOS, GOAL_QUEUE_DEPTH = qos.STATUS_QOS, qos.GOAL_QOS, qos.GOAL_QUEUE_DEPTH
 # One thread for the intake, one may plan a resume, one stays free for stop / pause /
 # joint_states (and an in-process simulated robot's short callbacks).
 EXECUTOR_THREADS = 3
@@ -154,18 +151,26 @@ class TrajNode(Node):
         self.obstacles = ObstacleTopic(self, self._apply_config)
 
         self.writer = SetpointWriter(self.config.setpoint_type, self.config.joint_names)
-        self.setpoint_pub = self.create_publisher(self.writer.message_type, "~/setpoint", 10)
-        self.trajectory_pub = self.create_publisher(JointTrajectory, "~/joint_trajectory", 10)
-        self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS)
+        overrides = qos.overrides()
+        self.setpoint_pub = self.create_publisher(self.writer.message_type, "~/setpoint",
+                                                  qos.SETPOINT_QOS,
+                                                  qos_overriding_options=overrides)
+        self.trajectory_pub = self.create_publisher(JointTrajectory, "~/joint_trajectory",
+                                                    qos.PLAN_QOS,
+                                                    qos_overriding_options=overrides)
+        self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS,
+                                                qos_overriding_options=overrides)
         # See the module docstring: goals are taken in by one group and planned by the planning
         # thread; stop and pause never wait for a plan.
         self.intake_group = MutuallyExclusiveCallbackGroup()
         self.control_group = ReentrantCallbackGroup()
         # Raw: the executor only copies the bytes; the planning thread converts them.
         self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, GOAL_QOS,
-                                 callback_group=self.intake_group, raw=True)
+                                 callback_group=self.intake_group, raw=True,
+                                 qos_overriding_options=overrides)
         self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal,
-                                 GOAL_QOS, callback_group=self.intake_group, raw=True)
+                                 GOAL_QOS, callback_group=self.intake_group, raw=True,
+                                 qos_overriding_options=overrides)
         self._start_measurement()
         self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
         self.create_service(SetBool, "~/pause", self._on_pause,
@@ -187,6 +192,9 @@ class TrajNode(Node):
             f"streaming {len(self.config.joint_names)} joints at {self.config.control_rate:g} Hz "
             f"as {self.config.setpoint_type} ({self.streamer.scheduling} scheduling); "
             f"method {self.config.method}")
+        # /diagnostics once a second (steady clock), in the group that never waits for a plan.
+        self.diagnostics = Diagnostics(self, lambda: self.config.diagnostics,
+                                       callback_group=self.control_group)
 
     def _warm_up(self):
         """Import the configured methods now: a first import (scipy, ruckig, toppra) during
@@ -335,9 +343,11 @@ class TrajNode(Node):
         lock. Readings are handled one at a time, in order."""
         self._measurement = Node(f"{self.get_name()}_measurement", context=self.context,
                                  namespace=self.get_namespace(),
-                                 start_parameter_services=False)
+                                 start_parameter_services=False,
+                                 parameter_overrides=qos.override_parameters(self))
         self._measurement.create_subscription(JointState, self.config.joint_states_topic,
-                                              self._on_joint_states, 10)
+                                              self._on_joint_states, qos.JOINT_STATES_QOS,
+                                              qos_overriding_options=qos.overrides())
         self._measurement_executor = SingleThreadedExecutor(context=self.context)
         self._measurement_executor.add_node(self._measurement)
         self._measuring = threading.Event()

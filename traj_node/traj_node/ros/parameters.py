@@ -22,6 +22,8 @@ from rclpy.parameter import Parameter
 from ..core.errors import InvalidInputError
 from ..core.planner import METHODS
 from ..core.request import Limits
+from . import cartesian_limits, joint_limits
+from .diagnostics import Thresholds
 from .urdf_limits import joint_limits_from_urdf
 
 SETPOINT_TYPES = ("joint_state", "joint_trajectory", "float64_multi_array")
@@ -43,9 +45,13 @@ PARAMETERS = {
                + ", ".join(sorted(METHODS)) + ").", False, {}),
     "timed_method": ("quintic", "Planner method for goals with time_from_start.", False, {}),
     "max_velocity": (DOUBLE_ARRAY, "Per-joint velocity limit (one value = every joint); "
-                     "overrides the URDF.", False, {}),
-    "max_acceleration": (DOUBLE_ARRAY, "Per-joint acceleration limit (required).", False, {}),
-    "max_jerk": (DOUBLE_ARRAY, "Per-joint jerk limit (required).", False, {}),
+                     "overrides joint_limits.* and the URDF.", False, {}),
+    "max_acceleration": (DOUBLE_ARRAY, "Per-joint acceleration limit (here or in "
+                         "joint_limits.*); overrides joint_limits.*.", False, {}),
+    "max_jerk": (DOUBLE_ARRAY, "Per-joint jerk limit (here or in joint_limits.*); overrides "
+                 "joint_limits.*.", False, {}),
+    "joint_limits_file": ("", "A joint_limits.yaml (ros2_control / MoveIt format); below the "
+                          "joint_limits.<joint>.* parameters, above the URDF.", False, {}),
     "velocity_scaling": (1.0, "Factor (0, 1] on max_velocity.", False,
                          {"floating_point_range": _range(0.0, 1.0)}),
     "acceleration_scaling": (1.0, "Factor (0, 1] on max_acceleration and max_jerk.", False,
@@ -83,12 +89,31 @@ PARAMETERS = {
     "planning_process": (True, "Plan in a worker process, so that planning never holds the "
                          "interpreter lock the setpoint stream needs (false: in the node's "
                          "process).", True, {}),
-    "max_linear_velocity": (0.25, "Cartesian goals: tip speed limit, m/s.", False,
+    # The node's Cartesian names are aliases of Pilz's (see cartesian_limits): unset here so
+    # that a value given under both names can be checked; the defaults apply in make_config.
+    "max_linear_velocity": (Parameter.Type.DOUBLE, "Cartesian goals: tip speed limit, m/s "
+                            "(default 0.25; alias of cartesian_limits.max_trans_vel).", False,
                             {"floating_point_range": _range(1e-6, 100.0)}),
-    "max_linear_acceleration": (1.0, "Cartesian goals: tip acceleration limit, m/s^2.", False,
+    "max_linear_acceleration": (Parameter.Type.DOUBLE, "Cartesian goals: tip acceleration "
+                                "limit, m/s^2 (default 1.0; alias of "
+                                "cartesian_limits.max_trans_acc).", False,
                                 {"floating_point_range": _range(1e-6, 1000.0)}),
-    "max_angular_velocity": (1.0, "Cartesian goals: tip angular speed limit, rad/s.", False,
-                             {"floating_point_range": _range(1e-6, 100.0)}),
+    "max_angular_velocity": (Parameter.Type.DOUBLE, "Cartesian goals: tip angular speed limit, "
+                             "rad/s (default 1.0; alias of cartesian_limits.max_rot_vel).",
+                             False, {"floating_point_range": _range(1e-6, 100.0)}),
+    "cartesian_limits.max_trans_vel": (Parameter.Type.DOUBLE, "Pilz name of "
+                                       "max_linear_velocity, m/s.", False,
+                                       {"floating_point_range": _range(1e-6, 100.0)}),
+    "cartesian_limits.max_trans_acc": (Parameter.Type.DOUBLE, "Pilz name of "
+                                       "max_linear_acceleration, m/s^2.", False,
+                                       {"floating_point_range": _range(1e-6, 1000.0)}),
+    "cartesian_limits.max_trans_dec": (Parameter.Type.DOUBLE, "Pilz's deceleration limit "
+                                       "(< 0), m/s^2: the linear acceleration limit is the "
+                                       "smaller of it (in magnitude) and max_trans_acc.", False,
+                                       {"floating_point_range": _range(-1000.0, -1e-6)}),
+    "cartesian_limits.max_rot_vel": (Parameter.Type.DOUBLE, "Pilz name of "
+                                     "max_angular_velocity, rad/s.", False,
+                                     {"floating_point_range": _range(1e-6, 100.0)}),
     "max_angular_acceleration": (4.0, "Cartesian goals: angular acceleration limit, rad/s^2.",
                                  False, {"floating_point_range": _range(1e-6, 1000.0)}),
     "blend_radius": (0.0, "Cartesian goals: corner blend radius, m.", False,
@@ -100,6 +125,21 @@ PARAMETERS = {
                    True, {}),
     "avoid_collisions": (False, "Plan untimed joint goals around the obstacles (method "
                          "collision_free); needs scene_file.", False, {}),
+    "diagnostics.min_rate_fraction": (0.95, "/diagnostics: WARN when the stream's rate over "
+                                      "the last second is below this fraction of "
+                                      "control_rate.", False,
+                                      {"floating_point_range": _range(0.0, 1.0)}),
+    "diagnostics.max_lateness_periods": (0.5, "/diagnostics: WARN when a setpoint was later "
+                                         "than this many control periods.", False,
+                                         {"floating_point_range": _range(0.0, 1e3)}),
+    "diagnostics.stall_time": (0.25, "/diagnostics: ERROR when no setpoint was streamed for "
+                               "this long, s.", False,
+                               {"floating_point_range": _range(1e-3, 60.0)}),
+    "diagnostics.max_planning_time": (0.5, "/diagnostics: WARN when a plan took longer, s.",
+                                      False, {"floating_point_range": _range(1e-3, 600.0)}),
+    "diagnostics.max_joint_states_age": (0.5, "/diagnostics: WARN when the last joint_states "
+                                         "reading is older, s.", False,
+                                         {"floating_point_range": _range(1e-3, 600.0)}),
 }
 
 
@@ -134,6 +174,7 @@ class NodeConfig:
     # planning worker) or None; see traj_node.ros.obstacles.
     scene: object = None
     avoid_collisions: bool = False
+    diagnostics: Thresholds = Thresholds()
 
     @property
     def period_s(self):
@@ -141,16 +182,25 @@ class NodeConfig:
 
 
 def declare(node):
-    """Declare every parameter of :data:`PARAMETERS` on ``node``."""
+    """Declare every parameter of :data:`PARAMETERS` on ``node``, and the
+    ``joint_limits.<joint>.*`` of each of its ``joint_names`` (:mod:`.joint_limits`)."""
     for name, (default, description, read_only, extra) in PARAMETERS.items():
         descriptor = ParameterDescriptor(description=description, read_only=read_only, **extra)
         node.declare_parameter(name, default, descriptor)
+    joint_limits.declare(node, _joint_names(node))
+
+
+def _joint_names(node):
+    try:
+        return list(node.get_parameter("joint_names").value or [])
+    except ParameterUninitializedException:
+        return []
 
 
 def values(node):
     """``{name: value}`` of the declared parameters (None when not set)."""
     result = {}
-    for name in PARAMETERS:
+    for name in list(PARAMETERS) + joint_limits.parameter_names(_joint_names(node)):
         try:
             result[name] = node.get_parameter(name).value
         except ParameterUninitializedException:
@@ -183,8 +233,10 @@ def _choice(value, name, choices):
 def make_config(params):
     """A checked :class:`NodeConfig` from ``{name: value}``; InvalidInputError with the reason.
 
-    Velocity and position limits come from ``robot_description`` when given; the
-    ``max_velocity`` parameter overrides the URDF velocity.
+    Joint limits come from the node's ``max_*`` parameters, then ``joint_limits.*``
+    parameters, then ``joint_limits_file``, then ``robot_description``
+    (:mod:`.joint_limits`); Cartesian limits under Pilz's names or the node's
+    (:mod:`.cartesian_limits`).
     """
     names = list(params["joint_names"] or [])
     if not names:
@@ -200,21 +252,22 @@ def make_config(params):
         if not 0.0 < params[name] <= 1.0:
             raise InvalidInputError(f"{name} is {params[name]}: must be in (0, 1]")
 
-    urdf_velocity = None
-    position_limits = np.tile([-np.inf, np.inf], (len(names), 1))
+    urdf = None
     if params["robot_description"]:
-        urdf_velocity, position_limits = joint_limits_from_urdf(params["robot_description"], names)
-    velocity = _joint_array(params["max_velocity"], "max_velocity", names)
-    if velocity is None and urdf_velocity is not None and np.isfinite(urdf_velocity).all():
-        velocity = urdf_velocity
-    arrays = {"max_velocity": velocity}
-    for name in ("max_acceleration", "max_jerk"):
-        arrays[name] = _joint_array(params[name], name, names)
+        urdf = joint_limits_from_urdf(params["robot_description"], names)
+    explicit = {name: _joint_array(params[name], name, names)
+                for name in ("max_velocity", "max_acceleration", "max_jerk")}
+    file_limits = (joint_limits.load_file(params["joint_limits_file"])
+                   if params.get("joint_limits_file") else None)
+    arrays, position_limits, _ = joint_limits.resolve(
+        names, explicit, joint_limits.from_parameters(params, names), file_limits, urdf)
     for name, array in arrays.items():
         if array is None:
-            source = " (or a <limit velocity> in robot_description)" if name == "max_velocity" \
-                else ""
-            raise InvalidInputError(f"{name} is not set{source}: the online generator needs it")
+            urdf_too = ", or a <limit velocity> in robot_description" \
+                if name == "max_velocity" else ""
+            raise InvalidInputError(
+                f"{name} is not set (the {name} parameter, joint_limits.<joint>.{name}, "
+                f"joint_limits_file{urdf_too}): the online generator needs it")
     limits = Limits.create(names, **arrays, scaling_velocity=params["velocity_scaling"],
                            scaling_acceleration=params["acceleration_scaling"])
     initial = _joint_array(params["initial_positions"], "initial_positions", names)
@@ -246,13 +299,15 @@ def make_config(params):
         max_resync_distance=float(params["max_resync_distance"]),
         planning_process=bool(params["planning_process"]),
         realtime_priority=int(params["realtime_priority"]),
-        cartesian_limits={key: float(params[key]) for key in (
-            "max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
-            "max_angular_acceleration")},
+        cartesian_limits=cartesian_limits.resolve(params),
         blend_radius=float(params["blend_radius"]),
         cartesian_time_law=params["cartesian_time_law"],
         scene=scene,
         avoid_collisions=bool(params.get("avoid_collisions")),
+        diagnostics=Thresholds(**{
+            field: float(params[f"diagnostics.{field}"])
+            for field in Thresholds.__dataclass_fields__
+            if params.get(f"diagnostics.{field}") is not None}),
     )
 
 

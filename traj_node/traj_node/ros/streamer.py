@@ -47,6 +47,7 @@ class Streamer:
         self.ticks = 0
         self.overruns = 0
         self.max_lateness_s = 0.0
+        self.window_max_lateness_s = 0.0  # since the last take_window_lateness()
         self.deadline = None
         self.periods = 1
         self._stop = threading.Event()
@@ -66,6 +67,11 @@ class Streamer:
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout)
+
+    def take_window_lateness(self):
+        """The worst lateness (s) since the previous call, and start a new window."""
+        worst, self.window_max_lateness_s = self.window_max_lateness_s, 0.0
+        return worst
 
     @property
     def running(self):
@@ -96,6 +102,7 @@ class Streamer:
             else:
                 lateness = -delay
                 self.max_lateness_s = max(self.max_lateness_s, lateness)
+                self.window_max_lateness_s = max(self.window_max_lateness_s, lateness)
                 if lateness > period:
                     skipped = math.floor(lateness / period)
                     self.overruns += skipped

@@ -1,0 +1,69 @@
+"""Cartesian limits under the names of MoveIt's Pilz planner, mapped onto the node's own.
+
+==================================  ===============================  =========
+Pilz (``cartesian_limits.*``)       the node's name (an alias)       default
+==================================  ===============================  =========
+``max_trans_vel``                   ``max_linear_velocity``          0.25 m/s
+``max_trans_acc``                   ``max_linear_acceleration``      1.0 m/s²
+``max_trans_dec`` (< 0, as Pilz)    (none)                           (none)
+``max_rot_vel``                     ``max_angular_velocity``         1.0 rad/s
+(none)                              ``max_angular_acceleration``     4.0 rad/s²
+==================================  ===============================  =========
+
+A limit set under both names must have the same value under both. The Cartesian time laws are
+symmetric (they accelerate and brake alike), so with ``max_trans_dec`` the linear acceleration
+limit is the smaller of ``max_trans_acc`` and ``|max_trans_dec|``. Pure Python.
+"""
+
+import math
+
+from ..core.errors import InvalidInputError
+
+PILZ_PREFIX = "cartesian_limits."
+# Pilz name -> the node's name
+PILZ_NAMES = {
+    "cartesian_limits.max_trans_vel": "max_linear_velocity",
+    "cartesian_limits.max_trans_acc": "max_linear_acceleration",
+    "cartesian_limits.max_rot_vel": "max_angular_velocity",
+}
+DECELERATION = "cartesian_limits.max_trans_dec"
+DEFAULTS = {
+    "max_linear_velocity": 0.25,
+    "max_linear_acceleration": 1.0,
+    "max_angular_velocity": 1.0,
+    "max_angular_acceleration": 4.0,
+}
+
+
+def _positive(value, name):
+    if not (math.isfinite(value) and value > 0):
+        raise InvalidInputError(f"{name} is {value:g}: must be > 0")
+    return float(value)
+
+
+def resolve(params):
+    """``{max_linear_velocity, max_linear_acceleration, max_angular_velocity,
+    max_angular_acceleration}`` (floats) from ``params`` (``{name: value}``, None = not set)
+    by the table of the module docstring; InvalidInputError naming the parameter."""
+    limits = {}
+    for ours, default in DEFAULTS.items():
+        pilz = next((p for p, o in PILZ_NAMES.items() if o == ours), None)
+        mine = params.get(ours)
+        theirs = params.get(pilz) if pilz else None
+        if mine is not None and theirs is not None and float(mine) != float(theirs):
+            raise InvalidInputError(
+                f"{pilz} = {float(theirs):g} and its alias {ours} = {float(mine):g} differ: "
+                "set one of them (or both to the same value)")
+        value = theirs if theirs is not None else mine
+        limits[ours] = _positive(float(default if value is None else value),
+                                 pilz if theirs is not None else ours)
+    deceleration = params.get(DECELERATION)
+    if deceleration is not None:
+        deceleration = float(deceleration)
+        if not (math.isfinite(deceleration) and deceleration < 0):
+            raise InvalidInputError(
+                f"{DECELERATION} is {deceleration:g}: must be < 0 (a deceleration, as in "
+                "Pilz's cartesian_limits.yaml)")
+        limits["max_linear_acceleration"] = min(limits["max_linear_acceleration"],
+                                                -deceleration)
+    return limits
