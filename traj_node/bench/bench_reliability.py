@@ -7,7 +7,8 @@ publication sequence number) and every status; this process is the driver: it se
 calls ~/stop and ~/pause, publishes joint_states where a scenario fakes the robot, signals the
 node and samples its memory. With ``--robot process`` (the default) a simulated robot
 (``traj_node sim``) runs in a third process and publishes joint_states; ``--robot node`` uses
-the node's own ``simulate`` parameter instead (in-process; see the README row for its cost).
+the node's own ``simulate`` parameter instead (in-process: its callbacks share the node's
+process and interpreter lock).
 
 Scenarios (``--scenarios``, groups or single names):
 

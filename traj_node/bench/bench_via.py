@@ -2,7 +2,7 @@
 against topp (velocity/acceleration only, no jerk) and against a multi-start reference.
 
 Seeded suites of random 6-DoF, 5-waypoint paths; limits per joint v in [1, 2], a in [2, 6],
-j in [10, 40] (the issue's suite). Suites:
+j in [10, 40] (the suite of the via target). Suites:
 
 - ``box``: waypoints uniform in [-2, 2]^6 (many direction reversals: a joint that reverses at a
   via must nearly stop there, so the saving over stopping is small);
@@ -10,7 +10,7 @@ j in [10, 40] (the issue's suite). Suites:
 - ``box1``, ``box0.5``, ``box0.25``: the box scaled to [-1, 1]^6, [-0.5, 0.5]^6 and
   [-0.25, 0.25]^6 (short segments, where the time spent stopping is a larger share).
 
-The issue gives no waypoint distribution; it calibrates its suite instead: topp "on such a
+The target gives no waypoint distribution; it calibrates its suite instead: topp "on such a
 suite is about 0.75x stop-at-every-waypoint". The last line names the suite whose topp / stop
 is nearest that figure and the target's verdict there; every suite's verdict is printed too.
 
@@ -18,7 +18,7 @@ Columns: mean (min, max) of ruckig-via / stop-at-every-via, the mean of topp / s
 ruckig-via / topp, planning time of plan_ruckig (mean, max; wall clock, so a loaded machine
 shows it), and with ``--reference R`` the best of R seeded random restarts of the same
 search (how far the default search is from what more search finds). Targets per suite: the
-issue's ratio and 100 ms, planning within 20 ms, and (20 paths) a mean ratio no worse than
+target ratio and 100 ms, planning within 20 ms, and (20 paths) a mean ratio no worse than
 before the search's one-joint bound (RATIOS_BEFORE).
 Run: python bench/bench_via.py [paths per suite] [--reference R] [--budget S]
 (``--budget 0``: the initial guess alone.) One plan before the timings warms up the imports,
@@ -47,8 +47,8 @@ TARGET_RATIO, TARGET_MS = 0.82, 100.0
 PLANNING_MS = 20.0
 RATIOS_BEFORE = {"box": 0.865, "walk": 0.757, "box1": 0.808, "box0.5": 0.763, "box0.25": 0.742}
 SAME_RATIO_SLACK = 0.002
-# The issue's calibration of its suite: topp / stop-at-every-waypoint "about 0.75".
-ISSUE_TOPP_RATIO = 0.75
+# The target's calibration of its suite: topp / stop-at-every-waypoint "about 0.75".
+CALIBRATION_TOPP_RATIO = 0.75
 
 
 def suite(kind, count, seed=2024, half_width=2.0):
@@ -147,9 +147,9 @@ if __name__ == "__main__":
           f"{'via/topp':>9} {'reference':>9} {'mean ms':>8} {'max ms':>8}   targets")
     warm_up()
     results = {name: run(name, args.count, args.reference, args.budget) for name in args.suites}
-    name = min(results, key=lambda n: abs(results[n][0] - ISSUE_TOPP_RATIO))
+    name = min(results, key=lambda n: abs(results[n][0] - CALIBRATION_TOPP_RATIO))
     topp_stop, ratio, worst = results[name]
     met = ratio <= TARGET_RATIO and worst <= TARGET_MS
-    print(f"suite nearest the issue's calibration (topp/stop ~ {ISSUE_TOPP_RATIO}): {name} "
+    print(f"suite nearest the target's calibration (topp/stop ~ {CALIBRATION_TOPP_RATIO}): {name} "
           f"(topp/stop {topp_stop:.3f}): via/stop {ratio:.3f}, max {worst:.1f} ms: "
           f"targets {'met' if met else 'NOT met'}")

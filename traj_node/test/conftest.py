@@ -1,7 +1,7 @@
 """Shared test helpers: an rclpy Context per node test, spin-until-condition waits, and the
 URDF kinematic-chain fixtures of the Cartesian tests.
 
-A random ROS_DOMAIN_ID per test session (set before any rclpy init) and localhost-only
+A random ROS_DOMAIN_ID per test run (set before any rclpy init) and localhost-only
 discovery keep parallel runs from talking to each other.
 """
 

@@ -358,8 +358,8 @@ def test_the_recording_modules_do_not_import_rclpy():
 
 
 def test_the_example_recording_plans_and_the_figure_script_runs(tmp_path, capsys):
-    """examples/recording_sine.yaml is what the README's figure script writes; traj-plan
-    plans it, and the script draws the picture (here into tmp_path)."""
+    """examples/recording_sine.yaml is what the figure script of docs/recording.md writes;
+    traj-plan plans it, and the script draws the picture (here into tmp_path)."""
     import os
 
     from traj_node.tools.cli import main as traj_plan

@@ -187,9 +187,9 @@ def test_via_points_are_passed_exactly_without_stopping_and_within_limits():
         assert trajectory.duration < stopping.duration
 
 
-def test_optimised_vias_meet_the_issue_target_on_its_calibrated_suite():
+def test_optimised_vias_meet_the_target_on_its_calibrated_suite():
     """Target: mean duration <= 0.82x stopping at every via on random 6-DoF 5-waypoint paths
-    (v 1-2, a 2-6, j 10-40). The issue names no waypoint distribution but calibrates its suite
+    (v 1-2, a 2-6, j 10-40). The target names no waypoint distribution but calibrates its suite
     by topp ~ 0.75x stop; waypoints uniform in [-0.25, 0.25]^6 give 0.745x (bench_via.py).
     A budget the search never reaches makes the result independent of the machine's load."""
     rng = np.random.default_rng(3)

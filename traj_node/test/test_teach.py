@@ -241,7 +241,7 @@ def test_timed_request_of_an_untimed_file_is_rejected(tmp_path):
 
 # -- traj-teach against ROS (own Context per test, see conftest.RosHarness) -----------------
 def teach_command(*args):
-    """``python -m traj_node.ros.teach_node ARGS`` inheriting this session's ROS domain."""
+    """``python -m traj_node.ros.teach_node ARGS`` inheriting this test run's ROS domain."""
     return [sys.executable, "-m", "traj_node.ros.teach_node", *args]
 
 

@@ -2,7 +2,7 @@
 
 Plain objects with fields grouped by meaning (in the manner of ruckig's InputParameter), all
 validated on construction so a method never sees NaN, wrong lengths or unsorted times.
-:meth:`PlanRequest.from_dict` reads the request schema (the CLI's YAML/JSON, see README).
+:meth:`PlanRequest.from_dict` reads the request schema (the CLI's YAML/JSON, see docs/core.md).
 """
 
 import math

@@ -404,7 +404,7 @@ def run_play_recording(args):
 
 # -- record ------------------------------------------------------------------------------------
 def _read_commands(commands):
-    """Stdin thread: every line is a record command; end of input ends the session."""
+    """Stdin thread: every line is a record command; end of input ends the recording."""
     for _ in sys.stdin:
         commands.put("record")
     commands.put("end")
@@ -421,18 +421,18 @@ def run_record(args):
     if wanted is not None:
         TeachRecorder(wanted, **settings)   # validate the settings before any ROS work
     ros = _Ros("traj_teach_record")
-    session = {"recorder": None, "warned": set()}
+    taught = {"recorder": None, "warned": set()}
 
     def on_joint_state(msg):
         names = list(msg.name)
-        if session["recorder"] is None:
-            session["recorder"] = TeachRecorder(wanted or names, **settings)
-        recorder = session["recorder"]
+        if taught["recorder"] is None:
+            taught["recorder"] = TeachRecorder(wanted or names, **settings)
+        recorder = taught["recorder"]
         missing = [j for j in recorder.joint_names if j not in names]
         if missing or len(msg.position) != len(names):
             reason = f"missing joints {missing}" if missing else "positions/names mismatch"
-            if reason not in session["warned"]:
-                session["warned"].add(reason)
+            if reason not in taught["warned"]:
+                taught["warned"].add(reason)
                 ros.node.get_logger().warning(f"joint state skipped: {reason}")
             return
         index = [names.index(j) for j in recorder.joint_names]
@@ -462,19 +462,19 @@ def run_record(args):
                 continue
             if command == "end":
                 break
-            if session["recorder"] is None:
+            if taught["recorder"] is None:
                 print(f"{PROG}: no joint state on {args.joint_states_topic} yet")
                 continue
             try:
-                session["recorder"].record()
-                _report(session["recorder"], "manual")
+                taught["recorder"].record()
+                _report(taught["recorder"], "manual")
             except TrajectoryError as error:
                 print(f"{PROG}: {error}")
     except KeyboardInterrupt:
         pass
     finally:
         ros.close()
-    recorder = session["recorder"]
+    recorder = taught["recorder"]
     if recorder is None or not recorder.poses:
         print(f"{PROG}: no pose recorded; {args.out} not written", file=sys.stderr)
         return 1

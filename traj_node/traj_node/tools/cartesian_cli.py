@@ -1,6 +1,6 @@
 """``traj-plan cartesian REQUEST.yaml``: a Cartesian request planned through a URDF chain.
 
-Request (README, "Cartesian planning")::
+Request (docs/cartesian.md)::
 
     robot: {urdf: arm.urdf, base_link: base_link, tip_link: tool0}  # path (relative to the
                                                                     # request file) or XML text

@@ -1,6 +1,6 @@
 """``traj-plan``: plan a trajectory offline from a request file and print its samples.
 
-Usage (the request schema: README, "Offline planning")::
+Usage (the request schema: docs/core.md, "Offline planning")::
 
     traj-plan plan REQUEST.yaml [--times T1,T2,...| --dt DT] [--format json|csv]
                                 [--plot OUT.png] [--stretch]
@@ -32,7 +32,7 @@ Reusable pieces (for the Cartesian subcommand and scripts):
   unreadable, invalid YAML/JSON or not a mapping.
 - ``sample_times(trajectory, times, dt) -> np.ndarray``: (T,) sample times: ``times`` when given,
   else every ``dt`` (default as above) from start to end.
-- ``trajectory_result(trajectory, t) -> dict``: the SPEC JSON fields (from
+- ``trajectory_result(trajectory, t) -> dict``: the output's JSON fields (from
   :mod:`traj_node.tools.output`).
 - ``write_result(result, fmt, stream)``: ``fmt`` 'json' or 'csv' (column order in
   :mod:`traj_node.tools.output`).

@@ -7,7 +7,7 @@ recorded, so no inverse kinematics is needed.
 
 :class:`TeachRecorder` is fed a stream of joint states (``add_state``) and stores a pose on
 command (``record``) or, in ``auto`` mode, whenever the arm has been held still long enough at
-a pose far enough from the last one. The taught poses become a ``traj-plan`` request (README,
+a pose far enough from the last one. The taught poses become a ``traj-plan`` request (docs/core.md,
 :meth:`TeachRecorder.to_request`, :meth:`TeachRecorder.save`) or a
 ``trajectory_msgs/JointTrajectory`` goal for the node (:func:`joint_trajectory_dict`), and
 :func:`playback` plans a taught file offline through :func:`traj_node.core.plan`.
