@@ -32,6 +32,8 @@ setup(
             "traj-send = traj_node.ros.send:main",
             "traj-demo = traj_node.tools.demo:main",
             "traj-teach = traj_node.ros.teach_node:main",
+            # The simulated robot alone (also `traj_node sim`): `ros2 run traj_node sim`.
+            "sim = traj_node.ros.sim:main",
         ],
     },
 )

@@ -198,6 +198,13 @@ class GoalRunner:
     def moving(self):
         return self.generator is not None and self.generator.working
 
+    @property
+    def idle(self):
+        """Between goals: nothing moves, is scheduled, planned, or waits in the intake."""
+        with self.lock:
+            return not (self.moving or self.scheduled or self._plans or self._intake
+                        or self._parsing)
+
     def _fire(self, goal, event, reason="", duration=None):
         """Apply ``event`` to ``goal`` and emit its status, if the transition has one."""
         status = goal.fire(event, reason, duration)

@@ -72,6 +72,7 @@ from .goal_runner import ERROR, WARN, GoalRunner, GoalStatus
 from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
+from .robot_description import RobotDescriptionTopic
 from .streamer import Streamer
 
 # The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
@@ -132,7 +133,8 @@ class TrajNode(Node):
         super().__init__(node_name, **kwargs)
         parameters.declare(self)
         self.config = parameters.make_config(parameters.values(self))
-        self.add_on_set_parameters_callback(parameters.on_set_callback(self, self._apply_config))
+        self.add_on_set_parameters_callback(parameters.on_set_callback(
+            self, self._apply_config, lambda: self._description_overrides()))
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
         self._plan_lock = threading.Lock()
         self._latest_plan = None  # (trajectory, clock offset) waiting to be published
@@ -149,6 +151,11 @@ class TrajNode(Node):
         self._warm_up()
         # ~/obstacles (MarkerArray) changes the collision scene of the plans to come.
         self.obstacles = ObstacleTopic(self, self._apply_config)
+        self.intake_group = MutuallyExclusiveCallbackGroup()
+        self.control_group = ReentrantCallbackGroup()
+        # robot_description (topic): a new model, applied between goals.
+        self.robot_description = RobotDescriptionTopic(
+            self, self._apply_config, self._outbox.put, callback_group=self.control_group)
 
         self.writer = SetpointWriter(self.config.setpoint_type, self.config.joint_names)
         overrides = qos.overrides()
@@ -160,10 +167,8 @@ class TrajNode(Node):
                                                     qos_overriding_options=overrides)
         self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS,
                                                 qos_overriding_options=overrides)
-        # See the module docstring: goals are taken in by one group and planned by the planning
-        # thread; stop and pause never wait for a plan.
-        self.intake_group = MutuallyExclusiveCallbackGroup()
-        self.control_group = ReentrantCallbackGroup()
+        # See the module docstring: goals are taken in by one group (intake_group) and planned
+        # by the planning thread; stop and pause (control_group) never wait for a plan.
         # Raw: the executor only copies the bytes; the planning thread converts them.
         self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, GOAL_QOS,
                                  callback_group=self.intake_group, raw=True,
@@ -218,6 +223,10 @@ class TrajNode(Node):
                 self.get_logger().error(f"cartesian goals unavailable: {error}")
 
     # -- parameters -------------------------------------------------------------------------
+    def _description_overrides(self):
+        topic = getattr(self, "robot_description", None)  # None while __init__ declares
+        return {} if topic is None else topic.overrides()
+
     def _apply_config(self, config):
         if hasattr(self, "obstacles"):  # keep the obstacles the markers changed
             config = self.obstacles.configured(config)

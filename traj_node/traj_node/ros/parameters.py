@@ -311,13 +311,18 @@ def make_config(params):
     )
 
 
-def on_set_callback(node, apply):
+def on_set_callback(node, apply, overrides=dict):
     """A set-parameters callback: the new values must make a valid config, then ``apply(config)``.
 
-    Returns SetParametersResult(successful=False, reason=...) with the config error otherwise.
+    ``overrides()`` returns values that replace the parameters' (e.g. the robot_description
+    topic's). Returns SetParametersResult(successful=False, reason=...) with the config error
+    otherwise.
     """
     def callback(changed):
+        if all(p.name.startswith("qos_overrides.") for p in changed):
+            return SetParametersResult(successful=True)  # read by rclpy, not by the config
         params = values(node)
+        params.update(overrides())
         params.update({p.name: p.value for p in changed})
         try:
             config = make_config(params)
