@@ -19,7 +19,7 @@ ruckig-via / topp, planning time of plan_ruckig (mean, max; wall clock, so a loa
 shows it), and with ``--reference R`` the best of R seeded random restarts of the same
 search (how far the default search is from what more search finds). Targets per suite: the
 target ratio and 100 ms, planning within 20 ms, and (20 paths) a mean ratio no worse than
-before the search's one-joint bound (RATIOS_BEFORE).
+the same search reaches in 50 ms without its one-joint bound (SLOW_SEARCH_RATIOS).
 Run: python bench/bench_via.py [paths per suite] [--reference R] [--budget S]
 (``--budget 0``: the initial guess alone.) One plan before the timings warms up the imports,
 as the node does at start-up.
@@ -41,11 +41,13 @@ NAMES = [f"j{i}" for i in range(N_JOINTS)]
 SUITES = {"box": ("box", 2.0), "walk": ("walk", None), "box1": ("box", 1.0),
           "box0.5": ("box", 0.5), "box0.25": ("box", 0.25)}
 TARGET_RATIO, TARGET_MS = 0.82, 100.0
-# Planning time target per path, and the mean via/stop ratios each suite had before the
-# search's one-joint bound (50 ms budget, default seed, 20 paths): the faster search must
-# keep them (within SAME_RATIO_SLACK, a cut-off search varies that much with the load).
+# Planning time target per path, and the mean via/stop ratios of each suite when the search
+# runs without its one-joint bound for 50 ms (default seed, 20 paths): the bounded search in
+# its shorter budget must keep them (within SAME_RATIO_SLACK, a cut-off search varies that
+# much with the load).
 PLANNING_MS = 20.0
-RATIOS_BEFORE = {"box": 0.865, "walk": 0.757, "box1": 0.808, "box0.5": 0.763, "box0.25": 0.742}
+SLOW_SEARCH_RATIOS = {"box": 0.865, "walk": 0.757, "box1": 0.808, "box0.5": 0.763,
+                      "box0.25": 0.742}
 SAME_RATIO_SLACK = 0.002
 # The target's calibration of its suite: topp / stop-at-every-waypoint "about 0.75".
 CALIBRATION_TOPP_RATIO = 0.75
@@ -115,7 +117,7 @@ def run(name, count, restarts, budget=None):
     ratio_ok = "met" if ratio.mean() <= TARGET_RATIO else "NOT met"
     time_ok = "met" if ms.max() <= TARGET_MS else "NOT met"
     reference = (f"{np.mean(rows['reference']):9.3f}" if restarts else f"{'-':>9}")
-    before = RATIOS_BEFORE.get(name)
+    before = SLOW_SEARCH_RATIOS.get(name)
     same = ("-" if before is None or count != 20 else
             "met" if ratio.mean() <= before + SAME_RATIO_SLACK else "NOT met")
     fast = "met" if ms.max() <= PLANNING_MS else "NOT met"
@@ -123,7 +125,7 @@ def run(name, count, restarts, budget=None):
           f"{np.mean(rows['topp_stop']):9.3f} {np.mean(rows['topp']):9.3f} {reference} "
           f"{ms.mean():8.1f} {ms.max():8.1f}   ratio<={TARGET_RATIO}: {ratio_ok:7s} "
           f"max<={TARGET_MS:.0f}ms: {time_ok:7s} max<={PLANNING_MS:.0f}ms: {fast:7s} "
-          f"ratio<=before {before if before is not None else '-'}: {same}")
+          f"ratio<=50ms-search {before if before is not None else '-'}: {same}")
     return topp_stop, float(ratio.mean()), float(ms.max())
 
 
