@@ -46,6 +46,21 @@ EXPECTED = {
     (S.RESUMING, E.PAUSE): (S.PAUSED, None, None),
     (S.RESUMING, E.STOP): (S.STOPPED, "stopped", WARN),
     (S.RESUMING, E.PREEMPT): (S.PREEMPTED, "preempted", WARN),
+    (S.ACTIVE, E.ARRIVE): (S.SETTLING, "settling", OK),
+    (S.SETTLING, E.SETTLED): (S.SUCCEEDED, "succeeded", OK),
+    (S.SETTLING, E.PREEMPT): (S.PREEMPTED, "preempted", WARN),
+    (S.SETTLING, E.STOP): (S.STOPPED, "stopped", WARN),
+    (S.SETTLING, E.PAUSE): (S.SETTLING, None, None),
+    (S.SCHEDULED, E.ABORT): (S.ABORTED, "aborted", ERROR),
+    (S.ACTIVE, E.ABORT): (S.ABORTED, "aborted", ERROR),
+    (S.SETTLING, E.ABORT): (S.ABORTED, "aborted", ERROR),
+    (S.RECEIVED, E.CANCEL): (S.CANCELED, "canceled", WARN),
+    (S.PLANNING, E.CANCEL): (S.CANCELED, "canceled", WARN),
+    (S.SCHEDULED, E.CANCEL): (S.CANCELED, "canceled", WARN),
+    (S.ACTIVE, E.CANCEL): (S.CANCELED, "canceled", WARN),
+    (S.PAUSED, E.CANCEL): (S.CANCELED, "canceled", WARN),
+    (S.RESUMING, E.CANCEL): (S.CANCELED, "canceled", WARN),
+    (S.SETTLING, E.CANCEL): (S.CANCELED, "canceled", WARN),
 }
 
 
@@ -84,15 +99,16 @@ def test_a_final_state_absorbs_every_event_without_a_status(state):
 def test_the_final_states_are_the_ends_of_the_table():
     ends = {following for following, _, _ in EXPECTED.values()} - {s for s, _ in EXPECTED}
     assert ends == set(FINAL_STATES) == {S.SUCCEEDED, S.PREEMPTED, S.STOPPED, S.REJECTED,
-                                         S.SUPERSEDED}
+                                         S.SUPERSEDED, S.ABORTED, S.CANCELED}
 
 
 def test_every_path_through_the_table_publishes_one_first_and_at_most_one_final_status():
     """Every sequence of up to eight legal events from RECEIVED (pause/resume cycles
     included): the first status is accepted, rejected, superseded or stopped, and once a
     final status is out nothing more is published."""
-    firsts = {"accepted", "rejected", "superseded", "stopped"}
-    finals = {"succeeded", "preempted", "stopped", "rejected", "superseded"}
+    firsts = {"accepted", "rejected", "superseded", "stopped", "canceled"}
+    finals = {"succeeded", "preempted", "stopped", "rejected", "superseded", "aborted",
+              "canceled"}
     paths = 0
 
     def walk(state, published, depth):

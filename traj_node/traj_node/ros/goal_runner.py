@@ -87,6 +87,7 @@ class JointGoal:
     accelerations: np.ndarray = None
     times: np.ndarray = None
     start_stamp: float = None
+    tolerances: object = None  # a .tolerances.Tolerances checked on the measured state, or None
 
 
 @dataclass(frozen=True)
@@ -155,6 +156,7 @@ class GoalRunner:
         self.on_plan = on_plan
         self.generator = None
         self.measured_positions = None   # (n,) last plausible joint_states, in config order
+        self.measured_velocities = None  # (n,) their velocities, or None when not given
         self.measured_at = None          # time.monotonic() when they arrived
         self.measurement_problem = None  # why the last joint_states were refused, or None
         self._measurement_kind = None    # its (joint, rule): what is reported on a change
@@ -162,6 +164,7 @@ class GoalRunner:
         self.active = None               # the Goal whose motion the generator plays
         self.scheduled = []              # Goals spliced in for later switch times, in order
         self.paused_goal = None          # the Goal held by a pause (PAUSED or RESUMING)
+        self.settling = []               # Goals whose motion ended, checked for their tolerance
         self._goal_count = 0
         self.last_trajectory = None      # the latest plan (generator clock), for publishing
         self._epoch = 0                  # bumped by every change of what the generator plays
@@ -206,10 +209,13 @@ class GoalRunner:
                         or self._parsing)
 
     def _fire(self, goal, event, reason="", duration=None):
-        """Apply ``event`` to ``goal`` and emit its status, if the transition has one."""
+        """Apply ``event`` to ``goal`` and emit its status, if the transition has one (also to
+        the goal's own listener)."""
         status = goal.fire(event, reason, duration)
         if status is not None:
             self.emit(status)
+            if goal.listener is not None:
+                goal.listener(status)
         return status
 
     # -- configuration and state ------------------------------------------------------------
@@ -234,7 +240,7 @@ class GoalRunner:
             if self.generator is not None:
                 self.generator.set_limits(config.limits)
 
-    def update_measured(self, names, positions, age_s=0.0):
+    def update_measured(self, names, positions, age_s=0.0, velocities=None):
         """Remember measured positions (a JointState's names/positions; extra joints ignored)
         when they are plausible: finite, within the position limits (or
         :data:`MAX_PLAUSIBLE_POSITION` without limits). Refused ones are reported through
@@ -244,10 +250,16 @@ class GoalRunner:
         if len(positions) != len(names) or any(n not in index for n in self.config.joint_names):
             return
         measured = np.array([positions[index[n]] for n in self.config.joint_names], dtype=float)
+        speeds = None
+        if velocities is not None and len(velocities) == len(names):
+            speeds = np.array([velocities[index[n]] for n in self.config.joint_names], float)
+            if not np.isfinite(speeds).all():
+                speeds = None
         problem, kind = self._implausible(measured)
         with self.lock:
             if problem is None:
                 self.measured_positions = measured
+                self.measured_velocities = speeds
                 self.measured_at = time.monotonic() - max(0.0, age_s)
             # Reported once per kind of problem (joint and rule), not once per message.
             changed = kind != self._measurement_kind
@@ -316,14 +328,15 @@ class GoalRunner:
             self._planner_thread.start()
         return self
 
-    def enqueue_joint_goal(self, goal):
+    def enqueue_joint_goal(self, goal, listener=None):
         """Number a joint goal and hand it to the planning thread; returns its id at once.
 
         ``goal`` is a :class:`JointGoal`, or a callable that returns one (or raises
         InvalidInputError): the message's conversion then runs on the planning thread, not
         in the caller's (the node's executor stays free for stop and pause however large the
-        goal)."""
-        return self._enqueue("joint", goal)
+        goal). ``listener``: called with each of the goal's statuses, under the runner's lock
+        (it must only hand them on)."""
+        return self._enqueue("joint", goal, listener)
 
     def enqueue_cartesian_goal(self, poses, plan_poses):
         """Like :meth:`enqueue_joint_goal` for a Cartesian goal through ``poses`` (or a
@@ -331,9 +344,9 @@ class GoalRunner:
         :meth:`submit_cartesian_goal`)."""
         return self._enqueue("cartesian", (poses, plan_poses))
 
-    def _enqueue(self, kind, request):
+    def _enqueue(self, kind, request, listener=None):
         with self.lock:
-            goal = Goal(self._new_id(), kind, request=request)
+            goal = Goal(self._new_id(), kind, request=request, listener=listener)
             if self._closed:
                 self._fire(goal, GoalEvent.FAIL, "the node is shutting down: no new motion "
                            "starts")
@@ -364,6 +377,7 @@ class GoalRunner:
                         self._fire(goal, GoalEvent.FAIL, error)
                     else:
                         goal.request = request
+                        goal.tolerances = getattr(request, "tolerances", None)
                         valid.append(goal)
                 if not valid:
                     continue
@@ -641,10 +655,11 @@ class GoalRunner:
         return status
 
     def _take_over(self):
-        """The goals a new motion replaces (running, scheduled, paused); clears them."""
-        replaced = [g for g in [self.active] + self.scheduled + [self.paused_goal]
-                    if g is not None]
-        self.active, self.scheduled, self.paused_goal = None, [], None
+        """The goals a new motion replaces (settling, running, scheduled, paused); clears
+        them."""
+        replaced = [g for g in self.settling + [self.active] + self.scheduled
+                    + [self.paused_goal] if g is not None]
+        self.active, self.scheduled, self.paused_goal, self.settling = None, [], None, []
         return replaced
 
     def submit_from_rest(self, goal_id, plan_from_rest):
@@ -869,10 +884,125 @@ class GoalRunner:
             if goal is not None:
                 if goal.state is GoalState.SCHEDULED and setpoint.time >= goal.start_time - 1e-9:
                     self._fire(goal, GoalEvent.START)
-                if setpoint.time >= goal.end_time - 1e-9:
-                    self.active = None
+                if goal.tolerances is not None and goal.state is GoalState.ACTIVE:
+                    self._check_path(goal, setpoint)
+            goal = self.active
+            if goal is not None and setpoint.time >= goal.end_time - 1e-9:
+                self.active = None
+                if goal.tolerances is None:
                     self._fire(goal, GoalEvent.FINISH)
+                else:
+                    self._fire(goal, GoalEvent.ARRIVE)
+                    self.settling.append(goal)
+            for goal in list(self.settling):
+                self._check_settled(goal, setpoint)
         return setpoint
+
+    # -- tolerances on the measured state -----------------------------------------------------
+    def _measured(self):
+        """Under the lock: ``(positions, velocities or None, None)`` of fresh joint_states, or
+        None when there are none (stale, refused or never received)."""
+        if self.measured_positions is None or (
+                time.monotonic() - self.measured_at > JOINT_STATES_FRESH_S):
+            return None
+        return self.measured_positions, self.measured_velocities, None
+
+    def _check_path(self, goal, setpoint):
+        actual = self._measured()
+        if actual is None:
+            return
+        desired = (setpoint.positions, setpoint.velocities, setpoint.accelerations)
+        violation = goal.tolerances.path_violation(desired, actual)
+        if violation is not None:
+            self._abort(goal, f"PATH_TOLERANCE_VIOLATED: {violation}")
+
+    def _check_settled(self, goal, setpoint):
+        """A goal whose motion ended succeeds once the measured state is within its goal
+        tolerance of the commanded rest; past ``goal_time`` it is aborted."""
+        tolerances = goal.tolerances
+        actual = self._measured()
+        late = tolerances.goal_time > 0 and (
+            setpoint.time > goal.end_time + tolerances.goal_time + 1e-9)
+        if actual is None:
+            if not tolerances.checked:
+                self.settling.remove(goal)
+                self._fire(goal, GoalEvent.SETTLED, "goal tolerance not checked: no fresh "
+                           f"joint_states on '{self.config.joint_states_topic}'")
+            elif late:
+                self.settling.remove(goal)
+                self._fire(goal, GoalEvent.ABORT, "GOAL_TOLERANCE_VIOLATED: no fresh "
+                           f"joint_states on '{self.config.joint_states_topic}' to check the "
+                           f"goal tolerance within goal_time_tolerance {tolerances.goal_time:g} s")
+            return
+        rest = np.zeros_like(setpoint.positions)
+        violation = tolerances.goal_violation((setpoint.positions, rest, rest), actual)
+        if violation is None:
+            self.settling.remove(goal)
+            self._fire(goal, GoalEvent.SETTLED)
+        elif late:
+            self.settling.remove(goal)
+            self._fire(goal, GoalEvent.ABORT,
+                       f"GOAL_TOLERANCE_VIOLATED: {violation} {tolerances.goal_time:g} s after "
+                       "the trajectory's end (goal_time_tolerance)")
+
+    def _abort(self, goal, reason):
+        """Under the lock: stop jerk-limited and end ``goal`` aborted (the goals scheduled
+        after it are stopped)."""
+        replaced = self._take_over()
+        self._epoch += 1
+        if self.generator.working:
+            self.generator.stop()
+        for previous in replaced:
+            if previous is goal:
+                self._fire(goal, GoalEvent.ABORT, reason)
+            elif previous not in self._plans:
+                self._fire(previous, GoalEvent.STOP, f"goal {goal.goal_id} was aborted")
+
+    def cancel(self, goal_id):
+        """A client cancelled goal ``goal_id``: it ends ``canceled``. Waiting or being planned,
+        it never starts; scheduled, running or paused, the motion stops jerk-limited (the other
+        goals it was to play are stopped). Returns False when the goal is not live."""
+        with self.lock:
+            waiting = [g for g in self._intake + self._parsing + self._plans
+                       if g.goal_id == goal_id]
+            if waiting:
+                goal = waiting[0]
+                if goal in self._intake:
+                    self._intake.remove(goal)
+                goal.outcome = self._fire(goal, GoalEvent.CANCEL,
+                                          "canceled by its client before it started")
+                if goal in self._plans:
+                    self.executor.cancel()
+                return True
+            if any(g.goal_id == goal_id for g in self.settling):
+                goal = next(g for g in self.settling if g.goal_id == goal_id)
+                self.settling.remove(goal)
+                self._fire(goal, GoalEvent.CANCEL, "canceled by its client")
+                return True
+            moving = [g for g in [self.active] + self.scheduled + [self.paused_goal]
+                      if g is not None]
+            if not any(g.goal_id == goal_id for g in moving):
+                return False
+            replaced = self._take_over()
+            self._epoch += 1
+            if self.generator.working:
+                self.generator.stop()
+            for previous in replaced:
+                if previous.goal_id == goal_id:
+                    self._fire(previous, GoalEvent.CANCEL, "canceled by its client")
+                elif previous not in self._plans:
+                    self._fire(previous, GoalEvent.STOP, f"goal {goal_id} was canceled")
+            return True
+
+    def commanded_and_measured(self):
+        """``(setpoint state (positions, velocities, accelerations) or None, measured
+        (positions, velocities or None) or None)`` now, for feedback."""
+        with self.lock:
+            state = None if self.generator is None else self.generator.state
+            commanded = None if state is None else (
+                state.positions.copy(), state.velocities.copy(), state.accelerations.copy())
+            measured = self._measured()
+            return commanded, None if measured is None else measured[:2]
 
 
 def _parse(goal):

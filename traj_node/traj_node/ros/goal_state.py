@@ -12,13 +12,21 @@ planner and the services::
        |superseded       |fail: REJECTED        +---- pause ----> PAUSED --resume--> RESUMING
        v                 |stop/pause: STOPPED   |                    |                 |
     SUPERSEDED           |                      +-- preempt: PREEMPTED, stop: STOPPED  |
-                                                                   planned (resumed) <-+
+                                                |                  planned (resumed) <-+
+                                                +-- arrive --> SETTLING --settled--> SUCCEEDED
+
+A goal checked against tolerances on the measured state (an action goal) does not succeed
+when the stream reaches its end: it ``arrive``\ s in ``SETTLING``, and succeeds once the
+measured state is within its goal tolerance (``settled``). ``abort`` (a path or goal
+tolerance violated) ends it ``ABORTED`` from ``SCHEDULED``, ``ACTIVE`` or ``SETTLING``;
+``cancel`` (its client cancelled it) ends any goal not yet final ``CANCELED``.
 
 ``RECEIVED``: in the intake, not yet planned (a newer goal arriving then supersedes it).
 ``PLANNING``: being planned. ``SCHEDULED``: accepted, spliced in for a later switch time (or
 a future header stamp); the running motion goes on until then. ``ACTIVE``: being played.
 ``PAUSED``: held at rest, its remaining waypoints remembered. ``RESUMING``: a paused goal being
-re-planned (a refused resume returns it to ``PAUSED``).
+re-planned (a refused resume returns it to ``PAUSED``). ``SETTLING``: the commanded motion
+has ended; the measured state is not yet within the goal tolerance.
 """
 
 import enum
@@ -36,11 +44,14 @@ class GoalState(enum.Enum):
     ACTIVE = "active"
     PAUSED = "paused"
     RESUMING = "resuming"
+    SETTLING = "settling"
     SUCCEEDED = "succeeded"
     PREEMPTED = "preempted"
     STOPPED = "stopped"
     REJECTED = "rejected"
     SUPERSEDED = "superseded"
+    ABORTED = "aborted"
+    CANCELED = "canceled"
 
     @property
     def final(self):
@@ -48,7 +59,8 @@ class GoalState(enum.Enum):
 
 
 FINAL_STATES = frozenset({GoalState.SUCCEEDED, GoalState.PREEMPTED, GoalState.STOPPED,
-                          GoalState.REJECTED, GoalState.SUPERSEDED})
+                          GoalState.REJECTED, GoalState.SUPERSEDED, GoalState.ABORTED,
+                          GoalState.CANCELED})
 
 
 class GoalEvent(enum.Enum):
@@ -63,6 +75,10 @@ class GoalEvent(enum.Enum):
     PAUSE = "pause"              # ~/pause true
     RESUME = "resume"            # ~/pause false: re-plan a paused goal
     RESUME_FAILED = "resume_failed"  # the resume was refused: the goal stays paused
+    ARRIVE = "arrive"            # the stream reached the end of a goal checked on arrival
+    SETTLED = "settled"          # the measured state is within the goal tolerance
+    ABORT = "abort"              # a tolerance on the measured state was violated
+    CANCEL = "cancel"            # the goal's client cancelled it
 
 
 @dataclass(frozen=True)
@@ -70,7 +86,7 @@ class GoalStatus:
     """One published change of a goal's state.
 
     ``state`` is the name clients see on ``~/status``: accepted, rejected, superseded,
-    executing, succeeded, preempted, stopped, paused, resumed.
+    executing, settling, succeeded, preempted, stopped, paused, resumed, aborted, canceled.
     """
 
     goal_id: str
@@ -120,7 +136,18 @@ TABLE = {
     (S.RESUMING, E.PAUSE): (S.PAUSED, None, OK),  # it never moved again: still paused
     (S.RESUMING, E.STOP): (S.STOPPED, "stopped", WARN),
     (S.RESUMING, E.PREEMPT): (S.PREEMPTED, "preempted", WARN),
+    (S.ACTIVE, E.ARRIVE): (S.SETTLING, "settling", OK),
+    (S.SETTLING, E.SETTLED): (S.SUCCEEDED, "succeeded", OK),
+    (S.SETTLING, E.PREEMPT): (S.PREEMPTED, "preempted", WARN),
+    (S.SETTLING, E.STOP): (S.STOPPED, "stopped", WARN),
+    (S.SETTLING, E.PAUSE): (S.SETTLING, None, OK),  # at rest already: nothing to pause
+    (S.SCHEDULED, E.ABORT): (S.ABORTED, "aborted", ERROR),
+    (S.ACTIVE, E.ABORT): (S.ABORTED, "aborted", ERROR),
+    (S.SETTLING, E.ABORT): (S.ABORTED, "aborted", ERROR),
 }
+# A client's cancel ends any goal that is not final yet.
+TABLE.update({(state, E.CANCEL): (S.CANCELED, "canceled", WARN)
+              for state in S if state not in FINAL_STATES})
 del S, E
 
 
@@ -169,6 +196,8 @@ class Goal:
     resume: object = None
     status: GoalStatus = None    # the last status published for it
     outcome: GoalStatus = None   # what a cancelled planning of it returns to its planner
+    tolerances: object = None    # checked against the measured state (an action goal), or None
+    listener: object = None      # called with each of its statuses (under the runner's lock)
 
     @property
     def duration(self):
