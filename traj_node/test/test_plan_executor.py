@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from traj_node.core.errors import InfeasibleError, InvalidInputError
+from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
 from traj_node.ros.plan_executor import InlineExecutor, PlanCancelled, ProcessExecutor
 
 CONTROL_PERIOD_S = 0.002
@@ -23,6 +23,12 @@ def executor():
 
 def raise_invalid(message):
     raise InvalidInputError(message)
+
+
+def raise_limit_violation():
+    raise LimitViolationError("velocity of joint 'j1' is 10 at t = 0.05 s: limit 1",
+                              quantity="velocity", joint="j1", time=0.05, value=10.0,
+                              limit=1.0)
 
 
 def announce_then_sleep(path, seconds):
@@ -41,6 +47,15 @@ def test_the_plans_error_is_raised_in_the_caller_with_its_type_and_message(execu
     with pytest.raises(InvalidInputError, match="^points\\[2\\] is bad$"):
         executor.run(raise_invalid, "points[2] is bad")
     assert executor.run(math.hypot, 6.0, 8.0) == 10.0  # the worker goes on
+
+
+def test_an_error_with_keyword_attributes_comes_back_whole(executor):
+    # Exceptions pickle only their args: these attributes are keyword-only.
+    with pytest.raises(LimitViolationError, match="^velocity of joint 'j1' is 10") as caught:
+        executor.run(raise_limit_violation)
+    error = caught.value
+    assert (error.quantity, error.joint, error.time, error.value, error.limit) == (
+        "velocity", "j1", 0.05, 10.0, 1.0)
 
 
 def test_cancel_kills_a_running_plan_within_a_control_period_and_the_next_plan_runs(

@@ -8,7 +8,22 @@ know Python's built-ins still catch them.
 
 
 class TrajectoryError(ValueError):
-    """Base class of every error the planner raises on purpose."""
+    """Base class of every error the planner raises on purpose.
+
+    Errors pickle with their attributes (a plan in a worker process raises them in the node's
+    process): an exception pickles only its ``args``, and the subclasses' keyword-only
+    attributes would otherwise be lost, or make the copy fail to build.
+    """
+
+    def __reduce__(self):
+        return _rebuild, (type(self), self.args, self.__dict__)
+
+
+def _rebuild(cls, args, attributes):
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(attributes)
+    return error
 
 
 class InvalidInputError(TrajectoryError):
