@@ -16,7 +16,7 @@ planner and the services::
                                                 +-- arrive --> SETTLING --settled--> SUCCEEDED
 
 A goal checked against tolerances on the measured state (an action goal) does not succeed
-when the stream reaches its end: it ``arrive``\ s in ``SETTLING``, and succeeds once the
+when the stream reaches its end: it arrives (``arrive``) in ``SETTLING``, and succeeds once the
 measured state is within its goal tolerance (``settled``). ``abort`` (a path or goal
 tolerance violated) ends it ``ABORTED`` from ``SCHEDULED``, ``ACTIVE`` or ``SETTLING``;
 ``cancel`` (its client cancelled it) ends any goal not yet final ``CANCELED``.

@@ -180,6 +180,7 @@ class TrajNode(Node):
         self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
         self.create_service(SetBool, "~/pause", self._on_pause,
                             callback_group=self.control_group)
+        self.follow_trajectory = self._start_action_server()
 
         self._stamp_offset = None  # ROS time - time.monotonic(), s (see _tick)
         self._status_thread = threading.Thread(target=self._publish_outbox, daemon=True,
@@ -200,6 +201,18 @@ class TrajNode(Node):
         # /diagnostics once a second (steady clock), in the group that never waits for a plan.
         self.diagnostics = Diagnostics(self, lambda: self.config.diagnostics,
                                        callback_group=self.control_group)
+
+    def _start_action_server(self):
+        """``~/follow_joint_trajectory`` (:mod:`.follow_trajectory`), or None with a warning
+        when control_msgs is not installed."""
+        try:
+            from control_msgs.action import FollowJointTrajectory
+        except ImportError as error:
+            self.get_logger().warning(f"~/follow_joint_trajectory unavailable: {error}")
+            return None
+        from .follow_trajectory import FollowTrajectoryServer
+
+        return FollowTrajectoryServer(self, FollowJointTrajectory, self.control_group)
 
     def _warm_up(self):
         """Import the configured methods now: a first import (scipy, ruckig, toppra) during
@@ -388,7 +401,8 @@ class TrajNode(Node):
         age = 0.0
         if stamp.sec or stamp.nanosec:  # a zero stamp says nothing of its age
             age = self.get_clock().now().nanoseconds * 1e-9 - (stamp.sec + stamp.nanosec * 1e-9)
-        self.runner.update_measured(list(msg.name), list(msg.position), age)
+        self.runner.update_measured(list(msg.name), list(msg.position), age,
+                                    velocities=list(msg.velocity) or None)
 
     # -- services ---------------------------------------------------------------------------
     def _on_stop(self, request, response):
@@ -414,6 +428,8 @@ class TrajNode(Node):
         return False, f"internal error: {type(error).__name__}: {error}"
 
     def destroy_node(self):
+        if self.follow_trajectory is not None:
+            self.follow_trajectory.destroy()
         self._stop_measurement()
         self.streamer.stop()
         self.runner.close()

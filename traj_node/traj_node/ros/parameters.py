@@ -140,6 +140,19 @@ PARAMETERS = {
     "diagnostics.max_joint_states_age": (0.5, "/diagnostics: WARN when the last joint_states "
                                          "reading is older, s.", False,
                                          {"floating_point_range": _range(1e-3, 600.0)}),
+    "allow_partial_joints_goal": (False, "~/follow_joint_trajectory: accept goals that name "
+                                  "only some of the joints (the others hold).", False, {}),
+    "feedback_rate": (20.0, "~/follow_joint_trajectory and ~/execute_cartesian: feedback "
+                      "rate, Hz.", True, {"floating_point_range": _range(0.1, 1000.0)}),
+    "header_age_tolerance": (0.5, "~/follow_joint_trajectory: a non-zero header.stamp further "
+                             "in the past than this (s), or than the goal_time_tolerance, is "
+                             "refused (OLD_HEADER_TIMESTAMP); a younger one starts now.", False,
+                             {"floating_point_range": _range(0.0, 3600.0)}),
+    "simulate_time_constant": (0.02, "simulate: first-order lag of the simulated robot, s "
+                               "(0 follows the setpoints exactly).", True,
+                               {"floating_point_range": _range(0.0, 100.0)}),
+    "simulate_stuck_joints": (Parameter.Type.STRING_ARRAY, "simulate: joints of the simulated "
+                              "robot that stay where they are whatever is commanded.", True, {}),
 }
 
 
@@ -175,6 +188,11 @@ class NodeConfig:
     scene: object = None
     avoid_collisions: bool = False
     diagnostics: Thresholds = Thresholds()
+    allow_partial_joints_goal: bool = False
+    feedback_rate: float = 20.0
+    header_age_tolerance: float = 0.5
+    simulate_time_constant: float = 0.02
+    simulate_stuck_joints: tuple = ()
 
     @property
     def period_s(self):
@@ -308,7 +326,21 @@ def make_config(params):
             field: float(params[f"diagnostics.{field}"])
             for field in Thresholds.__dataclass_fields__
             if params.get(f"diagnostics.{field}") is not None}),
+        allow_partial_joints_goal=bool(params.get("allow_partial_joints_goal")),
+        feedback_rate=float(params.get("feedback_rate") or 20.0),
+        header_age_tolerance=float(params.get("header_age_tolerance", 0.5)),
+        simulate_time_constant=float(params.get("simulate_time_constant", 0.02)),
+        simulate_stuck_joints=_stuck_joints(params.get("simulate_stuck_joints"), names),
     )
+
+
+def _stuck_joints(value, names):
+    stuck = tuple(value or ())
+    unknown = [name for name in stuck if name not in names]
+    if unknown:
+        raise InvalidInputError(f"simulate_stuck_joints names '{unknown[0]}': not in "
+                                f"joint_names ({', '.join(names)})")
+    return stuck
 
 
 def on_set_callback(node, apply, overrides=dict):

@@ -6,7 +6,9 @@ over one publish period :math:`\\Delta t`:
 
 .. math:: q_{k+1} = r + (q_k - r)\\, e^{-\\Delta t / \\tau}
 
-(``time_constant`` 0 tracks the setpoint exactly). Velocity is the finite difference.
+(``time_constant`` 0 tracks the setpoint exactly). Velocity is the finite difference. The
+joints named in ``stuck_joints`` stay where they are (a seized joint), so that tolerance
+checks are testable without hardware.
 
 Run alone: ``traj_node sim --ros-args -p joint_names:="[j1, j2]"``; or in the node's process
 with its ``simulate`` parameter.
@@ -41,6 +43,15 @@ class SimulatedRobot(Node):
         self.rate = declare("rate", 100.0, read_only).value
         self.time_constant = declare("time_constant", 0.02, ParameterDescriptor(
             description="First-order lag of the tracking, s (0 = exact).")).value
+        try:
+            stuck = declare("stuck_joints", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+                description="Joints that stay where they are whatever is commanded.")).value
+        except Exception:
+            stuck = None
+        unknown = [name for name in stuck or () if name not in self.joint_names]
+        if unknown:
+            raise ValueError(f"traj_sim: stuck_joints names '{unknown[0]}': not in joint_names")
+        self.stuck = np.array([name in (stuck or ()) for name in self.joint_names])
         setpoint_type = declare("setpoint_type", "joint_state", read_only).value
         topic = declare("setpoint_topic", "traj_node/setpoint", read_only).value
         states_topic = declare("joint_states_topic", "joint_states", read_only).value
@@ -70,7 +81,10 @@ class SimulatedRobot(Node):
             Parameter("setpoint_type", value=config.setpoint_type),
             Parameter("setpoint_topic", value=node.setpoint_pub.topic_name),
             Parameter("joint_states_topic", value=config.joint_states_topic),
+            Parameter("time_constant", value=float(config.simulate_time_constant)),
         ]
+        if config.simulate_stuck_joints:
+            overrides.append(Parameter("stuck_joints", value=list(config.simulate_stuck_joints)))
         if config.initial_positions is not None:
             overrides.append(Parameter("initial_positions",
                                        value=[float(x) for x in config.initial_positions]))
@@ -80,7 +94,7 @@ class SimulatedRobot(Node):
     def _on_setpoint(self, msg):
         positions, _, _ = setpoint_from_msg(msg)
         if positions.shape == self.target.shape and np.isfinite(positions).all():
-            self.target = positions
+            self.target = np.where(self.stuck, self.positions, positions)
 
     def _publish(self):
         dt = 1.0 / self.rate
