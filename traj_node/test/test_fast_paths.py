@@ -283,6 +283,49 @@ def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
         assert_close(fast.coefficients[..., i], coefficients[..., i])
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_a_ruckig_motion_plays_the_pieces_of_its_exact_conversion(seed):
+    """RuckigMotion builds each piece from the phase table as it is reached: the same
+    piece boundaries and the same p, v, a (1e-12) as the converted Trajectory, at every
+    break, between breaks and past the end, and at ruckig's own at_time."""
+    from traj_node.core.ruckig_motion import RuckigMotion
+
+    rng = np.random.default_rng(seed)
+    joints = int(rng.integers(1, 8))
+    result = random_ruckig(rng, joints, outside=seed % 3 == 0,
+                           synchronization=("time", "phase", "none")[seed % 3])
+    start_time = (0.0, 12.5, 3.6e4)[seed % 3]
+    names = [f"j{i}" for i in range(joints)]
+    motion = RuckigMotion(result, names, start_time=start_time)
+    trajectory = motion.trajectory
+    assert motion.end_time == trajectory.end_time and motion.start_time == start_time
+    breaks = trajectory.breaks
+    middles = 0.5 * (breaks[1:] + breaks[:-1])
+    times = np.concatenate([breaks, middles, [breaks[-1] + 0.5]])
+    # Both read the local time off the absolute clock: a few ulps of it, times the largest
+    # next derivative (either side of a break), on top of the rounding of the values.
+    wanted = [trajectory.at_time(min(t, trajectory.end_time)) for t in times]
+    rates = np.abs(np.array([w[1:] for w in wanted])).max(axis=(0, 2))   # v, a, j
+    for t, want in zip(times, wanted):
+        p, v, a, j = motion.at_time(t)
+        clock = 4 * np.spacing(abs(t))
+        for actual, expected, rate in zip((p, v, a), want[:3], rates):
+            scale = 1.0 + np.max(np.abs(expected))
+            assert_allclose(actual, expected, rtol=0, atol=TOLERANCE * scale + clock * rate)
+    for t in middles:  # the jerk steps at the breaks: compared inside the pieces
+        assert_close(motion.at_time(t)[3], trajectory.at_time(t)[3])
+    for t in times:
+        p, v, a, _ = motion.at_time(t)
+        if t <= trajectory.end_time:
+            ruckig_p, ruckig_v, ruckig_a = result.at_time(t - start_time)
+            assert_allclose(p, ruckig_p, rtol=0, atol=1e-9)
+            assert_allclose(v, ruckig_v, rtol=0, atol=1e-9)
+            assert_allclose(a, ruckig_a, rtol=0, atol=1e-9)
+    # The pieces it plays start at the conversion's breaks (merged switches included).
+    starts = {motion.segment(t)[0] for t in middles}
+    assert_allclose(sorted(starts), breaks[:-1], rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("start_time", [0.0, 3.6e4])
 def test_vectorised_merge_of_switches_equals_the_sequential_rule(start_time):
     from traj_node.core.ruckig_convert import (

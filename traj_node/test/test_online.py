@@ -90,7 +90,7 @@ def test_random_retargets_mid_motion_keep_the_stream_continuous():
     for _ in range(12):
         target_v = rng.uniform(-0.3, 0.3, 3) * VMAX
         trajectory = gen.retarget(rng.uniform(-2, 2, 3), target_v)
-        check_limits(trajectory, limits())
+        check_limits(trajectory.trajectory, limits())
         setpoints.extend(run(gen, int(rng.integers(5, 150))))
     assert_continuous(setpoints)
 
@@ -101,7 +101,7 @@ def test_stop_reaches_rest_within_ruckig_stopping_time():
     moving = run(gen, 150)
     assert np.abs(moving[-1].velocities).max() > 0.5
     stopping = gen.stop()
-    check_limits(stopping, limits())
+    check_limits(stopping.trajectory, limits())
     stop_steps = int(np.ceil(stopping.duration / PERIOD)) + 1
     rest = run(gen, stop_steps)
     assert not rest[-1].working
@@ -247,7 +247,7 @@ def test_stop_cancels_a_pending_splice():
     gen.splice(plan_from(gen.state_at(switch), [0.0, 0.0, 0.0]), switch)
     stopping = gen.stop()
     setpoints = run(gen, int(stopping.duration / PERIOD) + 40)
-    assert gen.trajectory is stopping
+    assert gen.trajectory is stopping.trajectory
     assert_allclose(setpoints[-1].velocities, 0.0, atol=1e-12)
 
 
@@ -288,7 +288,7 @@ def test_set_limits_applies_to_the_next_stop():
         return gen.stop()
 
     old, new = stop_after_lowering(1.0), stop_after_lowering(0.25)
-    lows, _, _, _ = extrema(new, "acceleration")
+    lows, _, _, _ = extrema(new.trajectory, "acceleration")
     # Braking (negative acceleration: the joints move forward) respects the new, lower limit,
     # so the stop takes longer than with the old limits.
     assert (lows >= -AMAX * 0.25 * (1 + 1e-9)).all()
@@ -304,7 +304,7 @@ def test_lowering_one_joints_limit_mid_motion_holds_only_that_joint():
     lowered = VMAX * np.array([0.5, 1.0, 1.0])        # a at twice its new limit, b, c within
     gen.set_limits(Limits.create(NAMES, max_velocity=lowered, max_acceleration=AMAX,
                                  max_jerk=JMAX))
-    trajectory = gen.retarget([1.0, 1.0, 1.0])
+    trajectory = gen.retarget([1.0, 1.0, 1.0]).trajectory
     # The same problem in ruckig itself: only a needs a brake pre-profile.
     otg, inp, out = ruckig.Ruckig(3), ruckig.InputParameter(3), ruckig.Trajectory(3)
     inp.current_position = state.positions.tolist()
@@ -344,7 +344,7 @@ def test_stop_after_hours_of_generator_clock_keeps_its_tiny_phases(clock):
     gen.time = clock
     gen.state = State(np.array([0.00402, 0.0, 0.0]), np.zeros(3),
                       np.array([-1.45519152e-10, 0.0, 0.0]))
-    stop = gen.stop()
+    stop = gen.stop().trajectory
     assert (np.diff(stop.breaks) > 0).all()
     end = stop.sample([stop.end_time])
     assert_allclose(end.velocities, 0.0, atol=1e-12)
@@ -359,7 +359,7 @@ def test_a_stop_at_rest_converts_even_after_half_a_year_of_generator_clock():
     limits = Limits.create(names, max_velocity=1.0, max_acceleration=4.0, max_jerk=40.0)
     gen = OnlineGenerator(names, limits, 0.005, [0.3])
     gen.time = 2.0e7
-    stop = gen.stop()
+    stop = gen.stop().trajectory
     assert stop.end_time > stop.start_time == 2.0e7
     assert_allclose(stop.sample([stop.end_time]).positions, [[0.3]], atol=0)
 
@@ -441,3 +441,61 @@ def test_a_multi_period_step_across_pending_switches_loads_the_last_one_due():
     setpoint = gen.step(10)
     assert gen.trajectory is last and gen.pending_switch_times == []
     assert_allclose(setpoint.positions, last.at_time(setpoint.time)[0], atol=1e-12)
+
+
+def test_the_stream_of_a_retarget_equals_its_converted_trajectory():
+    """Retarget and stop are played from ruckig's phases, piece by piece: every setpoint
+    equals the exact conversion (motion.trajectory) at its time, to 1e-12."""
+    rng = np.random.default_rng(11)
+    gen = generator()
+    for _ in range(6):
+        motion = gen.retarget(rng.uniform(-2, 2, 3))
+        setpoints = run(gen, int(rng.integers(20, 400)))
+        if rng.random() < 0.5:
+            motion = gen.stop()
+            setpoints += run(gen, 300)
+        trajectory = motion.trajectory
+        assert trajectory.start_time == motion.start_time
+        assert trajectory.end_time == motion.end_time
+        played = [s for s in setpoints if s.time >= motion.start_time]
+        sample = trajectory.sample(np.minimum([s.time for s in played], trajectory.end_time))
+        p, v, a = stream_arrays(played)
+        assert_allclose(p, sample.positions, rtol=0, atol=1e-12)
+        assert_allclose(v, sample.velocities, rtol=0, atol=1e-12)
+        assert_allclose(a, sample.accelerations, rtol=0, atol=1e-12)
+
+
+def test_a_retarget_to_rest_ends_in_the_target_state_without_a_tail():
+    """Ruckig ends exactly in a target at rest: nothing is appended (the motion lasts
+    ruckig's duration), and its last state is the target with zero velocity and
+    acceleration."""
+    gen = generator()
+    run(gen, 5)
+    motion = gen.retarget([0.7, -0.2, 1.1])
+    assert motion.tail is None
+    assert motion.duration == pytest.approx(motion.ruckig_duration, abs=1e-12)
+    p, v, a, _ = motion.at_time(motion.end_time)
+    assert_allclose(p, [0.7, -0.2, 1.1], atol=1e-12)
+    assert_allclose(v, 0.0, atol=1e-12)
+    assert_allclose(a, 0.0, atol=1e-12)
+
+
+def test_a_target_with_velocity_gets_the_same_stop_as_ending_at_rest():
+    """A moving target is followed by the jerk-limited stop from its end state: the same
+    motion as ending_at_rest of the converted plan, played continuously into rest."""
+    gen = generator()
+    motion = gen.retarget([0.6, 0.3, -0.4], velocities=[0.5, 0.0, -0.2])
+    assert motion.tail is not None and motion.tail.start_time == motion.own_end_time
+    reference = generator()
+    result = reference._target_problem.calculate(
+        ([0.0] * 3, [0.0] * 3, [0.0] * 3), ([0.6, 0.3, -0.4], [0.5, 0.0, -0.2], [0.0] * 3))
+    from traj_node.core.ruckig_convert import to_trajectory
+
+    expected = reference.ending_at_rest(to_trajectory(result, NAMES))
+    trajectory = motion.trajectory
+    assert_allclose(trajectory.breaks, expected.breaks, rtol=0, atol=1e-12)
+    assert_allclose(trajectory.coefficients, expected.coefficients, rtol=0, atol=1e-12)
+    setpoints = run(gen, int(motion.duration / PERIOD) + 5)
+    assert_continuous(setpoints)
+    assert not setpoints[-1].working
+    check_limits(trajectory, limits())

@@ -10,24 +10,27 @@ and ``max_jerk·T``.
 
 Per-cycle cost: the position, velocity and acceleration polynomials of the segment being
 played are stacked into one ``(d + 1, 3n)`` matrix when the stream enters it, so a step is one
-segment look-up (monotone index, no search), one powers vector and one small matrix product,
-and loading a plan costs the same whatever its length (no table over all its segments):
+comparison with the segment's end, one powers vector and one small matrix product, and
+loading a plan costs the same whatever its length (no table over all its segments):
 
 .. math:: [q, \\dot q, \\ddot q](t) = [1, \\tau, \\tau^2, \\dots, \\tau^d] \\, M_k,
           \\quad \\tau = t - t_k
+
+What retarget and stop plan is played as ruckig computed it (:mod:`.ruckig_motion`: each
+piece is built from the per-joint phases when the stream reaches it), and converted to a
+core Trajectory only when someone asks for it (:attr:`OnlineGenerator.trajectory`, or the
+``trajectory`` of what they return): a retarget costs ruckig's calculation and a read of its
+phases, so a client may retarget at every control period.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import InvalidInputError
-from .ruckig_convert import (
-    RuckigProblem,
-    check_limits_for_ruckig,
-    check_target,
-    to_trajectory,
-)
+from .ruckig_convert import RuckigProblem, check_limits_for_ruckig, check_target, to_trajectory
+from .ruckig_motion import RuckigMotion
 from .trajectory import Trajectory, derivative_table
 from .validation import finite_array, joint_names_list, joint_vector
 
@@ -83,7 +86,7 @@ class OnlineGenerator:
         self.time = 0.0
         self._steps = 0
         self.working = False
-        self.trajectory = None
+        self._motion = None
         self._target_problem = RuckigProblem(self.joint_names, self.bounds)
         self._stop_problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
         self._clear_cache()
@@ -131,7 +134,7 @@ class OnlineGenerator:
         for at_time, trajectory in reversed(pending):
             if time >= at_time:
                 return trajectory
-        return self.trajectory if self._playing else None
+        return self._motion if self._playing else None
 
     @property
     def pending_switch_times(self):
@@ -163,31 +166,57 @@ class OnlineGenerator:
         self.working = True
         return shifted
 
+    @property
+    def trajectory(self):
+        """What is being played (or was last, until :meth:`hold`) as a core Trajectory on the
+        generator clock; None before the first command. A retarget's or stop's is converted
+        from ruckig's phases on first access."""
+        motion = self._motion
+        return motion.trajectory if isinstance(motion, RuckigMotion) else motion
+
     def retarget(self, positions, velocities=None, accelerations=None):
         """Plan with ruckig from the commanded state to the target and follow it at once.
 
-        Returns the new trajectory (in generator-clock time).
+        Returns the :class:`~.ruckig_motion.RuckigMotion` played (generator-clock time:
+        ``start_time``, ``end_time``, ``duration``, ``at_time``; its ``trajectory`` is the
+        exact core Trajectory). A target with a velocity or acceleration is followed by a
+        jerk-limited stop (:meth:`ending_at_rest`); one at rest needs none: ruckig ends
+        exactly in the target state.
         """
         target = check_target(positions, velocities, accelerations, self.bounds,
                               self.joint_names, "target")
         result = self._target_problem.calculate(self._commanded(), target)
-        trajectory = self.ending_at_rest(to_trajectory(result, self.joint_names,
-                                                       method="ruckig", start_time=self.time))
-        self._load(trajectory)
-        return trajectory
+        motion = RuckigMotion(result, self.joint_names, method="ruckig", start_time=self.time)
+        if velocities is not None or accelerations is not None:
+            motion = self._motion_ending_at_rest(motion)
+        self._load(motion)
+        return motion
 
     def stop(self):
         """Jerk-limited stop to rest from the commanded state, followed at once; then holds.
 
         Ruckig's velocity interface with target velocity and acceleration zero: the
-        time-optimal braking profile. Returns the stopping trajectory (generator time).
+        time-optimal braking profile. Returns the stopping
+        :class:`~.ruckig_motion.RuckigMotion` (generator time; its ``trajectory`` is the
+        exact core Trajectory).
         """
         zeros = [0.0] * self.n_joints
         result = self._stop_problem.calculate(self._commanded(), (zeros, zeros, zeros))
-        trajectory = to_trajectory(result, self.joint_names, method="ruckig_stop",
-                                   start_time=self.time)
-        self._load(trajectory)
-        return trajectory
+        motion = RuckigMotion(result, self.joint_names, method="ruckig_stop",
+                              start_time=self.time)
+        self._load(motion)
+        return motion
+
+    def _motion_ending_at_rest(self, motion):
+        """:meth:`ending_at_rest` for a RuckigMotion: a stop from its end state as its tail."""
+        p, v, a, _ = motion.at_time(motion.end_time)
+        if max(np.abs(v).max(), np.abs(a).max()) <= REST_TOLERANCE:
+            return motion
+        zeros = [0.0] * self.n_joints
+        result = self._stop_problem.calculate((p.tolist(), v.tolist(), a.tolist()),
+                                              (zeros, zeros, zeros))
+        return motion.then(RuckigMotion(result, self.joint_names, method="ruckig_stop",
+                                        start_time=motion.end_time))
 
     def set_limits(self, limits):
         """New limits for what is planned from now on (retarget, stop, look-ahead stops); the
@@ -214,7 +243,7 @@ class OnlineGenerator:
         self._require_rest("hold()")
         zeros = np.zeros(self.n_joints)
         self.state = State(self.state.positions.copy(), zeros, zeros.copy())
-        self.trajectory = None
+        self._motion = None
         self.working = False
         self._clear_cache()
 
@@ -245,16 +274,10 @@ class OnlineGenerator:
             # Scheduled start not reached: hold (at rest, checked in follow()).
             s = self.state
             return Setpoint(t, s.positions, s.velocities, s.accelerations, True)
-        breaks = self._breaks
-        k = self._segment
-        last = len(breaks) - 2
-        while k < last and t >= breaks[k + 1]:
-            k += 1
-        if k != self._segment or self._matrix is None:
-            # (d + 1, 3n): [q, q', q''] of segment k, built once as the stream enters it.
-            self._matrix = derivative_table(self._coefficients[k:k + 1], (0, 1, 2))[0]
-        self._segment = k
-        tau = min(t, self._end) - float(breaks[k])
+        if t >= self._segment_end:
+            # (d + 1, 3n): [q, q', q''] of the segment, built once as the stream enters it.
+            self._segment_start, self._segment_end, self._matrix = self._player.segment(t)
+        tau = min(t, self._end) - self._segment_start
         powers = self._powers
         power = 1.0
         for i in range(len(powers)):
@@ -323,22 +346,48 @@ class OnlineGenerator:
     def _clear_cache(self):
         self._pending = []  # [(switch time, trajectory)], in time order
         self._playing = False
-        self._coefficients = self._breaks = self._matrix = None
-        self._segment = 0
+        self._player = self._matrix = None
+        self._segment_start, self._segment_end = 0.0, -math.inf
         self._start = self._end = 0.0
 
-    def _load(self, trajectory, keep_pending=False):
-        """Start playing ``trajectory`` (O(1): its segments' matrices are built as the stream
-        reaches them); a new command (not a due splice) cancels the splices pending."""
-        self._coefficients = trajectory.coefficients  # (K, n, d + 1)
-        self._breaks = trajectory.breaks
+    def _load(self, motion, keep_pending=False):
+        """Start playing ``motion`` (a Trajectory or a RuckigMotion; O(1): its segments'
+        matrices are built as the stream reaches them); a new command (not a due splice)
+        cancels the splices pending."""
+        if isinstance(motion, RuckigMotion):
+            self._player = motion
+            self._powers = np.empty(4)
+        else:
+            self._player = _TrajectoryPlayer(motion)
+            self._powers = np.empty(motion.coefficients.shape[-1])
         self._matrix = None
+        self._segment_start, self._segment_end = 0.0, -math.inf
         self._playing = True
-        self._powers = np.empty(self._coefficients.shape[-1])
         if not keep_pending:
             self._pending = []
-        self._segment = 0
-        self._start = trajectory.start_time
-        self._end = trajectory.end_time
-        self.trajectory = trajectory
+        self._start = motion.start_time
+        self._end = motion.end_time
+        self._motion = motion
         self.working = True
+
+
+class _TrajectoryPlayer:
+    """The segments of a core Trajectory in playing order, for :meth:`OnlineGenerator.step`
+    (a monotone index: the stream only moves forward)."""
+
+    def __init__(self, trajectory):
+        self.coefficients = trajectory.coefficients  # (K, n, d + 1)
+        self.breaks = trajectory.breaks
+        self.k = 0
+
+    def segment(self, time):
+        """``(start, end, (d + 1, 3n) matrix)`` of the segment at ``time`` (``end`` inf for
+        the last)."""
+        breaks, k = self.breaks, self.k
+        last = len(breaks) - 2
+        while k < last and time >= breaks[k + 1]:
+            k += 1
+        self.k = k
+        end = float(breaks[k + 1]) if k < last else math.inf
+        return (float(breaks[k]), end,
+                derivative_table(self.coefficients[k:k + 1], (0, 1, 2))[0])

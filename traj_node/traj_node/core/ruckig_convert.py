@@ -444,14 +444,28 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
     joint, ``start_time`` plus that joint's brake pre-profile duration (0 when its start is
     within its limits), at most the duration.
     """
+    table, brakes, duration = phases_of(ruckig_trajectory)
+    return trajectory_from_phases(table, brakes, duration, joint_names, method=method,
+                                  start_time=start_time)
+
+
+def phases_of(ruckig_trajectory):
+    """``(table, brakes, duration)`` of a single-section ruckig trajectory: its phase table
+    (:func:`_phase_table`), the per-joint brake durations and ruckig's duration (s). Read at
+    once: a reused ruckig output object is overwritten by the next calculation."""
     profiles = ruckig_trajectory.profiles
     if len(profiles) != 1:
         raise InvalidInputError(
             f"ruckig trajectory has {len(profiles)} sections: only single-section "
             "trajectories are converted (intermediate positions are never used)"
         )
-    duration = float(ruckig_trajectory.duration)
     table, brakes = _phase_table(profiles[0])
+    return table, brakes, float(ruckig_trajectory.duration)
+
+
+def trajectory_from_phases(table, brakes, duration, joint_names, *, method="ruckig",
+                           start_time=0.0):
+    """:func:`to_trajectory` from what :func:`phases_of` read."""
     starts = table[0]
     end = max(duration, ZERO_MOTION_DURATION_S)
     # The end must stay a time of its own on the absolute clock (after ~194 days of generator
