@@ -282,3 +282,39 @@ def test_a_new_goal_preempts_from_the_commanded_state_and_the_old_one_is_aborted
     assert h.result(second).result.error_code == Result.SUCCESSFUL
     ros.wait_final([-0.2, 0.3, -0.1])
     assert_continuous(ros)
+
+
+def test_traj_send_sends_the_msg_examples_action_goal_and_plan_request(ros):
+    """msg_examples/follow_joint_trajectory_goal.yaml and plan_request.yaml, as traj-send
+    sends them: the goal succeeds with feedback, the plan comes back."""
+    import threading
+    from pathlib import Path
+
+    import yaml
+
+    from traj_node.ros.send import call_service, fill_message, interface_from_yaml, send_goal
+
+    ActionHarness(ros)
+    folder = Path(__file__).resolve().parents[1] / "msg_examples"
+    outcome = {}
+
+    def run(name, function, message, interface, suffix):
+        outcome[name] = function(message, interface, f"{ros.namespace}/traj_node/{suffix}",
+                                 context=ros.context, timeout=5.0)
+
+    for file in ("follow_joint_trajectory_goal.yaml", "plan_request.yaml"):
+        data = yaml.safe_load((folder / file).read_text())
+        kind, interface, suffix = interface_from_yaml(data)
+        message = fill_message(interface.Goal() if kind == "action" else interface.Request(),
+                               data)
+        function = send_goal if kind == "action" else call_service
+        thread = threading.Thread(target=run, args=(file, function, message, interface,
+                                                    suffix))
+        thread.start()  # the node under test spins in this thread meanwhile
+        ros.spin_until(lambda: not thread.is_alive(), timeout=20.0, what=f"traj-send {file}")
+    accepted, feedback, result = outcome["follow_joint_trajectory_goal.yaml"]
+    assert accepted and feedback > 0
+    assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, "succeeded")
+    response = outcome["plan_request.yaml"]
+    assert response.success, response.message
+    assert response.duration == pytest.approx(2.5, abs=1e-12)

@@ -349,11 +349,14 @@ def test_every_msg_example_is_accepted(ros):
     import yaml
     from geometry_msgs.msg import PoseArray
 
-    from traj_node.ros.send import message_from_yaml, send
+    from traj_node.ros.send import interface_from_yaml, message_from_yaml, send
 
     ros.start_node()
     folder = Path(__file__).resolve().parents[1] / "msg_examples"
-    files = sorted(folder.glob("*.yaml"))
+    # Action goals and service requests: test_follow_trajectory, test_plan_service and
+    # test_cartesian_action send them.
+    files = [path for path in sorted(folder.glob("*.yaml"))
+             if interface_from_yaml(yaml.safe_load(path.read_text())) is None]
     assert len(files) >= 5
     for path in files:
         msg, suffix = message_from_yaml(yaml.safe_load(path.read_text()))

@@ -181,6 +181,7 @@ class TrajNode(Node):
         self.create_service(SetBool, "~/pause", self._on_pause,
                             callback_group=self.control_group)
         self.follow_trajectory = self._start_action_server()
+        self.plan_service = self._start_plan_service()
 
         self._stamp_offset = None  # ROS time - time.monotonic(), s (see _tick)
         self._status_thread = threading.Thread(target=self._publish_outbox, daemon=True,
@@ -213,6 +214,18 @@ class TrajNode(Node):
         from .follow_trajectory import FollowTrajectoryServer
 
         return FollowTrajectoryServer(self, FollowJointTrajectory, self.control_group)
+
+    def _start_plan_service(self):
+        """``~/plan`` (:mod:`.plan_service`), or None with a warning when
+        traj_node_interfaces is not built."""
+        try:
+            from traj_node_interfaces.srv import PlanTrajectory
+        except ImportError as error:
+            self.get_logger().warning(f"~/plan unavailable: {error}")
+            return None
+        from .plan_service import PlanService
+
+        return PlanService(self, PlanTrajectory, self.control_group)
 
     def _warm_up(self):
         """Import the configured methods now: a first import (scipy, ruckig, toppra) during
@@ -430,6 +443,8 @@ class TrajNode(Node):
     def destroy_node(self):
         if self.follow_trajectory is not None:
             self.follow_trajectory.destroy()
+        if self.plan_service is not None:
+            self.plan_service.destroy()
         self._stop_measurement()
         self.streamer.stop()
         self.runner.close()

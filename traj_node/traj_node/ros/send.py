@@ -1,10 +1,20 @@
-"""``traj-send FILE.yaml [--topic T] [--namespace NS]``: publish one msg_examples goal.
+"""``traj-send FILE.yaml [--topic T] [--namespace NS]``: send one msg_examples goal.
 
-The YAML holds the message fields exactly as ``ros2 topic pub <topic> <type> "$(cat FILE)"``
-takes them on a real install (time_from_start as ``{sec, nanosec}``). The type follows from
-the fields: ``points`` -> trajectory_msgs/JointTrajectory (to ``traj_node/joint_goal``),
-``poses`` -> geometry_msgs/PoseArray (to ``traj_node/cartesian_goal``). There is no ros2 CLI in
-a plain venv; this is its ``topic pub --once``.
+The YAML holds the message fields exactly as ``ros2 topic pub``, ``ros2 action send_goal`` or
+``ros2 service call`` take them on a real install (time_from_start as ``{sec, nanosec}``).
+What it is follows from the fields:
+
+- ``points`` -> trajectory_msgs/JointTrajectory published on ``traj_node/joint_goal``;
+- ``poses`` -> geometry_msgs/PoseArray published on ``traj_node/cartesian_goal``;
+- ``trajectory`` -> a control_msgs/action/FollowJointTrajectory goal to
+  ``traj_node/follow_joint_trajectory``: prints the feedback count and the result;
+- ``segments`` -> a traj_node_interfaces/action/ExecuteCartesian goal to
+  ``traj_node/execute_cartesian`` (with a ``start`` field: a PlanCartesian request to
+  ``traj_node/plan_cartesian``);
+- ``goal`` -> a traj_node_interfaces/srv/PlanTrajectory request to ``traj_node/plan``.
+
+There is no ros2 CLI in a plain venv; this is its ``topic pub --once``, ``action send_goal
+--feedback`` and ``service call``.
 """
 
 import argparse
@@ -69,6 +79,109 @@ def message_from_yaml(data):
                      "'poses' (PoseArray) field")
 
 
+def interface_from_yaml(data):
+    """``(kind, interface type, name suffix)`` for a goal file that is an action goal or a
+    service request ("action" | "service"), or None for a topic message."""
+    if not isinstance(data, dict):
+        return None
+    if "trajectory" in data:
+        from control_msgs.action import FollowJointTrajectory
+
+        return "action", FollowJointTrajectory, "follow_joint_trajectory"
+    if "segments" in data:
+        if "start" in data:
+            from traj_node_interfaces.srv import PlanCartesian
+
+            return "service", PlanCartesian, "plan_cartesian"
+        from traj_node_interfaces.action import ExecuteCartesian
+
+        return "action", ExecuteCartesian, "execute_cartesian"
+    if "goal" in data:
+        from traj_node_interfaces.srv import PlanTrajectory
+
+        return "service", PlanTrajectory, "plan"
+    return None
+
+
+def send_goal(goal, action_type, name, *, context=None, timeout=5.0, result_timeout=300.0):
+    """Send an action goal and wait for its result: ``(accepted, feedback count, result or
+    None)``."""
+    import rclpy
+    from rclpy.action import ActionClient
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = rclpy.create_node("traj_send", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    feedback = []
+    try:
+        client = ActionClient(node, action_type, name)
+        if not client.wait_for_server(timeout_sec=timeout):
+            return False, 0, None
+        future = client.send_goal_async(goal, feedback_callback=feedback.append)
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+        handle = future.result()
+        if handle is None or not handle.accepted:
+            return False, 0, None
+        result = handle.get_result_async()
+        executor.spin_until_future_complete(result, timeout_sec=result_timeout)
+        return True, len(feedback), None if result.result() is None else result.result().result
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def call_service(request, service_type, name, *, context=None, timeout=5.0,
+                 response_timeout=300.0):
+    """Call a service once: its response, or None when no server answered."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = rclpy.create_node("traj_send", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        client = node.create_client(service_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            return None
+        future = client.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=response_timeout)
+        return future.result()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def _send_interface(data, kind, interface, suffix, options, namespace):
+    """traj-send for an action goal or a service request; returns the exit status."""
+    import rclpy
+
+    name = options.topic or f"{namespace}/traj_node/{suffix}"
+    message = fill_message(interface.Goal() if kind == "action" else interface.Request(), data)
+    rclpy.init()
+    try:
+        if kind == "action":
+            accepted, feedback, result = send_goal(message, interface, name,
+                                                   timeout=options.timeout)
+            if not accepted:
+                print(f"traj-send: {name}: goal not accepted (rejected, or no server; the "
+                      "reason is on traj_node/status)")
+                return 1
+            print(f"traj-send: {name}: {feedback} feedback message(s); result error_code "
+                  f"{result.error_code}: {result.error_string}")
+            return 0 if result.error_code == 0 else 1
+        response = call_service(message, interface, name, timeout=options.timeout)
+        if response is None:
+            print(f"traj-send: {name}: no service answered")
+            return 1
+        points = len(response.trajectory.points)
+        print(f"traj-send: {name}: success {response.success}: {response.message} "
+              f"({points} point(s), {response.duration:.6g} s)")
+        return 0 if response.success else 1
+    finally:
+        rclpy.try_shutdown()
+
+
 def send(msg, topic, *, context=None, timeout=5.0):
     """Publish ``msg`` once on ``topic`` after a subscriber is matched (or ``timeout``).
 
@@ -92,20 +205,29 @@ def send(msg, topic, *, context=None, timeout=5.0):
 def main(args=None):
     parser = argparse.ArgumentParser(prog="traj-send", description=__doc__.splitlines()[0])
     parser.add_argument("file", help="a msg_examples/*.yaml goal")
-    parser.add_argument("--topic", help="topic (default traj_node/joint_goal or "
-                        "traj_node/cartesian_goal, by message type)")
+    parser.add_argument("--topic", help="topic, action or service name (default by the "
+                        "file's fields: traj_node/joint_goal, cartesian_goal, "
+                        "follow_joint_trajectory, execute_cartesian, plan, plan_cartesian)")
     parser.add_argument("--namespace", default="", help="namespace of the traj_node node")
     parser.add_argument("--timeout", type=float, default=5.0, help="wait for a subscriber, s")
     options = parser.parse_args(args)
+    namespace = "/" + options.namespace.strip("/") if options.namespace.strip("/") else ""
     try:
         with open(options.file) as stream:
-            msg, suffix = message_from_yaml(yaml.safe_load(stream))
+            data = yaml.safe_load(stream)
+        interface = interface_from_yaml(data)
+        if interface is not None:
+            fill_message(interface[1].Goal() if interface[0] == "action"
+                         else interface[1].Request(), data)  # a bad file fails here
+        else:
+            msg, suffix = message_from_yaml(data)
         # Serialise once now: field values of the wrong type (a number as a joint name, a
         # float in Duration.sec) only fail here, and must fail as a bad file, not a traceback.
         from rclpy.serialization import serialize_message
 
         try:
-            serialize_message(msg)
+            if interface is None:
+                serialize_message(msg)
         except (TypeError, AssertionError, SystemError, OverflowError) as error:
             raise TypeError(f"a field has a value of the wrong type ({error})") from None
     except (OSError, ValueError, TypeError, AssertionError, SystemError, OverflowError,
@@ -113,7 +235,8 @@ def main(args=None):
         text = str(error).splitlines()[0] if str(error) else type(error).__name__
         print(f"traj-send: {options.file}: {text}", file=sys.stderr)
         return 2
-    namespace = "/" + options.namespace.strip("/") if options.namespace.strip("/") else ""
+    if interface is not None:
+        return _send_interface(data, *interface, options, namespace)
     topic = options.topic or f"{namespace}/traj_node/{suffix}"
     import rclpy
 
