@@ -64,9 +64,9 @@ def missing(*modules):
 
 
 def method_module(name):
-    from traj_node.core.planner import METHODS
+    from traj_node.core import get_method
 
-    return METHODS[name][0]
+    return get_method(name).implementation
 
 
 def table(header, rows):

@@ -29,8 +29,16 @@ import pytest
 import yaml
 from numpy.testing import assert_allclose
 
-from traj_node.core import KinematicsError, PlanRequest, Trajectory
-from traj_node.core import planner
+from traj_node.core import (
+    Capabilities,
+    KinematicsError,
+    PlanRequest,
+    Trajectory,
+    method_names,
+    register_method,
+)
+from traj_node.core import methods as registered
+from traj_node.core.methods.cubic import SplineOptions
 from traj_node.tools import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,16 +64,24 @@ def niku_velocity(t):
 # -- the private method and helpers ----------------------------------------------------------
 def fake_rest_to_rest(request):
     """Cubic Hermite segments at rest at every waypoint (== Niku's cubic for 2 points)."""
-    request.check_options(["via_velocity"])
+    SplineOptions.parse(request)
     times = request.require_times()
     positions = request.positions
     return Trajectory.from_hermite(times, positions, np.zeros_like(positions), None,
                                    joint_names=request.joint_names, method=request.method)
 
 
+register_method("fake", summary="rest at every waypoint (tests)", options=SplineOptions,
+                capabilities=Capabilities(needs_times=True, accepts_vias=True,
+                                          given_via_velocities=False, continuity="C1",
+                                          honours_jerk=False, moving_start=False))(
+    fake_rest_to_rest)
+
+
 @pytest.fixture
-def fake_method(monkeypatch):
-    monkeypatch.setitem(planner.METHODS, "fake", (__name__, "fake_rest_to_rest"))
+def fake_method():
+    """Method ``fake`` (registered by this module) is in the registry."""
+    assert "fake" in method_names()
 
 
 def write_request(directory, data, name="request.yaml"):
@@ -490,7 +506,8 @@ JOINT_EXAMPLES = sorted(p for p in EXAMPLES.glob("*.yaml")
 
 def test_there_is_an_example_for_every_method():
     methods = {yaml.safe_load(p.read_text())["method"] for p in JOINT_EXAMPLES}
-    assert methods == set(planner.METHODS)
+    # The package's own methods (tests register others).
+    assert methods == {m.name for m in registered().values() if m.module.startswith("traj_node.")}
 
 
 @pytest.mark.parametrize("example", JOINT_EXAMPLES, ids=[p.stem for p in JOINT_EXAMPLES])

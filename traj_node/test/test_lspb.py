@@ -15,10 +15,9 @@ from traj_node.core.lspb import (
     minimum_acceleration,
     plan_bangbang,
     plan_lspb,
-    plan_lspb_via,
     switching_time,
 )
-from traj_node.core.lspb_via import lspb_via_profile
+from traj_node.core.lspb_via import lspb_via_profile, plan_lspb_via
 from traj_node.core.planner import plan
 from traj_node.core.request import Limits, PlanRequest
 

@@ -50,7 +50,7 @@ from .ik_loop import Timing, joint_speed_limits, solve_samples
 from .paths import Arc, Line, Path, make_segment
 from .poses import axis_angle, orientation_error, quaternion, rotation_matrix, unit_quaternion
 from .speed_profile import velocity_profile
-from .timelaw import TIME_LAWS, plan_time_law
+from .timelaw import CARTESIAN_TIME_LAWS, VELOCITY_PROFILE, law_continuity, plan_time_law
 
 REQUIRED_LIMITS = ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
                    "max_angular_acceleration")
@@ -60,7 +60,6 @@ MAX_STRETCH_ITERATIONS = 6
 # A resume whose held pose is this close (m, and rad) to the next pose is already there.
 REACHED_TOLERANCE = 1e-6
 # The core time laws (one speed per motion) and the speed profile along s (:mod:`.speed_profile`).
-CARTESIAN_TIME_LAWS = TIME_LAWS + ("velocity_profile",)
 
 
 @dataclass(frozen=True)
@@ -264,7 +263,7 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     paths = build_paths(chain.forward(q_start), segments, rotation_scale)
     laws = []
     for path in paths:
-        if time_law == "velocity_profile":
+        if time_law == VELOCITY_PROFILE:
             # Grid intervals of about one period at full speed: few knots for the sampler.
             laws.append(velocity_profile(path, limits, limits["max_linear_velocity"] * period_s))
             continue
@@ -281,10 +280,10 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
         positions, rotations, twist, twist_rate = timing.states(t)
         q, qd, qdd = solve_samples(chain, q_start, t, (positions, rotations), twist,
                                    twist_rate, rows, ik, speed_limits, singularity_threshold)
-        # The cubic and lspb laws' path acceleration jumps (at the stops, at lspb's blend
-        # ends): a C1 cubic Hermite through the samples follows it without overshoot; the C2
-        # laws (quintic, ruckig) get the C2 quintic Hermite with the IK accelerations.
-        smooth = time_law in ("quintic", "ruckig")
+        # A C1 law's path acceleration jumps (at the stops, at lspb's blend ends): a C1
+        # cubic Hermite through the samples follows it without overshoot; a C2 law gets the
+        # C2 quintic Hermite with the IK accelerations.
+        smooth = law_continuity(time_law) == "C2"
         trajectory = Trajectory.from_hermite(t, q, qd, qdd if smooth else None,
                                              joint_names=chain.joint_names,
                                              method=f"cartesian/{time_law}")

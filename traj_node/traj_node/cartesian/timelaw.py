@@ -20,19 +20,38 @@ With a moving start the core re-plans with stretched times until the limits hold
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
-from ..core.limits import check_limits, required_time_scale
-from ..core.request import Limits, PlanRequest
+from ..core import (
+    PEAK_FACTORS,
+    InvalidInputError,
+    Limits,
+    PlanRequest,
+    check_limits,
+    extrema,
+    get_method,
+    plan,
+    required_time_scale,
+)
 
+# The joint-space methods that time a path, each as a one-joint plan of s(t) ...
 TIME_LAWS = ("cubic", "quintic", "lspb", "ruckig")
+# ... and the Cartesian law that is not a joint-space method: the fastest s(t) under the
+# path's own velocity and acceleration bounds (traj_node.cartesian.speed_profile).
+VELOCITY_PROFILE = "velocity_profile"
+CARTESIAN_TIME_LAWS = TIME_LAWS + (VELOCITY_PROFILE,)
 PATH_JOINT = "s"
-# Peak |velocity|, |acceleration|, |jerk| of the rest-to-rest profile per unit S/T^k.
-_PEAKS = {"cubic": (1.5, 6.0, 12.0), "quintic": (15.0 / 8.0, 10.0 / np.sqrt(3.0), 60.0)}
 MAX_RETIMING = 30
 
 
+def law_continuity(law):
+    """"C1" or "C2": the continuity of the time law ``law`` (a C1 law's path acceleration
+    jumps), as its method declares it; the velocity profile's acceleration jumps too."""
+    if law == VELOCITY_PROFILE:
+        return "C1"
+    return get_method(law).capabilities.continuity
+
+
 def _polynomial_duration(law, length, velocity, acceleration, jerk):
-    peak_v, peak_a, peak_j = _PEAKS[law]
+    peak_v, peak_a, peak_j = PEAK_FACTORS[law]
     duration = max(peak_v * length / velocity, np.sqrt(peak_a * length / acceleration))
     if jerk is not None and law == "quintic":
         duration = max(duration, np.cbrt(peak_j * length / jerk))
@@ -47,23 +66,6 @@ def _polynomial_request(law, length, start_velocity, duration, limits):
             w["accelerations"] = [0.0]
     return PlanRequest.create(law, [PATH_JOINT], waypoints, limits,
                               {"via_velocity": "given"})
-
-
-def _plan_polynomial(law, request):
-    """The core method, or the Hermite segment directly when that module is not installed."""
-    from ..core import planner
-
-    try:
-        return planner.method_function(law)(request)
-    except ModuleNotFoundError:
-        from ..core.trajectory import Trajectory
-
-        w = request.waypoints
-        return Trajectory.from_hermite(
-            [w[0].time, w[1].time], [w[0].positions, w[1].positions],
-            [w[0].velocities, w[1].velocities],
-            None if law == "cubic" else [[0.0], [0.0]],
-            joint_names=[PATH_JOINT], method=law)
 
 
 def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law="quintic",
@@ -86,18 +88,17 @@ def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law=
     if law == "ruckig" and max_jerk is None:
         raise InvalidInputError(
             "max_jerk is missing: time_law 'ruckig' needs a path jerk limit")
+    # A C1 law's acceleration jumps: a jerk limit cannot apply to it.
     limits = Limits.create([PATH_JOINT], max_velocity=max_velocity,
                            max_acceleration=max_acceleration,
-                           max_jerk=None if law in ("cubic", "lspb") else max_jerk)
+                           max_jerk=max_jerk if law_continuity(law) == "C2" else None)
     if law in ("lspb", "ruckig"):
-        from ..core import planner
-
         waypoints = [{"positions": [0.0], "velocities": [start_velocity]},
                      {"positions": [length], "velocities": [0.0]}]
         if law == "ruckig":
             waypoints[0]["accelerations"] = [0.0]
         request = PlanRequest.create(law, [PATH_JOINT], waypoints, limits)
-        return planner.plan(request)
+        return plan(request)
     duration = _polynomial_duration(law, length, max_velocity, max_acceleration,
                                     None if limits.max_jerk is None else limits.max_jerk[0])
     if start_velocity > 0:
@@ -105,7 +106,7 @@ def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law=
         # speed and let the limit check lengthen it.
         duration = min(duration, max(2.0 * length / max(start_velocity, 1e-12), 1e-6))
     for _ in range(MAX_RETIMING):
-        trajectory = _plan_polynomial(law, _polynomial_request(
+        trajectory = get_method(law).plan(_polynomial_request(
             law, length, start_velocity, duration, limits))
         factor = required_time_scale(trajectory, limits)
         if factor <= 1.0 and _monotone(trajectory):
@@ -117,7 +118,5 @@ def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law=
 
 def _monotone(trajectory):
     """True when the path velocity never goes negative (no travelling backwards)."""
-    from ..core.limits import extrema
-
     low = extrema(trajectory, "velocity")[0]
     return bool(low[0] >= -1e-9)

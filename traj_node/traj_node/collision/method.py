@@ -44,6 +44,7 @@ Options (the request's ``options``):
 import numpy as np
 
 from ..core.errors import CollisionError, InvalidInputError
+from ..core.methods.collision_free import CollisionFreeOptions
 from ..core.request import PlanRequest
 from ..core.trajectory import Trajectory
 from .check import collision_error, find_collision
@@ -51,10 +52,6 @@ from .cspace import CSpacePath, SegmentChecker, find_path, path_length, planning
 from .robot import RobotGeometry
 from .scene import Scene, load_scene
 
-OPTIONS = ("robot", "scene", "time_budget", "seed", "timing", "planning_margin", "simplify",
-           "position_limits", "planner_range")
-TIMINGS = ("ruckig", "topp")
-DEFAULT_TIME_BUDGET = 2.0
 # Densify-and-retime rounds before the straight-line fallback.
 MAX_REFINEMENTS = 3
 # ruckig's via-search budget (s) when timing a path (see _timed).
@@ -100,43 +97,21 @@ def scene_from_options(options, joint_names):
     return load_scene(source, robot_from_options(options["robot"], joint_names))
 
 
-def _number(options, name, default, *, minimum=0.0, strict=False):
-    value = options.get(name, default)
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"options.{name} is {value!r}: must be a number") from None
-    if not np.isfinite(number) or number < minimum or (strict and number <= minimum):
-        rule = f"> {minimum:g}" if strict else f">= {minimum:g}"
-        raise InvalidInputError(f"options.{name} is {value!r}: must be a finite number {rule}")
-    return number
-
-
 class _Settings:
-    """The validated options of a ``collision_free`` request."""
+    """The checked options of a ``collision_free`` request, with their defaults resolved."""
 
     def __init__(self, request):
-        request.check_options(OPTIONS)
+        parsed = CollisionFreeOptions.parse(request)
         options = request.options
         self.scene = scene_from_options(options, request.joint_names)
-        self.time_budget = _number(options, "time_budget", DEFAULT_TIME_BUDGET, strict=True)
-        seed = options.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InvalidInputError(f"options.seed is {seed!r}: must be an integer >= 0")
-        self.seed = int(seed)
-        limits = request.limits
-        default_timing = "ruckig" if limits.max_jerk is not None else "topp"
-        self.timing = options.get("timing", default_timing)
-        if self.timing not in TIMINGS:
-            raise InvalidInputError(
-                f"options.timing is {self.timing!r}: must be one of {', '.join(TIMINGS)}")
-        self.margin = _number(options, "planning_margin", 2.0 * self.scene.resolution)
-        simplify = options.get("simplify", True)
-        if not isinstance(simplify, bool):
-            raise InvalidInputError(f"options.simplify is {simplify!r}: must be true or false")
-        self.simplify = simplify
-        self.planner_range = (None if options.get("planner_range") is None
-                              else _number(options, "planner_range", None, strict=True))
+        self.time_budget = parsed.time_budget
+        self.seed = parsed.seed
+        default_timing = "ruckig" if request.limits.max_jerk is not None else "topp"
+        self.timing = parsed.timing or default_timing
+        self.margin = (2.0 * self.scene.resolution if parsed.planning_margin is None
+                       else parsed.planning_margin)
+        self.simplify = parsed.simplify
+        self.planner_range = parsed.planner_range
         names = request.joint_names
         robot = self.scene.robot
         index = {name: j for j, name in enumerate(robot.joint_names)}

@@ -1,5 +1,12 @@
-"""The planner core: pure numpy/ruckig/toppra, never rclpy or ROS messages."""
+"""The planner core: pure numpy/ruckig/toppra, never rclpy or ROS messages.
 
+This package is the one import path of the core's public API (``__all__``): the ROS node,
+the Cartesian planner, the collision layer and the tools import from ``traj_node.core``
+only, never from its modules. :class:`OnlineGenerator` (ruckig) is loaded on first use, so
+that importing the core does not import ruckig.
+"""
+
+from .alignment import align
 from .errors import (
     CollisionError,
     InfeasibleError,
@@ -8,14 +15,55 @@ from .errors import (
     LimitViolationError,
     TrajectoryError,
 )
-from .limits import check_limits, stretch_to_limits
-from .planner import METHODS, plan
-from .request import Limits, PlanRequest, Waypoint
+from .limits import check_limits, extrema, required_time_scale, stretch_to_limits
+from .methods import (
+    Capabilities,
+    Method,
+    MethodOptions,
+    get_method,
+    method_names,
+    methods,
+    register_method,
+)
+from .planner import plan
+from .polynomials import PEAK_FACTORS
+from .recording import (
+    DEFAULT_GAP_THRESHOLD_S,
+    DEFAULT_TOLERANCE,
+    RECORDING_FORMAT,
+    Recording,
+    RecordingBuffer,
+    check_speed,
+)
+from .replay import goal_points, plan_replay, quintic_through_points
+from .request import MAX_GOAL_POINTS, MAX_MAGNITUDE, Limits, PlanRequest, Waypoint
 from .trajectory import Sample, Trajectory
+from .validation import finite_array, joint_names_list, joint_vector
 
 __all__ = [
+    # errors
     "CollisionError", "InfeasibleError", "InvalidInputError", "KinematicsError",
-    "LimitViolationError",
-    "TrajectoryError", "check_limits", "stretch_to_limits", "METHODS", "plan", "Limits",
-    "PlanRequest", "Waypoint", "Sample", "Trajectory",
+    "LimitViolationError", "TrajectoryError",
+    # requests, trajectories, planning
+    "Limits", "PlanRequest", "Waypoint", "MAX_GOAL_POINTS", "MAX_MAGNITUDE", "Sample",
+    "Trajectory", "plan", "OnlineGenerator",
+    # methods
+    "Capabilities", "Method", "MethodOptions", "get_method", "method_names", "methods",
+    "register_method", "PEAK_FACTORS",
+    # limits
+    "check_limits", "extrema", "required_time_scale", "stretch_to_limits",
+    # recordings and replays
+    "DEFAULT_GAP_THRESHOLD_S", "DEFAULT_TOLERANCE", "RECORDING_FORMAT", "Recording",
+    "RecordingBuffer", "align", "check_speed", "goal_points", "plan_replay",
+    "quintic_through_points",
+    # input checks shared with the other layers
+    "finite_array", "joint_names_list", "joint_vector",
 ]
+
+
+def __getattr__(name):
+    if name == "OnlineGenerator":
+        from .online import OnlineGenerator
+
+        return OnlineGenerator
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -25,6 +25,7 @@ from math import factorial
 import numpy as np
 
 from .errors import InvalidInputError
+from .methods.options import MethodOptions
 from .trajectory import Trajectory
 
 COMPOSITE_DEGREES = {"poly434": (4, 3, 4), "poly353": (3, 5, 3)}
@@ -135,7 +136,7 @@ def _reject_via_derivatives(request):
 
 
 def _plan_composite(request, degrees):
-    request.check_options(())
+    MethodOptions.parse(request)
     request.require_waypoints(4, 4)
     times = request.require_times()
     _reject_via_derivatives(request)
@@ -170,7 +171,7 @@ def polynomial_system(normalised_times):
 
 def plan_polynomial(request):
     """One polynomial of degree N + 3 through all N waypoints (times required)."""
-    request.check_options(())
+    MethodOptions.parse(request)
     request.require_waypoints(2)
     count = len(request.waypoints)
     if count > MAX_POLYNOMIAL_WAYPOINTS:

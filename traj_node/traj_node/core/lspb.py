@@ -37,11 +37,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
-from .lspb_via import plan_lspb_via, require_rest  # noqa: F401  (planner registry name)
+from .lspb_via import require_rest
+from .methods.bangbang import BangBangOptions
+from .methods.lspb import LspbOptions
 from .piecewise_acceleration import trajectory_from_accelerations
 
-LSPB_OPTIONS = ("acceleration", "velocity")
-BANGBANG_OPTIONS = ("acceleration",)
 # A goal equal to the start still gives a valid (stationary) trajectory of this length, s.
 ZERO_MOTION_DURATION = 1e-3
 # Relative slack on feasibility bounds so a value planned exactly at a bound is accepted.
@@ -151,11 +151,10 @@ def lspb_profile(request):
     ``limits.max_acceleration`` is the blend acceleration. Without times: minimum time from
     ``limits.max_velocity`` and ``limits.max_acceleration``, synchronised.
     """
-    request.check_options(LSPB_OPTIONS)
+    options = LspbOptions.parse(request)
     t0, duration, q0, deltas = _two_points(request)
     names = request.joint_names
-    acceleration = request.joint_option("acceleration", positive=True)
-    speed = request.joint_option("velocity", positive=True)
+    acceleration, speed = options.acceleration, options.velocity
     if acceleration is not None and speed is not None:
         raise InvalidInputError(
             "options.acceleration and options.velocity are both given: an LSPB of a given "
@@ -236,17 +235,17 @@ def bangbang_profile(request):
     (bang-bang has no cruise: use ``lspb``). With times: every joint's acceleration is
     :math:`4|\\Delta|/t_f^2` (``profile.accelerations`` reports it).
     """
-    request.check_options(BANGBANG_OPTIONS)
+    options = BangBangOptions.parse(request)
     t0, duration, q0, deltas = _two_points(request)
     names = request.joint_names
     if duration is not None:
-        if "acceleration" in request.options:
+        if "acceleration" in options.given:
             raise InvalidInputError(
                 "options.acceleration is not used with waypoint times: a bang-bang move of "
                 "duration t_f has acceleration 4|Δ|/t_f²"
             )
         return _triangles(t0, duration, q0, deltas)
-    alpha = request.joint_option("acceleration", positive=True)
+    alpha = options.acceleration
     if alpha is None:
         request.limits.require("max_acceleration", method=request.method)
         _, alpha = _speed_and_acceleration_bounds(request, deltas)

@@ -39,9 +39,9 @@ import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
 from .piecewise_acceleration import trajectory_from_accelerations
+from .methods.lspb_via import LspbViaOptions
 from .validation import finite_array
 
-OPTIONS = ("acceleration",)
 # Bisection steps for the minimum acceleration scale that removes a blend overlap.
 SCALE_BISECTIONS = 60
 
@@ -213,7 +213,7 @@ def blend_accelerations(request):
     ``|limits.min_acceleration|``) is used.
     """
     count, n = len(request.waypoints), request.n_joints
-    value = request.option("acceleration")
+    value = LspbViaOptions.parse(request).acceleration
     if value is None:
         if request.limits.max_acceleration is None:
             raise InvalidInputError(
@@ -243,11 +243,11 @@ def blend_accelerations(request):
 
 def lspb_via_profile(request):
     """The :class:`ViaBlendProfile` of an ``lspb_via`` request (N >= 2 waypoints with times)."""
-    request.check_options(OPTIONS)
+    options = LspbViaOptions.parse(request)
     request.require_waypoints(2)
     times = request.require_times()
     require_rest(request)
-    source = ("options.acceleration" if request.option("acceleration") is not None
+    source = ("options.acceleration" if options.acceleration is not None
               else "limits.max_acceleration")
     return via_blend_profile(times, request.positions, blend_accelerations(request),
                              request.joint_names, source=source)

@@ -1,8 +1,9 @@
 """One entry point for every joint-space method: ``plan(request) -> Trajectory``.
 
-Methods are looked up by name in :data:`METHODS` (module path and function, imported on first
-use so that e.g. toppra is only loaded when ``topp`` is asked for). An unknown method name is
-rejected, never replaced by a default.
+Methods are looked up by name in the registry of :mod:`traj_node.core.methods` (one module
+per method; each imports its implementation when it first plans, so that e.g. toppra is only
+loaded when ``topp`` is asked for). An unknown method name is rejected, never replaced by a
+default.
 
 Every method function takes a validated :class:`PlanRequest` and returns a
 :class:`Trajectory`. After it returns, :func:`plan` checks the result exactly against the
@@ -19,45 +20,16 @@ bracketed by doubling, then bisected to :data:`STRETCH_RELATIVE_TOLERANCE` for t
 shortest scale whose plan exists and passes the exact limit check.
 """
 
-import importlib
-import sys
-
-from .errors import InfeasibleError, InvalidInputError, LimitViolationError
+from .errors import InfeasibleError, LimitViolationError
 from .limits import check_limits, required_time_scale
+from .methods import get_method
 from .request import PlanRequest, Waypoint
-
-METHODS = {
-    "cubic": ("traj_node.core.splines", "plan_cubic"),
-    "quintic": ("traj_node.core.splines", "plan_quintic"),
-    "lspb": ("traj_node.core.lspb", "plan_lspb"),
-    "lspb_via": ("traj_node.core.lspb", "plan_lspb_via"),
-    "bangbang": ("traj_node.core.lspb", "plan_bangbang"),
-    "poly434": ("traj_node.core.composite", "plan_poly434"),
-    "poly353": ("traj_node.core.composite", "plan_poly353"),
-    "polynomial": ("traj_node.core.composite", "plan_polynomial"),
-    "ruckig": ("traj_node.core.ruckig_method", "plan_ruckig"),
-    "topp": ("traj_node.core.topp", "plan_topp"),
-    # Around obstacles in C-space (OMPL), then timed by ruckig or topp.
-    "collision_free": ("traj_node.collision.method", "plan_collision_free"),
-}
 
 MAX_STRETCH_ITERATIONS = 8
 # Robust stretch: at most this many doublings of the time scale to find a feasible one ...
 MAX_STRETCH_DOUBLINGS = 30
 # ... then bisection until the bracket is this narrow relative to the feasible end.
 STRETCH_RELATIVE_TOLERANCE = 1e-6
-
-
-def method_function(name):
-    """The planning function of method ``name``; InvalidInputError for an unknown name."""
-    if name not in METHODS:
-        raise InvalidInputError(
-            f"method '{name}' is unknown (known: {', '.join(sorted(METHODS))})"
-        )
-    module_name, function_name = METHODS[name]
-    # sys.modules first: import_module's own lookup costs more than a plan of a short move.
-    module = sys.modules.get(module_name) or importlib.import_module(module_name)
-    return getattr(module, function_name)
 
 
 def _with_scaled_times(request, factor):
@@ -118,7 +90,12 @@ def plan(request, *, stretch=False):
     """
     if isinstance(request, dict):
         request = PlanRequest.from_dict(request)
-    function = method_function(request.method)
+    method = get_method(request.method)
+    if method.capabilities.needs_times:
+        request.require_times()
+    if not method.capabilities.accepts_vias:
+        request.require_waypoints(2, 2)
+    function = method.function
     original = request
     factor = 1.0
     try:

@@ -12,6 +12,13 @@ import numpy as np
 # y = (p0, v0 h, a0 h^2, Delta, v1 h, a1 h^2) (quintic; cubic: (p0, v0 h, Delta, v1 h)), the
 # coefficients are c_i = sum_m H[i, m] y_m / h^i, the rows of H being the formulas of
 # :func:`hermite_coefficients_reference` (Craig eq. 7.19, Spong eq. 5.9).
+# (velocity, acceleration, jerk) peak of a rest-to-rest cubic or quintic segment moving D in
+# T, times D / T^order (Spong §5.5, Niku §7).
+PEAK_FACTORS = {
+    "cubic": (1.5, 6.0, 12.0),
+    "quintic": (15.0 / 8.0, 10.0 / np.sqrt(3.0), 60.0),
+}
+
 QUINTIC_MAP = np.array([
     [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],

@@ -134,8 +134,8 @@ class Waypoint:
 class PlanRequest:
     """A planning request. The first waypoint is the start state.
 
-    ``options`` holds the method-specific settings (``via_velocity``, ``acceleration``, ...);
-    a method must reject keys it does not know (see :func:`check_options`).
+    ``options`` holds the method-specific settings (``via_velocity``, ``acceleration``, ...),
+    read and checked by the method's options dataclass (:mod:`traj_node.core.methods`).
     """
 
     method: str
@@ -196,26 +196,6 @@ class PlanRequest:
                 f"waypoints[*].time is missing: method '{self.method}' needs waypoint times"
             )
         return times
-
-    def option(self, name, default=None):
-        return self.options.get(name, default)
-
-    def joint_option(self, name, default=None, *, positive=False):
-        """A per-joint option (scalar broadcast), validated finite (and > 0), or ``default``."""
-        if name not in self.options or self.options[name] is None:
-            return default
-        if positive:
-            return positive_joint_vector(self.options[name], f"options.{name}", self.joint_names)
-        return joint_vector(self.options[name], f"options.{name}", self.joint_names)
-
-    def check_options(self, allowed):
-        """Reject option keys the method does not know (no silent fallback)."""
-        unknown = sorted(set(self.options) - set(allowed))
-        if unknown:
-            raise InvalidInputError(
-                f"options.{unknown[0]} is not an option of method '{self.method}' "
-                f"(known: {', '.join(sorted(allowed)) or 'none'})"
-            )
 
     # -- construction ----------------------------------------------------------------------
     @classmethod

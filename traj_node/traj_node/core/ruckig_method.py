@@ -9,25 +9,15 @@ per joint, the time-optimal seven-phase constant-jerk profile and synchronises t
 With more than two waypoints the motion is chained offline through the vias
 (:mod:`ruckig_via`); ruckig's cloud-backed ``intermediate_positions`` is never used.
 
-Options:
-
-- ``synchronization``: ``time`` (default; all joints end together), ``phase`` (rest-to-rest
-  motions on a straight line in joint space, when ruckig can) or ``none`` (each joint
-  time-optimal on its own; the others hold their final state until the slowest ends).
-- ``minimum_duration`` (s, two waypoints only): the motion lasts at least this long.
-- ``control_period`` (s): the duration is rounded up to a multiple of it.
-- ``via_optimisation`` (``true``/``false``, >2 waypoints): optimise the via states (default).
-- ``via_time_budget`` (s >= 0, >2 waypoints): wall-clock budget of the via search (default
-  :data:`ruckig_via.DEFAULT_TIME_BUDGET_S`, 0.017); the best via states found by then are used.
+Options: :class:`traj_node.core.methods.ruckig.RuckigOptions` (declared with the method).
 
 Waypoint times are not needed (the motion is time-optimal). When they are given they are
 used as *minimum* durations: each segment lasts at least its time difference, so a waypoint
 is passed no earlier than its time (later if the limits demand it).
 """
 
-import numpy as np
-
 from .errors import InvalidInputError
+from .methods.ruckig import RuckigOptions
 from .ruckig_convert import (
     RuckigProblem,
     check_limits_for_ruckig,
@@ -36,36 +26,14 @@ from .ruckig_convert import (
     to_trajectory,
 )
 
-OPTIONS = ("synchronization", "minimum_duration", "control_period", "via_optimisation",
-           "via_time_budget")
-
-
-def _positive_option(request, name):
-    value = request.option(name)
-    if value is None:
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"options.{name} is {value!r}: must be a number") from None
-    if not np.isfinite(number) or number < 0 or (name == "control_period" and number == 0):
-        rule = "> 0" if name == "control_period" else ">= 0"
-        raise InvalidInputError(f"options.{name} is {value!r}: must be a finite number {rule}")
-    return number
-
 
 def ruckig_settings(request):
-    """The validated ruckig options of ``request`` as keyword arguments of RuckigProblem."""
-    request.check_options(OPTIONS)
-    synchronization = request.option("synchronization", "time")
-    if synchronization not in ("time", "phase", "none"):
-        raise InvalidInputError(
-            f"options.synchronization is {synchronization!r}: must be one of time, phase, none"
-        )
+    """The checked ruckig options of ``request`` as keyword arguments of RuckigProblem."""
+    options = RuckigOptions.parse(request)
     return {
-        "synchronization": synchronization,
-        "minimum_duration": _positive_option(request, "minimum_duration"),
-        "control_period_s": _positive_option(request, "control_period"),
+        "synchronization": options.synchronization,
+        "minimum_duration": options.minimum_duration,
+        "control_period_s": options.control_period,
     }
 
 
@@ -83,13 +51,10 @@ def plan_ruckig(request):
                 "options.minimum_duration applies to two-waypoint requests only: give "
                 "waypoint times for per-segment minimum durations"
             )
-        optimise = request.option("via_optimisation", True)
-        if not isinstance(optimise, bool):
-            raise InvalidInputError(
-                f"options.via_optimisation is {optimise!r}: must be true or false")
+        optimise = RuckigOptions.parse(request).via_optimisation
         return plan_ruckig_via(request, bounds, settings, optimise=optimise)
     for name in ("via_optimisation", "via_time_budget"):
-        if name in request.options:
+        if name in RuckigOptions.parse(request).given:
             raise InvalidInputError(
                 f"options.{name} applies to requests with more than two waypoints")
     first, last = request.waypoints

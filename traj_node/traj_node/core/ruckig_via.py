@@ -75,6 +75,7 @@ import time
 import numpy as np
 
 from .errors import InvalidInputError
+from .methods.ruckig import DEFAULT_VIA_TIME_BUDGET_S, RuckigOptions
 from .ruckig_convert import (
     RuckigProblem,
     check_state,
@@ -86,12 +87,12 @@ from .trajectory import Trajectory
 
 # Keep trial via states strictly inside the limits so rounding never pushes them out.
 STATE_MARGIN = 0.999
-# Wall-clock budget (s) of the via search, counted from the call (the initial guesses, ~3 ms,
-# included); the final conversion comes on top (~1.5 ms), so a 6-DoF 5-waypoint plan takes
-# about 20 ms. On the benchmark's paths the search would end on its own after 30-70 ms;
-# within this budget it reaches mean durations within 0.01 of those (bench/bench_via.py
-# --budget prints both).
-DEFAULT_TIME_BUDGET_S = 0.017
+# The default wall-clock budget (s) of the via search, counted from the call (the initial
+# guesses, ~3 ms, included); the final conversion comes on top (~1.5 ms), so a 6-DoF
+# 5-waypoint plan takes about 20 ms. On the benchmark's paths the search would end on its own
+# after 30-70 ms; within this budget it reaches mean durations within 0.01 of those
+# (bench/bench_via.py --budget prints both). Declared with the option (methods.ruckig).
+DEFAULT_TIME_BUDGET_S = DEFAULT_VIA_TIME_BUDGET_S
 INITIAL_STEP = 0.5
 MIN_STEP = 1.0 / 256
 # Factors f of the braking-distance guess.
@@ -111,17 +112,8 @@ PRUNE = True
 
 
 def time_budget(request):
-    """The validated ``via_time_budget`` option (s), or the default."""
-    value = request.option("via_time_budget", DEFAULT_TIME_BUDGET_S)
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(
-            f"options.via_time_budget is {value!r}: must be a number of seconds") from None
-    if isinstance(value, bool) or not math.isfinite(number) or number < 0:
-        raise InvalidInputError(
-            f"options.via_time_budget is {value!r}: must be a finite number of seconds >= 0")
-    return number
+    """The checked ``via_time_budget`` option (s), or the default."""
+    return RuckigOptions.parse(request).via_time_budget
 
 
 class ViaChain:

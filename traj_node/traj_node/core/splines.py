@@ -34,6 +34,7 @@ import numpy as np
 from .errors import InfeasibleError, InvalidInputError
 from .limits import ORDER, RELATIVE_TOLERANCE, extrema
 from .polynomials import (
+    PEAK_FACTORS,
     CUBIC_MAP,
     CUBIC_POWERS,
     QUINTIC_MAP,
@@ -42,14 +43,9 @@ from .polynomials import (
     hermite_coefficients,
 )
 from .trajectory import Trajectory
+from .methods.cubic import SplineOptions
 from .via_velocities import strategy_option, via_states
 
-OPTIONS = ("via_velocity",)
-# (velocity, acceleration, jerk) peak of a rest-to-rest segment, times D / T^order.
-PEAK_FACTORS = {
-    "cubic": (1.5, 6.0, 12.0),
-    "quintic": (15.0 / 8.0, 10.0 / np.sqrt(3.0), 60.0),
-}
 MAX_BRACKET_STEPS = 40
 BISECTION_TOLERANCE = 1e-6
 # Scaling a hair beyond the exact factor so rounding cannot leave a plan just over a limit.
@@ -151,7 +147,7 @@ def _auto_times(request, profile):
 
 
 def _plan_spline(request, *, quintic):
-    request.check_options(OPTIONS)
+    SplineOptions.parse(request)
     request.require_waypoints(2)
     if not quintic:
         _reject_accelerations(request)

@@ -24,8 +24,8 @@ any velocity, acceleration or (optional) jerk limit is still exceeded, uniformly
 the smallest factor that meets every limit (:func:`stretch_to_limits`), so the returned
 trajectory provably meets them. Motion is rest to rest.
 
-Options: ``gridpoints`` (int >= 10, default 100: grid points of the uniform part of the
-grid), ``limit_margin`` (0 < m <= 1, default 1). Waypoint times, velocities and
+Options: :class:`traj_node.core.methods.topp.ToppOptions` (``gridpoints``: grid points of
+the uniform part of the grid; ``limit_margin``). Waypoint times, velocities and
 accelerations are not used (the timing is time-optimal from rest to rest): giving them is
 rejected.
 """
@@ -36,28 +36,8 @@ import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
 from .limits import stretch_to_limits
+from .methods.topp import ToppOptions
 from .trajectory import Trajectory
-
-OPTIONS = ("gridpoints", "limit_margin")
-DEFAULT_GRIDPOINTS = 100
-DEFAULT_MARGIN = 1.0
-
-
-def _options(request):
-    request.check_options(OPTIONS)
-    gridpoints = request.option("gridpoints", DEFAULT_GRIDPOINTS)
-    if isinstance(gridpoints, bool) or not isinstance(gridpoints, (int, np.integer)) or not (
-            10 <= gridpoints <= 100_000):
-        raise InvalidInputError(
-            f"options.gridpoints is {gridpoints!r}: must be an integer in [10, 100000]")
-    margin = request.option("limit_margin", DEFAULT_MARGIN)
-    try:
-        margin = float(margin)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"options.limit_margin is {margin!r}: must be a number") from None
-    if not (np.isfinite(margin) and 0 < margin <= 1):
-        raise InvalidInputError(f"options.limit_margin is {margin!r}: must be in (0, 1]")
-    return int(gridpoints), margin
 
 
 def _check_rest_to_rest(request):
@@ -90,7 +70,8 @@ def plan_topp(request):
     """Time-optimal rest-to-rest trajectory along the spline through the waypoints."""
     request.require_waypoints(2)
     request.limits.require("max_velocity", "max_acceleration", method="topp")
-    gridpoints, margin = _options(request)
+    options = ToppOptions.parse(request)
+    gridpoints, margin = options.gridpoints, options.limit_margin
     _check_rest_to_rest(request)
     positions = request.positions
     s_waypoints = path_parameter(positions)

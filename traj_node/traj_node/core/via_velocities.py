@@ -38,10 +38,8 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from .errors import InvalidInputError
+from .methods.cubic import SplineOptions
 from .polynomials import hermite_coefficients
-
-STRATEGIES = ("given", "zero", "heuristic", "continuous")
-DEFAULT_STRATEGY = "heuristic"
 
 
 def segment_slopes(times, positions):
@@ -93,13 +91,8 @@ def knot_accelerations(times, positions, velocities):
 
 
 def strategy_option(request):
-    """The validated ``via_velocity`` option (default ``heuristic``)."""
-    strategy = request.option("via_velocity", DEFAULT_STRATEGY)
-    if strategy not in STRATEGIES:
-        raise InvalidInputError(
-            f"options.via_velocity is {strategy!r}: must be one of {', '.join(STRATEGIES)}"
-        )
-    return strategy
+    """The checked ``via_velocity`` option (default ``heuristic``)."""
+    return SplineOptions.parse(request).via_velocity
 
 
 def _end_values(request, field):

@@ -57,7 +57,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import InvalidInputError, TrajectoryError
-from ..core.planner import method_function
+from ..core import get_method
 from . import parameters, qos
 from .conversions import (
     SetpointWriter,
@@ -232,7 +232,7 @@ class TrajNode(Node):
         a goal would hold the GIL, and so stall the stream, for tens of milliseconds."""
         for method in {self.config.method, self.config.timed_method}:
             try:
-                method_function(method)
+                get_method(method).load()
             except ImportError as error:  # a method module not installed: goals say so
                 self.get_logger().warning(f"method '{method}' unavailable: {error}")
         try:

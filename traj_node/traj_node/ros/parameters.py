@@ -20,14 +20,14 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 
 from ..core.errors import InvalidInputError
-from ..core.planner import METHODS
+from ..core import method_names
 from ..core.request import Limits
+from ..cartesian.timelaw import CARTESIAN_TIME_LAWS
 from . import cartesian_limits, joint_limits
 from .diagnostics import Thresholds
 from .urdf_limits import joint_limits_from_urdf
 
 SETPOINT_TYPES = ("joint_state", "joint_trajectory", "float64_multi_array")
-TIME_LAWS = ("cubic", "quintic", "lspb", "ruckig", "velocity_profile")
 DOUBLE_ARRAY = Parameter.Type.DOUBLE_ARRAY
 
 
@@ -41,8 +41,8 @@ PARAMETERS = {
                     "(required).", True, {}),
     "control_rate": (100.0, "Setpoint streaming rate, Hz.", True,
                      {"floating_point_range": _range(1.0, 5000.0)}),
-    "method": ("ruckig", "Planner method for goals without times (one of "
-               + ", ".join(sorted(METHODS)) + ").", False, {}),
+    "method": ("ruckig", "Planner method for goals without times (a registered method: "
+               "traj-plan --help lists them).", False, {}),
     "timed_method": ("quintic", "Planner method for goals with time_from_start.", False, {}),
     "max_velocity": (DOUBLE_ARRAY, "Per-joint velocity limit (one value = every joint); "
                      "overrides joint_limits.* and the URDF.", False, {}),
@@ -119,7 +119,7 @@ PARAMETERS = {
     "blend_radius": (0.0, "Cartesian goals: corner blend radius, m.", False,
                      {"floating_point_range": _range(0.0, 10.0)}),
     "cartesian_time_law": ("quintic", "Cartesian goals: time law on arc length ("
-                           + " | ".join(TIME_LAWS) + ").", False, {}),
+                           + " | ".join(CARTESIAN_TIME_LAWS) + ").", False, {}),
     "scene_file": ("", "Scene YAML of obstacles (traj_node.collision.scene); with it every "
                    "plan is checked for collisions (robot geometry from robot_description).",
                    True, {}),
@@ -262,10 +262,11 @@ def make_config(params):
     if len(set(names)) != len(names):
         duplicate = next(n for n in names if names.count(n) > 1)
         raise InvalidInputError(f"joint_names has '{duplicate}' twice: names must be unique")
-    _choice(params["method"], "method", sorted(METHODS))
-    _choice(params["timed_method"], "timed_method", sorted(METHODS))
+    known = method_names()
+    _choice(params["method"], "method", known)
+    _choice(params["timed_method"], "timed_method", known)
     _choice(params["setpoint_type"], "setpoint_type", SETPOINT_TYPES)
-    _choice(params["cartesian_time_law"], "cartesian_time_law", TIME_LAWS)
+    _choice(params["cartesian_time_law"], "cartesian_time_law", CARTESIAN_TIME_LAWS)
     for name in ("velocity_scaling", "acceleration_scaling"):
         if not 0.0 < params[name] <= 1.0:
             raise InvalidInputError(f"{name} is {params[name]}: must be in (0, 1]")

@@ -16,19 +16,22 @@ process that runs DDS threads is unsafe). The worker runs at a lower priority
 (:data:`WORKER_NICENESS`), so that on a loaded machine the streaming thread is scheduled first.
 """
 
+import importlib
 import multiprocessing
 import os
+import sys
 import threading
 from multiprocessing import spawn
 
 from ..core.errors import InfeasibleError
-from ..core.planner import METHODS
+from ..core import methods
 
 # Imported once by the fork server, so that every worker starts with them loaded: a fresh
 # worker (after a cancel) plans at once instead of importing toppra or scipy for ~0.3 s. A
 # method whose module does not import here is skipped (the fork server ignores ImportError).
 PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online", "traj_node.ros.conversions",
-           *sorted({module for module, _ in METHODS.values()})]
+           *sorted({name for method in methods().values()
+                    for name in (method.module, method.implementation)})]
 # The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
 WORKER_NICENESS = 10
 
@@ -78,19 +81,29 @@ class InlineExecutor:
         pass
 
 
+def _method_modules():
+    """The modules outside this package that registered a method in this process (a plugin,
+    a test): the worker imports them too, so that it plans every method the node accepts."""
+    return tuple(sorted({method.module for method in methods().values()
+                         if not method.module.startswith("traj_node.")}))
+
+
 def _serve(connection):
-    """The worker's loop: ``(function, args)`` in, ``(True, result)`` or ``(False, error)``
-    out, until the pipe closes."""
+    """The worker's loop: ``(function, args, modules)`` in, ``(True, result)`` or
+    ``(False, error)`` out, until the pipe closes; ``modules`` are imported first."""
     try:
         os.nice(WORKER_NICENESS)
     except OSError:  # not permitted here: plan at the node's priority
         pass
     while True:
         try:
-            function, args = connection.recv()
+            function, args, modules = connection.recv()
         except (EOFError, OSError):
             return
         try:
+            for module in modules:
+                if module not in sys.modules:
+                    importlib.import_module(module)
             reply = (True, function(*args))
         except Exception as error:  # returned to the caller, which raises it there
             reply = (False, error)
@@ -182,7 +195,7 @@ class ProcessExecutor:
             process = self._process
             self._busy, self._cancelled = True, False
         try:
-            connection.send((function, args))
+            connection.send((function, args, _method_modules()))
             ok, value = connection.recv()
         except (EOFError, OSError) as error:
             with self._lock:

@@ -7,6 +7,7 @@ appended, and the whole of it is checked against the joints' position limits.
 
 import numpy as np
 
+from ..core import get_method
 from ..core.errors import InvalidInputError
 from ..core.limits import extrema
 from ..core.planner import plan
@@ -58,9 +59,10 @@ def check_scene(trajectory, config):
 def plan_joint(method, state, positions, velocities, accelerations, times, config):
     """Core plan from ``state`` through a goal's points (N, n) (local time 0), finished.
 
-    ``times`` (N,) after the start, or None for ``method`` to time the goal. A timed cubic or
-    quintic keeps the goal's velocities at the waypoints when it gives them, else makes them
-    continuous.
+    ``times`` (N,) after the start, or None for ``method`` to time the goal. A timed goal
+    passes its waypoints with the goal's velocities when it gives them, else with
+    continuous velocities, by the options the method declares for that
+    (``MethodOptions.for_via_velocities``).
     """
     timed = times is not None
     if not timed and (getattr(config, "avoid_collisions", False) or method == "collision_free"):
@@ -77,8 +79,8 @@ def plan_joint(method, state, positions, velocities, accelerations, times, confi
             "time": float(times[k]) if timed else None,
         })
     options = {}
-    if timed and method in ("cubic", "quintic"):
-        options["via_velocity"] = "given" if velocities is not None else "continuous"
+    if timed:
+        options = get_method(method).options.for_via_velocities(velocities is not None)
     request = PlanRequest.create(method, config.joint_names, waypoints, config.limits, options)
     trajectory = plan(request, stretch=timed and config.scale_infeasible_timing)
     return finish(trajectory, config)

@@ -45,10 +45,11 @@ import importlib
 import math
 import os
 import sys
+import textwrap
 
 import numpy as np
 
-from ..core.errors import InvalidInputError, TrajectoryError
+from ..core import InvalidInputError, TrajectoryError, methods
 from .output import FORMATS, trajectory_result, write_result
 
 PROG = "traj-plan"
@@ -98,16 +99,46 @@ def _dt_argument(text):
     return value
 
 
+def capability_text(capabilities):
+    """One line of a method's :class:`~traj_node.core.Capabilities`."""
+    return ", ".join([
+        "needs times" if capabilities.needs_times else "times optional",
+        "vias" if capabilities.accepts_vias else "two waypoints",
+        *(["given via velocities"] if capabilities.given_via_velocities else []),
+        capabilities.continuity,
+        *(["jerk-limited"] if capabilities.honours_jerk else []),
+        "moving start" if capabilities.moving_start else "starts at rest",
+    ])
+
+
+def methods_epilog():
+    """The registered methods, as ``--help`` lists them: summary, capabilities, options."""
+    lines = ["methods (the request's method; each declares its options and capabilities):"]
+    for method in methods().values():
+        lines.append(f"  {method.name}: {method.summary}")
+        lines.append(f"      [{capability_text(method.capabilities)}]")
+        declared = method.options.declared()
+        if declared:
+            lines.append(textwrap.fill(
+                "options: " + ", ".join(f"{info.name} ({info.accepts})" for info in declared),
+                width=88, initial_indent="      ", subsequent_indent="        "))
+    return "\n".join(lines)
+
+
 def build_parser():
     """The ``traj-plan`` argument parser (subcommands ``plan`` and ``cartesian``)."""
-    parser = _Parser(prog=PROG, description="Plan a trajectory offline and print its samples.")
+    epilog = methods_epilog()
+    parser = _Parser(prog=PROG, description="Plan a trajectory offline and print its samples.",
+                     epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", metavar="{plan,cartesian}")
     commands.required = True
     for name, help_text in (
-        ("plan", "joint-space request (methods: cubic, quintic, lspb, ..., ruckig, topp)"),
+        ("plan", f"joint-space request (methods: {', '.join(methods())})"),
         ("cartesian", "Cartesian request (line/circle segments, IK through a URDF chain)"),
     ):
-        sub = commands.add_parser(name, help=help_text, description=help_text)
+        sub = commands.add_parser(name, help=help_text, description=help_text,
+                                  epilog=epilog if name == "plan" else None,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
         sub.add_argument("request", metavar="REQUEST.yaml", help="request file (YAML or JSON)")
         when = sub.add_mutually_exclusive_group()
         when.add_argument("--times", type=_times_argument, metavar="T1,T2,...",
