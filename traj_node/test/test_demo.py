@@ -21,6 +21,12 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
     assert demo.main(["--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert printed.count(" accepted (") == 4, printed  # multi, timed, multi, retarget
+    # Through ~/follow_joint_trajectory: every goal reaches its goal tolerance, but the one
+    # the retarget takes over from, which ends with the reason (on a loaded machine the
+    # switch is planned further ahead, and that goal may end first).
+    succeeded = printed.count(": result 0 (succeeded)")
+    preempted = printed.count(": result -1 (preempted: goal ")
+    assert (succeeded, preempted) in ((3, 1), (4, 0)), printed
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
 
     p, v, a = (np.asarray(captured[k]) for k in ("positions", "velocities", "accelerations"))

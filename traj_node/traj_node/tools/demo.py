@@ -3,8 +3,10 @@
 Runs in one process with its own rclpy context and an executor thread: the ``traj_node``
 node (200 Hz, one-point JointTrajectory setpoints so accelerations are streamed too), the
 simulated robot publishing ``joint_states``, and a recorder. It sends the goals of
-``msg_examples/``: a multi-point joint goal, a timed goal, the multi-point goal again with a
-retarget half way. Then it plots the streamed setpoints (position, velocity, acceleration and
+``msg_examples/`` as a joint_trajectory_controller's clients do, through the
+``~/follow_joint_trajectory`` action (control_msgs/action/FollowJointTrajectory), each with a
+goal tolerance checked on the simulated robot's joint_states: a multi-point joint goal, a
+timed goal, the multi-point goal again preempted half way by a retarget. Then it plots the streamed setpoints (position, velocity, acceleration and
 the finite-difference jerk; goal times dotted) and prints where the PNG is. Bounded: < 30 s.
 """
 
@@ -37,6 +39,8 @@ EXAMPLES = examples_folder()
 LIMITS = {"max_velocity": [1.0, 1.0, 1.5], "max_acceleration": [4.0, 4.0, 6.0],
           "max_jerk": [40.0, 40.0, 60.0]}
 RATE_HZ = 200.0
+# Each demo goal succeeds once the simulated robot is this close to its end (rad).
+GOAL_TOLERANCE = 0.01
 
 
 class Demo:
@@ -96,8 +100,13 @@ class Demo:
         self.recorder.create_subscription(JointTrajectory, "traj_node/setpoint", on_setpoint,
                                           1000)
         self.recorder.create_subscription(DiagnosticStatus, "traj_node/status", on_status, 100)
-        self.goal_pub = self.recorder.create_publisher(JointTrajectory, "traj_node/joint_goal",
-                                                       10)
+        from control_msgs.action import FollowJointTrajectory
+        from rclpy.action import ActionClient
+
+        self.action = FollowJointTrajectory
+        self.client = ActionClient(self.recorder, FollowJointTrajectory,
+                                   "traj_node/follow_joint_trajectory")
+        self.results = {}  # goal file name -> result future, in sending order
 
     def wait(self, condition, timeout, what):
         deadline = time.monotonic() + timeout
@@ -107,13 +116,24 @@ class Demo:
             time.sleep(0.005)
 
     def send(self, name):
-        """Publish msg_examples/``name``.yaml; return the goal's verdict status."""
+        """Send msg_examples/``name``.yaml as a FollowJointTrajectory goal; return the goal's
+        verdict status on ~/status (accepted, with its planned duration, or rejected)."""
+        from control_msgs.msg import JointTolerance
+
         from ..ros.send import message_from_yaml
 
-        msg, _ = message_from_yaml(yaml.safe_load((self.examples / f"{name}.yaml").read_text()))
+        trajectory, _ = message_from_yaml(
+            yaml.safe_load((self.examples / f"{name}.yaml").read_text()))
+        goal = self.action.Goal(trajectory=trajectory, goal_tolerance=[
+            JointTolerance(name=joint, position=GOAL_TOLERANCE) for joint in
+            trajectory.joint_names])
         with self.lock:
             before = len(self.statuses)
-        self.goal_pub.publish(msg)
+        sent = self.client.send_goal_async(goal)
+        self.wait(sent.done, 15.0, f"the goal response for {name}")
+        if not sent.result().accepted:
+            raise RuntimeError(f"traj-demo: {name} was rejected: see traj_node/status")
+        self.results[name] = sent.result().get_result_async()
 
         def verdict():
             with self.lock:
@@ -129,18 +149,17 @@ class Demo:
               + (f": {status['reason']}" if status["reason"] else ""))
         return status
 
-    def wait_done(self, status, timeout=10.0):
-        def done():
-            with self.lock:
-                return any(s["goal_id"] == status["goal_id"] and s["state"] in
-                           ("succeeded", "preempted", "stopped") for s in self.statuses)
-
-        self.wait(done, timeout, f"goal {status['goal_id']} to end")
+    def wait_done(self, name, timeout=15.0):
+        """Wait for the action result of the goal sent from ``name``; print it."""
+        future = self.results[name]
+        self.wait(future.done, timeout, f"the result of {name}")
+        result = future.result().result
+        print(f"traj-demo: {name}: result {result.error_code} ({result.error_string})")
+        return result
 
     def run(self):
         """Send the three goals; returns the goal send times (ROS time, s)."""
-        self.wait(lambda: self.goal_pub.get_subscription_count() > 0 and self.samples, 5.0,
-                  "the node")
+        self.wait(lambda: self.client.server_is_ready() and self.samples, 5.0, "the node")
         marks = []
         for name, retarget_after in (("joint_goal_multi", None), ("joint_goal_timed", None),
                                      ("joint_goal_multi", 0.8)):
@@ -151,13 +170,15 @@ class Demo:
             if retarget_after is not None:
                 time.sleep(retarget_after)  # the demo owns wall-clock pacing, not a test
                 marks.append(self.now())
-                status = self.send("joint_goal_retarget")
-            self.wait_done(status)
+                self.send("joint_goal_retarget")
+                self.wait_done(name)  # preempted: ends with the reason
+                name = "joint_goal_retarget"
+            self.wait_done(name)
         # A little of the hold setpoint at the end: wait for the setpoints stamped 0.3 s after
-        # the last goal ended to arrive (a busy machine delivers them late; a fixed sleep would
-        # cut the recording short).
+        # the last goal ended to arrive (on a busy machine the recorder falls seconds behind
+        # the stream; a fixed sleep would cut the recording short).
         hold_until = self.now() + 0.3
-        self.wait(lambda: self._last_stamp() >= hold_until, 5.0, "the hold setpoints")
+        self.wait(lambda: self._last_stamp() >= hold_until, 20.0, "the hold setpoints")
         return marks
 
     def _last_stamp(self):
