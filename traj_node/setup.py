@@ -28,6 +28,7 @@ setup(
     entry_points={
         "console_scripts": [
             "traj_node = traj_node.ros.node:main",
+            "traj_node_lifecycle = traj_node.ros.lifecycle_node:main",
             "traj-plan = traj_node.tools.cli:main",
             "traj-send = traj_node.ros.send:main",
             "traj-demo = traj_node.tools.demo:main",

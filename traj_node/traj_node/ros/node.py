@@ -132,9 +132,20 @@ class TrajNode(Node):
     def __init__(self, node_name="traj_node", **kwargs):
         super().__init__(node_name, **kwargs)
         parameters.declare(self)
-        self.config = parameters.make_config(parameters.values(self))
-        self.add_on_set_parameters_callback(parameters.on_set_callback(
-            self, self._apply_config, lambda: self._description_overrides()))
+        self._build()
+        self._start_streaming()
+
+    def _build(self, description=None):
+        """Read the robot and the limits from the parameters (``description``: a
+        robot_description received on the topic, over the parameter's), create the runner,
+        its workers, the endpoints and the status, planning and measurement threads; no
+        streaming yet (:meth:`_start_streaming`). Raises InvalidInputError for bad
+        parameters. (The lifecycle node, :mod:`.lifecycle_node`, calls it on configure.)"""
+        given = {} if description is None else {"robot_description": description}
+        self.config = parameters.make_config({**parameters.values(self), **given})
+        self._parameters_callback = parameters.on_set_callback(
+            self, self._apply_config, lambda: self._description_overrides())
+        self.add_on_set_parameters_callback(self._parameters_callback)
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
         self._plan_lock = threading.Lock()
         self._latest_plan = None  # (trajectory, clock offset) waiting to be published
@@ -155,7 +166,8 @@ class TrajNode(Node):
         self.control_group = ReentrantCallbackGroup()
         # robot_description (topic): a new model, applied between goals.
         self.robot_description = RobotDescriptionTopic(
-            self, self._apply_config, self._outbox.put, callback_group=self.control_group)
+            self, self._apply_config, self._outbox.put, callback_group=self.control_group,
+            initial=description)
 
         self.writer = SetpointWriter(self.config.setpoint_type, self.config.joint_names)
         overrides = qos.overrides()
@@ -188,6 +200,15 @@ class TrajNode(Node):
                                                name="traj_node_status")
         self._status_thread.start()
         self.runner.start()
+        # /diagnostics once a second (steady clock), in the group that never waits for a plan.
+        self.diagnostics = Diagnostics(self, lambda: self.config.diagnostics,
+                                       streaming=lambda: self.streaming_expected,
+                                       callback_group=self.control_group)
+
+    # The stream is meant to run (a lifecycle node's is not while inactive).
+    streaming_expected = True
+
+    def _start_streaming(self):
         self.streamer = Streamer(self.config.period_s, self._tick, on_error=self._on_tick_error,
                                  realtime_priority=self.config.realtime_priority)
         self.streamer.start()
@@ -199,9 +220,6 @@ class TrajNode(Node):
             f"streaming {len(self.config.joint_names)} joints at {self.config.control_rate:g} Hz "
             f"as {self.config.setpoint_type} ({self.streamer.scheduling} scheduling); "
             f"method {self.config.method}")
-        # /diagnostics once a second (steady clock), in the group that never waits for a plan.
-        self.diagnostics = Diagnostics(self, lambda: self.config.diagnostics,
-                                       callback_group=self.control_group)
 
     def _start_action_server(self):
         """``~/follow_joint_trajectory`` (:mod:`.follow_trajectory`), or None with a warning
@@ -469,7 +487,9 @@ def _brake_to_rest(node):
     try:
         node.runner.close()
         deadline = time.monotonic() + SHUTDOWN_BRAKE_S
-        while node.runner.moving and node.streamer.running and time.monotonic() < deadline:
+        streamer = getattr(node, "streamer", None)  # a lifecycle node streams when active
+        while node.runner.moving and streamer is not None and streamer.running \
+                and time.monotonic() < deadline:
             time.sleep(node.config.period_s)
         if node.runner.moving:
             node.get_logger().warning(
@@ -487,8 +507,10 @@ def _spin_until(executor, stop):
         pass
 
 
-def main(args=None):
+def main(args=None, node_class=None):
     """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
+    ``node_class``: the node to run (default :class:`TrajNode`; the lifecycle node's
+    console script passes its own).
 
     SIGINT and SIGTERM (also when SIGINT was ignored at start, as for a background job) set a
     flag the main thread's spin sees within :data:`SIGNAL_POLL_S`. Then new goals are refused,
@@ -511,7 +533,7 @@ def main(args=None):
     sim_done, sim_thread, sim_executor = threading.Event(), None, None
     try:
         try:
-            node = TrajNode()
+            node = (node_class or TrajNode)()
         except (InvalidInputError, ParameterException) as error:
             # A bad parameter file or -p value: one line naming it, no traceback (rclpy says
             # e.g. "Trying to set parameter 'control_rate' to '500' of type 'INTEGER', ...").
@@ -520,7 +542,7 @@ def main(args=None):
         nodes.append(node)
         executor = make_executor()
         executor.add_node(node)
-        if node.config.simulate:
+        if getattr(node, "config", None) is not None and node.config.simulate:
             from .sim import SimulatedRobot
 
             sim = SimulatedRobot.for_node(node)
@@ -539,7 +561,7 @@ def main(args=None):
         for signum in STOP_SIGNALS:
             signal.signal(signum, signal.SIG_IGN)  # a second Ctrl-C must not break the cleanup
         for node in nodes:
-            if isinstance(node, TrajNode):
+            if isinstance(node, TrajNode) and hasattr(node, "runner"):
                 _brake_to_rest(node)
         sim_done.set()  # the simulated robot followed the brake; now it stops
         if sim_thread is not None:

@@ -29,11 +29,13 @@ class RobotDescriptionTopic:
     """Subscribes ``topic`` on ``node`` (a TrajNode); ``apply(config)`` installs a new
     config; ``emit(status)`` publishes a :class:`GoalStatus`."""
 
-    def __init__(self, node, apply, emit, topic="robot_description", callback_group=None):
+    def __init__(self, node, apply, emit, topic="robot_description", callback_group=None,
+                 initial=None):
         from rclpy.clock import Clock, ClockType
 
         self.node, self.apply, self.emit = node, apply, emit
-        self.description = None  # the topic's description in use, or None (the parameter's)
+        # the topic's description in use, or None (the parameter's)
+        self.description = initial
         self._pending = None
         self._lock = threading.Lock()
         self.subscription = node.create_subscription(
@@ -49,6 +51,8 @@ class RobotDescriptionTopic:
 
     def _on_description(self, msg):
         with self._lock:
+            if msg.data == self.description:
+                return  # the one in use (latched again for a new subscription)
             self._pending = msg.data
         if not self._apply_pending():
             self.emit(GoalStatus(STATUS_ID, "deferred", reason="a goal is in progress: the "

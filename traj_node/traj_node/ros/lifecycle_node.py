@@ -1,0 +1,170 @@
+"""``traj_node_lifecycle``: the node as a ROS 2 managed (lifecycle) node.
+
+The same node as :class:`~.node.TrajNode`, driven by the lifecycle_msgs services
+(``~/change_state``, ``~/get_state``, ...), as a launch file's LifecycleNode or nav2's
+lifecycle manager drive it:
+
+- **unconfigured**: parameters may be set freely (they are checked on configure); the
+  ``robot_description`` topic is already listened to, so a latched description is there
+  when configure comes;
+- **configure** reads the robot and the limits (parameters, ``joint_limits``, the URDF of the
+  topic or the parameter) and creates the runner, its workers and the endpoints. Bad
+  parameters fail the transition, with the reason in the log, and the node stays
+  unconfigured;
+- **activate** starts the setpoint stream; goals are taken only while active (others are
+  rejected with the reason);
+- **deactivate** stops jerk-limited and ends every goal (``stopped``: the running, paused and
+  scheduled ones, and those being planned), as a joint_trajectory_controller does on
+  deactivate; the stop is streamed until the robot is at rest, then the stream ends;
+- **cleanup** and **shutdown** release everything configure created (threads, worker
+  processes, publishers, subscriptions, services, timers).
+
+Run: ``traj_node_lifecycle --ros-args --params-file ...`` (``ros2 run traj_node
+traj_node_lifecycle`` on a real install).
+"""
+
+import sys
+import time
+
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from ..core.errors import InvalidInputError
+from . import node as node_module
+from . import parameters, qos
+
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+
+
+class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
+    """See the module docstring; ``**kwargs`` go to :class:`rclpy.node.Node`."""
+
+    def __init__(self, node_name="traj_node", **kwargs):
+        Node.__init__(self, node_name, **kwargs)
+        parameters.declare(self)
+        LifecycleNodeMixin.__init__(self, callback_group=ReentrantCallbackGroup())
+        self.configured = False
+        self.streaming_expected = False
+        self._latched = None  # the latest robot_description received before configure
+        self._description_sub = self.create_subscription(
+            String, "robot_description", self._on_latched_description,
+            qos.ROBOT_DESCRIPTION_QOS)
+        self._own_entities = self._entities()
+
+    def _on_latched_description(self, msg):
+        self._latched = msg.data
+
+    def _entities(self):
+        return {kind: list(getattr(self, kind)) for kind in (
+            "publishers", "subscriptions", "services", "clients", "timers")}
+
+    # -- transitions ------------------------------------------------------------------------
+    def on_configure(self, state):
+        try:
+            current = self._latched
+            self._build(current)
+        except (InvalidInputError, ParameterException) as error:
+            self.get_logger().error(f"configure failed: {error}")
+            self._release()
+            return FAILURE
+        self.configured = True
+        return SUCCESS
+
+    def on_activate(self, state):
+        self._start_streaming()
+        self.streaming_expected = True
+        return super().on_activate(state)
+
+    def on_deactivate(self, state):
+        self._deactivate()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        self._release()
+        return SUCCESS
+
+    def on_shutdown(self, state):
+        if self.streaming_expected:
+            self._deactivate()
+        self._release()
+        return SUCCESS
+
+    def _deactivate(self):
+        """Refuse goals, stop jerk-limited (every goal ends), stream until at rest, then end
+        the stream."""
+        self.streaming_expected = False
+        self.runner.stop()
+        deadline = time.monotonic() + node_module.SHUTDOWN_BRAKE_S
+        while self.runner.moving and self.streamer.running and time.monotonic() < deadline:
+            time.sleep(self.config.period_s)
+        if self.runner.moving:
+            self.get_logger().warning(
+                f"deactivate: still moving after {node_module.SHUTDOWN_BRAKE_S:g} s of braking")
+        self.streamer.stop()
+
+    def _release(self):
+        """Undo :meth:`_build` (whatever part of it ran)."""
+        if hasattr(self, "_measurement_thread"):
+            self._stop_measurement()
+            del self._measurement_thread
+        if hasattr(self, "streamer"):
+            self.streamer.stop()
+            del self.streamer
+        if hasattr(self, "runner"):
+            self.runner.close()
+            del self.runner
+        if hasattr(self, "_status_thread"):
+            self._outbox.put(None)
+            self._status_thread.join(1.0)
+            del self._status_thread
+        if hasattr(self, "_message_worker"):
+            self._message_worker.close()
+            del self._message_worker
+        if hasattr(self, "_parameters_callback"):
+            self.remove_on_set_parameters_callback(self._parameters_callback)
+            del self._parameters_callback
+        for kind, entities in self._entities().items():
+            destroy = getattr(self, "destroy_" + kind[:-1])
+            for entity in entities:
+                if entity not in self._own_entities[kind]:
+                    destroy(entity)
+        self.configured = False
+
+    # -- goals are taken only while active --------------------------------------------------
+    def _refuse_inactive(self):
+        self.runner.reject("the node is not active: goals are taken in the active state only")
+
+    def _on_joint_goal(self, data):
+        if not self.streaming_expected:
+            return self._refuse_inactive()
+        return super()._on_joint_goal(data)
+
+    def _on_cartesian_goal(self, data):
+        if not self.streaming_expected:
+            return self._refuse_inactive()
+        return super()._on_cartesian_goal(data)
+
+    def _on_pause(self, request, response):
+        if not request.data and not self.streaming_expected:
+            response.success = False
+            response.message = "the node is not active: nothing resumes before activate"
+            return response
+        return super()._on_pause(request, response)
+
+    def destroy_node(self):
+        if self.streaming_expected:
+            self._deactivate()
+        self._release()
+        return Node.destroy_node(self)
+
+
+def main(args=None):
+    """Console script ``traj_node_lifecycle`` (signals end it as they end ``traj_node``)."""
+    return node_module.main(args, node_class=LifecycleTrajNode)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
