@@ -100,8 +100,11 @@ def test_the_node_reports_once_a_second_on_diagnostics(ros):
     stream = second["traj_node: setpoint stream"]
     values = {kv.key: kv.value for kv in stream.values}
     assert values["target rate (Hz)"] == "200"
-    assert float(values["achieved rate (Hz)"]) == pytest.approx(RATE, rel=0.1)
-    assert stream.level in (OK, WARN)  # WARN only if this loaded machine made it skip
+    # Every deadline of the window was either streamed or skipped (an overrun).
+    rate, skipped = float(values["achieved rate (Hz)"]), int(values["overruns (last window)"])
+    assert rate + skipped / (t1 - t0) == pytest.approx(RATE, rel=0.1)
+    # OK at the full rate; WARN only where this loaded machine made the stream skip.
+    assert stream.level == (OK if rate >= 0.95 * RATE and skipped == 0 else WARN), values
     # No driver publishes joint_states here: said so.
     assert second["traj_node: joint_states"].level == WARN
     assert second["traj_node: joint_states"].message == "no joint_states received"
@@ -110,9 +113,9 @@ def test_the_node_reports_once_a_second_on_diagnostics(ros):
     driver = ros.client.create_publisher(JointState, "joint_states", 10)
     feeding = ros.client.create_timer(0.02, lambda: driver.publish(JointState(
         name=JOINTS, position=[0.0, 0.0, 0.0])))
+    sent = time.monotonic()
     accepted = ros.next_status(ros.send(joint_goal(JOINTS, [[4.0, -4.0, 5.0]])), timeout=15)
     assert accepted["state"] == "accepted", accepted
-    sent = time.monotonic()
     ros.wait_state(accepted["goal_id"], "executing")
 
     def active_report():
