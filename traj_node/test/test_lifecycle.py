@@ -94,10 +94,13 @@ def test_configure_activate_deactivate_cleanup_shutdown(ros):
     assert moving > 0.3
 
     assert change(ros, Transition.TRANSITION_DEACTIVATE)
+    ended = ros.node.get_clock().now().nanoseconds * 1e-9
     assert state(ros) == "inactive"
     ros.wait_state(goal["goal_id"], "stopped")
-    ros.spin_for(0.2)  # drain what was streamed before the stream ended
-    assert count_for(ros, 0.3) == 0
+    ros.spin_for(0.5)
+    # The stream ended before deactivate answered: nothing is stamped after it.
+    last = ros.setpoints[-1].header.stamp
+    assert last.sec + last.nanosec * 1e-9 <= ended
     points = [m.points[0] for m in ros.setpoints[start:]]
     positions = np.array([p.positions for p in points])
     velocities = np.array([p.velocities for p in points])

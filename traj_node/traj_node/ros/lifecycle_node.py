@@ -53,6 +53,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             String, "robot_description", self._on_latched_description,
             qos.ROBOT_DESCRIPTION_QOS)
         self._own_entities = self._entities()
+        self._own_parameters = set(self._parameters)
 
     def _on_latched_description(self, msg):
         self._latched = msg.data
@@ -68,6 +69,10 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             self._build(current)
         except (InvalidInputError, ParameterException) as error:
             self.get_logger().error(f"configure failed: {error}")
+            self._release()
+            return FAILURE
+        except Exception as error:  # a bug: say it, stay unconfigured, keep the node up
+            self.get_logger().error(f"configure failed: {type(error).__name__}: {error}")
             self._release()
             return FAILURE
         self.configured = True
@@ -107,6 +112,10 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
 
     def _release(self):
         """Undo :meth:`_build` (whatever part of it ran)."""
+        for server in ("follow_trajectory", "plan_service"):  # an action server, a service
+            if getattr(self, server, None) is not None:
+                getattr(self, server).destroy()
+                setattr(self, server, None)
         if hasattr(self, "_measurement_thread"):
             self._stop_measurement()
             del self._measurement_thread
@@ -131,6 +140,11 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             for entity in entities:
                 if entity not in self._own_entities[kind]:
                     destroy(entity)
+        # Parameters declared on configure (e.g. the action server's constraints.*) are
+        # declared again on the next; rclpy's read-only QoS ones stay (it reuses them).
+        for name in set(self._parameters) - self._own_parameters:
+            if not self.describe_parameter(name).read_only:
+                self.undeclare_parameter(name)
         self.configured = False
 
     # -- goals are taken only while active --------------------------------------------------
