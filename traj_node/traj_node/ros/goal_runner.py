@@ -179,6 +179,7 @@ class GoalRunner:
         self._intake_ready = threading.Condition(self.lock)
         self._planner_thread = None
         self._closed = False             # close(): shutting down, no new motion
+        self.servo = None                # a ServoInput (.servo) taken at every step, or None
         if config.initial_positions is not None:
             self._new_generator(config.initial_positions)
 
@@ -869,6 +870,8 @@ class GoalRunner:
         executing/succeeded/preempted changes.
         """
         with self.lock:
+            if self.servo is not None:
+                self.servo.apply_locked()  # the newest servo target, if one came
             if self.generator is None:
                 # A first generator starts its clock at 0 about now: map stamps from now on.
                 self.clock_offset = ros_now

@@ -73,6 +73,7 @@ from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .robot_description import RobotDescriptionTopic
+from .servo import ServoInput
 from .streamer import Streamer
 
 # The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
@@ -194,6 +195,7 @@ class TrajNode(Node):
                             callback_group=self.control_group)
         self.follow_trajectory = self._start_action_server()
         self.plan_service = self._start_plan_service()
+        self.servo = ServoInput(self.runner).attach(self, overrides)  # ~/servo_goal
 
         self._stamp_offset = None  # ROS time - time.monotonic(), s (see _tick)
         self._status_thread = threading.Thread(target=self._publish_outbox, daemon=True,
@@ -438,6 +440,7 @@ class TrajNode(Node):
     # -- services ---------------------------------------------------------------------------
     def _on_stop(self, request, response):
         try:
+            self.servo.clear()
             response.success, response.message = self.runner.stop()
         except Exception as error:  # answer, log, and keep the node up (a bug, not an input)
             response.success, response.message = self._service_error("stop", error)
@@ -446,6 +449,7 @@ class TrajNode(Node):
     def _on_pause(self, request, response):
         try:
             if request.data:
+                self.servo.clear()
                 response.success, response.message = self.runner.pause()
             else:
                 response.success, response.message = self.runner.resume()
