@@ -164,3 +164,34 @@ def test_cancel_stops_the_motion_and_ends_the_goal_canceled():
             break
     assert not runner.moving
     assert not runner.cancel(status.goal_id)  # final: nothing to cancel any more
+
+
+def test_one_slow_plan_does_not_push_the_next_switch_seconds_ahead():
+    """A first plan that took 1 s (a worker still starting) leaves a planning-time estimate of
+    1 s; the next goal during motion still switches within MAX_FIRST_LEAD_S."""
+    import time
+
+    from traj_node.ros.plan_executor import InlineExecutor
+
+    class SlowOnce(InlineExecutor):
+        calls = 0
+
+        def run(self, function, *args):
+            SlowOnce.calls += 1
+            if SlowOnce.calls == 1:
+                time.sleep(1.0)
+            return function(*args)
+
+    runner, statuses = make_runner()
+    runner.executor = SlowOnce()
+    first = runner.submit_joint_goal(goal_runner.JointGoal(
+        tuple(JOINTS), np.array([[0.9, -0.9, 0.9]])))
+    assert first.state == "accepted"
+    for _ in range(40):
+        runner.step(0.0)
+    now = runner.generator.time
+    second = runner.submit_joint_goal(goal_runner.JointGoal(
+        tuple(JOINTS), np.array([[-0.2, 0.3, -0.1]])))
+    assert second.state == "accepted"
+    switch = runner.generator.pending_switch_times[0]
+    assert now < switch <= now + goal_runner.MAX_FIRST_LEAD_S + 1e-9

@@ -62,6 +62,10 @@ MAX_PLAN_ATTEMPTS = 5
 # Switch-time lead: at least this many control periods, and this multiple of recent plan times.
 MIN_LEAD_PERIODS = 2
 LEAD_PLAN_TIME_FACTOR = 2.0
+# ... but a first attempt looks at most this far ahead (s): one slow plan (a worker that was
+# still starting, a loaded machine) must not push every later switch seconds away. A plan
+# that comes back too late is planned again with twice the lead.
+MAX_FIRST_LEAD_S = 0.25
 # joint_states older than this are not used as a start state (a stale message would make the
 # commanded stream jump); the commanded state is kept instead.
 JOINT_STATES_FRESH_S = 0.5
@@ -471,7 +475,8 @@ class GoalRunner:
                 start_time, payload = prepare(state)
                 if lead is None:
                     lead = max(MIN_LEAD_PERIODS * self.config.period_s,
-                               LEAD_PLAN_TIME_FACTOR * self._plan_time_s)
+                               min(LEAD_PLAN_TIME_FACTOR * self._plan_time_s,
+                                   MAX_FIRST_LEAD_S))
                 switch_time = None
                 if self.moving:
                     # The running motion goes on until the switch: the goal's own start time
