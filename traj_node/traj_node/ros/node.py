@@ -74,7 +74,7 @@ from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .robot_description import RobotDescriptionTopic
 from .servo import ServoInput
-from .streamer import Streamer
+from .sim_time import make_streamer
 
 # The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
 STATUS_QOS, GOAL_QOS, GOAL_QUEUE_DEPTH = qos.STATUS_QOS, qos.GOAL_QOS, qos.GOAL_QUEUE_DEPTH
@@ -211,8 +211,9 @@ class TrajNode(Node):
     streaming_expected = True
 
     def _start_streaming(self):
-        self.streamer = Streamer(self.config.period_s, self._tick, on_error=self._on_tick_error,
-                                 realtime_priority=self.config.realtime_priority)
+        # On /clock with use_sim_time (.sim_time), else on absolute monotonic deadlines.
+        self.streamer = make_streamer(self, self.config.period_s, self._tick,
+                                      self._on_tick_error, self.config.realtime_priority)
         self.streamer.start()
         if self.streamer.scheduling_error:
             self.get_logger().warning(
@@ -287,6 +288,12 @@ class TrajNode(Node):
         # deadline maps to ROS time through an offset measured once, so that the stamps lie
         # on the period grid whenever the ticking thread is preempted; it is measured again
         # when the ROS clock jumps (a clock set, or simulated time).
+        if getattr(self.streamer, "ros_time", False):  # simulated time: deadlines are ROS time
+            setpoint = self.runner.step(self.streamer.deadline, self.streamer.periods)
+            if setpoint is not None:
+                self.setpoint_pub.publish(self.writer.write(
+                    setpoint, seconds_to_time(self.streamer.deadline)))
+            return
         before = time.monotonic()
         now = self.get_clock().now().nanoseconds * 1e-9
         after = time.monotonic()
