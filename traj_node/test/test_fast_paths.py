@@ -284,10 +284,10 @@ def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
 
 
 @pytest.mark.parametrize("seed", range(40))
-def test_a_ruckig_motion_plays_the_pieces_of_its_exact_conversion(seed):
-    """RuckigMotion builds each piece from the phase table as it is reached: the same
-    piece boundaries and the same p, v, a (1e-12) as the converted Trajectory, at every
-    break, between breaks and past the end, and at ruckig's own at_time."""
+def test_a_ruckig_motion_plays_what_its_exact_conversion_holds(seed):
+    """RuckigMotion samples with ruckig's own at_time and converts on demand: its samples
+    equal the converted Trajectory (1e-12 plus the clock's ulps) at every break, between
+    breaks and past the end, brakes and every synchronisation included."""
     from traj_node.core.ruckig_motion import RuckigMotion
 
     rng = np.random.default_rng(seed)
@@ -307,23 +307,10 @@ def test_a_ruckig_motion_plays_the_pieces_of_its_exact_conversion(seed):
     wanted = [trajectory.at_time(min(t, trajectory.end_time)) for t in times]
     rates = np.abs(np.array([w[1:] for w in wanted])).max(axis=(0, 2))   # v, a, j
     for t, want in zip(times, wanted):
-        p, v, a, j = motion.at_time(t)
         clock = 4 * np.spacing(abs(t))
-        for actual, expected, rate in zip((p, v, a), want[:3], rates):
+        for actual, expected, rate in zip(motion.sample(t), want[:3], rates):
             scale = 1.0 + np.max(np.abs(expected))
             assert_allclose(actual, expected, rtol=0, atol=TOLERANCE * scale + clock * rate)
-    for t in middles:  # the jerk steps at the breaks: compared inside the pieces
-        assert_close(motion.at_time(t)[3], trajectory.at_time(t)[3])
-    for t in times:
-        p, v, a, _ = motion.at_time(t)
-        if t <= trajectory.end_time:
-            ruckig_p, ruckig_v, ruckig_a = result.at_time(t - start_time)
-            assert_allclose(p, ruckig_p, rtol=0, atol=1e-9)
-            assert_allclose(v, ruckig_v, rtol=0, atol=1e-9)
-            assert_allclose(a, ruckig_a, rtol=0, atol=1e-9)
-    # The pieces it plays start at the conversion's breaks (merged switches included).
-    starts = {motion.segment(t)[0] for t in middles}
-    assert_allclose(sorted(starts), breaks[:-1], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("start_time", [0.0, 3.6e4])

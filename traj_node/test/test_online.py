@@ -474,7 +474,7 @@ def test_a_retarget_to_rest_ends_in_the_target_state_without_a_tail():
     motion = gen.retarget([0.7, -0.2, 1.1])
     assert motion.tail is None
     assert motion.duration == pytest.approx(motion.ruckig_duration, abs=1e-12)
-    p, v, a, _ = motion.at_time(motion.end_time)
+    p, v, a = motion.sample(motion.end_time + 1.0)
     assert_allclose(p, [0.7, -0.2, 1.1], atol=1e-12)
     assert_allclose(v, 0.0, atol=1e-12)
     assert_allclose(a, 0.0, atol=1e-12)

@@ -8,19 +8,20 @@ with ruckig from that *commanded* state, so position, velocity and acceleration 
 continuous: consecutive setpoints differ by at most ``max_velocity·T``, ``max_acceleration·T``
 and ``max_jerk·T``.
 
-Per-cycle cost: the position, velocity and acceleration polynomials of the segment being
-played are stacked into one ``(d + 1, 3n)`` matrix when the stream enters it, so a step is one
-comparison with the segment's end, one powers vector and one small matrix product, and
-loading a plan costs the same whatever its length (no table over all its segments):
+Per-cycle cost: of a followed Trajectory, the position, velocity and acceleration
+polynomials of the segment being played are stacked into one ``(d + 1, 3n)`` matrix when the
+stream enters it, so a step is one comparison with the segment's end, one powers vector and
+one small matrix product, and loading a plan costs the same whatever its length (no table over
+all its segments):
 
 .. math:: [q, \\dot q, \\ddot q](t) = [1, \\tau, \\tau^2, \\dots, \\tau^d] \\, M_k,
           \\quad \\tau = t - t_k
 
-What retarget and stop plan is played as ruckig computed it (:mod:`.ruckig_motion`: each
-piece is built from the per-joint phases when the stream reaches it), and converted to a
-core Trajectory only when someone asks for it (:attr:`OnlineGenerator.trajectory`, or the
-``trajectory`` of what they return): a retarget costs ruckig's calculation and a read of its
-phases, so a client may retarget at every control period.
+What retarget and stop plan is played as ruckig computed it (:mod:`.ruckig_motion`: a step
+is one call of ruckig's own ``at_time``), and converted to a core Trajectory only when someone
+asks for it (:attr:`OnlineGenerator.trajectory`, or the ``trajectory`` of what they return):
+a retarget costs ruckig's calculation and little more, so a client may retarget at every
+control period.
 """
 
 import math
@@ -89,6 +90,7 @@ class OnlineGenerator:
         self._motion = None
         self._target_problem = RuckigProblem(self.joint_names, self.bounds)
         self._stop_problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
+        self._ruckig = self._target_problem.ruckig  # each motion gets an output of its own
         self._clear_cache()
 
     # -- commands ---------------------------------------------------------------------------
@@ -185,7 +187,8 @@ class OnlineGenerator:
         """
         target = check_target(positions, velocities, accelerations, self.bounds,
                               self.joint_names, "target")
-        result = self._target_problem.calculate(self._commanded(), target)
+        result = self._target_problem.calculate(self._commanded(), target,
+                                                output=self._ruckig.Trajectory(self.n_joints))
         motion = RuckigMotion(result, self.joint_names, method="ruckig", start_time=self.time)
         if velocities is not None or accelerations is not None:
             motion = self._motion_ending_at_rest(motion)
@@ -201,7 +204,8 @@ class OnlineGenerator:
         exact core Trajectory).
         """
         zeros = [0.0] * self.n_joints
-        result = self._stop_problem.calculate(self._commanded(), (zeros, zeros, zeros))
+        result = self._stop_problem.calculate(self._commanded(), (zeros, zeros, zeros),
+                                              output=self._ruckig.Trajectory(self.n_joints))
         motion = RuckigMotion(result, self.joint_names, method="ruckig_stop",
                               start_time=self.time)
         self._load(motion)
@@ -214,7 +218,8 @@ class OnlineGenerator:
             return motion
         zeros = [0.0] * self.n_joints
         result = self._stop_problem.calculate((p.tolist(), v.tolist(), a.tolist()),
-                                              (zeros, zeros, zeros))
+                                              (zeros, zeros, zeros),
+                                              output=self._ruckig.Trajectory(self.n_joints))
         return motion.then(RuckigMotion(result, self.joint_names, method="ruckig_stop",
                                         start_time=motion.end_time))
 
@@ -274,18 +279,7 @@ class OnlineGenerator:
             # Scheduled start not reached: hold (at rest, checked in follow()).
             s = self.state
             return Setpoint(t, s.positions, s.velocities, s.accelerations, True)
-        if t >= self._segment_end:
-            # (d + 1, 3n): [q, q', q''] of the segment, built once as the stream enters it.
-            self._segment_start, self._segment_end, self._matrix = self._player.segment(t)
-        tau = min(t, self._end) - self._segment_start
-        powers = self._powers
-        power = 1.0
-        for i in range(len(powers)):
-            powers[i] = power
-            power *= tau
-        row = powers @ self._matrix
-        n = self.n_joints
-        positions, velocities, accelerations = row[:n], row[n:2 * n], row[2 * n:]
+        positions, velocities, accelerations = self._player.sample(t)
         working = t < self._end - 1e-12
         if not working:
             self._playing = False  # past the end: hold the final state from now on
@@ -346,22 +340,15 @@ class OnlineGenerator:
     def _clear_cache(self):
         self._pending = []  # [(switch time, trajectory)], in time order
         self._playing = False
-        self._player = self._matrix = None
-        self._segment_start, self._segment_end = 0.0, -math.inf
+        self._player = None
         self._start = self._end = 0.0
 
     def _load(self, motion, keep_pending=False):
-        """Start playing ``motion`` (a Trajectory or a RuckigMotion; O(1): its segments'
-        matrices are built as the stream reaches them); a new command (not a due splice)
-        cancels the splices pending."""
-        if isinstance(motion, RuckigMotion):
-            self._player = motion
-            self._powers = np.empty(4)
-        else:
-            self._player = _TrajectoryPlayer(motion)
-            self._powers = np.empty(motion.coefficients.shape[-1])
-        self._matrix = None
-        self._segment_start, self._segment_end = 0.0, -math.inf
+        """Start playing ``motion`` (a Trajectory or a RuckigMotion; O(1): a Trajectory's
+        segment matrices are built as the stream reaches them); a new command (not a due
+        splice) cancels the splices pending."""
+        self._player = (motion if isinstance(motion, RuckigMotion)
+                        else _TrajectoryPlayer(motion))
         self._playing = True
         if not keep_pending:
             self._pending = []
@@ -378,16 +365,30 @@ class _TrajectoryPlayer:
     def __init__(self, trajectory):
         self.coefficients = trajectory.coefficients  # (K, n, d + 1)
         self.breaks = trajectory.breaks
+        self.end_time = trajectory.end_time
         self.k = 0
+        self.start = 0.0
+        self.end = -math.inf  # the segment's end: a matrix is built at the first sample
+        self.matrix = None
+        self.powers = np.empty(self.coefficients.shape[-1])
 
-    def segment(self, time):
-        """``(start, end, (d + 1, 3n) matrix)`` of the segment at ``time`` (``end`` inf for
-        the last)."""
-        breaks, k = self.breaks, self.k
-        last = len(breaks) - 2
-        while k < last and time >= breaks[k + 1]:
-            k += 1
-        self.k = k
-        end = float(breaks[k + 1]) if k < last else math.inf
-        return (float(breaks[k]), end,
-                derivative_table(self.coefficients[k:k + 1], (0, 1, 2))[0])
+    def sample(self, time):
+        """``(3, n)``: positions, velocities and accelerations at ``time`` (clamped to the
+        trajectory); times only move forward."""
+        if time >= self.end:
+            # (d + 1, 3n): [q, q', q''] of the segment, built once as the stream enters it.
+            breaks, k = self.breaks, self.k
+            last = len(breaks) - 2
+            while k < last and time >= breaks[k + 1]:
+                k += 1
+            self.k = k
+            self.start = float(breaks[k])
+            self.end = float(breaks[k + 1]) if k < last else math.inf
+            self.matrix = derivative_table(self.coefficients[k:k + 1], (0, 1, 2))[0]
+        tau = min(time, self.end_time) - self.start
+        powers = self.powers
+        power = 1.0
+        for i in range(len(powers)):
+            powers[i] = power
+            power *= tau
+        return (powers @ self.matrix).reshape(3, -1)

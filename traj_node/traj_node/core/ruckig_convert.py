@@ -241,8 +241,10 @@ class RuckigProblem:
         if velocity_interface:
             self.input.control_interface = ruckig.ControlInterface.Velocity
 
-    def calculate(self, start, target, *, minimum_duration=None, where=""):
-        """Ruckig's trajectory from ``start`` to ``target`` ((p, v, a) tuples of sequences).
+    def calculate(self, start, target, *, minimum_duration=None, where="", output=None):
+        """Ruckig's trajectory from ``start`` to ``target`` ((p, v, a) tuples of sequences),
+        in ``output`` (a ``ruckig.Trajectory`` the caller keeps) or else in this problem's own
+        output object, which the next calculation overwrites.
 
         Raises InvalidInputError (ruckig rejected the input) or InfeasibleError (no
         trajectory found), naming the joint when ruckig names a DoF.
@@ -255,8 +257,10 @@ class RuckigProblem:
             _floats(target[0]), _floats(target[1]), _floats(target[2]))
         if minimum_duration is not None:
             inp.minimum_duration = float(minimum_duration)
+        if output is None:
+            output = self.output
         try:
-            result = self.calculator.calculate(inp, self.output)
+            result = self.calculator.calculate(inp, output)
         except self.ruckig.RuckigError as error:
             text = self._named(error)
             if text.startswith("error in step"):
@@ -271,7 +275,7 @@ class RuckigProblem:
             if code == DURATION_LIMIT_CODE:
                 raise InfeasibleError(
                     f"ruckig found no trajectory{where}: it returned result code {code} "
-                    f"(duration limit): {self._too_long(start, target)}"
+                    f"(duration limit): {self._too_long(start, target, output)}"
                 ) from None
             raise InfeasibleError(
                 f"ruckig found no trajectory{where}: it returned result code {code}, which "
@@ -280,12 +284,11 @@ class RuckigProblem:
         if result not in (self.ruckig.Result.Working, self.ruckig.Result.Finished):
             raise InfeasibleError(
                 f"ruckig found no trajectory{where}: {result.name} ({int(result.value)})")
-        return self.output
+        return output
 
-    def _too_long(self, start, target):
+    def _too_long(self, start, target, output):
         """Why the motion from ``start`` to ``target`` exceeds ruckig's duration limit: the
         duration ruckig computed before refusing it, and the joint that needs the longest."""
-        output = self.output
         duration = float(output.duration)
         needs = list(output.independent_min_durations)
         j = int(np.argmax(needs))
