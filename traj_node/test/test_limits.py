@@ -241,7 +241,7 @@ def test_a_joint_within_its_limits_is_checked_while_another_brakes():
     stretched = stretch_to_limits(traj, limits)                     # the holds scale along
     check_limits(stretched, limits)
     assert_allclose(stretched.limits_hold_from, [np.sqrt(1.5), 0.0], rtol=1e-11)
-    # The old semantics (one time, the longest brake, for every joint) miss the violation:
+    # One hold time for every joint (the longest brake's end) would miss the violation:
     # b's surge is over by t = 1.
     traj.limits_hold_from = 1.0
     assert_allclose(traj.limits_hold_from, [1.0, 1.0], rtol=0, atol=0)

@@ -502,7 +502,7 @@ def test_each_joint_is_checked_from_the_end_of_its_own_brake():
         check_limits(trajectory, tight)
     assert_allclose([error.value.time, error.value.value], [5.2, 2.0], rtol=0, atol=1e-12)
     assert error.value.time < hold[0]
-    # ... and missed by the old semantics (every joint from the longest brake's end on).
+    # ... and missed by one hold time for every joint (the longest brake's end).
     trajectory.limits_hold_from = hold.max()
     assert violations(trajectory, tight) == []
 
