@@ -1,6 +1,7 @@
 """Cartesian goals with IK in the loop: lines, arcs, blends, time laws, failures."""
 
 import importlib.util
+import pickle
 
 import numpy as np
 import pytest
@@ -208,7 +209,7 @@ def test_unreachable_goal_names_the_sample_and_pose(arm6):
                                               r"position \[.*\], orientation \[.*\]") as info:
         plan_cartesian_goal(arm6, Q_START, [(start + [-0.6, 0.0, 0.0], q)],
                             cartesian_limits=LIMITS)
-    assert info.value.sample > 0
+    assert info.value.sample > 0 and info.value.kind == "unreachable"
     position, orientation = info.value.pose
     assert np.linalg.norm(position) > 0.9   # beyond the 0.82 m reach along that line
 
@@ -220,7 +221,7 @@ def test_singular_goal_is_rejected(planar):
                                               r"singular value") as info:
         plan_cartesian_goal(planar, q_start, [([0.0, 1.0, 0.0], [0, 0, 0, 1])],
                             cartesian_limits=LIMITS)
-    assert info.value.sample is not None
+    assert info.value.sample is not None and info.value.kind == "singular"
 
 
 def test_branch_flip_is_rejected(planar):
@@ -232,8 +233,11 @@ def test_branch_flip_is_rejected(planar):
         return planar_2r_ik(target[0, 3], target[1, 3], 0.5, 0.5, elbow=elbow)
 
     with pytest.raises(KinematicsError, match=r"sample 10 .* flips the IK branch: .* joint "
-                                              r"'beta' jumps"):
+                                              r"'beta' jumps") as info:
         plan_cartesian_goal(planar, q_a, [goal], cartesian_limits=LIMITS, ik=elbow_switching_ik)
+    # The kind survives the trip back from a planning worker (pickled with the attributes).
+    copy = pickle.loads(pickle.dumps(info.value))
+    assert (copy.kind, copy.sample, str(copy)) == ("branch_flip", 10, str(info.value))
 
 
 def test_joint_limits_reject_or_stretch(arm6):
@@ -357,3 +361,24 @@ def test_malformed_segments_are_typed_errors_naming_the_field(arm6, segments, me
 def test_malformed_poses_are_typed_errors(arm6):
     with pytest.raises(InvalidInputError, match=r"poses\[0\] must be \(position, orientation\)"):
         plan_cartesian_goal(arm6, Q_START, [5], cartesian_limits=LIMITS)
+
+
+def test_a_resume_skips_a_reached_pose_and_refuses_a_circle_it_interrupted(planar):
+    from traj_node.cartesian.goal import plan_cartesian_segments
+
+    line = {"type": "line", "position": [0.65, 0.3, 0.0]}
+    arc = {"type": "circle", "position": [0.35, 0.3, 0.0], "interim": [0.5, 0.45, 0.0]}
+    # Held off the arc (a pause on it): not continued from there.
+    with pytest.raises(InvalidInputError, match=r"^segments\[0\] is a circle and the pause "
+                                                r"came to rest on it, off its arc"):
+        plan_cartesian_segments(planar, np.array([0.3, 1.2]), [arc], cartesian_limits=LIMITS,
+                                resuming=True)
+    # Held at the line's end, the arc's start: the line is skipped, the arc planned as given.
+    q_held = planar_2r_ik(0.65, 0.3, 0.5, 0.5, elbow="positive")
+    result = plan_cartesian_segments(planar, q_held, [line, arc], cartesian_limits=LIMITS,
+                                     resuming=True)
+    assert result.pose_times[0] == 0.0 and result.pose_times[1] == pytest.approx(
+        result.trajectory.end_time)
+    radius = np.hypot(result.tip_positions[:, 0] - 0.5, result.tip_positions[:, 1] - 0.3)
+    assert_allclose(radius, 0.15, atol=1e-6)
+    assert_allclose(result.tip_positions[-1], [0.35, 0.3, 0.0], atol=1e-6)

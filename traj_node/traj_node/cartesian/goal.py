@@ -367,12 +367,44 @@ def plan_cartesian_goal(chain, start_positions, poses, *, cartesian_limits, join
             raise InvalidInputError(f"poses[{k}] must be (position, orientation), got {item!r}")
         segments.append({"type": "line", "position": item[0], "orientation": item[1],
                          "blend_radius": blend_radius if k < len(poses) - 1 else 0.0})
+    return plan_cartesian_segments(
+        chain, start_positions, segments, cartesian_limits=cartesian_limits,
+        joint_limits=joint_limits, period_s=period_s, time_law=time_law,
+        scale_infeasible_timing=scale_infeasible_timing, resuming=resuming, **options)
+
+
+def plan_cartesian_segments(chain, start_positions, segments, *, cartesian_limits,
+                            joint_limits=None, period_s=0.01, time_law="quintic",
+                            scale_infeasible_timing=False, resuming=False, **options):
+    """:func:`plan_cartesian_path` through the segment specs of :func:`build_paths`, and, with
+    ``resuming``, from where a paused goal came to rest through the segments it had left (as
+    :func:`plan_cartesian_goal`: a first pose already reached is skipped, a first corner too
+    close to blend is not blended, the time laws are stretched to the joint limits).
+
+    The first remaining segment of a resume starts at the held pose: a line goes from there to
+    its end pose; a circle the pause interrupted is refused (InvalidInputError): its arc does
+    not pass through the held pose, so it cannot be continued from it (one whose start the
+    tool holds, its previous pose reached, is planned as given). ``pose_times`` has one entry per
+    segment (a skipped one's is 0).
+    """
+    if not segments:
+        raise InvalidInputError("segments is empty: give at least one pose to move to")
+    segments = [dict(spec) for spec in segments]
+    for spec in segments:
+        spec.setdefault("orientation", None)
+        spec["blend_radius"] = spec.get("blend_radius") or 0.0
     skipped = 0
     if resuming:
+        count = len(segments)
         segments, skipped = _resumed_segments(chain, start_positions, segments,
                                               cartesian_limits, options.get("track_orientation"))
         if not segments:
-            return _holding(chain, start_positions, len(poses), period_s, time_law)
+            return _holding(chain, start_positions, count, period_s, time_law)
+        if not skipped and segments[0].get("type", "line") != "line":
+            raise InvalidInputError(
+                f"segments[{skipped}] is a circle and the pause came to rest on it, off its "
+                "arc: a circle is not resumed from there; stop and send the goal again (it "
+                "starts from here)")
     result = plan_cartesian_path(chain, start_positions, segments,
                                  cartesian_limits=cartesian_limits, joint_limits=joint_limits,
                                  period_s=period_s, time_law=time_law,
@@ -439,5 +471,5 @@ def _holding(chain, start_positions, count, period_s, time_law):
         pose_times=np.zeros(count))
 
 
-__all__ = ["CartesianResult", "plan_cartesian_goal", "plan_cartesian_path", "build_paths",
-           "segment_end_times"]
+__all__ = ["CartesianResult", "plan_cartesian_goal", "plan_cartesian_path",
+           "plan_cartesian_segments", "build_paths", "segment_end_times"]

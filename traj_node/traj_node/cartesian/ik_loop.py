@@ -105,10 +105,16 @@ def joint_speed_limits(chain, limits):
 CHUNK = 64  # samples solved before their batched checks (bounds the work past a failure)
 
 
+# The failure's words in the message -> KinematicsError.kind.
+_KINDS = {"is unreachable": "unreachable", "is singular": "singular",
+          "flips the IK branch": "branch_flip"}
+
+
 def _kinematics_error(kind, k, t, positions, rotations, detail):
     return KinematicsError(
         f"sample {k} (t = {t[k]:.6g} s) {kind}: {pose_text(positions[k], rotations[k])}; "
-        f"{detail}", sample=k, pose=(positions[k].tolist(), quaternion(rotations[k]).tolist()))
+        f"{detail}", sample=k, pose=(positions[k].tolist(), quaternion(rotations[k]).tolist()),
+        kind=_KINDS[kind])
 
 
 def _solve_positions(chain, q, t, start, stop, target_of, rows, ik):

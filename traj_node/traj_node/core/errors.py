@@ -53,13 +53,19 @@ class LimitViolationError(InfeasibleError):
 class KinematicsError(TrajectoryError):
     """Inverse kinematics failed: unreachable pose, singularity or branch flip.
 
-    ``sample`` is the index of the path sample (or None) and ``pose`` the pose asked for.
+    ``sample`` is the index of the path sample (or None), ``pose`` the pose asked for and
+    ``kind`` which failure it is: "unreachable", "singular" or "branch_flip".
     """
 
-    def __init__(self, message, *, sample=None, pose=None):
+    KINDS = ("unreachable", "singular", "branch_flip")
+
+    def __init__(self, message, *, sample=None, pose=None, kind="unreachable"):
         super().__init__(message)
+        if kind not in self.KINDS:
+            raise ValueError(f"kind is {kind!r}: must be one of {', '.join(self.KINDS)}")
         self.sample = sample
         self.pose = pose
+        self.kind = kind
 
 
 class CollisionError(InfeasibleError):

@@ -44,7 +44,7 @@ are preempted), so a resume drives the newer goal.
 import collections
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -213,11 +213,13 @@ class GoalRunner:
             return not (self.moving or self.scheduled or self._plans or self._intake
                         or self._parsing)
 
-    def _fire(self, goal, event, reason="", duration=None):
+    def _fire(self, goal, event, reason="", duration=None, error=None):
         """Apply ``event`` to ``goal`` and emit its status, if the transition has one (also to
-        the goal's own listener)."""
+        the goal's own listener); ``error``: the TrajectoryError it carries."""
         status = goal.fire(event, reason, duration)
         if status is not None:
+            if error is not None:
+                status = goal.status = replace(status, error=error)
             self.emit(status)
             if goal.listener is not None:
                 goal.listener(status)
@@ -343,11 +345,11 @@ class GoalRunner:
         (it must only hand them on)."""
         return self._enqueue("joint", goal, listener)
 
-    def enqueue_cartesian_goal(self, poses, plan_poses):
+    def enqueue_cartesian_goal(self, poses, plan_poses, listener=None):
         """Like :meth:`enqueue_joint_goal` for a Cartesian goal through ``poses`` (or a
         callable returning them), planned by ``plan_poses`` (see
         :meth:`submit_cartesian_goal`)."""
-        return self._enqueue("cartesian", (poses, plan_poses))
+        return self._enqueue("cartesian", (poses, plan_poses), listener)
 
     def _enqueue(self, kind, request, listener=None):
         with self.lock:
@@ -408,14 +410,15 @@ class GoalRunner:
 
     def _submit(self, goal, start):
         """``start()``'s status, or the goal rejected (emitted here) when it raises."""
+        failure = None
         try:
             return start()
         except TrajectoryError as error:
-            reason = str(error)
+            reason, failure = str(error), error
         except Exception as error:  # a bug must not take the node down; say what happened
             reason = f"internal error: {type(error).__name__}: {error}"
         with self.lock:
-            return self._fire(goal, GoalEvent.FAIL, reason) or goal.status
+            return self._fire(goal, GoalEvent.FAIL, reason, error=failure) or goal.status
 
     def _start_joint_goal(self, goal, request):
         """A joint goal through :meth:`_plan_outside_lock`: its points over every joint are
@@ -1001,6 +1004,17 @@ class GoalRunner:
                 elif previous not in self._plans:
                     self._fire(previous, GoalEvent.STOP, f"goal {goal_id} was canceled")
             return True
+
+    def progress(self, goal_id):
+        """``(generator time, start_time, end_time, waypoint_times (M,))`` of goal
+        ``goal_id`` while it is scheduled, running or settling (generator clock, s; the
+        waypoints not yet re-planned away by a resume), else None."""
+        with self.lock:
+            for goal in self.settling + [self.active] + self.scheduled:
+                if goal is not None and goal.goal_id == goal_id:
+                    return (self.generator.time, goal.start_time, goal.end_time,
+                            goal.waypoint_times.copy())
+            return None
 
     def commanded_and_measured(self):
         """``(setpoint state (positions, velocities, accelerations) or None, measured

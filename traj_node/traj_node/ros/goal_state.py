@@ -94,6 +94,9 @@ class GoalStatus:
     level: int = OK
     duration: float = None
     reason: str = ""
+    # The TrajectoryError behind a rejected plan (its kind, sample and pose give an action's
+    # result code), or None; not published.
+    error: object = field(default=None, compare=False, repr=False)
 
     @property
     def message(self):

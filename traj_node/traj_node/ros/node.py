@@ -58,7 +58,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.errors import InvalidInputError, TrajectoryError
 from ..core import get_method
-from . import parameters, qos
+from . import cartesian_action, parameters, qos
 from .conversions import (
     SetpointWriter,
     joint_goal_from_bytes,
@@ -196,6 +196,8 @@ class TrajNode(Node):
         self.follow_trajectory = self._start_action_server()
         self.plan_service = self._start_plan_service()
         self.servo = ServoInput(self.runner).attach(self, overrides)  # ~/servo_goal
+        # ~/execute_cartesian and ~/plan_cartesian (needs the robot model parameters).
+        self.cartesian_action = cartesian_action.start(self, self.control_group)
 
         self._stamp_offset = None  # ROS time - time.monotonic(), s (see _tick)
         self._status_thread = threading.Thread(target=self._publish_outbox, daemon=True,
@@ -474,6 +476,8 @@ class TrajNode(Node):
             self.follow_trajectory.destroy()
         if self.plan_service is not None:
             self.plan_service.destroy()
+        if self.cartesian_action is not None:
+            self.cartesian_action.destroy()
         self._stop_measurement()
         self.streamer.stop()
         self.runner.close()

@@ -161,6 +161,51 @@ def plan_cartesian_poses(config, start_positions, poses, resuming=False):
     joints, pose_times)``. ``resuming``: re-planning a paused goal from where it came to rest
     (:func:`traj_node.cartesian.goal.plan_cartesian_goal`)."""
     from ..cartesian.goal import plan_cartesian_goal  # lazily: only Cartesian users pay
+
+    chain, columns, subset = _chain_and_limits(config)
+    result = plan_cartesian_goal(
+        chain, np.asarray(start_positions)[columns], poses,
+        cartesian_limits=config.cartesian_limits, joint_limits=subset,
+        period_s=config.period_s, blend_radius=config.blend_radius,
+        time_law=config.cartesian_time_law,
+        scale_infeasible_timing=config.scale_infeasible_timing, resuming=resuming)
+    return result.trajectory, result.pose_times
+
+
+def plan_cartesian_segments(config, start_positions, segments, resuming=False, *,
+                            time_law=None, velocity_scaling=1.0, acceleration_scaling=1.0):
+    """Like :func:`plan_cartesian_poses` through line/circle ``segments`` (the specs of
+    :func:`traj_node.cartesian.goal.build_paths`, each with its own blend radius), with
+    ``time_law`` (None: ``config.cartesian_time_law``) and the Cartesian limits scaled
+    (:func:`scaled_cartesian_limits`): ``(trajectory over the chain's joints, pose_times (one
+    per segment))``. ``resuming``: :func:`traj_node.cartesian.goal.plan_cartesian_segments`.
+    Bind the keywords with functools.partial to get a ``plan_poses`` that pickles."""
+    from ..cartesian.goal import plan_cartesian_segments as plan
+
+    chain, columns, subset = _chain_and_limits(config)
+    result = plan(
+        chain, np.asarray(start_positions)[columns], list(segments),
+        cartesian_limits=scaled_cartesian_limits(config.cartesian_limits, velocity_scaling,
+                                                 acceleration_scaling),
+        joint_limits=subset, period_s=config.period_s,
+        time_law=time_law or config.cartesian_time_law,
+        scale_infeasible_timing=config.scale_infeasible_timing, resuming=resuming)
+    return result.trajectory, result.pose_times
+
+
+def scaled_cartesian_limits(limits, velocity_scaling, acceleration_scaling):
+    """``limits`` (the node's Cartesian limits) with the velocities times
+    ``velocity_scaling`` and the accelerations (and jerks) times ``acceleration_scaling``."""
+    scaled = {}
+    for name, value in limits.items():
+        factor = velocity_scaling if name.endswith("_velocity") else acceleration_scaling
+        scaled[name] = None if value is None else float(value) * factor
+    return scaled
+
+
+def _chain_and_limits(config):
+    """The chain, its joints' columns among the node's, and the node's joint limits over
+    them."""
     from ..core.request import Limits
 
     chain = kinematic_chain(config)
@@ -169,13 +214,7 @@ def plan_cartesian_poses(config, start_positions, poses, resuming=False):
     subset = Limits(*(None if value is None else value[columns] for value in (
         limits.max_velocity, limits.max_acceleration, limits.max_jerk,
         limits.min_velocity, limits.min_acceleration)))
-    result = plan_cartesian_goal(
-        chain, np.asarray(start_positions)[columns], poses,
-        cartesian_limits=config.cartesian_limits, joint_limits=subset,
-        period_s=config.period_s, blend_radius=config.blend_radius,
-        time_law=config.cartesian_time_law,
-        scale_infeasible_timing=config.scale_infeasible_timing, resuming=resuming)
-    return result.trajectory, result.pose_times
+    return chain, columns, subset
 
 
 _chains = {}

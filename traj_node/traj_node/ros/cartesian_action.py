@@ -1,0 +1,403 @@
+"""``~/execute_cartesian`` (action) and ``~/plan_cartesian`` (service): Cartesian goals of
+LIN and CIRC segments (``traj_node_interfaces``), planned with IK in the loop.
+
+A goal's segments become the segment specs of :func:`traj_node.cartesian.goal.build_paths`:
+LIN a line, CIRC_INTERIM a circle through ``circ_point``, CIRC_CENTER a circle about the
+centre ``circ_point`` with the axis ``circ_axis``; an all-zero orientation keeps the previous
+one; ``blend_radius`` blends into the next segment. ``time_law`` empty means the node's
+``cartesian_time_law``; ``velocity_scaling``/``acceleration_scaling`` in (0, 1] (0 means 1)
+scale the node's Cartesian velocity and acceleration limits.
+
+The action goal is one more Cartesian goal of the runner (planned from rest in its worker,
+streamed, paused and resumed like a ``~/cartesian_goal``, :func:`.plan_jobs.
+plan_cartesian_segments`). What the message alone can tell is checked in the goal callback
+and a bad goal is REJECTED there (the reason on ``~/status``, prefixed ``ExecuteCartesian
+goal: INVALID:``): the frame, no segments, an unknown type, NaN/inf, a non-unit quaternion,
+a zero axis, a negative blend radius, a scaling outside [0, 1], an unknown time law.
+
+==============================  =====================  ====================================
+final state (``~/status``)      action status          ``error_code``
+==============================  =====================  ====================================
+succeeded                       SUCCEEDED              SUCCESSFUL
+rejected (planning failed)      ABORTED                UNREACHABLE, SINGULAR, BRANCH_FLIP
+                                                       (KinematicsError.kind), JOINT_LIMIT
+                                                       (a joint limit), INVALID (otherwise)
+canceled                        CANCELED (at rest)     CANCELED
+preempted, superseded           ABORTED                PREEMPTED
+stopped, aborted                ABORTED                ABORTED
+==============================  =====================  ====================================
+
+``sample_index`` and ``pose`` name the failing IK sample (else -1 and a zero pose). Feedback
+at ``feedback_rate``: the segment the tool is on (from the goal's segment end times and the
+stream's time), the fraction of the motion's duration done, and the tool pose by forward
+kinematics of the commanded joints.
+
+``~/plan_cartesian`` plans the same goal without moving, in a worker process of its own
+(created at the first request, so that a plan never holds the interpreter lock the stream
+needs), from ``start`` (positions of node joints; the others, and an empty ``start``, take
+the commanded state) and answers with the codes above and the plan's knots (positions,
+velocities, accelerations, as ``~/joint_trajectory`` with ``trajectory_period`` 0).
+"""
+
+import functools
+import math
+
+import numpy as np
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.task import Future
+
+from ..core.errors import (
+    CollisionError,
+    InvalidInputError,
+    KinematicsError,
+    LimitViolationError,
+    TrajectoryError,
+)
+from . import plan_jobs
+from .follow_trajectory import _ActionGoal
+from .plan_executor import InlineExecutor, ProcessExecutor
+
+# Final ~/status states -> result code names (a rejected goal's code comes from its error).
+FINAL_CODES = {"succeeded": "SUCCESSFUL", "canceled": "CANCELED", "preempted": "PREEMPTED",
+               "superseded": "PREEMPTED", "stopped": "ABORTED", "aborted": "ABORTED"}
+KINDS = {"unreachable": "UNREACHABLE", "singular": "SINGULAR", "branch_flip": "BRANCH_FLIP"}
+# Norm tolerance of a quaternion taken as a unit one (then normalised), as ~/cartesian_goal.
+UNIT_TOLERANCE = 1e-3
+
+
+def start(node, callback_group):
+    """The server on ``node`` (a TrajNode), or None with a warning saying why not."""
+    config = node.config
+    missing = [name for name in ("robot_description", "base_link", "tip_link")
+               if not getattr(config, name)]
+    if missing:
+        node.get_logger().warning(
+            f"~/execute_cartesian and ~/plan_cartesian unavailable: the parameter(s) "
+            f"{', '.join(missing)} are not set")
+        return None
+    try:
+        from traj_node_interfaces.action import ExecuteCartesian
+        from traj_node_interfaces.srv import PlanCartesian
+    except ImportError as error:
+        node.get_logger().warning(f"~/execute_cartesian and ~/plan_cartesian unavailable: "
+                                  f"{error}")
+        return None
+    return CartesianActionServer(node, ExecuteCartesian, PlanCartesian, callback_group)
+
+
+class CartesianGoal:
+    """A goal's plain-data form: the segment specs, the time law (None: the node's) and the
+    scalings; :meth:`plan_poses` is its planner for the runner (it pickles)."""
+
+    def __init__(self, segments, time_law, velocity_scaling, acceleration_scaling):
+        self.segments = tuple(segments)
+        self.plan_poses = functools.partial(
+            plan_jobs.plan_cartesian_segments, time_law=time_law,
+            velocity_scaling=velocity_scaling, acceleration_scaling=acceleration_scaling)
+
+
+def goal_from_msg(msg, config, segment_type):
+    """The :class:`CartesianGoal` of an ExecuteCartesian goal or a PlanCartesian request;
+    InvalidInputError naming the field and the reason. ``segment_type``: the
+    CartesianSegment message class (its type constants)."""
+    from ..cartesian.goal import CARTESIAN_TIME_LAWS
+
+    if msg.frame_id not in ("", config.base_link):
+        raise InvalidInputError(f"frame_id is '{msg.frame_id}': must be empty or base_link "
+                                f"'{config.base_link}'")
+    if len(msg.segments) == 0:
+        raise InvalidInputError("segments is empty: give at least one segment")
+    if len(msg.segments) > config.max_goal_points:
+        raise InvalidInputError(f"segments has {len(msg.segments)} segments: at most "
+                                f"max_goal_points = {config.max_goal_points}")
+    if msg.time_law and msg.time_law not in CARTESIAN_TIME_LAWS:
+        raise InvalidInputError(f"time_law is '{msg.time_law}': must be empty (the node's "
+                                f"cartesian_time_law) or one of {', '.join(CARTESIAN_TIME_LAWS)}")
+    scalings = [_scaling(getattr(msg, name), name)
+                for name in ("velocity_scaling", "acceleration_scaling")]
+    segments = [_segment(segment, f"segments[{k}]", segment_type)
+                for k, segment in enumerate(msg.segments)]
+    return CartesianGoal(segments, msg.time_law or None, *scalings)
+
+
+def _scaling(value, field):
+    if not math.isfinite(value) or not 0.0 <= value <= 1.0:
+        raise InvalidInputError(f"{field} is {value:g}: must be in (0, 1] (0 means 1)")
+    return value or 1.0
+
+
+def _finite(values, field, names="xyz"):
+    for name, value in zip(names, values):
+        if not math.isfinite(value):
+            raise InvalidInputError(f"{field}.{name} is {value:g}: must be finite")
+    return list(values)
+
+
+def _segment(segment, field, segment_type):
+    """One CartesianSegment as a build_paths spec."""
+    p, o = segment.pose.position, segment.pose.orientation
+    spec = {"position": _finite((p.x, p.y, p.z), f"{field}.pose.position")}
+    quaternion = np.array(_finite((o.x, o.y, o.z, o.w), f"{field}.pose.orientation", "xyzw"))
+    norm = float(np.linalg.norm(quaternion))
+    if norm == 0.0:
+        spec["orientation"] = None  # keep the previous orientation
+    elif abs(norm - 1.0) > UNIT_TOLERANCE:
+        raise InvalidInputError(f"{field}.pose.orientation has norm {norm:.6g}: must be a unit "
+                                "quaternion, or all zero to keep the previous orientation")
+    else:
+        spec["orientation"] = (quaternion / norm).tolist()
+    c, a = segment.circ_point, segment.circ_axis
+    if segment.type == segment_type.LIN:
+        spec["type"] = "line"
+    elif segment.type == segment_type.CIRC_INTERIM:
+        spec["type"] = "circle"
+        spec["interim"] = _finite((c.x, c.y, c.z), f"{field}.circ_point")
+    elif segment.type == segment_type.CIRC_CENTER:
+        spec["type"] = "circle"
+        spec["centre"] = _finite((c.x, c.y, c.z), f"{field}.circ_point")
+        spec["axis"] = _finite((a.x, a.y, a.z), f"{field}.circ_axis")
+        if not any(spec["axis"]):
+            raise InvalidInputError(f"{field}.circ_axis is zero: CIRC_CENTER needs the arc's "
+                                    "axis (right-hand rule)")
+    else:
+        raise InvalidInputError(f"{field}.type is {segment.type}: must be LIN (0), "
+                                "CIRC_INTERIM (1) or CIRC_CENTER (2)")
+    radius = segment.blend_radius
+    if not math.isfinite(radius) or radius < 0:
+        raise InvalidInputError(f"{field}.blend_radius is {radius:g}: must be finite and >= 0")
+    spec["blend_radius"] = float(radius)
+    return spec
+
+
+def error_code(error, codes):
+    """The result code (a value of ``codes``, the Result class) for a rejected plan's
+    ``error`` (a TrajectoryError, or None for an internal error)."""
+    if isinstance(error, KinematicsError):
+        return getattr(codes, KINDS.get(getattr(error, "kind", None), "UNREACHABLE"))
+    if isinstance(error, LimitViolationError) or (
+            isinstance(error, InvalidInputError) and "position limit" in str(error)):
+        return codes.JOINT_LIMIT
+    if isinstance(error, CollisionError) or error is None:
+        return codes.ABORTED
+    return codes.INVALID
+
+
+def fill_failure(target, error):
+    """``sample_index`` and ``pose`` of ``target`` (a Result or a PlanCartesian response)
+    from a KinematicsError's sample and pose (position (3,), quaternion x y z w (4,))."""
+    target.sample_index = -1
+    sample = getattr(error, "sample", None)
+    pose = getattr(error, "pose", None)
+    if sample is None:
+        return
+    target.sample_index = int(sample)
+    if pose is not None and len(pose) == 2 and len(pose[0]) == 3 and len(pose[1]) == 4:
+        _set_pose(target.pose, pose[0], pose[1])
+
+
+def _set_pose(msg, position, quaternion):
+    msg.position.x, msg.position.y, msg.position.z = (float(x) for x in position)
+    o = msg.orientation
+    o.x, o.y, o.z, o.w = (float(x) for x in quaternion)
+
+
+class _Record(_ActionGoal):
+    """An accepted goal, with its number of segments (for the feedback's segment index)."""
+
+    def __init__(self, handle, executor, segments):
+        super().__init__(handle, executor)
+        self.segments = segments
+
+
+class CartesianActionServer:
+    """``~/execute_cartesian`` and ``~/plan_cartesian`` on ``node``, driving ``node.runner``."""
+
+    def __init__(self, node, action_type, service_type, callback_group):
+        self.node = node
+        self.action_type = action_type
+        self.service_type = service_type
+        from traj_node_interfaces.msg import CartesianSegment
+
+        self.segment_type = CartesianSegment
+        self.goals = {}  # action goal uuid (bytes) -> _Record
+        self._planner = None  # the plan service's executor, created at its first request
+        self.server = ActionServer(
+            node, action_type, "~/execute_cartesian", execute_callback=self._execute,
+            goal_callback=self._on_goal, cancel_callback=self._on_cancel,
+            callback_group=callback_group)
+        # Its own group: one plan at a time, on one executor thread (stop and pause keep theirs).
+        self.service = node.create_service(service_type, "~/plan_cartesian", self._on_plan,
+                                           callback_group=MutuallyExclusiveCallbackGroup())
+        period = 1.0 / node.config.feedback_rate
+        self.timer = node.create_timer(period, self._feedback, callback_group=callback_group)
+
+    def _convert(self, msg):
+        return goal_from_msg(msg, self.node.config, self.segment_type)
+
+    # -- the action ----------------------------------------------------------------------------
+    def _on_goal(self, request):
+        try:
+            self._convert(request)
+        except InvalidInputError as error:
+            self.node.runner.reject(f"ExecuteCartesian goal: INVALID: {error}")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    async def _execute(self, handle):
+        Result = self.action_type.Result
+        try:  # again: the parameters (base_link) may have changed since it was accepted
+            goal = self._convert(handle.request)
+        except InvalidInputError as error:
+            handle.abort()
+            return Result(error_code=Result.INVALID, error_string=f"rejected: {error}",
+                          sample_index=-1)
+        record = _Record(handle, self.node.executor, len(goal.segments))
+        key = bytes(handle.goal_id.uuid)
+        self.goals[key] = record
+        record.goal_id = self.node.runner.enqueue_cartesian_goal(
+            goal.segments, goal.plan_poses, listener=record.listen)
+        final = await record.final
+        if final.state == "canceled" and self.node.runner.moving:
+            record.at_rest = Future(executor=self.node.executor)
+            record.at_rest.add_done_callback(lambda _: None)
+            await record.at_rest
+        self.goals.pop(key, None)
+        return self._result(handle, final)
+
+    def _result(self, handle, final):
+        Result = self.action_type.Result
+        result = Result(sample_index=-1)
+        if final.state == "rejected":
+            result.error_code = error_code(final.error, Result)
+            fill_failure(result, final.error)
+        else:
+            result.error_code = getattr(Result, FINAL_CODES.get(final.state, "ABORTED"))
+        if final.state == "succeeded":
+            handle.succeed()
+        elif final.state == "canceled" and handle.is_cancel_requested:
+            handle.canceled()
+        else:
+            handle.abort()
+        result.error_string = final.message
+        return result
+
+    def _on_cancel(self, handle):
+        record = self.goals.get(bytes(handle.goal_id.uuid))
+        if record is None or record.goal_id is None:
+            return CancelResponse.REJECT
+        return (CancelResponse.ACCEPT if self.node.runner.cancel(record.goal_id)
+                else CancelResponse.REJECT)
+
+    def _feedback(self):
+        records = list(self.goals.values())
+        if not records:
+            return
+        commanded, _ = self.node.runner.commanded_and_measured()
+        for record in records:
+            if record.at_rest is not None and not self.node.runner.moving:
+                if not record.at_rest.done():
+                    record.at_rest.set_result(True)
+                continue
+            if not record.executing or commanded is None or record.final.done():
+                continue
+            progress = self.node.runner.progress(record.goal_id)
+            if progress is not None:
+                record.handle.publish_feedback(
+                    self._feedback_msg(record, progress, commanded[0]))
+
+    def _feedback_msg(self, record, progress, positions):
+        now, start_time, end_time, pose_times = progress
+        feedback = self.action_type.Feedback()
+        # A resumed goal's pose times are those of the segments it had left.
+        passed = record.segments - len(pose_times) + int(np.sum(pose_times < now - 1e-9))
+        feedback.segment_index = min(passed, record.segments - 1)
+        duration = end_time - start_time
+        feedback.fraction = (float(np.clip((now - start_time) / duration, 0.0, 1.0))
+                             if duration > 0 else 1.0)
+        _set_pose(feedback.tool_pose, *self._tool_pose(positions))
+        return feedback
+
+    def _tool_pose(self, positions):
+        from ..cartesian.poses import quaternion
+
+        config = self.node.config
+        chain = plan_jobs.kinematic_chain(config)
+        columns = [config.joint_names.index(name) for name in chain.joint_names]
+        tip = chain.forward(np.asarray(positions)[columns])
+        return tip[:3, 3], quaternion(tip[:3, :3])
+
+    # -- the service ---------------------------------------------------------------------------
+    def _on_plan(self, request, response):
+        Result = self.action_type.Result
+        response.sample_index = -1
+        try:
+            goal = self._convert(request)
+            state = self._start_state(request.start)
+            trajectory, _, _ = self._executor().run(
+                plan_jobs.plan_from_rest, state, self.node.config, goal.plan_poses,
+                goal.segments, False)
+        except TrajectoryError as error:
+            response.success, response.message = False, str(error)
+            response.error_code = error_code(error, Result)
+            fill_failure(response, error)
+            return response
+        except Exception as error:  # a bug must not take the node down; say what happened
+            self.node.get_logger().error(f"plan_cartesian: {type(error).__name__}: {error}")
+            response.success, response.error_code = False, Result.ABORTED
+            response.message = f"internal error: {type(error).__name__}: {error}"
+            return response
+        from .conversions import trajectory_to_msg
+
+        response.success, response.error_code = True, Result.SUCCESSFUL
+        response.message = f"planned {len(goal.segments)} segment(s)"
+        response.trajectory = trajectory_to_msg(trajectory.shifted(-trajectory.start_time),
+                                                0.0, 0.0)
+        response.duration = float(trajectory.duration)
+        return response
+
+    def _start_state(self, start):
+        """The state a plan starts from: the commanded one, with the positions ``start``
+        names (velocities ignored: a named start is at rest)."""
+        from ..core.online import State
+
+        config = self.node.config
+        names, positions = list(start.name), list(start.position)
+        commanded, _ = self.node.runner.commanded_and_measured()
+        if names and len(positions) != len(names):
+            raise InvalidInputError(f"start.position has {len(positions)} values: expected "
+                                    f"{len(names)} (one per start.name)")
+        for j, name in enumerate(names):
+            if name not in config.joint_names:
+                raise InvalidInputError(f"start.name[{j}] '{name}' is not a joint of this node "
+                                        f"(known: {', '.join(config.joint_names)})")
+            if names.count(name) > 1:
+                raise InvalidInputError(f"start.name has '{name}' twice: names must be unique")
+            if not math.isfinite(positions[j]):
+                raise InvalidInputError(f"start.position[{j}] is {positions[j]:g}: must be "
+                                        "finite")
+        if commanded is None:
+            if set(names) != set(config.joint_names):
+                raise InvalidInputError(
+                    "start names only some joints and there is no commanded state yet: name "
+                    f"every joint ({', '.join(config.joint_names)})")
+            commanded = (np.zeros(len(config.joint_names)),) * 3
+        if not names:
+            return State(*commanded)
+        p = commanded[0].copy()
+        for name, value in zip(names, positions):
+            p[config.joint_names.index(name)] = value
+        zeros = np.zeros_like(p)
+        return State(p, zeros, zeros.copy())
+
+    def _executor(self):
+        if self._planner is None:
+            self._planner = (ProcessExecutor().start() if self.node.config.planning_process
+                             else InlineExecutor())
+        return self._planner
+
+    def destroy(self):
+        self.timer.cancel()
+        self.server.destroy()
+        if self._planner is not None:
+            self._planner.close()
