@@ -161,9 +161,10 @@ def test_lin_and_circ_segments_succeed_with_feedback_ending_at_the_goal_pose(ros
         p = f.feedback.tool_pose.position
         if f.feedback.segment_index in (1, 2):
             assert abs(math.hypot(p.x - CENTRE[0], p.y - CENTRE[1]) - 0.15) < 1e-3, p
-    ros.spin_until(lambda: not ros.node.runner.moving, what="the end of the motion")
-    ros.spin_for(0.05)
     x, y, q = final_pose()
+    # Setpoints may still be queued for the client: spin until the last one is at the pose.
+    ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [x, y], atol=1e-6, rtol=0),
+                   what="the stream to end at the goal pose")
     end = h.positions()[-1]
     np.testing.assert_allclose(forward(end), [x, y], atol=1e-6, rtol=0)
     np.testing.assert_allclose(tip(*end)[2], q, atol=1e-6, rtol=0)
@@ -187,12 +188,15 @@ def test_scaling_slows_the_goal_and_an_all_zero_orientation_keeps_the_previous_o
                              velocity_scaling=scaling, acceleration_scaling=scaling,
                              time_law="quintic"))
         assert h.result(handle).result.error_code == Result.SUCCESSFUL
+        ros.spin_until(lambda: any(s["state"] == "accepted" for s in ros.statuses[before:]),
+                       what="the accepted status")
         accepted = next(s for s in ros.statuses[before:] if s["state"] == "accepted")
         durations.append(float(accepted["duration"]))
     # Same length back and forth; half the speed and acceleration: a quintic limited by its
     # speed takes twice as long, one limited by its acceleration sqrt(2) x.
     assert durations[1] > 1.4 * durations[0], durations
-    np.testing.assert_allclose(forward(h.positions()[-1]), tip(*START)[:2], atol=1e-6)
+    ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), tip(*START)[:2], atol=1e-6,
+                                       rtol=0), what="the stream back at the start pose")
 
 
 @pytest.mark.parametrize("build, reason", [
