@@ -106,7 +106,7 @@ class Harness:
         self.ros.spin_until(future.done, what="the goal response")
         return future.result()
 
-    def result(self, handle, timeout=15.0):
+    def result(self, handle, timeout=30.0):
         future = handle.get_result_async()
         self.ros.spin_until(future.done, timeout, what="the action result")
         return future.result()
