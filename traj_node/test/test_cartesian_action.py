@@ -388,3 +388,42 @@ def test_without_the_robot_model_there_is_no_server_and_a_warning_says_why(ros):
     stop = f"{ros.namespace}/traj_node/stop"
     ros.spin_until(lambda: stop in services(), what="the node's services")
     assert f"{ros.namespace}/traj_node/plan_cartesian" not in services()
+
+
+def test_traj_send_sends_the_msg_examples_goal_and_request(ros):
+    """msg_examples/execute_cartesian_goal.yaml and plan_cartesian_request.yaml as traj-send
+    sends them: the goal succeeds with feedback at its last pose, the plan ends on the arc."""
+    import threading
+
+    import yaml
+
+    from traj_node.ros.send import call_service, fill_message, interface_from_yaml, send_goal
+
+    h = Harness(ros)
+    folder = Path(__file__).resolve().parents[1] / "msg_examples"
+    outcome = {}
+
+    def run(name, function, message, interface, suffix):
+        outcome[name] = function(message, interface, f"{ros.namespace}/traj_node/{suffix}",
+                                 context=ros.context, timeout=5.0)
+
+    for file in ("plan_cartesian_request.yaml", "execute_cartesian_goal.yaml"):
+        data = yaml.safe_load((folder / file).read_text())
+        kind, interface, suffix = interface_from_yaml(data)
+        message = fill_message(interface.Goal() if kind == "action" else interface.Request(),
+                               data)
+        function = send_goal if kind == "action" else call_service
+        thread = threading.Thread(target=run, args=(file, function, message, interface,
+                                                    suffix))
+        thread.start()  # the node under test spins in this thread meanwhile
+        ros.spin_until(lambda: not thread.is_alive(), timeout=40.0, what=f"traj-send {file}")
+    response = outcome["plan_cartesian_request.yaml"]
+    assert response.success, response.message
+    np.testing.assert_allclose(response.trajectory.points[0].positions, START, atol=1e-12)
+    np.testing.assert_allclose(forward(response.trajectory.points[-1].positions), [0.35, 0.3],
+                               atol=1e-6, rtol=0)
+    accepted, feedback, result = outcome["execute_cartesian_goal.yaml"]
+    assert accepted and feedback > 0
+    assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, "succeeded")
+    ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [0.425611, 0.396498],
+                                       atol=1e-6, rtol=0), what="the stream at the last pose")
