@@ -172,6 +172,8 @@ def test_lin_and_circ_segments_succeed_with_feedback_ending_at_the_goal_pose(ros
     last = h.feedback[-1].feedback.tool_pose
     assert last.position.z == 0.0
     assert_continuous(ros)
+    ros.spin_until(lambda: any(s["state"] == "succeeded" for s in ros.statuses),
+                   what="the final status on ~/status")
     ids = {s["goal_id"] for s in ros.statuses}
     assert len(ids) == 1
     assert ros.states(ids.pop()) == ["accepted", "executing", "succeeded"]
