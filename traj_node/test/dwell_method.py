@@ -10,8 +10,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from traj_node.core import Capabilities, MethodOptions, Trajectory, register_method
-from traj_node.core.methods.options import Number, option
+from traj_node.core import (
+    Capabilities,
+    MethodOptions,
+    Number,
+    Trajectory,
+    option,
+    register_method,
+)
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,7 @@ import os
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
-from ..core.validation import finite_array
+from ..core import InvalidInputError, finite_array
 from .kernel import ChainKernel
 from .poses import origin_transform, rotation_about_axis
 

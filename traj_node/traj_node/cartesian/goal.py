@@ -40,11 +40,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core.errors import InvalidInputError, LimitViolationError
-from ..core.limits import check_limits, required_time_scale
-from ..core.request import Limits
-from ..core.trajectory import Trajectory
-from ..core.validation import finite_array
+from ..core import (
+    InvalidInputError,
+    LimitViolationError,
+    Limits,
+    Trajectory,
+    check_limits,
+    finite_array,
+    required_time_scale,
+)
 from .ik import ALL_ROWS, POSITION_ROWS
 from .ik_loop import Timing, joint_speed_limits, solve_samples
 from .paths import Arc, Line, Path, make_segment

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import InvalidInputError, KinematicsError
+from ..core import InvalidInputError, KinematicsError
 from .kernel import pose_error as kernel_pose_error, transform12
 from .poses import rotation_error_vector
 

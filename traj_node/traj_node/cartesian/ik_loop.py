@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import InvalidInputError, KinematicsError
+from ..core import InvalidInputError, KinematicsError
 from .ik import pose_error, solve_dls
 from .poses import quaternion
 

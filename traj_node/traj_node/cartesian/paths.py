@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 from .poses import axis_angle, rotation_about_axis
 
 # Points closer than this (m) are the same point; cross products below it are collinear.

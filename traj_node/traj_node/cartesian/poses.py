@@ -22,8 +22,7 @@ functions marked "vectorised" accept a leading (T,) axis.
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..core.errors import InvalidInputError
-from ..core.validation import finite_array
+from ..core import InvalidInputError, finite_array
 
 # Below this the rotation axis of a (near) identity rotation is undefined; we report z.
 ANGLE_EPSILON = 1e-12

@@ -34,7 +34,7 @@ same :math:`\\ddot s` merged: on interval i, :math:`\\Delta t_i = 2 \\Delta s /
 
 import numpy as np
 
-from ..core.trajectory import Trajectory
+from ..core import Trajectory
 
 PATH_JOINT = "s"
 SUBSAMPLES = 8        # geometry samples per grid interval (both ends included)

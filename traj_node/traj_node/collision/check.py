@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import CollisionError, InvalidInputError
+from ..core import CollisionError, InvalidInputError
 
 # Samples checked per batch (memory: T x elements x 16 floats of transforms).
 CHUNK = 2048

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import CollisionError, InvalidInputError
+from ..core import CollisionError, InvalidInputError
 
 # Rounds of (reduceVertices, collapseCloseVertices, partialShortcutPath) at most.
 SIMPLIFY_ROUNDS = 10

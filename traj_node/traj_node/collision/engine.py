@@ -23,7 +23,7 @@ a cap).
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 from . import geometry
 
 

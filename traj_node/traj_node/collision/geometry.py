@@ -17,8 +17,7 @@ import os
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
-from ..core.validation import finite_array
+from ..core import InvalidInputError, finite_array
 
 SHAPE_KINDS = ("box", "sphere", "cylinder", "mesh")
 

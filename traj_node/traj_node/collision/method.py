@@ -43,10 +43,7 @@ Options (the request's ``options``):
 
 import numpy as np
 
-from ..core.errors import CollisionError, InvalidInputError
-from ..core.methods.collision_free import CollisionFreeOptions
-from ..core.request import PlanRequest
-from ..core.trajectory import Trajectory
+from ..core import CollisionError, InvalidInputError, PlanRequest, Trajectory, get_method
 from .check import collision_error, find_collision
 from .cspace import CSpacePath, SegmentChecker, find_path, path_length, planning_bounds
 from .robot import RobotGeometry
@@ -101,7 +98,7 @@ class _Settings:
     """The checked options of a ``collision_free`` request, with their defaults resolved."""
 
     def __init__(self, request):
-        parsed = CollisionFreeOptions.parse(request)
+        parsed = get_method("collision_free").options.parse(request)
         options = request.options
         self.scene = scene_from_options(options, request.joint_names)
         self.time_budget = parsed.time_budget
@@ -218,7 +215,7 @@ def plan_paths(request, settings=None):
 
 def _timed(request, vertices, timing):
     """The core plan of ``vertices`` with method ``timing`` under the request's limits."""
-    from ..core.planner import plan
+    from ..core import plan
 
     # ruckig's via search stops at a wall-clock budget: one it does not reach (it settles in
     # well under 0.2 s on the examples' paths) keeps the result a function of the seed alone.
@@ -250,7 +247,7 @@ def straight_line_trajectory(request, vertices):
     for acceleration and jerk, with the tighter of the two signs), then
     :math:`q(t) = q_k + \\Delta q \\, s(t)`.
     """
-    from ..core.planner import plan
+    from ..core import plan
 
     limits = request.limits
     limits.require("max_velocity", "max_acceleration", method="collision_free")

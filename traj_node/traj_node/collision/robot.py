@@ -29,8 +29,7 @@ import os
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
-from ..core.validation import joint_names_list
+from ..core import InvalidInputError, joint_names_list
 from ..cartesian.chain import read_urdf
 from ..cartesian.poses import origin_transform
 from . import geometry

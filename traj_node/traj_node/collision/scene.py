@@ -53,8 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
-from ..core.validation import finite_array
+from ..core import InvalidInputError, finite_array
 from . import geometry
 
 DEFAULT_RESOLUTION = 0.005

@@ -2,8 +2,8 @@
 
 This package is the one import path of the core's public API (``__all__``): the ROS node,
 the Cartesian planner, the collision layer and the tools import from ``traj_node.core``
-only, never from its modules. :class:`OnlineGenerator` (ruckig) is loaded on first use, so
-that importing the core does not import ruckig.
+only, never from its modules. :class:`OnlineGenerator` and its :class:`State` (ruckig) are
+loaded on first use, so that importing the core does not import ruckig.
 """
 
 from .alignment import align
@@ -25,6 +25,7 @@ from .methods import (
     methods,
     register_method,
 )
+from .methods.options import Boolean, Choice, Integer, Number, Passed, PerJoint, Rule, option
 from .planner import plan
 from .polynomials import PEAK_FACTORS
 from .recording import (
@@ -46,10 +47,11 @@ __all__ = [
     "LimitViolationError", "TrajectoryError",
     # requests, trajectories, planning
     "Limits", "PlanRequest", "Waypoint", "MAX_GOAL_POINTS", "MAX_MAGNITUDE", "Sample",
-    "Trajectory", "plan", "OnlineGenerator",
+    "Trajectory", "plan", "OnlineGenerator", "State",
     # methods
     "Capabilities", "Method", "MethodOptions", "get_method", "method_names", "methods",
-    "register_method", "PEAK_FACTORS",
+    "register_method", "option", "Rule", "Boolean", "Choice", "Integer", "Number", "Passed",
+    "PerJoint", "PEAK_FACTORS",
     # limits
     "check_limits", "extrema", "required_time_scale", "stretch_to_limits",
     # recordings and replays
@@ -61,9 +63,12 @@ __all__ = [
 ]
 
 
-def __getattr__(name):
-    if name == "OnlineGenerator":
-        from .online import OnlineGenerator
+_ONLINE = ("OnlineGenerator", "State")
 
-        return OnlineGenerator
+
+def __getattr__(name):
+    if name in _ONLINE:
+        from . import online
+
+        return getattr(online, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

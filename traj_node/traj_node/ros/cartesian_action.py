@@ -47,7 +47,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.task import Future
 
-from ..core.errors import (
+from ..core import (
     CollisionError,
     InvalidInputError,
     KinematicsError,
@@ -359,7 +359,7 @@ class CartesianActionServer:
     def _start_state(self, start):
         """The state a plan starts from: the commanded one, with the positions ``start``
         names (velocities ignored: a named start is at rest)."""
-        from ..core.online import State
+        from ..core import State
 
         config = self.node.config
         names, positions = list(start.name), list(start.position)

@@ -17,7 +17,7 @@ limit is the smaller of ``max_trans_acc`` and ``|max_trans_dec|``. Pure Python.
 
 import math
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 PILZ_PREFIX = "cartesian_limits."
 # Pilz name -> the node's name

@@ -9,7 +9,7 @@ goals). The whole of it, stop included, is then checked against the scene.
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 from . import plan_jobs
 
 # RRT-Connect's budget per goal point (s): planning happens outside the stream's lock, but
@@ -20,8 +20,8 @@ TIME_BUDGET = 2.0
 def _plan_points(config, rest, points, resuming=False):
     """The ``collision_free`` plan from ``rest`` (n,) through ``points`` (N, n):
     ``(trajectory over the node's joints, times it passes the points (N,))``."""
-    from ..core.planner import plan
-    from ..core.request import PlanRequest
+    from ..core import plan
+    from ..core import PlanRequest
 
     waypoints = [{"positions": rest}] + [{"positions": p} for p in points]
     request = PlanRequest.create(

@@ -13,8 +13,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..core.errors import InvalidInputError
-from ..core.request import MAX_MAGNITUDE
+from ..core import MAX_MAGNITUDE, InvalidInputError
 from .goal_runner import JointGoal
 
 LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}

@@ -38,7 +38,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 from .conversions import joint_goal_from_msg, stamp_seconds
 from .tolerances import DEFAULT_STOPPED_VELOCITY, Tolerances
 

@@ -49,7 +49,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..core.errors import InfeasibleError, InvalidInputError, TrajectoryError
+from ..core import InfeasibleError, InvalidInputError, TrajectoryError
 from . import plan_jobs
 from .goal_state import ERROR, OK, WARN, Goal, GoalEvent, GoalState, GoalStatus
 from .plan_executor import InlineExecutor, PlanCancelled
@@ -227,7 +227,7 @@ class GoalRunner:
 
     # -- configuration and state ------------------------------------------------------------
     def _new_generator(self, positions):
-        from ..core.online import OnlineGenerator  # lazily: the node module loads without ruckig
+        from ..core import OnlineGenerator  # lazily: the node module loads without ruckig
 
         generator = OnlineGenerator(self.config.joint_names, self.config.limits,
                                     self.config.period_s, np.asarray(positions, dtype=float))

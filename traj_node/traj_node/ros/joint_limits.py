@@ -30,7 +30,7 @@ import os
 import numpy as np
 import yaml
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 PREFIX = "joint_limits."
 # quantity -> (its has_* flag, its value fields)

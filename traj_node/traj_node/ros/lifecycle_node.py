@@ -32,7 +32,7 @@ from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 from . import node as node_module
 from . import parameters, qos
 

@@ -56,8 +56,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.errors import InvalidInputError, TrajectoryError
-from ..core import get_method
+from ..core import InvalidInputError, TrajectoryError, get_method
 from . import cartesian_action, parameters, qos
 from .conversions import (
     SetpointWriter,
@@ -259,7 +258,7 @@ class TrajNode(Node):
             except ImportError as error:  # a method module not installed: goals say so
                 self.get_logger().warning(f"method '{method}' unavailable: {error}")
         try:
-            import traj_node.core.online  # noqa: F401
+            from ..core import OnlineGenerator  # noqa: F401  (loads ruckig now)
         except ImportError as error:
             self.get_logger().error(f"online generator unavailable: {error}")
         if self.config.robot_description and self.config.base_link and self.config.tip_link:

@@ -31,7 +31,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 # visualization_msgs/Marker constants (the message is imported by the node only).
 ADD, DELETE, DELETEALL = 0, 2, 3

@@ -19,9 +19,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 
-from ..core.errors import InvalidInputError
-from ..core import method_names
-from ..core.request import Limits
+from ..core import InvalidInputError, Limits, method_names
 from ..cartesian.timelaw import CARTESIAN_TIME_LAWS
 from . import cartesian_limits, joint_limits
 from .diagnostics import Thresholds

@@ -23,8 +23,7 @@ import sys
 import threading
 from multiprocessing import spawn
 
-from ..core.errors import InfeasibleError
-from ..core import methods
+from ..core import InfeasibleError, methods
 
 # Imported once by the fork server, so that every worker starts with them loaded: a fresh
 # worker (after a cancel) plans at once instead of importing toppra or scipy for ~0.3 s. A

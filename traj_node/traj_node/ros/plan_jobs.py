@@ -7,12 +7,7 @@ appended, and the whole of it is checked against the joints' position limits.
 
 import numpy as np
 
-from ..core import get_method
-from ..core.errors import InvalidInputError
-from ..core.limits import extrema
-from ..core.planner import plan
-from ..core.request import PlanRequest
-from ..core.trajectory import Trajectory
+from ..core import InvalidInputError, PlanRequest, Trajectory, extrema, get_method, plan
 
 POSITION_TOLERANCE = 1e-9
 
@@ -22,7 +17,7 @@ _stoppers = {}
 def _stopper(config):
     """An OnlineGenerator for ``config``'s joints and limits, used only for its stops (its
     ruckig problems are built once per configuration and process)."""
-    from ..core.online import OnlineGenerator  # lazily: the node module loads without ruckig
+    from ..core import OnlineGenerator  # lazily: the node module loads without ruckig
 
     limits = config.limits
     key = (tuple(config.joint_names), config.period_s) + tuple(
@@ -206,7 +201,7 @@ def scaled_cartesian_limits(limits, velocity_scaling, acceleration_scaling):
 def _chain_and_limits(config):
     """The chain, its joints' columns among the node's, and the node's joint limits over
     them."""
-    from ..core.request import Limits
+    from ..core import Limits
 
     chain = kinematic_chain(config)
     columns = [config.joint_names.index(name) for name in chain.joint_names]

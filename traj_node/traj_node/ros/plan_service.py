@@ -18,8 +18,7 @@ import threading
 
 import numpy as np
 
-from ..core.errors import InvalidInputError, TrajectoryError
-from ..core.online import State
+from ..core import InvalidInputError, State, TrajectoryError
 from .conversions import joint_goal_from_msg, trajectory_to_msg
 from .goal_runner import _plan_joint_job
 from .plan_executor import ProcessExecutor

@@ -16,7 +16,7 @@ import threading
 
 from std_msgs.msg import String
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 from . import parameters, qos
 from .goal_state import WARN, GoalStatus
 

@@ -30,7 +30,7 @@ import threading
 
 import numpy as np
 
-from ..core.errors import InvalidInputError, TrajectoryError
+from ..core import InvalidInputError, TrajectoryError
 from .conversions import joint_goal_from_msg
 from .goal_state import OK, WARN, GoalEvent, GoalStatus
 from .plan_jobs import POSITION_TOLERANCE

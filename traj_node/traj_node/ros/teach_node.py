@@ -48,11 +48,12 @@ import time
 
 import numpy as np
 
-from ..core.errors import InvalidInputError, TrajectoryError
-from ..core.recording import (
+from ..core import (
     DEFAULT_GAP_THRESHOLD_S,
     DEFAULT_TOLERANCE,
+    InvalidInputError,
     RecordingBuffer,
+    TrajectoryError,
     check_speed,
 )
 from ..tools.teach import (
@@ -317,10 +318,10 @@ class _NoNode(Exception):
 def _replay_within(recording, limits, state, speed, tolerance):
     """(replay, goal points) whose quintic re-derivation from ``state`` meets ``limits``:
     planned NODE_LIMIT_MARGINS inside them, the first margin that suffices."""
-    from ..core.errors import LimitViolationError
-    from ..core.limits import check_limits
-    from ..core.replay import goal_points, plan_replay, quintic_through_points
-    from ..core.request import Limits
+    from ..core import LimitViolationError
+    from ..core import check_limits
+    from ..core import goal_points, plan_replay, quintic_through_points
+    from ..core import Limits
 
     names = recording.joint_names
     full = Limits.create(names, **limits)
@@ -672,7 +673,7 @@ def run_record_continuous(args):
 
 # -- compare -----------------------------------------------------------------------------------
 def run_compare(args):
-    from ..core.alignment import align
+    from ..core import align
     from ..tools.recording_files import load_motion
 
     names, recorded_t, recorded_q, recorded_v, gap_threshold = load_motion(args.recording)

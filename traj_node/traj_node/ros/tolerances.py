@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 QUANTITIES = ("position", "velocity", "acceleration")
 # The default stopped velocity tolerance of a joint_trajectory_controller, rad/s or m/s.

@@ -11,7 +11,7 @@ import io
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 
 def parse_urdf(xml):

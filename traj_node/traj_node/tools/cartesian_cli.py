@@ -26,7 +26,7 @@ import sys
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 from ..cartesian.chain import KinematicChain
 from ..cartesian.goal import plan_cartesian_path
 from ..cartesian.poses import quaternion

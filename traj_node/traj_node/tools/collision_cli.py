@@ -21,7 +21,7 @@ and draws the planned path over them.
 
 import os
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 FIELDS = ("robot", "scene")
 

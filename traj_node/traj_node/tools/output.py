@@ -24,7 +24,7 @@ import json
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 QUANTITIES = (("positions", "pos"), ("velocities", "vel"), ("accelerations", "acc"),
               ("jerks", "jerk"))

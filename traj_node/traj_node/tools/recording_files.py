@@ -31,8 +31,7 @@ import os
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
-from ..core.recording import RECORDING_FORMAT, Recording
+from ..core import RECORDING_FORMAT, InvalidInputError, Recording
 
 CSV_SUFFIXES = (".csv",)
 _MARKERS = (f"format: {RECORDING_FORMAT}", f"# format: {RECORDING_FORMAT}")
@@ -269,7 +268,7 @@ def run_recording_plan(args, stdout):
     """``traj-plan plan RECORDING``: the offline replay (no approach), sampled and written
     like any plan. Limits come from the file's ``limits``; ``replay.speed`` and
     ``replay.tolerance`` from its ``replay`` block."""
-    from ..core.replay import plan_replay
+    from ..core import plan_replay
     from .cli import sample_times, write_plot, write_result
     from .output import trajectory_result
 

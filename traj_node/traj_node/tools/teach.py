@@ -32,9 +32,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
-from ..core.request import Limits, PlanRequest
-from ..core.validation import finite_array, joint_names_list, joint_vector
+from ..core import (
+    InvalidInputError,
+    Limits,
+    PlanRequest,
+    finite_array,
+    joint_names_list,
+    joint_vector,
+)
 
 DEFAULT_STILL_VELOCITY = 0.01   # per second, in the caller's position unit (rad/s by default)
 DEFAULT_STILL_TIME_S = 0.5
@@ -333,7 +338,7 @@ def playback(source, *, stretch=False):
 
     :returns: the :class:`~traj_node.core.trajectory.Trajectory` through the taught poses.
     """
-    from ..core.planner import plan
+    from ..core import plan
 
     if isinstance(source, (str, os.PathLike)):
         source = load_taught_request(source)
