@@ -17,7 +17,7 @@ setup(
         ("share/" + package_name + "/urdf", glob("urdf/*.urdf")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "pyyaml", "ruckig", "toppra",
-                      "urdf-parser-py", "python-fcl", "ompl"],
+                      "urdf-parser-py", "python-fcl", "ompl", "rosbags"],
     extras_require={"plot": ["matplotlib"], "test": ["pytest"], "meshes": ["trimesh"]},
     zip_safe=True,
     maintainer="traj_node maintainers",
@@ -33,6 +33,7 @@ setup(
             "traj-send = traj_node.ros.send:main",
             "traj-demo = traj_node.tools.demo:main",
             "traj-teach = traj_node.ros.teach_node:main",
+            "traj-record = traj_node.tools.record:main",
             # The simulated robot alone (also `traj_node sim`): `ros2 run traj_node sim`.
             "sim = traj_node.ros.sim:main",
         ],

@@ -341,7 +341,7 @@ def test_missing_file_exits_2_naming_it(tmp_path, capsys):
 
 
 def test_missing_subcommand_and_unknown_flag_exit_2(capsys):
-    assert_one_line_error(*run_main([], capsys), r"required: \{plan,cartesian\}|command")
+    assert_one_line_error(*run_main([], capsys), r"required: \{plan,cartesian,plot\}|command")
     assert_one_line_error(*run_main(["plan", "x.yaml", "--fast"], capsys),
                           r"unrecognized arguments: --fast")
 

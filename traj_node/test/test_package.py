@@ -97,7 +97,7 @@ def test_colcon_install_tree(colcon_workspace):
                      "share/ament_index/resource_index/packages/traj_node",
                      "share/traj_node/package.xml"):
         assert (install / relative).is_file(), relative
-    for script in ("traj_node", "traj-plan", "sim", "traj_node_lifecycle"):
+    for script in ("traj_node", "traj-plan", "sim", "traj_node_lifecycle", "traj-record"):
         path = install / "lib" / "traj_node" / script
         assert os.access(path, os.X_OK), f"{script} is not executable"
         first_line = path.read_text().splitlines()[0]

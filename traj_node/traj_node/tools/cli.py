@@ -130,7 +130,7 @@ def build_parser():
     epilog = methods_epilog()
     parser = _Parser(prog=PROG, description="Plan a trajectory offline and print its samples.",
                      epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
-    commands = parser.add_subparsers(dest="command", metavar="{plan,cartesian}")
+    commands = parser.add_subparsers(dest="command", metavar="{plan,cartesian,plot}")
     commands.required = True
     for name, help_text in (
         ("plan", f"joint-space request (methods: {', '.join(methods())})"),
@@ -159,6 +159,14 @@ def build_parser():
             sub.add_argument("--plot-cspace", metavar="OUT.png",
                              help="also write the C-space (two joints): obstacles shaded, "
                                   "the path over them")
+    # A rosbag2 recording of the node (traj-record, traj_node.tools.record), plotted.
+    plot = commands.add_parser("plot", help="plot a traj-record bag's setpoints (or last plan)",
+                               description="plot a traj-record bag's setpoint stream or its "
+                               "last plan")
+    plot.add_argument("bag", metavar="BAG", help="rosbag2 directory written by traj-record")
+    plot.add_argument("--out", metavar="OUT.png", default=None,
+                      help="the PNG to write (default BAG.png beside the bag)")
+    plot.add_argument("--source", choices=("setpoints", "plan"), default="setpoints")
     return parser
 
 
@@ -289,6 +297,12 @@ def main(argv=None):
     try:
         if args.command == "cartesian":
             return run_cartesian(args)
+        if args.command == "plot":
+            from .record import plot_bag
+
+            out = args.out or str(args.bag).rstrip("/") + ".png"
+            print(plot_bag(args.bag, out, args.source))
+            return 0
         return run_plan(args)
     except TrajectoryError as error:
         print(f"{PROG}: error: {_one_line(error)}", file=sys.stderr)
