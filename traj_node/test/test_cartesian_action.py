@@ -222,6 +222,9 @@ def test_scaling_slows_the_goal_and_an_all_zero_orientation_keeps_the_previous_o
      "velocity_scaling is 1.5: must be in (0, 1] (0 means 1)"),
     (lambda: goal([segment(0, 0.6, 0.3)], acceleration_scaling=-0.5),
      "acceleration_scaling is -0.5: must be in (0, 1] (0 means 1)"),
+    (lambda: goal([segment(0, 0.6, 0.3)], time_law="lspb"),
+     "time_law is 'lspb': its path acceleration jumps where the motion starts and stops, "
+     "which the stream (continuous in acceleration) cannot play; use quintic or ruckig"),
     (lambda: goal([segment(0, 0.6, 0.3)], time_law="warp"),
      "time_law is 'warp': must be empty (the node's cartesian_time_law) or one of "),
 ])
@@ -372,6 +375,10 @@ def test_plan_cartesian_failures_answer_with_their_codes(ros):
              "start.name[0] 'gamma' is not a joint of this node (known: alpha, beta)"),
             (plan_request([segment(0, 0.6, 0.3)], start={"alpha": math.nan}),
              "start.position[0] is nan: must be finite"),
+            (plan_request([segment(0, 0.6, 0.3)], time_law="velocity_profile"),
+             "time_law is 'velocity_profile': its path acceleration jumps where the motion "
+             "starts and stops, which the stream (continuous in acceleration) cannot play; use "
+             "quintic or ruckig"),
             (plan_request([segment(0, 0.6, 0.3, blend=0.1)]),
              "segments[0].blend_radius is 0.1: the last segment has no corner to blend")]:
         response = ros.call(PlanCartesian, "traj_node/plan_cartesian", request, timeout=15)

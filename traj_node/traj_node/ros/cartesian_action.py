@@ -13,7 +13,8 @@ streamed, paused and resumed like a ``~/cartesian_goal``, :func:`.plan_jobs.
 plan_cartesian_segments`). What the message alone can tell is checked in the goal callback
 and a bad goal is REJECTED there (the reason on ``~/status``, prefixed ``ExecuteCartesian
 goal: INVALID:``): the frame, no segments, an unknown type, NaN/inf, a non-unit quaternion,
-a zero axis, a negative blend radius, a scaling outside [0, 1], an unknown time law.
+a zero axis, a negative blend radius, a scaling outside [0, 1], an unknown time law, or one
+whose acceleration jumps from rest (cubic, lspb, velocity_profile: the stream cannot play it).
 
 ==============================  =====================  ====================================
 final state (``~/status``)      action status          ``error_code``
@@ -64,6 +65,11 @@ FINAL_CODES = {"succeeded": "SUCCESSFUL", "canceled": "CANCELED", "preempted": "
 KINDS = {"unreachable": "UNREACHABLE", "singular": "SINGULAR", "branch_flip": "BRANCH_FLIP"}
 # Norm tolerance of a quaternion taken as a unit one (then normalised), as ~/cartesian_goal.
 UNIT_TOLERANCE = 1e-3
+# Time laws whose path acceleration jumps at the start and the end of each motion: the joint
+# plan starts at rest with a non-zero acceleration, which the stream (continuous in
+# acceleration) refuses to play, and ends with one, which the stop appended to it drifts off
+# the pose.
+UNSTREAMABLE_TIME_LAWS = ("cubic", "lspb", "velocity_profile")
 
 
 def start(node, callback_group):
@@ -114,6 +120,11 @@ def goal_from_msg(msg, config, segment_type):
     if msg.time_law and msg.time_law not in CARTESIAN_TIME_LAWS:
         raise InvalidInputError(f"time_law is '{msg.time_law}': must be empty (the node's "
                                 f"cartesian_time_law) or one of {', '.join(CARTESIAN_TIME_LAWS)}")
+    if msg.time_law in UNSTREAMABLE_TIME_LAWS:
+        raise InvalidInputError(
+            f"time_law is '{msg.time_law}': its path acceleration jumps where the motion starts "
+            "and stops, which the stream (continuous in acceleration) cannot play; use quintic "
+            "or ruckig")
     scalings = [_scaling(getattr(msg, name), name)
                 for name in ("velocity_scaling", "acceleration_scaling")]
     segments = [_segment(segment, f"segments[{k}]", segment_type)
