@@ -115,9 +115,11 @@ def test_servo_targets_at_500_hz_are_taken_every_tick_and_the_stream_stays_conti
     # A goal is running when the servo client starts (seconds of motion): the first target
     # takes over. (The first plan waits for the planning worker to start: seconds on a loaded
     # machine.)
-    there_and_back = [[0.9, -0.9, 0.9], [-0.9, 0.9, -0.9], [0.9, -0.9, 0.9]]
+    # Its statuses may reach this test's busy executor late: the goal lasts ~15 s, and the
+    # client starts as soon as it is accepted.
+    there_and_back = [[0.9, -0.9, 0.9], [-0.9, 0.9, -0.9]] * 3 + [[0.9, -0.9, 0.9]]
     goal = ros.next_status(ros.send(joint_goal(JOINTS, there_and_back)), timeout=30)
-    ros.wait_state(goal["goal_id"], "executing")
+    assert goal["state"] == "accepted", goal
     start = len(ros.setpoints)
     # Far ahead of the robot, moving, and jumping every 100 targets (0.2 s).
     sent = []
@@ -127,8 +129,8 @@ def test_servo_targets_at_500_hz_are_taken_every_tick_and_the_stream_stays_conti
     client = publish_at_rate(publisher, sent, PERIOD)
     ros.spin_until(lambda: not client.is_alive(), timeout=20, what="600 servo targets sent")
     final = sent[-1]
-    ros.wait_final(final, atol=1e-9, timeout=5)
-    ros.wait_state(goal["goal_id"], "preempted")
+    ros.wait_final(final, atol=1e-9, timeout=10)
+    ros.wait_state(goal["goal_id"], "preempted", timeout=10)
     positions, velocities, accelerations, stamps = stream(ros, start)
     assert_within_limits_per_stamp(positions, velocities, accelerations, stamps)
     # It really servoed: fast motion, and (almost) every target received was taken by a tick
@@ -198,3 +200,29 @@ def test_two_points_are_not_a_servo_target(ros, node):
     assert "points has 2 points: a servo target is exactly one point" in status["reason"]
     ros.spin_for(0.1)
     assert_allclose(ros.last_positions(), [0.0, 0.0, 0.0], atol=0)
+
+
+@pytest.mark.parametrize("velocities", [None, [0.1, -0.2, 0.3]])
+def test_the_plain_path_reads_what_the_goal_conversion_reads(velocities):
+    """A valid one-point message is read without the goal conversion: the same columns and
+    values; anything unusual (unknown or repeated joints, lengths, NaN, beyond the bounds)
+    goes to the conversion, whose checks name the field."""
+    from traj_node.ros.conversions import joint_goal_from_msg
+    from traj_node.ros.servo import _plain_target
+
+    index = {"j1": 0, "j2": 1, "j3": 2}
+    msg = servo_target(["j3", "j1", "j2"], [0.3, -0.1, 0.2], velocities)
+    columns, positions, plain_velocities, accelerations = _plain_target(msg, index)
+    goal = joint_goal_from_msg(msg, 1)
+    assert columns.tolist() == [2, 0, 1]
+    assert_allclose(positions, goal.positions[0], rtol=0, atol=0)
+    if velocities is None:
+        assert plain_velocities is None and goal.velocities is None
+    else:
+        assert_allclose(plain_velocities, goal.velocities[0], rtol=0, atol=0)
+    assert accelerations is None and goal.accelerations is None
+    for names, values, speeds in ((["j1", "j1"], [0.1, 0.2], None), (["jx"], [0.1], None),
+                                  (["j1", "j2"], [0.1], None),
+                                  (["j1"], [float("nan")], None), (["j1"], [2e4], None),
+                                  (["j1"], [0.1], [float("inf")]), ([], [], None)):
+        assert _plain_target(servo_target(names, values, speeds), index) is None

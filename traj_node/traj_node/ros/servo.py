@@ -30,8 +30,8 @@ import threading
 
 import numpy as np
 
-from ..core import InvalidInputError, TrajectoryError
-from .conversions import joint_goal_from_msg
+from ..core import MAX_MAGNITUDE, InvalidInputError, TrajectoryError
+from .conversions import MAX_GOAL_POSITION, joint_goal_from_msg
 from .goal_state import OK, WARN, GoalEvent, GoalStatus
 from .plan_jobs import POSITION_TOLERANCE
 
@@ -48,6 +48,30 @@ def _servo_qos():
                       reliability=ReliabilityPolicy.RELIABLE)
 
 
+def _plain_target(msg, index):
+    """``(columns, positions, velocities or None, accelerations or None)`` of a one-point
+    message that needs no explanation (unique known joints, finite values within the bounds
+    of any goal, one per joint), or None: then the goal conversion finds what is wrong. A
+    servo client sends hundreds a second; this reads each field once, as an array."""
+    names = msg.joint_names
+    m = len(names)
+    if m == 0 or len(set(names)) != m or any(name not in index for name in names):
+        return None
+    point = msg.points[0]
+    fields = []
+    for field, bound in (("positions", MAX_GOAL_POSITION), ("velocities", MAX_MAGNITUDE),
+                         ("accelerations", MAX_MAGNITUDE)):
+        values = getattr(point, field)
+        if len(values) == 0 and field != "positions":
+            fields.append(None)
+            continue
+        # A few values: checked in Python (a NaN fails the comparison too).
+        if len(values) != m or not all(abs(value) <= bound for value in values):
+            return None
+        fields.append(np.array(values, dtype=float))
+    return (np.array([index[name] for name in names]), *fields)
+
+
 class ServoInput:
     """The servo slot between the ``~/servo_goal`` subscription and the runner's step.
 
@@ -62,6 +86,7 @@ class ServoInput:
         self._target = None        # (columns, positions, velocities, accelerations) or None
         self._reported = None      # the reason last reported refused, "" once servoing
         self.received = self.taken = self.refused = 0
+        self._names = self._index = None  # the node's joints and their columns
 
     def attach(self, node, qos_overriding_options=None):
         """Subscribe ``node`` to :data:`SERVO_TOPIC` (its own callback group: a target is
@@ -106,17 +131,26 @@ class ServoInput:
         if len(msg.points) != 1:
             raise InvalidInputError(
                 f"points has {len(msg.points)} points: a servo target is exactly one point")
-        goal = joint_goal_from_msg(msg, 1)
         config = self.runner.config
         names = config.joint_names
-        index = {name: i for i, name in enumerate(names)}
-        for j, name in enumerate(goal.joint_names):
-            if name not in index:
-                raise InvalidInputError(
-                    f"joint_names[{j}] '{name}' is not a joint of this node (known: "
-                    f"{', '.join(names)})")
-        columns = np.array([index[name] for name in goal.joint_names])
-        positions = goal.positions[0]
+        index = self._index
+        if index is None or self._names is not names:
+            self._names, self._index = names, {name: i for i, name in enumerate(names)}
+            index = self._index
+        fast = _plain_target(msg, index)
+        if fast is not None:
+            columns, positions, velocities, accelerations = fast
+        else:  # something is unusual: the goal conversion's checks say what, and where
+            goal = joint_goal_from_msg(msg, 1)
+            for j, name in enumerate(goal.joint_names):
+                if name not in index:
+                    raise InvalidInputError(
+                        f"joint_names[{j}] '{name}' is not a joint of this node (known: "
+                        f"{', '.join(names)})")
+            columns = np.array([index[name] for name in goal.joint_names])
+            positions = goal.positions[0]
+            velocities = None if goal.velocities is None else goal.velocities[0]
+            accelerations = None if goal.accelerations is None else goal.accelerations[0]
         lower, upper = config.position_limits[columns].T
         outside = ((positions < lower - POSITION_TOLERANCE)
                    | (positions > upper + POSITION_TOLERANCE))
@@ -125,8 +159,6 @@ class ServoInput:
             raise InvalidInputError(
                 f"points[0] position of joint '{goal.joint_names[j]}' is {positions[j]:.6g}: "
                 f"beyond its position limits [{lower[j]:.6g}, {upper[j]:.6g}]")
-        velocities = None if goal.velocities is None else goal.velocities[0]
-        accelerations = None if goal.accelerations is None else goal.accelerations[0]
         return columns, positions, velocities, accelerations
 
     # -- the streaming thread's side (runner lock held) -------------------------------------
