@@ -6,8 +6,9 @@ simulated robot publishing ``joint_states``, and a recorder. It sends the goals 
 ``msg_examples/`` as a joint_trajectory_controller's clients do, through the
 ``~/follow_joint_trajectory`` action (control_msgs/action/FollowJointTrajectory), each with a
 goal tolerance checked on the simulated robot's joint_states: a multi-point joint goal, a
-timed goal, the multi-point goal again preempted half way by a retarget. Then it plots the streamed setpoints (position, velocity, acceleration and
-the finite-difference jerk; goal times dotted) and prints where the PNG is. Bounded: < 30 s.
+timed goal, the multi-point goal again preempted half way by a retarget. Then it plots the
+streamed setpoints (position, velocity, acceleration and the finite-difference jerk; goal times
+dotted) and prints where the PNG is. Bounded: < 30 s.
 """
 
 import argparse
