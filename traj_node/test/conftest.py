@@ -161,6 +161,38 @@ def ros():
         harness.close()
 
 
+def send_msg_examples(ros, files, timeout=20.0):
+    """Send ``files`` of msg_examples/ as traj-send does, one after the other (each an action
+    goal or a service request, from a thread while this thread spins the node under test);
+    ``{file: what send_goal / call_service returned}``."""
+    import threading
+    from pathlib import Path
+
+    import yaml
+
+    from traj_node.ros.send import call_service, fill_message, interface_from_yaml, send_goal
+
+    folder = Path(__file__).resolve().parents[1] / "msg_examples"
+    outcome = {}
+
+    def run(name, function, message, interface, suffix):
+        outcome[name] = function(message, interface, f"{ros.namespace}/traj_node/{suffix}",
+                                 context=ros.context, timeout=5.0)
+
+    for file in files:
+        data = yaml.safe_load((folder / file).read_text())
+        kind, interface, suffix = interface_from_yaml(data)
+        message = fill_message(interface.Goal() if kind == "action" else interface.Request(),
+                               data)
+        function = send_goal if kind == "action" else call_service
+        thread = threading.Thread(target=run, args=(file, function, message, interface,
+                                                    suffix))
+        thread.start()
+        ros.spin_until(lambda: not thread.is_alive(), timeout=timeout,
+                       what=f"traj-send {file}")
+    return outcome
+
+
 def joint_goal(names, points, times=None, velocities=None, stamp=None):
     """A JointTrajectory from plain lists; ``times`` in seconds (None: all zero)."""
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint

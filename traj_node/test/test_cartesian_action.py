@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import joint_goal
+from conftest import joint_goal, send_msg_examples
 
 interfaces = pytest.importorskip("traj_node_interfaces.action")
 from traj_node_interfaces.action import ExecuteCartesian  # noqa: E402
@@ -295,10 +295,10 @@ def test_cancel_stops_jerk_limited_and_ends_canceled_at_rest(ros):
     assert done.status == GoalStatus.STATUS_CANCELED
     assert done.result.error_code == Result.CANCELED
     assert done.result.error_string == "canceled: canceled by its client"
-    assert not ros.node.runner.moving
-    ros.spin_for(0.1)
+    assert not ros.node.runner.moving  # at rest when the result came
+    ros.spin_until(lambda: np.abs(np.array(ros.setpoints[-1].points[0].velocities)).max()
+                   < 1e-12, what="the client to receive the setpoints at rest")
     assert_continuous(ros)
-    assert np.abs(np.array(ros.setpoints[-1].points[0].velocities)).max() < 1e-12
 
 
 def test_a_joint_goal_preempts_it_and_the_stream_stays_continuous(ros):
@@ -402,30 +402,9 @@ def test_without_the_robot_model_there_is_no_server_and_a_warning_says_why(ros):
 def test_traj_send_sends_the_msg_examples_goal_and_request(ros):
     """msg_examples/execute_cartesian_goal.yaml and plan_cartesian_request.yaml as traj-send
     sends them: the goal succeeds with feedback at its last pose, the plan ends on the arc."""
-    import threading
-
-    import yaml
-
-    from traj_node.ros.send import call_service, fill_message, interface_from_yaml, send_goal
-
     h = Harness(ros)
-    folder = Path(__file__).resolve().parents[1] / "msg_examples"
-    outcome = {}
-
-    def run(name, function, message, interface, suffix):
-        outcome[name] = function(message, interface, f"{ros.namespace}/traj_node/{suffix}",
-                                 context=ros.context, timeout=5.0)
-
-    for file in ("plan_cartesian_request.yaml", "execute_cartesian_goal.yaml"):
-        data = yaml.safe_load((folder / file).read_text())
-        kind, interface, suffix = interface_from_yaml(data)
-        message = fill_message(interface.Goal() if kind == "action" else interface.Request(),
-                               data)
-        function = send_goal if kind == "action" else call_service
-        thread = threading.Thread(target=run, args=(file, function, message, interface,
-                                                    suffix))
-        thread.start()  # the node under test spins in this thread meanwhile
-        ros.spin_until(lambda: not thread.is_alive(), timeout=40.0, what=f"traj-send {file}")
+    outcome = send_msg_examples(
+        ros, ["plan_cartesian_request.yaml", "execute_cartesian_goal.yaml"], timeout=40.0)
     response = outcome["plan_cartesian_request.yaml"]
     assert response.success, response.message
     np.testing.assert_allclose(response.trajectory.points[0].positions, START, atol=1e-12)
@@ -435,4 +414,5 @@ def test_traj_send_sends_the_msg_examples_goal_and_request(ros):
     assert accepted and feedback > 0
     assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, "succeeded")
     ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [0.425611, 0.396498],
-                                       atol=1e-6, rtol=0), what="the stream at the last pose")
+                                       atol=1e-6, rtol=0), timeout=15.0,
+                   what="the stream at the last pose")

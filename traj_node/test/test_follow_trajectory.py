@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from conftest import JOINTS
+from conftest import JOINTS, send_msg_examples
 
 control_msgs = pytest.importorskip("control_msgs.action")
 from control_msgs.action import FollowJointTrajectory  # noqa: E402
@@ -287,31 +287,8 @@ def test_a_new_goal_preempts_from_the_commanded_state_and_the_old_one_is_aborted
 def test_traj_send_sends_the_msg_examples_action_goal_and_plan_request(ros):
     """msg_examples/follow_joint_trajectory_goal.yaml and plan_request.yaml, as traj-send
     sends them: the goal succeeds with feedback, the plan comes back."""
-    import threading
-    from pathlib import Path
-
-    import yaml
-
-    from traj_node.ros.send import call_service, fill_message, interface_from_yaml, send_goal
-
     ActionHarness(ros)
-    folder = Path(__file__).resolve().parents[1] / "msg_examples"
-    outcome = {}
-
-    def run(name, function, message, interface, suffix):
-        outcome[name] = function(message, interface, f"{ros.namespace}/traj_node/{suffix}",
-                                 context=ros.context, timeout=5.0)
-
-    for file in ("follow_joint_trajectory_goal.yaml", "plan_request.yaml"):
-        data = yaml.safe_load((folder / file).read_text())
-        kind, interface, suffix = interface_from_yaml(data)
-        message = fill_message(interface.Goal() if kind == "action" else interface.Request(),
-                               data)
-        function = send_goal if kind == "action" else call_service
-        thread = threading.Thread(target=run, args=(file, function, message, interface,
-                                                    suffix))
-        thread.start()  # the node under test spins in this thread meanwhile
-        ros.spin_until(lambda: not thread.is_alive(), timeout=20.0, what=f"traj-send {file}")
+    outcome = send_msg_examples(ros, ["follow_joint_trajectory_goal.yaml", "plan_request.yaml"])
     accepted, feedback, result = outcome["follow_joint_trajectory_goal.yaml"]
     assert accepted and feedback > 0
     assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, "succeeded")

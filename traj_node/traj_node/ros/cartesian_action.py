@@ -46,7 +46,6 @@ import math
 import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.task import Future
 
 from ..core import (
     CollisionError,
@@ -268,11 +267,7 @@ class CartesianActionServer:
         self.goals[key] = record
         record.goal_id = self.node.runner.enqueue_cartesian_goal(
             goal.segments, goal.plan_poses, listener=record.listen)
-        final = await record.final
-        if final.state == "canceled" and self.node.runner.moving:
-            record.at_rest = Future(executor=self.node.executor)
-            record.at_rest.add_done_callback(lambda _: None)
-            await record.at_rest
+        final = await record.outcome(self.node.runner, self.node.executor)
         self.goals.pop(key, None)
         return self._result(handle, final)
 
@@ -295,10 +290,7 @@ class CartesianActionServer:
 
     def _on_cancel(self, handle):
         record = self.goals.get(bytes(handle.goal_id.uuid))
-        if record is None or record.goal_id is None:
-            return CancelResponse.REJECT
-        return (CancelResponse.ACCEPT if self.node.runner.cancel(record.goal_id)
-                else CancelResponse.REJECT)
+        return CancelResponse.REJECT if record is None else record.cancel(self.node.runner)
 
     def _feedback(self):
         records = list(self.goals.values())
@@ -306,11 +298,7 @@ class CartesianActionServer:
             return
         commanded, _ = self.node.runner.commanded_and_measured()
         for record in records:
-            if record.at_rest is not None and not self.node.runner.moving:
-                if not record.at_rest.done():
-                    record.at_rest.set_result(True)
-                continue
-            if not record.executing or commanded is None or record.final.done():
+            if not record.wants_feedback(self.node.runner, commanded):
                 continue
             progress = self.node.runner.progress(record.goal_id)
             if progress is not None:

@@ -90,6 +90,31 @@ class _ActionGoal:
         if status.final and not self.final.done():
             self.final.set_result(status)
 
+    async def outcome(self, runner, executor):
+        """The final status; for a canceled goal once the motion is at rest (the feedback
+        timer's :meth:`wants_feedback` sees it)."""
+        final = await self.final
+        if final.state == "canceled" and runner.moving:
+            self.at_rest = Future(executor=executor)
+            self.at_rest.add_done_callback(lambda _: None)
+            await self.at_rest
+        return final
+
+    def wants_feedback(self, runner, commanded):
+        """From the feedback timer: whether to publish feedback now (executing, not final);
+        completes the wait for rest of :meth:`outcome`."""
+        if self.at_rest is not None:
+            if not runner.moving and not self.at_rest.done():
+                self.at_rest.set_result(True)
+            return False
+        return self.executing and commanded is not None and not self.final.done()
+
+    def cancel(self, runner):
+        """The CancelResponse to a client's cancel of this goal."""
+        if self.goal_id is None:
+            return CancelResponse.REJECT
+        return CancelResponse.ACCEPT if runner.cancel(self.goal_id) else CancelResponse.REJECT
+
 
 class FollowTrajectoryServer:
     """The action server on ``node`` (a TrajNode), driving ``node.runner``."""
@@ -175,11 +200,7 @@ class FollowTrajectoryServer:
         with self.lock:
             self.goals[bytes(handle.goal_id.uuid)] = record
         record.goal_id = self.node.runner.enqueue_joint_goal(goal, listener=record.listen)
-        final = await record.final
-        if final.state == "canceled" and self.node.runner.moving:
-            record.at_rest = Future(executor=self.node.executor)
-            record.at_rest.add_done_callback(lambda _: None)
-            await record.at_rest
+        final = await record.outcome(self.node.runner, self.node.executor)
         with self.lock:
             self.goals.pop(bytes(handle.goal_id.uuid), None)
         return self._result(handle, final)
@@ -210,10 +231,7 @@ class FollowTrajectoryServer:
     def _on_cancel(self, handle):
         with self.lock:
             record = self.goals.get(bytes(handle.goal_id.uuid))
-        if record is None or record.goal_id is None:
-            return CancelResponse.REJECT
-        return (CancelResponse.ACCEPT if self.node.runner.cancel(record.goal_id)
-                else CancelResponse.REJECT)
+        return CancelResponse.REJECT if record is None else record.cancel(self.node.runner)
 
     # -- feedback ------------------------------------------------------------------------------
     def _feedback(self):
@@ -223,13 +241,8 @@ class FollowTrajectoryServer:
             return
         commanded, measured = self.node.runner.commanded_and_measured()
         for record in records:
-            if record.at_rest is not None and not self.node.runner.moving:
-                if not record.at_rest.done():
-                    record.at_rest.set_result(True)
-                continue
-            if not record.executing or commanded is None or record.final.done():
-                continue
-            record.handle.publish_feedback(self._feedback_msg(commanded, measured))
+            if record.wants_feedback(self.node.runner, commanded):
+                record.handle.publish_feedback(self._feedback_msg(commanded, measured))
 
     def _feedback_msg(self, commanded, measured):
         feedback = self.action_type.Feedback()
