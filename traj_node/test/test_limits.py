@@ -289,3 +289,70 @@ def test_a_one_dimensional_mask_is_refused_even_when_segments_equal_joints():
         extrema(traj, "velocity", mask=[True, False])
     lows = extrema(traj, "velocity", mask=[[True], [False]])[0]
     assert_allclose(lows, [0.0, 0.0])
+
+
+# -- position limits: one check_limits for every quantity -----------------------------------
+def _overshoot():
+    """q = 2t - t^3 on [0, 1]: from 0 at 2/s to 1 at -1/s, peaking at t = sqrt(2/3) with
+    q = (4/3) sqrt(2/3) = 1.0886621..."""
+    from traj_node.core import Trajectory
+
+    return Trajectory.from_hermite([0.0, 1.0], [[0.0], [1.0]], [[2.0], [-1.0]], None,
+                                   joint_names=["j"], method="test")
+
+
+def test_a_position_beyond_its_bound_is_found_at_the_exact_peak():
+    from traj_node.core import Limits, LimitViolationError, check_limits
+
+    peak_time, peak = np.sqrt(2.0 / 3.0), 4.0 / 3.0 * np.sqrt(2.0 / 3.0)
+    with pytest.raises(LimitViolationError) as raised:
+        check_limits(_overshoot(), Limits.create(["j"], max_position=1.05))
+    error = raised.value
+    assert (error.quantity, error.joint, error.limit) == ("position", "j", 1.05)
+    assert error.value == pytest.approx(peak, abs=1e-12)
+    assert error.time == pytest.approx(peak_time, abs=1e-9)
+    assert str(error) == ("planned position of joint 'j' reaches 1.08866 at t = 0.816 s: "
+                          "beyond its position limit 1.05")
+    # At the peak (within the position tolerance) is within; the lower bound is checked too.
+    check_limits(_overshoot(), Limits.create(["j"], max_position=peak - 0.5e-9))
+    with pytest.raises(LimitViolationError, match="reaches 1.08866 at t = 0.816 s: beyond its "
+                                                  "position limit 1.08866"):
+        check_limits(_overshoot(), Limits.create(["j"], max_position=peak - 2e-9))
+    with pytest.raises(LimitViolationError, match=r"reaches 0 at t = 0.000 s: beyond its "
+                                                  r"position limit 0.1"):
+        check_limits(_overshoot(), Limits.create(["j"], min_position=0.1))
+
+
+def test_position_bounds_are_validated_and_checked_on_points():
+    from traj_node.core import InvalidInputError, Limits
+
+    names = ["a", "b"]
+    limits = Limits.create(names, min_position=[-1.0, -np.inf], max_position=[1.0, 2.0])
+    assert_allclose(limits.max_position, [1.0, 2.0])
+    assert limits.has_positions and not Limits.create(names).has_positions
+    for kwargs, message in (
+            ({"min_position": [0.0, 3.0], "max_position": [1.0, 2.0]},
+             "min_position of joint 'b' is 3: above its max_position 2"),
+            ({"max_position": [1.0, np.nan]}, "max_position of joint 'b' is NaN"),
+            ({"min_position": [1.0, 2.0, 3.0]}, "min_position has 3 values: expected 2")):
+        with pytest.raises(InvalidInputError, match=re.escape(message)):
+            Limits.create(names, **kwargs)
+    limits.check_positions([[0.0, -5.0], [1.0 + 1e-10, 2.0]], "points", names)  # b: no floor
+    with pytest.raises(InvalidInputError, match=re.escape(
+            "points[1] position of joint 'b' is 2.1: beyond its position limits [-inf, 2]")):
+        limits.check_positions([[0.0, 0.0], [0.0, 2.1]], "points", names)
+
+
+def test_stretching_never_hides_a_position_overshoot():
+    from traj_node.core import LimitViolationError, plan
+
+    # A timed cubic through a via overshoots the last point; slower timing keeps the shape.
+    request = {"method": "cubic", "joint_names": ["j"],
+               "waypoints": [{"positions": [0.0], "time": 0.0},
+                             {"positions": [1.0], "time": 1.0},
+                             {"positions": [1.0], "time": 2.0}],
+               "limits": {"max_velocity": [0.1], "max_position": [1.0]},
+               "options": {"via_velocity": "continuous"}}
+    with pytest.raises(LimitViolationError) as raised:
+        plan(request, stretch=True)
+    assert raised.value.quantity == "position" and raised.value.limit == 1.0

@@ -37,7 +37,14 @@ from .recording import (
     check_speed,
 )
 from .replay import goal_points, plan_replay, quintic_through_points
-from .request import MAX_GOAL_POINTS, MAX_MAGNITUDE, Limits, PlanRequest, Waypoint
+from .request import (
+    MAX_GOAL_POINTS,
+    MAX_MAGNITUDE,
+    POSITION_TOLERANCE,
+    Limits,
+    PlanRequest,
+    Waypoint,
+)
 from .trajectory import Sample, Trajectory
 from .validation import finite_array, joint_names_list, joint_vector
 
@@ -46,7 +53,8 @@ __all__ = [
     "CollisionError", "InfeasibleError", "InvalidInputError", "KinematicsError",
     "LimitViolationError", "TrajectoryError",
     # requests, trajectories, planning
-    "Limits", "PlanRequest", "Waypoint", "MAX_GOAL_POINTS", "MAX_MAGNITUDE", "Sample",
+    "Limits", "PlanRequest", "Waypoint", "MAX_GOAL_POINTS", "MAX_MAGNITUDE",
+    "POSITION_TOLERANCE", "Sample",
     "Trajectory", "plan", "OnlineGenerator", "State",
     # methods
     "Capabilities", "Method", "MethodOptions", "get_method", "method_names", "methods",

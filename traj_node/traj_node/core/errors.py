@@ -37,8 +37,8 @@ class InfeasibleError(TrajectoryError):
 class LimitViolationError(InfeasibleError):
     """A trajectory exceeds a velocity, acceleration or jerk limit.
 
-    Attributes name the first violation found: ``quantity`` ("velocity" | "acceleration" |
-    "jerk"), ``joint`` (name), ``time`` (s), ``value`` and ``limit``.
+    Attributes name the first violation found: ``quantity`` ("position" | "velocity" |
+    "acceleration" | "jerk"), ``joint`` (name), ``time`` (s), ``value`` and ``limit``.
     """
 
     def __init__(self, message, *, quantity, joint, time, value, limit):

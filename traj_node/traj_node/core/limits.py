@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InvalidInputError, LimitViolationError
+from .request import POSITION_TOLERANCE
 from .trajectory import Trajectory, derivative_coefficients, polyval_ascending
 
 QUANTITIES = ("velocity", "acceleration", "jerk")
@@ -448,8 +449,37 @@ def _exact_violations(trajectory, limits, mask):
     return found
 
 
+def position_violation(trajectory, limits):
+    """The first ``(Extremum, bound)`` of a joint whose position goes beyond its bound by more
+    than :data:`~traj_node.core.request.POSITION_TOLERANCE` (exact extrema), or None."""
+    if limits.min_position is None or not limits.has_positions:
+        return None
+    lows, low_times, highs, high_times = extrema(trajectory, "position")
+    for j, name in enumerate(trajectory.joint_names):
+        for value, time, bound, beyond in (
+                (lows[j], low_times[j], limits.min_position[j],
+                 lows[j] < limits.min_position[j] - POSITION_TOLERANCE),
+                (highs[j], high_times[j], limits.max_position[j],
+                 highs[j] > limits.max_position[j] + POSITION_TOLERANCE)):
+            if beyond:
+                return Extremum("position", name, float(time), float(value)), float(bound)
+    return None
+
+
 def check_limits(trajectory, limits):
-    """Raise :class:`LimitViolationError` naming joint, time and value of the worst violation."""
+    """Raise :class:`LimitViolationError` naming joint, time and value of the worst violation.
+
+    Positions first (a position bound is crossed or not: no time scaling helps), then the
+    velocity, acceleration and jerk violation of the largest ratio.
+    """
+    position = position_violation(trajectory, limits)
+    if position is not None:
+        worst, bound = position
+        raise LimitViolationError(
+            f"planned position of joint '{worst.joint}' reaches {worst.value:.6g} at "
+            f"t = {worst.time:.3f} s: beyond its position limit {bound:.6g}",
+            quantity="position", joint=worst.joint, time=worst.time, value=worst.value,
+            limit=bound)
     found = violations(trajectory, limits)
     if found:
         _, worst, bound = found[0]

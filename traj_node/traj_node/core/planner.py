@@ -104,9 +104,9 @@ def plan(request, *, stretch=False):
             try:
                 check_limits(trajectory, request.limits)
                 return trajectory
-            except LimitViolationError:
-                if not stretch or request.times is None:
-                    raise
+            except LimitViolationError as violation:
+                if not stretch or request.times is None or violation.quantity == "position":
+                    raise  # (slowing down moves no position back within its bounds)
             # Re-planning with scaled times keeps given waypoint velocities, so the profile
             # shape changes a little and one step may not suffice; rest-to-rest needs one.
             factor *= required_time_scale(trajectory, request.limits) * (1 + 1e-9)

@@ -32,10 +32,12 @@ MAX_MAGNITUDE = 1e9
 
 @dataclass(frozen=True)
 class Limits:
-    """Per-joint kinematic limits, each (n,) or None when that quantity is unlimited.
+    """Per-joint limits, each (n,) or None when that quantity is unlimited.
 
     ``min_velocity``/``min_acceleration`` (negative, for asymmetric limits) default to the
-    negated maxima. Positions are not limited here (joint position limits belong to the robot).
+    negated maxima. ``min_position``/``max_position`` bound the joint positions (±inf where a
+    joint is unbounded on that side); :func:`traj_node.core.check_limits` checks a trajectory
+    against every quantity, :meth:`check_positions` a set of joint positions.
     """
 
     max_velocity: np.ndarray = None
@@ -43,11 +45,13 @@ class Limits:
     max_jerk: np.ndarray = None
     min_velocity: np.ndarray = None
     min_acceleration: np.ndarray = None
+    min_position: np.ndarray = None
+    max_position: np.ndarray = None
 
     @classmethod
     def create(cls, joint_names, *, max_velocity=None, max_acceleration=None, max_jerk=None,
-               min_velocity=None, min_acceleration=None, scaling_velocity=1.0,
-               scaling_acceleration=1.0):
+               min_velocity=None, min_acceleration=None, min_position=None, max_position=None,
+               scaling_velocity=1.0, scaling_acceleration=1.0):
         """Validated limits; scalars are broadcast to every joint; scalings in (0, 1]."""
         names = list(joint_names)
 
@@ -80,12 +84,15 @@ class Limits:
                              (scaling_acceleration, "acceleration_scaling")):
             if not (np.isfinite(value) and 0 < value <= 1):
                 raise InvalidInputError(f"{label} is {value}: must be in (0, 1]")
+        lower, upper = _position_bounds(min_position, max_position, names)
         limits = cls(
             max_velocity=positive(max_velocity, "max_velocity", scaling_velocity),
             max_acceleration=positive(max_acceleration, "max_acceleration", scaling_acceleration),
             max_jerk=positive(max_jerk, "max_jerk", scaling_acceleration),
             min_velocity=negative(min_velocity, "min_velocity", scaling_velocity),
             min_acceleration=negative(min_acceleration, "min_acceleration", scaling_acceleration),
+            min_position=lower,
+            max_position=upper,
         )
         # Checked here for these joints: the planners need not check the arrays again.
         object.__setattr__(limits, "checked_for", len(names))
@@ -95,6 +102,38 @@ class Limits:
         """Whether :meth:`create` checked these limits for ``count`` joints (finite (n,)
         arrays, maxima > 0, minima < 0); False for a Limits built field by field."""
         return self.__dict__.get("checked_for") == count
+
+    @property
+    def has_positions(self):
+        """Whether some joint has a finite position bound."""
+        return self.min_position is not None and bool(
+            np.isfinite(self.min_position).any() or np.isfinite(self.max_position).any())
+
+    def positions_only(self):
+        """These limits' position bounds alone (what a motion already timed is checked
+        against after it was changed, e.g. by an appended stop)."""
+        return Limits(min_position=self.min_position, max_position=self.max_position)
+
+    def subset(self, columns):
+        """The limits of the joints at ``columns`` (indices), every quantity."""
+        return Limits(*(None if getattr(self, name) is None else getattr(self, name)[columns]
+                        for name in LIMIT_FIELDS))
+
+    def check_positions(self, positions, field, joint_names):
+        """Raise InvalidInputError when a row of ``positions`` ((n,) or (N, n)) lies beyond
+        the position bounds by more than :data:`POSITION_TOLERANCE`, naming the point, the
+        joint, the value and the bounds."""
+        if not self.has_positions:
+            return
+        rows = np.atleast_2d(positions)
+        lower, upper = self.min_position, self.max_position
+        outside = (rows < lower - POSITION_TOLERANCE) | (rows > upper + POSITION_TOLERANCE)
+        if outside.any():
+            k, j = (int(i) for i in np.argwhere(outside)[0])
+            where = f"{field}[{k}]" if np.ndim(positions) == 2 else field
+            raise InvalidInputError(
+                f"{where} position of joint '{joint_names[j]}' is {rows[k, j]:.6g}: beyond "
+                f"its position limits [{lower[j]:.6g}, {upper[j]:.6g}]")
 
     def require(self, *quantities, method=""):
         """Raise InvalidInputError unless every named limit ('max_velocity', ...) is set."""
@@ -118,6 +157,45 @@ class Limits:
 
 # Shared by every request without limits (a frozen Limits of Nones cannot change).
 NO_LIMITS = Limits()
+LIMIT_FIELDS = ("max_velocity", "max_acceleration", "max_jerk", "min_velocity",
+                "min_acceleration", "min_position", "max_position")
+# A position this far (rad or m) beyond a bound is still within it: rounding of a plan that
+# ends exactly at a bound.
+POSITION_TOLERANCE = 1e-9
+
+
+def _position_bounds(min_position, max_position, names):
+    """``(lower (n,), upper (n,))`` (±inf where not given), or (None, None) for neither;
+    InvalidInputError for NaN, a wrong length, or lower > upper."""
+    if min_position is None and max_position is None:
+        return None, None
+    n = len(names)
+    bounds = []
+    for value, name, default in ((min_position, "min_position", -np.inf),
+                                 (max_position, "max_position", np.inf)):
+        if value is None:
+            bounds.append(np.full(n, default))
+            continue
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"{name} must be numbers, got {value!r}") from None
+        if array.ndim == 0:
+            array = np.full(n, float(array))
+        if array.shape != (n,):
+            raise InvalidInputError(f"{name} has {array.size} values: expected {n} (one per "
+                                    f"joint of {names})")
+        if np.isnan(array).any():
+            j = int(np.argmax(np.isnan(array)))
+            raise InvalidInputError(f"{name} of joint '{names[j]}' is NaN: must be a number "
+                                    "(inf for no bound)")
+        bounds.append(array)
+    lower, upper = bounds
+    if (lower > upper).any():
+        j = int(np.argmax(lower > upper))
+        raise InvalidInputError(f"min_position of joint '{names[j]}' is {lower[j]:.6g}: above "
+                                f"its max_position {upper[j]:.6g}")
+    return lower, upper
 
 
 @dataclass(frozen=True)
@@ -251,8 +329,7 @@ class PlanRequest:
         if limits is None:
             limits = NO_LIMITS
         elif isinstance(limits, dict):
-            known = {"max_velocity", "max_acceleration", "max_jerk", "min_velocity",
-                     "min_acceleration"}
+            known = set(LIMIT_FIELDS)
             unknown = sorted(set(limits) - known)
             if unknown:
                 raise InvalidInputError(

@@ -49,11 +49,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..core import InfeasibleError, InvalidInputError, TrajectoryError
+from ..core import POSITION_TOLERANCE, InfeasibleError, InvalidInputError, TrajectoryError
 from . import plan_jobs
 from .goal_state import ERROR, OK, WARN, Goal, GoalEvent, GoalState, GoalStatus
 from .plan_executor import InlineExecutor, PlanCancelled
-from .plan_jobs import POSITION_TOLERANCE
 
 __all__ = ["GoalRunner", "GoalStatus", "JointGoal", "OK", "WARN", "ERROR"]
 
@@ -603,15 +602,7 @@ class GoalRunner:
         columns = [index[name] for name in goal.joint_names]
         positions = np.tile(start_positions, (count, 1))
         positions[:, columns] = goal.positions
-        lower, upper = self.config.position_limits.T
-        outside = ((positions < lower - POSITION_TOLERANCE)
-                   | (positions > upper + POSITION_TOLERANCE))
-        if outside.any():
-            k, j = np.argwhere(outside)[0]
-            raise InvalidInputError(
-                f"points[{k}] position of joint '{names[j]}' is {positions[k, j]:.6g}: beyond "
-                f"its position limits [{lower[j]:.6g}, {upper[j]:.6g}]"
-            )
+        self.config.limits.check_positions(positions, "points", names)
 
         def full(values):
             if values is None:

@@ -7,6 +7,7 @@ rate of the streaming thread, the message type of the setpoint publisher, the ro
 Limits, scalings and methods may change at run time; they apply to the next goal.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,7 +164,7 @@ class NodeConfig:
     method: str
     timed_method: str
     limits: Limits
-    position_limits: np.ndarray  # (n, 2); +-inf where unlimited
+    position_limits: np.ndarray  # (n, 2); +-inf where unlimited (also in limits)
     robot_description: str
     base_link: str
     tip_link: str
@@ -191,6 +192,16 @@ class NodeConfig:
     header_age_tolerance: float = 0.5
     simulate_time_constant: float = 0.02
     simulate_stuck_joints: tuple = ()
+
+    def __post_init__(self):
+        # The position bounds are one fact: ``limits`` carries ``position_limits`` (so that
+        # check_limits covers them), also in a copy made with dataclasses.replace.
+        lower, upper = self.position_limits[:, 0], self.position_limits[:, 1]
+        if self.limits.min_position is None or not (
+                np.array_equal(self.limits.min_position, lower)
+                and np.array_equal(self.limits.max_position, upper)):
+            object.__setattr__(self, "limits", dataclasses.replace(
+                self.limits, min_position=lower.copy(), max_position=upper.copy()))
 
     @property
     def period_s(self):
@@ -285,7 +296,9 @@ def make_config(params):
             raise InvalidInputError(
                 f"{name} is not set (the {name} parameter, joint_limits.<joint>.{name}, "
                 f"joint_limits_file{urdf_too}): the online generator needs it")
-    limits = Limits.create(names, **arrays, scaling_velocity=params["velocity_scaling"],
+    limits = Limits.create(names, **arrays, min_position=position_limits[:, 0],
+                           max_position=position_limits[:, 1],
+                           scaling_velocity=params["velocity_scaling"],
                            scaling_acceleration=params["acceleration_scaling"])
     initial = _joint_array(params["initial_positions"], "initial_positions", names)
     from .obstacles import load_node_scene  # collision checks: only with a scene file

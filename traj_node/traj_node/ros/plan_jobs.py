@@ -7,9 +7,8 @@ appended, and the whole of it is checked against the joints' position limits.
 
 import numpy as np
 
-from ..core import InvalidInputError, PlanRequest, Trajectory, extrema, get_method, plan
+from ..core import InvalidInputError, PlanRequest, Trajectory, check_limits, get_method, plan
 
-POSITION_TOLERANCE = 1e-9
 
 _stoppers = {}
 
@@ -36,7 +35,7 @@ def finish(trajectory, config):
     """``trajectory`` as it will be played: at rest at its end, within the position limits,
     and clear of the obstacles when the node has a scene."""
     trajectory = _stopper(config).ending_at_rest(trajectory)
-    check_positions(trajectory, config)
+    check_limits(trajectory, config.limits.positions_only())
     check_scene(trajectory, config)
     return trajectory
 
@@ -108,25 +107,6 @@ def plan_from_rest(state, config, plan_poses, poses, resuming):
         times = (np.asarray(pose_times, dtype=float) - path.start_time
                  + (stop.end_time if stop is not None else 0.0))
     return full, np.atleast_2d(full(times)), times
-
-
-def check_positions(trajectory, config):
-    """Reject a plan that overshoots a joint's position limits between waypoints."""
-    lower, upper = config.position_limits.T
-    if np.isinf(lower).all() and np.isinf(upper).all():
-        return
-    lows, low_times, highs, high_times = extrema(trajectory, "position")
-    for j, name in enumerate(trajectory.joint_names):
-        for value, when, limit, beyond in ((lows[j], low_times[j], lower[j],
-                                            lows[j] < lower[j]),
-                                           (highs[j], high_times[j], upper[j],
-                                            highs[j] > upper[j])):
-            if beyond and abs(value - limit) > POSITION_TOLERANCE:
-                raise InvalidInputError(
-                    f"planned position of joint '{name}' reaches {value:.6g} at "
-                    f"t = {when - trajectory.start_time:.3f} s: beyond its position limit "
-                    f"{limit:.6g}"
-                )
 
 
 def expand_trajectory(trajectory, joint_names, hold_positions):
@@ -201,15 +181,9 @@ def scaled_cartesian_limits(limits, velocity_scaling, acceleration_scaling):
 def _chain_and_limits(config):
     """The chain, its joints' columns among the node's, and the node's joint limits over
     them."""
-    from ..core import Limits
-
     chain = kinematic_chain(config)
     columns = [config.joint_names.index(name) for name in chain.joint_names]
-    limits = config.limits
-    subset = Limits(*(None if value is None else value[columns] for value in (
-        limits.max_velocity, limits.max_acceleration, limits.max_jerk,
-        limits.min_velocity, limits.min_acceleration)))
-    return chain, columns, subset
+    return chain, columns, config.limits.subset(columns)
 
 
 _chains = {}

@@ -33,7 +33,6 @@ import numpy as np
 from ..core import MAX_MAGNITUDE, InvalidInputError, TrajectoryError
 from .conversions import MAX_GOAL_POSITION, joint_goal_from_msg
 from .goal_state import OK, WARN, GoalEvent, GoalStatus
-from .plan_jobs import POSITION_TOLERANCE
 
 SERVO_STATUS_ID = "servo"
 SERVO_TOPIC = "~/servo_goal"
@@ -151,14 +150,9 @@ class ServoInput:
             positions = goal.positions[0]
             velocities = None if goal.velocities is None else goal.velocities[0]
             accelerations = None if goal.accelerations is None else goal.accelerations[0]
-        lower, upper = config.position_limits[columns].T
-        outside = ((positions < lower - POSITION_TOLERANCE)
-                   | (positions > upper + POSITION_TOLERANCE))
-        if outside.any():
-            j = int(np.argmax(outside))
-            raise InvalidInputError(
-                f"points[0] position of joint '{goal.joint_names[j]}' is {positions[j]:.6g}: "
-                f"beyond its position limits [{lower[j]:.6g}, {upper[j]:.6g}]")
+        if config.limits.has_positions:
+            config.limits.subset(columns).check_positions(
+                positions[None], "points", [names[c] for c in columns])
         return columns, positions, velocities, accelerations
 
     # -- the streaming thread's side (runner lock held) -------------------------------------
