@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.errors import InvalidInputError
+from ..core import InvalidInputError
 
 PROG = "traj-record"
 SETPOINT_TYPES = {
@@ -234,7 +234,7 @@ def setpoint_samples(bag):
 def setpoint_trajectory(path_or_bag):
     """The setpoint stream of a bag as ``(Trajectory, start)``: time 0 of the Trajectory is
     the first setpoint's stamp ``start`` (s). Setpoints that repeat a stamp are dropped."""
-    from ..core.trajectory import Trajectory
+    from ..core import Trajectory
 
     bag = read_bag(path_or_bag) if isinstance(path_or_bag, (str, Path)) else path_or_bag
     times, positions, velocities, accelerations, names = setpoint_samples(bag)
@@ -258,7 +258,7 @@ def setpoint_trajectory(path_or_bag):
 def plan_trajectory(path_or_bag, index=-1):
     """Plan ``index`` (default the last) of a bag's ``joint_trajectory`` topic as
     ``(Trajectory, start)``, exact through its knots' p/v/a (``start``: its header stamp)."""
-    from ..core.trajectory import Trajectory
+    from ..core import Trajectory
 
     bag = read_bag(path_or_bag) if isinstance(path_or_bag, (str, Path)) else path_or_bag
     plans = bag[_find(bag, "/joint_trajectory")]
