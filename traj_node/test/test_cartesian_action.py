@@ -416,3 +416,47 @@ def test_traj_send_sends_the_msg_examples_goal_and_request(ros):
     ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [0.425611, 0.396498],
                                        atol=1e-6, rtol=0), timeout=15.0,
                    what="the stream at the last pose")
+
+
+def test_pause_resumes_a_line_and_refuses_to_resume_an_arc_it_interrupted(ros):
+    from std_srvs.srv import SetBool, Trigger
+
+    h = Harness(ros)
+
+    def pause(data):
+        # A resume answers once it is planned: seconds on a loaded machine.
+        return ros.call(SetBool, "traj_node/pause", SetBool.Request(data=data), timeout=30)
+
+    # A line paused half way: resumed from where it came to rest, it ends at its pose.
+    handle = h.send(goal([segment(CartesianSegment.LIN, 0.65, 0.3)], velocity_scaling=0.3))
+    ros.spin_until(lambda: h.feedback and h.feedback[-1].feedback.fraction > 0.2, timeout=20,
+                   what=f"the line under way ({ros.statuses})")
+    assert pause(True).success
+    resumed = pause(False)
+    assert resumed.success, resumed.message
+    done = h.result(handle)
+    assert (done.result.error_code, done.result.error_string) == (
+        Result.SUCCESSFUL, "succeeded")
+    ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [0.65, 0.3], atol=1e-6,
+                                       rtol=0), timeout=15,
+                   what=f"the stream at the line's end ({forward(h.positions()[-1])})")
+    ros.spin_until(lambda: "succeeded" in ros.states("1"), what="the final status")
+    assert ros.states("1") == ["accepted", "executing", "paused", "resumed", "executing",
+                               "succeeded"]
+
+    # An arc paused on its way: the resume is refused (the goal stays paused), a stop ends it.
+    x, y = forward(h.positions()[-1])
+    h.feedback.clear()
+    handle = h.send(goal([segment(CartesianSegment.CIRC_INTERIM, x - 0.15, y - 0.15,
+                                  circ=(x, y - 0.3, 0.0))], velocity_scaling=0.3))
+    ros.spin_until(lambda: h.feedback and h.feedback[-1].feedback.fraction > 0.2, timeout=20,
+                   what="the arc under way")
+    assert pause(True).success
+    refused = pause(False)
+    assert not refused.success
+    assert "segments[0] is a circle and the pause came to rest on it, off its arc" in (
+        refused.message), refused.message
+    assert ros.call(Trigger, "traj_node/stop", Trigger.Request()).success
+    done = h.result(handle)
+    assert (done.result.error_code, done.result.error_string) == (
+        Result.ABORTED, "stopped: stop requested")
