@@ -386,11 +386,9 @@ def violations(trajectory, limits):
         mask = None  # every joint's hold is before the first break: all segments count
     else:
         mask = checked_segments(trajectory)
-    if mask is not None:
-        if not mask.any():
-            return []
-        if mask.all():
-            mask = None
+    mask, none_checked = _reduced_mask(mask)
+    if none_checked:
+        return []
     if within_limits_cubic(trajectory, limits, mask):
         found = []
     else:
@@ -402,13 +400,18 @@ def violations(trajectory, limits):
 
 def exact_violations(trajectory, limits):
     """:func:`violations` from the batched extrema alone, without the cubic screen."""
-    mask = checked_segments(trajectory)
-    if mask is not None:
-        if not mask.any():
-            return []
-        if mask.all():
-            mask = None
-    return _exact_violations(trajectory, limits, mask)
+    mask, none_checked = _reduced_mask(checked_segments(trajectory))
+    return [] if none_checked else _exact_violations(trajectory, limits, mask)
+
+
+def _reduced_mask(mask):
+    """``(mask, none_checked)``: a (K, n) segment mask (or None) with None for "every
+    segment counts", and whether no segment counts at all."""
+    if mask is None:
+        return None, False
+    if not mask.any():
+        return None, True
+    return (None if mask.all() else mask), False
 
 
 def _exact_violations(trajectory, limits, mask):
