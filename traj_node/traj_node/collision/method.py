@@ -23,22 +23,9 @@ keeps beyond the padding, so that rounding a corner by less than :math:`\\mu` ca
 collide; near a start or goal closer than that to an obstacle it shrinks to half their
 clearance.
 
-Options (the request's ``options``):
-
-========================  ===========================================================
-``robot``                 ``{urdf: path or XML, base_link: name}`` (the request's joints must
-                          be movable URDF joints), or a RobotGeometry; not needed with a
-                          Scene
-``scene``                 a Scene, a scene mapping, a scene YAML file path or YAML text
-                          (schema in :mod:`.scene`); required
-``time_budget``           s > 0 of RRT-Connect per waypoint pair (default 2)
-``seed``                  int >= 0 (default 0): same seed, same path
-``timing``                ``ruckig`` (default when ``limits.max_jerk`` is given) or ``topp``
-``planning_margin``       m >= 0 (default 2 x the scene's resolution)
-``simplify``              shorten the RRT-Connect path (default true)
-``position_limits``       (n, 2) joint bounds of the C-space (default the URDF's)
-``planner_range``         RRT-Connect's longest edge, rad or m (default OMPL's)
-========================  ===========================================================
+Options: :class:`traj_node.core.methods.collision_free.CollisionFreeOptions` (declared with
+the method: ``robot``, ``scene``, ``time_budget``, ``seed``, ``timing``, ``planning_margin``,
+``simplify``, ``position_limits``, ``planner_range``, each with its rule and default).
 """
 
 import numpy as np
