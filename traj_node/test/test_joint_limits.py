@@ -262,7 +262,8 @@ def test_the_node_plans_within_joint_limits_given_as_parameters_and_file(ros, tm
     node = ros.start_node(setpoint_type="joint_trajectory", max_velocity=None,
                           max_acceleration=None, max_jerk=None, **params)
     start = len(ros.setpoints)
-    accepted = ros.next_status(ros.send(joint_goal(["j1", "j2", "j3"], [[1.5, -1.5, 2.0]])))
+    accepted = ros.next_status(ros.send(joint_goal(["j1", "j2", "j3"], [[1.5, -1.5, 2.0]])),
+                               timeout=15)
     assert accepted["state"] == "accepted", accepted
     ros.wait_state(accepted["goal_id"], "succeeded", timeout=float(accepted["duration"]) + 3)
     peak = np.abs([m.points[0].velocities for m in ros.setpoints[start:]]).max(axis=0)
@@ -272,3 +273,36 @@ def test_the_node_plans_within_joint_limits_given_as_parameters_and_file(ros, tm
     result = node.set_parameters([Parameter("joint_limits.j1.max_velocity", value=-1.0)])[0]
     assert not result.successful
     assert "joint_limits.j1.max_velocity is -1: must be > 0" in result.reason
+
+
+def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):
+    """traj-teach play reads the node's configuration through its parameter service: limits
+    given as joint_limits.<joint>.* parameters come with it."""
+    from traj_node.ros.teach_node import node_configuration
+
+    params = {}
+    limits = ((0.5, 2.0, 20.0), (0.6, 3.0, 30.0), (0.7, 4.0, 40.0))
+    for joint, (v, a, j) in zip(("j1", "j2", "j3"), limits):
+        for quantity, value in (("velocity", v), ("acceleration", a), ("jerk", j)):
+            params[f"joint_limits.{joint}.has_{quantity}_limits"] = True
+            params[f"joint_limits.{joint}.max_{quantity}"] = value
+    ros.start_node(max_velocity=None, max_acceleration=None, max_jerk=None, **params)
+
+    class Spinner:
+        node = ros.client
+
+        @staticmethod
+        def spin_until(condition, timeout_s):
+            import time
+
+            deadline = time.monotonic() + timeout_s
+            while not condition():
+                if time.monotonic() > deadline:
+                    return False
+                ros.executor.spin_once(timeout_sec=0.01)
+            return True
+
+    config = node_configuration(Spinner, ros.namespace + "/traj_node", 5.0)
+    assert_allclose(config.limits.max_velocity, [0.5, 0.6, 0.7])
+    assert_allclose(config.limits.max_acceleration, [2.0, 3.0, 4.0])
+    assert_allclose(config.limits.max_jerk, [20.0, 30.0, 40.0])

@@ -35,6 +35,12 @@ DEFAULTS = {
 }
 
 
+def _number(value, name):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidInputError(f"{name} is {value!r}: must be a number")
+    return float(value)
+
+
 def _positive(value, name):
     if not (math.isfinite(value) and value > 0):
         raise InvalidInputError(f"{name} is {value:g}: must be > 0")
@@ -50,6 +56,8 @@ def resolve(params):
         pilz = next((p for p, o in PILZ_NAMES.items() if o == ours), None)
         mine = params.get(ours)
         theirs = params.get(pilz) if pilz else None
+        mine = None if mine is None else _number(mine, ours)
+        theirs = None if theirs is None else _number(theirs, pilz)
         if mine is not None and theirs is not None and float(mine) != float(theirs):
             raise InvalidInputError(
                 f"{pilz} = {float(theirs):g} and its alias {ours} = {float(mine):g} differ: "
@@ -59,7 +67,7 @@ def resolve(params):
                                  pilz if theirs is not None else ours)
     deceleration = params.get(DECELERATION)
     if deceleration is not None:
-        deceleration = float(deceleration)
+        deceleration = _number(deceleration, DECELERATION)
         if not (math.isfinite(deceleration) and deceleration < 0):
             raise InvalidInputError(
                 f"{DECELERATION} is {deceleration:g}: must be < 0 (a deceleration, as in "

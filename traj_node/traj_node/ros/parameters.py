@@ -90,29 +90,31 @@ PARAMETERS = {
                          "process).", True, {}),
     # The node's Cartesian names are aliases of Pilz's (see cartesian_limits): unset here so
     # that a value given under both names can be checked; the defaults apply in make_config.
-    "max_linear_velocity": (Parameter.Type.DOUBLE, "Cartesian goals: tip speed limit, m/s "
+    # Dynamically typed, checked in cartesian_limits: a parameter declared with a type and no
+    # value makes rclpy's get_parameters service answer nothing for the whole request.
+    "max_linear_velocity": (None, "Cartesian goals: tip speed limit, m/s "
                             "(default 0.25; alias of cartesian_limits.max_trans_vel).", False,
-                            {"floating_point_range": _range(1e-6, 100.0)}),
-    "max_linear_acceleration": (Parameter.Type.DOUBLE, "Cartesian goals: tip acceleration "
+                            {"dynamic_typing": True}),
+    "max_linear_acceleration": (None, "Cartesian goals: tip acceleration "
                                 "limit, m/s^2 (default 1.0; alias of "
                                 "cartesian_limits.max_trans_acc).", False,
-                                {"floating_point_range": _range(1e-6, 1000.0)}),
-    "max_angular_velocity": (Parameter.Type.DOUBLE, "Cartesian goals: tip angular speed limit, "
+                                {"dynamic_typing": True}),
+    "max_angular_velocity": (None, "Cartesian goals: tip angular speed limit, "
                              "rad/s (default 1.0; alias of cartesian_limits.max_rot_vel).",
-                             False, {"floating_point_range": _range(1e-6, 100.0)}),
-    "cartesian_limits.max_trans_vel": (Parameter.Type.DOUBLE, "Pilz name of "
+                             False, {"dynamic_typing": True}),
+    "cartesian_limits.max_trans_vel": (None, "Pilz name of "
                                        "max_linear_velocity, m/s.", False,
-                                       {"floating_point_range": _range(1e-6, 100.0)}),
-    "cartesian_limits.max_trans_acc": (Parameter.Type.DOUBLE, "Pilz name of "
+                                       {"dynamic_typing": True}),
+    "cartesian_limits.max_trans_acc": (None, "Pilz name of "
                                        "max_linear_acceleration, m/s^2.", False,
-                                       {"floating_point_range": _range(1e-6, 1000.0)}),
-    "cartesian_limits.max_trans_dec": (Parameter.Type.DOUBLE, "Pilz's deceleration limit "
+                                       {"dynamic_typing": True}),
+    "cartesian_limits.max_trans_dec": (None, "Pilz's deceleration limit "
                                        "(< 0), m/s^2: the linear acceleration limit is the "
                                        "smaller of it (in magnitude) and max_trans_acc.", False,
-                                       {"floating_point_range": _range(-1000.0, -1e-6)}),
-    "cartesian_limits.max_rot_vel": (Parameter.Type.DOUBLE, "Pilz name of "
+                                       {"dynamic_typing": True}),
+    "cartesian_limits.max_rot_vel": (None, "Pilz name of "
                                      "max_angular_velocity, rad/s.", False,
-                                     {"floating_point_range": _range(1e-6, 100.0)}),
+                                     {"dynamic_typing": True}),
     "max_angular_acceleration": (4.0, "Cartesian goals: angular acceleration limit, rad/s^2.",
                                  False, {"floating_point_range": _range(1e-6, 1000.0)}),
     "blend_radius": (0.0, "Cartesian goals: corner blend radius, m.", False,

@@ -251,18 +251,43 @@ def node_configuration(ros, namespace, timeout_s):
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
 
+    from . import joint_limits
     from .parameters import PARAMETERS, make_config
 
     client = ros.node.create_client(GetParameters, f"{namespace}/get_parameters")
     if not ros.spin_until(client.service_is_ready, timeout_s):
         return None
-    names = list(PARAMETERS)
-    future = client.call_async(GetParameters.Request(names=names))
-    if not ros.spin_until(future.done, timeout_s) or future.result() is None:
+
+    def ask(names):
+        future = client.call_async(GetParameters.Request(names=names))
+        if not ros.spin_until(future.done, timeout_s) or future.result() is None:
+            return None
+        return list(future.result().values)
+
+    def get(names):
+        """``{name: value}``, None for a parameter declared without a value (rclpy answers
+        nothing for a whole request that names one: those are asked one by one)."""
+        answer = ask(names)
+        if answer is None:
+            return None
+        if len(answer) == len(names):
+            return {name: parameter_value_to_python(v) for name, v in zip(names, answer)}
+        values = {}
+        for name in names:
+            single = ask([name])
+            if single is None:
+                return None
+            values[name] = parameter_value_to_python(single[0]) if single else None
+        return values
+
+    values = get(list(PARAMETERS))
+    if values is None:
         return None
-    values = {name: parameter_value_to_python(value)
-              for name, value in zip(names, future.result().values)}
-    return make_config(values)
+    # The joint_limits.<joint>.* parameters, declared per joint of joint_names.
+    per_joint = get(joint_limits.parameter_names(values.get("joint_names") or []))
+    if per_joint is None:
+        return None
+    return make_config({**values, **per_joint})
 
 
 def _replay_limits(config, joint_names, args):

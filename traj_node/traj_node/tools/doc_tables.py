@@ -61,6 +61,8 @@ def _parameter_type(default):
 
     if isinstance(default, Parameter.Type):
         return default.name.lower().replace("_array", "[]")
+    if default is None:  # dynamically typed, unset: a number (see ros.cartesian_limits)
+        return "number"
     return Parameter.Type.from_parameter_value(default).name.lower().replace("_array", "[]")
 
 
@@ -80,7 +82,7 @@ def parameter_table():
 
     rows = []
     for name, (default, description, read_only, extra) in PARAMETERS.items():
-        shown = "none" if isinstance(default, Parameter.Type) else (
+        shown = "none" if default is None or isinstance(default, Parameter.Type) else (
             f"`{default!r}`" if isinstance(default, str) else f"`{default}`")
         rows.append([f"`{name}`", _parameter_type(default), shown, _parameter_range(extra),
                      "yes" if read_only else "no", description])
