@@ -185,8 +185,7 @@ def error_code(error, codes):
     ``error`` (a TrajectoryError, or None for an internal error)."""
     if isinstance(error, KinematicsError):
         return getattr(codes, KINDS.get(getattr(error, "kind", None), "UNREACHABLE"))
-    if isinstance(error, LimitViolationError) or (
-            isinstance(error, InvalidInputError) and "position limit" in str(error)):
+    if isinstance(error, LimitViolationError):  # a joint's position, velocity, ... limit
         return codes.JOINT_LIMIT
     if isinstance(error, CollisionError) or error is None:
         return codes.ABORTED
