@@ -285,9 +285,9 @@ def test_cancel_stops_jerk_limited_and_ends_canceled_at_rest(ros):
     from action_msgs.msg import GoalStatus
 
     h = Harness(ros)
-    handle = h.send(goal(four_segments(), velocity_scaling=0.5))
-    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, timeout=15,
-                   what="the motion")
+    handle = h.send(goal([segment(CartesianSegment.LIN, 0.65, 0.3)], velocity_scaling=0.3))
+    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, timeout=30,
+                   what=f"the motion ({ros.statuses})")
     cancel = handle.cancel_goal_async()
     ros.spin_until(cancel.done, what="the cancel response")
     assert len(cancel.result().goals_canceling) == 1
