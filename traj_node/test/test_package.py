@@ -69,7 +69,10 @@ def colcon_workspace(tmp_path_factory):
         colcon = [shutil.which("colcon") or pytest.skip("no colcon executable")]
     listed = _run(colcon + ["list", "--base-paths", "src"], workspace, env)
     assert listed.returncode == 0, listed.stderr
-    built = _run(colcon + ["build", "--base-paths", "src", "--packages-select", "traj_node",
+    # traj_node alone: its run-time dependency traj_node_interfaces is built by ./dev (a
+    # workspace build of it takes minutes); outside the crawled paths colcon does not ask for
+    # it at build time.
+    built = _run(colcon + ["build", "--base-paths", "src/traj_node_repo/traj_node",
                            "--event-handlers", "console_direct-"], workspace, env)
     assert built.returncode == 0, built.stdout[-3000:] + built.stderr[-3000:]
     return workspace, env, listed.stdout
@@ -127,7 +130,7 @@ def test_installed_traj_plan_runs_from_the_install_tree(colcon_workspace):
     script = install / "lib" / "traj_node" / "traj-plan"
     shown = _run([str(script), "--help"], workspace, env, timeout=60)
     assert shown.returncode == 0, shown.stderr
-    assert "usage: traj-plan" in shown.stdout and "{plan,cartesian}" in shown.stdout
+    assert "usage: traj-plan" in shown.stdout and "{plan,cartesian,plot}" in shown.stdout
     example = ROOT / "examples" / "niku_cubic.yaml"
     planned = _run([str(script), "plan", str(example), "--times", "1,2,3,4"], workspace, env,
                    timeout=60)
