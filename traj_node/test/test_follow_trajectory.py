@@ -215,7 +215,7 @@ def test_a_timed_goal_beyond_the_limits_ends_with_invalid_goal(ros):
 def test_a_stuck_joint_aborts_with_path_tolerance_violated_and_the_stream_stops_smoothly(ros):
     from action_msgs.msg import GoalStatus
 
-    h = ActionHarness(ros, simulate_stuck_joints=["j2"])
+    h = ActionHarness(ros, simulate_stuck_joints="j2")
     handle = h.send(trajectory_goal([[0.5, -0.6, 0.4]], path_tolerance=path_tolerance(0.05)))
     assert handle.accepted
     done = h.result(handle)

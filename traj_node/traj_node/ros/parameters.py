@@ -152,8 +152,11 @@ PARAMETERS = {
     "simulate_time_constant": (0.02, "simulate: first-order lag of the simulated robot, s "
                                "(0 follows the setpoints exactly).", True,
                                {"floating_point_range": _range(0.0, 100.0)}),
-    "simulate_stuck_joints": (Parameter.Type.STRING_ARRAY, "simulate: joints of the simulated "
-                              "robot that stay where they are whatever is commanded.", True, {}),
+    # A string, not a string array: an array parameter without a default stays uninitialised,
+    # and rclpy then answers a get_parameters request naming it with nothing at all.
+    "simulate_stuck_joints": ("", "simulate: joints of the simulated robot that stay where "
+                              "they are whatever is commanded (names separated by commas).",
+                              True, {}),
 }
 
 
@@ -349,7 +352,8 @@ def make_config(params):
 
 
 def _stuck_joints(value, names):
-    stuck = tuple(value or ())
+    """The joint names of a comma-separated ``simulate_stuck_joints``, checked."""
+    stuck = tuple(name.strip() for name in (value or "").split(",") if name.strip())
     unknown = [name for name in stuck if name not in names]
     if unknown:
         raise InvalidInputError(f"simulate_stuck_joints names '{unknown[0]}': not in "

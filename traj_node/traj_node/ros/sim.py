@@ -43,15 +43,13 @@ class SimulatedRobot(Node):
         self.rate = declare("rate", 100.0, read_only).value
         self.time_constant = declare("time_constant", 0.02, ParameterDescriptor(
             description="First-order lag of the tracking, s (0 = exact).")).value
-        try:
-            stuck = declare("stuck_joints", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-                description="Joints that stay where they are whatever is commanded.")).value
-        except Exception:
-            stuck = None
-        unknown = [name for name in stuck or () if name not in self.joint_names]
+        stuck = [name.strip() for name in declare("stuck_joints", "", ParameterDescriptor(
+            description="Joints that stay where they are whatever is commanded (names "
+                        "separated by commas).")).value.split(",") if name.strip()]
+        unknown = [name for name in stuck if name not in self.joint_names]
         if unknown:
             raise ValueError(f"traj_sim: stuck_joints names '{unknown[0]}': not in joint_names")
-        self.stuck = np.array([name in (stuck or ()) for name in self.joint_names])
+        self.stuck = np.array([name in stuck for name in self.joint_names])
         setpoint_type = declare("setpoint_type", "joint_state", read_only).value
         topic = declare("setpoint_topic", "traj_node/setpoint", read_only).value
         states_topic = declare("joint_states_topic", "joint_states", read_only).value
@@ -84,7 +82,8 @@ class SimulatedRobot(Node):
             Parameter("time_constant", value=float(config.simulate_time_constant)),
         ]
         if config.simulate_stuck_joints:
-            overrides.append(Parameter("stuck_joints", value=list(config.simulate_stuck_joints)))
+            overrides.append(Parameter("stuck_joints",
+                                       value=",".join(config.simulate_stuck_joints)))
         if config.initial_positions is not None:
             overrides.append(Parameter("initial_positions",
                                        value=[float(x) for x in config.initial_positions]))
