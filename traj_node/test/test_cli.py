@@ -29,16 +29,9 @@ import pytest
 import yaml
 from numpy.testing import assert_allclose
 
-from traj_node.core import (
-    Capabilities,
-    KinematicsError,
-    PlanRequest,
-    Trajectory,
-    method_names,
-    register_method,
-)
+from fake_method import fake_rest_to_rest
+from traj_node.core import KinematicsError, PlanRequest, method_names
 from traj_node.core import methods as registered
-from traj_node.core.methods.cubic import SplineOptions
 from traj_node.tools import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,25 +55,9 @@ def niku_velocity(t):
 
 
 # -- the private method and helpers ----------------------------------------------------------
-def fake_rest_to_rest(request):
-    """Cubic Hermite segments at rest at every waypoint (== Niku's cubic for 2 points)."""
-    SplineOptions.parse(request)
-    times = request.require_times()
-    positions = request.positions
-    return Trajectory.from_hermite(times, positions, np.zeros_like(positions), None,
-                                   joint_names=request.joint_names, method=request.method)
-
-
-register_method("fake", summary="rest at every waypoint (tests)", options=SplineOptions,
-                capabilities=Capabilities(needs_times=True, accepts_vias=True,
-                                          given_via_velocities=False, continuity="C1",
-                                          honours_jerk=False, moving_start=False))(
-    fake_rest_to_rest)
-
-
 @pytest.fixture
 def fake_method():
-    """Method ``fake`` (registered by this module) is in the registry."""
+    """Method ``fake`` (registered by importing ``fake_method``) is in the registry."""
     assert "fake" in method_names()
 
 

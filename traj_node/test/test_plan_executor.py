@@ -9,6 +9,7 @@ import time
 import pytest
 
 from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
+from traj_node.ros import plan_executor
 from traj_node.ros.plan_executor import InlineExecutor, PlanCancelled, ProcessExecutor
 
 CONTROL_PERIOD_S = 0.002
@@ -133,5 +134,31 @@ def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tm
         while worker.spare_pid is None and time.monotonic() < deadline:  # refilled behind
             time.sleep(0.01)
         assert worker.spare_pid not in (None, spare_pid)
+    finally:
+        worker.close()
+
+
+def test_a_new_worker_imports_the_method_modules_before_its_first_plan(tmp_path, monkeypatch):
+    """A method registered in the node's process (a plugin, a test's module) is imported by
+    the worker when it is forked, not by the first goal that the worker plans: the import
+    cost (pytest, matplotlib, a plugin's own dependencies) never delays a goal."""
+    (tmp_path / "import_marker.py").write_text(
+        "import os\nfrom pathlib import Path\n\n"
+        "with open(Path(__file__).with_suffix('.pids'), 'a') as pids:\n"
+        "    pids.write(f'{os.getpid()}\\n')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(plan_executor, "_method_modules", lambda: ("import_marker",))
+    pids = tmp_path / "import_marker.pids"
+    worker = ProcessExecutor(spare=True).start()
+    try:
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and (
+                not pids.exists() or len(pids.read_text().split()) < 2):
+            time.sleep(0.01)
+        imported = pids.read_text().split() if pids.exists() else []
+        # the worker and the spare, each once, and no plan has run yet
+        assert len(imported) == 2 and str(os.getpid()) not in imported, imported
+        assert str(worker.run(os.getpid)) in imported
+        assert len(pids.read_text().split()) == 2  # the plan did not import it again
     finally:
         worker.close()

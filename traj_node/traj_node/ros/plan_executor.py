@@ -87,12 +87,27 @@ def _method_modules():
                          if not method.module.startswith("traj_node.")}))
 
 
-def _serve(connection):
+def _import_modules(modules):
+    for module in modules:
+        if module not in sys.modules:
+            importlib.import_module(module)
+
+
+def _serve(connection, modules=()):
     """The worker's loop: ``(function, args, modules)`` in, ``(True, result)`` or
-    ``(False, error)`` out, until the pipe closes; ``modules`` are imported first."""
+    ``(False, error)`` out, until the pipe closes; ``modules`` are imported first.
+
+    The method modules registered when the worker was forked are imported at once, before
+    any plan: a worker forked ahead (the spare, or the first one at node start) then plans
+    its first goal without paying for a plugin's imports.
+    """
     try:
         os.nice(WORKER_NICENESS)
     except OSError:  # not permitted here: plan at the node's priority
+        pass
+    try:
+        _import_modules(modules)
+    except Exception:  # raised again, with its message, by the first plan that needs it
         pass
     while True:
         try:
@@ -100,9 +115,7 @@ def _serve(connection):
         except (EOFError, OSError):
             return
         try:
-            for module in modules:
-                if module not in sys.modules:
-                    importlib.import_module(module)
+            _import_modules(modules)
             reply = (True, function(*args))
         except Exception as error:  # returned to the caller, which raises it there
             reply = (False, error)
@@ -153,8 +166,8 @@ class ProcessExecutor:
 
     def _fork(self):
         parent, child = self._context.Pipe()
-        process = self._context.Process(target=_serve, args=(child,), daemon=True,
-                                        name="traj_node_planner")
+        process = self._context.Process(target=_serve, args=(child, _method_modules()),
+                                        daemon=True, name="traj_node_planner")
         _start_without_main(process)
         child.close()
         return process, parent
