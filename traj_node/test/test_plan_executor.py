@@ -162,3 +162,36 @@ def test_a_new_worker_imports_the_method_modules_before_its_first_plan(tmp_path,
         assert len(pids.read_text().split()) == 2  # the plan did not import it again
     finally:
         worker.close()
+
+
+def test_the_node_config_and_a_state_unpickle_in_the_worker_without_rclpy():
+    """What every plan sends (a NodeConfig, a State) loads in a fresh interpreter that has
+    imported only the fork server's preload list, and leaves rclpy unloaded there: the
+    ROS client library (a second of imports) never stands between a goal and its plan."""
+    import pickle
+    import subprocess
+    import sys
+
+    from rclpy.parameter import Parameter
+
+    from traj_node.core import State
+    from traj_node.ros.parameters import PARAMETERS, make_config
+
+    values = {name: None if isinstance(default, Parameter.Type) else default
+              for name, (default, *_rest) in PARAMETERS.items()}
+    values.update(joint_names=["j1", "j2"], initial_positions=[0.0, 0.5],
+                  max_velocity=[1.0, 2.0], max_acceleration=[4.0, 4.0], max_jerk=[40.0, 40.0])
+    config = make_config(values)
+    payload = pickle.dumps((config, State([0.0, 0.5], [0.0, 0.0], [0.0, 0.0])))
+    script = (
+        "import importlib, pickle, sys\n"
+        "from traj_node.ros.plan_executor import PRELOAD\n"
+        "for name in PRELOAD: importlib.import_module(name)\n"
+        "config, state = pickle.loads(sys.stdin.buffer.read())\n"
+        "print(config.joint_names, config.limits.max_velocity.tolist(),\n"
+        "      list(map(float, state.positions)),\n"
+        "      sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))\n")
+    done = subprocess.run([sys.executable, "-c", script], input=payload, capture_output=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr.decode()
+    assert done.stdout.decode().split() == "['j1', 'j2'] [1.0, 2.0] [0.0, 0.5] []".split()

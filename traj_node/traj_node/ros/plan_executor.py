@@ -28,7 +28,10 @@ from ..core import InfeasibleError, methods
 # Imported once by the fork server, so that every worker starts with them loaded: a fresh
 # worker (after a cancel) plans at once instead of importing toppra or scipy for ~0.3 s. A
 # method whose module does not import here is skipped (the fork server ignores ImportError).
+# Nothing here imports rclpy (see test_layers): a plan's arguments, a NodeConfig among them,
+# unpickle in the worker without loading the ROS client library.
 PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online", "traj_node.ros.conversions",
+           "traj_node.ros.config",
            *sorted({name for method in methods().values()
                     for name in (method.module, method.implementation)})]
 # The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
