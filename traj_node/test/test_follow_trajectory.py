@@ -250,6 +250,8 @@ def test_a_lagging_robot_misses_the_goal_time_and_aborts_with_goal_tolerance_vio
 def test_cancel_brings_the_robot_to_rest_then_ends_canceled(ros):
     from action_msgs.msg import GoalStatus
 
+    from traj_node.ros.conversions import stamp_seconds
+
     h = ActionHarness(ros)
     handle = h.send(trajectory_goal([[0.9, -0.9, 0.9]]))
     ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what="the motion")
@@ -257,11 +259,20 @@ def test_cancel_brings_the_robot_to_rest_then_ends_canceled(ros):
     ros.spin_until(cancel.done, what="the cancel response")
     assert len(cancel.result().goals_canceling) == 1
     done = h.result(handle)
+    ended = ros.node.get_clock().now().nanoseconds * 1e-9
     assert done.status == GoalStatus.STATUS_CANCELED
     assert not ros.node.runner.moving  # at rest when the result came
-    ros.spin_for(0.1)
+
+    def at_rest(msg):
+        return np.abs(np.array(msg.points[0].velocities)).max() < 1e-12
+
+    # the setpoints published before the result may still be on their way: wait for the
+    # stream to pass the result's time, then every setpoint after it is at rest
+    ros.spin_until(lambda: stamp_seconds(ros.setpoints[-1].header.stamp) > ended + 0.05,
+                   timeout=2.0, what="setpoints after the result")
+    after = [m for m in ros.setpoints if stamp_seconds(m.header.stamp) >= ended]
+    assert after and all(at_rest(m) for m in after)
     assert_continuous(ros)
-    assert np.abs(np.array(ros.setpoints[-1].points[0].velocities)).max() < 1e-12
 
 
 def test_a_new_goal_preempts_from_the_commanded_state_and_the_old_one_is_aborted(ros):
