@@ -59,6 +59,11 @@ def test_an_error_with_keyword_attributes_comes_back_whole(executor):
         "velocity", "j1", 0.05, 10.0, 1.0)
 
 
+def append_pid(path):
+    with open(path, "a") as pids:
+        pids.write(f"{os.getpid()}\n")
+
+
 def test_cancel_kills_a_running_plan_within_a_control_period_and_the_next_plan_runs(
         executor, tmp_path):
     worker_pid = executor.run(os.getpid)
@@ -195,3 +200,31 @@ def test_the_node_config_and_a_state_unpickle_in_the_worker_without_rclpy():
                           timeout=60)
     assert done.returncode == 0, done.stderr.decode()
     assert done.stdout.decode().split() == "['j1', 'j2'] [1.0, 2.0] [0.0, 0.5] []".split()
+
+
+def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
+    """The message worker's warm-up (rclpy's serialization, a type support library) runs when
+    a worker is forked: at start, and again in the fresh worker after a cancel."""
+    import functools
+
+    pids = tmp_path / "warm.pids"
+    worker = ProcessExecutor(warm_up=functools.partial(append_pid, str(pids))).start()
+    try:
+        deadline = time.monotonic() + 10.0
+        while not pids.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        first = pids.read_text().split() if pids.exists() else []
+        assert len(first) == 1, first  # before any job
+        assert str(worker.run(os.getpid)) == first[0]
+        marker = tmp_path / "running"
+        caller = threading.Thread(target=lambda: pytest.raises(
+            PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
+        caller.start()
+        while not marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        worker.cancel()
+        caller.join(5.0)
+        fresh = worker.run(os.getpid)
+        assert pids.read_text().split() == [first[0], str(fresh)]
+    finally:
+        worker.close()

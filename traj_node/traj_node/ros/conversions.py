@@ -324,6 +324,15 @@ def serialized_plan(trajectory, period_s, stamp_seconds_value, fallback_period_s
                                                fallback_period_s=fallback_period_s))
 
 
+def prepare_serialization():
+    """Load what :func:`serialized_plan` needs on its first call (rclpy, the JointTrajectory
+    type support): the warm-up of the worker that runs it (about a second, which would
+    otherwise delay the first plan's publication and the statuses queued behind it)."""
+    from rclpy.serialization import serialize_message
+
+    serialize_message(JointTrajectory())
+
+
 class SetpointWriter:
     """Fills one reusable setpoint message of the configured type (cheap per cycle)."""
 

@@ -62,6 +62,7 @@ from .conversions import (
     SetpointWriter,
     joint_goal_from_bytes,
     poses_from_msg,
+    prepare_serialization,
     seconds_to_time,
     serialized_plan,
     status_to_msg,
@@ -153,8 +154,10 @@ class TrajNode(Node):
                     else InlineExecutor())
         # Plans become messages in a worker too: a long plan's JointTrajectory, built and
         # converted in this process, would hold the interpreter lock for tens of milliseconds.
-        self._message_worker = (ProcessExecutor().start() if self.config.planning_process
-                                else InlineExecutor())
+        # The worker loads rclpy's serialization when it starts, not with the first plan.
+        self._message_worker = (
+            ProcessExecutor(warm_up=prepare_serialization).start()
+            if self.config.planning_process else InlineExecutor())
         self.runner = GoalRunner(self.config, self._outbox.put,
                                  ros_now=lambda: self.get_clock().now().nanoseconds * 1e-9,
                                  executor=executor, on_measurement=self._on_measurement,

@@ -96,13 +96,14 @@ def _import_modules(modules):
             importlib.import_module(module)
 
 
-def _serve(connection, modules=()):
+def _serve(connection, modules=(), warm_up=None):
     """The worker's loop: ``(function, args, modules)`` in, ``(True, result)`` or
     ``(False, error)`` out, until the pipe closes; ``modules`` are imported first.
 
-    The method modules registered when the worker was forked are imported at once, before
-    any plan: a worker forked ahead (the spare, or the first one at node start) then plans
-    its first goal without paying for a plugin's imports.
+    The method modules registered when the worker was forked are imported at once, and
+    ``warm_up`` is called, before any job: a worker forked ahead (the spare, or the first
+    one at node start) then runs its first job without paying for a plugin's imports or
+    for loading a message type's support library.
     """
     try:
         os.nice(WORKER_NICENESS)
@@ -110,7 +111,9 @@ def _serve(connection, modules=()):
         pass
     try:
         _import_modules(modules)
-    except Exception:  # raised again, with its message, by the first plan that needs it
+        if warm_up is not None:
+            warm_up()
+    except Exception:  # raised again, with its message, by the first job that needs it
         pass
     while True:
         try:
@@ -138,12 +141,16 @@ class ProcessExecutor:
     :class:`PlanCancelled`; a worker that died raises InfeasibleError.
     """
 
-    def __init__(self, preload=PRELOAD, spare=False):
+    def __init__(self, preload=PRELOAD, spare=False, warm_up=None):
         """``spare``: keep a second worker forked and idle, so that the plan after a
         :meth:`cancel` starts at once instead of waiting for a fork (tens of milliseconds on
-        a loaded machine)."""
+        a loaded machine). ``warm_up``: a module-level function every worker calls as soon
+        as it is forked, before its first job, to load what its jobs need beyond the fork
+        server's ``preload`` (which stays free of rclpy: the fork server is shared by every
+        executor of the process)."""
         self._context = multiprocessing.get_context("forkserver")
         self._context.set_forkserver_preload(list(preload))
+        self._warm_up = warm_up
         self._lock = threading.Lock()     # guards the workers and the flags below
         self._process = None
         self._connection = None
@@ -169,8 +176,9 @@ class ProcessExecutor:
 
     def _fork(self):
         parent, child = self._context.Pipe()
-        process = self._context.Process(target=_serve, args=(child, _method_modules()),
-                                        daemon=True, name="traj_node_planner")
+        process = self._context.Process(
+            target=_serve, args=(child, _method_modules(), self._warm_up), daemon=True,
+            name="traj_node_planner")
         _start_without_main(process)
         child.close()
         return process, parent
