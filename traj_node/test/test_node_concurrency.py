@@ -296,6 +296,35 @@ def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):
     assert [s.state for s in statuses] == ["stopped"]
 
 
+def test_a_plan_back_after_its_switch_time_is_planned_again_a_lead_of_twice_its_time_ahead(
+        monkeypatch):
+    """Each plan of the second goal takes 0.3 s of wall time while the stream plays 0.3 s
+    of the running motion (the planner steps the runner, as the streaming thread would). The
+    first attempt looks at most 0.25 s ahead and comes back too late; the second looks
+    ahead twice what the first took, so it is spliced in: two plans, not five rejected."""
+    runner, statuses = make_runner()
+    start_running_goal(runner, statuses)
+    real = plan_jobs.plan
+    calls = []
+
+    def slow_plan(request, stretch=False):
+        began = time.perf_counter()
+        trajectory = real(request, stretch=stretch)
+        for _ in range(round(0.3 / runner.config.period_s)):
+            runner.step(0.0)  # the stream goes on meanwhile
+        time.sleep(max(0.0, 0.3 - (time.perf_counter() - began)))
+        calls.append(runner.generator.time)
+        return trajectory
+
+    monkeypatch.setattr(plan_jobs, "plan", slow_plan)
+    second = runner.submit_joint_goal(goal(-0.5, 0.4, -0.3))
+    assert second.state == "accepted", second
+    assert len(calls) == 2
+    monkeypatch.setattr(plan_jobs, "plan", real)
+    step_to_rest(runner, steps=2000)
+    assert states(statuses, second.goal_id)[-1] == "succeeded"
+
+
 @pytest.mark.parametrize("service", ["stop", "pause"])
 def test_a_stop_or_pause_right_after_a_goal_started_meets_it_running(service):
     # Served just after the section that started the goal and emitted "accepted", before

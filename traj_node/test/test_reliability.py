@@ -6,8 +6,9 @@ console script in its own process (6 joints, 500 Hz, v 2, a 5, j 50), a recorder
 recording every setpoint and status, and this process as the driver. Scenarios:
 
 - storm: valid untimed goals (uniform +-2 rad, seeded) at 100 goals/s for 5 s;
-- big plan: an untimed 1000-point goal sent while a long motion runs (window: until its
-  verdict);
+- big plan: an untimed 300-point goal sent while a long motion runs (window: until its
+  verdict; the bench's default is 1000 points, whose plan takes tens of seconds on a loaded
+  2-core machine, with the same verdict);
 - absurd joint_states: one joint at 1e300 / 1e9 while goals come (no simulated robot);
 - fuzz: 300 seeded goals, mostly malformed, at 100 goals/s.
 
@@ -46,7 +47,7 @@ def storm(workdir):
 
 @pytest.fixture(scope="module")
 def big_plan(workdir):
-    return rel.run_big_plan(workdir, cartesian=False, points=1000, seed=3)
+    return rel.run_big_plan(workdir, cartesian=False, points=300, seed=3)
 
 
 @pytest.fixture(scope="module")

@@ -23,8 +23,9 @@ switch time a little ahead (``lead``: a few control periods, more when recent pl
 slow), plans from the state the generator will command then (:meth:`OnlineGenerator.state_at`,
 which includes the splices already pending) and splices the plan in at that time, so position,
 velocity and acceleration stay continuous. A plan that comes back after its switch time is
-re-planned with twice the lead; another change of what the generator plays meanwhile (the
-``epoch`` changes) makes the runner plan again from the new state.
+re-planned with a lead of twice its own planning time (at least twice the lead); another
+change of what the generator plays meanwhile (the ``epoch`` changes) makes the runner plan
+again from the new state.
 
 Plans run one at a time, while :meth:`GoalRunner.stop` and :meth:`GoalRunner.pause` never wait
 for one: a stop or pause that lands while a goal is being planned CANCELS it (the executor
@@ -56,14 +57,15 @@ from .plan_executor import InlineExecutor, PlanCancelled
 
 __all__ = ["GoalRunner", "GoalStatus", "JointGoal", "OK", "WARN", "ERROR"]
 
-# Planning attempts before a goal is rejected as "planning too slow" (the lead doubles each).
+# Planning attempts before a goal is rejected as "planning too slow" (the lead at least
+# doubles each).
 MAX_PLAN_ATTEMPTS = 5
 # Switch-time lead: at least this many control periods, and this multiple of recent plan times.
 MIN_LEAD_PERIODS = 2
 LEAD_PLAN_TIME_FACTOR = 2.0
 # ... but a first attempt looks at most this far ahead (s): one slow plan (a worker that was
 # still starting, a loaded machine) must not push every later switch seconds away. A plan
-# that comes back too late is planned again with twice the lead.
+# that comes back too late is planned again with a lead of twice its planning time.
 MAX_FIRST_LEAD_S = 0.25
 # joint_states older than this are not used as a start state (a stale message would make the
 # commanded stream jump); the commanded state is kept instead.
@@ -511,7 +513,9 @@ class GoalRunner:
                     self.generator.follow(trajectory, start_time)
                     played = self.generator.trajectory
                 elif switch_time <= self.generator.time + 1e-12:
-                    lead *= 2  # the plan came back too late for its switch time
+                    # The plan came back too late for its switch time: the next attempt plans
+                    # the same goal, so it looks ahead by what this one took (with margin).
+                    lead = max(2 * lead, LEAD_PLAN_TIME_FACTOR * elapsed)
                     continue
                 else:
                     played = self.generator.splice(trajectory, switch_time)
