@@ -180,3 +180,38 @@ def test_configure_reads_a_description_latched_before_it(ros):
     ros.wait_state(within["goal_id"], "succeeded", timeout=5)
     peak = np.abs([m.points[0].velocities for m in ros.setpoints[start:]]).max()
     assert 0.5 < peak <= 0.8 * (1 + 1e-6)
+
+
+def test_traj_node_with_lifecycle_true_is_the_managed_node(ros):
+    """``traj_node --ros-args -p lifecycle:=true`` starts unconfigured (its lifecycle
+    services answer, nothing streams), then configures and activates like
+    traj_node_lifecycle."""
+    import subprocess
+
+    from lifecycle_msgs.msg import Transition
+
+    from test_node_exit import console_script
+
+    script = console_script()
+    if script is None:
+        import pytest
+
+        pytest.skip("the traj_node console script is not installed")
+    command = [script, "--ros-args", "-r", f"__ns:={ros.namespace}",
+               "-p", "joint_names:=[j1, j2, j3]", "-p", "initial_positions:=[0.0, 0.0, 0.0]",
+               "-p", "max_velocity:=[1.0]", "-p", "max_acceleration:=[4.0]",
+               "-p", "max_jerk:=[40.0]", "-p", "setpoint_type:=joint_trajectory",
+               "-p", "lifecycle:=true"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        record(ros)
+        assert state(ros) == "unconfigured"
+        assert count_for(ros, 0.3) == 0
+        assert change(ros, Transition.TRANSITION_CONFIGURE)
+        assert change(ros, Transition.TRANSITION_ACTIVATE)
+        assert state(ros) == "active"
+        ros.spin_until(lambda: len(ros.setpoints) > 10, what="the stream once active")
+    finally:
+        process.terminate()
+        process.wait(10)
+    assert process.returncode == 0

@@ -20,7 +20,7 @@ lifecycle manager drive it:
   processes, publishers, subscriptions, services, timers).
 
 Run: ``traj_node_lifecycle --ros-args --params-file ...`` (``ros2 run traj_node
-traj_node_lifecycle`` on a real install).
+traj_node_lifecycle`` on a real install), or ``traj_node --ros-args -p lifecycle:=true``.
 """
 
 import sys

@@ -524,10 +524,23 @@ def _spin_until(executor, stop):
         pass
 
 
+def _lifecycle_requested():
+    """The ``lifecycle`` parameter as the command line and parameter files give it, read by
+    rcl itself (node name and namespace remappings applied) on a short-lived node of the
+    same name, before the real node, plain or managed, is created."""
+    probe = rclpy.create_node("traj_node", start_parameter_services=False,
+                              enable_rosout=False)
+    try:
+        value = probe.declare_parameter("lifecycle", False).value
+    finally:
+        probe.destroy_node()
+    return bool(value)
+
+
 def main(args=None, node_class=None):
     """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
-    ``node_class``: the node to run (default :class:`TrajNode`; the lifecycle node's
-    console script passes its own).
+    ``node_class``: the node to run (default :class:`TrajNode`, or the lifecycle node with
+    ``-p lifecycle:=true``; the lifecycle node's console script passes its own).
 
     SIGINT and SIGTERM (also when SIGINT was ignored at start, as for a background job) set a
     flag the main thread's spin sees within :data:`SIGNAL_POLL_S`. Then new goals are refused,
@@ -550,7 +563,11 @@ def main(args=None, node_class=None):
     sim_done, sim_thread, sim_executor = threading.Event(), None, None
     try:
         try:
-            node = (node_class or TrajNode)()
+            if node_class is None:
+                node_class = TrajNode
+                if _lifecycle_requested():
+                    from .lifecycle_node import LifecycleTrajNode as node_class
+            node = node_class()
         except (InvalidInputError, ParameterException) as error:
             # A bad parameter file or -p value: one line naming it, no traceback (rclpy says
             # e.g. "Trying to set parameter 'control_rate' to '500' of type 'INTEGER', ...").

@@ -86,6 +86,9 @@ PARAMETERS = {
     "planning_process": (True, "Plan in a worker process, so that planning never holds the "
                          "interpreter lock the setpoint stream needs (false: in the node's "
                          "process).", True, {}),
+    "lifecycle": (False, "Run as a managed (lifecycle) node, as the traj_node_lifecycle "
+                  "executable does: configure reads the robot and the limits, activate starts "
+                  "the stream, deactivate stops it jerk-limited and ends every goal.", True, {}),
     # The node's Cartesian names are aliases of Pilz's (see cartesian_limits): unset here so
     # that a value given under both names can be checked; the defaults apply in make_config.
     # Dynamically typed, checked in cartesian_limits: a parameter declared with a type and no
