@@ -26,6 +26,25 @@ LIMITS = {"max_velocity": [1.0, 1.0, 1.5], "max_acceleration": [4.0, 4.0, 6.0],
           "max_jerk": [40.0, 40.0, 60.0]}
 
 
+# Test modules that start no node (in process or as a console script) and bound no wall-clock
+# time: `./dev test` runs them on two pytest-xdist workers, then everything else serially (the
+# node tests wait on real-time motion, and a neighbour on a 2-core machine would slow them).
+PARALLEL_MODULES = {
+    "test_cartesian", "test_cartesian_cli", "test_cli", "test_collision", "test_collision_cli",
+    "test_collision_free", "test_composite", "test_conversions", "test_doc_tables",
+    "test_fast_paths", "test_flake8", "test_goal_state", "test_kinematics", "test_layers",
+    "test_limits", "test_lspb", "test_package", "test_paths", "test_poses", "test_recording",
+    "test_request", "test_speed_profile", "test_splines", "test_tolerances", "test_topp",
+    "test_trajectory",
+}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if item.module.__name__ in PARALLEL_MODULES:
+            item.add_marker(pytest.mark.parallel)
+
+
 class RosHarness:
     """One test's rclpy world: context, executor, a node under test and a client node."""
 
