@@ -290,9 +290,11 @@ def test_stop_cancels_a_goal_waiting_for_its_stamp(ros):
 
     node, first, queued, later = start_then_queue(ros, [0.6, 0.0, 0.0], [0.8, 0.8, 0.8], 2.0)
     assert ros.node.runner.generator.pending_switch_times  # spliced, not started at rest
-    # The first motion has ended: the last 20 setpoints hold the target exactly.
+    # The first motion has ended: the last 20 setpoints hold the target (to ruckig's rounding:
+    # its profile ends within an ulp or two of the target).
     ros.spin_until(lambda: len(ros.setpoints) > 20 and all(
-        np.array_equal(positions_of(m), [0.6, 0.0, 0.0]) for m in ros.setpoints[-20:]),
+        np.allclose(positions_of(m), [0.6, 0.0, 0.0], rtol=0, atol=1e-12)
+        for m in ros.setpoints[-20:]),
         timeout=3, what="the first motion to end")
     response = ros.call(Trigger, "traj_node/stop", Trigger.Request())
     assert response.success, response.message
