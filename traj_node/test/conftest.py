@@ -84,7 +84,7 @@ class RosHarness:
                     wait_setpoints=values["initial_positions"] is not None)
         return node
 
-    def record(self, setpoint_type, wait_setpoints=True):
+    def record(self, setpoint_type, wait_setpoints=True, wait_goals=True):
         from diagnostic_msgs.msg import DiagnosticStatus
         from trajectory_msgs.msg import JointTrajectory
 
@@ -103,7 +103,7 @@ class RosHarness:
         self.client.create_subscription(JointTrajectory, "traj_node/joint_trajectory",
                                         self.trajectories.append, 10)
         self.goal_pub = self.client.create_publisher(JointTrajectory, "traj_node/joint_goal", 10)
-        self.spin_until(lambda: self.goal_pub.get_subscription_count() > 0
+        self.spin_until(lambda: (self.goal_pub.get_subscription_count() > 0 or not wait_goals)
                         and (self.setpoints or not wait_setpoints), what="node discovery")
 
     def spin_until(self, condition, timeout=5.0, what="condition"):

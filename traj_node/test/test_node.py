@@ -304,6 +304,38 @@ def test_stop_cancels_a_goal_waiting_for_its_stamp(ros):
     assert "stopped" in ros.states(queued["goal_id"])
 
 
+def test_goals_are_taken_on_the_intake_node_under_the_nodes_remapped_topic_names(ros):
+    # The high-rate inputs live on <name>_intake (its own executor thread), under the names
+    # the node itself resolves: a remapping given to traj_node moves them too.
+    from rclpy.parameter import Parameter
+    from trajectory_msgs.msg import JointTrajectory
+
+    from traj_node.ros.node import TrajNode
+
+    values = {"joint_names": JOINTS, "initial_positions": [0.0, 0.0, 0.0], **LIMITS}
+    node = ros.add(TrajNode(
+        context=ros.context, namespace=ros.namespace,
+        cli_args=["--ros-args", "-r", "~/joint_goal:=goals_elsewhere"],
+        parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
+    ros.node = node
+    ros.record(node.writer.message_type, wait_goals=False)
+    topic = f"{ros.namespace}/goals_elsewhere"
+    publisher = ros.client.create_publisher(JointTrajectory, topic, 10)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what="the remapped topic")
+    takers = ros.client.get_subscriptions_info_by_topic(topic)
+    assert [(info.node_name, info.node_namespace) for info in takers] == [
+        ("traj_node_intake", ros.namespace)]
+    assert ros.goal_pub.get_subscription_count() == 0  # traj_node/joint_goal: remapped away
+    servo = ros.client.get_subscriptions_info_by_topic(f"{ros.namespace}/traj_node/servo_goal")
+    assert [info.node_name for info in servo] == ["traj_node_intake"]
+    before = len(ros.statuses)
+    publisher.publish(joint_goal(JOINTS, [[0.2, 0.0, -0.1]]))
+    accepted = ros.next_status(before)
+    assert accepted["state"] == "accepted", accepted
+    ros.wait_state(accepted["goal_id"], "succeeded", timeout=4)
+    ros.wait_final([0.2, 0.0, -0.1])
+
+
 def test_stale_joint_states_do_not_make_the_stream_jump(ros):
     ros.start_node(setpoint_type="joint_trajectory")
     feed_joint_states(ros, JOINTS, [0.0, 0.0, 0.0])   # once: it goes stale

@@ -47,9 +47,9 @@ def assert_within_limits_per_stamp(positions, velocities, accelerations, stamps)
 @pytest.fixture
 def node(ros):
     """The node under test at 500 Hz, spun by its own executor (the one ``traj_node`` runs
-    on) in a thread of its own, as in production: on the test's single-threaded executor,
-    beside the recorder of 500 setpoints a second and the client's publisher, the servo
-    subscription would wait behind them."""
+    on) in a thread of its own, as in production, apart from the test's executor and its
+    recorder of 500 setpoints a second (the servo targets come in on the node's intake
+    thread either way)."""
     from traj_node.ros.node import make_executor
 
     node = ros.start_node(control_rate=RATE_HZ, setpoint_type="joint_trajectory")

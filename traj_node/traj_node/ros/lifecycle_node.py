@@ -116,9 +116,9 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             if getattr(self, server, None) is not None:
                 getattr(self, server).destroy()
                 setattr(self, server, None)
-        if hasattr(self, "_measurement_thread"):
-            self._stop_measurement()
-            del self._measurement_thread
+        if hasattr(self, "_intake_thread"):
+            self._stop_intake()
+            del self._intake_thread
         if hasattr(self, "streamer"):
             self.streamer.stop()
             del self.streamer

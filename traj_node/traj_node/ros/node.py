@@ -14,17 +14,18 @@ Threads and who owns what:
   plan holds the interpreter lock the stream needs;
 - the **status thread** publishes the statuses and plans the runner hands it, off the
   streaming path, in the order they happened;
-- callbacks, spun by a :class:`~rclpy.executors.MultiThreadedExecutor` (:func:`make_executor`)
-  in two groups: ``intake`` (mutually exclusive): ``~/joint_goal`` and ``~/cartesian_goal``
-  are taken as raw bytes and handed to the intake (the planning thread converts them), which
-  takes microseconds, so that a burst of goals is drained as fast as it arrives
-  (subscriptions of depth :data:`GOAL_QUEUE_DEPTH`);
-  ``control`` (reentrant): ``~/stop`` and ``~/pause`` only take the runner's lock for a
-  moment, so they run at once whatever is being planned (a stop or pause cancels the plan in
-  progress); resume plans in this group, serialised with the goals' plans by the runner;
-- the **measurement thread** takes ``joint_states`` on an internal node of its own
-  (``<name>_measurement``) with a single-threaded executor, one reading at a time, in order:
-  at a driver's rate they would otherwise keep the node's executor busy.
+- the **intake thread** spins an internal node (``<name>_intake``) with rclpy's
+  EventsExecutor (C++ dispatch), one message at a time, in order: ``joint_states``,
+  ``~/servo_goal``, and ``~/joint_goal`` and ``~/cartesian_goal``, which are taken as raw
+  bytes and handed to the runner's intake (the planning thread converts them) in
+  microseconds, so that a burst of goals is drained as fast as it arrives (subscriptions of
+  depth :data:`GOAL_QUEUE_DEPTH`). At a driver's rate, or a burst's, these messages would
+  otherwise keep the node's executor, and the interpreter lock, busy;
+- the remaining callbacks, spun by a :class:`~rclpy.executors.MultiThreadedExecutor`
+  (:func:`make_executor`), in the reentrant ``control`` group: ``~/stop`` and ``~/pause``
+  only take the runner's lock for a moment, so they run at once whatever is being planned
+  (a stop or pause cancels the plan in progress); resume plans in this group, serialised
+  with the goals' plans by the runner; the actions, services and timers.
 
 SIGINT and SIGTERM end :func:`main` cleanly: the callbacks still running on the executor's
 threads finish before the nodes are destroyed (:class:`NodeExecutor`).
@@ -34,6 +35,7 @@ traj_node`` on a real install), or ``traj_node sim ...`` for the simulated robot
 """
 
 import functools
+import io
 import queue
 import signal
 import sys
@@ -43,7 +45,7 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     ExternalShutdownException,
@@ -73,13 +75,13 @@ from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .robot_description import RobotDescriptionTopic
-from .servo import ServoInput
+from .servo import SERVO_TOPIC, ServoInput
 from .sim_time import make_streamer
 
 # The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
 STATUS_QOS, GOAL_QOS, GOAL_QUEUE_DEPTH = qos.STATUS_QOS, qos.GOAL_QOS, qos.GOAL_QUEUE_DEPTH
-# One thread for the intake, one may plan a resume, one stays free for stop / pause /
-# joint_states (and an in-process simulated robot's short callbacks).
+# One thread may plan a resume; the others stay free for stop / pause, the actions and the
+# services (and an in-process simulated robot's short callbacks).
 EXECUTOR_THREADS = 3
 # A ROS clock that moves this far (s) from the monotonic clock has jumped (see TrajNode._tick).
 CLOCK_JUMP_S = 0.05
@@ -112,6 +114,24 @@ class NodeExecutor(MultiThreadedExecutor):
 def make_executor(context=None):
     """The executor for a :class:`TrajNode` (and nodes sharing its process)."""
     return NodeExecutor(num_threads=EXECUTOR_THREADS, context=context)
+
+
+def events_executor(context):
+    """rclpy's EventsExecutor on ``context``, or a SingleThreadedExecutor where this rclpy has
+    none. rclpy's factory enables faulthandler on ``sys.stderr``, which fails where stderr is
+    no file (a captured stream); the executor is then built as the factory builds it."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor(context=context)
+    try:
+        return EventsExecutor(context=context)
+    except (io.UnsupportedOperation, ValueError):
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        executor = rclpy_implementation.EventsExecutor(context)
+        context.on_shutdown(executor.wake)
+        return executor
 
 
 def _guarded(callback):
@@ -165,7 +185,6 @@ class TrajNode(Node):
         self._warm_up()
         # ~/obstacles (MarkerArray) changes the collision scene of the plans to come.
         self.obstacles = ObstacleTopic(self, self._apply_config)
-        self.intake_group = MutuallyExclusiveCallbackGroup()
         self.control_group = ReentrantCallbackGroup()
         # robot_description (topic): a new model, applied between goals.
         self.robot_description = RobotDescriptionTopic(
@@ -182,22 +201,15 @@ class TrajNode(Node):
                                                     qos_overriding_options=overrides)
         self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS,
                                                 qos_overriding_options=overrides)
-        # See the module docstring: goals are taken in by one group (intake_group) and planned
-        # by the planning thread; stop and pause (control_group) never wait for a plan.
-        # Raw: the executor only copies the bytes; the planning thread converts them.
-        self.create_subscription(JointTrajectory, "~/joint_goal", self._on_joint_goal, GOAL_QOS,
-                                 callback_group=self.intake_group, raw=True,
-                                 qos_overriding_options=overrides)
-        self.create_subscription(PoseArray, "~/cartesian_goal", self._on_cartesian_goal,
-                                 GOAL_QOS, callback_group=self.intake_group, raw=True,
-                                 qos_overriding_options=overrides)
-        self._start_measurement()
+        # Goals, servo targets and joint_states come in on the intake node (_start_intake);
+        # stop and pause (control_group) never wait for a plan.
+        self.servo = ServoInput(self.runner)
+        self._start_intake()
         self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
         self.create_service(SetBool, "~/pause", self._on_pause,
                             callback_group=self.control_group)
         self.follow_trajectory = self._start_action_server()
         self.plan_service = self._start_plan_service()
-        self.servo = ServoInput(self.runner).attach(self, overrides)  # ~/servo_goal
         # ~/execute_cartesian and ~/plan_cartesian (needs the robot model parameters).
         self.cartesian_action = cartesian_action.start(self, self.control_group)
 
@@ -401,44 +413,55 @@ class TrajNode(Node):
         kinematic_chain(config)
         return poses
 
-    def _start_measurement(self):
-        """``joint_states`` on a node of its own, spun by its own single-threaded executor in
-        its own thread: a robot driver publishes them at hundreds of Hz, and on the node's
-        executor each message costs the executor's dispatch (several times more on a
-        MultiThreadedExecutor), which competes with the streaming thread for the interpreter
-        lock. Readings are handled one at a time, in order."""
-        self._measurement = Node(f"{self.get_name()}_measurement", context=self.context,
-                                 namespace=self.get_namespace(),
-                                 start_parameter_services=False,
-                                 parameter_overrides=qos.override_parameters(self))
-        self._measurement.create_subscription(JointState, self.config.joint_states_topic,
-                                              self._on_joint_states, qos.JOINT_STATES_QOS,
-                                              qos_overriding_options=qos.overrides())
-        self._measurement_executor = SingleThreadedExecutor(context=self.context)
-        self._measurement_executor.add_node(self._measurement)
-        self._measuring = threading.Event()
-        self._measuring.set()
+    def _start_intake(self):
+        """The high-rate inputs on an internal node of their own (``<name>_intake``), spun in
+        their own thread by rclpy's EventsExecutor (its dispatch is C++): ``joint_states`` (a
+        driver publishes them at hundreds of Hz), ``~/joint_goal`` and ``~/cartesian_goal``
+        (bursts of goals, taken as raw bytes that the planning thread converts) and
+        ``~/servo_goal`` (a target every tick). On the node's MultiThreadedExecutor each
+        message costs milliseconds of Python dispatch, which competes with the streaming thread
+        for the interpreter lock. Messages are handled one at a time, in order. The topics
+        are this node's own names (resolved here, remappings applied), and the intake node
+        takes this node's ``qos_overrides``."""
+        self._intake = Node(f"{self.get_name()}_intake", context=self.context,
+                            namespace=self.get_namespace(), start_parameter_services=False,
+                            parameter_overrides=qos.override_parameters(self))
+        overrides = qos.overrides()
+        self._intake.create_subscription(JointState, self.config.joint_states_topic,
+                                         self._on_joint_states, qos.JOINT_STATES_QOS,
+                                         qos_overriding_options=overrides)
+        self._intake.create_subscription(
+            JointTrajectory, self.resolve_topic_name("~/joint_goal"), self._on_joint_goal,
+            GOAL_QOS, raw=True, qos_overriding_options=overrides)
+        self._intake.create_subscription(
+            PoseArray, self.resolve_topic_name("~/cartesian_goal"), self._on_cartesian_goal,
+            GOAL_QOS, raw=True, qos_overriding_options=overrides)
+        self.servo.attach(self._intake, overrides, topic=self.resolve_topic_name(SERVO_TOPIC),
+                          logger=self.get_logger())
+        self._intake_executor = events_executor(self.context)
+        self._intake_executor.add_node(self._intake)
+        self._taking_in = threading.Event()
+        self._taking_in.set()
 
         def spin():
-            while self._measuring.is_set():
+            while self._taking_in.is_set():
                 try:
-                    self._measurement_executor.spin_once(timeout_sec=SIGNAL_POLL_S)
+                    self._intake_executor.spin_once(timeout_sec=SIGNAL_POLL_S)
                 except Exception as error:  # shutting down (context gone), or a bug: say it
-                    if self._measuring.is_set() and self.context.ok():
-                        self.get_logger().error(f"joint_states: {type(error).__name__}: "
+                    if self._taking_in.is_set() and self.context.ok():
+                        self.get_logger().error(f"intake: {type(error).__name__}: "
                                                 f"{error}", throttle_duration_sec=1.0)
                     else:
                         return
 
-        self._measurement_thread = threading.Thread(target=spin, daemon=True,
-                                                    name="traj_node_measurement")
-        self._measurement_thread.start()
+        self._intake_thread = threading.Thread(target=spin, daemon=True, name="traj_node_intake")
+        self._intake_thread.start()
 
-    def _stop_measurement(self):
-        self._measuring.clear()
-        self._measurement_thread.join(2.0)
-        self._measurement_executor.shutdown(timeout_sec=1.0)
-        self._measurement.destroy_node()
+    def _stop_intake(self):
+        self._taking_in.clear()
+        self._intake_thread.join(2.0)
+        self._intake_executor.shutdown(timeout_sec=1.0)
+        self._intake.destroy_node()
 
     def _on_joint_states(self, msg):
         stamp = msg.header.stamp
@@ -480,7 +503,7 @@ class TrajNode(Node):
             self.plan_service.destroy()
         if self.cartesian_action is not None:
             self.cartesian_action.destroy()
-        self._stop_measurement()
+        self._stop_intake()
         self.streamer.stop()
         self.runner.close()
         self._outbox.put(None)

@@ -87,9 +87,11 @@ class ServoInput:
         self.received = self.taken = self.refused = 0
         self._names = self._index = None  # the node's joints and their columns
 
-    def attach(self, node, qos_overriding_options=None):
-        """Subscribe ``node`` to :data:`SERVO_TOPIC` (its own callback group: a target is
-        checked while goals are taken in) and make the runner take the targets. Returns self."""
+    def attach(self, node, qos_overriding_options=None, topic=SERVO_TOPIC, logger=None):
+        """Subscribe ``node`` to ``topic`` (its own callback group: a target is checked while
+        goals are taken in) and make the runner take the targets; errors go to ``logger``
+        (default ``node``'s). Returns self."""
+        logger = logger or node.get_logger()
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
         from trajectory_msgs.msg import JointTrajectory
 
@@ -97,10 +99,10 @@ class ServoInput:
             try:
                 self.offer(msg)
             except Exception as error:  # a bug must not take the node down; say what happened
-                node.get_logger().error(f"servo: {type(error).__name__}: {error}",
-                                        throttle_duration_sec=1.0)
+                logger.error(f"servo: {type(error).__name__}: {error}",
+                             throttle_duration_sec=1.0)
 
-        node.create_subscription(JointTrajectory, SERVO_TOPIC, on_target, _servo_qos(),
+        node.create_subscription(JointTrajectory, topic, on_target, _servo_qos(),
                                  callback_group=MutuallyExclusiveCallbackGroup(),
                                  qos_overriding_options=qos_overriding_options)
         self.runner.servo = self
