@@ -9,7 +9,8 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from traj_node.core import InvalidInputError, Trajectory
-from traj_node.core.trajectory import LOOP_SEGMENTS, Sample, sample_reference
+from traj_node.core.trajectory import (
+    LOOP_SEGMENTS, LOOP_SEGMENTS_QUADRATIC, Sample, sample_reference)
 
 TOLERANCE = 1e-12
 
@@ -79,6 +80,25 @@ def test_skewed_sampling_uses_several_blocks_per_segment_and_stays_exact():
     t = np.concatenate([crowded, trajectory.breaks, [trajectory.end_time + 1.0]])
     for times in (np.sort(t), rng.permutation(t)):
         assert_same_sample(trajectory.sample(times), sample_reference(trajectory, times))
+
+
+@pytest.mark.parametrize("occupied, degree", [
+    (LOOP_SEGMENTS, 5), (LOOP_SEGMENTS + 1, 3), (LOOP_SEGMENTS_QUADRATIC, 2),
+    (LOOP_SEGMENTS_QUADRATIC + 1, 2)])
+def test_sorted_times_in_few_of_many_segments_stay_exact(occupied, degree):
+    # 60 segments, the samples in only some of them (the first and last included, where the
+    # times before the start and after the end clamp): a product per occupied segment up to
+    # the loop's limit for the degree, padded blocks beyond.
+    rng = np.random.default_rng(occupied)
+    trajectory = random_trajectory(rng, 60, 7, degree)
+    breaks = trajectory.breaks
+    chosen = np.concatenate([[0, 59], rng.choice(np.arange(1, 59), occupied - 2, replace=False)])
+    t = np.concatenate([rng.uniform(breaks[k], breaks[k + 1], 30) for k in chosen]
+                       + [breaks[chosen], [breaks[0] - 1.0, breaks[-1] + 1.0]])
+    t = np.sort(t)
+    assert len(np.unique(np.searchsorted(breaks[1:-1], np.clip(t, breaks[0], breaks[-1]),
+                                         side="right"))) == occupied
+    assert_same_sample(trajectory.sample(t), sample_reference(trajectory, t))
 
 
 @pytest.mark.parametrize("segments, joints, degree", SHAPES)

@@ -171,18 +171,22 @@ def power_columns(tau, degree, origin=0.0):
     return powers
 
 
-# Sorted times over at most this many segments: one matrix product per segment slice. More
-# segments (or unsorted times): the samples are grouped into padded blocks, one batched
-# product over all of them (a Python loop would cost ~1.5 µs per segment).
-LOOP_SEGMENTS = 12
+# Sorted times falling in at most this many segments: one matrix product per segment that
+# holds samples. More (or unsorted times): the samples are grouped into padded blocks, one
+# batched product over all of them (a Python loop costs ~1.5 µs per segment). Measured over
+# 1000 times, the loop wins up to ~18 occupied segments for quintics, fewer than 28 for
+# cubics, and beyond 21 for quadratics (whose products cost least).
+LOOP_SEGMENTS = 16
+LOOP_SEGMENTS_QUADRATIC = 24
 
 
 class _Layout:
     """Where the sample times fall, to evaluate any derivative table at them.
 
     Built once per :meth:`Trajectory.sample` call and kept for the deferred jerk. Three ways:
-    one segment (a single product), sorted times over few segments (a product per segment
-    slice), both on the (d + 1, T) powers of :func:`power_columns` and giving the values
+    one segment (a single product), sorted times in few segments (a product per occupied
+    segment's slice: many short segments, such as a blend's, may hold none), both on the
+    (d + 1, T) powers of :func:`power_columns` and giving the values
     transposed, (m n, T); or samples scattered into blocks of ``width`` rows per segment (a
     segment with more samples gets several blocks): the block powers (B, width, d + 1) times
     the blocks' tables (B, d + 1, m n) in one batched product, then each sample's row is
@@ -214,10 +218,14 @@ class _Layout:
             np.cumsum(counts[:-1], out=edges[1:-1])
         self.segment = segment
         tau = clamped - breaks[segment]
-        if is_sorted and segments <= LOOP_SEGMENTS:
-            self.powers = power_columns(tau, degree)
-            self.bounds = edges.tolist()
-            return
+        if is_sorted:
+            filled = np.flatnonzero(counts)
+            if len(filled) <= (LOOP_SEGMENTS_QUADRATIC if degree <= 2 else LOOP_SEGMENTS):
+                self.powers = power_columns(tau, degree)
+                # (segment, first sample, past its last) per segment holding samples.
+                self.bounds = list(zip(filled.tolist(), edges[filled].tolist(),
+                                       edges[filled + 1].tolist()))
+                return
         starts = edges[:-1]
         occupied = np.count_nonzero(counts)
         # Blocks as wide as the fullest segment unless that wastes more than ~3 rows per
@@ -262,11 +270,9 @@ class _Layout:
         if self.bounds is None:
             return (table[0].T @ self.powers).T
         values = np.empty((table.shape[-1], self.powers.shape[1]))
-        bounds = self.bounds
-        for k in range(len(bounds) - 1):
-            low, high = bounds[k], bounds[k + 1]
-            if high > low:
-                np.matmul(table[k].T, self.powers[:, low:high], out=values[:, low:high])
+        powers = self.powers
+        for k, low, high in self.bounds:
+            np.matmul(table[k].T, powers[:, low:high], out=values[:, low:high])
         return values.T
 
 
