@@ -51,6 +51,28 @@ def test_concatenate_and_shift_keep_samples():
     assert_allclose(joined(2.5), first(2.5))
 
 
+def test_a_trajectory_pickles_without_its_caches_and_samples_the_same():
+    import pickle
+
+    rng = np.random.default_rng(5)
+    breaks = np.concatenate([[0.0], rng.uniform(0.1, 0.5, 200).cumsum()])
+    traj = Trajectory(breaks, rng.normal(0, 1, (200, 6, 6)), [f"j{i}" for i in range(6)],
+                      limits_hold_from=np.full(6, 0.05))
+    fresh = len(pickle.dumps(traj, protocol=pickle.HIGHEST_PROTOCOL))
+    times = np.sort(rng.uniform(breaks[0], breaks[-1], 500))
+    before = traj.sample(times)
+    extrema(traj, "velocity")           # the limit checks' and sampling's cached tables
+    traj.at_time(float(times[7]))
+    assert len(pickle.dumps(traj, protocol=pickle.HIGHEST_PROTOCOL)) == fresh
+    copy = pickle.loads(pickle.dumps(traj, protocol=pickle.HIGHEST_PROTOCOL))
+    after = copy.sample(times)
+    for field in ("positions", "velocities", "accelerations", "jerks"):
+        assert_array_equal(getattr(after, field), getattr(before, field))
+    assert_array_equal(copy.limits_hold_from, traj.limits_hold_from)
+    assert copy.joint_names == traj.joint_names
+    assert_array_equal(extrema(copy, "velocity")[2], extrema(traj, "velocity")[2])
+
+
 def test_exact_extrema_and_limit_check():
     traj = niku_cubic()
     lows, _, highs, t_high = extrema(traj, "velocity")

@@ -373,6 +373,14 @@ class Trajectory:
         self._cache = {}
         return self
 
+    def __getstate__(self):
+        """Pickled without the cached derivative tables: derived data, rebuilt on first use.
+        A checked and sampled plan carries several times its own size in them, which a plan
+        handed from a worker process would otherwise copy and unpickle."""
+        state = self.__dict__.copy()
+        state["_cache"] = {}
+        return state
+
     # -- cached derivative tables (built on first use) --------------------------------------
     @property
     def _derivatives(self):
