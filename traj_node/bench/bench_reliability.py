@@ -57,6 +57,8 @@ ROOT = BENCH_DIR.parent
 JOINTS = [f"j{i}" for i in range(1, 7)]
 RATE_HZ = 500.0
 V_MAX, A_MAX, J_MAX = 2.0, 5.0, 50.0
+# Parameters every node under test gets on top of the harness's (``--realtime-priority``).
+NODE_PARAMETERS = {}
 ARM_URDF = ROOT / "urdf" / "arm6.urdf"
 ARM_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
               "wrist_2_joint", "wrist_3_joint"]
@@ -211,6 +213,7 @@ class Harness:
             params.update(robot_description=ARM_URDF.read_text(encoding="utf-8"),
                           base_link="base_link", tip_link="tool0",
                           scale_infeasible_timing=True)
+        params.update(NODE_PARAMETERS)
         params.update(extra or {})
         sim = {"joint_names": self.joints, "rate": 200.0,
                "initial_positions": [float(x) for x in self.initial]}
@@ -1356,11 +1359,15 @@ def main(argv=None):
     parser.add_argument("--robot", choices=("process", "node", "none"), default="process",
                         help="joint_states source: traj_node sim in its own process, the "
                         "node's simulate parameter, or none")
+    parser.add_argument("--realtime-priority", type=int, default=0,
+                        help="the node's realtime_priority: SCHED_FIFO for its streaming "
+                        "thread, 1..99 (default 0: normal scheduling)")
     parser.add_argument("--keep", action="store_true", help="keep the recorded files")
     parser.add_argument("--node-source", default=None,
                         help="a directory holding the traj_node package to run the node from "
                         "(put first on the node's PYTHONPATH), e.g. an exported commit")
     options = parser.parse_args(argv)
+    NODE_PARAMETERS["realtime_priority"] = options.realtime_priority
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(1, 100)))
     os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
@@ -1390,7 +1397,9 @@ def main(argv=None):
             print(f"- {name}: done in {time.monotonic() - began:.0f} s", flush=True)
         print("")
         print(f"6 joints at {RATE_HZ:g} Hz, limits v {V_MAX:g}, a {A_MAX:g}, j {J_MAX:g}; "
-              f"robot: {options.robot}; seed {options.seed}"
+              f"robot: {options.robot}; seed {options.seed}; streaming "
+              + (f"SCHED_FIFO {options.realtime_priority}" if options.realtime_priority
+                 else "normal scheduling")
               + ("; --quick" if options.quick else ""))
         print("")
         report(results)
