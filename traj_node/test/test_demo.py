@@ -17,8 +17,8 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
         return real_plot(data, path, **kwargs)
 
     monkeypatch.setattr(plot, "plot_trajectory", keep)
-    out = tmp_path / "demo.png"
-    assert demo.main(["--out", str(out)]) == 0
+    out, bag = tmp_path / "demo.png", tmp_path / "demo_bag"
+    assert demo.main(["--out", str(out), "--bag", str(bag)]) == 0
     printed = capsys.readouterr().out
     assert printed.count(" accepted (") == 4, printed  # multi, timed, multi, retarget
     # Through ~/follow_joint_trajectory: every goal reaches its goal tolerance, but the one
@@ -47,3 +47,37 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
     assert (np.abs(np.diff(a, axis=0)) <= jmax * steps * (1 + 1e-6)).all()
     assert np.abs(v).max() > 0.5 * vmax.min()  # it really moved
     assert np.allclose(v[-1], 0.0, atol=1e-9) and np.allclose(a[-1], 0.0, atol=1e-9)
+
+    # The bag round trip: every setpoint the demo plotted within the bag's span (the bag's
+    # recorder may discover the stream a little later, but before the first goal) is in the
+    # bag with identical values, the Trajectory read back passes through every recorded
+    # setpoint, and the bag holds the four goals' statuses and the simulated robot's
+    # joint_states.
+    from traj_node.tools import record
+
+    contents = record.read_bag(bag)
+    times, positions, velocities, accelerations, names = record.setpoint_samples(contents)
+    assert names == ["j1", "j2", "j3"]
+    # Setpoints are stamped on the period grid: a stamp's period index names it.
+    start = captured["start_stamp"]
+    row_of = {round((t - start) * demo.RATE_HZ): k for k, t in enumerate(times)}
+    plotted = [round(t * demo.RATE_HZ) for t in captured["t"]]
+    first, last = min(row_of), max(row_of)
+    inside = [k for k, period in enumerate(plotted) if first <= period <= last]
+    assert plotted[inside[0]] <= round(captured["waypoint_times"][0] * demo.RATE_HZ)
+    assert len(inside) > 0.9 * len(plotted)
+    rows = [row_of.get(plotted[k]) for k in inside]
+    assert None not in rows, f"{rows.count(None)} plotted setpoints are missing from the bag"
+    assert np.array_equal(positions[rows], p[inside])
+    assert np.array_equal(velocities[rows], v[inside])
+    assert np.array_equal(accelerations[rows], a[inside])
+    trajectory, t0 = record.setpoint_trajectory(contents)
+    sampled = trajectory.sample(times - t0)
+    assert np.allclose(sampled.positions, positions, rtol=0, atol=1e-9)
+    assert np.allclose(sampled.velocities, velocities, rtol=0, atol=1e-9)
+    assert np.allclose(sampled.accelerations, accelerations, rtol=0, atol=1e-9)
+    states = [s["state"] for s in record.statuses(contents)]
+    assert states.count("accepted") == 4, states
+    measured = [topic for topic in contents if topic.endswith("/joint_states")]
+    assert len(measured) == 1 and len(contents[measured[0]]) > 100
+    assert demo.main(["--out", str(out), "--bag", str(bag)]) == 2  # never written over

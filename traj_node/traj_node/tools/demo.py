@@ -9,6 +9,11 @@ goal tolerance checked on the simulated robot's joint_states: a multi-point join
 timed goal, the multi-point goal again preempted half way by a retarget. Then it plots the
 streamed setpoints (position, velocity, acceleration and the finite-difference jerk; goal times
 dotted) and prints where the PNG is. Bounded: < 30 s.
+
+``--bag DIR`` also records the run as ``traj-record`` does (:mod:`.record`): a rosbag2 mcap bag
+of the setpoints, plans, statuses and joint_states, which ``traj-plan plot DIR`` draws and
+:func:`.record.setpoint_trajectory` reads back. The setpoint publisher then keeps 1000
+messages, so that the bag misses none on a busy machine.
 """
 
 import argparse
@@ -47,7 +52,7 @@ GOAL_TOLERANCE = 0.01
 class Demo:
     """The in-process ROS world of the demo; :meth:`run` sends the goals and records."""
 
-    def __init__(self, examples):
+    def __init__(self, examples, bag=None):
         import rclpy
         from rclpy.context import Context
         from rclpy.parameter import Parameter
@@ -63,6 +68,8 @@ class Demo:
         values = {"joint_names": ["j1", "j2", "j3"], "control_rate": RATE_HZ,
                   "setpoint_type": "joint_trajectory", "initial_positions": [0.0, 0.0, 0.0],
                   **LIMITS}
+        if bag is not None:
+            values[f"qos_overrides.{namespace}/traj_node/setpoint.publisher.depth"] = 1000
         self.node = TrajNode(context=self.context, namespace=namespace, parameter_overrides=[
             Parameter(k, value=v) for k, v in values.items()])
         self.sim = SimulatedRobot.for_node(self.node)
@@ -70,10 +77,19 @@ class Demo:
                                           namespace=namespace)
         self.samples, self.statuses, self.lock = [], [], threading.Lock()
         self._subscribe()
+        self.bag_node = self.bag_writer = None
+        if bag is not None:
+            from .record import make_recorder
+
+            self.bag_node, self.bag_writer = make_recorder(
+                bag, namespace + "/traj_node",
+                self.node.resolve_topic_name(self.node.config.joint_states_topic),
+                setpoint_type="joint_trajectory", context=self.context)
         # The executor traj_node itself spins (multi-threaded, see traj_node.ros.node).
         self.executor = make_executor(context=self.context)
-        for node in (self.node, self.sim, self.recorder):
-            self.executor.add_node(node)
+        for node in (self.node, self.sim, self.recorder, self.bag_node):
+            if node is not None:
+                self.executor.add_node(node)
         self.done = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
@@ -161,6 +177,9 @@ class Demo:
     def run(self):
         """Send the three goals; returns the goal send times (ROS time, s)."""
         self.wait(lambda: self.client.server_is_ready() and self.samples, 5.0, "the node")
+        if self.bag_writer is not None:  # every goal's motion in the bag
+            setpoints = self.node.resolve_topic_name("~/setpoint")
+            self.wait(lambda: self.bag_writer.counts[setpoints] > 0, 5.0, "the bag recorder")
         marks = []
         for name, retarget_after in (("joint_goal_multi", None), ("joint_goal_timed", None),
                                      ("joint_goal_multi", 0.8)):
@@ -193,8 +212,11 @@ class Demo:
         self.done.set()
         self.thread.join(5.0)
         self.executor.shutdown()  # after the spinning ended: running callbacks finish first
-        for node in (self.node, self.sim, self.recorder):
-            node.destroy_node()
+        if self.bag_writer is not None:
+            self.bag_writer.close()
+        for node in (self.node, self.sim, self.recorder, self.bag_node):
+            if node is not None:
+                node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
 
     def recording(self, marks):
@@ -208,17 +230,23 @@ class Demo:
         jerks = np.vstack([np.diff(a, axis=0) / steps, np.zeros((1, a.shape[1]))])
         return {"t": times, "joint_names": ["j1", "j2", "j3"], "positions": p,
                 "velocities": v, "accelerations": a, "jerks": jerks,
-                "waypoint_times": [m - t0 for m in marks], "method": "traj_node stream"}
+                "waypoint_times": [m - t0 for m in marks], "method": "traj_node stream",
+                "start_stamp": float(t0)}
 
 
 def main(args=None):
     parser = argparse.ArgumentParser(prog="traj-demo", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/demo.png", help="PNG to write")
     parser.add_argument("--examples", default=str(EXAMPLES), help="msg_examples folder")
+    parser.add_argument("--bag", default=None,
+                        help="also record the run into this new rosbag2 (mcap) directory")
     options = parser.parse_args(args)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     started = time.monotonic()
-    demo = Demo(options.examples)
+    if options.bag is not None and Path(options.bag).exists():
+        print(f"traj-demo: {options.bag} exists: a bag is never written over", file=sys.stderr)
+        return 2
+    demo = Demo(options.examples, bag=options.bag)
     try:
         marks = demo.run()
         data = demo.recording(marks)
@@ -237,6 +265,9 @@ def main(args=None):
                           f"setpoints at {RATE_HZ:g} Hz)")
     print(f"traj-demo: {len(data['t'])} setpoints, {overruns} overruns, "
           f"{time.monotonic() - started:.1f} s; plot written to {out.resolve()}")
+    if options.bag is not None:
+        print(f"traj-demo: bag written to {Path(options.bag).resolve()} "
+              f"(traj-plan plot {options.bag})")
     return 0
 
 
