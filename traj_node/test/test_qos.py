@@ -68,3 +68,21 @@ def test_qos_overrides_change_an_endpoint(ros):
     assert endpoint_qos(ros, "joint_states", publishers=False).reliability == \
         ReliabilityPolicy.RELIABLE
     ros.spin_until(lambda: len(ros.setpoints) > 10, what="setpoints")
+
+
+def test_one_nodes_override_leaves_the_defaults_of_the_next_node_in_the_process(ros):
+    # rclpy applies an override by setting it on the profile it was given: each endpoint
+    # must get a profile of its own, or the next node would inherit the override.
+    from rclpy.parameter import Parameter
+
+    from conftest import LIMITS
+    from traj_node.ros.node import TrajNode
+
+    depth = "qos_overrides.{}/traj_node/setpoint.publisher.depth"
+    ros.start_node(**{depth.format(ros.namespace): 1000})
+    other = ros.namespace + "_other"
+    values = {"joint_names": JOINTS, "initial_positions": [0.0, 0.0, 0.0], **LIMITS}
+    second = ros.add(TrajNode(context=ros.context, namespace=other, parameter_overrides=[
+        Parameter(k, value=v) for k, v in values.items()]))
+    assert ros.node.get_parameter(depth.format(ros.namespace)).value == 1000
+    assert second.get_parameter(depth.format(other)).value == 5

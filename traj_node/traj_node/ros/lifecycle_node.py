@@ -51,7 +51,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         self._latched = None  # the latest robot_description received before configure
         self._description_sub = self.create_subscription(
             String, "robot_description", self._on_latched_description,
-            qos.ROBOT_DESCRIPTION_QOS)
+            qos.fresh(qos.ROBOT_DESCRIPTION_QOS))
         self._own_entities = self._entities()
         self._own_parameters = set(self._parameters)
 

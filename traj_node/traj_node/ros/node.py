@@ -194,12 +194,13 @@ class TrajNode(Node):
         self.writer = SetpointWriter(self.config.setpoint_type, self.config.joint_names)
         overrides = qos.overrides()
         self.setpoint_pub = self.create_publisher(self.writer.message_type, "~/setpoint",
-                                                  qos.SETPOINT_QOS,
+                                                  qos.fresh(qos.SETPOINT_QOS),
                                                   qos_overriding_options=overrides)
         self.trajectory_pub = self.create_publisher(JointTrajectory, "~/joint_trajectory",
-                                                    qos.PLAN_QOS,
+                                                    qos.fresh(qos.PLAN_QOS),
                                                     qos_overriding_options=overrides)
-        self.status_pub = self.create_publisher(DiagnosticStatus, "~/status", STATUS_QOS,
+        self.status_pub = self.create_publisher(DiagnosticStatus, "~/status",
+                                                qos.fresh(STATUS_QOS),
                                                 qos_overriding_options=overrides)
         # Goals, servo targets and joint_states come in on the intake node (_start_intake);
         # stop and pause (control_group) never wait for a plan.
@@ -428,14 +429,14 @@ class TrajNode(Node):
                             parameter_overrides=qos.override_parameters(self))
         overrides = qos.overrides()
         self._intake.create_subscription(JointState, self.config.joint_states_topic,
-                                         self._on_joint_states, qos.JOINT_STATES_QOS,
+                                         self._on_joint_states, qos.fresh(qos.JOINT_STATES_QOS),
                                          qos_overriding_options=overrides)
         self._intake.create_subscription(
             JointTrajectory, self.resolve_topic_name("~/joint_goal"), self._on_joint_goal,
-            GOAL_QOS, raw=True, qos_overriding_options=overrides)
+            qos.fresh(GOAL_QOS), raw=True, qos_overriding_options=overrides)
         self._intake.create_subscription(
             PoseArray, self.resolve_topic_name("~/cartesian_goal"), self._on_cartesian_goal,
-            GOAL_QOS, raw=True, qos_overriding_options=overrides)
+            qos.fresh(GOAL_QOS), raw=True, qos_overriding_options=overrides)
         self.servo.attach(self._intake, overrides, topic=self.resolve_topic_name(SERVO_TOPIC),
                           logger=self.get_logger())
         self._intake_executor = events_executor(self.context)

@@ -34,6 +34,8 @@ QoSOverridingOptions define: e.g.
 ``qos_overrides: {/traj_node/setpoint: {publisher: {reliability: best_effort}}}``.
 """
 
+import copy
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions, QoSPolicyKind
 
@@ -50,6 +52,13 @@ GOAL_QOS = QoSProfile(depth=GOAL_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST,
                       reliability=RELIABLE)
 JOINT_STATES_QOS = QoSProfile(depth=10, reliability=BEST_EFFORT)
 ROBOT_DESCRIPTION_QOS = QoSProfile(depth=1, reliability=RELIABLE, durability=TRANSIENT_LOCAL)
+
+
+def fresh(profile):
+    """A copy of ``profile`` to create an endpoint with: rclpy applies the ``qos_overrides``
+    by setting them on the profile it is given, which on a shared default would carry one
+    node's override to every endpoint created after it in the process."""
+    return copy.copy(profile)
 
 
 def overrides():

@@ -39,7 +39,7 @@ class RobotDescriptionTopic:
         self._pending = None
         self._lock = threading.Lock()
         self.subscription = node.create_subscription(
-            String, topic, self._on_description, qos.ROBOT_DESCRIPTION_QOS,
+            String, topic, self._on_description, qos.fresh(qos.ROBOT_DESCRIPTION_QOS),
             callback_group=callback_group, qos_overriding_options=qos.overrides())
         self.timer = node.create_timer(POLL_S, self._apply_pending,
                                        callback_group=callback_group,
