@@ -315,7 +315,8 @@ def test_goals_are_taken_on_the_intake_node_under_the_nodes_remapped_topic_names
     values = {"joint_names": JOINTS, "initial_positions": [0.0, 0.0, 0.0], **LIMITS}
     node = ros.add(TrajNode(
         context=ros.context, namespace=ros.namespace,
-        cli_args=["--ros-args", "-r", "~/joint_goal:=goals_elsewhere"],
+        cli_args=["--ros-args", "-r", "~/joint_goal:=goals_elsewhere",
+                  "-r", "joint_states:=measured"],
         parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
     ros.node = node
     ros.record(node.writer.message_type, wait_goals=False)
@@ -328,6 +329,10 @@ def test_goals_are_taken_on_the_intake_node_under_the_nodes_remapped_topic_names
     assert ros.goal_pub.get_subscription_count() == 0  # traj_node/joint_goal: remapped away
     servo = ros.client.get_subscriptions_info_by_topic(f"{ros.namespace}/traj_node/servo_goal")
     assert [info.node_name for info in servo] == ["traj_node_intake"]
+    ros.spin_until(lambda: ros.client.get_subscriptions_info_by_topic(f"{ros.namespace}/measured"),
+                   what="the remapped joint_states")
+    measured = ros.client.get_subscriptions_info_by_topic(f"{ros.namespace}/measured")
+    assert [info.node_name for info in measured] == ["traj_node_intake"]
     before = len(ros.statuses)
     publisher.publish(joint_goal(JOINTS, [[0.2, 0.0, -0.1]]))
     accepted = ros.next_status(before)

@@ -428,9 +428,10 @@ class TrajNode(Node):
                             namespace=self.get_namespace(), start_parameter_services=False,
                             parameter_overrides=qos.override_parameters(self))
         overrides = qos.overrides()
-        self._intake.create_subscription(JointState, self.config.joint_states_topic,
-                                         self._on_joint_states, qos.fresh(qos.JOINT_STATES_QOS),
-                                         qos_overriding_options=overrides)
+        self._intake.create_subscription(
+            JointState, self.resolve_topic_name(self.config.joint_states_topic),
+            self._on_joint_states, qos.fresh(qos.JOINT_STATES_QOS),
+            qos_overriding_options=overrides)
         self._intake.create_subscription(
             JointTrajectory, self.resolve_topic_name("~/joint_goal"), self._on_joint_goal,
             qos.fresh(GOAL_QOS), raw=True, qos_overriding_options=overrides)
