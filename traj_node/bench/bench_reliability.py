@@ -357,6 +357,15 @@ class Harness:
         last = self.last_setpoint()
         return last is not None and float(np.abs(last["velocity"]).max()) == 0.0
 
+    def wait_first_statuses(self, base_id, sent, timeout=SETTLE_TIMEOUT_S):
+        """Wait until each of the ``sent`` ids above ``base_id`` has a status; returns whether
+        they all got one within ``timeout``."""
+        def taken():
+            return len({s["id"] for s in self.statuses()
+                        if s["id"].isdigit() and int(s["id"]) > base_id}) >= sent
+
+        return wait_for(taken, timeout, poll=0.05)
+
     def settle(self, base_id, sent, timeout=SETTLE_TIMEOUT_S, stop_after=True):
         """Wait until the node has handled every goal it got (each id above ``base_id`` has a
         final status and either all ``sent`` ids are seen or nothing new came for
@@ -770,23 +779,26 @@ def run_fuzz(workdir, goals=10000, rate=100.0, seed=1, robot="process"):
     rng = np.random.default_rng(seed)
     with Harness(workdir, robot=robot) as h:
         s = Scenario("fuzz", h)
-        cache, kinds = {}, {}
+        cache, kinds, kind_of = {}, {}, {}
         t0 = s.begin()
         start = time.monotonic()
         for k in range(goals):
             kind, msg = fuzz_goal(rng, h.joints, cache=cache)
             kinds[kind] = kinds.get(kind, 0) + 1
+            kind_of[str(s.base_id + k + 1)] = kind  # the node numbers goals as they arrive
             sleep_until(start + k / rate)
             h.driver.publish_goal(msg)
             s.sent += 1
         s.end_window(t0)
-        # A 1e5-rad goal is valid without position limits and runs for hours: end the motion.
+        # Every goal is taken before the stop (one still in the intake at a stop ends stopped,
+        # its message never read); then the stop ends whatever motion the last goals started.
+        s.extra["all_taken"] = h.wait_first_statuses(s.base_id, s.sent)
         h.driver.stop()
         s.extra["settled"] = h.settle(s.base_id, s.sent)
         s.account()
         accepted = sum(st["state"] == "accepted" for st in h.statuses())
         s.notes.append(f"{accepted} accepted of {s.sent} ({len(kinds)} kinds)")
-        s.extra.update(kinds=kinds, node_alive=h.node.poll() is None)
+        s.extra.update(kinds=kinds, kind_of=kind_of, node_alive=h.node.poll() is None)
         return s
 
 

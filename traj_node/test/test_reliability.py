@@ -123,11 +123,32 @@ def test_fuzz_every_goal_has_one_first_and_one_final_status(fuzz):
     assert_one_first_one_final(fuzz)
 
 
-def test_fuzz_mostly_rejected_and_the_node_still_up(fuzz):
-    """The malformed goals are refused with a reason, and the node outlives them."""
-    statuses = fuzz.harness.statuses()
-    rejected = [s for s in statuses if s["state"] == "rejected"]
-    assert len(rejected) >= 0.5 * fuzz.goals["seen"], (len(rejected), fuzz.goals)
-    assert all(s["reason"] for s in rejected)
+# Kinds whose defect the message conversion finds (before a goal can be superseded): each
+# such goal is rejected, whatever came after it. The others (unknown joints, stamps, limits)
+# are checked against the node's joints and limits when planned, and may be superseded first.
+REJECTED_AT_INTAKE = {
+    "nan_position", "inf_position", "nan_velocity", "inf_acceleration", "short_positions",
+    "long_positions", "short_velocities", "duplicate_joint", "empty_names", "empty_points",
+    "empty_positions", "non_increasing_times", "zero_then_timed", "negative_time",
+    "nanosec_overflow", "stamp_nanosec_overflow", "too_many_points",
+}
+VALID = {"valid_untimed", "valid_subset", "many_points_valid"}
+
+
+def test_fuzz_malformed_goals_rejected_with_a_reason_and_the_node_still_up(fuzz):
+    """Every goal whose message is malformed is rejected, with a reason; no valid goal is."""
+    first = {}
+    for status in fuzz.harness.statuses():
+        first.setdefault(status["id"], status)
+    kind_of = fuzz.extra["kind_of"]
+    malformed = {g: k for g, k in kind_of.items() if k in REJECTED_AT_INTAKE}
+    assert len(malformed) > 0.6 * len(kind_of), fuzz.extra["kinds"]
+    wrong = [(g, k, first.get(g)) for g, k in malformed.items()
+             if first.get(g, {}).get("state") != "rejected" or not first[g]["reason"]]
+    assert wrong == [], wrong[:5]
+    refused_valid = [(g, k, first.get(g)) for g, k in kind_of.items()
+                     if k in VALID and first.get(g, {}).get("state") == "rejected"]
+    assert refused_valid == [], refused_valid[:5]
+    assert fuzz.extra["all_taken"]
     assert fuzz.extra["node_alive"]
     assert "Traceback" not in fuzz.harness.node_log.read_text(errors="replace")
