@@ -1,4 +1,5 @@
-"""Cartesian planning speed and fidelity on examples/cartesian_*.yaml.
+"""
+Cartesian planning speed and fidelity on examples/cartesian_*.yaml.
 
 Per example: planning time (best of R), IK samples, time per sample, peak tip speed by FK
 (m/s, against the linear speed limit), the path deviation. Then the raw per-sample cost of
@@ -11,11 +12,10 @@ import os
 import time
 
 import numpy as np
-import yaml
-
 from traj_node.cartesian.ik import solve_dls
 from traj_node.core.errors import InvalidInputError
 from traj_node.tools.cartesian_cli import plan_request
+import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -37,35 +37,35 @@ def peak_tip_speed(chain, result, dt=1e-3):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--quick", action="store_true")
+    parser.add_argument('--quick', action='store_true')
     args = parser.parse_args()
     repeats = 1 if args.quick else 3
-    print("| example | plan time (s) | samples | ms/sample | duration (s) | peak tip speed "
-          "(m/s) / limit | max deviation (m) |")
-    print("|---|---|---|---|---|---|---|")
+    print('| example | plan time (s) | samples | ms/sample | duration (s) | peak tip speed '
+          '(m/s) / limit | max deviation (m) |')
+    print('|---|---|---|---|---|---|---|')
     chain = None
-    for path in sorted(glob.glob(os.path.join(ROOT, "examples", "cartesian_*.yaml"))):
-        with open(path, encoding="utf-8") as stream:
+    for path in sorted(glob.glob(os.path.join(ROOT, 'examples', 'cartesian_*.yaml'))):
+        with open(path, encoding='utf-8') as stream:
             data = yaml.safe_load(stream)
         directory = os.path.dirname(path)
         try:
             seconds, (chain, result) = best_of(lambda: plan_request(data, directory), repeats)
         except InvalidInputError as error:   # e.g. a time law this version does not know
-            print(f"| {os.path.basename(path)} | n/a: {error} | | | | | |")
+            print(f'| {os.path.basename(path)} | n/a: {error} | | | | | |')
             continue
         samples = len(result.t)
-        print(f"| {os.path.basename(path)} | {seconds:.3f} | {samples} | "
-              f"{1e3 * seconds / samples:.3f} | {result.trajectory.duration:.3f} | "
-              f"{peak_tip_speed(chain, result):.4f} / "
+        print(f'| {os.path.basename(path)} | {seconds:.3f} | {samples} | '
+              f'{1e3 * seconds / samples:.3f} | {result.trajectory.duration:.3f} | '
+              f'{peak_tip_speed(chain, result):.4f} / '
               f"{data['limits']['max_linear_velocity']} | "
-              f"{result.max_position_deviation:.2e} |")
+              f'{result.max_position_deviation:.2e} |')
     # Raw kernels on the 6-DoF arm along a seeded random walk in joint space.
     rng = np.random.default_rng(0)
     q0 = np.array([0.0, -1.2, 1.5, -1.87, -1.5708, 0.0])
     walk = q0 + np.cumsum(rng.normal(scale=2e-3, size=(500, 6)), axis=0)
     fk = best_of(lambda: [chain.forward(q) for q in walk], repeats)[0] / len(walk)
     jac = best_of(lambda: [chain.jacobian(q) for q in walk], repeats)[0] / len(walk)
-    kernel = getattr(chain, "kernel", None)   # the scalar kernel (absent before it existed)
+    kernel = getattr(chain, 'kernel', None)   # the scalar kernel (absent before it existed)
     scalar = (best_of(lambda: [kernel.forward_jacobian(q.tolist()) for q in walk],
                       repeats)[0] / len(walk)) if kernel is not None else np.nan
     targets = [chain.forward(q) for q in walk]
@@ -79,10 +79,10 @@ def main():
 
     ik, iterations = best_of(track, repeats)
     print()
-    print(f"batched-path FK {1e6 * fk:.1f} us, Jacobian {1e6 * jac:.1f} us, scalar kernel "
-          f"FK + Jacobian {1e6 * scalar:.1f} us, warm-started DLS "
-          f"{1e6 * ik / len(walk):.1f} us/sample ({iterations / len(walk):.2f} iterations)")
+    print(f'batched-path FK {1e6 * fk:.1f} us, Jacobian {1e6 * jac:.1f} us, scalar kernel '
+          f'FK + Jacobian {1e6 * scalar:.1f} us, warm-started DLS '
+          f'{1e6 * ik / len(walk):.1f} us/sample ({iterations / len(walk):.2f} iterations)')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

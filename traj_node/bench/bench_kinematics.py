@@ -1,4 +1,5 @@
-"""Forward kinematics and Jacobian per call: the numpy chain against pinocchio.
+"""
+Forward kinematics and Jacobian per call: the numpy chain against pinocchio.
 
 The numpy chain (:class:`traj_node.cartesian.chain.KinematicChain`) against pinocchio (the
 ``pin`` wheel, when installed: ``pip install pin``) on the 6-DoF arm of ``urdf/arm6.urdf``,
@@ -18,11 +19,10 @@ import os
 import time
 
 import numpy as np
-
 from traj_node.cartesian.chain import KinematicChain
 
-URDF = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf",
-                    "arm6.urdf")
+URDF = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'urdf',
+                    'arm6.urdf')
 
 
 def per_call_us(function, configurations, repeats=3):
@@ -58,37 +58,37 @@ def pinocchio_peer(tip):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calls", type=int, default=2000, help="configurations per figure")
+    parser.add_argument('--calls', type=int, default=2000, help='configurations per figure')
     args = parser.parse_args(argv)
-    chain = KinematicChain.from_urdf(URDF, "base_link", "tool0")
+    chain = KinematicChain.from_urdf(URDF, 'base_link', 'tool0')
     rng = np.random.default_rng(0)
     configurations = rng.uniform(-np.pi, np.pi, (args.calls, chain.n_joints))
-    rows = [("numpy chain", per_call_us(chain.forward, configurations),
+    rows = [('numpy chain', per_call_us(chain.forward, configurations),
              per_call_us(chain.jacobian, configurations))]
     batched = [per_call_us(chain.forward, [configurations]) / len(configurations),
                per_call_us(chain.jacobian, [configurations]) / len(configurations)]
-    peer = pinocchio_peer("tool0")
+    peer = pinocchio_peer('tool0')
     if peer is None:
-        print("pinocchio is not installed (pip install pin): numpy chain alone")
+        print('pinocchio is not installed (pip install pin): numpy chain alone')
     else:
         forward, jacobian, version = peer
         worst_pose = max(np.abs(forward(q) - chain.forward(q)).max() for q in configurations)
         worst_jacobian = max(np.abs(jacobian(q) - chain.jacobian(q)).max()
                              for q in configurations)
-        print(f"pinocchio {version}: largest difference to the numpy chain over "
-              f"{len(configurations)} configurations: tip transform {worst_pose:.2e}, "
-              f"Jacobian {worst_jacobian:.2e}")
-        rows.append((f"pinocchio {version}", per_call_us(forward, configurations),
+        print(f'pinocchio {version}: largest difference to the numpy chain over '
+              f'{len(configurations)} configurations: tip transform {worst_pose:.2e}, '
+              f'Jacobian {worst_jacobian:.2e}')
+        rows.append((f'pinocchio {version}', per_call_us(forward, configurations),
                      per_call_us(jacobian, configurations)))
-    print(f"\n6-DoF arm6, {len(configurations)} configurations, µs per configuration:\n")
-    print("| back end | FK per call | Jacobian per call | FK / numpy | Jacobian / numpy |")
-    print("|---|---:|---:|---:|---:|")
+    print(f'\n6-DoF arm6, {len(configurations)} configurations, µs per configuration:\n')
+    print('| back end | FK per call | Jacobian per call | FK / numpy | Jacobian / numpy |')
+    print('|---|---:|---:|---:|---:|')
     for name, fk, jac in rows:
-        print(f"| {name} | {fk:.2f} | {jac:.2f} | {fk / rows[0][1]:.3f} | "
-              f"{jac / rows[0][2]:.3f} |")
-    print(f"| numpy chain, batched ({len(configurations)} at once) | {batched[0]:.2f} | "
-          f"{batched[1]:.2f} | {batched[0] / rows[0][1]:.3f} | {batched[1] / rows[0][2]:.3f} |")
+        print(f'| {name} | {fk:.2f} | {jac:.2f} | {fk / rows[0][1]:.3f} | '
+              f'{jac / rows[0][2]:.3f} |')
+    print(f'| numpy chain, batched ({len(configurations)} at once) | {batched[0]:.2f} | '
+          f'{batched[1]:.2f} | {batched[0] / rows[0][1]:.3f} | {batched[1] / rows[0][2]:.3f} |')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -1,4 +1,5 @@
-"""Benchmark: OnlineGenerator per-cycle cost (step), retarget and stop against raw ruckig.
+"""
+Benchmark: OnlineGenerator per-cycle cost (step), retarget and stop against raw ruckig.
 
 Each retarget and stop is followed at once by raw ``Ruckig.calculate`` on the very input the
 generator just gave ruckig (the peer: what the call costs at least), so ours and the peer are
@@ -14,12 +15,11 @@ import time
 
 import numpy as np
 import ruckig
-
 from traj_node.core.online import OnlineGenerator
 from traj_node.core.request import Limits
 
 N_JOINTS = 7
-NAMES = [f"j{i}" for i in range(N_JOINTS)]
+NAMES = [f'j{i}' for i in range(N_JOINTS)]
 PERIOD_S = 0.001
 SERVO_PERIOD_S = 0.002
 TARGET_US = 100.0
@@ -39,8 +39,10 @@ def raw_calculate(problem, output):
 
 
 def streaming(rng, cycles):
-    """Step every period, retarget every 400, stop every 2000: (step, retarget, raw for the
-    retargets, stop, raw for the stops) in µs."""
+    """
+    Step every period, retarget every 400, stop every 2000: (step, retarget, raw for the
+    retargets, stop, raw for the stops) in µs.
+    """
     generator = OnlineGenerator(NAMES, limits(rng), PERIOD_S, np.zeros(N_JOINTS))
     output = ruckig.Trajectory(N_JOINTS)
     step_us, retarget_us, retarget_raw, stop_us, stop_raw = [], [], [], [], []
@@ -65,8 +67,10 @@ def streaming(rng, cycles):
 
 
 def servo(rng, cycles):
-    """A retarget and a step every 2 ms period, the target moving smoothly (a teleoperated
-    tool): (retarget + step, raw calculate) in µs per period."""
+    """
+    A retarget and a step every 2 ms period, the target moving smoothly (a teleoperated
+    tool): (retarget + step, raw calculate) in µs per period.
+    """
     generator = OnlineGenerator(NAMES, limits(rng), SERVO_PERIOD_S, np.zeros(N_JOINTS))
     output = ruckig.Trajectory(N_JOINTS)
     phase = rng.uniform(0, 2 * np.pi, N_JOINTS)
@@ -82,39 +86,39 @@ def servo(rng, cycles):
 
 
 def verdict(value, target):
-    return "met" if value <= target else "NOT met"
+    return 'met' if value <= target else 'NOT met'
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer cycles")
+    parser.add_argument('--quick', action='store_true', help='fewer cycles')
     args = parser.parse_args()
     rng = np.random.default_rng(5)
     cycles = 10_000 if args.quick else 40_000
     step_us, retarget_us, retarget_raw, stop_us, stop_raw = streaming(rng, cycles)
     servo_us, servo_raw = servo(rng, cycles // 8)
-    print(f"{N_JOINTS} joints, period {PERIOD_S * 1e3:g} ms, {len(step_us)} steps, "
-          f"{len(retarget_us)} retargets, {len(stop_us)} stops (medians; raw = Ruckig.calculate "
-          "on the same input, right after)\n")
-    print("| call | ours µs | raw calculate µs | ratio | target | |")
-    print("|---|---|---|---|---|---|")
-    for label, ours, raw in (("retarget()", retarget_us, retarget_raw),
-                             ("stop()", stop_us, stop_raw),
-                             (f"servo: retarget() + step() every {SERVO_PERIOD_S * 1e3:g} ms",
+    print(f'{N_JOINTS} joints, period {PERIOD_S * 1e3:g} ms, {len(step_us)} steps, '
+          f'{len(retarget_us)} retargets, {len(stop_us)} stops (medians; raw = Ruckig.calculate '
+          'on the same input, right after)\n')
+    print('| call | ours µs | raw calculate µs | ratio | target | |')
+    print('|---|---|---|---|---|---|')
+    for label, ours, raw in (('retarget()', retarget_us, retarget_raw),
+                             ('stop()', stop_us, stop_raw),
+                             (f'servo: retarget() + step() every {SERVO_PERIOD_S * 1e3:g} ms',
                               servo_us, servo_raw)):
         median = float(np.median(ours))
-        print(f"| {label} | {median:.1f} | {np.median(raw):.1f} | "
-              f"{np.median(ours / raw):.1f} | <= {TARGET_US:g} µs | "
-              f"{verdict(median, TARGET_US)} |")
-    print(f"\n  step()    : mean {step_us.mean():.1f} µs, "
-          f"p99 {np.percentile(step_us, 99):.1f} µs, max {step_us.max():.1f} µs")
+        print(f'| {label} | {median:.1f} | {np.median(raw):.1f} | '
+              f'{np.median(ours / raw):.1f} | <= {TARGET_US:g} µs | '
+              f'{verdict(median, TARGET_US)} |')
+    print(f'\n  step()    : mean {step_us.mean():.1f} µs, '
+          f'p99 {np.percentile(step_us, 99):.1f} µs, max {step_us.max():.1f} µs')
     budget = PERIOD_S * 1e6
     fits = np.percentile(step_us, 99) < 0.1 * budget
-    print(f"  1 kHz: step p99 is {np.percentile(step_us, 99) / budget:.1%} of the period -> "
+    print(f'  1 kHz: step p99 is {np.percentile(step_us, 99) / budget:.1%} of the period -> '
           f"{'fits' if fits else 'does NOT fit'}; servo at 500 Hz: retarget + step p99 "
-          f"{np.percentile(servo_us, 99):.0f} µs = "
-          f"{np.percentile(servo_us, 99) / (SERVO_PERIOD_S * 1e6):.1%} of the period")
+          f'{np.percentile(servo_us, 99):.0f} µs = '
+          f'{np.percentile(servo_us, 99) / (SERVO_PERIOD_S * 1e6):.1%} of the period')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -1,4 +1,5 @@
-"""Benchmark: our planners against their peers (a script, not a test; no assertions).
+"""
+Benchmark: our planners against their peers (a script, not a test; no assertions).
 
 Run: ``python bench/bench_planners.py [--quick] [--repeats R] [--targets-only]``. Prints
 markdown tables:
@@ -70,10 +71,10 @@ def method_module(name):
 
 
 def table(header, rows):
-    print("| " + " | ".join(header) + " |")
-    print("|" + "|".join("---:" for _ in header) + "|")
+    print('| ' + ' | '.join(header) + ' |')
+    print('|' + '|'.join('---:' for _ in header) + '|')
     for row in rows:
-        print("| " + " | ".join(row) + " |")
+        print('| ' + ' | '.join(row) + ' |')
     print()
 
 
@@ -83,7 +84,8 @@ TARGET_TIMES = 1000
 
 
 def paired_times(ours, peer, repeats, best=False):
-    """Median seconds per call of ``ours()`` and ``peer()``, timed in alternating batches.
+    """
+    Median seconds per call of ``ours()`` and ``peer()``, timed in alternating batches.
 
     Each repeat times a batch of calls of one, then of the other (a batch lasts ~2 ms, so
     that the clock's resolution and one-off stalls do not count), so a change of machine
@@ -109,7 +111,8 @@ def paired_times(ours, peer, repeats, best=False):
 
 
 def jtraj_peer():
-    """``(function, label)``: roboticstoolbox's jtraj, or the same quintic in numpy.
+    """
+    ``(function, label)``: roboticstoolbox's jtraj, or the same quintic in numpy.
 
     The numpy stand-in is jtraj's formula line for line (normalised time, three products
     with the power matrix), for machines where roboticstoolbox-python does not install.
@@ -121,7 +124,7 @@ def jtraj_peer():
             result = jtraj(q0, qf, t)
             return result.q, result.qd, result.qdd
 
-        return peer, "roboticstoolbox jtraj"
+        return peer, 'roboticstoolbox jtraj'
     except Exception:  # not installed, or its import fails: use the formula
         pass
 
@@ -141,32 +144,33 @@ def jtraj_peer():
         qdd = tt @ np.array([zero, zero, 20 * a, 12 * b, 6 * c, zero]) / tscal**2
         return q, qd, qdd
 
-    return peer, "jtraj formula in numpy (roboticstoolbox-python not installed)"
+    return peer, 'jtraj formula in numpy (roboticstoolbox-python not installed)'
 
 
 def toppra_peer(positions, vmax, amax):
-    """Raw toppra on the same path as the ``topp`` method: a natural cubic spline through
+    """
+    Raw toppra on the same path as the ``topp`` method: a natural cubic spline through
     ``positions`` (N, n) on its path parameter, velocity and acceleration bounds, 100 grid
-    points plus the waypoints, constant-acceleration parametrisation."""
+    points plus the waypoints, constant-acceleration parametrisation.
+    """
     import toppra
     import toppra.algorithm
     import toppra.constraint
-
     from traj_node.core.topp import path_parameter
 
     s = path_parameter(positions)
-    path = toppra.SplineInterpolator(s, positions, bc_type="natural")
+    path = toppra.SplineInterpolator(s, positions, bc_type='natural')
     constraints = [
         toppra.constraint.JointVelocityConstraint(np.column_stack([-vmax, vmax])),
         toppra.constraint.JointAccelerationConstraint(np.column_stack([-amax, amax]))]
     grid = np.union1d(np.linspace(0, 1, 100), s)
     instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
-                                       parametrizer="ParametrizeConstAccel")
+                                       parametrizer='ParametrizeConstAccel')
     return instance.compute_trajectory(0, 0)
 
 
 def ppoly_of(trajectory):
-    """scipy's PPoly of a Trajectory (same breaks and coefficients, descending powers)."""
+    """Scipy's PPoly of a Trajectory (same breaks and coefficients, descending powers)."""
     from scipy.interpolate import PPoly
 
     return PPoly(np.transpose(trajectory.coefficients[..., ::-1], (2, 0, 1)),
@@ -183,22 +187,22 @@ def method_trajectories(rng):
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
 
-    names = [f"j{i}" for i in range(TARGET_JOINTS)]
+    names = [f'j{i}' for i in range(TARGET_JOINTS)]
     positions = np.cumsum(rng.normal(0, 0.5, (10, TARGET_JOINTS)), axis=0)
     times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, 9))])
-    limits = {"max_velocity": rng.uniform(1, 2, TARGET_JOINTS),
-              "max_acceleration": rng.uniform(2, 6, TARGET_JOINTS),
-              "max_jerk": rng.uniform(10, 40, TARGET_JOINTS)}
-    timed = [{"positions": p, "time": t} for p, t in zip(positions, times)]
-    untimed = [{"positions": p} for p in positions]
+    limits = {'max_velocity': rng.uniform(1, 2, TARGET_JOINTS),
+              'max_acceleration': rng.uniform(2, 6, TARGET_JOINTS),
+              'max_jerk': rng.uniform(10, 40, TARGET_JOINTS)}
+    timed = [{'positions': p, 'time': t} for p, t in zip(positions, times)]
+    untimed = [{'positions': p} for p in positions]
     requests = {
-        "cubic C2 (10 wp)": ("cubic", timed, None, {"via_velocity": "continuous"}),
-        "quintic (10 wp)": ("quintic", timed, None, {"via_velocity": "continuous"}),
-        "lspb_via (10 wp)": ("lspb_via", timed, None, {"acceleration": 200.0}),
-        "poly434 (4 wp)": ("poly434", timed[:4], None, {}),
-        "ruckig (2 wp)": ("ruckig", untimed[:2], limits, {}),
-        "topp (10 wp)": ("topp", untimed, {k: limits[k] for k in
-                                           ("max_velocity", "max_acceleration")}, {}),
+        'cubic C2 (10 wp)': ('cubic', timed, None, {'via_velocity': 'continuous'}),
+        'quintic (10 wp)': ('quintic', timed, None, {'via_velocity': 'continuous'}),
+        'lspb_via (10 wp)': ('lspb_via', timed, None, {'acceleration': 200.0}),
+        'poly434 (4 wp)': ('poly434', timed[:4], None, {}),
+        'ruckig (2 wp)': ('ruckig', untimed[:2], limits, {}),
+        'topp (10 wp)': ('topp', untimed, {k: limits[k] for k in
+                                           ('max_velocity', 'max_acceleration')}, {}),
     }
     found = {}
     for label, (method, waypoints, method_limits, options) in requests.items():
@@ -206,29 +210,28 @@ def method_trajectories(rng):
             found[label] = plan(PlanRequest.create(method, names, waypoints, method_limits,
                                                    options))
         except Exception as error:  # a method's own limits: report, do not stop the bench
-            print(f"({label}: not planned: {error})")
+            print(f'({label}: not planned: {error})')
     return found
 
 
 def bench_targets(repeats, rng):
     """Every target row: ours, the peer, the ratio and whether the target is met."""
-    print("## targets: ours against the peer on the same inputs, same process\n")
+    print('## targets: ours against the peer on the same inputs, same process\n')
     import ruckig
     from scipy.interpolate import CubicSpline
-
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
 
     n = TARGET_JOINTS
-    names = [f"j{i}" for i in range(n)]
+    names = [f'j{i}' for i in range(n)]
     rows = []
 
     def row(label, peer_label, times, target):
         ours, peer, ours_best, peer_best = times
         ratio = ours / peer
-        rows.append([label, f"{ours * 1e6:.1f}", peer_label, f"{peer * 1e6:.1f}",
-                     f"{ratio:.2f}", f"{ours_best / peer_best:.2f}", f"<= {target:g}",
-                     "met" if ratio <= target else "NOT met"])
+        rows.append([label, f'{ours * 1e6:.1f}', peer_label, f'{peer * 1e6:.1f}',
+                     f'{ratio:.2f}', f'{ours_best / peer_best:.2f}', f'<= {target:g}',
+                     'met' if ratio <= target else 'NOT met'])
 
     def paired(ours, peer, count=repeats):
         return paired_times(ours, peer, count, best=True)
@@ -238,22 +241,22 @@ def bench_targets(repeats, rng):
     q0, qf = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
     duration = 2.0
     t = np.linspace(0.0, duration, TARGET_TIMES)
-    data = {"method": "quintic", "joint_names": names,
-            "waypoints": [{"positions": q0.tolist(), "time": 0.0},
-                          {"positions": qf.tolist(), "time": duration}]}
-    row("quintic 7-DoF: plan(dict) + sample p,v,a x1000", jtraj_label,
+    data = {'method': 'quintic', 'joint_names': names,
+            'waypoints': [{'positions': q0.tolist(), 'time': 0.0},
+                          {'positions': qf.tolist(), 'time': duration}]}
+    row('quintic 7-DoF: plan(dict) + sample p,v,a x1000', jtraj_label,
         paired(lambda: pva(plan(data).sample(t)), lambda: jtraj(q0, qf, t)),
         1.0)
 
     # Clamped C2 cubic through 10 x 7 waypoints against CubicSpline.
     times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, 9))])
     positions = np.cumsum(rng.normal(0, 0.3, (10, n)), axis=0)
-    request = PlanRequest.create("cubic", names,
-                                 [{"positions": p, "time": s} for p, s in zip(positions, times)],
-                                 options={"via_velocity": "continuous"})
-    row("C2 cubic 10x7: plan(request)", "CubicSpline clamped",
+    request = PlanRequest.create('cubic', names,
+                                 [{'positions': p, 'time': s} for p, s in zip(positions, times)],
+                                 options={'via_velocity': 'continuous'})
+    row('C2 cubic 10x7: plan(request)', 'CubicSpline clamped',
         paired(lambda: plan(request),
-               lambda: CubicSpline(times, positions, bc_type="clamped")), 1.0)
+               lambda: CubicSpline(times, positions, bc_type='clamped')), 1.0)
 
     # Sampling every method's trajectory against PPoly on the same coefficients.
     sorted_t = np.linspace(times[0] - 0.1, times[-1] + 0.1, TARGET_TIMES)
@@ -262,169 +265,167 @@ def bench_targets(repeats, rng):
         start, end = trajectory.start_time, trajectory.end_time
         sorted_t = np.linspace(start - 0.01 * (end - start), end * 1.01, TARGET_TIMES)
         shuffled = rng.permutation(sorted_t)
-        for order, samples in (("sorted", sorted_t), ("unsorted", shuffled)):
-            row(f"{label}: sample p,v,a x1000 {order}", "PPoly x3",
+        for order, samples in (('sorted', sorted_t), ('unsorted', shuffled)):
+            row(f'{label}: sample p,v,a x1000 {order}', 'PPoly x3',
                 paired(lambda: pva(trajectory.sample(samples)),
                        lambda: [spline(samples, d) for d in range(3)]), 1.0)
-        row(f"{label}: sample p,v,a,j x1000 sorted", "PPoly x4",
+        row(f'{label}: sample p,v,a,j x1000 sorted', 'PPoly x4',
             paired(lambda: trajectory.sample(sorted_t).jerks,
                    lambda: [spline(sorted_t, d) for d in range(4)]), 1.0)
         instant = float(start + 0.37 * (end - start))
-        row(f"{label}: at_time p,v,a,j", "PPoly x3 at one t",
+        row(f'{label}: at_time p,v,a,j', 'PPoly x3 at one t',
             paired(lambda: trajectory.at_time(instant),
                    lambda: [spline(instant, d) for d in range(3)]), 1.0)
 
     # Ruckig from a moving state against raw Ruckig.calculate.
     vmax, amax, jmax = rng.uniform(1, 2, n), rng.uniform(2, 6, n), rng.uniform(10, 40, n)
-    start = {"positions": rng.uniform(-1, 1, n), "velocities": rng.uniform(-0.5, 0.5, n),
-             "accelerations": rng.uniform(-1, 1, n)}
-    target = {"positions": rng.uniform(-1, 1, n)}
-    ruckig_request = PlanRequest.create("ruckig", names, [start, target], limits={
-        "max_velocity": vmax, "max_acceleration": amax, "max_jerk": jmax})
+    start = {'positions': rng.uniform(-1, 1, n), 'velocities': rng.uniform(-0.5, 0.5, n),
+             'accelerations': rng.uniform(-1, 1, n)}
+    target = {'positions': rng.uniform(-1, 1, n)}
+    ruckig_request = PlanRequest.create('ruckig', names, [start, target], limits={
+        'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': jmax})
     otg, parameters, output = ruckig.Ruckig(n), ruckig.InputParameter(n), ruckig.Trajectory(n)
-    parameters.current_position = list(start["positions"])
-    parameters.current_velocity = list(start["velocities"])
-    parameters.current_acceleration = list(start["accelerations"])
-    parameters.target_position = list(target["positions"])
+    parameters.current_position = list(start['positions'])
+    parameters.current_velocity = list(start['velocities'])
+    parameters.current_acceleration = list(start['accelerations'])
+    parameters.target_position = list(target['positions'])
     parameters.max_velocity, parameters.max_acceleration = list(vmax), list(amax)
     parameters.max_jerk = list(jmax)
-    row("ruckig 7-DoF from a moving state: plan(request)", "Ruckig.calculate",
+    row('ruckig 7-DoF from a moving state: plan(request)', 'Ruckig.calculate',
         paired(lambda: plan(ruckig_request), lambda: otg.calculate(parameters, output)),
         10.0)
 
     # Topp through 10 x 7 waypoints against raw toppra (N = 100, constant acceleration).
     import logging
 
-    logging.getLogger("toppra").setLevel(logging.ERROR)
+    logging.getLogger('toppra').setLevel(logging.ERROR)
     path_positions = np.cumsum(rng.normal(0, 0.5, (10, n)), axis=0)
     topp_request = PlanRequest.create(
-        "topp", names, [{"positions": p} for p in path_positions],
-        limits={"max_velocity": vmax, "max_acceleration": amax})
+        'topp', names, [{'positions': p} for p in path_positions],
+        limits={'max_velocity': vmax, 'max_acceleration': amax})
 
     def raw_toppra():
         return toppra_peer(path_positions, vmax, amax)
 
-    row("topp 10x7: plan(request)", "toppra N=100 ConstAccel",
+    row('topp 10x7: plan(request)', 'toppra N=100 ConstAccel',
         paired(lambda: plan(topp_request), raw_toppra, max(5, repeats // 3)), 1.5)
 
-    table(["workload", "ours us", "peer", "peer us", "ratio", "ratio of best batches",
-           "target", ""], rows)
-    print("(ours and peer: medians of alternating batches; the verdict is on their ratio. "
-          "The ratio of the fastest batches is less sensitive to other load on the "
-          "machine.)\n")
-    missed = [r[0] for r in rows if r[-1] != "met"]
-    print(f"targets met: {len(rows) - len(missed)} of {len(rows)}"
-          + (f"; NOT met: {'; '.join(missed)}" if missed else "") + "\n")
-    print("(via points: bench/bench_via.py, target <= 20 ms per 6-DoF 5-waypoint plan)\n")
+    table(['workload', 'ours us', 'peer', 'peer us', 'ratio', 'ratio of best batches',
+           'target', ''], rows)
+    print('(ours and peer: medians of alternating batches; the verdict is on their ratio. '
+          'The ratio of the fastest batches is less sensitive to other load on the '
+          'machine.)\n')
+    missed = [r[0] for r in rows if r[-1] != 'met']
+    print(f'targets met: {len(rows) - len(missed)} of {len(rows)}'
+          + (f"; NOT met: {'; '.join(missed)}" if missed else '') + '\n')
+    print('(via points: bench/bench_via.py, target <= 20 ms per 6-DoF 5-waypoint plan)\n')
 
 
 # -- 1. cubic vs scipy CubicSpline ---------------------------------------------------------
 def bench_cubic(sizes, repeats, rng):
-    print("## cubic (via_velocity continuous) vs scipy CubicSpline (clamped), 6 joints\n")
-    reason = missing(method_module("cubic"), "scipy")
+    print('## cubic (via_velocity continuous) vs scipy CubicSpline (clamped), 6 joints\n')
+    reason = missing(method_module('cubic'), 'scipy')
     if reason:
-        print(f"skipped: {reason} is not available\n")
+        print(f'skipped: {reason} is not available\n')
         return
     from scipy.interpolate import CubicSpline
-
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
 
-    names = [f"j{i}" for i in range(N_JOINTS)]
+    names = [f'j{i}' for i in range(N_JOINTS)]
     plan_rows, sample_rows = [], []
     for count in sizes:
         times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, count - 1))])
         positions = np.cumsum(rng.normal(0, 0.3, (count, N_JOINTS)), axis=0)
-        waypoints = [{"positions": p, "time": t} for p, t in zip(positions, times)]
+        waypoints = [{'positions': p, 'time': t} for p, t in zip(positions, times)]
 
         def build():
-            return PlanRequest.create("cubic", names, waypoints,
-                                      options={"via_velocity": "continuous"})
+            return PlanRequest.create('cubic', names, waypoints,
+                                      options={'via_velocity': 'continuous'})
 
         request = build()
         ours = median_time(lambda: plan(request), repeats)
         ours_with_request = median_time(lambda: plan(build()), repeats)
-        peer = median_time(lambda: CubicSpline(times, positions, bc_type="clamped"), repeats)
+        peer = median_time(lambda: CubicSpline(times, positions, bc_type='clamped'), repeats)
         trajectory = plan(request)
-        spline = CubicSpline(times, positions, bc_type="clamped")
+        spline = CubicSpline(times, positions, bc_type='clamped')
         t = np.linspace(times[0], times[-1], SAMPLES)
         sample = trajectory.sample(t)
         difference = max(np.abs(sample.positions - spline(t)).max(),
                          np.abs(sample.velocities - spline(t, 1)).max(),
                          np.abs(sample.accelerations - spline(t, 2)).max())
-        plan_rows.append([f"{count}", f"{ours * 1e3:.3f}", f"{ours_with_request * 1e3:.3f}",
-                          f"{peer * 1e3:.3f}", f"{ours / peer:.2f}", f"{difference:.1e}"])
+        plan_rows.append([f'{count}', f'{ours * 1e3:.3f}', f'{ours_with_request * 1e3:.3f}',
+                          f'{peer * 1e3:.3f}', f'{ours / peer:.2f}', f'{difference:.1e}'])
         ours_sample = median_time(lambda: trajectory.sample(t), repeats)
         peer_position = median_time(lambda: spline(t), repeats)
         peer_all = median_time(lambda: [spline(t, d) for d in range(4)], repeats)
-        sample_rows.append([f"{count}", f"{ours_sample * 1e3:.3f}", f"{peer_position * 1e3:.3f}",
-                            f"{peer_all * 1e3:.3f}", f"{ours_sample / peer_all:.2f}"])
-    table(["N waypoints", "ours plan ms", "ours incl. request ms", "scipy ms",
-           "ratio ours/scipy", "max abs diff p,v,a"], plan_rows)
-    print(f"Sampling {SAMPLES} times:\n")
-    table(["N waypoints", "ours sample (p,v,a,j) ms", "PPoly p ms", "PPoly p,v,a,j ms",
-           "ratio ours/PPoly(p,v,a,j)"], sample_rows)
+        sample_rows.append([f'{count}', f'{ours_sample * 1e3:.3f}', f'{peer_position * 1e3:.3f}',
+                            f'{peer_all * 1e3:.3f}', f'{ours_sample / peer_all:.2f}'])
+    table(['N waypoints', 'ours plan ms', 'ours incl. request ms', 'scipy ms',
+           'ratio ours/scipy', 'max abs diff p,v,a'], plan_rows)
+    print(f'Sampling {SAMPLES} times:\n')
+    table(['N waypoints', 'ours sample (p,v,a,j) ms', 'PPoly p ms', 'PPoly p,v,a,j ms',
+           'ratio ours/PPoly(p,v,a,j)'], sample_rows)
 
 
 # -- 2. topp vs raw toppra -----------------------------------------------------------------
 def bench_topp(repeats, rng):
-    print("## topp vs raw toppra (6 joints, 10 waypoints, 100 grid points)\n")
-    reason = missing(method_module("topp"), "toppra")
+    print('## topp vs raw toppra (6 joints, 10 waypoints, 100 grid points)\n')
+    reason = missing(method_module('topp'), 'toppra')
     if reason:
-        print(f"skipped: {reason} is not available\n")
+        print(f'skipped: {reason} is not available\n')
         return
     import logging
 
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
 
-    logging.getLogger("toppra").setLevel(logging.ERROR)
-    names = [f"j{i}" for i in range(N_JOINTS)]
+    logging.getLogger('toppra').setLevel(logging.ERROR)
+    names = [f'j{i}' for i in range(N_JOINTS)]
     positions = np.cumsum(rng.normal(0, 0.5, (10, N_JOINTS)), axis=0)
     vmax, amax = rng.uniform(1, 2, N_JOINTS), rng.uniform(2, 6, N_JOINTS)
-    request = PlanRequest.create("topp", names, [{"positions": p} for p in positions],
-                                 limits={"max_velocity": vmax, "max_acceleration": amax})
+    request = PlanRequest.create('topp', names, [{'positions': p} for p in positions],
+                                 limits={'max_velocity': vmax, 'max_acceleration': amax})
 
     def raw():
         return toppra_peer(positions, vmax, amax)
 
     ours = median_time(lambda: plan(request), repeats)
     peer = median_time(raw, repeats)
-    print("(ours = toppra + quintic Hermite conversion + exact check and stretch to the "
+    print('(ours = toppra + quintic Hermite conversion + exact check and stretch to the '
           "limits, which toppra's constant-acceleration discretisation slightly exceeds)\n")
-    table(["ours ms", "toppra ms", "overhead ratio", "ours duration s", "toppra duration s"],
-          [[f"{ours * 1e3:.2f}", f"{peer * 1e3:.2f}", f"{ours / peer:.2f}",
-            f"{plan(request).duration:.4f}", f"{raw().duration:.4f}"]])
+    table(['ours ms', 'toppra ms', 'overhead ratio', 'ours duration s', 'toppra duration s'],
+          [[f'{ours * 1e3:.2f}', f'{peer * 1e3:.2f}', f'{ours / peer:.2f}',
+            f'{plan(request).duration:.4f}', f'{raw().duration:.4f}']])
 
 
 # -- 3. ruckig method vs raw ruckig --------------------------------------------------------
 def bench_ruckig(repeats, rng):
-    print("## ruckig method vs raw Ruckig.calculate (2 waypoints, 7 DoF)\n")
-    reason = missing(method_module("ruckig"), "ruckig")
+    print('## ruckig method vs raw Ruckig.calculate (2 waypoints, 7 DoF)\n')
+    reason = missing(method_module('ruckig'), 'ruckig')
     if reason:
-        print(f"skipped: {reason} is not available\n")
+        print(f'skipped: {reason} is not available\n')
         return
     import ruckig
-
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
 
     dofs = 7
-    names = [f"j{i}" for i in range(dofs)]
+    names = [f'j{i}' for i in range(dofs)]
     vmax, amax, jmax = (rng.uniform(1, 2, dofs), rng.uniform(2, 6, dofs),
                         rng.uniform(10, 40, dofs))
-    start = {"positions": rng.uniform(-1, 1, dofs), "velocities": rng.uniform(-0.5, 0.5, dofs),
-             "accelerations": rng.uniform(-1, 1, dofs)}
-    target = {"positions": rng.uniform(-1, 1, dofs)}
-    request = PlanRequest.create("ruckig", names, [start, target], limits={
-        "max_velocity": vmax, "max_acceleration": amax, "max_jerk": jmax})
+    start = {'positions': rng.uniform(-1, 1, dofs), 'velocities': rng.uniform(-0.5, 0.5, dofs),
+             'accelerations': rng.uniform(-1, 1, dofs)}
+    target = {'positions': rng.uniform(-1, 1, dofs)}
+    request = PlanRequest.create('ruckig', names, [start, target], limits={
+        'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': jmax})
 
     otg = ruckig.Ruckig(dofs)
     parameters = ruckig.InputParameter(dofs)
-    parameters.current_position = list(start["positions"])
-    parameters.current_velocity = list(start["velocities"])
-    parameters.current_acceleration = list(start["accelerations"])
-    parameters.target_position = list(target["positions"])
+    parameters.current_position = list(start['positions'])
+    parameters.current_velocity = list(start['velocities'])
+    parameters.current_acceleration = list(start['accelerations'])
+    parameters.target_position = list(target['positions'])
     parameters.max_velocity, parameters.max_acceleration = list(vmax), list(amax)
     parameters.max_jerk = list(jmax)
     result = ruckig.Trajectory(dofs)
@@ -433,61 +434,61 @@ def bench_ruckig(repeats, rng):
         otg.calculate(parameters, result)
         return result
 
-    method = importlib.import_module(method_module("ruckig")).plan_ruckig
+    method = importlib.import_module(method_module('ruckig')).plan_ruckig
     ours_method = median_time(lambda: method(request), repeats * 10)
     ours = median_time(lambda: plan(request), repeats * 10)
     peer = median_time(raw, repeats * 10)
-    table(["ours plan() ms", "of it plan_ruckig ms", "ruckig ms", "overhead ratio",
-           "ours duration s", "ruckig duration s"],
-          [[f"{ours * 1e3:.3f}", f"{ours_method * 1e3:.3f}", f"{peer * 1e3:.3f}",
-            f"{ours / peer:.0f}", f"{plan(request).duration:.6f}", f"{raw().duration:.6f}"]])
-    print("(plan() = plan_ruckig (validation, ruckig, exact conversion) + the exact limit "
-          "check)\n")
+    table(['ours plan() ms', 'of it plan_ruckig ms', 'ruckig ms', 'overhead ratio',
+           'ours duration s', 'ruckig duration s'],
+          [[f'{ours * 1e3:.3f}', f'{ours_method * 1e3:.3f}', f'{peer * 1e3:.3f}',
+            f'{ours / peer:.0f}', f'{plan(request).duration:.6f}', f'{raw().duration:.6f}']])
+    print('(plan() = plan_ruckig (validation, ruckig, exact conversion) + the exact limit '
+          'check)\n')
 
 
 # -- 4. lspb minimum time vs ruckig with a huge jerk limit ---------------------------------
 def bench_lspb(problems, rng):
-    print(f"## lspb minimum time vs ruckig with jerk limit 1e4 x acceleration "
-          f"({problems} random rest-to-rest problems)\n")
-    reason = missing(method_module("lspb"), method_module("ruckig"), "ruckig")
+    print(f'## lspb minimum time vs ruckig with jerk limit 1e4 x acceleration '
+          f'({problems} random rest-to-rest problems)\n')
+    reason = missing(method_module('lspb'), method_module('ruckig'), 'ruckig')
     if reason:
-        print(f"skipped: {reason} is not available\n")
+        print(f'skipped: {reason} is not available\n')
         return
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
 
     rows = []
     for joints in (1, N_JOINTS):
-        names = [f"j{i}" for i in range(joints)]
+        names = [f'j{i}' for i in range(joints)]
         ratios = []
         for _ in range(problems):
             # Short moves give triangles (bang-bang), long ones trapezoids: both covered.
             start, goal = rng.uniform(-2, 2, joints), rng.uniform(-2, 2, joints)
             vmax, amax = rng.uniform(0.5, 2, joints), rng.uniform(1, 6, joints)
-            waypoints = [{"positions": start}, {"positions": goal}]
-            lspb = plan(PlanRequest.create("lspb", names, waypoints, limits={
-                "max_velocity": vmax, "max_acceleration": amax}))
-            jerky = plan(PlanRequest.create("ruckig", names, waypoints, limits={
-                "max_velocity": vmax, "max_acceleration": amax, "max_jerk": 1e4 * amax}))
+            waypoints = [{'positions': start}, {'positions': goal}]
+            lspb = plan(PlanRequest.create('lspb', names, waypoints, limits={
+                'max_velocity': vmax, 'max_acceleration': amax}))
+            jerky = plan(PlanRequest.create('ruckig', names, waypoints, limits={
+                'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': 1e4 * amax}))
             ratios.append(lspb.duration / jerky.duration)
         ratios = np.array(ratios)
-        rows.append([f"{joints}", f"{ratios.min():.6f}", f"{np.median(ratios):.6f}",
-                     f"{ratios.max():.6f}"])
-    table(["joints", "min ratio lspb/ruckig", "median", "max"], rows)
+        rows.append([f'{joints}', f'{ratios.min():.6f}', f'{np.median(ratios):.6f}',
+                     f'{ratios.max():.6f}'])
+    table(['joints', 'min ratio lspb/ruckig', 'median', 'max'], rows)
     print("(ruckig's jerk ramps of a/j = 1e-4 s add at most ~2e-4 s: ratios just below 1)\n")
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description="our planners against their peers")
-    parser.add_argument("--quick", action="store_true", help="fewer repeats and problems")
-    parser.add_argument("--repeats", type=int, help="timing repeats (default 15, quick 3)")
-    parser.add_argument("--seed", type=int, default=2024)
-    parser.add_argument("--targets-only", action="store_true",
-                        help="only the targets table (ours against each peer)")
+    parser = argparse.ArgumentParser(description='our planners against their peers')
+    parser.add_argument('--quick', action='store_true', help='fewer repeats and problems')
+    parser.add_argument('--repeats', type=int, help='timing repeats (default 15, quick 3)')
+    parser.add_argument('--seed', type=int, default=2024)
+    parser.add_argument('--targets-only', action='store_true',
+                        help='only the targets table (ours against each peer)')
     args = parser.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 15)
     rng = np.random.default_rng(args.seed)
-    print(f"median of {repeats} repeats; numpy {np.__version__}\n")
+    print(f'median of {repeats} repeats; numpy {np.__version__}\n')
     bench_targets(max(repeats, 11), rng)
     if args.targets_only:
         return 0
@@ -498,5 +499,5 @@ def main(argv=None):
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

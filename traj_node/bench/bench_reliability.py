@@ -1,4 +1,5 @@
-"""Reliability of the node under load (a script, not a test): bench/bench_reliability.py.
+"""
+Reliability of the node under load (a script, not a test): bench/bench_reliability.py.
 
 The node runs as the ``traj_node`` console script in its own process (6 joints, 500 Hz,
 limits v 2, a 5, j 50, ruckig), in a namespace of its own. A recorder process
@@ -37,6 +38,7 @@ import argparse
 import json
 import math
 import os
+from pathlib import Path
 import random
 import shutil
 import signal
@@ -45,30 +47,29 @@ import sys
 import tempfile
 import time
 import uuid
-from pathlib import Path
 
 import numpy as np
 
 BENCH_DIR = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH_DIR))
-from reliability_recorder import StatusTail, read_setpoints  # noqa: E402
+from reliability_recorder import read_setpoints, StatusTail  # noqa: E402
 
 ROOT = BENCH_DIR.parent
-JOINTS = [f"j{i}" for i in range(1, 7)]
+JOINTS = [f'j{i}' for i in range(1, 7)]
 RATE_HZ = 500.0
 V_MAX, A_MAX, J_MAX = 2.0, 5.0, 50.0
 # Parameters every node under test gets on top of the harness's (``--realtime-priority``).
 NODE_PARAMETERS = {}
-ARM_URDF = ROOT / "urdf" / "arm6.urdf"
-ARM_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
-              "wrist_2_joint", "wrist_3_joint"]
+ARM_URDF = ROOT / 'urdf' / 'arm6.urdf'
+ARM_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+              'wrist_2_joint', 'wrist_3_joint']
 ARM_START = [0.0, -1.2, 1.5, -1.87, -1.5708, 0.0]
 
 # A goal's life: its verdict (or, for one never planned, its only status), and its end.
-FIRST_STATES = ("accepted", "rejected")
-FINAL_STATES = ("succeeded", "preempted", "stopped", "rejected", "superseded", "aborted",
-                "canceled")
-NEVER_PLANNED_STATES = ("stopped", "superseded", "canceled", "aborted")
+FIRST_STATES = ('accepted', 'rejected')
+FINAL_STATES = ('succeeded', 'preempted', 'stopped', 'rejected', 'superseded', 'aborted',
+                'canceled')
+NEVER_PLANNED_STATES = ('stopped', 'superseded', 'canceled', 'aborted')
 
 # Targets.
 STEP_TOLERANCE = 1e-6       # relative, on the step ratios (rounding of the stream's floats)
@@ -107,15 +108,15 @@ def wait_for(condition, timeout, poll=POLL_S):
 
 def console_script():
     """The traj_node console script beside this interpreter, else on PATH; None when absent."""
-    beside = Path(sys.executable).parent / "traj_node"
-    return str(beside) if beside.is_file() else shutil.which("traj_node")
+    beside = Path(sys.executable).parent / 'traj_node'
+    return str(beside) if beside.is_file() else shutil.which('traj_node')
 
 
 def _proc_stat(pid):
     """The fields of /proc/<pid>/stat after the command name, None when gone."""
     try:
-        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as handle:
-            return handle.read().rsplit(")", 1)[1].split()
+        with open(f'/proc/{pid}/stat', encoding='ascii', errors='replace') as handle:
+            return handle.read().rsplit(')', 1)[1].split()
     except (OSError, IndexError):
         return None
 
@@ -123,7 +124,7 @@ def _proc_stat(pid):
 def proc_tree(pid):
     """``pid`` and its live descendants (the node plans in worker processes of its own)."""
     children = {}
-    for entry in os.listdir("/proc"):
+    for entry in os.listdir('/proc'):
         if entry.isdigit():
             fields = _proc_stat(entry)
             if fields is not None:
@@ -139,9 +140,9 @@ def proc_tree(pid):
 def proc_rss_mb(pid):
     """Resident set size (MB) of process ``pid`` from /proc/<pid>/status, None when gone."""
     try:
-        with open(f"/proc/{pid}/status", encoding="ascii") as handle:
+        with open(f'/proc/{pid}/status', encoding='ascii') as handle:
             for line in handle:
-                if line.startswith("VmRSS:"):
+                if line.startswith('VmRSS:'):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         return None
@@ -149,20 +150,24 @@ def proc_rss_mb(pid):
 
 
 def proc_tree_rss_mb(pid):
-    """The RSS (MB) summed over ``pid`` and its live descendants (shared pages counted in
-    each), None when ``pid`` is gone."""
+    """
+    The RSS (MB) summed over ``pid`` and its live descendants (shared pages counted in
+    each), None when ``pid`` is gone.
+    """
     if proc_rss_mb(pid) is None:
         return None
     return sum(proc_rss_mb(p) or 0.0 for p in proc_tree(pid))
 
 
 def proc_cpu_s(pid, tree=False):
-    """User + system CPU seconds of process ``pid`` (all its threads), None when gone. With
-    ``tree``: also its live descendants and the children they (and it) have reaped."""
+    """
+    User + system CPU seconds of process ``pid`` (all its threads), None when gone. With
+    ``tree``: also its live descendants and the children they (and it) have reaped.
+    """
     fields = _proc_stat(pid)
     if fields is None:
         return None
-    ticks = os.sysconf("SC_CLK_TCK")
+    ticks = os.sysconf('SC_CLK_TCK')
     if not tree:
         return (int(fields[11]) + int(fields[12])) / ticks
     total = 0
@@ -175,7 +180,8 @@ def proc_cpu_s(pid, tree=False):
 
 # -- the processes -----------------------------------------------------------------------------
 class Harness:
-    """One node under test with its recorder, optional simulated robot and the driver.
+    """
+    One node under test with its recorder, optional simulated robot and the driver.
 
     ``robot``: "process" (``traj_node sim`` in its own process), "node" (the node's
     ``simulate`` parameter) or "none" (nothing publishes joint_states unless the scenario
@@ -183,9 +189,9 @@ class Harness:
     Use as a context manager; :meth:`close` ends every process it started.
     """
 
-    def __init__(self, workdir, robot="process", cartesian=False, rate=RATE_HZ, extra=None):
+    def __init__(self, workdir, robot='process', cartesian=False, rate=RATE_HZ, extra=None):
         self.workdir = Path(workdir)
-        self.namespace = "/rel_" + uuid.uuid4().hex[:8]
+        self.namespace = '/rel_' + uuid.uuid4().hex[:8]
         self.tag = self.namespace[1:]
         self.rate = float(rate)
         self.period = 1.0 / self.rate
@@ -201,30 +207,30 @@ class Harness:
         self.node = None
         self.notes = []
         params = {
-            "joint_names": self.joints, "control_rate": self.rate, "max_velocity": [V_MAX],
-            "max_acceleration": [A_MAX], "max_jerk": [J_MAX],
-            "initial_positions": [float(x) for x in self.initial],
-            "setpoint_type": "joint_state", "method": "ruckig",
-            "simulate": robot == "node", "publish_trajectory": True,
+            'joint_names': self.joints, 'control_rate': self.rate, 'max_velocity': [V_MAX],
+            'max_acceleration': [A_MAX], 'max_jerk': [J_MAX],
+            'initial_positions': [float(x) for x in self.initial],
+            'setpoint_type': 'joint_state', 'method': 'ruckig',
+            'simulate': robot == 'node', 'publish_trajectory': True,
         }
         if cartesian:
             # Stretched rather than refused: many close poses make time laws a little over
             # the jerk limit, and the Cartesian rows are about load, not about that refusal.
-            params.update(robot_description=ARM_URDF.read_text(encoding="utf-8"),
-                          base_link="base_link", tip_link="tool0",
+            params.update(robot_description=ARM_URDF.read_text(encoding='utf-8'),
+                          base_link='base_link', tip_link='tool0',
                           scale_infeasible_timing=True)
         params.update(NODE_PARAMETERS)
         params.update(extra or {})
-        sim = {"joint_names": self.joints, "rate": 200.0,
-               "initial_positions": [float(x) for x in self.initial]}
-        self.params_file = self.workdir / f"{self.tag}.params.yaml"
+        sim = {'joint_names': self.joints, 'rate': 200.0,
+               'initial_positions': [float(x) for x in self.initial]}
+        self.params_file = self.workdir / f'{self.tag}.params.yaml'
         # JSON is YAML: every value keeps its type (floats stay DOUBLE, the URDF one string).
         self.params_file.write_text(
-            f"{self.namespace}/traj_node:\n  ros__parameters:\n"
-            + "".join(f"    {key}: {json.dumps(value)}\n" for key, value in params.items())
-            + f"{self.namespace}/traj_sim:\n  ros__parameters:\n"
-            + "".join(f"    {key}: {json.dumps(value)}\n" for key, value in sim.items()),
-            encoding="utf-8")
+            f'{self.namespace}/traj_node:\n  ros__parameters:\n'
+            + ''.join(f'    {key}: {json.dumps(value)}\n' for key, value in params.items())
+            + f'{self.namespace}/traj_sim:\n  ros__parameters:\n'
+            + ''.join(f'    {key}: {json.dumps(value)}\n' for key, value in sim.items()),
+            encoding='utf-8')
 
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self):
@@ -240,47 +246,47 @@ class Harness:
 
     def _command(self, *args):
         script = console_script()
-        base = [script] if script else [sys.executable, "-m", "traj_node.ros.node"]
-        return base + list(args) + ["--ros-args", "-r", f"__ns:={self.namespace}",
-                                    "--params-file", str(self.params_file)]
+        base = [script] if script else [sys.executable, '-m', 'traj_node.ros.node']
+        return base + list(args) + ['--ros-args', '-r', f'__ns:={self.namespace}',
+                                    '--params-file', str(self.params_file)]
 
     def start(self):
-        self.node_log = self.workdir / f"{self.tag}.node.log"
-        self.node = subprocess.Popen(self._command(), stdout=open(self.node_log, "w"),
+        self.node_log = self.workdir / f'{self.tag}.node.log'
+        self.node = subprocess.Popen(self._command(), stdout=open(self.node_log, 'w'),
                                      stderr=subprocess.STDOUT, cwd=self.workdir)
         self.processes.append(self.node)
-        if self.robot == "process":
-            log = open(self.workdir / f"{self.tag}.sim.log", "w")
-            self.processes.append(subprocess.Popen(self._command("sim"), stdout=log,
+        if self.robot == 'process':
+            log = open(self.workdir / f'{self.tag}.sim.log', 'w')
+            self.processes.append(subprocess.Popen(self._command('sim'), stdout=log,
                                                    stderr=subprocess.STDOUT, cwd=self.workdir))
         self.start_recorder()
         self.driver = Driver(self.namespace, self.joints)
-        streaming = f"streaming {len(self.joints)} joints"
-        ok = wait_for(lambda: streaming in self.node_log.read_text(errors="replace")
+        streaming = f'streaming {len(self.joints)} joints'
+        ok = wait_for(lambda: streaming in self.node_log.read_text(errors='replace')
                       or self.node.poll() is not None, START_TIMEOUT_S, poll=0.05)
         if not ok or self.node.poll() is not None:
-            raise RuntimeError(f"the node did not start:\n{self.node_log.read_text()[-2000:]}")
+            raise RuntimeError(f'the node did not start:\n{self.node_log.read_text()[-2000:]}')
         self.wait_recorder()
         if not self.driver.wait_matched(START_TIMEOUT_S):
             raise RuntimeError("the driver never matched the node's goal topics and services")
-        if self.robot != "none":
+        if self.robot != 'none':
             # The simulated robot's joint_states have reached the node once the stream holds
             # still at its start: wait for the first setpoints.
             wait_for(lambda: len(self.setpoints()) > 10, START_TIMEOUT_S)
 
     def start_recorder(self):
-        prefix = str(self.workdir / f"{self.tag}.rec{len(self.recorders)}")
-        log = open(prefix + ".log", "w")
+        prefix = str(self.workdir / f'{self.tag}.rec{len(self.recorders)}')
+        log = open(prefix + '.log', 'w')
         process = subprocess.Popen(
-            [sys.executable, str(BENCH_DIR / "reliability_recorder.py"), "--namespace",
-             self.namespace, "--joints", str(len(self.joints)), "--out", prefix],
+            [sys.executable, str(BENCH_DIR / 'reliability_recorder.py'), '--namespace',
+             self.namespace, '--joints', str(len(self.joints)), '--out', prefix],
             stdout=log, stderr=subprocess.STDOUT, cwd=self.workdir)
         self.recorders.append((process, prefix, StatusTail(prefix)))
         return process
 
     def wait_recorder(self):
         process, prefix, _ = self.recorders[-1]
-        if not wait_for(lambda: os.path.exists(prefix + ".ready") or process.poll() is not None,
+        if not wait_for(lambda: os.path.exists(prefix + '.ready') or process.poll() is not None,
                         START_TIMEOUT_S, poll=0.05) or process.poll() is not None:
             raise RuntimeError(f"the recorder did not start:\n{Path(prefix + '.log').read_text()}")
 
@@ -327,7 +333,7 @@ class Harness:
 
         size = setpoint_dtype(len(self.joints)).itemsize
         try:
-            count = os.path.getsize(prefix + ".setpoints") // size
+            count = os.path.getsize(prefix + '.setpoints') // size
         except OSError:
             return None
         records = read_setpoints(prefix, len(self.joints), max(count - 1, 0))
@@ -340,13 +346,13 @@ class Harness:
         return tail.statuses
 
     def max_goal_id(self):
-        ids = [int(s["id"]) for s in self.statuses() if s["id"].isdigit()]
+        ids = [int(s['id']) for s in self.statuses() if s['id'].isdigit()]
         return max(ids, default=0)
 
     def status_of(self, goal_id, states):
         """The first status of ``goal_id`` in ``states``, or None."""
-        return next((s for s in self.statuses() if s["id"] == str(goal_id)
-                     and s["state"] in states), None)
+        return next((s for s in self.statuses() if s['id'] == str(goal_id)
+                     and s['state'] in states), None)
 
     def wait_status(self, goal_id, states, timeout=VERDICT_TIMEOUT_S):
         found = []
@@ -355,27 +361,31 @@ class Harness:
 
     def at_rest(self):
         last = self.last_setpoint()
-        return last is not None and float(np.abs(last["velocity"]).max()) == 0.0
+        return last is not None and float(np.abs(last['velocity']).max()) == 0.0
 
     def wait_first_statuses(self, base_id, sent, timeout=SETTLE_TIMEOUT_S):
-        """Wait until each of the ``sent`` ids above ``base_id`` has a status; returns whether
-        they all got one within ``timeout``."""
+        """
+        Wait until each of the ``sent`` ids above ``base_id`` has a status; returns whether
+        they all got one within ``timeout``.
+        """
         def taken():
-            return len({s["id"] for s in self.statuses()
-                        if s["id"].isdigit() and int(s["id"]) > base_id}) >= sent
+            return len({s['id'] for s in self.statuses()
+                        if s['id'].isdigit() and int(s['id']) > base_id}) >= sent
 
         return wait_for(taken, timeout, poll=0.05)
 
     def settle(self, base_id, sent, timeout=SETTLE_TIMEOUT_S, stop_after=True):
-        """Wait until the node has handled every goal it got (each id above ``base_id`` has a
+        """
+        Wait until the node has handled every goal it got (each id above ``base_id`` has a
         final status and either all ``sent`` ids are seen or nothing new came for
         :data:`QUIET_S`); if that takes longer than ``timeout``, call ~/stop and wait again
-        (the long motions of 1e5-rad fuzz goals). Returns whether it settled by itself."""
+        (the long motions of 1e5-rad fuzz goals). Returns whether it settled by itself.
+        """
         def settled():
             statuses = self.statuses()
-            ids = {s["id"] for s in statuses if s["id"].isdigit() and int(s["id"]) > base_id}
-            finals = {s["id"] for s in statuses if s["state"] in FINAL_STATES}
-            quiet = not statuses or time.monotonic_ns() - statuses[-1]["t"] > QUIET_S * 1e9
+            ids = {s['id'] for s in statuses if s['id'].isdigit() and int(s['id']) > base_id}
+            finals = {s['id'] for s in statuses if s['state'] in FINAL_STATES}
+            quiet = not statuses or time.monotonic_ns() - statuses[-1]['t'] > QUIET_S * 1e9
             return ids <= finals and (len(ids) >= sent or quiet)
 
         if wait_for(settled, timeout, poll=0.05):
@@ -387,12 +397,14 @@ class Harness:
 
 
 class Driver:
-    """The driver's rclpy node (its own context): goal publishers, joint_states publisher, the
-    ~/stop and ~/pause clients. Publishers are deep so that a goal lost is lost in the node."""
+    """
+    The driver's rclpy node (its own context): goal publishers, joint_states publisher, the
+    ~/stop and ~/pause clients. Publishers are deep so that a goal lost is lost in the node.
+    """
 
     def __init__(self, namespace, joints):
-        import rclpy
         from geometry_msgs.msg import PoseArray
+        import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -404,16 +416,16 @@ class Driver:
         self.joints = joints
         self.context = Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node("rel_driver", namespace=namespace, context=self.context)
+        self.node = rclpy.create_node('rel_driver', namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.goal_pub = self.node.create_publisher(JointTrajectory, "traj_node/joint_goal", deep)
-        self.cartesian_pub = self.node.create_publisher(PoseArray, "traj_node/cartesian_goal",
+        self.goal_pub = self.node.create_publisher(JointTrajectory, 'traj_node/joint_goal', deep)
+        self.cartesian_pub = self.node.create_publisher(PoseArray, 'traj_node/cartesian_goal',
                                                         deep)
-        self.joint_states_pub = self.node.create_publisher(JointState, "joint_states", 100)
-        self.stop_client = self.node.create_client(Trigger, "traj_node/stop")
-        self.pause_client = self.node.create_client(SetBool, "traj_node/pause")
+        self.joint_states_pub = self.node.create_publisher(JointState, 'joint_states', 100)
+        self.stop_client = self.node.create_client(Trigger, 'traj_node/stop')
+        self.pause_client = self.node.create_client(SetBool, 'traj_node/pause')
         self.Trigger, self.SetBool = Trigger, SetBool
 
     def wait_matched(self, timeout):
@@ -472,8 +484,10 @@ class Driver:
 
 # -- messages ----------------------------------------------------------------------------------
 def joint_goal(names, points, times=None, velocities=None, accelerations=None, stamp_ns=None):
-    """A JointTrajectory from plain lists; ``times`` (s) per point, or None for all zero.
-    Values are passed as they are (NaN and inf included): the fuzz needs them."""
+    """
+    A JointTrajectory from plain lists; ``times`` (s) per point, or None for all zero.
+    Values are passed as they are (NaN and inf included): the fuzz needs them.
+    """
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     msg = JointTrajectory(joint_names=list(names))
@@ -507,7 +521,7 @@ def pose_array(positions, quaternion):
     from geometry_msgs.msg import Pose, PoseArray
 
     msg = PoseArray()
-    msg.header.frame_id = "base_link"
+    msg.header.frame_id = 'base_link'
     for p in positions:
         pose = Pose()
         pose.position.x, pose.position.y, pose.position.z = (float(x) for x in p)
@@ -518,24 +532,26 @@ def pose_array(positions, quaternion):
 
 
 def arm_start_pose():
-    """The tool position (3,) and quaternion (4,) of the arm at :data:`ARM_START` (forward
-    kinematics of the shipped model, through the package's own chain)."""
+    """
+    The tool position (3,) and quaternion (4,) of the arm at :data:`ARM_START` (forward
+    kinematics of the shipped model, through the package's own chain).
+    """
     from traj_node.cartesian import poses
     from traj_node.cartesian.chain import KinematicChain
 
-    chain = KinematicChain.from_urdf(str(ARM_URDF), "base_link", "tool0")
+    chain = KinematicChain.from_urdf(str(ARM_URDF), 'base_link', 'tool0')
     position, quaternion = poses.pose(chain.forward(np.array(ARM_START)))
     return np.asarray(position), np.asarray(quaternion)
 
 
 FUZZ_KINDS = {  # kind -> weight; about one goal in eight is valid
-    "valid_untimed": 8, "valid_timed": 3, "valid_subset": 2,
-    "nan_position": 4, "inf_position": 4, "nan_velocity": 3, "inf_acceleration": 3,
-    "short_positions": 4, "long_positions": 4, "short_velocities": 3,
-    "unknown_joint": 4, "duplicate_joint": 4, "empty_names": 3, "empty_points": 3,
-    "empty_positions": 3, "non_increasing_times": 4, "zero_then_timed": 3, "negative_time": 3,
-    "nanosec_overflow": 4, "stamp_nanosec_overflow": 3, "huge_1e5": 3, "huge_1e300": 4,
-    "far_future_stamp": 2, "too_many_points": 1, "many_points_valid": 1,
+    'valid_untimed': 8, 'valid_timed': 3, 'valid_subset': 2,
+    'nan_position': 4, 'inf_position': 4, 'nan_velocity': 3, 'inf_acceleration': 3,
+    'short_positions': 4, 'long_positions': 4, 'short_velocities': 3,
+    'unknown_joint': 4, 'duplicate_joint': 4, 'empty_names': 3, 'empty_points': 3,
+    'empty_positions': 3, 'non_increasing_times': 4, 'zero_then_timed': 3, 'negative_time': 3,
+    'nanosec_overflow': 4, 'stamp_nanosec_overflow': 3, 'huge_1e5': 3, 'huge_1e300': 4,
+    'far_future_stamp': 2, 'too_many_points': 1, 'many_points_valid': 1,
 }
 
 
@@ -548,97 +564,98 @@ def fuzz_goal(rng, names, max_points=10000, cache=None):
     count = int(rng.integers(1, 4))
     points = rng.uniform(-2.0, 2.0, (count, n))
     times = list(np.cumsum(rng.uniform(2.0, 3.0, count)))
-    if kind == "valid_untimed":
+    if kind == 'valid_untimed':
         return kind, joint_goal(names, points)
-    if kind == "valid_timed":
+    if kind == 'valid_timed':
         return kind, joint_goal(names, points, times)
-    if kind == "valid_subset":
+    if kind == 'valid_subset':
         subset = sorted(rng.choice(n, int(rng.integers(1, n)), replace=False).tolist())
         return kind, joint_goal([names[j] for j in subset], points[:, subset])
-    if kind in ("nan_position", "inf_position", "huge_1e5", "huge_1e300"):
-        value = {"nan_position": np.nan, "inf_position": -np.inf, "huge_1e5": 1e5,
-                 "huge_1e300": 1e300}[kind]
+    if kind in ('nan_position', 'inf_position', 'huge_1e5', 'huge_1e300'):
+        value = {'nan_position': np.nan, 'inf_position': -np.inf, 'huge_1e5': 1e5,
+                 'huge_1e300': 1e300}[kind]
         points[int(rng.integers(count)), int(rng.integers(n))] = value
         return kind, joint_goal(names, points)
-    if kind == "nan_velocity":
+    if kind == 'nan_velocity':
         velocities = np.zeros((count, n))
         velocities[-1, int(rng.integers(n))] = np.nan
         return kind, joint_goal(names, points, velocities=velocities)
-    if kind == "inf_acceleration":
+    if kind == 'inf_acceleration':
         accelerations = np.zeros((count, n))
         accelerations[0, int(rng.integers(n))] = np.inf
         return kind, joint_goal(names, points, accelerations=accelerations)
-    if kind == "short_positions":
+    if kind == 'short_positions':
         return kind, joint_goal(names, points[:, :int(rng.integers(0, n))])
-    if kind == "long_positions":
+    if kind == 'long_positions':
         return kind, joint_goal(names, np.hstack([points, points[:, :2]]))
-    if kind == "short_velocities":
+    if kind == 'short_velocities':
         return kind, joint_goal(names, points, velocities=np.zeros((count, n - 1)))
-    if kind == "unknown_joint":
+    if kind == 'unknown_joint':
         bad = list(names)
-        bad[int(rng.integers(n))] = "no_such_joint"
+        bad[int(rng.integers(n))] = 'no_such_joint'
         return kind, joint_goal(bad, points)
-    if kind == "duplicate_joint":
+    if kind == 'duplicate_joint':
         bad = list(names)
         bad[-1] = bad[0]
         return kind, joint_goal(bad, points)
-    if kind == "empty_names":
+    if kind == 'empty_names':
         return kind, joint_goal([], points)
-    if kind == "empty_points":
+    if kind == 'empty_points':
         return kind, joint_goal(names, [])
-    if kind == "empty_positions":
+    if kind == 'empty_positions':
         return kind, joint_goal(names, [[]] * count)
-    if kind == "non_increasing_times":
+    if kind == 'non_increasing_times':
         bad = [2.0] * max(count, 2)
         return kind, joint_goal(names, rng.uniform(-2, 2, (len(bad), n)), bad)
-    if kind == "zero_then_timed":
+    if kind == 'zero_then_timed':
         return kind, joint_goal(names, rng.uniform(-2, 2, (2, n)), [0.0, 2.0])
-    if kind == "negative_time":
+    if kind == 'negative_time':
         return kind, joint_goal(names, points, [(-1, 0)] + [(5 + k, 0) for k in range(count - 1)])
-    if kind == "nanosec_overflow":  # nanosec >= 1e9: not a normalised Duration
+    if kind == 'nanosec_overflow':  # nanosec >= 1e9: not a normalised Duration
         return kind, joint_goal(names, points, [(2 * k + 2, 1_500_000_000)
                                                 for k in range(count)])
-    if kind == "stamp_nanosec_overflow":
+    if kind == 'stamp_nanosec_overflow':
         return kind, joint_goal(names, points, stamp_ns=(1, 2_000_000_000))
-    if kind == "far_future_stamp":
+    if kind == 'far_future_stamp':
         return kind, joint_goal(names, points, stamp_ns=(2_000_000_000, 0))
     cache = {} if cache is None else cache
-    if kind == "too_many_points":
-        if "too_many" not in cache:
-            cache["too_many"] = joint_goal(names, np.zeros((max_points + 1, n)))
-        return kind, cache["too_many"]
-    if "many_valid" not in cache:  # 50 points near each other: a valid via goal
-        cache["many_valid"] = joint_goal(names, np.cumsum(
+    if kind == 'too_many_points':
+        if 'too_many' not in cache:
+            cache['too_many'] = joint_goal(names, np.zeros((max_points + 1, n)))
+        return kind, cache['too_many']
+    if 'many_valid' not in cache:  # 50 points near each other: a valid via goal
+        cache['many_valid'] = joint_goal(names, np.cumsum(
             np.random.default_rng(7).uniform(-0.05, 0.05, (50, n)), axis=0))
-    return kind, cache["many_valid"]
+    return kind, cache['many_valid']
 
 
 # -- figures -----------------------------------------------------------------------------------
 def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate):
-    """Continuity and cadence of the setpoints that arrived in [t0_ns, t1_ns] (monotonic).
+    """
+    Continuity and cadence of the setpoints that arrived in [t0_ns, t1_ns] (monotonic).
 
     Steps are between consecutive recorded setpoints: position step over v_max dt (dt their
     header.stamp difference, and the nominal period T), velocity step over a_max T (and over
     a_max dt). Gaps are in periods (stamps, and arrivals). ``seq_missing``: setpoints the node
     published (by DDS sequence number) that the recorder never got.
     """
-    inside = records[(records["arrival_ns"] >= t0_ns) & (records["arrival_ns"] <= t1_ns)]
+    inside = records[(records['arrival_ns'] >= t0_ns) & (records['arrival_ns'] <= t1_ns)]
     window_s = (t1_ns - t0_ns) * 1e-9
-    result = {"setpoints": int(len(inside)), "window_s": window_s,
-              "rate_pct": 100.0 * len(inside) / (window_s * rate) if window_s > 0 else math.nan}
-    position = inside["position"]
-    velocity = inside["velocity"]
+    result = {'setpoints': int(len(inside)), 'window_s': window_s,
+              'rate_pct': 100.0 * len(inside) / (window_s * rate) if window_s > 0 else math.nan}
+    position = inside['position']
+    velocity = inside['velocity']
     finite = np.isfinite(position).all(axis=1) & np.isfinite(velocity).all(axis=1)
-    result["nonfinite"] = int((~finite).sum())
-    result["max_abs_position"] = float(np.nanmax(np.abs(np.where(
+    result['nonfinite'] = int((~finite).sum())
+    result['max_abs_position'] = float(np.nanmax(np.abs(np.where(
         np.isfinite(position), position, np.nan)))) if finite.any() else math.nan
     if len(inside) < 2:
         result.update(pos_step_stamp=math.nan, pos_step_nominal=math.nan,
                       vel_step_nominal=math.nan, vel_step_stamp=math.nan,
                       gap_stamp=math.nan, gap_arrival=math.nan, seq_missing=0, seq_gaps=0)
         return result
-    dt = np.diff(inside["stamp_ns"]) * 1e-9
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+    dt = np.diff(inside['stamp_ns']) * 1e-9
+    with np.errstate(invalid='ignore', divide='ignore', over='ignore'):
         dp = np.abs(np.diff(position, axis=0))
         dv = np.abs(np.diff(velocity, axis=0))
         pos_nominal = (dp / (v_max * period)).max(axis=1)
@@ -653,7 +670,7 @@ def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate):
         values = np.where(np.isnan(values), np.inf, values)  # a NaN step is the worst step
         return float(values.max())
 
-    seq = inside["seq"]
+    seq = inside['seq']
     known = seq >= 0
     jumps = np.diff(seq[known]) if known.sum() > 1 else np.zeros(0, dtype=np.int64)
     result.update(
@@ -664,28 +681,30 @@ def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate):
         vel_step_count=int((np.nan_to_num(vel_nominal, nan=np.inf)
                             > 1 + STEP_TOLERANCE).sum()),
         gap_stamp=float(dt.max() / period),
-        gap_arrival=float(np.diff(inside["arrival_ns"]).max() * 1e-9 / period),
+        gap_arrival=float(np.diff(inside['arrival_ns']).max() * 1e-9 / period),
         seq_missing=int(np.clip(jumps - 1, 0, None).sum()),
         seq_gaps=int((jumps > 1).sum()),
         seq_known=bool(known.any()),
     )
-    if result["pos_step_count"]:
+    if result['pos_step_count']:
         k = int(np.argmax(np.nan_to_num(pos_nominal, nan=np.inf)))
-        result["worst_step"] = {"from": position[k].round(6).tolist(),
-                                "to": position[k + 1].round(6).tolist(),
-                                "arrival_s": inside["arrival_ns"][k + 1] * 1e-9}
+        result['worst_step'] = {'from': position[k].round(6).tolist(),
+                                'to': position[k + 1].round(6).tolist(),
+                                'arrival_s': inside['arrival_ns'][k + 1] * 1e-9}
     return result
 
 
 def goal_figures(statuses, base_id, sent):
-    """Goal accounting for the ids above ``base_id``: ``sent`` against ids seen, ids with
+    """
+    Goal accounting for the ids above ``base_id``: ``sent`` against ids seen, ids with
     exactly one first status (accepted or rejected, or for a goal never planned its only
     status stopped/superseded) and ids with exactly one final status; ``status_seq_missing``:
-    statuses published (DDS sequence number) that the recorder never got."""
+    statuses published (DDS sequence number) that the recorder never got.
+    """
     by_id = {}
     for status in statuses:
-        if status["id"].isdigit() and int(status["id"]) > base_id:
-            by_id.setdefault(int(status["id"]), []).append(status["state"])
+        if status['id'].isdigit() and int(status['id']) > base_id:
+            by_id.setdefault(int(status['id']), []).append(status['state'])
     one_first = one_final = 0
     problems = []
     for goal_id, states in sorted(by_id.items()):
@@ -697,16 +716,18 @@ def goal_figures(statuses, base_id, sent):
         one_final += finals == 1
         if firsts != 1 or finals != 1 or states[-1] not in FINAL_STATES:
             problems.append(f"{goal_id}: {' > '.join(states)}")
-    seqs = np.array([s["seq"] for s in statuses if s["seq"] >= 0], dtype=np.int64)
+    seqs = np.array([s['seq'] for s in statuses if s['seq'] >= 0], dtype=np.int64)
     missing = int(np.clip(np.diff(seqs) - 1, 0, None).sum()) if len(seqs) > 1 else 0
-    return {"sent": int(sent), "seen": len(by_id), "one_first": one_first,
-            "one_final": one_final, "problems": problems, "status_seq_missing": missing,
-            "max_id": max(by_id, default=base_id) - base_id}
+    return {'sent': int(sent), 'seen': len(by_id), 'one_first': one_first,
+            'one_final': one_final, 'problems': problems, 'status_seq_missing': missing,
+            'max_id': max(by_id, default=base_id) - base_id}
 
 
 class Scenario:
-    """What one scenario measured: a name, stream figures (or several, per recorder), goal
-    figures, extra figures and notes. Built by the ``run_*`` functions."""
+    """
+    What one scenario measured: a name, stream figures (or several, per recorder), goal
+    figures, extra figures and notes. Built by the ``run_*`` functions.
+    """
 
     def __init__(self, name, harness):
         self.name = name
@@ -723,14 +744,16 @@ class Scenario:
     def _helper_pids(self):
         """The measuring processes: recorder, simulated robot (if any) and this driver."""
         h = self.harness
-        pids = {"recorder": h.recorders[-1][0].pid, "driver": os.getpid()}
-        if h.robot == "process":
-            pids["sim"] = h.processes[1].pid
+        pids = {'recorder': h.recorders[-1][0].pid, 'driver': os.getpid()}
+        if h.robot == 'process':
+            pids['sim'] = h.processes[1].pid
         return pids
 
     def begin(self):
-        """Start of the loaded window: its monotonic ns (and the CPU clocks of the node and
-        of the measuring processes)."""
+        """
+        Start of the loaded window: its monotonic ns (and the CPU clocks of the node and
+        of the measuring processes).
+        """
         self._cpu = (proc_cpu_s(self.harness.node.pid, tree=True), time.monotonic(),
                      {name: proc_cpu_s(pid) for name, pid in self._helper_pids().items()})
         return time.monotonic_ns()
@@ -749,11 +772,11 @@ class Scenario:
                 now, before = proc_cpu_s(pid), self._cpu[2].get(name)
                 if now is not None and before is not None:
                     helpers[name] = round(100.0 * (now - before) / wall)
-            self.extra["helper_cpu_pct"] = helpers
-        self.extra["load_average"] = os.getloadavg()[0]
+            self.extra['helper_cpu_pct'] = helpers
+        self.extra['load_average'] = os.getloadavg()[0]
         # Let the recorder flush what arrived up to t1.
         wait_for(lambda: (h.last_setpoint() is not None
-                          and h.last_setpoint()["arrival_ns"] >= t1_ns), 1.0)
+                          and h.last_setpoint()['arrival_ns'] >= t1_ns), 1.0)
         self.stream = stream_figures(h.setpoints(recorder), t0_ns, t1_ns, h.period, h.v_max,
                                      h.a_max, h.rate)
         return self.stream
@@ -764,21 +787,21 @@ class Scenario:
 
 
 # -- scenarios ---------------------------------------------------------------------------------
-def run_idle(workdir, duration=5.0, robot="process"):
+def run_idle(workdir, duration=5.0, robot='process'):
     """No load: the stream at rest for ``duration`` s, the baseline of the other rows."""
     with Harness(workdir, robot=robot) as h:
-        s = Scenario("idle", h)
+        s = Scenario('idle', h)
         t0 = s.begin()
         time.sleep(duration)  # the window itself: nothing is awaited
         s.end_window(t0)
         return s
 
 
-def run_fuzz(workdir, goals=10000, rate=100.0, seed=1, robot="process"):
+def run_fuzz(workdir, goals=10000, rate=100.0, seed=1, robot='process'):
     """``goals`` seeded fuzz goals at ``rate`` goals/s (see :func:`fuzz_goal`)."""
     rng = np.random.default_rng(seed)
     with Harness(workdir, robot=robot) as h:
-        s = Scenario("fuzz", h)
+        s = Scenario('fuzz', h)
         cache, kinds, kind_of = {}, {}, {}
         t0 = s.begin()
         start = time.monotonic()
@@ -792,22 +815,24 @@ def run_fuzz(workdir, goals=10000, rate=100.0, seed=1, robot="process"):
         s.end_window(t0)
         # Every goal is taken before the stop (one still in the intake at a stop ends stopped,
         # its message never read); then the stop ends whatever motion the last goals started.
-        s.extra["all_taken"] = h.wait_first_statuses(s.base_id, s.sent)
+        s.extra['all_taken'] = h.wait_first_statuses(s.base_id, s.sent)
         h.driver.stop()
-        s.extra["settled"] = h.settle(s.base_id, s.sent)
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
         s.account()
-        accepted = sum(st["state"] == "accepted" for st in h.statuses())
-        s.notes.append(f"{accepted} accepted of {s.sent} ({len(kinds)} kinds)")
+        accepted = sum(st['state'] == 'accepted' for st in h.statuses())
+        s.notes.append(f'{accepted} accepted of {s.sent} ({len(kinds)} kinds)')
         s.extra.update(kinds=kinds, kind_of=kind_of, node_alive=h.node.poll() is None)
         return s
 
 
-def run_storm(workdir, rate=100.0, duration=60.0, seed=2, robot="process", cartesian=False):
-    """Untimed valid goals at ``rate`` goals/s for ``duration`` s: joint goals uniform in
+def run_storm(workdir, rate=100.0, duration=60.0, seed=2, robot='process', cartesian=False):
+    """
+    Untimed valid goals at ``rate`` goals/s for ``duration`` s: joint goals uniform in
     +-2 rad, or (``cartesian``) one-pose Cartesian goals in a 12 cm box around the arm's
-    start pose."""
+    start pose.
+    """
     rng = np.random.default_rng(seed)
-    name = "storm_cartesian" if cartesian else f"storm_{rate:g}"
+    name = 'storm_cartesian' if cartesian else f'storm_{rate:g}'
     with Harness(workdir, robot=robot, cartesian=cartesian) as h:
         s = Scenario(name, h)
         if cartesian:
@@ -824,16 +849,18 @@ def run_storm(workdir, rate=100.0, duration=60.0, seed=2, robot="process", carte
             (h.driver.publish_cartesian if cartesian else h.driver.publish_goal)(msg)
             s.sent += 1
         s.end_window(t0)
-        s.extra["send_rate"] = s.sent / (time.monotonic() - start)
-        s.extra["settled"] = h.settle(s.base_id, s.sent)
+        s.extra['send_rate'] = s.sent / (time.monotonic() - start)
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
         s.account()
         return s
 
 
 def start_long_motion(h, joint=None, amplitude=1.0, points=10):
-    """Send an untimed goal through ``points`` waypoints alternating +-``amplitude`` (rad)
+    """
+    Send an untimed goal through ``points`` waypoints alternating +-``amplitude`` (rad)
     around the start on ``joint`` (an index; None: every joint) and wait until it executes;
-    returns its goal id (or None if it never executed)."""
+    returns its goal id (or None if it never executed).
+    """
     rows = []
     for k in range(points):
         row = np.array(h.initial, dtype=float)
@@ -845,18 +872,20 @@ def start_long_motion(h, joint=None, amplitude=1.0, points=10):
         rows.append(row)
     goal_id = h.max_goal_id() + 1
     h.driver.publish_goal(joint_goal(h.joints, rows))
-    executing = h.wait_status(goal_id, ("executing",))
+    executing = h.wait_status(goal_id, ('executing',))
     return goal_id if executing else None
 
 
-def run_big_plan(workdir, cartesian=False, points=None, robot="process", seed=3,
+def run_big_plan(workdir, cartesian=False, points=None, robot='process', seed=3,
                  verdict_timeout=300.0):
-    """A big goal sent while a long motion runs: an untimed ``points``-point joint goal
+    """
+    A big goal sent while a long motion runs: an untimed ``points``-point joint goal
     (random walk, steps +-0.05 rad; default 1000), or a Cartesian goal of ``points`` poses
     (default 2000) on a 5 cm circle, 1.6 mm apart. The window is from the send to its verdict
-    (accepted or rejected)."""
+    (accepted or rejected).
+    """
     rng = np.random.default_rng(seed)
-    name = "big_cartesian" if cartesian else "big_joint"
+    name = 'big_cartesian' if cartesian else 'big_joint'
     with Harness(workdir, robot=robot, cartesian=cartesian) as h:
         s = Scenario(name, h)
         if cartesian:
@@ -873,29 +902,30 @@ def run_big_plan(workdir, cartesian=False, points=None, robot="process", seed=3,
             msg = joint_goal(h.joints, walk)
             motion = start_long_motion(h, amplitude=1.0, points=12)
         if motion is None:
-            s.notes.append("the motion before the big goal never executed")
+            s.notes.append('the motion before the big goal never executed')
         goal_id = h.max_goal_id() + 1
         t0 = s.begin()
         (h.driver.publish_cartesian if cartesian else h.driver.publish_goal)(msg)
         s.sent = 1
         verdict = h.wait_status(goal_id, FIRST_STATES + NEVER_PLANNED_STATES, verdict_timeout)
-        t1 = verdict["t"] if verdict else time.monotonic_ns()
+        t1 = verdict['t'] if verdict else time.monotonic_ns()
         s.end_window(t0, t1)
-        s.extra["verdict_s"] = (t1 - t0) * 1e-9
-        s.extra["moving_at_send"] = motion is not None
+        s.extra['verdict_s'] = (t1 - t0) * 1e-9
+        s.extra['moving_at_send'] = motion is not None
         s.notes.append(f"{points}-{'pose' if cartesian else 'point'} goal: "
                        + (f"{verdict['state']} after {(t1 - t0) * 1e-9:.2f} s"
-                          + (f" ({verdict['reason'][:90]})" if verdict["reason"] else "")
-                          if verdict else f"no verdict within {verdict_timeout:g} s"))
+                          + (f" ({verdict['reason'][:90]})" if verdict['reason'] else '')
+                          if verdict else f'no verdict within {verdict_timeout:g} s'))
         h.driver.stop()
-        s.extra["settled"] = h.settle(goal_id - 2, 2)
+        s.extra['settled'] = h.settle(goal_id - 2, 2)
         s.base_id = goal_id - 1  # the big goal alone is accounted (the motion before is not)
         s.account()
         return s
 
 
 def run_joint_states_fault(workdir, kind, duration=6.0, seed=4):
-    """joint_states from the driver (no simulated robot) at 100 Hz while goals alternate
+    """
+    joint_states from the driver (no simulated robot) at 100 Hz while goals alternate
     between +-0.3 rad every second (each starts at rest, where the node re-synchronises to the
     measured positions). The readings echo the last recorded setpoint (a robot that tracks
     within a recorder flush) with a fault:
@@ -907,10 +937,10 @@ def run_joint_states_fault(workdir, kind, duration=6.0, seed=4):
     - ``jumping``: j1 0.5 rad off in every other 100 ms.
     """
     del seed  # deterministic
-    with Harness(workdir, robot="none") as h:
-        s = Scenario(f"js_{kind}", h)
+    with Harness(workdir, robot='none') as h:
+        s = Scenario(f'js_{kind}', h)
         if not h.driver.wait_joint_states_matched():
-            s.notes.append("the node never subscribed joint_states")
+            s.notes.append('the node never subscribed joint_states')
         t0 = s.begin()
         start = time.monotonic()
         ticks = int(duration * 100)
@@ -923,41 +953,43 @@ def run_joint_states_fault(workdir, kind, duration=6.0, seed=4):
                 s.sent += 1
             if k % 10 == 0:
                 record = h.last_setpoint()
-                if record is not None and np.isfinite(record["position"]).all() \
-                        and np.abs(record["position"]).max() < ABSURD_BOUND:
-                    last = record["position"].copy()
+                if record is not None and np.isfinite(record['position']).all() \
+                        and np.abs(record['position']).max() < ABSURD_BOUND:
+                    last = record['position'].copy()
             reading = last.copy()
             offset = 0.0
-            if kind == "stale":
+            if kind == 'stale':
                 if k >= ticks // 2:
                     continue
                 reading[0] += 0.2
                 offset = -5.0
-            elif kind == "nan":
+            elif kind == 'nan':
                 reading[2] = np.nan if k % 2 == 0 else np.inf
-            elif kind == "absurd":
+            elif kind == 'absurd':
                 reading[0] = 1e300 if k % 2 == 0 else 1e9
-            elif kind == "jumping":
+            elif kind == 'jumping':
                 if (k // 10) % 2 == 1:
                     reading[0] += 0.5
             h.driver.publish_joint_states(reading, stamp_offset_s=offset)
         s.end_window(t0)
-        s.extra["settled"] = h.settle(s.base_id, s.sent)
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
         s.account()
-        if kind == "absurd":
-            s.extra["absurd_in_stream"] = bool(s.stream["max_abs_position"] >= ABSURD_BOUND
-                                               or s.stream["nonfinite"] > 0)
+        if kind == 'absurd':
+            s.extra['absurd_in_stream'] = bool(s.stream['max_abs_position'] >= ABSURD_BOUND
+                                               or s.stream['nonfinite'] > 0)
         return s
 
 
 def run_services(workdir, duration=20.0, call_rate=50.0, goal_rate=10.0, seed=5,
-                 robot="process"):
-    """~/stop and ~/pause (true and false) at ``call_rate`` Hz, seeded order, while valid
+                 robot='process'):
+    """
+    ~/stop and ~/pause (true and false) at ``call_rate`` Hz, seeded order, while valid
     goals come at ``goal_rate`` goals/s; each call waits for its answer (at most one period of
-    the call rate). Ends with a ~/stop so that a paused goal gets its final status."""
+    the call rate). Ends with a ~/stop so that a paused goal gets its final status.
+    """
     rng = np.random.default_rng(seed)
     with Harness(workdir, robot=robot) as h:
-        s = Scenario("stop_pause_50hz", h)
+        s = Scenario('stop_pause_50hz', h)
         latencies, failures, unanswered = [], 0, 0
         t0 = s.begin()
         start = time.monotonic()
@@ -981,21 +1013,22 @@ def run_services(workdir, duration=20.0, call_rate=50.0, goal_rate=10.0, seed=5,
                 failures += not response.success
         s.end_window(t0)
         h.driver.stop()
-        s.extra["settled"] = h.settle(s.base_id, s.sent)
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
         s.account()
         latency = np.array(latencies)
         s.extra.update(calls=calls, unanswered=unanswered,
                        latency_ms_p99=float(np.percentile(latency, 99)) if latency.size else 0,
                        latency_ms_max=float(latency.max()) if latency.size else 0)
-        s.notes.append(f"{calls} calls, {unanswered} unanswered within {1e3 / call_rate:.0f} ms, "
+        s.notes.append(f'{calls} calls, {unanswered} unanswered within {1e3 / call_rate:.0f} ms, '
                        f"answer p99 {s.extra['latency_ms_p99']:.1f} ms, "
                        f"max {s.extra['latency_ms_max']:.1f} ms")
         return s
 
 
-def run_stop_during_plan(workdir, trials=5, points=1000, robot="process", seed=6,
+def run_stop_during_plan(workdir, trials=5, points=1000, robot='process', seed=6,
                          stop_after_s=0.3):
-    """~/stop while a big goal is planned, then at once a small goal: how long after the stop's
+    """
+    ~/stop while a big goal is planned, then at once a small goal: how long after the stop's
     answer the planner is free again.
 
     First the latency of a one-point goal sent alone while moving (goal -> accepted, median of
@@ -1011,7 +1044,7 @@ def run_stop_during_plan(workdir, trials=5, points=1000, robot="process", seed=6
     rng = np.random.default_rng(seed)
     walk = np.cumsum(rng.uniform(-0.05, 0.05, (points, 6)), axis=0)
     with Harness(workdir, robot=robot) as h:
-        s = Scenario("stop_during_plan", h)
+        s = Scenario('stop_during_plan', h)
         big = joint_goal(h.joints, walk)
         small = [joint_goal(h.joints, [rng.uniform(-1, 1, 6)]) for _ in range(trials + 5)]
         t0 = s.begin()
@@ -1023,7 +1056,7 @@ def run_stop_during_plan(workdir, trials=5, points=1000, robot="process", seed=6
             s.sent += 2
             status = h.wait_status(goal_id, FIRST_STATES)
             if status:
-                baseline.append((status["t"] - sent) * 1e-9)
+                baseline.append((status['t'] - sent) * 1e-9)
         base = float(np.median(baseline)) if baseline else math.nan
         excess, own, in_planning = [], [], 0
         for k in range(trials):
@@ -1036,39 +1069,41 @@ def run_stop_during_plan(workdir, trials=5, points=1000, robot="process", seed=6
             s.sent += 3
             next_status = h.wait_status(big_id + 1, FIRST_STATES, 120.0)
             big_status = h.wait_status(big_id, FINAL_STATES, 10.0)
-            if big_status and "being planned" in big_status["reason"]:
+            if big_status and 'being planned' in big_status['reason']:
                 in_planning += 1
                 if next_status:
-                    excess.append((next_status["t"] - answered) * 1e-9 - base)
-                own.append((big_status["t"] - answered) * 1e-9)
+                    excess.append((next_status['t'] - answered) * 1e-9 - base)
+                own.append((big_status['t'] - answered) * 1e-9)
             h.driver.stop()
             h.wait_status(big_id + 1, FINAL_STATES, 10.0)
         s.end_window(t0)
-        s.extra["settled"] = h.settle(s.base_id, s.sent)
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
         s.account()
         s.extra.update(stop_excess_s=max(excess) if excess else math.nan,
                        baseline_s=base, in_planning=in_planning, trials=trials,
                        big_status_after_s=max(own) if own else math.nan)
         s.notes.append(
-            f"stop {stop_after_s:g} s after a {points}-point goal landed in its planning "
-            f"{in_planning}/{trials} times; stop answer -> next one-point goal accepted, less "
+            f'stop {stop_after_s:g} s after a {points}-point goal landed in its planning '
+            f'{in_planning}/{trials} times; stop answer -> next one-point goal accepted, less '
             f"that goal's own latency ({base * 1e3:.1f} ms): max "
             f"{s.extra['stop_excess_s'] * 1e3:.1f} ms; stop answer -> big goal's status "
             f"{s.extra['big_status_after_s'] * 1e3:+.1f} ms")
         return s
 
 
-def run_sigterm(workdir, robot="process"):
-    """SIGTERM while a long motion runs at speed: time to process exit, exit status, and the
-    last setpoint's speed (the node brakes to rest before it goes)."""
+def run_sigterm(workdir, robot='process'):
+    """
+    SIGTERM while a long motion runs at speed: time to process exit, exit status, and the
+    last setpoint's speed (the node brakes to rest before it goes).
+    """
     with Harness(workdir, robot=robot) as h:
-        s = Scenario("sigterm", h)
+        s = Scenario('sigterm', h)
         s.sent = 1
         h.driver.publish_goal(joint_goal(h.joints, [[2.0] * 6, [-2.0] * 6]))
         t0 = s.begin()
         wait_for(lambda: (h.last_setpoint() is not None
-                          and np.abs(h.last_setpoint()["velocity"]).max() > 0.5 * V_MAX), 10.0)
-        speed = float(np.abs(h.last_setpoint()["velocity"]).max())
+                          and np.abs(h.last_setpoint()['velocity']).max() > 0.5 * V_MAX), 10.0)
+        speed = float(np.abs(h.last_setpoint()['velocity']).max())
         exit_s, code = h.terminate_node()
         t1 = time.monotonic_ns()
         process = h.recorders[-1][0]
@@ -1076,27 +1111,29 @@ def run_sigterm(workdir, robot="process"):
         process.wait(10)
         records = h.setpoints()
         # The window ends with the last setpoint: the rate and gaps are those of the brake.
-        t1 = int(records["arrival_ns"][-1]) if len(records) else t1
+        t1 = int(records['arrival_ns'][-1]) if len(records) else t1
         s.stream = stream_figures(records, t0, t1, h.period, h.v_max, h.a_max, h.rate)
         s.account()
         last = records[-1]
-        log = h.node_log.read_text(errors="replace")
+        log = h.node_log.read_text(errors='replace')
         s.extra.update(exit_s=exit_s, exit_code=code,
-                       last_speed=float(np.abs(last["velocity"]).max()),
-                       traceback="Traceback" in log)
-        s.notes.append(f"SIGTERM at {speed:.2f} rad/s: exit {code} after {exit_s:.2f} s, last "
+                       last_speed=float(np.abs(last['velocity']).max()),
+                       traceback='Traceback' in log)
+        s.notes.append(f'SIGTERM at {speed:.2f} rad/s: exit {code} after {exit_s:.2f} s, last '
                        f"setpoint speed {s.extra['last_speed']:.3g} rad/s"
-                       + (", Traceback in the log" if s.extra["traceback"] else ""))
+                       + (', Traceback in the log' if s.extra['traceback'] else ''))
         return s
 
 
-def run_recorder_restart(workdir, duration=6.0, seed=7, robot="process"):
-    """Valid goals at 20 goals/s; halfway the recorder is killed (SIGKILL) and a new one
+def run_recorder_restart(workdir, duration=6.0, seed=7, robot='process'):
+    """
+    Valid goals at 20 goals/s; halfway the recorder is killed (SIGKILL) and a new one
     started. Figures of the new recorder's stream; the DDS sequence numbers show whether the
-    node published through the outage."""
+    node published through the outage.
+    """
     rng = np.random.default_rng(seed)
     with Harness(workdir, robot=robot) as h:
-        s = Scenario("recorder_restart", h)
+        s = Scenario('recorder_restart', h)
         start = time.monotonic()
         half = int(duration * 10)
         for k in range(half):
@@ -1119,31 +1156,33 @@ def run_recorder_restart(workdir, duration=6.0, seed=7, robot="process"):
             h.driver.publish_goal(random_goal(rng, h.joints))
             s.sent += 1
         s.end_window(t0)
-        s.extra["settled"] = h.settle(s.base_id, s.sent)
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
         s.account()
         new = h.setpoints()
         outage_s = (restarted - killed) * 1e-9
-        if len(old) and len(new) and old["seq"][-1] >= 0:
-            published = int(new["seq"][0] - old["seq"][-1])
-            first_gap = (new["arrival_ns"][0] - old["arrival_ns"][-1]) * 1e-9
+        if len(old) and len(new) and old['seq'][-1] >= 0:
+            published = int(new['seq'][0] - old['seq'][-1])
+            first_gap = (new['arrival_ns'][0] - old['arrival_ns'][-1]) * 1e-9
             s.extra.update(outage_s=outage_s, published_in_outage=published,
                            outage_rate_pct=100.0 * published / (first_gap * h.rate))
-            s.notes.append(f"recorder down {outage_s:.2f} s; the node published {published} "
+            s.notes.append(f'recorder down {outage_s:.2f} s; the node published {published} '
                            f"setpoints between the old recorder's last and the new one's first "
                            f"({s.extra['outage_rate_pct']:.1f} % of the nominal rate)")
-        s.extra["node_alive"] = h.node.poll() is None
+        s.extra['node_alive'] = h.node.poll() is None
         return s
 
 
-def run_soak(workdir, minutes=10.0, seed=8, robot="process", warmup_fraction=0.2):
-    """Mixed load for ``minutes``: per 30-s cycle 10 s of valid goals at 50 goals/s, 5 s of
+def run_soak(workdir, minutes=10.0, seed=8, robot='process', warmup_fraction=0.2):
+    """
+    Mixed load for ``minutes``: per 30-s cycle 10 s of valid goals at 50 goals/s, 5 s of
     fuzz at 25 goals/s, a 100-point goal, 5 s for it to plan and run, then 10 s of ~/stop and
     ~/pause at 5 Hz with a goal a second. The
     node's RSS is sampled every second; the slope (MB/h) is fitted after the warm-up (the
-    first ``warmup_fraction`` of the run, at least 30 s when the run allows)."""
+    first ``warmup_fraction`` of the run, at least 30 s when the run allows).
+    """
     rng = np.random.default_rng(seed)
     with Harness(workdir, robot=robot) as h:
-        s = Scenario("soak", h)
+        s = Scenario('soak', h)
         samples = []
         cache = {}
         end = time.monotonic() + minutes * 60.0
@@ -1179,11 +1218,11 @@ def run_soak(workdir, minutes=10.0, seed=8, robot="process", warmup_fraction=0.2
             sleep_until(t0 * 1e-9 + tick * 0.02)
         s.end_window(t0)
         h.driver.stop()
-        s.extra["settled"] = h.settle(s.base_id, s.sent)
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
         s.account()
         samples = np.array([row for row in samples if None not in row], dtype=float)
-        np.savetxt(h.workdir / f"{h.tag}.rss.csv", samples, delimiter=",", fmt="%.3f",
-                   header="monotonic_s,node_rss_mb,node_and_workers_rss_mb")
+        np.savetxt(h.workdir / f'{h.tag}.rss.csv', samples, delimiter=',', fmt='%.3f',
+                   header='monotonic_s,node_rss_mb,node_and_workers_rss_mb')
         times, rss, tree = samples[:, 0], samples[:, 1], samples[:, 2]
         span = times[-1] - times[0]
         keep = times >= times[0] + max(warmup_fraction * span, min(30.0, 0.5 * span))
@@ -1196,22 +1235,22 @@ def run_soak(workdir, minutes=10.0, seed=8, robot="process", warmup_fraction=0.2
         s.extra.update(rss_start_mb=float(rss[0]), rss_end_mb=float(rss[-1]),
                        rss_slope_mb_h=slope(rss), tree_rss_slope_mb_h=slope(tree),
                        minutes=minutes)
-        s.notes.append(f"node process RSS {rss[0]:.1f} -> {rss[-1]:.1f} MB over {minutes:g} min, "
+        s.notes.append(f'node process RSS {rss[0]:.1f} -> {rss[-1]:.1f} MB over {minutes:g} min, '
                        f"slope after warm-up {s.extra['rss_slope_mb_h']:+.2f} MB/h; with its "
-                       f"worker processes {tree[0]:.1f} -> {tree[-1]:.1f} MB, "
+                       f'worker processes {tree[0]:.1f} -> {tree[-1]:.1f} MB, '
                        f"{s.extra['tree_rss_slope_mb_h']:+.2f} MB/h ({keep.sum()} samples)")
         return s
 
 
 # -- the run -----------------------------------------------------------------------------------
 SCENARIO_GROUPS = {
-    "baseline": ["idle"],
-    "fuzz": ["fuzz"],
-    "storm": ["storm_100", "storm_200", "storm_cartesian"],
-    "big": ["big_joint", "big_cartesian"],
-    "faults": ["js_stale", "js_nan", "js_absurd", "js_jumping", "stop_pause_50hz",
-               "stop_during_plan", "sigterm", "recorder_restart"],
-    "soak": ["soak"],
+    'baseline': ['idle'],
+    'fuzz': ['fuzz'],
+    'storm': ['storm_100', 'storm_200', 'storm_cartesian'],
+    'big': ['big_joint', 'big_cartesian'],
+    'faults': ['js_stale', 'js_nan', 'js_absurd', 'js_jumping', 'stop_pause_50hz',
+               'stop_during_plan', 'sigterm', 'recorder_restart'],
+    'soak': ['soak'],
 }
 ALL_SCENARIOS = [name for names in SCENARIO_GROUPS.values() for name in names]
 
@@ -1222,26 +1261,26 @@ def scenario_runner(name, options, workdir):
     duration = options.duration or (5.0 if quick else 60.0)
     short = 3.0 if quick else 10.0
     runners = {
-        "idle": lambda: run_idle(workdir, short, robot),
-        "fuzz": lambda: run_fuzz(workdir, 300 if quick else 10000, seed=seed, robot=robot),
-        "storm_100": lambda: run_storm(workdir, 100.0, duration, seed + 1, robot),
-        "storm_200": lambda: run_storm(workdir, 200.0, duration, seed + 2, robot),
-        "storm_cartesian": lambda: run_storm(workdir, 100.0, duration, seed + 3, robot,
+        'idle': lambda: run_idle(workdir, short, robot),
+        'fuzz': lambda: run_fuzz(workdir, 300 if quick else 10000, seed=seed, robot=robot),
+        'storm_100': lambda: run_storm(workdir, 100.0, duration, seed + 1, robot),
+        'storm_200': lambda: run_storm(workdir, 200.0, duration, seed + 2, robot),
+        'storm_cartesian': lambda: run_storm(workdir, 100.0, duration, seed + 3, robot,
                                              cartesian=True),
-        "big_joint": lambda: run_big_plan(workdir, False, 1000, robot, seed + 4),
-        "big_cartesian": lambda: run_big_plan(workdir, True, 200 if quick else 2000, robot,
+        'big_joint': lambda: run_big_plan(workdir, False, 1000, robot, seed + 4),
+        'big_cartesian': lambda: run_big_plan(workdir, True, 200 if quick else 2000, robot,
                                               seed + 5),
-        "js_stale": lambda: run_joint_states_fault(workdir, "stale", short * 2),
-        "js_nan": lambda: run_joint_states_fault(workdir, "nan", short),
-        "js_absurd": lambda: run_joint_states_fault(workdir, "absurd", short),
-        "js_jumping": lambda: run_joint_states_fault(workdir, "jumping", short),
-        "stop_pause_50hz": lambda: run_services(workdir, duration if quick else 30.0,
+        'js_stale': lambda: run_joint_states_fault(workdir, 'stale', short * 2),
+        'js_nan': lambda: run_joint_states_fault(workdir, 'nan', short),
+        'js_absurd': lambda: run_joint_states_fault(workdir, 'absurd', short),
+        'js_jumping': lambda: run_joint_states_fault(workdir, 'jumping', short),
+        'stop_pause_50hz': lambda: run_services(workdir, duration if quick else 30.0,
                                                 seed=seed + 6, robot=robot),
-        "stop_during_plan": lambda: run_stop_during_plan(workdir, 2 if quick else 5,
+        'stop_during_plan': lambda: run_stop_during_plan(workdir, 2 if quick else 5,
                                                          robot=robot, seed=seed + 7),
-        "sigterm": lambda: run_sigterm(workdir, robot),
-        "recorder_restart": lambda: run_recorder_restart(workdir, short, seed + 8, robot),
-        "soak": lambda: run_soak(workdir, options.soak_minutes if options.soak_minutes
+        'sigterm': lambda: run_sigterm(workdir, robot),
+        'recorder_restart': lambda: run_recorder_restart(workdir, short, seed + 8, robot),
+        'soak': lambda: run_soak(workdir, options.soak_minutes if options.soak_minutes
                                  else (0.5 if quick else 10.0), seed + 9, robot),
     }
     return runners[name]
@@ -1249,20 +1288,20 @@ def scenario_runner(name, options, workdir):
 
 def _fmt(value, digits=2):
     if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
+        return '-'
     if isinstance(value, float) and math.isinf(value):
-        return "inf"
+        return 'inf'
     if isinstance(value, float) and abs(value) >= 1e4:
-        return f"{value:.3g}"
-    return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
+        return f'{value:.3g}'
+    return f'{value:.{digits}f}' if isinstance(value, float) else str(value)
 
 
 def figures_table(results):
     """The markdown table of every scenario's figures."""
-    lines = ["| scenario | setpoints | rate % | max gap (stamp / arrival) periods | seq missed "
-             "| pos step / v dt (/ v T) | vel step / a dt (/ a T) "
-             "| goals sent / first / one final | node CPU % (with its workers) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ['| scenario | setpoints | rate % | max gap (stamp / arrival) periods | seq missed '
+             '| pos step / v dt (/ v T) | vel step / a dt (/ a T) '
+             '| goals sent / first / one final | node CPU % (with its workers) |',
+             '|---|---|---|---|---|---|---|---|---|']
     for s in results:
         st, g = s.stream or {}, s.goals or {}
         lines.append(
@@ -1272,54 +1311,56 @@ def figures_table(results):
             f"| {_fmt(st.get('pos_step_stamp'), 3)} ({_fmt(st.get('pos_step_nominal'), 3)}) "
             f"| {_fmt(st.get('vel_step_stamp'), 3)} ({_fmt(st.get('vel_step_nominal'), 3)}) "
             f"| {g.get('sent', '-')} / {g.get('one_first', '-')} / {g.get('one_final', '-')} "
-            f"| {_fmt(s.cpu_pct, 0)} |")
-    return "\n".join(lines)
+            f'| {_fmt(s.cpu_pct, 0)} |')
+    return '\n'.join(lines)
 
 
 def verdicts(results):
-    """``[(target, scenario, figure text, met)]`` for every target a result speaks to
-    (``met`` None: the run was too short to judge it)."""
+    """
+    ``[(target, scenario, figure text, met)]`` for every target a result speaks to
+    (``met`` None: the run was too short to judge it).
+    """
     rows = []
     for s in results:
         st, g = s.stream, s.goals
-        if st and st.get("setpoints", 0) > 1:
-            pos, vel = st["pos_step_nominal"], st["vel_step_nominal"]
-            rows.append(("no position step above v_max T", s.name,
+        if st and st.get('setpoints', 0) > 1:
+            pos, vel = st['pos_step_nominal'], st['vel_step_nominal']
+            rows.append(('no position step above v_max T', s.name,
                          f"max {_fmt(pos, 3)} x v_max T ({st['pos_step_count']} above)",
                          pos <= 1 + STEP_TOLERANCE))
-            rows.append(("no velocity step above a_max T", s.name,
+            rows.append(('no velocity step above a_max T', s.name,
                          f"max {_fmt(vel, 3)} x a_max T ({st['vel_step_count']} above)",
                          vel <= 1 + STEP_TOLERANCE))
-            pos, vel = st["pos_step_stamp"], st["vel_step_stamp"]
-            rows.append(("(per stamp) no step above v_max dt / a_max dt", s.name,
-                         f"max {_fmt(pos, 3)} x v_max dt, {_fmt(vel, 3)} x a_max dt",
+            pos, vel = st['pos_step_stamp'], st['vel_step_stamp']
+            rows.append(('(per stamp) no step above v_max dt / a_max dt', s.name,
+                         f'max {_fmt(pos, 3)} x v_max dt, {_fmt(vel, 3)} x a_max dt',
                          pos <= 1 + STEP_TOLERANCE and vel <= 1 + STEP_TOLERANCE))
-        if g and g["sent"] > 0 and s.name != "sigterm":
-            met = g["one_first"] == g["sent"] and g["one_final"] == g["sent"] \
-                and g["seen"] == g["sent"]
-            rows.append(("every goal: one first, one final status", s.name,
+        if g and g['sent'] > 0 and s.name != 'sigterm':
+            met = g['one_first'] == g['sent'] and g['one_final'] == g['sent'] \
+                and g['seen'] == g['sent']
+            rows.append(('every goal: one first, one final status', s.name,
                          f"{g['sent']} sent, {g['seen']} seen, {g['one_first']} one first, "
                          f"{g['one_final']} one final", met))
-        if st and (s.name.startswith("storm") or s.name.startswith("big")):
-            rows.append(("published rate >= 99 %", s.name, f"{_fmt(st['rate_pct'], 2)} %",
-                         st["rate_pct"] >= MIN_RATE_PCT))
-            rows.append(("no gap above 5 periods", s.name,
+        if st and (s.name.startswith('storm') or s.name.startswith('big')):
+            rows.append(('published rate >= 99 %', s.name, f"{_fmt(st['rate_pct'], 2)} %",
+                         st['rate_pct'] >= MIN_RATE_PCT))
+            rows.append(('no gap above 5 periods', s.name,
                          f"max {_fmt(st['gap_stamp'], 1)} periods (stamps; arrivals "
-                         f"{_fmt(st['gap_arrival'], 1)})", st["gap_stamp"] <= MAX_GAP_PERIODS))
-        if "absurd_in_stream" in s.extra:
-            rows.append(("absurd joint_states never in the stream", s.name,
+                         f"{_fmt(st['gap_arrival'], 1)})", st['gap_stamp'] <= MAX_GAP_PERIODS))
+        if 'absurd_in_stream' in s.extra:
+            rows.append(('absurd joint_states never in the stream', s.name,
                          f"max |position| {_fmt(st['max_abs_position'], 3)}, "
-                         f"{st['nonfinite']} non-finite", not s.extra["absurd_in_stream"]))
-        if "stop_excess_s" in s.extra:
-            excess = s.extra["stop_excess_s"]
+                         f"{st['nonfinite']} non-finite", not s.extra['absurd_in_stream']))
+        if 'stop_excess_s' in s.extra:
+            excess = s.extra['stop_excess_s']
             period = s.harness.period
-            rows.append(("stop ends planning within a control period", s.name,
-                         f"{_fmt(excess * 1e3, 1)} ms (period {period * 1e3:g} ms)",
+            rows.append(('stop ends planning within a control period', s.name,
+                         f'{_fmt(excess * 1e3, 1)} ms (period {period * 1e3:g} ms)',
                          not math.isnan(excess) and excess <= period))
-        if "rss_slope_mb_h" in s.extra:
-            slope = s.extra["rss_slope_mb_h"]
-            judged = s.extra["minutes"] >= MIN_SOAK_MINUTES and not math.isnan(slope)
-            rows.append(("soak RSS slope < 5 MB/h", s.name,
+        if 'rss_slope_mb_h' in s.extra:
+            slope = s.extra['rss_slope_mb_h']
+            judged = s.extra['minutes'] >= MIN_SOAK_MINUTES and not math.isnan(slope)
+            rows.append(('soak RSS slope < 5 MB/h', s.name,
                          f"{_fmt(slope, 2)} MB/h over {s.extra['minutes']:g} min",
                          slope < MAX_RSS_SLOPE_MB_H if judged else None))
     return rows
@@ -1327,75 +1368,75 @@ def verdicts(results):
 
 def report(results, out=sys.stdout):
     print(figures_table(results), file=out)
-    print("", file=out)
-    print("| target | scenario | figure | verdict |", file=out)
-    print("|---|---|---|---|", file=out)
+    print('', file=out)
+    print('| target | scenario | figure | verdict |', file=out)
+    print('|---|---|---|---|', file=out)
     for target, name, figure, met in verdicts(results):
-        verdict = ("met" if met else "NOT met") if met is not None else \
-            f"not judged (under {MIN_SOAK_MINUTES:g} min)"
-        print(f"| {target} | {name} | {figure} | {verdict} |", file=out)
-    print("", file=out)
+        verdict = ('met' if met else 'NOT met') if met is not None else \
+            f'not judged (under {MIN_SOAK_MINUTES:g} min)'
+        print(f'| {target} | {name} | {figure} | {verdict} |', file=out)
+    print('', file=out)
     for s in results:
         notes = list(s.notes)
-        if s.goals and s.goals["problems"]:
+        if s.goals and s.goals['problems']:
             notes.append(f"{len(s.goals['problems'])} goal(s) off the one-first-one-final "
                          f"rule, e.g. {'; '.join(s.goals['problems'][:4])}")
-        if s.goals and s.goals["status_seq_missing"]:
+        if s.goals and s.goals['status_seq_missing']:
             notes.append(f"{s.goals['status_seq_missing']} status message(s) missed by the "
-                         "recorder (sequence numbers)")
-        if s.stream and s.stream.get("worst_step"):
-            w = s.stream["worst_step"]
+                         'recorder (sequence numbers)')
+        if s.stream and s.stream.get('worst_step'):
+            w = s.stream['worst_step']
             notes.append(f"worst position step {w['from']} -> {w['to']}")
-        if s.extra.get("helper_cpu_pct"):
-            notes.append("CPU % of the measuring processes " + ", ".join(
-                f"{name} {value}" for name, value in s.extra["helper_cpu_pct"].items())
+        if s.extra.get('helper_cpu_pct'):
+            notes.append('CPU % of the measuring processes ' + ', '.join(
+                f'{name} {value}' for name, value in s.extra['helper_cpu_pct'].items())
                 + f" (machine load average {s.extra['load_average']:.1f})")
-        if s.extra.get("settled") is False:
-            notes.append("did not settle by itself: ~/stop called to end it")
+        if s.extra.get('settled') is False:
+            notes.append('did not settle by itself: ~/stop called to end it')
         if notes:
-            print(f"- {s.name}: " + "; ".join(notes), file=out)
+            print(f'- {s.name}: ' + '; '.join(notes), file=out)
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true",
-                        help="the short CI version: a few seconds per scenario")
-    parser.add_argument("--scenarios", default="all",
-                        help="comma-separated groups (" + ", ".join(SCENARIO_GROUPS)
-                        + ") or scenario names (" + ", ".join(ALL_SCENARIOS) + ")")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="storm duration, s (default 60; --quick 5)")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--soak-minutes", type=float, default=None,
-                        help="soak duration, min (default 10; --quick 0.5)")
-    parser.add_argument("--robot", choices=("process", "node", "none"), default="process",
-                        help="joint_states source: traj_node sim in its own process, the "
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true',
+                        help='the short CI version: a few seconds per scenario')
+    parser.add_argument('--scenarios', default='all',
+                        help='comma-separated groups (' + ', '.join(SCENARIO_GROUPS)
+                        + ') or scenario names (' + ', '.join(ALL_SCENARIOS) + ')')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='storm duration, s (default 60; --quick 5)')
+    parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--soak-minutes', type=float, default=None,
+                        help='soak duration, min (default 10; --quick 0.5)')
+    parser.add_argument('--robot', choices=('process', 'node', 'none'), default='process',
+                        help='joint_states source: traj_node sim in its own process, the '
                         "node's simulate parameter, or none")
-    parser.add_argument("--realtime-priority", type=int, default=0,
+    parser.add_argument('--realtime-priority', type=int, default=0,
                         help="the node's realtime_priority: SCHED_FIFO for its streaming "
-                        "thread, 1..99 (default 0: normal scheduling)")
-    parser.add_argument("--keep", action="store_true", help="keep the recorded files")
-    parser.add_argument("--node-source", default=None,
-                        help="a directory holding the traj_node package to run the node from "
+                        'thread, 1..99 (default 0: normal scheduling)')
+    parser.add_argument('--keep', action='store_true', help='keep the recorded files')
+    parser.add_argument('--node-source', default=None,
+                        help='a directory holding the traj_node package to run the node from '
                         "(put first on the node's PYTHONPATH), e.g. an exported commit")
     options = parser.parse_args(argv)
-    NODE_PARAMETERS["realtime_priority"] = options.realtime_priority
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(1, 100)))
-    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    NODE_PARAMETERS['realtime_priority'] = options.realtime_priority
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 100)))
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     if options.node_source:
-        os.environ["PYTHONPATH"] = os.pathsep.join(
+        os.environ['PYTHONPATH'] = os.pathsep.join(
             [os.path.abspath(options.node_source)] + [p for p in os.environ.get(
-                "PYTHONPATH", "").split(os.pathsep) if p])
+                'PYTHONPATH', '').split(os.pathsep) if p])
     names = []
-    for item in options.scenarios.split(","):
+    for item in options.scenarios.split(','):
         item = item.strip()
-        for name in (ALL_SCENARIOS if item == "all" else SCENARIO_GROUPS.get(item, [item])):
+        for name in (ALL_SCENARIOS if item == 'all' else SCENARIO_GROUPS.get(item, [item])):
             if name not in ALL_SCENARIOS:
                 parser.error(f"unknown scenario '{name}'")
             if name not in names:
                 names.append(name)
-    workdir = tempfile.mkdtemp(prefix="bench_reliability_")
+    workdir = tempfile.mkdtemp(prefix='bench_reliability_')
     results = []
     try:
         for name in names:
@@ -1403,25 +1444,25 @@ def main(argv=None):
             try:
                 result = scenario_runner(name, options, workdir)()
             except Exception as error:  # report it and go on with the other scenarios
-                print(f"- {name}: FAILED to run: {type(error).__name__}: {error}", flush=True)
+                print(f'- {name}: FAILED to run: {type(error).__name__}: {error}', flush=True)
                 continue
             results.append(result)
-            print(f"- {name}: done in {time.monotonic() - began:.0f} s", flush=True)
-        print("")
-        print(f"6 joints at {RATE_HZ:g} Hz, limits v {V_MAX:g}, a {A_MAX:g}, j {J_MAX:g}; "
-              f"robot: {options.robot}; seed {options.seed}; streaming "
-              + (f"SCHED_FIFO {options.realtime_priority}" if options.realtime_priority
-                 else "normal scheduling")
-              + ("; --quick" if options.quick else ""))
-        print("")
+            print(f'- {name}: done in {time.monotonic() - began:.0f} s', flush=True)
+        print('')
+        print(f'6 joints at {RATE_HZ:g} Hz, limits v {V_MAX:g}, a {A_MAX:g}, j {J_MAX:g}; '
+              f'robot: {options.robot}; seed {options.seed}; streaming '
+              + (f'SCHED_FIFO {options.realtime_priority}' if options.realtime_priority
+                 else 'normal scheduling')
+              + ('; --quick' if options.quick else ''))
+        print('')
         report(results)
     finally:
         if options.keep:
-            print(f"recorded files in {workdir}")
+            print(f'recorded files in {workdir}')
         else:
             shutil.rmtree(workdir, ignore_errors=True)
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Servo mode benchmark (a script, not a test): ``python bench/bench_servo.py``.
+"""
+Servo mode benchmark (a script, not a test): ``python bench/bench_servo.py``.
 
 The node (7 joints, 500 Hz, one-point JointTrajectory setpoints, limits v 2, a 10, j 200) runs
 in this process, spun as ``traj_node`` spins it; a client in a separate process (spawn)
@@ -26,20 +27,22 @@ import uuid
 
 import numpy as np
 
-JOINTS = [f"joint_{i}" for i in range(1, 8)]
+JOINTS = [f'joint_{i}' for i in range(1, 8)]
 RATE_HZ = 500.0
 VMAX, AMAX, JMAX = 2.0, 10.0, 200.0
 
 
 def client(namespace, window_s, servo, queue):
-    """Child process: publish a target every period for ``window_s`` (when ``servo``) and
-    record every setpoint (arrival, stamp, positions, velocities)."""
+    """
+    Child process: publish a target every period for ``window_s`` (when ``servo``) and
+    record every setpoint (arrival, stamp, positions, velocities).
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     rclpy.init()
-    node = rclpy.create_node("bench_servo_client", namespace=namespace)
+    node = rclpy.create_node('bench_servo_client', namespace=namespace)
     records = []
 
     def on_setpoint(msg):
@@ -47,8 +50,8 @@ def client(namespace, window_s, servo, queue):
         records.append((time.monotonic(), msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
                         list(point.positions), list(point.velocities)))
 
-    node.create_subscription(JointTrajectory, "traj_node/setpoint", on_setpoint, 1000)
-    publisher = node.create_publisher(JointTrajectory, "traj_node/servo_goal", 10)
+    node.create_subscription(JointTrajectory, 'traj_node/setpoint', on_setpoint, 1000)
+    publisher = node.create_publisher(JointTrajectory, 'traj_node/servo_goal', 10)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
 
@@ -74,7 +77,7 @@ def client(namespace, window_s, servo, queue):
         deadline += period
         spin_until(lambda: time.monotonic() >= deadline, period)
     spin_until(lambda: False, 2.0)  # the stream reaches the last target
-    queue.put({"records": records[start:], "sent": sent, "target": target})
+    queue.put({'records': records[start:], 'sent': sent, 'target': target})
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -83,21 +86,20 @@ def run(window_s, servo):
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
-
-    from traj_node.ros.node import TrajNode, make_executor
+    from traj_node.ros.node import make_executor, TrajNode
 
     context = Context()
     rclpy.init(context=context)
-    namespace = "/bench_" + uuid.uuid4().hex[:6]
+    namespace = '/bench_' + uuid.uuid4().hex[:6]
     node = TrajNode(context=context, namespace=namespace, parameter_overrides=[
-        Parameter("joint_names", value=JOINTS), Parameter("control_rate", value=RATE_HZ),
-        Parameter("initial_positions", value=[0.0] * len(JOINTS)),
-        Parameter("setpoint_type", value="joint_trajectory"),
-        Parameter("max_velocity", value=[VMAX]), Parameter("max_acceleration", value=[AMAX]),
-        Parameter("max_jerk", value=[JMAX]), Parameter("publish_trajectory", value=False)])
+        Parameter('joint_names', value=JOINTS), Parameter('control_rate', value=RATE_HZ),
+        Parameter('initial_positions', value=[0.0] * len(JOINTS)),
+        Parameter('setpoint_type', value='joint_trajectory'),
+        Parameter('max_velocity', value=[VMAX]), Parameter('max_acceleration', value=[AMAX]),
+        Parameter('max_jerk', value=[JMAX]), Parameter('publish_trajectory', value=False)])
     executor = make_executor(context)
     executor.add_node(node)
-    spawn = multiprocessing.get_context("spawn")
+    spawn = multiprocessing.get_context('spawn')
     queue = spawn.Queue()
     child = spawn.Process(target=client, args=(namespace, window_s, servo, queue))
     child.start()
@@ -109,14 +111,14 @@ def run(window_s, servo):
             result = queue.get_nowait()
         except Exception:
             if not child.is_alive() and queue.empty():
-                raise RuntimeError("client process died")
+                raise RuntimeError('client process died')
     cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
     counts = node.servo.received, node.servo.taken, node.servo.refused
     child.join(5)
     node.destroy_node()
     rclpy.try_shutdown(context=context)
 
-    records = result["records"]
+    records = result['records']
     arrivals = np.array([r[0] for r in records])
     stamps = np.array([r[1] for r in records])
     positions = np.array([r[2] for r in records])
@@ -127,37 +129,37 @@ def run(window_s, servo):
     dt = np.diff(stamps)[:, None]
     position_ratio = float((np.abs(np.diff(positions, axis=0)) / (VMAX * dt)).max())
     velocity_ratio = float((np.abs(np.diff(velocities, axis=0)) / (AMAX * dt)).max())
-    lag = (float(np.abs(positions[-1] - np.array(result["target"])).max())
-           if result["target"] is not None else float("nan"))
-    return {"rate": rate, "gap_periods": float(np.diff(arrivals[window]).max() * RATE_HZ),
-            "cpu_pct": 100 * cpu, "sent": result["sent"], "received": counts[0],
-            "taken": counts[1], "refused": counts[2],
-            "position_ratio": position_ratio, "velocity_ratio": velocity_ratio, "lag": lag}
+    lag = (float(np.abs(positions[-1] - np.array(result['target'])).max())
+           if result['target'] is not None else float('nan'))
+    return {'rate': rate, 'gap_periods': float(np.diff(arrivals[window]).max() * RATE_HZ),
+            'cpu_pct': 100 * cpu, 'sent': result['sent'], 'received': counts[0],
+            'taken': counts[1], 'refused': counts[2],
+            'position_ratio': position_ratio, 'velocity_ratio': velocity_ratio, 'lag': lag}
 
 
 def main(args=None):
-    parser = argparse.ArgumentParser(description="servo mode benchmark")
-    parser.add_argument("--window", type=float, default=5.0, help="seconds of targets")
-    parser.add_argument("--quick", action="store_true", help="a 2 s window")
+    parser = argparse.ArgumentParser(description='servo mode benchmark')
+    parser.add_argument('--window', type=float, default=5.0, help='seconds of targets')
+    parser.add_argument('--quick', action='store_true', help='a 2 s window')
     options = parser.parse_args(args)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     window = 2.0 if options.quick else options.window
-    print(f"7 joints at {RATE_HZ:g} Hz, a target every {1e3 / RATE_HZ:g} ms for {window:g} s; "
-          "peer: the same node streaming with no targets\n")
-    print("| run | rate Hz | largest gap (periods) | node CPU % | targets sent / received / "
-          "taken / refused | taken / sent | max dp / (v_max dt) | max dv / (a_max dt) | "
-          "final error rad |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for label, servo in (("idle stream (peer)", False), ("servo", True)):
+    print(f'7 joints at {RATE_HZ:g} Hz, a target every {1e3 / RATE_HZ:g} ms for {window:g} s; '
+          'peer: the same node streaming with no targets\n')
+    print('| run | rate Hz | largest gap (periods) | node CPU % | targets sent / received / '
+          'taken / refused | taken / sent | max dp / (v_max dt) | max dv / (a_max dt) | '
+          'final error rad |')
+    print('|---|---|---|---|---|---|---|---|---|')
+    for label, servo in (('idle stream (peer)', False), ('servo', True)):
         r = run(window, servo)
-        share = r["taken"] / max(1, r["sent"])
+        share = r['taken'] / max(1, r['sent'])
         print(f"| {label} | {r['rate']:.1f} | {r['gap_periods']:.1f} | {r['cpu_pct']:.1f} | "
               f"{r['sent']} / {r['received']} / {r['taken']} / {r['refused']} | "
               f"{share:.2f} | {r['position_ratio']:.3f} | {r['velocity_ratio']:.3f} | "
               f"{r['lag']:.2e} |", flush=True)
-    print("\ntargets: rate >= 99 % of 500 Hz, steps <= 1 (within the limits), every target "
-          "taken (taken / sent = 1)")
+    print('\ntargets: rate >= 99 % of 500 Hz, steps <= 1 (within the limits), every target '
+          'taken (taken / sent = 1)')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

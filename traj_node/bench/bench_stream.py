@@ -1,4 +1,5 @@
-"""Setpoint stream benchmark (a script, not a test): ``python bench/bench_stream.py``.
+"""
+Setpoint stream benchmark (a script, not a test): ``python bench/bench_stream.py``.
 
 The node (7 joints, JointState setpoints) runs in this process; a subscriber runs in a
 separate process (multiprocessing, spawn) and measures, per control rate (100, 500, 1000 Hz):
@@ -28,7 +29,7 @@ import uuid
 
 import numpy as np
 
-JOINTS = [f"joint_{i}" for i in range(1, 8)]
+JOINTS = [f'joint_{i}' for i in range(1, 8)]
 
 
 def subscriber(namespace, window_s, goals, queue):
@@ -39,15 +40,15 @@ def subscriber(namespace, window_s, goals, queue):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     rclpy.init()
-    node = rclpy.create_node("bench_subscriber", namespace=namespace)
+    node = rclpy.create_node('bench_subscriber', namespace=namespace)
     arrivals, moving = [], []
 
     def on_setpoint(msg):
         arrivals.append(time.monotonic())
         moving.append(any(abs(v) > 0 for v in msg.velocity))
 
-    node.create_subscription(JointState, "traj_node/setpoint", on_setpoint, 1000)
-    goal_pub = node.create_publisher(JointTrajectory, "traj_node/joint_goal", 10)
+    node.create_subscription(JointState, 'traj_node/setpoint', on_setpoint, 1000)
+    goal_pub = node.create_publisher(JointTrajectory, 'traj_node/joint_goal', 10)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
 
@@ -76,28 +77,27 @@ def subscriber(namespace, window_s, goals, queue):
         hits = [i for i in range(before, len(moving)) if moving[i]]
         if hits:
             latencies.append(arrivals[hits[0]] - sent)
-    queue.put({"arrivals": window.tolist(), "latencies": latencies})
+    queue.put({'arrivals': window.tolist(), 'latencies': latencies})
     node.destroy_node()
     rclpy.try_shutdown()
 
 
-def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer="thread", executor="node"):
+def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer='thread', executor='node'):
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
-
-    from traj_node.ros.node import TrajNode, make_executor
+    from traj_node.ros.node import make_executor, TrajNode
 
     context = Context()
     rclpy.init(context=context)
-    namespace = "/bench_" + uuid.uuid4().hex[:6]
+    namespace = '/bench_' + uuid.uuid4().hex[:6]
     node = TrajNode(context=context, namespace=namespace, parameter_overrides=[
-        Parameter("joint_names", value=JOINTS), Parameter("control_rate", value=float(rate_hz)),
-        Parameter("initial_positions", value=[0.0] * len(JOINTS)),
-        Parameter("max_velocity", value=[2.0]), Parameter("max_acceleration", value=[10.0]),
-        Parameter("max_jerk", value=[200.0]), Parameter("publish_trajectory", value=False),
-        Parameter("realtime_priority", value=realtime_priority)])
+        Parameter('joint_names', value=JOINTS), Parameter('control_rate', value=float(rate_hz)),
+        Parameter('initial_positions', value=[0.0] * len(JOINTS)),
+        Parameter('max_velocity', value=[2.0]), Parameter('max_acceleration', value=[10.0]),
+        Parameter('max_jerk', value=[200.0]), Parameter('publish_trajectory', value=False),
+        Parameter('realtime_priority', value=realtime_priority)])
     ticks = []
     original_tick = node.streamer.tick
 
@@ -106,15 +106,15 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer="thread", exec
         original_tick()
 
     node.streamer.tick = timed_tick
-    if timer == "rclpy":
+    if timer == 'rclpy':
         # The peer: the same tick driven by an rclpy timer on the node's executor.
         node.streamer.stop()
         node.create_timer(1.0 / rate_hz, timed_tick)
     kind = executor
-    executor = (make_executor(context) if kind == "node"
+    executor = (make_executor(context) if kind == 'node'
                 else SingleThreadedExecutor(context=context))
     executor.add_node(node)
-    spawn = multiprocessing.get_context("spawn")
+    spawn = multiprocessing.get_context('spawn')
     queue = spawn.Queue()
     child = spawn.Process(target=subscriber, args=(namespace, window_s, goals, queue))
     child.start()
@@ -128,7 +128,7 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer="thread", exec
             result = queue.get_nowait()
         except Exception:
             if not child.is_alive() and queue.empty():
-                raise RuntimeError("subscriber process died")
+                raise RuntimeError('subscriber process died')
     cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
     child.join(5)
     tick_times = np.array(ticks[tick0 or 0:])
@@ -137,52 +137,52 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer="thread", exec
     rclpy.try_shutdown(context=context)
 
     period = 1.0 / rate_hz
-    arrivals = np.array(result["arrivals"])
+    arrivals = np.array(result['arrivals'])
     achieved = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
     sub_jitter = np.abs(np.diff(arrivals) - period)
     pub_jitter = np.abs(np.diff(tick_times) - period)
-    latency = np.array(result["latencies"]) * 1e3
+    latency = np.array(result['latencies']) * 1e3
     return {
-        "rate": rate_hz, "achieved": achieved, "error_pct": 100 * (achieved - rate_hz) / rate_hz,
-        "sub_mean_us": 1e6 * sub_jitter.mean(), "sub_p99_us": 1e6 * np.percentile(sub_jitter, 99),
-        "sub_max_us": 1e6 * sub_jitter.max(),
-        "pub_mean_us": 1e6 * pub_jitter.mean(), "pub_p99_us": 1e6 * np.percentile(pub_jitter, 99),
-        "pub_max_us": 1e6 * pub_jitter.max(), "cpu_pct": 100 * cpu, "overruns": overruns,
-        "lat_median_ms": float(np.median(latency)) if latency.size else float("nan"),
-        "lat_p99_ms": float(np.percentile(latency, 99)) if latency.size else float("nan"),
+        'rate': rate_hz, 'achieved': achieved, 'error_pct': 100 * (achieved - rate_hz) / rate_hz,
+        'sub_mean_us': 1e6 * sub_jitter.mean(), 'sub_p99_us': 1e6 * np.percentile(sub_jitter, 99),
+        'sub_max_us': 1e6 * sub_jitter.max(),
+        'pub_mean_us': 1e6 * pub_jitter.mean(), 'pub_p99_us': 1e6 * np.percentile(pub_jitter, 99),
+        'pub_max_us': 1e6 * pub_jitter.max(), 'cpu_pct': 100 * cpu, 'overruns': overruns,
+        'lat_median_ms': float(np.median(latency)) if latency.size else float('nan'),
+        'lat_p99_ms': float(np.percentile(latency, 99)) if latency.size else float('nan'),
     }
 
 
 def main(args=None):
-    parser = argparse.ArgumentParser(description="setpoint stream benchmark")
-    parser.add_argument("--rates", default="100,500,1000", help="control rates, Hz")
-    parser.add_argument("--window", type=float, default=3.0, help="measurement window, s")
-    parser.add_argument("--goals", type=int, default=20, help="latency samples per rate")
-    parser.add_argument("--no-rclpy-timer", dest="rclpy_timer", action="store_false",
-                        help="skip the peer run with an rclpy timer instead of the thread")
-    parser.add_argument("--realtime-priority", default="0,80",
-                        help="streaming-thread SCHED_FIFO priorities to compare (0 = normal)")
-    parser.add_argument("--executors", default="node,single",
-                        help="node: the executor traj_node spins (multi-threaded); "
-                             "single: a SingleThreadedExecutor (normal scheduling only)")
+    parser = argparse.ArgumentParser(description='setpoint stream benchmark')
+    parser.add_argument('--rates', default='100,500,1000', help='control rates, Hz')
+    parser.add_argument('--window', type=float, default=3.0, help='measurement window, s')
+    parser.add_argument('--goals', type=int, default=20, help='latency samples per rate')
+    parser.add_argument('--no-rclpy-timer', dest='rclpy_timer', action='store_false',
+                        help='skip the peer run with an rclpy timer instead of the thread')
+    parser.add_argument('--realtime-priority', default='0,80',
+                        help='streaming-thread SCHED_FIFO priorities to compare (0 = normal)')
+    parser.add_argument('--executors', default='node,single',
+                        help='node: the executor traj_node spins (multi-threaded); '
+                             'single: a SingleThreadedExecutor (normal scheduling only)')
     options = parser.parse_args(args)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     header = (f"{'timer':>6} {'exec':>6} {'prio':>4} {'rate Hz':>8} {'achieved':>9} "
               f"{'err %':>7} | "
               f"{'sub jitter us mean/p99/max':>27} | "
               f"{'pub jitter us mean/p99/max':>27} | {'CPU %':>6} {'overrun':>7} | "
               f"{'goal->setpoint ms med/p99':>25}")
     print(header)
-    print("-" * len(header))
-    executors = options.executors.split(",")
-    runs = [("thread", int(p), "node") for p in options.realtime_priority.split(",")
-            if "node" in executors]
-    if "single" in executors:
-        runs.append(("thread", 0, "single"))
+    print('-' * len(header))
+    executors = options.executors.split(',')
+    runs = [('thread', int(p), 'node') for p in options.realtime_priority.split(',')
+            if 'node' in executors]
+    if 'single' in executors:
+        runs.append(('thread', 0, 'single'))
     if options.rclpy_timer:
-        runs.append(("rclpy", 0, "single"))
+        runs.append(('rclpy', 0, 'single'))
     for timer, priority, executor in runs:
-        for rate in (float(r) for r in options.rates.split(",")):
+        for rate in (float(r) for r in options.rates.split(',')):
             r = run_rate(rate, options.window, options.goals, priority, timer, executor)
             print(f"{timer:>6} {executor:>6} {priority:4d} {r['rate']:8.0f} {r['achieved']:9.2f} "
                   f"{r['error_pct']:7.3f} | "
@@ -190,9 +190,9 @@ def main(args=None):
                   f"{r['pub_mean_us']:8.1f} {r['pub_p99_us']:8.1f} {r['pub_max_us']:9.1f} | "
                   f"{r['cpu_pct']:6.1f} {r['overruns'] if timer == 'thread' else '-':>7} | "
                   f"{r['lat_median_ms']:11.3f} {r['lat_p99_ms']:12.3f}", flush=True)
-    print("targets: 1000 Hz within 0.2 %, publisher p99 jitter <= 250 us, "
-          "goal -> first setpoint median <= 2 ms")
+    print('targets: 1000 Hz within 0.2 %, publisher p99 jitter <= 250 us, '
+          'goal -> first setpoint median <= 2 ms')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

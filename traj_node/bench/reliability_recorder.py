@@ -1,4 +1,5 @@
-"""The recorder of the reliability suite: a separate process that records what the node says.
+"""
+The recorder of the reliability suite: a separate process that records what the node says.
 
 Run by :mod:`bench_reliability` (``python bench/reliability_recorder.py --namespace /rel_x
 --joints 6 --out PREFIX``), never by hand. It subscribes to ``<namespace>/traj_node/setpoint``
@@ -40,18 +41,20 @@ QUEUE_DEPTH = 5000
 
 def setpoint_dtype(joints):
     """The binary record of one setpoint (``joints`` positions and velocities)."""
-    return np.dtype([("arrival_ns", "<i8"), ("stamp_ns", "<i8"), ("seq", "<i8"),
-                     ("position", "<f8", (joints,)), ("velocity", "<f8", (joints,))])
+    return np.dtype([('arrival_ns', '<i8'), ('stamp_ns', '<i8'), ('seq', '<i8'),
+                     ('position', '<f8', (joints,)), ('velocity', '<f8', (joints,))])
 
 
 def read_setpoints(prefix, joints, offset_records=0):
-    """The setpoint records in ``PREFIX.setpoints`` from record ``offset_records`` on (a
-    partly written last record is left out)."""
+    """
+    The setpoint records in ``PREFIX.setpoints`` from record ``offset_records`` on (a
+    partly written last record is left out).
+    """
     dtype = setpoint_dtype(joints)
-    path = prefix + ".setpoints"
+    path = prefix + '.setpoints'
     if not os.path.exists(path):
         return np.zeros(0, dtype)
-    with open(path, "rb") as handle:
+    with open(path, 'rb') as handle:
         handle.seek(offset_records * dtype.itemsize)
         data = handle.read()
     usable = len(data) - len(data) % dtype.itemsize
@@ -59,21 +62,23 @@ def read_setpoints(prefix, joints, offset_records=0):
 
 
 class StatusTail:
-    """Reads ``PREFIX.status.jsonl`` incrementally: :meth:`poll` returns the new statuses (only
-    complete lines), :attr:`statuses` holds them all."""
+    """
+    Reads ``PREFIX.status.jsonl`` incrementally: :meth:`poll` returns the new statuses (only
+    complete lines), :attr:`statuses` holds them all.
+    """
 
     def __init__(self, prefix):
-        self.path = prefix + ".status.jsonl"
+        self.path = prefix + '.status.jsonl'
         self.offset = 0
         self.statuses = []
 
     def poll(self):
         if not os.path.exists(self.path):
             return []
-        with open(self.path, "rb") as handle:
+        with open(self.path, 'rb') as handle:
             handle.seek(self.offset)
             data = handle.read()
-        end = data.rfind(b"\n") + 1
+        end = data.rfind(b'\n') + 1
         self.offset += end
         new = [json.loads(line) for line in data[:end].splitlines() if line.strip()]
         self.statuses.extend(new)
@@ -83,7 +88,7 @@ class StatusTail:
 def _sequence(info):
     """The publication sequence number of a MessageInfo, or -1."""
     try:
-        value = info["publication_sequence_number"]
+        value = info['publication_sequence_number']
     except (KeyError, TypeError):
         return -1
     return -1 if value is None else int(value)
@@ -91,8 +96,8 @@ def _sequence(info):
 
 def run(namespace, joints, prefix):
     """Record until SIGTERM/SIGINT (see the module docstring)."""
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticStatus
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
@@ -102,11 +107,11 @@ def run(namespace, joints, prefix):
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
     rclpy.init(args=[sys.argv[0]], signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("rel_recorder", namespace=namespace)
+    node = rclpy.create_node('rel_recorder', namespace=namespace)
     qos = QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
     dtype = setpoint_dtype(joints)
     pending_setpoints, pending_statuses = [], []
-    nan = [float("nan")] * joints
+    nan = [float('nan')] * joints
 
     def on_setpoint(msg, info):
         stamp = msg.header.stamp
@@ -118,15 +123,15 @@ def run(namespace, joints, prefix):
     def on_status(msg, info):
         values = {kv.key: kv.value for kv in msg.values}
         pending_statuses.append(json.dumps({
-            "t": time.monotonic_ns(), "seq": _sequence(info), "id": values.get("goal_id", ""),
-            "state": values.get("state", ""), "level": int.from_bytes(msg.level, "little")
+            't': time.monotonic_ns(), 'seq': _sequence(info), 'id': values.get('goal_id', ''),
+            'state': values.get('state', ''), 'level': int.from_bytes(msg.level, 'little')
             if isinstance(msg.level, bytes) else int(msg.level),
-            "duration": values.get("duration", ""), "reason": values.get("reason", "")[:300]}))
+            'duration': values.get('duration', ''), 'reason': values.get('reason', '')[:300]}))
 
-    setpoint_sub = node.create_subscription(JointState, "traj_node/setpoint", on_setpoint, qos)
-    status_sub = node.create_subscription(DiagnosticStatus, "traj_node/status", on_status, qos)
-    setpoint_file = open(prefix + ".setpoints", "ab")
-    status_file = open(prefix + ".status.jsonl", "a", encoding="utf-8")
+    setpoint_sub = node.create_subscription(JointState, 'traj_node/setpoint', on_setpoint, qos)
+    status_sub = node.create_subscription(DiagnosticStatus, 'traj_node/status', on_status, qos)
+    setpoint_file = open(prefix + '.setpoints', 'ab')
+    status_file = open(prefix + '.status.jsonl', 'a', encoding='utf-8')
     ready = False
 
     def flush():
@@ -139,10 +144,10 @@ def run(namespace, joints, prefix):
             if not ready and setpoint_sub.get_publisher_count() > 0 \
                     and status_sub.get_publisher_count() > 0:
                 ready = True
-                with open(prefix + ".ready", "w", encoding="utf-8") as marker:
+                with open(prefix + '.ready', 'w', encoding='utf-8') as marker:
                     marker.write(str(os.getpid()))
         if pending_statuses:
-            status_file.write("\n".join(pending_statuses) + "\n")
+            status_file.write('\n'.join(pending_statuses) + '\n')
             pending_statuses.clear()
             status_file.flush()
 
@@ -162,14 +167,14 @@ def run(namespace, joints, prefix):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--namespace", required=True)
-    parser.add_argument("--joints", type=int, required=True)
-    parser.add_argument("--out", required=True, help="path prefix of the recorded files")
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--namespace', required=True)
+    parser.add_argument('--joints', type=int, required=True)
+    parser.add_argument('--out', required=True, help='path prefix of the recorded files')
     options = parser.parse_args(argv)
     run(options.namespace, options.joints, options.out)
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

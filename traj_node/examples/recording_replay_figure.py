@@ -1,4 +1,5 @@
-"""Draw docs/recording_replay.png and write examples/recording_sine.yaml.
+"""
+Draw docs/recording_replay.png and write examples/recording_sine.yaml.
 
 A recording as ``traj-teach record --continuous`` makes it: two joints sampled at 200 Hz with
 sensor noise (seeded) and 1e-3 rad encoder steps, a 0.3 s pause in the messages (a gap),
@@ -15,7 +16,6 @@ import os
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-
 from traj_node.core.alignment import align
 from traj_node.core.recording import RecordingBuffer
 from traj_node.core.replay import plan_replay
@@ -23,8 +23,8 @@ from traj_node.tools.recording_files import save_recording
 from traj_node.tools.recording_plot import plot_comparison
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-JOINTS = ["shoulder", "elbow"]
-LIMITS = {"max_velocity": [1.0, 1.2], "max_acceleration": [4.0, 5.0], "max_jerk": [30.0, 40.0]}
+JOINTS = ['shoulder', 'elbow']
+LIMITS = {'max_velocity': [1.0, 1.2], 'max_acceleration': [4.0, 5.0], 'max_jerk': [30.0, 40.0]}
 
 
 def truth(t):
@@ -38,22 +38,22 @@ def recording(seed=7, duration=4.0):
     t = np.arange(0.0, duration, 0.005)
     t = t[(t < 1.6) | (t > 1.9)]                       # 0.3 s without messages
     measured = np.round((truth(t) + rng.normal(0.0, 1e-4, (len(t), 2))) / 1e-3) * 1e-3
-    buffer = RecordingBuffer(JOINTS, source_topic="/joint_states")
+    buffer = RecordingBuffer(JOINTS, source_topic='/joint_states')
     for k, (time, q) in enumerate(zip(t, measured)):
         stamp = 1_000_000_000 + int(round(time * 1e9))
-        buffer.add(stamp, ["elbow", "shoulder"], [q[1], q[0]])
+        buffer.add(stamp, ['elbow', 'shoulder'], [q[1], q[0]])
         if k % 50 == 3:
-            buffer.add(stamp, ["elbow", "shoulder"], [q[1], q[0]])               # duplicate
+            buffer.add(stamp, ['elbow', 'shoulder'], [q[1], q[0]])               # duplicate
         if k % 170 == 9:
-            buffer.add(stamp - 30_000_000, ["elbow", "shoulder"], [q[1], q[0]])  # stale
+            buffer.add(stamp - 30_000_000, ['elbow', 'shoulder'], [q[1], q[0]])  # stale
     return buffer.recording(limits=LIMITS)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=os.path.join(HERE, "..", "..", "docs",
-                                                      "recording_replay.png"))
-    parser.add_argument("--example", default=os.path.join(HERE, "recording_sine.yaml"))
+    parser.add_argument('--out', default=os.path.join(HERE, '..', '..', 'docs',
+                                                      'recording_replay.png'))
+    parser.add_argument('--example', default=os.path.join(HERE, 'recording_sine.yaml'))
     args = parser.parse_args(argv)
     recorded = recording()
     save_recording(recorded, args.example)
@@ -64,31 +64,31 @@ def main(argv=None):
     played = replay.trajectory.sample(tau)
     alignment = align(recorded.times, recorded.positions, tau, played.positions,
                       gap_threshold=recorded.gap_threshold)
-    print(f"max deviation against the recorded samples: {alignment.joint_deviation.max():.3g}"
-          " rad")
+    print(f'max deviation against the recorded samples: {alignment.joint_deviation.max():.3g}'
+          ' rad')
     naive = {}
     for first, stop in recorded.sections():
         spline = CubicSpline(recorded.times[first:stop], recorded.positions[first:stop])
         grid = np.linspace(recorded.times[first], recorded.times[stop - 1],
                            10 * (stop - first))
-        naive.setdefault("t", []).append(grid)
-        naive.setdefault("j", []).append(np.abs(spline(grid, 3)).max(axis=1))
+        naive.setdefault('t', []).append(grid)
+        naive.setdefault('j', []).append(np.abs(spline(grid, 3)).max(axis=1))
     index = alignment.replay_index
-    curves = {"cubic spline through the raw samples":
-              (np.concatenate(naive["t"]), np.concatenate(naive["j"])),
-              "replay": (alignment.recording_time,
+    curves = {'cubic spline through the raw samples':
+              (np.concatenate(naive['t']), np.concatenate(naive['j'])),
+              'replay': (alignment.recording_time,
                          np.maximum(np.abs(played.jerks[index]).max(axis=1), 1e-3))}
-    ratio = np.concatenate(naive["j"]).max() / np.abs(played.jerks).max()
+    ratio = np.concatenate(naive['j']).max() / np.abs(played.jerks).max()
     print(f"peak |jerk|: naive interpolation {np.concatenate(naive['j']).max():.4g}, replay "
-          f"{np.abs(played.jerks).max():.4g} rad/s^3 (ratio {ratio:.0f})")
+          f'{np.abs(played.jerks).max():.4g} rad/s^3 (ratio {ratio:.0f})')
     plot_comparison(args.out, JOINTS, (recorded.times, recorded.positions),
                     (tau, played.positions), alignment, tolerance=1e-3,
-                    title=f"recorded (dots) against replayed (lines): max deviation "
-                          f"{alignment.joint_deviation.max():.2g} rad; replay slowed to the "
-                          "jerk limits",
-                    extra=("|jerk| (rad/s³)", curves, "log"), gap=recorded.gap_threshold)
-    print(f"wrote {args.out} and {args.example}")
+                    title=f'recorded (dots) against replayed (lines): max deviation '
+                          f'{alignment.joint_deviation.max():.2g} rad; replay slowed to the '
+                          'jerk limits',
+                    extra=('|jerk| (rad/s³)', curves, 'log'), gap=recorded.gap_threshold)
+    print(f'wrote {args.out} and {args.example}')
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

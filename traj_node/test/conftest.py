@@ -1,4 +1,5 @@
-"""Shared test helpers: an rclpy Context per node test, spin-until-condition waits, and the
+"""
+Shared test helpers: an rclpy Context per node test, spin-until-condition waits, and the
 URDF kinematic-chain fixtures of the Cartesian tests.
 
 A random ROS_DOMAIN_ID per test run (set before any rclpy init) and localhost-only
@@ -13,29 +14,29 @@ import uuid
 
 import pytest
 
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(1, 100)))
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 100)))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 # The venv is the ROS prefix here (rclpy from PyPI wheels); on a real install it is already set.
-os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 
 # The URDFs shipped with the package (share/traj_node/urdf), written for this project.
-FIXTURES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "urdf")
+FIXTURES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'urdf')
 
-JOINTS = ["j1", "j2", "j3"]
-LIMITS = {"max_velocity": [1.0, 1.0, 1.5], "max_acceleration": [4.0, 4.0, 6.0],
-          "max_jerk": [40.0, 40.0, 60.0]}
+JOINTS = ['j1', 'j2', 'j3']
+LIMITS = {'max_velocity': [1.0, 1.0, 1.5], 'max_acceleration': [4.0, 4.0, 6.0],
+          'max_jerk': [40.0, 40.0, 60.0]}
 
 
 # Test modules that start no node (in process or as a console script) and bound no wall-clock
 # time: `./dev test` runs them on two pytest-xdist workers, then everything else serially (the
 # node tests wait on real-time motion, and a neighbour on a 2-core machine would slow them).
 PARALLEL_MODULES = {
-    "test_cartesian", "test_cartesian_cli", "test_cli", "test_collision", "test_collision_cli",
-    "test_collision_free", "test_composite", "test_conversions", "test_doc_tables",
-    "test_fast_paths", "test_flake8", "test_goal_state", "test_kinematics", "test_layers",
-    "test_limits", "test_lspb", "test_package", "test_paths", "test_poses", "test_recording",
-    "test_request", "test_speed_profile", "test_splines", "test_tolerances", "test_topp",
-    "test_trajectory",
+    'test_cartesian', 'test_cartesian_cli', 'test_cli', 'test_collision', 'test_collision_cli',
+    'test_collision_free', 'test_composite', 'test_conversions', 'test_doc_tables',
+    'test_fast_paths', 'test_flake8', 'test_goal_state', 'test_kinematics', 'test_layers',
+    'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_poses', 'test_recording',
+    'test_request', 'test_speed_profile', 'test_splines', 'test_tolerances', 'test_topp',
+    'test_trajectory',
 }
 
 
@@ -57,9 +58,9 @@ class RosHarness:
         self.context = Context()
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
-        self.namespace = "/t" + uuid.uuid4().hex[:10]
+        self.namespace = '/t' + uuid.uuid4().hex[:10]
         self.nodes = []
-        self.client = rclpy.create_node("test_client", context=self.context,
+        self.client = rclpy.create_node('test_client', context=self.context,
                                         namespace=self.namespace)
         self.add(self.client)
 
@@ -71,24 +72,22 @@ class RosHarness:
     def start_node(self, overrides=None, **parameters):
         """A TrajNode in this harness's namespace; recorders for its outputs."""
         from rclpy.parameter import Parameter
-
         from traj_node.ros.node import TrajNode
 
-        values = {"joint_names": JOINTS, "initial_positions": [0.0, 0.0, 0.0],
-                  "control_rate": 200.0, **LIMITS}
+        values = {'joint_names': JOINTS, 'initial_positions': [0.0, 0.0, 0.0],
+                  'control_rate': 200.0, **LIMITS}
         values.update(parameters)
         node = TrajNode(context=self.context, namespace=self.namespace, parameter_overrides=[
             Parameter(name, value=value) for name, value in values.items() if value is not None])
         self.node = self.add(node)
         self.record(node.writer.message_type,
-                    wait_setpoints=values["initial_positions"] is not None)
+                    wait_setpoints=values['initial_positions'] is not None)
         return node
 
     def record(self, setpoint_type, wait_setpoints=True, wait_goals=True):
         from diagnostic_msgs.msg import DiagnosticStatus
-        from trajectory_msgs.msg import JointTrajectory
-
         from traj_node.ros.conversions import status_values
+        from trajectory_msgs.msg import JointTrajectory
 
         self.setpoints, self.arrivals, self.statuses, self.trajectories = [], [], [], []
 
@@ -96,21 +95,21 @@ class RosHarness:
             self.setpoints.append(msg)
             self.arrivals.append(time.monotonic())
 
-        self.client.create_subscription(setpoint_type, "traj_node/setpoint", on_setpoint, 1000)
+        self.client.create_subscription(setpoint_type, 'traj_node/setpoint', on_setpoint, 1000)
         self.client.create_subscription(
-            DiagnosticStatus, "traj_node/status",
+            DiagnosticStatus, 'traj_node/status',
             lambda msg: self.statuses.append(status_values(msg)), 1000)
-        self.client.create_subscription(JointTrajectory, "traj_node/joint_trajectory",
+        self.client.create_subscription(JointTrajectory, 'traj_node/joint_trajectory',
                                         self.trajectories.append, 10)
-        self.goal_pub = self.client.create_publisher(JointTrajectory, "traj_node/joint_goal", 10)
+        self.goal_pub = self.client.create_publisher(JointTrajectory, 'traj_node/joint_goal', 10)
         self.spin_until(lambda: (self.goal_pub.get_subscription_count() > 0 or not wait_goals)
-                        and (self.setpoints or not wait_setpoints), what="node discovery")
+                        and (self.setpoints or not wait_setpoints), what='node discovery')
 
-    def spin_until(self, condition, timeout=5.0, what="condition"):
+    def spin_until(self, condition, timeout=5.0, what='condition'):
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
             self.executor.spin_once(timeout_sec=0.01)
 
     def spin_for(self, seconds):
@@ -119,20 +118,20 @@ class RosHarness:
             self.executor.spin_once(timeout_sec=0.01)
 
     def states(self, goal_id):
-        return [s["state"] for s in self.statuses if s["goal_id"] == goal_id]
+        return [s['state'] for s in self.statuses if s['goal_id'] == goal_id]
 
     def wait_state(self, goal_id, state, timeout=5.0):
         self.spin_until(lambda: state in self.states(goal_id), timeout,
-                        what=f"goal {goal_id} {state} (got {self.statuses})")
+                        what=f'goal {goal_id} {state} (got {self.statuses})')
         # Statuses and setpoints travel on different topics: let the setpoints catch up.
         self.spin_for(0.05)
-        return next(s for s in self.statuses if s["goal_id"] == goal_id and s["state"] == state)
+        return next(s for s in self.statuses if s['goal_id'] == goal_id and s['state'] == state)
 
     def last_positions(self):
         msg = self.setpoints[-1]
-        if hasattr(msg, "position"):
+        if hasattr(msg, 'position'):
             return list(msg.position)
-        return list(msg.points[0].positions) if hasattr(msg, "points") else list(msg.data)
+        return list(msg.points[0].positions) if hasattr(msg, 'points') else list(msg.data)
 
     def wait_final(self, expected, atol=1e-9, timeout=3.0):
         """Spin until the latest setpoint is at ``expected`` (drains any backlog)."""
@@ -140,7 +139,7 @@ class RosHarness:
 
         self.spin_until(lambda: self.setpoints and np.allclose(
             self.last_positions(), expected, atol=atol, rtol=0), timeout,
-            what=f"the stream to reach {expected} (at {self.setpoints and self.last_positions()})")
+            what=f'the stream to reach {expected} (at {self.setpoints and self.last_positions()})')
 
     def send(self, msg):
         """Publish a goal; returns the status message count before it (to find its status)."""
@@ -149,19 +148,21 @@ class RosHarness:
         return before
 
     def next_status(self, before, timeout=5.0):
-        """The verdict (accepted/rejected) on the goal sent when ``before`` statuses had come;
-        other goals' events (executing, preempted, ...) are skipped."""
+        """
+        The verdict (accepted/rejected) on the goal sent when ``before`` statuses had come;
+        other goals' events (executing, preempted, ...) are skipped.
+        """
         def verdicts():
-            return [s for s in self.statuses[before:] if s["state"] in ("accepted", "rejected")]
+            return [s for s in self.statuses[before:] if s['state'] in ('accepted', 'rejected')]
 
         self.spin_until(verdicts, timeout, what="a goal's verdict")
         return verdicts()[0]
 
     def call(self, service_type, name, request, timeout=5.0):
         client = self.client.create_client(service_type, name)
-        self.spin_until(client.service_is_ready, timeout, what=f"service {name}")
+        self.spin_until(client.service_is_ready, timeout, what=f'service {name}')
         future = client.call_async(request)
-        self.spin_until(future.done, timeout, what=f"{name} response")
+        self.spin_until(future.done, timeout, what=f'{name} response')
         return future.result()
 
     def close(self):
@@ -181,42 +182,42 @@ def ros():
 
 
 def send_msg_examples(ros, files, timeout=20.0):
-    """Send ``files`` of msg_examples/ as traj-send does, one after the other (each an action
+    """
+    Send ``files`` of msg_examples/ as traj-send does, one after the other (each an action
     goal or a service request, from a thread while this thread spins the node under test);
-    ``{file: what send_goal / call_service returned}``."""
-    import threading
+    ``{file: what send_goal / call_service returned}``.
+    """
     from pathlib import Path
-
-    import yaml
+    import threading
 
     from traj_node.ros.send import call_service, fill_message, interface_from_yaml, send_goal
+    import yaml
 
-    folder = Path(__file__).resolve().parents[1] / "msg_examples"
+    folder = Path(__file__).resolve().parents[1] / 'msg_examples'
     outcome = {}
 
     def run(name, function, message, interface, suffix):
-        outcome[name] = function(message, interface, f"{ros.namespace}/traj_node/{suffix}",
+        outcome[name] = function(message, interface, f'{ros.namespace}/traj_node/{suffix}',
                                  context=ros.context, timeout=5.0)
 
     for file in files:
         data = yaml.safe_load((folder / file).read_text())
         kind, interface, suffix = interface_from_yaml(data)
-        message = fill_message(interface.Goal() if kind == "action" else interface.Request(),
+        message = fill_message(interface.Goal() if kind == 'action' else interface.Request(),
                                data)
-        function = send_goal if kind == "action" else call_service
+        function = send_goal if kind == 'action' else call_service
         thread = threading.Thread(target=run, args=(file, function, message, interface,
                                                     suffix))
         thread.start()
         ros.spin_until(lambda: not thread.is_alive(), timeout=timeout,
-                       what=f"traj-send {file}")
+                       what=f'traj-send {file}')
     return outcome
 
 
 def joint_goal(names, points, times=None, velocities=None, stamp=None):
     """A JointTrajectory from plain lists; ``times`` in seconds (None: all zero)."""
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
     from traj_node.ros.conversions import seconds_to_duration, seconds_to_time
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     msg = JointTrajectory(joint_names=list(names))
     for k, positions in enumerate(points):
@@ -232,25 +233,25 @@ def joint_goal(names, points, times=None, velocities=None, stamp=None):
 
 
 # -- kinematic chains of the URDF fixtures (Cartesian tests) -----------------------------------
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def arm6():
     """6-DoF arm from the published UR5e DH numbers."""
     from traj_node.cartesian.chain import KinematicChain
 
-    return KinematicChain.from_urdf(os.path.join(FIXTURES, "arm6.urdf"), "base_link", "tool0")
+    return KinematicChain.from_urdf(os.path.join(FIXTURES, 'arm6.urdf'), 'base_link', 'tool0')
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def planar():
     """Niku's planar 2R arm."""
     from traj_node.cartesian.chain import KinematicChain
 
-    return KinematicChain.from_urdf(os.path.join(FIXTURES, "planar_2r.urdf"), "base_link", "tool")
+    return KinematicChain.from_urdf(os.path.join(FIXTURES, 'planar_2r.urdf'), 'base_link', 'tool')
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def rrp():
     """Mittal's RRP arm (Example 7.6)."""
     from traj_node.cartesian.chain import KinematicChain
 
-    return KinematicChain.from_urdf(os.path.join(FIXTURES, "rrp_mittal.urdf"), "base_link", "hand")
+    return KinematicChain.from_urdf(os.path.join(FIXTURES, 'rrp_mittal.urdf'), 'base_link', 'hand')

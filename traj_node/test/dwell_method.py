@@ -1,4 +1,5 @@
-"""A planning method kept outside the package, for the extension test: ``dwell``.
+"""
+A planning method kept outside the package, for the extension test: ``dwell``.
 
 Rest to rest through timed waypoints: each waypoint is reached at its time (shifted by the
 dwells before it), held for ``options.dwell`` seconds, then left along a quintic that
@@ -9,27 +10,26 @@ to add a method: the registration below gives its name, options and capabilities
 from dataclasses import dataclass
 
 import numpy as np
-
 from traj_node.core import (
     Capabilities,
     MethodOptions,
     Number,
-    Trajectory,
     option,
     register_method,
+    Trajectory,
 )
 
 
 @dataclass(frozen=True)
 class DwellOptions(MethodOptions):
-    dwell: float = option(0.0, Number(0.0, unit="seconds"), "hold at every via, s")
+    dwell: float = option(0.0, Number(0.0, unit='seconds'), 'hold at every via, s')
 
 
 @register_method(
-    "dwell", summary="rest at every waypoint, held there for options.dwell s",
+    'dwell', summary='rest at every waypoint, held there for options.dwell s',
     options=DwellOptions,
     capabilities=Capabilities(needs_times=True, accepts_vias=True, given_via_velocities=False,
-                              continuity="C2", honours_jerk=False, moving_start=False))
+                              continuity='C2', honours_jerk=False, moving_start=False))
 def plan(request):
     dwell = DwellOptions.parse(request).dwell
     times = request.require_times()

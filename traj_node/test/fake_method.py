@@ -1,4 +1,5 @@
-"""The CLI tests' private planning method, ``fake``: cubic Hermite segments at rest at every
+"""
+The CLI tests' private planning method, ``fake``: cubic Hermite segments at rest at every
 waypoint (Niku's cubic for two points).
 
 Kept in its own small module, like ``dwell_method``: a method registered in the test process
@@ -7,14 +8,13 @@ it must import nothing heavier than the planner core.
 """
 
 import numpy as np
-
-from traj_node.core import Capabilities, Trajectory, register_method
+from traj_node.core import Capabilities, register_method, Trajectory
 from traj_node.core.methods.cubic import SplineOptions
 
 
-@register_method("fake", summary="rest at every waypoint (tests)", options=SplineOptions,
+@register_method('fake', summary='rest at every waypoint (tests)', options=SplineOptions,
                  capabilities=Capabilities(needs_times=True, accepts_vias=True,
-                                           given_via_velocities=False, continuity="C1",
+                                           given_via_velocities=False, continuity='C1',
                                            honours_jerk=False, moving_start=False))
 def fake_rest_to_rest(request):
     SplineOptions.parse(request)

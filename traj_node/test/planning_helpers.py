@@ -1,7 +1,6 @@
 """Helpers shared by the joint-space method tests (imported by the test modules)."""
 
 import numpy as np
-
 from traj_node.core import PlanRequest
 from traj_node.core.trajectory import derivative_coefficients
 
@@ -10,16 +9,16 @@ def request(method, positions, times=None, *, velocities=None, accelerations=Non
             limits=None, **options):
     """A PlanRequest from (N, n) positions and optional (N,) times / (N, n) states."""
     positions = np.atleast_2d(np.asarray(positions, float).T).T
-    names = [f"j{i + 1}" for i in range(positions.shape[1])]
+    names = [f'j{i + 1}' for i in range(positions.shape[1])]
     waypoints = []
     for k, p in enumerate(positions):
-        w = {"positions": p}
+        w = {'positions': p}
         if times is not None:
-            w["time"] = float(times[k])
+            w['time'] = float(times[k])
         if velocities is not None and velocities[k] is not None:
-            w["velocities"] = np.atleast_1d(velocities[k])
+            w['velocities'] = np.atleast_1d(velocities[k])
         if accelerations is not None and accelerations[k] is not None:
-            w["accelerations"] = np.atleast_1d(accelerations[k])
+            w['accelerations'] = np.atleast_1d(accelerations[k])
         waypoints.append(w)
     return PlanRequest.create(method, names, waypoints, limits, options)
 

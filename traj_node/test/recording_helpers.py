@@ -1,12 +1,11 @@
 """Shared by the recording tests: a noisy, quantised 200 Hz recording of a known motion."""
 
 import numpy as np
-
 from traj_node.core.recording import RecordingBuffer
 
-JOINTS = ["j1", "j2", "j3"]
-LIMITS = {"max_velocity": [1.0, 1.0, 1.5], "max_acceleration": [4.0, 4.0, 6.0],
-          "max_jerk": [40.0, 40.0, 60.0]}
+JOINTS = ['j1', 'j2', 'j3']
+LIMITS = {'max_velocity': [1.0, 1.0, 1.5], 'max_acceleration': [4.0, 4.0, 6.0],
+          'max_jerk': [40.0, 40.0, 60.0]}
 RATE_HZ = 200.0
 QUANTUM = 1e-3          # encoder resolution, rad
 NOISE = 1e-4            # sensor noise (standard deviation), rad
@@ -31,17 +30,19 @@ def clean_jerk(t):
 
 
 def noisy_messages(seed, duration=4.0):
-    """The joint-state stream of a 200 Hz recording: seeded noise, 1e-3 quantisation, no
+    """
+    The joint-state stream of a 200 Hz recording: seeded noise, 1e-3 quantisation, no
     messages during GAP, every 40th message sent twice (same stamp), two stale messages
     (older stamps), one with a NaN and one without j2. Names in another order plus an extra
     joint. Returns (messages [(stamp_ns, names, positions, velocities)], kept times, kept
-    positions)."""
+    positions).
+    """
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration, 1.0 / RATE_HZ)
     t = t[(t < GAP[0]) | (t > GAP[1])]
     measured = np.round((clean_signal(t) + rng.normal(0.0, NOISE, (len(t), 3))) / QUANTUM) \
         * QUANTUM
-    names = ["j3", "extra", "j1", "j2"]
+    names = ['j3', 'extra', 'j1', 'j2']
     messages = []
     for k, (time, q) in enumerate(zip(t, measured)):
         stamp = 10_000_000_000 + int(round(time * 1e9))
@@ -53,7 +54,7 @@ def noisy_messages(seed, duration=4.0):
         if k == 200:
             messages.append((stamp + 1, names, [q[2], 9.0, np.nan, q[1]], None))
         if k == 300:
-            messages.append((stamp + 1, ["j1", "j3"], [q[0], q[2]], None))
+            messages.append((stamp + 1, ['j1', 'j3'], [q[0], q[2]], None))
     return messages, t, measured
 
 

@@ -4,19 +4,18 @@ import importlib.util
 import pickle
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
-from traj_node.core.errors import InvalidInputError, KinematicsError, LimitViolationError
-from traj_node.core.limits import check_limits
-from traj_node.core.request import Limits
+import pytest
 from traj_node.cartesian import poses
 from traj_node.cartesian.goal import plan_cartesian_goal, plan_cartesian_path
 from traj_node.cartesian.ik import planar_2r_ik
 from traj_node.cartesian.timelaw import plan_time_law
+from traj_node.core.errors import InvalidInputError, KinematicsError, LimitViolationError
+from traj_node.core.limits import check_limits
+from traj_node.core.request import Limits
 
-LIMITS = {"max_linear_velocity": 0.25, "max_linear_acceleration": 1.0,
-          "max_angular_velocity": 1.0, "max_angular_acceleration": 4.0}
+LIMITS = {'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
+          'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0}
 Q_START = np.array([0.0, -1.2, 1.5, -1.87, -1.5708, 0.0])
 
 
@@ -29,12 +28,12 @@ def tip_rates(chain, trajectory, dt=1e-3):
     t = np.arange(trajectory.start_time, trajectory.end_time, dt)
     T = chain.forward(trajectory(t))
     linear = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1) / dt
-    relative = np.einsum("tji,tjk->tik", T[:-1, :3, :3], T[1:, :3, :3])
+    relative = np.einsum('tji,tjk->tik', T[:-1, :3, :3], T[1:, :3, :3])
     angular = np.array([poses.axis_angle(R)[1] for R in relative]) / dt
     return linear, angular
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def line_result(arm6):
     position, q = start_pose(arm6, Q_START)
     goal_rotation = poses.rotation_matrix(q) @ poses.rotation_about_axis([0.3, -0.2, 1.0], 0.4)
@@ -68,19 +67,19 @@ def test_straight_line_on_the_six_axis_arm_stays_on_the_line(arm6, line_result):
 def test_line_respects_the_cartesian_limits(arm6, line_result):
     result, _ = line_result
     linear, angular = tip_rates(arm6, result.trajectory)
-    assert linear.max() <= LIMITS["max_linear_velocity"] * (1 + 1e-3)
-    assert angular.max() <= LIMITS["max_angular_velocity"] * (1 + 1e-3)
+    assert linear.max() <= LIMITS['max_linear_velocity'] * (1 + 1e-3)
+    assert angular.max() <= LIMITS['max_angular_velocity'] * (1 + 1e-3)
     # The translation (0.21 m) dominates: the speed reaches the limit's quintic peak share.
-    assert linear.max() > 0.9 * LIMITS["max_linear_velocity"]
+    assert linear.max() > 0.9 * LIMITS['max_linear_velocity']
     linear_acceleration = np.abs(np.diff(linear)) / 1e-3
-    assert linear_acceleration.max() <= LIMITS["max_linear_acceleration"] * 1.01
+    assert linear_acceleration.max() <= LIMITS['max_linear_acceleration'] * 1.01
 
 
 def test_mittal_rrp_line_reaches_the_final_joint_values(rrp):
     q_start = [np.radians(60), np.radians(45), 0.30]
     final = rrp.forward([np.radians(50), np.radians(25), 0.10])
     result = plan_cartesian_goal(rrp, q_start, [poses.pose(final)], cartesian_limits=LIMITS,
-                                 time_law="cubic")
+                                 time_law='cubic')
     q_end = result.trajectory.at_time(result.trajectory.end_time)[0]
     assert_allclose(q_end, [np.radians(50), np.radians(25), 0.10], atol=1e-9)
     assert result.max_position_deviation < 1e-6
@@ -104,8 +103,8 @@ def test_arc_samples_lie_on_the_circle(arm6):
     start, _ = start_pose(arm6, Q_START)
     interim = start + [0.08, -0.08, 0.0]
     end = start + [0.16, 0.0, 0.0]
-    result = plan_cartesian_path(arm6, Q_START, [{"type": "circle", "interim": interim,
-                                                  "position": end}], cartesian_limits=LIMITS)
+    result = plan_cartesian_path(arm6, Q_START, [{'type': 'circle', 'interim': interim,
+                                                  'position': end}], cartesian_limits=LIMITS)
     centre = start + [0.08, 0.0, 0.0]   # the circumcentre of the three points, radius 0.08 m
     assert_allclose(np.linalg.norm(result.tip_positions - centre, axis=1), 0.08, atol=1e-9)
     assert_allclose(result.tip_positions[:, 2], start[2], atol=1e-9)
@@ -114,14 +113,14 @@ def test_arc_samples_lie_on_the_circle(arm6):
     # Through the interim point: the farthest sample from the chord is at the interim.
     assert np.min(np.linalg.norm(result.tip_positions - interim, axis=1)) < 0.0025
     linear, _ = tip_rates(arm6, result.trajectory)
-    assert linear.max() <= LIMITS["max_linear_velocity"] * (1 + 1e-3)
+    assert linear.max() <= LIMITS['max_linear_velocity'] * (1 + 1e-3)
 
 
 def test_full_circle_about_a_centre(arm6):
     start, _ = start_pose(arm6, Q_START)
     centre = start + [0.05, 0.0, 0.0]
-    result = plan_cartesian_path(arm6, Q_START, [{"type": "circle", "centre": centre,
-                                                  "axis": [0, 0, 1], "position": start}],
+    result = plan_cartesian_path(arm6, Q_START, [{'type': 'circle', 'centre': centre,
+                                                  'axis': [0, 0, 1], 'position': start}],
                                  cartesian_limits=LIMITS, period_s=0.02)
     assert_allclose(np.linalg.norm(result.tip_positions - centre, axis=1), 0.05, atol=1e-9)
     assert result.path_length == pytest.approx(2 * np.pi * 0.05)
@@ -153,7 +152,7 @@ def test_blended_sequence_never_stops_and_stays_within_the_blend_radius(arm6):
                                       axis=1)
         assert off_polyline.max() > 1e-3
     linear, _ = tip_rates(arm6, result.trajectory)
-    assert linear.max() <= LIMITS["max_linear_velocity"] * (1 + 1e-3)
+    assert linear.max() <= LIMITS['max_linear_velocity'] * (1 + 1e-3)
     # The blend is C2 (smoothstep ramps): the joint jerk stays moderate through the corners.
     check_limits(result.trajectory, Limits.create(arm6.joint_names, max_jerk=30.0))
 
@@ -169,47 +168,47 @@ def test_unblended_corners_stop(arm6):
     assert_allclose(v, 0.0, atol=1e-9)
 
 
-@pytest.mark.parametrize("law", ["cubic", "quintic", "lspb", "ruckig", "velocity_profile"])
+@pytest.mark.parametrize('law', ['cubic', 'quintic', 'lspb', 'ruckig', 'velocity_profile'])
 def test_every_time_law_plans_the_line(arm6, law):
-    if law == "lspb" and importlib.util.find_spec("traj_node.core.lspb") is None:
-        pytest.skip("core lspb method not installed yet")
+    if law == 'lspb' and importlib.util.find_spec('traj_node.core.lspb') is None:
+        pytest.skip('core lspb method not installed yet')
     start, q = start_pose(arm6, Q_START)
     limits = dict(LIMITS, max_linear_jerk=8.0, max_angular_jerk=30.0)
     result = plan_cartesian_goal(arm6, Q_START, [(start + [0.1, 0.05, -0.05], q)],
                                  cartesian_limits=limits, time_law=law)
-    assert result.trajectory.method == f"cartesian/{law}"
+    assert result.trajectory.method == f'cartesian/{law}'
     assert result.max_position_deviation < 1e-5
     linear, _ = tip_rates(arm6, result.trajectory)
-    assert linear.max() <= LIMITS["max_linear_velocity"] * (1 + 1e-3)
+    assert linear.max() <= LIMITS['max_linear_velocity'] * (1 + 1e-3)
 
 
 def test_time_law_from_a_moving_start():
-    law = plan_time_law(0.3, max_velocity=0.25, max_acceleration=1.0, law="quintic",
+    law = plan_time_law(0.3, max_velocity=0.25, max_acceleration=1.0, law='quintic',
                         start_velocity=0.2)
     s, v, a, _ = law.at_time(0.0)
     assert_allclose([s[0], v[0], a[0]], [0.0, 0.2, 0.0], atol=1e-15)
     assert_allclose(law.at_time(law.end_time)[:2], [[0.3], [0.0]], atol=1e-12)
-    check_limits(law, Limits.create(["s"], max_velocity=0.25, max_acceleration=1.0))
+    check_limits(law, Limits.create(['s'], max_velocity=0.25, max_acceleration=1.0))
     ruckig = plan_time_law(0.3, max_velocity=0.25, max_acceleration=1.0, max_jerk=10.0,
-                           law="ruckig", start_velocity=0.2)
+                           law='ruckig', start_velocity=0.2)
     assert_allclose(ruckig.at_time(0.0)[1], [0.2], atol=1e-12)
-    with pytest.raises(InvalidInputError, match="start path velocity is 0.5: must be in"):
+    with pytest.raises(InvalidInputError, match='start path velocity is 0.5: must be in'):
         plan_time_law(0.3, max_velocity=0.25, max_acceleration=1.0, start_velocity=0.5)
 
 
 def test_quintic_time_law_is_the_shortest_within_the_limits():
-    law = plan_time_law(0.5, max_velocity=0.25, max_acceleration=1.0, law="quintic")
+    law = plan_time_law(0.5, max_velocity=0.25, max_acceleration=1.0, law='quintic')
     # T = max(15/8 * S / v, sqrt(10 / sqrt(3) * S / a)) = max(3.75, 1.699) s.
     assert law.duration == pytest.approx(3.75, rel=1e-9)
 
 
 def test_unreachable_goal_names_the_sample_and_pose(arm6):
     start, q = start_pose(arm6, Q_START)
-    with pytest.raises(KinematicsError, match=r"sample \d+ \(t = .* s\) is unreachable: "
-                                              r"position \[.*\], orientation \[.*\]") as info:
+    with pytest.raises(KinematicsError, match=r'sample \d+ \(t = .* s\) is unreachable: '
+                                              r'position \[.*\], orientation \[.*\]') as info:
         plan_cartesian_goal(arm6, Q_START, [(start + [-0.6, 0.0, 0.0], q)],
                             cartesian_limits=LIMITS)
-    assert info.value.sample > 0 and info.value.kind == "unreachable"
+    assert info.value.sample > 0 and info.value.kind == 'unreachable'
     position, orientation = info.value.pose
     assert np.linalg.norm(position) > 0.9   # beyond the 0.82 m reach along that line
 
@@ -217,11 +216,11 @@ def test_unreachable_goal_names_the_sample_and_pose(arm6):
 def test_singular_goal_is_rejected(planar):
     # Stretching the 2R arm straight (distance = l1 + l2) ends in the elbow singularity.
     q_start = np.radians([0.0, 90.0])
-    with pytest.raises(KinematicsError, match=r"sample \d+ .* is singular: .* smallest "
-                                              r"singular value") as info:
+    with pytest.raises(KinematicsError, match=r'sample \d+ .* is singular: .* smallest '
+                                              r'singular value') as info:
         plan_cartesian_goal(planar, q_start, [([0.0, 1.0, 0.0], [0, 0, 0, 1])],
                             cartesian_limits=LIMITS)
-    assert info.value.sample is not None and info.value.kind == "singular"
+    assert info.value.sample is not None and info.value.kind == 'singular'
 
 
 def test_branch_flip_is_rejected(planar):
@@ -229,23 +228,23 @@ def test_branch_flip_is_rejected(planar):
     goal = poses.pose(planar.forward(np.radians([40.0, 80.0])))
 
     def elbow_switching_ik(target, seed, sample):
-        elbow = "positive" if sample < 10 else "negative"
+        elbow = 'positive' if sample < 10 else 'negative'
         return planar_2r_ik(target[0, 3], target[1, 3], 0.5, 0.5, elbow=elbow)
 
-    with pytest.raises(KinematicsError, match=r"sample 10 .* flips the IK branch: .* joint "
+    with pytest.raises(KinematicsError, match=r'sample 10 .* flips the IK branch: .* joint '
                                               r"'beta' jumps") as info:
         plan_cartesian_goal(planar, q_a, [goal], cartesian_limits=LIMITS, ik=elbow_switching_ik)
     # The kind survives the trip back from a planning worker (pickled with the attributes).
     copy = pickle.loads(pickle.dumps(info.value))
-    assert (copy.kind, copy.sample, str(copy)) == ("branch_flip", 10, str(info.value))
+    assert (copy.kind, copy.sample, str(copy)) == ('branch_flip', 10, str(info.value))
 
 
 def test_joint_limits_reject_or_stretch(arm6):
     start, q = start_pose(arm6, Q_START)
     goal = [(start + [0.12, -0.15, -0.08], q)]
-    slow = {"max_velocity": 0.2}
+    slow = {'max_velocity': 0.2}
     with pytest.raises(LimitViolationError, match=r"velocity of joint '\w+' reaches .* limit "
-                                                  r"is 0.2"):
+                                                  r'is 0.2'):
         plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS, joint_limits=slow)
     fast = plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS)
     result = plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS,
@@ -255,11 +254,11 @@ def test_joint_limits_reject_or_stretch(arm6):
     assert result.max_position_deviation < 1e-6
 
 
-@pytest.mark.parametrize("limits, message", [
-    ({k: v for k, v in LIMITS.items() if k != "max_angular_velocity"},
-     "limits.max_angular_velocity is missing"),
-    (dict(LIMITS, max_linear_speed=1.0), "limits.max_linear_speed is not a Cartesian limit"),
-    (dict(LIMITS, max_linear_velocity=-1.0), r"limits.max_linear_velocity is -1.0: must be > 0"),
+@pytest.mark.parametrize('limits, message', [
+    ({k: v for k, v in LIMITS.items() if k != 'max_angular_velocity'},
+     'limits.max_angular_velocity is missing'),
+    (dict(LIMITS, max_linear_speed=1.0), 'limits.max_linear_speed is not a Cartesian limit'),
+    (dict(LIMITS, max_linear_velocity=-1.0), r'limits.max_linear_velocity is -1.0: must be > 0'),
 ])
 def test_bad_cartesian_limits(arm6, limits, message):
     start, q = start_pose(arm6, Q_START)
@@ -269,23 +268,23 @@ def test_bad_cartesian_limits(arm6, limits, message):
 
 def test_bad_requests_name_the_field(arm6):
     start, q = start_pose(arm6, Q_START)
-    with pytest.raises(InvalidInputError, match=r"segments\[0\]: the pose .* equals the "
-                                                "previous pose"):
+    with pytest.raises(InvalidInputError, match=r'segments\[0\]: the pose .* equals the '
+                                                'previous pose'):
         plan_cartesian_goal(arm6, Q_START, [(start, q)], cartesian_limits=LIMITS)
-    with pytest.raises(InvalidInputError, match="period_s is 0.0: must be > 0"):
+    with pytest.raises(InvalidInputError, match='period_s is 0.0: must be > 0'):
         plan_cartesian_goal(arm6, Q_START, [(start + 0.1, q)], cartesian_limits=LIMITS,
                             period_s=0.0)
     with pytest.raises(InvalidInputError, match="time_law is 'sine'"):
         plan_cartesian_goal(arm6, Q_START, [(start + 0.1, q)], cartesian_limits=LIMITS,
-                            time_law="sine")
-    with pytest.raises(InvalidInputError, match=r"start_positions has shape \(5,\)"):
+                            time_law='sine')
+    with pytest.raises(InvalidInputError, match=r'start_positions has shape \(5,\)'):
         plan_cartesian_goal(arm6, Q_START[:5], [(start + 0.1, q)], cartesian_limits=LIMITS)
-    with pytest.raises(InvalidInputError, match=r"segments\[1\].blend_radius is 0.02: the "
-                                                "last segment has no corner"):
-        plan_cartesian_path(arm6, Q_START, [{"position": start + 0.05},
-                                            {"position": start + 0.1, "blend_radius": 0.02}],
+    with pytest.raises(InvalidInputError, match=r'segments\[1\].blend_radius is 0.02: the '
+                                                'last segment has no corner'):
+        plan_cartesian_path(arm6, Q_START, [{'position': start + 0.05},
+                                            {'position': start + 0.1, 'blend_radius': 0.02}],
                             cartesian_limits=LIMITS)
-    with pytest.raises(InvalidInputError, match="blend zones of its corners .* overlap"):
+    with pytest.raises(InvalidInputError, match='blend zones of its corners .* overlap'):
         plan_cartesian_goal(arm6, Q_START, [(start + [0.05, 0, 0], q),
                                             (start + [0.05, 0.03, 0], q),
                                             (start + [0.0, 0.03, 0], q)],
@@ -300,17 +299,17 @@ def test_pure_rotation_about_the_tool_point(arm6):
     assert_allclose(result.tip_positions, np.tile(position, (len(result.t), 1)), atol=1e-9)
     assert result.max_orientation_deviation < 1e-6
     linear, angular = tip_rates(arm6, result.trajectory)
-    assert angular.max() <= LIMITS["max_angular_velocity"] * (1 + 1e-3)
+    assert angular.max() <= LIMITS['max_angular_velocity'] * (1 + 1e-3)
     # Rotation dominates the path parameter: the quintic peak uses the angular limit.
-    assert angular.max() > 0.9 * LIMITS["max_angular_velocity"]
+    assert angular.max() > 0.9 * LIMITS['max_angular_velocity']
     assert linear.max() < 1e-5
 
 
 def test_goal_beyond_a_prismatic_limit_is_unreachable(rrp):
     q_start = [0.3, 0.4, 0.3]
     far = rrp.forward([0.3, 0.4, 0.3])[:3, 3] * (0.6 / 0.3)   # d3 would be 0.6 > 0.5
-    with pytest.raises(KinematicsError, match=r"sample \d+ .* is unreachable: .*\(joint "
-                                              r"limits respected\)"):
+    with pytest.raises(KinematicsError, match=r'sample \d+ .* is unreachable: .*\(joint '
+                                              r'limits respected\)'):
         plan_cartesian_goal(rrp, q_start, [(far, [0, 0, 0, 1])], cartesian_limits=LIMITS)
 
 
@@ -318,39 +317,39 @@ def test_cartesian_core_imports_neither_rclpy_nor_matplotlib():
     import subprocess
     import sys
 
-    code = ("import sys, traj_node.cartesian.goal, traj_node.tools.cartesian_cli; "
+    code = ('import sys, traj_node.cartesian.goal, traj_node.tools.cartesian_cli; '
             "print('rclpy' in sys.modules, 'matplotlib' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout
-    assert out.split() == ["False", "False"]
+    assert out.split() == ['False', 'False']
 
 
 def test_ruckig_time_law_names_the_missing_cartesian_jerk_limit(arm6):
     start, q = start_pose(arm6, Q_START)
     turned = poses.quaternion(poses.rotation_matrix(q)
                               @ poses.rotation_about_axis([1.0, 0.0, 0.0], 0.3))
-    with pytest.raises(InvalidInputError, match="^limits.max_linear_jerk is missing: time_law "
+    with pytest.raises(InvalidInputError, match='^limits.max_linear_jerk is missing: time_law '
                                                 "'ruckig' needs it"):
         plan_cartesian_goal(arm6, Q_START, [(start + [0.1, 0, 0], q)],
-                            cartesian_limits=LIMITS, time_law="ruckig")
+                            cartesian_limits=LIMITS, time_law='ruckig')
     # A translation alone needs no angular jerk; a rotation does.
     moved = plan_cartesian_goal(arm6, Q_START, [(start + [0.1, 0, 0], q)],
                                 cartesian_limits=dict(LIMITS, max_linear_jerk=8.0),
-                                time_law="ruckig")
-    assert moved.trajectory.method == "cartesian/ruckig"
-    with pytest.raises(InvalidInputError, match="^limits.max_angular_jerk is missing: time_law "
+                                time_law='ruckig')
+    assert moved.trajectory.method == 'cartesian/ruckig'
+    with pytest.raises(InvalidInputError, match='^limits.max_angular_jerk is missing: time_law '
                                                 "'ruckig' needs it .*rotates"):
         plan_cartesian_goal(arm6, Q_START, [(start + [0.1, 0, 0], turned)],
                             cartesian_limits=dict(LIMITS, max_linear_jerk=8.0),
-                            time_law="ruckig")
+                            time_law='ruckig')
     with pytest.raises(InvalidInputError, match="^max_jerk is missing: time_law 'ruckig'"):
-        plan_time_law(0.3, max_velocity=0.25, max_acceleration=1.0, law="ruckig")
+        plan_time_law(0.3, max_velocity=0.25, max_acceleration=1.0, law='ruckig')
 
 
-@pytest.mark.parametrize("segments, message", [
-    ([[0.1, 0.0, 0.0]], r"segments\[0\] must be a mapping of segment fields"),
-    ([{"positon": [0.1, 0.0, 0.3]}], r"segments\[0\]\.positon is not a segment field"),
-    ([{"type": "spline", "position": [0.1, 0.0, 0.3]}],
+@pytest.mark.parametrize('segments, message', [
+    ([[0.1, 0.0, 0.0]], r'segments\[0\] must be a mapping of segment fields'),
+    ([{'positon': [0.1, 0.0, 0.3]}], r'segments\[0\]\.positon is not a segment field'),
+    ([{'type': 'spline', 'position': [0.1, 0.0, 0.3]}],
      r"segments\[0\]\.type is 'spline': must be 'line' or 'circle'"),
 ])
 def test_malformed_segments_are_typed_errors_naming_the_field(arm6, segments, message):
@@ -359,22 +358,22 @@ def test_malformed_segments_are_typed_errors_naming_the_field(arm6, segments, me
 
 
 def test_malformed_poses_are_typed_errors(arm6):
-    with pytest.raises(InvalidInputError, match=r"poses\[0\] must be \(position, orientation\)"):
+    with pytest.raises(InvalidInputError, match=r'poses\[0\] must be \(position, orientation\)'):
         plan_cartesian_goal(arm6, Q_START, [5], cartesian_limits=LIMITS)
 
 
 def test_a_resume_skips_a_reached_pose_and_refuses_a_circle_it_interrupted(planar):
     from traj_node.cartesian.goal import plan_cartesian_segments
 
-    line = {"type": "line", "position": [0.65, 0.3, 0.0]}
-    arc = {"type": "circle", "position": [0.35, 0.3, 0.0], "interim": [0.5, 0.45, 0.0]}
+    line = {'type': 'line', 'position': [0.65, 0.3, 0.0]}
+    arc = {'type': 'circle', 'position': [0.35, 0.3, 0.0], 'interim': [0.5, 0.45, 0.0]}
     # Held off the arc (a pause on it): not continued from there.
-    with pytest.raises(InvalidInputError, match=r"^segments\[0\] is a circle and the pause "
-                                                r"came to rest on it, off its arc"):
+    with pytest.raises(InvalidInputError, match=r'^segments\[0\] is a circle and the pause '
+                                                r'came to rest on it, off its arc'):
         plan_cartesian_segments(planar, np.array([0.3, 1.2]), [arc], cartesian_limits=LIMITS,
                                 resuming=True)
     # Held at the line's end, the arc's start: the line is skipped, the arc planned as given.
-    q_held = planar_2r_ik(0.65, 0.3, 0.5, 0.5, elbow="positive")
+    q_held = planar_2r_ik(0.65, 0.3, 0.5, 0.5, elbow='positive')
     result = plan_cartesian_segments(planar, q_held, [line, arc], cartesian_limits=LIMITS,
                                      resuming=True)
     assert result.pose_times[0] == 0.0 and result.pose_times[1] == pytest.approx(

@@ -1,30 +1,31 @@
-"""``~/execute_cartesian`` and ``~/plan_cartesian`` through a real ActionClient and service
+"""
+``~/execute_cartesian`` and ``~/plan_cartesian`` through a real ActionClient and service
 client, on the planar 2R arm (urdf/planar_2r.urdf: joints alpha, beta; tip tool): success
 with feedback over LIN and CIRC segments, every rejection of the goal callback, kinematic and
 joint-limit failures with their codes, sample and pose, cancel, preemption by a joint goal
-with a continuous stream, and planning without moving."""
+with a continuous stream, and planning without moving.
+"""
 
 import math
 from pathlib import Path
 
+from conftest import joint_goal, send_msg_examples
 import numpy as np
 import pytest
 
-from conftest import joint_goal, send_msg_examples
-
-interfaces = pytest.importorskip("traj_node_interfaces.action")
+interfaces = pytest.importorskip('traj_node_interfaces.action')
 from traj_node_interfaces.action import ExecuteCartesian  # noqa: E402
 from traj_node_interfaces.msg import CartesianSegment  # noqa: E402
 from traj_node_interfaces.srv import PlanCartesian  # noqa: E402
 
 Result = ExecuteCartesian.Result
-URDF = (Path(__file__).parent.parent / "urdf" / "planar_2r.urdf").read_text()
+URDF = (Path(__file__).parent.parent / 'urdf' / 'planar_2r.urdf').read_text()
 START = [0.3, 1.2]
-PLANAR = {"joint_names": ["alpha", "beta"], "initial_positions": START,
-          "max_velocity": [2.0], "max_acceleration": [8.0], "max_jerk": [80.0],
-          "robot_description": URDF, "base_link": "base_link", "tip_link": "tool",
-          "setpoint_type": "joint_trajectory", "max_linear_velocity": 0.5,
-          "max_linear_acceleration": 2.0}
+PLANAR = {'joint_names': ['alpha', 'beta'], 'initial_positions': START,
+          'max_velocity': [2.0], 'max_acceleration': [8.0], 'max_jerk': [80.0],
+          'robot_description': URDF, 'base_link': 'base_link', 'tip_link': 'tool',
+          'setpoint_type': 'joint_trajectory', 'max_linear_velocity': 0.5,
+          'max_linear_acceleration': 2.0}
 PERIOD = 1.0 / 200.0  # conftest's control_rate
 CENTRE = (0.5, 0.3)   # of the arcs below, radius 0.15
 
@@ -55,8 +56,10 @@ def final_pose():
 
 
 def four_segments():
-    """LIN to the arc's start, CIRC_INTERIM half way round, CIRC_CENTER a quarter further,
-    LIN to a pose of the arm (its orientation given)."""
+    """
+    LIN to the arc's start, CIRC_INTERIM half way round, CIRC_CENTER a quarter further,
+    LIN to a pose of the arm (its orientation given).
+    """
     cx, cy = CENTRE
     x, y, q = final_pose()
     return [segment(CartesianSegment.LIN, cx + 0.15, cy),
@@ -97,18 +100,18 @@ class Harness:
 
         self.ros = ros
         ros.start_node(**{**PLANAR, **parameters})
-        self.client = ActionClient(ros.client, ExecuteCartesian, "traj_node/execute_cartesian")
-        ros.spin_until(self.client.server_is_ready, what="the action server")
+        self.client = ActionClient(ros.client, ExecuteCartesian, 'traj_node/execute_cartesian')
+        ros.spin_until(self.client.server_is_ready, what='the action server')
         self.feedback = []
 
     def send(self, msg):
         future = self.client.send_goal_async(msg, feedback_callback=self.feedback.append)
-        self.ros.spin_until(future.done, what="the goal response")
+        self.ros.spin_until(future.done, what='the goal response')
         return future.result()
 
     def result(self, handle, timeout=30.0):
         future = handle.get_result_async()
-        self.ros.spin_until(future.done, timeout, what="the action result")
+        self.ros.spin_until(future.done, timeout, what='the action result')
         return future.result()
 
     def positions(self):
@@ -121,17 +124,17 @@ def assert_continuous(ros, limits=(2.0, 8.0, 80.0), slack=1.02, period=PERIOD):
 
     stamps = np.array([stamp_seconds(m.header.stamp) for m in ros.setpoints])
     periods = np.maximum(np.round(np.diff(stamps) / period), 1.0)[:, None]
-    for field, limit in zip(("positions", "velocities", "accelerations"), limits):
+    for field, limit in zip(('positions', 'velocities', 'accelerations'), limits):
         values = np.array([getattr(m.points[0], field) for m in ros.setpoints])
         steps = np.abs(np.diff(values, axis=0))
         assert (steps <= limit * period * periods * slack + 1e-9).all(), (
-            f"{field} jump by {steps.max(axis=0)}")
+            f'{field} jump by {steps.max(axis=0)}')
 
 
 def test_the_interfaces_have_the_documented_fields_and_codes():
     assert ExecuteCartesian.Goal.get_fields_and_field_types() == {
-        "frame_id": "string", "segments": "sequence<traj_node_interfaces/CartesianSegment>",
-        "time_law": "string", "velocity_scaling": "double", "acceleration_scaling": "double"}
+        'frame_id': 'string', 'segments': 'sequence<traj_node_interfaces/CartesianSegment>',
+        'time_law': 'string', 'velocity_scaling': 'double', 'acceleration_scaling': 'double'}
     assert (Result.SUCCESSFUL, Result.INVALID, Result.UNREACHABLE, Result.SINGULAR,
             Result.BRANCH_FLIP, Result.JOINT_LIMIT, Result.CANCELED, Result.PREEMPTED,
             Result.ABORTED) == (0, -1, -2, -3, -4, -5, -6, -7, -8)
@@ -143,12 +146,12 @@ def test_lin_and_circ_segments_succeed_with_feedback_ending_at_the_goal_pose(ros
     from action_msgs.msg import GoalStatus
 
     h = Harness(ros)
-    handle = h.send(goal(four_segments(), frame_id="base_link"))
+    handle = h.send(goal(four_segments(), frame_id='base_link'))
     assert handle.accepted
     done = h.result(handle)
     assert done.status == GoalStatus.STATUS_SUCCEEDED, done.result.error_string
     assert (done.result.error_code, done.result.error_string,
-            done.result.sample_index) == (Result.SUCCESSFUL, "succeeded", -1)
+            done.result.sample_index) == (Result.SUCCESSFUL, 'succeeded', -1)
     assert len(h.feedback) > 10
     indices = [f.feedback.segment_index for f in h.feedback]
     fractions = [f.feedback.fraction for f in h.feedback]
@@ -164,7 +167,7 @@ def test_lin_and_circ_segments_succeed_with_feedback_ending_at_the_goal_pose(ros
     x, y, q = final_pose()
     # Setpoints may still be queued for the client: spin until the last one is at the pose.
     ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [x, y], atol=1e-6, rtol=0),
-                   what="the stream to end at the goal pose")
+                   what='the stream to end at the goal pose')
     end = h.positions()[-1]
     np.testing.assert_allclose(forward(end), [x, y], atol=1e-6, rtol=0)
     np.testing.assert_allclose(tip(*end)[2], q, atol=1e-6, rtol=0)
@@ -172,11 +175,11 @@ def test_lin_and_circ_segments_succeed_with_feedback_ending_at_the_goal_pose(ros
     last = h.feedback[-1].feedback.tool_pose
     assert last.position.z == 0.0
     assert_continuous(ros)
-    ros.spin_until(lambda: any(s["state"] == "succeeded" for s in ros.statuses),
-                   what="the final status on ~/status")
-    ids = {s["goal_id"] for s in ros.statuses}
+    ros.spin_until(lambda: any(s['state'] == 'succeeded' for s in ros.statuses),
+                   what='the final status on ~/status')
+    ids = {s['goal_id'] for s in ros.statuses}
     assert len(ids) == 1
-    assert ros.states(ids.pop()) == ["accepted", "executing", "succeeded"]
+    assert ros.states(ids.pop()) == ['accepted', 'executing', 'succeeded']
 
 
 def test_scaling_slows_the_goal_and_an_all_zero_orientation_keeps_the_previous_one(ros):
@@ -188,44 +191,44 @@ def test_scaling_slows_the_goal_and_an_all_zero_orientation_keeps_the_previous_o
         before = len(ros.statuses)
         handle = h.send(goal([segment(CartesianSegment.LIN, *target)],
                              velocity_scaling=scaling, acceleration_scaling=scaling,
-                             time_law="quintic"))
+                             time_law='quintic'))
         assert h.result(handle).result.error_code == Result.SUCCESSFUL
-        ros.spin_until(lambda: any(s["state"] == "accepted" for s in ros.statuses[before:]),
-                       what="the accepted status")
-        accepted = next(s for s in ros.statuses[before:] if s["state"] == "accepted")
-        durations.append(float(accepted["duration"]))
+        ros.spin_until(lambda: any(s['state'] == 'accepted' for s in ros.statuses[before:]),
+                       what='the accepted status')
+        accepted = next(s for s in ros.statuses[before:] if s['state'] == 'accepted')
+        durations.append(float(accepted['duration']))
     # Same length back and forth; half the speed and acceleration: a quintic limited by its
     # speed takes twice as long, one limited by its acceleration sqrt(2) x.
     assert durations[1] > 1.4 * durations[0], durations
     ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), tip(*START)[:2], atol=1e-6,
-                                       rtol=0), what="the stream back at the start pose")
+                                       rtol=0), what='the stream back at the start pose')
 
 
-@pytest.mark.parametrize("build, reason", [
-    (lambda: goal([segment(0, 0.6, 0.3)], frame_id="world"),
+@pytest.mark.parametrize('build, reason', [
+    (lambda: goal([segment(0, 0.6, 0.3)], frame_id='world'),
      "frame_id is 'world': must be empty or base_link 'base_link'"),
-    (lambda: goal([]), "segments is empty: give at least one segment"),
+    (lambda: goal([]), 'segments is empty: give at least one segment'),
     (lambda: goal([segment(0, 0.6, math.nan)]),
-     "segments[0].pose.position.y is nan: must be finite"),
+     'segments[0].pose.position.y is nan: must be finite'),
     (lambda: goal([segment(0, 0.6, 0.3), segment(0, 0.6, 0.3, orientation=(0.0, 0.0, 0.0, 2.0))]),
-     "segments[1].pose.orientation has norm 2: must be a unit quaternion, or all zero to "
-     "keep the previous orientation"),
+     'segments[1].pose.orientation has norm 2: must be a unit quaternion, or all zero to '
+     'keep the previous orientation'),
     (lambda: goal([segment(7, 0.6, 0.3)]),
-     "segments[0].type is 7: must be LIN (0), CIRC_INTERIM (1) or CIRC_CENTER (2)"),
+     'segments[0].type is 7: must be LIN (0), CIRC_INTERIM (1) or CIRC_CENTER (2)'),
     (lambda: goal([segment(2, 0.6, 0.3, circ=(0.5, 0.3, 0.0), axis=(0.0, 0.0, 0.0))]),
      "segments[0].circ_axis is zero: CIRC_CENTER needs the arc's axis (right-hand rule)"),
     (lambda: goal([segment(1, 0.6, 0.3, circ=(math.inf, 0.3, 0.0))]),
-     "segments[0].circ_point.x is inf: must be finite"),
+     'segments[0].circ_point.x is inf: must be finite'),
     (lambda: goal([segment(0, 0.6, 0.3, blend=-0.1)]),
-     "segments[0].blend_radius is -0.1: must be finite and >= 0"),
+     'segments[0].blend_radius is -0.1: must be finite and >= 0'),
     (lambda: goal([segment(0, 0.6, 0.3)], velocity_scaling=1.5),
-     "velocity_scaling is 1.5: must be in (0, 1] (0 means 1)"),
+     'velocity_scaling is 1.5: must be in (0, 1] (0 means 1)'),
     (lambda: goal([segment(0, 0.6, 0.3)], acceleration_scaling=-0.5),
-     "acceleration_scaling is -0.5: must be in (0, 1] (0 means 1)"),
-    (lambda: goal([segment(0, 0.6, 0.3)], time_law="lspb"),
+     'acceleration_scaling is -0.5: must be in (0, 1] (0 means 1)'),
+    (lambda: goal([segment(0, 0.6, 0.3)], time_law='lspb'),
      "time_law is 'lspb': its path acceleration jumps where the motion starts and stops, "
-     "which the stream (continuous in acceleration) cannot play; use quintic or ruckig"),
-    (lambda: goal([segment(0, 0.6, 0.3)], time_law="warp"),
+     'which the stream (continuous in acceleration) cannot play; use quintic or ruckig'),
+    (lambda: goal([segment(0, 0.6, 0.3)], time_law='warp'),
      "time_law is 'warp': must be empty (the node's cartesian_time_law) or one of "),
 ])
 def test_bad_goals_are_rejected_at_the_goal_callback_with_the_reason_on_status(
@@ -233,12 +236,12 @@ def test_bad_goals_are_rejected_at_the_goal_callback_with_the_reason_on_status(
     h = Harness(ros)
     handle = h.send(build())
     assert not handle.accepted
-    ros.spin_until(lambda: any(s["state"] == "rejected" for s in ros.statuses),
-                   what="the rejection on ~/status")
-    rejected = next(s for s in ros.statuses if s["state"] == "rejected")["reason"]
-    assert rejected.startswith(f"ExecuteCartesian goal: INVALID: {reason}"), rejected
-    if not reason.endswith("one of "):
-        assert rejected == f"ExecuteCartesian goal: INVALID: {reason}"
+    ros.spin_until(lambda: any(s['state'] == 'rejected' for s in ros.statuses),
+                   what='the rejection on ~/status')
+    rejected = next(s for s in ros.statuses if s['state'] == 'rejected')['reason']
+    assert rejected.startswith(f'ExecuteCartesian goal: INVALID: {reason}'), rejected
+    if not reason.endswith('one of '):
+        assert rejected == f'ExecuteCartesian goal: INVALID: {reason}'
     assert not ros.node.runner.moving
 
 
@@ -255,8 +258,8 @@ def test_an_unreachable_pose_aborts_with_the_sample_and_its_pose(ros):
     r = done.result
     assert r.error_code == Result.UNREACHABLE
     assert r.sample_index == 1
-    assert r.error_string.startswith("rejected: sample 1 (t = 0.005 s) is unreachable: "
-                                     "position [")
+    assert r.error_string.startswith('rejected: sample 1 (t = 0.005 s) is unreachable: '
+                                     'position [')
     assert 0.0 < r.pose.position.z < 1e-3
     assert (r.pose.position.x, r.pose.position.y) == pytest.approx((x, y), abs=1e-12)
     assert not ros.node.runner.moving
@@ -266,11 +269,11 @@ def test_a_point_beyond_reach_ends_with_the_code_its_message_names(ros):
     h = Harness(ros)
     done = h.result(h.send(goal([segment(CartesianSegment.LIN, 3.0, 0.0)])))
     r = done.result
-    words = {Result.UNREACHABLE: "is unreachable", Result.SINGULAR: "is singular",
-             Result.BRANCH_FLIP: "flips the IK branch"}
+    words = {Result.UNREACHABLE: 'is unreachable', Result.SINGULAR: 'is singular',
+             Result.BRANCH_FLIP: 'flips the IK branch'}
     assert r.error_code in words, r
     assert words[r.error_code] in r.error_string
-    assert r.sample_index > 0 and f"sample {r.sample_index} " in r.error_string
+    assert r.sample_index > 0 and f'sample {r.sample_index} ' in r.error_string
 
 
 def test_a_cartesian_speed_the_joints_cannot_follow_ends_with_joint_limit(ros):
@@ -287,17 +290,17 @@ def test_cancel_stops_jerk_limited_and_ends_canceled_at_rest(ros):
     h = Harness(ros)
     handle = h.send(goal([segment(CartesianSegment.LIN, 0.65, 0.3)], velocity_scaling=0.3))
     ros.spin_until(lambda: ros.node.runner.moving and h.feedback, timeout=30,
-                   what=f"the motion ({ros.statuses})")
+                   what=f'the motion ({ros.statuses})')
     cancel = handle.cancel_goal_async()
-    ros.spin_until(cancel.done, what="the cancel response")
+    ros.spin_until(cancel.done, what='the cancel response')
     assert len(cancel.result().goals_canceling) == 1
     done = h.result(handle)
     assert done.status == GoalStatus.STATUS_CANCELED
     assert done.result.error_code == Result.CANCELED
-    assert done.result.error_string == "canceled: canceled by its client"
+    assert done.result.error_string == 'canceled: canceled by its client'
     assert not ros.node.runner.moving  # at rest when the result came
     ros.spin_until(lambda: np.abs(np.array(ros.setpoints[-1].points[0].velocities)).max()
-                   < 1e-12, what="the client to receive the setpoints at rest")
+                   < 1e-12, what='the client to receive the setpoints at rest')
     assert_continuous(ros)
 
 
@@ -310,19 +313,19 @@ def test_a_joint_goal_preempts_it_and_the_stream_stays_continuous(ros):
     h = Harness(ros, control_rate=50.0)
     handle = h.send(goal(four_segments(), velocity_scaling=0.5))
     ros.spin_until(lambda: ros.node.runner.moving and h.feedback, timeout=15,
-                   what="the motion")
+                   what='the motion')
     ros.spin_until(lambda: ros.statuses, what="the Cartesian goal's status")
-    cartesian = ros.statuses[0]["goal_id"]
-    ros.send(joint_goal(["alpha", "beta"], [[0.1, 1.0]]))
-    ros.spin_until(lambda: any(s["goal_id"] != cartesian for s in ros.statuses),
+    cartesian = ros.statuses[0]['goal_id']
+    ros.send(joint_goal(['alpha', 'beta'], [[0.1, 1.0]]))
+    ros.spin_until(lambda: any(s['goal_id'] != cartesian for s in ros.statuses),
                    what="the joint goal's verdict")
-    newer = next(s for s in ros.statuses if s["goal_id"] != cartesian)
-    assert newer["state"] == "accepted", newer
+    newer = next(s for s in ros.statuses if s['goal_id'] != cartesian)
+    assert newer['state'] == 'accepted', newer
     done = h.result(handle)
     assert done.status == GoalStatus.STATUS_ABORTED, ros.statuses
     assert done.result.error_code == Result.PREEMPTED
     assert done.result.error_string == f"preempted: goal {newer['goal_id']} took over"
-    ros.wait_state(newer["goal_id"], "succeeded", timeout=8)
+    ros.wait_state(newer['goal_id'], 'succeeded', timeout=8)
     ros.wait_final([0.1, 1.0])
     assert_continuous(ros, period=1.0 / 50.0)
 
@@ -331,12 +334,12 @@ def test_plan_cartesian_plans_without_moving_and_ends_at_the_pose(ros):
     h = Harness(ros)
     ros.spin_for(0.1)
     count = len(ros.setpoints)
-    response = ros.call(PlanCartesian, "traj_node/plan_cartesian",
+    response = ros.call(PlanCartesian, 'traj_node/plan_cartesian',
                         plan_request(four_segments()), timeout=15)
     assert response.success, response.message
     assert (response.error_code, response.sample_index) == (Result.SUCCESSFUL, -1)
     points = response.trajectory.points
-    assert list(response.trajectory.joint_names) == ["alpha", "beta"]
+    assert list(response.trajectory.joint_names) == ['alpha', 'beta']
     np.testing.assert_allclose(points[0].positions, START, atol=1e-12)
     x, y, _ = final_pose()
     np.testing.assert_allclose(forward(points[-1].positions), [x, y], atol=1e-6, rtol=0)
@@ -350,8 +353,8 @@ def test_plan_cartesian_plans_without_moving_and_ends_at_the_pose(ros):
     assert np.abs(h.positions() - START).max() == 0.0
 
     # From a given start state, the plan starts there.
-    other = ros.call(PlanCartesian, "traj_node/plan_cartesian", plan_request(
-        four_segments(), start={"alpha": 0.0, "beta": 1.5}), timeout=15)
+    other = ros.call(PlanCartesian, 'traj_node/plan_cartesian', plan_request(
+        four_segments(), start={'alpha': 0.0, 'beta': 1.5}), timeout=15)
     assert other.success, other.message
     np.testing.assert_allclose(other.trajectory.points[0].positions, [0.0, 1.5], atol=1e-12)
     np.testing.assert_allclose(forward(other.trajectory.points[-1].positions), [x, y],
@@ -361,61 +364,63 @@ def test_plan_cartesian_plans_without_moving_and_ends_at_the_pose(ros):
 def test_plan_cartesian_failures_answer_with_their_codes(ros):
     Harness(ros)
     x, y, _ = tip(*START)
-    unreachable = ros.call(PlanCartesian, "traj_node/plan_cartesian",
+    unreachable = ros.call(PlanCartesian, 'traj_node/plan_cartesian',
                            plan_request([segment(0, x, y, z=0.2)]), timeout=15)
     assert (unreachable.success, unreachable.error_code,
             unreachable.sample_index) == (False, Result.UNREACHABLE, 1)
-    assert unreachable.message.startswith("sample 1 (t = 0.005 s) is unreachable")
+    assert unreachable.message.startswith('sample 1 (t = 0.005 s) is unreachable')
     assert 0.0 < unreachable.pose.position.z < 1e-3
     assert len(unreachable.trajectory.points) == 0
     for request, message in [
-            (plan_request([segment(0, 0.6, 0.3)], frame_id="map"),
+            (plan_request([segment(0, 0.6, 0.3)], frame_id='map'),
              "frame_id is 'map': must be empty or base_link 'base_link'"),
-            (plan_request([segment(0, 0.6, 0.3)], start={"gamma": 0.1}),
+            (plan_request([segment(0, 0.6, 0.3)], start={'gamma': 0.1}),
              "start.name[0] 'gamma' is not a joint of this node (known: alpha, beta)"),
-            (plan_request([segment(0, 0.6, 0.3)], start={"alpha": math.nan}),
-             "start.position[0] is nan: must be finite"),
-            (plan_request([segment(0, 0.6, 0.3)], time_law="velocity_profile"),
+            (plan_request([segment(0, 0.6, 0.3)], start={'alpha': math.nan}),
+             'start.position[0] is nan: must be finite'),
+            (plan_request([segment(0, 0.6, 0.3)], time_law='velocity_profile'),
              "time_law is 'velocity_profile': its path acceleration jumps where the motion "
-             "starts and stops, which the stream (continuous in acceleration) cannot play; use "
-             "quintic or ruckig"),
+             'starts and stops, which the stream (continuous in acceleration) cannot play; use '
+             'quintic or ruckig'),
             (plan_request([segment(0, 0.6, 0.3, blend=0.1)]),
-             "segments[0].blend_radius is 0.1: the last segment has no corner to blend")]:
-        response = ros.call(PlanCartesian, "traj_node/plan_cartesian", request, timeout=15)
+             'segments[0].blend_radius is 0.1: the last segment has no corner to blend')]:
+        response = ros.call(PlanCartesian, 'traj_node/plan_cartesian', request, timeout=15)
         assert (response.success, response.error_code, response.message,
                 response.sample_index) == (False, Result.INVALID, message, -1)
     assert not ros.node.runner.moving
 
 
 def test_without_the_robot_model_there_is_no_server_and_a_warning_says_why(ros):
-    node = ros.start_node(setpoint_type="joint_trajectory")
+    node = ros.start_node(setpoint_type='joint_trajectory')
     assert node.cartesian_action is None
 
     def services():
         return {name for name, _ in ros.client.get_service_names_and_types()}
 
-    stop = f"{ros.namespace}/traj_node/stop"
+    stop = f'{ros.namespace}/traj_node/stop'
     ros.spin_until(lambda: stop in services(), what="the node's services")
-    assert f"{ros.namespace}/traj_node/plan_cartesian" not in services()
+    assert f'{ros.namespace}/traj_node/plan_cartesian' not in services()
 
 
 def test_traj_send_sends_the_msg_examples_goal_and_request(ros):
-    """msg_examples/execute_cartesian_goal.yaml and plan_cartesian_request.yaml as traj-send
-    sends them: the goal succeeds with feedback at its last pose, the plan ends on the arc."""
+    """
+    msg_examples/execute_cartesian_goal.yaml and plan_cartesian_request.yaml as traj-send
+    sends them: the goal succeeds with feedback at its last pose, the plan ends on the arc.
+    """
     h = Harness(ros)
     outcome = send_msg_examples(
-        ros, ["plan_cartesian_request.yaml", "execute_cartesian_goal.yaml"], timeout=40.0)
-    response = outcome["plan_cartesian_request.yaml"]
+        ros, ['plan_cartesian_request.yaml', 'execute_cartesian_goal.yaml'], timeout=40.0)
+    response = outcome['plan_cartesian_request.yaml']
     assert response.success, response.message
     np.testing.assert_allclose(response.trajectory.points[0].positions, START, atol=1e-12)
     np.testing.assert_allclose(forward(response.trajectory.points[-1].positions), [0.35, 0.3],
                                atol=1e-6, rtol=0)
-    accepted, feedback, result = outcome["execute_cartesian_goal.yaml"]
+    accepted, feedback, result = outcome['execute_cartesian_goal.yaml']
     assert accepted and feedback > 0
-    assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, "succeeded")
+    assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, 'succeeded')
     ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [0.425611, 0.396498],
                                        atol=1e-6, rtol=0), timeout=15.0,
-                   what="the stream at the last pose")
+                   what='the stream at the last pose')
 
 
 def test_pause_resumes_a_line_and_refuses_to_resume_an_arc_it_interrupted(ros):
@@ -425,24 +430,24 @@ def test_pause_resumes_a_line_and_refuses_to_resume_an_arc_it_interrupted(ros):
 
     def pause(data):
         # A resume answers once it is planned: seconds on a loaded machine.
-        return ros.call(SetBool, "traj_node/pause", SetBool.Request(data=data), timeout=30)
+        return ros.call(SetBool, 'traj_node/pause', SetBool.Request(data=data), timeout=30)
 
     # A line paused half way: resumed from where it came to rest, it ends at its pose.
     handle = h.send(goal([segment(CartesianSegment.LIN, 0.65, 0.3)], velocity_scaling=0.3))
     ros.spin_until(lambda: h.feedback and h.feedback[-1].feedback.fraction > 0.2, timeout=20,
-                   what=f"the line under way ({ros.statuses})")
+                   what=f'the line under way ({ros.statuses})')
     assert pause(True).success
     resumed = pause(False)
     assert resumed.success, resumed.message
     done = h.result(handle)
     assert (done.result.error_code, done.result.error_string) == (
-        Result.SUCCESSFUL, "succeeded")
+        Result.SUCCESSFUL, 'succeeded')
     ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [0.65, 0.3], atol=1e-6,
                                        rtol=0), timeout=15,
                    what=f"the stream at the line's end ({forward(h.positions()[-1])})")
-    ros.spin_until(lambda: "succeeded" in ros.states("1"), what="the final status")
-    assert ros.states("1") == ["accepted", "executing", "paused", "resumed", "executing",
-                               "succeeded"]
+    ros.spin_until(lambda: 'succeeded' in ros.states('1'), what='the final status')
+    assert ros.states('1') == ['accepted', 'executing', 'paused', 'resumed', 'executing',
+                               'succeeded']
 
     # An arc paused on its way: the resume is refused (the goal stays paused), a stop ends it.
     x, y = forward(h.positions()[-1])
@@ -450,13 +455,13 @@ def test_pause_resumes_a_line_and_refuses_to_resume_an_arc_it_interrupted(ros):
     handle = h.send(goal([segment(CartesianSegment.CIRC_INTERIM, x - 0.15, y - 0.15,
                                   circ=(x, y - 0.3, 0.0))], velocity_scaling=0.3))
     ros.spin_until(lambda: h.feedback and h.feedback[-1].feedback.fraction > 0.2, timeout=20,
-                   what="the arc under way")
+                   what='the arc under way')
     assert pause(True).success
     refused = pause(False)
     assert not refused.success
-    assert "segments[0] is a circle and the pause came to rest on it, off its arc" in (
+    assert 'segments[0] is a circle and the pause came to rest on it, off its arc' in (
         refused.message), refused.message
-    assert ros.call(Trigger, "traj_node/stop", Trigger.Request()).success
+    assert ros.call(Trigger, 'traj_node/stop', Trigger.Request()).success
     done = h.result(handle)
     assert (done.result.error_code, done.result.error_string) == (
-        Result.ABORTED, "stopped: stop requested")
+        Result.ABORTED, 'stopped: stop requested')

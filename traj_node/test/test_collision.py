@@ -1,4 +1,5 @@
-"""The collision scene and checks (traj_node.collision): robot geometry from the URDF, the
+"""
+The collision scene and checks (traj_node.collision): robot geometry from the URDF, the
 scene YAML, padding and ignored pairs, the broad phase's bounds, and checks along trajectories
 that are dense enough (no robot point moves more than the resolution between two checks).
 
@@ -11,65 +12,64 @@ import pickle
 import re
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
+import pytest
 from traj_node.cartesian.chain import KinematicChain
 from traj_node.collision import (
+    check_collisions,
+    find_collision,
+    geometry,
+    load_scene,
+    min_clearance,
     Obstacle,
     RobotGeometry,
     Scene,
-    check_collisions,
-    find_collision,
-    load_scene,
-    min_clearance,
 )
-from traj_node.collision import geometry
 from traj_node.collision.check import check_times
-from traj_node.core import PlanRequest, plan
+from traj_node.core import plan, PlanRequest
 from traj_node.core.errors import CollisionError, InvalidInputError
 
-fcl = pytest.importorskip("fcl")
+fcl = pytest.importorskip('fcl')
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-URDF_2R = os.path.join(ROOT, "urdf", "planar_2r_collision.urdf")
-URDF_6 = os.path.join(ROOT, "urdf", "arm6_collision.urdf")
-SCENE_2R = os.path.join(ROOT, "examples", "scene_planar_2r.yaml")
-SCENE_6 = os.path.join(ROOT, "examples", "scene_arm6_table.yaml")
-ARM6_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
-               "wrist_2_joint", "wrist_3_joint"]
-LIMITS_2R = {"max_velocity": 2.0, "max_acceleration": 4.0, "max_jerk": 20.0}
+URDF_2R = os.path.join(ROOT, 'urdf', 'planar_2r_collision.urdf')
+URDF_6 = os.path.join(ROOT, 'urdf', 'arm6_collision.urdf')
+SCENE_2R = os.path.join(ROOT, 'examples', 'scene_planar_2r.yaml')
+SCENE_6 = os.path.join(ROOT, 'examples', 'scene_arm6_table.yaml')
+ARM6_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+               'wrist_2_joint', 'wrist_3_joint']
+LIMITS_2R = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def robot2():
-    return RobotGeometry.from_urdf(URDF_2R, "base_link", ["alpha", "beta"])
+    return RobotGeometry.from_urdf(URDF_2R, 'base_link', ['alpha', 'beta'])
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def robot6():
-    return RobotGeometry.from_urdf(URDF_6, "base_link", ARM6_JOINTS)
+    return RobotGeometry.from_urdf(URDF_6, 'base_link', ARM6_JOINTS)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def scene2(robot2):
     return load_scene(SCENE_2R, robot2)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def scene6(robot6):
     return load_scene(SCENE_6, robot6)
 
 
 def shape_points(shape, count, rng):
     """(count, 3) points on the surface (box corners and faces, cylinder rims) of a shape."""
-    if shape.kind == "box":
+    if shape.kind == 'box':
         points = rng.uniform(-0.5, 0.5, (count, 3)) * shape.dimensions
         axis = rng.integers(0, 3, count)
         points[np.arange(count), axis] = np.sign(rng.uniform(-1, 1, count)) * (
             0.5 * np.asarray(shape.dimensions)[axis])
         return points
-    if shape.kind == "cylinder":
+    if shape.kind == 'cylinder':
         radius, length = shape.dimensions
         angle = rng.uniform(0, 2 * np.pi, count)
         return np.column_stack([radius * np.cos(angle), radius * np.sin(angle),
@@ -81,16 +81,16 @@ def shape_points(shape, count, rng):
 def world_points(robot, q, local):
     """(T, E * m, 3) the element points ``local`` (E, m, 3) at configurations q (T, n)."""
     transforms = robot.element_transforms(q)
-    world = np.einsum("teij,emj->temi", transforms[..., :3, :3], local) \
+    world = np.einsum('teij,emj->temi', transforms[..., :3, :3], local) \
         + transforms[:, :, None, :3, 3]
     return world.reshape(len(q), -1, 3)
 
 
 # -- robot geometry ----------------------------------------------------------------------------
-@pytest.mark.parametrize("urdf, tip", [(URDF_2R, "tool"), (URDF_6, "tool0")])
+@pytest.mark.parametrize('urdf, tip', [(URDF_2R, 'tool'), (URDF_6, 'tool0')])
 def test_link_frames_reproduce_the_kinematic_chain(urdf, tip):
-    robot = RobotGeometry.from_urdf(urdf, "base_link")
-    chain = KinematicChain.from_urdf(urdf, "base_link", tip)
+    robot = RobotGeometry.from_urdf(urdf, 'base_link')
+    chain = KinematicChain.from_urdf(urdf, 'base_link', tip)
     assert robot.joint_names == chain.joint_names
     q = np.random.default_rng(1).uniform(-3, 3, (50, chain.n_joints))
     frames = robot.link_frames(q)[:, robot.link_index(tip)]
@@ -103,23 +103,25 @@ def test_link_frames_reproduce_the_kinematic_chain(urdf, tip):
 
 def test_urdf_collision_elements_and_limits(robot2, robot6):
     assert [(e.link, e.shape.kind) for e in robot2.elements] == [
-        ("base_link", "cylinder"), ("link1", "box"), ("link2", "box")]
+        ('base_link', 'cylinder'), ('link1', 'box'), ('link2', 'box')]
     assert_allclose(robot2.elements[1].shape.dimensions, [0.5, 0.06, 0.06])
     assert_allclose(robot2.elements[1].origin[:3, 3], [0.25, 0, 0])
     assert_allclose(robot2.position_limits, [[-3.14159, 3.14159]] * 2)
     assert len(robot6.elements) == 8  # wrist_1 has two, wrist_3 none
     with pytest.raises(InvalidInputError, match="joint 'gamma' is not a revolute"):
-        RobotGeometry.from_urdf(URDF_2R, "base_link", ["alpha", "gamma"])
+        RobotGeometry.from_urdf(URDF_2R, 'base_link', ['alpha', 'gamma'])
     with pytest.raises(InvalidInputError, match="base_link is 'world'"):
-        RobotGeometry.from_urdf(URDF_2R, "world")
+        RobotGeometry.from_urdf(URDF_2R, 'world')
 
 
 def test_sweep_bound_holds_for_every_point_of_every_link(robot6):
-    """max |p(q_b) - p(q_a)| over points of every shape <= sum_j r_j |q_b,j - q_a,j|, along
-    the whole segment (the bound the checker and planner step by)."""
+    """
+    Max |p(q_b) - p(q_a)| over points of every shape <= sum_j r_j |q_b,j - q_a,j|, along
+    the whole segment (the bound the checker and planner step by).
+    """
     rng = np.random.default_rng(2)
     local = np.stack([shape_points(e.shape, 40, rng) for e in robot6.elements])
-    local = np.einsum("eij,emj->emi", np.stack([e.origin[:3, :3] for e in robot6.elements]),
+    local = np.einsum('eij,emj->emi', np.stack([e.origin[:3, :3] for e in robot6.elements]),
                       local) + np.stack([e.origin[:3, 3] for e in robot6.elements])[:, None]
     arms = robot6.lever_arms()
     worst = 0.0
@@ -169,22 +171,22 @@ def test_broad_phase_bounds_never_exceed_the_exact_clearance(scene6):
 
 # -- scene YAML and semantics ---------------------------------------------------------------------
 def test_scene_file_loads_every_shape_and_pose(robot2, tmp_path):
-    data = {"padding": 0.02, "resolution": 0.004, "disable_collisions": [["base_link", "link2"]],
-            "obstacles": [
-                {"name": "b", "type": "box", "size": [0.1, 0.2, 0.3], "position": [1, 2, 3],
-                 "rpy": [0, 0, np.pi / 2]},
-                {"name": "s", "type": "sphere", "radius": 0.1},
-                {"name": "c", "type": "cylinder", "radius": 0.05, "length": 0.4,
-                 "orientation": [0, 0, 0.7071068, 0.7071068]}]}
+    data = {'padding': 0.02, 'resolution': 0.004, 'disable_collisions': [['base_link', 'link2']],
+            'obstacles': [
+                {'name': 'b', 'type': 'box', 'size': [0.1, 0.2, 0.3], 'position': [1, 2, 3],
+                 'rpy': [0, 0, np.pi / 2]},
+                {'name': 's', 'type': 'sphere', 'radius': 0.1},
+                {'name': 'c', 'type': 'cylinder', 'radius': 0.05, 'length': 0.4,
+                 'orientation': [0, 0, 0.7071068, 0.7071068]}]}
     scene = load_scene(data, robot2)
-    assert scene.obstacle_names == ["b", "s", "c"] and scene.padding == 0.02
-    assert_allclose(scene.obstacle("b").pose[:3, :2], [[0, -1], [1, 0], [0, 0]], atol=1e-12)
-    assert_allclose(scene.obstacle("b").pose[:3, 3], [1, 2, 3])
-    assert scene.disable_collisions == {frozenset(("base_link", "link2"))}
+    assert scene.obstacle_names == ['b', 's', 'c'] and scene.padding == 0.02
+    assert_allclose(scene.obstacle('b').pose[:3, :2], [[0, -1], [1, 0], [0, 0]], atol=1e-12)
+    assert_allclose(scene.obstacle('b').pose[:3, 3], [1, 2, 3])
+    assert scene.disable_collisions == {frozenset(('base_link', 'link2'))}
     # YAML text and files give the same scene
     import yaml
 
-    path = tmp_path / "scene.yaml"
+    path = tmp_path / 'scene.yaml'
     path.write_text(yaml.safe_dump(data))
     assert load_scene(str(path), robot2).key == scene.key
     assert load_scene(yaml.safe_dump(data), robot2).key == scene.key
@@ -194,24 +196,24 @@ def test_scene_file_loads_every_shape_and_pose(robot2, tmp_path):
     assert copy.clearance([0.3, 0.2]) == scene.clearance([0.3, 0.2])
 
 
-@pytest.mark.parametrize("data, message", [
-    ({"obstacles": [{"name": "x", "type": "cone"}]}, r"obstacles\[0\]\.type is 'cone'"),
-    ({"obstacles": [{"name": "x", "type": "box"}]}, r"obstacles\[0\]\.size is missing"),
-    ({"obstacles": [{"name": "x", "type": "box", "size": [1, -1, 1]}]},
-     r"obstacles\[0\]\.size\[1\] is -1.0: must be > 0"),
-    ({"obstacles": [{"name": "x", "type": "sphere", "radius": 1, "colour": "red"}]},
-     r"obstacles\[0\]\.colour is not a field of a sphere"),
-    ({"obstacles": [{"type": "sphere", "radius": 1}]}, r"obstacles\[0\]\.name is None"),
-    ({"obstacles": [{"name": "x", "type": "sphere", "radius": 1}] * 2},
+@pytest.mark.parametrize('data, message', [
+    ({'obstacles': [{'name': 'x', 'type': 'cone'}]}, r"obstacles\[0\]\.type is 'cone'"),
+    ({'obstacles': [{'name': 'x', 'type': 'box'}]}, r'obstacles\[0\]\.size is missing'),
+    ({'obstacles': [{'name': 'x', 'type': 'box', 'size': [1, -1, 1]}]},
+     r'obstacles\[0\]\.size\[1\] is -1.0: must be > 0'),
+    ({'obstacles': [{'name': 'x', 'type': 'sphere', 'radius': 1, 'colour': 'red'}]},
+     r'obstacles\[0\]\.colour is not a field of a sphere'),
+    ({'obstacles': [{'type': 'sphere', 'radius': 1}]}, r'obstacles\[0\]\.name is None'),
+    ({'obstacles': [{'name': 'x', 'type': 'sphere', 'radius': 1}] * 2},
      "obstacle 'x' is given twice"),
-    ({"obstacles": [{"name": "link1", "type": "sphere", "radius": 1}]},
+    ({'obstacles': [{'name': 'link1', 'type': 'sphere', 'radius': 1}]},
      "obstacle 'link1' has the name of a robot link"),
-    ({"frame": "world"}, "scene.frame is 'world'"),
-    ({"padding": -0.1}, "padding is -0.1"),
-    ({"disable_collisions": [["table", "chair"]]}, "at least one must be a robot link"),
-    ({"disable_collisions": [["link1"]]}, r"disable_collisions\[0\] is \['link1'\]"),
-    ({"obstacle": []}, "scene.obstacle is not a scene field"),
-    ({"obstacles": [{"name": "m", "type": "mesh", "file": "missing.stl"}]},
+    ({'frame': 'world'}, "scene.frame is 'world'"),
+    ({'padding': -0.1}, 'padding is -0.1'),
+    ({'disable_collisions': [['table', 'chair']]}, 'at least one must be a robot link'),
+    ({'disable_collisions': [['link1']]}, r"disable_collisions\[0\] is \['link1'\]"),
+    ({'obstacle': []}, 'scene.obstacle is not a scene field'),
+    ({'obstacles': [{'name': 'm', 'type': 'mesh', 'file': 'missing.stl'}]},
      "missing.stl' does not exist"),
 ])
 def test_bad_scenes_are_rejected_naming_the_field(robot2, data, message):
@@ -221,7 +223,7 @@ def test_bad_scenes_are_rejected_naming_the_field(robot2, data, message):
 
 def _arm_along_x_with_ball(robot2, gap, padding):
     """The 2R arm straight along x (tip face at x = 1.0) and a ball ``gap`` beyond it."""
-    ball = Obstacle("ball", geometry.sphere(0.05),
+    ball = Obstacle('ball', geometry.sphere(0.05),
                     np.array([[1, 0, 0, 1.0 + gap + 0.05], [0, 1, 0, 0], [0, 0, 1, 0],
                               [0, 0, 0, 1.0]]))
     return Scene(robot2, [ball], padding=padding)
@@ -231,10 +233,10 @@ def test_padding_sets_the_contact_distance(robot2):
     for padding, expected in ((0.0, 0.03), (0.02, 0.01)):
         value, contact = _arm_along_x_with_ball(robot2, 0.03, padding).clearance([0.0, 0.0])
         assert value == pytest.approx(expected, abs=1e-6)
-        assert (contact.link, contact.obstacle) == ("link2", "ball")
+        assert (contact.link, contact.obstacle) == ('link2', 'ball')
     assert _arm_along_x_with_ball(robot2, 0.03, 0.029).contact([0.0, 0.0]) is None
     contact = _arm_along_x_with_ball(robot2, 0.03, 0.031).contact([0.0, 0.0])
-    assert (contact.link, contact.obstacle) == ("link2", "ball")
+    assert (contact.link, contact.obstacle) == ('link2', 'ball')
     assert contact.clearance == pytest.approx(-0.001, abs=1e-6)
 
 
@@ -244,31 +246,31 @@ def test_self_collision_skips_adjacent_links_and_ignored_pairs(robot2):
     assert scene.contact([0.4, 0.0]) is None and scene.contact([0.4, 2.5]) is None
     # folded back, link2 lies over the base: a self-collision naming both links
     contact = scene.contact([0.0, 3.1])
-    assert {contact.link, contact.other_link} == {"base_link", "link2"}
-    assert contact.obstacle is None and "collides with link" in contact.describe()
-    ignoring = Scene(robot2, [], disable_collisions=[["link2", "base_link"]])
+    assert {contact.link, contact.other_link} == {'base_link', 'link2'}
+    assert contact.obstacle is None and 'collides with link' in contact.describe()
+    ignoring = Scene(robot2, [], disable_collisions=[['link2', 'base_link']])
     assert ignoring.contact([0.0, 3.1]) is None
     # a link-obstacle pair can be ignored too
     scene = _arm_along_x_with_ball(robot2, -0.02, 0.0)
-    assert scene.contact([0.0, 0.0]).obstacle == "ball"
-    ignoring = Scene(robot2, scene.obstacles, disable_collisions=[["link2", "ball"]])
+    assert scene.contact([0.0, 0.0]).obstacle == 'ball'
+    ignoring = Scene(robot2, scene.obstacles, disable_collisions=[['link2', 'ball']])
     assert ignoring.contact([0.0, 0.0]) is None
 
 
 def test_scene_changes_make_new_scenes(scene2):
-    moved = scene2.with_obstacles([Obstacle("block", geometry.sphere(0.05),
+    moved = scene2.with_obstacles([Obstacle('block', geometry.sphere(0.05),
                                             np.diag([1.0, 1, 1, 1]))])
-    assert moved.obstacle_names == ["block"] and moved.key != scene2.key
-    assert scene2.obstacle("block").shape.kind == "box"  # the original is unchanged
-    assert scene2.without_obstacles(["block", "unknown"]).obstacle_names == []
+    assert moved.obstacle_names == ['block'] and moved.key != scene2.key
+    assert scene2.obstacle('block').shape.kind == 'box'  # the original is unchanged
+    assert scene2.without_obstacles(['block', 'unknown']).obstacle_names == []
 
 
 def test_mesh_obstacles_load_with_trimesh(robot2, tmp_path):
-    trimesh = pytest.importorskip("trimesh")
-    trimesh.creation.box((0.2, 0.2, 0.5)).export(tmp_path / "block.stl")
-    (tmp_path / "scene.yaml").write_text(
-        "obstacles:\n  - {name: part, type: mesh, file: block.stl, position: [0.75, 0, 0]}\n")
-    meshed = load_scene(str(tmp_path / "scene.yaml"), robot2)
+    trimesh = pytest.importorskip('trimesh')
+    trimesh.creation.box((0.2, 0.2, 0.5)).export(tmp_path / 'block.stl')
+    (tmp_path / 'scene.yaml').write_text(
+        'obstacles:\n  - {name: part, type: mesh, file: block.stl, position: [0.75, 0, 0]}\n')
+    meshed = load_scene(str(tmp_path / 'scene.yaml'), robot2)
     boxed = load_scene(SCENE_2R, robot2)
     q = np.random.default_rng(5).uniform(-3, 3, (300, 2))
     # the same block as a mesh and as a box: the same verdicts, clearances within 1e-6 m
@@ -279,9 +281,9 @@ def test_mesh_obstacles_load_with_trimesh(robot2, tmp_path):
 
 
 # -- checks along trajectories ----------------------------------------------------------------
-def straight_2r(method="ruckig"):
-    return plan(PlanRequest.create(method, ["alpha", "beta"],
-                                   [{"positions": [-1.2, 0.6]}, {"positions": [1.2, -0.6]}],
+def straight_2r(method='ruckig'):
+    return plan(PlanRequest.create(method, ['alpha', 'beta'],
+                                   [{'positions': [-1.2, 0.6]}, {'positions': [1.2, -0.6]}],
                                    LIMITS_2R))
 
 
@@ -290,7 +292,7 @@ def test_straight_path_of_the_2r_example_collides_naming_link_and_obstacle(scene
     with pytest.raises(CollisionError) as caught:
         check_collisions(trajectory, scene2)
     error = caught.value
-    assert (error.link, error.obstacle, error.other_link) == ("link2", "block", None)
+    assert (error.link, error.obstacle, error.other_link) == ('link2', 'block', None)
     assert re.fullmatch(r"at t = \d+\.\d{3} s link 'link2' collides with obstacle 'block'",
                         str(error))
     # the first contact of a brute-force scan (every 0.1 ms) is within one check step
@@ -303,24 +305,26 @@ def test_straight_path_of_the_2r_example_collides_naming_link_and_obstacle(scene
 
 
 def test_checks_are_dense_enough_for_the_resolution(scene6):
-    """Between consecutive check times no point of any link moves more than the resolution
-    (measured on surface points every 1/20 of a step)."""
+    """
+    Between consecutive check times no point of any link moves more than the resolution
+    (measured on surface points every 1/20 of a step).
+    """
     rng = np.random.default_rng(6)
     robot = scene6.robot
     local = np.stack([shape_points(e.shape, 30, rng) for e in robot.elements])
-    local = np.einsum("eij,emj->emi", np.stack([e.origin[:3, :3] for e in robot.elements]),
+    local = np.einsum('eij,emj->emi', np.stack([e.origin[:3, :3] for e in robot.elements]),
                       local) + np.stack([e.origin[:3, 3] for e in robot.elements])[:, None]
     start = [-0.39, -2.03, -1.78, -0.9, 1.57, -1.96]
     trajectory = plan(PlanRequest.create(
-        "ruckig", ARM6_JOINTS,
-        [{"positions": start}, {"positions": [0.8, -1.5, -1.2, -1.5, 1.0, 0]},
-         {"positions": start}],
-        {"max_velocity": 1.5, "max_acceleration": 4.0, "max_jerk": 30.0}))
+        'ruckig', ARM6_JOINTS,
+        [{'positions': start}, {'positions': [0.8, -1.5, -1.2, -1.5, 1.0, 0]},
+         {'positions': start}],
+        {'max_velocity': 1.5, 'max_acceleration': 4.0, 'max_jerk': 30.0}))
     times = check_times(trajectory, scene6)
     fine = np.unique(np.concatenate([times, (times[:-1, None] + np.diff(times)[:, None]
                                              * np.linspace(0, 1, 20)[None]).ravel()]))
     points = world_points(robot, trajectory(fine), local)
-    owner = np.searchsorted(times, fine, side="right") - 1
+    owner = np.searchsorted(times, fine, side='right') - 1
     owner[-1] = len(times) - 2
     anchor = world_points(robot, trajectory(times), local)[np.clip(owner, 0, len(times) - 1)]
     moved = np.linalg.norm(points - anchor, axis=2).max()
@@ -331,24 +335,24 @@ def test_checks_are_dense_enough_for_the_resolution(scene6):
 
 def test_min_clearance_matches_a_brute_force_scan(scene2):
     trajectory = plan(PlanRequest.create(
-        "ruckig", ["alpha", "beta"],
-        [{"positions": [-1.2, 0.6]}, {"positions": [-1.2, 2.0]}, {"positions": [1.2, 2.0]}],
+        'ruckig', ['alpha', 'beta'],
+        [{'positions': [-1.2, 0.6]}, {'positions': [-1.2, 2.0]}, {'positions': [1.2, 2.0]}],
         LIMITS_2R))
     assert find_collision(trajectory, scene2) is None
     result = min_clearance(trajectory, scene2)
     t = np.linspace(trajectory.start_time, trajectory.end_time, 3000)
     values = [scene2.clearance(q)[0] for q in trajectory(t)]
     assert result.value == pytest.approx(min(values), abs=scene2.resolution)
-    assert result.contact.obstacle == "block" and result.value > 0
+    assert result.contact.obstacle == 'block' and result.value > 0
     assert re.match(r"min clearance 0\.\d{4} m at t = \d+\.\d{3} s between link 'link2' and "
                     r"obstacle 'block'", result.describe())
 
 
 def test_a_trajectory_must_name_every_joint_of_the_model(scene2):
-    trajectory = plan(PlanRequest.create("ruckig", ["alpha"], [{"positions": [0]},
-                                                               {"positions": [1]}],
-                                         {"max_velocity": 1, "max_acceleration": 1,
-                                          "max_jerk": 1}))
+    trajectory = plan(PlanRequest.create('ruckig', ['alpha'], [{'positions': [0]},
+                                                               {'positions': [1]}],
+                                         {'max_velocity': 1, 'max_acceleration': 1,
+                                          'max_jerk': 1}))
     with pytest.raises(InvalidInputError, match="joint 'beta' of the collision model"):
         check_collisions(trajectory, scene2)
 
@@ -357,15 +361,15 @@ def test_the_collision_package_never_imports_rclpy():
     import subprocess
     import sys
 
-    modules = ["traj_node.collision", "traj_node.collision.cspace", "traj_node.collision.method",
-               "traj_node.collision.engine", "traj_node.tools.collision_cli",
-               "traj_node.tools.collision_plot"]
-    code = ("import importlib, sys\n"
-            f"for name in {modules!r}:\n"
-            "    importlib.import_module(name)\n"
+    modules = ['traj_node.collision', 'traj_node.collision.cspace', 'traj_node.collision.method',
+               'traj_node.collision.engine', 'traj_node.tools.collision_cli',
+               'traj_node.tools.collision_plot']
+    code = ('import importlib, sys\n'
+            f'for name in {modules!r}:\n'
+            '    importlib.import_module(name)\n'
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', "
             "'visualization_msgs', 'std_msgs')))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    assert done.stdout.strip() == '[]'

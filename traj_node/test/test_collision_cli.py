@@ -1,44 +1,44 @@
-"""``traj-plan plan`` with ``robot`` and ``scene``: every plan checked against the obstacles,
+"""
+``traj-plan plan`` with ``robot`` and ``scene``: every plan checked against the obstacles,
 ``min_clearance`` in the output, method ``collision_free``, and the scene and C-space plots.
 
 Through the real console script (its stderr must stay one line: no OMPL or nanobind chatter).
 """
 
 import json
-import re
 from pathlib import Path
+import re
 
 import numpy as np
 import pytest
+from test_cli import assert_one_line_error, PNG_MAGIC, run_script, write_request
 import yaml
 
-from test_cli import PNG_MAGIC, assert_one_line_error, run_script, write_request
-
-pytest.importorskip("fcl")
-pytest.importorskip("ompl")
+pytest.importorskip('fcl')
+pytest.importorskip('ompl')
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = ROOT / "examples"
-ROBOT = {"urdf": str(ROOT / "urdf" / "planar_2r_collision.urdf"), "base_link": "base_link"}
+EXAMPLES = ROOT / 'examples'
+ROBOT = {'urdf': str(ROOT / 'urdf' / 'planar_2r_collision.urdf'), 'base_link': 'base_link'}
 STRAIGHT = {
-    "method": "ruckig", "joint_names": ["alpha", "beta"],
-    "waypoints": [{"positions": [-1.2, 0.6]}, {"positions": [1.2, -0.6]}],
-    "limits": {"max_velocity": 2.0, "max_acceleration": 4.0, "max_jerk": 20.0},
-    "robot": ROBOT, "scene": str(EXAMPLES / "scene_planar_2r.yaml"),
+    'method': 'ruckig', 'joint_names': ['alpha', 'beta'],
+    'waypoints': [{'positions': [-1.2, 0.6]}, {'positions': [1.2, -0.6]}],
+    'limits': {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0},
+    'robot': ROBOT, 'scene': str(EXAMPLES / 'scene_planar_2r.yaml'),
 }
 
 
 def test_the_2r_example_goes_around_the_block_and_draws_both_pictures(tmp_path):
-    scene_png, cspace_png = tmp_path / "scene.png", tmp_path / "cspace.png"
-    status, out, err = run_script("plan", EXAMPLES / "collision_free_2r.yaml", "--dt", "0.05",
-                                  "--plot-scene", scene_png, "--plot-cspace", cspace_png)
-    assert status == 0 and err == "", err
+    scene_png, cspace_png = tmp_path / 'scene.png', tmp_path / 'cspace.png'
+    status, out, err = run_script('plan', EXAMPLES / 'collision_free_2r.yaml', '--dt', '0.05',
+                                  '--plot-scene', scene_png, '--plot-cspace', cspace_png)
+    assert status == 0 and err == '', err
     result = json.loads(out)
-    assert result["method"] == "collision_free"
-    assert result["min_clearance"] > 0.005
-    assert result["min_clearance_link"] == "link2" and result["min_clearance_with"] == "block"
-    assert 0 <= result["min_clearance_time"] <= result["duration"]
-    positions = np.array(result["positions"])
+    assert result['method'] == 'collision_free'
+    assert result['min_clearance'] > 0.005
+    assert result['min_clearance_link'] == 'link2' and result['min_clearance_with'] == 'block'
+    assert 0 <= result['min_clearance_time'] <= result['duration']
+    positions = np.array(result['positions'])
     assert np.allclose(positions[0], [-1.2, 0.6]) and np.allclose(positions[-1], [1.2, -0.6])
     for png in (scene_png, cspace_png):
         assert png.read_bytes()[:8] == PNG_MAGIC
@@ -46,67 +46,67 @@ def test_the_2r_example_goes_around_the_block_and_draws_both_pictures(tmp_path):
 
 def test_any_method_is_checked_against_the_scene(tmp_path):
     assert_one_line_error(
-        *run_script("plan", write_request(tmp_path, STRAIGHT)),
+        *run_script('plan', write_request(tmp_path, STRAIGHT)),
         r"at t = \d+\.\d{3} s link 'link2' collides with obstacle 'block'$")
 
 
 def test_a_free_plan_reports_its_clearance_with_an_inline_scene(tmp_path):
-    data = dict(STRAIGHT, waypoints=[{"positions": [-1.2, 0.6]}, {"positions": [-0.4, 1.2]}],
-                scene={"padding": 0.02, "obstacles": [
-                    {"name": "ball", "type": "sphere", "radius": 0.1,
-                     "position": [-0.7, 0.0, 0.0]}]})
-    status, out, err = run_script("plan", write_request(tmp_path, data), "--format", "json")
+    data = dict(STRAIGHT, waypoints=[{'positions': [-1.2, 0.6]}, {'positions': [-0.4, 1.2]}],
+                scene={'padding': 0.02, 'obstacles': [
+                    {'name': 'ball', 'type': 'sphere', 'radius': 0.1,
+                     'position': [-0.7, 0.0, 0.0]}]})
+    status, out, err = run_script('plan', write_request(tmp_path, data), '--format', 'json')
     assert status == 0, err
     result = json.loads(out)
     # the nearest pair is link2 folded over the base; the clearance is positive
-    assert result["min_clearance"] > 0
-    assert (result["min_clearance_link"], result["min_clearance_with"]) == ("base_link", "link2")
+    assert result['min_clearance'] > 0
+    assert (result['min_clearance_link'], result['min_clearance_with']) == ('base_link', 'link2')
     # CSV rows are samples: the scalar clearance is JSON only
-    status, out, _ = run_script("plan", write_request(tmp_path, data), "--format", "csv")
-    assert status == 0 and "min_clearance" not in out.splitlines()[0]
+    status, out, _ = run_script('plan', write_request(tmp_path, data), '--format', 'csv')
+    assert status == 0 and 'min_clearance' not in out.splitlines()[0]
 
 
 def test_the_scene_file_is_relative_to_the_request(tmp_path):
-    (tmp_path / "scene.yaml").write_text(yaml.safe_dump(
-        {"obstacles": [{"name": "ball", "type": "sphere", "radius": 0.1,
-                        "position": [0.75, 0.0, 0.0]}]}))
-    data = dict(STRAIGHT, scene="scene.yaml")
-    assert_one_line_error(*run_script("plan", write_request(tmp_path, data)),
+    (tmp_path / 'scene.yaml').write_text(yaml.safe_dump(
+        {'obstacles': [{'name': 'ball', 'type': 'sphere', 'radius': 0.1,
+                        'position': [0.75, 0.0, 0.0]}]}))
+    data = dict(STRAIGHT, scene='scene.yaml')
+    assert_one_line_error(*run_script('plan', write_request(tmp_path, data)),
                           "collides with obstacle 'ball'")
 
 
-@pytest.mark.parametrize("changes, argv, pattern", [
-    ({"scene": None}, [], "robot is given without scene"),
-    ({"robot": None}, [], "scene is given without robot"),
-    ({"scene": "missing.yaml"}, [], r"scene file '.*missing\.yaml' does not exist"),
-    ({"robot": {"urdf": ROBOT["urdf"]}}, [], "robot.base_link is missing"),
-    ({"scene": {"obstacles": [{"name": "b", "type": "box"}]}}, [],
-     r"scene\.obstacles\[0\]\.size is missing"),
-    ({"method": "collision_free", "waypoints": [{"positions": [-1.2, 0.6]},
-                                                {"positions": [0.0, 0.0]}]}, [],
+@pytest.mark.parametrize('changes, argv, pattern', [
+    ({'scene': None}, [], 'robot is given without scene'),
+    ({'robot': None}, [], 'scene is given without robot'),
+    ({'scene': 'missing.yaml'}, [], r"scene file '.*missing\.yaml' does not exist"),
+    ({'robot': {'urdf': ROBOT['urdf']}}, [], 'robot.base_link is missing'),
+    ({'scene': {'obstacles': [{'name': 'b', 'type': 'box'}]}}, [],
+     r'scene\.obstacles\[0\]\.size is missing'),
+    ({'method': 'collision_free', 'waypoints': [{'positions': [-1.2, 0.6]},
+                                                {'positions': [0.0, 0.0]}]}, [],
      r"waypoints\[1\] \(the goal\) is in collision: link 'link2' collides with obstacle "
      r"'block'"),
 ])
 def test_bad_collision_requests_are_one_line_errors(tmp_path, changes, argv, pattern):
     data = {k: v for k, v in dict(STRAIGHT, **changes).items() if v is not None}
-    assert_one_line_error(*run_script("plan", write_request(tmp_path, data), *argv), pattern)
+    assert_one_line_error(*run_script('plan', write_request(tmp_path, data), *argv), pattern)
 
 
 def test_collision_plots_need_a_scene(tmp_path):
-    data = {k: v for k, v in STRAIGHT.items() if k not in ("robot", "scene")}
+    data = {k: v for k, v in STRAIGHT.items() if k not in ('robot', 'scene')}
     assert_one_line_error(
-        *run_script("plan", write_request(tmp_path, data), "--plot-cspace", tmp_path / "c.png"),
-        "--plot-cspace needs a scene")
+        *run_script('plan', write_request(tmp_path, data), '--plot-cspace', tmp_path / 'c.png'),
+        '--plot-cspace needs a scene')
 
 
 def test_the_c_space_grid_shades_the_block_and_the_folded_arm():
     """The C-obstacle of the 2R example: the straight line crosses it, the plan does not."""
-    from traj_node.collision import RobotGeometry, load_scene
+    from traj_node.collision import load_scene, RobotGeometry
     from traj_node.tools.collision_plot import cspace_grid
 
-    robot = RobotGeometry.from_urdf(ROBOT["urdf"], "base_link", ["alpha", "beta"])
-    scene = load_scene(str(EXAMPLES / "scene_planar_2r.yaml"), robot)
-    axes, collides = cspace_grid(scene, ["alpha", "beta"], [0.0, 0.0], grid=61)
+    robot = RobotGeometry.from_urdf(ROBOT['urdf'], 'base_link', ['alpha', 'beta'])
+    scene = load_scene(str(EXAMPLES / 'scene_planar_2r.yaml'), robot)
+    axes, collides = cspace_grid(scene, ['alpha', 'beta'], [0.0, 0.0], grid=61)
     assert collides.shape == (61, 61)
     alpha, beta = axes
     # the straight arm (beta = 0) at alpha = 0 points into the block; folded back (|beta| near
@@ -114,4 +114,4 @@ def test_the_c_space_grid_shades_the_block_and_the_folded_arm():
     assert collides[30, 30] and collides[10, 0] and collides[50, 60]
     assert not collides[0, 30]
     assert 0.05 < collides.mean() < 0.3
-    assert re.match(r"^-?\d", f"{alpha[0]:.3f}")
+    assert re.match(r'^-?\d', f'{alpha[0]:.3f}')

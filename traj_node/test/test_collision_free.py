@@ -1,4 +1,5 @@
-"""Method ``collision_free``: OMPL RRT-Connect around the obstacles in C-space, timed under the
+"""
+Method ``collision_free``: OMPL RRT-Connect around the obstacles in C-space, timed under the
 limits, and verified along the whole timed trajectory.
 
 Seeded throughout: a seed fixes the path (OMPL's samplers and the shortcutting), so the
@@ -10,36 +11,35 @@ import os
 import time
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
+import pytest
 from traj_node.collision import (
-    RobotGeometry,
-    Scene,
     check_collisions,
     find_collision,
     load_scene,
     min_clearance,
+    RobotGeometry,
+    Scene,
 )
 from traj_node.collision import method as cf
 from traj_node.collision.cspace import path_length
-from traj_node.core import PlanRequest, plan
+from traj_node.core import plan, PlanRequest
 from traj_node.core.errors import CollisionError, InvalidInputError
 from traj_node.core.limits import check_limits
 
-pytest.importorskip("fcl")
-pytest.importorskip("ompl")
+pytest.importorskip('fcl')
+pytest.importorskip('ompl')
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-URDF_2R = os.path.join(ROOT, "urdf", "planar_2r_collision.urdf")
-URDF_6 = os.path.join(ROOT, "urdf", "arm6_collision.urdf")
-SCENE_2R = os.path.join(ROOT, "examples", "scene_planar_2r.yaml")
-SCENE_6 = os.path.join(ROOT, "examples", "scene_arm6_table.yaml")
-JOINTS_2R = ["alpha", "beta"]
-ARM6_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
-               "wrist_2_joint", "wrist_3_joint"]
-LIMITS_2R = {"max_velocity": 2.0, "max_acceleration": 4.0, "max_jerk": 20.0}
-LIMITS_6 = {"max_velocity": 1.5, "max_acceleration": 4.0, "max_jerk": 30.0}
+URDF_2R = os.path.join(ROOT, 'urdf', 'planar_2r_collision.urdf')
+URDF_6 = os.path.join(ROOT, 'urdf', 'arm6_collision.urdf')
+SCENE_2R = os.path.join(ROOT, 'examples', 'scene_planar_2r.yaml')
+SCENE_6 = os.path.join(ROOT, 'examples', 'scene_arm6_table.yaml')
+JOINTS_2R = ['alpha', 'beta']
+ARM6_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+               'wrist_2_joint', 'wrist_3_joint']
+LIMITS_2R = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0}
+LIMITS_6 = {'max_velocity': 1.5, 'max_acceleration': 4.0, 'max_jerk': 30.0}
 START_2R, GOAL_2R = [-1.2, 0.6], [1.2, -0.6]
 # The arm6 example: the tool 0.2 m above the table on either side of the box.
 START_6 = [-0.391, -2.031, -1.782, -0.9, 1.571, -1.961]
@@ -47,42 +47,42 @@ GOAL_6 = [0.831, -2.031, -1.782, -0.9, 1.571, -0.74]
 BUDGET = 20.0
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def robot2():
-    return RobotGeometry.from_urdf(URDF_2R, "base_link", JOINTS_2R)
+    return RobotGeometry.from_urdf(URDF_2R, 'base_link', JOINTS_2R)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def scene2(robot2):
     return load_scene(SCENE_2R, robot2)
 
 
 def request(points, scene, limits=LIMITS_2R, names=JOINTS_2R, **options):
-    options.setdefault("time_budget", BUDGET)
-    return PlanRequest.create("collision_free", names, [{"positions": p} for p in points],
-                              limits, {"scene": scene, **options})
+    options.setdefault('time_budget', BUDGET)
+    return PlanRequest.create('collision_free', names, [{'positions': p} for p in points],
+                              limits, {'scene': scene, **options})
 
 
 def doorway(robot2, low=0.18, high=0.32):
     """A wall at x = 0.75..0.85 across the arm's reach, with a door at y = low..high."""
-    return load_scene({"padding": 0.01, "obstacles": [
-        {"name": "wall_low", "type": "box", "size": [0.1, 1.2, 0.5],
-         "position": [0.8, low - 0.6, 0]},
-        {"name": "wall_high", "type": "box", "size": [0.1, 1.2, 0.5],
-         "position": [0.8, high + 0.6, 0]}]}, robot2)
+    return load_scene({'padding': 0.01, 'obstacles': [
+        {'name': 'wall_low', 'type': 'box', 'size': [0.1, 1.2, 0.5],
+         'position': [0.8, low - 0.6, 0]},
+        {'name': 'wall_high', 'type': 'box', 'size': [0.1, 1.2, 0.5],
+         'position': [0.8, high + 0.6, 0]}]}, robot2)
 
 
 # -- around the block of the 2R example -------------------------------------------------------
-@pytest.mark.parametrize("timing", ["ruckig", "topp"])
+@pytest.mark.parametrize('timing', ['ruckig', 'topp'])
 def test_2r_goes_around_the_block_with_clearance_along_the_timed_trajectory(scene2, timing):
-    straight = plan(PlanRequest.create("ruckig", JOINTS_2R, [{"positions": START_2R},
-                                                             {"positions": GOAL_2R}],
+    straight = plan(PlanRequest.create('ruckig', JOINTS_2R, [{'positions': START_2R},
+                                                             {'positions': GOAL_2R}],
                                        LIMITS_2R))
     with pytest.raises(CollisionError) as caught:
         check_collisions(straight, scene2)
-    assert (caught.value.link, caught.value.obstacle) == ("link2", "block")
-    limits = LIMITS_2R if timing == "ruckig" else {k: v for k, v in LIMITS_2R.items()
-                                                   if k != "max_jerk"}
+    assert (caught.value.link, caught.value.obstacle) == ('link2', 'block')
+    limits = LIMITS_2R if timing == 'ruckig' else {k: v for k, v in LIMITS_2R.items()
+                                                   if k != 'max_jerk'}
     result = cf.plan_collision_free_detailed(request([START_2R, GOAL_2R], scene2, limits,
                                                      seed=1, timing=timing))
     trajectory = result.trajectory
@@ -91,7 +91,7 @@ def test_2r_goes_around_the_block_with_clearance_along_the_timed_trajectory(scen
     clearance = min_clearance(trajectory, scene2)
     # beyond the padding by more than the check resolution: free between the checks too
     assert clearance.value > scene2.resolution, clearance.describe()
-    check_limits(trajectory, PlanRequest.create("ruckig", JOINTS_2R, [{"positions": [0, 0]}],
+    check_limits(trajectory, PlanRequest.create('ruckig', JOINTS_2R, [{'positions': [0, 0]}],
                                                 limits).limits)
     assert len(result.vertices) >= 3  # it went around (the straight line collides)
     # the planner's own entry point gives the same trajectory
@@ -135,12 +135,14 @@ def test_via_points_are_passed_at_their_waypoint_times(scene2):
 
 # -- narrow passage, blocked ends, no path -----------------------------------------------------
 def test_a_narrow_doorway_is_found(robot2):
-    """The tip reaches beyond a wall through a door 0.14 m wide (link 0.06 m, padding 0.01
-    m: 0.03 m to spare on each side); configurations through it are a sliver of C-space."""
+    """
+    The tip reaches beyond a wall through a door 0.14 m wide (link 0.06 m, padding 0.01
+    m: 0.03 m to spare on each side); configurations through it are a sliver of C-space.
+    """
     scene = doorway(robot2)
     start, goal = [-1.2, 1.5], [np.pi / 6, -np.pi / 6]
     grid = np.linspace(-np.pi, np.pi, 121)
-    q = np.stack(np.meshgrid(grid, grid, indexing="ij"), axis=-1).reshape(-1, 2)
+    q = np.stack(np.meshgrid(grid, grid, indexing='ij'), axis=-1).reshape(-1, 2)
     tip_x = 0.5 * np.cos(q[:, 0]) + 0.5 * np.cos(q[:, 0] + q[:, 1])
     through = ~scene.in_collision(q) & (tip_x > 0.86)
     assert through.mean() < 0.005
@@ -152,10 +154,10 @@ def test_a_narrow_doorway_is_found(robot2):
 
 def test_a_start_or_goal_in_collision_is_rejected_at_once(scene2):
     began = time.perf_counter()
-    with pytest.raises(CollisionError, match=r"waypoints\[1\] \(the goal\) is in collision: "
+    with pytest.raises(CollisionError, match=r'waypoints\[1\] \(the goal\) is in collision: '
                                              r"link 'link2' collides with obstacle 'block'"):
         plan(request([START_2R, [0.0, 0.0]], scene2))
-    with pytest.raises(CollisionError, match=r"waypoints\[0\] \(the start\) is in collision: "
+    with pytest.raises(CollisionError, match=r'waypoints\[0\] \(the start\) is in collision: '
                                              r"link '(link2|base_link)' collides with link"):
         plan(request([[0.0, 3.1], GOAL_2R], scene2))
     assert time.perf_counter() - began < 2.0  # no search was started
@@ -164,15 +166,15 @@ def test_a_start_or_goal_in_collision_is_rejected_at_once(scene2):
 def test_an_enclosed_goal_is_rejected_within_the_budget(robot2):
     """Two posts either side of link1 at the goal leave it no way out: no path exists."""
     goal = [1.0, 0.3]
-    posts = [{"name": f"post_{side}", "type": "sphere", "radius": 0.08,
-              "position": [0.3 * np.cos(1.0 + side * 0.5), 0.3 * np.sin(1.0 + side * 0.5), 0]}
+    posts = [{'name': f'post_{side}', 'type': 'sphere', 'radius': 0.08,
+              'position': [0.3 * np.cos(1.0 + side * 0.5), 0.3 * np.sin(1.0 + side * 0.5), 0]}
              for side in (-1, 1)]
-    scene = load_scene({"padding": 0.01, "obstacles": posts}, robot2)
+    scene = load_scene({'padding': 0.01, 'obstacles': posts}, robot2)
     assert scene.contact(goal) is None and scene.contact(START_2R) is None
     began = time.perf_counter()
-    with pytest.raises(CollisionError, match=r"waypoints\[0\] -> waypoints\[1\]: no "
-                                             r"collision-free path found within "
-                                             r"options.time_budget = 0.5 s"):
+    with pytest.raises(CollisionError, match=r'waypoints\[0\] -> waypoints\[1\]: no '
+                                             r'collision-free path found within '
+                                             r'options.time_budget = 0.5 s'):
         plan(request([START_2R, goal], scene, time_budget=0.5))
     elapsed = time.perf_counter() - began
     assert 0.5 <= elapsed < 5.0
@@ -187,7 +189,7 @@ def test_densified_polylines_keep_their_vias():
 
 
 def test_straight_line_timing_follows_the_polyline_within_the_limits():
-    req = PlanRequest.create("collision_free", JOINTS_2R, [{"positions": [0, 0]}], LIMITS_2R)
+    req = PlanRequest.create('collision_free', JOINTS_2R, [{'positions': [0, 0]}], LIMITS_2R)
     vertices = np.array([[0.0, 0.0], [1.0, 0.5], [1.0, 2.0], [-0.5, 2.0]])
     trajectory = cf.straight_line_trajectory(req, vertices)
     assert_allclose(trajectory(trajectory.waypoint_times), vertices, atol=1e-12)
@@ -203,10 +205,12 @@ def test_straight_line_timing_follows_the_polyline_within_the_limits():
 
 
 def test_a_timing_that_cuts_a_corner_is_densified_then_straightened(scene2, monkeypatch):
-    """A timing whose curve leaves the checked polyline into the block: the method densifies
-    and re-times, then falls back to the straight segments, which are free."""
-    cutting = plan(PlanRequest.create("ruckig", JOINTS_2R, [{"positions": START_2R},
-                                                            {"positions": GOAL_2R}],
+    """
+    A timing whose curve leaves the checked polyline into the block: the method densifies
+    and re-times, then falls back to the straight segments, which are free.
+    """
+    cutting = plan(PlanRequest.create('ruckig', JOINTS_2R, [{'positions': START_2R},
+                                                            {'positions': GOAL_2R}],
                                       LIMITS_2R))
     calls = []
 
@@ -214,7 +218,7 @@ def test_a_timing_that_cuts_a_corner_is_densified_then_straightened(scene2, monk
         calls.append(len(vertices))
         return cutting  # straight through the block, whatever the vertices
 
-    monkeypatch.setattr(cf, "_timed", corner_cutting_timing)
+    monkeypatch.setattr(cf, '_timed', corner_cutting_timing)
     result = cf.plan_collision_free_detailed(request([START_2R, GOAL_2R], scene2, seed=1))
     assert len(calls) == cf.MAX_REFINEMENTS + 1
     assert calls == sorted(calls) and calls[-1] > calls[0]  # densified each round
@@ -223,66 +227,68 @@ def test_a_timing_that_cuts_a_corner_is_densified_then_straightened(scene2, monk
 
 # -- the 6-DoF example --------------------------------------------------------------------------
 def test_arm6_reaches_past_the_box_onto_the_table():
-    robot = RobotGeometry.from_urdf(URDF_6, "base_link", ARM6_JOINTS)
+    robot = RobotGeometry.from_urdf(URDF_6, 'base_link', ARM6_JOINTS)
     scene = load_scene(SCENE_6, robot)
-    straight = plan(PlanRequest.create("ruckig", ARM6_JOINTS, [{"positions": START_6},
-                                                               {"positions": GOAL_6}],
+    straight = plan(PlanRequest.create('ruckig', ARM6_JOINTS, [{'positions': START_6},
+                                                               {'positions': GOAL_6}],
                                        LIMITS_6))
     with pytest.raises(CollisionError) as caught:
         check_collisions(straight, scene)
-    assert caught.value.obstacle == "box"
+    assert caught.value.obstacle == 'box'
     trajectory = plan(request([START_6, GOAL_6], scene, LIMITS_6, ARM6_JOINTS, seed=3))
     clearance = min_clearance(trajectory, scene)
     assert clearance.value > 0, clearance.describe()
-    check_limits(trajectory, PlanRequest.create("ruckig", ARM6_JOINTS,
-                                                [{"positions": START_6}], LIMITS_6).limits)
+    check_limits(trajectory, PlanRequest.create('ruckig', ARM6_JOINTS,
+                                                [{'positions': START_6}], LIMITS_6).limits)
 
 
 # -- options ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("options, message", [
-    ({"scene": None}, "options.scene is missing"),
-    ({"scene": {"obstacles": []}}, "options.robot is missing"),
-    ({"seed": -1}, "options.seed is -1"),
-    ({"seed": 1.5}, "options.seed is 1.5"),
-    ({"time_budget": 0}, "options.time_budget is 0"),
-    ({"timing": "cubic"}, "options.timing is 'cubic'"),
-    ({"simplify": "yes"}, "options.simplify is 'yes'"),
-    ({"colour": 1}, "options.colour is not an option of method 'collision_free'"),
-    ({"position_limits": [[0, 1]]}, r"options.position_limits has shape \(1, 2\)"),
+@pytest.mark.parametrize('options, message', [
+    ({'scene': None}, 'options.scene is missing'),
+    ({'scene': {'obstacles': []}}, 'options.robot is missing'),
+    ({'seed': -1}, 'options.seed is -1'),
+    ({'seed': 1.5}, 'options.seed is 1.5'),
+    ({'time_budget': 0}, 'options.time_budget is 0'),
+    ({'timing': 'cubic'}, "options.timing is 'cubic'"),
+    ({'simplify': 'yes'}, "options.simplify is 'yes'"),
+    ({'colour': 1}, "options.colour is not an option of method 'collision_free'"),
+    ({'position_limits': [[0, 1]]}, r'options.position_limits has shape \(1, 2\)'),
 ])
 def test_bad_options_are_rejected_naming_them(scene2, options, message):
-    merged = {"scene": scene2, **options}
+    merged = {'scene': scene2, **options}
     with pytest.raises(InvalidInputError, match=message):
-        plan(PlanRequest.create("collision_free", JOINTS_2R,
-                                [{"positions": START_2R}, {"positions": GOAL_2R}], LIMITS_2R,
+        plan(PlanRequest.create('collision_free', JOINTS_2R,
+                                [{'positions': START_2R}, {'positions': GOAL_2R}], LIMITS_2R,
                                 merged))
 
 
 def test_times_and_velocities_are_refused(scene2):
-    with pytest.raises(InvalidInputError, match=r"waypoints\[\*\]\.time is given"):
-        plan(PlanRequest.create("collision_free", JOINTS_2R,
-                                [{"positions": START_2R, "time": 0},
-                                 {"positions": GOAL_2R, "time": 2}], LIMITS_2R,
-                                {"scene": scene2}))
-    with pytest.raises(InvalidInputError, match=r"waypoints\[0\]\.velocities is \[0.1, 0.0\]"):
-        plan(PlanRequest.create("collision_free", JOINTS_2R,
-                                [{"positions": START_2R, "velocities": [0.1, 0]},
-                                 {"positions": GOAL_2R}], LIMITS_2R, {"scene": scene2}))
+    with pytest.raises(InvalidInputError, match=r'waypoints\[\*\]\.time is given'):
+        plan(PlanRequest.create('collision_free', JOINTS_2R,
+                                [{'positions': START_2R, 'time': 0},
+                                 {'positions': GOAL_2R, 'time': 2}], LIMITS_2R,
+                                {'scene': scene2}))
+    with pytest.raises(InvalidInputError, match=r'waypoints\[0\]\.velocities is \[0.1, 0.0\]'):
+        plan(PlanRequest.create('collision_free', JOINTS_2R,
+                                [{'positions': START_2R, 'velocities': [0.1, 0]},
+                                 {'positions': GOAL_2R}], LIMITS_2R, {'scene': scene2}))
 
 
 def test_the_robot_option_builds_the_scene_from_the_urdf(scene2):
     trajectory = plan(PlanRequest.create(
-        "collision_free", JOINTS_2R, [{"positions": START_2R}, {"positions": GOAL_2R}],
-        LIMITS_2R, {"robot": {"urdf": URDF_2R, "base_link": "base_link"},
-                    "scene": SCENE_2R, "seed": 1, "time_budget": BUDGET}))
+        'collision_free', JOINTS_2R, [{'positions': START_2R}, {'positions': GOAL_2R}],
+        LIMITS_2R, {'robot': {'urdf': URDF_2R, 'base_link': 'base_link'},
+                    'scene': SCENE_2R, 'seed': 1, 'time_budget': BUDGET}))
     assert min_clearance(trajectory, scene2).value > 0
     assert isinstance(scene2, Scene)
 
 
 def test_segment_checks_agree_with_a_dense_scan(scene2):
-    """A segment passes only if every state on it keeps a clearance above the margin less
+    """
+    A segment passes only if every state on it keeps a clearance above the margin less
     the resolution (1 mm scan), and fails whenever a state is below it by more: the coarse
-    bounds skip checks only where no pair can come that close."""
+    bounds skip checks only where no pair can come that close.
+    """
     from traj_node.collision.cspace import SegmentChecker
 
     checker = SegmentChecker(scene2, margin=0.01)

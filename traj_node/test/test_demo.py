@@ -1,9 +1,10 @@
-"""The README's main command: ``traj-demo`` runs the node, its simulated robot and the demo
+"""
+The README's main command: ``traj-demo`` runs the node, its simulated robot and the demo
 goals, and writes the plot. The recorded stream it plots must be continuous and within the
-demo's limits."""
+demo's limits.
+"""
 
 import numpy as np
-
 from traj_node.tools import demo, plot
 
 
@@ -16,31 +17,31 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
         captured.update(data)
         return real_plot(data, path, **kwargs)
 
-    monkeypatch.setattr(plot, "plot_trajectory", keep)
-    out, bag = tmp_path / "demo.png", tmp_path / "demo_bag"
-    assert demo.main(["--out", str(out), "--bag", str(bag)]) == 0
+    monkeypatch.setattr(plot, 'plot_trajectory', keep)
+    out, bag = tmp_path / 'demo.png', tmp_path / 'demo_bag'
+    assert demo.main(['--out', str(out), '--bag', str(bag)]) == 0
     printed = capsys.readouterr().out
-    assert printed.count(" accepted (") == 4, printed  # multi, timed, multi, retarget
+    assert printed.count(' accepted (') == 4, printed  # multi, timed, multi, retarget
     # Through ~/follow_joint_trajectory: every goal reaches its goal tolerance, but the one
     # the retarget takes over from, which ends with the reason (on a loaded machine the
     # switch is planned further ahead, and that goal may end first).
-    succeeded = printed.count(": result 0 (succeeded)")
-    preempted = printed.count(": result -1 (preempted: goal ")
+    succeeded = printed.count(': result 0 (succeeded)')
+    preempted = printed.count(': result -1 (preempted: goal ')
     assert (succeeded, preempted) in ((3, 1), (4, 0)), printed
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and out.stat().st_size > 10_000
 
-    p, v, a = (np.asarray(captured[k]) for k in ("positions", "velocities", "accelerations"))
+    p, v, a = (np.asarray(captured[k]) for k in ('positions', 'velocities', 'accelerations'))
     assert p.shape[1] == 3 and len(p) > 5 * demo.RATE_HZ  # several seconds of setpoints
     period = 1.0 / demo.RATE_HZ
-    vmax = np.asarray(demo.LIMITS["max_velocity"])
-    amax = np.asarray(demo.LIMITS["max_acceleration"])
-    jmax = np.asarray(demo.LIMITS["max_jerk"])
+    vmax = np.asarray(demo.LIMITS['max_velocity'])
+    amax = np.asarray(demo.LIMITS['max_acceleration'])
+    jmax = np.asarray(demo.LIMITS['max_jerk'])
     assert (np.abs(v) <= vmax * (1 + 1e-9)).all()
     assert (np.abs(a) <= amax * (1 + 1e-9)).all()
     # Continuity from one setpoint to the next, retarget included: no jump beyond what the
     # limits allow in the time between them (one period, or whole periods after a skipped
     # deadline: the stamps say which).
-    steps = np.diff(np.asarray(captured["t"]))[:, None]
+    steps = np.diff(np.asarray(captured['t']))[:, None]
     assert (steps >= period * (1 - 1e-9)).all()
     assert (np.abs(np.diff(p, axis=0)) <= vmax * steps * (1 + 1e-6)).all()
     assert (np.abs(np.diff(v, axis=0)) <= amax * steps * (1 + 1e-6)).all()
@@ -57,17 +58,17 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
 
     contents = record.read_bag(bag)
     times, positions, velocities, accelerations, names = record.setpoint_samples(contents)
-    assert names == ["j1", "j2", "j3"]
+    assert names == ['j1', 'j2', 'j3']
     # Setpoints are stamped on the period grid: a stamp's period index names it.
-    start = captured["start_stamp"]
+    start = captured['start_stamp']
     row_of = {round((t - start) * demo.RATE_HZ): k for k, t in enumerate(times)}
-    plotted = [round(t * demo.RATE_HZ) for t in captured["t"]]
+    plotted = [round(t * demo.RATE_HZ) for t in captured['t']]
     first, last = min(row_of), max(row_of)
     inside = [k for k, period in enumerate(plotted) if first <= period <= last]
-    assert plotted[inside[0]] <= round(captured["waypoint_times"][0] * demo.RATE_HZ)
+    assert plotted[inside[0]] <= round(captured['waypoint_times'][0] * demo.RATE_HZ)
     assert len(inside) > 0.9 * len(plotted)
     rows = [row_of.get(plotted[k]) for k in inside]
-    assert None not in rows, f"{rows.count(None)} plotted setpoints are missing from the bag"
+    assert None not in rows, f'{rows.count(None)} plotted setpoints are missing from the bag'
     assert np.array_equal(positions[rows], p[inside])
     assert np.array_equal(velocities[rows], v[inside])
     assert np.array_equal(accelerations[rows], a[inside])
@@ -76,8 +77,8 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
     assert np.allclose(sampled.positions, positions, rtol=0, atol=1e-9)
     assert np.allclose(sampled.velocities, velocities, rtol=0, atol=1e-9)
     assert np.allclose(sampled.accelerations, accelerations, rtol=0, atol=1e-9)
-    states = [s["state"] for s in record.statuses(contents)]
-    assert states.count("accepted") == 4, states
-    measured = [topic for topic in contents if topic.endswith("/joint_states")]
+    states = [s['state'] for s in record.statuses(contents)]
+    assert states.count('accepted') == 4, states
+    measured = [topic for topic in contents if topic.endswith('/joint_states')]
     assert len(measured) == 1 and len(contents[measured[0]]) > 100
-    assert demo.main(["--out", str(out), "--bag", str(bag)]) == 2  # never written over
+    assert demo.main(['--out', str(out), '--bag', str(bag)]) == 2  # never written over

@@ -1,16 +1,20 @@
-"""Every fast path pinned to its plain reference: the same numbers to 1e-12.
+"""
+Every fast path pinned to its plain reference: the same numbers to 1e-12.
 
 Seeded random inputs; the times include the boundary cases of the sampling contract (exactly
 on every break, before the start, after the end, repeated and unsorted times).
 """
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose, assert_array_equal
-
+import pytest
 from traj_node.core import InvalidInputError, Trajectory
 from traj_node.core.trajectory import (
-    LOOP_SEGMENTS, LOOP_SEGMENTS_QUADRATIC, Sample, sample_reference)
+    LOOP_SEGMENTS,
+    LOOP_SEGMENTS_QUADRATIC,
+    Sample,
+    sample_reference,
+)
 
 TOLERANCE = 1e-12
 
@@ -19,7 +23,7 @@ def random_trajectory(rng, segments, joints, degree):
     breaks = np.concatenate([[rng.uniform(-3, 3)],
                              rng.uniform(0.05, 1.5, segments)]).cumsum()
     coefficients = rng.normal(0.0, 1.0, (segments, joints, degree + 1))
-    return Trajectory(breaks, coefficients, [f"j{i}" for i in range(joints)])
+    return Trajectory(breaks, coefficients, [f'j{i}' for i in range(joints)])
 
 
 def boundary_times(rng, trajectory, count):
@@ -37,7 +41,7 @@ def assert_close(actual, expected):
 
 def assert_same_sample(sample, reference):
     assert_array_equal(sample.t, reference.t)
-    for field in ("positions", "velocities", "accelerations", "jerks"):
+    for field in ('positions', 'velocities', 'accelerations', 'jerks'):
         actual, expected = getattr(sample, field), getattr(reference, field)
         assert actual.shape == expected.shape, field
         assert_close(actual, expected)
@@ -48,20 +52,20 @@ SHAPES = [(1, 1, 3), (1, 7, 5), (2, 3, 0), (3, 7, 1), (LOOP_SEGMENTS, 7, 3),
           (LOOP_SEGMENTS + 1, 7, 5), (40, 2, 2), (130, 7, 5)]
 
 
-@pytest.mark.parametrize("segments, joints, degree", SHAPES)
-@pytest.mark.parametrize("order", ["sorted", "unsorted", "repeated"])
+@pytest.mark.parametrize('segments, joints, degree', SHAPES)
+@pytest.mark.parametrize('order', ['sorted', 'unsorted', 'repeated'])
 def test_sample_equals_the_horner_reference(segments, joints, degree, order):
     rng = np.random.default_rng(segments * 100 + joints * 10 + degree)
     trajectory = random_trajectory(rng, segments, joints, degree)
     t = boundary_times(rng, trajectory, 500)
-    if order == "unsorted":
+    if order == 'unsorted':
         t = rng.permutation(t)
-    elif order == "repeated":
+    elif order == 'repeated':
         t = rng.choice(t, 300)
     assert_same_sample(trajectory.sample(t), sample_reference(trajectory, t))
 
 
-@pytest.mark.parametrize("segments, joints, degree", SHAPES)
+@pytest.mark.parametrize('segments, joints, degree', SHAPES)
 def test_values_on_the_breaks_are_the_later_segments_coefficients_exactly(segments, joints,
                                                                           degree):
     rng = np.random.default_rng(7 + segments)
@@ -69,7 +73,7 @@ def test_values_on_the_breaks_are_the_later_segments_coefficients_exactly(segmen
     sample = trajectory.sample(rng.permutation(trajectory.breaks[:-1]))
     reference = sample_reference(trajectory, sample.t)
     # At tau = 0 the powers are (1, 0, 0, ...): position c0, velocity c1, acceleration 2 c2.
-    for field in ("positions", "velocities", "accelerations"):
+    for field in ('positions', 'velocities', 'accelerations'):
         assert_array_equal(getattr(sample, field), getattr(reference, field))
 
 
@@ -82,7 +86,7 @@ def test_skewed_sampling_uses_several_blocks_per_segment_and_stays_exact():
         assert_same_sample(trajectory.sample(times), sample_reference(trajectory, times))
 
 
-@pytest.mark.parametrize("occupied, degree", [
+@pytest.mark.parametrize('occupied, degree', [
     (LOOP_SEGMENTS, 5), (LOOP_SEGMENTS + 1, 3), (LOOP_SEGMENTS_QUADRATIC, 2),
     (LOOP_SEGMENTS_QUADRATIC + 1, 2)])
 def test_sorted_times_in_few_of_many_segments_stay_exact(occupied, degree):
@@ -97,11 +101,11 @@ def test_sorted_times_in_few_of_many_segments_stay_exact(occupied, degree):
                        + [breaks[chosen], [breaks[0] - 1.0, breaks[-1] + 1.0]])
     t = np.sort(t)
     assert len(np.unique(np.searchsorted(breaks[1:-1], np.clip(t, breaks[0], breaks[-1]),
-                                         side="right"))) == occupied
+                                         side='right'))) == occupied
     assert_same_sample(trajectory.sample(t), sample_reference(trajectory, t))
 
 
-@pytest.mark.parametrize("segments, joints, degree", SHAPES)
+@pytest.mark.parametrize('segments, joints, degree', SHAPES)
 def test_at_time_equals_the_reference_at_every_kind_of_instant(segments, joints, degree):
     rng = np.random.default_rng(11 + segments)
     trajectory = random_trajectory(rng, segments, joints, degree)
@@ -141,17 +145,17 @@ def test_sample_is_read_only_and_takes_jerks_directly():
         sample.positions = np.ones((1, 2))
 
 
-@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
 def test_non_finite_times_are_rejected_on_every_path(bad):
     trajectory = random_trajectory(np.random.default_rng(4), 3, 2, 3)
     for call in (trajectory.sample, trajectory.at_time, lambda t: trajectory.sample([0, t])):
-        with pytest.raises(InvalidInputError, match="finite"):
+        with pytest.raises(InvalidInputError, match='finite'):
             call(bad)
 
 
 # -- Hermite segments: the batched product against the textbook formulas -------------------
-@pytest.mark.parametrize("segments, joints", [(1, 1), (1, 7), (9, 7), (120, 3)])
-@pytest.mark.parametrize("quintic", [False, True])
+@pytest.mark.parametrize('segments, joints', [(1, 1), (1, 7), (9, 7), (120, 3)])
+@pytest.mark.parametrize('quintic', [False, True])
 def test_batched_hermite_equals_the_formulas(segments, joints, quintic):
     from traj_node.core.polynomials import hermite_coefficients, hermite_coefficients_reference
 
@@ -178,61 +182,61 @@ def test_hermite_with_other_shapes_takes_the_formulas():
 def _waypoint_dicts(rng, count, joints, fields):
     waypoints = []
     for k in range(count):
-        w = {"positions": rng.normal(0, 1, joints).tolist()}
-        if "velocities" in fields:
-            w["velocities"] = rng.normal(0, 1, joints)
-        if "accelerations" in fields:
-            w["accelerations"] = list(rng.normal(0, 1, joints))
-        if "time" in fields:
-            w["time"] = float(k) if k % 2 else k  # ints and floats
+        w = {'positions': rng.normal(0, 1, joints).tolist()}
+        if 'velocities' in fields:
+            w['velocities'] = rng.normal(0, 1, joints)
+        if 'accelerations' in fields:
+            w['accelerations'] = list(rng.normal(0, 1, joints))
+        if 'time' in fields:
+            w['time'] = float(k) if k % 2 else k  # ints and floats
         waypoints.append(w)
     return waypoints
 
 
-@pytest.mark.parametrize("count", [1, 2, 10, 100])
-@pytest.mark.parametrize("fields", [(), ("time",), ("velocities", "time"),
-                                    ("velocities", "accelerations")])
+@pytest.mark.parametrize('count', [1, 2, 10, 100])
+@pytest.mark.parametrize('fields', [(), ('time',), ('velocities', 'time'),
+                                    ('velocities', 'accelerations')])
 def test_plain_waypoints_equal_the_checked_ones(count, fields):
-    from traj_node.core.request import PlanRequest, _checked_waypoints, _plain_waypoints
+    from traj_node.core.request import _checked_waypoints, _plain_waypoints, PlanRequest
 
     rng = np.random.default_rng(count)
-    names = ["a", "b", "c"]
+    names = ['a', 'b', 'c']
     waypoints = _waypoint_dicts(rng, count, 3, fields)
     plain = _plain_waypoints(waypoints, 3)
     checked = _checked_waypoints(waypoints, names)
     assert plain is not None and len(plain) == len(checked)
     for fast, slow in zip(plain, checked):
-        for field in ("positions", "velocities", "accelerations"):
+        for field in ('positions', 'velocities', 'accelerations'):
             a, b = getattr(fast, field), getattr(slow, field)
             assert (a is None) == (b is None)
             if a is not None:
                 assert_array_equal(a, b)
         assert fast.time == slow.time and type(fast.time) is type(slow.time)
-    request = PlanRequest.create("cubic", names, waypoints)
+    request = PlanRequest.create('cubic', names, waypoints)
     assert_array_equal(request.positions, np.array([w.positions for w in checked]))
 
 
-@pytest.mark.parametrize("waypoints", [
-    [{"positions": [0.0, np.nan]}, {"positions": [1.0, 2.0]}],
-    [{"positions": [0.0, 1.0], "time": 0.0}, {"positions": [1.0, 2.0], "time": np.inf}],
-    [{"positions": [0.0, 1.0], "time": 1.0}, {"positions": [1.0, 2.0], "time": 1.0}],
-    [{"positions": [0.0, 1.0]}, {"positions": [1.0, 2.0], "time": 1.0}],
-    [{"positions": [0.0, 1.0]}, {"positions": [1.0, 2.0, 3.0]}],
-    [{"positions": [0.0, 2e9]}, {"positions": [1.0, 2.0]}],
-    [{"positions": [0.0, 1.0], "speed": 1}, {"positions": [1.0, 2.0]}],
-    [{"positions": [0.0, 1.0], "time": [0.0]}, {"positions": [1.0, 2.0], "time": [1.0]}],
-    [{"positions": None}, {"positions": [1.0, 2.0]}],
+@pytest.mark.parametrize('waypoints', [
+    [{'positions': [0.0, np.nan]}, {'positions': [1.0, 2.0]}],
+    [{'positions': [0.0, 1.0], 'time': 0.0}, {'positions': [1.0, 2.0], 'time': np.inf}],
+    [{'positions': [0.0, 1.0], 'time': 1.0}, {'positions': [1.0, 2.0], 'time': 1.0}],
+    [{'positions': [0.0, 1.0]}, {'positions': [1.0, 2.0], 'time': 1.0}],
+    [{'positions': [0.0, 1.0]}, {'positions': [1.0, 2.0, 3.0]}],
+    [{'positions': [0.0, 2e9]}, {'positions': [1.0, 2.0]}],
+    [{'positions': [0.0, 1.0], 'speed': 1}, {'positions': [1.0, 2.0]}],
+    [{'positions': [0.0, 1.0], 'time': [0.0]}, {'positions': [1.0, 2.0], 'time': [1.0]}],
+    [{'positions': None}, {'positions': [1.0, 2.0]}],
 ])
 def test_anything_unusual_leaves_the_plain_path_for_the_checks(waypoints):
-    from traj_node.core.request import PlanRequest, _checked_waypoints, _plain_waypoints
+    from traj_node.core.request import _checked_waypoints, _plain_waypoints, PlanRequest
 
     assert _plain_waypoints(waypoints, 2) is None
     try:
-        _checked_waypoints(waypoints, ["a", "b"])
-        PlanRequest.create("cubic", ["a", "b"], waypoints)
+        _checked_waypoints(waypoints, ['a', 'b'])
+        PlanRequest.create('cubic', ['a', 'b'], waypoints)
     except InvalidInputError:
         with pytest.raises(InvalidInputError):
-            PlanRequest.create("cubic", ["a", "b"], waypoints)
+            PlanRequest.create('cubic', ['a', 'b'], waypoints)
 
 
 # -- Ruckig conversion: the vectorised pass against the per-DoF reference ------------------
@@ -250,7 +254,7 @@ def reference_conversion(ruckig_trajectory, joint_names, start_time=0.0):
     coefficients = np.zeros((len(breaks) - 1, len(phases), 4))
     for dof, (starts, p, v, a, j) in enumerate(phases):
         index = np.searchsorted(starts, phase_times[:-1] + rc.MERGE_TOLERANCE_S,
-                                side="right") - 1
+                                side='right') - 1
         index = np.clip(index, 0, len(starts) - 1)
         tau = breaks[:-1] - starts[index]
         pj, vj, aj, jj = p[index], v[index], a[index], j[index]
@@ -263,9 +267,8 @@ def reference_conversion(ruckig_trajectory, joint_names, start_time=0.0):
     return breaks + start_time, coefficients, start_time + np.minimum(brakes, end)
 
 
-def random_ruckig(rng, joints, outside=False, synchronization="time"):
+def random_ruckig(rng, joints, outside=False, synchronization='time'):
     import ruckig
-
     from traj_node.core.ruckig_convert import synchronization_enum
 
     otg, inp, out = ruckig.Ruckig(joints), ruckig.InputParameter(joints), ruckig.Trajectory(
@@ -285,16 +288,16 @@ def random_ruckig(rng, joints, outside=False, synchronization="time"):
     return out
 
 
-@pytest.mark.parametrize("seed", range(40))
+@pytest.mark.parametrize('seed', range(40))
 def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
     from traj_node.core.ruckig_convert import to_trajectory
 
     rng = np.random.default_rng(seed)
     joints = int(rng.integers(1, 8))
     result = random_ruckig(rng, joints, outside=seed % 3 == 0,
-                           synchronization=("time", "phase", "none")[seed % 3])
+                           synchronization=('time', 'phase', 'none')[seed % 3])
     start_time = (0.0, 12.5, 3.6e4)[seed % 3]
-    names = [f"j{i}" for i in range(joints)]
+    names = [f'j{i}' for i in range(joints)]
     fast = to_trajectory(result, names, start_time=start_time)
     breaks, coefficients, hold = reference_conversion(result, names, start_time)
     assert_array_equal(fast.breaks, breaks)
@@ -303,19 +306,21 @@ def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
         assert_close(fast.coefficients[..., i], coefficients[..., i])
 
 
-@pytest.mark.parametrize("seed", range(40))
+@pytest.mark.parametrize('seed', range(40))
 def test_a_ruckig_motion_plays_what_its_exact_conversion_holds(seed):
-    """RuckigMotion samples with ruckig's own at_time and converts on demand: its samples
+    """
+    RuckigMotion samples with ruckig's own at_time and converts on demand: its samples
     equal the converted Trajectory (1e-12 plus the clock's ulps) at every break, between
-    breaks and past the end, brakes and every synchronisation included."""
+    breaks and past the end, brakes and every synchronisation included.
+    """
     from traj_node.core.ruckig_motion import RuckigMotion
 
     rng = np.random.default_rng(seed)
     joints = int(rng.integers(1, 8))
     result = random_ruckig(rng, joints, outside=seed % 3 == 0,
-                           synchronization=("time", "phase", "none")[seed % 3])
+                           synchronization=('time', 'phase', 'none')[seed % 3])
     start_time = (0.0, 12.5, 3.6e4)[seed % 3]
-    names = [f"j{i}" for i in range(joints)]
+    names = [f'j{i}' for i in range(joints)]
     motion = RuckigMotion(result, names, start_time=start_time)
     trajectory = motion.trajectory
     assert motion.end_time == trajectory.end_time and motion.start_time == start_time
@@ -333,12 +338,12 @@ def test_a_ruckig_motion_plays_what_its_exact_conversion_holds(seed):
             assert_allclose(actual, expected, rtol=0, atol=TOLERANCE * scale + clock * rate)
 
 
-@pytest.mark.parametrize("start_time", [0.0, 3.6e4])
+@pytest.mark.parametrize('start_time', [0.0, 3.6e4])
 def test_vectorised_merge_of_switches_equals_the_sequential_rule(start_time):
     from traj_node.core.ruckig_convert import (
-        MERGE_TOLERANCE_S,
         _distinct_switches,
         _distinct_switches_sequential,
+        MERGE_TOLERANCE_S,
     )
 
     rng = np.random.default_rng(5)
@@ -353,14 +358,14 @@ def test_vectorised_merge_of_switches_equals_the_sequential_rule(start_time):
 
 
 # -- The cubic limit screen never passes what the full check flags --------------------------
-@pytest.mark.parametrize("seed", range(30))
+@pytest.mark.parametrize('seed', range(30))
 def test_cubic_screen_passes_only_plans_the_full_check_passes(seed):
     from traj_node.core import Limits
     from traj_node.core.limits import checked_segments, exact_violations, within_limits_cubic
 
     rng = np.random.default_rng(seed)
     joints = int(rng.integers(1, 6))
-    names = [f"j{i}" for i in range(joints)]
+    names = [f'j{i}' for i in range(joints)]
     degree = int(rng.integers(1, 4))
     trajectory = random_trajectory(rng, int(rng.integers(1, 30)), joints, degree)
     if seed % 4 == 0:
@@ -369,16 +374,16 @@ def test_cubic_screen_passes_only_plans_the_full_check_passes(seed):
     mask = checked_segments(trajectory)
     # Limits just around the plan's own peaks: some pass, some fail by a hair.
     peaks = {}
-    for quantity in ("velocity", "acceleration", "jerk"):
+    for quantity in ('velocity', 'acceleration', 'jerk'):
         from traj_node.core.limits import extrema
 
         lows, _, highs, _ = extrema(trajectory, quantity, mask)
         peaks[quantity] = np.maximum(np.nan_to_num(np.maximum(np.abs(lows), np.abs(highs))),
                                      1e-3)
     for factor in (0.5, 1 - 1e-8, 1 + 1e-10, 1 + 2e-9, 2.0):
-        limits = Limits.create(names, max_velocity=peaks["velocity"] * factor,
-                               max_acceleration=peaks["acceleration"] * factor,
-                               max_jerk=peaks["jerk"] * factor)
+        limits = Limits.create(names, max_velocity=peaks['velocity'] * factor,
+                               max_acceleration=peaks['acceleration'] * factor,
+                               max_jerk=peaks['jerk'] * factor)
         screened = within_limits_cubic(trajectory, limits, mask)
         if screened:
             assert exact_violations(trajectory, limits) == []
@@ -409,20 +414,20 @@ def test_cubic_roots_find_every_real_root_the_eigenvalues_find():
             assert np.min(np.abs(found - root)) <= width * max(1.0, abs(root)), (row, found)
 
 
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize('seed', range(12))
 def test_extrema_of_quintics_equal_those_from_the_eigenvalues(seed, monkeypatch):
     from traj_node.core import limits
 
     rng = np.random.default_rng(seed)
     trajectory = random_trajectory(rng, int(rng.integers(1, 120)), 7, 5)
-    fast = [limits.extrema(trajectory, q) for q in ("velocity", "acceleration", "jerk")]
+    fast = [limits.extrema(trajectory, q) for q in ('velocity', 'acceleration', 'jerk')]
 
     def eigen_roots(c):
         roots, real = limits.companion_roots(c, 3)
         return np.where(real, roots, np.nan)
 
-    monkeypatch.setattr(limits, "cubic_roots", eigen_roots)
-    slow = [limits.extrema(trajectory, q) for q in ("velocity", "acceleration", "jerk")]
+    monkeypatch.setattr(limits, 'cubic_roots', eigen_roots)
+    slow = [limits.extrema(trajectory, q) for q in ('velocity', 'acceleration', 'jerk')]
     for (low, _, high, _), (low_ref, _, high_ref, _) in zip(fast, slow):
         assert_close(low, low_ref)
         assert_close(high, high_ref)
@@ -434,8 +439,8 @@ def test_the_violations_kept_on_a_trajectory_follow_its_limits_and_hold_times():
 
     rng = np.random.default_rng(4)
     trajectory = random_trajectory(rng, 6, 2, 3)
-    tight = Limits.create(["j0", "j1"], max_velocity=0.1)
-    loose = Limits.create(["j0", "j1"], max_velocity=1e6)
+    tight = Limits.create(['j0', 'j1'], max_velocity=0.1)
+    loose = Limits.create(['j0', 'j1'], max_velocity=1e6)
     assert violations(trajectory, tight) == exact_violations(trajectory, tight) != []
     assert violations(trajectory, tight) == exact_violations(trajectory, tight)  # kept
     assert violations(trajectory, loose) == []
@@ -447,13 +452,13 @@ def test_the_violations_kept_on_a_trajectory_follow_its_limits_and_hold_times():
 def _via_request(rng, joints, count, half_width):
     from traj_node.core import PlanRequest
 
-    limits = dict(max_velocity=rng.uniform(1, 2, joints),
-                  max_acceleration=rng.uniform(2, 6, joints),
-                  max_jerk=rng.uniform(10, 40, joints))
-    waypoints = [dict(positions=p)
+    limits = {'max_velocity': rng.uniform(1, 2, joints),
+              'max_acceleration': rng.uniform(2, 6, joints),
+              'max_jerk': rng.uniform(10, 40, joints)}
+    waypoints = [{'positions': p}
                  for p in rng.uniform(-half_width, half_width, (count, joints))]
-    return PlanRequest.create("ruckig", [f"j{i}" for i in range(joints)], waypoints, limits,
-                              {"via_time_budget": 100.0})
+    return PlanRequest.create('ruckig', [f'j{i}' for i in range(joints)], waypoints, limits,
+                              {'via_time_budget': 100.0})
 
 
 def _chain(request):
@@ -462,7 +467,7 @@ def _chain(request):
     from traj_node.core.ruckig_method import ruckig_settings
 
     settings = ruckig_settings(request)
-    settings.pop("minimum_duration")
+    settings.pop('minimum_duration')
     return ruckig_via.ViaChain(request, check_limits_for_ruckig(request.limits,
                                                                 request.joint_names), settings)
 
@@ -488,7 +493,7 @@ def test_one_joint_minima_are_the_full_calculations_independent_durations():
                     assert list(chain.via_minima(k + 1, j)) == [full[j], after[j]]
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize('seed', range(4))
 def test_search_with_the_bound_makes_the_same_plan_as_without(seed, monkeypatch):
     from traj_node.core import ruckig_via
     from traj_node.core.ruckig_method import plan_ruckig
@@ -496,7 +501,7 @@ def test_search_with_the_bound_makes_the_same_plan_as_without(seed, monkeypatch)
     rng = np.random.default_rng(100 + seed)
     request = _via_request(rng, 3, 4, 0.5)
     pruned = plan_ruckig(request)  # the budget is never reached: the search ends itself
-    monkeypatch.setattr(ruckig_via, "PRUNE", False)
+    monkeypatch.setattr(ruckig_via, 'PRUNE', False)
     full = plan_ruckig(request)
     assert_array_equal(pruned.breaks, full.breaks)
     assert_array_equal(pruned.coefficients, full.coefficients)
@@ -520,14 +525,14 @@ def test_set_via_in_floats_equals_the_array_form():
         assert chain.sv[i] == sv.tolist() and chain.sa[i] == sa.tolist()
 
 
-@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize('seed', range(10))
 def test_exact_violations_equal_those_from_the_extrema(seed):
     from traj_node.core import Limits
     from traj_node.core.limits import (
-        RELATIVE_TOLERANCE,
         checked_segments,
         exact_violations,
         extrema,
+        RELATIVE_TOLERANCE,
     )
 
     rng = np.random.default_rng(50 + seed)
@@ -542,9 +547,9 @@ def test_exact_violations_equal_those_from_the_extrema(seed):
                            max_jerk=rng.uniform(5, 50, joints))
     mask = checked_segments(trajectory)
     expected = []
-    for quantity, upper in (("velocity", limits.max_velocity),
-                            ("acceleration", limits.max_acceleration),
-                            ("jerk", limits.max_jerk)):
+    for quantity, upper in (('velocity', limits.max_velocity),
+                            ('acceleration', limits.max_acceleration),
+                            ('jerk', limits.max_jerk)):
         lows, low_times, highs, high_times = extrema(trajectory, quantity, mask)
         for j, name in enumerate(names):
             for value, time, bound in ((highs[j], high_times[j], upper[j]),
@@ -557,32 +562,31 @@ def test_exact_violations_equal_those_from_the_extrema(seed):
     assert found == expected
 
 
-@pytest.mark.parametrize("factor", [1.0 + 1e-12, 1.37, 0.61])
+@pytest.mark.parametrize('factor', [1.0 + 1e-12, 1.37, 0.61])
 def test_critical_points_carried_through_time_scaling_give_the_fresh_extrema(factor):
     from traj_node.core.limits import extrema
 
     rng = np.random.default_rng(21)
     trajectory = random_trajectory(rng, 80, 7, 5)
-    for quantity in ("velocity", "acceleration", "jerk"):
+    for quantity in ('velocity', 'acceleration', 'jerk'):
         extrema(trajectory, quantity)  # keeps the critical points on the trajectory
     scaled = trajectory.time_scaled(factor)
-    assert ("critical", 1) in scaled._cache
+    assert ('critical', 1) in scaled._cache
     fresh = Trajectory(scaled.breaks, scaled.coefficients, scaled.joint_names)
-    for quantity in ("velocity", "acceleration", "jerk"):
+    for quantity in ('velocity', 'acceleration', 'jerk'):
         carried, computed = extrema(scaled, quantity), extrema(fresh, quantity)
         for i in (0, 2):  # the minima and maxima
             assert_close(carried[i], computed[i])
 
 
 def test_topp_plans_with_the_same_limits_share_toppra_constraints():
-    from traj_node.core import PlanRequest, plan
-    from traj_node.core import topp
+    from traj_node.core import plan, PlanRequest, topp
 
     rng = np.random.default_rng(2)
     positions = np.cumsum(rng.normal(0, 0.5, (5, 3)), axis=0)
-    request = PlanRequest.create("topp", ["a", "b", "c"], [{"positions": p} for p in positions],
-                                 limits={"max_velocity": [1, 2, 1.5],
-                                         "max_acceleration": [3, 2, 4]})
+    request = PlanRequest.create('topp', ['a', 'b', 'c'], [{'positions': p} for p in positions],
+                                 limits={'max_velocity': [1, 2, 1.5],
+                                         'max_acceleration': [3, 2, 4]})
     first = plan(request)
     cached = dict(topp._CONSTRAINTS)
     second = plan(request)
@@ -593,12 +597,12 @@ def test_topp_plans_with_the_same_limits_share_toppra_constraints():
 def test_request_positions_from_the_stacked_rows_are_a_fresh_copy():
     from traj_node.core import PlanRequest, Waypoint
 
-    waypoints = [{"positions": [0.0, 1.0]}, {"positions": [2.0, 3.0]}]
-    plain = PlanRequest.create("cubic", ["a", "b"], waypoints)
-    objects = [Waypoint(np.array(w["positions"])) for w in waypoints]
-    checked = PlanRequest.create("cubic", ["a", "b"], objects)
-    assert "_stacked_positions" in plain.__dict__
-    assert "_stacked_positions" not in checked.__dict__
+    waypoints = [{'positions': [0.0, 1.0]}, {'positions': [2.0, 3.0]}]
+    plain = PlanRequest.create('cubic', ['a', 'b'], waypoints)
+    objects = [Waypoint(np.array(w['positions'])) for w in waypoints]
+    checked = PlanRequest.create('cubic', ['a', 'b'], objects)
+    assert '_stacked_positions' in plain.__dict__
+    assert '_stacked_positions' not in checked.__dict__
     assert_array_equal(plain.positions, checked.positions)
     copy = plain.positions
     copy[0, 0] = 99.0

@@ -1,52 +1,55 @@
-"""``~/follow_joint_trajectory`` through a real rclpy ActionClient: success with feedback,
+"""
+``~/follow_joint_trajectory`` through a real rclpy ActionClient: success with feedback,
 every rejection and result code, cancel, preemption with a continuous stream, and tolerance
-aborts against the lagging and the stuck simulated robot."""
+aborts against the lagging and the stuck simulated robot.
+"""
 
 import math
 import re
 
+from conftest import JOINTS, send_msg_examples
 import numpy as np
 import pytest
 
-from conftest import JOINTS, send_msg_examples
-
-control_msgs = pytest.importorskip("control_msgs.action")
-from control_msgs.action import FollowJointTrajectory  # noqa: E402
+control_msgs = pytest.importorskip('control_msgs.action')
+from control_msgs.action import FollowJointTrajectory  # noqa: E402, I100
 from control_msgs.msg import JointComponentTolerance, JointTolerance  # noqa: E402
 
 Result = FollowJointTrajectory.Result
 
 
 def test_the_action_has_the_jazzy_fields_and_codes():
-    """Interoperability depends on identical names and types (the stand-in is built from
-    this list; a real control_msgs passes it too)."""
+    """
+    Interoperability depends on identical names and types (the stand-in is built from
+    this list; a real control_msgs passes it too).
+    """
     assert FollowJointTrajectory.Goal.get_fields_and_field_types() == {
-        "trajectory": "trajectory_msgs/JointTrajectory",
-        "multi_dof_trajectory": "trajectory_msgs/MultiDOFJointTrajectory",
-        "path_tolerance": "sequence<control_msgs/JointTolerance>",
-        "component_path_tolerance": "sequence<control_msgs/JointComponentTolerance>",
-        "goal_tolerance": "sequence<control_msgs/JointTolerance>",
-        "component_goal_tolerance": "sequence<control_msgs/JointComponentTolerance>",
-        "goal_time_tolerance": "builtin_interfaces/Duration"}
-    assert Result.get_fields_and_field_types() == {"error_code": "int32",
-                                                   "error_string": "string"}
+        'trajectory': 'trajectory_msgs/JointTrajectory',
+        'multi_dof_trajectory': 'trajectory_msgs/MultiDOFJointTrajectory',
+        'path_tolerance': 'sequence<control_msgs/JointTolerance>',
+        'component_path_tolerance': 'sequence<control_msgs/JointComponentTolerance>',
+        'goal_tolerance': 'sequence<control_msgs/JointTolerance>',
+        'component_goal_tolerance': 'sequence<control_msgs/JointComponentTolerance>',
+        'goal_time_tolerance': 'builtin_interfaces/Duration'}
+    assert Result.get_fields_and_field_types() == {'error_code': 'int32',
+                                                   'error_string': 'string'}
     assert (Result.SUCCESSFUL, Result.INVALID_GOAL, Result.INVALID_JOINTS,
             Result.OLD_HEADER_TIMESTAMP, Result.PATH_TOLERANCE_VIOLATED,
             Result.GOAL_TOLERANCE_VIOLATED) == (0, -1, -2, -3, -4, -5)
     assert FollowJointTrajectory.Feedback.get_fields_and_field_types() == {
-        "header": "std_msgs/Header", "joint_names": "sequence<string>",
-        "desired": "trajectory_msgs/JointTrajectoryPoint",
-        "actual": "trajectory_msgs/JointTrajectoryPoint",
-        "error": "trajectory_msgs/JointTrajectoryPoint",
-        "multi_dof_joint_names": "sequence<string>",
-        "multi_dof_desired": "trajectory_msgs/MultiDOFJointTrajectoryPoint",
-        "multi_dof_actual": "trajectory_msgs/MultiDOFJointTrajectoryPoint",
-        "multi_dof_error": "trajectory_msgs/MultiDOFJointTrajectoryPoint"}
+        'header': 'std_msgs/Header', 'joint_names': 'sequence<string>',
+        'desired': 'trajectory_msgs/JointTrajectoryPoint',
+        'actual': 'trajectory_msgs/JointTrajectoryPoint',
+        'error': 'trajectory_msgs/JointTrajectoryPoint',
+        'multi_dof_joint_names': 'sequence<string>',
+        'multi_dof_desired': 'trajectory_msgs/MultiDOFJointTrajectoryPoint',
+        'multi_dof_actual': 'trajectory_msgs/MultiDOFJointTrajectoryPoint',
+        'multi_dof_error': 'trajectory_msgs/MultiDOFJointTrajectoryPoint'}
     assert JointTolerance.get_fields_and_field_types() == {
-        "name": "string", "position": "double", "velocity": "double", "acceleration": "double"}
+        'name': 'string', 'position': 'double', 'velocity': 'double', 'acceleration': 'double'}
     assert JointComponentTolerance.get_fields_and_field_types() == {
-        "joint_name": "string", "component": "uint16", "position": "double",
-        "velocity": "double", "acceleration": "double"}
+        'joint_name': 'string', 'component': 'uint16', 'position': 'double',
+        'velocity': 'double', 'acceleration': 'double'}
     assert (JointComponentTolerance.X_AXIS, JointComponentTolerance.ROTATION) == (1, 5)
 
 
@@ -55,27 +58,26 @@ class ActionHarness:
 
     def __init__(self, ros, **parameters):
         from rclpy.action import ActionClient
-
         from traj_node.ros.sim import SimulatedRobot
 
         self.ros = ros
-        node = ros.start_node(setpoint_type="joint_trajectory", **parameters)
+        node = ros.start_node(setpoint_type='joint_trajectory', **parameters)
         self.sim = ros.add(SimulatedRobot.for_node(node))
         self.client = ActionClient(ros.client, FollowJointTrajectory,
-                                   "traj_node/follow_joint_trajectory")
-        ros.spin_until(self.client.server_is_ready, what="the action server")
+                                   'traj_node/follow_joint_trajectory')
+        ros.spin_until(self.client.server_is_ready, what='the action server')
         ros.spin_until(lambda: ros.node.runner.commanded_and_measured()[1] is not None,
-                       what="joint_states from the simulated robot")
+                       what='joint_states from the simulated robot')
         self.feedback = []
 
     def send(self, goal):
         future = self.client.send_goal_async(goal, feedback_callback=self.feedback.append)
-        self.ros.spin_until(future.done, what="the goal response")
+        self.ros.spin_until(future.done, what='the goal response')
         return future.result()
 
     def result(self, handle, timeout=10.0):
         future = handle.get_result_async()
-        self.ros.spin_until(future.done, timeout, what="the action result")
+        self.ros.spin_until(future.done, timeout, what='the action result')
         return future.result()
 
 
@@ -108,7 +110,7 @@ def assert_continuous(ros):
 
     stamps = np.array([stamp_seconds(m.header.stamp) for m in ros.setpoints])
     p, v, a = (np.array([getattr(m.points[0], field) for m in ros.setpoints])
-               for field in ("positions", "velocities", "accelerations"))
+               for field in ('positions', 'velocities', 'accelerations'))
     check(p, v, a, stamps)
 
 
@@ -122,8 +124,8 @@ def test_a_goal_succeeds_with_feedback_and_its_status_is_the_same_story(ros):
     done = h.result(handle)
     assert done.status == GoalStatus.STATUS_SUCCEEDED
     assert (done.result.error_code, done.result.error_string) == (
-        Result.SUCCESSFUL, "succeeded")
-    assert h.feedback, "no feedback"
+        Result.SUCCESSFUL, 'succeeded')
+    assert h.feedback, 'no feedback'
     last = h.feedback[-1].feedback
     assert list(last.joint_names) == JOINTS
     assert len(last.desired.positions) == len(last.actual.positions) == 3
@@ -131,41 +133,41 @@ def test_a_goal_succeeds_with_feedback_and_its_status_is_the_same_story(ros):
         np.array(last.error.positions),
         np.array(last.desired.positions) - np.array(last.actual.positions))
     ros.wait_final([0.4, -0.3, 0.2])
-    ros.spin_until(lambda: any(s["state"] == "succeeded" for s in ros.statuses),
-                   what="the final status")
-    ids = {s["goal_id"] for s in ros.statuses}
+    ros.spin_until(lambda: any(s['state'] == 'succeeded' for s in ros.statuses),
+                   what='the final status')
+    ids = {s['goal_id'] for s in ros.statuses}
     assert len(ids) == 1
-    assert ros.states(ids.pop()) == ["accepted", "executing", "settling", "succeeded"]
+    assert ros.states(ids.pop()) == ['accepted', 'executing', 'settling', 'succeeded']
 
 
-@pytest.mark.parametrize("build, code, reason", [
-    (lambda: trajectory_goal([[0.1, 0.2, 9.0]], names=["j1", "j2", "j9"]), "INVALID_JOINTS",
+@pytest.mark.parametrize('build, code, reason', [
+    (lambda: trajectory_goal([[0.1, 0.2, 9.0]], names=['j1', 'j2', 'j9']), 'INVALID_JOINTS',
      "trajectory.joint_names[2] 'j9' is not a joint of this node (known: j1, j2, j3)"),
-    (lambda: trajectory_goal([[0.1, 0.2]], names=["j1", "j2"]), "INVALID_JOINTS",
-     "trajectory.joint_names lacks j3: a goal must name every joint "
-     "(allow_partial_joints_goal is false)"),
-    (lambda: trajectory_goal([[0.1, 0.1, 0.1]], names=["j1", "j1", "j3"]), "INVALID_JOINTS",
+    (lambda: trajectory_goal([[0.1, 0.2]], names=['j1', 'j2']), 'INVALID_JOINTS',
+     'trajectory.joint_names lacks j3: a goal must name every joint '
+     '(allow_partial_joints_goal is false)'),
+    (lambda: trajectory_goal([[0.1, 0.1, 0.1]], names=['j1', 'j1', 'j3']), 'INVALID_JOINTS',
      "trajectory.joint_names has 'j1' twice: names must be unique"),
-    (lambda: trajectory_goal([]), "INVALID_GOAL",
-     "trajectory.points is empty: a goal needs at least one point"),
-    (lambda: trajectory_goal([[0.1, math.nan, 0.1]]), "INVALID_GOAL",
-     "trajectory.points[0].positions[1] is nan: must be finite"),
+    (lambda: trajectory_goal([]), 'INVALID_GOAL',
+     'trajectory.points is empty: a goal needs at least one point'),
+    (lambda: trajectory_goal([[0.1, math.nan, 0.1]]), 'INVALID_GOAL',
+     'trajectory.points[0].positions[1] is nan: must be finite'),
     (lambda: trajectory_goal([[0.1, 0.1, 0.1], [0.2, 0.2, 0.2]], times=[1.0, 0.5]),
-     "INVALID_GOAL", "trajectory.points[1].time_from_start is 0.5 s after 1 s: times must be "
-     "strictly increasing"),
-    (lambda: trajectory_goal([[0.1, 0.1, 0.1]], path_tolerance=[JointTolerance(name="j7")]),
-     "INVALID_GOAL", "path_tolerance[0].name 'j7' is not a joint of this node (known: j1, j2, "
-     "j3)"),
+     'INVALID_GOAL', 'trajectory.points[1].time_from_start is 0.5 s after 1 s: times must be '
+     'strictly increasing'),
+    (lambda: trajectory_goal([[0.1, 0.1, 0.1]], path_tolerance=[JointTolerance(name='j7')]),
+     'INVALID_GOAL', "path_tolerance[0].name 'j7' is not a joint of this node (known: j1, j2, "
+     'j3)'),
 ])
 def test_bad_goals_are_rejected_at_the_goal_callback_with_the_reason_on_status(
         ros, build, code, reason):
     h = ActionHarness(ros)
     handle = h.send(build())
     assert not handle.accepted
-    ros.spin_until(lambda: any(s["state"] == "rejected" for s in ros.statuses),
-                   what="the rejection on ~/status")
-    rejected = next(s for s in ros.statuses if s["state"] == "rejected")
-    assert rejected["reason"] == f"FollowJointTrajectory goal: {code}: {reason}"
+    ros.spin_until(lambda: any(s['state'] == 'rejected' for s in ros.statuses),
+                   what='the rejection on ~/status')
+    rejected = next(s for s in ros.statuses if s['state'] == 'rejected')
+    assert rejected['reason'] == f'FollowJointTrajectory goal: {code}: {reason}'
     assert ros.node.runner.generator.working is False  # nothing moved
 
 
@@ -177,13 +179,13 @@ def test_a_stamp_far_in_the_past_is_refused_a_recent_one_starts_now(ros):
     handle = h.send(trajectory_goal([[0.1, 0.1, 0.1]], stamp=Time(
         sec=old // 10**9, nanosec=old % 10**9)))
     assert not handle.accepted
-    ros.spin_until(lambda: any(s["state"] == "rejected" for s in ros.statuses),
-                   what="the rejection")
-    reason = next(s for s in ros.statuses if s["state"] == "rejected")["reason"]
-    assert reason.startswith("FollowJointTrajectory goal: OLD_HEADER_TIMESTAMP: "
-                             "trajectory.header.stamp is 2")
-    assert reason.endswith("s in the past: at most 0.5 s (goal_time_tolerance, "
-                           "header_age_tolerance)")
+    ros.spin_until(lambda: any(s['state'] == 'rejected' for s in ros.statuses),
+                   what='the rejection')
+    reason = next(s for s in ros.statuses if s['state'] == 'rejected')['reason']
+    assert reason.startswith('FollowJointTrajectory goal: OLD_HEADER_TIMESTAMP: '
+                             'trajectory.header.stamp is 2')
+    assert reason.endswith('s in the past: at most 0.5 s (goal_time_tolerance, '
+                           'header_age_tolerance)')
     recent = now.nanoseconds - int(0.1e9)
     handle = h.send(trajectory_goal([[0.1, 0.1, 0.1]], stamp=Time(
         sec=recent // 10**9, nanosec=recent % 10**9)))
@@ -193,7 +195,7 @@ def test_a_stamp_far_in_the_past_is_refused_a_recent_one_starts_now(ros):
 
 def test_partial_goals_with_allow_partial_joints_goal(ros):
     h = ActionHarness(ros, allow_partial_joints_goal=True)
-    handle = h.send(trajectory_goal([[0.3]], names=["j2"]))
+    handle = h.send(trajectory_goal([[0.3]], names=['j2']))
     assert handle.accepted
     assert h.result(handle).result.error_code == Result.SUCCESSFUL
     ros.wait_final([0.0, 0.3, 0.0])
@@ -208,14 +210,14 @@ def test_a_timed_goal_beyond_the_limits_ends_with_invalid_goal(ros):
     done = h.result(handle)
     assert done.status == GoalStatus.STATUS_ABORTED
     assert done.result.error_code == Result.INVALID_GOAL
-    assert done.result.error_string.startswith("rejected: ")
-    assert "j1" in done.result.error_string
+    assert done.result.error_string.startswith('rejected: ')
+    assert 'j1' in done.result.error_string
 
 
 def test_a_stuck_joint_aborts_with_path_tolerance_violated_and_the_stream_stops_smoothly(ros):
     from action_msgs.msg import GoalStatus
 
-    h = ActionHarness(ros, simulate_stuck_joints="j2")
+    h = ActionHarness(ros, simulate_stuck_joints='j2')
     handle = h.send(trajectory_goal([[0.5, -0.6, 0.4]], path_tolerance=path_tolerance(0.05)))
     assert handle.accepted
     done = h.result(handle)
@@ -224,8 +226,8 @@ def test_a_stuck_joint_aborts_with_path_tolerance_violated_and_the_stream_stops_
     # Detected at the first tick whose reading is off by more than 0.05 (how far past 0.05
     # depends on how often the simulated robot publishes on a busy machine).
     assert re.fullmatch(r"aborted: path_tolerance: joint 'j2' position error ([0-9.]+) > 0\.05 "
-                        r"\(desired -[0-9.]+, actual 0\)", done.result.error_string)
-    ros.spin_until(lambda: not ros.node.runner.moving, what="the stop to come to rest")
+                        r'\(desired -[0-9.]+, actual 0\)', done.result.error_string)
+    ros.spin_until(lambda: not ros.node.runner.moving, what='the stop to come to rest')
     ros.spin_for(0.1)
     assert_continuous(ros)
     assert abs(ros.last_positions()[1]) < 0.45  # stopped early, not at -0.6
@@ -236,7 +238,7 @@ def test_a_lagging_robot_misses_the_goal_time_and_aborts_with_goal_tolerance_vio
 
     h = ActionHarness(ros, simulate_time_constant=1.0)  # a slow robot: 1 s lag
     handle = h.send(trajectory_goal(
-        [[0.3, 0.0, 0.0]], goal_tolerance=[JointTolerance(name="j1", position=0.001)],
+        [[0.3, 0.0, 0.0]], goal_tolerance=[JointTolerance(name='j1', position=0.001)],
         goal_time_tolerance=Duration(sec=0, nanosec=100_000_000)))
     assert handle.accepted
     done = h.result(handle)
@@ -249,14 +251,13 @@ def test_a_lagging_robot_misses_the_goal_time_and_aborts_with_goal_tolerance_vio
 
 def test_cancel_brings_the_robot_to_rest_then_ends_canceled(ros):
     from action_msgs.msg import GoalStatus
-
     from traj_node.ros.conversions import stamp_seconds
 
     h = ActionHarness(ros)
     handle = h.send(trajectory_goal([[0.9, -0.9, 0.9]]))
-    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what="the motion")
+    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what='the motion')
     cancel = handle.cancel_goal_async()
-    ros.spin_until(cancel.done, what="the cancel response")
+    ros.spin_until(cancel.done, what='the cancel response')
     assert len(cancel.result().goals_canceling) == 1
     done = h.result(handle)
     ended = ros.node.get_clock().now().nanoseconds * 1e-9
@@ -269,7 +270,7 @@ def test_cancel_brings_the_robot_to_rest_then_ends_canceled(ros):
     # the setpoints published before the result may still be on their way: wait for the
     # stream to pass the result's time, then every setpoint after it is at rest
     ros.spin_until(lambda: stamp_seconds(ros.setpoints[-1].header.stamp) > ended + 0.05,
-                   timeout=2.0, what="setpoints after the result")
+                   timeout=2.0, what='setpoints after the result')
     after = [m for m in ros.setpoints if stamp_seconds(m.header.stamp) >= ended]
     assert after and all(at_rest(m) for m in after)
     assert_continuous(ros)
@@ -282,27 +283,29 @@ def test_a_new_goal_preempts_from_the_commanded_state_and_the_old_one_is_aborted
     # A slow timed goal: the switch to a new goal is planned a lead ahead that grows with the
     # recent planning times (the first plan also starts the worker), so give it room.
     first = h.send(trajectory_goal([[1.0, -1.0, 1.0]], times=[8.0]))
-    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what="the first motion")
+    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what='the first motion')
     second = h.send(trajectory_goal([[-0.2, 0.3, -0.1]]))
     assert second.accepted
     old = h.result(first)
     assert old.status == GoalStatus.STATUS_ABORTED
     assert old.result.error_code == Result.INVALID_GOAL
-    assert old.result.error_string.startswith("preempted: goal ")
-    assert old.result.error_string.endswith(" took over")
+    assert old.result.error_string.startswith('preempted: goal ')
+    assert old.result.error_string.endswith(' took over')
     assert h.result(second).result.error_code == Result.SUCCESSFUL
     ros.wait_final([-0.2, 0.3, -0.1])
     assert_continuous(ros)
 
 
 def test_traj_send_sends_the_msg_examples_action_goal_and_plan_request(ros):
-    """msg_examples/follow_joint_trajectory_goal.yaml and plan_request.yaml, as traj-send
-    sends them: the goal succeeds with feedback, the plan comes back."""
+    """
+    msg_examples/follow_joint_trajectory_goal.yaml and plan_request.yaml, as traj-send
+    sends them: the goal succeeds with feedback, the plan comes back.
+    """
     ActionHarness(ros)
-    outcome = send_msg_examples(ros, ["follow_joint_trajectory_goal.yaml", "plan_request.yaml"])
-    accepted, feedback, result = outcome["follow_joint_trajectory_goal.yaml"]
+    outcome = send_msg_examples(ros, ['follow_joint_trajectory_goal.yaml', 'plan_request.yaml'])
+    accepted, feedback, result = outcome['follow_joint_trajectory_goal.yaml']
     assert accepted and feedback > 0
-    assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, "succeeded")
-    response = outcome["plan_request.yaml"]
+    assert (result.error_code, result.error_string) == (Result.SUCCESSFUL, 'succeeded')
+    response = outcome['plan_request.yaml']
     assert response.success, response.message
     assert response.duration == pytest.approx(2.5, abs=1e-12)

@@ -1,14 +1,15 @@
-"""Position limits hold for what is really played: a goal whose last point carries a velocity
+"""
+Position limits hold for what is really played: a goal whose last point carries a velocity
 is followed by a jerk-limited stop (the stream must come to rest), and that brake must stay
-inside the joints' position limits too, not only the plan up to the target."""
+inside the joints' position limits too, not only the plan up to the target.
+"""
 
 import dataclasses
 
+from conftest import JOINTS
 import numpy as np
-
 from test_node_concurrency import make_runner, states
 from traj_node.ros import goal_runner
-from conftest import JOINTS
 
 
 def runner_with_upper_limit(upper):
@@ -28,28 +29,30 @@ def test_a_goal_whose_final_stop_overshoots_the_position_limit_is_rejected():
     # j1 arrives at 0.9 with 0.8 rad/s: braking (a 4, j 40) carries it beyond 1.0.
     runner, statuses = runner_with_upper_limit(1.0)
     status = runner.submit_joint_goal(goal_through(0.9, 0.8))
-    assert status.state == "rejected", status
+    assert status.state == 'rejected', status
     assert "planned position of joint 'j1' reaches" in status.reason
-    assert "beyond its position limit 1" in status.reason
+    assert 'beyond its position limit 1' in status.reason
     assert not runner.moving
     # The same goal with room for the brake is accepted, and the whole stream stays inside.
     runner, statuses = runner_with_upper_limit(1.2)
     status = runner.submit_joint_goal(goal_through(0.9, 0.8))
-    assert status.state == "accepted", status
+    assert status.state == 'accepted', status
     highest = 0.0
     for _ in range(2000):
         setpoint = runner.step(0.0)
         highest = max(highest, setpoint.positions[0])
-        if "succeeded" in states(statuses, status.goal_id):
+        if 'succeeded' in states(statuses, status.goal_id):
             break
-    assert "succeeded" in states(statuses, status.goal_id)
+    assert 'succeeded' in states(statuses, status.goal_id)
     assert 1.0 < highest <= 1.2
 
 
 # -- shutdown and the end of a goal ----------------------------------------------------------
 def test_close_refuses_new_goals_and_the_shutdown_streams_the_stop_to_rest():
-    """At shutdown the node closes the runner (new goals and resumes refused, the motion
-    stopped) and keeps streaming until it is at rest, so the last setpoint is a standstill."""
+    """
+    At shutdown the node closes the runner (new goals and resumes refused, the motion
+    stopped) and keeps streaming until it is at rest, so the last setpoint is a standstill.
+    """
     import threading
     import types
 
@@ -87,27 +90,29 @@ def test_close_refuses_new_goals_and_the_shutdown_streams_the_stop_to_rest():
         done.set()
         streamer.join(5.0)
     assert logged == []
-    assert states(statuses, first)[-1] == "stopped"
+    assert states(statuses, first)[-1] == 'stopped'
     np.testing.assert_allclose(last[0].velocities, 0.0, atol=1e-12)
     refused = runner.submit_joint_goal(goal_runner.JointGoal(tuple(JOINTS), np.array([[0.1] * 3])))
-    assert refused.state == "rejected"
-    assert refused.reason == "the node is shutting down: no new motion starts"
+    assert refused.state == 'rejected'
+    assert refused.reason == 'the node is shutting down: no new motion starts'
 
 
 def test_a_pause_after_every_waypoint_was_passed_ends_the_goal_instead_of_backing_up():
-    """During the stop appended to a goal that ends with a velocity, every waypoint is passed:
+    """
+    During the stop appended to a goal that ends with a velocity, every waypoint is passed:
     a pause ends the goal (succeeded) and leaves nothing to resume, where a resume would have
-    driven back to pass the last waypoint again."""
+    driven back to pass the last waypoint again.
+    """
     runner, statuses = runner_with_upper_limit(np.inf)
     status = runner.submit_joint_goal(goal_through(0.5, 0.8))
     end = runner.active.waypoint_times[-1]
     while runner.generator.time < end + 0.05:  # into the appended stop
         runner.step(0.0)
     ok, message = runner.pause()
-    assert ok and message == f"goal {status.goal_id} had passed all its waypoints: stopping"
-    assert states(statuses, status.goal_id) == ["accepted", "executing", "succeeded"]
+    assert ok and message == f'goal {status.goal_id} had passed all its waypoints: stopping'
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'succeeded']
     assert runner.paused is None
-    assert runner.resume() == (False, "not paused")
+    assert runner.resume() == (False, 'not paused')
     positions = []
     while runner.moving:
         positions.append(runner.step(0.0).positions[0])

@@ -1,18 +1,19 @@
-"""Joint limits in the ros2_control / MoveIt format and Cartesian limits under Pilz's names:
+"""
+Joint limits in the ros2_control / MoveIt format and Cartesian limits under Pilz's names:
 parsing, errors naming the field, precedence (node parameters, joint_limits parameters,
-joint_limits_file, URDF), and the node planning with them."""
+joint_limits_file, URDF), and the node planning with them.
+"""
 
 import os
 
+from conftest import FIXTURES
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
+import pytest
 from traj_node.core.errors import InvalidInputError
 from traj_node.ros import cartesian_limits, joint_limits
-from conftest import FIXTURES
 
-JOINTS = ["j1", "j2"]
+JOINTS = ['j1', 'j2']
 URDF = """<robot name="r">
   <link name="base"/><link name="l1"/><link name="l2"/>
   <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
@@ -24,7 +25,6 @@ URDF = """<robot name="r">
 
 def config_values(**overrides):
     from rclpy.parameter import Parameter
-
     from traj_node.ros.parameters import PARAMETERS
 
     values = {name: None if isinstance(default, Parameter.Type) else default
@@ -40,7 +40,7 @@ def make(**overrides):
     return make_config(config_values(**overrides))
 
 
-def write(tmp_path, text, name="joint_limits.yaml"):
+def write(tmp_path, text, name='joint_limits.yaml'):
     path = tmp_path / name
     path.write_text(text)
     return str(path)
@@ -85,8 +85,8 @@ def test_a_moveit_joint_limits_file_gives_every_limit(tmp_path):
 
 
 def test_a_ros_parameter_file_with_joint_limits_is_read_too(tmp_path):
-    text = "/**:\n  ros__parameters:\n" + "".join(
-        "    " + line + "\n" for line in MOVEIT_FILE.splitlines()[3:])
+    text = '/**:\n  ros__parameters:\n' + ''.join(
+        '    ' + line + '\n' for line in MOVEIT_FILE.splitlines()[3:])
     config = make(joint_limits_file=write(tmp_path, text))
     assert_allclose(config.limits.max_velocity, [1.2, 0.8])
 
@@ -103,16 +103,16 @@ def test_precedence_node_parameters_then_joint_limits_parameters_then_file_then_
     assert config.position_limits.tolist() == [[-2.0, 2.0], [-0.5, 0.75]]
     # joint_limits.* parameters over the file, per joint and quantity.
     config = make(robot_description=URDF, joint_limits_file=path, **{
-        "joint_limits.j2.has_velocity_limits": True, "joint_limits.j2.max_velocity": 0.6,
-        "joint_limits.j1.has_position_limits": True, "joint_limits.j1.min_position": -1.5,
-        "joint_limits.j1.max_position": 1.25})
+        'joint_limits.j2.has_velocity_limits': True, 'joint_limits.j2.max_velocity': 0.6,
+        'joint_limits.j1.has_position_limits': True, 'joint_limits.j1.min_position': -1.5,
+        'joint_limits.j1.max_position': 1.25})
     assert_allclose(config.limits.max_velocity, [1.2, 0.6])
     assert_allclose(config.limits.max_acceleration, [3.0, 2.0])
     assert config.position_limits.tolist() == [[-1.5, 1.25], [-0.5, 0.75]]
     # The node's own parameters over everything (for every joint).
     config = make(robot_description=URDF, joint_limits_file=path, max_velocity=[0.3],
-                  max_jerk=[15.0, 16.0], **{"joint_limits.j2.has_velocity_limits": True,
-                                            "joint_limits.j2.max_velocity": 0.6})
+                  max_jerk=[15.0, 16.0], **{'joint_limits.j2.has_velocity_limits': True,
+                                            'joint_limits.j2.max_velocity': 0.6})
     assert_allclose(config.limits.max_velocity, [0.3, 0.3])
     assert_allclose(config.limits.max_acceleration, [3.0, 2.0])
     assert_allclose(config.limits.max_jerk, [15.0, 16.0])
@@ -120,30 +120,30 @@ def test_precedence_node_parameters_then_joint_limits_parameters_then_file_then_
 
 def test_has_limits_false_leaves_the_quantity_to_the_next_source():
     config = make(robot_description=URDF, max_acceleration=[4.0], max_jerk=[40.0], **{
-        "joint_limits.j1.has_velocity_limits": False, "joint_limits.j1.max_velocity": 0.1,
-        "joint_limits.j1.has_position_limits": False})
+        'joint_limits.j1.has_velocity_limits': False, 'joint_limits.j1.max_velocity': 0.1,
+        'joint_limits.j1.has_position_limits': False})
     assert_allclose(config.limits.max_velocity, [1.5, 2.5])  # the URDF's
     assert config.position_limits[0].tolist() == [-2.0, 2.0]
 
 
-@pytest.mark.parametrize("fields, message", [
-    ({"max_velocity": 1.0},
-     "joint_limits.j1.max_velocity is set without joint_limits.j1.has_velocity_limits"),
-    ({"has_velocity_limits": True},
-     "joint_limits.j1.has_velocity_limits is true but joint_limits.j1.max_velocity is not set"),
-    ({"has_velocity_limits": True, "max_velocity": -1.0},
-     "joint_limits.j1.max_velocity is -1: must be > 0"),
-    ({"has_velocity_limits": "yes", "max_velocity": 1.0},
+@pytest.mark.parametrize('fields, message', [
+    ({'max_velocity': 1.0},
+     'joint_limits.j1.max_velocity is set without joint_limits.j1.has_velocity_limits'),
+    ({'has_velocity_limits': True},
+     'joint_limits.j1.has_velocity_limits is true but joint_limits.j1.max_velocity is not set'),
+    ({'has_velocity_limits': True, 'max_velocity': -1.0},
+     'joint_limits.j1.max_velocity is -1: must be > 0'),
+    ({'has_velocity_limits': 'yes', 'max_velocity': 1.0},
      "joint_limits.j1.has_velocity_limits is 'yes': must be true or false"),
-    ({"has_jerk_limits": True, "max_jerk": "fast"},
+    ({'has_jerk_limits': True, 'max_jerk': 'fast'},
      "joint_limits.j1.max_jerk is 'fast': must be a finite number"),
-    ({"has_acceleration_limits": True, "max_acceleration": float("nan")},
-     "joint_limits.j1.max_acceleration is nan: must be a finite number"),
-    ({"has_position_limits": True, "min_position": 1.0, "max_position": -1.0},
-     "joint_limits.j1.min_position = 1 is not below joint_limits.j1.max_position = -1"),
+    ({'has_acceleration_limits': True, 'max_acceleration': float('nan')},
+     'joint_limits.j1.max_acceleration is nan: must be a finite number'),
+    ({'has_position_limits': True, 'min_position': 1.0, 'max_position': -1.0},
+     'joint_limits.j1.min_position = 1 is not below joint_limits.j1.max_position = -1'),
 ])
 def test_bad_joint_limits_name_the_field(fields, message):
-    params = {f"joint_limits.j1.{field}": value for field, value in fields.items()}
+    params = {f'joint_limits.j1.{field}': value for field, value in fields.items()}
     with pytest.raises(InvalidInputError) as error:
         make(max_acceleration=[4.0], max_jerk=[40.0], max_velocity=[1.0], **params)
     assert message in str(error.value)
@@ -152,51 +152,51 @@ def test_bad_joint_limits_name_the_field(fields, message):
 def test_a_limit_on_some_joints_only_names_the_joint_without_it():
     with pytest.raises(InvalidInputError) as error:
         make(max_velocity=[1.0], max_jerk=[40.0], **{
-            "joint_limits.j1.has_acceleration_limits": True,
-            "joint_limits.j1.max_acceleration": 3.0})
+            'joint_limits.j1.has_acceleration_limits': True,
+            'joint_limits.j1.max_acceleration': 3.0})
     assert str(error.value).startswith(
         "max_acceleration of joint 'j2' is not set while joint 'j1' has one (from joint_limits "
-        "parameters)")
+        'parameters)')
 
 
 def test_no_source_for_a_limit_says_where_to_give_it():
     with pytest.raises(InvalidInputError) as error:
         make(max_velocity=[1.0], max_acceleration=[3.0])
     assert str(error.value) == (
-        "max_jerk is not set (the max_jerk parameter, joint_limits.<joint>.max_jerk, "
-        "joint_limits_file): the online generator needs it")
+        'max_jerk is not set (the max_jerk parameter, joint_limits.<joint>.max_jerk, '
+        'joint_limits_file): the online generator needs it')
 
 
 def test_bad_files_are_named(tmp_path):
     with pytest.raises(InvalidInputError, match="joint_limits_file '/nonexistent.yaml' does "
-                       "not exist"):
-        make(joint_limits_file="/nonexistent.yaml")
+                       'not exist'):
+        make(joint_limits_file='/nonexistent.yaml')
     with pytest.raises(InvalidInputError, match="has no 'joint_limits' mapping"):
-        make(joint_limits_file=write(tmp_path, "limits: {}\n"))
-    with pytest.raises(InvalidInputError, match="cannot be read"):
-        make(joint_limits_file=write(tmp_path, "joint_limits: [\n"))
+        make(joint_limits_file=write(tmp_path, 'limits: {}\n'))
+    with pytest.raises(InvalidInputError, match='cannot be read'):
+        make(joint_limits_file=write(tmp_path, 'joint_limits: [\n'))
     with pytest.raises(InvalidInputError) as error:
         make(joint_limits_file=write(
-            tmp_path, "joint_limits:\n  j1: {has_velocity_limits: true}\n"))
-    assert "joint_limits_file: joint_limits.j1.has_velocity_limits is true but " \
-        "joint_limits_file: joint_limits.j1.max_velocity is not set" in str(error.value)
+            tmp_path, 'joint_limits:\n  j1: {has_velocity_limits: true}\n'))
+    assert 'joint_limits_file: joint_limits.j1.has_velocity_limits is true but ' \
+        'joint_limits_file: joint_limits.j1.max_velocity is not set' in str(error.value)
     with pytest.raises(InvalidInputError) as error:
-        make(joint_limits_file=write(tmp_path, "joint_limits:\n  j2: {max_speed: 1.0}\n"))
+        make(joint_limits_file=write(tmp_path, 'joint_limits:\n  j2: {max_speed: 1.0}\n'))
     assert str(error.value).startswith(
-        "joint_limits_file: joint_limits.j2.max_speed is not a joint limit field (known: "
-        "has_position_limits, ")
+        'joint_limits_file: joint_limits.j2.max_speed is not a joint limit field (known: '
+        'has_position_limits, ')
 
 
 def test_the_shipped_ur_like_example_is_complete():
-    path = os.path.join(os.path.dirname(FIXTURES), "config", "ur_joint_limits.yaml")
-    names = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
-             "wrist_2_joint", "wrist_3_joint"]
+    path = os.path.join(os.path.dirname(FIXTURES), 'config', 'ur_joint_limits.yaml')
+    names = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+             'wrist_2_joint', 'wrist_3_joint']
     arrays, positions, sources = joint_limits.resolve(
         names, {}, {}, joint_limits.load_file(path), None)
-    assert all(source == "joint_limits_file" for key in arrays for source in sources[key])
-    assert_allclose(arrays["max_velocity"], [np.pi] * 6, rtol=1e-6)
-    assert_allclose(arrays["max_acceleration"], [5.0] * 6)
-    assert_allclose(arrays["max_jerk"], [50.0] * 6)
+    assert all(source == 'joint_limits_file' for key in arrays for source in sources[key])
+    assert_allclose(arrays['max_velocity'], [np.pi] * 6, rtol=1e-6)
+    assert_allclose(arrays['max_acceleration'], [5.0] * 6)
+    assert_allclose(arrays['max_jerk'], [50.0] * 6)
     assert_allclose(positions[:, 1], [2 * np.pi] * 2 + [np.pi] + [2 * np.pi] * 3, rtol=1e-6)
     assert_allclose(positions[:, 0], -positions[:, 1])
 
@@ -204,37 +204,37 @@ def test_the_shipped_ur_like_example_is_complete():
 # -- Cartesian limits under Pilz's names -----------------------------------------------------
 def test_pilz_names_map_onto_the_node_limits_and_the_old_names_stay_aliases():
     assert cartesian_limits.resolve({}) == {
-        "max_linear_velocity": 0.25, "max_linear_acceleration": 1.0,
-        "max_angular_velocity": 1.0, "max_angular_acceleration": 4.0}
+        'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
+        'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0}
     pilz = make(max_velocity=[1.0], max_acceleration=[3.0], max_jerk=[30.0], **{
-        "cartesian_limits.max_trans_vel": 0.4, "cartesian_limits.max_trans_acc": 2.0,
-        "cartesian_limits.max_rot_vel": 1.5})
+        'cartesian_limits.max_trans_vel': 0.4, 'cartesian_limits.max_trans_acc': 2.0,
+        'cartesian_limits.max_rot_vel': 1.5})
     assert pilz.cartesian_limits == {
-        "max_linear_velocity": 0.4, "max_linear_acceleration": 2.0,
-        "max_angular_velocity": 1.5, "max_angular_acceleration": 4.0}
+        'max_linear_velocity': 0.4, 'max_linear_acceleration': 2.0,
+        'max_angular_velocity': 1.5, 'max_angular_acceleration': 4.0}
     alias = make(max_velocity=[1.0], max_acceleration=[3.0], max_jerk=[30.0],
                  max_linear_velocity=0.4, max_linear_acceleration=2.0,
                  max_angular_velocity=1.5)
     assert alias.cartesian_limits == pilz.cartesian_limits
     # Pilz's deceleration (negative) caps the symmetric time laws' acceleration.
-    assert cartesian_limits.resolve({"cartesian_limits.max_trans_acc": 2.0,
-                                     "cartesian_limits.max_trans_dec": -1.5}) == {
-        "max_linear_velocity": 0.25, "max_linear_acceleration": 1.5,
-        "max_angular_velocity": 1.0, "max_angular_acceleration": 4.0}
-    assert cartesian_limits.resolve({"cartesian_limits.max_trans_acc": 2.0,
-                                     "cartesian_limits.max_trans_dec": -3.0})[
-        "max_linear_acceleration"] == 2.0
+    assert cartesian_limits.resolve({'cartesian_limits.max_trans_acc': 2.0,
+                                     'cartesian_limits.max_trans_dec': -1.5}) == {
+        'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.5,
+        'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0}
+    assert cartesian_limits.resolve({'cartesian_limits.max_trans_acc': 2.0,
+                                     'cartesian_limits.max_trans_dec': -3.0})[
+        'max_linear_acceleration'] == 2.0
     # The same value under both names is fine.
-    assert cartesian_limits.resolve({"cartesian_limits.max_trans_vel": 0.3,
-                                     "max_linear_velocity": 0.3})["max_linear_velocity"] == 0.3
+    assert cartesian_limits.resolve({'cartesian_limits.max_trans_vel': 0.3,
+                                     'max_linear_velocity': 0.3})['max_linear_velocity'] == 0.3
 
 
-@pytest.mark.parametrize("params, message", [
-    ({"cartesian_limits.max_trans_vel": 0.3, "max_linear_velocity": 0.2},
-     "cartesian_limits.max_trans_vel = 0.3 and its alias max_linear_velocity = 0.2 differ"),
-    ({"cartesian_limits.max_trans_dec": 1.0},
-     "cartesian_limits.max_trans_dec is 1: must be < 0"),
-    ({"cartesian_limits.max_rot_vel": 0.0}, "cartesian_limits.max_rot_vel is 0: must be > 0"),
+@pytest.mark.parametrize('params, message', [
+    ({'cartesian_limits.max_trans_vel': 0.3, 'max_linear_velocity': 0.2},
+     'cartesian_limits.max_trans_vel = 0.3 and its alias max_linear_velocity = 0.2 differ'),
+    ({'cartesian_limits.max_trans_dec': 1.0},
+     'cartesian_limits.max_trans_dec is 1: must be < 0'),
+    ({'cartesian_limits.max_rot_vel': 0.0}, 'cartesian_limits.max_rot_vel is 0: must be > 0'),
 ])
 def test_bad_cartesian_limits_name_the_parameter(params, message):
     with pytest.raises(InvalidInputError) as error:
@@ -244,48 +244,51 @@ def test_bad_cartesian_limits_name_the_parameter(params, message):
 
 # -- the node -------------------------------------------------------------------------------
 def test_the_node_plans_within_joint_limits_given_as_parameters_and_file(ros, tmp_path):
-    """Velocity from joint_limits parameters, acceleration and jerk from the file: the
-    streamed motion reaches each joint's velocity limit and never exceeds it."""
+    """
+    Velocity from joint_limits parameters, acceleration and jerk from the file: the
+    streamed motion reaches each joint's velocity limit and never exceeds it.
+    """
+    from conftest import joint_goal
     from rclpy.parameter import Parameter
 
-    from conftest import joint_goal
-
-    path = write(tmp_path, "joint_limits:\n" + "".join(
-        f"  {j}: {{has_acceleration_limits: true, max_acceleration: {a}, "
-        f"has_jerk_limits: true, max_jerk: {10 * a}}}\n"
-        for j, a in zip(("j1", "j2", "j3"), (4.0, 4.0, 6.0))))
-    velocity = {"j1": 0.5, "j2": 0.7, "j3": 0.9}
-    params = {"joint_limits_file": path}
+    path = write(tmp_path, 'joint_limits:\n' + ''.join(
+        f'  {j}: {{has_acceleration_limits: true, max_acceleration: {a}, '
+        f'has_jerk_limits: true, max_jerk: {10 * a}}}\n'
+        for j, a in zip(('j1', 'j2', 'j3'), (4.0, 4.0, 6.0))))
+    velocity = {'j1': 0.5, 'j2': 0.7, 'j3': 0.9}
+    params = {'joint_limits_file': path}
     for joint, v in velocity.items():
-        params[f"joint_limits.{joint}.has_velocity_limits"] = True
-        params[f"joint_limits.{joint}.max_velocity"] = v
-    node = ros.start_node(setpoint_type="joint_trajectory", max_velocity=None,
+        params[f'joint_limits.{joint}.has_velocity_limits'] = True
+        params[f'joint_limits.{joint}.max_velocity'] = v
+    node = ros.start_node(setpoint_type='joint_trajectory', max_velocity=None,
                           max_acceleration=None, max_jerk=None, **params)
     start = len(ros.setpoints)
-    accepted = ros.next_status(ros.send(joint_goal(["j1", "j2", "j3"], [[1.5, -1.5, 2.0]])),
+    accepted = ros.next_status(ros.send(joint_goal(['j1', 'j2', 'j3'], [[1.5, -1.5, 2.0]])),
                                timeout=15)
-    assert accepted["state"] == "accepted", accepted
-    ros.wait_state(accepted["goal_id"], "succeeded", timeout=float(accepted["duration"]) + 3)
+    assert accepted['state'] == 'accepted', accepted
+    ros.wait_state(accepted['goal_id'], 'succeeded', timeout=float(accepted['duration']) + 3)
     peak = np.abs([m.points[0].velocities for m in ros.setpoints[start:]]).max(axis=0)
     assert (peak <= np.array(list(velocity.values())) * (1 + 1e-6)).all(), peak
     assert peak[0] == pytest.approx(0.5, rel=0.02)  # time-synchronised: the slowest reaches it
     # A changed joint_limits parameter applies to the next goal; a bad one is refused by name.
-    result = node.set_parameters([Parameter("joint_limits.j1.max_velocity", value=-1.0)])[0]
+    result = node.set_parameters([Parameter('joint_limits.j1.max_velocity', value=-1.0)])[0]
     assert not result.successful
-    assert "joint_limits.j1.max_velocity is -1: must be > 0" in result.reason
+    assert 'joint_limits.j1.max_velocity is -1: must be > 0' in result.reason
 
 
 def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):
-    """traj-teach play reads the node's configuration through its parameter service: limits
-    given as joint_limits.<joint>.* parameters come with it."""
+    """
+    traj-teach play reads the node's configuration through its parameter service: limits
+    given as joint_limits.<joint>.* parameters come with it.
+    """
     from traj_node.ros.teach_node import node_configuration
 
     params = {}
     limits = ((0.5, 2.0, 20.0), (0.6, 3.0, 30.0), (0.7, 4.0, 40.0))
-    for joint, (v, a, j) in zip(("j1", "j2", "j3"), limits):
-        for quantity, value in (("velocity", v), ("acceleration", a), ("jerk", j)):
-            params[f"joint_limits.{joint}.has_{quantity}_limits"] = True
-            params[f"joint_limits.{joint}.max_{quantity}"] = value
+    for joint, (v, a, j) in zip(('j1', 'j2', 'j3'), limits):
+        for quantity, value in (('velocity', v), ('acceleration', a), ('jerk', j)):
+            params[f'joint_limits.{joint}.has_{quantity}_limits'] = True
+            params[f'joint_limits.{joint}.max_{quantity}'] = value
     ros.start_node(max_velocity=None, max_acceleration=None, max_jerk=None, **params)
 
     class Spinner:
@@ -302,7 +305,7 @@ def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):
                 ros.executor.spin_once(timeout_sec=0.01)
             return True
 
-    config = node_configuration(Spinner, ros.namespace + "/traj_node", 5.0)
+    config = node_configuration(Spinner, ros.namespace + '/traj_node', 5.0)
     assert_allclose(config.limits.max_velocity, [0.5, 0.6, 0.7])
     assert_allclose(config.limits.max_acceleration, [2.0, 3.0, 4.0])
     assert_allclose(config.limits.max_jerk, [20.0, 30.0, 40.0])

@@ -3,30 +3,29 @@
 import os
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
+import pytest
 from scipy.spatial.transform import Rotation
-
-from traj_node.core.errors import InvalidInputError, KinematicsError
 from traj_node.cartesian.chain import KinematicChain
-from traj_node.cartesian.ik import POSITION_ROWS, planar_2r_ik, solve_dls
+from traj_node.cartesian.ik import planar_2r_ik, POSITION_ROWS, solve_dls
+from traj_node.core.errors import InvalidInputError, KinematicsError
 
-FIXTURES = os.path.join(os.path.dirname(__file__), os.pardir, "urdf")
-ARM6 = os.path.join(FIXTURES, "arm6.urdf")
+FIXTURES = os.path.join(os.path.dirname(__file__), os.pardir, 'urdf')
+ARM6 = os.path.join(FIXTURES, 'arm6.urdf')
 # UR5e standard DH (Universal Robots' published table): (a, alpha, d, theta offset).
 UR5E_DH = [(0, np.pi / 2, 0.1625, 0), (-0.425, 0, 0, 0), (-0.3922, 0, 0, 0),
            (0, np.pi / 2, 0.1333, 0), (0, -np.pi / 2, 0.0997, 0), (0, 0, 0.0996, 0)]
 
 
 def test_urdf_chain_attributes(arm6, rrp):
-    assert arm6.joint_names == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                                "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+    assert arm6.joint_names == ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint',
+                                'wrist_1_joint', 'wrist_2_joint', 'wrist_3_joint']
     assert_allclose(arm6.position_limits, np.tile([-2 * np.pi, 2 * np.pi], (6, 1)))
     assert_allclose(arm6.velocity_limits, 3.1416)
-    assert rrp.joint_names == ["theta1", "theta2", "d3"]
+    assert rrp.joint_names == ['theta1', 'theta2', 'd3']
     assert_allclose(rrp.position_limits[0], [-np.inf, np.inf])   # continuous
     assert_allclose(rrp.position_limits[2], [0.05, 0.5])
-    assert rrp.joint_types == ["revolute", "revolute", "prismatic"]
+    assert rrp.joint_types == ['revolute', 'revolute', 'prismatic']
 
 
 def test_urdf_arm_equals_the_published_dh_table(arm6):
@@ -56,13 +55,13 @@ def numerical_jacobian(chain, q, h=1e-6):
     return J
 
 
-@pytest.mark.parametrize("name", ["arm6", "rrp", "planar"])
+@pytest.mark.parametrize('name', ['arm6', 'rrp', 'planar'])
 def test_jacobian_matches_finite_differences(name, request):
     chain = request.getfixturevalue(name)
     rng = np.random.default_rng(7)
     for _ in range(25):
         q = rng.uniform(-2, 2, chain.n_joints)
-        if name == "rrp":
+        if name == 'rrp':
             q[2] = rng.uniform(0.1, 0.4)
         assert_allclose(chain.jacobian(q), numerical_jacobian(chain, q), atol=1e-8)
     batch = rng.uniform(-2, 2, (5, chain.n_joints))
@@ -70,12 +69,12 @@ def test_jacobian_matches_finite_differences(name, request):
 
 
 def test_dh_prismatic_and_offsets():
-    chain = KinematicChain.from_dh([{"a": 0.2, "alpha": 0.0, "d": 0.0, "theta": np.pi / 2},
-                                    {"type": "prismatic", "theta": 0.0, "d": 0.1}])
+    chain = KinematicChain.from_dh([{'a': 0.2, 'alpha': 0.0, 'd': 0.0, 'theta': np.pi / 2},
+                                    {'type': 'prismatic', 'theta': 0.0, 'd': 0.1}])
     T = chain.forward([0.0, 0.05])
     assert_allclose(T[:3, 3], [0.0, 0.2, 0.15], atol=1e-15)
     with pytest.raises(InvalidInputError, match=r"dh\[0\].type is 'screw'"):
-        KinematicChain.from_dh([{"type": "screw"}])
+        KinematicChain.from_dh([{'type': 'screw'}])
 
 
 def test_ik_round_trips_from_perturbed_seeds(arm6):
@@ -103,10 +102,10 @@ def test_analytic_2r_ik_round_trip(planar):
     tips = planar.forward(q)[:, :3, 3]
     solved = planar_2r_ik(tips[:, 0], tips[:, 1], 0.5, 0.5)
     assert_allclose(np.angle(np.exp(1j * (solved - q))), 0.0, atol=1e-9)   # modulo 2 pi
-    negative = planar_2r_ik(tips[:, 0], tips[:, 1], 0.5, 0.5, elbow="negative")
+    negative = planar_2r_ik(tips[:, 0], tips[:, 1], 0.5, 0.5, elbow='negative')
     assert_allclose(planar.forward(negative)[:, :3, 3], tips, atol=1e-12)
-    with pytest.raises(KinematicsError, match=r"point 0 \(1.2, 0\) is unreachable .* "
-                                              r"outside \[0, 1\]"):
+    with pytest.raises(KinematicsError, match=r'point 0 \(1.2, 0\) is unreachable .* '
+                                              r'outside \[0, 1\]'):
         planar_2r_ik([1.2], [0.0], 0.5, 0.5)
 
 
@@ -142,21 +141,21 @@ def test_niku_two_link_straight_line_joint_values():
 
 def test_urdf_errors_name_the_field():
     with pytest.raises(InvalidInputError, match="robot.tip_link is 'flange': not a link"):
-        KinematicChain.from_urdf(ARM6, "base_link", "flange")
-    with pytest.raises(InvalidInputError, match="is not below base_link"):
-        KinematicChain.from_urdf(ARM6, "tool0", "base_link")
-    with pytest.raises(InvalidInputError, match="neither URDF XML text nor an existing file"):
-        KinematicChain.from_urdf("/nonexistent/arm.urdf", "a", "b")
-    with pytest.raises(InvalidInputError, match="cannot be parsed"):
-        KinematicChain.from_urdf("<robot name='x'><link", "a", "b")
+        KinematicChain.from_urdf(ARM6, 'base_link', 'flange')
+    with pytest.raises(InvalidInputError, match='is not below base_link'):
+        KinematicChain.from_urdf(ARM6, 'tool0', 'base_link')
+    with pytest.raises(InvalidInputError, match='neither URDF XML text nor an existing file'):
+        KinematicChain.from_urdf('/nonexistent/arm.urdf', 'a', 'b')
+    with pytest.raises(InvalidInputError, match='cannot be parsed'):
+        KinematicChain.from_urdf("<robot name='x'><link", 'a', 'b')
 
 
 def test_urdf_text_parses_quietly(capfd):
-    with open(ARM6, encoding="utf-8") as stream:
+    with open(ARM6, encoding='utf-8') as stream:
         text = stream.read()   # holds a <gazebo> tag urdf_parser_py warns about
-    chain = KinematicChain.from_urdf(text, "base_link", "tool0")
+    chain = KinematicChain.from_urdf(text, 'base_link', 'tool0')
     assert chain.n_joints == 6
-    assert capfd.readouterr().err == ""
+    assert capfd.readouterr().err == ''
 
 
 # -- the scalar kernel (plain floats, one configuration) -------------------------------------
@@ -167,10 +166,10 @@ def _kernel_forward_jacobian(chain, q):
     return matrix(tip), np.array(columns).T
 
 
-@pytest.mark.parametrize("name", ["arm6", "rrp", "planar", "dh"])
+@pytest.mark.parametrize('name', ['arm6', 'rrp', 'planar', 'dh'])
 def test_kernel_equals_the_batched_chain(name, arm6, rrp, planar):
-    chain = {"arm6": arm6, "rrp": rrp, "planar": planar,
-             "dh": KinematicChain.from_dh(UR5E_DH[:3] + [(0.1, 0.3, 0.2, 0.5, "prismatic")])}[name]
+    chain = {'arm6': arm6, 'rrp': rrp, 'planar': planar,
+             'dh': KinematicChain.from_dh(UR5E_DH[:3] + [(0.1, 0.3, 0.2, 0.5, 'prismatic')])}[name]
     rng = np.random.default_rng(21)
     for q in rng.uniform(-3, 3, (40, chain.n_joints)):
         tip, J = _kernel_forward_jacobian(chain, q)
@@ -182,7 +181,7 @@ def test_kernel_normalises_a_revolute_axis_like_the_batched_chain():
     # A URDF may give a non-unit axis; the rotation is about its direction either way.
     fixed = np.tile(np.eye(4), (3, 1, 1))
     fixed[1, :3, 3] = [0.3, 0.0, 0.0]
-    chain = KinematicChain(fixed, [[0, 0, 2.0], [0, 1.0, 1.0]], ["revolute"] * 2, ["a", "b"])
+    chain = KinematicChain(fixed, [[0, 0, 2.0], [0, 1.0, 1.0]], ['revolute'] * 2, ['a', 'b'])
     tip, _ = _kernel_forward_jacobian(chain, [0.4, -0.7])
     assert_allclose(tip, chain.forward([0.4, -0.7]), atol=1e-14)
 

@@ -1,22 +1,22 @@
-"""The lifecycle node driven by a lifecycle client (lifecycle_msgs services): configure reads
+"""
+The lifecycle node driven by a lifecycle client (lifecycle_msgs services): configure reads
 the limits, activate streams, deactivate stops jerk-limited and ends every goal, cleanup
-releases everything, and a bad parameter fails configure with the node left unconfigured."""
+releases everything, and a bad parameter fails configure with the node left unconfigured.
+"""
 
+from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
 from numpy.testing import assert_allclose
-
-from conftest import JOINTS, LIMITS, joint_goal
 
 PERIOD = 1.0 / 200.0
 
 
 def start_lifecycle(ros, **parameters):
     from rclpy.parameter import Parameter
-
     from traj_node.ros.lifecycle_node import LifecycleTrajNode
 
-    values = {"joint_names": JOINTS, "initial_positions": [0.0, 0.0, 0.0],
-              "control_rate": 200.0, "setpoint_type": "joint_trajectory", **LIMITS}
+    values = {'joint_names': JOINTS, 'initial_positions': [0.0, 0.0, 0.0],
+              'control_rate': 200.0, 'setpoint_type': 'joint_trajectory', **LIMITS}
     values.update(parameters)
     node = LifecycleTrajNode(context=ros.context, namespace=ros.namespace, parameter_overrides=[
         Parameter(name, value=value) for name, value in values.items() if value is not None])
@@ -26,14 +26,15 @@ def start_lifecycle(ros, **parameters):
 
 
 def record(ros):
-    """The harness's recorders of setpoints and statuses, without waiting for the node's
-    subscriptions (an unconfigured node has none)."""
+    """
+    The harness's recorders of setpoints and statuses, without waiting for the node's
+    subscriptions (an unconfigured node has none).
+    """
     import time
 
     from diagnostic_msgs.msg import DiagnosticStatus
-    from trajectory_msgs.msg import JointTrajectory
-
     from traj_node.ros.conversions import status_values
+    from trajectory_msgs.msg import JointTrajectory
 
     ros.setpoints, ros.arrivals, ros.statuses, ros.trajectories = [], [], [], []
 
@@ -41,10 +42,10 @@ def record(ros):
         ros.setpoints.append(msg)
         ros.arrivals.append(time.monotonic())
 
-    ros.client.create_subscription(JointTrajectory, "traj_node/setpoint", on_setpoint, 1000)
-    ros.client.create_subscription(DiagnosticStatus, "traj_node/status",
+    ros.client.create_subscription(JointTrajectory, 'traj_node/setpoint', on_setpoint, 1000)
+    ros.client.create_subscription(DiagnosticStatus, 'traj_node/status',
                                    lambda msg: ros.statuses.append(status_values(msg)), 1000)
-    ros.goal_pub = ros.client.create_publisher(JointTrajectory, "traj_node/joint_goal", 10)
+    ros.goal_pub = ros.client.create_publisher(JointTrajectory, 'traj_node/joint_goal', 10)
 
 
 def change(ros, transition):
@@ -52,13 +53,13 @@ def change(ros, transition):
     from lifecycle_msgs.srv import ChangeState
 
     request = ChangeState.Request(transition=Transition(id=transition))
-    return ros.call(ChangeState, "traj_node/change_state", request, timeout=10).success
+    return ros.call(ChangeState, 'traj_node/change_state', request, timeout=10).success
 
 
 def state(ros):
     from lifecycle_msgs.srv import GetState
 
-    return ros.call(GetState, "traj_node/get_state", GetState.Request()).current_state.label
+    return ros.call(GetState, 'traj_node/get_state', GetState.Request()).current_state.label
 
 
 def count_for(ros, seconds):
@@ -71,32 +72,32 @@ def test_configure_activate_deactivate_cleanup_shutdown(ros):
     from lifecycle_msgs.msg import Transition
 
     start_lifecycle(ros)
-    assert state(ros) == "unconfigured"
+    assert state(ros) == 'unconfigured'
     assert count_for(ros, 0.3) == 0
 
     assert change(ros, Transition.TRANSITION_CONFIGURE)
-    assert state(ros) == "inactive"
-    ros.spin_until(lambda: ros.goal_pub.get_subscription_count() > 0, what="goal subscriber")
+    assert state(ros) == 'inactive'
+    ros.spin_until(lambda: ros.goal_pub.get_subscription_count() > 0, what='goal subscriber')
     assert count_for(ros, 0.3) == 0  # configured, not streaming
     refused = ros.next_status(ros.send(joint_goal(JOINTS, [[0.5, 0.5, 0.5]])))
-    assert refused["state"] == "rejected"
-    assert refused["reason"] == "the node is not active: goals are taken in the active state only"
+    assert refused['state'] == 'rejected'
+    assert refused['reason'] == 'the node is not active: goals are taken in the active state only'
 
     assert change(ros, Transition.TRANSITION_ACTIVATE)
-    assert state(ros) == "active"
-    ros.spin_until(lambda: len(ros.setpoints) > 20, what="the stream")
+    assert state(ros) == 'active'
+    ros.spin_until(lambda: len(ros.setpoints) > 20, what='the stream')
     start = len(ros.setpoints)
     goal = ros.next_status(ros.send(joint_goal(JOINTS, [[3.0, -3.0, 4.0]])), timeout=15)
-    assert goal["state"] == "accepted", goal
-    ros.wait_state(goal["goal_id"], "executing")
+    assert goal['state'] == 'accepted', goal
+    ros.wait_state(goal['goal_id'], 'executing')
     ros.spin_for(0.3)
     moving = np.abs(ros.setpoints[-1].points[0].velocities).max()
     assert moving > 0.3
 
     assert change(ros, Transition.TRANSITION_DEACTIVATE)
     ended = ros.node.get_clock().now().nanoseconds * 1e-9
-    assert state(ros) == "inactive"
-    ros.wait_state(goal["goal_id"], "stopped")
+    assert state(ros) == 'inactive'
+    ros.wait_state(goal['goal_id'], 'stopped')
     ros.spin_for(0.5)
     # The stream ended before deactivate answered: nothing is stamped after it.
     last = ros.setpoints[-1].header.stamp
@@ -109,27 +110,27 @@ def test_configure_activate_deactivate_cleanup_shutdown(ros):
     assert_allclose(velocities[-1], 0.0, atol=1e-9)      # at rest when the stream ended
     assert (np.abs(positions[-1]) < [3.0, 3.0, 4.0]).all()  # short of the goal
     periods = np.maximum(np.round(np.diff(stamps) / PERIOD), 1.0)[:, None]
-    for values, limit in ((positions, LIMITS["max_velocity"]),
-                          (velocities, LIMITS["max_acceleration"])):
+    for values, limit in ((positions, LIMITS['max_velocity']),
+                          (velocities, LIMITS['max_acceleration'])):
         assert (np.abs(np.diff(values, axis=0)) <= np.array(limit) * PERIOD * periods * 1.02
                 + 1e-9).all()
     held = positions[-1]
 
     # Active again: the stream resumes where it stopped.
     assert change(ros, Transition.TRANSITION_ACTIVATE)
-    ros.spin_until(lambda: len(ros.setpoints) > len(points) + start + 5, what="the stream")
+    ros.spin_until(lambda: len(ros.setpoints) > len(points) + start + 5, what='the stream')
     assert_allclose(ros.setpoints[-1].points[0].positions, held, atol=1e-9)
 
     assert change(ros, Transition.TRANSITION_DEACTIVATE)
     assert change(ros, Transition.TRANSITION_CLEANUP)
-    assert state(ros) == "unconfigured"
-    name = ros.namespace + "/traj_node/setpoint"
-    ros.spin_until(lambda: ros.client.count_publishers(name) == 0, what="the publisher gone")
-    assert ros.client.count_subscribers(ros.namespace + "/traj_node/joint_goal") == 0
+    assert state(ros) == 'unconfigured'
+    name = ros.namespace + '/traj_node/setpoint'
+    ros.spin_until(lambda: ros.client.count_publishers(name) == 0, what='the publisher gone')
+    assert ros.client.count_subscribers(ros.namespace + '/traj_node/joint_goal') == 0
 
     assert change(ros, Transition.TRANSITION_CONFIGURE)  # configurable again
     assert change(ros, Transition.TRANSITION_INACTIVE_SHUTDOWN)
-    assert state(ros) == "finalized"
+    assert state(ros) == 'finalized'
 
 
 def test_bad_parameters_fail_configure_and_leave_it_unconfigured(ros):
@@ -138,79 +139,79 @@ def test_bad_parameters_fail_configure_and_leave_it_unconfigured(ros):
 
     node = start_lifecycle(ros, max_jerk=None)
     assert not change(ros, Transition.TRANSITION_CONFIGURE)
-    assert state(ros) == "unconfigured"
-    assert ros.client.count_publishers(ros.namespace + "/traj_node/setpoint") == 0
+    assert state(ros) == 'unconfigured'
+    assert ros.client.count_publishers(ros.namespace + '/traj_node/setpoint') == 0
     # Parameters are free to set while unconfigured; configure checks them.
-    assert node.set_parameters([Parameter("max_jerk", value=[30.0])])[0].successful
+    assert node.set_parameters([Parameter('max_jerk', value=[30.0])])[0].successful
     assert change(ros, Transition.TRANSITION_CONFIGURE)
     assert change(ros, Transition.TRANSITION_ACTIVATE)
     ros.spin_until(lambda: ros.goal_pub.get_subscription_count() > 0 and ros.setpoints,
-                   what="goal subscriber and stream")
+                   what='goal subscriber and stream')
     goal = ros.next_status(ros.send(joint_goal(JOINTS, [[0.2, 0.2, 0.2]])))
-    assert goal["state"] == "accepted", goal
-    ros.wait_state(goal["goal_id"], "succeeded", timeout=5)
+    assert goal['state'] == 'accepted', goal
+    ros.wait_state(goal['goal_id'], 'succeeded', timeout=5)
     ros.wait_final([0.2, 0.2, 0.2])
 
 
 def test_configure_reads_a_description_latched_before_it(ros):
     from lifecycle_msgs.msg import Transition
     from std_msgs.msg import String
-
     from traj_node.ros.qos import ROBOT_DESCRIPTION_QOS
 
-    urdf = "".join(
+    urdf = ''.join(
         f'<joint name="{j}" type="revolute"><parent link="l{k}"/><child link="l{k + 1}"/>'
         f'<axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" velocity="0.8" effort="1"/>'
-        "</joint>" for k, j in enumerate(JOINTS))
-    urdf = '<robot name="r">' + "".join(f'<link name="l{k}"/>' for k in range(4)) + urdf + \
-        "</robot>"
-    publisher = ros.client.create_publisher(String, "robot_description", ROBOT_DESCRIPTION_QOS)
+        '</joint>' for k, j in enumerate(JOINTS))
+    urdf = '<robot name="r">' + ''.join(f'<link name="l{k}"/>' for k in range(4)) + urdf + \
+        '</robot>'
+    publisher = ros.client.create_publisher(String, 'robot_description', ROBOT_DESCRIPTION_QOS)
     publisher.publish(String(data=urdf))
     start_lifecycle(ros, max_velocity=None)  # velocity from the URDF
     ros.spin_for(0.5)  # the latched description arrives
     assert change(ros, Transition.TRANSITION_CONFIGURE)
     assert change(ros, Transition.TRANSITION_ACTIVATE)
     ros.spin_until(lambda: ros.goal_pub.get_subscription_count() > 0 and ros.setpoints,
-                   what="goal subscriber and stream")
+                   what='goal subscriber and stream')
     beyond = ros.next_status(ros.send(joint_goal(JOINTS, [[0.6, 0.0, 0.0]])))
-    assert beyond["state"] == "rejected" and "j1" in beyond["reason"], beyond
+    assert beyond['state'] == 'rejected' and 'j1' in beyond['reason'], beyond
     start = len(ros.setpoints)
     within = ros.next_status(ros.send(joint_goal(JOINTS, [[0.45, -0.45, 0.45]])))
-    assert within["state"] == "accepted", within
-    ros.wait_state(within["goal_id"], "succeeded", timeout=5)
+    assert within['state'] == 'accepted', within
+    ros.wait_state(within['goal_id'], 'succeeded', timeout=5)
     peak = np.abs([m.points[0].velocities for m in ros.setpoints[start:]]).max()
     assert 0.5 < peak <= 0.8 * (1 + 1e-6)
 
 
 def test_traj_node_with_lifecycle_true_is_the_managed_node(ros):
-    """``traj_node --ros-args -p lifecycle:=true`` starts unconfigured (its lifecycle
+    """
+    ``traj_node --ros-args -p lifecycle:=true`` starts unconfigured (its lifecycle
     services answer, nothing streams), then configures and activates like
-    traj_node_lifecycle."""
+    traj_node_lifecycle.
+    """
     import subprocess
 
     from lifecycle_msgs.msg import Transition
-
     from test_node_exit import console_script
 
     script = console_script()
     if script is None:
         import pytest
 
-        pytest.skip("the traj_node console script is not installed")
-    command = [script, "--ros-args", "-r", f"__ns:={ros.namespace}",
-               "-p", "joint_names:=[j1, j2, j3]", "-p", "initial_positions:=[0.0, 0.0, 0.0]",
-               "-p", "max_velocity:=[1.0]", "-p", "max_acceleration:=[4.0]",
-               "-p", "max_jerk:=[40.0]", "-p", "setpoint_type:=joint_trajectory",
-               "-p", "lifecycle:=true"]
+        pytest.skip('the traj_node console script is not installed')
+    command = [script, '--ros-args', '-r', f'__ns:={ros.namespace}',
+               '-p', 'joint_names:=[j1, j2, j3]', '-p', 'initial_positions:=[0.0, 0.0, 0.0]',
+               '-p', 'max_velocity:=[1.0]', '-p', 'max_acceleration:=[4.0]',
+               '-p', 'max_jerk:=[40.0]', '-p', 'setpoint_type:=joint_trajectory',
+               '-p', 'lifecycle:=true']
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         record(ros)
-        assert state(ros) == "unconfigured"
+        assert state(ros) == 'unconfigured'
         assert count_for(ros, 0.3) == 0
         assert change(ros, Transition.TRANSITION_CONFIGURE)
         assert change(ros, Transition.TRANSITION_ACTIVATE)
-        assert state(ros) == "active"
-        ros.spin_until(lambda: len(ros.setpoints) > 10, what="the stream once active")
+        assert state(ros) == 'active'
+        ros.spin_until(lambda: len(ros.setpoints) > 10, what='the stream once active')
     finally:
         process.terminate()
         process.wait(10)

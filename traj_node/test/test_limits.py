@@ -3,9 +3,8 @@
 import re
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
+import pytest
 from traj_node.core.errors import InvalidInputError, LimitViolationError
 from traj_node.core.limits import (
     check_limits,
@@ -19,7 +18,7 @@ from traj_node.core.limits import (
 from traj_node.core.request import Limits
 from traj_node.core.trajectory import Trajectory
 
-QUANTITIES = ("position", "velocity", "acceleration", "jerk")
+QUANTITIES = ('position', 'velocity', 'acceleration', 'jerk')
 
 
 def random_trajectory(rng, n=None, degree=None):
@@ -28,7 +27,7 @@ def random_trajectory(rng, n=None, degree=None):
     segments = int(rng.integers(1, 5))
     breaks = np.concatenate([[rng.uniform(-1, 1)], rng.uniform(0.3, 2.0, segments)]).cumsum()
     coefficients = rng.normal(0, 1, (segments, n, degree + 1))
-    return Trajectory(breaks, coefficients, [f"j{k + 1}" for k in range(n)])
+    return Trajectory(breaks, coefficients, [f'j{k + 1}' for k in range(n)])
 
 
 def dense(trajectory, quantity, points=4001):
@@ -43,7 +42,7 @@ def dense(trajectory, quantity, points=4001):
     return np.concatenate(values)
 
 
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize('seed', range(12))
 def test_extrema_equal_dense_sampled_extrema_on_random_polynomials(seed):
     rng = np.random.default_rng(seed)
     traj = random_trajectory(rng)
@@ -72,24 +71,24 @@ def test_extrema_equal_dense_sampled_extrema_on_random_polynomials(seed):
 
 def test_extrema_of_a_known_cubic():
     # q = t³ - 3t on [0, 2]: q min -2 at t = 1, max 2 at t = 2; v = 3t² - 3 in [-3, 9].
-    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ["j1"])
-    assert_allclose(np.concatenate(extrema(traj, "position")), [-2, 1, 2, 2], atol=1e-14)
-    assert_allclose(np.concatenate(extrema(traj, "velocity")), [-3, 0, 9, 2], atol=1e-14)
-    assert_allclose(np.concatenate(extrema(traj, "acceleration")), [0, 0, 12, 2], atol=1e-14)
-    assert_allclose(np.concatenate(extrema(traj, "jerk")), [6, 0, 6, 0], atol=1e-14)
+    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ['j1'])
+    assert_allclose(np.concatenate(extrema(traj, 'position')), [-2, 1, 2, 2], atol=1e-14)
+    assert_allclose(np.concatenate(extrema(traj, 'velocity')), [-3, 0, 9, 2], atol=1e-14)
+    assert_allclose(np.concatenate(extrema(traj, 'acceleration')), [0, 0, 12, 2], atol=1e-14)
+    assert_allclose(np.concatenate(extrema(traj, 'jerk')), [6, 0, 6, 0], atol=1e-14)
 
 
 def test_check_limits_message_names_quantity_joint_time_value_and_limit():
-    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0], [0.0, 0.5, 0.0, 0.0]]], ["a", "b"])
-    limits = Limits.create(["a", "b"], max_velocity=[10.0, 0.25])
+    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0], [0.0, 0.5, 0.0, 0.0]]], ['a', 'b'])
+    limits = Limits.create(['a', 'b'], max_velocity=[10.0, 0.25])
     with pytest.raises(LimitViolationError, match=re.escape(
             "velocity of joint 'b' reaches 0.5 at t = 0 s: limit is 0.25")) as info:
         check_limits(traj, limits)
     error = info.value
     assert (error.quantity, error.joint, error.time, error.value, error.limit) == (
-        "velocity", "b", 0.0, 0.5, 0.25)
+        'velocity', 'b', 0.0, 0.5, 0.25)
     # Worst ratio first: a's 9 against 4 (2.25×) beats b's 0.5 against 0.25 (2×).
-    limits = Limits.create(["a", "b"], max_velocity=[4.0, 0.25])
+    limits = Limits.create(['a', 'b'], max_velocity=[4.0, 0.25])
     with pytest.raises(LimitViolationError, match=re.escape(
             "velocity of joint 'a' reaches 9 at t = 2 s: limit is 4")):
         check_limits(traj, limits)
@@ -98,19 +97,19 @@ def test_check_limits_message_names_quantity_joint_time_value_and_limit():
 
 
 def test_lower_bounds_use_min_velocity_and_tolerate_exact_limit():
-    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ["j1"])
-    check_limits(traj, Limits.create(["j1"], max_velocity=9.0, max_acceleration=12.0,
+    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ['j1'])
+    check_limits(traj, Limits.create(['j1'], max_velocity=9.0, max_acceleration=12.0,
                                      max_jerk=6.0))
     with pytest.raises(LimitViolationError, match=re.escape(
             "velocity of joint 'j1' reaches -3 at t = 0 s: limit is -2")):
-        check_limits(traj, Limits.create(["j1"], max_velocity=9.0, min_velocity=-2.0))
+        check_limits(traj, Limits.create(['j1'], max_velocity=9.0, min_velocity=-2.0))
     with pytest.raises(LimitViolationError, match="jerk of joint 'j1' reaches 6"):
-        check_limits(traj, Limits.create(["j1"], max_jerk=5.99))
+        check_limits(traj, Limits.create(['j1'], max_jerk=5.99))
 
 
 def test_required_time_scale_is_ratio_sqrt_and_cbrt():
-    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ["j1"])
-    names = ["j1"]
+    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ['j1'])
+    names = ['j1']
     assert required_time_scale(traj, Limits.create(names, max_velocity=100)) == 1.0
     assert_allclose(required_time_scale(traj, Limits.create(names, max_velocity=4.5)), 2.0)
     assert_allclose(required_time_scale(traj, Limits.create(names, max_acceleration=3)), 2.0)
@@ -119,17 +118,17 @@ def test_required_time_scale_is_ratio_sqrt_and_cbrt():
     assert_allclose(required_time_scale(traj, both), 3.0)
 
 
-@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize('seed', range(10))
 def test_stretch_to_limits_is_the_shortest_feasible_uniform_scale(seed):
     rng = np.random.default_rng(1000 + seed)
     traj = random_trajectory(rng, degree=int(rng.integers(2, 6)))
     n = traj.n_joints
     scale = {q: np.abs(np.concatenate(extrema(traj, q)[::2])).max() for q in
-             ("velocity", "acceleration", "jerk")}
+             ('velocity', 'acceleration', 'jerk')}
     limits = Limits.create(traj.joint_names,
-                           max_velocity=rng.uniform(0.1, 1.0, n) * scale["velocity"],
-                           max_acceleration=rng.uniform(0.1, 1.0, n) * scale["acceleration"],
-                           max_jerk=rng.uniform(0.1, 1.0, n) * (scale["jerk"] + 1e-9))
+                           max_velocity=rng.uniform(0.1, 1.0, n) * scale['velocity'],
+                           max_acceleration=rng.uniform(0.1, 1.0, n) * scale['acceleration'],
+                           max_jerk=rng.uniform(0.1, 1.0, n) * (scale['jerk'] + 1e-9))
     stretched = stretch_to_limits(traj, limits)
     check_limits(stretched, limits)
     factor = stretched.duration / traj.duration
@@ -144,28 +143,28 @@ def test_stretch_to_limits_is_the_shortest_feasible_uniform_scale(seed):
 
 
 def test_stretch_leaves_a_feasible_trajectory_alone():
-    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ["j1"])
-    assert stretch_to_limits(traj, Limits.create(["j1"], max_velocity=9.0)) is traj
+    traj = Trajectory([0.0, 2.0], [[[0.0, -3.0, 0.0, 1.0]]], ['j1'])
+    assert stretch_to_limits(traj, Limits.create(['j1'], max_velocity=9.0)) is traj
     assert stretch_to_limits(traj, Limits()) is traj
 
 
 def test_quadratic_velocity_extrema_in_closed_form_including_a_tiny_leading_coefficient():
     # v = 0.5 - t + 1e-9 t^2 on [0, 1]: the root of v' = -1 + 2e-9 t (the linear branch) lies
     # far outside (t = 5e8), so the extrema are the ends.
-    tiny = Trajectory([0.0, 1.0], [[[0.0, 0.5, -0.5, 1e-9 / 3]]], ["j"])
-    lows, low_times, highs, high_times = extrema(tiny, "velocity")
+    tiny = Trajectory([0.0, 1.0], [[[0.0, 0.5, -0.5, 1e-9 / 3]]], ['j'])
+    lows, low_times, highs, high_times = extrema(tiny, 'velocity')
     assert lows[0] == pytest.approx(-0.5 + 1e-9, abs=1e-15) and low_times[0] == 1.0
     assert highs[0] == pytest.approx(0.5, abs=1e-15) and high_times[0] == 0.0
     # v = (t - 0.3)^2 on [0, 1]: an interior minimum of exactly 0 at t = 0.3.
-    bowl = Trajectory([0.0, 1.0], [[[0.0, 0.09, -0.3, 1.0 / 3]]], ["j"])
-    lows, low_times, highs, high_times = extrema(bowl, "velocity")
+    bowl = Trajectory([0.0, 1.0], [[[0.0, 0.09, -0.3, 1.0 / 3]]], ['j'])
+    lows, low_times, highs, high_times = extrema(bowl, 'velocity')
     assert lows[0] == pytest.approx(0.0, abs=1e-15)
     assert low_times[0] == pytest.approx(0.3, abs=1e-12)
     assert highs[0] == pytest.approx(0.49, abs=1e-15) and high_times[0] == 1.0
     # v = t (t - 1/2)(t - 1) (quartic position): v' = 3t^2 - 3t + 1/2 (the quadratic branch)
     # has roots 1/2 -+ 1/(2 sqrt 3), where v = +-1 / (12 sqrt 3).
-    wave = Trajectory([0.0, 1.0], [[[0.0, 0.0, 0.25, -0.5, 0.25]]], ["j"])   # q = t^2 (t-1)^2 / 4
-    lows, low_times, highs, high_times = extrema(wave, "velocity")
+    wave = Trajectory([0.0, 1.0], [[[0.0, 0.0, 0.25, -0.5, 0.25]]], ['j'])   # q = t^2 (t-1)^2 / 4
+    lows, low_times, highs, high_times = extrema(wave, 'velocity')
     assert highs[0] == pytest.approx(1 / (12 * np.sqrt(3)), abs=1e-15)
     assert high_times[0] == pytest.approx(0.5 - 1 / (2 * np.sqrt(3)), abs=1e-12)
     assert lows[0] == pytest.approx(-1 / (12 * np.sqrt(3)), abs=1e-15)
@@ -176,13 +175,13 @@ def test_quadratic_velocity_extrema_in_closed_form_including_a_tiny_leading_coef
 def three_speed_trajectory(last_speed):
     """Constant velocities 2, 0.5, ``last_speed`` on [0, 1], [1, 2], [2, 3] (one joint)."""
     coefficients = np.array([[[0.0, 2.0]], [[2.0, 0.5]], [[2.5, last_speed]]])
-    return Trajectory([0.0, 1.0, 2.0, 3.0], coefficients, ["j1"])
+    return Trajectory([0.0, 1.0, 2.0, 3.0], coefficients, ['j1'])
 
 
 def test_limits_hold_from_skips_exactly_the_segments_that_end_by_then():
-    limits = Limits.create(["j1"], max_velocity=1.0)
+    limits = Limits.create(['j1'], max_velocity=1.0)
     braking = three_speed_trajectory(0.5)
-    with pytest.raises(LimitViolationError, match="reaches 2 at t = 0 s"):
+    with pytest.raises(LimitViolationError, match='reaches 2 at t = 0 s'):
         check_limits(braking, limits)            # no attribute: every segment is checked
     braking.limits_hold_from = 1.0
     check_limits(braking, limits)                # the first segment ends at 1.0: skipped
@@ -191,24 +190,25 @@ def test_limits_hold_from_skips_exactly_the_segments_that_end_by_then():
     # A violation after the hold time still fails, named at its own time and value.
     late = three_speed_trajectory(3.0)
     late.limits_hold_from = 1.0
-    with pytest.raises(LimitViolationError, match="reaches 3 at t = 2 s: limit is 1") as error:
+    with pytest.raises(LimitViolationError, match='reaches 3 at t = 2 s: limit is 1') as error:
         check_limits(late, limits)
     assert (error.value.time, error.value.value) == (2.0, 3.0)
     assert_allclose(required_time_scale(late, limits), 3.0, rtol=1e-15)
     # A hold time inside a segment keeps that segment checked; at the end nothing is left.
     braking.limits_hold_from = 0.5
-    with pytest.raises(LimitViolationError, match="reaches 2 at t = 0 s"):
+    with pytest.raises(LimitViolationError, match='reaches 2 at t = 0 s'):
         check_limits(braking, limits)
     late.limits_hold_from = 3.0
     assert violations(late, limits) == []
 
 
 # -- per-joint limits_hold_from: a braking joint does not hide the others --------------------
-HOLD_LIMITS = dict(max_velocity=1.0, max_acceleration=1.0, max_jerk=10.0)
+HOLD_LIMITS = {'max_velocity': 1.0, 'max_acceleration': 1.0, 'max_jerk': 10.0}
 
 
 def brake_and_surge():
-    """Joint a brakes from v = 2 (twice its limit) on [0, 1]; b starts at rest and surges.
+    """
+    Joint a brakes from v = 2 (twice its limit) on [0, 1]; b starts at rest and surges.
 
     a: q = 2t - t²/2 (v = 2 - t, acceleration -1) on [0, 1], v = 1 - (t - 1) on [1, 2].
     b: q = t³ - t⁴/2: v = 3t² - 2t³, acceleration 6t(1 - t) peaks at 1.5 at t = 1/2 (jerk
@@ -218,11 +218,11 @@ def brake_and_surge():
         [[0.0, 2.0, -0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, -0.5]],
         [[1.5, 1.0, -0.5, 0.0, 0.0], [0.5, 1.0, 0.0, 0.0, 0.0]],
     ])
-    return Trajectory([0.0, 1.0, 2.0], coefficients, ["a", "b"])
+    return Trajectory([0.0, 1.0, 2.0], coefficients, ['a', 'b'])
 
 
 def test_a_joint_within_its_limits_is_checked_while_another_brakes():
-    limits = Limits.create(["a", "b"], **HOLD_LIMITS)
+    limits = Limits.create(['a', 'b'], **HOLD_LIMITS)
     traj = brake_and_surge()
     # Unheld, the worst is a's starting velocity 2 (ratio 2 > b's 1.5).
     with pytest.raises(LimitViolationError, match="velocity of joint 'a' reaches 2 at t = 0 s"):
@@ -230,13 +230,13 @@ def test_a_joint_within_its_limits_is_checked_while_another_brakes():
     # Per joint: a from the end of its brake (t = 1), b from the start (it needs no brake).
     traj.limits_hold_from = [1.0, 0.0]
     with pytest.raises(LimitViolationError, match=r"acceleration of joint 'b' reaches 1.5 at "
-                                                  r"t = 0.5 s: limit is 1") as error:
+                                                  r't = 0.5 s: limit is 1') as error:
         check_limits(traj, limits)
-    assert error.value.joint == "b" and error.value.quantity == "acceleration"
+    assert error.value.joint == 'b' and error.value.quantity == 'acceleration'
     assert_allclose([error.value.time, error.value.value], [0.5, 1.5], rtol=0, atol=1e-15)
     assert 0.0 < error.value.time < traj.limits_hold_from[0]        # inside a's brake
     assert [(e.joint, e.quantity) for _, e, _ in violations(traj, limits)] == [
-        ("b", "acceleration")]                                      # a's brake is not checked
+        ('b', 'acceleration')]                                      # a's brake is not checked
     assert_allclose(required_time_scale(traj, limits), np.sqrt(1.5), rtol=1e-15)
     stretched = stretch_to_limits(traj, limits)                     # the holds scale along
     check_limits(stretched, limits)
@@ -251,18 +251,18 @@ def test_a_joint_within_its_limits_is_checked_while_another_brakes():
 
 def test_extrema_mask_ignores_excluded_pieces_and_empty_joints_are_nan():
     traj = brake_and_surge()
-    lows, low_times, highs, high_times = extrema(traj, "acceleration",
+    lows, low_times, highs, high_times = extrema(traj, 'acceleration',
                                                  mask=[[False, True], [True, True]])
     assert_allclose([lows, low_times, highs, high_times],
                     [[-1.0, 0.0], [1.0, 0.0], [-1.0, 1.5], [1.0, 0.5]], rtol=0, atol=1e-15)
-    lows, low_times, highs, high_times = extrema(traj, "velocity",
+    lows, low_times, highs, high_times = extrema(traj, 'velocity',
                                                  mask=[[True, False], [False, False]])
     assert_allclose([lows[0], low_times[0], highs[0], high_times[0]], [1.0, 1.0, 2.0, 0.0],
                     rtol=0, atol=1e-15)
     assert np.isnan([lows[1], low_times[1], highs[1], high_times[1]]).all()
-    assert np.isnan(extrema(traj, "jerk", mask=np.zeros((2, 1), bool))).all()  # broadcast
-    with pytest.raises(InvalidInputError, match=r"mask has shape \(3,\): expected \(2, 2\)"):
-        extrema(traj, "velocity", mask=[True, True, True])
+    assert np.isnan(extrema(traj, 'jerk', mask=np.zeros((2, 1), bool))).all()  # broadcast
+    with pytest.raises(InvalidInputError, match=r'mask has shape \(3,\): expected \(2, 2\)'):
+        extrema(traj, 'velocity', mask=[True, True, True])
 
 
 def test_checked_segments_and_checked_part_follow_each_joints_hold():
@@ -276,7 +276,7 @@ def test_checked_segments_and_checked_part_follow_each_joints_hold():
     rest = checked_part(traj)
     assert_allclose(rest.breaks, [1.0, 2.0], rtol=0, atol=0)
     assert_allclose(rest.limits_hold_from, [1.0 + 1e-13, 2.0], rtol=0, atol=0)
-    limits = Limits.create(["a", "b"], **HOLD_LIMITS)
+    limits = Limits.create(['a', 'b'], **HOLD_LIMITS)
     assert violations(rest, limits) == violations(traj, limits) == []
     traj.limits_hold_from = [2.0, 5.0]
     assert checked_part(traj) is None and violations(traj, limits) == []
@@ -284,75 +284,77 @@ def test_checked_segments_and_checked_part_follow_each_joints_hold():
 
 def test_a_one_dimensional_mask_is_refused_even_when_segments_equal_joints():
     """(K,) would broadcast along the joints when K == n: refused, (K, 1) is the way."""
-    traj = Trajectory([0.0, 1.0, 2.0], np.zeros((2, 2, 2)), ["a", "b"])
-    with pytest.raises(InvalidInputError, match=r"mask has shape \(2,\): expected \(2, 2\)"):
-        extrema(traj, "velocity", mask=[True, False])
-    lows = extrema(traj, "velocity", mask=[[True], [False]])[0]
+    traj = Trajectory([0.0, 1.0, 2.0], np.zeros((2, 2, 2)), ['a', 'b'])
+    with pytest.raises(InvalidInputError, match=r'mask has shape \(2,\): expected \(2, 2\)'):
+        extrema(traj, 'velocity', mask=[True, False])
+    lows = extrema(traj, 'velocity', mask=[[True], [False]])[0]
     assert_allclose(lows, [0.0, 0.0])
 
 
 # -- position limits: one check_limits for every quantity -----------------------------------
 def _overshoot():
-    """q = 2t - t^3 on [0, 1]: from 0 at 2/s to 1 at -1/s, peaking at t = sqrt(2/3) with
-    q = (4/3) sqrt(2/3) = 1.0886621..."""
+    """
+    Q = 2t - t^3 on [0, 1]: from 0 at 2/s to 1 at -1/s, peaking at t = sqrt(2/3) with
+    q = (4/3) sqrt(2/3) = 1.0886621...
+    """
     from traj_node.core import Trajectory
 
     return Trajectory.from_hermite([0.0, 1.0], [[0.0], [1.0]], [[2.0], [-1.0]], None,
-                                   joint_names=["j"], method="test")
+                                   joint_names=['j'], method='test')
 
 
 def test_a_position_beyond_its_bound_is_found_at_the_exact_peak():
-    from traj_node.core import Limits, LimitViolationError, check_limits
+    from traj_node.core import check_limits, Limits, LimitViolationError
 
     peak_time, peak = np.sqrt(2.0 / 3.0), 4.0 / 3.0 * np.sqrt(2.0 / 3.0)
     with pytest.raises(LimitViolationError) as raised:
-        check_limits(_overshoot(), Limits.create(["j"], max_position=1.05))
+        check_limits(_overshoot(), Limits.create(['j'], max_position=1.05))
     error = raised.value
-    assert (error.quantity, error.joint, error.limit) == ("position", "j", 1.05)
+    assert (error.quantity, error.joint, error.limit) == ('position', 'j', 1.05)
     assert error.value == pytest.approx(peak, abs=1e-12)
     assert error.time == pytest.approx(peak_time, abs=1e-9)
     assert str(error) == ("planned position of joint 'j' reaches 1.08866 at t = 0.816 s: "
-                          "beyond its position limit 1.05")
+                          'beyond its position limit 1.05')
     # At the peak (within the position tolerance) is within; the lower bound is checked too.
-    check_limits(_overshoot(), Limits.create(["j"], max_position=peak - 0.5e-9))
-    with pytest.raises(LimitViolationError, match="reaches 1.08866 at t = 0.816 s: beyond its "
-                                                  "position limit 1.08866"):
-        check_limits(_overshoot(), Limits.create(["j"], max_position=peak - 2e-9))
-    with pytest.raises(LimitViolationError, match=r"reaches 0 at t = 0.000 s: beyond its "
-                                                  r"position limit 0.1"):
-        check_limits(_overshoot(), Limits.create(["j"], min_position=0.1))
+    check_limits(_overshoot(), Limits.create(['j'], max_position=peak - 0.5e-9))
+    with pytest.raises(LimitViolationError, match='reaches 1.08866 at t = 0.816 s: beyond its '
+                                                  'position limit 1.08866'):
+        check_limits(_overshoot(), Limits.create(['j'], max_position=peak - 2e-9))
+    with pytest.raises(LimitViolationError, match=r'reaches 0 at t = 0.000 s: beyond its '
+                                                  r'position limit 0.1'):
+        check_limits(_overshoot(), Limits.create(['j'], min_position=0.1))
 
 
 def test_position_bounds_are_validated_and_checked_on_points():
     from traj_node.core import InvalidInputError, Limits
 
-    names = ["a", "b"]
+    names = ['a', 'b']
     limits = Limits.create(names, min_position=[-1.0, -np.inf], max_position=[1.0, 2.0])
     assert_allclose(limits.max_position, [1.0, 2.0])
     assert limits.has_positions and not Limits.create(names).has_positions
     for kwargs, message in (
-            ({"min_position": [0.0, 3.0], "max_position": [1.0, 2.0]},
+            ({'min_position': [0.0, 3.0], 'max_position': [1.0, 2.0]},
              "min_position of joint 'b' is 3: above its max_position 2"),
-            ({"max_position": [1.0, np.nan]}, "max_position of joint 'b' is NaN"),
-            ({"min_position": [1.0, 2.0, 3.0]}, "min_position has 3 values: expected 2")):
+            ({'max_position': [1.0, np.nan]}, "max_position of joint 'b' is NaN"),
+            ({'min_position': [1.0, 2.0, 3.0]}, 'min_position has 3 values: expected 2')):
         with pytest.raises(InvalidInputError, match=re.escape(message)):
             Limits.create(names, **kwargs)
-    limits.check_positions([[0.0, -5.0], [1.0 + 1e-10, 2.0]], "points", names)  # b: no floor
+    limits.check_positions([[0.0, -5.0], [1.0 + 1e-10, 2.0]], 'points', names)  # b: no floor
     with pytest.raises(InvalidInputError, match=re.escape(
             "points[1] position of joint 'b' is 2.1: beyond its position limits [-inf, 2]")):
-        limits.check_positions([[0.0, 0.0], [0.0, 2.1]], "points", names)
+        limits.check_positions([[0.0, 0.0], [0.0, 2.1]], 'points', names)
 
 
 def test_stretching_never_hides_a_position_overshoot():
     from traj_node.core import LimitViolationError, plan
 
     # A timed cubic through a via overshoots the last point; slower timing keeps the shape.
-    request = {"method": "cubic", "joint_names": ["j"],
-               "waypoints": [{"positions": [0.0], "time": 0.0},
-                             {"positions": [1.0], "time": 1.0},
-                             {"positions": [1.0], "time": 2.0}],
-               "limits": {"max_velocity": [0.1], "max_position": [1.0]},
-               "options": {"via_velocity": "continuous"}}
+    request = {'method': 'cubic', 'joint_names': ['j'],
+               'waypoints': [{'positions': [0.0], 'time': 0.0},
+                             {'positions': [1.0], 'time': 1.0},
+                             {'positions': [1.0], 'time': 2.0}],
+               'limits': {'max_velocity': [0.1], 'max_position': [1.0]},
+               'options': {'via_velocity': 'continuous'}}
     with pytest.raises(LimitViolationError) as raised:
         plan(request, stretch=True)
-    assert raised.value.quantity == "position" and raised.value.limit == 1.0
+    assert raised.value.quantity == 'position' and raised.value.limit == 1.0

@@ -1,4 +1,5 @@
-"""A stop or pause is served while a goal is being planned, and cancels that goal.
+"""
+A stop or pause is served while a goal is being planned, and cancels that goal.
 
 Planning is made to block on a :class:`threading.Event` (the core ``plan`` the runner calls is
 wrapped), so "served while planning" is proven by the order of events, with no timing
@@ -11,27 +12,28 @@ drives ``step`` itself), then the node spun by its own MultiThreadedExecutor.
 import threading
 import time
 
+from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
+import pytest
 from traj_node.ros import goal_runner, plan_jobs
-from conftest import JOINTS, LIMITS, joint_goal
 
 # Only a safety net so that a broken test cannot hang the run; no assertion depends on it.
 BLOCK_TIMEOUT_S = 10.0
 
 
 class BlockedPlanner:
-    """Wraps the core ``plan`` the runner calls: each call announces itself (``entered``) and
-    waits for ``release`` before planning. ``calls`` counts the plans that went through."""
+    """
+    Wraps the core ``plan`` the runner calls: each call announces itself (``entered``) and
+    waits for ``release`` before planning. ``calls`` counts the plans that went through.
+    """
 
     def __init__(self, monkeypatch):
         self.real = plan_jobs.plan
         self.entered = threading.Event()
         self.release = threading.Event()
         self.calls = 0
-        monkeypatch.setattr(plan_jobs, "plan", self)
+        monkeypatch.setattr(plan_jobs, 'plan', self)
 
     def __call__(self, request, stretch=False):
         self.entered.set()
@@ -41,10 +43,12 @@ class BlockedPlanner:
 
 
 class ProbedLock:
-    """A drop-in for the runner's ``threading.Lock`` (it only uses ``with``) that knows its
+    """
+    A drop-in for the runner's ``threading.Lock`` (it only uses ``with``) that knows its
     owner, records the threads that had to wait for it (``waited_by``: their names), and runs
     ``after_release()`` (when set) in the releasing thread just after each release, to force
-    an interleaving exactly at a lock section's end."""
+    an interleaving exactly at a lock section's end.
+    """
 
     def __init__(self):
         self._lock = threading.Lock()
@@ -71,8 +75,10 @@ class ProbedLock:
 
 
 def serve_once_after(lock, ready, service):
-    """Arm ``lock`` to call ``service()`` once, in another thread (joined), just after the first
-    section the current thread leaves with ``ready()`` true; the list that gets its result."""
+    """
+    Arm ``lock`` to call ``service()`` once, in another thread (joined), just after the first
+    section the current thread leaves with ``ready()`` true; the list that gets its result.
+    """
     caller, results = threading.get_ident(), []
 
     def after_release():
@@ -89,8 +95,7 @@ def serve_once_after(lock, ready, service):
 # -- the runner alone -------------------------------------------------------------------------
 def make_runner():
     from rclpy.parameter import Parameter
-
-    from traj_node.ros.parameters import PARAMETERS, make_config
+    from traj_node.ros.parameters import make_config, PARAMETERS
 
     values = {name: None if isinstance(default, Parameter.Type) else default
               for name, (default, *_rest) in PARAMETERS.items()}
@@ -120,10 +125,10 @@ def in_thread(function, *args):
 def start_running_goal(runner, statuses):
     """A first goal, accepted and stepped until it executes (the motion is under way)."""
     first = runner.submit_joint_goal(goal(0.8, -0.6, 0.5))
-    assert first.state == "accepted", first
+    assert first.state == 'accepted', first
     for _ in range(20):
         runner.step(0.0)
-    assert states(statuses, first.goal_id) == ["accepted", "executing"]
+    assert states(statuses, first.goal_id) == ['accepted', 'executing']
     return first.goal_id
 
 
@@ -142,7 +147,7 @@ def step_to_rest(runner, steps=400):
     return held[0].positions
 
 
-@pytest.mark.parametrize("service", ["stop", "pause"])
+@pytest.mark.parametrize('service', ['stop', 'pause'])
 def test_a_stop_or_pause_during_planning_cancels_the_goal_at_rest(monkeypatch, service):
     runner, statuses = make_runner()
     planner = BlockedPlanner(monkeypatch)
@@ -157,18 +162,18 @@ def test_a_stop_or_pause_during_planning_cancels_the_goal_at_rest(monkeypatch, s
     worker.join(BLOCK_TIMEOUT_S)
     assert not worker.is_alive()
     cancelled = result[0]
-    assert success and message == f"goal {cancelled.goal_id} was being planned: cancelled"
+    assert success and message == f'goal {cancelled.goal_id} was being planned: cancelled'
     assert planner.calls == 1  # planned once: the cancelled goal is not re-planned
-    assert cancelled.state == "stopped"
-    assert cancelled.reason == (f"{service} requested while it was being planned: not started")
+    assert cancelled.state == 'stopped'
+    assert cancelled.reason == (f'{service} requested while it was being planned: not started')
     assert [(s.goal_id, s.state, s.reason) for s in statuses] == [
-        (cancelled.goal_id, "stopped", cancelled.reason)]  # its only status, emitted once
+        (cancelled.goal_id, 'stopped', cancelled.reason)]  # its only status, emitted once
     assert not runner.generator.working and runner.active is None and runner.queued is None
     assert_allclose(step_to_rest(runner), [0.0, 0.0, 0.0], atol=0)
     assert len(statuses) == 1
 
 
-@pytest.mark.parametrize("service", ["stop", "pause"])
+@pytest.mark.parametrize('service', ['stop', 'pause'])
 def test_a_stop_or_pause_during_a_retarget_plan_halts_both_goals(monkeypatch, service):
     runner, statuses = make_runner()
     first = start_running_goal(runner, statuses)
@@ -179,31 +184,31 @@ def test_a_stop_or_pause_during_a_retarget_plan_halts_both_goals(monkeypatch, se
         success, message = getattr(runner, service)()
         assert worker.is_alive() and not planner.release.is_set()
         # The running goal is halted at once too, before the plan comes back.
-        assert states(statuses, first) == ["accepted", "executing",
-                                           "stopped" if service == "stop" else "paused"]
+        assert states(statuses, first) == ['accepted', 'executing',
+                                           'stopped' if service == 'stop' else 'paused']
     finally:
         planner.release.set()
     worker.join(BLOCK_TIMEOUT_S)
     second = result[0].goal_id
-    verb = "stopping" if service == "stop" else "pausing"
-    assert success and message == (f"{verb} goal {first}; goal {second} was being planned: "
-                                   "cancelled")
-    assert states(statuses, second) == ["stopped"]
-    assert f"{service} requested while it was being planned" in statuses[-1].reason
+    verb = 'stopping' if service == 'stop' else 'pausing'
+    assert success and message == (f'{verb} goal {first}; goal {second} was being planned: '
+                                   'cancelled')
+    assert states(statuses, second) == ['stopped']
+    assert f'{service} requested while it was being planned' in statuses[-1].reason
     rest = step_to_rest(runner)  # the jerk-limited stop comes to rest short of both targets
     assert (np.abs(rest) < 0.5).all() and np.abs(rest).max() > 0.01
-    assert states(statuses, second) == ["stopped"]
-    assert states(statuses, first)[-1] == ("stopped" if service == "stop" else "paused")
-    if service == "pause":  # the paused goal is the one remembered, and resumes to its target
+    assert states(statuses, second) == ['stopped']
+    assert states(statuses, first)[-1] == ('stopped' if service == 'stop' else 'paused')
+    if service == 'pause':  # the paused goal is the one remembered, and resumes to its target
         assert runner.paused[0] == first
-        monkeypatch.setattr(plan_jobs, "plan", planner.real)
+        monkeypatch.setattr(plan_jobs, 'plan', planner.real)
         assert runner.resume()[0]
         step_to_rest(runner, steps=1000)
-        assert states(statuses, first)[-3:] == ["resumed", "executing", "succeeded"]
+        assert states(statuses, first)[-3:] == ['resumed', 'executing', 'succeeded']
         assert_allclose(runner.generator.state.positions, [0.8, -0.6, 0.5], atol=1e-9)
 
 
-@pytest.mark.parametrize("service", ["stop", "pause"])
+@pytest.mark.parametrize('service', ['stop', 'pause'])
 def test_a_stop_or_pause_during_a_resume_plan_drops_the_resume(monkeypatch, service):
     runner, statuses = make_runner()
     paused = start_running_goal(runner, statuses)
@@ -213,30 +218,30 @@ def test_a_stop_or_pause_during_a_resume_plan_drops_the_resume(monkeypatch, serv
     worker, result = in_thread(runner.resume)
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
     try:
-        assert runner.resume() == (False, f"goal {paused} is already being resumed")
+        assert runner.resume() == (False, f'goal {paused} is already being resumed')
         success, message = getattr(runner, service)()
         assert worker.is_alive() and not planner.release.is_set()
     finally:
         planner.release.set()
     worker.join(BLOCK_TIMEOUT_S)
     assert success
-    assert result[0] == (False, f"cannot resume goal {paused}: {service} requested while its "
-                                "resume was being planned")
+    assert result[0] == (False, f'cannot resume goal {paused}: {service} requested while its '
+                                'resume was being planned')
     step_to_rest(runner)
-    if service == "stop":   # reported stopped once, nothing left to resume
-        assert message == f"stopping goal {paused}"
-        assert states(statuses, paused) == ["accepted", "executing", "paused", "stopped"]
-        assert runner.paused is None and runner.resume() == (False, "not paused")
+    if service == 'stop':   # reported stopped once, nothing left to resume
+        assert message == f'stopping goal {paused}'
+        assert states(statuses, paused) == ['accepted', 'executing', 'paused', 'stopped']
+        assert runner.paused is None and runner.resume() == (False, 'not paused')
     else:                   # still paused (not reported again), and resumable
-        assert message == f"goal {paused} stays paused: its resume was being planned"
-        assert states(statuses, paused) == ["accepted", "executing", "paused"]
+        assert message == f'goal {paused} stays paused: its resume was being planned'
+        assert states(statuses, paused) == ['accepted', 'executing', 'paused']
         assert runner.paused[0] == paused
         ok, text = runner.resume()
         assert ok, text
-        assert states(statuses, paused)[-1] == "resumed"
+        assert states(statuses, paused)[-1] == 'resumed'
 
 
-@pytest.mark.parametrize("service", ["stop", "pause"])
+@pytest.mark.parametrize('service', ['stop', 'pause'])
 def test_a_resume_waiting_behind_a_goals_plan_is_cancelled_too(monkeypatch, service):
     # A goal is being planned while a goal is paused; a resume, requested meanwhile, waits for
     # that plan. The stop or pause cancels both: neither motion starts after it.
@@ -261,18 +266,18 @@ def test_a_resume_waiting_behind_a_goals_plan_is_cancelled_too(monkeypatch, serv
     resume_worker.join(BLOCK_TIMEOUT_S)
     planned = goal_result[0].goal_id
     assert success and planner.calls == 1  # the resume was never planned
-    assert states(statuses, planned) == ["stopped"]
-    assert resume_result[0] == (False, f"cannot resume goal {paused}: {service} requested "
-                                       "while its resume was being planned")
+    assert states(statuses, planned) == ['stopped']
+    assert resume_result[0] == (False, f'cannot resume goal {paused}: {service} requested '
+                                       'while its resume was being planned')
     assert_allclose(step_to_rest(runner), held, atol=0)  # neither motion started
-    if service == "stop":
-        assert message == f"stopping goal {paused}; goal {planned} was being planned: cancelled"
-        assert states(statuses, paused) == ["accepted", "executing", "paused", "stopped"]
+    if service == 'stop':
+        assert message == f'stopping goal {paused}; goal {planned} was being planned: cancelled'
+        assert states(statuses, paused) == ['accepted', 'executing', 'paused', 'stopped']
         assert runner.paused is None
     else:
-        assert message == (f"goal {planned} was being planned: cancelled; goal {paused} stays "
-                           "paused: its resume was being planned")
-        assert states(statuses, paused) == ["accepted", "executing", "paused"]
+        assert message == (f'goal {planned} was being planned: cancelled; goal {paused} stays '
+                           'paused: its resume was being planned')
+        assert states(statuses, paused) == ['accepted', 'executing', 'paused']
         assert runner.paused[0] == paused
 
 
@@ -282,9 +287,9 @@ def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):
 
     def failing(request, stretch=False):
         planner(request, stretch)
-        raise goal_runner.InfeasibleError("no plan")
+        raise goal_runner.InfeasibleError('no plan')
 
-    monkeypatch.setattr(plan_jobs, "plan", failing)
+    monkeypatch.setattr(plan_jobs, 'plan', failing)
     worker, result = in_thread(runner.submit_joint_goal, goal(0.5, 0.5, 0.5))
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
     try:
@@ -292,16 +297,18 @@ def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):
     finally:
         planner.release.set()
     worker.join(BLOCK_TIMEOUT_S)
-    assert result[0].state == "stopped"
-    assert [s.state for s in statuses] == ["stopped"]
+    assert result[0].state == 'stopped'
+    assert [s.state for s in statuses] == ['stopped']
 
 
 def test_a_plan_back_after_its_switch_time_is_planned_again_a_lead_of_twice_its_time_ahead(
         monkeypatch):
-    """Each plan of the second goal takes 0.3 s of wall time while the stream plays 0.3 s
+    """
+    Each plan of the second goal takes 0.3 s of wall time while the stream plays 0.3 s
     of the running motion (the planner steps the runner, as the streaming thread would). The
     first attempt looks at most 0.25 s ahead and comes back too late; the second looks
-    ahead twice what the first took, so it is spliced in: two plans, not five rejected."""
+    ahead twice what the first took, so it is spliced in: two plans, not five rejected.
+    """
     runner, statuses = make_runner()
     start_running_goal(runner, statuses)
     real = plan_jobs.plan
@@ -316,16 +323,16 @@ def test_a_plan_back_after_its_switch_time_is_planned_again_a_lead_of_twice_its_
         calls.append(runner.generator.time)
         return trajectory
 
-    monkeypatch.setattr(plan_jobs, "plan", slow_plan)
+    monkeypatch.setattr(plan_jobs, 'plan', slow_plan)
     second = runner.submit_joint_goal(goal(-0.5, 0.4, -0.3))
-    assert second.state == "accepted", second
+    assert second.state == 'accepted', second
     assert len(calls) == 2
-    monkeypatch.setattr(plan_jobs, "plan", real)
+    monkeypatch.setattr(plan_jobs, 'plan', real)
     step_to_rest(runner, steps=2000)
-    assert states(statuses, second.goal_id)[-1] == "succeeded"
+    assert states(statuses, second.goal_id)[-1] == 'succeeded'
 
 
-@pytest.mark.parametrize("service", ["stop", "pause"])
+@pytest.mark.parametrize('service', ['stop', 'pause'])
 def test_a_stop_or_pause_right_after_a_goal_started_meets_it_running(service):
     # Served just after the section that started the goal and emitted "accepted", before
     # submit_joint_goal returns: the goal runs, it is no longer a plan to cancel.
@@ -333,23 +340,23 @@ def test_a_stop_or_pause_right_after_a_goal_started_meets_it_running(service):
     lock = runner.lock = ProbedLock()
     served = serve_once_after(lock, lambda: bool(statuses), getattr(runner, service))
     accepted = runner.submit_joint_goal(goal(0.5, 0.5, 0.5))
-    assert accepted.state == "accepted"
+    assert accepted.state == 'accepted'
     goal_id = accepted.goal_id
     assert lock.after_release is None and not runner._plans
-    if service == "stop":
-        assert served == [(True, f"stopping goal {goal_id}")]
+    if service == 'stop':
+        assert served == [(True, f'stopping goal {goal_id}')]
         assert [(s.goal_id, s.state, s.reason) for s in statuses] == [
-            (goal_id, "accepted", ""), (goal_id, "stopped", "stop requested")]
+            (goal_id, 'accepted', ''), (goal_id, 'stopped', 'stop requested')]
         assert runner.paused is None and runner.active is None
         return
-    assert served == [(True, f"pausing goal {goal_id}")]
+    assert served == [(True, f'pausing goal {goal_id}')]
     assert [(s.goal_id, s.state, s.reason) for s in statuses] == [
-        (goal_id, "accepted", ""), (goal_id, "paused", "1 waypoint(s) remain")]
+        (goal_id, 'accepted', ''), (goal_id, 'paused', '1 waypoint(s) remain')]
     step_to_rest(runner)
-    assert runner.resume() == (True, f"resumed goal {goal_id} ({statuses[-1].duration:.3f} s)")
+    assert runner.resume() == (True, f'resumed goal {goal_id} ({statuses[-1].duration:.3f} s)')
     step_to_rest(runner, steps=1000)
-    assert states(statuses, goal_id) == ["accepted", "paused", "resumed", "executing",
-                                         "succeeded"]
+    assert states(statuses, goal_id) == ['accepted', 'paused', 'resumed', 'executing',
+                                         'succeeded']
     assert_allclose(runner.generator.state.positions, [0.5, 0.5, 0.5], atol=1e-9)
 
 
@@ -362,19 +369,19 @@ def test_a_stop_right_after_a_plan_failed_leaves_the_goal_rejected_only(monkeypa
 
     def failing(request, stretch=False):
         failed.append(request)
-        raise goal_runner.InfeasibleError("no plan")
+        raise goal_runner.InfeasibleError('no plan')
 
-    monkeypatch.setattr(plan_jobs, "plan", failing)
+    monkeypatch.setattr(plan_jobs, 'plan', failing)
     served = serve_once_after(lock, lambda: bool(failed), runner.stop)
     rejected = runner.submit_joint_goal(goal(0.5, 0.5, 0.5))
-    assert (rejected.state, rejected.reason) == ("rejected", "no plan")
-    assert served == [(True, "at rest: nothing was running")]
+    assert (rejected.state, rejected.reason) == ('rejected', 'no plan')
+    assert served == [(True, 'at rest: nothing was running')]
     assert [(s.goal_id, s.state, s.reason) for s in statuses] == [
-        (rejected.goal_id, "rejected", "no plan")]
+        (rejected.goal_id, 'rejected', 'no plan')]
     assert not runner._plans
 
 
-@pytest.mark.parametrize("service", ["stop", "pause"])
+@pytest.mark.parametrize('service', ['stop', 'pause'])
 def test_stop_and_pause_emit_their_statuses_under_the_lock(monkeypatch, service):
     # The running goal's status and the cancelled plan's, in today's order, each published
     # while the service still holds the lock: nothing reported later can overtake them.
@@ -397,8 +404,8 @@ def test_stop_and_pause_emit_their_statuses_under_the_lock(monkeypatch, service)
         planner.release.set()
     worker.join(BLOCK_TIMEOUT_S)
     second = result[0].goal_id
-    assert emitted == [(first, "stopped" if service == "stop" else "paused", True),
-                       (second, "stopped", True)]
+    assert emitted == [(first, 'stopped' if service == 'stop' else 'paused', True),
+                       (second, 'stopped', True)]
 
 
 def test_a_resume_requested_while_the_pause_publishes_is_reported_after_it():
@@ -410,7 +417,7 @@ def test_a_resume_requested_while_the_pause_publishes_is_reported_after_it():
     published, resumer = [], []
 
     def emit(status):
-        if status.state == "paused":
+        if status.state == 'paused':
             worker, result = in_thread(runner.resume)
             resumer.extend([worker, result])
             deadline = time.monotonic() + BLOCK_TIMEOUT_S
@@ -425,20 +432,22 @@ def test_a_resume_requested_while_the_pause_publishes_is_reported_after_it():
     pauser.join(BLOCK_TIMEOUT_S)
     worker, resumed = resumer
     worker.join(BLOCK_TIMEOUT_S)
-    assert paused == [(True, f"pausing goal {first}")]
-    assert resumed[0][0] and resumed[0][1].startswith(f"resumed goal {first} (")
-    assert published == [(first, "paused"), (first, "resumed")]
+    assert paused == [(True, f'pausing goal {first}')]
+    assert resumed[0][0] and resumed[0][1].startswith(f'resumed goal {first} (')
+    assert published == [(first, 'paused'), (first, 'resumed')]
 
 
 # -- the node, spun by its own MultiThreadedExecutor -------------------------------------------
 @pytest.fixture
 def threaded(ros):
-    """``ros`` with the node under test moved to :func:`make_executor` in a background thread
-    (the test clients stay on the harness executor, spun by the test thread)."""
+    """
+    ``ros`` with the node under test moved to :func:`make_executor` in a background thread
+    (the test clients stay on the harness executor, spun by the test thread).
+    """
     from traj_node.ros.node import make_executor
 
     # Plans in the node's process: the tests park the core planner with a monkeypatch.
-    node = ros.start_node(setpoint_type="joint_trajectory", planning_process=False)
+    node = ros.start_node(setpoint_type='joint_trajectory', planning_process=False)
     executor = make_executor(context=ros.context)
     executor.add_node(node)  # leaves the harness executor
     done = threading.Event()
@@ -464,44 +473,44 @@ def held_still(ros, count=20):
         for p in points)
 
 
-@pytest.mark.parametrize("service", ["stop", "pause"])
+@pytest.mark.parametrize('service', ['stop', 'pause'])
 def test_node_serves_stop_and_pause_while_a_goal_is_being_planned(threaded, monkeypatch,
                                                                   service):
     from std_srvs.srv import SetBool, Trigger
 
     ros = threaded
     first = ros.next_status(ros.send(joint_goal(JOINTS, [[0.8, -0.6, 0.5]])))
-    ros.wait_state(first["goal_id"], "executing")
-    srv_type, name, request = ((Trigger, "traj_node/stop", Trigger.Request()) if service == "stop"
-                               else (SetBool, "traj_node/pause", SetBool.Request(data=True)))
+    ros.wait_state(first['goal_id'], 'executing')
+    srv_type, name, request = ((Trigger, 'traj_node/stop', Trigger.Request()) if service == 'stop'
+                               else (SetBool, 'traj_node/pause', SetBool.Request(data=True)))
     client = ros.client.create_client(srv_type, name)
-    ros.spin_until(client.service_is_ready, what=f"service {name}")
+    ros.spin_until(client.service_is_ready, what=f'service {name}')
 
     planner = BlockedPlanner(monkeypatch)
     ros.send(joint_goal(JOINTS, [[-0.5, 0.4, -0.3]]))
     ros.spin_until(planner.entered.is_set, what="the second goal's plan to begin")
     try:
         future = client.call_async(request)
-        ros.spin_until(future.done, what=f"the {name} response while planning is blocked")
+        ros.spin_until(future.done, what=f'the {name} response while planning is blocked')
         assert not planner.release.is_set()  # answered while the plan was still parked
         response = future.result()
     finally:
         planner.release.set()
     assert response.success, response.message
-    second = str(int(first["goal_id"]) + 1)
-    verb = "stopping" if service == "stop" else "pausing"
+    second = str(int(first['goal_id']) + 1)
+    verb = 'stopping' if service == 'stop' else 'pausing'
     assert response.message == (f"{verb} goal {first['goal_id']}; goal {second} was being "
-                                "planned: cancelled")
+                                'planned: cancelled')
     ros.spin_until(lambda: not threaded.node.runner._plans,
-                   what="the blocked plan to come back")
-    ros.spin_until(lambda: held_still(ros), timeout=3, what="the stream at rest")
+                   what='the blocked plan to come back')
+    ros.spin_until(lambda: held_still(ros), timeout=3, what='the stream at rest')
     ros.spin_for(0.1)
     assert held_still(ros)
-    assert ros.states(second) == ["stopped"]
-    cancelled = [s for s in ros.statuses if s["goal_id"] == second][0]
-    assert cancelled["reason"] == f"{service} requested while it was being planned: not started"
-    assert ros.states(first["goal_id"]) == ["accepted", "executing",
-                                            "stopped" if service == "stop" else "paused"]
+    assert ros.states(second) == ['stopped']
+    cancelled = [s for s in ros.statuses if s['goal_id'] == second][0]
+    assert cancelled['reason'] == f'{service} requested while it was being planned: not started'
+    assert ros.states(first['goal_id']) == ['accepted', 'executing',
+                                            'stopped' if service == 'stop' else 'paused']
     rest = np.array(ros.setpoints[-1].points[0].positions)
     assert (np.abs(rest) < 0.5).all()  # short of both goals' targets
     assert len(ros.trajectories) == 1  # the cancelled goal's plan was never published

@@ -1,4 +1,5 @@
-"""The node with a collision scene (launch-free, RosHarness): every goal's plan is checked in
+"""
+The node with a collision scene (launch-free, RosHarness): every goal's plan is checked in
 the planning worker, a colliding goal is rejected naming the time, link and obstacle while
 the running motion goes on, ``~/obstacles`` markers change what it accepts at run time, and
 ``avoid_collisions`` plans joint goals around the obstacles.
@@ -10,18 +11,17 @@ examples/scene_planar_2r.yaml.
 import os
 import re
 
+from conftest import joint_goal
 import numpy as np
 import pytest
 
-from conftest import joint_goal
-
-pytest.importorskip("fcl")
-pytest.importorskip("ompl")
+pytest.importorskip('fcl')
+pytest.importorskip('ompl')
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-URDF = os.path.join(ROOT, "urdf", "planar_2r_collision.urdf")
-SCENE = os.path.join(ROOT, "examples", "scene_planar_2r.yaml")
-JOINTS = ["alpha", "beta"]
+URDF = os.path.join(ROOT, 'urdf', 'planar_2r_collision.urdf')
+SCENE = os.path.join(ROOT, 'examples', 'scene_planar_2r.yaml')
+JOINTS = ['alpha', 'beta']
 START, ACROSS, FOLDED = [-1.2, 0.6], [1.2, -0.6], [-1.2, 2.0]
 # Behind the block from every state of the motion START -> FOLDED (checked on 25 of its states
 # and on its neighbours 0.2 rad around), so a goal there collides whenever it is planned; from
@@ -34,11 +34,11 @@ def collides(obstacle):
 
 
 def start_2r(ros, **parameters):
-    with open(URDF, encoding="utf-8") as stream:
+    with open(URDF, encoding='utf-8') as stream:
         urdf = stream.read()
-    values = dict(joint_names=JOINTS, initial_positions=START, robot_description=urdf,
-                  base_link="base_link", scene_file=SCENE, max_velocity=[2.0, 2.0],
-                  max_acceleration=[4.0, 4.0], max_jerk=[20.0, 20.0])
+    values = {'joint_names': JOINTS, 'initial_positions': START, 'robot_description': urdf,
+              'base_link': 'base_link', 'scene_file': SCENE, 'max_velocity': [2.0, 2.0],
+              'max_acceleration': [4.0, 4.0], 'max_jerk': [20.0, 20.0]}
     values.update(parameters)
     return ros.start_node(**values)
 
@@ -50,7 +50,7 @@ def markers(*entries):
     array = MarkerArray()
     for action, ns, marker_id, kind, position, scale in entries:
         marker = Marker(action=action, ns=ns, id=marker_id, type=kind)
-        marker.header.frame_id = "base_link"
+        marker.header.frame_id = 'base_link'
         marker.pose.position.x, marker.pose.position.y, marker.pose.position.z = position
         marker.scale.x, marker.scale.y, marker.scale.z = scale
         array.markers.append(marker)
@@ -58,12 +58,12 @@ def markers(*entries):
 
 
 def publish_markers(ros, node, array, expect):
-    publisher = ros.client.create_publisher(type(array), "traj_node/obstacles", 10)
-    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what="~/obstacles")
+    publisher = ros.client.create_publisher(type(array), 'traj_node/obstacles', 10)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what='~/obstacles')
     publisher.publish(array)
     ros.spin_until(lambda: node.obstacles.scene.obstacle_names == expect,
-                   what=f"obstacles {expect} (have {node.obstacles.scene.obstacle_names})")
-    ros.spin_until(lambda: node.config.scene.obstacle_names == expect, what="the config")
+                   what=f'obstacles {expect} (have {node.obstacles.scene.obstacle_names})')
+    ros.spin_until(lambda: node.config.scene.obstacle_names == expect, what='the config')
 
 
 def verdict(ros, target):
@@ -74,54 +74,54 @@ def test_markers_change_what_the_node_accepts(ros):
     from visualization_msgs.msg import Marker
 
     node = start_2r(ros)
-    assert node.config.scene.obstacle_names == ["block"]
+    assert node.config.scene.obstacle_names == ['block']
     rejected = verdict(ros, ACROSS)
-    assert rejected["state"] == "rejected"
-    assert re.search(collides("block"), rejected["reason"]), rejected
+    assert rejected['state'] == 'rejected'
+    assert re.search(collides('block'), rejected['reason']), rejected
     # DELETEALL with an empty ns clears every obstacle, the scene file's too
-    publish_markers(ros, node, markers((Marker.DELETEALL, "", 0, 0, (0, 0, 0), (0, 0, 0))), [])
+    publish_markers(ros, node, markers((Marker.DELETEALL, '', 0, 0, (0, 0, 0), (0, 0, 0))), [])
     accepted = verdict(ros, ACROSS)
-    assert accepted["state"] == "accepted", accepted
-    ros.wait_state(accepted["goal_id"], "succeeded", timeout=10)
+    assert accepted['state'] == 'accepted', accepted
+    ros.wait_state(accepted['goal_id'], 'succeeded', timeout=10)
     ros.wait_final(ACROSS)
     # a CUBE where the block was: the way back collides with it
-    cube = (Marker.ADD, "blocks", 1, Marker.CUBE, (0.75, 0.0, 0.0), (0.2, 0.2, 0.5))
-    publish_markers(ros, node, markers(cube), ["blocks/1"])
+    cube = (Marker.ADD, 'blocks', 1, Marker.CUBE, (0.75, 0.0, 0.0), (0.2, 0.2, 0.5))
+    publish_markers(ros, node, markers(cube), ['blocks/1'])
     back = verdict(ros, START)
-    assert back["state"] == "rejected"
-    assert re.search(collides("blocks/1"), back["reason"]), back
+    assert back['state'] == 'rejected'
+    assert re.search(collides('blocks/1'), back['reason']), back
     # replaced by a small SPHERE far away, then a CYLINDER; DELETE removes the sphere
     publish_markers(ros, node, markers(
-        (Marker.ADD, "blocks", 1, Marker.SPHERE, (-0.8, -0.8, 0.0), (0.1, 0.1, 0.1)),
-        (Marker.ADD, "posts", 7, Marker.CYLINDER, (-0.8, 0.8, 0.0), (0.1, 0.1, 0.4)),
-        (Marker.ADD, "bad", 1, Marker.ARROW, (0, 0, 0), (1, 1, 1))),
-        ["blocks/1", "posts/7"])
-    assert node.obstacles.scene.obstacle("blocks/1").shape.kind == "sphere"
-    assert node.obstacles.scene.obstacle("posts/7").shape.dimensions == (0.05, 0.4)
+        (Marker.ADD, 'blocks', 1, Marker.SPHERE, (-0.8, -0.8, 0.0), (0.1, 0.1, 0.1)),
+        (Marker.ADD, 'posts', 7, Marker.CYLINDER, (-0.8, 0.8, 0.0), (0.1, 0.1, 0.4)),
+        (Marker.ADD, 'bad', 1, Marker.ARROW, (0, 0, 0), (1, 1, 1))),
+        ['blocks/1', 'posts/7'])
+    assert node.obstacles.scene.obstacle('blocks/1').shape.kind == 'sphere'
+    assert node.obstacles.scene.obstacle('posts/7').shape.dimensions == (0.05, 0.4)
     assert any("marker 'bad/1' has type 0" in r for r in node.obstacles.refusals)
-    publish_markers(ros, node, markers((Marker.DELETE, "blocks", 1, 0, (0, 0, 0), (0, 0, 0))),
-                    ["posts/7"])
+    publish_markers(ros, node, markers((Marker.DELETE, 'blocks', 1, 0, (0, 0, 0), (0, 0, 0))),
+                    ['posts/7'])
     # a parameter change keeps the obstacles the markers left
     from rclpy.parameter import Parameter
 
-    assert node.set_parameters([Parameter("velocity_scaling", value=0.9)])[0].successful
-    assert node.config.scene.obstacle_names == ["posts/7"]
+    assert node.set_parameters([Parameter('velocity_scaling', value=0.9)])[0].successful
+    assert node.config.scene.obstacle_names == ['posts/7']
     home = verdict(ros, START)
-    assert home["state"] == "accepted", home
-    ros.wait_state(home["goal_id"], "succeeded", timeout=10)
+    assert home['state'] == 'accepted', home
+    ros.wait_state(home['goal_id'], 'succeeded', timeout=10)
 
 
 def test_a_colliding_goal_is_rejected_while_the_motion_goes_on(ros):
     start_2r(ros)
     running = verdict(ros, FOLDED)
-    assert running["state"] == "accepted", running
-    ros.wait_state(running["goal_id"], "executing")
+    assert running['state'] == 'accepted', running
+    ros.wait_state(running['goal_id'], 'executing')
     ros.spin_for(0.1)
     moving = ros.last_positions()
     refused = verdict(ros, BEHIND)
-    assert refused["state"] == "rejected"
-    assert re.search(collides("block"), refused["reason"]), refused
-    ros.wait_state(running["goal_id"], "succeeded", timeout=10)
+    assert refused['state'] == 'rejected'
+    assert re.search(collides('block'), refused['reason']), refused
+    ros.wait_state(running['goal_id'], 'succeeded', timeout=10)
     ros.wait_final(FOLDED)
     assert not np.allclose(moving, FOLDED)  # it was moving when the other goal came
 
@@ -132,8 +132,8 @@ def test_avoid_collisions_plans_joint_goals_around_the_block(ros):
     node = start_2r(ros, avoid_collisions=True)
     first = len(ros.setpoints)
     goal = verdict(ros, ACROSS)
-    assert goal["state"] == "accepted", goal
-    ros.wait_state(goal["goal_id"], "succeeded", timeout=15)
+    assert goal['state'] == 'accepted', goal
+    ros.wait_state(goal['goal_id'], 'succeeded', timeout=15)
     ros.wait_final(ACROSS)
     # every streamed setpoint is clear of the block
     positions = np.array([list(m.position) for m in ros.setpoints[first:]])
@@ -141,32 +141,31 @@ def test_avoid_collisions_plans_joint_goals_around_the_block(ros):
     assert not scene.in_collision(positions[:, [0, 1]]).any()
     assert min(scene.clearance(q)[0] for q in positions[::5]) > 0
     # switched off at run time: the straight way back is refused again
-    assert node.set_parameters([Parameter("avoid_collisions", value=False)])[0].successful
+    assert node.set_parameters([Parameter('avoid_collisions', value=False)])[0].successful
     back = verdict(ros, START)
-    assert back["state"] == "rejected", back
+    assert back['state'] == 'rejected', back
 
 
 def test_scene_parameters_are_validated(ros):
     from rclpy.parameter import Parameter
 
-    node = start_2r(ros, scene_file="")
+    node = start_2r(ros, scene_file='')
     assert node.config.scene is None and node.obstacles.subscription is None
-    result = node.set_parameters([Parameter("avoid_collisions", value=True)])[0]
+    result = node.set_parameters([Parameter('avoid_collisions', value=True)])[0]
     assert not result.successful
-    assert "avoid_collisions is true without scene_file" in result.reason
-    assert "read-only" in node.set_parameters(
-        [Parameter("scene_file", value=SCENE)])[0].reason
+    assert 'avoid_collisions is true without scene_file' in result.reason
+    assert 'read-only' in node.set_parameters(
+        [Parameter('scene_file', value=SCENE)])[0].reason
 
 
 def test_a_scene_needs_the_robot_model():
     from rclpy.parameter import Parameter
-
     from traj_node.core.errors import InvalidInputError
-    from traj_node.ros.parameters import PARAMETERS, make_config
+    from traj_node.ros.parameters import make_config, PARAMETERS
 
     values = {name: None if isinstance(default, Parameter.Type) else default
               for name, (default, *_rest) in PARAMETERS.items()}
     values.update(joint_names=JOINTS, max_velocity=[2.0], max_acceleration=[4.0],
                   max_jerk=[20.0], scene_file=SCENE)
-    with pytest.raises(InvalidInputError, match="scene_file is set without robot_description"):
+    with pytest.raises(InvalidInputError, match='scene_file is set without robot_description'):
         make_config(values)

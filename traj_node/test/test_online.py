@@ -1,17 +1,16 @@
 """OnlineGenerator: continuous setpoint streams through retargets and stops, exact playback."""
 
 import numpy as np
+from numpy.testing import assert_allclose
 import pytest
 import ruckig
-from numpy.testing import assert_allclose
-
 from traj_node.core.errors import InvalidInputError
 from traj_node.core.limits import check_limits, extrema
 from traj_node.core.online import OnlineGenerator, Setpoint, State
 from traj_node.core.request import Limits
 from traj_node.core.trajectory import Trajectory
 
-NAMES = ["a", "b", "c"]
+NAMES = ['a', 'b', 'c']
 VMAX = np.array([1.0, 1.5, 2.0])
 AMAX = np.array([3.0, 4.0, 5.0])
 JMAX = np.array([20.0, 30.0, 40.0])
@@ -161,17 +160,17 @@ def test_follow_in_the_future_while_moving_is_rejected():
     gen.follow(trajectory)  # now: fine, continuous
     with pytest.raises(InvalidInputError, match="at rest: joint '.*' has velocity"):
         gen.follow(trajectory, start_time=gen.time + 1.0)
-    with pytest.raises(InvalidInputError, match=r"hold\(\) needs the commanded state at rest"):
+    with pytest.raises(InvalidInputError, match=r'hold\(\) needs the commanded state at rest'):
         gen.hold()
 
 
 def test_bad_inputs_are_typed_errors_naming_the_joint():
-    with pytest.raises(InvalidInputError, match="limits.max_jerk is missing"):
+    with pytest.raises(InvalidInputError, match='limits.max_jerk is missing'):
         OnlineGenerator(NAMES, Limits.create(NAMES, max_velocity=1, max_acceleration=1),
                         PERIOD, np.zeros(3))
-    with pytest.raises(InvalidInputError, match="period_s is 0.0: must be > 0"):
+    with pytest.raises(InvalidInputError, match='period_s is 0.0: must be > 0'):
         OnlineGenerator(NAMES, limits(), 0.0, np.zeros(3))
-    with pytest.raises(InvalidInputError, match="initial_positions has 2 values: expected 3"):
+    with pytest.raises(InvalidInputError, match='initial_positions has 2 values: expected 3'):
         OnlineGenerator(NAMES, limits(), PERIOD, np.zeros(2))
     bad = Limits(max_velocity=VMAX, max_acceleration=AMAX, max_jerk=np.array([1.0, -2.0, 1.0]))
     with pytest.raises(InvalidInputError, match="max_jerk of joint 'b' is -2.0: must be > 0"):
@@ -181,21 +180,21 @@ def test_bad_inputs_are_typed_errors_naming_the_joint():
         gen.retarget([1, 1, 1], [0, 0, 2.5])
     with pytest.raises(InvalidInputError, match=r"target.accelerations of joint 'a' is -3\.5"):
         gen.retarget([1, 1, 1], None, [-3.5, 0, 0])
-    with pytest.raises(InvalidInputError, match=r"target.positions\[1\] is nan"):
+    with pytest.raises(InvalidInputError, match=r'target.positions\[1\] is nan'):
         gen.retarget([1, np.nan, 1])
-    with pytest.raises(InvalidInputError, match="trajectory has joints"):
-        gen.follow(Trajectory([0, 1], np.zeros((1, 1, 2)), ["x"]))
+    with pytest.raises(InvalidInputError, match='trajectory has joints'):
+        gen.follow(Trajectory([0, 1], np.zeros((1, 1, 2)), ['x']))
     assert not gen.working  # a rejected command leaves the generator untouched
 
 
 def plan_from(state, target):
     """A ruckig plan (core planner) from ``state`` to rest at ``target``."""
     from traj_node.core import plan
-    return plan({"method": "ruckig", "joint_names": NAMES,
-                 "waypoints": [{"positions": state.positions, "velocities": state.velocities,
-                                "accelerations": state.accelerations},
-                               {"positions": target}],
-                 "limits": {"max_velocity": VMAX, "max_acceleration": AMAX, "max_jerk": JMAX}})
+    return plan({'method': 'ruckig', 'joint_names': NAMES,
+                 'waypoints': [{'positions': state.positions, 'velocities': state.velocities,
+                                'accelerations': state.accelerations},
+                               {'positions': target}],
+                 'limits': {'max_velocity': VMAX, 'max_acceleration': AMAX, 'max_jerk': JMAX}})
 
 
 def test_state_at_predicts_what_step_will_command():
@@ -230,12 +229,12 @@ def test_splice_too_late_or_from_the_wrong_state_is_rejected():
     gen.retarget([0.8, 0.6, -0.9])
     run(gen, 10)
     stale = plan_from(gen.state_at(gen.time + PERIOD), [0.0, 0.0, 0.0])
-    with pytest.raises(InvalidInputError, match="splice time .* has passed"):
+    with pytest.raises(InvalidInputError, match='splice time .* has passed'):
         gen.splice(stale, gen.time)
     wrong = plan_from(gen.state_at(gen.time + 5 * PERIOD), [0.0, 0.0, 0.0])
     with pytest.raises(InvalidInputError,
                        match=r"trajectory start positions of joint 'c' is .* "
-                             r"but the commanded state is"):
+                             r'but the commanded state is'):
         gen.splice(wrong, gen.time + 9 * PERIOD)
 
 
@@ -288,7 +287,7 @@ def test_set_limits_applies_to_the_next_stop():
         return gen.stop()
 
     old, new = stop_after_lowering(1.0), stop_after_lowering(0.25)
-    lows, _, _, _ = extrema(new.trajectory, "acceleration")
+    lows, _, _, _ = extrema(new.trajectory, 'acceleration')
     # Braking (negative acceleration: the joints move forward) respects the new, lower limit,
     # so the stop takes longer than with the old limits.
     assert (lows >= -AMAX * 0.25 * (1 + 1e-9)).all()
@@ -330,14 +329,16 @@ def test_lowering_one_joints_limit_mid_motion_holds_only_that_joint():
     assert_allclose(setpoints[-1].positions, [1.0, 1.0, 1.0], atol=1e-9)
 
 
-@pytest.mark.parametrize("clock", [0.0, 100.0, 16568.87, 1.0e6])
+@pytest.mark.parametrize('clock', [0.0, 100.0, 16568.87, 1.0e6])
 def test_stop_after_hours_of_generator_clock_keeps_its_tiny_phases(clock):
-    """A held state keeps a rounding-level acceleration (here -1.455e-10, captured from the
+    """
+    A held state keeps a rounding-level acceleration (here -1.455e-10, captured from the
     node's own stream); its stop starts with a phase of a/j = 3.6e-12 s. Above 1e-12 s it is a
     break of its own, but after 16384 s of generator clock one ulp of the time is 3.6e-12 s:
     merged on local times only, the two breaks became one absolute time and the stop raised
-    ("breaks[2] ... is not after breaks[1]"). Breaks are merged on the absolute clock now."""
-    names = ["j1", "j2", "j3"]
+    ("breaks[2] ... is not after breaks[1]"). Breaks are merged on the absolute clock now.
+    """
+    names = ['j1', 'j2', 'j3']
     limits = Limits.create(names, max_velocity=[1.0, 1.0, 1.5],
                            max_acceleration=[4.0, 4.0, 6.0], max_jerk=[40.0, 40.0, 60.0])
     gen = OnlineGenerator(names, limits, 0.005, [0.00402, 0.0, 0.0])
@@ -353,9 +354,11 @@ def test_stop_after_hours_of_generator_clock_keeps_its_tiny_phases(clock):
 
 
 def test_a_stop_at_rest_converts_even_after_half_a_year_of_generator_clock():
-    """At 2**24 s (~194 days) the 1e-9 s of a zero-duration motion is below half an ulp of the
-    clock: the end is kept apart from the start by the clock's own resolution."""
-    names = ["j1"]
+    """
+    At 2**24 s (~194 days) the 1e-9 s of a zero-duration motion is below half an ulp of the
+    clock: the end is kept apart from the start by the clock's own resolution.
+    """
+    names = ['j1']
     limits = Limits.create(names, max_velocity=1.0, max_acceleration=4.0, max_jerk=40.0)
     gen = OnlineGenerator(names, limits, 0.005, [0.3])
     gen.time = 2.0e7
@@ -365,8 +368,10 @@ def test_a_stop_at_rest_converts_even_after_half_a_year_of_generator_clock():
 
 
 def test_a_later_splice_keeps_the_pending_one_and_starts_where_it_will_be():
-    """Two splices pending in order: the second was planned from state_at its switch time,
-    which includes the first, and both are played: no step in the stream."""
+    """
+    Two splices pending in order: the second was planned from state_at its switch time,
+    which includes the first, and both are played: no step in the stream.
+    """
     gen = generator()
     gen.retarget([0.9, -0.7, 0.8])
     before = run(gen, 300)
@@ -410,14 +415,16 @@ def test_a_splice_that_disagrees_with_a_pending_one_is_refused_and_changes_nothi
     # Planned from the motion being played, ignoring the pending splice: refused.
     p, v, a, _ = gen.trajectory.at_time(later)
     stale = plan_from(State(p, v, a), [0.2, 0.1, 0.3])
-    with pytest.raises(InvalidInputError, match="trajectory start .* commanded state"):
+    with pytest.raises(InvalidInputError, match='trajectory start .* commanded state'):
         gen.splice(stale, later)
     assert gen.pending_switch_times == [first]
 
 
 def test_a_multi_period_step_samples_the_motion_at_its_real_time():
-    """A late caller steps several periods at once: the generator clock follows the wall
-    clock and the sample is the plan's value at that time, not a delayed one."""
+    """
+    A late caller steps several periods at once: the generator clock follows the wall
+    clock and the sample is the plan's value at that time, not a delayed one.
+    """
     gen = generator()
     trajectory = gen.retarget([0.5, -0.4, 0.8])
     run(gen, 10)
@@ -427,7 +434,7 @@ def test_a_multi_period_step_samples_the_motion_at_its_real_time():
     assert_allclose(setpoint.positions, p, atol=1e-12)
     assert_allclose(setpoint.velocities, v, atol=1e-12)
     assert_allclose(setpoint.accelerations, a, atol=1e-12)
-    with pytest.raises(InvalidInputError, match="periods is 0: must be >= 1"):
+    with pytest.raises(InvalidInputError, match='periods is 0: must be >= 1'):
         gen.step(0)
 
 
@@ -444,8 +451,10 @@ def test_a_multi_period_step_across_pending_switches_loads_the_last_one_due():
 
 
 def test_the_stream_of_a_retarget_equals_its_converted_trajectory():
-    """Retarget and stop are played from ruckig's phases, piece by piece: every setpoint
-    equals the exact conversion (motion.trajectory) at its time, to 1e-12."""
+    """
+    Retarget and stop are played from ruckig's phases, piece by piece: every setpoint
+    equals the exact conversion (motion.trajectory) at its time, to 1e-12.
+    """
     rng = np.random.default_rng(11)
     gen = generator()
     for _ in range(6):
@@ -466,9 +475,11 @@ def test_the_stream_of_a_retarget_equals_its_converted_trajectory():
 
 
 def test_a_retarget_to_rest_ends_in_the_target_state_without_a_tail():
-    """Ruckig ends exactly in a target at rest: nothing is appended (the motion lasts
+    """
+    Ruckig ends exactly in a target at rest: nothing is appended (the motion lasts
     ruckig's duration), and its last state is the target with zero velocity and
-    acceleration."""
+    acceleration.
+    """
     gen = generator()
     run(gen, 5)
     motion = gen.retarget([0.7, -0.2, 1.1])
@@ -481,8 +492,10 @@ def test_a_retarget_to_rest_ends_in_the_target_state_without_a_tail():
 
 
 def test_a_target_with_velocity_gets_the_same_stop_as_ending_at_rest():
-    """A moving target is followed by the jerk-limited stop from its end state: the same
-    motion as ending_at_rest of the converted plan, played continuously into rest."""
+    """
+    A moving target is followed by the jerk-limited stop from its end state: the same
+    motion as ending_at_rest of the converted plan, played continuously into rest.
+    """
     gen = generator()
     motion = gen.retarget([0.6, 0.3, -0.4], velocities=[0.5, 0.0, -0.2])
     assert motion.tail is not None and motion.tail.start_time == motion.own_end_time

@@ -1,12 +1,11 @@
 """Paths on one parameter: lines, arcs, pure rotations and blended corners (cartesian.paths)."""
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
-from traj_node.core.errors import InvalidInputError
+import pytest
 from traj_node.cartesian import poses
-from traj_node.cartesian.paths import Arc, Line, Path, make_segment
+from traj_node.cartesian.paths import Arc, Line, make_segment, Path
+from traj_node.core.errors import InvalidInputError
 
 I3 = np.eye(3)
 
@@ -79,12 +78,12 @@ def test_arc_about_centre_and_axis_allows_the_full_circle():
 
 
 def test_circle_errors_name_the_reason():
-    with pytest.raises(InvalidInputError, match="full circle through an interim point is "
-                                                "ambiguous"):
-        Arc.through([1, 0, 0], [0, 1, 0], [1, 0, 0], "segments[2]")
-    with pytest.raises(InvalidInputError, match=r"segments\[1\].*collinear"):
-        Arc.through([0, 0, 0], [1, 1, 1], [2, 2, 2], "segments[1]")
-    with pytest.raises(InvalidInputError, match="not on the circle of radius 0.5"):
+    with pytest.raises(InvalidInputError, match='full circle through an interim point is '
+                                                'ambiguous'):
+        Arc.through([1, 0, 0], [0, 1, 0], [1, 0, 0], 'segments[2]')
+    with pytest.raises(InvalidInputError, match=r'segments\[1\].*collinear'):
+        Arc.through([0, 0, 0], [1, 1, 1], [2, 2, 2], 'segments[1]')
+    with pytest.raises(InvalidInputError, match='not on the circle of radius 0.5'):
         Arc.about([0.5, 0, 0], [0, 0, 0], [0, 0, 1], [0, 0.6, 0])
 
 
@@ -128,7 +127,7 @@ def test_blend_of_orientations_has_a_continuous_angular_rate():
     assert jumps.max() < 1e-2
     assert_allclose(st.rotations[-1], rotations[-1], atol=1e-13)
     # The rotation matrices stay orthonormal through the blend.
-    assert_allclose(np.einsum("tij,tkj->tik", st.rotations, st.rotations),
+    assert_allclose(np.einsum('tij,tkj->tik', st.rotations, st.rotations),
                     np.broadcast_to(I3, st.rotations.shape), atol=1e-13)
     # The angular rate never exceeds the faster of the two segments' rates.
     segment_rates = [seg.rotation_angle / length
@@ -137,9 +136,9 @@ def test_blend_of_orientations_has_a_continuous_angular_rate():
 
 
 def test_overlapping_blend_zones_are_rejected_with_the_reason():
-    with pytest.raises(InvalidInputError, match=r"segments\[1\] has length 0.1 m: the blend "
-                                                r"zones of its corners \(radii 0.06 \+ 0.05\) "
-                                                "overlap"):
+    with pytest.raises(InvalidInputError, match=r'segments\[1\] has length 0.1 m: the blend '
+                                                r'zones of its corners \(radii 0.06 \+ 0.05\) '
+                                                'overlap'):
         line_path([[0, 0, 0], [0.3, 0, 0], [0.3, 0.1, 0], [0, 0.1, 0]], [0.06, 0.05])
 
 

@@ -1,5 +1,7 @@
-"""The planning worker process: results and errors come back, a cancel kills the plan at once,
-and the next plan runs in a fresh worker."""
+"""
+The planning worker process: results and errors come back, a cancel kills the plan at once,
+and the next plan runs in a fresh worker.
+"""
 
 import math
 import os
@@ -7,7 +9,6 @@ import threading
 import time
 
 import pytest
-
 from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
 from traj_node.ros import plan_executor
 from traj_node.ros.plan_executor import InlineExecutor, PlanCancelled, ProcessExecutor
@@ -15,7 +16,7 @@ from traj_node.ros.plan_executor import InlineExecutor, PlanCancelled, ProcessEx
 CONTROL_PERIOD_S = 0.002
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def executor():
     worker = ProcessExecutor().start()
     yield worker
@@ -28,13 +29,13 @@ def raise_invalid(message):
 
 def raise_limit_violation():
     raise LimitViolationError("velocity of joint 'j1' is 10 at t = 0.05 s: limit 1",
-                              quantity="velocity", joint="j1", time=0.05, value=10.0,
+                              quantity='velocity', joint='j1', time=0.05, value=10.0,
                               limit=1.0)
 
 
 def announce_then_sleep(path, seconds):
     """A long "plan" that first writes ``path``, so the test knows it is running."""
-    with open(path, "w") as marker:
+    with open(path, 'w') as marker:
         marker.write(str(os.getpid()))
     time.sleep(seconds)
 
@@ -45,8 +46,8 @@ def test_a_plan_runs_in_another_process_and_returns_its_result(executor):
 
 
 def test_the_plans_error_is_raised_in_the_caller_with_its_type_and_message(executor):
-    with pytest.raises(InvalidInputError, match="^points\\[2\\] is bad$"):
-        executor.run(raise_invalid, "points[2] is bad")
+    with pytest.raises(InvalidInputError, match='^points\\[2\\] is bad$'):
+        executor.run(raise_invalid, 'points[2] is bad')
     assert executor.run(math.hypot, 6.0, 8.0) == 10.0  # the worker goes on
 
 
@@ -56,26 +57,26 @@ def test_an_error_with_keyword_attributes_comes_back_whole(executor):
         executor.run(raise_limit_violation)
     error = caught.value
     assert (error.quantity, error.joint, error.time, error.value, error.limit) == (
-        "velocity", "j1", 0.05, 10.0, 1.0)
+        'velocity', 'j1', 0.05, 10.0, 1.0)
 
 
 def append_pid(path):
-    with open(path, "a") as pids:
-        pids.write(f"{os.getpid()}\n")
+    with open(path, 'a') as pids:
+        pids.write(f'{os.getpid()}\n')
 
 
 def test_cancel_kills_a_running_plan_within_a_control_period_and_the_next_plan_runs(
         executor, tmp_path):
     worker_pid = executor.run(os.getpid)
     outcome = {}
-    marker = tmp_path / "running"
+    marker = tmp_path / 'running'
 
     def long_plan():
         try:
             executor.run(announce_then_sleep, str(marker), 30.0)
         except PlanCancelled as error:
-            outcome["cancelled_at"] = time.monotonic()
-            outcome["error"] = str(error)
+            outcome['cancelled_at'] = time.monotonic()
+            outcome['error'] = str(error)
 
     caller = threading.Thread(target=long_plan)
     caller.start()
@@ -86,8 +87,8 @@ def test_cancel_kills_a_running_plan_within_a_control_period_and_the_next_plan_r
     asked = time.monotonic()
     executor.cancel()
     caller.join(5.0)
-    assert outcome["error"] == "cancelled while planning"
-    assert outcome["cancelled_at"] - asked < CONTROL_PERIOD_S * 5  # ~0.3 ms measured here
+    assert outcome['error'] == 'cancelled while planning'
+    assert outcome['cancelled_at'] - asked < CONTROL_PERIOD_S * 5  # ~0.3 ms measured here
     assert executor.run(math.hypot, 5.0, 12.0) == 13.0
     assert executor.run(os.getpid) != worker_pid  # a fresh worker
 
@@ -99,9 +100,9 @@ def test_cancel_when_idle_keeps_the_worker(executor):
 
 
 def test_a_worker_that_dies_is_an_infeasible_plan_and_the_next_plan_runs(executor):
-    with pytest.raises(InfeasibleError, match=r"planning worker ended unexpectedly \("
-                                              r"(EOFError|BrokenPipeError|ConnectionResetError)"
-                                              r", exit code 3\)"):
+    with pytest.raises(InfeasibleError, match=r'planning worker ended unexpectedly \('
+                                              r'(EOFError|BrokenPipeError|ConnectionResetError)'
+                                              r', exit code 3\)'):
         executor.run(os._exit, 3)
     assert executor.run(math.hypot, 8.0, 15.0) == 17.0
 
@@ -109,7 +110,7 @@ def test_a_worker_that_dies_is_an_infeasible_plan_and_the_next_plan_runs(executo
 def test_a_closed_executor_refuses_plans():
     worker = ProcessExecutor()
     worker.close()
-    with pytest.raises(PlanCancelled, match="the planning worker is closed"):
+    with pytest.raises(PlanCancelled, match='the planning worker is closed'):
         worker.run(math.hypot, 1.0, 1.0)
 
 
@@ -125,7 +126,7 @@ def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tm
     try:
         spare_pid = worker.spare_pid  # forked by start(), idle
         assert spare_pid is not None
-        marker = tmp_path / "running"
+        marker = tmp_path / 'running'
         caller = threading.Thread(target=lambda: pytest.raises(
             PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
         caller.start()
@@ -144,16 +145,18 @@ def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tm
 
 
 def test_a_new_worker_imports_the_method_modules_before_its_first_plan(tmp_path, monkeypatch):
-    """A method registered in the node's process (a plugin, a test's module) is imported by
+    """
+    A method registered in the node's process (a plugin, a test's module) is imported by
     the worker when it is forked, not by the first goal that the worker plans: the import
-    cost (pytest, matplotlib, a plugin's own dependencies) never delays a goal."""
-    (tmp_path / "import_marker.py").write_text(
-        "import os\nfrom pathlib import Path\n\n"
+    cost (pytest, matplotlib, a plugin's own dependencies) never delays a goal.
+    """
+    (tmp_path / 'import_marker.py').write_text(
+        'import os\nfrom pathlib import Path\n\n'
         "with open(Path(__file__).with_suffix('.pids'), 'a') as pids:\n"
         "    pids.write(f'{os.getpid()}\\n')\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(plan_executor, "_method_modules", lambda: ("import_marker",))
-    pids = tmp_path / "import_marker.pids"
+    monkeypatch.setattr(plan_executor, '_method_modules', lambda: ('import_marker',))
+    pids = tmp_path / 'import_marker.pids'
     worker = ProcessExecutor(spare=True).start()
     try:
         deadline = time.monotonic() + 10.0
@@ -170,44 +173,47 @@ def test_a_new_worker_imports_the_method_modules_before_its_first_plan(tmp_path,
 
 
 def test_the_node_config_and_a_state_unpickle_in_the_worker_without_rclpy():
-    """What every plan sends (a NodeConfig, a State) loads in a fresh interpreter that has
+    """
+    What every plan sends (a NodeConfig, a State) loads in a fresh interpreter that has
     imported only the fork server's preload list, and leaves rclpy unloaded there: the
-    ROS client library (a second of imports) never stands between a goal and its plan."""
+    ROS client library (a second of imports) never stands between a goal and its plan.
+    """
     import pickle
     import subprocess
     import sys
 
     from rclpy.parameter import Parameter
-
     from traj_node.core import State
-    from traj_node.ros.parameters import PARAMETERS, make_config
+    from traj_node.ros.parameters import make_config, PARAMETERS
 
     values = {name: None if isinstance(default, Parameter.Type) else default
               for name, (default, *_rest) in PARAMETERS.items()}
-    values.update(joint_names=["j1", "j2"], initial_positions=[0.0, 0.5],
+    values.update(joint_names=['j1', 'j2'], initial_positions=[0.0, 0.5],
                   max_velocity=[1.0, 2.0], max_acceleration=[4.0, 4.0], max_jerk=[40.0, 40.0])
     config = make_config(values)
     payload = pickle.dumps((config, State([0.0, 0.5], [0.0, 0.0], [0.0, 0.0])))
     script = (
-        "import importlib, pickle, sys\n"
-        "from traj_node.ros.plan_executor import PRELOAD\n"
-        "for name in PRELOAD: importlib.import_module(name)\n"
-        "config, state = pickle.loads(sys.stdin.buffer.read())\n"
-        "print(config.joint_names, config.limits.max_velocity.tolist(),\n"
-        "      list(map(float, state.positions)),\n"
+        'import importlib, pickle, sys\n'
+        'from traj_node.ros.plan_executor import PRELOAD\n'
+        'for name in PRELOAD: importlib.import_module(name)\n'
+        'config, state = pickle.loads(sys.stdin.buffer.read())\n'
+        'print(config.joint_names, config.limits.max_velocity.tolist(),\n'
+        '      list(map(float, state.positions)),\n'
         "      sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))\n")
-    done = subprocess.run([sys.executable, "-c", script], input=payload, capture_output=True,
+    done = subprocess.run([sys.executable, '-c', script], input=payload, capture_output=True,
                           timeout=60)
     assert done.returncode == 0, done.stderr.decode()
     assert done.stdout.decode().split() == "['j1', 'j2'] [1.0, 2.0] [0.0, 0.5] []".split()
 
 
 def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
-    """The message worker's warm-up (rclpy's serialization, a type support library) runs when
-    a worker is forked: at start, and again in the fresh worker after a cancel."""
+    """
+    The message worker's warm-up (rclpy's serialization, a type support library) runs when
+    a worker is forked: at start, and again in the fresh worker after a cancel.
+    """
     import functools
 
-    pids = tmp_path / "warm.pids"
+    pids = tmp_path / 'warm.pids'
     worker = ProcessExecutor(warm_up=functools.partial(append_pid, str(pids))).start()
     try:
         deadline = time.monotonic() + 10.0
@@ -216,7 +222,7 @@ def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
         first = pids.read_text().split() if pids.exists() else []
         assert len(first) == 1, first  # before any job
         assert str(worker.run(os.getpid)) == first[0]
-        marker = tmp_path / "running"
+        marker = tmp_path / 'running'
         caller = threading.Thread(target=lambda: pytest.raises(
             PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
         caller.start()

@@ -1,19 +1,20 @@
-"""``~/plan`` through a real service client: the plan's knots are the core's plan (exact),
+"""
+``~/plan`` through a real service client: the plan's knots are the core's plan (exact),
 from the commanded state or a given start, with the method asked for; bad requests say which
-field; nothing moves."""
+field; nothing moves.
+"""
 
 import math
 
+from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
 import pytest
 
-from conftest import JOINTS, LIMITS, joint_goal
-
-srv = pytest.importorskip("traj_node_interfaces.srv")
+srv = pytest.importorskip('traj_node_interfaces.srv')
 from traj_node_interfaces.srv import PlanTrajectory  # noqa: E402
 
 
-def request(goal, method="", start=None):
+def request(goal, method='', start=None):
     from sensor_msgs.msg import JointState
 
     message = PlanTrajectory.Request()
@@ -29,7 +30,7 @@ def knots(response):
     points = response.trajectory.points
     t = np.array([stamp_seconds(p.time_from_start) for p in points])
     p, v, a = (np.array([getattr(point, f) for point in points])
-               for f in ("positions", "velocities", "accelerations"))
+               for f in ('positions', 'velocities', 'accelerations'))
     return t, p, v, a
 
 
@@ -37,20 +38,20 @@ def core_plan(method, start, points, times=None):
     from traj_node.core import plan
     from traj_node.core.request import PlanRequest
 
-    waypoints = [{"positions": start, "velocities": [0.0] * 3, "accelerations": [0.0] * 3,
-                  "time": 0.0 if times else None}]
+    waypoints = [{'positions': start, 'velocities': [0.0] * 3, 'accelerations': [0.0] * 3,
+                  'time': 0.0 if times else None}]
     for k, positions in enumerate(points):
-        waypoints.append({"positions": positions, "time": times[k] if times else None})
-    options = {"via_velocity": "continuous"} if times and method in ("cubic", "quintic") else {}
+        waypoints.append({'positions': positions, 'time': times[k] if times else None})
+    options = {'via_velocity': 'continuous'} if times and method in ('cubic', 'quintic') else {}
     return plan(PlanRequest.create(method, JOINTS, waypoints, LIMITS, options))
 
 
 def test_an_untimed_goal_is_planned_from_the_commanded_state_and_nothing_moves(ros):
     ros.start_node()
-    response = ros.call(PlanTrajectory, "traj_node/plan", request(
-        joint_goal(JOINTS, [[0.5, -0.2, 0.3]]), method="quintic"))
+    response = ros.call(PlanTrajectory, 'traj_node/plan', request(
+        joint_goal(JOINTS, [[0.5, -0.2, 0.3]]), method='quintic'))
     assert response.success, response.message
-    expected = core_plan("quintic", [0.0, 0.0, 0.0], [[0.5, -0.2, 0.3]])
+    expected = core_plan('quintic', [0.0, 0.0, 0.0], [[0.5, -0.2, 0.3]])
     t, p, v, a = knots(response)
     assert response.duration == pytest.approx(expected.duration, abs=1e-9)
     assert t[-1] == pytest.approx(expected.duration, abs=1e-9)
@@ -62,19 +63,19 @@ def test_an_untimed_goal_is_planned_from_the_commanded_state_and_nothing_moves(r
     assert not ros.node.runner.moving
     ros.spin_for(0.1)
     np.testing.assert_allclose(ros.last_positions(), [0.0, 0.0, 0.0], atol=0)
-    assert not any(s["state"] == "accepted" for s in ros.statuses)
+    assert not any(s['state'] == 'accepted' for s in ros.statuses)
 
 
 def test_a_timed_goal_from_a_given_start_with_the_default_timed_method(ros):
     from sensor_msgs.msg import JointState
 
     ros.start_node()
-    start = JointState(name=["j2"], position=[0.1])
-    response = ros.call(PlanTrajectory, "traj_node/plan", request(
+    start = JointState(name=['j2'], position=[0.1])
+    response = ros.call(PlanTrajectory, 'traj_node/plan', request(
         joint_goal(JOINTS, [[0.2, 0.3, 0.1], [0.4, 0.0, 0.2]], times=[1.0, 2.5]),
         start=start))
     assert response.success, response.message
-    expected = core_plan("quintic", [0.0, 0.1, 0.0], [[0.2, 0.3, 0.1], [0.4, 0.0, 0.2]],
+    expected = core_plan('quintic', [0.0, 0.1, 0.0], [[0.2, 0.3, 0.1], [0.4, 0.0, 0.2]],
                          times=[1.0, 2.5])
     t, p, _, _ = knots(response)
     assert response.duration == pytest.approx(2.5, abs=1e-12)
@@ -82,17 +83,17 @@ def test_a_timed_goal_from_a_given_start_with_the_default_timed_method(ros):
     np.testing.assert_allclose(p[0], [0.0, 0.1, 0.0], atol=1e-12)
 
 
-@pytest.mark.parametrize("build, message", [
+@pytest.mark.parametrize('build, message', [
     (lambda: request(joint_goal(JOINTS, [[0.1, math.inf, 0.0]])),
-     "points[0].positions[1] is inf: must be finite"),
-    (lambda: request(joint_goal(["j1", "j7"], [[0.1, 0.2]])),
+     'points[0].positions[1] is inf: must be finite'),
+    (lambda: request(joint_goal(['j1', 'j7'], [[0.1, 0.2]])),
      "joint_names[1] 'j7' is not a joint of this node (known: j1, j2, j3)"),
-    (lambda: request(joint_goal(JOINTS, [[0.1, 0.2, 0.3]]), method="warp_drive"), "warp_drive"),
-    (lambda: request(joint_goal(JOINTS, [[2.0, 0.0, 0.0]], times=[0.5])), "j1"),
+    (lambda: request(joint_goal(JOINTS, [[0.1, 0.2, 0.3]]), method='warp_drive'), 'warp_drive'),
+    (lambda: request(joint_goal(JOINTS, [[2.0, 0.0, 0.0]], times=[0.5])), 'j1'),
 ])
 def test_a_bad_request_says_which_field_and_why(ros, build, message):
     ros.start_node()
-    response = ros.call(PlanTrajectory, "traj_node/plan", build())
+    response = ros.call(PlanTrajectory, 'traj_node/plan', build())
     assert not response.success
     assert message in response.message, response.message
     assert len(response.trajectory.points) == 0
@@ -102,9 +103,9 @@ def test_a_bad_start_names_its_field(ros):
     from sensor_msgs.msg import JointState
 
     ros.start_node()
-    response = ros.call(PlanTrajectory, "traj_node/plan", request(
-        joint_goal(JOINTS, [[0.1, 0.2, 0.3]]), start=JointState(name=["j1", "j2"],
+    response = ros.call(PlanTrajectory, 'traj_node/plan', request(
+        joint_goal(JOINTS, [[0.1, 0.2, 0.3]]), start=JointState(name=['j1', 'j2'],
                                                                 position=[0.1])))
     assert not response.success
-    assert response.message == ("start.position has 1 values: expected 2 (one per start.name "
-                                "entry) or none")
+    assert response.message == ('start.position has 1 values: expected 2 (one per start.name '
+                                'entry) or none')

@@ -1,4 +1,5 @@
-"""Pose maths: transforms, quaternions (x, y, z, w), R = Ti^-1 Tf, single-axis interpolation.
+"""
+Pose maths: transforms, quaternions (x, y, z, w), R = Ti^-1 Tf, single-axis interpolation.
 
 Mittal & Nagrath Example 7.6 (RRP arm, FK T = Rz(theta1) Ry(theta2) Tz(d3), Example 4.4).
 The OCR of the printed Ti lost signs; derived from the joint values it is consistent with
@@ -9,12 +10,11 @@ printed Tf entry for entry (0.583 -0.766 0.272 0.027 / 0.694 0.643 0.324 0.032 /
 """
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
+import pytest
 from scipy.spatial.transform import Rotation
-
-from traj_node.core.errors import InvalidInputError
 from traj_node.cartesian import poses
+from traj_node.core.errors import InvalidInputError
 
 
 def rz(angle):
@@ -174,8 +174,8 @@ def test_slerp_takes_the_shorter_arc():
 
 
 def test_non_unit_quaternion_is_rejected_with_its_norm():
-    with pytest.raises(InvalidInputError, match=r"segments\[0\].pose.orientation .* norm 2: "
-                                                r"must be a unit quaternion"):
-        poses.unit_quaternion([0, 0, 0, 2], "segments[0].pose.orientation")
-    with pytest.raises(InvalidInputError, match="orientation"):
+    with pytest.raises(InvalidInputError, match=r'segments\[0\].pose.orientation .* norm 2: '
+                                                r'must be a unit quaternion'):
+        poses.unit_quaternion([0, 0, 0, 2], 'segments[0].pose.orientation')
+    with pytest.raises(InvalidInputError, match='orientation'):
         poses.unit_quaternion([0, 0, np.nan, 1])

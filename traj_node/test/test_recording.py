@@ -1,23 +1,35 @@
-"""Continuous recording, cleaning and replay (pure core and files): a noisy, quantised 200 Hz
+"""
+Continuous recording, cleaning and replay (pure core and files): a noisy, quantised 200 Hz
 recording with a gap and duplicate stamps replays within the tolerance of the clean signal,
 its jerk bounded by the limit and not amplified by the noise; the limits hold after the time
 scale, which is never faster than recorded without an override; bad recordings are refused
 naming the sample, field or joint; the files round-trip exactly; ``traj-plan`` plans a
-recording and ``traj-teach compare`` measures a replay."""
+recording and ``traj-teach compare`` measures a replay.
+"""
 
 import json
 import subprocess
 import sys
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose, assert_array_equal
+import pytest
+from recording_helpers import (
+    clean_jerk,
+    clean_signal,
+    JOINTS,
+    LIMITS,
+    NOISE,
+    QUANTUM,
+    RATE_HZ,
+    recorded,
+    TOLERANCE,
+)
 from scipy.interpolate import CubicSpline
-
 from traj_node.core.alignment import align
 from traj_node.core.errors import InfeasibleError, InvalidInputError
 from traj_node.core.limits import check_limits, extrema
-from traj_node.core.recording import Recording, RecordingBuffer, clean_recording
+from traj_node.core.recording import clean_recording, Recording, RecordingBuffer
 from traj_node.core.replay import goal_points, plan_replay, quintic_through_points
 from traj_node.core.request import Limits
 from traj_node.ros.teach_node import NODE_LIMIT_MARGIN
@@ -28,18 +40,6 @@ from traj_node.tools.recording_files import (
     save_recording,
 )
 
-from recording_helpers import (
-    JOINTS,
-    LIMITS,
-    NOISE,
-    QUANTUM,
-    RATE_HZ,
-    TOLERANCE,
-    clean_jerk,
-    clean_signal,
-    recorded,
-)
-
 
 def test_buffer_keeps_every_sample_maps_names_and_counts_each_refusal():
     buffer, recording, verdicts, t, measured = recorded()
@@ -48,13 +48,13 @@ def test_buffer_keeps_every_sample_maps_names_and_counts_each_refusal():
     assert_array_equal(recording.positions, measured)      # column order mapped, extra ignored
     counts = recording.counts
     duplicates = sum(1 for k in range(len(t)) if k % 40 == 7)
-    assert counts == {"received": len(verdicts), "kept": len(t), "duplicate": duplicates,
-                      "out_of_order": 2, "missing_joint": 1, "non_finite": 1, "malformed": 0}
-    assert verdicts.count("kept") == len(t)
-    assert "without joint 'j2'" in buffer.problems["missing_joint"]
-    assert "position of joint 'j1' is nan" in buffer.problems["non_finite"]
-    assert "came twice" in buffer.problems["duplicate"]
-    assert "before the last kept one" in buffer.problems["out_of_order"]
+    assert counts == {'received': len(verdicts), 'kept': len(t), 'duplicate': duplicates,
+                      'out_of_order': 2, 'missing_joint': 1, 'non_finite': 1, 'malformed': 0}
+    assert verdicts.count('kept') == len(t)
+    assert "without joint 'j2'" in buffer.problems['missing_joint']
+    assert "position of joint 'j1' is nan" in buffer.problems['non_finite']
+    assert 'came twice' in buffer.problems['duplicate']
+    assert 'before the last kept one' in buffer.problems['out_of_order']
     assert recording.start_stamp_ns == 10_000_000_000
     (gap,) = recording.gaps
     assert gap.start == pytest.approx(1.495) and gap.end == pytest.approx(1.805)
@@ -62,22 +62,22 @@ def test_buffer_keeps_every_sample_maps_names_and_counts_each_refusal():
 
 
 def test_a_refused_message_loses_nothing_already_recorded():
-    buffer = RecordingBuffer(["a", "b"])
+    buffer = RecordingBuffer(['a', 'b'])
     for k in range(5):
-        assert buffer.add(k * 5_000_000, ["a", "b"], [0.1 * k, 0.0]) == "kept"
-    assert buffer.add(25_000_000, ["a", "b"], [float("nan"), 0.0]) == "non_finite"
-    assert buffer.add(25_000_000, ["a"], [0.5]) == "missing_joint"
-    assert buffer.add(25_000_000, ["a", "b"], [0.5]) == "malformed"
+        assert buffer.add(k * 5_000_000, ['a', 'b'], [0.1 * k, 0.0]) == 'kept'
+    assert buffer.add(25_000_000, ['a', 'b'], [float('nan'), 0.0]) == 'non_finite'
+    assert buffer.add(25_000_000, ['a'], [0.5]) == 'missing_joint'
+    assert buffer.add(25_000_000, ['a', 'b'], [0.5]) == 'malformed'
     recording = buffer.recording()
     assert recording.n_samples == 5
     assert_allclose(recording.positions[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4])
-    assert "1 non finite" in buffer.summary() and "1 missing joint" in buffer.summary()
+    assert '1 non finite' in buffer.summary() and '1 missing joint' in buffer.summary()
     # Without joint names the first message's are the recording's, in its order.
     unnamed = RecordingBuffer()
-    assert unnamed.add(0, ["b", "a"], [1.0, 2.0], [0.1, 0.2]) == "kept"
-    assert unnamed.add(10_000_000, ["a", "b"], [3.0, 4.0], [0.3, 0.4]) == "kept"
+    assert unnamed.add(0, ['b', 'a'], [1.0, 2.0], [0.1, 0.2]) == 'kept'
+    assert unnamed.add(10_000_000, ['a', 'b'], [3.0, 4.0], [0.3, 0.4]) == 'kept'
     both = unnamed.recording()
-    assert both.joint_names == ["b", "a"]
+    assert both.joint_names == ['b', 'a']
     assert_array_equal(both.positions, [[1.0, 2.0], [4.0, 3.0]])
     assert_array_equal(both.velocities, [[0.1, 0.2], [0.4, 0.3]])
 
@@ -94,7 +94,7 @@ def test_the_noisy_quantised_recording_replays_within_tolerance_with_bounded_jer
     check_limits(replay.trajectory, Limits.create(JOINTS, **LIMITS))
     # Within the tolerance of the CLEAN signal, on the replay's own clock: each replayed
     # state against the true motion at the recording time it plays.
-    sections = [p for p in replay.parts if p.kind == "section"]
+    sections = [p for p in replay.parts if p.kind == 'section']
     assert len(sections) == 2
     for part, timing in zip(sections, replay.sections):
         tau = np.linspace(part.start, part.end, 4001)
@@ -108,7 +108,7 @@ def test_the_noisy_quantised_recording_replays_within_tolerance_with_bounded_jer
     cleaned_peak = np.zeros(3)
     naive_peak = np.zeros(3)
     for section in cleaned.sections:
-        low, _, high, _ = extrema(section.trajectory, "jerk")
+        low, _, high, _ = extrema(section.trajectory, 'jerk')
         cleaned_peak = np.maximum(cleaned_peak, np.maximum(-low, high))
         rows = slice(section.first, section.stop)
         naive = CubicSpline(recording.times[rows], recording.positions[rows])
@@ -120,15 +120,15 @@ def test_the_noisy_quantised_recording_replays_within_tolerance_with_bounded_jer
     assert (naive_peak[:2] > 300 * cleaned_peak[:2]).all(), (naive_peak, cleaned_peak)
     # The replay's jerk is within its limit (and, on the busy joint, uses it: the recording's
     # 50 rad/s^3 is above the 40 allowed, so it was slowed).
-    low, _, high, _ = extrema(replay.trajectory, "jerk")
+    low, _, high, _ = extrema(replay.trajectory, 'jerk')
     peak = np.maximum(-low, high)
-    assert (peak <= np.array(LIMITS["max_jerk"]) * (1 + 1e-9)).all()
-    assert peak[0] > 0.9 * LIMITS["max_jerk"][0]
+    assert (peak <= np.array(LIMITS['max_jerk']) * (1 + 1e-9)).all()
+    assert peak[0] > 0.9 * LIMITS['max_jerk'][0]
     # The approach starts at the given state and arrives in the first cleaned state.
     assert_allclose(replay.trajectory(0.0), start[0], atol=1e-12)
     first = cleaned.sections[0].trajectory
     arrival = replay.parts[0].end
-    assert replay.parts[0].kind == "approach"
+    assert replay.parts[0].kind == 'approach'
     assert_allclose(replay.trajectory(arrival), first(first.start_time), atol=1e-9)
 
 
@@ -143,12 +143,12 @@ def test_limits_hold_after_scaling_and_never_faster_than_recorded():
         assert timing.fastest >= 1 - 1e-9
         assert timing.slowest > 1.2                     # these limits need a slowdown
         assert timing.shape_error < 1e-6                # the warp keeps the shape
-    bridge = next(p for p in replay.parts if p.kind == "bridge")
+    bridge = next(p for p in replay.parts if p.kind == 'bridge')
     assert bridge.end - bridge.start >= (bridge.recording_end - bridge.recording_start) - 1e-9
     assert replay.played_duration >= replay.recorded_duration
     # With a speed override of 2 it may be faster than recorded where the limits allow
     # (the slow ramp of j3 and the turns of j1), still within the limits.
-    loose = {"max_velocity": 10.0, "max_acceleration": 100.0, "max_jerk": 2000.0}
+    loose = {'max_velocity': 10.0, 'max_acceleration': 100.0, 'max_jerk': 2000.0}
     fast = plan_replay(recording, loose, speed=2.0)
     check_limits(fast.trajectory, Limits.create(JOINTS, **loose))
     assert fast.played_duration == pytest.approx(fast.recorded_duration / 2, rel=1e-6)
@@ -157,22 +157,24 @@ def test_limits_hold_after_scaling_and_never_faster_than_recorded():
     as_recorded = plan_replay(recording, loose)
     assert as_recorded.played_duration == pytest.approx(as_recorded.recorded_duration,
                                                         rel=1e-6)
-    for speed in (0.05, 2.5, float("nan")):
-        with pytest.raises(InvalidInputError, match=r"speed is .*: must be in \[0.1, 2\]"):
+    for speed in (0.05, 2.5, float('nan')):
+        with pytest.raises(InvalidInputError, match=r'speed is .*: must be in \[0.1, 2\]'):
             plan_replay(recording, loose, speed=speed)
 
 
 def test_the_time_scale_slows_only_where_the_limits_need_it():
-    """A slow motion, then a fast flick: the warp keeps the slow part at the recorded timing
-    and slows the flick; the uniform time scale would slow everything."""
+    """
+    A slow motion, then a fast flick: the warp keeps the slow part at the recorded timing
+    and slows the flick; the uniform time scale would slow everything.
+    """
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 6.0, 1.0 / RATE_HZ)
     truth = 0.3 * np.sin(0.5 * np.pi * t) + 0.4 * np.exp(-((t - 4.8) / 0.15) ** 2)
     measured = np.round((truth + rng.normal(0, NOISE, len(t))) / QUANTUM) * QUANTUM
-    recording = Recording.create(["j1"], t, measured[:, None])
-    limits = {"max_velocity": 1.5, "max_acceleration": 8.0, "max_jerk": 100.0}
+    recording = Recording.create(['j1'], t, measured[:, None])
+    limits = {'max_velocity': 1.5, 'max_acceleration': 8.0, 'max_jerk': 100.0}
     replay = plan_replay(recording, limits)
-    check_limits(replay.trajectory, Limits.create(["j1"], **limits))
+    check_limits(replay.trajectory, Limits.create(['j1'], **limits))
     (timing,) = replay.sections
     assert timing.cells > 1
     assert timing.replay_duration < 0.6 * timing.uniform_duration, timing
@@ -183,34 +185,34 @@ def test_the_time_scale_slows_only_where_the_limits_need_it():
     assert timing.slowest > 1.5
 
 
-@pytest.mark.parametrize("make, match", [
-    (lambda: Recording.create(["a", "b"], [0.0, 0.005, 0.01],
+@pytest.mark.parametrize('make, match', [
+    (lambda: Recording.create(['a', 'b'], [0.0, 0.005, 0.01],
                               [[0.0, 0.1], [0.0, np.nan], [0.0, 0.2]]),
      r"samples.positions\[1\] \(sample 1, t = 0.005 s\), joint 'b', is nan: recorded values "
-     "must be finite"),
-    (lambda: Recording.create(["a"], [0.0], [[0.3]]),
-     "the recording has 1 sample: a replay needs at least 2"),
-    (lambda: RecordingBuffer(["a"]).recording(),
-     "the recording has 0 samples: a replay needs at least 2"),
-    (lambda: Recording.create(["a"], [0.0, 0.0], [[0.3], [0.4]]),
-     r"samples.t\[1\] = 0 s is not after samples.t\[0\] = 0 s: sample times must be strictly"),
-    (lambda: Recording.create(["a"], [0.0, 0.1], [[0.3, 0.1], [0.4, 0.1]]),
-     r"samples.positions has shape \(2, 2\): expected \(2, 1\)"),
-    (lambda: Recording.create(["a"], [0.0, 0.1], [[0.3], [0.4]], velocities=[[0.0], [np.inf]]),
+     'must be finite'),
+    (lambda: Recording.create(['a'], [0.0], [[0.3]]),
+     'the recording has 1 sample: a replay needs at least 2'),
+    (lambda: RecordingBuffer(['a']).recording(),
+     'the recording has 0 samples: a replay needs at least 2'),
+    (lambda: Recording.create(['a'], [0.0, 0.0], [[0.3], [0.4]]),
+     r'samples.t\[1\] = 0 s is not after samples.t\[0\] = 0 s: sample times must be strictly'),
+    (lambda: Recording.create(['a'], [0.0, 0.1], [[0.3, 0.1], [0.4, 0.1]]),
+     r'samples.positions has shape \(2, 2\): expected \(2, 1\)'),
+    (lambda: Recording.create(['a'], [0.0, 0.1], [[0.3], [0.4]], velocities=[[0.0], [np.inf]]),
      r"samples.velocities\[1\] \(sample 1, t = 0.1 s\), joint 'a', is inf"),
-    (lambda: plan_replay(Recording.create(["j1", "zz"], np.arange(10) * 0.01,
+    (lambda: plan_replay(Recording.create(['j1', 'zz'], np.arange(10) * 0.01,
                                           np.zeros((10, 2))), LIMITS, joint_names=JOINTS),
      r"recording joint 'zz' is unknown: the robot's joints are \['j1', 'j2', 'j3'\]"),
-    (lambda: Recording.create(["a"], [0.0, 0.1], [[0.3], [0.4]]).select(["a", "q"]),
+    (lambda: Recording.create(['a'], [0.0, 0.1], [[0.3], [0.4]]).select(['a', 'q']),
      "names joint 'q', which the recording does not have"),
-    (lambda: Recording.create(["a"], [0.0, 0.1], [[0.3], [0.4]], gap_threshold=0),
-     "gap_threshold is 0: must be a finite number > 0"),
-    (lambda: plan_replay(Recording.create(["a"], np.arange(10) * 0.01, np.zeros((10, 1))),
-                         {"max_velocity": 1.0, "max_acceleration": 1.0}),
-     "limits.max_jerk is missing: a replay is velocity, acceleration and jerk limited"),
-    (lambda: clean_recording(Recording.create(["a"], [0.0, 0.01, 0.5, 0.51],
+    (lambda: Recording.create(['a'], [0.0, 0.1], [[0.3], [0.4]], gap_threshold=0),
+     'gap_threshold is 0: must be a finite number > 0'),
+    (lambda: plan_replay(Recording.create(['a'], np.arange(10) * 0.01, np.zeros((10, 1))),
+                         {'max_velocity': 1.0, 'max_acceleration': 1.0}),
+     'limits.max_jerk is missing: a replay is velocity, acceleration and jerk limited'),
+    (lambda: clean_recording(Recording.create(['a'], [0.0, 0.01, 0.5, 0.51],
                                               np.zeros((4, 1)))),
-     r"no section of the recording has 6 samples between gaps .* \[2, 2\] samples"),
+     r'no section of the recording has 6 samples between gaps .* \[2, 2\] samples'),
 ])
 def test_bad_recordings_are_rejected_naming_the_sample_field_or_joint(make, match):
     with pytest.raises(InvalidInputError, match=match):
@@ -220,55 +222,57 @@ def test_bad_recordings_are_rejected_naming_the_sample_field_or_joint(make, matc
 def test_noise_beyond_the_tolerance_is_reported_not_followed():
     rng = np.random.default_rng(3)
     t = np.arange(0.0, 1.0, 1.0 / RATE_HZ)
-    recording = Recording.create(["a"], t, rng.normal(0.0, 0.01, (len(t), 1)))
+    recording = Recording.create(['a'], t, rng.normal(0.0, 0.01, (len(t), 1)))
     with pytest.raises(InfeasibleError, match=r"joint 'a': even with knots every .* s \(two "
-                                              r"samples\) .* the noise exceeds tolerance"):
+                                              r'samples\) .* the noise exceeds tolerance'):
         clean_recording(recording, tolerance=1e-3)
 
 
-@pytest.mark.parametrize("suffix", ["yaml", "csv"])
+@pytest.mark.parametrize('suffix', ['yaml', 'csv'])
 def test_recording_files_round_trip_exactly(tmp_path, suffix):
     _, recording, _, _, _ = recorded(seed=2, duration=1.0)
     recording = Recording.create(
         recording.joint_names, recording.times, recording.positions,
         recording.positions * 0.5, start_stamp_ns=recording.start_stamp_ns,
-        source_topic="/robot/joint_states", counts=recording.counts,
-        limits=LIMITS, replay={"tolerance": 2e-3, "speed": 0.8})
-    path = save_recording(recording, tmp_path / f"motion.{suffix}")
+        source_topic='/robot/joint_states', counts=recording.counts,
+        limits=LIMITS, replay={'tolerance': 2e-3, 'speed': 0.8})
+    path = save_recording(recording, tmp_path / f'motion.{suffix}')
     assert is_recording_file(path)
     loaded = load_recording(path)
-    for name in ("times", "positions", "velocities"):
+    for name in ('times', 'positions', 'velocities'):
         assert_array_equal(getattr(loaded, name), getattr(recording, name))
-    for name in ("joint_names", "start_stamp_ns", "source_topic", "units", "gap_threshold",
-                 "counts", "limits", "replay"):
+    for name in ('joint_names', 'start_stamp_ns', 'source_topic', 'units', 'gap_threshold',
+                 'counts', 'limits', 'replay'):
         assert getattr(loaded, name) == getattr(recording, name), name
     assert [g.after for g in loaded.gaps] == [g.after for g in recording.gaps]
 
 
 def test_csv_columns_and_values_are_checked_by_name(tmp_path):
-    recording = Recording.create(["a", "b"], [0.0, 0.005, 0.01],
+    recording = Recording.create(['a', 'b'], [0.0, 0.005, 0.01],
                                  [[0.0, 0.1], [0.0, 0.2], [0.0, 0.3]])
     text = recording_csv(recording)
-    assert "t,a_pos,b_pos\n0.0,0.0,0.1\n" in text
+    assert 't,a_pos,b_pos\n0.0,0.0,0.1\n' in text
     cases = {
-        "unknown": (text.replace("b_pos", "c_pos"),
+        'unknown': (text.replace('b_pos', 'c_pos'),
                     "column 'c_pos' names joint 'c', which is not in joint_names"),
-        "nan": (text.replace("0.005,0.0,0.2", "0.005,0.0,nan"),
+        'nan': (text.replace('0.005,0.0,0.2', '0.005,0.0,nan'),
                 r"samples.positions\[1\] \(sample 1, t = 0.005 s\), joint 'b', is nan"),
-        "single": ("\n".join(text.splitlines()[:-2]) + "\n",
-                   "the recording has 1 sample: a replay needs at least 2"),
-        "text": (text.replace("0.005,0.0,0.2", "0.005,zero,0.2"), "'zero' is not a number"),
+        'single': ('\n'.join(text.splitlines()[:-2]) + '\n',
+                   'the recording has 1 sample: a replay needs at least 2'),
+        'text': (text.replace('0.005,0.0,0.2', '0.005,zero,0.2'), "'zero' is not a number"),
     }
     for name, (content, match) in cases.items():
-        path = tmp_path / f"{name}.csv"
+        path = tmp_path / f'{name}.csv'
         path.write_text(content)
         with pytest.raises(InvalidInputError, match=match):
             load_recording(path)
 
 
 def test_goal_points_let_a_quintic_planner_reproduce_the_replay():
-    """What the node does with a replay goal: quintic segments through the points' positions,
-    velocities and accelerations, from the start state, at the given times."""
+    """
+    What the node does with a replay goal: quintic segments through the points' positions,
+    velocities and accelerations, from the start state, at the given times.
+    """
     _, recording, _, _, _ = recorded(seed=0)
     start = np.array([0.05, -0.1, 0.0])
     # Planned a hair inside the limits, as traj-teach play does: the rebuilt pieces carry
@@ -281,7 +285,7 @@ def test_goal_points_let_a_quintic_planner_reproduce_the_replay():
     assert_array_equal(times, np.round(times * 1e9) / 1e9)   # whole nanoseconds
     rebuilt = quintic_through_points((start, np.zeros(3), np.zeros(3)), times, positions,
                                      velocities, accelerations, JOINTS)
-    assert rebuilt.method == "quintic"
+    assert rebuilt.method == 'quintic'
     grid = np.linspace(0.0, replay.trajectory.duration, 20001)
     assert np.abs(rebuilt(grid) - replay.trajectory(grid)).max() < 1e-9
     # ... and the rebuilt plan meets the limits as well.
@@ -323,59 +327,61 @@ def test_traj_plan_plans_a_recording_file_and_compare_measures_the_replay(tmp_pa
     _, recording, _, _, _ = recorded(seed=0)
     with_limits = Recording.create(recording.joint_names, recording.times,
                                    recording.positions, limits=LIMITS)
-    yaml_path = save_recording(with_limits, tmp_path / "motion.yaml")
-    csv_path = save_recording(with_limits, tmp_path / "motion.csv")
-    plot = tmp_path / "replay.png"
-    assert traj_plan(["plan", str(yaml_path), "--plot", str(plot), "--dt", "0.005"]) == 0
+    yaml_path = save_recording(with_limits, tmp_path / 'motion.yaml')
+    csv_path = save_recording(with_limits, tmp_path / 'motion.csv')
+    plot = tmp_path / 'replay.png'
+    assert traj_plan(['plan', str(yaml_path), '--plot', str(plot), '--dt', '0.005']) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["joint_names"] == JOINTS and plot.read_bytes()[:4] == b"\x89PNG"
-    replay_file = tmp_path / "replay.json"
+    assert result['joint_names'] == JOINTS and plot.read_bytes()[:4] == b'\x89PNG'
+    replay_file = tmp_path / 'replay.json'
     replay_file.write_text(json.dumps(result))
-    assert traj_plan(["plan", str(csv_path), "--format", "csv", "--dt", "0.005"]) == 0
-    (tmp_path / "replay.csv").write_text(capsys.readouterr().out)
-    picture = tmp_path / "compare.png"
-    for replayed in (replay_file, tmp_path / "replay.csv"):
-        assert traj_teach(["compare", str(yaml_path), str(replayed), "--plot", str(picture),
-                           "--tolerance", "1.5e-3"]) == 0
+    assert traj_plan(['plan', str(csv_path), '--format', 'csv', '--dt', '0.005']) == 0
+    (tmp_path / 'replay.csv').write_text(capsys.readouterr().out)
+    picture = tmp_path / 'compare.png'
+    for replayed in (replay_file, tmp_path / 'replay.csv'):
+        assert traj_teach(['compare', str(yaml_path), str(replayed), '--plot', str(picture),
+                           '--tolerance', '1.5e-3']) == 0
         out = capsys.readouterr().out
-        assert "max deviation" in out and picture.read_bytes()[:4] == b"\x89PNG"
-    assert traj_teach(["compare", str(yaml_path), str(replay_file), "--tolerance",
-                       "1e-5"]) == 1
-    assert "beyond --tolerance" in capsys.readouterr().err
+        assert 'max deviation' in out and picture.read_bytes()[:4] == b'\x89PNG'
+    assert traj_teach(['compare', str(yaml_path), str(replay_file), '--tolerance',
+                       '1e-5']) == 1
+    assert 'beyond --tolerance' in capsys.readouterr().err
     # Without limits a recording cannot be replayed offline: one line, status 2.
-    bare = save_recording(recording, tmp_path / "bare.yaml")
-    assert traj_plan(["plan", str(bare)]) == 2
-    assert "has no limits: an offline replay needs limits" in capsys.readouterr().err
+    bare = save_recording(recording, tmp_path / 'bare.yaml')
+    assert traj_plan(['plan', str(bare)]) == 2
+    assert 'has no limits: an offline replay needs limits' in capsys.readouterr().err
 
 
 def test_the_recording_modules_do_not_import_rclpy():
-    code = ("import sys, traj_node.core.recording, traj_node.core.replay, "
-            "traj_node.core.alignment, traj_node.tools.recording_files, "
+    code = ('import sys, traj_node.core.recording, traj_node.core.replay, '
+            'traj_node.core.alignment, traj_node.tools.recording_files, '
             "traj_node.tools.recording_plot; print('rclpy' in sys.modules)")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=60, check=True)
-    assert result.stdout.strip() == "False"
+    assert result.stdout.strip() == 'False'
 
 
 def test_the_example_recording_plans_and_the_figure_script_runs(tmp_path, capsys):
-    """examples/recording_sine.yaml is what the figure script of docs/recording.md writes;
-    traj-plan plans it, and the script draws the picture (here into tmp_path)."""
+    """
+    examples/recording_sine.yaml is what the figure script of docs/recording.md writes;
+    traj-plan plans it, and the script draws the picture (here into tmp_path).
+    """
     import os
 
     from traj_node.tools.cli import main as traj_plan
 
-    root = os.path.join(os.path.dirname(__file__), "..")
-    example = os.path.join(root, "examples", "recording_sine.yaml")
-    assert traj_plan(["plan", example, "--format", "csv", "--dt", "0.05"]) == 0
-    assert capsys.readouterr().out.startswith("t,shoulder_pos,elbow_pos,")
-    picture, written = tmp_path / "figure.png", tmp_path / "recording.yaml"
-    script = os.path.join(root, "examples", "recording_replay_figure.py")
-    done = subprocess.run([sys.executable, script, "--out", str(picture), "--example",
+    root = os.path.join(os.path.dirname(__file__), '..')
+    example = os.path.join(root, 'examples', 'recording_sine.yaml')
+    assert traj_plan(['plan', example, '--format', 'csv', '--dt', '0.05']) == 0
+    assert capsys.readouterr().out.startswith('t,shoulder_pos,elbow_pos,')
+    picture, written = tmp_path / 'figure.png', tmp_path / 'recording.yaml'
+    script = os.path.join(root, 'examples', 'recording_replay_figure.py')
+    done = subprocess.run([sys.executable, script, '--out', str(picture), '--example',
                            str(written)], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert picture.read_bytes()[:4] == b"\x89PNG"
+    assert picture.read_bytes()[:4] == b'\x89PNG'
     # The committed example is the one the script writes (seeded: byte for byte).
     assert written.read_text() == open(example).read()
-    deviation = float(done.stdout.split("max deviation against the recorded samples: ")[1]
+    deviation = float(done.stdout.split('max deviation against the recorded samples: ')[1]
                       .split()[0])
     assert deviation <= 1e-3

@@ -1,4 +1,5 @@
-"""The node's reliability targets under load, on the quick versions of four scenarios of
+"""
+The node's reliability targets under load, on the quick versions of four scenarios of
 ``bench/bench_reliability.py`` (the bench prints the same figures for every scenario).
 
 Each scenario runs once per module, through the bench's own functions: the ``traj_node``
@@ -22,60 +23,62 @@ prints them, and they are not asserted here.
 """
 
 import math
-import sys
 from pathlib import Path
+import sys
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
-import bench_reliability as rel  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'bench'))
+import bench_reliability as rel  # noqa: E402, I100
 
 pytestmark = pytest.mark.reliability
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def workdir(tmp_path_factory):
     if rel.console_script() is None:
-        pytest.skip("the traj_node console script is not installed")
-    return tmp_path_factory.mktemp("reliability")
+        pytest.skip('the traj_node console script is not installed')
+    return tmp_path_factory.mktemp('reliability')
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def storm(workdir):
     return rel.run_storm(workdir, rate=100.0, duration=5.0, seed=2)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def big_plan(workdir):
     return rel.run_big_plan(workdir, cartesian=False, points=300, seed=3)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def absurd(workdir):
-    return rel.run_joint_states_fault(workdir, "absurd", duration=3.0)
+    return rel.run_joint_states_fault(workdir, 'absurd', duration=3.0)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def fuzz(workdir):
     return rel.run_fuzz(workdir, goals=300, rate=100.0, seed=1)
 
 
 def assert_no_steps_per_stamp(result):
-    """No position step above v_max dt, no velocity step above a_max dt, dt the header.stamp
+    """
+    No position step above v_max dt, no velocity step above a_max dt, dt the header.stamp
     difference of the two setpoints: the stream is a consistent sampling of a motion within
-    the limits, whatever periods it skipped."""
+    the limits, whatever periods it skipped.
+    """
     stream = result.stream
-    assert stream["setpoints"] > 100, stream
+    assert stream['setpoints'] > 100, stream
     bound = 1 + rel.STEP_TOLERANCE
-    assert stream["pos_step_stamp"] <= bound and stream["vel_step_stamp"] <= bound, (
+    assert stream['pos_step_stamp'] <= bound and stream['vel_step_stamp'] <= bound, (
         f"{result.name}: position step {stream['pos_step_stamp']:.4g} x v_max dt, velocity "
         f"step {stream['vel_step_stamp']:.4g} x a_max dt")
 
 
 def assert_one_first_one_final(result):
     goals = result.goals
-    assert goals["sent"] > 0
-    assert (goals["seen"], goals["one_first"], goals["one_final"]) == (goals["sent"],) * 3, (
+    assert goals['sent'] > 0
+    assert (goals['seen'], goals['one_first'], goals['one_final']) == (goals['sent'],) * 3, (
         f"{result.name}: {goals['sent']} goals sent, {goals['seen']} ids seen, "
         f"{goals['one_first']} with one first status, {goals['one_final']} with one final; "
         f"off the rule: {goals['problems'][:5]}")
@@ -96,18 +99,18 @@ def test_big_plan_stream_has_no_step_above_the_limits_per_stamp(big_plan):
 
 
 def test_big_plan_goal_has_one_first_and_one_final_status(big_plan):
-    assert big_plan.extra["moving_at_send"]
+    assert big_plan.extra['moving_at_send']
     assert_one_first_one_final(big_plan)
 
 
 # -- absurd joint_states -----------------------------------------------------------------------
 def test_absurd_joint_states_never_reach_the_stream(absurd):
     stream = absurd.stream
-    assert stream["setpoints"] > 100 and absurd.goals["sent"] > 0
-    assert math.isfinite(stream["max_abs_position"]) and stream["nonfinite"] == 0, stream
-    assert stream["max_abs_position"] < rel.ABSURD_BOUND, (
+    assert stream['setpoints'] > 100 and absurd.goals['sent'] > 0
+    assert math.isfinite(stream['max_abs_position']) and stream['nonfinite'] == 0, stream
+    assert stream['max_abs_position'] < rel.ABSURD_BOUND, (
         f"max |position| in the stream {stream['max_abs_position']:.3g} with absurd "
-        "joint_states (1e300, 1e9)")
+        'joint_states (1e300, 1e9)')
 
 
 def test_absurd_joint_states_every_goal_has_one_first_and_one_final_status(absurd):
@@ -127,28 +130,28 @@ def test_fuzz_every_goal_has_one_first_and_one_final_status(fuzz):
 # such goal is rejected, whatever came after it. The others (unknown joints, stamps, limits)
 # are checked against the node's joints and limits when planned, and may be superseded first.
 REJECTED_AT_INTAKE = {
-    "nan_position", "inf_position", "nan_velocity", "inf_acceleration", "short_positions",
-    "long_positions", "short_velocities", "duplicate_joint", "empty_names", "empty_points",
-    "empty_positions", "non_increasing_times", "zero_then_timed", "negative_time",
-    "nanosec_overflow", "stamp_nanosec_overflow", "too_many_points",
+    'nan_position', 'inf_position', 'nan_velocity', 'inf_acceleration', 'short_positions',
+    'long_positions', 'short_velocities', 'duplicate_joint', 'empty_names', 'empty_points',
+    'empty_positions', 'non_increasing_times', 'zero_then_timed', 'negative_time',
+    'nanosec_overflow', 'stamp_nanosec_overflow', 'too_many_points',
 }
-VALID = {"valid_untimed", "valid_subset", "many_points_valid"}
+VALID = {'valid_untimed', 'valid_subset', 'many_points_valid'}
 
 
 def test_fuzz_malformed_goals_rejected_with_a_reason_and_the_node_still_up(fuzz):
     """Every goal whose message is malformed is rejected, with a reason; no valid goal is."""
     first = {}
     for status in fuzz.harness.statuses():
-        first.setdefault(status["id"], status)
-    kind_of = fuzz.extra["kind_of"]
+        first.setdefault(status['id'], status)
+    kind_of = fuzz.extra['kind_of']
     malformed = {g: k for g, k in kind_of.items() if k in REJECTED_AT_INTAKE}
-    assert len(malformed) > 0.6 * len(kind_of), fuzz.extra["kinds"]
+    assert len(malformed) > 0.6 * len(kind_of), fuzz.extra['kinds']
     wrong = [(g, k, first.get(g)) for g, k in malformed.items()
-             if first.get(g, {}).get("state") != "rejected" or not first[g]["reason"]]
+             if first.get(g, {}).get('state') != 'rejected' or not first[g]['reason']]
     assert wrong == [], wrong[:5]
     refused_valid = [(g, k, first.get(g)) for g, k in kind_of.items()
-                     if k in VALID and first.get(g, {}).get("state") == "rejected"]
+                     if k in VALID and first.get(g, {}).get('state') == 'rejected']
     assert refused_valid == [], refused_valid[:5]
-    assert fuzz.extra["all_taken"]
-    assert fuzz.extra["node_alive"]
-    assert "Traceback" not in fuzz.harness.node_log.read_text(errors="replace")
+    assert fuzz.extra['all_taken']
+    assert fuzz.extra['node_alive']
+    assert 'Traceback' not in fuzz.harness.node_log.read_text(errors='replace')

@@ -1,134 +1,135 @@
-"""core/request.py: typed, named errors for partial timing, lone floors, huge magnitudes and
-too many waypoints; ruckig's duration limit named by ruckig_convert."""
+"""
+core/request.py: typed, named errors for partial timing, lone floors, huge magnitudes and
+too many waypoints; ruckig's duration limit named by ruckig_convert.
+"""
 
 import re
 
 import pytest
-
 from traj_node.core.errors import InfeasibleError, InvalidInputError
 from traj_node.core.planner import plan
 from traj_node.core.request import (
+    Limits,
     MAX_GOAL_POINTS,
     MAX_MAGNITUDE,
     MAX_WAYPOINTS,
-    Limits,
     PlanRequest,
 )
 from traj_node.core.ruckig_convert import RUCKIG_MAX_DURATION_S
 
 
-def one_joint(waypoints, method="cubic", limits=None):
-    return {"method": method, "joint_names": ["a"], "waypoints": waypoints,
-            "limits": limits or {"max_velocity": 1, "max_acceleration": 1}}
+def one_joint(waypoints, method='cubic', limits=None):
+    return {'method': method, 'joint_names': ['a'], 'waypoints': waypoints,
+            'limits': limits or {'max_velocity': 1, 'max_acceleration': 1}}
 
 
 def test_a_time_on_the_first_waypoint_only_names_the_missing_time():
-    with pytest.raises(InvalidInputError, match=r"^waypoints\[1\].time is missing: give a time "
-                                                "for every waypoint or for none$"):
-        PlanRequest.from_dict(one_joint([{"positions": [0], "time": 1.0}, {"positions": [1]}]))
-    with pytest.raises(InvalidInputError, match=r"^waypoints\[2\].time is missing"):
-        PlanRequest.from_dict(one_joint([{"positions": [0], "time": 1.0},
-                                         {"positions": [1], "time": 2.0}, {"positions": [2]}]))
+    with pytest.raises(InvalidInputError, match=r'^waypoints\[1\].time is missing: give a time '
+                                                'for every waypoint or for none$'):
+        PlanRequest.from_dict(one_joint([{'positions': [0], 'time': 1.0}, {'positions': [1]}]))
+    with pytest.raises(InvalidInputError, match=r'^waypoints\[2\].time is missing'):
+        PlanRequest.from_dict(one_joint([{'positions': [0], 'time': 1.0},
+                                         {'positions': [1], 'time': 2.0}, {'positions': [2]}]))
     # Leaving out only the first time is allowed: it defaults to 0.
-    request = PlanRequest.from_dict(one_joint([{"positions": [0]},
-                                               {"positions": [1], "time": 2.0}]))
+    request = PlanRequest.from_dict(one_joint([{'positions': [0]},
+                                               {'positions': [1], 'time': 2.0}]))
     assert request.times.tolist() == [0.0, 2.0]
 
 
-@pytest.mark.parametrize("low, high", [("min_velocity", "max_velocity"),
-                                       ("min_acceleration", "max_acceleration")])
+@pytest.mark.parametrize('low, high', [('min_velocity', 'max_velocity'),
+                                       ('min_acceleration', 'max_acceleration')])
 def test_a_floor_without_its_ceiling_is_rejected(low, high):
-    with pytest.raises(InvalidInputError, match=f"^{low} is given without {high}: give {high}"):
-        Limits.create(["a"], **{low: -1.0})
-    with pytest.raises(InvalidInputError, match=f"{low} is given without {high}"):
-        plan(one_joint([{"positions": [0], "time": 0}, {"positions": [-1], "time": 0.1}],
+    with pytest.raises(InvalidInputError, match=f'^{low} is given without {high}: give {high}'):
+        Limits.create(['a'], **{low: -1.0})
+    with pytest.raises(InvalidInputError, match=f'{low} is given without {high}'):
+        plan(one_joint([{'positions': [0], 'time': 0}, {'positions': [-1], 'time': 0.1}],
                        limits={low: -1.0}))
-    limits = Limits.create(["a"], **{low: -1.0, high: 2.0})
+    limits = Limits.create(['a'], **{low: -1.0, high: 2.0})
     assert getattr(limits, low).tolist() == [-1.0]
 
 
-@pytest.mark.parametrize("field, value", [("positions", 1e200), ("velocities", -1e12),
-                                          ("accelerations", 1e12)])
+@pytest.mark.parametrize('field, value', [('positions', 1e200), ('velocities', -1e12),
+                                          ('accelerations', 1e12)])
 def test_huge_waypoint_values_are_rejected_naming_field_joint_and_bound(field, value):
-    goal = {"positions": [1.0], field: [value]}
+    goal = {'positions': [1.0], field: [value]}
     message = f"waypoints[1].{field} of joint 'a' is {value:.6g}: |value| must be <= 1e+09"
-    with pytest.raises(InvalidInputError, match=f"^{re.escape(message)}$"):
-        PlanRequest.from_dict(one_joint([{"positions": [0]}, goal]))
+    with pytest.raises(InvalidInputError, match=f'^{re.escape(message)}$'):
+        PlanRequest.from_dict(one_joint([{'positions': [0]}, goal]))
 
 
-@pytest.mark.parametrize("method", ["cubic", "lspb", "topp", "ruckig"])
+@pytest.mark.parametrize('method', ['cubic', 'lspb', 'topp', 'ruckig'])
 def test_huge_magnitudes_give_the_typed_error_for_every_method(method):
     # Before the bound: lspb OverflowError, topp scipy ValueError, misleading breaks message.
-    limits = {"max_velocity": 1, "max_acceleration": 1, "max_jerk": 1}
+    limits = {'max_velocity': 1, 'max_acceleration': 1, 'max_jerk': 1}
     with pytest.raises(InvalidInputError, match=r"waypoints\[1\].positions of joint 'a' is "
-                                                "1e\\+200"):
-        plan(one_joint([{"positions": [0]}, {"positions": [1e200]}], method, limits))
-    with pytest.raises(InvalidInputError, match=r"^waypoints\[1\].time is 1e\+12: \|time\| "
-                                                r"must be <= 1e\+09 s$"):
-        plan(one_joint([{"positions": [0], "time": 0}, {"positions": [1], "time": 1e12}],
+                                                '1e\\+200'):
+        plan(one_joint([{'positions': [0]}, {'positions': [1e200]}], method, limits))
+    with pytest.raises(InvalidInputError, match=r'^waypoints\[1\].time is 1e\+12: \|time\| '
+                                                r'must be <= 1e\+09 s$'):
+        plan(one_joint([{'positions': [0], 'time': 0}, {'positions': [1], 'time': 1e12}],
                        method, limits))
 
 
 def test_the_bound_itself_is_accepted():
-    request = PlanRequest.from_dict(one_joint([{"positions": [-MAX_MAGNITUDE], "time": 0},
-                                               {"positions": [MAX_MAGNITUDE], "time": 1e9}]))
+    request = PlanRequest.from_dict(one_joint([{'positions': [-MAX_MAGNITUDE], 'time': 0},
+                                               {'positions': [MAX_MAGNITUDE], 'time': 1e9}]))
     assert request.positions.tolist() == [[-1e9], [1e9]]
 
 
 def test_a_goal_of_max_goal_points_plus_its_start_fits_one_more_is_rejected():
     assert (MAX_GOAL_POINTS, MAX_WAYPOINTS) == (10_000, 10_001)
-    start = [{"positions": [0.0]}]
-    goal = [{"positions": [0.001 * k]} for k in range(1, MAX_GOAL_POINTS + 1)]
-    request = PlanRequest.create("cubic", ["a"], start + goal)
+    start = [{'positions': [0.0]}]
+    goal = [{'positions': [0.001 * k]} for k in range(1, MAX_GOAL_POINTS + 1)]
+    request = PlanRequest.create('cubic', ['a'], start + goal)
     assert len(request.waypoints) == 10_001
     assert request.positions[-1].tolist() == [10.0]
-    message = "waypoints has 10002 points: at most 10001 (a start state and 10000 goal points)"
-    with pytest.raises(InvalidInputError, match=f"^{re.escape(message)}$"):
-        PlanRequest.create("cubic", ["a"], start + goal + [{"positions": [0.0]}])
+    message = 'waypoints has 10002 points: at most 10001 (a start state and 10000 goal points)'
+    with pytest.raises(InvalidInputError, match=f'^{re.escape(message)}$'):
+        PlanRequest.create('cubic', ['a'], start + goal + [{'positions': [0.0]}])
 
 
-THREE = {"method": "ruckig", "joint_names": ["a", "b", "c"],
-         "limits": {"max_velocity": [1.0, 1.0, 1.5], "max_acceleration": [4.0, 4.0, 6.0],
-                    "max_jerk": [40.0, 40.0, 60.0]}}
+THREE = {'method': 'ruckig', 'joint_names': ['a', 'b', 'c'],
+         'limits': {'max_velocity': [1.0, 1.0, 1.5], 'max_acceleration': [4.0, 4.0, 6.0],
+                    'max_jerk': [40.0, 40.0, 60.0]}}
 
 
-@pytest.mark.parametrize("target, via, message", [
+@pytest.mark.parametrize('target, via, message', [
     # 9000 at 1 rad/s plus the ramps (v/a + a/j = 0.25 + 0.1 s) is 9000.35 s.
     ([9000.0, 1.0, 0.0], False,
-     "ruckig found no trajectory: it returned result code -101 (duration limit): the motion "
+     'ruckig found no trajectory: it returned result code -101 (duration limit): the motion '
      "would last 9000.35 s, more than the 7600 s ruckig plans; joint 'a' alone needs "
-     "9000.35 s to move from 0 to 9000 at its velocity limit 1"),
+     '9000.35 s to move from 0 to 9000 at its velocity limit 1'),
     ([0.0, 0.0, -12000.0], False,
-     "ruckig found no trajectory: it returned result code -101 (duration limit): the motion "
+     'ruckig found no trajectory: it returned result code -101 (duration limit): the motion '
      "would last 8000.35 s, more than the 7600 s ruckig plans; joint 'c' alone needs "
-     "8000.35 s to move from 0 to -12000 at its velocity limit 1.5"),
+     '8000.35 s to move from 0 to -12000 at its velocity limit 1.5'),
     ([9000.0, 1.0, 0.0], True,
-     "ruckig found no trajectory on segment 1 (waypoints[1] to waypoints[2]): it returned "
-     "result code -101 (duration limit): the motion would last 8999.35 s, more than the "
+     'ruckig found no trajectory on segment 1 (waypoints[1] to waypoints[2]): it returned '
+     'result code -101 (duration limit): the motion would last 8999.35 s, more than the '
      "7600 s ruckig plans; joint 'a' alone needs 8999.35 s to move from 1 to 9000 at its "
-     "velocity limit 1"),
+     'velocity limit 1'),
 ])
 def test_a_motion_beyond_ruckigs_duration_limit_names_the_joint_and_the_limit(
         target, via, message):
     assert RUCKIG_MAX_DURATION_S == 7600.0
-    waypoints = [{"positions": [0.0, 0.0, 0.0]}, {"positions": target}]
+    waypoints = [{'positions': [0.0, 0.0, 0.0]}, {'positions': target}]
     if via:
-        waypoints.insert(1, {"positions": [1.0, 0.0, 0.0]})
-    with pytest.raises(InfeasibleError, match=f"^{re.escape(message)}$"):
+        waypoints.insert(1, {'positions': [1.0, 0.0, 0.0]})
+    with pytest.raises(InfeasibleError, match=f'^{re.escape(message)}$'):
         plan(dict(THREE, waypoints=waypoints))
 
 
 def test_ruckigs_duration_limit_is_the_boundary_and_a_long_minimum_duration_is_named():
     # 7599.6 + 0.35 s is just within the limit and planned; 7599.7 + 0.35 s is not.
-    within = plan(dict(THREE, waypoints=[{"positions": [0.0, 0.0, 0.0]},
-                                         {"positions": [7599.6, 0.0, 0.0]}]))
+    within = plan(dict(THREE, waypoints=[{'positions': [0.0, 0.0, 0.0]},
+                                         {'positions': [7599.6, 0.0, 0.0]}]))
     assert within.duration == pytest.approx(7599.95, abs=1e-6)
-    with pytest.raises(InfeasibleError, match=r"would last 7600.05 s, more than the 7600 s"):
-        plan(dict(THREE, waypoints=[{"positions": [0.0, 0.0, 0.0]},
-                                    {"positions": [7599.7, 0.0, 0.0]}]))
-    message = ("ruckig found no trajectory: it returned result code -101 (duration limit): "
-               "the motion would last 8000 s, more than the 7600 s ruckig plans (its minimum "
-               "duration is 8000 s)")
-    with pytest.raises(InfeasibleError, match=f"^{re.escape(message)}$"):
-        plan(dict(THREE, waypoints=[{"positions": [0.0, 0.0, 0.0]},
-                                    {"positions": [1.0, 1.0, 0.0], "time": 8000.0}]))
+    with pytest.raises(InfeasibleError, match=r'would last 7600.05 s, more than the 7600 s'):
+        plan(dict(THREE, waypoints=[{'positions': [0.0, 0.0, 0.0]},
+                                    {'positions': [7599.7, 0.0, 0.0]}]))
+    message = ('ruckig found no trajectory: it returned result code -101 (duration limit): '
+               'the motion would last 8000 s, more than the 7600 s ruckig plans (its minimum '
+               'duration is 8000 s)')
+    with pytest.raises(InfeasibleError, match=f'^{re.escape(message)}$'):
+        plan(dict(THREE, waypoints=[{'positions': [0.0, 0.0, 0.0]},
+                                    {'positions': [1.0, 1.0, 0.0], 'time': 8000.0}]))

@@ -1,11 +1,12 @@
-"""Resuming a paused goal: a timed goal keeps its timing, an untimed one is re-timed.
+r"""
+Resuming a paused goal: a timed goal keeps its timing, an untimed one is re-timed.
 
 A timed goal paused between waypoints :math:`k_0 - 1` and :math:`k_0` resumes (from rest)
 with its remaining waypoints at
 
 .. math::
 
-    t_\\text{resume} + (t_k - t_{k_0 - 1}), \\qquad k \\ge k_0,
+    t_\text{resume} + (t_k - t_{k_0 - 1}), \qquad k \ge k_0,
 
 i.e. the interrupted segment gets its full original duration :math:`T_0`, then the original
 intervals follow; the given via velocities still hold there (an untimed goal's too, re-timed
@@ -20,15 +21,14 @@ one: test_node_bad_input).
 import dataclasses
 import re
 
+from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
+import pytest
+from test_node_concurrency import states, step_to_rest
 from traj_node.core.limits import check_limits
 from traj_node.core.trajectory import Trajectory
 from traj_node.ros import goal_runner
-from conftest import JOINTS, LIMITS, joint_goal
-from test_node_concurrency import states, step_to_rest
 
 PERIOD = 1.0 / 200.0
 
@@ -41,8 +41,8 @@ TIMES = np.array([1.0, 1.6, 2.4, 3.4])
 
 def make_config(**overrides):
     from rclpy.parameter import Parameter
-
-    from traj_node.ros.parameters import PARAMETERS, make_config as config_from
+    from traj_node.ros.parameters import make_config as config_from
+    from traj_node.ros.parameters import PARAMETERS
 
     values = {name: None if isinstance(default, Parameter.Type) else default
               for name, (default, *_rest) in PARAMETERS.items()}
@@ -72,19 +72,23 @@ def run_until(runner, t):
 
 
 def pause_at(runner, statuses, goal, t):
-    """Start ``goal`` at rest, pause it at generator time ``t``, step it to rest; the goal id
-    and the held positions."""
+    """
+    Start ``goal`` at rest, pause it at generator time ``t``, step it to rest; the goal id
+    and the held positions.
+    """
     accepted = runner.submit_joint_goal(goal)
-    assert accepted.state == "accepted", accepted
+    assert accepted.state == 'accepted', accepted
     assert runner.last_trajectory.start_time == 0.0
     run_until(runner, t)
-    assert runner.pause() == (True, f"pausing goal {accepted.goal_id}")
+    assert runner.pause() == (True, f'pausing goal {accepted.goal_id}')
     return accepted.goal_id, step_to_rest(runner)
 
 
 def passes(setpoints, times, positions, velocities):
-    """The stream is at ``positions``/``velocities`` (M, n) at ``times`` (M,): each time is a
-    setpoint's time to 1e-9 (the timing is exact to the control period)."""
+    """
+    The stream is at ``positions``/``velocities`` (M, n) at ``times`` (M,): each time is a
+    setpoint's time to 1e-9 (the timing is exact to the control period).
+    """
     stamps = np.array([setpoint.time for setpoint in setpoints])
     for k, when in enumerate(times):
         i = int(np.argmin(np.abs(stamps - when)))
@@ -93,35 +97,35 @@ def passes(setpoints, times, positions, velocities):
         assert_allclose(setpoints[i].velocities, velocities[k], atol=1e-9, rtol=0)
 
 
-@pytest.mark.parametrize("paused_at, first", [
+@pytest.mark.parametrize('paused_at, first', [
     (0.5, 0),   # in the first segment: T0 is its full 1.0 s (from the goal's start)
     (1.3, 1),   # between waypoints 0 and 1: T0 = 1.6 - 1.0
     (2.0, 2),   # between waypoints 1 and 2: T0 = 2.4 - 1.6
-], ids=["first-segment", "second-segment", "third-segment"])
+], ids=['first-segment', 'second-segment', 'third-segment'])
 def test_a_timed_goal_resumes_its_interrupted_segment_then_its_intervals(paused_at, first):
     runner, statuses = make_runner()
     goal_id, held = pause_at(runner, statuses, timed_goal(), paused_at)
-    assert statuses[-1].reason == f"{len(TIMES) - first} waypoint(s) remain"
+    assert statuses[-1].reason == f'{len(TIMES) - first} waypoint(s) remain'
     resumed_at = runner.generator.time
     before = TIMES[first - 1] if first else 0.0
     expected = TIMES[first:] - before   # T0, then T0 plus the original intervals
     assert_allclose(expected[0], [1.0, 0.6, 0.8][first], atol=1e-12)
     duration = expected[-1]
 
-    assert runner.resume() == (True, f"resumed goal {goal_id} ({duration:.3f} s)")
+    assert runner.resume() == (True, f'resumed goal {goal_id} ({duration:.3f} s)')
     trajectory = runner.last_trajectory
-    assert trajectory.method == "quintic"   # timed_method, not method (ruckig)
+    assert trajectory.method == 'quintic'   # timed_method, not method (ruckig)
     assert_allclose(trajectory.waypoint_times, np.r_[resumed_at, resumed_at + expected],
                     atol=1e-12, rtol=0)
     assert_allclose(trajectory(trajectory.start_time), held, atol=1e-12)
     check_limits(trajectory, runner.config.limits)
-    resumed = [s for s in statuses if s.state == "resumed"]
+    resumed = [s for s in statuses if s.state == 'resumed']
     assert [(s.goal_id, s.duration) for s in resumed] == [(goal_id, pytest.approx(duration))]
 
     setpoints = run_until(runner, resumed_at + duration + 0.1)
     passes(setpoints, resumed_at + expected, POSITIONS[first:], VELOCITIES[first:])
-    assert states(statuses, goal_id) == ["accepted", "executing", "paused", "resumed",
-                                         "executing", "succeeded"]
+    assert states(statuses, goal_id) == ['accepted', 'executing', 'paused', 'resumed',
+                                         'executing', 'succeeded']
     assert_allclose(runner.generator.state.positions, POSITIONS[-1], atol=1e-9)
 
 
@@ -129,22 +133,22 @@ def test_a_timed_goal_resumes_its_interrupted_segment_then_its_intervals(paused_
 # Paused in mid-cruise at 0.3625, the jerk-limited brake comes to rest past waypoint 1: the
 # restart must back up and reach 0.475 at 0.9 rad/s again within T0 = 0.25 s, far beyond
 # the jerk limit (40 rad/s^3) of a standing start.
-CRUISE = {"positions": [[0.25, 0.0, 0.0], [0.475, 0.0, 0.0], [0.7, 0.0, 0.0]],
-          "velocities": [[0.9, 0.0, 0.0], [0.9, 0.0, 0.0], [0.0, 0.0, 0.0]],
-          "times": [0.5, 0.75, 1.25]}
+CRUISE = {'positions': [[0.25, 0.0, 0.0], [0.475, 0.0, 0.0], [0.7, 0.0, 0.0]],
+          'velocities': [[0.9, 0.0, 0.0], [0.9, 0.0, 0.0], [0.0, 0.0, 0.0]],
+          'times': [0.5, 0.75, 1.25]}
 
 
 def test_a_resume_whose_timing_breaks_a_limit_is_refused_and_stays_paused_until_scaled():
     runner, statuses = make_runner(scale_infeasible_timing=False)
     goal_id, held = pause_at(runner, statuses, timed_goal(**CRUISE), 0.625)
-    assert held[0] > CRUISE["positions"][1][0] + 0.02   # the brake overshot waypoint 1
+    assert held[0] > CRUISE['positions'][1][0] + 0.02   # the brake overshot waypoint 1
     count = len(statuses)
 
     for _ in range(2):  # refused, still paused: it can be tried again
         success, message = runner.resume()
         assert not success
         assert message.startswith(f"cannot resume goal {goal_id}: jerk of joint 'j1' reaches ")
-        assert message.endswith("limit is -40")
+        assert message.endswith('limit is -40')
         assert runner.paused[0] == goal_id
         assert len(statuses) == count   # no status: the goal is neither rejected nor resumed
         assert_allclose(step_to_rest(runner), held, atol=0)   # nothing started
@@ -159,13 +163,13 @@ def test_a_resume_whose_timing_breaks_a_limit_is_refused_and_stays_paused_until_
     scale = (trajectory.waypoint_times[1:] - resumed_at) / [0.25, 0.75]
     assert scale[0] > 1.5
     assert_allclose(scale, scale[0], rtol=1e-12)
-    assert message == f"resumed goal {goal_id} ({0.75 * scale[0]:.3f} s)"
+    assert message == f'resumed goal {goal_id} ({0.75 * scale[0]:.3f} s)'
     sample = trajectory.sample(trajectory.waypoint_times[1:])
-    assert_allclose(sample.positions, CRUISE["positions"][1:], atol=1e-9)
-    assert_allclose(sample.velocities, CRUISE["velocities"][1:], atol=1e-9)  # kept
+    assert_allclose(sample.positions, CRUISE['positions'][1:], atol=1e-9)
+    assert_allclose(sample.velocities, CRUISE['velocities'][1:], atol=1e-9)  # kept
     run_until(runner, trajectory.end_time + 0.1)
-    assert states(statuses, goal_id)[-3:] == ["resumed", "executing", "succeeded"]
-    assert_allclose(runner.generator.state.positions, CRUISE["positions"][-1], atol=1e-9)
+    assert states(statuses, goal_id)[-3:] == ['resumed', 'executing', 'succeeded']
+    assert_allclose(runner.generator.state.positions, CRUISE['positions'][-1], atol=1e-9)
 
 
 def test_limits_lowered_while_paused_refuse_the_timed_resume_or_stretch_it():
@@ -177,8 +181,8 @@ def test_limits_lowered_while_paused_refuse_the_timed_resume_or_stretch_it():
     success, message = runner.resume()
     assert not success
     assert message.startswith(f"cannot resume goal {goal_id}: acceleration of joint 'j1' "
-                              "reaches 1.45")
-    assert message.endswith("limit is 1")
+                              'reaches 1.45')
+    assert message.endswith('limit is 1')
     assert runner.paused[0] == goal_id
 
     runner.reconfigure(make_config(**slow, scale_infeasible_timing=True))
@@ -200,17 +204,17 @@ def test_an_untimed_goal_still_resumes_through_its_remaining_waypoints_with_meth
     run_until(runner, 0.5 * (passed[0] + passed[1]))
     assert runner.pause()[0]
     step_to_rest(runner)
-    assert statuses[-1].reason == "2 waypoint(s) remain"
+    assert statuses[-1].reason == '2 waypoint(s) remain'
     resumed_at = runner.generator.time
 
     assert runner.resume()[0]
     trajectory = runner.last_trajectory
-    assert trajectory.method == "ruckig"
+    assert trajectory.method == 'ruckig'
     assert trajectory.start_time == resumed_at
     assert len(trajectory.waypoint_times) == 3
     assert_allclose(trajectory(trajectory.waypoint_times[1:]), POSITIONS[1:3], atol=1e-9)
     run_until(runner, trajectory.end_time + 0.1)
-    assert states(statuses, accepted.goal_id)[-3:] == ["resumed", "executing", "succeeded"]
+    assert states(statuses, accepted.goal_id)[-3:] == ['resumed', 'executing', 'succeeded']
     assert_allclose(runner.generator.state.positions, POSITIONS[2], atol=1e-9)
 
 
@@ -236,14 +240,14 @@ def test_an_untimed_goal_resumes_with_its_given_via_velocities_and_accelerations
 
     assert runner.resume()[0]
     trajectory = runner.last_trajectory
-    assert trajectory.method == "ruckig"   # timed by ``method`` again
+    assert trajectory.method == 'ruckig'   # timed by ``method`` again
     sample = trajectory.sample(trajectory.waypoint_times[1:])
     assert_allclose(sample.positions, VIA_POSITIONS[1:], atol=1e-9)
     assert_allclose(sample.velocities, VIA_VELOCITIES[1:], atol=1e-9)
     assert_allclose(sample.accelerations, VIA_ACCELERATIONS[1:], atol=1e-9)
     check_limits(trajectory, runner.config.limits)
     run_until(runner, trajectory.end_time + 0.1)
-    assert states(statuses, accepted.goal_id)[-3:] == ["resumed", "executing", "succeeded"]
+    assert states(statuses, accepted.goal_id)[-3:] == ['resumed', 'executing', 'succeeded']
     assert_allclose(runner.generator.state.positions, VIA_POSITIONS[-1], atol=1e-9)
 
 
@@ -253,7 +257,7 @@ NEWER_VELOCITIES = np.array([[-0.3, 0.2, -0.2], [0.0, 0.0, 0.0]])
 NEWER_TIMES = np.array([1.2, 2.1])
 
 
-@pytest.mark.parametrize("timed", [False, True], ids=["untimed", "timed"])
+@pytest.mark.parametrize('timed', [False, True], ids=['untimed', 'timed'])
 def test_a_pause_before_a_queued_goals_switch_pauses_that_goal_and_preempts_the_running_one(
         timed):
     runner, statuses = make_runner()
@@ -264,14 +268,14 @@ def test_a_pause_before_a_queued_goals_switch_pauses_that_goal_and_preempts_the_
         tuple(JOINTS), NEWER_POSITIONS, NEWER_VELOCITIES, None,
         NEWER_TIMES if timed else None))
     a, b = first.goal_id, newer.goal_id
-    assert newer.state == "accepted", newer
+    assert newer.state == 'accepted', newer
     assert runner.queued.goal_id == b and runner.active.goal_id == a   # before the switch
 
-    assert runner.pause() == (True, f"pausing goal {b} (queued to take over; goal {a} "
-                                    "preempted)")
+    assert runner.pause() == (True, f'pausing goal {b} (queued to take over; goal {a} '
+                                    'preempted)')
     assert [(s.goal_id, s.state, s.reason) for s in statuses[-2:]] == [
-        (a, "preempted", f"goal {b} took over (paused before its switch time)"),
-        (b, "paused", "2 waypoint(s) remain")]
+        (a, 'preempted', f'goal {b} took over (paused before its switch time)'),
+        (b, 'paused', '2 waypoint(s) remain')]
     paused = runner.paused   # all of B's waypoints; a timed one keeps its own times (T0 first)
     assert paused.goal_id == b
     assert_allclose(paused.positions, NEWER_POSITIONS, atol=0)
@@ -284,7 +288,7 @@ def test_a_pause_before_a_queued_goals_switch_pauses_that_goal_and_preempts_the_
     resumed_at = runner.generator.time
 
     success, message = runner.resume()
-    assert success and message.startswith(f"resumed goal {b} (")
+    assert success and message.startswith(f'resumed goal {b} (')
     trajectory = runner.last_trajectory
     if timed:
         assert_allclose(trajectory.waypoint_times, np.r_[resumed_at, resumed_at + NEWER_TIMES],
@@ -295,48 +299,49 @@ def test_a_pause_before_a_queued_goals_switch_pauses_that_goal_and_preempts_the_
     check_limits(trajectory, runner.config.limits)
     run_until(runner, trajectory.end_time + 0.1)
     assert_allclose(runner.generator.state.positions, NEWER_POSITIONS[-1], atol=1e-9)
-    assert states(statuses, a) == ["accepted", "executing", "preempted"]
-    assert states(statuses, b) == ["accepted", "paused", "resumed", "executing", "succeeded"]
+    assert states(statuses, a) == ['accepted', 'executing', 'preempted']
+    assert states(statuses, b) == ['accepted', 'paused', 'resumed', 'executing', 'succeeded']
 
 
 def test_node_resumes_a_timed_goal_with_its_timing_and_publishes_it(ros):
     from std_srvs.srv import SetBool
-
     from traj_node.ros.conversions import stamp_seconds
 
-    ros.start_node(setpoint_type="joint_trajectory")
+    ros.start_node(setpoint_type='joint_trajectory')
     goal = ros.next_status(ros.send(joint_goal(
         JOINTS, [[0.3, -0.2, 0.2], [0.6, -0.4, 0.4]], times=[1.5, 2.5])))
-    assert goal["state"] == "accepted", goal
-    ros.wait_state(goal["goal_id"], "executing")
-    assert ros.call(SetBool, "traj_node/pause", SetBool.Request(data=True)).success
-    paused = ros.wait_state(goal["goal_id"], "paused")
-    assert "2 waypoint(s) remain" in paused["reason"]   # paused in the first (1.5 s) segment
-    ros.spin_until(lambda: not ros.node.runner.moving, what="the pause to come to rest")
+    assert goal['state'] == 'accepted', goal
+    ros.wait_state(goal['goal_id'], 'executing')
+    assert ros.call(SetBool, 'traj_node/pause', SetBool.Request(data=True)).success
+    paused = ros.wait_state(goal['goal_id'], 'paused')
+    assert '2 waypoint(s) remain' in paused['reason']   # paused in the first (1.5 s) segment
+    ros.spin_until(lambda: not ros.node.runner.moving, what='the pause to come to rest')
     published = len(ros.trajectories)
 
-    response = ros.call(SetBool, "traj_node/pause", SetBool.Request(data=False))
+    response = ros.call(SetBool, 'traj_node/pause', SetBool.Request(data=False))
     assert response.success, response.message
     assert response.message == f"resumed goal {goal['goal_id']} (2.500 s)"   # 1.5 + 1.0
-    resumed = ros.wait_state(goal["goal_id"], "resumed")
-    ros.spin_until(lambda: len(ros.trajectories) > published, what="the resumed plan")
+    resumed = ros.wait_state(goal['goal_id'], 'resumed')
+    ros.spin_until(lambda: len(ros.trajectories) > published, what='the resumed plan')
     assert stamp_seconds(ros.trajectories[-1].points[-1].time_from_start) == pytest.approx(
         2.5, abs=1e-9)
-    assert float(resumed["duration"]) == pytest.approx(2.5, abs=1e-6)
-    ros.wait_state(goal["goal_id"], "succeeded", timeout=5)
+    assert float(resumed['duration']) == pytest.approx(2.5, abs=1e-6)
+    ros.wait_state(goal['goal_id'], 'succeeded', timeout=5)
 
 
 # -- Cartesian goals: resumed along the remaining path ------------------------------------------
 # The planar 2R fixture (links 0.5 m, joints alpha/beta): three poses, the tool stopping at
 # each (blend radius 0), so each pose is reached exactly at its planned time.
-PLANAR_JOINTS = ["alpha", "beta"]
+PLANAR_JOINTS = ['alpha', 'beta']
 PLANAR_START = [0.3, 1.2]
 PLANAR_GOALS = [[0.2, 1.4], [0.5, 1.0], [0.6, 0.9]]   # joint positions of the three poses
 
 
 def planar_runner(chain, **overrides):
-    """A runner on the planar arm and the ``plan_poses`` a node would give it (the runner's
-    current config each call; ``options`` extra keywords of plan_cartesian_goal)."""
+    """
+    A runner on the planar arm and the ``plan_poses`` a node would give it (the runner's
+    current config each call; ``options`` extra keywords of plan_cartesian_goal).
+    """
     from traj_node.cartesian.goal import plan_cartesian_goal
 
     runner, statuses = make_runner(
@@ -368,12 +373,14 @@ def tip(chain, positions):
 
 
 def start_and_pause_cartesian(chain, segment, **overrides):
-    """A 3-pose Cartesian goal from rest, paused half-way through segment ``segment`` (0-based,
-    segment k ends at pose k), stepped to rest."""
+    """
+    A 3-pose Cartesian goal from rest, paused half-way through segment ``segment`` (0-based,
+    segment k ends at pose k), stepped to rest.
+    """
     runner, statuses, plan_poses, options, calls = planar_runner(chain, **overrides)
     goals = planar_poses(chain)
-    accepted = runner.submit_cartesian_goal("7", goals, plan_poses)
-    assert accepted.state == "accepted", accepted
+    accepted = runner.submit_cartesian_goal('7', goals, plan_poses)
+    assert accepted.state == 'accepted', accepted
     times = runner.active.waypoint_times
     assert len(times) == 3 and times[-1] == runner.last_trajectory.end_time
     # The planned pose times: the tool is at each pose then (it stops there).
@@ -381,13 +388,13 @@ def start_and_pause_cartesian(chain, segment, **overrides):
                     atol=1e-9, rtol=0)
     before = times[segment - 1] if segment else 0.0
     run_until(runner, 0.5 * (before + times[segment]))
-    assert runner.pause() == (True, "pausing goal 7")
-    assert statuses[-1].reason == f"{3 - segment} waypoint(s) remain"
+    assert runner.pause() == (True, 'pausing goal 7')
+    assert statuses[-1].reason == f'{3 - segment} waypoint(s) remain'
     held = step_to_rest(runner)
     return runner, statuses, plan_poses, options, calls, goals, held
 
 
-@pytest.mark.parametrize("segment", [1, 2], ids=["second-segment", "last-segment"])
+@pytest.mark.parametrize('segment', [1, 2], ids=['second-segment', 'last-segment'])
 def test_a_paused_cartesian_goal_resumes_on_a_line_then_through_the_remaining_poses(
         planar, segment):
     runner, statuses, _, _, calls, goals, held = start_and_pause_cartesian(planar, segment)
@@ -398,8 +405,8 @@ def test_a_paused_cartesian_goal_resumes_on_a_line_then_through_the_remaining_po
     success, message = runner.resume()
     assert success, message
     trajectory = runner.last_trajectory
-    assert message == f"resumed goal 7 ({trajectory.duration:.3f} s)"
-    assert trajectory.method == "cartesian/quintic"
+    assert message == f'resumed goal 7 ({trajectory.duration:.3f} s)'
+    assert trajectory.method == 'cartesian/quintic'
     assert trajectory.start_time == resumed_at
     assert_allclose(calls[-1][0], held, atol=0)          # planned from the held joint state
     assert calls[-1][1:] == (len(remaining), True)       # through what remains, resuming
@@ -423,32 +430,32 @@ def test_a_paused_cartesian_goal_resumes_on_a_line_then_through_the_remaining_po
     offsets = tip(planar, on_segment) - start
     off_line = offsets - np.outer(offsets @ direction, direction)
     assert np.linalg.norm(off_line, axis=1).max() < 1e-6
-    assert states(statuses, "7") == ["accepted", "executing", "paused", "resumed",
-                                     "executing", "succeeded"]
-    resumed = next(s for s in statuses if s.state == "resumed")
+    assert states(statuses, '7') == ['accepted', 'executing', 'paused', 'resumed',
+                                     'executing', 'succeeded']
+    resumed = next(s for s in statuses if s.state == 'resumed')
     assert resumed.duration == pytest.approx(trajectory.duration)
 
 
-@pytest.mark.parametrize("case", ["singular", "position-limit"])
+@pytest.mark.parametrize('case', ['singular', 'position-limit'])
 def test_a_cartesian_resume_whose_path_cannot_be_planned_is_refused_and_stays_paused(
         planar, case):
     runner, statuses, _, options, _, goals, held = start_and_pause_cartesian(planar, 1)
     count, config = len(statuses), runner.config
-    if case == "singular":
+    if case == 'singular':
         # Every sample then counts as singular: a KinematicsError from the real IK loop.
-        options["singularity_threshold"] = 10.0
-        reason = r"cannot resume goal 7: .*singular"
+        options['singularity_threshold'] = 10.0
+        reason = r'cannot resume goal 7: .*singular'
     else:
         # The remaining path needs beta down to 0.9 rad: a limit of 1.0 refuses it.
         runner.reconfigure(dataclasses.replace(
             config, position_limits=np.array([[-3.0, 3.0], [1.0, 3.0]])))
         reason = (r"cannot resume goal 7: planned position of joint 'beta' reaches 0\.9 at "
-                  r"t = [0-9.]+ s: beyond its position limit 1$")
+                  r't = [0-9.]+ s: beyond its position limit 1$')
     for _ in range(2):   # refused, still paused: it can be tried again
         success, message = runner.resume()
         assert not success
         assert re.search(reason, message), message
-        assert runner.paused.goal_id == "7" and len(runner.paused.poses) == 2
+        assert runner.paused.goal_id == '7' and len(runner.paused.poses) == 2
         assert len(statuses) == count   # neither rejected nor resumed
         assert_allclose(step_to_rest(runner), held, atol=0)   # nothing started
 
@@ -456,7 +463,7 @@ def test_a_cartesian_resume_whose_path_cannot_be_planned_is_refused_and_stays_pa
     runner.reconfigure(config)
     assert runner.resume()[0]
     run_until(runner, runner.last_trajectory.end_time + 0.1)
-    assert states(statuses, "7")[-3:] == ["resumed", "executing", "succeeded"]
+    assert states(statuses, '7')[-3:] == ['resumed', 'executing', 'succeeded']
     assert_allclose(tip(planar, runner.generator.state.positions)[0], goals[-1][0],
                     atol=1e-9, rtol=0)
 
@@ -480,15 +487,15 @@ def test_a_pause_while_a_cartesian_resume_is_planned_drops_it_and_keeps_the_goal
     assert entered.wait(10.0)
     try:
         # Served while the resume is parked in its plan (outside the lock).
-        assert runner.pause() == (True, "goal 7 stays paused: its resume was being planned")
+        assert runner.pause() == (True, 'goal 7 stays paused: its resume was being planned')
     finally:
         release.set()
     worker.join(10.0)
-    assert result == [(False, "cannot resume goal 7: pause requested while its resume was "
-                              "being planned")]
-    assert runner.paused.goal_id == "7" and len(runner.paused.poses) == 2
+    assert result == [(False, 'cannot resume goal 7: pause requested while its resume was '
+                              'being planned')]
+    assert runner.paused.goal_id == '7' and len(runner.paused.poses) == 2
     assert_allclose(step_to_rest(runner), held, atol=0)   # nothing started
-    assert states(statuses, "7") == ["accepted", "executing", "paused"]
+    assert states(statuses, '7') == ['accepted', 'executing', 'paused']
     assert runner.resume()[0]
 
 
@@ -498,19 +505,19 @@ def test_a_motion_from_rest_without_poses_is_still_not_resumed(planar):
     path = Trajectory.from_hermite(
         [0.0, 1.0], [[0.0, 0.0, 0.0], target], np.zeros((2, 3)), np.zeros((2, 3)),
         joint_names=JOINTS)
-    assert runner.submit_from_rest("3", lambda rest: path).state == "accepted"
+    assert runner.submit_from_rest('3', lambda rest: path).state == 'accepted'
     run_until(runner, 0.5)
     assert runner.pause()[0]
     step_to_rest(runner)
-    assert runner.resume() == (False, "cannot resume goal 3: a motion from rest without its "
-                                      "poses is not re-planned; send it again (it starts from "
-                                      "here)")
-    assert runner.paused.goal_id == "3"
+    assert runner.resume() == (False, 'cannot resume goal 3: a motion from rest without its '
+                                      'poses is not re-planned; send it again (it starts from '
+                                      'here)')
+    assert runner.paused.goal_id == '3'
 
 
 # -- plan_cartesian_goal(resuming=True): the start is a held pose near the path --------------
-LIMITS_CARTESIAN = {"max_linear_velocity": 0.25, "max_linear_acceleration": 1.0,
-                    "max_angular_velocity": 1.0, "max_angular_acceleration": 4.0}
+LIMITS_CARTESIAN = {'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
+                    'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0}
 
 
 def test_a_resume_held_at_its_next_pose_skips_it(planar):
@@ -519,8 +526,8 @@ def test_a_resume_held_at_its_next_pose_skips_it(planar):
 
     goals = planar_poses(planar)
     at_first = np.array(PLANAR_GOALS[0])
-    with pytest.raises(InvalidInputError, match=r"segments\[0\]: the pose .* equals the "
-                                                r"previous pose: the segment does not move"):
+    with pytest.raises(InvalidInputError, match=r'segments\[0\]: the pose .* equals the '
+                                                r'previous pose: the segment does not move'):
         plan_cartesian_goal(planar, at_first, goals, cartesian_limits=LIMITS_CARTESIAN)
     for offset in (0.0, 4e-7):   # held exactly at the pose, or a brake's hair short of it
         start = at_first + [offset, 0.0]
@@ -556,8 +563,8 @@ def test_a_resume_inside_a_blend_zone_stops_at_that_corner_instead(planar):
 
     q_near = planar_2r_ik(near[:1], near[1:2], 0.5, 0.5)[0]
     assert_allclose(tip(planar, q_near)[0], near, atol=1e-12)
-    blended = dict(cartesian_limits=LIMITS_CARTESIAN, blend_radius=0.02)
-    with pytest.raises(InvalidInputError, match="blend zones of its corners"):
+    blended = {'cartesian_limits': LIMITS_CARTESIAN, 'blend_radius': 0.02}
+    with pytest.raises(InvalidInputError, match='blend zones of its corners'):
         plan_cartesian_goal(planar, q_near, goals, **blended)
     result = plan_cartesian_goal(planar, q_near, goals, resuming=True, **blended)
     # Pose 0 unblended (reached exactly, at rest), pose 1 still blended (passed within 2 cm).

@@ -1,11 +1,13 @@
-"""The robot_description topic: a latched URDF replaces the model between goals (limits and
-Cartesian chain re-read), waits while a goal moves, and a bad one is refused by name."""
+"""
+The robot_description topic: a latched URDF replaces the model between goals (limits and
+Cartesian chain re-read), waits while a goal moves, and a bad one is refused by name.
+"""
 
 import math
 from pathlib import Path
 
-PLANAR = (Path(__file__).parent.parent / "urdf" / "planar_2r.urdf").read_text()
-NAMES = ["alpha", "beta"]
+PLANAR = (Path(__file__).parent.parent / 'urdf' / 'planar_2r.urdf').read_text()
+NAMES = ['alpha', 'beta']
 
 
 def planar(upper):
@@ -14,26 +16,25 @@ def planar(upper):
 
 
 def start(ros, **parameters):
-    values = dict(joint_names=NAMES, initial_positions=[0.3, 1.2], max_velocity=[2.0],
-                  max_acceleration=[8.0], max_jerk=[80.0], base_link="base_link",
-                  tip_link="tool")
+    values = {'joint_names': NAMES, 'initial_positions': [0.3, 1.2], 'max_velocity': [2.0],
+              'max_acceleration': [8.0], 'max_jerk': [80.0], 'base_link': 'base_link',
+              'tip_link': 'tool'}
     values.update(parameters)
     return ros.start_node(**values)
 
 
 def publish_description(ros, text):
     from std_msgs.msg import String
-
     from traj_node.ros.qos import ROBOT_DESCRIPTION_QOS
 
-    publisher = ros.client.create_publisher(String, "robot_description", ROBOT_DESCRIPTION_QOS)
+    publisher = ros.client.create_publisher(String, 'robot_description', ROBOT_DESCRIPTION_QOS)
     publisher.publish(String(data=text))
     return publisher
 
 
 def description_states(ros):
-    return [(s["state"], s["reason"]) for s in ros.statuses
-            if s["goal_id"] == "robot_description"]
+    return [(s['state'], s['reason']) for s in ros.statuses
+            if s['goal_id'] == 'robot_description']
 
 
 def goal(ros, positions):
@@ -46,18 +47,18 @@ def cartesian(ros, alpha, beta):
     """A Cartesian goal to the planar tip pose of (alpha, beta)."""
     from geometry_msgs.msg import Pose, PoseArray
 
-    if not hasattr(ros, "cartesian_pub"):
-        ros.cartesian_pub = ros.client.create_publisher(PoseArray, "traj_node/cartesian_goal",
+    if not hasattr(ros, 'cartesian_pub'):
+        ros.cartesian_pub = ros.client.create_publisher(PoseArray, 'traj_node/cartesian_goal',
                                                         10)
         ros.spin_until(lambda: ros.cartesian_pub.get_subscription_count() > 0,
-                       what="cartesian subscriber")
+                       what='cartesian subscriber')
     pose = Pose()
     pose.position.x = 0.5 * math.cos(alpha) + 0.5 * math.cos(alpha + beta)
     pose.position.y = 0.5 * math.sin(alpha) + 0.5 * math.sin(alpha + beta)
     pose.orientation.z, pose.orientation.w = math.sin((alpha + beta) / 2), math.cos(
         (alpha + beta) / 2)
     msg = PoseArray(poses=[pose])
-    msg.header.frame_id = "base_link"
+    msg.header.frame_id = 'base_link'
     before = len(ros.statuses)
     ros.cartesian_pub.publish(msg)
     return ros.next_status(before, timeout=10)
@@ -67,50 +68,50 @@ def test_a_latched_description_sets_the_limits_and_the_chain(ros):
     start(ros)
     # No model yet: no Cartesian goals, no position limits.
     refused = cartesian(ros, 0.5, 1.0)
-    assert refused["state"] == "rejected"
-    assert "cartesian goals need the parameters robot_description" in refused["reason"]
+    assert refused['state'] == 'rejected'
+    assert 'cartesian goals need the parameters robot_description' in refused['reason']
     # Published before anyone listens? Transient local: it arrives all the same.
     publisher = publish_description(ros, planar(2.0))
-    ros.spin_until(lambda: any(state == "applied" for state, _ in description_states(ros)),
-                   what="the description applied")
+    ros.spin_until(lambda: any(state == 'applied' for state, _ in description_states(ros)),
+                   what='the description applied')
     beyond = goal(ros, [0.3, 2.5])
-    assert beyond["state"] == "rejected", beyond
-    assert "beta" in beyond["reason"] and "2" in beyond["reason"], beyond
+    assert beyond['state'] == 'rejected', beyond
+    assert 'beta' in beyond['reason'] and '2' in beyond['reason'], beyond
     reached = cartesian(ros, 0.5, 1.0)
-    assert reached["state"] == "accepted", reached
-    ros.wait_state(reached["goal_id"], "succeeded", timeout=10)
+    assert reached['state'] == 'accepted', reached
+    ros.wait_state(reached['goal_id'], 'succeeded', timeout=10)
     ros.client.destroy_publisher(publisher)
 
 
 def test_a_description_arriving_in_motion_waits_for_rest(ros):
     start(ros, robot_description=planar(3.0))
     first = goal(ros, [-1.2, -1.4])
-    assert first["state"] == "accepted", first
-    ros.wait_state(first["goal_id"], "executing")
+    assert first['state'] == 'accepted', first
+    ros.wait_state(first['goal_id'], 'executing')
     publish_description(ros, planar(1.5))
-    ros.spin_until(lambda: description_states(ros), timeout=5, what="the deferral")
-    assert description_states(ros)[0][0] == "deferred"
-    ros.wait_state(first["goal_id"], "succeeded", timeout=10)
-    ros.spin_until(lambda: len(description_states(ros)) == 2, timeout=5, what="applied")
-    assert description_states(ros)[1][0] == "applied"
+    ros.spin_until(lambda: description_states(ros), timeout=5, what='the deferral')
+    assert description_states(ros)[0][0] == 'deferred'
+    ros.wait_state(first['goal_id'], 'succeeded', timeout=10)
+    ros.spin_until(lambda: len(description_states(ros)) == 2, timeout=5, what='applied')
+    assert description_states(ros)[1][0] == 'applied'
     # Applied after the goal ended; the new model bounds what comes next.
-    order = [(s["goal_id"], s["state"]) for s in ros.statuses]
-    assert order.index((first["goal_id"], "succeeded")) < order.index(
-        ("robot_description", "applied"))
+    order = [(s['goal_id'], s['state']) for s in ros.statuses]
+    assert order.index((first['goal_id'], 'succeeded')) < order.index(
+        ('robot_description', 'applied'))
     back = goal(ros, [1.4, -1.4])
-    assert back["state"] == "accepted", back
-    ros.wait_state(back["goal_id"], "succeeded", timeout=10)
+    assert back['state'] == 'accepted', back
+    ros.wait_state(back['goal_id'], 'succeeded', timeout=10)
     beyond = goal(ros, [1.6, 0.0])
-    assert beyond["state"] == "rejected" and "alpha" in beyond["reason"], beyond
+    assert beyond['state'] == 'rejected' and 'alpha' in beyond['reason'], beyond
 
 
 def test_a_bad_description_is_refused_and_the_model_stays(ros):
     start(ros, robot_description=planar(1.5))
     publish_description(ros, PLANAR.replace('name="beta"', 'name="gamma"'))
-    ros.spin_until(lambda: description_states(ros), timeout=5, what="a verdict")
+    ros.spin_until(lambda: description_states(ros), timeout=5, what='a verdict')
     state, reason = description_states(ros)[0]
-    assert state == "refused"
+    assert state == 'refused'
     assert "joint_names[1] 'beta' is not a joint of robot_description" in reason
-    assert reason.endswith("; the model in use stays")
+    assert reason.endswith('; the model in use stays')
     beyond = goal(ros, [1.6, 0.0])
-    assert beyond["state"] == "rejected" and "alpha" in beyond["reason"], beyond
+    assert beyond['state'] == 'rejected' and 'alpha' in beyond['reason'], beyond

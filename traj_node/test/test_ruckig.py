@@ -5,10 +5,9 @@ import re
 import socket
 
 import numpy as np
+from numpy.testing import assert_allclose
 import pytest
 import ruckig
-from numpy.testing import assert_allclose
-
 from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
 from traj_node.core.limits import check_limits, checked_part, violations
 from traj_node.core.planner import plan
@@ -17,9 +16,9 @@ from traj_node.core.ruckig_convert import to_trajectory
 from traj_node.core.ruckig_method import plan_ruckig
 
 N = 7
-NAMES = [f"j{i}" for i in range(N)]
-SYNC = {"time": ruckig.Synchronization.Time, "phase": ruckig.Synchronization.Phase,
-        "none": ruckig.Synchronization.No}
+NAMES = [f'j{i}' for i in range(N)]
+SYNC = {'time': ruckig.Synchronization.Time, 'phase': ruckig.Synchronization.Phase,
+        'none': ruckig.Synchronization.No}
 
 
 def random_problem(rng, n=N, moving_start=True):
@@ -27,31 +26,32 @@ def random_problem(rng, n=N, moving_start=True):
     a0 = rng.uniform(-0.8, 0.8, n) * amax if moving_start else np.zeros(n)
     # |v0| + a0²/(2 jmax) <= vmax: the start state can brake within the velocity limit.
     v0 = rng.uniform(-0.9, 0.9, n) * (vmax - a0 ** 2 / (2 * jmax)) if moving_start else np.zeros(n)
-    return dict(p0=rng.uniform(-2, 2, n), v0=v0, a0=a0, p1=rng.uniform(-2, 2, n),
-                vmax=vmax, amax=amax, jmax=jmax)
+    return {'p0': rng.uniform(-2, 2, n), 'v0': v0, 'a0': a0, 'p1': rng.uniform(-2, 2, n),
+            'vmax': vmax, 'amax': amax, 'jmax': jmax}
 
 
 def request_of(problem, options=None, target_velocity=None, times=None):
-    start = dict(positions=problem["p0"], velocities=problem["v0"], accelerations=problem["a0"])
-    goal = dict(positions=problem["p1"], velocities=target_velocity)
+    start = {'positions': problem['p0'], 'velocities': problem['v0'],
+             'accelerations': problem['a0']}
+    goal = {'positions': problem['p1'], 'velocities': target_velocity}
     if times is not None:
-        start["time"], goal["time"] = times
+        start['time'], goal['time'] = times
     return PlanRequest.create(
-        "ruckig", NAMES[:len(problem["p0"])], [start, goal],
-        dict(max_velocity=problem["vmax"], max_acceleration=problem["amax"],
-             max_jerk=problem["jmax"]), options or {})
+        'ruckig', NAMES[:len(problem['p0'])], [start, goal],
+        {'max_velocity': problem['vmax'], 'max_acceleration': problem['amax'],
+         'max_jerk': problem['jmax']}, options or {})
 
 
-def ruckig_reference(problem, sync="time", target_velocity=None, period=None, minimum=None):
-    n = len(problem["p0"])
+def ruckig_reference(problem, sync='time', target_velocity=None, period=None, minimum=None):
+    n = len(problem['p0'])
     otg = ruckig.Ruckig(n) if period is None else ruckig.Ruckig(n, period)
     inp, out = ruckig.InputParameter(n), ruckig.Trajectory(n)
-    inp.current_position, inp.current_velocity = problem["p0"], problem["v0"]
-    inp.current_acceleration, inp.target_position = problem["a0"], problem["p1"]
+    inp.current_position, inp.current_velocity = problem['p0'], problem['v0']
+    inp.current_acceleration, inp.target_position = problem['a0'], problem['p1']
     if target_velocity is not None:
         inp.target_velocity = target_velocity
-    inp.max_velocity, inp.max_acceleration = problem["vmax"], problem["amax"]
-    inp.max_jerk = problem["jmax"]
+    inp.max_velocity, inp.max_acceleration = problem['vmax'], problem['amax']
+    inp.max_jerk = problem['jmax']
     inp.synchronization = SYNC[sync]
     if period is not None:
         inp.duration_discretization = ruckig.DurationDiscretization.Discrete
@@ -70,15 +70,15 @@ def assert_matches_ruckig(trajectory, reference):
     assert_allclose(got, expected, atol=1e-9, rtol=0)
 
 
-@pytest.mark.parametrize("sync", ["time", "phase", "none"])
+@pytest.mark.parametrize('sync', ['time', 'phase', 'none'])
 def test_random_7dof_moving_start_equals_ruckig_and_meets_limits(sync):
-    rng = np.random.default_rng({"time": 1, "phase": 2, "none": 3}[sync])
+    rng = np.random.default_rng({'time': 1, 'phase': 2, 'none': 3}[sync])
     for trial in range(40):
         problem = random_problem(rng)
-        target_velocity = rng.uniform(-0.4, 0.4, N) * problem["vmax"] if trial % 2 else None
-        request = request_of(problem, {"synchronization": sync}, target_velocity)
+        target_velocity = rng.uniform(-0.4, 0.4, N) * problem['vmax'] if trial % 2 else None
+        request = request_of(problem, {'synchronization': sync}, target_velocity)
         trajectory = plan(request)  # plan() checks the limits exactly
-        assert trajectory.method == "ruckig" and trajectory.degree == 3
+        assert trajectory.method == 'ruckig' and trajectory.degree == 3
         assert_matches_ruckig(trajectory, ruckig_reference(problem, sync, target_velocity))
 
 
@@ -94,27 +94,27 @@ def test_time_synchronisation_ends_all_joints_together_and_none_does_not():
     problem = random_problem(rng, moving_start=False)
     synced = plan(request_of(problem))
     assert_allclose(last_motion_times(synced), synced.duration, atol=1e-9)
-    independent = plan(request_of(problem, {"synchronization": "none"}))
+    independent = plan(request_of(problem, {'synchronization': 'none'}))
     ends = last_motion_times(independent)
     assert ends.min() < independent.duration - 1e-3
     assert_allclose(ends.max(), independent.duration, atol=1e-9)
     # A joint that has finished holds its final state (rest-to-rest: position constant).
     early = int(np.argmin(ends))
     tail = independent.sample(np.linspace(ends[early], independent.duration, 7))
-    assert_allclose(tail.positions[:, early], problem["p1"][early], atol=1e-12)
+    assert_allclose(tail.positions[:, early], problem['p1'][early], atol=1e-12)
     assert_allclose(tail.velocities[:, early], 0.0, atol=1e-12)
 
 
 def test_phase_synchronisation_moves_on_a_straight_line_rest_to_rest():
     rng = np.random.default_rng(12)
     problem = random_problem(rng, moving_start=False)
-    problem["vmax"][:] = 1.5  # equal limits give phase sync room; ruckig falls back otherwise
-    problem["amax"][:] = 4.0
-    problem["jmax"][:] = 20.0
-    trajectory = plan(request_of(problem, {"synchronization": "phase"}))
+    problem['vmax'][:] = 1.5  # equal limits give phase sync room; ruckig falls back otherwise
+    problem['amax'][:] = 4.0
+    problem['jmax'][:] = 20.0
+    trajectory = plan(request_of(problem, {'synchronization': 'phase'}))
     positions = trajectory.sample(np.linspace(0, trajectory.duration, 101)).positions
-    direction = problem["p1"] - problem["p0"]
-    offsets = positions - problem["p0"]
+    direction = problem['p1'] - problem['p0']
+    offsets = positions - problem['p0']
     fraction = offsets @ direction / (direction @ direction)
     assert_allclose(offsets, np.outer(fraction, direction), atol=1e-9)
     assert fraction[0] == pytest.approx(0) and fraction[-1] == pytest.approx(1)
@@ -123,14 +123,14 @@ def test_phase_synchronisation_moves_on_a_straight_line_rest_to_rest():
 def test_control_period_rounds_the_duration_up_and_minimum_duration_holds():
     rng = np.random.default_rng(13)
     problem = random_problem(rng)
-    trajectory = plan(request_of(problem, {"control_period": 0.01}))
+    trajectory = plan(request_of(problem, {'control_period': 0.01}))
     reference = ruckig_reference(problem, period=0.01)
     assert_matches_ruckig(trajectory, reference)
     assert trajectory.duration / 0.01 == pytest.approx(round(trajectory.duration / 0.01),
                                                        abs=1e-6)
     free = ruckig_reference(problem).duration
     assert trajectory.duration >= free
-    slow = plan(request_of(problem, {"minimum_duration": free + 1.5}))
+    slow = plan(request_of(problem, {'minimum_duration': free + 1.5}))
     assert_matches_ruckig(slow, ruckig_reference(problem, minimum=free + 1.5))
     assert slow.duration == pytest.approx(free + 1.5, abs=1e-9)
 
@@ -148,11 +148,11 @@ def test_waypoint_times_act_as_minimum_duration():
 def test_asymmetric_limits_are_honoured():
     rng = np.random.default_rng(15)
     problem = random_problem(rng, n=3, moving_start=False)
-    problem["p1"] = problem["p0"] - 3.0  # all joints move down: the min_* limits bind
-    limits = dict(max_velocity=2.0, min_velocity=-0.5, max_acceleration=4.0,
-                  min_acceleration=-1.0, max_jerk=20.0)
+    problem['p1'] = problem['p0'] - 3.0  # all joints move down: the min_* limits bind
+    limits = {'max_velocity': 2.0, 'min_velocity': -0.5, 'max_acceleration': 4.0,
+              'min_acceleration': -1.0, 'max_jerk': 20.0}
     request = PlanRequest.create(
-        "ruckig", NAMES[:3], [dict(positions=problem["p0"]), dict(positions=problem["p1"])],
+        'ruckig', NAMES[:3], [{'positions': problem['p0']}, {'positions': problem['p1']}],
         limits)
     trajectory = plan(request)
     check_limits(trajectory, Limits.create(NAMES[:3], **limits))
@@ -161,10 +161,10 @@ def test_asymmetric_limits_are_honoured():
 
 # -- via points -------------------------------------------------------------------------
 def via_request(rng, n=6, count=5, options=None, half_width=2.0):
-    limits = dict(max_velocity=rng.uniform(1, 2, n), max_acceleration=rng.uniform(2, 6, n),
-                  max_jerk=rng.uniform(10, 40, n))
-    waypoints = [dict(positions=p) for p in rng.uniform(-half_width, half_width, (count, n))]
-    return PlanRequest.create("ruckig", NAMES[:n], waypoints, limits, options or {})
+    limits = {'max_velocity': rng.uniform(1, 2, n), 'max_acceleration': rng.uniform(2, 6, n),
+              'max_jerk': rng.uniform(10, 40, n)}
+    waypoints = [{'positions': p} for p in rng.uniform(-half_width, half_width, (count, n))]
+    return PlanRequest.create('ruckig', NAMES[:n], waypoints, limits, options or {})
 
 
 def test_via_points_are_passed_exactly_without_stopping_and_within_limits():
@@ -180,22 +180,24 @@ def test_via_points_are_passed_exactly_without_stopping_and_within_limits():
         via = trajectory.sample(trajectory.waypoint_times[1:-1])
         motion = np.maximum(np.abs(via.velocities), np.abs(via.accelerations))
         assert (motion.max(axis=1) > 0.1).all()
-        stopping = plan(PlanRequest.create("ruckig", request.joint_names,
+        stopping = plan(PlanRequest.create('ruckig', request.joint_names,
                                            list(request.waypoints), request.limits,
-                                           {"via_optimisation": False}))
+                                           {'via_optimisation': False}))
         assert_allclose(stopping.sample(stopping.waypoint_times).velocities, 0.0, atol=1e-9)
         assert trajectory.duration < stopping.duration
 
 
 def test_optimised_vias_meet_the_target_on_its_calibrated_suite():
-    """Target: mean duration <= 0.82x stopping at every via on random 6-DoF 5-waypoint paths
+    """
+    Target: mean duration <= 0.82x stopping at every via on random 6-DoF 5-waypoint paths
     (v 1-2, a 2-6, j 10-40). The target names no waypoint distribution but calibrates its suite
     by topp ~ 0.75x stop; waypoints uniform in [-0.25, 0.25]^6 give 0.745x (bench_via.py).
-    A budget the search never reaches makes the result independent of the machine's load."""
+    A budget the search never reaches makes the result independent of the machine's load.
+    """
     rng = np.random.default_rng(3)
     ratios = []
     for _ in range(6):
-        request = via_request(rng, half_width=0.25, options={"via_time_budget": 30.0})
+        request = via_request(rng, half_width=0.25, options={'via_time_budget': 30.0})
         trajectory = plan(request)
         assert_valid_via_plan(trajectory, request)
         ratios.append(trajectory.duration / stop_at_every_via(request).duration)
@@ -205,10 +207,10 @@ def test_optimised_vias_meet_the_target_on_its_calibrated_suite():
 
 def test_via_points_never_touch_the_network(monkeypatch):
     def refuse(*args, **kwargs):
-        raise OSError("network access attempted")
+        raise OSError('network access attempted')
 
-    monkeypatch.setattr(socket.socket, "connect", refuse)
-    monkeypatch.setattr(socket, "create_connection", refuse)
+    monkeypatch.setattr(socket.socket, 'connect', refuse)
+    monkeypatch.setattr(socket, 'create_connection', refuse)
     rng = np.random.default_rng(22)
     for count in (3, 6):
         request = via_request(rng, n=3, count=count)
@@ -217,18 +219,18 @@ def test_via_points_never_touch_the_network(monkeypatch):
 
 
 def test_source_never_assigns_intermediate_positions():
-    core = pathlib.Path(__file__).resolve().parents[1] / "traj_node"
-    for path in core.rglob("*.py"):
-        compact = path.read_text().replace(" ", "")
-        assert "intermediate_positions=" not in compact, path
+    core = pathlib.Path(__file__).resolve().parents[1] / 'traj_node'
+    for path in core.rglob('*.py'):
+        compact = path.read_text().replace(' ', '')
+        assert 'intermediate_positions=' not in compact, path
 
 
 def test_given_via_velocities_are_kept():
     rng = np.random.default_rng(23)
     request = via_request(rng, n=2, count=3)
     waypoints = list(request.waypoints)
-    waypoints[1] = dict(positions=waypoints[1].positions, velocities=[0.3, -0.2])
-    trajectory = plan(PlanRequest.create("ruckig", request.joint_names, waypoints,
+    waypoints[1] = {'positions': waypoints[1].positions, 'velocities': [0.3, -0.2]}
+    trajectory = plan(PlanRequest.create('ruckig', request.joint_names, waypoints,
                                          request.limits))
     assert_allclose(trajectory.sample(trajectory.waypoint_times[1]).velocities,
                     [[0.3, -0.2]], atol=1e-9)
@@ -242,41 +244,41 @@ def test_bad_inputs_are_typed_errors_naming_the_joint():
         plan(request_of(problem, target_velocity=[0, 0, 9.0]))
     request = request_of(problem)
     w0, w1 = request.waypoints
-    too_fast = dict(positions=w1.positions, accelerations=[0, -50.0, 0])
+    too_fast = {'positions': w1.positions, 'accelerations': [0, -50.0, 0]}
     with pytest.raises(InvalidInputError,
                        match=r"waypoints\[1\].accelerations of joint 'j1' is -50"):
-        plan(PlanRequest.create("ruckig", NAMES[:3], [w0, too_fast], request.limits))
-    with pytest.raises(InvalidInputError, match="limits.max_jerk is missing"):
-        plan(PlanRequest.create("ruckig", NAMES[:3], [w0, w1],
-                                dict(max_velocity=1, max_acceleration=1)))
+        plan(PlanRequest.create('ruckig', NAMES[:3], [w0, too_fast], request.limits))
+    with pytest.raises(InvalidInputError, match='limits.max_jerk is missing'):
+        plan(PlanRequest.create('ruckig', NAMES[:3], [w0, w1],
+                                {'max_velocity': 1, 'max_acceleration': 1}))
     negative = Limits(max_velocity=np.ones(3), max_acceleration=np.ones(3),
                       max_jerk=np.array([1.0, 1.0, -5.0]))
     with pytest.raises(InvalidInputError, match="limits.max_jerk of joint 'j2' is -5.0"):
-        plan(PlanRequest("ruckig", NAMES[:3], (w0, w1), negative, {}))
+        plan(PlanRequest('ruckig', NAMES[:3], (w0, w1), negative, {}))
     short = Limits(max_velocity=np.ones(2), max_acceleration=np.ones(3), max_jerk=np.ones(3))
-    with pytest.raises(InvalidInputError, match="limits.max_velocity has 2 values: expected 3"):
-        plan(PlanRequest("ruckig", NAMES[:3], (w0, w1), short, {}))
-    with pytest.raises(InvalidInputError, match=r"waypoints\[1\].positions\[0\] is nan"):
+    with pytest.raises(InvalidInputError, match='limits.max_velocity has 2 values: expected 3'):
+        plan(PlanRequest('ruckig', NAMES[:3], (w0, w1), short, {}))
+    with pytest.raises(InvalidInputError, match=r'waypoints\[1\].positions\[0\] is nan'):
         request_of(dict(problem, p1=np.array([np.nan, 0, 0])))
     with pytest.raises(InvalidInputError, match="options.synchronization is 'fast'"):
-        plan(request_of(problem, {"synchronization": "fast"}))
-    with pytest.raises(InvalidInputError, match="options.control_period is 0"):
-        plan(request_of(problem, {"control_period": 0}))
-    with pytest.raises(InvalidInputError, match="options.speed is not an option"):
-        plan(request_of(problem, {"speed": 1}))
-    via = via_request(rng, n=3, count=3, options={"synchronization": "none"})
+        plan(request_of(problem, {'synchronization': 'fast'}))
+    with pytest.raises(InvalidInputError, match='options.control_period is 0'):
+        plan(request_of(problem, {'control_period': 0}))
+    with pytest.raises(InvalidInputError, match='options.speed is not an option'):
+        plan(request_of(problem, {'speed': 1}))
+    via = via_request(rng, n=3, count=3, options={'synchronization': 'none'})
     with pytest.raises(InvalidInputError, match="'none' cannot pass via points"):
         plan(via)
 
 
 # -- via search: time budget, never longer than stopping, known optimum --------------------
 def stop_at_every_via(request):
-    return plan(PlanRequest.create("ruckig", request.joint_names, list(request.waypoints),
-                                   request.limits, {"via_optimisation": False}))
+    return plan(PlanRequest.create('ruckig', request.joint_names, list(request.waypoints),
+                                   request.limits, {'via_optimisation': False}))
 
 
 def with_options(request, options):
-    return PlanRequest.create("ruckig", request.joint_names, list(request.waypoints),
+    return PlanRequest.create('ruckig', request.joint_names, list(request.waypoints),
                               request.limits, dict(request.options, **options))
 
 
@@ -287,30 +289,33 @@ def assert_valid_via_plan(trajectory, request):
 
 
 def varied_via_requests(seed, count):
-    """Seeded via requests: 1-6 DoF, 3-7 waypoints, some asymmetric limits, moving starts,
-    waypoint times (minimum durations) and control periods."""
+    """
+    Seeded via requests: 1-6 DoF, 3-7 waypoints, some asymmetric limits, moving starts,
+    waypoint times (minimum durations) and control periods.
+    """
     rng = np.random.default_rng(seed)
     for trial in range(count):
         n, points = int(rng.integers(1, 7)), int(rng.integers(3, 8))
         vmax, amax = rng.uniform(1, 2, n), rng.uniform(2, 6, n)
-        limits = dict(max_velocity=vmax, max_acceleration=amax, max_jerk=rng.uniform(10, 40, n))
+        limits = {'max_velocity': vmax, 'max_acceleration': amax,
+                  'max_jerk': rng.uniform(10, 40, n)}
         if trial % 3 == 1:
             limits.update(min_velocity=-rng.uniform(0.5, 2, n),
                           min_acceleration=-rng.uniform(1, 6, n))
-        waypoints = [dict(positions=p) for p in rng.uniform(-1.5, 1.5, (points, n))]
+        waypoints = [{'positions': p} for p in rng.uniform(-1.5, 1.5, (points, n))]
         if trial % 4 == 2:
             waypoints[0].update(velocities=0.3 * vmax, accelerations=-0.3 * amax)
         if trial % 5 == 3:
             for i, w in enumerate(waypoints):
-                w["time"] = 0.4 * i
-        options = {"control_period": 0.01} if trial % 6 == 5 else {}
-        yield PlanRequest.create("ruckig", NAMES[:n], waypoints, limits, options)
+                w['time'] = 0.4 * i
+        options = {'control_period': 0.01} if trial % 6 == 5 else {}
+        yield PlanRequest.create('ruckig', NAMES[:n], waypoints, limits, options)
 
 
 def test_optimised_vias_are_never_longer_than_stopping_or_than_the_first_guess():
     for request in varied_via_requests(41, 12):
         optimised = plan(request)
-        guess = plan(with_options(request, {"via_time_budget": 0}))
+        guess = plan(with_options(request, {'via_time_budget': 0}))
         stopping = stop_at_every_via(request)
         for trajectory in (optimised, guess, stopping):
             assert_valid_via_plan(trajectory, request)
@@ -326,7 +331,7 @@ def test_optimised_vias_are_never_longer_than_stopping_or_than_the_first_guess()
 def test_zero_time_budget_still_gives_a_valid_plan_that_beats_stopping():
     rng = np.random.default_rng(42)
     for _ in range(3):
-        request = via_request(rng, options={"via_time_budget": 0.0})
+        request = via_request(rng, options={'via_time_budget': 0.0})
         trajectory = plan(request)
         assert_valid_via_plan(trajectory, request)
         assert trajectory.duration < stop_at_every_via(request).duration
@@ -349,11 +354,11 @@ def count_segment_calls(monkeypatch, request):
     calls = []
     original = ruckig_via.ViaChain.segment
     probe = ruckig_via.ViaChain.via_minima
-    monkeypatch.setattr(ruckig_via, "time", FakeClock())
-    monkeypatch.setattr(ruckig_via.ViaChain, "segment",
+    monkeypatch.setattr(ruckig_via, 'time', FakeClock())
+    monkeypatch.setattr(ruckig_via.ViaChain, 'segment',
                         lambda chain, k: calls.append(k) or original(chain, k))
     # A one-joint bound that rejects a move without the segments' calculations counts too.
-    monkeypatch.setattr(ruckig_via.ViaChain, "via_minima",
+    monkeypatch.setattr(ruckig_via.ViaChain, 'via_minima',
                         lambda chain, i, j: calls.append(i) or probe(chain, i, j))
     trajectory = plan(request)
     monkeypatch.undo()
@@ -364,13 +369,13 @@ def test_time_budget_stops_the_search(monkeypatch):
     rng = np.random.default_rng(43)
     request = via_request(rng, count=6)
     guess_only, _ = count_segment_calls(monkeypatch,
-                                        with_options(request, {"via_time_budget": 0.0}))
+                                        with_options(request, {'via_time_budget': 0.0}))
     # 10 readings of the fake clock: the guesses, then at most 10 moves of 2 trials (2
     # segments each, and a one-joint bound before each) before the budget is spent.
     limited, trajectory = count_segment_calls(monkeypatch,
-                                              with_options(request, {"via_time_budget": 0.01}))
+                                              with_options(request, {'via_time_budget': 0.01}))
     unlimited, best = count_segment_calls(monkeypatch,
-                                          with_options(request, {"via_time_budget": 100.0}))
+                                          with_options(request, {'via_time_budget': 100.0}))
     assert guess_only < limited <= guess_only + 10 * 6 < guess_only + 1000 < unlimited
     assert_valid_via_plan(trajectory, request)
     assert best.duration <= trajectory.duration <= stop_at_every_via(request).duration
@@ -380,7 +385,7 @@ def test_time_budget_bounds_the_wall_clock_of_a_long_path():
     import time
 
     rng = np.random.default_rng(44)
-    request = via_request(rng, count=25, options={"via_time_budget": 0.01})
+    request = via_request(rng, count=25, options={'via_time_budget': 0.01})
     start = time.perf_counter()
     trajectory = plan_ruckig(request)
     elapsed = time.perf_counter() - start
@@ -392,50 +397,51 @@ def test_time_budget_bounds_the_wall_clock_of_a_long_path():
 def test_collinear_via_is_as_fast_as_the_direct_motion():
     # Passing a point on the straight path costs nothing: the direct time-optimal motion
     # is a lower bound and the chain meets it up to the 0.1 % state margin.
-    limits = dict(max_velocity=[1.5, 1.0], max_acceleration=[3.0, 2.0], max_jerk=[20.0, 10.0])
-    direct = plan(PlanRequest.create("ruckig", NAMES[:2], [dict(positions=[0, 0]),
-                                                           dict(positions=[2, 0.0])], limits))
+    limits = {'max_velocity': [1.5, 1.0], 'max_acceleration': [3.0, 2.0], 'max_jerk': [20.0, 10.0]}
+    direct = plan(PlanRequest.create('ruckig', NAMES[:2], [{'positions': [0, 0]},
+                                                           {'positions': [2, 0.0]}], limits))
     # Rest to rest over 2 with v 1.5, a 3, j 20: 2/1.5 + 1.5/3 + 3/20 s.
     assert direct.duration == pytest.approx(2 / 1.5 + 1.5 / 3 + 3 / 20, abs=1e-9)
     for middle in (1.0, 0.3, 1.8):
         # A budget the search never reaches: the result does not depend on the load.
-        via = plan(PlanRequest.create("ruckig", NAMES[:2], [
-            dict(positions=[0, 0]), dict(positions=[middle, 0]), dict(positions=[2, 0.0])],
-            limits, {"via_time_budget": 10.0}))
+        via = plan(PlanRequest.create('ruckig', NAMES[:2], [
+            {'positions': [0, 0]}, {'positions': [middle, 0]}, {'positions': [2, 0.0]}],
+            limits, {'via_time_budget': 10.0}))
         assert direct.duration - 1e-9 <= via.duration <= direct.duration * (1 + 2e-3)
 
 
 def test_bad_via_time_budget_is_rejected():
     rng = np.random.default_rng(45)
     request = via_request(rng, n=2, count=3)
-    for value, rule in ((-1, "must be a finite number of seconds >= 0"),
-                        (float("nan"), "must be a finite number of seconds >= 0"),
-                        (True, "must be a finite number of seconds >= 0"),
-                        ("soon", "must be a number of seconds")):
+    for value, rule in ((-1, 'must be a finite number of seconds >= 0'),
+                        (float('nan'), 'must be a finite number of seconds >= 0'),
+                        (True, 'must be a finite number of seconds >= 0'),
+                        ('soon', 'must be a number of seconds')):
         with pytest.raises(InvalidInputError,
-                           match=rf"options.via_time_budget is {re.escape(repr(value))}: {rule}"):
-            plan(with_options(request, {"via_time_budget": value}))
+                           match=rf'options.via_time_budget is {re.escape(repr(value))}: {rule}'):
+            plan(with_options(request, {'via_time_budget': value}))
     problem = random_problem(rng, n=2)
-    with pytest.raises(InvalidInputError, match="options.via_time_budget applies to requests "
-                                                "with more than two waypoints"):
-        plan(request_of(problem, {"via_time_budget": 0.05}))
+    with pytest.raises(InvalidInputError, match='options.via_time_budget applies to requests '
+                                                'with more than two waypoints'):
+        plan(request_of(problem, {'via_time_budget': 0.05}))
 
 
 # -- start states beyond the limits: ruckig brakes first, the limits hold after --------------
-BRAKE_LIMITS = dict(max_velocity=1.0, max_acceleration=1.0, max_jerk=1.0)
+BRAKE_LIMITS = {'max_velocity': 1.0, 'max_acceleration': 1.0, 'max_jerk': 1.0}
 
 
 def beyond_limits_request(times=None):
-    start, goal = dict(positions=[0.0], velocities=[2.0]), dict(positions=[1.0])
+    start, goal = {'positions': [0.0], 'velocities': [2.0]}, {'positions': [1.0]}
     if times is not None:
-        start["time"], goal["time"] = times
-    return PlanRequest.create("ruckig", ["a"], [start, goal], BRAKE_LIMITS)
+        start['time'], goal['time'] = times
+    return PlanRequest.create('ruckig', ['a'], [start, goal], BRAKE_LIMITS)
 
 
 def test_start_beyond_the_limits_brakes_exactly_like_ruckig_then_meets_the_limits():
     request = beyond_limits_request()
     trajectory = plan(request)  # used to raise LimitViolationError at t = 0
-    problem = dict(p0=[0.0], v0=[2.0], a0=[0.0], p1=[1.0], vmax=[1.0], amax=[1.0], jmax=[1.0])
+    problem = {'p0': [0.0], 'v0': [2.0], 'a0': [0.0], 'p1': [1.0],
+               'vmax': [1.0], 'amax': [1.0], 'jmax': [1.0]}
     reference = ruckig_reference(problem)
     brake = reference.profiles[0][0].brake.duration
     assert brake > 1.0                             # v0 = 2 is twice the limit
@@ -454,7 +460,7 @@ def test_start_beyond_the_limits_brakes_exactly_like_ruckig_then_meets_the_limit
     assert_allclose(rest.start_time, brake, rtol=1e-12)
     check_limits(rest, request.limits)
     # ... and still catches a violation there: tighter limits fail after the brake.
-    tight = Limits.create(["a"], max_velocity=0.9, max_acceleration=1.0, max_jerk=1.0)
+    tight = Limits.create(['a'], max_velocity=0.9, max_acceleration=1.0, max_jerk=1.0)
     with pytest.raises(LimitViolationError, match="velocity of joint 'a'") as error:
         check_limits(trajectory, tight)
     # The worst is ruckig's own |v| = 1 from the brake's end on, not the start's 2.
@@ -466,10 +472,10 @@ def test_braking_start_with_waypoint_times_and_through_vias():
     untimed = plan(beyond_limits_request())
     assert_allclose(timed.limits_hold_from, 5.0 + untimed.limits_hold_from, rtol=1e-12)
     assert_allclose(timed.breaks, untimed.breaks + 5.0, rtol=1e-12)
-    limits = dict(max_velocity=1.0, max_acceleration=2.0, max_jerk=10.0)
-    via = PlanRequest.create("ruckig", ["a", "b"], [
-        dict(positions=[0.0, 0.0], velocities=[2.0, -0.5], accelerations=[0.0, 3.0]),
-        dict(positions=[1.0, 1.0]), dict(positions=[0.0, 2.0])], limits)
+    limits = {'max_velocity': 1.0, 'max_acceleration': 2.0, 'max_jerk': 10.0}
+    via = PlanRequest.create('ruckig', ['a', 'b'], [
+        {'positions': [0.0, 0.0], 'velocities': [2.0, -0.5], 'accelerations': [0.0, 3.0]},
+        {'positions': [1.0, 1.0]}, {'positions': [0.0, 2.0]}], limits)
     chained = plan(via)
     # Both joints start beyond their limits (a's velocity, b's acceleration): each its own brake.
     hold = chained.limits_hold_from
@@ -479,12 +485,12 @@ def test_braking_start_with_waypoint_times_and_through_vias():
 
 def test_each_joint_is_checked_from_the_end_of_its_own_brake():
     # a starts at twice its velocity limit, b above its acceleration limit, c within all.
-    problem = dict(p0=[0.0, 0.0, 0.0], v0=[2.0, 0.5, 0.0], a0=[0.0, 3.0, 0.0],
-                   p1=[1.0, 1.0, 1.0], vmax=[1.0] * 3, amax=[2.0] * 3, jmax=[10.0] * 3)
+    problem = {'p0': [0.0, 0.0, 0.0], 'v0': [2.0, 0.5, 0.0], 'a0': [0.0, 3.0, 0.0],
+               'p1': [1.0, 1.0, 1.0], 'vmax': [1.0] * 3, 'amax': [2.0] * 3, 'jmax': [10.0] * 3}
     reference = ruckig_reference(problem)
     brakes = np.array([profile.brake.duration for profile in reference.profiles[0]])
     assert brakes[0] > brakes[1] > 0.0 == brakes[2]
-    names = ["a", "b", "c"]
+    names = ['a', 'b', 'c']
     trajectory = to_trajectory(reference, names, start_time=5.0)
     hold = trajectory.limits_hold_from
     assert_allclose(hold, 5.0 + brakes, rtol=0, atol=1e-12)
@@ -498,7 +504,7 @@ def test_each_joint_is_checked_from_the_end_of_its_own_brake():
     tight = Limits.create(names, max_velocity=1.0, max_acceleration=[2.0, 2.0, 1.9],
                           min_acceleration=-2.0, max_jerk=10.0)
     with pytest.raises(LimitViolationError, match=r"acceleration of joint 'c' reaches 2 at "
-                                                  r"t = 5.2 s: limit is 1.9") as error:
+                                                  r't = 5.2 s: limit is 1.9') as error:
         check_limits(trajectory, tight)
     assert_allclose([error.value.time, error.value.value], [5.2, 2.0], rtol=0, atol=1e-12)
     assert error.value.time < hold[0]
@@ -508,60 +514,60 @@ def test_each_joint_is_checked_from_the_end_of_its_own_brake():
 
 
 # -- via states: both acceleration ramps must fit; unknown ruckig result codes --------------
-VIA_LIMITS = {"max_velocity": 1, "max_acceleration": 2, "max_jerk": 10}
+VIA_LIMITS = {'max_velocity': 1, 'max_acceleration': 2, 'max_jerk': 10}
 
 
 def test_a_via_state_whose_departure_ramp_exceeds_the_velocity_limit_is_rejected():
     # v + a|a|/(2 jmax) = 0.95 + 1.5²/20 = 1.0625 > 1: the motion cannot leave the via.
-    leaving = {"method": "ruckig", "joint_names": ["a"], "limits": VIA_LIMITS, "waypoints": [
-        {"positions": [0]}, {"positions": [1], "velocities": [0.95], "accelerations": [1.5]},
-        {"positions": [3]}]}
+    leaving = {'method': 'ruckig', 'joint_names': ['a'], 'limits': VIA_LIMITS, 'waypoints': [
+        {'positions': [0]}, {'positions': [1], 'velocities': [0.95], 'accelerations': [1.5]},
+        {'positions': [3]}]}
     with pytest.raises(InvalidInputError,
-                       match=r"waypoints\[1\] velocity after the departing acceleration ramp "
+                       match=r'waypoints\[1\] velocity after the departing acceleration ramp '
                              r"\(v \+ a\|a\|/\(2 max_jerk\)\) of joint 'a' is 1.0625: must be "
-                             r"within \[-1, 1\]"):
+                             r'within \[-1, 1\]'):
         plan(leaving)
     # The arrival ramp of a via: v - a|a|/(2 jmax) = 0.95 + 0.1125.
     arriving = dict(leaving, waypoints=[
-        {"positions": [0]}, {"positions": [1], "velocities": [0.95], "accelerations": [-1.5]},
-        {"positions": [3]}])
-    with pytest.raises(InvalidInputError, match=r"waypoints\[1\] velocity before the "
-                                                r"acceleration ramp .* is 1.0625"):
+        {'positions': [0]}, {'positions': [1], 'velocities': [0.95], 'accelerations': [-1.5]},
+        {'positions': [3]}])
+    with pytest.raises(InvalidInputError, match=r'waypoints\[1\] velocity before the '
+                                                r'acceleration ramp .* is 1.0625'):
         plan(arriving)
     # The final target is only arrived in: the same state there is fine.
-    final = dict(leaving, waypoints=leaving["waypoints"][:2])
+    final = dict(leaving, waypoints=leaving['waypoints'][:2])
     trajectory = plan(final)
     assert_allclose(trajectory.at_time(trajectory.end_time)[1:3], [[0.95], [1.5]], atol=1e-9)
 
 
 # Found by a seeded search: ruckig's C++ core returns -101, which its Python enum lacks.
-UNNAMED_RESULT = dict(positions=[-5.40325154e5, -2.67966451e2],
-                      limits=dict(max_velocity=1.25650961e-4, max_acceleration=7.57916628,
-                                  max_jerk=29.9594243))
+UNNAMED_RESULT = {'positions': [-5.40325154e5, -2.67966451e2],
+                  'limits': {'max_velocity': 1.25650961e-4, 'max_acceleration': 7.57916628,
+                             'max_jerk': 29.9594243}}
 
 
 def test_ruckig_failures_are_infeasible_errors_naming_the_code():
-    start = {"positions": [0.0, 0.0]}
-    goal = {"positions": UNNAMED_RESULT["positions"]}
-    request = {"method": "ruckig", "joint_names": ["a", "b"], "waypoints": [start, goal],
-               "limits": UNNAMED_RESULT["limits"]}
-    with pytest.raises(InfeasibleError, match="ruckig found no trajectory: it returned result "
-                                              "code -101"):
+    start = {'positions': [0.0, 0.0]}
+    goal = {'positions': UNNAMED_RESULT['positions']}
+    request = {'method': 'ruckig', 'joint_names': ['a', 'b'], 'waypoints': [start, goal],
+               'limits': UNNAMED_RESULT['limits']}
+    with pytest.raises(InfeasibleError, match='ruckig found no trajectory: it returned result '
+                                              'code -101'):
         plan(request)
     # The via chain treats the code as an impossible trial and names the segment at the end.
-    with pytest.raises(InfeasibleError, match=r"on segment 0 \(waypoints\[0\] to waypoints\[1\]"
-                                              r"\): it returned result code -101"):
+    with pytest.raises(InfeasibleError, match=r'on segment 0 \(waypoints\[0\] to waypoints\[1\]'
+                                              r'\): it returned result code -101'):
         plan(dict(request, waypoints=[start, goal, start]))
     # Stretching cannot fix it: the time scale is doubled a bounded number of times, then
     # the error is raised with what was tried.
     timed = dict(request, waypoints=[dict(start, time=0.0), dict(goal, time=1.0)])
-    with pytest.raises(InfeasibleError, match="result code -101.*stretch: still infeasible "
-                                              "with every waypoint time scaled by 1.07374e"):
+    with pytest.raises(InfeasibleError, match='result code -101.*stretch: still infeasible '
+                                              'with every waypoint time scaled by 1.07374e'):
         plan(timed, stretch=True)
     # A failed profile calculation ("error in step 1") is infeasible too, naming the joint.
-    far = dict(request, waypoints=[start, {"positions": [3.4713074e8, 1.38167613e4]}],
-               limits=dict(max_velocity=0.09650197, max_acceleration=0.14992462,
-                           max_jerk=5.18458745))
-    with pytest.raises(InfeasibleError, match="ruckig found no trajectory: error in step 1, "
+    far = dict(request, waypoints=[start, {'positions': [3.4713074e8, 1.38167613e4]}],
+               limits={'max_velocity': 0.09650197, 'max_acceleration': 0.14992462,
+                       'max_jerk': 5.18458745})
+    with pytest.raises(InfeasibleError, match='ruckig found no trajectory: error in step 1, '
                                               "joint 'a'"):
         plan(far)

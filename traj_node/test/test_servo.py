@@ -1,4 +1,5 @@
-"""Servo mode end to end, launch-free: single-point targets on ~/servo_goal at 500 Hz, each
+"""
+Servo mode end to end, launch-free: single-point targets on ~/servo_goal at 500 Hz, each
 taken at the next control tick, the stream continuous within the limits.
 
 The node runs at 500 Hz; a timer on the client publishes a new target every 2 ms (a target
@@ -8,11 +9,10 @@ far from the robot that moves and jumps, so every target changes the motion).
 import threading
 import time
 
+from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
-
-from conftest import JOINTS, LIMITS, joint_goal
+import pytest
 
 RATE_HZ = 500.0
 PERIOD = 1.0 / RATE_HZ
@@ -27,32 +27,36 @@ def stream(ros, start=0):
 
 
 def assert_within_limits_per_stamp(positions, velocities, accelerations, stamps):
-    """Between consecutive setpoints, position moves by at most v_max x the stamp difference
+    """
+    Between consecutive setpoints, position moves by at most v_max x the stamp difference
     and velocity by at most a_max x it (a skipped deadline is whole periods); velocities and
-    accelerations stay within their limits."""
+    accelerations stay within their limits.
+    """
     steps = np.diff(stamps)
-    assert (steps > 0.5 * PERIOD).all(), "stamps not increasing by whole periods"
+    assert (steps > 0.5 * PERIOD).all(), 'stamps not increasing by whole periods'
     periods = np.maximum(np.round(steps / PERIOD), 1.0)[:, None]
-    vmax, amax = np.array(LIMITS["max_velocity"]), np.array(LIMITS["max_acceleration"])
-    jmax = np.array(LIMITS["max_jerk"])
-    for values, limit, label in ((positions, vmax, "position"), (velocities, amax, "velocity"),
-                                 (accelerations, jmax, "acceleration")):
+    vmax, amax = np.array(LIMITS['max_velocity']), np.array(LIMITS['max_acceleration'])
+    jmax = np.array(LIMITS['max_jerk'])
+    for values, limit, label in ((positions, vmax, 'position'), (velocities, amax, 'velocity'),
+                                 (accelerations, jmax, 'acceleration')):
         step = np.abs(np.diff(values, axis=0))
         bound = limit * PERIOD * periods * (1 + 1e-6) + 1e-12
-        assert (step <= bound).all(), f"{label} steps by {step.max(axis=0)}: more than {bound}"
+        assert (step <= bound).all(), f'{label} steps by {step.max(axis=0)}: more than {bound}'
     assert (np.abs(velocities) <= vmax * (1 + 1e-9)).all()
     assert (np.abs(accelerations) <= amax * (1 + 1e-9)).all()
 
 
 @pytest.fixture
 def node(ros):
-    """The node under test at 500 Hz, spun by its own executor (the one ``traj_node`` runs
+    """
+    The node under test at 500 Hz, spun by its own executor (the one ``traj_node`` runs
     on) in a thread of its own, as in production, apart from the test's executor and its
     recorder of 500 setpoints a second (the servo targets come in on the node's intake
-    thread either way)."""
+    thread either way).
+    """
     from traj_node.ros.node import make_executor
 
-    node = ros.start_node(control_rate=RATE_HZ, setpoint_type="joint_trajectory")
+    node = ros.start_node(control_rate=RATE_HZ, setpoint_type='joint_trajectory')
     ros.executor.remove_node(node)
     executor = make_executor(context=ros.context)
     executor.add_node(node)
@@ -73,8 +77,10 @@ def node(ros):
 
 
 def publish_at_rate(publisher, targets, period):
-    """Publish ``targets`` one per ``period`` on absolute deadlines, from a thread of its
-    own (the client side of a servo loop). Returns the thread (started)."""
+    """
+    Publish ``targets`` one per ``period`` on absolute deadlines, from a thread of its
+    own (the client side of a servo loop). Returns the thread (started).
+    """
     def run():
         deadline = time.monotonic()
         for target in targets:
@@ -95,8 +101,8 @@ def servo_target(names, positions, velocities=None):
 def servo_publisher(ros):
     from trajectory_msgs.msg import JointTrajectory
 
-    publisher = ros.client.create_publisher(JointTrajectory, "traj_node/servo_goal", 10)
-    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what="servo subscriber")
+    publisher = ros.client.create_publisher(JointTrajectory, 'traj_node/servo_goal', 10)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what='servo subscriber')
     return publisher
 
 
@@ -106,7 +112,7 @@ def speed(ros):
 
 
 def servo_statuses(ros):
-    return [s for s in ros.statuses if s["goal_id"] == "servo"]
+    return [s for s in ros.statuses if s['goal_id'] == 'servo']
 
 
 def test_servo_targets_at_500_hz_are_taken_every_tick_and_the_stream_stays_continuous(
@@ -119,7 +125,7 @@ def test_servo_targets_at_500_hz_are_taken_every_tick_and_the_stream_stays_conti
     # client starts as soon as it is accepted.
     there_and_back = [[0.9, -0.9, 0.9], [-0.9, 0.9, -0.9]] * 3 + [[0.9, -0.9, 0.9]]
     goal = ros.next_status(ros.send(joint_goal(JOINTS, there_and_back)), timeout=30)
-    assert goal["state"] == "accepted", goal
+    assert goal['state'] == 'accepted', goal
     start = len(ros.setpoints)
     # Far ahead of the robot, moving, and jumping every 100 targets (0.2 s).
     sent = []
@@ -127,10 +133,10 @@ def test_servo_targets_at_500_hz_are_taken_every_tick_and_the_stream_stays_conti
         base = 0.6 if (k // 100) % 2 else -0.6
         sent.append([base + 0.3 * np.sin(0.05 * k), -base, 0.4 * np.cos(0.03 * k)])
     client = publish_at_rate(publisher, sent, PERIOD)
-    ros.spin_until(lambda: not client.is_alive(), timeout=20, what="600 servo targets sent")
+    ros.spin_until(lambda: not client.is_alive(), timeout=20, what='600 servo targets sent')
     final = sent[-1]
     ros.wait_final(final, atol=1e-9, timeout=10)
-    ros.wait_state(goal["goal_id"], "preempted", timeout=10)
+    ros.wait_state(goal['goal_id'], 'preempted', timeout=10)
     positions, velocities, accelerations, stamps = stream(ros, start)
     assert_within_limits_per_stamp(positions, velocities, accelerations, stamps)
     # It really servoed: fast motion, and (almost) every target received was taken by a tick
@@ -140,7 +146,7 @@ def test_servo_targets_at_500_hz_are_taken_every_tick_and_the_stream_stays_conti
     taken, received = node.servo.taken, node.servo.received
     assert received >= 100 and taken >= 0.8 * received, (taken, received)
     assert node.servo.refused == 0
-    assert [s["state"] for s in servo_statuses(ros)] == ["servoing"]
+    assert [s['state'] for s in servo_statuses(ros)] == ['servoing']
     assert_allclose(positions[-1], final, atol=1e-9)
 
 
@@ -148,30 +154,30 @@ def test_a_goal_after_the_targets_stop_takes_over_and_a_stop_ends_servoing(ros, 
     publisher = servo_publisher(ros)
     start = len(ros.setpoints)
     publisher.publish(servo_target(JOINTS, [0.8, 0.8, 0.8]))
-    ros.spin_until(lambda: servo_statuses(ros), what="servoing")
+    ros.spin_until(lambda: servo_statuses(ros), what='servoing')
     ros.spin_for(0.2)
     goal = ros.next_status(ros.send(joint_goal(JOINTS, [[-0.2, 0.1, 0.0]])), timeout=30)
-    assert goal["state"] == "accepted", goal
-    ros.wait_state(goal["goal_id"], "succeeded", timeout=6)
+    assert goal['state'] == 'accepted', goal
+    ros.wait_state(goal['goal_id'], 'succeeded', timeout=6)
     ros.wait_final([-0.2, 0.1, 0.0])
     # Servo again, then ~/stop: the stream brakes to rest short of the target.
     from std_srvs.srv import Trigger
 
     publisher.publish(servo_target(JOINTS, [1.0, 1.0, 1.0]))
-    ros.spin_until(lambda: speed(ros) > 0.3, what="moving")
-    assert ros.call(Trigger, "traj_node/stop", Trigger.Request()).success
-    ros.spin_until(lambda: speed(ros) < 1e-9, what="at rest")
+    ros.spin_until(lambda: speed(ros) > 0.3, what='moving')
+    assert ros.call(Trigger, 'traj_node/stop', Trigger.Request()).success
+    ros.spin_until(lambda: speed(ros) < 1e-9, what='at rest')
     positions, velocities, accelerations, stamps = stream(ros, start)
     assert_within_limits_per_stamp(positions, velocities, accelerations, stamps)
     assert (positions[-1] < 1.0 - 1e-3).any()
 
 
-@pytest.mark.parametrize("names, positions, velocities, reason", [
-    (["j1", "jx", "j3"], [0.1, 0.2, 0.3], None, "joint_names[1] 'jx' is not a joint"),
-    (JOINTS, [0.1, float("nan"), 0.3], None, "points[0].positions"),
+@pytest.mark.parametrize('names, positions, velocities, reason', [
+    (['j1', 'jx', 'j3'], [0.1, 0.2, 0.3], None, "joint_names[1] 'jx' is not a joint"),
+    (JOINTS, [0.1, float('nan'), 0.3], None, 'points[0].positions'),
     (JOINTS, [0.1, 0.2, 0.3], [0.0, 5.0, 0.0],
      "points[0].velocities of joint 'j2' is 5: must be within"),
-    (["j1"], [0.1, 0.2], None, "positions has 2 values"),
+    (['j1'], [0.1, 0.2], None, 'positions has 2 values'),
 ])
 def test_a_bad_servo_target_is_refused_by_field_and_the_motion_goes_on(ros, node, names,
                                                                        positions, velocities,
@@ -179,14 +185,14 @@ def test_a_bad_servo_target_is_refused_by_field_and_the_motion_goes_on(ros, node
     publisher = servo_publisher(ros)
     start = len(ros.setpoints)
     publisher.publish(servo_target(JOINTS, [0.5, -0.5, 0.5]))
-    ros.spin_until(lambda: servo_statuses(ros), what="servoing")
+    ros.spin_until(lambda: servo_statuses(ros), what='servoing')
     for _ in range(3):  # refused once per reason, not once per message
         publisher.publish(servo_target(names, positions, velocities))
-    ros.spin_until(lambda: len(servo_statuses(ros)) >= 2, what="the refusal")
+    ros.spin_until(lambda: len(servo_statuses(ros)) >= 2, what='the refusal')
     ros.wait_final([0.5, -0.5, 0.5], timeout=5)
-    refusals = [s for s in servo_statuses(ros) if s["state"] == "refused"]
+    refusals = [s for s in servo_statuses(ros) if s['state'] == 'refused']
     assert len(refusals) == 1, refusals
-    assert reason in refusals[0]["reason"], refusals[0]
+    assert reason in refusals[0]['reason'], refusals[0]
     positions_, velocities_, accelerations_, stamps = stream(ros, start)
     assert_within_limits_per_stamp(positions_, velocities_, accelerations_, stamps)
 
@@ -194,24 +200,26 @@ def test_a_bad_servo_target_is_refused_by_field_and_the_motion_goes_on(ros, node
 def test_two_points_are_not_a_servo_target(ros, node):
     publisher = servo_publisher(ros)
     publisher.publish(joint_goal(JOINTS, [[0.1, 0.1, 0.1], [0.2, 0.2, 0.2]]))
-    ros.spin_until(lambda: servo_statuses(ros), what="the refusal")
+    ros.spin_until(lambda: servo_statuses(ros), what='the refusal')
     status = servo_statuses(ros)[0]
-    assert status["state"] == "refused"
-    assert "points has 2 points: a servo target is exactly one point" in status["reason"]
+    assert status['state'] == 'refused'
+    assert 'points has 2 points: a servo target is exactly one point' in status['reason']
     ros.spin_for(0.1)
     assert_allclose(ros.last_positions(), [0.0, 0.0, 0.0], atol=0)
 
 
-@pytest.mark.parametrize("velocities", [None, [0.1, -0.2, 0.3]])
+@pytest.mark.parametrize('velocities', [None, [0.1, -0.2, 0.3]])
 def test_the_plain_path_reads_what_the_goal_conversion_reads(velocities):
-    """A valid one-point message is read without the goal conversion: the same columns and
+    """
+    A valid one-point message is read without the goal conversion: the same columns and
     values; anything unusual (unknown or repeated joints, lengths, NaN, beyond the bounds)
-    goes to the conversion, whose checks name the field."""
+    goes to the conversion, whose checks name the field.
+    """
     from traj_node.ros.conversions import joint_goal_from_msg
     from traj_node.ros.servo import _plain_target
 
-    index = {"j1": 0, "j2": 1, "j3": 2}
-    msg = servo_target(["j3", "j1", "j2"], [0.3, -0.1, 0.2], velocities)
+    index = {'j1': 0, 'j2': 1, 'j3': 2}
+    msg = servo_target(['j3', 'j1', 'j2'], [0.3, -0.1, 0.2], velocities)
     columns, positions, plain_velocities, accelerations = _plain_target(msg, index)
     goal = joint_goal_from_msg(msg, 1)
     assert columns.tolist() == [2, 0, 1]
@@ -221,8 +229,8 @@ def test_the_plain_path_reads_what_the_goal_conversion_reads(velocities):
     else:
         assert_allclose(plain_velocities, goal.velocities[0], rtol=0, atol=0)
     assert accelerations is None and goal.accelerations is None
-    for names, values, speeds in ((["j1", "j1"], [0.1, 0.2], None), (["jx"], [0.1], None),
-                                  (["j1", "j2"], [0.1], None),
-                                  (["j1"], [float("nan")], None), (["j1"], [2e4], None),
-                                  (["j1"], [0.1], [float("inf")]), ([], [], None)):
+    for names, values, speeds in ((['j1', 'j1'], [0.1, 0.2], None), (['jx'], [0.1], None),
+                                  (['j1', 'j2'], [0.1], None),
+                                  (['j1'], [float('nan')], None), (['j1'], [2e4], None),
+                                  (['j1'], [0.1], [float('inf')]), ([], [], None)):
         assert _plain_target(servo_target(names, values, speeds), index) is None

@@ -1,10 +1,11 @@
-"""use_sim_time: the stream ticks on /clock published by the test; a paused clock pauses it,
-and a jump backwards resets the grid while the motion stays continuous."""
+"""
+use_sim_time: the stream ticks on /clock published by the test; a paused clock pauses it,
+and a jump backwards resets the grid while the motion stays continuous.
+"""
 
+from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
 from numpy.testing import assert_allclose
-
-from conftest import JOINTS, LIMITS, joint_goal
 
 PERIOD = 1.0 / 200.0
 STEP = 0.001  # s of simulated time per /clock message
@@ -21,8 +22,8 @@ class SimClock:
         from rosgraph_msgs.msg import Clock
 
         self.ros, self.time, self.Clock = ros, start, Clock
-        self.publisher = ros.client.create_publisher(Clock, "/clock", 10)
-        ros.spin_until(lambda: self.publisher.get_subscription_count() > 0, what="/clock sub")
+        self.publisher = ros.client.create_publisher(Clock, '/clock', 10)
+        ros.spin_until(lambda: self.publisher.get_subscription_count() > 0, what='/clock sub')
 
     def run(self, seconds):
         """Advance by ``seconds`` of simulated time, about as fast as wall time."""
@@ -40,13 +41,12 @@ class SimClock:
 
 def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros):
     from rclpy.parameter import Parameter
-
     from traj_node.ros.node import TrajNode
 
     node = TrajNode(context=ros.context, namespace=ros.namespace, parameter_overrides=[
         Parameter(name, value=value) for name, value in dict(
             joint_names=JOINTS, initial_positions=[0.0, 0.0, 0.0], control_rate=200.0,
-            setpoint_type="joint_trajectory", use_sim_time=True, **LIMITS).items()])
+            setpoint_type='joint_trajectory', use_sim_time=True, **LIMITS).items()])
     ros.node = ros.add(node)
     ros.record(node.writer.message_type, wait_setpoints=False)
     ros.spin_for(0.3)
@@ -68,7 +68,7 @@ def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros)
     # Resumed: the next setpoint is one period on, not a burst for the wall time that passed.
     last = stamp_of(ros.setpoints[-1])
     accepted = ros.next_status(ros.send(joint_goal(JOINTS, [[0.5, -0.5, 0.6]])), timeout=15)
-    assert accepted["state"] == "accepted", accepted  # planned while the clock stood still
+    assert accepted['state'] == 'accepted', accepted  # planned while the clock stood still
     count = len(ros.setpoints)
     clock.run(0.3)
     after = np.array([stamp_of(m) for m in ros.setpoints[count:]])
@@ -92,5 +92,5 @@ def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros)
     # (across the jump: one tick).
     all_stamps = np.array([stamp_of(m) for m in ros.setpoints[count:]])
     periods = np.where(np.diff(all_stamps) > 0, np.round(np.diff(all_stamps) / PERIOD), 1.0)
-    bound = np.array(LIMITS["max_velocity"]) * PERIOD * np.maximum(periods, 1.0)[:, None]
+    bound = np.array(LIMITS['max_velocity']) * PERIOD * np.maximum(periods, 1.0)[:, None]
     assert (np.abs(np.diff(positions, axis=0)) <= bound * 1.02 + 1e-9).all()

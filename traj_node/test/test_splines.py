@@ -1,23 +1,21 @@
 """Cubic and quintic splines through waypoints: textbook values, strategies, timing, errors."""
 
 import numpy as np
-import pytest
 from numpy.testing import assert_allclose
+from planning_helpers import join_jumps, request
+import pytest
 from scipy.interpolate import CubicSpline
-
 from traj_node.core import (
+    check_limits,
     InfeasibleError,
     InvalidInputError,
     LimitViolationError,
-    check_limits,
     plan,
 )
 from traj_node.core.splines import rest_to_rest_durations
-
-from planning_helpers import join_jumps, request
 from traj_node.core.via_velocities import heuristic_velocities, spline_velocities
 
-STRATEGIES = ("given", "zero", "heuristic", "continuous")
+STRATEGIES = ('given', 'zero', 'heuristic', 'continuous')
 
 
 def random_problem(rng, count, joints):
@@ -29,7 +27,7 @@ def random_problem(rng, count, joints):
 # -- exact textbook cases --------------------------------------------------------------------
 def test_niku_cubic_30_to_75_degrees_in_5_s():
     # Niku ex. 7.1: q = 30 + 5.4 t² - 0.72 t³.
-    trajectory = plan(request("cubic", [30.0, 75.0], [0.0, 5.0]))
+    trajectory = plan(request('cubic', [30.0, 75.0], [0.0, 5.0]))
     assert_allclose(trajectory([1.0, 2.0, 3.0, 4.0])[:, 0], [34.68, 45.84, 59.16, 70.32],
                     atol=1e-9)
     assert_allclose(trajectory.coefficients[0, 0], [30.0, 0.0, 5.4, -0.72], atol=1e-12)
@@ -37,7 +35,7 @@ def test_niku_cubic_30_to_75_degrees_in_5_s():
 
 def test_niku_quintic_with_end_accelerations():
     # Niku: 30° -> 75° in 5 s, accelerations 5 and -5 °/s² at the ends.
-    trajectory = plan(request("quintic", [30.0, 75.0], [0.0, 5.0],
+    trajectory = plan(request('quintic', [30.0, 75.0], [0.0, 5.0],
                               accelerations=[[5.0], [-5.0]]))
     assert_allclose(trajectory.coefficients[0, 0], [30, 0, 2.5, 1.6, -0.58, 0.0464], atol=1e-9)
     _, _, a, _ = trajectory.at_time(5.0)
@@ -46,19 +44,19 @@ def test_niku_quintic_with_end_accelerations():
 
 def test_spong_cubic_10_to_minus_20_degrees_in_1_s():
     # c2 = 3Δ/T² = -90, c3 = -2Δ/T³ = 60: q = 10 - 90 t² + 60 t³.
-    trajectory = plan(request("cubic", [10.0, -20.0], [0.0, 1.0]))
+    trajectory = plan(request('cubic', [10.0, -20.0], [0.0, 1.0]))
     assert_allclose(trajectory.coefficients[0, 0], [10.0, 0.0, -90.0, 60.0], atol=1e-9)
     t = np.array([0.25, 0.5, 0.75])
     assert_allclose(trajectory(t)[:, 0], 10 - 90 * t**2 + 60 * t**3, atol=1e-9)
     assert_allclose(trajectory.sample(t).velocities[:, 0], -180 * t + 180 * t**2, atol=1e-9)
 
 
-@pytest.mark.parametrize("strategy", ["zero", "heuristic"])
+@pytest.mark.parametrize('strategy', ['zero', 'heuristic'])
 def test_three_segment_cubic_10_40_30_90_stops_at_each_via(strategy):
     # Mehran lecture: 10° -> 40° -> 30° -> 90° at 0, 2, 4, 6 s, zero via velocities. The slopes
     # 15, -5, 30 °/s change sign at both vias, so the heuristic gives zero too. Per segment
     # (h = 2): c2 = 3Δ/4, c3 = -2Δ/8 with Δ = 30, -10, 60.
-    trajectory = plan(request("cubic", [10.0, 40.0, 30.0, 90.0], [0, 2, 4, 6],
+    trajectory = plan(request('cubic', [10.0, 40.0, 30.0, 90.0], [0, 2, 4, 6],
                               via_velocity=strategy))
     expected = [[10.0, 0.0, 22.5, -7.5], [40.0, 0.0, -7.5, 2.5], [30.0, 0.0, 45.0, -15.0]]
     assert_allclose(trajectory.coefficients[:, 0], expected, atol=1e-9)
@@ -78,8 +76,8 @@ def test_mittal_example_7_3_heuristic_gives_zero_via_velocities():
         (8.0, 10.0, [-pi / 2 + 440 * pi, -150 * pi, 16.875 * pi, -0.625 * pi]),
     ]
     printed = [[0, 0, 1.57, -0.35], [-4.79, 7.24, -1.66, 0.10], [1.38e3, -471.2, 53.01, -1.96]]
-    trajectory = plan(request("cubic", [0.0, 3 * pi / 2, -pi / 2, 2 * pi], [0, 3, 8, 10],
-                              via_velocity="heuristic"))
+    trajectory = plan(request('cubic', [0.0, 3 * pi / 2, -pi / 2, 2 * pi], [0, 3, 8, 10],
+                              via_velocity='heuristic'))
     assert_allclose(trajectory.sample([3.0, 8.0]).velocities, 0.0, atol=1e-12)
     for (t0, t1, coefficients), book in zip(exact_global, printed):
         t = np.linspace(t0, t1, 7)
@@ -93,7 +91,7 @@ def test_mittal_example_7_1_scara_cubic_consistent_values():
     # 1.2 t³ with q' = 12 t - 3.6 t², q'' = 12 - 7.2 t. Only θf = 105° fits its c3 = -1.2
     # (c3 = -2Δ/T³ → Δ = 75); then c2 = 3Δ/T² = 9, not 6, so q' = 18 t - 3.6 t² and
     # q'' = 18 - 7.2 t. Peaks: velocity 1.5 Δ/T = 22.5 °/s at 2.5 s, acceleration 18 °/s².
-    trajectory = plan(request("cubic", [30.0, 105.0], [0.0, 5.0]))
+    trajectory = plan(request('cubic', [30.0, 105.0], [0.0, 5.0]))
     assert_allclose(trajectory.coefficients[0, 0], [30.0, 0.0, 9.0, -1.2], atol=1e-12)
     t = np.linspace(0.0, 5.0, 11)
     s = trajectory.sample(t)
@@ -118,8 +116,8 @@ def test_continuous_matches_scipy_clamped_spline_and_is_c2():
         times, positions = random_problem(rng, int(rng.integers(2, 12)), 3)
         v0, v1 = rng.normal(size=3), rng.normal(size=3)
         velocities = [v0] + [None] * (len(times) - 2) + [v1]
-        trajectory = plan(request("cubic", positions, times, velocities=velocities,
-                                  via_velocity="continuous"))
+        trajectory = plan(request('cubic', positions, times, velocities=velocities,
+                                  via_velocity='continuous'))
         reference = CubicSpline(times, positions, bc_type=((1, v0), (1, v1)))
         t = np.linspace(times[0], times[-1], 97)
         s = trajectory.sample(t)
@@ -139,7 +137,7 @@ def test_spline_velocities_solve_the_tridiagonal_system():
 def test_quintic_continuous_takes_spline_accelerations_at_vias():
     times = np.array([0.0, 1.0, 2.5, 3.0])
     positions = np.array([[0.0], [1.0], [-1.0], [2.0]])
-    trajectory = plan(request("quintic", positions, times, via_velocity="continuous"))
+    trajectory = plan(request('quintic', positions, times, via_velocity='continuous'))
     reference = CubicSpline(times, positions, bc_type=((1, [0.0]), (1, [0.0])))
     s = trajectory.sample(times[1:-1])
     assert_allclose(s.velocities, reference(times[1:-1], 1), atol=1e-12)
@@ -148,16 +146,16 @@ def test_quintic_continuous_takes_spline_accelerations_at_vias():
 
 
 # -- seeded properties, every strategy -------------------------------------------------------
-@pytest.mark.parametrize("method", ["cubic", "quintic"])
-@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize('method', ['cubic', 'quintic'])
+@pytest.mark.parametrize('strategy', STRATEGIES)
 def test_random_timed_plans_pass_waypoints_and_stay_smooth(method, strategy):
-    rng = np.random.default_rng(STRATEGIES.index(strategy) + 10 * (method == "quintic"))
+    rng = np.random.default_rng(STRATEGIES.index(strategy) + 10 * (method == 'quintic'))
     for _ in range(25):
         count, joints = int(rng.integers(2, 9)), int(rng.integers(1, 4))
         times, positions = random_problem(rng, count, joints)
         velocities = rng.normal(size=(count, joints))
-        accelerations = rng.normal(size=(count, joints)) if method == "quintic" else None
-        if strategy != "given":  # the ends only: the vias come from the strategy
+        accelerations = rng.normal(size=(count, joints)) if method == 'quintic' else None
+        if strategy != 'given':  # the ends only: the vias come from the strategy
             velocities = [velocities[0]] + [None] * (count - 2) + [velocities[-1]]
             if accelerations is not None:
                 accelerations = [accelerations[0]] + [None] * (count - 2) + [accelerations[-1]]
@@ -166,9 +164,9 @@ def test_random_timed_plans_pass_waypoints_and_stay_smooth(method, strategy):
         s = trajectory.sample(times)
         assert_allclose(s.positions, positions, atol=1e-9)
         assert_allclose(s.velocities[[0, -1]], [velocities[0], velocities[-1]], atol=1e-9)
-        if strategy == "given":
+        if strategy == 'given':
             assert_allclose(s.velocities, velocities, atol=1e-9)
-        if method == "quintic":
+        if method == 'quintic':
             assert_allclose(s.accelerations[[0, -1]], [accelerations[0], accelerations[-1]],
                             atol=1e-8)
         assert_allclose(trajectory.waypoint_times, times)
@@ -177,26 +175,26 @@ def test_random_timed_plans_pass_waypoints_and_stay_smooth(method, strategy):
             scale = np.abs(positions).max() + 1
             assert_allclose(join_jumps(trajectory, 0), 0.0, atol=1e-9 * scale)
             assert_allclose(join_jumps(trajectory, 1), 0.0, atol=1e-8 * scale)
-            if method == "quintic" or strategy == "continuous":
+            if method == 'quintic' or strategy == 'continuous':
                 assert_allclose(join_jumps(trajectory, 2), 0.0, atol=1e-7 * scale)
 
 
-@pytest.mark.parametrize("method", ["cubic", "quintic"])
-@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize('method', ['cubic', 'quintic'])
+@pytest.mark.parametrize('strategy', STRATEGIES)
 def test_random_auto_timed_plans_meet_limits_tightly(method, strategy):
-    rng = np.random.default_rng(100 + STRATEGIES.index(strategy) + 10 * (method == "quintic"))
+    rng = np.random.default_rng(100 + STRATEGIES.index(strategy) + 10 * (method == 'quintic'))
     for _ in range(6):
         count, joints = int(rng.integers(2, 7)), int(rng.integers(1, 4))
         _, positions = random_problem(rng, count, joints)
-        limits = {"max_velocity": rng.uniform(0.5, 2.0, joints),
-                  "max_acceleration": rng.uniform(0.5, 3.0, joints)}
+        limits = {'max_velocity': rng.uniform(0.5, 2.0, joints),
+                  'max_acceleration': rng.uniform(0.5, 3.0, joints)}
         if rng.random() < 0.5:
-            limits["max_jerk"] = rng.uniform(1.0, 10.0, joints)
+            limits['max_jerk'] = rng.uniform(1.0, 10.0, joints)
         # Moving ends (e.g. a new goal from the commanded state) half the time.
-        velocities = rng.uniform(-0.4, 0.4, (count, joints)) * limits["max_velocity"]
-        velocities *= rng.random() < 0.5 or strategy == "given"
+        velocities = rng.uniform(-0.4, 0.4, (count, joints)) * limits['max_velocity']
+        velocities *= rng.random() < 0.5 or strategy == 'given'
         velocities = list(velocities)
-        if strategy != "given":
+        if strategy != 'given':
             velocities[1:-1] = [None] * (count - 2)
         trajectory = plan(request(method, positions, velocities=velocities, limits=limits,
                                   via_velocity=strategy))
@@ -208,17 +206,17 @@ def test_random_auto_timed_plans_meet_limits_tightly(method, strategy):
             check_limits(trajectory.time_scaled(0.999), request_limits)
 
 
-@pytest.mark.parametrize("method", ["cubic", "quintic"])
+@pytest.mark.parametrize('method', ['cubic', 'quintic'])
 def test_auto_timing_synchronises_joints_on_the_slowest(method):
     # With zero via velocities every segment is rest-to-rest, so its duration is the slowest
     # joint's own minimum: planning each joint alone and taking the maximum must agree.
     rng = np.random.default_rng(11)
-    limits = {"max_velocity": [1.0, 0.3, 2.0], "max_acceleration": [2.0, 1.0, 0.5],
-              "max_jerk": [5.0, 9.0, 3.0]}
+    limits = {'max_velocity': [1.0, 0.3, 2.0], 'max_acceleration': [2.0, 1.0, 0.5],
+              'max_jerk': [5.0, 9.0, 3.0]}
     _, positions = random_problem(rng, 5, 3)
-    together = plan(request(method, positions, limits=limits, via_velocity="zero"))
+    together = plan(request(method, positions, limits=limits, via_velocity='zero'))
     alone = [
-        np.diff(plan(request(method, positions[:, [j]], via_velocity="zero",
+        np.diff(plan(request(method, positions[:, [j]], via_velocity='zero',
                              limits={k: [v[j]] for k, v in limits.items()})).breaks)
         for j in range(3)
     ]
@@ -230,22 +228,22 @@ def test_auto_timing_synchronises_joints_on_the_slowest(method):
 
 
 def test_rest_to_rest_durations_from_peak_formulas():
-    limits = request("cubic", [0.0, 1.0], limits={"max_velocity": 3.0,
-                                                  "max_acceleration": 6.0,
-                                                  "max_jerk": 1e9}).limits
+    limits = request('cubic', [0.0, 1.0], limits={'max_velocity': 3.0,
+                                                  'max_acceleration': 6.0,
+                                                  'max_jerk': 1e9}).limits
     # Δ = 3: velocity needs 1.5·3/3 = 1.5 s, acceleration sqrt(6·3/6) = 1.732 s.
-    assert_allclose(rest_to_rest_durations(np.array([[0.0], [3.0]]), limits, "cubic"),
+    assert_allclose(rest_to_rest_durations(np.array([[0.0], [3.0]]), limits, 'cubic'),
                     [np.sqrt(3.0)], rtol=1e-15)
     # quintic: velocity 15·3/(8·3) = 1.875 s; acceleration sqrt(10·3/(√3·6)) = 1.699 s.
-    assert_allclose(rest_to_rest_durations(np.array([[0.0], [3.0]]), limits, "quintic"),
+    assert_allclose(rest_to_rest_durations(np.array([[0.0], [3.0]]), limits, 'quintic'),
                     [1.875], rtol=1e-15)
 
 
 def test_many_waypoints_stay_vectorised():
     rng = np.random.default_rng(5)
     _, positions = random_problem(rng, 400, 6)
-    limits = {"max_velocity": 1.0, "max_acceleration": 2.0}
-    trajectory = plan(request("cubic", positions, limits=limits, via_velocity="continuous"))
+    limits = {'max_velocity': 1.0, 'max_acceleration': 2.0}
+    trajectory = plan(request('cubic', positions, limits=limits, via_velocity='continuous'))
     assert trajectory.coefficients.shape == (399, 6, 4)
     assert_allclose(trajectory(trajectory.waypoint_times), positions, atol=1e-9)
 
@@ -253,70 +251,70 @@ def test_many_waypoints_stay_vectorised():
 # -- errors ----------------------------------------------------------------------------------
 def test_error_too_few_waypoints():
     with pytest.raises(InvalidInputError, match=r"waypoints has 1 point\(s\): method 'cubic' "
-                                                r"needs at least 2"):
-        plan(request("cubic", [[1.0]], [0.0]))
+                                                r'needs at least 2'):
+        plan(request('cubic', [[1.0]], [0.0]))
 
 
 def test_error_no_times_and_no_limits():
-    with pytest.raises(InvalidInputError, match="limits.max_velocity is missing: method "
+    with pytest.raises(InvalidInputError, match='limits.max_velocity is missing: method '
                                                 "'quintic' needs it"):
-        plan(request("quintic", [0.0, 1.0]))
+        plan(request('quintic', [0.0, 1.0]))
 
 
 def test_error_unknown_via_velocity():
     with pytest.raises(InvalidInputError, match="options.via_velocity is 'smooth': must be one "
-                                                "of given, zero, heuristic, continuous"):
-        plan(request("cubic", [0.0, 1.0, 0.0], [0, 1, 2], via_velocity="smooth"))
+                                                'of given, zero, heuristic, continuous'):
+        plan(request('cubic', [0.0, 1.0, 0.0], [0, 1, 2], via_velocity='smooth'))
 
 
 def test_error_unknown_option():
-    with pytest.raises(InvalidInputError, match=r"options.blend is not an option of method "
+    with pytest.raises(InvalidInputError, match=r'options.blend is not an option of method '
                                                 r"'cubic' \(known: via_velocity\)"):
-        plan(request("cubic", [0.0, 1.0], [0, 1], blend=0.2))
+        plan(request('cubic', [0.0, 1.0], [0, 1], blend=0.2))
 
 
 def test_error_given_via_velocity_missing():
-    with pytest.raises(InvalidInputError, match=r"waypoints\[2\].velocities is missing: "
+    with pytest.raises(InvalidInputError, match=r'waypoints\[2\].velocities is missing: '
                                                 "options.via_velocity 'given' needs"):
-        plan(request("cubic", [0.0, 1.0, 2.0, 3.0], [0, 1, 2, 3],
-                     velocities=[None, [1.0], None, None], via_velocity="given"))
+        plan(request('cubic', [0.0, 1.0, 2.0, 3.0], [0, 1, 2, 3],
+                     velocities=[None, [1.0], None, None], via_velocity='given'))
 
 
 def test_error_via_velocity_the_strategy_would_overwrite():
-    with pytest.raises(InvalidInputError, match=r"waypoints\[1\].velocities is given but "
+    with pytest.raises(InvalidInputError, match=r'waypoints\[1\].velocities is given but '
                                                 "options.via_velocity is 'heuristic'"):
-        plan(request("cubic", [0.0, 1.0, 2.0], [0, 1, 2], velocities=[None, [1.0], None]))
+        plan(request('cubic', [0.0, 1.0, 2.0], [0, 1, 2], velocities=[None, [1.0], None]))
 
 
 def test_error_nan_position():
-    with pytest.raises(InvalidInputError, match=r"waypoints\[1\].positions\[0\] is nan: must "
-                                                "be finite"):
-        plan(request("cubic", [0.0, np.nan], [0, 1]))
+    with pytest.raises(InvalidInputError, match=r'waypoints\[1\].positions\[0\] is nan: must '
+                                                'be finite'):
+        plan(request('cubic', [0.0, np.nan], [0, 1]))
 
 
 def test_error_cubic_cannot_honour_accelerations():
-    with pytest.raises(InvalidInputError, match=r"waypoints\[0\].accelerations is \[2.0\]: "
+    with pytest.raises(InvalidInputError, match=r'waypoints\[0\].accelerations is \[2.0\]: '
                                                 "method 'cubic' cannot honour"):
-        plan(request("cubic", [0.0, 1.0], [0, 1], accelerations=[[2.0], None]))
+        plan(request('cubic', [0.0, 1.0], [0, 1], accelerations=[[2.0], None]))
 
 
 def test_error_duplicate_waypoint_without_times():
-    with pytest.raises(InvalidInputError, match=r"waypoints\[2\].positions equal "
-                                                r"waypoints\[1\].positions for every joint"):
-        plan(request("cubic", [[0.0, 0.0], [1.0, 2.0], [1.0, 2.0]],
-                     limits={"max_velocity": 1.0, "max_acceleration": 1.0}))
+    with pytest.raises(InvalidInputError, match=r'waypoints\[2\].positions equal '
+                                                r'waypoints\[1\].positions for every joint'):
+        plan(request('cubic', [[0.0, 0.0], [1.0, 2.0], [1.0, 2.0]],
+                     limits={'max_velocity': 1.0, 'max_acceleration': 1.0}))
 
 
 def test_error_given_velocity_beyond_limit():
     with pytest.raises(InfeasibleError, match=r"waypoints\[1\].velocities of joint 'j1' is 3: "
-                                              r"outside the limits \[-2, 2\]"):
-        plan(request("cubic", [0.0, 1.0, 2.0], velocities=[None, [3.0], None],
-                     limits={"max_velocity": 2.0, "max_acceleration": 1.0},
-                     via_velocity="given"))
+                                              r'outside the limits \[-2, 2\]'):
+        plan(request('cubic', [0.0, 1.0, 2.0], velocities=[None, [3.0], None],
+                     limits={'max_velocity': 2.0, 'max_acceleration': 1.0},
+                     via_velocity='given'))
 
 
 def test_timed_plan_over_the_limit_raises_naming_the_joint():
     with pytest.raises(LimitViolationError, match="velocity of joint 'j2' reaches 3 at "
-                                                  r"t = 0.5 s: limit is 1"):
-        plan(request("cubic", [[0.0, 0.0], [0.1, 2.0]], [0.0, 1.0],
-                     limits={"max_velocity": 1.0}))
+                                                  r't = 0.5 s: limit is 1'):
+        plan(request('cubic', [[0.0, 0.0], [0.1, 2.0]], [0.0, 1.0],
+                     limits={'max_velocity': 1.0}))

@@ -5,10 +5,8 @@ import threading
 import time
 
 import numpy as np
-
 import pytest
-
-from traj_node.ros.streamer import SWITCH_INTERVAL_FRACTION, Streamer
+from traj_node.ros.streamer import Streamer, SWITCH_INTERVAL_FRACTION
 
 PERIOD = 0.004
 
@@ -26,7 +24,7 @@ def test_ticks_never_come_faster_than_the_period_and_errors_do_not_stop_the_loop
     def tick():
         stamps.append(time.monotonic())
         if len(stamps) % 5 == 0:
-            raise RuntimeError("boom")
+            raise RuntimeError('boom')
 
     started = time.monotonic()
     streamer = Streamer(PERIOD, tick, on_error=errors.append).start()
@@ -61,8 +59,10 @@ def test_a_late_tick_skips_missed_deadlines_and_counts_them():
 
 
 def test_each_tick_knows_its_deadline_and_the_periods_since_the_last_one():
-    """The periods handed to the ticks add up to the deadlines elapsed, skipped ones
-    included, so a tick can sample its motion at the time it is for."""
+    """
+    The periods handed to the ticks add up to the deadlines elapsed, skipped ones
+    included, so a tick can sample its motion at the time it is for.
+    """
     seen = []
     streamer = None
 
@@ -103,11 +103,11 @@ def test_realtime_priority_is_granted_or_the_refusal_is_reported():
     finally:
         streamer.stop()
     if streamer.scheduling_error is None:
-        assert streamer.scheduling == "SCHED_FIFO 10"
+        assert streamer.scheduling == 'SCHED_FIFO 10'
     else:
-        assert streamer.scheduling == "normal" and "Error" in streamer.scheduling_error
+        assert streamer.scheduling == 'normal' and 'Error' in streamer.scheduling_error
 
 
 def test_period_must_be_positive():
-    with pytest.raises(ValueError, match="period_s is 0: must be > 0"):
+    with pytest.raises(ValueError, match='period_s is 0: must be > 0'):
         Streamer(0, lambda: None)

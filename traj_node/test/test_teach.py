@@ -1,5 +1,7 @@
-"""Teach and playback: the recorder on synthetic joint-state streams, the request it writes,
-the JointTrajectory goal, and ``traj-teach play``/``record`` against a test node."""
+"""
+Teach and playback: the recorder on synthetic joint-state streams, the request it writes,
+the JointTrajectory goal, and ``traj-teach play``/``record`` against a test node.
+"""
 
 import os
 import signal
@@ -9,23 +11,23 @@ import threading
 import time
 
 import numpy as np
-import pytest
-import yaml
 from numpy.testing import assert_allclose, assert_array_equal
-
+import pytest
 from traj_node.core.errors import InvalidInputError
 from traj_node.core.limits import check_limits
 from traj_node.core.request import Limits
-from traj_node.tools.teach import TeachRecorder, joint_trajectory_dict, playback
+from traj_node.tools.teach import joint_trajectory_dict, playback, TeachRecorder
+import yaml
 
-JOINTS3 = ["j1", "j2", "j3"]
+JOINTS3 = ['j1', 'j2', 'j3']
 RATE_HZ = 100.0
 STILL_TIME_S = 0.5
-LIMITS = {"max_velocity": [1.0, 1.2, 1.5], "max_acceleration": [3.0, 3.0, 4.0]}
+LIMITS = {'max_velocity': [1.0, 1.2, 1.5], 'max_acceleration': [3.0, 3.0, 4.0]}
 
 
 def taught_stream(seed, with_velocities):
-    """A seeded joint-state stream: holds at 4 true poses (kept), a 0.2 s pause on the way
+    """
+    A seeded joint-state stream: holds at 4 true poses (kept), a 0.2 s pause on the way
     (too short), a hold 0.01 from the previous pose (too close); quintic moves between.
 
     :returns: (states [(t, q, v or None)], the (4, 3) true poses, the (4,) hold start times)
@@ -64,7 +66,7 @@ def auto_recorder(states):
     return recorder, [k for k, pose in enumerate(stored) if pose is not None]
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize('seed', [0, 1, 2])
 def test_auto_mode_with_velocities_records_exactly_the_still_poses(seed):
     states, poses, hold_starts = taught_stream(seed, with_velocities=True)
     recorder, _ = auto_recorder(states)
@@ -79,7 +81,7 @@ def test_auto_mode_with_velocities_records_exactly_the_still_poses(seed):
     assert ((delay > STILL_TIME_S - 0.05) & (delay <= latest)).all(), delay
 
 
-@pytest.mark.parametrize("seed", [3, 4])
+@pytest.mark.parametrize('seed', [3, 4])
 def test_auto_mode_without_velocities_uses_the_position_band(seed):
     states, poses, _ = taught_stream(seed, with_velocities=False)
     recorder, _ = auto_recorder(states)
@@ -90,15 +92,15 @@ def test_auto_mode_without_velocities_uses_the_position_band(seed):
 
 
 def test_auto_mode_stores_once_per_still_span():
-    recorder = TeachRecorder(["a"], still_time_s=0.5, auto=True)
+    recorder = TeachRecorder(['a'], still_time_s=0.5, auto=True)
     stored = [recorder.add_state(k * 0.01, [0.3], [0.0]) for k in range(300)]   # 3 s still
     assert sum(pose is not None for pose in stored) == 1
     assert stored[50] is not None and stored[50].time == pytest.approx(0.5)
 
 
 def test_manual_record_stores_the_latest_state_and_auto_off_never_records():
-    recorder = TeachRecorder(["a", "b"], min_separation=0.05)
-    with pytest.raises(InvalidInputError, match="no joint state received yet"):
+    recorder = TeachRecorder(['a', 'b'], min_separation=0.05)
+    with pytest.raises(InvalidInputError, match='no joint state received yet'):
         recorder.record()
     for k in range(200):   # still for 2 s: auto mode is off
         assert recorder.add_state(k * 0.01, [0.1, 0.2], [0.0, 0.0]) is None
@@ -108,7 +110,7 @@ def test_manual_record_stores_the_latest_state_and_auto_off_never_records():
     assert pose.time == pytest.approx(1.99)
     recorder.add_state(2.0, [0.13, 0.22])
     with pytest.raises(InvalidInputError,
-                       match=r"differs from pose 0 by at most 0.03 .*min_separation = 0.05"):
+                       match=r'differs from pose 0 by at most 0.03 .*min_separation = 0.05'):
         recorder.record()
     recorder.add_state(2.1, [0.5, -0.4])
     recorder.record()
@@ -129,27 +131,27 @@ def test_taught_request_plans_with_cubic_through_the_taught_poses():
     rng = np.random.default_rng(7)
     poses = np.cumsum(rng.uniform(0.2, 0.8, (5, 3)) * rng.choice([-1, 1], (5, 3)), axis=0)
     recorder = manual_recorder(poses)
-    request = recorder.to_request("cubic", via_velocity="heuristic", limits=LIMITS)
-    assert "time" not in request["waypoints"][0]   # the planner times it from the limits
-    assert request["options"] == {"via_velocity": "heuristic"}
+    request = recorder.to_request('cubic', via_velocity='heuristic', limits=LIMITS)
+    assert 'time' not in request['waypoints'][0]   # the planner times it from the limits
+    assert request['options'] == {'via_velocity': 'heuristic'}
     trajectory = playback(request)
-    assert trajectory.method == "cubic"
+    assert trajectory.method == 'cubic'
     assert_allclose(trajectory.sample(trajectory.waypoint_times).positions, poses, atol=1e-12)
     check_limits(trajectory, Limits.create(JOINTS3, **LIMITS))
     # Synchronised and time-optimal for its profile: some limit is just met.
     sample = trajectory.sample_uniform(0.001)
-    usage = max((np.abs(sample.velocities) / LIMITS["max_velocity"]).max(),
-                (np.abs(sample.accelerations) / LIMITS["max_acceleration"]).max())
+    usage = max((np.abs(sample.velocities) / LIMITS['max_velocity']).max(),
+                (np.abs(sample.accelerations) / LIMITS['max_acceleration']).max())
     assert usage == pytest.approx(1.0, abs=1e-3)
 
 
 def test_timed_request_keeps_the_recorded_times_from_zero():
-    recorder = TeachRecorder(["a"])
+    recorder = TeachRecorder(['a'])
     for t, q in ((10.0, 0.0), (12.5, 1.0), (14.0, 0.5)):
         recorder.add_state(t, [q])
         recorder.record()
     request = recorder.to_request(timed=True)
-    assert [w["time"] for w in request["waypoints"]] == [0.0, 2.5, 4.0]
+    assert [w['time'] for w in request['waypoints']] == [0.0, 2.5, 4.0]
     trajectory = playback(request)
     assert_allclose(trajectory.waypoint_times, [0.0, 2.5, 4.0])
     assert_allclose(trajectory.sample([0.0, 2.5, 4.0]).positions[:, 0], [0.0, 1.0, 0.5])
@@ -159,90 +161,89 @@ def test_yaml_round_trip_is_exact_and_the_file_is_a_traj_plan_request(tmp_path):
     rng = np.random.default_rng(11)
     poses = rng.uniform(-np.pi, np.pi, (4, 3))   # full-precision floats
     recorder = manual_recorder(poses)
-    path = recorder.save(tmp_path / "taught.yaml", "quintic", limits=LIMITS,
-                         via_velocity="continuous")
+    path = recorder.save(tmp_path / 'taught.yaml', 'quintic', limits=LIMITS,
+                         via_velocity='continuous')
     loaded = TeachRecorder.load(path)
     assert loaded.joint_names == JOINTS3
     assert_array_equal(loaded.positions, poses)
     assert loaded.times is None
     data = yaml.safe_load(open(path))
-    assert data["method"] == "quintic" and data["limits"]["max_velocity"] == [1.0, 1.2, 1.5]
+    assert data['method'] == 'quintic' and data['limits']['max_velocity'] == [1.0, 1.2, 1.5]
     trajectory = playback(str(path))
     assert_allclose(trajectory.sample(trajectory.waypoint_times).positions, poses, atol=1e-12)
     from traj_node.tools.cli import main as traj_plan
 
-    assert traj_plan(["plan", str(path), "--dt", "0.1", "--format", "csv"]) == 0
+    assert traj_plan(['plan', str(path), '--dt', '0.1', '--format', 'csv']) == 0
 
 
 def test_joint_trajectory_yaml_is_a_goal_the_node_times_itself():
+    from traj_node.ros.conversions import joint_goal_from_msg
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from traj_node.ros.conversions import joint_goal_from_msg
-
     poses = [[0.1, -0.2], [0.7, 0.4]]
-    recorder = manual_recorder(poses, names=["a", "b"])
+    recorder = manual_recorder(poses, names=['a', 'b'])
     text = recorder.to_joint_trajectory_yaml()
     assert text.splitlines()[-1] == (
-        "  - {positions: [0.7, 0.4], time_from_start: {sec: 0, nanosec: 0}}")
+        '  - {positions: [0.7, 0.4], time_from_start: {sec: 0, nanosec: 0}}')
     data = yaml.safe_load(text)
-    assert data == joint_trajectory_dict(["a", "b"], poses)
+    assert data == joint_trajectory_dict(['a', 'b'], poses)
     # The same layout as the repository's own goal examples.
-    example = yaml.safe_load(open(os.path.join(os.path.dirname(__file__), "..", "msg_examples",
-                                               "joint_goal_multi.yaml")))
-    assert set(example) == set(data) and set(example["points"][0]) == set(data["points"][0])
-    assert data["points"][1] == {"positions": [0.7, 0.4],
-                                 "time_from_start": {"sec": 0, "nanosec": 0}}
+    example = yaml.safe_load(open(os.path.join(os.path.dirname(__file__), '..', 'msg_examples',
+                                               'joint_goal_multi.yaml')))
+    assert set(example) == set(data) and set(example['points'][0]) == set(data['points'][0])
+    assert data['points'][1] == {'positions': [0.7, 0.4],
+                                 'time_from_start': {'sec': 0, 'nanosec': 0}}
     # Filled into the message as `ros2 topic pub` would, the node reads an untimed goal.
-    msg = JointTrajectory(joint_names=data["joint_names"], points=[
-        JointTrajectoryPoint(positions=p["positions"]) for p in data["points"]])
+    msg = JointTrajectory(joint_names=data['joint_names'], points=[
+        JointTrajectoryPoint(positions=p['positions']) for p in data['points']])
     goal = joint_goal_from_msg(msg, max_points=100)
     assert goal.times is None
     assert_array_equal(goal.positions, poses)
 
 
-@pytest.mark.parametrize("call, match", [
-    (lambda r: r.add_state(0.0, [0.0, np.nan]), r"positions\[1\] is nan: must be finite"),
+@pytest.mark.parametrize('call, match', [
+    (lambda r: r.add_state(0.0, [0.0, np.nan]), r'positions\[1\] is nan: must be finite'),
     (lambda r: r.add_state(0.0, [0.0, 1.0, 2.0]),
      r"positions has 3 values: expected 2 \(one per joint of \['a', 'b'\]\)"),
-    (lambda r: r.add_state(0.0, [0.0, 1.0], [0.0]), "velocities has 1 values: expected 2"),
-    (lambda r: r.add_state(np.inf, [0.0, 1.0]), r"time\[\(\)\] is inf|time.* must be finite"),
+    (lambda r: r.add_state(0.0, [0.0, 1.0], [0.0]), 'velocities has 1 values: expected 2'),
+    (lambda r: r.add_state(np.inf, [0.0, 1.0]), r'time\[\(\)\] is inf|time.* must be finite'),
     (lambda r: (r.add_state(1.0, [0.0, 0.0]), r.add_state(0.5, [0.0, 0.0])),
-     r"time is 0.5 s, before the previous joint state at 1 s"),
-    (lambda r: r.to_request(), "no pose recorded yet: the taught path is empty"),
-    (lambda r: r.remove_last(), "nothing to remove"),
+     r'time is 0.5 s, before the previous joint state at 1 s'),
+    (lambda r: r.to_request(), 'no pose recorded yet: the taught path is empty'),
+    (lambda r: r.remove_last(), 'nothing to remove'),
 ])
 def test_bad_input_is_rejected_naming_the_field(call, match):
-    recorder = TeachRecorder(["a", "b"])
+    recorder = TeachRecorder(['a', 'b'])
     with pytest.raises(InvalidInputError, match=match):
         call(recorder)
 
 
 def test_bad_settings_and_request_options_are_rejected():
-    with pytest.raises(InvalidInputError, match=r"still_time_s is 0.0: must be > 0"):
-        TeachRecorder(["a"], still_time_s=0)
-    with pytest.raises(InvalidInputError, match=r"min_separation is -1.0: must be >= 0"):
-        TeachRecorder(["a"], min_separation=-1)
+    with pytest.raises(InvalidInputError, match=r'still_time_s is 0.0: must be > 0'):
+        TeachRecorder(['a'], still_time_s=0)
+    with pytest.raises(InvalidInputError, match=r'min_separation is -1.0: must be >= 0'):
+        TeachRecorder(['a'], min_separation=-1)
     with pytest.raises(InvalidInputError, match="names joint 'a' twice"):
-        TeachRecorder(["a", "a"])
-    recorder = manual_recorder([[0.0], [1.0]], names=["a"])
-    with pytest.raises(InvalidInputError, match="limits.max_speed is not a limit"):
-        recorder.to_request(limits={"max_speed": 1.0})
+        TeachRecorder(['a', 'a'])
+    recorder = manual_recorder([[0.0], [1.0]], names=['a'])
+    with pytest.raises(InvalidInputError, match='limits.max_speed is not a limit'):
+        recorder.to_request(limits={'max_speed': 1.0})
     with pytest.raises(InvalidInputError, match="max_velocity of joint 'a' is -1.0: must be > 0"):
-        recorder.to_request(limits={"max_velocity": -1.0, "max_acceleration": 1.0})
+        recorder.to_request(limits={'max_velocity': -1.0, 'max_acceleration': 1.0})
 
 
 def test_timed_request_of_an_untimed_file_is_rejected(tmp_path):
-    path = manual_recorder([[0.0], [1.0]], names=["a"]).save(tmp_path / "t.yaml")
-    with pytest.raises(InvalidInputError, match="timed=True but the poses have no recorded"):
+    path = manual_recorder([[0.0], [1.0]], names=['a']).save(tmp_path / 't.yaml')
+    with pytest.raises(InvalidInputError, match='timed=True but the poses have no recorded'):
         TeachRecorder.load(path).to_request(timed=True)
     with pytest.raises(InvalidInputError, match="request file '.*missing.yaml' does not exist"):
-        playback(str(tmp_path / "missing.yaml"))
+        playback(str(tmp_path / 'missing.yaml'))
 
 
 # -- traj-teach against ROS (own Context per test, see conftest.RosHarness) -----------------
 def teach_command(*args):
     """``python -m traj_node.ros.teach_node ARGS`` inheriting this test run's ROS domain."""
-    return [sys.executable, "-m", "traj_node.ros.teach_node", *args]
+    return [sys.executable, '-m', 'traj_node.ros.teach_node', *args]
 
 
 def collect_lines(stream, lines):
@@ -259,20 +260,20 @@ def test_play_publishes_the_taught_poses_as_one_untimed_goal(ros, tmp_path):
     from trajectory_msgs.msg import JointTrajectory
 
     poses = [[0.1, -0.2, 0.3], [0.6, 0.4, -0.1], [-0.2, 0.0, 0.5]]
-    path = manual_recorder(poses).save(tmp_path / "taught.yaml")
+    path = manual_recorder(poses).save(tmp_path / 'taught.yaml')
     goals = []
-    ros.client.create_subscription(JointTrajectory, "traj_node/joint_goal", goals.append, 10)
+    ros.client.create_subscription(JointTrajectory, 'traj_node/joint_goal', goals.append, 10)
     process = subprocess.Popen(
-        teach_command("play", str(path), "--namespace", f"{ros.namespace}/traj_node",
-                      "--timeout", "20", "--status-timeout", "0"),
+        teach_command('play', str(path), '--namespace', f'{ros.namespace}/traj_node',
+                      '--timeout', '20', '--status-timeout', '0'),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
-        ros.spin_until(lambda: goals, timeout=30.0, what="the taught goal")
+        ros.spin_until(lambda: goals, timeout=30.0, what='the taught goal')
         out, err = process.communicate(timeout=20)
     finally:
         process.kill()
     assert process.returncode == 0, err
-    assert "sent 3 taught poses" in out
+    assert 'sent 3 taught poses' in out
     (goal,) = goals
     assert list(goal.joint_names) == JOINTS3
     assert_array_equal([list(p.positions) for p in goal.points], poses)
@@ -283,25 +284,25 @@ def test_play_publishes_the_taught_poses_as_one_untimed_goal(ros, tmp_path):
 def test_play_without_a_node_fails_after_the_timeout(tmp_path, capsys):
     from traj_node.ros.teach_node import main
 
-    path = manual_recorder([[0.0], [1.0]], names=["a"]).save(tmp_path / "taught.yaml")
+    path = manual_recorder([[0.0], [1.0]], names=['a']).save(tmp_path / 'taught.yaml')
     started = time.monotonic()
-    assert main(["play", str(path), "--namespace", "/nobody_here_" + os.urandom(4).hex(),
-                 "--timeout", "0.3"]) == 1
+    assert main(['play', str(path), '--namespace', '/nobody_here_' + os.urandom(4).hex(),
+                 '--timeout', '0.3']) == 1
     assert time.monotonic() - started < 10
-    assert "nobody subscribes to /nobody_here_" in capsys.readouterr().err
-    assert main(["play", str(tmp_path / "none.yaml")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    assert 'nobody subscribes to /nobody_here_' in capsys.readouterr().err
+    assert main(['play', str(tmp_path / 'none.yaml')]) == 2
+    assert 'does not exist' in capsys.readouterr().err
 
 
 def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros, tmp_path):
     from sensor_msgs.msg import JointState
 
-    out_path = tmp_path / "taught.yaml"
-    topic = f"{ros.namespace}/joint_states"
+    out_path = tmp_path / 'taught.yaml'
+    topic = f'{ros.namespace}/joint_states'
     publisher = ros.client.create_publisher(JointState, topic, 10)
     process = subprocess.Popen(
-        teach_command("record", "--out", str(out_path), "--joint-states-topic", topic,
-                      "--joints", "j2,j1", "--max-velocity", "1", "--max-acceleration", "2"),
+        teach_command('record', '--out', str(out_path), '--joint-states-topic', topic,
+                      '--joints', 'j2,j1', '--max-velocity', '1', '--max-acceleration', '2'),
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=dict(os.environ))
     lines = []
@@ -309,11 +310,11 @@ def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros,
     try:
         # The message lists an extra joint, in another order: the recorder picks j2, j1.
         for k, (j1, j2) in enumerate(((0.25, -0.5), (1.0, 0.75))):
-            msg = JointState(name=["j1", "extra", "j2"], position=[j1, 9.0, j2])
+            msg = JointState(name=['j1', 'extra', 'j2'], position=[j1, 9.0, j2])
 
             def recorded():
                 publisher.publish(msg)
-                return any(f"pose {k} (manual)" in line for line in lines)
+                return any(f'pose {k} (manual)' in line for line in lines)
 
             ros.spin_until(lambda: publisher.get_subscription_count() > 0, timeout=30.0,
                            what="the recorder's subscription")
@@ -322,11 +323,11 @@ def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros,
             # is refused by min_separation, so it can never store a pose twice.
             deadline = time.monotonic() + 30.0
             while not recorded():
-                assert time.monotonic() < deadline, f"pose {k} not recorded: {lines}"
+                assert time.monotonic() < deadline, f'pose {k} not recorded: {lines}'
                 for _ in range(10):   # a few states first so the latest is this pose
                     publisher.publish(msg)
                     ros.spin_for(0.01)
-                process.stdin.write("\n")
+                process.stdin.write('\n')
                 process.stdin.flush()
                 wait_until = time.monotonic() + 0.5
                 while time.monotonic() < wait_until and not recorded():
@@ -338,35 +339,35 @@ def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros,
         process.kill()
     assert process.returncode == 0, err
     taught = TeachRecorder.load(out_path)
-    assert taught.joint_names == ["j2", "j1"]
+    assert taught.joint_names == ['j2', 'j1']
     assert_array_equal(taught.positions, [[-0.5, 0.25], [0.75, 1.0]])
     assert playback(str(out_path)).duration > 0
 
 
 def test_play_to_the_node_reports_the_goal_accepted(ros, tmp_path):
     ros.start_node()   # TrajNode in ros.namespace, joints j1..j3
-    path = manual_recorder([[0.2, -0.1, 0.1], [0.4, 0.2, -0.2]]).save(tmp_path / "t.yaml")
+    path = manual_recorder([[0.2, -0.1, 0.1], [0.4, 0.2, -0.2]]).save(tmp_path / 't.yaml')
     process = subprocess.Popen(
-        teach_command("play", str(path), "--namespace", f"{ros.namespace}/traj_node",
-                      "--timeout", "20", "--status-timeout", "20"),
+        teach_command('play', str(path), '--namespace', f'{ros.namespace}/traj_node',
+                      '--timeout', '20', '--status-timeout', '20'),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
-        ros.spin_until(lambda: process.poll() is not None, timeout=40.0, what="traj-teach play")
+        ros.spin_until(lambda: process.poll() is not None, timeout=40.0, what='traj-teach play')
         out, err = process.communicate(timeout=5)
     finally:
         process.kill()
     assert process.returncode == 0, err
-    assert "accepted (duration" in out
-    accepted = next(s for s in ros.statuses if s["state"] == "accepted")
-    ros.wait_state(accepted["goal_id"], "succeeded", timeout=float(accepted["duration"]) + 5)
+    assert 'accepted (duration' in out
+    accepted = next(s for s in ros.statuses if s['state'] == 'accepted')
+    ros.wait_state(accepted['goal_id'], 'succeeded', timeout=float(accepted['duration']) + 5)
     assert_allclose(np.array(ros.setpoints[-1].position), [0.4, 0.2, -0.2], atol=1e-9)
 
 
 def test_the_pure_teach_module_does_not_import_rclpy():
     code = "import sys, traj_node.tools.teach; print('rclpy' in sys.modules)"
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=60, check=True)
-    assert result.stdout.strip() == "False"
+    assert result.stdout.strip() == 'False'
 
 
 # -- continuous recording and replay through ROS ---------------------------------------------
@@ -382,10 +383,9 @@ def joint_state(names, positions, stamp_ns, velocities=()):
 def teach_node(ros, **parameters):
     """A TeachNode in the harness's namespace and executor."""
     from rclpy.parameter import Parameter
-
     from traj_node.ros.teach_node import teach_node_class
 
-    node = teach_node_class()("traj_teach", context=ros.context, namespace=ros.namespace,
+    node = teach_node_class()('traj_teach', context=ros.context, namespace=ros.namespace,
                               parameter_overrides=[Parameter(name, value=value)
                                                    for name, value in parameters.items()])
     return ros.add(node)
@@ -393,100 +393,99 @@ def teach_node(ros, **parameters):
 
 def test_record_service_starts_stops_saves_and_never_overwrites(ros, tmp_path):
     from std_srvs.srv import SetBool
-
     from traj_node.tools.recording_files import load_recording
 
-    out = tmp_path / "motion.csv"
-    node = teach_node(ros, joint_names=["j1", "j2"], joint_states_topic="js",
+    out = tmp_path / 'motion.csv'
+    node = teach_node(ros, joint_names=['j1', 'j2'], joint_states_topic='js',
                       output=str(out), gap_threshold=0.05)
-    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), "js", 100)
-    ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, "the subscription")
-    service = f"{ros.namespace}/traj_teach/record"
+    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), 'js', 100)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, 'the subscription')
+    service = f'{ros.namespace}/traj_teach/record'
     stopped = ros.call(SetBool, service, SetBool.Request(data=False))
-    assert not stopped.success and "not recording" in stopped.message
+    assert not stopped.success and 'not recording' in stopped.message
     assert ros.call(SetBool, service, SetBool.Request(data=True)).success
     again = ros.call(SetBool, service, SetBool.Request(data=True))
-    assert not again.success and "already recording" in again.message
+    assert not again.success and 'already recording' in again.message
     sent = []
     for k in range(60):
         stamp = 5_000_000_000 + k * 5_000_000 + (200_000_000 if k >= 40 else 0)   # a gap
         positions = [0.01 * k, -0.02 * k]
-        messages = [joint_state(["j2", "x", "j1"], [positions[1], 7.0, positions[0]], stamp)]
+        messages = [joint_state(['j2', 'x', 'j1'], [positions[1], 7.0, positions[0]], stamp)]
         if k == 10:
             messages.append(messages[0])                                      # duplicate
         if k == 20:
-            messages.append(joint_state(["j1", "j2"], [0.0, 0.0], stamp - 50_000_000))
+            messages.append(joint_state(['j1', 'j2'], [0.0, 0.0], stamp - 50_000_000))
         if k == 30:
-            messages.append(joint_state(["j1"], [0.3], stamp + 1))            # missing j2
-            messages.append(joint_state(["j1", "j2"], [np.nan, 0.0], stamp + 2))
+            messages.append(joint_state(['j1'], [0.3], stamp + 1))            # missing j2
+            messages.append(joint_state(['j1', 'j2'], [np.nan, 0.0], stamp + 2))
         for msg in messages:
             publisher.publish(msg)
             sent.append(msg)
         sent_positions = positions
         ros.spin_for(0.002)
-    ros.spin_until(lambda: node.buffer.counts["received"] == len(sent), 30.0,
-                   "every message at the recorder")
+    ros.spin_until(lambda: node.buffer.counts['received'] == len(sent), 30.0,
+                   'every message at the recorder')
     response = ros.call(SetBool, service, SetBool.Request(data=False))
     assert response.success, response.message
-    assert f"wrote 60 samples (0.495 s) to {out}" in response.message
-    assert "1 gap longer than 0.05 s" in response.message
+    assert f'wrote 60 samples (0.495 s) to {out}' in response.message
+    assert '1 gap longer than 0.05 s' in response.message
     recording = load_recording(out)
-    assert recording.joint_names == ["j1", "j2"]
-    assert recording.source_topic == f"{ros.namespace}/js"
+    assert recording.joint_names == ['j1', 'j2']
+    assert recording.source_topic == f'{ros.namespace}/js'
     assert recording.start_stamp_ns == 5_000_000_000
     assert_allclose(recording.positions[-1], sent_positions)
-    assert recording.counts == {"received": 64, "kept": 60, "duplicate": 1, "out_of_order": 1,
-                                "missing_joint": 1, "non_finite": 1, "malformed": 0}
+    assert recording.counts == {'received': 64, 'kept': 60, 'duplicate': 1, 'out_of_order': 1,
+                                'missing_joint': 1, 'non_finite': 1, 'malformed': 0}
     assert [g.after for g in recording.gaps] == [39]
     # A recording of one sample is refused with its reason and writes nothing ...
     assert ros.call(SetBool, service, SetBool.Request(data=True)).success
-    publisher.publish(joint_state(["j1", "j2"], [1.0, 1.0], 9_000_000_000))
-    ros.spin_until(lambda: len(node.buffer) == 1, 30.0, "the sample")
+    publisher.publish(joint_state(['j1', 'j2'], [1.0, 1.0], 9_000_000_000))
+    ros.spin_until(lambda: len(node.buffer) == 1, 30.0, 'the sample')
     single = ros.call(SetBool, service, SetBool.Request(data=False))
     assert not single.success
-    assert "nothing saved: the recording has 1 sample: a replay needs at least 2" in \
+    assert 'nothing saved: the recording has 1 sample: a replay needs at least 2' in \
         single.message
     # ... and the next one gets its own file: the first is never overwritten.
     assert ros.call(SetBool, service, SetBool.Request(data=True)).success
     for k in range(3):
-        publisher.publish(joint_state(["j1", "j2"], [2.0, 2.0 + k], 9_000_000_000 + k * 10**7))
-    ros.spin_until(lambda: len(node.buffer) == 3, 30.0, "three samples")
+        publisher.publish(joint_state(['j1', 'j2'], [2.0, 2.0 + k], 9_000_000_000 + k * 10**7))
+    ros.spin_until(lambda: len(node.buffer) == 3, 30.0, 'three samples')
     second = ros.call(SetBool, service, SetBool.Request(data=False))
-    assert second.success and str(tmp_path / "motion-2.csv") in second.message
-    assert load_recording(tmp_path / "motion-2.csv").n_samples == 3
+    assert second.success and str(tmp_path / 'motion-2.csv') in second.message
+    assert load_recording(tmp_path / 'motion-2.csv').n_samples == 3
     assert load_recording(out).n_samples == 60
 
 
 def teach_script():
     """The installed ``traj-teach`` console script (next to this interpreter)."""
-    script = os.path.join(os.path.dirname(sys.executable), "traj-teach")
-    assert os.path.exists(script), f"{script} is not installed (pip install -e .)"
+    script = os.path.join(os.path.dirname(sys.executable), 'traj-teach')
+    assert os.path.exists(script), f'{script} is not installed (pip install -e .)'
     return script
 
 
-@pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize('signal_number', [signal.SIGTERM, signal.SIGINT])
 def test_an_interrupted_continuous_recording_is_saved(ros, tmp_path, signal_number):
-    out = tmp_path / "motion.yaml"
-    topic = f"{ros.namespace}/joint_states"
+    out = tmp_path / 'motion.yaml'
+    topic = f'{ros.namespace}/joint_states'
     publisher = ros.client.create_publisher(type(joint_state([], [], 0)), topic, 100)
     process = subprocess.Popen(
-        [teach_script(), "record", "--continuous", "--out", str(out), "--joints", "a,b",
-         "--joint-states-topic", topic, "--node-name", "rec_" + os.urandom(3).hex()],
+        [teach_script(), 'record', '--continuous', '--out', str(out), '--joints', 'a,b',
+         '--joint-states-topic', topic, '--node-name', 'rec_' + os.urandom(3).hex()],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=dict(os.environ))
     lines = []
     collect_lines(process.stdout, lines)
     try:
-        ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, "the recorder")
-        ros.spin_until(lambda: any("recording" in line for line in lines), 30.0, "its start")
+        ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, 'the recorder')
+        ros.spin_until(lambda: any('recording' in line for line in lines), 30.0, 'its start')
         published = []
         deadline = time.monotonic() + 60.0
         # 200 Hz stamps; the recorder prints a line per second recorded: publish until it
         # reports two seconds, i.e. it holds at least 401 of the messages.
-        while not any("samples, 2 s" in line for line in lines):
+        while not any('samples, 2 s' in line for line in lines):
             assert time.monotonic() < deadline, lines
             k = len(published)
-            msg = joint_state(["b", "a"], [np.cos(0.01 * k), np.sin(0.01 * k)],
+            msg = joint_state(['b', 'a'], [np.cos(0.01 * k), np.sin(0.01 * k)],
                               7_000_000_000 + k * 5_000_000)
             publisher.publish(msg)
             published.append(msg)
@@ -497,11 +496,11 @@ def test_an_interrupted_continuous_recording_is_saved(ros, tmp_path, signal_numb
     finally:
         process.kill()
     assert process.returncode == 0, (err, lines)
-    assert any(f"to {out}" in line for line in lines), lines
+    assert any(f'to {out}' in line for line in lines), lines
     from traj_node.tools.recording_files import load_recording
 
     recording = load_recording(out)
-    assert recording.joint_names == ["a", "b"]
+    assert recording.joint_names == ['a', 'b']
     assert recording.n_samples >= 401
     k = np.arange(recording.n_samples)
     # Every sample kept is one published, in order, from the first on: nothing was lost.
@@ -511,60 +510,61 @@ def test_an_interrupted_continuous_recording_is_saved(ros, tmp_path, signal_numb
 
 
 def test_a_recording_replays_through_the_node_within_tolerance(ros, tmp_path, capsys):
-    """Record (noisy, quantised, a gap), replay through traj_node with ``traj-teach play``,
-    record the streamed setpoints with a TeachNode while it runs, compare the two files."""
-    from recording_helpers import TOLERANCE, recorded
-
+    """
+    Record (noisy, quantised, a gap), replay through traj_node with ``traj-teach play``,
+    record the streamed setpoints with a TeachNode while it runs, compare the two files.
+    """
+    from recording_helpers import recorded, TOLERANCE
     from traj_node.core.recording import Recording
     from traj_node.ros.teach_node import main as traj_teach
     from traj_node.tools.recording_files import save_recording
 
     _, recording, _, _, _ = recorded(seed=0, duration=3.0)
-    path = save_recording(recording, tmp_path / "motion.yaml")
+    path = save_recording(recording, tmp_path / 'motion.yaml')
     ros.start_node()                                   # joints j1..j3 at 0, conftest limits
-    replayed_path = tmp_path / "replayed.yaml"
-    recorder = teach_node(ros, joint_states_topic="traj_node/setpoint",
+    replayed_path = tmp_path / 'replayed.yaml'
+    recorder = teach_node(ros, joint_states_topic='traj_node/setpoint',
                           output=str(replayed_path))
-    ros.spin_until(lambda: ros.node.count_publishers(f"{ros.namespace}/traj_node/setpoint")
-                   and recorder.count_publishers(f"{ros.namespace}/traj_node/setpoint"), 30.0,
-                   "the setpoint topic")
+    ros.spin_until(lambda: ros.node.count_publishers(f'{ros.namespace}/traj_node/setpoint')
+                   and recorder.count_publishers(f'{ros.namespace}/traj_node/setpoint'), 30.0,
+                   'the setpoint topic')
     assert recorder.start()[0]
     process = subprocess.Popen(
-        teach_command("play", str(path), "--namespace", f"{ros.namespace}/traj_node",
-                      "--timeout", "20", "--status-timeout", "20"),
+        teach_command('play', str(path), '--namespace', f'{ros.namespace}/traj_node',
+                      '--timeout', '20', '--status-timeout', '20'),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
-        ros.spin_until(lambda: process.poll() is not None, 60.0, "traj-teach play")
+        ros.spin_until(lambda: process.poll() is not None, 60.0, 'traj-teach play')
         out, err = process.communicate(timeout=5)
     finally:
         process.kill()
     assert process.returncode == 0, err
-    assert "replay points to" in out and "accepted (duration" in out, out
-    accepted = next(s for s in ros.statuses if s["state"] == "accepted")
-    ros.wait_state(accepted["goal_id"], "succeeded", timeout=float(accepted["duration"]) + 10)
-    ros.spin_until(lambda: np.abs(ros.setpoints[-1].velocity).max() < 1e-9, 10.0, "rest")
+    assert 'replay points to' in out and 'accepted (duration' in out, out
+    accepted = next(s for s in ros.statuses if s['state'] == 'accepted')
+    ros.wait_state(accepted['goal_id'], 'succeeded', timeout=float(accepted['duration']) + 10)
+    ros.spin_until(lambda: np.abs(ros.setpoints[-1].velocity).max() < 1e-9, 10.0, 'rest')
     saved, message = recorder.stop()
     assert saved == str(replayed_path), message
     capsys.readouterr()
-    status = traj_teach(["compare", str(path), str(replayed_path), "--tolerance",
+    status = traj_teach(['compare', str(path), str(replayed_path), '--tolerance',
                          str(1.5 * TOLERANCE)])
     report = capsys.readouterr().out
     assert status == 0, report
-    deviation = float(report.split("max deviation ")[1].split()[0])
+    deviation = float(report.split('max deviation ')[1].split()[0])
     assert deviation <= 1.5 * TOLERANCE, report
     # A recording naming a joint the node does not have is refused before anything is sent.
-    odd = Recording.create(["j1", "j9"], recording.times, recording.positions[:, :2])
-    odd_path = save_recording(odd, tmp_path / "odd.yaml")
+    odd = Recording.create(['j1', 'j9'], recording.times, recording.positions[:, :2])
+    odd_path = save_recording(odd, tmp_path / 'odd.yaml')
     process = subprocess.Popen(
-        teach_command("play", str(odd_path), "--namespace", f"{ros.namespace}/traj_node",
-                      "--timeout", "20"),
+        teach_command('play', str(odd_path), '--namespace', f'{ros.namespace}/traj_node',
+                      '--timeout', '20'),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:   # the harness spins, so that the node answers the parameter request
-        ros.spin_until(lambda: process.poll() is not None, 60.0, "traj-teach play")
+        ros.spin_until(lambda: process.poll() is not None, 60.0, 'traj-teach play')
         out, err = process.communicate(timeout=5)
     finally:
         process.kill()
     assert process.returncode == 2, (out, err)
     assert "recording joint 'j9' is unknown to the node" in err
-    assert traj_teach(["play", str(path), "--speed", "3"]) == 2
-    assert "--speed is 3.0: must be in [0.1, 2]" in capsys.readouterr().err
+    assert traj_teach(['play', str(path), '--speed', '3']) == 2
+    assert '--speed is 3.0: must be in [0.1, 2]' in capsys.readouterr().err

@@ -1,13 +1,14 @@
-"""Tolerances on the measured state: the JTC rules for defaults and goal overrides, the
+"""
+Tolerances on the measured state: the JTC rules for defaults and goal overrides, the
 messages, and how the runner applies them (path abort with a jerk-limited stop, settling
-within the goal tolerance, goal time, cancel), without rclpy."""
+within the goal tolerance, goal time, cancel), without rclpy.
+"""
 
 import types
 
+from conftest import JOINTS, LIMITS
 import numpy as np
 import pytest
-
-from conftest import JOINTS, LIMITS
 from test_node_concurrency import make_runner, states
 from traj_node.core import InvalidInputError
 from traj_node.ros import goal_runner
@@ -24,8 +25,8 @@ def test_goal_values_replace_keep_or_remove_the_defaults():
                                    stopped_velocity=0.05, goal_time=1.5)
     assert defaults.path[0].tolist() == [0.1, 0.2, 0.3]
     assert defaults.goal.tolist() == [[0.01, 0.02, 0.03], [0.05] * 3, [0.0] * 3]
-    goal = defaults.with_goal([tolerance("j2", position=0.5), tolerance("j3", position=-1)],
-                              [tolerance("j1", position=0.0, velocity=0.2)], 0.0)
+    goal = defaults.with_goal([tolerance('j2', position=0.5), tolerance('j3', position=-1)],
+                              [tolerance('j1', position=0.0, velocity=0.2)], 0.0)
     assert goal.path[0].tolist() == [0.1, 0.5, 0.0]  # replaced, kept, removed
     assert goal.goal[:, 0].tolist() == [0.01, 0.2, 0.0]
     assert goal.goal_time == 1.5  # 0 keeps the default
@@ -35,12 +36,12 @@ def test_goal_values_replace_keep_or_remove_the_defaults():
 def test_a_bad_tolerance_names_its_field():
     defaults = Tolerances.defaults(JOINTS)
     with pytest.raises(InvalidInputError, match=r"^path_tolerance\[1\]\.name 'j9' is not a "
-                                                r"joint of this node \(known: j1, j2, j3\)$"):
-        defaults.with_goal([tolerance("j1", 0.1), tolerance("j9", 0.1)], [], 0.0)
-    with pytest.raises(InvalidInputError, match=r"^goal_tolerance\[0\]\.velocity is -0\.5: "
-                                                r"must be > 0 \(a tolerance\), 0"):
-        defaults.with_goal([], [tolerance("j1", velocity=-0.5)], 0.0)
-    with pytest.raises(InvalidInputError, match=r"^goal_time_tolerance is -1 s: must be >= 0$"):
+                                                r'joint of this node \(known: j1, j2, j3\)$'):
+        defaults.with_goal([tolerance('j1', 0.1), tolerance('j9', 0.1)], [], 0.0)
+    with pytest.raises(InvalidInputError, match=r'^goal_tolerance\[0\]\.velocity is -0\.5: '
+                                                r'must be > 0 \(a tolerance\), 0'):
+        defaults.with_goal([], [tolerance('j1', velocity=-0.5)], 0.0)
+    with pytest.raises(InvalidInputError, match=r'^goal_time_tolerance is -1 s: must be >= 0$'):
         defaults.with_goal([], [], -1.0)
 
 
@@ -65,7 +66,7 @@ def checked_goal(target, tolerances):
 
 def submit(runner, joint_goal):
     with runner.lock:
-        record = goal_runner.Goal(runner._new_id(), "joint", request=joint_goal,
+        record = goal_runner.Goal(runner._new_id(), 'joint', request=joint_goal,
                                   tolerances=joint_goal.tolerances)
     return runner._submit(record, lambda: runner._start_joint_goal(record, joint_goal))
 
@@ -78,7 +79,7 @@ def test_a_path_violation_aborts_the_goal_and_the_motion_stops_jerk_limited():
     runner, statuses = make_runner()
     tol = Tolerances.defaults(JOINTS, trajectory=[0.05] * 3)
     status = submit(runner, checked_goal([0.8, -0.6, 0.5], tol))
-    assert status.state == "accepted"
+    assert status.state == 'accepted'
     previous = None
     for k in range(400):
         setpoint = runner.step(0.0)
@@ -88,14 +89,14 @@ def test_a_path_violation_aborts_the_goal_and_the_motion_stops_jerk_limited():
         if previous is not None:  # continuous through the abort: steps within the limits
             dt = runner.config.period_s
             assert (np.abs(setpoint.velocities - previous.velocities)
-                    <= np.asarray(LIMITS["max_acceleration"]) * dt * (1 + 1e-6)).all()
+                    <= np.asarray(LIMITS['max_acceleration']) * dt * (1 + 1e-6)).all()
         previous = setpoint
-        if not setpoint.working and "aborted" in states(statuses, status.goal_id):
+        if not setpoint.working and 'aborted' in states(statuses, status.goal_id):
             break
-    assert states(statuses, status.goal_id) == ["accepted", "executing", "aborted"]
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'aborted']
     aborted = statuses[-1]
     assert aborted.reason.startswith("PATH_TOLERANCE_VIOLATED: path_tolerance: joint '")
-    assert "position error 0.05" in aborted.reason
+    assert 'position error 0.05' in aborted.reason
     assert not runner.moving and np.allclose(previous.velocities, 0.0)
 
 
@@ -111,10 +112,10 @@ def test_a_goal_succeeds_once_the_measured_state_is_within_its_goal_tolerance():
         # The robot arrives 50 ticks after the command ends (it lags 0.05 rad until then).
         behind = 0.05 if end is None or k < end + 50 else 0.0
         measure(runner, setpoint.positions - behind, velocities=[0.0] * 3)
-        if "succeeded" in states(statuses, status.goal_id):
+        if 'succeeded' in states(statuses, status.goal_id):
             break
-    assert states(statuses, status.goal_id) == ["accepted", "executing", "settling",
-                                                "succeeded"]
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'settling',
+                                                'succeeded']
     # Not before the measurement was within 0.01: the reading of tick end + 50 is checked at
     # the next tick.
     assert k == end + 51
@@ -130,9 +131,9 @@ def test_a_robot_that_never_arrives_aborts_after_the_goal_time():
         if end_time is None and not setpoint.working:
             end_time = setpoint.time
         measure(runner, setpoint.positions - [0.05, 0.0, 0.0])
-        if "aborted" in states(statuses, status.goal_id):
+        if 'aborted' in states(statuses, status.goal_id):
             break
-    assert states(statuses, status.goal_id) == ["accepted", "executing", "settling", "aborted"]
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'settling', 'aborted']
     assert setpoint.time == pytest.approx(end_time + 0.25, abs=runner.config.period_s * 1.01)
     assert statuses[-1].reason == (
         "GOAL_TOLERANCE_VIOLATED: goal_tolerance: joint 'j1' position error 0.05 > 0.01 "
@@ -144,10 +145,10 @@ def test_without_joint_states_an_unchecked_goal_succeeds_and_says_so():
     status = submit(runner, checked_goal([0.1, 0.0, 0.0], Tolerances.defaults(JOINTS)))
     for _ in range(2000):
         runner.step(0.0)
-        if "succeeded" in states(statuses, status.goal_id):
+        if 'succeeded' in states(statuses, status.goal_id):
             break
-    assert statuses[-1].state == "succeeded"
-    assert statuses[-1].reason == ("goal tolerance not checked: no fresh joint_states on "
+    assert statuses[-1].state == 'succeeded'
+    assert statuses[-1].reason == ('goal tolerance not checked: no fresh joint_states on '
                                    "'joint_states'")
 
 
@@ -157,7 +158,7 @@ def test_cancel_stops_the_motion_and_ends_the_goal_canceled():
     for _ in range(30):
         runner.step(0.0)
     assert runner.cancel(status.goal_id)
-    assert states(statuses, status.goal_id) == ["accepted", "executing", "canceled"]
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'canceled']
     assert runner.moving  # braking
     for _ in range(400):
         if not runner.step(0.0).working:
@@ -167,8 +168,10 @@ def test_cancel_stops_the_motion_and_ends_the_goal_canceled():
 
 
 def test_one_slow_plan_does_not_push_the_next_switch_seconds_ahead():
-    """A first plan that took 1 s (a worker still starting) leaves a planning-time estimate of
-    1 s; the next goal during motion still switches within MAX_FIRST_LEAD_S."""
+    """
+    A first plan that took 1 s (a worker still starting) leaves a planning-time estimate of
+    1 s; the next goal during motion still switches within MAX_FIRST_LEAD_S.
+    """
     import time
 
     from traj_node.ros.plan_executor import InlineExecutor
@@ -186,12 +189,12 @@ def test_one_slow_plan_does_not_push_the_next_switch_seconds_ahead():
     runner.executor = SlowOnce()
     first = runner.submit_joint_goal(goal_runner.JointGoal(
         tuple(JOINTS), np.array([[0.9, -0.9, 0.9]])))
-    assert first.state == "accepted"
+    assert first.state == 'accepted'
     for _ in range(40):
         runner.step(0.0)
     now = runner.generator.time
     second = runner.submit_joint_goal(goal_runner.JointGoal(
         tuple(JOINTS), np.array([[-0.2, 0.3, -0.1]])))
-    assert second.state == "accepted"
+    assert second.state == 'accepted'
     switch = runner.generator.pending_switch_times[0]
     assert now < switch <= now + goal_runner.MAX_FIRST_LEAD_S + 1e-9

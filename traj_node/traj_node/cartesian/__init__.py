@@ -1,4 +1,5 @@
-"""Cartesian trajectories with inverse kinematics in the loop (pure: numpy/scipy only).
+"""
+Cartesian trajectories with inverse kinematics in the loop (pure: numpy/scipy only).
 
 - :mod:`.poses` homogeneous transforms, quaternions (x, y, z, w), single-axis interpolation
 - :mod:`.paths` line, circle and blended sequences on one path parameter

@@ -1,46 +1,49 @@
-"""A serial kinematic chain: forward kinematics and the geometric Jacobian.
+r"""
+A serial kinematic chain: forward kinematics and the geometric Jacobian.
 
 The chain is the product of fixed transforms and joint motions, base to tip:
 
-.. math:: T(q) = F_0 \\, M_1(q_1) \\, F_1 \\, M_2(q_2) \\cdots M_n(q_n) \\, F_n
+.. math:: T(q) = F_0 \, M_1(q_1) \, F_1 \, M_2(q_2) \cdots M_n(q_n) \, F_n
 
 where :math:`F_k` are the fixed parts (URDF joint origins, fixed joints, DH link parameters)
 and :math:`M_i` a rotation about (revolute, continuous) or translation along (prismatic) the
 joint's unit axis in its own frame. The geometric Jacobian in the base frame (Spong §4.6),
 linear rows first, with :math:`z_i` the joint axis and :math:`o_i` the joint frame origin:
 
-.. math:: J_i = \\begin{bmatrix} z_i \\times (p - o_i) \\\\ z_i \\end{bmatrix} \\text{(revolute)},
-          \\quad J_i = \\begin{bmatrix} z_i \\\\ 0 \\end{bmatrix} \\text{(prismatic)}
+.. math:: J_i = \begin{bmatrix} z_i \times (p - o_i) \\ z_i \end{bmatrix} \text{(revolute)},
+          \quad J_i = \begin{bmatrix} z_i \\ 0 \end{bmatrix} \text{(prismatic)}
 
 Built from a URDF (:meth:`KinematicChain.from_urdf`, parsed with ``urdf_parser_py``) or from
-standard DH rows (:meth:`KinematicChain.from_dh`, :math:`A_i = R_z(\\theta_i) T_z(d_i)
-T_x(a_i) R_x(\\alpha_i)`).
+standard DH rows (:meth:`KinematicChain.from_dh`, :math:`A_i = R_z(\theta_i) T_z(d_i)
+T_x(a_i) R_x(\alpha_i)`).
 """
 
 import os
 
 import numpy as np
 
-from ..core import InvalidInputError, finite_array
 from .kernel import ChainKernel
 from .poses import origin_transform, rotation_about_axis
+from ..core import finite_array, InvalidInputError
 
-REVOLUTE, PRISMATIC = "revolute", "prismatic"
+REVOLUTE, PRISMATIC = 'revolute', 'prismatic'
 
 
 def read_urdf(urdf):
-    """``(robot, directory)``: the parsed URDF (XML text or a file path) and the directory
-    relative mesh paths start from (the file's, or the working directory for XML text)."""
+    """
+    ``(robot, directory)``: the parsed URDF (XML text or a file path) and the directory
+    relative mesh paths start from (the file's, or the working directory for XML text).
+    """
     from urdf_parser_py import xml_reflection
     from urdf_parser_py.urdf import URDF
 
     text, directory = str(urdf), os.getcwd()
-    if not text.lstrip().startswith("<"):
+    if not text.lstrip().startswith('<'):
         if not os.path.isfile(text):
             raise InvalidInputError(
                 f"robot.urdf is '{text}': neither URDF XML text nor an existing file")
         directory = os.path.dirname(os.path.abspath(text))
-        with open(text, encoding="utf-8") as stream:
+        with open(text, encoding='utf-8') as stream:
             text = stream.read()
     messages = []
     previous = xml_reflection.core.on_error
@@ -48,16 +51,16 @@ def read_urdf(urdf):
     # straight to stderr; they are harmless here, so collect them instead.
     xml_reflection.core.on_error = messages.append
     try:
-        robot = URDF.from_xml_string(text.encode("utf-8") if text.startswith("<?xml") else text)
+        robot = URDF.from_xml_string(text.encode('utf-8') if text.startswith('<?xml') else text)
     except Exception as error:  # the parser raises bare exceptions on malformed XML
-        raise InvalidInputError(f"robot.urdf cannot be parsed: {error}") from error
+        raise InvalidInputError(f'robot.urdf cannot be parsed: {error}') from error
     finally:
         xml_reflection.core.on_error = previous
     return robot, directory
 
 
 def _dh_transform(a, alpha, d, theta):
-    """Standard DH link transform :math:`R_z(\\theta) T_z(d) T_x(a) R_x(\\alpha)`."""
+    r"""Standard DH link transform :math:`R_z(\theta) T_z(d) T_x(a) R_x(\alpha)`."""
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
     return np.array([[ct, -st * ca, st * sa, a * ct],
                      [st, ct * ca, -ct * sa, a * st],
@@ -66,9 +69,10 @@ def _dh_transform(a, alpha, d, theta):
 
 
 class KinematicChain:
-    """Serial chain of ``n`` movable joints.
+    r"""
+    Serial chain of ``n`` movable joints.
 
-    :param fixed: (n + 1, 4, 4) fixed transforms :math:`F_0 \\ldots F_n`.
+    :param fixed: (n + 1, 4, 4) fixed transforms :math:`F_0 \ldots F_n`.
     :param axes: (n, 3) unit joint axes, each in its joint's frame.
     :param joint_types: n of "revolute" / "prismatic" (continuous joints are revolute with
         infinite position limits).
@@ -78,13 +82,13 @@ class KinematicChain:
     """
 
     def __init__(self, fixed, axes, joint_types, joint_names, position_limits=None,
-                 velocity_limits=None, base_link="base", tip_link="tip"):
+                 velocity_limits=None, base_link='base', tip_link='tip'):
         self.fixed = np.asarray(fixed, dtype=float)
         self.axes = np.asarray(axes, dtype=float).reshape(-1, 3)
         n = len(joint_names)
         if n == 0:
             raise InvalidInputError(
-                f"chain {base_link} -> {tip_link} has no movable joint: nothing to plan"
+                f'chain {base_link} -> {tip_link} has no movable joint: nothing to plan'
             )
         self.joint_types = list(joint_types)
         self.joint_names = list(joint_names)
@@ -107,21 +111,23 @@ class KinematicChain:
     # -- construction ----------------------------------------------------------------------
     @classmethod
     def from_dh(cls, rows, joint_names=None):
-        """Standard DH. ``rows``: per joint a mapping with ``a``, ``alpha``, ``d``, ``theta``
+        """
+        Standard DH. ``rows``: per joint a mapping with ``a``, ``alpha``, ``d``, ``theta``
         (offsets) and optional ``type`` ("revolute" default, or "prismatic"), or a tuple
-        ``(a, alpha, d, theta[, type])``. The joint variable adds to theta (revolute) or d."""
+        ``(a, alpha, d, theta[, type])``. The joint variable adds to theta (revolute) or d.
+        """
         fixed, axes, types = [np.eye(4)], [], []
         for i, row in enumerate(rows):
             if isinstance(row, dict):
-                unknown = sorted(set(row) - {"a", "alpha", "d", "theta", "type"})
+                unknown = sorted(set(row) - {'a', 'alpha', 'd', 'theta', 'type'})
                 if unknown:
-                    raise InvalidInputError(f"dh[{i}].{unknown[0]} is not a DH field "
-                                            "(known: a, alpha, d, theta, type)")
-                values = [row.get(k, 0.0) for k in ("a", "alpha", "d", "theta")]
-                kind = row.get("type", REVOLUTE)
+                    raise InvalidInputError(f'dh[{i}].{unknown[0]} is not a DH field '
+                                            '(known: a, alpha, d, theta, type)')
+                values = [row.get(k, 0.0) for k in ('a', 'alpha', 'd', 'theta')]
+                kind = row.get('type', REVOLUTE)
             else:
                 values, kind = list(row[:4]), (row[4] if len(row) > 4 else REVOLUTE)
-            a, alpha, d, theta = finite_array(values, f"dh[{i}]", shape=(4,))
+            a, alpha, d, theta = finite_array(values, f'dh[{i}]', shape=(4,))
             if kind not in (REVOLUTE, PRISMATIC):
                 raise InvalidInputError(
                     f"dh[{i}].type is '{kind}': must be 'revolute' or 'prismatic'")
@@ -131,7 +137,7 @@ class KinematicChain:
             axes.append([0.0, 0.0, 1.0])
             types.append(kind)
             fixed.append(_dh_transform(a, alpha, 0.0, 0.0))
-        names = joint_names or [f"joint{i + 1}" for i in range(len(types))]
+        names = joint_names or [f'joint{i + 1}' for i in range(len(types))]
         return cls(fixed, axes, types, names)
 
     @classmethod
@@ -139,7 +145,7 @@ class KinematicChain:
         """The chain ``base_link`` → ``tip_link`` of a URDF (XML text or a file path)."""
         robot, _ = read_urdf(urdf)
         links = {link.name for link in robot.links}
-        for field, name in (("base_link", base_link), ("tip_link", tip_link)):
+        for field, name in (('base_link', base_link), ('tip_link', tip_link)):
             if name not in links:
                 raise InvalidInputError(
                     f"robot.{field} is '{name}': not a link of the URDF "
@@ -150,7 +156,7 @@ class KinematicChain:
             if link not in parent_joint:
                 raise InvalidInputError(
                     f"robot.tip_link '{tip_link}' is not below base_link '{base_link}' "
-                    "in the URDF tree")
+                    'in the URDF tree')
             joint = parent_joint[link]
             path.append(joint)
             link = joint.parent
@@ -161,20 +167,20 @@ class KinematicChain:
             xyz = [0.0, 0.0, 0.0] if origin is None or origin.xyz is None else origin.xyz
             rpy = [0.0, 0.0, 0.0] if origin is None or origin.rpy is None else origin.rpy
             fixed[-1] = fixed[-1] @ origin_transform(xyz, rpy)
-            if joint.type == "fixed":
+            if joint.type == 'fixed':
                 continue
-            if joint.type not in ("revolute", "continuous", "prismatic"):
+            if joint.type not in ('revolute', 'continuous', 'prismatic'):
                 raise InvalidInputError(
                     f"joint '{joint.name}' is of type '{joint.type}': only revolute, "
-                    "continuous, prismatic and fixed joints are supported")
+                    'continuous, prismatic and fixed joints are supported')
             axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0.0, 0.0], float)
             if np.linalg.norm(axis) == 0:
                 raise InvalidInputError(f"joint '{joint.name}' has a zero axis")
             axes.append(axis / np.linalg.norm(axis))
-            types.append(PRISMATIC if joint.type == "prismatic" else REVOLUTE)
+            types.append(PRISMATIC if joint.type == 'prismatic' else REVOLUTE)
             names.append(joint.name)
             limit = joint.limit
-            if joint.type == "continuous" or limit is None or (
+            if joint.type == 'continuous' or limit is None or (
                     limit.lower is None and limit.upper is None):
                 lower_upper.append([-np.inf, np.inf])
             else:
@@ -187,13 +193,13 @@ class KinematicChain:
                    base_link=base_link, tip_link=tip_link)
 
     # -- kinematics ------------------------------------------------------------------------
-    def check_positions(self, q, field="start_positions"):
+    def check_positions(self, q, field='start_positions'):
         """(n,) or (T, n) joint positions validated for length and finiteness."""
         q = finite_array(q, field)
         if q.shape[-1:] != (self.n_joints,) or q.ndim > 2:
             raise InvalidInputError(
-                f"{field} has shape {q.shape}: expected ({self.n_joints},) for the joints "
-                f"{self.joint_names}")
+                f'{field} has shape {q.shape}: expected ({self.n_joints},) for the joints '
+                f'{self.joint_names}')
         return q
 
     def _motion(self, i, q_i):
@@ -225,7 +231,7 @@ class KinematicChain:
         """Geometric Jacobian (6, n) in the base frame, linear rows first (or (T, 6, n))."""
         q = np.asarray(q, dtype=float)
         joint_frames, tip = self.frames(q)
-        z = np.einsum("tnij,nj->tni", joint_frames[:, :, :3, :3], self.axes)
+        z = np.einsum('tnij,nj->tni', joint_frames[:, :, :3, :3], self.axes)
         lever = tip[:, None, :3, 3] - joint_frames[:, :, :3, 3]
         linear = np.where(self.is_prismatic[None, :, None], z, np.cross(z, lever))
         angular = np.where(self.is_prismatic[None, :, None], 0.0, z)

@@ -1,4 +1,5 @@
-"""Cartesian goals with IK in the loop: :func:`plan_cartesian_goal` / :func:`plan_cartesian_path`.
+r"""
+Cartesian goals with IK in the loop: :func:`plan_cartesian_goal` / :func:`plan_cartesian_path`.
 
 Niku 3e §7 "Cartesian-space trajectories": increment the time, compute the hand pose from the
 path and its time law, solve the inverse kinematics, send the joints. Here, offline:
@@ -8,26 +9,26 @@ path and its time law, solve the inverse kinematics, send the joints. Here, offl
 2. one time law :math:`s(t)` per motion (:mod:`.timelaw`) with path limits derived from the
    Cartesian ones (below); or, with ``time_law="velocity_profile"``, the fastest
    :math:`s(t)` under limits that vary along the path (:mod:`.speed_profile`: full speed on
-   straight parts, :math:`v^2 / \\rho \\le a` in blends and arcs; C1, no jerk limit);
-3. at every control period (:mod:`.ik_loop`): pose, twist :math:`\\nu = x'(s) \\dot s` and
-   its derivative :math:`\\dot\\nu = x''(s) \\dot s^2 + x'(s) \\ddot s`; IK warm-started
+   straight parts, :math:`v^2 / \rho \le a` in blends and arcs; C1, no jerk limit);
+3. at every control period (:mod:`.ik_loop`): pose, twist :math:`\nu = x'(s) \dot s` and
+   its derivative :math:`\dot\nu = x''(s) \dot s^2 + x'(s) \ddot s`; IK warm-started
    from the previous samples (:func:`.ik.solve_dls` on the chain's scalar kernel,
-   :mod:`.kernel`); joint velocities :math:`\\dot q = J^+ \\nu`, accelerations
-   :math:`\\ddot q = J^+ (\\dot\\nu - \\dot J \\dot q)` (batched);
+   :mod:`.kernel`); joint velocities :math:`\dot q = J^+ \nu`, accelerations
+   :math:`\ddot q = J^+ (\dot\nu - \dot J \dot q)` (batched);
 4. a quintic Hermite :class:`Trajectory` through the samples (C2; a cubic one, C1, for the
    cubic, lspb and velocity_profile laws whose path acceleration jumps), checked against
    the joint limits (stretched in time when asked), and its deviation from the ideal path
    measured by forward kinematics at the samples and half-way between them.
 
-Path limits. With :math:`t_1 = \\max|p'|`, :math:`k_1 = \\max|p''|`, :math:`r_1 =
-\\max|\\omega'|`, :math:`r_2 = \\max|\\omega''|` over the path (:meth:`Path.rate_bounds`),
-the linear acceleration :math:`|p'' \\dot s^2 + p' \\ddot s| \\le k_1 \\dot s^2 + t_1 \\ddot s`
+Path limits. With :math:`t_1 = \max|p'|`, :math:`k_1 = \max|p''|`, :math:`r_1 =
+\max|\omega'|`, :math:`r_2 = \max|\omega''|` over the path (:meth:`Path.rate_bounds`),
+the linear acceleration :math:`|p'' \dot s^2 + p' \ddot s| \le k_1 \dot s^2 + t_1 \ddot s`
 is split half for the curvature and half for the tangential part when the path is curved:
 
-.. math:: \\dot s_{max} = \\min\\left(\\frac{v}{t_1}, \\frac{\\omega}{r_1},
-          \\sqrt{\\frac{a}{2 k_1}}, \\sqrt{\\frac{\\alpha}{2 r_2}}\\right), \\quad
-          \\ddot s_{max} = \\min\\left(\\frac{a}{(1 + [k_1 > 0]) t_1},
-          \\frac{\\alpha}{(1 + [r_2 > 0]) r_1}\\right)
+.. math:: \dot s_{max} = \min\left(\frac{v}{t_1}, \frac{\omega}{r_1},
+          \sqrt{\frac{a}{2 k_1}}, \sqrt{\frac{\alpha}{2 r_2}}\right), \quad
+          \ddot s_{max} = \min\left(\frac{a}{(1 + [k_1 > 0]) t_1},
+          \frac{\alpha}{(1 + [r_2 > 0]) r_1}\right)
 
 Failures raise :class:`KinematicsError` naming the sample index, its time and the pose:
 unreachable (IK residual above tolerance, joint position limits included), singular (the
@@ -40,25 +41,25 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core import (
-    InvalidInputError,
-    LimitViolationError,
-    Limits,
-    Trajectory,
-    check_limits,
-    finite_array,
-    required_time_scale,
-)
 from .ik import ALL_ROWS, POSITION_ROWS
-from .ik_loop import Timing, joint_speed_limits, solve_samples
-from .paths import Arc, Line, Path, make_segment
+from .ik_loop import joint_speed_limits, solve_samples, Timing
+from .paths import Arc, Line, make_segment, Path
 from .poses import axis_angle, orientation_error, quaternion, rotation_matrix, unit_quaternion
 from .speed_profile import velocity_profile
-from .timelaw import CARTESIAN_TIME_LAWS, VELOCITY_PROFILE, law_continuity, plan_time_law
+from .timelaw import CARTESIAN_TIME_LAWS, law_continuity, plan_time_law, VELOCITY_PROFILE
+from ..core import (
+    check_limits,
+    finite_array,
+    InvalidInputError,
+    Limits,
+    LimitViolationError,
+    required_time_scale,
+    Trajectory,
+)
 
-REQUIRED_LIMITS = ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
-                   "max_angular_acceleration")
-OPTIONAL_LIMITS = ("max_linear_jerk", "max_angular_jerk")
+REQUIRED_LIMITS = ('max_linear_velocity', 'max_linear_acceleration', 'max_angular_velocity',
+                   'max_angular_acceleration')
+OPTIONAL_LIMITS = ('max_linear_jerk', 'max_angular_jerk')
 DEFAULT_SINGULARITY_THRESHOLD = 1e-3
 MAX_STRETCH_ITERATIONS = 6
 # A resume whose held pose is this close (m, and rad) to the next pose is already there.
@@ -68,7 +69,8 @@ REACHED_TOLERANCE = 1e-6
 
 @dataclass(frozen=True)
 class CartesianResult:
-    """The planned joint trajectory and how well it follows the Cartesian path.
+    """
+    The planned joint trajectory and how well it follows the Cartesian path.
 
     ``t`` (T,) sample times; ``tip_positions`` (T, 3) and ``tip_orientations`` (T, 4, x y z w)
     by forward kinematics of the joint samples; deviations (m, rad) are maxima over the
@@ -92,23 +94,23 @@ class CartesianResult:
 def cartesian_limit_values(limits):
     """Validated Cartesian limits dict → dict of floats (optional jerks None)."""
     if not isinstance(limits, dict):
-        raise InvalidInputError(f"limits must be a mapping, got {limits!r}")
+        raise InvalidInputError(f'limits must be a mapping, got {limits!r}')
     unknown = sorted(set(limits) - set(REQUIRED_LIMITS) - set(OPTIONAL_LIMITS))
     if unknown:
         raise InvalidInputError(
-            f"limits.{unknown[0]} is not a Cartesian limit (known: "
+            f'limits.{unknown[0]} is not a Cartesian limit (known: '
             f"{', '.join(REQUIRED_LIMITS + OPTIONAL_LIMITS)})")
     values = {}
     for name in REQUIRED_LIMITS + OPTIONAL_LIMITS:
         value = limits.get(name)
         if value is None:
             if name in REQUIRED_LIMITS:
-                raise InvalidInputError(f"limits.{name} is missing: Cartesian planning needs it")
+                raise InvalidInputError(f'limits.{name} is missing: Cartesian planning needs it')
             values[name] = None
             continue
-        value = float(finite_array(value, f"limits.{name}", ndim=0))
+        value = float(finite_array(value, f'limits.{name}', ndim=0))
         if value <= 0:
-            raise InvalidInputError(f"limits.{name} is {value}: must be > 0")
+            raise InvalidInputError(f'limits.{name} is {value}: must be > 0')
         values[name] = value
     return values
 
@@ -117,64 +119,65 @@ def _vector(value, field, size=3):
     return finite_array(value, field, shape=(size,))
 
 
-SEGMENT_FIELDS = {"type", "position", "orientation", "interim", "centre", "axis",
-                  "blend_radius"}
+SEGMENT_FIELDS = {'type', 'position', 'orientation', 'interim', 'centre', 'axis',
+                  'blend_radius'}
 
 
 def build_paths(start_transform, segments, rotation_scale):
-    """Paths (one per motion between stops) from segment specs.
+    """
+    Paths (one per motion between stops) from segment specs.
 
     Each spec: ``type`` "line" | "circle", ``position`` (3,), optional ``orientation`` (4,)
     (default: keep the previous one), circle ``interim`` (3,) or ``centre`` + ``axis``,
     optional ``blend_radius`` (m, corner at the end of this segment).
     """
     if not segments:
-        raise InvalidInputError("segments is empty: give at least one pose to move to")
+        raise InvalidInputError('segments is empty: give at least one pose to move to')
     position = start_transform[:3, 3].copy()
     rotation = start_transform[:3, :3].copy()
     groups, current, radii = [], [], []
     for k, spec in enumerate(segments):
-        field = f"segments[{k}]"
+        field = f'segments[{k}]'
         if not isinstance(spec, dict):
-            raise InvalidInputError(f"{field} must be a mapping of segment fields, got {spec!r}")
+            raise InvalidInputError(f'{field} must be a mapping of segment fields, got {spec!r}')
         unknown = sorted(set(spec) - SEGMENT_FIELDS)
         if unknown:
-            raise InvalidInputError(f"{field}.{unknown[0]} is not a segment field (known: "
+            raise InvalidInputError(f'{field}.{unknown[0]} is not a segment field (known: '
                                     f"{', '.join(sorted(SEGMENT_FIELDS))})")
-        kind = spec.get("type", "line")
-        if kind not in ("line", "circle"):
+        kind = spec.get('type', 'line')
+        if kind not in ('line', 'circle'):
             raise InvalidInputError(f"{field}.type is {kind!r}: must be 'line' or 'circle'")
-        end = _vector(spec.get("position"), f"{field}.pose.position")
-        end_rotation = rotation if spec.get("orientation") is None else rotation_matrix(
-            unit_quaternion(spec["orientation"], f"{field}.pose.orientation"))
-        if kind == "line":
+        end = _vector(spec.get('position'), f'{field}.pose.position')
+        end_rotation = rotation if spec.get('orientation') is None else rotation_matrix(
+            unit_quaternion(spec['orientation'], f'{field}.pose.orientation'))
+        if kind == 'line':
             curve = Line(position, end)
         else:  # "circle" (the type was checked above)
-            if spec.get("interim") is not None:
-                if spec.get("centre") is not None:
-                    raise InvalidInputError(f"{field}: give interim or centre, not both")
-                curve = Arc.through(position, _vector(spec["interim"], f"{field}.interim"),
+            if spec.get('interim') is not None:
+                if spec.get('centre') is not None:
+                    raise InvalidInputError(f'{field}: give interim or centre, not both')
+                curve = Arc.through(position, _vector(spec['interim'], f'{field}.interim'),
                                     end, field)
-            elif spec.get("centre") is not None:
-                if spec.get("axis") is None:
-                    raise InvalidInputError(f"{field}.axis is missing: a circle about a centre "
-                                            "needs the axis (right-hand rule)")
-                curve = Arc.about(position, _vector(spec["centre"], f"{field}.centre"),
-                                  _vector(spec["axis"], f"{field}.axis"), end, field)
+            elif spec.get('centre') is not None:
+                if spec.get('axis') is None:
+                    raise InvalidInputError(f'{field}.axis is missing: a circle about a centre '
+                                            'needs the axis (right-hand rule)')
+                curve = Arc.about(position, _vector(spec['centre'], f'{field}.centre'),
+                                  _vector(spec['axis'], f'{field}.axis'), end, field)
             else:
-                raise InvalidInputError(f"{field}: a circle needs interim or centre + axis")
+                raise InvalidInputError(f'{field}: a circle needs interim or centre + axis')
         segment = make_segment(curve, rotation, end_rotation)
         if curve.length < 1e-9 and segment.rotation_angle < 1e-9:
             raise InvalidInputError(
-                f"{field}: the pose {end.tolist()} equals the previous pose: the segment does "
-                "not move")
-        radius = float(finite_array(spec.get("blend_radius") or 0.0, f"{field}.blend_radius",
+                f'{field}: the pose {end.tolist()} equals the previous pose: the segment does '
+                'not move')
+        radius = float(finite_array(spec.get('blend_radius') or 0.0, f'{field}.blend_radius',
                                     ndim=0))
         if radius < 0:
-            raise InvalidInputError(f"{field}.blend_radius is {radius}: must be >= 0")
+            raise InvalidInputError(f'{field}.blend_radius is {radius}: must be >= 0')
         if radius > 0 and k == len(segments) - 1:
             raise InvalidInputError(
-                f"{field}.blend_radius is {radius}: the last segment has no corner to blend")
+                f'{field}.blend_radius is {radius}: the last segment has no corner to blend')
         current.append(segment)
         if radius > 0:
             radii.append(radius)
@@ -187,8 +190,8 @@ def build_paths(start_transform, segments, rotation_scale):
 
 def _path_limits(path, limits):
     t1, k1, r1, r2 = path.rate_bounds()
-    v, a = limits["max_linear_velocity"], limits["max_linear_acceleration"]
-    w, alpha = limits["max_angular_velocity"], limits["max_angular_acceleration"]
+    v, a = limits['max_linear_velocity'], limits['max_linear_acceleration']
+    w, alpha = limits['max_angular_velocity'], limits['max_angular_acceleration']
     speed = [v / t1 if t1 > 0 else np.inf, w / r1 if r1 > 0 else np.inf]
     if k1 > 1e-12:
         speed.append(np.sqrt(a / (2 * k1)))
@@ -197,8 +200,8 @@ def _path_limits(path, limits):
     acceleration = [a / ((2 if k1 > 1e-12 else 1) * t1) if t1 > 0 else np.inf,
                     alpha / ((2 if r2 > 1e-12 else 1) * r1) if r1 > 0 else np.inf]
     jerk = []
-    for limit, rate, curved in ((limits["max_linear_jerk"], t1, k1 > 1e-12),
-                                (limits["max_angular_jerk"], r1, r2 > 1e-12)):
+    for limit, rate, curved in ((limits['max_linear_jerk'], t1, k1 > 1e-12),
+                                (limits['max_angular_jerk'], r1, r2 > 1e-12)):
         if limit is not None and rate > 0:
             # Curvature adds 3 p'' s' s'' + p''' s'^3 to p' s'''; keep a third for the path term.
             jerk.append(limit / ((3 if curved else 1) * rate))
@@ -206,25 +209,27 @@ def _path_limits(path, limits):
 
 
 def _require_jerk_limits(path, limits):
-    """InvalidInputError unless the jerk limits a ``ruckig`` time law needs are given.
+    """
+    InvalidInputError unless the jerk limits a ``ruckig`` time law needs are given.
 
     The path jerk bound comes from max_linear_jerk where the tip moves and max_angular_jerk
     where it rotates (:func:`_path_limits`); each is needed when that motion is present.
     """
     t1, _, r1, _ = path.rate_bounds()
-    for name, rate, motion in (("max_linear_jerk", t1, "moves"),
-                               ("max_angular_jerk", r1, "rotates")):
+    for name, rate, motion in (('max_linear_jerk', t1, 'moves'),
+                               ('max_angular_jerk', r1, 'rotates')):
         if rate > 0 and limits[name] is None:
             raise InvalidInputError(
                 f"limits.{name} is missing: time_law 'ruckig' needs it (the tip {motion} "
-                "on this path)")
+                'on this path)')
 
 
 def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
-                        joint_limits=None, period_s=0.01, time_law="quintic",
+                        joint_limits=None, period_s=0.01, time_law='quintic',
                         scale_infeasible_timing=False, track_orientation=None, ik=None,
                         singularity_threshold=DEFAULT_SINGULARITY_THRESHOLD):
-    """Plan a sequence of line/circle segments (specs of :func:`build_paths`) through ``chain``.
+    """
+    Plan a sequence of line/circle segments (specs of :func:`build_paths`) through ``chain``.
 
     :param track_orientation: follow the orientation too (default: when the chain has at
         least six joints; a shorter chain follows the position only).
@@ -237,19 +242,19 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     if time_law not in CARTESIAN_TIME_LAWS:
         raise InvalidInputError(f"time_law is '{time_law}': must be one of "
                                 f"{', '.join(CARTESIAN_TIME_LAWS)}")
-    period_s = float(finite_array(period_s, "period_s", ndim=0))
+    period_s = float(finite_array(period_s, 'period_s', ndim=0))
     if period_s <= 0:
-        raise InvalidInputError(f"period_s is {period_s}: must be > 0")
+        raise InvalidInputError(f'period_s is {period_s}: must be > 0')
     q_start = chain.check_positions(start_positions)
     if q_start.ndim != 1:
-        raise InvalidInputError(f"start_positions must be one joint vector, got {q_start.shape}")
+        raise InvalidInputError(f'start_positions must be one joint vector, got {q_start.shape}')
     lower, upper = chain.position_limits.T
     outside = (q_start < lower - 1e-12) | (q_start > upper + 1e-12)
     if outside.any():
         j = int(np.argmax(outside))
         raise InvalidInputError(
             f"start_positions of joint '{chain.joint_names[j]}' is {q_start[j]:.6g}: outside "
-            f"its position limits [{lower[j]:.6g}, {upper[j]:.6g}]")
+            f'its position limits [{lower[j]:.6g}, {upper[j]:.6g}]')
     if isinstance(joint_limits, dict):
         joint_limits = Limits.create(chain.joint_names, **joint_limits)
     elif joint_limits is None:
@@ -257,21 +262,21 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
             chain.velocity_limits).all() else Limits.create(
             chain.joint_names, max_velocity=chain.velocity_limits)
     elif not isinstance(joint_limits, Limits):
-        raise InvalidInputError(f"joint_limits must be a Limits or a mapping, got "
-                                f"{joint_limits!r}")
+        raise InvalidInputError(f'joint_limits must be a Limits or a mapping, got '
+                                f'{joint_limits!r}')
     if track_orientation is None:
         track_orientation = chain.n_joints >= 6
     rows = ALL_ROWS if track_orientation else POSITION_ROWS
 
-    rotation_scale = limits["max_linear_velocity"] / limits["max_angular_velocity"]
+    rotation_scale = limits['max_linear_velocity'] / limits['max_angular_velocity']
     paths = build_paths(chain.forward(q_start), segments, rotation_scale)
     laws = []
     for path in paths:
         if time_law == VELOCITY_PROFILE:
             # Grid intervals of about one period at full speed: few knots for the sampler.
-            laws.append(velocity_profile(path, limits, limits["max_linear_velocity"] * period_s))
+            laws.append(velocity_profile(path, limits, limits['max_linear_velocity'] * period_s))
             continue
-        if time_law == "ruckig":
+        if time_law == 'ruckig':
             _require_jerk_limits(path, limits)
         v, a, j = _path_limits(path, limits)
         laws.append(plan_time_law(path.length, max_velocity=v, max_acceleration=a,
@@ -287,10 +292,10 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
         # A C1 law's path acceleration jumps (at the stops, at lspb's blend ends): a C1
         # cubic Hermite through the samples follows it without overshoot; a C2 law gets the
         # C2 quintic Hermite with the IK accelerations.
-        smooth = law_continuity(time_law) == "C2"
+        smooth = law_continuity(time_law) == 'C2'
         trajectory = Trajectory.from_hermite(t, q, qd, qdd if smooth else None,
                                              joint_names=chain.joint_names,
-                                             method=f"cartesian/{time_law}")
+                                             method=f'cartesian/{time_law}')
         try:
             check_limits(trajectory, joint_limits)
             break
@@ -304,12 +309,13 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
 
 
 def segment_end_times(timing, iterations=64):
-    """(K,) time at which the path parameter reaches the end of each of the K segments.
+    r"""
+    (K,) time at which the path parameter reaches the end of each of the K segments.
 
     Motion ``g`` starts at :math:`T_g` (``timing.offsets``) and its segment ``k`` ends at
-    :math:`\\sigma_{k+1}` (``path.breaks``); with :math:`s_g(t)` non-decreasing, the time is
+    :math:`\sigma_{k+1}` (``path.breaks``); with :math:`s_g(t)` non-decreasing, the time is
 
-    .. math:: t_k = T_g + \\min\\{\\tau : s_g(\\tau) \\ge \\sigma_{k+1}\\}
+    .. math:: t_k = T_g + \min\{\tau : s_g(\tau) \ge \sigma_{k+1}\}
 
     found by bisection (an unblended end, where a motion stops, is exactly :math:`T_{g+1}`).
     At a blended corner the tool does not pass the pose itself but, at :math:`t_k`, is within
@@ -348,9 +354,10 @@ def _result(chain, trajectory, timing, t, path_positions, paths):
 
 
 def plan_cartesian_goal(chain, start_positions, poses, *, cartesian_limits, joint_limits=None,
-                        period_s=0.01, blend_radius=0.0, time_law="quintic",
+                        period_s=0.01, blend_radius=0.0, time_law='quintic',
                         scale_infeasible_timing=False, resuming=False, **options):
-    """LIN sequence from the start pose (FK of ``start_positions``) through ``poses``.
+    """
+    LIN sequence from the start pose (FK of ``start_positions``) through ``poses``.
 
     :param poses: list of ``(position (3,), quaternion (4,) x y z w)``.
     :param blend_radius: m, the same for every inner corner (0: stop at each pose).
@@ -364,13 +371,13 @@ def plan_cartesian_goal(chain, start_positions, poses, *, cartesian_limits, join
     Further keywords go to :func:`plan_cartesian_path`.
     """
     if poses is None or len(poses) == 0:
-        raise InvalidInputError("poses is empty: give at least one pose to move to")
+        raise InvalidInputError('poses is empty: give at least one pose to move to')
     segments = []
     for k, item in enumerate(poses):
-        if not hasattr(item, "__len__") or isinstance(item, (str, bytes)) or len(item) != 2:
-            raise InvalidInputError(f"poses[{k}] must be (position, orientation), got {item!r}")
-        segments.append({"type": "line", "position": item[0], "orientation": item[1],
-                         "blend_radius": blend_radius if k < len(poses) - 1 else 0.0})
+        if not hasattr(item, '__len__') or isinstance(item, (str, bytes)) or len(item) != 2:
+            raise InvalidInputError(f'poses[{k}] must be (position, orientation), got {item!r}')
+        segments.append({'type': 'line', 'position': item[0], 'orientation': item[1],
+                         'blend_radius': blend_radius if k < len(poses) - 1 else 0.0})
     return plan_cartesian_segments(
         chain, start_positions, segments, cartesian_limits=cartesian_limits,
         joint_limits=joint_limits, period_s=period_s, time_law=time_law,
@@ -378,9 +385,10 @@ def plan_cartesian_goal(chain, start_positions, poses, *, cartesian_limits, join
 
 
 def plan_cartesian_segments(chain, start_positions, segments, *, cartesian_limits,
-                            joint_limits=None, period_s=0.01, time_law="quintic",
+                            joint_limits=None, period_s=0.01, time_law='quintic',
                             scale_infeasible_timing=False, resuming=False, **options):
-    """:func:`plan_cartesian_path` through the segment specs of :func:`build_paths`, and, with
+    """
+    :func:`plan_cartesian_path` through the segment specs of :func:`build_paths`, and, with
     ``resuming``, from where a paused goal came to rest through the segments it had left (as
     :func:`plan_cartesian_goal`: a first pose already reached is skipped, a first corner too
     close to blend is not blended, the time laws are stretched to the joint limits).
@@ -392,23 +400,23 @@ def plan_cartesian_segments(chain, start_positions, segments, *, cartesian_limit
     segment (a skipped one's is 0).
     """
     if not segments:
-        raise InvalidInputError("segments is empty: give at least one pose to move to")
+        raise InvalidInputError('segments is empty: give at least one pose to move to')
     segments = [dict(spec) for spec in segments]
     for spec in segments:
-        spec.setdefault("orientation", None)
-        spec["blend_radius"] = spec.get("blend_radius") or 0.0
+        spec.setdefault('orientation', None)
+        spec['blend_radius'] = spec.get('blend_radius') or 0.0
     skipped = 0
     if resuming:
         count = len(segments)
         segments, skipped = _resumed_segments(chain, start_positions, segments,
-                                              cartesian_limits, options.get("track_orientation"))
+                                              cartesian_limits, options.get('track_orientation'))
         if not segments:
             return _holding(chain, start_positions, count, period_s, time_law)
-        if not skipped and segments[0].get("type", "line") != "line":
+        if not skipped and segments[0].get('type', 'line') != 'line':
             raise InvalidInputError(
-                f"segments[{skipped}] is a circle and the pause came to rest on it, off its "
-                "arc: a circle is not resumed from there; stop and send the goal again (it "
-                "starts from here)")
+                f'segments[{skipped}] is a circle and the pause came to rest on it, off its '
+                'arc: a circle is not resumed from there; stop and send the goal again (it '
+                'starts from here)')
     result = plan_cartesian_path(chain, start_positions, segments,
                                  cartesian_limits=cartesian_limits, joint_limits=joint_limits,
                                  period_s=period_s, time_law=time_law,
@@ -420,13 +428,14 @@ def plan_cartesian_segments(chain, start_positions, segments, *, cartesian_limit
 
 
 def _resumed_segments(chain, start_positions, segments, cartesian_limits, track_orientation):
-    """The LIN specs of a resume from the held pose :math:`T_h = FK(q_h)`, and how many of the
+    r"""
+    The LIN specs of a resume from the held pose :math:`T_h = FK(q_h)`, and how many of the
     first were skipped (0 or 1).
 
     A pause brakes in joint space, so the tool comes to rest near the path, possibly right at
     the next pose: within :data:`REACHED_TOLERANCE` (m, and rad when the orientation is
     followed) it is skipped, not planned as a LIN of (almost) zero length. The first LIN then
-    has the path length :math:`S_0 = \\max(\\ell_0, c\\,\\theta_0)` (:mod:`.paths`); when it is
+    has the path length :math:`S_0 = \max(\ell_0, c\,\theta_0)` (:mod:`.paths`); when it is
     shorter than the blend radius (a pause inside a blend zone) its corner's window does not
     fit on it, so that corner is not blended: the tool stops at the pose, then goes on.
     """
@@ -437,14 +446,14 @@ def _resumed_segments(chain, start_positions, segments, cartesian_limits, track_
     if track_orientation is None:
         track_orientation = chain.n_joints >= 6
     limits = cartesian_limit_values(cartesian_limits)
-    rotation_scale = limits["max_linear_velocity"] / limits["max_angular_velocity"]
+    rotation_scale = limits['max_linear_velocity'] / limits['max_angular_velocity']
     segments = [dict(spec) for spec in segments]
     skipped = 0
     for attempt in range(2):
         first = segments[0]
-        position = _vector(first["position"], f"poses[{skipped}].position")
-        rotation = held[:3, :3] if first["orientation"] is None else rotation_matrix(
-            unit_quaternion(first["orientation"], f"poses[{skipped}].orientation"))
+        position = _vector(first['position'], f'poses[{skipped}].position')
+        rotation = held[:3, :3] if first['orientation'] is None else rotation_matrix(
+            unit_quaternion(first['orientation'], f'poses[{skipped}].orientation'))
         distance = float(np.linalg.norm(position - held[:3, 3]))
         angle = axis_angle(held[:3, :3].T @ rotation)[1]
         if attempt == 0 and distance < REACHED_TOLERANCE and (
@@ -453,8 +462,8 @@ def _resumed_segments(chain, start_positions, segments, cartesian_limits, track_
             if not segments:
                 return segments, skipped
             continue
-        if max(distance, rotation_scale * angle) < first["blend_radius"]:
-            first["blend_radius"] = 0.0
+        if max(distance, rotation_scale * angle) < first['blend_radius']:
+            first['blend_radius'] = 0.0
         return segments, skipped
 
 
@@ -464,7 +473,7 @@ def _holding(chain, start_positions, count, period_s, time_law):
     zeros = np.zeros((2, chain.n_joints))
     trajectory = Trajectory.from_hermite([0.0, period_s], [q, q], zeros, zeros,
                                          joint_names=chain.joint_names,
-                                         method=f"cartesian/{time_law}")
+                                         method=f'cartesian/{time_law}')
     tip = chain.forward(q)
     return CartesianResult(
         trajectory=trajectory, t=np.array([0.0, period_s]),
@@ -475,5 +484,5 @@ def _holding(chain, start_positions, count, period_s, time_law):
         pose_times=np.zeros(count))
 
 
-__all__ = ["CartesianResult", "plan_cartesian_goal", "plan_cartesian_path",
-           "plan_cartesian_segments", "build_paths", "segment_end_times"]
+__all__ = ['CartesianResult', 'plan_cartesian_goal', 'plan_cartesian_path',
+           'plan_cartesian_segments', 'build_paths', 'segment_end_times']

@@ -1,12 +1,13 @@
-"""Inverse kinematics: damped least squares (numerical) and the planar 2R arm (analytic).
+r"""
+Inverse kinematics: damped least squares (numerical) and the planar 2R arm (analytic).
 
 Damped least squares (Wampler 1986; Buss, "Introduction to inverse kinematics with Jacobian
 transpose, pseudoinverse and damped least squares methods", eq. 11), with the pose error
-:math:`e = (p_d - p, \\; \\mathrm{rotvec}(R_d R^T))` in the base frame:
+:math:`e = (p_d - p, \; \mathrm{rotvec}(R_d R^T))` in the base frame:
 
-.. math:: \\Delta q = J^T (J J^T + \\lambda^2 I)^{-1} e
+.. math:: \Delta q = J^T (J J^T + \lambda^2 I)^{-1} e
 
-The damping :math:`\\lambda` adapts (Levenberg-Marquardt): it shrinks after a step that
+The damping :math:`\lambda` adapts (Levenberg-Marquardt): it shrinks after a step that
 reduces :math:`|e|` and grows after one that does not, so the solver is a Gauss-Newton step
 far from singularities and stays bounded near them. Joint positions are clipped to the
 chain's position limits after every step, so a pose that needs a joint outside its limits
@@ -17,9 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import InvalidInputError, KinematicsError
-from .kernel import pose_error as kernel_pose_error, transform12
+from .kernel import pose_error as kernel_pose_error
+from .kernel import transform12
 from .poses import rotation_error_vector
+from ..core import InvalidInputError, KinematicsError
 
 POSITION_ROWS = np.array([0, 1, 2])
 ALL_ROWS = np.arange(6)
@@ -44,7 +46,8 @@ def pose_error(chain, q, target, rows=ALL_ROWS):
 
 def solve_dls(chain, target, seed, *, rows=ALL_ROWS, tolerance=1e-11, max_iterations=200,
               damping=1e-4):
-    """Damped-least-squares IK for the (4, 4) ``target`` from ``seed`` (n,).
+    """
+    Damped-least-squares IK for the (4, 4) ``target`` from ``seed`` (n,).
 
     :param rows: task rows to track (0-2 position, 3-5 orientation); position only for
         chains with fewer than six joints.
@@ -91,14 +94,15 @@ def solve_dls(chain, target, seed, *, rows=ALL_ROWS, tolerance=1e-11, max_iterat
     return IKSolution(q, norm, max_iterations)
 
 
-def planar_2r_ik(x, y, link1, link2, *, elbow="positive"):
-    """Analytic IK of the planar 2R arm (Niku §2; Spong §3.3), angles in rad, q2 relative.
+def planar_2r_ik(x, y, link1, link2, *, elbow='positive'):
+    r"""
+    Analytic IK of the planar 2R arm (Niku §2; Spong §3.3), angles in rad, q2 relative.
 
-    .. math:: \\cos q_2 = \\frac{x^2 + y^2 - l_1^2 - l_2^2}{2 l_1 l_2}, \\quad
-              q_1 = \\operatorname{atan2}(y, x) - \\operatorname{atan2}(l_2 \\sin q_2,
-              l_1 + l_2 \\cos q_2)
+    .. math:: \cos q_2 = \frac{x^2 + y^2 - l_1^2 - l_2^2}{2 l_1 l_2}, \quad
+              q_1 = \operatorname{atan2}(y, x) - \operatorname{atan2}(l_2 \sin q_2,
+              l_1 + l_2 \cos q_2)
 
-    ``elbow`` "positive" takes :math:`q_2 \\ge 0`, "negative" :math:`q_2 \\le 0`. Vectorised
+    ``elbow`` "positive" takes :math:`q_2 \ge 0`, "negative" :math:`q_2 \le 0`. Vectorised
     over x, y (T,) → (T, 2); scalar → (2,).
     """
     x, y = np.asarray(x, float), np.asarray(y, float)
@@ -107,11 +111,11 @@ def planar_2r_ik(x, y, link1, link2, *, elbow="positive"):
         k = int(np.argmax(np.abs(np.atleast_1d(cosine)) > 1 + 1e-12))
         xk, yk = np.atleast_1d(x)[k], np.atleast_1d(y)[k]
         raise KinematicsError(
-            f"point {k} ({xk:.6g}, {yk:.6g}) is unreachable by a 2R arm with links "
-            f"{link1} and {link2}: distance {np.hypot(xk, yk):.6g} outside "
-            f"[{abs(link1 - link2):.6g}, {link1 + link2:.6g}]", sample=k, pose=(xk, yk))
-    if elbow not in ("positive", "negative"):
+            f'point {k} ({xk:.6g}, {yk:.6g}) is unreachable by a 2R arm with links '
+            f'{link1} and {link2}: distance {np.hypot(xk, yk):.6g} outside '
+            f'[{abs(link1 - link2):.6g}, {link1 + link2:.6g}]', sample=k, pose=(xk, yk))
+    if elbow not in ('positive', 'negative'):
         raise InvalidInputError(f"elbow is {elbow!r}: must be 'positive' or 'negative'")
-    q2 = np.arccos(np.clip(cosine, -1.0, 1.0)) * (1.0 if elbow == "positive" else -1.0)
+    q2 = np.arccos(np.clip(cosine, -1.0, 1.0)) * (1.0 if elbow == 'positive' else -1.0)
     q1 = np.arctan2(y, x) - np.arctan2(link2 * np.sin(q2), link1 + link2 * np.cos(q2))
     return np.stack([q1, q2], axis=-1)

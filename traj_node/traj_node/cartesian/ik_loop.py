@@ -1,13 +1,14 @@
-"""The IK loop: the path sampled at the control period and solved joint by joint.
+r"""
+The IK loop: the path sampled at the control period and solved joint by joint.
 
 Niku 3e §7 "Cartesian-space trajectories": increment the time, compute the hand pose from the
 path and its time law, solve the inverse kinematics, send the joints. For each sample:
 
-.. math:: \\nu = x'(s) \\dot s, \\quad \\dot\\nu = x''(s) \\dot s^2 + x'(s) \\ddot s, \\quad
-          \\dot q = J^+ \\nu, \\quad \\ddot q = J^+ (\\dot\\nu - \\dot J \\dot q)
+.. math:: \nu = x'(s) \dot s, \quad \dot\nu = x''(s) \dot s^2 + x'(s) \ddot s, \quad
+          \dot q = J^+ \nu, \quad \ddot q = J^+ (\dot\nu - \dot J \dot q)
 
-(:math:`x` stacks position and orientation; :math:`\\dot J \\dot q` by a central difference of
-J along :math:`\\dot q`). IK is warm-started by linear extrapolation of the two previous samples.
+(:math:`x` stacks position and orientation; :math:`\dot J \dot q` by a central difference of
+J along :math:`\dot q`). IK is warm-started by linear extrapolation of the two previous samples.
 Failures name the sample, its time and the pose: unreachable (IK residual above
 :data:`IK_POSITION_TOLERANCE`), singular (smallest singular value of the tracked Jacobian rows
 below the threshold), branch flip (a joint moves in one period by more than its velocity
@@ -18,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import InvalidInputError, KinematicsError
 from .ik import pose_error, solve_dls
 from .poses import quaternion
+from ..core import InvalidInputError, KinematicsError
 
 IK_POSITION_TOLERANCE = 1e-9   # task-error norm accepted as "on the path"
 # Used for the branch-flip test when neither the request nor the URDF limits a joint's speed.
@@ -44,8 +45,8 @@ class Timing:
         count = int(np.floor(self.duration / period + 1e-9))
         if count + 1 > MAX_SAMPLES:
             raise InvalidInputError(
-                f"period_s = {period} over {self.duration:.6g} s gives {count + 1} samples: "
-                f"at most {MAX_SAMPLES}")
+                f'period_s = {period} over {self.duration:.6g} s gives {count + 1} samples: '
+                f'at most {MAX_SAMPLES}')
         # The stops and the time laws' own breaks are samples too, so an acceleration switch
         # (lspb, ruckig) falls on a knot of the joint trajectory, not inside a Hermite segment;
         # grid samples closer than a quarter period to one of them are dropped (a sliver
@@ -62,7 +63,7 @@ class Timing:
 
     def states(self, t, delta=1e-6):
         """Per sample: pose, twist (6,) and twist derivative (6,), as arrays."""
-        group = np.clip(np.searchsorted(self.offsets, t, side="right") - 1, 0,
+        group = np.clip(np.searchsorted(self.offsets, t, side='right') - 1, 0,
                         len(self.paths) - 1)
         T = len(t)
         positions, rotations = np.zeros((T, 3)), np.zeros((T, 3, 3))
@@ -106,21 +107,23 @@ CHUNK = 64  # samples solved before their batched checks (bounds the work past a
 
 
 # The failure's words in the message -> KinematicsError.kind.
-_KINDS = {"is unreachable": "unreachable", "is singular": "singular",
-          "flips the IK branch": "branch_flip"}
+_KINDS = {'is unreachable': 'unreachable', 'is singular': 'singular',
+          'flips the IK branch': 'branch_flip'}
 
 
 def _kinematics_error(kind, k, t, positions, rotations, detail):
     return KinematicsError(
-        f"sample {k} (t = {t[k]:.6g} s) {kind}: {pose_text(positions[k], rotations[k])}; "
-        f"{detail}", sample=k, pose=(positions[k].tolist(), quaternion(rotations[k]).tolist()),
+        f'sample {k} (t = {t[k]:.6g} s) {kind}: {pose_text(positions[k], rotations[k])}; '
+        f'{detail}', sample=k, pose=(positions[k].tolist(), quaternion(rotations[k]).tolist()),
         kind=_KINDS[kind])
 
 
 def _solve_positions(chain, q, t, start, stop, target_of, rows, ik):
-    """IK for samples ``start`` .. ``stop - 1`` into ``q``; the first unreachable sample and
+    """
+    IK for samples ``start`` .. ``stop - 1`` into ``q``; the first unreachable sample and
     its residual, or ``(None, 0)``. Seeds extrapolate the two previous samples linearly (the
-    path is smooth, so the seed is O(dt²) off and Gauss-Newton needs one or two steps)."""
+    path is smooth, so the seed is O(dt²) off and Gauss-Newton needs one or two steps).
+    """
     for k in range(start, stop):
         if k == 1:
             seed = q[0]
@@ -139,23 +142,26 @@ def _solve_positions(chain, q, t, start, stop, target_of, rows, ik):
 
 
 def _rates(chain, q, twist, twist_rate, rows):
-    """Batched :math:`\\dot q = J^+ \\nu`, :math:`\\ddot q = J^+ (\\dot\\nu - \\dot J \\dot q)`
-    and the smallest singular value of J, for q (T, n)."""
+    r"""
+    Batched :math:`\dot q = J^+ \nu`, :math:`\ddot q = J^+ (\dot\nu - \dot J \dot q)`
+    and the smallest singular value of J, for q (T, n).
+    """
     J = chain.jacobian(q)[:, rows]
     sigma = np.linalg.svd(J, compute_uv=False).min(axis=1)
     J_pinv = np.linalg.pinv(J)
-    qd = np.einsum("tij,tj->ti", J_pinv, twist[:, rows])
+    qd = np.einsum('tij,tj->ti', J_pinv, twist[:, rows])
     h = 1e-6
     # J-dot q-dot as the derivative of J along q-dot (central difference).
     J_dot = (chain.jacobian(q + h * qd) - chain.jacobian(q - h * qd))[:, rows] / (2 * h)
-    J_dot_qd = np.einsum("tij,tj->ti", J_dot, qd)
-    qdd = np.einsum("tij,tj->ti", J_pinv, twist_rate[:, rows] - J_dot_qd)
+    J_dot_qd = np.einsum('tij,tj->ti', J_dot, qd)
+    qdd = np.einsum('tij,tj->ti', J_pinv, twist_rate[:, rows] - J_dot_qd)
     return qd, qdd, sigma
 
 
 def solve_samples(chain, q_start, t, poses, twist, twist_rate, rows, ik, speed_limits,
                   singularity_threshold):
-    """IK at every sample; (q, qd, qdd) each (T, n).
+    """
+    IK at every sample; (q, qd, qdd) each (T, n).
 
     Positions are solved one sample after the other (each seeds the next); velocities,
     accelerations and the singularity and branch-flip checks are batched per chunk of
@@ -194,19 +200,19 @@ def solve_samples(chain, q_start, t, poses, twist, twist_rate, rows, ik, speed_l
             if k_singular <= k_flip and k_singular < T:
                 k = k_singular
                 raise _kinematics_error(
-                    "is singular", k, t, positions, rotations,
-                    f"smallest singular value of the Jacobian {sigma[k - start]:.3g} < "
-                    f"{singularity_threshold:g}")
+                    'is singular', k, t, positions, rotations,
+                    f'smallest singular value of the Jacobian {sigma[k - start]:.3g} < '
+                    f'{singularity_threshold:g}')
             if k_flip < T:
                 k, row = k_flip, k_flip - first
                 j = int(np.argmax(unexplained[row] - allowed[row]))
                 raise _kinematics_error(
-                    "flips the IK branch", k, t, positions, rotations,
+                    'flips the IK branch', k, t, positions, rotations,
                     f"joint '{chain.joint_names[j]}' jumps {q[k, j] - q[k - 1, j]:.6g} in "
-                    f"{dt[row]:.6g} s (its velocity limit {speed_limits[j]:.6g} allows "
-                    f"{allowed[row, j]:.6g})")
+                    f'{dt[row]:.6g} s (its velocity limit {speed_limits[j]:.6g} allows '
+                    f'{allowed[row, j]:.6g})')
         if unreachable is not None:
             raise _kinematics_error(
-                "is unreachable", unreachable, t, positions, rotations,
-                f"IK residual {residual:.3g} (joint limits respected)")
+                'is unreachable', unreachable, t, positions, rotations,
+                f'IK residual {residual:.3g} (joint limits respected)')
     return q, qd, qdd

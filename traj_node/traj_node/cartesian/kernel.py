@@ -1,20 +1,21 @@
-"""Forward kinematics and the Jacobian of ONE configuration, in plain Python floats.
+r"""
+Forward kinematics and the Jacobian of ONE configuration, in plain Python floats.
 
 The IK loop solves one sample after the other, each from the previous one, so it evaluates a
 single 6-joint chain thousands of times. On 4x4 matrices every numpy call costs about a
 microsecond of overhead for a few dozen flops; plain floats do the same work in a fraction.
 The batched numpy path (:meth:`KinematicChain.frames`) stays the one for many samples at once.
 
-Precomputed per joint ``i`` (the chain :math:`T = F_0 \\prod_i M_i(q_i) F_{i+1}`, see
-:mod:`.chain`): with Rodrigues' :math:`M_i = I + \\sin q \\, K_i + (1 - \\cos q) K_i^2`
+Precomputed per joint ``i`` (the chain :math:`T = F_0 \prod_i M_i(q_i) F_{i+1}`, see
+:mod:`.chain`): with Rodrigues' :math:`M_i = I + \sin q \, K_i + (1 - \cos q) K_i^2`
 (:math:`K_i` the cross-product matrix of the unit axis; Murray, Li & Sastry eq. 2.14) the
-link transform is affine in :math:`(\\sin q, 1 - \\cos q)`:
+link transform is affine in :math:`(\sin q, 1 - \cos q)`:
 
-.. math:: M_i(q) F_{i+1} = A_i + \\sin q \\, B_i + (1 - \\cos q) \\, C_i, \\quad
-          A_i = F_{i+1}, \\; B_i = K_i F_{i+1}, \\; C_i = K_i^2 F_{i+1}
+.. math:: M_i(q) F_{i+1} = A_i + \sin q \, B_i + (1 - \cos q) \, C_i, \quad
+          A_i = F_{i+1}, \; B_i = K_i F_{i+1}, \; C_i = K_i^2 F_{i+1}
 
 (:math:`K_i` padded to 4x4 with zeros, so the translation column rotates too); a prismatic
-joint is :math:`A_i + q \\, B_i` with :math:`B_i` the axis in the translation column.
+joint is :math:`A_i + q \, B_i` with :math:`B_i` the axis in the translation column.
 Transforms are 12-tuples: the top 3x4 block, row-major. The Jacobian is the geometric one of
 :mod:`.chain` (Spong §4.6), returned as n columns of 6 floats (linear, then angular).
 """
@@ -57,8 +58,10 @@ def matrix(t):
 
 
 class ChainKernel:
-    """Scalar FK + Jacobian of a chain given its fixed transforms (n + 1, 4, 4), unit axes
-    (n, 3) and prismatic flags (n,)."""
+    """
+    Scalar FK + Jacobian of a chain given its fixed transforms (n + 1, 4, 4), unit axes
+    (n, 3) and prismatic flags (n,).
+    """
 
     def __init__(self, fixed, axes, is_prismatic):
         self.base = _affine12(fixed[0])
@@ -77,8 +80,10 @@ class ChainKernel:
                                bool(prismatic), tuple(float(x) for x in axis)))
 
     def forward_jacobian(self, q):
-        """``(tip 12-tuple, columns)`` for q (n,) floats; ``columns[i]`` is the 6-tuple
-        Jacobian column of joint i (base frame, linear rows first)."""
+        """
+        ``(tip 12-tuple, columns)`` for q (n,) floats; ``columns[i]`` is the 6-tuple
+        Jacobian column of joint i (base frame, linear rows first).
+        """
         t, frames = self.base, []
         sin, cos = math.sin, math.cos
         for (A, B, C, prismatic, _), q_i in zip(self.links, q):
@@ -105,15 +110,16 @@ class ChainKernel:
 
 
 def pose_error(tip, target, orientation=True):
-    """Task error of 12-tuples ``tip`` → ``target``: position (m) and, when ``orientation``,
+    r"""
+    Task error of 12-tuples ``tip`` → ``target``: position (m) and, when ``orientation``,
     the base-frame rotation vector of :math:`R_d R^T` (rad), as a list.
 
-    .. math:: \\cos\\theta = \\frac{\\operatorname{tr} E - 1}{2}, \\quad
-              v = \\tfrac12 (e_{21} - e_{12}, e_{02} - e_{20}, e_{10} - e_{01})
-              = \\sin\\theta \\, k, \\quad \\mathrm{rotvec} = \\frac{\\theta}{\\sin\\theta} v
+    .. math:: \cos\theta = \frac{\operatorname{tr} E - 1}{2}, \quad
+              v = \tfrac12 (e_{21} - e_{12}, e_{02} - e_{20}, e_{10} - e_{01})
+              = \sin\theta \, k, \quad \mathrm{rotvec} = \frac{\theta}{\sin\theta} v
 
     (:math:`E = R_d R^T`, Craig eq. 2.80). Exact to rounding for small errors, which is where
-    IK works; beyond 90° (where :math:`\\sin\\theta` loses the axis) scipy does it.
+    IK works; beyond 90° (where :math:`\sin\theta` loses the axis) scipy does it.
     """
     error = [target[3] - tip[3], target[7] - tip[7], target[11] - tip[11]]
     if not orientation:

@@ -1,49 +1,50 @@
-"""Cartesian paths on one parameter: lines, circular arcs and blended sequences.
+r"""
+Cartesian paths on one parameter: lines, circular arcs and blended sequences.
 
-Each segment ``k`` is a curve :math:`P_k(u)`, :math:`u \\in [0, 1]`, travelled at constant
-speed (a line :math:`p_0 + u (p_1 - p_0)`, or an arc :math:`c + \\rho (\\cos(u\\varphi) e_1 +
-\\sin(u\\varphi) e_2)`, Mittal & Nagrath §7.3.2-7.3.3), plus a single-axis rotation from the
+Each segment ``k`` is a curve :math:`P_k(u)`, :math:`u \in [0, 1]`, travelled at constant
+speed (a line :math:`p_0 + u (p_1 - p_0)`, or an arc :math:`c + \rho (\cos(u\varphi) e_1 +
+\sin(u\varphi) e_2)`, Mittal & Nagrath §7.3.2-7.3.3), plus a single-axis rotation from the
 segment's start orientation to its end orientation (Niku's :math:`R = T_i^{-1} T_f`).
 
 **Path parameter.** One parameter ``s`` drives position and orientation together. Segment
 ``k`` takes the length
 
-.. math:: S_k = \\max(\\ell_k, \\; c \\, \\theta_k), \\quad c = v_{max} / \\omega_{max} \\;
-          \\text{(m/rad)}
+.. math:: S_k = \max(\ell_k, \; c \, \theta_k), \quad c = v_{max} / \omega_{max} \;
+          \text{(m/rad)}
 
 so ``s`` is the arc length where translation dominates and the rotation angle mapped to
 metres where rotation dominates (a pure rotation about a fixed point is a segment with
-:math:`\\ell_k = 0`). Then :math:`|dp/ds| \\le 1` and :math:`|d\\theta/ds| \\le 1/c`, so
-:math:`\\dot s \\le v_{max}` bounds both the linear and the angular speed.
+:math:`\ell_k = 0`). Then :math:`|dp/ds| \le 1` and :math:`|d\theta/ds| \le 1/c`, so
+:math:`\dot s \le v_{max}` bounds both the linear and the angular speed.
 
-**Progress and blending.** Segment ``k`` occupies :math:`[\\sigma_k, \\sigma_{k+1}]` and its
-progress is :math:`u_k(s) = (r(s - \\sigma_k; w_k) - r(s - \\sigma_{k+1}; w_{k+1})) / S_k`
+**Progress and blending.** Segment ``k`` occupies :math:`[\sigma_k, \sigma_{k+1}]` and its
+progress is :math:`u_k(s) = (r(s - \sigma_k; w_k) - r(s - \sigma_{k+1}; w_{k+1})) / S_k`
 with the smoothed ramp (its slope a smoothstep, so the path is C2 and the jerk stays finite)
 
-.. math:: r(x; w) = \\begin{cases} 0 & x \\le -w \\\\ 2w (\\tau^3 - \\tau^4 / 2),
-          \\; \\tau = \\frac{x + w}{2w} & |x| < w \\\\ x & x \\ge w \\end{cases},
-          \\quad r' = 3\\tau^2 - 2\\tau^3, \\quad r'' = \\frac{3 \\tau (1 - \\tau)}{w}
+.. math:: r(x; w) = \begin{cases} 0 & x \le -w \\ 2w (\tau^3 - \tau^4 / 2),
+          \; \tau = \frac{x + w}{2w} & |x| < w \\ x & x \ge w \end{cases},
+          \quad r' = 3\tau^2 - 2\tau^3, \quad r'' = \frac{3 \tau (1 - \tau)}{w}
 
-(:math:`r(x; 0) = \\max(x, 0)`). The path is the sum of the segments' displacements,
+(:math:`r(x; 0) = \max(x, 0)`). The path is the sum of the segments' displacements,
 
-.. math:: p(s) = p_0 + \\sum_k \\left(P_k(u_k(s)) - P_k(0)\\right), \\quad
-          R(s) = R_0 \\prod_k \\mathrm{Rot}(a_k, \\theta_k u_k(s))
+.. math:: p(s) = p_0 + \sum_k \left(P_k(u_k(s)) - P_k(0)\right), \quad
+          R(s) = R_0 \prod_k \mathrm{Rot}(a_k, \theta_k u_k(s))
 
-so inside the blend window :math:`|s - \\sigma_k| < w_k` of corner ``k`` (``w_k`` = the
+so inside the blend window :math:`|s - \sigma_k| < w_k` of corner ``k`` (``w_k`` = the
 corner's blend radius) segment ``k-1`` fades out while segment ``k`` fades in: the velocity
 direction turns continuously (no stop), the path leaves each segment tangentially, and every
 point of the blend stays within the blend radius of the corner (the remaining and the started
-displacements have lengths :math:`a + b = 2 r(x) - x \\le w`, convex in x and equal to w at
+displacements have lengths :math:`a + b = 2 r(x) - x \le w`, convex in x and equal to w at
 both window edges). Outside blend windows ``s`` is exactly the
-arc length (translation-dominated segments); inside, :math:`|dp/ds| \\le 1`.
+arc length (translation-dominated segments); inside, :math:`|dp/ds| \le 1`.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import InvalidInputError
 from .poses import axis_angle, rotation_about_axis
+from ..core import InvalidInputError
 
 # Points closer than this (m) are the same point; cross products below it are collinear.
 GEOMETRY_EPSILON = 1e-9
@@ -76,8 +77,10 @@ class Line:
 
 @dataclass(frozen=True)
 class Arc:
-    """Circular arc: centre (3,), radius, in-plane unit vectors e1 (centre → start) and e2
-    (direction of travel at the start), swept angle (rad, > 0)."""
+    """
+    Circular arc: centre (3,), radius, in-plane unit vectors e1 (centre → start) and e2
+    (direction of travel at the start), swept angle (rad, > 0).
+    """
 
     centre: np.ndarray
     radius: float
@@ -114,20 +117,20 @@ class Arc:
                 -self.radius * self.angle ** 2 * radial)
 
     @classmethod
-    def through(cls, start, interim, end, field="segment"):
+    def through(cls, start, interim, end, field='segment'):
         """The arc from ``start`` through ``interim`` to ``end`` (circumcircle of the three)."""
         start, interim, end = (np.asarray(x, float) for x in (start, interim, end))
         if np.linalg.norm(end - start) < SAME_POINT:
             raise InvalidInputError(
-                f"{field}: the circle ends where it starts: a full circle through an interim "
-                "point is ambiguous (give centre and axis instead)")
+                f'{field}: the circle ends where it starts: a full circle through an interim '
+                'point is ambiguous (give centre and axis instead)')
         a, b = interim - start, end - start
         normal = np.cross(a, b)
         area = np.linalg.norm(normal)
         if area < GEOMETRY_EPSILON * max(1.0, np.linalg.norm(a) * np.linalg.norm(b)):
             raise InvalidInputError(
-                f"{field}: start {start.tolist()}, interim {interim.tolist()} and end "
-                f"{end.tolist()} are collinear (or coincide): no circle passes through them")
+                f'{field}: start {start.tolist()}, interim {interim.tolist()} and end '
+                f'{end.tolist()} are collinear (or coincide): no circle passes through them')
         # Circumcentre of a triangle (start, interim, end) relative to start.
         centre = start + (np.dot(a, a) * np.cross(b, normal)
                           + np.dot(b, b) * np.cross(normal, a)) / (2.0 * area ** 2)
@@ -138,26 +141,28 @@ class Arc:
         return cls(centre, radius, e1, e2, _swept_angle(e1, e2, (end - centre) / radius))
 
     @classmethod
-    def about(cls, start, centre, axis, end, field="segment"):
-        """The arc about ``centre`` and ``axis`` (right-hand rule) from ``start`` to ``end``;
-        ``end`` equal to ``start`` is a full circle."""
+    def about(cls, start, centre, axis, end, field='segment'):
+        """
+        The arc about ``centre`` and ``axis`` (right-hand rule) from ``start`` to ``end``;
+        ``end`` equal to ``start`` is a full circle.
+        """
         start, centre, end, axis = (np.asarray(x, float) for x in (start, centre, end, axis))
         if np.linalg.norm(axis) < GEOMETRY_EPSILON:
-            raise InvalidInputError(f"{field}.axis is {axis.tolist()}: must be non-zero")
+            raise InvalidInputError(f'{field}.axis is {axis.tolist()}: must be non-zero')
         axis = axis / np.linalg.norm(axis)
         radial_start = start - centre
         radial_start = radial_start - np.dot(radial_start, axis) * axis
         radius = float(np.linalg.norm(radial_start))
         if radius < GEOMETRY_EPSILON or abs(np.dot(start - centre, axis)) > 1e-6:
             raise InvalidInputError(
-                f"{field}.centre {centre.tolist()}: the start {start.tolist()} must lie in the "
-                "plane through the centre normal to the axis, away from the centre")
+                f'{field}.centre {centre.tolist()}: the start {start.tolist()} must lie in the '
+                'plane through the centre normal to the axis, away from the centre')
         radial_end = end - centre
         if abs(np.dot(radial_end, axis)) > 1e-6 or \
                 abs(np.linalg.norm(radial_end) - radius) > 1e-6:
             raise InvalidInputError(
-                f"{field}: the end {end.tolist()} is not on the circle of radius {radius:.6g} "
-                f"about {centre.tolist()} (distance {np.linalg.norm(radial_end):.6g})")
+                f'{field}: the end {end.tolist()} is not on the circle of radius {radius:.6g} '
+                f'about {centre.tolist()} (distance {np.linalg.norm(radial_end):.6g})')
         e1 = radial_start / radius
         e2 = np.cross(axis, e1)
         angle = _swept_angle(e1, e2, radial_end / radius)
@@ -172,8 +177,10 @@ def _swept_angle(e1, e2, radial_end):
 
 @dataclass(frozen=True)
 class Segment:
-    """A curve with its orientation change: ``rotation_axis`` (in the frame of the segment's
-    start orientation) and ``rotation_angle`` (rad), and the orientation at its end."""
+    """
+    A curve with its orientation change: ``rotation_axis`` (in the frame of the segment's
+    start orientation) and ``rotation_angle`` (rad), and the orientation at its end.
+    """
 
     curve: object
     start_rotation: np.ndarray
@@ -203,8 +210,10 @@ def _smooth_ramp(x, w, right_continuous=True):
 
 @dataclass(frozen=True)
 class PathState:
-    """Path quantities at parameters s (T,): positions (T, 3), rotations (T, 3, 3),
-    d/ds and d²/ds² of position (T, 3), angular rate d(theta)/ds in the base frame (T, 3)."""
+    """
+    Path quantities at parameters s (T,): positions (T, 3), rotations (T, 3, 3),
+    d/ds and d²/ds² of position (T, 3), angular rate d(theta)/ds in the base frame (T, 3).
+    """
 
     s: np.ndarray
     positions: np.ndarray
@@ -215,7 +224,8 @@ class PathState:
 
 
 class Path:
-    """A sequence of segments on one parameter with blend windows at the inner corners.
+    """
+    A sequence of segments on one parameter with blend windows at the inner corners.
 
     :param segments: :class:`Segment` list (each starting where the previous ends).
     :param blend_radii: one per inner corner (len(segments) - 1), m of path parameter.
@@ -233,9 +243,9 @@ class Path:
         for k, length in enumerate(self.lengths):
             if self.windows[k] + self.windows[k + 1] > length * (1 + 1e-12):
                 raise InvalidInputError(
-                    f"segments[{k}] has length {length:.6g} m: the blend zones of its corners "
-                    f"(radii {self.windows[k]:.6g} + {self.windows[k + 1]:.6g}) overlap on it; "
-                    "reduce the blend radii")
+                    f'segments[{k}] has length {length:.6g} m: the blend zones of its corners '
+                    f'(radii {self.windows[k]:.6g} + {self.windows[k + 1]:.6g}) overlap on it; '
+                    'reduce the blend radii')
         self.start_position = self.segments[0].curve.start
         self.start_rotation = self.segments[0].start_rotation
 
@@ -279,9 +289,11 @@ class Path:
         return PathState(s, positions, rotation, tangents, curvatures, angular)
 
     def rate_bounds(self, samples_per_segment=400):
-        """Maxima of :math:`|p'|, |p''|, |\\omega'|, |\\omega''|` (the angular rate and its
+        r"""
+        Maxima of :math:`|p'|, |p''|, |\omega'|, |\omega''|` (the angular rate and its
         s-derivative) over a dense grid strictly inside the path; the last by central
-        differences (the rates are continuous inside a path: blends are C1)."""
+        differences (the rates are continuous inside a path: blends are C1).
+        """
         grid = np.concatenate([
             a + (b - a) * (np.arange(samples_per_segment) + 0.5) / samples_per_segment
             for a, b in zip(self.breaks[:-1], self.breaks[1:])])

@@ -1,16 +1,17 @@
-"""Pose maths: homogeneous transforms, unit quaternions (x, y, z, w), axis-angle.
+r"""
+Pose maths: homogeneous transforms, unit quaternions (x, y, z, w), axis-angle.
 
 A Cartesian straight line between hand frames :math:`T_i` and :math:`T_f` (Niku 3e §7, "Straight-
 Line Trajectory"; Mittal & Nagrath §7.3) is described by the total transformation
 
-.. math:: T_f = T_i R \\quad\\Rightarrow\\quad R = T_i^{-1} T_f
+.. math:: T_f = T_i R \quad\Rightarrow\quad R = T_i^{-1} T_f
 
-whose rotation part is one rotation by :math:`\\theta` about a unit axis :math:`k` (expressed in
+whose rotation part is one rotation by :math:`\theta` about a unit axis :math:`k` (expressed in
 the hand frame of :math:`T_i`). Niku's third alternative executes the translation and this
 single rotation simultaneously:
 
-.. math:: T(u) = \\begin{bmatrix} R_i \\,\\mathrm{Rot}(k, u\\theta) & p_i + u (p_f - p_i) \\\\
-          0 & 1 \\end{bmatrix}, \\quad u \\in [0, 1]
+.. math:: T(u) = \begin{bmatrix} R_i \,\mathrm{Rot}(k, u\theta) & p_i + u (p_f - p_i) \\
+          0 & 1 \end{bmatrix}, \quad u \in [0, 1]
 
 which is exactly the quaternion slerp between the two orientations. Niku's second alternative
 (Paul's drive transform) splits the rotation into one that aligns the approach vector ``a``
@@ -22,15 +23,17 @@ functions marked "vectorised" accept a leading (T,) axis.
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..core import InvalidInputError, finite_array
+from ..core import finite_array, InvalidInputError
 
 # Below this the rotation axis of a (near) identity rotation is undefined; we report z.
 ANGLE_EPSILON = 1e-12
 
 
 def origin_transform(xyz, rpy):
-    """URDF origin (4, 4): translation, then fixed-axis roll-pitch-yaw
-    :math:`R_z(y) R_y(p) R_x(r)`."""
+    """
+    URDF origin (4, 4): translation, then fixed-axis roll-pitch-yaw
+    :math:`R_z(y) R_y(p) R_x(r)`.
+    """
     roll, pitch, yaw = rpy
     cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
                               np.cos(yaw), np.sin(yaw))
@@ -42,14 +45,14 @@ def origin_transform(xyz, rpy):
     return T
 
 
-def unit_quaternion(quaternion, field="orientation"):
+def unit_quaternion(quaternion, field='orientation'):
     """A validated (4,) unit quaternion (x, y, z, w); a norm far from 1 is rejected."""
     q = finite_array(quaternion, field, shape=(4,))
     norm = np.linalg.norm(q)
     if abs(norm - 1.0) > 1e-3:
         raise InvalidInputError(
-            f"{field} is {q.tolist()} with norm {norm:.6g}: must be a unit quaternion "
-            "(x, y, z, w)"
+            f'{field} is {q.tolist()} with norm {norm:.6g}: must be a unit quaternion '
+            '(x, y, z, w)'
         )
     return q / norm
 
@@ -92,10 +95,11 @@ def pose(T):
 
 
 def axis_angle(rotation):
-    """``(axis (3,), angle)`` of a rotation matrix, angle in [0, pi].
+    r"""
+    ``(axis (3,), angle)`` of a rotation matrix, angle in [0, pi].
 
-    .. math:: \\cos\\theta = \\frac{\\operatorname{tr} R - 1}{2}, \\quad
-              k = \\frac{1}{2 \\sin\\theta} (r_{32} - r_{23}, r_{13} - r_{31}, r_{21} - r_{12})
+    .. math:: \cos\theta = \frac{\operatorname{tr} R - 1}{2}, \quad
+              k = \frac{1}{2 \sin\theta} (r_{32} - r_{23}, r_{13} - r_{31}, r_{21} - r_{12})
 
     (Niku eq. 2.xx / Craig eq. 2.80; computed through the rotation vector for accuracy near 0
     and pi). For the identity the axis is arbitrary and (0, 0, 1) is returned.
@@ -108,7 +112,8 @@ def axis_angle(rotation):
 
 
 def rotation_about_axis(axis, angle):
-    """Rodrigues: :math:`\\mathrm{Rot}(k, \\theta) = I + \\sin\\theta K + (1 - \\cos\\theta) K^2`.
+    r"""
+    Rodrigues: :math:`\mathrm{Rot}(k, \theta) = I + \sin\theta K + (1 - \cos\theta) K^2`.
 
     Vectorised over ``angle`` (T,) → (T, 3, 3).
     """
@@ -123,7 +128,8 @@ def relative_transform(initial, final):
 
 
 def single_axis_rotation(initial, final):
-    """``(axis, angle)`` of the rotation part of :math:`T_i^{-1} T_f`.
+    """
+    ``(axis, angle)`` of the rotation part of :math:`T_i^{-1} T_f`.
 
     The axis is expressed in the frame of :math:`T_i`.
     """
@@ -131,7 +137,8 @@ def single_axis_rotation(initial, final):
 
 
 def interpolate_pose(initial, final, u):
-    """Niku's straight line: translation and the single-axis rotation on one parameter ``u``.
+    """
+    Niku's straight line: translation and the single-axis rotation on one parameter ``u``.
 
     ``u`` scalar → (4, 4); (T,) → (T, 4, 4). Equal to slerp of the orientations (see
     :func:`slerp`) and to linear interpolation of the positions.
@@ -147,11 +154,12 @@ def interpolate_pose(initial, final, u):
 
 
 def slerp(q0, q1, u):
-    """Spherical linear interpolation of quaternions (x, y, z, w) along the shorter arc.
+    r"""
+    Spherical linear interpolation of quaternions (x, y, z, w) along the shorter arc.
 
-    .. math:: q(u) = \\frac{\\sin((1-u)\\Omega)}{\\sin\\Omega} q_0
-              + \\frac{\\sin(u\\Omega)}{\\sin\\Omega} q_1,
-              \\quad \\cos\\Omega = |q_0 \\cdot q_1|
+    .. math:: q(u) = \frac{\sin((1-u)\Omega)}{\sin\Omega} q_0
+              + \frac{\sin(u\Omega)}{\sin\Omega} q_1,
+              \quad \cos\Omega = |q_0 \cdot q_1|
 
     ``u`` scalar → (4,), (T,) → (T, 4).
     """
@@ -171,9 +179,10 @@ def slerp(q0, q1, u):
 
 
 def orientation_error(q_actual, q_desired):
-    """Angle (rad) of the rotation between two orientations; vectorised over (T, 4).
+    r"""
+    Angle (rad) of the rotation between two orientations; vectorised over (T, 4).
 
-    :math:`2 \\operatorname{atan2}(|\\vec q|, |q_w|)` of :math:`q_a^{-1} q_d`, accurate near zero
+    :math:`2 \operatorname{atan2}(|\vec q|, |q_w|)` of :math:`q_a^{-1} q_d`, accurate near zero
     (an arccos of the dot product would lose half the digits there).
     """
     relative = Rotation.from_quat(q_actual).inv() * Rotation.from_quat(q_desired)
@@ -189,14 +198,15 @@ def rotation_error_vector(rotation_actual, rotation_desired):
 
 
 def two_rotation_decomposition(initial, final):
-    """Niku's second alternative (Paul's drive transform): a translation and two rotations.
+    r"""
+    Niku's second alternative (Paul's drive transform): a translation and two rotations.
 
     The first rotation (about an axis perpendicular to both approach vectors, by the angle
     between them) aligns the approach vector :math:`a_i` with :math:`a_f`; the second turns
     the hand about its own (now final) approach vector onto the final orientation:
 
-    .. math:: R_f = \\mathrm{Rot}(m, \\psi) \\, R_i \\, \\mathrm{Rot}(z, \\phi), \\quad
-              m = \\frac{a_i \\times a_f}{|a_i \\times a_f|}, \\; \\cos\\psi = a_i \\cdot a_f
+    .. math:: R_f = \mathrm{Rot}(m, \psi) \, R_i \, \mathrm{Rot}(z, \phi), \quad
+              m = \frac{a_i \times a_f}{|a_i \times a_f|}, \; \cos\psi = a_i \cdot a_f
 
     Returns ``(translation (3,), align_axis (3,), align_angle, twist_angle)``; the align axis
     is in the base frame, the twist is about the hand's own z (approach) axis.

@@ -1,42 +1,43 @@
-"""The ``velocity_profile`` time law: the fastest :math:`s(t)` under limits that vary along s.
+r"""
+The ``velocity_profile`` time law: the fastest :math:`s(t)` under limits that vary along s.
 
 The other time laws take one path speed and acceleration for a whole motion, set by its
 tightest curve. Here, as in time-optimal path parameterisation (Bobrow, Dubowsky & Gibson
-1985; Shin & McKay 1985; Pham's TOPP-RA), the state is :math:`x = \\dot s^2` on a grid
+1985; Shin & McKay 1985; Pham's TOPP-RA), the state is :math:`x = \dot s^2` on a grid
 :math:`s_0 .. s_N` in s, with the path acceleration constant on each interval,
-:math:`\\ddot s = \\tfrac12 dx/ds`. For the linear part (the angular one is alike, with
-:math:`\\omega`, :math:`\\alpha` and the angular rates :math:`r_1 = |\\theta'|`,
-:math:`r_2 = |\\theta''|`):
+:math:`\ddot s = \tfrac12 dx/ds`. For the linear part (the angular one is alike, with
+:math:`\omega`, :math:`\alpha` and the angular rates :math:`r_1 = |\theta'|`,
+:math:`r_2 = |\theta''|`):
 
-.. math:: |\\dot p| = |p'| \\dot s \\le v, \\qquad
-          |\\ddot p| = |p'' \\dot s^2 + p' \\ddot s| \\le k_1 x + t_1 |\\ddot s| \\le a
+.. math:: |\dot p| = |p'| \dot s \le v, \qquad
+          |\ddot p| = |p'' \dot s^2 + p' \ddot s| \le k_1 x + t_1 |\ddot s| \le a
 
 with :math:`t_1, k_1` the maxima of :math:`|p'|, |p''|` over the interval (sampled densely).
 So on a line (:math:`k_1 = 0`) the hand runs at :math:`v` and accelerates at :math:`a`, and
-on an arc of radius :math:`\\rho` (:math:`k_1 = 1/\\rho`) the speed tends to
-:math:`\\min(v, \\sqrt{a \\rho})`, i.e. :math:`v^2 / \\rho \\le a` (accelerating along the
-arc, :math:`x(s) = a \\rho (1 - e^{-2 s / \\rho})`: the tangential share shrinks as the
+on an arc of radius :math:`\rho` (:math:`k_1 = 1/\rho`) the speed tends to
+:math:`\min(v, \sqrt{a \rho})`, i.e. :math:`v^2 / \rho \le a` (accelerating along the
+arc, :math:`x(s) = a \rho (1 - e^{-2 s / \rho})`: the tangential share shrinks as the
 centripetal one grows). The bound is linear in the larger end of the interval, so the
 forward pass (accelerating, from :math:`x_0 = 0`) and the backward pass (decelerating, from
 :math:`x_N = 0`) are closed-form:
 
-.. math:: x_{i+1} \\le \\frac{x_i + 2 \\Delta s \\, a / t_1}{1 + 2 \\Delta s \\, k_1 / t_1},
-          \\qquad x_i \\le \\frac{x_{i+1} + 2 \\Delta s \\, a / t_1}{1 + 2 \\Delta s \\, k_1 / t_1}
+.. math:: x_{i+1} \le \frac{x_i + 2 \Delta s \, a / t_1}{1 + 2 \Delta s \, k_1 / t_1},
+          \qquad x_i \le \frac{x_{i+1} + 2 \Delta s \, a / t_1}{1 + 2 \Delta s \, k_1 / t_1}
 
-and every node also obeys the speed cap :math:`x \\le \\min(v / t_1, \\omega / r_1)^2` and
-:math:`k_1 x \\le a`, :math:`r_2 x \\le \\alpha` of both neighbouring intervals. After both
+and every node also obeys the speed cap :math:`x \le \min(v / t_1, \omega / r_1)^2` and
+:math:`k_1 x \le a`, :math:`r_2 x \le \alpha` of both neighbouring intervals. After both
 passes each interval meets its bound (an accelerating one has its start untouched by the
 backward pass), so the limits hold everywhere up to the density of the geometry samples.
 :math:`s(t)` is then piecewise quadratic (C1; jerk limits do not apply), intervals with the
-same :math:`\\ddot s` merged: on interval i, :math:`\\Delta t_i = 2 \\Delta s /
-(\\sqrt{x_i} + \\sqrt{x_{i+1}})`.
+same :math:`\ddot s` merged: on interval i, :math:`\Delta t_i = 2 \Delta s /
+(\sqrt{x_i} + \sqrt{x_{i+1}})`.
 """
 
 import numpy as np
 
 from ..core import Trajectory
 
-PATH_JOINT = "s"
+PATH_JOINT = 's'
 SUBSAMPLES = 8        # geometry samples per grid interval (both ends included)
 MIN_INTERVALS = 32
 MAX_INTERVALS = 20_000
@@ -56,12 +57,13 @@ def _interval_maxima(path, grid):
 
 
 def _ratio(numerator, denominator):
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide='ignore', invalid='ignore'):
         return np.where(denominator > 1e-12, numerator / np.maximum(denominator, 1e-300), np.inf)
 
 
 def velocity_profile(path, limits, grid_step):
-    """:math:`s(t)` for ``path`` (a :class:`.paths.Path`) as a one-joint Trajectory ("s").
+    """
+    :math:`s(t)` for ``path`` (a :class:`.paths.Path`) as a one-joint Trajectory ("s").
 
     :param limits: the Cartesian limits dict (``max_linear_velocity`` ... of :mod:`.goal`).
     :param grid_step: target grid spacing in s (m); clipped to [S / 20000, S / 32].
@@ -71,8 +73,8 @@ def velocity_profile(path, limits, grid_step):
     grid = np.linspace(0.0, length, count + 1)
     step = length / count
     t1, k1, r1, r2 = _interval_maxima(path, grid)
-    v, a = limits["max_linear_velocity"], limits["max_linear_acceleration"]
-    w, alpha = limits["max_angular_velocity"], limits["max_angular_acceleration"]
+    v, a = limits['max_linear_velocity'], limits['max_linear_acceleration']
+    w, alpha = limits['max_angular_velocity'], limits['max_angular_acceleration']
     # Speed cap per interval: x = s-dot^2.
     cap = np.minimum.reduce([_ratio(v, t1) ** 2, _ratio(w, r1) ** 2, _ratio(a, k1),
                              _ratio(alpha, r2)])
@@ -105,4 +107,4 @@ def velocity_profile(path, limits, grid_step):
     coefficients = np.stack([grid[first], speed[first], 0.5 * acceleration[first]],
                             axis=-1)[:, None, :]
     return Trajectory(np.concatenate([breaks[first], [breaks[-1]]]), coefficients,
-                      [PATH_JOINT], method="velocity_profile")
+                      [PATH_JOINT], method='velocity_profile')

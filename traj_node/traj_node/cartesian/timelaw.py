@@ -1,4 +1,5 @@
-"""The time law on the path parameter: a 1-D profile :math:`s(t)` from 0 to the path length.
+r"""
+The time law on the path parameter: a 1-D profile :math:`s(t)` from 0 to the path length.
 
 Mittal & Nagrath §7.3.4: once the path is a function of one parameter, the motion is planned
 for that parameter alone, "by a cubic polynomial or a linear segment with parabolic blends" as
@@ -9,11 +10,11 @@ the path limits, planned by ``cubic``, ``quintic``, ``lspb`` or ``ruckig`` throu
 Polynomial laws (cubic/quintic) need a duration; the shortest rest-to-rest one follows from
 the peak velocity and acceleration of the normalised profiles (Spong §5.5):
 
-.. math:: \\text{cubic: } \\dot s_{max} = \\tfrac{3}{2} \\tfrac{S}{T}, \\;
-          \\ddot s_{max} = 6 \\tfrac{S}{T^2} \\qquad
-          \\text{quintic: } \\dot s_{max} = \\tfrac{15}{8} \\tfrac{S}{T}, \\;
-          \\ddot s_{max} = \\tfrac{10}{\\sqrt 3} \\tfrac{S}{T^2}, \\;
-          \\dddot s_{max} = 60 \\tfrac{S}{T^3}
+.. math:: \text{cubic: } \dot s_{max} = \tfrac{3}{2} \tfrac{S}{T}, \;
+          \ddot s_{max} = 6 \tfrac{S}{T^2} \qquad
+          \text{quintic: } \dot s_{max} = \tfrac{15}{8} \tfrac{S}{T}, \;
+          \ddot s_{max} = \tfrac{10}{\sqrt 3} \tfrac{S}{T^2}, \;
+          \dddot s_{max} = 60 \tfrac{S}{T^3}
 
 With a moving start the core re-plans with stretched times until the limits hold.
 """
@@ -21,56 +22,59 @@ With a moving start the core re-plans with stretched times until the limits hold
 import numpy as np
 
 from ..core import (
-    PEAK_FACTORS,
-    InvalidInputError,
-    Limits,
-    PlanRequest,
     check_limits,
     extrema,
     get_method,
+    InvalidInputError,
+    Limits,
+    PEAK_FACTORS,
     plan,
+    PlanRequest,
     required_time_scale,
 )
 
 # The joint-space methods that time a path, each as a one-joint plan of s(t) ...
-TIME_LAWS = ("cubic", "quintic", "lspb", "ruckig")
+TIME_LAWS = ('cubic', 'quintic', 'lspb', 'ruckig')
 # ... and the Cartesian law that is not a joint-space method: the fastest s(t) under the
 # path's own velocity and acceleration bounds (traj_node.cartesian.speed_profile).
-VELOCITY_PROFILE = "velocity_profile"
+VELOCITY_PROFILE = 'velocity_profile'
 CARTESIAN_TIME_LAWS = TIME_LAWS + (VELOCITY_PROFILE,)
-PATH_JOINT = "s"
+PATH_JOINT = 's'
 MAX_RETIMING = 30
 
 
 def law_continuity(law):
-    """"C1" or "C2": the continuity of the time law ``law`` (a C1 law's path acceleration
-    jumps), as its method declares it; the velocity profile's acceleration jumps too."""
+    """
+    "C1" or "C2": the continuity of the time law ``law`` (a C1 law's path acceleration
+    jumps), as its method declares it; the velocity profile's acceleration jumps too.
+    """
     if law == VELOCITY_PROFILE:
-        return "C1"
+        return 'C1'
     return get_method(law).capabilities.continuity
 
 
 def _polynomial_duration(law, length, velocity, acceleration, jerk):
     peak_v, peak_a, peak_j = PEAK_FACTORS[law]
     duration = max(peak_v * length / velocity, np.sqrt(peak_a * length / acceleration))
-    if jerk is not None and law == "quintic":
+    if jerk is not None and law == 'quintic':
         duration = max(duration, np.cbrt(peak_j * length / jerk))
     return float(duration)
 
 
 def _polynomial_request(law, length, start_velocity, duration, limits):
-    waypoints = [{"positions": [0.0], "velocities": [start_velocity], "time": 0.0},
-                 {"positions": [length], "velocities": [0.0], "time": duration}]
-    if law == "quintic":
+    waypoints = [{'positions': [0.0], 'velocities': [start_velocity], 'time': 0.0},
+                 {'positions': [length], 'velocities': [0.0], 'time': duration}]
+    if law == 'quintic':
         for w in waypoints:
-            w["accelerations"] = [0.0]
+            w['accelerations'] = [0.0]
     return PlanRequest.create(law, [PATH_JOINT], waypoints, limits,
-                              {"via_velocity": "given"})
+                              {'via_velocity': 'given'})
 
 
-def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law="quintic",
+def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law='quintic',
                   start_velocity=0.0):
-    """:math:`s(t)` as a one-joint core Trajectory (joint ``"s"``) from 0 at rest (or at
+    """
+    :math:`s(t)` as a one-joint core Trajectory (joint ``"s"``) from 0 at rest (or at
     ``start_velocity``) to ``length`` at rest, within the path limits.
 
     :param length: path length S > 0 (path-parameter units, m).
@@ -80,23 +84,23 @@ def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law=
         raise InvalidInputError(f"time_law is '{law}': must be one of {', '.join(TIME_LAWS)}")
     length = float(length)
     if not np.isfinite(length) or length <= 0:
-        raise InvalidInputError(f"path length is {length}: must be > 0 (the path is empty)")
+        raise InvalidInputError(f'path length is {length}: must be > 0 (the path is empty)')
     start_velocity = float(start_velocity)
     if not (np.isfinite(start_velocity) and 0 <= start_velocity <= max_velocity * (1 + 1e-9)):
         raise InvalidInputError(
-            f"start path velocity is {start_velocity}: must be in [0, {max_velocity}]")
-    if law == "ruckig" and max_jerk is None:
+            f'start path velocity is {start_velocity}: must be in [0, {max_velocity}]')
+    if law == 'ruckig' and max_jerk is None:
         raise InvalidInputError(
             "max_jerk is missing: time_law 'ruckig' needs a path jerk limit")
     # A C1 law's acceleration jumps: a jerk limit cannot apply to it.
     limits = Limits.create([PATH_JOINT], max_velocity=max_velocity,
                            max_acceleration=max_acceleration,
-                           max_jerk=max_jerk if law_continuity(law) == "C2" else None)
-    if law in ("lspb", "ruckig"):
-        waypoints = [{"positions": [0.0], "velocities": [start_velocity]},
-                     {"positions": [length], "velocities": [0.0]}]
-        if law == "ruckig":
-            waypoints[0]["accelerations"] = [0.0]
+                           max_jerk=max_jerk if law_continuity(law) == 'C2' else None)
+    if law in ('lspb', 'ruckig'):
+        waypoints = [{'positions': [0.0], 'velocities': [start_velocity]},
+                     {'positions': [length], 'velocities': [0.0]}]
+        if law == 'ruckig':
+            waypoints[0]['accelerations'] = [0.0]
         request = PlanRequest.create(law, [PATH_JOINT], waypoints, limits)
         return plan(request)
     duration = _polynomial_duration(law, length, max_velocity, max_acceleration,
@@ -118,5 +122,5 @@ def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law=
 
 def _monotone(trajectory):
     """True when the path velocity never goes negative (no travelling backwards)."""
-    low = extrema(trajectory, "velocity")[0]
+    low = extrema(trajectory, 'velocity')[0]
     return bool(low[0] >= -1e-9)

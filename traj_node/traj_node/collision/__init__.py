@@ -1,4 +1,5 @@
-"""Collision-free motion: the scene (robot geometry, obstacles), checks along trajectories,
+"""
+Collision-free motion: the scene (robot geometry, obstacles), checks along trajectories,
 and C-space path planning around obstacles (pure: no rclpy).
 
 - :mod:`.geometry`: boxes, spheres, cylinders, meshes (python-fcl shapes, bounding spheres);
@@ -13,7 +14,7 @@ and C-space path planning around obstacles (pure: no rclpy).
 
 from .check import check_collisions, find_collision, min_clearance
 from .robot import RobotGeometry
-from .scene import Contact, Obstacle, Scene, load_scene
+from .scene import Contact, load_scene, Obstacle, Scene
 
-__all__ = ["Contact", "Obstacle", "RobotGeometry", "Scene", "check_collisions",
-           "find_collision", "load_scene", "min_clearance"]
+__all__ = ['Contact', 'Obstacle', 'RobotGeometry', 'Scene', 'check_collisions',
+           'find_collision', 'load_scene', 'min_clearance']

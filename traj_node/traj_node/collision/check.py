@@ -1,17 +1,18 @@
-"""Collision checks along a timed trajectory: the first contact, and the smallest clearance.
+r"""
+Collision checks along a timed trajectory: the first contact, and the smallest clearance.
 
 The trajectory is checked at sample times dense enough that **no point of the robot moves
-more than the scene's resolution** :math:`\\delta` (default 5 mm) between two checks. On
+more than the scene's resolution** :math:`\delta` (default 5 mm) between two checks. On
 segment :math:`k` of length :math:`h_k` every point moves at most (see
 :mod:`traj_node.collision.robot`)
 
-.. math:: \\int_{t_k}^{t_{k+1}} \\sum_j r_j \\, |\\dot q_j| \\, dt
-          \\le h_k \\sum_j r_j V_{kj}, \\qquad
-          V_{kj} \\ge \\max_{[t_k, t_{k+1}]} |\\dot q_j|,
+.. math:: \int_{t_k}^{t_{k+1}} \sum_j r_j \, |\dot q_j| \, dt
+          \le h_k \sum_j r_j V_{kj}, \qquad
+          V_{kj} \ge \max_{[t_k, t_{k+1}]} |\dot q_j|,
 
-so the segment gets :math:`\\lceil h_k \\sum_j r_j V_{kj} / \\delta \\rceil` equal steps.
-The speed bound :math:`V_{kj}` is rigorous: the largest :math:`|\\dot q_j|` on a grid of
-:math:`m` points of the piece plus half a grid step times a bound on :math:`|\\ddot q_j|`
+so the segment gets :math:`\lceil h_k \sum_j r_j V_{kj} / \delta \rceil` equal steps.
+The speed bound :math:`V_{kj}` is rigorous: the largest :math:`|\dot q_j|` on a grid of
+:math:`m` points of the piece plus half a grid step times a bound on :math:`|\ddot q_j|`
 (the sum of its coefficients' magnitudes times powers of :math:`h_k`).
 All samples go through the scene's broad phase at once (numpy); fcl measures only the
 pairs whose bounding spheres come within the padding.
@@ -33,20 +34,22 @@ MAX_SAMPLES = 2_000_000
 
 @dataclass(frozen=True)
 class Clearance:
-    """The smallest clearance along a trajectory: ``value`` (m; <= 0 where it collides),
-    ``time`` (s) and the :class:`~traj_node.collision.scene.Contact` pair."""
+    """
+    The smallest clearance along a trajectory: ``value`` (m; <= 0 where it collides),
+    ``time`` (s) and the :class:`~traj_node.collision.scene.Contact` pair.
+    """
 
     value: float
     time: float
     contact: object
 
     def describe(self):
-        return (f"min clearance {self.value:.4f} m at t = {self.time:.3f} s between "
-                f"{self.contact.nearest()}")
+        return (f'min clearance {self.value:.4f} m at t = {self.time:.3f} s between '
+                f'{self.contact.nearest()}')
 
 
 def speed_bounds(trajectory):
-    """(K, n) upper bounds :math:`V_{kj}` of :math:`|\\dot q_j|` on each segment."""
+    r"""(K, n) upper bounds :math:`V_{kj}` of :math:`|\dot q_j|` on each segment."""
     c = trajectory.coefficients
     segments, n, width = c.shape
     degree = width - 1
@@ -57,21 +60,23 @@ def speed_bounds(trajectory):
     m = max(MIN_GRID, 4 * degree)
     tau = h[:, None] * np.linspace(0.0, 1.0, m)[None, :]               # (K, m)
     powers = tau[..., None] ** np.arange(degree)                       # (K, m, d)
-    peak = np.abs(np.einsum("knd,kmd->knm", velocity, powers)).max(axis=2)
+    peak = np.abs(np.einsum('knd,kmd->knm', velocity, powers)).max(axis=2)
     if degree < 2:
         return peak
     acceleration = velocity[..., 1:] * np.arange(1, degree)             # (K, n, d - 1)
     hp = h[:, None] ** np.arange(degree - 1)                            # (K, d - 1)
-    bound = np.einsum("knd,kd->kn", np.abs(acceleration), hp)
+    bound = np.einsum('knd,kd->kn', np.abs(acceleration), hp)
     return peak + bound * (h / (2.0 * (m - 1)))[:, None]
 
 
 def check_times(trajectory, scene, resolution=None, joint_names=None):
-    """(T,) sample times, start and end included, between which no robot point moves more
-    than ``resolution`` (default the scene's), m."""
+    """
+    (T,) sample times, start and end included, between which no robot point moves more
+    than ``resolution`` (default the scene's), m.
+    """
     resolution = scene.resolution if resolution is None else float(resolution)
     if not resolution > 0:
-        raise InvalidInputError(f"resolution is {resolution}: must be > 0 (m)")
+        raise InvalidInputError(f'resolution is {resolution}: must be > 0 (m)')
     columns = _columns(trajectory, scene)
     arms = scene.engine.lever_arms
     sweep_rate = speed_bounds(trajectory)[:, columns] @ arms               # (K,) m/s
@@ -80,8 +85,8 @@ def check_times(trajectory, scene, resolution=None, joint_names=None):
     total = int(steps.sum()) + 1
     if total > MAX_SAMPLES:
         raise InvalidInputError(
-            f"the trajectory needs {total} collision checks at resolution {resolution} m "
-            f"(more than {MAX_SAMPLES}): use a coarser resolution")
+            f'the trajectory needs {total} collision checks at resolution {resolution} m '
+            f'(more than {MAX_SAMPLES}): use a coarser resolution')
     segment = np.repeat(np.arange(len(h)), steps)
     first = np.repeat(np.cumsum(steps) - steps, steps)
     fraction = (np.arange(total - 1) - first) / steps[segment]
@@ -113,16 +118,17 @@ def find_collision(trajectory, scene, resolution=None):
     return None
 
 
-def collision_error(time, contact, prefix=""):
+def collision_error(time, contact, prefix=''):
     """The :class:`CollisionError` of ``contact`` at ``time`` (s, or None)."""
-    when = "" if time is None else f"at t = {time:.3f} s "
+    when = '' if time is None else f'at t = {time:.3f} s '
     return CollisionError(
-        f"{prefix}{when}{contact.describe()}", time=time, link=contact.link,
+        f'{prefix}{when}{contact.describe()}', time=time, link=contact.link,
         obstacle=contact.obstacle, other_link=contact.other_link)
 
 
 def check_collisions(trajectory, scene, resolution=None):
-    """Raise :class:`CollisionError` at the first collision along ``trajectory``.
+    """
+    Raise :class:`CollisionError` at the first collision along ``trajectory``.
 
     The message names the time, the link and the obstacle (or the other link), e.g.
     ``at t = 0.412 s link 'forearm' collides with obstacle 'table'``. Returns the number of
@@ -135,7 +141,8 @@ def check_collisions(trajectory, scene, resolution=None):
 
 
 def min_clearance(trajectory, scene, resolution=None):
-    """The smallest clearance (:class:`Clearance`) at the check times of ``trajectory``.
+    """
+    The smallest clearance (:class:`Clearance`) at the check times of ``trajectory``.
 
     Between two check times no robot point moves more than the resolution, so the true
     minimum is at most ``resolution`` below the value reported (twice that for a pair of

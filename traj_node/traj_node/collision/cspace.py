@@ -1,23 +1,24 @@
-"""Paths in the configuration space around obstacles: OMPL's RRT-Connect, then shortcutting.
+r"""
+Paths in the configuration space around obstacles: OMPL's RRT-Connect, then shortcutting.
 
 The configuration space :math:`Q` is the box of joint position limits; its free part is
-:math:`Q_\\text{free} = \\{q : A(q) \\cap O = \\emptyset\\}` (Spong ch. 5), here with a margin
-:math:`\\mu \\ge 0` on top of the scene's padding: a state is valid when its clearance
-(:mod:`traj_node.collision.scene`) exceeds :math:`\\mu`. The margin keeps the path away from
+:math:`Q_\text{free} = \{q : A(q) \cap O = \emptyset\}` (Spong ch. 5), here with a margin
+:math:`\mu \ge 0` on top of the scene's padding: a state is valid when its clearance
+(:mod:`traj_node.collision.scene`) exceeds :math:`\mu`. The margin keeps the path away from
 the obstacles by more than the timing's smoothing will cut off at its corners.
 
-**Motion check.** A C-space segment :math:`q(s) = q_a + s (q_b - q_a)`, :math:`s \\in [0, 1]`,
-moves every robot point at most :math:`w \\, \\Delta s` for a step :math:`\\Delta s`, with
-:math:`w = \\sum_j r_j |q_{b,j} - q_{a,j}|` (the sweep bound of
+**Motion check.** A C-space segment :math:`q(s) = q_a + s (q_b - q_a)`, :math:`s \in [0, 1]`,
+moves every robot point at most :math:`w \, \Delta s` for a step :math:`\Delta s`, with
+:math:`w = \sum_j r_j |q_{b,j} - q_{a,j}|` (the sweep bound of
 :mod:`traj_node.collision.robot`). At a state of clearance :math:`c` (per moving body: a
 pair of links counts twice) no pair can touch within a move of :math:`c`, so the check
 advances by
 
-.. math:: \\Delta s = \\max(c - \\mu, \\delta) / w
+.. math:: \Delta s = \max(c - \mu, \delta) / w
 
 (conservative advancement: long steps far from obstacles), never more than the resolution
-:math:`\\delta` where the clearance is smaller than that, and fails at the first state whose
-clearance is :math:`\\le \\mu`. OMPL calls this check (a Python ``MotionValidator``) for every
+:math:`\delta` where the clearance is smaller than that, and fails at the first state whose
+clearance is :math:`\le \mu`. OMPL calls this check (a Python ``MotionValidator``) for every
 tree edge and every shortcut.
 
 **Planner.** OMPL 2 (``pip install ompl``, nanobind bindings): ``RRTConnect`` grows trees
@@ -32,9 +33,9 @@ query draw the same numbers again (OMPL logs that the seed changed after samplin
 that message is silenced).
 """
 
+from dataclasses import dataclass
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,7 +61,8 @@ def require_ompl():
 
 @dataclass
 class CSpacePath:
-    """A path found in the configuration space.
+    """
+    A path found in the configuration space.
 
     ``vertices`` (M, n) after simplification (the raw path when simplification is off),
     ``raw_vertices`` (R, n) as RRT-Connect returned it, ``planning_time`` and
@@ -80,13 +82,14 @@ class CSpacePath:
 
 
 def path_length(vertices):
-    """:math:`\\sum_k \\lVert q_{k+1} - q_k \\rVert` of a polyline (M, n)."""
+    r""":math:`\sum_k \lVert q_{k+1} - q_k \rVert` of a polyline (M, n)."""
     vertices = np.asarray(vertices, dtype=float)
     return float(np.linalg.norm(np.diff(vertices, axis=0), axis=1).sum())
 
 
 class SegmentChecker:
-    """State and segment checks of a scene with margin ``margin`` (see the module docstring).
+    """
+    State and segment checks of a scene with margin ``margin`` (see the module docstring).
 
     ``states`` and ``segments`` count the calls (for the benchmark).
     """
@@ -113,13 +116,14 @@ class SegmentChecker:
         return self.engine.clear_of(self._robot(q), self.margin)
 
     def segment_valid(self, a, b):
-        """Whether every state of the segment a -> b keeps a clearance above the margin.
+        r"""
+        Whether every state of the segment a -> b keeps a clearance above the margin.
 
-        The fine states are :math:`N = \\lceil w / \\delta \\rceil + 1` equally spaced ones,
+        The fine states are :math:`N = \lceil w / \delta \rceil + 1` equally spaced ones,
         so that no robot point moves more than the resolution between two of them. Every
         :data:`COARSE_STRIDE`-th of them first gets the broad phase's lower bound
-        :math:`\\underline{c}` of its clearance; a state within a sweep of
-        :math:`\\underline{c} - \\mu` of it is clear without a check of its own (no pair
+        :math:`\underline{c}` of its clearance; a state within a sweep of
+        :math:`\underline{c} - \mu` of it is clear without a check of its own (no pair
         can close that gap in so short a move). The remaining fine states go through one
         broad phase and fcl (:meth:`Engine.all_clear`).
         """
@@ -166,8 +170,10 @@ def _shortcut_rounds(simplifier, path):
 
 
 def shorten(simplifier, path):
-    """OMPL's shortcutting of ``path`` (in place), by step counts (see the module docstring):
-    shortcut rounds, one rope shortcut, shortcut rounds again."""
+    """
+    OMPL's shortcutting of ``path`` (in place), by step counts (see the module docstring):
+    shortcut rounds, one rope shortcut, shortcut rounds again.
+    """
     _shortcut_rounds(simplifier, path)
     # The rope pass pulls the path taut around the obstacles (on the 6-DoF example it
     # shortens the shortcut path by about 40 % on average over 12 seeds).
@@ -181,7 +187,8 @@ def _as_list(state, n):
 
 def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0,
               simplify=True, planner_range=None, checker=None):
-    """A collision-free C-space path from ``start`` to ``goal`` (n,), OMPL's RRT-Connect.
+    """
+    A collision-free C-space path from ``start`` to ``goal`` (n,), OMPL's RRT-Connect.
 
     :param scene: the :class:`~traj_node.collision.scene.Scene` (configurations in its robot's
         joint order).
@@ -201,12 +208,12 @@ def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0
     bounds = np.asarray(bounds, dtype=float)
     n = len(start)
     checker = checker or SegmentChecker(scene, margin)
-    for name, q in (("start", start), ("goal", goal)):
+    for name, q in (('start', start), ('goal', goal)):
         if not checker.valid(q):
             # RRT-Connect would spend its whole budget on it: say so at once.
             raise CollisionError(
-                f"the {name} {np.round(q, 6).tolist()} has no clearance above the margin "
-                f"{checker.margin:g} m (clearance {checker.clearance(q):.4g} m)")
+                f'the {name} {np.round(q, 6).tolist()} has no clearance above the margin '
+                f'{checker.margin:g} m (clearance {checker.clearance(q):.4g} m)')
 
     class Validity(ob.StateValidityChecker):
         def isValid(self, state):
@@ -248,8 +255,8 @@ def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0
         planning_time = time.perf_counter() - began
         if not setup.haveExactSolutionPath():
             raise CollisionError(
-                f"no collision-free path found within options.time_budget = "
-                f"{time_budget:g} s (RRT-Connect, seed {seed}, margin {margin:g} m)")
+                f'no collision-free path found within options.time_budget = '
+                f'{time_budget:g} s (RRT-Connect, seed {seed}, margin {margin:g} m)')
         path = setup.getSolutionPath()
         raw = np.array([_as_list(s, n) for s in path.getStates()])
         began = time.perf_counter()
@@ -265,11 +272,13 @@ def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0
 
 
 def planning_bounds(position_limits, points, joint_names):
-    """(n, 2) finite C-space bounds of the search: per joint the position limits, narrowed
-    to :math:`[\\min_k q_k - \\pi, \\max_k q_k + \\pi]` over the points (N, n) to pass
+    r"""
+    (n, 2) finite C-space bounds of the search: per joint the position limits, narrowed
+    to :math:`[\min_k q_k - \pi, \max_k q_k + \pi]` over the points (N, n) to pass
     (a path needs no more than half a turn beyond its ends, and a joint of range
-    :math:`\\pm 2\\pi` would otherwise give RRT-Connect a space :math:`2^n` times too
-    large). A point outside the limits is rejected, naming it."""
+    :math:`\pm 2\pi` would otherwise give RRT-Connect a space :math:`2^n` times too
+    large). A point outside the limits is rejected, naming it.
+    """
     limits = np.array(position_limits, dtype=float)
     points = np.atleast_2d(points)
     for j, name in enumerate(joint_names):
@@ -278,7 +287,7 @@ def planning_bounds(position_limits, points, joint_names):
             if value < lower - 1e-9 or value > upper + 1e-9:
                 raise InvalidInputError(
                     f"waypoints[{k}].positions of joint '{name}' is {value:.6g}: outside its "
-                    f"position limits [{lower:.6g}, {upper:.6g}]")
+                    f'position limits [{lower:.6g}, {upper:.6g}]')
         # Points within rounding of a limit stay inside (OMPL rejects a start out of bounds).
         low, high = points[:, j].min(), points[:, j].max()
         limits[j] = [min(low, max(lower, low - math.pi)), max(high, min(upper, high + math.pi))]

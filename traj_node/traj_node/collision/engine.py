@@ -1,20 +1,21 @@
-"""The collision engine of one scene: a numpy broad phase and python-fcl's exact distances.
+r"""
+The collision engine of one scene: a numpy broad phase and python-fcl's exact distances.
 
 Objects ``0 .. E-1`` are the robot's collision elements, ``E .. E+O-1`` the obstacles. The
 checked pairs (see :mod:`.scene`) come first link-obstacle, then link-link.
 
 **Broad phase** (all pairs and configurations at once). Each robot element is covered by a
 few spheres (:meth:`~.geometry.Shape.covering_spheres`: centres :math:`m_s`, radii
-:math:`\\rho_s`). A lower bound of a pair's clearance :math:`c = d - p_{ab}` is
+:math:`\rho_s`). A lower bound of a pair's clearance :math:`c = d - p_{ab}` is
 
 .. math::
 
-    \\underline{c}_{e,o} = \\min_{s \\in e} \\big(\\operatorname{dist}(m_s, o) - \\rho_s\\big)
-        - p, \\qquad
-    \\underline{c}_{a,b} = \\min_{s \\in a,\\, u \\in b}
-        \\big(\\lVert m_s - m_u \\rVert - \\rho_s - \\rho_u\\big) - 2p,
+    \underline{c}_{e,o} = \min_{s \in e} \big(\operatorname{dist}(m_s, o) - \rho_s\big)
+        - p, \qquad
+    \underline{c}_{a,b} = \min_{s \in a,\, u \in b}
+        \big(\lVert m_s - m_u \rVert - \rho_s - \rho_u\big) - 2p,
 
-with :math:`\\operatorname{dist}(m, o)` the exact distance from a point to a box, sphere or
+with :math:`\operatorname{dist}(m, o)` the exact distance from a point to a box, sphere or
 cylinder obstacle (to the bounding box of a mesh). A pair whose bound is positive cannot
 touch; fcl's exact distance is asked only for the others, in the order of their bounds, and
 only as far as the question needs (any contact; the smallest clearance; a clearance above
@@ -23,12 +24,13 @@ a cap).
 
 import numpy as np
 
-from ..core import InvalidInputError
 from . import geometry
+from ..core import InvalidInputError
 
 
 class Engine:
-    """fcl objects, covering spheres and pair tables of a :class:`~.scene.Scene`.
+    """
+    fcl objects, covering spheres and pair tables of a :class:`~.scene.Scene`.
 
     Per checked pair ``k``: objects ``first[k]`` (always a robot element) and ``second[k]``,
     the clearance threshold ``padding[k]`` (p, or 2p for two links) and ``movers[k]``: 1
@@ -111,7 +113,7 @@ class Engine:
             j = int(np.argmax(~np.isfinite(arms)))
             raise InvalidInputError(
                 f"joint '{robot.joint_names[j]}' is prismatic without position limits: the "
-                "sweep of the links below it has no bound (give it <limit lower upper>)")
+                'sweep of the links below it has no bound (give it <limit lower upper>)')
         self.lever_arms = arms
 
     @property
@@ -133,7 +135,7 @@ class Engine:
         """(T, P) lower bounds of every pair's clearance for element poses (T, E, 4, 4)."""
         count = len(transforms)
         poses = transforms[:, self.sphere_owner]
-        spheres = (np.einsum("tsij,sj->tsi", poses[..., :3, :3], self.sphere_centres)
+        spheres = (np.einsum('tsij,sj->tsi', poses[..., :3, :3], self.sphere_centres)
                    + poses[..., :3, 3])
         parts = []
         if self.n_env:
@@ -146,7 +148,7 @@ class Engine:
             parts.append(table[:, self.env_element, self.env_obstacle])
         if len(self.combo_start):
             difference = spheres[:, self.combo_s] - spheres[:, self.combo_u]
-            gaps = np.sqrt(np.einsum("tci,tci->tc", difference, difference)) - self.combo_radii
+            gaps = np.sqrt(np.einsum('tci,tci->tc', difference, difference)) - self.combo_radii
             parts.append(np.minimum.reduceat(gaps, self.combo_start, axis=1))
         if not parts:
             return np.zeros((count, 0))
@@ -154,11 +156,13 @@ class Engine:
 
     # -- narrow phase ----------------------------------------------------------------------
     def _clearance(self, transforms, t, k, placed):
-        """Exact clearance of pair ``k`` at sample ``t`` (fcl distance minus padding; fcl
-        measures no depth, so overlapping shapes count as distance 0)."""
-        if placed.get("t") != t:
+        """
+        Exact clearance of pair ``k`` at sample ``t`` (fcl distance minus padding; fcl
+        measures no depth, so overlapping shapes count as distance 0).
+        """
+        if placed.get('t') != t:
             placed.clear()
-            placed["t"] = t
+            placed['t'] = t
         for obj in (int(self.first[k]), int(self.second[k])):
             if obj < self.n_elements and obj not in placed:
                 T = transforms[t, obj]
@@ -174,9 +178,11 @@ class Engine:
         return self.robot.element_transforms(np.atleast_2d(q))
 
     def _collisions(self, q):
-        """``(sample index, pair, clearance)`` of each colliding configuration of ``q``
+        """
+        ``(sample index, pair, clearance)`` of each colliding configuration of ``q``
         (T, n), in order: the first colliding pair found, pairs tried from the smallest
-        bound (the fcl distance only where the first pass cannot decide)."""
+        bound (the fcl distance only where the first pass cannot decide).
+        """
         if self.n_pairs == 0:
             return
         transforms = self._transforms(q)
@@ -191,8 +197,10 @@ class Engine:
                     break
 
     def first_collision(self, q):
-        """``(sample index, Contact)`` of the first colliding configuration of ``q`` (T, n),
-        or None."""
+        """
+        ``(sample index, Contact)`` of the first colliding configuration of ``q`` (T, n),
+        or None.
+        """
         for t, k, clearance in self._collisions(q):
             return t, self.pair_contact(k, clearance)
         return None
@@ -205,7 +213,8 @@ class Engine:
         return mask
 
     def clearances(self, q, scaled=False, cap=np.inf):
-        """(T,) clearance of each configuration and its (T,) Contact pairs.
+        """
+        (T,) clearance of each configuration and its (T,) Contact pairs.
 
         ``scaled``: each pair's clearance divided by its ``movers`` (1 or 2): how far any
         robot point may move before that pair can touch (the planner's step). ``cap``: where
@@ -243,8 +252,10 @@ class Engine:
         return best, pair
 
     def clearance_one(self, q, scaled=False, cap=np.inf):
-        """``(clearance, pair)`` of one configuration q (n,) (see :meth:`clearances`); pair
-        -1 when no pair is checked."""
+        """
+        ``(clearance, pair)`` of one configuration q (n,) (see :meth:`clearances`); pair
+        -1 when no pair is checked.
+        """
         if self.n_pairs == 0:
             return np.inf, -1
         transforms = self.robot.element_transforms_one(np.asarray(q, dtype=float))[None]
@@ -255,8 +266,10 @@ class Engine:
         return self._smallest(transforms, 0, bounds, np.argsort(bounds), scale, cap, {})
 
     def clear_of(self, q, margin, scaled=True):
-        """Whether configuration q (n,) has a (scaled) clearance above ``margin`` on every
-        pair: fcl is asked only about the pairs whose bound does not exceed the margin."""
+        """
+        Whether configuration q (n,) has a (scaled) clearance above ``margin`` on every
+        pair: fcl is asked only about the pairs whose bound does not exceed the margin.
+        """
         if self.n_pairs == 0:
             return True
         transforms = self.robot.element_transforms_one(np.asarray(q, dtype=float))[None]
@@ -272,10 +285,12 @@ class Engine:
         return True
 
     def all_clear(self, q, margin, scaled=True):
-        """Whether every configuration of ``q`` (T, n) has a (scaled) clearance above
+        """
+        Whether every configuration of ``q`` (T, n) has a (scaled) clearance above
         ``margin``: one broad phase for all of them, then fcl on the undecided (sample,
         pair) candidates, the most doubtful (smallest bound) first, stopping at the first
-        that fails."""
+        that fails.
+        """
         if self.n_pairs == 0:
             return True
         transforms = self._transforms(q)
@@ -287,15 +302,17 @@ class Engine:
         if len(rows) == 0:
             return True
         placed = {}
-        for k in np.argsort(bounds[rows, pairs], kind="stable"):
+        for k in np.argsort(bounds[rows, pairs], kind='stable'):
             t, pair = int(rows[k]), int(pairs[k])
             if self._clearance(transforms, t, pair, placed) / scale[pair] <= margin:
                 return False
         return True
 
     def lower_bounds(self, q, scaled=True):
-        """(T,) lower bound of each configuration's (scaled) clearance, from the broad phase
-        alone (no fcl): at most the exact value."""
+        """
+        (T,) lower bound of each configuration's (scaled) clearance, from the broad phase
+        alone (no fcl): at most the exact value.
+        """
         if self.n_pairs == 0:
             return np.full(len(np.atleast_2d(q)), np.inf)
         bounds = self.bounds(self._transforms(q))

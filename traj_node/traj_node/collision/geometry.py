@@ -1,8 +1,9 @@
-"""Collision shapes: boxes, spheres, cylinders and triangle meshes, with their bounding spheres.
+r"""
+Collision shapes: boxes, spheres, cylinders and triangle meshes, with their bounding spheres.
 
 Every shape is centred on its own frame, as in URDF ``<collision>`` and in
-visualization_msgs markers: a box of ``size`` (x, y, z) spans :math:`\\pm size/2`, a cylinder
-of ``radius`` and ``length`` has its axis along z and spans :math:`\\pm length/2`; a mesh keeps
+visualization_msgs markers: a box of ``size`` (x, y, z) spans :math:`\pm size/2`, a cylinder
+of ``radius`` and ``length`` has its axis along z and spans :math:`\pm length/2`; a mesh keeps
 the vertex coordinates of its file (times ``scale``).
 
 The bounding sphere (centre in the shape frame, radius) is what the scene's broad phase
@@ -17,9 +18,9 @@ import os
 
 import numpy as np
 
-from ..core import InvalidInputError, finite_array
+from ..core import finite_array, InvalidInputError
 
-SHAPE_KINDS = ("box", "sphere", "cylinder", "mesh")
+SHAPE_KINDS = ('box', 'sphere', 'cylinder', 'mesh')
 
 
 def require_fcl():
@@ -28,13 +29,14 @@ def require_fcl():
         import fcl
     except ImportError as error:
         raise InvalidInputError(
-            f"collision checking needs python-fcl (pip install python-fcl): {error}"
+            f'collision checking needs python-fcl (pip install python-fcl): {error}'
         ) from None
     return fcl
 
 
 class Shape:
-    """One collision shape.
+    """
+    One collision shape.
 
     :param kind: "box", "sphere", "cylinder" or "mesh".
     :param dimensions: box (x, y, z) edge lengths; sphere (radius,); cylinder
@@ -44,9 +46,9 @@ class Shape:
     :param source: where the mesh came from (messages only).
     """
 
-    __slots__ = ("kind", "dimensions", "vertices", "triangles", "source", "_digest")
+    __slots__ = ('kind', 'dimensions', 'vertices', 'triangles', 'source', '_digest')
 
-    def __init__(self, kind, dimensions=(), vertices=None, triangles=None, source=""):
+    def __init__(self, kind, dimensions=(), vertices=None, triangles=None, source=''):
         self.kind = kind
         self.dimensions = tuple(float(x) for x in dimensions)
         self.vertices = None if vertices is None else np.asarray(vertices, dtype=float)
@@ -62,9 +64,9 @@ class Shape:
         self._digest = None
 
     def __repr__(self):
-        if self.kind == "mesh":
-            return f"Shape(mesh, {len(self.triangles)} triangles from {self.source!r})"
-        return f"Shape({self.kind}, {self.dimensions})"
+        if self.kind == 'mesh':
+            return f'Shape(mesh, {len(self.triangles)} triangles from {self.source!r})'
+        return f'Shape({self.kind}, {self.dimensions})'
 
     @property
     def digest(self):
@@ -72,7 +74,7 @@ class Shape:
         if self._digest is None:
             h = hashlib.sha1(self.kind.encode())
             h.update(np.asarray(self.dimensions, dtype=float).tobytes())
-            if self.kind == "mesh":
+            if self.kind == 'mesh':
                 h.update(self.vertices.tobytes())
                 h.update(self.triangles.tobytes())
             self._digest = h.digest()
@@ -80,30 +82,31 @@ class Shape:
 
     def bounding_sphere(self):
         """``(centre (3,), radius)`` of a sphere that contains the shape, in its frame."""
-        if self.kind == "box":
+        if self.kind == 'box':
             return np.zeros(3), 0.5 * float(np.linalg.norm(self.dimensions))
-        if self.kind == "sphere":
+        if self.kind == 'sphere':
             return np.zeros(3), self.dimensions[0]
-        if self.kind == "cylinder":
+        if self.kind == 'cylinder':
             radius, length = self.dimensions
             return np.zeros(3), float(np.hypot(radius, 0.5 * length))
         centre = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
         return centre, float(np.linalg.norm(self.vertices - centre, axis=1).max())
 
     def covering_spheres(self, max_spheres=8):
-        """``(centres (S, 3), radii (S,))``: spheres whose union contains the shape, in its
+        r"""
+        ``(centres (S, 3), radii (S,))``: spheres whose union contains the shape, in its
         frame: a box or cylinder longer than it is wide is cut along its longest axis into
-        :math:`S` equal cells, each covered by the sphere through its corners,
+        :math:`S` equal cells, each covered by the sphere through its corners,.
 
-        .. math:: \\rho = \\sqrt{\\rho_\\perp^2 + (L / 2S)^2}, \\qquad
-                  S = \\min(\\lceil L / 2\\rho_\\perp \\rceil, S_{max}),
+        .. math:: \rho = \sqrt{\rho_\perp^2 + (L / 2S)^2}, \qquad
+                  S = \min(\lceil L / 2\rho_\perp \rceil, S_{max}),
 
-        with :math:`\\rho_\\perp` the half-diagonal of the cross-section (a cylinder's
+        with :math:`\rho_\perp` the half-diagonal of the cross-section (a cylinder's
         radius). Tighter than one bounding sphere for the long links of an arm. A sphere (and
         a mesh: its bounding sphere) is one sphere.
         """
-        if self.kind in ("box", "cylinder"):
-            if self.kind == "box":
+        if self.kind in ('box', 'cylinder'):
+            if self.kind == 'box':
                 dims = np.asarray(self.dimensions)
                 axis = int(np.argmax(dims))
                 length = dims[axis]
@@ -119,17 +122,19 @@ class Shape:
         return centre[None], np.array([radius])
 
     def distance_bound(self, points):
-        """(...,) lower bound of the distance from ``points`` (..., 3), in the shape's
+        """
+        (...,) lower bound of the distance from ``points`` (..., 3), in the shape's
         frame, to the shape: exact for a box, a sphere and a cylinder (0 inside); the
-        distance to the axis-aligned bounding box of a mesh."""
-        if self.kind == "sphere":
+        distance to the axis-aligned bounding box of a mesh.
+        """
+        if self.kind == 'sphere':
             return np.maximum(np.linalg.norm(points, axis=-1) - self.dimensions[0], 0.0)
-        if self.kind == "cylinder":
+        if self.kind == 'cylinder':
             radius, length = self.dimensions
             radial = np.maximum(np.hypot(points[..., 0], points[..., 1]) - radius, 0.0)
             axial = np.maximum(np.abs(points[..., 2]) - 0.5 * length, 0.0)
             return np.hypot(radial, axial)
-        if self.kind == "box":
+        if self.kind == 'box':
             centre, half = np.zeros(3), 0.5 * np.asarray(self.dimensions)
         else:
             low, high = self.vertices.min(axis=0), self.vertices.max(axis=0)
@@ -140,11 +145,11 @@ class Shape:
     def fcl_geometry(self):
         """The python-fcl geometry of the shape (a BVH model for a mesh)."""
         fcl = require_fcl()
-        if self.kind == "box":
+        if self.kind == 'box':
             return fcl.Box(*self.dimensions)
-        if self.kind == "sphere":
+        if self.kind == 'sphere':
             return fcl.Sphere(self.dimensions[0])
-        if self.kind == "cylinder":
+        if self.kind == 'cylinder':
             return fcl.Cylinder(*self.dimensions)
         model = fcl.BVHModel()
         model.beginModel(len(self.vertices), len(self.triangles))
@@ -158,44 +163,44 @@ def _positive(values, field, count):
     if array.ndim == 0:
         array = array.reshape(1)
     if array.shape != (count,):
-        raise InvalidInputError(f"{field} has {array.size} values: expected {count}")
+        raise InvalidInputError(f'{field} has {array.size} values: expected {count}')
     if (array <= 0).any():
         k = int(np.argmax(array <= 0))
-        raise InvalidInputError(f"{field}[{k}] is {array[k]}: must be > 0 (m)")
+        raise InvalidInputError(f'{field}[{k}] is {array[k]}: must be > 0 (m)')
     return array
 
 
-def box(size, field="size"):
+def box(size, field='size'):
     """A box of edge lengths ``size`` (x, y, z), m."""
-    return Shape("box", _positive(size, field, 3))
+    return Shape('box', _positive(size, field, 3))
 
 
-def sphere(radius, field="radius"):
+def sphere(radius, field='radius'):
     """A sphere of ``radius``, m."""
-    return Shape("sphere", _positive(radius, field, 1))
+    return Shape('sphere', _positive(radius, field, 1))
 
 
-def cylinder(radius, length, field="cylinder"):
+def cylinder(radius, length, field='cylinder'):
     """A cylinder of ``radius`` and ``length`` (along z), m."""
-    return Shape("cylinder", (_positive(radius, f"{field}.radius", 1)[0],
-                              _positive(length, f"{field}.length", 1)[0]))
+    return Shape('cylinder', (_positive(radius, f'{field}.radius', 1)[0],
+                              _positive(length, f'{field}.length', 1)[0]))
 
 
-def mesh(vertices, triangles, source="", field="mesh"):
+def mesh(vertices, triangles, source='', field='mesh'):
     """A triangle mesh: ``vertices`` (V, 3) m and ``triangles`` (F, 3) indices."""
-    vertices = finite_array(vertices, f"{field}.vertices", shape=(None, 3))
+    vertices = finite_array(vertices, f'{field}.vertices', shape=(None, 3))
     triangles = np.asarray(triangles)
     if triangles.ndim != 2 or triangles.shape[1] != 3 or len(triangles) == 0:
         raise InvalidInputError(
             f"{field} ({source or 'inline'}) has triangles of shape {triangles.shape}: "
-            "expected (F, 3) with F >= 1")
+            'expected (F, 3) with F >= 1')
     if triangles.min() < 0 or triangles.max() >= len(vertices):
         raise InvalidInputError(
             f"{field} ({source or 'inline'}) has a triangle index outside 0..{len(vertices) - 1}")
-    return Shape("mesh", (), vertices, triangles.astype(np.int64), source)
+    return Shape('mesh', (), vertices, triangles.astype(np.int64), source)
 
 
-def mesh_from_file(path, scale=(1.0, 1.0, 1.0), field="mesh"):
+def mesh_from_file(path, scale=(1.0, 1.0, 1.0), field='mesh'):
     """A mesh read by ``trimesh`` from ``path`` (STL, OBJ, PLY, ...), scaled per axis."""
     try:
         import trimesh
@@ -206,12 +211,12 @@ def mesh_from_file(path, scale=(1.0, 1.0, 1.0), field="mesh"):
     if not os.path.isfile(path):
         raise InvalidInputError(f"{field} file '{path}' does not exist")
     try:
-        loaded = trimesh.load(path, force="mesh")
+        loaded = trimesh.load(path, force='mesh')
     except Exception as error:  # trimesh raises many kinds for unreadable files
         raise InvalidInputError(f"{field} file '{path}' cannot be read: {error}") from None
-    if len(getattr(loaded, "faces", ())) == 0:
+    if len(getattr(loaded, 'faces', ())) == 0:
         raise InvalidInputError(f"{field} file '{path}' holds no triangles")
     if np.ndim(scale) == 0:
         scale = [scale] * 3
-    factors = _positive(scale, f"{field}.scale", 3)
+    factors = _positive(scale, f'{field}.scale', 3)
     return mesh(np.asarray(loaded.vertices) * factors, np.asarray(loaded.faces), path, field)

@@ -1,4 +1,5 @@
-"""Method ``collision_free``: a path around the obstacles in C-space, timed under the limits.
+r"""
+Method ``collision_free``: a path around the obstacles in C-space, timed under the limits.
 
 Steps, for a request of waypoints :math:`q_0` (the start, at rest) … :math:`q_N`:
 
@@ -18,8 +19,8 @@ Steps, for a request of waypoints :math:`q_0` (the start, at rest) … :math:`q_
    straight line (rest to rest at each vertex: a 1-D profile :math:`s(t)` on
    :math:`q_k + s (q_{k+1} - q_k)`), which is exactly the polyline the planner checked.
 
-The planning margin :math:`\\mu` (default twice the scene's resolution) is what the path
-keeps beyond the padding, so that rounding a corner by less than :math:`\\mu` cannot
+The planning margin :math:`\mu` (default twice the scene's resolution) is what the path
+keeps beyond the padding, so that rounding a corner by less than :math:`\mu` cannot
 collide; near a start or goal closer than that to an obstacle it shrinks to half their
 clearance.
 
@@ -30,11 +31,11 @@ the method: ``robot``, ``scene``, ``time_budget``, ``seed``, ``timing``, ``plann
 
 import numpy as np
 
-from ..core import CollisionError, InvalidInputError, PlanRequest, Trajectory, get_method
 from .check import collision_error, find_collision
-from .cspace import CSpacePath, SegmentChecker, find_path, path_length, planning_bounds
+from .cspace import CSpacePath, find_path, path_length, planning_bounds, SegmentChecker
 from .robot import RobotGeometry
-from .scene import Scene, load_scene
+from .scene import load_scene, Scene
+from ..core import CollisionError, get_method, InvalidInputError, PlanRequest, Trajectory
 
 # Densify-and-retime rounds before the straight-line fallback.
 MAX_REFINEMENTS = 3
@@ -50,18 +51,18 @@ def robot_from_options(robot, joint_names):
         return robot
     if not isinstance(robot, dict):
         raise InvalidInputError(
-            f"options.robot must be a mapping {{urdf, base_link}}, got {robot!r}")
-    unknown = sorted(set(robot) - {"urdf", "base_link", "tip_link"})
+            f'options.robot must be a mapping {{urdf, base_link}}, got {robot!r}')
+    unknown = sorted(set(robot) - {'urdf', 'base_link', 'tip_link'})
     if unknown:
         raise InvalidInputError(
-            f"robot.{unknown[0]} is not a robot field (known: urdf, base_link, tip_link)")
-    for key in ("urdf", "base_link"):
+            f'robot.{unknown[0]} is not a robot field (known: urdf, base_link, tip_link)')
+    for key in ('urdf', 'base_link'):
         if not robot.get(key):
-            raise InvalidInputError(f"robot.{key} is missing")
-    key = (str(robot["urdf"]), robot["base_link"], tuple(joint_names))
+            raise InvalidInputError(f'robot.{key} is missing')
+    key = (str(robot['urdf']), robot['base_link'], tuple(joint_names))
     model = _robots.get(key)
     if model is None:
-        model = RobotGeometry.from_urdf(robot["urdf"], robot["base_link"], list(joint_names))
+        model = RobotGeometry.from_urdf(robot['urdf'], robot['base_link'], list(joint_names))
         _robots.clear()
         _robots[key] = model
     return model
@@ -69,28 +70,28 @@ def robot_from_options(robot, joint_names):
 
 def scene_from_options(options, joint_names):
     """The :class:`Scene` of ``options`` (``scene``, with ``robot`` unless a Scene)."""
-    source = options.get("scene")
+    source = options.get('scene')
     if source is None:
         raise InvalidInputError("options.scene is missing: method 'collision_free' needs the "
-                                "obstacles (a scene file, mapping or Scene)")
+                                'obstacles (a scene file, mapping or Scene)')
     if isinstance(source, Scene):
         return source
-    if options.get("robot") is None:
+    if options.get('robot') is None:
         raise InvalidInputError("options.robot is missing: a scene file needs the robot's "
                                 "URDF {urdf, base_link} for the robot's collision geometry")
-    return load_scene(source, robot_from_options(options["robot"], joint_names))
+    return load_scene(source, robot_from_options(options['robot'], joint_names))
 
 
 class _Settings:
     """The checked options of a ``collision_free`` request, with their defaults resolved."""
 
     def __init__(self, request):
-        parsed = get_method("collision_free").options.parse(request)
+        parsed = get_method('collision_free').options.parse(request)
         options = request.options
         self.scene = scene_from_options(options, request.joint_names)
         self.time_budget = parsed.time_budget
         self.seed = parsed.seed
-        default_timing = "ruckig" if request.limits.max_jerk is not None else "topp"
+        default_timing = 'ruckig' if request.limits.max_jerk is not None else 'topp'
         self.timing = parsed.timing or default_timing
         self.margin = (2.0 * self.scene.resolution if parsed.planning_margin is None
                        else parsed.planning_margin)
@@ -104,13 +105,13 @@ class _Settings:
             raise InvalidInputError(
                 f"joint '{missing[0]}' of the collision model is not a joint of the request "
                 f"({', '.join(names)})")
-        if options.get("position_limits") is not None:
-            bounds = np.asarray(options["position_limits"], dtype=float)
+        if options.get('position_limits') is not None:
+            bounds = np.asarray(options['position_limits'], dtype=float)
             if bounds.shape != (len(names), 2) or np.isnan(bounds).any() or (
                     bounds[:, 0] > bounds[:, 1]).any():
                 raise InvalidInputError(
-                    f"options.position_limits has shape {bounds.shape}: expected "
-                    f"({len(names)}, 2) rows of lower <= upper, one per joint of {names}")
+                    f'options.position_limits has shape {bounds.shape}: expected '
+                    f'({len(names)}, 2) rows of lower <= upper, one per joint of {names}')
         else:
             bounds = np.tile([-np.inf, np.inf], (len(names), 1))
             for j, name in enumerate(names):
@@ -120,8 +121,10 @@ class _Settings:
 
 
 class _RequestChecker(SegmentChecker):
-    """A :class:`SegmentChecker` on configurations in the request's joint order (joints the
-    collision model does not have move nothing: lever arm 0)."""
+    """
+    A :class:`SegmentChecker` on configurations in the request's joint order (joints the
+    collision model does not have move nothing: lever arm 0).
+    """
 
     def __init__(self, scene, margin, columns, n):
         super().__init__(scene, margin)
@@ -142,29 +145,31 @@ def _check_waypoints(request, scene, columns):
     for k, waypoint in enumerate(request.waypoints):
         contact = scene.contact(np.asarray(waypoint.positions)[columns])
         if contact is not None:
-            role = "the start" if k == 0 else ("the goal" if k == last else "a via point")
+            role = 'the start' if k == 0 else ('the goal' if k == last else 'a via point')
             raise CollisionError(
-                f"waypoints[{k}] ({role}) is in collision: {contact.describe()} "
-                f"(clearance {contact.clearance:.4f} m)",
+                f'waypoints[{k}] ({role}) is in collision: {contact.describe()} '
+                f'(clearance {contact.clearance:.4f} m)',
                 link=contact.link, obstacle=contact.obstacle, other_link=contact.other_link)
     for k, waypoint in enumerate(request.waypoints):
-        for name, value in (("velocities", waypoint.velocities),
-                            ("accelerations", waypoint.accelerations)):
+        for name, value in (('velocities', waypoint.velocities),
+                            ('accelerations', waypoint.accelerations)):
             if value is not None and np.any(np.asarray(value) != 0):
                 raise InvalidInputError(
-                    f"waypoints[{k}].{name} is {np.asarray(value).tolist()}: method "
+                    f'waypoints[{k}].{name} is {np.asarray(value).tolist()}: method '
                     "'collision_free' plans from rest to rest (give no velocities or "
-                    "accelerations)")
+                    'accelerations)')
     if request.times is not None:
         raise InvalidInputError(
             "waypoints[*].time is given: method 'collision_free' times the path it finds "
-            "from the limits (give no times)")
+            'from the limits (give no times)')
 
 
 def plan_paths(request, settings=None):
-    """The C-space polyline of ``request``: ``(vertices (M, n), via_indices (N + 1,),
+    """
+    The C-space polyline of ``request``: ``(vertices (M, n), via_indices (N + 1,),
     paths)`` with ``paths`` the :class:`CSpacePath` of each waypoint pair (None where the
-    straight segment was free)."""
+    straight segment was free).
+    """
     settings = settings or _Settings(request)
     scene = settings.scene
     names = request.joint_names
@@ -193,7 +198,7 @@ def plan_paths(request, settings=None):
                                  planner_range=settings.planner_range, checker=checker)
             except CollisionError as error:
                 raise CollisionError(
-                    f"waypoints[{k}] -> waypoints[{k + 1}]: {error}") from None
+                    f'waypoints[{k}] -> waypoints[{k + 1}]: {error}') from None
             vertices.extend(path.vertices[1:])
             paths.append(path)
         vias.append(len(vertices) - 1)
@@ -206,16 +211,18 @@ def _timed(request, vertices, timing):
 
     # ruckig's via search stops at a wall-clock budget: one it does not reach (it settles in
     # well under 0.2 s on the examples' paths) keeps the result a function of the seed alone.
-    options = ({"via_time_budget": RUCKIG_VIA_BUDGET}
-               if timing == "ruckig" and len(vertices) > 2 else {})
+    options = ({'via_time_budget': RUCKIG_VIA_BUDGET}
+               if timing == 'ruckig' and len(vertices) > 2 else {})
     return plan(PlanRequest.create(timing, request.joint_names,
-                                   [{"positions": v} for v in vertices], request.limits,
+                                   [{'positions': v} for v in vertices], request.limits,
                                    options))
 
 
 def _densified(vertices, vias, segment):
-    """``vertices`` with midpoints on segments ``segment - 1 .. segment + 1``, and the new
-    indices of the vias."""
+    """
+    ``vertices`` with midpoints on segments ``segment - 1 .. segment + 1``, and the new
+    indices of the vias.
+    """
     split = {k for k in (segment - 1, segment, segment + 1) if 0 <= k < len(vertices) - 1}
     out, new_index = [], []
     for k, vertex in enumerate(vertices):
@@ -227,17 +234,18 @@ def _densified(vertices, vias, segment):
 
 
 def straight_line_trajectory(request, vertices):
-    """Each segment of ``vertices`` on its straight line, rest to rest at every vertex.
+    r"""
+    Each segment of ``vertices`` on its straight line, rest to rest at every vertex.
 
     A 1-D profile :math:`s(t)` from 0 to 1 (ruckig when ``max_jerk`` is given, else lspb)
-    under the limits scaled to the segment, :math:`v_s = \\min_j v_j / |\\Delta q_j|` (alike
+    under the limits scaled to the segment, :math:`v_s = \min_j v_j / |\Delta q_j|` (alike
     for acceleration and jerk, with the tighter of the two signs), then
-    :math:`q(t) = q_k + \\Delta q \\, s(t)`.
+    :math:`q(t) = q_k + \Delta q \, s(t)`.
     """
     from ..core import plan
 
     limits = request.limits
-    limits.require("max_velocity", "max_acceleration", method="collision_free")
+    limits.require('max_velocity', 'max_acceleration', method='collision_free')
 
     def symmetric(upper, lower):
         return upper if lower is None else np.minimum(upper, -lower)
@@ -252,33 +260,34 @@ def straight_line_trajectory(request, vertices):
             times.append(start)
             continue
         scale = np.abs(delta[moving])
-        one = {"max_velocity": float(np.min(velocity[moving] / scale)),
-               "max_acceleration": float(np.min(acceleration[moving] / scale))}
-        method = "lspb"
+        one = {'max_velocity': float(np.min(velocity[moving] / scale)),
+               'max_acceleration': float(np.min(acceleration[moving] / scale))}
+        method = 'lspb'
         if limits.max_jerk is not None:
-            one["max_jerk"] = float(np.min(limits.max_jerk[moving] / scale))
-            method = "ruckig"
-        profile = plan(PlanRequest.create(method, ["s"], [{"positions": [0.0]},
-                                                          {"positions": [1.0]}], one))
+            one['max_jerk'] = float(np.min(limits.max_jerk[moving] / scale))
+            method = 'ruckig'
+        profile = plan(PlanRequest.create(method, ['s'], [{'positions': [0.0]},
+                                                          {'positions': [1.0]}], one))
         s = profile.coefficients[:, 0, :]                                  # (K, d + 1)
         coefficients = s[:, None, :] * delta[None, :, None]
         coefficients[:, :, 0] += a
         parts.append(Trajectory(profile.breaks - profile.start_time + start, coefficients,
-                                request.joint_names, method="collision_free",
+                                request.joint_names, method='collision_free',
                                 waypoint_times=[start, start + profile.duration]))
         start += profile.duration
         times.append(start)
     if not parts:  # nowhere to go: hold the first vertex for an instant
         return Trajectory([0.0, 1e-9], np.asarray(vertices[:1])[:, :, None],
-                          request.joint_names, method="collision_free",
+                          request.joint_names, method='collision_free',
                           waypoint_times=np.zeros(len(vertices)))
-    trajectory = Trajectory.concatenate(parts, method="collision_free")
+    trajectory = Trajectory.concatenate(parts, method='collision_free')
     trajectory.waypoint_times = np.array(times)  # one per vertex, zero-length ones included
     return trajectory
 
 
 class CollisionFreePlan:
-    """What :func:`plan_collision_free_detailed` found.
+    """
+    What :func:`plan_collision_free_detailed` found.
 
     ``trajectory``; ``vertices`` (M, n) the polyline it was timed through (after any
     densification) and ``via_indices`` the request waypoints among them; ``paths`` the
@@ -313,7 +322,7 @@ def plan_collision_free_detailed(request):
         hit = find_collision(trajectory, scene)
         if hit is None:
             trajectory.waypoint_times = np.asarray(trajectory.waypoint_times)[vias]
-            trajectory.method = "collision_free"  # timed by settings.timing
+            trajectory.method = 'collision_free'  # timed by settings.timing
             return CollisionFreePlan(trajectory, vertices, vias, paths, refinement, False)
         # The segment being traversed at the contact: its corners get the midpoints.
         segment = int(np.clip(np.searchsorted(trajectory.waypoint_times, hit[0]) - 1, 0,
@@ -322,16 +331,18 @@ def plan_collision_free_detailed(request):
     trajectory = straight_line_trajectory(request, vertices)
     hit = find_collision(trajectory, scene)
     if hit is not None:
-        raise collision_error(*hit, prefix="the straight-line timing of the planned path: ")
+        raise collision_error(*hit, prefix='the straight-line timing of the planned path: ')
     trajectory.waypoint_times = np.asarray(trajectory.waypoint_times)[vias]
     return CollisionFreePlan(trajectory, vertices, vias, paths, MAX_REFINEMENTS, True)
 
 
 def plan_collision_free(request):
-    """Method ``collision_free`` (see the module docstring): a Trajectory whose
-    ``waypoint_times`` are the times it passes the request's waypoints."""
+    """
+    Method ``collision_free`` (see the module docstring): a Trajectory whose
+    ``waypoint_times`` are the times it passes the request's waypoints.
+    """
     return plan_collision_free_detailed(request).trajectory
 
 
-__all__ = ["CSpacePath", "CollisionFreePlan", "plan_collision_free",
-           "plan_collision_free_detailed", "plan_paths", "straight_line_trajectory"]
+__all__ = ['CSpacePath', 'CollisionFreePlan', 'plan_collision_free',
+           'plan_collision_free_detailed', 'plan_paths', 'straight_line_trajectory']

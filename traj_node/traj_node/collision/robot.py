@@ -1,23 +1,24 @@
-"""The robot's collision geometry: URDF ``<collision>`` elements placed by forward kinematics.
+r"""
+The robot's collision geometry: URDF ``<collision>`` elements placed by forward kinematics.
 
 Every link below ``base_link`` gets its frame from the product of the joint origins and
 motions on its path from the base, as in :mod:`traj_node.cartesian.chain` (whose tip frame
 this reproduces), but for *every* link of the tree, branches included:
 
-.. math:: {}^{0}T_{l}(q) = {}^{0}T_{p(l)}(q) \\; O_l \\; M_l(q_{j(l)})
+.. math:: {}^{0}T_{l}(q) = {}^{0}T_{p(l)}(q) \; O_l \; M_l(q_{j(l)})
 
 with :math:`p(l)` the parent link, :math:`O_l` the origin of the joint above :math:`l` and
 :math:`M_l` its motion (identity for a fixed joint, or for a movable joint the caller does
 not plan: that one is held at 0). A collision element :math:`e` on link :math:`l` sits at
-:math:`{}^{0}T_l(q) \\, E_e` (its ``<origin>``).
+:math:`{}^{0}T_l(q) \, E_e` (its ``<origin>``).
 
 **Sweep bound.** Between two configurations every point of the robot moves at most
 
-.. math:: \\lVert \\Delta p \\rVert \\le \\sum_j r_j \\, |\\Delta q_j|
+.. math:: \lVert \Delta p \rVert \le \sum_j r_j \, |\Delta q_j|
 
-along the straight segment (and, for a trajectory, with :math:`|\\Delta q_j|` replaced by
-:math:`\\int |\\dot q_j| \\, dt`). For a revolute joint the point's velocity due to it is
-:math:`\\dot q_j \\, z_j \\times (p - o_j)`, so :math:`r_j` is any bound on the distance from
+along the straight segment (and, for a trajectory, with :math:`|\Delta q_j|` replaced by
+:math:`\int |\dot q_j| \, dt`). For a revolute joint the point's velocity due to it is
+:math:`\dot q_j \, z_j \times (p - o_j)`, so :math:`r_j` is any bound on the distance from
 joint :math:`j`'s origin to the points it moves: here the sum of the joint-origin offsets
 from it to the element, the element's offset and its bounding radius (plus the travel of
 prismatic joints in between), maximised over the elements below it; :math:`r_j = 1` for a
@@ -29,12 +30,12 @@ import os
 
 import numpy as np
 
-from ..core import InvalidInputError, joint_names_list
+from . import geometry
 from ..cartesian.chain import read_urdf
 from ..cartesian.poses import origin_transform
-from . import geometry
+from ..core import InvalidInputError, joint_names_list
 
-FIXED, REVOLUTE, PRISMATIC = "fixed", "revolute", "prismatic"
+FIXED, REVOLUTE, PRISMATIC = 'fixed', 'revolute', 'prismatic'
 
 
 def _pose_of(origin):
@@ -44,10 +45,12 @@ def _pose_of(origin):
 
 
 def resolve_mesh_path(filename, directory, link):
-    """A URDF mesh ``filename`` as a local path: ``package://`` through the ament index,
-    ``file://`` as it is, a relative path from ``directory``."""
-    if filename.startswith("package://"):
-        package, _, rest = filename[len("package://"):].partition("/")
+    """
+    A URDF mesh ``filename`` as a local path: ``package://`` through the ament index,
+    ``file://`` as it is, a relative path from ``directory``.
+    """
+    if filename.startswith('package://'):
+        package, _, rest = filename[len('package://'):].partition('/')
         try:
             from ament_index_python.packages import get_package_share_directory
 
@@ -55,9 +58,9 @@ def resolve_mesh_path(filename, directory, link):
         except Exception as error:  # not installed, or no ament index here
             raise InvalidInputError(
                 f"link '{link}': mesh '{filename}' cannot be found: package '{package}' "
-                f"is not in the ament index ({type(error).__name__})") from None
-    if filename.startswith("file://"):
-        return filename[len("file://"):]
+                f'is not in the ament index ({type(error).__name__})') from None
+    if filename.startswith('file://'):
+        return filename[len('file://'):]
     return filename if os.path.isabs(filename) else os.path.join(directory, filename)
 
 
@@ -66,25 +69,25 @@ def _shape_of(urdf_geometry, link, directory):
 
     field = f"link '{link}' collision"
     if isinstance(urdf_geometry, model.Box):
-        return geometry.box(urdf_geometry.size, f"{field} box size")
+        return geometry.box(urdf_geometry.size, f'{field} box size')
     if isinstance(urdf_geometry, model.Sphere):
-        return geometry.sphere(urdf_geometry.radius, f"{field} sphere radius")
+        return geometry.sphere(urdf_geometry.radius, f'{field} sphere radius')
     if isinstance(urdf_geometry, model.Cylinder):
         return geometry.cylinder(urdf_geometry.radius, urdf_geometry.length,
-                                 f"{field} cylinder")
+                                 f'{field} cylinder')
     if isinstance(urdf_geometry, model.Mesh):
         path = resolve_mesh_path(urdf_geometry.filename, directory, link)
         scale = urdf_geometry.scale if urdf_geometry.scale is not None else 1.0
-        return geometry.mesh_from_file(path, scale, f"{field} mesh")
+        return geometry.mesh_from_file(path, scale, f'{field} mesh')
     raise InvalidInputError(
-        f"{field} has geometry {type(urdf_geometry).__name__}: only box, sphere, cylinder "
-        "and mesh are supported")
+        f'{field} has geometry {type(urdf_geometry).__name__}: only box, sphere, cylinder '
+        'and mesh are supported')
 
 
 class CollisionElement:
     """One ``<collision>`` of a link: ``shape`` at ``origin`` (4, 4) in the link frame."""
 
-    __slots__ = ("link", "shape", "origin")
+    __slots__ = ('link', 'shape', 'origin')
 
     def __init__(self, link, shape, origin):
         self.link = link
@@ -92,11 +95,12 @@ class CollisionElement:
         self.origin = np.asarray(origin, dtype=float)
 
     def __repr__(self):
-        return f"CollisionElement({self.link!r}, {self.shape!r})"
+        return f'CollisionElement({self.link!r}, {self.shape!r})'
 
 
 class RobotGeometry:
-    """The links of a robot below ``base_link``, their joints and collision elements.
+    """
+    The links of a robot below ``base_link``, their joints and collision elements.
 
     :param link_names: the L links, base first, every parent before its children.
     :param parents: (L,) index of each link's parent link (-1 for the base).
@@ -131,7 +135,8 @@ class RobotGeometry:
     # -- construction ----------------------------------------------------------------------
     @classmethod
     def from_urdf(cls, urdf, base_link, joint_names=None):
-        """The geometry of the URDF (XML text or file path) below ``base_link``.
+        """
+        The geometry of the URDF (XML text or file path) below ``base_link``.
 
         :param joint_names: the planned joints, in configuration order; each must be a
             revolute, continuous or prismatic joint below ``base_link``. Other movable joints
@@ -153,8 +158,8 @@ class RobotGeometry:
                 order.append(joint.child)
                 joints_above.append(joint)
             k += 1
-        movable = [j.name for j in joints_above[1:] if j.type in ("revolute", "continuous",
-                                                                  "prismatic")]
+        movable = [j.name for j in joints_above[1:] if j.type in ('revolute', 'continuous',
+                                                                  'prismatic')]
         if joint_names is None:
             joint_names = movable
         joint_names = joint_names_list(joint_names)
@@ -168,10 +173,10 @@ class RobotGeometry:
         parents, origins, types, axes, columns = [-1], [np.eye(4)], [FIXED], [np.zeros(3)], [-1]
         limits = np.tile([-np.inf, np.inf], (len(joint_names), 1))
         for joint in joints_above[1:]:
-            if joint.type not in ("revolute", "continuous", "prismatic", "fixed"):
+            if joint.type not in ('revolute', 'continuous', 'prismatic', 'fixed'):
                 raise InvalidInputError(
                     f"joint '{joint.name}' is of type '{joint.type}': only revolute, "
-                    "continuous, prismatic and fixed joints are supported")
+                    'continuous, prismatic and fixed joints are supported')
             parents.append(index[joint.parent])
             origins.append(_pose_of(joint.origin))
             if joint.name not in column:
@@ -182,11 +187,11 @@ class RobotGeometry:
             axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0.0, 0.0], float)
             if np.linalg.norm(axis) == 0:
                 raise InvalidInputError(f"joint '{joint.name}' has a zero axis")
-            types.append(PRISMATIC if joint.type == "prismatic" else REVOLUTE)
+            types.append(PRISMATIC if joint.type == 'prismatic' else REVOLUTE)
             axes.append(axis / np.linalg.norm(axis))
             columns.append(column[joint.name])
             limit = joint.limit
-            if joint.type != "continuous" and limit is not None and (
+            if joint.type != 'continuous' and limit is not None and (
                     limit.lower is not None or limit.upper is not None):
                 limits[column[joint.name]] = [limit.lower or 0.0, limit.upper or 0.0]
         elements = []
@@ -203,8 +208,8 @@ class RobotGeometry:
     # -- state -----------------------------------------------------------------------------
     def __getstate__(self):
         return {key: getattr(self, key) for key in (
-            "link_names", "parents", "origins", "joint_types", "axes", "joint_columns",
-            "joint_names", "position_limits", "elements", "base_link")}
+            'link_names', 'parents', 'origins', 'joint_types', 'axes', 'joint_columns',
+            'joint_names', 'position_limits', 'elements', 'base_link')}
 
     def __setstate__(self, state):
         self.__init__(**state)
@@ -221,10 +226,12 @@ class RobotGeometry:
 
     # -- kinematics ------------------------------------------------------------------------
     def _build_tables(self):
-        """Each link's :math:`O_l M_l(q)` as :math:`A_l + \\sin q \\, B_l + (1 - \\cos q) C_l`
-        (Rodrigues, :math:`M = I + \\sin q K + (1 - \\cos q) K^2` with :math:`K` the axis'
+        r"""
+        Each link's :math:`O_l M_l(q)` as :math:`A_l + \sin q \, B_l + (1 - \cos q) C_l`
+        (Rodrigues, :math:`M = I + \sin q K + (1 - \cos q) K^2` with :math:`K` the axis'
         cross-product matrix) or :math:`A_l + q B_l` (prismatic): three (L, 4, 4) tables,
-        so a configuration costs a few small products, not a rotation built per call."""
+        so a configuration costs a few small products, not a rotation built per call.
+        """
         count = len(self.link_names)
         A = self.origins.copy()
         B = np.zeros((count, 4, 4))
@@ -275,8 +282,10 @@ class RobotGeometry:
         return frames[:, self.element_links] @ self._element_origins
 
     def element_transforms_one(self, q):
-        """(E, 4, 4) element poses of one configuration q (n,): the same products on 4x4
-        matrices, without the batch axis (the planner asks one state at a time)."""
+        """
+        (E, 4, 4) element poses of one configuration q (n,): the same products on 4x4
+        matrices, without the batch axis (the planner asks one state at a time).
+        """
         A, B, C = self._tables
         frames = [A[0]]
         for link in range(1, len(self.link_names)):
@@ -302,8 +311,10 @@ class RobotGeometry:
         return path
 
     def moves_between(self, a, b):
-        """Whether a planned joint lies between links ``a`` and ``b`` (indices): False for
-        links welded together by fixed (or held) joints, whose relative pose never changes."""
+        """
+        Whether a planned joint lies between links ``a`` and ``b`` (indices): False for
+        links welded together by fixed (or held) joints, whose relative pose never changes.
+        """
         up_a, up_b = self.path_to_base(a), self.path_to_base(b)
         common = set(up_a) & set(up_b)
         for path in (up_a, up_b):
@@ -323,7 +334,8 @@ class RobotGeometry:
         return int(parent)
 
     def lever_arms(self, padding=0.0):
-        """(n,) :math:`r_j` of the module docstring: m/rad (revolute) or 1 (prismatic).
+        """
+        (n,) :math:`r_j` of the module docstring: m/rad (revolute) or 1 (prismatic).
 
         ``padding`` grows every bounding radius. A joint that moves no geometry gets 0.
         """

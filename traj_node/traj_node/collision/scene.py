@@ -1,14 +1,15 @@
-"""The collision scene: the robot's geometry, the obstacles around it and the check settings.
+r"""
+The collision scene: the robot's geometry, the obstacles around it and the check settings.
 
 A configuration :math:`q` is **in collision** when a padded robot link touches an obstacle
 or another padded link it may collide with. With padding :math:`p` and fcl's distance
-:math:`d \\ge 0` between two shapes (0 when they overlap: no depth is measured), the
+:math:`d \ge 0` between two shapes (0 when they overlap: no depth is measured), the
 **clearance** of a pair is
 
-.. math:: c = d - p \\;\\text{(link, obstacle)}, \\qquad c = d - 2p \\;\\text{(link, link)},
+.. math:: c = d - p \;\text{(link, obstacle)}, \qquad c = d - 2p \;\text{(link, link)},
 
 i.e. the distance between the padded shapes (each robot shape grown by :math:`p` in every
-direction), and :math:`q` collides when some pair has :math:`c \\le 0`. The clearance of a
+direction), and :math:`q` collides when some pair has :math:`c \le 0`. The clearance of a
 configuration is the smallest over its pairs.
 
 Pairs never checked: two links with no planned joint between them (their relative pose is
@@ -45,26 +46,26 @@ the node's planning worker; its fcl objects are built on first use and kept per 
 keyed by the scene's content (:attr:`Scene.key`).
 """
 
+from collections import OrderedDict
+from dataclasses import dataclass
 import hashlib
 import math
 import os
-from collections import OrderedDict
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import InvalidInputError, finite_array
 from . import geometry
+from ..core import finite_array, InvalidInputError
 
 DEFAULT_RESOLUTION = 0.005
 # A scene source ending so is a file name (else YAML text, unless such a file exists).
-SCENE_SUFFIXES = (".yaml", ".yml", ".json")
-SCENE_KEYS = ("frame", "padding", "resolution", "disable_collisions", "obstacles")
+SCENE_SUFFIXES = ('.yaml', '.yml', '.json')
+SCENE_KEYS = ('frame', 'padding', 'resolution', 'disable_collisions', 'obstacles')
 OBSTACLE_FIELDS = {
-    "box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length"),
-    "mesh": ("file", "scale"),
+    'box': ('size',), 'sphere': ('radius',), 'cylinder': ('radius', 'length'),
+    'mesh': ('file', 'scale'),
 }
-POSE_FIELDS = ("position", "orientation", "rpy")
+POSE_FIELDS = ('position', 'orientation', 'rpy')
 # Engines (fcl objects) kept per process: a node's scene changes rarely, but each change
 # makes a new one.
 ENGINE_CACHE_SIZE = 4
@@ -72,10 +73,11 @@ ENGINE_CACHE_SIZE = 4
 
 @dataclass(frozen=True)
 class Contact:
-    """The pair of a collision or of the smallest clearance.
+    r"""
+    The pair of a collision or of the smallest clearance.
 
     ``link`` is a robot link; ``obstacle`` the obstacle's name, or None for a self-collision
-    with ``other_link``; ``clearance`` (m) the pair's clearance (:math:`\\le 0`: touching).
+    with ``other_link``; ``clearance`` (m) the pair's clearance (:math:`\le 0`: touching).
     """
 
     link: str
@@ -99,11 +101,11 @@ class Contact:
 class Obstacle:
     """A named shape at ``pose`` (4, 4) in the robot's base_link."""
 
-    __slots__ = ("name", "shape", "pose")
+    __slots__ = ('name', 'shape', 'pose')
 
     def __init__(self, name, shape, pose=None):
         if not isinstance(name, str) or not name:
-            raise InvalidInputError(f"obstacle name must be a non-empty string, got {name!r}")
+            raise InvalidInputError(f'obstacle name must be a non-empty string, got {name!r}')
         self.name = name
         self.shape = shape
         self.pose = np.eye(4) if pose is None else np.asarray(pose, dtype=float)
@@ -115,58 +117,58 @@ class Obstacle:
         self.name, self.shape, self.pose = state
 
     def __repr__(self):
-        return f"Obstacle({self.name!r}, {self.shape!r}, at {self.pose[:3, 3].tolist()})"
+        return f'Obstacle({self.name!r}, {self.shape!r}, at {self.pose[:3, 3].tolist()})'
 
     @classmethod
-    def from_dict(cls, data, field="obstacles[0]", directory=None):
+    def from_dict(cls, data, field='obstacles[0]', directory=None):
         """An obstacle from its scene-YAML mapping (see the module docstring)."""
         if not isinstance(data, dict):
-            raise InvalidInputError(f"{field} must be a mapping, got {data!r}")
-        name = data.get("name")
+            raise InvalidInputError(f'{field} must be a mapping, got {data!r}')
+        name = data.get('name')
         if not isinstance(name, str) or not name:
-            raise InvalidInputError(f"{field}.name is {name!r}: must be a non-empty string")
-        kind = data.get("type")
+            raise InvalidInputError(f'{field}.name is {name!r}: must be a non-empty string')
+        kind = data.get('type')
         if kind not in OBSTACLE_FIELDS:
             raise InvalidInputError(
                 f"{field}.type is {kind!r} (obstacle '{name}'): must be one of "
                 f"{', '.join(OBSTACLE_FIELDS)}")
-        known = ("name", "type") + OBSTACLE_FIELDS[kind] + POSE_FIELDS
+        known = ('name', 'type') + OBSTACLE_FIELDS[kind] + POSE_FIELDS
         unknown = sorted(set(data) - set(known))
         if unknown:
             raise InvalidInputError(
-                f"{field}.{unknown[0]} is not a field of a {kind} obstacle "
+                f'{field}.{unknown[0]} is not a field of a {kind} obstacle '
                 f"(known: {', '.join(known)})")
         for key in OBSTACLE_FIELDS[kind]:
-            if key != "scale" and data.get(key) is None:
+            if key != 'scale' and data.get(key) is None:
                 raise InvalidInputError(f"{field}.{key} is missing (obstacle '{name}', {kind})")
-        if kind == "box":
-            shape = geometry.box(data["size"], f"{field}.size")
-        elif kind == "sphere":
-            shape = geometry.sphere(data["radius"], f"{field}.radius")
-        elif kind == "cylinder":
-            shape = geometry.cylinder(data["radius"], data["length"], field)
+        if kind == 'box':
+            shape = geometry.box(data['size'], f'{field}.size')
+        elif kind == 'sphere':
+            shape = geometry.sphere(data['radius'], f'{field}.radius')
+        elif kind == 'cylinder':
+            shape = geometry.cylinder(data['radius'], data['length'], field)
         else:
-            path = str(data["file"])
+            path = str(data['file'])
             if not os.path.isabs(path):
                 path = os.path.join(directory or os.getcwd(), path)
-            shape = geometry.mesh_from_file(path, data.get("scale", 1.0), f"{field}.file")
+            shape = geometry.mesh_from_file(path, data.get('scale', 1.0), f'{field}.file')
         return cls(name, shape, pose_from_dict(data, field))
 
     def to_dict(self):
         """The scene-YAML mapping of a primitive obstacle (position + quaternion)."""
         from ..cartesian.poses import quaternion
 
-        data = {"name": self.name, "type": self.shape.kind}
-        if self.shape.kind == "box":
-            data["size"] = list(self.shape.dimensions)
-        elif self.shape.kind == "sphere":
-            data["radius"] = self.shape.dimensions[0]
-        elif self.shape.kind == "cylinder":
-            data["radius"], data["length"] = self.shape.dimensions
+        data = {'name': self.name, 'type': self.shape.kind}
+        if self.shape.kind == 'box':
+            data['size'] = list(self.shape.dimensions)
+        elif self.shape.kind == 'sphere':
+            data['radius'] = self.shape.dimensions[0]
+        elif self.shape.kind == 'cylinder':
+            data['radius'], data['length'] = self.shape.dimensions
         else:
-            data["file"] = self.shape.source
-        data["position"] = self.pose[:3, 3].tolist()
-        data["orientation"] = quaternion(self.pose[:3, :3]).tolist()
+            data['file'] = self.shape.source
+        data['position'] = self.pose[:3, 3].tolist()
+        data['orientation'] = quaternion(self.pose[:3, :3]).tolist()
         return data
 
 
@@ -175,17 +177,17 @@ def pose_from_dict(data, field):
     from ..cartesian.poses import rotation_matrix, unit_quaternion
 
     T = np.eye(4)
-    if data.get("position") is not None:
-        T[:3, 3] = finite_array(data["position"], f"{field}.position", shape=(3,))
-    if data.get("orientation") is not None and data.get("rpy") is not None:
-        raise InvalidInputError(f"{field} gives orientation and rpy: give one of them")
-    if data.get("orientation") is not None:
-        T[:3, :3] = rotation_matrix(unit_quaternion(data["orientation"],
-                                                    f"{field}.orientation"))
-    elif data.get("rpy") is not None:
+    if data.get('position') is not None:
+        T[:3, 3] = finite_array(data['position'], f'{field}.position', shape=(3,))
+    if data.get('orientation') is not None and data.get('rpy') is not None:
+        raise InvalidInputError(f'{field} gives orientation and rpy: give one of them')
+    if data.get('orientation') is not None:
+        T[:3, :3] = rotation_matrix(unit_quaternion(data['orientation'],
+                                                    f'{field}.orientation'))
+    elif data.get('rpy') is not None:
         from ..cartesian.poses import origin_transform
 
-        rpy = finite_array(data["rpy"], f"{field}.rpy", shape=(3,))
+        rpy = finite_array(data['rpy'], f'{field}.rpy', shape=(3,))
         T[:3, :3] = origin_transform([0.0, 0.0, 0.0], rpy)[:3, :3]
     return T
 
@@ -194,14 +196,15 @@ def _non_negative(value, field):
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{field} is {value!r}: must be a number (m)") from None
+        raise InvalidInputError(f'{field} is {value!r}: must be a number (m)') from None
     if not math.isfinite(number) or number < 0:
-        raise InvalidInputError(f"{field} is {value!r}: must be a finite number >= 0 (m)")
+        raise InvalidInputError(f'{field} is {value!r}: must be a finite number >= 0 (m)')
     return number
 
 
 class Scene:
-    """The robot's geometry, the obstacles and the check settings (immutable).
+    """
+    The robot's geometry, the obstacles and the check settings (immutable).
 
     :param robot: a :class:`~traj_node.collision.robot.RobotGeometry`.
     :param obstacles: :class:`Obstacle` s with unique names.
@@ -215,10 +218,10 @@ class Scene:
     def __init__(self, robot, obstacles=(), *, padding=0.0, resolution=DEFAULT_RESOLUTION,
                  disable_collisions=()):
         self.robot = robot
-        self.padding = _non_negative(padding, "padding")
-        self.resolution = _non_negative(resolution, "resolution")
+        self.padding = _non_negative(padding, 'padding')
+        self.resolution = _non_negative(resolution, 'resolution')
         if self.resolution == 0:
-            raise InvalidInputError("resolution is 0: must be > 0 (m)")
+            raise InvalidInputError('resolution is 0: must be > 0 (m)')
         by_name = OrderedDict()
         for obstacle in obstacles:
             if obstacle.name in by_name:
@@ -227,7 +230,7 @@ class Scene:
             if robot.has_link(obstacle.name):
                 raise InvalidInputError(
                     f"obstacle '{obstacle.name}' has the name of a robot link: names must "
-                    "differ so that errors say which one collides")
+                    'differ so that errors say which one collides')
             by_name[obstacle.name] = obstacle
         self._obstacles = by_name
         pairs = []
@@ -235,10 +238,10 @@ class Scene:
             names = list(pair) if not isinstance(pair, str) else [pair]
             if len(names) != 2 or not all(isinstance(n, str) for n in names):
                 raise InvalidInputError(
-                    f"disable_collisions[{k}] is {pair!r}: must be a pair of names [a, b]")
+                    f'disable_collisions[{k}] is {pair!r}: must be a pair of names [a, b]')
             if not any(robot.has_link(n) for n in names):
                 raise InvalidInputError(
-                    f"disable_collisions[{k}] is {names}: at least one must be a robot link "
+                    f'disable_collisions[{k}] is {names}: at least one must be a robot link '
                     f"(links: {', '.join(robot.link_names)})")
             pairs.append(frozenset(names))
         self.disable_collisions = frozenset(pairs)
@@ -246,17 +249,17 @@ class Scene:
 
     # -- plain data ------------------------------------------------------------------------
     def __getstate__(self):
-        return {"robot": self.robot, "obstacles": tuple(self._obstacles.values()),
-                "padding": self.padding, "resolution": self.resolution,
-                "disable_collisions": tuple(tuple(sorted(p)) for p in self.disable_collisions)}
+        return {'robot': self.robot, 'obstacles': tuple(self._obstacles.values()),
+                'padding': self.padding, 'resolution': self.resolution,
+                'disable_collisions': tuple(tuple(sorted(p)) for p in self.disable_collisions)}
 
     def __setstate__(self, state):
         state = dict(state)
-        self.__init__(state.pop("robot"), state.pop("obstacles"), **state)
+        self.__init__(state.pop('robot'), state.pop('obstacles'), **state)
 
     def __repr__(self):
-        return (f"Scene({len(self.robot.elements)} robot shapes, obstacles "
-                f"{list(self._obstacles)}, padding {self.padding:g} m)")
+        return (f'Scene({len(self.robot.elements)} robot shapes, obstacles '
+                f'{list(self._obstacles)}, padding {self.padding:g} m)')
 
     @property
     def obstacles(self):
@@ -310,22 +313,24 @@ class Scene:
     def engine(self):
         return _engine(self)
 
-    def robot_positions(self, q, joint_names=None, field="positions"):
-        """(T, n) configurations in the robot's joint order from ``q`` (T, m) over
-        ``joint_names`` (default: the robot's own order); every robot joint must be there."""
+    def robot_positions(self, q, joint_names=None, field='positions'):
+        """
+        (T, n) configurations in the robot's joint order from ``q`` (T, m) over
+        ``joint_names`` (default: the robot's own order); every robot joint must be there.
+        """
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if joint_names is None or list(joint_names) == self.robot.joint_names:
             if q.shape[1] != self.robot.n_joints:
                 raise InvalidInputError(
-                    f"{field} has {q.shape[1]} columns: expected {self.robot.n_joints} "
-                    f"(joints {self.robot.joint_names})")
+                    f'{field} has {q.shape[1]} columns: expected {self.robot.n_joints} '
+                    f'(joints {self.robot.joint_names})')
             return q
         index = {name: j for j, name in enumerate(joint_names)}
         missing = [name for name in self.robot.joint_names if name not in index]
         if missing:
             raise InvalidInputError(
                 f"joint '{missing[0]}' of the collision model is not among the {field} "
-                f"joints {list(joint_names)}")
+                f'joints {list(joint_names)}')
         return q[:, [index[name] for name in self.robot.joint_names]]
 
     def contact(self, q):
@@ -334,19 +339,24 @@ class Scene:
         return None if hit is None else hit[1]
 
     def in_collision(self, q):
-        """(T,) bool for configurations ``q`` (T, n) (every pair checked with fcl where the
-        broad phase cannot decide)."""
+        """
+        (T,) bool for configurations ``q`` (T, n) (every pair checked with fcl where the
+        broad phase cannot decide).
+        """
         return self.engine.collision_mask(np.atleast_2d(q))
 
     def clearance(self, q):
-        """The clearance (m) of configuration ``q`` (n,) and its :class:`Contact` pair
-        (``(inf, None)`` when no pair is checked)."""
+        """
+        The clearance (m) of configuration ``q`` (n,) and its :class:`Contact` pair
+        (``(inf, None)`` when no pair is checked).
+        """
         values, contacts = self.engine.clearances(np.atleast_2d(q))
         return float(values[0]), contacts[0]
 
 
 def load_scene(source, robot, *, directory=None):
-    """A :class:`Scene` from a scene YAML file path (an existing file, or a name ending in
+    """
+    A :class:`Scene` from a scene YAML file path (an existing file, or a name ending in
     .yaml, .yml or .json), YAML text, or a parsed mapping.
 
     ``robot`` is a :class:`~traj_node.collision.robot.RobotGeometry`. Mesh files are relative
@@ -364,7 +374,7 @@ def load_scene(source, robot, *, directory=None):
                 raise InvalidInputError(f"scene file '{text}' does not exist")
             directory = os.path.dirname(os.path.abspath(text))  # meshes: beside the file
             try:
-                with open(text, encoding="utf-8") as stream:
+                with open(text, encoding='utf-8') as stream:
                     data = yaml.safe_load(stream)
             except (OSError, UnicodeDecodeError) as error:
                 raise InvalidInputError(f"scene file '{text}' cannot be read: {error}") from None
@@ -375,31 +385,31 @@ def load_scene(source, robot, *, directory=None):
             try:
                 data = yaml.safe_load(text)
             except yaml.YAMLError as error:
-                raise InvalidInputError(f"scene is not valid YAML: {error}") from None
+                raise InvalidInputError(f'scene is not valid YAML: {error}') from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise InvalidInputError(f"scene must be a mapping, got {type(data).__name__}")
+        raise InvalidInputError(f'scene must be a mapping, got {type(data).__name__}')
     unknown = sorted(set(data) - set(SCENE_KEYS))
     if unknown:
         raise InvalidInputError(
             f"scene.{unknown[0]} is not a scene field (known: {', '.join(SCENE_KEYS)})")
-    frame = data.get("frame")
+    frame = data.get('frame')
     if frame is not None and frame != robot.base_link:
         raise InvalidInputError(
             f"scene.frame is '{frame}': obstacles must be given in the robot's base_link "
             f"'{robot.base_link}'")
-    obstacles = data.get("obstacles") or []
+    obstacles = data.get('obstacles') or []
     if not isinstance(obstacles, list):
-        raise InvalidInputError(f"scene.obstacles must be a list, got {obstacles!r}")
-    disabled = data.get("disable_collisions") or []
+        raise InvalidInputError(f'scene.obstacles must be a list, got {obstacles!r}')
+    disabled = data.get('disable_collisions') or []
     if not isinstance(disabled, list):
-        raise InvalidInputError(f"scene.disable_collisions must be a list, got {disabled!r}")
+        raise InvalidInputError(f'scene.disable_collisions must be a list, got {disabled!r}')
     return Scene(
-        robot, [Obstacle.from_dict(o, f"scene.obstacles[{k}]", directory)
+        robot, [Obstacle.from_dict(o, f'scene.obstacles[{k}]', directory)
                 for k, o in enumerate(obstacles)],
-        padding=data.get("padding", 0.0) if data.get("padding") is not None else 0.0,
-        resolution=(data.get("resolution") if data.get("resolution") is not None
+        padding=data.get('padding', 0.0) if data.get('padding') is not None else 0.0,
+        resolution=(data.get('resolution') if data.get('resolution') is not None
                     else DEFAULT_RESOLUTION),
         disable_collisions=disabled)
 

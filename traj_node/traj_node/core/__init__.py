@@ -1,4 +1,5 @@
-"""The planner core: pure numpy/ruckig/toppra, never rclpy or ROS messages.
+"""
+The planner core: pure numpy/ruckig/toppra, never rclpy or ROS messages.
 
 This package is the one import path of the core's public API (``__all__``): the ROS node,
 the Cartesian planner, the collision layer and the tools import from ``traj_node.core``
@@ -18,31 +19,31 @@ from .errors import (
 from .limits import check_limits, extrema, required_time_scale, stretch_to_limits
 from .methods import (
     Capabilities,
-    Method,
-    MethodOptions,
     get_method,
+    Method,
     method_names,
+    MethodOptions,
     methods,
     register_method,
 )
-from .methods.options import Boolean, Choice, Integer, Number, Passed, PerJoint, Rule, option
+from .methods.options import Boolean, Choice, Integer, Number, option, Passed, PerJoint, Rule
 from .planner import plan
 from .polynomials import PEAK_FACTORS
 from .recording import (
+    check_speed,
     DEFAULT_GAP_THRESHOLD_S,
     DEFAULT_TOLERANCE,
-    RECORDING_FORMAT,
     Recording,
+    RECORDING_FORMAT,
     RecordingBuffer,
-    check_speed,
 )
 from .replay import goal_points, plan_replay, quintic_through_points
 from .request import (
+    Limits,
     MAX_GOAL_POINTS,
     MAX_MAGNITUDE,
-    POSITION_TOLERANCE,
-    Limits,
     PlanRequest,
+    POSITION_TOLERANCE,
     Waypoint,
 )
 from .trajectory import Sample, Trajectory
@@ -50,28 +51,28 @@ from .validation import finite_array, joint_names_list, joint_vector
 
 __all__ = [
     # errors
-    "CollisionError", "InfeasibleError", "InvalidInputError", "KinematicsError",
-    "LimitViolationError", "TrajectoryError",
+    'CollisionError', 'InfeasibleError', 'InvalidInputError', 'KinematicsError',
+    'LimitViolationError', 'TrajectoryError',
     # requests, trajectories, planning
-    "Limits", "PlanRequest", "Waypoint", "MAX_GOAL_POINTS", "MAX_MAGNITUDE",
-    "POSITION_TOLERANCE", "Sample",
-    "Trajectory", "plan", "OnlineGenerator", "State",
+    'Limits', 'PlanRequest', 'Waypoint', 'MAX_GOAL_POINTS', 'MAX_MAGNITUDE',
+    'POSITION_TOLERANCE', 'Sample',
+    'Trajectory', 'plan', 'OnlineGenerator', 'State',
     # methods
-    "Capabilities", "Method", "MethodOptions", "get_method", "method_names", "methods",
-    "register_method", "option", "Rule", "Boolean", "Choice", "Integer", "Number", "Passed",
-    "PerJoint", "PEAK_FACTORS",
+    'Capabilities', 'Method', 'MethodOptions', 'get_method', 'method_names', 'methods',
+    'register_method', 'option', 'Rule', 'Boolean', 'Choice', 'Integer', 'Number', 'Passed',
+    'PerJoint', 'PEAK_FACTORS',
     # limits
-    "check_limits", "extrema", "required_time_scale", "stretch_to_limits",
+    'check_limits', 'extrema', 'required_time_scale', 'stretch_to_limits',
     # recordings and replays
-    "DEFAULT_GAP_THRESHOLD_S", "DEFAULT_TOLERANCE", "RECORDING_FORMAT", "Recording",
-    "RecordingBuffer", "align", "check_speed", "goal_points", "plan_replay",
-    "quintic_through_points",
+    'DEFAULT_GAP_THRESHOLD_S', 'DEFAULT_TOLERANCE', 'RECORDING_FORMAT', 'Recording',
+    'RecordingBuffer', 'align', 'check_speed', 'goal_points', 'plan_replay',
+    'quintic_through_points',
     # input checks shared with the other layers
-    "finite_array", "joint_names_list", "joint_vector",
+    'finite_array', 'joint_names_list', 'joint_vector',
 ]
 
 
-_ONLINE = ("OnlineGenerator", "State")
+_ONLINE = ('OnlineGenerator', 'State')
 
 
 def __getattr__(name):
@@ -79,4 +80,4 @@ def __getattr__(name):
         from . import online
 
         return getattr(online, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -1,4 +1,5 @@
-"""Align a replayed motion with its recording and measure how far it strays.
+r"""
+Align a replayed motion with its recording and measure how far it strays.
 
 A replay is the recording played with another timing: after an approach, time-warped where
 the limits slowed it, perhaps recorded on a robot with its own delay. So the two are compared
@@ -7,12 +8,12 @@ as *paths*, in joint space, after a monotone alignment:
 1. **Subsequence dynamic time warping** (DTW) on the two sample sequences, both thinned to at
    most ``max_points``: every recorded sample is matched, in order, to the replay, and the
    replay's start and end are free (the approach before and the rest after are not part of
-   the recording). With costs :math:`c_{ij} = \\|r_i - p_j\\|` and :math:`D_{0j} = c_{0j}`,
+   the recording). With costs :math:`c_{ij} = \|r_i - p_j\|` and :math:`D_{0j} = c_{0j}`,
 
-   .. math:: D_{ij} = c_{ij} + \\min(D_{i-1,j-1}, D_{i-1,j}, D_{i,j-1})
+   .. math:: D_{ij} = c_{ij} + \min(D_{i-1,j-1}, D_{i-1,j}, D_{i,j-1})
 
-   Each row is one vectorised scan: :math:`D_{ij} = C_j + \\min_{k \\le j}(m_k - C_{k-1})`
-   with :math:`m_k = \\min(D_{i-1,k-1}, D_{i-1,k})` and :math:`C` the running sum of the row's
+   Each row is one vectorised scan: :math:`D_{ij} = C_j + \min_{k \le j}(m_k - C_{k-1})`
+   with :math:`m_k = \min(D_{i-1,k-1}, D_{i-1,k})` and :math:`C` the running sum of the row's
    costs.
 2. **Projection**: each replay sample of the matched span is projected onto the segments of
    the recorded polyline near its match, and each recorded sample onto the replay's (where a
@@ -40,7 +41,8 @@ MAX_INSERTED = 15
 
 @dataclass(frozen=True)
 class Alignment:
-    """The replay matched to its recording.
+    """
+    The replay matched to its recording.
 
     Attributes
     ----------
@@ -62,6 +64,7 @@ class Alignment:
     joint_deviation : ndarray, shape (n,)
         Per joint, the largest |difference| between a sample and its nearest point on the
         other path (both directions): comparable with a per-joint tolerance.
+
     """
 
     replay_index: np.ndarray
@@ -75,13 +78,13 @@ class Alignment:
 
 
 def _check(times, positions, name):
-    t = increasing_times(times, f"{name} times")
-    q = finite_array(positions, f"{name} positions", ndim=2)
+    t = increasing_times(times, f'{name} times')
+    q = finite_array(positions, f'{name} positions', ndim=2)
     if len(q) != len(t):
         raise InvalidInputError(
-            f"{name} positions have {len(q)} rows: expected {len(t)}, one per time")
+            f'{name} positions have {len(q)} rows: expected {len(t)}, one per time')
     if len(t) < 2:
-        raise InvalidInputError(f"{name} has {len(t)} sample: at least 2 are needed")
+        raise InvalidInputError(f'{name} has {len(t)} sample: at least 2 are needed')
     return t, q
 
 
@@ -94,12 +97,14 @@ def _thinned(count, limit):
 
 
 def subsequence_dtw(reference, query):
-    """The DTW match of every ``reference`` row (N, n) to a subsequence of ``query`` (M, n).
+    """
+    The DTW match of every ``reference`` row (N, n) to a subsequence of ``query`` (M, n).
 
     Returns
     -------
     ndarray, shape (N, 2)
         For each reference row the first and last matched query index (monotone).
+
     """
     rows, columns = len(reference), len(query)
     cost = np.empty(columns)
@@ -133,11 +138,13 @@ def subsequence_dtw(reference, query):
 
 
 def _project(points, path, path_times, centre, window, broken=None):
-    """Distance (M,) of each point (M, n) to the polyline ``path`` (N, n) near index
+    """
+    Distance (M,) of each point (M, n) to the polyline ``path`` (N, n) near index
     ``centre`` (M,), the time along the path of the nearest point (M,), the per-joint
     |difference| to it (M, n), and whether that point is an end of the path the sample lies
     beyond (M,). ``broken`` (N - 1,) bool marks segments that are not part of the path
-    (across a gap)."""
+    (across a gap).
+    """
     offsets = np.arange(-window, window + 1)
     first = np.clip(centre[:, None] + offsets[None, :], 0, len(path) - 2)     # (M, W)
     a, b = path[first], path[first + 1]                                        # (M, W, n)
@@ -168,7 +175,8 @@ def _project(points, path, path_times, centre, window, broken=None):
 
 
 def _densified(times, positions, velocities, broken):
-    """The path through the samples with points inserted where a step is longer than 1.5
+    """
+    The path through the samples with points inserted where a step is longer than 1.5
     times the typical one (a stream that skipped samples): cubic Hermite pieces, with the
     given velocities or else central-difference tangents, so that a skipped stretch is not
     measured along its chord. Broken segments (gaps) get none.
@@ -205,7 +213,8 @@ def _densified(times, positions, velocities, broken):
 def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
           gap_threshold=None, max_points=MAX_DTW_POINTS, recorded_velocities=None,
           replay_velocities=None):
-    """Match a replay to its recording (module docstring).
+    """
+    Match a replay to its recording (module docstring).
 
     Parameters
     ----------
@@ -225,13 +234,14 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     Returns
     -------
     Alignment
+
     """
-    rt, rq = _check(recorded_times, recorded_positions, "recording")
-    pt, pq = _check(replay_times, replay_positions, "replay")
+    rt, rq = _check(recorded_times, recorded_positions, 'recording')
+    pt, pq = _check(replay_times, replay_positions, 'replay')
     if rq.shape[1] != pq.shape[1]:
         raise InvalidInputError(
-            f"the replay has {pq.shape[1]} joints, the recording {rq.shape[1]}: compare the "
-            "same joints")
+            f'the replay has {pq.shape[1]} joints, the recording {rq.shape[1]}: compare the '
+            'same joints')
     broken = (np.diff(rt) > gap_threshold) if gap_threshold is not None else None
     gaps = np.flatnonzero(broken) if broken is not None else np.zeros(0, dtype=int)
     coarse_r = np.union1d(_thinned(len(rt), max_points), np.concatenate([gaps, gaps + 1]))
@@ -243,8 +253,10 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     stride_p = max(1, int(np.diff(coarse_p).max()))
 
     def best_match(row):
-        """The replay sample nearest the recorded sample of thinned ``row``, searched in its
-        matched run widened by one thinning stride (the run's ends are thinned samples)."""
+        """
+        The replay sample nearest the recorded sample of thinned ``row``, searched in its
+        matched run widened by one thinning stride (the run's ends are thinned samples).
+        """
         low = max(coarse_p[match[row, 0]] - stride_p, 0)
         high = min(coarse_p[match[row, 1]] + stride_p, len(pt) - 1)
         run = np.arange(low, high + 1)
@@ -260,9 +272,9 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     window_p = WINDOW_STEPS * stride_p
     # Each sample is projected onto the other's path, densified where that stream skipped.
     velocity_r = None if recorded_velocities is None else finite_array(
-        recorded_velocities, "recorded velocities", shape=rq.shape)
+        recorded_velocities, 'recorded velocities', shape=rq.shape)
     velocity_p = None if replay_velocities is None else finite_array(
-        replay_velocities, "replay velocities", shape=pq.shape)
+        replay_velocities, 'replay velocities', shape=pq.shape)
     dense_rt, dense_rq, index_r, pieces_r = _densified(rt, rq, velocity_r, broken)
     dense_broken = None if broken is None else np.diff(dense_rt) > gap_threshold
     dense_pt, dense_pq, index_p, pieces_p = _densified(pt, pq, velocity_p, None)
@@ -271,10 +283,10 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     # recording is denser); the search covers them and a thinning stride either side.
     ends_low, ends_high = match[:, 0], match[:, 1]
     coarse = np.arange(len(coarse_p))
-    first_row = np.clip(np.searchsorted(ends_high, coarse, side="left"), 0, len(match) - 1)
-    last_row = np.maximum(np.clip(np.searchsorted(ends_low, coarse, side="right") - 1, 0,
+    first_row = np.clip(np.searchsorted(ends_high, coarse, side='left'), 0, len(match) - 1)
+    last_row = np.maximum(np.clip(np.searchsorted(ends_low, coarse, side='right') - 1, 0,
                                   len(match) - 1), first_row)
-    before = np.clip(np.searchsorted(coarse_p, replay_index, side="right") - 1, 0,
+    before = np.clip(np.searchsorted(coarse_p, replay_index, side='right') - 1, 0,
                      len(coarse_p) - 1)
     after = np.where(coarse_p[before] == replay_index, before,
                      np.minimum(before + 1, len(coarse_p) - 1))
@@ -309,4 +321,4 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
                      (float(pt[first]), float(pt[last])), joint_deviation)
 
 
-__all__ = ["Alignment", "align", "subsequence_dtw"]
+__all__ = ['Alignment', 'align', 'subsequence_dtw']

@@ -1,14 +1,15 @@
-"""Composite 4-3-4 / 3-5-3 polynomials and one polynomial through all waypoints.
+r"""
+Composite 4-3-4 / 3-5-3 polynomials and one polynomial through all waypoints.
 
 ``poly434``, ``poly353`` (Niku §7, "higher-order polynomials"; Mittal & Nagrath §7.2.1):
 four waypoints — start, lift-off, set-down, goal — joined by three segments of degrees
-(4, 3, 4) or (3, 5, 3), each in its own local time :math:`\\tau \\in [0, h_s]`. The 14
+(4, 3, 4) or (3, 5, 3), each in its own local time :math:`\tau \in [0, h_s]`. The 14
 coefficients per joint satisfy
 
-- start: :math:`q_1(0) = q_0,\\ \\dot q_1(0) = v_0,\\ \\ddot q_1(0) = a_0`;
-- lift-off: :math:`q_1(h_1) = q_2(0) = q_1`, and :math:`\\dot q`, :math:`\\ddot q` continuous;
-- set-down: :math:`q_2(h_2) = q_3(0) = q_2`, and :math:`\\dot q`, :math:`\\ddot q` continuous;
-- goal: :math:`q_3(h_3) = q_3,\\ \\dot q_3(h_3) = v_3,\\ \\ddot q_3(h_3) = a_3`;
+- start: :math:`q_1(0) = q_0,\ \dot q_1(0) = v_0,\ \ddot q_1(0) = a_0`;
+- lift-off: :math:`q_1(h_1) = q_2(0) = q_1`, and :math:`\dot q`, :math:`\ddot q` continuous;
+- set-down: :math:`q_2(h_2) = q_3(0) = q_2`, and :math:`\dot q`, :math:`\ddot q` continuous;
+- goal: :math:`q_3(h_3) = q_3,\ \dot q_3(h_3) = v_3,\ \ddot q_3(h_3) = a_3`;
 
 one 14×14 linear system shared by all joints (the times are common), solved with a (14, n)
 right-hand side. End velocities and accelerations come from the request (0 when not given);
@@ -17,7 +18,7 @@ the lift-off and set-down velocities are outcomes, so a waypoint giving them is 
 ``polynomial``: one polynomial of degree N + 3 through N waypoints with the end velocities and
 accelerations (N + 4 conditions), solved in the normalised time
 :math:`s = (t - t_0) / (t_f - t_0)` for conditioning and converted to the local power basis:
-with :math:`T = t_f - t_0`, :math:`q = \\sum b_i s^i = \\sum (b_i / T^i) \\tau^i`.
+with :math:`T = t_f - t_0`, :math:`q = \sum b_i s^i = \sum (b_i / T^i) \tau^i`.
 """
 
 from math import factorial
@@ -28,7 +29,7 @@ from .errors import InvalidInputError
 from .methods.options import MethodOptions
 from .trajectory import Trajectory
 
-COMPOSITE_DEGREES = {"poly434": (4, 3, 4), "poly353": (3, 5, 3)}
+COMPOSITE_DEGREES = {'poly434': (4, 3, 4), 'poly353': (3, 5, 3)}
 # Beyond this many points a single interpolating polynomial oscillates between them (Runge's
 # phenomenon) and its monomial coefficients are ill-conditioned: measured on seeded random
 # timings (times 0.5-1.5 s apart), the waypoints are met to ~1e-10 at 6-8 points, ~4e-7 at
@@ -40,9 +41,10 @@ MAX_CONDITION_NUMBER = 1e12
 
 
 def derivative_row(degree, order, tau):
-    """(degree + 1,) row: the ``order``-th derivative of :math:`\\sum c_i \\tau^i` at ``tau``.
+    r"""
+    (degree + 1,) row: the ``order``-th derivative of :math:`\sum c_i \tau^i` at ``tau``.
 
-    .. math:: \\frac{d^r}{d\\tau^r} \\tau^i = \\frac{i!}{(i - r)!} \\tau^{i - r}
+    .. math:: \frac{d^r}{d\tau^r} \tau^i = \frac{i!}{(i - r)!} \tau^{i - r}
     """
     row = np.zeros(degree + 1)
     for i in range(order, degree + 1):
@@ -51,7 +53,8 @@ def derivative_row(degree, order, tau):
 
 
 def composite_system(degrees, durations):
-    """The 14×14 (in general square) matrix of the three-segment conditions.
+    """
+    The 14×14 (in general square) matrix of the three-segment conditions.
 
     Columns: the ascending coefficients of segment 1, then 2, then 3. Row order matches
     :func:`composite_rhs`.
@@ -84,7 +87,7 @@ def composite_system(degrees, durations):
     matrix = np.array(rows)
     if matrix.shape != (size, size):
         raise InvalidInputError(
-            f"segment degrees {degrees} give {size} coefficients for {len(rows)} conditions"
+            f'segment degrees {degrees} give {size} coefficients for {len(rows)} conditions'
         )
     return matrix
 
@@ -127,11 +130,11 @@ def _end_states(request):
 def _reject_via_derivatives(request):
     """Via velocities/accelerations are outcomes of these methods; giving one is an error."""
     for k, waypoint in enumerate(request.waypoints[1:-1], start=1):
-        for field in ("velocities", "accelerations"):
+        for field in ('velocities', 'accelerations'):
             if getattr(waypoint, field) is not None:
                 raise InvalidInputError(
                     f"waypoints[{k}].{field} is given: method '{request.method}' passes via "
-                    f"points with the {field} its continuity conditions decide (remove them)"
+                    f'points with the {field} its continuity conditions decide (remove them)'
                 )
 
 
@@ -148,16 +151,17 @@ def _plan_composite(request, degrees):
 
 def plan_poly434(request):
     """4th-, 3rd-, 4th-degree segments through start, lift-off, set-down, goal (C2)."""
-    return _plan_composite(request, COMPOSITE_DEGREES["poly434"])
+    return _plan_composite(request, COMPOSITE_DEGREES['poly434'])
 
 
 def plan_poly353(request):
     """3rd-, 5th-, 3rd-degree segments through start, lift-off, set-down, goal (C2)."""
-    return _plan_composite(request, COMPOSITE_DEGREES["poly353"])
+    return _plan_composite(request, COMPOSITE_DEGREES['poly353'])
 
 
 def polynomial_system(normalised_times):
-    """(N + 4, N + 4) conditions in s: positions at every s_k, then s' and s'' at s = 0 and 1.
+    """
+    (N + 4, N + 4) conditions in s: positions at every s_k, then s' and s'' at s = 0 and 1.
 
     The derivative rows are in s; the right-hand side scales them by T and T² (chain rule:
     :math:`dq/dt = (1/T) dq/ds`).
@@ -177,7 +181,7 @@ def plan_polynomial(request):
     if count > MAX_POLYNOMIAL_WAYPOINTS:
         raise InvalidInputError(
             f"waypoints has {count} points: method 'polynomial' takes at most "
-            f"{MAX_POLYNOMIAL_WAYPOINTS} (a single polynomial of degree {count + 3} oscillates "
+            f'{MAX_POLYNOMIAL_WAYPOINTS} (a single polynomial of degree {count + 3} oscillates '
             "between the points (Runge) and its system is ill-conditioned; use 'cubic' or "
             "'quintic' splines)"
         )
@@ -188,8 +192,8 @@ def plan_polynomial(request):
     condition_number = np.linalg.cond(matrix)
     if condition_number > MAX_CONDITION_NUMBER:
         raise InvalidInputError(
-            f"waypoints[*].time gives a polynomial system with condition number "
-            f"{condition_number:.3g} (> {MAX_CONDITION_NUMBER:.0e}): waypoints too close in "
+            f'waypoints[*].time gives a polynomial system with condition number '
+            f'{condition_number:.3g} (> {MAX_CONDITION_NUMBER:.0e}): waypoints too close in '
             "time for one polynomial; use 'cubic' or 'quintic' splines"
         )
     v0, a0, v1, a1 = _end_states(request)

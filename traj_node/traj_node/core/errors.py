@@ -1,4 +1,5 @@
-"""The one small exception hierarchy of the planner core.
+"""
+The one small exception hierarchy of the planner core.
 
 Every message names the field (or joint, waypoint, sample), the offending value and the rule,
 in the manner of ruckig: "max_velocity of joint 'j2' is -1.0: must be > 0".
@@ -8,7 +9,8 @@ know Python's built-ins still catch them.
 
 
 class TrajectoryError(ValueError):
-    """Base class of every error the planner raises on purpose.
+    """
+    Base class of every error the planner raises on purpose.
 
     Errors pickle with their attributes (a plan in a worker process raises them in the node's
     process): an exception pickles only its ``args``, and the subclasses' keyword-only
@@ -35,7 +37,8 @@ class InfeasibleError(TrajectoryError):
 
 
 class LimitViolationError(InfeasibleError):
-    """A trajectory exceeds a velocity, acceleration or jerk limit.
+    """
+    A trajectory exceeds a velocity, acceleration or jerk limit.
 
     Attributes name the first violation found: ``quantity`` ("position" | "velocity" |
     "acceleration" | "jerk"), ``joint`` (name), ``time`` (s), ``value`` and ``limit``.
@@ -51,15 +54,16 @@ class LimitViolationError(InfeasibleError):
 
 
 class KinematicsError(TrajectoryError):
-    """Inverse kinematics failed: unreachable pose, singularity or branch flip.
+    """
+    Inverse kinematics failed: unreachable pose, singularity or branch flip.
 
     ``sample`` is the index of the path sample (or None), ``pose`` the pose asked for and
     ``kind`` which failure it is: "unreachable", "singular" or "branch_flip".
     """
 
-    KINDS = ("unreachable", "singular", "branch_flip")
+    KINDS = ('unreachable', 'singular', 'branch_flip')
 
-    def __init__(self, message, *, sample=None, pose=None, kind="unreachable"):
+    def __init__(self, message, *, sample=None, pose=None, kind='unreachable'):
         super().__init__(message)
         if kind not in self.KINDS:
             raise ValueError(f"kind is {kind!r}: must be one of {', '.join(self.KINDS)}")
@@ -69,7 +73,8 @@ class KinematicsError(TrajectoryError):
 
 
 class CollisionError(InfeasibleError):
-    """A configuration or motion collides, or no collision-free path was found.
+    """
+    A configuration or motion collides, or no collision-free path was found.
 
     ``time`` (s, or None for a configuration that is not on a trajectory), ``link`` (the
     robot link, or None when no path was found), ``obstacle`` (the obstacle's name, or None)

@@ -1,4 +1,5 @@
-"""Exact limit checks on piecewise polynomials, and uniform time scaling to meet limits.
+"""
+Exact limit checks on piecewise polynomials, and uniform time scaling to meet limits.
 
 The check is analytic, not sampled: on each segment the extrema of a derivative polynomial lie
 at the segment ends or at the real roots of the next derivative inside the segment.
@@ -20,10 +21,10 @@ import numpy as np
 
 from .errors import InvalidInputError, LimitViolationError
 from .request import POSITION_TOLERANCE
-from .trajectory import Trajectory, derivative_coefficients, polyval_ascending
+from .trajectory import derivative_coefficients, polyval_ascending, Trajectory
 
-QUANTITIES = ("velocity", "acceleration", "jerk")
-ORDER = {"velocity": 1, "acceleration": 2, "jerk": 3}
+QUANTITIES = ('velocity', 'acceleration', 'jerk')
+ORDER = {'velocity': 1, 'acceleration': 2, 'jerk': 3}
 # Relative slack so that a profile planned exactly at a limit is not flagged by rounding.
 RELATIVE_TOLERANCE = 1e-9
 
@@ -47,7 +48,8 @@ def _effective_degrees(coefficients):
 
 
 def _interior_critical_points(derivative, widths):
-    """Real roots of each row's ``derivative`` polynomial strictly inside (0, width).
+    """
+    Real roots of each row's ``derivative`` polynomial strictly inside (0, width).
 
     ``derivative``: (M, m + 1) ascending; ``widths``: (M,). Rows are grouped by their true
     degree and each group solved at once: in closed form for degrees 1 and 2 (the velocity of
@@ -69,7 +71,7 @@ def _interior_critical_points(derivative, widths):
             a, b, c0 = c[:, 2], c[:, 1], c[:, 0]
             discriminant = b * b - 4 * a * c0
             q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(discriminant, 0.0)), b))
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide='ignore', invalid='ignore'):
                 roots = np.stack([q / a, np.where(q != 0, c0 / q, 0.0)], axis=1)
             real = np.repeat((discriminant >= 0)[:, None], 2, axis=1) & np.isfinite(roots)
         elif degree == 3:    # closed form (the velocity of quintic pieces, as topp makes)
@@ -88,7 +90,8 @@ def _interior_critical_points(derivative, widths):
 
 
 def companion_roots(c, degree):
-    """``(roots, real)`` (M, degree): the eigenvalues of the rows' companion matrices.
+    """
+    ``(roots, real)`` (M, degree): the eigenvalues of the rows' companion matrices.
 
     ``c``: (M, >= degree + 1) ascending with c[:, degree] != 0. ``roots`` the real parts,
     ``real`` where the imaginary part is negligible (relative 1e-9).
@@ -103,18 +106,19 @@ def companion_roots(c, degree):
 
 
 def cubic_roots(c):
-    """(M, 3) real roots of :math:`c_0 + c_1 x + c_2 x^2 + c_3 x^3` (c3 != 0), NaN for none.
+    r"""
+    (M, 3) real roots of :math:`c_0 + c_1 x + c_2 x^2 + c_3 x^3` (c3 != 0), NaN for none.
 
     With :math:`x = t - a/3` for the monic :math:`x^3 + a x^2 + b x + d`, the depressed
     :math:`t^3 + p t + q`, :math:`p = b - a^2/3`, :math:`q = d - ab/3 + 2a^3/27` and
-    :math:`\\Delta = (q/2)^2 + (p/3)^3`: for :math:`\\Delta > 0` one real root
-    (Cardano, in the cancellation-free form :math:`u = \\sqrt[3]{-q/2 - \\operatorname{sgn}(q)
-    \\sqrt\\Delta}`, :math:`t = u - p / (3u)`) and, as a further candidate, the real part
+    :math:`\Delta = (q/2)^2 + (p/3)^3`: for :math:`\Delta > 0` one real root
+    (Cardano, in the cancellation-free form :math:`u = \sqrt[3]{-q/2 - \operatorname{sgn}(q)
+    \sqrt\Delta}`, :math:`t = u - p / (3u)`) and, as a further candidate, the real part
     :math:`-t/2` of the complex pair (so a double root that rounding turned complex is still
     tried); otherwise three (Viète):
 
-    .. math:: t_k = 2\\sqrt{-p/3}\\cos\\left(\\tfrac13 \\arccos\\frac{-q/2}{(-p/3)^{3/2}}
-              - \\tfrac{2\\pi k}{3}\\right)
+    .. math:: t_k = 2\sqrt{-p/3}\cos\left(\tfrac13 \arccos\frac{-q/2}{(-p/3)^{3/2}}
+              - \tfrac{2\pi k}{3}\right)
 
     Each root is then polished by two Newton steps on the original polynomial (a step is kept
     only when it does not increase the residual). Extra candidates are harmless to
@@ -127,7 +131,7 @@ def cubic_roots(c):
     q = d - shift * b + 2 * shift**3
     discriminant = (q / 2) ** 2 + (p / 3) ** 3
     roots = np.full((len(c), 3), np.nan)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide='ignore', invalid='ignore'):
         one = discriminant > 0
         u = np.cbrt(-q / 2 - np.copysign(np.sqrt(np.maximum(discriminant, 0.0)), q))
         single = np.where(u != 0, u - p / (3 * u), 0.0)
@@ -152,7 +156,8 @@ def cubic_roots(c):
 
 
 def extrema(trajectory, quantity, mask=None):
-    """Per joint ``(min, t_min, max, t_max)`` of a quantity over the (masked) trajectory.
+    """
+    Per joint ``(min, t_min, max, t_max)`` of a quantity over the (masked) trajectory.
 
     Returns four (n,) arrays. ``quantity`` is "position", "velocity", "acceleration" or "jerk".
     ``mask``: optional (K, n) bool (or 2-D and broadcastable to it, e.g. (K, 1): every joint),
@@ -161,7 +166,7 @@ def extrema(trajectory, quantity, mask=None):
     roots of the next derivative, evaluated exactly; the whole trajectory is handled in a
     few batched numpy calls.
     """
-    order = 0 if quantity == "position" else ORDER[quantity]
+    order = 0 if quantity == 'position' else ORDER[quantity]
     coefficients = _derivative(trajectory, order)
     segments, n, width = coefficients.shape
     if mask is None:
@@ -174,8 +179,8 @@ def extrema(trajectory, quantity, mask=None):
             mask = np.broadcast_to(mask, (segments, n))
         except ValueError:
             raise InvalidInputError(
-                f"mask has shape {mask.shape}: expected ({segments}, {n}) (segments, joints) "
-                "or a shape that broadcasts to it") from None
+                f'mask has shape {mask.shape}: expected ({segments}, {n}) (segments, joints) '
+                'or a shape that broadcasts to it') from None
         selected = np.flatnonzero(mask)       # row k * n + j of the flattened (K * n) pieces
     found = _candidates(trajectory, order, coefficients, selected)
     if found is None:
@@ -185,7 +190,8 @@ def extrema(trajectory, quantity, mask=None):
 
 
 def _candidates(trajectory, order, coefficients, selected):
-    """``(values, joints, source, taus)`` of every candidate extremum, or None if none.
+    """
+    ``(values, joints, source, taus)`` of every candidate extremum, or None if none.
 
     The values of the ``order``-th derivative (its coefficients (K, n, d + 1)) at the two
     ends of every selected piece (flat index k n + j) and at the interior real roots of the
@@ -199,13 +205,13 @@ def _candidates(trajectory, order, coefficients, selected):
     flat_widths = np.repeat(np.diff(trajectory.breaks), n)[selected]
     # The critical points of every piece are kept on the trajectory (a time-scaled copy
     # inherits them scaled: see Trajectory.time_scaled); only for all pieces (no mask).
-    cache = getattr(trajectory, "_cache", None) if len(selected) == segments * n else None
-    found = None if cache is None else cache.get(("critical", order))
+    cache = getattr(trajectory, '_cache', None) if len(selected) == segments * n else None
+    found = None if cache is None else cache.get(('critical', order))
     if found is None:
         next_derivative = _derivative(trajectory, order + 1).reshape(segments * n, width)
         rows, taus = _interior_critical_points(next_derivative[selected], flat_widths)
         if cache is not None:
-            cache[("critical", order)] = (rows, taus)
+            cache[('critical', order)] = (rows, taus)
     else:
         rows, taus = found
         inside = (taus > 0) & (taus < flat_widths[rows])  # scaled: still inside its piece
@@ -237,7 +243,7 @@ def _per_joint_extremes(trajectory, n, values, joints, source, all_taus):
 
 def _derivative(trajectory, order):
     """Coefficients of the ``order``-th derivative; the trajectory caches orders 0..3."""
-    cached = getattr(trajectory, "_derivatives", None)
+    cached = getattr(trajectory, '_derivatives', None)
     if cached is not None and order < len(cached):
         return cached[order]
     return derivative_coefficients(trajectory.coefficients, order)
@@ -245,9 +251,9 @@ def _derivative(trajectory, order):
 
 def _bounds(limits, quantity):
     """(lower, upper) (n,) arrays or (None, None)."""
-    if quantity == "velocity":
+    if quantity == 'velocity':
         return limits.lower_velocity(), limits.max_velocity
-    if quantity == "acceleration":
+    if quantity == 'acceleration':
         return limits.lower_acceleration(), limits.max_acceleration
     return (None if limits.max_jerk is None else -limits.max_jerk), limits.max_jerk
 
@@ -257,7 +263,8 @@ BREAK_TOLERANCE = 1e-12
 
 
 def checked_segments(trajectory):
-    """(K, n) bool: True where segment k of joint j ends after that joint's hold time.
+    """
+    (K, n) bool: True where segment k of joint j ends after that joint's hold time.
 
     None when the trajectory has no ``limits_hold_from`` (every segment is checked). A hold
     time inside a segment keeps that segment checked; breaks within :data:`BREAK_TOLERANCE`
@@ -271,7 +278,8 @@ def checked_segments(trajectory):
 
 
 def checked_part(trajectory):
-    """The part of ``trajectory`` any joint's limits apply to: from the earliest hold on.
+    """
+    The part of ``trajectory`` any joint's limits apply to: from the earliest hold on.
 
     Returns the trajectory itself when it has no ``limits_hold_from`` (or the earliest is at
     the start), None when every segment of every joint ends by its hold time, otherwise a
@@ -298,15 +306,16 @@ SCREEN_MARGIN = 1e-12
 
 
 def within_limits_cubic(trajectory, limits, mask=None):
-    """Whether a plan of degree <= 3 certainly meets ``limits``: True, or None (undecided).
+    r"""
+    Whether a plan of degree <= 3 certainly meets ``limits``: True, or None (undecided).
 
-    The exact extrema of a cubic piece :math:`q = c_0 + c_1\\tau + c_2\\tau^2 +
-    c_3\\tau^3` in closed form, every piece and joint at once: the velocity at both ends
-    and at its vertex :math:`\\tau^* = -c_2 / (3 c_3)` when inside the piece,
+    The exact extrema of a cubic piece :math:`q = c_0 + c_1\tau + c_2\tau^2 +
+    c_3\tau^3` in closed form, every piece and joint at once: the velocity at both ends
+    and at its vertex :math:`\tau^* = -c_2 / (3 c_3)` when inside the piece,
 
-    .. math:: \\dot q(\\tau^*) = c_1 - \\frac{c_2^2}{3 c_3},
+    .. math:: \dot q(\tau^*) = c_1 - \frac{c_2^2}{3 c_3},
 
-    the acceleration :math:`2 c_2 + 6 c_3 \\tau` at both ends, the jerk :math:`6 c_3`. These
+    the acceleration :math:`2 c_2 + 6 c_3 \tau` at both ends, the jerk :math:`6 c_3`. These
     include every candidate of :func:`extrema` (which may drop a vertex whose leading
     coefficient is negligible), so a plan this passes has no violation; one it does not
     pass goes to :func:`violations` for the verdict and the message. ``mask`` as in
@@ -343,27 +352,29 @@ def within_limits_cubic(trajectory, limits, mask=None):
 
 
 def _screen_bounds(limits, n):
-    """(6, n) upper and lower bounds of the rows of the screen (inf where unlimited).
+    """
+    (6, n) upper and lower bounds of the rows of the screen (inf where unlimited).
 
     Kept on the (frozen) Limits object: a plan and its check use the same one.
     """
-    found = limits.__dict__.get("_screen_bounds")
+    found = limits.__dict__.get('_screen_bounds')
     if found is not None and found[0].shape[1] == n:
         return found
     rows = []
-    for quantity, count in (("velocity", 2), ("acceleration", 2), ("jerk", 1),
-                            ("velocity", 1)):
+    for quantity, count in (('velocity', 2), ('acceleration', 2), ('jerk', 1),
+                            ('velocity', 1)):
         lower, upper = _bounds(limits, quantity)
         if upper is None:
             lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
         rows += [(upper, lower)] * count
     found = np.array([u for u, _ in rows]), np.array([lo for _, lo in rows])
-    object.__setattr__(limits, "_screen_bounds", found)
+    object.__setattr__(limits, '_screen_bounds', found)
     return found
 
 
 def violations(trajectory, limits):
-    """Every (quantity, joint) whose extremum breaks its limit, worst ratio first.
+    """
+    Every (quantity, joint) whose extremum breaks its limit, worst ratio first.
 
     Each item is ``(ratio, Extremum, limit)``; ratio = |value| / |limit| > 1. Each joint is
     checked from its own ``trajectory.limits_hold_from`` on (see :func:`checked_segments`).
@@ -374,9 +385,9 @@ def violations(trajectory, limits):
     if limits.max_velocity is None and limits.max_acceleration is None and (
             limits.max_jerk is None):
         return []  # nothing to break
-    cache = getattr(trajectory, "_cache", None)
+    cache = getattr(trajectory, '_cache', None)
     if cache is not None:
-        found = cache.get("violations")
+        found = cache.get('violations')
         if found is not None and found[0] is limits:
             return list(found[1])
     hold_from = trajectory.limits_hold_from
@@ -394,7 +405,7 @@ def violations(trajectory, limits):
     else:
         found = _exact_violations(trajectory, limits, mask)
     if cache is not None:
-        cache["violations"] = (limits, list(found))
+        cache['violations'] = (limits, list(found))
     return found
 
 
@@ -405,8 +416,10 @@ def exact_violations(trajectory, limits):
 
 
 def _reduced_mask(mask):
-    """``(mask, none_checked)``: a (K, n) segment mask (or None) with None for "every
-    segment counts", and whether no segment counts at all."""
+    """
+    ``(mask, none_checked)``: a (K, n) segment mask (or None) with None for "every
+    segment counts", and whether no segment counts at all.
+    """
     if mask is None:
         return None, False
     if not mask.any():
@@ -453,11 +466,13 @@ def _exact_violations(trajectory, limits, mask):
 
 
 def position_violation(trajectory, limits):
-    """The first ``(Extremum, bound)`` of a joint whose position goes beyond its bound by more
-    than :data:`~traj_node.core.request.POSITION_TOLERANCE` (exact extrema), or None."""
+    """
+    The first ``(Extremum, bound)`` of a joint whose position goes beyond its bound by more
+    than :data:`~traj_node.core.request.POSITION_TOLERANCE` (exact extrema), or None.
+    """
     if limits.min_position is None or not limits.has_positions:
         return None
-    lows, low_times, highs, high_times = extrema(trajectory, "position")
+    lows, low_times, highs, high_times = extrema(trajectory, 'position')
     for j, name in enumerate(trajectory.joint_names):
         for value, time, bound, beyond in (
                 (lows[j], low_times[j], limits.min_position[j],
@@ -465,12 +480,13 @@ def position_violation(trajectory, limits):
                 (highs[j], high_times[j], limits.max_position[j],
                  highs[j] > limits.max_position[j] + POSITION_TOLERANCE)):
             if beyond:
-                return Extremum("position", name, float(time), float(value)), float(bound)
+                return Extremum('position', name, float(time), float(value)), float(bound)
     return None
 
 
 def check_limits(trajectory, limits):
-    """Raise :class:`LimitViolationError` naming joint, time and value of the worst violation.
+    """
+    Raise :class:`LimitViolationError` naming joint, time and value of the worst violation.
 
     Positions first (a position bound is crossed or not: no time scaling helps), then the
     velocity, acceleration and jerk violation of the largest ratio.
@@ -480,22 +496,23 @@ def check_limits(trajectory, limits):
         worst, bound = position
         raise LimitViolationError(
             f"planned position of joint '{worst.joint}' reaches {worst.value:.6g} at "
-            f"t = {worst.time:.3f} s: beyond its position limit {bound:.6g}",
-            quantity="position", joint=worst.joint, time=worst.time, value=worst.value,
+            f't = {worst.time:.3f} s: beyond its position limit {bound:.6g}',
+            quantity='position', joint=worst.joint, time=worst.time, value=worst.value,
             limit=bound)
     found = violations(trajectory, limits)
     if found:
         _, worst, bound = found[0]
         raise LimitViolationError(
             f"{worst.quantity} of joint '{worst.joint}' reaches {worst.value:.6g} at "
-            f"t = {worst.time:.6g} s: limit is {bound:.6g}",
+            f't = {worst.time:.6g} s: limit is {bound:.6g}',
             quantity=worst.quantity, joint=worst.joint, time=worst.time, value=worst.value,
             limit=bound,
         )
 
 
 def required_time_scale(trajectory, limits):
-    """The smallest factor s >= 1 such that ``trajectory.time_scaled(s)`` meets the limits.
+    """
+    The smallest factor s >= 1 such that ``trajectory.time_scaled(s)`` meets the limits.
 
     Uniform scaling divides velocity by s, acceleration by s², jerk by s³, so the factor is
     the largest of ratio, sqrt(ratio) and cbrt(ratio) over the violations.
@@ -507,7 +524,8 @@ def required_time_scale(trajectory, limits):
 
 
 def stretch_to_limits(trajectory, limits):
-    """The trajectory uniformly slowed to the shortest duration that meets the limits.
+    """
+    The trajectory uniformly slowed to the shortest duration that meets the limits.
 
     Exact for profiles that start and end at rest; a non-zero boundary velocity scales with
     the time (use :func:`traj_node.core.planner.plan` with ``stretch=True`` to re-plan
@@ -521,7 +539,7 @@ def stretch_to_limits(trajectory, limits):
 
 
 __all__ = [
-    "Extremum", "check_limits", "checked_part", "checked_segments", "exact_violations",
-    "extrema", "within_limits_cubic",
-    "required_time_scale", "stretch_to_limits", "violations", "Trajectory",
+    'Extremum', 'check_limits', 'checked_part', 'checked_segments', 'exact_violations',
+    'extrema', 'within_limits_cubic',
+    'required_time_scale', 'stretch_to_limits', 'violations', 'Trajectory',
 ]

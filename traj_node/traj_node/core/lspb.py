@@ -1,34 +1,35 @@
-"""Linear segment with parabolic blends (trapezoid) and minimum-time bang-bang, rest to rest.
+r"""
+Linear segment with parabolic blends (trapezoid) and minimum-time bang-bang, rest to rest.
 
-One joint moving :math:`\\Delta = q_f - q_0` in :math:`t_f` with blend time :math:`t_b` and
+One joint moving :math:`\Delta = q_f - q_0` in :math:`t_f` with blend time :math:`t_b` and
 blend acceleration :math:`a` (Spong §5.5.3; Mittal & Nagrath eqs. 7.16-7.23):
 
-.. math:: q(t) = \\begin{cases}
-              q_0 + \\tfrac12 a t^2 & 0 \\le t \\le t_b \\\\
-              \\tfrac12 (q_0 + q_f - V t_f) + V t & t_b < t \\le t_f - t_b \\\\
-              q_f - \\tfrac12 a (t_f - t)^2 & t_f - t_b < t \\le t_f
-          \\end{cases}, \\qquad V = a t_b
+.. math:: q(t) = \begin{cases}
+              q_0 + \tfrac12 a t^2 & 0 \le t \le t_b \\
+              \tfrac12 (q_0 + q_f - V t_f) + V t & t_b < t \le t_f - t_b \\
+              q_f - \tfrac12 a (t_f - t)^2 & t_f - t_b < t \le t_f
+          \end{cases}, \qquad V = a t_b
 
-Given :math:`t_f` and :math:`a` (Mittal eq. 7.21), :math:`a t_b^2 - a t_f t_b + |\\Delta| = 0`:
+Given :math:`t_f` and :math:`a` (Mittal eq. 7.21), :math:`a t_b^2 - a t_f t_b + |\Delta| = 0`:
 
-.. math:: t_b = \\frac{t_f}{2} - \\frac{\\sqrt{a^2 t_f^2 - 4 a |\\Delta|}}{2 a},
-          \\qquad a \\ge \\frac{4 |\\Delta|}{t_f^2}
+.. math:: t_b = \frac{t_f}{2} - \frac{\sqrt{a^2 t_f^2 - 4 a |\Delta|}}{2 a},
+          \qquad a \ge \frac{4 |\Delta|}{t_f^2}
 
 Given :math:`t_f` and the cruise velocity :math:`V` (Spong eq. 5.24):
-:math:`t_b = (q_0 - q_f + V t_f)/V`, feasible iff :math:`|\\Delta|/t_f < |V| \\le 2|\\Delta|/t_f`.
+:math:`t_b = (q_0 - q_f + V t_f)/V`, feasible iff :math:`|\Delta|/t_f < |V| \le 2|\Delta|/t_f`.
 
-Minimum time under :math:`|v| \\le v_{max}`, :math:`|a| \\le a_{max}`: a trapezoid
-:math:`t_b = v_{max}/a_{max}`, :math:`t_f = |\\Delta|/v_{max} + v_{max}/a_{max}` when
-:math:`|\\Delta| \\ge v_{max}^2/a_{max}`, otherwise the triangle (bang-bang, Spong §5.5.4)
-:math:`t_s = \\sqrt{|\\Delta|/a_{max}}`, :math:`t_f = 2 t_s`, peak velocity :math:`a_{max} t_s`.
+Minimum time under :math:`|v| \le v_{max}`, :math:`|a| \le a_{max}`: a trapezoid
+:math:`t_b = v_{max}/a_{max}`, :math:`t_f = |\Delta|/v_{max} + v_{max}/a_{max}` when
+:math:`|\Delta| \ge v_{max}^2/a_{max}`, otherwise the triangle (bang-bang, Spong §5.5.4)
+:math:`t_s = \sqrt{|\Delta|/a_{max}}`, :math:`t_f = 2 t_s`, peak velocity :math:`a_{max} t_s`.
 
 Several joints are synchronised: the slowest sets :math:`t_f`, every other joint keeps its own
 acceleration and gets the trapezoid of that duration from eq. 7.21 (a lower cruise velocity),
 so all start and stop together. Bang-bang joints instead keep the triangle shape with the
-acceleration :math:`4|\\Delta|/t_f^2`.
+acceleration :math:`4|\Delta|/t_f^2`.
 
 Asymmetric limits: a rest-to-rest move both accelerates and decelerates, so the blend
-acceleration bound is :math:`\\min(a_{max}, |a_{min}|)`; the cruise bound is ``max_velocity``
+acceleration bound is :math:`\min(a_{max}, |a_{min}|)`; the cruise bound is ``max_velocity``
 for a positive move and ``|min_velocity|`` for a negative one.
 """
 
@@ -50,7 +51,8 @@ BOUND_TOLERANCE = 1e-12
 
 @dataclass(frozen=True)
 class TrapezoidProfile:
-    """Rest-to-rest LSPB of n joints over one common duration; each field (n,) but the times.
+    """
+    Rest-to-rest LSPB of n joints over one common duration; each field (n,) but the times.
 
     ``accelerations`` are signed (the sign of Δ; 0 for a holding joint) and a triangle is a
     trapezoid with ``blend_times == duration / 2``.
@@ -76,9 +78,10 @@ def minimum_acceleration(delta, duration):
 
 
 def blend_time_from_acceleration(delta, duration, acceleration):
-    """Mittal eq. 7.21, :math:`t_b = t_f/2 - \\sqrt{t_f^2/4 - |\\Delta|/a}`.
+    r"""
+    Mittal eq. 7.21, :math:`t_b = t_f/2 - \sqrt{t_f^2/4 - |\Delta|/a}`.
 
-    Written as :math:`(|\\Delta|/a) / (t_f/2 + \\sqrt{\\cdot})` to avoid cancellation; the
+    Written as :math:`(|\Delta|/a) / (t_f/2 + \sqrt{\cdot})` to avoid cancellation; the
     radicand is clipped at 0 (the triangle), so check :func:`minimum_acceleration` first.
     """
     ratio = np.abs(delta) / acceleration
@@ -86,7 +89,7 @@ def blend_time_from_acceleration(delta, duration, acceleration):
 
 
 def blend_time_from_velocity(delta, duration, cruise_speed):
-    """Spong eq. 5.24, :math:`t_b = (q_0 - q_f + V t_f)/V = t_f - |\\Delta|/|V|`."""
+    r"""Spong eq. 5.24, :math:`t_b = (q_0 - q_f + V t_f)/V = t_f - |\Delta|/|V|`."""
     return duration - np.abs(delta) / cruise_speed
 
 
@@ -101,7 +104,7 @@ def minimum_time(delta, max_speed, max_acceleration):
 
 
 def switching_time(delta, acceleration):
-    """Spong's bang-bang switching time :math:`t_s = \\sqrt{|\\Delta|/\\alpha}`."""
+    r"""Spong's bang-bang switching time :math:`t_s = \sqrt{|\Delta|/\alpha}`."""
     return np.sqrt(np.abs(delta) / acceleration)
 
 
@@ -117,8 +120,10 @@ def _two_points(request):
 
 
 def _speed_and_acceleration_bounds(request, deltas):
-    """(n,) cruise speed bound for each joint's direction and (n,) blend acceleration bound;
-    either is None when that limit is not set."""
+    """
+    (n,) cruise speed bound for each joint's direction and (n,) blend acceleration bound;
+    either is None when that limit is not set.
+    """
     limits = request.limits
     speed = acceleration = None
     if limits.max_velocity is not None:
@@ -144,7 +149,8 @@ def _hold(t0, q0, deltas):
 
 
 def lspb_profile(request):
-    """The :class:`TrapezoidProfile` of an ``lspb`` request (see the module docstring).
+    """
+    The :class:`TrapezoidProfile` of an ``lspb`` request (see the module docstring).
 
     Options (per joint, scalar broadcast; only with waypoint times): ``acceleration`` (blend
     acceleration magnitude) or ``velocity`` (cruise speed). With times and neither option,
@@ -157,15 +163,15 @@ def lspb_profile(request):
     acceleration, speed = options.acceleration, options.velocity
     if acceleration is not None and speed is not None:
         raise InvalidInputError(
-            "options.acceleration and options.velocity are both given: an LSPB of a given "
-            "duration is fixed by one of them"
+            'options.acceleration and options.velocity are both given: an LSPB of a given '
+            'duration is fixed by one of them'
         )
     if duration is None:
         if acceleration is not None or speed is not None:
-            key = "acceleration" if acceleration is not None else "velocity"
+            key = 'acceleration' if acceleration is not None else 'velocity'
             raise InvalidInputError(
                 f"options.{key} needs waypoint times: without times method 'lspb' plans the "
-                "minimum time from limits.max_velocity and limits.max_acceleration"
+                'minimum time from limits.max_velocity and limits.max_acceleration'
             )
         return _minimum_time_lspb(request, t0, q0, deltas)
 
@@ -178,19 +184,19 @@ def lspb_profile(request):
             j = int(np.argmax(bad))
             raise InfeasibleError(
                 f"options.velocity of joint '{names[j]}' is {speed[j]:.6g}: moving "
-                f"{deltas[j]:.6g} in {duration:.6g} s needs |Δ|/t_f = {low[j]:.6g} < |V| <= "
-                f"2|Δ|/t_f = {high[j]:.6g}"
+                f'{deltas[j]:.6g} in {duration:.6g} s needs |Δ|/t_f = {low[j]:.6g} < |V| <= '
+                f'2|Δ|/t_f = {high[j]:.6g}'
             )
         blend = np.minimum(blend_time_from_velocity(deltas, duration, speed), duration / 2)
         return _profile(t0, duration, q0, deltas, blend)
 
-    source = "options.acceleration"
+    source = 'options.acceleration'
     if acceleration is None:
-        source = "limits.max_acceleration"
+        source = 'limits.max_acceleration'
         if request.limits.max_acceleration is None:
             raise InvalidInputError(
                 "options.acceleration is missing: method 'lspb' with waypoint times needs "
-                "options.acceleration, options.velocity or limits.max_acceleration"
+                'options.acceleration, options.velocity or limits.max_acceleration'
             )
         _, acceleration = _speed_and_acceleration_bounds(request, deltas)
     need = minimum_acceleration(deltas, duration)
@@ -199,8 +205,8 @@ def lspb_profile(request):
         j = int(np.argmax(bad))
         raise InfeasibleError(
             f"{source} of joint '{names[j]}' is {acceleration[j]:.6g}: moving "
-            f"{deltas[j]:.6g} in {duration:.6g} s needs at least 4|Δ|/t_f² = {need[j]:.6g} "
-            "(LSPB, Mittal eq. 7.21)"
+            f'{deltas[j]:.6g} in {duration:.6g} s needs at least 4|Δ|/t_f² = {need[j]:.6g} '
+            '(LSPB, Mittal eq. 7.21)'
         )
     blend = blend_time_from_acceleration(deltas, duration, acceleration)
     return _with_accelerations(t0, duration, q0, deltas, blend, acceleration)
@@ -214,7 +220,7 @@ def _with_accelerations(t0, duration, q0, deltas, blend, acceleration):
 
 
 def _minimum_time_lspb(request, t0, q0, deltas):
-    request.limits.require("max_velocity", "max_acceleration", method=request.method)
+    request.limits.require('max_velocity', 'max_acceleration', method=request.method)
     speed, acceleration = _speed_and_acceleration_bounds(request, deltas)
     durations, _ = minimum_time(deltas, speed, acceleration)
     duration = float(durations.max())
@@ -227,27 +233,28 @@ def _minimum_time_lspb(request, t0, q0, deltas):
 
 
 def bangbang_profile(request):
-    """The :class:`TrapezoidProfile` (triangles) of a ``bangbang`` request.
+    r"""
+    The :class:`TrapezoidProfile` (triangles) of a ``bangbang`` request.
 
-    Without times: minimum time :math:`t_f = 2\\sqrt{|\\Delta|/\\alpha}` with
-    :math:`\\alpha` = ``options.acceleration`` or the acceleration limit, synchronised on the
-    slowest joint, whose peak velocity :math:`\\alpha t_s` must not exceed ``max_velocity``
+    Without times: minimum time :math:`t_f = 2\sqrt{|\Delta|/\alpha}` with
+    :math:`\alpha` = ``options.acceleration`` or the acceleration limit, synchronised on the
+    slowest joint, whose peak velocity :math:`\alpha t_s` must not exceed ``max_velocity``
     (bang-bang has no cruise: use ``lspb``). With times: every joint's acceleration is
-    :math:`4|\\Delta|/t_f^2` (``profile.accelerations`` reports it).
+    :math:`4|\Delta|/t_f^2` (``profile.accelerations`` reports it).
     """
     options = BangBangOptions.parse(request)
     t0, duration, q0, deltas = _two_points(request)
     names = request.joint_names
     if duration is not None:
-        if "acceleration" in options.given:
+        if 'acceleration' in options.given:
             raise InvalidInputError(
-                "options.acceleration is not used with waypoint times: a bang-bang move of "
-                "duration t_f has acceleration 4|Δ|/t_f²"
+                'options.acceleration is not used with waypoint times: a bang-bang move of '
+                'duration t_f has acceleration 4|Δ|/t_f²'
             )
         return _triangles(t0, duration, q0, deltas)
     alpha = options.acceleration
     if alpha is None:
-        request.limits.require("max_acceleration", method=request.method)
+        request.limits.require('max_acceleration', method=request.method)
         _, alpha = _speed_and_acceleration_bounds(request, deltas)
     switch = switching_time(deltas, alpha)
     duration = float(2 * switch.max())
@@ -262,8 +269,8 @@ def bangbang_profile(request):
             j = int(np.argmax(peak / speed))
             raise InfeasibleError(
                 f"bang-bang peak velocity of joint '{names[j]}' is {peak[j]:.6g} "
-                f"(acceleration {abs(profile.accelerations[j]):.6g} for "
-                f"t_s = {duration / 2:.6g} s): above its velocity limit {speed[j]:.6g}; "
+                f'(acceleration {abs(profile.accelerations[j]):.6g} for '
+                f't_s = {duration / 2:.6g} s): above its velocity limit {speed[j]:.6g}; '
                 "bang-bang has no cruise phase by definition, use method 'lspb'"
             )
     return profile

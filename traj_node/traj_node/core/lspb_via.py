@@ -1,31 +1,32 @@
-"""Linear segments with parabolic blends through via points (Craig §7.3; Mittal & Nagrath §7.2.3).
+r"""
+Linear segments with parabolic blends through via points (Craig §7.3; Mittal & Nagrath §7.2.3).
 
 Between waypoints the joint moves at constant velocity; near each waypoint a parabola of
-constant acceleration :math:`\\ddot\\theta_k` blends one velocity into the next. With waypoint
+constant acceleration :math:`\ddot\theta_k` blends one velocity into the next. With waypoint
 times :math:`t_k`, durations :math:`t_{d,jk} = t_k - t_j` and blend accelerations of given
 magnitude (Craig eqs. 7.24-7.31):
 
 interior segments and points
 
-.. math:: \\dot\\theta_{jk} = \\frac{\\theta_k - \\theta_j}{t_{d,jk}}, \\qquad
-          \\ddot\\theta_k = \\operatorname{sgn}(\\dot\\theta_{kl} - \\dot\\theta_{jk})
-          |\\ddot\\theta_k|, \\qquad
-          t_k = \\frac{\\dot\\theta_{kl} - \\dot\\theta_{jk}}{\\ddot\\theta_k}, \\qquad
-          t_{jk} = t_{d,jk} - \\tfrac12 t_j - \\tfrac12 t_k
+.. math:: \dot\theta_{jk} = \frac{\theta_k - \theta_j}{t_{d,jk}}, \qquad
+          \ddot\theta_k = \operatorname{sgn}(\dot\theta_{kl} - \dot\theta_{jk})
+          |\ddot\theta_k|, \qquad
+          t_k = \frac{\dot\theta_{kl} - \dot\theta_{jk}}{\ddot\theta_k}, \qquad
+          t_{jk} = t_{d,jk} - \tfrac12 t_j - \tfrac12 t_k
 
 first segment (the whole start blend lies inside it; start at rest)
 
-.. math:: \\ddot\\theta_1 = \\operatorname{sgn}(\\theta_2 - \\theta_1)|\\ddot\\theta_1|, \\quad
-          t_1 = t_{d,12} - \\sqrt{t_{d,12}^2 - \\frac{2(\\theta_2 - \\theta_1)}{\\ddot\\theta_1}},
-          \\quad \\dot\\theta_{12} = \\frac{\\theta_2 - \\theta_1}{t_{d,12} - \\tfrac12 t_1},
-          \\quad t_{12} = t_{d,12} - t_1 - \\tfrac12 t_2
+.. math:: \ddot\theta_1 = \operatorname{sgn}(\theta_2 - \theta_1)|\ddot\theta_1|, \quad
+          t_1 = t_{d,12} - \sqrt{t_{d,12}^2 - \frac{2(\theta_2 - \theta_1)}{\ddot\theta_1}},
+          \quad \dot\theta_{12} = \frac{\theta_2 - \theta_1}{t_{d,12} - \tfrac12 t_1},
+          \quad t_{12} = t_{d,12} - t_1 - \tfrac12 t_2
 
 last segment (ends at rest)
 
-.. math:: \\ddot\\theta_n = \\operatorname{sgn}(\\theta_{n-1} - \\theta_n)|\\ddot\\theta_n|, \\quad
-          t_n = t_{d} - \\sqrt{t_{d}^2 + \\frac{2(\\theta_n - \\theta_{n-1})}{\\ddot\\theta_n}},
-          \\quad \\dot\\theta_{n-1,n} = \\frac{\\theta_n - \\theta_{n-1}}{t_d - \\tfrac12 t_n},
-          \\quad t_{n-1,n} = t_d - t_n - \\tfrac12 t_{n-1}
+.. math:: \ddot\theta_n = \operatorname{sgn}(\theta_{n-1} - \theta_n)|\ddot\theta_n|, \quad
+          t_n = t_{d} - \sqrt{t_{d}^2 + \frac{2(\theta_n - \theta_{n-1})}{\ddot\theta_n}},
+          \quad \dot\theta_{n-1,n} = \frac{\theta_n - \theta_{n-1}}{t_d - \tfrac12 t_n},
+          \quad t_{n-1,n} = t_d - t_n - \tfrac12 t_{n-1}
 
 Interior blends are centred on their waypoint time, so the path passes *near* each via point
 (the straight lines go through it, the blend cuts the corner) and exactly through start and
@@ -38,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
-from .piecewise_acceleration import trajectory_from_accelerations
 from .methods.lspb_via import LspbViaOptions
+from .piecewise_acceleration import trajectory_from_accelerations
 from .validation import finite_array
 
 # Bisection steps for the minimum acceleration scale that removes a blend overlap.
@@ -48,7 +49,8 @@ SCALE_BISECTIONS = 60
 
 @dataclass(frozen=True)
 class ViaBlendProfile:
-    """The LSPB-through-via-points solution; N waypoints, n joints.
+    """
+    The LSPB-through-via-points solution; N waypoints, n joints.
 
     ``blend_times``/``blend_accelerations`` (N, n): duration and signed acceleration of the
     blend at each waypoint. ``linear_velocities``/``linear_durations`` (N - 1, n): velocity and
@@ -66,20 +68,22 @@ class ViaBlendProfile:
 def require_rest(request):
     """Raise InvalidInputError if a waypoint gives a non-zero velocity or acceleration."""
     for i, w in enumerate(request.waypoints):
-        for key in ("velocities", "accelerations"):
+        for key in ('velocities', 'accelerations'):
             values = getattr(w, key)
             if values is not None and np.any(values != 0):
                 j = int(np.argmax(values != 0))
                 raise InvalidInputError(
                     f"waypoints[{i}].{key} of joint '{request.joint_names[j]}' is {values[j]}: "
                     f"method '{request.method}' starts and ends at rest and sets via velocities "
-                    "itself (give 0 or leave it out)"
+                    'itself (give 0 or leave it out)'
                 )
 
 
 def _solve(times, positions, magnitudes):
-    """Craig's equations for one acceleration table; returns a profile (maybe overlapping) or
-    None where a first/last-segment square root has no real solution."""
+    """
+    Craig's equations for one acceleration table; returns a profile (maybe overlapping) or
+    None where a first/last-segment square root has no real solution.
+    """
     durations = np.diff(times)[:, None]                       # (N-1, 1)
     deltas = np.diff(positions, axis=0)                       # (N-1, n)
     count = len(times)
@@ -131,8 +135,9 @@ def _feasible(profile, tolerance):
 
 
 def via_blend_profile(times, positions, accelerations, joint_names, *,
-                      source="options.acceleration"):
-    """Solve Craig's via-point LSPB; InfeasibleError when blends cannot fit.
+                      source='options.acceleration'):
+    """
+    Solve Craig's via-point LSPB; InfeasibleError when blends cannot fit.
 
     :param times: (N,) strictly increasing waypoint times.
     :param positions: (N, n) waypoint positions.
@@ -179,10 +184,10 @@ def _raise_overlap(profile, times, positions, magnitudes, scale, joint_names, so
         _, row, segment, j, need = worst
         raise InfeasibleError(
             f"{source} at waypoints[{row}] of joint '{joint_names[j]}' is "
-            f"{magnitudes[row, j]:.6g}: moving {deltas[segment, j]:.6g} from "
-            f"waypoints[{segment}] to waypoints[{segment + 1}] in {durations[segment]:.6g} s "
-            f"needs at least {factor}|Δ|/t_d² = {need:.6g}; the minimum acceleration that fits "
-            f"every blend there is {magnitudes[row, j] * scale:.6g}"
+            f'{magnitudes[row, j]:.6g}: moving {deltas[segment, j]:.6g} from '
+            f'waypoints[{segment}] to waypoints[{segment + 1}] in {durations[segment]:.6g} s '
+            f'needs at least {factor}|Δ|/t_d² = {need:.6g}; the minimum acceleration that fits '
+            f'every blend there is {magnitudes[row, j] * scale:.6g}'
         )
     segment, j = np.unravel_index(np.argmin(profile.linear_durations),
                                   profile.linear_durations.shape)
@@ -191,10 +196,10 @@ def _raise_overlap(profile, times, positions, magnitudes, scale, joint_names, so
         else segment + 1
     raise InfeasibleError(
         f"blends of joint '{joint_names[j]}' at waypoints[{segment}] and waypoints[{segment + 1}] "
-        f"overlap (linear duration {profile.linear_durations[segment, j]:.6g} s < 0): "
-        f"{source} at waypoints[{row}] is {magnitudes[row, j]:.6g}, the minimum "
-        f"acceleration needed there is {magnitudes[row, j] * scale:.6g} (all accelerations "
-        f"scaled by {scale:.6g})"
+        f'overlap (linear duration {profile.linear_durations[segment, j]:.6g} s < 0): '
+        f'{source} at waypoints[{row}] is {magnitudes[row, j]:.6g}, the minimum '
+        f'acceleration needed there is {magnitudes[row, j] * scale:.6g} (all accelerations '
+        f'scaled by {scale:.6g})'
     )
 
 
@@ -206,7 +211,8 @@ def _clean(profile):
 
 
 def blend_accelerations(request):
-    """(N, n) blend acceleration magnitudes from ``options.acceleration`` or the limits.
+    """
+    (N, n) blend acceleration magnitudes from ``options.acceleration`` or the limits.
 
     ``options.acceleration``: a scalar (every point and joint), (n,) per joint, or (N, n) per
     waypoint and joint. Without it, ``limits.max_acceleration`` (the smaller of it and
@@ -218,25 +224,25 @@ def blend_accelerations(request):
         if request.limits.max_acceleration is None:
             raise InvalidInputError(
                 f"options.acceleration is missing: method '{request.method}' needs a blend "
-                "acceleration per joint (or per waypoint and joint), or limits.max_acceleration"
+                'acceleration per joint (or per waypoint and joint), or limits.max_acceleration'
             )
         per_joint = np.minimum(request.limits.max_acceleration,
                                -request.limits.lower_acceleration())
         return np.broadcast_to(per_joint, (count, n)).copy()
-    array = finite_array(value, "options.acceleration")
+    array = finite_array(value, 'options.acceleration')
     if array.ndim == 0 or array.shape == (n,):
         array = np.broadcast_to(array, (count, n)).copy()
     elif array.shape != (count, n):
         raise InvalidInputError(
-            f"options.acceleration has shape {array.shape}: give a scalar, one value per joint "
-            f"({n}) or one row per waypoint ({count}, {n})"
+            f'options.acceleration has shape {array.shape}: give a scalar, one value per joint '
+            f'({n}) or one row per waypoint ({count}, {n})'
         )
     bad = array <= 0
     if bad.any():
         i, j = np.argwhere(bad)[0]
         raise InvalidInputError(
             f"options.acceleration at waypoints[{i}] of joint '{request.joint_names[j]}' is "
-            f"{array[i, j]}: must be > 0"
+            f'{array[i, j]}: must be > 0'
         )
     return array
 
@@ -247,13 +253,13 @@ def lspb_via_profile(request):
     request.require_waypoints(2)
     times = request.require_times()
     require_rest(request)
-    source = ("options.acceleration" if options.acceleration is not None
-              else "limits.max_acceleration")
+    source = ('options.acceleration' if options.acceleration is not None
+              else 'limits.max_acceleration')
     return via_blend_profile(times, request.positions, blend_accelerations(request),
                              request.joint_names, source=source)
 
 
-def trajectory_from_via_profile(profile, joint_names, method="lspb_via"):
+def trajectory_from_via_profile(profile, joint_names, method='lspb_via'):
     """Degree-2 trajectory: start blend, lines, blends centred on each via time, end blend."""
     times = profile.times
     switch_times, accelerations = [], []
@@ -276,7 +282,8 @@ def trajectory_from_via_profile(profile, joint_names, method="lspb_via"):
 
 
 def plan_lspb_via(request):
-    """Plan an ``lspb_via`` request: see the module docstring for the maths.
+    """
+    Plan an ``lspb_via`` request: see the module docstring for the maths.
 
     With two waypoints only the first row of ``options.acceleration`` is used (the move is
     the symmetric trapezoid of eq. 7.21).

@@ -1,4 +1,5 @@
-"""Online setpoint generator: play trajectories cycle by cycle, retarget and stop on the fly.
+r"""
+Online setpoint generator: play trajectories cycle by cycle, retarget and stop on the fly.
 
 The ROS node's streaming loop owns the clock and calls :meth:`OnlineGenerator.step` once per
 control period; it wraps every call in a lock (thread safety is the caller's). The generator
@@ -14,8 +15,8 @@ stream enters it, so a step is one comparison with the segment's end, one powers
 one small matrix product, and loading a plan costs the same whatever its length (no table over
 all its segments):
 
-.. math:: [q, \\dot q, \\ddot q](t) = [1, \\tau, \\tau^2, \\dots, \\tau^d] \\, M_k,
-          \\quad \\tau = t - t_k
+.. math:: [q, \dot q, \ddot q](t) = [1, \tau, \tau^2, \dots, \tau^d] \, M_k,
+          \quad \tau = t - t_k
 
 What retarget and stop plan is played as ruckig computed it (:mod:`.ruckig_motion`: a step
 is one call of ruckig's own ``at_time``), and converted to a core Trajectory only when someone
@@ -24,15 +25,15 @@ a retarget costs ruckig's calculation and little more, so a client may retarget 
 control period.
 """
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
 from .errors import InvalidInputError
-from .ruckig_convert import RuckigProblem, check_limits_for_ruckig, check_target, to_trajectory
+from .ruckig_convert import check_limits_for_ruckig, check_target, RuckigProblem, to_trajectory
 from .ruckig_motion import RuckigMotion
-from .trajectory import Trajectory, derivative_table
+from .trajectory import derivative_table, Trajectory
 from .validation import finite_array, joint_names_list, joint_vector
 
 # A followed trajectory's start state must equal the commanded state within this (abs).
@@ -52,8 +53,10 @@ class State:
 
 @dataclass(frozen=True)
 class Setpoint:
-    """What one :meth:`OnlineGenerator.step` commands: the state at generator time ``time`` (s)
-    and ``working`` (True while a motion is being played)."""
+    """
+    What one :meth:`OnlineGenerator.step` commands: the state at generator time ``time`` (s)
+    and ``working`` (True while a motion is being played).
+    """
 
     time: float
     positions: np.ndarray
@@ -63,7 +66,8 @@ class Setpoint:
 
 
 class OnlineGenerator:
-    """Streams setpoints from followed trajectories, with online ruckig retargeting.
+    """
+    Streams setpoints from followed trajectories, with online ruckig retargeting.
 
     :param joint_names: the n joints, in column order.
     :param limits: a :class:`~traj_node.core.request.Limits` with max_velocity,
@@ -77,11 +81,11 @@ class OnlineGenerator:
         self.n_joints = len(self.joint_names)
         self.bounds = check_limits_for_ruckig(limits, self.joint_names)
         self.limits = limits
-        period = float(finite_array(period_s, "period_s", ndim=0))
+        period = float(finite_array(period_s, 'period_s', ndim=0))
         if period <= 0:
-            raise InvalidInputError(f"period_s is {period}: must be > 0")
+            raise InvalidInputError(f'period_s is {period}: must be > 0')
         self.period_s = period
-        positions = joint_vector(initial_positions, "initial_positions", self.joint_names)
+        positions = joint_vector(initial_positions, 'initial_positions', self.joint_names)
         zeros = np.zeros(self.n_joints)
         self.state = State(positions.copy(), zeros.copy(), zeros.copy())
         self.time = 0.0
@@ -95,25 +99,27 @@ class OnlineGenerator:
 
     # -- commands ---------------------------------------------------------------------------
     def follow(self, trajectory, start_time=None):
-        """Play ``trajectory`` from generator time ``start_time`` (default: now).
+        """
+        Play ``trajectory`` from generator time ``start_time`` (default: now).
 
         Its start state must equal the commanded state (1e-6 abs). Before ``start_time`` the
         current state is held, which needs the commanded state to be at rest.
         """
         self._check_joints(trajectory)
         start = self.time if start_time is None else float(
-            finite_array(start_time, "start_time", ndim=0))
+            finite_array(start_time, 'start_time', ndim=0))
         if start < self.time - 1e-12:
             raise InvalidInputError(
-                f"start_time is {start} s: before the generator time {self.time} s")
+                f'start_time is {start} s: before the generator time {self.time} s')
         self._check_start(trajectory, self.state)
         if start > self.time + 1e-12:
-            self._require_rest("follow(start_time in the future)")
+            self._require_rest('follow(start_time in the future)')
         shifted = trajectory.shifted(start - trajectory.start_time)
         self._load(self.ending_at_rest(shifted))
 
     def state_at(self, time):
-        """The commanded state at generator time ``time`` (>= now) if no new command comes,
+        """
+        The commanded state at generator time ``time`` (>= now) if no new command comes,
         pending splices included: the state the stream will really reach then.
 
         Pure look-ahead for planning outside the caller's lock: plan from
@@ -131,8 +137,10 @@ class OnlineGenerator:
         return State(p, v, a)
 
     def _playing_at(self, time, pending):
-        """The trajectory that will be played at ``time``: the latest of ``pending`` due by
-        then, else the one being played (None when holding)."""
+        """
+        The trajectory that will be played at ``time``: the latest of ``pending`` due by
+        then, else the one being played (None when holding).
+        """
         for at_time, trajectory in reversed(pending):
             if time >= at_time:
                 return trajectory
@@ -144,7 +152,8 @@ class OnlineGenerator:
         return [at_time for at_time, _ in self._pending]
 
     def splice(self, trajectory, at_time):
-        """Switch to ``trajectory`` at generator time ``at_time`` (strictly after now).
+        """
+        Switch to ``trajectory`` at generator time ``at_time`` (strictly after now).
 
         The motion being played, and the splices already pending before ``at_time``, continue
         until then; splices pending at or after ``at_time`` are dropped (they were planned from
@@ -155,10 +164,10 @@ class OnlineGenerator:
         retry later); nothing changes then. Returns the trajectory as it will be played (on
         the generator clock).
         """
-        at_time = float(finite_array(at_time, "at_time", ndim=0))
+        at_time = float(finite_array(at_time, 'at_time', ndim=0))
         if at_time <= self.time + 1e-12:
             raise InvalidInputError(
-                f"splice time {at_time:.6f} s has passed (generator time {self.time:.6f} s)")
+                f'splice time {at_time:.6f} s has passed (generator time {self.time:.6f} s)')
         self._check_joints(trajectory)
         kept = [entry for entry in self._pending if entry[0] < at_time]
         expected = self._state_at(at_time, kept)
@@ -170,14 +179,17 @@ class OnlineGenerator:
 
     @property
     def trajectory(self):
-        """What is being played (or was last, until :meth:`hold`) as a core Trajectory on the
+        """
+        What is being played (or was last, until :meth:`hold`) as a core Trajectory on the
         generator clock; None before the first command. A retarget's or stop's is converted
-        from ruckig's phases on first access."""
+        from ruckig's phases on first access.
+        """
         motion = self._motion
         return motion.trajectory if isinstance(motion, RuckigMotion) else motion
 
     def retarget(self, positions, velocities=None, accelerations=None):
-        """Plan with ruckig from the commanded state to the target and follow it at once.
+        """
+        Plan with ruckig from the commanded state to the target and follow it at once.
 
         Returns the :class:`~.ruckig_motion.RuckigMotion` played (generator-clock time:
         ``start_time``, ``end_time``, ``duration``, ``at_time``; its ``trajectory`` is the
@@ -186,17 +198,18 @@ class OnlineGenerator:
         exactly in the target state.
         """
         target = check_target(positions, velocities, accelerations, self.bounds,
-                              self.joint_names, "target")
+                              self.joint_names, 'target')
         result = self._target_problem.calculate(self._commanded(), target,
                                                 output=self._ruckig.Trajectory(self.n_joints))
-        motion = RuckigMotion(result, self.joint_names, method="ruckig", start_time=self.time)
+        motion = RuckigMotion(result, self.joint_names, method='ruckig', start_time=self.time)
         if velocities is not None or accelerations is not None:
             motion = self._motion_ending_at_rest(motion)
         self._load(motion)
         return motion
 
     def stop(self):
-        """Jerk-limited stop to rest from the commanded state, followed at once; then holds.
+        """
+        Jerk-limited stop to rest from the commanded state, followed at once; then holds.
 
         Ruckig's velocity interface with target velocity and acceleration zero: the
         time-optimal braking profile. Returns the stopping
@@ -206,7 +219,7 @@ class OnlineGenerator:
         zeros = [0.0] * self.n_joints
         result = self._stop_problem.calculate(self._commanded(), (zeros, zeros, zeros),
                                               output=self._ruckig.Trajectory(self.n_joints))
-        motion = RuckigMotion(result, self.joint_names, method="ruckig_stop",
+        motion = RuckigMotion(result, self.joint_names, method='ruckig_stop',
                               start_time=self.time)
         self._load(motion)
         return motion
@@ -220,32 +233,36 @@ class OnlineGenerator:
         result = self._stop_problem.calculate((p.tolist(), v.tolist(), a.tolist()),
                                               (zeros, zeros, zeros),
                                               output=self._ruckig.Trajectory(self.n_joints))
-        return motion.then(RuckigMotion(result, self.joint_names, method="ruckig_stop",
+        return motion.then(RuckigMotion(result, self.joint_names, method='ruckig_stop',
                                         start_time=motion.end_time))
 
     def set_limits(self, limits):
-        """New limits for what is planned from now on (retarget, stop, look-ahead stops); the
-        motion being played keeps its plan."""
+        """
+        New limits for what is planned from now on (retarget, stop, look-ahead stops); the
+        motion being played keeps its plan.
+        """
         self.bounds = check_limits_for_ruckig(limits, self.joint_names)
         self.limits = limits
         self._target_problem = RuckigProblem(self.joint_names, self.bounds)
         self._stop_problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
 
     def stopping_trajectory(self, state, start_time=0.0):
-        """The jerk-limited stop from ``state`` (any State) as a Trajectory starting at
+        """
+        The jerk-limited stop from ``state`` (any State) as a Trajectory starting at
         ``start_time``, without changing what the generator plays (for look-ahead planning:
-        stop from :meth:`state_at` a switch time, then go on from rest)."""
+        stop from :meth:`state_at` a switch time, then go on from rest).
+        """
         zeros = [0.0] * self.n_joints
         problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
         start = (np.asarray(state.positions).tolist(), np.asarray(state.velocities).tolist(),
                  np.asarray(state.accelerations).tolist())
         result = problem.calculate(start, (zeros, zeros, zeros))
-        return to_trajectory(result, self.joint_names, method="ruckig_stop",
+        return to_trajectory(result, self.joint_names, method='ruckig_stop',
                              start_time=float(start_time))
 
     def hold(self):
         """Hold the current position from now on (only valid at rest)."""
-        self._require_rest("hold()")
+        self._require_rest('hold()')
         zeros = np.zeros(self.n_joints)
         self.state = State(self.state.positions.copy(), zeros, zeros.copy())
         self._motion = None
@@ -254,7 +271,8 @@ class OnlineGenerator:
 
     # -- the cycle -------------------------------------------------------------------------
     def step(self, periods=1):
-        """Advance the clock by ``periods`` control periods (default one) and return the
+        """
+        Advance the clock by ``periods`` control periods (default one) and return the
         setpoint at the new time.
 
         A caller that missed deadlines passes how many periods really elapsed, so the
@@ -265,7 +283,7 @@ class OnlineGenerator:
         if periods != 1:
             periods = int(periods)
             if periods < 1:
-                raise InvalidInputError(f"periods is {periods}: must be >= 1")
+                raise InvalidInputError(f'periods is {periods}: must be >= 1')
         self._steps += periods
         t = self._steps * self.period_s
         self.time = t
@@ -294,11 +312,13 @@ class OnlineGenerator:
         return (s.positions.tolist(), s.velocities.tolist(), s.accelerations.tolist())
 
     def ending_at_rest(self, trajectory):
-        """``trajectory``, followed by a jerk-limited stop when it ends moving (e.g. a target
+        """
+        ``trajectory``, followed by a jerk-limited stop when it ends moving (e.g. a target
         with a velocity): past the end the generator holds, which needs rest, so the stream
         never shows a fixed position with a non-zero velocity. Runs outside step(). Public so
         that a caller can check what will really be played (e.g. against position limits)
-        before :meth:`follow` or :meth:`splice`."""
+        before :meth:`follow` or :meth:`splice`.
+        """
         p, v, a, _ = trajectory.at_time(trajectory.end_time)
         if max(np.abs(v).max(), np.abs(a).max()) <= REST_TOLERANCE:
             return trajectory
@@ -308,25 +328,25 @@ class OnlineGenerator:
     def _check_joints(self, trajectory):
         if not isinstance(trajectory, Trajectory):
             raise InvalidInputError(
-                f"trajectory must be a core Trajectory, got {type(trajectory).__name__}")
+                f'trajectory must be a core Trajectory, got {type(trajectory).__name__}')
         if trajectory.joint_names != self.joint_names:
             raise InvalidInputError(
-                f"trajectory has joints {trajectory.joint_names}: the generator drives "
-                f"{self.joint_names}")
+                f'trajectory has joints {trajectory.joint_names}: the generator drives '
+                f'{self.joint_names}')
 
     def _check_start(self, trajectory, state):
         """The trajectory's start state must equal ``state`` (1e-6 abs) in p, v and a."""
         p, v, a, _ = trajectory.at_time(trajectory.start_time)
-        for field, want, got in (("positions", state.positions, p),
-                                 ("velocities", state.velocities, v),
-                                 ("accelerations", state.accelerations, a)):
+        for field, want, got in (('positions', state.positions, p),
+                                 ('velocities', state.velocities, v),
+                                 ('accelerations', state.accelerations, a)):
             gap = np.abs(got - want)
             if (gap > START_STATE_TOLERANCE).any():
                 j = int(np.argmax(gap))
                 raise InvalidInputError(
                     f"trajectory start {field} of joint '{self.joint_names[j]}' is {got[j]:.9g}"
-                    f" but the commanded state is {want[j]:.9g}: they must match within "
-                    f"{START_STATE_TOLERANCE} (plan from the commanded state)")
+                    f' but the commanded state is {want[j]:.9g}: they must match within '
+                    f'{START_STATE_TOLERANCE} (plan from the commanded state)')
 
     def _require_rest(self, what):
         moving = np.maximum(np.abs(self.state.velocities), np.abs(self.state.accelerations))
@@ -334,8 +354,8 @@ class OnlineGenerator:
             j = int(np.argmax(moving))
             raise InvalidInputError(
                 f"{what} needs the commanded state at rest: joint '{self.joint_names[j]}' has "
-                f"velocity {self.state.velocities[j]:.6g} and acceleration "
-                f"{self.state.accelerations[j]:.6g} (stop() first)")
+                f'velocity {self.state.velocities[j]:.6g} and acceleration '
+                f'{self.state.accelerations[j]:.6g} (stop() first)')
 
     def _clear_cache(self):
         self._pending = []  # [(switch time, trajectory)], in time order
@@ -344,9 +364,11 @@ class OnlineGenerator:
         self._start = self._end = 0.0
 
     def _load(self, motion, keep_pending=False):
-        """Start playing ``motion`` (a Trajectory or a RuckigMotion; O(1): a Trajectory's
+        """
+        Start playing ``motion`` (a Trajectory or a RuckigMotion; O(1): a Trajectory's
         segment matrices are built as the stream reaches them); a new command (not a due
-        splice) cancels the splices pending."""
+        splice) cancels the splices pending.
+        """
         self._player = (motion if isinstance(motion, RuckigMotion)
                         else _TrajectoryPlayer(motion))
         self._playing = True
@@ -359,8 +381,10 @@ class OnlineGenerator:
 
 
 class _TrajectoryPlayer:
-    """The segments of a core Trajectory in playing order, for :meth:`OnlineGenerator.step`
-    (a monotone index: the stream only moves forward)."""
+    """
+    The segments of a core Trajectory in playing order, for :meth:`OnlineGenerator.step`
+    (a monotone index: the stream only moves forward).
+    """
 
     def __init__(self, trajectory):
         self.coefficients = trajectory.coefficients  # (K, n, d + 1)
@@ -373,8 +397,10 @@ class _TrajectoryPlayer:
         self.powers = np.empty(self.coefficients.shape[-1])
 
     def sample(self, time):
-        """``(3, n)``: positions, velocities and accelerations at ``time`` (clamped to the
-        trajectory); times only move forward."""
+        """
+        ``(3, n)``: positions, velocities and accelerations at ``time`` (clamped to the
+        trajectory); times only move forward.
+        """
         if time >= self.end:
             # (d + 1, 3n): [q, q', q''] of the segment, built once as the stream enters it.
             breaks, k = self.breaks, self.k

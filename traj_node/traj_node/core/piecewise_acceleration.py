@@ -1,12 +1,13 @@
-"""A :class:`Trajectory` from piecewise-constant accelerations (the LSPB family's common form).
+r"""
+A :class:`Trajectory` from piecewise-constant accelerations (the LSPB family's common form).
 
-Each joint ``j`` is described by its own switch times :math:`s_{j,0} < \\dots < s_{j,m_j}`
+Each joint ``j`` is described by its own switch times :math:`s_{j,0} < \dots < s_{j,m_j}`
 (the same first and last time for every joint), one constant acceleration :math:`a_{j,k}` per
 interval, and its start position; it starts at rest. Integrating twice gives the exact state at
 every switch,
 
-.. math:: v_{j,k+1} = v_{j,k} + a_{j,k} h_{j,k}, \\qquad
-          q_{j,k+1} = q_{j,k} + v_{j,k} h_{j,k} + \\tfrac12 a_{j,k} h_{j,k}^2,
+.. math:: v_{j,k+1} = v_{j,k} + a_{j,k} h_{j,k}, \qquad
+          q_{j,k+1} = q_{j,k} + v_{j,k} h_{j,k} + \tfrac12 a_{j,k} h_{j,k}^2,
 
 and the trajectory's breaks are the union of every joint's switch times, so that each piece is
 one parabola (degree 2) for every joint and velocity is continuous by construction.
@@ -23,7 +24,8 @@ MERGE_TOLERANCE = 1e-12
 
 def trajectory_from_accelerations(joint_names, start_positions, switch_times, accelerations,
                                   *, method, waypoint_times):
-    """Degree-2 trajectory, from rest, of per-joint constant-acceleration pieces.
+    """
+    Degree-2 trajectory, from rest, of per-joint constant-acceleration pieces.
 
     :param start_positions: (n,) positions at the common start time.
     :param switch_times: n arrays, joint ``j``'s (m_j + 1,) non-decreasing absolute times;
@@ -52,7 +54,7 @@ def trajectory_from_accelerations(joint_names, start_positions, switch_times, ac
         position_at_switch = start_positions[j] + np.concatenate(
             [[0.0], np.cumsum(velocity_at_switch[:-1] * widths + 0.5 * accel * widths**2)])
         # The interval containing each piece's middle: never a zero-width one.
-        k = np.clip(np.searchsorted(times, piece_middles, side="right") - 1, 0, len(accel) - 1)
+        k = np.clip(np.searchsorted(times, piece_middles, side='right') - 1, 0, len(accel) - 1)
         tau = piece_starts - times[k]
         coefficients[:, j, 0] = (position_at_switch[k] + velocity_at_switch[k] * tau
                                  + 0.5 * accel[k] * tau**2)

@@ -1,4 +1,5 @@
-"""One entry point for every joint-space method: ``plan(request) -> Trajectory``.
+r"""
+One entry point for every joint-space method: ``plan(request) -> Trajectory``.
 
 Methods are looked up by name in the registry of :mod:`traj_node.core.methods` (one module
 per method; each imports its implementation when it first plans, so that e.g. toppra is only
@@ -11,11 +12,11 @@ request's limits; on a violation it raises :class:`LimitViolationError`, or with
 ``stretch=True`` re-plans with all waypoint times scaled by the smallest factor that meets them.
 
 Stretching has two paths. The fast one: the plan exists but breaks a limit by a ratio r, so
-a uniform time scale :math:`s = \\max(r_v, \\sqrt{r_a}, \\sqrt[3]{r_j})` meets it
+a uniform time scale :math:`s = \max(r_v, \sqrt{r_a}, \sqrt[3]{r_j})` meets it
 (velocity scales by 1/s, acceleration by 1/s², jerk by 1/s³); re-planning keeps given
 waypoint velocities, so a few iterations may be needed. The robust one: the method itself
 raises :class:`InfeasibleError` because the given times are too short (``lspb`` checks
-:math:`|a| \\ge 4|\\Delta q| / t_f^2` before planning, Mittal eq. 7.21): the scale is
+:math:`|a| \ge 4|\Delta q| / t_f^2` before planning, Mittal eq. 7.21): the scale is
 bracketed by doubling, then bisected to :data:`STRETCH_RELATIVE_TOLERANCE` for the
 shortest scale whose plan exists and passes the exact limit check.
 """
@@ -53,7 +54,8 @@ def _feasible_plan(function, request, factor):
 
 
 def _bisected_stretch(function, request, infeasible_factor, error):
-    """The plan at the shortest feasible time scale above ``infeasible_factor``.
+    """
+    The plan at the shortest feasible time scale above ``infeasible_factor``.
 
     Doubles the scale until a plan exists and meets the limits (at most
     MAX_STRETCH_DOUBLINGS times, else re-raises ``error``), then bisects the bracket.
@@ -65,8 +67,8 @@ def _bisected_stretch(function, request, infeasible_factor, error):
     while best is None:
         if doublings >= MAX_STRETCH_DOUBLINGS:
             raise InfeasibleError(
-                f"{error} (stretch: still infeasible with every waypoint time scaled by "
-                f"{high:.6g})"
+                f'{error} (stretch: still infeasible with every waypoint time scaled by '
+                f'{high:.6g})'
             ) from error
         low, high = high, 2.0 * high
         best = _feasible_plan(function, request, high)
@@ -82,7 +84,8 @@ def _bisected_stretch(function, request, infeasible_factor, error):
 
 
 def plan(request, *, stretch=False):
-    """Plan ``request`` (a :class:`PlanRequest` or its dict form) with its method.
+    """
+    Plan ``request`` (a :class:`PlanRequest` or its dict form) with its method.
 
     :param stretch: when the given waypoint times break a limit, slow the plan down to the
         shortest uniformly scaled timing that meets every limit instead of raising. This
@@ -105,7 +108,7 @@ def plan(request, *, stretch=False):
                 check_limits(trajectory, request.limits)
                 return trajectory
             except LimitViolationError as violation:
-                if not stretch or request.times is None or violation.quantity == "position":
+                if not stretch or request.times is None or violation.quantity == 'position':
                     raise  # (slowing down moves no position back within its bounds)
             # Re-planning with scaled times keeps given waypoint velocities, so the profile
             # shape changes a little and one step may not suffice; rest-to-rest needs one.

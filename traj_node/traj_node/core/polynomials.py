@@ -1,12 +1,12 @@
-"""Point-to-point polynomial segments (Spong §5.5, Niku §7, Craig §7.3).
+r"""
+Point-to-point polynomial segments (Spong §5.5, Niku §7, Craig §7.3).
 
 All solvers are vectorised over leading axes: positions/velocities/accelerations of shape
 ``(..., n)`` with durations ``h`` broadcastable to them give coefficients ``(..., n, d + 1)``
-in ascending powers of the local time :math:`\\tau \\in [0, h]`.
+in ascending powers of the local time :math:`\tau \in [0, h]`.
 """
 
 import numpy as np
-
 
 # Hermite segments as one linear map per segment. With the scaled boundary values
 # y = (p0, v0 h, a0 h^2, Delta, v1 h, a1 h^2) (quintic; cubic: (p0, v0 h, Delta, v1 h)), the
@@ -15,8 +15,8 @@ import numpy as np
 # (velocity, acceleration, jerk) peak of a rest-to-rest cubic or quintic segment moving D in
 # T, times D / T^order (Spong §5.5, Niku §7).
 PEAK_FACTORS = {
-    "cubic": (1.5, 6.0, 12.0),
-    "quintic": (15.0 / 8.0, 10.0 / np.sqrt(3.0), 60.0),
+    'cubic': (1.5, 6.0, 12.0),
+    'quintic': (15.0 / 8.0, 10.0 / np.sqrt(3.0), 60.0),
 }
 
 QUINTIC_MAP = np.array([
@@ -39,12 +39,13 @@ CUBIC_POWERS = np.array([0, 1, 0, 1])[None, :] - np.arange(4)[:, None]
 
 
 def hermite_coefficients(h, p0, v0, p1, v1, a0=None, a1=None):
-    """Cubic (without accelerations) or quintic (with) Hermite segment coefficients.
+    r"""
+    Cubic (without accelerations) or quintic (with) Hermite segment coefficients.
 
     The formulas of :func:`hermite_coefficients_reference`, evaluated for the usual shapes
     (``h`` (K, 1), states (K, n)) as one batched product: per segment the (d + 1, d + 1)
-    matrix :math:`G_k = H \\circ h_k^{E}` maps the unscaled boundary values
-    :math:`(p_0, v_0, a_0, \\Delta, v_1, a_1)` of every joint to its coefficients. Other
+    matrix :math:`G_k = H \circ h_k^{E}` maps the unscaled boundary values
+    :math:`(p_0, v_0, a_0, \Delta, v_1, a_1)` of every joint to its coefficients. Other
     shapes (scalars, any broadcasting) take the reference formulas. Same result to rounding.
     """
     h = np.asarray(h, dtype=float)
@@ -63,10 +64,11 @@ def hermite_coefficients(h, p0, v0, p1, v1, a0=None, a1=None):
 
 
 def hermite_batched(h, states, matrix, powers):
-    """The batched product of :func:`hermite_coefficients` for checked shapes.
+    r"""
+    The batched product of :func:`hermite_coefficients` for checked shapes.
 
     ``h`` (K, 1); ``states`` the (K, n) boundary values in the order of ``matrix``'s
-    columns, :math:`(p_0, v_0, [a_0,] \\Delta, v_1[, a_1])`; returns (K, n, d + 1).
+    columns, :math:`(p_0, v_0, [a_0,] \Delta, v_1[, a_1])`; returns (K, n, d + 1).
     """
     values = np.asarray(states)                   # (d + 1, K, n)
     maps = matrix * h[:, :, None] ** powers       # (K, d + 1, d + 1)
@@ -75,18 +77,19 @@ def hermite_batched(h, states, matrix, powers):
 
 
 def hermite_coefficients_reference(h, p0, v0, p1, v1, a0=None, a1=None):
-    """Cubic (without accelerations) or quintic (with) Hermite segment coefficients.
+    r"""
+    Cubic (without accelerations) or quintic (with) Hermite segment coefficients.
 
-    Cubic, from :math:`q(0)=p_0, \\dot q(0)=v_0, q(h)=p_1, \\dot q(h)=v_1` (Spong eq. 5.9):
+    Cubic, from :math:`q(0)=p_0, \dot q(0)=v_0, q(h)=p_1, \dot q(h)=v_1` (Spong eq. 5.9):
 
-    .. math:: c_2 = \\frac{3\\Delta - (2 v_0 + v_1) h}{h^2}, \\quad
-              c_3 = \\frac{-2\\Delta + (v_0 + v_1) h}{h^3}, \\quad \\Delta = p_1 - p_0
+    .. math:: c_2 = \frac{3\Delta - (2 v_0 + v_1) h}{h^2}, \quad
+              c_3 = \frac{-2\Delta + (v_0 + v_1) h}{h^3}, \quad \Delta = p_1 - p_0
 
-    Quintic, adding :math:`\\ddot q(0)=a_0, \\ddot q(h)=a_1` (Craig eq. 7.19):
+    Quintic, adding :math:`\ddot q(0)=a_0, \ddot q(h)=a_1` (Craig eq. 7.19):
 
-    .. math:: c_3 = \\frac{20\\Delta - (8 v_1 + 12 v_0) h - (3 a_0 - a_1) h^2}{2 h^3}, \\;
-              c_4 = \\frac{-30\\Delta + (14 v_1 + 16 v_0) h + (3 a_0 - 2 a_1) h^2}{2 h^4}, \\;
-              c_5 = \\frac{12\\Delta - 6 (v_1 + v_0) h + (a_1 - a_0) h^2}{2 h^5}
+    .. math:: c_3 = \frac{20\Delta - (8 v_1 + 12 v_0) h - (3 a_0 - a_1) h^2}{2 h^3}, \;
+              c_4 = \frac{-30\Delta + (14 v_1 + 16 v_0) h + (3 a_0 - 2 a_1) h^2}{2 h^4}, \;
+              c_5 = \frac{12\Delta - 6 (v_1 + v_0) h + (a_1 - a_0) h^2}{2 h^5}
     """
     p0, v0, p1, v1 = (np.asarray(x, dtype=float) for x in (p0, v0, p1, v1))
     h = np.asarray(h, dtype=float)

@@ -1,4 +1,5 @@
-"""Continuous trajectory recording: sampled joint states, checked, and cleaned into a spline.
+r"""
+Continuous trajectory recording: sampled joint states, checked, and cleaned into a spline.
 
 Some motions are too intricate for lines or polynomials through a few poses. The operator
 moves the robot (brakes released, or a model of it) while its joint values are sampled
@@ -19,30 +20,30 @@ Three pieces live here, all pure (numpy, scipy; no rclpy, no files):
   noise and quantisation do not become jerk, within a tolerance of every sample.
 
 The smoothing spline. Each section (samples :math:`(t_i, y_i)`, one joint at a time) is a
-quintic B-spline :math:`s(t) = \\sum_k c_k B_k(t)` on uniform knots of spacing :math:`h`,
+quintic B-spline :math:`s(t) = \sum_k c_k B_k(t)` on uniform knots of spacing :math:`h`,
 fitted by penalised least squares with a penalty on the third differences of the
 coefficients, which for uniform knots is proportional to the integral of the squared jerk
 (a P-spline):
 
-.. math:: \\min_c \\; \\sum_i (y_i - s(t_i))^2 + \\lambda \\, \\|\\Delta^3 c\\|^2
+.. math:: \min_c \; \sum_i (y_i - s(t_i))^2 + \lambda \, \|\Delta^3 c\|^2
 
 - Knot reduction: :math:`h` is the coarsest of the dyadic spacings :math:`T / m`,
-  :math:`m = m_0 2^\\ell`, for which the unpenalised fit already stays within the
+  :math:`m = m_0 2^\ell`, for which the unpenalised fit already stays within the
   tolerance. Coarse knots keep the spline from following the noise.
 - At both ends of a section the jerk and its derivative (snap) are held at zero, the
   natural end conditions of a jerk-penalised smoothing spline, as heavily weighted penalty
   terms: near an end few samples hold the fit, and the noise there would become jerk.
-- :math:`\\lambda` minimises the generalised cross-validation score
-  :math:`N\\,\\mathrm{RSS}(\\lambda) / (N - \\mathrm{tr}\\,H(\\lambda))^2`, the standard choice
+- :math:`\lambda` minimises the generalised cross-validation score
+  :math:`N\,\mathrm{RSS}(\lambda) / (N - \mathrm{tr}\,H(\lambda))^2`, the standard choice
   when the noise level is unknown. If that spline leaves the tolerance at some sample,
-  :math:`\\lambda` is lowered (bisection in :math:`\\log \\lambda`) until every sample is within
+  :math:`\lambda` is lowered (bisection in :math:`\log \lambda`) until every sample is within
   it: the unpenalised fit at that spacing is, so the bound always holds.
 - The joints' spacings are nested (each a power-of-two refinement of :math:`T / m_0`), so
   the finest one is the common break grid of the section's :class:`Trajectory`.
 """
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
@@ -50,14 +51,14 @@ from .errors import InfeasibleError, InvalidInputError
 from .trajectory import Trajectory
 from .validation import joint_names_list
 
-RECORDING_FORMAT = "traj_node/joint_recording"
+RECORDING_FORMAT = 'traj_node/joint_recording'
 RECORDING_VERSION = 1
 DEFAULT_GAP_THRESHOLD_S = 0.05
 DEFAULT_TOLERANCE = 1e-3          # rad (or m): the cleaned motion's bound on the deviation
 SPLINE_DEGREE = 5                 # quintic: jerk continuous, limits checked exactly
 MIN_SECTION_SAMPLES = SPLINE_DEGREE + 1
-COUNT_KEYS = ("received", "kept", "duplicate", "out_of_order", "missing_joint", "non_finite",
-              "malformed")
+COUNT_KEYS = ('received', 'kept', 'duplicate', 'out_of_order', 'missing_joint', 'non_finite',
+              'malformed')
 # The coarsest knot spacing tried: one interval per this many seconds of a section.
 COARSEST_SPACING_S = 1.0
 # The finest: two samples per knot interval (finer would leave intervals without data).
@@ -72,7 +73,8 @@ END_CONDITION_WEIGHT = 1000.0
 # -- the recording -----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Gap:
-    """A pause in the samples longer than the recording's ``gap_threshold``.
+    """
+    A pause in the samples longer than the recording's ``gap_threshold``.
 
     ``after`` is the index of the last sample before the gap; ``start``/``end`` the times (s)
     of the samples on either side.
@@ -89,7 +91,8 @@ class Gap:
 
 @dataclass(frozen=True)
 class Recording:
-    """A validated continuous recording; build it with :meth:`create` or :meth:`from_dict`.
+    """
+    A validated continuous recording; build it with :meth:`create` or :meth:`from_dict`.
 
     Attributes
     ----------
@@ -115,6 +118,7 @@ class Recording:
         Optional per-joint limits (``max_velocity`` ...) for an offline replay.
     replay : dict
         Optional replay settings for an offline replay (``tolerance``, ``speed``).
+
     """
 
     joint_names: list
@@ -122,7 +126,7 @@ class Recording:
     positions: np.ndarray
     velocities: np.ndarray = None
     start_stamp_ns: int = 0
-    source_topic: str = ""
+    source_topic: str = ''
     units: dict = field(default_factory=lambda: dict(DEFAULT_UNITS))
     gap_threshold: float = DEFAULT_GAP_THRESHOLD_S
     counts: dict = field(default_factory=dict)
@@ -131,9 +135,10 @@ class Recording:
 
     @classmethod
     def create(cls, joint_names, times, positions, velocities=None, *, start_stamp_ns=0,
-               source_topic="", units=None, gap_threshold=DEFAULT_GAP_THRESHOLD_S,
-               counts=None, limits=None, replay=None, field_prefix="samples"):
-        """A checked recording.
+               source_topic='', units=None, gap_threshold=DEFAULT_GAP_THRESHOLD_S,
+               counts=None, limits=None, replay=None, field_prefix='samples'):
+        """
+        A checked recording.
 
         Parameters
         ----------
@@ -150,36 +155,37 @@ class Recording:
         InvalidInputError
             Fewer than 2 samples, wrong shapes, a non-finite value (naming the sample, its
             time and the joint), times not strictly increasing, a bad threshold or unit.
+
         """
         names = joint_names_list(joint_names)
-        t = _array(times, f"{field_prefix}.t", ndim=1)
+        t = _array(times, f'{field_prefix}.t', ndim=1)
         if len(t) < 2:
             raise InvalidInputError(
                 f"the recording has {len(t)} sample{'s' if len(t) != 1 else ''}: a replay needs "
-                "at least 2 (a motion over time)")
-        _finite_samples(t[:, None], f"{field_prefix}.t", ["t"], t, is_time=True)
+                'at least 2 (a motion over time)')
+        _finite_samples(t[:, None], f'{field_prefix}.t', ['t'], t, is_time=True)
         steps = np.diff(t)
         if (steps <= 0).any():
             k = int(np.argmax(steps <= 0)) + 1
             raise InvalidInputError(
-                f"{field_prefix}.t[{k}] = {t[k]:.9g} s is not after {field_prefix}.t[{k - 1}] = "
-                f"{t[k - 1]:.9g} s: sample times must be strictly increasing")
-        p = _sample_matrix(positions, f"{field_prefix}.positions", names, t)
+                f'{field_prefix}.t[{k}] = {t[k]:.9g} s is not after {field_prefix}.t[{k - 1}] = '
+                f'{t[k - 1]:.9g} s: sample times must be strictly increasing')
+        p = _sample_matrix(positions, f'{field_prefix}.positions', names, t)
         v = None if velocities is None else _sample_matrix(
-            velocities, f"{field_prefix}.velocities", names, t)
-        threshold = _positive(gap_threshold, "gap_threshold")
+            velocities, f'{field_prefix}.velocities', names, t)
+        threshold = _positive(gap_threshold, 'gap_threshold')
         merged_units = dict(DEFAULT_UNITS)
         for key, value in (units or {}).items():
             if key not in DEFAULT_UNITS:
                 raise InvalidInputError(
                     f"units.{key} is not a unit field (known: {', '.join(DEFAULT_UNITS)})")
             if not isinstance(value, str) or not value:
-                raise InvalidInputError(f"units.{key} is {value!r}: must be a non-empty string")
+                raise InvalidInputError(f'units.{key} is {value!r}: must be a non-empty string')
             merged_units[key] = value
-        if merged_units["time"] != "s":
+        if merged_units['time'] != 's':
             raise InvalidInputError(
                 f"units.time is '{merged_units['time']}': recordings are stamped in s")
-        return cls(names, t, p, v, int(start_stamp_ns), str(source_topic or ""), merged_units,
+        return cls(names, t, p, v, int(start_stamp_ns), str(source_topic or ''), merged_units,
                    threshold, _counts(counts, len(t)), _limits(limits, names),
                    _replay_settings(replay))
 
@@ -205,20 +211,22 @@ class Recording:
         bounds = [0] + cuts + [self.n_samples]
         return list(zip(bounds[:-1], bounds[1:]))
 
-    def select(self, joint_names, field="joint_names"):
-        """The recording's columns reordered to ``joint_names`` (a subset, any order).
+    def select(self, joint_names, field='joint_names'):
+        """
+        The recording's columns reordered to ``joint_names`` (a subset, any order).
 
         Raises
         ------
         InvalidInputError
             A name that the recording does not have.
+
         """
         names = joint_names_list(joint_names, field)
         missing = [name for name in names if name not in self.joint_names]
         if missing:
             raise InvalidInputError(
                 f"{field} names joint '{missing[0]}', which the recording does not have "
-                f"(recorded: {self.joint_names})")
+                f'(recorded: {self.joint_names})')
         index = [self.joint_names.index(name) for name in names]
         return Recording(names, self.times, self.positions[:, index],
                          None if self.velocities is None else self.velocities[:, index],
@@ -232,103 +240,105 @@ class Recording:
     def to_dict(self):
         """The mapping the recording files hold (see :mod:`traj_node.tools.recording_files`)."""
         data = {
-            "format": RECORDING_FORMAT,
-            "version": RECORDING_VERSION,
-            "joint_names": list(self.joint_names),
-            "units": dict(self.units),
-            "source_topic": self.source_topic,
-            "start_stamp": {"sec": self.start_stamp_ns // 1_000_000_000,
-                            "nanosec": self.start_stamp_ns % 1_000_000_000},
-            "gap_threshold": self.gap_threshold,
-            "counts": dict(self.counts),
-            "gaps": [{"after_sample": g.after, "from": g.start, "to": g.end}
+            'format': RECORDING_FORMAT,
+            'version': RECORDING_VERSION,
+            'joint_names': list(self.joint_names),
+            'units': dict(self.units),
+            'source_topic': self.source_topic,
+            'start_stamp': {'sec': self.start_stamp_ns // 1_000_000_000,
+                            'nanosec': self.start_stamp_ns % 1_000_000_000},
+            'gap_threshold': self.gap_threshold,
+            'counts': dict(self.counts),
+            'gaps': [{'after_sample': g.after, 'from': g.start, 'to': g.end}
                      for g in self.gaps],
         }
         if self.limits:
-            data["limits"] = {key: list(value) for key, value in self.limits.items()}
+            data['limits'] = {key: list(value) for key, value in self.limits.items()}
         if self.replay:
-            data["replay"] = dict(self.replay)
-        samples = {"t": [float(x) for x in self.times],
-                   "positions": [[float(x) for x in row] for row in self.positions]}
+            data['replay'] = dict(self.replay)
+        samples = {'t': [float(x) for x in self.times],
+                   'positions': [[float(x) for x in row] for row in self.positions]}
         if self.velocities is not None:
-            samples["velocities"] = [[float(x) for x in row] for row in self.velocities]
-        data["samples"] = samples
+            samples['velocities'] = [[float(x) for x in row] for row in self.velocities]
+        data['samples'] = samples
         return data
 
     @classmethod
-    def from_dict(cls, data, *, source="recording"):
-        """A checked recording from its mapping form; ``source`` names it in errors.
+    def from_dict(cls, data, *, source='recording'):
+        """
+        A checked recording from its mapping form; ``source`` names it in errors.
 
         Raises
         ------
         InvalidInputError
             Not a recording mapping, a wrong ``format``/``version``, unknown keys, or any
             problem :meth:`create` reports.
+
         """
         if not isinstance(data, dict):
-            raise InvalidInputError(f"{source} must be a mapping, got {type(data).__name__}")
-        if data.get("format") != RECORDING_FORMAT:
+            raise InvalidInputError(f'{source} must be a mapping, got {type(data).__name__}')
+        if data.get('format') != RECORDING_FORMAT:
             raise InvalidInputError(
                 f"{source}: format is {data.get('format')!r}: must be '{RECORDING_FORMAT}'")
-        if data.get("version") != RECORDING_VERSION:
+        if data.get('version') != RECORDING_VERSION:
             raise InvalidInputError(
                 f"{source}: version is {data.get('version')!r}: this reader knows version "
-                f"{RECORDING_VERSION}")
+                f'{RECORDING_VERSION}')
         unknown = sorted(set(data) - set(MAPPING_KEYS))
         if unknown:
             raise InvalidInputError(
                 f"{source}: '{unknown[0]}' is not a recording field (known: "
                 f"{', '.join(MAPPING_KEYS)})")
-        for key in ("joint_names", "samples"):
+        for key in ('joint_names', 'samples'):
             if key not in data:
                 raise InvalidInputError(f"{source}: '{key}' is missing")
-        samples = data["samples"]
+        samples = data['samples']
         if not isinstance(samples, dict):
-            raise InvalidInputError(f"{source}: samples must be a mapping of t, positions "
-                                    "(and velocities)")
-        extra = sorted(set(samples) - {"t", "positions", "velocities"})
+            raise InvalidInputError(f'{source}: samples must be a mapping of t, positions '
+                                    '(and velocities)')
+        extra = sorted(set(samples) - {'t', 'positions', 'velocities'})
         if extra:
             raise InvalidInputError(
-                f"{source}: samples.{extra[0]} is not a sample field (t, positions, velocities)")
-        for key in ("t", "positions"):
+                f'{source}: samples.{extra[0]} is not a sample field (t, positions, velocities)')
+        for key in ('t', 'positions'):
             if key not in samples:
-                raise InvalidInputError(f"{source}: samples.{key} is missing")
-        stamp = data.get("start_stamp") or {"sec": 0, "nanosec": 0}
+                raise InvalidInputError(f'{source}: samples.{key} is missing')
+        stamp = data.get('start_stamp') or {'sec': 0, 'nanosec': 0}
         try:
-            start_ns = int(stamp["sec"]) * 1_000_000_000 + int(stamp["nanosec"])
+            start_ns = int(stamp['sec']) * 1_000_000_000 + int(stamp['nanosec'])
         except (KeyError, TypeError, ValueError):
             raise InvalidInputError(
-                f"{source}: start_stamp is {stamp!r}: must be {{sec: int, nanosec: int}}"
+                f'{source}: start_stamp is {stamp!r}: must be {{sec: int, nanosec: int}}'
             ) from None
         return cls.create(
-            data["joint_names"], samples["t"], samples["positions"], samples.get("velocities"),
-            start_stamp_ns=start_ns, source_topic=data.get("source_topic", ""),
-            units=data.get("units"),
-            gap_threshold=data.get("gap_threshold", DEFAULT_GAP_THRESHOLD_S),
-            counts=data.get("counts"), limits=data.get("limits"), replay=data.get("replay"))
+            data['joint_names'], samples['t'], samples['positions'], samples.get('velocities'),
+            start_stamp_ns=start_ns, source_topic=data.get('source_topic', ''),
+            units=data.get('units'),
+            gap_threshold=data.get('gap_threshold', DEFAULT_GAP_THRESHOLD_S),
+            counts=data.get('counts'), limits=data.get('limits'), replay=data.get('replay'))
 
 
-DEFAULT_UNITS = {"time": "s", "position": "rad", "velocity": "rad/s"}
-MAPPING_KEYS = ("format", "version", "joint_names", "units", "source_topic", "start_stamp",
-                "gap_threshold", "counts", "gaps", "limits", "replay", "samples")
-LIMIT_KEYS = ("max_velocity", "max_acceleration", "max_jerk", "min_velocity",
-              "min_acceleration")
-REPLAY_KEYS = ("tolerance", "speed")
+DEFAULT_UNITS = {'time': 's', 'position': 'rad', 'velocity': 'rad/s'}
+MAPPING_KEYS = ('format', 'version', 'joint_names', 'units', 'source_topic', 'start_stamp',
+                'gap_threshold', 'counts', 'gaps', 'limits', 'replay', 'samples')
+LIMIT_KEYS = ('max_velocity', 'max_acceleration', 'max_jerk', 'min_velocity',
+              'min_acceleration')
+REPLAY_KEYS = ('tolerance', 'speed')
 
 
 def _array(value, name, ndim):
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be numbers, got {_short(value)}") from None
+        raise InvalidInputError(f'{name} must be numbers, got {_short(value)}') from None
     if array.ndim != ndim:
-        raise InvalidInputError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
+        raise InvalidInputError(f'{name} must have {ndim} dimension(s), got shape {array.shape}')
     return array
 
 
 def _short(value):
     text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+    return text if len(text) <= 60 else text[:57] + '...'
 
 
 def _sample_matrix(value, name, names, times):
@@ -336,8 +346,8 @@ def _sample_matrix(value, name, names, times):
     array = _array(value, name, ndim=2)
     if array.shape != (len(times), len(names)):
         raise InvalidInputError(
-            f"{name} has shape {array.shape}: expected ({len(times)}, {len(names)}), one row per "
-            f"sample and one column per joint of {names}")
+            f'{name} has shape {array.shape}: expected ({len(times)}, {len(names)}), one row per '
+            f'sample and one column per joint of {names}')
     _finite_samples(array, name, names, times)
     return array
 
@@ -348,31 +358,31 @@ def _finite_samples(array, name, names, times, is_time=False):
         return
     k, j = (int(i) for i in np.argwhere(bad)[0])
     if is_time:
-        raise InvalidInputError(f"{name}[{k}] is {array[k, 0]}: sample times must be finite")
+        raise InvalidInputError(f'{name}[{k}] is {array[k, 0]}: sample times must be finite')
     raise InvalidInputError(
         f"{name}[{k}] (sample {k}, t = {times[k]:.6g} s), joint '{names[j]}', is "
-        f"{array[k, j]}: recorded values must be finite (no NaN or inf)")
+        f'{array[k, j]}: recorded values must be finite (no NaN or inf)')
 
 
 def _positive(value, name):
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} is {value!r}: must be a number > 0") from None
+        raise InvalidInputError(f'{name} is {value!r}: must be a number > 0') from None
     if not (math.isfinite(number) and number > 0):
-        raise InvalidInputError(f"{name} is {value!r}: must be a finite number > 0")
+        raise InvalidInputError(f'{name} is {value!r}: must be a finite number > 0')
     return number
 
 
 def _counts(counts, kept):
-    result = {key: 0 for key in COUNT_KEYS}
-    result["received"] = result["kept"] = kept
+    result = dict.fromkeys(COUNT_KEYS, 0)
+    result['received'] = result['kept'] = kept
     for key, value in (counts or {}).items():
         if key not in COUNT_KEYS:
             raise InvalidInputError(
                 f"counts.{key} is not a count (known: {', '.join(COUNT_KEYS)})")
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise InvalidInputError(f"counts.{key} is {value!r}: must be an integer >= 0")
+            raise InvalidInputError(f'counts.{key} is {value!r}: must be an integer >= 0')
         result[key] = int(value)
     return result
 
@@ -405,32 +415,33 @@ def _replay_settings(replay):
         raise InvalidInputError(
             f"replay.{unknown[0]} is not a replay setting (known: {', '.join(REPLAY_KEYS)})")
     result = {}
-    if "tolerance" in replay:
-        result["tolerance"] = _positive(replay["tolerance"], "replay.tolerance")
-    if "speed" in replay:
-        result["speed"] = check_speed(replay["speed"], "replay.speed")
+    if 'tolerance' in replay:
+        result['tolerance'] = _positive(replay['tolerance'], 'replay.tolerance')
+    if 'speed' in replay:
+        result['speed'] = check_speed(replay['speed'], 'replay.speed')
     return result
 
 
 SPEED_RANGE = (0.1, 2.0)
 
 
-def check_speed(value, name="speed"):
+def check_speed(value, name='speed'):
     """The speed override as a float in [0.1, 2.0]; InvalidInputError naming ``name``."""
     try:
         speed = float(value)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} is {value!r}: must be a number in [0.1, 2]") from None
+        raise InvalidInputError(f'{name} is {value!r}: must be a number in [0.1, 2]') from None
     low, high = SPEED_RANGE
     if not (math.isfinite(speed) and low <= speed <= high):
         raise InvalidInputError(
-            f"{name} is {value!r}: must be in [{low:g}, {high:g}] (1 = as recorded)")
+            f'{name} is {value!r}: must be in [{low:g}, {high:g}] (1 = as recorded)')
     return speed
 
 
 # -- recording from a stream of messages -------------------------------------------------------
 class RecordingBuffer:
-    """Collects joint-state messages into a :class:`Recording`.
+    """
+    Collects joint-state messages into a :class:`Recording`.
 
     Parameters
     ----------
@@ -446,15 +457,16 @@ class RecordingBuffer:
     :meth:`add` never raises on a bad message: a recording must survive whatever arrives. It
     returns what it did, counts it (``counts``) and keeps the first message of each kind of
     refusal in ``problems`` so the operator learns what went wrong once, not per message.
+
     """
 
     def __init__(self, joint_names=None, *, gap_threshold=DEFAULT_GAP_THRESHOLD_S,
-                 source_topic="", units=None):
+                 source_topic='', units=None):
         self.joint_names = None if joint_names is None else joint_names_list(joint_names)
-        self.gap_threshold = _positive(gap_threshold, "gap_threshold")
+        self.gap_threshold = _positive(gap_threshold, 'gap_threshold')
         self.source_topic = source_topic
         self.units = units
-        self.counts = {key: 0 for key in COUNT_KEYS}
+        self.counts = dict.fromkeys(COUNT_KEYS, 0)
         self.problems = {}
         self._stamps = []
         self._positions = []
@@ -471,7 +483,8 @@ class RecordingBuffer:
         return self._stamps[-1] - self._stamps[0] if self._stamps else 0
 
     def add(self, stamp_ns, names, positions, velocities=None):
-        """Offer one joint-state message.
+        """
+        Offer one joint-state message.
 
         Parameters
         ----------
@@ -489,45 +502,46 @@ class RecordingBuffer:
         str
             ``"kept"``, or the count key of the refusal (``"duplicate"``, ``"out_of_order"``,
             ``"missing_joint"``, ``"non_finite"``, ``"malformed"``).
+
         """
-        self.counts["received"] += 1
+        self.counts['received'] += 1
         names = list(names)
         positions = list(positions)
         velocities = list(velocities) if velocities is not None else []
         if len(positions) != len(names) or (velocities and len(velocities) != len(names)):
             return self._refuse(
-                "malformed", f"message with {len(names)} names, {len(positions)} positions and "
-                f"{len(velocities)} velocities: each field needs one value per name")
+                'malformed', f'message with {len(names)} names, {len(positions)} positions and '
+                f'{len(velocities)} velocities: each field needs one value per name')
         if self.joint_names is None:
             try:
-                self.joint_names = joint_names_list(names, "message name")
+                self.joint_names = joint_names_list(names, 'message name')
             except InvalidInputError as error:
-                return self._refuse("malformed", str(error))
+                return self._refuse('malformed', str(error))
         index = self._column_index(names)
         if isinstance(index, str):
-            return self._refuse("missing_joint", index)
+            return self._refuse('missing_joint', index)
         p = np.array([positions[i] for i in index], dtype=float)
         v = np.array([velocities[i] for i in index], dtype=float) if velocities else None
-        for field_name, values in (("position", p), ("velocity", v)):
+        for field_name, values in (('position', p), ('velocity', v)):
             if values is not None and not np.isfinite(values).all():
                 j = int(np.argmax(~np.isfinite(values)))
                 return self._refuse(
-                    "non_finite", f"{field_name} of joint '{self.joint_names[j]}' is "
-                    f"{values[j]} at stamp {stamp_ns / 1e9:.9f} s: must be finite")
+                    'non_finite', f"{field_name} of joint '{self.joint_names[j]}' is "
+                    f'{values[j]} at stamp {stamp_ns / 1e9:.9f} s: must be finite')
         stamp = int(stamp_ns)
         if self._stamps:
             last = self._stamps[-1]
             if stamp == last:
-                return self._refuse("duplicate", f"stamp {stamp / 1e9:.9f} s came twice")
+                return self._refuse('duplicate', f'stamp {stamp / 1e9:.9f} s came twice')
             if stamp < last:
                 return self._refuse(
-                    "out_of_order", f"stamp {stamp / 1e9:.9f} s is "
-                    f"{(last - stamp) / 1e9:.6g} s before the last kept one")
+                    'out_of_order', f'stamp {stamp / 1e9:.9f} s is '
+                    f'{(last - stamp) / 1e9:.6g} s before the last kept one')
         self._stamps.append(stamp)
         self._positions.append(p)
         self._velocities.append(v)
-        self.counts["kept"] += 1
-        return "kept"
+        self.counts['kept'] += 1
+        return 'kept'
 
     def _column_index(self, names):
         """Column of each recorded joint in the message, or the missing-joint reason."""
@@ -536,7 +550,7 @@ class RecordingBuffer:
         missing = [j for j in self.joint_names if j not in names]
         if missing:
             return (f"message without joint '{missing[0]}' (it names {names}): every recorded "
-                    f"joint of {self.joint_names} is needed")
+                    f'joint of {self.joint_names} is needed')
         self._names_seen, self._index = names, [names.index(j) for j in self.joint_names]
         return self._index
 
@@ -551,22 +565,24 @@ class RecordingBuffer:
         for kind in COUNT_KEYS[2:]:
             if self.counts[kind]:
                 parts.append(f"{self.counts[kind]} {kind.replace('_', ' ')} "
-                             f"(first: {self.problems[kind]})")
-        return "; ".join(parts)
+                             f'(first: {self.problems[kind]})')
+        return '; '.join(parts)
 
     def recording(self, *, limits=None, replay=None):
-        """The :class:`Recording` of the messages kept so far (the buffer keeps them).
+        """
+        The :class:`Recording` of the messages kept so far (the buffer keeps them).
 
         Raises
         ------
         InvalidInputError
             Fewer than 2 samples kept.
+
         """
         if self.joint_names is None or len(self._stamps) < 2:
             raise InvalidInputError(
-                f"the recording has {len(self._stamps)} sample"
+                f'the recording has {len(self._stamps)} sample'
                 f"{'s' if len(self._stamps) != 1 else ''}: a replay needs at least 2 "
-                f"({self.summary()})")
+                f'({self.summary()})')
         stamps = np.array(self._stamps, dtype=np.int64)
         start = int(stamps[0])
         velocities = None
@@ -581,7 +597,8 @@ class RecordingBuffer:
 # -- cleaning: the smoothing spline ------------------------------------------------------------
 @dataclass(frozen=True)
 class CleanSection:
-    """One gap-free section of a cleaned recording.
+    """
+    One gap-free section of a cleaned recording.
 
     ``trajectory`` is on the recording's clock (s); ``first``/``stop`` the sample range;
     ``spacing`` (n,) the knot spacing chosen per joint (s) and ``smoothing`` (n,) the
@@ -597,7 +614,8 @@ class CleanSection:
 
 @dataclass(frozen=True)
 class CleanedRecording:
-    """The cleaned recording: one spline :class:`CleanSection` per gap-free section.
+    """
+    The cleaned recording: one spline :class:`CleanSection` per gap-free section.
 
     Attributes
     ----------
@@ -612,6 +630,7 @@ class CleanedRecording:
     skipped : tuple of (int, int)
         Sample ranges of sections too short to fit (fewer than MIN_SECTION_SAMPLES samples):
         the replay bridges over them.
+
     """
 
     recording: Recording
@@ -638,18 +657,19 @@ class CleanedRecording:
         """One line for the operator: deviation, knots against samples, sections, gaps."""
         names = self.recording.joint_names
         sample, joint = self.worst
-        text = (f"cleaned to a quintic spline: max deviation {self.max_deviation:.3g} "
+        text = (f'cleaned to a quintic spline: max deviation {self.max_deviation:.3g} '
                 f"{self.recording.units['position']} (tolerance {self.tolerance:.3g}; joint "
                 f"'{names[joint]}' at sample {sample}), {self.knots} knots for "
-                f"{self.recording.n_samples} samples, {len(self.sections)} section"
+                f'{self.recording.n_samples} samples, {len(self.sections)} section'
                 f"{'s' if len(self.sections) != 1 else ''}")
         if self.skipped:
-            text += f", {sum(b - a for a, b in self.skipped)} samples in too-short sections"
+            text += f', {sum(b - a for a, b in self.skipped)} samples in too-short sections'
         return text
 
 
 def clean_recording(recording, tolerance=DEFAULT_TOLERANCE):
-    """Fit every gap-free section of ``recording`` with a smoothing spline (module docstring).
+    """
+    Fit every gap-free section of ``recording`` with a smoothing spline (module docstring).
 
     Parameters
     ----------
@@ -668,8 +688,9 @@ def clean_recording(recording, tolerance=DEFAULT_TOLERANCE):
     InfeasibleError
         The noise exceeds the tolerance: even knots every two samples leave a sample
         further than ``tolerance`` (the message names joint, sample and distance).
+
     """
-    tolerance = _positive(tolerance, "tolerance")
+    tolerance = _positive(tolerance, 'tolerance')
     sections, skipped = [], []
     deviation = np.zeros(len(recording.joint_names))
     worst = (0, 0)
@@ -688,9 +709,9 @@ def clean_recording(recording, tolerance=DEFAULT_TOLERANCE):
         sections.append(section)
     if not sections:
         raise InvalidInputError(
-            f"no section of the recording has {MIN_SECTION_SAMPLES} samples between gaps "
-            f"longer than gap_threshold = {recording.gap_threshold:g} s (sections: "
-            f"{[b - a for a, b in recording.sections()]} samples): nothing to fit")
+            f'no section of the recording has {MIN_SECTION_SAMPLES} samples between gaps '
+            f'longer than gap_threshold = {recording.gap_threshold:g} s (sections: '
+            f'{[b - a for a, b in recording.sections()]} samples): nothing to fit')
     return CleanedRecording(recording, tuple(sections), tolerance, deviation, worst,
                             tuple(skipped))
 
@@ -732,9 +753,9 @@ def _fit_section(recording, first, stop, tolerance):
             k = int(np.argmax(residual))
             raise InfeasibleError(
                 f"joint '{recording.joint_names[j]}': even with knots every {span / m:.3g} s "
-                f"(two samples) the spline stays {residual[k]:.3g} from sample {first + k} "
-                f"(t = {t[k]:.6g} s): the noise exceeds tolerance = {tolerance:g}; raise the "
-                "tolerance")
+                f'(two samples) the spline stays {residual[k]:.3g} from sample {first + k} '
+                f'(t = {t[k]:.6g} s): the noise exceeds tolerance = {tolerance:g}; raise the '
+                'tolerance')
         system = _PSpline(local, m)
         lam = system.smoothing_within(y[:, j], tolerance)
         coefficients, _ = system.fit(y[:, j], lam)
@@ -742,12 +763,13 @@ def _fit_section(recording, first, stop, tolerance):
         spacing[j], smoothing[j] = span / m, lam
     # (K, n, 6): the joints side by side on the common (finest) grid.
     coefficients = np.stack(coefficients_by_joint, axis=1)
-    trajectory = Trajectory(grid + t0, coefficients, recording.joint_names, method="recording")
+    trajectory = Trajectory(grid + t0, coefficients, recording.joint_names, method='recording')
     return CleanSection(trajectory, first, stop, spacing, smoothing)
 
 
 def _local_coefficients(knots, coefficients, grid):
-    """(K, 6) ascending local coefficients of the B-spline on each [grid_k, grid_k+1].
+    """
+    (K, 6) ascending local coefficients of the B-spline on each [grid_k, grid_k+1].
 
     The grid refines the spline's own knots (nested dyadic spacings), so each interval lies
     in one polynomial piece: its Taylor coefficients at the interval start,
@@ -762,11 +784,12 @@ def _local_coefficients(knots, coefficients, grid):
 
 
 class _PSpline:
-    """Penalised quintic B-spline least squares on ``m`` uniform intervals over the samples.
+    r"""
+    Penalised quintic B-spline least squares on ``m`` uniform intervals over the samples.
 
     ``solve`` works on the banded normal equations
-    :math:`(A^T A + \\lambda P) c = A^T y`: :math:`P` is :math:`D_3^T D_3` scaled to the trace
-    of :math:`A^T A` (which makes :math:`\\lambda` dimensionless), plus the end conditions.
+    :math:`(A^T A + \lambda P) c = A^T y`: :math:`P` is :math:`D_3^T D_3` scaled to the trace
+    of :math:`A^T A` (which makes :math:`\lambda` dimensionless), plus the end conditions.
     """
 
     def __init__(self, local_times, m, end_conditions=True):
@@ -849,12 +872,13 @@ class _PSpline:
         return low
 
     def _gcv_weight(self, y):
-        """argmin over log(lambda) of :math:`N\\,RSS / (N - tr H)^2`.
+        r"""
+        Argmin over log(lambda) of :math:`N\,RSS / (N - tr H)^2`.
 
         With the generalised eigen-decomposition :math:`P V = (A^T A) V S`,
         :math:`V^T A^T A V = I`, every weight costs O(N): the coefficients are
-        :math:`V (I + \\lambda S)^{-1} V^T A^T y` and :math:`\\mathrm{tr}\\,H = \\sum_i
-        1 / (1 + \\lambda s_i)`. Long sections are scored on windows of about
+        :math:`V (I + \lambda S)^{-1} V^T A^T y` and :math:`\mathrm{tr}\,H = \sum_i
+        1 / (1 + \lambda s_i)`. Long sections are scored on windows of about
         GCV_WINDOW_BASIS basis functions and the windows' weights combined (geometric median).
         """
         if self.size <= 2 * GCV_WINDOW_BASIS:

@@ -1,4 +1,5 @@
-"""Replay of a cleaned recording: approach, the recording's own timing, slowed where needed.
+r"""
+Replay of a cleaned recording: approach, the recording's own timing, slowed where needed.
 
 The replay is a chain of parts (each a core :class:`Trajectory`, joined by
 :meth:`Trajectory.concatenate`):
@@ -13,31 +14,31 @@ The replay is a chain of parts (each a core :class:`Trajectory`, joined by
 4. **stop**: a jerk-limited stop when the last state still moves.
 
 The time warp. A section :math:`q(u)` (recording time :math:`u`) is replayed as
-:math:`r(\\tau) = q(u(\\tau))` with :math:`d\\tau / du = \\lambda(u) \\ge 1 / \\kappa`
-(:math:`\\kappa` the speed override, 1 by default, so never faster than recorded unless
-asked). By the chain rule, with :math:`\\dot u = 1 / \\lambda`,
+:math:`r(\tau) = q(u(\tau))` with :math:`d\tau / du = \lambda(u) \ge 1 / \kappa`
+(:math:`\kappa` the speed override, 1 by default, so never faster than recorded unless
+asked). By the chain rule, with :math:`\dot u = 1 / \lambda`,
 
-.. math:: \\dot r = \\frac{q'}{\\lambda}, \\qquad
-          \\ddot r = \\frac{q''}{\\lambda^2} - \\frac{q' \\lambda'}{\\lambda^3}, \\qquad
-          \\dddot r = \\frac{q'''}{\\lambda^3}
-                      - 3 \\frac{q'' \\lambda'}{\\lambda^4}
-                      + q' \\Big( \\frac{3 \\lambda'^2}{\\lambda^5}
-                                  - \\frac{\\lambda''}{\\lambda^4} \\Big).
+.. math:: \dot r = \frac{q'}{\lambda}, \qquad
+          \ddot r = \frac{q''}{\lambda^2} - \frac{q' \lambda'}{\lambda^3}, \qquad
+          \dddot r = \frac{q'''}{\lambda^3}
+                      - 3 \frac{q'' \lambda'}{\lambda^4}
+                      + q' \Big( \frac{3 \lambda'^2}{\lambda^5}
+                                  - \frac{\lambda''}{\lambda^4} \Big).
 
-Where :math:`\\lambda` is constant this is a uniform time scale: velocity divided by
-:math:`\\lambda`, acceleration by :math:`\\lambda^2`, jerk by :math:`\\lambda^3`. So the local
+Where :math:`\lambda` is constant this is a uniform time scale: velocity divided by
+:math:`\lambda`, acceleration by :math:`\lambda^2`, jerk by :math:`\lambda^3`. So the local
 need is
 
-.. math:: \\lambda_{need}(u) = \\max_j \\max\\Big( \\frac{|q_j'|}{v_j},
-          \\sqrt{\\frac{|q_j''|}{a_j}}, \\sqrt[3]{\\frac{|q_j'''|}{j_j}} \\Big)
+.. math:: \lambda_{need}(u) = \max_j \max\Big( \frac{|q_j'|}{v_j},
+          \sqrt{\frac{|q_j''|}{a_j}}, \sqrt[3]{\frac{|q_j'''|}{j_j}} \Big)
 
-(signed limits where asymmetric). :math:`\\lambda` is a staircase over cells of width
+(signed limits where asymmetric). :math:`\lambda` is a staircase over cells of width
 :math:`W`, each cell at the largest need within it and a quarter cell either side, joined by
-quintic smoothsteps :math:`S(x) = 10x^3 - 15x^4 + 6x^5` (so :math:`\\lambda` is C2 and the
+quintic smoothsteps :math:`S(x) = 10x^3 - 15x^4 + 6x^5` (so :math:`\lambda` is C2 and the
 warp adds bounded jerk) over half a cell around each cell boundary, where the value stays
 between the two levels, each at least the need there. The warped section is the quintic
-Hermite interpolant of the exact states :math:`(r, \\dot r, \\ddot r)` at the section's breaks
-and at nodes through the transitions (exact where :math:`\\lambda` is flat); its shape error
+Hermite interpolant of the exact states :math:`(r, \dot r, \ddot r)` at the section's breaks
+and at nodes through the transitions (exact where :math:`\lambda` is flat); its shape error
 is measured and bounded. The exact limit check then raises the level of any cell that still
 breaks a limit, and a final uniform factor covers what remains. Several cell widths and the
 uniform scale (one cell) are tried; the shortest replay wins, so the warp is never slower than
@@ -49,8 +50,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
-from .limits import ORDER, check_limits, required_time_scale, violations
-from .recording import CleanedRecording, Recording, check_speed, clean_recording
+from .limits import check_limits, ORDER, required_time_scale, violations
+from .recording import check_speed, clean_recording, CleanedRecording, Recording
 from .request import Limits
 from .trajectory import Trajectory
 
@@ -72,7 +73,8 @@ MIN_GOAL_STEP_S = 1e-6
 
 
 def replay_limits(limits, joint_names):
-    """A :class:`Limits` with velocity, acceleration and jerk limits for ``joint_names``.
+    """
+    A :class:`Limits` with velocity, acceleration and jerk limits for ``joint_names``.
 
     Parameters
     ----------
@@ -84,25 +86,26 @@ def replay_limits(limits, joint_names):
     ------
     InvalidInputError
         A missing limit (the replay is jerk-limited) or a bad value.
+
     """
     if limits is None:
         raise InvalidInputError(
-            "limits are missing: a replay needs max_velocity, max_acceleration and max_jerk "
-            "per joint")
+            'limits are missing: a replay needs max_velocity, max_acceleration and max_jerk '
+            'per joint')
     if not isinstance(limits, Limits):
         if not isinstance(limits, dict):
-            raise InvalidInputError(f"limits must be a Limits or a mapping, got {limits!r}")
+            raise InvalidInputError(f'limits must be a Limits or a mapping, got {limits!r}')
         limits = Limits.create(joint_names, **limits)
-    for name in ("max_velocity", "max_acceleration", "max_jerk"):
+    for name in ('max_velocity', 'max_acceleration', 'max_jerk'):
         value = getattr(limits, name)
         if value is None:
             raise InvalidInputError(
-                f"limits.{name} is missing: a replay is velocity, acceleration and jerk "
-                "limited")
+                f'limits.{name} is missing: a replay is velocity, acceleration and jerk '
+                'limited')
         if len(value) != len(joint_names):
             raise InvalidInputError(
-                f"limits.{name} has {len(value)} values: expected {len(joint_names)} (one per "
-                f"joint of {list(joint_names)})")
+                f'limits.{name} has {len(value)} values: expected {len(joint_names)} (one per '
+                f'joint of {list(joint_names)})')
     return limits
 
 
@@ -129,9 +132,11 @@ def _need(trajectory, times, limits):
 
 
 def _arrival_scale(velocities, accelerations, limits):
-    """The least uniform scale s >= 1 at which the state (v / s, a / s^2) can be *arrived in*
+    """
+    The least uniform scale s >= 1 at which the state (v / s, a / s^2) can be *arrived in*
     by a jerk-limited motion: ruckig's target rule, v - a|a| / (2 j) within the velocity
-    limits (see :func:`traj_node.core.ruckig_convert.check_target`)."""
+    limits (see :func:`traj_node.core.ruckig_convert.check_target`).
+    """
     upper, lower = _bounds(limits)
 
     def fits(s):
@@ -147,7 +152,7 @@ def _arrival_scale(velocities, accelerations, limits):
         low, high = high, 2 * high
         if high > 1e6:
             raise InfeasibleError("no time scale brings the section's start state within the "
-                                  "velocity limits")
+                                  'velocity limits')
     while high - low > 1e-9 * high:
         middle = 0.5 * (low + high)
         if fits(middle):
@@ -171,7 +176,8 @@ def _smoothstep_integral(x):
 
 
 class _Profile:
-    """lambda(u): flat levels per cell, quintic smoothsteps across the cell boundaries.
+    """
+    lambda(u): flat levels per cell, quintic smoothsteps across the cell boundaries.
 
     ``pieces`` are (start, end, low, high): flat when low == high at that level, else a
     smoothstep from low to high over [start, end].
@@ -211,7 +217,7 @@ class _Profile:
 
     def _locate(self, u):
         u = np.clip(np.asarray(u, dtype=float), self.start, self.end)
-        piece = np.clip(np.searchsorted(self.starts, u, side="right") - 1, 0,
+        piece = np.clip(np.searchsorted(self.starts, u, side='right') - 1, 0,
                         len(self.starts) - 1)
         width = self.ends[piece] - self.starts[piece]
         x = np.clip((u - self.starts[piece]) / width, 0.0, 1.0)
@@ -255,7 +261,7 @@ class _Warped:
 
 
 def _warp(section, profile):
-    """The warped section :math:`r(\\tau) = q(u(\\tau))` for ``profile``, from tau = 0."""
+    r"""The warped section :math:`r(\tau) = q(u(\tau))` for ``profile``, from tau = 0."""
     q = section
     if profile.uniform:
         level = float(profile.levels[0])
@@ -277,7 +283,7 @@ def _warp(section, profile):
         accelerations = (sample.accelerations / lam[:, None] ** 2
                          - sample.velocities * (slope / lam ** 3)[:, None])
         trajectory = Trajectory.from_hermite(tau, sample.positions, velocities, accelerations,
-                                             joint_names=q.joint_names, method="replay")
+                                             joint_names=q.joint_names, method='replay')
         # Shape error at the midpoints of the nodes (where a Hermite piece is least exact).
         middle = 0.5 * (nodes[:-1] + nodes[1:])
         _, _, tau_middle = profile.evaluate(middle)
@@ -290,7 +296,8 @@ def _warp(section, profile):
 
 @dataclass(frozen=True)
 class SectionTiming:
-    """How one section is replayed.
+    """
+    How one section is replayed.
 
     Attributes
     ----------
@@ -305,6 +312,7 @@ class SectionTiming:
         Largest and smallest d tau / d u (1 = as recorded).
     shape_error : float
         Largest measured |r(tau(u)) - q(u)| of the warped Hermite (position unit).
+
     """
 
     recording_times: np.ndarray
@@ -321,8 +329,10 @@ class SectionTiming:
     offset: float = 0.0
 
     def recording_time(self, times):
-        """(T,) the recording time u played at replay times (T,) in this section: the exact
-        inverse of :math:`\\tau(u) = \\mathrm{offset} + f \\int \\lambda\\,du` (bisection)."""
+        r"""
+        (T,) the recording time u played at replay times (T,) in this section: the exact
+        inverse of :math:`\tau(u) = \mathrm{offset} + f \int \lambda\,du` (bisection).
+        """
         target = (np.asarray(times, dtype=float) - self.offset) / self.factor
         low = np.full(target.shape, self.profile.start)
         high = np.full(target.shape, self.profile.end)
@@ -335,8 +345,10 @@ class SectionTiming:
 
 
 def _finished(section, profile, limits, arrival):
-    """The warped section meeting the limits: levels raised where it breaks one, then a
-    uniform factor for any remainder. Returns (warped, factor)."""
+    """
+    The warped section meeting the limits: levels raised where it breaks one, then a
+    uniform factor for any remainder. Returns (warped, factor).
+    """
     levels = profile.levels.copy()
     if arrival:
         # The section's start is a ruckig target: it must be arrivable (flat first cell).
@@ -394,8 +406,10 @@ def _replay_section(section, limits, speed, arrival, windows=WARP_WINDOWS_S):
 # -- the whole replay ------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ReplayPart:
-    """One part of a replay: ``kind`` approach | section | bridge | stop, on the replay clock
-    [start, end] (s); sections and bridges also name the recording times they cover."""
+    """
+    One part of a replay: ``kind`` approach | section | bridge | stop, on the replay clock
+    [start, end] (s); sections and bridges also name the recording times they cover.
+    """
 
     kind: str
     start: float
@@ -406,7 +420,8 @@ class ReplayPart:
 
 @dataclass(frozen=True)
 class Replay:
-    """A planned replay (module docstring).
+    """
+    A planned replay (module docstring).
 
     Attributes
     ----------
@@ -418,6 +433,7 @@ class Replay:
     cleaned : CleanedRecording
     speed : float
     limits : Limits
+
     """
 
     trajectory: Trajectory
@@ -429,22 +445,23 @@ class Replay:
 
     @property
     def approach_duration(self):
-        return sum(p.end - p.start for p in self.parts if p.kind == "approach")
+        return sum(p.end - p.start for p in self.parts if p.kind == 'approach')
 
     @property
     def recorded_duration(self):
         """Recording time from the first to the last cleaned state."""
-        sections = [p for p in self.parts if p.kind == "section"]
+        sections = [p for p in self.parts if p.kind == 'section']
         return sections[-1].recording_end - sections[0].recording_start
 
     @property
     def played_duration(self):
         """Replay time from the first to the last cleaned state (approach and stop aside)."""
-        sections = [p for p in self.parts if p.kind == "section"]
+        sections = [p for p in self.parts if p.kind == 'section']
         return sections[-1].end - sections[0].start
 
     def recording_time(self, times):
-        """(T,) the recording time each replay time plays (NaN in the approach and stop).
+        """
+        (T,) the recording time each replay time plays (NaN in the approach and stop).
 
         Exact in the sections (the inverse of the warp), linear over the bridges.
         """
@@ -453,11 +470,11 @@ class Replay:
         section_index = 0
         for part in self.parts:
             inside = (times >= part.start) & (times <= part.end)
-            if part.kind == "section":
+            if part.kind == 'section':
                 timing = self.sections[section_index]
                 section_index += 1
                 result[inside] = timing.recording_time(times[inside])
-            elif part.kind == "bridge":
+            elif part.kind == 'bridge':
                 share = (times[inside] - part.start) / max(part.end - part.start, 1e-300)
                 covered = part.recording_end - part.recording_start
                 result[inside] = part.recording_start + share * covered
@@ -470,38 +487,39 @@ class Replay:
         uniform = sum(s.uniform_duration for s in self.sections)
         played = sum(s.replay_duration for s in self.sections)
         lines.append(
-            f"replay {self.trajectory.duration:.4g} s: approach {self.approach_duration:.4g} s, "
-            f"recording {self.recorded_duration:.4g} s played in {self.played_duration:.4g} s "
-            f"(speed {self.speed:g}; slowed at most {slowest:.3g}x; the uniform time scale "
-            f"would play the sections in {uniform:.4g} s, the warp in {played:.4g} s)")
-        return "\n".join(lines)
+            f'replay {self.trajectory.duration:.4g} s: approach {self.approach_duration:.4g} s, '
+            f'recording {self.recorded_duration:.4g} s played in {self.played_duration:.4g} s '
+            f'(speed {self.speed:g}; slowed at most {slowest:.3g}x; the uniform time scale '
+            f'would play the sections in {uniform:.4g} s, the warp in {played:.4g} s)')
+        return '\n'.join(lines)
 
 
-def _ruckig(start, target, joint_names, limits, minimum_duration=None, what="motion"):
+def _ruckig(start, target, joint_names, limits, minimum_duration=None, what='motion'):
     """The ruckig motion from one (p, v, a) state to another, through :func:`plan`."""
     from .planner import plan
 
     def state(values):
         p, v, a = values
-        return {"positions": [float(x) for x in p], "velocities": [float(x) for x in v],
-                "accelerations": [float(x) for x in a]}
+        return {'positions': [float(x) for x in p], 'velocities': [float(x) for x in v],
+                'accelerations': [float(x) for x in a]}
 
-    request = {"method": "ruckig", "joint_names": list(joint_names),
-               "waypoints": [state(start), state(target)],
-               "limits": {name: [float(x) for x in getattr(limits, name)]
-                          for name in ("max_velocity", "max_acceleration", "max_jerk",
-                                       "min_velocity", "min_acceleration")
+    request = {'method': 'ruckig', 'joint_names': list(joint_names),
+               'waypoints': [state(start), state(target)],
+               'limits': {name: [float(x) for x in getattr(limits, name)]
+                          for name in ('max_velocity', 'max_acceleration', 'max_jerk',
+                                       'min_velocity', 'min_acceleration')
                           if getattr(limits, name) is not None}}
     if minimum_duration:
-        request["options"] = {"minimum_duration": float(minimum_duration)}
+        request['options'] = {'minimum_duration': float(minimum_duration)}
     try:
         return plan(request)
     except InvalidInputError as error:
-        raise type(error)(f"{what}: {error}") from None
+        raise type(error)(f'{what}: {error}') from None
 
 
 def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_names=None):
-    """Plan the replay of a recording (module docstring).
+    """
+    Plan the replay of a recording (module docstring).
 
     Parameters
     ----------
@@ -530,15 +548,16 @@ def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_
     InvalidInputError
         A recorded joint unknown to ``joint_names``, missing or bad limits, a bad start state
         or speed.
+
     """
     if isinstance(source, Recording):
         if tolerance is None:
-            tolerance = source.replay.get("tolerance")
+            tolerance = source.replay.get('tolerance')
         source = clean_recording(source, **({} if tolerance is None else
-                                            {"tolerance": tolerance}))
+                                            {'tolerance': tolerance}))
     if not isinstance(source, CleanedRecording):
         raise InvalidInputError(
-            f"source must be a Recording or CleanedRecording, got {type(source).__name__}")
+            f'source must be a Recording or CleanedRecording, got {type(source).__name__}')
     names = source.joint_names
     if joint_names is not None:
         known = list(joint_names)
@@ -555,9 +574,9 @@ def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_
         n = len(names)
         positions, velocities, accelerations = (tuple(start) + (None, None))[:3]
         previous_state = tuple(
-            np.zeros(n) if value is None else _state_vector(value, f"start.{field}", names)
-            for value, field in ((positions, "positions"), (velocities, "velocities"),
-                                 (accelerations, "accelerations")))
+            np.zeros(n) if value is None else _state_vector(value, f'start.{field}', names)
+            for value, field in ((positions, 'positions'), (velocities, 'velocities'),
+                                 (accelerations, 'accelerations')))
         if positions is None:
             raise InvalidInputError("start.positions is missing: give the robot's positions")
     sections = source.sections
@@ -567,33 +586,33 @@ def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_
         target = tuple(trajectory.at_time(trajectory.start_time)[:3])
         if previous_state is not None:
             if index == 0:
-                kind, what, minimum = "approach", "approach to the first recorded state", None
+                kind, what, minimum = 'approach', 'approach to the first recorded state', None
             else:
                 gap_start = sections[index - 1].trajectory.end_time
                 gap_end = section.trajectory.start_time
-                kind, minimum = "bridge", (gap_end - gap_start) / speed
-                what = f"bridge over the gap {gap_start:.6g}-{gap_end:.6g} s"
-            if kind == "bridge" or _moves(previous_state, target):
+                kind, minimum = 'bridge', (gap_end - gap_start) / speed
+                what = f'bridge over the gap {gap_start:.6g}-{gap_end:.6g} s'
+            if kind == 'bridge' or _moves(previous_state, target):
                 link = _ruckig(previous_state, target, names, limits, minimum, what)
                 pieces.append(link.shifted(clock - link.start_time))
-                recording_span = ((None, None) if kind == "approach"
+                recording_span = ((None, None) if kind == 'approach'
                                   else (sections[index - 1].trajectory.end_time,
                                         section.trajectory.start_time))
                 parts.append(ReplayPart(kind, clock, clock + link.duration, *recording_span))
                 clock += link.duration
         pieces.append(trajectory.shifted(clock - trajectory.start_time))
-        parts.append(ReplayPart("section", clock, clock + trajectory.duration,
+        parts.append(ReplayPart('section', clock, clock + trajectory.duration,
                                 section.trajectory.start_time, section.trajectory.end_time))
         timings.append(replace(timing, replay_times=timing.replay_times + clock,
                                offset=clock))
         clock += trajectory.duration
         previous_state = tuple(trajectory.at_time(trajectory.end_time)[:3])
-    whole = Trajectory.concatenate(pieces, method="replay")
+    whole = Trajectory.concatenate(pieces, method='replay')
     from .online import OnlineGenerator
 
     ended = OnlineGenerator(names, limits, 1e-3, whole(whole.start_time)).ending_at_rest(whole)
     if ended.duration > whole.duration:
-        parts.append(ReplayPart("stop", whole.end_time, ended.end_time))
+        parts.append(ReplayPart('stop', whole.end_time, ended.end_time))
     check_limits(ended, limits)
     return Replay(ended, tuple(parts), tuple(timings), source, speed, limits)
 
@@ -611,7 +630,8 @@ def _moves(state, target):
 
 
 def goal_points(trajectory, min_step=MIN_GOAL_STEP_S):
-    """A replay as the points of a timed goal that a quintic planner reproduces.
+    """
+    A replay as the points of a timed goal that a quintic planner reproduces.
 
     The points are the trajectory's breaks after its start (its states at those times), so a
     quintic Hermite through each pair of points, matching position, velocity and acceleration,
@@ -625,6 +645,7 @@ def goal_points(trajectory, min_step=MIN_GOAL_STEP_S):
     times : ndarray, shape (M,)
         Seconds from the trajectory's start, > 0, strictly increasing.
     positions, velocities, accelerations : ndarray, shape (M, n)
+
     """
     relative = trajectory.breaks[1:] - trajectory.start_time
     snapped = np.round(relative * 1e9) / 1e9
@@ -643,19 +664,21 @@ def goal_points(trajectory, min_step=MIN_GOAL_STEP_S):
 
 
 def quintic_through_points(start, times, positions, velocities, accelerations, joint_names):
-    """The plan a node's quintic ``timed_method`` makes of :func:`goal_points` from the start
+    """
+    The plan a node's quintic ``timed_method`` makes of :func:`goal_points` from the start
     state ``start`` = (p, v, a) (each (n,)): quintic segments matching position, velocity and
-    acceleration at every point. Lets a sender check, before sending, what will be played."""
+    acceleration at every point. Lets a sender check, before sending, what will be played.
+    """
     from .planner import plan
 
     p0, v0, a0 = (np.asarray(x, dtype=float) for x in start)
-    waypoints = [{"positions": p0, "velocities": v0, "accelerations": a0, "time": 0.0}]
-    waypoints += [{"positions": positions[k], "velocities": velocities[k],
-                   "accelerations": accelerations[k], "time": float(times[k])}
+    waypoints = [{'positions': p0, 'velocities': v0, 'accelerations': a0, 'time': 0.0}]
+    waypoints += [{'positions': positions[k], 'velocities': velocities[k],
+                   'accelerations': accelerations[k], 'time': float(times[k])}
                   for k in range(len(times))]
-    return plan({"method": "quintic", "joint_names": list(joint_names), "waypoints": waypoints,
-                 "options": {"via_velocity": "given"}})
+    return plan({'method': 'quintic', 'joint_names': list(joint_names), 'waypoints': waypoints,
+                 'options': {'via_velocity': 'given'}})
 
 
-__all__ = ["Replay", "ReplayPart", "SectionTiming", "goal_points", "plan_replay",
-           "quintic_through_points", "replay_limits"]
+__all__ = ['Replay', 'ReplayPart', 'SectionTiming', 'goal_points', 'plan_replay',
+           'quintic_through_points', 'replay_limits']

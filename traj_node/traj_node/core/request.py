@@ -1,12 +1,13 @@
-"""What a caller asks the planner for: waypoints, limits, method options.
+"""
+What a caller asks the planner for: waypoints, limits, method options.
 
 Plain objects with fields grouped by meaning (in the manner of ruckig's InputParameter), all
 validated on construction so a method never sees NaN, wrong lengths or unsorted times.
 :meth:`PlanRequest.from_dict` reads the request schema (the CLI's YAML/JSON, see docs/core.md).
 """
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
@@ -32,7 +33,8 @@ MAX_MAGNITUDE = 1e9
 
 @dataclass(frozen=True)
 class Limits:
-    """Per-joint limits, each (n,) or None when that quantity is unlimited.
+    """
+    Per-joint limits, each (n,) or None when that quantity is unlimited.
 
     ``min_velocity``/``min_acceleration`` (negative, for asymmetric limits) default to the
     negated maxima. ``min_position``/``max_position`` bound the joint positions (±inf where a
@@ -73,35 +75,37 @@ class Limits:
 
         # A floor without its ceiling would be ignored by every check (they test the max).
         for low, high, low_name, high_name in (
-                (min_velocity, max_velocity, "min_velocity", "max_velocity"),
-                (min_acceleration, max_acceleration, "min_acceleration", "max_acceleration")):
+                (min_velocity, max_velocity, 'min_velocity', 'max_velocity'),
+                (min_acceleration, max_acceleration, 'min_acceleration', 'max_acceleration')):
             if low is not None and high is None:
                 raise InvalidInputError(
-                    f"{low_name} is given without {high_name}: give {high_name} too "
-                    f"({low_name} only sets an asymmetric floor)"
+                    f'{low_name} is given without {high_name}: give {high_name} too '
+                    f'({low_name} only sets an asymmetric floor)'
                 )
-        for value, label in ((scaling_velocity, "velocity_scaling"),
-                             (scaling_acceleration, "acceleration_scaling")):
+        for value, label in ((scaling_velocity, 'velocity_scaling'),
+                             (scaling_acceleration, 'acceleration_scaling')):
             if not (np.isfinite(value) and 0 < value <= 1):
-                raise InvalidInputError(f"{label} is {value}: must be in (0, 1]")
+                raise InvalidInputError(f'{label} is {value}: must be in (0, 1]')
         lower, upper = _position_bounds(min_position, max_position, names)
         limits = cls(
-            max_velocity=positive(max_velocity, "max_velocity", scaling_velocity),
-            max_acceleration=positive(max_acceleration, "max_acceleration", scaling_acceleration),
-            max_jerk=positive(max_jerk, "max_jerk", scaling_acceleration),
-            min_velocity=negative(min_velocity, "min_velocity", scaling_velocity),
-            min_acceleration=negative(min_acceleration, "min_acceleration", scaling_acceleration),
+            max_velocity=positive(max_velocity, 'max_velocity', scaling_velocity),
+            max_acceleration=positive(max_acceleration, 'max_acceleration', scaling_acceleration),
+            max_jerk=positive(max_jerk, 'max_jerk', scaling_acceleration),
+            min_velocity=negative(min_velocity, 'min_velocity', scaling_velocity),
+            min_acceleration=negative(min_acceleration, 'min_acceleration', scaling_acceleration),
             min_position=lower,
             max_position=upper,
         )
         # Checked here for these joints: the planners need not check the arrays again.
-        object.__setattr__(limits, "checked_for", len(names))
+        object.__setattr__(limits, 'checked_for', len(names))
         return limits
 
     def checked_for_joints(self, count):
-        """Whether :meth:`create` checked these limits for ``count`` joints (finite (n,)
-        arrays, maxima > 0, minima < 0); False for a Limits built field by field."""
-        return self.__dict__.get("checked_for") == count
+        """
+        Whether :meth:`create` checked these limits for ``count`` joints (finite (n,)
+        arrays, maxima > 0, minima < 0); False for a Limits built field by field.
+        """
+        return self.__dict__.get('checked_for') == count
 
     @property
     def has_positions(self):
@@ -110,8 +114,10 @@ class Limits:
             np.isfinite(self.min_position).any() or np.isfinite(self.max_position).any())
 
     def positions_only(self):
-        """These limits' position bounds alone (what a motion already timed is checked
-        against after it was changed, e.g. by an appended stop)."""
+        """
+        These limits' position bounds alone (what a motion already timed is checked
+        against after it was changed, e.g. by an appended stop).
+        """
         return Limits(min_position=self.min_position, max_position=self.max_position)
 
     def subset(self, columns):
@@ -120,9 +126,11 @@ class Limits:
                         for name in LIMIT_FIELDS))
 
     def check_positions(self, positions, field, joint_names):
-        """Raise InvalidInputError when a row of ``positions`` ((n,) or (N, n)) lies beyond
+        """
+        Raise InvalidInputError when a row of ``positions`` ((n,) or (N, n)) lies beyond
         the position bounds by more than :data:`POSITION_TOLERANCE`, naming the point, the
-        joint, the value and the bounds."""
+        joint, the value and the bounds.
+        """
         if not self.has_positions:
             return
         rows = np.atleast_2d(positions)
@@ -130,17 +138,17 @@ class Limits:
         outside = (rows < lower - POSITION_TOLERANCE) | (rows > upper + POSITION_TOLERANCE)
         if outside.any():
             k, j = (int(i) for i in np.argwhere(outside)[0])
-            where = f"{field}[{k}]" if np.ndim(positions) == 2 else field
+            where = f'{field}[{k}]' if np.ndim(positions) == 2 else field
             raise InvalidInputError(
                 f"{where} position of joint '{joint_names[j]}' is {rows[k, j]:.6g}: beyond "
-                f"its position limits [{lower[j]:.6g}, {upper[j]:.6g}]")
+                f'its position limits [{lower[j]:.6g}, {upper[j]:.6g}]')
 
-    def require(self, *quantities, method=""):
+    def require(self, *quantities, method=''):
         """Raise InvalidInputError unless every named limit ('max_velocity', ...) is set."""
         for name in quantities:
             if getattr(self, name) is None:
-                prefix = f"method '{method}' " if method else ""
-                raise InvalidInputError(f"limits.{name} is missing: {prefix}needs it")
+                prefix = f"method '{method}' " if method else ''
+                raise InvalidInputError(f'limits.{name} is missing: {prefix}needs it')
 
     def lower_velocity(self):
         """The velocity floor (negative), or None."""
@@ -157,44 +165,46 @@ class Limits:
 
 # Shared by every request without limits (a frozen Limits of Nones cannot change).
 NO_LIMITS = Limits()
-LIMIT_FIELDS = ("max_velocity", "max_acceleration", "max_jerk", "min_velocity",
-                "min_acceleration", "min_position", "max_position")
+LIMIT_FIELDS = ('max_velocity', 'max_acceleration', 'max_jerk', 'min_velocity',
+                'min_acceleration', 'min_position', 'max_position')
 # A position this far (rad or m) beyond a bound is still within it: rounding of a plan that
 # ends exactly at a bound.
 POSITION_TOLERANCE = 1e-9
 
 
 def _position_bounds(min_position, max_position, names):
-    """``(lower (n,), upper (n,))`` (±inf where not given), or (None, None) for neither;
-    InvalidInputError for NaN, a wrong length, or lower > upper."""
+    """
+    ``(lower (n,), upper (n,))`` (±inf where not given), or (None, None) for neither;
+    InvalidInputError for NaN, a wrong length, or lower > upper.
+    """
     if min_position is None and max_position is None:
         return None, None
     n = len(names)
     bounds = []
-    for value, name, default in ((min_position, "min_position", -np.inf),
-                                 (max_position, "max_position", np.inf)):
+    for value, name, default in ((min_position, 'min_position', -np.inf),
+                                 (max_position, 'max_position', np.inf)):
         if value is None:
             bounds.append(np.full(n, default))
             continue
         try:
             array = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise InvalidInputError(f"{name} must be numbers, got {value!r}") from None
+            raise InvalidInputError(f'{name} must be numbers, got {value!r}') from None
         if array.ndim == 0:
             array = np.full(n, float(array))
         if array.shape != (n,):
-            raise InvalidInputError(f"{name} has {array.size} values: expected {n} (one per "
-                                    f"joint of {names})")
+            raise InvalidInputError(f'{name} has {array.size} values: expected {n} (one per '
+                                    f'joint of {names})')
         if np.isnan(array).any():
             j = int(np.argmax(np.isnan(array)))
             raise InvalidInputError(f"{name} of joint '{names[j]}' is NaN: must be a number "
-                                    "(inf for no bound)")
+                                    '(inf for no bound)')
         bounds.append(array)
     lower, upper = bounds
     if (lower > upper).any():
         j = int(np.argmax(lower > upper))
         raise InvalidInputError(f"min_position of joint '{names[j]}' is {lower[j]:.6g}: above "
-                                f"its max_position {upper[j]:.6g}")
+                                f'its max_position {upper[j]:.6g}')
     return lower, upper
 
 
@@ -210,7 +220,8 @@ class Waypoint:
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """A planning request. The first waypoint is the start state.
+    """
+    A planning request. The first waypoint is the start state.
 
     ``options`` holds the method-specific settings (``via_velocity``, ``acceleration``, ...),
     read and checked by the method's options dataclass (:mod:`traj_node.core.methods`).
@@ -230,7 +241,7 @@ class PlanRequest:
     @property
     def positions(self):
         """(N, n) waypoint positions (a new array each time)."""
-        stacked = self.__dict__.get("_stacked_positions")
+        stacked = self.__dict__.get('_stacked_positions')
         if stacked is not None:
             return stacked.copy()  # the waypoints' positions are rows of it
         return np.array([w.positions for w in self.waypoints])
@@ -260,8 +271,8 @@ class PlanRequest:
         """Raise InvalidInputError unless minimum <= len(waypoints) <= maximum."""
         count = len(self.waypoints)
         if count < minimum or (maximum is not None and count > maximum):
-            want = f"exactly {minimum}" if maximum == minimum else (
-                f"at least {minimum}" if maximum is None else f"{minimum} to {maximum}")
+            want = f'exactly {minimum}' if maximum == minimum else (
+                f'at least {minimum}' if maximum is None else f'{minimum} to {maximum}')
             raise InvalidInputError(
                 f"waypoints has {count} point(s): method '{self.method}' needs {want}"
             )
@@ -278,21 +289,23 @@ class PlanRequest:
     # -- construction ----------------------------------------------------------------------
     @classmethod
     def create(cls, method, joint_names, waypoints, limits=None, options=None):
-        """Validated request. ``waypoints``: Waypoint objects or dicts with ``positions`` and
+        """
+        Validated request. ``waypoints``: Waypoint objects or dicts with ``positions`` and
         optional ``velocities``, ``accelerations``, ``time``. ``limits``: a Limits or a dict
-        of Limits.create keywords."""
+        of Limits.create keywords.
+        """
         if not isinstance(method, str) or not method:
-            raise InvalidInputError(f"method must be a non-empty string, got {method!r}")
+            raise InvalidInputError(f'method must be a non-empty string, got {method!r}')
         names = joint_names_list(joint_names)
         n = len(names)
-        if isinstance(waypoints, (str, bytes)) or not hasattr(waypoints, "__len__"):
-            raise InvalidInputError(f"waypoints must be a list, got {type(waypoints).__name__}")
+        if isinstance(waypoints, (str, bytes)) or not hasattr(waypoints, '__len__'):
+            raise InvalidInputError(f'waypoints must be a list, got {type(waypoints).__name__}')
         if len(waypoints) == 0:
-            raise InvalidInputError("waypoints is empty: at least a start and a goal are needed")
+            raise InvalidInputError('waypoints is empty: at least a start and a goal are needed')
         if len(waypoints) > MAX_WAYPOINTS:
             raise InvalidInputError(
-                f"waypoints has {len(waypoints)} points: at most {MAX_WAYPOINTS} (a start "
-                f"state and {MAX_GOAL_POINTS} goal points)"
+                f'waypoints has {len(waypoints)} points: at most {MAX_WAYPOINTS} (a start '
+                f'state and {MAX_GOAL_POINTS} goal points)'
             )
         checked = _plain_waypoints(waypoints, n)
         plain = checked is not None
@@ -302,12 +315,13 @@ class PlanRequest:
         stacked = checked[0].positions.base if plain else None
         if stacked is not None and stacked.shape == (len(checked), n):
             # The plain path's waypoint positions are the rows of one (N, n) array.
-            object.__setattr__(request, "_stacked_positions", stacked)
+            object.__setattr__(request, '_stacked_positions', stacked)
         return request
 
     @classmethod
     def _finish(cls, method, names, checked, limits, options, *, times_checked=False):
-        """The request from checked waypoints: timing rules, limits and options.
+        """
+        The request from checked waypoints: timing rules, limits and options.
 
         ``times_checked``: every waypoint or none has a time, increasing (the plain path).
         """
@@ -317,15 +331,15 @@ class PlanRequest:
             if any(timed) and not all(timed[1:]):
                 k = timed.index(False, 1)
                 raise InvalidInputError(
-                    f"waypoints[{k}].time is missing: give a time for every waypoint or for "
-                    "none"
+                    f'waypoints[{k}].time is missing: give a time for every waypoint or for '
+                    'none'
                 )
             if all(timed[1:]) and len(checked) > 1 and checked[0].time is None:
                 first = checked[0]
                 checked[0] = Waypoint(first.positions, first.velocities, first.accelerations,
                                       0.0)
             if len(checked) > 1 and checked[0].time is not None:
-                increasing_times([w.time for w in checked], "waypoints[*].time")
+                increasing_times([w.time for w in checked], 'waypoints[*].time')
         if limits is None:
             limits = NO_LIMITS
         elif isinstance(limits, dict):
@@ -337,45 +351,48 @@ class PlanRequest:
                 )
             limits = Limits.create(names, **limits)
         elif not isinstance(limits, Limits):
-            raise InvalidInputError(f"limits must be a mapping, got {limits!r}")
+            raise InvalidInputError(f'limits must be a mapping, got {limits!r}')
         options = dict(options or {})
         request = cls(method, names, tuple(checked), limits, options)
         # Every waypoint array is a finite (n,) float array: planners need not check again.
-        object.__setattr__(request, "_waypoints_checked", True)
+        object.__setattr__(request, '_waypoints_checked', True)
         return request
 
     @property
     def waypoints_checked(self):
-        """Whether :meth:`create` checked the waypoints (finite (n,) arrays, times in
-        order); False for a request built field by field."""
-        return self.__dict__.get("_waypoints_checked", False)
+        """
+        Whether :meth:`create` checked the waypoints (finite (n,) arrays, times in
+        order); False for a request built field by field.
+        """
+        return self.__dict__.get('_waypoints_checked', False)
 
     @classmethod
     def from_dict(cls, data):
         """A request from its mapping (parsed YAML or JSON)."""
         if not isinstance(data, dict):
-            raise InvalidInputError(f"request must be a mapping, got {type(data).__name__}")
-        known = {"method", "joint_names", "waypoints", "limits", "options"}
+            raise InvalidInputError(f'request must be a mapping, got {type(data).__name__}')
+        known = {'method', 'joint_names', 'waypoints', 'limits', 'options'}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InvalidInputError(
                 f"{unknown[0]} is not a request field (known: {', '.join(sorted(known))})"
             )
-        for key in ("method", "joint_names", "waypoints"):
+        for key in ('method', 'joint_names', 'waypoints'):
             if key not in data:
-                raise InvalidInputError(f"{key} is missing from the request")
-        options = data.get("options") or {}
+                raise InvalidInputError(f'{key} is missing from the request')
+        options = data.get('options') or {}
         if not isinstance(options, dict):
-            raise InvalidInputError(f"options must be a mapping, got {options!r}")
-        return cls.create(data["method"], data["joint_names"], data["waypoints"],
-                          data.get("limits"), options)
+            raise InvalidInputError(f'options must be a mapping, got {options!r}')
+        return cls.create(data['method'], data['joint_names'], data['waypoints'],
+                          data.get('limits'), options)
 
 
-_WAYPOINT_FIELDS = frozenset(("positions", "velocities", "accelerations", "time"))
+_WAYPOINT_FIELDS = frozenset(('positions', 'velocities', 'accelerations', 'time'))
 
 
 def _plain_waypoints(waypoints, n):
-    """The Waypoints of a well-formed list in a few array operations, or None.
+    """
+    The Waypoints of a well-formed list in a few array operations, or None.
 
     Well-formed: every waypoint a dict of known fields with ``positions``; ``velocities``,
     ``accelerations`` and ``time`` each given by every waypoint or by none; each field
@@ -390,14 +407,14 @@ def _plain_waypoints(waypoints, n):
         if type(w) is not dict:
             return None
         given.update(w)
-    if not given <= _WAYPOINT_FIELDS or "positions" not in given:
+    if not given <= _WAYPOINT_FIELDS or 'positions' not in given:
         return None
     columns = {}
-    if "time" in given and count <= 64:
+    if 'time' in given and count <= 64:
         # Plain Python numbers (most requests): checked in one loop, without an array.
         times, previous = [], -math.inf
         for w in waypoints:
-            x = w.get("time")
+            x = w.get('time')
             if type(x) is not float and type(x) is not int:
                 break
             x = float(x)
@@ -406,23 +423,23 @@ def _plain_waypoints(waypoints, n):
             times.append(x)
             previous = x
         else:
-            columns["time"] = times
+            columns['time'] = times
     try:
         for key in given:
             if key in columns:
                 continue
             array = np.asarray([w.get(key) for w in waypoints], dtype=float)
             # One test for NaN, inf and magnitude: a NaN maximum compares false.
-            if array.shape != ((count,) if key == "time" else (count, n)) or not (
+            if array.shape != ((count,) if key == 'time' else (count, n)) or not (
                     np.abs(array).max() <= MAX_MAGNITUDE):
                 return None
             columns[key] = array
     except (TypeError, ValueError):  # ragged, None among numbers, not numbers
         return None
-    positions = columns["positions"]
-    velocities = columns.get("velocities")
-    accelerations = columns.get("accelerations")
-    times = columns.get("time")
+    positions = columns['positions']
+    velocities = columns.get('velocities')
+    accelerations = columns.get('accelerations')
+    times = columns.get('time')
     if isinstance(times, np.ndarray):
         if count > 1 and not (times[1:] > times[:-1]).all():
             return None
@@ -433,8 +450,10 @@ def _plain_waypoints(waypoints, n):
 
 
 def _waypoint(positions, velocities, accelerations, time):
-    """``Waypoint(positions, velocities, accelerations, time)`` of checked fields, built
-    without the frozen dataclass's per-field setattr calls (the same object)."""
+    """
+    ``Waypoint(positions, velocities, accelerations, time)`` of checked fields, built
+    without the frozen dataclass's per-field setattr calls (the same object).
+    """
     waypoint = object.__new__(Waypoint)
     waypoint.__dict__.update(positions=positions, velocities=velocities,
                              accelerations=accelerations, time=time)
@@ -447,46 +466,46 @@ def _checked_waypoints(waypoints, names):
     checked = []
     for i, w in enumerate(waypoints):
         if isinstance(w, Waypoint):
-            w = {"positions": w.positions, "velocities": w.velocities,
-                 "accelerations": w.accelerations, "time": w.time}
+            w = {'positions': w.positions, 'velocities': w.velocities,
+                 'accelerations': w.accelerations, 'time': w.time}
         if not isinstance(w, dict):
-            raise InvalidInputError(f"waypoints[{i}] must be a mapping, got {w!r}")
-        unknown = sorted(set(w) - {"positions", "velocities", "accelerations", "time"})
+            raise InvalidInputError(f'waypoints[{i}] must be a mapping, got {w!r}')
+        unknown = sorted(set(w) - {'positions', 'velocities', 'accelerations', 'time'})
         if unknown:
             raise InvalidInputError(
-                f"waypoints[{i}].{unknown[0]} is not a waypoint field "
-                "(known: positions, velocities, accelerations, time)"
+                f'waypoints[{i}].{unknown[0]} is not a waypoint field '
+                '(known: positions, velocities, accelerations, time)'
             )
-        if w.get("positions") is None:
-            raise InvalidInputError(f"waypoints[{i}].positions is missing")
+        if w.get('positions') is None:
+            raise InvalidInputError(f'waypoints[{i}].positions is missing')
 
         def vector(key):
             value = w.get(key)
             if value is None:
                 return None
-            array = finite_array(value, f"waypoints[{i}].{key}", ndim=1)
+            array = finite_array(value, f'waypoints[{i}].{key}', ndim=1)
             if array.shape != (n,):
                 raise InvalidInputError(
-                    f"waypoints[{i}].{key} has {array.size} values: expected {n} "
-                    f"(one per joint of {names})"
+                    f'waypoints[{i}].{key} has {array.size} values: expected {n} '
+                    f'(one per joint of {names})'
                 )
             too_large = np.abs(array) > MAX_MAGNITUDE
             if too_large.any():
                 j = int(np.argmax(too_large))
                 raise InvalidInputError(
                     f"waypoints[{i}].{key} of joint '{names[j]}' is {array[j]:.6g}: "
-                    f"|value| must be <= {MAX_MAGNITUDE:.0e}"
+                    f'|value| must be <= {MAX_MAGNITUDE:.0e}'
                 )
             return array
 
-        time = w.get("time")
+        time = w.get('time')
         if time is not None:
-            time = float(finite_array(time, f"waypoints[{i}].time", ndim=0))
+            time = float(finite_array(time, f'waypoints[{i}].time', ndim=0))
             if abs(time) > MAX_MAGNITUDE:
                 raise InvalidInputError(
-                    f"waypoints[{i}].time is {time:.6g}: |time| must be <= "
-                    f"{MAX_MAGNITUDE:.0e} s"
+                    f'waypoints[{i}].time is {time:.6g}: |time| must be <= '
+                    f'{MAX_MAGNITUDE:.0e} s'
                 )
-        checked.append(Waypoint(vector("positions"), vector("velocities"),
-                                vector("accelerations"), time))
+        checked.append(Waypoint(vector('positions'), vector('velocities'),
+                                vector('accelerations'), time))
     return checked

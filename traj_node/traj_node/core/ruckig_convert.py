@@ -1,4 +1,5 @@
-"""The bridge to the ruckig library: checked inputs, translated errors, exact conversion.
+r"""
+The bridge to the ruckig library: checked inputs, translated errors, exact conversion.
 
 Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via-point chain
 (:mod:`ruckig_via`) and the online generator (:mod:`online`):
@@ -17,8 +18,8 @@ Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via
    generation with arbitrary target states*, RSS 2021, §III). On a phase starting at
    :math:`t_i` with state :math:`(p_i, v_i, a_i)` and jerk :math:`j_i`:
 
-   .. math:: q(t) = p_i + v_i \\tau + \\tfrac{1}{2} a_i \\tau^2 + \\tfrac{1}{6} j_i \\tau^3,
-             \\quad \\tau = t - t_i
+   .. math:: q(t) = p_i + v_i \tau + \tfrac{1}{2} a_i \tau^2 + \tfrac{1}{6} j_i \tau^3,
+             \quad \tau = t - t_i
 
    The breaks of the core trajectory are the union of every DoF's switch times; on each
    piece every DoF's cubic is re-expanded about the piece start. After a DoF's own profile
@@ -29,9 +30,9 @@ Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via
    the limits, while the joints that start within theirs stay checked during it.
 """
 
+from itertools import accumulate
 import math
 import re
-from itertools import accumulate
 
 import numpy as np
 
@@ -46,7 +47,7 @@ MERGE_TOLERANCE_S = 1e-12
 # A zero-duration motion (already at the target) still needs one piece to be a Trajectory.
 ZERO_MOTION_DURATION_S = 1e-9
 
-SYNCHRONIZATIONS = ("time", "phase", "none")
+SYNCHRONIZATIONS = ('time', 'phase', 'none')
 # Ruckig refuses a motion that would last longer than this (s) with result code -101
 # (ErrorTrajectoryDuration), which its Python binding does not name; only a single DoF
 # without a minimum duration or discrete durations escapes the check. No position bound can
@@ -65,7 +66,8 @@ def _ruckig():
 
 # -- validation before ruckig -------------------------------------------------------------
 def check_limits_for_ruckig(limits, joint_names):
-    """``(vmax, vmin, amax, amin, jmax)`` as (n,) float arrays, checked for ruckig.
+    """
+    ``(vmax, vmin, amax, amin, jmax)`` as (n,) float arrays, checked for ruckig.
 
     Needs max_velocity, max_acceleration and max_jerk; min_velocity/min_acceleration default to
     the negated maxima. Every maximum must be finite and > 0, every minimum finite and < 0
@@ -76,11 +78,11 @@ def check_limits_for_ruckig(limits, joint_names):
         return (limits.max_velocity, limits.lower_velocity(), limits.max_acceleration,
                 limits.lower_acceleration(), limits.max_jerk)
     values = {}
-    for name in ("max_velocity", "max_acceleration", "max_jerk"):
+    for name in ('max_velocity', 'max_acceleration', 'max_jerk'):
         value = getattr(limits, name)
         if value is None:
-            raise InvalidInputError(f"limits.{name} is missing: ruckig needs it for every joint")
-        array = joint_vector(value, f"limits.{name}", joint_names)
+            raise InvalidInputError(f'limits.{name} is missing: ruckig needs it for every joint')
+        array = joint_vector(value, f'limits.{name}', joint_names)
         bad = array <= 0
         if bad.any():
             j = int(np.argmax(bad))
@@ -88,13 +90,13 @@ def check_limits_for_ruckig(limits, joint_names):
                 f"limits.{name} of joint '{joint_names[j]}' is {array[j]}: must be > 0"
             )
         values[name] = array
-    for name, default in (("min_velocity", "max_velocity"),
-                          ("min_acceleration", "max_acceleration")):
+    for name, default in (('min_velocity', 'max_velocity'),
+                          ('min_acceleration', 'max_acceleration')):
         value = getattr(limits, name)
         if value is None:
             values[name] = -values[default]
             continue
-        array = joint_vector(value, f"limits.{name}", joint_names)
+        array = joint_vector(value, f'limits.{name}', joint_names)
         bad = array >= 0
         if bad.any():
             j = int(np.argmax(bad))
@@ -102,8 +104,8 @@ def check_limits_for_ruckig(limits, joint_names):
                 f"limits.{name} of joint '{joint_names[j]}' is {array[j]}: must be < 0"
             )
         values[name] = array
-    return (values["max_velocity"], values["min_velocity"], values["max_acceleration"],
-            values["min_acceleration"], values["max_jerk"])
+    return (values['max_velocity'], values['min_velocity'], values['max_acceleration'],
+            values['min_acceleration'], values['max_jerk'])
 
 
 def _check_within(values, lower, upper, field, joint_names):
@@ -115,13 +117,14 @@ def _check_within(values, lower, upper, field, joint_names):
         if values[j] > upper[j] + slack[j] or values[j] < lower[j] - slack[j]:
             raise InvalidInputError(
                 f"{field} of joint '{joint_names[j]}' is {values[j]:.9g}: must be within "
-                f"[{lower[j]:.9g}, {upper[j]:.9g}] (its velocity/acceleration limits)"
+                f'[{lower[j]:.9g}, {upper[j]:.9g}] (its velocity/acceleration limits)'
             )
 
 
-def check_target(positions, velocities, accelerations, bounds, joint_names, field="target",
+def check_target(positions, velocities, accelerations, bounds, joint_names, field='target',
                  *, departure=False, checked=False):
-    """The target state as three (n,) arrays, checked finite and within the limits.
+    """
+    The target state as three (n,) arrays, checked finite and within the limits.
 
     ``bounds`` is the tuple from :func:`check_limits_for_ruckig`. Velocities/accelerations
     default to zero. A target that no jerk-limited motion can arrive in within the velocity
@@ -136,25 +139,26 @@ def check_target(positions, velocities, accelerations, bounds, joint_names, fiel
                           checked=checked)
     if velocities is None and accelerations is None:
         return p, v, a  # at rest: within any limits (minima < 0 < maxima)
-    _check_within(v, vmin, vmax, f"{field}.velocities", joint_names)
-    _check_within(a, amin, amax, f"{field}.accelerations", joint_names)
+    _check_within(v, vmin, vmax, f'{field}.velocities', joint_names)
+    _check_within(a, amin, amax, f'{field}.accelerations', joint_names)
     # Arriving with acceleration a at velocity v means the velocity was v - a|a|/(2 jmax)
     # just before (jerk-limited ramp of a): that velocity must be within the limits too.
     before = v - a * np.abs(a) / (2 * jmax)
     _check_within(before, vmin, vmax,
-                  f"{field} velocity before the acceleration ramp (v - a|a|/(2 max_jerk))",
+                  f'{field} velocity before the acceleration ramp (v - a|a|/(2 max_jerk))',
                   joint_names)
     if departure:
         after = v + a * np.abs(a) / (2 * jmax)
         _check_within(after, vmin, vmax,
-                      f"{field} velocity after the departing acceleration ramp "
-                      "(v + a|a|/(2 max_jerk))", joint_names)
+                      f'{field} velocity after the departing acceleration ramp '
+                      '(v + a|a|/(2 max_jerk))', joint_names)
     return p, v, a
 
 
-def check_state(positions, velocities, accelerations, joint_names, field="start", *,
+def check_state(positions, velocities, accelerations, joint_names, field='start', *,
                 checked=False):
-    """A current state as three finite (n,) arrays (any values: ruckig brakes if needed).
+    """
+    A current state as three finite (n,) arrays (any values: ruckig brakes if needed).
 
     ``checked``: the arrays come from a validated request (finite, one per joint), so only
     the missing ones are filled in.
@@ -163,11 +167,11 @@ def check_state(positions, velocities, accelerations, joint_names, field="start"
     if checked:
         return (positions, np.zeros(n) if velocities is None else velocities,
                 np.zeros(n) if accelerations is None else accelerations)
-    p = joint_vector(positions, f"{field}.positions", joint_names)
+    p = joint_vector(positions, f'{field}.positions', joint_names)
     v = np.zeros(n) if velocities is None else joint_vector(
-        velocities, f"{field}.velocities", joint_names)
+        velocities, f'{field}.velocities', joint_names)
     a = np.zeros(n) if accelerations is None else joint_vector(
-        accelerations, f"{field}.accelerations", joint_names)
+        accelerations, f'{field}.accelerations', joint_names)
     return p, v, a
 
 
@@ -175,13 +179,13 @@ _SYNCHRONIZATION_TABLE = {}
 
 
 def synchronization_enum(name):
-    """ruckig's Synchronization for the option value ``time`` | ``phase`` | ``none``."""
+    """Ruckig's Synchronization for the option value ``time`` | ``phase`` | ``none``."""
     table = _SYNCHRONIZATION_TABLE
     if not table:
         ruckig = _ruckig()
-        table.update({"time": ruckig.Synchronization.Time,
-                      "phase": ruckig.Synchronization.Phase,
-                      "none": ruckig.Synchronization.No})
+        table.update({'time': ruckig.Synchronization.Time,
+                      'phase': ruckig.Synchronization.Phase,
+                      'none': ruckig.Synchronization.No})
     if name not in table:
         raise InvalidInputError(
             f"options.synchronization is {name!r}: must be one of {', '.join(SYNCHRONIZATIONS)}"
@@ -190,11 +194,12 @@ def synchronization_enum(name):
 
 
 # -- ruckig calls ---------------------------------------------------------------------------
-_UNKNOWN_RESULT = re.compile(r"(-?\d+) is not a valid Result")
+_UNKNOWN_RESULT = re.compile(r'(-?\d+) is not a valid Result')
 
 
 def unknown_result_code(error):
-    """The integer code when ``error`` is the binding's "-101 is not a valid Result.", else None.
+    """
+    The integer code when ``error`` is the binding's "-101 is not a valid Result.", else None.
 
     Ruckig's C++ core returns codes (e.g. -101) that the Python enum lacks; converting them
     raises ValueError inside ``calculate``.
@@ -209,14 +214,15 @@ def _floats(values):
 
 
 class RuckigProblem:
-    """A reusable ruckig calculator and input for ``n`` DoFs with fixed limits.
+    """
+    A reusable ruckig calculator and input for ``n`` DoFs with fixed limits.
 
     Re-using the objects keeps a calculation at ruckig's own cost (tens of µs), which the
     via-point optimiser relies on. ``control_period_s`` rounds durations up to a multiple
     of it (ruckig's ``DurationDiscretization.Discrete``).
     """
 
-    def __init__(self, joint_names, bounds, *, synchronization="time", minimum_duration=None,
+    def __init__(self, joint_names, bounds, *, synchronization='time', minimum_duration=None,
                  control_period_s=None, velocity_interface=False):
         ruckig = _ruckig()
         self.joint_names = list(joint_names)
@@ -241,8 +247,9 @@ class RuckigProblem:
         if velocity_interface:
             self.input.control_interface = ruckig.ControlInterface.Velocity
 
-    def calculate(self, start, target, *, minimum_duration=None, where="", output=None):
-        """Ruckig's trajectory from ``start`` to ``target`` ((p, v, a) tuples of sequences),
+    def calculate(self, start, target, *, minimum_duration=None, where='', output=None):
+        """
+        Ruckig's trajectory from ``start`` to ``target`` ((p, v, a) tuples of sequences),
         in ``output`` (a ``ruckig.Trajectory`` the caller keeps) or else in this problem's own
         output object, which the next calculation overwrites.
 
@@ -263,52 +270,54 @@ class RuckigProblem:
             result = self.calculator.calculate(inp, output)
         except self.ruckig.RuckigError as error:
             text = self._named(error)
-            if text.startswith("error in step"):
+            if text.startswith('error in step'):
                 # A failed profile calculation (step 1: per-DoF times, step 2: synchronised
                 # profiles), not a malformed input: typically magnitudes far apart.
-                raise InfeasibleError(f"ruckig found no trajectory{where}: {text}") from None
-            raise InvalidInputError(f"ruckig rejected the input{where}: {text}") from None
+                raise InfeasibleError(f'ruckig found no trajectory{where}: {text}') from None
+            raise InvalidInputError(f'ruckig rejected the input{where}: {text}') from None
         except ValueError as error:
             code = unknown_result_code(error)
             if code is None:
                 raise
             if code == DURATION_LIMIT_CODE:
                 raise InfeasibleError(
-                    f"ruckig found no trajectory{where}: it returned result code {code} "
-                    f"(duration limit): {self._too_long(start, target, output)}"
+                    f'ruckig found no trajectory{where}: it returned result code {code} '
+                    f'(duration limit): {self._too_long(start, target, output)}'
                 ) from None
             raise InfeasibleError(
-                f"ruckig found no trajectory{where}: it returned result code {code}, which "
-                "its Python binding does not name (a calculation error)"
+                f'ruckig found no trajectory{where}: it returned result code {code}, which '
+                'its Python binding does not name (a calculation error)'
             ) from None
         if result not in (self.ruckig.Result.Working, self.ruckig.Result.Finished):
             raise InfeasibleError(
-                f"ruckig found no trajectory{where}: {result.name} ({int(result.value)})")
+                f'ruckig found no trajectory{where}: {result.name} ({int(result.value)})')
         return output
 
     def _too_long(self, start, target, output):
-        """Why the motion from ``start`` to ``target`` exceeds ruckig's duration limit: the
-        duration ruckig computed before refusing it, and the joint that needs the longest."""
+        """
+        Why the motion from ``start`` to ``target`` exceeds ruckig's duration limit: the
+        duration ruckig computed before refusing it, and the joint that needs the longest.
+        """
         duration = float(output.duration)
         needs = list(output.independent_min_durations)
         j = int(np.argmax(needs))
-        text = (f"the motion would last {duration:.6g} s, more than the "
-                f"{RUCKIG_MAX_DURATION_S:g} s ruckig plans")
+        text = (f'the motion would last {duration:.6g} s, more than the '
+                f'{RUCKIG_MAX_DURATION_S:g} s ruckig plans')
         if needs[j] > RUCKIG_MAX_DURATION_S:
             vmax, vmin = self.bounds[0][j], self.bounds[1][j]
             p0, p1 = float(start[0][j]), float(target[0][j])
             velocity = vmax if p1 >= p0 else -vmin
             return (f"{text}; joint '{self.joint_names[j]}' alone needs {needs[j]:.6g} s to "
-                    f"move from {p0:.6g} to {p1:.6g} at its velocity limit {velocity:.6g}")
+                    f'move from {p0:.6g} to {p1:.6g} at its velocity limit {velocity:.6g}')
         minimum = self.input.minimum_duration
         if minimum is not None and minimum > RUCKIG_MAX_DURATION_S:
-            return f"{text} (its minimum duration is {minimum:.6g} s)"
-        return (f"{text} (every joint alone needs at most {needs[j]:.6g} s: synchronising "
-                "the joints or rounding to the control period lengthens it)")
+            return f'{text} (its minimum duration is {minimum:.6g} s)'
+        return (f'{text} (every joint alone needs at most {needs[j]:.6g} s: synchronising '
+                'the joints or rounding to the control period lengthens it)')
 
     def _named(self, error):
-        text = " ".join(str(error).replace("[ruckig]", "").split())
-        return re.sub(r"(?i)\bdof:? (\d+)",
+        text = ' '.join(str(error).replace('[ruckig]', '').split())
+        return re.sub(r'(?i)\bdof:? (\d+)',
                       lambda m: f"joint '{self.joint_names[int(m.group(1))]}'", text)
 
 
@@ -319,7 +328,8 @@ _NO_BRAKE = ([-np.inf, -np.inf], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
 
 
 def _phase_table(dof_profiles):
-    """Every DoF's constant-jerk phases side by side: ``(table, brakes)``.
+    """
+    Every DoF's constant-jerk phases side by side: ``(table, brakes)``.
 
     ``table`` is (5, n, PHASES): per DoF and phase (two brake phases, seven profile phases,
     the tail: constant final acceleration, zero jerk, what ruckig's at_time does after a
@@ -367,7 +377,8 @@ def _phase_table(dof_profiles):
 
 
 def _dof_phases(profile):
-    """(start times (m,), p, v, a, j (m,) each) of one DoF's constant-jerk phases + tail.
+    """
+    (start times (m,), p, v, a, j (m,) each) of one DoF's constant-jerk phases + tail.
 
     The phases of positive duration only, one DoF at a time: the plain form of
     :func:`_phase_table`, kept as the reference the vectorised conversion is tested against.
@@ -398,7 +409,8 @@ def _dof_phases(profile):
 
 
 def _distinct_switches(switches, start_time):
-    """``(breaks, phase_times)``: the sorted ``switches`` (local, from 0) without
+    """
+    ``(breaks, phase_times)``: the sorted ``switches`` (local, from 0) without
     near-coincident ones (apart by more than MERGE_TOLERANCE_S, and distinct once
     ``start_time`` is added), and per piece the time whose phase it follows.
 
@@ -426,8 +438,10 @@ def _distinct_switches(switches, start_time):
 
 
 def _distinct_switches_sequential(switches, start_time):
-    """:func:`_distinct_switches` one switch at a time (the rule itself; also the reference
-    the vectorised form is tested against)."""
+    """
+    :func:`_distinct_switches` one switch at a time (the rule itself; also the reference
+    the vectorised form is tested against).
+    """
     breaks, phase_times = [float(switches[0])], [float(switches[0])]
     for switch in switches[1:]:
         last = breaks[-1]
@@ -439,8 +453,9 @@ def _distinct_switches_sequential(switches, start_time):
     return np.array(breaks), np.array(phase_times)
 
 
-def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time=0.0):
-    """The exact core :class:`Trajectory` of a single-section ruckig trajectory.
+def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time=0.0):
+    """
+    The exact core :class:`Trajectory` of a single-section ruckig trajectory.
 
     The result is cubic, its duration is ruckig's (or 1e-9 s when ruckig's is zero) and its
     samples equal ``ruckig_trajectory.at_time`` to rounding. Its ``limits_hold_from`` is, per
@@ -453,20 +468,22 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method="ruckig", start_time
 
 
 def phases_of(ruckig_trajectory):
-    """``(table, brakes, duration)`` of a single-section ruckig trajectory: its phase table
+    """
+    ``(table, brakes, duration)`` of a single-section ruckig trajectory: its phase table
     (:func:`_phase_table`), the per-joint brake durations and ruckig's duration (s). Read at
-    once: a reused ruckig output object is overwritten by the next calculation."""
+    once: a reused ruckig output object is overwritten by the next calculation.
+    """
     profiles = ruckig_trajectory.profiles
     if len(profiles) != 1:
         raise InvalidInputError(
-            f"ruckig trajectory has {len(profiles)} sections: only single-section "
-            "trajectories are converted (intermediate positions are never used)"
+            f'ruckig trajectory has {len(profiles)} sections: only single-section '
+            'trajectories are converted (intermediate positions are never used)'
         )
     table, brakes = _phase_table(profiles[0])
     return table, brakes, float(ruckig_trajectory.duration)
 
 
-def trajectory_from_phases(table, brakes, duration, joint_names, *, method="ruckig",
+def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruckig',
                            start_time=0.0):
     """:func:`to_trajectory` from what :func:`phases_of` read."""
     starts = table[0]
@@ -477,7 +494,7 @@ def trajectory_from_phases(table, brakes, duration, joint_names, *, method="ruck
     # Every phase start in [0, end] (a zero-duration phase starts where the next one does,
     # a missing brake at -inf) and the two ends, sorted and without repeats.
     switches = np.sort(np.concatenate([starts.ravel(), [0.0, end]]))
-    switches = switches[np.searchsorted(switches, 0.0):np.searchsorted(switches, end, "right")]
+    switches = switches[np.searchsorted(switches, 0.0):np.searchsorted(switches, end, 'right')]
     switches = switches[np.concatenate([[True], switches[1:] != switches[:-1]])]
     # 0 and end are always distinct (end >= 1e-9 and two ulps of the clock): >= 2 breaks.
     breaks, phase_times = _distinct_switches(switches, start_time)

@@ -1,4 +1,5 @@
-"""Method ``ruckig``: jerk-limited, time-optimal motion from any state to a target state.
+"""
+Method ``ruckig``: jerk-limited, time-optimal motion from any state to a target state.
 
 The first waypoint is the current state (positions, and any velocities/accelerations); the
 last is the target (positions, optional velocities/accelerations, default 0). Per-joint
@@ -19,10 +20,10 @@ is passed no earlier than its time (later if the limits demand it).
 from .errors import InvalidInputError
 from .methods.ruckig import RuckigOptions
 from .ruckig_convert import (
-    RuckigProblem,
     check_limits_for_ruckig,
     check_state,
     check_target,
+    RuckigProblem,
     to_trajectory,
 )
 
@@ -31,9 +32,9 @@ def ruckig_settings(request):
     """The checked ruckig options of ``request`` as keyword arguments of RuckigProblem."""
     options = RuckigOptions.parse(request)
     return {
-        "synchronization": options.synchronization,
-        "minimum_duration": options.minimum_duration,
-        "control_period_s": options.control_period,
+        'synchronization': options.synchronization,
+        'minimum_duration': options.minimum_duration,
+        'control_period_s': options.control_period,
     }
 
 
@@ -46,28 +47,28 @@ def plan_ruckig(request):
     if len(request.waypoints) > 2:
         from .ruckig_via import plan_ruckig_via  # local: only via paths need the optimiser
 
-        if settings["minimum_duration"] is not None:
+        if settings['minimum_duration'] is not None:
             raise InvalidInputError(
-                "options.minimum_duration applies to two-waypoint requests only: give "
-                "waypoint times for per-segment minimum durations"
+                'options.minimum_duration applies to two-waypoint requests only: give '
+                'waypoint times for per-segment minimum durations'
             )
         optimise = RuckigOptions.parse(request).via_optimisation
         return plan_ruckig_via(request, bounds, settings, optimise=optimise)
-    for name in ("via_optimisation", "via_time_budget"):
+    for name in ('via_optimisation', 'via_time_budget'):
         if name in RuckigOptions.parse(request).given:
             raise InvalidInputError(
-                f"options.{name} applies to requests with more than two waypoints")
+                f'options.{name} applies to requests with more than two waypoints')
     first, last = request.waypoints
     checked = request.waypoints_checked
     start = check_state(first.positions, first.velocities, first.accelerations, names,
-                        "waypoints[0]", checked=checked)
+                        'waypoints[0]', checked=checked)
     target = check_target(last.positions, last.velocities, last.accelerations, bounds, names,
-                          "waypoints[1]", checked=checked)
-    minimum = settings.pop("minimum_duration")
+                          'waypoints[1]', checked=checked)
+    minimum = settings.pop('minimum_duration')
     times = request.times
     if times is not None:
         minimum = max(minimum or 0.0, float(times[1] - times[0]))
     problem = RuckigProblem(names, bounds, minimum_duration=minimum, **settings)
     result = problem.calculate(start, target)
     start_time = 0.0 if times is None else float(times[0])
-    return to_trajectory(result, names, method="ruckig", start_time=start_time)
+    return to_trajectory(result, names, method='ruckig', start_time=start_time)

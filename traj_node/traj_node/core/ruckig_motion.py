@@ -1,4 +1,5 @@
-"""A ruckig trajectory played as ruckig computed it, converted to a core Trajectory on demand.
+"""
+A ruckig trajectory played as ruckig computed it, converted to a core Trajectory on demand.
 
 The online generator plans with ruckig at every retarget and stop, and what it streams is
 ruckig's motion: each setpoint is ruckig's own ``Trajectory.at_time`` (one call into its C++
@@ -15,20 +16,23 @@ import math
 
 import numpy as np
 
-from .ruckig_convert import ZERO_MOTION_DURATION_S, to_trajectory
+from .ruckig_convert import to_trajectory, ZERO_MOTION_DURATION_S
 from .trajectory import Trajectory
 
 
 def motion_end(duration, start_time):
-    """The local end (s) of a motion of ruckig duration ``duration`` starting at
+    """
+    The local end (s) of a motion of ruckig duration ``duration`` starting at
     ``start_time``: as :func:`~.ruckig_convert.to_trajectory` ends it (at least 1e-9 s, and
-    two ulps of the absolute clock)."""
+    two ulps of the absolute clock).
+    """
     end = max(duration, ZERO_MOTION_DURATION_S)
     return max(end, 2 * math.ulp(abs(start_time) + end))
 
 
 class RuckigMotion:
-    """One single-section ruckig trajectory from ``start_time`` (generator clock), optionally
+    """
+    One single-section ruckig trajectory from ``start_time`` (generator clock), optionally
     followed by a ``tail`` motion starting at its end (a jerk-limited stop after a target
     reached moving).
 
@@ -39,7 +43,7 @@ class RuckigMotion:
     :param start_time: where the motion's local time 0 lies, s.
     """
 
-    def __init__(self, ruckig_trajectory, joint_names, *, method="ruckig", start_time=0.0):
+    def __init__(self, ruckig_trajectory, joint_names, *, method='ruckig', start_time=0.0):
         self.ruckig_trajectory = ruckig_trajectory
         self.ruckig_duration = float(ruckig_trajectory.duration)
         self.joint_names = joint_names
@@ -76,15 +80,19 @@ class RuckigMotion:
         return self._trajectory
 
     def sample(self, time):
-        """``(3, n)``: positions, velocities and accelerations at generator time ``time``
-        (clamped to the motion), as ruckig evaluates them."""
+        """
+        ``(3, n)``: positions, velocities and accelerations at generator time ``time``
+        (clamped to the motion), as ruckig evaluates them.
+        """
         if self.tail is not None and time >= self.own_end_time:
             return self.tail.sample(time)
         local = min(time, self.own_end_time) - self.start_time
         return np.array(self.ruckig_trajectory.at_time(local)[:3])
 
     def at_time(self, time):
-        """``(p, v, a, None)`` (n,) each at generator time ``time`` (clamped to the motion):
-        the form of :meth:`Trajectory.at_time` without the jerk."""
+        """
+        ``(p, v, a, None)`` (n,) each at generator time ``time`` (clamped to the motion):
+        the form of :meth:`Trajectory.at_time` without the jerk.
+        """
         p, v, a = self.sample(time)
         return p, v, a, None

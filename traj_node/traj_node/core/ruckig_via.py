@@ -1,4 +1,5 @@
-"""Via points for ``ruckig`` without the cloud: chained state-to-state segments, optimised vias.
+r"""
+Via points for ``ruckig`` without the cloud: chained state-to-state segments, optimised vias.
 
 Ruckig's own multi-waypoint mode (``intermediate_positions``) calls a remote server in the
 community package; this module never sets it. Instead the path is planned offline as a chain
@@ -7,20 +8,20 @@ velocity :math:`v_{ij}` and acceleration :math:`a_{ij}` of every joint j at ever
 motion does not stop.
 
 **Feasible via states.** A joint must both arrive in and leave a via state within its velocity
-limit under jerk-limited acceleration ramps: :math:`v \\mp a|a| / (2 j_{max})` within
-:math:`[v_{min}, v_{max}]`, i.e. :math:`v_{min} + a^2/(2j) \\le v \\le v_{max} - a^2/(2j)`
+limit under jerk-limited acceleration ramps: :math:`v \mp a|a| / (2 j_{max})` within
+:math:`[v_{min}, v_{max}]`, i.e. :math:`v_{min} + a^2/(2j) \le v \le v_{max} - a^2/(2j)`
 (the rule :func:`ruckig_convert.check_target` enforces). The search works on scaled
-coordinates :math:`(\\sigma_v, \\sigma_a) \\in [-1, 1]^2` per joint and via that map into
+coordinates :math:`(\sigma_v, \sigma_a) \in [-1, 1]^2` per joint and via that map into
 that set, so every trial is feasible and ruckig keeps every segment within the limits:
 
-.. math:: a = \\sigma_a \\, a_{eff}, \\quad
-          v = c + \\sigma_v \\, (h - a^2 / (2 j_{max})) \\, m, \\quad
-          c = \\tfrac{v_{max} + v_{min}}{2}, \\; h = \\tfrac{v_{max} - v_{min}}{2}
+.. math:: a = \sigma_a \, a_{eff}, \quad
+          v = c + \sigma_v \, (h - a^2 / (2 j_{max})) \, m, \quad
+          c = \tfrac{v_{max} + v_{min}}{2}, \; h = \tfrac{v_{max} - v_{min}}{2}
 
-with :math:`a_{eff} = m \\min(a_{max}, -a_{min}, \\sqrt{2 j_{max} h})` and margin
+with :math:`a_{eff} = m \min(a_{max}, -a_{min}, \sqrt{2 j_{max} h})` and margin
 :math:`m = 0.999`.
 
-**Objective.** The total duration :math:`\\sum_k T_k(s_k, s_{k+1})` is a sum of pairwise
+**Objective.** The total duration :math:`\sum_k T_k(s_k, s_{k+1})` is a sum of pairwise
 terms: segment k depends only on the states at its two ends, so moving one coordinate of via
 i changes only :math:`T_{i-1} + T_i` (two ruckig calls, ~8 µs each). Under time
 synchronisation :math:`T_k` is set by the slowest joint, so a move of any other joint leaves
@@ -40,9 +41,9 @@ exactly; a move the bound shows to be rejected is rejected without the full calc
 **Search.** Candidate guesses: rest at every via; Craig's
 heuristic via velocities (*Introduction to Robotics*, §7.3: mean of the adjacent average
 slopes, zero where the slope changes sign), on the stop timing and re-evaluated on its own
-timing; a per-joint braking-distance guess :math:`v = \\pm f \\min(v_{lim}, \\sqrt{a_{eff}
-\\min(|d_{in}|, |d_{out}|)})` where the joint keeps its direction (0 where it reverses); and
-each of those with a turning acceleration :math:`0.7 \\, a_{eff}` toward the next waypoint
+timing; a per-joint braking-distance guess :math:`v = \pm f \min(v_{lim}, \sqrt{a_{eff}
+\min(|d_{in}|, |d_{out}|)})` where the joint keeps its direction (0 where it reverses); and
+each of those with a turning acceleration :math:`0.7 \, a_{eff}` toward the next waypoint
 for the joints that reverse at the via (a turn with v = 0, a != 0 is not a stop). The start
 is the shortest whole candidate, then via by via the candidate state that shortens
 :math:`T_{i-1} + T_i` most. Then a coordinate pattern search (each coordinate with its own
@@ -77,9 +78,9 @@ import numpy as np
 from .errors import InvalidInputError
 from .methods.ruckig import DEFAULT_VIA_TIME_BUDGET_S, RuckigOptions
 from .ruckig_convert import (
-    RuckigProblem,
     check_state,
     check_target,
+    RuckigProblem,
     to_trajectory,
     unknown_result_code,
 )
@@ -117,7 +118,8 @@ def time_budget(request):
 
 
 class ViaChain:
-    """The waypoint chain: fixed end states, free via states, fast segment durations.
+    """
+    The waypoint chain: fixed end states, free via states, fast segment durations.
 
     States are kept as Python lists (positions, velocities, accelerations per waypoint):
     ruckig's binding converts lists fastest, and the search changes one float at a time.
@@ -133,13 +135,13 @@ class ViaChain:
         self.problem = RuckigProblem(self.names, bounds, **settings)
         first = request.waypoints[0]
         states = [check_state(first.positions, first.velocities, first.accelerations,
-                              self.names, "waypoints[0]")]
+                              self.names, 'waypoints[0]')]
         self.free = []
         for i, w in enumerate(request.waypoints[1:], start=1):
             fixed = i == count - 1 or w.velocities is not None or w.accelerations is not None
             # A via is arrived in and left again: both acceleration ramps must fit.
             states.append(check_target(w.positions, w.velocities, w.accelerations, bounds,
-                                       self.names, f"waypoints[{i}]",
+                                       self.names, f'waypoints[{i}]',
                                        departure=i < count - 1))
             if not fixed:
                 self.free.append(i)
@@ -165,7 +167,8 @@ class ViaChain:
 
     # -- one segment ----------------------------------------------------------------------
     def segment(self, k):
-        """(duration, sum of independent per-joint minimum durations) of segment k (s).
+        """
+        (duration, sum of independent per-joint minimum durations) of segment k (s).
 
         A trial state ruckig cannot join counts as infinitely long (never accepted).
         """
@@ -202,7 +205,8 @@ class ViaChain:
 
     # -- a lower bound from one joint ---------------------------------------------------------
     def joint_minimum(self, k, j):
-        """Joint j's own minimum duration on segment k (s) for the current states, or None.
+        """
+        Joint j's own minimum duration on segment k (s) for the current states, or None.
 
         A one-DoF ruckig calculation, with fresh ruckig objects: the plain form of
         :meth:`via_minima` (which the search uses), kept as its reference in the tests.
@@ -226,7 +230,8 @@ class ViaChain:
         return out.independent_min_durations[0]
 
     def via_minima(self, i, j):
-        """Joint j's own minimum durations ``[T_in, T_out]`` on the segments into and out
+        """
+        Joint j's own minimum durations ``[T_in, T_out]`` on the segments into and out
         of via i for the current states, or None when ruckig finds none.
 
         Both in one two-DoF ruckig calculation without synchronisation: ruckig's first step
@@ -267,14 +272,15 @@ class ViaChain:
         return out.independent_min_durations
 
     def cannot_shorten(self, i, j, before, slack):
-        """Whether the current trial state of joint j at via i is certainly rejected.
+        r"""
+        Whether the current trial state of joint j at via i is certainly rejected.
 
         A segment lasts at least its slowest joint's own minimum duration (and its minimum
         duration), so with joint j's new minima on segments i - 1 and i (the other joints'
         are unchanged) the bound :math:`L` on :math:`T_{i-1} + T_i` and the new sum of the
         independent durations :math:`S` are known without the two full calculations. The
-        move is rejected when :math:`L > ` ``before``, or :math:`L \\ge` ``before`` and
-        :math:`S \\ge` ``slack``: exactly the moves the full calculations would reject.
+        move is rejected when :math:`L > ` ``before``, or :math:`L \ge` ``before`` and
+        :math:`S \ge` ``slack``: exactly the moves the full calculations would reject.
         """
         each_in, each_out = self.each[i - 1], self.each[i]
         if each_in is None or each_out is None:
@@ -352,16 +358,16 @@ class ViaChain:
         parts = []
         clock = start_time
         for k in range(len(self.durations)):
-            where = f" on segment {k} (waypoints[{k}] to waypoints[{k + 1}])"
+            where = f' on segment {k} (waypoints[{k}] to waypoints[{k + 1}])'
             result = self.problem.calculate((self.p[k], self.v[k], self.a[k]),
                                             (self.p[k + 1], self.v[k + 1], self.a[k + 1]),
                                             minimum_duration=self.minimum[k], where=where)
-            part = to_trajectory(result, self.names, method="ruckig", start_time=clock)
+            part = to_trajectory(result, self.names, method='ruckig', start_time=clock)
             parts.append(part)
             clock = part.end_time
         # Only the first segment can start beyond the limits (every via state is inside);
         # concatenate keeps its limits_hold_from.
-        return Trajectory.concatenate(parts, method="ruckig")
+        return Trajectory.concatenate(parts, method='ruckig')
 
 
 # -- initial guesses -------------------------------------------------------------------------
@@ -375,7 +381,7 @@ def craig_velocities(positions, durations):
 
 
 def braking_velocities(chain, factor):
-    """Braking-distance guess (N, n): keep direction at :math:`f\\sqrt{a_{eff} d}`, capped."""
+    r"""Braking-distance guess (N, n): keep direction at :math:`f\sqrt{a_{eff} d}`, capped."""
     steps = np.diff(chain.positions, axis=0)
     inward, outward = steps[:-1], steps[1:]
     same = np.sign(inward) == np.sign(outward)
@@ -388,8 +394,10 @@ def braking_velocities(chain, factor):
 
 
 def turning_accelerations(chain, factor):
-    """Turning guess (N, n): where a joint reverses at a via it turns there with v = 0 and
-    acceleration :math:`f a_{eff}` toward its next waypoint; elsewhere 0."""
+    """
+    Turning guess (N, n): where a joint reverses at a via it turns there with v = 0 and
+    acceleration :math:`f a_{eff}` toward its next waypoint; elsewhere 0.
+    """
     steps = np.diff(chain.positions, axis=0)
     turning = np.sign(steps[:-1]) * np.sign(steps[1:]) < 0
     toward = np.sign(steps[1:]) * np.array(chain.aeff) * factor
@@ -416,7 +424,8 @@ def candidate_guesses(chain):
 
 
 def best_initial_guess(chain):
-    """Set the chain to a short combination of the candidate guesses; returns its total (s).
+    """
+    Set the chain to a short combination of the candidate guesses; returns its total (s).
 
     First the shortest whole candidate (resting at every via is one), then, via by via, the
     candidate state that shortens :math:`T_{i-1} + T_i` most: never longer than stopping.
@@ -453,9 +462,10 @@ def best_initial_guess(chain):
 
 # -- search ------------------------------------------------------------------------------------
 def pattern_search(chain, deadline, first_steps=None):
-    """Coordinate pattern search on the scaled via states (in place); returns the total (s).
+    r"""
+    Coordinate pattern search on the scaled via states (in place); returns the total (s).
 
-    Each coordinate (:math:`\\sigma_v` or :math:`\\sigma_a` of one joint at one via) has
+    Each coordinate (:math:`\sigma_v` or :math:`\sigma_a` of one joint at one via) has
     its own step: doubled (up to 1) when a move helps, halved when neither direction does.
     Never lengthens the chain: every accepted move keeps :math:`T_{i-1} + T_i` or shortens it.
     Stops when every step is below MIN_STEP or ``time.perf_counter()`` passes ``deadline``.
@@ -506,7 +516,8 @@ def pattern_search(chain, deadline, first_steps=None):
 
 
 def restarted_search(chain, deadline, restarts=RESTARTS, seed=RESTART_SEED):
-    """Iterated local search: re-draw one via (cycling), search again, keep the shorter.
+    """
+    Iterated local search: re-draw one via (cycling), search again, keep the shorter.
 
     The local search stalls where a via is a turning point (every joint reverses: v = 0 is
     a basin) or where two joints tie; re-drawing that via's scaled state uniformly in
@@ -537,13 +548,13 @@ def restarted_search(chain, deadline, restarts=RESTARTS, seed=RESTART_SEED):
 def plan_ruckig_via(request, bounds, settings, *, optimise=True):
     """Chained ruckig through all waypoints (see the module docstring)."""
     started = time.perf_counter()
-    if settings["synchronization"] == "none":
+    if settings['synchronization'] == 'none':
         raise InvalidInputError(
             "options.synchronization 'none' cannot pass via points: the joints would reach "
-            "a via at different times (use time or phase)"
+            'a via at different times (use time or phase)'
         )
     budget = time_budget(request)
-    settings = {k: v for k, v in settings.items() if k != "minimum_duration"}
+    settings = {k: v for k, v in settings.items() if k != 'minimum_duration'}
     chain = ViaChain(request, bounds, settings)
     times = request.times
     start_time = 0.0 if times is None else float(times[0])

@@ -1,6 +1,7 @@
-"""Multi-segment cubic and quintic splines through waypoints (methods ``cubic``, ``quintic``).
+r"""
+Multi-segment cubic and quintic splines through waypoints (methods ``cubic``, ``quintic``).
 
-Each segment k is a Hermite polynomial in the local time :math:`\\tau = t - t_k` matching the
+Each segment k is a Hermite polynomial in the local time :math:`\tau = t - t_k` matching the
 positions and the via velocities (cubic, Spong eq. 5.9, C1) or velocities and accelerations
 (quintic, Craig eq. 7.19, C2) at both ends; the via values come from the ``via_velocity``
 strategy (:mod:`traj_node.core.via_velocities`).
@@ -15,7 +16,7 @@ slowest joint, so all joints start and stop together (synchronisation). With
 profile    peak velocity        peak acceleration           peak jerk
 =========  ===================  ==========================  ==============
 cubic      :math:`3D / (2T)`    :math:`6D / T^2`            :math:`12D/T^3`
-quintic    :math:`15D / (8T)`   :math:`10D / (\\sqrt3 T^2)`  :math:`60D/T^3`
+quintic    :math:`15D / (8T)`   :math:`10D / (\sqrt3 T^2)`  :math:`60D/T^3`
 =========  ===================  ==========================  ==============
 
 Non-zero via velocities change the peaks (up or down), so the plan is then measured exactly
@@ -32,18 +33,18 @@ would last 0 s): without times that is an InvalidInputError naming both waypoint
 import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
-from .limits import ORDER, RELATIVE_TOLERANCE, extrema
+from .limits import extrema, ORDER, RELATIVE_TOLERANCE
+from .methods.cubic import SplineOptions
 from .polynomials import (
-    PEAK_FACTORS,
     CUBIC_MAP,
     CUBIC_POWERS,
-    QUINTIC_MAP,
-    QUINTIC_POWERS,
     hermite_batched,
     hermite_coefficients,
+    PEAK_FACTORS,
+    QUINTIC_MAP,
+    QUINTIC_POWERS,
 )
 from .trajectory import Trajectory
-from .methods.cubic import SplineOptions
 from .via_velocities import strategy_option, via_states
 
 MAX_BRACKET_STEPS = 40
@@ -86,7 +87,8 @@ def spline_coefficients(times, positions, velocities, accelerations=None):
 
 
 def rest_to_rest_durations(positions, limits, profile):
-    """(N - 1,) shortest per-segment durations meeting the limits, the slowest joint deciding.
+    """
+    (N - 1,) shortest per-segment durations meeting the limits, the slowest joint deciding.
 
     ``positions`` (N, n); ``profile`` "cubic" or "quintic". The velocity bound is taken in the
     direction of travel (asymmetric limits); the acceleration of a rest-to-rest profile takes
@@ -109,7 +111,7 @@ def _reject_accelerations(request):
     for k, waypoint in enumerate(request.waypoints):
         if waypoint.accelerations is not None and np.any(waypoint.accelerations != 0):
             raise InvalidInputError(
-                f"waypoints[{k}].accelerations is {waypoint.accelerations.tolist()}: method "
+                f'waypoints[{k}].accelerations is {waypoint.accelerations.tolist()}: method '
                 "'cubic' cannot honour accelerations (use 'quintic')"
             )
 
@@ -117,9 +119,9 @@ def _reject_accelerations(request):
 def _check_fixed_states(request, velocities, accelerations):
     """Auto-timing cannot slow a velocity the request fixes: reject one beyond the limits."""
     limits = request.limits
-    checks = [("velocities", velocities, limits.lower_velocity(), limits.max_velocity)]
+    checks = [('velocities', velocities, limits.lower_velocity(), limits.max_velocity)]
     if accelerations is not None:
-        checks.append(("accelerations", accelerations, limits.lower_acceleration(),
+        checks.append(('accelerations', accelerations, limits.lower_acceleration(),
                        limits.max_acceleration))
     for field, values, lower, upper in checks:
         bad = (values < lower * (1 + 1e-12)) | (values > upper * (1 + 1e-12))
@@ -127,20 +129,20 @@ def _check_fixed_states(request, velocities, accelerations):
             k, j = (int(i) for i in np.argwhere(bad)[0])
             raise InfeasibleError(
                 f"waypoints[{k}].{field} of joint '{request.joint_names[j]}' is "
-                f"{values[k, j]:.6g}: outside the limits [{lower[j]:.6g}, {upper[j]:.6g}]"
+                f'{values[k, j]:.6g}: outside the limits [{lower[j]:.6g}, {upper[j]:.6g}]'
             )
 
 
 def _auto_times(request, profile):
     """(N,) waypoint times from the limits (start at the first waypoint's time, or 0)."""
-    request.limits.require("max_velocity", "max_acceleration", method=request.method)
+    request.limits.require('max_velocity', 'max_acceleration', method=request.method)
     durations = rest_to_rest_durations(request.positions, request.limits, profile)
     if (durations <= 0).any():
         k = int(np.argmax(durations <= 0)) + 1
         raise InvalidInputError(
-            f"waypoints[{k}].positions equal waypoints[{k - 1}].positions for every joint: "
-            "a zero-length segment cannot be timed from limits (remove the duplicate or give "
-            "waypoint times)"
+            f'waypoints[{k}].positions equal waypoints[{k - 1}].positions for every joint: '
+            'a zero-length segment cannot be timed from limits (remove the duplicate or give '
+            'waypoint times)'
         )
     start = request.waypoints[0].time or 0.0
     return start + np.concatenate([[0.0], np.cumsum(durations)])
@@ -151,7 +153,7 @@ def _plan_spline(request, *, quintic):
     request.require_waypoints(2)
     if not quintic:
         _reject_accelerations(request)
-    profile = "quintic" if quintic else "cubic"
+    profile = 'quintic' if quintic else 'cubic'
     positions = request.positions
 
     def build(times):
@@ -169,25 +171,26 @@ def _plan_spline(request, *, quintic):
     fixed_velocities = request.velocities(0.0)
     fixed_accelerations = request.accelerations(0.0) if quintic else None
     _check_fixed_states(request, fixed_velocities, fixed_accelerations)
-    scales_exactly = strategy_option(request) != "given" and not fixed_velocities.any() and (
+    scales_exactly = strategy_option(request) != 'given' and not fixed_velocities.any() and (
         fixed_accelerations is None or not fixed_accelerations.any())
     return retime_to_limits(build, times, request.limits, request.method,
                             scales_exactly=scales_exactly)
 
 
 def limit_usage(trajectory, limits):
-    """The uniform time scale s at which the plan would just touch its tightest limit.
+    r"""
+    The uniform time scale s at which the plan would just touch its tightest limit.
 
-    .. math:: s = \\max_{\\text{quantity}, j} (|\\text{peak}_j| / \\text{limit}_j)^{1/r}
+    .. math:: s = \max_{\text{quantity}, j} (|\text{peak}_j| / \text{limit}_j)^{1/r}
 
     with r = 1, 2, 3 for velocity, acceleration, jerk (a uniform stretch by s divides the
     r-th derivative by :math:`s^r`). Below 1 the plan is slower than it needs to be.
     """
     usage = 0.0
     for quantity, lower, upper in (
-            ("velocity", limits.lower_velocity(), limits.max_velocity),
-            ("acceleration", limits.lower_acceleration(), limits.max_acceleration),
-            ("jerk", None if limits.max_jerk is None else -limits.max_jerk, limits.max_jerk)):
+            ('velocity', limits.lower_velocity(), limits.max_velocity),
+            ('acceleration', limits.lower_acceleration(), limits.max_acceleration),
+            ('jerk', None if limits.max_jerk is None else -limits.max_jerk, limits.max_jerk)):
         if upper is None:
             continue
         lows, _, highs, _ = extrema(trajectory, quantity)
@@ -197,7 +200,8 @@ def limit_usage(trajectory, limits):
 
 
 def retime_to_limits(build, times, limits, method, *, scales_exactly):
-    """``build(times')`` for the smallest uniform stretch s of ``times`` that meets the limits.
+    """
+    ``build(times')`` for the smallest uniform stretch s of ``times`` that meets the limits.
 
     When the whole plan scales with the timing (via velocities computed from it, ends at
     rest), one step of :func:`limit_usage` is exact. Otherwise (fixed velocities or
@@ -235,8 +239,8 @@ def retime_to_limits(build, times, limits, method, *, scales_exactly):
     else:
         raise InfeasibleError(
             f"method '{method}' found no timing within the limits (stretch {high:.3g}): the "
-            "fixed waypoint velocities/accelerations leave no room (relax the limits or give "
-            "waypoint times)"
+            'fixed waypoint velocities/accelerations leave no room (relax the limits or give '
+            'waypoint times)'
         )
     while high / low > 1 + 2 * BISECTION_TOLERANCE:
         middle = np.sqrt(low * high)

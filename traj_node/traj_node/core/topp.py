@@ -1,21 +1,22 @@
-"""Method ``topp``: time-optimal timing of a smooth path through the waypoints (toppra).
+r"""
+Method ``topp``: time-optimal timing of a smooth path through the waypoints (toppra).
 
 The geometric path is a C2 cubic spline :math:`q(s)` through the waypoints over the
-normalised cumulative chord length :math:`s_i = \\sum_{k<i} \\|q_{k+1} - q_k\\| / L` (natural
+normalised cumulative chord length :math:`s_i = \sum_{k<i} \|q_{k+1} - q_k\| / L` (natural
 end conditions). TOPP-RA (Pham & Pham, *A new approach to time-optimal path
 parameterization based on reachability analysis*, IEEE T-RO 2018) finds the fastest path
-velocity :math:`\\dot s(s)` on a grid under
+velocity :math:`\dot s(s)` on a grid under
 
-.. math:: |q'(s)\\,\\dot s| \\le v_{max}, \\qquad
-          |q'(s)\\,\\ddot s + q''(s)\\,\\dot s^2| \\le a_{max}
+.. math:: |q'(s)\,\dot s| \le v_{max}, \qquad
+          |q'(s)\,\ddot s + q''(s)\,\dot s^2| \le a_{max}
 
-with :math:`\\ddot s` constant between grid points ("ParametrizeConstAccel"), so the time
-between grid points is :math:`\\Delta t_k = 2 \\Delta s_k / (\\dot s_k + \\dot s_{k+1})`.
+with :math:`\ddot s` constant between grid points ("ParametrizeConstAccel"), so the time
+between grid points is :math:`\Delta t_k = 2 \Delta s_k / (\dot s_k + \dot s_{k+1})`.
 
 The core trajectory is built from the exact joint states at the grid points (which include
-every waypoint, so the waypoints are passed exactly): :math:`\\dot q = q'\\dot s`,
-:math:`\\ddot q = q'\\ddot s + q''\\dot s^2` (the mean of the two one-sided values where
-:math:`\\ddot s` switches), joined by quintic Hermite segments (C2 inside; without a jerk
+every waypoint, so the waypoints are passed exactly): :math:`\dot q = q'\dot s`,
+:math:`\ddot q = q'\ddot s + q''\dot s^2` (the mean of the two one-sided values where
+:math:`\ddot s` switches), joined by quintic Hermite segments (C2 inside; without a jerk
 limit the start and end keep toppra's one-sided acceleration step, as any
 velocity/acceleration-limited profile does; with ``max_jerk`` they start and end at zero
 acceleration). Toppra is given the limits times ``limit_margin`` (default 1: the exact
@@ -44,14 +45,14 @@ def _check_rest_to_rest(request):
     if request.times is not None:
         raise InvalidInputError(
             "waypoints[*].time is given: method 'topp' computes the time-optimal timing "
-            "itself (remove the times, or use cubic/quintic to honour them)")
+            'itself (remove the times, or use cubic/quintic to honour them)')
     for i, w in enumerate(request.waypoints):
-        for field in ("velocities", "accelerations"):
+        for field in ('velocities', 'accelerations'):
             value = getattr(w, field)
             if value is not None and np.any(value != 0):
                 raise InvalidInputError(
                     f"waypoints[{i}].{field} is {list(value)}: method 'topp' plans rest to "
-                    "rest along the path and does not take waypoint velocities/accelerations")
+                    'rest along the path and does not take waypoint velocities/accelerations')
 
 
 def path_parameter(positions):
@@ -61,7 +62,7 @@ def path_parameter(positions):
         k = int(np.argmax(chords <= 1e-12))
         raise InvalidInputError(
             f"waypoints[{k + 1}].positions equal waypoints[{k}].positions: method 'topp' "
-            "needs distinct consecutive waypoints (the path parameter must increase)")
+            'needs distinct consecutive waypoints (the path parameter must increase)')
     s = np.concatenate([[0.0], np.cumsum(chords)])
     return s / s[-1]
 
@@ -69,7 +70,7 @@ def path_parameter(positions):
 def plan_topp(request):
     """Time-optimal rest-to-rest trajectory along the spline through the waypoints."""
     request.require_waypoints(2)
-    request.limits.require("max_velocity", "max_acceleration", method="topp")
+    request.limits.require('max_velocity', 'max_acceleration', method='topp')
     options = ToppOptions.parse(request)
     gridpoints, margin = options.gridpoints, options.limit_margin
     _check_rest_to_rest(request)
@@ -81,10 +82,10 @@ def plan_topp(request):
     import toppra.algorithm
     import toppra.constraint
 
-    logger = logging.getLogger("toppra")
+    logger = logging.getLogger('toppra')
     if logger.level != logging.ERROR:  # setting it clears every logger's cache: once
         logger.setLevel(logging.ERROR)
-    bc_type = "natural" if len(positions) > 2 else "not-a-knot"
+    bc_type = 'natural' if len(positions) > 2 else 'not-a-knot'
     path = toppra.SplineInterpolator(s_waypoints, positions, bc_type=bc_type)
     velocity_bounds = np.column_stack([limits.lower_velocity(), limits.max_velocity]) * margin
     acceleration_bounds = np.column_stack(
@@ -94,12 +95,12 @@ def plan_topp(request):
     grid = grid[np.concatenate([[True], np.diff(grid) > 1e-9])]
     grid[-1] = 1.0
     instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid,
-                                       parametrizer="ParametrizeConstAccel")
+                                       parametrizer='ParametrizeConstAccel')
     _, path_velocity, _, _ = instance.compute_parameterization(0.0, 0.0, return_data=True)
     if path_velocity is None or not np.isfinite(path_velocity).all():
         raise InfeasibleError(
-            "toppra found no time parameterisation of the path under the velocity and "
-            "acceleration limits")
+            'toppra found no time parameterisation of the path under the velocity and '
+            'acceleration limits')
     trajectory = _from_grid(path, grid, np.maximum(path_velocity, 0.0), request.joint_names,
                             s_waypoints, smooth_ends=limits.max_jerk is not None)
     return stretch_to_limits(trajectory, limits)
@@ -150,4 +151,4 @@ def _from_grid(path, grid, path_velocity, joint_names, s_waypoints, smooth_ends)
                                      joint_names=joint_names)
     waypoint_times = times[np.searchsorted(grid, s_waypoints - 1e-12)]
     return Trajectory._from_checked(pieces.breaks, pieces.coefficients, pieces.joint_names,
-                                    method="topp", waypoint_times=waypoint_times)
+                                    method='topp', waypoint_times=waypoint_times)

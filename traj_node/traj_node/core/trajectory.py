@@ -1,9 +1,10 @@
-"""The trajectory type every method returns: piecewise polynomials per joint.
+r"""
+The trajectory type every method returns: piecewise polynomials per joint.
 
 A trajectory of ``n`` joints over ``K`` segments is the break times ``t_0 < t_1 < ... < t_K``
-and one polynomial per segment and joint in the local time :math:`\\tau = t - t_k`:
+and one polynomial per segment and joint in the local time :math:`\tau = t - t_k`:
 
-.. math:: q_j(t) = \\sum_{i=0}^{d} c_{k,j,i} \\, \\tau^i, \\quad t_k \\le t \\le t_{k+1}
+.. math:: q_j(t) = \sum_{i=0}^{d} c_{k,j,i} \, \tau^i, \quad t_k \le t \le t_{k+1}
 
 ``coefficients`` has shape ``(K, n, d + 1)``, ascending powers. Sampling is a pure function of
 the times passed in (the caller owns the clock), vectorised over times and joints:
@@ -24,41 +25,42 @@ from .validation import finite_array, increasing_times, joint_names_list
 
 
 class Sample:
-    """Samples at ``t`` (shape ``(T,)``); every other field has shape ``(T, n_joints)``.
+    """
+    Samples at ``t`` (shape ``(T,)``); every other field has shape ``(T, n_joints)``.
 
     ``jerks`` is computed on first access when the sampler left it to a ``jerk_source``
     (a callable returning the (T, n) array): most callers never read it. The fields are
     read-only.
     """
 
-    __slots__ = ("t", "positions", "velocities", "accelerations", "_jerks", "_jerk_source")
+    __slots__ = ('t', 'positions', 'velocities', 'accelerations', '_jerks', '_jerk_source')
 
     def __init__(self, t, positions, velocities, accelerations, jerks=None, *,
                  jerk_source=None):
         if jerks is None and jerk_source is None:
-            raise TypeError("Sample needs jerks or a jerk_source")
+            raise TypeError('Sample needs jerks or a jerk_source')
         setter = object.__setattr__
-        setter(self, "t", t)
-        setter(self, "positions", positions)
-        setter(self, "velocities", velocities)
-        setter(self, "accelerations", accelerations)
-        setter(self, "_jerks", jerks)
-        setter(self, "_jerk_source", jerk_source)
+        setter(self, 't', t)
+        setter(self, 'positions', positions)
+        setter(self, 'velocities', velocities)
+        setter(self, 'accelerations', accelerations)
+        setter(self, '_jerks', jerks)
+        setter(self, '_jerk_source', jerk_source)
 
     @property
     def jerks(self):
         """(T, n) jerks (computed, once, on first access when deferred)."""
         if self._jerks is None:
-            object.__setattr__(self, "_jerks", self._jerk_source())
-            object.__setattr__(self, "_jerk_source", None)
+            object.__setattr__(self, '_jerks', self._jerk_source())
+            object.__setattr__(self, '_jerk_source', None)
         return self._jerks
 
     def __setattr__(self, name, value):
-        raise AttributeError(f"Sample is read-only: cannot set {name!r}")
+        raise AttributeError(f'Sample is read-only: cannot set {name!r}')
 
     def __repr__(self):
-        return (f"Sample(T={len(self.t)}, n_joints="
-                f"{self.positions.shape[1] if self.positions.ndim == 2 else 0})")
+        return (f'Sample(T={len(self.t)}, n_joints='
+                f'{self.positions.shape[1] if self.positions.ndim == 2 else 0})')
 
 
 def derivative_coefficients(coefficients, order=1):
@@ -72,7 +74,8 @@ def derivative_coefficients(coefficients, order=1):
 
 
 def polyval_ascending(coefficients, tau):
-    """Evaluate ascending-power polynomials by Horner's rule.
+    """
+    Evaluate ascending-power polynomials by Horner's rule.
 
     ``coefficients``: (T, n, d + 1); ``tau``: (T,) → (T, n).
     """
@@ -85,10 +88,11 @@ def polyval_ascending(coefficients, tau):
 
 
 def falling_factorials(degree, order):
-    """(degree + 1 - order,) factors :math:`(i + r)! / i!` of the ``order``-th derivative.
+    r"""
+    (degree + 1 - order,) factors :math:`(i + r)! / i!` of the ``order``-th derivative.
 
-    .. math:: \\frac{d^r}{d\\tau^r} \\sum_i c_i \\tau^i = \\sum_i \\frac{(i + r)!}{i!}
-              c_{i + r} \\tau^i
+    .. math:: \frac{d^r}{d\tau^r} \sum_i c_i \tau^i = \sum_i \frac{(i + r)!}{i!}
+              c_{i + r} \tau^i
     """
     factors = np.ones(degree + 1 - order)
     for step in range(1, order + 1):
@@ -104,8 +108,10 @@ SMALL_TABLE_SEGMENTS = 256
 
 
 def _derivative_operator(degree, orders):
-    """(d + 1, (d + 1) m) matrix taking ascending coefficients to :func:`derivative_table`
-    rows: entry (i + r, i * m + s) is :math:`(i + r)! / i!` for order r = orders[s]."""
+    """
+    (d + 1, (d + 1) m) matrix taking ascending coefficients to :func:`derivative_table`
+    rows: entry (i + r, i * m + s) is :math:`(i + r)! / i!` for order r = orders[s].
+    """
     key = (degree, orders)
     found = _OPERATORS.get(key)
     if found is None:
@@ -121,13 +127,14 @@ def _derivative_operator(degree, orders):
 
 
 def derivative_table(coefficients, orders):
-    """Per segment, the matrix that maps local-time powers to the derivatives ``orders``.
+    r"""
+    Per segment, the matrix that maps local-time powers to the derivatives ``orders``.
 
     ``coefficients``: (K, n, d + 1) ascending; ``orders``: a tuple of derivative orders.
     Returns the C-contiguous (K, d + 1, m n) array ``M`` (m = len(orders)) with
-    :math:`M_{k, i, s n + j}` the coefficient of :math:`\\tau^i` in the ``orders[s]``-th
+    :math:`M_{k, i, s n + j}` the coefficient of :math:`\tau^i` in the ``orders[s]``-th
     derivative of joint j on segment k, so that the row of powers
-    :math:`(1, \\tau, \\dots, \\tau^d)` times :math:`M_k` is every joint's derivatives
+    :math:`(1, \tau, \dots, \tau^d)` times :math:`M_k` is every joint's derivatives
     side by side: one matrix product per segment instead of a Horner loop per derivative.
     Each entry is one coefficient times its integer factor (the operator's other entries
     are zeros), so the table is exact to one rounding.
@@ -147,7 +154,7 @@ def derivative_table(coefficients, orders):
 
 
 def power_rows(tau, degree):
-    """(T, degree + 1) rows :math:`(1, \\tau, \\tau^2, \\dots)` of the local times (T,)."""
+    r"""(T, degree + 1) rows :math:`(1, \tau, \tau^2, \dots)` of the local times (T,)."""
     powers = np.empty((len(tau), degree + 1))
     powers[:, 0] = 1.0
     if degree >= 1:
@@ -158,7 +165,8 @@ def power_rows(tau, degree):
 
 
 def power_columns(tau, degree, origin=0.0):
-    """(degree + 1, T) powers of the local times ``tau - origin`` (T,), one row per power.
+    """
+    (degree + 1, T) powers of the local times ``tau - origin`` (T,), one row per power.
 
     The transposed layout of :func:`power_rows`: each power is one contiguous product.
     """
@@ -181,7 +189,8 @@ LOOP_SEGMENTS_QUADRATIC = 24
 
 
 class _Layout:
-    """Where the sample times fall, to evaluate any derivative table at them.
+    """
+    Where the sample times fall, to evaluate any derivative table at them.
 
     Built once per :meth:`Trajectory.sample` call and kept for the deferred jerk. Three ways:
     one segment (a single product), sorted times in few segments (a product per occupied
@@ -194,7 +203,7 @@ class _Layout:
     first two).
     """
 
-    __slots__ = ("powers", "bounds", "flat", "block_segment", "width", "segment", "count")
+    __slots__ = ('powers', 'bounds', 'flat', 'block_segment', 'width', 'segment', 'count')
 
     def __init__(self, breaks, inner, clamped, degree, is_sorted):
         self.bounds = self.flat = self.block_segment = self.segment = None
@@ -209,11 +218,11 @@ class _Layout:
             # Sorted: where each break falls among the times (K - 1 searches, not T), then
             # the runs: the same segment index as searching each time among the breaks (a
             # time on a break starts the later segment's run).
-            edges[1:-1] = np.searchsorted(clamped, inner, side="left")
+            edges[1:-1] = np.searchsorted(clamped, inner, side='left')
             counts = edges[1:] - edges[:-1]
             segment = np.repeat(np.arange(segments), counts)
         else:
-            segment = np.searchsorted(inner, clamped, side="right")
+            segment = np.searchsorted(inner, clamped, side='right')
             counts = np.bincount(segment, minlength=segments)
             np.cumsum(counts[:-1], out=edges[1:-1])
         self.segment = segment
@@ -240,7 +249,7 @@ class _Layout:
         else:
             # A stable sort of small integers is a radix sort (several times faster).
             keys = segment.astype(np.int16) if segments < 32768 else segment
-            order = np.argsort(keys, kind="stable")
+            order = np.argsort(keys, kind='stable')
             rank = np.empty(count, dtype=np.intp)
             rank[order] = np.arange(count)
         # Sample i is row (rank_i - starts[s]) of its segment s's run, i.e. flat row
@@ -276,21 +285,21 @@ class _Layout:
         return values.T
 
 
-def hold_times(value, joint_names, field="limits_hold_from"):
+def hold_times(value, joint_names, field='limits_hold_from'):
     """``value`` as a read-only (n,) array of finite times (a scalar is broadcast), or None."""
     if value is None:
         return None
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{field} must be a time or one time per joint (s), "
-                                f"got {value!r}") from None
+        raise InvalidInputError(f'{field} must be a time or one time per joint (s), '
+                                f'got {value!r}') from None
     if array.ndim == 0:
         array = np.full(len(joint_names), float(array))
     if array.shape != (len(joint_names),):
         raise InvalidInputError(
-            f"{field} has shape {array.shape}: expected a scalar or ({len(joint_names)},), "
-            f"one time per joint of {list(joint_names)}"
+            f'{field} has shape {array.shape}: expected a scalar or ({len(joint_names)},), '
+            f'one time per joint of {list(joint_names)}'
         )
     bad = ~np.isfinite(array)
     if bad.any():
@@ -303,7 +312,8 @@ def hold_times(value, joint_names, field="limits_hold_from"):
 
 
 class Trajectory:
-    """Piecewise-polynomial joint trajectory (see the module docstring for the contract).
+    """
+    Piecewise-polynomial joint trajectory (see the module docstring for the contract).
 
     :param breaks: (K + 1,) strictly increasing segment boundary times, s.
     :param coefficients: (K, n, d + 1) ascending-power coefficients in local time.
@@ -318,16 +328,16 @@ class Trajectory:
         concatenation.
     """
 
-    def __init__(self, breaks, coefficients, joint_names, *, method="", waypoint_times=None,
+    def __init__(self, breaks, coefficients, joint_names, *, method='', waypoint_times=None,
                  limits_hold_from=None):
         self.joint_names = joint_names_list(joint_names)
-        self.breaks = increasing_times(breaks, "breaks")
-        coefficients = finite_array(coefficients, "coefficients", ndim=3)
+        self.breaks = increasing_times(breaks, 'breaks')
+        coefficients = finite_array(coefficients, 'coefficients', ndim=3)
         if coefficients.shape[:2] != (len(self.breaks) - 1, len(self.joint_names)):
             raise InvalidInputError(
-                f"coefficients must have shape ({len(self.breaks) - 1}, {len(self.joint_names)}, "
-                f"degree + 1) for {len(self.breaks)} breaks and {len(self.joint_names)} joints, "
-                f"got {coefficients.shape}"
+                f'coefficients must have shape ({len(self.breaks) - 1}, {len(self.joint_names)}, '
+                f'degree + 1) for {len(self.breaks)} breaks and {len(self.joint_names)} joints, '
+                f'got {coefficients.shape}'
             )
         self.coefficients = coefficients
         self.method = method
@@ -338,9 +348,10 @@ class Trajectory:
         self._cache = {}
 
     @classmethod
-    def _from_checked(cls, breaks, coefficients, joint_names, *, method="",
+    def _from_checked(cls, breaks, coefficients, joint_names, *, method='',
                       waypoint_times=None, limits_hold_from=None):
-        """A Trajectory of parts a planner built from an already validated request.
+        """
+        A Trajectory of parts a planner built from an already validated request.
 
         ``breaks`` a finite float array and ``joint_names`` a checked list (both from the
         request): the name checks are skipped. The coefficients and the order of the breaks
@@ -374,53 +385,59 @@ class Trajectory:
         return self
 
     def __getstate__(self):
-        """Pickled without the cached derivative tables: derived data, rebuilt on first use.
+        """
+        Pickled without the cached derivative tables: derived data, rebuilt on first use.
         A checked and sampled plan carries several times its own size in them, which a plan
-        handed from a worker process would otherwise copy and unpickle."""
+        handed from a worker process would otherwise copy and unpickle.
+        """
         state = self.__dict__.copy()
-        state["_cache"] = {}
+        state['_cache'] = {}
         return state
 
     # -- cached derivative tables (built on first use) --------------------------------------
     @property
     def _derivatives(self):
         """Coefficients (K, n, d + 1) of the derivatives of order 0..3 (the limit checks)."""
-        found = self._cache.get("derivatives")
+        found = self._cache.get('derivatives')
         if found is None:
             c = self.coefficients
-            found = self._cache["derivatives"] = [c] + [
+            found = self._cache['derivatives'] = [c] + [
                 derivative_coefficients(c, order) for order in (1, 2, 3)]
         return found
 
     def _table(self, name):
-        """The cached :func:`derivative_table` ``name``: "pva" (orders 0, 1, 2), "jerk" (3)
-        or "state" (0 to 3, for :meth:`at_time`)."""
+        """
+        The cached :func:`derivative_table` ``name``: "pva" (orders 0, 1, 2), "jerk" (3)
+        or "state" (0 to 3, for :meth:`at_time`).
+        """
         found = self._cache.get(name)
         if found is None:
-            orders = {"pva": (0, 1, 2), "jerk": (3,), "state": (0, 1, 2, 3)}[name]
+            orders = {'pva': (0, 1, 2), 'jerk': (3,), 'state': (0, 1, 2, 3)}[name]
             found = self._cache[name] = derivative_table(self.coefficients, orders)
         return found
 
     def _state_table(self, segment):
-        """The "state" table of one segment (d + 1, 4 n): from the cached table of every
+        """
+        The "state" table of one segment (d + 1, 4 n): from the cached table of every
         segment when there are few, else built for that segment alone, so that one instant
-        of a long plan (a start or end check, a look-ahead) costs O(1), not O(K)."""
-        if "state" in self._cache or len(self.breaks) <= SMALL_TABLE_SEGMENTS + 1:
-            return self._table("state")[segment]
+        of a long plan (a start or end check, a look-ahead) costs O(1), not O(K).
+        """
+        if 'state' in self._cache or len(self.breaks) <= SMALL_TABLE_SEGMENTS + 1:
+            return self._table('state')[segment]
         return derivative_table(self.coefficients[segment:segment + 1], (0, 1, 2, 3))[0]
 
     def _inner_breaks(self):
         """The interior breaks (K - 1,), contiguous (the vectorised segment search)."""
-        found = self._cache.get("inner")
+        found = self._cache.get('inner')
         if found is None:
-            found = self._cache["inner"] = np.ascontiguousarray(self.breaks[1:-1])
+            found = self._cache['inner'] = np.ascontiguousarray(self.breaks[1:-1])
         return found
 
     def _break_list(self):
         """The breaks as a list of floats (the scalar segment search)."""
-        found = self._cache.get("break_list")
+        found = self._cache.get('break_list')
         if found is None:
-            found = self._cache["break_list"] = self.breaks.tolist()
+            found = self._cache['break_list'] = self.breaks.tolist()
         return found
 
     # -- where the limits apply -------------------------------------------------------------
@@ -432,9 +449,9 @@ class Trajectory:
     @limits_hold_from.setter
     def limits_hold_from(self, value):
         self._limits_hold_from = hold_times(value, self.joint_names)
-        cache = getattr(self, "_cache", None)
+        cache = getattr(self, '_cache', None)
         if cache is not None:
-            cache.pop("violations", None)  # the checked segments change
+            cache.pop('violations', None)  # the checked segments change
 
     # -- shape and timing ------------------------------------------------------------------
     @property
@@ -464,7 +481,8 @@ class Trajectory:
 
     # -- sampling --------------------------------------------------------------------------
     def sample(self, times):
-        """Positions, velocities, accelerations and jerks at ``times`` ((T,) or scalar).
+        """
+        Positions, velocities, accelerations and jerks at ``times`` ((T,) or scalar).
 
         Returns a :class:`Sample` whose arrays are ``(T, n_joints)``; the jerks are computed
         when first read. Per segment k the samples' rows of local-time powers multiply the
@@ -474,7 +492,7 @@ class Trajectory:
         """
         t = np.atleast_1d(np.asarray(times, dtype=float))
         if t.ndim != 1:
-            raise InvalidInputError(f"times must be a scalar or 1-D, got shape {t.shape}")
+            raise InvalidInputError(f'times must be a scalar or 1-D, got shape {t.shape}')
         breaks = self.breaks
         n = len(self.joint_names)
         if len(t) == 0:
@@ -484,7 +502,7 @@ class Trajectory:
         # them non-finite) and whether any needs clamping.
         lowest, highest = float(t.min()), float(t.max())
         if lowest - lowest != 0.0 or highest - highest != 0.0:
-            raise InvalidInputError("times must be finite (no NaN or inf)")
+            raise InvalidInputError('times must be finite (no NaN or inf)')
         break_list = self._break_list()
         start, end = break_list[0], break_list[-1]
         single = len(break_list) == 2
@@ -495,13 +513,13 @@ class Trajectory:
                    else np.minimum(np.maximum(t, start), end))
         layout = _Layout(breaks, None if single else self._inner_breaks(), clamped,
                          self.coefficients.shape[-1] - 1, is_sorted)
-        values = layout.evaluate(self._table("pva"))
+        values = layout.evaluate(self._table('pva'))
 
         def jerks():
             degree = self.coefficients.shape[-1] - 1
             if degree < 3:
                 return np.zeros((len(t), n))
-            table = self._table("jerk")
+            table = self._table('jerk')
             # A cubic's jerk is constant per segment: a gather, not a product.
             jerk = layout.constant(table[:, 0]) if degree == 3 else layout.evaluate(table)
             # Outside [t_0, t_K] the state is held: zero jerk there.
@@ -512,14 +530,15 @@ class Trajectory:
                       jerk_source=jerks)
 
     def at_time(self, t):
-        """``(position, velocity, acceleration, jerk)`` at scalar ``t``, each of shape (n,).
+        """
+        ``(position, velocity, acceleration, jerk)`` at scalar ``t``, each of shape (n,).
 
         The powers of the local time times the segment's cached table (positions,
         velocities, accelerations and jerks side by side): one small product.
         """
         t = float(t)
         if t - t != 0.0:  # NaN or inf
-            raise InvalidInputError("times must be finite (no NaN or inf)")
+            raise InvalidInputError('times must be finite (no NaN or inf)')
         breaks = self._break_list()
         last = len(breaks) - 2
         outside = False
@@ -548,11 +567,11 @@ class Trajectory:
         """Samples every ``dt`` seconds from start to end, the end time always included."""
         dt = float(dt)
         if not np.isfinite(dt) or dt <= 0:
-            raise InvalidInputError(f"dt is {dt}: must be a finite number > 0")
+            raise InvalidInputError(f'dt is {dt}: must be a finite number > 0')
         count = int(np.floor(self.duration / dt + 1e-9))
         if count > 10_000_000:
             raise InvalidInputError(
-                f"dt = {dt} over {self.duration} s gives {count} samples: at most 10000000"
+                f'dt = {dt} over {self.duration} s gives {count} samples: at most 10000000'
             )
         t = self.start_time + dt * np.arange(count + 1)
         if self.end_time - t[-1] > 1e-9 * max(1.0, self.duration):
@@ -563,13 +582,14 @@ class Trajectory:
 
     # -- transformations -------------------------------------------------------------------
     def time_scaled(self, factor):
-        """The same path slowed down by ``factor`` (> 0): ``q'(t0 + s) = q(t0 + s / factor)``.
+        """
+        The same path slowed down by ``factor`` (> 0): ``q'(t0 + s) = q(t0 + s / factor)``.
 
         Velocities scale by 1/factor, accelerations by 1/factor², jerks by 1/factor³.
         """
         factor = float(factor)
         if not np.isfinite(factor) or factor <= 0:
-            raise InvalidInputError(f"time scale factor is {factor}: must be a finite number > 0")
+            raise InvalidInputError(f'time scale factor is {factor}: must be a finite number > 0')
         powers = factor ** -np.arange(self.degree + 1, dtype=float)
         breaks = self.breaks[0] + (self.breaks - self.breaks[0]) * factor
         waypoint_times = self.breaks[0] + (self.waypoint_times - self.breaks[0]) * factor
@@ -582,7 +602,7 @@ class Trajectory:
         # The critical points of the derivatives (kept by the limit check) scale with the
         # time: q' has them at factor times q's, in local time too.
         for key, value in self._cache.items():
-            if isinstance(key, tuple) and key[0] == "critical":
+            if isinstance(key, tuple) and key[0] == 'critical':
                 rows, taus = value
                 scaled._cache[key] = (rows, taus * factor)
         return scaled
@@ -598,14 +618,15 @@ class Trajectory:
 
     @staticmethod
     def concatenate(parts, *, method=None):
-        """Join trajectories end to start (each part's start time must equal the previous end).
+        """
+        Join trajectories end to start (each part's start time must equal the previous end).
 
         Parts may have different degrees (lower ones are zero-padded) but the same joints.
         Only the first part may start beyond the limits: its ``limits_hold_from`` is kept.
         """
         parts = list(parts)
         if not parts:
-            raise InvalidInputError("concatenate needs at least one trajectory")
+            raise InvalidInputError('concatenate needs at least one trajectory')
         names = parts[0].joint_names
         degree = max(p.degree for p in parts)
         breaks = [parts[0].breaks]
@@ -614,14 +635,14 @@ class Trajectory:
         for k, part in enumerate(parts):
             if part.joint_names != names:
                 raise InvalidInputError(
-                    f"part {k} has joints {part.joint_names}, expected {names}"
+                    f'part {k} has joints {part.joint_names}, expected {names}'
                 )
             if k > 0:
                 gap = part.start_time - parts[k - 1].end_time
                 if abs(gap) > 1e-9 * max(1.0, abs(part.start_time)):
                     raise InvalidInputError(
-                        f"part {k} starts at {part.start_time} s, not where part {k - 1} ends "
-                        f"({parts[k - 1].end_time} s)"
+                        f'part {k} starts at {part.start_time} s, not where part {k - 1} ends '
+                        f'({parts[k - 1].end_time} s)'
                     )
                 breaks.append(part.breaks[1:] - gap)
                 waypoints.append(part.waypoint_times[1:] - gap)
@@ -636,8 +657,9 @@ class Trajectory:
 
     @classmethod
     def from_hermite(cls, times, positions, velocities, accelerations, jerks=None, *,
-                     joint_names, method=""):
-        """Piecewise cubic (or quintic with accelerations) through sampled states.
+                     joint_names, method=''):
+        """
+        Piecewise cubic (or quintic with accelerations) through sampled states.
 
         With ``accelerations`` None: cubic Hermite segments matching position and velocity at
         both ends of each interval (C1). With accelerations: quintic segments matching position,
@@ -645,12 +667,12 @@ class Trajectory:
         """
         from .polynomials import hermite_coefficients  # local: polynomials imports this module
 
-        times = increasing_times(times, "times")
+        times = increasing_times(times, 'times')
         n = len(joint_names)
-        p = finite_array(positions, "positions", shape=(len(times), n))
-        v = finite_array(velocities, "velocities", shape=(len(times), n))
+        p = finite_array(positions, 'positions', shape=(len(times), n))
+        v = finite_array(velocities, 'velocities', shape=(len(times), n))
         a = None if accelerations is None else finite_array(
-            accelerations, "accelerations", shape=(len(times), n))
+            accelerations, 'accelerations', shape=(len(times), n))
         h = np.diff(times)[:, None]
         if a is None:
             coefficients = hermite_coefficients(h, p[:-1], v[:-1], p[1:], v[1:])
@@ -660,14 +682,15 @@ class Trajectory:
 
     def __repr__(self):
         return (
-            f"Trajectory(method={self.method!r}, joints={self.joint_names}, "
-            f"duration={self.duration:.6g} s, segments={len(self.breaks) - 1}, "
-            f"degree={self.degree})"
+            f'Trajectory(method={self.method!r}, joints={self.joint_names}, '
+            f'duration={self.duration:.6g} s, segments={len(self.breaks) - 1}, '
+            f'degree={self.degree})'
         )
 
 
 def sample_reference(trajectory, times):
-    """The plain evaluation :meth:`Trajectory.sample` is checked against (tests only).
+    """
+    The plain evaluation :meth:`Trajectory.sample` is checked against (tests only).
 
     Per derivative, the segment coefficients are gathered per sample time and evaluated by
     Horner's rule (:func:`polyval_ascending`): simple, and slower by the gathers of
@@ -675,12 +698,12 @@ def sample_reference(trajectory, times):
     """
     t = np.atleast_1d(np.asarray(times, dtype=float))
     if t.ndim != 1:
-        raise InvalidInputError(f"times must be a scalar or 1-D, got shape {t.shape}")
+        raise InvalidInputError(f'times must be a scalar or 1-D, got shape {t.shape}')
     if not np.isfinite(t).all():
-        raise InvalidInputError("times must be finite (no NaN or inf)")
+        raise InvalidInputError('times must be finite (no NaN or inf)')
     breaks = trajectory.breaks
     clamped = np.clip(t, breaks[0], breaks[-1])
-    segment = np.clip(np.searchsorted(breaks, clamped, side="right") - 1, 0, len(breaks) - 2)
+    segment = np.clip(np.searchsorted(breaks, clamped, side='right') - 1, 0, len(breaks) - 2)
     tau = clamped - breaks[segment]
     values = [polyval_ascending(c[segment], tau)
               for c in derivative_coefficients_all(trajectory.coefficients)]

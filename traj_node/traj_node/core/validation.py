@@ -1,4 +1,5 @@
-"""Input checks shared by every method: finite numbers, shapes, increasing times.
+"""
+Input checks shared by every method: finite numbers, shapes, increasing times.
 
 Each raises :class:`InvalidInputError` with the field name, the value and the rule.
 """
@@ -9,22 +10,23 @@ from .errors import InvalidInputError
 
 
 def finite_array(value, field, *, shape=None, ndim=None):
-    """``value`` as a float ndarray, checked finite and (optionally) of ``shape`` / ``ndim``.
+    """
+    ``value`` as a float ndarray, checked finite and (optionally) of ``shape`` / ``ndim``.
 
     ``shape`` entries of None match any length.
     """
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError(f"{field} must be numbers, got {value!r}") from None
+        raise InvalidInputError(f'{field} must be numbers, got {value!r}') from None
     if ndim is not None and array.ndim != ndim:
-        raise InvalidInputError(f"{field} must have {ndim} dimension(s), got shape {array.shape}")
+        raise InvalidInputError(f'{field} must have {ndim} dimension(s), got shape {array.shape}')
     if shape is not None:
         if array.ndim != len(shape) or any(
             want is not None and got != want for got, want in zip(array.shape, shape)
         ):
-            want_text = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
-            raise InvalidInputError(f"{field} must have shape {want_text}, got {array.shape}")
+            want_text = '(' + ', '.join('any' if s is None else str(s) for s in shape) + ')'
+            raise InvalidInputError(f'{field} must have shape {want_text}, got {array.shape}')
     if np.isfinite(array).all():
         return array
     bad = ~np.isfinite(array)
@@ -32,7 +34,7 @@ def finite_array(value, field, *, shape=None, ndim=None):
         where = tuple(int(i) for i in np.argwhere(bad)[0])
         index = where[0] if len(where) == 1 else where
         raise InvalidInputError(
-            f"{field}[{index}] is {array[where]}: must be finite (no NaN or inf)"
+            f'{field}[{index}] is {array[where]}: must be finite (no NaN or inf)'
         )
     return array
 
@@ -44,8 +46,8 @@ def joint_vector(value, field, joint_names):
         return np.full(len(joint_names), float(array))
     if array.shape != (len(joint_names),):
         raise InvalidInputError(
-            f"{field} has {array.size} values: expected {len(joint_names)} "
-            f"(one per joint of {list(joint_names)})"
+            f'{field} has {array.size} values: expected {len(joint_names)} '
+            f'(one per joint of {list(joint_names)})'
         )
     return array
 
@@ -56,14 +58,14 @@ def positive_joint_vector(value, field, joint_names, *, allow_zero=False):
     bad = array < 0 if allow_zero else array <= 0
     if bad.any():
         j = int(np.argmax(bad))
-        rule = ">= 0" if allow_zero else "> 0"
+        rule = '>= 0' if allow_zero else '> 0'
         raise InvalidInputError(
             f"{field} of joint '{joint_names[j]}' is {array[j]}: must be {rule}"
         )
     return array
 
 
-def increasing_times(times, field="times"):
+def increasing_times(times, field='times'):
     """A finite 1-D array of strictly increasing times."""
     array = finite_array(times, field, ndim=1)
     if (array[1:] > array[:-1]).all():
@@ -72,25 +74,25 @@ def increasing_times(times, field="times"):
     if (steps <= 0).any():
         k = int(np.argmax(steps <= 0))
         raise InvalidInputError(
-            f"{field}[{k + 1}] = {array[k + 1]} is not after {field}[{k}] = {array[k]}: "
-            "times must be strictly increasing"
+            f'{field}[{k + 1}] = {array[k + 1]} is not after {field}[{k}] = {array[k]}: '
+            'times must be strictly increasing'
         )
     return array
 
 
-def joint_names_list(joint_names, field="joint_names"):
+def joint_names_list(joint_names, field='joint_names'):
     """A non-empty list of unique, non-empty joint names."""
-    if isinstance(joint_names, str) or not hasattr(joint_names, "__iter__"):
-        raise InvalidInputError(f"{field} must be a list of names, got {joint_names!r}")
+    if isinstance(joint_names, str) or not hasattr(joint_names, '__iter__'):
+        raise InvalidInputError(f'{field} must be a list of names, got {joint_names!r}')
     names = list(joint_names)
     if names and all(type(name) is str and name for name in names) and (
             len(set(names)) == len(names)):
         return names
     if not names:
-        raise InvalidInputError(f"{field} is empty: at least one joint is needed")
+        raise InvalidInputError(f'{field} is empty: at least one joint is needed')
     for k, name in enumerate(names):
         if not isinstance(name, str) or not name:
-            raise InvalidInputError(f"{field}[{k}] is {name!r}: must be a non-empty string")
+            raise InvalidInputError(f'{field}[{k}] is {name!r}: must be a non-empty string')
     seen = set()
     for name in names:
         if name in seen:

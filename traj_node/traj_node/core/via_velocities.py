@@ -1,4 +1,5 @@
-"""Velocities (and accelerations) at the via points of a multi-segment spline.
+r"""
+Velocities (and accelerations) at the via points of a multi-segment spline.
 
 A cubic through N waypoints needs a velocity at every waypoint; a quintic also an acceleration.
 The ends come from the request (0 when a waypoint gives none); the vias from a strategy
@@ -13,19 +14,19 @@ The ends come from the request (0 when a waypoint gives none); the vias from a s
     Craig §7.3 / Mittal & Nagrath eq. 7.14: with the slopes
     :math:`d_k = (q_{k+1} - q_k) / (t_{k+1} - t_k)` of the adjacent segments,
 
-    .. math:: \\dot q_k = \\begin{cases} 0 & \\operatorname{sign} d_{k-1} \\ne
-              \\operatorname{sign} d_k \\text{ or } d_{k-1} d_k = 0 \\\\
-              \\tfrac12 (d_{k-1} + d_k) & \\text{otherwise} \\end{cases}
+    .. math:: \dot q_k = \begin{cases} 0 & \operatorname{sign} d_{k-1} \ne
+              \operatorname{sign} d_k \text{ or } d_{k-1} d_k = 0 \\
+              \tfrac12 (d_{k-1} + d_k) & \text{otherwise} \end{cases}
 
     and zero via accelerations for quintic.
 ``continuous``
     the clamped C2 cubic spline (Mittal & Nagrath §7.2.2 possibility 3, Spong §5.5.4): with
-    :math:`h_k = t_{k+1} - t_k`, :math:`\\Delta_k = q_{k+1} - q_k`, continuity of acceleration
+    :math:`h_k = t_{k+1} - t_k`, :math:`\Delta_k = q_{k+1} - q_k`, continuity of acceleration
     at every via k gives the tridiagonal system
 
-    .. math:: h_k \\dot q_{k-1} + 2 (h_{k-1} + h_k) \\dot q_k + h_{k-1} \\dot q_{k+1}
-              = 3 \\left( \\frac{h_k}{h_{k-1}} \\Delta_{k-1} + \\frac{h_{k-1}}{h_k} \\Delta_k
-              \\right)
+    .. math:: h_k \dot q_{k-1} + 2 (h_{k-1} + h_k) \dot q_k + h_{k-1} \dot q_{k+1}
+              = 3 \left( \frac{h_k}{h_{k-1}} \Delta_{k-1} + \frac{h_{k-1}}{h_k} \Delta_k
+              \right)
 
     with the end velocities fixed; quintic takes the spline's via accelerations too, so it is
     C2 as well.
@@ -78,10 +79,11 @@ def spline_velocities(times, positions, start_velocity, end_velocity):
 
 
 def knot_accelerations(times, positions, velocities):
-    """(N, n) accelerations of the cubic Hermite segments at the knots.
+    r"""
+    (N, n) accelerations of the cubic Hermite segments at the knots.
 
     Taken from the segment that starts at each knot (the last knot from the segment ending
-    there): for a C2 spline both sides agree, :math:`\\ddot q_k = 2 c_{2,k}`.
+    there): for a C2 spline both sides agree, :math:`\ddot q_k = 2 c_{2,k}`.
     """
     h = np.diff(times)[:, None]
     c = hermite_coefficients(h, positions[:-1], velocities[:-1], positions[1:], velocities[1:])
@@ -117,7 +119,7 @@ def _reject_via_field(request, field, strategy):
         if getattr(waypoint, field) is not None:
             raise InvalidInputError(
                 f"waypoints[{k}].{field} is given but options.via_velocity is '{strategy}', "
-                f"which computes it: set via_velocity: given to use the waypoint {field}"
+                f'which computes it: set via_velocity: given to use the waypoint {field}'
             )
 
 
@@ -127,14 +129,15 @@ def given_velocities(request):
         if waypoint.velocities is None:
             raise InvalidInputError(
                 f"waypoints[{k}].velocities is missing: options.via_velocity 'given' "
-                "needs a velocity at every via point"
+                'needs a velocity at every via point'
             )
-    start, end = _end_values(request, "velocities")
+    start, end = _end_values(request, 'velocities')
     return np.vstack([start] + [w.velocities for w in request.waypoints[1:-1]] + [end])
 
 
 def via_states(request, times, *, with_accelerations):
-    """``(velocities, accelerations)`` (N, n) at every waypoint for ``request`` timed ``times``.
+    """
+    ``(velocities, accelerations)`` (N, n) at every waypoint for ``request`` timed ``times``.
 
     ``accelerations`` is None unless ``with_accelerations`` (quintic). Raises
     InvalidInputError for an unknown strategy, a missing ``given`` velocity, or a via value
@@ -143,29 +146,29 @@ def via_states(request, times, *, with_accelerations):
     strategy = strategy_option(request)
     if len(request.waypoints) == 2:
         # No via: every strategy gives the end states (and has no via value to reject).
-        return _end_rows(request, "velocities"), (
-            _end_rows(request, "accelerations") if with_accelerations else None)
-    start_velocity, end_velocity = _end_values(request, "velocities")
+        return _end_rows(request, 'velocities'), (
+            _end_rows(request, 'accelerations') if with_accelerations else None)
+    start_velocity, end_velocity = _end_values(request, 'velocities')
     positions = request.positions
-    if strategy == "given":
+    if strategy == 'given':
         velocities = given_velocities(request)
     else:
-        _reject_via_field(request, "velocities", strategy)
-        if strategy == "zero":
+        _reject_via_field(request, 'velocities', strategy)
+        if strategy == 'zero':
             velocities = np.vstack([start_velocity, np.zeros_like(positions[1:-1]),
                                     end_velocity])
-        elif strategy == "heuristic":
+        elif strategy == 'heuristic':
             velocities = heuristic_velocities(times, positions, start_velocity, end_velocity)
         else:
             velocities = spline_velocities(times, positions, start_velocity, end_velocity)
     if not with_accelerations:
         return velocities, None
-    start_acceleration, end_acceleration = _end_values(request, "accelerations")
-    if strategy == "given":
+    start_acceleration, end_acceleration = _end_values(request, 'accelerations')
+    if strategy == 'given':
         accelerations = request.accelerations(0.0)
     else:
-        _reject_via_field(request, "accelerations", strategy)
-        if strategy == "continuous":
+        _reject_via_field(request, 'accelerations', strategy)
+        if strategy == 'continuous':
             accelerations = knot_accelerations(times, positions, velocities)
         else:
             accelerations = np.zeros_like(positions)

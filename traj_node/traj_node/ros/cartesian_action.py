@@ -1,4 +1,5 @@
-"""``~/execute_cartesian`` (action) and ``~/plan_cartesian`` (service): Cartesian goals of
+"""
+``~/execute_cartesian`` (action) and ``~/plan_cartesian`` (service): Cartesian goals of
 LIN and CIRC segments (``traj_node_interfaces``), planned with IK in the loop.
 
 A goal's segments become the segment specs of :func:`traj_node.cartesian.goal.build_paths`:
@@ -47,6 +48,9 @@ import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
+from . import plan_jobs
+from .follow_trajectory import _ActionGoal
+from .plan_executor import InlineExecutor, ProcessExecutor
 from ..core import (
     CollisionError,
     InvalidInputError,
@@ -54,46 +58,45 @@ from ..core import (
     LimitViolationError,
     TrajectoryError,
 )
-from . import plan_jobs
-from .follow_trajectory import _ActionGoal
-from .plan_executor import InlineExecutor, ProcessExecutor
 
 # Final ~/status states -> result code names (a rejected goal's code comes from its error).
-FINAL_CODES = {"succeeded": "SUCCESSFUL", "canceled": "CANCELED", "preempted": "PREEMPTED",
-               "superseded": "PREEMPTED", "stopped": "ABORTED", "aborted": "ABORTED"}
-KINDS = {"unreachable": "UNREACHABLE", "singular": "SINGULAR", "branch_flip": "BRANCH_FLIP"}
+FINAL_CODES = {'succeeded': 'SUCCESSFUL', 'canceled': 'CANCELED', 'preempted': 'PREEMPTED',
+               'superseded': 'PREEMPTED', 'stopped': 'ABORTED', 'aborted': 'ABORTED'}
+KINDS = {'unreachable': 'UNREACHABLE', 'singular': 'SINGULAR', 'branch_flip': 'BRANCH_FLIP'}
 # Norm tolerance of a quaternion taken as a unit one (then normalised), as ~/cartesian_goal.
 UNIT_TOLERANCE = 1e-3
 # Time laws whose path acceleration jumps at the start and the end of each motion: the joint
 # plan starts at rest with a non-zero acceleration, which the stream (continuous in
 # acceleration) refuses to play, and ends with one, which the stop appended to it drifts off
 # the pose.
-UNSTREAMABLE_TIME_LAWS = ("cubic", "lspb", "velocity_profile")
+UNSTREAMABLE_TIME_LAWS = ('cubic', 'lspb', 'velocity_profile')
 
 
 def start(node, callback_group):
     """The server on ``node`` (a TrajNode), or None with a warning saying why not."""
     config = node.config
-    missing = [name for name in ("robot_description", "base_link", "tip_link")
+    missing = [name for name in ('robot_description', 'base_link', 'tip_link')
                if not getattr(config, name)]
     if missing:
         node.get_logger().warning(
-            f"~/execute_cartesian and ~/plan_cartesian unavailable: the parameter(s) "
+            f'~/execute_cartesian and ~/plan_cartesian unavailable: the parameter(s) '
             f"{', '.join(missing)} are not set")
         return None
     try:
         from traj_node_interfaces.action import ExecuteCartesian
         from traj_node_interfaces.srv import PlanCartesian
     except ImportError as error:
-        node.get_logger().warning(f"~/execute_cartesian and ~/plan_cartesian unavailable: "
-                                  f"{error}")
+        node.get_logger().warning(f'~/execute_cartesian and ~/plan_cartesian unavailable: '
+                                  f'{error}')
         return None
     return CartesianActionServer(node, ExecuteCartesian, PlanCartesian, callback_group)
 
 
 class CartesianGoal:
-    """A goal's plain-data form: the segment specs, the time law (None: the node's) and the
-    scalings; :meth:`plan_poses` is its planner for the runner (it pickles)."""
+    """
+    A goal's plain-data form: the segment specs, the time law (None: the node's) and the
+    scalings; :meth:`plan_poses` is its planner for the runner (it pickles).
+    """
 
     def __init__(self, segments, time_law, velocity_scaling, acceleration_scaling):
         self.segments = tuple(segments)
@@ -103,88 +106,92 @@ class CartesianGoal:
 
 
 def goal_from_msg(msg, config, segment_type):
-    """The :class:`CartesianGoal` of an ExecuteCartesian goal or a PlanCartesian request;
+    """
+    The :class:`CartesianGoal` of an ExecuteCartesian goal or a PlanCartesian request;
     InvalidInputError naming the field and the reason. ``segment_type``: the
-    CartesianSegment message class (its type constants)."""
+    CartesianSegment message class (its type constants).
+    """
     from ..cartesian.goal import CARTESIAN_TIME_LAWS
 
-    if msg.frame_id not in ("", config.base_link):
+    if msg.frame_id not in ('', config.base_link):
         raise InvalidInputError(f"frame_id is '{msg.frame_id}': must be empty or base_link "
                                 f"'{config.base_link}'")
     if len(msg.segments) == 0:
-        raise InvalidInputError("segments is empty: give at least one segment")
+        raise InvalidInputError('segments is empty: give at least one segment')
     if len(msg.segments) > config.max_goal_points:
-        raise InvalidInputError(f"segments has {len(msg.segments)} segments: at most "
-                                f"max_goal_points = {config.max_goal_points}")
+        raise InvalidInputError(f'segments has {len(msg.segments)} segments: at most '
+                                f'max_goal_points = {config.max_goal_points}')
     if msg.time_law and msg.time_law not in CARTESIAN_TIME_LAWS:
         raise InvalidInputError(f"time_law is '{msg.time_law}': must be empty (the node's "
                                 f"cartesian_time_law) or one of {', '.join(CARTESIAN_TIME_LAWS)}")
     if msg.time_law in UNSTREAMABLE_TIME_LAWS:
         raise InvalidInputError(
             f"time_law is '{msg.time_law}': its path acceleration jumps where the motion starts "
-            "and stops, which the stream (continuous in acceleration) cannot play; use quintic "
-            "or ruckig")
+            'and stops, which the stream (continuous in acceleration) cannot play; use quintic '
+            'or ruckig')
     scalings = [_scaling(getattr(msg, name), name)
-                for name in ("velocity_scaling", "acceleration_scaling")]
-    segments = [_segment(segment, f"segments[{k}]", segment_type)
+                for name in ('velocity_scaling', 'acceleration_scaling')]
+    segments = [_segment(segment, f'segments[{k}]', segment_type)
                 for k, segment in enumerate(msg.segments)]
     return CartesianGoal(segments, msg.time_law or None, *scalings)
 
 
 def _scaling(value, field):
     if not math.isfinite(value) or not 0.0 <= value <= 1.0:
-        raise InvalidInputError(f"{field} is {value:g}: must be in (0, 1] (0 means 1)")
+        raise InvalidInputError(f'{field} is {value:g}: must be in (0, 1] (0 means 1)')
     return value or 1.0
 
 
-def _finite(values, field, names="xyz"):
+def _finite(values, field, names='xyz'):
     for name, value in zip(names, values):
         if not math.isfinite(value):
-            raise InvalidInputError(f"{field}.{name} is {value:g}: must be finite")
+            raise InvalidInputError(f'{field}.{name} is {value:g}: must be finite')
     return list(values)
 
 
 def _segment(segment, field, segment_type):
     """One CartesianSegment as a build_paths spec."""
     p, o = segment.pose.position, segment.pose.orientation
-    spec = {"position": _finite((p.x, p.y, p.z), f"{field}.pose.position")}
-    quaternion = np.array(_finite((o.x, o.y, o.z, o.w), f"{field}.pose.orientation", "xyzw"))
+    spec = {'position': _finite((p.x, p.y, p.z), f'{field}.pose.position')}
+    quaternion = np.array(_finite((o.x, o.y, o.z, o.w), f'{field}.pose.orientation', 'xyzw'))
     norm = float(np.linalg.norm(quaternion))
     if norm == 0.0:
-        spec["orientation"] = None  # keep the previous orientation
+        spec['orientation'] = None  # keep the previous orientation
     elif abs(norm - 1.0) > UNIT_TOLERANCE:
-        raise InvalidInputError(f"{field}.pose.orientation has norm {norm:.6g}: must be a unit "
-                                "quaternion, or all zero to keep the previous orientation")
+        raise InvalidInputError(f'{field}.pose.orientation has norm {norm:.6g}: must be a unit '
+                                'quaternion, or all zero to keep the previous orientation')
     else:
-        spec["orientation"] = (quaternion / norm).tolist()
+        spec['orientation'] = (quaternion / norm).tolist()
     c, a = segment.circ_point, segment.circ_axis
     if segment.type == segment_type.LIN:
-        spec["type"] = "line"
+        spec['type'] = 'line'
     elif segment.type == segment_type.CIRC_INTERIM:
-        spec["type"] = "circle"
-        spec["interim"] = _finite((c.x, c.y, c.z), f"{field}.circ_point")
+        spec['type'] = 'circle'
+        spec['interim'] = _finite((c.x, c.y, c.z), f'{field}.circ_point')
     elif segment.type == segment_type.CIRC_CENTER:
-        spec["type"] = "circle"
-        spec["centre"] = _finite((c.x, c.y, c.z), f"{field}.circ_point")
-        spec["axis"] = _finite((a.x, a.y, a.z), f"{field}.circ_axis")
-        if not any(spec["axis"]):
+        spec['type'] = 'circle'
+        spec['centre'] = _finite((c.x, c.y, c.z), f'{field}.circ_point')
+        spec['axis'] = _finite((a.x, a.y, a.z), f'{field}.circ_axis')
+        if not any(spec['axis']):
             raise InvalidInputError(f"{field}.circ_axis is zero: CIRC_CENTER needs the arc's "
-                                    "axis (right-hand rule)")
+                                    'axis (right-hand rule)')
     else:
-        raise InvalidInputError(f"{field}.type is {segment.type}: must be LIN (0), "
-                                "CIRC_INTERIM (1) or CIRC_CENTER (2)")
+        raise InvalidInputError(f'{field}.type is {segment.type}: must be LIN (0), '
+                                'CIRC_INTERIM (1) or CIRC_CENTER (2)')
     radius = segment.blend_radius
     if not math.isfinite(radius) or radius < 0:
-        raise InvalidInputError(f"{field}.blend_radius is {radius:g}: must be finite and >= 0")
-    spec["blend_radius"] = float(radius)
+        raise InvalidInputError(f'{field}.blend_radius is {radius:g}: must be finite and >= 0')
+    spec['blend_radius'] = float(radius)
     return spec
 
 
 def error_code(error, codes):
-    """The result code (a value of ``codes``, the Result class) for a rejected plan's
-    ``error`` (a TrajectoryError, or None for an internal error)."""
+    """
+    The result code (a value of ``codes``, the Result class) for a rejected plan's
+    ``error`` (a TrajectoryError, or None for an internal error).
+    """
     if isinstance(error, KinematicsError):
-        return getattr(codes, KINDS.get(getattr(error, "kind", None), "UNREACHABLE"))
+        return getattr(codes, KINDS.get(getattr(error, 'kind', None), 'UNREACHABLE'))
     if isinstance(error, LimitViolationError):  # a joint's position, velocity, ... limit
         return codes.JOINT_LIMIT
     if isinstance(error, CollisionError) or error is None:
@@ -193,11 +200,13 @@ def error_code(error, codes):
 
 
 def fill_failure(target, error):
-    """``sample_index`` and ``pose`` of ``target`` (a Result or a PlanCartesian response)
-    from a KinematicsError's sample and pose (position (3,), quaternion x y z w (4,))."""
+    """
+    ``sample_index`` and ``pose`` of ``target`` (a Result or a PlanCartesian response)
+    from a KinematicsError's sample and pose (position (3,), quaternion x y z w (4,)).
+    """
     target.sample_index = -1
-    sample = getattr(error, "sample", None)
-    pose = getattr(error, "pose", None)
+    sample = getattr(error, 'sample', None)
+    pose = getattr(error, 'pose', None)
     if sample is None:
         return
     target.sample_index = int(sample)
@@ -232,11 +241,11 @@ class CartesianActionServer:
         self.goals = {}  # action goal uuid (bytes) -> _Record
         self._planner = None  # the plan service's executor, created at its first request
         self.server = ActionServer(
-            node, action_type, "~/execute_cartesian", execute_callback=self._execute,
+            node, action_type, '~/execute_cartesian', execute_callback=self._execute,
             goal_callback=self._on_goal, cancel_callback=self._on_cancel,
             callback_group=callback_group)
         # Its own group: one plan at a time, on one executor thread (stop and pause keep theirs).
-        self.service = node.create_service(service_type, "~/plan_cartesian", self._on_plan,
+        self.service = node.create_service(service_type, '~/plan_cartesian', self._on_plan,
                                            callback_group=MutuallyExclusiveCallbackGroup())
         period = 1.0 / node.config.feedback_rate
         self.timer = node.create_timer(period, self._feedback, callback_group=callback_group)
@@ -249,7 +258,7 @@ class CartesianActionServer:
         try:
             self._convert(request)
         except InvalidInputError as error:
-            self.node.runner.reject(f"ExecuteCartesian goal: INVALID: {error}")
+            self.node.runner.reject(f'ExecuteCartesian goal: INVALID: {error}')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
@@ -259,7 +268,7 @@ class CartesianActionServer:
             goal = self._convert(handle.request)
         except InvalidInputError as error:
             handle.abort()
-            return Result(error_code=Result.INVALID, error_string=f"rejected: {error}",
+            return Result(error_code=Result.INVALID, error_string=f'rejected: {error}',
                           sample_index=-1)
         record = _Record(handle, self.node.executor, len(goal.segments))
         key = bytes(handle.goal_id.uuid)
@@ -273,14 +282,14 @@ class CartesianActionServer:
     def _result(self, handle, final):
         Result = self.action_type.Result
         result = Result(sample_index=-1)
-        if final.state == "rejected":
+        if final.state == 'rejected':
             result.error_code = error_code(final.error, Result)
             fill_failure(result, final.error)
         else:
-            result.error_code = getattr(Result, FINAL_CODES.get(final.state, "ABORTED"))
-        if final.state == "succeeded":
+            result.error_code = getattr(Result, FINAL_CODES.get(final.state, 'ABORTED'))
+        if final.state == 'succeeded':
             handle.succeed()
-        elif final.state == "canceled" and handle.is_cancel_requested:
+        elif final.state == 'canceled' and handle.is_cancel_requested:
             handle.canceled()
         else:
             handle.abort()
@@ -341,30 +350,32 @@ class CartesianActionServer:
             fill_failure(response, error)
             return response
         except Exception as error:  # a bug must not take the node down; say what happened
-            self.node.get_logger().error(f"plan_cartesian: {type(error).__name__}: {error}")
+            self.node.get_logger().error(f'plan_cartesian: {type(error).__name__}: {error}')
             response.success, response.error_code = False, Result.ABORTED
-            response.message = f"internal error: {type(error).__name__}: {error}"
+            response.message = f'internal error: {type(error).__name__}: {error}'
             return response
         from .conversions import trajectory_to_msg
 
         response.success, response.error_code = True, Result.SUCCESSFUL
-        response.message = f"planned {len(goal.segments)} segment(s)"
+        response.message = f'planned {len(goal.segments)} segment(s)'
         response.trajectory = trajectory_to_msg(trajectory.shifted(-trajectory.start_time),
                                                 0.0, 0.0)
         response.duration = float(trajectory.duration)
         return response
 
     def _start_state(self, start):
-        """The state a plan starts from: the commanded one, with the positions ``start``
-        names (velocities ignored: a named start is at rest)."""
+        """
+        The state a plan starts from: the commanded one, with the positions ``start``
+        names (velocities ignored: a named start is at rest).
+        """
         from ..core import State
 
         config = self.node.config
         names, positions = list(start.name), list(start.position)
         commanded, _ = self.node.runner.commanded_and_measured()
         if names and len(positions) != len(names):
-            raise InvalidInputError(f"start.position has {len(positions)} values: expected "
-                                    f"{len(names)} (one per start.name)")
+            raise InvalidInputError(f'start.position has {len(positions)} values: expected '
+                                    f'{len(names)} (one per start.name)')
         for j, name in enumerate(names):
             if name not in config.joint_names:
                 raise InvalidInputError(f"start.name[{j}] '{name}' is not a joint of this node "
@@ -372,12 +383,12 @@ class CartesianActionServer:
             if names.count(name) > 1:
                 raise InvalidInputError(f"start.name has '{name}' twice: names must be unique")
             if not math.isfinite(positions[j]):
-                raise InvalidInputError(f"start.position[{j}] is {positions[j]:g}: must be "
-                                        "finite")
+                raise InvalidInputError(f'start.position[{j}] is {positions[j]:g}: must be '
+                                        'finite')
         if commanded is None:
             if set(names) != set(config.joint_names):
                 raise InvalidInputError(
-                    "start names only some joints and there is no commanded state yet: name "
+                    'start names only some joints and there is no commanded state yet: name '
                     f"every joint ({', '.join(config.joint_names)})")
             commanded = (np.zeros(len(config.joint_names)),) * 3
         if not names:

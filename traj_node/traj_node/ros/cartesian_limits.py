@@ -1,4 +1,5 @@
-"""Cartesian limits under the names of MoveIt's Pilz planner, mapped onto the node's own.
+"""
+Cartesian limits under the names of MoveIt's Pilz planner, mapped onto the node's own.
 
 ==================================  ===============================  =========
 Pilz (``cartesian_limits.*``)       the node's name (an alias)       default
@@ -19,38 +20,40 @@ import math
 
 from ..core import InvalidInputError
 
-PILZ_PREFIX = "cartesian_limits."
+PILZ_PREFIX = 'cartesian_limits.'
 # Pilz name -> the node's name
 PILZ_NAMES = {
-    "cartesian_limits.max_trans_vel": "max_linear_velocity",
-    "cartesian_limits.max_trans_acc": "max_linear_acceleration",
-    "cartesian_limits.max_rot_vel": "max_angular_velocity",
+    'cartesian_limits.max_trans_vel': 'max_linear_velocity',
+    'cartesian_limits.max_trans_acc': 'max_linear_acceleration',
+    'cartesian_limits.max_rot_vel': 'max_angular_velocity',
 }
-DECELERATION = "cartesian_limits.max_trans_dec"
+DECELERATION = 'cartesian_limits.max_trans_dec'
 DEFAULTS = {
-    "max_linear_velocity": 0.25,
-    "max_linear_acceleration": 1.0,
-    "max_angular_velocity": 1.0,
-    "max_angular_acceleration": 4.0,
+    'max_linear_velocity': 0.25,
+    'max_linear_acceleration': 1.0,
+    'max_angular_velocity': 1.0,
+    'max_angular_acceleration': 4.0,
 }
 
 
 def _number(value, name):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InvalidInputError(f"{name} is {value!r}: must be a number")
+        raise InvalidInputError(f'{name} is {value!r}: must be a number')
     return float(value)
 
 
 def _positive(value, name):
     if not (math.isfinite(value) and value > 0):
-        raise InvalidInputError(f"{name} is {value:g}: must be > 0")
+        raise InvalidInputError(f'{name} is {value:g}: must be > 0')
     return float(value)
 
 
 def resolve(params):
-    """``{max_linear_velocity, max_linear_acceleration, max_angular_velocity,
+    """
+    ``{max_linear_velocity, max_linear_acceleration, max_angular_velocity,
     max_angular_acceleration}`` (floats) from ``params`` (``{name: value}``, None = not set)
-    by the table of the module docstring; InvalidInputError naming the parameter."""
+    by the table of the module docstring; InvalidInputError naming the parameter.
+    """
     limits = {}
     for ours, default in DEFAULTS.items():
         pilz = next((p for p, o in PILZ_NAMES.items() if o == ours), None)
@@ -60,8 +63,8 @@ def resolve(params):
         theirs = None if theirs is None else _number(theirs, pilz)
         if mine is not None and theirs is not None and float(mine) != float(theirs):
             raise InvalidInputError(
-                f"{pilz} = {float(theirs):g} and its alias {ours} = {float(mine):g} differ: "
-                "set one of them (or both to the same value)")
+                f'{pilz} = {float(theirs):g} and its alias {ours} = {float(mine):g} differ: '
+                'set one of them (or both to the same value)')
         value = theirs if theirs is not None else mine
         limits[ours] = _positive(float(default if value is None else value),
                                  pilz if theirs is not None else ours)
@@ -70,8 +73,8 @@ def resolve(params):
         deceleration = _number(deceleration, DECELERATION)
         if not (math.isfinite(deceleration) and deceleration < 0):
             raise InvalidInputError(
-                f"{DECELERATION} is {deceleration:g}: must be < 0 (a deceleration, as in "
+                f'{DECELERATION} is {deceleration:g}: must be < 0 (a deceleration, as in '
                 "Pilz's cartesian_limits.yaml)")
-        limits["max_linear_acceleration"] = min(limits["max_linear_acceleration"],
+        limits['max_linear_acceleration'] = min(limits['max_linear_acceleration'],
                                                 -deceleration)
     return limits

@@ -1,4 +1,5 @@
-"""The node's configuration as plain data: :class:`NodeConfig`, every parameter value checked.
+"""
+The node's configuration as plain data: :class:`NodeConfig`, every parameter value checked.
 
 Kept apart from :mod:`.parameters` (which declares and reads the parameters through rclpy) so
 that it imports no rclpy: a NodeConfig travels with every plan into the planning worker, and
@@ -10,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core import Limits
 from .diagnostics import Thresholds
+from ..core import Limits
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class NodeConfig:
         if self.limits.min_position is None or not (
                 np.array_equal(self.limits.min_position, lower)
                 and np.array_equal(self.limits.max_position, upper)):
-            object.__setattr__(self, "limits", dataclasses.replace(
+            object.__setattr__(self, 'limits', dataclasses.replace(
                 self.limits, min_position=lower.copy(), max_position=upper.copy()))
 
     @property

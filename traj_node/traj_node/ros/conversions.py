@@ -1,4 +1,5 @@
-"""Messages <-> core objects. With the node, sim, send and demo modules, the only place that
+"""
+Messages <-> core objects. With the node, sim, send and demo modules, the only place that
 imports ROS message packages.
 
 Every conversion of an incoming message validates it and raises
@@ -6,19 +7,19 @@ Every conversion of an incoming message validates it and raises
 the node can reject the goal with that reason.
 """
 
-import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..core import MAX_MAGNITUDE, InvalidInputError
 from .goal_runner import JointGoal
+from ..core import InvalidInputError, MAX_MAGNITUDE
 
 LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
-SETPOINT_MESSAGES = {"joint_state": JointState, "joint_trajectory": JointTrajectory,
-                     "float64_multi_array": Float64MultiArray}
+SETPOINT_MESSAGES = {'joint_state': JointState, 'joint_trajectory': JointTrajectory,
+                     'float64_multi_array': Float64MultiArray}
 # builtin_interfaces Time and Duration: nanosec is in [0, 1e9).
 NANOSECONDS_PER_SECOND = 1_000_000_000
 # Largest |position| of a goal point, rad or m: some 1600 turns of a revolute joint or 10 km
@@ -47,39 +48,43 @@ def seconds_to_time(seconds):
 
 # -- goals in ----------------------------------------------------------------------------------
 def _point_array(point_index, field, values, names, bound):
-    """(len(names),) finite floats with |value| <= ``bound``, or None for an empty field;
-    InvalidInputError otherwise."""
+    """
+    (len(names),) finite floats with |value| <= ``bound``, or None for an empty field;
+    InvalidInputError otherwise.
+    """
     if len(values) == 0:
         return None
     array = np.asarray(values, dtype=float)
     if array.shape != (len(names),):
         raise InvalidInputError(
-            f"points[{point_index}].{field} has {array.size} values: expected {len(names)} "
-            "(one per joint_names entry)"
+            f'points[{point_index}].{field} has {array.size} values: expected {len(names)} '
+            '(one per joint_names entry)'
         )
     if not np.isfinite(array).all():
         j = int(np.argmax(~np.isfinite(array)))
         raise InvalidInputError(
-            f"points[{point_index}].{field}[{j}] is {array[j]}: must be finite"
+            f'points[{point_index}].{field}[{j}] is {array[j]}: must be finite'
         )
     too_large = np.abs(array) > bound
     if too_large.any():
         j = int(np.argmax(too_large))
         raise InvalidInputError(
             f"points[{point_index}].{field}[{j}] (joint '{names[j]}') is {array[j]:.6g}: "
-            f"|value| must be <= {bound:.6g}"
+            f'|value| must be <= {bound:.6g}'
         )
     return array
 
 
 def _check_stamp(stamp, field, allow_negative=True):
-    """InvalidInputError unless ``stamp`` (Time or Duration) has nanosec < 1e9 (and sec >= 0
-    unless ``allow_negative``)."""
+    """
+    InvalidInputError unless ``stamp`` (Time or Duration) has nanosec < 1e9 (and sec >= 0
+    unless ``allow_negative``).
+    """
     if not allow_negative and stamp.sec < 0:
-        raise InvalidInputError(f"{field}.sec is {stamp.sec}: must be >= 0")
+        raise InvalidInputError(f'{field}.sec is {stamp.sec}: must be >= 0')
     if stamp.nanosec >= NANOSECONDS_PER_SECOND:
         raise InvalidInputError(
-            f"{field}.nanosec is {stamp.nanosec}: must be < {NANOSECONDS_PER_SECOND}"
+            f'{field}.nanosec is {stamp.nanosec}: must be < {NANOSECONDS_PER_SECOND}'
         )
 
 
@@ -91,13 +96,14 @@ def _all_or_none(arrays, field):
     if not all(given):
         k = given.index(False)
         raise InvalidInputError(
-            f"points[{k}].{field} is empty: give {field} for every point or for none"
+            f'points[{k}].{field} is empty: give {field} for every point or for none'
         )
     return np.array(arrays)
 
 
 def joint_goal_from_msg(msg, max_points):
-    """A :class:`JointGoal` from a trajectory_msgs/JointTrajectory.
+    """
+    A :class:`JointGoal` from a trajectory_msgs/JointTrajectory.
 
     All ``time_from_start`` zero -> ``times`` None (the planner times the goal); otherwise
     every time must be > 0 and strictly increasing. A zero header stamp means "now".
@@ -107,16 +113,16 @@ def joint_goal_from_msg(msg, max_points):
     """
     names = list(msg.joint_names)
     if not names:
-        raise InvalidInputError("joint_names is empty: name the joints of the goal")
+        raise InvalidInputError('joint_names is empty: name the joints of the goal')
     if len(set(names)) != len(names):
         duplicate = next(n for n in names if names.count(n) > 1)
         raise InvalidInputError(f"joint_names has '{duplicate}' twice: names must be unique")
     count = len(msg.points)
     if count == 0:
-        raise InvalidInputError("points is empty: a goal needs at least one point")
+        raise InvalidInputError('points is empty: a goal needs at least one point')
     if count > max_points:
         raise InvalidInputError(_too_many_points(count, max_points))
-    _check_stamp(msg.header.stamp, "header.stamp")
+    _check_stamp(msg.header.stamp, 'header.stamp')
     points = _points_at_once(msg.points, len(names))
     if points is None:  # something is wrong: the point by point checks say what, and where
         points = _points_one_by_one(msg.points, names)
@@ -126,24 +132,26 @@ def joint_goal_from_msg(msg, max_points):
     else:
         if times[0] <= 0:
             raise InvalidInputError(
-                f"points[0].time_from_start is {times[0]:.9g} s: must be > 0 when the goal is "
-                "timed (the start state is at 0; all zero lets the planner time the goal)"
+                f'points[0].time_from_start is {times[0]:.9g} s: must be > 0 when the goal is '
+                'timed (the start state is at 0; all zero lets the planner time the goal)'
             )
         steps = np.diff(times)
         if (steps <= 0).any():
             k = int(np.argmax(steps <= 0)) + 1
             raise InvalidInputError(
-                f"points[{k}].time_from_start is {times[k]:.9g} s after {times[k - 1]:.9g} s: "
-                "times must be strictly increasing"
+                f'points[{k}].time_from_start is {times[k]:.9g} s after {times[k - 1]:.9g} s: '
+                'times must be strictly increasing'
             )
     stamp = stamp_seconds(msg.header.stamp)
     return JointGoal(tuple(names), positions, velocities, accelerations, times, stamp or None)
 
 
 def _field_at_once(points, field, m, bound, required):
-    """(N, m) of every point's ``field``, None when no point gives it, or False when any
+    """
+    (N, m) of every point's ``field``, None when no point gives it, or False when any
     check fails (a length, a finite value, the bound): the caller then checks point by
-    point for the message."""
+    point for the message.
+    """
     rows = [getattr(point, field) for point in points]
     lengths = {len(row) for row in rows}
     if lengths == {0} and not required:
@@ -157,11 +165,13 @@ def _field_at_once(points, field, m, bound, required):
 
 
 def _points_at_once(points, m):
-    """``(positions, velocities, accelerations, times)`` of valid points, checked as whole
-    arrays (a 10 000-point goal in milliseconds, not seconds), or None when a check fails."""
-    fields = [_field_at_once(points, "positions", m, MAX_GOAL_POSITION, True),
-              _field_at_once(points, "velocities", m, MAX_MAGNITUDE, False),
-              _field_at_once(points, "accelerations", m, MAX_MAGNITUDE, False)]
+    """
+    ``(positions, velocities, accelerations, times)`` of valid points, checked as whole
+    arrays (a 10 000-point goal in milliseconds, not seconds), or None when a check fails.
+    """
+    fields = [_field_at_once(points, 'positions', m, MAX_GOAL_POSITION, True),
+              _field_at_once(points, 'velocities', m, MAX_MAGNITUDE, False),
+              _field_at_once(points, 'accelerations', m, MAX_MAGNITUDE, False)]
     if any(field is False for field in fields):
         return None
     stamps = np.array([(p.time_from_start.sec, p.time_from_start.nanosec) for p in points],
@@ -175,31 +185,34 @@ def _points_at_once(points, m):
 
 
 def _points_one_by_one(points, names):
-    """What :func:`_points_at_once` returns, checking each point in turn so that the error
-    names the first bad point and field as the sender numbered them."""
+    """
+    What :func:`_points_at_once` returns, checking each point in turn so that the error
+    names the first bad point and field as the sender numbered them.
+    """
     positions, velocities, accelerations, times = [], [], [], []
     for k, point in enumerate(points):
-        p = _point_array(k, "positions", point.positions, names, MAX_GOAL_POSITION)
+        p = _point_array(k, 'positions', point.positions, names, MAX_GOAL_POSITION)
         if p is None:
-            raise InvalidInputError(f"points[{k}].positions is empty: every point needs them")
+            raise InvalidInputError(f'points[{k}].positions is empty: every point needs them')
         positions.append(p)
-        velocities.append(_point_array(k, "velocities", point.velocities, names, MAX_MAGNITUDE))
-        accelerations.append(_point_array(k, "accelerations", point.accelerations, names,
+        velocities.append(_point_array(k, 'velocities', point.velocities, names, MAX_MAGNITUDE))
+        accelerations.append(_point_array(k, 'accelerations', point.accelerations, names,
                                           MAX_MAGNITUDE))
-        _check_stamp(point.time_from_start, f"points[{k}].time_from_start",
+        _check_stamp(point.time_from_start, f'points[{k}].time_from_start',
                      allow_negative=False)
         times.append(stamp_seconds(point.time_from_start))
         if times[-1] > MAX_MAGNITUDE:
             raise InvalidInputError(
-                f"points[{k}].time_from_start is {times[-1]:.9g} s: must be <= "
-                f"{MAX_MAGNITUDE:.6g} s"
+                f'points[{k}].time_from_start is {times[-1]:.9g} s: must be <= '
+                f'{MAX_MAGNITUDE:.6g} s'
             )
-    return (np.array(positions), _all_or_none(velocities, "velocities"),
-            _all_or_none(accelerations, "accelerations"), np.array(times))
+    return (np.array(positions), _all_or_none(velocities, 'velocities'),
+            _all_or_none(accelerations, 'accelerations'), np.array(times))
 
 
 def serialized_point_count(data):
-    """The number of points of a CDR-serialized JointTrajectory, read from its bytes without
+    """
+    The number of points of a CDR-serialized JointTrajectory, read from its bytes without
     deserializing it (rclpy builds a Python object per point: a 100 000-point message takes
     seconds), or None when the bytes are too short to say.
 
@@ -211,7 +224,7 @@ def serialized_point_count(data):
     data = bytes(data)
     if len(data) < 4:
         return None
-    order = "little" if data[1] & 1 else "big"
+    order = 'little' if data[1] & 1 else 'big'
     offset = 4 + 8  # encapsulation, stamp
 
     def uint32():
@@ -235,9 +248,11 @@ def serialized_point_count(data):
 
 
 def joint_goal_from_bytes(data, max_points):
-    """:func:`joint_goal_from_msg` of a serialized JointTrajectory (a raw subscription's
+    """
+    :func:`joint_goal_from_msg` of a serialized JointTrajectory (a raw subscription's
     bytes): the node takes goals raw and converts them on its planning thread. A goal of more
-    than ``max_points`` points is refused from its bytes, before any deserialization."""
+    than ``max_points`` points is refused from its bytes, before any deserialization.
+    """
     from rclpy.serialization import deserialize_message
 
     count = serialized_point_count(data)
@@ -247,25 +262,27 @@ def joint_goal_from_bytes(data, max_points):
 
 
 def _too_many_points(count, max_points):
-    return f"points has {count} points: at most max_goal_points = {max_points}"
+    return f'points has {count} points: at most max_goal_points = {max_points}'
 
 
 def poses_from_msg(msg):
-    """[(position (3,), quaternion xyzw (4,))] of a geometry_msgs/PoseArray, checked finite
-    with a unit quaternion."""
+    """
+    [(position (3,), quaternion xyzw (4,))] of a geometry_msgs/PoseArray, checked finite
+    with a unit quaternion.
+    """
     if len(msg.poses) == 0:
-        raise InvalidInputError("poses is empty: a Cartesian goal needs at least one pose")
+        raise InvalidInputError('poses is empty: a Cartesian goal needs at least one pose')
     poses = []
     for k, pose in enumerate(msg.poses):
         position = np.array([pose.position.x, pose.position.y, pose.position.z])
         o = pose.orientation
         quaternion = np.array([o.x, o.y, o.z, o.w])
         if not (np.isfinite(position).all() and np.isfinite(quaternion).all()):
-            raise InvalidInputError(f"poses[{k}] has a non-finite value: {position}, {quaternion}")
+            raise InvalidInputError(f'poses[{k}] has a non-finite value: {position}, {quaternion}')
         norm = np.linalg.norm(quaternion)
         if abs(norm - 1.0) > 1e-3:
             raise InvalidInputError(
-                f"poses[{k}].orientation has norm {norm:.6g}: must be a unit quaternion"
+                f'poses[{k}].orientation has norm {norm:.6g}: must be a unit quaternion'
             )
         poses.append((position, quaternion / norm))
     return poses
@@ -279,7 +296,8 @@ EXACT_KNOT_DEGREE = 5
 
 
 def trajectory_to_msg(trajectory, period_s, stamp_seconds_value, fallback_period_s=None):
-    """The whole trajectory as a JointTrajectory; header stamp = planned start time,
+    """
+    The whole trajectory as a JointTrajectory; header stamp = planned start time,
     time_from_start relative to it.
 
     ``period_s`` > 0: sampled every ``period_s`` (end included). ``period_s`` == 0: the plan's
@@ -315,9 +333,11 @@ def trajectory_to_msg(trajectory, period_s, stamp_seconds_value, fallback_period
 
 
 def serialized_plan(trajectory, period_s, stamp_seconds_value, fallback_period_s=None):
-    """:func:`trajectory_to_msg`, serialized (CDR bytes, as a publisher sends them): built in a
+    """
+    :func:`trajectory_to_msg`, serialized (CDR bytes, as a publisher sends them): built in a
     worker process, so that the Python message objects of a long plan and their conversion
-    to C never hold the node's interpreter lock (the node publishes the bytes as they are)."""
+    to C never hold the node's interpreter lock (the node publishes the bytes as they are).
+    """
     from rclpy.serialization import serialize_message
 
     return serialize_message(trajectory_to_msg(trajectory, period_s, stamp_seconds_value,
@@ -325,9 +345,11 @@ def serialized_plan(trajectory, period_s, stamp_seconds_value, fallback_period_s
 
 
 def prepare_serialization():
-    """Load what :func:`serialized_plan` needs on its first call (rclpy, the JointTrajectory
+    """
+    Load what :func:`serialized_plan` needs on its first call (rclpy, the JointTrajectory
     type support): the warm-up of the worker that runs it (about a second, which would
-    otherwise delay the first plan's publication and the statuses queued behind it)."""
+    otherwise delay the first plan's publication and the statuses queued behind it).
+    """
     from rclpy.serialization import serialize_message
 
     serialize_message(JointTrajectory())
@@ -345,9 +367,9 @@ class SetpointWriter:
         self.setpoint_type = setpoint_type
         self.message_type = SETPOINT_MESSAGES[setpoint_type]
         self.msg = self.message_type()
-        if setpoint_type == "joint_state":
+        if setpoint_type == 'joint_state':
             self.msg.name = list(joint_names)
-        elif setpoint_type == "joint_trajectory":
+        elif setpoint_type == 'joint_trajectory':
             self.msg.joint_names = list(joint_names)
             self.point = JointTrajectoryPoint()
             self.msg.points = [self.point]
@@ -355,11 +377,11 @@ class SetpointWriter:
     def write(self, setpoint, stamp):
         """The message for ``setpoint`` (a core Setpoint) stamped ``stamp`` (a Time msg)."""
         msg = self.msg
-        if self.setpoint_type == "joint_state":
+        if self.setpoint_type == 'joint_state':
             msg.header.stamp = stamp
             msg.position = setpoint.positions.tolist()
             msg.velocity = setpoint.velocities.tolist()
-        elif self.setpoint_type == "joint_trajectory":
+        elif self.setpoint_type == 'joint_trajectory':
             msg.header.stamp = stamp
             self.point.positions = setpoint.positions.tolist()
             self.point.velocities = setpoint.velocities.tolist()
@@ -384,17 +406,19 @@ def setpoint_from_msg(msg):
 
 
 # -- status ------------------------------------------------------------------------------------
-def status_to_msg(status, hardware_id=""):
-    """A GoalStatus as diagnostic_msgs/DiagnosticStatus (name "traj_node", KeyValue goal_id,
-    state, duration, reason)."""
-    duration = "" if status.duration is None else f"{status.duration:.6f}"
+def status_to_msg(status, hardware_id=''):
+    """
+    A GoalStatus as diagnostic_msgs/DiagnosticStatus (name "traj_node", KeyValue goal_id,
+    state, duration, reason).
+    """
+    duration = '' if status.duration is None else f'{status.duration:.6f}'
     return DiagnosticStatus(
-        level=LEVELS[status.level], name="traj_node", message=status.message,
+        level=LEVELS[status.level], name='traj_node', message=status.message,
         hardware_id=hardware_id,
-        values=[KeyValue(key="goal_id", value=status.goal_id),
-                KeyValue(key="state", value=status.state),
-                KeyValue(key="duration", value=duration),
-                KeyValue(key="reason", value=status.reason)])
+        values=[KeyValue(key='goal_id', value=status.goal_id),
+                KeyValue(key='state', value=status.state),
+                KeyValue(key='duration', value=duration),
+                KeyValue(key='reason', value=status.reason)])
 
 
 def status_values(msg):

@@ -1,4 +1,5 @@
-"""``/diagnostics``: the node's health as diagnostic_msgs/DiagnosticArray, once a second.
+"""
+``/diagnostics``: the node's health as diagnostic_msgs/DiagnosticArray, once a second.
 
 Three statuses, named like diagnostic_updater's tasks (``<node>: <task>``), with the node's
 fully qualified name as ``hardware_id``:
@@ -19,12 +20,12 @@ The report runs on a steady-clock timer, so it goes on whatever ``/clock`` does.
 :func:`evaluate` is the pure part (no rclpy): the levels from one window's figures.
 """
 
-import time
 from dataclasses import dataclass
+import time
 
-OK, WARN, ERROR = b"\x00", b"\x01", b"\x02"
+OK, WARN, ERROR = b'\x00', b'\x01', b'\x02'
 PERIOD_S = 1.0
-TOPIC = "/diagnostics"
+TOPIC = '/diagnostics'
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class Window:
 
 
 def _ms(seconds):
-    return f"{1e3 * seconds:.3f}"
+    return f'{1e3 * seconds:.3f}'
 
 
 def evaluate(window, limits=Thresholds()):
@@ -67,66 +68,68 @@ def evaluate(window, limits=Thresholds()):
     period = 1.0 / window.control_rate
     rate = window.ticks / window.seconds if window.seconds > 0 else 0.0
     since = window.since_last_tick
-    values = [("target rate (Hz)", f"{window.control_rate:g}"),
-              ("achieved rate (Hz)", f"{rate:.1f}"),
-              ("overruns (last window)", str(window.overruns)),
-              ("overruns (total)", str(window.total_overruns)),
-              ("worst lateness (last window, ms)", _ms(window.lateness)),
-              ("worst lateness (total, ms)", _ms(window.total_lateness)),
-              ("time since last setpoint (s)", "never" if since is None else f"{since:.3f}")]
+    values = [('target rate (Hz)', f'{window.control_rate:g}'),
+              ('achieved rate (Hz)', f'{rate:.1f}'),
+              ('overruns (last window)', str(window.overruns)),
+              ('overruns (total)', str(window.total_overruns)),
+              ('worst lateness (last window, ms)', _ms(window.lateness)),
+              ('worst lateness (total, ms)', _ms(window.total_lateness)),
+              ('time since last setpoint (s)', 'never' if since is None else f'{since:.3f}')]
     if not window.streaming:
-        stream = (OK, "inactive: not streaming")
+        stream = (OK, 'inactive: not streaming')
     elif not window.running:
-        stream = (ERROR, "stream stalled: the streaming thread has ended")
+        stream = (ERROR, 'stream stalled: the streaming thread has ended')
     elif since is None or since > limits.stall_time:
-        stream = (ERROR, "stream stalled: no setpoint for "
-                  + ("the whole window" if since is None else f"{since:.3f} s")
-                  + f" (more than {limits.stall_time:g} s)")
+        stream = (ERROR, 'stream stalled: no setpoint for '
+                  + ('the whole window' if since is None else f'{since:.3f} s')
+                  + f' (more than {limits.stall_time:g} s)')
     elif rate < limits.min_rate_fraction * window.control_rate:
-        stream = (WARN, f"rate {rate:.1f} Hz below {limits.min_rate_fraction:g} x "
-                  f"{window.control_rate:g} Hz")
+        stream = (WARN, f'rate {rate:.1f} Hz below {limits.min_rate_fraction:g} x '
+                  f'{window.control_rate:g} Hz')
     elif window.overruns > 0:
-        stream = (WARN, f"{window.overruns} deadlines skipped in the last window")
+        stream = (WARN, f'{window.overruns} deadlines skipped in the last window')
     elif window.lateness > limits.max_lateness_periods * period:
-        stream = (WARN, f"a setpoint {_ms(window.lateness)} ms late (more than "
-                  f"{limits.max_lateness_periods:g} periods)")
+        stream = (WARN, f'a setpoint {_ms(window.lateness)} ms late (more than '
+                  f'{limits.max_lateness_periods:g} periods)')
     else:
-        stream = (OK, f"streaming at {rate:.1f} Hz")
-    reports = [("setpoint stream", *stream, values)]
+        stream = (OK, f'streaming at {rate:.1f} Hz')
+    reports = [('setpoint stream', *stream, values)]
 
     plans = window.plan_times
-    values = [("active goal", window.active_goal or "none"),
-              ("plans (last window)", str(len(plans))),
-              ("last planning time (ms)", _ms(plans[-1]) if plans else "-"),
-              ("mean planning time (ms)", _ms(sum(plans) / len(plans)) if plans else "-"),
-              ("max planning time (ms)", _ms(max(plans)) if plans else "-")]
+    values = [('active goal', window.active_goal or 'none'),
+              ('plans (last window)', str(len(plans))),
+              ('last planning time (ms)', _ms(plans[-1]) if plans else '-'),
+              ('mean planning time (ms)', _ms(sum(plans) / len(plans)) if plans else '-'),
+              ('max planning time (ms)', _ms(max(plans)) if plans else '-')]
     if plans and max(plans) > limits.max_planning_time:
-        goals = (WARN, f"a plan took {_ms(max(plans))} ms (more than "
-                 f"{limits.max_planning_time:g} s)")
+        goals = (WARN, f'a plan took {_ms(max(plans))} ms (more than '
+                 f'{limits.max_planning_time:g} s)')
     else:
-        goals = (OK, f"goal {window.active_goal} active" if window.active_goal else "idle")
-    reports.append(("goals", *goals, values))
+        goals = (OK, f'goal {window.active_goal} active' if window.active_goal else 'idle')
+    reports.append(('goals', *goals, values))
 
     age = window.joint_states_age
-    values = [("age (s)", "none received" if age is None else f"{age:.3f}"),
-              ("refused because", window.joint_states_problem or "-")]
+    values = [('age (s)', 'none received' if age is None else f'{age:.3f}'),
+              ('refused because', window.joint_states_problem or '-')]
     if window.joint_states_problem:
-        measured = (WARN, "readings refused: " + window.joint_states_problem)
+        measured = (WARN, 'readings refused: ' + window.joint_states_problem)
     elif age is None:
-        measured = (WARN, "no joint_states received")
+        measured = (WARN, 'no joint_states received')
     elif age > limits.max_joint_states_age:
-        measured = (WARN, f"the last reading is {age:.3f} s old (more than "
-                    f"{limits.max_joint_states_age:g} s)")
+        measured = (WARN, f'the last reading is {age:.3f} s old (more than '
+                    f'{limits.max_joint_states_age:g} s)')
     else:
-        measured = (OK, "fresh")
-    reports.append(("joint_states", *measured, values))
+        measured = (OK, 'fresh')
+    reports.append(('joint_states', *measured, values))
     return reports
 
 
 class Diagnostics:
-    """Publishes :func:`evaluate` of ``node``'s streamer and runner on :data:`TOPIC` every
+    """
+    Publishes :func:`evaluate` of ``node``'s streamer and runner on :data:`TOPIC` every
     :data:`PERIOD_S` (steady clock). ``thresholds()`` returns the current
-    :class:`Thresholds`; ``streaming()`` whether the stream is meant to run."""
+    :class:`Thresholds`; ``streaming()`` whether the stream is meant to run.
+    """
 
     def __init__(self, node, thresholds, streaming=lambda: True, callback_group=None):
         from diagnostic_msgs.msg import DiagnosticArray
@@ -144,7 +147,7 @@ class Diagnostics:
     def window(self):
         """This window's :class:`Window` (and start the next one)."""
         node, now = self.node, time.monotonic()
-        streamer, runner = getattr(node, "streamer", None), node.runner
+        streamer, runner = getattr(node, 'streamer', None), node.runner
         when, previous, ticks, overruns = self._last
         if previous is not streamer:
             ticks, overruns = 0, 0
@@ -177,12 +180,12 @@ class Diagnostics:
             name, hardware = self.node.get_name(), self.node.get_fully_qualified_name()
             for task, level, message, values in evaluate(window, self.thresholds()):
                 msg.status.append(DiagnosticStatus(
-                    level=level, name=f"{name}: {task}", message=message,
+                    level=level, name=f'{name}: {task}', message=message,
                     hardware_id=hardware,
                     values=[KeyValue(key=key, value=value) for key, value in values]))
             self.publisher.publish(msg)
         except Exception as error:  # diagnostics never take the node down
-            self.node.get_logger().error(f"diagnostics: {type(error).__name__}: {error}",
+            self.node.get_logger().error(f'diagnostics: {type(error).__name__}: {error}',
                                          throttle_duration_sec=10.0)
 
     def destroy(self):

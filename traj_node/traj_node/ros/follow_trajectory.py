@@ -1,4 +1,5 @@
-"""``~/follow_joint_trajectory``: the node as a joint_trajectory_controller's action server.
+"""
+``~/follow_joint_trajectory``: the node as a joint_trajectory_controller's action server.
 
 Any client written for a joint_trajectory_controller (MoveIt, rqt_joint_trajectory_controller,
 scripts) sends ``control_msgs/action/FollowJointTrajectory`` here unchanged. An action goal
@@ -38,24 +39,26 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from ..core import InvalidInputError
 from .conversions import joint_goal_from_msg, stamp_seconds
 from .tolerances import DEFAULT_STOPPED_VELOCITY, Tolerances
+from ..core import InvalidInputError
 
 # Final ~/status states that abort an action goal, with the result code.
-ABORTING = {"preempted", "stopped", "superseded", "rejected"}
+ABORTING = {'preempted', 'stopped', 'superseded', 'rejected'}
 # The default of header_age_tolerance, s: a stamp this old still starts the goal now.
 HEADER_AGE_TOLERANCE_S = 0.5
 
 
 def declare_constraints(node, joint_names):
-    """Declare the joint_trajectory_controller-style tolerance parameters; returns a
-    callable reading them into default :class:`Tolerances`."""
+    """
+    Declare the joint_trajectory_controller-style tolerance parameters; returns a
+    callable reading them into default :class:`Tolerances`.
+    """
     for name in joint_names:
-        node.declare_parameter(f"constraints.{name}.trajectory", 0.0)
-        node.declare_parameter(f"constraints.{name}.goal", 0.0)
-    node.declare_parameter("constraints.stopped_velocity_tolerance", DEFAULT_STOPPED_VELOCITY)
-    node.declare_parameter("constraints.goal_time", 0.0)
+        node.declare_parameter(f'constraints.{name}.trajectory', 0.0)
+        node.declare_parameter(f'constraints.{name}.goal', 0.0)
+    node.declare_parameter('constraints.stopped_velocity_tolerance', DEFAULT_STOPPED_VELOCITY)
+    node.declare_parameter('constraints.goal_time', 0.0)
 
     def defaults():
         def value(name):
@@ -63,17 +66,19 @@ def declare_constraints(node, joint_names):
 
         return Tolerances.defaults(
             joint_names,
-            trajectory=[value(f"constraints.{n}.trajectory") for n in joint_names],
-            goal=[value(f"constraints.{n}.goal") for n in joint_names],
-            stopped_velocity=value("constraints.stopped_velocity_tolerance"),
-            goal_time=value("constraints.goal_time"))
+            trajectory=[value(f'constraints.{n}.trajectory') for n in joint_names],
+            goal=[value(f'constraints.{n}.goal') for n in joint_names],
+            stopped_velocity=value('constraints.stopped_velocity_tolerance'),
+            goal_time=value('constraints.goal_time'))
 
     return defaults
 
 
 class _ActionGoal:
-    """What the server knows of one accepted goal: the runner's id, its final status (a
-    Future completed from the runner's lock by :meth:`listen`), and its statuses so far."""
+    """
+    What the server knows of one accepted goal: the runner's id, its final status (a
+    Future completed from the runner's lock by :meth:`listen`), and its statuses so far.
+    """
 
     def __init__(self, handle, executor):
         self.handle = handle
@@ -85,24 +90,28 @@ class _ActionGoal:
         self.executing = False
 
     def listen(self, status):
-        if status.state in ("executing", "settling"):
+        if status.state in ('executing', 'settling'):
             self.executing = True
         if status.final and not self.final.done():
             self.final.set_result(status)
 
     async def outcome(self, runner, executor):
-        """The final status; for a canceled goal once the motion is at rest (the feedback
-        timer's :meth:`wants_feedback` sees it)."""
+        """
+        The final status; for a canceled goal once the motion is at rest (the feedback
+        timer's :meth:`wants_feedback` sees it).
+        """
         final = await self.final
-        if final.state == "canceled" and runner.moving:
+        if final.state == 'canceled' and runner.moving:
             self.at_rest = Future(executor=executor)
             self.at_rest.add_done_callback(lambda _: None)
             await self.at_rest
         return final
 
     def wants_feedback(self, runner, commanded):
-        """From the feedback timer: whether to publish feedback now (executing, not final);
-        completes the wait for rest of :meth:`outcome`."""
+        """
+        From the feedback timer: whether to publish feedback now (executing, not final);
+        completes the wait for rest of :meth:`outcome`.
+        """
         if self.at_rest is not None:
             if not runner.moving and not self.at_rest.done():
                 self.at_rest.set_result(True)
@@ -127,7 +136,7 @@ class FollowTrajectoryServer:
         names = list(node.config.joint_names)
         self.default_tolerances = declare_constraints(node, names)
         self.server = ActionServer(
-            node, action_type, "~/follow_joint_trajectory",
+            node, action_type, '~/follow_joint_trajectory',
             execute_callback=self._execute, goal_callback=self._on_goal,
             cancel_callback=self._on_cancel, callback_group=callback_group)
         period = 1.0 / node.config.feedback_rate
@@ -138,7 +147,7 @@ class FollowTrajectoryServer:
         try:
             self._validate(request)
         except _Refused as refused:
-            self.node.runner.reject(f"FollowJointTrajectory goal: {refused.code}: {refused}")
+            self.node.runner.reject(f'FollowJointTrajectory goal: {refused.code}: {refused}')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
@@ -147,8 +156,8 @@ class FollowTrajectoryServer:
         config = self.node.config
         Result = self.action_type.Result
         if goal.multi_dof_trajectory.points:
-            raise _Refused(Result.INVALID_GOAL, "multi_dof_trajectory is not supported: give "
-                           "single-DOF joints in trajectory")
+            raise _Refused(Result.INVALID_GOAL, 'multi_dof_trajectory is not supported: give '
+                           'single-DOF joints in trajectory')
         names = list(goal.trajectory.joint_names)
         known = set(config.joint_names)
         for j, name in enumerate(names):
@@ -159,12 +168,12 @@ class FollowTrajectoryServer:
         if len(set(names)) != len(names):
             duplicate = next(n for n in names if names.count(n) > 1)
             raise _Refused(Result.INVALID_JOINTS, f"trajectory.joint_names has '{duplicate}' "
-                           "twice: names must be unique")
+                           'twice: names must be unique')
         if names and not config.allow_partial_joints_goal and set(names) != known:
             missing = [n for n in config.joint_names if n not in names]
             raise _Refused(Result.INVALID_JOINTS,
                            f"trajectory.joint_names lacks {', '.join(missing)}: a goal must "
-                           "name every joint (allow_partial_joints_goal is false)")
+                           'name every joint (allow_partial_joints_goal is false)')
         try:
             joint_goal = joint_goal_from_msg(goal.trajectory, config.max_goal_points)
             tolerances = self.default_tolerances().with_goal(
@@ -178,11 +187,11 @@ class FollowTrajectoryServer:
             allowed = max(tolerances.goal_time, config.header_age_tolerance)
             if age > allowed:
                 raise _Refused(Result.OLD_HEADER_TIMESTAMP,
-                               f"trajectory.header.stamp is {age:.6g} s in the past: at most "
-                               f"{allowed:g} s (goal_time_tolerance, header_age_tolerance)")
+                               f'trajectory.header.stamp is {age:.6g} s in the past: at most '
+                               f'{allowed:g} s (goal_time_tolerance, header_age_tolerance)')
         if tolerances.checked and self.node.runner.commanded_and_measured()[1] is None:
             raise _Refused(Result.INVALID_GOAL,
-                           "tolerances are asked for but no fresh joint_states arrive on "
+                           'tolerances are asked for but no fresh joint_states arrive on '
                            f"'{config.joint_states_topic}': they cannot be checked")
         return joint_goal, tolerances
 
@@ -194,7 +203,7 @@ class FollowTrajectoryServer:
             handle.abort()
             Result = self.action_type.Result
             return Result(error_code=getattr(Result, refused.code),
-                          error_string=f"rejected: {refused}")
+                          error_string=f'rejected: {refused}')
         record = _ActionGoal(handle, self.node.executor)
         goal = _with_tolerances(joint_goal, tolerances)
         with self.lock:
@@ -209,10 +218,10 @@ class FollowTrajectoryServer:
         Result = self.action_type.Result
         result = Result()
         reason = final.reason
-        if final.state == "succeeded":
+        if final.state == 'succeeded':
             handle.succeed()
             result.error_code = Result.SUCCESSFUL
-        elif final.state == "canceled":
+        elif final.state == 'canceled':
             if handle.is_cancel_requested:
                 handle.canceled()
             else:
@@ -221,11 +230,11 @@ class FollowTrajectoryServer:
         else:
             handle.abort()
             result.error_code = Result.INVALID_GOAL
-            for code in ("PATH_TOLERANCE_VIOLATED", "GOAL_TOLERANCE_VIOLATED"):
-                if reason.startswith(code + ": "):
+            for code in ('PATH_TOLERANCE_VIOLATED', 'GOAL_TOLERANCE_VIOLATED'):
+                if reason.startswith(code + ': '):
                     result.error_code = getattr(Result, code)
                     reason = reason[len(code) + 2:]
-        result.error_string = f"{final.state}: {reason}" if reason else final.state
+        result.error_string = f'{final.state}: {reason}' if reason else final.state
         return result
 
     def _on_cancel(self, handle):
@@ -269,14 +278,16 @@ class FollowTrajectoryServer:
 class _Refused(Exception):
     def __init__(self, code, message):
         super().__init__(message)
-        self.code = {-1: "INVALID_GOAL", -2: "INVALID_JOINTS", -3: "OLD_HEADER_TIMESTAMP"}[code]
+        self.code = {-1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP'}[code]
 
 
 def _trajectory_field(message):
-    """Conversion errors name fields of the JointTrajectory; in the action goal they are
-    fields of ``trajectory``."""
-    if message.startswith(("joint_names", "points", "header")):
-        return "trajectory." + message
+    """
+    Conversion errors name fields of the JointTrajectory; in the action goal they are
+    fields of ``trajectory``.
+    """
+    if message.startswith(('joint_names', 'points', 'header')):
+        return 'trajectory.' + message
     return message
 
 

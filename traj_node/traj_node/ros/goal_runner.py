@@ -1,4 +1,5 @@
-"""The goal lifecycle behind the node: plan from the commanded state, play, pause, stop.
+"""
+The goal lifecycle behind the node: plan from the commanded state, play, pause, stop.
 
 Pure Python (no rclpy, no messages) so that it is testable on its own; the node converts
 messages to :class:`JointGoal` and publishes the :class:`GoalStatus` events it emits.
@@ -43,19 +44,19 @@ are preempted), so a resume drives the newer goal.
 """
 
 import collections
+from dataclasses import dataclass, replace
 import threading
 import time
-from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
 
-from ..core import POSITION_TOLERANCE, InfeasibleError, InvalidInputError, TrajectoryError
 from . import plan_jobs
-from .goal_state import ERROR, OK, WARN, Goal, GoalEvent, GoalState, GoalStatus
+from .goal_state import ERROR, Goal, GoalEvent, GoalState, GoalStatus, OK, WARN
 from .plan_executor import InlineExecutor, PlanCancelled
+from ..core import InfeasibleError, InvalidInputError, POSITION_TOLERANCE, TrajectoryError
 
-__all__ = ["GoalRunner", "GoalStatus", "JointGoal", "OK", "WARN", "ERROR"]
+__all__ = ['GoalRunner', 'GoalStatus', 'JointGoal', 'OK', 'WARN', 'ERROR']
 
 # Planning attempts before a goal is rejected as "planning too slow" (the lead at least
 # doubles each).
@@ -78,7 +79,8 @@ MAX_START_DELAY_S = 3600.0
 
 @dataclass(frozen=True)
 class JointGoal:
-    """A joint-space goal as the message gave it (validated shapes, finite values).
+    """
+    A joint-space goal as the message gave it (validated shapes, finite values).
 
     ``joint_names`` (m,) a subset of the node's joints in any order; ``positions`` (N, m);
     ``velocities``/``accelerations`` (N, m) or None; ``times`` (N,) seconds after the start,
@@ -97,12 +99,14 @@ class JointGoal:
 
 @dataclass(frozen=True)
 class _Waypoints:
-    """A goal's waypoints over every joint, as a resume re-plans them: ``positions`` (N, n);
+    """
+    A goal's waypoints over every joint, as a resume re-plans them: ``positions`` (N, n);
     ``velocities``/``accelerations`` (N, n) as the goal gave them, or None; ``timed``: the
     goal carried times (a resume keeps its timing, see :meth:`GoalRunner.resume`). A
     Cartesian goal's are its N ``poses`` (the joint positions: where the plan reaches them)
     and the ``plan_poses`` callable that planned them (see
-    :meth:`GoalRunner.submit_cartesian_goal`)."""
+    :meth:`GoalRunner.submit_cartesian_goal`).
+    """
 
     positions: np.ndarray
     velocities: np.ndarray = None
@@ -121,9 +125,11 @@ class _Waypoints:
 
 
 class _PausedGoal(NamedTuple):
-    """What a resume re-plans: the waypoints not yet passed (M rows, with the goal's given
+    """
+    What a resume re-plans: the waypoints not yet passed (M rows, with the goal's given
     velocities/accelerations there or None) and, for a timed goal, their times (M,) after the
-    resume's start (None: the planner times them)."""
+    resume's start (None: the planner times them).
+    """
 
     goal_id: str
     positions: np.ndarray        # (M, n)
@@ -136,7 +142,8 @@ class _PausedGoal(NamedTuple):
 
 
 class GoalRunner:
-    """Owns the :class:`~traj_node.core.online.OnlineGenerator` and the goal lifecycle.
+    """
+    Owns the :class:`~traj_node.core.online.OnlineGenerator` and the goal lifecycle.
 
     :param config: a :class:`~traj_node.ros.parameters.NodeConfig`.
     :param emit: called with every :class:`GoalStatus` (under the runner's lock: it must only
@@ -214,9 +221,11 @@ class GoalRunner:
             return not (self.moving or self.scheduled or self._plans or self._intake
                         or self._parsing)
 
-    def _fire(self, goal, event, reason="", duration=None, error=None):
-        """Apply ``event`` to ``goal`` and emit its status, if the transition has one (also to
-        the goal's own listener); ``error``: the TrajectoryError it carries."""
+    def _fire(self, goal, event, reason='', duration=None, error=None):
+        """
+        Apply ``event`` to ``goal`` and emit its status, if the transition has one (also to
+        the goal's own listener); ``error``: the TrajectoryError it carries.
+        """
         status = goal.fire(event, reason, duration)
         if status is not None:
             if error is not None:
@@ -241,19 +250,23 @@ class GoalRunner:
         self._epoch += 1
 
     def reconfigure(self, config):
-        """New limits and methods apply at once to what is planned next (goals, stops, pauses);
-        the motion in progress keeps its plan."""
+        """
+        New limits and methods apply at once to what is planned next (goals, stops, pauses);
+        the motion in progress keeps its plan.
+        """
         with self.lock:
             self.config = config
             if self.generator is not None:
                 self.generator.set_limits(config.limits)
 
     def update_measured(self, names, positions, age_s=0.0, velocities=None):
-        """Remember measured positions (a JointState's names/positions; extra joints ignored)
+        """
+        Remember measured positions (a JointState's names/positions; extra joints ignored)
         when they are plausible: finite, within the position limits (or
         :data:`MAX_PLAUSIBLE_POSITION` without limits). Refused ones are reported through
         ``on_measurement`` and never become a start state. ``age_s``: how old the reading
-        was when it arrived (from its header stamp), so that one stamped long ago is stale."""
+        was when it arrived (from its header stamp), so that one stamped long ago is stale.
+        """
         index = {name: i for i, name in enumerate(names)}
         if len(positions) != len(names) or any(n not in index for n in self.config.joint_names):
             return
@@ -285,19 +298,21 @@ class GoalRunner:
         if not bad.any():
             return None, None
         j = int(np.argmax(bad))
-        rule = ("not finite" if not np.isfinite(measured[j]) else
-                f"outside [{lower[j]:.6g}, {upper[j]:.6g}]")
+        rule = ('not finite' if not np.isfinite(measured[j]) else
+                f'outside [{lower[j]:.6g}, {upper[j]:.6g}]')
         return (f"joint_states position of joint '{names[j]}' is {measured[j]:.6g}: {rule}; "
-                "not used as a start state"), (names[j], rule)
+                'not used as a start state'), (names[j], rule)
 
     def _new_id(self):
         self._goal_count += 1
         return str(self._goal_count)
 
     def _start_state(self):
-        """The commanded state; at rest re-synchronised to fresh, plausible joint_states
+        """
+        The commanded state; at rest re-synchronised to fresh, plausible joint_states
         within ``max_resync_distance`` of it (the robot's measured position is where a new
-        motion really starts; a stale one is ignored; one further away is refused)."""
+        motion really starts; a stale one is ignored; one further away is refused).
+        """
         fresh = self.measured_positions is not None and (
             time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S)
         if not self.moving and fresh:
@@ -310,19 +325,19 @@ class GoalRunner:
                     j = int(np.argmax(gap))
                     raise InvalidInputError(
                         f"joint_states position of joint '{self.config.joint_names[j]}' is "
-                        f"{self.measured_positions[j]:.6g}, {gap[j]:.6g} from the commanded "
-                        f"{self.generator.state.positions[j]:.6g}: more than "
-                        f"max_resync_distance = {limit:g}, so the robot is not where it was "
-                        "commanded; no motion starts (the stream holds the commanded state)")
+                        f'{self.measured_positions[j]:.6g}, {gap[j]:.6g} from the commanded '
+                        f'{self.generator.state.positions[j]:.6g}: more than '
+                        f'max_resync_distance = {limit:g}, so the robot is not where it was '
+                        'commanded; no motion starts (the stream holds the commanded state)')
                 self._new_generator(self.measured_positions)
         if self.generator is None:
             topic = self.config.joint_states_topic
             if self.measured_positions is None:
-                heard = ("nothing received" if self.measurement_problem is None else
-                         f"nothing plausible received ({self.measurement_problem})")
+                heard = ('nothing received' if self.measurement_problem is None else
+                         f'nothing plausible received ({self.measurement_problem})')
             else:
-                heard = (f"the last message is {time.monotonic() - self.measured_at:.3g} s old "
-                         f"(at most {JOINT_STATES_FRESH_S:g} s)")
+                heard = (f'the last message is {time.monotonic() - self.measured_at:.3g} s old '
+                         f'(at most {JOINT_STATES_FRESH_S:g} s)')
             raise InvalidInputError(
                 f"no start state: {heard} on '{topic}' and initial_positions is not set")
         return self.generator.state
@@ -332,40 +347,46 @@ class GoalRunner:
         """Start the planning thread that takes goals from the intake (:meth:`enqueue_...`)."""
         if self._planner_thread is None:
             self._planner_thread = threading.Thread(target=self._plan_intake, daemon=True,
-                                                    name="traj_node_goal_planner")
+                                                    name='traj_node_goal_planner')
             self._planner_thread.start()
         return self
 
     def enqueue_joint_goal(self, goal, listener=None):
-        """Number a joint goal and hand it to the planning thread; returns its id at once.
+        """
+        Number a joint goal and hand it to the planning thread; returns its id at once.
 
         ``goal`` is a :class:`JointGoal`, or a callable that returns one (or raises
         InvalidInputError): the message's conversion then runs on the planning thread, not
         in the caller's (the node's executor stays free for stop and pause however large the
         goal). ``listener``: called with each of the goal's statuses, under the runner's lock
-        (it must only hand them on)."""
-        return self._enqueue("joint", goal, listener)
+        (it must only hand them on).
+        """
+        return self._enqueue('joint', goal, listener)
 
     def enqueue_cartesian_goal(self, poses, plan_poses, listener=None):
-        """Like :meth:`enqueue_joint_goal` for a Cartesian goal through ``poses`` (or a
+        """
+        Like :meth:`enqueue_joint_goal` for a Cartesian goal through ``poses`` (or a
         callable returning them), planned by ``plan_poses`` (see
-        :meth:`submit_cartesian_goal`)."""
-        return self._enqueue("cartesian", (poses, plan_poses), listener)
+        :meth:`submit_cartesian_goal`).
+        """
+        return self._enqueue('cartesian', (poses, plan_poses), listener)
 
     def _enqueue(self, kind, request, listener=None):
         with self.lock:
             goal = Goal(self._new_id(), kind, request=request, listener=listener)
             if self._closed:
-                self._fire(goal, GoalEvent.FAIL, "the node is shutting down: no new motion "
-                           "starts")
+                self._fire(goal, GoalEvent.FAIL, 'the node is shutting down: no new motion '
+                           'starts')
                 return goal.goal_id
             self._intake.append(goal)
             self._intake_ready.notify()
             return goal.goal_id
 
     def _plan_intake(self):
-        """The planning thread: take every goal received, convert them (a malformed one is
-        rejected), supersede all but the newest valid one, plan that one; again."""
+        """
+        The planning thread: take every goal received, convert them (a malformed one is
+        rejected), supersede all but the newest valid one, plan that one; again.
+        """
         while True:
             with self.lock:
                 while not self._intake and not self._closed:
@@ -385,17 +406,17 @@ class GoalRunner:
                         self._fire(goal, GoalEvent.FAIL, error)
                     else:
                         goal.request = request
-                        goal.tolerances = getattr(request, "tolerances", None)
+                        goal.tolerances = getattr(request, 'tolerances', None)
                         valid.append(goal)
                 if not valid:
                     continue
                 goal = valid[-1]
                 for older in valid[:-1]:
                     self._fire(older, GoalEvent.SUPERSEDE,
-                               f"goal {goal.goal_id} arrived before it was planned")
+                               f'goal {goal.goal_id} arrived before it was planned')
                 # In the same section: a stop from now on finds it among the plans.
                 self._take_for_planning(goal)
-            if goal.kind == "joint":
+            if goal.kind == 'joint':
                 self._submit(goal, lambda: self._start_joint_goal(goal, goal.request))
             else:
                 poses, plan_poses = goal.request
@@ -403,10 +424,12 @@ class GoalRunner:
 
     # -- goals ------------------------------------------------------------------------------
     def submit_joint_goal(self, goal, goal_id=None):
-        """Plan and start ``goal`` in this thread; emits accepted (and preempted for the
-        previous goal) or rejected. Never raises for a bad goal. Returns the status."""
+        """
+        Plan and start ``goal`` in this thread; emits accepted (and preempted for the
+        previous goal) or rejected. Never raises for a bad goal. Returns the status.
+        """
         with self.lock:
-            record = Goal(goal_id or self._new_id(), "joint", request=goal)
+            record = Goal(goal_id or self._new_id(), 'joint', request=goal)
         return self._submit(record, lambda: self._start_joint_goal(record, goal))
 
     def _submit(self, goal, start):
@@ -417,13 +440,15 @@ class GoalRunner:
         except TrajectoryError as error:
             reason, failure = str(error), error
         except Exception as error:  # a bug must not take the node down; say what happened
-            reason = f"internal error: {type(error).__name__}: {error}"
+            reason = f'internal error: {type(error).__name__}: {error}'
         with self.lock:
             return self._fire(goal, GoalEvent.FAIL, reason, error=failure) or goal.status
 
     def _start_joint_goal(self, goal, request):
-        """A joint goal through :meth:`_plan_outside_lock`: its points over every joint are
-        checked under the lock, the executor plans it outside."""
+        """
+        A joint goal through :meth:`_plan_outside_lock`: its points over every joint are
+        checked under the lock, the executor plans it outside.
+        """
         def prepare(state):
             points = self._full_points(request, state.positions)
             return self._start_time(request.start_stamp), points
@@ -441,7 +466,8 @@ class GoalRunner:
         return self._plan_outside_lock(goal, prepare, build)
 
     def _plan_outside_lock(self, goal, prepare, build):
-        """Plan outside the lock, splice in under it (see the module docstring).
+        """
+        Plan outside the lock, splice in under it (see the module docstring).
 
         ``prepare(state)`` runs under the lock with the commanded state and returns
         ``(start_time or None, payload)``; ``build(state, config, payload)`` runs outside it
@@ -454,7 +480,7 @@ class GoalRunner:
         """
         with self.lock:
             if self._closed:
-                raise InvalidInputError("the node is shutting down: no new motion starts")
+                raise InvalidInputError('the node is shutting down: no new motion starts')
             self._take_for_planning(goal)
         try:
             with self._planning_lock:
@@ -526,48 +552,54 @@ class GoalRunner:
                 self._plans.remove(goal)
                 return self._activate(goal, played, waypoints, times, switch_time)
         raise InfeasibleError(
-            f"planning did not keep up with the motion: {MAX_PLAN_ATTEMPTS} plans each came "
-            f"back after their switch time (last lead {lead:.3f} s)")
+            f'planning did not keep up with the motion: {MAX_PLAN_ATTEMPTS} plans each came '
+            f'back after their switch time (last lead {lead:.3f} s)')
 
     def _take_for_planning(self, goal):
-        """Under the lock: ``goal`` (RECEIVED, or RESUMING) is in the planner's hands from now
-        on, so a stop or pause cancels it."""
+        """
+        Under the lock: ``goal`` (RECEIVED, or RESUMING) is in the planner's hands from now
+        on, so a stop or pause cancels it.
+        """
         if goal not in self._plans:
             if goal.state is GoalState.RECEIVED:
                 goal.fire(GoalEvent.PLAN)
             self._plans.append(goal)
 
     def _cancelled(self, goal):
-        """Under the lock: True (and out of the planner's hands) when a stop, a pause or a
-        newer goal took ``goal`` out of planning."""
+        """
+        Under the lock: True (and out of the planner's hands) when a stop, a pause or a
+        newer goal took ``goal`` out of planning.
+        """
         if goal.state in (GoalState.PLANNING, GoalState.RESUMING):
             return False
         self._plans.remove(goal)
         return True
 
     def _cancel_plans(self, service):
-        """Under the lock: cancel every goal in the planner's hands and the one waiting in the
+        """
+        Under the lock: cancel every goal in the planner's hands and the one waiting in the
         intake, for ``service`` ("stop" or "pause"); the executor's plan is killed. Returns
         the cancelled goals; a resume cancelled by a pause stays paused (not reported again),
-        every other one is ``stopped``."""
+        every other one is ``stopped``.
+        """
         cancelled = []
         for goal in self._intake + self._parsing:
             if goal.state is GoalState.RECEIVED:
                 goal.outcome = self._fire(
                     goal, GoalEvent.STOP,
-                    f"{service} requested before it was planned: not started")
+                    f'{service} requested before it was planned: not started')
                 cancelled.append(goal)
         self._intake = []
         for goal in self._plans:
             if goal.state is GoalState.RESUMING:
-                reason = f"{service} requested while its resume was being planned"
-                event = GoalEvent.PAUSE if service == "pause" else GoalEvent.STOP
+                reason = f'{service} requested while its resume was being planned'
+                event = GoalEvent.PAUSE if service == 'pause' else GoalEvent.STOP
                 status = self._fire(goal, event, reason)
-                goal.outcome = status or GoalStatus(goal.goal_id, "paused", OK, reason=reason)
+                goal.outcome = status or GoalStatus(goal.goal_id, 'paused', OK, reason=reason)
             elif goal.state is GoalState.PLANNING:
                 goal.outcome = self._fire(
                     goal, GoalEvent.STOP,
-                    f"{service} requested while it was being planned: not started")
+                    f'{service} requested while it was being planned: not started')
             else:
                 continue
             cancelled.append(goal)
@@ -597,16 +629,16 @@ class GoalRunner:
             seen.add(name)
         count = len(goal.positions)
         if count == 0:
-            raise InvalidInputError("points is empty: a goal needs at least one point")
+            raise InvalidInputError('points is empty: a goal needs at least one point')
         if count > self.config.max_goal_points:
             raise InvalidInputError(
-                f"points has {count} points: at most max_goal_points = "
-                f"{self.config.max_goal_points}"
+                f'points has {count} points: at most max_goal_points = '
+                f'{self.config.max_goal_points}'
             )
         columns = [index[name] for name in goal.joint_names]
         positions = np.tile(start_positions, (count, 1))
         positions[:, columns] = goal.positions
-        self.config.limits.check_positions(positions, "points", names)
+        self.config.limits.check_positions(positions, 'points', names)
 
         def full(values):
             if values is None:
@@ -626,15 +658,17 @@ class GoalRunner:
             return None
         if start - self.generator.time > MAX_START_DELAY_S:
             raise InvalidInputError(
-                f"header.stamp is {start - self.generator.time:.6g} s in the future: at most "
-                f"{MAX_START_DELAY_S:g} s (a stamp in another clock?)")
+                f'header.stamp is {start - self.generator.time:.6g} s in the future: at most '
+                f'{MAX_START_DELAY_S:g} s (a stamp in another clock?)')
         return start
 
     def _activate(self, goal, trajectory, waypoints, waypoint_times, switch_time=None):
-        """Make the planned goal the one played now, or schedule it (``switch_time``: the
+        """
+        Make the planned goal the one played now, or schedule it (``switch_time``: the
         motion being played, and the goals scheduled before the switch, go on until then;
         :meth:`step` reports the running goal preempted at the switch, or succeeded if it ends
-        first). Emits accepted (or resumed), then preempted for the goals it replaced."""
+        first). Emits accepted (or resumed), then preempted for the goals it replaced.
+        """
         self._epoch += 1
         self.last_trajectory = trajectory
         if self.on_plan is not None:
@@ -655,19 +689,22 @@ class GoalRunner:
         status = self._fire(goal, GoalEvent.PLANNED, duration=trajectory.duration)
         for previous in replaced:
             if previous is not goal:  # a resumed goal replaces its own paused self
-                self._fire(previous, GoalEvent.PREEMPT, f"goal {goal.goal_id} took over")
+                self._fire(previous, GoalEvent.PREEMPT, f'goal {goal.goal_id} took over')
         return status
 
     def _take_over(self):
-        """The goals a new motion replaces (settling, running, scheduled, paused); clears
-        them."""
+        """
+        The goals a new motion replaces (settling, running, scheduled, paused); clears
+        them.
+        """
         replaced = [g for g in self.settling + [self.active] + self.scheduled
                     + [self.paused_goal] if g is not None]
         self.active, self.scheduled, self.paused_goal, self.settling = None, [], None, []
         return replaced
 
     def submit_from_rest(self, goal_id, plan_from_rest):
-        """Start a motion that must begin at rest (Cartesian goals: the path is planned from a
+        """
+        Start a motion that must begin at rest (Cartesian goals: the path is planned from a
         standing pose), in this thread with an inline executor (``plan_from_rest`` need not
         pickle). Never raises for a bad goal; emits and returns its status.
 
@@ -680,12 +717,13 @@ class GoalRunner:
         such a motion, but without its poses (:meth:`submit_cartesian_goal`) it cannot resume.
         """
         with self.lock:
-            goal = Goal(goal_id, "cartesian")
+            goal = Goal(goal_id, 'cartesian')
         return self._submit(goal, lambda: self._start_from_rest(
             goal, lambda config, rest, poses, resuming: (plan_from_rest(rest), None)))
 
     def submit_cartesian_goal(self, goal_id, poses, plan_poses):
-        """Start a Cartesian goal through ``poses`` (M) like :meth:`submit_from_rest`, and
+        """
+        Start a Cartesian goal through ``poses`` (M) like :meth:`submit_from_rest`, and
         remember its poses so that a pause can resume it through those not yet passed.
 
         ``plan_poses(config, positions, poses, resuming)`` plans with ``config`` (the node's
@@ -698,12 +736,14 @@ class GoalRunner:
         pickle (:func:`.plan_jobs.plan_cartesian_poses`).
         """
         with self.lock:
-            goal = Goal(goal_id, "cartesian")
+            goal = Goal(goal_id, 'cartesian')
         return self._submit(goal, lambda: self._start_from_rest(goal, plan_poses, tuple(poses)))
 
     def _start_from_rest(self, goal, plan_poses, poses=None):
-        """A motion from rest through :meth:`_plan_outside_lock`; its waypoints are the poses
-        (at their times), else the motion's end."""
+        """
+        A motion from rest through :meth:`_plan_outside_lock`; its waypoints are the poses
+        (at their times), else the motion's end.
+        """
         resuming = goal.state is GoalState.RESUMING
 
         def build(state, config, _):
@@ -717,9 +757,11 @@ class GoalRunner:
 
     # -- services ---------------------------------------------------------------------------
     def close(self):
-        """Shutting down: from now on every goal and resume is refused, the goals being
+        """
+        Shutting down: from now on every goal and resume is refused, the goals being
         planned are cancelled and the motion is stopped (:meth:`stop`). The stream must keep
-        running until :attr:`moving` is False for the brake to be played."""
+        running until :attr:`moving` is False for the brake to be played.
+        """
         with self.lock:
             self._closed = True
             self._intake_ready.notify_all()
@@ -728,7 +770,8 @@ class GoalRunner:
         return result
 
     def stop(self):
-        """Jerk-limited stop; the running (or paused, scheduled) goals are reported
+        """
+        Jerk-limited stop; the running (or paused, scheduled) goals are reported
         ``stopped``, and a goal being planned or waiting for the planner is cancelled
         (``stopped``, never started). Never waits for a plan.
 
@@ -744,17 +787,18 @@ class GoalRunner:
                     self.generator.stop()  # also cancels the motions spliced in for later
             for previous in replaced:
                 if previous not in self._plans:  # a resume being planned: reported below
-                    self._fire(previous, GoalEvent.STOP, "stop requested")
-            cancelled = self._cancel_plans("stop")
+                    self._fire(previous, GoalEvent.STOP, 'stop requested')
+            cancelled = self._cancel_plans('stop')
             if self.generator is None and not cancelled:
-                return False, "nothing to stop: no start state yet"
+                return False, 'nothing to stop: no start state yet'
         notes = [f"stopping goal {', '.join(g.goal_id for g in replaced)}"] if replaced else []
-        notes += [f"goal {g.goal_id} was being planned: cancelled" for g in cancelled
+        notes += [f'goal {g.goal_id} was being planned: cancelled' for g in cancelled
                   if g not in replaced]
-        return True, "; ".join(notes) if notes else "at rest: nothing was running"
+        return True, '; '.join(notes) if notes else 'at rest: nothing was running'
 
     def pause(self):
-        """Decelerate to rest and remember the waypoints not yet passed (see
+        """
+        Decelerate to rest and remember the waypoints not yet passed (see
         :func:`_paused_goal`). A goal being planned is cancelled (``stopped``, never started);
         a resume being planned is dropped and its goal stays paused (not reported again).
         Never waits for a plan.
@@ -775,11 +819,11 @@ class GoalRunner:
                 self.generator.stop()
                 self._epoch += 1
                 self.active = None
-                notes.append(f"goal {goal.goal_id} had passed all its waypoints: stopping")
+                notes.append(f'goal {goal.goal_id} had passed all its waypoints: stopping')
                 if goal.state is GoalState.SCHEDULED:
                     self._fire(goal, GoalEvent.START)
                 self._fire(goal, GoalEvent.FINISH,
-                           "paused in its final stop: every waypoint passed")
+                           'paused in its final stop: every waypoint passed')
             elif goal is not None and self.generator is not None:
                 superseded = [g for g in [self.active] + self.scheduled
                               if g is not None and g is not goal]
@@ -787,27 +831,28 @@ class GoalRunner:
                 self.generator.stop()  # also cancels the switches to goals scheduled later
                 self._epoch += 1
                 self.active, self.scheduled, self.paused_goal = None, [], goal
-                notes.append(f"pausing goal {goal.goal_id}")
+                notes.append(f'pausing goal {goal.goal_id}')
                 for previous in superseded:
-                    notes[-1] += f" (queued to take over; goal {previous.goal_id} preempted)"
+                    notes[-1] += f' (queued to take over; goal {previous.goal_id} preempted)'
                     self._fire(previous, GoalEvent.PREEMPT,
-                               f"goal {goal.goal_id} took over (paused before its switch "
-                               "time)")
+                               f'goal {goal.goal_id} took over (paused before its switch '
+                               'time)')
                 self._fire(goal, GoalEvent.PAUSE,
-                           f"{len(goal.resume.positions)} waypoint(s) remain")
-            cancelled = self._cancel_plans("pause")
+                           f'{len(goal.resume.positions)} waypoint(s) remain')
+            cancelled = self._cancel_plans('pause')
             for planned in cancelled:
                 if planned.state is GoalState.PAUSED:
-                    notes.append(f"goal {planned.goal_id} stays paused: its resume was being "
-                                 "planned")
+                    notes.append(f'goal {planned.goal_id} stays paused: its resume was being '
+                                 'planned')
                 else:
-                    notes.append(f"goal {planned.goal_id} was being planned: cancelled")
+                    notes.append(f'goal {planned.goal_id} was being planned: cancelled')
         if not notes:
-            return False, "nothing to pause: no goal is running"
-        return True, "; ".join(notes)
+            return False, 'nothing to pause: no goal is running'
+        return True, '; '.join(notes)
 
     def resume(self):
-        """Re-plan from the held state through the remembered waypoints (or poses).
+        """
+        Re-plan from the held state through the remembered waypoints (or poses).
 
         An untimed goal is timed by ``method`` again, through its remaining waypoints with
         the velocities/accelerations it gave there. A timed goal keeps its timing and is
@@ -831,18 +876,18 @@ class GoalRunner:
         with self.lock:
             goal = self.paused_goal
             if goal is None:
-                return False, "not paused"
+                return False, 'not paused'
             paused = goal.resume
-            if paused.kind == "cartesian" and paused.plan_poses is None:
-                return False, (f"cannot resume goal {goal.goal_id}: a motion from rest without "
-                               "its poses is not re-planned; send it again (it starts from "
-                               "here)")
+            if paused.kind == 'cartesian' and paused.plan_poses is None:
+                return False, (f'cannot resume goal {goal.goal_id}: a motion from rest without '
+                               'its poses is not re-planned; send it again (it starts from '
+                               'here)')
             if goal.state is GoalState.RESUMING:
-                return False, f"goal {goal.goal_id} is already being resumed"
+                return False, f'goal {goal.goal_id} is already being resumed'
             goal.fire(GoalEvent.RESUME)
             self._take_for_planning(goal)
         try:
-            if paused.kind == "cartesian":
+            if paused.kind == 'cartesian':
                 status = self._start_from_rest(goal, paused.plan_poses, paused.poses)
             else:
                 request = JointGoal(tuple(self.config.joint_names), paused.positions,
@@ -850,13 +895,13 @@ class GoalRunner:
                 status = self._start_joint_goal(goal, request)
         except TrajectoryError as error:
             self._resume_failed(goal)
-            return False, f"cannot resume goal {goal.goal_id}: {error}"
+            return False, f'cannot resume goal {goal.goal_id}: {error}'
         except BaseException:
             self._resume_failed(goal)
             raise
-        if status is None or status.state != "resumed":  # a stop or pause came in meanwhile
-            return False, f"cannot resume goal {goal.goal_id}: {status.reason}"
-        return True, f"resumed goal {goal.goal_id} ({status.duration:.3f} s)"
+        if status is None or status.state != 'resumed':  # a stop or pause came in meanwhile
+            return False, f'cannot resume goal {goal.goal_id}: {status.reason}'
+        return True, f'resumed goal {goal.goal_id} ({status.duration:.3f} s)'
 
     def _resume_failed(self, goal):
         with self.lock:
@@ -865,7 +910,8 @@ class GoalRunner:
 
     # -- streaming --------------------------------------------------------------------------
     def step(self, ros_now, periods=1):
-        """One control cycle: the next setpoint (or None before a start state exists).
+        """
+        One control cycle: the next setpoint (or None before a start state exists).
 
         ``ros_now``: the ROS time (s) this setpoint is for, to map header stamps onto the
         generator clock; ``periods``: control periods elapsed since the last cycle (more than
@@ -884,7 +930,7 @@ class GoalRunner:
             while self.scheduled and setpoint.time >= self.scheduled[0].start_time - 1e-9:
                 goal = self.scheduled.pop(0)
                 if self.active is not None:
-                    self._fire(self.active, GoalEvent.PREEMPT, f"goal {goal.goal_id} took over")
+                    self._fire(self.active, GoalEvent.PREEMPT, f'goal {goal.goal_id} took over')
                 self.active = goal
             goal = self.active
             if goal is not None:
@@ -906,8 +952,10 @@ class GoalRunner:
 
     # -- tolerances on the measured state -----------------------------------------------------
     def _measured(self):
-        """Under the lock: ``(positions, velocities or None, None)`` of fresh joint_states, or
-        None when there are none (stale, refused or never received)."""
+        """
+        Under the lock: ``(positions, velocities or None, None)`` of fresh joint_states, or
+        None when there are none (stale, refused or never received).
+        """
         if self.measured_positions is None or (
                 time.monotonic() - self.measured_at > JOINT_STATES_FRESH_S):
             return None
@@ -920,11 +968,13 @@ class GoalRunner:
         desired = (setpoint.positions, setpoint.velocities, setpoint.accelerations)
         violation = goal.tolerances.path_violation(desired, actual)
         if violation is not None:
-            self._abort(goal, f"PATH_TOLERANCE_VIOLATED: {violation}")
+            self._abort(goal, f'PATH_TOLERANCE_VIOLATED: {violation}')
 
     def _check_settled(self, goal, setpoint):
-        """A goal whose motion ended succeeds once the measured state is within its goal
-        tolerance of the commanded rest; past ``goal_time`` it is aborted."""
+        """
+        A goal whose motion ended succeeds once the measured state is within its goal
+        tolerance of the commanded rest; past ``goal_time`` it is aborted.
+        """
         tolerances = goal.tolerances
         actual = self._measured()
         late = tolerances.goal_time > 0 and (
@@ -932,13 +982,13 @@ class GoalRunner:
         if actual is None:
             if not tolerances.checked:
                 self.settling.remove(goal)
-                self._fire(goal, GoalEvent.SETTLED, "goal tolerance not checked: no fresh "
+                self._fire(goal, GoalEvent.SETTLED, 'goal tolerance not checked: no fresh '
                            f"joint_states on '{self.config.joint_states_topic}'")
             elif late:
                 self.settling.remove(goal)
-                self._fire(goal, GoalEvent.ABORT, "GOAL_TOLERANCE_VIOLATED: no fresh "
+                self._fire(goal, GoalEvent.ABORT, 'GOAL_TOLERANCE_VIOLATED: no fresh '
                            f"joint_states on '{self.config.joint_states_topic}' to check the "
-                           f"goal tolerance within goal_time_tolerance {tolerances.goal_time:g} s")
+                           f'goal tolerance within goal_time_tolerance {tolerances.goal_time:g} s')
             return
         rest = np.zeros_like(setpoint.positions)
         violation = tolerances.goal_violation((setpoint.positions, rest, rest), actual)
@@ -948,12 +998,14 @@ class GoalRunner:
         elif late:
             self.settling.remove(goal)
             self._fire(goal, GoalEvent.ABORT,
-                       f"GOAL_TOLERANCE_VIOLATED: {violation} {tolerances.goal_time:g} s after "
+                       f'GOAL_TOLERANCE_VIOLATED: {violation} {tolerances.goal_time:g} s after '
                        "the trajectory's end (goal_time_tolerance)")
 
     def _abort(self, goal, reason):
-        """Under the lock: stop jerk-limited and end ``goal`` aborted (the goals scheduled
-        after it are stopped)."""
+        """
+        Under the lock: stop jerk-limited and end ``goal`` aborted (the goals scheduled
+        after it are stopped).
+        """
         replaced = self._take_over()
         self._epoch += 1
         if self.generator.working:
@@ -962,12 +1014,14 @@ class GoalRunner:
             if previous is goal:
                 self._fire(goal, GoalEvent.ABORT, reason)
             elif previous not in self._plans:
-                self._fire(previous, GoalEvent.STOP, f"goal {goal.goal_id} was aborted")
+                self._fire(previous, GoalEvent.STOP, f'goal {goal.goal_id} was aborted')
 
     def cancel(self, goal_id):
-        """A client cancelled goal ``goal_id``: it ends ``canceled``. Waiting or being planned,
+        """
+        A client cancelled goal ``goal_id``: it ends ``canceled``. Waiting or being planned,
         it never starts; scheduled, running or paused, the motion stops jerk-limited (the other
-        goals it was to play are stopped). Returns False when the goal is not live."""
+        goals it was to play are stopped). Returns False when the goal is not live.
+        """
         with self.lock:
             waiting = [g for g in self._intake + self._parsing + self._plans
                        if g.goal_id == goal_id]
@@ -976,14 +1030,14 @@ class GoalRunner:
                 if goal in self._intake:
                     self._intake.remove(goal)
                 goal.outcome = self._fire(goal, GoalEvent.CANCEL,
-                                          "canceled by its client before it started")
+                                          'canceled by its client before it started')
                 if goal in self._plans:
                     self.executor.cancel()
                 return True
             if any(g.goal_id == goal_id for g in self.settling):
                 goal = next(g for g in self.settling if g.goal_id == goal_id)
                 self.settling.remove(goal)
-                self._fire(goal, GoalEvent.CANCEL, "canceled by its client")
+                self._fire(goal, GoalEvent.CANCEL, 'canceled by its client')
                 return True
             moving = [g for g in [self.active] + self.scheduled + [self.paused_goal]
                       if g is not None]
@@ -995,15 +1049,17 @@ class GoalRunner:
                 self.generator.stop()
             for previous in replaced:
                 if previous.goal_id == goal_id:
-                    self._fire(previous, GoalEvent.CANCEL, "canceled by its client")
+                    self._fire(previous, GoalEvent.CANCEL, 'canceled by its client')
                 elif previous not in self._plans:
-                    self._fire(previous, GoalEvent.STOP, f"goal {goal_id} was canceled")
+                    self._fire(previous, GoalEvent.STOP, f'goal {goal_id} was canceled')
             return True
 
     def progress(self, goal_id):
-        """``(generator time, start_time, end_time, waypoint_times (M,))`` of goal
+        """
+        ``(generator time, start_time, end_time, waypoint_times (M,))`` of goal
         ``goal_id`` while it is scheduled, running or settling (generator clock, s; the
-        waypoints not yet re-planned away by a resume), else None."""
+        waypoints not yet re-planned away by a resume), else None.
+        """
         with self.lock:
             for goal in self.settling + [self.active] + self.scheduled:
                 if goal is not None and goal.goal_id == goal_id:
@@ -1012,8 +1068,10 @@ class GoalRunner:
             return None
 
     def commanded_and_measured(self):
-        """``(setpoint state (positions, velocities, accelerations) or None, measured
-        (positions, velocities or None) or None)`` now, for feedback."""
+        """
+        ``(setpoint state (positions, velocities, accelerations) or None, measured
+        (positions, velocities or None) or None)`` now, for feedback.
+        """
         with self.lock:
             state = None if self.generator is None else self.generator.state
             commanded = None if state is None else (
@@ -1023,20 +1081,22 @@ class GoalRunner:
 
 
 def _parse(goal):
-    """``(request, None)`` for a received goal, its message converted if it came as a
-    callable, or ``(None, reason)`` when the conversion refuses it."""
+    """
+    ``(request, None)`` for a received goal, its message converted if it came as a
+    callable, or ``(None, reason)`` when the conversion refuses it.
+    """
     def convert(request):
         return request() if callable(request) else request
 
     try:
-        if goal.kind == "joint":
+        if goal.kind == 'joint':
             return convert(goal.request), None
         poses, plan_poses = goal.request
         return (tuple(convert(poses)), plan_poses), None
     except TrajectoryError as error:
         return None, str(error)
     except Exception as error:  # a bug must not take the node down; say what happened
-        return None, f"internal error: {type(error).__name__}: {error}"
+        return None, f'internal error: {type(error).__name__}: {error}'
 
 
 def _plan_joint_job(method, state, positions, velocities, accelerations, times, config):
@@ -1047,7 +1107,8 @@ def _plan_joint_job(method, state, positions, velocities, accelerations, times, 
 
 
 def _paused_goal(goal, now):
-    """The :class:`_PausedGoal` of ``goal`` (an _ActiveGoal) paused at generator time ``now``.
+    r"""
+    The :class:`_PausedGoal` of ``goal`` (an _ActiveGoal) paused at generator time ``now``.
 
     The remaining waypoints are those not yet passed (the last one if all were: a pause in
     the final stop) with the velocities/accelerations the goal gave there (timed or not: an
@@ -1060,9 +1121,9 @@ def _paused_goal(goal, now):
 
     .. math::
 
-        \\tau_k = t_k - t_{k_0 - 1}, \\quad k \\ge k_0, \\qquad t_{-1} = t_\\text{start},
+        \tau_k = t_k - t_{k_0 - 1}, \quad k \ge k_0, \qquad t_{-1} = t_\text{start},
 
-    i.e. :math:`T_0 = \\tau_{k_0}` is the FULL original duration of the segment the pause
+    i.e. :math:`T_0 = \tau_{k_0}` is the FULL original duration of the segment the pause
     interrupted, and the original intervals follow (the resume's start is its plan's start:
     now at rest, or its switch time when resumed while still braking). Why the full
     duration: the robot braked to rest close to where it was and restarts that segment from

@@ -1,4 +1,5 @@
-"""Joint limits in the format of ros2_control and MoveIt (``joint_limits.yaml``).
+"""
+Joint limits in the format of ros2_control and MoveIt (``joint_limits.yaml``).
 
 Each joint may carry, under ``joint_limits.<joint>.``::
 
@@ -32,25 +33,26 @@ import yaml
 
 from ..core import InvalidInputError
 
-PREFIX = "joint_limits."
+PREFIX = 'joint_limits.'
 # quantity -> (its has_* flag, its value fields)
 QUANTITIES = {
-    "position": ("has_position_limits", ("min_position", "max_position")),
-    "velocity": ("has_velocity_limits", ("max_velocity",)),
-    "acceleration": ("has_acceleration_limits", ("max_acceleration",)),
-    "jerk": ("has_jerk_limits", ("max_jerk",)),
+    'position': ('has_position_limits', ('min_position', 'max_position')),
+    'velocity': ('has_velocity_limits', ('max_velocity',)),
+    'acceleration': ('has_acceleration_limits', ('max_acceleration',)),
+    'jerk': ('has_jerk_limits', ('max_jerk',)),
 }
 FLAGS = tuple(flag for flag, _ in QUANTITIES.values())
 VALUES = tuple(field for _, fields in QUANTITIES.values() for field in fields)
 # Fields of the ros2_control / MoveIt format this node has no use for (accepted, ignored).
-UNUSED = ("has_deceleration_limits", "max_deceleration", "has_effort_limits", "max_effort",
-          "angle_wraparound", "has_soft_limits", "k_position", "k_velocity",
-          "soft_lower_limit", "soft_upper_limit")
+UNUSED = ('has_deceleration_limits', 'max_deceleration', 'has_effort_limits', 'max_effort',
+          'angle_wraparound', 'has_soft_limits', 'k_position', 'k_velocity',
+          'soft_lower_limit', 'soft_upper_limit')
 FIELDS = FLAGS + VALUES
 
 
 def declare(node, joint_names):
-    """Declare ``joint_limits.<joint>.<field>`` for every joint and used field, unset.
+    """
+    Declare ``joint_limits.<joint>.<field>`` for every joint and used field, unset.
 
     Values are dynamically typed so that a parameter file's ``max_velocity: 2`` (an integer)
     is taken as well as ``2.0``; :func:`from_parameters` checks them.
@@ -59,24 +61,26 @@ def declare(node, joint_names):
 
     for joint in joint_names:
         for field in FIELDS:
-            unit = "" if field.startswith("has_") else " (rad or m based units, per second^k)"
+            unit = '' if field.startswith('has_') else ' (rad or m based units, per second^k)'
             node.declare_parameter(
-                f"{PREFIX}{joint}.{field}", None,
-                ParameterDescriptor(description=f"ros2_control/MoveIt joint limit {field} of "
+                f'{PREFIX}{joint}.{field}', None,
+                ParameterDescriptor(description=f'ros2_control/MoveIt joint limit {field} of '
                                     f"joint '{joint}'{unit}.", dynamic_typing=True))
 
 
 def parameter_names(joint_names):
     """The parameter names :func:`declare` declares."""
-    return [f"{PREFIX}{joint}.{field}" for joint in joint_names for field in FIELDS]
+    return [f'{PREFIX}{joint}.{field}' for joint in joint_names for field in FIELDS]
 
 
 def from_parameters(params, joint_names):
-    """``{joint: {field: value}}`` of the ``joint_limits.*`` entries set in ``params``
-    (a flat ``{name: value}``; unset ones are None)."""
+    """
+    ``{joint: {field: value}}`` of the ``joint_limits.*`` entries set in ``params``
+    (a flat ``{name: value}``; unset ones are None).
+    """
     limits = {}
     for joint in joint_names:
-        fields = {field: params.get(f"{PREFIX}{joint}.{field}") for field in FIELDS}
+        fields = {field: params.get(f'{PREFIX}{joint}.{field}') for field in FIELDS}
         fields = {field: value for field, value in fields.items() if value is not None}
         if fields:
             limits[joint] = fields
@@ -84,53 +88,57 @@ def from_parameters(params, joint_names):
 
 
 def load_file(path):
-    """``{joint: {field: value}}`` of a ``joint_limits.yaml``; InvalidInputError naming the
-    file and the reason."""
+    """
+    ``{joint: {field: value}}`` of a ``joint_limits.yaml``; InvalidInputError naming the
+    file and the reason.
+    """
     where = f"joint_limits_file '{path}'"
     if not os.path.isfile(path):
-        raise InvalidInputError(f"{where} does not exist")
+        raise InvalidInputError(f'{where} does not exist')
     try:
-        with open(path, encoding="utf-8") as stream:
+        with open(path, encoding='utf-8') as stream:
             data = yaml.safe_load(stream)
     except (OSError, yaml.YAMLError) as error:
-        raise InvalidInputError(f"{where} cannot be read: {error}") from None
-    if isinstance(data, dict) and "joint_limits" not in data:
+        raise InvalidInputError(f'{where} cannot be read: {error}') from None
+    if isinstance(data, dict) and 'joint_limits' not in data:
         # A ROS parameter file: <node name or /**>: {ros__parameters: {joint_limits: ...}}
         for section in data.values():
-            if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict) \
-                    and "joint_limits" in section["ros__parameters"]:
-                data = section["ros__parameters"]
+            if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict) \
+                    and 'joint_limits' in section['ros__parameters']:
+                data = section['ros__parameters']
                 break
-    if not isinstance(data, dict) or not isinstance(data.get("joint_limits"), dict):
+    if not isinstance(data, dict) or not isinstance(data.get('joint_limits'), dict):
         raise InvalidInputError(f"{where} has no 'joint_limits' mapping of joints "
                                 "(the format of MoveIt's joint_limits.yaml)")
     limits = {}
-    for joint, fields in data["joint_limits"].items():
+    for joint, fields in data['joint_limits'].items():
         if not isinstance(fields, dict):
-            raise InvalidInputError(f"{where}: joint_limits.{joint} is {fields!r}: must be a "
-                                    "mapping of limit fields")
+            raise InvalidInputError(f'{where}: joint_limits.{joint} is {fields!r}: must be a '
+                                    'mapping of limit fields')
         limits[str(joint)] = dict(fields)
     return limits
 
 
 def _flag(value, name):
     if not isinstance(value, bool):
-        raise InvalidInputError(f"{name} is {value!r}: must be true or false")
+        raise InvalidInputError(f'{name} is {value!r}: must be true or false')
     return value
 
 
 def _number(value, name):
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or not math.isfinite(value):
-        raise InvalidInputError(f"{name} is {value!r}: must be a finite number")
+        raise InvalidInputError(f'{name} is {value!r}: must be a finite number')
     return float(value)
 
 
 def parse_joint(fields, joint, source):
-    """``{quantity: value}`` that one joint's fields set: ``"position": (min, max)``, or a
+    """
+    ``{quantity: value}`` that one joint's fields set: ``"position": (min, max)``, or a
     positive float for ``velocity``, ``acceleration``, ``jerk``. Quantities whose
     ``has_*_limits`` is false or absent are left out. ``source`` prefixes the field names
-    in errors (e.g. ``"joint_limits.j1."``)."""
+    in errors (e.g. ``"joint_limits.j1."``).
+    """
     for field in fields:
         if field not in FIELDS and field not in UNUSED:
             raise InvalidInputError(
@@ -142,29 +150,30 @@ def parse_joint(fields, joint, source):
         if not enabled:
             if given and flag not in fields:
                 raise InvalidInputError(
-                    f"{source}{given[0]} is set without {source}{flag}: set {flag} to true "
-                    "for it to count (as in ros2_control and MoveIt)")
+                    f'{source}{given[0]} is set without {source}{flag}: set {flag} to true '
+                    'for it to count (as in ros2_control and MoveIt)')
             continue
         missing = [name for name in names if name not in fields]
         if missing:
-            raise InvalidInputError(f"{source}{flag} is true but {source}{missing[0]} is not "
-                                    "set")
+            raise InvalidInputError(f'{source}{flag} is true but {source}{missing[0]} is not '
+                                    'set')
         values = [_number(fields[name], source + name) for name in names]
-        if quantity == "position":
+        if quantity == 'position':
             if not values[0] < values[1]:
                 raise InvalidInputError(
-                    f"{source}min_position = {values[0]:g} is not below {source}max_position "
-                    f"= {values[1]:g}")
+                    f'{source}min_position = {values[0]:g} is not below {source}max_position '
+                    f'= {values[1]:g}')
             result[quantity] = (values[0], values[1])
         else:
             if not values[0] > 0:
-                raise InvalidInputError(f"{source}{names[0]} is {values[0]:g}: must be > 0")
+                raise InvalidInputError(f'{source}{names[0]} is {values[0]:g}: must be > 0')
             result[quantity] = values[0]
     return result
 
 
 def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
-    """Every joint's limits by the precedence in the module docstring.
+    """
+    Every joint's limits by the precedence in the module docstring.
 
     :param explicit: ``{"max_velocity": (n,) or None, "max_acceleration": ..., "max_jerk": ...}``
         from the node's own parameters.
@@ -182,35 +191,35 @@ def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
     """
     n = len(joint_names)
     parsed = []
-    for label, limits in (("parameter", parameter_limits), ("file", file_limits)):
+    for label, limits in (('parameter', parameter_limits), ('file', file_limits)):
         joints = {}
         for joint in joint_names:
             fields = (limits or {}).get(joint)
             if fields:
-                source = PREFIX + joint + "." if label == "parameter" else \
-                    f"joint_limits_file: joint_limits.{joint}."
+                source = PREFIX + joint + '.' if label == 'parameter' else \
+                    f'joint_limits_file: joint_limits.{joint}.'
                 joints[joint] = parse_joint(fields, joint, source)
         parsed.append((label, joints))
     urdf_velocity, urdf_positions = urdf if urdf is not None else (None, None)
     arrays, sources = {}, {}
-    for quantity in ("velocity", "acceleration", "jerk"):
-        key = "max_" + quantity
+    for quantity in ('velocity', 'acceleration', 'jerk'):
+        key = 'max_' + quantity
         if explicit.get(key) is not None:
             arrays[key] = np.asarray(explicit[key], dtype=float)
-            sources[key] = ["parameter " + key] * n
+            sources[key] = ['parameter ' + key] * n
             continue
         values, origin = np.full(n, np.nan), [None] * n
         for j, joint in enumerate(joint_names):
             for label, joints in parsed:
                 if quantity in joints.get(joint, {}):
                     values[j] = joints[joint][quantity]
-                    origin[j] = ("joint_limits parameters" if label == "parameter"
-                                 else "joint_limits_file")
+                    origin[j] = ('joint_limits parameters' if label == 'parameter'
+                                 else 'joint_limits_file')
                     break
             else:
-                if quantity == "velocity" and urdf_velocity is not None \
+                if quantity == 'velocity' and urdf_velocity is not None \
                         and np.isfinite(urdf_velocity[j]):
-                    values[j], origin[j] = urdf_velocity[j], "URDF"
+                    values[j], origin[j] = urdf_velocity[j], 'URDF'
         if np.isnan(values).all():
             arrays[key] = None
         elif np.isnan(values).any():
@@ -218,9 +227,9 @@ def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
             have = joint_names[int(np.argmax(~np.isnan(values)))]
             raise InvalidInputError(
                 f"{key} of joint '{joint_names[j]}' is not set while joint '{have}' has one "
-                f"(from {origin[int(np.argmax(~np.isnan(values)))]}): give it as "
-                f"joint_limits.{joint_names[j]}.{key} (with has_{quantity}_limits: true) or "
-                f"in the {key} parameter")
+                f'(from {origin[int(np.argmax(~np.isnan(values)))]}): give it as '
+                f'joint_limits.{joint_names[j]}.{key} (with has_{quantity}_limits: true) or '
+                f'in the {key} parameter')
         else:
             arrays[key] = values
         sources[key] = origin
@@ -228,7 +237,7 @@ def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
         else np.array(urdf_positions, dtype=float)
     for j, joint in enumerate(joint_names):
         for _, joints in parsed:
-            if "position" in joints.get(joint, {}):
-                positions[j] = joints[joint]["position"]
+            if 'position' in joints.get(joint, {}):
+                positions[j] = joints[joint]['position']
                 break
     return arrays, positions, sources

@@ -1,4 +1,5 @@
-"""``traj_node_lifecycle``: the node as a ROS 2 managed (lifecycle) node.
+"""
+``traj_node_lifecycle``: the node as a ROS 2 managed (lifecycle) node.
 
 The same node as :class:`~.node.TrajNode`, driven by the lifecycle_msgs services
 (``~/change_state``, ``~/get_state``, ...), as a launch file's LifecycleNode or nav2's
@@ -32,9 +33,9 @@ from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from ..core import InvalidInputError
 from . import node as node_module
 from . import parameters, qos
+from ..core import InvalidInputError
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
@@ -42,7 +43,7 @@ SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FA
 class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
     """See the module docstring; ``**kwargs`` go to :class:`rclpy.node.Node`."""
 
-    def __init__(self, node_name="traj_node", **kwargs):
+    def __init__(self, node_name='traj_node', **kwargs):
         Node.__init__(self, node_name, **kwargs)
         parameters.declare(self)
         LifecycleNodeMixin.__init__(self, callback_group=ReentrantCallbackGroup())
@@ -50,7 +51,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         self.streaming_expected = False
         self._latched = None  # the latest robot_description received before configure
         self._description_sub = self.create_subscription(
-            String, "robot_description", self._on_latched_description,
+            String, 'robot_description', self._on_latched_description,
             qos.fresh(qos.ROBOT_DESCRIPTION_QOS))
         self._own_entities = self._entities()
         self._own_parameters = set(self._parameters)
@@ -60,7 +61,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
 
     def _entities(self):
         return {kind: list(getattr(self, kind)) for kind in (
-            "publishers", "subscriptions", "services", "clients", "timers")}
+            'publishers', 'subscriptions', 'services', 'clients', 'timers')}
 
     # -- transitions ------------------------------------------------------------------------
     def on_configure(self, state):
@@ -68,11 +69,11 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             current = self._latched
             self._build(current)
         except (InvalidInputError, ParameterException) as error:
-            self.get_logger().error(f"configure failed: {error}")
+            self.get_logger().error(f'configure failed: {error}')
             self._release()
             return FAILURE
         except Exception as error:  # a bug: say it, stay unconfigured, keep the node up
-            self.get_logger().error(f"configure failed: {type(error).__name__}: {error}")
+            self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
             self._release()
             return FAILURE
         self.configured = True
@@ -98,8 +99,10 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         return SUCCESS
 
     def _deactivate(self):
-        """Refuse goals, stop jerk-limited (every goal ends), stream until at rest, then end
-        the stream."""
+        """
+        Refuse goals, stop jerk-limited (every goal ends), stream until at rest, then end
+        the stream.
+        """
         self.streaming_expected = False
         self.runner.stop()
         deadline = time.monotonic() + node_module.SHUTDOWN_BRAKE_S
@@ -107,36 +110,36 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             time.sleep(self.config.period_s)
         if self.runner.moving:
             self.get_logger().warning(
-                f"deactivate: still moving after {node_module.SHUTDOWN_BRAKE_S:g} s of braking")
+                f'deactivate: still moving after {node_module.SHUTDOWN_BRAKE_S:g} s of braking')
         self.streamer.stop()
 
     def _release(self):
         """Undo :meth:`_build` (whatever part of it ran)."""
-        for server in ("follow_trajectory", "plan_service"):  # an action server, a service
+        for server in ('follow_trajectory', 'plan_service'):  # an action server, a service
             if getattr(self, server, None) is not None:
                 getattr(self, server).destroy()
                 setattr(self, server, None)
-        if hasattr(self, "_intake_thread"):
+        if hasattr(self, '_intake_thread'):
             self._stop_intake()
             del self._intake_thread
-        if hasattr(self, "streamer"):
+        if hasattr(self, 'streamer'):
             self.streamer.stop()
             del self.streamer
-        if hasattr(self, "runner"):
+        if hasattr(self, 'runner'):
             self.runner.close()
             del self.runner
-        if hasattr(self, "_status_thread"):
+        if hasattr(self, '_status_thread'):
             self._outbox.put(None)
             self._status_thread.join(1.0)
             del self._status_thread
-        if hasattr(self, "_message_worker"):
+        if hasattr(self, '_message_worker'):
             self._message_worker.close()
             del self._message_worker
-        if hasattr(self, "_parameters_callback"):
+        if hasattr(self, '_parameters_callback'):
             self.remove_on_set_parameters_callback(self._parameters_callback)
             del self._parameters_callback
         for kind, entities in self._entities().items():
-            destroy = getattr(self, "destroy_" + kind[:-1])
+            destroy = getattr(self, 'destroy_' + kind[:-1])
             for entity in entities:
                 if entity not in self._own_entities[kind]:
                     destroy(entity)
@@ -149,7 +152,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
 
     # -- goals are taken only while active --------------------------------------------------
     def _refuse_inactive(self):
-        self.runner.reject("the node is not active: goals are taken in the active state only")
+        self.runner.reject('the node is not active: goals are taken in the active state only')
 
     def _on_joint_goal(self, data):
         if not self.streaming_expected:
@@ -164,7 +167,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
     def _on_pause(self, request, response):
         if not request.data and not self.streaming_expected:
             response.success = False
-            response.message = "the node is not active: nothing resumes before activate"
+            response.message = 'the node is not active: nothing resumes before activate'
             return response
         return super()._on_pause(request, response)
 
@@ -180,5 +183,5 @@ def main(args=None):
     return node_module.main(args, node_class=LifecycleTrajNode)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""The ROS 2 node ``traj_node``: waypoint goals in, a continuous setpoint stream out.
+"""
+The ROS 2 node ``traj_node``: waypoint goals in, a continuous setpoint stream out.
 
 Thin glue: callbacks hand goals to the :class:`~.goal_runner.GoalRunner` (converted by
 :mod:`.conversions`, planned through the core), and the node publishes what comes back.
@@ -42,9 +43,9 @@ import sys
 import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
+import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
@@ -58,25 +59,25 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core import InvalidInputError, TrajectoryError, get_method
 from . import cartesian_action, parameters, qos
 from .conversions import (
-    SetpointWriter,
     joint_goal_from_bytes,
     poses_from_msg,
     prepare_serialization,
     seconds_to_time,
     serialized_plan,
+    SetpointWriter,
     status_to_msg,
 )
 from .diagnostics import Diagnostics
-from .goal_runner import ERROR, WARN, GoalRunner, GoalStatus
+from .goal_runner import ERROR, GoalRunner, GoalStatus, WARN
 from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .robot_description import RobotDescriptionTopic
 from .servo import SERVO_TOPIC, ServoInput
 from .sim_time import make_streamer
+from ..core import get_method, InvalidInputError, TrajectoryError
 
 # The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
 STATUS_QOS, GOAL_QOS, GOAL_QUEUE_DEPTH = qos.STATUS_QOS, qos.GOAL_QOS, qos.GOAL_QUEUE_DEPTH
@@ -88,13 +89,14 @@ CLOCK_JUMP_S = 0.05
 # A ROS clock reading bracketed by monotonic readings closer than this (s) measures the offset.
 CLOCK_SAMPLE_S = 0.001
 # In the status thread's queue: the newest plan is waiting to be published.
-PLAN_READY = "plan"
+PLAN_READY = 'plan'
 # The id under which refused joint_states are reported on ~/status.
-MEASUREMENT_STATUS_ID = "joint_states"
+MEASUREMENT_STATUS_ID = 'joint_states'
 
 
 class NodeExecutor(MultiThreadedExecutor):
-    """A MultiThreadedExecutor whose :meth:`shutdown` waits for the callbacks still running.
+    """
+    A MultiThreadedExecutor whose :meth:`shutdown` waits for the callbacks still running.
 
     rclpy 7.1's ``Executor.shutdown`` skips its own wait (it sets ``_is_shutdown`` just before
     testing it) and destroys its guard condition under callbacks that still trigger it, and
@@ -103,7 +105,7 @@ class NodeExecutor(MultiThreadedExecutor):
     """
 
     def shutdown(self, timeout_sec=None):
-        pool = getattr(self, "_executor", None)  # the thread pool running the callbacks
+        pool = getattr(self, '_executor', None)  # the thread pool running the callbacks
         if pool is not None:
             # Let the callbacks finish, the queued ones too (a handler dropped unstarted is a
             # coroutine never awaited: a RuntimeWarning at exit).
@@ -117,9 +119,11 @@ def make_executor(context=None):
 
 
 def events_executor(context):
-    """rclpy's EventsExecutor on ``context``, or a SingleThreadedExecutor where this rclpy has
+    """
+    Rclpy's EventsExecutor on ``context``, or a SingleThreadedExecutor where this rclpy has
     none. rclpy's factory enables faulthandler on ``sys.stderr``, which fails where stderr is
-    no file (a captured stream); the executor is then built as the factory builds it."""
+    no file (a captured stream); the executor is then built as the factory builds it.
+    """
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:
@@ -141,28 +145,32 @@ def _guarded(callback):
         try:
             return callback(self, *args)
         except Exception as error:  # the node stays up whatever a message holds
-            self.get_logger().error(f"{callback.__name__}: {type(error).__name__}: {error}")
-            self.runner.reject(f"internal error: {type(error).__name__}: {error}")
+            self.get_logger().error(f'{callback.__name__}: {type(error).__name__}: {error}')
+            self.runner.reject(f'internal error: {type(error).__name__}: {error}')
     return wrapper
 
 
 class TrajNode(Node):
-    """See the module docstring; ``**kwargs`` go to :class:`rclpy.node.Node` (context,
-    namespace, parameter_overrides, ...). Raises InvalidInputError for bad parameters."""
+    """
+    See the module docstring; ``**kwargs`` go to :class:`rclpy.node.Node` (context,
+    namespace, parameter_overrides, ...). Raises InvalidInputError for bad parameters.
+    """
 
-    def __init__(self, node_name="traj_node", **kwargs):
+    def __init__(self, node_name='traj_node', **kwargs):
         super().__init__(node_name, **kwargs)
         parameters.declare(self)
         self._build()
         self._start_streaming()
 
     def _build(self, description=None):
-        """Read the robot and the limits from the parameters (``description``: a
+        """
+        Read the robot and the limits from the parameters (``description``: a
         robot_description received on the topic, over the parameter's), create the runner,
         its workers, the endpoints and the status, planning and measurement threads; no
         streaming yet (:meth:`_start_streaming`). Raises InvalidInputError for bad
-        parameters. (The lifecycle node, :mod:`.lifecycle_node`, calls it on configure.)"""
-        given = {} if description is None else {"robot_description": description}
+        parameters. (The lifecycle node, :mod:`.lifecycle_node`, calls it on configure.).
+        """
+        given = {} if description is None else {'robot_description': description}
         self.config = parameters.make_config({**parameters.values(self), **given})
         self._parameters_callback = parameters.on_set_callback(
             self, self._apply_config, lambda: self._description_overrides())
@@ -193,21 +201,21 @@ class TrajNode(Node):
 
         self.writer = SetpointWriter(self.config.setpoint_type, self.config.joint_names)
         overrides = qos.overrides()
-        self.setpoint_pub = self.create_publisher(self.writer.message_type, "~/setpoint",
+        self.setpoint_pub = self.create_publisher(self.writer.message_type, '~/setpoint',
                                                   qos.fresh(qos.SETPOINT_QOS),
                                                   qos_overriding_options=overrides)
-        self.trajectory_pub = self.create_publisher(JointTrajectory, "~/joint_trajectory",
+        self.trajectory_pub = self.create_publisher(JointTrajectory, '~/joint_trajectory',
                                                     qos.fresh(qos.PLAN_QOS),
                                                     qos_overriding_options=overrides)
-        self.status_pub = self.create_publisher(DiagnosticStatus, "~/status",
+        self.status_pub = self.create_publisher(DiagnosticStatus, '~/status',
                                                 qos.fresh(STATUS_QOS),
                                                 qos_overriding_options=overrides)
         # Goals, servo targets and joint_states come in on the intake node (_start_intake);
         # stop and pause (control_group) never wait for a plan.
         self.servo = ServoInput(self.runner)
         self._start_intake()
-        self.create_service(Trigger, "~/stop", self._on_stop, callback_group=self.control_group)
-        self.create_service(SetBool, "~/pause", self._on_pause,
+        self.create_service(Trigger, '~/stop', self._on_stop, callback_group=self.control_group)
+        self.create_service(SetBool, '~/pause', self._on_pause,
                             callback_group=self.control_group)
         self.follow_trajectory = self._start_action_server()
         self.plan_service = self._start_plan_service()
@@ -216,7 +224,7 @@ class TrajNode(Node):
 
         self._stamp_offset = None  # ROS time - time.monotonic(), s (see _tick)
         self._status_thread = threading.Thread(target=self._publish_outbox, daemon=True,
-                                               name="traj_node_status")
+                                               name='traj_node_status')
         self._status_thread.start()
         self.runner.start()
         # /diagnostics once a second (steady clock), in the group that never waits for a plan.
@@ -234,40 +242,46 @@ class TrajNode(Node):
         self.streamer.start()
         if self.streamer.scheduling_error:
             self.get_logger().warning(
-                f"realtime_priority {self.config.realtime_priority} refused "
-                f"({self.streamer.scheduling_error}): streaming with normal scheduling")
+                f'realtime_priority {self.config.realtime_priority} refused '
+                f'({self.streamer.scheduling_error}): streaming with normal scheduling')
         self.get_logger().info(
-            f"streaming {len(self.config.joint_names)} joints at {self.config.control_rate:g} Hz "
-            f"as {self.config.setpoint_type} ({self.streamer.scheduling} scheduling); "
-            f"method {self.config.method}")
+            f'streaming {len(self.config.joint_names)} joints at {self.config.control_rate:g} Hz '
+            f'as {self.config.setpoint_type} ({self.streamer.scheduling} scheduling); '
+            f'method {self.config.method}')
 
     def _start_action_server(self):
-        """``~/follow_joint_trajectory`` (:mod:`.follow_trajectory`), or None with a warning
-        when control_msgs is not installed."""
+        """
+        ``~/follow_joint_trajectory`` (:mod:`.follow_trajectory`), or None with a warning
+        when control_msgs is not installed.
+        """
         try:
             from control_msgs.action import FollowJointTrajectory
         except ImportError as error:
-            self.get_logger().warning(f"~/follow_joint_trajectory unavailable: {error}")
+            self.get_logger().warning(f'~/follow_joint_trajectory unavailable: {error}')
             return None
         from .follow_trajectory import FollowTrajectoryServer
 
         return FollowTrajectoryServer(self, FollowJointTrajectory, self.control_group)
 
     def _start_plan_service(self):
-        """``~/plan`` (:mod:`.plan_service`), or None with a warning when
-        traj_node_interfaces is not built."""
+        """
+        ``~/plan`` (:mod:`.plan_service`), or None with a warning when
+        traj_node_interfaces is not built.
+        """
         try:
             from traj_node_interfaces.srv import PlanTrajectory
         except ImportError as error:
-            self.get_logger().warning(f"~/plan unavailable: {error}")
+            self.get_logger().warning(f'~/plan unavailable: {error}')
             return None
         from .plan_service import PlanService
 
         return PlanService(self, PlanTrajectory, self.control_group)
 
     def _warm_up(self):
-        """Import the configured methods now: a first import (scipy, ruckig, toppra) during
-        a goal would hold the GIL, and so stall the stream, for tens of milliseconds."""
+        """
+        Import the configured methods now: a first import (scipy, ruckig, toppra) during
+        a goal would hold the GIL, and so stall the stream, for tens of milliseconds.
+        """
         for method in {self.config.method, self.config.timed_method}:
             try:
                 get_method(method).load()
@@ -276,7 +290,7 @@ class TrajNode(Node):
         try:
             from ..core import OnlineGenerator  # noqa: F401  (loads ruckig now)
         except ImportError as error:
-            self.get_logger().error(f"online generator unavailable: {error}")
+            self.get_logger().error(f'online generator unavailable: {error}')
         if self.config.robot_description and self.config.base_link and self.config.tip_link:
             # The first Cartesian goal would otherwise import the Cartesian modules and parse
             # the URDF while streaming. A bad model is reported now and again with each goal.
@@ -284,15 +298,15 @@ class TrajNode(Node):
                 kinematic_chain(self.config)
                 import traj_node.cartesian.goal  # noqa: F401
             except TrajectoryError as error:
-                self.get_logger().error(f"cartesian goals unavailable: {error}")
+                self.get_logger().error(f'cartesian goals unavailable: {error}')
 
     # -- parameters -------------------------------------------------------------------------
     def _description_overrides(self):
-        topic = getattr(self, "robot_description", None)  # None while __init__ declares
+        topic = getattr(self, 'robot_description', None)  # None while __init__ declares
         return {} if topic is None else topic.overrides()
 
     def _apply_config(self, config):
-        if hasattr(self, "obstacles"):  # keep the obstacles the markers changed
+        if hasattr(self, 'obstacles'):  # keep the obstacles the markers changed
             config = self.obstacles.configured(config)
         self.config = config
         self._warm_up()
@@ -305,7 +319,7 @@ class TrajNode(Node):
         # deadline maps to ROS time through an offset measured once, so that the stamps lie
         # on the period grid whenever the ticking thread is preempted; it is measured again
         # when the ROS clock jumps (a clock set, or simulated time).
-        if getattr(self.streamer, "ros_time", False):  # simulated time: deadlines are ROS time
+        if getattr(self.streamer, 'ros_time', False):  # simulated time: deadlines are ROS time
             setpoint = self.runner.step(self.streamer.deadline, self.streamer.periods)
             if setpoint is not None:
                 self.setpoint_pub.publish(self.writer.write(
@@ -327,7 +341,7 @@ class TrajNode(Node):
             self.setpoint_pub.publish(self.writer.write(setpoint, seconds_to_time(stamp)))
 
     def _on_tick_error(self, error):
-        self.get_logger().error(f"streaming: {type(error).__name__}: {error}",
+        self.get_logger().error(f'streaming: {type(error).__name__}: {error}',
                                 throttle_duration_sec=1.0)
 
     def _publish_outbox(self):
@@ -345,13 +359,15 @@ class TrajNode(Node):
                     if plan is not None:
                         self._publish_plan(*plan)
             except Exception as error:  # keep publishing the next ones
-                self.get_logger().error(f"status: {type(error).__name__}: {error}",
+                self.get_logger().error(f'status: {type(error).__name__}: {error}',
                                         throttle_duration_sec=1.0)
 
     def _queue_plan(self, trajectory, clock_offset):
-        """Hand the newest plan to the status thread. Plans are coalesced: one planned while
+        """
+        Hand the newest plan to the status thread. Plans are coalesced: one planned while
         an older one waits to be published replaces it (a controller needs the plan being
-        played, not the ones a burst of goals replaced), so the queue never backs up."""
+        played, not the ones a burst of goals replaced), so the queue never backs up.
+        """
         if self.config.publish_trajectory:
             with self._plan_lock:
                 waiting, self._latest_plan = self._latest_plan, (trajectory, clock_offset)
@@ -361,21 +377,21 @@ class TrajNode(Node):
     def _on_measurement(self, problem):
         """joint_states refused as a start state (``problem``), or plausible again (None)."""
         if problem is None:
-            status = GoalStatus(MEASUREMENT_STATUS_ID, "plausible",
-                                reason="joint_states are used as the start state again")
+            status = GoalStatus(MEASUREMENT_STATUS_ID, 'plausible',
+                                reason='joint_states are used as the start state again')
         else:
-            status = GoalStatus(MEASUREMENT_STATUS_ID, "refused", WARN, reason=problem)
+            status = GoalStatus(MEASUREMENT_STATUS_ID, 'refused', WARN, reason=problem)
         self._outbox.put(status)
 
     def _publish_status(self, status):
         self.status_pub.publish(status_to_msg(status, hardware_id=self.get_fully_qualified_name()))
-        duration = "" if status.duration is None else f" ({status.duration:.3f} s)"
-        text = f"goal {status.goal_id} {status.message}{duration}"
+        duration = '' if status.duration is None else f' ({status.duration:.3f} s)'
+        text = f'goal {status.goal_id} {status.message}{duration}'
         # ~/status is the record of every change. A log line costs ~0.3 ms (console and
         # rosout), too much for each of a burst's statuses: refusals are logged as warnings
         # (at most 10 a second), the rest at debug level. rclpy ties a severity to a call
         # site: one call per severity.
-        if status.level == ERROR or status.state == "refused":
+        if status.level == ERROR or status.state == 'refused':
             self.get_logger().warning(text, throttle_duration_sec=0.1)
         else:
             self.get_logger().debug(text)
@@ -397,15 +413,17 @@ class TrajNode(Node):
                                            plan_cartesian_poses)
 
     def _cartesian_poses(self, data):
-        """The poses of a serialized PoseArray, checked, with the robot model (on the
-        planning thread)."""
+        """
+        The poses of a serialized PoseArray, checked, with the robot model (on the
+        planning thread).
+        """
         from rclpy.serialization import deserialize_message
 
         msg = deserialize_message(data, PoseArray)
         config = self.config
         if not (config.robot_description and config.base_link and config.tip_link):
             raise InvalidInputError(
-                "cartesian goals need the parameters robot_description, base_link and tip_link")
+                'cartesian goals need the parameters robot_description, base_link and tip_link')
         if msg.header.frame_id != config.base_link:
             raise InvalidInputError(
                 f"header.frame_id is '{msg.header.frame_id}': cartesian goals must be given in "
@@ -415,7 +433,8 @@ class TrajNode(Node):
         return poses
 
     def _start_intake(self):
-        """The high-rate inputs on an internal node of their own (``<name>_intake``), spun in
+        """
+        The high-rate inputs on an internal node of their own (``<name>_intake``), spun in
         their own thread by rclpy's EventsExecutor (its dispatch is C++): ``joint_states`` (a
         driver publishes them at hundreds of Hz), ``~/joint_goal`` and ``~/cartesian_goal``
         (bursts of goals, taken as raw bytes that the planning thread converts) and
@@ -423,8 +442,9 @@ class TrajNode(Node):
         message costs milliseconds of Python dispatch, which competes with the streaming thread
         for the interpreter lock. Messages are handled one at a time, in order. The topics
         are this node's own names (resolved here, remappings applied), and the intake node
-        takes this node's ``qos_overrides``."""
-        self._intake = Node(f"{self.get_name()}_intake", context=self.context,
+        takes this node's ``qos_overrides``.
+        """
+        self._intake = Node(f'{self.get_name()}_intake', context=self.context,
                             namespace=self.get_namespace(), start_parameter_services=False,
                             parameter_overrides=qos.override_parameters(self))
         overrides = qos.overrides()
@@ -433,10 +453,10 @@ class TrajNode(Node):
             self._on_joint_states, qos.fresh(qos.JOINT_STATES_QOS),
             qos_overriding_options=overrides)
         self._intake.create_subscription(
-            JointTrajectory, self.resolve_topic_name("~/joint_goal"), self._on_joint_goal,
+            JointTrajectory, self.resolve_topic_name('~/joint_goal'), self._on_joint_goal,
             qos.fresh(GOAL_QOS), raw=True, qos_overriding_options=overrides)
         self._intake.create_subscription(
-            PoseArray, self.resolve_topic_name("~/cartesian_goal"), self._on_cartesian_goal,
+            PoseArray, self.resolve_topic_name('~/cartesian_goal'), self._on_cartesian_goal,
             qos.fresh(GOAL_QOS), raw=True, qos_overriding_options=overrides)
         self.servo.attach(self._intake, overrides, topic=self.resolve_topic_name(SERVO_TOPIC),
                           logger=self.get_logger())
@@ -451,12 +471,12 @@ class TrajNode(Node):
                     self._intake_executor.spin_once(timeout_sec=SIGNAL_POLL_S)
                 except Exception as error:  # shutting down (context gone), or a bug: say it
                     if self._taking_in.is_set() and self.context.ok():
-                        self.get_logger().error(f"intake: {type(error).__name__}: "
-                                                f"{error}", throttle_duration_sec=1.0)
+                        self.get_logger().error(f'intake: {type(error).__name__}: '
+                                                f'{error}', throttle_duration_sec=1.0)
                     else:
                         return
 
-        self._intake_thread = threading.Thread(target=spin, daemon=True, name="traj_node_intake")
+        self._intake_thread = threading.Thread(target=spin, daemon=True, name='traj_node_intake')
         self._intake_thread.start()
 
     def _stop_intake(self):
@@ -479,7 +499,7 @@ class TrajNode(Node):
             self.servo.clear()
             response.success, response.message = self.runner.stop()
         except Exception as error:  # answer, log, and keep the node up (a bug, not an input)
-            response.success, response.message = self._service_error("stop", error)
+            response.success, response.message = self._service_error('stop', error)
         return response
 
     def _on_pause(self, request, response):
@@ -491,12 +511,12 @@ class TrajNode(Node):
                 response.success, response.message = self.runner.resume()
         except Exception as error:
             response.success, response.message = self._service_error(
-                "pause" if request.data else "resume", error)
+                'pause' if request.data else 'resume', error)
         return response
 
     def _service_error(self, service, error):
-        self.get_logger().error(f"{service}: {type(error).__name__}: {error}")
-        return False, f"internal error: {type(error).__name__}: {error}"
+        self.get_logger().error(f'{service}: {type(error).__name__}: {error}')
+        return False, f'internal error: {type(error).__name__}: {error}'
 
     def destroy_node(self):
         if self.follow_trajectory is not None:
@@ -523,21 +543,23 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _brake_to_rest(node):
-    """Shutdown: refuse new goals, cancel the ones being planned, and stream the jerk-limited
+    """
+    Shutdown: refuse new goals, cancel the ones being planned, and stream the jerk-limited
     stop until the robot is at rest (at most :data:`SHUTDOWN_BRAKE_S`), so the last setpoint
-    sent is a standstill, not a cruise velocity."""
+    sent is a standstill, not a cruise velocity.
+    """
     try:
         node.runner.close()
         deadline = time.monotonic() + SHUTDOWN_BRAKE_S
-        streamer = getattr(node, "streamer", None)  # a lifecycle node streams when active
+        streamer = getattr(node, 'streamer', None)  # a lifecycle node streams when active
         while node.runner.moving and streamer is not None and streamer.running \
                 and time.monotonic() < deadline:
             time.sleep(node.config.period_s)
         if node.runner.moving:
             node.get_logger().warning(
-                f"shutdown: still moving after {SHUTDOWN_BRAKE_S:g} s of braking")
+                f'shutdown: still moving after {SHUTDOWN_BRAKE_S:g} s of braking')
     except Exception as error:  # the cleanup after this must run whatever happens here
-        node.get_logger().error(f"shutdown: {type(error).__name__}: {error}")
+        node.get_logger().error(f'shutdown: {type(error).__name__}: {error}')
 
 
 def _spin_until(executor, stop):
@@ -550,20 +572,23 @@ def _spin_until(executor, stop):
 
 
 def _lifecycle_requested():
-    """The ``lifecycle`` parameter as the command line and parameter files give it, read by
+    """
+    The ``lifecycle`` parameter as the command line and parameter files give it, read by
     rcl itself (node name and namespace remappings applied) on a short-lived node of the
-    same name, before the real node, plain or managed, is created."""
-    probe = rclpy.create_node("traj_node", start_parameter_services=False,
+    same name, before the real node, plain or managed, is created.
+    """
+    probe = rclpy.create_node('traj_node', start_parameter_services=False,
                               enable_rosout=False)
     try:
-        value = probe.declare_parameter("lifecycle", False).value
+        value = probe.declare_parameter('lifecycle', False).value
     finally:
         probe.destroy_node()
     return bool(value)
 
 
 def main(args=None, node_class=None):
-    """Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
+    """
+    Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
     ``node_class``: the node to run (default :class:`TrajNode`, or the lifecycle node with
     ``-p lifecycle:=true``; the lifecycle node's console script passes its own).
 
@@ -576,7 +601,7 @@ def main(args=None, node_class=None):
     during that shutdown are ignored.
     """
     argv = list(sys.argv if args is None else args)
-    if len(argv) > 1 and argv[1] == "sim":
+    if len(argv) > 1 and argv[1] == 'sim':
         from .sim import main as sim_main
 
         return sim_main([argv[0]] + argv[2:])
@@ -596,12 +621,12 @@ def main(args=None, node_class=None):
         except (InvalidInputError, ParameterException) as error:
             # A bad parameter file or -p value: one line naming it, no traceback (rclpy says
             # e.g. "Trying to set parameter 'control_rate' to '500' of type 'INTEGER', ...").
-            print(f"traj_node: {type(error).__name__}: {error}".splitlines()[0], file=sys.stderr)
+            print(f'traj_node: {type(error).__name__}: {error}'.splitlines()[0], file=sys.stderr)
             return 2
         nodes.append(node)
         executor = make_executor()
         executor.add_node(node)
-        if getattr(node, "config", None) is not None and node.config.simulate:
+        if getattr(node, 'config', None) is not None and node.config.simulate:
             from .sim import SimulatedRobot
 
             sim = SimulatedRobot.for_node(node)
@@ -610,7 +635,7 @@ def main(args=None, node_class=None):
             sim_executor.add_node(sim)
             # Its own thread: its timer and setpoint subscription run at hundreds of Hz.
             sim_thread = threading.Thread(target=_spin_until, args=(sim_executor, sim_done),
-                                          daemon=True, name="traj_node_sim")
+                                          daemon=True, name='traj_node_sim')
             sim_thread.start()
         while not stop_requested.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SIGNAL_POLL_S)
@@ -620,7 +645,7 @@ def main(args=None, node_class=None):
         for signum in STOP_SIGNALS:
             signal.signal(signum, signal.SIG_IGN)  # a second Ctrl-C must not break the cleanup
         for node in nodes:
-            if isinstance(node, TrajNode) and hasattr(node, "runner"):
+            if isinstance(node, TrajNode) and hasattr(node, 'runner'):
                 _brake_to_rest(node)
         sim_done.set()  # the simulated robot followed the brake; now it stops
         if sim_thread is not None:
@@ -637,5 +662,5 @@ def main(args=None, node_class=None):
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

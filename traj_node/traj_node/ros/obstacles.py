@@ -1,4 +1,5 @@
-"""The node's collision scene: loaded from ``scene_file``, changed at run time by markers.
+"""
+The node's collision scene: loaded from ``scene_file``, changed at run time by markers.
 
 **Parameters.** ``scene_file`` (read-only) names a scene YAML (schema in
 :mod:`traj_node.collision.scene`); the robot's collision geometry comes from
@@ -26,8 +27,8 @@ reason (the others of the array apply). The lifetime is ignored: an obstacle sta
 is deleted. A change applies to the goals planned after it.
 """
 
-import os
 from dataclasses import replace
+import os
 
 import numpy as np
 
@@ -36,21 +37,23 @@ from ..core import InvalidInputError
 # visualization_msgs/Marker constants (the message is imported by the node only).
 ADD, DELETE, DELETEALL = 0, 2, 3
 CUBE, SPHERE, CYLINDER = 1, 2, 3
-SHAPE_NAMES = {CUBE: "CUBE", SPHERE: "SPHERE", CYLINDER: "CYLINDER"}
+SHAPE_NAMES = {CUBE: 'CUBE', SPHERE: 'SPHERE', CYLINDER: 'CYLINDER'}
 
 _scenes = {}
 
 
 def load_node_scene(robot_description, base_link, joint_names, scene_file):
-    """The :class:`~traj_node.collision.scene.Scene` of the node's parameters (cached per
-    model, joints and file modification time); None without ``scene_file``."""
+    """
+    The :class:`~traj_node.collision.scene.Scene` of the node's parameters (cached per
+    model, joints and file modification time); None without ``scene_file``.
+    """
     if not scene_file:
         return None
     if not robot_description or not base_link:
         raise InvalidInputError(
-            "scene_file is set without robot_description and base_link: the collision "
+            'scene_file is set without robot_description and base_link: the collision '
             "checks need the robot's URDF <collision> geometry")
-    from ..collision import RobotGeometry, load_scene
+    from ..collision import load_scene, RobotGeometry
     from ..collision.robot import read_urdf
 
     if not os.path.isfile(scene_file):
@@ -60,8 +63,8 @@ def load_node_scene(robot_description, base_link, joint_names, scene_file):
     scene = _scenes.get(key)
     if scene is None:
         robot, _ = read_urdf(robot_description)
-        movable = {j.name for j in robot.joints if j.type in ("revolute", "continuous",
-                                                              "prismatic")}
+        movable = {j.name for j in robot.joints if j.type in ('revolute', 'continuous',
+                                                              'prismatic')}
         planned = [name for name in joint_names if name in movable]
         geometry = RobotGeometry.from_urdf(robot_description, base_link, planned)
         scene = load_scene(scene_file, geometry)
@@ -71,23 +74,23 @@ def load_node_scene(robot_description, base_link, joint_names, scene_file):
 
 
 def marker_name(ns, marker_id):
-    return f"{ns}/{marker_id}" if ns else str(marker_id)
+    return f'{ns}/{marker_id}' if ns else str(marker_id)
 
 
 def _marker_obstacle(marker, base_link):
     """The Obstacle of an ADD marker; InvalidInputError with the reason."""
     from ..cartesian.poses import rotation_matrix
-    from ..collision import Obstacle, geometry
+    from ..collision import geometry, Obstacle
 
     name = marker_name(marker.ns, marker.id)
     frame = marker.header.frame_id
-    if frame not in ("", base_link):
+    if frame not in ('', base_link):
         raise InvalidInputError(
             f"marker '{name}' is in frame '{frame}': obstacles must be in '{base_link}'")
     if marker.type not in SHAPE_NAMES:
         raise InvalidInputError(
             f"marker '{name}' has type {marker.type}: only CUBE (1), SPHERE (2) and "
-            "CYLINDER (3) are obstacles")
+            'CYLINDER (3) are obstacles')
     scale = np.array([marker.scale.x, marker.scale.y, marker.scale.z], dtype=float)
     if not (np.isfinite(scale).all() and (scale > 0).all()):
         raise InvalidInputError(
@@ -112,13 +115,15 @@ def _marker_obstacle(marker, base_link):
 
 
 def apply_markers(scene, markers, base_link):
-    """``(new scene, refusals)``: ``scene`` changed by ``markers`` (in order), and one
-    reason per refused marker."""
+    """
+    ``(new scene, refusals)``: ``scene`` changed by ``markers`` (in order), and one
+    reason per refused marker.
+    """
     refusals = []
     for marker in markers:
         name = marker_name(marker.ns, marker.id)
         if marker.action == DELETEALL:
-            prefix = f"{marker.ns}/" if marker.ns else ""
+            prefix = f'{marker.ns}/' if marker.ns else ''
             scene = scene.without_obstacles(
                 [n for n in scene.obstacle_names if n.startswith(prefix)])
         elif marker.action == DELETE:
@@ -130,12 +135,13 @@ def apply_markers(scene, markers, base_link):
                 refusals.append(str(error))
         else:
             refusals.append(f"marker '{name}' has action {marker.action}: only ADD (0), "
-                            "DELETE (2) and DELETEALL (3)")
+                            'DELETE (2) and DELETEALL (3)')
     return scene, refusals
 
 
 class ObstacleTopic:
-    """``~/obstacles`` on ``node`` (a TrajNode): keeps the current scene and hands it to the
+    """
+    ``~/obstacles`` on ``node`` (a TrajNode): keeps the current scene and hands it to the
     node's configuration (``apply(config)``) on every change.
 
     :meth:`configured` puts the current scene into a configuration that parameters rebuilt
@@ -155,7 +161,7 @@ class ObstacleTopic:
 
         # One array at a time, in order: each change builds on the scene the last one left.
         self.subscription = node.create_subscription(
-            MarkerArray, "~/obstacles", self._on_markers, 100,
+            MarkerArray, '~/obstacles', self._on_markers, 100,
             callback_group=MutuallyExclusiveCallbackGroup())
 
     def configured(self, config):
@@ -167,13 +173,13 @@ class ObstacleTopic:
         try:
             self._update(message)
         except Exception as error:  # the node stays up whatever a message holds
-            self.node.get_logger().error(f"~/obstacles: {type(error).__name__}: {error}")
+            self.node.get_logger().error(f'~/obstacles: {type(error).__name__}: {error}')
 
     def _update(self, message):
         scene, refusals = apply_markers(self.scene, message.markers, self.node.config.base_link)
         self.refusals.extend(refusals)
         for reason in refusals:
-            self.node.get_logger().warning(f"~/obstacles: {reason}")
+            self.node.get_logger().warning(f'~/obstacles: {reason}')
         if scene.key != self.scene.key:
             self.scene = scene
             self.apply(replace(self.node.config, scene=scene))

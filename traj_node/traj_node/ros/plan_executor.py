@@ -1,4 +1,5 @@
-"""Where plans run: in the calling thread (:class:`InlineExecutor`) or in a worker process
+"""
+Where plans run: in the calling thread (:class:`InlineExecutor`) or in a worker process
 (:class:`ProcessExecutor`), so that planning never holds the interpreter lock the streaming
 thread needs.
 
@@ -18,10 +19,10 @@ process that runs DDS threads is unsafe). The worker runs at a lower priority
 
 import importlib
 import multiprocessing
+from multiprocessing import spawn
 import os
 import sys
 import threading
-from multiprocessing import spawn
 
 from ..core import InfeasibleError, methods
 
@@ -30,8 +31,8 @@ from ..core import InfeasibleError, methods
 # method whose module does not import here is skipped (the fork server ignores ImportError).
 # Nothing here imports rclpy (see test_layers): a plan's arguments, a NodeConfig among them,
 # unpickle in the worker without loading the ROS client library.
-PRELOAD = ["traj_node.ros.plan_jobs", "traj_node.core.online", "traj_node.ros.conversions",
-           "traj_node.ros.config",
+PRELOAD = ['traj_node.ros.plan_jobs', 'traj_node.core.online', 'traj_node.ros.conversions',
+           'traj_node.ros.config',
            *sorted({name for method in methods().values()
                     for name in (method.module, method.implementation)})]
 # The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
@@ -42,7 +43,8 @@ _start_lock = threading.Lock()
 
 
 def _start_without_main(process):
-    """``process.start()`` without the caller's ``__main__`` in the child.
+    """
+    ``process.start()`` without the caller's ``__main__`` in the child.
 
     multiprocessing re-runs the parent's main script in a forkserver child (as
     ``__mp_main__``) so that objects defined there unpickle; a script that creates a node
@@ -55,8 +57,8 @@ def _start_without_main(process):
 
         def without_main(name):
             data = original(name)
-            data.pop("init_main_from_path", None)
-            data.pop("init_main_from_name", None)
+            data.pop('init_main_from_path', None)
+            data.pop('init_main_from_name', None)
             return data
 
         spawn.get_preparation_data = without_main
@@ -84,10 +86,12 @@ class InlineExecutor:
 
 
 def _method_modules():
-    """The modules outside this package that registered a method in this process (a plugin,
-    a test): the worker imports them too, so that it plans every method the node accepts."""
+    """
+    The modules outside this package that registered a method in this process (a plugin,
+    a test): the worker imports them too, so that it plans every method the node accepts.
+    """
     return tuple(sorted({method.module for method in methods().values()
-                         if not method.module.startswith("traj_node.")}))
+                         if not method.module.startswith('traj_node.')}))
 
 
 def _import_modules(modules):
@@ -97,7 +101,8 @@ def _import_modules(modules):
 
 
 def _serve(connection, modules=(), warm_up=None):
-    """The worker's loop: ``(function, args, modules)`` in, ``(True, result)`` or
+    """
+    The worker's loop: ``(function, args, modules)`` in, ``(True, result)`` or
     ``(False, error)`` out, until the pipe closes; ``modules`` are imported first.
 
     The method modules registered when the worker was forked are imported at once, and
@@ -129,12 +134,13 @@ def _serve(connection, modules=(), warm_up=None):
             connection.send(reply)
         except Exception as error:  # an unpicklable result or error: say what it was
             connection.send((False, InfeasibleError(
-                f"planning worker could not return its result: {type(error).__name__}: "
-                f"{error}")))
+                f'planning worker could not return its result: {type(error).__name__}: '
+                f'{error}')))
 
 
 class ProcessExecutor:
-    """Runs each plan in a worker process; one plan at a time (callers serialise).
+    """
+    Runs each plan in a worker process; one plan at a time (callers serialise).
 
     ``function`` and its arguments must pickle (module-level functions, plain data). Errors
     raised by the plan are raised again in the caller; a cancelled plan raises
@@ -142,13 +148,15 @@ class ProcessExecutor:
     """
 
     def __init__(self, preload=PRELOAD, spare=False, warm_up=None):
-        """``spare``: keep a second worker forked and idle, so that the plan after a
+        """
+        ``spare``: keep a second worker forked and idle, so that the plan after a
         :meth:`cancel` starts at once instead of waiting for a fork (tens of milliseconds on
         a loaded machine). ``warm_up``: a module-level function every worker calls as soon
         as it is forked, before its first job, to load what its jobs need beyond the fork
         server's ``preload`` (which stays free of rclpy: the fork server is shared by every
-        executor of the process)."""
-        self._context = multiprocessing.get_context("forkserver")
+        executor of the process).
+        """
+        self._context = multiprocessing.get_context('forkserver')
         self._context.set_forkserver_preload(list(preload))
         self._warm_up = warm_up
         self._lock = threading.Lock()     # guards the workers and the flags below
@@ -161,8 +169,10 @@ class ProcessExecutor:
         self._closed = False
 
     def start(self):
-        """Start the worker (and the spare) now, else the first plan does: its fork server
-        imports the planner core, which takes about a second once per process."""
+        """
+        Start the worker (and the spare) now, else the first plan does: its fork server
+        imports the planner core, which takes about a second once per process.
+        """
         with self._lock:
             self._ensure_worker()
         self._refill_spare()
@@ -178,14 +188,16 @@ class ProcessExecutor:
         parent, child = self._context.Pipe()
         process = self._context.Process(
             target=_serve, args=(child, _method_modules(), self._warm_up), daemon=True,
-            name="traj_node_planner")
+            name='traj_node_planner')
         _start_without_main(process)
         child.close()
         return process, parent
 
     def _refill_spare(self):
-        """Fork the spare if one is wanted and missing (outside the lock: forking waits for
-        the fork server)."""
+        """
+        Fork the spare if one is wanted and missing (outside the lock: forking waits for
+        the fork server).
+        """
         with self._lock:
             if not self._keep_spare or self._spare is not None or self._closed:
                 return
@@ -205,7 +217,7 @@ class ProcessExecutor:
             if self._spare is not None and self._spare[0].is_alive():
                 (self._process, self._connection), self._spare = self._spare, None
                 threading.Thread(target=self._refill_spare, daemon=True,
-                                 name="traj_node_spare_planner").start()
+                                 name='traj_node_spare_planner').start()
             else:
                 self._process, self._connection = self._fork()
         return self._connection
@@ -213,7 +225,7 @@ class ProcessExecutor:
     def run(self, function, *args):
         with self._lock:
             if self._closed:
-                raise PlanCancelled("the planning worker is closed")
+                raise PlanCancelled('the planning worker is closed')
             connection = self._ensure_worker()
             process = self._process
             self._busy, self._cancelled = True, False
@@ -226,11 +238,11 @@ class ProcessExecutor:
                 if self._process is process:
                     self._process = None  # dead or dying: the next plan starts a fresh one
             if cancelled:
-                raise PlanCancelled("cancelled while planning") from None
+                raise PlanCancelled('cancelled while planning') from None
             process.join(0.5)
             raise InfeasibleError(
-                f"planning worker ended unexpectedly ({type(error).__name__}, exit code "
-                f"{process.exitcode})") from None
+                f'planning worker ended unexpectedly ({type(error).__name__}, exit code '
+                f'{process.exitcode})') from None
         finally:
             with self._lock:
                 self._busy = False
@@ -239,9 +251,11 @@ class ProcessExecutor:
         return value
 
     def cancel(self):
-        """Kill the worker when a plan is running in it: the waiting caller gets
+        """
+        Kill the worker when a plan is running in it: the waiting caller gets
         PlanCancelled at once, and the next plan starts a fresh worker. Never waits for the
-        plan; an idle worker is kept."""
+        plan; an idle worker is kept.
+        """
         with self._lock:
             if not self._busy or self._process is None:
                 return

@@ -1,4 +1,5 @@
-"""The plans the goal runner hands to its executor (:mod:`.plan_executor`): module-level
+"""
+The plans the goal runner hands to its executor (:mod:`.plan_executor`): module-level
 functions of plain data, so that they run the same in the node's process or in a worker.
 
 Each returns what will really be played: a plan that ends moving gets its jerk-limited stop
@@ -7,15 +8,16 @@ appended, and the whole of it is checked against the joints' position limits.
 
 import numpy as np
 
-from ..core import InvalidInputError, PlanRequest, Trajectory, check_limits, get_method, plan
-
+from ..core import check_limits, get_method, InvalidInputError, plan, PlanRequest, Trajectory
 
 _stoppers = {}
 
 
 def _stopper(config):
-    """An OnlineGenerator for ``config``'s joints and limits, used only for its stops (its
-    ruckig problems are built once per configuration and process)."""
+    """
+    An OnlineGenerator for ``config``'s joints and limits, used only for its stops (its
+    ruckig problems are built once per configuration and process).
+    """
     from ..core import OnlineGenerator  # lazily: the node module loads without ruckig
 
     limits = config.limits
@@ -32,8 +34,10 @@ def _stopper(config):
 
 
 def finish(trajectory, config):
-    """``trajectory`` as it will be played: at rest at its end, within the position limits,
-    and clear of the obstacles when the node has a scene."""
+    """
+    ``trajectory`` as it will be played: at rest at its end, within the position limits,
+    and clear of the obstacles when the node has a scene.
+    """
     trajectory = _stopper(config).ending_at_rest(trajectory)
     check_limits(trajectory, config.limits.positions_only())
     check_scene(trajectory, config)
@@ -41,9 +45,11 @@ def finish(trajectory, config):
 
 
 def check_scene(trajectory, config):
-    """Reject a plan that collides with ``config.scene`` (CollisionError naming the time, the
-    link and the obstacle; see :mod:`.obstacles`)."""
-    scene = getattr(config, "scene", None)
+    """
+    Reject a plan that collides with ``config.scene`` (CollisionError naming the time, the
+    link and the obstacle; see :mod:`.obstacles`).
+    """
+    scene = getattr(config, 'scene', None)
     if scene is not None:
         from ..collision import check_collisions
 
@@ -51,7 +57,8 @@ def check_scene(trajectory, config):
 
 
 def plan_joint(method, state, positions, velocities, accelerations, times, config):
-    """Core plan from ``state`` through a goal's points (N, n) (local time 0), finished.
+    """
+    Core plan from ``state`` through a goal's points (N, n) (local time 0), finished.
 
     ``times`` (N,) after the start, or None for ``method`` to time the goal. A timed goal
     passes its waypoints with the goal's velocities when it gives them, else with
@@ -59,18 +66,18 @@ def plan_joint(method, state, positions, velocities, accelerations, times, confi
     (``MethodOptions.for_via_velocities``).
     """
     timed = times is not None
-    if not timed and (getattr(config, "avoid_collisions", False) or method == "collision_free"):
+    if not timed and (getattr(config, 'avoid_collisions', False) or method == 'collision_free'):
         from .collision_jobs import plan_joint_around  # around the scene's obstacles
 
         return plan_joint_around(state, positions, velocities, accelerations, config)
-    waypoints = [{"positions": state.positions, "velocities": state.velocities,
-                  "accelerations": state.accelerations, "time": 0.0 if timed else None}]
+    waypoints = [{'positions': state.positions, 'velocities': state.velocities,
+                  'accelerations': state.accelerations, 'time': 0.0 if timed else None}]
     for k in range(len(positions)):
         waypoints.append({
-            "positions": positions[k],
-            "velocities": None if velocities is None else velocities[k],
-            "accelerations": None if accelerations is None else accelerations[k],
-            "time": float(times[k]) if timed else None,
+            'positions': positions[k],
+            'velocities': None if velocities is None else velocities[k],
+            'accelerations': None if accelerations is None else accelerations[k],
+            'time': float(times[k]) if timed else None,
         })
     options = {}
     if timed:
@@ -81,7 +88,8 @@ def plan_joint(method, state, positions, velocities, accelerations, times, confi
 
 
 def plan_from_rest(state, config, plan_poses, poses, resuming):
-    """A motion that must begin at rest (Cartesian goals), finished, with its waypoints.
+    """
+    A motion that must begin at rest (Cartesian goals), finished, with its waypoints.
 
     When ``state`` moves, the jerk-limited stop from it comes first and the path starts where
     it comes to rest. ``plan_poses(config, rest, poses, resuming)`` gets those (n,) joint
@@ -110,8 +118,10 @@ def plan_from_rest(state, config, plan_poses, poses, resuming):
 
 
 def expand_trajectory(trajectory, joint_names, hold_positions):
-    """``trajectory`` over a subset of ``joint_names`` as one over all of them; the joints
-    it does not name hold ``hold_positions`` (n,) (constant polynomials)."""
+    """
+    ``trajectory`` over a subset of ``joint_names`` as one over all of them; the joints
+    it does not name hold ``hold_positions`` (n,) (constant polynomials).
+    """
     index = {name: j for j, name in enumerate(trajectory.joint_names)}
     unknown = [name for name in trajectory.joint_names if name not in joint_names]
     if unknown:
@@ -131,10 +141,12 @@ def expand_trajectory(trajectory, joint_names, hold_positions):
 
 
 def plan_cartesian_poses(config, start_positions, poses, resuming=False):
-    """The LIN sequence through ``poses`` from a standing pose at ``start_positions`` (n,),
+    """
+    The LIN sequence through ``poses`` from a standing pose at ``start_positions`` (n,),
     planned with ``config`` (blend radius, limits, time law): ``(trajectory over the chain's
     joints, pose_times)``. ``resuming``: re-planning a paused goal from where it came to rest
-    (:func:`traj_node.cartesian.goal.plan_cartesian_goal`)."""
+    (:func:`traj_node.cartesian.goal.plan_cartesian_goal`).
+    """
     from ..cartesian.goal import plan_cartesian_goal  # lazily: only Cartesian users pay
 
     chain, columns, subset = _chain_and_limits(config)
@@ -149,12 +161,14 @@ def plan_cartesian_poses(config, start_positions, poses, resuming=False):
 
 def plan_cartesian_segments(config, start_positions, segments, resuming=False, *,
                             time_law=None, velocity_scaling=1.0, acceleration_scaling=1.0):
-    """Like :func:`plan_cartesian_poses` through line/circle ``segments`` (the specs of
+    """
+    Like :func:`plan_cartesian_poses` through line/circle ``segments`` (the specs of
     :func:`traj_node.cartesian.goal.build_paths`, each with its own blend radius), with
     ``time_law`` (None: ``config.cartesian_time_law``) and the Cartesian limits scaled
     (:func:`scaled_cartesian_limits`): ``(trajectory over the chain's joints, pose_times (one
     per segment))``. ``resuming``: :func:`traj_node.cartesian.goal.plan_cartesian_segments`.
-    Bind the keywords with functools.partial to get a ``plan_poses`` that pickles."""
+    Bind the keywords with functools.partial to get a ``plan_poses`` that pickles.
+    """
     from ..cartesian.goal import plan_cartesian_segments as plan
 
     chain, columns, subset = _chain_and_limits(config)
@@ -169,18 +183,22 @@ def plan_cartesian_segments(config, start_positions, segments, resuming=False, *
 
 
 def scaled_cartesian_limits(limits, velocity_scaling, acceleration_scaling):
-    """``limits`` (the node's Cartesian limits) with the velocities times
-    ``velocity_scaling`` and the accelerations (and jerks) times ``acceleration_scaling``."""
+    """
+    ``limits`` (the node's Cartesian limits) with the velocities times
+    ``velocity_scaling`` and the accelerations (and jerks) times ``acceleration_scaling``.
+    """
     scaled = {}
     for name, value in limits.items():
-        factor = velocity_scaling if name.endswith("_velocity") else acceleration_scaling
+        factor = velocity_scaling if name.endswith('_velocity') else acceleration_scaling
         scaled[name] = None if value is None else float(value) * factor
     return scaled
 
 
 def _chain_and_limits(config):
-    """The chain, its joints' columns among the node's, and the node's joint limits over
-    them."""
+    """
+    The chain, its joints' columns among the node's, and the node's joint limits over
+    them.
+    """
     chain = kinematic_chain(config)
     columns = [config.joint_names.index(name) for name in chain.joint_names]
     return chain, columns, config.limits.subset(columns)
@@ -190,8 +208,10 @@ _chains = {}
 
 
 def kinematic_chain(config):
-    """The KinematicChain base_link -> tip_link of ``config.robot_description`` (parsed once
-    per process and model); InvalidInputError when a chain joint is not a node joint."""
+    """
+    The KinematicChain base_link -> tip_link of ``config.robot_description`` (parsed once
+    per process and model); InvalidInputError when a chain joint is not a node joint.
+    """
     from ..cartesian.chain import KinematicChain
 
     key = (config.robot_description, config.base_link, config.tip_link)
@@ -202,7 +222,7 @@ def kinematic_chain(config):
         if missing:
             raise InvalidInputError(
                 f"chain joint '{missing[0]}' ({config.base_link} -> {config.tip_link}) is "
-                "not in joint_names")
+                'not in joint_names')
         _chains.clear()
         _chains[key] = chain
     return chain

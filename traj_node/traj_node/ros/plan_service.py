@@ -1,4 +1,5 @@
-"""``~/plan`` (traj_node_interfaces/srv/PlanTrajectory): plan a joint goal without moving.
+"""
+``~/plan`` (traj_node_interfaces/srv/PlanTrajectory): plan a joint goal without moving.
 
 The request's ``goal`` is read as a ``~/joint_goal`` is (a subset of the joints in any order,
 the others holding; all ``time_from_start`` zero lets the planner time it), planned with
@@ -18,10 +19,10 @@ import threading
 
 import numpy as np
 
-from ..core import InvalidInputError, State, TrajectoryError
 from .conversions import joint_goal_from_msg, trajectory_to_msg
 from .goal_runner import _plan_joint_job
 from .plan_executor import ProcessExecutor
+from ..core import InvalidInputError, State, TrajectoryError
 
 
 class PlanService:
@@ -31,7 +32,7 @@ class PlanService:
         self.node = node
         self._executor = None
         self._lock = threading.Lock()
-        self.service = node.create_service(service_type, "~/plan", self._on_plan,
+        self.service = node.create_service(service_type, '~/plan', self._on_plan,
                                            callback_group=callback_group)
 
     def _worker(self):
@@ -48,19 +49,21 @@ class PlanService:
             return response
         except Exception as error:  # a bug must not take the node down: say what happened
             response.success = False
-            response.message = f"internal error: {type(error).__name__}: {error}"
+            response.message = f'internal error: {type(error).__name__}: {error}'
             return response
         config = self.node.config
         response.success = True
         response.trajectory = trajectory_to_msg(trajectory, 0.0, 0.0, config.period_s)
         response.duration = float(trajectory.duration)
-        response.message = (f"planned {len(trajectory.joint_names)} joints over "
-                            f"{trajectory.duration:.6g} s")
+        response.message = (f'planned {len(trajectory.joint_names)} joints over '
+                            f'{trajectory.duration:.6g} s')
         return response
 
     def plan(self, request):
-        """The finished core Trajectory for a PlanTrajectory request; TrajectoryError names
-        the field and the reason."""
+        """
+        The finished core Trajectory for a PlanTrajectory request; TrajectoryError names
+        the field and the reason.
+        """
         config = self.node.config
         goal = joint_goal_from_msg(request.goal, config.max_goal_points)
         state = self._start_state(request.start)
@@ -74,8 +77,10 @@ class PlanService:
         return trajectory
 
     def _start_state(self, start):
-        """The commanded state (or the measured / initial one before any), with the joints
-        the request's JointState names replaced."""
+        """
+        The commanded state (or the measured / initial one before any), with the joints
+        the request's JointState names replaced.
+        """
         config = self.node.config
         commanded, measured = self.node.runner.commanded_and_measured()
         n = len(config.joint_names)
@@ -86,19 +91,19 @@ class PlanService:
         elif config.initial_positions is not None:
             p, v, a = np.array(config.initial_positions, dtype=float), np.zeros(n), np.zeros(n)
         elif not start.name:
-            raise InvalidInputError("start is empty and there is no commanded state yet: give "
-                                    "the start state")
+            raise InvalidInputError('start is empty and there is no commanded state yet: give '
+                                    'the start state')
         else:
             p, v, a = np.full(n, np.nan), np.zeros(n), np.zeros(n)
         index = {name: j for j, name in enumerate(config.joint_names)}
         names = list(start.name)
-        for field, values in (("position", start.position), ("velocity", start.velocity)):
+        for field, values in (('position', start.position), ('velocity', start.velocity)):
             if len(values) not in (0, len(names)):
-                raise InvalidInputError(f"start.{field} has {len(values)} values: expected "
-                                        f"{len(names)} (one per start.name entry) or none")
+                raise InvalidInputError(f'start.{field} has {len(values)} values: expected '
+                                        f'{len(names)} (one per start.name entry) or none')
         if names and len(start.position) == 0:
-            raise InvalidInputError("start.position is empty: give the start positions of "
-                                    "the joints start.name lists")
+            raise InvalidInputError('start.position is empty: give the start positions of '
+                                    'the joints start.name lists')
         for k, name in enumerate(names):
             if name not in index:
                 raise InvalidInputError(
@@ -108,12 +113,12 @@ class PlanService:
             p[j] = start.position[k]
             v[j] = start.velocity[k] if len(start.velocity) else 0.0
             a[j] = 0.0
-        for field, values in (("position", p), ("velocity", v)):
+        for field, values in (('position', p), ('velocity', v)):
             if not np.isfinite(values).all():
                 j = int(np.argmax(~np.isfinite(values)))
                 raise InvalidInputError(
                     f"start.{field} of joint '{config.joint_names[j]}' is {values[j]}: must be "
-                    "finite (name every joint when there is no commanded state)")
+                    'finite (name every joint when there is no commanded state)')
         return State(p, v, a)
 
     def destroy(self):

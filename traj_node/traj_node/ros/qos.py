@@ -1,4 +1,5 @@
-"""The node's QoS profiles, and the ``qos_overrides`` every endpoint accepts.
+"""
+The node's QoS profiles, and the ``qos_overrides`` every endpoint accepts.
 
 =========================  ==========================================  =====================
 endpoint                   default                                     why
@@ -55,21 +56,27 @@ ROBOT_DESCRIPTION_QOS = QoSProfile(depth=1, reliability=RELIABLE, durability=TRA
 
 
 def fresh(profile):
-    """A copy of ``profile`` to create an endpoint with: rclpy applies the ``qos_overrides``
+    """
+    A copy of ``profile`` to create an endpoint with: rclpy applies the ``qos_overrides``
     by setting them on the profile it is given, which on a shared default would carry one
-    node's override to every endpoint created after it in the process."""
+    node's override to every endpoint created after it in the process.
+    """
     return copy.copy(profile)
 
 
 def overrides():
-    """The QoSOverridingOptions every endpoint is created with (history, depth, reliability,
-    durability overridable)."""
+    """
+    The QoSOverridingOptions every endpoint is created with (history, depth, reliability,
+    durability overridable).
+    """
     return QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,
                                  QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY])
 
 
 def override_parameters(node):
-    """The ``qos_overrides.*`` parameter overrides ``node`` was given, for an internal node
-    of its own (e.g. the one taking joint_states), which takes them as well."""
-    given = getattr(node, "_parameter_overrides", {}) or {}
-    return [parameter for name, parameter in given.items() if name.startswith("qos_overrides.")]
+    """
+    The ``qos_overrides.*`` parameter overrides ``node`` was given, for an internal node
+    of its own (e.g. the one taking joint_states), which takes them as well.
+    """
+    given = getattr(node, '_parameter_overrides', {}) or {}
+    return [parameter for name, parameter in given.items() if name.startswith('qos_overrides.')]

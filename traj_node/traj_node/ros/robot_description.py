@@ -1,4 +1,5 @@
-"""The ``robot_description`` topic (std_msgs/String, transient_local, as ros2_control's
+"""
+The ``robot_description`` topic (std_msgs/String, transient_local, as ros2_control's
 controller manager subscribes it), beside the ``robot_description`` parameter.
 
 A description that arrives replaces the parameter's (and any earlier one) **between goals**:
@@ -16,20 +17,22 @@ import threading
 
 from std_msgs.msg import String
 
-from ..core import InvalidInputError
 from . import parameters, qos
-from .goal_state import WARN, GoalStatus
+from .goal_state import GoalStatus, WARN
+from ..core import InvalidInputError
 
-STATUS_ID = "robot_description"
+STATUS_ID = 'robot_description'
 # How often (s) a waiting description looks whether the node is at rest.
 POLL_S = 0.05
 
 
 class RobotDescriptionTopic:
-    """Subscribes ``topic`` on ``node`` (a TrajNode); ``apply(config)`` installs a new
-    config; ``emit(status)`` publishes a :class:`GoalStatus`."""
+    """
+    Subscribes ``topic`` on ``node`` (a TrajNode); ``apply(config)`` installs a new
+    config; ``emit(status)`` publishes a :class:`GoalStatus`.
+    """
 
-    def __init__(self, node, apply, emit, topic="robot_description", callback_group=None,
+    def __init__(self, node, apply, emit, topic='robot_description', callback_group=None,
                  initial=None):
         from rclpy.clock import Clock, ClockType
 
@@ -47,7 +50,7 @@ class RobotDescriptionTopic:
 
     def overrides(self):
         """The parameter values the topic replaces (for every later config)."""
-        return {} if self.description is None else {"robot_description": self.description}
+        return {} if self.description is None else {'robot_description': self.description}
 
     def _on_description(self, msg):
         with self._lock:
@@ -55,12 +58,14 @@ class RobotDescriptionTopic:
                 return  # the one in use (latched again for a new subscription)
             self._pending = msg.data
         if not self._apply_pending():
-            self.emit(GoalStatus(STATUS_ID, "deferred", reason="a goal is in progress: the "
-                                 "description is applied when the robot is at rest"))
+            self.emit(GoalStatus(STATUS_ID, 'deferred', reason='a goal is in progress: the '
+                                 'description is applied when the robot is at rest'))
 
     def _apply_pending(self):
-        """Apply the waiting description if the node is between goals; True when nothing
-        waits any more."""
+        """
+        Apply the waiting description if the node is between goals; True when nothing
+        waits any more.
+        """
         with self._lock:
             description = self._pending
             if description is None:
@@ -69,17 +74,17 @@ class RobotDescriptionTopic:
                 return False
             self._pending = None
             params = parameters.values(self.node)
-            params["robot_description"] = description
+            params['robot_description'] = description
             try:
                 config = parameters.make_config(params)
             except InvalidInputError as error:
-                self.emit(GoalStatus(STATUS_ID, "refused", WARN,
-                                     reason=f"{error}; the model in use stays"))
+                self.emit(GoalStatus(STATUS_ID, 'refused', WARN,
+                                     reason=f'{error}; the model in use stays'))
                 return True
             self.description = description
             self.apply(config)
-        self.emit(GoalStatus(STATUS_ID, "applied",
-                             reason=f"{len(description)} characters: limits and chain re-read"))
+        self.emit(GoalStatus(STATUS_ID, 'applied',
+                             reason=f'{len(description)} characters: limits and chain re-read'))
         return True
 
     def destroy(self):

@@ -1,4 +1,5 @@
-"""Servo mode: a topic of single-point joint targets, each taken at the next control tick.
+"""
+Servo mode: a topic of single-point joint targets, each taken at the next control tick.
 
 ``~/servo_goal`` (trajectory_msgs/JointTrajectory) carries exactly one point: positions for
 some or all of the node's joints, optionally velocities and accelerations (the state to pass
@@ -30,12 +31,12 @@ import threading
 
 import numpy as np
 
-from ..core import MAX_MAGNITUDE, InvalidInputError, TrajectoryError
-from .conversions import MAX_GOAL_POSITION, joint_goal_from_msg
-from .goal_state import OK, WARN, GoalEvent, GoalStatus
+from .conversions import joint_goal_from_msg, MAX_GOAL_POSITION
+from .goal_state import GoalEvent, GoalStatus, OK, WARN
+from ..core import InvalidInputError, MAX_MAGNITUDE, TrajectoryError
 
-SERVO_STATUS_ID = "servo"
-SERVO_TOPIC = "~/servo_goal"
+SERVO_STATUS_ID = 'servo'
+SERVO_TOPIC = '~/servo_goal'
 # Only the newest target matters: a short queue, reliable (what a default publisher offers).
 SERVO_QUEUE_DEPTH = 5
 
@@ -48,20 +49,22 @@ def _servo_qos():
 
 
 def _plain_target(msg, index):
-    """``(columns, positions, velocities or None, accelerations or None)`` of a one-point
+    """
+    ``(columns, positions, velocities or None, accelerations or None)`` of a one-point
     message that needs no explanation (unique known joints, finite values within the bounds
     of any goal, one per joint), or None: then the goal conversion finds what is wrong. A
-    servo client sends hundreds a second; this reads each field once, as an array."""
+    servo client sends hundreds a second; this reads each field once, as an array.
+    """
     names = msg.joint_names
     m = len(names)
     if m == 0 or len(set(names)) != m or any(name not in index for name in names):
         return None
     point = msg.points[0]
     fields = []
-    for field, bound in (("positions", MAX_GOAL_POSITION), ("velocities", MAX_MAGNITUDE),
-                         ("accelerations", MAX_MAGNITUDE)):
+    for field, bound in (('positions', MAX_GOAL_POSITION), ('velocities', MAX_MAGNITUDE),
+                         ('accelerations', MAX_MAGNITUDE)):
         values = getattr(point, field)
-        if len(values) == 0 and field != "positions":
+        if len(values) == 0 and field != 'positions':
             fields.append(None)
             continue
         # A few values: checked in Python (a NaN fails the comparison too).
@@ -72,7 +75,8 @@ def _plain_target(msg, index):
 
 
 class ServoInput:
-    """The servo slot between the ``~/servo_goal`` subscription and the runner's step.
+    """
+    The servo slot between the ``~/servo_goal`` subscription and the runner's step.
 
     :param runner: the node's :class:`~.goal_runner.GoalRunner`; it calls
         :meth:`apply_locked` at every step, under its lock.
@@ -88,9 +92,11 @@ class ServoInput:
         self._names = self._index = None  # the node's joints and their columns
 
     def attach(self, node, qos_overriding_options=None, topic=SERVO_TOPIC, logger=None):
-        """Subscribe ``node`` to ``topic`` (its own callback group: a target is checked while
+        """
+        Subscribe ``node`` to ``topic`` (its own callback group: a target is checked while
         goals are taken in) and make the runner take the targets; errors go to ``logger``
-        (default ``node``'s). Returns self."""
+        (default ``node``'s). Returns self.
+        """
         logger = logger or node.get_logger()
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
         from trajectory_msgs.msg import JointTrajectory
@@ -99,7 +105,7 @@ class ServoInput:
             try:
                 self.offer(msg)
             except Exception as error:  # a bug must not take the node down; say what happened
-                logger.error(f"servo: {type(error).__name__}: {error}",
+                logger.error(f'servo: {type(error).__name__}: {error}',
                              throttle_duration_sec=1.0)
 
         node.create_subscription(JointTrajectory, topic, on_target, _servo_qos(),
@@ -110,8 +116,10 @@ class ServoInput:
 
     # -- the subscription's side ------------------------------------------------------------
     def offer(self, msg):
-        """Check a servo message and make it the target the next tick takes. Returns True,
-        or False when it is refused (reported on the status)."""
+        """
+        Check a servo message and make it the target the next tick takes. Returns True,
+        or False when it is refused (reported on the status).
+        """
         self.received += 1
         try:
             target = self._convert(msg)
@@ -131,7 +139,7 @@ class ServoInput:
     def _convert(self, msg):
         if len(msg.points) != 1:
             raise InvalidInputError(
-                f"points has {len(msg.points)} points: a servo target is exactly one point")
+                f'points has {len(msg.points)} points: a servo target is exactly one point')
         config = self.runner.config
         names = config.joint_names
         index = self._index
@@ -154,13 +162,15 @@ class ServoInput:
             accelerations = None if goal.accelerations is None else goal.accelerations[0]
         if config.limits.has_positions:
             config.limits.subset(columns).check_positions(
-                positions[None], "points", [names[c] for c in columns])
+                positions[None], 'points', [names[c] for c in columns])
         return columns, positions, velocities, accelerations
 
     # -- the streaming thread's side (runner lock held) -------------------------------------
     def apply_locked(self):
-        """Retarget to the newest target, if one came since the last tick (the runner's lock
-        is held). A target that cannot be planned is refused; nothing changes then."""
+        """
+        Retarget to the newest target, if one came since the last tick (the runner's lock
+        is held). A target that cannot be planned is refused; nothing changes then.
+        """
         if self._target is None:
             return
         with self._lock:
@@ -187,22 +197,22 @@ class ServoInput:
                 a[columns] = accelerations
             generator.retarget(full, v, a)
         except TrajectoryError as error:
-            self._refuse(str(error).replace("target.", "points[0]."))
+            self._refuse(str(error).replace('target.', 'points[0].'))
             return
         self.taken += 1
         runner._epoch += 1  # a plan in progress was planned from another motion
         for goal in runner._take_over():
-            runner._fire(goal, GoalEvent.PREEMPT, "a servo target took over")
-        runner._cancel_plans("a servo target")
-        if self._reported != "":
-            self._reported = ""
-            runner.emit(GoalStatus(SERVO_STATUS_ID, "servoing", OK,
-                                   reason=f"targets from {SERVO_TOPIC} are followed"))
+            runner._fire(goal, GoalEvent.PREEMPT, 'a servo target took over')
+        runner._cancel_plans('a servo target')
+        if self._reported != '':
+            self._reported = ''
+            runner.emit(GoalStatus(SERVO_STATUS_ID, 'servoing', OK,
+                                   reason=f'targets from {SERVO_TOPIC} are followed'))
 
     def _refuse(self, reason):
         """Count and report a refused target (the runner's lock is held)."""
         self.refused += 1
         if reason != self._reported:
             self._reported = reason
-            self.runner.emit(GoalStatus(SERVO_STATUS_ID, "refused", WARN,
-                                        reason=f"servo target refused: {reason}"))
+            self.runner.emit(GoalStatus(SERVO_STATUS_ID, 'refused', WARN,
+                                        reason=f'servo target refused: {reason}'))

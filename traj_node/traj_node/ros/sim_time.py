@@ -1,4 +1,5 @@
-"""Streaming on simulated time (``use_sim_time:=true``): the stream ticks on ``/clock``.
+"""
+Streaming on simulated time (``use_sim_time:=true``): the stream ticks on ``/clock``.
 
 :class:`ClockStreamer` has the interface of :class:`~.streamer.Streamer`, but its deadlines
 are on the node's ROS clock (driven by ``/clock``), one every control period of that clock:
@@ -31,12 +32,12 @@ class ClockStreamer:
     # The node stamps a setpoint with ``deadline`` itself (it is ROS time already).
     ros_time = True
 
-    def __init__(self, period_s, tick, clock, *, on_error=None, name="traj_node_clock_streamer"):
+    def __init__(self, period_s, tick, clock, *, on_error=None, name='traj_node_clock_streamer'):
         if not period_s > 0:
-            raise ValueError(f"period_s is {period_s}: must be > 0")
+            raise ValueError(f'period_s is {period_s}: must be > 0')
         self.period_s = float(period_s)
         self.tick, self.clock, self.on_error = tick, clock, on_error
-        self.scheduling, self.scheduling_error = "simulated time", None
+        self.scheduling, self.scheduling_error = 'simulated time', None
         self.ticks = self.overruns = self.resets = 0
         self.max_lateness_s = self.window_max_lateness_s = 0.0
         self.deadline = None   # during a tick: its deadline, ROS time (s)
@@ -91,10 +92,12 @@ class ClockStreamer:
 
 
 def make_streamer(node, period_s, tick, on_error, realtime_priority):
-    """A :class:`ClockStreamer` on the node's clock with ``use_sim_time``, else a
-    :class:`~.streamer.Streamer` on the monotonic clock."""
+    """
+    A :class:`ClockStreamer` on the node's clock with ``use_sim_time``, else a
+    :class:`~.streamer.Streamer` on the monotonic clock.
+    """
     from .streamer import Streamer
 
-    if node.get_parameter("use_sim_time").value:
+    if node.get_parameter('use_sim_time').value:
         return ClockStreamer(period_s, tick, node.get_clock(), on_error=on_error)
     return Streamer(period_s, tick, on_error=on_error, realtime_priority=realtime_priority)

@@ -1,6 +1,7 @@
-"""The streaming thread: one ``tick()`` per control period, on absolute deadlines.
+r"""
+The streaming thread: one ``tick()`` per control period, on absolute deadlines.
 
-.. math:: d_{k+1} = d_k + T, \\qquad \\text{sleep}(d_{k+1} - \\text{now})
+.. math:: d_{k+1} = d_k + T, \qquad \text{sleep}(d_{k+1} - \text{now})
 
 Sleeping to an absolute deadline (rather than ``sleep(T)`` after the work) keeps the average
 rate exact whatever each tick costs; Python >= 3.11 implements ``time.sleep`` with
@@ -22,7 +23,8 @@ MIN_SWITCH_INTERVAL_S = 2e-5
 
 
 class Streamer:
-    """Calls ``tick()`` every ``period_s`` in its own daemon thread until :meth:`stop`.
+    """
+    Calls ``tick()`` every ``period_s`` in its own daemon thread until :meth:`stop`.
 
     ``tick`` must not raise; an exception is handed to ``on_error`` and the loop goes on.
     ``realtime_priority`` 1..99 asks for SCHED_FIFO (the usual setting on a PREEMPT_RT robot
@@ -33,15 +35,15 @@ class Streamer:
     so the tick can sample its motion at the time it is for.
     """
 
-    def __init__(self, period_s, tick, *, on_error=None, name="traj_node_streamer",
+    def __init__(self, period_s, tick, *, on_error=None, name='traj_node_streamer',
                  realtime_priority=0):
         if not period_s > 0:
-            raise ValueError(f"period_s is {period_s}: must be > 0")
+            raise ValueError(f'period_s is {period_s}: must be > 0')
         self.period_s = float(period_s)
         self.tick = tick
         self.on_error = on_error
         self.realtime_priority = int(realtime_priority)
-        self.scheduling = "normal"   # what the thread got: "normal" or "SCHED_FIFO <priority>"
+        self.scheduling = 'normal'   # what the thread got: "normal" or "SCHED_FIFO <priority>"
         self.scheduling_error = None  # why SCHED_FIFO was refused, if it was
         self._scheduled = threading.Event()
         self.ticks = 0
@@ -54,8 +56,10 @@ class Streamer:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
     def start(self):
-        """Start the thread; lowers the process's GIL switch interval to a fraction of the
-        period (never raises it) so that the tick is not held up by other Python threads."""
+        """
+        Start the thread; lowers the process's GIL switch interval to a fraction of the
+        period (never raises it) so that the tick is not held up by other Python threads.
+        """
         wanted = max(MIN_SWITCH_INTERVAL_S, SWITCH_INTERVAL_FRACTION * self.period_s)
         if sys.getswitchinterval() > wanted:
             sys.setswitchinterval(wanted)
@@ -82,9 +86,9 @@ class Streamer:
         if self.realtime_priority > 0:
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
-                self.scheduling = f"SCHED_FIFO {self.realtime_priority}"
+                self.scheduling = f'SCHED_FIFO {self.realtime_priority}'
             except (AttributeError, OSError) as error:  # not Linux, or not permitted
-                self.scheduling_error = f"{type(error).__name__}: {error}"
+                self.scheduling_error = f'{type(error).__name__}: {error}'
         self._scheduled.set()
 
     def _run(self):

@@ -1,4 +1,5 @@
-"""``traj-teach``: teach poses or record motions from the joint states, play them back.
+"""
+``traj-teach``: teach poses or record motions from the joint states, play them back.
 
 Usage::
 
@@ -49,94 +50,94 @@ import time
 import numpy as np
 
 from ..core import (
+    check_speed,
     DEFAULT_GAP_THRESHOLD_S,
     DEFAULT_TOLERANCE,
     InvalidInputError,
     RecordingBuffer,
     TrajectoryError,
-    check_speed,
 )
 from ..tools.teach import (
     DEFAULT_MIN_SEPARATION,
     DEFAULT_STILL_TIME_S,
     DEFAULT_STILL_VELOCITY,
-    TeachRecorder,
     joint_trajectory_dict,
     load_taught_request,
+    TeachRecorder,
 )
 
-PROG = "traj-teach"
+PROG = 'traj-teach'
 
 
 def _values_argument(text):
     """``"1.5"`` or ``"1,1.2,1.5"``: one value for every joint, or one per joint."""
     try:
-        values = [float(item) for item in text.split(",")]
+        values = [float(item) for item in text.split(',')]
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"got {text!r}: must be a number or comma-separated numbers") from None
+            f'got {text!r}: must be a number or comma-separated numbers') from None
     if not all(np.isfinite(values)) or min(values) <= 0:
-        raise argparse.ArgumentTypeError(f"got {text!r}: every value must be finite and > 0")
+        raise argparse.ArgumentTypeError(f'got {text!r}: every value must be finite and > 0')
     return values if len(values) > 1 else values[0]
 
 
 def build_parser():
     parser = argparse.ArgumentParser(
         prog=PROG,
-        description="teach poses or record motions from the joint states, play them back")
-    commands = parser.add_subparsers(dest="command", required=True)
-    record = commands.add_parser("record", help="record taught poses (or, with --continuous, "
-                                                "the whole motion) from joint_states")
-    record.add_argument("--out", required=True,
-                        help="file to write (YAML request; --continuous: YAML or .csv)")
-    record.add_argument("--continuous", action="store_true",
-                        help="record every joint state over time (until Ctrl-C or SIGTERM)")
-    record.add_argument("--auto", action="store_true", help="store a pose whenever still")
-    record.add_argument("--joint-states-topic", default="joint_states")
-    record.add_argument("--joints", help="comma-separated joints (default: the first message's)")
-    record.add_argument("--method", default="cubic", help="method written into the file")
-    record.add_argument("--max-velocity", type=_values_argument,
-                        help="limit for every joint (or one per joint), in the file")
-    record.add_argument("--max-acceleration", type=_values_argument, help="as --max-velocity")
-    record.add_argument("--max-jerk", type=_values_argument,
-                        help="as --max-velocity (--continuous)")
-    record.add_argument("--still-velocity", type=float, default=DEFAULT_STILL_VELOCITY)
-    record.add_argument("--still-time", type=float, default=DEFAULT_STILL_TIME_S)
-    record.add_argument("--min-separation", type=float, default=DEFAULT_MIN_SEPARATION)
-    record.add_argument("--gap-threshold", type=float, default=DEFAULT_GAP_THRESHOLD_S,
-                        help="--continuous: pauses longer than this (s) are marked as gaps")
-    record.add_argument("--wait", action="store_true",
-                        help="--continuous: start on a ~/record true, not at once")
-    record.add_argument("--node-name", default="traj_teach",
-                        help="--continuous: name of the recording node (its ~/record)")
+        description='teach poses or record motions from the joint states, play them back')
+    commands = parser.add_subparsers(dest='command', required=True)
+    record = commands.add_parser('record', help='record taught poses (or, with --continuous, '
+                                                'the whole motion) from joint_states')
+    record.add_argument('--out', required=True,
+                        help='file to write (YAML request; --continuous: YAML or .csv)')
+    record.add_argument('--continuous', action='store_true',
+                        help='record every joint state over time (until Ctrl-C or SIGTERM)')
+    record.add_argument('--auto', action='store_true', help='store a pose whenever still')
+    record.add_argument('--joint-states-topic', default='joint_states')
+    record.add_argument('--joints', help="comma-separated joints (default: the first message's)")
+    record.add_argument('--method', default='cubic', help='method written into the file')
+    record.add_argument('--max-velocity', type=_values_argument,
+                        help='limit for every joint (or one per joint), in the file')
+    record.add_argument('--max-acceleration', type=_values_argument, help='as --max-velocity')
+    record.add_argument('--max-jerk', type=_values_argument,
+                        help='as --max-velocity (--continuous)')
+    record.add_argument('--still-velocity', type=float, default=DEFAULT_STILL_VELOCITY)
+    record.add_argument('--still-time', type=float, default=DEFAULT_STILL_TIME_S)
+    record.add_argument('--min-separation', type=float, default=DEFAULT_MIN_SEPARATION)
+    record.add_argument('--gap-threshold', type=float, default=DEFAULT_GAP_THRESHOLD_S,
+                        help='--continuous: pauses longer than this (s) are marked as gaps')
+    record.add_argument('--wait', action='store_true',
+                        help='--continuous: start on a ~/record true, not at once')
+    record.add_argument('--node-name', default='traj_teach',
+                        help='--continuous: name of the recording node (its ~/record)')
     record.set_defaults(run=run_record)
-    play = commands.add_parser("play", help="send a taught file or a recording to the node")
-    play.add_argument("file")
-    play.add_argument("--namespace", default="/traj_node", help="the node's namespace+name")
-    play.add_argument("--timeout", type=float, default=10.0, help="s to wait for the node")
-    play.add_argument("--status-timeout", type=float, default=2.0,
+    play = commands.add_parser('play', help='send a taught file or a recording to the node')
+    play.add_argument('file')
+    play.add_argument('--namespace', default='/traj_node', help="the node's namespace+name")
+    play.add_argument('--timeout', type=float, default=10.0, help='s to wait for the node')
+    play.add_argument('--status-timeout', type=float, default=2.0,
                       help="s to wait for the node's accepted/rejected status (0: none)")
-    play.add_argument("--speed", type=float, default=1.0,
-                      help="recording: 0.1-2; 1 plays as recorded at most (slower where the "
-                           "limits need it), 2 up to twice as fast")
-    play.add_argument("--tolerance", type=float,
+    play.add_argument('--speed', type=float, default=1.0,
+                      help='recording: 0.1-2; 1 plays as recorded at most (slower where the '
+                           'limits need it), 2 up to twice as fast')
+    play.add_argument('--tolerance', type=float,
                       help=f"recording: deviation bound of the cleaning (default: the file's, "
-                           f"else {DEFAULT_TOLERANCE:g})")
-    play.add_argument("--state-topic",
-                      help="recording: sensor_msgs/JointState with the current state "
-                           "(default <namespace>/setpoint)")
-    for name in ("velocity", "acceleration", "jerk"):
-        play.add_argument(f"--max-{name}", type=_values_argument,
+                           f'else {DEFAULT_TOLERANCE:g})')
+    play.add_argument('--state-topic',
+                      help='recording: sensor_msgs/JointState with the current state '
+                           '(default <namespace>/setpoint)')
+    for name in ('velocity', 'acceleration', 'jerk'):
+        play.add_argument(f'--max-{name}', type=_values_argument,
                           help=f"recording: max_{name} instead of the node's")
     play.set_defaults(run=run_play)
     compare = commands.add_parser(
-        "compare", help="align a replay with its recording, print the deviation, plot both")
-    compare.add_argument("recording", help="the recording file")
-    compare.add_argument("replay", help="a recording made while the replay ran, or traj-plan "
-                                        "output (JSON or CSV)")
-    compare.add_argument("--plot", metavar="OUT.png", help="write the picture")
-    compare.add_argument("--tolerance", type=float,
-                         help="exit 1 when a joint deviates more (also drawn)")
+        'compare', help='align a replay with its recording, print the deviation, plot both')
+    compare.add_argument('recording', help='the recording file')
+    compare.add_argument('replay', help='a recording made while the replay ran, or traj-plan '
+                                        'output (JSON or CSV)')
+    compare.add_argument('--plot', metavar='OUT.png', help='write the picture')
+    compare.add_argument('--tolerance', type=float,
+                         help='exit 1 when a joint deviates more (also drawn)')
     compare.set_defaults(run=run_compare)
     return parser
 
@@ -177,8 +178,8 @@ def goal_message(request):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     goal = joint_trajectory_dict(request.joint_names, request.positions)
-    return JointTrajectory(joint_names=goal["joint_names"], points=[
-        JointTrajectoryPoint(positions=point["positions"]) for point in goal["points"]])
+    return JointTrajectory(joint_names=goal['joint_names'], points=[
+        JointTrajectoryPoint(positions=point['positions']) for point in goal['points']])
 
 
 def run_play(args):
@@ -188,51 +189,53 @@ def run_play(args):
         return run_play_recording(args)
     request = load_taught_request(args.file)
     message = goal_message(request)
-    namespace = "/" + args.namespace.strip("/")
-    ros = _Ros("traj_teach_play")
+    namespace = '/' + args.namespace.strip('/')
+    ros = _Ros('traj_teach_play')
     try:
-        return _send_goal(ros, namespace, message, args, "taught poses")
+        return _send_goal(ros, namespace, message, args, 'taught poses')
     finally:
         ros.close()
 
 
 def _send_goal(ros, namespace, message, args, what):
-    """Publish ``message`` on ``<namespace>/joint_goal`` once the node subscribes, then
-    report its verdict. Returns the exit status."""
+    """
+    Publish ``message`` on ``<namespace>/joint_goal`` once the node subscribes, then
+    report its verdict. Returns the exit status.
+    """
     from diagnostic_msgs.msg import DiagnosticStatus
     from trajectory_msgs.msg import JointTrajectory
 
     from .conversions import status_values
 
-    publisher = ros.node.create_publisher(JointTrajectory, f"{namespace}/joint_goal", 10)
+    publisher = ros.node.create_publisher(JointTrajectory, f'{namespace}/joint_goal', 10)
     statuses = []
-    ros.node.create_subscription(DiagnosticStatus, f"{namespace}/status",
+    ros.node.create_subscription(DiagnosticStatus, f'{namespace}/status',
                                  lambda msg: statuses.append(status_values(msg)), 100)
     if not ros.spin_until(lambda: publisher.get_subscription_count() > 0, args.timeout):
-        print(f"{PROG}: error: nobody subscribes to {namespace}/joint_goal after "
-              f"{args.timeout:g} s: is traj_node running in that namespace?",
+        print(f'{PROG}: error: nobody subscribes to {namespace}/joint_goal after '
+              f'{args.timeout:g} s: is traj_node running in that namespace?',
               file=sys.stderr)
         return 1
     statuses.clear()
     publisher.publish(message)
-    print(f"{PROG}: sent {len(message.points)} {what} to {namespace}/joint_goal", flush=True)
+    print(f'{PROG}: sent {len(message.points)} {what} to {namespace}/joint_goal', flush=True)
     if args.status_timeout <= 0:
         ros.spin_until(lambda: False, 0.2)   # let the reliable publisher deliver
         return 0
 
     def verdict():
-        return next((s for s in statuses if s.get("state") in ("accepted", "rejected")),
+        return next((s for s in statuses if s.get('state') in ('accepted', 'rejected')),
                     None)
 
     if not ros.spin_until(lambda: verdict() is not None, args.status_timeout):
-        print(f"{PROG}: no status from {namespace}/status within "
-              f"{args.status_timeout:g} s")
+        print(f'{PROG}: no status from {namespace}/status within '
+              f'{args.status_timeout:g} s')
         return 0
     status = verdict()
     print(f"{PROG}: goal {status.get('goal_id', '?')} {status['state']}"
-          + (f" (duration {status['duration']} s)" if status.get("duration") else "")
-          + (f": {status['reason']}" if status.get("reason") else ""), flush=True)
-    return 0 if status["state"] == "accepted" else 1
+          + (f" (duration {status['duration']} s)" if status.get('duration') else '')
+          + (f": {status['reason']}" if status.get('reason') else ''), flush=True)
+    return 0 if status['state'] == 'accepted' else 1
 
 
 # -- play a continuous recording ---------------------------------------------------------------
@@ -246,15 +249,17 @@ NODE_LIMIT_MARGIN = NODE_LIMIT_MARGINS[0]
 
 
 def node_configuration(ros, namespace, timeout_s):
-    """The node's checked configuration (:class:`~traj_node.ros.parameters.NodeConfig`),
-    read through its parameter service; None when no node answers within ``timeout_s``."""
+    """
+    The node's checked configuration (:class:`~traj_node.ros.parameters.NodeConfig`),
+    read through its parameter service; None when no node answers within ``timeout_s``.
+    """
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
 
     from . import joint_limits
-    from .parameters import PARAMETERS, make_config
+    from .parameters import make_config, PARAMETERS
 
-    client = ros.node.create_client(GetParameters, f"{namespace}/get_parameters")
+    client = ros.node.create_client(GetParameters, f'{namespace}/get_parameters')
     if not ros.spin_until(client.service_is_ready, timeout_s):
         return None
 
@@ -265,8 +270,10 @@ def node_configuration(ros, namespace, timeout_s):
         return list(future.result().values)
 
     def get(names):
-        """``{name: value}``, None for a parameter declared without a value (rclpy answers
-        nothing for a whole request that names one: those are asked one by one)."""
+        """
+        ``{name: value}``, None for a parameter declared without a value (rclpy answers
+        nothing for a whole request that names one: those are asked one by one).
+        """
         answer = ask(names)
         if answer is None:
             return None
@@ -284,29 +291,31 @@ def node_configuration(ros, namespace, timeout_s):
     if values is None:
         return None
     # The joint_limits.<joint>.* parameters, declared per joint of joint_names.
-    per_joint = get(joint_limits.parameter_names(values.get("joint_names") or []))
+    per_joint = get(joint_limits.parameter_names(values.get('joint_names') or []))
     if per_joint is None:
         return None
     return make_config({**values, **per_joint})
 
 
 def _replay_limits(config, joint_names, args):
-    """Per-joint limits (mapping) of the node for ``joint_names``, overridden by the command
-    line."""
+    """
+    Per-joint limits (mapping) of the node for ``joint_names``, overridden by the command
+    line.
+    """
     index = [config.joint_names.index(j) for j in joint_names]
     limits = {}
-    for quantity in ("velocity", "acceleration", "jerk"):
-        override = getattr(args, f"max_{quantity}", None)
+    for quantity in ('velocity', 'acceleration', 'jerk'):
+        override = getattr(args, f'max_{quantity}', None)
         if override is not None:
             values = np.atleast_1d(np.asarray(override, dtype=float))
             if len(values) not in (1, len(index)):
                 raise InvalidInputError(
-                    f"--max-{quantity} has {len(values)} values: expected 1 or {len(index)} "
-                    f"(one per recorded joint of {list(joint_names)})")
+                    f'--max-{quantity} has {len(values)} values: expected 1 or {len(index)} '
+                    f'(one per recorded joint of {list(joint_names)})')
             # An override is symmetric: the node's asymmetric floor no longer applies.
-            limits[f"max_{quantity}"] = np.broadcast_to(values, (len(index),))
+            limits[f'max_{quantity}'] = np.broadcast_to(values, (len(index),))
             continue
-        for name in (f"max_{quantity}", f"min_{quantity}"):
+        for name in (f'max_{quantity}', f'min_{quantity}'):
             value = getattr(config.limits, name, None)
             if value is not None:
                 limits[name] = np.asarray(value)[index]
@@ -320,9 +329,9 @@ def _current_state(ros, topic, joint_names, timeout_s):
     latest = []
     ros.node.create_subscription(JointState, topic, latest.append, 10)
     if not ros.spin_until(lambda: latest, timeout_s):
-        raise _NoNode(f"no sensor_msgs/JointState on {topic} within {timeout_s:g} s: is the "
-                      "node streaming setpoints (setpoint_type joint_state)? Else give "
-                      "--state-topic")
+        raise _NoNode(f'no sensor_msgs/JointState on {topic} within {timeout_s:g} s: is the '
+                      'node streaming setpoints (setpoint_type joint_state)? Else give '
+                      '--state-topic')
     msg = latest[-1]
     names = list(msg.name)
     missing = [j for j in joint_names if j not in names]
@@ -341,12 +350,18 @@ class _NoNode(Exception):
 
 
 def _replay_within(recording, limits, state, speed, tolerance):
-    """(replay, goal points) whose quintic re-derivation from ``state`` meets ``limits``:
-    planned NODE_LIMIT_MARGINS inside them, the first margin that suffices."""
-    from ..core import LimitViolationError
-    from ..core import check_limits
-    from ..core import goal_points, plan_replay, quintic_through_points
-    from ..core import Limits
+    """
+    (replay, goal points) whose quintic re-derivation from ``state`` meets ``limits``:
+    planned NODE_LIMIT_MARGINS inside them, the first margin that suffices.
+    """
+    from ..core import (
+        check_limits,
+        goal_points,
+        Limits,
+        LimitViolationError,
+        plan_replay,
+        quintic_through_points,
+    )
 
     names = recording.joint_names
     full = Limits.create(names, **limits)
@@ -368,8 +383,10 @@ def _replay_within(recording, limits, state, speed, tolerance):
 
 
 def replay_message(points):
-    """The timed JointTrajectory goal of ``(joint_names, times, positions, velocities,
-    accelerations)`` (:func:`~traj_node.core.replay.goal_points`)."""
+    """
+    The timed JointTrajectory goal of ``(joint_names, times, positions, velocities,
+    accelerations)`` (:func:`~traj_node.core.replay.goal_points`).
+    """
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from .conversions import seconds_to_duration
@@ -387,43 +404,43 @@ def run_play_recording(args):
     from ..tools.recording_files import load_recording
 
     recording = load_recording(args.file)
-    speed = check_speed(args.speed, "--speed")
-    namespace = "/" + args.namespace.strip("/")
-    ros = _Ros("traj_teach_play")
+    speed = check_speed(args.speed, '--speed')
+    namespace = '/' + args.namespace.strip('/')
+    ros = _Ros('traj_teach_play')
     try:
         config = node_configuration(ros, namespace, args.timeout)
         if config is None:
-            print(f"{PROG}: error: no parameter service at {namespace} after "
-                  f"{args.timeout:g} s: is traj_node running in that namespace?",
+            print(f'{PROG}: error: no parameter service at {namespace} after '
+                  f'{args.timeout:g} s: is traj_node running in that namespace?',
                   file=sys.stderr)
             return 1
         unknown = [j for j in recording.joint_names if j not in config.joint_names]
         if unknown:
             raise InvalidInputError(
                 f"recording joint '{unknown[0]}' is unknown to the node at {namespace} "
-                f"(its joints: {config.joint_names})")
-        if config.timed_method != "quintic":
+                f'(its joints: {config.joint_names})')
+        if config.timed_method != 'quintic':
             raise InvalidInputError(
                 f"the node's timed_method is '{config.timed_method}': a recording replays "
                 "through 'quintic', which reproduces the sent position, velocity and "
-                "acceleration at every point (set timed_method:=quintic)")
+                'acceleration at every point (set timed_method:=quintic)')
         limits = _replay_limits(config, recording.joint_names, args)
-        topic = args.state_topic or f"{namespace}/setpoint"
+        topic = args.state_topic or f'{namespace}/setpoint'
         try:
             positions, velocities = _current_state(ros, topic, recording.joint_names,
                                                    args.timeout)
         except _NoNode as error:
-            print(f"{PROG}: error: {error}", file=sys.stderr)
+            print(f'{PROG}: error: {error}', file=sys.stderr)
             return 1
         replay, points = _replay_within(recording, limits, (positions, velocities), speed,
                                         args.tolerance)
         message = replay_message(points)
         if len(message.points) > config.max_goal_points:
             raise InvalidInputError(
-                f"the replay has {len(message.points)} points: the node takes at most "
-                f"max_goal_points = {config.max_goal_points} (raise it, or the tolerance)")
-        print(f"{PROG}: {replay.summary()}", flush=True)
-        return _send_goal(ros, namespace, message, args, "replay points")
+                f'the replay has {len(message.points)} points: the node takes at most '
+                f'max_goal_points = {config.max_goal_points} (raise it, or the tolerance)')
+        print(f'{PROG}: {replay.summary()}', flush=True)
+        return _send_goal(ros, namespace, message, args, 'replay points')
     finally:
         ros.close()
 
@@ -432,8 +449,8 @@ def run_play_recording(args):
 def _read_commands(commands):
     """Stdin thread: every line is a record command; end of input ends the recording."""
     for _ in sys.stdin:
-        commands.put("record")
-    commands.put("end")
+        commands.put('record')
+    commands.put('end')
 
 
 def run_record(args):
@@ -441,25 +458,25 @@ def run_record(args):
         return run_record_continuous(args)
     from sensor_msgs.msg import JointState
 
-    settings = {"still_velocity": args.still_velocity, "still_time_s": args.still_time,
-                "min_separation": args.min_separation, "auto": args.auto}
-    wanted = [j.strip() for j in args.joints.split(",")] if args.joints else None
+    settings = {'still_velocity': args.still_velocity, 'still_time_s': args.still_time,
+                'min_separation': args.min_separation, 'auto': args.auto}
+    wanted = [j.strip() for j in args.joints.split(',')] if args.joints else None
     if wanted is not None:
         TeachRecorder(wanted, **settings)   # validate the settings before any ROS work
-    ros = _Ros("traj_teach_record")
-    taught = {"recorder": None, "warned": set()}
+    ros = _Ros('traj_teach_record')
+    taught = {'recorder': None, 'warned': set()}
 
     def on_joint_state(msg):
         names = list(msg.name)
-        if taught["recorder"] is None:
-            taught["recorder"] = TeachRecorder(wanted or names, **settings)
-        recorder = taught["recorder"]
+        if taught['recorder'] is None:
+            taught['recorder'] = TeachRecorder(wanted or names, **settings)
+        recorder = taught['recorder']
         missing = [j for j in recorder.joint_names if j not in names]
         if missing or len(msg.position) != len(names):
-            reason = f"missing joints {missing}" if missing else "positions/names mismatch"
-            if reason not in taught["warned"]:
-                taught["warned"].add(reason)
-                ros.node.get_logger().warning(f"joint state skipped: {reason}")
+            reason = f'missing joints {missing}' if missing else 'positions/names mismatch'
+            if reason not in taught['warned']:
+                taught['warned'].add(reason)
+                ros.node.get_logger().warning(f'joint state skipped: {reason}')
             return
         index = [names.index(j) for j in recorder.joint_names]
         velocities = ([msg.velocity[i] for i in index] if len(msg.velocity) == len(names)
@@ -469,16 +486,16 @@ def run_record(args):
         try:
             pose = recorder.add_state(t, [msg.position[i] for i in index], velocities)
         except TrajectoryError as error:
-            ros.node.get_logger().warning(f"joint state skipped: {error}")
+            ros.node.get_logger().warning(f'joint state skipped: {error}')
             return
         if pose is not None:
-            _report(recorder, "auto")
+            _report(recorder, 'auto')
 
     ros.node.create_subscription(JointState, args.joint_states_topic, on_joint_state, 100)
     commands = queue.Queue()
     threading.Thread(target=_read_commands, args=(commands,), daemon=True).start()
-    print(f"{PROG}: listening on {args.joint_states_topic}; Enter records a pose"
-          + (" (auto mode on)" if args.auto else "") + "; Ctrl-D or Ctrl-C saves and quits")
+    print(f'{PROG}: listening on {args.joint_states_topic}; Enter records a pose'
+          + (' (auto mode on)' if args.auto else '') + '; Ctrl-D or Ctrl-C saves and quits')
     try:
         while True:
             ros.executor.spin_once(timeout_sec=0.02)
@@ -486,43 +503,46 @@ def run_record(args):
                 command = commands.get_nowait()
             except queue.Empty:
                 continue
-            if command == "end":
+            if command == 'end':
                 break
-            if taught["recorder"] is None:
-                print(f"{PROG}: no joint state on {args.joint_states_topic} yet")
+            if taught['recorder'] is None:
+                print(f'{PROG}: no joint state on {args.joint_states_topic} yet')
                 continue
             try:
-                taught["recorder"].record()
-                _report(taught["recorder"], "manual")
+                taught['recorder'].record()
+                _report(taught['recorder'], 'manual')
             except TrajectoryError as error:
-                print(f"{PROG}: {error}")
+                print(f'{PROG}: {error}')
     except KeyboardInterrupt:
         pass
     finally:
         ros.close()
-    recorder = taught["recorder"]
+    recorder = taught['recorder']
     if recorder is None or not recorder.poses:
-        print(f"{PROG}: no pose recorded; {args.out} not written", file=sys.stderr)
+        print(f'{PROG}: no pose recorded; {args.out} not written', file=sys.stderr)
         return 1
-    limits = {name: value for name, value in (("max_velocity", args.max_velocity),
-                                              ("max_acceleration", args.max_acceleration))
+    limits = {name: value for name, value in (('max_velocity', args.max_velocity),
+                                              ('max_acceleration', args.max_acceleration))
               if value is not None}
     recorder.save(args.out, args.method, limits=limits or None)
-    print(f"{PROG}: wrote {len(recorder.poses)} poses to {args.out}")
+    print(f'{PROG}: wrote {len(recorder.poses)} poses to {args.out}')
     return 0
 
 
 # -- continuous recording --------------------------------------------------------------------
 def _make_teach_node_class():
-    """:class:`TeachNode`, defined on first use so that importing this module (for its pure
-    helpers) does not import rclpy."""
+    """
+    :class:`TeachNode`, defined on first use so that importing this module (for its pure
+    helpers) does not import rclpy.
+    """
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
     from std_srvs.srv import SetBool
 
     class TeachNode(Node):
-        """Records ``joint_states`` continuously; ``~/record`` (std_srvs/SetBool) true starts a
+        """
+        Records ``joint_states`` continuously; ``~/record`` (std_srvs/SetBool) true starts a
         recording, false stops it and saves it.
 
         Parameters (ROS): ``joint_names`` (the recording's order; empty: the first message's),
@@ -534,16 +554,16 @@ def _make_teach_node_class():
         A message stamped 0 is stamped with the node's clock when it arrives.
         """
 
-        def __init__(self, node_name="traj_teach", **kwargs):
+        def __init__(self, node_name='traj_teach', **kwargs):
             super().__init__(node_name, **kwargs)
             declare = self.declare_parameter
-            self.joint_names = list(declare("joint_names", Parameter.Type.STRING_ARRAY).value
+            self.joint_names = list(declare('joint_names', Parameter.Type.STRING_ARRAY).value
                                     or []) or None
-            self.topic = declare("joint_states_topic", "joint_states").value
-            self.gap_threshold = declare("gap_threshold", DEFAULT_GAP_THRESHOLD_S).value
-            self.output = declare("output", "recording.yaml").value
+            self.topic = declare('joint_states_topic', 'joint_states').value
+            self.gap_threshold = declare('gap_threshold', DEFAULT_GAP_THRESHOLD_S).value
+            self.output = declare('output', 'recording.yaml').value
             self.limit_values = {}
-            for name in ("max_velocity", "max_acceleration", "max_jerk"):
+            for name in ('max_velocity', 'max_acceleration', 'max_jerk'):
                 value = declare(name, Parameter.Type.DOUBLE_ARRAY).value
                 if value:
                     self.limit_values[name] = list(value) if len(value) > 1 else value[0]
@@ -551,7 +571,7 @@ def _make_teach_node_class():
             self.buffer = None
             self.saved = []
             self.create_subscription(JointState, self.topic, self._on_joint_state, 1000)
-            self.create_service(SetBool, "~/record", self._on_record)
+            self.create_service(SetBool, '~/record', self._on_record)
 
         @property
         def recording(self):
@@ -560,37 +580,37 @@ def _make_teach_node_class():
         def start(self):
             """Start a recording; returns (started, message)."""
             if self.buffer is not None:
-                return False, (f"already recording ({len(self.buffer)} samples): "
-                               "~/record false stops and saves it")
+                return False, (f'already recording ({len(self.buffer)} samples): '
+                               '~/record false stops and saves it')
             self.buffer = RecordingBuffer(self.joint_names, gap_threshold=self.gap_threshold,
                                           source_topic=self.resolve_topic_name(self.topic))
-            return True, f"recording {self.resolve_topic_name(self.topic)}"
+            return True, f'recording {self.resolve_topic_name(self.topic)}'
 
         def stop(self):
             """Stop the recording and save it; returns (path or None, message)."""
             buffer, self.buffer = self.buffer, None
             if buffer is None:
-                return None, "not recording: ~/record true starts a recording"
+                return None, 'not recording: ~/record true starts a recording'
             try:
                 recording = buffer.recording(limits=self.limit_values or None)
             except InvalidInputError as error:
-                return None, f"nothing saved: {error}"
+                return None, f'nothing saved: {error}'
             path = self._next_path()
             from ..tools.recording_files import save_recording
 
             save_recording(recording, path)
             self.saved.append(path)
             gaps = recording.gaps
-            return path, (f"wrote {recording.n_samples} samples ({recording.duration:.4g} s) "
-                          f"to {path}: {buffer.summary()}; {len(gaps)} gap"
+            return path, (f'wrote {recording.n_samples} samples ({recording.duration:.4g} s) '
+                          f'to {path}: {buffer.summary()}; {len(gaps)} gap'
                           f"{'s' if len(gaps) != 1 else ''} longer than "
-                          f"{recording.gap_threshold:g} s")
+                          f'{recording.gap_threshold:g} s')
 
         def _next_path(self):
             if not self.saved:
                 return self.output
             stem, suffix = os.path.splitext(self.output)
-            return f"{stem}-{len(self.saved) + 1}{suffix}"
+            return f'{stem}-{len(self.saved) + 1}{suffix}'
 
         def _on_joint_state(self, msg):
             if self.buffer is None:
@@ -608,7 +628,7 @@ def _make_teach_node_class():
                     path, response.message = self.stop()
                     response.success = path is not None
             except Exception as error:   # a service never takes the recorder down
-                response.success, response.message = False, f"internal error: {error}"
+                response.success, response.message = False, f'internal error: {error}'
             self.get_logger().info(response.message)
             return response
 
@@ -632,14 +652,14 @@ def run_record_continuous(args):
     from rclpy.parameter import Parameter
 
     if not (np.isfinite(args.gap_threshold) and args.gap_threshold > 0):
-        raise InvalidInputError(f"--gap-threshold is {args.gap_threshold}: must be > 0 (s)")
-    overrides = [Parameter("joint_states_topic", value=args.joint_states_topic),
-                 Parameter("gap_threshold", value=float(args.gap_threshold)),
-                 Parameter("output", value=args.out)]
+        raise InvalidInputError(f'--gap-threshold is {args.gap_threshold}: must be > 0 (s)')
+    overrides = [Parameter('joint_states_topic', value=args.joint_states_topic),
+                 Parameter('gap_threshold', value=float(args.gap_threshold)),
+                 Parameter('output', value=args.out)]
     if args.joints:
-        overrides.append(Parameter("joint_names",
-                                   value=[j.strip() for j in args.joints.split(",")]))
-    for name in ("max_velocity", "max_acceleration", "max_jerk"):
+        overrides.append(Parameter('joint_names',
+                                   value=[j.strip() for j in args.joints.split(',')]))
+    for name in ('max_velocity', 'max_acceleration', 'max_jerk'):
         value = getattr(args, name)
         if value is not None:
             overrides.append(Parameter(name, value=[float(x) for x in np.atleast_1d(value)]))
@@ -662,11 +682,11 @@ def run_record_continuous(args):
         if sys.stdin is not None and sys.stdin.isatty():
             threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
         if args.wait:
-            print(f"{PROG}: waiting for {node.get_fully_qualified_name()}/record true",
+            print(f'{PROG}: waiting for {node.get_fully_qualified_name()}/record true',
                   flush=True)
         else:
-            print(f"{PROG}: {node.start()[1]}", flush=True)
-        print(f"{PROG}: Ctrl-C or SIGTERM stops and saves"
+            print(f'{PROG}: {node.start()[1]}', flush=True)
+        print(f'{PROG}: Ctrl-C or SIGTERM stops and saves'
               f"{' (~/record false too)' if args.wait else ''}", flush=True)
         reported = -1    # whole seconds of recording reported so far (-1: none yet)
         while not stop.is_set():
@@ -677,13 +697,13 @@ def run_record_continuous(args):
                 continue
             seconds = int(buffer.duration_ns // 1_000_000_000)
             if seconds > reported:   # a line per second recorded: the operator sees it runs
-                print(f"{PROG}: {len(buffer)} samples, {seconds} s", flush=True)
+                print(f'{PROG}: {len(buffer)} samples, {seconds} s', flush=True)
                 reported = seconds
         path, message = node.stop() if node.recording else (None, None)
         if message:
-            print(f"{PROG}: {message}", flush=True)
+            print(f'{PROG}: {message}', flush=True)
         if not node.saved:
-            print(f"{PROG}: no recording saved", file=sys.stderr)
+            print(f'{PROG}: no recording saved', file=sys.stderr)
             return 1
         return 0
     finally:
@@ -714,36 +734,36 @@ def run_compare(args):
                       recorded_velocities=recorded_v, replay_velocities=replay_v)
     worst = int(np.argmax(alignment.joint_deviation))
     played = alignment.span[1] - alignment.span[0]
-    print(f"{PROG}: max deviation {alignment.joint_deviation.max():.4g} (joint "
+    print(f'{PROG}: max deviation {alignment.joint_deviation.max():.4g} (joint '
           f"'{names[worst]}'; per joint "
-          + ", ".join(f"{j} {d:.3g}" for j, d in zip(names, alignment.joint_deviation))
-          + f"; {alignment.max_deviation:.4g} in joint space, at recording time "
-          f"{alignment.worst_recording_time:.4g} s)")
+          + ', '.join(f'{j} {d:.3g}' for j, d in zip(names, alignment.joint_deviation))
+          + f'; {alignment.max_deviation:.4g} in joint space, at recording time '
+          f'{alignment.worst_recording_time:.4g} s)')
     print(f"{PROG}: the recording's {recorded_t[-1] - recorded_t[0]:.4g} s were played in "
-          f"{played:.4g} s (replay {alignment.span[0]:.4g} to {alignment.span[1]:.4g} s)")
+          f'{played:.4g} s (replay {alignment.span[0]:.4g} to {alignment.span[1]:.4g} s)')
     if args.plot:
         from ..tools.recording_plot import plot_comparison
 
         try:
             plot_comparison(args.plot, names, (recorded_t, recorded_q), (replay_t, replay_q),
                             alignment, tolerance=args.tolerance, gap=gap_threshold,
-                            title=f"{os.path.basename(args.recording)} against "
-                                  f"{os.path.basename(args.replay)}: max deviation "
-                                  f"{alignment.joint_deviation.max():.3g}")
+                            title=f'{os.path.basename(args.recording)} against '
+                                  f'{os.path.basename(args.replay)}: max deviation '
+                                  f'{alignment.joint_deviation.max():.3g}')
         except OSError as error:
             raise InvalidInputError(f"--plot '{args.plot}' cannot be written: "
-                                    f"{error.strerror or error}") from None
-        print(f"{PROG}: wrote {args.plot}")
+                                    f'{error.strerror or error}') from None
+        print(f'{PROG}: wrote {args.plot}')
     if args.tolerance is not None and alignment.joint_deviation.max() > args.tolerance:
-        print(f"{PROG}: deviation beyond --tolerance {args.tolerance:g}", file=sys.stderr)
+        print(f'{PROG}: deviation beyond --tolerance {args.tolerance:g}', file=sys.stderr)
         return 1
     return 0
 
 
 def _report(recorder, how):
     pose = recorder.poses[-1]
-    values = ", ".join(f"{j}={x:.4f}" for j, x in zip(recorder.joint_names, pose.positions))
-    print(f"{PROG}: pose {len(recorder.poses) - 1} ({how}): {values}", flush=True)
+    values = ', '.join(f'{j}={x:.4f}' for j, x in zip(recorder.joint_names, pose.positions))
+    print(f'{PROG}: pose {len(recorder.poses) - 1} ({how}): {values}', flush=True)
 
 
 def main(argv=None):
@@ -751,12 +771,12 @@ def main(argv=None):
     try:
         return args.run(args)
     except TrajectoryError as error:
-        print(f"{PROG}: error: {error}", file=sys.stderr)
+        print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
     except OSError as error:   # e.g. --out in a missing directory
-        print(f"{PROG}: error: {error}", file=sys.stderr)
+        print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Tolerances on the measured joint state, as a joint_trajectory_controller applies them
+"""
+Tolerances on the measured joint state, as a joint_trajectory_controller applies them
 (pure numpy: no rclpy).
 
 A :class:`Tolerances` holds, per node joint, the path tolerance (checked while the goal is
@@ -20,15 +21,17 @@ import numpy as np
 
 from ..core import InvalidInputError
 
-QUANTITIES = ("position", "velocity", "acceleration")
+QUANTITIES = ('position', 'velocity', 'acceleration')
 # The default stopped velocity tolerance of a joint_trajectory_controller, rad/s or m/s.
 DEFAULT_STOPPED_VELOCITY = 0.01
 
 
 @dataclass(frozen=True)
 class Tolerances:
-    """``path`` and ``goal`` (3, n): rows position, velocity, acceleration per node joint
-    (0 = not checked); ``goal_time`` (s, 0 = no limit)."""
+    """
+    ``path`` and ``goal`` (3, n): rows position, velocity, acceleration per node joint
+    (0 = not checked); ``goal_time`` (s, 0 = no limit).
+    """
 
     joint_names: tuple
     path: np.ndarray
@@ -38,8 +41,10 @@ class Tolerances:
     @classmethod
     def defaults(cls, joint_names, trajectory=None, goal=None,
                  stopped_velocity=DEFAULT_STOPPED_VELOCITY, goal_time=0.0):
-        """From the ``constraints`` parameters: ``trajectory``/``goal`` (n,) position
-        tolerances (None = none)."""
+        """
+        From the ``constraints`` parameters: ``trajectory``/``goal`` (n,) position
+        tolerances (None = none).
+        """
         n = len(joint_names)
         path = np.zeros((3, n))
         final = np.zeros((3, n))
@@ -52,32 +57,38 @@ class Tolerances:
 
     @property
     def checked(self):
-        """True when a position or acceleration tolerance asks for the measured state (a
+        """
+        True when a position or acceleration tolerance asks for the measured state (a
         velocity tolerance alone, such as the stopped velocity, is checked when joint_states
-        carry velocities, and otherwise not)."""
+        carry velocities, and otherwise not).
+        """
         return bool((self.path[[0, 2]] > 0).any() or (self.goal[[0, 2]] > 0).any())
 
     def with_goal(self, path_tolerance, goal_tolerance, goal_time_tolerance):
-        """These defaults overridden by a goal's ``path_tolerance`` and ``goal_tolerance``
+        """
+        These defaults overridden by a goal's ``path_tolerance`` and ``goal_tolerance``
         (sequences of objects with ``name``, ``position``, ``velocity``, ``acceleration``, as
         control_msgs/JointTolerance) and ``goal_time_tolerance`` (s). InvalidInputError
-        names the field of an unknown joint or an illegal value."""
-        path = _override(self.path, path_tolerance, "path_tolerance", self.joint_names)
-        goal = _override(self.goal, goal_tolerance, "goal_tolerance", self.joint_names)
+        names the field of an unknown joint or an illegal value.
+        """
+        path = _override(self.path, path_tolerance, 'path_tolerance', self.joint_names)
+        goal = _override(self.goal, goal_tolerance, 'goal_tolerance', self.joint_names)
         goal_time = float(goal_time_tolerance)
         if not np.isfinite(goal_time) or goal_time < 0:
-            raise InvalidInputError(f"goal_time_tolerance is {goal_time:g} s: must be >= 0")
+            raise InvalidInputError(f'goal_time_tolerance is {goal_time:g} s: must be >= 0')
         return Tolerances(self.joint_names, path, goal,
                           goal_time if goal_time > 0 else self.goal_time)
 
     def path_violation(self, desired, actual):
-        """Why ``actual`` breaks the path tolerance around ``desired`` (each a
-        ``(positions, velocities or None, accelerations or None)`` of (n,)), or None."""
-        return _violation("path_tolerance", self.path, desired, actual, self.joint_names)
+        """
+        Why ``actual`` breaks the path tolerance around ``desired`` (each a
+        ``(positions, velocities or None, accelerations or None)`` of (n,)), or None.
+        """
+        return _violation('path_tolerance', self.path, desired, actual, self.joint_names)
 
     def goal_violation(self, desired, actual):
         """Why ``actual`` is not (yet) within the goal tolerance of ``desired``, or None."""
-        return _violation("goal_tolerance", self.goal, desired, actual, self.joint_names)
+        return _violation('goal_tolerance', self.goal, desired, actual, self.joint_names)
 
 
 def _override(defaults, tolerances, field, joint_names):
@@ -93,8 +104,8 @@ def _override(defaults, tolerances, field, joint_names):
             value = float(getattr(tolerance, quantity))
             if not np.isfinite(value) or (value < 0 and value != -1.0):
                 raise InvalidInputError(
-                    f"{field}[{k}].{quantity} is {value:g}: must be > 0 (a tolerance), 0 (the "
-                    "default) or -1 (not checked)")
+                    f'{field}[{k}].{quantity} is {value:g}: must be > 0 (a tolerance), 0 (the '
+                    'default) or -1 (not checked)')
             if value > 0:
                 values[row, j] = value
             elif value == -1.0:
@@ -112,5 +123,5 @@ def _violation(field, tolerance, desired, actual, joint_names):
         if over.any():
             j = int(np.argmax(np.where(over, error - tolerance[row], -np.inf)))
             return (f"{field}: joint '{joint_names[j]}' {quantity} error {error[j]:.6g} > "
-                    f"{tolerance[row, j]:.6g} (desired {want[j]:.6g}, actual {have[j]:.6g})")
+                    f'{tolerance[row, j]:.6g} (desired {want[j]:.6g}, actual {have[j]:.6g})')
     return None

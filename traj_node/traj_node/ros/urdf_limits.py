@@ -1,4 +1,5 @@
-"""Joint limits from a URDF (``robot_description``), in the manner of MoveIt.
+"""
+Joint limits from a URDF (``robot_description``), in the manner of MoveIt.
 
 The URDF ``<limit>`` element gives each joint's position range (``lower``/``upper``) and its
 velocity limit (``velocity``); acceleration and jerk are not part of URDF, so (as in MoveIt's
@@ -23,11 +24,12 @@ def parse_urdf(xml):
         try:
             return URDF.from_xml_string(xml)
         except Exception as error:  # its parser raises a mix of builtin exceptions
-            raise InvalidInputError(f"robot_description is not a valid URDF: {error}") from None
+            raise InvalidInputError(f'robot_description is not a valid URDF: {error}') from None
 
 
 def joint_limits_from_urdf(xml, joint_names):
-    """Velocity and position limits of ``joint_names`` from URDF text.
+    """
+    Velocity and position limits of ``joint_names`` from URDF text.
 
     :returns: ``(max_velocity (n,), position_limits (n, 2))``; NaN velocity where the URDF gives
         none (or 0), ``(-inf, inf)`` for continuous joints or when no ``<limit>`` is given.
@@ -48,7 +50,7 @@ def joint_limits_from_urdf(xml, joint_names):
             continue
         if limit.velocity:
             velocity[j] = float(limit.velocity)
-        if joint.type != "continuous" and limit.lower is not None and limit.upper is not None \
+        if joint.type != 'continuous' and limit.lower is not None and limit.upper is not None \
                 and limit.lower < limit.upper:
             positions[j] = (float(limit.lower), float(limit.upper))
     return velocity, positions

@@ -1,4 +1,5 @@
-"""``traj-plan cartesian REQUEST.yaml``: a Cartesian request planned through a URDF chain.
+"""
+``traj-plan cartesian REQUEST.yaml``: a Cartesian request planned through a URDF chain.
 
 Request (docs/cartesian.md)::
 
@@ -26,94 +27,94 @@ import sys
 
 import numpy as np
 
-from ..core import InvalidInputError
 from ..cartesian.chain import KinematicChain
 from ..cartesian.goal import plan_cartesian_path
 from ..cartesian.poses import quaternion
+from ..core import InvalidInputError
 
-REQUEST_FIELDS = ("robot", "start_positions", "segments", "limits", "time_law", "period_s",
-                  "joint_limits", "track_orientation")
-SEGMENT_FIELDS = ("type", "pose", "interim", "centre", "axis", "blend_radius")
+REQUEST_FIELDS = ('robot', 'start_positions', 'segments', 'limits', 'time_law', 'period_s',
+                  'joint_limits', 'track_orientation')
+SEGMENT_FIELDS = ('type', 'pose', 'interim', 'centre', 'axis', 'blend_radius')
 
 
 def _mapping(value, field):
     if not isinstance(value, dict):
-        raise InvalidInputError(f"{field} must be a mapping, got {value!r}")
+        raise InvalidInputError(f'{field} must be a mapping, got {value!r}')
     return value
 
 
 def _point(value, field):
     """A point given as ``{position: [...]}`` or as the list itself."""
     if isinstance(value, dict):
-        if "position" not in value:
-            raise InvalidInputError(f"{field}.position is missing")
-        return value["position"]
+        if 'position' not in value:
+            raise InvalidInputError(f'{field}.position is missing')
+        return value['position']
     return value
 
 
 def load_chain(robot, request_dir):
     """The KinematicChain of ``robot`` ({urdf, base_link, tip_link})."""
-    robot = _mapping(robot, "robot")
-    unknown = sorted(set(robot) - {"urdf", "base_link", "tip_link"})
+    robot = _mapping(robot, 'robot')
+    unknown = sorted(set(robot) - {'urdf', 'base_link', 'tip_link'})
     if unknown:
         raise InvalidInputError(
-            f"robot.{unknown[0]} is not a robot field (known: urdf, base_link, tip_link)")
-    for key in ("urdf", "base_link", "tip_link"):
+            f'robot.{unknown[0]} is not a robot field (known: urdf, base_link, tip_link)')
+    for key in ('urdf', 'base_link', 'tip_link'):
         if not robot.get(key):
-            raise InvalidInputError(f"robot.{key} is missing")
-    urdf = str(robot["urdf"])
-    if not urdf.lstrip().startswith("<") and not os.path.isabs(urdf):
+            raise InvalidInputError(f'robot.{key} is missing')
+    urdf = str(robot['urdf'])
+    if not urdf.lstrip().startswith('<') and not os.path.isabs(urdf):
         urdf = os.path.join(request_dir, urdf)
-    return KinematicChain.from_urdf(urdf, robot["base_link"], robot["tip_link"])
+    return KinematicChain.from_urdf(urdf, robot['base_link'], robot['tip_link'])
 
 
 def segment_specs(segments):
     """Request segments → the specs of :func:`traj_node.cartesian.goal.build_paths`."""
     if not isinstance(segments, list) or not segments:
-        raise InvalidInputError("segments must be a non-empty list of line/circle segments")
+        raise InvalidInputError('segments must be a non-empty list of line/circle segments')
     specs = []
     for k, segment in enumerate(segments):
-        field = f"segments[{k}]"
+        field = f'segments[{k}]'
         segment = _mapping(segment, field)
         unknown = sorted(set(segment) - set(SEGMENT_FIELDS))
         if unknown:
             raise InvalidInputError(
-                f"{field}.{unknown[0]} is not a segment field "
+                f'{field}.{unknown[0]} is not a segment field '
                 f"(known: {', '.join(SEGMENT_FIELDS)})")
-        target = _mapping(segment.get("pose"), f"{field}.pose")
-        if "position" not in target:
-            raise InvalidInputError(f"{field}.pose.position is missing")
+        target = _mapping(segment.get('pose'), f'{field}.pose')
+        if 'position' not in target:
+            raise InvalidInputError(f'{field}.pose.position is missing')
         specs.append({
-            "type": segment.get("type", "line"),
-            "position": target["position"],
-            "orientation": target.get("orientation"),
-            "interim": None if segment.get("interim") is None else _point(
-                segment["interim"], f"{field}.interim"),
-            "centre": None if segment.get("centre") is None else _point(
-                segment["centre"], f"{field}.centre"),
-            "axis": segment.get("axis"),
-            "blend_radius": segment.get("blend_radius", 0.0),
+            'type': segment.get('type', 'line'),
+            'position': target['position'],
+            'orientation': target.get('orientation'),
+            'interim': None if segment.get('interim') is None else _point(
+                segment['interim'], f'{field}.interim'),
+            'centre': None if segment.get('centre') is None else _point(
+                segment['centre'], f'{field}.centre'),
+            'axis': segment.get('axis'),
+            'blend_radius': segment.get('blend_radius', 0.0),
         })
     return specs
 
 
 def plan_request(data, request_dir, *, stretch=False):
     """``(chain, CartesianResult)`` of a parsed Cartesian request mapping."""
-    data = _mapping(data, "request")
+    data = _mapping(data, 'request')
     unknown = sorted(set(data) - set(REQUEST_FIELDS))
     if unknown:
         raise InvalidInputError(
             f"{unknown[0]} is not a Cartesian request field (known: {', '.join(REQUEST_FIELDS)})")
-    for key in ("robot", "start_positions", "segments", "limits"):
+    for key in ('robot', 'start_positions', 'segments', 'limits'):
         if key not in data:
-            raise InvalidInputError(f"{key} is missing from the Cartesian request")
-    chain = load_chain(data["robot"], request_dir)
+            raise InvalidInputError(f'{key} is missing from the Cartesian request')
+    chain = load_chain(data['robot'], request_dir)
     result = plan_cartesian_path(
-        chain, data["start_positions"], segment_specs(data["segments"]),
-        cartesian_limits=_mapping(data["limits"], "limits"),
-        joint_limits=data.get("joint_limits"), period_s=data.get("period_s", 0.01),
-        time_law=data.get("time_law", "quintic"), scale_infeasible_timing=stretch,
-        track_orientation=data.get("track_orientation"))
+        chain, data['start_positions'], segment_specs(data['segments']),
+        cartesian_limits=_mapping(data['limits'], 'limits'),
+        joint_limits=data.get('joint_limits'), period_s=data.get('period_s', 0.01),
+        time_law=data.get('time_law', 'quintic'), scale_infeasible_timing=stretch,
+        track_orientation=data.get('track_orientation'))
     return chain, result
 
 
@@ -123,11 +124,11 @@ def cartesian_result(chain, result, t):
 
     output = trajectory_result(result.trajectory, t)
     tips = chain.forward(np.atleast_2d(result.trajectory(np.asarray(t, float))))
-    output["tip_positions"] = tips[:, :3, 3].tolist()
-    output["tip_orientations"] = quaternion(tips[:, :3, :3]).tolist()
-    output["max_position_deviation"] = result.max_position_deviation
-    output["max_orientation_deviation"] = result.max_orientation_deviation
-    output["path_length"] = result.path_length
+    output['tip_positions'] = tips[:, :3, 3].tolist()
+    output['tip_orientations'] = quaternion(tips[:, :3, :3]).tolist()
+    output['max_position_deviation'] = result.max_position_deviation
+    output['max_orientation_deviation'] = result.max_orientation_deviation
+    output['path_length'] = result.path_length
     return output
 
 
@@ -135,32 +136,32 @@ def plot_cartesian(result, path, title=None):
     """PNG: the 3-D path (ideal and by FK) beside the joint positions and velocities."""
     import matplotlib
 
-    matplotlib.use("Agg")  # files only, never a window
+    matplotlib.use('Agg')  # files only, never a window
     import matplotlib.pyplot as plt
 
     sample = result.trajectory.sample(result.t)
     figure = plt.figure(figsize=(13, 6), constrained_layout=True)
     grid = figure.add_gridspec(2, 2, width_ratios=[1.1, 1])
-    space = figure.add_subplot(grid[:, 0], projection="3d")
+    space = figure.add_subplot(grid[:, 0], projection='3d')
     ideal, tips = result.path_positions, result.tip_positions
-    space.plot(ideal[:, 0], ideal[:, 1], ideal[:, 2], "k--", linewidth=1, label="path")
-    space.plot(tips[:, 0], tips[:, 1], tips[:, 2], linewidth=2, label="tip (FK)")
-    space.scatter(*tips[0], color="green", label="start")
-    space.scatter(*tips[-1], color="red", label="end")
-    space.set_xlabel("x [m]"), space.set_ylabel("y [m]"), space.set_zlabel("z [m]")
-    space.legend(loc="upper left")
-    for row, (values, label) in enumerate(((sample.positions, "position"),
-                                           (sample.velocities, "velocity"))):
+    space.plot(ideal[:, 0], ideal[:, 1], ideal[:, 2], 'k--', linewidth=1, label='path')
+    space.plot(tips[:, 0], tips[:, 1], tips[:, 2], linewidth=2, label='tip (FK)')
+    space.scatter(*tips[0], color='green', label='start')
+    space.scatter(*tips[-1], color='red', label='end')
+    space.set_xlabel('x [m]'), space.set_ylabel('y [m]'), space.set_zlabel('z [m]')
+    space.legend(loc='upper left')
+    for row, (values, label) in enumerate(((sample.positions, 'position'),
+                                           (sample.velocities, 'velocity'))):
         axis = figure.add_subplot(grid[row, 1])
         for j, name in enumerate(result.trajectory.joint_names):
             axis.plot(result.t, values[:, j], label=name)
         axis.set_ylabel(label), axis.grid(True, alpha=0.3)
         if row == 0:
-            axis.legend(fontsize="small", ncol=2)
+            axis.legend(fontsize='small', ncol=2)
         else:
-            axis.set_xlabel("t [s]")
-    figure.suptitle(title or f"{result.trajectory.method}: {result.trajectory.duration:.4g} s, "
-                             f"deviation {result.max_position_deviation:.2g} m")
+            axis.set_xlabel('t [s]')
+    figure.suptitle(title or f'{result.trajectory.method}: {result.trajectory.duration:.4g} s, '
+                             f'deviation {result.max_position_deviation:.2g} m')
     try:
         figure.savefig(path, dpi=90)
     except OSError as error:
@@ -178,12 +179,12 @@ def run(args, stdout=None):
     stdout = sys.stdout if stdout is None else stdout
     data = load_request_file(args.request)
     chain, result = plan_request(data, os.path.dirname(os.path.abspath(args.request)),
-                                 stretch=bool(getattr(args, "stretch", False)))
+                                 stretch=bool(getattr(args, 'stretch', False)))
     t = sample_times(result.trajectory, args.times, args.dt)
     output = cartesian_result(chain, result, t)
     if args.plot:
         plot_cartesian(result, args.plot,
-                       title=f"cartesian {os.path.basename(args.request)}: "
-                             f"{result.trajectory.duration:.4g} s")
+                       title=f'cartesian {os.path.basename(args.request)}: '
+                             f'{result.trajectory.duration:.4g} s')
     write_result(output, args.format, stdout)
     return 0

@@ -1,4 +1,5 @@
-"""``traj-plan``: plan a trajectory offline from a request file and print its samples.
+"""
+``traj-plan``: plan a trajectory offline from a request file and print its samples.
 
 Usage (the request schema: docs/core.md, "Offline planning")::
 
@@ -49,41 +50,41 @@ import textwrap
 
 import numpy as np
 
-from ..core import InvalidInputError, TrajectoryError, methods
 from .output import FORMATS, trajectory_result, write_result
+from ..core import InvalidInputError, methods, TrajectoryError
 
-PROG = "traj-plan"
+PROG = 'traj-plan'
 DEFAULT_DT = 0.01
 MAX_DEFAULT_SAMPLES = 10_000
 
-__all__ = ["main", "build_parser", "load_request_file", "sample_times", "trajectory_result",
-           "write_result", "write_plot", "run_plan", "DEFAULT_DT", "MAX_DEFAULT_SAMPLES"]
+__all__ = ['main', 'build_parser', 'load_request_file', 'sample_times', 'trajectory_result',
+           'write_result', 'write_plot', 'run_plan', 'DEFAULT_DT', 'MAX_DEFAULT_SAMPLES']
 
 
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are the one-line ``traj-plan: error: ...``."""
 
     def error(self, message):
-        self.exit(2, f"{PROG}: error: {_one_line(message)}\n")
+        self.exit(2, f'{PROG}: error: {_one_line(message)}\n')
 
 
 def _one_line(message):
-    return " ".join(str(message).split())
+    return ' '.join(str(message).split())
 
 
 # -- command-line values ---------------------------------------------------------------------
 def _times_argument(text):
     """``"1,2.5,4"`` -> [1.0, 2.5, 4.0]; every entry a finite number."""
     values = []
-    for i, item in enumerate(text.split(",")):
+    for i, item in enumerate(text.split(',')):
         try:
             value = float(item)
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"entry {i} is {item.strip()!r}: must be a number (e.g. --times 0,0.5,1)"
+                f'entry {i} is {item.strip()!r}: must be a number (e.g. --times 0,0.5,1)'
             ) from None
         if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"entry {i} is {item.strip()}: must be finite")
+            raise argparse.ArgumentTypeError(f'entry {i} is {item.strip()}: must be finite')
         values.append(value)
     return values
 
@@ -93,21 +94,21 @@ def _dt_argument(text):
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"got {text!r}: must be a number > 0 (s)") from None
+        raise argparse.ArgumentTypeError(f'got {text!r}: must be a number > 0 (s)') from None
     if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"got {text}: must be a finite number > 0 (s)")
+        raise argparse.ArgumentTypeError(f'got {text}: must be a finite number > 0 (s)')
     return value
 
 
 def capability_text(capabilities):
     """One line of a method's :class:`~traj_node.core.Capabilities`."""
-    return ", ".join([
-        "needs times" if capabilities.needs_times else "times optional",
-        "vias" if capabilities.accepts_vias else "two waypoints",
-        *(["given via velocities"] if capabilities.given_via_velocities else []),
+    return ', '.join([
+        'needs times' if capabilities.needs_times else 'times optional',
+        'vias' if capabilities.accepts_vias else 'two waypoints',
+        *(['given via velocities'] if capabilities.given_via_velocities else []),
         capabilities.continuity,
-        *(["jerk-limited"] if capabilities.honours_jerk else []),
-        "moving start" if capabilities.moving_start else "starts at rest",
+        *(['jerk-limited'] if capabilities.honours_jerk else []),
+        'moving start' if capabilities.moving_start else 'starts at rest',
     ])
 
 
@@ -115,64 +116,65 @@ def methods_epilog():
     """The registered methods, as ``--help`` lists them: summary, capabilities, options."""
     lines = ["methods (the request's method; each declares its options and capabilities):"]
     for method in methods().values():
-        lines.append(f"  {method.name}: {method.summary}")
-        lines.append(f"      [{capability_text(method.capabilities)}]")
+        lines.append(f'  {method.name}: {method.summary}')
+        lines.append(f'      [{capability_text(method.capabilities)}]')
         declared = method.options.declared()
         if declared:
             lines.append(textwrap.fill(
-                "options: " + ", ".join(f"{info.name} ({info.accepts})" for info in declared),
-                width=88, initial_indent="      ", subsequent_indent="        "))
-    return "\n".join(lines)
+                'options: ' + ', '.join(f'{info.name} ({info.accepts})' for info in declared),
+                width=88, initial_indent='      ', subsequent_indent='        '))
+    return '\n'.join(lines)
 
 
 def build_parser():
     """The ``traj-plan`` argument parser (subcommands ``plan`` and ``cartesian``)."""
     epilog = methods_epilog()
-    parser = _Parser(prog=PROG, description="Plan a trajectory offline and print its samples.",
+    parser = _Parser(prog=PROG, description='Plan a trajectory offline and print its samples.',
                      epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
-    commands = parser.add_subparsers(dest="command", metavar="{plan,cartesian,plot}")
+    commands = parser.add_subparsers(dest='command', metavar='{plan,cartesian,plot}')
     commands.required = True
     for name, help_text in (
-        ("plan", f"joint-space request (methods: {', '.join(methods())})"),
-        ("cartesian", "Cartesian request (line/circle segments, IK through a URDF chain)"),
+        ('plan', f"joint-space request (methods: {', '.join(methods())})"),
+        ('cartesian', 'Cartesian request (line/circle segments, IK through a URDF chain)'),
     ):
         sub = commands.add_parser(name, help=help_text, description=help_text,
-                                  epilog=epilog if name == "plan" else None,
+                                  epilog=epilog if name == 'plan' else None,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
-        sub.add_argument("request", metavar="REQUEST.yaml", help="request file (YAML or JSON)")
+        sub.add_argument('request', metavar='REQUEST.yaml', help='request file (YAML or JSON)')
         when = sub.add_mutually_exclusive_group()
-        when.add_argument("--times", type=_times_argument, metavar="T1,T2,...",
-                          help="sample at these absolute times (s); a list starting with a "
-                               "negative time is written --times=-1,0,1")
-        when.add_argument("--dt", type=_dt_argument, metavar="DT",
-                          help=f"sample every DT s from start to end (default {DEFAULT_DT}, "
-                               f"coarser for long plans: at most {MAX_DEFAULT_SAMPLES} steps)")
-        sub.add_argument("--format", choices=FORMATS, default="json",
-                         help="output format on stdout (default json)")
-        sub.add_argument("--plot", metavar="OUT.png",
-                         help="also write a PNG of position/velocity/acceleration/jerk")
-        sub.add_argument("--stretch", action="store_true",
-                         help="slow a timed plan down to meet the limits instead of failing")
-        if name == "plan":  # requests with robot and scene (traj_node.tools.collision_cli)
-            sub.add_argument("--plot-scene", metavar="OUT.png",
-                             help="also write a top view of the robot among the obstacles")
-            sub.add_argument("--plot-cspace", metavar="OUT.png",
-                             help="also write the C-space (two joints): obstacles shaded, "
-                                  "the path over them")
+        when.add_argument('--times', type=_times_argument, metavar='T1,T2,...',
+                          help='sample at these absolute times (s); a list starting with a '
+                               'negative time is written --times=-1,0,1')
+        when.add_argument('--dt', type=_dt_argument, metavar='DT',
+                          help=f'sample every DT s from start to end (default {DEFAULT_DT}, '
+                               f'coarser for long plans: at most {MAX_DEFAULT_SAMPLES} steps)')
+        sub.add_argument('--format', choices=FORMATS, default='json',
+                         help='output format on stdout (default json)')
+        sub.add_argument('--plot', metavar='OUT.png',
+                         help='also write a PNG of position/velocity/acceleration/jerk')
+        sub.add_argument('--stretch', action='store_true',
+                         help='slow a timed plan down to meet the limits instead of failing')
+        if name == 'plan':  # requests with robot and scene (traj_node.tools.collision_cli)
+            sub.add_argument('--plot-scene', metavar='OUT.png',
+                             help='also write a top view of the robot among the obstacles')
+            sub.add_argument('--plot-cspace', metavar='OUT.png',
+                             help='also write the C-space (two joints): obstacles shaded, '
+                                  'the path over them')
     # A rosbag2 recording of the node (traj-record, traj_node.tools.record), plotted.
-    plot = commands.add_parser("plot", help="plot a traj-record bag's setpoints (or last plan)",
+    plot = commands.add_parser('plot', help="plot a traj-record bag's setpoints (or last plan)",
                                description="plot a traj-record bag's setpoint stream or its "
-                               "last plan")
-    plot.add_argument("bag", metavar="BAG", help="rosbag2 directory written by traj-record")
-    plot.add_argument("--out", metavar="OUT.png", default=None,
-                      help="the PNG to write (default BAG.png beside the bag)")
-    plot.add_argument("--source", choices=("setpoints", "plan"), default="setpoints")
+                               'last plan')
+    plot.add_argument('bag', metavar='BAG', help='rosbag2 directory written by traj-record')
+    plot.add_argument('--out', metavar='OUT.png', default=None,
+                      help='the PNG to write (default BAG.png beside the bag)')
+    plot.add_argument('--source', choices=('setpoints', 'plan'), default='setpoints')
     return parser
 
 
 # -- reusable steps --------------------------------------------------------------------------
 def load_request_file(path):
-    """The request mapping in the YAML or JSON file ``path``.
+    """
+    The request mapping in the YAML or JSON file ``path``.
 
     :raises InvalidInputError: the file is missing or unreadable, is not valid YAML/JSON, or
         does not hold a mapping.
@@ -180,33 +182,34 @@ def load_request_file(path):
     import yaml  # only the CLI reads files; the core takes mappings
 
     try:
-        with open(path, encoding="utf-8") as stream:
+        with open(path, encoding='utf-8') as stream:
             text = stream.read()
     except FileNotFoundError:
         raise InvalidInputError(f"request file '{path}' does not exist") from None
     except (OSError, UnicodeDecodeError) as error:
-        reason = getattr(error, "strerror", None) or error
+        reason = getattr(error, 'strerror', None) or error
         raise InvalidInputError(f"request file '{path}' cannot be read: {reason}") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(error, "problem", None) or error
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        problem = getattr(error, 'problem', None) or error
         raise InvalidInputError(
             f"request file '{path}' is not valid YAML/JSON{where}: {_one_line(problem)}"
         ) from None
     if not isinstance(data, dict):
-        kind = "empty" if data is None else f"a {type(data).__name__}"
+        kind = 'empty' if data is None else f'a {type(data).__name__}'
         raise InvalidInputError(
             f"request file '{path}' must hold a mapping (method, joint_names, waypoints, ...), "
-            f"got {kind}"
+            f'got {kind}'
         )
     return data
 
 
 def sample_times(trajectory, times=None, dt=None):
-    """(T,) sample times: ``times`` as given, else every ``dt`` s from start to end.
+    """
+    (T,) sample times: ``times`` as given, else every ``dt`` s from start to end.
 
     With neither, ``dt = max(DEFAULT_DT, duration / MAX_DEFAULT_SAMPLES)``. The end time is
     always the last sample of a uniform grid.
@@ -218,7 +221,7 @@ def sample_times(trajectory, times=None, dt=None):
             t = np.array([np.nan])
         if t.ndim != 1 or t.size == 0 or not np.isfinite(t).all():
             raise InvalidInputError(
-                f"times is {times!r}: must be a non-empty list of finite numbers"
+                f'times is {times!r}: must be a non-empty list of finite numbers'
             )
         return t
     if dt is None:
@@ -227,7 +230,8 @@ def sample_times(trajectory, times=None, dt=None):
 
 
 def write_plot(source, path, limits=None, title=None):
-    """Write the PNG of ``source`` (trajectory or result mapping) to ``path``.
+    """
+    Write the PNG of ``source`` (trajectory or result mapping) to ``path``.
 
     :raises InvalidInputError: matplotlib is missing or ``path`` cannot be written.
     """
@@ -236,7 +240,7 @@ def write_plot(source, path, limits=None, title=None):
 
         plot_trajectory(source, path, limits=limits, title=title)
     except ImportError as error:
-        raise InvalidInputError(f"--plot needs matplotlib: {error}") from None
+        raise InvalidInputError(f'--plot needs matplotlib: {error}') from None
     except OSError as error:
         raise InvalidInputError(
             f"--plot '{path}' cannot be written: {error.strerror or error}"
@@ -245,7 +249,7 @@ def write_plot(source, path, limits=None, title=None):
 
 def run_plan(args, stdout=None):
     """The ``plan`` subcommand: load, plan, sample, write. Returns the exit status."""
-    from ..core import PlanRequest, plan
+    from ..core import plan, PlanRequest
 
     stdout = sys.stdout if stdout is None else stdout
     from .recording_files import is_recording_file, run_recording_plan
@@ -254,7 +258,7 @@ def run_plan(args, stdout=None):
         return run_recording_plan(args, stdout)
     data = load_request_file(args.request)
     collision = None
-    if isinstance(data, dict) and ("scene" in data or "robot" in data):
+    if isinstance(data, dict) and ('scene' in data or 'robot' in data):
         from . import collision_cli  # obstacles: every plan is checked against them
 
         collision = collision_cli.prepare(data, args.request)
@@ -263,14 +267,14 @@ def run_plan(args, stdout=None):
     result = trajectory_result(trajectory, sample_times(trajectory, args.times, args.dt))
     if collision is not None:
         collision.check(trajectory, result)
-    if getattr(args, "plot_scene", None) or getattr(args, "plot_cspace", None):
+    if getattr(args, 'plot_scene', None) or getattr(args, 'plot_cspace', None):
         from .collision_cli import write_plots
 
         write_plots(collision, trajectory, args.plot_scene, args.plot_cspace)
     if args.plot:
         write_plot(trajectory, args.plot, limits=request.limits,
-                   title=f"{request.method}: {os.path.basename(args.request)}, "
-                         f"{trajectory.duration:.4g} s")
+                   title=f'{request.method}: {os.path.basename(args.request)}, '
+                         f'{trajectory.duration:.4g} s')
     write_result(result, args.format, stdout)
     return 0
 
@@ -280,13 +284,13 @@ def run_cartesian(args):
     # import_module (not `from . import`) so the lookup goes through sys.modules, where a test
     # or a plugin may have put the implementation.
     try:
-        cartesian_cli = importlib.import_module(f"{__package__}.cartesian_cli")
+        cartesian_cli = importlib.import_module(f'{__package__}.cartesian_cli')
     except ModuleNotFoundError as error:
-        if error.name != f"{__package__}.cartesian_cli":
+        if error.name != f'{__package__}.cartesian_cli':
             raise
         raise InvalidInputError(
-            "cartesian planning is not available in this installation "
-            f"({__package__}.cartesian_cli is missing)"
+            'cartesian planning is not available in this installation '
+            f'({__package__}.cartesian_cli is missing)'
         ) from None
     return cartesian_cli.run(args)
 
@@ -295,17 +299,17 @@ def main(argv=None):
     """Console-script entry point; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "cartesian":
+        if args.command == 'cartesian':
             return run_cartesian(args)
-        if args.command == "plot":
+        if args.command == 'plot':
             from .record import plot_bag
 
-            out = args.out or str(args.bag).rstrip("/") + ".png"
+            out = args.out or str(args.bag).rstrip('/') + '.png'
             print(plot_bag(args.bag, out, args.source))
             return 0
         return run_plan(args)
     except TrajectoryError as error:
-        print(f"{PROG}: error: {_one_line(error)}", file=sys.stderr)
+        print(f'{PROG}: error: {_one_line(error)}', file=sys.stderr)
         return 2
     except BrokenPipeError:
         # `traj-plan ... | head`: the reader left. Point stdout at devnull so the interpreter's
@@ -314,5 +318,5 @@ def main(argv=None):
         return 1
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

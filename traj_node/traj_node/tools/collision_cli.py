@@ -1,4 +1,5 @@
-"""``traj-plan plan`` with obstacles: the request fields ``robot`` and ``scene``.
+"""
+``traj-plan plan`` with obstacles: the request fields ``robot`` and ``scene``.
 
 A joint-space request may add::
 
@@ -23,7 +24,7 @@ import os
 
 from ..core import InvalidInputError
 
-FIELDS = ("robot", "scene")
+FIELDS = ('robot', 'scene')
 
 
 class CollisionSetup:
@@ -39,10 +40,10 @@ class CollisionSetup:
         check_collisions(trajectory, self.scene)
         clearance = min_clearance(trajectory, self.scene)
         contact = clearance.contact
-        result["min_clearance"] = clearance.value
-        result["min_clearance_time"] = clearance.time
-        result["min_clearance_link"] = None if contact is None else contact.link
-        result["min_clearance_with"] = (None if contact is None else
+        result['min_clearance'] = clearance.value
+        result['min_clearance_time'] = clearance.time
+        result['min_clearance_link'] = None if contact is None else contact.link
+        result['min_clearance_with'] = (None if contact is None else
                                         contact.obstacle or contact.other_link)
         return result
 
@@ -51,61 +52,62 @@ def _robot_geometry(robot, request_dir, joint_names):
     from ..collision.method import robot_from_options
 
     if not isinstance(robot, dict):
-        raise InvalidInputError(f"robot must be a mapping {{urdf, base_link}}, got {robot!r}")
+        raise InvalidInputError(f'robot must be a mapping {{urdf, base_link}}, got {robot!r}')
     robot = dict(robot)
-    urdf = str(robot.get("urdf") or "")
-    if urdf and not urdf.lstrip().startswith("<") and not os.path.isabs(urdf):
-        robot["urdf"] = os.path.join(request_dir, urdf)
+    urdf = str(robot.get('urdf') or '')
+    if urdf and not urdf.lstrip().startswith('<') and not os.path.isabs(urdf):
+        robot['urdf'] = os.path.join(request_dir, urdf)
     return robot_from_options(robot, joint_names)
 
 
 def prepare(data, request_path):
-    """Take ``robot`` and ``scene`` out of the request mapping ``data`` (in place).
+    """
+    Take ``robot`` and ``scene`` out of the request mapping ``data`` (in place).
 
     Returns a :class:`CollisionSetup`, or None when the request has no scene. For method
     ``collision_free`` the scene goes into ``options.scene``.
     """
     if not any(key in data for key in FIELDS):
         return None
-    robot, source = data.pop("robot", None), data.pop("scene", None)
+    robot, source = data.pop('robot', None), data.pop('scene', None)
     if source is None:
-        raise InvalidInputError("robot is given without scene: give the obstacles too "
-                                "(a scene file or mapping)")
+        raise InvalidInputError('robot is given without scene: give the obstacles too '
+                                '(a scene file or mapping)')
     if robot is None:
         raise InvalidInputError("scene is given without robot: the checks need the robot's "
-                                "URDF {urdf, base_link}")
+                                'URDF {urdf, base_link}')
     from ..collision import load_scene
 
     request_dir = os.path.dirname(os.path.abspath(request_path))
-    geometry = _robot_geometry(robot, request_dir, data.get("joint_names") or [])
+    geometry = _robot_geometry(robot, request_dir, data.get('joint_names') or [])
     if isinstance(source, str) and not os.path.isabs(source):
         beside = os.path.join(request_dir, source)  # a file name relative to the request
-        if os.path.isfile(beside) or source.lower().endswith((".yaml", ".yml", ".json")):
+        if os.path.isfile(beside) or source.lower().endswith(('.yaml', '.yml', '.json')):
             source = beside
     scene = load_scene(source, geometry, directory=request_dir)
-    if data.get("method") == "collision_free":
-        options = data.get("options") or {}
+    if data.get('method') == 'collision_free':
+        options = data.get('options') or {}
         if not isinstance(options, dict):
-            raise InvalidInputError(f"options must be a mapping, got {options!r}")
-        data["options"] = {**options, "scene": scene}
+            raise InvalidInputError(f'options must be a mapping, got {options!r}')
+        data['options'] = {**options, 'scene': scene}
     return CollisionSetup(scene)
 
 
 def write_plots(setup, trajectory, scene_path=None, cspace_path=None, title=None):
     """The ``--plot-scene`` and ``--plot-cspace`` PNGs (InvalidInputError naming the flag)."""
-    for flag, path in (("--plot-scene", scene_path), ("--plot-cspace", cspace_path)):
+    for flag, path in (('--plot-scene', scene_path), ('--plot-cspace', cspace_path)):
         if path is None:
             continue
         if setup is None:
-            raise InvalidInputError(f"{flag} needs a scene: give the request robot and scene")
+            raise InvalidInputError(f'{flag} needs a scene: give the request robot and scene')
         try:
             from . import collision_plot
 
-            draw = (collision_plot.plot_scene if flag == "--plot-scene"
+            draw = (collision_plot.plot_scene if flag == '--plot-scene'
                     else collision_plot.plot_cspace)
             draw(trajectory, setup.scene, path, title=title)
         except ImportError as error:
-            raise InvalidInputError(f"{flag} needs matplotlib: {error}") from None
+            raise InvalidInputError(f'{flag} needs matplotlib: {error}') from None
         except OSError as error:
             raise InvalidInputError(
                 f"{flag} '{path}' cannot be written: {error.strerror or error}") from None

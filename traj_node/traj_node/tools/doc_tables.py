@@ -1,4 +1,5 @@
-"""Generated tables of the documentation: the node's parameters and the planning methods.
+"""
+Generated tables of the documentation: the node's parameters and the planning methods.
 
 ``python -m traj_node.tools.doc_tables`` rewrites, between their marker comments, the
 parameter table of docs/node.md (from :data:`traj_node.ros.parameters.PARAMETERS`) and the
@@ -9,69 +10,69 @@ prose around them is left as it is.
 """
 
 import argparse
-import sys
 from pathlib import Path
+import sys
 
 from ..core import InvalidInputError, methods
 
 # The docs folder of a source checkout: traj_node/traj_node/tools -> the repository root.
-DOCS = Path(__file__).resolve().parents[3] / "docs"
-BEGIN = "<!-- BEGIN GENERATED: {} -->"
-END = "<!-- END GENERATED: {} -->"
+DOCS = Path(__file__).resolve().parents[3] / 'docs'
+BEGIN = '<!-- BEGIN GENERATED: {} -->'
+END = '<!-- END GENERATED: {} -->'
 
 
 def _cell(text):
-    return str(text).replace("|", "\\|").replace("\n", " ")
+    return str(text).replace('|', '\\|').replace('\n', ' ')
 
 
 def _markdown(header, rows):
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    lines += ['| ' + ' | '.join(_cell(c) for c in row) + ' |' for row in rows]
+    return '\n'.join(lines)
 
 
 def _yes(flag):
-    return "yes" if flag else "no"
+    return 'yes' if flag else 'no'
 
 
 def method_table():
     """The package's methods: a table of summaries and capabilities, then their options."""
     rows, details = [], []
     for method in methods().values():
-        if not method.module.startswith("traj_node."):
+        if not method.module.startswith('traj_node.'):
             continue  # registered from outside the package (a plugin, a test)
         c = method.capabilities
         declared = method.options.declared()
-        rows.append([f"`{method.name}`", method.summary, _yes(c.needs_times),
+        rows.append([f'`{method.name}`', method.summary, _yes(c.needs_times),
                      _yes(c.accepts_vias), _yes(c.given_via_velocities), c.continuity,
                      _yes(c.honours_jerk), _yes(c.moving_start),
-                     ", ".join(f"`{info.name}`" for info in declared) or "none"])
+                     ', '.join(f'`{info.name}`' for info in declared) or 'none'])
         if declared:
-            details.append(f"\n`{method.name}` options:\n")
+            details.append(f'\n`{method.name}` options:\n')
             for info in declared:
-                default = "" if info.default is None else f"; default `{info.default}`"
-                details.append(f"- `{info.name}` ({info.accepts}{default}): {info.help}")
-    table = _markdown(["method", "what", "needs times", "vias", "given via velocities",
-                       "continuity", "honours jerk", "moving start", "options"], rows)
-    return table + "\n" + "\n".join(details)
+                default = '' if info.default is None else f'; default `{info.default}`'
+                details.append(f'- `{info.name}` ({info.accepts}{default}): {info.description}')
+    table = _markdown(['method', 'what', 'needs times', 'vias', 'given via velocities',
+                       'continuity', 'honours jerk', 'moving start', 'options'], rows)
+    return table + '\n' + '\n'.join(details)
 
 
 def _parameter_type(default):
     from rclpy.parameter import Parameter
 
     if isinstance(default, Parameter.Type):
-        return default.name.lower().replace("_array", "[]")
+        return default.name.lower().replace('_array', '[]')
     if default is None:  # dynamically typed, unset: a number (see ros.cartesian_limits)
-        return "number"
-    return Parameter.Type.from_parameter_value(default).name.lower().replace("_array", "[]")
+        return 'number'
+    return Parameter.Type.from_parameter_value(default).name.lower().replace('_array', '[]')
 
 
 def _parameter_range(extra):
-    for key in ("floating_point_range", "integer_range"):
+    for key in ('floating_point_range', 'integer_range'):
         if extra.get(key):
             bound = extra[key][0]
-            return f"[{bound.from_value:g}, {bound.to_value:g}]"
-    return ""
+            return f'[{bound.from_value:g}, {bound.to_value:g}]'
+    return ''
 
 
 def parameter_table():
@@ -82,24 +83,24 @@ def parameter_table():
 
     rows = []
     for name, (default, description, read_only, extra) in PARAMETERS.items():
-        shown = "none" if default is None or isinstance(default, Parameter.Type) else (
-            f"`{default!r}`" if isinstance(default, str) else f"`{default}`")
-        rows.append([f"`{name}`", _parameter_type(default), shown, _parameter_range(extra),
-                     "yes" if read_only else "no", description])
-    return _markdown(["parameter", "type", "default", "range", "read-only", "description"],
+        shown = 'none' if default is None or isinstance(default, Parameter.Type) else (
+            f'`{default!r}`' if isinstance(default, str) else f'`{default}`')
+        rows.append([f'`{name}`', _parameter_type(default), shown, _parameter_range(extra),
+                     'yes' if read_only else 'no', description])
+    return _markdown(['parameter', 'type', 'default', 'range', 'read-only', 'description'],
                      rows)
 
 
-TABLES = {"node.md": ("parameters", parameter_table), "methods.md": ("methods", method_table)}
+TABLES = {'node.md': ('parameters', parameter_table), 'methods.md': ('methods', method_table)}
 
 
-def replace_table(text, name, table, where="document"):
+def replace_table(text, name, table, where='document'):
     """``text`` with the lines between the markers of ``name`` replaced by ``table``."""
     begin, end = BEGIN.format(name), END.format(name)
     start, stop = text.find(begin), text.find(end)
     if start < 0 or stop < start:
         raise InvalidInputError(f"{where} has no '{begin}' ... '{end}' markers")
-    return text[:start] + begin + "\n" + table + "\n" + text[stop:]
+    return text[:start] + begin + '\n' + table + '\n' + text[stop:]
 
 
 def generated(docs=DOCS):
@@ -107,28 +108,28 @@ def generated(docs=DOCS):
     result = {}
     for file_name, (name, make) in TABLES.items():
         path = Path(docs) / file_name
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding='utf-8')
         result[path] = (text, replace_table(text, name, make(), where=str(path)))
     return result
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m traj_node.tools.doc_tables",
+    parser = argparse.ArgumentParser(prog='python -m traj_node.tools.doc_tables',
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("--docs", default=str(DOCS), help=f"docs folder (default {DOCS})")
-    parser.add_argument("--check", action="store_true",
-                        help="write nothing; exit 1 when a table is out of date")
+    parser.add_argument('--docs', default=str(DOCS), help=f'docs folder (default {DOCS})')
+    parser.add_argument('--check', action='store_true',
+                        help='write nothing; exit 1 when a table is out of date')
     args = parser.parse_args(argv)
     stale = []
     for path, (text, new) in generated(args.docs).items():
         if text != new:
             stale.append(path)
             if not args.check:
-                path.write_text(new, encoding="utf-8")
+                path.write_text(new, encoding='utf-8')
     for path in stale:
         print(f"{path}: {'out of date' if args.check else 'rewritten'}")
     return 1 if args.check and stale else 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

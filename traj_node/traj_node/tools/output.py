@@ -1,4 +1,5 @@
-"""Trajectory samples as the ``traj-plan`` result: a JSON mapping or a CSV table.
+"""
+Trajectory samples as the ``traj-plan`` result: a JSON mapping or a CSV table.
 
 The result mapping is::
 
@@ -26,20 +27,20 @@ import numpy as np
 
 from ..core import InvalidInputError
 
-QUANTITIES = (("positions", "pos"), ("velocities", "vel"), ("accelerations", "acc"),
-              ("jerks", "jerk"))
-FORMATS = ("json", "csv")
-_BASE_KEYS = ("method", "joint_names", "duration", "t") + tuple(q for q, _ in QUANTITIES)
+QUANTITIES = (('positions', 'pos'), ('velocities', 'vel'), ('accelerations', 'acc'),
+              ('jerks', 'jerk'))
+FORMATS = ('json', 'csv')
+_BASE_KEYS = ('method', 'joint_names', 'duration', 't') + tuple(q for q, _ in QUANTITIES)
 
 
 def trajectory_result(trajectory, t):
     """The result mapping of ``trajectory`` sampled at ``t`` ((T,) s), plain lists."""
     sample = trajectory.sample(t)
     result = {
-        "method": trajectory.method,
-        "joint_names": list(trajectory.joint_names),
-        "duration": trajectory.duration,
-        "t": sample.t.tolist(),
+        'method': trajectory.method,
+        'joint_names': list(trajectory.joint_names),
+        'duration': trajectory.duration,
+        't': sample.t.tolist(),
     }
     for quantity, _ in QUANTITIES:
         result[quantity] = getattr(sample, quantity).tolist()
@@ -48,16 +49,16 @@ def trajectory_result(trajectory, t):
 
 def csv_header(result):
     """Column names of the CSV table of ``result`` (see the module docstring for the order)."""
-    names = result["joint_names"]
-    header = ["t"] + [f"{name}_{suffix}" for _, suffix in QUANTITIES for name in names]
+    names = result['joint_names']
+    header = ['t'] + [f'{name}_{suffix}' for _, suffix in QUANTITIES for name in names]
     for key, columns in _extra_columns(result):
-        header += [f"{key}_{i}" for i in range(columns.shape[1])]
+        header += [f'{key}_{i}' for i in range(columns.shape[1])]
     return header
 
 
 def _extra_columns(result):
     """``(key, (T, m) array)`` for every extra per-sample key (a list of T rows or T values)."""
-    count = len(result["t"])
+    count = len(result['t'])
     extras = []
     for key, value in result.items():
         if key in _BASE_KEYS or np.ndim(value) == 0 or len(value) != count:
@@ -69,8 +70,8 @@ def _extra_columns(result):
 
 def result_table(result):
     """(T, columns) float array matching :func:`csv_header`."""
-    blocks = [np.asarray(result["t"], dtype=float)[:, None]]
-    n = len(result["joint_names"])
+    blocks = [np.asarray(result['t'], dtype=float)[:, None]]
+    n = len(result['joint_names'])
     for quantity, _ in QUANTITIES:
         blocks.append(np.asarray(result[quantity], dtype=float).reshape(-1, n))
     blocks += [columns for _, columns in _extra_columns(result)]
@@ -78,16 +79,17 @@ def result_table(result):
 
 
 def write_result(result, fmt, stream):
-    """Write ``result`` to the text ``stream`` as ``fmt`` ('json' or 'csv').
+    """
+    Write ``result`` to the text ``stream`` as ``fmt`` ('json' or 'csv').
 
     Floats are written with full precision (``repr``), so the numbers read back are the
     planner's numbers exactly.
     """
-    if fmt == "json":
+    if fmt == 'json':
         json.dump(result, stream)
-        stream.write("\n")
-    elif fmt == "csv":
-        writer = csv.writer(stream, lineterminator="\n")
+        stream.write('\n')
+    elif fmt == 'csv':
+        writer = csv.writer(stream, lineterminator='\n')
         writer.writerow(csv_header(result))
         writer.writerows(result_table(result).tolist())
     else:

@@ -1,4 +1,5 @@
-"""A PNG of a trajectory: position, velocity, acceleration and jerk against time.
+"""
+A PNG of a trajectory: position, velocity, acceleration and jerk against time.
 
 Four stacked axes sharing the time axis, one line per joint (legend with the joint names), the
 limits drawn as dashed horizontal lines in the joint's colour (``+max`` and the lower bound,
@@ -12,31 +13,32 @@ import numpy as np
 
 PLOT_SAMPLES = 2000
 _ROWS = (
-    ("positions", "position", None, None),
-    ("velocities", "velocity", "max_velocity", "min_velocity"),
-    ("accelerations", "acceleration", "max_acceleration", "min_acceleration"),
-    ("jerks", "jerk", "max_jerk", None),
+    ('positions', 'position', None, None),
+    ('velocities', 'velocity', 'max_velocity', 'min_velocity'),
+    ('accelerations', 'acceleration', 'max_acceleration', 'min_acceleration'),
+    ('jerks', 'jerk', 'max_jerk', None),
 )
 
 
 def _curves(source):
-    """``(t (T,), {quantity: (T, n)}, joint_names, waypoint_times or None, method)``.
+    """
+    ``(t (T,), {quantity: (T, n)}, joint_names, waypoint_times or None, method)``.
 
     ``source`` is a Trajectory (sampled densely, breaks included so jumps in acceleration
     and jerk are drawn where they happen) or a result mapping (the fields of
     :func:`traj_node.tools.output.trajectory_result`, plus an optional ``waypoint_times``).
     """
-    if hasattr(source, "sample"):
+    if hasattr(source, 'sample'):
         t = np.union1d(np.linspace(source.start_time, source.end_time, PLOT_SAMPLES + 1),
                        source.breaks)
         sample = source.sample(t)
         curves = {name: getattr(sample, name) for name, *_ in _ROWS}
         return t, curves, source.joint_names, source.waypoint_times, source.method
-    t = np.asarray(source["t"], dtype=float)
-    names = list(source["joint_names"])
+    t = np.asarray(source['t'], dtype=float)
+    names = list(source['joint_names'])
     curves = {name: np.asarray(source[name], dtype=float).reshape(len(t), len(names))
               for name, *_ in _ROWS}
-    return t, curves, names, source.get("waypoint_times"), source.get("method", "")
+    return t, curves, names, source.get('waypoint_times'), source.get('method', '')
 
 
 def _limit(limits, name, n):
@@ -48,7 +50,8 @@ def _limit(limits, name, n):
 
 
 def plot_trajectory(source, path, limits=None, title=None):
-    """Write a PNG of ``source`` to ``path``.
+    """
+    Write a PNG of ``source`` to ``path``.
 
     :param source: a :class:`~traj_node.core.Trajectory` or a result mapping with ``t``,
         ``joint_names``, ``positions``, ``velocities``, ``accelerations``, ``jerks`` (each (T, n))
@@ -61,12 +64,12 @@ def plot_trajectory(source, path, limits=None, title=None):
     """
     import matplotlib
 
-    matplotlib.use("Agg")  # files only; never open a window (headless CI, the node's host)
+    matplotlib.use('Agg')  # files only; never open a window (headless CI, the node's host)
     import matplotlib.pyplot as plt
 
     t, curves, names, waypoint_times, method = _curves(source)
     n = len(names)
-    colours = [plt.get_cmap("tab10")(j % 10) for j in range(n)]
+    colours = [plt.get_cmap('tab10')(j % 10) for j in range(n)]
     figure, axes = plt.subplots(4, 1, sharex=True, figsize=(9, 10), constrained_layout=True)
     for axis, (quantity, label, upper_name, lower_name) in zip(axes, _ROWS):
         upper = _limit(limits, upper_name, n)
@@ -77,21 +80,21 @@ def plot_trajectory(source, path, limits=None, title=None):
             axis.plot(t, curves[quantity][:, j], color=colours[j], linewidth=1.5, label=name)
             for bound in (upper, lower):
                 if bound is not None:
-                    axis.axhline(bound[j], color=colours[j], linestyle="--", linewidth=1,
+                    axis.axhline(bound[j], color=colours[j], linestyle='--', linewidth=1,
                                  alpha=0.7)
         if waypoint_times is not None:
             for time in waypoint_times:
-                axis.axvline(time, color="0.5", linestyle=":", linewidth=1)
+                axis.axvline(time, color='0.5', linestyle=':', linewidth=1)
         axis.set_ylabel(label)
         axis.grid(True, alpha=0.3)
     # Outside the axes, so the legend never hides a curve.
-    figure.legend(*axes[0].get_legend_handles_labels(), loc="outside right upper",
-                  fontsize="small")
-    axes[-1].set_xlabel("time (s)")
+    figure.legend(*axes[0].get_legend_handles_labels(), loc='outside right upper',
+                  fontsize='small')
+    axes[-1].set_xlabel('time (s)')
     if title is None:
         duration = float(t[-1] - t[0]) if len(t) else 0.0
         title = f"{method or 'trajectory'}: {n} joint(s), {duration:.4g} s"
-    figure.suptitle(title + "   (dashed: limits, dotted: waypoints)", fontsize="medium")
+    figure.suptitle(title + '   (dashed: limits, dotted: waypoints)', fontsize='medium')
     figure.savefig(path, dpi=100)
     plt.close(figure)
     return path

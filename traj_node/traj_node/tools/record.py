@@ -1,4 +1,5 @@
-"""``traj-record``: the node's setpoints, plans, statuses and joint_states into a rosbag2 file
+"""
+``traj-record``: the node's setpoints, plans, statuses and joint_states into a rosbag2 file
 (mcap, the Jazzy default), and back into a :class:`~traj_node.core.Trajectory`.
 
     traj-record OUT [--namespace /traj_node] [--joint-states-topic joint_states]
@@ -22,40 +23,40 @@ for ``float64_multi_array``), on the setpoints' own stamps (arrival times for
 """
 
 import argparse
+from pathlib import Path
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 from ..core import InvalidInputError
 
-PROG = "traj-record"
+PROG = 'traj-record'
 SETPOINT_TYPES = {
-    "joint_state": "sensor_msgs/msg/JointState",
-    "joint_trajectory": "trajectory_msgs/msg/JointTrajectory",
-    "float64_multi_array": "std_msgs/msg/Float64MultiArray",
+    'joint_state': 'sensor_msgs/msg/JointState',
+    'joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
+    'float64_multi_array': 'std_msgs/msg/Float64MultiArray',
 }
-PLAN_TYPE = "trajectory_msgs/msg/JointTrajectory"
-STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
-JOINT_STATES_TYPE = "sensor_msgs/msg/JointState"
+PLAN_TYPE = 'trajectory_msgs/msg/JointTrajectory'
+STATUS_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
+JOINT_STATES_TYPE = 'sensor_msgs/msg/JointState'
 # rosbag2 metadata version written (read by Jazzy's rosbag2 and later).
 BAG_VERSION = 8
 
 
 def _typestore():
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
 
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def topics(namespace="/traj_node", joint_states_topic="joint_states"):
+def topics(namespace='/traj_node', joint_states_topic='joint_states'):
     """``{kind: topic}`` recorded for a node in ``namespace``."""
-    namespace = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    states = joint_states_topic if joint_states_topic.startswith("/") else "/" + \
+    namespace = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    states = joint_states_topic if joint_states_topic.startswith('/') else '/' + \
         joint_states_topic
-    return {"setpoints": f"{namespace}/setpoint", "plans": f"{namespace}/joint_trajectory",
-            "statuses": f"{namespace}/status", "joint_states": states}
+    return {'setpoints': f'{namespace}/setpoint', 'plans': f'{namespace}/joint_trajectory',
+            'statuses': f'{namespace}/status', 'joint_states': states}
 
 
 class BagWriter:
@@ -68,7 +69,7 @@ class BagWriter:
 
         self.path = Path(path)
         if self.path.exists():
-            raise InvalidInputError(f"{self.path} exists: a bag is never written over")
+            raise InvalidInputError(f'{self.path} exists: a bag is never written over')
         self._typestore = _typestore()
         self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
@@ -96,28 +97,30 @@ class BagWriter:
                 self._writer = None
 
 
-def make_recorder(path, namespace="/traj_node", joint_states_topic="joint_states",
+def make_recorder(path, namespace='/traj_node', joint_states_topic='joint_states',
                   setpoint_type=None, context=None, wait_s=5.0):
-    """A node recording the topics of :func:`topics` into a new bag at ``path``: returns
+    """
+    A node recording the topics of :func:`topics` into a new bag at ``path``: returns
     ``(node, writer)``; spin the node, then ``writer.close()`` and destroy the node.
-    ``setpoint_type`` None: read from the graph (waiting up to ``wait_s`` for the publisher)."""
+    ``setpoint_type`` None: read from the graph (waiting up to ``wait_s`` for the publisher).
+    """
     import rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    node = rclpy.create_node("traj_record", context=context)
+    node = rclpy.create_node('traj_record', context=context)
     names = topics(namespace, joint_states_topic)
     if setpoint_type is None:
         deadline = time.monotonic() + wait_s
         found = None
         while found is None and time.monotonic() < deadline:
             found = next((types[0] for name, types in node.get_topic_names_and_types()
-                          if name == names["setpoints"] and types), None)
+                          if name == names['setpoints'] and types), None)
             if found is None:
                 time.sleep(0.05)
         if found is None:
             node.destroy_node()
             raise InvalidInputError(f"no publisher of {names['setpoints']} within {wait_s:g} s: "
-                                    "is the node running (or give --setpoint-type)?")
+                                    'is the node running (or give --setpoint-type)?')
         msgtype = found
     else:
         if setpoint_type not in SETPOINT_TYPES:
@@ -127,11 +130,11 @@ def make_recorder(path, namespace="/traj_node", joint_states_topic="joint_states
         msgtype = SETPOINT_TYPES[setpoint_type]
     latched = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    qos = {"setpoints": QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
-           "plans": latched, "statuses": latched,
-           "joint_states": QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)}
-    types = {"setpoints": msgtype, "plans": PLAN_TYPE, "statuses": STATUS_TYPE,
-             "joint_states": JOINT_STATES_TYPE}
+    qos = {'setpoints': QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+           'plans': latched, 'statuses': latched,
+           'joint_states': QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)}
+    types = {'setpoints': msgtype, 'plans': PLAN_TYPE, 'statuses': STATUS_TYPE,
+             'joint_states': JOINT_STATES_TYPE}
     writer = BagWriter(path)
     for kind, topic in names.items():
         writer.add(topic, types[kind])
@@ -148,14 +151,16 @@ def _message_class(msgtype):
     """The rclpy message class of ``package/msg/Name``."""
     import importlib
 
-    package, _, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), name)
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 # -- reading ---------------------------------------------------------------------------------
 def read_bag(path):
-    """``{topic: [(timestamp_ns, message), ...]}`` of a rosbag2 directory (or .mcap file),
-    in order; messages as rosbags dataclasses (the fields of the ROS message)."""
+    """
+    ``{topic: [(timestamp_ns, message), ...]}`` of a rosbag2 directory (or .mcap file),
+    in order; messages as rosbags dataclasses (the fields of the ROS message).
+    """
     from rosbags.highlevel import AnyReader
 
     path = Path(path)
@@ -176,8 +181,10 @@ def read_bag(path):
 
 
 def _deserialize(reader, raw, msgtype):
-    """rosbags' message of ``raw``; rclpy's where rosbags refuses it (rclpy may end a message
-    with alignment padding that rosbags' size check does not expect)."""
+    """
+    Rosbags' message of ``raw``; rclpy's where rosbags refuses it (rclpy may end a message
+    with alignment padding that rosbags' size check does not expect).
+    """
     try:
         return reader.deserialize(raw, msgtype)
     except Exception:
@@ -199,20 +206,22 @@ def _find(bag, suffix):
 
 
 def setpoint_samples(bag):
-    """``(times (T,) s, positions (T, n), velocities (T, n) or None, accelerations or None,
-    joint_names)`` of the setpoint stream in ``bag`` (:func:`read_bag`)."""
-    messages = bag[_find(bag, "/setpoint")]
+    """
+    ``(times (T,) s, positions (T, n), velocities (T, n) or None, accelerations or None,
+    joint_names)`` of the setpoint stream in ``bag`` (:func:`read_bag`).
+    """
+    messages = bag[_find(bag, '/setpoint')]
     if not messages:
-        raise InvalidInputError("the bag holds no setpoints")
+        raise InvalidInputError('the bag holds no setpoints')
     first = messages[0][1]
-    if hasattr(first, "points"):  # JointTrajectory, one point each
+    if hasattr(first, 'points'):  # JointTrajectory, one point each
         times = [_stamp(m) for _, m in messages]
         points = [m.points[0] for _, m in messages]
         positions = np.array([p.positions for p in points], dtype=float)
         velocities = np.array([p.velocities for p in points], dtype=float)
         accelerations = np.array([p.accelerations for p in points], dtype=float)
         names = list(first.joint_names)
-    elif hasattr(first, "position"):  # JointState
+    elif hasattr(first, 'position'):  # JointState
         times = [_stamp(m) for _, m in messages]
         positions = np.array([m.position for _, m in messages], dtype=float)
         velocities = np.array([m.velocity for _, m in messages], dtype=float)
@@ -222,7 +231,7 @@ def setpoint_samples(bag):
         times = [t * 1e-9 for t, _ in messages]
         positions = np.array([m.data for _, m in messages], dtype=float)
         velocities = accelerations = None
-        names = [f"joint_{j}" for j in range(positions.shape[1])]
+        names = [f'joint_{j}' for j in range(positions.shape[1])]
     times = np.asarray(times, dtype=float)
     if velocities is not None and velocities.shape != positions.shape:
         velocities = accelerations = None
@@ -232,8 +241,10 @@ def setpoint_samples(bag):
 
 
 def setpoint_trajectory(path_or_bag):
-    """The setpoint stream of a bag as ``(Trajectory, start)``: time 0 of the Trajectory is
-    the first setpoint's stamp ``start`` (s). Setpoints that repeat a stamp are dropped."""
+    """
+    The setpoint stream of a bag as ``(Trajectory, start)``: time 0 of the Trajectory is
+    the first setpoint's stamp ``start`` (s). Setpoints that repeat a stamp are dropped.
+    """
     from ..core import Trajectory
 
     bag = read_bag(path_or_bag) if isinstance(path_or_bag, (str, Path)) else path_or_bag
@@ -241,7 +252,7 @@ def setpoint_trajectory(path_or_bag):
     keep = np.concatenate([[True], np.diff(times) > 0])
     times, positions = times[keep], positions[keep]
     if len(times) < 2:
-        raise InvalidInputError("the bag holds fewer than 2 setpoints with distinct stamps")
+        raise InvalidInputError('the bag holds fewer than 2 setpoints with distinct stamps')
     start = float(times[0])
     t = times - start
     if velocities is None:
@@ -251,19 +262,21 @@ def setpoint_trajectory(path_or_bag):
     if accelerations is not None:
         accelerations = accelerations[keep]
     trajectory = Trajectory.from_hermite(t, positions, velocities, accelerations,
-                                         joint_names=names, method="recorded setpoints")
+                                         joint_names=names, method='recorded setpoints')
     return trajectory, start
 
 
 def plan_trajectory(path_or_bag, index=-1):
-    """Plan ``index`` (default the last) of a bag's ``joint_trajectory`` topic as
-    ``(Trajectory, start)``, exact through its knots' p/v/a (``start``: its header stamp)."""
+    """
+    Plan ``index`` (default the last) of a bag's ``joint_trajectory`` topic as
+    ``(Trajectory, start)``, exact through its knots' p/v/a (``start``: its header stamp).
+    """
     from ..core import Trajectory
 
     bag = read_bag(path_or_bag) if isinstance(path_or_bag, (str, Path)) else path_or_bag
-    plans = bag[_find(bag, "/joint_trajectory")]
+    plans = bag[_find(bag, '/joint_trajectory')]
     if not plans:
-        raise InvalidInputError("the bag holds no plans")
+        raise InvalidInputError('the bag holds no plans')
     msg = plans[index][1]
     times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points]
     accelerations = [p.accelerations for p in msg.points]
@@ -271,7 +284,7 @@ def plan_trajectory(path_or_bag, index=-1):
         accelerations = None
     trajectory = Trajectory.from_hermite(
         times, [p.positions for p in msg.points], [p.velocities for p in msg.points],
-        accelerations, joint_names=list(msg.joint_names), method="recorded plan")
+        accelerations, joint_names=list(msg.joint_names), method='recorded plan')
     return trajectory, _stamp(msg)
 
 
@@ -279,37 +292,37 @@ def statuses(path_or_bag):
     """The ``~/status`` messages of a bag as dicts (goal_id, state, duration, reason)."""
     bag = read_bag(path_or_bag) if isinstance(path_or_bag, (str, Path)) else path_or_bag
     result = []
-    for _, msg in bag[_find(bag, "/status")]:
+    for _, msg in bag[_find(bag, '/status')]:
         values = {kv.key: kv.value for kv in msg.values}
-        values.setdefault("state", msg.message)
+        values.setdefault('state', msg.message)
         result.append(values)
     return result
 
 
-def plot_bag(path, out, source="setpoints"):
+def plot_bag(path, out, source='setpoints'):
     """Write a PNG of a bag's setpoint stream (or its last plan) to ``out``."""
     from .plot import plot_trajectory
 
-    if source == "plan":
+    if source == 'plan':
         trajectory, _ = plan_trajectory(path)
     else:
         trajectory, _ = setpoint_trajectory(path)
-    return plot_trajectory(trajectory, out, title=f"{Path(path).name}: {source}")
+    return plot_trajectory(trajectory, out, title=f'{Path(path).name}: {source}')
 
 
 # -- traj-record ------------------------------------------------------------------------------
 def build_parser():
     parser = argparse.ArgumentParser(
         prog=PROG, description="Record the node's setpoints, plans, statuses and joint_states "
-        "into a rosbag2 (mcap) directory.")
-    parser.add_argument("out", metavar="OUT", help="bag directory to create")
-    parser.add_argument("--namespace", default="/traj_node",
+        'into a rosbag2 (mcap) directory.')
+    parser.add_argument('out', metavar='OUT', help='bag directory to create')
+    parser.add_argument('--namespace', default='/traj_node',
                         help="the node's topics prefix (default /traj_node)")
-    parser.add_argument("--joint-states-topic", default="joint_states")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="stop after this many seconds (default: at Ctrl-C)")
-    parser.add_argument("--setpoint-type", choices=sorted(SETPOINT_TYPES), default=None,
-                        help="the setpoint message type (default: read from the graph)")
+    parser.add_argument('--joint-states-topic', default='joint_states')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='stop after this many seconds (default: at Ctrl-C)')
+    parser.add_argument('--setpoint-type', choices=sorted(SETPOINT_TYPES), default=None,
+                        help='the setpoint message type (default: read from the graph)')
     return parser
 
 
@@ -336,18 +349,18 @@ def main(argv=None):
     except KeyboardInterrupt:
         pass
     except InvalidInputError as error:
-        print(f"{PROG}: error: {error}", file=sys.stderr)
+        print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
     finally:
         if writer is not None:
             writer.close()
-            print(f"{PROG}: wrote {args.out}: " + ", ".join(
-                f"{topic} {count}" for topic, count in writer.counts.items()), file=sys.stderr)
+            print(f'{PROG}: wrote {args.out}: ' + ', '.join(
+                f'{topic} {count}' for topic, count in writer.counts.items()), file=sys.stderr)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

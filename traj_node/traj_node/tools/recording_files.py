@@ -1,4 +1,5 @@
-"""Recording files: YAML for small recordings, CSV for long ones (same fields, same checks).
+"""
+Recording files: YAML for small recordings, CSV for long ones (same fields, same checks).
 
 Both hold one :class:`~traj_node.core.recording.Recording` (its mapping form). YAML::
 
@@ -31,33 +32,35 @@ import os
 
 import numpy as np
 
-from ..core import RECORDING_FORMAT, InvalidInputError, Recording
+from ..core import InvalidInputError, Recording, RECORDING_FORMAT
 
-CSV_SUFFIXES = (".csv",)
-_MARKERS = (f"format: {RECORDING_FORMAT}", f"# format: {RECORDING_FORMAT}")
+CSV_SUFFIXES = ('.csv',)
+_MARKERS = (f'format: {RECORDING_FORMAT}', f'# format: {RECORDING_FORMAT}')
 
 
-def _read_text(path, what="recording file"):
+def _read_text(path, what='recording file'):
     try:
-        with open(path, encoding="utf-8") as stream:
+        with open(path, encoding='utf-8') as stream:
             return stream.read()
     except FileNotFoundError:
         raise InvalidInputError(f"{what} '{path}' does not exist") from None
     except (OSError, UnicodeDecodeError) as error:
-        reason = getattr(error, "strerror", None) or error
+        reason = getattr(error, 'strerror', None) or error
         raise InvalidInputError(f"{what} '{path}' cannot be read: {reason}") from None
 
 
 def is_recording_file(path):
-    """Whether ``path`` holds a recording (a top-level ``format: traj_node/joint_recording``
-    line, YAML or CSV header); False for anything unreadable (its own reader then reports)."""
+    """
+    Whether ``path`` holds a recording (a top-level ``format: traj_node/joint_recording``
+    line, YAML or CSV header); False for anything unreadable (its own reader then reports).
+    """
     try:
-        with open(path, encoding="utf-8") as stream:
+        with open(path, encoding='utf-8') as stream:
             head = stream.read(8192)
     except (OSError, UnicodeDecodeError):
         return False
     return any(line.strip() in _MARKERS for line in head.splitlines()
-               if not line.startswith((" ", "\t")))
+               if not line.startswith((' ', '\t')))
 
 
 def save_recording(recording, path):
@@ -66,8 +69,8 @@ def save_recording(recording, path):
             else recording_yaml(recording))
     directory = os.path.dirname(os.path.abspath(str(path)))
     # Write next to the target and rename: an interrupted save never leaves half a file.
-    partial = os.path.join(directory, f".{os.path.basename(str(path))}.partial")
-    with open(partial, "w", encoding="utf-8") as stream:
+    partial = os.path.join(directory, f'.{os.path.basename(str(path))}.partial')
+    with open(partial, 'w', encoding='utf-8') as stream:
         stream.write(text)
     os.replace(partial, path)
     return path
@@ -75,7 +78,7 @@ def save_recording(recording, path):
 
 def _header_fields(recording):
     data = recording.to_dict()
-    data.pop("samples")
+    data.pop('samples')
     return data
 
 
@@ -89,64 +92,66 @@ def _flow(value):
 
 
 def _row(values):
-    return "[" + ", ".join(repr(float(x)) for x in values) + "]"
+    return '[' + ', '.join(repr(float(x)) for x in values) + ']'
 
 
 def recording_yaml(recording):
     """YAML text of a recording: header fields in block style, one flow row per sample."""
-    lines = ["# Continuous joint recording (traj-teach record --continuous).",
-             "# Replay: traj-teach play FILE; offline: traj-plan plan FILE --plot OUT.png"]
+    lines = ['# Continuous joint recording (traj-teach record --continuous).',
+             '# Replay: traj-teach play FILE; offline: traj-plan plan FILE --plot OUT.png']
     for key, value in _header_fields(recording).items():
-        lines.append(f"{key}: {_flow(value)}")
-    lines.append("samples:")
-    lines.append(f"  t: {_row(recording.times)}")
-    for name, array in (("positions", recording.positions),
-                        ("velocities", recording.velocities)):
+        lines.append(f'{key}: {_flow(value)}')
+    lines.append('samples:')
+    lines.append(f'  t: {_row(recording.times)}')
+    for name, array in (('positions', recording.positions),
+                        ('velocities', recording.velocities)):
         if array is None:
             continue
-        lines.append(f"  {name}:")
-        lines += [f"    - {_row(row)}" for row in array]
-    return "\n".join(lines) + "\n"
+        lines.append(f'  {name}:')
+        lines += [f'    - {_row(row)}' for row in array]
+    return '\n'.join(lines) + '\n'
 
 
 def recording_csv(recording):
     """CSV text of a recording: ``# key: value`` header lines, a column row, the samples."""
-    lines = [f"# {key}: {_flow(value)}" for key, value in _header_fields(recording).items()]
+    lines = [f'# {key}: {_flow(value)}' for key, value in _header_fields(recording).items()]
     names = recording.joint_names
-    columns = ["t"] + [f"{j}_pos" for j in names]
+    columns = ['t'] + [f'{j}_pos' for j in names]
     if recording.velocities is not None:
-        columns += [f"{j}_vel" for j in names]
-    lines.append(",".join(columns))
+        columns += [f'{j}_vel' for j in names]
+    lines.append(','.join(columns))
     blocks = [recording.times[:, None], recording.positions]
     if recording.velocities is not None:
         blocks.append(recording.velocities)
     for row in np.hstack(blocks):
-        lines.append(",".join(repr(float(x)) for x in row))
-    return "\n".join(lines) + "\n"
+        lines.append(','.join(repr(float(x)) for x in row))
+    return '\n'.join(lines) + '\n'
 
 
 def load_recording(path):
-    """The validated :class:`Recording` in a YAML or CSV recording file.
+    """
+    The validated :class:`Recording` in a YAML or CSV recording file.
 
     Raises
     ------
     InvalidInputError
         Missing or unreadable file, bad YAML/CSV, or any field the recording check refuses
         (non-finite values by sample and joint, one sample, columns naming unknown joints...).
+
     """
     text = _read_text(path)
     source = f"recording file '{path}'"
-    first = next((line for line in text.splitlines() if line.strip()), "")
-    if first.startswith("#") and f"# format: {RECORDING_FORMAT}" in text.splitlines():
+    first = next((line for line in text.splitlines() if line.strip()), '')
+    if first.startswith('#') and f'# format: {RECORDING_FORMAT}' in text.splitlines():
         return Recording.from_dict(_parse_csv(text, source), source=source)
     import yaml
 
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise InvalidInputError(f"{source} is not valid YAML{where}") from None
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark else ''
+        raise InvalidInputError(f'{source} is not valid YAML{where}') from None
     return Recording.from_dict(data, source=source)
 
 
@@ -157,64 +162,64 @@ def _parse_csv(text, source):
     for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
-        if line.startswith("#"):
+        if line.startswith('#'):
             if columns is None:
                 header.append(line[1:].strip())
             continue
         if columns is None:
-            columns = [c.strip() for c in line.split(",")]
+            columns = [c.strip() for c in line.split(',')]
             continue
-        cells = line.split(",")
+        cells = line.split(',')
         if len(cells) != len(columns):
             raise InvalidInputError(
-                f"{source} line {number} has {len(cells)} values: expected {len(columns)} "
+                f'{source} line {number} has {len(cells)} values: expected {len(columns)} '
                 f"({', '.join(columns)})")
         try:
             rows.append([float(c) for c in cells])
         except ValueError:
             bad = next(c for c in cells if not _is_number(c))
             raise InvalidInputError(
-                f"{source} line {number}: {bad.strip()!r} is not a number") from None
+                f'{source} line {number}: {bad.strip()!r} is not a number') from None
     try:
-        data = yaml.safe_load("\n".join(header)) or {}
+        data = yaml.safe_load('\n'.join(header)) or {}
     except yaml.YAMLError:
         raise InvalidInputError(f"{source}: the '# key: value' header is not valid YAML") \
             from None
     if not isinstance(data, dict):
         raise InvalidInputError(f"{source}: the '# key: value' header must be a mapping")
     if columns is None:
-        raise InvalidInputError(f"{source} has no column row (t,<joint>_pos,...)")
-    names = data.get("joint_names")
+        raise InvalidInputError(f'{source} has no column row (t,<joint>_pos,...)')
+    names = data.get('joint_names')
     if not isinstance(names, list):
         raise InvalidInputError(f"{source}: '# joint_names: [...]' is missing from the header")
     table = np.array(rows, dtype=float).reshape(-1, len(columns))
-    if columns[0] != "t":
+    if columns[0] != 't':
         raise InvalidInputError(f"{source}: the first column is '{columns[0]}': must be 't'")
     positions = {}
     velocities = {}
     for k, column in enumerate(columns[1:], start=1):
-        joint, _, kind = column.rpartition("_")
-        target = {"pos": positions, "vel": velocities}.get(kind)
+        joint, _, kind = column.rpartition('_')
+        target = {'pos': positions, 'vel': velocities}.get(kind)
         if target is None or not joint:
             raise InvalidInputError(
                 f"{source}: column '{column}' is not t, <joint>_pos or <joint>_vel")
         if joint not in names:
             raise InvalidInputError(
                 f"{source}: column '{column}' names joint '{joint}', which is not in "
-                f"joint_names {names}")
+                f'joint_names {names}')
         target[joint] = table[:, k]
     missing = [j for j in names if j not in positions]
     if missing:
         raise InvalidInputError(f"{source}: column '{missing[0]}_pos' is missing")
-    samples = {"t": table[:, 0], "positions": np.stack([positions[j] for j in names], axis=1)}
+    samples = {'t': table[:, 0], 'positions': np.stack([positions[j] for j in names], axis=1)}
     if velocities:
         absent = [j for j in names if j not in velocities]
         if absent:
             raise InvalidInputError(
                 f"{source}: column '{absent[0]}_vel' is missing (velocities are given for some "
-                "joints: give them for all or none)")
-        samples["velocities"] = np.stack([velocities[j] for j in names], axis=1)
-    data["samples"] = samples
+                'joints: give them for all or none)')
+        samples['velocities'] = np.stack([velocities[j] for j in names], axis=1)
+    data['samples'] = samples
     return data
 
 
@@ -227,66 +232,70 @@ def _is_number(text):
 
 
 def load_motion(path):
-    """``(joint_names, t (T,), positions (T, n), velocities (T, n) or None, gap_threshold or
+    """
+    ``(joint_names, t (T,), positions (T, n), velocities (T, n) or None, gap_threshold or
     None)`` of a motion file: a recording, or the JSON/CSV output of ``traj-plan`` (t and the
-    ``<joint>_pos`` and ``<joint>_vel`` columns)."""
+    ``<joint>_pos`` and ``<joint>_vel`` columns).
+    """
     if is_recording_file(path):
         recording = load_recording(path)
         return (recording.joint_names, recording.times, recording.positions,
                 recording.velocities, recording.gap_threshold)
-    text = _read_text(path, "motion file")
+    text = _read_text(path, 'motion file')
     source = f"motion file '{path}'"
-    if text.lstrip().startswith("{"):
+    if text.lstrip().startswith('{'):
         import json
 
         try:
             data = json.loads(text)
-            velocities = data.get("velocities")
-            return (list(data["joint_names"]), np.asarray(data["t"], dtype=float),
-                    np.asarray(data["positions"], dtype=float),
+            velocities = data.get('velocities')
+            return (list(data['joint_names']), np.asarray(data['t'], dtype=float),
+                    np.asarray(data['positions'], dtype=float),
                     None if velocities is None else np.asarray(velocities, dtype=float), None)
         except (ValueError, KeyError, TypeError) as error:
             raise InvalidInputError(
-                f"{source} is not traj-plan JSON output (t, joint_names, positions): "
-                f"{error}") from None
-    table = np.genfromtxt(io.StringIO(text), delimiter=",", names=True)
-    if table.dtype.names is None or "t" not in table.dtype.names:
+                f'{source} is not traj-plan JSON output (t, joint_names, positions): '
+                f'{error}') from None
+    table = np.genfromtxt(io.StringIO(text), delimiter=',', names=True)
+    if table.dtype.names is None or 't' not in table.dtype.names:
         raise InvalidInputError(
-            f"{source} is neither a recording nor traj-plan output (JSON, or CSV with t and "
-            "<joint>_pos columns)")
-    names = [c[:-4] for c in table.dtype.names if c.endswith("_pos")]
+            f'{source} is neither a recording nor traj-plan output (JSON, or CSV with t and '
+            '<joint>_pos columns)')
+    names = [c[:-4] for c in table.dtype.names if c.endswith('_pos')]
     if not names:
-        raise InvalidInputError(f"{source} has no <joint>_pos column")
-    positions = np.stack([table[f"{j}_pos"] for j in names], axis=1)
-    velocities = (np.stack([table[f"{j}_vel"] for j in names], axis=1)
-                  if all(f"{j}_vel" in table.dtype.names for j in names) else None)
-    return names, np.asarray(table["t"], dtype=float), positions, velocities, None
+        raise InvalidInputError(f'{source} has no <joint>_pos column')
+    positions = np.stack([table[f'{j}_pos'] for j in names], axis=1)
+    velocities = (np.stack([table[f'{j}_vel'] for j in names], axis=1)
+                  if all(f'{j}_vel' in table.dtype.names for j in names) else None)
+    return names, np.asarray(table['t'], dtype=float), positions, velocities, None
 
 
 # -- traj-plan plan RECORDING ------------------------------------------------------------------
 def run_recording_plan(args, stdout):
-    """``traj-plan plan RECORDING``: the offline replay (no approach), sampled and written
+    """
+    ``traj-plan plan RECORDING``: the offline replay (no approach), sampled and written
     like any plan. Limits come from the file's ``limits``; ``replay.speed`` and
-    ``replay.tolerance`` from its ``replay`` block."""
-    from ..core import plan_replay
+    ``replay.tolerance`` from its ``replay`` block.
+    """
     from .cli import sample_times, write_plot, write_result
     from .output import trajectory_result
+    from ..core import plan_replay
 
     recording = load_recording(args.request)
     if not recording.limits:
         raise InvalidInputError(
             f"recording file '{args.request}' has no limits: an offline replay needs "
-            "limits: {max_velocity, max_acceleration, max_jerk} (per joint) in the file")
-    replay = plan_replay(recording, recording.limits, speed=recording.replay.get("speed", 1.0))
+            'limits: {max_velocity, max_acceleration, max_jerk} (per joint) in the file')
+    replay = plan_replay(recording, recording.limits, speed=recording.replay.get('speed', 1.0))
     trajectory = replay.trajectory
     result = trajectory_result(trajectory, sample_times(trajectory, args.times, args.dt))
     if args.plot:
         write_plot(trajectory, args.plot, limits=replay.limits,
-                   title=f"replay: {os.path.basename(args.request)}, "
-                         f"{trajectory.duration:.4g} s")
+                   title=f'replay: {os.path.basename(args.request)}, '
+                         f'{trajectory.duration:.4g} s')
     write_result(result, args.format, stdout)
     return 0
 
 
-__all__ = ["is_recording_file", "load_motion", "load_recording", "recording_csv",
-           "recording_yaml", "run_recording_plan", "save_recording"]
+__all__ = ['is_recording_file', 'load_motion', 'load_recording', 'recording_csv',
+           'recording_yaml', 'run_recording_plan', 'save_recording']

@@ -1,4 +1,5 @@
-"""Teach and playback: record joint poses by hand, play them back as a planned trajectory.
+r"""
+Teach and playback: record joint poses by hand, play them back as a planned trajectory.
 
 Niku §7 / Spong §5: many industrial robots work in *teach and playback* mode. The robot is
 placed (jogged or moved by hand) through several poses along the desired path and the joint
@@ -15,10 +16,10 @@ a pose far enough from the last one. The taught poses become a ``traj-plan`` req
 Pure Python (numpy, yaml): the ROS recorder and player are in :mod:`traj_node.ros.teach_node`.
 
 Stillness (auto mode). With measured velocities the arm is still while
-:math:`\\max_j |\\dot q_j| \\le v_{still}`. Without them a still span is a run of states that
+:math:`\max_j |\dot q_j| \le v_{still}`. Without them a still span is a run of states that
 stays inside a band around the span's first state,
 
-.. math:: \\max_j |q_j(t) - q_j(t_0)| \\le v_{still}\\, T_{still},
+.. math:: \max_j |q_j(t) - q_j(t_0)| \le v_{still}\, T_{still},
 
 i.e. the distance an arm creeping at just under :math:`v_{still}` covers in the dwell time
 :math:`T_{still}` (a band, unlike a finite-difference velocity, does not amplify encoder
@@ -27,31 +28,33 @@ stored, once per span, if it is at least ``min_separation`` (max over joints) aw
 last stored pose.
 """
 
-import os
 from dataclasses import dataclass
+import os
 
 import numpy as np
 
 from ..core import (
-    InvalidInputError,
-    Limits,
-    PlanRequest,
     finite_array,
+    InvalidInputError,
     joint_names_list,
     joint_vector,
+    Limits,
+    PlanRequest,
 )
 
 DEFAULT_STILL_VELOCITY = 0.01   # per second, in the caller's position unit (rad/s by default)
 DEFAULT_STILL_TIME_S = 0.5
 DEFAULT_MIN_SEPARATION = 0.05   # max over joints, the caller's position unit
-LIMIT_FIELDS = ("max_velocity", "max_acceleration", "max_jerk", "min_velocity",
-                "min_acceleration")
+LIMIT_FIELDS = ('max_velocity', 'max_acceleration', 'max_jerk', 'min_velocity',
+                'min_acceleration')
 
 
 @dataclass(frozen=True)
 class TaughtPose:
-    """One stored pose: ``positions`` (n,) and the joint-state ``time`` (s) it was stored at,
-    or None when it was loaded from an untimed file."""
+    """
+    One stored pose: ``positions`` (n,) and the joint-state ``time`` (s) it was stored at,
+    or None when it was loaded from an untimed file.
+    """
 
     positions: np.ndarray
     time: float = None
@@ -79,13 +82,14 @@ class _StillSpan:
 def _setting(value, name, *, allow_zero=False):
     number = finite_array(value, name, ndim=0)
     if number < 0 or (number == 0 and not allow_zero):
-        rule = ">= 0" if allow_zero else "> 0"
-        raise InvalidInputError(f"{name} is {float(number)}: must be {rule}")
+        rule = '>= 0' if allow_zero else '> 0'
+        raise InvalidInputError(f'{name} is {float(number)}: must be {rule}')
     return float(number)
 
 
 class TeachRecorder:
-    """Records taught joint poses from a joint-state stream.
+    """
+    Records taught joint poses from a joint-state stream.
 
     :param joint_names: the (n,) joints to record, in the order of the positions fed in.
     :param still_velocity: auto mode: the arm counts as still below this speed (per s).
@@ -99,9 +103,9 @@ class TeachRecorder:
                  still_time_s=DEFAULT_STILL_TIME_S, min_separation=DEFAULT_MIN_SEPARATION,
                  auto=False):
         self.joint_names = joint_names_list(joint_names)
-        self.still_velocity = _setting(still_velocity, "still_velocity")
-        self.still_time_s = _setting(still_time_s, "still_time_s")
-        self.min_separation = _setting(min_separation, "min_separation", allow_zero=True)
+        self.still_velocity = _setting(still_velocity, 'still_velocity')
+        self.still_time_s = _setting(still_time_s, 'still_time_s')
+        self.min_separation = _setting(min_separation, 'min_separation', allow_zero=True)
         self.auto = bool(auto)
         self.poses = []
         self._time = None
@@ -110,19 +114,20 @@ class TeachRecorder:
 
     # -- the joint-state stream ------------------------------------------------------------
     def add_state(self, time, positions, velocities=None):
-        """Feed one joint state (time in s, positions (n,), optional velocities (n,)).
+        """
+        Feed one joint state (time in s, positions (n,), optional velocities (n,)).
 
         :returns: the :class:`TaughtPose` stored by auto mode on this state, else None.
         :raises InvalidInputError: non-finite or wrongly sized values, time going backwards.
         """
-        time = float(finite_array(time, "time", ndim=0))
+        time = float(finite_array(time, 'time', ndim=0))
         if self._time is not None and time < self._time:
             raise InvalidInputError(
-                f"time is {time:.9g} s, before the previous joint state at {self._time:.9g} s: "
-                "joint states must come in time order")
-        positions = self._vector(positions, "positions")
+                f'time is {time:.9g} s, before the previous joint state at {self._time:.9g} s: '
+                'joint states must come in time order')
+        positions = self._vector(positions, 'positions')
         if velocities is not None:
-            velocities = self._vector(velocities, "velocities")
+            velocities = self._vector(velocities, 'velocities')
         self._time, self._positions = time, positions
 
         span = self._span
@@ -149,34 +154,35 @@ class TeachRecorder:
         return self._store(mean, time)
 
     def record(self):
-        """Store the latest positions as a pose now (the operator's "record" command).
+        """
+        Store the latest positions as a pose now (the operator's "record" command).
 
         :raises InvalidInputError: no joint state yet, or the pose is within
             ``min_separation`` of the last stored pose.
         """
         if self._positions is None:
             raise InvalidInputError(
-                "no joint state received yet: cannot record a pose before the first state")
+                'no joint state received yet: cannot record a pose before the first state')
         distance = self._too_close(self._positions)
         if distance is not None:
             raise InvalidInputError(
-                f"pose not recorded: it differs from pose {len(self.poses) - 1} by at most "
-                f"{distance:.6g} on every joint, less than min_separation = "
-                f"{self.min_separation:.6g} (move the arm further)")
+                f'pose not recorded: it differs from pose {len(self.poses) - 1} by at most '
+                f'{distance:.6g} on every joint, less than min_separation = '
+                f'{self.min_separation:.6g} (move the arm further)')
         return self._store(self._positions.copy(), self._time)
 
     def remove_last(self):
         """Forget the last stored pose (operator's undo); returns it."""
         if not self.poses:
-            raise InvalidInputError("no pose recorded yet: nothing to remove")
+            raise InvalidInputError('no pose recorded yet: nothing to remove')
         return self.poses.pop()
 
     def _vector(self, value, field):
         array = finite_array(value, field, ndim=1)
         if array.shape != (len(self.joint_names),):
             raise InvalidInputError(
-                f"{field} has {array.size} values: expected {len(self.joint_names)} "
-                f"(one per joint of {self.joint_names})")
+                f'{field} has {array.size} values: expected {len(self.joint_names)} '
+                f'(one per joint of {self.joint_names})')
         return array
 
     def _too_close(self, positions):
@@ -205,9 +211,10 @@ class TeachRecorder:
         return np.array([p.time for p in self.poses])
 
     # -- outputs ---------------------------------------------------------------------------
-    def to_request(self, method="cubic", *, via_velocity=None, limits=None, timed=False,
+    def to_request(self, method='cubic', *, via_velocity=None, limits=None, timed=False,
                    options=None):
-        """The taught poses as a ``traj-plan`` request mapping, validated.
+        """
+        The taught poses as a ``traj-plan`` request mapping, validated.
 
         Untimed by default: the planner times the segments from ``limits`` (cubic/quintic
         need ``max_velocity`` and ``max_acceleration`` for that). ``timed=True`` keeps the
@@ -216,37 +223,37 @@ class TeachRecorder:
         :class:`Limits` or a mapping of its fields.
         """
         if not self.poses:
-            raise InvalidInputError("no pose recorded yet: the taught path is empty")
-        waypoints = [{"positions": [float(x) for x in p.positions]} for p in self.poses]
+            raise InvalidInputError('no pose recorded yet: the taught path is empty')
+        waypoints = [{'positions': [float(x) for x in p.positions]} for p in self.poses]
         if timed:
             times = self.times
             if times is None:
                 raise InvalidInputError(
-                    "timed=True but the poses have no recorded times (loaded untimed)")
+                    'timed=True but the poses have no recorded times (loaded untimed)')
             for waypoint, t in zip(waypoints, times - times[0]):
-                waypoint["time"] = float(t)
-        request = {"method": method, "joint_names": list(self.joint_names),
-                   "waypoints": waypoints}
+                waypoint['time'] = float(t)
+        request = {'method': method, 'joint_names': list(self.joint_names),
+                   'waypoints': waypoints}
         limit_values = _limits_mapping(limits, self.joint_names)
         if limit_values:
-            request["limits"] = limit_values
+            request['limits'] = limit_values
         options = dict(options or {})
         if via_velocity is not None:
-            options["via_velocity"] = via_velocity
+            options['via_velocity'] = via_velocity
         if options:
-            request["options"] = options
+            request['options'] = options
         PlanRequest.from_dict(request)  # fail now, naming the field, not at playback
         return request
 
-    def save(self, path, method="cubic", **request_options):
+    def save(self, path, method='cubic', **request_options):
         """Write :meth:`to_request` as YAML to ``path`` (a file ``traj-plan plan`` reads)."""
         import yaml
 
         request = self.to_request(method, **request_options)
-        text = ("# Taught with traj-teach. Plan: traj-plan plan FILE; "
-                "send to the node: traj-teach play FILE\n"
+        text = ('# Taught with traj-teach. Plan: traj-plan plan FILE; '
+                'send to the node: traj-teach play FILE\n'
                 + yaml.safe_dump(request, sort_keys=False, default_flow_style=None))
-        with open(path, "w", encoding="utf-8") as stream:
+        with open(path, 'w', encoding='utf-8') as stream:
             stream.write(text)
         return path
 
@@ -265,7 +272,7 @@ class TeachRecorder:
         """The taught poses as a JointTrajectory mapping (see :func:`joint_trajectory_dict`)."""
         return joint_trajectory_dict(self.joint_names, self.positions)
 
-    def to_joint_trajectory_yaml(self, topic="/traj_node/joint_goal"):
+    def to_joint_trajectory_yaml(self, topic='/traj_node/joint_goal'):
         """YAML of the JointTrajectory goal, for ``ros2 topic pub`` and msg_examples/."""
         return joint_trajectory_yaml(self.joint_names, self.positions, topic)
 
@@ -281,33 +288,36 @@ def _limits_mapping(limits, joint_names):
         if unknown:
             raise InvalidInputError(
                 f"limits.{unknown[0]} is not a limit (known: {', '.join(LIMIT_FIELDS)})")
-        values = {name: joint_vector(value, f"limits.{name}", joint_names)
+        values = {name: joint_vector(value, f'limits.{name}', joint_names)
                   for name, value in limits.items() if value is not None}
     else:
-        raise InvalidInputError(f"limits must be a Limits or a mapping, got {limits!r}")
+        raise InvalidInputError(f'limits must be a Limits or a mapping, got {limits!r}')
     return {name: [float(x) for x in value] for name, value in values.items()
             if value is not None}
 
 
 def joint_trajectory_dict(joint_names, positions):
-    """A trajectory_msgs/JointTrajectory as a mapping: every ``time_from_start`` zero, so the
+    """
+    A trajectory_msgs/JointTrajectory as a mapping: every ``time_from_start`` zero, so the
     node times the goal from its limits, starting from its current state.
 
     ``positions`` (N, n). Fields as ``ros2 topic pub`` takes them:
     ``{joint_names: [...], points: [{positions: [...], time_from_start: {sec, nanosec}}]}``.
     """
     names = joint_names_list(joint_names)
-    rows = finite_array(positions, "positions", shape=(None, len(names)))
+    rows = finite_array(positions, 'positions', shape=(None, len(names)))
     if len(rows) == 0:
-        raise InvalidInputError("positions is empty: a goal needs at least one point")
-    return {"joint_names": names,
-            "points": [{"positions": [float(x) for x in row],
-                        "time_from_start": {"sec": 0, "nanosec": 0}} for row in rows]}
+        raise InvalidInputError('positions is empty: a goal needs at least one point')
+    return {'joint_names': names,
+            'points': [{'positions': [float(x) for x in row],
+                        'time_from_start': {'sec': 0, 'nanosec': 0}} for row in rows]}
 
 
-def joint_trajectory_yaml(joint_names, positions, topic="/traj_node/joint_goal"):
-    """YAML text of :func:`joint_trajectory_dict` in the msg_examples/ layout: a comment
-    header with the ``ros2 topic pub`` command, then one flow-style point per line."""
+def joint_trajectory_yaml(joint_names, positions, topic='/traj_node/joint_goal'):
+    """
+    YAML text of :func:`joint_trajectory_dict` in the msg_examples/ layout: a comment
+    header with the ``ros2 topic pub`` command, then one flow-style point per line.
+    """
     import yaml
 
     def flow(value):
@@ -315,15 +325,15 @@ def joint_trajectory_yaml(joint_names, positions, topic="/traj_node/joint_goal")
                               width=1 << 16).strip()
 
     goal = joint_trajectory_dict(joint_names, positions)
-    lines = [f"# trajectory_msgs/JointTrajectory -> {topic}",
-             f"# ros2 topic pub --once {topic} trajectory_msgs/msg/JointTrajectory "
+    lines = [f'# trajectory_msgs/JointTrajectory -> {topic}',
+             f'# ros2 topic pub --once {topic} trajectory_msgs/msg/JointTrajectory '
              '"$(cat FILE.yaml)"',
-             "# Taught with traj-teach. All time_from_start zero: the node times it from its "
-             "limits.",
+             '# Taught with traj-teach. All time_from_start zero: the node times it from its '
+             'limits.',
              f"joint_names: {flow(goal['joint_names'])}",
-             "points:"]
-    lines += [f"  - {flow(point)}" for point in goal["points"]]
-    return "\n".join(lines) + "\n"
+             'points:']
+    lines += [f'  - {flow(point)}' for point in goal['points']]
+    return '\n'.join(lines) + '\n'
 
 
 def load_taught_request(path):
@@ -334,7 +344,8 @@ def load_taught_request(path):
 
 
 def playback(source, *, stretch=False):
-    """Plan a taught path offline: ``source`` a file path, a request mapping or PlanRequest.
+    """
+    Plan a taught path offline: ``source`` a file path, a request mapping or PlanRequest.
 
     :returns: the :class:`~traj_node.core.trajectory.Trajectory` through the taught poses.
     """

@@ -1,4 +1,5 @@
-"""The planning methods: each one a module that registers itself, found by name.
+"""
+The planning methods: each one a module that registers itself, found by name.
 
 Adding a method means adding one file. A module in this package (or a module named by an
 entry point of the group ``traj_node.methods`` in any installed distribution, for methods
@@ -21,23 +22,24 @@ its implementation (scipy, ruckig, toppra, OMPL) inside ``plan``, so that e.g. t
 only loaded when ``topp`` plans.
 """
 
+from dataclasses import dataclass
 import importlib
 import pkgutil
 import sys
-from dataclasses import dataclass
 
-from ..errors import InvalidInputError
 from .options import MethodOptions
+from ..errors import InvalidInputError
 
-ENTRY_POINT_GROUP = "traj_node.methods"
-CONTINUITY_CLASSES = ("C1", "C2")
+ENTRY_POINT_GROUP = 'traj_node.methods'
+CONTINUITY_CLASSES = ('C1', 'C2')
 # Modules of this package that are not methods.
-_SUPPORT_MODULES = {"options"}
+_SUPPORT_MODULES = {'options'}
 
 
 @dataclass(frozen=True)
 class Capabilities:
-    """What a method can do, for callers that must choose how to ask it.
+    """
+    What a method can do, for callers that must choose how to ask it.
 
     - ``needs_times``: every waypoint needs a time (else the method times the motion itself);
     - ``accepts_vias``: more than two waypoints (a start, vias, a goal);
@@ -59,7 +61,7 @@ class Capabilities:
 
     def __post_init__(self):
         if self.continuity not in CONTINUITY_CLASSES:
-            raise ValueError(f"continuity is {self.continuity!r}: must be one of "
+            raise ValueError(f'continuity is {self.continuity!r}: must be one of '
                              f"{', '.join(CONTINUITY_CLASSES)}")
 
 
@@ -80,8 +82,10 @@ class Method:
         return self.function(request)
 
     def load(self):
-        """Import the implementation now (a first import during a goal would stall the
-        setpoint stream); ImportError when a dependency of the method is missing."""
+        """
+        Import the implementation now (a first import during a goal would stall the
+        setpoint stream); ImportError when a dependency of the method is missing.
+        """
         if self.implementation not in sys.modules:
             importlib.import_module(self.implementation)
 
@@ -92,7 +96,8 @@ _discovered = False
 
 def register_method(name, *, summary, capabilities, options=MethodOptions,
                     implementation=None):
-    """Decorator: register ``plan(request) -> Trajectory`` as method ``name``.
+    """
+    Decorator: register ``plan(request) -> Trajectory`` as method ``name``.
 
     :param summary: one line for ``--help`` and the method table.
     :param capabilities: a :class:`Capabilities`.
@@ -102,14 +107,14 @@ def register_method(name, *, summary, capabilities, options=MethodOptions,
         declaring module.
     """
     if not isinstance(name, str) or not name.isidentifier():
-        raise ValueError(f"method name {name!r}: must be an identifier")
+        raise ValueError(f'method name {name!r}: must be an identifier')
     if not (isinstance(options, type) and issubclass(options, MethodOptions)):
         raise TypeError(f"options of method '{name}' must be a MethodOptions dataclass")
     if not isinstance(capabilities, Capabilities):
         raise TypeError(f"capabilities of method '{name}' must be a Capabilities")
 
     def decorator(function):
-        module = getattr(function, "__module__", "?")
+        module = getattr(function, '__module__', '?')
         known = _registry.get(name)
         if known is not None and known.module != module:
             raise ValueError(f"method '{name}' is registered by {known.module} and {module}")
@@ -127,8 +132,8 @@ def _discover():
         return
     _discovered = True
     for info in pkgutil.iter_modules(__path__):
-        if not info.name.startswith("_") and info.name not in _SUPPORT_MODULES:
-            importlib.import_module(f"{__name__}.{info.name}")
+        if not info.name.startswith('_') and info.name not in _SUPPORT_MODULES:
+            importlib.import_module(f'{__name__}.{info.name}')
     from importlib.metadata import entry_points
 
     for entry in entry_points(group=ENTRY_POINT_GROUP):
@@ -158,5 +163,5 @@ def get_method(name):
     return known[name]
 
 
-__all__ = ["Capabilities", "Method", "MethodOptions", "register_method", "methods",
-           "method_names", "get_method", "ENTRY_POINT_GROUP"]
+__all__ = ['Capabilities', 'Method', 'MethodOptions', 'register_method', 'methods',
+           'method_names', 'get_method', 'ENTRY_POINT_GROUP']

@@ -1,4 +1,5 @@
-"""Typed method options: one frozen dataclass per method, each field declared with its rule.
+"""
+Typed method options: one frozen dataclass per method, each field declared with its rule.
 
 A method's options class derives from :class:`MethodOptions` and declares each option with
 :func:`option` (its default, a rule and one line of help). :meth:`MethodOptions.parse` reads a
@@ -7,8 +8,8 @@ is an :class:`InvalidInputError` naming ``options.<name>``, the value and the ru
 declarations give the CLI's ``--help`` and the documentation's method table.
 """
 
-import math
 from dataclasses import dataclass, field, fields
+import math
 
 import numpy as np
 
@@ -19,7 +20,7 @@ from ..validation import joint_vector, positive_joint_vector
 class Rule:
     """How one option's value is checked; ``text`` describes the accepted values."""
 
-    text = "any value"
+    text = 'any value'
 
     def check(self, value, name, joint_names):
         """The checked value of ``options.<name>``; InvalidInputError naming it otherwise."""
@@ -29,7 +30,7 @@ class Rule:
 class Choice(Rule):
     def __init__(self, *choices):
         self.choices = choices
-        self.text = " | ".join(choices)
+        self.text = ' | '.join(choices)
 
     def check(self, value, name, joint_names):
         if value not in self.choices:
@@ -41,31 +42,31 @@ class Choice(Rule):
 class Number(Rule):
     """A finite number >= ``minimum`` (> with ``strict``), at most ``maximum`` when given."""
 
-    def __init__(self, minimum=0.0, *, strict=False, maximum=None, unit=""):
+    def __init__(self, minimum=0.0, *, strict=False, maximum=None, unit=''):
         self.minimum, self.strict, self.maximum, self.unit = minimum, strict, maximum, unit
         if maximum is not None:
             self.text = f"number in {'(' if strict else '['}{minimum:g}, {maximum:g}]"
         else:
             self.text = f"number {'>' if strict else '>='} {minimum:g}"
         if unit:
-            self.text += f" ({unit})"
+            self.text += f' ({unit})'
 
     def check(self, value, name, joint_names):
-        of = f" of {self.unit}" if self.unit else ""
+        of = f' of {self.unit}' if self.unit else ''
         try:
             number = float(value)
         except (TypeError, ValueError):
-            raise InvalidInputError(f"options.{name} is {value!r}: must be a number{of}") from None
+            raise InvalidInputError(f'options.{name} is {value!r}: must be a number{of}') from None
         low_ok = number > self.minimum if self.strict else number >= self.minimum
         high_ok = self.maximum is None or number <= self.maximum
         if isinstance(value, bool) or not math.isfinite(number) or not (low_ok and high_ok):
             if self.maximum is not None:
-                low = "(" if self.strict else "["
-                rule = f"in {low}{self.minimum:g}, {self.maximum:g}]"
-                raise InvalidInputError(f"options.{name} is {value!r}: must be {rule}")
+                low = '(' if self.strict else '['
+                rule = f'in {low}{self.minimum:g}, {self.maximum:g}]'
+                raise InvalidInputError(f'options.{name} is {value!r}: must be {rule}')
             rule = f"{'>' if self.strict else '>='} {self.minimum:g}"
             raise InvalidInputError(
-                f"options.{name} is {value!r}: must be a finite number{of} {rule}")
+                f'options.{name} is {value!r}: must be a finite number{of} {rule}')
         return number
 
 
@@ -74,22 +75,22 @@ class Integer(Rule):
 
     def __init__(self, minimum=0, maximum=None):
         self.minimum, self.maximum = minimum, maximum
-        self.text = (f"integer in [{minimum}, {maximum}]" if maximum is not None
-                     else f"integer >= {minimum}")
+        self.text = (f'integer in [{minimum}, {maximum}]' if maximum is not None
+                     else f'integer >= {minimum}')
 
     def check(self, value, name, joint_names):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
                 self.minimum <= value and (self.maximum is None or value <= self.maximum)):
-            raise InvalidInputError(f"options.{name} is {value!r}: must be an {self.text}")
+            raise InvalidInputError(f'options.{name} is {value!r}: must be an {self.text}')
         return int(value)
 
 
 class Boolean(Rule):
-    text = "true | false"
+    text = 'true | false'
 
     def check(self, value, name, joint_names):
         if not isinstance(value, bool):
-            raise InvalidInputError(f"options.{name} is {value!r}: must be true or false")
+            raise InvalidInputError(f'options.{name} is {value!r}: must be true or false')
         return value
 
 
@@ -98,12 +99,12 @@ class PerJoint(Rule):
 
     def __init__(self, *, positive=True):
         self.positive = positive
-        self.text = "per-joint number" + (" > 0" if positive else "")
+        self.text = 'per-joint number' + (' > 0' if positive else '')
 
     def check(self, value, name, joint_names):
         if self.positive:
-            return positive_joint_vector(value, f"options.{name}", joint_names)
-        return joint_vector(value, f"options.{name}", joint_names)
+            return positive_joint_vector(value, f'options.{name}', joint_names)
+        return joint_vector(value, f'options.{name}', joint_names)
 
 
 class Passed(Rule):
@@ -113,10 +114,12 @@ class Passed(Rule):
         self.text = text
 
 
-def option(default, rule, help):
-    """A field of a :class:`MethodOptions` dataclass: ``default`` (None: the method decides,
-    as ``help`` says), the :class:`Rule` and one line of help."""
-    return field(default=default, metadata={"rule": rule, "help": help})
+def option(default, rule, description):
+    """
+    A field of a :class:`MethodOptions` dataclass: ``default`` (None: the method decides,
+    as ``description`` says), the :class:`Rule` and one line of help.
+    """
+    return field(default=default, metadata={'rule': rule, 'description': description})
 
 
 @dataclass(frozen=True)
@@ -126,12 +129,13 @@ class OptionInfo:
     name: str
     default: object
     accepts: str
-    help: str
+    description: str
 
 
 @dataclass(frozen=True)
 class MethodOptions:
-    """Base of every method's options; a method without options uses it as is.
+    """
+    Base of every method's options; a method without options uses it as is.
 
     ``given`` is the set of option names the request gave (a method may need to tell a
     default from an explicit value, e.g. to reject an option that does not apply).
@@ -142,24 +146,25 @@ class MethodOptions:
     @classmethod
     def declared(cls):
         """The :class:`OptionInfo` of every option, in declaration order."""
-        return [OptionInfo(f.name, f.default, f.metadata["rule"].text, f.metadata["help"])
-                for f in fields(cls) if "rule" in f.metadata]
+        return [OptionInfo(f.name, f.default, f.metadata['rule'].text, f.metadata['description'])
+                for f in fields(cls) if 'rule' in f.metadata]
 
     @classmethod
     def parse(cls, request):
-        """The checked options of ``request`` (a :class:`PlanRequest`).
+        """
+        The checked options of ``request`` (a :class:`PlanRequest`).
 
         A key that is not declared is rejected (no silent fallback); a value of None is the
         default.
         """
         given = request.options
         if not given:
-            defaults = cls.__dict__.get("_defaults")
+            defaults = cls.__dict__.get('_defaults')
             if defaults is None:
                 defaults = cls()
-                setattr(cls, "_defaults", defaults)
+                setattr(cls, '_defaults', defaults)
             return defaults
-        rules = {f.name: f.metadata["rule"] for f in fields(cls) if "rule" in f.metadata}
+        rules = {f.name: f.metadata['rule'] for f in fields(cls) if 'rule' in f.metadata}
         unknown = sorted(set(given) - set(rules))
         if unknown:
             raise InvalidInputError(
@@ -172,7 +177,8 @@ class MethodOptions:
 
     @classmethod
     def for_via_velocities(cls, given):
-        """Options that make the method pass the vias of a timed request with the velocities
+        """
+        Options that make the method pass the vias of a timed request with the velocities
         the request gives (``given``) or, without them, with continuous velocities.
 
         Empty for a method that needs no option for it (see ``Capabilities``).

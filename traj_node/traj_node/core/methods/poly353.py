@@ -5,8 +5,8 @@ from .poly434 import COMPOSITE
 
 
 @register_method(
-    "poly353", implementation="traj_node.core.composite",
-    summary="degrees 3-5-3 through exactly four timed waypoints (C2)", capabilities=COMPOSITE)
+    'poly353', implementation='traj_node.core.composite',
+    summary='degrees 3-5-3 through exactly four timed waypoints (C2)', capabilities=COMPOSITE)
 def plan(request):
     from ..composite import plan_poly353
 
