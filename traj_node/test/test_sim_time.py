@@ -1,6 +1,8 @@
 """
-use_sim_time: the stream ticks on /clock published by the test; a paused clock pauses it,
-and a jump backwards resets the grid while the motion stays continuous.
+use_sim_time: the stream ticks on /clock published by the test.
+
+A paused clock pauses it, and a jump backwards resets the grid while the motion stays
+continuous.
 """
 
 from conftest import joint_goal, JOINTS, LIMITS
@@ -9,6 +11,7 @@ from numpy.testing import assert_allclose
 
 PERIOD = 1.0 / 200.0
 STEP = 0.001  # s of simulated time per /clock message
+JUMP_LATENCY_S = 0.1  # bound on the first stamp after the jump back to 50 s, past 50 s
 
 
 def stamp_of(msg):
@@ -81,9 +84,14 @@ def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros)
     clock.jump(50.0)
     clock.run(0.3)
     jumped = ros.setpoints[before_jump:]
-    assert jumped and 50.0 <= stamp_of(jumped[0]) <= 50.0 + 2 * PERIOD + 1e-9
+    # The new grid starts one period after the first time the node reads after the jump:
+    # 50.0 plus its /clock latency (a few ms; up to tens on a loaded machine), far below the
+    # 100.8 s of the old grid, which a stream that did not reset would wait for.
+    assert jumped and 50.0 + PERIOD - 1e-9 <= stamp_of(jumped[0]) <= 50.0 + JUMP_LATENCY_S
     new = np.array([stamp_of(m) for m in jumped])
-    assert (np.diff(new) > 0).all()
+    steps = np.diff(new) / PERIOD
+    assert_allclose(steps, np.round(steps), atol=1e-6)  # on the new grid
+    assert (np.round(steps) >= 1).all()
     points = [m.points[0] for m in ros.setpoints[count:]]
     positions = np.array([p.positions for p in points])
     velocities = np.array([p.velocities for p in points])
