@@ -109,7 +109,12 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer='thread', exec
     if timer == 'rclpy':
         # The peer: the same tick driven by an rclpy timer on the node's executor.
         node.streamer.stop()
-        node.create_timer(1.0 / rate_hz, timed_tick)
+
+        def rclpy_tick():  # the tick reads its deadline and period count from the streamer
+            node.streamer.deadline, node.streamer.periods = time.monotonic(), 1
+            timed_tick()
+
+        node.create_timer(1.0 / rate_hz, rclpy_tick)
     kind = executor
     executor = (make_executor(context) if kind == 'node'
                 else SingleThreadedExecutor(context=context))
