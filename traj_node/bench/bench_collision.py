@@ -1,5 +1,7 @@
 """
-Benchmark: method ``collision_free`` on the two examples, over seeds, against OMPL's plain
+Benchmark: method ``collision_free`` against plain RRT-Connect and the straight line.
+
+Method ``collision_free`` on the two examples, over seeds, against OMPL's plain
 RRT-Connect (no shortcutting) and against the straight joint-space line.
 
 Problems:

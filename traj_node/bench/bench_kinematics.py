@@ -57,7 +57,7 @@ def pinocchio_peer(tip):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--calls', type=int, default=2000, help='configurations per figure')
     args = parser.parse_args(argv)
     chain = KinematicChain.from_urdf(URDF, 'base_link', 'tool0')

@@ -32,7 +32,7 @@ def limits(rng):
 
 
 def raw_calculate(problem, output):
-    """The peer: ruckig's own calculation of the input ``problem`` was just given."""
+    """Time the peer (µs): ruckig's own calculation of the input ``problem`` was just given."""
     start = time.perf_counter()
     problem.calculator.calculate(problem.input, output)
     return (time.perf_counter() - start) * 1e6
@@ -40,8 +40,9 @@ def raw_calculate(problem, output):
 
 def streaming(rng, cycles):
     """
-    Step every period, retarget every 400, stop every 2000: (step, retarget, raw for the
-    retargets, stop, raw for the stops) in µs.
+    Time a stream: step every period, retarget every 400, stop every 2000.
+
+    Returns (step, retarget, raw for the retargets, stop, raw for the stops) in µs.
     """
     generator = OnlineGenerator(NAMES, limits(rng), PERIOD_S, np.zeros(N_JOINTS))
     output = ruckig.Trajectory(N_JOINTS)
@@ -68,8 +69,10 @@ def streaming(rng, cycles):
 
 def servo(rng, cycles):
     """
-    A retarget and a step every 2 ms period, the target moving smoothly (a teleoperated
-    tool): (retarget + step, raw calculate) in µs per period.
+    Time a servo client: a retarget and a step every 2 ms period.
+
+    The target moves smoothly (a teleoperated tool). Returns (retarget + step, raw calculate)
+    in µs per period.
     """
     generator = OnlineGenerator(NAMES, limits(rng), SERVO_PERIOD_S, np.zeros(N_JOINTS))
     output = ruckig.Trajectory(N_JOINTS)
@@ -90,7 +93,7 @@ def verdict(value, target):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='fewer cycles')
     args = parser.parse_args()
     rng = np.random.default_rng(5)

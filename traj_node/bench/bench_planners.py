@@ -54,7 +54,11 @@ def median_time(function, repeats):
 
 
 def missing(*modules):
-    """The first of ``modules`` that cannot be imported (method not written yet), or None."""
+    """
+    Return the first of ``modules`` that cannot be imported, or None.
+
+    A module that cannot be imported means its method is not written yet.
+    """
     for module in modules:
         try:
             if importlib.util.find_spec(module) is None:
@@ -112,7 +116,7 @@ def paired_times(ours, peer, repeats, best=False):
 
 def jtraj_peer():
     """
-    ``(function, label)``: roboticstoolbox's jtraj, or the same quintic in numpy.
+    Return ``(function, label)``: roboticstoolbox's jtraj, or the same quintic in numpy.
 
     The numpy stand-in is jtraj's formula line for line (normalised time, three products
     with the power matrix), for machines where roboticstoolbox-python does not install.
@@ -149,9 +153,11 @@ def jtraj_peer():
 
 def toppra_peer(positions, vmax, amax):
     """
-    Raw toppra on the same path as the ``topp`` method: a natural cubic spline through
-    ``positions`` (N, n) on its path parameter, velocity and acceleration bounds, 100 grid
-    points plus the waypoints, constant-acceleration parametrisation.
+    Run raw toppra on the same path as the ``topp`` method.
+
+    A natural cubic spline through ``positions`` (N, n) on its path parameter, velocity and
+    acceleration bounds, 100 grid points plus the waypoints, constant-acceleration
+    parametrisation.
     """
     import toppra
     import toppra.algorithm
@@ -170,7 +176,7 @@ def toppra_peer(positions, vmax, amax):
 
 
 def ppoly_of(trajectory):
-    """Scipy's PPoly of a Trajectory (same breaks and coefficients, descending powers)."""
+    """Return scipy's PPoly of a Trajectory (same breaks and coefficients, descending powers)."""
     from scipy.interpolate import PPoly
 
     return PPoly(np.transpose(trajectory.coefficients[..., ::-1], (2, 0, 1)),

@@ -107,13 +107,17 @@ def wait_for(condition, timeout, poll=POLL_S):
 
 
 def console_script():
-    """The traj_node console script beside this interpreter, else on PATH; None when absent."""
+    """
+    Return the traj_node console script beside this interpreter, else on PATH.
+
+    None when absent.
+    """
     beside = Path(sys.executable).parent / 'traj_node'
     return str(beside) if beside.is_file() else shutil.which('traj_node')
 
 
 def _proc_stat(pid):
-    """The fields of /proc/<pid>/stat after the command name, None when gone."""
+    """Return the fields of /proc/<pid>/stat after the command name, None when gone."""
     try:
         with open(f'/proc/{pid}/stat', encoding='ascii', errors='replace') as handle:
             return handle.read().rsplit(')', 1)[1].split()
@@ -151,8 +155,9 @@ def proc_rss_mb(pid):
 
 def proc_tree_rss_mb(pid):
     """
-    The RSS (MB) summed over ``pid`` and its live descendants (shared pages counted in
-    each), None when ``pid`` is gone.
+    Return the RSS (MB) summed over ``pid`` and its live descendants.
+
+    Shared pages are counted in each; None when ``pid`` is gone.
     """
     if proc_rss_mb(pid) is None:
         return None
@@ -161,8 +166,9 @@ def proc_tree_rss_mb(pid):
 
 def proc_cpu_s(pid, tree=False):
     """
-    User + system CPU seconds of process ``pid`` (all its threads), None when gone. With
-    ``tree``: also its live descendants and the children they (and it) have reaped.
+    Return the user + system CPU seconds of process ``pid`` (all its threads), None when gone.
+
+    With ``tree``: also its live descendants and the children they (and it) have reaped.
     """
     fields = _proc_stat(pid)
     if fields is None:
@@ -327,7 +333,7 @@ class Harness:
         return read_setpoints(self.recorders[recorder][1], len(self.joints))
 
     def last_setpoint(self):
-        """The last recorded setpoint record (None before any), read from the file's end."""
+        """Return the last recorded setpoint record (None before any), read from the file's end."""
         prefix = self.recorders[-1][1]
         from reliability_recorder import setpoint_dtype
 
@@ -350,7 +356,7 @@ class Harness:
         return max(ids, default=0)
 
     def status_of(self, goal_id, states):
-        """The first status of ``goal_id`` in ``states``, or None."""
+        """Return the first status of ``goal_id`` in ``states``, or None."""
         return next((s for s in self.statuses() if s['id'] == str(goal_id)
                      and s['state'] in states), None)
 
@@ -365,8 +371,9 @@ class Harness:
 
     def wait_first_statuses(self, base_id, sent, timeout=SETTLE_TIMEOUT_S):
         """
-        Wait until each of the ``sent`` ids above ``base_id`` has a status; returns whether
-        they all got one within ``timeout``.
+        Wait until each of the ``sent`` ids above ``base_id`` has a status.
+
+        Returns whether they all got one within ``timeout``.
         """
         def taken():
             return len({s['id'] for s in self.statuses()
@@ -376,10 +383,12 @@ class Harness:
 
     def settle(self, base_id, sent, timeout=SETTLE_TIMEOUT_S, stop_after=True):
         """
-        Wait until the node has handled every goal it got (each id above ``base_id`` has a
-        final status and either all ``sent`` ids are seen or nothing new came for
-        :data:`QUIET_S`); if that takes longer than ``timeout``, call ~/stop and wait again
-        (the long motions of 1e5-rad fuzz goals). Returns whether it settled by itself.
+        Wait until the node has handled every goal it got.
+
+        Handled: each id above ``base_id`` has a final status and either all ``sent`` ids are
+        seen or nothing new came for :data:`QUIET_S`. If that takes longer than ``timeout``,
+        call ~/stop and wait again (the long motions of 1e5-rad fuzz goals). Returns whether
+        it settled by itself.
         """
         def settled():
             statuses = self.statuses()
@@ -398,8 +407,10 @@ class Harness:
 
 class Driver:
     """
-    The driver's rclpy node (its own context): goal publishers, joint_states publisher, the
-    ~/stop and ~/pause clients. Publishers are deep so that a goal lost is lost in the node.
+    The driver's rclpy node (its own context).
+
+    It has the goal publishers, the joint_states publisher, the ~/stop and ~/pause clients.
+    Publishers are deep so that a goal lost is lost in the node.
     """
 
     def __init__(self, namespace, joints):
@@ -485,7 +496,8 @@ class Driver:
 # -- messages ----------------------------------------------------------------------------------
 def joint_goal(names, points, times=None, velocities=None, accelerations=None, stamp_ns=None):
     """
-    A JointTrajectory from plain lists; ``times`` (s) per point, or None for all zero.
+    Build a JointTrajectory from plain lists; ``times`` (s) per point, or None for all zero.
+
     Values are passed as they are (NaN and inf included): the fuzz needs them.
     """
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -512,12 +524,16 @@ def joint_goal(names, points, times=None, velocities=None, accelerations=None, s
 
 
 def random_goal(rng, names, spread=2.0):
-    """An untimed one-point goal, every joint uniform in +-``spread`` rad."""
+    """Return an untimed one-point goal, every joint uniform in +-``spread`` rad."""
     return joint_goal(names, [rng.uniform(-spread, spread, len(names))])
 
 
 def pose_array(positions, quaternion):
-    """A PoseArray in base_link: one pose per row of ``positions`` (M, 3), one orientation."""
+    """
+    Build a PoseArray in base_link: one pose per row of ``positions`` (M, 3).
+
+    Every pose has the one orientation ``quaternion``.
+    """
     from geometry_msgs.msg import Pose, PoseArray
 
     msg = PoseArray()
@@ -533,8 +549,9 @@ def pose_array(positions, quaternion):
 
 def arm_start_pose():
     """
-    The tool position (3,) and quaternion (4,) of the arm at :data:`ARM_START` (forward
-    kinematics of the shipped model, through the package's own chain).
+    Return the tool position (3,) and quaternion (4,) of the arm at :data:`ARM_START`.
+
+    By forward kinematics of the shipped model, through the package's own chain.
     """
     from traj_node.cartesian import poses
     from traj_node.cartesian.chain import KinematicChain
@@ -696,10 +713,12 @@ def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate):
 
 def goal_figures(statuses, base_id, sent):
     """
-    Goal accounting for the ids above ``base_id``: ``sent`` against ids seen, ids with
-    exactly one first status (accepted or rejected, or for a goal never planned its only
-    status stopped/superseded) and ids with exactly one final status; ``status_seq_missing``:
-    statuses published (DDS sequence number) that the recorder never got.
+    Return the goal accounting for the ids above ``base_id``.
+
+    ``sent`` against ids seen, ids with exactly one first status (accepted or rejected, or for
+    a goal never planned its only status stopped/superseded) and ids with exactly one final
+    status; ``status_seq_missing``: statuses published (DDS sequence number) that the
+    recorder never got.
     """
     by_id = {}
     for status in statuses:
@@ -725,8 +744,10 @@ def goal_figures(statuses, base_id, sent):
 
 class Scenario:
     """
-    What one scenario measured: a name, stream figures (or several, per recorder), goal
-    figures, extra figures and notes. Built by the ``run_*`` functions.
+    What one scenario measured.
+
+    A name, stream figures (or several, per recorder), goal figures, extra figures and notes.
+    Built by the ``run_*`` functions.
     """
 
     def __init__(self, name, harness):
@@ -742,7 +763,11 @@ class Scenario:
         self._cpu = None
 
     def _helper_pids(self):
-        """The measuring processes: recorder, simulated robot (if any) and this driver."""
+        """
+        Return the pids of the measuring processes.
+
+        The recorder, the simulated robot (if any) and this driver.
+        """
         h = self.harness
         pids = {'recorder': h.recorders[-1][0].pid, 'driver': os.getpid()}
         if h.robot == 'process':
@@ -751,8 +776,10 @@ class Scenario:
 
     def begin(self):
         """
-        Start of the loaded window: its monotonic ns (and the CPU clocks of the node and
-        of the measuring processes).
+        Start the loaded window.
+
+        Returns its monotonic ns (and takes the CPU clocks of the node and of the measuring
+        processes).
         """
         self._cpu = (proc_cpu_s(self.harness.node.pid, tree=True), time.monotonic(),
                      {name: proc_cpu_s(pid) for name, pid in self._helper_pids().items()})
@@ -827,9 +854,10 @@ def run_fuzz(workdir, goals=10000, rate=100.0, seed=1, robot='process'):
 
 def run_storm(workdir, rate=100.0, duration=60.0, seed=2, robot='process', cartesian=False):
     """
-    Untimed valid goals at ``rate`` goals/s for ``duration`` s: joint goals uniform in
-    +-2 rad, or (``cartesian``) one-pose Cartesian goals in a 12 cm box around the arm's
-    start pose.
+    Send untimed valid goals at ``rate`` goals/s for ``duration`` s.
+
+    Joint goals uniform in +-2 rad, or (``cartesian``) one-pose Cartesian goals in a 12 cm box
+    around the arm's start pose.
     """
     rng = np.random.default_rng(seed)
     name = 'storm_cartesian' if cartesian else f'storm_{rate:g}'
@@ -857,9 +885,11 @@ def run_storm(workdir, rate=100.0, duration=60.0, seed=2, robot='process', carte
 
 def start_long_motion(h, joint=None, amplitude=1.0, points=10):
     """
-    Send an untimed goal through ``points`` waypoints alternating +-``amplitude`` (rad)
-    around the start on ``joint`` (an index; None: every joint) and wait until it executes;
-    returns its goal id (or None if it never executed).
+    Send an untimed long motion and wait until it executes.
+
+    The goal goes through ``points`` waypoints alternating +-``amplitude`` (rad) around the
+    start on ``joint`` (an index; None: every joint). Returns its goal id (or None if it never
+    executed).
     """
     rows = []
     for k in range(points):
@@ -879,10 +909,11 @@ def start_long_motion(h, joint=None, amplitude=1.0, points=10):
 def run_big_plan(workdir, cartesian=False, points=None, robot='process', seed=3,
                  verdict_timeout=300.0):
     """
-    A big goal sent while a long motion runs: an untimed ``points``-point joint goal
-    (random walk, steps +-0.05 rad; default 1000), or a Cartesian goal of ``points`` poses
-    (default 2000) on a 5 cm circle, 1.6 mm apart. The window is from the send to its verdict
-    (accepted or rejected).
+    Send a big goal while a long motion runs.
+
+    The goal is an untimed ``points``-point joint goal (random walk, steps +-0.05 rad; default
+    1000), or a Cartesian goal of ``points`` poses (default 2000) on a 5 cm circle, 1.6 mm
+    apart. The window is from the send to its verdict (accepted or rejected).
     """
     rng = np.random.default_rng(seed)
     name = 'big_cartesian' if cartesian else 'big_joint'
@@ -925,6 +956,8 @@ def run_big_plan(workdir, cartesian=False, points=None, robot='process', seed=3,
 
 def run_joint_states_fault(workdir, kind, duration=6.0, seed=4):
     """
+    Publish faulty joint_states of kind ``kind`` while goals alternate.
+
     joint_states from the driver (no simulated robot) at 100 Hz while goals alternate
     between +-0.3 rad every second (each starts at rest, where the node re-synchronises to the
     measured positions). The readings echo the last recorded setpoint (a robot that tracks
@@ -983,6 +1016,8 @@ def run_joint_states_fault(workdir, kind, duration=6.0, seed=4):
 def run_services(workdir, duration=20.0, call_rate=50.0, goal_rate=10.0, seed=5,
                  robot='process'):
     """
+    Call ~/stop and ~/pause while valid goals come.
+
     ~/stop and ~/pause (true and false) at ``call_rate`` Hz, seeded order, while valid
     goals come at ``goal_rate`` goals/s; each call waits for its answer (at most one period of
     the call rate). Ends with a ~/stop so that a paused goal gets its final status.
@@ -1028,6 +1063,8 @@ def run_services(workdir, duration=20.0, call_rate=50.0, goal_rate=10.0, seed=5,
 def run_stop_during_plan(workdir, trials=5, points=1000, robot='process', seed=6,
                          stop_after_s=0.3):
     """
+    Measure how soon the planner is free again after a ~/stop during a big plan.
+
     ~/stop while a big goal is planned, then at once a small goal: how long after the stop's
     answer the planner is free again.
 
@@ -1093,6 +1130,8 @@ def run_stop_during_plan(workdir, trials=5, points=1000, robot='process', seed=6
 
 def run_sigterm(workdir, robot='process'):
     """
+    Send SIGTERM to the node while a long motion runs at speed.
+
     SIGTERM while a long motion runs at speed: time to process exit, exit status, and the
     last setpoint's speed (the node brakes to rest before it goes).
     """
@@ -1127,6 +1166,8 @@ def run_sigterm(workdir, robot='process'):
 
 def run_recorder_restart(workdir, duration=6.0, seed=7, robot='process'):
     """
+    Kill the recorder and start a new one halfway through a run of valid goals.
+
     Valid goals at 20 goals/s; halfway the recorder is killed (SIGKILL) and a new one
     started. Figures of the new recorder's stream; the DDS sequence numbers show whether the
     node published through the outage.
@@ -1174,11 +1215,13 @@ def run_recorder_restart(workdir, duration=6.0, seed=7, robot='process'):
 
 def run_soak(workdir, minutes=10.0, seed=8, robot='process', warmup_fraction=0.2):
     """
+    Run a mixed load for ``minutes`` and fit the slope of the node's RSS.
+
     Mixed load for ``minutes``: per 30-s cycle 10 s of valid goals at 50 goals/s, 5 s of
     fuzz at 25 goals/s, a 100-point goal, 5 s for it to plan and run, then 10 s of ~/stop and
-    ~/pause at 5 Hz with a goal a second. The
-    node's RSS is sampled every second; the slope (MB/h) is fitted after the warm-up (the
-    first ``warmup_fraction`` of the run, at least 30 s when the run allows).
+    ~/pause at 5 Hz with a goal a second. The node's RSS is sampled every second; the slope
+    (MB/h) is fitted after the warm-up (the first ``warmup_fraction`` of the run, at least
+    30 s when the run allows).
     """
     rng = np.random.default_rng(seed)
     with Harness(workdir, robot=robot) as h:
@@ -1256,7 +1299,7 @@ ALL_SCENARIOS = [name for names in SCENARIO_GROUPS.values() for name in names]
 
 
 def scenario_runner(name, options, workdir):
-    """A zero-argument callable running scenario ``name`` with the options of a run."""
+    """Return a zero-argument callable running scenario ``name`` with the options of a run."""
     quick, robot, seed = options.quick, options.robot, options.seed
     duration = options.duration or (5.0 if quick else 60.0)
     short = 3.0 if quick else 10.0
@@ -1297,7 +1340,7 @@ def _fmt(value, digits=2):
 
 
 def figures_table(results):
-    """The markdown table of every scenario's figures."""
+    """Return the markdown table of every scenario's figures."""
     lines = ['| scenario | setpoints | rate % | max gap (stamp / arrival) periods | seq missed '
              '| pos step / v dt (/ v T) | vel step / a dt (/ a T) '
              '| goals sent / first / one final | node CPU % (with its workers) |',
@@ -1317,8 +1360,9 @@ def figures_table(results):
 
 def verdicts(results):
     """
-    ``[(target, scenario, figure text, met)]`` for every target a result speaks to
-    (``met`` None: the run was too short to judge it).
+    Return ``[(target, scenario, figure text, met)]`` for every target a result speaks to.
+
+    ``met`` None: the run was too short to judge it.
     """
     rows = []
     for s in results:
@@ -1398,7 +1442,7 @@ def report(results, out=sys.stdout):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--quick', action='store_true',
                         help='the short CI version: a few seconds per scenario')
     parser.add_argument('--scenarios', default='all',

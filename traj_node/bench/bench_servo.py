@@ -34,6 +34,8 @@ VMAX, AMAX, JMAX = 2.0, 10.0, 200.0
 
 def client(namespace, window_s, servo, queue):
     """
+    Run the client child process: publish targets and record every setpoint.
+
     Child process: publish a target every period for ``window_s`` (when ``servo``) and
     record every setpoint (arrival, stamp, positions, velocities).
     """

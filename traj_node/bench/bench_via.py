@@ -1,6 +1,8 @@
 """
-Benchmark: ruckig via points (offline chain, optimised vias) against stopping at every via,
-against topp (velocity/acceleration only, no jerk) and against a multi-start reference.
+Benchmark: ruckig via points against stopping at every via, topp and a multi-start reference.
+
+Ruckig via points (offline chain, optimised vias) against stopping at every via, against topp
+(velocity/acceleration only, no jerk) and against a multi-start reference.
 
 Seeded suites of random 6-DoF, 5-waypoint paths; limits per joint v in [1, 2], a in [2, 6],
 j in [10, 40] (the suite of the via target). Suites:
@@ -137,7 +139,7 @@ def warm_up():
 
 
 if __name__ == '__main__':
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('count', nargs='?', type=int, default=20, help='paths per suite')
     parser.add_argument('--reference', type=int, default=0, metavar='R',
                         help='random restarts of the reference search (0: skip)')

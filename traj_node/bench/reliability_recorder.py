@@ -40,15 +40,16 @@ QUEUE_DEPTH = 5000
 
 
 def setpoint_dtype(joints):
-    """The binary record of one setpoint (``joints`` positions and velocities)."""
+    """Return the numpy dtype of one setpoint record (``joints`` positions and velocities)."""
     return np.dtype([('arrival_ns', '<i8'), ('stamp_ns', '<i8'), ('seq', '<i8'),
                      ('position', '<f8', (joints,)), ('velocity', '<f8', (joints,))])
 
 
 def read_setpoints(prefix, joints, offset_records=0):
     """
-    The setpoint records in ``PREFIX.setpoints`` from record ``offset_records`` on (a
-    partly written last record is left out).
+    Read the setpoint records in ``PREFIX.setpoints`` from record ``offset_records`` on.
+
+    A partly written last record is left out.
     """
     dtype = setpoint_dtype(joints)
     path = prefix + '.setpoints'
@@ -63,6 +64,8 @@ def read_setpoints(prefix, joints, offset_records=0):
 
 class StatusTail:
     """
+    Incremental reader of ``PREFIX.status.jsonl``.
+
     Reads ``PREFIX.status.jsonl`` incrementally: :meth:`poll` returns the new statuses (only
     complete lines), :attr:`statuses` holds them all.
     """
@@ -86,7 +89,7 @@ class StatusTail:
 
 
 def _sequence(info):
-    """The publication sequence number of a MessageInfo, or -1."""
+    """Return the publication sequence number of a MessageInfo, or -1."""
     try:
         value = info['publication_sequence_number']
     except (KeyError, TypeError):
@@ -167,7 +170,7 @@ def run(namespace, joints, prefix):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--namespace', required=True)
     parser.add_argument('--joints', type=int, required=True)
     parser.add_argument('--out', required=True, help='path prefix of the recorded files')

@@ -19,7 +19,11 @@ QUICK_OPTION = re.compile(r"""add_argument\(\s*["']--quick["']""")
 
 
 def scripts(only=None):
-    """The bench_*.py scripts in name order (``only``: a set of names, with or without .py)."""
+    """
+    Return the bench_*.py scripts in name order.
+
+    ``only``: a set of names, with or without .py.
+    """
     found = sorted(BENCH_DIR.glob('bench_*.py'))
     if only:
         found = [p for p in found if p.stem in only or p.name in only]
@@ -27,7 +31,7 @@ def scripts(only=None):
 
 
 def accepts_quick(path):
-    """Whether the script's argparse declares --quick (read from its source, not run)."""
+    """Return whether the script's argparse declares --quick (read from its source, not run)."""
     return bool(QUICK_OPTION.search(path.read_text(encoding='utf-8')))
 
 
@@ -45,7 +49,7 @@ def run(path, quick, timeout_s):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='pass --quick where accepted')
     parser.add_argument('--only', help='comma-separated script names (e.g. bench_planners)')
     parser.add_argument('--timeout', type=float, default=900.0, help='per script, s')

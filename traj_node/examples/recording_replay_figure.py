@@ -50,7 +50,7 @@ def recording(seed=7, duration=4.0):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--out', default=os.path.join(HERE, '..', '..', 'docs',
                                                       'recording_replay.png'))
     parser.add_argument('--example', default=os.path.join(HERE, 'recording_sine.yaml'))

@@ -1,6 +1,8 @@
 """
-Shared test helpers: an rclpy Context per node test, spin-until-condition waits, and the
-URDF kinematic-chain fixtures of the Cartesian tests.
+Shared test helpers of the node and Cartesian tests.
+
+An rclpy Context per node test, spin-until-condition waits, and the URDF kinematic-chain
+fixtures of the Cartesian tests.
 
 A random ROS_DOMAIN_ID per test run (set before any rclpy init) and localhost-only
 discovery keep parallel runs from talking to each other.
@@ -34,9 +36,9 @@ PARALLEL_MODULES = {
     'test_cartesian', 'test_cartesian_cli', 'test_cli', 'test_collision', 'test_collision_cli',
     'test_collision_free', 'test_composite', 'test_conversions', 'test_doc_tables',
     'test_fast_paths', 'test_flake8', 'test_goal_state', 'test_kinematics', 'test_layers',
-    'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_poses', 'test_recording',
-    'test_request', 'test_speed_profile', 'test_splines', 'test_tolerances', 'test_topp',
-    'test_trajectory',
+    'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_pep257', 'test_poses',
+    'test_recording', 'test_request', 'test_speed_profile', 'test_splines', 'test_tolerances',
+    'test_topp', 'test_trajectory',
 }
 
 
@@ -70,7 +72,7 @@ class RosHarness:
         return node
 
     def start_node(self, overrides=None, **parameters):
-        """A TrajNode in this harness's namespace; recorders for its outputs."""
+        """Start a TrajNode in this harness's namespace, with recorders for its outputs."""
         from rclpy.parameter import Parameter
         from traj_node.ros.node import TrajNode
 
@@ -149,8 +151,10 @@ class RosHarness:
 
     def next_status(self, before, timeout=5.0):
         """
-        The verdict (accepted/rejected) on the goal sent when ``before`` statuses had come;
-        other goals' events (executing, preempted, ...) are skipped.
+        Return the verdict on the goal sent when ``before`` statuses had come.
+
+        The verdict is accepted or rejected; other goals' events (executing, preempted, ...)
+        are skipped.
         """
         def verdicts():
             return [s for s in self.statuses[before:] if s['state'] in ('accepted', 'rejected')]
@@ -183,9 +187,10 @@ def ros():
 
 def send_msg_examples(ros, files, timeout=20.0):
     """
-    Send ``files`` of msg_examples/ as traj-send does, one after the other (each an action
-    goal or a service request, from a thread while this thread spins the node under test);
-    ``{file: what send_goal / call_service returned}``.
+    Send ``files`` of msg_examples/ as traj-send does, one after the other.
+
+    Each is an action goal or a service request, sent from a thread while this thread spins the
+    node under test. Return ``{file: what send_goal / call_service returned}``.
     """
     from pathlib import Path
     import threading
@@ -215,7 +220,7 @@ def send_msg_examples(ros, files, timeout=20.0):
 
 
 def joint_goal(names, points, times=None, velocities=None, stamp=None):
-    """A JointTrajectory from plain lists; ``times`` in seconds (None: all zero)."""
+    """Build a JointTrajectory from plain lists; ``times`` in seconds (None: all zero)."""
     from traj_node.ros.conversions import seconds_to_duration, seconds_to_time
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 

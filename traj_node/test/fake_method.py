@@ -1,6 +1,7 @@
 """
-The CLI tests' private planning method, ``fake``: cubic Hermite segments at rest at every
-waypoint (Niku's cubic for two points).
+The CLI tests' private planning method, ``fake``.
+
+Cubic Hermite segments at rest at every waypoint (Niku's cubic for two points).
 
 Kept in its own small module, like ``dwell_method``: a method registered in the test process
 is imported by every planning worker the later node tests start, so the module that registers

@@ -7,7 +7,7 @@ from traj_node.core.trajectory import derivative_coefficients
 
 def request(method, positions, times=None, *, velocities=None, accelerations=None,
             limits=None, **options):
-    """A PlanRequest from (N, n) positions and optional (N,) times / (N, n) states."""
+    """Build a PlanRequest from (N, n) positions and optional (N,) times / (N, n) states."""
     positions = np.atleast_2d(np.asarray(positions, float).T).T
     names = [f'j{i + 1}' for i in range(positions.shape[1])]
     waypoints = []

@@ -31,11 +31,12 @@ def clean_jerk(t):
 
 def noisy_messages(seed, duration=4.0):
     """
-    The joint-state stream of a 200 Hz recording: seeded noise, 1e-3 quantisation, no
-    messages during GAP, every 40th message sent twice (same stamp), two stale messages
-    (older stamps), one with a NaN and one without j2. Names in another order plus an extra
-    joint. Returns (messages [(stamp_ns, names, positions, velocities)], kept times, kept
-    positions).
+    Return the joint-state stream of a 200 Hz recording.
+
+    Seeded noise, 1e-3 quantisation, no messages during GAP, every 40th message sent twice
+    (same stamp), two stale messages (older stamps), one with a NaN and one without j2. Names
+    in another order plus an extra joint. Returns (messages [(stamp_ns, names, positions,
+    velocities)], kept times, kept positions).
     """
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, duration, 1.0 / RATE_HZ)

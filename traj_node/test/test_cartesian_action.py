@@ -1,9 +1,11 @@
 """
+Cartesian action and service through real clients, on the planar 2R arm.
+
 ``~/execute_cartesian`` and ``~/plan_cartesian`` through a real ActionClient and service
-client, on the planar 2R arm (urdf/planar_2r.urdf: joints alpha, beta; tip tool): success
-with feedback over LIN and CIRC segments, every rejection of the goal callback, kinematic and
-joint-limit failures with their codes, sample and pose, cancel, preemption by a joint goal
-with a continuous stream, and planning without moving.
+client, on the planar 2R arm (urdf/planar_2r.urdf: joints alpha, beta; tip tool): success with
+feedback over LIN and CIRC segments, every rejection of the goal callback, kinematic and
+joint-limit failures with their codes, sample and pose, cancel, preemption by a joint goal with
+a continuous stream, and planning without moving.
 """
 
 import math
@@ -57,6 +59,8 @@ def final_pose():
 
 def four_segments():
     """
+    Return the four segments LIN, CIRC_INTERIM, CIRC_CENTER and LIN.
+
     LIN to the arc's start, CIRC_INTERIM half way round, CIRC_CENTER a quarter further,
     LIN to a pose of the arm (its orientation given).
     """
@@ -95,6 +99,8 @@ def forward(positions):
 
 
 class Harness:
+    """The node under test with an ActionClient on its ``execute_cartesian`` action."""
+
     def __init__(self, ros, **parameters):
         from rclpy.action import ActionClient
 
@@ -404,6 +410,8 @@ def test_without_the_robot_model_there_is_no_server_and_a_warning_says_why(ros):
 
 def test_traj_send_sends_the_msg_examples_goal_and_request(ros):
     """
+    Check that traj-send sends the Cartesian msg_examples goal and request.
+
     msg_examples/execute_cartesian_goal.yaml and plan_cartesian_request.yaml as traj-send
     sends them: the goal succeeds with feedback at its last pose, the plan ends on the arc.
     """

@@ -57,7 +57,7 @@ def niku_velocity(t):
 # -- the private method and helpers ----------------------------------------------------------
 @pytest.fixture
 def fake_method():
-    """Method ``fake`` (registered by importing ``fake_method``) is in the registry."""
+    """Ensure method ``fake`` (registered by importing ``fake_method``) is in the registry."""
     assert 'fake' in method_names()
 
 
@@ -85,7 +85,7 @@ def run_main(argv, capsys):
 
 
 def traj_plan_command():
-    """The installed console script next to this interpreter, else ``python -m``."""
+    """Return the installed console script next to this interpreter, else ``python -m``."""
     script = Path(sys.executable).parent / 'traj-plan'
     if script.exists():
         return [str(script)]

@@ -1,7 +1,9 @@
 """
-The collision scene and checks (traj_node.collision): robot geometry from the URDF, the
-scene YAML, padding and ignored pairs, the broad phase's bounds, and checks along trajectories
-that are dense enough (no robot point moves more than the resolution between two checks).
+The collision scene and checks (traj_node.collision).
+
+Robot geometry from the URDF, the scene YAML, padding and ignored pairs, the broad phase's
+bounds, and checks along trajectories that are dense enough (no robot point moves more than the
+resolution between two checks).
 
 Every figure is against an independent reference: KinematicChain's forward kinematics,
 fcl distances measured directly, or brute-force sampling of the trajectory.
@@ -116,7 +118,9 @@ def test_urdf_collision_elements_and_limits(robot2, robot6):
 
 def test_sweep_bound_holds_for_every_point_of_every_link(robot6):
     """
-    Max |p(q_b) - p(q_a)| over points of every shape <= sum_j r_j |q_b,j - q_a,j|, along
+    Check that the sweep bound holds for every point of every link.
+
+    The largest |p(q_b) - p(q_a)| over points of every shape <= sum_j r_j |q_b,j - q_a,j|, along
     the whole segment (the bound the checker and planner step by).
     """
     rng = np.random.default_rng(2)
@@ -222,7 +226,11 @@ def test_bad_scenes_are_rejected_naming_the_field(robot2, data, message):
 
 
 def _arm_along_x_with_ball(robot2, gap, padding):
-    """The 2R arm straight along x (tip face at x = 1.0) and a ball ``gap`` beyond it."""
+    """
+    Return the scene of the 2R arm and a ball ``gap`` beyond its tip.
+
+    The arm straight along x has its tip face at x = 1.0; the ball is ``gap`` beyond it.
+    """
     ball = Obstacle('ball', geometry.sphere(0.05),
                     np.array([[1, 0, 0, 1.0 + gap + 0.05], [0, 1, 0, 0], [0, 0, 1, 0],
                               [0, 0, 0, 1.0]]))
@@ -306,6 +314,8 @@ def test_straight_path_of_the_2r_example_collides_naming_link_and_obstacle(scene
 
 def test_checks_are_dense_enough_for_the_resolution(scene6):
     """
+    Check that the checks are dense enough for the resolution.
+
     Between consecutive check times no point of any link moves more than the resolution
     (measured on surface points every 1/20 of a step).
     """

@@ -1,6 +1,8 @@
 """
-``traj-plan plan`` with ``robot`` and ``scene``: every plan checked against the obstacles,
-``min_clearance`` in the output, method ``collision_free``, and the scene and C-space plots.
+``traj-plan plan`` with ``robot`` and ``scene``.
+
+Every plan checked against the obstacles, ``min_clearance`` in the output, method
+``collision_free``, and the scene and C-space plots.
 
 Through the real console script (its stderr must stay one line: no OMPL or nanobind chatter).
 """

@@ -1,6 +1,8 @@
 """
-Method ``collision_free``: OMPL RRT-Connect around the obstacles in C-space, timed under the
-limits, and verified along the whole timed trajectory.
+The method ``collision_free``.
+
+OMPL RRT-Connect around the obstacles in C-space, timed under the limits, and verified along
+the whole timed trajectory.
 
 Seeded throughout: a seed fixes the path (OMPL's samplers and the shortcutting), so the
 figures asserted here do not depend on the machine's speed; the budgets are generous so
@@ -64,7 +66,7 @@ def request(points, scene, limits=LIMITS_2R, names=JOINTS_2R, **options):
 
 
 def doorway(robot2, low=0.18, high=0.32):
-    """A wall at x = 0.75..0.85 across the arm's reach, with a door at y = low..high."""
+    """Return a wall at x = 0.75..0.85 across the arm's reach, with a door at y = low..high."""
     return load_scene({'padding': 0.01, 'obstacles': [
         {'name': 'wall_low', 'type': 'box', 'size': [0.1, 1.2, 0.5],
          'position': [0.8, low - 0.6, 0]},
@@ -136,6 +138,8 @@ def test_via_points_are_passed_at_their_waypoint_times(scene2):
 # -- narrow passage, blocked ends, no path -----------------------------------------------------
 def test_a_narrow_doorway_is_found(robot2):
     """
+    Check that a narrow doorway is found.
+
     The tip reaches beyond a wall through a door 0.14 m wide (link 0.06 m, padding 0.01
     m: 0.03 m to spare on each side); configurations through it are a sliver of C-space.
     """
@@ -206,6 +210,8 @@ def test_straight_line_timing_follows_the_polyline_within_the_limits():
 
 def test_a_timing_that_cuts_a_corner_is_densified_then_straightened(scene2, monkeypatch):
     """
+    Check that a timing that cuts a corner is densified, then straightened.
+
     A timing whose curve leaves the checked polyline into the block: the method densifies
     and re-times, then falls back to the straight segments, which are free.
     """
@@ -285,6 +291,8 @@ def test_the_robot_option_builds_the_scene_from_the_urdf(scene2):
 
 def test_segment_checks_agree_with_a_dense_scan(scene2):
     """
+    Check that segment checks agree with a dense scan.
+
     A segment passes only if every state on it keeps a clearance above the margin less
     the resolution (1 mm scan), and fails whenever a state is below it by more: the coarse
     bounds skip checks only where no pair can come that close.

@@ -40,8 +40,9 @@ def moving_ruckig_plan(seed=3):
 
 def from_message(msg):
     """
-    The quintic Hermite through the message's points: what a joint_trajectory_controller
-    with spline interpolation plays.
+    Return the quintic Hermite through the message's points.
+
+    This is what a joint_trajectory_controller with spline interpolation plays.
     """
     return Trajectory.from_hermite(
         [stamp_seconds(p.time_from_start) for p in msg.points],
@@ -144,7 +145,7 @@ def test_bad_goals_name_the_field_and_rule(msg, message):
 
 
 def exactly(message):
-    """A pytest ``match`` pattern for exactly ``message``."""
+    """Return a pytest ``match`` pattern for exactly ``message``."""
     return f'^{re.escape(message)}$'
 
 

@@ -1,7 +1,8 @@
 """
-The README's main command: ``traj-demo`` runs the node, its simulated robot and the demo
-goals, and writes the plot. The recorded stream it plots must be continuous and within the
-demo's limits.
+The README's main command, ``traj-demo``.
+
+``traj-demo`` runs the node, its simulated robot and the demo goals, and writes the plot.
+The recorded stream it plots must be continuous and within the demo's limits.
 """
 
 import numpy as np

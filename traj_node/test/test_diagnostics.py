@@ -1,6 +1,8 @@
 """
-/diagnostics: the levels at their thresholds (pure), and the node's 1 Hz report of its
-stream, goals and joint_states through the topic.
+/diagnostics: the levels and the node's 1 Hz report.
+
+The levels at their thresholds (pure), and the node's 1 Hz report of its stream, goals and
+joint_states through the topic.
 """
 
 import time

@@ -241,7 +241,7 @@ def test_anything_unusual_leaves_the_plain_path_for_the_checks(waypoints):
 
 # -- Ruckig conversion: the vectorised pass against the per-DoF reference ------------------
 def reference_conversion(ruckig_trajectory, joint_names, start_time=0.0):
-    """The conversion one DoF at a time (phases of positive duration, sequential merge)."""
+    """Convert one DoF at a time (phases of positive duration, sequential merge)."""
     from traj_node.core import ruckig_convert as rc
 
     phases = [rc._dof_phases(profile) for profile in ruckig_trajectory.profiles[0]]
@@ -309,6 +309,8 @@ def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
 @pytest.mark.parametrize('seed', range(40))
 def test_a_ruckig_motion_plays_what_its_exact_conversion_holds(seed):
     """
+    Check that a RuckigMotion plays what its exact conversion holds.
+
     RuckigMotion samples with ruckig's own at_time and converts on demand: its samples
     equal the converted Trajectory (1e-12 plus the clock's ulps) at every break, between
     breaks and past the end, brakes and every synchronisation included.

@@ -1,7 +1,8 @@
 """
-``~/follow_joint_trajectory`` through a real rclpy ActionClient: success with feedback,
-every rejection and result code, cancel, preemption with a continuous stream, and tolerance
-aborts against the lagging and the stuck simulated robot.
+``~/follow_joint_trajectory`` through a real rclpy ActionClient.
+
+Success with feedback, every rejection and result code, cancel, preemption with a continuous
+stream, and tolerance aborts against the lagging and the stuck simulated robot.
 """
 
 import math
@@ -20,6 +21,8 @@ Result = FollowJointTrajectory.Result
 
 def test_the_action_has_the_jazzy_fields_and_codes():
     """
+    Check that the action has the Jazzy fields and codes.
+
     Interoperability depends on identical names and types (the stand-in is built from
     this list; a real control_msgs passes it too).
     """
@@ -104,7 +107,7 @@ def path_tolerance(position, names=JOINTS):
 
 
 def assert_continuous(ros):
-    """The stream never jumps, whatever ended the goals (test_node's per-stamp check)."""
+    """Assert the stream never jumps, whatever ended the goals (test_node's per-stamp check)."""
     from test_node import assert_continuous as check
     from traj_node.ros.conversions import stamp_seconds
 
@@ -298,6 +301,8 @@ def test_a_new_goal_preempts_from_the_commanded_state_and_the_old_one_is_aborted
 
 def test_traj_send_sends_the_msg_examples_action_goal_and_plan_request(ros):
     """
+    Check that traj-send sends the msg_examples action goal and plan request.
+
     msg_examples/follow_joint_trajectory_goal.yaml and plan_request.yaml, as traj-send
     sends them: the goal succeeds with feedback, the plan comes back.
     """

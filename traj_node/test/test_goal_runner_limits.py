@@ -1,7 +1,9 @@
 """
-Position limits hold for what is really played: a goal whose last point carries a velocity
-is followed by a jerk-limited stop (the stream must come to rest), and that brake must stay
-inside the joints' position limits too, not only the plan up to the target.
+Position limits hold for what is really played.
+
+A goal whose last point carries a velocity is followed by a jerk-limited stop (the stream must
+come to rest), and that brake must stay inside the joints' position limits too, not only the
+plan up to the target.
 """
 
 import dataclasses
@@ -50,6 +52,8 @@ def test_a_goal_whose_final_stop_overshoots_the_position_limit_is_rejected():
 # -- shutdown and the end of a goal ----------------------------------------------------------
 def test_close_refuses_new_goals_and_the_shutdown_streams_the_stop_to_rest():
     """
+    Check that close refuses new goals and the shutdown streams the stop to rest.
+
     At shutdown the node closes the runner (new goals and resumes refused, the motion
     stopped) and keeps streaming until it is at rest, so the last setpoint is a standstill.
     """
@@ -99,6 +103,8 @@ def test_close_refuses_new_goals_and_the_shutdown_streams_the_stop_to_rest():
 
 def test_a_pause_after_every_waypoint_was_passed_ends_the_goal_instead_of_backing_up():
     """
+    Check that a pause after every waypoint was passed ends the goal instead of backing up.
+
     During the stop appended to a goal that ends with a velocity, every waypoint is passed:
     a pause ends the goal (succeeded) and leaves nothing to resume, where a resume would have
     driven back to pass the last waypoint again.

@@ -103,9 +103,11 @@ def test_the_final_states_are_the_ends_of_the_table():
 
 def test_every_path_through_the_table_publishes_one_first_and_at_most_one_final_status():
     """
-    Every sequence of up to eight legal events from RECEIVED (pause/resume cycles
-    included): the first status is accepted, rejected, superseded or stopped, and once a
-    final status is out nothing more is published.
+    Check that every path publishes one first and at most one final status.
+
+    Every sequence of up to eight legal events from RECEIVED (pause/resume cycles included):
+    the first status is accepted, rejected, superseded or stopped, and once a final status is
+    out nothing more is published.
     """
     firsts = {'accepted', 'rejected', 'superseded', 'stopped', 'canceled'}
     finals = {'succeeded', 'preempted', 'stopped', 'rejected', 'superseded', 'aborted',

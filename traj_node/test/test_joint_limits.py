@@ -1,6 +1,7 @@
 """
-Joint limits in the ros2_control / MoveIt format and Cartesian limits under Pilz's names:
-parsing, errors naming the field, precedence (node parameters, joint_limits parameters,
+Joint limits in the ros2_control / MoveIt format and Cartesian limits under Pilz's names.
+
+Parsing, errors naming the field, precedence (node parameters, joint_limits parameters,
 joint_limits_file, URDF), and the node planning with them.
 """
 
@@ -245,6 +246,8 @@ def test_bad_cartesian_limits_name_the_parameter(params, message):
 # -- the node -------------------------------------------------------------------------------
 def test_the_node_plans_within_joint_limits_given_as_parameters_and_file(ros, tmp_path):
     """
+    Check that the node plans within joint limits given as parameters and file.
+
     Velocity from joint_limits parameters, acceleration and jerk from the file: the
     streamed motion reaches each joint's velocity limit and never exceeds it.
     """
@@ -278,6 +281,8 @@ def test_the_node_plans_within_joint_limits_given_as_parameters_and_file(ros, tm
 
 def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):
     """
+    Check that traj-teach reads the node limits given in the joint_limits format.
+
     traj-teach play reads the node's configuration through its parameter service: limits
     given as joint_limits.<joint>.* parameters come with it.
     """

@@ -1,7 +1,9 @@
 """
-The lifecycle node driven by a lifecycle client (lifecycle_msgs services): configure reads
-the limits, activate streams, deactivate stops jerk-limited and ends every goal, cleanup
-releases everything, and a bad parameter fails configure with the node left unconfigured.
+The lifecycle node driven by a lifecycle client (lifecycle_msgs services).
+
+Configure reads the limits, activate streams, deactivate stops jerk-limited and ends every
+goal, cleanup releases everything, and a bad parameter fails configure with the node left
+unconfigured.
 """
 
 from conftest import joint_goal, JOINTS, LIMITS
@@ -27,8 +29,9 @@ def start_lifecycle(ros, **parameters):
 
 def record(ros):
     """
-    The harness's recorders of setpoints and statuses, without waiting for the node's
-    subscriptions (an unconfigured node has none).
+    Set up the harness's recorders of setpoints and statuses.
+
+    They do not wait for the node's subscriptions (an unconfigured node has none).
     """
     import time
 
@@ -184,6 +187,8 @@ def test_configure_reads_a_description_latched_before_it(ros):
 
 def test_traj_node_with_lifecycle_true_is_the_managed_node(ros):
     """
+    Check that ``traj_node`` with ``lifecycle:=true`` is the managed node.
+
     ``traj_node --ros-args -p lifecycle:=true`` starts unconfigured (its lifecycle
     services answer, nothing streams), then configures and activates like
     traj_node_lifecycle.

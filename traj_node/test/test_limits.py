@@ -294,7 +294,9 @@ def test_a_one_dimensional_mask_is_refused_even_when_segments_equal_joints():
 # -- position limits: one check_limits for every quantity -----------------------------------
 def _overshoot():
     """
-    Q = 2t - t^3 on [0, 1]: from 0 at 2/s to 1 at -1/s, peaking at t = sqrt(2/3) with
+    Return a one-joint trajectory that overshoots its end position.
+
+    q = 2t - t^3 on [0, 1]: from 0 at 2/s to 1 at -1/s, peaking at t = sqrt(2/3) with
     q = (4/3) sqrt(2/3) = 1.0886621...
     """
     from traj_node.core import Trajectory

@@ -27,8 +27,9 @@ TEST_DIR = Path(__file__).resolve().parent
 
 def plugin_environment(tmp_path):
     """
-    An environment whose sys.path has a distribution declaring ``dwell`` as an entry point
-    (the module itself stays in the test folder).
+    Return an environment with a distribution declaring ``dwell`` as an entry point.
+
+    Its sys.path has the distribution (the module itself stays in the test folder).
     """
     info = tmp_path / 'traj_node_dwell-1.0.dist-info'
     info.mkdir()

@@ -23,6 +23,8 @@ def positions_of(msg):
 
 def stream(ros, start=0):
     """
+    Return the recorded one-point trajectories as arrays, with their stamps.
+
     (positions, velocities, accelerations) (T, n) of the recorded one-point trajectories,
     and their header stamps (T,), s.
     """
@@ -62,9 +64,10 @@ def start_then_queue(ros, first_target, second_target, delay):
 
 def assert_continuous(positions, velocities, accelerations, stamps, slack=1.02):
     """
-    Consecutive setpoints differ by at most limit x the time between them (no jump in p, v
-    or a). Each is stamped with the time it is for, a whole number of periods after the last
-    one (more than one where the stream skipped deadlines).
+    Assert that consecutive setpoints differ by at most limit x the time between them.
+
+    Hence no jump in p, v or a. Each is stamped with the time it is for, a whole number of
+    periods after the last one (more than one where the stream skipped deadlines).
     """
     periods = np.diff(stamps) / PERIOD
     assert np.abs(periods - np.round(periods)).max() < 0.05, 'stamps off the period grid'

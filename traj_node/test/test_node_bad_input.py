@@ -1,6 +1,8 @@
 """
-Bad input never hurts: every bad goal is rejected with its reason while the running motion
-goes on untouched and still ends at its own goal; the node stays up.
+Bad input never hurts.
+
+Every bad goal is rejected with its reason while the running motion goes on untouched and
+still ends at its own goal; the node stays up.
 """
 
 import math
@@ -32,7 +34,7 @@ def final_positions(ros):
 
 
 def exactly(message):
-    """A pattern for ``re.search`` that matches exactly ``message``."""
+    """Return a pattern for ``re.search`` that matches exactly ``message``."""
     return f'^{re.escape(message)}$'
 
 

@@ -24,8 +24,10 @@ BLOCK_TIMEOUT_S = 10.0
 
 class BlockedPlanner:
     """
-    Wraps the core ``plan`` the runner calls: each call announces itself (``entered``) and
-    waits for ``release`` before planning. ``calls`` counts the plans that went through.
+    Wraps the core ``plan`` the runner calls.
+
+    Each call announces itself (``entered``) and waits for ``release`` before planning.
+    ``calls`` counts the plans that went through.
     """
 
     def __init__(self, monkeypatch):
@@ -44,10 +46,11 @@ class BlockedPlanner:
 
 class ProbedLock:
     """
-    A drop-in for the runner's ``threading.Lock`` (it only uses ``with``) that knows its
-    owner, records the threads that had to wait for it (``waited_by``: their names), and runs
-    ``after_release()`` (when set) in the releasing thread just after each release, to force
-    an interleaving exactly at a lock section's end.
+    A drop-in for the runner's ``threading.Lock`` (it only uses ``with``).
+
+    It knows its owner, records the threads that had to wait for it (``waited_by``: their
+    names), and runs ``after_release()`` (when set) in the releasing thread just after each
+    release, to force an interleaving exactly at a lock section's end.
     """
 
     def __init__(self):
@@ -76,8 +79,10 @@ class ProbedLock:
 
 def serve_once_after(lock, ready, service):
     """
-    Arm ``lock`` to call ``service()`` once, in another thread (joined), just after the first
-    section the current thread leaves with ``ready()`` true; the list that gets its result.
+    Arm ``lock`` to call ``service()`` once, in another thread (joined).
+
+    The call comes just after the first section the current thread leaves with ``ready()``
+    true. Return the list that gets its result.
     """
     caller, results = threading.get_ident(), []
 
@@ -123,7 +128,7 @@ def in_thread(function, *args):
 
 
 def start_running_goal(runner, statuses):
-    """A first goal, accepted and stepped until it executes (the motion is under way)."""
+    """Start a first goal, accepted and stepped until it executes (the motion is under way)."""
     first = runner.submit_joint_goal(goal(0.8, -0.6, 0.5))
     assert first.state == 'accepted', first
     for _ in range(20):
@@ -304,6 +309,8 @@ def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):
 def test_a_plan_back_after_its_switch_time_is_planned_again_a_lead_of_twice_its_time_ahead(
         monkeypatch):
     """
+    Check that a late plan is planned again, a lead of twice its time ahead.
+
     Each plan of the second goal takes 0.3 s of wall time while the stream plays 0.3 s
     of the running motion (the planner steps the runner, as the streaming thread would). The
     first attempt looks at most 0.25 s ahead and comes back too late; the second looks
@@ -441,8 +448,10 @@ def test_a_resume_requested_while_the_pause_publishes_is_reported_after_it():
 @pytest.fixture
 def threaded(ros):
     """
-    ``ros`` with the node under test moved to :func:`make_executor` in a background thread
-    (the test clients stay on the harness executor, spun by the test thread).
+    Yield ``ros`` with the node under test spun in a background thread.
+
+    The node is moved to :func:`make_executor` in a background thread (the test clients stay on
+    the harness executor, spun by the test thread).
     """
     from traj_node.ros.node import make_executor
 

@@ -1,7 +1,9 @@
 """
-The node under load, through its topics and services: a burst of goals is absorbed with
-one first and one final status for every goal, a long plan in the worker process is cancelled
-by a stop at once, and implausible joint_states never become the start state.
+The node under load, through its topics and services.
+
+A burst of goals is absorbed with one first and one final status for every goal, a long plan
+in the worker process is cancelled by a stop at once, and implausible joint_states never
+become the start state.
 """
 
 from conftest import joint_goal, JOINTS
@@ -14,7 +16,7 @@ FINAL_STATES = {'succeeded', 'preempted', 'stopped', 'rejected', 'superseded'}
 
 
 def burst_publisher(ros):
-    """A goal publisher deep enough for a burst (the harness's keeps 10)."""
+    """Return a goal publisher deep enough for a burst (the harness's keeps 10)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import JointTrajectory
 

@@ -1,8 +1,9 @@
 """
-The node with a collision scene (launch-free, RosHarness): every goal's plan is checked in
-the planning worker, a colliding goal is rejected naming the time, link and obstacle while
-the running motion goes on, ``~/obstacles`` markers change what it accepts at run time, and
-``avoid_collisions`` plans joint goals around the obstacles.
+The node with a collision scene (launch-free, RosHarness).
+
+Every goal's plan is checked in the planning worker, a colliding goal is rejected naming the
+time, link and obstacle while the running motion goes on, ``~/obstacles`` markers change what
+it accepts at run time, and ``avoid_collisions`` plans joint goals around the obstacles.
 
 The planar 2R arm of urdf/planar_2r_collision.urdf and the block of
 examples/scene_planar_2r.yaml.
@@ -44,7 +45,7 @@ def start_2r(ros, **parameters):
 
 
 def markers(*entries):
-    """A MarkerArray of ``(action, ns, id, type, position, scale)`` entries."""
+    """Build a MarkerArray of ``(action, ns, id, type, position, scale)`` entries."""
     from visualization_msgs.msg import Marker, MarkerArray
 
     array = MarkerArray()

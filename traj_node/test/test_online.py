@@ -188,7 +188,7 @@ def test_bad_inputs_are_typed_errors_naming_the_joint():
 
 
 def plan_from(state, target):
-    """A ruckig plan (core planner) from ``state`` to rest at ``target``."""
+    """Plan with ruckig (core planner) from ``state`` to rest at ``target``."""
     from traj_node.core import plan
     return plan({'method': 'ruckig', 'joint_names': NAMES,
                  'waypoints': [{'positions': state.positions, 'velocities': state.velocities,
@@ -332,6 +332,8 @@ def test_lowering_one_joints_limit_mid_motion_holds_only_that_joint():
 @pytest.mark.parametrize('clock', [0.0, 100.0, 16568.87, 1.0e6])
 def test_stop_after_hours_of_generator_clock_keeps_its_tiny_phases(clock):
     """
+    Check that a stop after hours of generator clock keeps its tiny phases.
+
     A held state keeps a rounding-level acceleration (here -1.455e-10, captured from the
     node's own stream); its stop starts with a phase of a/j = 3.6e-12 s. Above 1e-12 s it is a
     break of its own, but after 16384 s of generator clock one ulp of the time is 3.6e-12 s:
@@ -355,6 +357,8 @@ def test_stop_after_hours_of_generator_clock_keeps_its_tiny_phases(clock):
 
 def test_a_stop_at_rest_converts_even_after_half_a_year_of_generator_clock():
     """
+    Check that a stop at rest converts even after half a year of generator clock.
+
     At 2**24 s (~194 days) the 1e-9 s of a zero-duration motion is below half an ulp of the
     clock: the end is kept apart from the start by the clock's own resolution.
     """
@@ -369,6 +373,8 @@ def test_a_stop_at_rest_converts_even_after_half_a_year_of_generator_clock():
 
 def test_a_later_splice_keeps_the_pending_one_and_starts_where_it_will_be():
     """
+    Check that a later splice keeps the pending one and starts where it will be.
+
     Two splices pending in order: the second was planned from state_at its switch time,
     which includes the first, and both are played: no step in the stream.
     """
@@ -422,6 +428,8 @@ def test_a_splice_that_disagrees_with_a_pending_one_is_refused_and_changes_nothi
 
 def test_a_multi_period_step_samples_the_motion_at_its_real_time():
     """
+    Check that a multi-period step samples the motion at its real time.
+
     A late caller steps several periods at once: the generator clock follows the wall
     clock and the sample is the plan's value at that time, not a delayed one.
     """
@@ -452,6 +460,8 @@ def test_a_multi_period_step_across_pending_switches_loads_the_last_one_due():
 
 def test_the_stream_of_a_retarget_equals_its_converted_trajectory():
     """
+    Check that the stream of a retarget equals its converted trajectory.
+
     Retarget and stop are played from ruckig's phases, piece by piece: every setpoint
     equals the exact conversion (motion.trajectory) at its time, to 1e-12.
     """
@@ -476,6 +486,8 @@ def test_the_stream_of_a_retarget_equals_its_converted_trajectory():
 
 def test_a_retarget_to_rest_ends_in_the_target_state_without_a_tail():
     """
+    Check that a retarget to rest ends in the target state without a tail.
+
     Ruckig ends exactly in a target at rest: nothing is appended (the motion lasts
     ruckig's duration), and its last state is the target with zero velocity and
     acceleration.
@@ -493,6 +505,8 @@ def test_a_retarget_to_rest_ends_in_the_target_state_without_a_tail():
 
 def test_a_target_with_velocity_gets_the_same_stop_as_ending_at_rest():
     """
+    Check that a target with velocity gets the same stop as ending at rest.
+
     A moving target is followed by the jerk-limited stop from its end state: the same
     motion as ending_at_rest of the converted plan, played continuously into rest.
     """

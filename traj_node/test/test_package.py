@@ -142,8 +142,10 @@ def test_installed_traj_plan_runs_from_the_install_tree(colcon_workspace):
 
 def test_installed_cartesian_example_runs_from_the_share_directory(colcon_workspace):
     """
-    examples/ and the urdf/ they name are installed side by side: an installed example
-    plans with the installed model, from any working directory.
+    Check that an installed example runs from the share directory.
+
+    examples/ and the urdf/ they name are installed side by side: an installed example plans
+    with the installed model, from any working directory.
     """
     workspace, env, _ = colcon_workspace
     install = workspace / 'install' / 'traj_node'

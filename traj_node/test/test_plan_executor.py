@@ -1,6 +1,8 @@
 """
-The planning worker process: results and errors come back, a cancel kills the plan at once,
-and the next plan runs in a fresh worker.
+The planning worker process.
+
+Results and errors come back, a cancel kills the plan at once, and the next plan runs in a
+fresh worker.
 """
 
 import math
@@ -34,7 +36,7 @@ def raise_limit_violation():
 
 
 def announce_then_sleep(path, seconds):
-    """A long "plan" that first writes ``path``, so the test knows it is running."""
+    """Write ``path``, then sleep ``seconds``: a long "plan" the test knows is running."""
     with open(path, 'w') as marker:
         marker.write(str(os.getpid()))
     time.sleep(seconds)
@@ -146,6 +148,8 @@ def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tm
 
 def test_a_new_worker_imports_the_method_modules_before_its_first_plan(tmp_path, monkeypatch):
     """
+    Check that a new worker imports the method modules before its first plan.
+
     A method registered in the node's process (a plugin, a test's module) is imported by
     the worker when it is forked, not by the first goal that the worker plans: the import
     cost (pytest, matplotlib, a plugin's own dependencies) never delays a goal.
@@ -174,6 +178,8 @@ def test_a_new_worker_imports_the_method_modules_before_its_first_plan(tmp_path,
 
 def test_the_node_config_and_a_state_unpickle_in_the_worker_without_rclpy():
     """
+    Check that the node config and a state unpickle in the worker without rclpy.
+
     What every plan sends (a NodeConfig, a State) loads in a fresh interpreter that has
     imported only the fork server's preload list, and leaves rclpy unloaded there: the
     ROS client library (a second of imports) never stands between a goal and its plan.
@@ -208,6 +214,8 @@ def test_the_node_config_and_a_state_unpickle_in_the_worker_without_rclpy():
 
 def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
     """
+    Check that warm-up runs once in each new worker before its first job.
+
     The message worker's warm-up (rclpy's serialization, a type support library) runs when
     a worker is forked: at start, and again in the fresh worker after a cancel.
     """

@@ -1,7 +1,8 @@
 """
-``~/plan`` through a real service client: the plan's knots are the core's plan (exact),
-from the commanded state or a given start, with the method asked for; bad requests say which
-field; nothing moves.
+``~/plan`` through a real service client.
+
+The plan's knots are the core's plan (exact), from the commanded state or a given start, with
+the method asked for; bad requests say which field; nothing moves.
 """
 
 import math

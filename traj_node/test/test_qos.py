@@ -1,6 +1,8 @@
 """
-QoS: the documented defaults as the graph sees them, a late subscriber getting the
-latest plan and status, and qos_overrides changing an endpoint.
+QoS: the defaults, a late subscriber and qos_overrides.
+
+The documented defaults as the graph sees them, a late subscriber getting the latest plan and
+status, and qos_overrides changing an endpoint.
 """
 
 from conftest import joint_goal, JOINTS

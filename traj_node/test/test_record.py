@@ -1,7 +1,8 @@
 """
-traj-record: a goal recorded into a rosbag2 mcap bag and read back: the setpoints, the plan
-and the statuses in the bag are the ones the node published, the Trajectory read back passes
-through every recorded setpoint, and traj-plan plot draws it.
+traj-record: a goal recorded into a rosbag2 mcap bag and read back.
+
+The setpoints, the plan and the statuses in the bag are the ones the node published, the
+Trajectory read back passes through every recorded setpoint, and traj-plan plot draws it.
 """
 
 from conftest import joint_goal, JOINTS

@@ -1,10 +1,11 @@
 """
-Continuous recording, cleaning and replay (pure core and files): a noisy, quantised 200 Hz
-recording with a gap and duplicate stamps replays within the tolerance of the clean signal,
-its jerk bounded by the limit and not amplified by the noise; the limits hold after the time
-scale, which is never faster than recorded without an override; bad recordings are refused
-naming the sample, field or joint; the files round-trip exactly; ``traj-plan`` plans a
-recording and ``traj-teach compare`` measures a replay.
+Continuous recording, cleaning and replay (pure core and files).
+
+A noisy, quantised 200 Hz recording with a gap and duplicate stamps replays within the
+tolerance of the clean signal, its jerk bounded by the limit and not amplified by the noise;
+the limits hold after the time scale, which is never faster than recorded without an override;
+bad recordings are refused naming the sample, field or joint; the files round-trip exactly;
+``traj-plan`` plans a recording and ``traj-teach compare`` measures a replay.
 """
 
 import json
@@ -164,6 +165,8 @@ def test_limits_hold_after_scaling_and_never_faster_than_recorded():
 
 def test_the_time_scale_slows_only_where_the_limits_need_it():
     """
+    Check that the time scale slows only where the limits need it.
+
     A slow motion, then a fast flick: the warp keeps the slow part at the recorded timing
     and slows the flick; the uniform time scale would slow everything.
     """
@@ -270,6 +273,8 @@ def test_csv_columns_and_values_are_checked_by_name(tmp_path):
 
 def test_goal_points_let_a_quintic_planner_reproduce_the_replay():
     """
+    Check that goal points let a quintic planner reproduce the replay.
+
     What the node does with a replay goal: quintic segments through the points' positions,
     velocities and accelerations, from the start state, at the given times.
     """
@@ -363,6 +368,8 @@ def test_the_recording_modules_do_not_import_rclpy():
 
 def test_the_example_recording_plans_and_the_figure_script_runs(tmp_path, capsys):
     """
+    Check that the example recording plans and the figure script runs.
+
     examples/recording_sine.yaml is what the figure script of docs/recording.md writes;
     traj-plan plans it, and the script draws the picture (here into tmp_path).
     """

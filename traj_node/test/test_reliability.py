@@ -1,6 +1,8 @@
 """
-The node's reliability targets under load, on the quick versions of four scenarios of
-``bench/bench_reliability.py`` (the bench prints the same figures for every scenario).
+The node's reliability targets under load.
+
+Tested on the quick versions of four scenarios of ``bench/bench_reliability.py`` (the bench
+prints the same figures for every scenario).
 
 Each scenario runs once per module, through the bench's own functions: the ``traj_node``
 console script in its own process (6 joints, 500 Hz, v 2, a 5, j 50), a recorder process
@@ -63,9 +65,10 @@ def fuzz(workdir):
 
 def assert_no_steps_per_stamp(result):
     """
-    No position step above v_max dt, no velocity step above a_max dt, dt the header.stamp
-    difference of the two setpoints: the stream is a consistent sampling of a motion within
-    the limits, whatever periods it skipped.
+    Assert no position step above v_max dt and no velocity step above a_max dt.
+
+    dt is the header.stamp difference of the two setpoints: the stream is a consistent sampling
+    of a motion within the limits, whatever periods it skipped.
     """
     stream = result.stream
     assert stream['setpoints'] > 100, stream

@@ -1,6 +1,8 @@
 """
-core/request.py: typed, named errors for partial timing, lone floors, huge magnitudes and
-too many waypoints; ruckig's duration limit named by ruckig_convert.
+core/request.py: typed, named errors; ruckig's duration limit.
+
+Typed, named errors for partial timing, lone floors, huge magnitudes and too many waypoints;
+ruckig's duration limit named by ruckig_convert.
 """
 
 import re

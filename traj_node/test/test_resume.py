@@ -73,8 +73,9 @@ def run_until(runner, t):
 
 def pause_at(runner, statuses, goal, t):
     """
-    Start ``goal`` at rest, pause it at generator time ``t``, step it to rest; the goal id
-    and the held positions.
+    Start ``goal`` at rest, pause it at generator time ``t`` and step it to rest.
+
+    Return the goal id and the held positions.
     """
     accepted = runner.submit_joint_goal(goal)
     assert accepted.state == 'accepted', accepted
@@ -86,8 +87,9 @@ def pause_at(runner, statuses, goal, t):
 
 def passes(setpoints, times, positions, velocities):
     """
-    The stream is at ``positions``/``velocities`` (M, n) at ``times`` (M,): each time is a
-    setpoint's time to 1e-9 (the timing is exact to the control period).
+    Assert that the stream is at ``positions``/``velocities`` (M, n) at ``times`` (M,).
+
+    Each time is a setpoint's time to 1e-9 (the timing is exact to the control period).
     """
     stamps = np.array([setpoint.time for setpoint in setpoints])
     for k, when in enumerate(times):
@@ -339,8 +341,10 @@ PLANAR_GOALS = [[0.2, 1.4], [0.5, 1.0], [0.6, 0.9]]   # joint positions of the t
 
 def planar_runner(chain, **overrides):
     """
-    A runner on the planar arm and the ``plan_poses`` a node would give it (the runner's
-    current config each call; ``options`` extra keywords of plan_cartesian_goal).
+    Build a runner on the planar arm and the ``plan_poses`` a node would give it.
+
+    ``plan_poses`` uses the runner's current config each call; ``options`` takes extra keywords
+    of plan_cartesian_goal.
     """
     from traj_node.cartesian.goal import plan_cartesian_goal
 
@@ -374,8 +378,9 @@ def tip(chain, positions):
 
 def start_and_pause_cartesian(chain, segment, **overrides):
     """
-    A 3-pose Cartesian goal from rest, paused half-way through segment ``segment`` (0-based,
-    segment k ends at pose k), stepped to rest.
+    Start a 3-pose Cartesian goal from rest, pause it and step it to rest.
+
+    The pause is half-way through segment ``segment`` (0-based, segment k ends at pose k).
     """
     runner, statuses, plan_poses, options, calls = planar_runner(chain, **overrides)
     goals = planar_poses(chain)

@@ -1,6 +1,8 @@
 """
-The robot_description topic: a latched URDF replaces the model between goals (limits and
-Cartesian chain re-read), waits while a goal moves, and a bad one is refused by name.
+The robot_description topic.
+
+A latched URDF replaces the model between goals (limits and Cartesian chain re-read), waits
+while a goal moves, and a bad one is refused by name.
 """
 
 import math
@@ -11,7 +13,7 @@ NAMES = ['alpha', 'beta']
 
 
 def planar(upper):
-    """The planar 2R fixture with both joints limited to +-upper rad."""
+    """Return the planar 2R fixture with both joints limited to +-upper rad."""
     return PLANAR.replace('lower="-3.14159" upper="3.14159"', f'lower="{-upper}" upper="{upper}"')
 
 
@@ -44,7 +46,7 @@ def goal(ros, positions):
 
 
 def cartesian(ros, alpha, beta):
-    """A Cartesian goal to the planar tip pose of (alpha, beta)."""
+    """Send a Cartesian goal to the planar tip pose of (alpha, beta) and return its verdict."""
     from geometry_msgs.msg import Pose, PoseArray
 
     if not hasattr(ros, 'cartesian_pub'):

@@ -189,6 +189,8 @@ def test_via_points_are_passed_exactly_without_stopping_and_within_limits():
 
 def test_optimised_vias_meet_the_target_on_its_calibrated_suite():
     """
+    Check that optimised vias meet the target on its calibrated suite.
+
     Target: mean duration <= 0.82x stopping at every via on random 6-DoF 5-waypoint paths
     (v 1-2, a 2-6, j 10-40). The target names no waypoint distribution but calibrates its suite
     by topp ~ 0.75x stop; waypoints uniform in [-0.25, 0.25]^6 give 0.745x (bench_via.py).
@@ -290,8 +292,10 @@ def assert_valid_via_plan(trajectory, request):
 
 def varied_via_requests(seed, count):
     """
-    Seeded via requests: 1-6 DoF, 3-7 waypoints, some asymmetric limits, moving starts,
-    waypoint times (minimum durations) and control periods.
+    Yield ``count`` seeded via requests.
+
+    1-6 DoF, 3-7 waypoints, some asymmetric limits, moving starts, waypoint times (minimum
+    durations) and control periods.
     """
     rng = np.random.default_rng(seed)
     for trial in range(count):

@@ -60,8 +60,10 @@ def test_a_late_tick_skips_missed_deadlines_and_counts_them():
 
 def test_each_tick_knows_its_deadline_and_the_periods_since_the_last_one():
     """
-    The periods handed to the ticks add up to the deadlines elapsed, skipped ones
-    included, so a tick can sample its motion at the time it is for.
+    Check that each tick knows its deadline and the periods since the last one.
+
+    The periods handed to the ticks add up to the deadlines elapsed, skipped ones included,
+    so a tick can sample its motion at the time it is for.
     """
     seen = []
     streamer = None

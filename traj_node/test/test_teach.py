@@ -1,6 +1,8 @@
 """
-Teach and playback: the recorder on synthetic joint-state streams, the request it writes,
-the JointTrajectory goal, and ``traj-teach play``/``record`` against a test node.
+Teach and playback.
+
+The recorder on synthetic joint-state streams, the request it writes, the JointTrajectory goal,
+and ``traj-teach play``/``record`` against a test node.
 """
 
 import os
@@ -27,8 +29,10 @@ LIMITS = {'max_velocity': [1.0, 1.2, 1.5], 'max_acceleration': [3.0, 3.0, 4.0]}
 
 def taught_stream(seed, with_velocities):
     """
-    A seeded joint-state stream: holds at 4 true poses (kept), a 0.2 s pause on the way
-    (too short), a hold 0.01 from the previous pose (too close); quintic moves between.
+    Build a seeded joint-state stream.
+
+    Holds at 4 true poses (kept), a 0.2 s pause on the way (too short), a hold 0.01 from the
+    previous pose (too close); quintic moves between.
 
     :returns: (states [(t, q, v or None)], the (4, 3) true poses, the (4,) hold start times)
     """
@@ -381,7 +385,7 @@ def joint_state(names, positions, stamp_ns, velocities=()):
 
 
 def teach_node(ros, **parameters):
-    """A TeachNode in the harness's namespace and executor."""
+    """Start a TeachNode in the harness's namespace and executor."""
     from rclpy.parameter import Parameter
     from traj_node.ros.teach_node import teach_node_class
 
@@ -457,7 +461,7 @@ def test_record_service_starts_stops_saves_and_never_overwrites(ros, tmp_path):
 
 
 def teach_script():
-    """The installed ``traj-teach`` console script (next to this interpreter)."""
+    """Return the installed ``traj-teach`` console script (next to this interpreter)."""
     script = os.path.join(os.path.dirname(sys.executable), 'traj-teach')
     assert os.path.exists(script), f'{script} is not installed (pip install -e .)'
     return script
@@ -511,6 +515,8 @@ def test_an_interrupted_continuous_recording_is_saved(ros, tmp_path, signal_numb
 
 def test_a_recording_replays_through_the_node_within_tolerance(ros, tmp_path, capsys):
     """
+    Check that a recording replays through the node within tolerance.
+
     Record (noisy, quantised, a gap), replay through traj_node with ``traj-teach play``,
     record the streamed setpoints with a TeachNode while it runs, compare the two files.
     """

@@ -1,7 +1,8 @@
 """
-Tolerances on the measured state: the JTC rules for defaults and goal overrides, the
-messages, and how the runner applies them (path abort with a jerk-limited stop, settling
-within the goal tolerance, goal time, cancel), without rclpy.
+Tolerances on the measured state, without rclpy.
+
+The JTC rules for defaults and goal overrides, the messages, and how the runner applies them
+(path abort with a jerk-limited stop, settling within the goal tolerance, goal time, cancel).
 """
 
 import types
@@ -169,6 +170,8 @@ def test_cancel_stops_the_motion_and_ends_the_goal_canceled():
 
 def test_one_slow_plan_does_not_push_the_next_switch_seconds_ahead():
     """
+    Check that one slow plan does not push the next switch seconds ahead.
+
     A first plan that took 1 s (a worker still starting) leaves a planning-time estimate of
     1 s; the next goal during motion still switches within MAX_FIRST_LEAD_S.
     """

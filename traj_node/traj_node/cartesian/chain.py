@@ -31,6 +31,8 @@ REVOLUTE, PRISMATIC = 'revolute', 'prismatic'
 
 def read_urdf(urdf):
     """
+    Parse a URDF and return ``(robot, directory)``.
+
     ``(robot, directory)``: the parsed URDF (XML text or a file path) and the directory
     relative mesh paths start from (the file's, or the working directory for XML text).
     """
@@ -60,7 +62,7 @@ def read_urdf(urdf):
 
 
 def _dh_transform(a, alpha, d, theta):
-    r"""Standard DH link transform :math:`R_z(\theta) T_z(d) T_x(a) R_x(\alpha)`."""
+    r"""Return the standard DH link transform :math:`R_z(\theta) T_z(d) T_x(a) R_x(\alpha)`."""
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
     return np.array([[ct, -st * ca, st * sa, a * ct],
                      [st, ct * ca, -ct * sa, a * st],
@@ -112,8 +114,10 @@ class KinematicChain:
     @classmethod
     def from_dh(cls, rows, joint_names=None):
         """
-        Standard DH. ``rows``: per joint a mapping with ``a``, ``alpha``, ``d``, ``theta``
-        (offsets) and optional ``type`` ("revolute" default, or "prismatic"), or a tuple
+        Build a chain from standard DH parameters.
+
+        ``rows``: per joint a mapping with ``a``, ``alpha``, ``d``, ``theta`` (offsets) and
+        optional ``type`` ("revolute" default, or "prismatic"), or a tuple
         ``(a, alpha, d, theta[, type])``. The joint variable adds to theta (revolute) or d.
         """
         fixed, axes, types = [np.eye(4)], [], []
@@ -142,7 +146,7 @@ class KinematicChain:
 
     @classmethod
     def from_urdf(cls, urdf, base_link, tip_link):
-        """The chain ``base_link`` → ``tip_link`` of a URDF (XML text or a file path)."""
+        """Build the chain ``base_link`` → ``tip_link`` of a URDF (XML text or a file path)."""
         robot, _ = read_urdf(urdf)
         links = {link.name for link in robot.links}
         for field, name in (('base_link', base_link), ('tip_link', tip_link)):
@@ -212,7 +216,11 @@ class KinematicChain:
         return T
 
     def frames(self, q):
-        """Joint frames (T, n, 4, 4) (after F_{i-1}, before M_i) and the tip (T, 4, 4)."""
+        """
+        Return the joint frames and the tip transform.
+
+        Joint frames (T, n, 4, 4) (after F_{i-1}, before M_i) and the tip (T, 4, 4).
+        """
         q = np.atleast_2d(np.asarray(q, dtype=float))
         T = np.broadcast_to(self.fixed[0], (len(q), 4, 4)).copy()
         joint_frames = np.empty((len(q), self.n_joints, 4, 4))

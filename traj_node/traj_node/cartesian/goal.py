@@ -92,7 +92,7 @@ class CartesianResult:
 
 
 def cartesian_limit_values(limits):
-    """Validated Cartesian limits dict → dict of floats (optional jerks None)."""
+    """Validate the Cartesian limits dict and return a dict of floats (optional jerks None)."""
     if not isinstance(limits, dict):
         raise InvalidInputError(f'limits must be a mapping, got {limits!r}')
     unknown = sorted(set(limits) - set(REQUIRED_LIMITS) - set(OPTIONAL_LIMITS))
@@ -210,7 +210,7 @@ def _path_limits(path, limits):
 
 def _require_jerk_limits(path, limits):
     """
-    InvalidInputError unless the jerk limits a ``ruckig`` time law needs are given.
+    Raise InvalidInputError unless the jerk limits a ``ruckig`` time law needs are given.
 
     The path jerk bound comes from max_linear_jerk where the tip moves and max_angular_jerk
     where it rotates (:func:`_path_limits`); each is needed when that motion is present.
@@ -388,6 +388,8 @@ def plan_cartesian_segments(chain, start_positions, segments, *, cartesian_limit
                             joint_limits=None, period_s=0.01, time_law='quintic',
                             scale_infeasible_timing=False, resuming=False, **options):
     """
+    Plan a Cartesian path through segment specs, optionally resuming a paused goal.
+
     :func:`plan_cartesian_path` through the segment specs of :func:`build_paths`, and, with
     ``resuming``, from where a paused goal came to rest through the segments it had left (as
     :func:`plan_cartesian_goal`: a first pose already reached is skipped, a first corner too
@@ -429,6 +431,8 @@ def plan_cartesian_segments(chain, start_positions, segments, *, cartesian_limit
 
 def _resumed_segments(chain, start_positions, segments, cartesian_limits, track_orientation):
     r"""
+    Return the LIN specs of a resume from the held pose and how many were skipped.
+
     The LIN specs of a resume from the held pose :math:`T_h = FK(q_h)`, and how many of the
     first were skipped (0 or 1).
 
@@ -468,7 +472,7 @@ def _resumed_segments(chain, start_positions, segments, cartesian_limits, track_
 
 
 def _holding(chain, start_positions, count, period_s, time_law):
-    """The result of a resume with nothing left to do: one period at rest at the start."""
+    """Return the result of a resume with nothing left to do: one period at rest at the start."""
     q = chain.check_positions(start_positions)
     zeros = np.zeros((2, chain.n_joints))
     trajectory = Trajectory.from_hermite([0.0, period_s], [q, q], zeros, zeros,

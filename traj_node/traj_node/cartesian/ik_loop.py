@@ -120,9 +120,11 @@ def _kinematics_error(kind, k, t, positions, rotations, detail):
 
 def _solve_positions(chain, q, t, start, stop, target_of, rows, ik):
     """
-    IK for samples ``start`` .. ``stop - 1`` into ``q``; the first unreachable sample and
-    its residual, or ``(None, 0)``. Seeds extrapolate the two previous samples linearly (the
-    path is smooth, so the seed is O(dt²) off and Gauss-Newton needs one or two steps).
+    Solve IK for samples ``start`` .. ``stop - 1`` into ``q``.
+
+    Return the first unreachable sample and its residual, or ``(None, 0)``. Seeds extrapolate
+    the two previous samples linearly (the path is smooth, so the seed is O(dt²) off and
+    Gauss-Newton needs one or two steps).
     """
     for k in range(start, stop):
         if k == 1:
@@ -143,6 +145,8 @@ def _solve_positions(chain, q, t, start, stop, target_of, rows, ik):
 
 def _rates(chain, q, twist, twist_rate, rows):
     r"""
+    Compute the joint rates of a twist and the smallest singular value of J.
+
     Batched :math:`\dot q = J^+ \nu`, :math:`\ddot q = J^+ (\dot\nu - \dot J \dot q)`
     and the smallest singular value of J, for q (T, n).
     """

@@ -36,7 +36,7 @@ def _cross_matrix(k):
 
 
 def compose(t, r):
-    """The product of two 12-tuple transforms ``t @ r``."""
+    """Return the product of two 12-tuple transforms ``t @ r``."""
     t00, t01, t02, t03, t10, t11, t12, t13, t20, t21, t22, t23 = t
     r00, r01, r02, r03, r10, r11, r12, r13, r20, r21, r22, r23 = r
     return (t00 * r00 + t01 * r10 + t02 * r20, t00 * r01 + t01 * r11 + t02 * r21,
@@ -59,6 +59,8 @@ def matrix(t):
 
 class ChainKernel:
     """
+    Scalar FK and Jacobian of a chain.
+
     Scalar FK + Jacobian of a chain given its fixed transforms (n + 1, 4, 4), unit axes
     (n, 3) and prismatic flags (n,).
     """
@@ -81,6 +83,8 @@ class ChainKernel:
 
     def forward_jacobian(self, q):
         """
+        Return the tip transform and the Jacobian columns for ``q``.
+
         ``(tip 12-tuple, columns)`` for q (n,) floats; ``columns[i]`` is the 6-tuple
         Jacobian column of joint i (base frame, linear rows first).
         """
@@ -111,8 +115,10 @@ class ChainKernel:
 
 def pose_error(tip, target, orientation=True):
     r"""
-    Task error of 12-tuples ``tip`` → ``target``: position (m) and, when ``orientation``,
-    the base-frame rotation vector of :math:`R_d R^T` (rad), as a list.
+    Return the task error of 12-tuples ``tip`` → ``target``.
+
+    Position (m) and, when ``orientation``, the base-frame rotation vector of :math:`R_d R^T`
+    (rad), as a list.
 
     .. math:: \cos\theta = \frac{\operatorname{tr} E - 1}{2}, \quad
               v = \tfrac12 (e_{21} - e_{12}, e_{02} - e_{20}, e_{10} - e_{01})

@@ -78,8 +78,10 @@ class Line:
 @dataclass(frozen=True)
 class Arc:
     """
-    Circular arc: centre (3,), radius, in-plane unit vectors e1 (centre → start) and e2
-    (direction of travel at the start), swept angle (rad, > 0).
+    Circular arc.
+
+    Centre (3,), radius, in-plane unit vectors e1 (centre → start) and e2 (direction of travel
+    at the start), swept angle (rad, > 0).
     """
 
     centre: np.ndarray
@@ -118,7 +120,7 @@ class Arc:
 
     @classmethod
     def through(cls, start, interim, end, field='segment'):
-        """The arc from ``start`` through ``interim`` to ``end`` (circumcircle of the three)."""
+        """Build the arc from ``start`` through ``interim`` to ``end`` (their circumcircle)."""
         start, interim, end = (np.asarray(x, float) for x in (start, interim, end))
         if np.linalg.norm(end - start) < SAME_POINT:
             raise InvalidInputError(
@@ -143,7 +145,8 @@ class Arc:
     @classmethod
     def about(cls, start, centre, axis, end, field='segment'):
         """
-        The arc about ``centre`` and ``axis`` (right-hand rule) from ``start`` to ``end``;
+        Build the arc about ``centre`` and ``axis`` (right-hand rule) from ``start`` to ``end``.
+
         ``end`` equal to ``start`` is a full circle.
         """
         start, centre, end, axis = (np.asarray(x, float) for x in (start, centre, end, axis))
@@ -178,8 +181,10 @@ def _swept_angle(e1, e2, radial_end):
 @dataclass(frozen=True)
 class Segment:
     """
-    A curve with its orientation change: ``rotation_axis`` (in the frame of the segment's
-    start orientation) and ``rotation_angle`` (rad), and the orientation at its end.
+    A curve with its orientation change.
+
+    The change is ``rotation_axis`` (in the frame of the segment's start orientation) and
+    ``rotation_angle`` (rad); the segment also holds the orientation at its end.
     """
 
     curve: object
@@ -211,8 +216,10 @@ def _smooth_ramp(x, w, right_continuous=True):
 @dataclass(frozen=True)
 class PathState:
     """
-    Path quantities at parameters s (T,): positions (T, 3), rotations (T, 3, 3),
-    d/ds and d²/ds² of position (T, 3), angular rate d(theta)/ds in the base frame (T, 3).
+    Path quantities at parameters s (T,).
+
+    Positions (T, 3), rotations (T, 3, 3), d/ds and d²/ds² of position (T, 3), angular rate
+    d(theta)/ds in the base frame (T, 3).
     """
 
     s: np.ndarray
@@ -290,6 +297,8 @@ class Path:
 
     def rate_bounds(self, samples_per_segment=400):
         r"""
+        Return the maxima of the path derivatives over a dense grid strictly inside the path.
+
         Maxima of :math:`|p'|, |p''|, |\omega'|, |\omega''|` (the angular rate and its
         s-derivative) over a dense grid strictly inside the path; the last by central
         differences (the rates are continuous inside a path: blends are C1).

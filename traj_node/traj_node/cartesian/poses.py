@@ -31,8 +31,9 @@ ANGLE_EPSILON = 1e-12
 
 def origin_transform(xyz, rpy):
     """
-    URDF origin (4, 4): translation, then fixed-axis roll-pitch-yaw
-    :math:`R_z(y) R_y(p) R_x(r)`.
+    Return the URDF origin transform (4, 4).
+
+    Translation, then fixed-axis roll-pitch-yaw :math:`R_z(y) R_y(p) R_x(r)`.
     """
     roll, pitch, yaw = rpy
     cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
@@ -46,7 +47,7 @@ def origin_transform(xyz, rpy):
 
 
 def unit_quaternion(quaternion, field='orientation'):
-    """A validated (4,) unit quaternion (x, y, z, w); a norm far from 1 is rejected."""
+    """Return a validated (4,) unit quaternion (x, y, z, w); a norm far from 1 is rejected."""
     q = finite_array(quaternion, field, shape=(4,))
     norm = np.linalg.norm(q)
     if abs(norm - 1.0) > 1e-3:

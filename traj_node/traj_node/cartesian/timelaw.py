@@ -45,8 +45,9 @@ MAX_RETIMING = 30
 
 def law_continuity(law):
     """
-    "C1" or "C2": the continuity of the time law ``law`` (a C1 law's path acceleration
-    jumps), as its method declares it; the velocity profile's acceleration jumps too.
+    Return the continuity of the time law ``law``, "C1" or "C2", as its method declares it.
+
+    A C1 law's path acceleration jumps; the velocity profile's acceleration jumps too.
     """
     if law == VELOCITY_PROFILE:
         return 'C1'
@@ -74,6 +75,8 @@ def _polynomial_request(law, length, start_velocity, duration, limits):
 def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law='quintic',
                   start_velocity=0.0):
     """
+    Plan the time law s(t) from 0 to ``length`` within the path limits.
+
     :math:`s(t)` as a one-joint core Trajectory (joint ``"s"``) from 0 at rest (or at
     ``start_velocity``) to ``length`` at rest, within the path limits.
 
@@ -121,6 +124,6 @@ def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law=
 
 
 def _monotone(trajectory):
-    """True when the path velocity never goes negative (no travelling backwards)."""
+    """Return True when the path velocity never goes negative (no travelling backwards)."""
     low = extrema(trajectory, 'velocity')[0]
     return bool(low[0] >= -1e-9)

@@ -1,6 +1,8 @@
 """
-Collision-free motion: the scene (robot geometry, obstacles), checks along trajectories,
-and C-space path planning around obstacles (pure: no rclpy).
+Collision-free motion: scene, trajectory checks and C-space planning (pure: no rclpy).
+
+The scene (robot geometry, obstacles), checks along trajectories, and C-space path planning
+around obstacles:
 
 - :mod:`.geometry`: boxes, spheres, cylinders, meshes (python-fcl shapes, bounding spheres);
 - :mod:`.robot`: the robot's URDF ``<collision>`` elements placed by forward kinematics, and

@@ -35,8 +35,10 @@ MAX_SAMPLES = 2_000_000
 @dataclass(frozen=True)
 class Clearance:
     """
-    The smallest clearance along a trajectory: ``value`` (m; <= 0 where it collides),
-    ``time`` (s) and the :class:`~traj_node.collision.scene.Contact` pair.
+    The smallest clearance along a trajectory, with its time and contact pair.
+
+    ``value`` (m; <= 0 where it collides), ``time`` (s) and the
+    :class:`~traj_node.collision.scene.Contact` pair.
     """
 
     value: float
@@ -71,6 +73,8 @@ def speed_bounds(trajectory):
 
 def check_times(trajectory, scene, resolution=None, joint_names=None):
     """
+    Return the (T,) sample times at which ``trajectory`` is checked.
+
     (T,) sample times, start and end included, between which no robot point moves more
     than ``resolution`` (default the scene's), m.
     """
@@ -119,7 +123,7 @@ def find_collision(trajectory, scene, resolution=None):
 
 
 def collision_error(time, contact, prefix=''):
-    """The :class:`CollisionError` of ``contact`` at ``time`` (s, or None)."""
+    """Return the :class:`CollisionError` of ``contact`` at ``time`` (s, or None)."""
     when = '' if time is None else f'at t = {time:.3f} s '
     return CollisionError(
         f'{prefix}{when}{contact.describe()}', time=time, link=contact.link,
@@ -142,7 +146,7 @@ def check_collisions(trajectory, scene, resolution=None):
 
 def min_clearance(trajectory, scene, resolution=None):
     """
-    The smallest clearance (:class:`Clearance`) at the check times of ``trajectory``.
+    Return the smallest clearance (:class:`Clearance`) at the check times of ``trajectory``.
 
     Between two check times no robot point moves more than the resolution, so the true
     minimum is at most ``resolution`` below the value reported (twice that for a pair of

@@ -50,7 +50,11 @@ COARSE_STRIDE = 8
 
 
 def require_ompl():
-    """``(base, geometric, util)`` of OMPL; InvalidInputError naming the package if missing."""
+    """
+    Import OMPL and return its ``(base, geometric, util)``.
+
+    Raise InvalidInputError naming the package if it is missing.
+    """
     try:
         from ompl import base, geometric, util
     except ImportError as error:
@@ -117,7 +121,7 @@ class SegmentChecker:
 
     def segment_valid(self, a, b):
         r"""
-        Whether every state of the segment a -> b keeps a clearance above the margin.
+        Return whether every state of the segment a -> b keeps a clearance above the margin.
 
         The fine states are :math:`N = \lceil w / \delta \rceil + 1` equally spaced ones,
         so that no robot point moves more than the resolution between two of them. Every
@@ -171,8 +175,10 @@ def _shortcut_rounds(simplifier, path):
 
 def shorten(simplifier, path):
     """
-    OMPL's shortcutting of ``path`` (in place), by step counts (see the module docstring):
-    shortcut rounds, one rope shortcut, shortcut rounds again.
+    Shorten ``path`` (in place) with OMPL's shortcutting, by step counts.
+
+    The steps (see the module docstring): shortcut rounds, one rope shortcut, shortcut rounds
+    again.
     """
     _shortcut_rounds(simplifier, path)
     # The rope pass pulls the path taut around the obstacles (on the 6-DoF example it
@@ -188,7 +194,7 @@ def _as_list(state, n):
 def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0,
               simplify=True, planner_range=None, checker=None):
     """
-    A collision-free C-space path from ``start`` to ``goal`` (n,), OMPL's RRT-Connect.
+    Find a collision-free C-space path from ``start`` to ``goal`` (n,), OMPL's RRT-Connect.
 
     :param scene: the :class:`~traj_node.collision.scene.Scene` (configurations in its robot's
         joint order).
@@ -216,10 +222,14 @@ def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0
                 f'{checker.margin:g} m (clearance {checker.clearance(q):.4g} m)')
 
     class Validity(ob.StateValidityChecker):
+        """OMPL's state validity check: ``checker.valid`` on the state."""
+
         def isValid(self, state):
             return checker.valid(_as_list(state, n))
 
     class Motion(ob.MotionValidator):
+        """OMPL's motion validation: ``checker.segment_valid`` on the segment a -> b."""
+
         def checkMotion(self, a, b):
             return checker.segment_valid(_as_list(a, n), _as_list(b, n))
 
@@ -273,11 +283,12 @@ def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0
 
 def planning_bounds(position_limits, points, joint_names):
     r"""
-    (n, 2) finite C-space bounds of the search: per joint the position limits, narrowed
-    to :math:`[\min_k q_k - \pi, \max_k q_k + \pi]` over the points (N, n) to pass
-    (a path needs no more than half a turn beyond its ends, and a joint of range
-    :math:`\pm 2\pi` would otherwise give RRT-Connect a space :math:`2^n` times too
-    large). A point outside the limits is rejected, naming it.
+    Return the (n, 2) finite C-space bounds of the search.
+
+    Per joint the position limits, narrowed to :math:`[\min_k q_k - \pi, \max_k q_k + \pi]`
+    over the points (N, n) to pass (a path needs no more than half a turn beyond its ends, and
+    a joint of range :math:`\pm 2\pi` would otherwise give RRT-Connect a space :math:`2^n`
+    times too large). A point outside the limits is rejected, naming it.
     """
     limits = np.array(position_limits, dtype=float)
     points = np.atleast_2d(points)

@@ -121,7 +121,7 @@ class Engine:
         return len(self.first)
 
     def pair_contact(self, k, clearance):
-        """The :class:`~.scene.Contact` of pair ``k`` with ``clearance`` (m)."""
+        """Return the :class:`~.scene.Contact` of pair ``k`` with ``clearance`` (m)."""
         from .scene import Contact
 
         a, b = int(self.first[k]), int(self.second[k])
@@ -157,8 +157,10 @@ class Engine:
     # -- narrow phase ----------------------------------------------------------------------
     def _clearance(self, transforms, t, k, placed):
         """
-        Exact clearance of pair ``k`` at sample ``t`` (fcl distance minus padding; fcl
-        measures no depth, so overlapping shapes count as distance 0).
+        Return the exact clearance of pair ``k`` at sample ``t``.
+
+        The fcl distance minus padding; fcl measures no depth, so overlapping shapes count as
+        distance 0.
         """
         if placed.get('t') != t:
             placed.clear()
@@ -179,9 +181,11 @@ class Engine:
 
     def _collisions(self, q):
         """
-        ``(sample index, pair, clearance)`` of each colliding configuration of ``q``
-        (T, n), in order: the first colliding pair found, pairs tried from the smallest
-        bound (the fcl distance only where the first pass cannot decide).
+        Yield ``(sample index, pair, clearance)`` of each colliding configuration of ``q``.
+
+        ``q`` is (T, n). The configurations come in order, each with the first colliding pair
+        found, pairs tried from the smallest bound (the fcl distance only where the first pass
+        cannot decide).
         """
         if self.n_pairs == 0:
             return
@@ -198,8 +202,9 @@ class Engine:
 
     def first_collision(self, q):
         """
-        ``(sample index, Contact)`` of the first colliding configuration of ``q`` (T, n),
-        or None.
+        Return ``(sample index, Contact)`` of the first colliding configuration, or None.
+
+        The configurations are the rows of ``q`` (T, n).
         """
         for t, k, clearance in self._collisions(q):
             return t, self.pair_contact(k, clearance)
@@ -253,8 +258,9 @@ class Engine:
 
     def clearance_one(self, q, scaled=False, cap=np.inf):
         """
-        ``(clearance, pair)`` of one configuration q (n,) (see :meth:`clearances`); pair
-        -1 when no pair is checked.
+        Return ``(clearance, pair)`` of one configuration q (n,) (see :meth:`clearances`).
+
+        ``pair`` is -1 when no pair is checked.
         """
         if self.n_pairs == 0:
             return np.inf, -1
@@ -267,8 +273,10 @@ class Engine:
 
     def clear_of(self, q, margin, scaled=True):
         """
-        Whether configuration q (n,) has a (scaled) clearance above ``margin`` on every
-        pair: fcl is asked only about the pairs whose bound does not exceed the margin.
+        Return whether configuration q (n,) has a (scaled) clearance above ``margin``.
+
+        The clearance must be above ``margin`` on every pair: fcl is asked only about the
+        pairs whose bound does not exceed the margin.
         """
         if self.n_pairs == 0:
             return True
@@ -286,10 +294,11 @@ class Engine:
 
     def all_clear(self, q, margin, scaled=True):
         """
-        Whether every configuration of ``q`` (T, n) has a (scaled) clearance above
-        ``margin``: one broad phase for all of them, then fcl on the undecided (sample,
-        pair) candidates, the most doubtful (smallest bound) first, stopping at the first
-        that fails.
+        Return whether every configuration of ``q`` (T, n) clears ``margin``.
+
+        Each must have a (scaled) clearance above ``margin``: one broad phase for all of them,
+        then fcl on the undecided (sample, pair) candidates, the most doubtful (smallest
+        bound) first, stopping at the first that fails.
         """
         if self.n_pairs == 0:
             return True
@@ -310,8 +319,9 @@ class Engine:
 
     def lower_bounds(self, q, scaled=True):
         """
-        (T,) lower bound of each configuration's (scaled) clearance, from the broad phase
-        alone (no fcl): at most the exact value.
+        Return the (T,) lower bound of each configuration's (scaled) clearance.
+
+        From the broad phase alone (no fcl): at most the exact value.
         """
         if self.n_pairs == 0:
             return np.full(len(np.atleast_2d(q)), np.inf)

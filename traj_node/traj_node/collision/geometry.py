@@ -24,7 +24,11 @@ SHAPE_KINDS = ('box', 'sphere', 'cylinder', 'mesh')
 
 
 def require_fcl():
-    """The ``fcl`` module (python-fcl); InvalidInputError naming the package when missing."""
+    """
+    Return the ``fcl`` module (python-fcl).
+
+    Raise InvalidInputError naming the package if it is missing.
+    """
     try:
         import fcl
     except ImportError as error:
@@ -94,9 +98,11 @@ class Shape:
 
     def covering_spheres(self, max_spheres=8):
         r"""
-        ``(centres (S, 3), radii (S,))``: spheres whose union contains the shape, in its
-        frame: a box or cylinder longer than it is wide is cut along its longest axis into
-        :math:`S` equal cells, each covered by the sphere through its corners,.
+        Return spheres ``(centres (S, 3), radii (S,))`` whose union contains the shape.
+
+        The spheres are in the shape's frame: a box or cylinder longer than it is wide is cut
+        along its longest axis into :math:`S` equal cells, each covered by the sphere through
+        its corners,
 
         .. math:: \rho = \sqrt{\rho_\perp^2 + (L / 2S)^2}, \qquad
                   S = \min(\lceil L / 2\rho_\perp \rceil, S_{max}),
@@ -123,9 +129,10 @@ class Shape:
 
     def distance_bound(self, points):
         """
-        (...,) lower bound of the distance from ``points`` (..., 3), in the shape's
-        frame, to the shape: exact for a box, a sphere and a cylinder (0 inside); the
-        distance to the axis-aligned bounding box of a mesh.
+        Return a (...,) lower bound of the distance from ``points`` (..., 3) to the shape.
+
+        ``points`` are in the shape's frame. The bound is exact for a box, a sphere and a
+        cylinder (0 inside); for a mesh it is the distance to its axis-aligned bounding box.
         """
         if self.kind == 'sphere':
             return np.maximum(np.linalg.norm(points, axis=-1) - self.dimensions[0], 0.0)
@@ -143,7 +150,7 @@ class Shape:
         return np.linalg.norm(outside, axis=-1)
 
     def fcl_geometry(self):
-        """The python-fcl geometry of the shape (a BVH model for a mesh)."""
+        """Return the python-fcl geometry of the shape (a BVH model for a mesh)."""
         fcl = require_fcl()
         if self.kind == 'box':
             return fcl.Box(*self.dimensions)
@@ -171,23 +178,23 @@ def _positive(values, field, count):
 
 
 def box(size, field='size'):
-    """A box of edge lengths ``size`` (x, y, z), m."""
+    """Return a box of edge lengths ``size`` (x, y, z), m."""
     return Shape('box', _positive(size, field, 3))
 
 
 def sphere(radius, field='radius'):
-    """A sphere of ``radius``, m."""
+    """Return a sphere of ``radius``, m."""
     return Shape('sphere', _positive(radius, field, 1))
 
 
 def cylinder(radius, length, field='cylinder'):
-    """A cylinder of ``radius`` and ``length`` (along z), m."""
+    """Return a cylinder of ``radius`` and ``length`` (along z), m."""
     return Shape('cylinder', (_positive(radius, f'{field}.radius', 1)[0],
                               _positive(length, f'{field}.length', 1)[0]))
 
 
 def mesh(vertices, triangles, source='', field='mesh'):
-    """A triangle mesh: ``vertices`` (V, 3) m and ``triangles`` (F, 3) indices."""
+    """Return a triangle mesh: ``vertices`` (V, 3) m and ``triangles`` (F, 3) indices."""
     vertices = finite_array(vertices, f'{field}.vertices', shape=(None, 3))
     triangles = np.asarray(triangles)
     if triangles.ndim != 2 or triangles.shape[1] != 3 or len(triangles) == 0:
@@ -201,7 +208,7 @@ def mesh(vertices, triangles, source='', field='mesh'):
 
 
 def mesh_from_file(path, scale=(1.0, 1.0, 1.0), field='mesh'):
-    """A mesh read by ``trimesh`` from ``path`` (STL, OBJ, PLY, ...), scaled per axis."""
+    """Return a mesh read by ``trimesh`` from ``path`` (STL, OBJ, PLY, ...), scaled per axis."""
     try:
         import trimesh
     except ImportError:

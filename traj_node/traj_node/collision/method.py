@@ -46,7 +46,11 @@ _robots = {}
 
 
 def robot_from_options(robot, joint_names):
-    """A :class:`RobotGeometry` from ``options.robot`` (parsed once per model and process)."""
+    """
+    Return a :class:`RobotGeometry` from ``options.robot``.
+
+    It is parsed once per model and process.
+    """
     if isinstance(robot, RobotGeometry):
         return robot
     if not isinstance(robot, dict):
@@ -69,7 +73,7 @@ def robot_from_options(robot, joint_names):
 
 
 def scene_from_options(options, joint_names):
-    """The :class:`Scene` of ``options`` (``scene``, with ``robot`` unless a Scene)."""
+    """Return the :class:`Scene` of ``options`` (``scene``, with ``robot`` unless a Scene)."""
     source = options.get('scene')
     if source is None:
         raise InvalidInputError("options.scene is missing: method 'collision_free' needs the "
@@ -122,8 +126,9 @@ class _Settings:
 
 class _RequestChecker(SegmentChecker):
     """
-    A :class:`SegmentChecker` on configurations in the request's joint order (joints the
-    collision model does not have move nothing: lever arm 0).
+    A :class:`SegmentChecker` on configurations in the request's joint order.
+
+    Joints the collision model does not have move nothing: lever arm 0.
     """
 
     def __init__(self, scene, margin, columns, n):
@@ -166,9 +171,10 @@ def _check_waypoints(request, scene, columns):
 
 def plan_paths(request, settings=None):
     """
-    The C-space polyline of ``request``: ``(vertices (M, n), via_indices (N + 1,),
-    paths)`` with ``paths`` the :class:`CSpacePath` of each waypoint pair (None where the
-    straight segment was free).
+    Plan the C-space polyline of ``request``.
+
+    Returns ``(vertices (M, n), via_indices (N + 1,), paths)`` with ``paths`` the
+    :class:`CSpacePath` of each waypoint pair (None where the straight segment was free).
     """
     settings = settings or _Settings(request)
     scene = settings.scene
@@ -206,7 +212,7 @@ def plan_paths(request, settings=None):
 
 
 def _timed(request, vertices, timing):
-    """The core plan of ``vertices`` with method ``timing`` under the request's limits."""
+    """Return the core plan of ``vertices`` with method ``timing`` under the request's limits."""
     from ..core import plan
 
     # ruckig's via search stops at a wall-clock budget: one it does not reach (it settles in
@@ -220,8 +226,9 @@ def _timed(request, vertices, timing):
 
 def _densified(vertices, vias, segment):
     """
-    ``vertices`` with midpoints on segments ``segment - 1 .. segment + 1``, and the new
-    indices of the vias.
+    Add midpoints on segments ``segment - 1 .. segment + 1`` of ``vertices``.
+
+    Returns the new vertices and the new indices of the vias.
     """
     split = {k for k in (segment - 1, segment, segment + 1) if 0 <= k < len(vertices) - 1}
     out, new_index = [], []
@@ -309,7 +316,11 @@ class CollisionFreePlan:
 
 
 def plan_collision_free_detailed(request):
-    """The ``collision_free`` plan of ``request`` with its path (see the module docstring)."""
+    """
+    Return the ``collision_free`` plan of ``request`` with its path.
+
+    See the module docstring.
+    """
     settings = _Settings(request)
     request.require_waypoints(2)
     scene = settings.scene
@@ -338,8 +349,10 @@ def plan_collision_free_detailed(request):
 
 def plan_collision_free(request):
     """
-    Method ``collision_free`` (see the module docstring): a Trajectory whose
-    ``waypoint_times`` are the times it passes the request's waypoints.
+    Plan ``request`` with method ``collision_free`` (see the module docstring).
+
+    Returns a Trajectory whose ``waypoint_times`` are the times it passes the request's
+    waypoints.
     """
     return plan_collision_free_detailed(request).trajectory
 

@@ -46,8 +46,10 @@ def _pose_of(origin):
 
 def resolve_mesh_path(filename, directory, link):
     """
-    A URDF mesh ``filename`` as a local path: ``package://`` through the ament index,
-    ``file://`` as it is, a relative path from ``directory``.
+    Resolve a URDF mesh ``filename`` to a local path.
+
+    ``package://`` through the ament index, ``file://`` as it is, a relative path from
+    ``directory``.
     """
     if filename.startswith('package://'):
         package, _, rest = filename[len('package://'):].partition('/')
@@ -136,7 +138,7 @@ class RobotGeometry:
     @classmethod
     def from_urdf(cls, urdf, base_link, joint_names=None):
         """
-        The geometry of the URDF (XML text or file path) below ``base_link``.
+        Build the geometry of the URDF (XML text or file path) below ``base_link``.
 
         :param joint_names: the planned joints, in configuration order; each must be a
             revolute, continuous or prismatic joint below ``base_link``. Other movable joints
@@ -227,6 +229,8 @@ class RobotGeometry:
     # -- kinematics ------------------------------------------------------------------------
     def _build_tables(self):
         r"""
+        Build the three (L, 4, 4) tables of the links' poses :math:`O_l M_l(q)`.
+
         Each link's :math:`O_l M_l(q)` as :math:`A_l + \sin q \, B_l + (1 - \cos q) C_l`
         (Rodrigues, :math:`M = I + \sin q K + (1 - \cos q) K^2` with :math:`K` the axis'
         cross-product matrix) or :math:`A_l + q B_l` (prismatic): three (L, 4, 4) tables,
@@ -283,8 +287,10 @@ class RobotGeometry:
 
     def element_transforms_one(self, q):
         """
-        (E, 4, 4) element poses of one configuration q (n,): the same products on 4x4
-        matrices, without the batch axis (the planner asks one state at a time).
+        Return the (E, 4, 4) element poses of one configuration q (n,).
+
+        The same products on 4x4 matrices, without the batch axis (the planner asks one state
+        at a time).
         """
         A, B, C = self._tables
         frames = [A[0]]
@@ -312,8 +318,10 @@ class RobotGeometry:
 
     def moves_between(self, a, b):
         """
-        Whether a planned joint lies between links ``a`` and ``b`` (indices): False for
-        links welded together by fixed (or held) joints, whose relative pose never changes.
+        Return whether a planned joint lies between links ``a`` and ``b`` (indices).
+
+        False for links welded together by fixed (or held) joints, whose relative pose never
+        changes.
         """
         up_a, up_b = self.path_to_base(a), self.path_to_base(b)
         common = set(up_a) & set(up_b)
@@ -326,7 +334,7 @@ class RobotGeometry:
         return False
 
     def geometry_parent(self, link):
-        """The nearest link above ``link`` (index) that has collision geometry, or -1."""
+        """Return the nearest link above ``link`` (index) that has collision geometry, or -1."""
         with_geometry = set(self.element_links.tolist())
         parent = self.parents[link]
         while parent >= 0 and parent not in with_geometry:

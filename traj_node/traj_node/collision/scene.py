@@ -121,7 +121,7 @@ class Obstacle:
 
     @classmethod
     def from_dict(cls, data, field='obstacles[0]', directory=None):
-        """An obstacle from its scene-YAML mapping (see the module docstring)."""
+        """Build an obstacle from its scene-YAML mapping (see the module docstring)."""
         if not isinstance(data, dict):
             raise InvalidInputError(f'{field} must be a mapping, got {data!r}')
         name = data.get('name')
@@ -155,7 +155,7 @@ class Obstacle:
         return cls(name, shape, pose_from_dict(data, field))
 
     def to_dict(self):
-        """The scene-YAML mapping of a primitive obstacle (position + quaternion)."""
+        """Return the scene-YAML mapping of a primitive obstacle (position + quaternion)."""
         from ..cartesian.poses import quaternion
 
         data = {'name': self.name, 'type': self.shape.kind}
@@ -263,7 +263,7 @@ class Scene:
 
     @property
     def obstacles(self):
-        """The obstacles, in the order they were given (a tuple)."""
+        """Return the obstacles, in the order they were given (a tuple)."""
         return tuple(self._obstacles.values())
 
     @property
@@ -297,14 +297,18 @@ class Scene:
                      disable_collisions=tuple(tuple(p) for p in self.disable_collisions))
 
     def with_obstacles(self, obstacles):
-        """A scene with ``obstacles`` added; one with the name of an existing one replaces it."""
+        """
+        Return a scene with ``obstacles`` added.
+
+        One with the name of an existing one replaces it.
+        """
         merged = OrderedDict(self._obstacles)
         for obstacle in obstacles:
             merged[obstacle.name] = obstacle
         return self._replace(merged.values())
 
     def without_obstacles(self, names):
-        """A scene without the obstacles named (unknown names are ignored)."""
+        """Return a scene without the obstacles named (unknown names are ignored)."""
         drop = set(names)
         return self._replace([o for o in self._obstacles.values() if o.name not in drop])
 
@@ -315,8 +319,10 @@ class Scene:
 
     def robot_positions(self, q, joint_names=None, field='positions'):
         """
-        (T, n) configurations in the robot's joint order from ``q`` (T, m) over
-        ``joint_names`` (default: the robot's own order); every robot joint must be there.
+        Return the (T, n) configurations in the robot's joint order from ``q`` (T, m).
+
+        The columns of ``q`` are over ``joint_names`` (default: the robot's own order); every
+        robot joint must be there.
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if joint_names is None or list(joint_names) == self.robot.joint_names:
@@ -334,21 +340,23 @@ class Scene:
         return q[:, [index[name] for name in self.robot.joint_names]]
 
     def contact(self, q):
-        """The first :class:`Contact` of configuration ``q`` (n,), or None when it is free."""
+        """Return the first :class:`Contact` of configuration ``q`` (n,), or None if it is free."""
         hit = self.engine.first_collision(np.atleast_2d(q))
         return None if hit is None else hit[1]
 
     def in_collision(self, q):
         """
-        (T,) bool for configurations ``q`` (T, n) (every pair checked with fcl where the
-        broad phase cannot decide).
+        Return a (T,) bool, True where a configuration of ``q`` (T, n) collides.
+
+        Every pair is checked with fcl where the broad phase cannot decide.
         """
         return self.engine.collision_mask(np.atleast_2d(q))
 
     def clearance(self, q):
         """
-        The clearance (m) of configuration ``q`` (n,) and its :class:`Contact` pair
-        (``(inf, None)`` when no pair is checked).
+        Return the clearance, in m, of configuration ``q`` (n,) and its :class:`Contact` pair.
+
+        ``(inf, None)`` when no pair is checked.
         """
         values, contacts = self.engine.clearances(np.atleast_2d(q))
         return float(values[0]), contacts[0]
@@ -356,8 +364,9 @@ class Scene:
 
 def load_scene(source, robot, *, directory=None):
     """
-    A :class:`Scene` from a scene YAML file path (an existing file, or a name ending in
-    .yaml, .yml or .json), YAML text, or a parsed mapping.
+    Load a :class:`Scene` from a scene YAML file path, YAML text, or a parsed mapping.
+
+    The path is an existing file, or a name ending in .yaml, .yml or .json.
 
     ``robot`` is a :class:`~traj_node.collision.robot.RobotGeometry`. Mesh files are relative
     to the scene file (``directory`` for a mapping). InvalidInputError names the field.

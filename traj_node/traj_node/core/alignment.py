@@ -98,7 +98,7 @@ def _thinned(count, limit):
 
 def subsequence_dtw(reference, query):
     """
-    The DTW match of every ``reference`` row (N, n) to a subsequence of ``query`` (M, n).
+    Match every ``reference`` row (N, n) to a subsequence of ``query`` (M, n) by DTW.
 
     Returns
     -------
@@ -139,6 +139,8 @@ def subsequence_dtw(reference, query):
 
 def _project(points, path, path_times, centre, window, broken=None):
     """
+    Project points onto the polyline ``path`` near the given indices.
+
     Distance (M,) of each point (M, n) to the polyline ``path`` (N, n) near index
     ``centre`` (M,), the time along the path of the nearest point (M,), the per-joint
     |difference| to it (M, n), and whether that point is an end of the path the sample lies
@@ -176,6 +178,8 @@ def _project(points, path, path_times, centre, window, broken=None):
 
 def _densified(times, positions, velocities, broken):
     """
+    Return the path through the samples, densified where a stream skipped samples.
+
     The path through the samples with points inserted where a step is longer than 1.5
     times the typical one (a stream that skipped samples): cubic Hermite pieces, with the
     given velocities or else central-difference tangents, so that a skipped stretch is not
@@ -219,14 +223,19 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
     Parameters
     ----------
     recorded_times : array_like, shape (N,)
+        The recorded sample times, strictly increasing.
     recorded_positions : array_like, shape (N, n)
+        The recorded positions, one row per recorded time.
     replay_times : array_like, shape (M,)
+        The replay sample times, strictly increasing.
     replay_positions : array_like, shape (M, n)
         The same joints in the same column order.
     gap_threshold : float, optional
         Recorded samples further apart than this (s) enclose a gap: the recorded path is
         broken there, and the replay samples between the two samples' best matches (a bridge
         over the gap) are not compared.
+    max_points : int
+        The DTW runs on both sample sequences thinned to at most this many samples.
     recorded_velocities, replay_velocities : array_like, shape (N, n) / (M, n), optional
         Where a stream skipped samples, its path is interpolated with these (else with
         central differences) rather than along the chord.
@@ -254,6 +263,8 @@ def align(recorded_times, recorded_positions, replay_times, replay_positions, *,
 
     def best_match(row):
         """
+        Return the replay sample nearest the recorded sample of thinned ``row``.
+
         The replay sample nearest the recorded sample of thinned ``row``, searched in its
         matched run widened by one thinning stride (the run's ends are thinned samples).
         """

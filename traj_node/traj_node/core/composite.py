@@ -54,7 +54,7 @@ def derivative_row(degree, order, tau):
 
 def composite_system(degrees, durations):
     """
-    The 14×14 (in general square) matrix of the three-segment conditions.
+    Return the 14×14 (in general square) matrix of the three-segment conditions.
 
     Columns: the ascending coefficients of segment 1, then 2, then 3. Row order matches
     :func:`composite_rhs`.

@@ -279,7 +279,7 @@ def checked_segments(trajectory):
 
 def checked_part(trajectory):
     """
-    The part of ``trajectory`` any joint's limits apply to: from the earliest hold on.
+    Return the part of ``trajectory`` any joint's limits apply to: from the earliest hold on.
 
     Returns the trajectory itself when it has no ``limits_hold_from`` (or the earliest is at
     the start), None when every segment of every joint ends by its hold time, otherwise a
@@ -417,6 +417,8 @@ def exact_violations(trajectory, limits):
 
 def _reduced_mask(mask):
     """
+    Reduce a segment mask and tell whether no segment counts.
+
     ``(mask, none_checked)``: a (K, n) segment mask (or None) with None for "every
     segment counts", and whether no segment counts at all.
     """
@@ -467,6 +469,8 @@ def _exact_violations(trajectory, limits, mask):
 
 def position_violation(trajectory, limits):
     """
+    Return the first position violation beyond the tolerance, or None.
+
     The first ``(Extremum, bound)`` of a joint whose position goes beyond its bound by more
     than :data:`~traj_node.core.request.POSITION_TOLERANCE` (exact extrema), or None.
     """
@@ -512,7 +516,7 @@ def check_limits(trajectory, limits):
 
 def required_time_scale(trajectory, limits):
     """
-    The smallest factor s >= 1 such that ``trajectory.time_scaled(s)`` meets the limits.
+    Return the smallest factor s >= 1 such that ``trajectory.time_scaled(s)`` meets the limits.
 
     Uniform scaling divides velocity by s, acceleration by s², jerk by s³, so the factor is
     the largest of ratio, sqrt(ratio) and cbrt(ratio) over the violations.
@@ -525,7 +529,7 @@ def required_time_scale(trajectory, limits):
 
 def stretch_to_limits(trajectory, limits):
     """
-    The trajectory uniformly slowed to the shortest duration that meets the limits.
+    Return the trajectory uniformly slowed to the shortest duration that meets the limits.
 
     Exact for profiles that start and end at rest; a non-zero boundary velocity scales with
     the time (use :func:`traj_node.core.planner.plan` with ``stretch=True`` to re-plan

@@ -121,6 +121,8 @@ def _two_points(request):
 
 def _speed_and_acceleration_bounds(request, deltas):
     """
+    Return the cruise speed bound and the blend acceleration bound of each joint.
+
     (n,) cruise speed bound for each joint's direction and (n,) blend acceleration bound;
     either is None when that limit is not set.
     """
@@ -134,7 +136,11 @@ def _speed_and_acceleration_bounds(request, deltas):
 
 
 def _profile(t0, duration, q0, deltas, blend_times):
-    """A profile whose accelerations follow from the blend times: a = |Δ| / (t_b (t_f - t_b))."""
+    """
+    Build the profile whose accelerations follow from the blend times.
+
+    a = |Δ| / (t_b (t_f - t_b)).
+    """
     moving = np.abs(deltas) > 0
     safe_blend = np.where(moving, blend_times, 1.0)
     accel = np.where(moving, deltas / (safe_blend * (duration - safe_blend)), 0.0)
@@ -150,7 +156,7 @@ def _hold(t0, q0, deltas):
 
 def lspb_profile(request):
     """
-    The :class:`TrapezoidProfile` of an ``lspb`` request (see the module docstring).
+    Return the :class:`TrapezoidProfile` of an ``lspb`` request (see the module docstring).
 
     Options (per joint, scalar broadcast; only with waypoint times): ``acceleration`` (blend
     acceleration magnitude) or ``velocity`` (cruise speed). With times and neither option,
@@ -234,7 +240,7 @@ def _minimum_time_lspb(request, t0, q0, deltas):
 
 def bangbang_profile(request):
     r"""
-    The :class:`TrapezoidProfile` (triangles) of a ``bangbang`` request.
+    Return the :class:`TrapezoidProfile` (triangles) of a ``bangbang`` request.
 
     Without times: minimum time :math:`t_f = 2\sqrt{|\Delta|/\alpha}` with
     :math:`\alpha` = ``options.acceleration`` or the acceleration limit, synchronised on the

@@ -81,8 +81,10 @@ def require_rest(request):
 
 def _solve(times, positions, magnitudes):
     """
-    Craig's equations for one acceleration table; returns a profile (maybe overlapping) or
-    None where a first/last-segment square root has no real solution.
+    Solve Craig's equations for one acceleration table.
+
+    Returns a profile (maybe overlapping) or None where a first/last-segment square root has
+    no real solution.
     """
     durations = np.diff(times)[:, None]                       # (N-1, 1)
     deltas = np.diff(positions, axis=0)                       # (N-1, n)
@@ -166,7 +168,7 @@ def via_blend_profile(times, positions, accelerations, joint_names, *,
 
 
 def _raise_overlap(profile, times, positions, magnitudes, scale, joint_names, source):
-    """InfeasibleError naming the waypoint, its acceleration and the minimum that fits."""
+    """Raise InfeasibleError naming the waypoint, its acceleration and the minimum that fits."""
     count = len(times)
     durations = np.diff(times)
     deltas = np.diff(positions, axis=0)
@@ -248,7 +250,7 @@ def blend_accelerations(request):
 
 
 def lspb_via_profile(request):
-    """The :class:`ViaBlendProfile` of an ``lspb_via`` request (N >= 2 waypoints with times)."""
+    """Return the :class:`ViaBlendProfile` of an ``lspb_via`` request (N >= 2 timed waypoints)."""
     options = LspbViaOptions.parse(request)
     request.require_waypoints(2)
     times = request.require_times()

@@ -54,8 +54,10 @@ class State:
 @dataclass(frozen=True)
 class Setpoint:
     """
-    What one :meth:`OnlineGenerator.step` commands: the state at generator time ``time`` (s)
-    and ``working`` (True while a motion is being played).
+    What one :meth:`OnlineGenerator.step` commands.
+
+    The state at generator time ``time`` (s) and ``working`` (True while a motion is being
+    played).
     """
 
     time: float
@@ -119,8 +121,9 @@ class OnlineGenerator:
 
     def state_at(self, time):
         """
-        The commanded state at generator time ``time`` (>= now) if no new command comes,
-        pending splices included: the state the stream will really reach then.
+        Return the commanded state at generator time ``time`` (>= now) if no new command comes.
+
+        Pending splices are included: the state the stream will really reach then.
 
         Pure look-ahead for planning outside the caller's lock: plan from
         ``state_at(t_switch)``, then :meth:`splice` the plan in at ``t_switch``.
@@ -138,8 +141,9 @@ class OnlineGenerator:
 
     def _playing_at(self, time, pending):
         """
-        The trajectory that will be played at ``time``: the latest of ``pending`` due by
-        then, else the one being played (None when holding).
+        Return the trajectory that will be played at ``time``.
+
+        The latest of ``pending`` due by then, else the one being played (None when holding).
         """
         for at_time, trajectory in reversed(pending):
             if time >= at_time:
@@ -148,7 +152,7 @@ class OnlineGenerator:
 
     @property
     def pending_switch_times(self):
-        """Generator times of the splices still to come, in order."""
+        """Return the generator times of the splices still to come, in order."""
         return [at_time for at_time, _ in self._pending]
 
     def splice(self, trajectory, at_time):
@@ -180,9 +184,10 @@ class OnlineGenerator:
     @property
     def trajectory(self):
         """
-        What is being played (or was last, until :meth:`hold`) as a core Trajectory on the
-        generator clock; None before the first command. A retarget's or stop's is converted
-        from ruckig's phases on first access.
+        Return what is being played (or was last, until :meth:`hold`) as a core Trajectory.
+
+        The Trajectory is on the generator clock; None before the first command. A retarget's
+        or stop's is converted from ruckig's phases on first access.
         """
         motion = self._motion
         return motion.trajectory if isinstance(motion, RuckigMotion) else motion
@@ -238,8 +243,9 @@ class OnlineGenerator:
 
     def set_limits(self, limits):
         """
-        New limits for what is planned from now on (retarget, stop, look-ahead stops); the
-        motion being played keeps its plan.
+        Set new limits for what is planned from now on (retarget, stop, look-ahead stops).
+
+        The motion being played keeps its plan.
         """
         self.bounds = check_limits_for_ruckig(limits, self.joint_names)
         self.limits = limits
@@ -248,9 +254,10 @@ class OnlineGenerator:
 
     def stopping_trajectory(self, state, start_time=0.0):
         """
-        The jerk-limited stop from ``state`` (any State) as a Trajectory starting at
-        ``start_time``, without changing what the generator plays (for look-ahead planning:
-        stop from :meth:`state_at` a switch time, then go on from rest).
+        Return the jerk-limited stop from ``state`` (any State) as a Trajectory.
+
+        The stop starts at ``start_time``; what the generator plays does not change (for
+        look-ahead planning: stop from :meth:`state_at` a switch time, then go on from rest).
         """
         zeros = [0.0] * self.n_joints
         problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
@@ -272,8 +279,9 @@ class OnlineGenerator:
     # -- the cycle -------------------------------------------------------------------------
     def step(self, periods=1):
         """
-        Advance the clock by ``periods`` control periods (default one) and return the
-        setpoint at the new time.
+        Advance the clock by ``periods`` control periods and return the setpoint then.
+
+        ``periods`` defaults to one; the setpoint is the one at the new time.
 
         A caller that missed deadlines passes how many periods really elapsed, so the
         generator clock keeps following the wall clock and the motion is sampled at its real
@@ -313,6 +321,8 @@ class OnlineGenerator:
 
     def ending_at_rest(self, trajectory):
         """
+        Return ``trajectory``, followed by a jerk-limited stop when it ends moving.
+
         ``trajectory``, followed by a jerk-limited stop when it ends moving (e.g. a target
         with a velocity): past the end the generator holds, which needs rest, so the stream
         never shows a fixed position with a non-zero velocity. Runs outside step(). Public so
@@ -335,7 +345,7 @@ class OnlineGenerator:
                 f'{self.joint_names}')
 
     def _check_start(self, trajectory, state):
-        """The trajectory's start state must equal ``state`` (1e-6 abs) in p, v and a."""
+        """Check that the trajectory's start state equals ``state`` (1e-6 abs) in p, v and a."""
         p, v, a, _ = trajectory.at_time(trajectory.start_time)
         for field, want, got in (('positions', state.positions, p),
                                  ('velocities', state.velocities, v),
@@ -365,9 +375,10 @@ class OnlineGenerator:
 
     def _load(self, motion, keep_pending=False):
         """
-        Start playing ``motion`` (a Trajectory or a RuckigMotion; O(1): a Trajectory's
-        segment matrices are built as the stream reaches them); a new command (not a due
-        splice) cancels the splices pending.
+        Start playing ``motion`` (a Trajectory or a RuckigMotion).
+
+        O(1): a Trajectory's segment matrices are built as the stream reaches them. A new
+        command (not a due splice) cancels the splices pending.
         """
         self._player = (motion if isinstance(motion, RuckigMotion)
                         else _TrajectoryPlayer(motion))
@@ -382,8 +393,9 @@ class OnlineGenerator:
 
 class _TrajectoryPlayer:
     """
-    The segments of a core Trajectory in playing order, for :meth:`OnlineGenerator.step`
-    (a monotone index: the stream only moves forward).
+    The segments of a core Trajectory in playing order, for :meth:`OnlineGenerator.step`.
+
+    A monotone index: the stream only moves forward.
     """
 
     def __init__(self, trajectory):
@@ -398,8 +410,9 @@ class _TrajectoryPlayer:
 
     def sample(self, time):
         """
-        ``(3, n)``: positions, velocities and accelerations at ``time`` (clamped to the
-        trajectory); times only move forward.
+        Return ``(3, n)``: positions, velocities and accelerations at ``time``.
+
+        The time is clamped to the trajectory; times only move forward.
         """
         if time >= self.end:
             # (d + 1, 3n): [q, q', q''] of the segment, built once as the stream enters it.

@@ -44,7 +44,7 @@ def _with_scaled_times(request, factor):
 
 
 def _feasible_plan(function, request, factor):
-    """The checked plan of ``request`` with times scaled by ``factor``, or None if none."""
+    """Return the checked plan of ``request`` with times scaled by ``factor``, or None if none."""
     try:
         trajectory = function(_with_scaled_times(request, factor))
         check_limits(trajectory, request.limits)
@@ -55,7 +55,7 @@ def _feasible_plan(function, request, factor):
 
 def _bisected_stretch(function, request, infeasible_factor, error):
     """
-    The plan at the shortest feasible time scale above ``infeasible_factor``.
+    Return the plan at the shortest feasible time scale above ``infeasible_factor``.
 
     Doubles the scale until a plan exists and meets the limits (at most
     MAX_STRETCH_DOUBLINGS times, else re-raises ``error``), then bisects the bracket.

@@ -65,7 +65,7 @@ def hermite_coefficients(h, p0, v0, p1, v1, a0=None, a1=None):
 
 def hermite_batched(h, states, matrix, powers):
     r"""
-    The batched product of :func:`hermite_coefficients` for checked shapes.
+    Return the batched product of :func:`hermite_coefficients` for checked shapes.
 
     ``h`` (K, 1); ``states`` the (K, n) boundary values in the order of ``matrix``'s
     columns, :math:`(p_0, v_0, [a_0,] \Delta, v_1[, a_1])`; returns (K, n, d + 1).

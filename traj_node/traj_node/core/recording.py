@@ -138,15 +138,33 @@ class Recording:
                source_topic='', units=None, gap_threshold=DEFAULT_GAP_THRESHOLD_S,
                counts=None, limits=None, replay=None, field_prefix='samples'):
         """
-        A checked recording.
+        Return a checked recording.
 
         Parameters
         ----------
         joint_names : sequence of str, length n
+            The n recorded joints, in column order.
         times : array_like, shape (N,)
             Strictly increasing sample times, s.
         positions : array_like, shape (N, n)
+            Joint positions, in ``units["position"]``.
         velocities : array_like, shape (N, n), optional
+            Measured velocities.
+        start_stamp_ns : int
+            Absolute stamp of ``times == 0`` (ns, the clock of the message stamps; 0 if unknown).
+        source_topic : str
+            The joint-state topic sampled ('' if unknown).
+        units : dict, optional
+            Unit fields that replace the defaults ``{"time": "s", "position": "rad",
+            "velocity": "rad/s"}``; the time unit must be s.
+        gap_threshold : float
+            Pauses longer than this (s) between two samples are gaps (:attr:`gaps`).
+        counts : dict, optional
+            What the recorder received, kept and refused (keys of :data:`COUNT_KEYS`).
+        limits : dict, optional
+            Per-joint limits (``max_velocity`` ...) for an offline replay.
+        replay : dict, optional
+            Replay settings for an offline replay (``tolerance``, ``speed``).
         field_prefix : str
             How errors name the sample arrays (``samples.positions[3]`` ...).
 
@@ -200,7 +218,11 @@ class Recording:
 
     @property
     def gaps(self):
-        """The pauses longer than ``gap_threshold``, as :class:`Gap` records, in time order."""
+        """
+        Return the pauses longer than ``gap_threshold``.
+
+        They are :class:`Gap` records, in time order.
+        """
         steps = np.diff(self.times)
         return [Gap(int(k), float(self.times[k]), float(self.times[k + 1]))
                 for k in np.flatnonzero(steps > self.gap_threshold)]
@@ -213,7 +235,7 @@ class Recording:
 
     def select(self, joint_names, field='joint_names'):
         """
-        The recording's columns reordered to ``joint_names`` (a subset, any order).
+        Return the recording's columns reordered to ``joint_names`` (a subset, any order).
 
         Raises
         ------
@@ -238,7 +260,11 @@ class Recording:
 
     # -- mapping form ------------------------------------------------------------------------
     def to_dict(self):
-        """The mapping the recording files hold (see :mod:`traj_node.tools.recording_files`)."""
+        """
+        Return the mapping form of the recording.
+
+        It is what the recording files hold (see :mod:`traj_node.tools.recording_files`).
+        """
         data = {
             'format': RECORDING_FORMAT,
             'version': RECORDING_VERSION,
@@ -266,7 +292,7 @@ class Recording:
     @classmethod
     def from_dict(cls, data, *, source='recording'):
         """
-        A checked recording from its mapping form; ``source`` names it in errors.
+        Return a checked recording from its mapping form; ``source`` names it in errors.
 
         Raises
         ------
@@ -426,7 +452,7 @@ SPEED_RANGE = (0.1, 2.0)
 
 
 def check_speed(value, name='speed'):
-    """The speed override as a float in [0.1, 2.0]; InvalidInputError naming ``name``."""
+    """Return the speed override as a float in [0.1, 2.0]; InvalidInputError naming ``name``."""
     try:
         speed = float(value)
     except (TypeError, ValueError):
@@ -570,7 +596,7 @@ class RecordingBuffer:
 
     def recording(self, *, limits=None, replay=None):
         """
-        The :class:`Recording` of the messages kept so far (the buffer keeps them).
+        Return the :class:`Recording` of the messages kept so far (the buffer keeps them).
 
         Raises
         ------
@@ -674,6 +700,7 @@ def clean_recording(recording, tolerance=DEFAULT_TOLERANCE):
     Parameters
     ----------
     recording : Recording
+        The recording to clean.
     tolerance : float
         Bound on |spline(t_i) - q_i| at every fitted sample, per joint (position unit).
 
@@ -854,7 +881,7 @@ class _PSpline:
         return coefficients, self.design @ coefficients
 
     def smoothing_within(self, y, tolerance):
-        """The GCV weight, lowered until every sample is within ``tolerance``."""
+        """Return the GCV weight, lowered until every sample is within ``tolerance``."""
         lam = self._gcv_weight(y)
 
         def deviation(weight):

@@ -74,13 +74,15 @@ MIN_GOAL_STEP_S = 1e-6
 
 def replay_limits(limits, joint_names):
     """
-    A :class:`Limits` with velocity, acceleration and jerk limits for ``joint_names``.
+    Return a :class:`Limits` with velocity, acceleration and jerk limits for ``joint_names``.
 
     Parameters
     ----------
     limits : Limits or mapping
         A mapping holds per-joint lists (or scalars) of ``max_velocity``, ``max_acceleration``
         and ``max_jerk`` (``min_*`` optional).
+    joint_names : sequence of str
+        The joints the limits are for, in column order: every limit has one value per joint.
 
     Raises
     ------
@@ -133,6 +135,8 @@ def _need(trajectory, times, limits):
 
 def _arrival_scale(velocities, accelerations, limits):
     """
+    Return the least uniform scale s >= 1 at which the state can be arrived in.
+
     The least uniform scale s >= 1 at which the state (v / s, a / s^2) can be *arrived in*
     by a jerk-limited motion: ruckig's target rule, v - a|a| / (2 j) within the velocity
     limits (see :func:`traj_node.core.ruckig_convert.check_target`).
@@ -233,7 +237,7 @@ class _Profile:
         return value, slope, integral
 
     def cells_at(self, u):
-        """Indices of the cells whose level acts at recording time ``u``."""
+        """Return the indices of the cells whose level acts at recording time ``u``."""
         z = self.half_zone
         edges = self.cell_edges
         return [i for i in range(len(self.levels))
@@ -261,7 +265,7 @@ class _Warped:
 
 
 def _warp(section, profile):
-    r"""The warped section :math:`r(\tau) = q(u(\tau))` for ``profile``, from tau = 0."""
+    r"""Return the warped section :math:`r(\tau) = q(u(\tau))` for ``profile``, from tau = 0."""
     q = section
     if profile.uniform:
         level = float(profile.levels[0])
@@ -330,6 +334,8 @@ class SectionTiming:
 
     def recording_time(self, times):
         r"""
+        Return the recording times played at replay times ``times`` in this section.
+
         (T,) the recording time u played at replay times (T,) in this section: the exact
         inverse of :math:`\tau(u) = \mathrm{offset} + f \int \lambda\,du` (bisection).
         """
@@ -346,8 +352,10 @@ class SectionTiming:
 
 def _finished(section, profile, limits, arrival):
     """
-    The warped section meeting the limits: levels raised where it breaks one, then a
-    uniform factor for any remainder. Returns (warped, factor).
+    Return the warped section meeting the limits, and its uniform factor.
+
+    Levels are raised where the warped section breaks a limit, then a uniform factor covers
+    any remainder. Returns (warped, factor).
     """
     levels = profile.levels.copy()
     if arrival:
@@ -407,8 +415,10 @@ def _replay_section(section, limits, speed, arrival, windows=WARP_WINDOWS_S):
 @dataclass(frozen=True)
 class ReplayPart:
     """
-    One part of a replay: ``kind`` approach | section | bridge | stop, on the replay clock
-    [start, end] (s); sections and bridges also name the recording times they cover.
+    One part of a replay, on the replay clock.
+
+    ``kind`` approach | section | bridge | stop, on the replay clock [start, end] (s); sections
+    and bridges also name the recording times they cover.
     """
 
     kind: str
@@ -449,7 +459,7 @@ class Replay:
 
     @property
     def recorded_duration(self):
-        """Recording time from the first to the last cleaned state."""
+        """Return the recording time from the first to the last cleaned state."""
         sections = [p for p in self.parts if p.kind == 'section']
         return sections[-1].recording_end - sections[0].recording_start
 
@@ -481,7 +491,7 @@ class Replay:
         return result
 
     def summary(self):
-        """A few lines for the operator."""
+        """Return a few lines for the operator."""
         lines = [self.cleaned.summary()]
         slowest = max(s.slowest for s in self.sections)
         uniform = sum(s.uniform_duration for s in self.sections)
@@ -495,7 +505,7 @@ class Replay:
 
 
 def _ruckig(start, target, joint_names, limits, minimum_duration=None, what='motion'):
-    """The ruckig motion from one (p, v, a) state to another, through :func:`plan`."""
+    """Plan the ruckig motion from one (p, v, a) state to another, through :func:`plan`."""
     from .planner import plan
 
     def state(values):
@@ -535,6 +545,9 @@ def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_
         reaches the first cleaned state. None: the replay starts at the first cleaned state.
     speed : float
         0.1 to 2.0; 1 plays as recorded at most, 2 up to twice as fast where the limits allow.
+    tolerance : float, optional
+        The tolerance a Recording ``source`` is cleaned with (see ``source``); unused for a
+        CleanedRecording.
     joint_names : sequence of str, optional
         The robot's joints the replay is for: every recorded joint must be among them
         (otherwise the recording's own).
@@ -631,7 +644,7 @@ def _moves(state, target):
 
 def goal_points(trajectory, min_step=MIN_GOAL_STEP_S):
     """
-    A replay as the points of a timed goal that a quintic planner reproduces.
+    Return a replay as the points of a timed goal that a quintic planner reproduces.
 
     The points are the trajectory's breaks after its start (its states at those times), so a
     quintic Hermite through each pair of points, matching position, velocity and acceleration,
@@ -665,9 +678,11 @@ def goal_points(trajectory, min_step=MIN_GOAL_STEP_S):
 
 def quintic_through_points(start, times, positions, velocities, accelerations, joint_names):
     """
-    The plan a node's quintic ``timed_method`` makes of :func:`goal_points` from the start
-    state ``start`` = (p, v, a) (each (n,)): quintic segments matching position, velocity and
-    acceleration at every point. Lets a sender check, before sending, what will be played.
+    Return the plan a node's quintic ``timed_method`` makes of :func:`goal_points`.
+
+    The plan starts from the start state ``start`` = (p, v, a) (each (n,)): quintic segments
+    matching position, velocity and acceleration at every point. Lets a sender check, before
+    sending, what will be played.
     """
     from .planner import plan
 

@@ -54,7 +54,7 @@ class Limits:
     def create(cls, joint_names, *, max_velocity=None, max_acceleration=None, max_jerk=None,
                min_velocity=None, min_acceleration=None, min_position=None, max_position=None,
                scaling_velocity=1.0, scaling_acceleration=1.0):
-        """Validated limits; scalars are broadcast to every joint; scalings in (0, 1]."""
+        """Return validated limits; scalars are broadcast to every joint; scalings in (0, 1]."""
         names = list(joint_names)
 
         def positive(value, name, scale=1.0):
@@ -102,8 +102,10 @@ class Limits:
 
     def checked_for_joints(self, count):
         """
-        Whether :meth:`create` checked these limits for ``count`` joints (finite (n,)
-        arrays, maxima > 0, minima < 0); False for a Limits built field by field.
+        Return whether :meth:`create` checked these limits for ``count`` joints.
+
+        Checked means finite (n,) arrays, maxima > 0, minima < 0; False for a Limits built
+        field by field.
         """
         return self.__dict__.get('checked_for') == count
 
@@ -115,21 +117,25 @@ class Limits:
 
     def positions_only(self):
         """
-        These limits' position bounds alone (what a motion already timed is checked
-        against after it was changed, e.g. by an appended stop).
+        Return these limits' position bounds alone.
+
+        What a motion already timed is checked against after it was changed, e.g. by an
+        appended stop.
         """
         return Limits(min_position=self.min_position, max_position=self.max_position)
 
     def subset(self, columns):
-        """The limits of the joints at ``columns`` (indices), every quantity."""
+        """Return the limits of the joints at ``columns`` (indices), every quantity."""
         return Limits(*(None if getattr(self, name) is None else getattr(self, name)[columns]
                         for name in LIMIT_FIELDS))
 
     def check_positions(self, positions, field, joint_names):
         """
-        Raise InvalidInputError when a row of ``positions`` ((n,) or (N, n)) lies beyond
-        the position bounds by more than :data:`POSITION_TOLERANCE`, naming the point, the
-        joint, the value and the bounds.
+        Raise InvalidInputError when a row of ``positions`` lies beyond the position bounds.
+
+        ``positions`` is (n,) or (N, n); a row fails when it lies beyond the bounds by more
+        than :data:`POSITION_TOLERANCE`. The error names the point, the joint, the value and
+        the bounds.
         """
         if not self.has_positions:
             return
@@ -151,13 +157,13 @@ class Limits:
                 raise InvalidInputError(f'limits.{name} is missing: {prefix}needs it')
 
     def lower_velocity(self):
-        """The velocity floor (negative), or None."""
+        """Return the velocity floor (negative), or None."""
         if self.min_velocity is not None:
             return self.min_velocity
         return None if self.max_velocity is None else -self.max_velocity
 
     def lower_acceleration(self):
-        """The acceleration floor (negative), or None."""
+        """Return the acceleration floor (negative), or None."""
         if self.min_acceleration is not None:
             return self.min_acceleration
         return None if self.max_acceleration is None else -self.max_acceleration
@@ -174,6 +180,8 @@ POSITION_TOLERANCE = 1e-9
 
 def _position_bounds(min_position, max_position, names):
     """
+    Return the checked position bounds ``(lower (n,), upper (n,))``.
+
     ``(lower (n,), upper (n,))`` (±inf where not given), or (None, None) for neither;
     InvalidInputError for NaN, a wrong length, or lower > upper.
     """
@@ -240,7 +248,7 @@ class PlanRequest:
 
     @property
     def positions(self):
-        """(N, n) waypoint positions (a new array each time)."""
+        """Return the (N, n) waypoint positions, a new array each time."""
         stacked = self.__dict__.get('_stacked_positions')
         if stacked is not None:
             return stacked.copy()  # the waypoints' positions are rows of it
@@ -278,7 +286,7 @@ class PlanRequest:
             )
 
     def require_times(self):
-        """The (N,) times; InvalidInputError when the request has none."""
+        """Return the (N,) times; InvalidInputError when the request has none."""
         times = self.times
         if times is None:
             raise InvalidInputError(
@@ -290,9 +298,11 @@ class PlanRequest:
     @classmethod
     def create(cls, method, joint_names, waypoints, limits=None, options=None):
         """
-        Validated request. ``waypoints``: Waypoint objects or dicts with ``positions`` and
-        optional ``velocities``, ``accelerations``, ``time``. ``limits``: a Limits or a dict
-        of Limits.create keywords.
+        Return a validated request.
+
+        ``waypoints``: Waypoint objects or dicts with ``positions`` and optional
+        ``velocities``, ``accelerations``, ``time``. ``limits``: a Limits or a dict of
+        Limits.create keywords.
         """
         if not isinstance(method, str) or not method:
             raise InvalidInputError(f'method must be a non-empty string, got {method!r}')
@@ -321,7 +331,7 @@ class PlanRequest:
     @classmethod
     def _finish(cls, method, names, checked, limits, options, *, times_checked=False):
         """
-        The request from checked waypoints: timing rules, limits and options.
+        Build the request from checked waypoints: timing rules, limits and options.
 
         ``times_checked``: every waypoint or none has a time, increasing (the plain path).
         """
@@ -361,14 +371,16 @@ class PlanRequest:
     @property
     def waypoints_checked(self):
         """
-        Whether :meth:`create` checked the waypoints (finite (n,) arrays, times in
-        order); False for a request built field by field.
+        Return whether :meth:`create` checked the waypoints.
+
+        Checked means finite (n,) arrays, times in order; False for a request built field by
+        field.
         """
         return self.__dict__.get('_waypoints_checked', False)
 
     @classmethod
     def from_dict(cls, data):
-        """A request from its mapping (parsed YAML or JSON)."""
+        """Build a request from its mapping (parsed YAML or JSON)."""
         if not isinstance(data, dict):
             raise InvalidInputError(f'request must be a mapping, got {type(data).__name__}')
         known = {'method', 'joint_names', 'waypoints', 'limits', 'options'}
@@ -392,7 +404,7 @@ _WAYPOINT_FIELDS = frozenset(('positions', 'velocities', 'accelerations', 'time'
 
 def _plain_waypoints(waypoints, n):
     """
-    The Waypoints of a well-formed list in a few array operations, or None.
+    Return the Waypoints of a well-formed list in a few array operations, or None.
 
     Well-formed: every waypoint a dict of known fields with ``positions``; ``velocities``,
     ``accelerations`` and ``time`` each given by every waypoint or by none; each field
@@ -451,8 +463,9 @@ def _plain_waypoints(waypoints, n):
 
 def _waypoint(positions, velocities, accelerations, time):
     """
-    ``Waypoint(positions, velocities, accelerations, time)`` of checked fields, built
-    without the frozen dataclass's per-field setattr calls (the same object).
+    Build ``Waypoint(positions, velocities, accelerations, time)`` of checked fields.
+
+    It is built without the frozen dataclass's per-field setattr calls (the same object).
     """
     waypoint = object.__new__(Waypoint)
     waypoint.__dict__.update(positions=positions, velocities=velocities,
@@ -461,7 +474,7 @@ def _waypoint(positions, velocities, accelerations, time):
 
 
 def _checked_waypoints(waypoints, names):
-    """The Waypoints, each field checked in turn (the error names waypoint, field, joint)."""
+    """Return the Waypoints, each field checked in turn (errors name waypoint, field, joint)."""
     n = len(names)
     checked = []
     for i, w in enumerate(waypoints):

@@ -124,7 +124,7 @@ def _check_within(values, lower, upper, field, joint_names):
 def check_target(positions, velocities, accelerations, bounds, joint_names, field='target',
                  *, departure=False, checked=False):
     """
-    The target state as three (n,) arrays, checked finite and within the limits.
+    Return the target state as three (n,) arrays, checked finite and within the limits.
 
     ``bounds`` is the tuple from :func:`check_limits_for_ruckig`. Velocities/accelerations
     default to zero. A target that no jerk-limited motion can arrive in within the velocity
@@ -158,7 +158,7 @@ def check_target(positions, velocities, accelerations, bounds, joint_names, fiel
 def check_state(positions, velocities, accelerations, joint_names, field='start', *,
                 checked=False):
     """
-    A current state as three finite (n,) arrays (any values: ruckig brakes if needed).
+    Return a current state as three finite (n,) arrays (any values: ruckig brakes if needed).
 
     ``checked``: the arrays come from a validated request (finite, one per joint), so only
     the missing ones are filled in.
@@ -179,7 +179,7 @@ _SYNCHRONIZATION_TABLE = {}
 
 
 def synchronization_enum(name):
-    """Ruckig's Synchronization for the option value ``time`` | ``phase`` | ``none``."""
+    """Return ruckig's Synchronization for the option value ``time`` | ``phase`` | ``none``."""
     table = _SYNCHRONIZATION_TABLE
     if not table:
         ruckig = _ruckig()
@@ -199,10 +199,10 @@ _UNKNOWN_RESULT = re.compile(r'(-?\d+) is not a valid Result')
 
 def unknown_result_code(error):
     """
-    The integer code when ``error`` is the binding's "-101 is not a valid Result.", else None.
+    Return the integer code when ``error`` is the binding's "-101 is not a valid Result.".
 
-    Ruckig's C++ core returns codes (e.g. -101) that the Python enum lacks; converting them
-    raises ValueError inside ``calculate``.
+    Returns None for any other error. Ruckig's C++ core returns codes (e.g. -101) that the
+    Python enum lacks; converting them raises ValueError inside ``calculate``.
     """
     match = _UNKNOWN_RESULT.search(str(error))
     return None if match is None else int(match.group(1))
@@ -249,6 +249,8 @@ class RuckigProblem:
 
     def calculate(self, start, target, *, minimum_duration=None, where='', output=None):
         """
+        Calculate ruckig's trajectory from ``start`` to ``target``.
+
         Ruckig's trajectory from ``start`` to ``target`` ((p, v, a) tuples of sequences),
         in ``output`` (a ``ruckig.Trajectory`` the caller keeps) or else in this problem's own
         output object, which the next calculation overwrites.
@@ -295,8 +297,10 @@ class RuckigProblem:
 
     def _too_long(self, start, target, output):
         """
-        Why the motion from ``start`` to ``target`` exceeds ruckig's duration limit: the
-        duration ruckig computed before refusing it, and the joint that needs the longest.
+        Explain why the motion from ``start`` to ``target`` exceeds ruckig's duration limit.
+
+        The explanation gives the duration ruckig computed before refusing it, and the joint
+        that needs the longest.
         """
         duration = float(output.duration)
         needs = list(output.independent_min_durations)
@@ -410,6 +414,8 @@ def _dof_phases(profile):
 
 def _distinct_switches(switches, start_time):
     """
+    Return ``(breaks, phase_times)`` of the distinct ``switches``.
+
     ``(breaks, phase_times)``: the sorted ``switches`` (local, from 0) without
     near-coincident ones (apart by more than MERGE_TOLERANCE_S, and distinct once
     ``start_time`` is added), and per piece the time whose phase it follows.
@@ -439,8 +445,9 @@ def _distinct_switches(switches, start_time):
 
 def _distinct_switches_sequential(switches, start_time):
     """
-    :func:`_distinct_switches` one switch at a time (the rule itself; also the reference
-    the vectorised form is tested against).
+    Compute :func:`_distinct_switches` one switch at a time.
+
+    This is the rule itself, and also the reference the vectorised form is tested against.
     """
     breaks, phase_times = [float(switches[0])], [float(switches[0])]
     for switch in switches[1:]:
@@ -455,7 +462,7 @@ def _distinct_switches_sequential(switches, start_time):
 
 def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time=0.0):
     """
-    The exact core :class:`Trajectory` of a single-section ruckig trajectory.
+    Return the exact core :class:`Trajectory` of a single-section ruckig trajectory.
 
     The result is cubic, its duration is ruckig's (or 1e-9 s when ruckig's is zero) and its
     samples equal ``ruckig_trajectory.at_time`` to rounding. Its ``limits_hold_from`` is, per
@@ -469,9 +476,10 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time
 
 def phases_of(ruckig_trajectory):
     """
-    ``(table, brakes, duration)`` of a single-section ruckig trajectory: its phase table
-    (:func:`_phase_table`), the per-joint brake durations and ruckig's duration (s). Read at
-    once: a reused ruckig output object is overwritten by the next calculation.
+    Return ``(table, brakes, duration)`` of a single-section ruckig trajectory.
+
+    Its phase table (:func:`_phase_table`), the per-joint brake durations and ruckig's duration
+    (s). Read at once: a reused ruckig output object is overwritten by the next calculation.
     """
     profiles = ruckig_trajectory.profiles
     if len(profiles) != 1:

@@ -29,7 +29,7 @@ from .ruckig_convert import (
 
 
 def ruckig_settings(request):
-    """The checked ruckig options of ``request`` as keyword arguments of RuckigProblem."""
+    """Return the checked ruckig options of ``request`` as keyword arguments of RuckigProblem."""
     options = RuckigOptions.parse(request)
     return {
         'synchronization': options.synchronization,

@@ -22,6 +22,8 @@ from .trajectory import Trajectory
 
 def motion_end(duration, start_time):
     """
+    Return the local end (s) of a motion of ruckig duration ``duration``.
+
     The local end (s) of a motion of ruckig duration ``duration`` starting at
     ``start_time``: as :func:`~.ruckig_convert.to_trajectory` ends it (at least 1e-9 s, and
     two ulps of the absolute clock).
@@ -32,9 +34,10 @@ def motion_end(duration, start_time):
 
 class RuckigMotion:
     """
-    One single-section ruckig trajectory from ``start_time`` (generator clock), optionally
-    followed by a ``tail`` motion starting at its end (a jerk-limited stop after a target
-    reached moving).
+    One single-section ruckig trajectory from ``start_time`` (generator clock).
+
+    It is optionally followed by a ``tail`` motion starting at its end (a jerk-limited stop
+    after a target reached moving).
 
     :param ruckig_trajectory: the ``ruckig.Trajectory`` it was calculated into; the motion
         keeps it (it must not be reused for another calculation).
@@ -70,7 +73,7 @@ class RuckigMotion:
 
     @property
     def trajectory(self):
-        """The exact core Trajectory of the motion (tail included), converted once."""
+        """Return the exact core Trajectory of the motion (tail included), converted once."""
         if self._trajectory is None:
             own = to_trajectory(self.ruckig_trajectory, self.joint_names, method=self.method,
                                 start_time=self.start_time)
@@ -81,8 +84,9 @@ class RuckigMotion:
 
     def sample(self, time):
         """
-        ``(3, n)``: positions, velocities and accelerations at generator time ``time``
-        (clamped to the motion), as ruckig evaluates them.
+        Return ``(3, n)``: positions, velocities and accelerations at generator time ``time``.
+
+        The time is clamped to the motion; the values are as ruckig evaluates them.
         """
         if self.tail is not None and time >= self.own_end_time:
             return self.tail.sample(time)
@@ -91,8 +95,10 @@ class RuckigMotion:
 
     def at_time(self, time):
         """
-        ``(p, v, a, None)`` (n,) each at generator time ``time`` (clamped to the motion):
-        the form of :meth:`Trajectory.at_time` without the jerk.
+        Return ``(p, v, a, None)``, (n,) each, at generator time ``time``.
+
+        The time is clamped to the motion; this is the form of :meth:`Trajectory.at_time`
+        without the jerk.
         """
         p, v, a = self.sample(time)
         return p, v, a, None

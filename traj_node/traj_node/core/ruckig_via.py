@@ -113,7 +113,7 @@ PRUNE = True
 
 
 def time_budget(request):
-    """The checked ``via_time_budget`` option (s), or the default."""
+    """Return the checked ``via_time_budget`` option (s), or the default."""
     return RuckigOptions.parse(request).via_time_budget
 
 
@@ -231,6 +231,8 @@ class ViaChain:
 
     def via_minima(self, i, j):
         """
+        Return joint j's own minimum durations ``[T_in, T_out]`` around via i.
+
         Joint j's own minimum durations ``[T_in, T_out]`` on the segments into and out
         of via i for the current states, or None when ruckig finds none.
 
@@ -395,8 +397,10 @@ def braking_velocities(chain, factor):
 
 def turning_accelerations(chain, factor):
     """
-    Turning guess (N, n): where a joint reverses at a via it turns there with v = 0 and
-    acceleration :math:`f a_{eff}` toward its next waypoint; elsewhere 0.
+    Return the turning guess (N, n) of the via accelerations.
+
+    Where a joint reverses at a via it turns there with v = 0 and acceleration
+    :math:`f a_{eff}` toward its next waypoint; elsewhere 0.
     """
     steps = np.diff(chain.positions, axis=0)
     turning = np.sign(steps[:-1]) * np.sign(steps[1:]) < 0
@@ -517,7 +521,7 @@ def pattern_search(chain, deadline, first_steps=None):
 
 def restarted_search(chain, deadline, restarts=RESTARTS, seed=RESTART_SEED):
     """
-    Iterated local search: re-draw one via (cycling), search again, keep the shorter.
+    Run an iterated local search: re-draw one via (cycling), search again, keep the shorter.
 
     The local search stalls where a via is a turning point (every joint reverses: v = 0 is
     a basin) or where two joints tie; re-drawing that via's scaled state uniformly in

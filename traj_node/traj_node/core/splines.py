@@ -107,7 +107,7 @@ def rest_to_rest_durations(positions, limits, profile):
 
 
 def _reject_accelerations(request):
-    """A cubic cannot honour waypoint accelerations; say so rather than drop them."""
+    """Reject waypoint accelerations, which a cubic cannot honour, rather than drop them."""
     for k, waypoint in enumerate(request.waypoints):
         if waypoint.accelerations is not None and np.any(waypoint.accelerations != 0):
             raise InvalidInputError(
@@ -179,7 +179,7 @@ def _plan_spline(request, *, quintic):
 
 def limit_usage(trajectory, limits):
     r"""
-    The uniform time scale s at which the plan would just touch its tightest limit.
+    Return the uniform time scale s at which the plan would just touch its tightest limit.
 
     .. math:: s = \max_{\text{quantity}, j} (|\text{peak}_j| / \text{limit}_j)^{1/r}
 

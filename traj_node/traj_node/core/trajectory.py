@@ -49,7 +49,7 @@ class Sample:
 
     @property
     def jerks(self):
-        """(T, n) jerks (computed, once, on first access when deferred)."""
+        """Return the (T, n) jerks, computed once, on first access when deferred."""
         if self._jerks is None:
             object.__setattr__(self, '_jerks', self._jerk_source())
             object.__setattr__(self, '_jerk_source', None)
@@ -109,6 +109,8 @@ SMALL_TABLE_SEGMENTS = 256
 
 def _derivative_operator(degree, orders):
     """
+    Return the matrix taking ascending coefficients to :func:`derivative_table` rows.
+
     (d + 1, (d + 1) m) matrix taking ascending coefficients to :func:`derivative_table`
     rows: entry (i + r, i * m + s) is :math:`(i + r)! / i!` for order r = orders[s].
     """
@@ -351,7 +353,7 @@ class Trajectory:
     def _from_checked(cls, breaks, coefficients, joint_names, *, method='',
                       waypoint_times=None, limits_hold_from=None):
         """
-        A Trajectory of parts a planner built from an already validated request.
+        Build a Trajectory of parts a planner built from an already validated request.
 
         ``breaks`` a finite float array and ``joint_names`` a checked list (both from the
         request): the name checks are skipped. The coefficients and the order of the breaks
@@ -386,9 +388,11 @@ class Trajectory:
 
     def __getstate__(self):
         """
-        Pickled without the cached derivative tables: derived data, rebuilt on first use.
-        A checked and sampled plan carries several times its own size in them, which a plan
-        handed from a worker process would otherwise copy and unpickle.
+        Return the state to pickle: without the cached derivative tables.
+
+        The tables are derived data, rebuilt on first use. A checked and sampled plan carries
+        several times its own size in them, which a plan handed from a worker process would
+        otherwise copy and unpickle.
         """
         state = self.__dict__.copy()
         state['_cache'] = {}
@@ -407,8 +411,9 @@ class Trajectory:
 
     def _table(self, name):
         """
-        The cached :func:`derivative_table` ``name``: "pva" (orders 0, 1, 2), "jerk" (3)
-        or "state" (0 to 3, for :meth:`at_time`).
+        Return the cached :func:`derivative_table` ``name``.
+
+        ``name`` is "pva" (orders 0, 1, 2), "jerk" (3) or "state" (0 to 3, for :meth:`at_time`).
         """
         found = self._cache.get(name)
         if found is None:
@@ -418,23 +423,25 @@ class Trajectory:
 
     def _state_table(self, segment):
         """
-        The "state" table of one segment (d + 1, 4 n): from the cached table of every
-        segment when there are few, else built for that segment alone, so that one instant
-        of a long plan (a start or end check, a look-ahead) costs O(1), not O(K).
+        Return the "state" table of one segment (d + 1, 4 n).
+
+        It comes from the cached table of every segment when there are few, else is built
+        for that segment alone, so that one instant of a long plan (a start or end check, a
+        look-ahead) costs O(1), not O(K).
         """
         if 'state' in self._cache or len(self.breaks) <= SMALL_TABLE_SEGMENTS + 1:
             return self._table('state')[segment]
         return derivative_table(self.coefficients[segment:segment + 1], (0, 1, 2, 3))[0]
 
     def _inner_breaks(self):
-        """The interior breaks (K - 1,), contiguous (the vectorised segment search)."""
+        """Return the interior breaks (K - 1,), contiguous (the vectorised segment search)."""
         found = self._cache.get('inner')
         if found is None:
             found = self._cache['inner'] = np.ascontiguousarray(self.breaks[1:-1])
         return found
 
     def _break_list(self):
-        """The breaks as a list of floats (the scalar segment search)."""
+        """Return the breaks as a list of floats (the scalar segment search)."""
         found = self._cache.get('break_list')
         if found is None:
             found = self._cache['break_list'] = self.breaks.tolist()
@@ -472,7 +479,7 @@ class Trajectory:
 
     @property
     def knot_times(self):
-        """The segment boundaries (all breaks)."""
+        """Return the segment boundaries (all breaks)."""
         return self.breaks.copy()
 
     @property
@@ -564,7 +571,7 @@ class Trajectory:
         return positions[0] if np.ndim(times) == 0 else positions
 
     def sample_uniform(self, dt):
-        """Samples every ``dt`` seconds from start to end, the end time always included."""
+        """Sample every ``dt`` seconds from start to end, the end time always included."""
         dt = float(dt)
         if not np.isfinite(dt) or dt <= 0:
             raise InvalidInputError(f'dt is {dt}: must be a finite number > 0')
@@ -583,7 +590,7 @@ class Trajectory:
     # -- transformations -------------------------------------------------------------------
     def time_scaled(self, factor):
         """
-        The same path slowed down by ``factor`` (> 0): ``q'(t0 + s) = q(t0 + s / factor)``.
+        Return the same path slowed down by ``factor`` (> 0): ``q'(t0 + s) = q(t0 + s / factor)``.
 
         Velocities scale by 1/factor, accelerations by 1/factor², jerks by 1/factor³.
         """
@@ -608,7 +615,7 @@ class Trajectory:
         return scaled
 
     def shifted(self, offset):
-        """The same trajectory starting ``offset`` seconds later."""
+        """Return the same trajectory starting ``offset`` seconds later."""
         return Trajectory(
             self.breaks + float(offset), self.coefficients, self.joint_names,
             method=self.method, waypoint_times=self.waypoint_times + float(offset),
@@ -690,7 +697,7 @@ class Trajectory:
 
 def sample_reference(trajectory, times):
     """
-    The plain evaluation :meth:`Trajectory.sample` is checked against (tests only).
+    Return the plain evaluation :meth:`Trajectory.sample` is checked against (tests only).
 
     Per derivative, the segment coefficients are gathered per sample time and evaluated by
     Horner's rule (:func:`polyval_ascending`): simple, and slower by the gathers of
@@ -713,5 +720,5 @@ def sample_reference(trajectory, times):
 
 
 def derivative_coefficients_all(coefficients):
-    """The coefficients of orders 0..3 (see :func:`derivative_coefficients`)."""
+    """Return the coefficients of orders 0..3 (see :func:`derivative_coefficients`)."""
     return [coefficients] + [derivative_coefficients(coefficients, order) for order in (1, 2, 3)]

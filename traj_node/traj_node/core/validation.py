@@ -40,7 +40,11 @@ def finite_array(value, field, *, shape=None, ndim=None):
 
 
 def joint_vector(value, field, joint_names):
-    """A finite per-joint vector of ``len(joint_names)``; a scalar is broadcast to every joint."""
+    """
+    Return a finite per-joint vector of ``len(joint_names)``.
+
+    A scalar is broadcast to every joint.
+    """
     array = finite_array(value, field)
     if array.ndim == 0:
         return np.full(len(joint_names), float(array))
@@ -66,7 +70,7 @@ def positive_joint_vector(value, field, joint_names, *, allow_zero=False):
 
 
 def increasing_times(times, field='times'):
-    """A finite 1-D array of strictly increasing times."""
+    """Return a finite 1-D array of strictly increasing times."""
     array = finite_array(times, field, ndim=1)
     if (array[1:] > array[:-1]).all():
         return array
@@ -81,7 +85,7 @@ def increasing_times(times, field='times'):
 
 
 def joint_names_list(joint_names, field='joint_names'):
-    """A non-empty list of unique, non-empty joint names."""
+    """Return a non-empty list of unique, non-empty joint names."""
     if isinstance(joint_names, str) or not hasattr(joint_names, '__iter__'):
         raise InvalidInputError(f'{field} must be a list of names, got {joint_names!r}')
     names = list(joint_names)

@@ -93,7 +93,7 @@ def knot_accelerations(times, positions, velocities):
 
 
 def strategy_option(request):
-    """The checked ``via_velocity`` option (default ``heuristic``)."""
+    """Return the checked ``via_velocity`` option (default ``heuristic``)."""
     return SplineOptions.parse(request).via_velocity
 
 
@@ -114,7 +114,11 @@ def _end_rows(request, field):
 
 
 def _reject_via_field(request, field, strategy):
-    """A via value the strategy would overwrite is an error, not silently dropped."""
+    """
+    Raise InvalidInputError for a via value the strategy would overwrite.
+
+    Such a value is an error, not silently dropped.
+    """
     for k, waypoint in enumerate(request.waypoints[1:-1], start=1):
         if getattr(waypoint, field) is not None:
             raise InvalidInputError(

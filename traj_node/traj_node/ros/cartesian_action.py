@@ -1,6 +1,8 @@
 """
-``~/execute_cartesian`` (action) and ``~/plan_cartesian`` (service): Cartesian goals of
-LIN and CIRC segments (``traj_node_interfaces``), planned with IK in the loop.
+``~/execute_cartesian`` (action) and ``~/plan_cartesian`` (service): Cartesian goals.
+
+The goals are made of LIN and CIRC segments (``traj_node_interfaces``) and planned with IK
+in the loop.
 
 A goal's segments become the segment specs of :func:`traj_node.cartesian.goal.build_paths`:
 LIN a line, CIRC_INTERIM a circle through ``circ_point``, CIRC_CENTER a circle about the
@@ -73,7 +75,7 @@ UNSTREAMABLE_TIME_LAWS = ('cubic', 'lspb', 'velocity_profile')
 
 
 def start(node, callback_group):
-    """The server on ``node`` (a TrajNode), or None with a warning saying why not."""
+    """Return the server on ``node`` (a TrajNode), or None with a warning saying why not."""
     config = node.config
     missing = [name for name in ('robot_description', 'base_link', 'tip_link')
                if not getattr(config, name)]
@@ -94,8 +96,10 @@ def start(node, callback_group):
 
 class CartesianGoal:
     """
-    A goal's plain-data form: the segment specs, the time law (None: the node's) and the
-    scalings; :meth:`plan_poses` is its planner for the runner (it pickles).
+    A goal's plain-data form.
+
+    It holds the segment specs, the time law (None: the node's) and the scalings;
+    :meth:`plan_poses` is its planner for the runner (it pickles).
     """
 
     def __init__(self, segments, time_law, velocity_scaling, acceleration_scaling):
@@ -107,8 +111,9 @@ class CartesianGoal:
 
 def goal_from_msg(msg, config, segment_type):
     """
-    The :class:`CartesianGoal` of an ExecuteCartesian goal or a PlanCartesian request;
-    InvalidInputError naming the field and the reason. ``segment_type``: the
+    Return the :class:`CartesianGoal` of an ExecuteCartesian goal or a PlanCartesian request.
+
+    Raises InvalidInputError naming the field and the reason. ``segment_type``: the
     CartesianSegment message class (its type constants).
     """
     from ..cartesian.goal import CARTESIAN_TIME_LAWS
@@ -150,7 +155,7 @@ def _finite(values, field, names='xyz'):
 
 
 def _segment(segment, field, segment_type):
-    """One CartesianSegment as a build_paths spec."""
+    """Return one CartesianSegment as a build_paths spec."""
     p, o = segment.pose.position, segment.pose.orientation
     spec = {'position': _finite((p.x, p.y, p.z), f'{field}.pose.position')}
     quaternion = np.array(_finite((o.x, o.y, o.z, o.w), f'{field}.pose.orientation', 'xyzw'))
@@ -187,8 +192,10 @@ def _segment(segment, field, segment_type):
 
 def error_code(error, codes):
     """
-    The result code (a value of ``codes``, the Result class) for a rejected plan's
-    ``error`` (a TrajectoryError, or None for an internal error).
+    Return the result code for a rejected plan's ``error``.
+
+    The code is a value of ``codes`` (the Result class); ``error`` is a TrajectoryError, or
+    None for an internal error.
     """
     if isinstance(error, KinematicsError):
         return getattr(codes, KINDS.get(getattr(error, 'kind', None), 'UNREACHABLE'))
@@ -201,8 +208,10 @@ def error_code(error, codes):
 
 def fill_failure(target, error):
     """
-    ``sample_index`` and ``pose`` of ``target`` (a Result or a PlanCartesian response)
-    from a KinematicsError's sample and pose (position (3,), quaternion x y z w (4,)).
+    Set ``sample_index`` and ``pose`` of ``target`` from a KinematicsError's sample and pose.
+
+    ``target`` is a Result or a PlanCartesian response; the pose is (position (3,),
+    quaternion x y z w (4,)).
     """
     target.sample_index = -1
     sample = getattr(error, 'sample', None)
@@ -365,8 +374,10 @@ class CartesianActionServer:
 
     def _start_state(self, start):
         """
-        The state a plan starts from: the commanded one, with the positions ``start``
-        names (velocities ignored: a named start is at rest).
+        Return the state a plan starts from.
+
+        It is the commanded one, with the positions ``start`` names (velocities ignored: a
+        named start is at rest).
         """
         from ..core import State
 

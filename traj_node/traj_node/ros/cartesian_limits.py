@@ -50,9 +50,11 @@ def _positive(value, name):
 
 def resolve(params):
     """
-    ``{max_linear_velocity, max_linear_acceleration, max_angular_velocity,
-    max_angular_acceleration}`` (floats) from ``params`` (``{name: value}``, None = not set)
-    by the table of the module docstring; InvalidInputError naming the parameter.
+    Resolve the Cartesian limits in ``params`` by the table of the module docstring.
+
+    Returns ``{max_linear_velocity, max_linear_acceleration, max_angular_velocity,
+    max_angular_acceleration}`` (floats) from ``params`` (``{name: value}``, None = not set);
+    InvalidInputError naming the parameter.
     """
     limits = {}
     for ours, default in DEFAULTS.items():

@@ -1,6 +1,8 @@
 """
-Joint goals planned around the node's obstacles (``avoid_collisions``, or ``method:
-collision_free``), in the planning worker like every plan (:mod:`.plan_jobs`).
+Joint goals planned around the node's obstacles.
+
+Planned for ``avoid_collisions``, or ``method: collision_free``, in the planning worker like
+every plan (:mod:`.plan_jobs`).
 
 Method ``collision_free`` plans from rest to rest, so a goal that arrives during motion first
 gets the jerk-limited stop from the state it starts at, and the path around the obstacles
@@ -20,8 +22,9 @@ TIME_BUDGET = 2.0
 
 def _plan_points(config, rest, points, resuming=False):
     """
-    The ``collision_free`` plan from ``rest`` (n,) through ``points`` (N, n):
-    ``(trajectory over the node's joints, times it passes the points (N,))``.
+    Plan ``collision_free`` from ``rest`` (n,) through ``points`` (N, n).
+
+    Returns ``(trajectory over the node's joints, times it passes the points (N,))``.
     """
     from ..core import plan, PlanRequest
 
@@ -36,8 +39,9 @@ def _plan_points(config, rest, points, resuming=False):
 
 def plan_joint_around(state, positions, velocities, accelerations, config):
     """
-    The finished plan of an untimed joint goal around the obstacles; its
-    ``waypoint_times`` are the start and the time each goal point is reached.
+    Plan an untimed joint goal around the obstacles and return the finished plan.
+
+    Its ``waypoint_times`` are the start and the time each goal point is reached.
     """
     if getattr(config, 'scene', None) is None:
         raise InvalidInputError("method 'collision_free' needs obstacles: set scene_file")

@@ -1,6 +1,8 @@
 """
-Messages <-> core objects. With the node, sim, send and demo modules, the only place that
-imports ROS message packages.
+Messages <-> core objects.
+
+With the node, sim, send and demo modules, this is the only place that imports ROS message
+packages.
 
 Every conversion of an incoming message validates it and raises
 :class:`~traj_node.core.errors.InvalidInputError` naming the field, the value and the rule, so
@@ -32,7 +34,7 @@ MAX_GOAL_POSITION = 1e4
 
 # -- time --------------------------------------------------------------------------------------
 def stamp_seconds(stamp):
-    """builtin_interfaces Time/Duration -> float seconds."""
+    """Return a builtin_interfaces Time/Duration as float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
@@ -49,8 +51,9 @@ def seconds_to_time(seconds):
 # -- goals in ----------------------------------------------------------------------------------
 def _point_array(point_index, field, values, names, bound):
     """
-    (len(names),) finite floats with |value| <= ``bound``, or None for an empty field;
-    InvalidInputError otherwise.
+    Return (len(names),) finite floats with |value| <= ``bound``, or None for an empty field.
+
+    Raises InvalidInputError otherwise.
     """
     if len(values) == 0:
         return None
@@ -77,8 +80,9 @@ def _point_array(point_index, field, values, names, bound):
 
 def _check_stamp(stamp, field, allow_negative=True):
     """
-    InvalidInputError unless ``stamp`` (Time or Duration) has nanosec < 1e9 (and sec >= 0
-    unless ``allow_negative``).
+    Raise InvalidInputError unless ``stamp`` (Time or Duration) has nanosec < 1e9.
+
+    Unless ``allow_negative``, sec must also be >= 0.
     """
     if not allow_negative and stamp.sec < 0:
         raise InvalidInputError(f'{field}.sec is {stamp.sec}: must be >= 0')
@@ -103,7 +107,7 @@ def _all_or_none(arrays, field):
 
 def joint_goal_from_msg(msg, max_points):
     """
-    A :class:`JointGoal` from a trajectory_msgs/JointTrajectory.
+    Return a :class:`JointGoal` from a trajectory_msgs/JointTrajectory.
 
     All ``time_from_start`` zero -> ``times`` None (the planner times the goal); otherwise
     every time must be > 0 and strictly increasing. A zero header stamp means "now".
@@ -148,9 +152,10 @@ def joint_goal_from_msg(msg, max_points):
 
 def _field_at_once(points, field, m, bound, required):
     """
-    (N, m) of every point's ``field``, None when no point gives it, or False when any
-    check fails (a length, a finite value, the bound): the caller then checks point by
-    point for the message.
+    Return every point's ``field`` as (N, m), None when no point gives it, or False.
+
+    False when any check fails (a length, a finite value, the bound): the caller then checks
+    point by point for the message.
     """
     rows = [getattr(point, field) for point in points]
     lengths = {len(row) for row in rows}
@@ -166,8 +171,10 @@ def _field_at_once(points, field, m, bound, required):
 
 def _points_at_once(points, m):
     """
-    ``(positions, velocities, accelerations, times)`` of valid points, checked as whole
-    arrays (a 10 000-point goal in milliseconds, not seconds), or None when a check fails.
+    Return ``(positions, velocities, accelerations, times)`` of valid points, or None.
+
+    The points are checked as whole arrays (a 10 000-point goal in milliseconds, not
+    seconds); None when a check fails.
     """
     fields = [_field_at_once(points, 'positions', m, MAX_GOAL_POSITION, True),
               _field_at_once(points, 'velocities', m, MAX_MAGNITUDE, False),
@@ -186,8 +193,10 @@ def _points_at_once(points, m):
 
 def _points_one_by_one(points, names):
     """
-    What :func:`_points_at_once` returns, checking each point in turn so that the error
-    names the first bad point and field as the sender numbered them.
+    Return what :func:`_points_at_once` returns, checking each point in turn.
+
+    Checking point by point, the error names the first bad point and field as the sender
+    numbered them.
     """
     positions, velocities, accelerations, times = [], [], [], []
     for k, point in enumerate(points):
@@ -212,9 +221,10 @@ def _points_one_by_one(points, names):
 
 def serialized_point_count(data):
     """
-    The number of points of a CDR-serialized JointTrajectory, read from its bytes without
-    deserializing it (rclpy builds a Python object per point: a 100 000-point message takes
-    seconds), or None when the bytes are too short to say.
+    Return the number of points of a CDR-serialized JointTrajectory, read from its bytes.
+
+    The count is read without deserializing the message (rclpy builds a Python object per
+    point: a 100 000-point message takes seconds); None when the bytes are too short to say.
 
     Layout after the 4-byte encapsulation header (byte 1: 1 = little endian): header.stamp
     (int32 sec, uint32 nanosec), header.frame_id (uint32 length with the NUL, then the bytes),
@@ -249,9 +259,11 @@ def serialized_point_count(data):
 
 def joint_goal_from_bytes(data, max_points):
     """
-    :func:`joint_goal_from_msg` of a serialized JointTrajectory (a raw subscription's
-    bytes): the node takes goals raw and converts them on its planning thread. A goal of more
-    than ``max_points`` points is refused from its bytes, before any deserialization.
+    Return :func:`joint_goal_from_msg` of a serialized JointTrajectory.
+
+    The bytes are a raw subscription's: the node takes goals raw and converts them on its
+    planning thread. A goal of more than ``max_points`` points is refused from its bytes,
+    before any deserialization.
     """
     from rclpy.serialization import deserialize_message
 
@@ -267,8 +279,9 @@ def _too_many_points(count, max_points):
 
 def poses_from_msg(msg):
     """
-    [(position (3,), quaternion xyzw (4,))] of a geometry_msgs/PoseArray, checked finite
-    with a unit quaternion.
+    Return the poses of a geometry_msgs/PoseArray as [(position (3,), quaternion xyzw (4,))].
+
+    Each pose is checked finite with a unit quaternion.
     """
     if len(msg.poses) == 0:
         raise InvalidInputError('poses is empty: a Cartesian goal needs at least one pose')
@@ -297,8 +310,9 @@ EXACT_KNOT_DEGREE = 5
 
 def trajectory_to_msg(trajectory, period_s, stamp_seconds_value, fallback_period_s=None):
     """
-    The whole trajectory as a JointTrajectory; header stamp = planned start time,
-    time_from_start relative to it.
+    Return the whole trajectory as a JointTrajectory.
+
+    Header stamp = planned start time, time_from_start relative to it.
 
     ``period_s`` > 0: sampled every ``period_s`` (end included). ``period_s`` == 0: the plan's
     own knots (every break) with positions, velocities and accelerations, exact for a
@@ -334,9 +348,11 @@ def trajectory_to_msg(trajectory, period_s, stamp_seconds_value, fallback_period
 
 def serialized_plan(trajectory, period_s, stamp_seconds_value, fallback_period_s=None):
     """
-    :func:`trajectory_to_msg`, serialized (CDR bytes, as a publisher sends them): built in a
-    worker process, so that the Python message objects of a long plan and their conversion
-    to C never hold the node's interpreter lock (the node publishes the bytes as they are).
+    Return :func:`trajectory_to_msg`, serialized (CDR bytes, as a publisher sends them).
+
+    It is built in a worker process, so that the Python message objects of a long plan and
+    their conversion to C never hold the node's interpreter lock (the node publishes the
+    bytes as they are).
     """
     from rclpy.serialization import serialize_message
 
@@ -346,9 +362,11 @@ def serialized_plan(trajectory, period_s, stamp_seconds_value, fallback_period_s
 
 def prepare_serialization():
     """
-    Load what :func:`serialized_plan` needs on its first call (rclpy, the JointTrajectory
-    type support): the warm-up of the worker that runs it (about a second, which would
-    otherwise delay the first plan's publication and the statuses queued behind it).
+    Load what :func:`serialized_plan` needs on its first call.
+
+    That is rclpy and the JointTrajectory type support: the warm-up of the worker that runs
+    it (about a second, which would otherwise delay the first plan's publication and the
+    statuses queued behind it).
     """
     from rclpy.serialization import serialize_message
 
@@ -375,7 +393,7 @@ class SetpointWriter:
             self.msg.points = [self.point]
 
     def write(self, setpoint, stamp):
-        """The message for ``setpoint`` (a core Setpoint) stamped ``stamp`` (a Time msg)."""
+        """Return the message for ``setpoint`` (a core Setpoint) stamped ``stamp`` (a Time msg)."""
         msg = self.msg
         if self.setpoint_type == 'joint_state':
             msg.header.stamp = stamp
@@ -393,7 +411,7 @@ class SetpointWriter:
 
 
 def setpoint_from_msg(msg):
-    """(positions, velocities or None, accelerations or None) of any setpoint message."""
+    """Return (positions, velocities or None, accelerations or None) of any setpoint message."""
     if isinstance(msg, JointState):
         return (np.array(msg.position), np.array(msg.velocity) if len(msg.velocity) else None,
                 None)
@@ -408,8 +426,10 @@ def setpoint_from_msg(msg):
 # -- status ------------------------------------------------------------------------------------
 def status_to_msg(status, hardware_id=''):
     """
-    A GoalStatus as diagnostic_msgs/DiagnosticStatus (name "traj_node", KeyValue goal_id,
-    state, duration, reason).
+    Return a GoalStatus as diagnostic_msgs/DiagnosticStatus.
+
+    The message has the name "traj_node" and the KeyValues goal_id, state, duration and
+    reason.
     """
     duration = '' if status.duration is None else f'{status.duration:.6f}'
     return DiagnosticStatus(
@@ -422,5 +442,5 @@ def status_to_msg(status, hardware_id=''):
 
 
 def status_values(msg):
-    """``{key: value}`` of a DiagnosticStatus (tests, demo)."""
+    """Return ``{key: value}`` of a DiagnosticStatus (tests, demo)."""
     return {kv.key: kv.value for kv in msg.values}

@@ -126,8 +126,9 @@ def evaluate(window, limits=Thresholds()):
 
 class Diagnostics:
     """
-    Publishes :func:`evaluate` of ``node``'s streamer and runner on :data:`TOPIC` every
-    :data:`PERIOD_S` (steady clock). ``thresholds()`` returns the current
+    Publishes :func:`evaluate` of ``node``'s streamer and runner on :data:`TOPIC`.
+
+    It publishes every :data:`PERIOD_S` (steady clock). ``thresholds()`` returns the current
     :class:`Thresholds`; ``streaming()`` whether the stream is meant to run.
     """
 
@@ -145,7 +146,7 @@ class Diagnostics:
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def window(self):
-        """This window's :class:`Window` (and start the next one)."""
+        """Return this window's :class:`Window` (and start the next one)."""
         node, now = self.node, time.monotonic()
         streamer, runner = getattr(node, 'streamer', None), node.runner
         when, previous, ticks, overruns = self._last

@@ -51,8 +51,9 @@ HEADER_AGE_TOLERANCE_S = 0.5
 
 def declare_constraints(node, joint_names):
     """
-    Declare the joint_trajectory_controller-style tolerance parameters; returns a
-    callable reading them into default :class:`Tolerances`.
+    Declare the joint_trajectory_controller-style tolerance parameters.
+
+    Returns a callable reading them into default :class:`Tolerances`.
     """
     for name in joint_names:
         node.declare_parameter(f'constraints.{name}.trajectory', 0.0)
@@ -76,8 +77,10 @@ def declare_constraints(node, joint_names):
 
 class _ActionGoal:
     """
-    What the server knows of one accepted goal: the runner's id, its final status (a
-    Future completed from the runner's lock by :meth:`listen`), and its statuses so far.
+    What the server knows of one accepted goal.
+
+    The runner's id, its final status (a Future completed from the runner's lock by
+    :meth:`listen`), and its statuses so far.
     """
 
     def __init__(self, handle, executor):
@@ -97,8 +100,10 @@ class _ActionGoal:
 
     async def outcome(self, runner, executor):
         """
-        The final status; for a canceled goal once the motion is at rest (the feedback
-        timer's :meth:`wants_feedback` sees it).
+        Return the final status of the goal.
+
+        For a canceled goal it is returned once the motion is at rest (the feedback timer's
+        :meth:`wants_feedback` sees it).
         """
         final = await self.final
         if final.state == 'canceled' and runner.moving:
@@ -109,8 +114,9 @@ class _ActionGoal:
 
     def wants_feedback(self, runner, commanded):
         """
-        From the feedback timer: whether to publish feedback now (executing, not final);
-        completes the wait for rest of :meth:`outcome`.
+        Return whether to publish feedback now (executing, not final).
+
+        Called from the feedback timer; completes the wait for rest of :meth:`outcome`.
         """
         if self.at_rest is not None:
             if not runner.moving and not self.at_rest.done():
@@ -119,7 +125,7 @@ class _ActionGoal:
         return self.executing and commanded is not None and not self.final.done()
 
     def cancel(self, runner):
-        """The CancelResponse to a client's cancel of this goal."""
+        """Return the CancelResponse to a client's cancel of this goal."""
         if self.goal_id is None:
             return CancelResponse.REJECT
         return CancelResponse.ACCEPT if runner.cancel(self.goal_id) else CancelResponse.REJECT
@@ -152,7 +158,7 @@ class FollowTrajectoryServer:
         return GoalResponse.ACCEPT
 
     def _validate(self, goal):
-        """The checks of the goal callback; raises :class:`_Refused` with the result code."""
+        """Run the checks of the goal callback; raise :class:`_Refused` with the result code."""
         config = self.node.config
         Result = self.action_type.Result
         if goal.multi_dof_trajectory.points:
@@ -276,6 +282,8 @@ class FollowTrajectoryServer:
 
 
 class _Refused(Exception):
+    """A goal refused by the goal callback; ``code`` is the name of its result code."""
+
     def __init__(self, code, message):
         super().__init__(message)
         self.code = {-1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP'}[code]
@@ -283,8 +291,10 @@ class _Refused(Exception):
 
 def _trajectory_field(message):
     """
-    Conversion errors name fields of the JointTrajectory; in the action goal they are
-    fields of ``trajectory``.
+    Prefix ``trajectory.`` to the JointTrajectory fields a conversion error names.
+
+    Conversion errors name fields of the JointTrajectory; in the action goal they are fields of
+    ``trajectory``.
     """
     if message.startswith(('joint_names', 'points', 'header')):
         return 'trajectory.' + message

@@ -100,11 +100,12 @@ class JointGoal:
 @dataclass(frozen=True)
 class _Waypoints:
     """
-    A goal's waypoints over every joint, as a resume re-plans them: ``positions`` (N, n);
-    ``velocities``/``accelerations`` (N, n) as the goal gave them, or None; ``timed``: the
-    goal carried times (a resume keeps its timing, see :meth:`GoalRunner.resume`). A
-    Cartesian goal's are its N ``poses`` (the joint positions: where the plan reaches them)
-    and the ``plan_poses`` callable that planned them (see
+    A goal's waypoints over every joint, as a resume re-plans them.
+
+    ``positions`` (N, n); ``velocities``/``accelerations`` (N, n) as the goal gave them, or
+    None; ``timed``: the goal carried times (a resume keeps its timing, see
+    :meth:`GoalRunner.resume`). A Cartesian goal's are its N ``poses`` (the joint positions:
+    where the plan reaches them) and the ``plan_poses`` callable that planned them (see
     :meth:`GoalRunner.submit_cartesian_goal`).
     """
 
@@ -116,7 +117,7 @@ class _Waypoints:
     plan_poses: object = None
 
     def from_index(self, k):
-        """The waypoints from index ``k`` on."""
+        """Return the waypoints from index ``k`` on."""
         def rows(values):
             return None if values is None else values[k:]
 
@@ -126,7 +127,9 @@ class _Waypoints:
 
 class _PausedGoal(NamedTuple):
     """
-    What a resume re-plans: the waypoints not yet passed (M rows, with the goal's given
+    What a resume re-plans.
+
+    It holds the waypoints not yet passed (M rows, with the goal's given
     velocities/accelerations there or None) and, for a timed goal, their times (M,) after the
     resume's start (None: the planner times them).
     """
@@ -198,12 +201,12 @@ class GoalRunner:
     # -- views ------------------------------------------------------------------------------
     @property
     def queued(self):
-        """The next goal scheduled for a later switch time, or None."""
+        """Return the next goal scheduled for a later switch time, or None."""
         return self.scheduled[0] if self.scheduled else None
 
     @property
     def paused(self):
-        """What a resume re-plans (a :class:`_PausedGoal`), or None when nothing is paused."""
+        """Return what a resume re-plans (a :class:`_PausedGoal`), or None when not paused."""
         return None if self.paused_goal is None else self.paused_goal.resume
 
     @paused.setter
@@ -216,15 +219,21 @@ class GoalRunner:
 
     @property
     def idle(self):
-        """Between goals: nothing moves, is scheduled, planned, or waits in the intake."""
+        """
+        Return True between goals.
+
+        Between goals nothing moves, is scheduled, planned, or waits in the intake.
+        """
         with self.lock:
             return not (self.moving or self.scheduled or self._plans or self._intake
                         or self._parsing)
 
     def _fire(self, goal, event, reason='', duration=None, error=None):
         """
-        Apply ``event`` to ``goal`` and emit its status, if the transition has one (also to
-        the goal's own listener); ``error``: the TrajectoryError it carries.
+        Apply ``event`` to ``goal`` and emit its status, if the transition has one.
+
+        The status also goes to the goal's own listener; ``error``: the TrajectoryError it
+        carries.
         """
         status = goal.fire(event, reason, duration)
         if status is not None:
@@ -251,8 +260,9 @@ class GoalRunner:
 
     def reconfigure(self, config):
         """
-        New limits and methods apply at once to what is planned next (goals, stops, pauses);
-        the motion in progress keeps its plan.
+        Apply ``config``'s limits and methods at once to what is planned next.
+
+        What is planned next: goals, stops, pauses; the motion in progress keeps its plan.
         """
         with self.lock:
             self.config = config
@@ -261,9 +271,11 @@ class GoalRunner:
 
     def update_measured(self, names, positions, age_s=0.0, velocities=None):
         """
-        Remember measured positions (a JointState's names/positions; extra joints ignored)
-        when they are plausible: finite, within the position limits (or
-        :data:`MAX_PLAUSIBLE_POSITION` without limits). Refused ones are reported through
+        Remember measured positions when they are plausible.
+
+        The positions are a JointState's names/positions; extra joints are ignored.
+        Plausible: finite, within the position limits (or :data:`MAX_PLAUSIBLE_POSITION`
+        without limits). Refused ones are reported through
         ``on_measurement`` and never become a start state. ``age_s``: how old the reading
         was when it arrived (from its header stamp), so that one stamped long ago is stale.
         """
@@ -289,7 +301,11 @@ class GoalRunner:
             self.on_measurement(problem)
 
     def _implausible(self, measured):
-        """``(why measured (n,) cannot be a start state, (joint, rule))``, or (None, None)."""
+        """
+        Return why ``measured`` (n,) cannot be a start state, or None.
+
+        ``(why measured (n,) cannot be a start state, (joint, rule))``, or (None, None).
+        """
         names = self.config.joint_names
         lower, upper = self.config.position_limits.T
         lower = np.where(np.isinf(lower), -MAX_PLAUSIBLE_POSITION, lower - POSITION_TOLERANCE)
@@ -309,9 +325,11 @@ class GoalRunner:
 
     def _start_state(self):
         """
-        The commanded state; at rest re-synchronised to fresh, plausible joint_states
-        within ``max_resync_distance`` of it (the robot's measured position is where a new
-        motion really starts; a stale one is ignored; one further away is refused).
+        Return the commanded state, at rest re-synchronised to fresh, plausible joint_states.
+
+        The joint_states must be within ``max_resync_distance`` of it (the robot's measured
+        position is where a new motion really starts; a stale one is ignored; one further
+        away is refused).
         """
         fresh = self.measured_positions is not None and (
             time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S)
@@ -353,7 +371,7 @@ class GoalRunner:
 
     def enqueue_joint_goal(self, goal, listener=None):
         """
-        Number a joint goal and hand it to the planning thread; returns its id at once.
+        Give a joint goal its number and hand it to the planning thread; return its id at once.
 
         ``goal`` is a :class:`JointGoal`, or a callable that returns one (or raises
         InvalidInputError): the message's conversion then runs on the planning thread, not
@@ -365,9 +383,10 @@ class GoalRunner:
 
     def enqueue_cartesian_goal(self, poses, plan_poses, listener=None):
         """
-        Like :meth:`enqueue_joint_goal` for a Cartesian goal through ``poses`` (or a
-        callable returning them), planned by ``plan_poses`` (see
-        :meth:`submit_cartesian_goal`).
+        Enqueue a Cartesian goal through ``poses`` like :meth:`enqueue_joint_goal`.
+
+        ``poses`` may also be a callable returning them; the goal is planned by
+        ``plan_poses`` (see :meth:`submit_cartesian_goal`).
         """
         return self._enqueue('cartesian', (poses, plan_poses), listener)
 
@@ -384,8 +403,10 @@ class GoalRunner:
 
     def _plan_intake(self):
         """
-        The planning thread: take every goal received, convert them (a malformed one is
-        rejected), supersede all but the newest valid one, plan that one; again.
+        Run the planning thread, which plans the newest valid goal of those received.
+
+        It takes every goal received, converts them (a malformed one is rejected), supersedes
+        all but the newest valid one, plans that one; again.
         """
         while True:
             with self.lock:
@@ -425,15 +446,17 @@ class GoalRunner:
     # -- goals ------------------------------------------------------------------------------
     def submit_joint_goal(self, goal, goal_id=None):
         """
-        Plan and start ``goal`` in this thread; emits accepted (and preempted for the
-        previous goal) or rejected. Never raises for a bad goal. Returns the status.
+        Plan and start ``goal`` in this thread.
+
+        Emits accepted (and preempted for the previous goal) or rejected. Never raises for a
+        bad goal. Returns the status.
         """
         with self.lock:
             record = Goal(goal_id or self._new_id(), 'joint', request=goal)
         return self._submit(record, lambda: self._start_joint_goal(record, goal))
 
     def _submit(self, goal, start):
-        """``start()``'s status, or the goal rejected (emitted here) when it raises."""
+        """Return ``start()``'s status, or the goal rejected (emitted here) when it raises."""
         failure = None
         try:
             return start()
@@ -446,8 +469,10 @@ class GoalRunner:
 
     def _start_joint_goal(self, goal, request):
         """
-        A joint goal through :meth:`_plan_outside_lock`: its points over every joint are
-        checked under the lock, the executor plans it outside.
+        Start a joint goal through :meth:`_plan_outside_lock`.
+
+        Its points over every joint are checked under the lock, the executor plans it
+        outside.
         """
         def prepare(state):
             points = self._full_points(request, state.positions)
@@ -495,7 +520,7 @@ class GoalRunner:
             raise
 
     def _plan_and_splice(self, goal, prepare, build):
-        """The attempts of :meth:`_plan_outside_lock` (its planning lock held)."""
+        """Run the attempts of :meth:`_plan_outside_lock` (its planning lock held)."""
         lead = None
         for _ in range(MAX_PLAN_ATTEMPTS):
             with self.lock:
@@ -557,8 +582,9 @@ class GoalRunner:
 
     def _take_for_planning(self, goal):
         """
-        Under the lock: ``goal`` (RECEIVED, or RESUMING) is in the planner's hands from now
-        on, so a stop or pause cancels it.
+        Put ``goal`` (RECEIVED, or RESUMING) in the planner's hands, under the lock.
+
+        From now on a stop or pause cancels it.
         """
         if goal not in self._plans:
             if goal.state is GoalState.RECEIVED:
@@ -567,8 +593,10 @@ class GoalRunner:
 
     def _cancelled(self, goal):
         """
-        Under the lock: True (and out of the planner's hands) when a stop, a pause or a
-        newer goal took ``goal`` out of planning.
+        Return True when a stop, a pause or a newer goal took ``goal`` out of planning.
+
+        Called under the lock; a goal for which it returns True is also taken out of the
+        planner's hands.
         """
         if goal.state in (GoalState.PLANNING, GoalState.RESUMING):
             return False
@@ -577,8 +605,10 @@ class GoalRunner:
 
     def _cancel_plans(self, service):
         """
-        Under the lock: cancel every goal in the planner's hands and the one waiting in the
-        intake, for ``service`` ("stop" or "pause"); the executor's plan is killed. Returns
+        Cancel every goal in the planner's hands and the one waiting in the intake.
+
+        Called under the lock, for ``service`` ("stop" or "pause"); the executor's plan is
+        killed. Returns
         the cancelled goals; a resume cancelled by a pause stays paused (not reported again),
         every other one is ``stopped``.
         """
@@ -614,7 +644,7 @@ class GoalRunner:
             return self._fire(goal, GoalEvent.FAIL, reason)
 
     def _full_points(self, goal, start_positions):
-        """(N, n) positions/velocities/accelerations over every joint; others hold."""
+        """Return (N, n) positions/velocities/accelerations over every joint; others hold."""
         names = self.config.joint_names
         index = {name: i for i, name in enumerate(names)}
         seen = set()
@@ -650,7 +680,7 @@ class GoalRunner:
         return positions, full(goal.velocities), full(goal.accelerations)
 
     def _start_time(self, stamp):
-        """Generator-clock start time for a header stamp in the future, else None (now)."""
+        """Return the generator-clock start time of a future header stamp, else None (now)."""
         if not stamp:
             return None
         start = stamp - self.clock_offset
@@ -664,10 +694,12 @@ class GoalRunner:
 
     def _activate(self, goal, trajectory, waypoints, waypoint_times, switch_time=None):
         """
-        Make the planned goal the one played now, or schedule it (``switch_time``: the
-        motion being played, and the goals scheduled before the switch, go on until then;
-        :meth:`step` reports the running goal preempted at the switch, or succeeded if it ends
-        first). Emits accepted (or resumed), then preempted for the goals it replaced.
+        Make the planned goal the one played now, or schedule it.
+
+        ``switch_time``: the motion being played, and the goals scheduled before the switch,
+        go on until then; :meth:`step` reports the running goal preempted at the switch, or
+        succeeded if it ends first. Emits accepted (or resumed), then preempted for the goals
+        it replaced.
         """
         self._epoch += 1
         self.last_trajectory = trajectory
@@ -694,8 +726,9 @@ class GoalRunner:
 
     def _take_over(self):
         """
-        The goals a new motion replaces (settling, running, scheduled, paused); clears
-        them.
+        Clear the goals a new motion replaces and return them.
+
+        They are the settling, running, scheduled and paused goals.
         """
         replaced = [g for g in self.settling + [self.active] + self.scheduled
                     + [self.paused_goal] if g is not None]
@@ -704,9 +737,11 @@ class GoalRunner:
 
     def submit_from_rest(self, goal_id, plan_from_rest):
         """
-        Start a motion that must begin at rest (Cartesian goals: the path is planned from a
-        standing pose), in this thread with an inline executor (``plan_from_rest`` need not
-        pickle). Never raises for a bad goal; emits and returns its status.
+        Start a motion that must begin at rest (Cartesian goals), in this thread.
+
+        The path is planned from a standing pose, in this thread with an inline executor
+        (``plan_from_rest`` need not pickle). Never raises for a bad goal; emits and returns
+        its status.
 
         ``plan_from_rest(positions)`` gets the (n,) joint positions the motion will start from
         and returns a Trajectory over a subset of the joints that starts at rest there; a
@@ -723,8 +758,9 @@ class GoalRunner:
 
     def submit_cartesian_goal(self, goal_id, poses, plan_poses):
         """
-        Start a Cartesian goal through ``poses`` (M) like :meth:`submit_from_rest`, and
-        remember its poses so that a pause can resume it through those not yet passed.
+        Start a Cartesian goal through ``poses`` (M) like :meth:`submit_from_rest`.
+
+        Its poses are remembered so that a pause can resume it through those not yet passed.
 
         ``plan_poses(config, positions, poses, resuming)`` plans with ``config`` (the node's
         configuration when the plan is made: blend radius, limits, time law) from the (n,)
@@ -741,8 +777,9 @@ class GoalRunner:
 
     def _start_from_rest(self, goal, plan_poses, poses=None):
         """
-        A motion from rest through :meth:`_plan_outside_lock`; its waypoints are the poses
-        (at their times), else the motion's end.
+        Start a motion from rest through :meth:`_plan_outside_lock`.
+
+        Its waypoints are the poses (at their times), else the motion's end.
         """
         resuming = goal.state is GoalState.RESUMING
 
@@ -758,9 +795,11 @@ class GoalRunner:
     # -- services ---------------------------------------------------------------------------
     def close(self):
         """
-        Shutting down: from now on every goal and resume is refused, the goals being
-        planned are cancelled and the motion is stopped (:meth:`stop`). The stream must keep
-        running until :attr:`moving` is False for the brake to be played.
+        Shut the runner down: refuse new goals and resumes, cancel plans, stop the motion.
+
+        From now on every goal and resume is refused, the goals being planned are cancelled
+        and the motion is stopped (:meth:`stop`). The stream must keep running until
+        :attr:`moving` is False for the brake to be played.
         """
         with self.lock:
             self._closed = True
@@ -771,9 +810,11 @@ class GoalRunner:
 
     def stop(self):
         """
-        Jerk-limited stop; the running (or paused, scheduled) goals are reported
-        ``stopped``, and a goal being planned or waiting for the planner is cancelled
-        (``stopped``, never started). Never waits for a plan.
+        Stop the motion jerk-limited.
+
+        The running (or paused, scheduled) goals are reported ``stopped``, and a goal being
+        planned or waiting for the planner is cancelled (``stopped``, never started). Never
+        waits for a plan.
 
         The statuses are emitted under the lock (``emit`` only hands them on), so that nothing
         a later call reports (a resume, the stream's events) can be published before them.
@@ -798,10 +839,10 @@ class GoalRunner:
 
     def pause(self):
         """
-        Decelerate to rest and remember the waypoints not yet passed (see
-        :func:`_paused_goal`). A goal being planned is cancelled (``stopped``, never started);
-        a resume being planned is dropped and its goal stays paused (not reported again).
-        Never waits for a plan.
+        Decelerate to rest and remember the waypoints not yet passed (see :func:`_paused_goal`).
+
+        A goal being planned is cancelled (``stopped``, never started); a resume being planned
+        is dropped and its goal stays paused (not reported again). Never waits for a plan.
 
         The goal paused is the one the motion was heading for: the newest goal scheduled for a
         later switch time (accepted, not yet started), with all its waypoints, else the
@@ -911,7 +952,7 @@ class GoalRunner:
     # -- streaming --------------------------------------------------------------------------
     def step(self, ros_now, periods=1):
         """
-        One control cycle: the next setpoint (or None before a start state exists).
+        Run one control cycle: return the next setpoint (or None before a start state exists).
 
         ``ros_now``: the ROS time (s) this setpoint is for, to map header stamps onto the
         generator clock; ``periods``: control periods elapsed since the last cycle (more than
@@ -953,8 +994,9 @@ class GoalRunner:
     # -- tolerances on the measured state -----------------------------------------------------
     def _measured(self):
         """
-        Under the lock: ``(positions, velocities or None, None)`` of fresh joint_states, or
-        None when there are none (stale, refused or never received).
+        Return ``(positions, velocities or None, None)`` of fresh joint_states, or None.
+
+        Called under the lock; None when there are none (stale, refused or never received).
         """
         if self.measured_positions is None or (
                 time.monotonic() - self.measured_at > JOINT_STATES_FRESH_S):
@@ -972,8 +1014,10 @@ class GoalRunner:
 
     def _check_settled(self, goal, setpoint):
         """
-        A goal whose motion ended succeeds once the measured state is within its goal
-        tolerance of the commanded rest; past ``goal_time`` it is aborted.
+        Check a goal whose motion ended against its goal tolerance.
+
+        The goal succeeds once the measured state is within its goal tolerance of the
+        commanded rest; past ``goal_time`` it is aborted.
         """
         tolerances = goal.tolerances
         actual = self._measured()
@@ -1003,8 +1047,9 @@ class GoalRunner:
 
     def _abort(self, goal, reason):
         """
-        Under the lock: stop jerk-limited and end ``goal`` aborted (the goals scheduled
-        after it are stopped).
+        Stop jerk-limited and end ``goal`` aborted, under the lock.
+
+        The goals scheduled after it are stopped.
         """
         replaced = self._take_over()
         self._epoch += 1
@@ -1018,9 +1063,11 @@ class GoalRunner:
 
     def cancel(self, goal_id):
         """
-        A client cancelled goal ``goal_id``: it ends ``canceled``. Waiting or being planned,
-        it never starts; scheduled, running or paused, the motion stops jerk-limited (the other
-        goals it was to play are stopped). Returns False when the goal is not live.
+        Cancel goal ``goal_id`` at its client's request: it ends ``canceled``.
+
+        Waiting or being planned, it never starts; scheduled, running or paused, the motion
+        stops jerk-limited (the other goals it was to play are stopped). Returns False when
+        the goal is not live.
         """
         with self.lock:
             waiting = [g for g in self._intake + self._parsing + self._plans
@@ -1056,9 +1103,10 @@ class GoalRunner:
 
     def progress(self, goal_id):
         """
-        ``(generator time, start_time, end_time, waypoint_times (M,))`` of goal
-        ``goal_id`` while it is scheduled, running or settling (generator clock, s; the
-        waypoints not yet re-planned away by a resume), else None.
+        Return ``(generator time, start_time, end_time, waypoint_times (M,))`` of a goal.
+
+        That of goal ``goal_id`` while it is scheduled, running or settling (generator clock,
+        s; the waypoints not yet re-planned away by a resume), else None.
         """
         with self.lock:
             for goal in self.settling + [self.active] + self.scheduled:
@@ -1069,8 +1117,10 @@ class GoalRunner:
 
     def commanded_and_measured(self):
         """
+        Return the commanded and the measured state now, for feedback.
+
         ``(setpoint state (positions, velocities, accelerations) or None, measured
-        (positions, velocities or None) or None)`` now, for feedback.
+        (positions, velocities or None) or None)``.
         """
         with self.lock:
             state = None if self.generator is None else self.generator.state
@@ -1082,8 +1132,9 @@ class GoalRunner:
 
 def _parse(goal):
     """
-    ``(request, None)`` for a received goal, its message converted if it came as a
-    callable, or ``(None, reason)`` when the conversion refuses it.
+    Return the request of a received goal, its message converted if it came as a callable.
+
+    ``(request, None)``, or ``(None, reason)`` when the conversion refuses it.
     """
     def convert(request):
         return request() if callable(request) else request
@@ -1100,7 +1151,7 @@ def _parse(goal):
 
 
 def _plan_joint_job(method, state, positions, velocities, accelerations, times, config):
-    """:func:`.plan_jobs.plan_joint` and the plan's waypoint times (N,) (its own clock)."""
+    """Return :func:`.plan_jobs.plan_joint` and the plan's waypoint times (N,) (its own clock)."""
     trajectory = plan_jobs.plan_joint(method, state, positions, velocities, accelerations,
                                       times, config)
     return trajectory, trajectory.waypoint_times[1:len(positions) + 1]
@@ -1108,7 +1159,7 @@ def _plan_joint_job(method, state, positions, velocities, accelerations, times, 
 
 def _paused_goal(goal, now):
     r"""
-    The :class:`_PausedGoal` of ``goal`` (an _ActiveGoal) paused at generator time ``now``.
+    Return the :class:`_PausedGoal` of ``goal`` (an _ActiveGoal) paused at generator time ``now``.
 
     The remaining waypoints are those not yet passed (the last one if all were: a pause in
     the final stop) with the velocities/accelerations the goal gave there (timed or not: an

@@ -1,6 +1,8 @@
 """
-A goal's life as one explicit state machine: :class:`GoalState`, :class:`GoalEvent` and the
-pure :func:`transition` ``(state, event) -> (state, status)``.
+A goal's life as one explicit state machine.
+
+The machine is :class:`GoalState`, :class:`GoalEvent` and the pure :func:`transition`
+``(state, event) -> (state, status)``.
 
 Every goal the node hears of (topic, service or action) is one :class:`Goal` record whose
 ``state`` only ever changes through :func:`transition`; the status it returns, if any, is the

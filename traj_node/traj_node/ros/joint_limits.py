@@ -69,14 +69,15 @@ def declare(node, joint_names):
 
 
 def parameter_names(joint_names):
-    """The parameter names :func:`declare` declares."""
+    """Return the parameter names :func:`declare` declares."""
     return [f'{PREFIX}{joint}.{field}' for joint in joint_names for field in FIELDS]
 
 
 def from_parameters(params, joint_names):
     """
-    ``{joint: {field: value}}`` of the ``joint_limits.*`` entries set in ``params``
-    (a flat ``{name: value}``; unset ones are None).
+    Return the ``joint_limits.*`` entries set in ``params`` as ``{joint: {field: value}}``.
+
+    ``params`` is a flat ``{name: value}``; unset ones are None.
     """
     limits = {}
     for joint in joint_names:
@@ -89,8 +90,9 @@ def from_parameters(params, joint_names):
 
 def load_file(path):
     """
-    ``{joint: {field: value}}`` of a ``joint_limits.yaml``; InvalidInputError naming the
-    file and the reason.
+    Load a ``joint_limits.yaml`` as ``{joint: {field: value}}``.
+
+    InvalidInputError names the file and the reason.
     """
     where = f"joint_limits_file '{path}'"
     if not os.path.isfile(path):
@@ -134,10 +136,11 @@ def _number(value, name):
 
 def parse_joint(fields, joint, source):
     """
-    ``{quantity: value}`` that one joint's fields set: ``"position": (min, max)``, or a
-    positive float for ``velocity``, ``acceleration``, ``jerk``. Quantities whose
-    ``has_*_limits`` is false or absent are left out. ``source`` prefixes the field names
-    in errors (e.g. ``"joint_limits.j1."``).
+    Parse one joint's fields into the ``{quantity: value}`` they set.
+
+    ``"position": (min, max)``, or a positive float for ``velocity``, ``acceleration``,
+    ``jerk``. Quantities whose ``has_*_limits`` is false or absent are left out. ``source``
+    prefixes the field names in errors (e.g. ``"joint_limits.j1."``).
     """
     for field in fields:
         if field not in FIELDS and field not in UNUSED:

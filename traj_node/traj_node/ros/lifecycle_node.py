@@ -100,8 +100,9 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
 
     def _deactivate(self):
         """
-        Refuse goals, stop jerk-limited (every goal ends), stream until at rest, then end
-        the stream.
+        Refuse goals, stop jerk-limited, stream until at rest, then end the stream.
+
+        The jerk-limited stop ends every goal.
         """
         self.streaming_expected = False
         self.runner.stop()

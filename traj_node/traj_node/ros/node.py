@@ -114,15 +114,17 @@ class NodeExecutor(MultiThreadedExecutor):
 
 
 def make_executor(context=None):
-    """The executor for a :class:`TrajNode` (and nodes sharing its process)."""
+    """Return the executor for a :class:`TrajNode` (and nodes sharing its process)."""
     return NodeExecutor(num_threads=EXECUTOR_THREADS, context=context)
 
 
 def events_executor(context):
     """
-    Rclpy's EventsExecutor on ``context``, or a SingleThreadedExecutor where this rclpy has
-    none. rclpy's factory enables faulthandler on ``sys.stderr``, which fails where stderr is
-    no file (a captured stream); the executor is then built as the factory builds it.
+    Return rclpy's EventsExecutor on ``context``, or a SingleThreadedExecutor.
+
+    The SingleThreadedExecutor is returned where this rclpy has no EventsExecutor. rclpy's
+    factory enables faulthandler on ``sys.stderr``, which fails where stderr is no file (a
+    captured stream); the executor is then built as the factory builds it.
     """
     try:
         from rclpy.experimental import EventsExecutor
@@ -152,8 +154,10 @@ def _guarded(callback):
 
 class TrajNode(Node):
     """
-    See the module docstring; ``**kwargs`` go to :class:`rclpy.node.Node` (context,
-    namespace, parameter_overrides, ...). Raises InvalidInputError for bad parameters.
+    The ROS 2 node ``traj_node``; see the module docstring.
+
+    ``**kwargs`` go to :class:`rclpy.node.Node` (context, namespace, parameter_overrides,
+    ...). Raises InvalidInputError for bad parameters.
     """
 
     def __init__(self, node_name='traj_node', **kwargs):
@@ -164,11 +168,13 @@ class TrajNode(Node):
 
     def _build(self, description=None):
         """
+        Build the node from its parameters: the runner, its workers, endpoints and threads.
+
         Read the robot and the limits from the parameters (``description``: a
         robot_description received on the topic, over the parameter's), create the runner,
         its workers, the endpoints and the status, planning and measurement threads; no
         streaming yet (:meth:`_start_streaming`). Raises InvalidInputError for bad
-        parameters. (The lifecycle node, :mod:`.lifecycle_node`, calls it on configure.).
+        parameters. (The lifecycle node, :mod:`.lifecycle_node`, calls it on configure.)
         """
         given = {} if description is None else {'robot_description': description}
         self.config = parameters.make_config({**parameters.values(self), **given})
@@ -251,8 +257,9 @@ class TrajNode(Node):
 
     def _start_action_server(self):
         """
-        ``~/follow_joint_trajectory`` (:mod:`.follow_trajectory`), or None with a warning
-        when control_msgs is not installed.
+        Start ``~/follow_joint_trajectory`` (:mod:`.follow_trajectory`).
+
+        Returns its server, or None with a warning when control_msgs is not installed.
         """
         try:
             from control_msgs.action import FollowJointTrajectory
@@ -265,8 +272,9 @@ class TrajNode(Node):
 
     def _start_plan_service(self):
         """
-        ``~/plan`` (:mod:`.plan_service`), or None with a warning when
-        traj_node_interfaces is not built.
+        Start ``~/plan`` (:mod:`.plan_service`).
+
+        Returns its service, or None with a warning when traj_node_interfaces is not built.
         """
         try:
             from traj_node_interfaces.srv import PlanTrajectory
@@ -279,8 +287,10 @@ class TrajNode(Node):
 
     def _warm_up(self):
         """
-        Import the configured methods now: a first import (scipy, ruckig, toppra) during
-        a goal would hold the GIL, and so stall the stream, for tens of milliseconds.
+        Import the configured methods now.
+
+        A first import (scipy, ruckig, toppra) during a goal would hold the GIL, and so stall
+        the stream, for tens of milliseconds.
         """
         for method in {self.config.method, self.config.timed_method}:
             try:
@@ -345,7 +355,7 @@ class TrajNode(Node):
                                 throttle_duration_sec=1.0)
 
     def _publish_outbox(self):
-        """The status thread: publish what the runner handed on, in order, until None."""
+        """Run the status thread: publish what the runner handed on, in order, until None."""
         while True:
             item = self._outbox.get()
             if item is None:
@@ -364,9 +374,11 @@ class TrajNode(Node):
 
     def _queue_plan(self, trajectory, clock_offset):
         """
-        Hand the newest plan to the status thread. Plans are coalesced: one planned while
-        an older one waits to be published replaces it (a controller needs the plan being
-        played, not the ones a burst of goals replaced), so the queue never backs up.
+        Hand the newest plan to the status thread.
+
+        Plans are coalesced: one planned while an older one waits to be published replaces
+        it (a controller needs the plan being played, not the ones a burst of goals
+        replaced), so the queue never backs up.
         """
         if self.config.publish_trajectory:
             with self._plan_lock:
@@ -375,7 +387,12 @@ class TrajNode(Node):
                 self._outbox.put(PLAN_READY)
 
     def _on_measurement(self, problem):
-        """joint_states refused as a start state (``problem``), or plausible again (None)."""
+        """
+        Report a change of the joint_states' plausibility.
+
+        ``problem``: why joint_states are refused as a start state, or None when they are
+        plausible again.
+        """
         if problem is None:
             status = GoalStatus(MEASUREMENT_STATUS_ID, 'plausible',
                                 reason='joint_states are used as the start state again')
@@ -414,8 +431,9 @@ class TrajNode(Node):
 
     def _cartesian_poses(self, data):
         """
-        The poses of a serialized PoseArray, checked, with the robot model (on the
-        planning thread).
+        Return the poses of a serialized PoseArray, checked, with the robot model.
+
+        This runs on the planning thread.
         """
         from rclpy.serialization import deserialize_message
 
@@ -434,15 +452,16 @@ class TrajNode(Node):
 
     def _start_intake(self):
         """
-        The high-rate inputs on an internal node of their own (``<name>_intake``), spun in
-        their own thread by rclpy's EventsExecutor (its dispatch is C++): ``joint_states`` (a
-        driver publishes them at hundreds of Hz), ``~/joint_goal`` and ``~/cartesian_goal``
-        (bursts of goals, taken as raw bytes that the planning thread converts) and
-        ``~/servo_goal`` (a target every tick). On the node's MultiThreadedExecutor each
-        message costs milliseconds of Python dispatch, which competes with the streaming thread
-        for the interpreter lock. Messages are handled one at a time, in order. The topics
-        are this node's own names (resolved here, remappings applied), and the intake node
-        takes this node's ``qos_overrides``.
+        Start the high-rate inputs on an internal node of their own (``<name>_intake``).
+
+        They are spun in their own thread by rclpy's EventsExecutor (its dispatch is C++):
+        ``joint_states`` (a driver publishes them at hundreds of Hz), ``~/joint_goal`` and
+        ``~/cartesian_goal`` (bursts of goals, taken as raw bytes that the planning thread
+        converts) and ``~/servo_goal`` (a target every tick). On the node's
+        MultiThreadedExecutor each message costs milliseconds of Python dispatch, which
+        competes with the streaming thread for the interpreter lock. Messages are handled one
+        at a time, in order. The topics are this node's own names (resolved here, remappings
+        applied), and the intake node takes this node's ``qos_overrides``.
         """
         self._intake = Node(f'{self.get_name()}_intake', context=self.context,
                             namespace=self.get_namespace(), start_parameter_services=False,
@@ -544,9 +563,11 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 def _brake_to_rest(node):
     """
-    Shutdown: refuse new goals, cancel the ones being planned, and stream the jerk-limited
-    stop until the robot is at rest (at most :data:`SHUTDOWN_BRAKE_S`), so the last setpoint
-    sent is a standstill, not a cruise velocity.
+    Brake the robot to rest at shutdown.
+
+    Refuse new goals, cancel the ones being planned, and stream the jerk-limited stop until
+    the robot is at rest (at most :data:`SHUTDOWN_BRAKE_S`), so the last setpoint sent is a
+    standstill, not a cruise velocity.
     """
     try:
         node.runner.close()
@@ -573,9 +594,10 @@ def _spin_until(executor, stop):
 
 def _lifecycle_requested():
     """
-    The ``lifecycle`` parameter as the command line and parameter files give it, read by
-    rcl itself (node name and namespace remappings applied) on a short-lived node of the
-    same name, before the real node, plain or managed, is created.
+    Return the ``lifecycle`` parameter as the command line and parameter files give it.
+
+    It is read by rcl itself (node name and namespace remappings applied) on a short-lived
+    node of the same name, before the real node, plain or managed, is created.
     """
     probe = rclpy.create_node('traj_node', start_parameter_services=False,
                               enable_rosout=False)
@@ -588,7 +610,8 @@ def _lifecycle_requested():
 
 def main(args=None, node_class=None):
     """
-    Console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
+    Run the console script ``traj_node``; ``traj_node sim ...`` runs the simulated robot alone.
+
     ``node_class``: the node to run (default :class:`TrajNode`, or the lifecycle node with
     ``-p lifecycle:=true``; the lifecycle node's console script passes its own).
 

@@ -44,8 +44,9 @@ _scenes = {}
 
 def load_node_scene(robot_description, base_link, joint_names, scene_file):
     """
-    The :class:`~traj_node.collision.scene.Scene` of the node's parameters (cached per
-    model, joints and file modification time); None without ``scene_file``.
+    Return the :class:`~traj_node.collision.scene.Scene` of the node's parameters.
+
+    It is cached per model, joints and file modification time; None without ``scene_file``.
     """
     if not scene_file:
         return None
@@ -78,7 +79,7 @@ def marker_name(ns, marker_id):
 
 
 def _marker_obstacle(marker, base_link):
-    """The Obstacle of an ADD marker; InvalidInputError with the reason."""
+    """Return the Obstacle of an ADD marker; raise InvalidInputError with the reason."""
     from ..cartesian.poses import rotation_matrix
     from ..collision import geometry, Obstacle
 
@@ -116,8 +117,10 @@ def _marker_obstacle(marker, base_link):
 
 def apply_markers(scene, markers, base_link):
     """
-    ``(new scene, refusals)``: ``scene`` changed by ``markers`` (in order), and one
-    reason per refused marker.
+    Apply ``markers`` (in order) to ``scene``.
+
+    Returns ``(new scene, refusals)``: ``scene`` changed by ``markers``, and one reason per
+    refused marker.
     """
     refusals = []
     for marker in markers:
@@ -141,8 +144,9 @@ def apply_markers(scene, markers, base_link):
 
 class ObstacleTopic:
     """
-    ``~/obstacles`` on ``node`` (a TrajNode): keeps the current scene and hands it to the
-    node's configuration (``apply(config)``) on every change.
+    The ``~/obstacles`` topic on ``node`` (a TrajNode), which keeps the current scene.
+
+    It hands the scene to the node's configuration (``apply(config)``) on every change.
 
     :meth:`configured` puts the current scene into a configuration that parameters rebuilt
     (the scene file is read-only; only the markers change the scene).

@@ -1,7 +1,8 @@
 """
-The node's parameters: declared once with descriptors, read into a :class:`NodeConfig`,
-validated on set with a reason (in the manner of generate_parameter_library's ``one_of``,
-``gt_eq``, ``size_gt`` in ros2_controllers).
+The node's parameters: declared once with descriptors, read into a :class:`NodeConfig`.
+
+They are validated on set with a reason (in the manner of generate_parameter_library's
+``one_of``, ``gt_eq``, ``size_gt`` in ros2_controllers).
 
 Read-only parameters are those whose change at run time makes no sense (the joint set, the
 rate of the streaming thread, the message type of the setpoint publisher, the robot model).
@@ -164,8 +165,10 @@ PARAMETERS = {
 
 def declare(node):
     """
-    Declare every parameter of :data:`PARAMETERS` on ``node``, and the
-    ``joint_limits.<joint>.*`` of each of its ``joint_names`` (:mod:`.joint_limits`).
+    Declare every parameter of :data:`PARAMETERS` on ``node``, and its joint limits.
+
+    The joint limits are the ``joint_limits.<joint>.*`` of each of its ``joint_names``
+    (:mod:`.joint_limits`).
     """
     for name, (default, description, read_only, extra) in PARAMETERS.items():
         descriptor = ParameterDescriptor(description=description, read_only=read_only, **extra)
@@ -215,7 +218,7 @@ def _choice(value, name, choices):
 
 def make_config(params):
     """
-    A checked :class:`NodeConfig` from ``{name: value}``; InvalidInputError with the reason.
+    Build a checked :class:`NodeConfig` from ``{name: value}``; InvalidInputError with the reason.
 
     Joint limits come from the node's ``max_*`` parameters, then ``joint_limits.*``
     parameters, then ``joint_limits_file``, then ``robot_description``
@@ -304,7 +307,7 @@ def make_config(params):
 
 
 def _stuck_joints(value, names):
-    """The joint names of a comma-separated ``simulate_stuck_joints``, checked."""
+    """Return the joint names of a comma-separated ``simulate_stuck_joints``, checked."""
     stuck = tuple(name.strip() for name in (value or '').split(',') if name.strip())
     unknown = [name for name in stuck if name not in names]
     if unknown:
@@ -315,7 +318,9 @@ def _stuck_joints(value, names):
 
 def on_set_callback(node, apply, overrides=dict):
     """
-    A set-parameters callback: the new values must make a valid config, then ``apply(config)``.
+    Return a set-parameters callback that applies a valid config.
+
+    The new values must make a valid config, then ``apply(config)``.
 
     ``overrides()`` returns values that replace the parameters' (e.g. the robot_description
     topic's). Returns SetParametersResult(successful=False, reason=...) with the config error

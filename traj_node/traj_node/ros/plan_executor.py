@@ -1,5 +1,7 @@
 """
-Where plans run: in the calling thread (:class:`InlineExecutor`) or in a worker process
+Where plans run: in the calling thread or in a worker process.
+
+Plans run in the calling thread (:class:`InlineExecutor`) or in a worker process
 (:class:`ProcessExecutor`), so that planning never holds the interpreter lock the streaming
 thread needs.
 
@@ -44,7 +46,7 @@ _start_lock = threading.Lock()
 
 def _start_without_main(process):
     """
-    ``process.start()`` without the caller's ``__main__`` in the child.
+    Call ``process.start()`` without the caller's ``__main__`` in the child.
 
     multiprocessing re-runs the parent's main script in a forkserver child (as
     ``__mp_main__``) so that objects defined there unpickle; a script that creates a node
@@ -79,7 +81,7 @@ class InlineExecutor:
         return function(*args)
 
     def cancel(self):
-        """Nothing to cancel: an inline plan finishes; the caller drops its result."""
+        """Do nothing: an inline plan finishes; the caller drops its result."""
 
     def close(self):
         pass
@@ -87,8 +89,10 @@ class InlineExecutor:
 
 def _method_modules():
     """
-    The modules outside this package that registered a method in this process (a plugin,
-    a test): the worker imports them too, so that it plans every method the node accepts.
+    Return the modules outside this package that registered a method in this process.
+
+    Such a module is a plugin or a test: the worker imports them too, so that it plans every
+    method the node accepts.
     """
     return tuple(sorted({method.module for method in methods().values()
                          if not method.module.startswith('traj_node.')}))
@@ -102,8 +106,10 @@ def _import_modules(modules):
 
 def _serve(connection, modules=(), warm_up=None):
     """
-    The worker's loop: ``(function, args, modules)`` in, ``(True, result)`` or
-    ``(False, error)`` out, until the pipe closes; ``modules`` are imported first.
+    Serve jobs: ``(function, args, modules)`` in, ``(True, result)`` or ``(False, error)`` out.
+
+    This is the worker's loop; it runs until the pipe closes, and each job's ``modules`` are
+    imported first.
 
     The method modules registered when the worker was forked are imported at once, and
     ``warm_up`` is called, before any job: a worker forked ahead (the spare, or the first
@@ -149,6 +155,8 @@ class ProcessExecutor:
 
     def __init__(self, preload=PRELOAD, spare=False, warm_up=None):
         """
+        Configure the fork server's ``preload``, the spare worker and the workers' warm-up.
+
         ``spare``: keep a second worker forked and idle, so that the plan after a
         :meth:`cancel` starts at once instead of waiting for a fork (tens of milliseconds on
         a loaded machine). ``warm_up``: a module-level function every worker calls as soon
@@ -170,8 +178,10 @@ class ProcessExecutor:
 
     def start(self):
         """
-        Start the worker (and the spare) now, else the first plan does: its fork server
-        imports the planner core, which takes about a second once per process.
+        Start the worker (and the spare) now, else the first plan does.
+
+        Its fork server imports the planner core, which takes about a second once per
+        process.
         """
         with self._lock:
             self._ensure_worker()
@@ -180,7 +190,7 @@ class ProcessExecutor:
 
     @property
     def spare_pid(self):
-        """The process id of the spare worker, or None (none wanted, or being forked)."""
+        """Return the process id of the spare worker, or None (none wanted, or being forked)."""
         with self._lock:
             return None if self._spare is None else self._spare[0].pid
 
@@ -195,8 +205,9 @@ class ProcessExecutor:
 
     def _refill_spare(self):
         """
-        Fork the spare if one is wanted and missing (outside the lock: forking waits for
-        the fork server).
+        Fork the spare if one is wanted and missing.
+
+        This forks outside the lock: forking waits for the fork server.
         """
         with self._lock:
             if not self._keep_spare or self._spare is not None or self._closed:
@@ -210,7 +221,7 @@ class ProcessExecutor:
             spare[1].close()
 
     def _ensure_worker(self):
-        """Under the lock: the connection of a live worker, the spare's if the worker died."""
+        """Return a live worker's connection, the spare's if the worker died (under the lock)."""
         if self._process is None or not self._process.is_alive():
             if self._connection is not None:
                 self._connection.close()
@@ -252,9 +263,10 @@ class ProcessExecutor:
 
     def cancel(self):
         """
-        Kill the worker when a plan is running in it: the waiting caller gets
-        PlanCancelled at once, and the next plan starts a fresh worker. Never waits for the
-        plan; an idle worker is kept.
+        Kill the worker when a plan is running in it.
+
+        The waiting caller gets PlanCancelled at once, and the next plan starts a fresh
+        worker. Never waits for the plan; an idle worker is kept.
         """
         with self._lock:
             if not self._busy or self._process is None:

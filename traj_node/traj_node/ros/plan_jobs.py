@@ -1,6 +1,8 @@
 """
-The plans the goal runner hands to its executor (:mod:`.plan_executor`): module-level
-functions of plain data, so that they run the same in the node's process or in a worker.
+The plans the goal runner hands to its executor (:mod:`.plan_executor`).
+
+They are module-level functions of plain data, so that they run the same in the node's
+process or in a worker.
 
 Each returns what will really be played: a plan that ends moving gets its jerk-limited stop
 appended, and the whole of it is checked against the joints' position limits.
@@ -15,8 +17,9 @@ _stoppers = {}
 
 def _stopper(config):
     """
-    An OnlineGenerator for ``config``'s joints and limits, used only for its stops (its
-    ruckig problems are built once per configuration and process).
+    Return an OnlineGenerator for ``config``'s joints and limits, used only for its stops.
+
+    Its ruckig problems are built once per configuration and process.
     """
     from ..core import OnlineGenerator  # lazily: the node module loads without ruckig
 
@@ -35,8 +38,10 @@ def _stopper(config):
 
 def finish(trajectory, config):
     """
-    ``trajectory`` as it will be played: at rest at its end, within the position limits,
-    and clear of the obstacles when the node has a scene.
+    Return ``trajectory`` as it will be played.
+
+    That is at rest at its end, within the position limits, and clear of the obstacles when
+    the node has a scene.
     """
     trajectory = _stopper(config).ending_at_rest(trajectory)
     check_limits(trajectory, config.limits.positions_only())
@@ -46,8 +51,9 @@ def finish(trajectory, config):
 
 def check_scene(trajectory, config):
     """
-    Reject a plan that collides with ``config.scene`` (CollisionError naming the time, the
-    link and the obstacle; see :mod:`.obstacles`).
+    Reject a plan that collides with ``config.scene``.
+
+    The CollisionError names the time, the link and the obstacle; see :mod:`.obstacles`.
     """
     scene = getattr(config, 'scene', None)
     if scene is not None:
@@ -58,7 +64,7 @@ def check_scene(trajectory, config):
 
 def plan_joint(method, state, positions, velocities, accelerations, times, config):
     """
-    Core plan from ``state`` through a goal's points (N, n) (local time 0), finished.
+    Plan with the core from ``state`` through a goal's points (N, n) (local time 0), finished.
 
     ``times`` (N,) after the start, or None for ``method`` to time the goal. A timed goal
     passes its waypoints with the goal's velocities when it gives them, else with
@@ -89,7 +95,7 @@ def plan_joint(method, state, positions, velocities, accelerations, times, confi
 
 def plan_from_rest(state, config, plan_poses, poses, resuming):
     """
-    A motion that must begin at rest (Cartesian goals), finished, with its waypoints.
+    Plan a motion that must begin at rest (Cartesian goals), finished, with its waypoints.
 
     When ``state`` moves, the jerk-limited stop from it comes first and the path starts where
     it comes to rest. ``plan_poses(config, rest, poses, resuming)`` gets those (n,) joint
@@ -119,8 +125,9 @@ def plan_from_rest(state, config, plan_poses, poses, resuming):
 
 def expand_trajectory(trajectory, joint_names, hold_positions):
     """
-    ``trajectory`` over a subset of ``joint_names`` as one over all of them; the joints
-    it does not name hold ``hold_positions`` (n,) (constant polynomials).
+    Return ``trajectory`` over a subset of ``joint_names`` as one over all of them.
+
+    The joints it does not name hold ``hold_positions`` (n,) (constant polynomials).
     """
     index = {name: j for j, name in enumerate(trajectory.joint_names)}
     unknown = [name for name in trajectory.joint_names if name not in joint_names]
@@ -142,10 +149,11 @@ def expand_trajectory(trajectory, joint_names, hold_positions):
 
 def plan_cartesian_poses(config, start_positions, poses, resuming=False):
     """
-    The LIN sequence through ``poses`` from a standing pose at ``start_positions`` (n,),
-    planned with ``config`` (blend radius, limits, time law): ``(trajectory over the chain's
-    joints, pose_times)``. ``resuming``: re-planning a paused goal from where it came to rest
-    (:func:`traj_node.cartesian.goal.plan_cartesian_goal`).
+    Plan the LIN sequence through ``poses`` from a standing pose at ``start_positions`` (n,).
+
+    The sequence is planned with ``config`` (blend radius, limits, time law); returns
+    ``(trajectory over the chain's joints, pose_times)``. ``resuming``: re-planning a paused
+    goal from where it came to rest (:func:`traj_node.cartesian.goal.plan_cartesian_goal`).
     """
     from ..cartesian.goal import plan_cartesian_goal  # lazily: only Cartesian users pay
 
@@ -162,12 +170,14 @@ def plan_cartesian_poses(config, start_positions, poses, resuming=False):
 def plan_cartesian_segments(config, start_positions, segments, resuming=False, *,
                             time_law=None, velocity_scaling=1.0, acceleration_scaling=1.0):
     """
-    Like :func:`plan_cartesian_poses` through line/circle ``segments`` (the specs of
-    :func:`traj_node.cartesian.goal.build_paths`, each with its own blend radius), with
-    ``time_law`` (None: ``config.cartesian_time_law``) and the Cartesian limits scaled
-    (:func:`scaled_cartesian_limits`): ``(trajectory over the chain's joints, pose_times (one
-    per segment))``. ``resuming``: :func:`traj_node.cartesian.goal.plan_cartesian_segments`.
-    Bind the keywords with functools.partial to get a ``plan_poses`` that pickles.
+    Plan through line/circle ``segments`` like :func:`plan_cartesian_poses` through poses.
+
+    ``segments`` are the specs of :func:`traj_node.cartesian.goal.build_paths`, each with its
+    own blend radius; the plan uses ``time_law`` (None: ``config.cartesian_time_law``) and the
+    Cartesian limits scaled (:func:`scaled_cartesian_limits`). Returns ``(trajectory over the
+    chain's joints, pose_times (one per segment))``. ``resuming``:
+    :func:`traj_node.cartesian.goal.plan_cartesian_segments`. Bind the keywords with
+    functools.partial to get a ``plan_poses`` that pickles.
     """
     from ..cartesian.goal import plan_cartesian_segments as plan
 
@@ -184,8 +194,10 @@ def plan_cartesian_segments(config, start_positions, segments, resuming=False, *
 
 def scaled_cartesian_limits(limits, velocity_scaling, acceleration_scaling):
     """
-    ``limits`` (the node's Cartesian limits) with the velocities times
-    ``velocity_scaling`` and the accelerations (and jerks) times ``acceleration_scaling``.
+    Return ``limits`` (the node's Cartesian limits) scaled.
+
+    The velocities are multiplied by ``velocity_scaling`` and the accelerations (and jerks)
+    by ``acceleration_scaling``.
     """
     scaled = {}
     for name, value in limits.items():
@@ -196,8 +208,9 @@ def scaled_cartesian_limits(limits, velocity_scaling, acceleration_scaling):
 
 def _chain_and_limits(config):
     """
-    The chain, its joints' columns among the node's, and the node's joint limits over
-    them.
+    Return the chain, its joints' columns and the joint limits over them.
+
+    The columns are those among the node's joints; the limits are the node's joint limits.
     """
     chain = kinematic_chain(config)
     columns = [config.joint_names.index(name) for name in chain.joint_names]
@@ -209,8 +222,10 @@ _chains = {}
 
 def kinematic_chain(config):
     """
-    The KinematicChain base_link -> tip_link of ``config.robot_description`` (parsed once
-    per process and model); InvalidInputError when a chain joint is not a node joint.
+    Return the KinematicChain base_link -> tip_link of ``config.robot_description``.
+
+    The chain is parsed once per process and model. Raises InvalidInputError when a chain
+    joint is not a node joint.
     """
     from ..cartesian.chain import KinematicChain
 

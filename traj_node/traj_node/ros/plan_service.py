@@ -61,8 +61,9 @@ class PlanService:
 
     def plan(self, request):
         """
-        The finished core Trajectory for a PlanTrajectory request; TrajectoryError names
-        the field and the reason.
+        Plan a PlanTrajectory request and return the finished core Trajectory.
+
+        TrajectoryError names the field and the reason.
         """
         config = self.node.config
         goal = joint_goal_from_msg(request.goal, config.max_goal_points)
@@ -78,8 +79,10 @@ class PlanService:
 
     def _start_state(self, start):
         """
-        The commanded state (or the measured / initial one before any), with the joints
-        the request's JointState names replaced.
+        Return the start state of a request.
+
+        The commanded state (or the measured / initial one before any), with the joints the
+        request's JointState names replaced.
         """
         config = self.node.config
         commanded, measured = self.node.runner.commanded_and_measured()

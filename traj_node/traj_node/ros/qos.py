@@ -57,17 +57,20 @@ ROBOT_DESCRIPTION_QOS = QoSProfile(depth=1, reliability=RELIABLE, durability=TRA
 
 def fresh(profile):
     """
-    A copy of ``profile`` to create an endpoint with: rclpy applies the ``qos_overrides``
-    by setting them on the profile it is given, which on a shared default would carry one
-    node's override to every endpoint created after it in the process.
+    Return a copy of ``profile`` to create an endpoint with.
+
+    rclpy applies the ``qos_overrides`` by setting them on the profile it is given, which on a
+    shared default would carry one node's override to every endpoint created after it in the
+    process.
     """
     return copy.copy(profile)
 
 
 def overrides():
     """
-    The QoSOverridingOptions every endpoint is created with (history, depth, reliability,
-    durability overridable).
+    Return the QoSOverridingOptions every endpoint is created with.
+
+    History, depth, reliability and durability are overridable.
     """
     return QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,
                                  QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY])
@@ -75,8 +78,10 @@ def overrides():
 
 def override_parameters(node):
     """
-    The ``qos_overrides.*`` parameter overrides ``node`` was given, for an internal node
-    of its own (e.g. the one taking joint_states), which takes them as well.
+    Return the ``qos_overrides.*`` parameter overrides ``node`` was given.
+
+    They are for an internal node of its own (e.g. the one taking joint_states), which takes
+    them as well.
     """
     given = getattr(node, '_parameter_overrides', {}) or {}
     return [parameter for name, parameter in given.items() if name.startswith('qos_overrides.')]

@@ -1,6 +1,8 @@
 """
-The ``robot_description`` topic (std_msgs/String, transient_local, as ros2_control's
-controller manager subscribes it), beside the ``robot_description`` parameter.
+The ``robot_description`` topic, beside the ``robot_description`` parameter.
+
+The topic is std_msgs/String, transient_local, as ros2_control's controller manager
+subscribes it.
 
 A description that arrives replaces the parameter's (and any earlier one) **between goals**:
 while a goal is being planned, is scheduled or moves the robot, it waits, and it is applied
@@ -28,8 +30,9 @@ POLL_S = 0.05
 
 class RobotDescriptionTopic:
     """
-    Subscribes ``topic`` on ``node`` (a TrajNode); ``apply(config)`` installs a new
-    config; ``emit(status)`` publishes a :class:`GoalStatus`.
+    Subscribes ``topic`` on ``node`` (a TrajNode) for new robot descriptions.
+
+    ``apply(config)`` installs a new config; ``emit(status)`` publishes a :class:`GoalStatus`.
     """
 
     def __init__(self, node, apply, emit, topic='robot_description', callback_group=None,
@@ -49,7 +52,7 @@ class RobotDescriptionTopic:
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def overrides(self):
-        """The parameter values the topic replaces (for every later config)."""
+        """Return the parameter values the topic replaces (for every later config)."""
         return {} if self.description is None else {'robot_description': self.description}
 
     def _on_description(self, msg):
@@ -63,8 +66,9 @@ class RobotDescriptionTopic:
 
     def _apply_pending(self):
         """
-        Apply the waiting description if the node is between goals; True when nothing
-        waits any more.
+        Apply the waiting description if the node is between goals.
+
+        Returns True when nothing waits any more.
         """
         with self._lock:
             description = self._pending

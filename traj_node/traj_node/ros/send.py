@@ -31,15 +31,17 @@ KINDS = {'points': (JointTrajectory, 'joint_goal'), 'poses': (PoseArray, 'cartes
 
 
 def _message_class(slot_type):
-    """The Python class of a rosidl NamespacedType (e.g. trajectory_msgs/msg/...Point)."""
+    """Return the Python class of a rosidl NamespacedType (e.g. trajectory_msgs/msg/...Point)."""
     module = importlib.import_module('.'.join(slot_type.namespaces))
     return getattr(module, slot_type.name)
 
 
 def fill_message(msg, values, path=''):
     """
-    Set ``msg``'s fields from a mapping, recursively (rosidl_runtime_py.set_message_fields'
-    job, which is not installed here). Unknown fields raise ValueError naming the path.
+    Set ``msg``'s fields from a mapping, recursively.
+
+    This is rosidl_runtime_py.set_message_fields' job, which is not installed here. Unknown
+    fields raise ValueError naming the path.
     """
     if not isinstance(values, dict):
         raise ValueError(f"{path or 'message'} must be a mapping, got {values!r}")
@@ -84,8 +86,10 @@ def message_from_yaml(data):
 
 def interface_from_yaml(data):
     """
-    ``(kind, interface type, name suffix)`` for a goal file that is an action goal or a
-    service request ("action" | "service"), or None for a topic message.
+    Return the interface of a goal file that is an action goal or a service request.
+
+    Returns ``(kind, interface type, name suffix)`` (kind "action" | "service"), or None for a
+    topic message.
     """
     if not isinstance(data, dict):
         return None
@@ -110,8 +114,9 @@ def interface_from_yaml(data):
 
 def send_goal(goal, action_type, name, *, context=None, timeout=5.0, result_timeout=300.0):
     """
-    Send an action goal and wait for its result: ``(accepted, feedback count, result or
-    None)``.
+    Send an action goal and wait for its result.
+
+    Returns ``(accepted, feedback count, result or None)``.
     """
     import rclpy
     from rclpy.action import ActionClient
@@ -212,7 +217,7 @@ def send(msg, topic, *, context=None, timeout=5.0):
 
 
 def main(args=None):
-    parser = argparse.ArgumentParser(prog='traj-send', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='traj-send', description=__doc__.strip().splitlines()[0])
     parser.add_argument('file', help='a msg_examples/*.yaml goal')
     parser.add_argument('--topic', help='topic, action or service name (default by the '
                         "file's fields: traj_node/joint_goal, cartesian_goal, "

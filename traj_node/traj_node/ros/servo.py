@@ -50,10 +50,12 @@ def _servo_qos():
 
 def _plain_target(msg, index):
     """
-    ``(columns, positions, velocities or None, accelerations or None)`` of a one-point
-    message that needs no explanation (unique known joints, finite values within the bounds
-    of any goal, one per joint), or None: then the goal conversion finds what is wrong. A
-    servo client sends hundreds a second; this reads each field once, as an array.
+    Return the target arrays of a one-point message that needs no explanation, else None.
+
+    ``(columns, positions, velocities or None, accelerations or None)`` of a one-point message
+    that needs no explanation (unique known joints, finite values within the bounds of any goal,
+    one per joint), or None: then the goal conversion finds what is wrong. A servo client sends
+    hundreds a second; this reads each field once, as an array.
     """
     names = msg.joint_names
     m = len(names)
@@ -93,9 +95,10 @@ class ServoInput:
 
     def attach(self, node, qos_overriding_options=None, topic=SERVO_TOPIC, logger=None):
         """
-        Subscribe ``node`` to ``topic`` (its own callback group: a target is checked while
-        goals are taken in) and make the runner take the targets; errors go to ``logger``
-        (default ``node``'s). Returns self.
+        Subscribe ``node`` to ``topic`` and make the runner take the targets.
+
+        The subscription has its own callback group: a target is checked while goals are taken in.
+        Errors go to ``logger`` (default ``node``'s). Returns self.
         """
         logger = logger or node.get_logger()
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -117,8 +120,9 @@ class ServoInput:
     # -- the subscription's side ------------------------------------------------------------
     def offer(self, msg):
         """
-        Check a servo message and make it the target the next tick takes. Returns True,
-        or False when it is refused (reported on the status).
+        Check a servo message and make it the target the next tick takes.
+
+        Returns True, or False when it is refused (reported on the status).
         """
         self.received += 1
         try:
@@ -168,8 +172,10 @@ class ServoInput:
     # -- the streaming thread's side (runner lock held) -------------------------------------
     def apply_locked(self):
         """
-        Retarget to the newest target, if one came since the last tick (the runner's lock
-        is held). A target that cannot be planned is refused; nothing changes then.
+        Retarget to the newest target, if one came since the last tick.
+
+        The runner's lock is held. A target that cannot be planned is refused; nothing changes
+        then.
         """
         if self._target is None:
             return

@@ -1,6 +1,8 @@
 r"""
-A simulated robot: follows the streamed setpoints with a first-order lag and publishes
-``joint_states``, so the node, the demo and the tests run with no hardware.
+A simulated robot that follows the streamed setpoints and publishes ``joint_states``.
+
+It follows them with a first-order lag, so the node, the demo and the tests run with no
+hardware.
 
 Each joint tracks its setpoint :math:`r` as :math:`\tau \dot q = r - q`, integrated exactly
 over one publish period :math:`\Delta t`:
@@ -31,8 +33,9 @@ from .conversions import setpoint_from_msg, SETPOINT_MESSAGES
 
 class SimulatedRobot(Node):
     """
-    Subscribes ``setpoint_topic`` (type per ``setpoint_type``), publishes
-    ``joint_states_topic`` at ``rate`` Hz.
+    Subscribes ``setpoint_topic`` and publishes ``joint_states_topic`` at ``rate`` Hz.
+
+    The setpoint message type is the one of ``setpoint_type``.
     """
 
     def __init__(self, node_name='traj_sim', **kwargs):
@@ -74,8 +77,9 @@ class SimulatedRobot(Node):
     @classmethod
     def for_node(cls, node):
         """
-        A simulated robot for a :class:`~traj_node.ros.node.TrajNode`, in its context and
-        namespace, on its setpoint and joint_states topics.
+        Make a simulated robot for a :class:`~traj_node.ros.node.TrajNode`.
+
+        It runs in the node's context and namespace, on its setpoint and joint_states topics.
         """
         config = node.config
         overrides = [

@@ -93,6 +93,8 @@ class ClockStreamer:
 
 def make_streamer(node, period_s, tick, on_error, realtime_priority):
     """
+    Make a streamer on the node's clock with ``use_sim_time``, else on the monotonic clock.
+
     A :class:`ClockStreamer` on the node's clock with ``use_sim_time``, else a
     :class:`~.streamer.Streamer` on the monotonic clock.
     """

@@ -57,8 +57,10 @@ class Streamer:
 
     def start(self):
         """
-        Start the thread; lowers the process's GIL switch interval to a fraction of the
-        period (never raises it) so that the tick is not held up by other Python threads.
+        Start the thread.
+
+        It lowers the process's GIL switch interval to a fraction of the period (never raises
+        it) so that the tick is not held up by other Python threads.
         """
         wanted = max(MIN_SWITCH_INTERVAL_S, SWITCH_INTERVAL_FRACTION * self.period_s)
         if sys.getswitchinterval() > wanted:
@@ -73,7 +75,7 @@ class Streamer:
             self._thread.join(timeout)
 
     def take_window_lateness(self):
-        """The worst lateness (s) since the previous call, and start a new window."""
+        """Return the worst lateness (s) since the previous call, and start a new window."""
         worst, self.window_max_lateness_s = self.window_max_lateness_s, 0.0
         return worst
 

@@ -174,7 +174,7 @@ class _Ros:
 
 # -- play --------------------------------------------------------------------------------------
 def goal_message(request):
-    """The JointTrajectory goal (all times zero) of a validated taught PlanRequest."""
+    """Return the JointTrajectory goal (all times zero) of a validated taught PlanRequest."""
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     goal = joint_trajectory_dict(request.joint_names, request.positions)
@@ -199,8 +199,9 @@ def run_play(args):
 
 def _send_goal(ros, namespace, message, args, what):
     """
-    Publish ``message`` on ``<namespace>/joint_goal`` once the node subscribes, then
-    report its verdict. Returns the exit status.
+    Publish ``message`` on ``<namespace>/joint_goal`` and report its verdict.
+
+    The message is published once the node subscribes. Returns the exit status.
     """
     from diagnostic_msgs.msg import DiagnosticStatus
     from trajectory_msgs.msg import JointTrajectory
@@ -250,8 +251,10 @@ NODE_LIMIT_MARGIN = NODE_LIMIT_MARGINS[0]
 
 def node_configuration(ros, namespace, timeout_s):
     """
-    The node's checked configuration (:class:`~traj_node.ros.parameters.NodeConfig`),
-    read through its parameter service; None when no node answers within ``timeout_s``.
+    Return the node's checked configuration, read through its parameter service.
+
+    The configuration is a :class:`~traj_node.ros.parameters.NodeConfig`; None when no node
+    answers within ``timeout_s``.
     """
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
@@ -271,8 +274,10 @@ def node_configuration(ros, namespace, timeout_s):
 
     def get(names):
         """
-        ``{name: value}``, None for a parameter declared without a value (rclpy answers
-        nothing for a whole request that names one: those are asked one by one).
+        Return ``{name: value}`` of the node's parameters ``names``.
+
+        The value is None for a parameter declared without a value (rclpy answers nothing for a
+        whole request that names one: those are asked one by one).
         """
         answer = ask(names)
         if answer is None:
@@ -299,8 +304,9 @@ def node_configuration(ros, namespace, timeout_s):
 
 def _replay_limits(config, joint_names, args):
     """
-    Per-joint limits (mapping) of the node for ``joint_names``, overridden by the command
-    line.
+    Return the node's per-joint limits for ``joint_names``, overridden by the command line.
+
+    The limits are a mapping.
     """
     index = [config.joint_names.index(j) for j in joint_names]
     limits = {}
@@ -351,8 +357,10 @@ class _NoNode(Exception):
 
 def _replay_within(recording, limits, state, speed, tolerance):
     """
-    (replay, goal points) whose quintic re-derivation from ``state`` meets ``limits``:
-    planned NODE_LIMIT_MARGINS inside them, the first margin that suffices.
+    Plan the replay whose quintic re-derivation from ``state`` meets ``limits``.
+
+    Returns (replay, goal points): planned NODE_LIMIT_MARGINS inside ``limits``, the first margin
+    that suffices.
     """
     from ..core import (
         check_limits,
@@ -384,8 +392,10 @@ def _replay_within(recording, limits, state, speed, tolerance):
 
 def replay_message(points):
     """
-    The timed JointTrajectory goal of ``(joint_names, times, positions, velocities,
-    accelerations)`` (:func:`~traj_node.core.replay.goal_points`).
+    Build the timed JointTrajectory goal of replay goal points.
+
+    The points are ``(joint_names, times, positions, velocities, accelerations)``
+    (:func:`~traj_node.core.replay.goal_points`).
     """
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -532,8 +542,10 @@ def run_record(args):
 # -- continuous recording --------------------------------------------------------------------
 def _make_teach_node_class():
     """
-    :class:`TeachNode`, defined on first use so that importing this module (for its pure
-    helpers) does not import rclpy.
+    Define and return :class:`TeachNode`.
+
+    It is defined on first use so that importing this module (for its pure helpers) does not
+    import rclpy.
     """
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -542,8 +554,9 @@ def _make_teach_node_class():
 
     class TeachNode(Node):
         """
-        Records ``joint_states`` continuously; ``~/record`` (std_srvs/SetBool) true starts a
-        recording, false stops it and saves it.
+        Records ``joint_states`` continuously and saves recordings on ``~/record``.
+
+        ``~/record`` (std_srvs/SetBool) true starts a recording, false stops it and saves it.
 
         Parameters (ROS): ``joint_names`` (the recording's order; empty: the first message's),
         ``joint_states_topic`` (``joint_states``), ``gap_threshold`` (s, 0.05), ``output``
@@ -639,7 +652,11 @@ _TEACH_NODE = []
 
 
 def teach_node_class():
-    """The rclpy node class of the continuous recorder (see :func:`_make_teach_node_class`)."""
+    """
+    Return the rclpy node class of the continuous recorder.
+
+    See :func:`_make_teach_node_class`.
+    """
     if not _TEACH_NODE:
         _TEACH_NODE.append(_make_teach_node_class())
     return _TEACH_NODE[0]

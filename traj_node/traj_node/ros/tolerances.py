@@ -1,6 +1,7 @@
 """
-Tolerances on the measured joint state, as a joint_trajectory_controller applies them
-(pure numpy: no rclpy).
+Tolerances on the measured joint state, as a joint_trajectory_controller applies them.
+
+Pure numpy: no rclpy.
 
 A :class:`Tolerances` holds, per node joint, the path tolerance (checked while the goal is
 played) and the goal tolerance (checked once the commanded motion has ended), each on position,
@@ -29,8 +30,10 @@ DEFAULT_STOPPED_VELOCITY = 0.01
 @dataclass(frozen=True)
 class Tolerances:
     """
-    ``path`` and ``goal`` (3, n): rows position, velocity, acceleration per node joint
-    (0 = not checked); ``goal_time`` (s, 0 = no limit).
+    Path and goal tolerances per node joint, and the goal time tolerance.
+
+    ``path`` and ``goal`` (3, n): rows position, velocity, acceleration per node joint (0 = not
+    checked); ``goal_time`` (s, 0 = no limit).
     """
 
     joint_names: tuple
@@ -42,8 +45,9 @@ class Tolerances:
     def defaults(cls, joint_names, trajectory=None, goal=None,
                  stopped_velocity=DEFAULT_STOPPED_VELOCITY, goal_time=0.0):
         """
-        From the ``constraints`` parameters: ``trajectory``/``goal`` (n,) position
-        tolerances (None = none).
+        Build the default tolerances from the ``constraints`` parameters.
+
+        ``trajectory``/``goal`` (n,) position tolerances (None = none).
         """
         n = len(joint_names)
         path = np.zeros((3, n))
@@ -58,18 +62,22 @@ class Tolerances:
     @property
     def checked(self):
         """
-        True when a position or acceleration tolerance asks for the measured state (a
-        velocity tolerance alone, such as the stopped velocity, is checked when joint_states
-        carry velocities, and otherwise not).
+        Return whether the tolerances ask for the measured state.
+
+        True when a position or acceleration tolerance asks for the measured state (a velocity
+        tolerance alone, such as the stopped velocity, is checked when joint_states carry
+        velocities, and otherwise not).
         """
         return bool((self.path[[0, 2]] > 0).any() or (self.goal[[0, 2]] > 0).any())
 
     def with_goal(self, path_tolerance, goal_tolerance, goal_time_tolerance):
         """
-        These defaults overridden by a goal's ``path_tolerance`` and ``goal_tolerance``
-        (sequences of objects with ``name``, ``position``, ``velocity``, ``acceleration``, as
-        control_msgs/JointTolerance) and ``goal_time_tolerance`` (s). InvalidInputError
-        names the field of an unknown joint or an illegal value.
+        Return these defaults overridden by a goal's tolerances.
+
+        The goal's ``path_tolerance`` and ``goal_tolerance`` (sequences of objects with ``name``,
+        ``position``, ``velocity``, ``acceleration``, as control_msgs/JointTolerance) and
+        ``goal_time_tolerance`` (s) override them. InvalidInputError names the field of an unknown
+        joint or an illegal value.
         """
         path = _override(self.path, path_tolerance, 'path_tolerance', self.joint_names)
         goal = _override(self.goal, goal_tolerance, 'goal_tolerance', self.joint_names)
@@ -81,8 +89,10 @@ class Tolerances:
 
     def path_violation(self, desired, actual):
         """
-        Why ``actual`` breaks the path tolerance around ``desired`` (each a
-        ``(positions, velocities or None, accelerations or None)`` of (n,)), or None.
+        Return why ``actual`` breaks the path tolerance around ``desired``, or None.
+
+        ``desired`` and ``actual`` are each a ``(positions, velocities or None, accelerations or
+        None)`` of (n,).
         """
         return _violation('path_tolerance', self.path, desired, actual, self.joint_names)
 

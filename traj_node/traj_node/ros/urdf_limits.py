@@ -16,7 +16,7 @@ from ..core import InvalidInputError
 
 
 def parse_urdf(xml):
-    """The urdf_parser_py robot of an XML string; InvalidInputError naming the reason."""
+    """Parse an XML string into a urdf_parser_py robot; InvalidInputError names the reason."""
     from urdf_parser_py.urdf import URDF  # lazily: only nodes given a robot_description need it
 
     # urdf_parser_py prints unknown-tag warnings to stderr; they are noise here.

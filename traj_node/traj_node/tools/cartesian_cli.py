@@ -44,7 +44,7 @@ def _mapping(value, field):
 
 
 def _point(value, field):
-    """A point given as ``{position: [...]}`` or as the list itself."""
+    """Return the position list of a point given as ``{position: [...]}`` or as the list itself."""
     if isinstance(value, dict):
         if 'position' not in value:
             raise InvalidInputError(f'{field}.position is missing')
@@ -53,7 +53,7 @@ def _point(value, field):
 
 
 def load_chain(robot, request_dir):
-    """The KinematicChain of ``robot`` ({urdf, base_link, tip_link})."""
+    """Load the KinematicChain of ``robot`` ({urdf, base_link, tip_link})."""
     robot = _mapping(robot, 'robot')
     unknown = sorted(set(robot) - {'urdf', 'base_link', 'tip_link'})
     if unknown:
@@ -119,7 +119,7 @@ def plan_request(data, request_dir, *, stretch=False):
 
 
 def cartesian_result(chain, result, t):
-    """The ``plan`` result mapping at ``t`` plus the Cartesian fields."""
+    """Return the ``plan`` result mapping at ``t`` plus the Cartesian fields."""
     from .cli import trajectory_result
 
     output = trajectory_result(result.trajectory, t)
@@ -173,7 +173,7 @@ def plot_cartesian(result, path, title=None):
 
 
 def run(args, stdout=None):
-    """The ``cartesian`` subcommand (args: request, times, dt, format, plot, stretch)."""
+    """Run the ``cartesian`` subcommand (args: request, times, dt, format, plot, stretch)."""
     from .cli import load_request_file, sample_times, write_result
 
     stdout = sys.stdout if stdout is None else stdout

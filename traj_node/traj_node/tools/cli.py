@@ -90,7 +90,7 @@ def _times_argument(text):
 
 
 def _dt_argument(text):
-    """A finite sample period > 0 (s)."""
+    """Parse a finite sample period > 0 (s)."""
     try:
         value = float(text)
     except ValueError:
@@ -113,7 +113,7 @@ def capability_text(capabilities):
 
 
 def methods_epilog():
-    """The registered methods, as ``--help`` lists them: summary, capabilities, options."""
+    """Return the registered methods, as ``--help`` lists them: summary, capabilities, options."""
     lines = ["methods (the request's method; each declares its options and capabilities):"]
     for method in methods().values():
         lines.append(f'  {method.name}: {method.summary}')
@@ -127,7 +127,7 @@ def methods_epilog():
 
 
 def build_parser():
-    """The ``traj-plan`` argument parser (subcommands ``plan`` and ``cartesian``)."""
+    """Build the ``traj-plan`` argument parser (subcommands ``plan`` and ``cartesian``)."""
     epilog = methods_epilog()
     parser = _Parser(prog=PROG, description='Plan a trajectory offline and print its samples.',
                      epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -174,7 +174,7 @@ def build_parser():
 # -- reusable steps --------------------------------------------------------------------------
 def load_request_file(path):
     """
-    The request mapping in the YAML or JSON file ``path``.
+    Load the request mapping from the YAML or JSON file ``path``.
 
     :raises InvalidInputError: the file is missing or unreadable, is not valid YAML/JSON, or
         does not hold a mapping.
@@ -248,7 +248,7 @@ def write_plot(source, path, limits=None, title=None):
 
 
 def run_plan(args, stdout=None):
-    """The ``plan`` subcommand: load, plan, sample, write. Returns the exit status."""
+    """Run the ``plan`` subcommand: load, plan, sample, write. Returns the exit status."""
     from ..core import plan, PlanRequest
 
     stdout = sys.stdout if stdout is None else stdout
@@ -280,7 +280,7 @@ def run_plan(args, stdout=None):
 
 
 def run_cartesian(args):
-    """The ``cartesian`` subcommand, delegated to ``traj_node.tools.cartesian_cli.run``."""
+    """Run the ``cartesian`` subcommand, delegated to ``traj_node.tools.cartesian_cli.run``."""
     # import_module (not `from . import`) so the lookup goes through sys.modules, where a test
     # or a plugin may have put the implementation.
     try:

@@ -94,7 +94,11 @@ def prepare(data, request_path):
 
 
 def write_plots(setup, trajectory, scene_path=None, cspace_path=None, title=None):
-    """The ``--plot-scene`` and ``--plot-cspace`` PNGs (InvalidInputError naming the flag)."""
+    """
+    Write the ``--plot-scene`` and ``--plot-cspace`` PNGs.
+
+    A failure raises InvalidInputError naming the flag.
+    """
     for flag, path in (('--plot-scene', scene_path), ('--plot-cspace', cspace_path)):
         if path is None:
             continue

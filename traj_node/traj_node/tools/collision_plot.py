@@ -41,8 +41,9 @@ def _outline(shape, count=24):
 
 def _footprint(shape, pose, plane=(0, 1)):
     """
-    (k, 2) convex polygon of the shape at ``pose`` (4, 4) projected on the plane of the
-    two base axes ``plane`` (0 = x, 1 = y, 2 = z).
+    Return the (k, 2) convex polygon of the shape at ``pose`` (4, 4) projected on a plane.
+
+    The plane is that of the two base axes ``plane`` (0 = x, 1 = y, 2 = z).
     """
     from scipy.spatial import ConvexHull
 
@@ -65,8 +66,10 @@ def _figure():
 
 def plot_scene(trajectory, scene, path, title=None, frames=FRAMES):
     """
-    Write the view of ``trajectory`` among ``scene``'s obstacles to ``path``: from above
-    (x-y), and for a robot that moves out of its base plane also from the front (y-z).
+    Write the view of ``trajectory`` among ``scene``'s obstacles to ``path``.
+
+    The view is from above (x-y), and for a robot that moves out of its base plane also from
+    the front (y-z).
     """
     from matplotlib.patches import Polygon
 
@@ -117,6 +120,8 @@ def plot_scene(trajectory, scene, path, title=None, frames=FRAMES):
 
 def cspace_grid(scene, joint_names, hold, joints=(0, 1), grid=GRID, bounds=None):
     """
+    Return where configuration ``hold`` collides with two of its joints swept over a grid.
+
     ``(axes (2, grid), collides (grid, grid))``: configuration ``hold`` (n,) with joints
     ``joints`` swept over ``bounds`` (2, 2) (default their position limits, else ±pi);
     ``collides[i, k]`` for joint a at ``axes[0][i]`` and joint b at ``axes[1][k]``.

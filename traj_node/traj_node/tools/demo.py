@@ -135,8 +135,10 @@ class Demo:
 
     def send(self, name):
         """
-        Send msg_examples/``name``.yaml as a FollowJointTrajectory goal; return the goal's
-        verdict status on ~/status (accepted, with its planned duration, or rejected).
+        Send msg_examples/``name``.yaml as a FollowJointTrajectory goal and return its verdict.
+
+        The verdict is the goal's status on ~/status (accepted, with its planned duration, or
+        rejected).
         """
         from control_msgs.msg import JointTolerance
 
@@ -238,7 +240,7 @@ class Demo:
 
 
 def main(args=None):
-    parser = argparse.ArgumentParser(prog='traj-demo', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='traj-demo', description=__doc__.strip().splitlines()[0])
     parser.add_argument('--out', default='out/demo.png', help='PNG to write')
     parser.add_argument('--examples', default=str(EXAMPLES), help='msg_examples folder')
     parser.add_argument('--bag', default=None,

@@ -36,7 +36,7 @@ def _yes(flag):
 
 
 def method_table():
-    """The package's methods: a table of summaries and capabilities, then their options."""
+    """Return the package's methods: a table of summaries and capabilities, then their options."""
     rows, details = [], []
     for method in methods().values():
         if not method.module.startswith('traj_node.'):
@@ -76,7 +76,7 @@ def _parameter_range(extra):
 
 
 def parameter_table():
-    """The markdown table of the node's parameters, from their one declaration."""
+    """Return the markdown table of the node's parameters, from their one declaration."""
     from rclpy.parameter import Parameter
 
     from ..ros.parameters import PARAMETERS
@@ -115,7 +115,7 @@ def generated(docs=DOCS):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='python -m traj_node.tools.doc_tables',
-                                     description=__doc__.splitlines()[0])
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('--docs', default=str(DOCS), help=f'docs folder (default {DOCS})')
     parser.add_argument('--check', action='store_true',
                         help='write nothing; exit 1 when a table is out of date')

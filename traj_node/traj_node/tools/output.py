@@ -34,7 +34,7 @@ _BASE_KEYS = ('method', 'joint_names', 'duration', 't') + tuple(q for q, _ in QU
 
 
 def trajectory_result(trajectory, t):
-    """The result mapping of ``trajectory`` sampled at ``t`` ((T,) s), plain lists."""
+    """Return the result mapping of ``trajectory`` sampled at ``t`` ((T,) s), plain lists."""
     sample = trajectory.sample(t)
     result = {
         'method': trajectory.method,

@@ -42,7 +42,7 @@ def _curves(source):
 
 
 def _limit(limits, name, n):
-    """The (n,) limit ``name`` from a Limits object or a mapping, or None."""
+    """Return the (n,) limit ``name`` from a Limits object or a mapping, or None."""
     if limits is None or name is None:
         return None
     value = limits.get(name) if isinstance(limits, dict) else getattr(limits, name, None)

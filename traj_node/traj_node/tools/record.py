@@ -1,6 +1,8 @@
 """
-``traj-record``: the node's setpoints, plans, statuses and joint_states into a rosbag2 file
-(mcap, the Jazzy default), and back into a :class:`~traj_node.core.Trajectory`.
+``traj-record``: record the node's topics into a rosbag2 file, and read them back.
+
+The node's setpoints, plans, statuses and joint_states are recorded into a rosbag2 file (mcap,
+the Jazzy default), and read back into a :class:`~traj_node.core.Trajectory`.
 
     traj-record OUT [--namespace /traj_node] [--joint-states-topic joint_states]
         [--duration S] [--setpoint-type joint_state|joint_trajectory|float64_multi_array]
@@ -100,8 +102,9 @@ class BagWriter:
 def make_recorder(path, namespace='/traj_node', joint_states_topic='joint_states',
                   setpoint_type=None, context=None, wait_s=5.0):
     """
-    A node recording the topics of :func:`topics` into a new bag at ``path``: returns
-    ``(node, writer)``; spin the node, then ``writer.close()`` and destroy the node.
+    Make a node recording the topics of :func:`topics` into a new bag at ``path``.
+
+    Returns ``(node, writer)``; spin the node, then ``writer.close()`` and destroy the node.
     ``setpoint_type`` None: read from the graph (waiting up to ``wait_s`` for the publisher).
     """
     import rclpy
@@ -148,7 +151,7 @@ def make_recorder(path, namespace='/traj_node', joint_states_topic='joint_states
 
 
 def _message_class(msgtype):
-    """The rclpy message class of ``package/msg/Name``."""
+    """Return the rclpy message class of ``package/msg/Name``."""
     import importlib
 
     package, _, name = msgtype.split('/')
@@ -158,8 +161,10 @@ def _message_class(msgtype):
 # -- reading ---------------------------------------------------------------------------------
 def read_bag(path):
     """
-    ``{topic: [(timestamp_ns, message), ...]}`` of a rosbag2 directory (or .mcap file),
-    in order; messages as rosbags dataclasses (the fields of the ROS message).
+    Read the messages of a rosbag2 directory (or .mcap file), per topic, in order.
+
+    Returns ``{topic: [(timestamp_ns, message), ...]}``; messages as rosbags dataclasses (the
+    fields of the ROS message).
     """
     from rosbags.highlevel import AnyReader
 
@@ -182,8 +187,9 @@ def read_bag(path):
 
 def _deserialize(reader, raw, msgtype):
     """
-    Rosbags' message of ``raw``; rclpy's where rosbags refuses it (rclpy may end a message
-    with alignment padding that rosbags' size check does not expect).
+    Deserialize ``raw`` with rosbags, or with rclpy where rosbags refuses it.
+
+    rclpy may end a message with alignment padding that rosbags' size check does not expect.
     """
     try:
         return reader.deserialize(raw, msgtype)
@@ -207,8 +213,10 @@ def _find(bag, suffix):
 
 def setpoint_samples(bag):
     """
-    ``(times (T,) s, positions (T, n), velocities (T, n) or None, accelerations or None,
-    joint_names)`` of the setpoint stream in ``bag`` (:func:`read_bag`).
+    Return the samples of the setpoint stream in ``bag`` (:func:`read_bag`).
+
+    They are ``(times (T,) s, positions (T, n), velocities (T, n) or None, accelerations or
+    None, joint_names)``.
     """
     messages = bag[_find(bag, '/setpoint')]
     if not messages:
@@ -242,8 +250,10 @@ def setpoint_samples(bag):
 
 def setpoint_trajectory(path_or_bag):
     """
-    The setpoint stream of a bag as ``(Trajectory, start)``: time 0 of the Trajectory is
-    the first setpoint's stamp ``start`` (s). Setpoints that repeat a stamp are dropped.
+    Return the setpoint stream of a bag as ``(Trajectory, start)``.
+
+    Time 0 of the Trajectory is the first setpoint's stamp ``start`` (s). Setpoints that repeat
+    a stamp are dropped.
     """
     from ..core import Trajectory
 
@@ -268,8 +278,10 @@ def setpoint_trajectory(path_or_bag):
 
 def plan_trajectory(path_or_bag, index=-1):
     """
-    Plan ``index`` (default the last) of a bag's ``joint_trajectory`` topic as
-    ``(Trajectory, start)``, exact through its knots' p/v/a (``start``: its header stamp).
+    Return plan ``index`` (default the last) of a bag's ``joint_trajectory`` topic.
+
+    It is returned as ``(Trajectory, start)``, exact through its knots' p/v/a (``start``: its
+    header stamp).
     """
     from ..core import Trajectory
 
@@ -289,7 +301,7 @@ def plan_trajectory(path_or_bag, index=-1):
 
 
 def statuses(path_or_bag):
-    """The ``~/status`` messages of a bag as dicts (goal_id, state, duration, reason)."""
+    """Return the ``~/status`` messages of a bag as dicts (goal_id, state, duration, reason)."""
     bag = read_bag(path_or_bag) if isinstance(path_or_bag, (str, Path)) else path_or_bag
     result = []
     for _, msg in bag[_find(bag, '/status')]:

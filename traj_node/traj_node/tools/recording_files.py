@@ -51,8 +51,10 @@ def _read_text(path, what='recording file'):
 
 def is_recording_file(path):
     """
-    Whether ``path`` holds a recording (a top-level ``format: traj_node/joint_recording``
-    line, YAML or CSV header); False for anything unreadable (its own reader then reports).
+    Return whether ``path`` holds a recording.
+
+    A recording has a top-level ``format: traj_node/joint_recording`` line (YAML or CSV header).
+    False for anything unreadable (its own reader then reports).
     """
     try:
         with open(path, encoding='utf-8') as stream:
@@ -130,7 +132,7 @@ def recording_csv(recording):
 
 def load_recording(path):
     """
-    The validated :class:`Recording` in a YAML or CSV recording file.
+    Load the validated :class:`Recording` of a YAML or CSV recording file.
 
     Raises
     ------
@@ -233,9 +235,11 @@ def _is_number(text):
 
 def load_motion(path):
     """
-    ``(joint_names, t (T,), positions (T, n), velocities (T, n) or None, gap_threshold or
-    None)`` of a motion file: a recording, or the JSON/CSV output of ``traj-plan`` (t and the
-    ``<joint>_pos`` and ``<joint>_vel`` columns).
+    Load a motion file: a recording, or the JSON/CSV output of ``traj-plan``.
+
+    Returns ``(joint_names, t (T,), positions (T, n), velocities (T, n) or None, gap_threshold
+    or None)``. Of ``traj-plan`` output, t and the ``<joint>_pos`` and ``<joint>_vel`` columns
+    are read.
     """
     if is_recording_file(path):
         recording = load_recording(path)
@@ -273,9 +277,10 @@ def load_motion(path):
 # -- traj-plan plan RECORDING ------------------------------------------------------------------
 def run_recording_plan(args, stdout):
     """
-    ``traj-plan plan RECORDING``: the offline replay (no approach), sampled and written
-    like any plan. Limits come from the file's ``limits``; ``replay.speed`` and
-    ``replay.tolerance`` from its ``replay`` block.
+    Run ``traj-plan plan RECORDING``: plan the offline replay (no approach).
+
+    The replay is sampled and written like any plan. Limits come from the file's ``limits``;
+    ``replay.speed`` and ``replay.tolerance`` from its ``replay`` block.
     """
     from .cli import sample_times, write_plot, write_result
     from .output import trajectory_result

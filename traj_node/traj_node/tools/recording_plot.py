@@ -23,12 +23,21 @@ def plot_comparison(path, joint_names, recorded, replayed, alignment, *, toleran
 
     Parameters
     ----------
+    path
+        The PNG file written.
     joint_names : list of str, length n
+        The joint of each position column, as named in the legend.
     recorded : tuple (t (N,), positions (N, n))
+        The recorded samples, drawn as dots.
     replayed : tuple (t (M,), positions (M, n))
+        The replayed motion, drawn as lines.
     alignment : traj_node.core.alignment.Alignment
+        The recording time each replay sample plays at, and its deviation from the recorded
+        path.
     tolerance : float, optional
         Drawn dashed on the deviation row.
+    title : str, optional
+        The figure's title; by default the maximum deviation.
     extra : tuple (label, {curve label: (t (T,), values (T,))}[, "log"]), optional
         A fourth row, e.g. jerks, on the recording's clock; "log" draws it on a log scale.
     gap : float, optional

@@ -52,8 +52,9 @@ LIMIT_FIELDS = ('max_velocity', 'max_acceleration', 'max_jerk', 'min_velocity',
 @dataclass(frozen=True)
 class TaughtPose:
     """
-    One stored pose: ``positions`` (n,) and the joint-state ``time`` (s) it was stored at,
-    or None when it was loaded from an untimed file.
+    One stored pose: ``positions`` (n,) and the joint-state ``time`` (s) it was stored at.
+
+    ``time`` is None when the pose was loaded from an untimed file.
     """
 
     positions: np.ndarray
@@ -186,7 +187,11 @@ class TeachRecorder:
         return array
 
     def _too_close(self, positions):
-        """The max-over-joints distance to the last pose if below min_separation, else None."""
+        """
+        Return the distance to the last pose if it is below min_separation, else None.
+
+        The distance is the maximum over the joints.
+        """
         if not self.poses:
             return None
         distance = float(np.abs(positions - self.poses[-1].positions).max())
@@ -214,7 +219,7 @@ class TeachRecorder:
     def to_request(self, method='cubic', *, via_velocity=None, limits=None, timed=False,
                    options=None):
         """
-        The taught poses as a ``traj-plan`` request mapping, validated.
+        Return the taught poses as a ``traj-plan`` request mapping, validated.
 
         Untimed by default: the planner times the segments from ``limits`` (cubic/quintic
         need ``max_velocity`` and ``max_acceleration`` for that). ``timed=True`` keeps the
@@ -259,7 +264,7 @@ class TeachRecorder:
 
     @classmethod
     def load(cls, path, **settings):
-        """A recorder holding the poses of a request file (times kept when it has them)."""
+        """Return a recorder holding the poses of a request file (times kept when it has them)."""
         request = load_taught_request(path)
         recorder = cls(request.joint_names, **settings)
         times = request.times
@@ -269,7 +274,11 @@ class TeachRecorder:
         return recorder
 
     def to_joint_trajectory_dict(self):
-        """The taught poses as a JointTrajectory mapping (see :func:`joint_trajectory_dict`)."""
+        """
+        Return the taught poses as a JointTrajectory mapping.
+
+        See :func:`joint_trajectory_dict`.
+        """
         return joint_trajectory_dict(self.joint_names, self.positions)
 
     def to_joint_trajectory_yaml(self, topic='/traj_node/joint_goal'):
@@ -298,8 +307,10 @@ def _limits_mapping(limits, joint_names):
 
 def joint_trajectory_dict(joint_names, positions):
     """
-    A trajectory_msgs/JointTrajectory as a mapping: every ``time_from_start`` zero, so the
-    node times the goal from its limits, starting from its current state.
+    Return a trajectory_msgs/JointTrajectory as a mapping, every ``time_from_start`` zero.
+
+    With every time zero the node times the goal from its limits, starting from its current
+    state.
 
     ``positions`` (N, n). Fields as ``ros2 topic pub`` takes them:
     ``{joint_names: [...], points: [{positions: [...], time_from_start: {sec, nanosec}}]}``.
@@ -315,8 +326,9 @@ def joint_trajectory_dict(joint_names, positions):
 
 def joint_trajectory_yaml(joint_names, positions, topic='/traj_node/joint_goal'):
     """
-    YAML text of :func:`joint_trajectory_dict` in the msg_examples/ layout: a comment
-    header with the ``ros2 topic pub`` command, then one flow-style point per line.
+    Return the YAML text of :func:`joint_trajectory_dict` in the msg_examples/ layout.
+
+    A comment header with the ``ros2 topic pub`` command, then one flow-style point per line.
     """
     import yaml
 
@@ -337,7 +349,7 @@ def joint_trajectory_yaml(joint_names, positions, topic='/traj_node/joint_goal')
 
 
 def load_taught_request(path):
-    """The validated :class:`PlanRequest` in a taught (or any ``traj-plan``) request file."""
+    """Load the validated :class:`PlanRequest` of a taught (or any ``traj-plan``) request file."""
     from .cli import load_request_file
 
     return PlanRequest.from_dict(load_request_file(path))

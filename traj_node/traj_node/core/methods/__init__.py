@@ -78,13 +78,15 @@ class Method:
     implementation: str
 
     def plan(self, request):
-        """The method's Trajectory for ``request`` (not yet checked against the limits)."""
+        """Return the method's Trajectory for ``request`` (not yet checked against the limits)."""
         return self.function(request)
 
     def load(self):
         """
-        Import the implementation now (a first import during a goal would stall the
-        setpoint stream); ImportError when a dependency of the method is missing.
+        Import the implementation now.
+
+        A first import during a goal would stall the setpoint stream. Raises ImportError when
+        a dependency of the method is missing.
         """
         if self.implementation not in sys.modules:
             importlib.import_module(self.implementation)
@@ -97,7 +99,7 @@ _discovered = False
 def register_method(name, *, summary, capabilities, options=MethodOptions,
                     implementation=None):
     """
-    Decorator: register ``plan(request) -> Trajectory`` as method ``name``.
+    Register ``plan(request) -> Trajectory`` as method ``name`` (a decorator).
 
     :param summary: one line for ``--help`` and the method table.
     :param capabilities: a :class:`Capabilities`.
@@ -148,12 +150,16 @@ def methods():
 
 
 def method_names():
-    """The sorted names of every registered method."""
+    """Return the sorted names of every registered method."""
     return list(methods())
 
 
 def get_method(name):
-    """The :class:`Method` called ``name``; InvalidInputError naming the known ones if none."""
+    """
+    Return the :class:`Method` called ``name``.
+
+    Raises InvalidInputError naming the known ones if there is none.
+    """
     found = _registry.get(name)
     if found is not None:
         return found

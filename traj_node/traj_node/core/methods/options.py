@@ -23,11 +23,17 @@ class Rule:
     text = 'any value'
 
     def check(self, value, name, joint_names):
-        """The checked value of ``options.<name>``; InvalidInputError naming it otherwise."""
+        """
+        Return the checked value of ``options.<name>``.
+
+        Raises InvalidInputError naming it otherwise.
+        """
         return value
 
 
 class Choice(Rule):
+    """One of the values ``choices``."""
+
     def __init__(self, *choices):
         self.choices = choices
         self.text = ' | '.join(choices)
@@ -116,8 +122,10 @@ class Passed(Rule):
 
 def option(default, rule, description):
     """
-    A field of a :class:`MethodOptions` dataclass: ``default`` (None: the method decides,
-    as ``description`` says), the :class:`Rule` and one line of help.
+    Declare a field of a :class:`MethodOptions` dataclass.
+
+    ``default`` (None: the method decides, as ``description`` says), the :class:`Rule` and one
+    line of help.
     """
     return field(default=default, metadata={'rule': rule, 'description': description})
 
@@ -145,14 +153,14 @@ class MethodOptions:
 
     @classmethod
     def declared(cls):
-        """The :class:`OptionInfo` of every option, in declaration order."""
+        """Return the :class:`OptionInfo` of every option, in declaration order."""
         return [OptionInfo(f.name, f.default, f.metadata['rule'].text, f.metadata['description'])
                 for f in fields(cls) if 'rule' in f.metadata]
 
     @classmethod
     def parse(cls, request):
         """
-        The checked options of ``request`` (a :class:`PlanRequest`).
+        Return the checked options of ``request`` (a :class:`PlanRequest`).
 
         A key that is not declared is rejected (no silent fallback); a value of None is the
         default.
@@ -178,6 +186,8 @@ class MethodOptions:
     @classmethod
     def for_via_velocities(cls, given):
         """
+        Return the options that make the method pass the vias of a timed request as given.
+
         Options that make the method pass the vias of a timed request with the velocities
         the request gives (``given``) or, without them, with continuous velocities.
 
