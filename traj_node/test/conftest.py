@@ -37,7 +37,8 @@ PARALLEL_MODULES = {
     'test_collision_free', 'test_composite', 'test_conversions', 'test_doc_tables',
     'test_fast_paths', 'test_flake8', 'test_goal_state', 'test_kinematics', 'test_layers',
     'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_pep257', 'test_poses',
-    'test_recording', 'test_request', 'test_speed_profile', 'test_splines', 'test_tolerances',
+    'test_recording', 'test_request', 'test_robot_model', 'test_speed_profile', 'test_splines',
+    'test_tolerances',
     'test_topp', 'test_trajectory',
 }
 

@@ -13,52 +13,19 @@ linear rows first, with :math:`z_i` the joint axis and :math:`o_i` the joint fra
 .. math:: J_i = \begin{bmatrix} z_i \times (p - o_i) \\ z_i \end{bmatrix} \text{(revolute)},
           \quad J_i = \begin{bmatrix} z_i \\ 0 \end{bmatrix} \text{(prismatic)}
 
-Built from a URDF (:meth:`KinematicChain.from_urdf`, parsed with ``urdf_parser_py``) or from
-standard DH rows (:meth:`KinematicChain.from_dh`, :math:`A_i = R_z(\theta_i) T_z(d_i)
-T_x(a_i) R_x(\alpha_i)`).
+Built from a URDF (:meth:`KinematicChain.from_urdf`, through a
+:class:`~.robot_model.RobotModel`) or from standard DH rows (:meth:`KinematicChain.from_dh`,
+:math:`A_i = R_z(\theta_i) T_z(d_i) T_x(a_i) R_x(\alpha_i)`).
 """
-
-import os
 
 import numpy as np
 
 from .kernel import ChainKernel
 from .poses import origin_transform, rotation_about_axis
+from .robot_model import RobotModel
 from ..core import finite_array, InvalidInputError
 
 REVOLUTE, PRISMATIC = 'revolute', 'prismatic'
-
-
-def read_urdf(urdf):
-    """
-    Parse a URDF and return ``(robot, directory)``.
-
-    ``(robot, directory)``: the parsed URDF (XML text or a file path) and the directory
-    relative mesh paths start from (the file's, or the working directory for XML text).
-    """
-    from urdf_parser_py import xml_reflection
-    from urdf_parser_py.urdf import URDF
-
-    text, directory = str(urdf), os.getcwd()
-    if not text.lstrip().startswith('<'):
-        if not os.path.isfile(text):
-            raise InvalidInputError(
-                f"robot.urdf is '{text}': neither URDF XML text nor an existing file")
-        directory = os.path.dirname(os.path.abspath(text))
-        with open(text, encoding='utf-8') as stream:
-            text = stream.read()
-    messages = []
-    previous = xml_reflection.core.on_error
-    # urdf_parser_py writes warnings for tags it does not know (gazebo, ros2_control)
-    # straight to stderr; they are harmless here, so collect them instead.
-    xml_reflection.core.on_error = messages.append
-    try:
-        robot = URDF.from_xml_string(text.encode('utf-8') if text.startswith('<?xml') else text)
-    except Exception as error:  # the parser raises bare exceptions on malformed XML
-        raise InvalidInputError(f'robot.urdf cannot be parsed: {error}') from error
-    finally:
-        xml_reflection.core.on_error = previous
-    return robot, directory
 
 
 def _dh_transform(a, alpha, d, theta):
@@ -146,8 +113,13 @@ class KinematicChain:
 
     @classmethod
     def from_urdf(cls, urdf, base_link, tip_link):
-        """Build the chain ``base_link`` → ``tip_link`` of a URDF (XML text or a file path)."""
-        robot, _ = read_urdf(urdf)
+        """
+        Build the chain ``base_link`` → ``tip_link`` of a URDF.
+
+        ``urdf``: a :class:`~.robot_model.RobotModel`, or XML text or a file path (parsed
+        once, see :meth:`RobotModel.from_urdf`).
+        """
+        robot = RobotModel.from_urdf(urdf).urdf
         links = {link.name for link in robot.links}
         for field, name in (('base_link', base_link), ('tip_link', tip_link)):
             if name not in links:

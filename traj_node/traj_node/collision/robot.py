@@ -31,8 +31,8 @@ import os
 import numpy as np
 
 from . import geometry
-from ..cartesian.chain import read_urdf
 from ..cartesian.poses import origin_transform
+from ..cartesian.robot_model import RobotModel
 from ..core import InvalidInputError, joint_names_list
 
 FIXED, REVOLUTE, PRISMATIC = 'fixed', 'revolute', 'prismatic'
@@ -138,13 +138,17 @@ class RobotGeometry:
     @classmethod
     def from_urdf(cls, urdf, base_link, joint_names=None):
         """
-        Build the geometry of the URDF (XML text or file path) below ``base_link``.
+        Build the geometry of the URDF below ``base_link``.
+
+        ``urdf``: a :class:`~traj_node.cartesian.robot_model.RobotModel`, or XML text or a
+        file path (parsed once, see :meth:`RobotModel.from_urdf`).
 
         :param joint_names: the planned joints, in configuration order; each must be a
             revolute, continuous or prismatic joint below ``base_link``. Other movable joints
             are held at 0. None: every movable joint below the base, in URDF order.
         """
-        robot, directory = read_urdf(urdf)
+        model = RobotModel.from_urdf(urdf)
+        robot, directory = model.urdf, model.directory
         links = {link.name: link for link in robot.links}
         if base_link not in links:
             raise InvalidInputError(

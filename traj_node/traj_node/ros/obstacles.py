@@ -55,7 +55,7 @@ def load_node_scene(robot_description, base_link, joint_names, scene_file):
             'scene_file is set without robot_description and base_link: the collision '
             "checks need the robot's URDF <collision> geometry")
     from ..collision import load_scene, RobotGeometry
-    from ..collision.robot import read_urdf
+    from ..cartesian.robot_model import RobotModel
 
     if not os.path.isfile(scene_file):
         raise InvalidInputError(f"scene_file '{scene_file}' does not exist")
@@ -63,11 +63,10 @@ def load_node_scene(robot_description, base_link, joint_names, scene_file):
            os.path.getmtime(scene_file))
     scene = _scenes.get(key)
     if scene is None:
-        robot, _ = read_urdf(robot_description)
-        movable = {j.name for j in robot.joints if j.type in ('revolute', 'continuous',
-                                                              'prismatic')}
+        model = RobotModel.from_urdf(robot_description, 'robot_description')
+        movable = set(model.movable_joint_names)
         planned = [name for name in joint_names if name in movable]
-        geometry = RobotGeometry.from_urdf(robot_description, base_link, planned)
+        geometry = RobotGeometry.from_urdf(model, base_link, planned)
         scene = load_scene(scene_file, geometry)
         _scenes.clear()
         _scenes[key] = scene

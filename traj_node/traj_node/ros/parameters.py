@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 from . import cartesian_limits, joint_limits
 from .config import NodeConfig
 from .diagnostics import Thresholds
-from .urdf_limits import joint_limits_from_urdf
+from ..cartesian.robot_model import RobotModel
 from ..cartesian.timelaw import CARTESIAN_TIME_LAWS
 from ..core import InvalidInputError, Limits, method_names
 
@@ -242,7 +242,8 @@ def make_config(params):
 
     urdf = None
     if params['robot_description']:
-        urdf = joint_limits_from_urdf(params['robot_description'], names)
+        model = RobotModel.from_urdf(params['robot_description'], 'robot_description')
+        urdf = model.joint_limits(names)
     explicit = {name: _joint_array(params[name], name, names)
                 for name in ('max_velocity', 'max_acceleration', 'max_jerk')}
     file_limits = (joint_limits.load_file(params['joint_limits_file'])

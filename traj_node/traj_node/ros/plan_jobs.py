@@ -227,12 +227,13 @@ def kinematic_chain(config):
     The chain is parsed once per process and model. Raises InvalidInputError when a chain
     joint is not a node joint.
     """
-    from ..cartesian.chain import KinematicChain
+    from ..cartesian.robot_model import RobotModel
 
     key = (config.robot_description, config.base_link, config.tip_link)
     chain = _chains.get(key)
     if chain is None:
-        chain = KinematicChain.from_urdf(*key)
+        model = RobotModel.from_urdf(config.robot_description, 'robot_description')
+        chain = model.chain(config.base_link, config.tip_link)
         missing = [name for name in chain.joint_names if name not in config.joint_names]
         if missing:
             raise InvalidInputError(

@@ -27,9 +27,9 @@ import sys
 
 import numpy as np
 
-from ..cartesian.chain import KinematicChain
 from ..cartesian.goal import plan_cartesian_path
 from ..cartesian.poses import quaternion
+from ..cartesian.robot_model import RobotModel
 from ..core import InvalidInputError
 
 REQUEST_FIELDS = ('robot', 'start_positions', 'segments', 'limits', 'time_law', 'period_s',
@@ -65,7 +65,7 @@ def load_chain(robot, request_dir):
     urdf = str(robot['urdf'])
     if not urdf.lstrip().startswith('<') and not os.path.isabs(urdf):
         urdf = os.path.join(request_dir, urdf)
-    return KinematicChain.from_urdf(urdf, robot['base_link'], robot['tip_link'])
+    return RobotModel.from_urdf(urdf).chain(robot['base_link'], robot['tip_link'])
 
 
 def segment_specs(segments):
