@@ -24,17 +24,11 @@ _models = OrderedDict()
 _models_lock = threading.Lock()
 
 
-def read_urdf(urdf, field='robot.urdf'):
-    """
-    Return ``(robot, directory)``: the parsed URDF and where its relative paths start.
-
-    ``urdf`` is XML text or a file path; the directory is the file's, or the working
-    directory for XML text. ``field`` names the input in the error messages.
-    """
+def _parse(text, field):
+    """Return the urdf_parser_py robot of URDF ``text``; ``field`` names it in errors."""
     from urdf_parser_py import xml_reflection
     from urdf_parser_py.urdf import URDF
 
-    text, directory = _text_and_directory(urdf, field)
     messages = []
     previous = xml_reflection.core.on_error
     # urdf_parser_py writes warnings for tags it does not know (gazebo, ros2_control)
@@ -46,10 +40,16 @@ def read_urdf(urdf, field='robot.urdf'):
         raise InvalidInputError(f'{field} cannot be parsed: {error}') from error
     finally:
         xml_reflection.core.on_error = previous
-    return robot, directory
+    return robot
 
 
 def _text_and_directory(urdf, field):
+    """
+    Return ``(text, directory)`` of ``urdf`` (XML text or a file path).
+
+    The directory, where the URDF's relative paths start, is the file's, or the working
+    directory for XML text.
+    """
     text, directory = str(urdf), os.getcwd()
     if not text.lstrip().startswith('<'):
         if not os.path.isfile(text):
@@ -93,7 +93,8 @@ class RobotModel:
             if model is not None:
                 _models.move_to_end(key)
                 return model
-        model = cls(*read_urdf(urdf, field))
+        text, directory = key
+        model = cls(_parse(text, field), directory)
         with _models_lock:
             _models[key] = model
             while len(_models) > CACHED_MODELS:
