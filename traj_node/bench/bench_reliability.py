@@ -376,8 +376,7 @@ class Harness:
         Returns whether they all got one within ``timeout``.
         """
         def taken():
-            return len({s['id'] for s in self.statuses()
-                        if s['id'].isdigit() and int(s['id']) > base_id}) >= sent
+            return len({s['id'] for s in self.statuses() if is_goal_after(s, base_id)}) >= sent
 
         return wait_for(taken, timeout, poll=0.05)
 
@@ -392,7 +391,7 @@ class Harness:
         """
         def settled():
             statuses = self.statuses()
-            ids = {s['id'] for s in statuses if s['id'].isdigit() and int(s['id']) > base_id}
+            ids = {s['id'] for s in statuses if is_goal_after(s, base_id)}
             finals = {s['id'] for s in statuses if s['state'] in FINAL_STATES}
             quiet = not statuses or time.monotonic_ns() - statuses[-1]['t'] > QUIET_S * 1e9
             return ids <= finals and (len(ids) >= sent or quiet)
@@ -711,6 +710,11 @@ def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate):
     return result
 
 
+def is_goal_after(status, base_id):
+    """Return whether ``status`` is of a goal numbered above ``base_id`` (ids not numbers: no)."""
+    return status['id'].isdigit() and int(status['id']) > base_id
+
+
 def goal_figures(statuses, base_id, sent):
     """
     Return the goal accounting for the ids above ``base_id``.
@@ -722,7 +726,7 @@ def goal_figures(statuses, base_id, sent):
     """
     by_id = {}
     for status in statuses:
-        if status['id'].isdigit() and int(status['id']) > base_id:
+        if is_goal_after(status, base_id):
             by_id.setdefault(int(status['id']), []).append(status['state'])
     one_first = one_final = 0
     problems = []
