@@ -97,11 +97,10 @@ class ServoInput:
         """
         Subscribe ``node`` to ``topic`` and make the runner take the targets.
 
-        The subscription has its own callback group: a target is checked while goals are taken in.
-        Errors go to ``logger`` (default ``node``'s). Returns self.
+        The node is the intake node, whose single thread takes the targets in order with the
+        goals and joint_states. Errors go to ``logger`` (default ``node``'s). Returns self.
         """
         logger = logger or node.get_logger()
-        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
         from trajectory_msgs.msg import JointTrajectory
 
         def on_target(msg):
@@ -112,7 +111,6 @@ class ServoInput:
                              throttle_duration_sec=1.0)
 
         node.create_subscription(JointTrajectory, topic, on_target, _servo_qos(),
-                                 callback_group=MutuallyExclusiveCallbackGroup(),
                                  qos_overriding_options=qos_overriding_options)
         self.runner.servo = self
         return self
