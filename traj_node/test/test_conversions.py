@@ -231,8 +231,8 @@ def test_point_values_at_their_bound_are_accepted():
                                            'float64_multi_array'])
 def test_setpoint_writer_round_trips_every_type(setpoint_type):
     writer = SetpointWriter(setpoint_type, ['a', 'b'])
-    setpoint = Setpoint(0.01, np.array([0.1, 0.2]), np.array([1.0, -1.0]), np.array([3.0, 4.0]),
-                        True)
+    setpoint = Setpoint(np.array([0.1, 0.2]), np.array([1.0, -1.0]), np.array([3.0, 4.0]),
+                        time=0.01, working=True)
     from builtin_interfaces.msg import Time
     positions, velocities, accelerations = setpoint_from_msg(writer.write(setpoint, Time(sec=5)))
     assert_allclose(positions, [0.1, 0.2])

@@ -23,8 +23,9 @@ def runner_with_upper_limit(upper):
 
 
 def goal_through(position, velocity):
-    return goal_runner.JointGoal(tuple(JOINTS), np.array([[position, 0.0, 0.0]]),
-                                 velocities=np.array([[velocity, 0.0, 0.0]]))
+    return goal_runner.JointGoal(np.array([[position, 0.0, 0.0]]),
+                                 velocities=np.array([[velocity, 0.0, 0.0]]),
+                                 joint_names=tuple(JOINTS))
 
 
 def test_a_goal_whose_final_stop_overshoots_the_position_limit_is_rejected():
@@ -96,7 +97,8 @@ def test_close_refuses_new_goals_and_the_shutdown_streams_the_stop_to_rest():
     assert logged == []
     assert states(statuses, first)[-1] == 'stopped'
     np.testing.assert_allclose(last[0].velocities, 0.0, atol=1e-12)
-    refused = runner.submit_joint_goal(goal_runner.JointGoal(tuple(JOINTS), np.array([[0.1] * 3])))
+    refused = runner.submit_joint_goal(goal_runner.JointGoal(np.array([[0.1] * 3]),
+                                                             joint_names=tuple(JOINTS)))
     assert refused.state == 'rejected'
     assert refused.reason == 'the node is shutting down: no new motion starts'
 

@@ -116,7 +116,7 @@ def states(statuses, goal_id):
 
 
 def goal(*positions):
-    return goal_runner.JointGoal(tuple(JOINTS), np.array([positions], dtype=float))
+    return goal_runner.JointGoal(np.array([positions], dtype=float), joint_names=tuple(JOINTS))
 
 
 def in_thread(function, *args):
@@ -205,7 +205,7 @@ def test_a_stop_or_pause_during_a_retarget_plan_halts_both_goals(monkeypatch, se
     assert states(statuses, second) == ['stopped']
     assert states(statuses, first)[-1] == ('stopped' if service == 'stop' else 'paused')
     if service == 'pause':  # the paused goal is the one remembered, and resumes to its target
-        assert runner.paused[0] == first
+        assert runner.paused.goal_id == first
         monkeypatch.setattr(plan_jobs, 'plan', planner.real)
         assert runner.resume()[0]
         step_to_rest(runner, steps=1000)
@@ -240,7 +240,7 @@ def test_a_stop_or_pause_during_a_resume_plan_drops_the_resume(monkeypatch, serv
     else:                   # still paused (not reported again), and resumable
         assert message == f'goal {paused} stays paused: its resume was being planned'
         assert states(statuses, paused) == ['accepted', 'executing', 'paused']
-        assert runner.paused[0] == paused
+        assert runner.paused.goal_id == paused
         ok, text = runner.resume()
         assert ok, text
         assert states(statuses, paused)[-1] == 'resumed'
@@ -283,7 +283,7 @@ def test_a_resume_waiting_behind_a_goals_plan_is_cancelled_too(monkeypatch, serv
         assert message == (f'goal {planned} was being planned: cancelled; goal {paused} stays '
                            'paused: its resume was being planned')
         assert states(statuses, paused) == ['accepted', 'executing', 'paused']
-        assert runner.paused[0] == paused
+        assert runner.paused.goal_id == paused
 
 
 def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):

@@ -58,9 +58,9 @@ def make_runner(**overrides):
 
 
 def timed_goal(positions=POSITIONS, velocities=VELOCITIES, times=TIMES):
-    return goal_runner.JointGoal(tuple(JOINTS), np.array(positions, dtype=float),
+    return goal_runner.JointGoal(np.array(positions, dtype=float),
                                  np.array(velocities, dtype=float), None,
-                                 np.array(times, dtype=float))
+                                 joint_names=tuple(JOINTS), times=np.array(times, dtype=float))
 
 
 def run_until(runner, t):
@@ -151,7 +151,7 @@ def test_a_resume_whose_timing_breaks_a_limit_is_refused_and_stays_paused_until_
         assert not success
         assert message.startswith(f"cannot resume goal {goal_id}: jerk of joint 'j1' reaches ")
         assert message.endswith('limit is -40')
-        assert runner.paused[0] == goal_id
+        assert runner.paused.goal_id == goal_id
         assert len(statuses) == count   # no status: the goal is neither rejected nor resumed
         assert_allclose(step_to_rest(runner), held, atol=0)   # nothing started
 
@@ -185,7 +185,7 @@ def test_limits_lowered_while_paused_refuse_the_timed_resume_or_stretch_it():
     assert message.startswith(f"cannot resume goal {goal_id}: acceleration of joint 'j1' "
                               'reaches 1.45')
     assert message.endswith('limit is 1')
-    assert runner.paused[0] == goal_id
+    assert runner.paused.goal_id == goal_id
 
     runner.reconfigure(make_config(**slow, scale_infeasible_timing=True))
     resumed_at = runner.generator.time
@@ -200,7 +200,7 @@ def test_limits_lowered_while_paused_refuse_the_timed_resume_or_stretch_it():
 def test_an_untimed_goal_still_resumes_through_its_remaining_waypoints_with_method():
     # Regression: re-timed by ``method`` (ruckig), through the positions only.
     runner, statuses = make_runner()
-    goal = goal_runner.JointGoal(tuple(JOINTS), POSITIONS[:3])
+    goal = goal_runner.JointGoal(POSITIONS[:3], joint_names=tuple(JOINTS))
     accepted = runner.submit_joint_goal(goal)
     passed = runner.last_trajectory.waypoint_times[1:]
     run_until(runner, 0.5 * (passed[0] + passed[1]))
@@ -228,8 +228,8 @@ VIA_ACCELERATIONS = np.array([[0.5, 0.2, -0.3], [-0.4, 0.1, 0.2], [0.0, 0.0, 0.0
 
 def test_an_untimed_goal_resumes_with_its_given_via_velocities_and_accelerations():
     runner, statuses = make_runner()
-    goal = goal_runner.JointGoal(tuple(JOINTS), VIA_POSITIONS, VIA_VELOCITIES,
-                                 VIA_ACCELERATIONS)
+    goal = goal_runner.JointGoal(VIA_POSITIONS, VIA_VELOCITIES, VIA_ACCELERATIONS,
+                                 joint_names=tuple(JOINTS))
     accepted = runner.submit_joint_goal(goal)
     passed = runner.last_trajectory.waypoint_times[1:]
     run_until(runner, 0.5 * (passed[0] + passed[1]))   # between waypoints 0 and 1
@@ -263,12 +263,12 @@ NEWER_TIMES = np.array([1.2, 2.1])
 def test_a_pause_before_a_queued_goals_switch_pauses_that_goal_and_preempts_the_running_one(
         timed):
     runner, statuses = make_runner()
-    first = runner.submit_joint_goal(goal_runner.JointGoal(tuple(JOINTS),
-                                                           np.array([[0.8, -0.6, 0.5]])))
+    first = runner.submit_joint_goal(goal_runner.JointGoal(np.array([[0.8, -0.6, 0.5]]),
+                                                           joint_names=tuple(JOINTS)))
     run_until(runner, 0.1)
     newer = runner.submit_joint_goal(goal_runner.JointGoal(
-        tuple(JOINTS), NEWER_POSITIONS, NEWER_VELOCITIES, None,
-        NEWER_TIMES if timed else None))
+        NEWER_POSITIONS, NEWER_VELOCITIES, None, joint_names=tuple(JOINTS),
+        times=NEWER_TIMES if timed else None))
     a, b = first.goal_id, newer.goal_id
     assert newer.state == 'accepted', newer
     assert runner.queued.goal_id == b and runner.active.goal_id == a   # before the switch
@@ -485,7 +485,7 @@ def test_a_pause_while_a_cartesian_resume_is_planned_drops_it_and_keeps_the_goal
         release.wait(10.0)
         return plan_poses(config, positions, poses, resuming)
 
-    runner.paused = runner.paused._replace(plan_poses=blocking)
+    runner.paused = dataclasses.replace(runner.paused, plan_poses=blocking)
     result = []
     worker = threading.Thread(target=lambda: result.append(runner.resume()), daemon=True)
     worker.start()

@@ -61,7 +61,7 @@ def test_the_violation_names_the_joint_the_quantity_and_the_margin():
 
 
 def checked_goal(target, tolerances):
-    return goal_runner.JointGoal(tuple(JOINTS), np.array([target], dtype=float),
+    return goal_runner.JointGoal(np.array([target], dtype=float), joint_names=tuple(JOINTS),
                                  tolerances=tolerances)
 
 
@@ -191,13 +191,13 @@ def test_one_slow_plan_does_not_push_the_next_switch_seconds_ahead():
     runner, statuses = make_runner()
     runner.executor = SlowOnce()
     first = runner.submit_joint_goal(goal_runner.JointGoal(
-        tuple(JOINTS), np.array([[0.9, -0.9, 0.9]])))
+        np.array([[0.9, -0.9, 0.9]]), joint_names=tuple(JOINTS)))
     assert first.state == 'accepted'
     for _ in range(40):
         runner.step(0.0)
     now = runner.generator.time
     second = runner.submit_joint_goal(goal_runner.JointGoal(
-        tuple(JOINTS), np.array([[-0.2, 0.3, -0.1]])))
+        np.array([[-0.2, 0.3, -0.1]]), joint_names=tuple(JOINTS)))
     assert second.state == 'accepted'
     switch = runner.generator.pending_switch_times[0]
     assert now < switch <= now + goal_runner.MAX_FIRST_LEAD_S + 1e-9

@@ -3,8 +3,10 @@ The planner core: pure numpy/ruckig/toppra, never rclpy or ROS messages.
 
 This package is the one import path of the core's public API (``__all__``): the ROS node,
 the Cartesian planner, the collision layer and the tools import from ``traj_node.core``
-only, never from its modules. :class:`OnlineGenerator` and its :class:`State` (ruckig) are
-loaded on first use, so that importing the core does not import ruckig.
+only, never from its modules. :class:`State` is the one joint-state type (positions,
+velocities, accelerations) that setpoints, waypoints and samples extend.
+:class:`OnlineGenerator` and its :class:`Setpoint` (ruckig) are loaded on first use, so that
+importing the core does not import ruckig.
 """
 
 from .alignment import align
@@ -46,6 +48,7 @@ from .request import (
     POSITION_TOLERANCE,
     Waypoint,
 )
+from .state import State
 from .trajectory import Sample, Trajectory
 from .validation import finite_array, joint_names_list, joint_vector
 
@@ -56,7 +59,7 @@ __all__ = [
     # requests, trajectories, planning
     'Limits', 'PlanRequest', 'Waypoint', 'MAX_GOAL_POINTS', 'MAX_MAGNITUDE',
     'POSITION_TOLERANCE', 'Sample',
-    'Trajectory', 'plan', 'OnlineGenerator', 'State',
+    'Trajectory', 'plan', 'OnlineGenerator', 'Setpoint', 'State',
     # methods
     'Capabilities', 'Method', 'MethodOptions', 'get_method', 'method_names', 'methods',
     'register_method', 'option', 'Rule', 'Boolean', 'Choice', 'Integer', 'Number', 'Passed',
@@ -72,7 +75,7 @@ __all__ = [
 ]
 
 
-_ONLINE = ('OnlineGenerator', 'State')
+_ONLINE = ('OnlineGenerator', 'Setpoint')
 
 
 def __getattr__(name):

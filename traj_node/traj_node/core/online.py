@@ -33,6 +33,7 @@ import numpy as np
 from .errors import InvalidInputError
 from .ruckig_convert import check_limits_for_ruckig, check_target, RuckigProblem, to_trajectory
 from .ruckig_motion import RuckigMotion
+from .state import State
 from .trajectory import derivative_table, Trajectory
 from .validation import finite_array, joint_names_list, joint_vector
 
@@ -42,28 +43,16 @@ START_STATE_TOLERANCE = 1e-6
 REST_TOLERANCE = 1e-6
 
 
-@dataclass(frozen=True)
-class State:
-    """A commanded joint state; each field (n,)."""
-
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
-
-
-@dataclass(frozen=True)
-class Setpoint:
+@dataclass(frozen=True, eq=False)
+class Setpoint(State):
     """
-    What one :meth:`OnlineGenerator.step` commands.
+    What one :meth:`OnlineGenerator.step` commands: a :class:`State` (n,) and when.
 
-    The state at generator time ``time`` (s) and ``working`` (True while a motion is being
-    played).
+    ``time`` is the generator time (s) of the state; ``working`` is True while a motion is
+    being played (or a spliced one is still to come).
     """
 
     time: float
-    positions: np.ndarray
-    velocities: np.ndarray
-    accelerations: np.ndarray
     working: bool
 
 
@@ -88,8 +77,7 @@ class OnlineGenerator:
             raise InvalidInputError(f'period_s is {period}: must be > 0')
         self.period_s = period
         positions = joint_vector(initial_positions, 'initial_positions', self.joint_names)
-        zeros = np.zeros(self.n_joints)
-        self.state = State(positions.copy(), zeros.copy(), zeros.copy())
+        self.state = State.at_rest(positions)
         self.time = 0.0
         self._steps = 0
         self.working = False
@@ -134,8 +122,7 @@ class OnlineGenerator:
         """:meth:`state_at` with ``pending`` ([(switch time, trajectory)]) still to come."""
         trajectory = self._playing_at(time, pending)
         if trajectory is None or time < trajectory.start_time:
-            s = self.state
-            return State(s.positions.copy(), s.velocities.copy(), s.accelerations.copy())
+            return self.state.copy()
         p, v, a, _ = trajectory.at_time(min(time, trajectory.end_time))
         return State(p, v, a)
 
@@ -261,17 +248,14 @@ class OnlineGenerator:
         """
         zeros = [0.0] * self.n_joints
         problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
-        start = (np.asarray(state.positions).tolist(), np.asarray(state.velocities).tolist(),
-                 np.asarray(state.accelerations).tolist())
-        result = problem.calculate(start, (zeros, zeros, zeros))
+        result = problem.calculate(state.lists(), (zeros, zeros, zeros))
         return to_trajectory(result, self.joint_names, method='ruckig_stop',
                              start_time=float(start_time))
 
     def hold(self):
         """Hold the current position from now on (only valid at rest)."""
         self._require_rest('hold()')
-        zeros = np.zeros(self.n_joints)
-        self.state = State(self.state.positions.copy(), zeros, zeros.copy())
+        self.state = State.at_rest(self.state.positions)
         self._motion = None
         self.working = False
         self._clear_cache()
@@ -299,12 +283,11 @@ class OnlineGenerator:
             self._load(self._pending.pop(0)[1], keep_pending=True)
         if not self._playing:
             s = self.state
-            return Setpoint(t, s.positions, s.velocities, s.accelerations,
-                            bool(self._pending))
+            return Setpoint(s.positions, s.velocities, s.accelerations, t, bool(self._pending))
         if t < self._start:
             # Scheduled start not reached: hold (at rest, checked in follow()).
             s = self.state
-            return Setpoint(t, s.positions, s.velocities, s.accelerations, True)
+            return Setpoint(s.positions, s.velocities, s.accelerations, t, True)
         positions, velocities, accelerations = self._player.sample(t)
         working = t < self._end - 1e-12
         if not working:
@@ -312,12 +295,11 @@ class OnlineGenerator:
             working = bool(self._pending)  # a spliced motion is still to come
         self.state = State(positions, velocities, accelerations)
         self.working = working
-        return Setpoint(t, positions, velocities, accelerations, working)
+        return Setpoint(positions, velocities, accelerations, t, working)
 
     # -- internals ---------------------------------------------------------------------------
     def _commanded(self):
-        s = self.state
-        return (s.positions.tolist(), s.velocities.tolist(), s.accelerations.tolist())
+        return self.state.lists()
 
     def ending_at_rest(self, trajectory):
         """

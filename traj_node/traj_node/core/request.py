@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from .errors import InvalidInputError
+from .state import State
 from .validation import (
     finite_array,
     increasing_times,
@@ -216,11 +217,14 @@ def _position_bounds(min_position, max_position, names):
     return lower, upper
 
 
-@dataclass(frozen=True)
-class Waypoint:
-    """One waypoint: positions (n,), optional velocities/accelerations (n,) and time (s)."""
+@dataclass(frozen=True, eq=False)
+class Waypoint(State):
+    """
+    One waypoint: a :class:`State` (n,) whose velocities and accelerations may be None.
 
-    positions: np.ndarray
+    None leaves them to the planner; ``time`` (s) is None for a request the planner times.
+    """
+
     velocities: np.ndarray = None
     accelerations: np.ndarray = None
     time: float = None
@@ -300,8 +304,9 @@ class PlanRequest:
         """
         Return a validated request.
 
-        ``waypoints``: Waypoint objects or dicts with ``positions`` and optional
-        ``velocities``, ``accelerations``, ``time``. ``limits``: a Limits or a dict of
+        ``waypoints``: Waypoint objects, other States (untimed: e.g. a generator's setpoint
+        as the start) or dicts with ``positions`` and optional ``velocities``,
+        ``accelerations``, ``time``. ``limits``: a Limits or a dict of
         Limits.create keywords.
         """
         if not isinstance(method, str) or not method:
@@ -478,9 +483,10 @@ def _checked_waypoints(waypoints, names):
     n = len(names)
     checked = []
     for i, w in enumerate(waypoints):
-        if isinstance(w, Waypoint):
+        if isinstance(w, State):  # a Waypoint, or any state (a setpoint): untimed
             w = {'positions': w.positions, 'velocities': w.velocities,
-                 'accelerations': w.accelerations, 'time': w.time}
+                 'accelerations': w.accelerations,
+                 'time': w.time if isinstance(w, Waypoint) else None}
         if not isinstance(w, dict):
             raise InvalidInputError(f'waypoints[{i}] must be a mapping, got {w!r}')
         unknown = sorted(set(w) - {'positions', 'velocities', 'accelerations', 'time'})

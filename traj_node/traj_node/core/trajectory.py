@@ -21,19 +21,20 @@ from bisect import bisect_right
 import numpy as np
 
 from .errors import InvalidInputError
+from .state import State
 from .validation import finite_array, increasing_times, joint_names_list
 
 
-class Sample:
+class Sample(State):
     """
-    Samples at ``t`` (shape ``(T,)``); every other field has shape ``(T, n_joints)``.
+    The T states of a trajectory at the times ``t`` (T,): a :class:`State` of (T, n) arrays.
 
-    ``jerks`` is computed on first access when the sampler left it to a ``jerk_source``
-    (a callable returning the (T, n) array): most callers never read it. The fields are
-    read-only.
+    ``jerks`` (T, n) is computed on first access when the sampler left it to a
+    ``jerk_source`` (a callable returning the array): most callers never read it. The fields
+    are read-only.
     """
 
-    __slots__ = ('t', 'positions', 'velocities', 'accelerations', '_jerks', '_jerk_source')
+    __slots__ = ('t', '_jerks', '_jerk_source')  # the State's fields are its own
 
     def __init__(self, t, positions, velocities, accelerations, jerks=None, *,
                  jerk_source=None):

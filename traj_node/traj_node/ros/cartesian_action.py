@@ -58,6 +58,7 @@ from ..core import (
     InvalidInputError,
     KinematicsError,
     LimitViolationError,
+    State,
     TrajectoryError,
 )
 
@@ -320,7 +321,7 @@ class CartesianActionServer:
             progress = self.node.runner.progress(record.goal_id)
             if progress is not None:
                 record.handle.publish_feedback(
-                    self._feedback_msg(record, progress, commanded[0]))
+                    self._feedback_msg(record, progress, commanded.positions))
 
     def _feedback_msg(self, record, progress, positions):
         now, start_time, end_time, pose_times = progress
@@ -379,8 +380,6 @@ class CartesianActionServer:
         It is the commanded one, with the positions ``start`` names (velocities ignored: a
         named start is at rest).
         """
-        from ..core import State
-
         config = self.node.config
         names, positions = list(start.name), list(start.position)
         commanded, _ = self.node.runner.commanded_and_measured()
@@ -401,14 +400,13 @@ class CartesianActionServer:
                 raise InvalidInputError(
                     'start names only some joints and there is no commanded state yet: name '
                     f"every joint ({', '.join(config.joint_names)})")
-            commanded = (np.zeros(len(config.joint_names)),) * 3
+            commanded = State.at_rest(np.zeros(len(config.joint_names)))
         if not names:
-            return State(*commanded)
-        p = commanded[0].copy()
+            return commanded
+        p = commanded.positions.copy()
         for name, value in zip(names, positions):
             p[config.joint_names.index(name)] = value
-        zeros = np.zeros_like(p)
-        return State(p, zeros, zeros.copy())
+        return State.at_rest(p)
 
     def _executor(self):
         if self._planner is None:

@@ -147,7 +147,8 @@ def joint_goal_from_msg(msg, max_points):
                 'times must be strictly increasing'
             )
     stamp = stamp_seconds(msg.header.stamp)
-    return JointGoal(tuple(names), positions, velocities, accelerations, times, stamp or None)
+    return JointGoal(positions, velocities, accelerations, joint_names=tuple(names),
+                     times=times, start_stamp=stamp or None)
 
 
 def _field_at_once(points, field, m, bound, required):

@@ -263,7 +263,7 @@ class FollowTrajectoryServer:
         feedback = self.action_type.Feedback()
         feedback.header.stamp = self.node.get_clock().now().to_msg()
         feedback.joint_names = list(self.node.config.joint_names)
-        p, v, a = commanded
+        p, v, a = commanded.positions, commanded.velocities, commanded.accelerations
         feedback.desired = JointTrajectoryPoint(positions=p.tolist(), velocities=v.tolist(),
                                                 accelerations=a.tolist())
         if measured is not None:

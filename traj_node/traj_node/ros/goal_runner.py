@@ -44,17 +44,22 @@ are preempted), so a resume drives the newer goal.
 """
 
 import collections
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, KW_ONLY, replace
 import threading
 import time
-from typing import NamedTuple
 
 import numpy as np
 
 from . import plan_jobs
 from .goal_state import ERROR, Goal, GoalEvent, GoalState, GoalStatus, OK, WARN
 from .plan_executor import InlineExecutor, PlanCancelled
-from ..core import InfeasibleError, InvalidInputError, POSITION_TOLERANCE, TrajectoryError
+from ..core import (
+    InfeasibleError,
+    InvalidInputError,
+    POSITION_TOLERANCE,
+    State,
+    TrajectoryError,
+)
 
 __all__ = ['GoalRunner', 'GoalStatus', 'JointGoal', 'OK', 'WARN', 'ERROR']
 
@@ -77,30 +82,31 @@ MAX_PLAUSIBLE_POSITION = 1e4
 MAX_START_DELAY_S = 3600.0
 
 
-@dataclass(frozen=True)
-class JointGoal:
+@dataclass(frozen=True, eq=False)
+class JointGoal(State):
     """
     A joint-space goal as the message gave it (validated shapes, finite values).
 
-    ``joint_names`` (m,) a subset of the node's joints in any order; ``positions`` (N, m);
-    ``velocities``/``accelerations`` (N, m) or None; ``times`` (N,) seconds after the start,
-    strictly increasing and > 0, or None when the planner is to time the goal;
-    ``start_stamp`` ROS time (s) to start at, or None for now.
+    Its N points are a State of N rows over the m ``joint_names`` (a subset of the node's
+    joints, in any order): ``positions`` (N, m), ``velocities``/``accelerations`` (N, m) or
+    None; ``times`` (N,) seconds after the start, strictly increasing and > 0, or None when
+    the planner is to time the goal; ``start_stamp`` ROS time (s) to start at, or None for
+    now.
     """
 
-    joint_names: tuple
-    positions: np.ndarray
     velocities: np.ndarray = None
     accelerations: np.ndarray = None
+    _: KW_ONLY
+    joint_names: tuple
     times: np.ndarray = None
     start_stamp: float = None
     tolerances: object = None  # a .tolerances.Tolerances checked on the measured state, or None
 
 
-@dataclass(frozen=True)
-class _Waypoints:
+@dataclass(frozen=True, eq=False)
+class _Waypoints(State):
     """
-    A goal's waypoints over every joint, as a resume re-plans them.
+    A goal's waypoints over every joint, as a resume re-plans them: a State of N rows.
 
     ``positions`` (N, n); ``velocities``/``accelerations`` (N, n) as the goal gave them, or
     None; ``timed``: the goal carried times (a resume keeps its timing, see
@@ -109,7 +115,6 @@ class _Waypoints:
     :meth:`GoalRunner.submit_cartesian_goal`).
     """
 
-    positions: np.ndarray
     velocities: np.ndarray = None
     accelerations: np.ndarray = None
     timed: bool = False
@@ -125,23 +130,20 @@ class _Waypoints:
                           self.timed, rows(self.poses), self.plan_poses)
 
 
-class _PausedGoal(NamedTuple):
+@dataclass(frozen=True, eq=False, kw_only=True)
+class _PausedGoal(_Waypoints):
     """
-    What a resume re-plans.
+    What a resume re-plans: the waypoints of goal ``goal_id`` not yet passed (M rows).
 
-    It holds the waypoints not yet passed (M rows, with the goal's given
-    velocities/accelerations there or None) and, for a timed goal, their times (M,) after the
-    resume's start (None: the planner times them).
+    Their velocities/accelerations are the goal's given ones there, or None; ``kind`` is
+    "joint" or "cartesian" (re-planned through its ``poses`` by ``plan_poses``); ``times``
+    (M,), for a timed joint goal, are the waypoints' times after the resume's start (None:
+    the planner times them).
     """
 
     goal_id: str
-    positions: np.ndarray        # (M, n)
-    kind: str                    # "joint" or "cartesian"
-    velocities: np.ndarray = None
-    accelerations: np.ndarray = None
+    kind: str
     times: np.ndarray = None
-    poses: tuple = None          # a Cartesian goal's M remaining poses
-    plan_poses: object = None    # and its planner (GoalRunner.submit_cartesian_goal)
 
 
 class GoalRunner:
@@ -931,8 +933,10 @@ class GoalRunner:
             if paused.kind == 'cartesian':
                 status = self._start_from_rest(goal, paused.plan_poses, paused.poses)
             else:
-                request = JointGoal(tuple(self.config.joint_names), paused.positions,
-                                    paused.velocities, paused.accelerations, paused.times)
+                request = JointGoal(paused.positions, paused.velocities,
+                                    paused.accelerations,
+                                    joint_names=tuple(self.config.joint_names),
+                                    times=paused.times)
                 status = self._start_joint_goal(goal, request)
         except TrajectoryError as error:
             self._resume_failed(goal)
@@ -1119,13 +1123,11 @@ class GoalRunner:
         """
         Return the commanded and the measured state now, for feedback.
 
-        ``(setpoint state (positions, velocities, accelerations) or None, measured
-        (positions, velocities or None) or None)``.
+        ``(the commanded State (a copy) or None, measured (positions, velocities or None) or
+        None)``.
         """
         with self.lock:
-            state = None if self.generator is None else self.generator.state
-            commanded = None if state is None else (
-                state.positions.copy(), state.velocities.copy(), state.accelerations.copy())
+            commanded = None if self.generator is None else self.generator.state.copy()
             measured = self._measured()
             return commanded, None if measured is None else measured[:2]
 
@@ -1187,14 +1189,12 @@ def _paused_goal(goal, now):
     ahead = np.flatnonzero(times > now + 1e-9)
     first = int(ahead[0]) if len(ahead) else len(times) - 1
     remaining = goal.waypoints.from_index(first)
-    if remaining.poses is not None:  # a Cartesian goal: re-planned through its poses
-        return _PausedGoal(goal.goal_id, remaining.positions, goal.kind,
-                           poses=remaining.poses, plan_poses=remaining.plan_poses)
-    # Its given via velocities/accelerations hold at the waypoints either way.
-    velocities, accelerations = remaining.velocities, remaining.accelerations
-    if not remaining.timed:  # re-timed by ``method`` through the waypoints
-        return _PausedGoal(goal.goal_id, remaining.positions, goal.kind, velocities,
-                           accelerations)
-    before = times[first - 1] if first > 0 else goal.start_time
-    return _PausedGoal(goal.goal_id, remaining.positions, goal.kind, velocities, accelerations,
-                       times[first:] - before)
+    # A Cartesian goal is re-planned through its poses; an untimed joint goal is re-timed by
+    # ``method`` through its waypoints (its given velocities/accelerations hold there either
+    # way); a timed one keeps its intervals.
+    resume_times = None
+    if remaining.poses is None and remaining.timed:
+        before = times[first - 1] if first > 0 else goal.start_time
+        resume_times = times[first:] - before
+    return _PausedGoal(**{f.name: getattr(remaining, f.name) for f in fields(_Waypoints)},
+                       goal_id=goal.goal_id, kind=goal.kind, times=resume_times)

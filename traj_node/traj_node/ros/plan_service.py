@@ -88,7 +88,7 @@ class PlanService:
         commanded, measured = self.node.runner.commanded_and_measured()
         n = len(config.joint_names)
         if commanded is not None:
-            p, v, a = (np.array(x, dtype=float) for x in commanded)
+            p, v, a = commanded.positions, commanded.velocities, commanded.accelerations
         elif measured is not None:
             p, v, a = np.array(measured[0], dtype=float), np.zeros(n), np.zeros(n)
         elif config.initial_positions is not None:
