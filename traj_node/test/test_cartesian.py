@@ -279,6 +279,16 @@ def test_bad_requests_name_the_field(arm6):
                             time_law='sine')
     with pytest.raises(InvalidInputError, match=r'start_positions has shape \(5,\)'):
         plan_cartesian_goal(arm6, Q_START[:5], [(start + 0.1, q)], cartesian_limits=LIMITS)
+    beyond = np.array(Q_START, dtype=float)
+    beyond[0] = 2 * np.pi + 1e-6  # the URDF's upper limit, plus more than the rounding slack
+    with pytest.raises(InvalidInputError, match=(
+            f"start_positions position of joint '{arm6.joint_names[0]}' is 6.28319: beyond "
+            r'its position limits \[-6.28319, 6.28319\]')):
+        plan_cartesian_goal(arm6, beyond, [(start + 0.1, q)], cartesian_limits=LIMITS)
+    beyond[0] = 2 * np.pi + 1e-10  # within the slack: a start at the bound is accepted
+    start_at_bound, _ = start_pose(arm6, beyond)
+    plan_cartesian_goal(arm6, beyond, [(start_at_bound + [0.05, 0, 0], q)],
+                        cartesian_limits=LIMITS)
     with pytest.raises(InvalidInputError, match=r'segments\[1\].blend_radius is 0.02: the '
                                                 'last segment has no corner'):
         plan_cartesian_path(arm6, Q_START, [{'position': start + 0.05},

@@ -268,6 +268,15 @@ def test_bad_options_are_rejected_naming_them(scene2, options, message):
                                 merged))
 
 
+def test_a_waypoint_beyond_the_position_limits_is_refused_naming_it(scene2):
+    with pytest.raises(InvalidInputError, match=(
+            r"waypoints\[1\] position of joint 'beta' is -0.6: beyond its position limits "
+            r'\[-0.5, 3\]')):
+        plan(PlanRequest.create('collision_free', JOINTS_2R,
+                                [{'positions': START_2R}, {'positions': GOAL_2R}], LIMITS_2R,
+                                {'scene': scene2, 'position_limits': [[-3, 3], [-0.5, 3]]}))
+
+
 def test_times_and_velocities_are_refused(scene2):
     with pytest.raises(InvalidInputError, match=r'waypoints\[\*\]\.time is given'):
         plan(PlanRequest.create('collision_free', JOINTS_2R,

@@ -249,12 +249,8 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     if q_start.ndim != 1:
         raise InvalidInputError(f'start_positions must be one joint vector, got {q_start.shape}')
     lower, upper = chain.position_limits.T
-    outside = (q_start < lower - 1e-12) | (q_start > upper + 1e-12)
-    if outside.any():
-        j = int(np.argmax(outside))
-        raise InvalidInputError(
-            f"start_positions of joint '{chain.joint_names[j]}' is {q_start[j]:.6g}: outside "
-            f'its position limits [{lower[j]:.6g}, {upper[j]:.6g}]')
+    Limits.create(chain.joint_names, min_position=lower, max_position=upper).check_positions(
+        q_start, 'start_positions', chain.joint_names)
     if isinstance(joint_limits, dict):
         joint_limits = Limits.create(chain.joint_names, **joint_limits)
     elif joint_limits is None:

@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from ..core import CollisionError, InvalidInputError
+from ..core import CollisionError, InvalidInputError, Limits
 
 # Rounds of (reduceVertices, collapseCloseVertices, partialShortcutPath) at most.
 SIMPLIFY_ROUNDS = 10
@@ -292,13 +292,10 @@ def planning_bounds(position_limits, points, joint_names):
     """
     limits = np.array(position_limits, dtype=float)
     points = np.atleast_2d(points)
-    for j, name in enumerate(joint_names):
+    Limits.create(joint_names, min_position=limits[:, 0], max_position=limits[:, 1]) \
+        .check_positions(points, 'waypoints', joint_names)
+    for j in range(len(joint_names)):
         lower, upper = limits[j]
-        for k, value in enumerate(points[:, j]):
-            if value < lower - 1e-9 or value > upper + 1e-9:
-                raise InvalidInputError(
-                    f"waypoints[{k}].positions of joint '{name}' is {value:.6g}: outside its "
-                    f'position limits [{lower:.6g}, {upper:.6g}]')
         # Points within rounding of a limit stay inside (OMPL rejects a start out of bounds).
         low, high = points[:, j].min(), points[:, j].max()
         limits[j] = [min(low, max(lower, low - math.pi)), max(high, min(upper, high + math.pi))]
