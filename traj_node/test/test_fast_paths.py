@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 from traj_node.core import InvalidInputError, Trajectory
 from traj_node.core.trajectory import (
+    GATHER_SEGMENTS,
     LOOP_SEGMENTS,
     LOOP_SEGMENTS_QUADRATIC,
     Sample,
@@ -47,9 +48,11 @@ def assert_same_sample(sample, reference):
         assert_close(actual, expected)
 
 
-# Segment counts around every layout: one segment, a loop over few, padded blocks for many.
+# Segment counts around every layout: one segment, a loop over few, padded blocks for many,
+# and gathered coefficients for low degrees over many.
 SHAPES = [(1, 1, 3), (1, 7, 5), (2, 3, 0), (3, 7, 1), (LOOP_SEGMENTS, 7, 3),
-          (LOOP_SEGMENTS + 1, 7, 5), (40, 2, 2), (130, 7, 5)]
+          (LOOP_SEGMENTS + 1, 7, 5), (GATHER_SEGMENTS, 7, 2), (GATHER_SEGMENTS + 1, 7, 2),
+          (GATHER_SEGMENTS + 1, 3, 1), (GATHER_SEGMENTS + 1, 3, 0), (40, 2, 2), (130, 7, 5)]
 
 
 @pytest.mark.parametrize('segments, joints, degree', SHAPES)

@@ -189,6 +189,31 @@ def power_columns(tau, degree, origin=0.0):
 # cubics, and beyond 21 for quadratics (whose products cost least).
 LOOP_SEGMENTS = 16
 LOOP_SEGMENTS_QUADRATIC = 24
+# Pieces of degree <= 2 over more segments than this: each sample's coefficients are gathered
+# (T, n, d + 1) and evaluated by Horner's rule, cheaper than a derivative-table product per
+# segment or padded blocks (the table has 3n columns per power; the coefficients n), e.g. the
+# union of per-joint blend breaks of lspb_via.
+GATHER_SEGMENTS = 24
+
+
+def _low_degree_pva(coefficients, segment, tau):
+    """
+    Return positions, velocities, accelerations (T, n) of pieces of degree <= 2.
+
+    ``coefficients`` (K, n, d + 1) ascending, ``segment`` (T,) each sample's piece and
+    ``tau`` (T,) its local time. Exactly the Horner evaluation of each derivative.
+    """
+    c = coefficients[segment]
+    degree = c.shape[-1] - 1
+    tau = tau[:, None]
+    if degree == 0:
+        zeros = np.zeros(c.shape[:2])
+        return c[..., 0], zeros, zeros.copy()
+    c1 = c[..., 1]
+    if degree == 1:
+        return c[..., 0] + tau * c1, c1, np.zeros(c.shape[:2])
+    c2 = c[..., 2]
+    return c[..., 0] + tau * (c1 + tau * c2), c1 + (2.0 * tau) * c2, 2.0 * c2
 
 
 class _Layout:
@@ -495,8 +520,10 @@ class Trajectory:
         Returns a :class:`Sample` whose arrays are ``(T, n_joints)``; the jerks are computed
         when first read. Per segment k the samples' rows of local-time powers multiply the
         cached table of :func:`derivative_table` (one matrix product per segment for sorted
-        times over few segments, one batched product otherwise). :func:`sample_reference`
-        is the plain per-derivative Horner evaluation it equals to rounding.
+        times over few segments, one batched product otherwise); pieces of degree <= 2 over
+        many segments gather each sample's coefficients instead (:func:`_low_degree_pva`).
+        :func:`sample_reference` is the plain per-derivative Horner evaluation it equals to
+        rounding.
         """
         t = np.atleast_1d(np.asarray(times, dtype=float))
         if t.ndim != 1:
@@ -514,13 +541,20 @@ class Trajectory:
         break_list = self._break_list()
         start, end = break_list[0], break_list[-1]
         single = len(break_list) == 2
-        # Sorted times over several segments take the cheapest layout (one run per segment).
-        is_sorted = single or len(t) < 2 or bool((t[1:] >= t[:-1]).all())
         # (np.minimum/np.maximum: the same as np.clip for finite times, without its wrapper.)
         clamped = (t if start <= lowest and highest <= end
                    else np.minimum(np.maximum(t, start), end))
-        layout = _Layout(breaks, None if single else self._inner_breaks(), clamped,
-                         self.coefficients.shape[-1] - 1, is_sorted)
+        degree = self.coefficients.shape[-1] - 1
+        if degree <= 2 and len(break_list) - 1 > GATHER_SEGMENTS:
+            segment = np.searchsorted(self._inner_breaks(), clamped, side='right')
+            positions, velocities, accelerations = _low_degree_pva(
+                self.coefficients, segment, clamped - breaks[segment])
+            return Sample(t, positions, velocities, accelerations,
+                          jerk_source=lambda: np.zeros((len(t), n)))
+        # Sorted times over several segments take the cheapest layout (one run per segment).
+        is_sorted = single or len(t) < 2 or bool((t[1:] >= t[:-1]).all())
+        layout = _Layout(breaks, None if single else self._inner_breaks(), clamped, degree,
+                         is_sorted)
         values = layout.evaluate(self._table('pva'))
 
         def jerks():
