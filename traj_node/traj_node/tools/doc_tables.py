@@ -2,11 +2,11 @@
 Generated tables of the documentation: the node's parameters and the planning methods.
 
 ``python -m traj_node.tools.doc_tables`` rewrites, between their marker comments, the
-parameter table of docs/node.md (from :data:`traj_node.ros.parameters.PARAMETERS`) and the
-method table of docs/methods.md (from the method registry, :mod:`traj_node.core.methods`);
-``--check`` only reports (exit status 1) a table that differs from its declarations. The
-markers are ``<!-- BEGIN GENERATED: NAME -->`` and ``<!-- END GENERATED: NAME -->``; the
-prose around them is left as it is.
+parameter table of docs/node.md (from the parameter schema,
+:data:`traj_node.ros.schema.SCHEMA`) and the method table of docs/methods.md (from the method
+registry, :mod:`traj_node.core.methods`); ``--check`` only reports (exit status 1) a table
+that differs from its declarations. The markers are ``<!-- BEGIN GENERATED: NAME -->`` and
+``<!-- END GENERATED: NAME -->``; the prose around them is left as it is.
 """
 
 import argparse
@@ -57,36 +57,17 @@ def method_table():
     return table + '\n' + '\n'.join(details)
 
 
-def _parameter_type(default):
-    from rclpy.parameter import Parameter
-
-    if isinstance(default, Parameter.Type):
-        return default.name.lower().replace('_array', '[]')
-    if default is None:  # dynamically typed, unset: a number (see ros.cartesian_limits)
-        return 'number'
-    return Parameter.Type.from_parameter_value(default).name.lower().replace('_array', '[]')
-
-
-def _parameter_range(extra):
-    for key in ('floating_point_range', 'integer_range'):
-        if extra.get(key):
-            bound = extra[key][0]
-            return f'[{bound.from_value:g}, {bound.to_value:g}]'
-    return ''
-
-
 def parameter_table():
     """Return the markdown table of the node's parameters, from their one declaration."""
-    from rclpy.parameter import Parameter
-
-    from ..ros.parameters import PARAMETERS
+    from ..ros.schema import NO_DEFAULT, SCHEMA
 
     rows = []
-    for name, (default, description, read_only, extra) in PARAMETERS.items():
-        shown = 'none' if default is None or isinstance(default, Parameter.Type) else (
-            f'`{default!r}`' if isinstance(default, str) else f'`{default}`')
-        rows.append([f'`{name}`', _parameter_type(default), shown, _parameter_range(extra),
-                     'yes' if read_only else 'no', description])
+    for spec in SCHEMA:
+        shown = 'none' if spec.default is NO_DEFAULT else (
+            f'`{spec.default!r}`' if isinstance(spec.default, str) else f'`{spec.default}`')
+        rows.append([f'`{spec.name}`', spec.kind.label, shown,
+                     '' if spec.bounds is None else str(spec.bounds), _yes(spec.read_only),
+                     spec.description])
     return _markdown(['parameter', 'type', 'default', 'range', 'read-only', 'description'],
                      rows)
 
