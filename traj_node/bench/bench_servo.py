@@ -20,11 +20,11 @@ Targets: every target taken (taken / sent = 1: one retarget per tick at the targ
 """
 
 import argparse
-import multiprocessing
 import os
 import time
 import uuid
 
+from node_processes import ChildProcess, client_spinner, wait_for_node
 import numpy as np
 
 JOINTS = [f'joint_{i}' for i in range(1, 8)]
@@ -40,7 +40,6 @@ def client(namespace, window_s, servo, queue):
     record every setpoint (arrival, stamp, positions, velocities).
     """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     rclpy.init()
@@ -54,16 +53,8 @@ def client(namespace, window_s, servo, queue):
 
     node.create_subscription(JointTrajectory, 'traj_node/setpoint', on_setpoint, 1000)
     publisher = node.create_publisher(JointTrajectory, 'traj_node/servo_goal', 10)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-
-    def spin_until(condition, timeout):
-        deadline = time.monotonic() + timeout
-        while not condition() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.0005)
-
-    spin_until(lambda: publisher.get_subscription_count() > 0 and len(records) > 10, 10)
-    spin_until(lambda: False, 0.3)  # settle
+    spin_until = client_spinner(node, 0.0005)
+    wait_for_node(spin_until, publisher, records)
     start = len(records)
     period = 1.0 / RATE_HZ
     sent, target = 0, None
@@ -101,19 +92,12 @@ def run(window_s, servo):
         Parameter('max_jerk', value=[JMAX]), Parameter('publish_trajectory', value=False)])
     executor = make_executor(context)
     executor.add_node(node)
-    spawn = multiprocessing.get_context('spawn')
-    queue = spawn.Queue()
-    child = spawn.Process(target=client, args=(namespace, window_s, servo, queue))
-    child.start()
+    child = ChildProcess(client, (namespace, window_s, servo), 'client')
     result = None
     cpu0, wall0 = time.process_time(), time.monotonic()
     while result is None:
         executor.spin_once(timeout_sec=0.01)
-        try:
-            result = queue.get_nowait()
-        except Exception:
-            if not child.is_alive() and queue.empty():
-                raise RuntimeError('client process died')
+        result = child.result()
     cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
     counts = node.servo.received, node.servo.taken, node.servo.refused
     child.join(5)

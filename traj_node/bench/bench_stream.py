@@ -22,11 +22,11 @@ Targets: 1000 Hz within 0.2 %, publisher p99 jitter <= 250 us, goal -> first set
 """
 
 import argparse
-import multiprocessing
 import os
 import time
 import uuid
 
+from node_processes import ChildProcess, client_spinner, wait_for_node
 import numpy as np
 
 JOINTS = [f'joint_{i}' for i in range(1, 8)]
@@ -35,7 +35,6 @@ JOINTS = [f'joint_{i}' for i in range(1, 8)]
 def subscriber(namespace, window_s, goals, queue):
     """Child process: record setpoint arrivals, then time ``goals`` goal->setpoint latencies."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -49,16 +48,8 @@ def subscriber(namespace, window_s, goals, queue):
 
     node.create_subscription(JointState, 'traj_node/setpoint', on_setpoint, 1000)
     goal_pub = node.create_publisher(JointTrajectory, 'traj_node/joint_goal', 10)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-
-    def spin_until(condition, timeout):
-        deadline = time.monotonic() + timeout
-        while not condition() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.001)
-
-    spin_until(lambda: goal_pub.get_subscription_count() > 0 and len(arrivals) > 10, 10)
-    spin_until(lambda: False, 0.3)  # settle
+    spin_until = client_spinner(node, 0.001)
+    wait_for_node(spin_until, goal_pub, arrivals)
     start = len(arrivals)
     spin_until(lambda: False, window_s)
     window = np.array(arrivals[start:])
@@ -119,21 +110,14 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer='thread', exec
     executor = (make_executor(context) if kind == 'node'
                 else SingleThreadedExecutor(context=context))
     executor.add_node(node)
-    spawn = multiprocessing.get_context('spawn')
-    queue = spawn.Queue()
-    child = spawn.Process(target=subscriber, args=(namespace, window_s, goals, queue))
-    child.start()
+    child = ChildProcess(subscriber, (namespace, window_s, goals), 'subscriber')
     cpu0, wall0, tick0 = time.process_time(), time.monotonic(), None
     result = None
     while result is None:
         executor.spin_once(timeout_sec=0.01)
         if tick0 is None and time.monotonic() - wall0 > 1.0:
             tick0, cpu0, wall0 = len(ticks), time.process_time(), time.monotonic()
-        try:
-            result = queue.get_nowait()
-        except Exception:
-            if not child.is_alive() and queue.empty():
-                raise RuntimeError('subscriber process died')
+        result = child.result()
     cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
     child.join(5)
     tick_times = np.array(ticks[tick0 or 0:])

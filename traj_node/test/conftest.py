@@ -1,16 +1,18 @@
 """
-Shared test helpers of the node and Cartesian tests.
+Shared test helpers of the node, Cartesian and collision tests.
 
-An rclpy Context per node test, spin-until-condition waits, and the URDF kinematic-chain
-fixtures of the Cartesian tests.
+An rclpy Context per node test, spin-until-condition waits, the URDF kinematic-chain
+fixtures of the Cartesian tests and the collision models and scenes of the collision tests.
 
 A random ROS_DOMAIN_ID per test run (set before any rclpy init) and localhost-only
 discovery keep parallel runs from talking to each other.
 """
 
+import contextlib
 import os
 import random
 import sys
+import threading
 import time
 import uuid
 
@@ -27,6 +29,17 @@ FIXTURES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__
 JOINTS = ['j1', 'j2', 'j3']
 LIMITS = {'max_velocity': [1.0, 1.0, 1.5], 'max_acceleration': [4.0, 4.0, 6.0],
           'max_jerk': [40.0, 40.0, 60.0]}
+
+# The collision models of the URDFs and their example scenes (collision tests).
+EXAMPLES = os.path.join(os.path.dirname(FIXTURES), 'examples')
+URDF_2R = os.path.join(FIXTURES, 'planar_2r_collision.urdf')
+URDF_6 = os.path.join(FIXTURES, 'arm6_collision.urdf')
+SCENE_2R = os.path.join(EXAMPLES, 'scene_planar_2r.yaml')
+SCENE_6 = os.path.join(EXAMPLES, 'scene_arm6_table.yaml')
+JOINTS_2R = ['alpha', 'beta']
+ARM6_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
+               'wrist_2_joint', 'wrist_3_joint']
+LIMITS_2R = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0}
 
 
 # Test modules that start no node (in process or as a console script) and bound no wall-clock
@@ -195,7 +208,6 @@ def send_msg_examples(ros, files, timeout=20.0):
     node under test. Return ``{file: what send_goal / call_service returned}``.
     """
     from pathlib import Path
-    import threading
 
     from traj_node.ros.send import call_service, fill_message, interface_from_yaml, send_goal
     import yaml
@@ -219,6 +231,35 @@ def send_msg_examples(ros, files, timeout=20.0):
         ros.spin_until(lambda: not thread.is_alive(), timeout=timeout,
                        what=f'traj-send {file}')
     return outcome
+
+
+@contextlib.contextmanager
+def spun_in_thread(node, context, join_timeout, shutdown_timeout=None):
+    """
+    Spin ``node`` on :func:`make_executor` in a background thread for the block.
+
+    The node leaves the executor it was on (the harness's: the test clients stay there, spun by
+    the test thread). After the block the thread ends (joined for ``join_timeout`` s), then
+    the executor shuts down (``shutdown_timeout``), as main() does.
+    """
+    from traj_node.ros.node import make_executor
+
+    executor = make_executor(context=context)
+    executor.add_node(node)
+    done = threading.Event()
+
+    def spin():
+        while not done.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield executor
+    finally:
+        done.set()
+        thread.join(join_timeout)
+        executor.shutdown(timeout_sec=shutdown_timeout)
 
 
 def joint_goal(names, points, times=None, velocities=None, stamp=None):
@@ -262,3 +303,36 @@ def rrp():
     from traj_node.cartesian.chain import KinematicChain
 
     return KinematicChain.from_urdf(os.path.join(FIXTURES, 'rrp_mittal.urdf'), 'base_link', 'hand')
+
+
+# -- collision models of the URDF fixtures (collision tests; they need fcl) --------------------
+@pytest.fixture(scope='module')
+def robot2():
+    """Return the planar 2R arm's collision geometry."""
+    from traj_node.collision import RobotGeometry
+
+    return RobotGeometry.from_urdf(URDF_2R, 'base_link', JOINTS_2R)
+
+
+@pytest.fixture(scope='module')
+def scene2(robot2):
+    """Return the 2R arm's example scene (a block in its workspace)."""
+    from traj_node.collision import load_scene
+
+    return load_scene(SCENE_2R, robot2)
+
+
+@pytest.fixture(scope='module')
+def robot6():
+    """Return the 6-DoF arm's collision geometry."""
+    from traj_node.collision import RobotGeometry
+
+    return RobotGeometry.from_urdf(URDF_6, 'base_link', ARM6_JOINTS)
+
+
+@pytest.fixture(scope='module')
+def scene6(robot6):
+    """Return the 6-DoF arm's example scene (a table with a box on it)."""
+    from traj_node.collision import load_scene
+
+    return load_scene(SCENE_6, robot6)

@@ -9,10 +9,10 @@ Every figure is against an independent reference: KinematicChain's forward kinem
 fcl distances measured directly, or brute-force sampling of the trajectory.
 """
 
-import os
 import pickle
 import re
 
+from conftest import ARM6_JOINTS, LIMITS_2R, SCENE_2R, URDF_2R, URDF_6
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -32,35 +32,6 @@ from traj_node.core import plan, PlanRequest
 from traj_node.core.errors import CollisionError, InvalidInputError
 
 fcl = pytest.importorskip('fcl')
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-URDF_2R = os.path.join(ROOT, 'urdf', 'planar_2r_collision.urdf')
-URDF_6 = os.path.join(ROOT, 'urdf', 'arm6_collision.urdf')
-SCENE_2R = os.path.join(ROOT, 'examples', 'scene_planar_2r.yaml')
-SCENE_6 = os.path.join(ROOT, 'examples', 'scene_arm6_table.yaml')
-ARM6_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
-               'wrist_2_joint', 'wrist_3_joint']
-LIMITS_2R = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0}
-
-
-@pytest.fixture(scope='module')
-def robot2():
-    return RobotGeometry.from_urdf(URDF_2R, 'base_link', ['alpha', 'beta'])
-
-
-@pytest.fixture(scope='module')
-def robot6():
-    return RobotGeometry.from_urdf(URDF_6, 'base_link', ARM6_JOINTS)
-
-
-@pytest.fixture(scope='module')
-def scene2(robot2):
-    return load_scene(SCENE_2R, robot2)
-
-
-@pytest.fixture(scope='module')
-def scene6(robot6):
-    return load_scene(SCENE_6, robot6)
 
 
 def shape_points(shape, count, rng):

@@ -9,9 +9,9 @@ figures asserted here do not depend on the machine's speed; the budgets are gene
 that a loaded machine does not fail a search that a seed makes succeed.
 """
 
-import os
 import time
 
+from conftest import ARM6_JOINTS, JOINTS_2R, LIMITS_2R, SCENE_2R, URDF_2R
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -20,7 +20,6 @@ from traj_node.collision import (
     find_collision,
     load_scene,
     min_clearance,
-    RobotGeometry,
     Scene,
 )
 from traj_node.collision import method as cf
@@ -32,31 +31,12 @@ from traj_node.core.limits import check_limits
 pytest.importorskip('fcl')
 pytest.importorskip('ompl')
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-URDF_2R = os.path.join(ROOT, 'urdf', 'planar_2r_collision.urdf')
-URDF_6 = os.path.join(ROOT, 'urdf', 'arm6_collision.urdf')
-SCENE_2R = os.path.join(ROOT, 'examples', 'scene_planar_2r.yaml')
-SCENE_6 = os.path.join(ROOT, 'examples', 'scene_arm6_table.yaml')
-JOINTS_2R = ['alpha', 'beta']
-ARM6_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
-               'wrist_2_joint', 'wrist_3_joint']
-LIMITS_2R = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0}
 LIMITS_6 = {'max_velocity': 1.5, 'max_acceleration': 4.0, 'max_jerk': 30.0}
 START_2R, GOAL_2R = [-1.2, 0.6], [1.2, -0.6]
 # The arm6 example: the tool 0.2 m above the table on either side of the box.
 START_6 = [-0.391, -2.031, -1.782, -0.9, 1.571, -1.961]
 GOAL_6 = [0.831, -2.031, -1.782, -0.9, 1.571, -0.74]
 BUDGET = 20.0
-
-
-@pytest.fixture(scope='module')
-def robot2():
-    return RobotGeometry.from_urdf(URDF_2R, 'base_link', JOINTS_2R)
-
-
-@pytest.fixture(scope='module')
-def scene2(robot2):
-    return load_scene(SCENE_2R, robot2)
 
 
 def request(points, scene, limits=LIMITS_2R, names=JOINTS_2R, **options):
@@ -232,17 +212,15 @@ def test_a_timing_that_cuts_a_corner_is_densified_then_straightened(scene2, monk
 
 
 # -- the 6-DoF example --------------------------------------------------------------------------
-def test_arm6_reaches_past_the_box_onto_the_table():
-    robot = RobotGeometry.from_urdf(URDF_6, 'base_link', ARM6_JOINTS)
-    scene = load_scene(SCENE_6, robot)
+def test_arm6_reaches_past_the_box_onto_the_table(scene6):
     straight = plan(PlanRequest.create('ruckig', ARM6_JOINTS, [{'positions': START_6},
                                                                {'positions': GOAL_6}],
                                        LIMITS_6))
     with pytest.raises(CollisionError) as caught:
-        check_collisions(straight, scene)
+        check_collisions(straight, scene6)
     assert caught.value.obstacle == 'box'
-    trajectory = plan(request([START_6, GOAL_6], scene, LIMITS_6, ARM6_JOINTS, seed=3))
-    clearance = min_clearance(trajectory, scene)
+    trajectory = plan(request([START_6, GOAL_6], scene6, LIMITS_6, ARM6_JOINTS, seed=3))
+    clearance = min_clearance(trajectory, scene6)
     assert clearance.value > 0, clearance.describe()
     check_limits(trajectory, PlanRequest.create('ruckig', ARM6_JOINTS,
                                                 [{'positions': START_6}], LIMITS_6).limits)
@@ -266,6 +244,15 @@ def test_bad_options_are_rejected_naming_them(scene2, options, message):
         plan(PlanRequest.create('collision_free', JOINTS_2R,
                                 [{'positions': START_2R}, {'positions': GOAL_2R}], LIMITS_2R,
                                 merged))
+
+
+def test_a_request_without_a_joint_of_the_collision_model_is_refused(scene2):
+    with pytest.raises(InvalidInputError, match=(
+            r"joint 'beta' of the collision model is not a joint of the request "
+            r'\(alpha, gamma\)')):
+        plan(PlanRequest.create('collision_free', ['alpha', 'gamma'],
+                                [{'positions': START_2R}, {'positions': GOAL_2R}], LIMITS_2R,
+                                {'scene': scene2}))
 
 
 def test_a_waypoint_beyond_the_position_limits_is_refused_naming_it(scene2):

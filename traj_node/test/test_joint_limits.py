@@ -297,17 +297,16 @@ def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):
     ros.start_node(max_velocity=None, max_acceleration=None, max_jerk=None, **params)
 
     class Spinner:
+        """Stand-in for traj-teach's ``_Ros``: the harness's client, spun by its executor."""
+
         node = ros.client
 
         @staticmethod
         def spin_until(condition, timeout_s):
-            import time
-
-            deadline = time.monotonic() + timeout_s
-            while not condition():
-                if time.monotonic() > deadline:
-                    return False
-                ros.executor.spin_once(timeout_sec=0.01)
+            try:
+                ros.spin_until(condition, timeout_s)
+            except AssertionError:  # the harness's timeout
+                return False
             return True
 
     config = node_configuration(Spinner, ros.namespace + '/traj_node', 5.0)

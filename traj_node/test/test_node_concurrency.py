@@ -9,10 +9,11 @@ First the pure :class:`~traj_node.ros.goal_runner.GoalRunner` (no rclpy context:
 drives ``step`` itself), then the node spun by its own MultiThreadedExecutor.
 """
 
+import contextlib
 import threading
 import time
 
-from conftest import joint_goal, JOINTS, LIMITS
+from conftest import joint_goal, JOINTS, LIMITS, spun_in_thread
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -42,6 +43,20 @@ class BlockedPlanner:
         self.release.wait(BLOCK_TIMEOUT_S)
         self.calls += 1
         return self.real(request, stretch=stretch)
+
+    @contextlib.contextmanager
+    def parked(self, *workers):
+        """
+        Keep the plans parked for the block, then release them and join ``workers``.
+
+        The release comes even when the block fails, so that no plan stays parked.
+        """
+        try:
+            yield
+        finally:
+            self.release.set()
+        for worker in workers:
+            worker.join(BLOCK_TIMEOUT_S)
 
 
 class ProbedLock:
@@ -158,13 +173,10 @@ def test_a_stop_or_pause_during_planning_cancels_the_goal_at_rest(monkeypatch, s
     planner = BlockedPlanner(monkeypatch)
     worker, result = in_thread(runner.submit_joint_goal, goal(0.5, 0.5, 0.5))
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
-    try:
+    with planner.parked(worker):
         success, message = getattr(runner, service)()
         # Returned while the planner is still parked on the Event: it did not wait for it.
         assert worker.is_alive() and not planner.release.is_set()
-    finally:
-        planner.release.set()
-    worker.join(BLOCK_TIMEOUT_S)
     assert not worker.is_alive()
     cancelled = result[0]
     assert success and message == f'goal {cancelled.goal_id} was being planned: cancelled'
@@ -185,15 +197,12 @@ def test_a_stop_or_pause_during_a_retarget_plan_halts_both_goals(monkeypatch, se
     planner = BlockedPlanner(monkeypatch)
     worker, result = in_thread(runner.submit_joint_goal, goal(-0.5, 0.4, -0.3))
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
-    try:
+    with planner.parked(worker):
         success, message = getattr(runner, service)()
         assert worker.is_alive() and not planner.release.is_set()
         # The running goal is halted at once too, before the plan comes back.
         assert states(statuses, first) == ['accepted', 'executing',
                                            'stopped' if service == 'stop' else 'paused']
-    finally:
-        planner.release.set()
-    worker.join(BLOCK_TIMEOUT_S)
     second = result[0].goal_id
     verb = 'stopping' if service == 'stop' else 'pausing'
     assert success and message == (f'{verb} goal {first}; goal {second} was being planned: '
@@ -222,13 +231,10 @@ def test_a_stop_or_pause_during_a_resume_plan_drops_the_resume(monkeypatch, serv
     planner = BlockedPlanner(monkeypatch)
     worker, result = in_thread(runner.resume)
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
-    try:
+    with planner.parked(worker):
         assert runner.resume() == (False, f'goal {paused} is already being resumed')
         success, message = getattr(runner, service)()
         assert worker.is_alive() and not planner.release.is_set()
-    finally:
-        planner.release.set()
-    worker.join(BLOCK_TIMEOUT_S)
     assert success
     assert result[0] == (False, f'cannot resume goal {paused}: {service} requested while its '
                                 'resume was being planned')
@@ -262,13 +268,9 @@ def test_a_resume_waiting_behind_a_goals_plan_is_cancelled_too(monkeypatch, serv
     while len(runner._plans) < 2:  # the resume is in the planner's hands, waiting its turn
         assert resume_worker.is_alive() and time.monotonic() < deadline
         time.sleep(0.001)
-    try:
+    with planner.parked(goal_worker, resume_worker):
         success, message = getattr(runner, service)()
         assert goal_worker.is_alive() and not planner.release.is_set()
-    finally:
-        planner.release.set()
-    goal_worker.join(BLOCK_TIMEOUT_S)
-    resume_worker.join(BLOCK_TIMEOUT_S)
     planned = goal_result[0].goal_id
     assert success and planner.calls == 1  # the resume was never planned
     assert states(statuses, planned) == ['stopped']
@@ -297,11 +299,8 @@ def test_a_failing_plan_of_a_cancelled_goal_is_not_also_rejected(monkeypatch):
     monkeypatch.setattr(plan_jobs, 'plan', failing)
     worker, result = in_thread(runner.submit_joint_goal, goal(0.5, 0.5, 0.5))
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
-    try:
+    with planner.parked(worker):
         assert runner.stop()[0]
-    finally:
-        planner.release.set()
-    worker.join(BLOCK_TIMEOUT_S)
     assert result[0].state == 'stopped'
     assert [s.state for s in statuses] == ['stopped']
 
@@ -405,11 +404,8 @@ def test_stop_and_pause_emit_their_statuses_under_the_lock(monkeypatch, service)
     planner = BlockedPlanner(monkeypatch)
     worker, result = in_thread(runner.submit_joint_goal, goal(-0.5, 0.4, -0.3))
     assert planner.entered.wait(BLOCK_TIMEOUT_S)
-    try:
+    with planner.parked(worker):
         assert getattr(runner, service)()[0]
-    finally:
-        planner.release.set()
-    worker.join(BLOCK_TIMEOUT_S)
     second = result[0].goal_id
     assert emitted == [(first, 'stopped' if service == 'stop' else 'paused', True),
                        (second, 'stopped', True)]
@@ -453,26 +449,10 @@ def threaded(ros):
     The node is moved to :func:`make_executor` in a background thread (the test clients stay on
     the harness executor, spun by the test thread).
     """
-    from traj_node.ros.node import make_executor
-
     # Plans in the node's process: the tests park the core planner with a monkeypatch.
     node = ros.start_node(setpoint_type='joint_trajectory', planning_process=False)
-    executor = make_executor(context=ros.context)
-    executor.add_node(node)  # leaves the harness executor
-    done = threading.Event()
-
-    def spin():
-        while not done.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    try:
+    with spun_in_thread(node, ros.context, join_timeout=BLOCK_TIMEOUT_S):
         yield ros
-    finally:
-        done.set()
-        thread.join(BLOCK_TIMEOUT_S)
-        executor.shutdown()  # after the spinning ended, as main() does
 
 
 def held_still(ros, count=20):
@@ -498,13 +478,11 @@ def test_node_serves_stop_and_pause_while_a_goal_is_being_planned(threaded, monk
     planner = BlockedPlanner(monkeypatch)
     ros.send(joint_goal(JOINTS, [[-0.5, 0.4, -0.3]]))
     ros.spin_until(planner.entered.is_set, what="the second goal's plan to begin")
-    try:
+    with planner.parked():
         future = client.call_async(request)
         ros.spin_until(future.done, what=f'the {name} response while planning is blocked')
         assert not planner.release.is_set()  # answered while the plan was still parked
         response = future.result()
-    finally:
-        planner.release.set()
     assert response.success, response.message
     second = str(int(first['goal_id']) + 1)
     verb = 'stopping' if service == 'stop' else 'pausing'

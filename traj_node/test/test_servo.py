@@ -11,7 +11,7 @@ far from the robot that moves and jumps, so every target changes the motion).
 import threading
 import time
 
-from conftest import joint_goal, JOINTS, LIMITS
+from conftest import joint_goal, JOINTS, LIMITS, spun_in_thread
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -59,26 +59,9 @@ def node(ros):
     executor and its recorder of 500 setpoints a second (the servo targets come in on the
     node's intake thread either way).
     """
-    from traj_node.ros.node import make_executor
-
     node = ros.start_node(control_rate=RATE_HZ, setpoint_type='joint_trajectory')
-    ros.executor.remove_node(node)
-    executor = make_executor(context=ros.context)
-    executor.add_node(node)
-    done = threading.Event()
-
-    def spin():
-        while not done.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    try:
+    with spun_in_thread(node, ros.context, join_timeout=2.0, shutdown_timeout=2.0):
         yield node
-    finally:
-        done.set()
-        thread.join(2.0)
-        executor.shutdown(timeout_sec=2.0)
 
 
 def publish_at_rate(publisher, targets, period):

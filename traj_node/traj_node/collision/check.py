@@ -100,13 +100,7 @@ def check_times(trajectory, scene, resolution=None, joint_names=None):
 
 def _columns(trajectory, scene):
     names = trajectory.joint_names
-    index = {name: j for j, name in enumerate(names)}
-    missing = [name for name in scene.robot.joint_names if name not in index]
-    if missing:
-        raise InvalidInputError(
-            f"joint '{missing[0]}' of the collision model is not a joint of the trajectory "
-            f"({', '.join(names)})")
-    return [index[name] for name in scene.robot.joint_names]
+    return scene.robot_columns(names, f"a joint of the trajectory ({', '.join(names)})")
 
 
 def find_collision(trajectory, scene, resolution=None):

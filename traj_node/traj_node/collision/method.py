@@ -103,12 +103,8 @@ class _Settings:
         self.planner_range = parsed.planner_range
         names = request.joint_names
         robot = self.scene.robot
+        self.scene.robot_columns(names, f"a joint of the request ({', '.join(names)})")
         index = {name: j for j, name in enumerate(robot.joint_names)}
-        missing = [name for name in robot.joint_names if name not in names]
-        if missing:
-            raise InvalidInputError(
-                f"joint '{missing[0]}' of the collision model is not a joint of the request "
-                f"({', '.join(names)})")
         if options.get('position_limits') is not None:
             bounds = np.asarray(options['position_limits'], dtype=float)
             if bounds.shape != (len(names), 2) or np.isnan(bounds).any() or (

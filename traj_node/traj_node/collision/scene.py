@@ -331,13 +331,22 @@ class Scene:
                     f'{field} has {q.shape[1]} columns: expected {self.robot.n_joints} '
                     f'(joints {self.robot.joint_names})')
             return q
+        return q[:, self.robot_columns(
+            joint_names, f'among the {field} joints {list(joint_names)}')]
+
+    def robot_columns(self, joint_names, where):
+        """
+        Return the index in ``joint_names`` of each robot joint, in the robot's joint order.
+
+        A robot joint missing from ``joint_names`` raises InvalidInputError "joint '<name>' of
+        the collision model is not <where>".
+        """
         index = {name: j for j, name in enumerate(joint_names)}
         missing = [name for name in self.robot.joint_names if name not in index]
         if missing:
             raise InvalidInputError(
-                f"joint '{missing[0]}' of the collision model is not among the {field} "
-                f'joints {list(joint_names)}')
-        return q[:, [index[name] for name in self.robot.joint_names]]
+                f"joint '{missing[0]}' of the collision model is not {where}")
+        return [index[name] for name in self.robot.joint_names]
 
     def contact(self, q):
         """Return the first :class:`Contact` of configuration ``q`` (n,), or None if it is free."""

@@ -413,18 +413,23 @@ def _counts(counts, kept):
     return result
 
 
+def _check_section(section, name, keys, noun):
+    """Raise InvalidInputError unless ``section`` is a mapping of ``keys`` (each a ``noun``)."""
+    if not isinstance(section, dict):
+        raise InvalidInputError(f"{name} must be a mapping of {', '.join(keys)}")
+    unknown = sorted(set(section) - set(keys))
+    if unknown:
+        raise InvalidInputError(
+            f"{name}.{unknown[0]} is not a {noun} (known: {', '.join(keys)})")
+
+
 def _limits(limits, names):
     """``{field: [n floats]}`` of a limits mapping (scalars broadcast), validated; or None."""
     if not limits:
         return None
-    if not isinstance(limits, dict):
-        raise InvalidInputError(f"limits must be a mapping of {', '.join(LIMIT_KEYS)}")
+    _check_section(limits, 'limits', LIMIT_KEYS, 'limit')
     from .request import Limits
 
-    unknown = sorted(set(limits) - set(LIMIT_KEYS))
-    if unknown:
-        raise InvalidInputError(
-            f"limits.{unknown[0]} is not a limit (known: {', '.join(LIMIT_KEYS)})")
     checked = Limits.create(names, **{key: value for key, value in limits.items()
                                       if value is not None})
     return {key: [float(x) for x in getattr(checked, key)] for key in LIMIT_KEYS
@@ -434,12 +439,7 @@ def _limits(limits, names):
 def _replay_settings(replay):
     if not replay:
         return {}
-    if not isinstance(replay, dict):
-        raise InvalidInputError(f"replay must be a mapping of {', '.join(REPLAY_KEYS)}")
-    unknown = sorted(set(replay) - set(REPLAY_KEYS))
-    if unknown:
-        raise InvalidInputError(
-            f"replay.{unknown[0]} is not a replay setting (known: {', '.join(REPLAY_KEYS)})")
+    _check_section(replay, 'replay', REPLAY_KEYS, 'replay setting')
     result = {}
     if 'tolerance' in replay:
         result['tolerance'] = _positive(replay['tolerance'], 'replay.tolerance')

@@ -58,7 +58,8 @@ DEFAULT_DT = 0.01
 MAX_DEFAULT_SAMPLES = 10_000
 
 __all__ = ['main', 'build_parser', 'load_request_file', 'sample_times', 'trajectory_result',
-           'write_result', 'write_plot', 'run_plan', 'DEFAULT_DT', 'MAX_DEFAULT_SAMPLES']
+           'write_result', 'write_plot', 'write_plan_outputs', 'run_plan', 'DEFAULT_DT',
+           'MAX_DEFAULT_SAMPLES']
 
 
 class _Parser(argparse.ArgumentParser):
@@ -247,6 +248,20 @@ def write_plot(source, path, limits=None, title=None):
         ) from None
 
 
+def write_plan_outputs(args, trajectory, result, limits, label, stdout):
+    """
+    Write the ``--plot`` PNG of ``trajectory`` where asked, then ``result`` to ``stdout``.
+
+    The plot shows ``limits`` and is titled ``<label>: <request file name>, <duration> s``;
+    ``result`` is written in ``args.format``.
+    """
+    if args.plot:
+        write_plot(trajectory, args.plot, limits=limits,
+                   title=f'{label}: {os.path.basename(args.request)}, '
+                         f'{trajectory.duration:.4g} s')
+    write_result(result, args.format, stdout)
+
+
 def run_plan(args, stdout=None):
     """Run the ``plan`` subcommand: load, plan, sample, write. Returns the exit status."""
     from ..core import plan, PlanRequest
@@ -271,11 +286,7 @@ def run_plan(args, stdout=None):
         from .collision_cli import write_plots
 
         write_plots(collision, trajectory, args.plot_scene, args.plot_cspace)
-    if args.plot:
-        write_plot(trajectory, args.plot, limits=request.limits,
-                   title=f'{request.method}: {os.path.basename(args.request)}, '
-                         f'{trajectory.duration:.4g} s')
-    write_result(result, args.format, stdout)
+    write_plan_outputs(args, trajectory, result, request.limits, request.method, stdout)
     return 0
 
 

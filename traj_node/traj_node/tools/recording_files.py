@@ -282,7 +282,7 @@ def run_recording_plan(args, stdout):
     The replay is sampled and written like any plan. Limits come from the file's ``limits``;
     ``replay.speed`` and ``replay.tolerance`` from its ``replay`` block.
     """
-    from .cli import sample_times, write_plot, write_result
+    from .cli import sample_times, write_plan_outputs
     from .output import trajectory_result
     from ..core import plan_replay
 
@@ -294,11 +294,7 @@ def run_recording_plan(args, stdout):
     replay = plan_replay(recording, recording.limits, speed=recording.replay.get('speed', 1.0))
     trajectory = replay.trajectory
     result = trajectory_result(trajectory, sample_times(trajectory, args.times, args.dt))
-    if args.plot:
-        write_plot(trajectory, args.plot, limits=replay.limits,
-                   title=f'replay: {os.path.basename(args.request)}, '
-                         f'{trajectory.duration:.4g} s')
-    write_result(result, args.format, stdout)
+    write_plan_outputs(args, trajectory, result, replay.limits, 'replay', stdout)
     return 0
 
 
