@@ -26,8 +26,10 @@ def test_the_method_table_has_one_row_per_package_method_with_its_declarations()
     rows = {line.split(' | ')[0][3:-1]: line for line in lines if line.startswith('| `')}
     package = {m.name for m in methods().values() if m.module.startswith('traj_node.')}
     assert set(rows) == package and 'dwell' not in rows
-    assert rows['lspb'].endswith('| no | no | no | C1 | no | no | `acceleration`, `velocity` |')
-    assert rows['ruckig'].split(' | ')[2:8] == ['no', 'yes', 'yes', 'C2', 'yes', 'yes']
+    assert rows['lspb'].endswith(
+        '| no | no | no | C1 | no | no | no | `acceleration`, `velocity` |')
+    assert rows['ruckig'].split(' | ')[2:9] == ['no', 'yes', 'yes', 'C2', 'yes', 'yes', 'no']
+    assert rows['collision_free'].split(' | ')[8] == 'yes'  # needs a scene
     assert '- `via_time_budget` (number >= 0 (seconds); default `0.017`): ' in lines[
         lines.index('`ruckig` options:') + 6]
 

@@ -147,6 +147,20 @@ def test_avoid_collisions_plans_joint_goals_around_the_block(ros):
     assert back['state'] == 'rejected', back
 
 
+def test_a_method_that_needs_a_scene_plans_around_the_block_without_avoid_collisions(ros):
+    # method collision_free declares needs_scene: the node passes it the scene and plans
+    # from rest, as avoid_collisions does for every method.
+    node = start_2r(ros, method='collision_free')
+    assert not node.config.avoid_collisions
+    first = len(ros.setpoints)
+    goal = verdict(ros, ACROSS)
+    assert goal['state'] == 'accepted', goal
+    ros.wait_state(goal['goal_id'], 'succeeded', timeout=15)
+    ros.wait_final(ACROSS)
+    positions = np.array([list(m.position) for m in ros.setpoints[first:]])
+    assert not node.config.scene.in_collision(positions[:, [0, 1]]).any()
+
+
 def test_scene_parameters_are_validated(ros):
     from rclpy.parameter import Parameter
 

@@ -72,10 +72,12 @@ def plan_joint(method, state, positions, velocities, accelerations, times, confi
     (``MethodOptions.for_via_velocities``).
     """
     timed = times is not None
-    if not timed and (getattr(config, 'avoid_collisions', False) or method == 'collision_free'):
-        from .collision_jobs import plan_joint_around  # around the scene's obstacles
+    around = get_method(method).capabilities.needs_scene
+    if not timed and (getattr(config, 'avoid_collisions', False) or around):
+        from .collision_jobs import AVOIDING_METHOD, plan_joint_around  # around the obstacles
 
-        return plan_joint_around(state, positions, velocities, accelerations, config)
+        return plan_joint_around(state, positions, velocities, accelerations, config,
+                                 method if around else AVOIDING_METHOD)
     waypoints = [{'positions': state.positions, 'velocities': state.velocities,
                   'accelerations': state.accelerations, 'time': 0.0 if timed else None}]
     for k in range(len(positions)):

@@ -45,7 +45,7 @@ def method_table():
         declared = method.options.declared()
         rows.append([f'`{method.name}`', method.summary, _yes(c.needs_times),
                      _yes(c.accepts_vias), _yes(c.given_via_velocities), c.continuity,
-                     _yes(c.honours_jerk), _yes(c.moving_start),
+                     _yes(c.honours_jerk), _yes(c.moving_start), _yes(c.needs_scene),
                      ', '.join(f'`{info.name}`' for info in declared) or 'none'])
         if declared:
             details.append(f'\n`{method.name}` options:\n')
@@ -53,7 +53,8 @@ def method_table():
                 default = '' if info.default is None else f'; default `{info.default}`'
                 details.append(f'- `{info.name}` ({info.accepts}{default}): {info.description}')
     table = _markdown(['method', 'what', 'needs times', 'vias', 'given via velocities',
-                       'continuity', 'honours jerk', 'moving start', 'options'], rows)
+                       'continuity', 'honours jerk', 'moving start', 'needs scene', 'options'],
+                      rows)
     return table + '\n' + '\n'.join(details)
 
 

@@ -49,7 +49,9 @@ class Capabilities:
       continuous too);
     - ``honours_jerk``: ``limits.max_jerk`` shapes the motion the method times (else the jerk
       limit is only checked afterwards);
-    - ``moving_start``: the start may have a non-zero velocity (and acceleration, for C2).
+    - ``moving_start``: the start may have a non-zero velocity (and acceleration, for C2);
+    - ``needs_scene``: the method plans around obstacles, so the caller passes the scene
+      (``options.scene``) and the joints' position bounds.
     """
 
     needs_times: bool
@@ -58,6 +60,7 @@ class Capabilities:
     continuity: str
     honours_jerk: bool
     moving_start: bool
+    needs_scene: bool = False
 
     def __post_init__(self):
         if self.continuity not in CONTINUITY_CLASSES:

@@ -37,7 +37,8 @@ class CollisionFreeOptions(MethodOptions):
     summary='around the obstacles of options.scene (OMPL), then timed by '
     'ruckig or topp', options=CollisionFreeOptions,
     capabilities=Capabilities(needs_times=False, accepts_vias=True, given_via_velocities=False,
-                              continuity='C1', honours_jerk=True, moving_start=False))
+                              continuity='C1', honours_jerk=True, moving_start=False,
+                              needs_scene=True))
 def plan(request):
     from ...collision.method import plan_collision_free
 
