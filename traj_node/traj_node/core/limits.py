@@ -277,6 +277,22 @@ def checked_segments(trajectory):
     return trajectory.breaks[1:, None] > (hold_from + slack)[None, :]
 
 
+def _all_held_before_first_break(trajectory):
+    """
+    Whether every joint's hold time (and its slack) lies before the first inner break.
+
+    Then :func:`checked_segments` counts every segment. The slack of a hold time ``t`` is
+    ``BREAK_TOLERANCE * max(1, |t|)``; ``t`` plus it never decreases as ``t`` grows (the
+    slack changes by at most the tolerance times the change of ``t``, and rounding keeps
+    the order), so the latest hold has the latest end: it alone is tested.
+    """
+    hold_from = trajectory.limits_hold_from
+    if hold_from is None:
+        return False
+    latest = float(hold_from.max())
+    return latest + BREAK_TOLERANCE * max(1.0, abs(latest)) < float(trajectory.breaks[1])
+
+
 def checked_part(trajectory):
     """
     Return the part of ``trajectory`` any joint's limits apply to: from the earliest hold on.
@@ -310,55 +326,71 @@ def within_limits_cubic(trajectory, limits, mask=None):
     Whether a plan of degree <= 3 certainly meets ``limits``: True, or None (undecided).
 
     The exact extrema of a cubic piece :math:`q = c_0 + c_1\tau + c_2\tau^2 +
-    c_3\tau^3` in closed form, every piece and joint at once: the velocity at both ends
-    and at its vertex :math:`\tau^* = -c_2 / (3 c_3)` when inside the piece,
+    c_3\tau^3` in closed form, every piece and joint at once: the acceleration
+    :math:`a(\tau) = 2 c_2 + 6 c_3 \tau` at both ends, the jerk :math:`6 c_3`, the
+    velocity at both ends, :math:`v(h) = c_1 + \tfrac{h}{2} (a(0) + a(h))`, and at its
+    vertex :math:`\tau^* = -c_2 / (3 c_3)` when inside the piece (where the acceleration
+    changes sign, :math:`a(0) < 0 \le a(h)` or :math:`a(h) < 0 \le a(0)`),
 
-    .. math:: \dot q(\tau^*) = c_1 - \frac{c_2^2}{3 c_3},
+    .. math:: v(\tau^*) = c_1 - \frac{c_2^2}{3 c_3} = v(0) - \frac{a(0)^2 / 2}{6 c_3}.
 
-    the acceleration :math:`2 c_2 + 6 c_3 \tau` at both ends, the jerk :math:`6 c_3`. These
-    include every candidate of :func:`extrema` (which may drop a vertex whose leading
+    These include every candidate of :func:`extrema` (which may drop a vertex whose leading
     coefficient is negligible), so a plan this passes has no violation; one it does not
     pass goes to :func:`violations` for the verdict and the message. ``mask`` as in
-    :func:`extrema`. Elementwise on (K, n) arrays: a dozen array operations in all.
+    :func:`extrema`. Elementwise on (K, n) rows, each contiguous: some twenty array
+    operations in all, whatever the number of pieces.
     """
     c = trajectory.coefficients
-    width = c.shape[-1]
+    segments, n, width = c.shape
     if width > 4:
         return None
-    upper, lower = _screen_bounds(limits, c.shape[1])
-    # Each power's (K, n) coefficients contiguous: the elementwise steps run faster so.
-    powers = np.zeros((4,) + c.shape[:2])
-    powers[:width] = np.moveaxis(c, -1, 0)
-    c1, c2, c3 = powers[1], powers[2], powers[3]
-    h = (trajectory.breaks[1:] - trajectory.breaks[:-1])[:, None]
+    if width < 4:
+        c = np.concatenate([c, np.zeros((segments, n, 4 - width))], axis=-1)
+    upper, lower = _screen_bounds(limits, n)
+    breaks = trajectory.breaks
+    h = (breaks[1:] - breaks[:-1])[:, None]
     # Rows: velocity at 0 and at h, acceleration at 0 and at h, jerk, velocity vertex.
-    values = np.empty((len(c), 6, c.shape[1]))
-    twice_c2 = np.multiply(c2, 2.0, out=values[:, 2])
-    c3_3h = 3 * c3 * h
-    values[:, 0] = c1
-    np.add(c1, h * (twice_c2 + c3_3h), out=values[:, 1])
-    np.add(twice_c2, 2 * c3_3h, out=values[:, 3])
-    np.multiply(c3, 6.0, out=values[:, 4])
-    # The vertex -c2 / (3 c3) lies in (0, h) when c2 and c3 differ in sign and
-    # |c2| < 3 |c3| h, where the velocity is c1 - c2^2 / (3 c3); elsewhere the row is c1.
-    inside = (c2 * c3 < 0) & (np.abs(c2) < np.abs(c3_3h))
-    np.subtract(c1, np.divide(c2 * c2, 3 * c3, out=np.zeros_like(c1), where=inside),
-                out=values[:, 5])
-    ratio = np.maximum(values / upper, values / lower)                 # (K, 6, n)
+    values = np.empty((6, segments, n))
+    v0, vh, a0, ah, jerk, vertex = values
+    v0[...] = c[:, :, 1]
+    np.multiply(c[:, :, 2], _TWO, out=a0)
+    np.multiply(c[:, :, 3], _SIX, out=jerk)
+    np.multiply(jerk, h, out=ah)
+    ah += a0
+    np.add(a0, ah, out=vh)
+    vh *= h * _HALF
+    vh += v0
+    # The vertex row: where the acceleration changes sign inside the piece (a change that
+    # needs a jerk, the divisor) the velocity there, elsewhere the velocity at 0.
+    inside = (a0 < 0.0) != (ah < 0.0)
+    vertex.fill(0.0)
+    np.divide(a0 * (a0 * _HALF), jerk, out=vertex, where=inside)
+    np.subtract(v0, vertex, out=vertex)
+    if lower is None:
+        # Symmetric limits: max(v / u, v / -u) is |v| / u (negating is exact).
+        ratio = np.abs(values, out=values)
+        ratio /= upper
+    else:
+        ratio = np.maximum(values / upper, values / lower)             # (6, K, n)
     if mask is not None:
-        ratio = np.where(mask[:, None, :], ratio, -np.inf)
+        ratio = np.where(mask, ratio, -np.inf)
     # A NaN fails too.
     return True if ratio.max() <= 1 + RELATIVE_TOLERANCE - SCREEN_MARGIN else None
 
 
+# Array constants: an operation with a 0-d array costs less than one with a Python float.
+_TWO, _SIX, _HALF = np.array(2.0), np.array(6.0), np.array(0.5)
+
+
 def _screen_bounds(limits, n):
     """
-    (6, n) upper and lower bounds of the rows of the screen (inf where unlimited).
+    (6, 1, n) upper and lower bounds of the rows of the screen (inf where unlimited).
 
-    Kept on the (frozen) Limits object: a plan and its check use the same one.
+    The lower bounds are None when they are the negated upper ones. Kept on the (frozen)
+    Limits object: a plan and its check use the same one.
     """
     found = limits.__dict__.get('_screen_bounds')
-    if found is not None and found[0].shape[1] == n:
+    if found is not None and found[0].shape[-1] == n:
         return found
     rows = []
     for quantity, count in (('velocity', 2), ('acceleration', 2), ('jerk', 1),
@@ -367,7 +399,9 @@ def _screen_bounds(limits, n):
         if upper is None:
             lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
         rows += [(upper, lower)] * count
-    found = np.array([u for u, _ in rows]), np.array([lo for _, lo in rows])
+    upper = np.array([u for u, _ in rows])[:, None, :]
+    lower = np.array([lo for _, lo in rows])[:, None, :]
+    found = upper, (None if (lower == -upper).all() else lower)
     object.__setattr__(limits, '_screen_bounds', found)
     return found
 
@@ -390,10 +424,7 @@ def violations(trajectory, limits):
         found = cache.get('violations')
         if found is not None and found[0] is limits:
             return list(found[1])
-    hold_from = trajectory.limits_hold_from
-    if hold_from is not None and float(np.max(
-            hold_from + BREAK_TOLERANCE * np.maximum(1.0, np.abs(hold_from)))) < float(
-            trajectory.breaks[1]):
+    if _all_held_before_first_break(trajectory):
         mask = None  # every joint's hold is before the first break: all segments count
     else:
         mask = checked_segments(trajectory)

@@ -30,7 +30,8 @@ Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via
    the limits, while the joints that start within theirs stay checked during it.
 """
 
-from itertools import accumulate
+import functools
+from itertools import accumulate, chain
 import math
 import re
 
@@ -326,28 +327,57 @@ class RuckigProblem:
 
 
 # -- conversion ---------------------------------------------------------------------------
-# Per DoF, the phases in order: the two brake phases, the seven profile phases, the tail.
+# Per DoF, the phases in order: the seven profile phases and the tail; when some DoF brakes
+# first, every DoF's two brake phases before them.
+PROFILE_PHASES = 8
 PHASES = 10
 _NO_BRAKE = ([-np.inf, -np.inf], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+# Array constants: an operation with a 0-d array costs less than one with a Python float.
+_TOLERANCE, _HALF, _SIX = np.array(MERGE_TOLERANCE_S), np.array(0.5), np.array(6.0)
 
 
 def _phase_table(dof_profiles):
     """
     Every DoF's constant-jerk phases side by side: ``(table, brakes)``.
 
-    ``table`` is (5, n, PHASES): per DoF and phase (two brake phases, seven profile phases,
-    the tail: constant final acceleration, zero jerk, what ruckig's at_time does after a
-    DoF's own profile ends) its local start time and start position, velocity,
-    acceleration and jerk; ``brakes`` (n,) the brake durations (>= 0). Phase starts are
-    nondecreasing along each row; a phase of zero duration starts where the next one does
-    (so it is never the last phase started by a time), and a DoF without brake gets -inf
-    starts for the brake phases.
+    ``table`` is (5, n, P): per DoF and phase its local start time and start position,
+    velocity, acceleration and jerk. The phases are the seven profile phases and the tail
+    (constant final acceleration, zero jerk, what ruckig's at_time does after a DoF's own
+    profile ends), P = PROFILE_PHASES; when some DoF starts with a brake pre-profile, every
+    DoF's two brake phases come first, P = PHASES (:func:`_braking_phase_table`).
+    ``brakes`` is None when no DoF brakes, else the (n,) brake durations (>= 0). Phase
+    starts are nondecreasing along each row and every row starts at 0 (or at -inf: a brake
+    phase of a DoF without brake); a phase of zero duration starts where the next one does
+    (so it is never the last phase started by a time).
     """
-    # One flat list of floats and one array at the end: assigning lists into array slices
-    # (or converting nested lists) would cost more than the whole arithmetic.
+    # Five flat lists of floats, DoF after DoF, and one array at the end: assigning lists
+    # into array slices (or converting nested lists) would cost more than the arithmetic.
+    starts, p, v, a, j = [], [], [], [], []
+    for profile in dof_profiles:
+        if profile.brake.duration > 0:
+            return _braking_phase_table(dof_profiles)
+        # Each attribute access of the binding copies a list: read every one once. The
+        # phase durations after a 0: their running sums below are the phase starts.
+        starts.append(0.0)
+        starts += profile.t
+        p += profile.p
+        v += profile.v
+        a += profile.a
+        j += profile.j
+        j.append(0.0)
+    n = len(dof_profiles)
+    table = np.fromiter(chain(starts, p, v, a, j), dtype=float, count=5 * n * PROFILE_PHASES)
+    table = table.reshape(5, n, PROFILE_PHASES)
+    # The profile phases one after the other: sequential sums (an accumulation adds in
+    # order, as a running clock does), seven starts after the first, the last the tail's.
+    np.add.accumulate(table[0], axis=1, out=table[0])
+    return table, None
+
+
+def _braking_phase_table(dof_profiles):
+    """:func:`_phase_table` when some DoF brakes first: ten phases per DoF."""
     flat, brakes = [], []
     for profile in dof_profiles:
-        # Each attribute access of the binding copies a list: read every one once.
         brake = profile.brake
         brake_duration = brake.duration
         if brake_duration > 0:
@@ -361,8 +391,8 @@ def _phase_table(dof_profiles):
             brake_rows, clock = _NO_BRAKE, 0.0
             brake_duration = 0.0
         brakes.append(brake_duration)
-        # The profile phases one after the other: sequential sums, as a running clock
-        # adds them (seven starts, then the tail's).
+        # The profile phases one after the other from the brake's end: sequential sums, as
+        # a running clock adds them (seven starts, then the tail's).
         flat += brake_rows[0]
         flat += accumulate(profile.t, initial=clock)
         flat += brake_rows[1]
@@ -416,31 +446,44 @@ def _distinct_switches(switches, start_time):
     """
     Return ``(breaks, phase_times)`` of the distinct ``switches``.
 
-    ``(breaks, phase_times)``: the sorted ``switches`` (local, from 0) without
-    near-coincident ones (apart by more than MERGE_TOLERANCE_S, and distinct once
+    ``(breaks, phase_times)``: the sorted ``switches`` (local, from 0; repeats allowed)
+    without near-coincident ones (apart by more than MERGE_TOLERANCE_S, and distinct once
     ``start_time`` is added), and per piece the time whose phase it follows.
 
     Of switches that coincide the earliest stays the break and the latest phase runs on (the
     earlier ones lasted no longer than the gap): a piece follows the phase of the latest
     switch merged into it, extended back to its break.
     """
+    return _merged_switches(np.concatenate(([-np.inf], switches, [np.inf])), start_time)
+
+
+def _merged_switches(padded, start_time):
+    """
+    Compute :func:`_distinct_switches` of ``padded[1:-1]``.
+
+    ``padded`` is the sorted switches between -inf and inf: with these two the tests
+    below mark the first and the last switch of every run at once.
+    """
     # Vectorised: a switch starts a new piece when it is apart from the previous one. That
-    # is the sequential rule below whenever every other switch is also within the tolerance
-    # of the first switch of its run (runs of near-coincident ends, the usual case).
-    count = len(switches)
-    first = np.empty(count, dtype=bool)
-    first[0] = True
-    first[1:] = ((switches[1:] - switches[:-1] > MERGE_TOLERANCE_S)
-                 & (switches[1:] + start_time > switches[:-1] + start_time))
-    if first.all():
-        return switches, switches
-    run_start = switches[np.maximum.accumulate(np.where(first, np.arange(count), 0))]
-    merged = ~first
-    if not ((switches[merged] - run_start[merged] <= MERGE_TOLERANCE_S)
-            | (switches[merged] + start_time <= run_start[merged] + start_time)).all():
+    # is the sequential rule below whenever every run of merged switches lies within the
+    # tolerance of its first switch (runs of near-coincident ends, the usual case): checked
+    # on the last switch of each run, the farthest from its first.
+    apart = padded[1:] - padded[:-1] > _TOLERANCE
+    switches = padded[1:-1]
+    if not start_time:
+        # From 0, switches apart by more than the tolerance are distinct on the clock too.
+        breaks, phase_times = switches[apart[:-1]], switches[apart[1:]]
+        if (phase_times - breaks).max() <= MERGE_TOLERANCE_S:
+            return breaks, phase_times
         return _distinct_switches_sequential(switches, start_time)
-    starts = np.flatnonzero(first)
-    return switches[starts], switches[np.append(starts[1:], count) - 1]
+    shifted = padded + start_time
+    apart &= shifted[1:] > shifted[:-1]
+    breaks, phase_times = switches[apart[:-1]], switches[apart[1:]]
+    within = phase_times - breaks <= MERGE_TOLERANCE_S
+    within |= phase_times + start_time <= breaks + start_time
+    if within.all():
+        return breaks, phase_times
+    return _distinct_switches_sequential(switches, start_time)
 
 
 def _distinct_switches_sequential(switches, start_time):
@@ -478,8 +521,9 @@ def phases_of(ruckig_trajectory):
     """
     Return ``(table, brakes, duration)`` of a single-section ruckig trajectory.
 
-    Its phase table (:func:`_phase_table`), the per-joint brake durations and ruckig's duration
-    (s). Read at once: a reused ruckig output object is overwritten by the next calculation.
+    Its phase table and the per-joint brake durations (None when no joint brakes), as
+    :func:`_phase_table` gives them, and ruckig's duration (s). Read at once: a reused ruckig
+    output object is overwritten by the next calculation.
     """
     profiles = ruckig_trajectory.profiles
     if len(profiles) != 1:
@@ -491,39 +535,88 @@ def phases_of(ruckig_trajectory):
     return table, brakes, float(ruckig_trajectory.duration)
 
 
+@functools.lru_cache(maxsize=512)
+def _piece_queries(n, pieces):
+    """
+    Return the row offsets and search keys of the phase lookup for ``n`` DoFs and ``pieces``.
+
+    ``(offsets (n, 1), queries (pieces, n))``: DoF d's ranks are offset by d (pieces + 1);
+    piece k of DoF d is looked up as d (pieces + 1) + k. Read-only (shared).
+    """
+    offsets = np.arange(0, n * (pieces + 1), pieces + 1)
+    queries = np.arange(pieces)[:, None] + offsets
+    offsets = offsets[:, None]
+    offsets.flags.writeable = queries.flags.writeable = False
+    return offsets, queries
+
+
 def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruckig',
                            start_time=0.0):
     """:func:`to_trajectory` from what :func:`phases_of` read."""
-    starts = table[0]
+    n, count = table.shape[1:]
+    size = n * count
     end = max(duration, ZERO_MOTION_DURATION_S)
     # The end must stay a time of its own on the absolute clock (after ~194 days of generator
     # clock 1e-9 s is below half an ulp).
     end = max(end, 2 * math.ulp(abs(start_time) + end))
-    # Every phase start in [0, end] (a zero-duration phase starts where the next one does,
-    # a missing brake at -inf) and the two ends, sorted and without repeats.
-    switches = np.sort(np.concatenate([starts.ravel(), [0.0, end]]))
-    switches = switches[np.searchsorted(switches, 0.0):np.searchsorted(switches, end, 'right')]
-    switches = switches[np.concatenate([[True], switches[1:] != switches[:-1]])]
+    # The switches: every phase start in [0, end) and the end, sorted (every row has a start
+    # at 0, a missing brake starts at -inf, a zero-duration phase where the next one does),
+    # between -inf and inf for the merge; built in one buffer.
+    padded = np.empty(size + 3)
+    padded[0] = -np.inf
+    starts = padded[1:size + 1]
+    starts[:] = table[0].reshape(size)
+    starts.sort()
+    last = int(starts.searchsorted(end)) + 1   # in padded: the first start >= end
+    padded[last] = end
+    padded[last + 1] = np.inf
+    first = 0 if brakes is None else int(starts.searchsorted(0.0))  # after the -inf starts
     # 0 and end are always distinct (end >= 1e-9 and two ulps of the clock): >= 2 breaks.
-    breaks, phase_times = _distinct_switches(switches, start_time)
-    breaks = breaks.copy()
-    breaks[-1] = end
-    n = len(starts)
+    breaks, phase_times = _merged_switches(padded[first:last + 2], start_time)
+    breaks[-1] = end  # (a new array)
+    pieces = len(breaks) - 1
     # The phase that each piece follows, per DoF: the last phase starting at or before its
-    # phase time (with the merge tolerance, so a merged switch counts as passed). The rows
-    # are sorted, so that is the count of such starts, less one.
-    passed = starts[:, :, None] <= (phase_times[:-1] + MERGE_TOLERANCE_S)[None, None, :]
-    index = np.count_nonzero(passed, axis=1) - 1                     # (n, pieces)
-    t0, p0, v0, a0, j0 = table[:, np.arange(n), index.T]              # (pieces, n) each
+    # phase time (with the merge tolerance, so a merged switch counts as passed). A phase
+    # is passed from the piece of index `rank` on (the count of thresholds below its start;
+    # nondecreasing along each row), so the phases piece k passed are those of rank <= k,
+    # a prefix of the row. One search over the rows laid end to end, DoF d's ranks offset
+    # by d (pieces + 1), counts them: the count less one (the first key, 0, is always
+    # counted) is the flat index of that phase in the (n * P) table.
+    offsets, queries = _piece_queries(n, pieces)
+    keys = (phase_times[:-1] + _TOLERANCE).searchsorted(table[0])
+    keys += offsets
+    index = keys.reshape(size)[1:].searchsorted(queries, 'right')     # (pieces, n)
+    # take, not fancy indexing: its (5, pieces, n) result is C-contiguous, so the arithmetic
+    # below runs on contiguous rows.
+    phase = table.reshape(5, size).take(index, axis=1)  # t, p, v, a, j per piece
     # The phase's cubic re-expanded about the piece start, tau after the phase start:
-    # q = p + v tau + a tau^2 / 2 + j tau^3 / 6 and its derivatives there.
+    # q = p + v tau + a tau^2 / 2 + j tau^3 / 6 and its derivatives there (Horner's rule),
+    # each power's (pieces, n) coefficients contiguous, then laid out (pieces, n, 4).
+    t0, p0, v0, a0, j0 = phase
     tau = breaks[:-1, None] - t0
-    coefficients = np.empty((len(breaks) - 1, n, 4))
-    jerk_sixth = np.divide(j0, 6, out=coefficients[:, :, 3])
-    coefficients[:, :, 0] = p0 + tau * (v0 + tau * (a0 / 2 + tau * jerk_sixth))
-    coefficients[:, :, 1] = v0 + tau * (a0 + tau * (j0 / 2))
-    coefficients[:, :, 2] = (a0 + tau * j0) / 2
-    waypoint_times = np.array([0.0, end]) + start_time
+    powers = np.empty((4, pieces, n))
+    jerk_sixth = np.divide(j0, _SIX, out=powers[3])
+    term = tau * jerk_sixth
+    term += a0 * _HALF
+    term *= tau
+    term += v0
+    term *= tau
+    np.add(p0, term, out=powers[0])
+    term = j0 * _HALF
+    term *= tau
+    term += a0
+    term *= tau
+    np.add(v0, term, out=powers[1])
+    term = tau * j0
+    term += a0
+    np.multiply(term, _HALF, out=powers[2])
+    coefficients = powers.transpose(1, 2, 0).copy()
+    if brakes is None:
+        hold_from = np.empty(n)
+        hold_from.fill(start_time + 0.0)
+    else:
+        hold_from = start_time + np.minimum(brakes, end)
     return Trajectory._from_checked(
-        breaks + start_time, coefficients, joint_names, method=method,
-        waypoint_times=waypoint_times, limits_hold_from=start_time + np.minimum(brakes, end))
+        breaks + start_time if start_time else breaks, coefficients, joint_names,
+        method=method, waypoint_times=np.array((0.0 + start_time, end + start_time)),
+        limits_hold_from=hold_from)

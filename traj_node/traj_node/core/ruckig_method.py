@@ -17,6 +17,8 @@ used as *minimum* durations: each segment lasts at least its time difference, so
 is passed no earlier than its time (later if the limits demand it).
 """
 
+import threading
+
 from .errors import InvalidInputError
 from .methods.ruckig import RuckigOptions
 from .ruckig_convert import (
@@ -30,7 +32,11 @@ from .ruckig_convert import (
 
 def ruckig_settings(request):
     """Return the checked ruckig options of ``request`` as keyword arguments of RuckigProblem."""
-    options = RuckigOptions.parse(request)
+    return _settings(RuckigOptions.parse(request))
+
+
+def _settings(options):
+    """Return parsed :class:`RuckigOptions` as keyword arguments of RuckigProblem."""
     return {
         'synchronization': options.synchronization,
         'minimum_duration': options.minimum_duration,
@@ -38,12 +44,37 @@ def ruckig_settings(request):
     }
 
 
+# Per thread, the last problem built: (key, joint names, RuckigProblem).
+_PROBLEMS = threading.local()
+
+
+def _problem(names, bounds, settings, minimum):
+    """
+    Return a RuckigProblem for these joints, limits and settings.
+
+    This thread's last one when they are the same: building one (ruckig's calculator, input
+    and output objects, the limits set) costs about as much as ruckig's calculation, and a
+    planner is usually asked again for the same joints and limits. Per thread, since every
+    calculation overwrites the problem's input and output; keyed by the limit values
+    themselves (their bytes), not by the objects holding them.
+    """
+    key = (settings['synchronization'], settings['control_period_s'], minimum,
+           b''.join([bound.tobytes() for bound in bounds]))
+    found = getattr(_PROBLEMS, 'last', None)
+    if found is not None and found[0] == key and found[1] == names:
+        return found[2]
+    problem = RuckigProblem(names, bounds, minimum_duration=minimum, **settings)
+    _PROBLEMS.last = (key, list(names), problem)
+    return problem
+
+
 def plan_ruckig(request):
     """Plan ``request`` with ruckig; see the module docstring. Returns a cubic Trajectory."""
     request.require_waypoints(2)
     names = request.joint_names
     bounds = check_limits_for_ruckig(request.limits, names)
-    settings = ruckig_settings(request)
+    options = RuckigOptions.parse(request)
+    settings = _settings(options)
     if len(request.waypoints) > 2:
         from .ruckig_via import plan_ruckig_via  # local: only via paths need the optimiser
 
@@ -52,10 +83,9 @@ def plan_ruckig(request):
                 'options.minimum_duration applies to two-waypoint requests only: give '
                 'waypoint times for per-segment minimum durations'
             )
-        optimise = RuckigOptions.parse(request).via_optimisation
-        return plan_ruckig_via(request, bounds, settings, optimise=optimise)
+        return plan_ruckig_via(request, bounds, settings, optimise=options.via_optimisation)
     for name in ('via_optimisation', 'via_time_budget'):
-        if name in RuckigOptions.parse(request).given:
+        if name in options.given:
             raise InvalidInputError(
                 f'options.{name} applies to requests with more than two waypoints')
     first, last = request.waypoints
@@ -68,7 +98,6 @@ def plan_ruckig(request):
     times = request.times
     if times is not None:
         minimum = max(minimum or 0.0, float(times[1] - times[0]))
-    problem = RuckigProblem(names, bounds, minimum_duration=minimum, **settings)
-    result = problem.calculate(start, target)
+    result = _problem(names, bounds, settings, minimum).calculate(start, target)
     start_time = 0.0 if times is None else float(times[0])
     return to_trajectory(result, names, method='ruckig', start_time=start_time)

@@ -1,0 +1,460 @@
+"""
+The ruckig method's fast paths pinned to their plain references: same numbers, same verdicts.
+
+The phase table, the merge of switch times and the phase lookup of the conversion against
+the per-DoF rules; the cubic limit screen and the per-joint hold test against the exact
+check (the screen passes only plans the exact check passes, and check_limits reports the
+same violation with and without it, to 1e-12), on random ruckig plans and on hand-built
+trajectories that break a limit between their knots; the reused ruckig problem against a
+fresh one.
+"""
+
+import threading
+
+import numpy as np
+from numpy.testing import assert_allclose, assert_array_equal
+import pytest
+import ruckig
+from traj_node.core import limits as limits_module
+from traj_node.core import ruckig_convert as rc
+from traj_node.core import ruckig_method
+from traj_node.core.errors import LimitViolationError
+from traj_node.core.limits import (
+    BREAK_TOLERANCE,
+    check_limits,
+    checked_segments,
+    exact_violations,
+    violations,
+    within_limits_cubic,
+)
+from traj_node.core.planner import plan
+from traj_node.core.request import Limits, PlanRequest
+from traj_node.core.trajectory import Trajectory
+
+TOLERANCE = 1e-12
+SYNCHRONIZATIONS = ('time', 'phase', 'none')
+
+
+def assert_close(actual, expected):
+    scale = 1.0 + np.max(np.abs(expected), initial=0.0)
+    assert_allclose(actual, expected, rtol=TOLERANCE, atol=TOLERANCE * scale)
+
+
+def random_ruckig(rng, joints, *, outside=False, synchronization='time'):
+    """Return ruckig's trajectory of a random problem (beyond the limits: it brakes first)."""
+    otg, inp, out = ruckig.Ruckig(joints), ruckig.InputParameter(joints), ruckig.Trajectory(
+        joints)
+    vmax, amax = rng.uniform(0.5, 2, joints), rng.uniform(1, 6, joints)
+    inp.max_velocity, inp.max_acceleration = list(vmax), list(amax)
+    inp.max_jerk = list(rng.uniform(5, 50, joints))
+    scale = 2.0 if outside else 0.5
+    inp.current_position = list(rng.uniform(-2, 2, joints))
+    inp.current_velocity = list(rng.uniform(-scale, scale, joints) * vmax)
+    inp.current_acceleration = list(rng.uniform(-scale, scale, joints) * amax)
+    inp.target_position = list(rng.uniform(-2, 2, joints))
+    if rng.random() < 0.5:
+        inp.target_velocity = list(rng.uniform(-0.3, 0.3, joints) * vmax)
+    inp.synchronization = rc.synchronization_enum(synchronization)
+    assert otg.calculate(inp, out) in (ruckig.Result.Working, ruckig.Result.Finished)
+    return out
+
+
+def plain_conversion(ruckig_trajectory, start_time):
+    """
+    Convert one DoF at a time: its phases of positive duration, the sequential merge.
+
+    Returns the breaks, the coefficients and the hold times.
+    """
+    phases = [rc._dof_phases(profile) for profile in ruckig_trajectory.profiles[0]]
+    end = max(float(ruckig_trajectory.duration), rc.ZERO_MOTION_DURATION_S)
+    end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
+    switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
+    switches = np.unique(switches[(switches >= 0) & (switches <= end)])
+    breaks, phase_times = rc._distinct_switches_sequential(switches, start_time)
+    breaks[-1] = end
+    coefficients = np.zeros((len(breaks) - 1, len(phases), 4))
+    for dof, (starts, p, v, a, j) in enumerate(phases):
+        # The last phase starting at or before each piece's phase time (with the tolerance).
+        passed = starts[None, :] <= phase_times[:-1, None] + rc.MERGE_TOLERANCE_S
+        index = np.count_nonzero(passed, axis=1) - 1
+        tau = breaks[:-1] - starts[index]
+        pj, vj, aj, jj = p[index], v[index], a[index], j[index]
+        coefficients[:, dof, 0] = pj + tau * (vj + tau * (aj / 2 + tau * jj / 6))
+        coefficients[:, dof, 1] = vj + tau * (aj + tau * jj / 2)
+        coefficients[:, dof, 2] = (aj + tau * jj) / 2
+        coefficients[:, dof, 3] = jj / 6
+    brakes = np.array([max(float(p.brake.duration), 0.0)
+                       for p in ruckig_trajectory.profiles[0]])
+    return breaks + start_time, coefficients, start_time + np.minimum(brakes, end)
+
+
+def outcome(trajectory, limits):
+    """Return what check_limits reports: None, or the violation's message and fields."""
+    try:
+        check_limits(trajectory, limits)
+    except LimitViolationError as error:
+        return str(error), error.quantity, error.joint, error.time, error.value, error.limit
+    return None
+
+
+def general_outcome(trajectory, limits, monkeypatch):
+    """:func:`outcome` by the general check alone (the cubic screen decides nothing)."""
+    with monkeypatch.context() as patch:
+        patch.setattr(limits_module, 'within_limits_cubic', lambda *args, **kwargs: None)
+        fresh = Trajectory(trajectory.breaks, trajectory.coefficients, trajectory.joint_names,
+                           limits_hold_from=trajectory.limits_hold_from)
+        return outcome(fresh, limits)
+
+
+def assert_same_outcome(fast, general):
+    if general is None:
+        assert fast is None
+        return
+    assert fast is not None
+    assert fast[:3] == general[:3]                      # message, quantity, joint
+    assert_allclose(fast[3:], general[3:], rtol=TOLERANCE, atol=TOLERANCE)
+
+
+# -- the conversion ---------------------------------------------------------------------------
+@pytest.mark.parametrize('seed', range(20))
+def test_phase_table_without_brakes_is_the_ten_phase_table_less_its_brake_phases(seed):
+    rng = np.random.default_rng(seed)
+    joints = int(rng.integers(1, 8))
+    result = random_ruckig(rng, joints, synchronization=SYNCHRONIZATIONS[seed % 3])
+    profiles = result.profiles[0]
+    assert all(profile.brake.duration <= 0 for profile in profiles)
+    table, brakes = rc._phase_table(profiles)
+    general, general_brakes = rc._braking_phase_table(profiles)
+    assert brakes is None and not general_brakes.any()
+    assert table.shape == (5, joints, rc.PROFILE_PHASES)
+    # Bit for bit: the running sums of the durations are the general table's starts.
+    assert_array_equal(table, general[:, :, 2:])
+    assert (general[0, :, :2] == -np.inf).all()
+
+
+@pytest.mark.parametrize('start_time', [0.0, 12.5, 3.6e4])
+def test_merge_of_switches_with_repeats_equals_the_sequential_rule(start_time):
+    rng = np.random.default_rng(8)
+    tolerance = rc.MERGE_TOLERANCE_S
+    for _ in range(400):
+        # Exact repeats (zero-duration phases, joints ending together), near ones, and
+        # chains of near ones longer than the tolerance (the sequential fallback).
+        gaps = rng.choice([0.0, 0.3 * tolerance, 0.7 * tolerance, 2 * tolerance, 1e-3, 0.2],
+                          rng.integers(1, 16))
+        switches = np.concatenate([[0.0], np.cumsum(gaps)])
+        fast = rc._distinct_switches(switches, start_time)
+        slow = rc._distinct_switches_sequential(switches, start_time)
+        for a, b in zip(fast, slow):
+            assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize('seed', range(60))
+def test_conversion_equals_the_per_dof_rules(seed):
+    rng = np.random.default_rng(100 + seed)
+    joints = int(rng.integers(1, 8))
+    result = random_ruckig(rng, joints, outside=seed % 4 == 0,
+                           synchronization=SYNCHRONIZATIONS[seed % 3])
+    start_time = (0.0, 0.0, 12.5, 3.6e4)[seed % 4]
+    names = [f'j{i}' for i in range(joints)]
+    fast = rc.to_trajectory(result, names, start_time=start_time)
+    breaks, coefficients, hold = plain_conversion(result, start_time)
+    assert_array_equal(fast.breaks, breaks)
+    assert_array_equal(fast.limits_hold_from, hold)
+    assert_array_equal(fast.waypoint_times, [breaks[0], breaks[-1]])
+    assert fast.coefficients.flags.c_contiguous
+    for i in range(4):
+        assert_close(fast.coefficients[..., i], coefficients[..., i])
+
+
+# -- the cubic screen against the exact check --------------------------------------------------
+def peaks(trajectory, mask=None):
+    """Per quantity, each joint's largest |value| (1e-3 at least)."""
+    found = {}
+    for quantity in ('velocity', 'acceleration', 'jerk'):
+        lows, _, highs, _ = limits_module.extrema(trajectory, quantity, mask)
+        found[quantity] = np.maximum(
+            np.nan_to_num(np.maximum(np.abs(lows), np.abs(highs))), 1e-3)
+    return found
+
+
+FACTORS = (0.5, 1 - 1e-8, 1 - 1e-11, 1 + 1e-10, 1 + 2e-9, 2.0)
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_on_random_ruckig_plans_the_fast_check_reports_what_the_general_one_does(
+        seed, monkeypatch):
+    rng = np.random.default_rng(200 + seed)
+    joints = int(rng.integers(1, 8))
+    result = random_ruckig(rng, joints, outside=seed % 5 == 0,
+                           synchronization=SYNCHRONIZATIONS[seed % 3])
+    names = [f'j{i}' for i in range(joints)]
+    trajectory = rc.to_trajectory(result, names, start_time=(0.0, 7.25)[seed % 2])
+    mask = checked_segments(trajectory)
+    found = peaks(trajectory, mask)
+    for factor in FACTORS:
+        # Limits around the plan's own peaks (some pass, some fail by a hair), symmetric and
+        # with lower bounds of their own.
+        for asymmetric in (False, True):
+            low = rng.uniform(1.0, 1.5, joints) if asymmetric else 1.0
+            limits = Limits.create(
+                names, max_velocity=found['velocity'] * factor,
+                max_acceleration=found['acceleration'] * factor,
+                max_jerk=found['jerk'] * factor,
+                min_velocity=-found['velocity'] * factor * low if asymmetric else None,
+                min_acceleration=(-found['acceleration'] * factor * low if asymmetric
+                                  else None))
+            screened = within_limits_cubic(trajectory, limits, mask)
+            if screened:
+                assert exact_violations(trajectory, limits) == []
+            if factor < 1 - 1e-9 and not asymmetric:
+                assert not screened              # every joint's peaks break their limits
+            if factor == 2.0:
+                assert screened                  # comfortably inside: the screen decides
+            trajectory._cache.clear()
+            assert_same_outcome(outcome(trajectory, limits),
+                                general_outcome(trajectory, limits, monkeypatch))
+
+
+@pytest.mark.parametrize('seed', range(30))
+def test_ruckig_plans_pass_the_fast_check_exactly_when_the_exact_check_passes(seed):
+    rng = np.random.default_rng(300 + seed)
+    problem_limits = {'max_velocity': rng.uniform(1, 2, 7),
+                      'max_acceleration': rng.uniform(2, 6, 7),
+                      'max_jerk': rng.uniform(10, 40, 7)}
+    a0 = rng.uniform(-0.8, 0.8, 7) * problem_limits['max_acceleration']
+    v0 = rng.uniform(-0.9, 0.9, 7) * (problem_limits['max_velocity']
+                                      - a0 ** 2 / (2 * problem_limits['max_jerk']))
+    names = [f'j{i}' for i in range(7)]
+    request = PlanRequest.create(
+        'ruckig', names, [{'positions': rng.uniform(-2, 2, 7), 'velocities': v0,
+                           'accelerations': a0}, {'positions': rng.uniform(-2, 2, 7)}],
+        problem_limits, {'synchronization': SYNCHRONIZATIONS[seed % 3]})
+    trajectory = plan(request)                  # the method's own limits: passed
+    assert violations(trajectory, request.limits) == []
+    assert exact_violations(trajectory, request.limits) == []
+
+
+def vertex_trajectory():
+    """
+    Two joints, two pieces; joint a's velocity peaks between the knots of its first piece.
+
+    a: q = t + t^2 - t^3 / 3 on [0, 2]: v = 1 + 2t - t^2 (1 at both knots 0 and 2, the
+    peak 2 at t = 1), acceleration 2 - 2t, jerk -2; then at rest. b: q = t / 2 throughout.
+    """
+    coefficients = np.array([
+        [[0.0, 1.0, 1.0, -1.0 / 3.0], [0.0, 0.5, 0.0, 0.0]],
+        [[2.0 / 3.0 + 2.0, 0.0, 0.0, 0.0], [1.0, 0.5, 0.0, 0.0]],
+    ])
+    return Trajectory([0.0, 2.0, 3.0], coefficients, ['a', 'b'])
+
+
+def test_a_velocity_peak_between_knots_is_caught_at_its_time_and_value(monkeypatch):
+    trajectory = vertex_trajectory()
+    # At the knots every quantity is within these limits; only the interior peak is not.
+    limits = Limits.create(['a', 'b'], max_velocity=1.5, max_acceleration=2.5, max_jerk=3.0)
+    samples = trajectory.sample(trajectory.breaks)
+    assert np.abs(samples.velocities).max() <= 1.0
+    assert within_limits_cubic(trajectory, limits) is None
+    found = outcome(trajectory, limits)
+    assert found[1:3] == ('velocity', 'a')
+    assert_allclose(found[3:], [1.0, 2.0, 1.5], rtol=0, atol=TOLERANCE)   # t, value, limit
+    assert_same_outcome(found, general_outcome(trajectory, limits, monkeypatch))
+    # Just above the peak it passes, by the screen alone.
+    loose = Limits.create(['a', 'b'], max_velocity=2.0 * (1 + 1e-6), max_acceleration=2.5,
+                          max_jerk=3.0)
+    assert within_limits_cubic(trajectory, loose) is True
+    assert outcome(trajectory, loose) is None
+    # A floor of its own: the negated plan breaks min_velocity at the same time.
+    negated = Trajectory(trajectory.breaks, -trajectory.coefficients, trajectory.joint_names)
+    floor = Limits.create(['a', 'b'], max_velocity=3.0, min_velocity=-1.5,
+                          max_acceleration=2.5, max_jerk=3.0)
+    assert within_limits_cubic(negated, floor) is None
+    found = outcome(negated, floor)
+    assert found[1:3] == ('velocity', 'a')
+    assert_allclose(found[3:], [1.0, -2.0, -1.5], rtol=0, atol=TOLERANCE)
+    assert_same_outcome(found, general_outcome(negated, floor, monkeypatch))
+
+
+def test_a_peak_inside_a_held_segment_is_skipped_and_after_it_caught(monkeypatch):
+    trajectory = vertex_trajectory()
+    limits = Limits.create(['a', 'b'], max_velocity=1.5, max_acceleration=2.5, max_jerk=3.0)
+    trajectory.limits_hold_from = [2.0, 0.0]       # joint a's first piece is its brake
+    mask = checked_segments(trajectory)
+    assert within_limits_cubic(trajectory, limits, mask) is True
+    assert outcome(trajectory, limits) is None
+    trajectory.limits_hold_from = [1.0, 0.0]       # a hold inside the piece keeps it checked
+    mask = checked_segments(trajectory)
+    assert within_limits_cubic(trajectory, limits, mask) is None
+    found = outcome(trajectory, limits)
+    assert found[1:3] == ('velocity', 'a')
+    assert_same_outcome(found, general_outcome(trajectory, limits, monkeypatch))
+
+
+@pytest.mark.parametrize('seed', range(30))
+def test_hand_built_violations_between_knots_are_caught(seed, monkeypatch):
+    rng = np.random.default_rng(400 + seed)
+    segments, joints = int(rng.integers(1, 12)), int(rng.integers(1, 5))
+    names = [f'j{i}' for i in range(joints)]
+    widths = rng.uniform(0.2, 1.5, segments)
+    breaks = np.concatenate([[rng.uniform(-2, 2)], widths]).cumsum()
+    # Per piece a velocity parabola with its vertex strictly inside: v = peak - k (tau - m)^2.
+    middle = widths[:, None] * rng.uniform(0.2, 0.8, (segments, joints))
+    peak = rng.uniform(-2, 2, (segments, joints))
+    curvature = rng.uniform(0.5, 3, (segments, joints)) * np.sign(peak)
+    coefficients = np.zeros((segments, joints, 4))
+    coefficients[..., 0] = rng.normal(0, 1, (segments, joints))
+    coefficients[..., 1] = peak - curvature * middle ** 2
+    coefficients[..., 2] = curvature * middle
+    coefficients[..., 3] = -curvature / 3
+    trajectory = Trajectory(breaks, coefficients, names)
+    knots = np.maximum(np.abs(coefficients[..., 1]),
+                       np.abs(peak - curvature * (widths[:, None] - middle) ** 2))
+    # At least the largest knot velocity, below the largest peak for some joints: their
+    # interiors break it, the knots never do.
+    limit = np.maximum(knots.max(axis=0),
+                       rng.uniform(0.6, 0.95, joints) * np.abs(peak).max(axis=0))
+    limits = Limits.create(names, max_velocity=limit, max_acceleration=1e3, max_jerk=1e3)
+    ratio = np.abs(peak) / limit
+    breaking = (ratio > 1 + 1e-9).any()
+    assert within_limits_cubic(trajectory, limits) is (None if breaking else True)
+    found = outcome(trajectory, limits)
+    assert (found is not None) == breaking
+    assert_same_outcome(found, general_outcome(trajectory, limits, monkeypatch))
+    if breaking:
+        k, j = np.unravel_index(np.argmax(ratio), peak.shape)
+        assert found[1:3] == ('velocity', names[j])
+        assert_allclose(found[3:5], [breaks[k] + middle[k, j], peak[k, j]], rtol=0,
+                        atol=1e-9)
+
+
+@pytest.mark.parametrize('degree', [1, 2])
+def test_lower_degrees_are_screened_as_cubics_with_zero_terms(degree, monkeypatch):
+    rng = np.random.default_rng(degree)
+    coefficients = rng.normal(0, 1, (6, 3, degree + 1))
+    trajectory = Trajectory(np.arange(7.0) * 0.5, coefficients, ['a', 'b', 'c'])
+    for scale in (0.5, 3.0):
+        limits = Limits.create(['a', 'b', 'c'], max_velocity=scale, max_acceleration=scale,
+                               max_jerk=scale)
+        screened = within_limits_cubic(trajectory, limits)
+        if screened:
+            assert exact_violations(trajectory, limits) == []
+        trajectory._cache.clear()
+        assert_same_outcome(outcome(trajectory, limits),
+                            general_outcome(trajectory, limits, monkeypatch))
+
+
+def test_unlimited_quantities_and_non_finite_values_are_handled():
+    trajectory = vertex_trajectory()
+    assert within_limits_cubic(trajectory, Limits.create(['a', 'b'], max_velocity=3.0)) is True
+    assert within_limits_cubic(trajectory, Limits.create(['a', 'b'], max_jerk=1.0)) is None
+    huge = Trajectory(trajectory.breaks, trajectory.coefficients * 1e300, ['a', 'b'])
+    with np.errstate(over='ignore', invalid='ignore'):  # the squares overflow to inf
+        assert within_limits_cubic(huge, Limits.create(['a', 'b'], max_velocity=1.0)) is None
+
+
+def test_hold_test_equals_the_elementwise_rule():
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        first = float(rng.choice([0.0, -5.0, 1e-3, 3.6e4, -3.6e4, 1e9]))
+        scale = max(1.0, abs(first))
+        breaks = first + scale * np.concatenate([[0.0], np.cumsum(rng.uniform(1e-13, 1, 3))])
+        hold = breaks[0] + rng.choice([-1.0, 0.0, 1.0], 4) * rng.choice(
+            [0.0, 1e-13, 1e-12, 1e-11, 0.3], 4) * scale
+        near = breaks[1] - rng.choice([0.0, 1e-15, 1e-12, 2e-12], 4) * scale
+        hold = np.where(rng.random(4) < 0.3, near, hold)
+        trajectory = Trajectory(breaks, np.zeros((3, 4, 1)), ['a', 'b', 'c', 'd'],
+                                limits_hold_from=hold)
+        slack = BREAK_TOLERANCE * np.maximum(1.0, np.abs(hold))
+        elementwise = float(np.max(hold + slack)) < float(breaks[1])
+        assert limits_module._all_held_before_first_break(trajectory) == elementwise
+        assert (checked_segments(trajectory).all() or not elementwise)
+
+
+# -- the reused ruckig problem --------------------------------------------------------------------
+def moving_request(rng, names, problem_limits, options=None, times=None):
+    n = len(names)
+    a0 = rng.uniform(-0.5, 0.5, n) * problem_limits['max_acceleration']
+    v0 = rng.uniform(-0.5, 0.5, n) * (problem_limits['max_velocity']
+                                      - a0 ** 2 / (2 * problem_limits['max_jerk']))
+    start = {'positions': rng.uniform(-1, 1, n), 'velocities': v0, 'accelerations': a0}
+    goal = {'positions': rng.uniform(-1, 1, n)}
+    if times is not None:
+        start['time'], goal['time'] = times
+    return PlanRequest.create('ruckig', names, [start, goal], problem_limits, options or {})
+
+
+def fresh_plan(request, monkeypatch):
+    """Plan ``request`` with a new RuckigProblem (nothing reused)."""
+    with monkeypatch.context() as patch:
+        patch.setattr(ruckig_method, '_PROBLEMS', threading.local())
+        return plan(request)
+
+
+def assert_same_plan(a, b):
+    assert_array_equal(a.breaks, b.breaks)
+    assert_array_equal(a.coefficients, b.coefficients)
+    assert_array_equal(a.limits_hold_from, b.limits_hold_from)
+
+
+def test_a_reused_problem_plans_what_a_fresh_one_plans(monkeypatch):
+    rng = np.random.default_rng(11)
+    requests = []
+    for n in (7, 7, 3):
+        names = [f'j{i}' for i in range(n)]
+        problem_limits = {'max_velocity': rng.uniform(1, 2, n),
+                          'max_acceleration': rng.uniform(2, 6, n),
+                          'max_jerk': rng.uniform(10, 40, n)}
+        requests += [moving_request(rng, names, problem_limits),
+                     moving_request(rng, names, problem_limits,
+                                    {'synchronization': 'phase'}),
+                     moving_request(rng, names, problem_limits, times=(0.0, 5.0)),
+                     moving_request(rng, names, problem_limits, {'control_period': 0.01})]
+    renamed = requests[0]
+    requests.append(PlanRequest.create('ruckig', [f'k{i}' for i in range(7)],
+                                       [{'positions': w.positions, 'velocities': w.velocities,
+                                         'accelerations': w.accelerations}
+                                        for w in renamed.waypoints], renamed.limits))
+    for _ in range(2):
+        for request in requests:
+            reused = plan(request)
+            assert reused.joint_names == request.joint_names
+            assert_same_plan(reused, fresh_plan(request, monkeypatch))
+
+
+def test_limit_values_changed_in_place_are_planned_with(monkeypatch):
+    rng = np.random.default_rng(12)
+    names = [f'j{i}' for i in range(4)]
+    request = moving_request(rng, names, {'max_velocity': np.full(4, 2.0),
+                                          'max_acceleration': np.full(4, 4.0),
+                                          'max_jerk': np.full(4, 30.0)})
+    before = plan(request)
+    request.limits.max_velocity[:] = 1.0       # the same Limits object, new values
+    after = plan(request)
+    assert after.duration > before.duration
+    assert_same_plan(after, fresh_plan(request, monkeypatch))
+
+
+def test_threads_plan_with_problems_of_their_own():
+    rng = np.random.default_rng(13)
+    names = [f'j{i}' for i in range(7)]
+    problem_limits = {'max_velocity': rng.uniform(1, 2, 7),
+                      'max_acceleration': rng.uniform(2, 6, 7),
+                      'max_jerk': rng.uniform(10, 40, 7)}
+    requests = [moving_request(rng, names, problem_limits) for _ in range(4)]
+    expected = [plan(request) for request in requests]
+    failures = []
+
+    def work(offset):
+        try:
+            for i in range(200):
+                k = (i + offset) % len(requests)
+                assert_same_plan(plan(requests[k]), expected[k])
+        except Exception as error:  # reported below, from the main thread
+            failures.append(error)
+
+    threads = [threading.Thread(target=work, args=(offset,)) for offset in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert failures == []
