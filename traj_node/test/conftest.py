@@ -51,7 +51,7 @@ PARALLEL_MODULES = {
     'test_fast_paths', 'test_flake8', 'test_goal_state', 'test_kinematics', 'test_layers',
     'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_pep257', 'test_poses',
     'test_recording', 'test_request', 'test_robot_model', 'test_speed_profile', 'test_splines',
-    'test_state',
+    'test_ruckig_fast_check', 'test_state',
     'test_tolerances',
     'test_topp', 'test_trajectory',
 }
