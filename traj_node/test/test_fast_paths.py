@@ -7,6 +7,7 @@ on every break, before the start, after the end, repeated and unsorted times).
 
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
+from planning_helpers import random_ruckig, ruckig_reference_conversion
 import pytest
 from traj_node.core import InvalidInputError, Trajectory
 from traj_node.core.trajectory import (
@@ -243,54 +244,6 @@ def test_anything_unusual_leaves_the_plain_path_for_the_checks(waypoints):
 
 
 # -- Ruckig conversion: the vectorised pass against the per-DoF reference ------------------
-def reference_conversion(ruckig_trajectory, joint_names, start_time=0.0):
-    """Convert one DoF at a time (phases of positive duration, sequential merge)."""
-    from traj_node.core import ruckig_convert as rc
-
-    phases = [rc._dof_phases(profile) for profile in ruckig_trajectory.profiles[0]]
-    end = max(float(ruckig_trajectory.duration), rc.ZERO_MOTION_DURATION_S)
-    end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
-    switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
-    switches = np.unique(switches[(switches >= 0) & (switches <= end)])
-    breaks, phase_times = rc._distinct_switches_sequential(switches, start_time)
-    breaks[-1] = end
-    coefficients = np.zeros((len(breaks) - 1, len(phases), 4))
-    for dof, (starts, p, v, a, j) in enumerate(phases):
-        index = np.searchsorted(starts, phase_times[:-1] + rc.MERGE_TOLERANCE_S,
-                                side='right') - 1
-        index = np.clip(index, 0, len(starts) - 1)
-        tau = breaks[:-1] - starts[index]
-        pj, vj, aj, jj = p[index], v[index], a[index], j[index]
-        coefficients[:, dof, 0] = pj + tau * (vj + tau * (aj / 2 + tau * jj / 6))
-        coefficients[:, dof, 1] = vj + tau * (aj + tau * jj / 2)
-        coefficients[:, dof, 2] = (aj + tau * jj) / 2
-        coefficients[:, dof, 3] = jj / 6
-    brakes = np.array([max(float(p.brake.duration), 0.0)
-                       for p in ruckig_trajectory.profiles[0]])
-    return breaks + start_time, coefficients, start_time + np.minimum(brakes, end)
-
-
-def random_ruckig(rng, joints, outside=False, synchronization='time'):
-    import ruckig
-    from traj_node.core.ruckig_convert import synchronization_enum
-
-    otg, inp, out = ruckig.Ruckig(joints), ruckig.InputParameter(joints), ruckig.Trajectory(
-        joints)
-    vmax, amax = rng.uniform(0.5, 2, joints), rng.uniform(1, 6, joints)
-    inp.max_velocity, inp.max_acceleration = list(vmax), list(amax)
-    inp.max_jerk = list(rng.uniform(5, 50, joints))
-    scale = 2.0 if outside else 0.5  # beyond the limits: ruckig brakes first
-    inp.current_position = list(rng.uniform(-2, 2, joints))
-    inp.current_velocity = list(rng.uniform(-scale, scale, joints) * vmax)
-    inp.current_acceleration = list(rng.uniform(-scale, scale, joints) * amax)
-    inp.target_position = list(rng.uniform(-2, 2, joints))
-    if rng.random() < 0.5:
-        inp.target_velocity = list(rng.uniform(-0.3, 0.3, joints) * vmax)
-    inp.synchronization = synchronization_enum(synchronization)
-    otg.calculate(inp, out)
-    return out
-
-
 @pytest.mark.parametrize('seed', range(40))
 def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
     from traj_node.core.ruckig_convert import to_trajectory
@@ -302,7 +255,7 @@ def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
     start_time = (0.0, 12.5, 3.6e4)[seed % 3]
     names = [f'j{i}' for i in range(joints)]
     fast = to_trajectory(result, names, start_time=start_time)
-    breaks, coefficients, hold = reference_conversion(result, names, start_time)
+    breaks, coefficients, hold = ruckig_reference_conversion(result, start_time)
     assert_array_equal(fast.breaks, breaks)
     assert_array_equal(fast.limits_hold_from, hold)
     for i in range(4):

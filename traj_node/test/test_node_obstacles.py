@@ -127,20 +127,24 @@ def test_a_colliding_goal_is_rejected_while_the_motion_goes_on(ros):
     assert not np.allclose(moving, FOLDED)  # it was moving when the other goal came
 
 
-def test_avoid_collisions_plans_joint_goals_around_the_block(ros):
-    from rclpy.parameter import Parameter
-
-    node = start_2r(ros, avoid_collisions=True)
+def go_around_the_block(ros, node):
+    """Send the goal across the block; it succeeds and every streamed setpoint is clear."""
     first = len(ros.setpoints)
     goal = verdict(ros, ACROSS)
     assert goal['state'] == 'accepted', goal
     ros.wait_state(goal['goal_id'], 'succeeded', timeout=15)
     ros.wait_final(ACROSS)
-    # every streamed setpoint is clear of the block
     positions = np.array([list(m.position) for m in ros.setpoints[first:]])
     scene = node.config.scene
     assert not scene.in_collision(positions[:, [0, 1]]).any()
     assert min(scene.clearance(q)[0] for q in positions[::5]) > 0
+
+
+def test_avoid_collisions_plans_joint_goals_around_the_block(ros):
+    from rclpy.parameter import Parameter
+
+    node = start_2r(ros, avoid_collisions=True)
+    go_around_the_block(ros, node)
     # switched off at run time: the straight way back is refused again
     assert node.set_parameters([Parameter('avoid_collisions', value=False)])[0].successful
     back = verdict(ros, START)
@@ -152,13 +156,7 @@ def test_a_method_that_needs_a_scene_plans_around_the_block_without_avoid_collis
     # from rest, as avoid_collisions does for every method.
     node = start_2r(ros, method='collision_free')
     assert not node.config.avoid_collisions
-    first = len(ros.setpoints)
-    goal = verdict(ros, ACROSS)
-    assert goal['state'] == 'accepted', goal
-    ros.wait_state(goal['goal_id'], 'succeeded', timeout=15)
-    ros.wait_final(ACROSS)
-    positions = np.array([list(m.position) for m in ros.setpoints[first:]])
-    assert not node.config.scene.in_collision(positions[:, [0, 1]]).any()
+    go_around_the_block(ros, node)
 
 
 def test_scene_parameters_are_validated(ros):

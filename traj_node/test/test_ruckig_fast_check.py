@@ -13,8 +13,8 @@ import threading
 
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
+from planning_helpers import random_ruckig, ruckig_reference_conversion
 import pytest
-import ruckig
 from traj_node.core import limits as limits_module
 from traj_node.core import ruckig_convert as rc
 from traj_node.core import ruckig_method
@@ -38,54 +38,6 @@ SYNCHRONIZATIONS = ('time', 'phase', 'none')
 def assert_close(actual, expected):
     scale = 1.0 + np.max(np.abs(expected), initial=0.0)
     assert_allclose(actual, expected, rtol=TOLERANCE, atol=TOLERANCE * scale)
-
-
-def random_ruckig(rng, joints, *, outside=False, synchronization='time'):
-    """Return ruckig's trajectory of a random problem (beyond the limits: it brakes first)."""
-    otg, inp, out = ruckig.Ruckig(joints), ruckig.InputParameter(joints), ruckig.Trajectory(
-        joints)
-    vmax, amax = rng.uniform(0.5, 2, joints), rng.uniform(1, 6, joints)
-    inp.max_velocity, inp.max_acceleration = list(vmax), list(amax)
-    inp.max_jerk = list(rng.uniform(5, 50, joints))
-    scale = 2.0 if outside else 0.5
-    inp.current_position = list(rng.uniform(-2, 2, joints))
-    inp.current_velocity = list(rng.uniform(-scale, scale, joints) * vmax)
-    inp.current_acceleration = list(rng.uniform(-scale, scale, joints) * amax)
-    inp.target_position = list(rng.uniform(-2, 2, joints))
-    if rng.random() < 0.5:
-        inp.target_velocity = list(rng.uniform(-0.3, 0.3, joints) * vmax)
-    inp.synchronization = rc.synchronization_enum(synchronization)
-    assert otg.calculate(inp, out) in (ruckig.Result.Working, ruckig.Result.Finished)
-    return out
-
-
-def plain_conversion(ruckig_trajectory, start_time):
-    """
-    Convert one DoF at a time: its phases of positive duration, the sequential merge.
-
-    Returns the breaks, the coefficients and the hold times.
-    """
-    phases = [rc._dof_phases(profile) for profile in ruckig_trajectory.profiles[0]]
-    end = max(float(ruckig_trajectory.duration), rc.ZERO_MOTION_DURATION_S)
-    end = max(end, 2 * float(np.spacing(abs(start_time) + end)))
-    switches = np.concatenate([s for s, *_ in phases] + [[0.0, end]])
-    switches = np.unique(switches[(switches >= 0) & (switches <= end)])
-    breaks, phase_times = rc._distinct_switches_sequential(switches, start_time)
-    breaks[-1] = end
-    coefficients = np.zeros((len(breaks) - 1, len(phases), 4))
-    for dof, (starts, p, v, a, j) in enumerate(phases):
-        # The last phase starting at or before each piece's phase time (with the tolerance).
-        passed = starts[None, :] <= phase_times[:-1, None] + rc.MERGE_TOLERANCE_S
-        index = np.count_nonzero(passed, axis=1) - 1
-        tau = breaks[:-1] - starts[index]
-        pj, vj, aj, jj = p[index], v[index], a[index], j[index]
-        coefficients[:, dof, 0] = pj + tau * (vj + tau * (aj / 2 + tau * jj / 6))
-        coefficients[:, dof, 1] = vj + tau * (aj + tau * jj / 2)
-        coefficients[:, dof, 2] = (aj + tau * jj) / 2
-        coefficients[:, dof, 3] = jj / 6
-    brakes = np.array([max(float(p.brake.duration), 0.0)
-                       for p in ruckig_trajectory.profiles[0]])
-    return breaks + start_time, coefficients, start_time + np.minimum(brakes, end)
 
 
 def outcome(trajectory, limits):
@@ -157,7 +109,7 @@ def test_conversion_equals_the_per_dof_rules(seed):
     start_time = (0.0, 0.0, 12.5, 3.6e4)[seed % 4]
     names = [f'j{i}' for i in range(joints)]
     fast = rc.to_trajectory(result, names, start_time=start_time)
-    breaks, coefficients, hold = plain_conversion(result, start_time)
+    breaks, coefficients, hold = ruckig_reference_conversion(result, start_time)
     assert_array_equal(fast.breaks, breaks)
     assert_array_equal(fast.limits_hold_from, hold)
     assert_array_equal(fast.waypoint_times, [breaks[0], breaks[-1]])
