@@ -220,10 +220,29 @@ def method_trajectories(rng):
     return found
 
 
+def raw_ruckig(start, target, vmax, amax, jmax):
+    """
+    Return ruckig's ``(Ruckig, InputParameter, Trajectory)`` of the request's problem.
+
+    The same problem as a ``ruckig`` request from the state ``start`` to ``target`` (dicts of
+    positions, velocities, accelerations) under these limits: the raw peer of the method.
+    """
+    import ruckig
+
+    n = len(start['positions'])
+    otg, parameters, output = ruckig.Ruckig(n), ruckig.InputParameter(n), ruckig.Trajectory(n)
+    parameters.current_position = list(start['positions'])
+    parameters.current_velocity = list(start['velocities'])
+    parameters.current_acceleration = list(start['accelerations'])
+    parameters.target_position = list(target['positions'])
+    parameters.max_velocity, parameters.max_acceleration = list(vmax), list(amax)
+    parameters.max_jerk = list(jmax)
+    return otg, parameters, output
+
+
 def bench_targets(repeats, rng):
     """Every target row: ours, the peer, the ratio and whether the target is met."""
     print('## targets: ours against the peer on the same inputs, same process\n')
-    import ruckig
     from scipy.interpolate import CubicSpline
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
@@ -290,13 +309,7 @@ def bench_targets(repeats, rng):
     target = {'positions': rng.uniform(-1, 1, n)}
     ruckig_request = PlanRequest.create('ruckig', names, [start, target], limits={
         'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': jmax})
-    otg, parameters, output = ruckig.Ruckig(n), ruckig.InputParameter(n), ruckig.Trajectory(n)
-    parameters.current_position = list(start['positions'])
-    parameters.current_velocity = list(start['velocities'])
-    parameters.current_acceleration = list(start['accelerations'])
-    parameters.target_position = list(target['positions'])
-    parameters.max_velocity, parameters.max_acceleration = list(vmax), list(amax)
-    parameters.max_jerk = list(jmax)
+    otg, parameters, output = raw_ruckig(start, target, vmax, amax, jmax)
     row('ruckig 7-DoF from a moving state: plan(request)', 'Ruckig.calculate',
         paired(lambda: plan(ruckig_request), lambda: otg.calculate(parameters, output)),
         10.0)
@@ -412,7 +425,6 @@ def bench_ruckig(repeats, rng):
     if reason:
         print(f'skipped: {reason} is not available\n')
         return
-    import ruckig
     from traj_node.core.planner import plan
     from traj_node.core.request import PlanRequest
 
@@ -426,15 +438,7 @@ def bench_ruckig(repeats, rng):
     request = PlanRequest.create('ruckig', names, [start, target], limits={
         'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': jmax})
 
-    otg = ruckig.Ruckig(dofs)
-    parameters = ruckig.InputParameter(dofs)
-    parameters.current_position = list(start['positions'])
-    parameters.current_velocity = list(start['velocities'])
-    parameters.current_acceleration = list(start['accelerations'])
-    parameters.target_position = list(target['positions'])
-    parameters.max_velocity, parameters.max_acceleration = list(vmax), list(amax)
-    parameters.max_jerk = list(jmax)
-    result = ruckig.Trajectory(dofs)
+    otg, parameters, result = raw_ruckig(start, target, vmax, amax, jmax)
 
     def raw():
         otg.calculate(parameters, result)

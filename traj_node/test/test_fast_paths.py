@@ -244,16 +244,20 @@ def test_anything_unusual_leaves_the_plain_path_for_the_checks(waypoints):
 
 
 # -- Ruckig conversion: the vectorised pass against the per-DoF reference ------------------
-@pytest.mark.parametrize('seed', range(40))
-def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
-    from traj_node.core.ruckig_convert import to_trajectory
-
+def ruckig_case(seed):
+    """Return a seeded random ruckig result, its joint names and a start time to convert at."""
     rng = np.random.default_rng(seed)
     joints = int(rng.integers(1, 8))
     result = random_ruckig(rng, joints, outside=seed % 3 == 0,
                            synchronization=('time', 'phase', 'none')[seed % 3])
-    start_time = (0.0, 12.5, 3.6e4)[seed % 3]
-    names = [f'j{i}' for i in range(joints)]
+    return result, [f'j{i}' for i in range(joints)], (0.0, 12.5, 3.6e4)[seed % 3]
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_vectorised_ruckig_conversion_equals_the_per_dof_reference(seed):
+    from traj_node.core.ruckig_convert import to_trajectory
+
+    result, names, start_time = ruckig_case(seed)
     fast = to_trajectory(result, names, start_time=start_time)
     breaks, coefficients, hold = ruckig_reference_conversion(result, start_time)
     assert_array_equal(fast.breaks, breaks)
@@ -273,12 +277,7 @@ def test_a_ruckig_motion_plays_what_its_exact_conversion_holds(seed):
     """
     from traj_node.core.ruckig_motion import RuckigMotion
 
-    rng = np.random.default_rng(seed)
-    joints = int(rng.integers(1, 8))
-    result = random_ruckig(rng, joints, outside=seed % 3 == 0,
-                           synchronization=('time', 'phase', 'none')[seed % 3])
-    start_time = (0.0, 12.5, 3.6e4)[seed % 3]
-    names = [f'j{i}' for i in range(joints)]
+    result, names, start_time = ruckig_case(seed)
     motion = RuckigMotion(result, names, start_time=start_time)
     trajectory = motion.trajectory
     assert motion.end_time == trajectory.end_time and motion.start_time == start_time
