@@ -220,6 +220,25 @@ def method_trajectories(rng):
     return found
 
 
+def moving_ruckig_problem(rng, names):
+    """
+    Return a random ``ruckig`` request from a moving state, and its raw peer.
+
+    ``(request, (Ruckig, InputParameter, Trajectory))``: the same problem for the method and
+    for a raw ``Ruckig.calculate``, over the joints ``names``.
+    """
+    from traj_node.core.request import PlanRequest
+
+    n = len(names)
+    vmax, amax, jmax = rng.uniform(1, 2, n), rng.uniform(2, 6, n), rng.uniform(10, 40, n)
+    start = {'positions': rng.uniform(-1, 1, n), 'velocities': rng.uniform(-0.5, 0.5, n),
+             'accelerations': rng.uniform(-1, 1, n)}
+    target = {'positions': rng.uniform(-1, 1, n)}
+    request = PlanRequest.create('ruckig', names, [start, target], limits={
+        'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': jmax})
+    return request, raw_ruckig(start, target, vmax, amax, jmax)
+
+
 def raw_ruckig(start, target, vmax, amax, jmax):
     """
     Return ruckig's ``(Ruckig, InputParameter, Trajectory)`` of the request's problem.
@@ -303,18 +322,14 @@ def bench_targets(repeats, rng):
                    lambda: [spline(instant, d) for d in range(3)]), 1.0)
 
     # Ruckig from a moving state against raw Ruckig.calculate.
-    vmax, amax, jmax = rng.uniform(1, 2, n), rng.uniform(2, 6, n), rng.uniform(10, 40, n)
-    start = {'positions': rng.uniform(-1, 1, n), 'velocities': rng.uniform(-0.5, 0.5, n),
-             'accelerations': rng.uniform(-1, 1, n)}
-    target = {'positions': rng.uniform(-1, 1, n)}
-    ruckig_request = PlanRequest.create('ruckig', names, [start, target], limits={
-        'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': jmax})
-    otg, parameters, output = raw_ruckig(start, target, vmax, amax, jmax)
+    ruckig_request, (otg, parameters, output) = moving_ruckig_problem(rng, names)
     row('ruckig 7-DoF from a moving state: plan(request)', 'Ruckig.calculate',
         paired(lambda: plan(ruckig_request), lambda: otg.calculate(parameters, output)),
         10.0)
 
-    # Topp through 10 x 7 waypoints against raw toppra (N = 100, constant acceleration).
+    # Topp through 10 x 7 waypoints against raw toppra (N = 100, constant acceleration),
+    # under the ruckig row's velocity and acceleration limits.
+    vmax, amax = ruckig_request.limits.max_velocity, ruckig_request.limits.max_acceleration
     import logging
 
     logging.getLogger('toppra').setLevel(logging.ERROR)
@@ -426,19 +441,10 @@ def bench_ruckig(repeats, rng):
         print(f'skipped: {reason} is not available\n')
         return
     from traj_node.core.planner import plan
-    from traj_node.core.request import PlanRequest
 
     dofs = 7
-    names = [f'j{i}' for i in range(dofs)]
-    vmax, amax, jmax = (rng.uniform(1, 2, dofs), rng.uniform(2, 6, dofs),
-                        rng.uniform(10, 40, dofs))
-    start = {'positions': rng.uniform(-1, 1, dofs), 'velocities': rng.uniform(-0.5, 0.5, dofs),
-             'accelerations': rng.uniform(-1, 1, dofs)}
-    target = {'positions': rng.uniform(-1, 1, dofs)}
-    request = PlanRequest.create('ruckig', names, [start, target], limits={
-        'max_velocity': vmax, 'max_acceleration': amax, 'max_jerk': jmax})
-
-    otg, parameters, result = raw_ruckig(start, target, vmax, amax, jmax)
+    request, (otg, parameters, result) = moving_ruckig_problem(
+        rng, [f'j{i}' for i in range(dofs)])
 
     def raw():
         otg.calculate(parameters, result)
