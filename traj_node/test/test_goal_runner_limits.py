@@ -6,7 +6,6 @@ come to rest), and that brake must stay inside the joints' position limits too, 
 plan up to the target.
 """
 
-import dataclasses
 
 from conftest import JOINTS
 import numpy as np
@@ -18,7 +17,7 @@ def runner_with_upper_limit(upper):
     runner, statuses = make_runner()
     limits = np.tile([-np.inf, np.inf], (len(JOINTS), 1))
     limits[0, 1] = upper
-    runner.reconfigure(dataclasses.replace(runner.config, position_limits=limits))
+    runner.reconfigure(runner.config.with_position_limits(limits))
     return runner, statuses
 
 

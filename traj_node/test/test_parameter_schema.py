@@ -175,7 +175,7 @@ def test_position_limits_are_the_limits_bounds():
     config = make_config(params())
     assert_allclose(config.position_limits, [[-math.inf, math.inf]] * 3)
     bounds = np.array([[-1.0, 1.0], [-2.0, 0.5], [-math.inf, 3.0]])
-    limited = dataclasses.replace(config, position_limits=bounds)
+    limited = config.with_position_limits(bounds)
     assert_allclose(limited.limits.min_position, bounds[:, 0])
     assert_allclose(limited.limits.max_position, bounds[:, 1])
     assert_allclose(limited.position_limits, bounds)
@@ -190,10 +190,9 @@ def test_position_limits_are_the_limits_bounds():
 def test_a_node_config_unpickles_in_a_process_that_never_imports_rclpy():
     from traj_node.ros.parameters import make_config
 
-    config = dataclasses.replace(
-        make_config(params(initial_positions=[0.0, 0.5, 1.0], blend_radius=0.02,
-                           **{'diagnostics.stall_time': 0.4})),
-        position_limits=[[-1.0, 1.0]] * 3)
+    config = make_config(params(initial_positions=[0.0, 0.5, 1.0], blend_radius=0.02,
+                                **{'diagnostics.stall_time': 0.4})).with_position_limits(
+        [[-1.0, 1.0]] * 3)
     script = (
         'import pickle, sys\n'
         'config = pickle.loads(sys.stdin.buffer.read())\n'

@@ -452,8 +452,7 @@ def test_a_cartesian_resume_whose_path_cannot_be_planned_is_refused_and_stays_pa
         reason = r'cannot resume goal 7: .*singular'
     else:
         # The remaining path needs beta down to 0.9 rad: a limit of 1.0 refuses it.
-        runner.reconfigure(dataclasses.replace(
-            config, position_limits=np.array([[-3.0, 3.0], [1.0, 3.0]])))
+        runner.reconfigure(config.with_position_limits(np.array([[-3.0, 3.0], [1.0, 3.0]])))
         reason = (r"cannot resume goal 7: planned position of joint 'beta' reaches 0\.9 at "
                   r't = [0-9.]+ s: beyond its position limit 1$')
     for _ in range(2):   # refused, still paused: it can be tried again

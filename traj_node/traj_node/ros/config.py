@@ -56,19 +56,11 @@ def _position_limits(self):
                             np.full(n, np.inf) if upper is None else upper]).astype(float)
 
 
-def _with_position_limits(init):
-    def __init__(self, *, position_limits=None, **fields):
-        init(self, **fields)
-        if position_limits is not None:
-            bounds = np.asarray(position_limits, dtype=float).reshape(-1, 2)
-            object.__setattr__(self, 'limits', dataclasses.replace(
-                self.limits, min_position=bounds[:, 0].copy(),
-                max_position=bounds[:, 1].copy()))
-
-    __init__.__doc__ = (
-        'Set the fields; ``position_limits`` ((n, 2), optional) replaces the position bounds '
-        'of ``limits``, also in dataclasses.replace.')
-    return __init__
+def _with_position_limits(self, position_limits):
+    """Return a copy whose ``limits`` have the position bounds ``position_limits`` (n, 2)."""
+    bounds = np.asarray(position_limits, dtype=float).reshape(-1, 2)
+    return dataclasses.replace(self, limits=dataclasses.replace(
+        self.limits, min_position=bounds[:, 0].copy(), max_position=bounds[:, 1].copy()))
 
 
 def _default(value):
@@ -125,18 +117,16 @@ def config_class(specs=schema.SCHEMA, name='NodeConfig', module=__name__, groups
     Return a frozen dataclass with the fields of :func:`config_fields`, as NodeConfig is.
 
     Its fields are keyword-only; it has the ``period_s`` and ``position_limits`` properties,
-    and takes ``position_limits`` as a keyword. ``module`` and ``name`` are where pickle
-    finds it.
+    and ``with_position_limits(bounds)``. ``module`` and ``name`` are where pickle finds it.
     """
     cls = dataclasses.make_dataclass(
         name, config_fields(specs, groups, derived), frozen=True, kw_only=True,
         namespace={'__module__': module,
                    '__doc__': 'Every parameter value, checked; arrays as numpy (n,).',
                    'period_s': property(_period_s),
-                   'position_limits': property(_position_limits)})
+                   'position_limits': property(_position_limits),
+                   'with_position_limits': _with_position_limits})
     cls.__module__, cls.__qualname__ = module, name
-    cls.__init__ = _with_position_limits(cls.__init__)
-    cls.__init__.__qualname__ = f'{name}.__init__'
     return cls
 
 
