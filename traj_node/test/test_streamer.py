@@ -1,12 +1,22 @@
 """The streaming thread: absolute deadlines, errors never stop it, overruns are counted."""
 
+import gc
+import os
 import sys
 import threading
 import time
 
 import numpy as np
 import pytest
-from traj_node.ros.streamer import Streamer, SWITCH_INTERVAL_FRACTION
+from traj_node.ros.streamer import (
+    freeze_startup_objects,
+    MAX_SLICE_S,
+    MIN_SLICE_S,
+    request_slice,
+    SLICE_FRACTION,
+    Streamer,
+    SWITCH_INTERVAL_FRACTION,
+)
 
 PERIOD = 0.004
 
@@ -107,7 +117,80 @@ def test_realtime_priority_is_granted_or_the_refusal_is_reported():
     if streamer.scheduling_error is None:
         assert streamer.scheduling == 'SCHED_FIFO 10'
     else:
-        assert streamer.scheduling == 'normal' and 'Error' in streamer.scheduling_error
+        assert streamer.scheduling.startswith('normal') and 'Error' in streamer.scheduling_error
+
+
+def _kernel_slice_ns(thread_id):
+    """Return the fair-scheduler slice of a thread, ns, as /proc reports it (or None)."""
+    try:
+        with open(f'/proc/self/task/{thread_id}/sched') as status:
+            for line in status:
+                if line.startswith('se.slice '):
+                    return int(line.split(':')[1])
+    except OSError:
+        pass
+    return None
+
+
+def test_normal_scheduling_asks_for_a_slice_of_a_fraction_of_the_period_keeping_the_niceness():
+    if _kernel_slice_ns(threading.get_native_id()) is None:
+        pytest.skip('this kernel reports no scheduler slice in /proc')
+    found = {}
+
+    def start_from_a_nicer_thread():
+        # A thread inherits its creator's niceness: the streaming thread must keep it.
+        os.setpriority(os.PRIO_PROCESS, 0, os.getpriority(os.PRIO_PROCESS, 0) + 3)
+        found['nice'] = os.getpriority(os.PRIO_PROCESS, 0)
+        found['streamer'] = Streamer(PERIOD, lambda: None).start()
+
+    helper = threading.Thread(target=start_from_a_nicer_thread)
+    helper.start()
+    helper.join()
+    streamer = found['streamer']
+    try:
+        thread = next(t for t in threading.enumerate() if t.name == 'traj_node_streamer')
+        wanted_ns = round(SLICE_FRACTION * PERIOD * 1e9)   # 600 µs at 250 Hz
+        granted_ns = _kernel_slice_ns(thread.native_id)
+        if streamer.scheduling == 'normal':
+            pytest.skip(f'this kernel keeps its own slice ({granted_ns} ns): no custom slices')
+        assert streamer.scheduling == f'normal, slice {wanted_ns / 1000:.0f} µs'
+        assert granted_ns == wanted_ns
+        assert os.sched_getscheduler(thread.native_id) == os.SCHED_OTHER
+        assert os.getpriority(os.PRIO_PROCESS, thread.native_id) == found['nice']
+    finally:
+        streamer.stop()
+
+
+def test_the_slice_request_is_clamped_to_the_kernel_range():
+    if _kernel_slice_ns(threading.get_native_id()) is None:
+        pytest.skip('this kernel reports no scheduler slice in /proc')
+    found = {}
+
+    def ask(slice_s):
+        found[slice_s] = (request_slice(slice_s), _kernel_slice_ns(threading.get_native_id()))
+
+    for slice_s in (MIN_SLICE_S, 2.5e-4, MAX_SLICE_S):
+        thread = threading.Thread(target=ask, args=(slice_s,))
+        thread.start()
+        thread.join()
+    if found[2.5e-4][0] is None:
+        pytest.skip('this kernel has no custom slices')
+    for slice_s, (granted, kernel_ns) in found.items():
+        assert granted == pytest.approx(slice_s, abs=1e-12)
+        assert kernel_ns == round(slice_s * 1e9)
+
+
+def test_frozen_startup_objects_are_out_of_the_collectors_reach():
+    startup = [[i] for i in range(20000)]  # tracked containers, alive at the freeze
+    before = len(gc.get_objects())
+    try:
+        freeze_startup_objects()
+        assert gc.get_freeze_count() >= before
+        # A full collection walks only the objects tracked after the freeze.
+        assert len(gc.get_objects()) < 1000
+    finally:
+        gc.unfreeze()
+    assert len(gc.get_objects()) >= len(startup)
 
 
 def test_period_must_be_positive():

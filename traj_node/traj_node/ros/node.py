@@ -77,6 +77,7 @@ from .plan_jobs import kinematic_chain, plan_cartesian_poses
 from .robot_description import RobotDescriptionTopic
 from .servo import SERVO_TOPIC, ServoInput
 from .sim_time import make_streamer
+from .streamer import freeze_startup_objects
 from ..core import get_method, InvalidInputError, TrajectoryError
 
 # The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
@@ -252,7 +253,7 @@ class TrajNode(Node):
                 f'({self.streamer.scheduling_error}): streaming with normal scheduling')
         self.get_logger().info(
             f'streaming {len(self.config.joint_names)} joints at {self.config.control_rate:g} Hz '
-            f'as {self.config.setpoint_type} ({self.streamer.scheduling} scheduling); '
+            f'as {self.config.setpoint_type} (scheduling: {self.streamer.scheduling}); '
             f'method {self.config.method}')
 
     def _start_action_server(self):
@@ -660,6 +661,7 @@ def main(args=None, node_class=None):
             sim_thread = threading.Thread(target=_spin_until, args=(sim_executor, sim_done),
                                           daemon=True, name='traj_node_sim')
             sim_thread.start()
+        freeze_startup_objects()  # full collections then skip the startup heap
         while not stop_requested.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SIGNAL_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -9,8 +9,12 @@ rate exact whatever each tick costs; Python >= 3.11 implements ``time.sleep`` wi
 period late the missed deadlines are skipped (not made up in a burst) and counted as overruns.
 """
 
+import ctypes
+import gc
 import math
 import os
+import platform
+import struct
 import sys
 import threading
 import time
@@ -20,6 +24,61 @@ import time
 # thread (the executor building a message) holds it.
 SWITCH_INTERVAL_FRACTION = 0.05
 MIN_SWITCH_INTERVAL_S = 2e-5
+# Under normal scheduling the streaming thread asks the kernel for a short time slice. The
+# fair scheduler (EEVDF, Linux >= 6.12) gives a task with a shorter slice an earlier virtual
+# deadline, so when the thread wakes for its tick it preempts a CPU-bound task at once
+# instead of waiting for the end of that task's slice (0.7-3 ms, a period or more at
+# 500 Hz). It needs no privilege and does not change the thread's share of the CPU; older
+# kernels accept the request and ignore it. The slice is a fraction of the period, within
+# the kernel's range.
+SLICE_FRACTION = 0.15
+MIN_SLICE_S, MAX_SLICE_S = 1e-4, 0.1
+# (sched_setattr, sched_getattr) system call numbers; other machines skip the request.
+_SCHED_ATTR_CALLS = {'x86_64': (314, 315), 'aarch64': (274, 275)}
+# struct sched_attr, its first version (48 bytes): size, policy, flags, nice, priority,
+# runtime (the slice of a fair task, ns), deadline, period.
+_SCHED_ATTR = struct.Struct('=IIQiIQQQ')
+_SCHED_OTHER = 0
+
+
+def request_slice(slice_s):
+    """
+    Ask for a fair-scheduler time slice of ``slice_s`` for the calling thread.
+
+    Returns the slice granted, s, as the kernel reads it back, or None: not Linux on x86_64
+    or aarch64, a refusal, or a kernel without custom slices (it reads back 0). The
+    thread keeps its policy (normal) and its niceness.
+    """
+    calls = _SCHED_ATTR_CALLS.get(platform.machine())
+    if calls is None or not sys.platform.startswith('linux'):
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        nice = os.getpriority(os.PRIO_PROCESS, 0)  # pid 0: the calling thread on Linux
+        request = ctypes.create_string_buffer(_SCHED_ATTR.pack(
+            _SCHED_ATTR.size, _SCHED_OTHER, 0, nice, 0, round(slice_s * 1e9), 0, 0))
+        if libc.syscall(calls[0], 0, request, 0) != 0:
+            return None
+        granted = ctypes.create_string_buffer(_SCHED_ATTR.size)
+        if libc.syscall(calls[1], 0, granted, _SCHED_ATTR.size, 0) != 0:
+            return None
+    except (AttributeError, OSError):
+        return None
+    runtime = _SCHED_ATTR.unpack(granted.raw)[5]
+    return runtime * 1e-9 if runtime else None
+
+
+def freeze_startup_objects():
+    """
+    Move every object alive now out of the garbage collector's reach (``gc.freeze``).
+
+    Called once a node has started. A full collection walks every tracked object while it
+    holds the interpreter lock: some 40 000 after the imports, 7-35 ms measured on this
+    project's machine, up to 17 periods of a 500 Hz stream. Objects frozen at startup (modules,
+    classes, the node's own) live as long as the process anyway; a full collection then
+    walks only what was allocated since (well under a millisecond).
+    """
+    gc.freeze()
 
 
 class Streamer:
@@ -28,7 +87,9 @@ class Streamer:
 
     ``tick`` must not raise; an exception is handed to ``on_error`` and the loop goes on.
     ``realtime_priority`` 1..99 asks for SCHED_FIFO (the usual setting on a PREEMPT_RT robot
-    PC); whether it was granted is in ``scheduling`` / ``scheduling_error``.
+    PC); whether it was granted is in ``scheduling`` / ``scheduling_error``. Under normal
+    scheduling the thread asks for a short time slice (:func:`request_slice`,
+    :data:`SLICE_FRACTION` of the period).
     Counters: ``ticks``, ``overruns`` (deadlines skipped), ``max_lateness_s``.
     During a tick, ``deadline`` is its deadline (``time.monotonic()`` s) and ``periods`` the
     control periods since the previous tick's deadline (1, or more after skipped deadlines),
@@ -43,7 +104,8 @@ class Streamer:
         self.tick = tick
         self.on_error = on_error
         self.realtime_priority = int(realtime_priority)
-        self.scheduling = 'normal'   # what the thread got: "normal" or "SCHED_FIFO <priority>"
+        # What the thread got: "normal", "normal, slice <µs> µs" or "SCHED_FIFO <priority>".
+        self.scheduling = 'normal'
         self.scheduling_error = None  # why SCHED_FIFO was refused, if it was
         self._scheduled = threading.Event()
         self.ticks = 0
@@ -84,13 +146,22 @@ class Streamer:
         return self._thread.is_alive()
 
     def _set_scheduling(self):
-        """SCHED_FIFO for this thread when asked (pid 0 = the calling thread on Linux)."""
+        """
+        Set this thread's scheduling (pid 0 = the calling thread on Linux).
+
+        SCHED_FIFO when asked; otherwise, or when it is refused, a short time slice.
+        """
         if self.realtime_priority > 0:
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
                 self.scheduling = f'SCHED_FIFO {self.realtime_priority}'
             except (AttributeError, OSError) as error:  # not Linux, or not permitted
                 self.scheduling_error = f'{type(error).__name__}: {error}'
+        if not self.scheduling.startswith('SCHED_FIFO'):
+            wanted = min(max(SLICE_FRACTION * self.period_s, MIN_SLICE_S), MAX_SLICE_S)
+            granted = request_slice(wanted)
+            if granted is not None:
+                self.scheduling = f'normal, slice {granted * 1e6:.0f} µs'
         self._scheduled.set()
 
     def _run(self):
