@@ -7,9 +7,11 @@ fresh worker.
 
 import math
 import os
+import socket
 import threading
 import time
 
+import numpy as np
 import pytest
 from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
 from traj_node.ros import plan_executor
@@ -242,3 +244,96 @@ def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
         assert pids.read_text().split() == [first[0], str(fresh)]
     finally:
         worker.close()
+
+
+def big_plan_parts(rows, seed):
+    """Return a large writable array, a large read-only one, a small one and large bytes."""
+    rng = np.random.default_rng(seed)
+    frozen = rng.normal(size=(rows, 6))
+    frozen.flags.writeable = False
+    return {'coefficients': rng.normal(size=(rows, 6, 4)), 'frozen': frozen,
+            'breaks': np.arange(5.0), 'message': rng.bytes(3 * rows)}
+
+
+def test_large_arrays_and_bytes_come_back_exact_and_as_they_were_sent(executor):
+    expected = big_plan_parts(200_000, 7)  # 38 MB of coefficients
+    got = executor.run(big_plan_parts, 200_000, 7)
+    for name in ('coefficients', 'frozen', 'breaks'):
+        np.testing.assert_array_equal(got[name], expected[name])
+        assert got[name].dtype == expected[name].dtype
+    assert got['coefficients'].flags.writeable and not got['frozen'].flags.writeable
+    assert type(got['message']) is bytes and got['message'] == expected['message']
+
+
+def serialized_message(size, seed):
+    """Return ``size`` random bytes: a job's serialized message."""
+    return np.random.default_rng(seed).bytes(size)
+
+
+@pytest.mark.parametrize('size', [10, plan_executor.OUT_OF_BAND_BYTES, 30_000_000])
+def test_a_serialized_message_comes_back_as_the_bytes_a_publisher_takes(executor, size):
+    got = executor.run(serialized_message, size, 3)
+    assert type(got) is bytes
+    assert got == serialized_message(size, 3)
+
+
+def test_a_large_buffer_is_received_into_its_own_memory_and_a_small_one_stays_in_band():
+    left, right = socket.socketpair()
+    big, small = np.arange(plan_executor.OUT_OF_BAND_BYTES // 8 * 3, dtype=float), np.ones(3)
+    try:
+        sent = threading.Thread(target=plan_executor.send_value, args=(left, (big, small)))
+        sent.start()
+        got_big, got_small = plan_executor.recv_value(right)
+        sent.join()
+    finally:
+        left.close()
+        right.close()
+    np.testing.assert_array_equal(got_big, big)
+    np.testing.assert_array_equal(got_small, small)
+    # The big array is a view of the uint8 buffer the socket was read into (no copy out of a
+    # pickle); the small one was unpickled from the stream (its own memory).
+    assert got_big.base is not None and got_big.base.dtype == np.uint8
+    assert got_big.base.nbytes == big.nbytes
+    assert got_small.base is None or got_small.base.dtype != np.uint8
+
+
+def _wire_bytes(value):
+    """Return the bytes send_value writes for ``value``."""
+    left, right = socket.socketpair()
+    try:
+        sender = threading.Thread(target=lambda: (plan_executor.send_value(left, value),
+                                                  left.shutdown(socket.SHUT_WR)))
+        sender.start()
+        chunks = iter(lambda: right.recv(1 << 20), b'')
+        data = b''.join(chunks)
+        sender.join()
+        return data
+    finally:
+        left.close()
+        right.close()
+
+
+@pytest.mark.parametrize('cut', ['header', 'pickle', 'buffer'])
+def test_a_peer_that_closes_mid_message_is_the_end_of_the_stream(cut):
+    big = np.arange(plan_executor.OUT_OF_BAND_BYTES, dtype=float)
+    wire = _wire_bytes(big)
+    assert len(wire) > big.nbytes
+    keep = {'header': 7, 'pickle': 40, 'buffer': len(wire) - 1}[cut]
+    left, right = socket.socketpair()
+    try:
+        sender = threading.Thread(target=lambda: (left.sendall(wire[:keep]), left.close()))
+        sender.start()
+        with pytest.raises(EOFError):
+            plan_executor.recv_value(right)
+        sender.join()
+    finally:
+        right.close()
+    left, right = socket.socketpair()
+    try:  # the whole message is the value
+        sender = threading.Thread(target=left.sendall, args=(wire,))
+        sender.start()
+        np.testing.assert_array_equal(plan_executor.recv_value(right), big)
+        sender.join()
+    finally:
+        left.close()
+        right.close()

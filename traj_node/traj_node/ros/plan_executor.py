@@ -11,6 +11,13 @@ stream however it is threaded. A worker process has its own interpreter; the nod
 that waits for the result blocks in ``recv`` with the GIL released, and only the result
 (a Trajectory: breaks and coefficients) crosses back, pickled.
 
+Jobs and results cross a socket pair as pickles (protocol 5) whose large buffers (arrays,
+and a serialized message) travel out of band (:func:`send_value`, :func:`recv_value`): the
+receiver reads each one straight into the memory it ends in, with the GIL released, instead
+of unpickling a copy of it under the GIL. A long Cartesian plan is tens of megabytes: through
+a multiprocessing ``Connection`` it cost the node about 40 ms of GIL to receive (and as much
+again to hand on to the message worker), twenty periods of a 500 Hz stream.
+
 The worker is forked from a ``forkserver`` that has imported the planner core once, so that a
 new worker is ready in milliseconds: :meth:`ProcessExecutor.cancel` (a stop, a pause,
 shutdown) kills the worker in the middle of a plan, and the next plan starts a fresh one. The
@@ -23,8 +30,13 @@ import importlib
 import multiprocessing
 from multiprocessing import spawn
 import os
+import pickle
+import socket
+import struct
 import sys
 import threading
+
+import numpy as np
 
 from ..core import InfeasibleError, methods
 
@@ -41,7 +53,88 @@ PRELOAD = ['traj_node.ros.plan_jobs', 'traj_node.core.online', 'traj_node.ros.co
 WORKER_NICENESS = 10
 
 
+# Buffers of at least this many bytes travel out of band; smaller ones stay in the pickle.
+OUT_OF_BAND_BYTES = 1 << 16
+# A message: its pickle's length and its buffer count, then per buffer its length and whether
+# it is read-only, then the pickle and the buffers.
+_HEADER = struct.Struct('<QQ')
+
 _start_lock = threading.Lock()
+
+
+def send_value(sock, value):
+    """
+    Send ``value`` on the stream socket ``sock``, its large buffers out of band.
+
+    The pickle (protocol 5) keeps buffers under :data:`OUT_OF_BAND_BYTES`; the larger ones (a
+    contiguous array's memory, a ``pickle.PickleBuffer``) are sent as they lie in memory,
+    with the GIL released while the kernel copies them.
+    """
+    buffers = []
+
+    def out_of_band(buffer):
+        raw = buffer.raw()
+        if raw.nbytes < OUT_OF_BAND_BYTES:
+            return True  # in band
+        buffers.append(raw)
+        return False
+
+    data = pickle.dumps(value, protocol=5, buffer_callback=out_of_band)
+    count = len(buffers)
+    sock.sendall(b''.join((
+        _HEADER.pack(len(data), count),
+        struct.pack(f'<{count}Q{count}?', *(raw.nbytes for raw in buffers),
+                    *(raw.readonly for raw in buffers)),
+        data)))
+    for raw in buffers:
+        sock.sendall(raw)
+
+
+def recv_value(sock):
+    """
+    Receive a value :func:`send_value` sent; raises EOFError when the peer closed.
+
+    Each out-of-band buffer is received in one call, with the GIL released, into the object
+    the value keeps: a bytes object for a read-only buffer (a serialized message arrives as
+    the bytes a publisher takes), a fresh array's memory for a writable one (the array
+    unpickles as a view of it, writable as it was).
+    """
+    length, count = _HEADER.unpack(_recv_exactly(sock, _HEADER.size))
+    layout = struct.unpack(f'<{count}Q{count}?', _recv_exactly(sock, count * 9))
+    data = _recv_exactly(sock, length)
+    buffers = [_recv_exactly(sock, size) if readonly else _recv_into_array(sock, size)
+               for size, readonly in zip(layout[:count], layout[count:])]
+    return pickle.loads(data, buffers=buffers)
+
+
+def _recv_exactly(sock, size):
+    """Return the next ``size`` bytes of ``sock`` as bytes."""
+    data = sock.recv(size, socket.MSG_WAITALL) if size else b''
+    while len(data) < size:  # cut short by a signal, or the end of the stream
+        more = sock.recv(size - len(data), socket.MSG_WAITALL)
+        if not more:
+            raise EOFError('the peer closed the connection')
+        data += more
+    return data
+
+
+def _recv_into_array(sock, size):
+    """Return the next ``size`` bytes of ``sock`` in a fresh writable uint8 array."""
+    array = np.empty(size, dtype=np.uint8)
+    view, received = memoryview(array), 0
+    while received < size:
+        count = sock.recv_into(view[received:], size - received, socket.MSG_WAITALL)
+        if count == 0:
+            raise EOFError('the peer closed the connection')
+        received += count
+    return array
+
+
+def _socket_of(connection):
+    """Return a socket for the socket pair end ``connection`` (a duplex Pipe's), closing it."""
+    sock = socket.fromfd(connection.fileno(), socket.AF_UNIX, socket.SOCK_STREAM)
+    connection.close()
+    return sock
 
 
 def _start_without_main(process):
@@ -126,20 +219,26 @@ def _serve(connection, modules=(), warm_up=None):
             warm_up()
     except Exception:  # raised again, with its message, by the first job that needs it
         pass
+    sock = _socket_of(connection)
     while True:
         try:
-            function, args, modules = connection.recv()
+            function, args, modules = recv_value(sock)
         except (EOFError, OSError):
             return
         try:
             _import_modules(modules)
-            reply = (True, function(*args))
+            result = function(*args)
+            if type(result) is bytes and len(result) >= OUT_OF_BAND_BYTES:
+                result = pickle.PickleBuffer(result)  # out of band: received as bytes
+            reply = (True, result)
         except Exception as error:  # returned to the caller, which raises it there
             reply = (False, error)
         try:
-            connection.send(reply)
-        except Exception as error:  # an unpicklable result or error: say what it was
-            connection.send((False, InfeasibleError(
+            send_value(sock, reply)
+        except OSError:
+            return  # the node closed the connection
+        except Exception as error:  # an unpicklable result or error (nothing was sent)
+            send_value(sock, (False, InfeasibleError(
                 f'planning worker could not return its result: {type(error).__name__}: '
                 f'{error}')))
 
@@ -195,13 +294,13 @@ class ProcessExecutor:
             return None if self._spare is None else self._spare[0].pid
 
     def _fork(self):
-        parent, child = self._context.Pipe()
+        parent, child = self._context.Pipe()  # duplex: a socket pair
         process = self._context.Process(
             target=_serve, args=(child, _method_modules(), self._warm_up), daemon=True,
             name='traj_node_planner')
         _start_without_main(process)
         child.close()
-        return process, parent
+        return process, _socket_of(parent)
 
     def _refill_spare(self):
         """
@@ -241,8 +340,8 @@ class ProcessExecutor:
             process = self._process
             self._busy, self._cancelled = True, False
         try:
-            connection.send((function, args, _method_modules()))
-            ok, value = connection.recv()
+            send_value(connection, (function, args, _method_modules()))
+            ok, value = recv_value(connection)
         except (EOFError, OSError) as error:
             with self._lock:
                 cancelled = self._cancelled
