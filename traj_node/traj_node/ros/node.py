@@ -74,6 +74,7 @@ from .goal_runner import ERROR, GoalRunner, GoalStatus, WARN
 from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
 from .plan_jobs import kinematic_chain, plan_cartesian_poses
+from .raw_publish import publish_serialized
 from .robot_description import RobotDescriptionTopic
 from .servo import SERVO_TOPIC, ServoInput
 from .sim_time import make_streamer
@@ -415,7 +416,9 @@ class TrajNode(Node):
             self.get_logger().debug(text)
 
     def _publish_plan(self, trajectory, offset):
-        self.trajectory_pub.publish(self._message_worker.run(
+        # Built in the message worker; published with the GIL released (tens of MB for a
+        # long plan).
+        publish_serialized(self.trajectory_pub, self._message_worker.run(
             serialized_plan, trajectory, self.config.trajectory_period,
             offset + trajectory.start_time, self.config.period_s))
 
