@@ -150,9 +150,18 @@ class RosHarness:
             return list(msg.position)
         return list(msg.points[0].positions) if hasattr(msg, 'points') else list(msg.data)
 
-    def wait_final(self, expected, atol=1e-9, timeout=3.0):
-        """Spin until the latest setpoint is at ``expected`` (drains any backlog)."""
+    def wait_final(self, expected, atol=None, timeout=3.0):
+        """
+        Spin until the latest setpoint is at ``expected`` (drains any backlog).
+
+        ``atol`` defaults to ruckig's final-position precision (the node's default method
+        ends within it of its target, exactly only for most problems).
+        """
         import numpy as np
+        from traj_node.core.ruckig_convert import RUCKIG_POSITION_PRECISION
+
+        if atol is None:
+            atol = RUCKIG_POSITION_PRECISION
 
         self.spin_until(lambda: self.setpoints and np.allclose(
             self.last_positions(), expected, atol=atol, rtol=0), timeout,

@@ -12,7 +12,7 @@ from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViola
 from traj_node.core.limits import check_limits, checked_part, violations
 from traj_node.core.planner import plan
 from traj_node.core.request import Limits, PlanRequest
-from traj_node.core.ruckig_convert import to_trajectory
+from traj_node.core.ruckig_convert import RUCKIG_POSITION_PRECISION, to_trajectory
 from traj_node.core.ruckig_method import plan_ruckig
 
 N = 7
@@ -80,6 +80,21 @@ def test_random_7dof_moving_start_equals_ruckig_and_meets_limits(sync):
         trajectory = plan(request)  # plan() checks the limits exactly
         assert trajectory.method == 'ruckig' and trajectory.degree == 3
         assert_matches_ruckig(trajectory, ruckig_reference(problem, sync, target_velocity))
+
+
+def test_a_plan_ends_where_ruckig_ends_within_its_position_precision_of_the_target():
+    rng = np.random.default_rng(11)
+    errors = []
+    for _ in range(300):
+        problem = random_problem(rng, n=3)
+        trajectory = plan(request_of(problem))
+        reference = ruckig_reference(problem)
+        end = trajectory.at_time(trajectory.end_time)[0]
+        assert_allclose(end, reference.at_time(reference.duration)[0], atol=1e-12, rtol=0)
+        errors.append(np.abs(end - problem['p1']).max())
+    # Within ruckig's precision, and not always exact: the bound is a real one.
+    assert max(errors) <= RUCKIG_POSITION_PRECISION
+    assert max(errors) > 1e-12
 
 
 def last_motion_times(trajectory):

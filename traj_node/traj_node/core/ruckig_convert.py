@@ -48,6 +48,12 @@ MERGE_TOLERANCE_S = 1e-12
 # A zero-duration motion (already at the target) still needs one piece to be a Trajectory.
 ZERO_MOTION_DURATION_S = 1e-9
 
+# Ruckig reaches a target position to within this (rad or m), not exactly: it accepts a
+# profile whose final position is that close. Over 30 000 random 3-DoF problems from moving
+# states the worst final error was 9.9e-9, and 0.3 % were beyond 1e-9. A ruckig plan, and the
+# stream that plays it, end where ruckig ends.
+RUCKIG_POSITION_PRECISION = 1e-8
+
 SYNCHRONIZATIONS = ('time', 'phase', 'none')
 # Ruckig refuses a motion that would last longer than this (s) with result code -101
 # (ErrorTrajectoryDuration), which its Python binding does not name; only a single DoF
