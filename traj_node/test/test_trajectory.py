@@ -104,6 +104,42 @@ def test_limits_hold_from_is_carried_through_shift_scale_and_concatenation():
     assert Trajectory([0.0, 1.0], np.zeros((1, 1, 2)), ['j1']).limits_hold_from is None
 
 
+def long_plan(segments=1000, seed=5):
+    rng = np.random.default_rng(seed)
+    breaks = np.concatenate(([0.0], np.cumsum(rng.uniform(0.001, 0.01, segments))))
+    return Trajectory(breaks, rng.normal(size=(segments, 3, 6)), ['a', 'b', 'c'], method='x')
+
+
+def test_a_shifted_plan_samples_the_same_and_shares_what_the_shift_leaves_unchanged():
+    base = long_plan()
+    times = np.linspace(base.start_time, base.end_time, 777)
+    before = base.sample(times)
+    check_limits(base, Limits.create(['a', 'b', 'c'], max_velocity=[1e9] * 3))  # caches
+    shifted = base.shifted(12.5)
+    assert shifted.coefficients is base.coefficients  # shared, not checked or copied again
+    assert shifted._cache['derivatives'] is base._cache['derivatives']
+    assert [k for k in shifted._cache if isinstance(k, tuple)] == [
+        k for k in base._cache if isinstance(k, tuple)]
+    assert 'violations' not in shifted._cache  # its times are the unshifted ones
+    assert_array_equal(shifted.breaks, base.breaks + 12.5)
+    assert_array_equal(shifted.waypoint_times, base.waypoint_times + 12.5)
+    after = shifted.sample(times + 12.5)
+    for name in ('positions', 'velocities', 'accelerations', 'jerks'):
+        assert_allclose(getattr(after, name), getattr(before, name), rtol=0, atol=1e-9)
+    # One instant of a long plan: the same state, from the segment found in the array.
+    for t in (base.start_time, times[300], base.end_time, base.end_time + 1.0):
+        for got, expected in zip(shifted.at_time(t + 12.5), base.at_time(t)):
+            assert_allclose(got, expected, rtol=0, atol=1e-9)
+
+
+def test_a_shift_that_merges_breaks_or_is_not_finite_is_refused_by_the_constructor():
+    base = Trajectory([0.0, 1e-6, 1.0], np.zeros((2, 1, 2)), ['j1'])
+    with pytest.raises(InvalidInputError, match='breaks'):
+        base.shifted(1e12)  # 1e12 + 1e-6 rounds onto 1e12
+    with pytest.raises(InvalidInputError, match='breaks'):
+        base.shifted(float('nan'))
+
+
 def test_per_joint_limits_hold_from_is_carried_exactly():
     base = Trajectory([0.0, 1.0, 2.0], np.zeros((2, 2, 4)), ['a', 'b'],
                       limits_hold_from=[1.0, 0.0])

@@ -17,6 +17,7 @@ the times passed in (the caller owns the clock), vectorised over times and joint
 """
 
 from bisect import bisect_right
+import math
 
 import numpy as np
 
@@ -106,6 +107,9 @@ _OPERATORS = {}
 
 # Up to this many segments, a single instant builds (and caches) every segment's table.
 SMALL_TABLE_SEGMENTS = 256
+# The cached tables that depend on the coefficients alone (not on the breaks): a shifted copy
+# of a trajectory keeps them.
+_COEFFICIENT_TABLES = ('derivatives', 'pva', 'jerk', 'state')
 
 
 def _derivative_operator(degree, orders):
@@ -467,7 +471,16 @@ class Trajectory:
         return found
 
     def _break_list(self):
-        """Return the breaks as a list of floats (the scalar segment search)."""
+        """
+        Return the breaks for the scalar segment search.
+
+        A list of floats (cached) up to :data:`SMALL_TABLE_SEGMENTS` segments, where indexing
+        a list is fastest; beyond, the array itself: the list of a long plan's breaks costs
+        milliseconds to build (an instant of it is asked for under the lock the stream needs),
+        a bisection of the array microseconds.
+        """
+        if len(self.breaks) > SMALL_TABLE_SEGMENTS + 1:
+            return self.breaks
         found = self._cache.get('break_list')
         if found is None:
             found = self._cache['break_list'] = self.breaks.tolist()
@@ -650,13 +663,37 @@ class Trajectory:
         return scaled
 
     def shifted(self, offset):
-        """Return the same trajectory starting ``offset`` seconds later."""
-        return Trajectory(
-            self.breaks + float(offset), self.coefficients, self.joint_names,
-            method=self.method, waypoint_times=self.waypoint_times + float(offset),
-            limits_hold_from=(None if self.limits_hold_from is None
-                              else self.limits_hold_from + float(offset)),
-        )
+        """
+        Return the same trajectory starting ``offset`` seconds later.
+
+        The coefficients, already checked, are shared with this trajectory (it never changes
+        them), and so are the derivative tables cached from them: shifting costs the breaks
+        alone. The node shifts every plan onto its clock under the lock the stream needs, and
+        checking a long plan's coefficients again (tens of megabytes) took 10-20 ms there.
+        """
+        offset = float(offset)
+        breaks = self.breaks + offset
+        hold = None if self.limits_hold_from is None else self.limits_hold_from + offset
+        if not (math.isfinite(breaks[0]) and math.isfinite(breaks[-1])
+                and (breaks[1:] > breaks[:-1]).all()):
+            # A non-finite offset, or one so large that rounding merges two breaks: the full
+            # constructor says which.
+            return Trajectory(breaks, self.coefficients, self.joint_names, method=self.method,
+                              waypoint_times=self.waypoint_times + offset,
+                              limits_hold_from=hold)
+        shifted = Trajectory.__new__(Trajectory)
+        shifted.joint_names = self.joint_names
+        shifted.breaks = breaks
+        shifted.coefficients = self.coefficients
+        shifted.method = self.method
+        shifted.waypoint_times = self.waypoint_times + offset
+        # The tables of the coefficients, and the critical points of the limit check (in
+        # local time): all unchanged by a shift.
+        shifted._cache = {key: value for key, value in self._cache.items()
+                          if key in _COEFFICIENT_TABLES
+                          or (isinstance(key, tuple) and key[0] == 'critical')}
+        shifted.limits_hold_from = hold
+        return shifted
 
     @staticmethod
     def concatenate(parts, *, method=None):
