@@ -126,10 +126,13 @@ def test_a_shifted_plan_samples_the_same_and_shares_what_the_shift_leaves_unchan
     after = shifted.sample(times + 12.5)
     for name in ('positions', 'velocities', 'accelerations', 'jerks'):
         assert_allclose(getattr(after, name), getattr(before, name), rtol=0, atol=1e-9)
-    # One instant of a long plan: the same state, from the segment found in the array.
-    for t in (base.start_time, times[300], base.end_time, base.end_time + 1.0):
-        for got, expected in zip(shifted.at_time(t + 12.5), base.at_time(t)):
-            assert_allclose(got, expected, rtol=0, atol=1e-9)
+    # One instant of a long plan (its segment found in the breaks array) against the
+    # vectorised sampling of the original.
+    for t in (base.start_time, times[300], base.breaks[500], base.end_time):
+        reference = base.sample([t])
+        for got, name in zip(shifted.at_time(t + 12.5),
+                             ('positions', 'velocities', 'accelerations', 'jerks')):
+            assert_allclose(got, getattr(reference, name)[0], rtol=0, atol=1e-9)
 
 
 def test_a_shift_that_merges_breaks_or_is_not_finite_is_refused_by_the_constructor():
