@@ -397,6 +397,18 @@ class Trajectory:
             # The full checks, for their message (or scaled times that merged two breaks).
             return cls(breaks, coefficients, joint_names, method=method,
                        waypoint_times=waypoint_times, limits_hold_from=limits_hold_from)
+        return cls._assembled(breaks, coefficients, joint_names, method, waypoint_times,
+                              limits_hold_from)
+
+    @classmethod
+    def _assembled(cls, breaks, coefficients, joint_names, method, waypoint_times,
+                   limits_hold_from):
+        """
+        Return a Trajectory of parts already checked, as they are (no copies, no cache).
+
+        ``limits_hold_from`` may still be any form the constructor takes: a fresh finite
+        (n,) float array is kept (made read-only), anything else goes through its check.
+        """
         self = cls.__new__(cls)
         self.joint_names = joint_names
         self.breaks = breaks
@@ -656,11 +668,14 @@ class Trajectory:
         )
         # The critical points of the derivatives (kept by the limit check) scale with the
         # time: q' has them at factor times q's, in local time too.
-        for key, value in self._cache.items():
-            if isinstance(key, tuple) and key[0] == 'critical':
-                rows, taus = value
-                scaled._cache[key] = (rows, taus * factor)
+        for key, (rows, taus) in self._critical_points():
+            scaled._cache[key] = (rows, taus * factor)
         return scaled
+
+    def _critical_points(self):
+        """Return the cached ``(key, (rows, taus))`` of the limit check's critical points."""
+        return [(key, value) for key, value in self._cache.items()
+                if isinstance(key, tuple) and key[0] == 'critical']
 
     def shifted(self, offset):
         """
@@ -681,18 +696,13 @@ class Trajectory:
             return Trajectory(breaks, self.coefficients, self.joint_names, method=self.method,
                               waypoint_times=self.waypoint_times + offset,
                               limits_hold_from=hold)
-        shifted = Trajectory.__new__(Trajectory)
-        shifted.joint_names = self.joint_names
-        shifted.breaks = breaks
-        shifted.coefficients = self.coefficients
-        shifted.method = self.method
-        shifted.waypoint_times = self.waypoint_times + offset
+        shifted = Trajectory._assembled(breaks, self.coefficients, self.joint_names,
+                                        self.method, self.waypoint_times + offset, hold)
         # The tables of the coefficients, and the critical points of the limit check (in
         # local time): all unchanged by a shift.
-        shifted._cache = {key: value for key, value in self._cache.items()
-                          if key in _COEFFICIENT_TABLES
-                          or (isinstance(key, tuple) and key[0] == 'critical')}
-        shifted.limits_hold_from = hold
+        shifted._cache = {key: self._cache[key] for key in _COEFFICIENT_TABLES
+                          if key in self._cache}
+        shifted._cache.update(self._critical_points())
         return shifted
 
     @staticmethod
