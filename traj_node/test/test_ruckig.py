@@ -1,5 +1,6 @@
 """Method ruckig: exact agreement with ruckig, synchronisation, offline via points, errors."""
 
+import ast
 import pathlib
 import re
 import socket
@@ -236,10 +237,17 @@ def test_via_points_never_touch_the_network(monkeypatch):
 
 
 def test_source_never_assigns_intermediate_positions():
-    core = pathlib.Path(__file__).resolve().parents[1] / 'traj_node'
-    for path in core.rglob('*.py'):
-        compact = path.read_text().replace(' ', '')
+    root = pathlib.Path(__file__).resolve().parents[1]
+    for path in [*(root / 'traj_node').rglob('*.py'), *(root / 'bench').rglob('*.py')]:
+        text = path.read_text()
+        compact = text.replace(' ', '')
         assert 'intermediate_positions=' not in compact, path
+        # Nor reached any other way: no name, attribute or keyword of that name in the code,
+        # and no string of exactly that name (setattr, getattr); docstrings may mention it.
+        for node in ast.walk(ast.parse(text)):
+            named = (getattr(node, 'id', None), getattr(node, 'attr', None),
+                     getattr(node, 'arg', None), getattr(node, 'value', None))
+            assert 'intermediate_positions' not in named, (path, getattr(node, 'lineno', 0))
 
 
 def test_given_via_velocities_are_kept():
