@@ -60,6 +60,8 @@ RATE_HZ = 500.0
 V_MAX, A_MAX, J_MAX = 2.0, 5.0, 50.0
 # Parameters every node under test gets on top of the harness's (``--realtime-priority``).
 NODE_PARAMETERS = {}
+# Environment variables of the node's process alone (--node-env), e.g. its DDS transports.
+NODE_ENV = {}
 ARM_URDF = ROOT / 'urdf' / 'arm6.urdf'
 ARM_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
               'wrist_2_joint', 'wrist_3_joint']
@@ -259,7 +261,8 @@ class Harness:
     def start(self):
         self.node_log = self.workdir / f'{self.tag}.node.log'
         self.node = subprocess.Popen(self._command(), stdout=open(self.node_log, 'w'),
-                                     stderr=subprocess.STDOUT, cwd=self.workdir)
+                                     stderr=subprocess.STDOUT, cwd=self.workdir,
+                                     env={**os.environ, **NODE_ENV})
         self.processes.append(self.node)
         if self.robot == 'process':
             log = open(self.workdir / f'{self.tag}.sim.log', 'w')
@@ -1467,8 +1470,17 @@ def main(argv=None):
     parser.add_argument('--node-source', default=None,
                         help='a directory holding the traj_node package to run the node from '
                         "(put first on the node's PYTHONPATH), e.g. an exported commit")
+    parser.add_argument('--node-env', action='append', default=[], metavar='NAME=VALUE',
+                        help="an environment variable of the node's process only (repeat "
+                        'it), e.g. FASTDDS_BUILTIN_TRANSPORTS=UDPv4 with '
+                        'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET: the node without shared memory')
     options = parser.parse_args(argv)
     NODE_PARAMETERS['realtime_priority'] = options.realtime_priority
+    for item in options.node_env:
+        name, equals, value = item.partition('=')
+        if not name or not equals:
+            parser.error(f"--node-env '{item}': expected NAME=VALUE")
+        NODE_ENV[name] = value
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random().randint(1, 100)))
     os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
@@ -1501,7 +1513,8 @@ def main(argv=None):
               f'robot: {options.robot}; seed {options.seed}; streaming '
               + (f'SCHED_FIFO {options.realtime_priority}' if options.realtime_priority
                  else 'normal scheduling')
-              + ('; --quick' if options.quick else ''))
+              + ('; --quick' if options.quick else '')
+              + ''.join(f'; node {name}={value}' for name, value in NODE_ENV.items()))
         print('')
         report(results)
     finally:

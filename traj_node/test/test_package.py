@@ -99,7 +99,8 @@ def test_colcon_install_tree(colcon_workspace):
     install = workspace / 'install' / 'traj_node'
     for relative in ('lib/traj_node/traj_node', 'lib/traj_node/traj-plan',
                      'share/ament_index/resource_index/packages/traj_node',
-                     'share/traj_node/package.xml'):
+                     'share/traj_node/package.xml',
+                     'share/traj_node/config/fastdds_udp_localhost.xml'):
         assert (install / relative).is_file(), relative
     for script in ('traj_node', 'traj-plan', 'sim', 'traj_node_lifecycle', 'traj-record'):
         path = install / 'lib' / 'traj_node' / script

@@ -14,6 +14,8 @@ recording every setpoint and status, and this process as the driver. Scenarios:
   2-core machine, with the same verdict);
 - absurd joint_states: one joint at 1e300 / 1e9 while goals come (no simulated robot);
 - fuzz: 300 seeded goals, mostly malformed, at 100 goals/s.
+- the node's process with the shipped Fast DDS profile (no shared memory) beside peers that
+  keep the default transports: it maps no shared-memory port and still runs a goal.
 
 Targets asserted (each test proves its number): no position step above v_max dt and no
 velocity step above a_max dt between consecutive setpoints, dt their header.stamp difference
@@ -25,9 +27,11 @@ prints them, and they are not asserted here.
 """
 
 import math
+import os
 from pathlib import Path
 import sys
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'bench'))
@@ -158,3 +162,60 @@ def test_fuzz_malformed_goals_rejected_with_a_reason_and_the_node_still_up(fuzz)
     assert fuzz.extra['all_taken']
     assert fuzz.extra['node_alive']
     assert 'Traceback' not in fuzz.harness.node_log.read_text(errors='replace')
+
+
+# -- the node without shared memory ------------------------------------------------------------
+UDP_PROFILE = Path(__file__).resolve().parent.parent / 'config' / 'fastdds_udp_localhost.xml'
+TARGET_ATOL = 1e-6  # rad: ruckig ends within 1e-8 of its target
+
+
+def shared_memory_ports(pid):
+    """Return the Fast DDS shared-memory ports process ``pid`` has mapped (/proc maps)."""
+    maps = Path(f'/proc/{pid}/maps').read_text()
+    return sorted({line.split()[-1] for line in maps.splitlines()
+                   if '/dev/shm/fastrtps_port' in line})
+
+
+def run_goal_and_ports(workdir):
+    """
+    Run a goal through a fresh node.
+
+    Returns its shared-memory ports, the goal's final status, and whether the recorder saw the
+    stream reach the target.
+    """
+    with rel.Harness(workdir) as h:
+        ports = shared_memory_ports(h.node.pid)
+        target = np.array([0.3, -0.2, 0.1, 0.0, 0.2, -0.1])
+        goal_id = h.max_goal_id() + 1
+        h.driver.publish_goal(rel.joint_goal(h.joints, [target]))
+        final = h.wait_status(goal_id, rel.FINAL_STATES)
+
+        def arrived():
+            last = h.last_setpoint()
+            return last is not None and max(abs(last['position'] - target)) < TARGET_ATOL
+
+        return ports, final, rel.wait_for(arrived, 10.0)
+
+
+def test_the_shipped_udp_profile_takes_the_node_off_shared_memory_and_it_still_serves_peers(
+        workdir, monkeypatch):
+    """
+    The node's process with the shipped profile maps no shared-memory port, yet streams.
+
+    Its peers (recorder, simulated robot, driver) keep Fast DDS's default transports under the
+    LOCALHOST discovery range and reach it over loopback UDP: a goal runs to its end, and the
+    recorder sees the setpoints arrive at the target. The same harness without the profile maps
+    ports, so the probe sees them when they are there.
+    """
+    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        pytest.skip('a Fast DDS profile: the RMW in use is not rmw_fastrtps_cpp')
+    ports, final, arrived = run_goal_and_ports(workdir)
+    assert ports, 'the default node maps shared-memory ports'
+    assert final is not None and final['state'] == 'succeeded', final
+    assert arrived
+    monkeypatch.setattr(rel, 'NODE_ENV', {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+                                          'FASTRTPS_DEFAULT_PROFILES_FILE': str(UDP_PROFILE)})
+    ports, final, arrived = run_goal_and_ports(workdir)
+    assert ports == []
+    assert final is not None and final['state'] == 'succeeded', final
+    assert arrived
