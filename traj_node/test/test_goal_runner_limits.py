@@ -6,7 +6,6 @@ come to rest), and that brake must stay inside the joints' position limits too, 
 plan up to the target.
 """
 
-
 from conftest import JOINTS
 import numpy as np
 from test_node_concurrency import make_runner, states

@@ -35,7 +35,7 @@ class _SerializedMessage(ctypes.Structure):
 
 
 _lock = threading.Lock()
-_libraries = []  # [(rcl, allocator)] once looked up, [None] when not found
+_libraries = []  # [what _rcl returns] once looked up: its tuple, or None (not found)
 
 
 def _loaded_library(name):

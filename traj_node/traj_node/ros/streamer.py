@@ -151,13 +151,14 @@ class Streamer:
 
         SCHED_FIFO when asked; otherwise, or when it is refused, a short time slice.
         """
+        fifo = False
         if self.realtime_priority > 0:
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
-                self.scheduling = f'SCHED_FIFO {self.realtime_priority}'
+                self.scheduling, fifo = f'SCHED_FIFO {self.realtime_priority}', True
             except (AttributeError, OSError) as error:  # not Linux, or not permitted
                 self.scheduling_error = f'{type(error).__name__}: {error}'
-        if not self.scheduling.startswith('SCHED_FIFO'):
+        if not fifo:
             wanted = min(max(SLICE_FRACTION * self.period_s, MIN_SLICE_S), MAX_SLICE_S)
             granted = request_slice(wanted)
             if granted is not None:
