@@ -30,8 +30,12 @@ rate), largest gap between consecutive setpoints (header.stamp, and arrival), DD
 numbers missed, the largest position step over v_max dt (dt the stamp difference, and the
 nominal period T) and velocity step over a_max T, goals sent against goal ids with exactly one
 first and one final status, node CPU. Then each target with its figure, met or NOT met. The
-script makes no assertions and exits 0; ``test/test_reliability.py`` asserts the targets on the
-``--quick`` version of a few scenarios through the same functions.
+gaps above the target are also sorted into host pauses and the rest: on a virtual machine the
+hypervisor can stop every CPU at once (steal time, sampled from /proc/stat by a thread of this
+process), and a gap while it does is the host's, not the node's (:func:`gaps_in_host_pauses`);
+the raw figure and its verdict stay as measured. The script makes no assertions and exits 0;
+``test/test_reliability.py`` asserts the targets on the ``--quick`` version of a few scenarios
+through the same functions.
 """
 
 import argparse
@@ -45,6 +49,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 
@@ -62,6 +67,8 @@ V_MAX, A_MAX, J_MAX = 2.0, 5.0, 50.0
 NODE_PARAMETERS = {}
 # Environment variables of the node's process alone (--node-env), e.g. its DDS transports.
 NODE_ENV = {}
+# The steal sampler of a run of main() (a HostSteal); empty when the functions run from tests.
+HOST_STEAL = []
 ARM_URDF = ROOT / 'urdf' / 'arm6.urdf'
 ARM_JOINTS = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
               'wrist_2_joint', 'wrist_3_joint']
@@ -78,6 +85,10 @@ STEP_TOLERANCE = 1e-6       # relative, on the step ratios (rounding of the stre
 STAMP_SLACK_S = 1e-6        # added to a header.stamp difference (see stream_figures)
 MIN_RATE_PCT = 99.0
 MAX_GAP_PERIODS = 5.0
+# Host pauses: a gap counts as one when, from the setpoint before it to the one after, every
+# CPU's steal time (/proc/stat) rose by at least one clock tick (10 ms at USER_HZ 100).
+STEAL_SAMPLE_S = 0.005
+STEAL_MARGIN_NS = 15_000_000    # the window of a gap, widened by this on each side
 ABSURD_BOUND = 1e3          # no goal of the suite goes near this (rad)
 MAX_RSS_SLOPE_MB_H = 5.0
 MIN_SOAK_MINUTES = 5.0      # a shorter soak prints its slope but is not judged
@@ -648,15 +659,136 @@ def fuzz_goal(rng, names, max_points=10000, cache=None):
     return kind, cache['many_valid']
 
 
+# -- host pauses ---------------------------------------------------------------------------------
+def read_steal():
+    """
+    Return every CPU's steal time from /proc/stat, ns (the 8th field after the CPU's name).
+
+    Steal is the time the hypervisor ran something else while this CPU had work: the whole
+    virtual machine stands still then, the node, the recorder and the kernel's timers alike.
+    An empty array on a kernel without the field.
+    """
+    tick_ns = 1e9 / os.sysconf('SC_CLK_TCK')
+    values = []
+    with open('/proc/stat', encoding='ascii') as handle:
+        for line in handle:
+            fields = line.split()
+            if not fields or not fields[0].startswith('cpu'):
+                break
+            if fields[0] != 'cpu' and len(fields) > 8:
+                values.append(int(fields[8]) * tick_ns)
+    return np.array(values)
+
+
+class HostSteal:
+    """
+    Every CPU's steal time sampled every :data:`STEAL_SAMPLE_S` by a thread of this process.
+
+    :meth:`samples` returns ``(times_ns (S,), steal_ns (S, cpus))``, monotonic clock. On a
+    machine that is not virtual (or not oversubscribed) the steal stays 0.
+    """
+
+    def __init__(self, period_s=STEAL_SAMPLE_S):
+        self.period_s = period_s
+        self._times, self._steal = [], []
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='host_steal', daemon=True)
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._done.set()
+        self._thread.join()
+
+    def _run(self):
+        while True:
+            steal = read_steal()
+            with self._lock:
+                self._times.append(time.monotonic_ns())
+                self._steal.append(steal)
+            if self._done.wait(self.period_s):
+                return
+
+    def samples(self):
+        with self._lock:
+            return np.array(self._times, dtype=np.int64), np.array(self._steal)
+
+
+def host_steal():
+    """Return the samples of this run's steal sampler, None when none runs (tests)."""
+    return HOST_STEAL[0].samples() if HOST_STEAL else None
+
+
+def steal_between(steal, start_ns, end_ns):
+    """
+    Return every CPU's steal time during [start_ns, end_ns] (monotonic), ns: (cpus,).
+
+    ``steal`` is :meth:`HostSteal.samples`; the steal from the last sample at or before
+    ``start_ns`` to the first at or after ``end_ns``. None when the samples do not bracket
+    the window.
+    """
+    times, values = steal
+    if len(times) < 2 or values.ndim != 2 or values.shape[1] == 0:
+        return None
+    first = int(np.searchsorted(times, start_ns, side='right')) - 1
+    last = int(np.searchsorted(times, end_ns, side='left'))
+    if first < 0 or last >= len(times):
+        return None
+    return values[last] - values[first]
+
+
+def paused_by_host(steal, start_ns, end_ns, tick_ns=None):
+    """
+    Return whether the host paused every CPU during [start_ns, end_ns] (monotonic ns).
+
+    True when the steal time of every CPU (:func:`steal_between`) rose by at least one clock
+    tick, the unit /proc/stat counts in; False too when the samples do not bracket the window.
+    """
+    tick_ns = 1e9 / os.sysconf('SC_CLK_TCK') if tick_ns is None else tick_ns
+    stolen = steal_between(steal, start_ns, end_ns)
+    return stolen is not None and bool((stolen >= tick_ns - 1.0).all())
+
+
+def gaps_in_host_pauses(records, period, steal, margin_ns=STEAL_MARGIN_NS):
+    """
+    Sort the gaps above :data:`MAX_GAP_PERIODS` of ``records`` into host pauses and the rest.
+
+    A gap between setpoints k and k + 1, in stamps or in arrivals, is looked at from the
+    arrival of setpoint k - 1 to that of k + 1, widened by ``margin_ns``: a setpoint held
+    up after it was stamped arrives late (the gap is then in the arrivals of k - 1 and k),
+    and the next one, stamped at its own time, shows it in the stamps of k and k + 1.
+
+    Returns ``(count above, count in host pauses, largest stamp gap and largest arrival gap
+    outside the pauses, periods)``.
+    """
+    arrival = records['arrival_ns']
+    stamps = np.diff(records['stamp_ns']) * 1e-9 / period
+    arrivals = np.diff(arrival) * 1e-9 / period
+    over = np.flatnonzero((stamps > MAX_GAP_PERIODS) | (arrivals > MAX_GAP_PERIODS))
+    paused = np.zeros(len(stamps), dtype=bool)
+    for k in over:
+        paused[k] = paused_by_host(steal, arrival[max(k - 1, 0)] - margin_ns,
+                                   arrival[k + 1] + margin_ns)
+    outside = ~paused
+    return (len(over), int(paused.sum()),
+            float(stamps[outside].max()) if outside.any() else 0.0,
+            float(arrivals[outside].max()) if outside.any() else 0.0)
+
+
 # -- figures -----------------------------------------------------------------------------------
-def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate):
+def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate, steal=None):
     """
     Continuity and cadence of the setpoints that arrived in [t0_ns, t1_ns] (monotonic).
 
     Steps are between consecutive recorded setpoints: position step over v_max dt (dt their
     header.stamp difference, and the nominal period T), velocity step over a_max T (and over
     a_max dt). Gaps are in periods (stamps, and arrivals). ``seq_missing``: setpoints the node
-    published (by DDS sequence number) that the recorder never got.
+    published (by DDS sequence number) that the recorder never got. With ``steal``
+    (:meth:`HostSteal.samples`), the gaps above the target are also sorted into host pauses
+    and the rest (:func:`gaps_in_host_pauses`).
     """
     inside = records[(records['arrival_ns'] >= t0_ns) & (records['arrival_ns'] <= t1_ns)]
     window_s = (t1_ns - t0_ns) * 1e-9
@@ -705,6 +837,11 @@ def stream_figures(records, t0_ns, t1_ns, period, v_max, a_max, rate):
         seq_gaps=int((jumps > 1).sum()),
         seq_known=bool(known.any()),
     )
+    if steal is not None:
+        (result['gaps_over'], result['gaps_paused'], result['gap_stamp_unpaused'],
+         result['gap_arrival_unpaused']) = gaps_in_host_pauses(inside, period, steal)
+        stolen = steal_between(steal, t0_ns, t1_ns)
+        result['steal_ms'] = None if stolen is None else float(stolen.max() * 1e-6)
     if result['pos_step_count']:
         k = int(np.argmax(np.nan_to_num(pos_nominal, nan=np.inf)))
         result['worst_step'] = {'from': position[k].round(6).tolist(),
@@ -812,7 +949,7 @@ class Scenario:
         wait_for(lambda: (h.last_setpoint() is not None
                           and h.last_setpoint()['arrival_ns'] >= t1_ns), 1.0)
         self.stream = stream_figures(h.setpoints(recorder), t0_ns, t1_ns, h.period, h.v_max,
-                                     h.a_max, h.rate)
+                                     h.a_max, h.rate, steal=host_steal())
         return self.stream
 
     def account(self):
@@ -1158,7 +1295,8 @@ def run_sigterm(workdir, robot='process'):
         records = h.setpoints()
         # The window ends with the last setpoint: the rate and gaps are those of the brake.
         t1 = int(records['arrival_ns'][-1]) if len(records) else t1
-        s.stream = stream_figures(records, t0, t1, h.period, h.v_max, h.a_max, h.rate)
+        s.stream = stream_figures(records, t0, t1, h.period, h.v_max, h.a_max, h.rate,
+                                  steal=host_steal())
         s.account()
         last = records[-1]
         log = h.node_log.read_text(errors='replace')
@@ -1398,6 +1536,13 @@ def verdicts(results):
             rows.append(('no gap above 5 periods', s.name,
                          f"max {_fmt(st['gap_stamp'], 1)} periods (stamps; arrivals "
                          f"{_fmt(st['gap_arrival'], 1)})", st['gap_stamp'] <= MAX_GAP_PERIODS))
+            if 'gaps_paused' in st:
+                stamps, arrivals = st['gap_stamp_unpaused'], st['gap_arrival_unpaused']
+                rows.append(('(outside host pauses) no gap above 5 periods', s.name,
+                             f'max {_fmt(stamps, 1)} periods (stamps; arrivals '
+                             f"{_fmt(arrivals, 1)}); {st['gaps_paused']} of the "
+                             f"{st['gaps_over']} gaps above 5 periods in host pauses",
+                             stamps <= MAX_GAP_PERIODS))
         if 'absurd_in_stream' in s.extra:
             rows.append(('absurd joint_states never in the stream', s.name,
                          f"max |position| {_fmt(st['max_abs_position'], 3)}, "
@@ -1442,6 +1587,9 @@ def report(results, out=sys.stdout):
             notes.append('CPU % of the measuring processes ' + ', '.join(
                 f'{name} {value}' for name, value in s.extra['helper_cpu_pct'].items())
                 + f" (machine load average {s.extra['load_average']:.1f})")
+        if s.stream and s.stream.get('steal_ms') is not None:
+            notes.append(f"host steal over the window {s.stream['steal_ms']:.0f} ms "
+                         '(the most of any CPU)')
         if s.extra.get('settled') is False:
             notes.append('did not settle by itself: ~/stop called to end it')
         if notes:
@@ -1498,6 +1646,7 @@ def main(argv=None):
                 names.append(name)
     workdir = tempfile.mkdtemp(prefix='bench_reliability_')
     results = []
+    HOST_STEAL.append(HostSteal().start())
     try:
         for name in names:
             began = time.monotonic()
@@ -1518,6 +1667,7 @@ def main(argv=None):
         print('')
         report(results)
     finally:
+        HOST_STEAL.pop().stop()
         if options.keep:
             print(f'recorded files in {workdir}')
         else:
