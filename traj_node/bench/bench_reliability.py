@@ -85,6 +85,10 @@ STEP_TOLERANCE = 1e-6       # relative, on the step ratios (rounding of the stre
 STAMP_SLACK_S = 1e-6        # added to a header.stamp difference (see stream_figures)
 MIN_RATE_PCT = 99.0
 MAX_GAP_PERIODS = 5.0
+# A gap of 5 periods is within the target: header.stamp carries ROS time as float seconds on
+# the node's side, so 10 ms between two stamps reads 10.000128 or 9.999872 ms here. The
+# tolerance is STAMP_SLACK_S, in periods of the bench's rate.
+GAP_TOLERANCE_PERIODS = STAMP_SLACK_S * RATE_HZ
 # Host pauses: a gap counts as one when, from the setpoint before it to the one after, every
 # CPU's steal time (/proc/stat) rose by at least one clock tick (10 ms at USER_HZ 100).
 STEAL_SAMPLE_S = 0.005
@@ -767,7 +771,8 @@ def gaps_in_host_pauses(records, period, steal, margin_ns=STEAL_MARGIN_NS):
     arrival = records['arrival_ns']
     stamps = np.diff(records['stamp_ns']) * 1e-9 / period
     arrivals = np.diff(arrival) * 1e-9 / period
-    over = np.flatnonzero((stamps > MAX_GAP_PERIODS) | (arrivals > MAX_GAP_PERIODS))
+    limit = MAX_GAP_PERIODS + GAP_TOLERANCE_PERIODS
+    over = np.flatnonzero((stamps > limit) | (arrivals > limit))
     paused = np.zeros(len(stamps), dtype=bool)
     for k in over:
         paused[k] = paused_by_host(steal, arrival[max(k - 1, 0)] - margin_ns,
@@ -1535,14 +1540,15 @@ def verdicts(results):
                          st['rate_pct'] >= MIN_RATE_PCT))
             rows.append(('no gap above 5 periods', s.name,
                          f"max {_fmt(st['gap_stamp'], 1)} periods (stamps; arrivals "
-                         f"{_fmt(st['gap_arrival'], 1)})", st['gap_stamp'] <= MAX_GAP_PERIODS))
+                         f"{_fmt(st['gap_arrival'], 1)})",
+                         st['gap_stamp'] <= MAX_GAP_PERIODS + GAP_TOLERANCE_PERIODS))
             if 'gaps_paused' in st:
                 stamps, arrivals = st['gap_stamp_unpaused'], st['gap_arrival_unpaused']
                 rows.append(('(outside host pauses) no gap above 5 periods', s.name,
                              f'max {_fmt(stamps, 1)} periods (stamps; arrivals '
                              f"{_fmt(arrivals, 1)}); {st['gaps_paused']} of the "
                              f"{st['gaps_over']} gaps above 5 periods in host pauses",
-                             stamps <= MAX_GAP_PERIODS))
+                             stamps <= MAX_GAP_PERIODS + GAP_TOLERANCE_PERIODS))
         if 'absurd_in_stream' in s.extra:
             rows.append(('absurd joint_states never in the stream', s.name,
                          f"max |position| {_fmt(st['max_abs_position'], 3)}, "

@@ -138,3 +138,19 @@ def test_read_steal_gives_one_nondecreasing_count_per_cpu():
         cpus = sum(1 for line in handle if line[:3] == 'cpu' and line[3].isdigit())
     assert len(first) == len(second) == cpus
     assert (first >= 0).all() and (second >= first).all()
+
+
+@pytest.mark.parametrize('stall_ns, met', [(8_000_128, True), (7_999_872, True),
+                                           (8_002_000, False), (10_000_000, False)])
+def test_the_gap_target_reads_five_periods_through_the_stamps_rounding(stall_ns, met):
+    # 10 ms between two stamps arrives as 10.000128 or 9.999872 ms (ROS time as float
+    # seconds on the node's side): still 5 periods. 2 us more is above the target.
+    records = stream(400, stall_at=200, stall_ns=stall_ns)
+    t0, t1 = int(records['arrival_ns'][0]), int(records['arrival_ns'][-1])
+    scenario = rel.Scenario('storm_100', None)
+    scenario.stream = rel.stream_figures(records, t0, t1, PERIOD_NS * 1e-9, 2.0, 5.0, 500.0,
+                                         steal=steal_samples(1_000_000_000))
+    verdicts = {target: verdict for target, _, _, verdict in rel.verdicts([scenario])}
+    assert verdicts['no gap above 5 periods'] is met
+    assert verdicts['(outside host pauses) no gap above 5 periods'] is met
+    assert scenario.stream['gaps_over'] == (0 if met else 1)
