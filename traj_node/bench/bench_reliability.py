@@ -89,6 +89,7 @@ MAX_GAP_PERIODS = 5.0
 # the node's side, so 10 ms between two stamps reads 10.000128 or 9.999872 ms here. The
 # tolerance is STAMP_SLACK_S, in periods of the bench's rate.
 GAP_TOLERANCE_PERIODS = STAMP_SLACK_S * RATE_HZ
+GAP_LIMIT_PERIODS = MAX_GAP_PERIODS + GAP_TOLERANCE_PERIODS  # a gap above this misses it
 # Host pauses: a gap counts as one when, from the setpoint before it to the one after, every
 # CPU's steal time (/proc/stat) rose by at least one clock tick (10 ms at USER_HZ 100).
 STEAL_SAMPLE_S = 0.005
@@ -103,6 +104,8 @@ VERDICT_TIMEOUT_S = 30.0
 SETTLE_TIMEOUT_S = 20.0
 QUIET_S = 1.0               # no new status for this long: the node has handled what it got
 POLL_S = 0.02
+# The unit of /proc's CPU times (user, system, steal): clock ticks per second (USER_HZ).
+CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
 
 
 def sleep_until(deadline):
@@ -190,15 +193,14 @@ def proc_cpu_s(pid, tree=False):
     fields = _proc_stat(pid)
     if fields is None:
         return None
-    ticks = os.sysconf('SC_CLK_TCK')
     if not tree:
-        return (int(fields[11]) + int(fields[12])) / ticks
+        return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS_PER_S
     total = 0
     for member in proc_tree(pid):
         fields = _proc_stat(member)
         if fields is not None:
             total += sum(int(x) for x in fields[11:15])
-    return total / ticks
+    return total / CLOCK_TICKS_PER_S
 
 
 # -- the processes -----------------------------------------------------------------------------
@@ -672,7 +674,7 @@ def read_steal():
     virtual machine stands still then, the node, the recorder and the kernel's timers alike.
     An empty array on a kernel without the field.
     """
-    tick_ns = 1e9 / os.sysconf('SC_CLK_TCK')
+    tick_ns = 1e9 / CLOCK_TICKS_PER_S
     values = []
     with open('/proc/stat', encoding='ascii') as handle:
         for line in handle:
@@ -751,7 +753,7 @@ def paused_by_host(steal, start_ns, end_ns, tick_ns=None):
     True when the steal time of every CPU (:func:`steal_between`) rose by at least one clock
     tick, the unit /proc/stat counts in; False too when the samples do not bracket the window.
     """
-    tick_ns = 1e9 / os.sysconf('SC_CLK_TCK') if tick_ns is None else tick_ns
+    tick_ns = 1e9 / CLOCK_TICKS_PER_S if tick_ns is None else tick_ns
     stolen = steal_between(steal, start_ns, end_ns)
     return stolen is not None and bool((stolen >= tick_ns - 1.0).all())
 
@@ -771,8 +773,7 @@ def gaps_in_host_pauses(records, period, steal, margin_ns=STEAL_MARGIN_NS):
     arrival = records['arrival_ns']
     stamps = np.diff(records['stamp_ns']) * 1e-9 / period
     arrivals = np.diff(arrival) * 1e-9 / period
-    limit = MAX_GAP_PERIODS + GAP_TOLERANCE_PERIODS
-    over = np.flatnonzero((stamps > limit) | (arrivals > limit))
+    over = np.flatnonzero((stamps > GAP_LIMIT_PERIODS) | (arrivals > GAP_LIMIT_PERIODS))
     paused = np.zeros(len(stamps), dtype=bool)
     for k in over:
         paused[k] = paused_by_host(steal, arrival[max(k - 1, 0)] - margin_ns,
@@ -1541,14 +1542,14 @@ def verdicts(results):
             rows.append(('no gap above 5 periods', s.name,
                          f"max {_fmt(st['gap_stamp'], 1)} periods (stamps; arrivals "
                          f"{_fmt(st['gap_arrival'], 1)})",
-                         st['gap_stamp'] <= MAX_GAP_PERIODS + GAP_TOLERANCE_PERIODS))
+                         st['gap_stamp'] <= GAP_LIMIT_PERIODS))
             if 'gaps_paused' in st:
                 stamps, arrivals = st['gap_stamp_unpaused'], st['gap_arrival_unpaused']
                 rows.append(('(outside host pauses) no gap above 5 periods', s.name,
                              f'max {_fmt(stamps, 1)} periods (stamps; arrivals '
                              f"{_fmt(arrivals, 1)}); {st['gaps_paused']} of the "
                              f"{st['gaps_over']} gaps above 5 periods in host pauses",
-                             stamps <= MAX_GAP_PERIODS + GAP_TOLERANCE_PERIODS))
+                             stamps <= GAP_LIMIT_PERIODS))
         if 'absurd_in_stream' in s.extra:
             rows.append(('absurd joint_states never in the stream', s.name,
                          f"max |position| {_fmt(st['max_abs_position'], 3)}, "
