@@ -5,6 +5,8 @@ A paused clock pauses it, and a jump backwards resets the grid while the motion 
 continuous.
 """
 
+import time
+
 from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
 from numpy.testing import assert_allclose
@@ -29,13 +31,23 @@ class SimClock:
         ros.spin_until(lambda: self.publisher.get_subscription_count() > 0, what='/clock sub')
 
     def run(self, seconds):
-        """Advance by ``seconds`` of simulated time, about as fast as wall time."""
+        """
+        Advance by ``seconds`` of simulated time, no faster than wall time.
+
+        Each step is published at its own wall deadline, and the executor is spun until then:
+        a spin returns at once when a callback is ready, and a clock published back to back
+        would run many times faster than the stream polls it (on a loaded machine, fewer
+        setpoints, each covering several periods).
+        """
         from traj_node.ros.conversions import seconds_to_time
 
-        for _ in range(int(round(seconds / STEP))):
+        start = time.monotonic()
+        for k in range(1, int(round(seconds / STEP)) + 1):
             self.time += STEP
             self.publisher.publish(self.Clock(clock=seconds_to_time(self.time)))
-            self.ros.executor.spin_once(timeout_sec=STEP)
+            deadline = start + k * STEP
+            while (left := deadline - time.monotonic()) > 0:
+                self.ros.executor.spin_once(timeout_sec=left)
         self.ros.spin_for(0.1)  # let the last ticks arrive
 
     def jump(self, to):
