@@ -97,6 +97,54 @@ def test_cancel_kills_a_running_plan_within_a_control_period_and_the_next_plan_r
     assert executor.run(os.getpid) != worker_pid  # a fresh worker
 
 
+def test_cancel_answers_the_caller_without_waiting_for_the_killed_worker_to_exit(
+        tmp_path, monkeypatch):
+    """
+    Check that a cancel releases the waiting caller before the killed worker has gone.
+
+    The kernel tears a killed worker down before its end of the connection closes: a few
+    milliseconds for a worker holding a big plan. Here the kill does nothing at all (the
+    worker sleeps on): the caller still gets PlanCancelled at once, since the cancel shuts
+    its end of the connection down first.
+    """
+    import multiprocessing.process
+
+    worker = ProcessExecutor().start()
+    marker = tmp_path / 'running'
+    outcome = {}
+
+    def long_plan():
+        try:
+            worker.run(announce_then_sleep, str(marker), 30.0)
+        except PlanCancelled as error:
+            outcome['cancelled_at'], outcome['error'] = time.monotonic(), str(error)
+
+    caller = threading.Thread(target=long_plan)
+    caller.start()
+    try:
+        deadline = time.monotonic() + 5.0
+        while not marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert marker.exists()
+        pid = int(marker.read_text())
+        with monkeypatch.context() as patch:
+            patch.setattr(multiprocessing.process.BaseProcess, 'kill', lambda process: None)
+            asked = time.monotonic()
+            worker.cancel()
+            caller.join(5.0)
+        assert outcome.get('error') == 'cancelled while planning'
+        assert outcome['cancelled_at'] - asked < CONTROL_PERIOD_S * 5
+        os.kill(pid, 0)  # the old worker still runs: the caller did not wait for its end
+        assert worker.run(os.getpid) not in (pid, os.getpid())  # the next plan: a new worker
+    finally:
+        caller.join(1.0)
+        worker.close()
+        try:
+            os.kill(pid, 9)
+        except (OSError, NameError):
+            pass
+
+
 def test_cancel_when_idle_keeps_the_worker(executor):
     pid = executor.run(os.getpid)
     executor.cancel()
@@ -125,6 +173,12 @@ def test_the_inline_executor_runs_in_the_calling_thread():
     inline.close()
 
 
+def announce_then_sleep_pid(path, seconds):
+    """:func:`announce_then_sleep`, then return this worker's pid."""
+    announce_then_sleep(path, seconds)
+    return os.getpid()
+
+
 def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tmp_path):
     worker = ProcessExecutor(spare=True).start()
     try:
@@ -139,7 +193,20 @@ def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tm
             time.sleep(0.001)
         worker.cancel()
         caller.join(5.0)
-        assert worker.run(os.getpid) == spare_pid  # no fork on the way to the next plan
+        # No fork on the way to the next plan, nor during it: the spare is replaced once
+        # the plan is back, so that the fork and its warm-up never compete with a plan.
+        second = tmp_path / 'second'
+        result = {}
+        caller = threading.Thread(target=lambda: result.update(
+            pid=worker.run(announce_then_sleep_pid, str(second), 0.5)))
+        caller.start()
+        spares_seen = set()
+        while caller.is_alive():
+            spares_seen.add(worker.spare_pid)
+            time.sleep(0.005)
+        caller.join()
+        assert result['pid'] == spare_pid
+        assert spares_seen == {None}
         deadline = time.monotonic() + 5.0
         while worker.spare_pid is None and time.monotonic() < deadline:  # refilled behind
             time.sleep(0.01)
@@ -337,3 +404,76 @@ def test_a_peer_that_closes_mid_message_is_the_end_of_the_stream(cut):
     finally:
         left.close()
         right.close()
+
+
+def node_config(**overrides):
+    """Return a NodeConfig of three joints, from the node's parameter defaults."""
+    from rclpy.parameter import Parameter
+    from traj_node.ros.parameters import make_config, PARAMETERS
+
+    values = {name: None if isinstance(default, Parameter.Type) else default
+              for name, (default, *_rest) in PARAMETERS.items()}
+    values.update(joint_names=['j1', 'j2', 'j3'], initial_positions=[0.0, 0.5, -0.5],
+                  max_velocity=[1.0], max_acceleration=[4.0], max_jerk=[40.0], **overrides)
+    return make_config(values)
+
+
+def loaded_for_planning():
+    """Return whether ruckig is imported here and how many stoppers are built."""
+    import sys
+
+    from traj_node.ros import plan_jobs
+
+    return 'ruckig' in sys.modules, len(plan_jobs._stoppers)
+
+
+@pytest.mark.parametrize('positions', [
+    {}, {'min_position': [-0.0004, -1.0, -3.0], 'max_position': [0.0004, 1.0, 3.0]}])
+def test_warm_up_plans_a_small_goal_within_the_position_limits(positions):
+    from traj_node.ros import plan_jobs
+
+    config = node_config(**positions)
+    plan_jobs.warm_up(config)  # raises for a plan it cannot make (a limit, a bad config)
+    # The stopper its plan needed is the one the next plan finds, not built again.
+    assert plan_jobs._stopper(config) is plan_jobs._stopper(node_config(**positions))
+
+
+def test_a_worker_warmed_up_with_the_node_config_has_ruckig_and_its_stopper_ready():
+    import functools
+
+    from traj_node.ros import plan_jobs
+
+    plain = ProcessExecutor().start()
+    warm = ProcessExecutor(warm_up=functools.partial(plan_jobs.warm_up, node_config())).start()
+    try:
+        # The fork server imports ruckig for every worker; the warm-up also built the
+        # stopper of the node's joints and limits before the first plan.
+        assert plain.run(loaded_for_planning) == (True, 0)
+        assert warm.run(loaded_for_planning) == (True, 1)
+    finally:
+        plain.close()
+        warm.close()
+
+
+def test_workers_forked_after_set_warm_up_call_the_new_warm_up(tmp_path):
+    import functools
+
+    first, second = tmp_path / 'first.pids', tmp_path / 'second.pids'
+    worker = ProcessExecutor(warm_up=functools.partial(append_pid, str(first))).start()
+    try:
+        old_pid = worker.run(os.getpid)
+        worker.set_warm_up(functools.partial(append_pid, str(second)))
+        marker = tmp_path / 'running'
+        caller = threading.Thread(target=lambda: pytest.raises(
+            PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
+        caller.start()
+        deadline = time.monotonic() + 5.0
+        while not marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        worker.cancel()
+        caller.join(5.0)
+        new_pid = worker.run(os.getpid)  # a fresh worker, forked after the change
+        assert first.read_text().split() == [str(old_pid)]
+        assert second.read_text().split() == [str(new_pid)]
+    finally:
+        worker.close()

@@ -73,7 +73,7 @@ from .diagnostics import Diagnostics
 from .goal_runner import ERROR, GoalRunner, GoalStatus, WARN
 from .obstacles import ObstacleTopic
 from .plan_executor import InlineExecutor, ProcessExecutor
-from .plan_jobs import kinematic_chain, plan_cartesian_poses
+from .plan_jobs import kinematic_chain, plan_cartesian_poses, warm_up
 from .raw_publish import publish_serialized
 from .robot_description import RobotDescriptionTopic
 from .servo import SERVO_TOPIC, ServoInput
@@ -186,8 +186,11 @@ class TrajNode(Node):
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
         self._plan_lock = threading.Lock()
         self._latest_plan = None  # (trajectory, clock offset) waiting to be published
-        executor = (ProcessExecutor(spare=True).start() if self.config.planning_process
-                    else InlineExecutor())
+        # The spare takes over at once from a worker a stop killed mid-plan; every worker
+        # plans a small goal with this configuration first, so that its first goal does not
+        # pay for building ruckig's problems (warm_up).
+        executor = (ProcessExecutor(spare=True, warm_up=functools.partial(warm_up, self.config))
+                    .start() if self.config.planning_process else InlineExecutor())
         # Plans become messages in a worker too: a long plan's JointTrajectory, built and
         # converted in this process, would hold the interpreter lock for tens of milliseconds.
         # The worker loads rclpy's serialization when it starts, not with the first plan.
@@ -322,6 +325,9 @@ class TrajNode(Node):
             config = self.obstacles.configured(config)
         self.config = config
         self._warm_up()
+        if isinstance(self.runner.executor, ProcessExecutor):
+            # The workers forked from now on warm up with the new joints and limits.
+            self.runner.executor.set_warm_up(functools.partial(warm_up, config))
         self.runner.reconfigure(config)
 
     # -- streaming --------------------------------------------------------------------------

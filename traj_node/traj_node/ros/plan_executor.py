@@ -18,9 +18,10 @@ of unpickling a copy of it under the GIL. A long Cartesian plan is tens of megab
 a multiprocessing ``Connection`` it cost the node about 40 ms of GIL to receive (and as much
 again to hand on to the message worker), twenty periods of a 500 Hz stream.
 
-The worker is forked from a ``forkserver`` that has imported the planner core once, so that a
-new worker is ready in milliseconds: :meth:`ProcessExecutor.cancel` (a stop, a pause,
-shutdown) kills the worker in the middle of a plan, and the next plan starts a fresh one. The
+The worker is forked from a ``forkserver`` that has imported the planner core (and ruckig)
+once, so that a new worker is ready in milliseconds: :meth:`ProcessExecutor.cancel` (a stop, a
+pause, shutdown) kills the worker in the middle of a plan, and the next plan starts in the spare
+forked ahead (``spare=True``), or in a fresh one. The
 fork server itself starts from a clean interpreter, never from the node's threads (forking a
 process that runs DDS threads is unsafe). The worker runs at a lower priority
 (:data:`WORKER_NICENESS`), so that on a loaded machine the streaming thread is scheduled first.
@@ -46,7 +47,7 @@ from ..core import InfeasibleError, methods
 # Nothing here imports rclpy (see test_layers): a plan's arguments, a NodeConfig among them,
 # unpickle in the worker without loading the ROS client library.
 PRELOAD = ['traj_node.ros.plan_jobs', 'traj_node.core.online', 'traj_node.ros.conversions',
-           'traj_node.ros.config',
+           'traj_node.ros.config', 'ruckig',
            *sorted({name for method in methods().values()
                     for name in (method.module, method.implementation)})]
 # The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
@@ -271,6 +272,7 @@ class ProcessExecutor:
         self._connection = None
         self._spare = None                # (process, connection) forked ahead, or None
         self._keep_spare = spare
+        self._refill_after_run = False    # the spare became the worker: fork another after
         self._cancelled = False
         self._busy = False
         self._closed = False
@@ -286,6 +288,11 @@ class ProcessExecutor:
             self._ensure_worker()
         self._refill_spare()
         return self
+
+    def set_warm_up(self, warm_up):
+        """Give the workers forked from now on ``warm_up`` (see the constructor)."""
+        with self._lock:
+            self._warm_up = warm_up
 
     @property
     def spare_pid(self):
@@ -326,8 +333,7 @@ class ProcessExecutor:
                 self._connection.close()
             if self._spare is not None and self._spare[0].is_alive():
                 (self._process, self._connection), self._spare = self._spare, None
-                threading.Thread(target=self._refill_spare, daemon=True,
-                                 name='traj_node_spare_planner').start()
+                self._refill_after_run = True
             else:
                 self._process, self._connection = self._fork()
         return self._connection
@@ -356,6 +362,12 @@ class ProcessExecutor:
         finally:
             with self._lock:
                 self._busy = False
+                refill, self._refill_after_run = self._refill_after_run, False
+            if refill:
+                # Forked once the plan is back, not while it runs: the fork and the new
+                # worker's warm-up would compete with the plan for the CPUs.
+                threading.Thread(target=self._refill_spare, daemon=True,
+                                 name='traj_node_spare_planner').start()
         if not ok:
             raise value
         return value
@@ -364,15 +376,22 @@ class ProcessExecutor:
         """
         Kill the worker when a plan is running in it.
 
-        The waiting caller gets PlanCancelled at once, and the next plan starts a fresh
-        worker. Never waits for the plan; an idle worker is kept.
+        The waiting caller gets PlanCancelled at once (its end of the connection is shut
+        down before the kill), and the next plan starts in the spare, or in a fresh worker.
+        Never waits for the plan; an idle worker is kept.
         """
         with self._lock:
             if not self._busy or self._process is None:
                 return
             self._cancelled = True
-            process = self._process
+            process, connection = self._process, self._connection
             self._process = None  # the next plan starts a fresh worker (even before it dies)
+            # The waiting caller's receive returns now, not when the kernel has torn the
+            # killed worker down (a few milliseconds for a worker holding a big plan).
+            try:
+                connection.shutdown(socket.SHUT_RDWR)
+            except OSError:  # closed already: the caller has its answer
+                pass
         process.kill()
 
     def close(self):

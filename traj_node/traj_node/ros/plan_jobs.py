@@ -10,7 +10,8 @@ appended, and the whole of it is checked against the joints' position limits.
 
 import numpy as np
 
-from ..core import check_limits, get_method, InvalidInputError, plan, PlanRequest, Trajectory
+from ..core import (check_limits, get_method, InvalidInputError, plan, PlanRequest, State,
+                    Trajectory)
 
 _stoppers = {}
 
@@ -93,6 +94,31 @@ def plan_joint(method, state, positions, velocities, accelerations, times, confi
     request = PlanRequest.create(method, config.joint_names, waypoints, config.limits, options)
     trajectory = plan(request, stretch=timed and config.scale_infeasible_timing)
     return finish(trajectory, config)
+
+
+def warm_up(config):
+    """
+    Plan one small joint goal with ``config`` and drop it: a planning worker's warm-up.
+
+    A fresh worker's first plan otherwise pays for what every later one finds ready:
+    ruckig's problem objects for these joints and limits, and the stopper that
+    :func:`finish` builds (a few milliseconds, against a fraction of one for the same plan
+    afterwards). The goal moves every joint 1 mrad (at most a quarter of its range) from the
+    middle of its position range (from 0 where a bound is infinite) with the node's method.
+    A failure is the worker's to ignore: the first real plan raises it again if it matters.
+    """
+    n = len(config.joint_names)
+    limits = config.limits
+    start, offset = np.zeros(n), np.full(n, 1e-3)
+    if limits.min_position is not None:
+        lower, upper = limits.min_position, limits.max_position
+        finite = np.isfinite(lower) & np.isfinite(upper)
+        lower, upper = np.where(finite, lower, 0.0), np.where(finite, upper, 0.0)
+        start = np.where(finite, 0.5 * (lower + upper), 0.0)
+        offset = np.where(finite, np.minimum(offset, 0.25 * (upper - lower)), offset)
+    zeros = np.zeros(n)
+    plan_joint(config.method, State(start, zeros, zeros), (start + offset)[None, :], None,
+               None, None, config)
 
 
 def plan_from_rest(state, config, plan_poses, poses, resuming):
