@@ -1320,7 +1320,8 @@ def run_recorder_restart(workdir, duration=6.0, seed=7, robot='process'):
     Kill the recorder and start a new one halfway through a run of valid goals.
 
     Valid goals at 20 goals/s; halfway the recorder is killed (SIGKILL) and a new one
-    started. Figures of the new recorder's stream; the DDS sequence numbers show whether the
+    started; once a probe goal's status reaches it, the second half of the goals is sent and
+    accounted. Figures of the new recorder's stream; the DDS sequence numbers show whether the
     node published through the outage.
     """
     rng = np.random.default_rng(seed)
@@ -1340,7 +1341,19 @@ def run_recorder_restart(workdir, duration=6.0, seed=7, robot='process'):
         h.start_recorder()
         h.wait_recorder()
         restarted = time.monotonic_ns()
-        s.base_id = half  # the goals sent before the kill are not accounted
+        # The new recorder has seen the node's status publisher, but the node may not have
+        # matched its subscription yet (a missed discovery announcement is resent seconds
+        # later), and statuses published before that never reach it: probe goals until one
+        # shows in its file. The goals up to the probe are not accounted.
+        probes = 0
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while h.max_goal_id() == 0 and time.monotonic() < deadline:
+            h.driver.publish_goal(random_goal(rng, h.joints))
+            probes += 1
+            wait_for(lambda: h.max_goal_id() > 0, 0.5)
+        if probes > 1:
+            s.notes.append(f'{probes} probe goals before the new recorder saw a status')
+        s.base_id = max(half, h.max_goal_id())  # the goals sent before are not accounted
         t0 = s.begin()
         start = time.monotonic()
         for k in range(half):
