@@ -23,7 +23,9 @@ Scenarios (``--scenarios``, groups or single names):
 - ``faults``: joint_states that are stale, NaN, absurd (1e300, 1e9) or jumping, published by
   the driver (no simulated robot); ~/stop and ~/pause at 50 Hz; a stop while a big goal is
   planned; SIGTERM mid-motion; the recorder killed and restarted;
-- ``soak``: mixed load for ``--soak-minutes``, the node's RSS sampled from /proc.
+- ``soak``: mixed load for ``--soak-minutes``, the node's RSS sampled from /proc;
+- ``memory`` (``cartesian_memory``): 400 one-pose Cartesian goals planned one after another,
+  the node's RSS read after each.
 
 Figures per scenario (a markdown table): setpoints recorded, published rate (count / window /
 rate), largest gap between consecutive setpoints (header.stamp, and arrival), DDS sequence
@@ -97,6 +99,10 @@ STEAL_MARGIN_NS = 15_000_000    # the window of a gap, widened by this on each s
 ABSURD_BOUND = 1e3          # no goal of the suite goes near this (rad)
 MAX_RSS_SLOPE_MB_H = 5.0
 MIN_SOAK_MINUTES = 5.0      # a shorter soak prints its slope but is not judged
+# Cartesian goals one after another: the node's RSS grows less than this over the second half
+# of them (it levels off); fewer goals than the minimum print the figure but are not judged.
+MAX_RSS_GROWTH_MB_PER_100 = 5.0
+MIN_MEMORY_GOALS = 100
 
 # Safety nets (deadlines of the waits); the waits end as soon as their condition holds.
 START_TIMEOUT_S = 60.0
@@ -1449,6 +1455,63 @@ def run_soak(workdir, minutes=10.0, seed=8, robot='process', warmup_fraction=0.2
         return s
 
 
+def rss_growth_per_100(rss):
+    """
+    Return the growth of ``rss`` (MB after 0, 1, ... goals) over its second half, per 100 goals.
+
+    NaN with fewer than 10 goals in the second half, or a reading missing at either end of it.
+    """
+    done = len(rss) - 1
+    half = done // 2
+    if done - half < 10:
+        return math.nan
+    return float(100.0 * (rss[done] - rss[half]) / (done - half))
+
+
+def run_cartesian_memory(workdir, goals=400, seed=10, robot='process'):
+    """
+    Plan ``goals`` Cartesian goals one after another and follow the node's RSS.
+
+    Each is a one-pose goal in a 12 cm box around the arm's start pose, sent once the one
+    before is accepted (so that every goal is planned and started, preempting the one before:
+    none is superseded). The node's RSS (and with its workers) is read after every goal;
+    ``rss_growth_mb_per_100`` is the growth over the second half of the goals per 100 goals
+    (a node whose memory levels off grows no more there).
+    """
+    rng = np.random.default_rng(seed)
+    with Harness(workdir, robot=robot, cartesian=True) as h:
+        s = Scenario('cartesian_memory', h)
+        center, quaternion = arm_start_pose()
+        rss, tree = [proc_rss_mb(h.node.pid)], [proc_tree_rss_mb(h.node.pid)]
+        t0 = s.begin()
+        for _ in range(goals):
+            goal_id = h.max_goal_id() + 1
+            h.driver.publish_cartesian(pose_array([center + rng.uniform(-0.06, 0.06, 3)],
+                                                  quaternion))
+            s.sent += 1
+            if h.wait_status(goal_id, FIRST_STATES) is None:
+                s.notes.append(f'goal {goal_id} got no first status: stopped early')
+                break
+            rss.append(proc_rss_mb(h.node.pid))
+            tree.append(proc_tree_rss_mb(h.node.pid))
+        s.end_window(t0)
+        h.driver.stop()
+        s.extra['settled'] = h.settle(s.base_id, s.sent)
+        s.account()
+        rss = np.array([np.nan if v is None else v for v in rss], dtype=float)
+        tree = np.array([np.nan if v is None else v for v in tree], dtype=float)
+        done = len(rss) - 1
+        growth = rss_growth_per_100(rss)
+        quarters = ', '.join(f'{k * done // 4}: {rss[k * done // 4]:.1f}' for k in range(5))
+        s.extra.update(rss_growth_mb_per_100=float(growth), cartesian_goals=done,
+                       rss_start_mb=float(rss[0]), rss_end_mb=float(rss[done]))
+        s.notes.append(
+            f'node process RSS after N goals (MB) {quarters}; second half '
+            f'{growth:+.2f} MB per 100 goals; with its workers {tree[0]:.1f} -> '
+            f'{tree[done]:.1f} MB')
+        return s
+
+
 # -- the run -----------------------------------------------------------------------------------
 SCENARIO_GROUPS = {
     'baseline': ['idle'],
@@ -1458,6 +1521,7 @@ SCENARIO_GROUPS = {
     'faults': ['js_stale', 'js_nan', 'js_absurd', 'js_jumping', 'stop_pause_50hz',
                'stop_during_plan', 'sigterm', 'recorder_restart'],
     'soak': ['soak'],
+    'memory': ['cartesian_memory'],
 }
 ALL_SCENARIOS = [name for names in SCENARIO_GROUPS.values() for name in names]
 
@@ -1489,6 +1553,8 @@ def scenario_runner(name, options, workdir):
         'recorder_restart': lambda: run_recorder_restart(workdir, short, seed + 8, robot),
         'soak': lambda: run_soak(workdir, options.soak_minutes if options.soak_minutes
                                  else (0.5 if quick else 10.0), seed + 9, robot),
+        'cartesian_memory': lambda: run_cartesian_memory(workdir, 40 if quick else 400,
+                                                         seed + 10, robot),
     }
     return runners[name]
 
@@ -1573,6 +1639,13 @@ def verdicts(results):
             rows.append(('stop ends planning within a control period', s.name,
                          f'{_fmt(excess * 1e3, 1)} ms (period {period * 1e3:g} ms)',
                          not math.isnan(excess) and excess <= period))
+        if 'rss_growth_mb_per_100' in s.extra:
+            growth = s.extra['rss_growth_mb_per_100']
+            judged = s.extra['cartesian_goals'] >= MIN_MEMORY_GOALS and not math.isnan(growth)
+            rows.append(('Cartesian goals: RSS levels off (second half < 5 MB per 100 goals)',
+                         s.name, f'{_fmt(growth, 2)} MB per 100 goals over '
+                         f"{s.extra['cartesian_goals']} goals",
+                         growth < MAX_RSS_GROWTH_MB_PER_100 if judged else None))
         if 'rss_slope_mb_h' in s.extra:
             slope = s.extra['rss_slope_mb_h']
             judged = s.extra['minutes'] >= MIN_SOAK_MINUTES and not math.isnan(slope)
@@ -1589,7 +1662,7 @@ def report(results, out=sys.stdout):
     print('|---|---|---|---|', file=out)
     for target, name, figure, met in verdicts(results):
         verdict = ('met' if met else 'NOT met') if met is not None else \
-            f'not judged (under {MIN_SOAK_MINUTES:g} min)'
+            'not judged (run too short)'
         print(f'| {target} | {name} | {figure} | {verdict} |', file=out)
     print('', file=out)
     for s in results:

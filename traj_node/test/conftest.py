@@ -46,8 +46,8 @@ LIMITS_2R = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0}
 # time: `./dev test` runs them on two pytest-xdist workers, then everything else serially (the
 # node tests wait on real-time motion, and a neighbour on a 2-core machine would slow them).
 PARALLEL_MODULES = {
-    'test_bench_host_pauses', 'test_cartesian', 'test_cartesian_cli', 'test_cli',
-    'test_collision', 'test_collision_cli', 'test_collision_free', 'test_composite',
+    'test_bench_host_pauses', 'test_bench_memory', 'test_cartesian', 'test_cartesian_cli',
+    'test_cli', 'test_collision', 'test_collision_cli', 'test_collision_free', 'test_composite',
     'test_conversions', 'test_doc_tables', 'test_fast_paths', 'test_flake8', 'test_goal_state',
     'test_kinematics', 'test_layers',
     'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_pep257', 'test_poses',
