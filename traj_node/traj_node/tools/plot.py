@@ -87,8 +87,9 @@ def plot_trajectory(source, path, limits=None, title=None):
                 axis.axvline(time, color='0.5', linestyle=':', linewidth=1)
         axis.set_ylabel(label)
         axis.grid(True, alpha=0.3)
-    # Outside the axes, so the legend never hides a curve.
-    figure.legend(*axes[0].get_legend_handles_labels(), loc='outside right upper',
+    # Outside the axes, so the legend never hides a curve, and level with the axes, so it never
+    # hides the title either.
+    figure.legend(*axes[0].get_legend_handles_labels(), loc='outside right center',
                   fontsize='small')
     axes[-1].set_xlabel('time (s)')
     if title is None:
