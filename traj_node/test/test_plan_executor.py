@@ -438,6 +438,24 @@ def test_warm_up_plans_a_small_goal_within_the_position_limits(positions):
     assert plan_jobs._stopper(config) is plan_jobs._stopper(node_config(**positions))
 
 
+def test_warm_up_never_plans_around_obstacles(monkeypatch):
+    from traj_node.ros import collision_jobs, plan_jobs
+
+    def search(*args, **kwargs):
+        raise AssertionError('the warm-up searched a path around obstacles')
+
+    import dataclasses
+
+    monkeypatch.setattr(collision_jobs, 'plan_joint_around', search)
+    # (make_config wants a scene file with avoid_collisions: the flag alone is enough here)
+    config = dataclasses.replace(node_config(), avoid_collisions=True)
+    plan_jobs.warm_up(config)
+    with pytest.raises(AssertionError, match='searched a path'):  # what a goal would do
+        plan_jobs.plan_joint(config.method, plan_jobs.State(np.zeros(3), np.zeros(3),
+                                                            np.zeros(3)),
+                             np.full((1, 3), 0.1), None, None, None, config)
+
+
 def test_a_worker_warmed_up_with_the_node_config_has_ruckig_and_its_stopper_ready():
     import functools
 

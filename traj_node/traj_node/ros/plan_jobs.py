@@ -8,6 +8,8 @@ Each returns what will really be played: a plan that ends moving gets its jerk-l
 appended, and the whole of it is checked against the joints' position limits.
 """
 
+import dataclasses
+
 import numpy as np
 
 from ..core import (check_limits, get_method, InvalidInputError, plan, PlanRequest, State,
@@ -106,7 +108,14 @@ def warm_up(config):
     afterwards). The goal moves every joint 1 mrad (at most a quarter of its range) from the
     middle of its position range (from 0 where a bound is infinite) with the node's method.
     A failure is the worker's to ignore: the first real plan raises it again if it matters.
+    It never plans around obstacles (a search costs far more than it warms up): with
+    ``avoid_collisions``, a scene, or a method that needs one, it plans with ``ruckig`` and no
+    scene.
     """
+    method = config.method
+    if get_method(method).capabilities.needs_scene:
+        method = 'ruckig'
+    config = dataclasses.replace(config, method=method, avoid_collisions=False, scene=None)
     n = len(config.joint_names)
     limits = config.limits
     start, offset = np.zeros(n), np.full(n, 1e-3)
