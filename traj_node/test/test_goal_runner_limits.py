@@ -123,3 +123,25 @@ def test_a_pause_after_every_waypoint_was_passed_ends_the_goal_instead_of_backin
     while runner.moving:
         positions.append(runner.step(0.0).positions[0])
     assert min(positions) > 0.5  # never back over the waypoint
+
+
+def test_joint_states_are_judged_by_the_position_limits_in_force():
+    # j1 measured at 1.1: beyond a limit of 1.0 (plus the tolerance), refused with the bound
+    # in the reason; inside once the limit is reconfigured to 1.2, and no longer reported.
+    problems = []
+    runner, _ = runner_with_upper_limit(1.0)
+    runner.on_measurement = problems.append
+    runner.update_measured(JOINTS, [1.1, 0.0, 0.0])
+    assert runner.measured_positions is None
+    assert problems[-1].startswith("joint_states position of joint 'j1' is 1.1: outside [")
+    assert 'not used as a start state' in problems[-1]
+    runner.reconfigure(runner.config.with_position_limits(
+        np.array([[-np.inf, 1.2], [-np.inf, np.inf], [-np.inf, np.inf]])))
+    runner.update_measured(JOINTS, [1.1, 0.0, 0.0])
+    assert runner.measured_positions.tolist() == [1.1, 0.0, 0.0]
+    assert problems[-1] is None  # plausible again: reported once as cleared
+    # A limit tightened again refuses it again (the bounds follow each configuration).
+    runner.reconfigure(runner.config.with_position_limits(
+        np.array([[-np.inf, 1.05], [-np.inf, np.inf], [-np.inf, np.inf]])))
+    runner.update_measured(JOINTS, [1.1, 0.0, 0.0])
+    assert problems[-1].startswith("joint_states position of joint 'j1' is 1.1")

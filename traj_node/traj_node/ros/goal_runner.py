@@ -176,6 +176,7 @@ class GoalRunner:
         self.measured_velocities = None  # (n,) their velocities, or None when not given
         self.measured_at = None          # time.monotonic() when they arrived
         self.measurement_problem = None  # why the last joint_states were refused, or None
+        self._plausible = None           # (config, lower, upper): the plausible positions
         self._measurement_kind = None    # its (joint, rule): what is reported on a change
         self.clock_offset = 0.0          # ROS time - generator time, s (updated every step)
         self.active = None               # the Goal whose motion the generator plays
@@ -308,10 +309,18 @@ class GoalRunner:
 
         ``(why measured (n,) cannot be a start state, (joint, rule))``, or (None, None).
         """
-        names = self.config.joint_names
-        lower, upper = self.config.position_limits.T
-        lower = np.where(np.isinf(lower), -MAX_PLAUSIBLE_POSITION, lower - POSITION_TOLERANCE)
-        upper = np.where(np.isinf(upper), MAX_PLAUSIBLE_POSITION, upper + POSITION_TOLERANCE)
+        config = self.config
+        found = self._plausible
+        if found is None or found[0] is not config:
+            # The bounds of this configuration, computed once (joint_states arrive at up to
+            # the robot's rate), not for every message.
+            lower, upper = config.position_limits.T
+            found = self._plausible = (
+                config,
+                np.where(np.isinf(lower), -MAX_PLAUSIBLE_POSITION, lower - POSITION_TOLERANCE),
+                np.where(np.isinf(upper), MAX_PLAUSIBLE_POSITION, upper + POSITION_TOLERANCE))
+        _, lower, upper = found
+        names = config.joint_names
         bad = ~np.isfinite(measured) | (measured < lower) | (measured > upper)
         if not bad.any():
             return None, None
