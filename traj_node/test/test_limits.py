@@ -327,6 +327,53 @@ def test_a_position_beyond_its_bound_is_found_at_the_exact_peak():
         check_limits(_overshoot(), Limits.create(['j'], min_position=0.1))
 
 
+def test_the_position_screen_passes_only_plans_the_exact_check_passes(monkeypatch):
+    """
+    Check the position screen against the exact extrema.
+
+    Random pieces of degree 1 to 7, bounds placed around each joint's exact extremes from
+    2e-9 inside to 1e6 outside: whenever the screen passes a plan, the exact check finds no
+    position beyond a bound (with its tolerance); well clear of the bounds it passes them all.
+    """
+    from traj_node.core import limits as limits_module
+    from traj_node.core.limits import position_violation, within_position_bounds
+
+    rng = np.random.default_rng(17)
+    passed = 0
+    for _ in range(400):
+        traj = random_trajectory(rng, degree=int(rng.integers(1, 8)))
+        lows, _, highs, _ = extrema(traj, 'position')
+        choices = [-2e-9, 0.0, 4e-10, 1e-6, 1e-3, 1.0, 1e2, 1e4, 1e6]
+        offsets = np.full((2, traj.n_joints), rng.choice(choices))
+        offsets[rng.integers(2), rng.integers(traj.n_joints)] = rng.choice(choices)
+        limits = Limits.create(traj.joint_names, min_position=lows - offsets[0],
+                               max_position=highs + offsets[1])
+        if within_position_bounds(traj, limits):
+            passed += 1
+            assert position_violation(traj, limits) is None
+            # The screen's interval holds every position, the exact extremes among them: a
+            # bound 2e-9 inside an extreme never passes.
+            assert (offsets > -2e-9).all()
+    assert 50 < passed < 400
+    # Far from the bounds the screen decides alone: the exact extrema are never computed.
+    monkeypatch.setattr(limits_module, 'extrema', lambda *args: pytest.fail('exact extrema'))
+    traj = random_trajectory(rng, n=3, degree=5)
+    span = np.abs(traj.coefficients).sum(axis=(0, 2)) * 10.0 * (traj.duration + 1) ** 5
+    check_limits(traj, Limits.create(traj.joint_names, min_position=-span, max_position=span))
+
+
+def test_the_position_screen_leaves_a_plan_near_its_bound_to_the_exact_check():
+    from traj_node.core.limits import within_position_bounds
+
+    peak = 4.0 / 3.0 * np.sqrt(2.0 / 3.0)
+    # The bound of q = 2t - t^3 over [0, 1] is |c1| + |c3| = 3: a bound below it is undecided
+    # (the exact check then finds the peak, 1.0887, within it), one above it passes.
+    assert within_position_bounds(_overshoot(), Limits.create(['j'], max_position=2.0)) is None
+    check_limits(_overshoot(), Limits.create(['j'], max_position=2.0))
+    assert within_position_bounds(_overshoot(), Limits.create(['j'], max_position=3.0 + 1e-6))
+    assert within_position_bounds(_overshoot(), Limits.create(['j'], max_position=peak)) is None
+
+
 def test_position_bounds_are_validated_and_checked_on_points():
     from traj_node.core import InvalidInputError, Limits
 

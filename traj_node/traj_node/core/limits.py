@@ -498,14 +498,46 @@ def _exact_violations(trajectory, limits, mask):
     return found
 
 
+def within_position_bounds(trajectory, limits):
+    r"""
+    Whether every piece certainly stays within the position bounds: True, or None (undecided).
+
+    On a piece :math:`q(\tau) = \sum_k c_k \tau^k`, :math:`0 \le \tau \le h`, the
+    position stays within :math:`c_0 \pm \sum_{k \ge 1} |c_k| h^k`. When that interval lies
+    inside every joint's bounds, widened by only half of
+    :data:`~traj_node.core.request.POSITION_TOLERANCE` (the other half covers the rounding of
+    this bound and of the exact check's own evaluation, a few ulps of the positions), no
+    position can be beyond a bound by more than the tolerance, and the exact extrema
+    (eigenvalues of companion matrices for pieces of degree 5 and more) are not needed. A
+    piece near a bound leaves the verdict to :func:`position_violation`'s exact check.
+    Elementwise on (K, n) rows: a dozen array operations.
+    """
+    c = trajectory.coefficients
+    h = (trajectory.breaks[1:] - trajectory.breaks[:-1])[:, None]
+    reach = np.zeros(c.shape[:2])
+    for k in range(c.shape[2] - 1, 0, -1):  # Horner's rule on |c_k|: sum_k |c_k| h^k
+        reach += np.abs(c[:, :, k])
+        reach *= h
+    reach *= 1.0 + 1e-9
+    margin = 0.5 * POSITION_TOLERANCE
+    lower = limits.min_position - margin
+    upper = limits.max_position + margin
+    center = c[:, :, 0]
+    inside = (center - reach >= lower) & (center + reach <= upper)
+    return True if inside.all() else None
+
+
 def position_violation(trajectory, limits):
     """
     Return the first position violation beyond the tolerance, or None.
 
     The first ``(Extremum, bound)`` of a joint whose position goes beyond its bound by more
-    than :data:`~traj_node.core.request.POSITION_TOLERANCE` (exact extrema), or None.
+    than :data:`~traj_node.core.request.POSITION_TOLERANCE` (exact extrema), or None. Plans
+    far enough from every bound are passed by :func:`within_position_bounds` first.
     """
     if limits.min_position is None or not limits.has_positions:
+        return None
+    if within_position_bounds(trajectory, limits):
         return None
     lows, low_times, highs, high_times = extrema(trajectory, 'position')
     for j, name in enumerate(trajectory.joint_names):
@@ -575,6 +607,6 @@ def stretch_to_limits(trajectory, limits):
 
 __all__ = [
     'Extremum', 'check_limits', 'checked_part', 'checked_segments', 'exact_violations',
-    'extrema', 'within_limits_cubic',
+    'extrema', 'within_limits_cubic', 'within_position_bounds',
     'required_time_scale', 'stretch_to_limits', 'violations', 'Trajectory',
 ]
