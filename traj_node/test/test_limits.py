@@ -372,6 +372,7 @@ def test_the_position_screen_leaves_a_plan_near_its_bound_to_the_exact_check():
     check_limits(_overshoot(), Limits.create(['j'], max_position=2.0))
     assert within_position_bounds(_overshoot(), Limits.create(['j'], max_position=3.0 + 1e-6))
     assert within_position_bounds(_overshoot(), Limits.create(['j'], max_position=peak)) is None
+    assert within_position_bounds(_overshoot(), Limits.create(['j'], max_velocity=1.0))
 
 
 def test_position_bounds_are_validated_and_checked_on_points():

@@ -510,8 +510,11 @@ def within_position_bounds(trajectory, limits):
     position can be beyond a bound by more than the tolerance, and the exact extrema
     (eigenvalues of companion matrices for pieces of degree 5 and more) are not needed. A
     piece near a bound leaves the verdict to :func:`position_violation`'s exact check.
-    Elementwise on (K, n) rows: a dozen array operations.
+    Elementwise on (K, n) rows: a dozen array operations. Limits without position bounds
+    are always met.
     """
+    if limits.min_position is None or not limits.has_positions:
+        return True
     c = trajectory.coefficients
     h = (trajectory.breaks[1:] - trajectory.breaks[:-1])[:, None]
     reach = np.zeros(c.shape[:2])
@@ -535,8 +538,6 @@ def position_violation(trajectory, limits):
     than :data:`~traj_node.core.request.POSITION_TOLERANCE` (exact extrema), or None. Plans
     far enough from every bound are passed by :func:`within_position_bounds` first.
     """
-    if limits.min_position is None or not limits.has_positions:
-        return None
     if within_position_bounds(trajectory, limits):
         return None
     lows, low_times, highs, high_times = extrema(trajectory, 'position')
