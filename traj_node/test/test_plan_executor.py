@@ -44,6 +44,21 @@ def announce_then_sleep(path, seconds):
     time.sleep(seconds)
 
 
+def cancel_a_running_plan(worker, tmp_path):
+    """Start a long plan in a thread, cancel it once it runs in the worker, join the thread."""
+    marker = tmp_path / 'running'
+    caller = threading.Thread(target=lambda: pytest.raises(
+        PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
+    caller.start()
+    deadline = time.monotonic() + 5.0
+    while not marker.exists() and time.monotonic() < deadline:
+        time.sleep(0.001)
+    assert marker.exists()
+    worker.cancel()
+    caller.join(5.0)
+    assert not caller.is_alive()
+
+
 def test_a_plan_runs_in_another_process_and_returns_its_result(executor):
     assert executor.run(math.hypot, 3.0, 4.0) == 5.0
     assert executor.run(os.getpid) != os.getpid()
@@ -184,15 +199,7 @@ def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tm
     try:
         spare_pid = worker.spare_pid  # forked by start(), idle
         assert spare_pid is not None
-        marker = tmp_path / 'running'
-        caller = threading.Thread(target=lambda: pytest.raises(
-            PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
-        caller.start()
-        deadline = time.monotonic() + 5.0
-        while not marker.exists() and time.monotonic() < deadline:
-            time.sleep(0.001)
-        worker.cancel()
-        caller.join(5.0)
+        cancel_a_running_plan(worker, tmp_path)
         # No fork on the way to the next plan, nor during it: the spare is replaced once
         # the plan is back, so that the fork and its warm-up never compete with a plan.
         second = tmp_path / 'second'
@@ -481,15 +488,7 @@ def test_workers_forked_after_set_warm_up_call_the_new_warm_up(tmp_path):
     try:
         old_pid = worker.run(os.getpid)
         worker.set_warm_up(functools.partial(append_pid, str(second)))
-        marker = tmp_path / 'running'
-        caller = threading.Thread(target=lambda: pytest.raises(
-            PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
-        caller.start()
-        deadline = time.monotonic() + 5.0
-        while not marker.exists() and time.monotonic() < deadline:
-            time.sleep(0.001)
-        worker.cancel()
-        caller.join(5.0)
+        cancel_a_running_plan(worker, tmp_path)
         new_pid = worker.run(os.getpid)  # a fresh worker, forked after the change
         assert first.read_text().split() == [str(old_pid)]
         assert second.read_text().split() == [str(new_pid)]
