@@ -331,8 +331,8 @@ def test_the_position_screen_passes_only_plans_the_exact_check_passes(monkeypatc
     """
     Check the position screen against the exact extrema.
 
-    Random pieces of degree 1 to 7, bounds placed around each joint's exact extremes from
-    2e-9 inside to 1e6 outside: whenever the screen passes a plan, the exact check finds no
+    Random pieces of degree 1 to 7, some about positions of 1e5 and 1e8, bounds placed around
+    each joint's exact extremes from 2e-9 inside to 1e6 outside: whenever the screen passes a plan, the exact check finds no
     position beyond a bound (with its tolerance); well clear of the bounds it passes them all.
     """
     from traj_node.core import limits as limits_module
@@ -342,6 +342,11 @@ def test_the_position_screen_passes_only_plans_the_exact_check_passes(monkeypatc
     passed = 0
     for _ in range(400):
         traj = random_trajectory(rng, degree=int(rng.integers(1, 8)))
+        shift = rng.choice([0.0, 0.0, 1e5, 1e8])  # large positions round coarser
+        if shift:
+            coefficients = traj.coefficients.copy()
+            coefficients[:, :, 0] += shift
+            traj = Trajectory(traj.breaks, coefficients, traj.joint_names)
         lows, _, highs, _ = extrema(traj, 'position')
         choices = [-2e-9, 0.0, 4e-10, 1e-6, 1e-3, 1.0, 1e2, 1e4, 1e6]
         offsets = np.full((2, traj.n_joints), rng.choice(choices))

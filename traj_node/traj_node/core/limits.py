@@ -498,6 +498,10 @@ def _exact_violations(trajectory, limits, mask):
     return found
 
 
+# Relative to the magnitudes of a piece: above the rounding of evaluating it (2 d ulps, d <= 20).
+ROUNDING_ALLOWANCE = 1e-14
+
+
 def within_position_bounds(trajectory, limits):
     r"""
     Whether every piece certainly stays within the position bounds: True, or None (undecided).
@@ -505,9 +509,10 @@ def within_position_bounds(trajectory, limits):
     On a piece :math:`q(\tau) = \sum_k c_k \tau^k`, :math:`0 \le \tau \le h`, the
     position stays within :math:`c_0 \pm \sum_{k \ge 1} |c_k| h^k`. When that interval lies
     inside every joint's bounds, widened by only half of
-    :data:`~traj_node.core.request.POSITION_TOLERANCE` (the other half covers the rounding of
-    this bound and of the exact check's own evaluation, a few ulps of the positions), no
-    position can be beyond a bound by more than the tolerance, and the exact extrema
+    :data:`~traj_node.core.request.POSITION_TOLERANCE`, and narrowed by
+    :data:`ROUNDING_ALLOWANCE` of the piece's magnitudes (what the exact check's own
+    evaluation can err by), no position can be beyond a bound by more than the tolerance, and
+    the exact extrema
     (eigenvalues of companion matrices for pieces of degree 5 and more) are not needed. A
     piece near a bound leaves the verdict to :func:`position_violation`'s exact check.
     Elementwise on (K, n) rows: a dozen array operations. Limits without position bounds
@@ -526,6 +531,9 @@ def within_position_bounds(trajectory, limits):
     lower = limits.min_position - margin
     upper = limits.max_position + margin
     center = c[:, :, 0]
+    # Rounding grows with the magnitudes: the exact check's evaluation of a degree-d piece
+    # errs by about 2 d ulps of |c_0| + reach; this allowance covers it at any position.
+    reach += ROUNDING_ALLOWANCE * (np.abs(center) + reach)
     inside = (center - reach >= lower) & (center + reach <= upper)
     return True if inside.all() else None
 
