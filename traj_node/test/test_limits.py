@@ -332,8 +332,9 @@ def test_the_position_screen_passes_only_plans_the_exact_check_passes(monkeypatc
     Check the position screen against the exact extrema.
 
     Random pieces of degree 1 to 7, some about positions of 1e5 and 1e8, bounds placed around
-    each joint's exact extremes from 2e-9 inside to 1e6 outside: whenever the screen passes a plan, the exact check finds no
-    position beyond a bound (with its tolerance); well clear of the bounds it passes them all.
+    each joint's exact extremes from 2e-9 inside to 1e6 outside: whenever the screen passes a
+    plan, the exact check finds no position beyond a bound (with its tolerance); well clear of
+    the bounds it passes them all.
     """
     from traj_node.core import limits as limits_module
     from traj_node.core.limits import position_violation, within_position_bounds
