@@ -166,10 +166,28 @@ def _kernel_forward_jacobian(chain, q):
     return matrix(tip), np.array(columns).T
 
 
-@pytest.mark.parametrize('name', ['arm6', 'rrp', 'planar', 'dh'])
+def _mixed_axes_chain():
+    """Return five joints about +z, -z, x, an oblique axis and y, with offset frames."""
+    rng = np.random.default_rng(5)
+    fixed = np.tile(np.eye(4), (6, 1, 1))
+    for k in range(6):
+        angle = rng.uniform(-1, 1)
+        fixed[k, :3, :3] = [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0],
+                            [0, 0, 1]]
+        fixed[k, :3, 3] = rng.uniform(-0.3, 0.3, 3)
+    axes = [[0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0], [0.6, 0, 0.8], [0, 1.0, 0]]
+    return KinematicChain(fixed, axes, ['revolute'] * 5, ['a', 'b', 'c', 'd', 'e'])
+
+
+@pytest.mark.parametrize('name', ['arm6', 'rrp', 'planar', 'dh', 'mixed'])
 def test_kernel_equals_the_batched_chain(name, arm6, rrp, planar):
+    # Joints about their frame's +-z axis take the kernel's column rotation, the others
+    # Rodrigues' formula: both against the batched numpy chain.
     chain = {'arm6': arm6, 'rrp': rrp, 'planar': planar,
-             'dh': KinematicChain.from_dh(UR5E_DH[:3] + [(0.1, 0.3, 0.2, 0.5, 'prismatic')])}[name]
+             'dh': KinematicChain.from_dh(UR5E_DH[:3] + [(0.1, 0.3, 0.2, 0.5, 'prismatic')]),
+             'mixed': _mixed_axes_chain()}[name]
+    if name == 'mixed':
+        assert [link[-1] for link in chain.kernel.links] == [1.0, -1.0, 0.0, 0.0, 0.0]
     rng = np.random.default_rng(21)
     for q in rng.uniform(-3, 3, (40, chain.n_joints)):
         tip, J = _kernel_forward_jacobian(chain, q)
