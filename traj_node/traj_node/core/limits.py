@@ -512,9 +512,9 @@ def within_position_bounds(trajectory, limits):
     :data:`~traj_node.core.request.POSITION_TOLERANCE`, and narrowed by
     :data:`ROUNDING_ALLOWANCE` of the piece's magnitudes (what the exact check's own
     evaluation can err by), no position can be beyond a bound by more than the tolerance, and
-    the exact extrema
-    (eigenvalues of companion matrices for pieces of degree 5 and more) are not needed. A
-    piece near a bound leaves the verdict to :func:`position_violation`'s exact check.
+    the exact extrema (eigenvalues of companion matrices for pieces of degree 5 and more) are
+    not needed. A piece near a bound leaves the verdict to :func:`position_violation`'s exact
+    check.
     Elementwise on (K, n) rows: a dozen array operations. Limits without position bounds
     are always met.
     """

@@ -116,16 +116,12 @@ def warm_up(config):
     if get_method(method).capabilities.needs_scene:
         method = 'ruckig'
     config = dataclasses.replace(config, method=method, avoid_collisions=False, scene=None)
-    n = len(config.joint_names)
-    limits = config.limits
-    start, offset = np.zeros(n), np.full(n, 1e-3)
-    if limits.min_position is not None:
-        lower, upper = limits.min_position, limits.max_position
-        finite = np.isfinite(lower) & np.isfinite(upper)
-        lower, upper = np.where(finite, lower, 0.0), np.where(finite, upper, 0.0)
-        start = np.where(finite, 0.5 * (lower + upper), 0.0)
-        offset = np.where(finite, np.minimum(offset, 0.25 * (upper - lower)), offset)
-    zeros = np.zeros(n)
+    lower, upper = config.position_limits.T  # +-inf where unbounded
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    lower, upper = np.where(finite, lower, 0.0), np.where(finite, upper, 0.0)
+    start = 0.5 * (lower + upper)
+    offset = np.where(finite, np.minimum(1e-3, 0.25 * (upper - lower)), 1e-3)
+    zeros = np.zeros(len(config.joint_names))
     plan_joint(config.method, State(start, zeros, zeros), (start + offset)[None, :], None,
                None, None, config)
 
