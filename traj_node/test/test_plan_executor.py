@@ -264,15 +264,11 @@ def test_the_node_config_and_a_state_unpickle_in_the_worker_without_rclpy():
     import subprocess
     import sys
 
-    from rclpy.parameter import Parameter
     from traj_node.core import State
-    from traj_node.ros.parameters import make_config, PARAMETERS
 
-    values = {name: None if isinstance(default, Parameter.Type) else default
-              for name, (default, *_rest) in PARAMETERS.items()}
-    values.update(joint_names=['j1', 'j2'], initial_positions=[0.0, 0.5],
-                  max_velocity=[1.0, 2.0], max_acceleration=[4.0, 4.0], max_jerk=[40.0, 40.0])
-    config = make_config(values)
+    config = node_config(joint_names=['j1', 'j2'], initial_positions=[0.0, 0.5],
+                         max_velocity=[1.0, 2.0], max_acceleration=[4.0, 4.0],
+                         max_jerk=[40.0, 40.0])
     payload = pickle.dumps((config, State([0.0, 0.5], [0.0, 0.0], [0.0, 0.0])))
     script = (
         'import importlib, pickle, sys\n'
@@ -414,14 +410,15 @@ def test_a_peer_that_closes_mid_message_is_the_end_of_the_stream(cut):
 
 
 def node_config(**overrides):
-    """Return a NodeConfig of three joints, from the node's parameter defaults."""
+    """Return a NodeConfig from the node's parameter defaults: three joints, or ``overrides``."""
     from rclpy.parameter import Parameter
     from traj_node.ros.parameters import make_config, PARAMETERS
 
     values = {name: None if isinstance(default, Parameter.Type) else default
               for name, (default, *_rest) in PARAMETERS.items()}
     values.update(joint_names=['j1', 'j2', 'j3'], initial_positions=[0.0, 0.5, -0.5],
-                  max_velocity=[1.0], max_acceleration=[4.0], max_jerk=[40.0], **overrides)
+                  max_velocity=[1.0], max_acceleration=[4.0], max_jerk=[40.0])
+    values.update(overrides)
     return make_config(values)
 
 
