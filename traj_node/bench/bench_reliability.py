@@ -1279,7 +1279,8 @@ def run_stop_during_plan(workdir, trials=5, points=1000, robot='process', seed=6
             f'stop {stop_after_s:g} s after a {points}-point goal landed in its planning '
             f'{in_planning}/{trials} times; stop answer -> next one-point goal accepted, less '
             f"that goal's own latency ({base * 1e3:.1f} ms): max "
-            f"{s.extra['stop_excess_s'] * 1e3:.1f} ms; stop answer -> big goal's status "
+            f"{s.extra['stop_excess_s'] * 1e3:.1f} ms (trials "
+            f"{', '.join(f'{e * 1e3:.1f}' for e in excess)}); stop answer -> big goal's status "
             f"{s.extra['big_status_after_s'] * 1e3:+.1f} ms")
         return s
 

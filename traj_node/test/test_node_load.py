@@ -76,8 +76,8 @@ def test_a_stop_during_a_long_plan_in_the_worker_cancels_it_at_once(ros):
                    what='the long plan to begin')
     response = ros.call(Trigger, 'traj_node/stop', Trigger.Request())
     assert response.success and response.message == 'goal 1 was being planned: cancelled'
-    # The worker's plan was killed: the next goal is planned by a fresh worker at once, not
-    # after the seconds the cancelled plan needed.
+    # The worker's plan was interrupted: the next goal is planned at once, not after the
+    # seconds the cancelled plan needed.
     verdict = ros.next_status(ros.send(joint_goal(JOINTS, [[0.2, -0.1, 0.3]])), timeout=1.5)
     assert verdict['goal_id'] == '2' and verdict['state'] == 'accepted', verdict
     ros.wait_state('2', 'succeeded')

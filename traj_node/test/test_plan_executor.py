@@ -1,12 +1,14 @@
 """
 The planning worker process.
 
-Results and errors come back, a cancel kills the plan at once, and the next plan runs in a
-fresh worker.
+Results and errors come back; a cancel interrupts the plan at once and the same worker plans
+the next one; a plan deaf to the interrupt (a long call into C) is killed after the grace,
+and the next plan runs in the spare or a fresh worker.
 """
 
 import math
 import os
+import signal
 import socket
 import threading
 import time
@@ -44,11 +46,26 @@ def announce_then_sleep(path, seconds):
     time.sleep(seconds)
 
 
-def cancel_a_running_plan(worker, tmp_path):
-    """Start a long plan in a thread, cancel it once it runs in the worker, join the thread."""
+def deaf_announce_then_sleep(path, seconds):
+    """
+    :func:`announce_then_sleep` deaf to the cancel signal: a plan inside one long C call.
+
+    The signal stays pending in this thread, as it does while a call into C runs.
+    """
+    signal.pthread_sigmask(signal.SIG_BLOCK, [plan_executor.CANCEL_SIGNAL])
+    announce_then_sleep(path, seconds)
+
+
+def cancel_a_running_plan(worker, tmp_path, deaf=False):
+    """
+    Start a long plan in a thread, cancel it once it runs in the worker, join the thread.
+
+    ``deaf``: the plan ignores the interrupt, so that the cancel kills its worker.
+    """
     marker = tmp_path / 'running'
+    plan = deaf_announce_then_sleep if deaf else announce_then_sleep
     caller = threading.Thread(target=lambda: pytest.raises(
-        PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
+        PlanCancelled, worker.run, plan, str(marker), 30.0))
     caller.start()
     deadline = time.monotonic() + 5.0
     while not marker.exists() and time.monotonic() < deadline:
@@ -84,32 +101,114 @@ def append_pid(path):
         pids.write(f'{os.getpid()}\n')
 
 
-def test_cancel_kills_a_running_plan_within_a_control_period_and_the_next_plan_runs(
-        executor, tmp_path):
-    worker_pid = executor.run(os.getpid)
-    outcome = {}
-    marker = tmp_path / 'running'
+def announce_then_sleep_and_clean_up(path, seconds, cleaned):
+    """:func:`announce_then_sleep`, writing ``cleaned`` however it ends."""
+    try:
+        announce_then_sleep(path, seconds)
+    finally:
+        with open(cleaned, 'w') as marker:
+            marker.write('unwound')
 
-    def long_plan():
+
+def run_in_thread(worker, function, *args):
+    """
+    Run ``worker.run(function, *args)`` in a thread; return it and its outcome dict.
+
+    The outcome gets ``error`` (PlanCancelled's message) and ``cancelled_at`` (monotonic).
+    """
+    outcome = {}
+
+    def call():
         try:
-            executor.run(announce_then_sleep, str(marker), 30.0)
+            outcome['result'] = worker.run(function, *args)
         except PlanCancelled as error:
             outcome['cancelled_at'] = time.monotonic()
             outcome['error'] = str(error)
 
-    caller = threading.Thread(target=long_plan)
+    caller = threading.Thread(target=call)
     caller.start()
-    deadline = time.monotonic() + 5.0
-    while not marker.exists() and time.monotonic() < deadline:  # the plan is in the worker
+    return caller, outcome
+
+
+def wait_for(path, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while not path.exists() and time.monotonic() < deadline:  # the plan is in the worker
         time.sleep(0.001)
-    assert marker.exists()
+    assert path.exists()
+
+
+def test_cancel_interrupts_a_running_plan_within_a_control_period_and_keeps_its_worker(
+        executor, tmp_path):
+    worker_pid = executor.run(os.getpid)
+    marker, cleaned = tmp_path / 'running', tmp_path / 'cleaned'
+    caller, outcome = run_in_thread(executor, announce_then_sleep_and_clean_up, str(marker),
+                                    30.0, str(cleaned))
+    wait_for(marker)
     asked = time.monotonic()
     executor.cancel()
     caller.join(5.0)
     assert outcome['error'] == 'cancelled while planning'
     assert outcome['cancelled_at'] - asked < CONTROL_PERIOD_S * 5  # ~0.3 ms measured here
+    assert cleaned.read_text() == 'unwound'  # the plan unwound: its finally clauses ran
     assert executor.run(math.hypot, 5.0, 12.0) == 13.0
-    assert executor.run(os.getpid) != worker_pid  # a fresh worker
+    assert executor.run(os.getpid) == worker_pid  # the same worker plans on
+
+
+def sleep_swallowing_exceptions(path, seconds):
+    """Sleep as a plan that turns every Exception into a result, as a library wrapper might."""
+    try:
+        announce_then_sleep(path, seconds)
+    except Exception:
+        return 'swallowed'
+    return 'slept'
+
+
+def test_the_interrupt_passes_a_plans_except_exception_clauses(executor, tmp_path):
+    marker = tmp_path / 'running'
+    caller, outcome = run_in_thread(executor, sleep_swallowing_exceptions, str(marker), 30.0)
+    wait_for(marker)
+    executor.cancel()
+    caller.join(5.0)
+    assert 'result' not in outcome and outcome['error'] == 'cancelled while planning'
+
+
+def test_the_cancel_signal_between_jobs_is_ignored(executor):
+    pid = executor.run(os.getpid)
+    os.kill(pid, plan_executor.CANCEL_SIGNAL)  # as a cancel that lost the race with a result
+    os.kill(pid, plan_executor.CANCEL_SIGNAL)
+    assert executor.run(math.hypot, 20.0, 21.0) == 29.0
+    assert executor.run(os.getpid) == pid
+
+
+def test_a_plan_deaf_to_the_interrupt_is_killed_after_the_grace_and_the_next_plan_runs(
+        tmp_path):
+    grace = 0.05
+    worker = ProcessExecutor(cancel_grace_s=grace).start()
+    try:
+        worker_pid = worker.run(os.getpid)
+        marker = tmp_path / 'running'
+        caller, outcome = run_in_thread(worker, deaf_announce_then_sleep, str(marker), 30.0)
+        wait_for(marker)
+        asked = time.monotonic()
+        worker.cancel()
+        caller.join(5.0)
+        assert outcome['error'] == 'cancelled while planning'
+        assert grace <= outcome['cancelled_at'] - asked < grace + 0.5
+        assert worker.run(math.hypot, 5.0, 12.0) == 13.0
+        assert worker.run(os.getpid) != worker_pid  # a fresh worker
+        with pytest.raises(OSError):  # the deaf one was killed
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                os.kill(worker_pid, 0)
+                time.sleep(0.01)
+    finally:
+        worker.close()
+
+
+@pytest.mark.parametrize('grace', [0.0, -1.0, float('nan')])
+def test_a_cancel_grace_that_is_not_positive_is_refused(grace):
+    with pytest.raises(ValueError, match=f'^cancel_grace_s is {grace}: must be > 0$'):
+        ProcessExecutor(cancel_grace_s=grace)
 
 
 def test_cancel_answers_the_caller_without_waiting_for_the_killed_worker_to_exit(
@@ -118,9 +217,9 @@ def test_cancel_answers_the_caller_without_waiting_for_the_killed_worker_to_exit
     Check that a cancel releases the waiting caller before the killed worker has gone.
 
     The kernel tears a killed worker down before its end of the connection closes: a few
-    milliseconds for a worker holding a big plan. Here the kill does nothing at all (the
-    worker sleeps on): the caller still gets PlanCancelled at once, since the cancel shuts
-    its end of the connection down first.
+    milliseconds for a worker holding a big plan. Here the plan is deaf to the interrupt and
+    the kill does nothing at all (the worker sleeps on): the caller still gets PlanCancelled
+    once the grace is over, since the kill shuts its end of the connection down first.
     """
     import multiprocessing.process
 
@@ -130,7 +229,7 @@ def test_cancel_answers_the_caller_without_waiting_for_the_killed_worker_to_exit
 
     def long_plan():
         try:
-            worker.run(announce_then_sleep, str(marker), 30.0)
+            worker.run(deaf_announce_then_sleep, str(marker), 30.0)
         except PlanCancelled as error:
             outcome['cancelled_at'], outcome['error'] = time.monotonic(), str(error)
 
@@ -148,7 +247,8 @@ def test_cancel_answers_the_caller_without_waiting_for_the_killed_worker_to_exit
             worker.cancel()
             caller.join(5.0)
         assert outcome.get('error') == 'cancelled while planning'
-        assert outcome['cancelled_at'] - asked < CONTROL_PERIOD_S * 5
+        assert outcome['cancelled_at'] - asked < plan_executor.CANCEL_GRACE_S + (
+            CONTROL_PERIOD_S * 5)
         os.kill(pid, 0)  # the old worker still runs: the caller did not wait for its end
         assert worker.run(os.getpid) not in (pid, os.getpid())  # the next plan: a new worker
     finally:
@@ -194,12 +294,24 @@ def announce_then_sleep_pid(path, seconds):
     return os.getpid()
 
 
-def test_with_a_spare_the_plan_after_a_cancel_runs_in_the_worker_forked_ahead(tmp_path):
+def test_with_a_spare_an_interrupted_plan_leaves_the_spare_alone(tmp_path):
+    worker = ProcessExecutor(spare=True).start()
+    try:
+        worker_pid, spare_pid = worker.run(os.getpid), worker.spare_pid
+        assert spare_pid is not None
+        cancel_a_running_plan(worker, tmp_path)
+        assert worker.run(os.getpid) == worker_pid
+        assert worker.spare_pid == spare_pid  # neither used nor replaced
+    finally:
+        worker.close()
+
+
+def test_with_a_spare_the_plan_after_a_kill_runs_in_the_worker_forked_ahead(tmp_path):
     worker = ProcessExecutor(spare=True).start()
     try:
         spare_pid = worker.spare_pid  # forked by start(), idle
         assert spare_pid is not None
-        cancel_a_running_plan(worker, tmp_path)
+        cancel_a_running_plan(worker, tmp_path, deaf=True)  # kills the worker
         # No fork on the way to the next plan, nor during it: the spare is replaced once
         # the plan is back, so that the fork and its warm-up never compete with a plan.
         second = tmp_path / 'second'
@@ -289,7 +401,7 @@ def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
     Check that warm-up runs once in each new worker before its first job.
 
     The message worker's warm-up (rclpy's serialization, a type support library) runs when
-    a worker is forked: at start, and again in the fresh worker after a cancel.
+    a worker is forked: at start, and again in the fresh worker after a cancel killed one.
     """
     import functools
 
@@ -304,11 +416,11 @@ def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
         assert str(worker.run(os.getpid)) == first[0]
         marker = tmp_path / 'running'
         caller = threading.Thread(target=lambda: pytest.raises(
-            PlanCancelled, worker.run, announce_then_sleep, str(marker), 30.0))
+            PlanCancelled, worker.run, deaf_announce_then_sleep, str(marker), 30.0))
         caller.start()
         while not marker.exists() and time.monotonic() < deadline:
             time.sleep(0.001)
-        worker.cancel()
+        worker.cancel()  # kills the worker: the plan is deaf to the interrupt
         caller.join(5.0)
         fresh = worker.run(os.getpid)
         assert pids.read_text().split() == [first[0], str(fresh)]
@@ -485,7 +597,7 @@ def test_workers_forked_after_set_warm_up_call_the_new_warm_up(tmp_path):
     try:
         old_pid = worker.run(os.getpid)
         worker.set_warm_up(functools.partial(append_pid, str(second)))
-        cancel_a_running_plan(worker, tmp_path)
+        cancel_a_running_plan(worker, tmp_path, deaf=True)
         new_pid = worker.run(os.getpid)  # a fresh worker, forked after the change
         assert first.read_text().split() == [str(old_pid)]
         assert second.read_text().split() == [str(new_pid)]

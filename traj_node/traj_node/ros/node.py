@@ -186,11 +186,13 @@ class TrajNode(Node):
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
         self._plan_lock = threading.Lock()
         self._latest_plan = None  # (trajectory, clock offset) waiting to be published
-        # The spare takes over at once from a worker a stop killed mid-plan; every worker
-        # plans a small goal with this configuration first, so that its first goal does not
-        # pay for building ruckig's problems (warm_up).
-        executor = (ProcessExecutor(spare=True, warm_up=functools.partial(warm_up, self.config))
-                    .start() if self.config.planning_process else InlineExecutor())
+        # A stop interrupts the plan in the worker, which then plans the next goal; a worker
+        # that has not answered within a control period is killed, and the spare takes over
+        # at once. Every worker plans a small goal with this configuration first, so that
+        # its first goal does not pay for building ruckig's problems (warm_up).
+        executor = (ProcessExecutor(spare=True, warm_up=functools.partial(warm_up, self.config),
+                                    cancel_grace_s=self.config.period_s).start()
+                    if self.config.planning_process else InlineExecutor())
         # Plans become messages in a worker too: a long plan's JointTrajectory, built and
         # converted in this process, would hold the interpreter lock for tens of milliseconds.
         # The worker loads rclpy's serialization when it starts, not with the first plan.
@@ -328,6 +330,7 @@ class TrajNode(Node):
         if isinstance(self.runner.executor, ProcessExecutor):
             # The workers forked from now on warm up with the new joints and limits.
             self.runner.executor.set_warm_up(functools.partial(warm_up, config))
+            self.runner.executor.set_cancel_grace(config.period_s)
         self.runner.reconfigure(config)
 
     # -- streaming --------------------------------------------------------------------------

@@ -18,12 +18,20 @@ of unpickling a copy of it under the GIL. A long Cartesian plan is tens of megab
 a multiprocessing ``Connection`` it cost the node about 40 ms of GIL to receive (and as much
 again to hand on to the message worker), twenty periods of a 500 Hz stream.
 
+A cancel (a stop, a pause, shutdown: :meth:`ProcessExecutor.cancel`) interrupts the plan in
+the worker: :data:`CANCEL_SIGNAL` raises an exception at the plan's next Python bytecode,
+which unwinds it, and the worker answers the job as cancelled and waits for the next one. The
+worker that planned before plans the next goal, warm (its caches filled, its memory its own):
+a fresh process needs about twice as long for its first job, and killing one that holds a
+big plan costs the kernel milliseconds of one of the CPUs. A plan that stays inside one long
+call into C (toppra's solver, OMPL) sees the signal only when the call returns; a worker that
+has not answered within ``cancel_grace_s`` (the node's control period) is killed, and the
+next plan starts in the spare forked ahead (``spare=True``), or in a fresh one.
+
 The worker is forked from a ``forkserver`` that has imported the planner core (and ruckig)
-once, so that a new worker is ready in milliseconds: :meth:`ProcessExecutor.cancel` (a stop, a
-pause, shutdown) kills the worker in the middle of a plan, and the next plan starts in the spare
-forked ahead (``spare=True``), or in a fresh one. The
-fork server itself starts from a clean interpreter, never from the node's threads (forking a
-process that runs DDS threads is unsafe). The worker runs at a lower priority
+once, so that a new worker is ready in milliseconds. The fork server itself starts from a
+clean interpreter, never from the node's threads (forking a process that runs DDS threads is
+unsafe). The worker runs at a lower priority
 (:data:`WORKER_NICENESS`), so that on a loaded machine the streaming thread is scheduled first.
 """
 
@@ -32,10 +40,13 @@ import multiprocessing
 from multiprocessing import spawn
 import os
 import pickle
+import select
+import signal
 import socket
 import struct
 import sys
 import threading
+import time
 
 import numpy as np
 
@@ -52,6 +63,16 @@ PRELOAD = ['traj_node.ros.plan_jobs', 'traj_node.core.online', 'traj_node.ros.co
                     for name in (method.module, method.implementation)})]
 # The worker's niceness: on a loaded machine the node's streaming thread gets the CPU first.
 WORKER_NICENESS = 10
+# Sent to the worker to interrupt the job it runs (ignored between jobs).
+CANCEL_SIGNAL = signal.SIGUSR1
+# An interrupted plan's data is freed once the worker has had no job for this long, s: the
+# goal that follows a stop is planned first.
+REMAINS_IDLE_S = 0.01
+# At most this many interrupted plans are kept unfreed while jobs follow without a pause.
+MAX_REMAINS = 2
+# How long a cancelled job may take to unwind before its worker is killed, s: the control
+# period of a 500 Hz stream unless the executor is told its own.
+CANCEL_GRACE_S = 0.002
 
 
 # Buffers of at least this many bytes travel out of band; smaller ones stay in the pickle.
@@ -168,6 +189,27 @@ class PlanCancelled(Exception):
     """The plan was cancelled (:meth:`ProcessExecutor.cancel`) before it returned."""
 
 
+class _Interrupted(BaseException):
+    """
+    Raised in the worker's main thread by :data:`CANCEL_SIGNAL` while a job runs.
+
+    A BaseException, like KeyboardInterrupt: the planner's ``except Exception`` clauses
+    (which turn a library's failure into a planning error) let it through.
+    """
+
+
+class _Job:
+    """Whether the worker's main thread runs a job now (read by the signal handler)."""
+
+    running = False
+
+
+def _interrupt(signum, frame):
+    """Handle :data:`CANCEL_SIGNAL`: unwind the job in progress, if any."""
+    if _Job.running:
+        raise _Interrupted()
+
+
 class InlineExecutor:
     """Runs each plan in the calling thread (tests, tools; no isolation from the stream)."""
 
@@ -209,7 +251,14 @@ def _serve(connection, modules=(), warm_up=None):
     ``warm_up`` is called, before any job: a worker forked ahead (the spare, or the first
     one at node start) then runs its first job without paying for a plugin's imports or
     for loading a message type's support library.
+
+    :data:`CANCEL_SIGNAL` during a job unwinds it (``finally`` clauses run) and answers
+    ``(False, PlanCancelled)``; what the plan held is freed once no job has waited for
+    :data:`REMAINS_IDLE_S`. Between jobs the signal is ignored.
     """
+    # First: a cancel during the warm-up (a job may be waiting already) is ignored, not the
+    # signal's default end of the process; the watchdog kills the worker if it lingers.
+    signal.signal(CANCEL_SIGNAL, _interrupt)
     try:
         os.nice(WORKER_NICENESS)
     except OSError:  # not permitted here: plan at the node's priority
@@ -221,17 +270,30 @@ def _serve(connection, modules=(), warm_up=None):
     except Exception:  # raised again, with its message, by the first job that needs it
         pass
     sock = _socket_of(connection)
+    remains = []  # interrupted plans (their frames), freed once no job waits
     while True:
+        if remains and not select.select([sock], [], [], REMAINS_IDLE_S)[0]:
+            remains.clear()
         try:
             function, args, modules = recv_value(sock)
         except (EOFError, OSError):
             return
         try:
             _import_modules(modules)
-            result = function(*args)
+            try:
+                _Job.running = True  # in the try: a signal right after it still resets it
+                result = function(*args)
+            finally:
+                _Job.running = False
             if type(result) is bytes and len(result) >= OUT_OF_BAND_BYTES:
                 result = pickle.PickleBuffer(result)  # out of band: received as bytes
             reply = (True, result)
+        except _Interrupted as interrupted:
+            # Its traceback holds the plan's frames and their data: freeing them takes about
+            # a millisecond after a big plan, which the caller and the next job need not wait
+            # for.
+            remains.append(interrupted)
+            reply = (False, PlanCancelled('cancelled while planning'))
         except Exception as error:  # returned to the caller, which raises it there
             reply = (False, error)
         try:
@@ -242,6 +304,8 @@ def _serve(connection, modules=(), warm_up=None):
             send_value(sock, (False, InfeasibleError(
                 f'planning worker could not return its result: {type(error).__name__}: '
                 f'{error}')))
+        del reply
+        del remains[:-MAX_REMAINS]  # with no pause between jobs: the oldest, now answered
 
 
 class ProcessExecutor:
@@ -253,16 +317,18 @@ class ProcessExecutor:
     :class:`PlanCancelled`; a worker that died raises InfeasibleError.
     """
 
-    def __init__(self, preload=PRELOAD, spare=False, warm_up=None):
+    def __init__(self, preload=PRELOAD, spare=False, warm_up=None,
+                 cancel_grace_s=CANCEL_GRACE_S):
         """
         Configure the fork server's ``preload``, the spare worker and the workers' warm-up.
 
         ``spare``: keep a second worker forked and idle, so that the plan after a
-        :meth:`cancel` starts at once instead of waiting for a fork (tens of milliseconds on
-        a loaded machine). ``warm_up``: a module-level function every worker calls as soon
-        as it is forked, before its first job, to load what its jobs need beyond the fork
-        server's ``preload`` (which stays free of rclpy: the fork server is shared by every
-        executor of the process).
+        :meth:`cancel` that had to kill its worker starts at once instead of waiting for a
+        fork (tens of milliseconds on a loaded machine). ``warm_up``: a module-level function
+        every worker calls as soon as it is forked, before its first job, to load what its
+        jobs need beyond the fork server's ``preload`` (which stays free of rclpy: the fork
+        server is shared by every executor of the process). ``cancel_grace_s``: how long a
+        cancelled job may take to unwind in its worker before the worker is killed.
         """
         self._context = multiprocessing.get_context('forkserver')
         self._context.set_forkserver_preload(list(preload))
@@ -275,6 +341,14 @@ class ProcessExecutor:
         self._refill_after_run = False    # the spare became the worker: fork another after
         self._cancelled = False
         self._busy = False
+        self._job = 0                     # the number of the job sent last
+        # A cancelled job's (deadline, process, job): the watchdog kills that worker when it
+        # has not answered by the deadline (monotonic s).
+        self._deadline = None
+        self._watch = threading.Condition(self._lock)
+        self._watchdog = None
+        self._cancel_grace_s = None
+        self.set_cancel_grace(cancel_grace_s)
         self._closed = False
 
     def start(self):
@@ -286,13 +360,57 @@ class ProcessExecutor:
         """
         with self._lock:
             self._ensure_worker()
+        self._start_watchdog()
         self._refill_spare()
         return self
+
+    def _start_watchdog(self):
+        """Start the thread that kills the workers of cancelled jobs that linger."""
+        with self._lock:
+            if self._watchdog is not None or self._closed:
+                return
+            self._watchdog = threading.Thread(target=self._watch_cancels, daemon=True,
+                                              name='traj_node_planner_watchdog')
+        self._watchdog.start()
+
+    def _watch_cancels(self):
+        """Kill the worker of a cancelled job still unanswered at its deadline."""
+        with self._lock:
+            while not self._closed:
+                if self._deadline is None:
+                    self._watch.wait()
+                    continue
+                deadline, process, job = self._deadline
+                remaining = deadline - time.monotonic()
+                if remaining > 0:
+                    self._watch.wait(remaining)
+                    continue
+                self._deadline = None
+                if self._busy and self._job == job and self._process is process:
+                    self._kill_running(process)
+
+    def _kill_running(self, process):
+        """Kill the worker ``process`` of the running job (under the lock)."""
+        self._process = None  # the next plan starts a fresh worker (even before it dies)
+        # The waiting caller's receive returns now, not when the kernel has torn the
+        # killed worker down (a few milliseconds for a worker holding a big plan).
+        try:
+            self._connection.shutdown(socket.SHUT_RDWR)
+        except OSError:  # closed already: the caller has its answer
+            pass
+        process.kill()
 
     def set_warm_up(self, warm_up):
         """Give the workers forked from now on ``warm_up`` (see the constructor)."""
         with self._lock:
             self._warm_up = warm_up
+
+    def set_cancel_grace(self, cancel_grace_s):
+        """Let cancelled jobs from now on unwind for ``cancel_grace_s`` before a kill."""
+        if not cancel_grace_s > 0:
+            raise ValueError(f'cancel_grace_s is {cancel_grace_s}: must be > 0')
+        with self._lock:
+            self._cancel_grace_s = float(cancel_grace_s)
 
     @property
     def spare_pid(self):
@@ -345,6 +463,7 @@ class ProcessExecutor:
             connection = self._ensure_worker()
             process = self._process
             self._busy, self._cancelled = True, False
+            self._job += 1
         try:
             send_value(connection, (function, args, _method_modules()))
             ok, value = recv_value(connection)
@@ -362,41 +481,50 @@ class ProcessExecutor:
         finally:
             with self._lock:
                 self._busy = False
+                cancelled = self._cancelled
                 refill, self._refill_after_run = self._refill_after_run, False
+                self._deadline = None  # answered in time: the worker is kept
             if refill:
                 # Forked once the plan is back, not while it runs: the fork and the new
                 # worker's warm-up would compete with the plan for the CPUs.
                 threading.Thread(target=self._refill_spare, daemon=True,
                                  name='traj_node_spare_planner').start()
+        if cancelled:
+            # Whatever the worker answered (a result that crossed the signal included).
+            raise PlanCancelled('cancelled while planning')
         if not ok:
             raise value
         return value
 
     def cancel(self):
         """
-        Kill the worker when a plan is running in it.
+        Interrupt the plan running in the worker, if any; kill the worker if it lingers.
 
-        The waiting caller gets PlanCancelled at once (its end of the connection is shut
-        down before the kill), and the next plan starts in the spare, or in a fresh worker.
-        Never waits for the plan; an idle worker is kept.
+        The worker unwinds the plan and answers at once (the waiting caller gets
+        PlanCancelled, and the worker plans the next job). A worker that has not answered
+        within ``cancel_grace_s`` (a plan inside one long call into C) is killed: the caller
+        gets PlanCancelled then (its end of the connection is shut down before the kill),
+        and the next plan starts in the spare, or in a fresh worker. Never waits for the
+        plan; an idle worker is kept.
         """
         with self._lock:
-            if not self._busy or self._process is None:
+            if not self._busy or self._process is None or self._cancelled:
                 return
             self._cancelled = True
-            process, connection = self._process, self._connection
-            self._process = None  # the next plan starts a fresh worker (even before it dies)
-            # The waiting caller's receive returns now, not when the kernel has torn the
-            # killed worker down (a few milliseconds for a worker holding a big plan).
-            try:
-                connection.shutdown(socket.SHUT_RDWR)
-            except OSError:  # closed already: the caller has its answer
-                pass
-        process.kill()
+            process = self._process
+            if process.exitcode is None:
+                try:
+                    os.kill(process.pid, CANCEL_SIGNAL)
+                except OSError:  # gone meanwhile: the caller has its answer (EOF)
+                    pass
+            self._deadline = (time.monotonic() + self._cancel_grace_s, process, self._job)
+            self._watch.notify()
+        self._start_watchdog()  # once, unless start() did
 
     def close(self):
         with self._lock:
             self._closed = True
+            self._watch.notify()
             workers = [(self._process, self._connection)]
             if self._spare is not None:
                 workers.append(self._spare)
