@@ -589,6 +589,56 @@ def test_a_worker_warmed_up_with_the_node_config_has_ruckig_and_its_stopper_read
         warm.close()
 
 
+def announce_then_plan(path, config, points):
+    """Write ``path``, then plan a ruckig goal through ``points`` from rest at 0."""
+    from traj_node.core import State
+    from traj_node.ros import plan_jobs
+
+    with open(path, 'w') as marker:
+        marker.write(str(os.getpid()))
+    zeros = np.zeros(len(config.joint_names))
+    return plan_jobs.plan_joint('ruckig', State(zeros, zeros, zeros), points, None, None,
+                                None, config)
+
+
+def test_a_worker_whose_real_plan_was_interrupted_plans_the_next_goals_exactly(tmp_path):
+    """
+    Check that an interrupt leaves nothing half-done in the worker.
+
+    An interrupted 1500-point ruckig plan (via optimiser, ruckig's cached problems, the
+    stopper) leaves the worker planning the same goals to the same numbers as before it.
+    """
+    import functools
+
+    from traj_node.ros import plan_jobs
+
+    config = node_config()
+    rng = np.random.default_rng(11)
+    walk = np.cumsum(rng.uniform(-0.05, 0.05, (1500, 3)), axis=0)
+    small = [rng.uniform(-0.5, 0.5, (k, 3)) for k in (1, 3)]
+    worker = ProcessExecutor(warm_up=functools.partial(plan_jobs.warm_up, config),
+                             cancel_grace_s=5.0).start()  # a kill would fail the test
+    try:
+        pid = worker.run(os.getpid)
+        before = [worker.run(announce_then_plan, str(tmp_path / 'm'), config, points)
+                  for points in small]
+        marker = tmp_path / 'running'
+        caller, outcome = run_in_thread(worker, announce_then_plan, str(marker), config, walk)
+        wait_for(marker)
+        time.sleep(0.1)  # well into the plan (0.4 s here)
+        worker.cancel()
+        caller.join(10.0)
+        assert outcome.get('error') == 'cancelled while planning', outcome
+        after = [worker.run(announce_then_plan, str(tmp_path / 'm'), config, points)
+                 for points in small]
+        assert worker.run(os.getpid) == pid
+        for first, again in zip(before, after):
+            assert np.array_equal(first.breaks, again.breaks)
+            assert np.array_equal(first.coefficients, again.coefficients)
+    finally:
+        worker.close()
+
+
 def test_workers_forked_after_set_warm_up_call_the_new_warm_up(tmp_path):
     import functools
 
