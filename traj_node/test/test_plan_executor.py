@@ -639,6 +639,63 @@ def test_a_worker_whose_real_plan_was_interrupted_plans_the_next_goals_exactly(t
         worker.close()
 
 
+def announce_then_plan_request(path, request):
+    """Write ``path``, then plan ``request`` with the core."""
+    from traj_node.core import plan
+
+    with open(path, 'w') as marker:
+        marker.write(str(os.getpid()))
+    return plan(request)
+
+
+def test_a_collision_free_search_is_interrupted_inside_ompl_and_its_worker_plans_on(
+        tmp_path):
+    """
+    Check that an OMPL search, which calls back into Python, ends at the interrupt.
+
+    The goal is enclosed: the search would run for its whole 5 s budget. The worker then
+    plans a free goal to the same numbers as before the interrupt.
+    """
+    pytest.importorskip('fcl')
+    pytest.importorskip('ompl')
+    from conftest import JOINTS_2R, LIMITS_2R, URDF_2R
+    from traj_node.collision import load_scene, RobotGeometry
+    from traj_node.core import PlanRequest
+
+    robot = RobotGeometry.from_urdf(URDF_2R, 'base_link', JOINTS_2R)
+    posts = [{'name': f'post_{side}', 'type': 'sphere', 'radius': 0.08,
+              'position': [0.3 * np.cos(1.0 + side * 0.5), 0.3 * np.sin(1.0 + side * 0.5), 0]}
+             for side in (-1, 1)]
+
+    def request(goal, obstacles, budget):
+        scene = load_scene({'padding': 0.01, 'obstacles': obstacles}, robot)
+        return PlanRequest.create('collision_free', JOINTS_2R, [
+            {'positions': [-1.2, 0.6]}, {'positions': goal}], LIMITS_2R,
+            {'scene': scene, 'time_budget': budget, 'seed': 3})
+
+    free, enclosed = request([0.5, 0.5], [], 5.0), request([1.0, 0.3], posts, 5.0)
+    worker = ProcessExecutor(cancel_grace_s=5.0).start()  # a kill would fail the test
+    try:
+        pid = worker.run(os.getpid)
+        before = worker.run(announce_then_plan_request, str(tmp_path / 'm'), free)
+        marker = tmp_path / 'running'
+        caller, outcome = run_in_thread(worker, announce_then_plan_request, str(marker),
+                                        enclosed)
+        wait_for(marker)
+        time.sleep(0.2)  # into the search
+        asked = time.monotonic()
+        worker.cancel()
+        caller.join(10.0)
+        assert outcome.get('error') == 'cancelled while planning', outcome
+        assert outcome['cancelled_at'] - asked < 1.0  # not the budget's 5 s
+        after = worker.run(announce_then_plan_request, str(tmp_path / 'm'), free)
+        assert worker.run(os.getpid) == pid
+        assert np.array_equal(before.breaks, after.breaks)
+        assert np.array_equal(before.coefficients, after.coefficients)
+    finally:
+        worker.close()
+
+
 def test_workers_forked_after_set_warm_up_call_the_new_warm_up(tmp_path):
     import functools
 

@@ -23,8 +23,9 @@ the worker: :data:`CANCEL_SIGNAL` raises an exception at the plan's next Python 
 which unwinds it, and the worker answers the job as cancelled and waits for the next one. The
 worker that planned before plans the next goal, warm (its caches filled, its memory its own):
 a fresh process needs about twice as long for its first job, and killing one that holds a
-big plan costs the kernel milliseconds of one of the CPUs. A plan that stays inside one long
-call into C (toppra's solver, OMPL) sees the signal only when the call returns; a worker that
+big plan costs the kernel milliseconds of one of the CPUs. An OMPL search is interrupted in the
+state checks it calls back into Python for; a plan that stays inside one long call into C
+(toppra's solver, a big numpy operation) sees the signal only when the call returns. A worker that
 has not answered within ``cancel_grace_s`` (the node's control period) is killed, and the
 next plan starts in the spare forked ahead (``spare=True``), or in a fresh one.
 
