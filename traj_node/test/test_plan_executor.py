@@ -50,7 +50,7 @@ def deaf_announce_then_sleep(path, seconds):
     """
     :func:`announce_then_sleep` deaf to the cancel signal: a plan inside one long C call.
 
-    The signal stays pending in this thread, as it does while a call into C runs.
+    The signal cannot wake this thread's sleep, as a call into C runs on until it returns.
     """
     signal.pthread_sigmask(signal.SIG_BLOCK, [plan_executor.CANCEL_SIGNAL])
     announce_then_sleep(path, seconds)
@@ -180,6 +180,71 @@ def test_the_cancel_signal_between_jobs_is_ignored(executor):
     assert executor.run(os.getpid) == pid
 
 
+def _slow_to_unpickle(seconds):
+    time.sleep(seconds)
+    return seconds
+
+
+class SlowToUnpickle:
+    """An argument that takes ``seconds`` to unpickle in the worker (a big job arriving)."""
+
+    def __init__(self, seconds):
+        self.seconds = seconds
+
+    def __reduce__(self):
+        return _slow_to_unpickle, (self.seconds,)
+
+
+def write_marker(path, argument):
+    """Write ``path``: the job started."""
+    with open(path, 'w') as marker:
+        marker.write(str(argument))
+
+
+def test_a_cancel_before_the_job_started_skips_it_and_keeps_the_worker(tmp_path):
+    worker = ProcessExecutor(cancel_grace_s=5.0).start()  # a kill would fail the test
+    try:
+        pid = worker.run(os.getpid)
+        started = tmp_path / 'started'
+        caller, outcome = run_in_thread(worker, write_marker, str(started),
+                                        SlowToUnpickle(0.5))
+        time.sleep(0.1)  # the job is on its way: 0.5 s of unpickling in the worker
+        asked = time.monotonic()
+        worker.cancel()
+        caller.join(10.0)
+        assert outcome.get('error') == 'cancelled while planning', outcome
+        assert outcome['cancelled_at'] - asked < 2.0  # unpickled, then skipped: no kill
+        assert not started.exists()
+        assert worker.run(os.getpid) == pid
+    finally:
+        worker.close()
+
+
+def announce_then_return_big(path, size):
+    """Write ``path``, then return ``size`` bytes (tens of MB take a while to cross)."""
+    result = b'x' * size
+    with open(path, 'w') as marker:
+        marker.write(str(os.getpid()))
+    return result
+
+
+def test_a_worker_whose_answer_is_on_its_way_is_not_killed_by_a_late_cancel(tmp_path):
+    worker = ProcessExecutor().start()  # the default grace, 2 ms: far less than the send
+    try:
+        pid = worker.run(os.getpid)
+        for trial in range(3):
+            marker = tmp_path / f'answered{trial}'
+            caller, outcome = run_in_thread(worker, announce_then_return_big, str(marker),
+                                            100_000_000)
+            wait_for(marker)
+            worker.cancel()  # as the plan returns: its 100 MB are being sent
+            caller.join(30.0)
+            assert outcome.get('error') == 'cancelled while planning', outcome
+            assert worker.run(os.getpid) == pid
+    finally:
+        worker.close()
+
+
 def test_a_plan_deaf_to_the_interrupt_is_killed_after_the_grace_and_the_next_plan_runs(
         tmp_path):
     grace = 0.05
@@ -205,9 +270,10 @@ def test_a_plan_deaf_to_the_interrupt_is_killed_after_the_grace_and_the_next_pla
         worker.close()
 
 
-@pytest.mark.parametrize('grace', [0.0, -1.0, float('nan')])
-def test_a_cancel_grace_that_is_not_positive_is_refused(grace):
-    with pytest.raises(ValueError, match=f'^cancel_grace_s is {grace}: must be > 0$'):
+@pytest.mark.parametrize('grace', [0.0, -1.0, float('nan'), float('inf'), 3600.5])
+def test_a_cancel_grace_that_is_not_positive_or_is_huge_is_refused(grace):
+    with pytest.raises(ValueError, match=f'^cancel_grace_s is {grace}: must be > 0 and at '
+                                         'most 3600 s$'):
         ProcessExecutor(cancel_grace_s=grace)
 
 
@@ -570,6 +636,32 @@ def test_warm_up_never_plans_around_obstacles(monkeypatch):
         plan_jobs.plan_joint(config.method, plan_jobs.State(np.zeros(3), np.zeros(3),
                                                             np.zeros(3)),
                              np.full((1, 3), 0.1), None, None, None, config)
+
+
+def ompl_loaded():
+    """Return whether OMPL is imported here."""
+    import sys
+
+    return 'ompl' in sys.modules
+
+
+def test_a_worker_warmed_up_to_avoid_obstacles_has_ompl_loaded_and_a_plain_one_not():
+    import dataclasses
+    import functools
+
+    from traj_node.ros import plan_jobs
+
+    pytest.importorskip('ompl')
+    config = node_config()
+    plain = ProcessExecutor(warm_up=functools.partial(plan_jobs.warm_up, config)).start()
+    avoiding = ProcessExecutor(warm_up=functools.partial(
+        plan_jobs.warm_up, dataclasses.replace(config, avoid_collisions=True))).start()
+    try:
+        assert not plain.run(ompl_loaded)  # the fork server does not import it
+        assert avoiding.run(ompl_loaded)
+    finally:
+        plain.close()
+        avoiding.close()
 
 
 def test_a_worker_warmed_up_with_the_node_config_has_ruckig_and_its_stopper_ready():

@@ -18,16 +18,18 @@ of unpickling a copy of it under the GIL. A long Cartesian plan is tens of megab
 a multiprocessing ``Connection`` it cost the node about 40 ms of GIL to receive (and as much
 again to hand on to the message worker), twenty periods of a 500 Hz stream.
 
-A cancel (a stop, a pause, shutdown: :meth:`ProcessExecutor.cancel`) interrupts the plan in
-the worker: :data:`CANCEL_SIGNAL` raises an exception at the plan's next Python bytecode,
-which unwinds it, and the worker answers the job as cancelled and waits for the next one. The
-worker that planned before plans the next goal, warm (its caches filled, its memory its own):
-a fresh process needs about twice as long for its first job, and killing one that holds a
-big plan costs the kernel milliseconds of one of the CPUs. An OMPL search is interrupted in the
-state checks it calls back into Python for; a plan that stays inside one long call into C
-(toppra's solver, a big numpy operation) sees the signal only when the call returns. A worker that
+A cancel (a stop or a pause: :meth:`ProcessExecutor.cancel`) marks the job cancelled in
+memory the worker shares, then sends it :data:`CANCEL_SIGNAL`. A job marked before it started
+is not started; a running one gets an exception at its next Python bytecode, which unwinds
+it. The worker answers the job as cancelled and waits for the next one: the worker that
+planned before plans the next goal, warm (its caches filled, its memory its own). A fresh
+process needs about twice as long for its first job, and killing one that holds a big plan
+costs the kernel milliseconds of one of the CPUs. An OMPL search is interrupted in the state
+checks it calls back into Python for; a plan inside one long call into C (toppra's solver, a
+big numpy operation) or an import sees the interrupt only when that returns. A worker that
 has not answered within ``cancel_grace_s`` (the node's control period) is killed, and the
-next plan starts in the spare forked ahead (``spare=True``), or in a fresh one.
+next plan starts in the spare forked ahead (``spare=True``), or in a fresh one. Shutdown
+(:meth:`ProcessExecutor.close`) kills the workers.
 
 The worker is forked from a ``forkserver`` that has imported the planner core (and ruckig)
 once, so that a new worker is ready in milliseconds. The fork server itself starts from a
@@ -54,8 +56,9 @@ import numpy as np
 from ..core import InfeasibleError, methods
 
 # Imported once by the fork server, so that every worker starts with them loaded: a fresh
-# worker (after a cancel) plans at once instead of importing toppra or scipy for ~0.3 s. A
-# method whose module does not import here is skipped (the fork server ignores ImportError).
+# worker (after a cancel that killed one) plans at once instead of importing toppra or scipy
+# for ~0.3 s. A method whose module does not import here is skipped (the fork server ignores
+# ImportError).
 # Nothing here imports rclpy (see test_layers): a plan's arguments, a NodeConfig among them,
 # unpickle in the worker without loading the ROS client library.
 PRELOAD = ['traj_node.ros.plan_jobs', 'traj_node.core.online', 'traj_node.ros.conversions',
@@ -71,9 +74,14 @@ CANCEL_SIGNAL = signal.SIGUSR1
 REMAINS_IDLE_S = 0.01
 # At most this many interrupted plans are kept unfreed while jobs follow without a pause.
 MAX_REMAINS = 2
+# A cancelled job's interrupt is raised again after this long (s) until it unwinds: one that
+# came inside an import or a finalizer was deferred, one that a library caught was lost.
+INTERRUPT_RETRY_S = 0.0005
 # How long a cancelled job may take to unwind before its worker is killed, s: the control
 # period of a 500 Hz stream unless the executor is told its own.
 CANCEL_GRACE_S = 0.002
+# The longest grace accepted, s (an infinite one would never kill a worker that hangs).
+MAX_CANCEL_GRACE_S = 3600.0
 
 
 # Buffers of at least this many bytes travel out of band; smaller ones stay in the pickle.
@@ -199,15 +207,48 @@ class _Interrupted(BaseException):
     """
 
 
-class _Job:
-    """Whether the worker's main thread runs a job now (read by the signal handler)."""
+# The slots of a worker's shared marks (a RawArray of two job numbers): the job the caller
+# cancelled, and the last job the worker answered.
+CANCELLED, ANSWERED = 0, 1
 
+
+class _Job:
+    """The worker's job now: its number, whether it runs, and the marks it shares."""
+
+    number = 0
     running = False
+    marks = None
+
+
+def _cannot_unwind(frame):
+    """
+    Whether an exception raised in ``frame`` would not unwind the job.
+
+    Inside an import an extension module's init may abort the process when an exception
+    crosses it; a finalizer's (``__del__``) exception is printed and dropped.
+    """
+    while frame is not None:
+        code = frame.f_code
+        if code.co_name == '__del__' or code.co_filename.startswith('<frozen importlib'):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _interrupt(signum, frame):
-    """Handle :data:`CANCEL_SIGNAL`: unwind the job in progress, if any."""
-    if _Job.running:
+    """
+    Handle :data:`CANCEL_SIGNAL` (and the retry alarm): unwind the running job if cancelled.
+
+    Only the job the caller marked cancelled is interrupted: a signal that comes after its
+    job was answered is ignored. The alarm tries again after :data:`INTERRUPT_RETRY_S` in
+    case the exception is deferred (:func:`_cannot_unwind`) or swallowed (by a weakref
+    callback, or a library's ``except BaseException``). The caller's watchdog kills the worker
+    if none of them unwinds the job.
+    """
+    if not (_Job.running and _Job.marks[CANCELLED] == _Job.number):
+        return
+    signal.setitimer(signal.ITIMER_REAL, INTERRUPT_RETRY_S)
+    if not _cannot_unwind(frame):
         raise _Interrupted()
 
 
@@ -241,25 +282,28 @@ def _import_modules(modules):
             importlib.import_module(module)
 
 
-def _serve(connection, modules=(), warm_up=None):
+def _serve(connection, marks, modules=(), warm_up=None):
     """
-    Serve jobs: ``(function, args, modules)`` in, ``(True, result)`` or ``(False, error)`` out.
+    Serve jobs: ``(number, function, args, modules)`` in, ``(True, result)`` or ``(False, error)``.
 
     This is the worker's loop; it runs until the pipe closes, and each job's ``modules`` are
-    imported first.
+    imported first. ``marks``: the job numbers it shares with the caller (:data:`CANCELLED`,
+    :data:`ANSWERED`).
 
     The method modules registered when the worker was forked are imported at once, and
     ``warm_up`` is called, before any job: a worker forked ahead (the spare, or the first
     one at node start) then runs its first job without paying for a plugin's imports or
     for loading a message type's support library.
 
-    :data:`CANCEL_SIGNAL` during a job unwinds it (``finally`` clauses run) and answers
-    ``(False, PlanCancelled)``; what the plan held is freed once no job has waited for
-    :data:`REMAINS_IDLE_S`. Between jobs the signal is ignored.
+    A job marked cancelled is not started, or is unwound by :data:`CANCEL_SIGNAL`
+    (``finally`` clauses run), and answered ``(False, PlanCancelled)``; what the plan held is
+    freed once no job has waited for :data:`REMAINS_IDLE_S`.
     """
-    # First: a cancel during the warm-up (a job may be waiting already) is ignored, not the
-    # signal's default end of the process; the watchdog kills the worker if it lingers.
+    # First thing: from here on the signal never ends the worker (its default action does,
+    # in the moment between the fork and this line).
+    _Job.marks = marks
     signal.signal(CANCEL_SIGNAL, _interrupt)
+    signal.signal(signal.SIGALRM, _interrupt)
     try:
         os.nice(WORKER_NICENESS)
     except OSError:  # not permitted here: plan at the node's priority
@@ -271,32 +315,40 @@ def _serve(connection, modules=(), warm_up=None):
     except Exception:  # raised again, with its message, by the first job that needs it
         pass
     sock = _socket_of(connection)
+    waiting = select.poll()
+    waiting.register(sock, select.POLLIN)
     remains = []  # interrupted plans (their frames), freed once no job waits
     while True:
-        if remains and not select.select([sock], [], [], REMAINS_IDLE_S)[0]:
+        if remains and not waiting.poll(REMAINS_IDLE_S * 1e3):
             remains.clear()
         try:
-            function, args, modules = recv_value(sock)
+            _Job.number, function, args, modules = recv_value(sock)
         except (EOFError, OSError):
             return
         try:
             _import_modules(modules)
             try:
                 _Job.running = True  # in the try: a signal right after it still resets it
+                if marks[CANCELLED] == _Job.number:
+                    raise _Interrupted()  # cancelled before it started
                 result = function(*args)
             finally:
                 _Job.running = False
+                signal.setitimer(signal.ITIMER_REAL, 0)
             if type(result) is bytes and len(result) >= OUT_OF_BAND_BYTES:
                 result = pickle.PickleBuffer(result)  # out of band: received as bytes
             reply = (True, result)
         except _Interrupted as interrupted:
             # Its traceback holds the plan's frames and their data: freeing them takes about
-            # a millisecond after a big plan, which the caller and the next job need not wait
-            # for.
+            # a millisecond after a big plan, after the answer and, when the next job comes
+            # at once, after that job.
             remains.append(interrupted)
             reply = (False, PlanCancelled('cancelled while planning'))
         except Exception as error:  # returned to the caller, which raises it there
             reply = (False, error)
+        # Answered from now on: the caller's watchdog leaves a worker alone whose answer is
+        # on its way (a big result takes a while to cross).
+        marks[ANSWERED] = _Job.number
         try:
             send_value(sock, reply)
         except OSError:
@@ -305,8 +357,9 @@ def _serve(connection, modules=(), warm_up=None):
             send_value(sock, (False, InfeasibleError(
                 f'planning worker could not return its result: {type(error).__name__}: '
                 f'{error}')))
-        del reply
-        del remains[:-MAX_REMAINS]  # with no pause between jobs: the oldest, now answered
+        reply = result = function = args = None  # freed now, not after the next job
+        if len(remains) > MAX_REMAINS:  # jobs with no pause between them: the oldest
+            del remains[:len(remains) - MAX_REMAINS]
 
 
 class ProcessExecutor:
@@ -337,7 +390,8 @@ class ProcessExecutor:
         self._lock = threading.Lock()     # guards the workers and the flags below
         self._process = None
         self._connection = None
-        self._spare = None                # (process, connection) forked ahead, or None
+        self._marks = None                # the worker's shared CANCELLED and ANSWERED jobs
+        self._spare = None                # (process, connection, marks) forked ahead, or None
         self._keep_spare = spare
         self._refill_after_run = False    # the spare became the worker: fork another after
         self._cancelled = False
@@ -387,7 +441,8 @@ class ProcessExecutor:
                     self._watch.wait(remaining)
                     continue
                 self._deadline = None
-                if self._busy and self._job == job and self._process is process:
+                if (self._busy and self._job == job and self._process is process
+                        and self._marks[ANSWERED] != job):
                     self._kill_running(process)
 
     def _kill_running(self, process):
@@ -408,8 +463,9 @@ class ProcessExecutor:
 
     def set_cancel_grace(self, cancel_grace_s):
         """Let cancelled jobs from now on unwind for ``cancel_grace_s`` before a kill."""
-        if not cancel_grace_s > 0:
-            raise ValueError(f'cancel_grace_s is {cancel_grace_s}: must be > 0')
+        if not 0 < cancel_grace_s <= MAX_CANCEL_GRACE_S:
+            raise ValueError(f'cancel_grace_s is {cancel_grace_s}: must be > 0 and at most '
+                             f'{MAX_CANCEL_GRACE_S:g} s')
         with self._lock:
             self._cancel_grace_s = float(cancel_grace_s)
 
@@ -420,13 +476,15 @@ class ProcessExecutor:
             return None if self._spare is None else self._spare[0].pid
 
     def _fork(self):
+        """Return a new worker: ``(process, connection, marks)``."""
         parent, child = self._context.Pipe()  # duplex: a socket pair
+        marks = self._context.RawArray('q', 2)  # shared memory, written without locks
         process = self._context.Process(
-            target=_serve, args=(child, _method_modules(), self._warm_up), daemon=True,
+            target=_serve, args=(child, marks, _method_modules(), self._warm_up), daemon=True,
             name='traj_node_planner')
         _start_without_main(process)
         child.close()
-        return process, _socket_of(parent)
+        return process, _socket_of(parent), marks
 
     def _refill_spare(self):
         """
@@ -451,10 +509,10 @@ class ProcessExecutor:
             if self._connection is not None:
                 self._connection.close()
             if self._spare is not None and self._spare[0].is_alive():
-                (self._process, self._connection), self._spare = self._spare, None
+                (self._process, self._connection, self._marks), self._spare = self._spare, None
                 self._refill_after_run = True
             else:
-                self._process, self._connection = self._fork()
+                self._process, self._connection, self._marks = self._fork()
         return self._connection
 
     def run(self, function, *args):
@@ -465,8 +523,9 @@ class ProcessExecutor:
             process = self._process
             self._busy, self._cancelled = True, False
             self._job += 1
+            job = self._job
         try:
-            send_value(connection, (function, args, _method_modules()))
+            send_value(connection, (job, function, args, _method_modules()))
             ok, value = recv_value(connection)
         except (EOFError, OSError) as error:
             with self._lock:
@@ -484,7 +543,7 @@ class ProcessExecutor:
                 self._busy = False
                 cancelled = self._cancelled
                 refill, self._refill_after_run = self._refill_after_run, False
-                self._deadline = None  # answered in time: the worker is kept
+                self._deadline = None  # answered (or its worker gone): nothing to watch
             if refill:
                 # Forked once the plan is back, not while it runs: the fork and the new
                 # worker's warm-up would compete with the plan for the CPUs.
@@ -499,20 +558,22 @@ class ProcessExecutor:
 
     def cancel(self):
         """
-        Interrupt the plan running in the worker, if any; kill the worker if it lingers.
+        Cancel the plan running in the worker, if any; kill the worker if it lingers.
 
-        The worker unwinds the plan and answers at once (the waiting caller gets
-        PlanCancelled, and the worker plans the next job). A worker that has not answered
-        within ``cancel_grace_s`` (a plan inside one long call into C) is killed: the caller
-        gets PlanCancelled then (its end of the connection is shut down before the kill),
-        and the next plan starts in the spare, or in a fresh worker. Never waits for the
-        plan; an idle worker is kept.
+        The job is marked cancelled in the worker's shared marks, then the worker is
+        signalled: it unwinds the plan (or does not start it) and answers at once, the
+        waiting caller gets PlanCancelled, and the worker plans the next job. A worker that
+        has not answered within ``cancel_grace_s`` (a plan inside one long call into C, an
+        interrupt swallowed) is killed: the caller gets PlanCancelled then (its end of the
+        connection is shut down before the kill), and the next plan starts in the spare, or
+        in a fresh worker. Never waits for the plan; an idle worker is kept.
         """
         with self._lock:
             if not self._busy or self._process is None or self._cancelled:
                 return
             self._cancelled = True
             process = self._process
+            self._marks[CANCELLED] = self._job
             if process.exitcode is None:
                 try:
                     os.kill(process.pid, CANCEL_SIGNAL)
@@ -528,7 +589,7 @@ class ProcessExecutor:
             self._watch.notify()
             workers = [(self._process, self._connection)]
             if self._spare is not None:
-                workers.append(self._spare)
+                workers.append(self._spare[:2])
             self._process = self._connection = self._spare = None
         for process, connection in workers:
             if process is not None and process.is_alive():

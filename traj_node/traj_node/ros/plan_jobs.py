@@ -110,10 +110,17 @@ def warm_up(config):
     A failure is the worker's to ignore: the first real plan raises it again if it matters.
     It never plans around obstacles (a search costs far more than it warms up): with
     ``avoid_collisions``, a scene, or a method that needs one, it plans with ``ruckig`` and no
-    scene.
+    scene, and imports OMPL instead. A cancel interrupts a plan at its next bytecode, except
+    inside an import (an extension's init cannot unwind), which the first search would
+    otherwise run.
     """
     method = config.method
-    if get_method(method).capabilities.needs_scene:
+    around = get_method(method).capabilities.needs_scene
+    if around or getattr(config, 'avoid_collisions', False) or getattr(config, 'scene', None):
+        from ..collision.cspace import require_ompl
+
+        require_ompl()
+    if around:
         method = 'ruckig'
     config = dataclasses.replace(config, method=method, avoid_collisions=False, scene=None)
     lower, upper = config.position_limits.T  # +-inf where unbounded
