@@ -254,6 +254,39 @@ def test_joint_limits_reject_or_stretch(arm6):
     assert result.max_position_deviation < 1e-6
 
 
+def test_a_stretch_slows_the_solved_joint_path_without_solving_the_ik_again(arm6, monkeypatch):
+    from traj_node.cartesian import goal as goal_module
+
+    start, q = start_pose(arm6, Q_START)
+    goal = [(start + [0.12, -0.15, -0.08], q)]
+    fast = plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS)
+    calls = []
+    solve = goal_module.solve_samples
+    monkeypatch.setattr(goal_module, 'solve_samples',
+                        lambda *args, **kwargs: calls.append(1) or solve(*args, **kwargs))
+    slow = plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS,
+                               joint_limits={'max_velocity': 0.2},
+                               scale_infeasible_timing=True)
+    assert len(calls) == 1
+    factor = slow.trajectory.duration / fast.trajectory.duration
+    assert factor > 1.5
+    # The same joint path at factor times the time, its rates divided by the factor.
+    np.testing.assert_allclose(slow.trajectory.breaks, fast.trajectory.breaks * factor,
+                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(slow.t, fast.t * factor, rtol=1e-12, atol=1e-12)
+    at_fast, at_slow = fast.trajectory.sample(fast.t), slow.trajectory.sample(slow.t)
+    p_fast, v_fast, a_fast = at_fast.positions, at_fast.velocities, at_fast.accelerations
+    p_slow, v_slow, a_slow = at_slow.positions, at_slow.velocities, at_slow.accelerations
+    np.testing.assert_allclose(p_slow, p_fast, atol=1e-12)
+    np.testing.assert_allclose(v_slow * factor, v_fast, atol=1e-11)
+    np.testing.assert_allclose(a_slow * factor ** 2, a_fast, atol=1e-10)
+    # The same curves in joint space: the path deviation is the fast plan's.
+    assert slow.max_position_deviation == pytest.approx(fast.max_position_deviation,
+                                                        rel=1e-6, abs=1e-12)
+    np.testing.assert_allclose(slow.pose_times, fast.pose_times * factor, rtol=1e-9)
+    check_limits(slow.trajectory, Limits.create(arm6.joint_names, max_velocity=0.2))
+
+
 @pytest.mark.parametrize('limits, message', [
     ({k: v for k, v in LIMITS.items() if k != 'max_angular_velocity'},
      'limits.max_angular_velocity is missing'),

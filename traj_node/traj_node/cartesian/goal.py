@@ -278,30 +278,41 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
         laws.append(plan_time_law(path.length, max_velocity=v, max_acceleration=a,
                                   max_jerk=j, law=time_law))
     speed_limits = joint_speed_limits(chain, joint_limits)
+    timing = _timing(paths, laws)
+    t = timing.sample_times(period_s)
+    positions, rotations, twist, twist_rate = timing.states(t)
+    q, qd, qdd = solve_samples(chain, q_start, t, (positions, rotations), twist, twist_rate,
+                               rows, ik, speed_limits, singularity_threshold)
+    # A C1 law's path acceleration jumps (at the stops, at lspb's blend ends): a C1 cubic
+    # Hermite through the samples follows it without overshoot; a C2 law gets the C2
+    # quintic Hermite with the IK accelerations.
+    smooth = law_continuity(time_law) == 'C2'
+    trajectory = Trajectory.from_hermite(t, q, qd, qdd if smooth else None,
+                                         joint_names=chain.joint_names,
+                                         method=f'cartesian/{time_law}')
     for attempt in range(MAX_STRETCH_ITERATIONS + 1):
-        timing = Timing(paths, laws, np.concatenate([[0.0], np.cumsum(
-            [law.duration for law in laws])]))
-        t = timing.sample_times(period_s)
-        positions, rotations, twist, twist_rate = timing.states(t)
-        q, qd, qdd = solve_samples(chain, q_start, t, (positions, rotations), twist,
-                                   twist_rate, rows, ik, speed_limits, singularity_threshold)
-        # A C1 law's path acceleration jumps (at the stops, at lspb's blend ends): a C1
-        # cubic Hermite through the samples follows it without overshoot; a C2 law gets the
-        # C2 quintic Hermite with the IK accelerations.
-        smooth = law_continuity(time_law) == 'C2'
-        trajectory = Trajectory.from_hermite(t, q, qd, qdd if smooth else None,
-                                             joint_names=chain.joint_names,
-                                             method=f'cartesian/{time_law}')
         try:
             check_limits(trajectory, joint_limits)
             break
         except LimitViolationError:
             if not scale_infeasible_timing or attempt == MAX_STRETCH_ITERATIONS:
                 raise
-        # Slowing every time law by the factor slows the joints by it too (at rest ends).
+        # Slowing every time law by the factor slows the joints by exactly it: each sample
+        # keeps its pose and joints, at the factor times its time, with its joint rates
+        # divided by the factor (its accelerations by its square). The Hermite pieces are
+        # the same curves in joint space, so the path deviation stays what it was, and the
+        # IK is not solved again.
         factor = required_time_scale(trajectory, joint_limits) * 1.001
         laws = [law.time_scaled(factor) for law in laws]
+        timing, t = _timing(paths, laws), t * factor
+        trajectory = trajectory.time_scaled(factor)
     return _result(chain, trajectory, timing, t, positions, paths)
+
+
+def _timing(paths, laws):
+    """Return the :class:`Timing` of the motions ``paths`` timed by ``laws``, one after another."""
+    return Timing(paths, laws, np.concatenate([[0.0], np.cumsum(
+        [law.duration for law in laws])]))
 
 
 def segment_end_times(timing, iterations=64):
