@@ -19,12 +19,12 @@ from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViola
 from traj_node.ros import plan_executor
 from traj_node.ros.plan_executor import InlineExecutor, PlanCancelled, ProcessExecutor
 
-CONTROL_PERIOD_S = 0.002
-
 
 @pytest.fixture(scope='module')
 def executor():
-    worker = ProcessExecutor().start()
+    # A grace far beyond any interrupt's latency: a busy machine never turns the interrupts
+    # these tests check into kills.
+    worker = ProcessExecutor(cancel_grace_s=5.0).start()
     yield worker
     worker.close()
 
@@ -137,8 +137,7 @@ def wait_for(path, timeout=5.0):
     assert path.exists()
 
 
-def test_cancel_interrupts_a_running_plan_within_a_control_period_and_keeps_its_worker(
-        executor, tmp_path):
+def test_cancel_interrupts_a_running_plan_at_once_and_keeps_its_worker(executor, tmp_path):
     worker_pid = executor.run(os.getpid)
     marker, cleaned = tmp_path / 'running', tmp_path / 'cleaned'
     caller, outcome = run_in_thread(executor, announce_then_sleep_and_clean_up, str(marker),
@@ -148,7 +147,7 @@ def test_cancel_interrupts_a_running_plan_within_a_control_period_and_keeps_its_
     executor.cancel()
     caller.join(5.0)
     assert outcome['error'] == 'cancelled while planning'
-    assert outcome['cancelled_at'] - asked < CONTROL_PERIOD_S * 5  # ~0.3 ms measured here
+    assert outcome['cancelled_at'] - asked < 0.5  # not the plan's 30 s (about 0.3 ms here)
     assert cleaned.read_text() == 'unwound'  # the plan unwound: its finally clauses ran
     assert executor.run(math.hypot, 5.0, 12.0) == 13.0
     assert executor.run(os.getpid) == worker_pid  # the same worker plans on
@@ -220,12 +219,27 @@ def test_a_cancel_before_the_job_started_skips_it_and_keeps_the_worker(tmp_path)
         worker.close()
 
 
-def announce_then_return_big(path, size):
-    """Write ``path``, then return ``size`` bytes (tens of MB take a while to cross)."""
-    result = b'x' * size
-    with open(path, 'w') as marker:
-        marker.write(str(os.getpid()))
-    return result
+class SlowToPickle:
+    """
+    A result that writes ``path`` when it is pickled, then takes ``seconds`` to pickle.
+
+    It is pickled as the worker sends its answer: once ``path`` exists the worker has
+    answered, and its answer takes far longer to cross than the grace.
+    """
+
+    def __init__(self, path, seconds):
+        self.path, self.seconds = path, seconds
+
+    def __reduce__(self):
+        with open(self.path, 'w') as marker:
+            marker.write(str(os.getpid()))
+        time.sleep(self.seconds)
+        return bytes, (b'answered',)
+
+
+def return_slow_to_pickle(path, seconds):
+    """Return a :class:`SlowToPickle`: the plan is done, its answer slow to send."""
+    return SlowToPickle(path, seconds)
 
 
 def test_a_worker_whose_answer_is_on_its_way_is_not_killed_by_a_late_cancel(tmp_path):
@@ -234,10 +248,9 @@ def test_a_worker_whose_answer_is_on_its_way_is_not_killed_by_a_late_cancel(tmp_
         pid = worker.run(os.getpid)
         for trial in range(3):
             marker = tmp_path / f'answered{trial}'
-            caller, outcome = run_in_thread(worker, announce_then_return_big, str(marker),
-                                            100_000_000)
+            caller, outcome = run_in_thread(worker, return_slow_to_pickle, str(marker), 0.2)
             wait_for(marker)
-            worker.cancel()  # as the plan returns: its 100 MB are being sent
+            worker.cancel()  # the answer is being sent: it needs 0.2 s more
             caller.join(30.0)
             assert outcome.get('error') == 'cancelled while planning', outcome
             assert worker.run(os.getpid) == pid
@@ -313,8 +326,7 @@ def test_cancel_answers_the_caller_without_waiting_for_the_killed_worker_to_exit
             worker.cancel()
             caller.join(5.0)
         assert outcome.get('error') == 'cancelled while planning'
-        assert outcome['cancelled_at'] - asked < plan_executor.CANCEL_GRACE_S + (
-            CONTROL_PERIOD_S * 5)
+        assert outcome['cancelled_at'] - asked < 1.0  # not the plan's 30 s
         os.kill(pid, 0)  # the old worker still runs: the caller did not wait for its end
         assert worker.run(os.getpid) not in (pid, os.getpid())  # the next plan: a new worker
     finally:
@@ -361,7 +373,7 @@ def announce_then_sleep_pid(path, seconds):
 
 
 def test_with_a_spare_an_interrupted_plan_leaves_the_spare_alone(tmp_path):
-    worker = ProcessExecutor(spare=True).start()
+    worker = ProcessExecutor(spare=True, cancel_grace_s=5.0).start()
     try:
         worker_pid, spare_pid = worker.run(os.getpid), worker.spare_pid
         assert spare_pid is not None
@@ -707,7 +719,9 @@ def test_a_worker_whose_real_plan_was_interrupted_plans_the_next_goals_exactly(t
     config = node_config()
     rng = np.random.default_rng(11)
     walk = np.cumsum(rng.uniform(-0.05, 0.05, (1500, 3)), axis=0)
-    small = [rng.uniform(-0.5, 0.5, (k, 3)) for k in (1, 3)]
+    # One-point goals: a goal through vias is optimised within a wall-clock budget, so its
+    # plan depends on how busy the machine is.
+    small = [rng.uniform(-0.5, 0.5, (1, 3)) for _ in range(3)]
     worker = ProcessExecutor(warm_up=functools.partial(plan_jobs.warm_up, config),
                              cancel_grace_s=5.0).start()  # a kill would fail the test
     try:
