@@ -676,6 +676,22 @@ def test_a_worker_warmed_up_to_avoid_obstacles_has_ompl_loaded_and_a_plain_one_n
         avoiding.close()
 
 
+def test_warm_up_without_ompl_still_warms_up_the_joint_planning(monkeypatch):
+    import dataclasses
+
+    from traj_node.collision import cspace
+    from traj_node.ros import plan_jobs
+
+    def missing():
+        raise InvalidInputError("method 'collision_free' needs OMPL (pip install ompl)")
+
+    monkeypatch.setattr(cspace, 'require_ompl', missing)
+    monkeypatch.setattr(plan_jobs, '_stoppers', {})
+    config = dataclasses.replace(node_config(), avoid_collisions=True)
+    plan_jobs.warm_up(config)  # does not raise
+    assert len(plan_jobs._stoppers) == 1  # its plan ran: the stopper is built
+
+
 def test_a_worker_warmed_up_with_the_node_config_has_ruckig_and_its_stopper_ready():
     import functools
 

@@ -119,7 +119,10 @@ def warm_up(config):
     if around or getattr(config, 'avoid_collisions', False) or getattr(config, 'scene', None):
         from ..collision.cspace import require_ompl
 
-        require_ompl()
+        try:
+            require_ompl()
+        except InvalidInputError:  # not installed: the first search says so; warm up the rest
+            pass
     if around:
         method = 'ruckig'
     config = dataclasses.replace(config, method=method, avoid_collisions=False, scene=None)
