@@ -258,29 +258,60 @@ def test_a_worker_whose_answer_is_on_its_way_is_not_killed_by_a_late_cancel(tmp_
         worker.close()
 
 
-def test_a_plan_deaf_to_the_interrupt_is_killed_after_the_grace_and_the_next_plan_runs(
-        tmp_path):
-    grace = 0.05
+def announce_then_hash(path, iterations):
+    """Write ``path``, then hash for seconds inside one C call (OpenSSL's PBKDF2)."""
+    import hashlib
+
+    with open(path, 'w') as marker:
+        marker.write(str(os.getpid()))
+    return hashlib.pbkdf2_hmac('sha256', b'plan', b'salt', iterations)
+
+
+def cancel_a_plan_that_ignores_it(tmp_path, plan, *args, grace, wait_limit, monkeypatch):
+    """
+    Cancel ``plan`` (which does not see the interrupt) in a worker of ``grace``.
+
+    Returns the time from the cancel to the caller's PlanCancelled, once the next plan has
+    run in a fresh worker and the old one is gone.
+    """
+    monkeypatch.setattr(plan_executor, 'MAX_CANCEL_WAIT_S', wait_limit)
     worker = ProcessExecutor(cancel_grace_s=grace).start()
     try:
         worker_pid = worker.run(os.getpid)
         marker = tmp_path / 'running'
-        caller, outcome = run_in_thread(worker, deaf_announce_then_sleep, str(marker), 30.0)
+        caller, outcome = run_in_thread(worker, plan, str(marker), *args)
         wait_for(marker)
         asked = time.monotonic()
         worker.cancel()
-        caller.join(5.0)
+        caller.join(10.0)
         assert outcome['error'] == 'cancelled while planning'
-        assert grace <= outcome['cancelled_at'] - asked < grace + 0.5
         assert worker.run(math.hypot, 5.0, 12.0) == 13.0
         assert worker.run(os.getpid) != worker_pid  # a fresh worker
-        with pytest.raises(OSError):  # the deaf one was killed
+        with pytest.raises(OSError):  # the old one was killed
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline:
                 os.kill(worker_pid, 0)
                 time.sleep(0.01)
+        return outcome['cancelled_at'] - asked
     finally:
         worker.close()
+
+
+def test_a_plan_inside_a_long_c_call_is_killed_once_it_has_run_for_the_grace(
+        tmp_path, monkeypatch):
+    # Seconds of hashing in one call (0.35 s per 2e6 iterations here); the wait limit far
+    # beyond: the kill comes from the worker's own CPU time.
+    took = cancel_a_plan_that_ignores_it(tmp_path, announce_then_hash, 20_000_000,
+                                         grace=0.05, wait_limit=10.0, monkeypatch=monkeypatch)
+    assert 0.05 <= took < 1.0
+
+
+def test_a_worker_that_does_not_run_is_killed_at_the_wait_limit_not_at_the_grace(
+        tmp_path, monkeypatch):
+    # A sleep with the signal blocked: no CPU time, no interrupt.
+    took = cancel_a_plan_that_ignores_it(tmp_path, deaf_announce_then_sleep, 30.0,
+                                         grace=0.05, wait_limit=0.3, monkeypatch=monkeypatch)
+    assert 0.3 <= took < 0.8
 
 
 @pytest.mark.parametrize('grace', [0.0, -1.0, float('nan'), float('inf'), 3600.5])

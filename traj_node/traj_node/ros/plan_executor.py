@@ -27,7 +27,8 @@ process needs about twice as long for its first job, and killing one that holds 
 costs the kernel milliseconds of one of the CPUs. An OMPL search is interrupted in the state
 checks it calls back into Python for; a plan inside one long call into C (toppra's solver, a
 big numpy operation) or an import sees the interrupt only when that returns. A worker that
-has not answered within ``cancel_grace_s`` (the node's control period) is killed, and the
+has run for ``cancel_grace_s`` (the node's control period) since the cancel without
+answering is killed, as is one still unanswered :data:`MAX_CANCEL_WAIT_S` after it, and the
 next plan starts in the spare forked ahead (``spare=True``), or in a fresh one. Shutdown
 (:meth:`ProcessExecutor.close`) kills the workers.
 
@@ -77,11 +78,14 @@ MAX_REMAINS = 2
 # A cancelled job's interrupt is raised again after this long (s) until it unwinds: one that
 # came inside an import or a finalizer was deferred, one that a library caught was lost.
 INTERRUPT_RETRY_S = 0.0005
-# How long a cancelled job may take to unwind before its worker is killed, s: the control
-# period of a 500 Hz stream unless the executor is told its own.
+# How long a cancelled job may run to unwind before its worker is killed, s of the worker's
+# CPU time: the control period of a 500 Hz stream unless the executor is told its own.
 CANCEL_GRACE_S = 0.002
 # The longest grace accepted, s (an infinite one would never kill a worker that hangs).
 MAX_CANCEL_GRACE_S = 3600.0
+# A cancelled job's worker that has not answered this long after the cancel (s) is killed
+# even if it has not run for its grace (it waits for a CPU, or sleeps in a call into C).
+MAX_CANCEL_WAIT_S = 0.25
 
 
 # Buffers of at least this many bytes travel out of band; smaller ones stay in the pickle.
@@ -252,6 +256,15 @@ def _interrupt(signum, frame):
         raise _Interrupted()
 
 
+def _run_ns(pid):
+    """Return the CPU time (ns) process ``pid``'s main thread has run, or None if unknown."""
+    try:
+        with open(f'/proc/{pid}/schedstat', 'rb') as stat:
+            return int(stat.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 class InlineExecutor:
     """Runs each plan in the calling thread (tests, tools; no isolation from the stream)."""
 
@@ -381,8 +394,8 @@ class ProcessExecutor:
         fork (tens of milliseconds on a loaded machine). ``warm_up``: a module-level function
         every worker calls as soon as it is forked, before its first job, to load what its
         jobs need beyond the fork server's ``preload`` (which stays free of rclpy: the fork
-        server is shared by every executor of the process). ``cancel_grace_s``: how long a
-        cancelled job may take to unwind in its worker before the worker is killed.
+        server is shared by every executor of the process). ``cancel_grace_s``: how much CPU
+        time a cancelled job may use in its worker to unwind before the worker is killed.
         """
         self._context = multiprocessing.get_context('forkserver')
         self._context.set_forkserver_preload(list(preload))
@@ -397,8 +410,8 @@ class ProcessExecutor:
         self._cancelled = False
         self._busy = False
         self._job = 0                     # the number of the job sent last
-        # A cancelled job's (deadline, process, job): the watchdog kills that worker when it
-        # has not answered by the deadline (monotonic s).
+        # A cancelled job's (next check, cancel time, process, job, worker run time then):
+        # the watchdog kills that worker once it has run for the grace without answering.
         self._deadline = None
         self._watch = threading.Condition(self._lock)
         self._watchdog = None
@@ -429,21 +442,40 @@ class ProcessExecutor:
         self._watchdog.start()
 
     def _watch_cancels(self):
-        """Kill the worker of a cancelled job still unanswered at its deadline."""
+        """
+        Kill the worker of a cancelled job that has run for the grace without answering.
+
+        The grace is the worker's own CPU time since the cancel (``/proc/PID/schedstat``):
+        on a busy machine a worker at niceness 10 may wait longer than that for a CPU, and
+        it then unwinds at once; killing it instead would leave the next plan to a spare that
+        has to wait for a CPU as well, and start cold. After :data:`MAX_CANCEL_WAIT_S` (or the
+        grace, if longer) it is killed however little it ran, and where the run time cannot
+        be read the grace is wall time.
+        """
         with self._lock:
             while not self._closed:
                 if self._deadline is None:
                     self._watch.wait()
                     continue
-                deadline, process, job = self._deadline
-                remaining = deadline - time.monotonic()
-                if remaining > 0:
-                    self._watch.wait(remaining)
+                check, cancelled_at, process, job, run_then = self._deadline
+                now = time.monotonic()
+                if check > now:
+                    self._watch.wait(check - now)
+                    continue
+                if not (self._busy and self._job == job and self._process is process
+                        and self._marks[ANSWERED] != job):
+                    self._deadline = None  # answered meanwhile
+                    continue
+                grace = self._cancel_grace_s
+                limit = cancelled_at + max(grace, MAX_CANCEL_WAIT_S)
+                run_now = _run_ns(process.pid) if run_then is not None else None
+                if run_now is not None and run_now - run_then < grace * 1e9 and now < limit:
+                    # Not yet a grace of CPU: it waits to be scheduled. Look again later.
+                    self._deadline = (min(now + grace, limit), cancelled_at, process, job,
+                                      run_then)
                     continue
                 self._deadline = None
-                if (self._busy and self._job == job and self._process is process
-                        and self._marks[ANSWERED] != job):
-                    self._kill_running(process)
+                self._kill_running(process)
 
     def _kill_running(self, process):
         """Kill the worker ``process`` of the running job (under the lock)."""
@@ -462,7 +494,7 @@ class ProcessExecutor:
             self._warm_up = warm_up
 
     def set_cancel_grace(self, cancel_grace_s):
-        """Let cancelled jobs from now on unwind for ``cancel_grace_s`` before a kill."""
+        """Let cancelled jobs from now on run ``cancel_grace_s`` to unwind before a kill."""
         if not 0 < cancel_grace_s <= MAX_CANCEL_GRACE_S:
             raise ValueError(f'cancel_grace_s is {cancel_grace_s}: must be > 0 and at most '
                              f'{MAX_CANCEL_GRACE_S:g} s')
@@ -563,8 +595,9 @@ class ProcessExecutor:
         The job is marked cancelled in the worker's shared marks, then the worker is
         signalled: it unwinds the plan (or does not start it) and answers at once, the
         waiting caller gets PlanCancelled, and the worker plans the next job. A worker that
-        has not answered within ``cancel_grace_s`` (a plan inside one long call into C, an
-        interrupt swallowed) is killed: the caller gets PlanCancelled then (its end of the
+        has run for ``cancel_grace_s`` without answering (a plan inside one long call into C,
+        an interrupt swallowed), or is still unanswered :data:`MAX_CANCEL_WAIT_S` after the
+        cancel, is killed: the caller gets PlanCancelled then (its end of the
         connection is shut down before the kill), and the next plan starts in the spare, or
         in a fresh worker. Never waits for the plan; an idle worker is kept.
         """
@@ -579,7 +612,9 @@ class ProcessExecutor:
                     os.kill(process.pid, CANCEL_SIGNAL)
                 except OSError:  # gone meanwhile: the caller has its answer (EOF)
                     pass
-            self._deadline = (time.monotonic() + self._cancel_grace_s, process, self._job)
+            now = time.monotonic()
+            self._deadline = (now + self._cancel_grace_s, now, process, self._job,
+                              _run_ns(process.pid))
             self._watch.notify()
         self._start_watchdog()  # once, unless start() did
 
