@@ -300,15 +300,35 @@ def cancel_a_plan_that_ignores_it(tmp_path, plan, *args, grace, wait_limit, monk
 def test_a_plan_inside_a_long_c_call_is_killed_once_it_has_run_for_the_grace(
         tmp_path, monkeypatch):
     # Seconds of hashing in one call (0.35 s per 2e6 iterations here); the wait limit far
-    # beyond: the kill comes from the worker's own CPU time.
-    took = cancel_a_plan_that_ignores_it(tmp_path, announce_then_hash, 20_000_000,
+    # beyond: the kill comes from the worker's own CPU time (on a busy machine, later in
+    # wall time), before the call ends (the worker would answer then) and before the limit.
+    took = cancel_a_plan_that_ignores_it(tmp_path, announce_then_hash, 40_000_000,
+                                         grace=0.05, wait_limit=10.0, monkeypatch=monkeypatch)
+    assert 0.05 <= took < 10.0
+
+
+def test_a_worker_asleep_without_answering_is_killed_at_the_grace(tmp_path, monkeypatch):
+    # A sleep with the signal blocked: asleep, no interrupt; the wait limit far beyond.
+    took = cancel_a_plan_that_ignores_it(tmp_path, deaf_announce_then_sleep, 30.0,
                                          grace=0.05, wait_limit=10.0, monkeypatch=monkeypatch)
     assert 0.05 <= took < 1.0
 
 
-def test_a_worker_that_does_not_run_is_killed_at_the_wait_limit_not_at_the_grace(
+def test_a_worker_waiting_for_a_cpu_is_left_to_unwind_until_the_wait_limit(
         tmp_path, monkeypatch):
-    # A sleep with the signal blocked: no CPU time, no interrupt.
+    """
+    Check that a worker that waits for a CPU is not killed at the grace.
+
+    Its main thread is read as runnable and never running (a niceness-10 worker beside
+    busy processes): it is killed only at the wait limit.
+    """
+    frozen = {}
+
+    def starved(pid):
+        frozen.setdefault(pid, 1_000_000)
+        return frozen[pid], True
+
+    monkeypatch.setattr(plan_executor, '_main_thread', starved)
     took = cancel_a_plan_that_ignores_it(tmp_path, deaf_announce_then_sleep, 30.0,
                                          grace=0.05, wait_limit=0.3, monkeypatch=monkeypatch)
     assert 0.3 <= took < 0.8

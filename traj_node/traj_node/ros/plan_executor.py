@@ -28,8 +28,9 @@ costs the kernel milliseconds of one of the CPUs. An OMPL search is interrupted 
 checks it calls back into Python for; a plan inside one long call into C (toppra's solver, a
 big numpy operation) or an import sees the interrupt only when that returns. A worker that
 has run for ``cancel_grace_s`` (the node's control period) since the cancel without
-answering is killed, as is one still unanswered :data:`MAX_CANCEL_WAIT_S` after it, and the
-next plan starts in the spare forked ahead (``spare=True``), or in a fresh one. Shutdown
+answering is killed, as is one asleep or blocked without answering, or one still unanswered
+:data:`MAX_CANCEL_WAIT_S` after it (:meth:`ProcessExecutor._watch_cancels`), and the next plan
+starts in the spare forked ahead (``spare=True``), or in a fresh one. Shutdown
 (:meth:`ProcessExecutor.close`) kills the workers.
 
 The worker is forked from a ``forkserver`` that has imported the planner core (and ruckig)
@@ -78,13 +79,14 @@ MAX_REMAINS = 2
 # A cancelled job's interrupt is raised again after this long (s) until it unwinds: one that
 # came inside an import or a finalizer was deferred, one that a library caught was lost.
 INTERRUPT_RETRY_S = 0.0005
-# How long a cancelled job may run to unwind before its worker is killed, s of the worker's
-# CPU time: the control period of a 500 Hz stream unless the executor is told its own.
+# How long a cancelled job may run to unwind before its worker is killed, s of the CPU time
+# of the worker's main thread: the control period of a 500 Hz stream unless the executor is
+# told its own.
 CANCEL_GRACE_S = 0.002
 # The longest grace accepted, s (an infinite one would never kill a worker that hangs).
 MAX_CANCEL_GRACE_S = 3600.0
 # A cancelled job's worker that has not answered this long after the cancel (s) is killed
-# even if it has not run for its grace (it waits for a CPU, or sleeps in a call into C).
+# even if it has not yet run for its grace (it has waited for a CPU all along).
 MAX_CANCEL_WAIT_S = 0.25
 
 
@@ -256,13 +258,22 @@ def _interrupt(signum, frame):
         raise _Interrupted()
 
 
-def _run_ns(pid):
-    """Return the CPU time (ns) process ``pid``'s main thread has run, or None if unknown."""
+def _main_thread(pid):
+    """
+    Return ``(run ns, runnable)`` of process ``pid``'s main thread, or None if unknown.
+
+    The CPU time it has run (``/proc/PID/schedstat``, updated at the scheduler's ticks and
+    switches) and whether it is running or waiting for a CPU (state ``R`` in
+    ``/proc/PID/stat``) rather than asleep or blocked.
+    """
     try:
         with open(f'/proc/{pid}/schedstat', 'rb') as stat:
-            return int(stat.read().split()[0])
+            run_ns = int(stat.read().split()[0])
+        with open(f'/proc/{pid}/stat', 'rb') as stat:
+            state = stat.read().rpartition(b')')[2].split()[0]
     except (OSError, ValueError, IndexError):
         return None
+    return run_ns, state == b'R'
 
 
 class InlineExecutor:
@@ -395,7 +406,8 @@ class ProcessExecutor:
         every worker calls as soon as it is forked, before its first job, to load what its
         jobs need beyond the fork server's ``preload`` (which stays free of rclpy: the fork
         server is shared by every executor of the process). ``cancel_grace_s``: how much CPU
-        time a cancelled job may use in its worker to unwind before the worker is killed.
+        time a cancelled job may use in its worker's main thread to unwind before the
+        worker is killed.
         """
         self._context = multiprocessing.get_context('forkserver')
         self._context.set_forkserver_preload(list(preload))
@@ -410,9 +422,9 @@ class ProcessExecutor:
         self._cancelled = False
         self._busy = False
         self._job = 0                     # the number of the job sent last
-        # A cancelled job's (next check, cancel time, process, job, worker run time then):
-        # the watchdog kills that worker once it has run for the grace without answering.
-        self._deadline = None
+        # A cancelled job's (next check, cancel time, grace, process, job, its main thread's
+        # run time then and at the last check): watched until the worker answers or is killed.
+        self._watched = None
         self._watch = threading.Condition(self._lock)
         self._watchdog = None
         self._cancel_grace_s = None
@@ -443,38 +455,41 @@ class ProcessExecutor:
 
     def _watch_cancels(self):
         """
-        Kill the worker of a cancelled job that has run for the grace without answering.
+        Kill the worker of a cancelled job that lingers without answering.
 
-        The grace is the worker's own CPU time since the cancel (``/proc/PID/schedstat``):
-        on a busy machine a worker at niceness 10 may wait longer than that for a CPU, and
-        it then unwinds at once; killing it instead would leave the next plan to a spare that
-        has to wait for a CPU as well, and start cold. After :data:`MAX_CANCEL_WAIT_S` (or the
-        grace, if longer) it is killed however little it ran, and where the run time cannot
-        be read the grace is wall time.
+        Checked every grace from the grace on, the worker is killed once its main thread
+        (where the job runs) has run for the grace since the cancel, or is neither running
+        nor waiting for a CPU (asleep or blocked, in a call into C or a lock), or at
+        :data:`MAX_CANCEL_WAIT_S` (or the grace, if longer) after the cancel. A worker at
+        niceness 10 that waits for a CPU on a busy machine is left to unwind when it gets
+        one: killing it would leave the next plan to a spare that has to wait for a CPU as
+        well, and start cold. Where ``/proc`` cannot be read, the grace is wall time.
         """
         with self._lock:
             while not self._closed:
-                if self._deadline is None:
+                if self._watched is None:
                     self._watch.wait()
                     continue
-                check, cancelled_at, process, job, run_then = self._deadline
+                check, cancelled_at, grace, process, job, run_then, run_before = self._watched
                 now = time.monotonic()
                 if check > now:
                     self._watch.wait(check - now)
                     continue
                 if not (self._busy and self._job == job and self._process is process
                         and self._marks[ANSWERED] != job):
-                    self._deadline = None  # answered meanwhile
+                    self._watched = None  # answered meanwhile
                     continue
-                grace = self._cancel_grace_s
                 limit = cancelled_at + max(grace, MAX_CANCEL_WAIT_S)
-                run_now = _run_ns(process.pid) if run_then is not None else None
-                if run_now is not None and run_now - run_then < grace * 1e9 and now < limit:
-                    # Not yet a grace of CPU: it waits to be scheduled. Look again later.
-                    self._deadline = (min(now + grace, limit), cancelled_at, process, job,
-                                      run_then)
-                    continue
-                self._deadline = None
+                thread = _main_thread(process.pid) if run_then is not None else None
+                if thread is not None and now < limit:
+                    run_now, runnable = thread
+                    # (Run time is counted at the scheduler's ticks: a running thread may
+                    # show none over one check; its state says it runs.)
+                    if run_now - run_then < grace * 1e9 and (runnable or run_now > run_before):
+                        self._watched = (min(now + grace, limit), cancelled_at, grace,
+                                         process, job, run_then, run_now)
+                        continue
+                self._watched = None
                 self._kill_running(process)
 
     def _kill_running(self, process):
@@ -575,7 +590,7 @@ class ProcessExecutor:
                 self._busy = False
                 cancelled = self._cancelled
                 refill, self._refill_after_run = self._refill_after_run, False
-                self._deadline = None  # answered (or its worker gone): nothing to watch
+                self._watched = None  # answered (or its worker gone): nothing to watch
             if refill:
                 # Forked once the plan is back, not while it runs: the fork and the new
                 # worker's warm-up would compete with the plan for the CPUs.
@@ -596,10 +611,11 @@ class ProcessExecutor:
         signalled: it unwinds the plan (or does not start it) and answers at once, the
         waiting caller gets PlanCancelled, and the worker plans the next job. A worker that
         has run for ``cancel_grace_s`` without answering (a plan inside one long call into C,
-        an interrupt swallowed), or is still unanswered :data:`MAX_CANCEL_WAIT_S` after the
-        cancel, is killed: the caller gets PlanCancelled then (its end of the
-        connection is shut down before the kill), and the next plan starts in the spare, or
-        in a fresh worker. Never waits for the plan; an idle worker is kept.
+        an interrupt swallowed), or sleeps or blocks without answering, or is still
+        unanswered :data:`MAX_CANCEL_WAIT_S` after the cancel, is killed: the caller gets
+        PlanCancelled then (its end of the connection is shut down before the kill), and the
+        next plan starts in the spare, or in a fresh worker. Never waits for the plan; an idle
+        worker is kept.
         """
         with self._lock:
             if not self._busy or self._process is None or self._cancelled:
@@ -612,9 +628,10 @@ class ProcessExecutor:
                     os.kill(process.pid, CANCEL_SIGNAL)
                 except OSError:  # gone meanwhile: the caller has its answer (EOF)
                     pass
-            now = time.monotonic()
-            self._deadline = (now + self._cancel_grace_s, now, process, self._job,
-                              _run_ns(process.pid))
+            now, grace = time.monotonic(), self._cancel_grace_s
+            thread = _main_thread(process.pid)
+            run_then = None if thread is None else thread[0]
+            self._watched = (now + grace, now, grace, process, self._job, run_then, run_then)
             self._watch.notify()
         self._start_watchdog()  # once, unless start() did
 

@@ -110,9 +110,9 @@ def warm_up(config):
     A failure is the worker's to ignore: the first real plan raises it again if it matters.
     It never plans around obstacles (a search costs far more than it warms up): with
     ``avoid_collisions``, a scene, or a method that needs one, it plans with ``ruckig`` and no
-    scene, and imports OMPL instead. A cancel interrupts a plan at its next bytecode, except
-    inside an import (an extension's init cannot unwind), which the first search would
-    otherwise run.
+    scene, and imports OMPL (when installed) instead. A cancel interrupts a plan at its next
+    bytecode, except inside an import (an extension's init cannot unwind), which the first
+    search would otherwise run.
     """
     method = config.method
     around = get_method(method).capabilities.needs_scene
