@@ -56,26 +56,6 @@ def deaf_announce_then_sleep(path, seconds):
     announce_then_sleep(path, seconds)
 
 
-def cancel_a_running_plan(worker, tmp_path, deaf=False):
-    """
-    Start a long plan in a thread, cancel it once it runs in the worker, join the thread.
-
-    ``deaf``: the plan ignores the interrupt, so that the cancel kills its worker.
-    """
-    marker = tmp_path / 'running'
-    plan = deaf_announce_then_sleep if deaf else announce_then_sleep
-    caller = threading.Thread(target=lambda: pytest.raises(
-        PlanCancelled, worker.run, plan, str(marker), 30.0))
-    caller.start()
-    deadline = time.monotonic() + 5.0
-    while not marker.exists() and time.monotonic() < deadline:
-        time.sleep(0.001)
-    assert marker.exists()
-    worker.cancel()
-    caller.join(5.0)
-    assert not caller.is_alive()
-
-
 def test_a_plan_runs_in_another_process_and_returns_its_result(executor):
     assert executor.run(math.hypot, 3.0, 4.0) == 5.0
     assert executor.run(os.getpid) != os.getpid()
@@ -135,6 +115,22 @@ def wait_for(path, timeout=5.0):
     while not path.exists() and time.monotonic() < deadline:  # the plan is in the worker
         time.sleep(0.001)
     assert path.exists()
+
+
+def cancel_a_running_plan(worker, tmp_path, deaf=False):
+    """
+    Start a long plan in a thread, cancel it once it runs in the worker, join the thread.
+
+    ``deaf``: the plan ignores the interrupt, so that the cancel kills its worker.
+    """
+    marker = tmp_path / 'running'
+    plan = deaf_announce_then_sleep if deaf else announce_then_sleep
+    caller, outcome = run_in_thread(worker, plan, str(marker), 30.0)
+    wait_for(marker)
+    worker.cancel()
+    caller.join(5.0)
+    assert not caller.is_alive()
+    assert outcome.get('error') == 'cancelled while planning', outcome
 
 
 def test_cancel_interrupts_a_running_plan_at_once_and_keeps_its_worker(executor, tmp_path):
@@ -355,21 +351,9 @@ def test_cancel_answers_the_caller_without_waiting_for_the_killed_worker_to_exit
 
     worker = ProcessExecutor().start()
     marker = tmp_path / 'running'
-    outcome = {}
-
-    def long_plan():
-        try:
-            worker.run(deaf_announce_then_sleep, str(marker), 30.0)
-        except PlanCancelled as error:
-            outcome['cancelled_at'], outcome['error'] = time.monotonic(), str(error)
-
-    caller = threading.Thread(target=long_plan)
-    caller.start()
+    caller, outcome = run_in_thread(worker, deaf_announce_then_sleep, str(marker), 30.0)
     try:
-        deadline = time.monotonic() + 5.0
-        while not marker.exists() and time.monotonic() < deadline:
-            time.sleep(0.001)
-        assert marker.exists()
+        wait_for(marker)
         pid = int(marker.read_text())
         with monkeypatch.context() as patch:
             patch.setattr(multiprocessing.process.BaseProcess, 'kill', lambda process: None)
@@ -543,14 +527,7 @@ def test_warm_up_runs_once_in_each_new_worker_before_its_first_job(tmp_path):
         first = pids.read_text().split() if pids.exists() else []
         assert len(first) == 1, first  # before any job
         assert str(worker.run(os.getpid)) == first[0]
-        marker = tmp_path / 'running'
-        caller = threading.Thread(target=lambda: pytest.raises(
-            PlanCancelled, worker.run, deaf_announce_then_sleep, str(marker), 30.0))
-        caller.start()
-        while not marker.exists() and time.monotonic() < deadline:
-            time.sleep(0.001)
-        worker.cancel()  # kills the worker: the plan is deaf to the interrupt
-        caller.join(5.0)
+        cancel_a_running_plan(worker, tmp_path, deaf=True)  # kills the worker
         fresh = worker.run(os.getpid)
         assert pids.read_text().split() == [first[0], str(fresh)]
     finally:
