@@ -168,6 +168,89 @@ def test_on_random_ruckig_plans_the_fast_check_reports_what_the_general_one_does
 
 
 @pytest.mark.parametrize('seed', range(30))
+def test_the_screen_run_by_the_conversion_gives_the_verdict_of_the_general_check(
+        seed, monkeypatch):
+    rng = np.random.default_rng(700 + seed)
+    joints = int(rng.integers(1, 8))
+    outside = seed % 5 == 0
+    result = random_ruckig(rng, joints, outside=outside,
+                           synchronization=SYNCHRONIZATIONS[seed % 3])
+    names = [f'j{i}' for i in range(joints)]
+    start_time = (0.0, 7.25)[seed % 2]
+    plain = rc.to_trajectory(result, names, start_time=start_time)
+    braking = any(profile.brake.duration > 0 for profile in result.profiles[0])
+    found = peaks(plain, checked_segments(plain))
+    for factor in FACTORS:
+        for asymmetric in (False, True):
+            low = rng.uniform(1.0, 1.5, joints) if asymmetric else 1.0
+            limits = Limits.create(
+                names, max_velocity=found['velocity'] * factor,
+                max_acceleration=found['acceleration'] * factor,
+                max_jerk=found['jerk'] * factor,
+                min_velocity=-found['velocity'] * factor * low if asymmetric else None,
+                min_acceleration=(-found['acceleration'] * factor * low if asymmetric
+                                  else None))
+            screened = rc.to_trajectory(result, names, start_time=start_time, limits=limits)
+            assert_array_equal(screened.coefficients, plain.coefficients)
+            assert_array_equal(screened.breaks, plain.breaks)
+            recorded = 'violations' in screened._cache
+            # Recorded exactly when the screen of check_limits passes the finished plan (never
+            # for a plan that brakes: its joints are checked from their own hold times).
+            assert recorded == (not braking and bool(within_limits_cubic(plain, limits)))
+            if recorded:
+                assert exact_violations(plain, limits) == []
+            if factor == 2.0 and not braking:
+                assert recorded
+            assert_same_outcome(outcome(screened, limits),
+                                general_outcome(plain, limits, monkeypatch))
+
+
+def test_limits_pickle_without_the_bounds_their_checks_derived():
+    import pickle
+
+    names = ['a', 'b']
+    limits = Limits.create(names, max_velocity=2.0, max_acceleration=[3.0, 4.0],
+                           max_jerk=30.0)
+    trajectory = vertex_trajectory()
+    for pieces in range(1, 3):
+        within_limits_cubic(Trajectory(trajectory.breaks[:pieces + 1],
+                                       trajectory.coefficients[:pieces], names), limits)
+    assert limits.derived()
+    copy = pickle.loads(pickle.dumps(limits))
+    assert copy.derived() == {}
+    assert copy.checked_for_joints(2)
+    for name in ('max_velocity', 'max_acceleration', 'max_jerk'):
+        assert_array_equal(getattr(copy, name), getattr(limits, name))
+    assert len(pickle.dumps(limits)) == len(pickle.dumps(Limits.create(
+        names, max_velocity=2.0, max_acceleration=[3.0, 4.0], max_jerk=30.0)))
+
+
+def test_a_limits_object_keeps_a_bounded_number_of_screen_layouts(monkeypatch):
+    rng = np.random.default_rng(5)
+    names = ['a', 'b', 'c']
+    limits = Limits.create(names, max_velocity=3.0, max_acceleration=1e3, max_jerk=1e5)
+    kept = limits_module.RECIPROCALS_KEPT_PIECES
+    for pieces in list(range(1, 2 * limits_module.RECIPROCALS_KEPT + 2)) + [kept, kept + 1,
+                                                                            3 * kept]:
+        breaks = np.concatenate([[0.0], np.cumsum(rng.uniform(0.1, 0.2, pieces))])
+        coefficients = rng.normal(0, 0.2, (pieces, 3, 4))
+        breaking = pieces % 2 == 1
+        if breaking:
+            # One joint's velocity, 0 at the knots of one piece, peaks at 4 between them.
+            k = int(rng.integers(pieces))
+            middle = (breaks[k + 1] - breaks[k]) / 2
+            curvature = 4.0 / middle ** 2
+            coefficients[k, 1] = [0.0, 0.0, curvature * middle, -curvature / 3.0]
+        trajectory = Trajectory(breaks, coefficients, names)
+        found = exact_violations(trajectory, limits)
+        assert (found != []) == breaking
+        assert within_limits_cubic(trajectory, limits) is (None if breaking else True)
+        assert len(limits.derived()['screen_reciprocals'][1]) <= limits_module.RECIPROCALS_KEPT
+    # Laid out for a few dozen piece counts, never for the longest plans.
+    assert all(count <= kept for count in limits.derived()['screen_reciprocals'][1])
+
+
+@pytest.mark.parametrize('seed', range(30))
 def test_ruckig_plans_pass_the_fast_check_exactly_when_the_exact_check_passes(seed):
     rng = np.random.default_rng(300 + seed)
     problem_limits = {'max_velocity': rng.uniform(1, 2, 7),

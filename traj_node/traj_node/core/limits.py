@@ -346,50 +346,120 @@ def within_limits_cubic(trajectory, limits, mask=None):
         return None
     if width < 4:
         c = np.concatenate([c, np.zeros((segments, n, 4 - width))], axis=-1)
-    upper, lower = _screen_bounds(limits, n)
     breaks = trajectory.breaks
     h = (breaks[1:] - breaks[:-1])[:, None]
     # Rows: velocity at 0 and at h, acceleration at 0 and at h, jerk, velocity vertex.
     values = np.empty((6, segments, n))
-    v0, vh, a0, ah, jerk, vertex = values
-    v0[...] = c[:, :, 1]
-    np.multiply(c[:, :, 2], _TWO, out=a0)
-    np.multiply(c[:, :, 3], _SIX, out=jerk)
+    values[0] = c[:, :, 1]
+    np.multiply(c[:, :, 2], _TWO, out=values[2])
+    np.multiply(c[:, :, 3], _SIX, out=values[4])
+    return within_limits_screen(values, h, limits, mask)
+
+
+def within_limits_screen(values, h, limits, mask=None):
+    """
+    Return :func:`within_limits_cubic` of cubic pieces given by their rows: True, or None.
+
+    ``values`` is (6, K, n): per piece and joint the velocity at 0 and at h, the
+    acceleration at 0 and at h, the jerk and the velocity vertex, of which the caller fills
+    in the velocity and acceleration at 0 and the jerk (the other rows are computed here);
+    ``h`` the (K, 1) piece durations. For a planner that has these values at hand as it
+    builds a plan (the coefficients 1, 2 and 6 times over). Overwrites ``values``.
+
+    Every operation runs on whole (K, n) rows or on constants, not on rows broadcast
+    against smaller arrays (which costs a small plan about three times as much): the
+    reciprocal bounds come laid out for K pieces.
+    """
+    # (Indexing six times costs less than unpacking the array.)
+    v0, vh, a0, ah = values[0], values[1], values[2], values[3]
+    jerk, vertex = values[4], values[5]
     np.multiply(jerk, h, out=ah)
     ah += a0
     np.add(a0, ah, out=vh)
     vh *= h * _HALF
     vh += v0
     # The vertex row: where the acceleration changes sign inside the piece (a change that
-    # needs a jerk, the divisor) the velocity there, elsewhere the velocity at 0.
-    inside = (a0 < 0.0) != (ah < 0.0)
+    # needs a jerk, the divisor) the velocity there, elsewhere the velocity at 0. A zero
+    # (or underflowing) product puts the vertex at an end of the piece, a row already.
+    inside = np.multiply(a0, ah, out=vertex) < _ZERO
     vertex.fill(0.0)
-    np.divide(a0 * (a0 * _HALF), jerk, out=vertex, where=inside)
+    square = a0 * a0
+    square *= _HALF
+    np.divide(square, jerk, out=vertex, where=inside)
     np.subtract(v0, vertex, out=vertex)
+    upper, lower = _screen_reciprocals(limits, values.shape[1], values.shape[2])
     if lower is None:
         # Symmetric limits: max(v / u, v / -u) is |v| / u (negating is exact).
         ratio = np.abs(values, out=values)
-        ratio /= upper
+        ratio *= upper
     else:
-        ratio = np.maximum(values / upper, values / lower)             # (6, K, n)
+        ratio = np.maximum(values * upper, values * lower)             # (6, K, n)
     if mask is not None:
         ratio = np.where(mask, ratio, -np.inf)
-    # A NaN fails too.
+    # A NaN fails too (a non-finite value times a zero reciprocal, unlimited, is NaN).
     return True if ratio.max() <= 1 + RELATIVE_TOLERANCE - SCREEN_MARGIN else None
 
 
+# Reciprocal bounds are kept laid out for plans of up to this many pieces (a few dozen per
+# Limits object, each at most 6 x this x n floats); longer plans, whose arithmetic outweighs
+# the cost of broadcasting, use them as (6, 1, n).
+RECIPROCALS_KEPT_PIECES = 256
+RECIPROCALS_KEPT = 32
+
+
+def _screen_reciprocals(limits, pieces, n):
+    """
+    Return the reciprocals of :func:`_screen_bounds`, (6, pieces, n) or (6, 1, n).
+
+    ``(upper, lower)`` with ``lower`` None for symmetric limits; 0 where unlimited. Kept on
+    the Limits object per number of pieces (up to :data:`RECIPROCALS_KEPT` of them).
+    """
+    if pieces > RECIPROCALS_KEPT_PIECES:
+        upper, lower = _screen_bounds(limits, n)
+        return 1.0 / upper, (None if lower is None else 1.0 / lower)
+    derived = limits.derived()
+    kept = derived.get('screen_reciprocals')
+    if kept is None or kept[0] != n:
+        kept = derived['screen_reciprocals'] = (n, {})
+    found = kept[1].get(pieces)
+    if found is None:
+        upper, lower = _screen_bounds(limits, n)
+        shape = (6, pieces, n)
+        found = (np.ascontiguousarray(np.broadcast_to(1.0 / upper, shape)),
+                 None if lower is None else np.ascontiguousarray(
+                     np.broadcast_to(1.0 / lower, shape)))
+        if len(kept[1]) >= RECIPROCALS_KEPT:
+            kept[1].clear()
+        kept[1][pieces] = found
+    return found
+
+
+def record_within_limits(trajectory, limits):
+    """
+    Record that ``trajectory`` meets the velocity, acceleration and jerk ``limits``.
+
+    For a planner that screened the plan as it built it (:func:`within_limits_screen` on
+    every piece and joint, the plan's limits applying from its start): :func:`violations`
+    for these limits then finds nothing without computing it again. Positions are still
+    checked.
+    """
+    trajectory._cache['violations'] = (limits, [])
+
+
 # Array constants: an operation with a 0-d array costs less than one with a Python float.
-_TWO, _SIX, _HALF = np.array(2.0), np.array(6.0), np.array(0.5)
+_ZERO, _TWO, _SIX, _HALF = np.array(0.0), np.array(2.0), np.array(6.0), np.array(0.5)
 
 
 def _screen_bounds(limits, n):
     """
     (6, 1, n) upper and lower bounds of the rows of the screen (inf where unlimited).
 
-    The lower bounds are None when they are the negated upper ones. Kept on the (frozen)
-    Limits object: a plan and its check use the same one.
+    The lower bounds are None when they are the negated upper ones. Kept with the (frozen)
+    Limits object (:meth:`~traj_node.core.request.Limits.derived`): a plan and its check
+    use the same one.
     """
-    found = limits.__dict__.get('_screen_bounds')
+    derived = limits.derived()
+    found = derived.get('screen_bounds')
     if found is not None and found[0].shape[-1] == n:
         return found
     rows = []
@@ -401,8 +471,7 @@ def _screen_bounds(limits, n):
         rows += [(upper, lower)] * count
     upper = np.array([u for u, _ in rows])[:, None, :]
     lower = np.array([lo for _, lo in rows])[:, None, :]
-    found = upper, (None if (lower == -upper).all() else lower)
-    object.__setattr__(limits, '_screen_bounds', found)
+    found = derived['screen_bounds'] = upper, (None if (lower == -upper).all() else lower)
     return found
 
 
@@ -616,6 +685,7 @@ def stretch_to_limits(trajectory, limits):
 
 __all__ = [
     'Extremum', 'check_limits', 'checked_part', 'checked_segments', 'exact_violations',
-    'extrema', 'within_limits_cubic', 'within_position_bounds',
+    'extrema', 'record_within_limits', 'within_limits_cubic', 'within_limits_screen',
+    'within_position_bounds',
     'required_time_scale', 'stretch_to_limits', 'violations', 'Trajectory',
 ]

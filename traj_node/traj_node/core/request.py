@@ -101,6 +101,25 @@ class Limits:
         object.__setattr__(limits, 'checked_for', len(names))
         return limits
 
+    def derived(self):
+        """
+        Return this object's cache of values derived from its fields: a dict, made on first use.
+
+        For checks that prepare their bounds once per Limits (the fields of a frozen Limits
+        never change). Not pickled: a copy rebuilds what it needs.
+        """
+        found = self.__dict__.get('_derived')
+        if found is None:
+            found = {}
+            object.__setattr__(self, '_derived', found)
+        return found
+
+    def __getstate__(self):
+        """Return the state to pickle: the fields and the check mark, not the derived values."""
+        state = self.__dict__.copy()
+        state.pop('_derived', None)
+        return state
+
     def checked_for_joints(self, count):
         """
         Return whether :meth:`create` checked these limits for ``count`` joints.

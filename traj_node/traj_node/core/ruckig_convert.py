@@ -38,6 +38,7 @@ import re
 import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
+from .limits import record_within_limits, within_limits_screen
 from .trajectory import Trajectory
 from .validation import joint_vector
 
@@ -509,7 +510,8 @@ def _distinct_switches_sequential(switches, start_time):
     return np.array(breaks), np.array(phase_times)
 
 
-def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time=0.0):
+def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time=0.0,
+                  limits=None):
     """
     Return the exact core :class:`Trajectory` of a single-section ruckig trajectory.
 
@@ -517,10 +519,16 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time
     samples equal ``ruckig_trajectory.at_time`` to rounding. Its ``limits_hold_from`` is, per
     joint, ``start_time`` plus that joint's brake pre-profile duration (0 when its start is
     within its limits), at most the duration.
+
+    With ``limits`` (a :class:`~traj_node.core.request.Limits`) and no joint braking, the
+    plan's velocity, acceleration and jerk are screened as its pieces are built, from the
+    values at hand (:func:`~traj_node.core.limits.within_limits_screen`, the screen that
+    :func:`~traj_node.core.limits.check_limits` would run on them); a plan it passes is
+    recorded as within them, and is not screened again.
     """
     table, brakes, duration = phases_of(ruckig_trajectory)
     return trajectory_from_phases(table, brakes, duration, joint_names, method=method,
-                                  start_time=start_time)
+                                  start_time=start_time, limits=limits)
 
 
 def phases_of(ruckig_trajectory):
@@ -557,7 +565,7 @@ def _piece_queries(n, pieces):
 
 
 def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruckig',
-                           start_time=0.0):
+                           start_time=0.0, limits=None):
     """:func:`to_trajectory` from what :func:`phases_of` read."""
     n, count = table.shape[1:]
     size = n * count
@@ -597,32 +605,45 @@ def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruck
     phase = table.reshape(5, size).take(index, axis=1)  # t, p, v, a, j per piece
     # The phase's cubic re-expanded about the piece start, tau after the phase start:
     # q = p + v tau + a tau^2 / 2 + j tau^3 / 6 and its derivatives there (Horner's rule),
-    # each power's (pieces, n) coefficients contiguous, then laid out (pieces, n, 4).
+    # each power's (pieces, n) coefficients contiguous, then laid out (pieces, n, 4). With
+    # limits, rows 4 to 9 of the buffer take the rows of the limit screen: the velocity
+    # (c1) and acceleration (2 c2) at the piece start and the jerk (6 c3), in place.
     t0, p0, v0, a0, j0 = phase
     tau = breaks[:-1, None] - t0
-    powers = np.empty((4, pieces, n))
-    jerk_sixth = np.divide(j0, _SIX, out=powers[3])
+    screened = limits is not None and brakes is None
+    rows = np.empty((10 if screened else 4, pieces, n))
+    acceleration = rows[6] if screened else rows[2]
+    jerk_sixth = np.divide(j0, _SIX, out=rows[3])
     term = tau * jerk_sixth
     term += a0 * _HALF
     term *= tau
     term += v0
     term *= tau
-    np.add(p0, term, out=powers[0])
+    np.add(p0, term, out=rows[0])
     term = j0 * _HALF
     term *= tau
     term += a0
     term *= tau
-    np.add(v0, term, out=powers[1])
-    term = tau * j0
-    term += a0
-    np.multiply(term, _HALF, out=powers[2])
-    coefficients = powers.transpose(1, 2, 0).copy()
+    np.add(v0, term, out=rows[1])
+    np.multiply(tau, j0, out=acceleration)
+    acceleration += a0
+    np.multiply(acceleration, _HALF, out=rows[2])
+    coefficients = rows[:4].transpose(1, 2, 0).copy()
+    # Every joint's limits apply from the start (none brakes): a plan the screen passes has
+    # no violation, and check_limits need not screen it again.
+    if screened:
+        rows[4] = rows[1]
+        rows[8] = j0
+        within = within_limits_screen(rows[4:], (breaks[1:] - breaks[:-1])[:, None], limits)
     if brakes is None:
         hold_from = np.empty(n)
         hold_from.fill(start_time + 0.0)
     else:
         hold_from = start_time + np.minimum(brakes, end)
-    return Trajectory._from_checked(
+    trajectory = Trajectory._from_checked(
         breaks + start_time if start_time else breaks, coefficients, joint_names,
         method=method, waypoint_times=np.array((0.0 + start_time, end + start_time)),
         limits_hold_from=hold_from)
+    if screened and within:
+        record_within_limits(trajectory, limits)
+    return trajectory

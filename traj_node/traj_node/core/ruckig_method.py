@@ -100,4 +100,5 @@ def plan_ruckig(request):
         minimum = max(minimum or 0.0, float(times[1] - times[0]))
     result = _problem(names, bounds, settings, minimum).calculate(start, target)
     start_time = 0.0 if times is None else float(times[0])
-    return to_trajectory(result, names, method='ruckig', start_time=start_time)
+    return to_trajectory(result, names, method='ruckig', start_time=start_time,
+                         limits=request.limits)
