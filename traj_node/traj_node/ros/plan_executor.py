@@ -40,6 +40,7 @@ unsafe). The worker runs at a lower priority
 (:data:`WORKER_NICENESS`), so that on a loaded machine the streaming thread is scheduled first.
 """
 
+from dataclasses import dataclass
 import importlib
 import multiprocessing
 from multiprocessing import spawn
@@ -276,6 +277,19 @@ def _main_thread(pid):
     return run_ns, state == b'R'
 
 
+@dataclass(slots=True)
+class _WatchedCancel:
+    """A cancelled job the watchdog watches until its worker answers or is killed."""
+
+    process: object            # the worker running the job
+    job: int                   # the job's number
+    cancelled_at: float        # monotonic time of the cancel (s)
+    grace: float               # CPU time the job may run to unwind (s)
+    run_then: int = None       # its main thread's run time at the cancel (ns; None: unknown)
+    run_last: int = None       # ... at the last check
+    check: float = 0.0         # monotonic time of the next check (s)
+
+
 class InlineExecutor:
     """Runs each plan in the calling thread (tests, tools; no isolation from the stream)."""
 
@@ -422,9 +436,7 @@ class ProcessExecutor:
         self._cancelled = False
         self._busy = False
         self._job = 0                     # the number of the job sent last
-        # A cancelled job's (next check, cancel time, grace, process, job, its main thread's
-        # run time then and at the last check): watched until the worker answers or is killed.
-        self._watched = None
+        self._watched = None              # the cancelled job being watched (_WatchedCancel)
         self._watch = threading.Condition(self._lock)
         self._watchdog = None
         self._cancel_grace_s = None
@@ -470,24 +482,27 @@ class ProcessExecutor:
                 if self._watched is None:
                     self._watch.wait()
                     continue
-                check, cancelled_at, grace, process, job, run_then, run_before = self._watched
+                watched = self._watched
                 now = time.monotonic()
-                if check > now:
-                    self._watch.wait(check - now)
+                if watched.check > now:
+                    self._watch.wait(watched.check - now)
                     continue
-                if not (self._busy and self._job == job and self._process is process
-                        and self._marks[ANSWERED] != job):
+                process = watched.process
+                if not (self._busy and self._job == watched.job and self._process is process
+                        and self._marks[ANSWERED] != watched.job):
                     self._watched = None  # answered meanwhile
                     continue
-                limit = cancelled_at + max(grace, MAX_CANCEL_WAIT_S)
-                thread = _main_thread(process.pid) if run_then is not None else None
+                limit = watched.cancelled_at + max(watched.grace, MAX_CANCEL_WAIT_S)
+                thread = (_main_thread(process.pid) if watched.run_then is not None
+                          else None)
                 if thread is not None and now < limit:
                     run_now, runnable = thread
                     # (Run time is counted at the scheduler's ticks: a running thread may
                     # show none over one check; its state says it runs.)
-                    if run_now - run_then < grace * 1e9 and (runnable or run_now > run_before):
-                        self._watched = (min(now + grace, limit), cancelled_at, grace,
-                                         process, job, run_then, run_now)
+                    if run_now - watched.run_then < watched.grace * 1e9 and (
+                            runnable or run_now > watched.run_last):
+                        watched.check = min(now + watched.grace, limit)
+                        watched.run_last = run_now
                         continue
                 self._watched = None
                 self._kill_running(process)
@@ -631,7 +646,8 @@ class ProcessExecutor:
             now, grace = time.monotonic(), self._cancel_grace_s
             thread = _main_thread(process.pid)
             run_then = None if thread is None else thread[0]
-            self._watched = (now + grace, now, grace, process, self._job, run_then, run_then)
+            self._watched = _WatchedCancel(process, self._job, now, grace, run_then,
+                                           run_last=run_then, check=now + grace)
             self._watch.notify()
         self._start_watchdog()  # once, unless start() did
 
