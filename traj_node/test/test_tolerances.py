@@ -42,8 +42,18 @@ def test_a_bad_tolerance_names_its_field():
     with pytest.raises(InvalidInputError, match=r'^goal_tolerance\[0\]\.velocity is -0\.5: '
                                                 r'must be > 0 \(a tolerance\), 0'):
         defaults.with_goal([], [tolerance('j1', velocity=-0.5)], 0.0)
-    with pytest.raises(InvalidInputError, match=r'^goal_time_tolerance is -1 s: must be >= 0$'):
-        defaults.with_goal([], [], -1.0)
+    for bad in (-0.5, -2.0, float('nan'), float('inf')):
+        with pytest.raises(InvalidInputError, match=(
+                rf'^goal_time_tolerance is {bad:g} s: must be > 0 \(a limit\), 0 \(the '
+                r'default\) or -1 \(no limit\)$')):
+            defaults.with_goal([], [], bad)
+
+
+def test_a_goal_time_tolerance_of_minus_one_removes_the_default_limit():
+    defaults = Tolerances.defaults(JOINTS, goal_time=1.5)
+    assert defaults.with_goal([], [], -1.0).goal_time == 0.0   # erased: no limit
+    assert defaults.with_goal([], [], 0.0).goal_time == 1.5    # the default
+    assert defaults.with_goal([], [], 0.25).goal_time == 0.25  # replaced
 
 
 def test_the_violation_names_the_joint_the_quantity_and_the_margin():

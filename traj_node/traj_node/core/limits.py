@@ -330,7 +330,7 @@ def within_limits_cubic(trajectory, limits, mask=None):
     :math:`a(\tau) = 2 c_2 + 6 c_3 \tau` at both ends, the jerk :math:`6 c_3`, the
     velocity at both ends, :math:`v(h) = c_1 + \tfrac{h}{2} (a(0) + a(h))`, and at its
     vertex :math:`\tau^* = -c_2 / (3 c_3)` when inside the piece (where the acceleration
-    changes sign, :math:`a(0) < 0 \le a(h)` or :math:`a(h) < 0 \le a(0)`),
+    changes sign, :math:`a(0) a(h) < 0`; where either is 0 the vertex is an end),
 
     .. math:: v(\tau^*) = c_1 - \frac{c_2^2}{3 c_3} = v(0) - \frac{a(0)^2 / 2}{6 c_3}.
 

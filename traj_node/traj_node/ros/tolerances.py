@@ -10,7 +10,8 @@ velocity and acceleration, and the goal time tolerance. A tolerance of 0 is not 
 Defaults come from the node's ``constraints`` parameters (``constraints.<joint>.trajectory``,
 ``constraints.<joint>.goal``, ``constraints.stopped_velocity_tolerance``,
 ``constraints.goal_time``); a FollowJointTrajectory goal overrides them joint by joint:
-a value > 0 replaces the default, 0 keeps it, -1 removes the check.
+a value > 0 replaces the default, 0 keeps it, -1 removes the check (for
+``goal_time_tolerance``: no time limit).
 
 ``goal_time`` > 0: the goal must be within its goal tolerance by the end of the commanded
 motion plus ``goal_time`` (else GOAL_TOLERANCE_VIOLATED); 0: it may take as long as it needs.
@@ -82,10 +83,15 @@ class Tolerances:
         path = _override(self.path, path_tolerance, 'path_tolerance', self.joint_names)
         goal = _override(self.goal, goal_tolerance, 'goal_tolerance', self.joint_names)
         goal_time = float(goal_time_tolerance)
-        if not np.isfinite(goal_time) or goal_time < 0:
-            raise InvalidInputError(f'goal_time_tolerance is {goal_time:g} s: must be >= 0')
-        return Tolerances(self.joint_names, path, goal,
-                          goal_time if goal_time > 0 else self.goal_time)
+        if not np.isfinite(goal_time) or (goal_time < 0 and goal_time != -1.0):
+            raise InvalidInputError(
+                f'goal_time_tolerance is {goal_time:g} s: must be > 0 (a limit), 0 (the '
+                'default) or -1 (no limit)')
+        if goal_time == -1.0:
+            goal_time = 0.0  # erased: the goal may take as long as it needs
+        elif goal_time == 0:
+            goal_time = self.goal_time
+        return Tolerances(self.joint_names, path, goal, goal_time)
 
     def path_violation(self, desired, actual):
         """
