@@ -48,7 +48,8 @@ LIMITS_2R = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_jerk': 20.0}
 PARALLEL_MODULES = {
     'test_bench_host_pauses', 'test_bench_memory', 'test_cartesian', 'test_cartesian_cli',
     'test_cli', 'test_collision', 'test_collision_cli', 'test_collision_free', 'test_composite',
-    'test_conversions', 'test_doc_tables', 'test_fast_paths', 'test_flake8', 'test_goal_state',
+    'test_conversions', 'test_doc_tables', 'test_fast_paths', 'test_flake8', 'test_goal_endings',
+    'test_goal_state',
     'test_kinematics', 'test_layers',
     'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_pep257', 'test_poses',
     'test_recording', 'test_request', 'test_robot_model', 'test_speed_profile', 'test_splines',

@@ -192,6 +192,7 @@ class GoalRunner:
         self._planning_lock = threading.Lock()  # held by the one plan in progress, never by
         # stop/pause/step; it is always taken before self.lock, never while holding it
         self._plans = []                 # the Goals in the planner's hands
+        self._building = None            # the one of them whose plan the executor runs
         self._intake = []                # goals received, waiting for the planning thread
         self._parsing = []               # goals the planning thread is converting
         self._intake_ready = threading.Condition(self.lock)
@@ -464,6 +465,7 @@ class GoalRunner:
         """
         with self.lock:
             record = Goal(goal_id or self._new_id(), 'joint', request=goal)
+            record.tolerances = getattr(goal, 'tolerances', None)
         return self._submit(record, lambda: self._start_joint_goal(record, goal))
 
     def _submit(self, goal, start):
@@ -523,6 +525,8 @@ class GoalRunner:
                 return self._plan_and_splice(goal, prepare, build)
         except BaseException as error:
             with self.lock:
+                if self._building is goal:
+                    self._building = None
                 if goal in self._plans:  # not yet decided under the lock: it failed
                     self._plans.remove(goal)
                 cancelled = goal.state not in (GoalState.PLANNING, GoalState.RESUMING)
@@ -553,15 +557,18 @@ class GoalRunner:
                         switch_time = start_time
                     state = self.generator.state_at(switch_time)
                 epoch, config = self._epoch, self.config
+                self._building = goal  # a cancel of this goal (only) cancels the executor's job
             began = time.perf_counter()
             try:
                 trajectory, waypoints, waypoint_times = build(state, config, payload)
             except PlanCancelled:
                 with self.lock:
+                    self._building = None
                     self._plans.remove(goal)
                 return goal.outcome or goal.status
             elapsed = time.perf_counter() - began
             with self.lock:
+                self._building = None
                 # A decaying maximum: one slow plan raises the lead, fast ones lower it again.
                 self._plan_time_s = max(elapsed, 0.9 * self._plan_time_s)
                 self.plan_times.append((time.monotonic(), elapsed))
@@ -872,10 +879,7 @@ class GoalRunner:
                 self._epoch += 1
                 self.active = None
                 notes.append(f'goal {goal.goal_id} had passed all its waypoints: stopping')
-                if goal.state is GoalState.SCHEDULED:
-                    self._fire(goal, GoalEvent.START)
-                self._fire(goal, GoalEvent.FINISH,
-                           'paused in its final stop: every waypoint passed')
+                self._ended(goal, 'paused in its final stop: every waypoint passed')
             elif goal is not None and self.generator is not None:
                 superseded = [g for g in [self.active] + self.scheduled
                               if g is not None and g is not goal]
@@ -983,9 +987,18 @@ class GoalRunner:
             self.clock_offset = ros_now - setpoint.time
             while self.scheduled and setpoint.time >= self.scheduled[0].start_time - 1e-9:
                 goal = self.scheduled.pop(0)
-                if self.active is not None:
-                    self._fire(self.active, GoalEvent.PREEMPT, f'goal {goal.goal_id} took over')
-                self.active = goal
+                previous, self.active = self.active, goal
+                if previous is not None:
+                    if previous.end_time <= goal.start_time + 1e-9:
+                        self._ended(previous)  # it ended before the switch (within this tick)
+                    else:
+                        self._fire(previous, GoalEvent.PREEMPT,
+                                   f'goal {goal.goal_id} took over')
+                # A goal still settling cannot settle while the next motion plays: taken
+                # over, as a joint_trajectory_controller preempts its goal for a new one.
+                for settling in self.settling:
+                    self._fire(settling, GoalEvent.PREEMPT, f'goal {goal.goal_id} took over')
+                self.settling = []
             goal = self.active
             if goal is not None:
                 if goal.state is GoalState.SCHEDULED and setpoint.time >= goal.start_time - 1e-9:
@@ -995,14 +1008,28 @@ class GoalRunner:
             goal = self.active
             if goal is not None and setpoint.time >= goal.end_time - 1e-9:
                 self.active = None
-                if goal.tolerances is None:
-                    self._fire(goal, GoalEvent.FINISH)
-                else:
-                    self._fire(goal, GoalEvent.ARRIVE)
-                    self.settling.append(goal)
+                self._ended(goal)
             for goal in list(self.settling):
                 self._check_settled(goal, setpoint)
         return setpoint
+
+    def _ended(self, goal, reason=''):
+        """
+        Report that ``goal``'s commanded motion has ended, under the lock.
+
+        It succeeds, or, checked against tolerances on the measured state, it is settling
+        until :meth:`_check_settled` decides. A goal canceled by its client while a newer
+        one was to take over (still played until then) is not reported again.
+        """
+        if goal.state.final:
+            return
+        if goal.state is GoalState.SCHEDULED:
+            self._fire(goal, GoalEvent.START)
+        if goal.tolerances is None:
+            self._fire(goal, GoalEvent.FINISH, reason)
+        else:
+            self._fire(goal, GoalEvent.ARRIVE, reason)
+            self.settling.append(goal)
 
     # -- tolerances on the measured state -----------------------------------------------------
     def _measured(self):
@@ -1078,20 +1105,28 @@ class GoalRunner:
         """
         Cancel goal ``goal_id`` at its client's request: it ends ``canceled``.
 
-        Waiting or being planned, it never starts; scheduled, running or paused, the motion
-        stops jerk-limited (the other goals it was to play are stopped). Returns False when
-        the goal is not live.
+        Waiting or being planned, it never starts (only its own plan is cancelled in the
+        executor); a paused goal being resumed stays at rest. Scheduled, running or paused
+        as the newest goal of the motion, the motion stops jerk-limited (the other goals it
+        was to play are stopped). A goal that a newer goal already replaces at a later
+        switch ends ``canceled`` and the motion goes on into the newer one, untouched: the
+        newer goal's client did not cancel it. Returns False when the goal is not live.
         """
         with self.lock:
             waiting = [g for g in self._intake + self._parsing + self._plans
-                       if g.goal_id == goal_id]
+                       if g.goal_id == goal_id and not g.state.final]
             if waiting:
                 goal = waiting[0]
                 if goal in self._intake:
                     self._intake.remove(goal)
-                goal.outcome = self._fire(goal, GoalEvent.CANCEL,
-                                          'canceled by its client before it started')
-                if goal in self._plans:
+                resuming = goal.state is GoalState.RESUMING
+                if resuming and self.paused_goal is goal:
+                    self.paused_goal = None  # held at rest: nothing to resume any more
+                goal.outcome = self._fire(
+                    goal, GoalEvent.CANCEL,
+                    'canceled by its client while its resume was planned' if resuming
+                    else 'canceled by its client before it started')
+                if self._building is goal:
                     self.executor.cancel()
                 return True
             if any(g.goal_id == goal_id for g in self.settling):
@@ -1100,9 +1135,17 @@ class GoalRunner:
                 self._fire(goal, GoalEvent.CANCEL, 'canceled by its client')
                 return True
             moving = [g for g in [self.active] + self.scheduled + [self.paused_goal]
-                      if g is not None]
-            if not any(g.goal_id == goal_id for g in moving):
+                      if g is not None and not g.state.final]
+            goal = next((g for g in moving if g.goal_id == goal_id), None)
+            if goal is None:
                 return False
+            if moving[-1] is not goal:
+                # Replaced at a later switch: the schedule plays on (a final goal absorbs
+                # what the stream reports of it later).
+                self._fire(goal, GoalEvent.CANCEL,
+                           f'canceled by its client; goal {moving[-1].goal_id} takes over at '
+                           'its switch time')
+                return True
             replaced = self._take_over()
             self._epoch += 1
             if self.generator.working:
