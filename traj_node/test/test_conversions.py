@@ -125,6 +125,10 @@ def test_timed_goal_times_and_velocities():
     goal = joint_goal_from_msg(goal_msg(['a'], [[1], [2]], [0.5, 1.25], [[0.1], [0.0]]), 100)
     assert_allclose(goal.times, [0.5, 1.25])
     assert_allclose(goal.velocities, [[0.1], [0.0]])
+    # A first point at 0 is the start state (a MoveIt trajectory): kept for the runner.
+    goal = joint_goal_from_msg(goal_msg(['a'], [[0], [1], [2]], [0.0, 0.5, 1.25]), 100)
+    assert_allclose(goal.times, [0.0, 0.5, 1.25])
+    assert_allclose(goal.positions, [[0], [1], [2]])
 
 
 @pytest.mark.parametrize('msg, message', [
@@ -135,7 +139,8 @@ def test_timed_goal_times_and_velocities():
     (goal_msg(['a', 'b'], [[1]]), r'points\[0\].positions has 1 values: expected 2'),
     (goal_msg(['a'], [[float('nan')]]), r'points\[0\].positions\[0\] is nan: must be finite'),
     (goal_msg(['a'], [[1], [2]], [1.0, 1.0]), r'points\[1\].time_from_start is 1 s after 1 s'),
-    (goal_msg(['a'], [[1], [2]], [0.0, 1.0]), r'points\[0\].time_from_start is 0 s: must be > 0'),
+    (goal_msg(['a'], [[1], [2], [3]], [0.0, 1.0, 1.0]),
+     r'points\[2\].time_from_start is 1 s after 1 s'),
     (goal_msg(['a'], [[1], [2]], None, [[0.1], None]),
      r'points\[1\].velocities is empty: give velocities for every point or for none'),
 ])

@@ -164,6 +164,33 @@ def test_timed_goal_is_honoured_rejected_or_stretched(ros):
     assert float(stretched['duration']) > 0.5
 
 
+def test_a_first_point_at_time_zero_is_the_start_state(ros):
+    # As MoveIt sends a trajectory: its first point, at time_from_start 0, is the robot's
+    # current state. It is dropped, and the goal's other points are passed at their times.
+    ros.start_node(setpoint_type='joint_trajectory')
+    first = ros.next_status(ros.send(joint_goal(JOINTS, [[0.3, 0.3, 0.3]])))
+    ros.wait_state(first['goal_id'], 'succeeded', timeout=4)
+    start = len(ros.setpoints)
+    ok = ros.next_status(ros.send(joint_goal(
+        JOINTS, [[0.3, 0.3, 0.3], [0.4, 0.3, 0.2], [0.5, 0.2, 0.2]], times=[0.0, 1.0, 2.0])))
+    assert ok['state'] == 'accepted', ok
+    assert float(ok['duration']) == pytest.approx(2.0, abs=1e-6)
+    ros.wait_state(ok['goal_id'], 'succeeded', timeout=4)
+    positions, _, _, stamps = stream(ros, start)
+    moving = np.flatnonzero(np.abs(positions - positions[0]).max(axis=1) > 0)
+    began = stamps[moving[0] - 1]                    # the last setpoint at the start state
+    at_one = np.argmin(np.abs(stamps - (began + 1.0)))
+    assert_allclose(positions[at_one], [0.4, 0.3, 0.2], atol=0.01)
+    assert_allclose(positions[-1], [0.5, 0.2, 0.2], atol=1e-9)
+    # A point at 0 away from the commanded state cannot be the start state.
+    far = ros.next_status(ros.send(joint_goal(
+        JOINTS, [[0.5, 0.2, 0.6], [0.4, 0.3, 0.2]], times=[0.0, 1.0])))
+    assert far['state'] == 'rejected'
+    assert far['reason'] == (
+        "points[0] is at time_from_start 0 (the start state), but joint 'j3' is at 0.6 "
+        'there, 0.4 from the commanded 0.2: more than max_resync_distance = 0.1')
+
+
 def test_stop_is_jerk_limited_and_holds(ros):
     ros.start_node(setpoint_type='joint_trajectory')
     start = len(ros.setpoints)

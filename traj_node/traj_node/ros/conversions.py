@@ -110,7 +110,9 @@ def joint_goal_from_msg(msg, max_points):
     Return a :class:`JointGoal` from a trajectory_msgs/JointTrajectory.
 
     All ``time_from_start`` zero -> ``times`` None (the planner times the goal); otherwise
-    every time must be > 0 and strictly increasing. A zero header stamp means "now".
+    the times must be strictly increasing, and a first point at 0 is the state the motion
+    starts from (as MoveIt sends the robot's current state there; the runner checks it
+    against the commanded state and drops it). A zero header stamp means "now".
     The point count is checked first so that a huge goal is rejected in O(1). Positions are
     bounded by MAX_GOAL_POSITION, velocities, accelerations and times by the core's
     MAX_MAGNITUDE, so that each error names the point as the sender numbered it.
@@ -134,11 +136,6 @@ def joint_goal_from_msg(msg, max_points):
     if (times == 0).all():
         times = None
     else:
-        if times[0] <= 0:
-            raise InvalidInputError(
-                f'points[0].time_from_start is {times[0]:.9g} s: must be > 0 when the goal is '
-                'timed (the start state is at 0; all zero lets the planner time the goal)'
-            )
         steps = np.diff(times)
         if (steps <= 0).any():
             k = int(np.argmax(steps <= 0)) + 1

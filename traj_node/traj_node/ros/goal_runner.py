@@ -89,7 +89,8 @@ class JointGoal(State):
 
     Its N points are a State of N rows over the m ``joint_names`` (a subset of the node's
     joints, in any order): ``positions`` (N, m), ``velocities``/``accelerations`` (N, m) or
-    None; ``times`` (N,) seconds after the start, strictly increasing and > 0, or None when
+    None; ``times`` (N,) seconds after the start, strictly increasing and > 0 (but for a
+    first point at 0: the start state, see :func:`without_start_point`), or None when
     the planner is to time the goal; ``start_stamp`` ROS time (s) to start at, or None for
     now.
     """
@@ -489,16 +490,17 @@ class GoalRunner:
         """
         def prepare(state):
             points = self._full_points(request, state.positions)
-            return self._start_time(request.start_stamp), points
+            return self._start_time(request.start_stamp), without_start_point(
+                request.times, points, state.positions, self.config)
 
-        def build(state, config, points):
-            positions, velocities, accelerations = points
-            method = config.method if request.times is None else config.timed_method
+        def build(state, config, payload):
+            (positions, velocities, accelerations), times = payload
+            method = config.method if times is None else config.timed_method
             trajectory, waypoint_times = self.executor.run(
                 _plan_joint_job, method, state, positions, velocities, accelerations,
-                request.times, config)
+                times, config)
             waypoints = _Waypoints(positions, velocities, accelerations,
-                                   timed=request.times is not None)
+                                   timed=times is not None)
             return trajectory, waypoints, waypoint_times
 
         return self._plan_outside_lock(goal, prepare, build)
@@ -1202,6 +1204,36 @@ def _parse(goal):
         return None, str(error)
     except Exception as error:  # a bug must not take the node down; say what happened
         return None, f'internal error: {type(error).__name__}: {error}'
+
+
+def without_start_point(times, points, start_positions, config):
+    """
+    Return ``(points, times)`` of a goal without its start point, if it gives one.
+
+    A timed goal whose first point is at ``time_from_start`` 0 gives the state the motion
+    starts from (a MoveIt trajectory starts with the robot's current state): that point is
+    checked against ``start_positions`` (the commanded state, over every joint) and dropped,
+    and the motion starts from the commanded state. ``points`` are the goal's
+    (positions, velocities, accelerations) over every joint, ``times`` its (N,) times or None.
+    InvalidInputError when a joint of that point is further from the commanded state than
+    ``max_resync_distance`` (no motion can be at two places at 0).
+    """
+    if times is None or times[0] > 0:
+        return points, times
+    positions, velocities, accelerations = points
+    gap = np.abs(positions[0] - start_positions)
+    j = int(np.argmax(gap))
+    if gap[j] > config.max_resync_distance:
+        raise InvalidInputError(
+            'points[0] is at time_from_start 0 (the start state), but joint '
+            f"'{config.joint_names[j]}' is at {positions[0, j]:.6g} there, {gap[j]:.6g} from "
+            f'the commanded {start_positions[j]:.6g}: more than max_resync_distance = '
+            f'{config.max_resync_distance:g}')
+
+    def rest(values):
+        return None if values is None else values[1:]
+
+    return (positions[1:], rest(velocities), rest(accelerations)), times[1:]
 
 
 def _plan_joint_job(method, state, positions, velocities, accelerations, times, config):

@@ -20,7 +20,7 @@ import threading
 import numpy as np
 
 from .conversions import joint_goal_from_msg, trajectory_to_msg
-from .goal_runner import _plan_joint_job
+from .goal_runner import _plan_joint_job, without_start_point
 from .plan_executor import ProcessExecutor
 from ..core import InvalidInputError, State, TrajectoryError
 
@@ -69,12 +69,12 @@ class PlanService:
         goal = joint_goal_from_msg(request.goal, config.max_goal_points)
         state = self._start_state(request.start)
         runner = self.node.runner
-        points = runner._full_points(goal, state.positions)
-        method = request.method or (config.method if goal.times is None else
-                                    config.timed_method)
+        points, times = without_start_point(
+            goal.times, runner._full_points(goal, state.positions), state.positions, config)
+        method = request.method or (config.method if times is None else config.timed_method)
         positions, velocities, accelerations = points
         trajectory, _ = self._worker().run(_plan_joint_job, method, state, positions,
-                                           velocities, accelerations, goal.times, config)
+                                           velocities, accelerations, times, config)
         return trajectory
 
     def _start_state(self, start):
