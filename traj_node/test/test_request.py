@@ -135,3 +135,71 @@ def test_ruckigs_duration_limit_is_the_boundary_and_a_long_minimum_duration_is_n
     with pytest.raises(InfeasibleError, match=f'^{re.escape(message)}$'):
         plan(dict(THREE, waypoints=[{'positions': [0.0, 0.0, 0.0]},
                                     {'positions': [1.0, 1.0, 0.0], 'time': 8000.0}]))
+
+
+BEYOND_FLOAT = 10 ** 400   # an integer YAML or JSON reads, beyond the float range
+
+
+@pytest.mark.parametrize('where, message', [
+    (lambda r: r['waypoints'][1].update(positions=[BEYOND_FLOAT]), 'waypoints[1].positions'),
+    (lambda r: r['waypoints'][1].update(time=BEYOND_FLOAT), 'waypoints[1].time'),
+    (lambda r: r['limits'].update(max_velocity=BEYOND_FLOAT), 'max_velocity'),
+    (lambda r: r['limits'].update(min_position=-BEYOND_FLOAT), 'min_position'),
+])
+def test_an_integer_beyond_the_float_range_is_named(where, message):
+    request = one_joint([{'positions': [0], 'time': 0}, {'positions': [1], 'time': 1}])
+    where(request)
+    with pytest.raises(InvalidInputError, match=f'^{re.escape(message)} has a number beyond '
+                                                r'the float range \(\|value\| about 1.8e308'):
+        plan(request)
+
+
+def test_an_option_beyond_the_float_range_is_out_of_its_range():
+    request = one_joint([{'positions': [0]}, {'positions': [1]}], 'ruckig',
+                        {'max_velocity': 1, 'max_acceleration': 1, 'max_jerk': 1})
+    request['options'] = {'minimum_duration': BEYOND_FLOAT}
+    with pytest.raises(InvalidInputError, match=r'^options\.minimum_duration is 1000.*: must be '
+                                                'a finite number'):
+        plan(request)
+
+
+@pytest.mark.parametrize('request_', [None, [], 'cubic', 5])
+def test_a_request_that_is_not_one_is_named(request_):
+    with pytest.raises(InvalidInputError, match='^request must be a PlanRequest or a mapping, '
+                                                f'got {type(request_).__name__}$'):
+        plan(request_)
+
+
+@pytest.mark.parametrize('method, limits, duration', [
+    ('cubic', {'max_velocity': 1e-300, 'max_acceleration': 1.0}, r'1e\+300'),
+    ('quintic', {'max_velocity': 1.0, 'max_acceleration': 1.0, 'max_jerk': 1e-300}, None),
+    ('topp', {'max_velocity': 1.0, 'max_acceleration': 1e-300}, None),
+])
+def test_limits_far_too_small_for_the_motion_are_infeasible_not_a_nan_plan(
+        method, limits, duration):
+    waypoints = [{'positions': [0.0]}, {'positions': [0.2]}, {'positions': [1.0]}]
+    if method == 'quintic':
+        waypoints = waypoints[::2]
+    with pytest.raises(InfeasibleError, match=(
+            f"^method '{method}' planned a motion of {duration or '.*'} s: more than 1e\\+09 "
+            r's \(a limit far too small for the motion\?\)$')):
+        plan(one_joint(waypoints, method, limits))
+
+
+def test_an_overflow_inside_a_method_is_infeasible_naming_it():
+    with pytest.raises(InfeasibleError, match=r"^method 'lspb' overflowed \(.*\): a value or "
+                                              'limit of the request is too extreme'):
+        plan(one_joint([{'positions': [0.0]}, {'positions': [1.0]}], 'lspb',
+                       {'max_velocity': 1e-300, 'max_acceleration': 1.0}))
+
+
+def test_a_stretch_with_a_waypoint_beyond_its_position_bounds_is_refused_at_once():
+    waypoints = [{'positions': [0.0], 'time': 0.0}, {'positions': [0.5], 'time': 0.1},
+                 {'positions': [1.0], 'time': 0.3}]
+    limits = {'max_velocity': 2.0, 'max_acceleration': 4.0, 'max_position': 0.9}
+    with pytest.raises(InvalidInputError, match=re.escape(
+            "waypoints[2] position of joint 'a' is 1: beyond its position limits [-inf, 0.9]")):
+        plan(one_joint(waypoints, 'lspb_via', limits), stretch=True)
+    limits['max_position'] = 1.0
+    stretched = plan(one_joint(waypoints, 'lspb_via', limits), stretch=True)
+    assert stretched.duration > 0.3

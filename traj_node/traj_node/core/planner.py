@@ -21,16 +21,43 @@ bracketed by doubling, then bisected to :data:`STRETCH_RELATIVE_TOLERANCE` for t
 shortest scale whose plan exists and passes the exact limit check.
 """
 
-from .errors import InfeasibleError, LimitViolationError
+import numpy as np
+
+from .errors import InfeasibleError, InvalidInputError, LimitViolationError
 from .limits import check_limits, required_time_scale
 from .methods import get_method
-from .request import PlanRequest, Waypoint
+from .request import MAX_MAGNITUDE, PlanRequest, Waypoint
 
 MAX_STRETCH_ITERATIONS = 8
 # Robust stretch: at most this many doublings of the time scale to find a feasible one ...
 MAX_STRETCH_DOUBLINGS = 30
 # ... then bisection until the bracket is this narrow relative to the feasible end.
 STRETCH_RELATIVE_TOLERANCE = 1e-6
+
+
+def _bounded(function, name):
+    """
+    Wrap a method's ``function`` so that what it returns and raises stays within bounds.
+
+    A plan longer than :data:`MAX_MAGNITUDE` seconds (limits far too small for the motion,
+    whose samples would be NaN) and an arithmetic overflow (values or limits too extreme for
+    double precision) raise InfeasibleError naming the method instead.
+    """
+    def bounded(request):
+        try:
+            trajectory = function(request)
+        except (OverflowError, ZeroDivisionError) as error:
+            raise InfeasibleError(
+                f"method '{name}' overflowed ({error}): a value or limit of the request is too "
+                'extreme for double precision') from None
+        duration = trajectory.duration
+        if not duration <= MAX_MAGNITUDE:
+            raise InfeasibleError(
+                f"method '{name}' planned a motion of {duration:.3g} s: more than "
+                f'{MAX_MAGNITUDE:.0e} s (a limit far too small for the motion?)')
+        return trajectory
+
+    return bounded
 
 
 def _with_scaled_times(request, factor):
@@ -93,12 +120,21 @@ def plan(request, *, stretch=False):
     """
     if isinstance(request, dict):
         request = PlanRequest.from_dict(request)
+    elif not isinstance(request, PlanRequest):
+        raise InvalidInputError(
+            f'request must be a PlanRequest or a mapping, got {type(request).__name__}')
     method = get_method(request.method)
     if method.capabilities.needs_times:
         request.require_times()
     if not method.capabilities.accepts_vias:
         request.require_waypoints(2, 2)
-    function = method.function
+    function = _bounded(method.function, request.method)
+    if stretch and request.limits.has_positions:
+        # No time scale moves a waypoint back within its position bounds: said at once, not
+        # after a search over ever longer plans.
+        request.limits.check_positions(
+            np.array([w.positions for w in request.waypoints]), 'waypoints',
+            request.joint_names)
     original = request
     factor = 1.0
     try:

@@ -218,6 +218,9 @@ def _position_bounds(min_position, max_position, names):
             array = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
             raise InvalidInputError(f'{name} must be numbers, got {value!r}') from None
+        except OverflowError:
+            raise InvalidInputError(f'{name} has a number beyond the float range (|value| '
+                                    'about 1.8e308 at most)') from None
         if array.ndim == 0:
             array = np.full(n, float(array))
         if array.shape != (n,):
@@ -453,6 +456,8 @@ def _plain_waypoints(waypoints, n):
             x = w.get('time')
             if type(x) is not float and type(x) is not int:
                 break
+            if type(x) is int and abs(x) > MAX_MAGNITUDE:
+                return None  # (an int too large for a float, too): the checks say which
             x = float(x)
             if not (previous < x and -MAX_MAGNITUDE <= x <= MAX_MAGNITUDE):
                 return None  # out of order, out of range or NaN: the checks say which
@@ -470,7 +475,7 @@ def _plain_waypoints(waypoints, n):
                     np.abs(array).max() <= MAX_MAGNITUDE):
                 return None
             columns[key] = array
-    except (TypeError, ValueError):  # ragged, None among numbers, not numbers
+    except (TypeError, ValueError, OverflowError):  # ragged, None, not numbers, huge ints
         return None
     positions = columns['positions']
     velocities = columns.get('velocities')

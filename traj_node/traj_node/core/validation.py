@@ -19,6 +19,10 @@ def finite_array(value, field, *, shape=None, ndim=None):
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise InvalidInputError(f'{field} must be numbers, got {value!r}') from None
+    except OverflowError:  # an integer beyond the float range (YAML and JSON read them)
+        raise InvalidInputError(
+            f'{field} has a number beyond the float range (|value| about 1.8e308 at most)'
+        ) from None
     if ndim is not None and array.ndim != ndim:
         raise InvalidInputError(f'{field} must have {ndim} dimension(s), got shape {array.shape}')
     if shape is not None:

@@ -16,9 +16,9 @@ class CollisionFreeOptions(MethodOptions):
                            "the robot's collision geometry (not needed with a Scene)")
     scene: object = option(None, Passed('scene mapping, YAML file or YAML text'),
                            'the obstacles (required)')
-    time_budget: float = option(2.0, Number(0.0, strict=True),
+    time_budget: float = option(2.0, Number(0.0, strict=True, maximum=3600.0),
                                 'RRT-Connect time per waypoint pair, s')
-    seed: int = option(0, Integer(0), 'same seed, same path')
+    seed: int = option(0, Integer(0, 2 ** 30), 'same seed, same path')
     timing: str = option(None, Choice('ruckig', 'topp'),
                          'the time law of the path (default ruckig with limits.max_jerk, '
                          'else topp)')

@@ -63,6 +63,8 @@ class Number(Rule):
             number = float(value)
         except (TypeError, ValueError):
             raise InvalidInputError(f'options.{name} is {value!r}: must be a number{of}') from None
+        except OverflowError:  # an integer beyond the float range: too large for any rule
+            number = math.inf if value > 0 else -math.inf
         low_ok = number > self.minimum if self.strict else number >= self.minimum
         high_ok = self.maximum is None or number <= self.maximum
         if isinstance(value, bool) or not math.isfinite(number) or not (low_ok and high_ok):
