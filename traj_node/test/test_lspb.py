@@ -29,15 +29,15 @@ def request(method, positions, times=None, limits=None, options=None, names=None
     return PlanRequest.create(method, names, waypoints, limits, options)
 
 
-def assert_c1(trajectory):
+def assert_c1(trajectory, atol=1e-11):
     """Position and velocity continuous at every interior break (value from both sides)."""
     c = trajectory.coefficients
     h = np.diff(trajectory.breaks)[:-1, None]
     left_position = c[:-1, :, 0] + c[:-1, :, 1] * h + c[:-1, :, 2] * h**2
     left_velocity = c[:-1, :, 1] + 2 * c[:-1, :, 2] * h
     scale = max(1.0, np.abs(c[..., :2]).max())
-    assert_allclose(left_position, c[1:, :, 0], rtol=0, atol=1e-11 * scale)
-    assert_allclose(left_velocity, c[1:, :, 1], rtol=0, atol=1e-11 * scale)
+    assert_allclose(left_position, c[1:, :, 0], rtol=0, atol=atol * scale)
+    assert_allclose(left_velocity, c[1:, :, 1], rtol=0, atol=atol * scale)
 
 
 # -- Mittal & Nagrath Example 7.4: π rad in 10 s with 0.35 rad/s² -------------------------------
@@ -464,3 +464,29 @@ def test_lspb_via_error_names_the_limit_when_the_acceleration_came_from_the_limi
     with pytest.raises(InfeasibleError, match='overlap .*: limits.max_acceleration at '
                                               r'waypoints\[1\] is 3, the minimum'):
         plan(overlap)
+
+
+@pytest.mark.parametrize('offset, count', [(1e8, 4), (0.0, 10001)])
+def test_lspb_via_ends_at_its_goal_on_a_late_clock_and_through_many_waypoints(offset, count):
+    # Each piece starts from the state of the waypoint it belongs to, not from the sum of
+    # every piece before it: that sum drifted by 1.3e-5 rad at a clock of 1e8 s (4 waypoints)
+    # and by 1.1e-5 rad over 10001 waypoints 1 s apart.
+    if count == 4:
+        positions = [[0.0, 0.0], [0.2, 0.1], [0.8, 0.4], [1.0, 0.5]]
+        times = offset + np.array([0.0, 1.0, 3.0, 4.0])
+        limits = {'max_velocity': 10.0, 'max_acceleration': 1000.0}
+    else:
+        rng = np.random.default_rng(0)
+        positions = np.cumsum(rng.uniform(-0.3, 0.3, (count, 2)), axis=0)
+        times = np.arange(count, dtype=float)
+        limits = {'max_velocity': 10.0, 'max_acceleration': 100.0}
+    trajectory = plan(request('lspb_via', positions, times, limits))
+    end = trajectory.sample(np.array([trajectory.end_time]))
+    assert_allclose(end.positions[0], positions[-1], rtol=0, atol=1e-12)
+    # At rest to within the acceleration times the clock's resolution (an ulp of 1e8 s is
+    # 1.5e-8 s: 1.5e-5 rad/s at 1000 rad/s^2).
+    resolution = np.spacing(times[-1]) * limits['max_acceleration']
+    assert_allclose(end.velocities[0], 0.0, atol=4 * resolution + 1e-12)
+    start = trajectory.sample(np.array([trajectory.start_time]))
+    assert_allclose(start.positions[0], positions[0], rtol=0, atol=0)
+    assert_c1(trajectory, atol=4 * resolution + 1e-11)

@@ -264,9 +264,11 @@ def lspb_via_profile(request):
 def trajectory_from_via_profile(profile, joint_names, method='lspb_via'):
     """Degree-2 trajectory: start blend, lines, blends centred on each via time, end blend."""
     times = profile.times
-    switch_times, accelerations = [], []
+    switch_times, accelerations, states = [], [], []
     for j in range(len(joint_names)):
         blend = profile.blend_times[:, j]
+        q = profile.positions[:, j]
+        line = profile.linear_velocities[:, j]
         starts = np.concatenate([[times[0]], times[1:-1] - blend[1:-1] / 2,
                                  [times[-1] - blend[-1]]])
         ends = np.concatenate([[times[0] + blend[0]], times[1:-1] + blend[1:-1] / 2,
@@ -276,11 +278,25 @@ def trajectory_from_via_profile(profile, joint_names, method='lspb_via'):
         switches = np.column_stack([starts, ends]).ravel()
         accel = np.zeros(len(switches) - 1)
         accel[0::2] = profile.blend_accelerations[:, j]
+        # The state at each switch, from the waypoint it belongs to (no sum over the pieces
+        # before it): both lines at an interior via pass through it at its time, so a blend
+        # there starts at q_i - v_in b_i / 2 and ends at q_i + v_out b_i / 2; the start blend
+        # leaves q_0 at rest and ends at q_0 + a_0 b_0^2 / 2, the end blend starts at
+        # q_N - v b_N / 2 and comes to rest at q_N.
+        start_positions = np.concatenate([[q[0]], q[1:-1] - line[:-1] * blend[1:-1] / 2,
+                                          [q[-1] - line[-1] * blend[-1] / 2]])
+        end_positions = np.concatenate([
+            [q[0] + 0.5 * profile.blend_accelerations[0, j] * blend[0] ** 2],
+            q[1:-1] + line[1:] * blend[1:-1] / 2, [q[-1]]])
+        start_velocities = np.concatenate([[0.0], line])
+        end_velocities = np.concatenate([line, [0.0]])
+        states.append((np.column_stack([start_positions, end_positions]).ravel(),
+                       np.column_stack([start_velocities, end_velocities]).ravel()))
         switch_times.append(switches)
         accelerations.append(accel)
     return trajectory_from_accelerations(
         joint_names, profile.positions[0], switch_times, accelerations,
-        method=method, waypoint_times=times.copy())
+        method=method, waypoint_times=times.copy(), switch_states=states)
 
 
 def plan_lspb_via(request):

@@ -23,7 +23,7 @@ MERGE_TOLERANCE = 1e-12
 
 
 def trajectory_from_accelerations(joint_names, start_positions, switch_times, accelerations,
-                                  *, method, waypoint_times):
+                                  *, method, waypoint_times, switch_states=None):
     """
     Degree-2 trajectory, from rest, of per-joint constant-acceleration pieces.
 
@@ -31,6 +31,10 @@ def trajectory_from_accelerations(joint_names, start_positions, switch_times, ac
     :param switch_times: n arrays, joint ``j``'s (m_j + 1,) non-decreasing absolute times;
         zero-width intervals are allowed (a triangle's empty cruise) and skipped.
     :param accelerations: n arrays, joint ``j``'s (m_j,) signed accelerations.
+    :param switch_states: None, or n pairs ``(positions, velocities)`` (m_j + 1,) of joint
+        ``j`` at its switch times, known in closed form (each piece then starts from its own
+        switch's state instead of the sum of the pieces before it, whose rounding grows
+        with the number of pieces and the clock's magnitude). None: integrated from rest.
     :returns: a :class:`Trajectory` with coefficients (K, n, 3).
     """
     start = float(switch_times[0][0])
@@ -49,10 +53,13 @@ def trajectory_from_accelerations(joint_names, start_positions, switch_times, ac
     for j, (times, accel) in enumerate(zip(switch_times, accelerations)):
         times = np.asarray(times, dtype=float)
         accel = np.asarray(accel, dtype=float)
-        widths = np.diff(times)
-        velocity_at_switch = np.concatenate([[0.0], np.cumsum(accel * widths)])
-        position_at_switch = start_positions[j] + np.concatenate(
-            [[0.0], np.cumsum(velocity_at_switch[:-1] * widths + 0.5 * accel * widths**2)])
+        if switch_states is not None:
+            position_at_switch, velocity_at_switch = switch_states[j]
+        else:
+            widths = np.diff(times)
+            velocity_at_switch = np.concatenate([[0.0], np.cumsum(accel * widths)])
+            position_at_switch = start_positions[j] + np.concatenate(
+                [[0.0], np.cumsum(velocity_at_switch[:-1] * widths + 0.5 * accel * widths**2)])
         # The interval containing each piece's middle: never a zero-width one.
         k = np.clip(np.searchsorted(times, piece_middles, side='right') - 1, 0, len(accel) - 1)
         tau = piece_starts - times[k]
