@@ -203,3 +203,38 @@ def test_a_stretch_with_a_waypoint_beyond_its_position_bounds_is_refused_at_once
     limits['max_position'] = 1.0
     stretched = plan(one_joint(waypoints, 'lspb_via', limits), stretch=True)
     assert stretched.duration > 0.3
+
+
+@pytest.mark.parametrize('change, message', [
+    (lambda r: r['waypoints'][1].update(positions=['1']),
+     r"^waypoints\[1\].positions must be numbers, got \['1'\]$"),
+    (lambda r: r['waypoints'][1].update(time='2'),
+     r"^waypoints\[1\].time must be numbers, got '2'$"),
+    (lambda r: r['limits'].update(max_velocity=True), '^max_velocity must be numbers, got True$'),
+    (lambda r: r['limits'].update(max_velocity=None, max_acceleration=[[1.0]]),
+     r"^max_acceleration has shape \(1, 1\): expected 1 \(one per joint of \['a'\]\)$"),
+    (lambda r: r.update(options='abc'), "^options must be a mapping, got 'abc'$"),
+])
+def test_strings_booleans_and_shapes_are_not_taken_for_numbers(change, message):
+    request = one_joint([{'positions': [0], 'time': 0}, {'positions': [1], 'time': 1}])
+    change(request)
+    with pytest.raises(InvalidInputError, match=message):
+        PlanRequest.create(request['method'], request['joint_names'], request['waypoints'],
+                           request['limits'], request.get('options'))
+
+
+@pytest.mark.parametrize('names, message', [
+    (5, '^joint_names must be a list of names, got 5$'),
+    ('ab', "^joint_names must be a list of names, got 'ab'$"),
+    (['a', 'a'], "^joint_names names joint 'a' twice: names must be unique$"),
+])
+def test_limits_check_their_joint_names(names, message):
+    with pytest.raises(InvalidInputError, match=message):
+        Limits.create(names, max_velocity=1.0)
+
+
+@pytest.mark.parametrize('scaling', ['x', None, [0.5], True, 1.5])
+def test_limits_check_their_scalings(scaling):
+    with pytest.raises(InvalidInputError, match=r'^velocity_scaling is .*: must be a number in '
+                                                r'\(0, 1\]$'):
+        Limits.create(['a'], max_velocity=1.0, scaling_velocity=scaling)

@@ -56,7 +56,7 @@ class Limits:
                min_velocity=None, min_acceleration=None, min_position=None, max_position=None,
                scaling_velocity=1.0, scaling_acceleration=1.0):
         """Return validated limits; scalars are broadcast to every joint; scalings in (0, 1]."""
-        names = list(joint_names)
+        names = joint_names_list(joint_names)
 
         def positive(value, name, scale=1.0):
             if value is None:
@@ -85,8 +85,9 @@ class Limits:
                 )
         for value, label in ((scaling_velocity, 'velocity_scaling'),
                              (scaling_acceleration, 'acceleration_scaling')):
-            if not (np.isfinite(value) and 0 < value <= 1):
-                raise InvalidInputError(f'{label} is {value}: must be in (0, 1]')
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not (
+                    np.isfinite(value) and 0 < value <= 1):
+                raise InvalidInputError(f'{label} is {value!r}: must be a number in (0, 1]')
         lower, upper = _position_bounds(min_position, max_position, names)
         limits = cls(
             max_velocity=positive(max_velocity, 'max_velocity', scaling_velocity),
@@ -389,6 +390,8 @@ class PlanRequest:
             limits = Limits.create(names, **limits)
         elif not isinstance(limits, Limits):
             raise InvalidInputError(f'limits must be a mapping, got {limits!r}')
+        if options is not None and not isinstance(options, dict):
+            raise InvalidInputError(f'options must be a mapping, got {options!r}')
         options = dict(options or {})
         request = cls(method, names, tuple(checked), limits, options)
         # Every waypoint array is a finite (n,) float array: planners need not check again.
@@ -469,7 +472,10 @@ def _plain_waypoints(waypoints, n):
         for key in given:
             if key in columns:
                 continue
-            array = np.asarray([w.get(key) for w in waypoints], dtype=float)
+            array = np.asarray([w.get(key) for w in waypoints])
+            if array.dtype.kind not in 'fiu':
+                return None  # strings, booleans, None among them: the checks say which
+            array = array.astype(float, copy=False)
             # One test for NaN, inf and magnitude: a NaN maximum compares false.
             if array.shape != ((count,) if key == 'time' else (count, n)) or not (
                     np.abs(array).max() <= MAX_MAGNITUDE):

@@ -15,14 +15,23 @@ def finite_array(value, field, *, shape=None, ndim=None):
 
     ``shape`` entries of None match any length.
     """
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f'{field} must be numbers, got {value!r}') from None
-    except OverflowError:  # an integer beyond the float range (YAML and JSON read them)
-        raise InvalidInputError(
-            f'{field} has a number beyond the float range (|value| about 1.8e308 at most)'
-        ) from None
+    if value is None:
+        raise InvalidInputError(f'{field} must be numbers, got None')
+    if isinstance(value, np.ndarray) and value.dtype.kind == 'f':
+        array = value if value.dtype == float else value.astype(float)
+    else:
+        try:
+            raw = np.asarray(value)
+            # Strings and booleans are not numbers here, although numpy would convert them.
+            if raw.dtype.kind not in 'fiuO':
+                raise TypeError
+            array = raw.astype(float, copy=False)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f'{field} must be numbers, got {value!r}') from None
+        except OverflowError:  # an integer beyond the float range (YAML and JSON read them)
+            raise InvalidInputError(
+                f'{field} has a number beyond the float range (|value| about 1.8e308 at most)'
+            ) from None
     if ndim is not None and array.ndim != ndim:
         raise InvalidInputError(f'{field} must have {ndim} dimension(s), got shape {array.shape}')
     if shape is not None:
@@ -53,8 +62,10 @@ def joint_vector(value, field, joint_names):
     if array.ndim == 0:
         return np.full(len(joint_names), float(array))
     if array.shape != (len(joint_names),):
+        count = (f'{array.size} values' if array.ndim == 1
+                 else f'shape {array.shape}')
         raise InvalidInputError(
-            f'{field} has {array.size} values: expected {len(joint_names)} '
+            f'{field} has {count}: expected {len(joint_names)} '
             f'(one per joint of {list(joint_names)})'
         )
     return array
