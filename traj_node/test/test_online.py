@@ -1,5 +1,7 @@
 """OnlineGenerator: continuous setpoint streams through retargets and stops, exact playback."""
 
+import re
+
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -442,8 +444,33 @@ def test_a_multi_period_step_samples_the_motion_at_its_real_time():
     assert_allclose(setpoint.positions, p, atol=1e-12)
     assert_allclose(setpoint.velocities, v, atol=1e-12)
     assert_allclose(setpoint.accelerations, a, atol=1e-12)
-    with pytest.raises(InvalidInputError, match='periods is 0: must be >= 1'):
-        gen.step(0)
+    for bad in (0, -3, 2.5, '2', None):
+        with pytest.raises(InvalidInputError, match=f'^periods is {re.escape(repr(bad))}: '
+                                                    'must be an integer >= 1$'):
+            gen.step(bad)
+
+
+def test_bad_arguments_of_the_generator_are_named():
+    gen = generator()
+    with pytest.raises(InvalidInputError, match=(
+            r'^limits must be a Limits \(Limits.create\(joint_names, ...\)\), got dict$')):
+        OnlineGenerator(NAMES, {'max_velocity': 1.0}, PERIOD, [0.0, 0.0, 0.0])
+    with pytest.raises(InvalidInputError, match='^limits must be a Limits .*got NoneType$'):
+        gen.set_limits(None)
+    with pytest.raises(InvalidInputError, match=r'^time\[\(\)\] is nan: must be finite'):
+        gen.state_at(float('nan'))
+    with pytest.raises(InvalidInputError, match="^time must be numbers, got 'x'$"):
+        gen.state_at('x')
+    with pytest.raises(InvalidInputError, match='^state must be a State, got NoneType$'):
+        gen.stopping_trajectory(None)
+    with pytest.raises(InvalidInputError, match=r'^state.positions has 1 values: expected 3'):
+        gen.stopping_trajectory(State.at_rest(np.array([0.0])))
+    with pytest.raises(InvalidInputError, match=r'^state.velocities\[1\] is nan'):
+        gen.stopping_trajectory(State(np.zeros(3), np.array([0.0, np.nan, 0.0]), np.zeros(3)))
+    stop = gen.stopping_trajectory(State(np.zeros(3), np.array([0.5, 0.0, 0.0]), np.zeros(3)),
+                                   start_time=2.0)
+    assert stop.start_time == 2.0 and np.allclose(stop.sample(
+        np.array([stop.end_time])).velocities, 0.0, atol=1e-12)
 
 
 def test_a_multi_period_step_across_pending_switches_loads_the_last_one_due():

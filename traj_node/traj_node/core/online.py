@@ -31,7 +31,8 @@ import math
 import numpy as np
 
 from .errors import InvalidInputError
-from .ruckig_convert import check_limits_for_ruckig, check_target, RuckigProblem, to_trajectory
+from .ruckig_convert import (
+    check_limits_for_ruckig, check_state, check_target, RuckigProblem, to_trajectory)
 from .ruckig_motion import RuckigMotion
 from .state import State
 from .trajectory import derivative_table, Trajectory
@@ -116,7 +117,7 @@ class OnlineGenerator:
         Pure look-ahead for planning outside the caller's lock: plan from
         ``state_at(t_switch)``, then :meth:`splice` the plan in at ``t_switch``.
         """
-        return self._state_at(float(time), self._pending)
+        return self._state_at(float(finite_array(time, 'time', ndim=0)), self._pending)
 
     def _state_at(self, time, pending):
         """:meth:`state_at` with ``pending`` ([(switch time, trajectory)]) still to come."""
@@ -246,11 +247,16 @@ class OnlineGenerator:
         The stop starts at ``start_time``; what the generator plays does not change (for
         look-ahead planning: stop from :meth:`state_at` a switch time, then go on from rest).
         """
+        if not isinstance(state, State):
+            raise InvalidInputError(f'state must be a State, got {type(state).__name__}')
+        start = check_state(state.positions, state.velocities, state.accelerations,
+                            self.joint_names, 'state')
+        start_time = float(finite_array(start_time, 'start_time', ndim=0))
         zeros = [0.0] * self.n_joints
         problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
-        result = problem.calculate(state.lists(), (zeros, zeros, zeros))
+        result = problem.calculate(start, (zeros, zeros, zeros))
         return to_trajectory(result, self.joint_names, method='ruckig_stop',
-                             start_time=float(start_time))
+                             start_time=start_time)
 
     def hold(self):
         """Hold the current position from now on (only valid at rest)."""
@@ -273,9 +279,10 @@ class OnlineGenerator:
         multiple of ``period_s``.
         """
         if periods != 1:
+            if isinstance(periods, bool) or not isinstance(periods, (int, np.integer)) or (
+                    periods < 1):
+                raise InvalidInputError(f'periods is {periods!r}: must be an integer >= 1')
             periods = int(periods)
-            if periods < 1:
-                raise InvalidInputError(f'periods is {periods}: must be >= 1')
         self._steps += periods
         t = self._steps * self.period_s
         self.time = t

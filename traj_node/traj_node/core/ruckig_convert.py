@@ -81,6 +81,10 @@ def check_limits_for_ruckig(limits, joint_names):
     the negated maxima. Every maximum must be finite and > 0, every minimum finite and < 0
     (already so for limits from :meth:`Limits.create` for these joints: not checked again).
     """
+    if not hasattr(limits, 'checked_for_joints'):
+        raise InvalidInputError(
+            f'limits must be a Limits (Limits.create(joint_names, ...)), got '
+            f'{type(limits).__name__}')
     if (limits.max_velocity is not None and limits.max_acceleration is not None
             and limits.max_jerk is not None and limits.checked_for_joints(len(joint_names))):
         return (limits.max_velocity, limits.lower_velocity(), limits.max_acceleration,
