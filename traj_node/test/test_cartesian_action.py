@@ -473,3 +473,31 @@ def test_pause_resumes_a_line_and_refuses_to_resume_an_arc_it_interrupted(ros):
     done = h.result(handle)
     assert (done.result.error_code, done.result.error_string) == (
         Result.ABORTED, 'stopped: stop requested')
+
+
+def test_a_cancel_right_after_acceptance_is_accepted_and_ends_the_goal_canceled(ros):
+    """
+    Check that a cancel sent as soon as a goal is accepted always ends it CANCELED.
+
+    The node spins on its own multi-threaded executor, as in main(): the cancel may come
+    before the execute callback has handed the goal to the runner, and the goal's end before
+    rclpy has taken the cancel.
+    """
+    from action_msgs.msg import GoalStatus
+    from conftest import spun_in_thread
+
+    h = Harness(ros)
+    x, y, _ = tip(*START)
+    with spun_in_thread(ros.node, ros.context, 2.0):
+        for trial in range(8):
+            handle = h.send(goal([segment(CartesianSegment.LIN, x + 0.05, y)],
+                                 velocity_scaling=0.3))
+            assert handle.accepted
+            cancel = handle.cancel_goal_async()
+            ros.spin_until(cancel.done, what='the cancel response')
+            done = h.result(handle)
+            outcome = (trial, len(cancel.result().goals_canceling), done.status,
+                       done.result.error_code, done.result.error_string)
+            assert outcome[1:4] == (1, GoalStatus.STATUS_CANCELED, Result.CANCELED), outcome
+            assert done.result.error_string.startswith('canceled: canceled by its client'), (
+                outcome)

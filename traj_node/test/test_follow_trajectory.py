@@ -314,3 +314,61 @@ def test_traj_send_sends_the_msg_examples_action_goal_and_plan_request(ros):
     response = outcome['plan_request.yaml']
     assert response.success, response.message
     assert response.duration == pytest.approx(2.5, abs=1e-12)
+
+
+def test_a_canceled_goal_ends_when_a_newer_goal_takes_over_its_stop(ros):
+    """
+    Check that a canceled goal's result comes when a newer goal takes over its stop.
+
+    The cancel's jerk-limited stop is over once a newer goal takes over the motion: the
+    result comes then, not when the newer goal's motion ends.
+    """
+    from action_msgs.msg import GoalStatus
+
+    h = ActionHarness(ros)
+    first = h.send(trajectory_goal([[0.9, -0.9, 0.9]]))
+    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what='the motion')
+    cancel = first.cancel_goal_async()
+    ros.spin_until(cancel.done, what='the cancel response')
+    assert len(cancel.result().goals_canceling) == 1
+    second = h.send(trajectory_goal([[-0.9, 0.9, -0.9]], times=[6.0]))
+    assert second.accepted
+    later = second.get_result_async()
+    done = h.result(first, timeout=3.0)  # the second goal moves for 6 s
+    assert done.status == GoalStatus.STATUS_CANCELED
+    assert (done.result.error_code, done.result.error_string) == (
+        Result.SUCCESSFUL, 'canceled: canceled by its client')
+    assert not later.done()
+    ros.spin_until(lambda: 'executing' in ros.states('2'), what='the second goal executing')
+    assert ros.states('1') == ['accepted', 'executing', 'canceled']
+
+
+def test_a_cancel_right_after_acceptance_is_accepted_and_ends_the_goal_canceled(ros):
+    """
+    Check that a cancel sent as soon as a goal is accepted always ends it CANCELED.
+
+    The node spins on its own multi-threaded executor, as in main(): the cancel may come
+    before the execute callback has handed the goal to the runner (a long goal is checked
+    again there first), and the goal's end before rclpy has taken the cancel. As a
+    joint_trajectory_controller does, the node accepts the cancel of any goal of its own.
+    """
+    from action_msgs.msg import GoalStatus
+    from conftest import spun_in_thread
+
+    h = ActionHarness(ros)
+    s = np.linspace(0.0, 1.0, 1000)
+    ramp = 6 * s**5 - 15 * s**4 + 10 * s**3
+    long_goal = trajectory_goal([[0.5 * x, 0.0, 0.0] for x in ramp], times=list(1.0 + 3.0 * s))
+    with spun_in_thread(ros.node, ros.context, 2.0):
+        for trial in range(12):
+            handle = h.send(long_goal if trial % 4 == 0 else
+                            trajectory_goal([[0.5, 0.0, 0.0]], times=[3.0]))
+            assert handle.accepted
+            cancel = handle.cancel_goal_async()
+            ros.spin_until(cancel.done, what='the cancel response')
+            done = h.result(handle)
+            outcome = (trial, len(cancel.result().goals_canceling), done.status,
+                       done.result.error_code, done.result.error_string)
+            assert outcome[1:4] == (1, GoalStatus.STATUS_CANCELED, Result.SUCCESSFUL), outcome
+            assert done.result.error_string.startswith('canceled: canceled by its client'), (
+                outcome)

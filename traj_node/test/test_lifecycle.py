@@ -221,3 +221,72 @@ def test_traj_node_with_lifecycle_true_is_the_managed_node(ros):
         process.terminate()
         process.wait(10)
     assert process.returncode == 0
+
+
+def test_action_goals_are_refused_with_the_reason_while_the_node_is_not_active(ros):
+    """
+    Check that the action servers refuse goals while the node is not active.
+
+    Configured but not yet active, and deactivated again, FollowJointTrajectory and
+    ExecuteCartesian goals are REJECTED with the reason on ~/status, as topic goals are;
+    active, they are taken.
+    """
+    import pytest
+
+    pytest.importorskip('control_msgs.action')
+    pytest.importorskip('traj_node_interfaces.action')
+    from action_msgs.msg import GoalStatus
+    from lifecycle_msgs.msg import Transition
+    from rclpy.action import ActionClient
+    from test_cartesian_action import ExecuteCartesian, goal, PLANAR, segment, tip
+    from test_follow_trajectory import FollowJointTrajectory, trajectory_goal
+
+    start_lifecycle(ros, **PLANAR)
+    assert change(ros, Transition.TRANSITION_CONFIGURE)
+    joint = ActionClient(ros.client, FollowJointTrajectory, 'traj_node/follow_joint_trajectory')
+    cartesian = ActionClient(ros.client, ExecuteCartesian, 'traj_node/execute_cartesian')
+    ros.spin_until(lambda: joint.server_is_ready() and cartesian.server_is_ready(),
+                   what='the action servers')
+    names = PLANAR['joint_names']
+    x, y, _ = tip(0.4, 1.1)
+
+    def send(client, msg):
+        before = len(ros.statuses)
+        future = client.send_goal_async(msg)
+        ros.spin_until(future.done, what='the goal response')
+        return future.result(), before
+
+    def refused_while_inactive():
+        for client, msg, action in (
+                (joint, trajectory_goal([[0.4, 1.1]], names=names), 'FollowJointTrajectory'),
+                (cartesian, goal([segment(0, x, y)]), 'ExecuteCartesian')):
+            handle, before = send(client, msg)
+            assert not handle.accepted
+            refused = ros.next_status(before)
+            assert (refused['state'], refused['reason']) == (
+                'rejected', f'{action} goal: the node is not active: goals are taken in the '
+                'active state only')
+
+    refused_while_inactive()
+    assert change(ros, Transition.TRANSITION_ACTIVATE)
+    handle, _ = send(joint, trajectory_goal([[0.4, 1.1]], names=names))
+    assert handle.accepted
+    result = handle.get_result_async()
+    ros.spin_until(result.done, what='the result')
+    assert result.result().status == GoalStatus.STATUS_SUCCEEDED
+    assert change(ros, Transition.TRANSITION_DEACTIVATE)
+    refused_while_inactive()
+    # Cleanup takes both action servers and ~/plan_cartesian down; configure builds them
+    # once again.
+    plan_cartesian = ros.namespace + '/traj_node/plan_cartesian'
+
+    def services():
+        return {name for name, _ in ros.client.get_service_names_and_types()}
+
+    assert change(ros, Transition.TRANSITION_CLEANUP)
+    ros.spin_until(lambda: not (joint.server_is_ready() or cartesian.server_is_ready()
+                                or plan_cartesian in services()), what='the servers gone')
+    assert change(ros, Transition.TRANSITION_CONFIGURE)
+    ros.spin_until(lambda: joint.server_is_ready() and cartesian.server_is_ready()
+                   and plan_cartesian in services(), what='the servers back')
+    refused_while_inactive()

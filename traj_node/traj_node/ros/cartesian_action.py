@@ -26,10 +26,14 @@ succeeded                       SUCCEEDED              SUCCESSFUL
 rejected (planning failed)      ABORTED                UNREACHABLE, SINGULAR, BRANCH_FLIP
                                                        (KinematicsError.kind), JOINT_LIMIT
                                                        (a joint limit), INVALID (otherwise)
-canceled                        CANCELED (at rest)     CANCELED
+canceled                        CANCELED (*)           CANCELED
 preempted, superseded           ABORTED                PREEMPTED
 stopped, aborted                ABORTED                ABORTED
 ==============================  =====================  ====================================
+
+(*) once the stop the cancel started is over, as for ``~/follow_joint_trajectory``
+(:mod:`.follow_trajectory`). A lifecycle node that is not active rejects every goal in the
+goal callback.
 
 ``sample_index`` and ``pose`` name the failing IK sample (else -1 and a zero pose). Feedback
 at ``feedback_rate``: the segment the tool is on (from the goal's segment end times and the
@@ -51,7 +55,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from . import plan_jobs
-from .follow_trajectory import _ActionGoal
+from .follow_trajectory import _ActionGoal, _Records, NOT_ACTIVE
 from .plan_executor import InlineExecutor, ProcessExecutor
 from ..core import (
     CollisionError,
@@ -233,9 +237,7 @@ def _set_pose(msg, position, quaternion):
 class _Record(_ActionGoal):
     """An accepted goal, with its number of segments (for the feedback's segment index)."""
 
-    def __init__(self, handle, executor, segments):
-        super().__init__(handle, executor)
-        self.segments = segments
+    segments = None  # set by the execute callback, before the goal is enqueued
 
 
 class CartesianActionServer:
@@ -248,7 +250,7 @@ class CartesianActionServer:
         from traj_node_interfaces.msg import CartesianSegment
 
         self.segment_type = CartesianSegment
-        self.goals = {}  # action goal uuid (bytes) -> _Record
+        self.goals = _Records(lambda handle: _Record(handle, node.executor))
         self._planner = None  # the plan service's executor, created at its first request
         self.server = ActionServer(
             node, action_type, '~/execute_cartesian', execute_callback=self._execute,
@@ -265,6 +267,9 @@ class CartesianActionServer:
 
     # -- the action ----------------------------------------------------------------------------
     def _on_goal(self, request):
+        if not self.node.streaming_expected:  # a lifecycle node that is not active
+            self.node.runner.reject(f'ExecuteCartesian goal: {NOT_ACTIVE}')
+            return GoalResponse.REJECT
         try:
             self._convert(request)
         except InvalidInputError as error:
@@ -274,20 +279,22 @@ class CartesianActionServer:
 
     async def _execute(self, handle):
         Result = self.action_type.Result
+        record = self.goals.get(handle)  # first: a cancel from now on finds it
         try:  # again: the parameters (base_link) may have changed since it was accepted
             goal = self._convert(handle.request)
         except InvalidInputError as error:
             handle.abort()
+            self.goals.drop(handle)
             return Result(error_code=Result.INVALID, error_string=f'rejected: {error}',
                           sample_index=-1)
-        record = _Record(handle, self.node.executor, len(goal.segments))
-        key = bytes(handle.goal_id.uuid)
-        self.goals[key] = record
-        record.goal_id = self.node.runner.enqueue_cartesian_goal(
-            goal.segments, goal.plan_poses, listener=record.listen)
-        final = await record.outcome(self.node.runner, self.node.executor)
-        self.goals.pop(key, None)
-        return self._result(handle, final)
+        record.segments = len(goal.segments)
+        runner = self.node.runner
+        record.started(runner.enqueue_cartesian_goal(goal.segments, goal.plan_poses,
+                                                     listener=record.listen), runner)
+        final = await record.outcome(runner, self.node.executor)
+        result = self._result(handle, final)
+        self.goals.drop(handle)  # after the result: a cancel now is refused
+        return result
 
     def _result(self, handle, final):
         Result = self.action_type.Result
@@ -307,11 +314,11 @@ class CartesianActionServer:
         return result
 
     def _on_cancel(self, handle):
-        record = self.goals.get(bytes(handle.goal_id.uuid))
+        record = self.goals.get(handle)
         return CancelResponse.REJECT if record is None else record.cancel(self.node.runner)
 
     def _feedback(self):
-        records = list(self.goals.values())
+        records = self.goals.records()
         if not records:
             return
         commanded, _ = self.node.runner.commanded_and_measured()
@@ -417,5 +424,6 @@ class CartesianActionServer:
     def destroy(self):
         self.timer.cancel()
         self.server.destroy()
+        self.node.destroy_service(self.service)
         if self._planner is not None:
             self._planner.close()

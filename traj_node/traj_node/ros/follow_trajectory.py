@@ -14,7 +14,7 @@ aborted (path tolerance)        ABORTED                    PATH_TOLERANCE_VIOLAT
 aborted (goal tolerance)        ABORTED                    GOAL_TOLERANCE_VIOLATED
 rejected (planning refused)     ABORTED                    INVALID_GOAL
 preempted, stopped, superseded  ABORTED                    INVALID_GOAL (the reason says why)
-canceled                        CANCELED (once at rest)    SUCCESSFUL
+canceled                        CANCELED (see below)       SUCCESSFUL
 ==============================  =========================  ==================================
 
 Goals are validated in the goal callback, as a joint_trajectory_controller does, and a bad
@@ -24,7 +24,12 @@ joints, a partial joint set unless ``allow_partial_joints_goal`` (INVALID_JOINTS
 trajectories, wrong lengths, NaN/inf, non-increasing times, a multi-DOF trajectory, bad
 tolerances, tolerances asked for without joint_states (INVALID_GOAL); a non-zero
 ``header.stamp`` further in the past than ``max(goal_time_tolerance, header_age_tolerance)``
-(OLD_HEADER_TIMESTAMP).
+(OLD_HEADER_TIMESTAMP). A lifecycle node that is not active rejects every goal there.
+
+A cancel is accepted for any goal not yet ended, also one the runner does not have yet (it
+is canceled when it gets it). Its result waits until rclpy has taken the cancel, and, when
+the cancel stops the motion jerk-limited (the newest goal of the motion: scheduled, moving or
+paused), until that stop is at rest or a newer goal has taken the motion over.
 
 Timing as on the topic: given times are honoured and checked against the limits; when every
 ``time_from_start`` is zero the node times the goal with ``method``. A future stamp starts the
@@ -47,6 +52,8 @@ from ..core import InvalidInputError
 ABORTING = {'preempted', 'stopped', 'superseded', 'rejected'}
 # The default of header_age_tolerance, s: a stamp this old still starts the goal now.
 HEADER_AGE_TOLERANCE_S = 0.5
+# Why a lifecycle node that is not active refuses goals (see .lifecycle_node).
+NOT_ACTIVE = 'the node is not active: goals are taken in the active state only'
 
 
 def declare_constraints(node, joint_names):
@@ -80,7 +87,8 @@ class _ActionGoal:
     What the server knows of one accepted goal.
 
     The runner's id, its final status (a Future completed from the runner's lock by
-    :meth:`listen`), and its statuses so far.
+    :meth:`listen`), and its statuses so far. A cancel that comes before the runner has the
+    goal is accepted and applied once it has it (:meth:`started`).
     """
 
     def __init__(self, handle, executor):
@@ -89,10 +97,17 @@ class _ActionGoal:
         self.final = Future(executor=executor)
         # A done callback makes completing the Future wake the executor at once.
         self.final.add_done_callback(lambda _: None)
-        self.at_rest = None
+        self.due = None  # a canceled goal's wait for its result (see outcome)
         self.executing = False
+        self.in_motion = False  # accepted (scheduled, playing or paused), not settling
+        self.cancel_pending = False
+        self.lock = threading.Lock()  # goal_id and cancel_pending
 
     def listen(self, status):
+        if status.state in ('accepted', 'resumed'):
+            self.in_motion = True
+        elif status.state == 'settling':
+            self.in_motion = False
         if status.state in ('executing', 'settling'):
             self.executing = True
         if status.final and not self.final.done():
@@ -100,35 +115,95 @@ class _ActionGoal:
 
     async def outcome(self, runner, executor):
         """
-        Return the final status of the goal.
+        Return the final status of the goal once its result may be set.
 
-        For a canceled goal it is returned once the motion is at rest (the feedback timer's
-        :meth:`wants_feedback` sees it).
+        A canceled goal's result waits for rclpy to have taken the cancel (the handle is
+        canceling: only then can it end CANCELED) and, when the cancel stopped the motion the
+        goal was in, for that stop to be over: at rest, or a newer goal has taken over the
+        motion. The feedback timer's :meth:`wants_feedback` sees both.
         """
         final = await self.final
-        if final.state == 'canceled' and runner.moving:
-            self.at_rest = Future(executor=executor)
-            self.at_rest.add_done_callback(lambda _: None)
-            await self.at_rest
+        if final.state == 'canceled' and not self._result_due(runner):
+            self.due = Future(executor=executor)
+            self.due.add_done_callback(lambda _: None)
+            await self.due
         return final
+
+    def _result_due(self, runner):
+        """Return whether a canceled goal's result may be set (see :meth:`outcome`)."""
+        if not self.handle.is_cancel_requested:
+            return False
+        # A cancel that stops the motion clears its goals (no goal is active while it brakes):
+        # an active goal is a newer one that took over, or one the motion still plays (the
+        # canceled goal was replaced at a later switch: no stop to wait for).
+        return not self.in_motion or not runner.moving or runner.active is not None
 
     def wants_feedback(self, runner, commanded):
         """
         Return whether to publish feedback now (executing, not final).
 
-        Called from the feedback timer; completes the wait for rest of :meth:`outcome`.
+        Called from the feedback timer; completes the wait of :meth:`outcome`.
         """
-        if self.at_rest is not None:
-            if not runner.moving and not self.at_rest.done():
-                self.at_rest.set_result(True)
+        if self.due is not None:
+            if not self.due.done() and self._result_due(runner):
+                self.due.set_result(True)
             return False
         return self.executing and commanded is not None and not self.final.done()
 
+    def started(self, goal_id, runner):
+        """Take the runner's id of the goal, and apply a cancel that came before it."""
+        with self.lock:
+            self.goal_id = goal_id
+            pending = self.cancel_pending
+        if pending:
+            runner.cancel(goal_id)
+
     def cancel(self, runner):
-        """Return the CancelResponse to a client's cancel of this goal."""
-        if self.goal_id is None:
-            return CancelResponse.REJECT
-        return CancelResponse.ACCEPT if runner.cancel(self.goal_id) else CancelResponse.REJECT
+        """
+        Return the CancelResponse to a client's cancel of this goal.
+
+        A goal the runner does not have yet is always canceled (by :meth:`started`), as a
+        joint_trajectory_controller accepts the cancel of any goal of its own.
+        """
+        with self.lock:
+            goal_id = self.goal_id
+            if goal_id is None:
+                self.cancel_pending = True
+                return CancelResponse.ACCEPT
+        return CancelResponse.ACCEPT if runner.cancel(goal_id) else CancelResponse.REJECT
+
+
+class _Records:
+    """
+    An action server's records of its goals (:class:`_ActionGoal`), by goal id.
+
+    A record is made by whichever comes first: the goal's execute callback or a cancel of it
+    (a client may cancel a goal as soon as it is accepted, before the execute callback has
+    run). It is dropped once the goal's result is set, so that a later cancel finds the
+    handle no longer active and is refused.
+    """
+
+    def __init__(self, make):
+        self.make = make  # handle -> a new record
+        self.lock = threading.Lock()
+        self.by_id = {}
+
+    def get(self, handle):
+        """Return the record of ``handle``, made now if it has none and is active, or None."""
+        key = bytes(handle.goal_id.uuid)
+        with self.lock:
+            record = self.by_id.get(key)
+            if record is None and handle.is_active:
+                record = self.by_id[key] = self.make(handle)
+            return record
+
+    def drop(self, handle):
+        with self.lock:
+            self.by_id.pop(bytes(handle.goal_id.uuid), None)
+
+    def records(self):
+        with self.lock:
+            return list(self.by_id.values())
 
 
 class FollowTrajectoryServer:
@@ -137,8 +212,7 @@ class FollowTrajectoryServer:
     def __init__(self, node, action_type, callback_group):
         self.node = node
         self.action_type = action_type
-        self.goals = {}  # action goal uuid (bytes) -> _ActionGoal
-        self.lock = threading.Lock()
+        self.goals = _Records(lambda handle: _ActionGoal(handle, node.executor))
         names = list(node.config.joint_names)
         self.default_tolerances = declare_constraints(node, names)
         self.server = ActionServer(
@@ -150,6 +224,9 @@ class FollowTrajectoryServer:
 
     # -- goal callback: validate --------------------------------------------------------------
     def _on_goal(self, request):
+        if not self.node.streaming_expected:  # a lifecycle node that is not active
+            self.node.runner.reject(f'FollowJointTrajectory goal: {NOT_ACTIVE}')
+            return GoalResponse.REJECT
         try:
             self._validate(request)
         except _Refused as refused:
@@ -203,22 +280,22 @@ class FollowTrajectoryServer:
 
     # -- execution -----------------------------------------------------------------------------
     async def _execute(self, handle):
+        record = self.goals.get(handle)  # first: a cancel from now on finds it
         try:  # again: joint_states may have gone stale, or a stamp old, since it was accepted
             joint_goal, tolerances = self._validate(handle.request)
         except _Refused as refused:
             handle.abort()
+            self.goals.drop(handle)
             Result = self.action_type.Result
             return Result(error_code=getattr(Result, refused.code),
                           error_string=f'rejected: {refused}')
-        record = _ActionGoal(handle, self.node.executor)
         goal = _with_tolerances(joint_goal, tolerances)
-        with self.lock:
-            self.goals[bytes(handle.goal_id.uuid)] = record
-        record.goal_id = self.node.runner.enqueue_joint_goal(goal, listener=record.listen)
-        final = await record.outcome(self.node.runner, self.node.executor)
-        with self.lock:
-            self.goals.pop(bytes(handle.goal_id.uuid), None)
-        return self._result(handle, final)
+        runner = self.node.runner
+        record.started(runner.enqueue_joint_goal(goal, listener=record.listen), runner)
+        final = await record.outcome(runner, self.node.executor)
+        result = self._result(handle, final)
+        self.goals.drop(handle)  # after the result: a cancel now is refused
+        return result
 
     def _result(self, handle, final):
         Result = self.action_type.Result
@@ -244,14 +321,12 @@ class FollowTrajectoryServer:
         return result
 
     def _on_cancel(self, handle):
-        with self.lock:
-            record = self.goals.get(bytes(handle.goal_id.uuid))
+        record = self.goals.get(handle)
         return CancelResponse.REJECT if record is None else record.cancel(self.node.runner)
 
     # -- feedback ------------------------------------------------------------------------------
     def _feedback(self):
-        with self.lock:
-            records = list(self.goals.values())
+        records = self.goals.records()
         if not records:
             return
         commanded, measured = self.node.runner.commanded_and_measured()

@@ -35,6 +35,7 @@ from std_msgs.msg import String
 
 from . import node as node_module
 from . import parameters, qos
+from .follow_trajectory import NOT_ACTIVE
 from ..core import InvalidInputError
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
@@ -116,7 +117,8 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
 
     def _release(self):
         """Undo :meth:`_build` (whatever part of it ran)."""
-        for server in ('follow_trajectory', 'plan_service'):  # an action server, a service
+        # The action servers and a service.
+        for server in ('follow_trajectory', 'cartesian_action', 'plan_service'):
             if getattr(self, server, None) is not None:
                 getattr(self, server).destroy()
                 setattr(self, server, None)
@@ -152,8 +154,10 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         self.configured = False
 
     # -- goals are taken only while active --------------------------------------------------
+    # (The action servers refuse theirs in their goal callbacks while streaming_expected is
+    # False, with the same reason.)
     def _refuse_inactive(self):
-        self.runner.reject('the node is not active: goals are taken in the active state only')
+        self.runner.reject(NOT_ACTIVE)
 
     def _on_joint_goal(self, data):
         if not self.streaming_expected:
