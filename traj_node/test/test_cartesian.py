@@ -252,6 +252,10 @@ def test_joint_limits_reject_or_stretch(arm6):
     check_limits(result.trajectory, Limits.create(arm6.joint_names, max_velocity=0.2))
     assert result.trajectory.duration > fast.trajectory.duration
     assert result.max_position_deviation < 1e-6
+    with pytest.raises(InvalidInputError, match=r'^joint_limits\.bogus is not a limit \(known: '
+                                                'max_acceleration, max_jerk, '):
+        plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS,
+                            joint_limits={'bogus': 1.0})
 
 
 def test_a_stretch_slows_the_solved_joint_path_without_solving_the_ik_again(arm6, monkeypatch):

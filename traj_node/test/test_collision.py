@@ -354,3 +354,11 @@ def test_the_collision_package_never_imports_rclpy():
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == '[]'
+
+
+@pytest.mark.parametrize('resolution', [0.0, 1e-9, 9.9e-5])
+def test_a_resolution_finer_than_a_tenth_of_a_millimetre_is_refused(robot2, resolution):
+    with pytest.raises(InvalidInputError, match=f'^resolution is {resolution:g}: must be at '
+                                                'least 0.0001 m$'):
+        Scene(robot2, [], resolution=resolution)
+    assert Scene(robot2, [], resolution=1e-4).resolution == 1e-4

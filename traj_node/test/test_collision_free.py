@@ -233,6 +233,10 @@ def test_arm6_reaches_past_the_box_onto_the_table(scene6):
     ({'seed': -1}, 'options.seed is -1'),
     ({'seed': 1.5}, 'options.seed is 1.5'),
     ({'time_budget': 0}, 'options.time_budget is 0'),
+    ({'time_budget': 1e10}, r'options.time_budget is 10000000000.0: must be in \(0, 3600\]'),
+    ({'seed': 2 ** 31}, r'options.seed is 2147483648: must be an integer in \[0, 1073741824\]'),
+    ({'planner_range': 1e-6}, 'options.planner_range is 1e-06: must be a finite number '
+                              '.*>= 0.001'),
     ({'timing': 'cubic'}, "options.timing is 'cubic'"),
     ({'simplify': 'yes'}, "options.simplify is 'yes'"),
     ({'colour': 1}, "options.colour is not an option of method 'collision_free'"),

@@ -56,6 +56,7 @@ from ..core import (
     required_time_scale,
     Trajectory,
 )
+from ..core.request import LIMIT_FIELDS
 
 REQUIRED_LIMITS = ('max_linear_velocity', 'max_linear_acceleration', 'max_angular_velocity',
                    'max_angular_acceleration')
@@ -252,6 +253,10 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     Limits.create(chain.joint_names, min_position=lower, max_position=upper).check_positions(
         q_start, 'start_positions', chain.joint_names)
     if isinstance(joint_limits, dict):
+        unknown = sorted(set(joint_limits) - set(LIMIT_FIELDS))
+        if unknown:
+            raise InvalidInputError(f'joint_limits.{unknown[0]} is not a limit (known: '
+                                    f"{', '.join(sorted(LIMIT_FIELDS))})")
         joint_limits = Limits.create(chain.joint_names, **joint_limits)
     elif joint_limits is None:
         joint_limits = Limits() if chain.velocity_limits is None or not np.isfinite(

@@ -58,6 +58,9 @@ from . import geometry
 from ..core import finite_array, InvalidInputError
 
 DEFAULT_RESOLUTION = 0.005
+# The finest resolution a scene takes, m: a C-space segment of a metre is then checked in
+# 1e4 steps (a resolution of 1e-9 m made one segment check take hours).
+MIN_RESOLUTION = 1e-4
 # A scene source ending so is a file name (else YAML text, unless such a file exists).
 SCENE_SUFFIXES = ('.yaml', '.yml', '.json')
 SCENE_KEYS = ('frame', 'padding', 'resolution', 'disable_collisions', 'obstacles')
@@ -209,8 +212,8 @@ class Scene:
     :param robot: a :class:`~traj_node.collision.robot.RobotGeometry`.
     :param obstacles: :class:`Obstacle` s with unique names.
     :param padding: m >= 0 grown onto every robot shape.
-    :param resolution: m > 0, the largest move of any robot point between two checks of a
-        trajectory or a C-space segment.
+    :param resolution: m >= :data:`MIN_RESOLUTION`, the largest move of any robot point
+        between two checks of a trajectory or a C-space segment.
     :param disable_collisions: pairs ``(a, b)`` never checked: two link names, or a link
         and an obstacle name (the obstacle need not exist yet: markers may add it later).
     """
@@ -220,8 +223,9 @@ class Scene:
         self.robot = robot
         self.padding = _non_negative(padding, 'padding')
         self.resolution = _non_negative(resolution, 'resolution')
-        if self.resolution == 0:
-            raise InvalidInputError('resolution is 0: must be > 0 (m)')
+        if self.resolution < MIN_RESOLUTION:
+            raise InvalidInputError(f'resolution is {self.resolution:g}: must be at least '
+                                    f'{MIN_RESOLUTION:g} m')
         by_name = OrderedDict()
         for obstacle in obstacles:
             if obstacle.name in by_name:

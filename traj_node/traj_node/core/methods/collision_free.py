@@ -28,7 +28,7 @@ class CollisionFreeOptions(MethodOptions):
     simplify: bool = option(True, Boolean(), 'shorten the RRT-Connect path')
     position_limits: object = option(None, Passed('(n, 2) bounds'),
                                      "joint bounds of the C-space (default the URDF's)")
-    planner_range: float = option(None, Number(0.0, strict=True),
+    planner_range: float = option(None, Number(1e-3),
                                   "RRT-Connect's longest edge, rad or m (default OMPL's)")
 
 
