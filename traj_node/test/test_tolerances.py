@@ -68,6 +68,11 @@ def test_the_violation_names_the_joint_the_quantity_and_the_margin():
         "goal_tolerance: joint 'j2' velocity error 0.02 > 0.01 (desired 0, actual 0.02)")
     assert not Tolerances.defaults(JOINTS).checked  # the stopped velocity alone: not asked
     assert tol.checked
+    # An acceleration tolerance is not checked (joint_states have no accelerations): it does
+    # not ask for joint_states either.
+    accelerating = Tolerances.defaults(JOINTS).with_goal(
+        [tolerance('j1', acceleration=0.5)], [tolerance('j2', acceleration=0.5)], 0.0)
+    assert not accelerating.checked
 
 
 def checked_goal(target, tolerances):

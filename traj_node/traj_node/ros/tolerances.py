@@ -65,11 +65,12 @@ class Tolerances:
         """
         Return whether the tolerances ask for the measured state.
 
-        True when a position or acceleration tolerance asks for the measured state (a velocity
-        tolerance alone, such as the stopped velocity, is checked when joint_states carry
-        velocities, and otherwise not).
+        True when a position tolerance asks for the measured state (a velocity tolerance
+        alone, such as the stopped velocity, is checked when joint_states carry velocities,
+        and otherwise not; acceleration tolerances are never checked: joint_states carry no
+        accelerations).
         """
-        return bool((self.path[[0, 2]] > 0).any() or (self.goal[[0, 2]] > 0).any())
+        return bool((self.path[0] > 0).any() or (self.goal[0] > 0).any())
 
     def with_goal(self, path_tolerance, goal_tolerance, goal_time_tolerance):
         """
