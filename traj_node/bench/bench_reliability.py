@@ -591,7 +591,7 @@ FUZZ_KINDS = {  # kind -> weight; about one goal in eight is valid
     'nan_position': 4, 'inf_position': 4, 'nan_velocity': 3, 'inf_acceleration': 3,
     'short_positions': 4, 'long_positions': 4, 'short_velocities': 3,
     'unknown_joint': 4, 'duplicate_joint': 4, 'empty_names': 3, 'empty_points': 3,
-    'empty_positions': 3, 'non_increasing_times': 4, 'zero_then_timed': 3, 'negative_time': 3,
+    'empty_positions': 3, 'non_increasing_times': 4, 'far_start_point': 3, 'negative_time': 3,
     'nanosec_overflow': 4, 'stamp_nanosec_overflow': 3, 'huge_1e5': 3, 'huge_1e300': 4,
     'far_future_stamp': 2, 'too_many_points': 1, 'many_points_valid': 1,
 }
@@ -649,7 +649,7 @@ def fuzz_goal(rng, names, max_points=10000, cache=None):
     if kind == 'non_increasing_times':
         bad = [2.0] * max(count, 2)
         return kind, joint_goal(names, rng.uniform(-2, 2, (len(bad), n)), bad)
-    if kind == 'zero_then_timed':
+    if kind == 'far_start_point':  # a point at time_from_start 0 is the start state
         return kind, joint_goal(names, rng.uniform(-2, 2, (2, n)), [0.0, 2.0])
     if kind == 'negative_time':
         return kind, joint_goal(names, points, [(-1, 0)] + [(5 + k, 0) for k in range(count - 1)])

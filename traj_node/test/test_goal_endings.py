@@ -19,8 +19,8 @@ import threading
 from conftest import JOINTS
 import numpy as np
 import pytest
-from test_node_concurrency import make_runner, states
-from traj_node.ros import goal_runner
+from test_node_concurrency import make_runner, ProbedLock, serve_once_after, states
+from traj_node.ros import goal_runner, plan_jobs
 from traj_node.ros.goal_state import FINAL_STATUS_NAMES
 from traj_node.ros.plan_executor import PlanCancelled
 from traj_node.ros.tolerances import Tolerances
@@ -44,7 +44,9 @@ class ParkedExecutor:
         self.cancels = 0
         self.jobs = 0
 
-    def run(self, function, *args):
+    def run(self, function, *args, wanted=None):
+        if wanted is not None and not wanted():
+            raise PlanCancelled('cancelled before it was planned')
         self.jobs += 1
         self.running.set()
         try:
@@ -184,6 +186,24 @@ def test_canceling_the_goal_being_planned_cancels_its_plan():
     assert executor.cancels == 1
     assert states(statuses, 'new') == ['canceled']
     assert not runner.cancel('new')           # final: no longer live
+    assert not runner.moving
+
+
+def test_a_cancel_just_before_the_plan_starts_keeps_the_plan_from_starting(monkeypatch):
+    # Served right after the section that hands the goal to the executor, before its job
+    # counts as running: the executor finds the goal canceled and never plans it.
+    runner, statuses = make_runner()
+    lock = runner.lock = ProbedLock()
+    planned = []
+    real = plan_jobs.plan
+    monkeypatch.setattr(plan_jobs, 'plan', lambda *args, **kw: planned.append(1) or real(
+        *args, **kw))
+    served = serve_once_after(lock, lambda: runner._building is not None,
+                              lambda: runner.cancel('new'))
+    status = runner.submit_joint_goal(joint_goal(0.3, 0.3, 0.3), 'new')
+    assert served == [True]
+    assert planned == []
+    assert status.state == 'canceled' and states(statuses, 'new') == ['canceled']
     assert not runner.moving
 
 

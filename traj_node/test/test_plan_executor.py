@@ -379,6 +379,24 @@ def test_cancel_when_idle_keeps_the_worker(executor):
     assert executor.run(os.getpid) == pid
 
 
+@pytest.mark.parametrize('inline', [False, True])
+def test_a_job_no_longer_wanted_when_it_would_start_is_not_run(executor, tmp_path, inline):
+    worker = InlineExecutor() if inline else executor
+    marker = tmp_path / 'ran'
+    asked = []
+
+    def wanted():
+        asked.append(1)
+        return False
+
+    with pytest.raises(PlanCancelled, match='^cancelled before it was planned$'):
+        worker.run(announce_then_sleep, str(marker), 0.0, wanted=wanted)
+    assert asked == [1] and not marker.exists()
+    assert worker.run(math.hypot, 3.0, 4.0, wanted=lambda: True) == 5.0
+    if not inline:
+        assert worker.run(os.getpid) == worker.run(os.getpid)  # the same worker still plans
+
+
 def test_a_worker_that_dies_is_an_infeasible_plan_and_the_next_plan_runs(executor):
     with pytest.raises(InfeasibleError, match=r'planning worker ended unexpectedly \('
                                               r'(EOFError|BrokenPipeError|ConnectionResetError)'

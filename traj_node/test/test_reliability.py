@@ -134,12 +134,13 @@ def test_fuzz_every_goal_has_one_first_and_one_final_status(fuzz):
 
 
 # Kinds whose defect the message conversion finds (before a goal can be superseded): each
-# such goal is rejected, whatever came after it. The others (unknown joints, stamps, limits)
-# are checked against the node's joints and limits when planned, and may be superseded first.
+# such goal is rejected, whatever came after it. The others (unknown joints, stamps, limits,
+# a start point at time_from_start 0 away from the commanded state) are checked against the
+# node's joints, limits and state when planned, and may be superseded first.
 REJECTED_AT_INTAKE = {
     'nan_position', 'inf_position', 'nan_velocity', 'inf_acceleration', 'short_positions',
     'long_positions', 'short_velocities', 'duplicate_joint', 'empty_names', 'empty_points',
-    'empty_positions', 'non_increasing_times', 'zero_then_timed', 'negative_time',
+    'empty_positions', 'non_increasing_times', 'negative_time',
     'nanosec_overflow', 'stamp_nanosec_overflow', 'too_many_points',
 }
 VALID = {'valid_untimed', 'valid_subset', 'many_points_valid'}

@@ -197,7 +197,7 @@ def test_one_slow_plan_does_not_push_the_next_switch_seconds_ahead():
     class SlowOnce(InlineExecutor):
         calls = 0
 
-        def run(self, function, *args):
+        def run(self, function, *args, wanted=None):
             SlowOnce.calls += 1
             if SlowOnce.calls == 1:
                 time.sleep(1.0)

@@ -496,7 +496,7 @@ class GoalRunner:
         def build(state, config, payload):
             (positions, velocities, accelerations), times = payload
             method = config.method if times is None else config.timed_method
-            trajectory, waypoint_times = self.executor.run(
+            trajectory, waypoint_times = self._run_plan(
                 _plan_joint_job, method, state, positions, velocities, accelerations,
                 times, config)
             waypoints = _Waypoints(positions, velocities, accelerations,
@@ -535,6 +535,19 @@ class GoalRunner:
             if cancelled and isinstance(error, Exception):
                 return goal.outcome or goal.status  # a stop or pause: reported already
             raise
+
+    def _run_plan(self, function, *args):
+        """
+        Run ``function(*args)`` in the executor for the goal being built (planning thread).
+
+        The executor asks whether the goal is still to be planned once its job counts as
+        running: a cancel, stop or pause that took the goal out of planning just before then
+        finds no job to cancel, so the job is not started at all.
+        """
+        goal = self._building
+        return self.executor.run(
+            function, *args,
+            wanted=lambda: goal.state in (GoalState.PLANNING, GoalState.RESUMING))
 
     def _plan_and_splice(self, goal, prepare, build):
         """Run the attempts of :meth:`_plan_outside_lock` (its planning lock held)."""
@@ -804,7 +817,7 @@ class GoalRunner:
         resuming = goal.state is GoalState.RESUMING
 
         def build(state, config, _):
-            full, positions, times = self.executor.run(
+            full, positions, times = self._run_plan(
                 plan_jobs.plan_from_rest, state, config, plan_poses, poses, resuming)
             if poses is None:
                 return full, _Waypoints(positions), times

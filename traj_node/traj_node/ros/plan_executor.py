@@ -293,7 +293,9 @@ class _WatchedCancel:
 class InlineExecutor:
     """Runs each plan in the calling thread (tests, tools; no isolation from the stream)."""
 
-    def run(self, function, *args):
+    def run(self, function, *args, wanted=None):
+        if wanted is not None and not wanted():
+            raise PlanCancelled('cancelled before it was planned')
         return function(*args)
 
     def cancel(self):
@@ -577,10 +579,20 @@ class ProcessExecutor:
                 self._process, self._connection, self._marks = self._fork()
         return self._connection
 
-    def run(self, function, *args):
+    def run(self, function, *args, wanted=None):
+        """
+        Plan ``function(*args)`` in the worker and return its result.
+
+        ``wanted``: a callable asked once the job counts as running (under the lock
+        :meth:`cancel` takes): when it returns False the job is not sent and PlanCancelled is
+        raised. It closes the gap in which a cancel of the caller's goal, coming just before
+        the job starts, would find nothing running to cancel.
+        """
         with self._lock:
             if self._closed:
                 raise PlanCancelled('the planning worker is closed')
+            if wanted is not None and not wanted():
+                raise PlanCancelled('cancelled before it was planned')
             connection = self._ensure_worker()
             process = self._process
             self._busy, self._cancelled = True, False
