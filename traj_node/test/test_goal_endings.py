@@ -299,3 +299,16 @@ def test_a_pause_in_the_final_stop_still_checks_the_goal_tolerance():
     seen = [(s.state, s.reason) for s in statuses if s.goal_id == status.goal_id]
     assert [state for state, _ in seen] == ['accepted', 'executing', 'settling', 'aborted']
     assert seen[-1][1].startswith('GOAL_TOLERANCE_VIOLATED: ')
+
+
+def test_a_goal_taken_for_planning_just_before_close_leaves_the_runner_idle():
+    # The planning thread took the goal, then the node shut down before it planned it.
+    runner, statuses = make_runner()
+    record = goal_runner.Goal('late', 'joint', request=joint_goal(0.3, 0.3, 0.3))
+    with runner.lock:
+        runner._take_for_planning(record)
+    runner.close()
+    runner._submit(record, lambda: runner._start_joint_goal(record, record.request))
+    step_for(runner, 0.1)
+    assert runner.idle
+    assert_one_first_and_one_final(statuses, ['late'])

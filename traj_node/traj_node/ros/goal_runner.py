@@ -520,6 +520,8 @@ class GoalRunner:
         """
         with self.lock:
             if self._closed:
+                if goal in self._plans:  # taken by the planning thread just before close()
+                    self._plans.remove(goal)
                 raise InvalidInputError('the node is shutting down: no new motion starts')
             self._take_for_planning(goal)
         try:
