@@ -6,7 +6,7 @@ import pytest
 from traj_node.core.errors import InvalidInputError
 from traj_node.core.limits import check_limits, extrema
 from traj_node.core.planner import plan
-from traj_node.core.request import PlanRequest
+from traj_node.core.request import Limits, PlanRequest
 
 NAMES = ['a', 'b', 'c']
 
@@ -73,3 +73,20 @@ def test_bad_inputs_are_rejected_with_the_reason():
         plan(topp_request(rng, 3, options={'gridpoints': 3}))
     with pytest.raises(InvalidInputError, match='options.limit_margin is 1.5'):
         plan(topp_request(rng, 3, options={'limit_margin': 1.5}))
+
+
+def test_a_long_plan_stretched_for_jerk_passes_its_own_check_after_rounding():
+    # 10001 waypoints, 1.1e5 s: late short pieces' widths round by an ulp of the clock once
+    # scaled, which moved a quintic's end jerk 4e-9 beyond the limit (rejected by plan()'s own
+    # check); the stretch checks again and scales on.
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        positions = np.cumsum(rng.uniform(-0.3, 0.3, (10001, 2)), axis=0)
+    limits = {'max_velocity': [2.0, 3.0], 'max_acceleration': [4.0, 5.0],
+              'max_jerk': [20.0, 30.0]}
+    request = {'method': 'topp', 'joint_names': ['a', 'b'],
+               'waypoints': [{'positions': p.tolist()} for p in positions], 'limits': limits}
+    trajectory = plan(request)
+    check_limits(trajectory, Limits.create(['a', 'b'], **limits))
+    end = trajectory.sample(np.array([trajectory.end_time]))
+    assert_allclose(end.positions[0], positions[-1], atol=1e-9)

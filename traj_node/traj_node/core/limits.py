@@ -679,8 +679,20 @@ def stretch_to_limits(trajectory, limits):
     factor = required_time_scale(trajectory, limits)
     if factor <= 1.0:
         return trajectory
-    # A hair above the exact factor so the stretched plan passes the check after rounding.
-    return trajectory.time_scaled(factor * (1 + 1e-12))
+    # A hair above the exact factor so the stretched plan passes the check after rounding;
+    # checked again, since scaled breaks far along the clock round a short piece's width by
+    # up to an ulp of the time (a quintic's jerk at its end then moves by parts in 1e9).
+    for _ in range(STRETCH_ATTEMPTS):
+        stretched = trajectory.time_scaled(factor * (1 + 1e-12))
+        again = required_time_scale(stretched, limits)
+        if again <= 1.0:
+            return stretched
+        factor *= again
+    return stretched
+
+
+# How many times stretch_to_limits scales a plan whose rounding still breaks a limit.
+STRETCH_ATTEMPTS = 4
 
 
 __all__ = [
