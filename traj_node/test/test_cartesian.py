@@ -295,7 +295,14 @@ def test_a_stretch_slows_the_solved_joint_path_without_solving_the_ik_again(arm6
     ({k: v for k, v in LIMITS.items() if k != 'max_angular_velocity'},
      'limits.max_angular_velocity is missing'),
     (dict(LIMITS, max_linear_speed=1.0), 'limits.max_linear_speed is not a Cartesian limit'),
-    (dict(LIMITS, max_linear_velocity=-1.0), r'limits.max_linear_velocity is -1.0: must be > 0'),
+    (dict(LIMITS, max_linear_velocity=-1.0),
+     r'^limits.max_linear_velocity is -1: must be in \[1e-09, 1e\+09\] \(m or rad, per '
+     r's\^k\)$'),
+    (dict(LIMITS, max_linear_velocity=1e300),
+     r'^limits.max_linear_velocity is 1e\+300: must be in'),
+    (dict(LIMITS, max_angular_velocity=1e-300),
+     r'^limits.max_angular_velocity is 1e-300: must be'),
+    (dict(LIMITS, max_linear_jerk=1e-12), r'^limits.max_linear_jerk is 1e-12: must be in'),
 ])
 def test_bad_cartesian_limits(arm6, limits, message):
     start, q = start_pose(arm6, Q_START)

@@ -110,10 +110,17 @@ def cartesian_limit_values(limits):
             values[name] = None
             continue
         value = float(finite_array(value, f'limits.{name}', ndim=0))
-        if value <= 0:
-            raise InvalidInputError(f'limits.{name} is {value}: must be > 0')
+        if not CARTESIAN_LIMIT_RANGE[0] <= value <= CARTESIAN_LIMIT_RANGE[1]:
+            raise InvalidInputError(
+                f'limits.{name} is {value:g}: must be in [{CARTESIAN_LIMIT_RANGE[0]:g}, '
+                f'{CARTESIAN_LIMIT_RANGE[1]:g}] (m or rad, per s^k)')
         values[name] = value
     return values
+
+
+# The Cartesian limits a goal may give: beyond them the time laws' durations and rates leave
+# double precision (a 1e-300 m/s path lasts 1e300 s, a 1e300 m/s one has no time at all).
+CARTESIAN_LIMIT_RANGE = (1e-9, 1e9)
 
 
 def _vector(value, field, size=3):
