@@ -591,7 +591,7 @@ FUZZ_KINDS = {  # kind -> weight; about one goal in eight is valid
     'nan_position': 4, 'inf_position': 4, 'nan_velocity': 3, 'inf_acceleration': 3,
     'short_positions': 4, 'long_positions': 4, 'short_velocities': 3,
     'unknown_joint': 4, 'duplicate_joint': 4, 'empty_names': 3, 'empty_points': 3,
-    'empty_positions': 3, 'non_increasing_times': 4, 'far_start_point': 3, 'negative_time': 3,
+    'empty_positions': 3, 'non_increasing_times': 5, 'far_start_point': 3, 'negative_time': 4,
     'nanosec_overflow': 4, 'stamp_nanosec_overflow': 3, 'huge_1e5': 3, 'huge_1e300': 4,
     'far_future_stamp': 2, 'too_many_points': 1, 'many_points_valid': 1,
 }

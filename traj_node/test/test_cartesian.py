@@ -256,6 +256,11 @@ def test_joint_limits_reject_or_stretch(arm6):
                                                 'max_acceleration, max_jerk, '):
         plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS,
                             joint_limits={'bogus': 1.0})
+    # Every keyword of Limits.create is one, the scalings too.
+    scaled = plan_cartesian_goal(arm6, Q_START, goal, cartesian_limits=LIMITS,
+                                 joint_limits=dict(slow, scaling_velocity=0.5),
+                                 scale_infeasible_timing=True)
+    assert scaled.trajectory.duration > result.trajectory.duration
 
 
 def test_a_stretch_slows_the_solved_joint_path_without_solving_the_ik_again(arm6, monkeypatch):

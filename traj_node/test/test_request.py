@@ -7,6 +7,7 @@ ruckig's duration limit named by ruckig_convert.
 
 import re
 
+import numpy as np
 import pytest
 from traj_node.core.errors import InfeasibleError, InvalidInputError
 from traj_node.core.planner import plan
@@ -182,13 +183,14 @@ def test_limits_far_too_small_for_the_motion_are_infeasible_not_a_nan_plan(
         waypoints = waypoints[::2]
     with pytest.raises(InfeasibleError, match=(
             f"^method '{method}' planned a motion of {duration or '.*'} s: more than 1e\\+09 "
-            r's \(a limit far too small for the motion\?\)$')):
+            r's \(a limit far too small for the motion, or waypoint times too far apart\?\)$')):
         plan(one_joint(waypoints, method, limits))
 
 
 def test_an_overflow_inside_a_method_is_infeasible_naming_it():
-    with pytest.raises(InfeasibleError, match=r"^method 'lspb' overflowed \(.*\): a value or "
-                                              'limit of the request is too extreme'):
+    with pytest.raises(InfeasibleError, match=r"^method 'lspb' failed in its arithmetic "
+                                              r'\(OverflowError: .*\): a value or limit of the '
+                                              'request is too extreme'):
         plan(one_joint([{'positions': [0.0]}, {'positions': [1.0]}], 'lspb',
                        {'max_velocity': 1e-300, 'max_acceleration': 1.0}))
 
@@ -205,7 +207,24 @@ def test_a_stretch_with_a_waypoint_beyond_its_position_bounds_is_refused_at_once
     assert stretched.duration > 0.3
 
 
+def test_a_stretch_does_not_judge_a_via_that_a_blend_passes_inside_the_bounds():
+    # lspb_via cuts the corner at a via: the plan peaks at 0.928 below the bound of 0.95 while
+    # the via itself, at 1.0, lies beyond it. With or without stretch the plan is the same.
+    waypoints = [{'positions': [0.0], 'time': 0.0}, {'positions': [1.0], 'time': 2.0},
+                 {'positions': [0.0], 'time': 4.0}]
+    limits = {'max_velocity': 2.0, 'max_acceleration': 2.0, 'max_position': 0.95}
+    plain = plan(one_joint(waypoints, 'lspb_via', limits))
+    stretched = plan(one_joint(waypoints, 'lspb_via', limits), stretch=True)
+    assert stretched.duration == plain.duration == 4.0
+    highs = plain.sample(np.linspace(0.0, 4.0, 4001)).positions.max()
+    assert 0.9 < highs < 0.95
+
+
 @pytest.mark.parametrize('change, message', [
+    (lambda r: r['waypoints'][1].update(positions=[None]),
+     r'^waypoints\[1\].positions must be numbers, got \[None\]$'),
+    (lambda r: r['limits'].update(max_velocity=[None, 1]),
+     r'^max_velocity must be numbers, got \[None, 1\]$'),
     (lambda r: r['waypoints'][1].update(positions=['1']),
      r"^waypoints\[1\].positions must be numbers, got \['1'\]$"),
     (lambda r: r['waypoints'][1].update(time='2'),

@@ -176,7 +176,8 @@ def test_the_screen_run_by_the_conversion_gives_the_verdict_of_the_general_check
     result = random_ruckig(rng, joints, outside=outside,
                            synchronization=SYNCHRONIZATIONS[seed % 3])
     names = [f'j{i}' for i in range(joints)]
-    start_time = (0.0, 7.25)[seed % 2]
+    # Far along the clock too, where the pieces' widths round by an ulp of the time.
+    start_time = (0.0, 7.25, 1e7, 1e8)[seed % 4]
     plain = rc.to_trajectory(result, names, start_time=start_time)
     braking = any(profile.brake.duration > 0 for profile in result.profiles[0])
     found = peaks(plain, checked_segments(plain))
@@ -493,3 +494,29 @@ def test_threads_plan_with_problems_of_their_own():
     for thread in threads:
         thread.join()
     assert failures == []
+
+
+def test_a_plan_far_along_the_clock_is_recorded_only_when_its_own_pieces_pass():
+    # ruckig plans at their own limits, started at 1e7 and 1e8 s: the pieces' widths there
+    # round by an ulp of the time, which can take an acceleration 1e-8 beyond its limit. The
+    # conversion's screen judges the pieces the plan really has.
+    from traj_node.core.ruckig_method import plan_ruckig
+
+    rng = np.random.default_rng(1)
+    names = ['a', 'b', 'c']
+    recorded_cases = 0
+    for k in range(80):
+        start_time = (1e7, 1e8)[k % 2]
+        vmax, amax = rng.uniform(0.5, 3, 3), rng.uniform(0.5, 5, 3)
+        limits = Limits.create(names, max_velocity=vmax, max_acceleration=amax,
+                               max_jerk=rng.uniform(1, 50, 3))
+        request = PlanRequest.create('ruckig', names, [
+            {'positions': rng.uniform(-1, 1, 3), 'velocities': rng.uniform(-0.9, 0.9, 3) * vmax,
+             'time': start_time},
+            {'positions': rng.uniform(-1, 1, 3), 'time': start_time + 1e-3}], limits)
+        trajectory = plan_ruckig(request)
+        recorded = 'violations' in trajectory._cache
+        recorded_cases += recorded
+        if recorded:
+            assert exact_violations(trajectory, limits) == [], (k, start_time)
+    assert recorded_cases > 0

@@ -260,10 +260,11 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     Limits.create(chain.joint_names, min_position=lower, max_position=upper).check_positions(
         q_start, 'start_positions', chain.joint_names)
     if isinstance(joint_limits, dict):
-        unknown = sorted(set(joint_limits) - set(LIMIT_FIELDS))
+        known = set(LIMIT_FIELDS) | {'scaling_velocity', 'scaling_acceleration'}
+        unknown = sorted(set(joint_limits) - known)
         if unknown:
             raise InvalidInputError(f'joint_limits.{unknown[0]} is not a limit (known: '
-                                    f"{', '.join(sorted(LIMIT_FIELDS))})")
+                                    f"{', '.join(sorted(known))})")
         joint_limits = Limits.create(chain.joint_names, **joint_limits)
     elif joint_limits is None:
         joint_limits = Limits() if chain.velocity_limits is None or not np.isfinite(

@@ -21,8 +21,6 @@ bracketed by doubling, then bisected to :data:`STRETCH_RELATIVE_TOLERANCE` for t
 shortest scale whose plan exists and passes the exact limit check.
 """
 
-import numpy as np
-
 from .errors import InfeasibleError, InvalidInputError, LimitViolationError
 from .limits import check_limits, required_time_scale
 from .methods import get_method
@@ -48,13 +46,15 @@ def _bounded(function, name):
             trajectory = function(request)
         except (OverflowError, ZeroDivisionError) as error:
             raise InfeasibleError(
-                f"method '{name}' overflowed ({error}): a value or limit of the request is too "
-                'extreme for double precision') from None
+                f"method '{name}' failed in its arithmetic ({type(error).__name__}: {error}): "
+                'a value or limit of the request is too extreme for double precision'
+            ) from None
         duration = trajectory.duration
         if not duration <= MAX_MAGNITUDE:
             raise InfeasibleError(
                 f"method '{name}' planned a motion of {duration:.3g} s: more than "
-                f'{MAX_MAGNITUDE:.0e} s (a limit far too small for the motion?)')
+                f'{MAX_MAGNITUDE:.0e} s (a limit far too small for the motion, or waypoint '
+                'times too far apart?)')
         return trajectory
 
     return bounded
@@ -130,11 +130,12 @@ def plan(request, *, stretch=False):
         request.require_waypoints(2, 2)
     function = _bounded(method.function, request.method)
     if stretch and request.limits.has_positions:
-        # No time scale moves a waypoint back within its position bounds: said at once, not
-        # after a search over ever longer plans.
-        request.limits.check_positions(
-            np.array([w.positions for w in request.waypoints]), 'waypoints',
-            request.joint_names)
+        # No time scale moves the start or the goal (every method passes through both) back
+        # within its position bounds: said at once, not after a search over ever longer plans.
+        # (Interior vias are not judged here: a blend may cut a corner beyond a bound.)
+        for k in (0, len(request.waypoints) - 1):
+            request.limits.check_positions(request.waypoints[k].positions, f'waypoints[{k}]',
+                                           request.joint_names)
     original = request
     factor = 1.0
     try:

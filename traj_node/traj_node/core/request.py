@@ -6,6 +6,7 @@ validated on construction so a method never sees NaN, wrong lengths or unsorted 
 :meth:`PlanRequest.from_dict` reads the request schema (the CLI's YAML/JSON, see docs/core.md).
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 import math
 
@@ -390,7 +391,7 @@ class PlanRequest:
             limits = Limits.create(names, **limits)
         elif not isinstance(limits, Limits):
             raise InvalidInputError(f'limits must be a mapping, got {limits!r}')
-        if options is not None and not isinstance(options, dict):
+        if options is not None and not isinstance(options, Mapping):
             raise InvalidInputError(f'options must be a mapping, got {options!r}')
         options = dict(options or {})
         request = cls(method, names, tuple(checked), limits, options)

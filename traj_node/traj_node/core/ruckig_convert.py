@@ -635,17 +635,21 @@ def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruck
     coefficients = rows[:4].transpose(1, 2, 0).copy()
     # Every joint's limits apply from the start (none brakes): a plan the screen passes has
     # no violation, and check_limits need not screen it again.
+    absolute = breaks + start_time if start_time else breaks
     if screened:
+        # The widths of the pieces as the plan has them (on the absolute clock, whose
+        # rounding far along it differs from the local widths' by an ulp of the time).
         rows[4] = rows[1]
         rows[8] = j0
-        within = within_limits_screen(rows[4:], (breaks[1:] - breaks[:-1])[:, None], limits)
+        within = within_limits_screen(rows[4:], (absolute[1:] - absolute[:-1])[:, None],
+                                      limits)
     if brakes is None:
         hold_from = np.empty(n)
         hold_from.fill(start_time + 0.0)
     else:
         hold_from = start_time + np.minimum(brakes, end)
     trajectory = Trajectory._from_checked(
-        breaks + start_time if start_time else breaks, coefficients, joint_names,
+        absolute, coefficients, joint_names,
         method=method, waypoint_times=np.array((0.0 + start_time, end + start_time)),
         limits_hold_from=hold_from)
     if screened and within:

@@ -22,8 +22,10 @@ def finite_array(value, field, *, shape=None, ndim=None):
     else:
         try:
             raw = np.asarray(value)
-            # Strings and booleans are not numbers here, although numpy would convert them.
-            if raw.dtype.kind not in 'fiuO':
+            # Strings and booleans are not numbers here, although numpy would convert them
+            # (a list of them only: mixed with numbers, numpy has made them numbers already).
+            if raw.dtype.kind not in 'fiuO' or (
+                    raw.dtype.kind == 'O' and any(x is None for x in raw.flat)):
                 raise TypeError
             array = raw.astype(float, copy=False)
         except (TypeError, ValueError):

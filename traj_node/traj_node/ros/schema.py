@@ -240,7 +240,8 @@ SCHEMA = (
           bounds=Range(1, 10000)),
     _spec('max_resync_distance', DOUBLE, 0.1, 'At rest, joint_states further than this from '
           'the commanded position (rad or m, any joint) are not taken as the start state: the '
-          'goal is rejected and the stream holds the commanded state.',
+          'goal is rejected and the stream holds the commanded state. The first point of a '
+          'goal at time_from_start 0 (its start state) must lie within it too.',
           bounds=Range(0.0, 1e4)),
     _spec('planning_process', BOOL, True, 'Plan in a worker process, so that planning never '
           "holds the interpreter lock the setpoint stream needs (false: in the node's "
