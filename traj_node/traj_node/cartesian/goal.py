@@ -51,12 +51,12 @@ from ..core import (
     check_limits,
     finite_array,
     InvalidInputError,
+    LIMIT_FIELDS,
     Limits,
     LimitViolationError,
     required_time_scale,
     Trajectory,
 )
-from ..core.request import LIMIT_FIELDS
 
 REQUIRED_LIMITS = ('max_linear_velocity', 'max_linear_acceleration', 'max_angular_velocity',
                    'max_angular_acceleration')

@@ -41,6 +41,7 @@ from .recording import (
 )
 from .replay import goal_points, plan_replay, quintic_through_points
 from .request import (
+    LIMIT_FIELDS,
     Limits,
     MAX_GOAL_POINTS,
     MAX_MAGNITUDE,
@@ -57,7 +58,7 @@ __all__ = [
     'CollisionError', 'InfeasibleError', 'InvalidInputError', 'KinematicsError',
     'LimitViolationError', 'TrajectoryError',
     # requests, trajectories, planning
-    'Limits', 'PlanRequest', 'Waypoint', 'MAX_GOAL_POINTS', 'MAX_MAGNITUDE',
+    'LIMIT_FIELDS', 'Limits', 'PlanRequest', 'Waypoint', 'MAX_GOAL_POINTS', 'MAX_MAGNITUDE',
     'POSITION_TOLERANCE', 'Sample',
     'Trajectory', 'plan', 'OnlineGenerator', 'Setpoint', 'State',
     # methods
