@@ -312,3 +312,19 @@ def test_a_goal_taken_for_planning_just_before_close_leaves_the_runner_idle():
     step_for(runner, 0.1)
     assert runner.idle
     assert_one_first_and_one_final(statuses, ['late'])
+
+
+def test_goals_enqueued_while_refused_are_rejected_with_the_reason():
+    runner, statuses = make_runner()
+    runner.start()
+    try:
+        runner.refuse_goals('the node is not active: goals are taken in the active state only')
+        refused = runner.enqueue_joint_goal(joint_goal(0.3, 0.3, 0.3))
+        assert [(s.state, s.reason) for s in statuses if s.goal_id == refused] == [
+            ('rejected', 'the node is not active: goals are taken in the active state only')]
+        runner.refuse_goals(None)
+        taken = runner.enqueue_joint_goal(joint_goal(0.3, 0.3, 0.3))
+        wait_for(lambda: states(statuses, taken))
+        assert states(statuses, taken) == ['accepted']
+    finally:
+        runner.close()

@@ -199,6 +199,7 @@ class GoalRunner:
         self._intake_ready = threading.Condition(self.lock)
         self._planner_thread = None
         self._closed = False             # close(): shutting down, no new motion
+        self._refusing = None            # why new goals are refused (refuse_goals), or None
         self.servo = None                # a ServoInput (.servo) taken at every step, or None
         if config.initial_positions is not None:
             self._new_generator(config.initial_positions)
@@ -403,12 +404,22 @@ class GoalRunner:
         """
         return self._enqueue('cartesian', (poses, plan_poses), listener)
 
+    def refuse_goals(self, reason):
+        """
+        Refuse every goal enqueued from now on with ``reason`` (None: take them again).
+
+        For a node that is not active: a goal its callbacks let through just before it was
+        deactivated is refused here instead of being planned after the stop.
+        """
+        with self.lock:
+            self._refusing = reason
+
     def _enqueue(self, kind, request, listener=None):
         with self.lock:
             goal = Goal(self._new_id(), kind, request=request, listener=listener)
-            if self._closed:
-                self._fire(goal, GoalEvent.FAIL, 'the node is shutting down: no new motion '
-                           'starts')
+            if self._closed or self._refusing:
+                self._fire(goal, GoalEvent.FAIL, self._refusing or 'the node is shutting '
+                           'down: no new motion starts')
                 return goal.goal_id
             self._intake.append(goal)
             self._intake_ready.notify()

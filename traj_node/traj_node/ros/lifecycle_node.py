@@ -77,12 +77,14 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
             self._release()
             return FAILURE
+        self.runner.refuse_goals(NOT_ACTIVE)  # until activated
         self.configured = True
         return SUCCESS
 
     def on_activate(self, state):
         self._start_streaming()
         self.streaming_expected = True
+        self.runner.refuse_goals(None)
         return super().on_activate(state)
 
     def on_deactivate(self, state):
@@ -106,6 +108,9 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         The jerk-limited stop ends every goal.
         """
         self.streaming_expected = False
+        # Before the stop: a goal a callback let through a moment ago is refused when it
+        # reaches the runner, not planned after the stop.
+        self.runner.refuse_goals(NOT_ACTIVE)
         self.runner.stop()
         deadline = time.monotonic() + node_module.SHUTDOWN_BRAKE_S
         while self.runner.moving and self.streamer.running and time.monotonic() < deadline:
