@@ -1244,8 +1244,8 @@ def without_start_point(times, points, start_positions, config):
     InvalidInputError when a joint of that point is further from the commanded state than
     ``max_resync_distance`` (no motion can be at two places at 0).
     """
-    if times is None or times[0] > 0:
-        return points, times
+    if times is None or times[0] > 0 or len(times) < 2:
+        return points, times  # (a lone point at 0 is refused by the planner: no time to move)
     positions, velocities, accelerations = points
     gap = np.abs(positions[0] - start_positions)
     j = int(np.argmax(gap))
