@@ -196,6 +196,25 @@ def test_a_stamp_far_in_the_past_is_refused_a_recent_one_starts_now(ros):
     assert h.result(handle).result.error_code == Result.SUCCESSFUL
 
 
+def test_the_stamps_age_is_judged_at_acceptance_only(ros):
+    # The execute callback checks the goal again (joint_states may have gone stale), but a
+    # stamp that was young enough when the goal was accepted is not refused for the time the
+    # goal then waited (the two callbacks run apart, on a loaded executor by milliseconds).
+    ActionHarness(ros)
+    from builtin_interfaces.msg import Time
+    old = ros.node.get_clock().now().nanoseconds - int(2e9)
+    goal = trajectory_goal([[0.1, 0.1, 0.1]], stamp=Time(sec=old // 10**9,
+                                                         nanosec=old % 10**9))
+    from traj_node.ros.follow_trajectory import _Refused
+
+    server = ros.node.follow_trajectory
+    with pytest.raises(_Refused, match=r'^trajectory.header.stamp is 2.* s in the past') as error:
+        server._validate(goal)
+    assert error.value.code == 'OLD_HEADER_TIMESTAMP'
+    joint_goal, _ = server._validate(goal, accepting=False)
+    assert joint_goal.start_stamp == pytest.approx(old * 1e-9)
+
+
 def test_partial_goals_with_allow_partial_joints_goal(ros):
     h = ActionHarness(ros, allow_partial_joints_goal=True)
     handle = h.send(trajectory_goal([[0.3]], names=['j2']))

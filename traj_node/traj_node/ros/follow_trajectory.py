@@ -234,8 +234,14 @@ class FollowTrajectoryServer:
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
-    def _validate(self, goal):
-        """Run the checks of the goal callback; raise :class:`_Refused` with the result code."""
+    def _validate(self, goal, accepting=True):
+        """
+        Run the checks of the goal callback; raise :class:`_Refused` with the result code.
+
+        ``accepting``: in the goal callback. The execute callback checks again (joint_states
+        may have gone stale since), but not the stamp's age: a stamp young enough when the
+        goal was accepted keeps it accepted, as in a joint_trajectory_controller.
+        """
         config = self.node.config
         Result = self.action_type.Result
         if goal.multi_dof_trajectory.points:
@@ -265,7 +271,7 @@ class FollowTrajectoryServer:
         except InvalidInputError as error:
             raise _Refused(Result.INVALID_GOAL, _trajectory_field(str(error))) from None
         stamp = stamp_seconds(goal.trajectory.header.stamp)
-        if stamp:
+        if stamp and accepting:
             age = self.node.get_clock().now().nanoseconds * 1e-9 - stamp
             allowed = max(tolerances.goal_time, config.header_age_tolerance)
             if age > allowed:
@@ -281,8 +287,8 @@ class FollowTrajectoryServer:
     # -- execution -----------------------------------------------------------------------------
     async def _execute(self, handle):
         record = self.goals.get(handle)  # first: a cancel from now on finds it
-        try:  # again: joint_states may have gone stale, or a stamp old, since it was accepted
-            joint_goal, tolerances = self._validate(handle.request)
+        try:  # again: joint_states may have gone stale since it was accepted
+            joint_goal, tolerances = self._validate(handle.request, accepting=False)
         except _Refused as refused:
             handle.abort()
             self.goals.drop(handle)
