@@ -273,6 +273,22 @@ def spun_in_thread(node, context, join_timeout, shutdown_timeout=None):
         executor.shutdown(timeout_sec=shutdown_timeout)
 
 
+def cancel_right_after_acceptance(ros, harness, goal):
+    """
+    Send action ``goal``, cancel it as soon as it is accepted, and wait for its result.
+
+    ``harness`` has ``send(goal) -> handle`` and ``result(handle)``. Returns ``(goals
+    canceling in the cancel response, status, error_code, error_string)``.
+    """
+    handle = harness.send(goal)
+    assert handle.accepted
+    cancel = handle.cancel_goal_async()
+    ros.spin_until(cancel.done, what='the cancel response')
+    done = harness.result(handle)
+    return (len(cancel.result().goals_canceling), done.status, done.result.error_code,
+            done.result.error_string)
+
+
 def joint_goal(names, points, times=None, velocities=None, stamp=None):
     """Build a JointTrajectory from plain lists; ``times`` in seconds (None: all zero)."""
     from traj_node.ros.conversions import seconds_to_duration, seconds_to_time

@@ -484,20 +484,13 @@ def test_a_cancel_right_after_acceptance_is_accepted_and_ends_the_goal_canceled(
     rclpy has taken the cancel.
     """
     from action_msgs.msg import GoalStatus
-    from conftest import spun_in_thread
+    from conftest import cancel_right_after_acceptance, spun_in_thread
 
     h = Harness(ros)
     x, y, _ = tip(*START)
     with spun_in_thread(ros.node, ros.context, 2.0):
         for trial in range(8):
-            handle = h.send(goal([segment(CartesianSegment.LIN, x + 0.05, y)],
-                                 velocity_scaling=0.3))
-            assert handle.accepted
-            cancel = handle.cancel_goal_async()
-            ros.spin_until(cancel.done, what='the cancel response')
-            done = h.result(handle)
-            outcome = (trial, len(cancel.result().goals_canceling), done.status,
-                       done.result.error_code, done.result.error_string)
+            outcome = (trial, *cancel_right_after_acceptance(ros, h, goal(
+                [segment(CartesianSegment.LIN, x + 0.05, y)], velocity_scaling=0.3)))
             assert outcome[1:4] == (1, GoalStatus.STATUS_CANCELED, Result.CANCELED), outcome
-            assert done.result.error_string.startswith('canceled: canceled by its client'), (
-                outcome)
+            assert outcome[4].startswith('canceled: canceled by its client'), outcome

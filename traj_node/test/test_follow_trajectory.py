@@ -271,16 +271,21 @@ def test_a_lagging_robot_misses_the_goal_time_and_aborts_with_goal_tolerance_vio
         "0.1 s after the trajectory's end (goal_time_tolerance)")
 
 
+def cancel_once_moving(ros, h, handle):
+    """Cancel the goal of ``handle`` once the motion runs with feedback; the cancel is taken."""
+    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what='the motion')
+    cancel = handle.cancel_goal_async()
+    ros.spin_until(cancel.done, what='the cancel response')
+    assert len(cancel.result().goals_canceling) == 1
+
+
 def test_cancel_brings_the_robot_to_rest_then_ends_canceled(ros):
     from action_msgs.msg import GoalStatus
     from traj_node.ros.conversions import stamp_seconds
 
     h = ActionHarness(ros)
     handle = h.send(trajectory_goal([[0.9, -0.9, 0.9]]))
-    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what='the motion')
-    cancel = handle.cancel_goal_async()
-    ros.spin_until(cancel.done, what='the cancel response')
-    assert len(cancel.result().goals_canceling) == 1
+    cancel_once_moving(ros, h, handle)
     done = h.result(handle)
     ended = ros.node.get_clock().now().nanoseconds * 1e-9
     assert done.status == GoalStatus.STATUS_CANCELED
@@ -346,10 +351,7 @@ def test_a_canceled_goal_ends_when_a_newer_goal_takes_over_its_stop(ros):
 
     h = ActionHarness(ros)
     first = h.send(trajectory_goal([[0.9, -0.9, 0.9]]))
-    ros.spin_until(lambda: ros.node.runner.moving and h.feedback, what='the motion')
-    cancel = first.cancel_goal_async()
-    ros.spin_until(cancel.done, what='the cancel response')
-    assert len(cancel.result().goals_canceling) == 1
+    cancel_once_moving(ros, h, first)
     second = h.send(trajectory_goal([[-0.9, 0.9, -0.9]], times=[6.0]))
     assert second.accepted
     later = second.get_result_async()
@@ -372,7 +374,7 @@ def test_a_cancel_right_after_acceptance_is_accepted_and_ends_the_goal_canceled(
     joint_trajectory_controller does, the node accepts the cancel of any goal of its own.
     """
     from action_msgs.msg import GoalStatus
-    from conftest import spun_in_thread
+    from conftest import cancel_right_after_acceptance, spun_in_thread
 
     h = ActionHarness(ros)
     s = np.linspace(0.0, 1.0, 1000)
@@ -380,14 +382,8 @@ def test_a_cancel_right_after_acceptance_is_accepted_and_ends_the_goal_canceled(
     long_goal = trajectory_goal([[0.5 * x, 0.0, 0.0] for x in ramp], times=list(1.0 + 3.0 * s))
     with spun_in_thread(ros.node, ros.context, 2.0):
         for trial in range(12):
-            handle = h.send(long_goal if trial % 4 == 0 else
-                            trajectory_goal([[0.5, 0.0, 0.0]], times=[3.0]))
-            assert handle.accepted
-            cancel = handle.cancel_goal_async()
-            ros.spin_until(cancel.done, what='the cancel response')
-            done = h.result(handle)
-            outcome = (trial, len(cancel.result().goals_canceling), done.status,
-                       done.result.error_code, done.result.error_string)
+            sent = (long_goal if trial % 4 == 0
+                    else trajectory_goal([[0.5, 0.0, 0.0]], times=[3.0]))
+            outcome = (trial, *cancel_right_after_acceptance(ros, h, sent))
             assert outcome[1:4] == (1, GoalStatus.STATUS_CANCELED, Result.SUCCESSFUL), outcome
-            assert done.result.error_string.startswith('canceled: canceled by its client'), (
-                outcome)
+            assert outcome[4].startswith('canceled: canceled by its client'), outcome

@@ -207,13 +207,22 @@ def test_a_cancel_just_before_the_plan_starts_keeps_the_plan_from_starting(monke
     assert not runner.moving
 
 
-def test_canceling_a_goal_that_a_newer_goal_replaces_leaves_the_newer_one_running():
-    runner, statuses = make_runner()
+def running_and_scheduled(runner):
+    """
+    Return the ids ``(old, new)`` of a running goal and a newer one scheduled to replace it.
+
+    The newer goal starts at a stamp 0.3 s ahead: the old one plays until then.
+    """
     old = runner.submit_joint_goal(joint_goal(0.8, 0.0, 0.0)).goal_id
     step_for(runner, 0.2)
-    # The newer goal starts at a stamp 0.3 s ahead: the old one plays until then.
     stamp = runner.generator.time + 0.3 + runner.clock_offset
     new = runner.submit_joint_goal(joint_goal(-0.5, 0.0, 0.0, stamp=stamp)).goal_id
+    return old, new
+
+
+def test_canceling_a_goal_that_a_newer_goal_replaces_leaves_the_newer_one_running():
+    runner, statuses = make_runner()
+    old, new = running_and_scheduled(runner)
     assert states(statuses, new) == ['accepted'] and runner.scheduled
     assert runner.cancel(old)
     assert statuses[-1].state == 'canceled' and statuses[-1].reason == (
@@ -226,10 +235,7 @@ def test_canceling_a_goal_that_a_newer_goal_replaces_leaves_the_newer_one_runnin
 
 def test_canceling_the_newest_goal_of_the_motion_stops_it():
     runner, statuses = make_runner()
-    old = runner.submit_joint_goal(joint_goal(0.8, 0.0, 0.0)).goal_id
-    step_for(runner, 0.2)
-    stamp = runner.generator.time + 0.3 + runner.clock_offset
-    new = runner.submit_joint_goal(joint_goal(-0.5, 0.0, 0.0, stamp=stamp)).goal_id
+    old, new = running_and_scheduled(runner)
     assert runner.cancel(new)
     assert states(statuses, new) == ['accepted', 'canceled']
     assert states(statuses, old)[-1] == 'stopped'

@@ -132,6 +132,25 @@ def peaks(trajectory, mask=None):
 FACTORS = (0.5, 1 - 1e-8, 1 - 1e-11, 1 + 1e-10, 1 + 2e-9, 2.0)
 
 
+def limits_around_peaks(rng, names, found):
+    """
+    Yield ``(factor, asymmetric, limits)``: limits around a plan's own peaks ``found``.
+
+    Each factor of FACTORS (some pass, some fail by a hair), symmetric and with lower bounds
+    of their own.
+    """
+    for factor in FACTORS:
+        for asymmetric in (False, True):
+            low = rng.uniform(1.0, 1.5, len(names)) if asymmetric else 1.0
+            yield factor, asymmetric, Limits.create(
+                names, max_velocity=found['velocity'] * factor,
+                max_acceleration=found['acceleration'] * factor,
+                max_jerk=found['jerk'] * factor,
+                min_velocity=-found['velocity'] * factor * low if asymmetric else None,
+                min_acceleration=(-found['acceleration'] * factor * low if asymmetric
+                                  else None))
+
+
 @pytest.mark.parametrize('seed', range(40))
 def test_on_random_ruckig_plans_the_fast_check_reports_what_the_general_one_does(
         seed, monkeypatch):
@@ -143,28 +162,17 @@ def test_on_random_ruckig_plans_the_fast_check_reports_what_the_general_one_does
     trajectory = rc.to_trajectory(result, names, start_time=(0.0, 7.25)[seed % 2])
     mask = checked_segments(trajectory)
     found = peaks(trajectory, mask)
-    for factor in FACTORS:
-        # Limits around the plan's own peaks (some pass, some fail by a hair), symmetric and
-        # with lower bounds of their own.
-        for asymmetric in (False, True):
-            low = rng.uniform(1.0, 1.5, joints) if asymmetric else 1.0
-            limits = Limits.create(
-                names, max_velocity=found['velocity'] * factor,
-                max_acceleration=found['acceleration'] * factor,
-                max_jerk=found['jerk'] * factor,
-                min_velocity=-found['velocity'] * factor * low if asymmetric else None,
-                min_acceleration=(-found['acceleration'] * factor * low if asymmetric
-                                  else None))
-            screened = within_limits_cubic(trajectory, limits, mask)
-            if screened:
-                assert exact_violations(trajectory, limits) == []
-            if factor < 1 - 1e-9 and not asymmetric:
-                assert not screened              # every joint's peaks break their limits
-            if factor == 2.0:
-                assert screened                  # comfortably inside: the screen decides
-            trajectory._cache.clear()
-            assert_same_outcome(outcome(trajectory, limits),
-                                general_outcome(trajectory, limits, monkeypatch))
+    for factor, asymmetric, limits in limits_around_peaks(rng, names, found):
+        screened = within_limits_cubic(trajectory, limits, mask)
+        if screened:
+            assert exact_violations(trajectory, limits) == []
+        if factor < 1 - 1e-9 and not asymmetric:
+            assert not screened              # every joint's peaks break their limits
+        if factor == 2.0:
+            assert screened                  # comfortably inside: the screen decides
+        trajectory._cache.clear()
+        assert_same_outcome(outcome(trajectory, limits),
+                            general_outcome(trajectory, limits, monkeypatch))
 
 
 @pytest.mark.parametrize('seed', range(30))
@@ -181,29 +189,20 @@ def test_the_screen_run_by_the_conversion_gives_the_verdict_of_the_general_check
     plain = rc.to_trajectory(result, names, start_time=start_time)
     braking = any(profile.brake.duration > 0 for profile in result.profiles[0])
     found = peaks(plain, checked_segments(plain))
-    for factor in FACTORS:
-        for asymmetric in (False, True):
-            low = rng.uniform(1.0, 1.5, joints) if asymmetric else 1.0
-            limits = Limits.create(
-                names, max_velocity=found['velocity'] * factor,
-                max_acceleration=found['acceleration'] * factor,
-                max_jerk=found['jerk'] * factor,
-                min_velocity=-found['velocity'] * factor * low if asymmetric else None,
-                min_acceleration=(-found['acceleration'] * factor * low if asymmetric
-                                  else None))
-            screened = rc.to_trajectory(result, names, start_time=start_time, limits=limits)
-            assert_array_equal(screened.coefficients, plain.coefficients)
-            assert_array_equal(screened.breaks, plain.breaks)
-            recorded = 'violations' in screened._cache
-            # Recorded exactly when the screen of check_limits passes the finished plan (never
-            # for a plan that brakes: its joints are checked from their own hold times).
-            assert recorded == (not braking and bool(within_limits_cubic(plain, limits)))
-            if recorded:
-                assert exact_violations(plain, limits) == []
-            if factor == 2.0 and not braking:
-                assert recorded
-            assert_same_outcome(outcome(screened, limits),
-                                general_outcome(plain, limits, monkeypatch))
+    for factor, _, limits in limits_around_peaks(rng, names, found):
+        screened = rc.to_trajectory(result, names, start_time=start_time, limits=limits)
+        assert_array_equal(screened.coefficients, plain.coefficients)
+        assert_array_equal(screened.breaks, plain.breaks)
+        recorded = 'violations' in screened._cache
+        # Recorded exactly when the screen of check_limits passes the finished plan (never
+        # for a plan that brakes: its joints are checked from their own hold times).
+        assert recorded == (not braking and bool(within_limits_cubic(plain, limits)))
+        if recorded:
+            assert exact_violations(plain, limits) == []
+        if factor == 2.0 and not braking:
+            assert recorded
+        assert_same_outcome(outcome(screened, limits),
+                            general_outcome(plain, limits, monkeypatch))
 
 
 def test_limits_pickle_without_the_bounds_their_checks_derived():
