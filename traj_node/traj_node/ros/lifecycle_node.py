@@ -159,21 +159,9 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         self.configured = False
 
     # -- goals are taken only while active --------------------------------------------------
-    # (The action servers refuse theirs in their goal callbacks while streaming_expected is
-    # False, with the same reason.)
-    def _refuse_inactive(self):
-        self.runner.reject(NOT_ACTIVE)
-
-    def _on_joint_goal(self, data):
-        if not self.streaming_expected:
-            return self._refuse_inactive()
-        return super()._on_joint_goal(data)
-
-    def _on_cartesian_goal(self, data):
-        if not self.streaming_expected:
-            return self._refuse_inactive()
-        return super()._on_cartesian_goal(data)
-
+    # The runner refuses the topic goals (refuse_goals, set from configure until activate and
+    # again on deactivate); the action servers refuse theirs in their goal callbacks while
+    # streaming_expected is False, with the same reason.
     def _on_pause(self, request, response):
         if not request.data and not self.streaming_expected:
             response.success = False
