@@ -227,6 +227,8 @@ def test_a_stretch_does_not_judge_a_via_that_a_blend_passes_inside_the_bounds():
      r'^max_velocity must be numbers, got \[None, 1\]$'),
     (lambda r: r['waypoints'][1].update(positions=['1']),
      r"^waypoints\[1\].positions must be numbers, got \['1'\]$"),
+    (lambda r: r['limits'].update(max_position=['1']),
+     r"^max_position must be numbers, got \['1'\]$"),
     (lambda r: r['waypoints'][1].update(time='2'),
      r"^waypoints\[1\].time must be numbers, got '2'$"),
     (lambda r: r['limits'].update(max_velocity=True), '^max_velocity must be numbers, got True$'),

@@ -16,6 +16,7 @@ from .errors import InvalidInputError
 from .state import State
 from .validation import (
     finite_array,
+    float_array,
     increasing_times,
     joint_names_list,
     joint_vector,
@@ -216,13 +217,7 @@ def _position_bounds(min_position, max_position, names):
         if value is None:
             bounds.append(np.full(n, default))
             continue
-        try:
-            array = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f'{name} must be numbers, got {value!r}') from None
-        except OverflowError:
-            raise InvalidInputError(f'{name} has a number beyond the float range (|value| '
-                                    'about 1.8e308 at most)') from None
+        array = float_array(value, name)  # (±inf allowed: no bound on that side)
         if array.ndim == 0:
             array = np.full(n, float(array))
         if array.shape != (n,):

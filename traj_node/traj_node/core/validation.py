@@ -9,11 +9,11 @@ import numpy as np
 from .errors import InvalidInputError
 
 
-def finite_array(value, field, *, shape=None, ndim=None):
+def float_array(value, field):
     """
-    ``value`` as a float ndarray, checked finite and (optionally) of ``shape`` / ``ndim``.
+    Return ``value`` as a float ndarray (inf and NaN kept), or name the field.
 
-    ``shape`` entries of None match any length.
+    Strings, booleans and None are not numbers here, nor an integer beyond the float range.
     """
     if value is None:
         raise InvalidInputError(f'{field} must be numbers, got None')
@@ -34,6 +34,16 @@ def finite_array(value, field, *, shape=None, ndim=None):
             raise InvalidInputError(
                 f'{field} has a number beyond the float range (|value| about 1.8e308 at most)'
             ) from None
+    return array
+
+
+def finite_array(value, field, *, shape=None, ndim=None):
+    """
+    ``value`` as a float ndarray, checked finite and (optionally) of ``shape`` / ``ndim``.
+
+    ``shape`` entries of None match any length.
+    """
+    array = float_array(value, field)
     if ndim is not None and array.ndim != ndim:
         raise InvalidInputError(f'{field} must have {ndim} dimension(s), got shape {array.shape}')
     if shape is not None:
