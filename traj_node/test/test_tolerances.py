@@ -56,6 +56,21 @@ def test_a_goal_time_tolerance_of_minus_one_removes_the_default_limit():
     assert defaults.with_goal([], [], 0.25).goal_time == 0.25  # replaced
 
 
+def test_a_value_within_single_precision_of_minus_one_is_the_erase_value():
+    # As a joint_trajectory_controller compares it: |value + 1| < float32 epsilon (1.19e-7).
+    defaults = Tolerances.defaults(JOINTS, trajectory=[0.1, 0.2, 0.3], goal_time=1.5)
+    for erase in (-1.0 + 1e-7, -1.0 - 1e-7):
+        assert defaults.with_goal([], [], erase).goal_time == 0.0
+        goal = defaults.with_goal([tolerance('j2', position=erase)], [], 0.0)
+        assert goal.path[0].tolist() == [0.1, 0.0, 0.3]
+    for illegal in (-1.0 + 2e-7, -1.0 - 2e-7):
+        with pytest.raises(InvalidInputError, match=rf'^goal_time_tolerance is {illegal:.9g} s'):
+            defaults.with_goal([], [], illegal)
+        with pytest.raises(InvalidInputError,
+                           match=rf'^path_tolerance\[0\]\.position is {illegal:.9g}: must be'):
+            defaults.with_goal([tolerance('j2', position=illegal)], [], 0.0)
+
+
 def test_the_violation_names_the_joint_the_quantity_and_the_margin():
     tol = Tolerances.defaults(JOINTS, trajectory=[0.05, 0.05, 0.05])
     desired = (np.array([0.1, 0.2, 0.3]), np.zeros(3), None)

@@ -11,7 +11,8 @@ Defaults come from the node's ``constraints`` parameters (``constraints.<joint>.
 ``constraints.<joint>.goal``, ``constraints.stopped_velocity_tolerance``,
 ``constraints.goal_time``); a FollowJointTrajectory goal overrides them joint by joint:
 a value > 0 replaces the default, 0 keeps it, -1 removes the check (for
-``goal_time_tolerance``: no time limit).
+``goal_time_tolerance``: no time limit); a value within the single-precision epsilon of -1
+counts as -1, as in a joint_trajectory_controller.
 
 ``goal_time`` > 0: the goal must be within its goal tolerance by the end of the commanded
 motion plus ``goal_time`` (else GOAL_TOLERANCE_VIOLATED); 0: it may take as long as it needs.
@@ -26,6 +27,15 @@ from ..core import InvalidInputError
 QUANTITIES = ('position', 'velocity', 'acceleration')
 # The default stopped velocity tolerance of a joint_trajectory_controller, rad/s or m/s.
 DEFAULT_STOPPED_VELOCITY = 0.01
+# The "erase" value of a goal's tolerance, and how close to it a value counts as it (the
+# single-precision epsilon, as a joint_trajectory_controller compares it).
+ERASE_VALUE = -1.0
+ERASE_EPSILON = float(np.finfo(np.float32).eps)
+
+
+def is_erase_value(value):
+    """Return whether a goal's tolerance ``value`` is the erase value -1 (within ERASE_EPSILON)."""
+    return abs(value - ERASE_VALUE) < ERASE_EPSILON
 
 
 @dataclass(frozen=True)
@@ -84,11 +94,12 @@ class Tolerances:
         path = _override(self.path, path_tolerance, 'path_tolerance', self.joint_names)
         goal = _override(self.goal, goal_tolerance, 'goal_tolerance', self.joint_names)
         goal_time = float(goal_time_tolerance)
-        if not np.isfinite(goal_time) or (goal_time < 0 and goal_time != -1.0):
+        erased = is_erase_value(goal_time)
+        if not np.isfinite(goal_time) or (goal_time < 0 and not erased):
             raise InvalidInputError(
-                f'goal_time_tolerance is {goal_time:g} s: must be > 0 (a limit), 0 (the '
+                f'goal_time_tolerance is {goal_time:.9g} s: must be > 0 (a limit), 0 (the '
                 'default) or -1 (no limit)')
-        if goal_time == -1.0:
+        if erased:
             goal_time = 0.0  # erased: the goal may take as long as it needs
         elif goal_time == 0:
             goal_time = self.goal_time
@@ -119,13 +130,14 @@ def _override(defaults, tolerances, field, joint_names):
         j = index[tolerance.name]
         for row, quantity in enumerate(QUANTITIES):
             value = float(getattr(tolerance, quantity))
-            if not np.isfinite(value) or (value < 0 and value != -1.0):
+            erased = is_erase_value(value)
+            if not np.isfinite(value) or (value < 0 and not erased):
                 raise InvalidInputError(
-                    f'{field}[{k}].{quantity} is {value:g}: must be > 0 (a tolerance), 0 (the '
+                    f'{field}[{k}].{quantity} is {value:.9g}: must be > 0 (a tolerance), 0 (the '
                     'default) or -1 (not checked)')
             if value > 0:
                 values[row, j] = value
-            elif value == -1.0:
+            elif erased:
                 values[row, j] = 0.0
     return values
 
