@@ -6,7 +6,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 import ruckig
-from traj_node.core.errors import InvalidInputError
+from traj_node.core.errors import InfeasibleError, InvalidInputError
 from traj_node.core.limits import check_limits, extrema
 from traj_node.core.online import OnlineGenerator, Setpoint, State
 from traj_node.core.request import Limits
@@ -541,7 +541,7 @@ def test_a_target_with_velocity_gets_the_same_stop_as_ending_at_rest():
     motion = gen.retarget([0.6, 0.3, -0.4], velocities=[0.5, 0.0, -0.2])
     assert motion.tail is not None and motion.tail.start_time == motion.own_end_time
     reference = generator()
-    result = reference._target_problem.calculate(
+    result = reference._problems.target.calculate(
         ([0.0] * 3, [0.0] * 3, [0.0] * 3), ([0.6, 0.3, -0.4], [0.5, 0.0, -0.2], [0.0] * 3))
     from traj_node.core.ruckig_convert import to_trajectory
 
@@ -553,3 +553,76 @@ def test_a_target_with_velocity_gets_the_same_stop_as_ending_at_rest():
     assert_continuous(setpoints)
     assert not setpoints[-1].working
     check_limits(trajectory, limits())
+
+
+def scaled_limits(velocity_scaling, acceleration_scaling):
+    return Limits.create(NAMES, max_velocity=VMAX, max_acceleration=AMAX, max_jerk=JMAX,
+                         scaling_velocity=velocity_scaling,
+                         scaling_acceleration=acceleration_scaling)
+
+
+def test_a_stop_from_far_outside_the_limits_always_brakes_to_rest():
+    """
+    Check the stop from a state far outside the generator's limits.
+
+    The generator follows a motion to [-3, -3, 3] planned at the full limits, but streams
+    with velocity and acceleration scalings of 0.055 and 0.228 (the jerk scaled too): 18
+    periods in, every joint's acceleration is beyond the generator's limit. Ruckig finds no
+    time-synchronised braking profile from there ("error in step 2"); each joint then
+    brakes on its own time-optimal profile (unsynchronised ruckig), to rest, continuously.
+    """
+    from traj_node.core.ruckig_convert import RuckigProblem, to_trajectory
+
+    zeros = [0.0] * 3
+    full = RuckigProblem(NAMES, (VMAX, -VMAX, AMAX, -AMAX, JMAX)).calculate(
+        (zeros, zeros, zeros), ([-3.0, -3.0, 3.0], zeros, zeros))
+    gen = OnlineGenerator(NAMES, scaled_limits(0.055306473870157205, 0.22770599144903556),
+                          PERIOD, np.zeros(3))
+    gen.follow(to_trajectory(full, NAMES))
+    run(gen, 18)
+    start = gen.state.lists()
+    synchronised = RuckigProblem(NAMES, gen.bounds, velocity_interface=True)
+    with pytest.raises(InfeasibleError, match='error in step 2'):
+        synchronised.calculate(start, (zeros, zeros, zeros))
+    motion = gen.stop()
+    setpoints = run(gen, int(motion.duration / PERIOD) + 3)
+    assert not setpoints[-1].working
+    assert_allclose(setpoints[-1].velocities, 0.0, atol=1e-9)
+    assert_allclose(setpoints[-1].accelerations, 0.0, atol=1e-9)
+    assert_continuous(setpoints)
+
+
+@pytest.mark.parametrize('command', ['stop', 'retarget'])
+def test_lowering_acceleration_scaling_mid_motion_never_overshoots_the_planned_velocity(
+        command):
+    """
+    Check the brake after acceleration_scaling (which scales the jerk too) is lowered.
+
+    Joint a accelerates at its limit 3 at 0.6 rad/s. With the jerk scaled from 20 to 2, the
+    acceleration takes 1.5 s to ramp down and the velocity reaches 2.85 rad/s, beyond the
+    1 rad/s the motion was planned with. Braked at the jerk the motion was planned with, the
+    velocity stays within 1 and the acceleration returns within its new limit 0.3; what is
+    planned from a state within the new limits uses them alone.
+    """
+    gen = generator()
+    gen.retarget([5.0, 0.0, 0.0])
+    while not (gen.state.accelerations[0] >= AMAX[0] - 1e-9 and gen.state.velocities[0] > 0.6):
+        gen.step()
+    gen.set_limits(scaled_limits(1.0, 0.1))
+    if command == 'stop':
+        motion = gen.stop()
+    else:
+        motion = gen.retarget([5.0, 0.0, 0.0])
+    setpoints = run(gen, int(motion.duration / PERIOD) + 3)
+    assert not setpoints[-1].working
+    _, v, a = stream_arrays(setpoints)
+    assert np.abs(v[:, 0]).max() <= VMAX[0] * (1 + 1e-9)
+    assert np.abs(np.diff(a[:, 0])).max() <= JMAX[0] * PERIOD + 1e-9
+    settled = np.argmax(np.abs(a[:, 0]) <= 0.1 * AMAX[0] + 1e-9)
+    assert (np.abs(a[settled:, 0]) <= 0.1 * AMAX[0] + 1e-9).all()
+    # The old code braked at the scaled jerk 2: the velocity reached 2.85.
+    assert np.abs(v[:, 0]).max() < 1.01
+    # From rest the new limits alone apply: jerk 2 (20 x 0.1).
+    again = gen.retarget([4.0, 0.0, 0.0])
+    assert_allclose(np.abs(np.asarray(again.ruckig_trajectory.profiles[0][0].j)).max(),
+                    0.1 * JMAX[0], rtol=1e-12)

@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from .errors import InvalidInputError
+from .errors import InfeasibleError, InvalidInputError
 from .ruckig_convert import (
     check_limits_for_ruckig, check_state, check_target, RuckigProblem, to_trajectory)
 from .ruckig_motion import RuckigMotion
@@ -83,9 +83,11 @@ class OnlineGenerator:
         self._steps = 0
         self.working = False
         self._motion = None
-        self._target_problem = RuckigProblem(self.joint_names, self.bounds)
-        self._stop_problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
-        self._ruckig = self._target_problem.ruckig  # each motion gets an output of its own
+        # Per joint, the largest jerk limit in force since the motion being played was
+        # planned, when limits set since are lower (see set_limits); None otherwise.
+        self._carried_jerk = None
+        self._problems = _Problems(self.joint_names, self.bounds)
+        self._ruckig = self._problems.target.ruckig  # each motion gets an output of its own
         self._clear_cache()
 
     # -- commands ---------------------------------------------------------------------------
@@ -192,8 +194,10 @@ class OnlineGenerator:
         """
         target = check_target(positions, velocities, accelerations, self.bounds,
                               self.joint_names, 'target')
-        result = self._target_problem.calculate(self._commanded(), target,
-                                                output=self._ruckig.Trajectory(self.n_joints))
+        start = self._commanded()
+        problems = self._problems_from(start, settle=True)
+        result = problems.target.calculate(start, target,
+                                           output=self._ruckig.Trajectory(self.n_joints))
         motion = RuckigMotion(result, self.joint_names, method='ruckig', start_time=self.time)
         if velocities is not None or accelerations is not None:
             motion = self._motion_ending_at_rest(motion)
@@ -205,13 +209,14 @@ class OnlineGenerator:
         Jerk-limited stop to rest from the commanded state, followed at once; then holds.
 
         Ruckig's velocity interface with target velocity and acceleration zero: the
-        time-optimal braking profile. Returns the stopping
+        time-optimal braking profile, the joints synchronised to stop together; when ruckig
+        finds no synchronised profile (a state far outside limits lowered during the motion),
+        each joint brakes on its own time-optimal profile. Returns the stopping
         :class:`~.ruckig_motion.RuckigMotion` (generator time; its ``trajectory`` is the
         exact core Trajectory).
         """
-        zeros = [0.0] * self.n_joints
-        result = self._stop_problem.calculate(self._commanded(), (zeros, zeros, zeros),
-                                              output=self._ruckig.Trajectory(self.n_joints))
+        start = self._commanded()
+        result = self._problems_from(start, settle=True).stop(start, self._ruckig, self.n_joints)
         motion = RuckigMotion(result, self.joint_names, method='ruckig_stop',
                               start_time=self.time)
         self._load(motion)
@@ -222,10 +227,8 @@ class OnlineGenerator:
         p, v, a, _ = motion.at_time(motion.end_time)
         if max(np.abs(v).max(), np.abs(a).max()) <= REST_TOLERANCE:
             return motion
-        zeros = [0.0] * self.n_joints
-        result = self._stop_problem.calculate((p.tolist(), v.tolist(), a.tolist()),
-                                              (zeros, zeros, zeros),
-                                              output=self._ruckig.Trajectory(self.n_joints))
+        result = self._problems.stop((p.tolist(), v.tolist(), a.tolist()), self._ruckig,
+                                     self.n_joints)
         return motion.then(RuckigMotion(result, self.joint_names, method='ruckig_stop',
                                         start_time=motion.end_time))
 
@@ -233,12 +236,53 @@ class OnlineGenerator:
         """
         Set new limits for what is planned from now on (retarget, stop, look-ahead stops).
 
-        The motion being played keeps its plan.
+        The motion being played keeps its plan. While it moves, a plan from a state that the
+        new limits would have to brake back within them (an acceleration beyond the new
+        limit, or a velocity that ramping the acceleration to zero at the new jerk limit
+        takes beyond its limit) brakes at the jerk limit the motion was planned with, when
+        that is higher: with a lower jerk the acceleration would take longer to ramp down,
+        and the velocity would overshoot even the limits the motion was planned with (a jerk
+        scaled down with ``acceleration_scaling``, say). The stream stays within the higher
+        of the two sets of limits, and within the new ones once braked.
         """
-        self.bounds = check_limits_for_ruckig(limits, self.joint_names)
+        bounds = check_limits_for_ruckig(limits, self.joint_names)
+        carried = None
+        if self.working:
+            carried = self.bounds[4] if self._carried_jerk is None else np.maximum(
+                self._carried_jerk, self.bounds[4])
+            if not (carried > bounds[4]).any():
+                carried = None
+        self._carried_jerk = carried
+        self.bounds = bounds
         self.limits = limits
-        self._target_problem = RuckigProblem(self.joint_names, self.bounds)
-        self._stop_problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
+        self._problems = _Problems(self.joint_names, self.bounds)
+
+    def _problems_from(self, start, settle=False):
+        """
+        Return the ruckig problems to plan from ``start`` ((p, v, a) lists) with.
+
+        Those of the limits in force, or, when :meth:`set_limits` lowered the jerk during the
+        motion and ``start`` needs a brake under the new limits, the same limits at the
+        carried jerk. ``settle``: the plan is played from now on; a plan from a state within
+        the new limits forgets the carried jerk (all it plays is within them).
+        """
+        if self._carried_jerk is None:
+            return self._problems
+        vmax, vmin, amax, amin, jmax = self.bounds
+        v, a = np.asarray(start[1], dtype=float), np.asarray(start[2], dtype=float)
+        slack = 1e-9 * np.maximum(1.0, np.abs(amax))
+        ramp = v + a * np.abs(a) / (2 * jmax)  # the velocity once a is ramped to 0 at jmax
+        if not ((a > amax + slack) | (a < amin - slack) | (ramp > vmax * (1 + 1e-9))
+                | (ramp < vmin * (1 + 1e-9))).any():
+            if settle:
+                self._carried_jerk = None
+            return self._problems
+        braking = self._problems.braking
+        if braking is None:
+            braking = self._problems.braking = _Problems(
+                self.joint_names, (vmax, vmin, amax, amin,
+                                   np.maximum(jmax, self._carried_jerk)))
+        return braking
 
     def stopping_trajectory(self, state, start_time=0.0):
         """
@@ -252,9 +296,7 @@ class OnlineGenerator:
         start = check_state(state.positions, state.velocities, state.accelerations,
                             self.joint_names, 'state')
         start_time = float(finite_array(start_time, 'start_time', ndim=0))
-        zeros = [0.0] * self.n_joints
-        problem = RuckigProblem(self.joint_names, self.bounds, velocity_interface=True)
-        result = problem.calculate(start, (zeros, zeros, zeros))
+        result = self._problems_from(start).stop(start, self._ruckig, self.n_joints)
         return to_trajectory(result, self.joint_names, method='ruckig_stop',
                              start_time=start_time)
 
@@ -378,6 +420,41 @@ class OnlineGenerator:
         self._end = motion.end_time
         self._motion = motion
         self.working = True
+
+
+class _Problems:
+    """
+    The ruckig problems of one set of limits: a retarget and the stops.
+
+    ``braking`` holds, once needed, those of the same limits at a carried jerk
+    (:meth:`OnlineGenerator.set_limits`).
+    """
+
+    def __init__(self, joint_names, bounds):
+        self.joint_names = joint_names
+        self.bounds = bounds
+        self.target = RuckigProblem(joint_names, bounds)
+        self.synchronised_stop = RuckigProblem(joint_names, bounds, velocity_interface=True)
+        self.own_stops = None  # every joint on its own profile: built at the first need
+        self.braking = None
+
+    def stop(self, start, ruckig, n):
+        """
+        Return ruckig's stop from ``start`` ((p, v, a)) into a new ``ruckig.Trajectory``.
+
+        The joints stop together (time synchronisation); when ruckig finds no such profile,
+        each joint stops on its own time-optimal one, which exists from any state.
+        """
+        zeros = [0.0] * n
+        try:
+            return self.synchronised_stop.calculate(start, (zeros, zeros, zeros),
+                                                    output=ruckig.Trajectory(n))
+        except InfeasibleError:
+            if self.own_stops is None:
+                self.own_stops = RuckigProblem(self.joint_names, self.bounds,
+                                               synchronization='none', velocity_interface=True)
+            return self.own_stops.calculate(start, (zeros, zeros, zeros),
+                                            output=ruckig.Trajectory(n))
 
 
 class _TrajectoryPlayer:
