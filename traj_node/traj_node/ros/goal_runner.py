@@ -894,7 +894,8 @@ class GoalRunner:
         later switch time (accepted, not yet started), with all its waypoints, else the
         running goal; the goals it was to take over from are reported ``preempted`` (their
         waypoints are not remembered), and a resume drives the newer goal. The statuses are
-        emitted under the lock, like :meth:`stop`'s.
+        emitted under the lock, like :meth:`stop`'s. A motion without a goal (servo targets)
+        stops, with nothing to resume.
         """
         notes = []
         with self.lock:
@@ -923,6 +924,11 @@ class GoalRunner:
                                'time)')
                 self._fire(goal, GoalEvent.PAUSE,
                            f'{len(goal.resume.positions)} waypoint(s) remain')
+            elif self.generator is not None and self.generator.working:
+                # A motion without a goal (servo targets): it stops, with nothing to resume.
+                self.generator.stop()
+                self._epoch += 1
+                notes.append('no goal to pause: the motion stops (nothing to resume)')
             cancelled = self._cancel_plans('pause')
             for planned in cancelled:
                 if planned.state is GoalState.PAUSED:
