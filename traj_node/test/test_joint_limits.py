@@ -119,12 +119,25 @@ def test_precedence_node_parameters_then_joint_limits_parameters_then_file_then_
     assert_allclose(config.limits.max_jerk, [15.0, 16.0])
 
 
-def test_has_limits_false_leaves_the_quantity_to_the_next_source():
+def test_has_limits_false_removes_the_limit_of_the_sources_below():
+    # As ros2_control's get_joint_limits: has_position_limits false clears the URDF's range
+    # (a joint made continuous), and the flag in the parameters overrides the file's value.
     config = make(robot_description=URDF, max_acceleration=[4.0], max_jerk=[40.0], **{
-        'joint_limits.j1.has_velocity_limits': False, 'joint_limits.j1.max_velocity': 0.1,
         'joint_limits.j1.has_position_limits': False})
-    assert_allclose(config.limits.max_velocity, [1.5, 2.5])  # the URDF's
-    assert config.position_limits[0].tolist() == [-2.0, 2.0]
+    assert config.position_limits[0].tolist() == [-np.inf, np.inf]
+    assert config.position_limits[1].tolist() == [-1.0, 1.0]  # j2 keeps the URDF range
+    with pytest.raises(InvalidInputError) as error:
+        make(robot_description=URDF, max_acceleration=[4.0], max_jerk=[40.0], **{
+            'joint_limits.j1.has_velocity_limits': False, 'joint_limits.j1.max_velocity': 0.1})
+    assert str(error.value).startswith(
+        "max_velocity of joint 'j1' is removed (has_velocity_limits: false in the "
+        "joint_limits parameters) while joint 'j2' has one (from URDF): the planners need it "
+        'for every joint or none')
+    both = {'joint_limits.j1.has_velocity_limits': False,
+            'joint_limits.j2.has_velocity_limits': False}
+    with pytest.raises(InvalidInputError, match='^max_velocity is not set .*: the online '
+                                                'generator needs it$'):
+        make(robot_description=URDF, max_acceleration=[4.0], max_jerk=[40.0], **both)
 
 
 @pytest.mark.parametrize('fields, message', [

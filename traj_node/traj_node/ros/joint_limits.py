@@ -12,10 +12,11 @@ as node parameters (``-p joint_limits.j1.max_velocity:=2.0``, or a parameter fil
 file named by the ``joint_limits_file`` parameter (MoveIt's ``joint_limits.yaml``: a top-level
 ``joint_limits`` mapping; a ROS parameter file with it under ``<node>: ros__parameters:`` is
 read as well). A ``max_*`` value counts only where its ``has_*_limits`` is true, as in
-ros2_control and MoveIt; a ``has_*_limits: false`` leaves the quantity to the next source.
+ros2_control and MoveIt; a ``has_*_limits: false`` removes the quantity for that joint, also
+from the sources below it (ros2_control's ``get_joint_limits`` clears the URDF's limit so).
 The effort, deceleration and soft-limit fields of the format are accepted and not used.
 
-Precedence, per joint and quantity (the first that gives one wins):
+Precedence, per joint and quantity (the first that gives one, or removes it, wins):
 
 1. the node's own parameters ``max_velocity``, ``max_acceleration``, ``max_jerk``;
 2. ``joint_limits.<joint>.*`` parameters;
@@ -139,8 +140,9 @@ def parse_joint(fields, joint, source):
     Parse one joint's fields into the ``{quantity: value}`` they set.
 
     ``"position": (min, max)``, or a positive float for ``velocity``, ``acceleration``,
-    ``jerk``. Quantities whose ``has_*_limits`` is false or absent are left out. ``source``
-    prefixes the field names in errors (e.g. ``"joint_limits.j1."``).
+    ``jerk``; None for a quantity whose ``has_*_limits`` is false (removed). Quantities
+    without their flag are left out. ``source`` prefixes the field names in errors (e.g.
+    ``"joint_limits.j1."``).
     """
     for field in fields:
         if field not in FIELDS and field not in UNUSED:
@@ -155,6 +157,8 @@ def parse_joint(fields, joint, source):
                 raise InvalidInputError(
                     f'{source}{given[0]} is set without {source}{flag}: set {flag} to true '
                     'for it to count (as in ros2_control and MoveIt)')
+            if flag in fields:
+                result[quantity] = None  # has_*_limits: false: no limit
             continue
         missing = [name for name in names if name not in fields]
         if missing:
@@ -211,13 +215,16 @@ def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
             arrays[key] = np.asarray(explicit[key], dtype=float)
             sources[key] = ['parameter ' + key] * n
             continue
-        values, origin = np.full(n, np.nan), [None] * n
+        values, origin, removed = np.full(n, np.nan), [None] * n, [None] * n
         for j, joint in enumerate(joint_names):
             for label, joints in parsed:
                 if quantity in joints.get(joint, {}):
-                    values[j] = joints[joint][quantity]
-                    origin[j] = ('joint_limits parameters' if label == 'parameter'
-                                 else 'joint_limits_file')
+                    where = ('joint_limits parameters' if label == 'parameter'
+                             else 'joint_limits_file')
+                    if joints[joint][quantity] is None:
+                        removed[j] = where
+                    else:
+                        values[j], origin[j] = joints[joint][quantity], where
                     break
             else:
                 if quantity == 'velocity' and urdf_velocity is not None \
@@ -228,11 +235,13 @@ def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
         elif np.isnan(values).any():
             j = int(np.argmax(np.isnan(values)))
             have = joint_names[int(np.argmax(~np.isnan(values)))]
+            state = ('is not set' if removed[j] is None else
+                     f'is removed (has_{quantity}_limits: false in the {removed[j]})')
             raise InvalidInputError(
-                f"{key} of joint '{joint_names[j]}' is not set while joint '{have}' has one "
-                f'(from {origin[int(np.argmax(~np.isnan(values)))]}): give it as '
-                f'joint_limits.{joint_names[j]}.{key} (with has_{quantity}_limits: true) or '
-                f'in the {key} parameter')
+                f"{key} of joint '{joint_names[j]}' {state} while joint '{have}' has one "
+                f'(from {origin[int(np.argmax(~np.isnan(values)))]}): the planners need it '
+                f'for every joint or none; give it as joint_limits.{joint_names[j]}.{key} '
+                f'(with has_{quantity}_limits: true) or in the {key} parameter')
         else:
             arrays[key] = values
         sources[key] = origin
@@ -241,6 +250,7 @@ def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
     for j, joint in enumerate(joint_names):
         for _, joints in parsed:
             if 'position' in joints.get(joint, {}):
-                positions[j] = joints[joint]['position']
+                given = joints[joint]['position']
+                positions[j] = (-np.inf, np.inf) if given is None else given
                 break
     return arrays, positions, sources
