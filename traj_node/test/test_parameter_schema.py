@@ -187,6 +187,24 @@ def test_position_limits_are_the_limits_bounds():
         limited.position_limits = bounds
 
 
+def test_initial_positions_beyond_a_position_limit_are_refused_naming_joint_value_and_bound():
+    from traj_node.ros.joint_limits import PREFIX
+    from traj_node.ros.parameters import make_config
+
+    bounded = {f'{PREFIX}j2.has_position_limits': True, f'{PREFIX}j2.min_position': -1.0,
+               f'{PREFIX}j2.max_position': 0.5}
+    for value in (0.75, -1.25):  # above the upper bound, below the lower one
+        with pytest.raises(InvalidInputError) as error:
+            make_config(params(initial_positions=[9.0, value, 0.0], **bounded))
+        assert str(error.value) == (f"initial_positions position of joint 'j2' is {value}: "
+                                    'beyond its position limits [-1, 0.5]')
+    # At a bound, within the rounding of a plan ending there, and on a joint without limits:
+    # within.
+    config = make_config(params(initial_positions=[9.0, 0.5 + 1e-10, 0.0], **bounded))
+    assert config.initial_positions.tolist() == [9.0, 0.5 + 1e-10, 0.0]
+    assert make_config(params(initial_positions=[9.0, -1.0, 0.0], **bounded)) is not None
+
+
 def test_a_node_config_unpickles_in_a_process_that_never_imports_rclpy():
     from traj_node.ros.parameters import make_config
 

@@ -51,15 +51,17 @@ def assert_within_limits_per_stamp(positions, velocities, accelerations, stamps)
 
 
 @pytest.fixture
-def node(ros):
+def node(ros, request):
     """
     Start the node under test at 500 Hz, spun by its own executor in a thread of its own.
 
     The executor is the one ``traj_node`` runs on, as in production, apart from the test's
     executor and its recorder of 500 setpoints a second (the servo targets come in on the
-    node's intake thread either way).
+    node's intake thread either way). Parametrized indirectly, its parameter is a dict of
+    further node parameters.
     """
-    node = ros.start_node(control_rate=RATE_HZ, setpoint_type='joint_trajectory')
+    node = ros.start_node(control_rate=RATE_HZ, setpoint_type='joint_trajectory',
+                          **getattr(request, 'param', {}))
     with spun_in_thread(node, ros.context, join_timeout=2.0, shutdown_timeout=2.0):
         yield node
 
@@ -164,6 +166,24 @@ def test_a_goal_after_the_targets_stop_takes_over_and_a_stop_ends_servoing(ros, 
     assert (positions[-1] < 1.0 - 1e-3).any()
 
 
+def test_a_pause_during_a_servo_motion_stops_it_with_nothing_to_resume(ros, node):
+    from std_srvs.srv import SetBool
+
+    publisher = servo_publisher(ros)
+    start = len(ros.setpoints)
+    publisher.publish(servo_target(JOINTS, [1.0, 1.0, 1.0]))
+    ros.spin_until(lambda: speed(ros) > 0.3, what='moving')
+    answer = ros.call(SetBool, 'traj_node/pause', SetBool.Request(data=True))
+    assert (answer.success, answer.message) == (
+        True, 'no goal to pause: the motion stops (nothing to resume)')
+    ros.spin_until(lambda: speed(ros) < 1e-9, what='at rest')
+    positions, velocities, accelerations, stamps = stream(ros, start)
+    assert_within_limits_per_stamp(positions, velocities, accelerations, stamps)
+    assert (positions[-1] < 1.0 - 1e-3).all()  # braked short of the target
+    ros.spin_for(0.1)
+    assert_allclose(stream(ros, len(ros.setpoints) - 1)[0][0], positions[-1], atol=1e-12)
+
+
 @pytest.mark.parametrize('names, positions, velocities, reason', [
     (['j1', 'jx', 'j3'], [0.1, 0.2, 0.3], None, "joint_names[1] 'jx' is not a joint"),
     (JOINTS, [0.1, float('nan'), 0.3], None, 'points[0].positions'),
@@ -187,6 +207,171 @@ def test_a_bad_servo_target_is_refused_by_field_and_the_motion_goes_on(ros, node
     assert reason in refusals[0]['reason'], refusals[0]
     positions_, velocities_, accelerations_, stamps = stream(ros, start)
     assert_within_limits_per_stamp(positions_, velocities_, accelerations_, stamps)
+
+
+J1_WITHIN_1 = {f'joint_limits.j1.{name}': value for name, value in (
+    ('has_position_limits', True), ('min_position', -1.0), ('max_position', 1.0))}
+
+
+@pytest.mark.parametrize('node', [J1_WITHIN_1], indirect=True)
+def test_refusals_are_reported_once_per_kind_not_once_per_value(ros, node):
+    """
+    Check that refusals are reported once per kind: field, joint and rule.
+
+    A client pushing j1 further past its limit with every target (each refusal naming another
+    value) is told once; a refusal of another kind is told; after a target is taken, the first
+    refusal is told again.
+    """
+    publisher = servo_publisher(ros)
+    publisher.publish(servo_target(JOINTS, [0.5, 0.0, 0.0]))
+    ros.spin_until(lambda: node.servo.taken == 1, what='the first target taken')
+
+    def refused(positions, velocities=None):
+        count = node.servo.refused
+        publisher.publish(servo_target(JOINTS, positions, velocities))
+        ros.spin_until(lambda: node.servo.refused > count, what=f'the refusal of {positions}')
+
+    for k in range(5):
+        refused([1.0 + 0.01 * (k + 1), 0.0, 0.0])
+    refused([0.5, 0.0, 0.0], [0.0, 5.0, 0.0])   # another kind: a velocity beyond its limit
+    refused([0.5, 0.0, 0.0], [0.0, 6.0, 0.0])
+    publisher.publish(servo_target(JOINTS, [0.2, 0.0, 0.0]))
+    ros.spin_until(lambda: node.servo.taken == 2, what='the valid target taken')
+    refused([1.5, 0.0, 0.0])
+    # Statuses arrive in the order emitted: once the last expected one is in, all are.
+    ros.spin_until(lambda: len(servo_statuses(ros)) >= 5, what='the statuses')
+    assert [(s['state'], s['reason']) for s in servo_statuses(ros)] == [
+        ('servoing', 'targets from ~/servo_goal are followed'),
+        ('refused', "servo target refused: points[0] position of joint 'j1' is 1.01: beyond "
+                    'its position limits [-1, 1]'),
+        ('refused', "servo target refused: points[0].velocities of joint 'j2' is 5: must be "
+                    'within [-1, 1] (its velocity/acceleration limits)'),
+        ('servoing', 'targets from ~/servo_goal are followed'),
+        ('refused', "servo target refused: points[0] position of joint 'j1' is 1.5: beyond "
+                    'its position limits [-1, 1]')]
+    assert node.servo.refused == 8
+    ros.wait_final([0.2, 0.0, 0.0], atol=1e-9)
+
+
+def test_refusal_kinds_differ_in_field_joint_and_rule_not_in_values():
+    from traj_node.ros.servo import refusal_kind
+
+    reason = "points[0] position of joint 'j1' is 1.001: beyond its position limits [-1, 1]"
+    assert refusal_kind(reason) == ("points[#] position of joint 'j1' is #: beyond its position "
+                                    'limits [#, #]')
+    assert refusal_kind(reason.replace('1.001', '-2.5e+03')) == refusal_kind(reason)
+    assert refusal_kind(reason.replace("'j1'", "'j2'")) != refusal_kind(reason)
+    assert refusal_kind("points[0].velocities of joint 'j2' is inf: must be finite") == (
+        "points[#].velocities of joint 'j2' is #: must be finite")
+
+
+@pytest.mark.parametrize('node', [{'max_resync_distance': 0.05}], indirect=True)
+def test_at_rest_a_servo_target_starts_where_a_goal_starts_and_is_refused_as_it_is(ros, node):
+    """
+    Check that at rest a servo target gets a goal's start state, and its refusal.
+
+    Joint_states 0.3 rad from the commanded state (the robot moved while idle): the target is
+    refused with the goal's reason, once for any number of targets, and nothing moves. Within
+    max_resync_distance the motion starts from the measured state, as a goal does.
+    """
+    from sensor_msgs.msg import JointState
+
+    driver = ros.client.create_publisher(JointState, 'joint_states', 10)
+    publisher = servo_publisher(ros)
+
+    def reading_in(positions, condition, what):
+        reading = JointState(name=JOINTS, position=positions)
+        # Published all along: the reading stays fresh (a stale one is no start state).
+        ros.spin_until(lambda: (driver.publish(reading), np.array_equal(
+            node.runner.measured_positions, positions) and condition())[1], what=what)
+
+    reading_in([0.0, 0.3, 0.0], lambda: True, 'the reading 0.3 rad off')
+    for k in range(3):
+        publisher.publish(servo_target(JOINTS, [0.1, 0.1 + 0.01 * k, 0.1]))
+        reading_in([0.0, 0.3, 0.0], lambda: node.servo.refused == k + 1, f'refusal {k + 1}')
+    goal = ros.next_status(ros.send(joint_goal(JOINTS, [[0.1, 0.1, 0.1]])))
+    assert goal['state'] == 'rejected'
+    assert goal['reason'] == (
+        "joint_states position of joint 'j2' is 0.3, 0.3 from the commanded 0: more than "
+        'max_resync_distance = 0.05, so the robot is not where it was commanded; no motion '
+        'starts (the stream holds the commanded state)')
+    # The goal's status came after the servo ones: they are all in.
+    assert [(s['state'], s['reason']) for s in servo_statuses(ros)] == [
+        ('refused', f"servo target refused: {goal['reason']}")]
+    assert node.servo.taken == 0
+    assert ros.last_positions() == [0.0, 0.0, 0.0]
+    # Within the distance: from the measured state, the stream continuous from there.
+    start = len(ros.setpoints)
+    publisher.publish(servo_target(JOINTS, [0.1, 0.1, 0.1]))
+    reading_in([0.0, 0.04, 0.0], lambda: node.servo.taken == 1, 'the target taken')
+    ros.wait_final([0.1, 0.1, 0.1], atol=1e-9)
+    positions, velocities, accelerations, stamps = stream(ros, start)
+    first = int(np.argmax(np.abs(positions).max(axis=1) > 0))
+    assert positions[first, 1] >= 0.04, positions[first]
+    assert_within_limits_per_stamp(positions[first:], velocities[first:],
+                                   accelerations[first:], stamps[first:])
+    ros.spin_until(lambda: len(servo_statuses(ros)) == 2, what='servoing')
+    assert servo_statuses(ros)[-1]['state'] == 'servoing'
+
+
+def test_a_target_beyond_the_limits_in_force_is_refused_on_arrival_and_leaves_the_slot():
+    """
+    Check that velocities and accelerations are checked on arrival.
+
+    Against the limits the generator plans with (scalings included): a refused target does not
+    replace the valid one waiting for the tick, which is then taken.
+    """
+    from traj_node.ros.goal_runner import GoalRunner
+    from traj_node.ros.parameters import make_config
+    from traj_node.ros.servo import ServoInput
+
+    parameters = {'joint_names': JOINTS, **LIMITS, 'initial_positions': [0.0, 0.0, 0.0],
+                  'control_rate': RATE_HZ, 'planning_process': False}
+    statuses = []
+    runner = GoalRunner(make_config(parameters), statuses.append)
+    servo = runner.servo = ServoInput(runner)
+
+    def offered(positions, velocities=None, accelerations=None):
+        msg = servo_target(JOINTS, positions, velocities)
+        if accelerations is not None:
+            msg.points[0].accelerations = [float(a) for a in accelerations]
+        return servo.offer(msg)
+
+    def run_to_rest():
+        now = 0.0
+        for _ in range(int(10 * RATE_HZ)):  # a deadline: 10 s of control ticks
+            now += PERIOD
+            setpoint = runner.step(now)
+            if not setpoint.working:
+                return setpoint
+        raise AssertionError('no rest within 10 s')
+
+    assert offered([0.5, -0.5, 0.5])
+    assert not offered([0.6, 0.6, 0.6], [0.0, 5.0, 0.0])
+    assert not offered([0.6, 0.6, 0.6], accelerations=[0.0, 0.0, 7.0])
+    # Arriving at -0.9 with 3.9 means -0.9 - 3.9^2 / (2 * 40) = -1.09 just before.
+    assert not offered([0.6, 0.6, 0.6], [0.0, -0.9, 0.0], [0.0, 3.9, 0.0])
+    assert [s.reason for s in statuses] == [
+        "servo target refused: points[0].velocities of joint 'j2' is 5: must be within "
+        '[-1, 1] (its velocity/acceleration limits)',
+        "servo target refused: points[0].accelerations of joint 'j3' is 7: must be within "
+        '[-6, 6] (its velocity/acceleration limits)',
+        'servo target refused: points[0] velocity before the acceleration ramp '
+        "(v - a|a|/(2 max_jerk)) of joint 'j2' is -1.090125: must be within [-1, 1] (its "
+        'velocity/acceleration limits)']
+    assert_allclose(run_to_rest().positions, [0.5, -0.5, 0.5], atol=1e-9)
+    assert (servo.taken, servo.refused) == (1, 3)
+    assert statuses[-1].state == 'servoing'
+    # velocity_scaling 0.5 halves the velocity limits of what is planned next: 0.7 is beyond.
+    runner.reconfigure(make_config({**parameters, 'velocity_scaling': 0.5}))
+    assert offered([0.0, 0.0, 0.0], [0.0, 0.4, 0.0])
+    assert not offered([0.0, 0.0, 0.0], [0.0, 0.7, 0.0])
+    assert statuses[-1].reason == (
+        "servo target refused: points[0].velocities of joint 'j2' is 0.7: must be within "
+        '[-0.5, 0.5] (its velocity/acceleration limits)')
+    setpoint = run_to_rest()
+    assert (servo.taken, servo.refused) == (2, 4)
+    assert setpoint.positions[1] > 0.0  # it passed 0 at 0.4 rad/s and came back to rest after
 
 
 def test_two_points_are_not_a_servo_target(ros, node):

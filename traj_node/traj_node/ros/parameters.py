@@ -177,6 +177,10 @@ def make_config(params):
                            scaling_velocity=value['velocity_scaling'],
                            scaling_acceleration=value['acceleration_scaling'])
     initial = _joint_array(value['initial_positions'], 'initial_positions', names)
+    if initial is not None:
+        # The first commanded state: beyond a position limit no goal could start from it (as
+        # joint_states there are not taken as a start state).
+        limits.check_positions(initial, 'initial_positions', names)
     from .obstacles import load_node_scene  # collision checks: only with a scene file
 
     scene = load_node_scene(fields['robot_description'], fields['base_link'], names,

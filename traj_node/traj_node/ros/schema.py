@@ -228,7 +228,8 @@ SCHEMA = (
           "plan's knots with p/v/a: exact for a quintic-interpolating controller up to degree "
           '5; higher degrees sampled at the control period).', bounds=Range(0.0, 10.0)),
     _spec('initial_positions', DOUBLE_ARRAY, NO_DEFAULT, 'Start positions when no '
-          'joint_states arrive.', read_only=True, **_derived('initial_positions')),
+          'joint_states arrive (within the position limits, else refused).', read_only=True,
+          **_derived('initial_positions')),
     _spec('scale_infeasible_timing', BOOL, False, 'Slow down timed goals that break a limit '
           'instead of rejecting them.'),
     _spec('simulate', BOOL, False, 'Run a simulated robot in the same process (publishes '

@@ -8,12 +8,16 @@ the target in; the motion then comes to rest after it). ``time_from_start`` and
 the message does not name keep their commanded positions as their target.
 
 Each message is checked when it arrives (one point, known joints, finite values, positions
-within the position limits, velocities and accelerations within their limits) and put in a
-single slot, replacing a target not yet taken: only the newest matters. At every control tick
-the streaming thread takes the slot and retargets the online generator from the commanded
-state (:meth:`~traj_node.core.online.OnlineGenerator.retarget`, ruckig's jerk-limited
-time-optimal motion; tens of microseconds), so the stream stays continuous in position,
-velocity and acceleration whatever the targets do, at the node's full control rate.
+within the position limits, velocities and accelerations within the limits the generator plans
+with now) and put in a single slot, replacing a target not yet taken: only the newest matters;
+a refused message leaves the slot as it was. At every control tick the streaming thread takes
+the slot and retargets the online generator from the commanded state
+(:meth:`~traj_node.core.online.OnlineGenerator.retarget`, ruckig's jerk-limited time-optimal
+motion; tens of microseconds), so the stream stays continuous in position, velocity and
+acceleration whatever the targets do, at the node's full control rate. When the motion is at
+rest a target starts where a goal starts (the runner's start state): from fresh joint_states
+within ``max_resync_distance`` of the commanded state, and is refused, as a goal is, when they
+are further away (the robot is not where it was commanded).
 
 A servo target takes over from goals: the goals running, scheduled or paused are reported
 ``preempted``, and those received or being planned ``stopped`` (while targets keep coming the
@@ -23,10 +27,13 @@ sent after them servo again.
 
 On ``~/status`` (id ``servo``): ``servoing`` when targets are taken (once, and again after a
 refusal), ``refused`` (WARN, with the reason naming the field) when one is refused, once per
-reason until a target is taken again, so a client streaming bad targets at 500 Hz does not
-flood the topic. A refused target changes nothing: the motion in progress goes on.
+kind of refusal (:func:`refusal_kind`: the field, joint and rule, not the value) until the kind
+changes or a target is taken, so a client streaming bad targets at 500 Hz, or pushing a joint
+further past its limit with every target, does not flood the topic. A refused target changes
+nothing: the motion in progress goes on.
 """
 
+import re
 import threading
 
 import numpy as np
@@ -34,11 +41,27 @@ import numpy as np
 from .conversions import joint_goal_from_msg, MAX_GOAL_POSITION
 from .goal_state import GoalEvent, GoalStatus, OK, WARN
 from ..core import InvalidInputError, MAX_MAGNITUDE, TrajectoryError
+from ..core.ruckig_convert import check_limits_for_ruckig, check_target
 
 SERVO_STATUS_ID = 'servo'
 SERVO_TOPIC = '~/servo_goal'
 # Only the newest target matters: a short queue, reliable (what a default publisher offers).
 SERVO_QUEUE_DEPTH = 5
+# A quoted name (joint, topic) in a refusal's reason, and a number (value, bound, index).
+_QUOTED = re.compile(r"('[^']*')")
+_NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?\b(?:inf|nan)\b')
+
+
+def refusal_kind(reason):
+    """
+    Return the kind of a refusal: its ``reason`` with every number outside quotes as ``#``.
+
+    Two refusals of one kind name the same field, joint and rule, and differ at most in the
+    values (a joint pushed further past its limit, a measured position further away): they are
+    reported once. Quoted names keep their digits (joint 'j1' is not joint 'j2').
+    """
+    parts = _QUOTED.split(reason)
+    return ''.join(part if k % 2 else _NUMBER.sub('#', part) for k, part in enumerate(parts))
 
 
 def _servo_qos():
@@ -89,7 +112,7 @@ class ServoInput:
         self.runner = runner
         self._lock = threading.Lock()
         self._target = None        # (columns, positions, velocities, accelerations) or None
-        self._reported = None      # the reason last reported refused, "" once servoing
+        self._reported = None      # the kind last reported refused, "" once servoing
         self.received = self.taken = self.refused = 0
         self._names = self._index = None  # the node's joints and their columns
 
@@ -120,7 +143,8 @@ class ServoInput:
         """
         Check a servo message and make it the target the next tick takes.
 
-        Returns True, or False when it is refused (reported on the status).
+        Returns True, or False when it is refused (reported on the status); a refused message
+        leaves a target not yet taken in place.
         """
         self.received += 1
         try:
@@ -165,6 +189,17 @@ class ServoInput:
         if config.limits.has_positions:
             config.limits.subset(columns).check_positions(
                 positions[None], 'points', [names[c] for c in columns])
+        if velocities is not None or accelerations is not None:
+            # The check retarget makes at the tick, against the limits the generator plans
+            # with now (scalings included), so that a target no motion can pass is refused
+            # here rather than replace a valid one in the slot. (Limits changed before the tick
+            # are checked again there.)
+            generator = self.runner.generator
+            bounds = (generator.bounds if generator is not None
+                      else check_limits_for_ruckig(config.limits, names))
+            check_target(positions, velocities, accelerations,
+                         tuple(bound[columns] for bound in bounds),
+                         [names[c] for c in columns], 'points[0]', checked=True)
         return columns, positions, velocities, accelerations
 
     # -- the streaming thread's side (runner lock held) -------------------------------------
@@ -172,8 +207,10 @@ class ServoInput:
         """
         Retarget to the newest target, if one came since the last tick.
 
-        The runner's lock is held. A target that cannot be planned is refused; nothing changes
-        then.
+        The runner's lock is held. The motion starts from the runner's start state: the
+        commanded state while moving; at rest re-synchronised to fresh joint_states, or refused
+        when they are beyond ``max_resync_distance`` (as a goal is). A target that cannot be
+        planned is refused; nothing changes then.
         """
         if self._target is None:
             return
@@ -185,8 +222,9 @@ class ServoInput:
         if runner._closed:
             return  # shutting down: the brake is played, no new motion starts
         try:
-            if runner.generator is None:
-                runner._start_state()  # a first generator, from fresh joint_states
+            # Where a goal would start: a first generator from fresh joint_states, at rest a
+            # new one from them when they are within max_resync_distance (else refused).
+            runner._start_state()
             generator = runner.generator
             columns, positions, velocities, accelerations = target
             n = generator.n_joints
@@ -214,9 +252,15 @@ class ServoInput:
                                    reason=f'targets from {SERVO_TOPIC} are followed'))
 
     def _refuse(self, reason):
-        """Count and report a refused target (the runner's lock is held)."""
+        """
+        Count and report a refused target (the runner's lock is held).
+
+        Reported when its kind (:func:`refusal_kind`) differs from the refusal reported last,
+        or when a target was taken since.
+        """
         self.refused += 1
-        if reason != self._reported:
-            self._reported = reason
+        kind = refusal_kind(reason)
+        if kind != self._reported:
+            self._reported = kind
             self.runner.emit(GoalStatus(SERVO_STATUS_ID, 'refused', WARN,
                                         reason=f'servo target refused: {reason}'))
