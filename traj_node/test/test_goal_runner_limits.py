@@ -6,7 +6,7 @@ come to rest), and that brake must stay inside the joints' position limits too, 
 plan up to the target.
 """
 
-from conftest import JOINTS
+from conftest import JOINTS, LIMITS
 import numpy as np
 from test_node_concurrency import make_runner, states
 from traj_node.ros import goal_runner
@@ -145,3 +145,43 @@ def test_joint_states_are_judged_by_the_position_limits_in_force():
         np.array([[-np.inf, 1.05], [-np.inf, np.inf], [-np.inf, np.inf]])))
     runner.update_measured(JOINTS, [1.1, 0.0, 0.0])
     assert problems[-1].startswith("joint_states position of joint 'j1' is 1.1")
+
+
+# -- limits lowered during a motion ------------------------------------------------------------
+def test_a_goal_planned_after_acceleration_scaling_is_lowered_mid_motion_keeps_the_speed_limit():
+    """
+    Check a goal planned from a state that limits lowered mid-motion must brake back within.
+
+    j1 speeds up towards 5 (v 1, a 4, j 40). At 0.3 s, at 0.95 rad/s and 2 rad/s², the
+    acceleration_scaling drops to 0.1 (a 0.4, j 4) and a goal back to -1 comes. Planned by
+    ruckig from the switch state at the scaled jerk 4, the brake of the acceleration took so
+    long that j1 reached 1.29 rad/s; planned at the jerk the motion was planned with, it stays
+    within 1, and the goal ends where it was sent.
+    """
+    from dataclasses import replace
+
+    runner, statuses = make_runner()
+    first = runner.submit_joint_goal(goal_runner.JointGoal(
+        np.array([[5.0, 0.0, 0.0]]), joint_names=tuple(JOINTS)))
+    assert first.state == 'accepted', first
+    for _ in range(60):  # 0.3 s at 200 Hz
+        setpoint = runner.step(0.0)
+    assert 0.9 < setpoint.velocities[0] < 1.0 and setpoint.accelerations[0] > 1.0
+    config = runner.config
+    from traj_node.core import Limits
+
+    runner.reconfigure(replace(config, limits=Limits.create(
+        JOINTS, min_position=config.limits.min_position,
+        max_position=config.limits.max_position, scaling_acceleration=0.1, **LIMITS)))
+    second = runner.submit_joint_goal(goal_runner.JointGoal(
+        np.array([[-1.0, 0.0, 0.0]]), joint_names=tuple(JOINTS)))
+    assert second.state == 'accepted', second
+    fastest = 0.0
+    for _ in range(6000):
+        setpoint = runner.step(0.0)
+        fastest = max(fastest, abs(setpoint.velocities[0]))
+        if 'succeeded' in states(statuses, second.goal_id):
+            break
+    assert states(statuses, second.goal_id)[-1] == 'succeeded'
+    assert abs(setpoint.positions[0] + 1.0) < 1e-6
+    assert fastest <= 1.0 * (1 + 1e-9)

@@ -257,6 +257,41 @@ class OnlineGenerator:
         self.limits = limits
         self._problems = _Problems(self.joint_names, self.bounds)
 
+    def limits_from(self, state):
+        """
+        Return the :class:`~traj_node.core.request.Limits` to plan a motion from ``state`` with.
+
+        The limits in force, or, when :meth:`set_limits` lowered the jerk during the motion and
+        ``state`` needs a brake under the new limits, the same limits at the jerk the motion was
+        planned with: what the generator's own stops and retargets use (see
+        :meth:`set_limits`), for a plan made elsewhere from a state of this motion (a goal
+        planned from :meth:`state_at` a switch time).
+        """
+        if not isinstance(state, State):
+            raise InvalidInputError(f'state must be a State, got {type(state).__name__}')
+        if self._carried_jerk is None or not self._needs_brake(
+                state.velocities, state.accelerations):
+            return self.limits
+        from dataclasses import replace  # local: only after limits changed mid-motion
+
+        return replace(self.limits,
+                       max_jerk=np.maximum(self.bounds[4], self._carried_jerk))
+
+    def _needs_brake(self, velocities, accelerations):
+        """
+        Return whether a state must be braked back within the limits in force.
+
+        Its acceleration is beyond them, or ramping it to zero at the jerk limit takes the
+        velocity beyond them.
+        """
+        vmax, vmin, amax, amin, jmax = self.bounds
+        v = np.asarray(velocities, dtype=float)
+        a = np.asarray(accelerations, dtype=float)
+        slack = 1e-9 * np.maximum(1.0, np.abs(amax))
+        ramp = v + a * np.abs(a) / (2 * jmax)  # the velocity once a is ramped to 0 at jmax
+        return bool(((a > amax + slack) | (a < amin - slack) | (ramp > vmax * (1 + 1e-9))
+                     | (ramp < vmin * (1 + 1e-9))).any())
+
     def _problems_from(self, start, settle=False):
         """
         Return the ruckig problems to plan from ``start`` ((p, v, a) lists) with.
@@ -268,15 +303,11 @@ class OnlineGenerator:
         """
         if self._carried_jerk is None:
             return self._problems
-        vmax, vmin, amax, amin, jmax = self.bounds
-        v, a = np.asarray(start[1], dtype=float), np.asarray(start[2], dtype=float)
-        slack = 1e-9 * np.maximum(1.0, np.abs(amax))
-        ramp = v + a * np.abs(a) / (2 * jmax)  # the velocity once a is ramped to 0 at jmax
-        if not ((a > amax + slack) | (a < amin - slack) | (ramp > vmax * (1 + 1e-9))
-                | (ramp < vmin * (1 + 1e-9))).any():
+        if not self._needs_brake(start[1], start[2]):
             if settle:
                 self._carried_jerk = None
             return self._problems
+        vmax, vmin, amax, amin, jmax = self.bounds
         braking = self._problems.braking
         if braking is None:
             braking = self._problems.braking = _Problems(

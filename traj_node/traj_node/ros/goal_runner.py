@@ -585,6 +585,12 @@ class GoalRunner:
                         switch_time = start_time
                     state = self.generator.state_at(switch_time)
                 epoch, config = self._epoch, self.config
+                if switch_time is not None:
+                    # After limits lowered mid-motion, a state they must brake back within is
+                    # braked at the jerk the motion was planned with (OnlineGenerator.set_limits).
+                    limits = self.generator.limits_from(state)
+                    if limits is not config.limits:
+                        config = replace(config, limits=limits)
                 self._building = goal  # a cancel of this goal (only) cancels the executor's job
             began = time.perf_counter()
             try:
