@@ -73,10 +73,13 @@ __all__ = [
     'quintic_through_points',
     # input checks shared with the other layers
     'finite_array', 'joint_names_list', 'joint_vector',
+    # a target state against jerk-limited limits (what the online generator checks)
+    'check_limits_for_ruckig', 'check_target',
 ]
 
 
 _ONLINE = ('OnlineGenerator', 'Setpoint')
+_RUCKIG_CHECKS = ('check_limits_for_ruckig', 'check_target')
 
 
 def __getattr__(name):
@@ -84,4 +87,8 @@ def __getattr__(name):
         from . import online
 
         return getattr(online, name)
+    if name in _RUCKIG_CHECKS:
+        from . import ruckig_convert
+
+        return getattr(ruckig_convert, name)
     raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

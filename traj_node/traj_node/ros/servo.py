@@ -40,8 +40,8 @@ import numpy as np
 
 from .conversions import joint_goal_from_msg, MAX_GOAL_POSITION
 from .goal_state import GoalEvent, GoalStatus, OK, WARN
-from ..core import InvalidInputError, MAX_MAGNITUDE, TrajectoryError
-from ..core.ruckig_convert import check_limits_for_ruckig, check_target
+from ..core import (check_limits_for_ruckig, check_target, InvalidInputError, MAX_MAGNITUDE,
+                    TrajectoryError)
 
 SERVO_STATUS_ID = 'servo'
 SERVO_TOPIC = '~/servo_goal'
