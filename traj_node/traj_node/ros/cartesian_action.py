@@ -51,11 +51,10 @@ import functools
 import math
 
 import numpy as np
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 
 from . import plan_jobs
-from .follow_trajectory import _ActionGoal, _Records, NOT_ACTIVE
+from .action_goals import ActionGoal, GoalActionServer, Rejected
 from .plan_executor import InlineExecutor, ProcessExecutor
 from ..core import (
     CollisionError,
@@ -234,69 +233,52 @@ def _set_pose(msg, position, quaternion):
     o.x, o.y, o.z, o.w = (float(x) for x in quaternion)
 
 
-class _Record(_ActionGoal):
+class _Record(ActionGoal):
     """An accepted goal, with its number of segments (for the feedback's segment index)."""
 
     segments = None  # set by the execute callback, before the goal is enqueued
 
 
-class CartesianActionServer:
+class CartesianActionServer(GoalActionServer):
     """``~/execute_cartesian`` and ``~/plan_cartesian`` on ``node``, driving ``node.runner``."""
 
+    goal_name = 'ExecuteCartesian goal'
+
     def __init__(self, node, action_type, service_type, callback_group):
-        self.node = node
-        self.action_type = action_type
         self.service_type = service_type
         from traj_node_interfaces.msg import CartesianSegment
 
         self.segment_type = CartesianSegment
-        self.goals = _Records(lambda handle: _Record(handle, node.executor))
         self._planner = None  # the plan service's executor, created at its first request
-        self.server = ActionServer(
-            node, action_type, '~/execute_cartesian', execute_callback=self._execute,
-            goal_callback=self._on_goal, cancel_callback=self._on_cancel,
-            callback_group=callback_group)
+        super().__init__(node, action_type, '~/execute_cartesian', callback_group,
+                         record=_Record)
         # Its own group: one plan at a time, on one executor thread (stop and pause keep theirs).
         self.service = node.create_service(service_type, '~/plan_cartesian', self._on_plan,
                                            callback_group=MutuallyExclusiveCallbackGroup())
-        period = 1.0 / node.config.feedback_rate
-        self.timer = node.create_timer(period, self._feedback, callback_group=callback_group)
 
     def _convert(self, msg):
         return goal_from_msg(msg, self.node.config, self.segment_type)
 
     # -- the action ----------------------------------------------------------------------------
-    def _on_goal(self, request):
-        if not self.node.streaming_expected:  # a lifecycle node that is not active
-            self.node.runner.reject(f'ExecuteCartesian goal: {NOT_ACTIVE}')
-            return GoalResponse.REJECT
+    def refusal(self, request):
         try:
             self._convert(request)
         except InvalidInputError as error:
-            self.node.runner.reject(f'ExecuteCartesian goal: INVALID: {error}')
-            return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+            return f'INVALID: {error}'
+        return None
 
-    async def _execute(self, handle):
-        Result = self.action_type.Result
-        record = self.goals.get(handle)  # first: a cancel from now on finds it
+    def prepare(self, request, record):
         try:  # again: the parameters (base_link) may have changed since it was accepted
-            goal = self._convert(handle.request)
+            goal = self._convert(request)
         except InvalidInputError as error:
-            handle.abort()
-            self.goals.drop(handle)
-            return Result(error_code=Result.INVALID, error_string=f'rejected: {error}',
-                          sample_index=-1)
+            Result = self.action_type.Result
+            raise Rejected(Result(error_code=Result.INVALID, error_string=f'rejected: {error}',
+                                  sample_index=-1)) from None
         record.segments = len(goal.segments)
-        runner = self.node.runner
-        record.started(runner.enqueue_cartesian_goal(goal.segments, goal.plan_poses,
-                                                     listener=record.listen), runner)
-        final = await record.outcome(runner, self.node.executor)
-        result = self._result(handle, final)
-        self.goals.drop(handle)  # after the result: a cancel now is refused
-        return result
+        return lambda runner, listener: runner.enqueue_cartesian_goal(
+            goal.segments, goal.plan_poses, listener=listener)
 
-    def _result(self, handle, final):
+    def result(self, handle, final):
         Result = self.action_type.Result
         result = Result(sample_index=-1)
         if final.state == 'rejected':
@@ -313,22 +295,11 @@ class CartesianActionServer:
         result.error_string = final.message
         return result
 
-    def _on_cancel(self, handle):
-        record = self.goals.get(handle)
-        return CancelResponse.REJECT if record is None else record.cancel(self.node.runner)
-
-    def _feedback(self):
-        records = self.goals.records()
-        if not records:
-            return
-        commanded, _ = self.node.runner.commanded_and_measured()
-        for record in records:
-            if not record.wants_feedback(self.node.runner, commanded):
-                continue
-            progress = self.node.runner.progress(record.goal_id)
-            if progress is not None:
-                record.handle.publish_feedback(
-                    self._feedback_msg(record, progress, commanded.positions))
+    def feedback(self, record, commanded, measured):
+        progress = self.node.runner.progress(record.goal_id)
+        if progress is not None:
+            record.handle.publish_feedback(
+                self._feedback_msg(record, progress, commanded.positions))
 
     def _feedback_msg(self, record, progress, positions):
         now, start_time, end_time, pose_times = progress
@@ -422,8 +393,7 @@ class CartesianActionServer:
         return self._planner
 
     def destroy(self):
-        self.timer.cancel()
-        self.server.destroy()
+        super().destroy()
         self.node.destroy_service(self.service)
         if self._planner is not None:
             self._planner.close()

@@ -38,12 +38,9 @@ joints) are ignored. Feedback at ``feedback_rate``: joint_names, desired (the co
 setpoint), actual (joint_states) and error, over the node's joints.
 """
 
-import threading
-
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.task import Future
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from .action_goals import GoalActionServer, Rejected
 from .conversions import joint_goal_from_msg, stamp_seconds
 from .tolerances import DEFAULT_STOPPED_VELOCITY, Tolerances
 from ..core import InvalidInputError
@@ -52,8 +49,6 @@ from ..core import InvalidInputError
 ABORTING = {'preempted', 'stopped', 'superseded', 'rejected'}
 # The default of header_age_tolerance, s: a stamp this old still starts the goal now.
 HEADER_AGE_TOLERANCE_S = 0.5
-# Why a lifecycle node that is not active refuses goals (see .lifecycle_node).
-NOT_ACTIVE = 'the node is not active: goals are taken in the active state only'
 
 
 def declare_constraints(node, joint_names):
@@ -82,157 +77,23 @@ def declare_constraints(node, joint_names):
     return defaults
 
 
-class _ActionGoal:
-    """
-    What the server knows of one accepted goal.
-
-    The runner's id, its final status (a Future completed from the runner's lock by
-    :meth:`listen`), and its statuses so far. A cancel that comes before the runner has the
-    goal is accepted and applied once it has it (:meth:`started`).
-    """
-
-    def __init__(self, handle, executor):
-        self.handle = handle
-        self.goal_id = None
-        self.final = Future(executor=executor)
-        # A done callback makes completing the Future wake the executor at once.
-        self.final.add_done_callback(lambda _: None)
-        self.due = None  # a canceled goal's wait for its result (see outcome)
-        self.executing = False
-        self.in_motion = False  # accepted (scheduled, playing or paused), not settling
-        self.cancel_pending = False
-        self.lock = threading.Lock()  # goal_id and cancel_pending
-
-    def listen(self, status):
-        if status.state in ('accepted', 'resumed'):
-            self.in_motion = True
-        elif status.state == 'settling':
-            self.in_motion = False
-        if status.state in ('executing', 'settling'):
-            self.executing = True
-        if status.final and not self.final.done():
-            self.final.set_result(status)
-
-    async def outcome(self, runner, executor):
-        """
-        Return the final status of the goal once its result may be set.
-
-        A canceled goal's result waits for rclpy to have taken the cancel (the handle is
-        canceling: only then can it end CANCELED) and, when the cancel stopped the motion the
-        goal was in, for that stop to be over: at rest, or a newer goal has taken over the
-        motion. The feedback timer's :meth:`wants_feedback` sees both.
-        """
-        final = await self.final
-        if final.state == 'canceled' and not self._result_due(runner):
-            self.due = Future(executor=executor)
-            self.due.add_done_callback(lambda _: None)
-            await self.due
-        return final
-
-    def _result_due(self, runner):
-        """Return whether a canceled goal's result may be set (see :meth:`outcome`)."""
-        if not self.handle.is_cancel_requested:
-            return False
-        # A cancel that stops the motion clears its goals (no goal is active while it brakes):
-        # an active goal is a newer one that took over, or one the motion still plays (the
-        # canceled goal was replaced at a later switch: no stop to wait for).
-        return not self.in_motion or not runner.moving or runner.active is not None
-
-    def wants_feedback(self, runner, commanded):
-        """
-        Return whether to publish feedback now (executing, not final).
-
-        Called from the feedback timer; completes the wait of :meth:`outcome`.
-        """
-        if self.due is not None:
-            if not self.due.done() and self._result_due(runner):
-                self.due.set_result(True)
-            return False
-        return self.executing and commanded is not None and not self.final.done()
-
-    def started(self, goal_id, runner):
-        """Take the runner's id of the goal, and apply a cancel that came before it."""
-        with self.lock:
-            self.goal_id = goal_id
-            pending = self.cancel_pending
-        if pending:
-            runner.cancel(goal_id)
-
-    def cancel(self, runner):
-        """
-        Return the CancelResponse to a client's cancel of this goal.
-
-        A goal the runner does not have yet is always canceled (by :meth:`started`), as a
-        joint_trajectory_controller accepts the cancel of any goal of its own.
-        """
-        with self.lock:
-            goal_id = self.goal_id
-            if goal_id is None:
-                self.cancel_pending = True
-                return CancelResponse.ACCEPT
-        return CancelResponse.ACCEPT if runner.cancel(goal_id) else CancelResponse.REJECT
-
-
-class _Records:
-    """
-    An action server's records of its goals (:class:`_ActionGoal`), by goal id.
-
-    A record is made by whichever comes first: the goal's execute callback or a cancel of it
-    (a client may cancel a goal as soon as it is accepted, before the execute callback has
-    run). It is dropped once the goal's result is set, so that a later cancel finds the
-    handle no longer active and is refused.
-    """
-
-    def __init__(self, make):
-        self.make = make  # handle -> a new record
-        self.lock = threading.Lock()
-        self.by_id = {}
-
-    def get(self, handle):
-        """Return the record of ``handle``, made now if it has none and is active, or None."""
-        key = bytes(handle.goal_id.uuid)
-        with self.lock:
-            record = self.by_id.get(key)
-            if record is None and handle.is_active:
-                record = self.by_id[key] = self.make(handle)
-            return record
-
-    def drop(self, handle):
-        with self.lock:
-            self.by_id.pop(bytes(handle.goal_id.uuid), None)
-
-    def records(self):
-        with self.lock:
-            return list(self.by_id.values())
-
-
-class FollowTrajectoryServer:
+class FollowTrajectoryServer(GoalActionServer):
     """The action server on ``node`` (a TrajNode), driving ``node.runner``."""
 
+    goal_name = 'FollowJointTrajectory goal'
+
     def __init__(self, node, action_type, callback_group):
-        self.node = node
-        self.action_type = action_type
-        self.goals = _Records(lambda handle: _ActionGoal(handle, node.executor))
         names = list(node.config.joint_names)
         self.default_tolerances = declare_constraints(node, names)
-        self.server = ActionServer(
-            node, action_type, '~/follow_joint_trajectory',
-            execute_callback=self._execute, goal_callback=self._on_goal,
-            cancel_callback=self._on_cancel, callback_group=callback_group)
-        period = 1.0 / node.config.feedback_rate
-        self.timer = node.create_timer(period, self._feedback, callback_group=callback_group)
+        super().__init__(node, action_type, '~/follow_joint_trajectory', callback_group)
 
     # -- goal callback: validate --------------------------------------------------------------
-    def _on_goal(self, request):
-        if not self.node.streaming_expected:  # a lifecycle node that is not active
-            self.node.runner.reject(f'FollowJointTrajectory goal: {NOT_ACTIVE}')
-            return GoalResponse.REJECT
+    def refusal(self, request):
         try:
             self._validate(request)
         except _Refused as refused:
-            self.node.runner.reject(f'FollowJointTrajectory goal: {refused.code}: {refused}')
-            return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+            return f'{refused.code}: {refused}'
+        return None
 
     def _validate(self, goal, accepting=True):
         """
@@ -285,25 +146,17 @@ class FollowTrajectoryServer:
         return joint_goal, tolerances
 
     # -- execution -----------------------------------------------------------------------------
-    async def _execute(self, handle):
-        record = self.goals.get(handle)  # first: a cancel from now on finds it
+    def prepare(self, request, record):
         try:  # again: joint_states may have gone stale since it was accepted
-            joint_goal, tolerances = self._validate(handle.request, accepting=False)
+            joint_goal, tolerances = self._validate(request, accepting=False)
         except _Refused as refused:
-            handle.abort()
-            self.goals.drop(handle)
             Result = self.action_type.Result
-            return Result(error_code=getattr(Result, refused.code),
-                          error_string=f'rejected: {refused}')
+            raise Rejected(Result(error_code=getattr(Result, refused.code),
+                                  error_string=f'rejected: {refused}')) from None
         goal = _with_tolerances(joint_goal, tolerances)
-        runner = self.node.runner
-        record.started(runner.enqueue_joint_goal(goal, listener=record.listen), runner)
-        final = await record.outcome(runner, self.node.executor)
-        result = self._result(handle, final)
-        self.goals.drop(handle)  # after the result: a cancel now is refused
-        return result
+        return lambda runner, listener: runner.enqueue_joint_goal(goal, listener=listener)
 
-    def _result(self, handle, final):
+    def result(self, handle, final):
         Result = self.action_type.Result
         result = Result()
         reason = final.reason
@@ -326,19 +179,9 @@ class FollowTrajectoryServer:
         result.error_string = f'{final.state}: {reason}' if reason else final.state
         return result
 
-    def _on_cancel(self, handle):
-        record = self.goals.get(handle)
-        return CancelResponse.REJECT if record is None else record.cancel(self.node.runner)
-
     # -- feedback ------------------------------------------------------------------------------
-    def _feedback(self):
-        records = self.goals.records()
-        if not records:
-            return
-        commanded, measured = self.node.runner.commanded_and_measured()
-        for record in records:
-            if record.wants_feedback(self.node.runner, commanded):
-                record.handle.publish_feedback(self._feedback_msg(commanded, measured))
+    def feedback(self, record, commanded, measured):
+        record.handle.publish_feedback(self._feedback_msg(commanded, measured))
 
     def _feedback_msg(self, commanded, measured):
         feedback = self.action_type.Feedback()
@@ -356,10 +199,6 @@ class FollowTrajectoryServer:
                 error.velocities = (v - velocities).tolist()
             feedback.error = error
         return feedback
-
-    def destroy(self):
-        self.timer.cancel()
-        self.server.destroy()
 
 
 class _Refused(Exception):

@@ -35,7 +35,7 @@ from std_msgs.msg import String
 
 from . import node as node_module
 from . import parameters, qos
-from .follow_trajectory import NOT_ACTIVE
+from .action_goals import NOT_ACTIVE
 from ..core import InvalidInputError
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
