@@ -64,3 +64,23 @@ def recorded(seed=0, **kwargs):
     buffer = RecordingBuffer(JOINTS)
     verdicts = [buffer.add(*message) for message in messages]
     return buffer, buffer.recording(), verdicts, t, measured
+
+
+def replay_deviation_at_samples(recording, replay):
+    """
+    Return (max |replay - sample| over every sample, samples inside the replayed sections).
+
+    Each sample i is compared with the replay at the replay time that plays its recording
+    time u_i: tau(u_i) = offset + factor * integral of lambda (the section's exact warp).
+    """
+    sections = [p for p in replay.parts if p.kind == 'section']
+    worst, covered = 0.0, 0
+    for part, timing in zip(sections, replay.sections):
+        inside = ((recording.times >= part.recording_start - 1e-12)
+                  & (recording.times <= part.recording_end + 1e-12))
+        u = recording.times[inside]
+        tau = timing.offset + timing.factor * timing.profile.evaluate(u)[2]
+        worst = max(worst, float(np.abs(replay.trajectory(tau)
+                                        - recording.positions[inside]).max()))
+        covered += int(inside.sum())
+    return worst, covered

@@ -24,6 +24,7 @@ from recording_helpers import (
     QUANTUM,
     RATE_HZ,
     recorded,
+    replay_deviation_at_samples,
     TOLERANCE,
 )
 from scipy.interpolate import CubicSpline
@@ -50,7 +51,8 @@ def test_buffer_keeps_every_sample_maps_names_and_counts_each_refusal():
     counts = recording.counts
     duplicates = sum(1 for k in range(len(t)) if k % 40 == 7)
     assert counts == {'received': len(verdicts), 'kept': len(t), 'duplicate': duplicates,
-                      'out_of_order': 2, 'missing_joint': 1, 'non_finite': 1, 'malformed': 0}
+                      'out_of_order': 2, 'missing_joint': 1, 'non_finite': 1, 'malformed': 0,
+                      'non_finite_velocity': 0}
     assert verdicts.count('kept') == len(t)
     assert "without joint 'j2'" in buffer.problems['missing_joint']
     assert "position of joint 'j1' is nan" in buffer.problems['non_finite']
@@ -392,3 +394,143 @@ def test_the_example_recording_plans_and_the_figure_script_runs(tmp_path, capsys
     deviation = float(done.stdout.split('max deviation against the recorded samples: ')[1]
                       .split()[0])
     assert deviation <= 1e-3
+
+
+# -- non-finite velocities, the gap threshold, skipped sections, units, CSV names ------------
+def test_non_finite_velocities_are_dropped_and_the_positions_kept():
+    """ros2_control's joint_state_broadcaster sends NaN velocities for position-only joints."""
+    names = ['j1', 'j2']
+    buffer = RecordingBuffer(names)
+    for k in range(50):
+        assert buffer.add(1_000_000_000 + k * 10_000_000, names, [0.001 * k, 0.2],
+                          [float('nan'), 0.0] if k >= 10 else [0.1, 0.0]) == 'kept'
+    # A non-finite position still refuses its message.
+    assert buffer.add(1_500_000_000, names, [float('nan'), 0.2], [0.0, 0.0]) == 'non_finite'
+    recording = buffer.recording()
+    assert recording.n_samples == 50
+    assert_allclose(recording.positions[:, 0], 0.001 * np.arange(50))
+    assert recording.velocities is None      # not every kept message had (finite) velocities
+    assert recording.counts['non_finite_velocity'] == 40
+    assert recording.counts['non_finite'] == 1
+    assert "velocity of joint 'j1' is nan" in buffer.problems['non_finite_velocity']
+    assert '40 kept without their non-finite velocities' in buffer.summary()
+    # The count is written when it is not 0, and files without it still load (as 0).
+    assert recording.to_dict()['counts']['non_finite_velocity'] == 40
+    old = recording.to_dict()
+    del old['counts']['non_finite_velocity']
+    assert Recording.from_dict(old).counts['non_finite_velocity'] == 0
+    assert 'non_finite_velocity' not in Recording.from_dict(old).to_dict()['counts']
+
+
+@pytest.mark.parametrize('rate_hz, jitter_s, threshold', [
+    (200.0, 0.0, 0.05), (20.0, 1e-3, 0.2), (10.0, 0.0, 0.4)])
+def test_the_default_gap_threshold_follows_the_sample_rate(rate_hz, jitter_s, threshold):
+    """
+    Check the default gap threshold: max(0.05 s, 4 median sample spacings).
+
+    At 20 Hz with 1 ms of stamp jitter, or at 10 Hz (joint_state_publisher's rate), a fixed
+    0.05 s made nearly every interval a gap; now the motion is one section and the replay
+    passes within the tolerance of every sample.
+    """
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 6.0, 1.0 / rate_hz)
+    t = t + rng.uniform(-jitter_s, jitter_s, len(t))
+    t -= t[0]
+    q = np.stack([0.3 * np.sin(0.5 * np.pi * t), 0.2 * np.cos(0.4 * np.pi * t)], axis=1)
+    recording = Recording.create(['a', 'b'], t, q)
+    assert recording.gap_threshold == pytest.approx(threshold, rel=0.05)
+    assert recording.gaps == [] and recording.sections() == [(0, len(t))]
+    loose = {'max_velocity': 2.0, 'max_acceleration': 10.0, 'max_jerk': 200.0}
+    replay = plan_replay(recording, loose)
+    deviation, covered = replay_deviation_at_samples(recording, replay)
+    assert covered == len(t)
+    assert deviation <= TOLERANCE, deviation
+    # A pause of 5 sample periods (and more than 0.05 s) is a gap at any of these rates.
+    paused = np.concatenate([t[:40], t[40:] + max(5.0 / rate_hz, 0.06)])
+    assert len(Recording.create(['a', 'b'], paused, q).gaps) == 1
+    # A threshold given is used as given, and the file holds the threshold used.
+    assert Recording.create(['a', 'b'], t, q, gap_threshold=0.05).gap_threshold == 0.05
+    assert recording.to_dict()['gap_threshold'] == recording.gap_threshold
+    assert Recording.from_dict(recording.to_dict()).gap_threshold == recording.gap_threshold
+    buffered = RecordingBuffer(['a', 'b'])
+    for time, row in zip(t, q):
+        buffered.add(int(round(time * 1e9)), ['a', 'b'], row)
+    assert buffered.recording().gap_threshold == pytest.approx(recording.gap_threshold,
+                                                               abs=1e-9)   # stamps in ns
+
+
+def test_a_section_too_short_to_fit_is_refused_not_left_out_of_the_replay():
+    """Four samples between two pauses: the replay would bridge past them, 0.3 rad away."""
+    t = np.concatenate([np.arange(0, 1.0, 0.01), [1.2, 1.21, 1.22, 1.23],
+                        np.arange(1.5, 2.5, 0.01)])
+    q = np.stack([0.3 * np.sin(0.5 * np.pi * t), 0.2 * np.cos(0.4 * np.pi * t)], axis=1)
+    q[100:104] += 0.3          # the arm was moved during the short burst
+    loose = {'max_velocity': 2.0, 'max_acceleration': 10.0, 'max_jerk': 200.0}
+    recording = Recording.create(['a', 'b'], t, q)
+    assert recording.gap_threshold == 0.05
+    assert clean_recording(recording).skipped == ((100, 104),)
+    with pytest.raises(InvalidInputError,
+                       match=r'samples 100 to 103 \(t = 1.2 to 1.23 s, 4 samples\) lie between '
+                             r'pauses longer than gap_threshold = 0.05 s \(0.21 s and 0.27 s\)'
+                             r'.*replay would leave them out; raise the gap_threshold above '
+                             r'0.21 s'):
+        plan_replay(recording, loose)
+    # Above the suggested threshold the burst joins its neighbours and is replayed.
+    joined = Recording.create(['a', 'b'], t, q, gap_threshold=0.3)
+    replay = plan_replay(joined, loose)
+    deviation, covered = replay_deviation_at_samples(joined, replay)
+    assert covered == len(t) and deviation <= TOLERANCE, deviation
+
+
+@pytest.mark.parametrize('units, match', [
+    ({'position': 'deg'}, r"units.position is 'deg': must be rad or m"),
+    ({'position': 'rad', 'velocity': 'deg/s'}, r"units.velocity is 'deg/s': must be rad/s"),
+    ({'position': 'm', 'velocity': 'rad/s'}, r"units.velocity is 'rad/s': must be m/s"),
+    ({'time': 'ms'}, r"units.time is 'ms': recordings are stamped in s"),
+])
+def test_units_other_than_rad_or_m_are_refused(units, match):
+    t = np.arange(10) * 0.01
+    with pytest.raises(InvalidInputError, match=match):
+        Recording.create(['a'], t, np.zeros((10, 1)), units=units)
+    with pytest.raises(InvalidInputError, match=match):
+        Recording.from_dict({**Recording.create(['a'], t, np.zeros((10, 1))).to_dict(),
+                             'units': units})
+
+
+def test_metre_recordings_get_metre_per_second_velocities():
+    t = np.arange(10) * 0.01
+    recording = Recording.create(['slide'], t, np.zeros((10, 1)), units={'position': 'm'})
+    assert recording.units == {'time': 's', 'position': 'm', 'velocity': 'm/s'}
+
+
+def test_csv_refuses_joint_names_it_cannot_hold_and_compare_reads_any_csv_name(tmp_path):
+    from traj_node.tools.recording_files import load_motion
+
+    t = np.arange(0.0, 1.0, 0.01)
+    q = np.stack([np.sin(t), np.cos(t)], axis=1)
+    for names in (['arm,1', 'arm2'], ['a\nb', 'c']):
+        recording = Recording.create(names, t, q)
+        with pytest.raises(InvalidInputError, match=r'joint name .* has a comma or a line '
+                                                    r'break: it cannot be a CSV column name'):
+            save_recording(recording, tmp_path / 'names.csv')
+        assert not (tmp_path / 'names.csv').exists()
+        assert load_recording(save_recording(recording, tmp_path / 'names.yaml')).joint_names \
+            == names
+    # traj-plan CSV output for joints named 'arm-1' and 'arm.2': the names are kept.
+    plan = tmp_path / 'plan.csv'
+    plan.write_text('t,arm-1_pos,arm.2_pos,arm-1_vel,arm.2_vel\n' + ''.join(
+        f'{x},{np.sin(x)},{np.cos(x)},{np.cos(x)},{-np.sin(x)}\n' for x in t.tolist()))
+    names, times, positions, velocities, _ = load_motion(plan)
+    assert names == ['arm-1', 'arm.2']
+    assert_array_equal(times, t)
+    assert_allclose(positions, q, rtol=0, atol=0)
+    assert_allclose(velocities[:, 1], -np.sin(t), rtol=0, atol=0)
+    cases = {'notes.txt': ('joint goal\nsent 3 points, accepted\nok\n',
+                           'is neither a recording nor traj-plan output'),
+             'one_row.csv': ('t,a_pos\n0.0,0.1\n', 'has 1 sample row: a motion needs at least 2'),
+             'text.csv': ('t,a_pos\n0.0,0.1\n0.1,zero\n', r"line 3: 'zero' is not a number"),
+             'short.csv': ('t,a_pos\n0.0,0.1\n0.1\n', 'line 3 has 1 values: expected 2')}
+    for name, (content, match) in cases.items():
+        (tmp_path / name).write_text(content)
+        with pytest.raises(InvalidInputError, match=match):
+            load_motion(tmp_path / name)

@@ -384,12 +384,12 @@ def joint_state(names, positions, stamp_ns, velocities=()):
     return msg
 
 
-def teach_node(ros, **parameters):
+def teach_node(ros, node_name='traj_teach', **parameters):
     """Start a TeachNode in the harness's namespace and executor."""
     from rclpy.parameter import Parameter
     from traj_node.ros.teach_node import teach_node_class
 
-    node = teach_node_class()('traj_teach', context=ros.context, namespace=ros.namespace,
+    node = teach_node_class()(node_name, context=ros.context, namespace=ros.namespace,
                               parameter_overrides=[Parameter(name, value=value)
                                                    for name, value in parameters.items()])
     return ros.add(node)
@@ -439,7 +439,8 @@ def test_record_service_starts_stops_saves_and_never_overwrites(ros, tmp_path):
     assert recording.start_stamp_ns == 5_000_000_000
     assert_allclose(recording.positions[-1], sent_positions)
     assert recording.counts == {'received': 64, 'kept': 60, 'duplicate': 1, 'out_of_order': 1,
-                                'missing_joint': 1, 'non_finite': 1, 'malformed': 0}
+                                'missing_joint': 1, 'non_finite': 1, 'malformed': 0,
+                                'non_finite_velocity': 0}
     assert [g.after for g in recording.gaps] == [39]
     # A recording of one sample is refused with its reason and writes nothing ...
     assert ros.call(SetBool, service, SetBool.Request(data=True)).success
@@ -574,3 +575,185 @@ def test_a_recording_replays_through_the_node_within_tolerance(ros, tmp_path, ca
     assert "recording joint 'j9' is unknown to the node" in err
     assert traj_teach(['play', str(path), '--speed', '3']) == 2
     assert '--speed is 3.0: must be in [0.1, 2]' in capsys.readouterr().err
+
+
+# -- NaN velocities, limits, failed saves, names, ROS arguments, play's status --------------
+def test_nan_velocities_fall_back_to_the_position_band():
+    """joint_state_broadcaster sends NaN velocities for joints without a velocity interface."""
+    states, poses, _ = taught_stream(3, with_velocities=False)
+    recorder, _ = auto_recorder([(t, q, np.full(3, np.nan)) for t, q, _ in states])
+    assert len(recorder.poses) == 4
+    assert_allclose(recorder.positions, poses, atol=0.005)   # as without velocities
+    assert recorder.dropped_velocities == len(states)
+    assert "velocity of joint 'j1' is nan" in recorder.velocity_problem
+    manual = TeachRecorder(['a', 'b'])
+    manual.add_state(0.0, [0.1, 0.2], [np.nan, 0.0])
+    assert_array_equal(manual.record().positions, [0.1, 0.2])
+    with pytest.raises(InvalidInputError, match=r'positions\[0\] is nan'):
+        manual.add_state(0.1, [np.nan, 0.2], [0.0, 0.0])
+
+
+def test_record_checks_the_limits_before_the_poses_are_taught(tmp_path):
+    done = subprocess.run(
+        teach_command('record', '--out', str(tmp_path / 't.yaml'), '--joints', 'a,b',
+                      '--max-velocity', '1,1,1'),
+        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120,
+        env=dict(os.environ))
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert 'limits.max_velocity has 3 values: expected 2' in done.stderr
+
+
+def feed(node, first, count, names=('a', 'b'), velocities=()):
+    """Hand ``count`` 200 Hz joint states straight to the node's callback."""
+    for k in range(first, first + count):
+        node._on_joint_state(joint_state(names, [0.001 * k] * len(names),
+                                         5_000_000_000 + k * 5_000_000, velocities))
+
+
+def test_limits_are_checked_at_start_and_never_cost_the_recording(ros, tmp_path):
+    from traj_node.tools.recording_files import load_recording
+
+    # Known joints: a limit of the wrong length or sign refuses the start, with the reason.
+    node = teach_node(ros, 'rec_length', joint_names=['a', 'b'], output=str(tmp_path / 'l.yaml'),
+                      max_velocity=[1.0, 1.0, 1.0])
+    started, message = node.start()
+    assert not started and 'max_velocity has 3 values: expected 2' in message, message
+    node = teach_node(ros, 'rec_sign', output=str(tmp_path / 's.yaml'), max_velocity=[-1.0])
+    started, message = node.start()
+    assert not started and 'is -1.0: must be > 0' in message, message
+    # Joints from the first message: recorded, and saved without the limits that do not fit.
+    node = teach_node(ros, 'rec_late', output=str(tmp_path / 'late.yaml'),
+                      max_velocity=[1.0, 1.0], max_jerk=[50.0])
+    assert node.start()[0]
+    feed(node, 0, 200, names=('a', 'b', 'c'))
+    (warning,) = node.warnings
+    assert 'saved without its limits: max_velocity has 2 values: expected 3' in warning
+    path, message = node.stop()
+    assert path == str(tmp_path / 'late.yaml'), message
+    assert 'saved without limits: max_velocity has 2 values: expected 3' in message
+    recording = load_recording(path)
+    assert recording.n_samples == 200 and recording.limits is None
+    # Limits that fit are in the file.
+    node = teach_node(ros, 'rec_fit', output=str(tmp_path / 'fit.yaml'),
+                      max_velocity=[1.0, 2.0, 3.0], max_jerk=[50.0])
+    assert node.start()[0]
+    feed(node, 0, 20, names=('a', 'b', 'c'))
+    assert load_recording(node.stop()[0]).limits == {'max_velocity': [1.0, 2.0, 3.0],
+                                                     'max_jerk': [50.0, 50.0, 50.0]}
+
+
+def test_a_failed_save_keeps_the_recording_for_a_retry(ros, tmp_path, monkeypatch, capsys):
+    from std_srvs.srv import SetBool
+    from traj_node.ros.teach_node import _save_elsewhere
+    from traj_node.tools.recording_files import load_recording
+
+    stick = tmp_path / 'stick'
+    stick.mkdir()
+    node = teach_node(ros, joint_names=['a', 'b'], output=str(stick / 'motion.yaml'))
+    assert node.start()[0]
+    feed(node, 0, 100)
+    stick.rmdir()                   # e.g. the drive was unplugged
+    response = node._on_record(SetBool.Request(data=False), SetBool.Response())
+    assert not response.success
+    assert f"not saved: {stick / 'motion.yaml'} cannot be written (No such file" in \
+        response.message
+    assert node.recording and len(node.buffer) == 100
+    feed(node, 100, 20)             # the recording goes on
+    stick.mkdir()
+    response = node._on_record(SetBool.Request(data=False), SetBool.Response())
+    assert response.success, response.message
+    recording = load_recording(stick / 'motion.yaml')
+    assert recording.n_samples == 120
+    assert_allclose(recording.positions[:, 0], 0.001 * np.arange(120))
+    assert sorted(p.name for p in stick.iterdir()) == ['motion.yaml']   # no partial file
+    # traj-teach record --continuous at exit: saved in the working directory instead, under
+    # a free name.
+    assert node.start()[0]
+    feed(node, 200, 50)
+    gone = tmp_path / 'gone' / 'motion.yaml'
+    node.output = str(gone)
+    assert node.stop()[0] is None
+    work = tmp_path / 'work'
+    work.mkdir()
+    (work / 'motion.yaml').write_text('an earlier recording')
+    monkeypatch.chdir(work)
+    assert _save_elsewhere(node, str(gone)) == 1
+    assert f"the recording is saved to {work / 'motion-2.yaml'} instead" in \
+        capsys.readouterr().err
+    assert load_recording(work / 'motion-2.yaml').n_samples == 50
+    assert (work / 'motion.yaml').read_text() == 'an earlier recording'
+    assert not node.recording
+
+
+def test_a_new_session_never_writes_over_an_earlier_recording(ros, tmp_path):
+    out = tmp_path / 'motion.yaml'
+    out.write_text('an earlier session')
+    node = teach_node(ros, output=str(out))
+    for expected in ('motion-2.yaml', 'motion-3.yaml'):
+        assert node.start()[0]
+        feed(node, 0, 10, names=('a',))
+        path, message = node.stop()
+        assert path == str(tmp_path / expected), message
+        assert f'to {path}' in message
+    assert f'({out} exists)' not in message      # said for the session's first file
+    assert out.read_text() == 'an earlier session'
+
+
+def test_the_first_refusal_of_each_kind_is_warned_when_it_arrives(ros, tmp_path):
+    node = teach_node(ros, joint_names=['a', 'b'], output=str(tmp_path / 'm.yaml'))
+    assert node.start()[0]
+    feed(node, 0, 100)                                 # stamps 5 s to 5.495 s
+    assert node.warnings == []
+    # A simulation reset: the clock goes back to 0.1 s.
+    node._on_joint_state(joint_state(['a', 'b'], [0.0, 0.0], 100_000_000))
+    (warning,) = node.warnings
+    assert ('out of order: stamp 0.100000000 s is 5.395 s before the last kept one '
+            '(5.495000000 s): the clock went back') in warning, warning
+    node._on_joint_state(joint_state(['a', 'b'], [0.0, 0.0], 110_000_000))
+    assert len(node.warnings) == 1 and node.buffer.counts['out_of_order'] == 2
+    # NaN velocities: kept with their positions, warned once.
+    feed(node, 100, 10, velocities=[np.nan, 0.0])
+    assert len(node.buffer) == 110 and len(node.warnings) == 2
+    assert "non finite velocity: velocity of joint 'a' is nan" in node.warnings[1]
+    path, message = node.stop()
+    assert '10 kept without their non-finite velocities' in message
+
+
+def test_ros_arguments_reach_rclpy_and_the_rest_the_parser(tmp_path, capsys):
+    import rclpy
+    from rclpy.context import Context
+    from traj_node.core.recording import Recording
+    from traj_node.ros.teach_node import build_parser, main, split_ros_arguments
+    from traj_node.ros.teach_node import teach_node_class
+    from traj_node.tools.recording_files import save_recording
+
+    argv = ['record', '--continuous', '--out', 'm.yaml', '--ros-args', '-p',
+            'use_sim_time:=true']
+    own, ros_args = split_ros_arguments(argv)
+    assert own == argv[:4] and build_parser().parse_args(own).continuous
+    context = Context()
+    rclpy.init(args=ros_args, context=context)   # as the recorder initialises rclpy
+    try:
+        node = teach_node_class()('traj_teach_args', context=context)
+        assert node.get_parameter('use_sim_time').value is True
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    t = np.arange(10) * 0.01
+    path = save_recording(Recording.create(['a'], t, t[:, None]), tmp_path / 'r.yaml')
+    assert main(['compare', str(path), str(path), '--ros-args', '-p',
+                 'use_sim_time:=true']) == 0
+    assert 'max deviation 0' in capsys.readouterr().out
+
+
+def test_play_without_a_status_in_time_exits_1(ros, tmp_path, capsys):
+    from trajectory_msgs.msg import JointTrajectory
+    from traj_node.ros.teach_node import main
+
+    path = manual_recorder([[0.0], [1.0]], names=['a']).save(tmp_path / 'taught.yaml')
+    goals = []    # a subscriber, but no node that answers with a status
+    ros.client.create_subscription(JointTrajectory, 'traj_node/joint_goal', goals.append, 10)
+    assert main(['play', str(path), '--namespace', f'{ros.namespace}/traj_node',
+                 '--timeout', '20', '--status-timeout', '0.3']) == 1
+    err = capsys.readouterr().err
+    assert 'no accepted/rejected status from' in err and '--status-timeout 0.3 s' in err

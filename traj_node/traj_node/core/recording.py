@@ -11,9 +11,12 @@ Three pieces live here, all pure (numpy, scipy; no rclpy, no files):
 - :class:`RecordingBuffer` takes joint-state messages one by one as they arrive. It maps
   their joint names onto the recording's joint order, keeps every accepted message with its
   stamp and refuses (and counts) the rest: a message missing a joint, one with a non-finite
-  value, a duplicate stamp, a stamp older than the last kept one.
+  position, a duplicate stamp, a stamp older than the last kept one. Non-finite velocities
+  (ros2_control's joint_state_broadcaster sends NaN for a joint without a velocity
+  interface) do not refuse a message: it is kept with its positions only (and counted).
 - :class:`Recording` is the validated result: times (N,), positions (N, n), optional
-  velocities (N, n), with the gaps longer than ``gap_threshold`` marked. Its mapping form
+  velocities (N, n), with the gaps longer than ``gap_threshold`` marked. Unless given, the
+  threshold follows the sample rate: :func:`default_gap_threshold`. Its mapping form
   (:meth:`Recording.to_dict`, :meth:`Recording.from_dict`) is what the YAML and CSV files of
   :mod:`traj_node.tools.recording_files` hold.
 - :func:`clean_recording` fits each gap-free section with a smoothing spline, so that sensor
@@ -53,12 +56,19 @@ from .validation import joint_names_list
 
 RECORDING_FORMAT = 'traj_node/joint_recording'
 RECORDING_VERSION = 1
+# The default gap threshold is the larger of this (s) and GAP_SPACING_FACTOR median sample
+# spacings (default_gap_threshold): at 200 Hz a pause of 0.05 s is a gap, at 10 Hz one of 0.4 s.
 DEFAULT_GAP_THRESHOLD_S = 0.05
+GAP_SPACING_FACTOR = 4.0
 DEFAULT_TOLERANCE = 1e-3          # rad (or m): the cleaned motion's bound on the deviation
 SPLINE_DEGREE = 5                 # quintic: jerk continuous, limits checked exactly
 MIN_SECTION_SAMPLES = SPLINE_DEGREE + 1
+# ``non_finite`` counts messages refused for a non-finite position; ``non_finite_velocity``
+# the messages kept without their non-finite velocities (files without it read it as 0).
 COUNT_KEYS = ('received', 'kept', 'duplicate', 'out_of_order', 'missing_joint', 'non_finite',
-              'malformed')
+              'malformed', 'non_finite_velocity')
+# Units a recording may be in: its values are used as they are (rad or m, per s).
+POSITION_UNITS = {'rad': 'rad/s', 'm': 'm/s'}
 # The coarsest knot spacing tried: one interval per this many seconds of a section.
 COARSEST_SPACING_S = 1.0
 # The finest: two samples per knot interval (finer would leave intervals without data).
@@ -89,6 +99,21 @@ class Gap:
         return self.end - self.start
 
 
+def default_gap_threshold(times):
+    """
+    Return the gap threshold (s) of a recording whose threshold is not given.
+
+    The larger of :data:`DEFAULT_GAP_THRESHOLD_S` and :data:`GAP_SPACING_FACTOR` times the
+    median spacing of ``times``: a pause is a gap when it lasts several sample periods, so
+    the stamp jitter of a 20 Hz stream or the 0.1 s period of a 10 Hz one
+    (joint_state_publisher's default rate) is not taken for pauses.
+    """
+    t = np.asarray(times, dtype=float)
+    if len(t) < 2:
+        return DEFAULT_GAP_THRESHOLD_S
+    return max(DEFAULT_GAP_THRESHOLD_S, GAP_SPACING_FACTOR * float(np.median(np.diff(t))))
+
+
 @dataclass(frozen=True)
 class Recording:
     """
@@ -109,9 +134,11 @@ class Recording:
     source_topic : str
         The joint-state topic sampled ('' if unknown).
     units : dict
-        ``{"time": "s", "position": "rad", "velocity": "rad/s"}`` by default.
+        ``{"time": "s", "position": "rad", "velocity": "rad/s"}`` by default; the position
+        unit is rad or m, the velocity unit rad/s or m/s.
     gap_threshold : float
-        Pauses longer than this (s) between two samples are gaps (:attr:`gaps`).
+        Pauses longer than this (s) between two samples are gaps (:attr:`gaps`): the
+        threshold given, else :func:`default_gap_threshold` of the times.
     counts : dict
         What the recorder received, kept and refused (keys of :data:`COUNT_KEYS`).
     limits : dict or None
@@ -135,7 +162,7 @@ class Recording:
 
     @classmethod
     def create(cls, joint_names, times, positions, velocities=None, *, start_stamp_ns=0,
-               source_topic='', units=None, gap_threshold=DEFAULT_GAP_THRESHOLD_S,
+               source_topic='', units=None, gap_threshold=None,
                counts=None, limits=None, replay=None, field_prefix='samples'):
         """
         Return a checked recording.
@@ -156,9 +183,11 @@ class Recording:
             The joint-state topic sampled ('' if unknown).
         units : dict, optional
             Unit fields that replace the defaults ``{"time": "s", "position": "rad",
-            "velocity": "rad/s"}``; the time unit must be s.
-        gap_threshold : float
-            Pauses longer than this (s) between two samples are gaps (:attr:`gaps`).
+            "velocity": "rad/s"}``: time s, position rad or m, velocity rad/s or m/s (the
+            position's per second; a position in m without a velocity unit gets m/s).
+        gap_threshold : float, optional
+            Pauses longer than this (s) between two samples are gaps (:attr:`gaps`). None:
+            :func:`default_gap_threshold` of ``times``.
         counts : dict, optional
             What the recorder received, kept and refused (keys of :data:`COUNT_KEYS`).
         limits : dict, optional
@@ -191,21 +220,29 @@ class Recording:
         p = _sample_matrix(positions, f'{field_prefix}.positions', names, t)
         v = None if velocities is None else _sample_matrix(
             velocities, f'{field_prefix}.velocities', names, t)
-        threshold = _positive(gap_threshold, 'gap_threshold')
-        merged_units = dict(DEFAULT_UNITS)
-        for key, value in (units or {}).items():
-            if key not in DEFAULT_UNITS:
-                raise InvalidInputError(
-                    f"units.{key} is not a unit field (known: {', '.join(DEFAULT_UNITS)})")
-            if not isinstance(value, str) or not value:
-                raise InvalidInputError(f'units.{key} is {value!r}: must be a non-empty string')
-            merged_units[key] = value
-        if merged_units['time'] != 's':
-            raise InvalidInputError(
-                f"units.time is '{merged_units['time']}': recordings are stamped in s")
+        threshold = (default_gap_threshold(t) if gap_threshold is None
+                     else _positive(gap_threshold, 'gap_threshold'))
+        merged_units = _units(units)
         return cls(names, t, p, v, int(start_stamp_ns), str(source_topic or ''), merged_units,
                    threshold, _counts(counts, len(t)), _limits(limits, names),
                    _replay_settings(replay))
+
+    @staticmethod
+    def checked_limits(limits, joint_names):
+        """
+        Return the limits a recording of ``joint_names`` stores, checked; None for none.
+
+        ``limits`` maps ``max_velocity`` ... to one value per joint (or one for all); the
+        result has a list of n floats per field. Lets a recorder check its limits before it
+        records.
+
+        Raises
+        ------
+        InvalidInputError
+            An unknown field, a value that is not > 0, or a list of the wrong length.
+
+        """
+        return _limits(limits, joint_names_list(joint_names))
 
     # -- views -------------------------------------------------------------------------------
     @property
@@ -274,7 +311,9 @@ class Recording:
             'start_stamp': {'sec': self.start_stamp_ns // 1_000_000_000,
                             'nanosec': self.start_stamp_ns % 1_000_000_000},
             'gap_threshold': self.gap_threshold,
-            'counts': dict(self.counts),
+            # A count that files before it did not have is written only when it is not 0.
+            'counts': {key: value for key, value in self.counts.items()
+                       if value or key != 'non_finite_velocity'},
             'gaps': [{'after_sample': g.after, 'from': g.start, 'to': g.end}
                      for g in self.gaps],
         }
@@ -339,8 +378,7 @@ class Recording:
         return cls.create(
             data['joint_names'], samples['t'], samples['positions'], samples.get('velocities'),
             start_stamp_ns=start_ns, source_topic=data.get('source_topic', ''),
-            units=data.get('units'),
-            gap_threshold=data.get('gap_threshold', DEFAULT_GAP_THRESHOLD_S),
+            units=data.get('units'), gap_threshold=data.get('gap_threshold'),
             counts=data.get('counts'), limits=data.get('limits'), replay=data.get('replay'))
 
 
@@ -350,6 +388,42 @@ MAPPING_KEYS = ('format', 'version', 'joint_names', 'units', 'source_topic', 'st
 LIMIT_KEYS = ('max_velocity', 'max_acceleration', 'max_jerk', 'min_velocity',
               'min_acceleration')
 REPLAY_KEYS = ('tolerance', 'speed')
+
+
+def _units(units):
+    """
+    Return the checked unit fields of a recording (the defaults where not given).
+
+    The values are used as they are, so only the units they are in are accepted: time s,
+    position rad or m, velocity the position's per second.
+    """
+    if units is not None and not isinstance(units, dict):
+        raise InvalidInputError(
+            f'units is {_short(units)}: must be a mapping of time, position, velocity')
+    given = dict(units or {})
+    for key, value in given.items():
+        if key not in DEFAULT_UNITS:
+            raise InvalidInputError(
+                f"units.{key} is not a unit field (known: {', '.join(DEFAULT_UNITS)})")
+        if not isinstance(value, str) or not value:
+            raise InvalidInputError(f'units.{key} is {value!r}: must be a non-empty string')
+    merged = dict(DEFAULT_UNITS)
+    merged.update(given)
+    if merged['time'] != 's':
+        raise InvalidInputError(
+            f"units.time is '{merged['time']}': recordings are stamped in s")
+    position = merged['position']
+    if position not in POSITION_UNITS:
+        raise InvalidInputError(
+            f"units.position is '{position}': must be rad or m (the values are used as they "
+            'are: convert them)')
+    if 'velocity' not in given:
+        merged['velocity'] = POSITION_UNITS[position]
+    if merged['velocity'] != POSITION_UNITS[position]:
+        raise InvalidInputError(
+            f"units.velocity is '{merged['velocity']}': must be {POSITION_UNITS[position]} "
+            f'(positions in {position})')
+    return merged
 
 
 def _array(value, name, ndim):
@@ -473,8 +547,9 @@ class RecordingBuffer:
     ----------
     joint_names : sequence of str, optional
         The recording's joint order. None: the names of the first accepted message.
-    gap_threshold : float
-        Pauses longer than this (s) are marked as gaps.
+    gap_threshold : float, optional
+        Pauses longer than this (s) are marked as gaps. None: the recording's
+        :func:`default_gap_threshold`, from its sample spacing.
     source_topic, units
         Stored with the recording.
 
@@ -486,12 +561,12 @@ class RecordingBuffer:
 
     """
 
-    def __init__(self, joint_names=None, *, gap_threshold=DEFAULT_GAP_THRESHOLD_S,
-                 source_topic='', units=None):
+    def __init__(self, joint_names=None, *, gap_threshold=None, source_topic='', units=None):
         self.joint_names = None if joint_names is None else joint_names_list(joint_names)
-        self.gap_threshold = _positive(gap_threshold, 'gap_threshold')
+        self.gap_threshold = (None if gap_threshold is None
+                              else _positive(gap_threshold, 'gap_threshold'))
         self.source_topic = source_topic
-        self.units = units
+        self.units = _units(units)
         self.counts = dict.fromkeys(COUNT_KEYS, 0)
         self.problems = {}
         self._stamps = []
@@ -521,13 +596,15 @@ class RecordingBuffer:
         positions : sequence of float
             One per name.
         velocities : sequence of float, optional
-            One per name, or empty/None.
+            One per name, or empty/None. A non-finite one (NaN for a joint without a
+            velocity interface) drops the message's velocities: it is kept with its positions
+            only, counted as ``non_finite_velocity``, and the recording has no velocities.
 
         Returns
         -------
         str
             ``"kept"``, or the count key of the refusal (``"duplicate"``, ``"out_of_order"``,
-            ``"missing_joint"``, ``"non_finite"``, ``"malformed"``).
+            ``"missing_joint"``, ``"non_finite"`` (a position), ``"malformed"``).
 
         """
         self.counts['received'] += 1
@@ -548,12 +625,11 @@ class RecordingBuffer:
             return self._refuse('missing_joint', index)
         p = np.array([positions[i] for i in index], dtype=float)
         v = np.array([velocities[i] for i in index], dtype=float) if velocities else None
-        for field_name, values in (('position', p), ('velocity', v)):
-            if values is not None and not np.isfinite(values).all():
-                j = int(np.argmax(~np.isfinite(values)))
-                return self._refuse(
-                    'non_finite', f"{field_name} of joint '{self.joint_names[j]}' is "
-                    f'{values[j]} at stamp {stamp_ns / 1e9:.9f} s: must be finite')
+        if not np.isfinite(p).all():
+            j = int(np.argmax(~np.isfinite(p)))
+            return self._refuse(
+                'non_finite', f"position of joint '{self.joint_names[j]}' is {p[j]} at stamp "
+                f'{stamp_ns / 1e9:.9f} s: must be finite')
         stamp = int(stamp_ns)
         if self._stamps:
             last = self._stamps[-1]
@@ -562,7 +638,15 @@ class RecordingBuffer:
             if stamp < last:
                 return self._refuse(
                     'out_of_order', f'stamp {stamp / 1e9:.9f} s is '
-                    f'{(last - stamp) / 1e9:.6g} s before the last kept one')
+                    f'{(last - stamp) / 1e9:.6g} s before the last kept one '
+                    f'({last / 1e9:.9f} s): the clock went back (a simulation reset?); '
+                    'messages are refused until their stamps pass that one')
+        if v is not None and not np.isfinite(v).all():
+            j = int(np.argmax(~np.isfinite(v)))
+            self._note('non_finite_velocity', f"velocity of joint '{self.joint_names[j]}' is "
+                       f'{v[j]} at stamp {stamp_ns / 1e9:.9f} s: such messages are kept with '
+                       'their positions only, and the recording has no velocities')
+            v = None
         self._stamps.append(stamp)
         self._positions.append(p)
         self._velocities.append(v)
@@ -581,17 +665,21 @@ class RecordingBuffer:
         return self._index
 
     def _refuse(self, kind, reason):
-        self.counts[kind] += 1
-        self.problems.setdefault(kind, reason)
+        self._note(kind, reason)
         return kind
 
+    def _note(self, kind, reason):
+        self.counts[kind] += 1
+        self.problems.setdefault(kind, reason)
+
     def summary(self):
-        """One line: samples kept, each refusal count with its first reason, gaps."""
+        """One line: samples kept, each refusal count with its first reason."""
         parts = [f"{self.counts['kept']} of {self.counts['received']} messages kept"]
         for kind in COUNT_KEYS[2:]:
             if self.counts[kind]:
-                parts.append(f"{self.counts[kind]} {kind.replace('_', ' ')} "
-                             f'(first: {self.problems[kind]})')
+                what = ('kept without their non-finite velocities'
+                        if kind == 'non_finite_velocity' else kind.replace('_', ' '))
+                parts.append(f'{self.counts[kind]} {what} (first: {self.problems[kind]})')
         return '; '.join(parts)
 
     def recording(self, *, limits=None, replay=None):
@@ -655,7 +743,8 @@ class CleanedRecording:
         ``(sample, joint)`` indices where the largest deviation occurs.
     skipped : tuple of (int, int)
         Sample ranges of sections too short to fit (fewer than MIN_SECTION_SAMPLES samples):
-        the replay bridges over them.
+        :func:`~traj_node.core.replay.plan_replay` refuses a recording with any, since the
+        replay would leave their samples out.
 
     """
 

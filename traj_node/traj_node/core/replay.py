@@ -13,6 +13,12 @@ The replay is a chain of parts (each a core :class:`Trajectory`, joined by
    the next, lasting at least the recorded gap;
 4. **stop**: a jerk-limited stop when the last state still moves.
 
+A section too short to fit (fewer than
+:data:`~traj_node.core.recording.MIN_SECTION_SAMPLES` samples between two gaps) would not be
+played at all: a bridge does not pass through its samples. :func:`plan_replay` refuses such a
+recording, naming the samples, rather than leave them out; a larger ``gap_threshold`` joins
+them to a neighbouring section.
+
 The time warp. A section :math:`q(u)` (recording time :math:`u`) is replayed as
 :math:`r(\tau) = q(u(\tau))` with :math:`d\tau / du = \lambda(u) \ge 1 / \kappa`
 (:math:`\kappa` the speed override, 1 by default, so never faster than recorded unless
@@ -560,7 +566,8 @@ def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_
     ------
     InvalidInputError
         A recorded joint unknown to ``joint_names``, missing or bad limits, a bad start state
-        or speed.
+        or speed; a section too short to fit (its samples would be left out of the replay:
+        the message names them and the gap_threshold that would join them).
 
     """
     if isinstance(source, Recording):
@@ -571,6 +578,8 @@ def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_
     if not isinstance(source, CleanedRecording):
         raise InvalidInputError(
             f'source must be a Recording or CleanedRecording, got {type(source).__name__}')
+    if source.skipped:
+        raise InvalidInputError(_skipped_reason(source))
     names = source.joint_names
     if joint_names is not None:
         known = list(joint_names)
@@ -628,6 +637,37 @@ def plan_replay(source, limits, *, start=None, speed=1.0, tolerance=None, joint_
         parts.append(ReplayPart('stop', whole.end_time, ended.end_time))
     check_limits(ended, limits)
     return Replay(ended, tuple(parts), tuple(timings), source, speed, limits)
+
+
+def _skipped_reason(cleaned):
+    """
+    Return why a recording with a too-short section is not replayed.
+
+    Names its samples, their times, the pauses around them and a gap_threshold that joins
+    them to a neighbouring section.
+    """
+    from .recording import MIN_SECTION_SAMPLES
+
+    recording = cleaned.recording
+    times = recording.times
+    first, stop = cleaned.skipped[0]
+    pauses = []
+    if first > 0:
+        pauses.append(float(times[first] - times[first - 1]))
+    if stop < recording.n_samples:
+        pauses.append(float(times[stop] - times[stop - 1]))
+    count = stop - first
+    others = len(cleaned.skipped) - 1
+    around = ' and '.join(f'{p:.6g} s' for p in pauses)
+    return (f'samples {first} to {stop - 1} (t = {times[first]:.6g} to {times[stop - 1]:.6g} s, '
+            f"{count} sample{'s' if count != 1 else ''}) lie between pauses longer than "
+            f'gap_threshold = {recording.gap_threshold:g} s ({around}): fewer than '
+            f'{MIN_SECTION_SAMPLES} samples cannot be fitted, and the replay would leave them '
+            'out'
+            + (f' (and {others} more such section{"s" if others != 1 else ""})' if others else '')
+            + f'; raise the gap_threshold above {min(pauses):.6g} s (--gap-threshold when '
+            "recording, or the file's gap_threshold field) to join them to a neighbouring "
+            'section')
 
 
 def _state_vector(value, field, names):

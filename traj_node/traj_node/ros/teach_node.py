@@ -7,7 +7,7 @@ Usage::
                       [--joints j1,j2,...] [--method cubic]
                       [--max-velocity V] [--max-acceleration A]
     traj-teach record --continuous --out motion.yaml|motion.csv [--joints j1,j2,...]
-                      [--gap-threshold 0.05] [--wait] [--max-velocity V ...]
+                      [--gap-threshold S] [--wait] [--max-velocity V ...]
     traj-teach play FILE [--namespace /traj_node] [--timeout 10] [--status-timeout 2]
                       [--speed 1] [--tolerance 0.001] [--state-topic TOPIC]
     traj-teach compare RECORDING REPLAY_FILE [--plot OUT.png] [--tolerance T]
@@ -19,12 +19,16 @@ offline when it has limits). ``play`` publishes the taught poses as ONE
 trajectory_msgs/JointTrajectory goal on ``<namespace>/joint_goal`` with every
 ``time_from_start`` zero (the node times it from its limits, starting from its current state),
 after waiting for the node's subscription; it then prints the node's accepted/rejected status
-if one comes within ``--status-timeout`` seconds (0: do not wait).
+if one comes within ``--status-timeout`` seconds (0: do not wait). ROS arguments
+(``--ros-args -p use_sim_time:=true ...``) go to rclpy.
 
 ``record --continuous`` runs a :class:`TeachNode`: every joint-state message is kept with its
 stamp (see :class:`~traj_node.core.recording.RecordingBuffer`) from the start (or from a
 ``~/record`` true with ``--wait``) until Ctrl-C, SIGTERM, Ctrl-D on a terminal, or
-``~/record`` false, and saved (YAML, or CSV for a ``.csv`` name). ``play`` of such a
+``~/record`` false, and saved (YAML, or CSV for a ``.csv`` name) under the first free name
+(``motion.yaml``, else ``motion-2.yaml`` ...). A save that fails keeps the recording: the
+service reports it and the next stop saves again; at exit it is saved in the working
+directory, else the temporary directory, and the path printed. ``play`` of such a
 recording reads the node's limits (its parameters; ``--max-*`` override them) and its current
 state (``--state-topic``, default ``<namespace>/setpoint``), plans the replay
 (:func:`traj_node.core.replay.plan_replay`: jerk-limited approach, the cleaned recording with
@@ -35,8 +39,9 @@ while it ran, or ``traj-plan`` output) with the recording, prints the maximum de
 plots both.
 
 Exit status: 0 done (goal accepted, or no status awaited; deviation within ``--tolerance``);
-1 no subscriber in time, the node rejected the goal, nothing recorded, or the deviation beyond
-``--tolerance``; 2 bad command line or file.
+1 no subscriber in time, no status within ``--status-timeout``, the node rejected the goal,
+nothing recorded (or saved only to a fallback path), or the deviation beyond ``--tolerance``;
+2 bad command line or file.
 """
 
 import argparse
@@ -54,6 +59,7 @@ from ..core import (
     DEFAULT_GAP_THRESHOLD_S,
     DEFAULT_TOLERANCE,
     InvalidInputError,
+    Recording,
     RecordingBuffer,
     TrajectoryError,
 )
@@ -104,8 +110,10 @@ def build_parser():
     record.add_argument('--still-velocity', type=float, default=DEFAULT_STILL_VELOCITY)
     record.add_argument('--still-time', type=float, default=DEFAULT_STILL_TIME_S)
     record.add_argument('--min-separation', type=float, default=DEFAULT_MIN_SEPARATION)
-    record.add_argument('--gap-threshold', type=float, default=DEFAULT_GAP_THRESHOLD_S,
-                        help='--continuous: pauses longer than this (s) are marked as gaps')
+    record.add_argument('--gap-threshold', type=float,
+                        help='--continuous: pauses longer than this (s) are marked as gaps '
+                             f'(default: the larger of {DEFAULT_GAP_THRESHOLD_S:g} s and 4 '
+                             'median sample spacings)')
     record.add_argument('--wait', action='store_true',
                         help='--continuous: start on a ~/record true, not at once')
     record.add_argument('--node-name', default='traj_teach',
@@ -145,14 +153,14 @@ def build_parser():
 class _Ros:
     """An own rclpy Context, one node and an executor; closed in :meth:`close`."""
 
-    def __init__(self, node_name):
+    def __init__(self, node_name, ros_args=None):
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
         self.rclpy = rclpy
         self.context = Context()
-        rclpy.init(context=self.context)
+        rclpy.init(args=ros_args, context=self.context)
         self.node = rclpy.create_node(node_name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -190,7 +198,7 @@ def run_play(args):
     request = load_taught_request(args.file)
     message = goal_message(request)
     namespace = '/' + args.namespace.strip('/')
-    ros = _Ros('traj_teach_play')
+    ros = _Ros('traj_teach_play', getattr(args, 'ros_args', None))
     try:
         return _send_goal(ros, namespace, message, args, 'taught poses')
     finally:
@@ -229,9 +237,10 @@ def _send_goal(ros, namespace, message, args, what):
                     None)
 
     if not ros.spin_until(lambda: verdict() is not None, args.status_timeout):
-        print(f'{PROG}: no status from {namespace}/status within '
-              f'{args.status_timeout:g} s')
-        return 0
+        print(f'{PROG}: error: no accepted/rejected status from {namespace}/status within '
+              f'--status-timeout {args.status_timeout:g} s: the goal was sent, but whether '
+              'the node took it is unknown', file=sys.stderr)
+        return 1
     status = verdict()
     print(f"{PROG}: goal {status.get('goal_id', '?')} {status['state']}"
           + (f" (duration {status['duration']} s)" if status.get('duration') else '')
@@ -416,7 +425,7 @@ def run_play_recording(args):
     recording = load_recording(args.file)
     speed = check_speed(args.speed, '--speed')
     namespace = '/' + args.namespace.strip('/')
-    ros = _Ros('traj_teach_play')
+    ros = _Ros('traj_teach_play', getattr(args, 'ros_args', None))
     try:
         config = node_configuration(ros, namespace, args.timeout)
         if config is None:
@@ -471,22 +480,41 @@ def run_record(args):
     settings = {'still_velocity': args.still_velocity, 'still_time_s': args.still_time,
                 'min_separation': args.min_separation, 'auto': args.auto}
     wanted = [j.strip() for j in args.joints.split(',')] if args.joints else None
+    limits = {name: value for name, value in (('max_velocity', args.max_velocity),
+                                              ('max_acceleration', args.max_acceleration))
+              if value is not None} or None
+    # Everything that can refuse the file is checked before the poses are taught: the
+    # settings, the limits (once the joints are known) and the output directory.
     if wanted is not None:
-        TeachRecorder(wanted, **settings)   # validate the settings before any ROS work
-    ros = _Ros('traj_teach_record')
-    taught = {'recorder': None, 'warned': set()}
+        TeachRecorder(wanted, **settings).limits_mapping(limits)
+    directory = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(directory):
+        raise InvalidInputError(f"--out '{args.out}': directory '{directory}' does not exist")
+    ros = _Ros('traj_teach_record', getattr(args, 'ros_args', None))
+    taught = {'recorder': None, 'warned': set(), 'limits': limits}
+
+    def warn_once(key, text):
+        if key not in taught['warned']:
+            taught['warned'].add(key)
+            ros.node.get_logger().warning(text)
 
     def on_joint_state(msg):
         names = list(msg.name)
         if taught['recorder'] is None:
             taught['recorder'] = TeachRecorder(wanted or names, **settings)
+            try:
+                taught['recorder'].limits_mapping(taught['limits'])
+            except InvalidInputError as error:
+                # The joints are known only now: the poses are still taught, and the file
+                # is written without the limits.
+                taught['limits'] = None
+                print(f'{PROG}: the file will be written without --max-*: {error}',
+                      file=sys.stderr, flush=True)
         recorder = taught['recorder']
         missing = [j for j in recorder.joint_names if j not in names]
         if missing or len(msg.position) != len(names):
             reason = f'missing joints {missing}' if missing else 'positions/names mismatch'
-            if reason not in taught['warned']:
-                taught['warned'].add(reason)
-                ros.node.get_logger().warning(f'joint state skipped: {reason}')
+            warn_once(reason, f'joint state skipped: {reason}')
             return
         index = [names.index(j) for j in recorder.joint_names]
         velocities = ([msg.velocity[i] for i in index] if len(msg.velocity) == len(names)
@@ -498,6 +526,8 @@ def run_record(args):
         except TrajectoryError as error:
             ros.node.get_logger().warning(f'joint state skipped: {error}')
             return
+        if recorder.velocity_problem is not None:
+            warn_once('velocity', recorder.velocity_problem)
         if pose is not None:
             _report(recorder, 'auto')
 
@@ -531,10 +561,14 @@ def run_record(args):
     if recorder is None or not recorder.poses:
         print(f'{PROG}: no pose recorded; {args.out} not written', file=sys.stderr)
         return 1
-    limits = {name: value for name, value in (('max_velocity', args.max_velocity),
-                                              ('max_acceleration', args.max_acceleration))
-              if value is not None}
-    recorder.save(args.out, args.method, limits=limits or None)
+    try:
+        recorder.save(args.out, args.method, limits=taught['limits'])
+    except InvalidInputError as error:
+        if not taught['limits']:
+            raise
+        # The poses are never lost for their limits: written without them.
+        recorder.save(args.out, args.method)
+        print(f'{PROG}: written without --max-*: {error}', file=sys.stderr)
     print(f'{PROG}: wrote {len(recorder.poses)} poses to {args.out}')
     return 0
 
@@ -559,12 +593,17 @@ def _make_teach_node_class():
         ``~/record`` (std_srvs/SetBool) true starts a recording, false stops it and saves it.
 
         Parameters (ROS): ``joint_names`` (the recording's order; empty: the first message's),
-        ``joint_states_topic`` (``joint_states``), ``gap_threshold`` (s, 0.05), ``output``
-        (the file of the first recording; later ones get ``-2``, ``-3`` ... before the
-        suffix, so none overwrites another), and optional ``max_velocity``,
-        ``max_acceleration``, ``max_jerk`` (written into the file for an offline replay).
+        ``joint_states_topic`` (``joint_states``), ``gap_threshold`` (s; 0, the default: the
+        larger of 0.05 s and 4 median sample spacings), ``output`` (the file of the
+        recording; when a file is there, the first free ``-2``, ``-3`` ... before the suffix,
+        so none overwrites another), and optional ``max_velocity``, ``max_acceleration``,
+        ``max_jerk`` (written into the file for an offline replay; checked at start, and
+        against the joint count at the first message: limits that do not fit are left out
+        of the file, with the reason, never the recording).
 
-        A message stamped 0 is stamped with the node's clock when it arrives.
+        A message stamped 0 is stamped with the node's clock when it arrives. The first
+        message of each kind of refusal (and the first with non-finite velocities) is
+        logged as a warning when it arrives, e.g. a clock that went back.
         """
 
         def __init__(self, node_name='traj_teach', **kwargs):
@@ -573,7 +612,8 @@ def _make_teach_node_class():
             self.joint_names = list(declare('joint_names', Parameter.Type.STRING_ARRAY).value
                                     or []) or None
             self.topic = declare('joint_states_topic', 'joint_states').value
-            self.gap_threshold = declare('gap_threshold', DEFAULT_GAP_THRESHOLD_S).value
+            # 0: the default threshold, from the recording's sample spacing.
+            self.gap_threshold = declare('gap_threshold', 0.0).value or None
             self.output = declare('output', 'recording.yaml').value
             self.limit_values = {}
             for name in ('max_velocity', 'max_acceleration', 'max_jerk'):
@@ -581,8 +621,17 @@ def _make_teach_node_class():
                 if value:
                     self.limit_values[name] = list(value) if len(value) > 1 else value[0]
             RecordingBuffer(self.joint_names, gap_threshold=self.gap_threshold)  # check now
+            # Why the max_* parameters cannot be a recording's limits, as far as known before
+            # the first message (None: fine so far): start() refuses to record then.
+            self.limits_error = self._limits_problem(self.joint_names)
             self.buffer = None
             self.saved = []
+            # The warnings logged for the current recording (the first message of each kind
+            # of refusal, limits that will not be saved).
+            self.warnings = []
+            self._warned = set()
+            self._limits_note = None
+            self._limits_checked = False
             self.create_subscription(JointState, self.topic, self._on_joint_state, 1000)
             self.create_service(SetBool, '~/record', self._on_record)
 
@@ -590,48 +639,112 @@ def _make_teach_node_class():
         def recording(self):
             return self.buffer is not None
 
+        def _limits_problem(self, joint_names):
+            """Return why the max_* parameters are no limits for ``joint_names``, or None."""
+            if not self.limit_values:
+                return None
+            names = joint_names
+            if names is None:
+                # The joint count comes with the first message: check what can be checked.
+                lengths = {key: len(value) for key, value in self.limit_values.items()
+                           if isinstance(value, list)}
+                if len(set(lengths.values())) > 1:
+                    return ('max_* parameters of different lengths '
+                            f'({", ".join(f"{k} {n}" for k, n in lengths.items())}): each '
+                            'needs one value per recorded joint, or one for all')
+                count = next(iter(lengths.values()), 1)
+                names = [f'joint {k}' for k in range(count)]
+            try:
+                Recording.checked_limits(self.limit_values, names)
+            except InvalidInputError as error:
+                return str(error)
+            return None
+
+        def _warn(self, text):
+            self.warnings.append(text)
+            self.get_logger().warning(text)
+
         def start(self):
             """Start a recording; returns (started, message)."""
             if self.buffer is not None:
                 return False, (f'already recording ({len(self.buffer)} samples): '
                                '~/record false stops and saves it')
+            if self.limits_error:
+                return False, f'not started: bad max_* limits: {self.limits_error}'
             self.buffer = RecordingBuffer(self.joint_names, gap_threshold=self.gap_threshold,
                                           source_topic=self.resolve_topic_name(self.topic))
+            self.warnings = []
+            self._warned = set()
+            self._limits_note = None
+            self._limits_checked = not self.limit_values
             return True, f'recording {self.resolve_topic_name(self.topic)}'
 
-        def stop(self):
-            """Stop the recording and save it; returns (path or None, message)."""
-            buffer, self.buffer = self.buffer, None
+        def stop(self, path=None):
+            """
+            Stop the recording and save it; returns (path or None, message).
+
+            The recording is kept until its file is written (to ``path``, default the next
+            free name of ``output``): after a failed save it goes on, and the next stop
+            saves again. Limits that do not fit the recorded joints are left out of the
+            file, never the recording.
+            """
+            buffer = self.buffer
             if buffer is None:
                 return None, 'not recording: ~/record true starts a recording'
+            limits, note = None, self._limits_note
+            if self.limit_values and buffer.joint_names is not None:
+                problem = self._limits_problem(buffer.joint_names)
+                if problem is None:
+                    limits = Recording.checked_limits(self.limit_values,
+                                                      buffer.joint_names)
+                else:
+                    note = problem
             try:
-                recording = buffer.recording(limits=self.limit_values or None)
+                recording = buffer.recording(limits=limits)
             except InvalidInputError as error:
+                self.buffer = None
                 return None, f'nothing saved: {error}'
-            path = self._next_path()
-            from ..tools.recording_files import save_recording
+            from ..tools.recording_files import free_path, save_recording
 
-            save_recording(recording, path)
-            self.saved.append(path)
+            target = path or free_path(self.output)
+            try:
+                save_recording(recording, target)
+            except OSError as error:
+                return None, (f'not saved: {target} cannot be written '
+                              f'({error.strerror or error}); the recording is kept and goes '
+                              'on: ~/record false saves it again')
+            self.buffer = None
+            first = not self.saved
+            self.saved.append(target)
             gaps = recording.gaps
-            return path, (f'wrote {recording.n_samples} samples ({recording.duration:.4g} s) '
-                          f'to {path}: {buffer.summary()}; {len(gaps)} gap'
-                          f"{'s' if len(gaps) != 1 else ''} longer than "
-                          f'{recording.gap_threshold:g} s')
-
-        def _next_path(self):
-            if not self.saved:
-                return self.output
-            stem, suffix = os.path.splitext(self.output)
-            return f'{stem}-{len(self.saved) + 1}{suffix}'
+            return target, (
+                f'wrote {recording.n_samples} samples ({recording.duration:.4g} s) to {target}'
+                + (f' ({self.output} exists)' if first and path is None
+                   and target != self.output else '')
+                + f': {buffer.summary()}; {len(gaps)} gap'
+                f"{'s' if len(gaps) != 1 else ''} longer than {recording.gap_threshold:g} s"
+                + (f'; saved without limits: {note}' if note else ''))
 
         def _on_joint_state(self, msg):
-            if self.buffer is None:
+            buffer = self.buffer
+            if buffer is None:
                 return
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if stamp == 0:
                 stamp = self.get_clock().now().nanoseconds
-            self.buffer.add(stamp, msg.name, msg.position, msg.velocity)
+            verdict = buffer.add(stamp, msg.name, msg.position, msg.velocity)
+            if not self._limits_checked and buffer.joint_names is not None:
+                self._limits_checked = True
+                problem = self._limits_problem(buffer.joint_names)
+                if problem:
+                    self._limits_note = problem
+                    self._warn(f'the recording will be saved without its limits: {problem}')
+            kind = verdict if verdict != 'kept' else (
+                'non_finite_velocity' if buffer.counts['non_finite_velocity'] else None)
+            if kind is not None and kind not in self._warned:   # the first of its kind
+                self._warned.add(kind)
+                self._warn(f"{kind.replace('_', ' ')}: {buffer.problems[kind]} (counted; the "
+                           'summary at stop repeats it)')
 
         def _on_record(self, request, response):
             try:
@@ -642,7 +755,10 @@ def _make_teach_node_class():
                     response.success = path is not None
             except Exception as error:   # a service never takes the recorder down
                 response.success, response.message = False, f'internal error: {error}'
-            self.get_logger().info(response.message)
+            if response.success:
+                self.get_logger().info(response.message)
+            else:
+                self.get_logger().warning(response.message)
             return response
 
     return TeachNode
@@ -668,10 +784,11 @@ def run_record_continuous(args):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    if not (np.isfinite(args.gap_threshold) and args.gap_threshold > 0):
+    if args.gap_threshold is not None and not (np.isfinite(args.gap_threshold)
+                                               and args.gap_threshold > 0):
         raise InvalidInputError(f'--gap-threshold is {args.gap_threshold}: must be > 0 (s)')
     overrides = [Parameter('joint_states_topic', value=args.joint_states_topic),
-                 Parameter('gap_threshold', value=float(args.gap_threshold)),
+                 Parameter('gap_threshold', value=float(args.gap_threshold or 0.0)),
                  Parameter('output', value=args.out)]
     if args.joints:
         overrides.append(Parameter('joint_names',
@@ -689,11 +806,13 @@ def run_record_continuous(args):
     previous = {number: signal.signal(number, lambda *_: stop.set())
                 for number in (signal.SIGINT, signal.SIGTERM)}
     context = Context()
-    rclpy.init(context=context)
+    rclpy.init(args=getattr(args, 'ros_args', None), context=context)
     node = executor = None
     try:
         node = teach_node_class()(args.node_name, context=context,
                                   parameter_overrides=overrides)
+        if node.limits_error:
+            raise InvalidInputError(f'--max-*: {node.limits_error}')
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         if sys.stdin is not None and sys.stdin.isatty():
@@ -719,6 +838,8 @@ def run_record_continuous(args):
         path, message = node.stop() if node.recording else (None, None)
         if message:
             print(f'{PROG}: {message}', flush=True)
+        if node.recording:   # the save failed and the recording is kept: save it elsewhere
+            return _save_elsewhere(node, args.out)
         if not node.saved:
             print(f'{PROG}: no recording saved', file=sys.stderr)
             return 1
@@ -731,6 +852,34 @@ def run_record_continuous(args):
         rclpy.try_shutdown(context=context)
         for number, handler in previous.items():
             signal.signal(number, handler)
+
+
+def _save_elsewhere(node, out):
+    """
+    Save the node's recording whose save to ``out`` failed; returns the exit status (1).
+
+    It goes to the first free name of ``out``'s file name in the working directory, else in
+    the temporary directory, so that the recording is not lost when the process ends.
+    """
+    import tempfile
+
+    from ..tools.recording_files import free_path
+
+    name = os.path.basename(out) or 'recording.yaml'
+    tried = []
+    for directory in (os.getcwd(), tempfile.gettempdir()):
+        if os.path.abspath(directory) == os.path.dirname(os.path.abspath(out)):
+            continue
+        path, message = node.stop(path=free_path(os.path.join(directory, name)))
+        if path is not None:
+            print(f'{PROG}: {message}', flush=True)
+            print(f'{PROG}: {out} could not be written: the recording is saved to {path} '
+                  'instead', file=sys.stderr)
+            return 1
+        tried.append(message)
+    print(f'{PROG}: the recording could not be saved anywhere: ' + '; '.join(tried),
+          file=sys.stderr)
+    return 1
 
 
 # -- compare -----------------------------------------------------------------------------------
@@ -783,8 +932,26 @@ def _report(recorder, how):
     print(f'{PROG}: pose {len(recorder.poses) - 1} ({how}): {values}', flush=True)
 
 
+def split_ros_arguments(argv):
+    """
+    Return ``(argv without the ROS arguments, the arguments for rclpy.init)``.
+
+    ``--ros-args ... [--]`` sections (``-p use_sim_time:=true``, remappings) are for rclpy:
+    the command line parser never sees them, and rclpy gets the whole command line (it reads
+    only those sections).
+    """
+    argv = list(argv)
+    if '--ros-args' not in argv:
+        return argv, [PROG] + argv
+    from rclpy.utilities import remove_ros_args
+
+    return remove_ros_args(args=[PROG] + argv)[1:], [PROG] + argv
+
+
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    own, ros_args = split_ros_arguments(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(own)
+    args.ros_args = ros_args
     try:
         return args.run(args)
     except TrajectoryError as error:

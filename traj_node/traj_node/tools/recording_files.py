@@ -11,7 +11,7 @@ Both hold one :class:`~traj_node.core.recording.Recording` (its mapping form). Y
     start_stamp: {sec: 1700000000, nanosec: 5000000}   # stamp of t = 0
     gap_threshold: 0.05                                # s; longer pauses are gaps
     counts: {received: 812, kept: 800, duplicate: 5, out_of_order: 2, missing_joint: 3,
-             non_finite: 2, malformed: 0}
+             non_finite: 2, malformed: 0, non_finite_velocity: 0}
     gaps: [{after_sample: 399, from: 1.995, to: 2.3}]  # informative (recomputed on load)
     limits: {max_velocity: [..], max_acceleration: [..], max_jerk: [..]}  # optional
     replay: {tolerance: 0.001, speed: 1.0}             # optional
@@ -22,11 +22,14 @@ Both hold one :class:`~traj_node.core.recording.Recording` (its mapping form). Y
 
 CSV: the same header fields as ``# key: value`` comment lines (YAML values), then a header
 row ``t,<joint>_pos...[,<joint>_vel...]`` and one row per sample. Which one a file is comes
-from its suffix on writing (``.csv`` or YAML) and from its content on reading.
+from its suffix on writing (``.csv`` or YAML) and from its content on reading. A joint name
+with a comma or a line break cannot be a CSV column name: such a recording is refused as CSV
+(YAML holds any name).
 
 Numbers are written with Python's shortest round-trip repr, so a file reads back exactly.
 """
 
+import csv
 import io
 import os
 
@@ -66,16 +69,44 @@ def is_recording_file(path):
 
 
 def save_recording(recording, path):
-    """Write ``recording`` to ``path``: CSV for a ``.csv`` suffix, else YAML. Returns path."""
+    """
+    Write ``recording`` to ``path``: CSV for a ``.csv`` suffix, else YAML. Returns path.
+
+    The text goes to a partial file next to the target, renamed into place once written: an
+    interrupted or failed save never leaves half a file (a failed one removes its partial
+    file and raises the OSError).
+    """
     text = (recording_csv(recording) if str(path).lower().endswith(CSV_SUFFIXES)
             else recording_yaml(recording))
     directory = os.path.dirname(os.path.abspath(str(path)))
-    # Write next to the target and rename: an interrupted save never leaves half a file.
     partial = os.path.join(directory, f'.{os.path.basename(str(path))}.partial')
-    with open(partial, 'w', encoding='utf-8') as stream:
-        stream.write(text)
-    os.replace(partial, path)
+    try:
+        with open(partial, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+        os.replace(partial, path)
+    except OSError:
+        try:
+            os.remove(partial)
+        except OSError:
+            pass
+        raise
     return path
+
+
+def free_path(path):
+    """
+    Return ``path`` if no file is there, else the first free ``<stem>-2<suffix>``, ``-3`` ...
+
+    So that a recording is never written over an earlier one.
+    """
+    path = str(path)
+    if not os.path.lexists(path):
+        return path
+    stem, suffix = os.path.splitext(path)
+    number = 2
+    while os.path.lexists(f'{stem}-{number}{suffix}'):
+        number += 1
+    return f'{stem}-{number}{suffix}'
 
 
 def _header_fields(recording):
@@ -116,8 +147,13 @@ def recording_yaml(recording):
 
 def recording_csv(recording):
     """CSV text of a recording: ``# key: value`` header lines, a column row, the samples."""
-    lines = [f'# {key}: {_flow(value)}' for key, value in _header_fields(recording).items()]
     names = recording.joint_names
+    for name in names:
+        if any(mark in name for mark in (',', '\n', '\r')):
+            raise InvalidInputError(
+                f'joint name {name!r} has a comma or a line break: it cannot be a CSV column '
+                'name (save the recording as YAML)')
+    lines = [f'# {key}: {_flow(value)}' for key, value in _header_fields(recording).items()]
     columns = ['t'] + [f'{j}_pos' for j in names]
     if recording.velocities is not None:
         columns += [f'{j}_vel' for j in names]
@@ -260,18 +296,45 @@ def load_motion(path):
             raise InvalidInputError(
                 f'{source} is not traj-plan JSON output (t, joint_names, positions): '
                 f'{error}') from None
-    table = np.genfromtxt(io.StringIO(text), delimiter=',', names=True)
-    if table.dtype.names is None or 't' not in table.dtype.names:
-        raise InvalidInputError(
-            f'{source} is neither a recording nor traj-plan output (JSON, or CSV with t and '
-            '<joint>_pos columns)')
-    names = [c[:-4] for c in table.dtype.names if c.endswith('_pos')]
+    return _motion_csv(text, source)
+
+
+def _motion_csv(text, source):
+    """Return the motion of a ``traj-plan`` CSV table (csv quoting; names kept as written)."""
+    rows = [(number, row) for number, row in enumerate(csv.reader(io.StringIO(text)), start=1)
+            if row and any(cell.strip() for cell in row)]
+    not_motion = (f'{source} is neither a recording nor traj-plan output (JSON, or CSV with t '
+                  'and <joint>_pos columns)')
+    if not rows:
+        raise InvalidInputError(f'{source} is empty: {not_motion}')
+    columns = rows[0][1]
+    if 't' not in columns:
+        raise InvalidInputError(not_motion)
+    names = [c[:-4] for c in columns if c.endswith('_pos') and len(c) > 4]
     if not names:
         raise InvalidInputError(f'{source} has no <joint>_pos column')
-    positions = np.stack([table[f'{j}_pos'] for j in names], axis=1)
-    velocities = (np.stack([table[f'{j}_vel'] for j in names], axis=1)
-                  if all(f'{j}_vel' in table.dtype.names for j in names) else None)
-    return names, np.asarray(table['t'], dtype=float), positions, velocities, None
+    values = []
+    for number, row in rows[1:]:
+        if len(row) != len(columns):
+            raise InvalidInputError(
+                f'{source} line {number} has {len(row)} values: expected {len(columns)} '
+                f"({', '.join(columns)})")
+        try:
+            values.append([float(cell) for cell in row])
+        except ValueError:
+            bad = next(cell for cell in row if not _is_number(cell))
+            raise InvalidInputError(
+                f'{source} line {number}: {bad.strip()!r} is not a number') from None
+    if len(values) < 2:
+        raise InvalidInputError(
+            f'{source} has {len(values)} sample row{"s" if len(values) != 1 else ""}: a motion '
+            'needs at least 2')
+    table = np.array(values, dtype=float)
+    column = {name: k for k, name in enumerate(columns)}
+    positions = table[:, [column[f'{j}_pos'] for j in names]]
+    velocities = (table[:, [column[f'{j}_vel'] for j in names]]
+                  if all(f'{j}_vel' in column for j in names) else None)
+    return names, table[:, column['t']], positions, velocities, None
 
 
 # -- traj-plan plan RECORDING ------------------------------------------------------------------
@@ -298,5 +361,5 @@ def run_recording_plan(args, stdout):
     return 0
 
 
-__all__ = ['is_recording_file', 'load_motion', 'load_recording', 'recording_csv',
+__all__ = ['free_path', 'is_recording_file', 'load_motion', 'load_recording', 'recording_csv',
            'recording_yaml', 'run_recording_plan', 'save_recording']

@@ -16,8 +16,10 @@ a pose far enough from the last one. The taught poses become a ``traj-plan`` req
 Pure Python (numpy, yaml): the ROS recorder and player are in :mod:`traj_node.ros.teach_node`.
 
 Stillness (auto mode). With measured velocities the arm is still while
-:math:`\max_j |\dot q_j| \le v_{still}`. Without them a still span is a run of states that
-stays inside a band around the span's first state,
+:math:`\max_j |\dot q_j| \le v_{still}`. Without them (or when any of a state's velocities is
+not finite: ros2_control's joint_state_broadcaster sends NaN for a joint without a velocity
+interface, and such a state counts as one without velocities) a still span is a run of states
+that stays inside a band around the span's first state,
 
 .. math:: \max_j |q_j(t) - q_j(t_0)| \le v_{still}\, T_{still},
 
@@ -109,6 +111,9 @@ class TeachRecorder:
         self.min_separation = _setting(min_separation, 'min_separation', allow_zero=True)
         self.auto = bool(auto)
         self.poses = []
+        # States whose velocities were dropped for a non-finite value, and the first reason.
+        self.dropped_velocities = 0
+        self.velocity_problem = None
         self._time = None
         self._positions = None
         self._span = None
@@ -118,8 +123,13 @@ class TeachRecorder:
         """
         Feed one joint state (time in s, positions (n,), optional velocities (n,)).
 
+        Velocities with a non-finite value are dropped (the state is used as one without
+        velocities) and counted in ``dropped_velocities``, the first reason in
+        ``velocity_problem``.
+
         :returns: the :class:`TaughtPose` stored by auto mode on this state, else None.
-        :raises InvalidInputError: non-finite or wrongly sized values, time going backwards.
+        :raises InvalidInputError: non-finite positions or time, wrongly sized values, time
+            going backwards.
         """
         time = float(finite_array(time, 'time', ndim=0))
         if self._time is not None and time < self._time:
@@ -128,7 +138,7 @@ class TeachRecorder:
                 'joint states must come in time order')
         positions = self._vector(positions, 'positions')
         if velocities is not None:
-            velocities = self._vector(velocities, 'velocities')
+            velocities = self._velocities(velocities, time)
         self._time, self._positions = time, positions
 
         span = self._span
@@ -178,6 +188,24 @@ class TeachRecorder:
             raise InvalidInputError('no pose recorded yet: nothing to remove')
         return self.poses.pop()
 
+    def _velocities(self, value, time):
+        """Return the (n,) velocities, or None when one of them is not finite (counted)."""
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            array = None   # _vector names the problem
+        if array is not None and array.shape == (len(self.joint_names),) \
+                and not np.isfinite(array).all():
+            j = int(np.argmax(~np.isfinite(array)))
+            self.dropped_velocities += 1
+            if self.velocity_problem is None:
+                self.velocity_problem = (
+                    f"velocity of joint '{self.joint_names[j]}' is {array[j]} at t = "
+                    f'{time:.9g} s: such states are used without velocities (stillness from '
+                    'the positions)')
+            return None
+        return self._vector(value, 'velocities')
+
     def _vector(self, value, field):
         array = finite_array(value, field, ndim=1)
         if array.shape != (len(self.joint_names),):
@@ -185,6 +213,17 @@ class TeachRecorder:
                 f'{field} has {array.size} values: expected {len(self.joint_names)} '
                 f'(one per joint of {self.joint_names})')
         return array
+
+    def limits_mapping(self, limits):
+        """
+        Return ``limits`` as the request's ``{field: [per-joint floats]}``, checked.
+
+        For these joints; {} for None. Lets a recorder check its limits before the poses are
+        taught.
+
+        :raises InvalidInputError: an unknown field, or a value list of the wrong length.
+        """
+        return _limits_mapping(limits, self.joint_names)
 
     def _too_close(self, positions):
         """
