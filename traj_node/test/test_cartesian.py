@@ -440,3 +440,17 @@ def test_a_resume_skips_a_reached_pose_and_refuses_a_circle_it_interrupted(plana
     radius = np.hypot(result.tip_positions[:, 0] - 0.5, result.tip_positions[:, 1] - 0.3)
     assert_allclose(radius, 0.15, atol=1e-6)
     assert_allclose(result.tip_positions[-1], [0.35, 0.3, 0.0], atol=1e-6)
+
+
+def test_tip_orientations_keep_their_sign_between_samples(arm6):
+    # The start orientation has w = 0.0003: a 0.2 rad turn about the base x takes w through 0.
+    start = arm6.forward(Q_START)
+    goal = poses.rotation_about_axis([1, 0, 0], 0.2) @ start[:3, :3]
+    result = plan_cartesian_path(
+        arm6, Q_START, [{'position': (start[:3, 3] + [0, 0.05, 0]).tolist(),
+                         'orientation': poses.quaternion(goal).tolist()}],
+        cartesian_limits=LIMITS)
+    q = result.tip_orientations
+    # Neighbouring samples are 0.7 mrad apart at most: their quaternions too (was q -> -q).
+    assert np.einsum('ij,ij->i', q[1:], q[:-1]).min() > 0.9999
+    assert poses.orientation_error(q[-1], poses.quaternion(goal)) < 1e-9

@@ -114,6 +114,22 @@ def test_unreachable_request_exits_2_with_one_line_naming_sample_and_pose(fixtur
      'full circle through an interim point is ambiguous'),
     ({'time_law': 'sine'}, "time_law is 'sine'"),
     ({'limits': {'max_linear_velocity': 0.2}}, 'limits.max_linear_acceleration is missing'),
+    ({'segments': [{'pose': {'position': START_POSITION.tolist(),
+                             'orientaton': [0, 0, 0, 1]}}]},
+     r'segments\[0\].pose.orientaton is not a pose field \(known: position, orientation\)'),
+    ({'segments': [{'pose': {'position': START_POSITION.tolist(), 'frame_id': 'tool0'}}]},
+     r'segments\[0\].pose.frame_id is not a pose field'),
+    ({'segments': [{'type': 'circle', 'interim': {'position': [0, 0, 0], 'frame_id': 'x'},
+                    'pose': {'position': START_POSITION.tolist()}}]},
+     r'segments\[0\].interim.frame_id is not a point field'),
+    ({'track_orientation': 'false'}, "track_orientation is 'false': must be true or false"),
+    ({'robot': {'urdf': 'arm6.urdf', 'base_link': ['base_link'], 'tip_link': 'tool0'}},
+     r"robot.base_link is \['base_link'\]: must be a link name \(a string\)"),
+    ({'robot': {'urdf': 5, 'base_link': 'base_link', 'tip_link': 'tool0'}},
+     'robot.urdf is 5: must be a URDF file path or XML text'),
+    ({'segments': [{'type': 'circle', 'interim': [-0.52830567, -0.13329863, 0.34303422],
+                    'pose': {'position': (START_POSITION + [0.2, 0, 0]).tolist()}}]},
+     r'segments\[0\].interim .*nearly collinear'),
 ])
 def test_bad_requests_exit_2_naming_the_field(fixture_dir, capsys, change, message):
     import re

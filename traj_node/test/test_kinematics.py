@@ -241,3 +241,12 @@ def test_warm_started_ik_converges_in_at_most_two_steps(arm6):
         assert_allclose(solution.positions, q_path[k], atol=1e-9)
         iterations.append(solution.iterations)
     assert max(iterations) <= 2
+
+
+@pytest.mark.parametrize('base, tip, message', [
+    (['base_link'], 'tool0', r"robot.base_link is \['base_link'\]: must be a link name"),
+    ('base_link', {'name': 'tool0'}, r"robot.tip_link is \{'name': 'tool0'\}: must be a link"),
+])
+def test_link_names_that_are_not_strings_are_refused(base, tip, message):
+    with pytest.raises(InvalidInputError, match=message):
+        KinematicChain.from_urdf(ARM6, base, tip)

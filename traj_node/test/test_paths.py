@@ -4,6 +4,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 from traj_node.cartesian import poses
+from traj_node.cartesian.goal import build_paths
 from traj_node.cartesian.paths import Arc, Line, make_segment, Path
 from traj_node.core.errors import InvalidInputError
 
@@ -149,3 +150,51 @@ def test_rate_bounds_of_a_blend():
     # |e2 - e1| max r'' = sqrt(2) * 3/4 / w for a right angle (r'' peaks mid-window).
     assert curvature == pytest.approx(np.sqrt(2) * 0.75 / 0.2, rel=1e-4)
     assert angular == 0.0 and angular_rate == 0.0
+
+
+def test_overlapping_blend_zones_name_the_request_segment():
+    # A stop after segments[0] starts a new motion: the error still names segments[2].
+    points = [[0, 0, 0], [0, 0.1, 0], [0.1, 0.1, 0], [0.1, 0.12, 0], [0, 0.12, 0]]
+    specs = [{'position': points[1]}, {'position': points[2], 'blend_radius': 0.01},
+             {'position': points[3], 'blend_radius': 0.015}, {'position': points[4]}]
+    start = np.eye(4)
+    with pytest.raises(InvalidInputError, match=r'^segments\[2\] has length 0.02 m: the blend '
+                                                r'zones of its corners \(radii 0.01 \+ 0.015\)'):
+        build_paths(start, specs, 0.25)
+
+
+@pytest.mark.parametrize('interim, message', [
+    ([1e-7, 1e-7, 0], r'segments\[3\].interim \[1e-07, 1e-07, 0.0\]: the interim and start are '
+                      r'1.41e-07 m apart, less than 0.001 of the 0.1 m'),
+    ([1e-7, -1e-7, 0], 'the interim and start are 1.41e-07 m apart'),
+    ([0.1, 1e-7, 0], 'the interim and end are 1e-07 m apart'),
+    ([0.2, 1e-6, 0], r'segments\[3\].interim \[0.2, 1e-06, 0.0\]: .* are within 5e-07 m of one '
+                     r'line, less than 0.0001 of their 0.2 m span: nearly collinear, the circle '
+                     r'through them is ill-conditioned \(radius 1e\+04 m\)'),
+    ([0.05, 1e-6, 0], r'within 1e-06 m of one line.*\(radius 1.25e\+03 m\)'),
+])
+def test_ill_conditioned_interim_points_are_refused_at_any_scale(interim, message):
+    start, end = np.zeros(3), np.array([0.1, 0.0, 0.0])
+    with pytest.raises(InvalidInputError, match=message):
+        Arc.through(start, np.array(interim, float), end, 'segments[3]')
+    # The same triangle a thousand times larger or smaller is refused alike.
+    for scale in (1e-3, 1e3):
+        with pytest.raises(InvalidInputError, match='ill-conditioned'):
+            Arc.through(start * scale, np.array(interim) * scale, end * scale, 'segments[3]')
+    # A well-conditioned arc of the same chord is planned: 1 mm off its middle.
+    arc = Arc.through(start, np.array([0.05, 1e-3, 0]), end)
+    assert arc.radius == pytest.approx((0.05 ** 2 + 1e-3 ** 2) / 2e-3)
+
+
+def test_third_derivative_of_arcs_and_blends():
+    arc = Arc.through([0.2, 0, 0], [0, 0.2, 0], [-0.2, 0, 0])
+    path = Path([make_segment(arc, I3, I3)], [], 0.5)
+    st = path.state(np.linspace(0, path.length, 101)[1:-1])
+    # Unit speed on a circle: |p'''| = 1 / rho^2 (and -p' / rho^2 in direction).
+    assert_allclose(st.third_derivatives, -st.tangents / 0.2 ** 2, atol=1e-9)
+    assert path.jerk_bounds()[0] == pytest.approx(25.0)
+    blend = line_path([[0, 0, 0], [1, 0, 0], [1, 1, 0]], [0.2])
+    s = np.linspace(0.8 + 1e-6, 1.2 - 1e-6, 2001)
+    numeric = np.gradient(blend.state(s).curvatures, s, axis=0)
+    assert_allclose(blend.state(s).third_derivatives[5:-5], numeric[5:-5], atol=1e-3)
+    assert blend.jerk_bounds()[0] == pytest.approx(np.sqrt(2) * 1.5 / 0.2 ** 2, rel=1e-6)

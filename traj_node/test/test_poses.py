@@ -179,3 +179,15 @@ def test_non_unit_quaternion_is_rejected_with_its_norm():
         poses.unit_quaternion([0, 0, 0, 2], 'segments[0].pose.orientation')
     with pytest.raises(InvalidInputError, match='orientation'):
         poses.unit_quaternion([0, 0, np.nan, 1])
+
+
+def test_continuous_quaternions_keep_the_sign_along_a_sequence():
+    # A turn about x through w = 0: quaternion() flips the sign there (w >= 0 per sample).
+    angles = np.linspace(2.9, 3.4, 51)
+    q = poses.quaternion(np.array([poses.rotation_about_axis([1, 0, 0], a) for a in angles]))
+    assert (np.einsum('ij,ij->i', q[1:], q[:-1]) < 0).sum() == 1
+    continuous = poses.continuous_quaternions(q)
+    assert (np.einsum('ij,ij->i', continuous[1:], continuous[:-1]) > 0.99).all()
+    assert_allclose(continuous[0], q[0])
+    # The same rotations.
+    assert_allclose(poses.orientation_error(continuous, q), 0.0, atol=1e-12)

@@ -122,6 +122,9 @@ class KinematicChain:
         robot = RobotModel.from_urdf(urdf).urdf
         links = {link.name for link in robot.links}
         for field, name in (('base_link', base_link), ('tip_link', tip_link)):
+            if not isinstance(name, str):
+                raise InvalidInputError(
+                    f'robot.{field} is {name!r}: must be a link name (a string)')
             if name not in links:
                 raise InvalidInputError(
                     f"robot.{field} is '{name}': not a link of the URDF "

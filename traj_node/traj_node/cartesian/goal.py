@@ -30,6 +30,16 @@ is split half for the curvature and half for the tangential part when the path i
           \ddot s_{max} = \min\left(\frac{a}{(1 + [k_1 > 0]) t_1},
           \frac{\alpha}{(1 + [r_2 > 0]) r_1}\right)
 
+With a jerk limit (quintic, ruckig) the path jerk limit is a third of it over :math:`t_1`
+(the whole of it on a straight path), and the tool jerk :math:`p''' \dot s^3 + 3 p''
+\dot s \ddot s + p' \dddot s` of the planned law is then evaluated along the path
+(:func:`_tool_jerk_ratio`); above the limit the law is slowed by the cube root of the excess.
+Last, the joint trajectory's own tool rates (velocity, acceleration, and jerk for the C2
+laws) are checked at its Hermite pieces (:func:`_commanded_time_scale`): the interpolation
+between IK samples can exceed the ideal path's where the path acceleration changes within a
+period; every law is then slowed by the factor that meets the limits (the IK is not solved
+again).
+
 Failures raise :class:`KinematicsError` naming the sample index, its time and the pose:
 unreachable (IK residual above tolerance, joint position limits included), singular (the
 smallest singular value of the tracked Jacobian rows below ``singularity_threshold``) and
@@ -44,7 +54,14 @@ import numpy as np
 from .ik import ALL_ROWS, POSITION_ROWS
 from .ik_loop import joint_speed_limits, solve_samples, Timing
 from .paths import Arc, Line, make_segment, Path
-from .poses import axis_angle, orientation_error, quaternion, rotation_matrix, unit_quaternion
+from .poses import (
+    axis_angle,
+    continuous_quaternions,
+    orientation_error,
+    quaternion,
+    rotation_matrix,
+    unit_quaternion,
+)
 from .speed_profile import velocity_profile
 from .timelaw import CARTESIAN_TIME_LAWS, law_continuity, plan_time_law, VELOCITY_PROFILE
 from ..core import (
@@ -190,7 +207,8 @@ def build_paths(start_transform, segments, rotation_scale):
         if radius > 0:
             radii.append(radius)
         else:
-            groups.append(Path(current, radii, rotation_scale))
+            groups.append(Path(current, radii, rotation_scale,
+                               first_index=k + 1 - len(current)))
             current, radii = [], []
         position, rotation = end, end_rotation
     return groups
@@ -214,6 +232,125 @@ def _path_limits(path, limits):
             # Curvature adds 3 p'' s' s'' + p''' s'^3 to p' s'''; keep a third for the path term.
             jerk.append(limit / ((3 if curved else 1) * rate))
     return min(speed), min(acceleration), (min(jerk) if jerk else None)
+
+
+# Tool jerk checked on this many points of a time law (besides its breaks and the times at
+# which it reaches the path's own sample points).
+JERK_CHECK_SAMPLES = 4001
+# A time law or trajectory whose tool rates exceed their limit is slowed to this fraction
+# below it (the maxima are taken on samples).
+RATE_MARGIN = 1e-3
+
+
+def _tool_jerk_ratio(path, law, limits):
+    r"""
+    Return the largest ratio of the tool's linear or angular jerk to its limit along ``law``.
+
+    The tool jerk of :math:`p(s(t))` is :math:`p''' \dot s^3 + 3 p'' \dot s \ddot s + p'
+    \dddot s` (the angular one alike, with the derivatives of :math:`\theta`). Taken at
+    :data:`JERK_CHECK_SAMPLES` times, on both sides of each break of the law, and at the times
+    it reaches each point of :meth:`.paths.Path.rate_bounds`' grid (every blend window's
+    own points among them), so a narrow window is not passed between samples.
+    """
+    grid, _ = path._grid(400)
+    start, end = float(law.start_time), float(law.end_time)
+    low, high = np.full(len(grid), start), np.full(len(grid), end)
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        below = law.sample(middle).positions[:, 0] < grid
+        low, high = np.where(below, middle, low), np.where(below, high, middle)
+    eps = 1e-9 * max(end - start, 1e-9)
+    t = np.clip(np.concatenate([np.linspace(start, end, JERK_CHECK_SAMPLES), high,
+                                law.breaks - eps, law.breaks + eps]), start, end)
+    sample = law.sample(t)
+    s, v, a, j = (x[:, 0] for x in (sample.positions, sample.velocities,
+                                    sample.accelerations, sample.jerks))
+    st = path.state(s)
+    ratio = 0.0
+    rate, second, third = path.angular_derivatives(s)
+    for limit, first, curvature, jerk_term in (
+            (limits['max_linear_jerk'], st.tangents, st.curvatures, st.third_derivatives),
+            (limits['max_angular_jerk'], rate, second, third)):
+        if limit is None:
+            continue
+        tool = (jerk_term * (v ** 3)[:, None] + 3 * curvature * (v * a)[:, None]
+                + first * j[:, None])
+        ratio = max(ratio, float(np.max(np.linalg.norm(tool, axis=1))) / limit)
+    return ratio
+
+
+def _jerk_limited(path, law, limits):
+    """
+    Return ``law`` slowed until the tool jerk meets the Cartesian jerk limits.
+
+    Slowing a time law by a factor divides every term of the tool jerk by its cube
+    (:func:`_tool_jerk_ratio`), so one factor meets the limits exactly; the speed and
+    acceleration only fall.
+    """
+    if len(path.segments) == 1 and isinstance(path.segments[0].curve, Line):
+        # One line: no curvature terms (p'' and the angular second derivative are 0), and the
+        # law's own jerk limit (the tool's over the path's rate, _path_limits) bounds p' s'''.
+        return law
+    ratio = _tool_jerk_ratio(path, law, limits)
+    if ratio <= 1.0:
+        return law
+    return law.time_scaled(np.cbrt(ratio * (1 + RATE_MARGIN)))
+
+
+# Points per Hermite piece at which the commanded tool rates are checked (fractions of the
+# piece: its ends, where a cubic piece's acceleration peaks, and between).
+PIECE_FRACTIONS = np.array([1e-9, 0.25, 0.5, 0.75, 1.0 - 1e-9])
+# Commanded rates within this fraction above a limit are not slowed (the interpolation between
+# IK samples of a path run at its limits overshoots them by parts in 1e4).
+RATE_TOLERANCE = 1e-3
+
+
+def _commanded_time_scale(chain, trajectory, limits, angular, smooth):
+    r"""
+    Return the factor >= 1 by which to slow ``trajectory`` so its tool rates meet the limits.
+
+    The tool twist of the joint trajectory and its derivatives by the chain rule,
+
+    .. math:: \nu = J \dot q, \quad \dot\nu = J \ddot q + \dot J \dot q, \quad
+              \ddot\nu = J \dddot q + 2 \dot J \ddot q + \ddot J \dot q
+
+    (:math:`\dot J`, :math:`\ddot J` the time derivatives of the Jacobian along the
+    trajectory), at both ends of each Hermite piece and between; the jerk only for a C2 (``smooth``)
+    trajectory. The time law bounds these rates on the ideal path; the interpolation
+    between IK samples can exceed them where the path acceleration or jerk changes within a
+    period (a narrow blend window). Slowing by a factor divides the velocity, acceleration
+    and jerk by it, its square and its cube.
+    """
+    start, width = trajectory.breaks[:-1], np.diff(trajectory.breaks)
+    sample = trajectory.sample((start[:, None] + width[:, None] * PIECE_FRACTIONS).ravel())
+    q, qd, qdd = sample.positions, sample.velocities, sample.accelerations
+    J = chain.jacobian(q)
+    # dJ/dt and d2J/dt2 along the trajectory, by second-order differences over each piece's
+    # points (one Jacobian per point; the error, of the order of the squared spacing, a
+    # quarter period, is far below the tolerance of the check).
+    pieces = J.reshape(len(width), len(PIECE_FRACTIONS), *J.shape[1:])
+    scale = width[:, None, None, None]
+    J_dot = np.gradient(pieces, PIECE_FRACTIONS, axis=1, edge_order=2) / scale
+    J_ddot = (np.gradient(J_dot, PIECE_FRACTIONS, axis=1, edge_order=2) / scale).reshape(J.shape)
+    J_dot = J_dot.reshape(J.shape)
+    rates = [(np.einsum('tij,tj->ti', J, qd), 1),
+             (np.einsum('tij,tj->ti', J, qdd) + np.einsum('tij,tj->ti', J_dot, qd), 2)]
+    if smooth:
+        rates.append((np.einsum('tij,tj->ti', J, sample.jerks)
+                      + 2 * np.einsum('tij,tj->ti', J_dot, qdd)
+                      + np.einsum('tij,tj->ti', J_ddot, qd), 3))
+    names = [('linear', slice(0, 3))] + ([('angular', slice(3, 6))] if angular else [])
+    quantities = {1: 'velocity', 2: 'acceleration', 3: 'jerk'}
+    factor = 1.0
+    for values, order in rates:
+        for name, rows in names:
+            limit = limits[f'max_{name}_{quantities[order]}']
+            if limit is None:
+                continue
+            ratio = float(np.max(np.linalg.norm(values[:, rows], axis=1))) / limit
+            if ratio > 1 + RATE_TOLERANCE:
+                factor = max(factor, (ratio * (1 + RATE_MARGIN)) ** (1.0 / order))
+    return factor
 
 
 def _require_jerk_limits(path, limits):
@@ -244,7 +381,10 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     :param ik: optional solver ``ik(target (4, 4), seed (n,), sample) -> q (n,)`` replacing
         damped least squares (e.g. an analytic one).
     :param joint_limits: a core :class:`Limits` or a dict of ``Limits.create`` keywords over
-        ``chain.joint_names``; default: the chain's (URDF) velocity limits.
+        ``chain.joint_names``; default: the chain's (URDF) velocity limits, a joint without
+        a finite one unlimited (:func:`_chain_limits`).
+    :param singularity_threshold: the least smallest singular value of the tracked Jacobian
+        rows; a finite number >= 0 (0: no singularity test).
     """
     limits = cartesian_limit_values(cartesian_limits)
     if time_law not in CARTESIAN_TIME_LAWS:
@@ -267,15 +407,17 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
                                     f"{', '.join(sorted(known))})")
         joint_limits = Limits.create(chain.joint_names, **joint_limits)
     elif joint_limits is None:
-        joint_limits = Limits() if chain.velocity_limits is None or not np.isfinite(
-            chain.velocity_limits).all() else Limits.create(
-            chain.joint_names, max_velocity=chain.velocity_limits)
+        joint_limits = _chain_limits(chain)
     elif not isinstance(joint_limits, Limits):
         raise InvalidInputError(f'joint_limits must be a Limits or a mapping, got '
                                 f'{joint_limits!r}')
     if track_orientation is None:
         track_orientation = chain.n_joints >= 6
+    elif not isinstance(track_orientation, (bool, np.bool_)):
+        raise InvalidInputError(
+            f'track_orientation is {track_orientation!r}: must be true or false')
     rows = ALL_ROWS if track_orientation else POSITION_ROWS
+    singularity_threshold = _singularity_threshold(singularity_threshold)
 
     rotation_scale = limits['max_linear_velocity'] / limits['max_angular_velocity']
     paths = build_paths(chain.forward(q_start), segments, rotation_scale)
@@ -288,8 +430,11 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
         if time_law == 'ruckig':
             _require_jerk_limits(path, limits)
         v, a, j = _path_limits(path, limits)
-        laws.append(plan_time_law(path.length, max_velocity=v, max_acceleration=a,
-                                  max_jerk=j, law=time_law))
+        law = plan_time_law(path.length, max_velocity=v, max_acceleration=a, max_jerk=j,
+                            law=time_law)
+        if j is not None and law_continuity(time_law) == 'C2':
+            law = _jerk_limited(path, law, limits)
+        laws.append(law)
     speed_limits = joint_speed_limits(chain, joint_limits)
     timing = _timing(paths, laws)
     t = timing.sample_times(period_s)
@@ -303,6 +448,14 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
     trajectory = Trajectory.from_hermite(t, q, qd, qdd if smooth else None,
                                          joint_names=chain.joint_names,
                                          method=f'cartesian/{time_law}')
+    # The time law bounds the tool rates on the ideal path; the Hermite pieces through the
+    # IK samples may exceed them where the path's acceleration or jerk changes within a
+    # period. Slowing the samples (as below) divides them by the factor's powers.
+    factor = _commanded_time_scale(chain, trajectory, limits, rows is ALL_ROWS, smooth)
+    if factor > 1.0:
+        laws = [law.time_scaled(factor) for law in laws]
+        timing, t = _timing(paths, laws), t * factor
+        trajectory = trajectory.time_scaled(factor)
     for attempt in range(MAX_STRETCH_ITERATIONS + 1):
         try:
             check_limits(trajectory, joint_limits)
@@ -320,6 +473,38 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
         timing, t = _timing(paths, laws), t * factor
         trajectory = trajectory.time_scaled(factor)
     return _result(chain, trajectory, timing, t, positions, paths)
+
+
+def _chain_limits(chain):
+    """
+    Return the chain's (URDF) joint velocity limits as core :class:`Limits`.
+
+    A joint without a finite limit (a continuous joint without ``<limit>``) is unlimited:
+    inf in ``max_velocity`` (every check divides by the limit, so it never binds there),
+    while the other joints keep theirs. No joint with a limit: no velocity limit at all.
+    """
+    if chain.velocity_limits is None:
+        return Limits()
+    velocities = np.asarray(chain.velocity_limits, float)
+    if not np.isfinite(velocities).any():
+        return Limits()
+    if np.isfinite(velocities).all():
+        return Limits.create(chain.joint_names, max_velocity=velocities)
+    return Limits(max_velocity=np.where(np.isfinite(velocities), velocities, np.inf))
+
+
+def _singularity_threshold(value):
+    """Return the validated singularity threshold: a finite number >= 0 (0: no check)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+        raise InvalidInputError(
+            f'singularity_threshold is {value!r}: must be a number >= 0 (the smallest '
+            'singular value of the Jacobian allowed)')
+    value = float(value)
+    if not np.isfinite(value) or value < 0:
+        raise InvalidInputError(
+            f'singularity_threshold is {value}: must be finite and >= 0 (a negative or NaN '
+            'threshold would disable the singularity check)')
+    return value
 
 
 def _timing(paths, laws):
@@ -366,7 +551,7 @@ def _result(chain, trajectory, timing, t, path_positions, paths):
                                               quaternion(desired_rotations))
     return CartesianResult(
         trajectory=trajectory, t=t, tip_positions=tips[:, :3, 3],
-        tip_orientations=quaternion(tips[:, :3, :3]),
+        tip_orientations=continuous_quaternions(quaternion(tips[:, :3, :3])),
         max_position_deviation=float(position_deviation.max()),
         max_orientation_deviation=float(orientation_deviation.max()),
         path_positions=path_positions, path_length=float(sum(p.length for p in paths)),

@@ -21,7 +21,7 @@ import numpy as np
 
 from .ik import pose_error, solve_dls
 from .poses import quaternion
-from ..core import InvalidInputError, KinematicsError
+from ..core import InvalidInputError, KinematicsError, Limits
 
 IK_POSITION_TOLERANCE = 1e-9   # task-error norm accepted as "on the path"
 # Used for the branch-flip test when neither the request nor the URDF limits a joint's speed.
@@ -95,8 +95,10 @@ def pose_text(position, rotation):
 
 
 def joint_speed_limits(chain, limits):
+    """(n,) finite joint speeds for the branch-flip test: the limits', else the chain's."""
     if limits.max_velocity is not None:
-        return limits.max_velocity
+        fallback = joint_speed_limits(chain, Limits())
+        return np.where(np.isfinite(limits.max_velocity), limits.max_velocity, fallback)
     if chain.velocity_limits is not None:
         return np.where(np.isfinite(chain.velocity_limits), chain.velocity_limits,
                         DEFAULT_JOINT_SPEED)

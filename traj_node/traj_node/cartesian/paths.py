@@ -50,6 +50,13 @@ from ..core import InvalidInputError
 GEOMETRY_EPSILON = 1e-9
 # A circle whose end is this close (m) to its start is a full circle (a request's rounding).
 SAME_POINT = 1e-6
+# Conditioning of a circle through three points, relative to their longest distance L: the
+# least distance between two of them, and the least distance of the interim point from the
+# line through the others (:func:`_check_conditioning`).
+MIN_SEPARATION = 1e-3
+MIN_SAGITTA = 1e-4
+# Samples of each blend window of its own (odd: the centre is one of them).
+WINDOW_SAMPLES = 65
 
 
 @dataclass(frozen=True)
@@ -73,6 +80,10 @@ class Line:
         u = np.asarray(u, float)[:, None]
         return self.start + u * delta, np.broadcast_to(delta, u.shape[:1] + (3,)), \
             np.zeros(u.shape[:1] + (3,))
+
+    def third(self, u):
+        """(T, 3) third derivatives in u: zero."""
+        return np.zeros((len(np.asarray(u)), 3))
 
 
 @dataclass(frozen=True)
@@ -118,6 +129,12 @@ class Arc:
         return (self.centre + self.radius * radial, self.radius * self.angle * tangent,
                 -self.radius * self.angle ** 2 * radial)
 
+    def third(self, u):
+        """(T, 3) third derivatives in u."""
+        phase = np.asarray(u, float)[:, None] * self.angle
+        tangent = -np.sin(phase) * self.e1 + np.cos(phase) * self.e2
+        return -self.radius * self.angle ** 3 * tangent
+
     @classmethod
     def through(cls, start, interim, end, field='segment'):
         """Build the arc from ``start`` through ``interim`` to ``end`` (their circumcircle)."""
@@ -127,12 +144,9 @@ class Arc:
                 f'{field}: the circle ends where it starts: a full circle through an interim '
                 'point is ambiguous (give centre and axis instead)')
         a, b = interim - start, end - start
+        _check_conditioning(start, interim, end, field)
         normal = np.cross(a, b)
         area = np.linalg.norm(normal)
-        if area < GEOMETRY_EPSILON * max(1.0, np.linalg.norm(a) * np.linalg.norm(b)):
-            raise InvalidInputError(
-                f'{field}: start {start.tolist()}, interim {interim.tolist()} and end '
-                f'{end.tolist()} are collinear (or coincide): no circle passes through them')
         # Circumcentre of a triangle (start, interim, end) relative to start.
         centre = start + (np.dot(a, a) * np.cross(b, normal)
                           + np.dot(b, b) * np.cross(normal, a)) / (2.0 * area ** 2)
@@ -173,6 +187,43 @@ class Arc:
         return cls(centre, radius, e1, e2, 2 * np.pi if full else angle)
 
 
+def _check_conditioning(start, interim, end, field):
+    r"""
+    Raise InvalidInputError when three points determine their circle poorly.
+
+    Both tests are relative to the triangle's longest side :math:`L`, so they hold at any
+    scale. The points must be apart by at least :data:`MIN_SEPARATION` :math:`L` (two nearly
+    coinciding points leave the circle's direction there to their rounding), and the
+    triangle's height over its longest side (twice its area over :math:`L`) at least
+    :data:`MIN_SAGITTA` :math:`L`. Below that the circle is nearly a
+    line (an interim point half-way gives a radius of about :math:`L^2 / (8 h)`, 1250 L at
+    the bound, for the offset :math:`h`), and a rounding of the interim point by
+    :math:`\delta` changes the curvature by the ratio :math:`\delta / h`.
+    """
+    sides = {'interim and start': np.linalg.norm(interim - start),
+             'interim and end': np.linalg.norm(interim - end),
+             'start and end': np.linalg.norm(end - start)}
+    longest = max(sides.values())
+    name, shortest = min(sides.items(), key=lambda item: item[1])
+    if shortest < MIN_SEPARATION * longest:
+        raise InvalidInputError(
+            f'{field}.interim {interim.tolist()}: the {name} are {shortest:.3g} m apart, '
+            f'less than {MIN_SEPARATION:g} of the {longest:.3g} m between the farthest two '
+            'points: the circle through start, interim and end is ill-conditioned (move '
+            'the interim point away from the others)')
+    offset = np.linalg.norm(np.cross(interim - start, end - start)) / longest
+    if offset < MIN_SAGITTA * longest:
+        product = sides['interim and start'] * sides['interim and end'] * sides['start and end']
+        radius = f'radius {product / (2 * offset * longest):.3g} m' if offset > 0 else \
+            'no circle'
+        raise InvalidInputError(
+            f'{field}.interim {interim.tolist()}: start {start.tolist()}, interim and end '
+            f'{end.tolist()} are within {offset:.3g} m of one line, less than '
+            f'{MIN_SAGITTA:g} of their {longest:.3g} m span: nearly collinear, the circle '
+            f'through them is ill-conditioned ({radius}); use a line, or an '
+            'interim point farther off it')
+
+
 def _swept_angle(e1, e2, radial_end):
     """Angle from e1 to ``radial_end`` turning towards e2, in [0, 2 pi)."""
     return float(np.mod(np.arctan2(np.dot(radial_end, e2), np.dot(radial_end, e1)), 2 * np.pi))
@@ -201,16 +252,18 @@ def make_segment(curve, start_rotation, end_rotation):
 
 
 def _smooth_ramp(x, w, right_continuous=True):
-    """r(x; w), r', r'' (see the module docstring), vectorised over x."""
+    """r(x; w) and its first three derivatives (see the module docstring), vectorised over x."""
     if w <= 0:
         # At a sharp break the next segment's rate holds; at the path end the last one's.
         slope = (x >= 0) if right_continuous else (x > 0)
-        return np.maximum(x, 0.0), slope.astype(float), np.zeros_like(x)
+        zeros = np.zeros_like(x)
+        return np.maximum(x, 0.0), slope.astype(float), zeros, zeros
     tau = np.clip((x + w) / (2 * w), 0.0, 1.0)
     inside = np.abs(x) < w
     value = np.where(x >= w, x, 2 * w * (tau ** 3 - tau ** 4 / 2))
     slope = 3 * tau ** 2 - 2 * tau ** 3
-    return value, slope, np.where(inside, 3 * tau * (1 - tau) / w, 0.0)
+    return (value, slope, np.where(inside, 3 * tau * (1 - tau) / w, 0.0),
+            np.where(inside, 3 * (1 - 2 * tau) / (2 * w ** 2), 0.0))
 
 
 @dataclass(frozen=True)
@@ -218,8 +271,8 @@ class PathState:
     """
     Path quantities at parameters s (T,).
 
-    Positions (T, 3), rotations (T, 3, 3), d/ds and d²/ds² of position (T, 3), angular rate
-    d(theta)/ds in the base frame (T, 3).
+    Positions (T, 3), rotations (T, 3, 3), d/ds, d²/ds² and d³/ds³ of position (T, 3),
+    angular rate d(theta)/ds in the base frame (T, 3).
     """
 
     s: np.ndarray
@@ -228,6 +281,7 @@ class PathState:
     tangents: np.ndarray
     curvatures: np.ndarray
     angular_rates: np.ndarray
+    third_derivatives: np.ndarray = None
 
 
 class Path:
@@ -237,9 +291,11 @@ class Path:
     :param segments: :class:`Segment` list (each starting where the previous ends).
     :param blend_radii: one per inner corner (len(segments) - 1), m of path parameter.
     :param rotation_scale: c in m/rad (see the module docstring).
+    :param first_index: the request's index of the first segment (errors name segments by
+        it).
     """
 
-    def __init__(self, segments, blend_radii, rotation_scale):
+    def __init__(self, segments, blend_radii, rotation_scale, first_index=0):
         self.segments = list(segments)
         self.rotation_scale = float(rotation_scale)
         self.lengths = np.array([
@@ -250,8 +306,9 @@ class Path:
         for k, length in enumerate(self.lengths):
             if self.windows[k] + self.windows[k + 1] > length * (1 + 1e-12):
                 raise InvalidInputError(
-                    f'segments[{k}] has length {length:.6g} m: the blend zones of its corners '
-                    f'(radii {self.windows[k]:.6g} + {self.windows[k + 1]:.6g}) overlap on it; '
+                    f'segments[{first_index + k}] has length {length:.6g} m: the blend zones '
+                    f'of its corners (radii {self.windows[k]:.6g} + '
+                    f'{self.windows[k + 1]:.6g}) overlap on it; '
                     'reduce the blend radii')
         self.start_position = self.segments[0].curve.start
         self.start_rotation = self.segments[0].start_rotation
@@ -261,24 +318,25 @@ class Path:
         return float(self.breaks[-1])
 
     def progress(self, s):
-        """Per segment (K, T): u_k(s), du_k/ds, d²u_k/ds²."""
+        """Per segment (K, T): u_k(s) and its first three derivatives in s."""
         s = np.asarray(s, float)
-        out = np.zeros((3, len(self.segments), len(s)))
+        out = np.zeros((4, len(self.segments), len(s)))
         for k, length in enumerate(self.lengths):
             a = _smooth_ramp(s - self.breaks[k], self.windows[k])
             b = _smooth_ramp(s - self.breaks[k + 1], self.windows[k + 1],
                              right_continuous=k + 1 < len(self.segments))
-            for order in range(3):
+            for order in range(4):
                 out[order, k] = (a[order] - b[order]) / length
         return out
 
     def state(self, s):
         """:class:`PathState` at s (T,) (clipped to [0, length])."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
-        u, du, ddu = self.progress(s)
+        u, du, ddu, dddu = self.progress(s)
         positions = np.broadcast_to(self.start_position, (len(s), 3)).copy()
         tangents = np.zeros((len(s), 3))
         curvatures = np.zeros((len(s), 3))
+        third = np.zeros((len(s), 3))
         rotation = np.broadcast_to(self.start_rotation, (len(s), 3, 3)).copy()
         angular = np.zeros((len(s), 3))
         for k, seg in enumerate(self.segments):
@@ -286,6 +344,8 @@ class Path:
             positions += p - seg.curve.start
             tangents += dp * du[k][:, None]
             curvatures += ddp * du[k][:, None] ** 2 + dp * ddu[k][:, None]
+            third += (seg.curve.third(u[k]) * du[k][:, None] ** 3
+                      + 3 * ddp * (du[k] * ddu[k])[:, None] + dp * dddu[k][:, None])
             if seg.rotation_angle > 0:
                 # Rot(a, .) leaves a fixed, so segment k's rate is the accumulated rotation
                 # applied to its axis.
@@ -293,23 +353,111 @@ class Path:
                 angular += axis_base * (seg.rotation_angle * du[k])[:, None]
                 rotation = rotation @ rotation_about_axis(seg.rotation_axis,
                                                           seg.rotation_angle * u[k])
-        return PathState(s, positions, rotation, tangents, curvatures, angular)
+        return PathState(s, positions, rotation, tangents, curvatures, angular, third)
 
-    def rate_bounds(self, samples_per_segment=400):
+    def window_parameters(self, count=None):
         r"""
-        Return the maxima of the path derivatives over a dense grid strictly inside the path.
+        Return sample parameters inside every blend window and their difference steps.
 
-        Maxima of :math:`|p'|, |p''|, |\omega'|, |\omega''|` (the angular rate and its
-        s-derivative) over a dense grid strictly inside the path; the last by central
-        differences (the rates are continuous inside a path: blends are C1).
+        ``(s (M,), delta (M,))``: ``count`` (:data:`WINDOW_SAMPLES`) points across each
+        window :math:`|s - \sigma_k| < w_k`, at its centre (where :math:`r''` peaks), just
+        inside both edges (where :math:`|r'''|` peaks) and evenly between; ``delta`` a step
+        for finite differences well inside the window (a small part of its width, which may
+        be far below the path length).
         """
+        fractions = np.linspace(0.0, 1.0, count or WINDOW_SAMPLES)
+        fractions[[0, -1]] = [1e-9, 1.0 - 1e-9]
+        s, delta = [], []
+        for corner, width in zip(self.breaks[1:-1], self.windows[1:-1]):
+            if width > 0:
+                s.append(corner + width * (2 * fractions - 1))
+                delta.append(np.full(len(fractions), 1e-4 * width))
+        if not s:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(s), np.concatenate(delta)
+
+    def derivative_norms(self, s, delta):
+        r"""
+        Return :math:`|p'|, |p''|, |\theta'|, |\theta''|` at s (T,), each (T,).
+
+        The angular rate's s-derivative by central differences of step ``delta`` (T,) (one
+        sided at the path ends, where :meth:`state` clips s; the rates are continuous inside
+        a path: blends are C1).
+        """
+        s, delta = np.asarray(s, float), np.asarray(delta, float)
+        st, lo, hi = self.state(s), self.state(s - delta), self.state(s + delta)
+        angular_second = (hi.angular_rates - lo.angular_rates) / (hi.s - lo.s)[:, None]
+        return [np.linalg.norm(x, axis=1) for x in (st.tangents, st.curvatures,
+                                                    st.angular_rates, angular_second)]
+
+    def _grid(self, samples_per_segment):
+        """Parameters (T,) strictly inside every segment and every window's own points."""
         grid = np.concatenate([
             a + (b - a) * (np.arange(samples_per_segment) + 0.5) / samples_per_segment
             for a, b in zip(self.breaks[:-1], self.breaks[1:])])
-        delta = 1e-7 * max(self.length, 1e-9)
-        st, lo, hi = self.state(grid), self.state(grid - delta), self.state(grid + delta)
-        angular_second = (hi.angular_rates - lo.angular_rates) / (2 * delta)
-        return (float(np.max(np.linalg.norm(st.tangents, axis=1))),
-                float(np.max(np.linalg.norm(st.curvatures, axis=1))),
-                float(np.max(np.linalg.norm(st.angular_rates, axis=1))),
-                float(np.max(np.linalg.norm(angular_second, axis=1))))
+        inside, inside_delta = self.window_parameters()
+        delta = np.full(len(grid), 1e-7 * max(self.length, 1e-9))
+        return np.concatenate([grid, inside]), np.concatenate([delta, inside_delta])
+
+    def rate_bounds(self, samples_per_segment=400):
+        r"""
+        Return the maxima of :math:`|p'|, |p''|, |\theta'|, |\theta''|` over the path.
+
+        The last two are the angular rate and its s-derivative. Taken over a dense grid
+        strictly inside every segment and over every blend window's own points
+        (:meth:`window_parameters`), however narrow the window: between lines the curvature
+        is zero outside the windows and :math:`|e_k - e_{k-1}| \, r''` inside the window of
+        corner k, largest at the window's centre, which is one of its points.
+        """
+        found = self.__dict__.get('_rate_bounds', {}).get(samples_per_segment)
+        if found is None:
+            norms = self.derivative_norms(*self._grid(samples_per_segment))
+            found = tuple(float(np.max(x)) for x in norms)
+            self.__dict__.setdefault('_rate_bounds', {})[samples_per_segment] = found
+        return found
+
+    def jerk_bounds(self, samples_per_segment=400):
+        r"""
+        Return the maxima of :math:`|p'''|` and :math:`|\theta'''|` over the path.
+
+        :math:`p'''` is exact (:attr:`PathState.third_derivatives`), on the points of
+        :meth:`rate_bounds`: :math:`1 / \rho^2` on an arc of radius :math:`\rho`,
+        :math:`|e_k - e_{k-1}| \, |r'''|` in a window between lines, largest at the window's
+        edges (sampled just inside them). :math:`\theta'''` is zero outside the blend
+        windows (the angular rate is constant along a segment) and taken inside them by
+        second differences.
+        """
+        grid, _ = self._grid(samples_per_segment)
+        linear = float(np.max(np.linalg.norm(self.state(grid).third_derivatives, axis=1)))
+        inside, delta = self.window_parameters()
+        if not len(inside):
+            return linear, 0.0
+        rates = [self.state(inside + k * delta).angular_rates for k in (-1, 0, 1)]
+        second = (rates[0] - 2 * rates[1] + rates[2]) / (delta ** 2)[:, None]
+        return linear, float(np.max(np.linalg.norm(second, axis=1)))
+
+    def window_widths(self, s):
+        """(T,): the blend radius of the window containing each s, 0 outside the windows."""
+        s = np.asarray(s, float)
+        width = np.zeros(len(s))
+        for corner, radius in zip(self.breaks[1:-1], self.windows[1:-1]):
+            if radius > 0:
+                width = np.where(np.abs(s - corner) < radius, radius, width)
+        return width
+
+    def angular_derivatives(self, s):
+        r"""
+        Return :math:`\theta', \theta'', \theta'''` at s (T,), each (T, 3) in the base frame.
+
+        :math:`\theta'` exact (:attr:`PathState.angular_rates`), the others by central
+        differences of a step well inside the blend window containing s (zero outside the
+        windows: there the angular rate is constant along the segment).
+        """
+        s = np.asarray(s, float)
+        width = self.window_widths(s)
+        delta = np.where(width > 0, 1e-4 * width, 1.0)[:, None]
+        rates = [self.state(s + k * delta[:, 0]).angular_rates for k in (-1, 0, 1)]
+        inside = (width > 0)[:, None]
+        second = np.where(inside, (rates[2] - rates[0]) / (2 * delta), 0.0)
+        third = np.where(inside, (rates[0] - 2 * rates[1] + rates[2]) / delta ** 2, 0.0)
+        return rates[1], second, third

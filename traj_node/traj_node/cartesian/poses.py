@@ -70,6 +70,23 @@ def quaternion(rotation):
     return np.where(q[..., 3:4] < 0, -q, q)
 
 
+def continuous_quaternions(quaternions):
+    """
+    Return a (T, 4) quaternion sequence with the sign of each chosen next to its predecessor.
+
+    q and -q are the same rotation; :func:`quaternion` picks w >= 0 per rotation, which flips
+    the whole quaternion between neighbouring samples whose w changes sign. Here the first
+    keeps its sign and each next one is negated when its dot product with the previous one
+    (as output) is negative, so the sequence is continuous along a path.
+    """
+    q = np.array(quaternions, dtype=float)
+    if q.ndim != 2 or len(q) < 2:
+        return q
+    flips = np.einsum('ij,ij->i', q[1:], q[:-1]) < 0
+    signs = np.concatenate([[1.0], np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)])
+    return q * signs[:, None]
+
+
 def transform(position, orientation=None):
     """(4, 4) homogeneous transform from a position (3,) and a quaternion (4,) or (3, 3) matrix."""
     T = np.eye(4)

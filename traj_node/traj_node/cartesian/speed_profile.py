@@ -12,7 +12,8 @@ tightest curve. Here, as in time-optimal path parameterisation (Bobrow, Dubowsky
 .. math:: |\dot p| = |p'| \dot s \le v, \qquad
           |\ddot p| = |p'' \dot s^2 + p' \ddot s| \le k_1 x + t_1 |\ddot s| \le a
 
-with :math:`t_1, k_1` the maxima of :math:`|p'|, |p''|` over the interval (sampled densely).
+with :math:`t_1, k_1` the maxima of :math:`|p'|, |p''|` over the interval (sampled densely,
+and across every blend window that overlaps it, however narrow).
 So on a line (:math:`k_1 = 0`) the hand runs at :math:`v` and accelerates at :math:`a`, and
 on an arc of radius :math:`\rho` (:math:`k_1 = 1/\rho`) the speed tends to
 :math:`\min(v, \sqrt{a \rho})`, i.e. :math:`v^2 / \rho \le a` (accelerating along the
@@ -44,16 +45,24 @@ MAX_INTERVALS = 20_000
 
 
 def _interval_maxima(path, grid):
-    """Per interval (N,): maxima of |p'|, |p''|, |theta'|, |theta''| over SUBSAMPLES points."""
+    """
+    Per interval (N,): maxima of |p'|, |p''|, |theta'|, |theta''|.
+
+    Over SUBSAMPLES points of each interval and over the points of every blend window
+    (:meth:`.paths.Path.window_parameters`) that fall in it: a window narrower than an
+    interval is still sampled across its width.
+    """
     fractions = np.linspace(0.0, 1.0, SUBSAMPLES)
     points = (grid[:-1, None] + np.diff(grid)[:, None] * fractions).ravel()
-    delta = 1e-7 * max(path.length, 1e-9)
-    st, lo, hi = path.state(points), path.state(points - delta), path.state(points + delta)
-    # Central differences (one-sided at the path ends, where state() clips s).
-    angular_second = (hi.angular_rates - lo.angular_rates) / (hi.s - lo.s)[:, None]
-    values = [np.linalg.norm(x, axis=1) for x in (st.tangents, st.curvatures,
-                                                  st.angular_rates, angular_second)]
-    return [v.reshape(len(grid) - 1, SUBSAMPLES).max(axis=1) for v in values]
+    delta = np.full(len(points), 1e-7 * max(path.length, 1e-9))
+    maxima = [v.reshape(len(grid) - 1, SUBSAMPLES).max(axis=1)
+              for v in path.derivative_norms(points, delta)]
+    inside, inside_delta = path.window_parameters()
+    if len(inside):
+        interval = np.clip(np.searchsorted(grid, inside, side='right') - 1, 0, len(grid) - 2)
+        for found, values in zip(maxima, path.derivative_norms(inside, inside_delta)):
+            np.maximum.at(found, interval, values)
+    return maxima
 
 
 def _ratio(numerator, denominator):

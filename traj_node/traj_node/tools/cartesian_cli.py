@@ -28,13 +28,23 @@ import sys
 import numpy as np
 
 from ..cartesian.goal import plan_cartesian_path
-from ..cartesian.poses import quaternion
+from ..cartesian.poses import continuous_quaternions, quaternion
 from ..cartesian.robot_model import RobotModel
 from ..core import InvalidInputError
 
 REQUEST_FIELDS = ('robot', 'start_positions', 'segments', 'limits', 'time_law', 'period_s',
                   'joint_limits', 'track_orientation')
 SEGMENT_FIELDS = ('type', 'pose', 'interim', 'centre', 'axis', 'blend_radius')
+POSE_FIELDS = ('position', 'orientation')
+ROBOT_FIELDS = ('urdf', 'base_link', 'tip_link')
+
+
+def _known(mapping, known, field, what):
+    """Raise InvalidInputError naming ``field.<key>`` for the first unknown key of ``mapping``."""
+    unknown = sorted(set(mapping) - set(known), key=str)
+    if unknown:
+        raise InvalidInputError(
+            f"{field}.{unknown[0]} is not {what} (known: {', '.join(known)})")
 
 
 def _mapping(value, field):
@@ -46,6 +56,7 @@ def _mapping(value, field):
 def _point(value, field):
     """Return the position list of a point given as ``{position: [...]}`` or as the list itself."""
     if isinstance(value, dict):
+        _known(value, ('position',), field, 'a point field')
         if 'position' not in value:
             raise InvalidInputError(f'{field}.position is missing')
         return value['position']
@@ -55,14 +66,14 @@ def _point(value, field):
 def load_chain(robot, request_dir):
     """Load the KinematicChain of ``robot`` ({urdf, base_link, tip_link})."""
     robot = _mapping(robot, 'robot')
-    unknown = sorted(set(robot) - {'urdf', 'base_link', 'tip_link'})
-    if unknown:
-        raise InvalidInputError(
-            f'robot.{unknown[0]} is not a robot field (known: urdf, base_link, tip_link)')
-    for key in ('urdf', 'base_link', 'tip_link'):
-        if not robot.get(key):
+    _known(robot, ROBOT_FIELDS, 'robot', 'a robot field')
+    for key in ROBOT_FIELDS:
+        if robot.get(key) is None or robot.get(key) == '':
             raise InvalidInputError(f'robot.{key} is missing')
-    urdf = str(robot['urdf'])
+        if not isinstance(robot[key], str):
+            what = 'a URDF file path or XML text' if key == 'urdf' else 'a link name'
+            raise InvalidInputError(f'robot.{key} is {robot[key]!r}: must be {what} (a string)')
+    urdf = robot['urdf']
     if not urdf.lstrip().startswith('<') and not os.path.isabs(urdf):
         urdf = os.path.join(request_dir, urdf)
     return RobotModel.from_urdf(urdf).chain(robot['base_link'], robot['tip_link'])
@@ -76,12 +87,9 @@ def segment_specs(segments):
     for k, segment in enumerate(segments):
         field = f'segments[{k}]'
         segment = _mapping(segment, field)
-        unknown = sorted(set(segment) - set(SEGMENT_FIELDS))
-        if unknown:
-            raise InvalidInputError(
-                f'{field}.{unknown[0]} is not a segment field '
-                f"(known: {', '.join(SEGMENT_FIELDS)})")
+        _known(segment, SEGMENT_FIELDS, field, 'a segment field')
         target = _mapping(segment.get('pose'), f'{field}.pose')
+        _known(target, POSE_FIELDS, f'{field}.pose', 'a pose field')
         if 'position' not in target:
             raise InvalidInputError(f'{field}.pose.position is missing')
         specs.append({
@@ -125,7 +133,7 @@ def cartesian_result(chain, result, t):
     output = trajectory_result(result.trajectory, t)
     tips = chain.forward(np.atleast_2d(result.trajectory(np.asarray(t, float))))
     output['tip_positions'] = tips[:, :3, 3].tolist()
-    output['tip_orientations'] = quaternion(tips[:, :3, :3]).tolist()
+    output['tip_orientations'] = continuous_quaternions(quaternion(tips[:, :3, :3])).tolist()
     output['max_position_deviation'] = result.max_position_deviation
     output['max_orientation_deviation'] = result.max_orientation_deviation
     output['path_length'] = result.path_length
