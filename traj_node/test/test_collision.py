@@ -136,7 +136,7 @@ def test_broad_phase_bounds_never_exceed_the_exact_clearance(scene6):
     q = np.random.default_rng(4).uniform(-np.pi, np.pi, (60, 6))
     transforms = scene6.robot.element_transforms(q)
     bounds = engine.bounds(transforms)
-    placed = {}
+    placed = engine._placement()
     exact = np.array([[engine._clearance(transforms, t, k, placed)
                        for k in range(engine.n_pairs)] for t in range(len(q))])
     assert (bounds <= exact + 1e-9).all()
@@ -362,3 +362,117 @@ def test_a_resolution_finer_than_a_tenth_of_a_millimetre_is_refused(robot2, reso
                                                 'least 0.0001 m$'):
         Scene(robot2, [], resolution=resolution)
     assert Scene(robot2, [], resolution=1e-4).resolution == 1e-4
+
+
+# -- prismatic travel and the sweep bound -------------------------------------------------------
+def slider_urdf(upper):
+    """Return a URDF: a yaw joint carrying a slider (travel 0 .. ``upper`` m), a 0.1 m bar."""
+    return f"""<?xml version="1.0"?>
+<robot name="slider">
+  <link name="base_link"/>
+  <link name="carriage"/>
+  <link name="arm"><collision><origin xyz="0 0 0" rpy="0 0 0"/>
+    <geometry><box size="0.1 0.02 0.02"/></geometry></collision></link>
+  <joint name="yaw" type="revolute"><parent link="base_link"/><child link="carriage"/>
+    <origin xyz="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="ext" type="prismatic"><parent link="carriage"/><child link="arm"/>
+    <origin xyz="0 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="{upper}" effort="1" velocity="1"/></joint>
+</robot>"""
+
+
+def wall_at(angle):
+    """Return a scene: a 1 mm radial wall at yaw ``angle``, 1.9 .. 2.1 m from the axis."""
+    return {'obstacles': [{'name': 'wall', 'type': 'box', 'size': [0.2, 0.001, 0.2],
+                           'position': [2.0 * np.cos(angle), 2.0 * np.sin(angle), 0.0],
+                           'rpy': [0.0, 0.0, angle]}]}
+
+
+def slider_scene(upper, angle=0.27):
+    return load_scene(wall_at(angle),
+                      RobotGeometry.from_urdf(slider_urdf(upper), 'base_link', ['yaw', 'ext']))
+
+
+def sweep_through_the_wall():
+    """Swing the bar 2 m out from yaw 0 to 0.5 rad (through the wall at 0.27 rad)."""
+    return plan(PlanRequest.create('lspb', ['yaw', 'ext'], [{'positions': [0.0, 2.0]},
+                                                            {'positions': [0.5, 2.0]}],
+                                   {'max_velocity': 1.0, 'max_acceleration': 2.0}))
+
+
+def test_the_engine_cache_tells_robots_apart_by_their_prismatic_travel():
+    from traj_node.collision import scene as scene_module
+
+    short, long_ = slider_scene(0.01), slider_scene(2.5)
+    assert short.key != long_.key
+    scene_module._engines.clear()
+    bar = np.sqrt(0.05 ** 2 + 2 * 0.01 ** 2)  # the bar's bounding radius
+    assert short.engine.lever_arms[0] == pytest.approx(0.01 + bar)
+    # built after the short slider's: its own lever arm, 2.5 m of travel out
+    assert long_.engine.lever_arms[0] == pytest.approx(2.5 + bar)
+    assert long_.contact([0.27, 2.0]) is not None
+    time, contact = find_collision(sweep_through_the_wall(), long_)
+    assert contact.obstacle == 'wall' and 0.4 < time < 0.6
+
+
+def test_checks_cover_a_prismatic_joint_beyond_its_urdf_travel():
+    # The URDF says 0 .. 0.01 m; the trajectory holds the slider at 2 m.
+    scene = slider_scene(0.01)
+    trajectory = sweep_through_the_wall()
+    times = check_times(trajectory, scene)
+    yaw = trajectory(times)[:, 0]
+    # The bar's farthest point from the yaw axis is 2.05 m out (plus its half section).
+    reach = np.hypot(2.05, np.sqrt(2) * 0.01)
+    assert np.abs(np.diff(yaw)).max() * reach <= scene.resolution
+    time, contact = find_collision(trajectory, scene)
+    assert contact.obstacle == 'wall' and 0.4 < time < 0.6
+    # within the URDF's travel nothing changes: the bound of the URDF
+    inside = plan(PlanRequest.create('lspb', ['yaw', 'ext'], [{'positions': [0.0, 0.005]},
+                                                              {'positions': [0.5, 0.005]}],
+                                     {'max_velocity': 1.0, 'max_acceleration': 2.0}))
+    engine = scene.engine
+    assert engine.lever_arms_within([[0.0, 0.5], [0.0, 0.005]]) is engine.lever_arms
+    assert len(check_times(inside, scene)) < len(times) / 10
+
+
+@pytest.mark.parametrize('data, message', [
+    ({'obstacles': [{'name': 'x', 'type': ['box'], 'size': [1, 1, 1]}]},
+     r"obstacles\[0\]\.type is \['box'\] \(obstacle 'x'\): must be one of box, sphere"),
+    ({'padding': True}, 'padding is True: must be a number'),
+    ({'resolution': False}, 'resolution is False: must be a number'),
+])
+def test_booleans_and_lists_are_no_scene_values(robot2, data, message):
+    with pytest.raises(InvalidInputError, match=message):
+        load_scene(data, robot2)
+
+
+def test_threads_sharing_an_engine_measure_their_own_configurations(scene6):
+    import sys
+    import threading
+
+    engine = scene6.engine
+    q = np.random.default_rng(1).uniform(-np.pi, np.pi, (4000, 6))
+    q = q[engine.lower_bounds(q, scaled=False) <= 0][:200]  # fcl decides these
+    truth = [engine.clearance_one(x)[0] for x in q]
+    wrong = []
+
+    def measure(order):
+        for _ in range(10):
+            for i in order:
+                value = engine.clearance_one(q[i])[0]
+                if value != truth[i]:
+                    wrong.append((i, value))
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as possible
+    try:
+        threads = [threading.Thread(target=measure, args=(order,))
+                   for order in (range(len(q)), range(len(q) - 1, -1, -1))]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert wrong == []

@@ -240,7 +240,7 @@ def test_arm6_reaches_past_the_box_onto_the_table(scene6):
     ({'timing': 'cubic'}, "options.timing is 'cubic'"),
     ({'simplify': 'yes'}, "options.simplify is 'yes'"),
     ({'colour': 1}, "options.colour is not an option of method 'collision_free'"),
-    ({'position_limits': [[0, 1]]}, r'options.position_limits has shape \(1, 2\)'),
+    ({'position_limits': [[0, 1]]}, r'options.position_limits gives 1 row\(s\): expected 2'),
 ])
 def test_bad_options_are_rejected_naming_them(scene2, options, message):
     merged = {'scene': scene2, **options}
@@ -318,3 +318,43 @@ def test_segment_checks_agree_with_a_dense_scan(scene2):
         if lowest < checker.margin - scene2.resolution:
             assert not passed
     assert 3 < sum(verdicts) < len(verdicts)  # both kinds of segment were tried
+
+
+# -- prismatic joints beyond the URDF's travel, and scenes with nothing to check -------------
+@pytest.mark.parametrize('angle', [0.21, 0.27, 0.33, 0.39])
+def test_wider_position_limits_than_the_urdf_travel_still_keep_clear(angle):
+    from test_collision import slider_scene
+
+    scene = slider_scene(0.01, angle)  # the URDF slides 0 .. 0.01 m; the plan holds it at 2 m
+    trajectory = plan(PlanRequest.create(
+        'collision_free', ['yaw', 'ext'], [{'positions': [0.0, 2.0]}, {'positions': [0.5, 2.0]}],
+        {'max_velocity': 1.0, 'max_acceleration': 2.0},
+        {'scene': scene, 'position_limits': [[-3, 3], [0, 2.5]], 'seed': 1,
+         'time_budget': BUDGET}))
+    samples = trajectory(np.linspace(trajectory.start_time, trajectory.end_time, 20001))
+    assert not scene.in_collision(samples).any()
+
+
+def test_a_scene_with_no_pair_to_check_takes_the_straight_segment(robot2):
+    empty = load_scene({'disable_collisions': [['base_link', 'link2']]}, robot2)
+    assert empty.engine.n_pairs == 0
+    result = cf.plan_collision_free_detailed(request([START_2R, GOAL_2R], empty))
+    assert result.paths == [None]  # nothing can collide: the straight segment
+    assert_allclose(result.vertices, [START_2R, GOAL_2R])
+
+
+@pytest.mark.parametrize('limits, message', [
+    ([['a', 'b'], [0, 1]], r'options.position_limits\[0\]\[0\] \(the lower bound of joint '
+                           r"'alpha'\) is 'a': must be a number"),
+    ([[-3, 3], [0]], r"options.position_limits\[1\] \(joint 'beta'\) is \[0\]: must be a pair"),
+    ([[None, 1], [-3, 3]], r'options.position_limits\[0\]\[0\] .* is None: must be a number'),
+    ([[-3, float('nan')], [-3, 3]], r'options.position_limits\[0\]\[1\] \(the upper bound .* '
+                                    'is nan: must be a number'),
+    ([[-3, 3], [True, 3]], r'options.position_limits\[1\]\[0\] .* is True: must be a number'),
+    ([[-3, 3], [2, 1]], r"options.position_limits\[1\] \(joint 'beta'\) is \[2, 1\]: lower "
+                        'must be <= upper'),
+    (3, r'options.position_limits is 3: must be a list of 2 rows'),
+])
+def test_bad_position_limits_are_refused_naming_the_entry_and_the_rule(scene2, limits, message):
+    with pytest.raises(InvalidInputError, match=message):
+        plan(request([START_2R, GOAL_2R], scene2, position_limits=limits))

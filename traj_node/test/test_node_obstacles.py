@@ -182,3 +182,97 @@ def test_a_scene_needs_the_robot_model():
                   max_jerk=[20.0], scene_file=SCENE)
     with pytest.raises(InvalidInputError, match='scene_file is set without robot_description'):
         make_config(values)
+
+
+# A straight-down configuration, clear of the block; reached from START away from it.
+DOWN = [-1.5708, 0.0]
+
+
+def test_a_new_robot_description_is_checked_with_its_own_geometry_and_the_markers(ros):
+    from std_msgs.msg import String
+    from traj_node.ros import qos
+    from visualization_msgs.msg import Marker
+
+    node = start_2r(ros)
+    # 0.17 m below the tip of the arm pointing down: clear of the URDF's 0.5 m link2.
+    cube = (Marker.ADD, 'blocks', 1, Marker.CUBE, (0.0, -1.3, 0.0), (0.2, 0.2, 0.2))
+    publish_markers(ros, node, markers(cube), ['block', 'blocks/1'])
+    for target in (DOWN, START):
+        goal = verdict(ros, target)
+        assert goal['state'] == 'accepted', goal
+        ros.wait_state(goal['goal_id'], 'succeeded', timeout=10)
+    # The new model's link2 is a 1 m bar: pointing down, it reaches into the cube.
+    with open(URDF, encoding='utf-8') as stream:
+        urdf = stream.read()
+    old = ('<link name="link2">\n    <collision><origin xyz="0.25 0 0" rpy="0 0 0"/><geometry>'
+           '<box size="0.5 0.06 0.06"/>')
+    assert old in urdf
+    longer = urdf.replace(old, old.replace('0.25 0 0', '0.5 0 0').replace('0.5 0.06', '1.0 0.06'))
+    publisher = ros.client.create_publisher(String, 'robot_description',
+                                            qos.fresh(qos.ROBOT_DESCRIPTION_QOS))
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what='robot_description')
+    publisher.publish(String(data=longer))
+    ros.spin_until(lambda: 'applied' in ros.states('robot_description'), timeout=10,
+                   what='the description applied')
+    scene = node.config.scene
+    assert scene.obstacle_names == ['block', 'blocks/1']  # the scene file's and the marker's
+    assert [e.shape.dimensions for e in scene.robot.elements if e.link == 'link2'] == [
+        (1.0, 0.06, 0.06)]
+    assert node.runner.config.scene is scene and node.obstacles.scene is scene
+    rejected = verdict(ros, DOWN)
+    assert rejected['state'] == 'rejected', rejected
+    assert re.search(collides('blocks/1'), rejected['reason']), rejected
+    # markers after the new model build on its geometry
+    publish_markers(ros, node, markers((Marker.DELETE, 'blocks', 1, 0, (0, 0, 0), (0, 0, 0))),
+                    ['block'])
+    assert node.config.scene.robot is scene.robot
+    free = verdict(ros, DOWN)
+    assert free['state'] == 'accepted', free
+    ros.wait_state(free['goal_id'], 'succeeded', timeout=10)
+
+
+def test_markers_and_a_parameter_change_at_once_both_reach_the_runner(ros):
+    """
+    A marker array and a parameter change run together; the runner ends with both.
+
+    The markers' change is held between installing its configuration and handing it to the
+    runner until the parameter change (another thread) has finished, or for 1 s if that waits
+    for the markers' change to end: applied in either order, each must build on the other.
+    """
+    import threading
+
+    from rclpy.parameter import Parameter
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    node = start_2r(ros)
+    assert node.config.limits.max_velocity.tolist() == [2.0, 2.0]
+    warm_up = node._warm_up
+    markers_inside, parameters_done = threading.Event(), threading.Event()
+
+    def held_warm_up():
+        warm_up()
+        if threading.current_thread().name != 'parameters' and not markers_inside.is_set():
+            markers_inside.set()
+            parameters_done.wait(1.0)
+
+    node._warm_up = held_warm_up
+    results = []
+
+    def change_parameters():
+        markers_inside.wait(10.0)
+        results.extend(node.set_parameters([Parameter('velocity_scaling', value=0.5)]))
+        parameters_done.set()
+
+    thread = threading.Thread(target=change_parameters, name='parameters')
+    thread.start()
+    cube = (Marker.ADD, 'blocks', 1, Marker.CUBE, (-0.8, 0.0, 0.0), (0.2, 0.2, 0.2))
+    publisher = ros.client.create_publisher(MarkerArray, 'traj_node/obstacles', 10)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what='~/obstacles')
+    publisher.publish(markers(cube))
+    ros.spin_until(parameters_done.is_set, timeout=10, what='the parameter change')
+    thread.join()
+    assert results[0].successful
+    for config in (node.config, node.runner.config):
+        assert config.scene.obstacle_names == ['block', 'blocks/1']
+        assert config.limits.max_velocity.tolist() == [1.0, 1.0]  # 2 rad/s scaled by 0.5
+    assert node.runner.config is node.config

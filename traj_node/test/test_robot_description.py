@@ -117,3 +117,51 @@ def test_a_bad_description_is_refused_and_the_model_stays(ros):
     assert reason.endswith('; the model in use stays')
     beyond = goal(ros, [1.6, 0.0])
     assert beyond['state'] == 'rejected' and 'alpha' in beyond['reason'], beyond
+
+
+def test_a_parameter_change_built_before_a_description_keeps_both(ros):
+    """
+    A parameter change that read the description in use before a new one was applied.
+
+    Its config, built on the old model, is applied after the new description: the new one is
+    then applied again, over the new parameters, and the node ends with both.
+    """
+    import threading
+
+    from rclpy.parameter import Parameter
+
+    node = start(ros, robot_description=planar(3.0))
+    topic = node.robot_description
+    overrides = topic.overrides
+    read, description_applied = threading.Event(), threading.Event()
+
+    def overrides_then_wait():
+        values = overrides()
+        if threading.current_thread().name == 'parameters' and not read.is_set():
+            read.set()
+            description_applied.wait(10.0)  # the description is applied meanwhile
+        return values
+
+    topic.overrides = overrides_then_wait
+    results = []
+    thread = threading.Thread(name='parameters', target=lambda: results.extend(
+        node.set_parameters([Parameter('velocity_scaling', value=0.5)])))
+    thread.start()
+    ros.spin_until(read.is_set, what='the parameter change reading the model')
+    publish_description(ros, planar(1.5))
+    ros.spin_until(lambda: ('applied' in [state for state, _ in description_states(ros)]),
+                   what='the description applied')
+    description_applied.set()
+    ros.spin_until(lambda: results, what='the parameter change')
+    thread.join()
+    assert results[0].successful
+
+    def both():
+        limits = node.runner.config.limits
+        return limits.max_velocity.tolist() == [1.0, 1.0] and limits.max_position.tolist() == [
+            1.5, 1.5]
+
+    ros.spin_until(both, what='the new model and the new scaling in the runner')
+    assert node.config is node.runner.config
+    beyond = goal(ros, [1.6, 0.0])
+    assert beyond['state'] == 'rejected' and 'alpha' in beyond['reason'], beyond

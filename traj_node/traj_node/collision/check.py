@@ -11,6 +11,9 @@ segment :math:`k` of length :math:`h_k` every point moves at most (see
           V_{kj} \ge \max_{[t_k, t_{k+1}]} |\dot q_j|,
 
 so the segment gets :math:`\lceil h_k \sum_j r_j V_{kj} / \delta \rceil` equal steps.
+The lever arm :math:`r_j` of a joint above a prismatic one grows with that joint's travel: the
+URDF's, or the range the trajectory really covers where that is wider
+(:func:`position_bounds`).
 The speed bound :math:`V_{kj}` is rigorous: the largest :math:`|\dot q_j|` on a grid of
 :math:`m` points of the piece plus half a grid step times a bound on :math:`|\ddot q_j|`
 (the sum of its coefficients' magnitudes times powers of :math:`h_k`).
@@ -71,6 +74,27 @@ def speed_bounds(trajectory):
     return peak + bound * (h / (2.0 * (m - 1)))[:, None]
 
 
+def position_bounds(trajectory, speeds=None):
+    """
+    Return (n, 2) bounds of each joint's position over ``trajectory``.
+
+    The extremes on the grid of :func:`speed_bounds` widened by half a grid step times the
+    speed bound ``speeds`` (K, n) (computed when not given): no position of a piece lies
+    beyond them.
+    """
+    c = trajectory.coefficients
+    segments, n, width = c.shape
+    speeds = speed_bounds(trajectory) if speeds is None else speeds
+    h = np.diff(trajectory.breaks)
+    m = max(MIN_GRID, 4 * (width - 1))
+    tau = h[:, None] * np.linspace(0.0, 1.0, m)[None, :]               # (K, m)
+    positions = np.einsum('knd,kmd->knm', c, tau[..., None] ** np.arange(width))
+    slack = speeds * (h / (2.0 * (m - 1)))[:, None]                    # (K, n)
+    lower = (positions.min(axis=2) - slack).min(axis=0)
+    upper = (positions.max(axis=2) + slack).max(axis=0)
+    return np.stack([lower, upper], axis=1)
+
+
 def check_times(trajectory, scene, resolution=None, joint_names=None):
     """
     Return the (T,) sample times at which ``trajectory`` is checked.
@@ -82,8 +106,12 @@ def check_times(trajectory, scene, resolution=None, joint_names=None):
     if not resolution > 0:
         raise InvalidInputError(f'resolution is {resolution}: must be > 0 (m)')
     columns = _columns(trajectory, scene)
-    arms = scene.engine.lever_arms
-    sweep_rate = speed_bounds(trajectory)[:, columns] @ arms               # (K,) m/s
+    engine = scene.engine
+    speeds = speed_bounds(trajectory)
+    arms = engine.lever_arms
+    if engine.has_prismatic:  # the travel the trajectory really has, beyond the URDF's too
+        arms = engine.lever_arms_within(position_bounds(trajectory, speeds)[columns])
+    sweep_rate = speeds[:, columns] @ arms                                   # (K,) m/s
     h = np.diff(trajectory.breaks)
     steps = np.maximum(1, np.ceil(h * sweep_rate / resolution)).astype(np.int64)
     total = int(steps.sum()) + 1

@@ -95,12 +95,15 @@ class SegmentChecker:
     """
     State and segment checks of a scene with margin ``margin`` (see the module docstring).
 
-    ``states`` and ``segments`` count the calls (for the benchmark).
+    ``travel`` (n, 2): the box the checked configurations stay in (the search bounds), so
+    that the sweep bound covers a prismatic joint moved beyond its URDF travel; None: the
+    URDF's. ``states`` and ``segments`` count the calls (for the benchmark).
     """
 
-    def __init__(self, scene, margin=0.0):
+    def __init__(self, scene, margin=0.0, travel=None):
         self.engine = scene.engine
-        self.arms = self.engine.lever_arms
+        self.arms = (self.engine.lever_arms if travel is None
+                     else self.engine.lever_arms_within(travel))
         self.resolution = scene.resolution
         self.margin = float(margin)
         self.states = 0
@@ -132,6 +135,8 @@ class SegmentChecker:
         broad phase and fcl (:meth:`Engine.all_clear`).
         """
         self.segments += 1
+        if self.engine.n_pairs == 0:  # no pair is checked: nothing can collide
+            return True
         a = np.asarray(a, dtype=float)
         delta = np.asarray(b, dtype=float) - a
         sweep = float(np.abs(delta) @ self.arms)
@@ -213,7 +218,7 @@ def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0
     goal = np.asarray(goal, dtype=float)
     bounds = np.asarray(bounds, dtype=float)
     n = len(start)
-    checker = checker or SegmentChecker(scene, margin)
+    checker = checker or SegmentChecker(scene, margin, travel=bounds)
     for name, q in (('start', start), ('goal', goal)):
         if not checker.valid(q):
             # RRT-Connect would spend its whole budget on it: say so at once.

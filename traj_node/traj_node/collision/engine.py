@@ -20,12 +20,33 @@ cylinder obstacle (to the bounding box of a mesh). A pair whose bound is positiv
 touch; fcl's exact distance is asked only for the others, in the order of their bounds, and
 only as far as the question needs (any contact; the smallest clearance; a clearance above
 a cap).
+
+**Threads.** fcl measures a pair at the poses its objects were last moved to, so each thread
+has its own robot objects (:meth:`Engine._placement`; the geometries and the obstacles, which
+never move, are shared): two threads checking with one engine, e.g. a plan in the node's
+planning thread and one in a service callback, never measure each other's poses.
 """
+
+import threading
 
 import numpy as np
 
 from . import geometry
 from ..core import InvalidInputError
+
+
+class _Placement:
+    """
+    One thread's fcl ``objects`` (robot elements, then obstacles) during one query.
+
+    ``at[e]``: the sample robot object ``e`` has been moved to in this query (None: not yet).
+    """
+
+    __slots__ = ('objects', 'at')
+
+    def __init__(self, objects, count):
+        self.objects = objects
+        self.at = [None] * count
 
 
 class Engine:
@@ -62,11 +83,12 @@ class Engine:
         self.obstacles = obstacles
         self._obstacle_frames = [(o.pose[:3, :3].copy(), o.pose[:3, 3].copy())
                                  for o in obstacles]
-        self.objects = [fcl.CollisionObject(e.shape.fcl_geometry(), fcl.Transform())
-                        for e in elements]
-        for obstacle, (rotation, translation) in zip(obstacles, self._obstacle_frames):
-            self.objects.append(fcl.CollisionObject(obstacle.shape.fcl_geometry(),
-                                                    fcl.Transform(rotation, translation)))
+        self._element_geometries = [e.shape.fcl_geometry() for e in elements]
+        self._obstacle_objects = [
+            fcl.CollisionObject(obstacle.shape.fcl_geometry(),
+                                fcl.Transform(rotation, translation))
+            for obstacle, (rotation, translation) in zip(obstacles, self._obstacle_frames)]
+        self._threads = threading.local()
         self.link_of = [e.link for e in elements]
         self.obstacle_of = [None] * self.n_elements + [o.name for o in obstacles]
         disabled = scene.disable_collisions
@@ -94,6 +116,9 @@ class Engine:
         self.padding = np.array([scene.padding] * len(env_e) + [2.0 * scene.padding]
                                 * len(self_a), dtype=float)
         self.movers = np.array([1.0] * len(env_e) + [2.0] * len(self_a))
+        # The same as Python numbers, for the narrow phase's per-pair loop.
+        self._pairs = list(zip(self.first.tolist(), self.second.tolist()))
+        self._pair_padding = self.padding.tolist()
         # Every (sphere of a, sphere of b) of the link pairs, grouped by pair.
         combos_s, combos_u, starts, total = [], [], [], 0
         for a, b in zip(self_a, self_b):
@@ -115,6 +140,42 @@ class Engine:
                 f"joint '{robot.joint_names[j]}' is prismatic without position limits: the "
                 'sweep of the links below it has no bound (give it <limit lower upper>)')
         self.lever_arms = arms
+        self._reach = robot.prismatic_reach()
+        self.has_prismatic = bool(robot.prismatic_joints.any())
+
+    def lever_arms_within(self, travel):
+        """
+        Return the sweep bound (n,) of configurations confined to ``travel`` (n, 2).
+
+        ``travel`` is in the robot's joint order. :attr:`lever_arms` where no prismatic joint
+        goes beyond its URDF travel there; else the bound with that travel (a link carried
+        farther out sweeps more per radian of the joints above it).
+        """
+        if not self.has_prismatic:
+            return self.lever_arms
+        reach = self.robot.prismatic_reach(travel)
+        if (reach <= self._reach).all():
+            return self.lever_arms
+        if not np.isfinite(reach).all():
+            j = int(np.argmax(~np.isfinite(reach)))
+            raise InvalidInputError(
+                f"joint '{self.robot.joint_names[j]}' is prismatic and its positions have no "
+                'bound: the sweep of the links below it has none (bound its position limits)')
+        return self.robot.lever_arms(self.scene.padding, travel)
+
+    def _placement(self):
+        """
+        Return a :class:`_Placement` of the calling thread's fcl objects.
+
+        Their robot objects are built on the thread's first query (sharing the geometries).
+        """
+        objects = getattr(self._threads, 'objects', None)
+        if objects is None:
+            fcl = self._fcl
+            objects = [fcl.CollisionObject(g, fcl.Transform()) for g in self._element_geometries]
+            objects += self._obstacle_objects
+            self._threads.objects = objects
+        return _Placement(objects, self.n_elements)
 
     @property
     def n_pairs(self):
@@ -160,21 +221,20 @@ class Engine:
         Return the exact clearance of pair ``k`` at sample ``t``.
 
         The fcl distance minus padding; fcl measures no depth, so overlapping shapes count as
-        distance 0.
+        distance 0. ``placed`` (:meth:`_placement`) holds this thread's objects and the ones
+        already moved to sample ``t``.
         """
-        if placed.get('t') != t:
-            placed.clear()
-            placed['t'] = t
-        for obj in (int(self.first[k]), int(self.second[k])):
-            if obj < self.n_elements and obj not in placed:
+        objects, at = placed.objects, placed.at
+        first, second = self._pairs[k]
+        for obj in (first, second):
+            if obj < self.n_elements and at[obj] != t:
                 T = transforms[t, obj]
-                self.objects[obj].setRotation(T[:3, :3])
-                self.objects[obj].setTranslation(T[:3, 3])
-                placed[obj] = True
-        result = self._fcl.DistanceResult()
-        distance = self._fcl.distance(self.objects[self.first[k]],
-                                      self.objects[self.second[k]], self._request, result)
-        return max(distance, 0.0) - self.padding[k]
+                objects[obj].setRotation(T[:3, :3])
+                objects[obj].setTranslation(T[:3, 3])
+                at[obj] = t
+        distance = self._fcl.distance(objects[first], objects[second], self._request,
+                                      self._fcl.DistanceResult())
+        return max(distance, 0.0) - self._pair_padding[k]
 
     def _transforms(self, q):
         return self.robot.element_transforms(np.atleast_2d(q))
@@ -191,7 +251,7 @@ class Engine:
             return
         transforms = self._transforms(q)
         bounds = self.bounds(transforms)
-        placed = {}
+        placed = self._placement()
         for t in np.flatnonzero((bounds <= 0).any(axis=1)):
             candidates = np.flatnonzero(bounds[t] <= 0)
             for k in candidates[np.argsort(bounds[t, candidates])]:
@@ -235,7 +295,7 @@ class Engine:
         scale = self.movers if scaled else np.ones(self.n_pairs)
         bounds = self.bounds(transforms) / scale
         order = np.argsort(bounds, axis=1)
-        placed = {}
+        placed = self._placement()
         for t in range(count):
             best, pair = self._smallest(transforms, t, bounds[t], order[t], scale, cap, placed)
             values[t] = best
@@ -269,7 +329,8 @@ class Engine:
         scale = self.movers if scaled else np.ones(self.n_pairs)
         if scaled:
             bounds = bounds / scale
-        return self._smallest(transforms, 0, bounds, np.argsort(bounds), scale, cap, {})
+        return self._smallest(transforms, 0, bounds, np.argsort(bounds), scale, cap,
+                              self._placement())
 
     def clear_of(self, q, margin, scaled=True):
         """
@@ -286,7 +347,7 @@ class Engine:
         if scaled:
             bounds = bounds / scale
         candidates = np.flatnonzero(bounds <= margin)
-        placed = {}
+        placed = self._placement()
         for k in candidates[np.argsort(bounds[candidates])]:
             if self._clearance(transforms, 0, k, placed) / scale[k] <= margin:
                 return False
@@ -310,7 +371,7 @@ class Engine:
         rows, pairs = np.nonzero(bounds <= margin)
         if len(rows) == 0:
             return True
-        placed = {}
+        placed = self._placement()
         for k in np.argsort(bounds[rows, pairs], kind='stable'):
             t, pair = int(rows[k]), int(pairs[k])
             if self._clearance(transforms, t, pair, placed) / scale[pair] <= margin:

@@ -29,6 +29,8 @@ the method: ``robot``, ``scene``, ``time_budget``, ``seed``, ``timing``, ``plann
 ``simplify``, ``position_limits``, ``planner_range``, each with its rule and default).
 """
 
+import math
+
 import numpy as np
 
 from .check import collision_error, find_collision
@@ -86,6 +88,52 @@ def scene_from_options(options, joint_names):
     return load_scene(source, robot_from_options(options['robot'], joint_names))
 
 
+def _bound(x):
+    """Return ``x`` as a float, or NaN where it is no number (text, a boolean, None, NaN)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer,
+                                                             np.floating)):
+        return math.nan
+    try:
+        return float(x)
+    except OverflowError:  # an integer beyond the float range
+        return math.nan
+
+
+def position_limits_option(value, joint_names):
+    """
+    Return ``options.position_limits`` as (n, 2) floats, checked.
+
+    One row ``[lower, upper]`` per joint of ``joint_names``: numbers (``inf`` for no bound;
+    no NaN, no booleans or text), lower <= upper. InvalidInputError names the entry and the
+    rule.
+    """
+    field = 'options.position_limits'
+    n = len(joint_names)
+    rule = f'one [lower, upper] row per joint of {list(joint_names)}'
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise InvalidInputError(f'{field} is {value!r}: must be a list of {n} rows, {rule}')
+    if len(value) != n:
+        raise InvalidInputError(f'{field} gives {len(value)} row(s): expected {n}, {rule}')
+    bounds = np.empty((n, 2))
+    for j, (name, row) in enumerate(zip(joint_names, value)):
+        where = f"{field}[{j}] (joint '{name}')"
+        if not isinstance(row, (list, tuple)) or len(row) != 2:
+            raise InvalidInputError(f'{where} is {row!r}: must be a pair [lower, upper]')
+        for i, x in enumerate(row):
+            number = _bound(x)
+            if math.isnan(number):
+                raise InvalidInputError(
+                    f"{field}[{j}][{i}] (the {('lower', 'upper')[i]} bound of joint '{name}') "
+                    f'is {x!r}: must be a number (rad or m; inf for no bound)')
+            bounds[j, i] = number
+        if bounds[j, 0] > bounds[j, 1]:
+            raise InvalidInputError(
+                f'{where} is [{bounds[j, 0]:g}, {bounds[j, 1]:g}]: lower must be <= upper')
+    return bounds
+
+
 class _Settings:
     """The checked options of a ``collision_free`` request, with their defaults resolved."""
 
@@ -106,12 +154,7 @@ class _Settings:
         self.scene.robot_columns(names, f"a joint of the request ({', '.join(names)})")
         index = {name: j for j, name in enumerate(robot.joint_names)}
         if options.get('position_limits') is not None:
-            bounds = np.asarray(options['position_limits'], dtype=float)
-            if bounds.shape != (len(names), 2) or np.isnan(bounds).any() or (
-                    bounds[:, 0] > bounds[:, 1]).any():
-                raise InvalidInputError(
-                    f'options.position_limits has shape {bounds.shape}: expected '
-                    f'({len(names)}, 2) rows of lower <= upper, one per joint of {names}')
+            bounds = position_limits_option(options['position_limits'], names)
         else:
             bounds = np.tile([-np.inf, np.inf], (len(names), 1))
             for j, name in enumerate(names):
@@ -127,8 +170,8 @@ class _RequestChecker(SegmentChecker):
     Joints the collision model does not have move nothing: lever arm 0.
     """
 
-    def __init__(self, scene, margin, columns, n):
-        super().__init__(scene, margin)
+    def __init__(self, scene, margin, columns, n, travel=None):
+        super().__init__(scene, margin, None if travel is None else np.asarray(travel)[columns])
         self.columns = columns
         arms = np.zeros(n)
         arms[columns] = self.arms
@@ -186,9 +229,11 @@ def plan_paths(request, settings=None):
             vias.append(len(vertices) - 1)
             paths.append(None)
             continue
-        probe = _RequestChecker(scene, 0.0, columns, len(names))
+        # Every configuration checked lies in the search box: its prismatic travel bounds the
+        # sweep (it may exceed the URDF's when options.position_limits are wider).
+        probe = _RequestChecker(scene, 0.0, columns, len(names), bounds)
         margin = min(settings.margin, 0.5 * probe.clearance(a), 0.5 * probe.clearance(b))
-        checker = _RequestChecker(scene, margin, columns, len(names))
+        checker = _RequestChecker(scene, margin, columns, len(names), bounds)
         if checker.segment_valid(a, b):
             vertices.append(b)
             paths.append(None)

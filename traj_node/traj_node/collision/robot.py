@@ -345,12 +345,42 @@ class RobotGeometry:
             parent = self.parents[parent]
         return int(parent)
 
-    def lever_arms(self, padding=0.0):
+    def prismatic_reach(self, travel=None):
+        """
+        Return the (n,) farthest a prismatic joint carries the links below it, m (0 elsewhere).
+
+        That is max(abs(lower), abs(upper)) of its travel: the URDF's position limits, or,
+        with ``travel`` (n, 2) (the range the configurations are confined to, in the robot's
+        joint order), the larger of the two, so that configurations beyond the URDF's travel
+        (wider position limits given to a planner) are covered too. ``inf`` where the travel
+        has no bound.
+        """
+        prismatic = self.prismatic_joints
+        reach = np.where(prismatic, np.abs(self.position_limits).max(axis=1), 0.0)
+        if travel is not None:
+            given = np.abs(np.asarray(travel, dtype=float).reshape(-1, 2)).max(axis=1)
+            # A URDF joint without limits is bounded by the travel alone.
+            reach = np.where(prismatic, np.where(np.isfinite(reach), np.maximum(reach, given),
+                                                 given), 0.0)
+        return reach
+
+    @property
+    def prismatic_joints(self):
+        """(n,) bool: True for the planned joints that are prismatic."""
+        mask = np.zeros(self.n_joints, dtype=bool)
+        for link, column in enumerate(self.joint_columns):
+            if column >= 0 and self.joint_types[link] == PRISMATIC:
+                mask[column] = True
+        return mask
+
+    def lever_arms(self, padding=0.0, travel=None):
         """
         (n,) :math:`r_j` of the module docstring: m/rad (revolute) or 1 (prismatic).
 
-        ``padding`` grows every bounding radius. A joint that moves no geometry gets 0.
+        ``padding`` grows every bounding radius. A joint that moves no geometry gets 0. The
+        travel of each prismatic joint is :meth:`prismatic_reach` (of ``travel`` if given).
         """
+        travels = self.prismatic_reach(travel)
         arms = np.zeros(self.n_joints)
         for e, element in enumerate(self.elements):
             centre, radius = element.shape.bounding_sphere()
@@ -364,8 +394,7 @@ class RobotGeometry:
                 if column >= 0:
                     if self.joint_types[link] == PRISMATIC:
                         arms[column] = 1.0
-                        lower, upper = self.position_limits[column]
-                        reach += max(abs(lower), abs(upper))
+                        reach += travels[column]
                     else:
                         arms[column] = max(arms[column], reach)
                 reach += float(np.linalg.norm(self.origins[link][:3, 3]))

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import hashlib
 import math
 import os
+import threading
 
 import numpy as np
 
@@ -131,7 +132,7 @@ class Obstacle:
         if not isinstance(name, str) or not name:
             raise InvalidInputError(f'{field}.name is {name!r}: must be a non-empty string')
         kind = data.get('type')
-        if kind not in OBSTACLE_FIELDS:
+        if not isinstance(kind, str) or kind not in OBSTACLE_FIELDS:
             raise InvalidInputError(
                 f"{field}.type is {kind!r} (obstacle '{name}'): must be one of "
                 f"{', '.join(OBSTACLE_FIELDS)}")
@@ -196,6 +197,9 @@ def pose_from_dict(data, field):
 
 
 def _non_negative(value, field):
+    # YAML's true / false are no lengths (float() would take them as 1 and 0), nor text.
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise InvalidInputError(f'{field} is {value!r}: must be a number (m)')
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -279,11 +283,17 @@ class Scene:
 
     @property
     def key(self):
-        """Bytes identifying the scene's content: equal keys check alike."""
+        """
+        Bytes identifying the scene's content: equal keys check alike.
+
+        The robot's position limits are part of it: the sweep bound of a prismatic joint (the
+        engine's lever arms) depends on its travel.
+        """
         if self._key is None:
             h = hashlib.sha1()
             robot = self.robot
-            for value in (robot.origins, robot.axes, robot.joint_columns, robot.parents):
+            for value in (robot.origins, robot.axes, robot.joint_columns, robot.parents,
+                          robot.position_limits):
                 h.update(np.ascontiguousarray(value).tobytes())
             h.update(repr((robot.link_names, robot.joint_types, robot.joint_names)).encode())
             for element in robot.elements:
@@ -310,6 +320,10 @@ class Scene:
         for obstacle in obstacles:
             merged[obstacle.name] = obstacle
         return self._replace(merged.values())
+
+    def with_obstacle_set(self, obstacles):
+        """Return a scene of the same robot and settings with exactly ``obstacles``."""
+        return self._replace(obstacles)
 
     def without_obstacles(self, names):
         """Return a scene without the obstacles named (unknown names are ignored)."""
@@ -438,16 +452,23 @@ def load_scene(source, robot, *, directory=None):
 
 # -- the engine: fcl objects and pair tables, one per scene content and process ------------
 _engines = OrderedDict()
+# Threads of one process share the cache (an engine serves several threads: see .engine).
+_engines_lock = threading.Lock()
 
 
 def _engine(scene):
     from .engine import Engine
 
-    engine = _engines.get(scene.key)
-    if engine is None:
-        engine = _engines[scene.key] = Engine(scene)
+    key = scene.key
+    with _engines_lock:
+        engine = _engines.get(key)
+        if engine is not None:
+            _engines.move_to_end(key)
+            return engine
+    engine = Engine(scene)  # outside the lock: a mesh scene takes a while to build
+    with _engines_lock:
+        engine = _engines.setdefault(key, engine)
+        _engines.move_to_end(key)
         while len(_engines) > ENGINE_CACHE_SIZE:
             _engines.popitem(last=False)
-    else:
-        _engines.move_to_end(scene.key)
     return engine

@@ -323,15 +323,35 @@ class TrajNode(Node):
         return {} if topic is None else topic.overrides()
 
     def _apply_config(self, config):
-        if hasattr(self, 'obstacles'):  # keep the obstacles the markers changed
-            config = self.obstacles.configured(config)
-        self.config = config
-        self._warm_up()
-        if isinstance(self.runner.executor, ProcessExecutor):
-            # The workers forked from now on warm up with the new joints and limits.
-            self.runner.executor.set_warm_up(functools.partial(warm_up, config))
-            self.runner.executor.set_cancel_grace(config.period_s)
-        self.runner.reconfigure(config)
+        """
+        Install a new configuration: ``config``, or what ``config(current config)`` returns.
+
+        Parameter changes pass a config, ``~/obstacles`` and the robot_description topic a
+        function (which returns None for no change). One lock covers reading the current
+        configuration, building the new one and handing it to the runner, so that changes
+        arriving together on the executor's threads apply one after the other, each on top
+        of the last: none is lost, and the runner ends with the node's configuration.
+        """
+        # setdefault is atomic: the first change creates the one lock every later one takes.
+        with self.__dict__.setdefault('_config_lock', threading.RLock()):
+            topic = getattr(self, 'robot_description', None)
+            if callable(config):
+                config = config(self.config)
+                if config is None:
+                    return
+            elif topic is not None:
+                # built from the parameters before the lock: a description applied meanwhile
+                # is queued again, to be applied over these parameters
+                topic.reconcile(config)
+            if hasattr(self, 'obstacles'):  # keep the obstacles the markers changed
+                config = self.obstacles.configured(config)
+            self.config = config
+            self._warm_up()
+            if isinstance(self.runner.executor, ProcessExecutor):
+                # The workers forked from now on warm up with the new joints and limits.
+                self.runner.executor.set_warm_up(functools.partial(warm_up, config))
+                self.runner.executor.set_cancel_grace(config.period_s)
+            self.runner.reconfigure(config)
 
     # -- streaming --------------------------------------------------------------------------
     def _tick(self):

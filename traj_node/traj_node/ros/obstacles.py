@@ -25,9 +25,13 @@ keep their timing and are only checked.
 Other marker types, frames and non-positive scales are refused, marker by marker, with a
 reason (the others of the array apply). The lifetime is ignored: an obstacle stays until it
 is deleted. A change applies to the goals planned after it.
+
+The obstacles outlive a new ``robot_description``: the scene is rebuilt on the new URDF's
+collision geometry with the obstacles the markers left, so the checks use the new robot.
 """
 
 from dataclasses import replace
+from functools import partial
 import os
 
 import numpy as np
@@ -145,10 +149,14 @@ class ObstacleTopic:
     """
     The ``~/obstacles`` topic on ``node`` (a TrajNode), which keeps the current scene.
 
-    It hands the scene to the node's configuration (``apply(config)``) on every change.
+    It hands every change to the node as ``apply(change)``: ``change(current config)``
+    returns the new config, or None when the markers changed nothing. The node evaluates it
+    under the lock it takes for every configuration change, so that a marker array and a
+    parameter or robot_description change that arrive together never undo each other.
 
-    :meth:`configured` puts the current scene into a configuration that parameters rebuilt
-    (the scene file is read-only; only the markers change the scene).
+    :meth:`configured` puts the current obstacles into a configuration rebuilt from the
+    parameters (the scene file is read-only; only the markers change the obstacles), on
+    that configuration's robot geometry (a new robot_description brings new geometry).
     """
 
     def __init__(self, node, apply):
@@ -168,9 +176,20 @@ class ObstacleTopic:
             callback_group=MutuallyExclusiveCallbackGroup())
 
     def configured(self, config):
-        if self.scene is None or config.scene is None:
+        """
+        Return ``config`` with the current obstacles on ``config.scene``'s robot.
+
+        ``config.scene`` is the scene file on the robot of ``config.robot_description``; its
+        robot and settings stay, its obstacles become the current ones (the markers' edits
+        included). The result becomes the current scene. Call it under the node's lock.
+        """
+        if self.scene is None or config.scene is None or config.scene is self.scene:
             return config
-        return replace(config, scene=self.scene)
+        scene = config.scene.with_obstacle_set(self.scene.obstacles)
+        if scene.key == self.scene.key:
+            scene = self.scene  # the same content: keep the scene (and its engine) in use
+        self.scene = scene
+        return replace(config, scene=scene)
 
     def _on_markers(self, message):
         try:
@@ -179,12 +198,17 @@ class ObstacleTopic:
             self.node.get_logger().error(f'~/obstacles: {type(error).__name__}: {error}')
 
     def _update(self, message):
-        scene, refusals = apply_markers(self.scene, message.markers, self.node.config.base_link)
+        self.apply(partial(self._with_markers, message.markers))
+
+    def _with_markers(self, markers, config):
+        """Return ``config`` with ``markers`` applied to the current scene (None: unchanged)."""
+        scene, refusals = apply_markers(self.scene, markers, config.base_link)
         self.refusals.extend(refusals)
         for reason in refusals:
             self.node.get_logger().warning(f'~/obstacles: {reason}')
-        if scene.key != self.scene.key:
-            self.scene = scene
-            self.apply(replace(self.node.config, scene=scene))
-            self.node.get_logger().info(
-                f"~/obstacles: scene now {', '.join(scene.obstacle_names) or 'empty'}")
+        if scene.key == self.scene.key:
+            return None
+        self.scene = scene
+        self.node.get_logger().info(
+            f"~/obstacles: scene now {', '.join(scene.obstacle_names) or 'empty'}")
+        return replace(config, scene=scene)
