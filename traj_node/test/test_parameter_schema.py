@@ -274,3 +274,31 @@ def test_a_value_of_the_wrong_type_or_choice_is_refused_by_the_schema(name, valu
     with pytest.raises(InvalidInputError) as error:
         make_config(params(**{name: value}))
     assert str(error.value).startswith(message)
+
+
+def test_an_accepted_value_counts_for_every_configuration_built_before_rclpy_stores_it(node):
+    """
+    Check what a configuration built while a parameter change is being applied reads.
+
+    rclpy stores a new value only once the set callbacks have returned; a configuration built
+    on another thread meanwhile (a robot_description applied while a parameter is set) must
+    read the accepted value, or the change would be lost for it.
+    """
+    from rclpy.parameter import Parameter
+    from traj_node.ros import parameters
+
+    seen = []
+
+    def apply(config):
+        # Runs inside the set callback, as the node's configuration lock does.
+        seen.append((config.max_resync_distance, node.get_parameter('max_resync_distance').value,
+                     parameters.values(node)['max_resync_distance']))
+
+    node.add_on_set_parameters_callback(parameters.on_set_callback(node, apply))
+    assert node.set_parameters([Parameter('max_resync_distance', value=0.7)])[0].successful
+    # The config and values() have the new value; rclpy's store still had the old one.
+    assert seen == [(0.7, 0.3, 0.7)]
+    assert parameters.values(node)['max_resync_distance'] == 0.7
+    refused = node.set_parameters([Parameter('max_resync_distance', value=-1.0)])[0]
+    assert not refused.successful  # a refused value is not taken
+    assert parameters.values(node)['max_resync_distance'] == 0.7

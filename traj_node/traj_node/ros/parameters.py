@@ -109,14 +109,27 @@ def _joint_names(node):
 
 
 def values(node):
-    """``{name: value}`` of the declared parameters (None when not set)."""
+    """
+    Return ``{name: value}`` of the declared parameters (None when not set).
+
+    A value that :func:`on_set_callback` has accepted counts at once, although rclpy stores
+    it only once every set callback has returned: a configuration built meanwhile on another
+    thread (a robot_description applied) sees it.
+    """
     result = {}
     for name in list(schema.BY_NAME) + joint_limits.parameter_names(_joint_names(node)):
         try:
             result[name] = node.get_parameter(name).value
         except ParameterUninitializedException:
             result[name] = None
+    accepted = node.__dict__.get(ACCEPTED_VALUES)
+    if accepted:
+        result.update({name: value for name, value in accepted.items() if name in result})
     return result
+
+
+# The node attribute holding the parameter values on_set_callback accepted, {name: value}.
+ACCEPTED_VALUES = 'accepted_parameter_values'
 
 
 def _joint_array(value, name, joint_names):
@@ -216,18 +229,20 @@ def on_set_callback(node, apply, overrides=dict):
 
     ``overrides()`` returns values that replace the parameters' (e.g. the robot_description
     topic's). Returns SetParametersResult(successful=False, reason=...) with the config error
-    otherwise.
+    otherwise. The accepted values count for :func:`values` from before ``apply`` on.
     """
     def callback(changed):
         if all(p.name.startswith('qos_overrides.') for p in changed):
             return SetParametersResult(successful=True)  # read by rclpy, not by the config
+        given = {p.name: p.value for p in changed}
         params = values(node)
         params.update(overrides())
-        params.update({p.name: p.value for p in changed})
+        params.update(given)
         try:
             config = make_config(params)
         except InvalidInputError as error:
             return SetParametersResult(successful=False, reason=str(error))
+        node.__dict__.setdefault(ACCEPTED_VALUES, {}).update(given)
         apply(config)
         return SetParametersResult(successful=True)
 
