@@ -626,3 +626,46 @@ def test_lowering_acceleration_scaling_mid_motion_never_overshoots_the_planned_v
     again = gen.retarget([4.0, 0.0, 0.0])
     assert_allclose(np.abs(np.asarray(again.ruckig_trajectory.profiles[0][0].j)).max(),
                     0.1 * JMAX[0], rtol=1e-12)
+
+
+def test_the_carried_jerk_is_that_of_the_motion_played_since_rest():
+    """
+    Check that a jerk carried for a brake does not outlive its motion.
+
+    Jerk 20 lowered to 10 while speeding up: the stop brakes at 20. At rest that is dropped:
+    a new motion followed at the limits in force (jerk 10), braked after a second lowering
+    (jerk 1), brakes at 10, the jerk it was planned with, not 20.
+    """
+    names = ['a']
+
+    def scaled(scaling):  # acceleration_scaling scales acceleration and jerk
+        return Limits.create(names, max_velocity=[1.0], max_acceleration=[3.0],
+                             max_jerk=[20.0], scaling_acceleration=scaling)
+
+    def speed_up(gen, acceleration, velocity):
+        while not (gen.state.accelerations[0] >= acceleration - 1e-9
+                   and gen.state.velocities[0] > velocity):
+            gen.step()
+
+    def brake_jerk(motion):
+        return np.abs(np.asarray(motion.ruckig_trajectory.profiles[0][0].j)).max()
+
+    gen = OnlineGenerator(names, scaled(1.0), PERIOD, np.zeros(1))
+    gen.retarget([5.0])
+    speed_up(gen, 3.0, 0.6)
+    gen.set_limits(scaled(0.5))
+    assert brake_jerk(gen.stop()) == pytest.approx(20.0, rel=1e-12)
+    while gen.working:
+        gen.step()
+    planner = OnlineGenerator(names, scaled(0.5), PERIOD, gen.state.positions.copy())
+    gen.follow(planner.retarget(gen.state.positions + 3.0).trajectory, limits=scaled(0.5))
+    speed_up(gen, 1.5, 0.3)
+    gen.set_limits(scaled(0.05))
+    assert brake_jerk(gen.stop()) == pytest.approx(10.0, rel=1e-12)
+    # A trajectory planned at a jerk above the generator's carries it for brakes from it.
+    while gen.working:
+        gen.step()
+    planner = OnlineGenerator(names, scaled(1.0), PERIOD, gen.state.positions.copy())
+    gen.follow(planner.retarget(gen.state.positions + 3.0).trajectory, limits=scaled(1.0))
+    speed_up(gen, 3.0, 0.6)
+    assert brake_jerk(gen.stop()) == pytest.approx(20.0, rel=1e-12)

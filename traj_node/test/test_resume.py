@@ -577,3 +577,24 @@ def test_a_resume_inside_a_blend_zone_stops_at_that_corner_instead(planar):
     assert 1e-4 < np.linalg.norm(tips[1] - goals[1][0]) <= 0.02
     assert_allclose(tips[2], goals[2][0], atol=1e-9)
     assert_allclose(result.trajectory.at_time(result.pose_times[0])[1], 0.0, atol=1e-9)
+
+
+def test_a_second_pause_while_the_first_brakes_changes_nothing():
+    # The goal paused first stays the one to resume: the second pause finds no goal running
+    # (a motion without a goal would be stopped, but this brake is the pause's own).
+    from test_node_concurrency import make_runner
+
+    runner, statuses = make_runner()
+    first = runner.submit_joint_goal(goal_runner.JointGoal(
+        np.array([[1.0, 1.0, 1.0]]), joint_names=tuple(JOINTS)))
+    assert first.state == 'accepted', first
+    for _ in range(60):
+        runner.step(0.0)
+    assert runner.pause() == (True, f'pausing goal {first.goal_id}')
+    runner.step(0.0)
+    assert runner.moving
+    assert runner.pause() == (False, 'nothing to pause: no goal is running')
+    while runner.moving:
+        runner.step(0.0)
+    ok, message = runner.resume()
+    assert ok and message.startswith(f'resumed goal {first.goal_id}'), message

@@ -314,6 +314,47 @@ def test_at_rest_a_servo_target_starts_where_a_goal_starts_and_is_refused_as_it_
     assert servo_statuses(ros)[-1]['state'] == 'servoing'
 
 
+def test_a_client_holding_a_pose_is_not_resynchronised_at_every_target():
+    """
+    Check that only a (re)start of servoing re-synchronises to the measured state.
+
+    A client holds a target at 500 Hz while the robot lags the command by 0.01 rad. Each
+    servo motion comes to rest; re-synchronising every next target would step the command
+    0.01 rad (5 x v_max T) to the measured position and back, every 0.2 s. Targets within
+    0.1 s of the last one go on from the commanded state; after a 0.5 s silence the next
+    one starts where a goal starts, from the measured position.
+    """
+    from traj_node.ros.goal_runner import GoalRunner
+    from traj_node.ros.parameters import make_config
+    from traj_node.ros.servo import ServoInput
+
+    parameters = {'joint_names': JOINTS, **LIMITS, 'initial_positions': [0.0, 0.0, 0.0],
+                  'control_rate': RATE_HZ, 'planning_process': False}
+    runner = GoalRunner(make_config(parameters), lambda status: None)
+    servo = runner.servo = ServoInput(runner)
+    hold = [0.2, 0.2, 0.2]
+    now, commanded = 0.0, []
+
+    def tick(send=True):
+        nonlocal now
+        now += PERIOD
+        runner.update_measured(JOINTS, list(runner.generator.state.positions - 0.01))
+        if send:
+            assert servo.offer(servo_target(JOINTS, hold))
+        commanded.append(runner.step(now).positions.copy())
+
+    for _ in range(2000):
+        tick()
+    steps = np.abs(np.diff(np.array(commanded), axis=0)).max(axis=1)
+    vmax = np.array(LIMITS['max_velocity']).min()
+    assert steps.max() <= vmax * PERIOD * (1 + 1e-9)
+    assert_allclose(commanded[-1], hold, atol=1e-12)  # held at the target, not the lag
+    for _ in range(250):  # 0.5 s without targets
+        tick(send=False)
+    tick()
+    assert_allclose(commanded[-1], np.array(hold) - 0.01, atol=1e-3)  # re-synchronised
+
+
 def test_a_target_beyond_the_limits_in_force_is_refused_on_arrival_and_leaves_the_slot():
     """
     Check that velocities and accelerations are checked on arrival.

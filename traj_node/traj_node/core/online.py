@@ -91,12 +91,14 @@ class OnlineGenerator:
         self._clear_cache()
 
     # -- commands ---------------------------------------------------------------------------
-    def follow(self, trajectory, start_time=None):
+    def follow(self, trajectory, start_time=None, *, limits=None):
         """
         Play ``trajectory`` from generator time ``start_time`` (default: now).
 
         Its start state must equal the commanded state (1e-6 abs). Before ``start_time`` the
-        current state is held, which needs the commanded state to be at rest.
+        current state is held, which needs the commanded state to be at rest. ``limits``: the
+        limits it was planned with (default: the generator's); a jerk limit above the
+        generator's is what brakes from its states use (see :meth:`set_limits`).
         """
         self._check_joints(trajectory)
         start = self.time if start_time is None else float(
@@ -109,6 +111,7 @@ class OnlineGenerator:
             self._require_rest('follow(start_time in the future)')
         shifted = trajectory.shifted(start - trajectory.start_time)
         self._load(self.ending_at_rest(shifted))
+        self._carried_jerk = self._jerk_above(limits)
 
     def state_at(self, time):
         """
@@ -145,7 +148,7 @@ class OnlineGenerator:
         """Return the generator times of the splices still to come, in order."""
         return [at_time for at_time, _ in self._pending]
 
-    def splice(self, trajectory, at_time):
+    def splice(self, trajectory, at_time, *, limits=None):
         """
         Switch to ``trajectory`` at generator time ``at_time`` (strictly after now).
 
@@ -156,7 +159,8 @@ class OnlineGenerator:
         in position, velocity and acceleration whatever the order of the splices. Raises
         InvalidInputError when ``at_time`` has already passed (the caller planned too slowly:
         retry later); nothing changes then. Returns the trajectory as it will be played (on
-        the generator clock).
+        the generator clock). ``limits``: as for :meth:`follow` (the jerk carried for brakes
+        is the higher of the motion's until the switch and the trajectory's).
         """
         at_time = float(finite_array(at_time, 'at_time', ndim=0))
         if at_time <= self.time + 1e-12:
@@ -169,6 +173,10 @@ class OnlineGenerator:
         shifted = self.ending_at_rest(trajectory.shifted(at_time - trajectory.start_time))
         self._pending = kept + [(at_time, shifted)]
         self.working = True
+        carried = self._jerk_above(limits)
+        if carried is not None and self._carried_jerk is not None:
+            carried = np.maximum(carried, self._carried_jerk)
+        self._carried_jerk = carried if carried is not None else self._carried_jerk
         return shifted
 
     @property
@@ -242,8 +250,11 @@ class OnlineGenerator:
         takes beyond its limit) brakes at the jerk limit the motion was planned with, when
         that is higher: with a lower jerk the acceleration would take longer to ramp down,
         and the velocity would overshoot even the limits the motion was planned with (a jerk
-        scaled down with ``acceleration_scaling``, say). The stream stays within the higher
-        of the two sets of limits, and within the new ones once braked.
+        scaled down with ``acceleration_scaling``, say). The jerk carried is the highest of
+        the limits the motions played since the stream was last at rest were planned with
+        (a trajectory followed or spliced in says its own, ``limits``); it is dropped at rest.
+        The stream stays within the higher of the two sets of limits, and within the new ones
+        once braked.
         """
         bounds = check_limits_for_ruckig(limits, self.joint_names)
         carried = None
@@ -277,6 +288,13 @@ class OnlineGenerator:
         return replace(self.limits,
                        max_jerk=np.maximum(self.bounds[4], self._carried_jerk))
 
+    def _jerk_above(self, limits):
+        """Return ``limits``' jerk limit (n,) when above the generator's somewhere, else None."""
+        if limits is None or limits.max_jerk is None:
+            return None
+        jerk = np.maximum(np.asarray(limits.max_jerk, dtype=float), self.bounds[4])
+        return jerk if (jerk > self.bounds[4]).any() else None
+
     def _needs_brake(self, velocities, accelerations):
         """
         Return whether a state must be braked back within the limits in force.
@@ -308,11 +326,11 @@ class OnlineGenerator:
                 self._carried_jerk = None
             return self._problems
         vmax, vmin, amax, amin, jmax = self.bounds
+        jerk = np.maximum(jmax, self._carried_jerk)
         braking = self._problems.braking
-        if braking is None:
+        if braking is None or not np.array_equal(braking.bounds[4], jerk):
             braking = self._problems.braking = _Problems(
-                self.joint_names, (vmax, vmin, amax, amin,
-                                   np.maximum(jmax, self._carried_jerk)))
+                self.joint_names, (vmax, vmin, amax, amin, jerk))
         return braking
 
     def stopping_trajectory(self, state, start_time=0.0):
@@ -334,6 +352,7 @@ class OnlineGenerator:
     def hold(self):
         """Hold the current position from now on (only valid at rest)."""
         self._require_rest('hold()')
+        self._carried_jerk = None
         self.state = State.at_rest(self.state.positions)
         self._motion = None
         self.working = False
@@ -373,6 +392,8 @@ class OnlineGenerator:
         if not working:
             self._playing = False  # past the end: hold the final state from now on
             working = bool(self._pending)  # a spliced motion is still to come
+            if not working:
+                self._carried_jerk = None  # at rest: no brake needs an earlier jerk
         self.state = State(positions, velocities, accelerations)
         self.working = working
         return Setpoint(positions, velocities, accelerations, t, working)

@@ -613,7 +613,7 @@ class GoalRunner:
                 if switch_time is None:
                     if start_time is not None and start_time <= self.generator.time + 1e-12:
                         start_time = None  # the stamp passed while planning: start now
-                    self.generator.follow(trajectory, start_time)
+                    self.generator.follow(trajectory, start_time, limits=config.limits)
                     played = self.generator.trajectory
                 elif switch_time <= self.generator.time + 1e-12:
                     # The plan came back too late for its switch time: the next attempt plans
@@ -621,7 +621,8 @@ class GoalRunner:
                     lead = max(2 * lead, LEAD_PLAN_TIME_FACTOR * elapsed)
                     continue
                 else:
-                    played = self.generator.splice(trajectory, switch_time)
+                    played = self.generator.splice(trajectory, switch_time,
+                                                   limits=config.limits)
                 # The plan runs on the generator clock now; its waypoints shift with it.
                 times = np.asarray(waypoint_times) + (played.start_time - trajectory.start_time)
                 # Started: no longer the planner's. A stop or pause after this section meets
@@ -930,7 +931,8 @@ class GoalRunner:
                                'time)')
                 self._fire(goal, GoalEvent.PAUSE,
                            f'{len(goal.resume.positions)} waypoint(s) remain')
-            elif self.generator is not None and self.generator.working:
+            elif (self.generator is not None and self.generator.working
+                  and self.paused_goal is None):
                 # A motion without a goal (servo targets): it stops, with nothing to resume.
                 self.generator.stop()
                 self._epoch += 1
@@ -1018,7 +1020,7 @@ class GoalRunner:
         """
         with self.lock:
             if self.servo is not None:
-                self.servo.apply_locked()  # the newest servo target, if one came
+                self.servo.apply_locked(ros_now)  # the newest servo target, if one came
             if self.generator is None:
                 # A first generator starts its clock at 0 about now: map stamps from now on.
                 self.clock_offset = ros_now

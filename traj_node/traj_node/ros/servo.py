@@ -14,10 +14,12 @@ a refused message leaves the slot as it was. At every control tick the streaming
 the slot and retargets the online generator from the commanded state
 (:meth:`~traj_node.core.online.OnlineGenerator.retarget`, ruckig's jerk-limited time-optimal
 motion; tens of microseconds), so the stream stays continuous in position, velocity and
-acceleration whatever the targets do, at the node's full control rate. When the motion is at
-rest a target starts where a goal starts (the runner's start state): from fresh joint_states
-within ``max_resync_distance`` of the commanded state, and is refused, as a goal is, when they
-are further away (the robot is not where it was commanded).
+acceleration whatever the targets do, at the node's full control rate. When servoing starts
+(no target taken in the last :data:`SERVO_SESSION_GAP_S`) at rest, the target starts where a
+goal starts (the runner's start state): from fresh joint_states within
+``max_resync_distance`` of the commanded state, and is refused, as a goal is, when they are
+further away (the robot is not where it was commanded). Later targets go on from the
+commanded state, also when a motion came to rest between them.
 
 A servo target takes over from goals: the goals running, scheduled or paused are reported
 ``preempted``, and those received or being planned ``stopped`` (while targets keep coming the
@@ -47,6 +49,11 @@ SERVO_STATUS_ID = 'servo'
 SERVO_TOPIC = '~/servo_goal'
 # Only the newest target matters: a short queue, reliable (what a default publisher offers).
 SERVO_QUEUE_DEPTH = 5
+# A target taken within this time (s) of the one before continues the servo motion from the
+# commanded state, even at rest: only a client that (re)starts servoing is re-synchronised to
+# joint_states (a client holding a pose would otherwise see the command step to the measured
+# position and back each time the motion comes to rest).
+SERVO_SESSION_GAP_S = 0.1
 # A quoted name (joint, topic) in a refusal's reason, and a number (value, bound, index).
 _QUOTED = re.compile(r"('[^']*')")
 _NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?\b(?:inf|nan)\b')
@@ -114,6 +121,7 @@ class ServoInput:
         self._target = None        # (columns, positions, velocities, accelerations) or None
         self._reported = None      # the kind last reported refused, "" once servoing
         self.received = self.taken = self.refused = 0
+        self._taken_at = None  # the ROS time (s) of the tick that took the last target
         self._names = self._index = None  # the node's joints and their columns
 
     def attach(self, node, qos_overriding_options=None, topic=SERVO_TOPIC, logger=None):
@@ -203,14 +211,17 @@ class ServoInput:
         return columns, positions, velocities, accelerations
 
     # -- the streaming thread's side (runner lock held) -------------------------------------
-    def apply_locked(self):
+    def apply_locked(self, now=None):
         """
         Retarget to the newest target, if one came since the last tick.
 
-        The runner's lock is held. The motion starts from the runner's start state: the
-        commanded state while moving; at rest re-synchronised to fresh joint_states, or refused
-        when they are beyond ``max_resync_distance`` (as a goal is). A target that cannot be
-        planned is refused; nothing changes then.
+        ``now``: the ROS time (s) of the tick (None: unknown, every target starts servoing).
+
+        The runner's lock is held. The motion starts from the commanded state; when servoing
+        starts (no target taken in the last :data:`SERVO_SESSION_GAP_S`) from the runner's
+        start state: at rest re-synchronised to fresh joint_states, or refused when they are
+        beyond ``max_resync_distance`` (as a goal is). A target that cannot be planned is
+        refused; nothing changes then.
         """
         if self._target is None:
             return
@@ -222,9 +233,12 @@ class ServoInput:
         if runner._closed:
             return  # shutting down: the brake is played, no new motion starts
         try:
-            # Where a goal would start: a first generator from fresh joint_states, at rest a
-            # new one from them when they are within max_resync_distance (else refused).
-            runner._start_state()
+            if (runner.generator is None or now is None or self._taken_at is None
+                    or not 0.0 <= now - self._taken_at <= SERVO_SESSION_GAP_S):
+                # Servoing starts where a goal would: a first generator from fresh
+                # joint_states, at rest a new one from them when they are within
+                # max_resync_distance (else refused).
+                runner._start_state()
             generator = runner.generator
             columns, positions, velocities, accelerations = target
             n = generator.n_joints
@@ -242,6 +256,7 @@ class ServoInput:
             self._refuse(str(error).replace('target.', 'points[0].'))
             return
         self.taken += 1
+        self._taken_at = now
         runner._epoch += 1  # a plan in progress was planned from another motion
         for goal in runner._take_over():
             runner._fire(goal, GoalEvent.PREEMPT, 'a servo target took over')
