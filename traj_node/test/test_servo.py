@@ -302,6 +302,8 @@ def test_at_rest_a_servo_target_starts_where_a_goal_starts_and_is_refused_as_it_
     assert ros.last_positions() == [0.0, 0.0, 0.0]
     # Within the distance: from the measured state, the stream continuous from there.
     start = len(ros.setpoints)
+    # The reading first: a target taken while the node still holds the 0.3 one is refused.
+    reading_in([0.0, 0.04, 0.0], lambda: True, 'the reading 0.04 rad off')
     publisher.publish(servo_target(JOINTS, [0.1, 0.1, 0.1]))
     reading_in([0.0, 0.04, 0.0], lambda: node.servo.taken == 1, 'the target taken')
     ros.wait_final([0.1, 0.1, 0.1], atol=1e-9)

@@ -315,8 +315,8 @@ def _commanded_time_scale(chain, trajectory, limits, angular, smooth):
               \ddot\nu = J \dddot q + 2 \dot J \ddot q + \ddot J \dot q
 
     (:math:`\dot J`, :math:`\ddot J` the time derivatives of the Jacobian along the
-    trajectory), at both ends of each Hermite piece and between; the jerk only for a C2 (``smooth``)
-    trajectory. The time law bounds these rates on the ideal path; the interpolation
+    trajectory), at both ends of each Hermite piece and between; the jerk only for a C2
+    (``smooth``) trajectory. The time law bounds these rates on the ideal path; the interpolation
     between IK samples can exceed them where the path acceleration or jerk changes within a
     period (a narrow blend window). Slowing by a factor divides the velocity, acceleration
     and jerk by it, its square and its cube.
