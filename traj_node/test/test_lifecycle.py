@@ -290,3 +290,54 @@ def test_action_goals_are_refused_with_the_reason_while_the_node_is_not_active(r
     ros.spin_until(lambda: joint.server_is_ready() and cartesian.server_is_ready()
                    and plan_cartesian in services(), what='the servers back')
     refused_while_inactive()
+
+
+def test_servo_targets_are_refused_while_inactive_and_a_deactivate_ends_at_rest(ros):
+    """
+    Check servo targets against the lifecycle.
+
+    A target sent while the node is configured but inactive is refused with the reason and
+    never taken, also not at activate. A client streaming targets through a deactivate gets
+    them refused from then on: the stop brakes to rest and the stream ends at a standstill.
+    """
+    import threading
+
+    from lifecycle_msgs.msg import Transition
+    from trajectory_msgs.msg import JointTrajectory
+
+    start_lifecycle(ros)
+    assert change(ros, Transition.TRANSITION_CONFIGURE)
+    servo = ros.client.create_publisher(JointTrajectory, 'traj_node/servo_goal', 10)
+    ros.spin_until(lambda: servo.get_subscription_count() > 0, what='servo subscriber')
+    servo.publish(joint_goal(JOINTS, [[0.8, -0.8, 0.8]]))
+
+    def refused():
+        return [s for s in ros.statuses if s['goal_id'] == 'servo' and s['state'] == 'refused']
+
+    ros.spin_until(refused, what='the refusal')
+    assert refused()[0]['reason'] == ('servo target refused: the node is not active: goals are '
+                                      'taken in the active state only')
+    assert change(ros, Transition.TRANSITION_ACTIVATE)
+    ros.spin_until(lambda: len(ros.setpoints) > 40, what='the stream')
+    assert_allclose(ros.setpoints[-1].points[0].positions, [0.0, 0.0, 0.0], atol=1e-12)
+
+    done = threading.Event()
+
+    def client():  # a servo client at 200 Hz, through the deactivate
+        while not done.is_set():
+            servo.publish(joint_goal(JOINTS, [[2.0, -2.0, 2.0]]))
+            done.wait(PERIOD)
+
+    thread = threading.Thread(target=client, daemon=True)
+    thread.start()
+    try:
+        ros.spin_until(lambda: np.abs(ros.setpoints[-1].points[0].velocities).max() > 0.5,
+                       what='servoing')
+        assert change(ros, Transition.TRANSITION_DEACTIVATE)
+        ros.spin_for(0.3)
+    finally:
+        done.set()
+        thread.join(2.0)
+    last = ros.setpoints[-1].points[0]
+    assert_allclose(last.velocities, 0.0, atol=1e-9)  # the stream ended at rest
+    assert (np.abs(last.positions) < 2.0).all()        # braked short of the target

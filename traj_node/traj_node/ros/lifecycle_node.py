@@ -82,6 +82,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         return SUCCESS
 
     def on_activate(self, state):
+        self.servo.clear()  # a target is taken only once it arrives while active
         self._start_streaming()
         self.streaming_expected = True
         self.runner.refuse_goals(None)
@@ -111,6 +112,7 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         # Before the stop: a goal a callback let through a moment ago is refused when it
         # reaches the runner, not planned after the stop.
         self.runner.refuse_goals(NOT_ACTIVE)
+        self.servo.clear()  # servo targets too: refused from now on, a waiting one dropped
         self.runner.stop()
         deadline = time.monotonic() + node_module.SHUTDOWN_BRAKE_S
         while self.runner.moving and self.streamer.running and time.monotonic() < deadline:

@@ -155,6 +155,11 @@ class ServoInput:
         leaves a target not yet taken in place.
         """
         self.received += 1
+        refusing = self.runner._refusing
+        if refusing:  # a lifecycle node that is not active takes no target
+            with self.runner.lock:
+                self._refuse(refusing)
+            return False
         try:
             target = self._convert(msg)
         except TrajectoryError as error:
@@ -232,6 +237,9 @@ class ServoInput:
         runner = self.runner
         if runner._closed:
             return  # shutting down: the brake is played, no new motion starts
+        if runner._refusing:  # deactivated since it arrived: the brake is played
+            self._refuse(runner._refusing)
+            return
         try:
             if (runner.generator is None or now is None or self._taken_at is None
                     or not 0.0 <= now - self._taken_at <= SERVO_SESSION_GAP_S):
