@@ -110,3 +110,36 @@ def test_a_bad_start_names_its_field(ros):
     assert not response.success
     assert response.message == ('start.position has 1 values: expected 2 (one per start.name '
                                 'entry) or none')
+
+
+def test_the_plan_starts_where_the_goal_would_from_fresh_joint_states(ros):
+    """
+    Check the start of an empty ``start`` against the topic's rule.
+
+    At rest a goal starts from fresh joint_states within max_resync_distance (0.1) of the
+    commanded state, and is refused beyond it: the plan does the same.
+    """
+    from sensor_msgs.msg import JointState
+
+    node = ros.start_node()
+    driver = ros.client.create_publisher(JointState, 'joint_states', 10)
+
+    def reading(positions):
+        message = JointState(name=JOINTS, position=positions)
+        ros.spin_until(lambda: (driver.publish(message), np.array_equal(
+            node.runner.measured_positions, positions))[1], what=f'the reading {positions}')
+        return ros.call(PlanTrajectory, 'traj_node/plan', request(
+            joint_goal(JOINTS, [[0.5, -0.2, 0.3]]), method='quintic'))
+
+    response = reading([0.08, 0.0, 0.0])
+    assert response.success, response.message
+    expected = core_plan('quintic', [0.08, 0.0, 0.0], [[0.5, -0.2, 0.3]])
+    t, p, _, _ = knots(response)
+    np.testing.assert_allclose(p[0], [0.08, 0.0, 0.0], atol=1e-12)
+    assert response.duration == pytest.approx(expected.duration, abs=1e-9)
+    response = reading([0.3, 0.0, 0.0])
+    assert not response.success
+    assert response.message == (
+        "joint_states position of joint 'j1' is 0.3, 0.3 from the commanded 0: more than "
+        'max_resync_distance = 0.1, so the robot is not where it was commanded; no motion '
+        'starts (the stream holds the commanded state)')

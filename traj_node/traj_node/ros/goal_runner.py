@@ -337,6 +337,32 @@ class GoalRunner:
         self._goal_count += 1
         return str(self._goal_count)
 
+    def resync_positions(self):
+        """
+        Return the measured positions a motion starting now would start from, or None.
+
+        None while moving or without fresh, plausible joint_states (the commanded state is
+        the start). Raises InvalidInputError when they are further than
+        ``max_resync_distance`` from the commanded positions at rest. Changes nothing; call
+        under the lock.
+        """
+        fresh = self.measured_positions is not None and (
+            time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S)
+        if self.moving or not fresh:
+            return None
+        if self.generator is not None:
+            gap = np.abs(self.measured_positions - self.generator.state.positions)
+            limit = self.config.max_resync_distance
+            if gap.max() > limit:
+                j = int(np.argmax(gap))
+                raise InvalidInputError(
+                    f"joint_states position of joint '{self.config.joint_names[j]}' is "
+                    f'{self.measured_positions[j]:.6g}, {gap[j]:.6g} from the commanded '
+                    f'{self.generator.state.positions[j]:.6g}: more than '
+                    f'max_resync_distance = {limit:g}, so the robot is not where it was '
+                    'commanded; no motion starts (the stream holds the commanded state)')
+        return self.measured_positions.copy()
+
     def _start_state(self):
         """
         Return the commanded state, at rest re-synchronised to fresh, plausible joint_states.
@@ -345,23 +371,9 @@ class GoalRunner:
         position is where a new motion really starts; a stale one is ignored; one further
         away is refused).
         """
-        fresh = self.measured_positions is not None and (
-            time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S)
-        if not self.moving and fresh:
-            if self.generator is None:
-                self._new_generator(self.measured_positions)
-            else:
-                gap = np.abs(self.measured_positions - self.generator.state.positions)
-                limit = self.config.max_resync_distance
-                if gap.max() > limit:
-                    j = int(np.argmax(gap))
-                    raise InvalidInputError(
-                        f"joint_states position of joint '{self.config.joint_names[j]}' is "
-                        f'{self.measured_positions[j]:.6g}, {gap[j]:.6g} from the commanded '
-                        f'{self.generator.state.positions[j]:.6g}: more than '
-                        f'max_resync_distance = {limit:g}, so the robot is not where it was '
-                        'commanded; no motion starts (the stream holds the commanded state)')
-                self._new_generator(self.measured_positions)
+        positions = self.resync_positions()
+        if positions is not None:
+            self._new_generator(positions)
         if self.generator is None:
             topic = self.config.joint_states_topic
             if self.measured_positions is None:

@@ -4,8 +4,10 @@
 The request's ``goal`` is read as a ``~/joint_goal`` is (a subset of the joints in any order,
 the others holding; all ``time_from_start`` zero lets the planner time it), planned with
 ``method`` (empty: the node's ``method``, or ``timed_method`` for a timed goal) from
-``start`` (empty: the commanded state; else its positions, and velocities/accelerations when
-given, for the joints it names, the others from the commanded state). The response carries
+``start`` (empty: where the goal would start, the commanded state, re-synchronised at rest
+to fresh joint_states within ``max_resync_distance`` and refused beyond it, as the goal would
+be; else its positions, and velocities/accelerations when given, for the joints it names,
+the others from that state). The response carries
 the plan's knots with positions, velocities and accelerations, exact as
 ``~/joint_trajectory`` publishes them, and its duration; ``success`` false with the reason
 (the field and the rule) otherwise.
@@ -81,13 +83,22 @@ class PlanService:
         """
         Return the start state of a request.
 
-        The commanded state (or the measured / initial one before any), with the joints the
-        request's JointState names replaced.
+        Where a goal sent now would start: the commanded state, at rest re-synchronised to
+        fresh joint_states (refused beyond ``max_resync_distance``, as the goal would be), or
+        the measured / initial one before any; with the joints the request's JointState
+        names replaced.
         """
         config = self.node.config
-        commanded, measured = self.node.runner.commanded_and_measured()
+        runner = self.node.runner
+        commanded, measured = runner.commanded_and_measured()
         n = len(config.joint_names)
-        if commanded is not None:
+        with runner.lock:
+            # At rest a goal starts from fresh joint_states (re-synchronised, or refused
+            # beyond max_resync_distance): the plan starts where the goal would.
+            resync = runner.resync_positions() if commanded is not None else None
+        if resync is not None:
+            p, v, a = resync, np.zeros(n), np.zeros(n)
+        elif commanded is not None:
             p, v, a = commanded.positions, commanded.velocities, commanded.accelerations
         elif measured is not None:
             p, v, a = np.array(measured[0], dtype=float), np.zeros(n), np.zeros(n)
