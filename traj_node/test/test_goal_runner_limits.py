@@ -8,6 +8,7 @@ plan up to the target.
 
 from conftest import JOINTS, LIMITS
 import numpy as np
+from numpy.testing import assert_allclose
 from test_node_concurrency import make_runner, states
 from traj_node.ros import goal_runner
 
@@ -185,3 +186,30 @@ def test_a_goal_planned_after_acceleration_scaling_is_lowered_mid_motion_keeps_t
     assert states(statuses, second.goal_id)[-1] == 'succeeded'
     assert abs(setpoint.positions[0] + 1.0) < 1e-6
     assert fastest <= 1.0 * (1 + 1e-9)
+
+
+def test_a_tracking_error_within_min_resync_distance_does_not_step_the_stream():
+    """
+    Check the re-sync deadband at the start of a goal from rest.
+
+    joint_states 0.5 mrad from the commanded state (within min_resync_distance, 1 mrad): the
+    goal is planned from the commanded state, and the stream goes on from it. 5 cm off (up to
+    max_resync_distance, 0.1): it is planned from the measured position.
+    """
+    runner, statuses = make_runner()
+    period = runner.config.period_s
+    vmax = np.array(LIMITS['max_velocity'])
+    for offset, starts_at in ((5e-4, 0.0), (0.05, 0.05)):
+        before = runner.generator.state.positions.copy()
+        measured = before + np.array([offset, 0.0, 0.0])
+        runner.update_measured(JOINTS, list(measured))
+        status = runner.submit_joint_goal(goal_runner.JointGoal(
+            np.array([before + [0.3, 0.0, 0.0]]), joint_names=tuple(JOINTS)))
+        assert status.state == 'accepted', status
+        plan = runner.last_trajectory
+        assert_allclose(plan(plan.start_time), before + [starts_at, 0.0, 0.0], rtol=0,
+                        atol=1e-12)
+        first = runner.step(0.0).positions
+        assert abs(first[0] - (before[0] + starts_at)) <= vmax[0] * period * (1 + 1e-9)
+        while runner.moving:
+            runner.step(0.0)

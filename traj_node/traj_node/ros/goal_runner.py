@@ -341,8 +341,9 @@ class GoalRunner:
         """
         Return the measured positions a motion starting now would start from, or None.
 
-        None while moving or without fresh, plausible joint_states (the commanded state is
-        the start). Raises InvalidInputError when they are further than
+        None while moving, without fresh, plausible joint_states, or with joint_states within
+        ``min_resync_distance`` of the commanded positions (the commanded state is the
+        start). Raises InvalidInputError when they are further than
         ``max_resync_distance`` from the commanded positions at rest. Changes nothing; call
         under the lock.
         """
@@ -361,6 +362,8 @@ class GoalRunner:
                     f'{self.generator.state.positions[j]:.6g}: more than '
                     f'max_resync_distance = {limit:g}, so the robot is not where it was '
                     'commanded; no motion starts (the stream holds the commanded state)')
+            if gap.max() <= self.config.min_resync_distance:
+                return None  # a tracking error: the stream goes on from the commanded state
         return self.measured_positions.copy()
 
     def _start_state(self):

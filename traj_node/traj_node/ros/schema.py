@@ -244,6 +244,11 @@ SCHEMA = (
           'goal is rejected and the stream holds the commanded state. The first point of a '
           'goal at time_from_start 0 (its start state) must lie within it too.',
           bounds=Range(0.0, 1e4)),
+    _spec('min_resync_distance', DOUBLE, 1e-3, 'At rest, joint_states within this of the '
+          'commanded position (rad or m, every joint) do not move the start state: the motion '
+          'starts from the commanded state, so the stream does not step by a tracking error. '
+          'Further (up to max_resync_distance) the motion starts from the measured position.',
+          bounds=Range(0.0, 1e4)),
     _spec('planning_process', BOOL, True, 'Plan in a worker process, so that planning never '
           "holds the interpreter lock the setpoint stream needs (false: in the node's "
           'process).', read_only=True),
