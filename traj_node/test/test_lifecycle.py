@@ -191,7 +191,7 @@ def test_traj_node_with_lifecycle_true_is_the_managed_node(ros):
 
     ``traj_node --ros-args -p lifecycle:=true`` starts unconfigured (its lifecycle
     services answer, nothing streams), then configures and activates like
-    traj_node_lifecycle.
+    traj_node_lifecycle; with ``simulate:=true`` its simulated robot starts at configure.
     """
     import subprocess
 
@@ -207,13 +207,17 @@ def test_traj_node_with_lifecycle_true_is_the_managed_node(ros):
                '-p', 'joint_names:=[j1, j2, j3]', '-p', 'initial_positions:=[0.0, 0.0, 0.0]',
                '-p', 'max_velocity:=[1.0]', '-p', 'max_acceleration:=[4.0]',
                '-p', 'max_jerk:=[40.0]', '-p', 'setpoint_type:=joint_trajectory',
-               '-p', 'lifecycle:=true']
+               '-p', 'lifecycle:=true', '-p', 'simulate:=true']
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    joint_states = f'{ros.namespace}/joint_states'
     try:
         record(ros)
         assert state(ros) == 'unconfigured'
         assert count_for(ros, 0.3) == 0
+        assert ros.client.count_publishers(joint_states) == 0  # no robot before configure
         assert change(ros, Transition.TRANSITION_CONFIGURE)
+        ros.spin_until(lambda: ros.client.count_publishers(joint_states) == 1,
+                       what='the simulated robot')
         assert change(ros, Transition.TRANSITION_ACTIVATE)
         assert state(ros) == 'active'
         ros.spin_until(lambda: len(ros.setpoints) > 10, what='the stream once active')

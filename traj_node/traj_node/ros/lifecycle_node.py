@@ -79,6 +79,9 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
             return FAILURE
         self.runner.refuse_goals(NOT_ACTIVE)  # until activated
         self.configured = True
+        hook = getattr(self, 'on_configured', None)
+        if hook is not None:  # main()'s simulated robot, when `simulate` asks for one
+            hook()
         return SUCCESS
 
     def on_activate(self, state):

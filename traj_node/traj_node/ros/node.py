@@ -682,7 +682,14 @@ def main(args=None, node_class=None):
         nodes.append(node)
         executor = make_executor()
         executor.add_node(node)
-        if getattr(node, 'config', None) is not None and node.config.simulate:
+
+        def start_simulation():
+            # The simulated robot of `simulate`, once the node has its configuration (at once,
+            # or at a lifecycle node's configure): started once.
+            nonlocal sim_thread, sim_executor
+            if sim_thread is not None or getattr(node, 'config', None) is None \
+                    or not node.config.simulate:
+                return
             from .sim import SimulatedRobot
 
             sim = SimulatedRobot.for_node(node)
@@ -693,6 +700,9 @@ def main(args=None, node_class=None):
             sim_thread = threading.Thread(target=_spin_until, args=(sim_executor, sim_done),
                                           daemon=True, name='traj_node_sim')
             sim_thread.start()
+
+        start_simulation()
+        node.on_configured = start_simulation  # a lifecycle node calls it after configure
         freeze_startup_objects()  # full collections then skip the startup heap
         while not stop_requested.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SIGNAL_POLL_S)
