@@ -276,3 +276,13 @@ def test_markers_and_a_parameter_change_at_once_both_reach_the_runner(ros):
         assert config.scene.obstacle_names == ['block', 'blocks/1']
         assert config.limits.max_velocity.tolist() == [1.0, 1.0]  # 2 rad/s scaled by 0.5
     assert node.runner.config is node.config
+
+
+def test_the_obstacles_subscription_takes_qos_overrides(ros):
+    from rclpy.qos import ReliabilityPolicy
+
+    name = f'{ros.namespace}/traj_node/obstacles'
+    start_2r(ros, **{f'qos_overrides.{name}.subscription.reliability': 'best_effort'})
+    get = ros.client.get_subscriptions_info_by_topic
+    ros.spin_until(lambda: len(get(name)) == 1, what='the obstacles subscription')
+    assert get(name)[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT

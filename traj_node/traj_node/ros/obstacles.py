@@ -168,12 +168,17 @@ class ObstacleTopic:
         if self.scene is None:
             return
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+        from rclpy.qos import QoSProfile
         from visualization_msgs.msg import MarkerArray
 
+        from . import qos
+
         # One array at a time, in order: each change builds on the scene the last one left.
+        # Reliable, keep last 100, volatile; qos_overrides apply as on every endpoint.
         self.subscription = node.create_subscription(
-            MarkerArray, '~/obstacles', self._on_markers, 100,
-            callback_group=MutuallyExclusiveCallbackGroup())
+            MarkerArray, '~/obstacles', self._on_markers, QoSProfile(depth=100),
+            callback_group=MutuallyExclusiveCallbackGroup(),
+            qos_overriding_options=qos.overrides())
 
     def configured(self, config):
         """
