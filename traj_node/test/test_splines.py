@@ -1,5 +1,7 @@
 """Cubic and quintic splines through waypoints: textbook values, strategies, timing, errors."""
 
+import warnings
+
 import numpy as np
 from numpy.testing import assert_allclose
 from planning_helpers import join_jumps, request
@@ -246,6 +248,93 @@ def test_many_waypoints_stay_vectorised():
     trajectory = plan(request('cubic', positions, limits=limits, via_velocity='continuous'))
     assert trajectory.coefficients.shape == (399, 6, 4)
     assert_allclose(trajectory(trajectory.waypoint_times), positions, atol=1e-9)
+
+
+def auto_timed(positions, limits, velocities, accelerations):
+    """Plan an untimed quintic from a given start state; return the plan and a re-timer."""
+    def at(times=None):
+        return request('quintic', positions, times, velocities=velocities,
+                       accelerations=accelerations, limits=limits)
+
+    return plan(at()), at
+
+
+def meets_limits(req):
+    """Whether ``req`` has a plan that meets its limits (plan()'s own check)."""
+    try:
+        plan(req)
+    except InfeasibleError:  # includes LimitViolationError
+        return False
+    return True
+
+
+def test_auto_timing_with_a_start_acceleration_finds_a_timing_where_one_exists():
+    # Given v0 and a0 the bracket used to grow without bound (coefficients NaN); uniform
+    # scales 2.28 .. 2.45 of the rest-to-rest estimate meet every limit.
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')  # no overflow on the way
+        trajectory, at = auto_timed(
+            [[0.9189150067995453, 2.048274615139033], [0.7651098257505669, 2.681656966556184],
+             [-1.7676602829542993, 1.5898872227224046]],
+            {'max_velocity': 1.0, 'max_acceleration': 2.0, 'max_jerk': 4.0},
+            [[-0.5654379969060361, -0.6053313427971313], None, None],
+            [[-1.6115450331009478, 1.4159514802591837], None, None])
+    check_limits(trajectory, at().limits)
+    assert meets_limits(at(trajectory.waypoint_times))
+    assert not meets_limits(at(trajectory.waypoint_times * (1 - 1e-5)))  # its window's edge
+
+
+def test_auto_timing_with_a_start_acceleration_takes_the_first_feasible_window():
+    # Valid durations are [1.755, 1.825) and [4.80, 8.26) s: the scan from below finds the
+    # first window's lower edge (a bracket assuming slower never fails found 4.7985 s).
+    trajectory, at = auto_timed(
+        [[0.0], [-0.44349701839532474]],
+        {'max_velocity': 1.0, 'max_acceleration': 2.5, 'max_jerk': 3.1315127651167387},
+        [[0.199844963936452], None], [[-1.9646025030923817], None])
+    check_limits(trajectory, at().limits)
+    assert 1.75 < trajectory.duration < 1.76
+    assert not meets_limits(at(trajectory.waypoint_times * (1 - 1e-5)))
+
+
+def test_auto_timing_without_any_feasible_scale_raises_infeasible_naming_the_range():
+    # A start acceleration of 1 with max_jerk 0.5 over a 0.1 move: no uniform timing fits.
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        with pytest.raises(InfeasibleError, match=r"^method 'quintic' found no timing within "
+                                                  r'the limits: every uniform scale of the '
+                                                  r'rest-to-rest timing from 0.218 to 1e\+03 '
+                                                  r'\(in steps of 1%\) breaks one'):
+            auto_timed([[0.0], [0.1]],
+                       {'max_velocity': 0.2, 'max_acceleration': 2.0, 'max_jerk': 0.5},
+                       None, [[1.0], None])
+
+
+def test_auto_timing_accepts_a_plan_only_within_the_planners_exact_tolerance():
+    # The usage sqrt(ratio) of an acceleration is within 1 + 1e-9 up to a ratio of
+    # 1 + 2e-9: judged by the ratio itself, the method's own plan passes the exact check.
+    from traj_node.core.methods import get_method
+    from traj_node.core.limits import violations
+
+    req = request('quintic', [[0.0], [-0.07191657774926997]],
+                  velocities=[[-0.48826486959578774], None],
+                  accelerations=[[-1.8914971502452174], None],
+                  limits={'max_velocity': 1.0, 'max_acceleration': 2.5})
+    assert violations(get_method('quintic').function(req), req.limits) == []
+    trajectory = plan(req)
+    check_limits(trajectory, req.limits)
+    assert trajectory.duration < 0.74
+
+
+def test_continuous_quintic_vias_are_continuous_in_acceleration_not_jerk():
+    # The C2 cubic spline's knot accelerations: what the option text says, no more.
+    from traj_node.core.methods.cubic import SplineOptions
+
+    text = SplineOptions.declared()[0].description
+    assert 'continuous acceleration' in text and 'jerk jumps at the vias' in text
+    trajectory = plan(request('quintic', [0.0, 1.0, 0.5, 2.0], [0.0, 1.0, 2.0, 3.0],
+                              via_velocity='continuous'))
+    assert_allclose(join_jumps(trajectory, 2), 0.0, atol=1e-9)
+    assert np.abs(join_jumps(trajectory, 3)).min() > 1.0
 
 
 # -- errors ----------------------------------------------------------------------------------

@@ -9,17 +9,30 @@ default.
 Every method function takes a validated :class:`PlanRequest` and returns a
 :class:`Trajectory`. After it returns, :func:`plan` checks the result exactly against the
 request's limits; on a violation it raises :class:`LimitViolationError`, or with
-``stretch=True`` re-plans with all waypoint times scaled by the smallest factor that meets them.
+``stretch=True`` re-plans with all waypoint times scaled by a uniform factor that meets them.
 
 Stretching has two paths. The fast one: the plan exists but breaks a limit by a ratio r, so
 a uniform time scale :math:`s = \max(r_v, \sqrt{r_a}, \sqrt[3]{r_j})` meets it
 (velocity scales by 1/s, acceleration by 1/s², jerk by 1/s³); re-planning keeps given
-waypoint velocities, so a few iterations may be needed. The robust one: the method itself
-raises :class:`InfeasibleError` because the given times are too short (``lspb`` checks
-:math:`|a| \ge 4|\Delta q| / t_f^2` before planning, Mittal eq. 7.21): the scale is
-bracketed by doubling, then bisected to :data:`STRETCH_RELATIVE_TOLERANCE` for the
-shortest scale whose plan exists and passes the exact limit check.
+waypoint velocities and a blend acceleration taken from the limits, so the profile does not
+scale exactly: a few iterations may be needed to pass, and the passing factor may overshoot.
+So the plan just below it (by :data:`STRETCH_RELATIVE_TOLERANCE`) is tried: when it fails
+the factor is returned (the exact, rest-to-rest case: one extra plan), else the factor is
+bisected down to the last one that failed. When no iteration passes, the scales between 1
+and the last factor are scanned in steps of :data:`STRETCH_SCAN_STEP` and the first passing
+one is bisected down. The robust path: the method itself raises :class:`InfeasibleError`
+because the given times are too short (``lspb`` checks :math:`|a| \ge 4|\Delta q| / t_f^2`
+before planning, Mittal eq. 7.21): the scale is bracketed by doubling, then bisected to
+:data:`STRETCH_RELATIVE_TOLERANCE`.
+
+The factor returned passes the exact check and one less than a relative
+STRETCH_RELATIVE_TOLERANCE below it failed: the smallest feasible factor when feasibility is
+monotone in the bracket searched, otherwise a lower boundary of the feasible factors below the
+first feasible one found (a feasible window narrower than a scan step, or between two
+doublings, may be missed).
 """
+
+import math
 
 from .errors import InfeasibleError, InvalidInputError, LimitViolationError
 from .limits import check_limits, required_time_scale
@@ -31,6 +44,11 @@ MAX_STRETCH_ITERATIONS = 8
 MAX_STRETCH_DOUBLINGS = 30
 # ... then bisection until the bracket is this narrow relative to the feasible end.
 STRETCH_RELATIVE_TOLERANCE = 1e-6
+# When no fast-path factor passes, the scales below the last one tried are scanned in steps of
+# this ratio (a feasible window narrower than one step may be missed), in at most this many
+# plans (a wider range in correspondingly wider steps).
+STRETCH_SCAN_STEP = 1.01
+MAX_STRETCH_SCAN_STEPS = 400
 
 
 def _bounded(function, name):
@@ -80,26 +98,14 @@ def _feasible_plan(function, request, factor):
     return trajectory
 
 
-def _bisected_stretch(function, request, infeasible_factor, error):
+def _lower_edge(function, request, low, high, best):
     """
-    Return the plan at the shortest feasible time scale above ``infeasible_factor``.
+    Bisect between an infeasible scale ``low`` and a feasible ``high`` (plan ``best``).
 
-    Doubles the scale until a plan exists and meets the limits (at most
-    MAX_STRETCH_DOUBLINGS times, else re-raises ``error``), then bisects the bracket.
+    Returns the plan at the feasible end once the bracket is narrower than
+    STRETCH_RELATIVE_TOLERANCE of it: a boundary of the feasible set in the bracket (the
+    smallest feasible scale when feasibility is monotone there).
     """
-    low = infeasible_factor
-    high = 2.0 * low
-    best = _feasible_plan(function, request, high)
-    doublings = 1
-    while best is None:
-        if doublings >= MAX_STRETCH_DOUBLINGS:
-            raise InfeasibleError(
-                f'{error} (stretch: still infeasible with every waypoint time scaled by '
-                f'{high:.6g})'
-            ) from error
-        low, high = high, 2.0 * high
-        best = _feasible_plan(function, request, high)
-        doublings += 1
     while high - low > STRETCH_RELATIVE_TOLERANCE * high:
         middle = 0.5 * (low + high)
         trajectory = _feasible_plan(function, request, middle)
@@ -108,6 +114,94 @@ def _bisected_stretch(function, request, infeasible_factor, error):
         else:
             high, best = middle, trajectory
     return best
+
+
+def _scanned_stretch(function, request, low, high):
+    """
+    Return the plan at the lower edge of the first feasible scale between ``low`` and ``high``.
+
+    Both ends are known to fail. The scales between are tried in geometric steps of
+    STRETCH_SCAN_STEP (at most MAX_STRETCH_SCAN_STEPS of them: a wider range in steps as
+    much wider), and the first that passes is bisected down to the last that failed.
+    Returns None when none passes.
+    """
+    steps = min(MAX_STRETCH_SCAN_STEPS,
+                math.ceil(math.log(high / low) / math.log(STRETCH_SCAN_STEP)))
+    ratio = (high / low) ** (1.0 / steps) if steps > 0 else 1.0
+    previous = low
+    for k in range(1, steps):
+        scale = low * ratio ** k
+        trajectory = _feasible_plan(function, request, scale)
+        if trajectory is not None:
+            return _lower_edge(function, request, previous, scale, trajectory)
+        previous = scale
+    return None
+
+
+def _bisected_stretch(function, request, infeasible_factor, error, scanned=None):
+    """
+    Return the plan at the lowest feasible time scale found above ``infeasible_factor``.
+
+    Doubles the scale until a plan exists and meets the limits (at most
+    MAX_STRETCH_DOUBLINGS times, else raises InfeasibleError on ``error`` saying which
+    scales were tried, ``scanned`` the description of those tried below), then bisects the
+    last doubling's bracket.
+    """
+    low = infeasible_factor
+    high = 2.0 * low
+    best = _feasible_plan(function, request, high)
+    doublings = 1
+    while best is None:
+        if doublings >= MAX_STRETCH_DOUBLINGS:
+            tried = f'{scanned}, then ' if scanned else ''
+            raise InfeasibleError(
+                f'{error} (stretch: still infeasible with every waypoint time scaled by '
+                f'{high:.6g}; scales from 1 to {high:.6g} tried: {tried}doubling from '
+                f'{infeasible_factor:.6g})'
+            ) from error
+        low, high = high, 2.0 * high
+        best = _feasible_plan(function, request, high)
+        doublings += 1
+    return _lower_edge(function, request, low, high, best)
+
+
+def _stretched(function, request, trajectory):
+    """
+    Return the plan at the lowest uniform time scale found that meets the limits.
+
+    ``trajectory``, the plan at scale 1, exists but breaks a velocity, acceleration or jerk
+    limit. The fast path rescales by :func:`required_time_scale` until a plan passes (a few
+    iterations when given waypoint velocities keep the profile from scaling exactly), then
+    looks just below: when the plan at 1 / (1 + STRETCH_RELATIVE_TOLERANCE) of that factor
+    fails, it is returned (rest-to-rest profiles scale exactly: one extra plan); else the
+    factor overshot (e.g. a blend acceleration fixed by the limits, so the cruise speed falls
+    faster than 1/s) and is bisected down to the last failing one. When no factor passes,
+    the scales between 1 and the last one tried are scanned, then those above it doubled.
+    """
+    failing = factor = 1.0
+    error = None
+    for _ in range(MAX_STRETCH_ITERATIONS):
+        factor = failing * required_time_scale(trajectory, request.limits) * (1 + 1e-9)
+        if factor <= failing:  # only a position breaks its bound, which no scale changes
+            factor = failing * (1 + STRETCH_RELATIVE_TOLERANCE)
+        try:
+            trajectory = function(_with_scaled_times(request, factor))
+            check_limits(trajectory, request.limits)
+        except InfeasibleError as failure:  # includes LimitViolationError
+            error = failure
+            if not isinstance(failure, LimitViolationError) or failure.quantity == 'position':
+                break  # no plan at this factor to measure: search around it instead
+            failing = factor
+            continue
+        below = factor / (1 + STRETCH_RELATIVE_TOLERANCE)
+        closer = _feasible_plan(function, request, below) if below > failing else None
+        if closer is None:
+            return trajectory
+        return _lower_edge(function, request, failing, below, closer)
+    found = _scanned_stretch(function, request, 1.0, factor)
+    if found is not None:
+        return found
+    return _bisected_stretch(function, request, factor, error, f'scanned up to {factor:.6g}')
 
 
 def plan(request, *, stretch=False):
@@ -136,27 +230,18 @@ def plan(request, *, stretch=False):
         for k in (0, len(request.waypoints) - 1):
             request.limits.check_positions(request.waypoints[k].positions, f'waypoints[{k}]',
                                            request.joint_names)
-    original = request
-    factor = 1.0
     try:
         trajectory = function(request)
-        for _ in range(MAX_STRETCH_ITERATIONS):
-            try:
-                check_limits(trajectory, request.limits)
-                return trajectory
-            except LimitViolationError as violation:
-                if not stretch or request.times is None or violation.quantity == 'position':
-                    raise  # (slowing down moves no position back within its bounds)
-            # Re-planning with scaled times keeps given waypoint velocities, so the profile
-            # shape changes a little and one step may not suffice; rest-to-rest needs one.
-            factor *= required_time_scale(trajectory, request.limits) * (1 + 1e-9)
-            request = _with_scaled_times(original, factor)
-            trajectory = function(request)
-        check_limits(trajectory, request.limits)
-        return trajectory
     except InfeasibleError as error:
-        if not stretch or original.times is None:
+        # A method that finds the given times too short (a LimitViolationError it raises is
+        # its own check, not a timing it refused): no plan to measure, so double the scale.
+        if not stretch or request.times is None or isinstance(error, LimitViolationError):
             raise
-        if isinstance(error, LimitViolationError) and factor == 1.0:
-            raise  # the plan's own check, not a timing the method refused: nothing to bisect
-        return _bisected_stretch(function, original, factor, error)
+        return _bisected_stretch(function, request, 1.0, error)
+    try:
+        check_limits(trajectory, request.limits)
+    except LimitViolationError as violation:
+        if not stretch or request.times is None or violation.quantity == 'position':
+            raise  # (slowing down moves no position back within its bounds)
+        return _stretched(function, request, trajectory)
+    return trajectory

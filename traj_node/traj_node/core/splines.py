@@ -20,9 +20,10 @@ quintic    :math:`15D / (8T)`   :math:`10D / (\sqrt3 T^2)`  :math:`60D/T^3`
 =========  ===================  ==========================  ==============
 
 Non-zero via velocities change the peaks (up or down), so the plan is then measured exactly
-and all durations are scaled uniformly until its tightest limit is just met (one step for the
-``zero``, ``heuristic`` and ``continuous`` strategies with the ends at rest, whose whole plan
-scales with the timing; bracketing and bisection otherwise, see :func:`retime_to_limits`).
+and all durations are scaled uniformly to the shortest scale found that meets every limit
+(one step for the ``zero``, ``heuristic`` and ``continuous`` strategies with the ends at rest,
+whose whole plan scales with the timing; bracketing and bisection with given velocities; a
+scan in steps of 1 % with given accelerations, see :func:`retime_to_limits`).
 Only the slowest segment then touches a limit: a uniform scale keeps the duration ratios of
 the rest-to-rest estimate.
 
@@ -44,6 +45,7 @@ from .polynomials import (
     QUINTIC_MAP,
     QUINTIC_POWERS,
 )
+from .request import MAX_MAGNITUDE
 from .trajectory import Trajectory
 from .via_velocities import strategy_option, via_states
 
@@ -51,6 +53,15 @@ MAX_BRACKET_STEPS = 40
 BISECTION_TOLERANCE = 1e-6
 # Scaling a hair beyond the exact factor so rounding cannot leave a plan just over a limit.
 RETIME_MARGIN = 1 + 1e-9
+# The scan of retime_to_limits: scales of the rest-to-rest timing in steps of this ratio (a
+# feasible window narrower than one step may be missed) ...
+RETIME_SCAN_STEP = 1.01
+# ... up to this multiple of it (or a plan of MAX_MAGNITUDE seconds) ...
+RETIME_SCAN_MAX_SCALE = 1e3
+# ... screened at this many instants per segment before the exact check, with this slack
+# for the rounding of the two evaluations.
+SCAN_SAMPLES = 16
+SCREEN_SLACK = 1e-9
 
 
 def plan_cubic(request):
@@ -171,10 +182,12 @@ def _plan_spline(request, *, quintic):
     fixed_velocities = request.velocities(0.0)
     fixed_accelerations = request.accelerations(0.0) if quintic else None
     _check_fixed_states(request, fixed_velocities, fixed_accelerations)
-    scales_exactly = strategy_option(request) != 'given' and not fixed_velocities.any() and (
-        fixed_accelerations is None or not fixed_accelerations.any())
+    fixed_acceleration = fixed_accelerations is not None and fixed_accelerations.any()
+    scales_exactly = (strategy_option(request) != 'given' and not fixed_velocities.any()
+                      and not fixed_acceleration)
     return retime_to_limits(build, times, request.limits, request.method,
-                            scales_exactly=scales_exactly)
+                            scales_exactly=scales_exactly, monotone=not fixed_acceleration,
+                            lowest_scale=shortest_scale(times, positions, request.limits))
 
 
 def limit_usage(trajectory, limits):
@@ -186,39 +199,154 @@ def limit_usage(trajectory, limits):
     with r = 1, 2, 3 for velocity, acceleration, jerk (a uniform stretch by s divides the
     r-th derivative by :math:`s^r`). Below 1 the plan is slower than it needs to be.
     """
-    usage = 0.0
-    for quantity, lower, upper in (
-            ('velocity', limits.lower_velocity(), limits.max_velocity),
-            ('acceleration', limits.lower_acceleration(), limits.max_acceleration),
-            ('jerk', None if limits.max_jerk is None else -limits.max_jerk, limits.max_jerk)):
-        if upper is None:
-            continue
+    return _usage_and_ratio(trajectory, limits)[0]
+
+
+def _usage_and_ratio(trajectory, limits):
+    """
+    Return ``(usage, ratio)``: :func:`limit_usage` and the largest peak / limit ratio.
+
+    The plan meets its limits exactly when the ratio itself is at most 1 +
+    RELATIVE_TOLERANCE, the planner's check; the usage (a root of a ratio) would pass an
+    acceleration ratio of up to 1 + 2 RELATIVE_TOLERANCE.
+    """
+    usage = worst = 0.0
+    for quantity, lower, upper in _limit_bounds(limits):
         lows, _, highs, _ = extrema(trajectory, quantity)
         ratio = np.maximum(highs / upper, lows / lower).max()
+        worst = max(worst, ratio)
         usage = max(usage, ratio ** (1.0 / ORDER[quantity]))
-    return usage
+    return usage, worst
 
 
-def retime_to_limits(build, times, limits, method, *, scales_exactly):
+def _limit_bounds(limits):
+    """(quantity, lower, upper) of every limited quantity of velocity, acceleration, jerk."""
+    return [(quantity, lower, upper) for quantity, lower, upper in (
+        ('velocity', limits.lower_velocity(), limits.max_velocity),
+        ('acceleration', limits.lower_acceleration(), limits.max_acceleration),
+        ('jerk', None if limits.max_jerk is None else -limits.max_jerk, limits.max_jerk))
+        if upper is not None]
+
+
+def _sampled_ratio(trajectory, limits):
+    r"""
+    Return the largest peak / limit ratio at SCAN_SAMPLES evenly spaced instants per segment.
+
+    A sampled value is never beyond the exact extremum, so a plan this rejects (a ratio above
+    1 + RELATIVE_TOLERANCE, beyond the rounding of SCREEN_SLACK) is rejected by the exact
+    check too. One matrix product for all segments, joints and orders: in the normalised
+    time :math:`u = \tau / h` the r-th derivative is
+    :math:`h^{-r} \sum_k c_k h^k \, k! / (k - r)! \, u^{k - r}`.
     """
-    ``build(times')`` for the smallest uniform stretch s of ``times`` that meets the limits.
+    coefficients = trajectory.coefficients
+    width = coefficients.shape[2]
+    h = np.diff(trajectory.breaks)
+    normalised = coefficients * (h[:, None] ** np.arange(width))[:, None, :]
+    values = normalised @ _sample_basis(width)              # (K, n, 3 * SCAN_SAMPLES)
+    worst = 0.0
+    for quantity, lower, upper in _limit_bounds(limits):
+        order = ORDER[quantity]
+        part = values[:, :, (order - 1) * SCAN_SAMPLES:order * SCAN_SAMPLES]
+        part = part / (h**order)[:, None, None]
+        worst = max(worst, (part / upper[:, None]).max(), (part / lower[:, None]).max())
+    return worst
+
+
+_SAMPLE_BASES = {}
+
+
+def _sample_basis(width):
+    """(width, 3 SCAN_SAMPLES) values of d^r u^k / du^r, r = 1, 2, 3, at the sample instants."""
+    found = _SAMPLE_BASES.get(width)
+    if found is None:
+        u = np.linspace(0.0, 1.0, SCAN_SAMPLES)
+        k = np.arange(width)[:, None]
+        blocks = []
+        for order in (1, 2, 3):
+            factor = np.ones((width, 1))
+            for i in range(order):
+                factor = factor * (k - i)
+            blocks.append(factor * u ** np.maximum(k - order, 0))  # factor 0 where k < r
+        found = _SAMPLE_BASES[width] = np.concatenate(blocks, axis=1)
+    return found
+
+
+def shortest_scale(times, positions, limits):
+    """
+    Return a scale of ``times`` below which no plan through ``positions`` meets the limits.
+
+    A segment of duration T moves each joint by at most T times its velocity bound in the
+    direction of travel, so its duration is at least the largest |Δq| / bound: the scale
+    must give every segment at least that.
+    """
+    delta = np.diff(positions, axis=0)
+    speed = np.where(delta >= 0, limits.max_velocity, -limits.lower_velocity())
+    with np.errstate(divide='ignore', invalid='ignore'):  # a zero bound: no scale suffices
+        needed = np.where(delta == 0, 0.0, np.abs(delta) / speed).max(axis=1)
+    return float((needed / np.diff(times)).max())
+
+
+def retime_to_limits(build, times, limits, method, *, scales_exactly, monotone=True,
+                     lowest_scale=None):
+    """
+    ``build(times')`` for the smallest uniform stretch s of ``times`` found to meet the limits.
 
     When the whole plan scales with the timing (via velocities computed from it, ends at
-    rest), one step of :func:`limit_usage` is exact. Otherwise (fixed velocities or
-    accelerations) a peak changes more slowly than the estimate — a term like
-    :math:`v_0 / T` in the acceleration scales as 1/s, not 1/s² — so s is bracketed between a
-    failing and a passing stretch (stepping by :math:`u^3`, u the usage) and bisected to a
-    relative 1e-6, assuming, as for these Hermite segments, that slower does not fail again.
+    rest), one step of :func:`limit_usage` is exact. With fixed velocities only
+    (``monotone``) a peak changes more slowly than the estimate — a term like :math:`v_0 / T`
+    in the acceleration scales as 1/s, not 1/s² — so s is bracketed between a failing and a
+    passing stretch (stepping by :math:`u^3`, u the usage) and bisected to a relative 1e-6,
+    assuming that slower does not fail again.
+
+    With fixed accelerations (not ``monotone``), or when that bracket does not close within
+    MAX_BRACKET_STEPS steps short of a plan of MAX_MAGNITUDE seconds, feasibility need not be
+    monotone in s (a fixed start acceleration makes the velocity grow with the duration, and
+    the terms of a peak may cancel at some scales only): s is scanned upward from
+    ``lowest_scale`` (see :func:`shortest_scale`) to RETIME_SCAN_MAX_SCALE in steps of
+    RETIME_SCAN_STEP, and the first window that meets the limits is bisected to its lower
+    edge. A window narrower than one step may be missed.
+    Raises InfeasibleError, naming the scanned range, when no scanned scale meets the limits.
+    A timing that must last more than MAX_MAGNITUDE seconds is returned as it is, for the
+    planner to reject naming its duration. A plan is accepted only when its largest peak /
+    limit ratio is within the planner's own tolerance, so the planner's check passes it.
     """
     start, span = times[0], times - times[0]
+    # No search beyond a plan of MAX_MAGNITUDE seconds (whose samples lose all precision).
+    too_long = MAX_MAGNITUDE / span[-1]
+    largest = min(RETIME_SCAN_MAX_SCALE, too_long)
 
     def attempt(scale):
         """(plan, its usage, whether it meets the limits) at stretch ``scale``."""
         trajectory = build(start + span * scale)
-        usage = limit_usage(trajectory, limits)
-        return trajectory, usage, usage <= 1.0 + RELATIVE_TOLERANCE
+        usage, ratio = _usage_and_ratio(trajectory, limits)
+        return trajectory, usage, ratio <= 1.0 + RELATIVE_TOLERANCE
 
+    def build_at(scale):
+        return build(start + span * scale)
+
+    if monotone:
+        found = _bracketed(build_at, attempt, scales_exactly, too_long)
+        if found is not None:
+            return found
+    if lowest_scale is None or not 0.0 < lowest_scale < np.inf:
+        lowest_scale = largest / RETIME_SCAN_MAX_SCALE
+    if lowest_scale >= too_long:
+        return build_at(lowest_scale)
+    return _scanned(build_at, attempt, limits, method, lowest_scale, largest)
+
+
+def _bracketed(build_at, attempt, scales_exactly, too_long):
+    """
+    Retime by bracketing and bisection (:func:`retime_to_limits`); None if it fails.
+
+    A scale from ``too_long`` on gives a plan longer than MAX_MAGNITUDE seconds: the one
+    step of the estimate may return it, the bracket stops before it.
+    """
     high = attempt(1.0)[1] * RETIME_MARGIN
+    if not np.isfinite(high) or high <= 0.0:
+        return None
+    if high >= too_long:
+        return build_at(high)
     passing, usage, passes = attempt(high)
     if passes and scales_exactly:
         return passing
@@ -233,15 +361,48 @@ def retime_to_limits(build, times, limits, method, *, scales_exactly):
                 low = scale
                 break
             high, passing, usage = scale, candidate, candidate_usage
-        else:       # look above for a passing stretch
-            low, high = high, high * usage**3 * RETIME_MARGIN
+        else:       # look above for a passing stretch, short of ``too_long``
+            if not np.isfinite(usage):
+                return None
+            low, high = high, high * min(usage, 1e3) ** 3 * RETIME_MARGIN
+            if high >= too_long:
+                return None
             passing, usage, passes = attempt(high)
     else:
+        return None
+    while high / low > 1 + 2 * BISECTION_TOLERANCE:
+        middle = np.sqrt(low * high)
+        trajectory, _, passes = attempt(middle)
+        if passes:
+            high, passing = middle, trajectory
+        else:
+            low = middle
+    return passing
+
+
+def _scanned(build_at, attempt, limits, method, lowest, largest):
+    """Retime by a scan from ``lowest`` upward, then bisection (:func:`retime_to_limits`)."""
+    steps = int(np.ceil(np.log(largest / lowest) / np.log(RETIME_SCAN_STEP)))
+    previous = None  # the last scanned scale, which failed
+    for k in range(steps + 1):
+        scale = min(lowest * RETIME_SCAN_STEP ** k, largest)
+        trajectory = build_at(scale)
+        # The screen first (exact extrema only where the samples pass).
+        if _sampled_ratio(trajectory, limits) <= 1.0 + RELATIVE_TOLERANCE + SCREEN_SLACK:
+            trajectory, _, passes = attempt(scale)
+            if passes:
+                break
+        previous = scale
+    else:
         raise InfeasibleError(
-            f"method '{method}' found no timing within the limits (stretch {high:.3g}): the "
-            'fixed waypoint velocities/accelerations leave no room (relax the limits or give '
-            'waypoint times)'
+            f"method '{method}' found no timing within the limits: every uniform scale of "
+            f'the rest-to-rest timing from {lowest:.3g} to {largest:.3g} (in steps of '
+            f'{RETIME_SCAN_STEP - 1:.0%}) breaks one; the fixed waypoint velocities/'
+            'accelerations leave no room (relax the limits or give waypoint times)'
         )
+    if previous is None:
+        return trajectory
+    low, high, passing = previous, scale, trajectory
     while high / low > 1 + 2 * BISECTION_TOLERANCE:
         middle = np.sqrt(low * high)
         trajectory, _, passes = attempt(middle)

@@ -15,7 +15,8 @@ class SplineOptions(MethodOptions):
     via_velocity: str = option(
         'heuristic', Choice(*VIA_VELOCITY_STRATEGIES),
         "velocities at the vias: the waypoints' (given), zero, Craig's heuristic, or "
-        'continuous acceleration (cubic) / jerk (quintic)')
+        "the C2 cubic spline's, for continuous acceleration (quintic also takes its "
+        'accelerations: continuous acceleration, jerk jumps at the vias)')
 
     @classmethod
     def for_via_velocities(cls, given):
