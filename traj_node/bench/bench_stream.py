@@ -94,7 +94,7 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer='thread', exec
 
     def timed_tick():
         ticks.append(time.monotonic())
-        original_tick()
+        return original_tick()  # whether it published (the streamer counts setpoints)
 
     node.streamer.tick = timed_tick
     if timer == 'rclpy':
@@ -103,7 +103,7 @@ def run_rate(rate_hz, window_s, goals, realtime_priority=0, timer='thread', exec
 
         def rclpy_tick():  # the tick reads its deadline and period count from the streamer
             node.streamer.deadline, node.streamer.periods = time.monotonic(), 1
-            timed_tick()
+            return timed_tick()
 
         node.create_timer(1.0 / rate_hz, rclpy_tick)
     kind = executor

@@ -2,14 +2,17 @@
 use_sim_time: the stream ticks on /clock published by the test.
 
 A paused clock pauses it, and a jump backwards resets the grid while the motion stays
-continuous.
+continuous. /diagnostics measures the stream on simulated time.
 """
 
+import threading
 import time
+from types import SimpleNamespace
 
 from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
 from numpy.testing import assert_allclose
+import pytest
 
 PERIOD = 1.0 / 200.0
 STEP = 0.001  # s of simulated time per /clock message
@@ -30,9 +33,12 @@ class SimClock:
         self.publisher = ros.client.create_publisher(Clock, '/clock', 10)
         ros.spin_until(lambda: self.publisher.get_subscription_count() > 0, what='/clock sub')
 
-    def run(self, seconds):
+    def run(self, seconds, speed=1.0, until=None):
         """
-        Advance by ``seconds`` of simulated time, no faster than wall time.
+        Advance by ``seconds`` of simulated time at ``speed`` x wall time (at most 1).
+
+        With ``until``, stop as soon as ``until()`` is true instead (it must become true
+        within ``seconds`` of simulated time, or an AssertionError says it did not).
 
         Each step is published at its own wall deadline, and the executor is spun until then:
         a spin returns at once when a callback is ready, and a clock published back to back
@@ -42,12 +48,17 @@ class SimClock:
         from traj_node.ros.conversions import seconds_to_time
 
         start = time.monotonic()
-        for k in range(1, int(round(seconds / STEP)) + 1):
-            self.time += STEP
+        step = STEP * speed
+        for k in range(1, int(round(seconds / step)) + 1):
+            self.time += step
             self.publisher.publish(self.Clock(clock=seconds_to_time(self.time)))
             deadline = start + k * STEP
             while (left := deadline - time.monotonic()) > 0:
                 self.ros.executor.spin_once(timeout_sec=left)
+            if until is not None and until():
+                return
+        if until is not None:
+            raise AssertionError(f'not done within {seconds} s of simulated time')
         self.ros.spin_for(0.1)  # let the last ticks arrive
 
     def jump(self, to):
@@ -114,3 +125,112 @@ def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros)
     periods = np.where(np.diff(all_stamps) > 0, np.round(np.diff(all_stamps) / PERIOD), 1.0)
     bound = np.array(LIMITS['max_velocity']) * PERIOD * np.maximum(periods, 1.0)[:, None]
     assert (np.abs(np.diff(positions, axis=0)) <= bound * 1.02 + 1e-9).all()
+
+
+class FakeClock:
+    """An rclpy Clock stand-in whose time the test sets (s)."""
+
+    def __init__(self):
+        self.time = 0.0
+
+    def now(self):
+        return SimpleNamespace(nanoseconds=round(self.time * 1e9))
+
+
+def wait_for(condition, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.001)
+    return condition()
+
+
+def test_the_stream_clock_counts_simulated_time_lived_and_only_published_setpoints():
+    from traj_node.ros.sim_time import ClockStreamer
+
+    clock, deadlines = FakeClock(), []
+    publish = threading.Event()
+    publish.set()
+
+    def tick():
+        deadlines.append(streamer.deadline)
+        if len(deadlines) == 2:
+            raise RuntimeError('boom')  # published nothing
+        return publish.is_set()
+
+    streamer = ClockStreamer(PERIOD, tick, clock, on_error=lambda error: None)
+    streamer.start()
+    try:
+        assert streamer.clock_s() == 0.0 and streamer.start_s == 0.0  # no /clock yet
+        clock.time = 100.0
+        assert wait_for(lambda: streamer._origin is not None)
+        clock.time = 100.0 + 3 * PERIOD  # three periods: one tick for them (tick 1)
+        assert wait_for(lambda: streamer.ticks == 1)
+        clock.time = 100.0 + 4 * PERIOD  # tick 2 raises
+        assert wait_for(lambda: streamer.ticks == 2)
+        assert (streamer.setpoints, streamer.setpoint_s) == (1, pytest.approx(3 * PERIOD))
+        assert streamer.clock_s() == pytest.approx(4 * PERIOD)
+        # A jump back to 50 s: the stream's clock goes on from where it was.
+        clock.time = 50.0
+        assert wait_for(lambda: streamer.resets == 1)
+        assert streamer.clock_s() == pytest.approx(4 * PERIOD)
+        clock.time = 50.0 + PERIOD  # tick 3 publishes
+        assert wait_for(lambda: streamer.ticks == 3)
+        assert (streamer.setpoints, streamer.setpoint_s) == (2, pytest.approx(5 * PERIOD))
+        publish.clear()  # nothing to publish from now on: the last setpoint stays
+        clock.time = 50.0 + 2 * PERIOD
+        assert wait_for(lambda: streamer.ticks == 4)
+        assert (streamer.setpoints, streamer.setpoint_s) == (2, pytest.approx(5 * PERIOD))
+        assert streamer.clock_s() == pytest.approx(6 * PERIOD)
+    finally:
+        streamer.stop()
+    assert deadlines == pytest.approx([100.0 + 3 * PERIOD, 100.0 + 4 * PERIOD,
+                                       50.0 + PERIOD, 50.0 + 2 * PERIOD])
+
+
+def stream_status(msg):
+    status = next(s for s in msg.status if s.name.endswith(': setpoint stream'))
+    return status, {kv.key: kv.value for kv in status.values}
+
+
+def test_diagnostics_measure_the_stream_on_simulated_time(ros):
+    """
+    Check /diagnostics on a simulation at half real time, and while it stands still.
+
+    The rate is in setpoints per second of simulated time and the time since the last
+    setpoint in simulated time too, so a stream at control_rate of its clock is OK whatever
+    the wall time and the simulated time read, and a paused simulation is no stall.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.parameter import Parameter
+    from traj_node.ros.node import TrajNode
+
+    node = TrajNode(context=ros.context, namespace=ros.namespace, parameter_overrides=[
+        Parameter(name, value=value) for name, value in dict(
+            joint_names=JOINTS, initial_positions=[0.0, 0.0, 0.0], control_rate=200.0,
+            setpoint_type='joint_trajectory', use_sim_time=True, **LIMITS).items()])
+    ros.node = ros.add(node)
+    ros.record(node.writer.message_type, wait_setpoints=False)
+    reports = []
+    ros.client.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: reports.append(
+        (time.monotonic(), msg)) if msg.status and msg.status[0].hardware_id
+        == node.get_fully_qualified_name() else None, 10)
+    clock = SimClock(ros, 100.0)
+    started = time.monotonic()
+
+    def later(after, count=1):
+        return len([t for t, _ in reports if t > after]) >= count
+
+    # Two reports whose window lies within the run (the first starts over 1 s in).
+    clock.run(4.0, speed=0.5, until=lambda: later(started + 1.1, 2))
+    for _, msg in [(t, m) for t, m in reports if t > started + 1.1][:2]:
+        status, values = stream_status(msg)
+        rate, since = float(values['achieved rate (Hz)']), float(
+            values['time since last setpoint (s)'])
+        assert rate == pytest.approx(200.0, rel=0.1), values
+        assert since < 0.25, values
+        assert status.level == (b'\x00' if rate >= 0.95 * 200.0 else b'\x01'), values
+    # Paused: no /clock for a report's whole window. No setpoint is due, so none is missed.
+    paused = time.monotonic()
+    ros.spin_until(lambda: later(paused + 1.1), timeout=3, what='a report while paused')
+    status, values = stream_status([m for t, m in reports if t > paused + 1.1][0])
+    assert status.level == b'\x00' and status.message.startswith('streaming'), values

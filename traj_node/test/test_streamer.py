@@ -97,6 +97,46 @@ def test_each_tick_knows_its_deadline_and_the_periods_since_the_last_one():
     assert periods[1:].sum() - (len(periods) - 1) == streamer.overruns
 
 
+def test_only_the_ticks_that_publish_count_as_setpoints():
+    """
+    Check that ``setpoints`` counts the ticks that returned True, and ``ticks`` every tick.
+
+    A tick with nothing to publish returns False (or None) and one that raises published
+    nothing; ``setpoint_s`` is the deadline of the last tick that published, on ``clock_s``.
+    """
+    seen, errors = [], []
+    streamer = None
+
+    def tick():
+        seen.append(streamer.deadline)
+        if len(seen) % 4 == 0:
+            raise RuntimeError('boom')
+        if len(seen) % 4 == 1:
+            return None
+        return len(seen) <= 30 and len(seen) % 4 == 2  # then only Falses
+
+    before = Streamer.clock_s()
+    streamer = Streamer(PERIOD, tick, on_error=errors.append)
+    streamer.start()
+    try:
+        assert wait_for(lambda: streamer.ticks >= 40)
+    finally:
+        streamer.stop()
+    assert before <= streamer.start_s <= seen[0]
+    # Ticks 2, 6, ..., 30 published: 8 setpoints, the last at the deadline of tick 30.
+    assert streamer.setpoints == 8 and len(errors) >= 10
+    assert streamer.setpoint_s == seen[29] and streamer.ticks == len(seen)
+
+
+def test_a_stream_that_never_publishes_has_no_setpoint_time():
+    streamer = Streamer(PERIOD, lambda: False).start()
+    try:
+        assert wait_for(lambda: streamer.ticks >= 5)
+    finally:
+        streamer.stop()
+    assert streamer.setpoints == 0 and streamer.setpoint_s is None
+
+
 def test_start_lowers_the_gil_switch_interval_to_a_fraction_of_the_period():
     before = sys.getswitchinterval()
     streamer = Streamer(PERIOD, lambda: None).start()

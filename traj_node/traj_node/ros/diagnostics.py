@@ -4,10 +4,11 @@
 Three statuses, named like diagnostic_updater's tasks (``<node>: <task>``), with the node's
 fully qualified name as ``hardware_id``:
 
-- ``setpoint stream``: the rate achieved over the last second against ``control_rate``, the
-  overruns (deadlines skipped) in it and in all, the worst lateness in it and in all, and the
-  time since the last setpoint. ERROR when the stream stalls (no setpoint for
-  ``diagnostics.stall_time`` s, or the streaming thread ended); WARN when the rate falls below
+- ``setpoint stream``: the rate of setpoints published over the last second against
+  ``control_rate``, the overruns (deadlines skipped) in it and in all, the worst lateness in
+  it and in all, and the time since the last setpoint (since the stream started while none
+  was published yet). ERROR when the stream stalls (no setpoint for ``diagnostics.stall_time``
+  s, or the streaming thread ended); WARN when the rate falls below
   ``diagnostics.min_rate_fraction`` of ``control_rate``, when a deadline was skipped, or when
   the worst lateness passes ``diagnostics.max_lateness_periods`` control periods.
 - ``goals``: the active goal, the plans finished in the last second with their last, mean and
@@ -15,6 +16,15 @@ fully qualified name as ``hardware_id``:
 - ``joint_states``: the age of the last plausible reading and why readings are refused, if
   they are. WARN when none came yet, when the last is older than
   ``diagnostics.max_joint_states_age`` s, or when readings are refused.
+
+The rate and the time since the last setpoint are measured on the clock the stream follows
+(the streamer's ``clock_s()``): the monotonic clock, or with ``use_sim_time`` simulated time
+(:mod:`.sim_time`), so a stream at ``control_rate`` of a simulation slower or faster than real
+time is at its rate, and a paused simulation is no stall. Only the setpoints published count
+(a tick with nothing to publish is no setpoint). The rate window starts again with each new
+streamer (a lifecycle node's activate), and the rate is judged over at least
+:data:`MIN_RATE_PERIODS` control periods: a shorter window (just after the stream started, or
+while a simulation stands still) goes on into the next report.
 
 The report runs on a steady-clock timer, so it goes on whatever ``/clock`` does.
 :func:`evaluate` is the pure part (no rclpy): the levels from one window's figures.
@@ -26,6 +36,13 @@ import time
 OK, WARN, ERROR = b'\x00', b'\x01', b'\x02'
 PERIOD_S = 1.0
 TOPIC = '/diagnostics'
+# The fewest control periods a rate is judged over: the report sees the setpoints at either
+# end of its window whole or not at all, and one missed at each end of 40 periods is the 5 %
+# below the rate that diagnostics.min_rate_fraction (0.95) allows.
+MIN_RATE_PERIODS = 40
+# The publisher's default QoS is reliable, volatile, keep last QUEUE_DEPTH, as
+# diagnostic_updater's; qos_overrides may change it.
+QUEUE_DEPTH = 10
 
 
 @dataclass(frozen=True)
@@ -44,13 +61,13 @@ class Window:
     """One report's figures (times in s)."""
 
     control_rate: float
-    seconds: float              # length of the window
-    ticks: int                  # setpoints streamed in it
+    seconds: float              # length of the rate window, on the stream's clock
+    ticks: int                  # setpoints published in it
     overruns: int               # deadlines skipped in it
     total_overruns: int
     lateness: float             # worst lateness in it
     total_lateness: float
-    since_last_tick: float      # None: never ticked
+    since_last_tick: float      # since the last setpoint (or the start); None: no stream
     running: bool               # the streaming thread is alive
     streaming: bool = True      # the stream is meant to run (False: a deactivated node)
     active_goal: str = None
@@ -63,13 +80,19 @@ def _ms(seconds):
     return f'{1e3 * seconds:.3f}'
 
 
+def rate_measurable(seconds, control_rate):
+    """Return whether a window of ``seconds`` is long enough to judge the rate on."""
+    return seconds * control_rate >= MIN_RATE_PERIODS - 1e-9
+
+
 def evaluate(window, limits=Thresholds()):
     """``[(task, level, message, [(key, value), ...]), ...]`` for the three tasks."""
     period = 1.0 / window.control_rate
-    rate = window.ticks / window.seconds if window.seconds > 0 else 0.0
+    rate = (window.ticks / window.seconds
+            if rate_measurable(window.seconds, window.control_rate) else None)
     since = window.since_last_tick
     values = [('target rate (Hz)', f'{window.control_rate:g}'),
-              ('achieved rate (Hz)', f'{rate:.1f}'),
+              ('achieved rate (Hz)', '-' if rate is None else f'{rate:.1f}'),
               ('overruns (last window)', str(window.overruns)),
               ('overruns (total)', str(window.total_overruns)),
               ('worst lateness (last window, ms)', _ms(window.lateness)),
@@ -83,7 +106,7 @@ def evaluate(window, limits=Thresholds()):
         stream = (ERROR, 'stream stalled: no setpoint for '
                   + ('the whole window' if since is None else f'{since:.3f} s')
                   + f' (more than {limits.stall_time:g} s)')
-    elif rate < limits.min_rate_fraction * window.control_rate:
+    elif rate is not None and rate < limits.min_rate_fraction * window.control_rate:
         stream = (WARN, f'rate {rate:.1f} Hz below {limits.min_rate_fraction:g} x '
                   f'{window.control_rate:g} Hz')
     elif window.overruns > 0:
@@ -91,6 +114,8 @@ def evaluate(window, limits=Thresholds()):
     elif window.lateness > limits.max_lateness_periods * period:
         stream = (WARN, f'a setpoint {_ms(window.lateness)} ms late (more than '
                   f'{limits.max_lateness_periods:g} periods)')
+    elif rate is None:
+        stream = (OK, f'streaming (no rate yet: under {MIN_RATE_PERIODS} periods in the window)')
     else:
         stream = (OK, f'streaming at {rate:.1f} Hz')
     reports = [('setpoint stream', *stream, values)]
@@ -129,43 +154,69 @@ class Diagnostics:
     Publishes :func:`evaluate` of ``node``'s streamer and runner on :data:`TOPIC`.
 
     It publishes every :data:`PERIOD_S` (steady clock). ``thresholds()`` returns the current
-    :class:`Thresholds`; ``streaming()`` whether the stream is meant to run.
+    :class:`Thresholds`; ``streaming()`` whether the stream is meant to run. The publisher
+    takes the node's ``qos_overrides`` (``qos_overrides./diagnostics.publisher.*``), as the
+    node's other endpoints do (:mod:`.qos`).
     """
 
     def __init__(self, node, thresholds, streaming=lambda: True, callback_group=None):
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.clock import Clock, ClockType
+        from rclpy.qos import QoSProfile
+
+        from .qos import overrides
 
         self.node = node
         self.thresholds = thresholds
         self.streaming = streaming
-        self.publisher = node.create_publisher(DiagnosticArray, TOPIC, 10)
-        # (when, the streamer then, its ticks, its overruns): a new streamer starts at 0
-        self._last = (time.monotonic(), None, 0, 0)
+        self.publisher = node.create_publisher(DiagnosticArray, TOPIC,
+                                               QoSProfile(depth=QUEUE_DEPTH),
+                                               qos_overriding_options=overrides())
+        # (when, the streamer then, its overruns): the overruns of the report's window
+        self._last = (time.monotonic(), None, 0)
+        # (the streamer, its clock_s() and its setpoints at the start of the rate window)
+        self._rate_window = (None, 0.0, 0)
         self.timer = node.create_timer(PERIOD_S, self.publish, callback_group=callback_group,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _stream_figures(self, streamer):
+        """Return (seconds, setpoints, overruns, since the last setpoint) of this window."""
+        clock = streamer.clock_s()
+        setpoints, overruns, last = streamer.setpoints, streamer.overruns, streamer.setpoint_s
+        started = clock if streamer.start_s is None else streamer.start_s  # None: starting
+        previous, start, before = self._rate_window
+        if previous is not streamer:  # a new stream: its window starts with it
+            start, before = started, 0
+        seconds = clock - start
+        if rate_measurable(seconds, self.node.config.control_rate):
+            self._rate_window = (streamer, clock, setpoints)
+        else:  # too short to judge a rate on: the window goes on into the next report
+            self._rate_window = (streamer, start, before)
+        since = max(0.0, clock - (started if last is None else last))
+        return seconds, setpoints - before, overruns, since
 
     def window(self):
         """Return this window's :class:`Window` (and start the next one)."""
         node, now = self.node, time.monotonic()
         streamer, runner = getattr(node, 'streamer', None), node.runner
-        when, previous, ticks, overruns = self._last
+        when, previous, overruns = self._last
         if previous is not streamer:
-            ticks, overruns = 0, 0
+            overruns = 0
         if streamer is None:
-            current = (0, 0, 0.0, 0.0, None, False)
+            seconds, ticks, total_overruns, since = 0.0, 0, 0, None
+            lateness, total_lateness, running = 0.0, 0.0, False
         else:
-            since = None if streamer.deadline is None else max(0.0, now - streamer.deadline)
-            current = (streamer.ticks, streamer.overruns, streamer.take_window_lateness(),
-                       streamer.max_lateness_s, since, streamer.running)
-        self._last = (now, streamer, current[0], current[1])
+            seconds, ticks, total_overruns, since = self._stream_figures(streamer)
+            lateness, total_lateness = streamer.take_window_lateness(), streamer.max_lateness_s
+            running = streamer.running
+        self._last = (now, streamer, total_overruns)
         active = runner.active
         measured_at = runner.measured_at
         return Window(
-            control_rate=node.config.control_rate, seconds=now - when,
-            ticks=current[0] - ticks, overruns=current[1] - overruns,
-            total_overruns=current[1], lateness=current[2], total_lateness=current[3],
-            since_last_tick=current[4], running=current[5], streaming=self.streaming(),
+            control_rate=node.config.control_rate, seconds=seconds, ticks=ticks,
+            overruns=total_overruns - overruns, total_overruns=total_overruns,
+            lateness=lateness, total_lateness=total_lateness, since_last_tick=since,
+            running=running, streaming=self.streaming(),
             active_goal=None if active is None else active.goal_id,
             plan_times=tuple(t for end, t in list(runner.plan_times) if end > when),
             joint_states_age=None if measured_at is None else now - measured_at,

@@ -355,6 +355,7 @@ class TrajNode(Node):
 
     # -- streaming --------------------------------------------------------------------------
     def _tick(self):
+        """Publish this tick's setpoint, if there is one; return whether there was."""
         # The setpoint is for this tick's deadline: stamped with the ROS time then, and the
         # motion sampled at it (the generator advances by the periods really elapsed). The
         # deadline maps to ROS time through an offset measured once, so that the stamps lie
@@ -365,7 +366,7 @@ class TrajNode(Node):
             if setpoint is not None:
                 self.setpoint_pub.publish(self.writer.write(
                     setpoint, seconds_to_time(self.streamer.deadline)))
-            return
+            return setpoint is not None
         before = time.monotonic()
         now = self.get_clock().now().nanoseconds * 1e-9
         after = time.monotonic()
@@ -380,6 +381,7 @@ class TrajNode(Node):
         setpoint = self.runner.step(stamp, self.streamer.periods)
         if setpoint is not None:
             self.setpoint_pub.publish(self.writer.write(setpoint, seconds_to_time(stamp)))
+        return setpoint is not None
 
     def _on_tick_error(self, error):
         self.get_logger().error(f'streaming: {type(error).__name__}: {error}',

@@ -16,6 +16,12 @@ are on the node's ROS clock (driven by ``/clock``), one every control period of 
 
 Before the first ``/clock`` (ROS time 0) nothing is streamed. The thread polls the clock at a
 fraction of the period of wall time.
+
+The stream's own clock (:meth:`ClockStreamer.clock_s`, which :mod:`.diagnostics` measures the
+stream on) is simulated time as the stream has lived it: it starts at 0 with the first
+``/clock``, stands still while the clock does, and leaves out a jump backwards, so that it
+never runs back and a rate or a time since the last setpoint measured on it is in seconds of
+simulated time across a reset too.
 """
 
 import math
@@ -27,7 +33,14 @@ MIN_POLL_S, MAX_POLL_S = 2e-4, 5e-3
 
 
 class ClockStreamer:
-    """Calls ``tick()`` once per ``period_s`` of ``clock`` (an rclpy Clock), in a thread."""
+    """
+    Calls ``tick()`` once per ``period_s`` of ``clock`` (an rclpy Clock), in a thread.
+
+    ``tick()`` returns whether it published a setpoint, as for :class:`~.streamer.Streamer`;
+    ``setpoints`` counts those that did, ``ticks`` every tick. ``start_s`` (0) and
+    ``setpoint_s`` (the last setpoint's deadline, None before the first) are on
+    :meth:`clock_s`.
+    """
 
     # The node stamps a setpoint with ``deadline`` itself (it is ROS time already).
     ros_time = True
@@ -38,10 +51,16 @@ class ClockStreamer:
         self.period_s = float(period_s)
         self.tick, self.clock, self.on_error = tick, clock, on_error
         self.scheduling, self.scheduling_error = 'simulated time', None
-        self.ticks = self.overruns = self.resets = 0
+        self.ticks = self.setpoints = self.overruns = self.resets = 0
         self.max_lateness_s = self.window_max_lateness_s = 0.0
         self.deadline = None   # during a tick: its deadline, ROS time (s)
         self.periods = 1
+        self.start_s = 0.0     # clock_s() starts at the first /clock
+        self.setpoint_s = None
+        # (clock_s(), ROS time) clock_s() counts on from: set at the first /clock and at each
+        # jump backwards; None before the first /clock. One tuple, so that other threads
+        # read both parts of the same one.
+        self._origin = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
@@ -65,30 +84,53 @@ class ClockStreamer:
     def _now(self):
         return self.clock.now().nanoseconds * 1e-9
 
+    def clock_s(self):
+        """
+        Return the simulated time the stream has lived through, s (see the module docstring).
+
+        Read from the clock now, so it goes on while a tick is stuck; between a jump backwards
+        and the thread noticing it (one poll), it stands at the time of the jump.
+        """
+        origin = self._origin
+        if origin is None:
+            return 0.0
+        return origin[0] + max(0.0, self._now() - origin[1])
+
     def _run(self):
         period = self.period_s
         poll = min(MAX_POLL_S, max(MIN_POLL_S, POLL_FRACTION * period))
         grid = None  # the last deadline ticked (or the anchor after a reset), ROS time
+        last = None  # the latest clock reading, ROS time
         while not self._stop.wait(poll):
             now = self._now()
             if now <= 0.0:
                 continue  # no /clock yet
             if grid is None or now < grid - 1e-9:
-                if grid is not None:
+                if grid is None:
+                    self._origin = (0.0, now)
+                else:
                     self.resets += 1
-                grid = now  # the first time, or a jump backwards: a new grid from here
+                    lived, anchor = self._origin
+                    self._origin = (lived + max(0.0, last - anchor), now)
+                grid = last = now  # the first time, or a jump backwards: a new grid from here
                 continue
+            last = now
             due = math.floor((now - grid) / period + 1e-9)
             if due < 1:
                 continue
             grid += due * period
             self.deadline, self.periods = grid, due
+            published = False
             try:
-                self.tick()
+                published = self.tick()
             except Exception as error:  # keep streaming, as Streamer does
                 if self.on_error is not None:
                     self.on_error(error)
             self.ticks += 1
+            if published:
+                lived, anchor = self._origin
+                self.setpoint_s = lived + (grid - anchor)
+                self.setpoints += 1
 
 
 def make_streamer(node, period_s, tick, on_error, realtime_priority):

@@ -85,15 +85,22 @@ class Streamer:
     """
     Calls ``tick()`` every ``period_s`` in its own daemon thread until :meth:`stop`.
 
-    ``tick`` must not raise; an exception is handed to ``on_error`` and the loop goes on.
+    ``tick()`` returns whether it published a setpoint (a tick may have none to publish, e.g.
+    before the start state is known). It must not raise; an exception is handed to
+    ``on_error``, the tick counts as publishing nothing, and the loop goes on.
     ``realtime_priority`` 1..99 asks for SCHED_FIFO (the usual setting on a PREEMPT_RT robot
     PC); whether it was granted is in ``scheduling`` / ``scheduling_error``. Under normal
     scheduling the thread asks for a short time slice (:func:`request_slice`,
     :data:`SLICE_FRACTION` of the period).
-    Counters: ``ticks``, ``overruns`` (deadlines skipped), ``max_lateness_s``.
+    Counters: ``ticks`` (every tick run), ``setpoints`` (the ticks that published),
+    ``overruns`` (deadlines skipped), ``max_lateness_s``.
     During a tick, ``deadline`` is its deadline (``time.monotonic()`` s) and ``periods`` the
     control periods since the previous tick's deadline (1, or more after skipped deadlines),
     so the tick can sample its motion at the time it is for.
+
+    The stream's own clock, which :mod:`.diagnostics` measures it on, is ``time.monotonic()``
+    (:meth:`clock_s`): ``start_s`` is when the stream started, ``setpoint_s`` the deadline of
+    the last setpoint published (None before the first).
     """
 
     def __init__(self, period_s, tick, *, on_error=None, name='traj_node_streamer',
@@ -109,11 +116,14 @@ class Streamer:
         self.scheduling_error = None  # why SCHED_FIFO was refused, if it was
         self._scheduled = threading.Event()
         self.ticks = 0
+        self.setpoints = 0
         self.overruns = 0
         self.max_lateness_s = 0.0
         self.window_max_lateness_s = 0.0  # since the last take_window_lateness()
         self.deadline = None
         self.periods = 1
+        self.start_s = None     # clock_s() when the stream started
+        self.setpoint_s = None  # clock_s() of the last setpoint's deadline
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
@@ -127,6 +137,7 @@ class Streamer:
         wanted = max(MIN_SWITCH_INTERVAL_S, SWITCH_INTERVAL_FRACTION * self.period_s)
         if sys.getswitchinterval() > wanted:
             sys.setswitchinterval(wanted)
+        self.start_s = self.clock_s()
         self._thread.start()
         self._scheduled.wait(1.0)
         return self
@@ -140,6 +151,11 @@ class Streamer:
         """Return the worst lateness (s) since the previous call, and start a new window."""
         worst, self.window_max_lateness_s = self.window_max_lateness_s, 0.0
         return worst
+
+    @staticmethod
+    def clock_s():
+        """Return the time of the clock the stream follows, s (only differences count)."""
+        return time.monotonic()
 
     @property
     def running(self):
@@ -189,9 +205,13 @@ class Streamer:
             if self._stop.is_set():
                 break
             self.deadline, self.periods = deadline, periods
+            published = False
             try:
-                self.tick()
+                published = self.tick()
             except Exception as error:  # keep streaming: a hold setpoint beats silence
                 if self.on_error is not None:
                     self.on_error(error)
             self.ticks += 1
+            if published:
+                self.setpoint_s = deadline
+                self.setpoints += 1
