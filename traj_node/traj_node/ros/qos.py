@@ -25,6 +25,9 @@ sub ``robot_description``  reliable, transient_local, keep last 1      as ros2_c
                                                                        controller manager: the
                                                                        publisher's latched
                                                                        description arrives
+pub ``/diagnostics``       reliable, volatile, keep last 10            as diagnostic_updater's
+sub ``~/obstacles``        reliable, volatile, keep last 100           marker arrays in order,
+                                                                       each on the last
 =========================  ==========================================  =====================
 
 Reliable publishers serve reliable and best-effort subscribers; transient_local ones serve
