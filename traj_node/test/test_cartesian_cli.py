@@ -155,3 +155,12 @@ def test_examples_plan_and_plot(tmp_path, capsys):
         assert result['max_position_deviation'] < 1e-5
         data = png.read_bytes()
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000
+
+
+def test_plot_of_an_unsupported_format_is_one_line_exit_2(tmp_path, capsys):
+    out = tmp_path / 'out.jpgx'
+    status, stdout, err = run(['cartesian', os.path.join(EXAMPLES, 'cartesian_line.yaml'),
+                               '--plot', str(out)], capsys)
+    assert status == 2 and stdout == '' and err.count('\n') == 1, err
+    assert f"--plot '{out}' cannot be written: format 'jpgx' is not supported" in err
+    assert not out.exists()

@@ -148,6 +148,37 @@ def test_json_request_file_is_read_too(tmp_path, capsys, fake_method):
     assert_allclose(json.loads(out)['velocities'], [[13.5]], atol=1e-12)
 
 
+# Niku's request with every number written with an exponent, as JSON writers do (1e-05, 3e1).
+NIKU_EXPONENTS = ('{"method": "fake", "joint_names": ["joint1"], "waypoints": ['
+                  '{"positions": [3e1], "velocities": [0e0], "time": 0E0}, '
+                  '{"positions": [7.5e1], "velocities": [1e-05], "time": 5e+0}], '
+                  '"limits": {"max_velocity": [2e1], "max_acceleration": [2E1]}}')
+
+
+@pytest.mark.parametrize('name', ['request.json', 'request.yaml'])
+def test_numbers_with_exponents_are_numbers_in_json_and_yaml(tmp_path, capsys, fake_method,
+                                                             name):
+    # YAML 1.1 reads 1e-05 or 3e1 (no dot, or no exponent sign) as strings; JSON and YAML 1.2
+    # read numbers.
+    status, out, err = run_main(['plan', write_request(tmp_path, NIKU_EXPONENTS, name=name),
+                                 '--times', '1,2,3,4'], capsys)
+    assert status == 0, err
+    assert_allclose(np.array(json.loads(out)['positions'])[:, 0], NIKU_AT_1234, atol=1e-9)
+    yaml_text = ('method: fake\njoint_names: [joint1]\nwaypoints:\n'
+                 '  - {positions: [3e1], time: 0}\n  - {positions: [75], time: 5e0}\n'
+                 'limits: {max_velocity: 2e1, max_acceleration: 2.0e+1}\n')
+    assert cli.load_request_file(write_request(tmp_path, yaml_text, name='plain.yaml')) == {
+        'method': 'fake', 'joint_names': ['joint1'],
+        'waypoints': [{'positions': [30.0], 'time': 0}, {'positions': [75], 'time': 5.0}],
+        'limits': {'max_velocity': 20.0, 'max_acceleration': 20.0}}
+
+
+def test_invalid_json_names_line_and_column(tmp_path, capsys):
+    path = write_request(tmp_path, '{"method": "fake",\n "joint_names": [j1]}', name='r.json')
+    status, out, err = run_main(['plan', path], capsys)
+    assert_one_line_error(status, out, err, r"'.*r\.json' is not valid JSON at line 2, column 18")
+
+
 def test_csv_header_groups_columns_by_quantity(tmp_path, capsys, fake_method):
     data = fake_niku(joint_names=['a', 'b'], limits=None, waypoints=[
         {'positions': [30.0, 0.0], 'time': 0.0}, {'positions': [75.0, 10.0], 'time': 5.0}])
@@ -244,6 +275,68 @@ def test_plot_to_an_unwritable_path_is_a_bad_request(tmp_path, capsys, fake_meth
     status, out, err = run_main(
         ['plan', write_request(tmp_path, fake_niku()), '--plot', target], capsys)
     assert_one_line_error(status, out, err, r'--plot .*no_such_dir.*cannot be written')
+
+
+@pytest.mark.parametrize('name, reason', [
+    ('out.txt', r"format 'txt' is not supported \(supported: .*png.*svg"),
+    ('out.PGN', r"format 'PGN' is not supported"),
+])
+def test_plot_of_an_unsupported_format_is_a_bad_request(tmp_path, capsys, fake_method, name,
+                                                        reason):
+    status, out, err = run_main(
+        ['plan', write_request(tmp_path, fake_niku()), '--plot', tmp_path / name], capsys)
+    assert_one_line_error(status, out, err, rf"--plot '.*{re.escape(name)}' cannot be written: "
+                                            + reason)
+    assert not (tmp_path / name).exists()
+
+
+def small_bag(path):
+    """Write a traj-record bag of 100 JointState setpoints (test_record's synthetic one)."""
+    from test_record import write_setpoint_bag
+
+    write_setpoint_bag(path, 1_798_097_700, rate_hz=100.0)
+    return path
+
+
+@pytest.mark.parametrize('out, pattern', [
+    ('x.pgn', r"--out '.*x\.pgn' cannot be written: format 'pgn' is not supported \(supported: "),
+    ('no/such/dir/x.png', r"--out '.*x\.png' cannot be written: directory '.*no/such/dir' "
+                          'does not exist'),
+])
+def test_plot_bag_to_a_name_it_cannot_write_is_a_bad_request(tmp_path, capsys, out, pattern):
+    bag = small_bag(tmp_path / 'bag')
+    status, stdout, err = run_main(['plot', bag, '--out', tmp_path / out], capsys)
+    assert_one_line_error(status, stdout, err, pattern)
+
+
+def test_plot_bag_marks_no_recorded_knot_as_a_waypoint(tmp_path, capsys, monkeypatch):
+    import matplotlib.axes
+
+    bag = small_bag(tmp_path / 'bag')
+    lines = []
+    real = matplotlib.axes.Axes.axvline
+    monkeypatch.setattr(matplotlib.axes.Axes, 'axvline',
+                        lambda axis, x, *a, **k: lines.append(x) or real(axis, x, *a, **k))
+    status, out, err = run_main(['plot', bag, '--out', tmp_path / 'bag.png'], capsys)
+    assert status == 0, err
+    assert out.strip() == str(tmp_path / 'bag.png')
+    assert (tmp_path / 'bag.png').read_bytes()[:8] == PNG_MAGIC
+    assert sorted(set(lines)) == pytest.approx([0.0, 0.99])  # the start and end, 4 axes each
+
+
+@pytest.mark.parametrize('argv, pattern', [
+    (['--plot-scene', 'scene.png'], r"--plot-scene does not apply to the recording '.*': a "
+                                    'recording has no robot and scene'),
+    (['--plot-cspace', 'c.png'], r'--plot-cspace does not apply to the recording'),
+    (['--stretch'], r'--stretch does not apply to the recording .*always slowed where the '
+                    'limits need it'),
+])
+def test_options_that_do_not_apply_to_a_recording_are_refused(tmp_path, capsys, argv,
+                                                              pattern):
+    argv = [str(tmp_path / a) if a.endswith('.png') else a for a in argv]
+    status, out, err = run_main(['plan', EXAMPLES / 'recording_sine.yaml', *argv], capsys)
+    assert_one_line_error(status, out, err, pattern)
+    assert not list(tmp_path.glob('*.png'))
 
 
 def test_importing_the_cli_loads_neither_matplotlib_nor_rclpy():

@@ -117,3 +117,11 @@ def test_the_c_space_grid_shades_the_block_and_the_folded_arm():
     assert not collides[0, 30]
     assert 0.05 < collides.mean() < 0.3
     assert re.match(r'^-?\d', f'{alpha[0]:.3f}')
+
+
+def test_a_scene_plot_of_an_unsupported_format_is_a_one_line_error(tmp_path):
+    scene = tmp_path / 'scene.txt'
+    assert_one_line_error(
+        *run_script('plan', EXAMPLES / 'collision_free_2r.yaml', '--plot-scene', scene),
+        r"--plot-scene '.*scene\.txt' cannot be written: format 'txt' is not supported")
+    assert not scene.exists()

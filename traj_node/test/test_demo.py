@@ -6,6 +6,7 @@ The recorded stream it plots must be continuous and within the demo's limits.
 """
 
 import numpy as np
+import pytest
 from traj_node.tools import demo, plot
 
 
@@ -74,7 +75,8 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
     assert np.array_equal(velocities[rows], v[inside])
     assert np.array_equal(accelerations[rows], a[inside])
     trajectory, t0 = record.setpoint_trajectory(contents)
-    sampled = trajectory.sample(times - t0)
+    stamps = record.setpoint_stamps_ns(contents)  # exact: differences of float epochs are not
+    sampled = trajectory.sample((stamps - stamps[0]) * 1e-9)
     assert np.allclose(sampled.positions, positions, rtol=0, atol=1e-9)
     assert np.allclose(sampled.velocities, velocities, rtol=0, atol=1e-9)
     assert np.allclose(sampled.accelerations, accelerations, rtol=0, atol=1e-9)
@@ -83,3 +85,17 @@ def test_demo_sends_every_goal_streams_within_the_limits_and_writes_the_plot(
     measured = [topic for topic in contents if topic.endswith('/joint_states')]
     assert len(measured) == 1 and len(contents[measured[0]]) > 100
     assert demo.main(['--out', str(out), '--bag', str(bag)]) == 2  # never written over
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--examples', '{tmp}/missing'], "--examples '{tmp}/missing' is not a folder"),
+    (['--examples', '{tmp}'], "--examples: '{tmp}/joint_goal_multi.yaml' cannot be used: "),
+    (['--out', '{tmp}/demo.pgn'], "--out '{tmp}/demo.pgn' cannot be written: format 'pgn' is "
+                                  'not supported (supported: '),
+])
+def test_bad_examples_or_out_are_one_line_exit_2_before_the_run(tmp_path, capsys, argv,
+                                                                message):
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert demo.main(['--out', str(tmp_path / 'demo.png'), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and message.format(tmp=tmp_path) in err, err

@@ -24,6 +24,7 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseArray
+from rosidl_parser import definition
 from trajectory_msgs.msg import JointTrajectory
 import yaml
 
@@ -36,12 +37,89 @@ def _message_class(slot_type):
     return getattr(module, slot_type.name)
 
 
+# The integer field types of rosidl and their ranges (the IDL names of the .msg types).
+_INTEGER_BITS = {'int8': 8, 'int16': 16, 'int32': 32, 'int64': 64, 'short': 16, 'long': 32,
+                 'long long': 64}
+_INTEGER_RANGES = {
+    **{name: (-2 ** (bits - 1), 2 ** (bits - 1) - 1) for name, bits in _INTEGER_BITS.items()},
+    **{('u' if name.startswith('int') else 'unsigned ') + name: (0, 2 ** bits - 1)
+       for name, bits in _INTEGER_BITS.items()},
+}
+# The largest finite float32 (the generated setters' bound for float fields).
+_FLOAT32_MAX = 3.4028234663852886e38
+
+
+def _wrong_type(where, value, expected):
+    return TypeError(f'a field has a value of the wrong type: {where} is {value!r}: must be '
+                     f'{expected}')
+
+
+def _basic_value(value, typename, where):
+    """
+    Return ``value`` as a field of the rosidl basic type ``typename`` holds it.
+
+    Integers must be ints within the type's range, floats numbers (ints are converted),
+    booleans bools. The generated Python setters do not check (their asserts are off unless
+    ROS_PYTHON_CHECK_FIELDS is set), and the C conversion behind serialisation wraps integers
+    out of range silently, fails with a SystemError, or aborts the process.
+    """
+    if typename in _INTEGER_RANGES:
+        low, high = _INTEGER_RANGES[typename]
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise _wrong_type(where, value, f'an integer ({typename})')
+        if not low <= value <= high:
+            raise ValueError(f'a field has a value out of range: {where} is {value}: must be '
+                             f'an integer in [{low}, {high}] ({typename})')
+        return value
+    if typename in ('double', 'float', 'long double'):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise _wrong_type(where, value, f'a number ({typename})')
+        value = float(value)
+        if typename == 'float' and abs(value) > _FLOAT32_MAX and value not in (
+                float('inf'), float('-inf')):
+            raise ValueError(f'a field has a value out of range: {where} is {value}: must be '
+                             f'at most {_FLOAT32_MAX:.8g} in magnitude (float)')
+        return value
+    if typename == 'boolean':
+        if not isinstance(value, bool):
+            raise _wrong_type(where, value, 'true or false (boolean)')
+        return value
+    return value  # char, wchar, octet: left to the message's own conversion
+
+
+def _field_value(value, slot, where):
+    """Return ``value`` checked against (and converted for) the rosidl type ``slot``."""
+    if isinstance(slot, definition.AbstractGenericString):
+        if not isinstance(value, str):
+            raise _wrong_type(where, value, "a string (quote it, e.g. '1')")
+        if slot.has_maximum_size() and len(value) > slot.maximum_size:
+            raise ValueError(f'{where} has {len(value)} characters: at most '
+                             f'{slot.maximum_size}')
+        return value
+    if isinstance(slot, definition.AbstractNestedType):  # array or (bounded) sequence
+        if not isinstance(value, (list, tuple)):
+            raise _wrong_type(where, value, 'a list')
+        if isinstance(slot, definition.Array) and len(value) != slot.size:
+            raise ValueError(f'{where} has {len(value)} entries: must have {slot.size}')
+        if isinstance(slot, definition.BoundedSequence) and len(value) > slot.maximum_size:
+            raise ValueError(f'{where} has {len(value)} entries: at most {slot.maximum_size}')
+        return [_field_value(item, slot.value_type, f'{where}[{i}]')
+                for i, item in enumerate(value)]
+    if isinstance(slot, definition.NamespacedType):
+        return fill_message(_message_class(slot)(), value, where)
+    if isinstance(slot, definition.BasicType):
+        return _basic_value(value, slot.typename, where)
+    return value
+
+
 def fill_message(msg, values, path=''):
     """
-    Set ``msg``'s fields from a mapping, recursively.
+    Set ``msg``'s fields from a mapping, recursively, checking each value against its type.
 
-    This is rosidl_runtime_py.set_message_fields' job, which is not installed here. Unknown
-    fields raise ValueError naming the path.
+    This is rosidl_runtime_py.set_message_fields' job, which is not installed here. The types
+    come from the message's type information (``SLOT_TYPES``). Unknown fields and values of
+    the wrong type or out of their type's range raise ValueError or TypeError naming the
+    field's path and the type expected; a message sequence given as null is empty.
     """
     if not isinstance(values, dict):
         raise ValueError(f"{path or 'message'} must be a mapping, got {values!r}")
@@ -53,23 +131,13 @@ def fill_message(msg, values, path=''):
             raise ValueError(f'{where} is not a field of {type(msg).__name__} '
                              f"(known: {', '.join(fields)})")
         slot = slot_types[name]
-        current = getattr(msg, name)
-        if hasattr(current, 'get_fields_and_field_types'):  # a nested message
-            fill_message(current, value, where)
-        elif hasattr(slot, 'value_type') and hasattr(slot.value_type, 'namespaces'):
-            cls = _message_class(slot.value_type)  # a sequence of messages
-            items = []
-            for i, item in enumerate(value or []):
-                element = cls()
-                fill_message(element, item, f'{where}[{i}]')
-                items.append(element)
-            setattr(msg, name, items)
-        else:
-            if isinstance(value, list) and fields[name].startswith(('sequence<double', 'double[')):
-                value = [float(v) for v in value]
-            elif fields[name] in ('double', 'float'):
-                value = float(value)
-            setattr(msg, name, value)
+        if isinstance(slot, definition.NamespacedType):  # a nested message: filled in place
+            fill_message(getattr(msg, name), value, where)
+            continue
+        if (value is None and isinstance(slot, definition.AbstractNestedType)
+                and isinstance(slot.value_type, definition.NamespacedType)):
+            value = []
+        setattr(msg, name, _field_value(value, slot, where))
     return msg
 
 
@@ -231,17 +299,17 @@ def main(args=None):
             data = yaml.safe_load(stream)
         interface = interface_from_yaml(data)
         if interface is not None:
-            fill_message(interface[1].Goal() if interface[0] == 'action'
-                         else interface[1].Request(), data)  # a bad file fails here
+            msg = fill_message(interface[1].Goal() if interface[0] == 'action'
+                               else interface[1].Request(), data)  # a bad file fails here
         else:
             msg, suffix = message_from_yaml(data)
-        # Serialise once now: field values of the wrong type (a number as a joint name, a
-        # float in Duration.sec) only fail here, and must fail as a bad file, not a traceback.
+        # fill_message checks every value against its field's type; serialising once now is
+        # the last check that the message converts, so that a value it let through fails as
+        # a bad file, not as a traceback later.
         from rclpy.serialization import serialize_message
 
         try:
-            if interface is None:
-                serialize_message(msg)
+            serialize_message(msg)
         except (TypeError, AssertionError, SystemError, OverflowError) as error:
             raise TypeError(f'a field has a value of the wrong type ({error})') from None
     except (OSError, ValueError, TypeError, AssertionError, SystemError, OverflowError,

@@ -141,7 +141,15 @@ def cartesian_result(chain, result, t):
 
 
 def plot_cartesian(result, path, title=None):
-    """PNG: the 3-D path (ideal and by FK) beside the joint positions and velocities."""
+    """
+    PNG: the 3-D path (ideal and by FK) beside the joint positions and velocities.
+
+    A ``path`` that cannot be written raises InvalidInputError naming ``--plot``
+    (:func:`traj_node.tools.plot.check_plot_path`), before anything is drawn.
+    """
+    from .plot import check_plot_path, save_figure
+
+    check_plot_path(path, '--plot')
     import matplotlib
 
     matplotlib.use('Agg')  # files only, never a window
@@ -171,10 +179,7 @@ def plot_cartesian(result, path, title=None):
     figure.suptitle(title or f'{result.trajectory.method}: {result.trajectory.duration:.4g} s, '
                              f'deviation {result.max_position_deviation:.2g} m')
     try:
-        figure.savefig(path, dpi=90)
-    except OSError as error:
-        raise InvalidInputError(
-            f"--plot '{path}' cannot be written: {error.strerror or error}") from None
+        save_figure(figure, path, '--plot', dpi=90)
     finally:
         plt.close(figure)
     return path

@@ -11,8 +11,9 @@ Usage (the request schema: docs/core.md, "Offline planning")::
 A ``plan`` request with ``robot`` and ``scene`` fields is checked against the obstacles, and
 its output adds ``min_clearance`` (see :mod:`traj_node.tools.collision_cli`).
 
-``plan`` reads a joint-space request (YAML or JSON, told apart by content: ``yaml.safe_load``
-reads both), plans it with :func:`traj_node.core.plan` and writes the samples to stdout.
+``plan`` reads a joint-space request (JSON for a ``.json`` file, else YAML, where numbers with
+an exponent such as ``1e-05`` are numbers too: see :func:`load_request_file`), plans it with
+:func:`traj_node.core.plan` and writes the samples to stdout.
 Sample times: ``--times`` (absolute, s, comma separated) or every ``--dt`` seconds from the start
 to the end (the end always included). Without either, ``dt`` is :data:`DEFAULT_DT` = 0.01 s, made
 coarser for long plans so that at most :data:`MAX_DEFAULT_SAMPLES` + 1 samples are written
@@ -43,8 +44,10 @@ Reusable pieces (for the Cartesian subcommand and scripts):
 
 import argparse
 import importlib
+import json
 import math
 import os
+import re
 import sys
 import textwrap
 
@@ -173,9 +176,32 @@ def build_parser():
 
 
 # -- reusable steps --------------------------------------------------------------------------
+# A number with an exponent (1e-05, 1e3, 1.5e3, as JSON writers write them): YAML 1.1's float
+# pattern wants a dot and a signed exponent, so yaml.safe_load reads these as strings.
+_EXPONENT_FLOAT = re.compile(r'^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$')
+_LOADER = []
+
+
+def _request_loader():
+    """yaml.SafeLoader reading numbers with an exponent (YAML 1.2 and JSON floats) as floats."""
+    import yaml
+
+    if not _LOADER:
+        class RequestLoader(yaml.SafeLoader):
+            pass
+
+        RequestLoader.add_implicit_resolver('tag:yaml.org,2002:float', _EXPONENT_FLOAT,
+                                            list('-+0123456789'))
+        _LOADER.append(RequestLoader)
+    return _LOADER[0]
+
+
 def load_request_file(path):
     """
     Load the request mapping from the YAML or JSON file ``path``.
+
+    A ``.json`` file is read with :func:`json.loads`; anything else as YAML (which reads JSON
+    too), numbers with an exponent such as ``1e-05`` or ``1e3`` being floats.
 
     :raises InvalidInputError: the file is missing or unreadable, is not valid YAML/JSON, or
         does not hold a mapping.
@@ -190,15 +216,24 @@ def load_request_file(path):
     except (OSError, UnicodeDecodeError) as error:
         reason = getattr(error, 'strerror', None) or error
         raise InvalidInputError(f"request file '{path}' cannot be read: {reason}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        problem = getattr(error, 'problem', None) or error
-        raise InvalidInputError(
-            f"request file '{path}' is not valid YAML/JSON{where}: {_one_line(problem)}"
-        ) from None
+    if str(path).lower().endswith('.json'):
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise InvalidInputError(
+                f"request file '{path}' is not valid JSON at line {error.lineno}, column "
+                f'{error.colno}: {error.msg}'
+            ) from None
+    else:
+        try:
+            data = yaml.load(text, Loader=_request_loader())
+        except yaml.YAMLError as error:
+            mark = getattr(error, 'problem_mark', None)
+            where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+            problem = getattr(error, 'problem', None) or error
+            raise InvalidInputError(
+                f"request file '{path}' is not valid YAML/JSON{where}: {_one_line(problem)}"
+            ) from None
     if not isinstance(data, dict):
         kind = 'empty' if data is None else f'a {type(data).__name__}'
         raise InvalidInputError(
@@ -234,18 +269,38 @@ def write_plot(source, path, limits=None, title=None):
     """
     Write the PNG of ``source`` (trajectory or result mapping) to ``path``.
 
-    :raises InvalidInputError: matplotlib is missing or ``path`` cannot be written.
+    :raises InvalidInputError: matplotlib is missing or ``path`` cannot be written (an
+        unsupported format, a missing folder, no permission).
     """
-    try:
-        from .plot import plot_trajectory
+    from .plot import plot_trajectory
 
-        plot_trajectory(source, path, limits=limits, title=title)
-    except ImportError as error:
-        raise InvalidInputError(f'--plot needs matplotlib: {error}') from None
-    except OSError as error:
-        raise InvalidInputError(
-            f"--plot '{path}' cannot be written: {error.strerror or error}"
-        ) from None
+    plot_trajectory(source, path, limits=limits, title=title, option='--plot')
+
+
+def check_plot_options(args):
+    """
+    Check every figure ``args`` asks for can be written, before any work is done.
+
+    ``--plot``, ``--plot-scene``, ``--plot-cspace`` and ``plot``'s ``--out`` (default
+    BAG.png); InvalidInputError (see :func:`traj_node.tools.plot.check_plot_path`) names the
+    first that cannot.
+    """
+    options = [('--plot', getattr(args, 'plot', None)),
+               ('--plot-scene', getattr(args, 'plot_scene', None)),
+               ('--plot-cspace', getattr(args, 'plot_cspace', None))]
+    if args.command == 'plot':
+        options = [('--out', plot_bag_out(args))]
+    wanted = [(option, path) for option, path in options if path]
+    if wanted:
+        from .plot import check_plot_path
+
+        for option, path in wanted:
+            check_plot_path(path, option)
+
+
+def plot_bag_out(args):
+    """Return the PNG ``traj-plan plot BAG`` writes: ``--out``, else BAG.png beside the bag."""
+    return args.out or str(args.bag).rstrip('/') + '.png'
 
 
 def write_plan_outputs(args, trajectory, result, limits, label, stdout):
@@ -310,13 +365,13 @@ def main(argv=None):
     """Console-script entry point; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
+        check_plot_options(args)
         if args.command == 'cartesian':
             return run_cartesian(args)
         if args.command == 'plot':
             from .record import plot_bag
 
-            out = args.out or str(args.bag).rstrip('/') + '.png'
-            print(plot_bag(args.bag, out, args.source))
+            print(plot_bag(args.bag, plot_bag_out(args), args.source))
             return 0
         return run_plan(args)
     except TrajectoryError as error:

@@ -104,6 +104,9 @@ def write_plots(setup, trajectory, scene_path=None, cspace_path=None, title=None
             continue
         if setup is None:
             raise InvalidInputError(f'{flag} needs a scene: give the request robot and scene')
+        from .plot import check_plot_path
+
+        check_plot_path(path, flag)  # a format matplotlib writes, into an existing folder
         try:
             from . import collision_plot
 

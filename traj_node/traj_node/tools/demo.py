@@ -50,6 +50,32 @@ RATE_HZ = 200.0
 GOAL_TOLERANCE = 0.01
 
 
+# The msg_examples/ goals :meth:`Demo.run` sends.
+GOALS = ('joint_goal_multi', 'joint_goal_timed', 'joint_goal_retarget')
+
+
+def check_examples(folder):
+    """
+    Check ``folder`` holds the demo's goals (:data:`GOALS`), each a readable JointTrajectory.
+
+    :raises ValueError: one line naming the folder or file and what is wrong with it.
+    """
+    from ..ros.send import message_from_yaml
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"--examples '{folder}' is not a folder (it holds the demo's goals: "
+                         f"{', '.join(f'{name}.yaml' for name in GOALS)})")
+    for name in GOALS:
+        path = folder / f'{name}.yaml'
+        try:
+            message_from_yaml(yaml.safe_load(path.read_text()))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError, TypeError) as error:
+            reason = getattr(error, 'strerror', None) or str(error) or type(error).__name__
+            raise ValueError(f"--examples: '{path}' cannot be used: "
+                             f'{reason.splitlines()[0]}') from None
+
+
 class Demo:
     """The in-process ROS world of the demo; :meth:`run` sends the goals and records."""
 
@@ -251,6 +277,20 @@ def main(args=None):
     if options.bag is not None and Path(options.bag).exists():
         print(f'traj-demo: {options.bag} exists: a bag is never written over', file=sys.stderr)
         return 2
+    from .plot import check_plot_path
+    from ..core import InvalidInputError
+
+    out = Path(options.out)
+    try:  # before the run, so that a bad --out or --examples costs nothing
+        check_examples(options.examples)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        check_plot_path(out, '--out')
+    except OSError as error:  # the folder of --out cannot be made
+        print(f"traj-demo: error: --out '{out}': {error.strerror or error}", file=sys.stderr)
+        return 2
+    except ValueError as error:  # InvalidInputError included
+        print(f'traj-demo: error: {error}', file=sys.stderr)
+        return 2
     demo = Demo(options.examples, bag=options.bag)
     try:
         marks = demo.run()
@@ -263,11 +303,13 @@ def main(args=None):
         demo.close()
     from .plot import plot_trajectory
 
-    out = Path(options.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    plot_trajectory(data, str(out), limits=LIMITS,
-                    title='traj-demo: multi-point, timed, retarget mid-motion (streamed '
-                          f'setpoints at {RATE_HZ:g} Hz)')
+    try:
+        plot_trajectory(data, str(out), limits=LIMITS, option='--out',
+                        title='traj-demo: multi-point, timed, retarget mid-motion (streamed '
+                              f'setpoints at {RATE_HZ:g} Hz)')
+    except InvalidInputError as error:  # e.g. no permission to write there
+        print(f'traj-demo: error: {error}', file=sys.stderr)
+        return 2
     print(f"traj-demo: {len(data['t'])} setpoints, {overruns} overruns, "
           f'{time.monotonic() - started:.1f} s; plot written to {out.resolve()}')
     if options.bag is not None:

@@ -9,7 +9,11 @@ matplotlib is imported inside :func:`plot_trajectory` only (with the Agg backend
 this module, the CLI or the core never loads it.
 """
 
+import os
+
 import numpy as np
+
+from ..core import InvalidInputError
 
 PLOT_SAMPLES = 2000
 _ROWS = (
@@ -49,7 +53,45 @@ def _limit(limits, name, n):
     return None if value is None else np.broadcast_to(np.asarray(value, dtype=float), (n,))
 
 
-def plot_trajectory(source, path, limits=None, title=None):
+def check_plot_path(path, option='--plot'):
+    """
+    Raise InvalidInputError naming ``option`` when no figure can be written to ``path``.
+
+    The reasons: matplotlib is missing, the name's format (its suffix) is not one matplotlib
+    writes (the message lists those it does; no suffix means PNG), or the folder does not
+    exist. Checked before anything is planned or drawn, so a bad name costs nothing and leaves
+    no other output half written.
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use('Agg')
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError as error:
+        raise InvalidInputError(f'{option} needs matplotlib: {error}') from None
+    suffix = os.path.splitext(os.path.basename(str(path)))[1][1:]
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if suffix and suffix.lower() not in formats:
+        raise InvalidInputError(
+            f"{option} '{path}' cannot be written: format '{suffix}' is not supported "
+            f"(supported: {', '.join(sorted(formats))})")
+    folder = os.path.dirname(os.path.abspath(str(path)))
+    if not os.path.isdir(folder):
+        raise InvalidInputError(
+            f"{option} '{path}' cannot be written: directory '{folder}' does not exist")
+
+
+def save_figure(figure, path, option='--plot', **kwargs):
+    """``figure.savefig(path)``, its failures an InvalidInputError naming ``option``."""
+    check_plot_path(path, option)
+    try:
+        figure.savefig(path, **kwargs)
+    except OSError as error:
+        raise InvalidInputError(
+            f"{option} '{path}' cannot be written: {error.strerror or error}") from None
+
+
+def plot_trajectory(source, path, limits=None, title=None, option='--plot'):
     """
     Write a PNG of ``source`` to ``path``.
 
@@ -60,8 +102,11 @@ def plot_trajectory(source, path, limits=None, title=None):
         ``max_acceleration``, ``max_jerk``, ``min_velocity``, ``min_acceleration`` (per joint
         or scalar); missing ones are not drawn.
     :param title: figure title (default: the method, joint count and duration).
+    :param option: the command-line option named when ``path`` cannot be written.
     :returns: ``path``.
+    :raises InvalidInputError: ``path`` cannot be written (:func:`check_plot_path`).
     """
+    check_plot_path(path, option)
     import matplotlib
 
     matplotlib.use('Agg')  # files only; never open a window (headless CI, the node's host)
@@ -96,6 +141,8 @@ def plot_trajectory(source, path, limits=None, title=None):
         duration = float(t[-1] - t[0]) if len(t) else 0.0
         title = f"{method or 'trajectory'}: {n} joint(s), {duration:.4g} s"
     figure.suptitle(title + '   (dashed: limits, dotted: waypoints)', fontsize='medium')
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    try:
+        save_figure(figure, path, option, dpi=100)
+    finally:
+        plt.close(figure)
     return path

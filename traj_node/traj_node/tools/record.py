@@ -8,10 +8,13 @@ the Jazzy default), and read back into a :class:`~traj_node.core.Trajectory`.
         [--duration S] [--setpoint-type joint_state|joint_trajectory|float64_multi_array]
     traj-plan plot OUT [--out OUT.png] [--source setpoints|plan]
 
-``OUT`` is a rosbag2 directory (``metadata.yaml`` and ``OUT_0.mcap``, as ``ros2 bag record -s
-mcap`` writes it; ``ros2 bag play OUT`` replays it). The messages are stored as they came over
-the wire (serialized CDR, no conversion), each with its arrival time on the recorder's clock.
-Written and read with the ``rosbags`` library (pure Python), so reading needs no ROS install.
+``OUT`` is a rosbag2 directory holding ``metadata.yaml`` and ``OUT.mcap`` (the directory's
+name), an mcap bag as ``ros2 bag record -s mcap`` writes one (``ros2 bag play OUT`` replays
+it). The messages are stored as they came over the wire (serialized CDR, no conversion), each
+with its arrival time on the recorder's clock. Written and read with the ``rosbags`` library
+(pure Python), so reading needs no ROS install. Options before ``--ros-args`` are traj-record's
+own (an unknown one is refused); from ``--ros-args`` on they go to rclpy. A recording that
+holds no setpoints is an error (exit status 1) naming the likely cause.
 
 The topics: ``<ns>/setpoint``, ``<ns>/joint_trajectory`` (subscribed transient_local: the
 plan in force when recording starts comes too), ``<ns>/status`` (transient_local) and
@@ -25,6 +28,7 @@ for ``float64_multi_array``), on the setpoints' own stamps (arrival times for
 """
 
 import argparse
+import math
 from pathlib import Path
 import sys
 import time
@@ -78,12 +82,14 @@ class BagWriter:
         self._connections = {}
         self._lock = threading.Lock()
         self.counts = {}
+        self.msgtypes = {}
 
     def add(self, topic, msgtype):
         with self._lock:
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=self._typestore)
             self.counts[topic] = 0
+            self.msgtypes[topic] = msgtype
 
     def write(self, topic, timestamp_ns, data):
         with self._lock:
@@ -200,7 +206,13 @@ def _deserialize(reader, raw, msgtype):
 
 
 def _stamp(msg):
+    """Return a header stamp in seconds (a float: 0.2 us resolution at present-day stamps)."""
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _stamp_ns(msg):
+    """Return a header stamp in integer nanoseconds (exact)."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def _find(bag, suffix):
@@ -211,16 +223,36 @@ def _find(bag, suffix):
     return found[0]
 
 
+def _setpoint_messages(bag):
+    messages = bag[_find(bag, '/setpoint')]
+    if not messages:
+        raise InvalidInputError('the bag holds no setpoints')
+    return messages
+
+
+def setpoint_stamps_ns(bag):
+    """
+    Return the setpoints' stamps in ``bag`` (:func:`read_bag`) as (T,) integer nanoseconds.
+
+    Header stamps, or the arrival times for ``float64_multi_array`` (no header). Exact, unlike
+    seconds since the epoch in a float (steps of 2.4e-7 s at present-day stamps): differences
+    of these are what time the stream.
+    """
+    messages = _setpoint_messages(bag)
+    if hasattr(messages[0][1], 'header'):
+        return np.array([_stamp_ns(m) for _, m in messages], dtype=np.int64)
+    return np.array([t for t, _ in messages], dtype=np.int64)
+
+
 def setpoint_samples(bag):
     """
     Return the samples of the setpoint stream in ``bag`` (:func:`read_bag`).
 
     They are ``(times (T,) s, positions (T, n), velocities (T, n) or None, accelerations or
-    None, joint_names)``.
+    None, joint_names)``; the times are seconds since the epoch (floats: for their
+    differences use :func:`setpoint_stamps_ns`).
     """
-    messages = bag[_find(bag, '/setpoint')]
-    if not messages:
-        raise InvalidInputError('the bag holds no setpoints')
+    messages = _setpoint_messages(bag)
     first = messages[0][1]
     if hasattr(first, 'points'):  # JointTrajectory, one point each
         times = [_stamp(m) for _, m in messages]
@@ -248,23 +280,38 @@ def setpoint_samples(bag):
     return times, positions, velocities, accelerations, names
 
 
+def _without_waypoints(trajectory):
+    """
+    Mark only the start and end of a Trajectory read back as its waypoints.
+
+    from_hermite takes every knot for a waypoint; the knots read from a bag are setpoints or
+    a plan's points, and a bag carries no waypoints (a plot would draw a line per setpoint).
+    """
+    trajectory.waypoint_times = trajectory.breaks[[0, -1]].copy()
+    return trajectory
+
+
 def setpoint_trajectory(path_or_bag):
     """
     Return the setpoint stream of a bag as ``(Trajectory, start)``.
 
-    Time 0 of the Trajectory is the first setpoint's stamp ``start`` (s). Setpoints that repeat
-    a stamp are dropped.
+    Time 0 of the Trajectory is the first setpoint's stamp ``start`` (s since the epoch, the
+    first of :func:`setpoint_samples`' times). Its knots are the stamps less the first one,
+    taken in integer nanoseconds (:func:`setpoint_stamps_ns`) before they become seconds, so
+    they keep the stamps' nanosecond resolution. Setpoints that repeat a stamp are dropped.
+    Its waypoint times are its start and end only.
     """
     from ..core import Trajectory
 
     bag = read_bag(path_or_bag) if isinstance(path_or_bag, (str, Path)) else path_or_bag
     times, positions, velocities, accelerations, names = setpoint_samples(bag)
-    keep = np.concatenate([[True], np.diff(times) > 0])
-    times, positions = times[keep], positions[keep]
-    if len(times) < 2:
+    stamps = setpoint_stamps_ns(bag)
+    keep = np.concatenate([[True], np.diff(stamps) > 0])
+    stamps, positions = stamps[keep], positions[keep]
+    if len(stamps) < 2:
         raise InvalidInputError('the bag holds fewer than 2 setpoints with distinct stamps')
     start = float(times[0])
-    t = times - start
+    t = (stamps - stamps[0]) * 1e-9
     if velocities is None:
         velocities = np.gradient(positions, t, axis=0)
     else:
@@ -273,7 +320,7 @@ def setpoint_trajectory(path_or_bag):
         accelerations = accelerations[keep]
     trajectory = Trajectory.from_hermite(t, positions, velocities, accelerations,
                                          joint_names=names, method='recorded setpoints')
-    return trajectory, start
+    return _without_waypoints(trajectory), start
 
 
 def plan_trajectory(path_or_bag, index=-1):
@@ -281,7 +328,8 @@ def plan_trajectory(path_or_bag, index=-1):
     Return plan ``index`` (default the last) of a bag's ``joint_trajectory`` topic.
 
     It is returned as ``(Trajectory, start)``, exact through its knots' p/v/a (``start``: its
-    header stamp).
+    header stamp). The knots are the message's points (breaks or samples of the plan, not its
+    waypoints): its waypoint times are its start and end only.
     """
     from ..core import Trajectory
 
@@ -297,7 +345,7 @@ def plan_trajectory(path_or_bag, index=-1):
     trajectory = Trajectory.from_hermite(
         times, [p.positions for p in msg.points], [p.velocities for p in msg.points],
         accelerations, joint_names=list(msg.joint_names), method='recorded plan')
-    return trajectory, _stamp(msg)
+    return _without_waypoints(trajectory), _stamp(msg)
 
 
 def statuses(path_or_bag):
@@ -323,47 +371,96 @@ def plot_bag(path, out, source='setpoints'):
 
 
 # -- traj-record ------------------------------------------------------------------------------
+def _duration_argument(text):
+    """Parse ``--duration``: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'got {text!r}: must be a number of seconds > 0'
+                                         ) from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f'got {text}: must be a finite number of seconds > 0')
+    return value
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog=PROG, description="Record the node's setpoints, plans, statuses and joint_states "
-        'into a rosbag2 (mcap) directory.')
+        'into a rosbag2 (mcap) directory. ROS arguments go after --ros-args.')
     parser.add_argument('out', metavar='OUT', help='bag directory to create')
     parser.add_argument('--namespace', default='/traj_node',
                         help="the node's topics prefix (default /traj_node)")
     parser.add_argument('--joint-states-topic', default='joint_states')
-    parser.add_argument('--duration', type=float, default=None,
-                        help='stop after this many seconds (default: at Ctrl-C)')
+    parser.add_argument('--duration', type=_duration_argument, default=None,
+                        help='stop after this many seconds (default: at Ctrl-C or SIGTERM)')
     parser.add_argument('--setpoint-type', choices=sorted(SETPOINT_TYPES), default=None,
                         help='the setpoint message type (default: read from the graph)')
     return parser
 
 
+def _no_setpoints_reason(node, topic, msgtype):
+    """Why nothing came on ``topic``, as far as the ROS graph tells (for the error line)."""
+    published = sorted({info.topic_type for info in node.get_publishers_info_by_topic(topic)})
+    if not published:
+        return (f'no publisher of {topic}: is the node running, in this namespace (--namespace) '
+                'and ROS domain?')
+    if msgtype not in published:
+        kind = next((kind for kind, name in SETPOINT_TYPES.items() if name in published), None)
+        hint = (f'give --setpoint-type {kind} or leave it out' if kind
+                else 'leave --setpoint-type out')
+        return f"{topic} carries {', '.join(published)}, not {msgtype}: {hint}"
+    return f'{topic} has a publisher, but it published nothing while recording'
+
+
 def main(argv=None):
-    """Console script ``traj-record``; returns the exit status."""
+    """
+    Console script ``traj-record``; returns the exit status.
+
+    0: the bag is written and holds setpoints (stopped by --duration, Ctrl-C or SIGTERM);
+    1: it holds none (the error line names the likely cause); 2: a bad command line, or OUT
+    exists, or the setpoint type cannot be found; 130: Ctrl-C before the bag was opened.
+    Arguments from ``--ros-args`` on go to rclpy; an unknown option before it is refused.
+    """
     import signal
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    args, ros_args = build_parser().parse_known_args(argv)
-    rclpy.init(args=[PROG] + ros_args)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    args = build_parser().parse_args(argv[:split])
+    # rclpy's own SIGINT handler would shut the context down under the executor (an
+    # ExternalShutdownException out of spin_once); Ctrl-C and SIGTERM set the flag the loop
+    # checks instead, and the bag is closed as at the end of --duration.
+    rclpy.init(args=[PROG] + argv[split:], signal_handler_options=SignalHandlerOptions.NO)
     stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
-    node = writer = None
+    node = writer = problem = None
+    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
     try:
         node, writer = make_recorder(args.out, args.namespace, args.joint_states_topic,
                                      args.setpoint_type)
+        for number in previous:
+            signal.signal(number, lambda *_: stop.append(True))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         end = None if args.duration is None else time.monotonic() + args.duration
         while not stop and (end is None or time.monotonic() < end):
             executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
+        setpoints = topics(args.namespace, args.joint_states_topic)['setpoints']
+        if writer.counts[setpoints] == 0:
+            problem = 'recorded no setpoints: ' + _no_setpoints_reason(
+                node, setpoints, writer.msgtypes[setpoints])
+    except KeyboardInterrupt:  # Ctrl-C while the recorder was being made (no flag handler yet)
+        if writer is None:
+            print(f'{PROG}: interrupted before recording started', file=sys.stderr)
+            return 130
     except InvalidInputError as error:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
     finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
         if writer is not None:
             writer.close()
             print(f'{PROG}: wrote {args.out}: ' + ', '.join(
@@ -371,6 +468,9 @@ def main(argv=None):
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if problem is not None:
+        print(f'{PROG}: error: {problem}', file=sys.stderr)
+        return 1
     return 0
 
 

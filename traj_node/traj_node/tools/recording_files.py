@@ -343,12 +343,26 @@ def run_recording_plan(args, stdout):
     Run ``traj-plan plan RECORDING``: plan the offline replay (no approach).
 
     The replay is sampled and written like any plan. Limits come from the file's ``limits``;
-    ``replay.speed`` and ``replay.tolerance`` from its ``replay`` block.
+    ``replay.speed`` and ``replay.tolerance`` from its ``replay`` block. The options that do
+    not apply to a recording are refused (InvalidInputError naming them): ``--stretch`` (a
+    replay is always slowed where the limits need it) and ``--plot-scene``/``--plot-cspace`` (a
+    recording has no robot and scene).
     """
     from .cli import sample_times, write_plan_outputs
     from .output import trajectory_result
     from ..core import plan_replay
 
+    refused = [(flag, reason) for flag, given, reason in (
+        ('--stretch', getattr(args, 'stretch', False),
+         'a replay is always slowed where the limits need it (replay.speed sets its pace)'),
+        ('--plot-scene', getattr(args, 'plot_scene', None), 'a recording has no robot and scene'),
+        ('--plot-cspace', getattr(args, 'plot_cspace', None),
+         'a recording has no robot and scene'),
+    ) if given]
+    if refused:
+        flag, reason = refused[0]
+        raise InvalidInputError(
+            f"{flag} does not apply to the recording '{args.request}': {reason}")
     recording = load_recording(args.request)
     if not recording.limits:
         raise InvalidInputError(

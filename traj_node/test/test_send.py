@@ -1,0 +1,92 @@
+"""
+traj-send: goal files are checked against the message's field types before anything is sent.
+
+A value of the wrong type, or an integer beyond its field's range, in a topic message, an
+action goal or a service request is a bad file: exit 2, one line naming the field and the type.
+"""
+
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+from traj_node.ros.send import fill_message, interface_from_yaml, main, message_from_yaml
+import yaml
+
+POINT = '{positions: [0.1, 0.2, 0.3]'
+
+
+@pytest.mark.parametrize('text, field, expected', [
+    # action goals (FollowJointTrajectory)
+    ('trajectory:\n  joint_names: [j1, j2, j3]\n  points:\n    - ' + POINT
+     + ', time_from_start: {sec: 1.5, nanosec: 0}}\n',
+     'trajectory.points[0].time_from_start.sec is 1.5', 'an integer (int32)'),
+    ('trajectory:\n  joint_names: [1, 2, 3]\n  points:\n    - ' + POINT + '}\n',
+     'trajectory.joint_names[0] is 1', 'a string'),
+    ('trajectory:\n  joint_names: [j1, j2, j3]\n  points:\n    - ' + POINT + '}\n'
+     'goal_time_tolerance: {sec: 99999999999}\n',
+     'goal_time_tolerance.sec is 99999999999', 'an integer in [-2147483648, 2147483647]'),
+    ('trajectory:\n  joint_names: [j1]\n  points:\n    - {positions: [x]}\n',
+     "trajectory.points[0].positions[0] is 'x'", 'a number (double)'),
+    # topic messages (JointTrajectory)
+    ('joint_names: [j1, j2, j3]\npoints:\n  - ' + POINT
+     + ', time_from_start: {sec: 99999999999, nanosec: 0}}\n',
+     'points[0].time_from_start.sec is 99999999999', 'an integer in [-2147483648, 2147483647]'),
+    ('joint_names: [j1, j2, j3]\npoints:\n  - ' + POINT
+     + ', time_from_start: {sec: 1, nanosec: -1}}\n',
+     'points[0].time_from_start.nanosec is -1', 'an integer in [0, 4294967295] (uint32)'),
+    ('joint_names: [j1, j2, j3]\npoints: 5\n', 'points is 5', 'a list'),
+])
+def test_a_field_of_the_wrong_type_or_range_is_one_line_exit_2(tmp_path, capsys, text, field,
+                                                               expected):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(text)
+    assert main([str(bad), '--timeout', '0.1']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1, err
+    assert field in err and f'must be {expected}' in err, err
+
+
+def test_a_service_request_of_the_wrong_type_does_not_abort_the_process(tmp_path):
+    # A number where PlanTrajectory's method string goes used to reach the C conversion when
+    # the request was sent, which aborted the interpreter on a failed assertion (with a server
+    # there; without one the file was never refused): run it in a process of its own.
+    bad = tmp_path / 'request.yaml'
+    bad.write_text('goal:\n  joint_names: [j1]\n  points:\n    - {positions: [0.3]}\n'
+                   'method: 5\n')
+    done = subprocess.run([sys.executable, '-m', 'traj_node.ros.send', str(bad), '--timeout',
+                           '0.1'], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count('\n') == 1, done.stderr
+    assert 'method is 5: must be a string' in done.stderr
+
+
+def test_fill_message_converts_and_checks_values():
+    from trajectory_msgs.msg import JointTrajectory
+
+    msg, suffix = message_from_yaml({'joint_names': ['j1'], 'points': [
+        {'positions': [1], 'time_from_start': {'sec': 2, 'nanosec': 5}}]})
+    assert suffix == 'joint_goal' and isinstance(msg, JointTrajectory)
+    assert list(msg.points[0].positions) == [1.0]
+    assert type(msg.points[0].positions[0]) is float
+    assert (msg.points[0].time_from_start.sec, msg.points[0].time_from_start.nanosec) == (2, 5)
+    with pytest.raises(TypeError, match=r'points\[0\].time_from_start.sec is True'):
+        message_from_yaml({'joint_names': ['j1'], 'points': [
+            {'positions': [1.0], 'time_from_start': {'sec': True}}]})
+
+
+def test_every_msg_example_fills_and_serialises():
+    from rclpy.serialization import serialize_message
+
+    folder = Path(__file__).resolve().parents[1] / 'msg_examples'
+    files = sorted(folder.glob('*.yaml'))
+    assert len(files) >= 8
+    for path in files:
+        data = yaml.safe_load(path.read_text())
+        interface = interface_from_yaml(data)
+        if interface is None:
+            msg, _ = message_from_yaml(data)
+        else:
+            kind, cls, _ = interface
+            msg = fill_message(cls.Goal() if kind == 'action' else cls.Request(), data)
+        assert serialize_message(msg), path.name
