@@ -143,3 +143,9 @@ def test_the_plan_starts_where_the_goal_would_from_fresh_joint_states(ros):
         "joint_states position of joint 'j1' is 0.3, 0.3 from the commanded 0: more than "
         'max_resync_distance = 0.1, so the robot is not where it was commanded; no motion '
         'starts (the stream holds the commanded state)')
+    # A start that names j1 takes it from the request: the reading's gap on j1 does not count.
+    named = ros.call(PlanTrajectory, 'traj_node/plan', request(
+        joint_goal(JOINTS, [[0.5, -0.2, 0.3]]), method='quintic',
+        start=JointState(name=['j1'], position=[0.2])))
+    assert named.success, named.message
+    np.testing.assert_allclose(knots(named)[1][0], [0.2, 0.0, 0.0], atol=1e-12)

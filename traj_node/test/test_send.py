@@ -11,6 +11,7 @@ import sys
 
 import pytest
 from traj_node.ros.send import fill_message, interface_from_yaml, main, message_from_yaml
+from traj_node.tools.cli import yaml_loader
 import yaml
 
 POINT = '{positions: [0.1, 0.2, 0.3]'
@@ -90,3 +91,14 @@ def test_every_msg_example_fills_and_serialises():
             kind, cls, _ = interface
             msg = fill_message(cls.Goal() if kind == 'action' else cls.Request(), data)
         assert serialize_message(msg), path.name
+
+
+def test_numbers_with_an_exponent_are_numbers(tmp_path, capsys):
+    # YAML 1.1 reads 1e-3 as a string; the goal files are read as traj-plan's requests are,
+    # so the value is a number and the file is fine (no node here: exit 1, nothing listens).
+    good = tmp_path / 'goal.yaml'
+    good.write_text('joint_names: [j1, j2, j3]\npoints:\n  - {positions: [1e-3, 2E-3, 5e0]}\n')
+    assert main([str(good), '--timeout', '0.1']) == 1
+    assert 'wrong type' not in capsys.readouterr().err
+    msg, _ = message_from_yaml(yaml.load(good.read_text(), Loader=yaml_loader()))
+    assert list(msg.points[0].positions) == [1e-3, 2e-3, 5.0]

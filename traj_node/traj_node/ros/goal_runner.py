@@ -337,15 +337,16 @@ class GoalRunner:
         self._goal_count += 1
         return str(self._goal_count)
 
-    def resync_positions(self):
+    def resync_positions(self, joints=None):
         """
         Return the measured positions a motion starting now would start from, or None.
 
         None while moving, without fresh, plausible joint_states, or with joint_states within
         ``min_resync_distance`` of the commanded positions (the commanded state is the
         start). Raises InvalidInputError when they are further than
-        ``max_resync_distance`` from the commanded positions at rest. Changes nothing; call
-        under the lock.
+        ``max_resync_distance`` from the commanded positions at rest. ``joints``: an (n,)
+        boolean mask of the joints the start is taken for (default all; the others' gaps do
+        not count). Changes nothing; call under the lock.
         """
         fresh = self.measured_positions is not None and (
             time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S)
@@ -353,6 +354,8 @@ class GoalRunner:
             return None
         if self.generator is not None:
             gap = np.abs(self.measured_positions - self.generator.state.positions)
+            if joints is not None:
+                gap = np.where(joints, gap, 0.0)
             limit = self.config.max_resync_distance
             if gap.max() > limit:
                 j = int(np.argmax(gap))
@@ -372,7 +375,8 @@ class GoalRunner:
 
         The joint_states must be within ``max_resync_distance`` of it (the robot's measured
         position is where a new motion really starts; a stale one is ignored; one further
-        away is refused).
+        away is refused), and further than ``min_resync_distance`` to move it (a tracking
+        error leaves the commanded state): :meth:`resync_positions`.
         """
         positions = self.resync_positions()
         if positions is not None:

@@ -84,18 +84,22 @@ class PlanService:
         Return the start state of a request.
 
         Where a goal sent now would start: the commanded state, at rest re-synchronised to
-        fresh joint_states (refused beyond ``max_resync_distance``, as the goal would be), or
-        the measured / initial one before any; with the joints the request's JointState
-        names replaced.
+        fresh joint_states beyond ``min_resync_distance`` (refused beyond
+        ``max_resync_distance``, as the goal would be), or the measured / initial one before
+        any; with the joints the request's JointState names replaced (their measured gaps do
+        not count).
         """
         config = self.node.config
         runner = self.node.runner
         commanded, measured = runner.commanded_and_measured()
         n = len(config.joint_names)
+        named = np.isin(config.joint_names, list(start.name))
         with runner.lock:
             # At rest a goal starts from fresh joint_states (re-synchronised, or refused
-            # beyond max_resync_distance): the plan starts where the goal would.
-            resync = runner.resync_positions() if commanded is not None else None
+            # beyond max_resync_distance): the plan starts where the goal would, for the
+            # joints start does not name.
+            resync = (runner.resync_positions(~named)
+                      if commanded is not None and not named.all() else None)
         if resync is not None:
             p, v, a = resync, np.zeros(n), np.zeros(n)
         elif commanded is not None:

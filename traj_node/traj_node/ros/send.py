@@ -28,6 +28,8 @@ from rosidl_parser import definition
 from trajectory_msgs.msg import JointTrajectory
 import yaml
 
+from ..tools.cli import yaml_loader
+
 KINDS = {'points': (JointTrajectory, 'joint_goal'), 'poses': (PoseArray, 'cartesian_goal')}
 
 
@@ -296,7 +298,7 @@ def main(args=None):
     namespace = '/' + options.namespace.strip('/') if options.namespace.strip('/') else ''
     try:
         with open(options.file) as stream:
-            data = yaml.safe_load(stream)
+            data = yaml.load(stream, Loader=yaml_loader())  # 1e-3 is a number too
         interface = interface_from_yaml(data)
         if interface is not None:
             msg = fill_message(interface[1].Goal() if interface[0] == 'action'

@@ -61,6 +61,7 @@ class ClockStreamer:
         # jump backwards; None before the first /clock. One tuple, so that other threads
         # read both parts of the same one.
         self._origin = None
+        self._clock_max = 0.0  # the largest clock_s() returned
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
@@ -89,12 +90,17 @@ class ClockStreamer:
         Return the simulated time the stream has lived through, s (see the module docstring).
 
         Read from the clock now, so it goes on while a tick is stuck; between a jump backwards
-        and the thread noticing it (one poll), it stands at the time of the jump.
+        and the thread noticing it (one poll), it stands at the most it has returned (it never
+        runs back).
         """
         origin = self._origin
         if origin is None:
             return 0.0
-        return origin[0] + max(0.0, self._now() - origin[1])
+        lived = origin[0] + max(0.0, self._now() - origin[1])
+        if lived < self._clock_max:
+            return self._clock_max  # the clock jumped back; the thread has not seen it yet
+        self._clock_max = lived
+        return lived
 
     def _run(self):
         period = self.period_s

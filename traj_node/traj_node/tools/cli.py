@@ -182,8 +182,8 @@ _EXPONENT_FLOAT = re.compile(r'^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'
 _LOADER = []
 
 
-def _request_loader():
-    """yaml.SafeLoader reading numbers with an exponent (YAML 1.2 and JSON floats) as floats."""
+def yaml_loader():
+    """Return a yaml.SafeLoader reading numbers with an exponent (YAML 1.2, JSON) as floats."""
     import yaml
 
     if not _LOADER:
@@ -226,7 +226,7 @@ def load_request_file(path):
             ) from None
     else:
         try:
-            data = yaml.load(text, Loader=_request_loader())
+            data = yaml.load(text, Loader=yaml_loader())
         except yaml.YAMLError as error:
             mark = getattr(error, 'problem_mark', None)
             where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''

@@ -28,6 +28,8 @@ import uuid
 import numpy as np
 import yaml
 
+from .cli import yaml_loader
+
 
 def examples_folder():
     """msg_examples/ of the source tree, else of the installed package (share/traj_node)."""
@@ -69,7 +71,7 @@ def check_examples(folder):
     for name in GOALS:
         path = folder / f'{name}.yaml'
         try:
-            message_from_yaml(yaml.safe_load(path.read_text()))
+            message_from_yaml(yaml.load(path.read_text(), Loader=yaml_loader()))
         except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError, TypeError) as error:
             reason = getattr(error, 'strerror', None) or str(error) or type(error).__name__
             raise ValueError(f"--examples: '{path}' cannot be used: "
@@ -171,7 +173,7 @@ class Demo:
         from ..ros.send import message_from_yaml
 
         trajectory, _ = message_from_yaml(
-            yaml.safe_load((self.examples / f'{name}.yaml').read_text()))
+            yaml.load((self.examples / f'{name}.yaml').read_text(), Loader=yaml_loader()))
         goal = self.action.Goal(trajectory=trajectory, goal_tolerance=[
             JointTolerance(name=joint, position=GOAL_TOLERANCE) for joint in
             trajectory.joint_names])
