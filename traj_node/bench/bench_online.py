@@ -53,13 +53,13 @@ def streaming(rng, cycles):
                 start = time.perf_counter()
                 generator.stop()
                 stop_us.append((time.perf_counter() - start) * 1e6)
-                stop_raw.append(raw_calculate(generator._stop_problem, output))
+                stop_raw.append(raw_calculate(generator._problems.synchronised_stop, output))
             else:
                 target = rng.uniform(-2, 2, N_JOINTS)
                 start = time.perf_counter()
                 generator.retarget(target)
                 retarget_us.append((time.perf_counter() - start) * 1e6)
-                retarget_raw.append(raw_calculate(generator._target_problem, output))
+                retarget_raw.append(raw_calculate(generator._problems.target, output))
         start = time.perf_counter()
         generator.step()
         step_us.append((time.perf_counter() - start) * 1e6)
@@ -84,7 +84,7 @@ def servo(rng, cycles):
         generator.retarget(target)
         generator.step()
         ours.append((time.perf_counter() - start) * 1e6)
-        raw.append(raw_calculate(generator._target_problem, output))
+        raw.append(raw_calculate(generator._problems.target, output))
     return np.array(ours), np.array(raw)
 
 
