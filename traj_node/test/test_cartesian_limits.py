@@ -172,3 +172,38 @@ def test_track_orientation_must_be_a_boolean(arm6, value):
                                                 'true or false'):
         plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=LIMITS,
                             track_orientation=value)
+
+
+@pytest.mark.parametrize('law', ['ruckig', 'quintic'])
+def test_the_angular_jerk_limit_holds_through_a_blend_that_turns_the_tool(arm6, law):
+    # Two 0.15 m lines, the tool turning 0.3 rad about z on the first, a 5 mm blend between:
+    # the angular jerk peaks at the window's edges, where a difference stencil reaching out
+    # of the window read half of it (the tool reached 1.023-1.025 x the limit by FK).
+    from scipy.spatial.transform import Rotation
+
+    start = arm6.forward(Q_START)
+    p0, r0 = start[:3, 3], start[:3, :3]
+    turned = Rotation.from_matrix(Rotation.from_euler('z', 0.3).as_matrix() @ r0).as_quat()
+    segments = [{'position': (p0 + [0, 0.15, 0]).tolist(), 'orientation': turned.tolist(),
+                 'blend_radius': 0.005},
+                {'position': (p0 + [0.15, 0.15, 0]).tolist(),
+                 'orientation': Rotation.from_matrix(r0).as_quat().tolist()}]
+    limits = dict(LIMITS, max_linear_jerk=1000.0, max_angular_jerk=20.0)
+    result = plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=limits,
+                                 time_law=law)
+    dt = 2e-4
+    t = np.arange(0.0, result.trajectory.duration, dt)
+    rotations = arm6.forward(result.trajectory(t))[:, :3, :3]
+    omega = Rotation.from_matrix(np.einsum('kij,klj->kil', rotations[1:], rotations[:-1]))
+    omega = omega.as_rotvec() / dt
+    jerk = np.linalg.norm(np.diff(omega, 2, axis=0), axis=1) / dt ** 2
+    assert jerk.max() <= 20.0 * 1.005  # within the finite differences' resolution
+
+
+def test_a_blend_too_small_for_the_path_parameter_is_refused(arm6):
+    # 1e-12 m between two 1 m lines (a 2 m path: 2e-9 m at least): its difference steps
+    # would round to nothing (the angular bound came out NaN and was dropped).
+    start, segments = corner(arm6, 1.0, 1e-12)
+    with pytest.raises(InvalidInputError, match=r'^segments\[0\]\.blend_radius is 1e-12 m: '
+                                                r'below 2e-09 m, a corner this sharp'):
+        build_paths(start, segments, 0.25)

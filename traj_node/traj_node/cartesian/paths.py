@@ -57,6 +57,9 @@ MIN_SEPARATION = 1e-3
 MIN_SAGITTA = 1e-4
 # Samples of each blend window of its own (odd: the centre is one of them).
 WINDOW_SAMPLES = 65
+# A blend radius below this (times the path length, when above 1 m) is refused: its window's
+# finite-difference steps would round to nothing on the path parameter.
+BLEND_RESOLUTION = 1e-9
 
 
 @dataclass(frozen=True)
@@ -303,6 +306,13 @@ class Path:
             for seg in self.segments])
         self.breaks = np.concatenate([[0.0], np.cumsum(self.lengths)])
         self.windows = np.concatenate([[0.0], np.asarray(blend_radii, float), [0.0]])
+        resolution = BLEND_RESOLUTION * max(1.0, float(self.breaks[-1]))
+        for k, radius in enumerate(self.windows[1:-1]):
+            if 0 < radius < resolution:
+                raise InvalidInputError(
+                    f'segments[{first_index + k}].blend_radius is {radius:.3g} m: below '
+                    f'{resolution:.3g} m, a corner this sharp cannot be sampled on this path '
+                    'in double precision (0 stops at the corner)')
         for k, length in enumerate(self.lengths):
             if self.windows[k] + self.windows[k + 1] > length * (1 + 1e-12):
                 raise InvalidInputError(
@@ -429,12 +439,11 @@ class Path:
         """
         grid, _ = self._grid(samples_per_segment)
         linear = float(np.max(np.linalg.norm(self.state(grid).third_derivatives, axis=1)))
-        inside, delta = self.window_parameters()
+        inside, _ = self.window_parameters()
         if not len(inside):
             return linear, 0.0
-        rates = [self.state(inside + k * delta).angular_rates for k in (-1, 0, 1)]
-        second = (rates[0] - 2 * rates[1] + rates[2]) / (delta ** 2)[:, None]
-        return linear, float(np.max(np.linalg.norm(second, axis=1)))
+        _, _, third = self.angular_derivatives(inside)
+        return linear, float(np.max(np.linalg.norm(third, axis=1)))
 
     def window_widths(self, s):
         """(T,): the blend radius of the window containing each s, 0 outside the windows."""
@@ -451,12 +460,22 @@ class Path:
 
         :math:`\theta'` exact (:attr:`PathState.angular_rates`), the others by central
         differences of a step well inside the blend window containing s (zero outside the
-        windows: there the angular rate is constant along the segment).
+        windows: there the angular rate is constant along the segment). Near a window's
+        edge the stencil is centred two steps inside it, so that it never reaches out of the
+        window (where the rate is constant and the differences would halve the peak of
+        :math:`|\theta'''|` at the edge).
         """
         s = np.asarray(s, float)
         width = self.window_widths(s)
         delta = np.where(width > 0, 1e-4 * width, 1.0)[:, None]
-        rates = [self.state(s + k * delta[:, 0]).angular_rates for k in (-1, 0, 1)]
+        centre = s.copy()
+        for corner, radius in zip(self.breaks[1:-1], self.windows[1:-1]):
+            if radius > 0:
+                inside = np.abs(s - corner) < radius
+                margin = 2e-4 * radius
+                centre[inside] = np.clip(s[inside], corner - radius + margin,
+                                         corner + radius - margin)
+        rates = [self.state(centre + k * delta[:, 0]).angular_rates for k in (-1, 0, 1)]
         inside = (width > 0)[:, None]
         second = np.where(inside, (rates[2] - rates[0]) / (2 * delta), 0.0)
         third = np.where(inside, (rates[0] - 2 * rates[1] + rates[2]) / delta ** 2, 0.0)

@@ -367,7 +367,8 @@ def plot_bag(path, out, source='setpoints'):
         trajectory, _ = plan_trajectory(path)
     else:
         trajectory, _ = setpoint_trajectory(path)
-    return plot_trajectory(trajectory, out, title=f'{Path(path).name}: {source}')
+    return plot_trajectory(trajectory, out, title=f'{Path(path).name}: {source}',
+                           option='--out')
 
 
 # -- traj-record ------------------------------------------------------------------------------
@@ -459,12 +460,14 @@ def main(argv=None):
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
     finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+        # The handlers stay until the bag is closed: a second Ctrl-C while the file is being
+        # finished must not leave it half written.
         if writer is not None:
             writer.close()
             print(f'{PROG}: wrote {args.out}: ' + ', '.join(
                 f'{topic} {count}' for topic, count in writer.counts.items()), file=sys.stderr)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
