@@ -21,6 +21,7 @@ in :class:`GoalActionServer`:
 import threading
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import RCLError
 from rclpy.task import Future
 
 # Why a lifecycle node that is not active refuses goals (see .lifecycle_node).
@@ -177,7 +178,7 @@ class GoalActionServer:
         self.server = ActionServer(
             node, action_type, name, execute_callback=self._execute,
             goal_callback=self._on_goal, cancel_callback=self._on_cancel,
-            callback_group=callback_group)
+            handle_accepted_callback=self._on_accepted, callback_group=callback_group)
         period = 1.0 / node.config.feedback_rate
         self.timer = node.create_timer(period, self._feedback, callback_group=callback_group)
 
@@ -209,6 +210,23 @@ class GoalActionServer:
             self.node.runner.reject(f'{self.goal_name}: {refusal}')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
+
+    def _on_accepted(self, handle):
+        """
+        Start the execute callback of an accepted goal.
+
+        rclpy's own start checks whether the goal was canceled, then moves it to EXECUTING; a
+        cancel taken on another executor thread in between makes that transition invalid
+        (CANCELING to EXECUTING), and the goal would never get its result. The execute
+        callback then runs all the same: it meets the pending cancel and ends the goal
+        CANCELED.
+        """
+        try:
+            handle.execute()
+        except RCLError:
+            if not handle.is_cancel_requested:
+                raise
+            self.server.notify_execute(handle, None)
 
     async def _execute(self, handle):
         record = self.goals.get(handle)  # first: a cancel from now on finds it
