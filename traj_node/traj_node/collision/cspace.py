@@ -35,11 +35,15 @@ that message is silenced).
 
 from dataclasses import dataclass
 import math
+import threading
 import time
 
 import numpy as np
 
 from ..core import CollisionError, InvalidInputError, Limits
+
+# One OMPL query at a time in a process (find_path).
+_OMPL_LOCK = threading.Lock()
 
 # Rounds of (reduceVertices, collapseCloseVertices, partialShortcutPath) at most.
 SIMPLIFY_ROUNDS = 10
@@ -238,6 +242,16 @@ def find_path(scene, start, goal, bounds, *, time_budget=2.0, seed=0, margin=0.0
         def checkMotion(self, a, b):
             return checker.segment_valid(_as_list(a, n), _as_list(b, n))
 
+    # OMPL's log level and random generator are process-wide: one query at a time, so that a
+    # query's seed and silence are its own (queries can come from two threads of the node).
+    with _OMPL_LOCK:
+        return _solve(ob, og, ou, Validity, Motion, n, bounds, start, goal, seed,
+                      planner_range, time_budget, simplify, margin)
+
+
+def _solve(ob, og, ou, Validity, Motion, n, bounds, start, goal, seed, planner_range,
+           time_budget, simplify, margin):
+    """Run one RRT-Connect query with OMPL silenced (:func:`find_path`, under its lock)."""
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
     try:

@@ -359,7 +359,8 @@ class RobotGeometry:
         reach = np.where(prismatic, np.abs(self.position_limits).max(axis=1), 0.0)
         if travel is not None:
             given = np.abs(np.asarray(travel, dtype=float).reshape(-1, 2)).max(axis=1)
-            # A URDF joint without limits is bounded by the travel alone.
+            # A URDF joint without limits would be bounded by the travel alone (the engine
+            # refuses a prismatic joint without limits before it asks, so none reaches here).
             reach = np.where(prismatic, np.where(np.isfinite(reach), np.maximum(reach, given),
                                                  given), 0.0)
         return reach
