@@ -370,14 +370,7 @@ def _bracketed(build_at, attempt, scales_exactly, too_long):
             passing, usage, passes = attempt(high)
     else:
         return None
-    while high / low > 1 + 2 * BISECTION_TOLERANCE:
-        middle = np.sqrt(low * high)
-        trajectory, _, passes = attempt(middle)
-        if passes:
-            high, passing = middle, trajectory
-        else:
-            low = middle
-    return passing
+    return _bisected(attempt, low, high, passing)
 
 
 def _scanned(build_at, attempt, limits, method, lowest, largest):
@@ -402,7 +395,16 @@ def _scanned(build_at, attempt, limits, method, lowest, largest):
         )
     if previous is None:
         return trajectory
-    low, high, passing = previous, scale, trajectory
+    return _bisected(attempt, previous, scale, trajectory)
+
+
+def _bisected(attempt, low, high, passing):
+    """
+    Bisect (geometrically) between a failing scale ``low`` and a passing ``high``.
+
+    ``passing`` is the plan at ``high``; returns the plan at the passing end once the two are
+    within 2 BISECTION_TOLERANCE of each other.
+    """
     while high / low > 1 + 2 * BISECTION_TOLERANCE:
         middle = np.sqrt(low * high)
         trajectory, _, passes = attempt(middle)

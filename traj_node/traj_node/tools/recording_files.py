@@ -207,17 +207,7 @@ def _parse_csv(text, source):
         if columns is None:
             columns = [c.strip() for c in line.split(',')]
             continue
-        cells = line.split(',')
-        if len(cells) != len(columns):
-            raise InvalidInputError(
-                f'{source} line {number} has {len(cells)} values: expected {len(columns)} '
-                f"({', '.join(columns)})")
-        try:
-            rows.append([float(c) for c in cells])
-        except ValueError:
-            bad = next(c for c in cells if not _is_number(c))
-            raise InvalidInputError(
-                f'{source} line {number}: {bad.strip()!r} is not a number') from None
+        rows.append(_number_row(line.split(','), columns, number, source))
     try:
         data = yaml.safe_load('\n'.join(header)) or {}
     except yaml.YAMLError:
@@ -259,6 +249,20 @@ def _parse_csv(text, source):
         samples['velocities'] = np.stack([velocities[j] for j in names], axis=1)
     data['samples'] = samples
     return data
+
+
+def _number_row(cells, columns, number, source):
+    """Return a CSV line's ``cells`` as floats, one per column, or name what is wrong."""
+    if len(cells) != len(columns):
+        raise InvalidInputError(
+            f'{source} line {number} has {len(cells)} values: expected {len(columns)} '
+            f"({', '.join(columns)})")
+    try:
+        return [float(cell) for cell in cells]
+    except ValueError:
+        bad = next(cell for cell in cells if not _is_number(cell))
+        raise InvalidInputError(
+            f'{source} line {number}: {bad.strip()!r} is not a number') from None
 
 
 def _is_number(text):
@@ -313,18 +317,7 @@ def _motion_csv(text, source):
     names = [c[:-4] for c in columns if c.endswith('_pos') and len(c) > 4]
     if not names:
         raise InvalidInputError(f'{source} has no <joint>_pos column')
-    values = []
-    for number, row in rows[1:]:
-        if len(row) != len(columns):
-            raise InvalidInputError(
-                f'{source} line {number} has {len(row)} values: expected {len(columns)} '
-                f"({', '.join(columns)})")
-        try:
-            values.append([float(cell) for cell in row])
-        except ValueError:
-            bad = next(cell for cell in row if not _is_number(cell))
-            raise InvalidInputError(
-                f'{source} line {number}: {bad.strip()!r} is not a number') from None
+    values = [_number_row(row, columns, number, source) for number, row in rows[1:]]
     if len(values) < 2:
         raise InvalidInputError(
             f'{source} has {len(values)} sample row{"s" if len(values) != 1 else ""}: a motion '
