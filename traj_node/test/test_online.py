@@ -650,22 +650,24 @@ def test_the_carried_jerk_is_that_of_the_motion_played_since_rest():
     def brake_jerk(motion):
         return np.abs(np.asarray(motion.ruckig_trajectory.profiles[0][0].j)).max()
 
+    def follow_from_rest(gen, scaling):
+        # From rest, a motion 3 rad on planned elsewhere at the limits of ``scaling``.
+        while gen.working:
+            gen.step()
+        planner = OnlineGenerator(names, scaled(scaling), PERIOD, gen.state.positions.copy())
+        gen.follow(planner.retarget(gen.state.positions + 3.0).trajectory,
+                   limits=scaled(scaling))
+
     gen = OnlineGenerator(names, scaled(1.0), PERIOD, np.zeros(1))
     gen.retarget([5.0])
     speed_up(gen, 3.0, 0.6)
     gen.set_limits(scaled(0.5))
     assert brake_jerk(gen.stop()) == pytest.approx(20.0, rel=1e-12)
-    while gen.working:
-        gen.step()
-    planner = OnlineGenerator(names, scaled(0.5), PERIOD, gen.state.positions.copy())
-    gen.follow(planner.retarget(gen.state.positions + 3.0).trajectory, limits=scaled(0.5))
+    follow_from_rest(gen, 0.5)
     speed_up(gen, 1.5, 0.3)
     gen.set_limits(scaled(0.05))
     assert brake_jerk(gen.stop()) == pytest.approx(10.0, rel=1e-12)
     # A trajectory planned at a jerk above the generator's carries it for brakes from it.
-    while gen.working:
-        gen.step()
-    planner = OnlineGenerator(names, scaled(1.0), PERIOD, gen.state.positions.copy())
-    gen.follow(planner.retarget(gen.state.positions + 3.0).trajectory, limits=scaled(1.0))
+    follow_from_rest(gen, 1.0)
     speed_up(gen, 3.0, 0.6)
     assert brake_jerk(gen.stop()) == pytest.approx(20.0, rel=1e-12)

@@ -13,6 +13,7 @@ from conftest import joint_goal, JOINTS, LIMITS
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+from test_streamer import wait_for
 
 PERIOD = 1.0 / 200.0
 STEP = 0.001  # s of simulated time per /clock message
@@ -65,7 +66,8 @@ class SimClock:
         self.time = to - STEP
 
 
-def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros):
+def start_sim_time_node(ros):
+    """Start the node under test at 200 Hz on simulated time, recording its setpoints."""
     from rclpy.parameter import Parameter
     from traj_node.ros.node import TrajNode
 
@@ -75,6 +77,11 @@ def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros)
             setpoint_type='joint_trajectory', use_sim_time=True, **LIMITS).items()])
     ros.node = ros.add(node)
     ros.record(node.writer.message_type, wait_setpoints=False)
+    return node
+
+
+def test_the_stream_ticks_on_clock_pauses_with_it_and_resets_on_a_jump_back(ros):
+    start_sim_time_node(ros)
     ros.spin_for(0.3)
     assert ros.setpoints == []  # no /clock yet: nothing streamed
     clock = SimClock(ros, 100.0)
@@ -137,13 +144,6 @@ class FakeClock:
         return SimpleNamespace(nanoseconds=round(self.time * 1e9))
 
 
-def wait_for(condition, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        time.sleep(0.001)
-    return condition()
-
-
 def test_the_stream_clock_counts_simulated_time_lived_and_only_published_setpoints():
     from traj_node.ros.sim_time import ClockStreamer
 
@@ -201,15 +201,7 @@ def test_diagnostics_measure_the_stream_on_simulated_time(ros):
     the wall time and the simulated time read, and a paused simulation is no stall.
     """
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.parameter import Parameter
-    from traj_node.ros.node import TrajNode
-
-    node = TrajNode(context=ros.context, namespace=ros.namespace, parameter_overrides=[
-        Parameter(name, value=value) for name, value in dict(
-            joint_names=JOINTS, initial_positions=[0.0, 0.0, 0.0], control_rate=200.0,
-            setpoint_type='joint_trajectory', use_sim_time=True, **LIMITS).items()])
-    ros.node = ros.add(node)
-    ros.record(node.writer.message_type, wait_setpoints=False)
+    node = start_sim_time_node(ros)
     reports = []
     ros.client.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: reports.append(
         (time.monotonic(), msg)) if msg.status and msg.status[0].hardware_id
