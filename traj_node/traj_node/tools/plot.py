@@ -82,8 +82,11 @@ def check_plot_path(path, option='--plot'):
 
 
 def save_figure(figure, path, option='--plot', **kwargs):
-    """``figure.savefig(path)``, its failures an InvalidInputError naming ``option``."""
-    check_plot_path(path, option)
+    """
+    ``figure.savefig(path)``, its failures an InvalidInputError naming ``option``.
+
+    The caller has checked ``path`` with :func:`check_plot_path` before drawing.
+    """
     try:
         figure.savefig(path, **kwargs)
     except OSError as error:
