@@ -598,3 +598,46 @@ def test_a_second_pause_while_the_first_brakes_changes_nothing():
         runner.step(0.0)
     ok, message = runner.resume()
     assert ok and message.startswith(f'resumed goal {first.goal_id}'), message
+
+
+def tick_on_ros_clock(runner, until):
+    """Step ``runner`` on a ROS clock 100 s ahead of its generator until ``until``."""
+    setpoints = []
+    while runner.generator.time < until - 1e-9:
+        setpoints.append(runner.step(100.0 + runner.generator.time + PERIOD))
+    return setpoints
+
+
+@pytest.mark.parametrize('timed', [False, True], ids=['untimed', 'timed'])
+@pytest.mark.parametrize('resume_at, starts_at', [
+    (0.3, 1.0),   # before the stamp: the resume is scheduled for it
+    (1.4, 1.4),   # after it: the resume starts at once
+], ids=['before-the-stamp', 'after-the-stamp'])
+def test_a_goal_paused_before_its_stamped_start_resumes_at_that_stamp(timed, resume_at,
+                                                                      starts_at):
+    runner, statuses = make_runner()
+    tick_on_ros_clock(runner, 0.1)
+    goal = timed_goal() if timed else dataclasses.replace(timed_goal(), times=None)
+    accepted = runner.submit_joint_goal(dataclasses.replace(goal, start_stamp=101.0))
+    assert accepted.state == 'accepted', accepted
+    assert runner.last_trajectory.start_time == pytest.approx(1.0, abs=1e-9)
+    tick_on_ros_clock(runner, 0.2)
+    assert runner.pause() == (True, f'pausing goal {accepted.goal_id}')
+    assert statuses[-1].reason == f'{len(POSITIONS)} waypoint(s) remain'
+    held = tick_on_ros_clock(runner, resume_at)
+    assert_allclose([s.positions for s in held], 0.0, atol=0)
+
+    success, message = runner.resume()
+    assert success, message
+    trajectory = runner.last_trajectory
+    assert trajectory.start_time == pytest.approx(starts_at, abs=1e-9)
+    if timed:
+        assert_allclose(trajectory.waypoint_times, np.r_[starts_at, starts_at + TIMES],
+                        atol=1e-9, rtol=0)
+    waiting = tick_on_ros_clock(runner, starts_at)
+    assert_allclose([s.positions for s in waiting], 0.0, atol=0)
+    end = trajectory.end_time + 0.1
+    setpoints = tick_on_ros_clock(runner, end)
+    assert_allclose(setpoints[-1].positions, POSITIONS[-1], atol=1e-9)
+    assert states(statuses, accepted.goal_id) == ['accepted', 'paused', 'resumed',
+                                                  'executing', 'succeeded']

@@ -139,12 +139,14 @@ class _PausedGoal(_Waypoints):
     Their velocities/accelerations are the goal's given ones there, or None; ``kind`` is
     "joint" or "cartesian" (re-planned through its ``poses`` by ``plan_poses``); ``times``
     (M,), for a timed joint goal, are the waypoints' times after the resume's start (None:
-    the planner times them).
+    the planner times them). ``start_stamp`` is the ROS time a joint goal's ``header.stamp``
+    asked it to start at, when it was paused before then: the resume waits for it too.
     """
 
     goal_id: str
     kind: str
     times: np.ndarray = None
+    start_stamp: float = None
 
 
 class GoalRunner:
@@ -1010,7 +1012,7 @@ class GoalRunner:
                 request = JointGoal(paused.positions, paused.velocities,
                                     paused.accelerations,
                                     joint_names=tuple(self.config.joint_names),
-                                    times=paused.times)
+                                    times=paused.times, start_stamp=paused.start_stamp)
                 status = self._start_joint_goal(goal, request)
         except TrajectoryError as error:
             self._resume_failed(goal)
@@ -1339,5 +1341,11 @@ def _paused_goal(goal, now):
     if remaining.poses is None and remaining.timed:
         before = times[first - 1] if first > 0 else goal.start_time
         resume_times = times[first:] - before
+    # A goal paused before the start its header.stamp asked for still starts then (or at once
+    # when the resume comes later).
+    stamp = getattr(goal.request, 'start_stamp', None)
+    if not stamp or now >= goal.start_time - 1e-9:
+        stamp = None
     return _PausedGoal(**{f.name: getattr(remaining, f.name) for f in fields(_Waypoints)},
-                       goal_id=goal.goal_id, kind=goal.kind, times=resume_times)
+                       goal_id=goal.goal_id, kind=goal.kind, times=resume_times,
+                       start_stamp=stamp)
