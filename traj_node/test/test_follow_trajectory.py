@@ -215,6 +215,56 @@ def test_the_stamps_age_is_judged_at_acceptance_only(ros):
     assert joint_goal.start_stamp == pytest.approx(old * 1e-9)
 
 
+@pytest.mark.parametrize('cancel', [False, True], ids=['alone', 'canceled-meanwhile'])
+def test_a_goal_the_execute_callback_refuses_is_on_status_and_ends_by_its_cancel(ros, cancel):
+    """
+    Check a goal accepted with fresh joint_states but refused when it is executed.
+
+    Its tolerances cannot be checked once joint_states went stale. The execute callback is
+    held until they are stale (the simulated robot stops publishing) and, in the second case,
+    until the client's cancel of the goal is pending. The goal is on ``~/status`` as rejected,
+    and ends ABORTED, or CANCELED when its client had canceled it, the result saying why.
+    """
+    import time
+
+    from action_msgs.msg import GoalStatus
+    from conftest import spun_in_thread
+
+    h = ActionHarness(ros)
+    server = ros.node.follow_trajectory
+    check = server.prepare
+
+    def held_check(request, record):
+        deadline = time.monotonic() + 10.0
+        while (ros.node.runner.commanded_and_measured()[1] is not None
+               or cancel and not record.handle.is_cancel_requested):
+            assert time.monotonic() < deadline, 'joint_states stale and the cancel pending'
+            time.sleep(0.005)
+        return check(request, record)
+
+    server.prepare = held_check
+    with spun_in_thread(ros.node, ros.context, 2.0):
+        handle = h.send(trajectory_goal([[0.3, 0.0, 0.0]], goal_tolerance=[
+            JointTolerance(name='j1', position=0.01)]))
+        assert handle.accepted
+        ros.executor.remove_node(h.sim)  # no more joint_states
+        if cancel:
+            response = handle.cancel_goal_async()
+            ros.spin_until(response.done, what='the cancel response')
+            assert len(response.result().goals_canceling) == 1
+        done = h.result(handle)
+    assert done.status == (GoalStatus.STATUS_CANCELED if cancel else GoalStatus.STATUS_ABORTED)
+    assert done.result.error_code == Result.INVALID_GOAL
+    stale = ("tolerances are asked for but no fresh joint_states arrive on 'joint_states': "
+             'they cannot be checked')
+    assert done.result.error_string == f'rejected: {stale}'
+    ros.spin_until(lambda: any(s['state'] == 'rejected' for s in ros.statuses),
+                   what='the rejection on ~/status')
+    assert [s['reason'] for s in ros.statuses if s['state'] == 'rejected'] == [
+        f'FollowJointTrajectory goal: INVALID_GOAL: {stale}']
+    assert not [s for s in ros.statuses if s['state'] == 'accepted']
+
+
 def test_partial_goals_with_allow_partial_joints_goal(ros):
     h = ActionHarness(ros, allow_partial_joints_goal=True)
     handle = h.send(trajectory_goal([[0.3]], names=['j2']))

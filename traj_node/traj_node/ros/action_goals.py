@@ -12,7 +12,9 @@ in :class:`GoalActionServer`:
 2. the execute callback makes the goal's :class:`ActionGoal` record first (so that a cancel
    from then on finds it), asks the server to :meth:`~GoalActionServer.prepare` the goal again
    (what may have changed since it was accepted), enqueues it in the runner, waits for its
-   final status and sets the result from it (:meth:`~GoalActionServer.result`);
+   final status and sets the result from it (:meth:`~GoalActionServer.result`); a goal the
+   second check refuses is ABORTED (CANCELED when its cancel is pending), with its reason on
+   ``~/status``;
 3. a cancel is accepted for any goal not yet ended, also one the runner does not have yet;
 4. feedback is published at ``feedback_rate`` for the goals executing
    (:meth:`~GoalActionServer.feedback`).
@@ -153,11 +155,17 @@ class ActionGoals:
 
 
 class Rejected(Exception):
-    """The execute callback's second check refused the goal; ``result`` is its Result."""
+    """
+    The execute callback's second check refused the goal.
 
-    def __init__(self, result):
-        super().__init__(result.error_string)
+    ``result`` is its Result; ``reason`` what ``~/status`` says after the goal's name, as for a
+    goal the goal callback refuses.
+    """
+
+    def __init__(self, result, reason):
+        super().__init__(reason)
         self.result = result
+        self.reason = reason
 
 
 class GoalActionServer:
@@ -233,7 +241,15 @@ class GoalActionServer:
         try:
             enqueue = self.prepare(handle.request, record)
         except Rejected as rejected:
-            handle.abort()
+            # It never reaches the runner: ~/status says why, as for a goal refused at once.
+            # A cancel the client sent meanwhile is honoured: the goal ends CANCELED (its
+            # result still says why it would not have run), as any goal canceled before it
+            # ends.
+            self.node.runner.reject(f'{self.goal_name}: {rejected.reason}')
+            if handle.is_cancel_requested:
+                handle.canceled()
+            else:
+                handle.abort()
             self.goals.drop(handle)
             return rejected.result
         runner = self.node.runner

@@ -273,7 +273,7 @@ class CartesianActionServer(GoalActionServer):
         except InvalidInputError as error:
             Result = self.action_type.Result
             raise Rejected(Result(error_code=Result.INVALID, error_string=f'rejected: {error}',
-                                  sample_index=-1)) from None
+                                  sample_index=-1), f'INVALID: {error}') from None
         record.segments = len(goal.segments)
         return lambda runner, listener: runner.enqueue_cartesian_goal(
             goal.segments, goal.plan_poses, listener=listener)

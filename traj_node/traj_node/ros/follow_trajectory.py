@@ -152,7 +152,8 @@ class FollowTrajectoryServer(GoalActionServer):
         except _Refused as refused:
             Result = self.action_type.Result
             raise Rejected(Result(error_code=getattr(Result, refused.code),
-                                  error_string=f'rejected: {refused}')) from None
+                                  error_string=f'rejected: {refused}'),
+                           f'{refused.code}: {refused}') from None
         goal = _with_tolerances(joint_goal, tolerances)
         return lambda runner, listener: runner.enqueue_joint_goal(goal, listener=listener)
 
