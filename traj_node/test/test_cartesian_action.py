@@ -367,6 +367,43 @@ def test_plan_cartesian_plans_without_moving_and_ends_at_the_pose(ros):
                                atol=1e-6, rtol=0)
 
 
+def test_plan_cartesian_starts_where_the_goal_would_from_fresh_joint_states(ros):
+    """
+    Check that an empty ``start`` is where a goal sent now would start.
+
+    At rest that is fresh joint_states within max_resync_distance (0.1) of the commanded
+    state, and a reading beyond it is refused; a start that names a joint takes it from the
+    request, and that joint's measured gap does not count.
+    """
+    from sensor_msgs.msg import JointState
+
+    Harness(ros, scale_infeasible_timing=True)  # a short line within the joint limits
+    driver = ros.client.create_publisher(JointState, 'joint_states', 10)
+    x, y, _ = tip(*START)
+    line = [segment(CartesianSegment.LIN, x - 0.05, y)]
+
+    def reading(positions, start=None):
+        message = JointState(name=['alpha', 'beta'], position=positions)
+        ros.spin_until(lambda: (driver.publish(message), np.array_equal(
+            ros.node.runner.measured_positions, positions))[1], what=f'the reading {positions}')
+        return ros.call(PlanCartesian, 'traj_node/plan_cartesian',
+                        plan_request(line, start=start), timeout=15)
+
+    response = reading([0.35, 1.2])
+    assert response.success, response.message
+    np.testing.assert_allclose(response.trajectory.points[0].positions, [0.35, 1.2],
+                               atol=1e-12)
+    response = reading([0.5, 1.2])
+    assert (response.success, response.error_code) == (False, Result.INVALID)
+    assert response.message == (
+        "joint_states position of joint 'alpha' is 0.5, 0.2 from the commanded 0.3: more than "
+        'max_resync_distance = 0.1, so the robot is not where it was commanded; no motion '
+        'starts (the stream holds the commanded state)')
+    named = reading([0.5, 1.25], start={'alpha': 0.3})
+    assert named.success, named.message
+    np.testing.assert_allclose(named.trajectory.points[0].positions, [0.3, 1.25], atol=1e-12)
+
+
 def test_plan_cartesian_failures_answer_with_their_codes(ros):
     Harness(ros)
     x, y, _ = tip(*START)

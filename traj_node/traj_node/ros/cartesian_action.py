@@ -355,12 +355,16 @@ class CartesianActionServer(GoalActionServer):
         """
         Return the state a plan starts from.
 
-        It is the commanded one, with the positions ``start`` names (velocities ignored: a
-        named start is at rest).
+        Where a goal sent now would start: the commanded state, at rest re-synchronised to
+        fresh joint_states beyond ``min_resync_distance`` (refused beyond
+        ``max_resync_distance``, as the goal would be), with the positions ``start`` names
+        (velocities ignored: a named start is at rest; the named joints' measured gaps do not
+        count).
         """
         config = self.node.config
+        runner = self.node.runner
         names, positions = list(start.name), list(start.position)
-        commanded, _ = self.node.runner.commanded_and_measured()
+        commanded, _ = runner.commanded_and_measured()
         if names and len(positions) != len(names):
             raise InvalidInputError(f'start.position has {len(positions)} values: expected '
                                     f'{len(names)} (one per start.name)')
@@ -379,6 +383,12 @@ class CartesianActionServer(GoalActionServer):
                     'start names only some joints and there is no commanded state yet: name '
                     f"every joint ({', '.join(config.joint_names)})")
             commanded = State.at_rest(np.zeros(len(config.joint_names)))
+        else:
+            named = np.isin(config.joint_names, names)
+            with runner.lock:
+                resync = None if named.all() else runner.resync_positions(~named)
+            if resync is not None:
+                commanded = State.at_rest(resync)
         if not names:
             return commanded
         p = commanded.positions.copy()
