@@ -107,16 +107,21 @@ def test_the_jerk_limit_holds_on_an_arc(arm6, law):
     assert acceleration.max() <= limits['max_linear_acceleration']
 
 
-def test_the_jerk_limit_holds_through_a_blend(arm6):
+@pytest.mark.parametrize('law, radius', [('ruckig', 0.005), ('quintic', 0.001)])
+def test_the_jerk_limit_holds_through_a_blend(arm6, law, radius):
     limits = dict(LIMITS, max_linear_jerk=10.0, max_angular_jerk=40.0)
-    _, segments = corner(arm6, 0.15, 0.005)
+    _, segments = corner(arm6, 0.15, radius)
     result = plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=limits,
-                                 time_law='ruckig')
+                                 time_law=law)
     dt = 2e-4
     t = np.arange(0, result.trajectory.duration, dt)
     _, acceleration, jerk = fk_rates(arm6, result.trajectory, t, dt)
     assert jerk.max() <= limits['max_linear_jerk'] * (1 + 2e-3)
     assert acceleration.max() <= limits['max_linear_acceleration'] * (1 + 1e-3)
+    # Inside the Hermite pieces (quintic, 1 mm: 1.029 x the limit, between the points the
+    # commanded rates were checked at).
+    linear, _ = piece_jerks(arm6, result.trajectory)
+    assert linear <= limits['max_linear_jerk'] * (1 + 2e-3)
 
 
 def slow_arm(continuous_wrist):
@@ -174,30 +179,112 @@ def test_track_orientation_must_be_a_boolean(arm6, value):
                             track_orientation=value)
 
 
-@pytest.mark.parametrize('law', ['ruckig', 'quintic'])
-def test_the_angular_jerk_limit_holds_through_a_blend_that_turns_the_tool(arm6, law):
-    # Two 0.15 m lines, the tool turning 0.3 rad about z on the first, a 5 mm blend between:
-    # the angular jerk peaks at the window's edges, where a difference stencil reaching out
-    # of the window read half of it (the tool reached 1.023-1.025 x the limit by FK).
+def piece_jerks(chain, trajectory, dt=1e-4, count=33):
+    r"""
+    Return the peak linear and angular tool jerk by FK differences inside every Hermite piece.
+
+    The joint trajectory's jerk jumps at its knots: a stencil across a knot averages the two
+    sides (5 % below the peak at 2e-4 s). Here each stencil lies within one piece: four FK
+    poses :math:`c + (-1.5, -0.5, 0.5, 1.5) \, dt` give three velocities (the rotation
+    vector of :math:`R_{k+1} R_k^T` over dt, in the base frame) and their second difference,
+    at ``count`` centres c from one end of the piece to the other. Against the chain rule on
+    the pieces' polynomials, a peak inside a piece reads within 1e-3 below (the centres
+    1/32 of a piece apart) and 2e-4 above (the FK's rounding over dt^3; at 2.5e-5 s it is
+    1.6e-3).
+    """
+    from scipy.spatial.transform import Rotation
+
+    start, end = trajectory.breaks[:-1], trajectory.breaks[1:]
+    step = np.minimum(dt, (end - start) / 8)[:, None, None]
+    fractions = np.linspace(0.0, 1.0, count)[None, :, None]
+    centres = start[:, None, None] + 1.5 * step + (end - start)[:, None, None] * fractions \
+        - 3 * step * fractions
+    tips = chain.forward(trajectory((centres + step * np.array([-1.5, -0.5, 0.5, 1.5])).ravel()))
+    tips = tips.reshape(len(start), count, 4, 4, 4)
+    linear = np.diff(tips[..., :3, 3], 1, axis=2) / step[..., None]
+    rotations = tips[..., :3, :3]
+    relative = np.einsum('...kij,...klj->...kil', rotations[:, :, 1:], rotations[:, :, :-1])
+    angular = Rotation.from_matrix(relative.reshape(-1, 3, 3)).as_rotvec()
+    angular = angular.reshape(linear.shape) / step[..., None]
+    return [float(np.max(np.linalg.norm(np.diff(v, 2, axis=2)[:, :, 0], axis=-1)
+                         / step[..., 0] ** 2)) for v in (linear, angular)]
+
+
+def turning_blend(arm6, radius):
+    """Two 0.15 m lines, the tool turning 0.3 rad about z on the first, blended by radius."""
     from scipy.spatial.transform import Rotation
 
     start = arm6.forward(Q_START)
     p0, r0 = start[:3, 3], start[:3, :3]
     turned = Rotation.from_matrix(Rotation.from_euler('z', 0.3).as_matrix() @ r0).as_quat()
-    segments = [{'position': (p0 + [0, 0.15, 0]).tolist(), 'orientation': turned.tolist(),
-                 'blend_radius': 0.005},
-                {'position': (p0 + [0.15, 0.15, 0]).tolist(),
-                 'orientation': Rotation.from_matrix(r0).as_quat().tolist()}]
+    return [{'position': (p0 + [0, 0.15, 0]).tolist(), 'orientation': turned.tolist(),
+             'blend_radius': radius},
+            {'position': (p0 + [0.15, 0.15, 0]).tolist(),
+             'orientation': Rotation.from_matrix(r0).as_quat().tolist()}]
+
+
+@pytest.mark.parametrize('law', ['ruckig', 'quintic'])
+@pytest.mark.parametrize('radius', [0.002, 0.005])
+def test_the_angular_jerk_limit_holds_through_a_blend_that_turns_the_tool(arm6, law, radius):
+    # The angular jerk peaks at the window's edges, where a difference stencil reaching out
+    # of the window read half of it (the tool reached 1.023-1.025 x the limit by FK). With
+    # 2 mm and quintic, a Hermite piece across the window's far edge, where the path's jerk
+    # jumps, peaked at 1.0088 x the limit between the points the commanded rates were checked
+    # at.
     limits = dict(LIMITS, max_linear_jerk=1000.0, max_angular_jerk=20.0)
+    result = plan_cartesian_path(arm6, Q_START, turning_blend(arm6, radius),
+                                 cartesian_limits=limits, time_law=law)
+    _, angular = piece_jerks(arm6, result.trajectory)
+    # The commanded rates may exceed a limit by goal.RATE_TOLERANCE (1e-3); the measurement
+    # reads at most 2e-4 high.
+    assert angular <= 20.0 * (1 + 2e-3)
+    assert angular > 0.95 * 20.0     # and it is used
+
+
+@pytest.mark.parametrize('law', ['ruckig', 'quintic'])
+def test_a_blend_is_followed_without_slowing_its_time_law(arm6, law):
+    # The tool jerk jumps at each edge of a blend window; a quintic Hermite piece across an
+    # edge overshot the path's jerk by several per cent, and the whole motion was slowed for
+    # it (8 % longer with ruckig: 14.00 s for 12.90 s) and left the path by 6e-9 m. With a
+    # knot at each edge the pieces follow the time law as planned.
+    from traj_node.cartesian.goal import _jerk_limited, _path_limits
+    from traj_node.cartesian.timelaw import plan_time_law
+
+    limits = dict(LIMITS, max_linear_jerk=1000.0, max_angular_jerk=20.0)
+    segments = turning_blend(arm6, 0.002)
+    path = build_paths(arm6.forward(Q_START), segments, 0.25)[0]
+    v, a, j = _path_limits(path, limits)
+    planned = _jerk_limited(path, plan_time_law(path.length, max_velocity=v,
+                                                max_acceleration=a, max_jerk=j, law=law),
+                            limits)
     result = plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=limits,
                                  time_law=law)
-    dt = 2e-4
-    t = np.arange(0.0, result.trajectory.duration, dt)
-    rotations = arm6.forward(result.trajectory(t))[:, :3, :3]
-    omega = Rotation.from_matrix(np.einsum('kij,klj->kil', rotations[1:], rotations[:-1]))
-    omega = omega.as_rotvec() / dt
-    jerk = np.linalg.norm(np.diff(omega, 2, axis=0), axis=1) / dt ** 2
-    assert jerk.max() <= 20.0 * 1.005  # within the finite differences' resolution
+    assert result.trajectory.duration == pytest.approx(planned.duration, rel=1e-9)
+    assert result.max_position_deviation < 1e-10
+    assert result.max_orientation_deviation < 2e-9
+
+
+def test_the_commanded_jerk_check_finds_a_peak_between_its_points(arm6):
+    # One 10 ms quintic piece turning the last joint only: the tool's angular jerk is the
+    # joint's, 20 (1 - 4 (x - 3/8)^2) rad/s^3 at the fraction x, 20 at x = 3/8 and 18.75 at
+    # the checked points 1/4 and 1/2 (the check read 18.75 against the 19 limit: no slowing).
+    from numpy.polynomial import Polynomial
+    from traj_node.cartesian.goal import _commanded_time_scale, cartesian_limit_values
+    from traj_node.core import Trajectory
+
+    h, peak, limit = 0.01, 20.0, 19.0
+    jerk = peak * (1 - 4 * (Polynomial([0.0, 1.0 / h]) - 0.375) ** 2)
+    angle = jerk.integ(3)
+    q = np.tile(Q_START, (2, 1))
+    qd, qdd = np.zeros((2, 6)), np.zeros((2, 6))
+    q[1, 5] += angle(h)
+    qd[1, 5], qdd[1, 5] = angle.deriv(1)(h), angle.deriv(2)(h)
+    trajectory = Trajectory.from_hermite([0.0, h], q, qd, qdd, joint_names=arm6.joint_names)
+    limits = cartesian_limit_values(dict(LIMITS, max_linear_jerk=1000.0,
+                                         max_angular_jerk=limit))
+    factor = _commanded_time_scale(arm6, trajectory, limits, True, True)
+    # Slowed by the cube root of the peak's excess (and the 1e-3 margin): then at the limit.
+    assert factor == pytest.approx(np.cbrt(peak / limit * (1 + 1e-3)), rel=1e-6)
 
 
 def test_a_blend_too_small_for_the_path_parameter_is_refused(arm6):

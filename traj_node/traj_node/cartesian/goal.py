@@ -300,6 +300,17 @@ def _jerk_limited(path, law, limits):
 # Points per Hermite piece at which the commanded tool rates are checked (fractions of the
 # piece: its ends, where a cubic piece's acceleration peaks, and between).
 PIECE_FRACTIONS = np.array([1e-9, 0.25, 0.5, 0.75, 1.0 - 1e-9])
+# The rates at those points interpolated by one quartic per piece (exact for the joint
+# velocity of a quintic Hermite piece, its acceleration and jerk, times a Jacobian that
+# varies little over a period), evaluated at these fractions: a peak between the points
+# counts (the quadratic jerk of a piece across a jump of the path's can peak about 1 %
+# above its values at the points).
+PEAK_FRACTIONS = np.linspace(0.0, 1.0, 65)
+PEAK_INTERPOLATION = np.vander(PEAK_FRACTIONS, len(PIECE_FRACTIONS), increasing=True) @ \
+    np.linalg.inv(np.vander(PIECE_FRACTIONS, len(PIECE_FRACTIONS), increasing=True))
+# The quartic is at most this many times the largest of its point values (2.2, its Lebesgue
+# constant): pieces whose points stay below a limit by that factor are not interpolated.
+PEAK_BOUND = float(np.max(np.abs(PEAK_INTERPOLATION).sum(axis=1)))
 # Commanded rates within this fraction above a limit are not slowed (the interpolation between
 # IK samples of a path run at its limits overshoots them by parts in 1e4).
 RATE_TOLERANCE = 1e-3
@@ -315,11 +326,13 @@ def _commanded_time_scale(chain, trajectory, limits, angular, smooth):
               \ddot\nu = J \dddot q + 2 \dot J \ddot q + \ddot J \dot q
 
     (:math:`\dot J`, :math:`\ddot J` the time derivatives of the Jacobian along the
-    trajectory), at both ends of each Hermite piece and between; the jerk only for a C2
-    (``smooth``) trajectory. The time law bounds these rates on the ideal path; the interpolation
-    between IK samples can exceed them where the path acceleration or jerk changes within a
-    period (a narrow blend window). Slowing by a factor divides the velocity, acceleration
-    and jerk by it, its square and its cube.
+    trajectory), at both ends of each Hermite piece and between (:data:`PIECE_FRACTIONS`),
+    and their maxima over each piece from its quartic through these points
+    (:data:`PEAK_FRACTIONS`); the jerk only for a C2 (``smooth``) trajectory. The time law
+    bounds these rates on the ideal path; the interpolation between IK samples can exceed them
+    where the path acceleration or jerk changes within a period (a narrow blend window).
+    Slowing by a factor divides the velocity, acceleration and jerk by it, its square and its
+    cube.
     """
     start, width = trajectory.breaks[:-1], np.diff(trajectory.breaks)
     sample = trajectory.sample((start[:, None] + width[:, None] * PIECE_FRACTIONS).ravel())
@@ -347,7 +360,15 @@ def _commanded_time_scale(chain, trajectory, limits, angular, smooth):
             limit = limits[f'max_{name}_{quantities[order]}']
             if limit is None:
                 continue
-            ratio = float(np.max(np.linalg.norm(values[:, rows], axis=1))) / limit
+            per_piece = values[:, rows].reshape(len(width), len(PIECE_FRACTIONS), -1)
+            at_points = np.linalg.norm(per_piece, axis=2).max(axis=1)
+            ratio = float(np.max(at_points)) / limit
+            near = per_piece[at_points * PEAK_BOUND > limit * (1 + RATE_TOLERANCE)]
+            if len(near):
+                # Per component (one matrix product each), the squared norm at PEAK_FRACTIONS.
+                squares = sum((PEAK_INTERPOLATION @ near[:, :, c].T) ** 2
+                              for c in range(near.shape[2]))
+                ratio = max(ratio, float(np.sqrt(np.max(squares))) / limit)
             if ratio > 1 + RATE_TOLERANCE:
                 factor = max(factor, (ratio * (1 + RATE_MARGIN)) ** (1.0 / order))
     return factor

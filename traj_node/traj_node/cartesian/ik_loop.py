@@ -49,17 +49,40 @@ class Timing:
                 f'at most {MAX_SAMPLES}')
         # The stops and the time laws' own breaks are samples too, so an acceleration switch
         # (lspb, ruckig) falls on a knot of the joint trajectory, not inside a Hermite segment;
+        # so are the blend windows' edges, where the tool jerk jumps (:func:`_with_edges`);
         # grid samples closer than a quarter period to one of them are dropped (a sliver
         # segment would make the Hermite interpolation stiff).
         law_breaks = [law.breaks - law.breaks[0] + offset
                       for law, offset in zip(self.laws, self.offsets[:-1])]
         knots = np.unique(np.clip(np.concatenate([self.offsets] + law_breaks), 0.0,
                                   self.duration))
+        knots = _with_edges(knots, self.window_edge_times(), 0.25 * period)
         grid = period * np.arange(count + 1)
         nearest = np.searchsorted(knots, grid).clip(1, len(knots) - 1)
         gap = np.minimum(np.abs(grid - knots[nearest - 1]), np.abs(knots[nearest] - grid))
         t = np.unique(np.concatenate([knots, grid[gap > 0.25 * period]]))
         return t[np.concatenate([[True], np.diff(t) > 1e-9])]
+
+    def window_edge_times(self, iterations=64):
+        """
+        Return the times (sorted) at which the path enters and leaves each blend window.
+
+        The times at which s(t) reaches :meth:`.paths.Path.window_edges`, by bisection (the
+        time laws never travel backwards).
+        """
+        times = [np.zeros(0)]
+        for path, law, offset in zip(self.paths, self.laws, self.offsets[:-1]):
+            edges = path.window_edges()
+            if not len(edges):
+                continue
+            low = np.full(len(edges), float(law.start_time))
+            high = np.full(len(edges), float(law.end_time))
+            for _ in range(iterations):
+                middle = 0.5 * (low + high)
+                below = law.sample(middle).positions[:, 0] < edges
+                low, high = np.where(below, middle, low), np.where(below, high, middle)
+            times.append(offset + high - float(law.start_time))
+        return np.sort(np.concatenate(times))
 
     def states(self, t, delta=1e-6):
         """Per sample: pose, twist (6,) and twist derivative (6,), as arrays."""
@@ -86,6 +109,28 @@ class Timing:
             twist_rate[mask, 3:] = angular_second * sd[:, None] ** 2 + \
                 st.angular_rates * sdd[:, None]
         return positions, rotations, twist, twist_rate
+
+
+def _with_edges(knots, edges, spacing):
+    r"""
+    Return the sorted ``knots`` with the blend-window ``edges`` that keep ``spacing`` from them.
+
+    The tool jerk jumps at a window's edge (:meth:`.paths.Path.window_edges`); a quintic
+    Hermite piece across it follows the jump with a quadratic jerk that overshoots the path's
+    by several per cent, and the trajectory is then slowed for it. A knot at the edge lets
+    each piece follow a smooth stretch of the path. An edge closer than ``spacing`` to a knot
+    or to an edge already kept (a window crossed within a fraction of a period) is left out:
+    a sliver piece would amplify the IK residual into its jerk (:math:`\propto 1 / h^3`).
+    """
+    kept = []
+    for edge in edges:
+        i = np.searchsorted(knots, edge)
+        near = [knots[j] for j in (i - 1, i) if 0 <= j < len(knots)]
+        if kept:
+            near.append(kept[-1])
+        if all(abs(edge - x) >= spacing for x in near):
+            kept.append(edge)
+    return np.union1d(knots, kept) if kept else knots
 
 
 def pose_text(position, rotation):

@@ -445,6 +445,19 @@ class Path:
         _, _, third = self.angular_derivatives(inside)
         return linear, float(np.max(np.linalg.norm(third, axis=1)))
 
+    def window_edges(self):
+        r"""
+        Return the parameters (M,) at which the path enters and leaves its blend windows.
+
+        :math:`\sigma_k \pm w_k`, sorted: there :math:`r'''` jumps between 0 and
+        :math:`\pm 3 / (2 w^2)`, so the third derivatives of position and orientation (and the
+        tool jerk) jump, while the lower ones are continuous.
+        """
+        corners, radii = self.breaks[1:-1], self.windows[1:-1]
+        blended = radii > 0
+        return np.sort(np.concatenate([corners[blended] - radii[blended],
+                                       corners[blended] + radii[blended]]))
+
     def window_widths(self, s):
         """(T,): the blend radius of the window containing each s, 0 outside the windows."""
         s = np.asarray(s, float)
