@@ -82,6 +82,37 @@ def main():
     print(f'batched-path FK {1e6 * fk:.1f} us, Jacobian {1e6 * jac:.1f} us, scalar kernel '
           f'FK + Jacobian {1e6 * scalar:.1f} us, warm-started DLS '
           f'{1e6 * ik / len(walk):.1f} us/sample ({iterations / len(walk):.2f} iterations)')
+    blended_poses(chain, q0, [25, 100] if args.quick else [50, 200, 800])
+
+
+def blended_poses(chain, q0, counts):
+    """
+    Print the plan time of many blended poses: it should grow with their number, not faster.
+
+    Poses 1.6 mm apart on a 5 cm circle through the tool's start position, every corner
+    blended with 0.5 mm (one Path of that many segments), the quintic law, the Cartesian
+    limits alone; milliseconds per pose alongside.
+    """
+    from traj_node.cartesian.goal import plan_cartesian_goal
+    from traj_node.cartesian.poses import pose
+
+    centre, quaternion = pose(chain.forward(q0))
+    limits = {'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
+              'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0}
+    print()
+    print('| blended poses | plan time (s) | ms per pose | duration (s) |')
+    print('|---:|---:|---:|---:|')
+    for count in counts:
+        angles = np.arange(1, count + 1) * 2 * np.pi / 200
+        circle = np.asarray(centre) + 0.05 * np.stack(
+            [np.cos(angles) - 1, np.sin(angles), np.zeros(count)], axis=1)
+        start = time.perf_counter()
+        result = plan_cartesian_goal(chain, q0, [(p, quaternion) for p in circle],
+                                     cartesian_limits=limits, blend_radius=5e-4,
+                                     scale_infeasible_timing=True)
+        seconds = time.perf_counter() - start
+        print(f'| {count} | {seconds:.2f} | {1e3 * seconds / count:.1f} | '
+              f'{result.trajectory.duration:.2f} |')
 
 
 if __name__ == '__main__':

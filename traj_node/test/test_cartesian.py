@@ -454,3 +454,67 @@ def test_tip_orientations_keep_their_sign_between_samples(arm6):
     # Neighbouring samples are 0.7 mrad apart at most: their quaternions too (was q -> -q).
     assert np.einsum('ij,ij->i', q[1:], q[:-1]).min() > 0.9999
     assert poses.orientation_error(q[-1], poses.quaternion(goal)) < 1e-9
+
+
+def test_a_path_of_many_blended_segments_is_the_sum_of_its_segments():
+    r"""
+    Check :meth:`Path.state` against the path's definition, summed over every segment.
+
+    :math:`p(s) = p_0 + \sum_k (P_k(u_k(s)) - P_k(0))`, :math:`R(s) = R_0 \prod_k
+    \mathrm{Rot}(a_k, \theta_k u_k(s))` and their derivatives, at unsorted parameters that
+    include the corners, the windows' edges and points beyond both ends (clipped). The path
+    evaluates each segment only where it is partly travelled; the sum takes all of them
+    everywhere.
+    """
+    from scipy.spatial.transform import Rotation
+    from traj_node.cartesian.goal import build_paths
+    from traj_node.cartesian.paths import _smooth_ramp
+    from traj_node.cartesian.poses import rotation_about_axis
+
+    rng = np.random.default_rng(4)
+    start = np.eye(4)
+    start[:3, 3] = [0.4, 0.1, 0.3]
+    corner, specs = start[:3, 3], []
+    for k in range(24):
+        direction = rng.normal(size=3)
+        step = rng.uniform(0.05, 0.1) * direction / np.linalg.norm(direction)
+        corner = corner + step
+        spec = {'position': corner.tolist(), 'blend_radius': rng.uniform(0.001, 0.02)}
+        if k % 3 == 0:
+            spec['orientation'] = Rotation.random(random_state=k).as_quat().tolist()
+        if k % 5 == 4:
+            spec.update(type='circle', interim=(corner - step / 2 + [0.0, 0.0, 0.02]).tolist())
+        specs.append(spec)
+    specs[-1]['blend_radius'] = 0.0
+    (path,) = build_paths(start, specs, 0.2)
+    assert len(path.segments) == 24 and (path.windows[1:-1] > 0).all()
+    s = np.concatenate([rng.uniform(-0.01, path.length + 0.01, 2000), path.breaks,
+                        path.breaks[1:-1] - path.windows[1:-1],
+                        path.breaks[1:-1] + path.windows[1:-1]])
+    rng.shuffle(s)
+    state = path.state(s)
+
+    clipped = np.clip(s, 0.0, path.length)
+    positions = np.tile(path.start_position, (len(s), 1))
+    rotation = np.tile(path.start_rotation, (len(s), 1, 1))
+    tangents, curvatures, third, angular = (np.zeros((len(s), 3)) for _ in range(4))
+    for k, seg in enumerate(path.segments):
+        a = _smooth_ramp(clipped - path.breaks[k], path.windows[k])
+        b = _smooth_ramp(clipped - path.breaks[k + 1], path.windows[k + 1],
+                         right_continuous=k + 1 < len(path.segments))
+        u, du, ddu, dddu = ((a[i] - b[i]) / path.lengths[k] for i in range(4))
+        p, dp, ddp = seg.curve.point(u)
+        positions += p - seg.curve.start
+        tangents += dp * du[:, None]
+        curvatures += ddp * du[:, None] ** 2 + dp * ddu[:, None]
+        third += (seg.curve.third(u) * du[:, None] ** 3 + 3 * ddp * (du * ddu)[:, None]
+                  + dp * dddu[:, None])
+        if seg.rotation_angle > 0:
+            angular += (rotation @ seg.rotation_axis) * (seg.rotation_angle * du)[:, None]
+            rotation = rotation @ rotation_about_axis(seg.rotation_axis,
+                                                      seg.rotation_angle * u)
+    for got, want in [(state.positions, positions), (state.rotations, rotation),
+                      (state.tangents, tangents), (state.curvatures, curvatures),
+                      (state.third_derivatives, third), (state.angular_rates, angular)]:
+        assert_allclose(got, want, atol=1e-12, rtol=0)
+    assert_allclose(state.s, clipped, atol=0)

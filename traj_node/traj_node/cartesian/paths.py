@@ -327,43 +327,67 @@ class Path:
     def length(self):
         return float(self.breaks[-1])
 
-    def progress(self, s):
-        """Per segment (K, T): u_k(s) and its first three derivatives in s."""
-        s = np.asarray(s, float)
-        out = np.zeros((4, len(self.segments), len(s)))
-        for k, length in enumerate(self.lengths):
-            a = _smooth_ramp(s - self.breaks[k], self.windows[k])
-            b = _smooth_ramp(s - self.breaks[k + 1], self.windows[k + 1],
-                             right_continuous=k + 1 < len(self.segments))
-            for order in range(4):
-                out[order, k] = (a[order] - b[order]) / length
-        return out
+    def _progress(self, k, s):
+        """u_k(s) of segment ``k`` and its first three derivatives in s, each (T,)."""
+        a = _smooth_ramp(s - self.breaks[k], self.windows[k])
+        b = _smooth_ramp(s - self.breaks[k + 1], self.windows[k + 1],
+                         right_continuous=k + 1 < len(self.segments))
+        return [(a[order] - b[order]) / self.lengths[k] for order in range(4)]
 
     def state(self, s):
-        """:class:`PathState` at s (T,) (clipped to [0, length])."""
+        r"""
+        :class:`PathState` at s (T,) (clipped to [0, length]).
+
+        Segment ``k`` is partly travelled only on :math:`[\sigma_k - w_k, \sigma_{k+1} +
+        w_{k+1}]` (its span): before it :math:`u_k = 0`, after it :math:`u_k = 1`, and all
+        derivatives are zero on both sides. So each segment is evaluated on its span alone (the
+        sorted samples there) and counted whole after it: the cost grows with the number of
+        samples, not with samples times segments (a path of many blended poses).
+        """
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
-        u, du, ddu, dddu = self.progress(s)
-        positions = np.broadcast_to(self.start_position, (len(s), 3)).copy()
-        tangents = np.zeros((len(s), 3))
-        curvatures = np.zeros((len(s), 3))
-        third = np.zeros((len(s), 3))
-        rotation = np.broadcast_to(self.start_rotation, (len(s), 3, 3)).copy()
-        angular = np.zeros((len(s), 3))
+        count = len(s)
+        order = np.argsort(s, kind='stable')
+        ordered = s[order]
+        first = np.searchsorted(ordered, self.breaks[:-1] - self.windows[:-1], 'left')
+        after = np.searchsorted(ordered, self.breaks[1:] + self.windows[1:], 'right')
+        # After its span a segment adds its whole displacement and its whole rotation.
+        displacement = np.zeros((count + 1, 3))
+        rotations_before = np.empty((len(self.segments) + 1, 3, 3))
+        rotations_before[0] = self.start_rotation
         for k, seg in enumerate(self.segments):
-            p, dp, ddp = seg.curve.point(u[k])
-            positions += p - seg.curve.start
-            tangents += dp * du[k][:, None]
-            curvatures += ddp * du[k][:, None] ** 2 + dp * ddu[k][:, None]
-            third += (seg.curve.third(u[k]) * du[k][:, None] ** 3
-                      + 3 * ddp * (du[k] * ddu[k])[:, None] + dp * dddu[k][:, None])
+            displacement[after[k]] += seg.curve.point(np.ones(1))[0][0] - seg.curve.start
+            whole = (rotation_about_axis(seg.rotation_axis, seg.rotation_angle)
+                     if seg.rotation_angle > 0 else np.eye(3))
+            rotations_before[k + 1] = rotations_before[k] @ whole
+        positions = self.start_position + np.cumsum(displacement, axis=0)[:count]
+        # At each sample: the rotation of the segments it is past (the spans are in order).
+        rotation = rotations_before[np.searchsorted(after, np.arange(count), 'right')]
+        tangents = np.zeros((count, 3))
+        curvatures = np.zeros((count, 3))
+        third = np.zeros((count, 3))
+        angular = np.zeros((count, 3))
+        for k, seg in enumerate(self.segments):
+            i, j = first[k], after[k]
+            if i >= j:
+                continue
+            u, du, ddu, dddu = self._progress(k, ordered[i:j])
+            p, dp, ddp = seg.curve.point(u)
+            positions[i:j] += p - seg.curve.start
+            tangents[i:j] += dp * du[:, None]
+            curvatures[i:j] += ddp * du[:, None] ** 2 + dp * ddu[:, None]
+            third[i:j] += (seg.curve.third(u) * du[:, None] ** 3
+                           + 3 * ddp * (du * ddu)[:, None] + dp * dddu[:, None])
             if seg.rotation_angle > 0:
                 # Rot(a, .) leaves a fixed, so segment k's rate is the accumulated rotation
                 # applied to its axis.
-                axis_base = rotation @ seg.rotation_axis
-                angular += axis_base * (seg.rotation_angle * du[k])[:, None]
-                rotation = rotation @ rotation_about_axis(seg.rotation_axis,
-                                                          seg.rotation_angle * u[k])
-        return PathState(s, positions, rotation, tangents, curvatures, angular, third)
+                before = rotation[i:j]
+                angular[i:j] += (before @ seg.rotation_axis) * (seg.rotation_angle * du)[:, None]
+                rotation[i:j] = before @ rotation_about_axis(seg.rotation_axis,
+                                                             seg.rotation_angle * u)
+        back = np.empty(count, dtype=int)
+        back[order] = np.arange(count)
+        return PathState(s, positions[back], rotation[back], tangents[back], curvatures[back],
+                         angular[back], third[back])
 
     def window_parameters(self, count=None):
         r"""
@@ -458,14 +482,27 @@ class Path:
         return np.sort(np.concatenate([corners[blended] - radii[blended],
                                        corners[blended] + radii[blended]]))
 
+    def _windows_at(self, s):
+        """
+        Return ``(corner, radius)`` (T,) of the blend window containing each s (T,).
+
+        0 and 0 outside the windows. The windows do not overlap, so the one containing s
+        (if any) is that of the corner just below or just above it.
+        """
+        corners, radii = self.breaks[1:-1], self.windows[1:-1]
+        corner, radius = np.zeros(len(s)), np.zeros(len(s))
+        if not len(corners):
+            return corner, radius
+        above = np.searchsorted(corners, s)
+        for k in (np.maximum(above - 1, 0), np.minimum(above, len(corners) - 1)):
+            inside = np.abs(s - corners[k]) < radii[k]
+            corner = np.where(inside, corners[k], corner)
+            radius = np.where(inside, radii[k], radius)
+        return corner, radius
+
     def window_widths(self, s):
         """(T,): the blend radius of the window containing each s, 0 outside the windows."""
-        s = np.asarray(s, float)
-        width = np.zeros(len(s))
-        for corner, radius in zip(self.breaks[1:-1], self.windows[1:-1]):
-            if radius > 0:
-                width = np.where(np.abs(s - corner) < radius, radius, width)
-        return width
+        return self._windows_at(np.asarray(s, float))[1]
 
     def angular_derivatives(self, s):
         r"""
@@ -479,15 +516,11 @@ class Path:
         :math:`|\theta'''|` at the edge).
         """
         s = np.asarray(s, float)
-        width = self.window_widths(s)
+        corner, width = self._windows_at(s)
         delta = np.where(width > 0, 1e-4 * width, 1.0)[:, None]
-        centre = s.copy()
-        for corner, radius in zip(self.breaks[1:-1], self.windows[1:-1]):
-            if radius > 0:
-                inside = np.abs(s - corner) < radius
-                margin = 2e-4 * radius
-                centre[inside] = np.clip(s[inside], corner - radius + margin,
-                                         corner + radius - margin)
+        margin = 2e-4 * width
+        centre = np.where(width > 0, np.clip(s, corner - width + margin, corner + width - margin),
+                          s)
         rates = [self.state(centre + k * delta[:, 0]).angular_rates for k in (-1, 0, 1)]
         inside = (width > 0)[:, None]
         second = np.where(inside, (rates[2] - rates[0]) / (2 * delta), 0.0)
