@@ -78,10 +78,17 @@ def test_phase_table_without_brakes_is_the_ten_phase_table_less_its_brake_phases
     table, brakes = rc._phase_table(profiles)
     general, general_brakes = rc._braking_phase_table(profiles)
     assert brakes is None and not general_brakes.any()
-    assert table.shape == (5, joints, rc.PROFILE_PHASES)
+    assert table.shape == (rc.TABLE_ROWS, joints, rc.PROFILE_PHASES)
     # Bit for bit: the running sums of the durations are the general table's starts.
     assert_array_equal(table, general[:, :, 2:])
     assert (general[0, :, :2] == -np.inf).all()
+    # The rows read from ruckig, and those derived from them.
+    for profile, rows in zip(profiles, table.transpose(1, 0, 2)):
+        assert_array_equal(rows[0], np.concatenate([[0.0], np.cumsum(profile.t)]))
+        assert_array_equal(rows[1:4], [profile.p, profile.v, profile.a])
+        assert_array_equal(rows[4], profile.j + [0.0])
+        assert_array_equal(rows[6:], [rows[3] / 2, rows[4] / 2, rows[4] / 6])
+    assert not table[5].any()                # the screen's row, filled by the screen
 
 
 @pytest.mark.parametrize('start_time', [0.0, 12.5, 3.6e4])
@@ -195,14 +202,115 @@ def test_the_screen_run_by_the_conversion_gives_the_verdict_of_the_general_check
         assert_array_equal(screened.breaks, plain.breaks)
         recorded = 'violations' in screened._cache
         # Recorded exactly when the screen of check_limits passes the finished plan (never
-        # for a plan that brakes: its joints are checked from their own hold times).
-        assert recorded == (not braking and bool(within_limits_cubic(plain, limits)))
+        # for a plan that brakes: its joints are checked from their own hold times), on
+        # these limits away from the tolerance's edge; far along the clock, where a
+        # piece's width rounds by an ulp of the time, never: the exact check judges it.
+        near = abs(start_time) <= 1e3
+        assert recorded == (near and not braking and bool(within_limits_cubic(plain, limits)))
         if recorded:
             assert exact_violations(plain, limits) == []
-        if factor == 2.0 and not braking:
+        if factor == 2.0 and not braking and near:
             assert recorded
         assert_same_outcome(outcome(screened, limits),
                             general_outcome(plain, limits, monkeypatch))
+
+
+# -- the phase screen against the exact check, on random moving states ------------------------
+def random_moving_problem(rng, joints):
+    """
+    Return ``(bounds, start, target, settings)`` of a random ruckig problem from a moving state.
+
+    Limits (sometimes asymmetric, over several orders of magnitude) and a start inside them,
+    on their boundary (the velocity or acceleration at a limit, or the velocity ruckig
+    reaches when the acceleration is ramped away at a limit), or beyond them (ruckig
+    brakes first).
+    """
+    scale = 10.0 ** rng.uniform(-2, 2)
+    vmax = rng.uniform(0.5, 2, joints) * scale
+    amax = rng.uniform(1, 6, joints) * scale * 10.0 ** rng.uniform(-1, 1)
+    jmax = rng.uniform(5, 50, joints) * amax * 10.0 ** rng.uniform(-1, 1)
+    asymmetric = rng.random() < 0.3
+    vmin = -vmax * rng.uniform(0.5, 1.5, joints) if asymmetric else -vmax
+    amin = -amax * rng.uniform(0.5, 1.5, joints) if asymmetric else -amax
+    kind = rng.choice(['inside', 'boundary', 'outside'], p=[0.5, 0.35, 0.15])
+    a0 = rng.uniform(amin, amax) * (0.5 if kind == 'inside' else 1.0)
+    v0 = rng.uniform(vmin, vmax) * 0.5
+    if kind == 'boundary':
+        side = rng.choice([-1.0, 1.0], joints)
+        edge = rng.choice(['velocity', 'acceleration', 'ramp'], joints)
+        near = 1.0 + rng.choice([0.0, -1e-12, 1e-12, -1e-10], joints)
+        a0 = np.where(edge == 'acceleration', np.where(side > 0, amax, amin) * near, a0)
+        a0 = np.where(edge == 'velocity', 0.0, a0)
+        v_edge = np.where(side > 0, vmax, vmin) * near
+        ramp = a0 * np.abs(a0) / (2 * jmax)
+        v0 = np.where(edge == 'velocity', v_edge, v0)
+        v0 = np.where(edge == 'ramp', v_edge - ramp, v0)
+    elif kind == 'outside':
+        v0 = rng.uniform(vmin, vmax) * 1.6
+        a0 = rng.uniform(amin, amax) * 1.6
+    start = (rng.uniform(-2, 2, joints) * scale, v0, a0)
+    target_v = (rng.uniform(vmin, vmax) * 0.3 if rng.random() < 0.4 else np.zeros(joints))
+    target = (rng.uniform(-2, 2, joints) * scale, target_v, np.zeros(joints))
+    settings = {'synchronization': str(rng.choice(SYNCHRONIZATIONS))}
+    if rng.random() < 0.15:
+        settings['minimum_duration'] = float(rng.uniform(0, 3))
+    return (vmax, vmin, amax, amin, jmax), start, target, settings, asymmetric
+
+
+def test_the_phase_screen_passes_only_plans_the_exact_check_passes(monkeypatch):
+    """
+    Check the conversion's phase screen against the exact check, on 3000 random plans.
+
+    Random moving states inside, on and beyond the limits, every synchronisation; each plan
+    judged under its own limits (ruckig plans at them) and, for a share, under limits at its
+    own peaks and just around them (the tolerance's edge). A plan the screen records has no
+    violation (the exact extrema) and passes the cubic screen of check_limits on the
+    finished plan; and under its own limits the screen decides nearly every plan the cubic
+    screen passes (not all: its bounds are narrowed by the drift of pieces beyond their
+    phases, which the cubic screen judges exactly).
+    """
+    rng = np.random.default_rng(2024)
+    recorded_count = passed_count = 0
+    edges = (1.0, 1 - 1e-13, 1 + 1e-13, 1 / (1 + 1e-9), 1 / (1 + 1e-9 - 2e-12), 1 + 1e-9)
+    for k in range(3000):
+        joints = int(rng.integers(1, 8))
+        names = [f'j{i}' for i in range(joints)]
+        bounds, start, target, settings, asymmetric = random_moving_problem(rng, joints)
+        problem = rc.RuckigProblem(names, bounds, **settings)
+        try:
+            result = problem.calculate(start, target)
+        except (rc.InfeasibleError, rc.InvalidInputError):
+            continue
+        vmax, vmin, amax, amin, jmax = bounds
+        own = Limits.create(names, max_velocity=vmax, max_acceleration=amax, max_jerk=jmax,
+                            min_velocity=vmin if asymmetric else None,
+                            min_acceleration=amin if asymmetric else None)
+        judged = [(own, problem.screen())]
+        if k % 4 == 0:
+            plain = rc.to_trajectory(result, names)
+            found = peaks(plain, checked_segments(plain))
+            for factor in edges:
+                judged.append((Limits.create(
+                    names, max_velocity=found['velocity'] * factor,
+                    max_acceleration=found['acceleration'] * factor,
+                    max_jerk=found['jerk'] * factor), None))
+        for limits, layout in judged:
+            screened = rc.to_trajectory(result, names, limits=limits, screen=layout)
+            recorded = 'violations' in screened._cache
+            fresh = Trajectory(screened.breaks, screened.coefficients, names,
+                               limits_hold_from=screened.limits_hold_from)
+            cubic = bool(within_limits_cubic(fresh, limits, checked_segments(fresh)))
+            if recorded:
+                assert exact_violations(fresh, limits) == [], k
+                assert cubic, k
+                assert_same_outcome(outcome(screened, limits),
+                                    general_outcome(fresh, limits, monkeypatch))
+            braking = any(profile.brake.duration > 0 for profile in result.profiles[0])
+            if limits is own and not braking:
+                recorded_count += recorded
+                passed_count += cubic
+    assert passed_count > 1500
+    assert recorded_count >= 0.99 * passed_count
 
 
 def test_limits_pickle_without_the_bounds_their_checks_derived():
@@ -495,15 +603,14 @@ def test_threads_plan_with_problems_of_their_own():
     assert failures == []
 
 
-def test_a_plan_far_along_the_clock_is_recorded_only_when_its_own_pieces_pass():
+def test_a_plan_far_along_the_clock_is_left_to_the_exact_check(monkeypatch):
     # ruckig plans at their own limits, started at 1e7 and 1e8 s: the pieces' widths there
     # round by an ulp of the time, which can take an acceleration 1e-8 beyond its limit. The
-    # conversion's screen judges the pieces the plan really has.
+    # conversion does not screen such plans; check_limits judges the pieces the plan has.
     from traj_node.core.ruckig_method import plan_ruckig
 
     rng = np.random.default_rng(1)
     names = ['a', 'b', 'c']
-    recorded_cases = 0
     for k in range(80):
         start_time = (1e7, 1e8)[k % 2]
         vmax, amax = rng.uniform(0.5, 3, 3), rng.uniform(0.5, 5, 3)
@@ -514,8 +621,6 @@ def test_a_plan_far_along_the_clock_is_recorded_only_when_its_own_pieces_pass():
              'time': start_time},
             {'positions': rng.uniform(-1, 1, 3), 'time': start_time + 1e-3}], limits)
         trajectory = plan_ruckig(request)
-        recorded = 'violations' in trajectory._cache
-        recorded_cases += recorded
-        if recorded:
-            assert exact_violations(trajectory, limits) == [], (k, start_time)
-    assert recorded_cases > 0
+        assert 'violations' not in trajectory._cache
+        assert_same_outcome(outcome(trajectory, limits),
+                            general_outcome(trajectory, limits, monkeypatch))

@@ -434,6 +434,104 @@ def _screen_reciprocals(limits, pieces, n):
     return found
 
 
+# How far (s) the pieces of a plan made of constant-jerk phases may run beyond the phases
+# they follow, for each layout of a PhaseScreen: the first allowing a plan's extension judges
+# it (plans from 0 lasting up to two minutes whose switches merged only where they repeat:
+# the first, whose bounds are narrowed by parts in 1e12 at most; longer plans or merged
+# switches: the second). A plan beyond the last is left to the exact check.
+PHASE_SCREEN_EXTENSIONS_S = (1e-13, 1e-11)
+# Limits up to this magnitude are moderate: a plan of at most a few hours within them has
+# no term of its polynomials anywhere near overflowing a double.
+MODERATE_LIMIT = 1e100
+
+
+class PhaseScreen:
+    r"""
+    The limit screen of plans made of constant-jerk phases (ruckig's), for one set of limits.
+
+    ``bounds`` is ``(vmax, vmin, amax, amin, jmax)``, finite (n,) arrays with maxima > 0 and
+    minima < 0; ``phases`` the number P of phases per joint. :meth:`passes` judges the
+    (4, n, P) rows of a plan's phases: per joint and phase the velocity and acceleration at
+    its start, its jerk, and the further velocity it reaches (its vertex, or the velocity
+    at the end of the motion). Those hold every value the phases take; the pieces of the
+    plan follow them, each up to an extension :math:`\delta` beyond its phase's ends (a
+    merged switch, the rounding of the clock), over which, on a plan whose phases pass, the
+    acceleration moves by at most :math:`j_{max} \delta` and the velocity by at most
+    :math:`(|a|_{max} + \tfrac{3}{2} j_{max} \delta)\,\delta`, plus the relative tolerance;
+    the jerk does not move. Each bound is narrowed by that and by :data:`SCREEN_MARGIN` (the
+    rounding of re-expanding the phases into pieces), so that a plan this passes has no
+    violation. ``moderate``: every limit is at most :data:`MODERATE_LIMIT` in magnitude.
+    """
+
+    def __init__(self, bounds, phases):
+        self.bounds = bounds
+        self.phases = phases
+        self.moderate = bool(max(np.abs(bound).max() for bound in bounds) <= MODERATE_LIMIT)
+        self._layouts = {}
+
+    @staticmethod
+    def allowance(extension):
+        """Return the extension (s) of the layout judging plans of ``extension``, or None."""
+        for allowed in PHASE_SCREEN_EXTENSIONS_S:
+            if extension <= allowed:
+                return allowed
+        return None
+
+    def passes(self, rows, allowed):
+        """
+        Whether the phase ``rows`` certainly meet the limits: True, or None (undecided).
+
+        ``allowed`` is an extension of :data:`PHASE_SCREEN_EXTENSIONS_S` (from
+        :meth:`allowance`). Three array operations; a NaN fails.
+        """
+        layout = self._layouts.get(allowed)
+        if layout is None:
+            layout = self._layouts[allowed] = self._layout(allowed)
+        upper, lower = layout
+        if lower is None:
+            ratio = np.abs(rows)
+            ratio *= upper
+        else:
+            ratio = np.maximum(rows * upper, rows * lower)
+        return True if ratio.max() <= 1.0 else None
+
+    def _layout(self, extension):
+        r"""
+        Return the reciprocal bounds ``(upper, lower)`` for pieces ``extension`` (s) beyond.
+
+        (4, n, P) each, for the rows velocity, acceleration, jerk, velocity: a value x
+        passes when :math:`\max(x u, x l) \le 1`. ``lower`` is None for symmetric limits.
+        """
+        vmax, vmin, amax, amin, jmax = self.bounds
+        slack = 1.0 + RELATIVE_TOLERANCE
+        velocity_drift = extension * (np.maximum(amax, -amin) * slack
+                                      + 1.5 * jmax * extension)
+        acceleration_drift = extension * jmax * slack
+        keep = 1.0 + RELATIVE_TOLERANCE - SCREEN_MARGIN
+        rows = [(_reciprocal(high * keep - drift, 1.0), _reciprocal(low * keep + drift, -1.0))
+                for high, low, drift in ((vmax, vmin, velocity_drift),
+                                         (amax, amin, acceleration_drift),
+                                         (jmax, -jmax, 0.0),
+                                         (vmax, vmin, velocity_drift))]
+        shape = (4, len(vmax), self.phases)
+        upper = np.array([u for u, _ in rows])[:, :, None]
+        lower = np.array([lo for _, lo in rows])[:, :, None]
+        symmetric = bool((lower == -upper).all())
+        upper = np.ascontiguousarray(np.broadcast_to(upper, shape))
+        return upper, (None if symmetric
+                       else np.ascontiguousarray(np.broadcast_to(lower, shape)))
+
+
+def _reciprocal(bound, side):
+    """
+    Return 1 / ``bound`` (n,), ``side`` (±1) times inf where the bound is not on its side.
+
+    A bound narrowed past 0 lets no value of that sign pass (nor 0: a NaN product).
+    """
+    with np.errstate(divide='ignore'):
+        return np.where(bound * side > 0, 1.0 / bound, side * np.inf)
+
+
 def record_within_limits(trajectory, limits):
     """
     Record that ``trajectory`` meets the velocity, acceleration and jerk ``limits``.
@@ -697,7 +795,8 @@ STRETCH_ATTEMPTS = 4
 
 __all__ = [
     'Extremum', 'check_limits', 'checked_part', 'checked_segments', 'exact_violations',
-    'extrema', 'record_within_limits', 'within_limits_cubic', 'within_limits_screen',
+    'extrema', 'PhaseScreen', 'record_within_limits', 'within_limits_cubic',
+    'within_limits_screen',
     'within_position_bounds',
     'required_time_scale', 'stretch_to_limits', 'violations', 'Trajectory',
 ]

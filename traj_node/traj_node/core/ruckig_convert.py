@@ -31,14 +31,15 @@ Three jobs, shared by the offline method (:mod:`ruckig_method`), the offline via
 """
 
 import functools
-from itertools import accumulate, chain
+from itertools import accumulate
 import math
 import re
+import struct
 
 import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
-from .limits import record_within_limits, within_limits_screen
+from .limits import PhaseScreen, record_within_limits
 from .trajectory import Trajectory
 from .validation import joint_vector
 
@@ -258,6 +259,19 @@ class RuckigProblem:
             self.input.minimum_duration = float(minimum_duration)
         if velocity_interface:
             self.input.control_interface = ruckig.ControlInterface.Velocity
+        self._screen = None
+        self._succeeded = (ruckig.Result.Working, ruckig.Result.Finished)
+
+    def screen(self):
+        """
+        Return the :class:`~traj_node.core.limits.PhaseScreen` of this problem's limits.
+
+        Made on first use and kept with the problem, whose limits are fixed (a problem is
+        reused only for the same limit values).
+        """
+        if self._screen is None:
+            self._screen = PhaseScreen(self.bounds, PROFILE_PHASES)
+        return self._screen
 
     def calculate(self, start, target, *, minimum_duration=None, where='', output=None):
         """
@@ -302,7 +316,7 @@ class RuckigProblem:
                 f'ruckig found no trajectory{where}: it returned result code {code}, which '
                 'its Python binding does not name (a calculation error)'
             ) from None
-        if result not in (self.ruckig.Result.Working, self.ruckig.Result.Finished):
+        if result not in self._succeeded:
             raise InfeasibleError(
                 f'ruckig found no trajectory{where}: {result.name} ({int(result.value)})')
         return output
@@ -342,27 +356,41 @@ class RuckigProblem:
 # first, every DoF's two brake phases before them.
 PROFILE_PHASES = 8
 PHASES = 10
+# The rows of the phase table, per DoF and phase: its start time, its start position,
+# velocity and acceleration, its jerk (the five read from ruckig); the further velocity the
+# phase reaches, for the limit screen (:func:`_screen_rows`); and the factors of the
+# re-expansion: half the acceleration, half the jerk, a sixth of the jerk.
+TABLE_ROWS = 9
 _NO_BRAKE = ([-np.inf, -np.inf], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
 # Array constants: an operation with a 0-d array costs less than one with a Python float.
 _TOLERANCE, _HALF, _SIX = np.array(MERGE_TOLERANCE_S), np.array(0.5), np.array(6.0)
+_ZERO = np.array(0.0)
+
+
+@functools.lru_cache(maxsize=64)
+def _packer(count):
+    """Return the Struct packing ``count`` doubles in native order (a float64 array's)."""
+    return struct.Struct(f'{count}d')
 
 
 def _phase_table(dof_profiles):
     """
     Every DoF's constant-jerk phases side by side: ``(table, brakes)``.
 
-    ``table`` is (5, n, P): per DoF and phase its local start time and start position,
-    velocity, acceleration and jerk. The phases are the seven profile phases and the tail
-    (constant final acceleration, zero jerk, what ruckig's at_time does after a DoF's own
-    profile ends), P = PROFILE_PHASES; when some DoF starts with a brake pre-profile, every
-    DoF's two brake phases come first, P = PHASES (:func:`_braking_phase_table`).
-    ``brakes`` is None when no DoF brakes, else the (n,) brake durations (>= 0). Phase
-    starts are nondecreasing along each row and every row starts at 0 (or at -inf: a brake
-    phase of a DoF without brake); a phase of zero duration starts where the next one does
-    (so it is never the last phase started by a time).
+    ``table`` is (TABLE_ROWS, n, P): per DoF and phase its local start time, start position,
+    velocity, acceleration and jerk, then the rows derived from them (see
+    :data:`TABLE_ROWS`; the screen's row is left 0). The phases are the seven profile
+    phases and the tail (constant final acceleration, zero jerk, what ruckig's at_time does
+    after a DoF's own profile ends), P = PROFILE_PHASES; when some DoF starts with a brake
+    pre-profile, every DoF's two brake phases come first, P = PHASES
+    (:func:`_braking_phase_table`). ``brakes`` is None when no DoF brakes, else the (n,)
+    brake durations (>= 0). Phase starts are nondecreasing along each row and every row
+    starts at 0 (or at -inf: a brake phase of a DoF without brake); a phase of zero
+    duration starts where the next one does (so it is never the last phase started by a
+    time).
     """
-    # Five flat lists of floats, DoF after DoF, and one array at the end: assigning lists
-    # into array slices (or converting nested lists) would cost more than the arithmetic.
+    # Five flat lists of floats, DoF after DoF, packed into the table at the end: converting
+    # the floats one at a time (np.array, np.fromiter) costs twice as much.
     starts, p, v, a, j = [], [], [], [], []
     for profile in dof_profiles:
         if profile.brake.duration > 0:
@@ -377,12 +405,19 @@ def _phase_table(dof_profiles):
         j += profile.j
         j.append(0.0)
     n = len(dof_profiles)
-    table = np.fromiter(chain(starts, p, v, a, j), dtype=float, count=5 * n * PROFILE_PHASES)
-    table = table.reshape(5, n, PROFILE_PHASES)
+    table = np.zeros((TABLE_ROWS, n, PROFILE_PHASES))
+    _packer(5 * n * PROFILE_PHASES).pack_into(table, 0, *starts, *p, *v, *a, *j)
     # The profile phases one after the other: sequential sums (an accumulation adds in
     # order, as a running clock does), seven starts after the first, the last the tail's.
     np.add.accumulate(table[0], axis=1, out=table[0])
+    _derive_rows(table)
     return table, None
+
+
+def _derive_rows(table):
+    """Fill in the re-expansion's rows of a phase table from its acceleration and jerk."""
+    np.multiply(table[3:5], _HALF, out=table[6:8])
+    np.divide(table[4], _SIX, out=table[8])
 
 
 def _braking_phase_table(dof_profiles):
@@ -416,8 +451,9 @@ def _braking_phase_table(dof_profiles):
         flat += profile.j
         flat.append(0.0)
     n = len(brakes)
-    table = np.fromiter(flat, dtype=float, count=n * 5 * PHASES)
-    table = np.ascontiguousarray(table.reshape(n, 5, PHASES).transpose(1, 0, 2))
+    table = np.zeros((TABLE_ROWS, n, PHASES))
+    table[:5] = np.array(flat).reshape(n, 5, PHASES).transpose(1, 0, 2)
+    _derive_rows(table)
     return table, np.array(brakes)
 
 
@@ -465,15 +501,17 @@ def _distinct_switches(switches, start_time):
     earlier ones lasted no longer than the gap): a piece follows the phase of the latest
     switch merged into it, extended back to its break.
     """
-    return _merged_switches(np.concatenate(([-np.inf], switches, [np.inf])), start_time)
+    return _merged_switches(np.concatenate(([-np.inf], switches, [np.inf])), start_time)[:2]
 
 
 def _merged_switches(padded, start_time):
     """
-    Compute :func:`_distinct_switches` of ``padded[1:-1]``.
+    Compute :func:`_distinct_switches` of ``padded[1:-1]``, and the spread of its runs.
 
     ``padded`` is the sorted switches between -inf and inf: with these two the tests
-    below mark the first and the last switch of every run at once.
+    below mark the first and the last switch of every run at once. Returns ``(breaks,
+    phase_times, spread)``: ``spread`` (s) is the largest distance of a piece's phase time
+    from its break, how far back a piece follows its phase before the phase starts.
     """
     # Vectorised: a switch starts a new piece when it is apart from the previous one. That
     # is the sequential rule below whenever every run of merged switches lies within the
@@ -484,17 +522,25 @@ def _merged_switches(padded, start_time):
     if not start_time:
         # From 0, switches apart by more than the tolerance are distinct on the clock too.
         breaks, phase_times = switches[apart[:-1]], switches[apart[1:]]
-        if (phase_times - breaks).max() <= MERGE_TOLERANCE_S:
-            return breaks, phase_times
-        return _distinct_switches_sequential(switches, start_time)
+        spread = float((phase_times - breaks).max())
+        if spread <= MERGE_TOLERANCE_S:
+            return breaks, phase_times, spread
+        return _with_spread(_distinct_switches_sequential(switches, start_time))
     shifted = padded + start_time
     apart &= shifted[1:] > shifted[:-1]
     breaks, phase_times = switches[apart[:-1]], switches[apart[1:]]
-    within = phase_times - breaks <= MERGE_TOLERANCE_S
+    gaps = phase_times - breaks
+    within = gaps <= MERGE_TOLERANCE_S
     within |= phase_times + start_time <= breaks + start_time
     if within.all():
-        return breaks, phase_times
-    return _distinct_switches_sequential(switches, start_time)
+        return breaks, phase_times, float(gaps.max())
+    return _with_spread(_distinct_switches_sequential(switches, start_time))
+
+
+def _with_spread(merged):
+    """Return ``(breaks, phase_times, spread)`` of ``merged``, ``(breaks, phase_times)``."""
+    breaks, phase_times = merged
+    return breaks, phase_times, float((phase_times - breaks).max())
 
 
 def _distinct_switches_sequential(switches, start_time):
@@ -515,7 +561,7 @@ def _distinct_switches_sequential(switches, start_time):
 
 
 def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time=0.0,
-                  limits=None):
+                  limits=None, screen=None):
     """
     Return the exact core :class:`Trajectory` of a single-section ruckig trajectory.
 
@@ -524,15 +570,27 @@ def to_trajectory(ruckig_trajectory, joint_names, *, method='ruckig', start_time
     joint, ``start_time`` plus that joint's brake pre-profile duration (0 when its start is
     within its limits), at most the duration.
 
-    With ``limits`` (a :class:`~traj_node.core.request.Limits`) and no joint braking, the
-    plan's velocity, acceleration and jerk are screened as its pieces are built, from the
-    values at hand (:func:`~traj_node.core.limits.within_limits_screen`, the screen that
-    :func:`~traj_node.core.limits.check_limits` would run on them); a plan it passes is
-    recorded as within them, and is not screened again.
+    With ``limits`` (a :class:`~traj_node.core.request.Limits` with velocity, acceleration
+    and jerk limits) and no joint braking, the plan's phases are screened against them
+    (:class:`~traj_node.core.limits.PhaseScreen`); a plan the screen passes is recorded as
+    within them, and :func:`~traj_node.core.limits.check_limits` does not check its
+    velocity, acceleration and jerk again. ``screen``: the PhaseScreen of these limits,
+    when the caller keeps one (:meth:`RuckigProblem.screen`).
     """
     table, brakes, duration = phases_of(ruckig_trajectory)
+    if limits is not None and screen is None and brakes is None:
+        screen = _screen_of(limits)
     return trajectory_from_phases(table, brakes, duration, joint_names, method=method,
-                                  start_time=start_time, limits=limits)
+                                  start_time=start_time, limits=limits, screen=screen)
+
+
+def _screen_of(limits):
+    """Return the PhaseScreen of ``limits``, or None when one of the three is missing."""
+    if limits.max_velocity is None or limits.max_acceleration is None or (
+            limits.max_jerk is None):
+        return None
+    return PhaseScreen((limits.max_velocity, limits.lower_velocity(), limits.max_acceleration,
+                        limits.lower_acceleration(), limits.max_jerk), PROFILE_PHASES)
 
 
 def phases_of(ruckig_trajectory):
@@ -568,9 +626,29 @@ def _piece_queries(n, pieces):
     return offsets, queries
 
 
+# How far (s) beyond the phases they follow the pieces of a converted plan run, besides the
+# spread of its merged switches: four ulps of its clock (the rounding of a piece's local
+# start, of its width, on the absolute clock too, and of the running sums of the phase
+# durations against ruckig's own integration).
+CLOCK_ULPS = 4
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_holds(n):
+    """Return (n,) read-only zeros: the hold times of a plan from 0 without brakes (shared)."""
+    holds = np.zeros(n)
+    holds.flags.writeable = False
+    return holds
+
+
 def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruckig',
-                           start_time=0.0, limits=None):
-    """:func:`to_trajectory` from what :func:`phases_of` read."""
+                           start_time=0.0, limits=None, screen=None):
+    """
+    Compute :func:`to_trajectory` from what :func:`phases_of` read.
+
+    ``screen`` is the :class:`~traj_node.core.limits.PhaseScreen` of ``limits`` (None: no
+    screen).
+    """
     n, count = table.shape[1:]
     size = n * count
     end = max(duration, ZERO_MOTION_DURATION_S)
@@ -590,7 +668,9 @@ def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruck
     padded[last + 1] = np.inf
     first = 0 if brakes is None else int(starts.searchsorted(0.0))  # after the -inf starts
     # 0 and end are always distinct (end >= 1e-9 and two ulps of the clock): >= 2 breaks.
-    breaks, phase_times = _merged_switches(padded[first:last + 2], start_time)
+    # The breaks are strictly increasing on the absolute clock too (the merge keeps them so,
+    # and the end is not before the first switch of its run).
+    breaks, phase_times, spread = _merged_switches(padded[first:last + 2], start_time)
     breaks[-1] = end  # (a new array)
     pieces = len(breaks) - 1
     # The phase that each piece follows, per DoF: the last phase starting at or before its
@@ -604,54 +684,101 @@ def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruck
     keys = (phase_times[:-1] + _TOLERANCE).searchsorted(table[0])
     keys += offsets
     index = keys.reshape(size)[1:].searchsorted(queries, 'right')     # (pieces, n)
-    # take, not fancy indexing: its (5, pieces, n) result is C-contiguous, so the arithmetic
-    # below runs on contiguous rows.
-    phase = table.reshape(5, size).take(index, axis=1)  # t, p, v, a, j per piece
     # The phase's cubic re-expanded about the piece start, tau after the phase start:
-    # q = p + v tau + a tau^2 / 2 + j tau^3 / 6 and its derivatives there (Horner's rule),
-    # each power's (pieces, n) coefficients contiguous, then laid out (pieces, n, 4). With
-    # limits, rows 4 to 9 of the buffer take the rows of the limit screen: the velocity
-    # (c1) and acceleration (2 c2) at the piece start and the jerk (6 c3), in place.
-    t0, p0, v0, a0, j0 = phase
+    # q = p + v tau + a tau^2 / 2 + j tau^3 / 6 and its derivatives there (Horner's rule,
+    # with the table's halves and sixth), each power's (pieces, n) coefficients contiguous,
+    # then laid out (pieces, n, 4). One buffer holds the phase rows of every piece (taken
+    # into it: C-contiguous rows, unlike fancy indexing's result) and, after them, the
+    # coefficients of powers 2, 1, 0: with the sixth of the jerk (power 3) before them, the
+    # four are equally spaced rows, read backwards.
+    buffer = np.empty((TABLE_ROWS + 3, pieces, n))
+    table.reshape(TABLE_ROWS, size).take(index, axis=1, out=buffer[:TABLE_ROWS], mode='wrap')
+    t0, p0, v0, a0 = buffer[0], buffer[1], buffer[2], buffer[3]
+    half_a, half_j = buffer[6], buffer[7]
+    sixth_j = buffer[TABLE_ROWS - 1]
     tau = breaks[:-1, None] - t0
-    screened = limits is not None and brakes is None
-    rows = np.empty((10 if screened else 4, pieces, n))
-    acceleration = rows[6] if screened else rows[2]
-    jerk_sixth = np.divide(j0, _SIX, out=rows[3])
-    term = tau * jerk_sixth
-    term += a0 * _HALF
+    term = sixth_j * tau
+    term += half_a
     term *= tau
     term += v0
     term *= tau
-    np.add(p0, term, out=rows[0])
-    term = j0 * _HALF
-    term *= tau
+    np.add(p0, term, out=buffer[TABLE_ROWS + 2])
+    term = half_j * tau
+    np.add(half_a, term, out=buffer[TABLE_ROWS])
     term += a0
     term *= tau
-    np.add(v0, term, out=rows[1])
-    np.multiply(tau, j0, out=acceleration)
-    acceleration += a0
-    np.multiply(acceleration, _HALF, out=rows[2])
-    coefficients = rows[:4].transpose(1, 2, 0).copy()
-    # Every joint's limits apply from the start (none brakes): a plan the screen passes has
-    # no violation, and check_limits need not screen it again.
+    np.add(v0, term, out=buffer[TABLE_ROWS + 1])
+    coefficients = buffer[TABLE_ROWS + 2:TABLE_ROWS - 2:-1].transpose(1, 2, 0).copy()
+    # Every joint's limits apply from the start (none brakes): a plan whose phases pass the
+    # screen has no violation, and check_limits need not screen it again. Its pieces run at
+    # most the spread of the merged switches and the clock's rounding beyond their phases
+    # (a clock too far along for the screen's extensions is left to the exact check). Its
+    # coefficients are then finite too: the values of its pieces and their terms are bounded
+    # by moderate limits over a clock of a few hours at most.
+    within = None
+    if screen is not None and brakes is None:
+        extension = spread + CLOCK_ULPS * math.ulp(abs(start_time) + end)
+        allowed = screen.allowance(extension)
+        if allowed is not None:
+            within = screen.passes(_screen_rows(table, end, allowed - extension), allowed)
     absolute = breaks + start_time if start_time else breaks
-    if screened:
-        # The widths of the pieces as the plan has them (on the absolute clock, whose
-        # rounding far along it differs from the local widths' by an ulp of the time).
-        rows[4] = rows[1]
-        rows[8] = j0
-        within = within_limits_screen(rows[4:], (absolute[1:] - absolute[:-1])[:, None],
-                                      limits)
     if brakes is None:
-        hold_from = np.empty(n)
-        hold_from.fill(start_time + 0.0)
+        hold_from = _zero_holds(n) if start_time == 0 else np.full(n, start_time + 0.0)
     else:
         hold_from = start_time + np.minimum(brakes, end)
-    trajectory = Trajectory._from_checked(
-        absolute, coefficients, joint_names,
-        method=method, waypoint_times=np.array((0.0 + start_time, end + start_time)),
-        limits_hold_from=hold_from)
-    if screened and within:
+    waypoint_times = np.array((0.0 + start_time, end + start_time))
+    if within and screen.moderate:
+        trajectory = Trajectory._of_parts(absolute, coefficients, joint_names, method,
+                                          waypoint_times, hold_from)
+    else:
+        trajectory = Trajectory._from_checked(
+            absolute, coefficients, joint_names, method=method, waypoint_times=waypoint_times,
+            limits_hold_from=hold_from)
+    if within:
         record_within_limits(trajectory, limits)
     return trajectory
+
+
+def _screen_rows(table, end, tail_allowance):
+    """
+    Return the (4, n, P) rows of the limit screen of a phase table without brakes.
+
+    Per DoF and phase the velocity, acceleration and jerk (the table's rows) and the further
+    velocity the phase reaches, computed into the table's screen row: where the
+    acceleration changes sign inside the phase (a change that needs a jerk, the divisor)
+    the velocity there, :math:`v - a^2 / (2 j)`, else the start velocity (a vertex at an
+    end is the neighbouring phase's start); for the tail, the velocity at ``end`` (the
+    tail keeps its acceleration). The velocity and acceleration at a phase's end are the
+    next phase's start (ruckig integrates them so), the tail's start the final state. A
+    tail starting less than ``tail_allowance`` (s) before the end (the joints ending
+    together) reaches no further than its start velocity and the screen's extension.
+    """
+    n, count = table.shape[1:]
+    size = n * count
+    # On the rows laid end to end (contiguous: a strided view costs twice as much): each
+    # phase with the next, the tail with the next DoF's first phase (masked out: the tail's
+    # further velocity is its start velocity, 0 for the last DoF, or its end velocity below).
+    v, a, jerk, half_a = (table[row].reshape(size) for row in (2, 3, 4, 6))
+    further = table[5]
+    vertex = further.reshape(size)[:-1]
+    inside = a[:-1] * a[1:] < _ZERO
+    inside &= _phase_pairs(n, count)
+    further.fill(0.0)
+    np.divide(a[:-1] * half_a[:-1], jerk[:-1], out=vertex, where=inside)
+    np.subtract(v[:-1], vertex, out=vertex)
+    tail_starts = table[0, :, -1]
+    if tail_starts.min() < end - tail_allowance:
+        tail = further[:, -1]
+        np.subtract(end, tail_starts, out=tail)
+        tail *= table[3, :, -1]
+        tail += table[2, :, -1]
+    return table[2:6]
+
+
+@functools.lru_cache(maxsize=64)
+def _phase_pairs(n, count):
+    """(n count - 1,) bool, read-only: which neighbours on the flat rows are one DoF's."""
+    pairs = np.ones(n * count - 1, dtype=bool)
+    pairs[count - 1::count] = False
+    pairs.flags.writeable = False
+    return pairs

@@ -98,7 +98,8 @@ def plan_ruckig(request):
     times = request.times
     if times is not None:
         minimum = max(minimum or 0.0, float(times[1] - times[0]))
-    result = _problem(names, bounds, settings, minimum).calculate(start, target)
+    problem = _problem(names, bounds, settings, minimum)
+    result = problem.calculate(start, target)
     start_time = 0.0 if times is None else float(times[0])
     return to_trajectory(result, names, method='ruckig', start_time=start_time,
-                         limits=request.limits)
+                         limits=request.limits, screen=problem.screen())

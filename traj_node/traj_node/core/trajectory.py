@@ -428,6 +428,29 @@ class Trajectory:
         self._cache = {}
         return self
 
+    @classmethod
+    def _of_parts(cls, breaks, coefficients, joint_names, method, waypoint_times,
+                  limits_hold_from):
+        """
+        Return a Trajectory of parts whose validity their construction guarantees.
+
+        For a converter that builds strictly increasing float ``breaks``, finite ``(K, n,
+        d + 1)`` coefficients, the ``waypoint_times`` array and finite ``(n,)`` float
+        ``limits_hold_from`` that nothing else changes (or None) from a checked request,
+        and says so: nothing is checked or copied, the hold times are made read-only.
+        """
+        self = cls.__new__(cls)
+        self.joint_names = joint_names
+        self.breaks = breaks
+        self.coefficients = coefficients
+        self.method = method
+        self.waypoint_times = waypoint_times
+        if limits_hold_from is not None:
+            limits_hold_from.flags.writeable = False
+        self._limits_hold_from = limits_hold_from
+        self._cache = {}
+        return self
+
     def __getstate__(self):
         """
         Return the state to pickle: without the cached derivative tables.
