@@ -624,3 +624,24 @@ def test_a_plan_far_along_the_clock_is_left_to_the_exact_check(monkeypatch):
         assert 'violations' not in trajectory._cache
         assert_same_outcome(outcome(trajectory, limits),
                             general_outcome(trajectory, limits, monkeypatch))
+
+
+def test_a_bound_the_screen_narrows_past_zero_passes_nothing_and_numpy_does_not_warn():
+    # max_velocity 5e-13 against max_acceleration 10: over the 1e-13 s by which pieces may run
+    # beyond their phases the velocity can move by 1e-12, more than the limit. The screen's
+    # bound is narrowed past 0 (an infinite reciprocal, whose product with a zero velocity is
+    # NaN): nothing passes it, the exact check judges the plan, and no RuntimeWarning is
+    # printed on the way.
+    import warnings
+
+    request = PlanRequest.create('ruckig', ['j'], [{'positions': [0.0]}, {'positions': [1e-13]}],
+                                 {'max_velocity': [5e-13], 'max_acceleration': [10.0],
+                                  'max_jerk': [100.0]})
+    screen = rc._screen_of(request.limits)
+    assert screen.passes(np.zeros((4, 1, rc.PROFILE_PHASES)), 1e-13) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        trajectory = plan(request)
+    assert exact_violations(trajectory, request.limits) == []
+    assert trajectory.duration > 0.2  # 1e-13 rad at 5e-13 rad/s at most
+    assert trajectory(trajectory.end_time) == pytest.approx([1e-13], abs=1e-16)

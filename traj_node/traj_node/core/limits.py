@@ -487,7 +487,16 @@ class PhaseScreen:
         layout = self._layouts.get(allowed)
         if layout is None:
             layout = self._layouts[allowed] = self._layout(allowed)
-        upper, lower = layout
+        upper, lower, closed = layout
+        if closed:
+            # A bound narrowed past 0 is an infinite reciprocal: its product with a 0 is NaN,
+            # which fails, as it should; numpy is not to warn about it.
+            with np.errstate(invalid='ignore'):
+                return self._passes(rows, upper, lower)
+        return self._passes(rows, upper, lower)
+
+    @staticmethod
+    def _passes(rows, upper, lower):
         if lower is None:
             ratio = np.abs(rows)
             ratio *= upper
@@ -497,10 +506,12 @@ class PhaseScreen:
 
     def _layout(self, extension):
         r"""
-        Return the reciprocal bounds ``(upper, lower)`` for pieces ``extension`` (s) beyond.
+        Return the reciprocal bounds ``(upper, lower, closed)`` for pieces ``extension`` beyond.
 
         (4, n, P) each, for the rows velocity, acceleration, jerk, velocity: a value x
-        passes when :math:`\max(x u, x l) \le 1`. ``lower`` is None for symmetric limits.
+        passes when :math:`\max(x u, x l) \le 1`. ``lower`` is None for symmetric limits;
+        ``closed``: some bound was narrowed past 0 (an infinite reciprocal), so that no
+        value passes it.
         """
         vmax, vmin, amax, amin, jmax = self.bounds
         slack = 1.0 + RELATIVE_TOLERANCE
@@ -517,9 +528,10 @@ class PhaseScreen:
         upper = np.array([u for u, _ in rows])[:, :, None]
         lower = np.array([lo for _, lo in rows])[:, :, None]
         symmetric = bool((lower == -upper).all())
+        closed = not (np.isfinite(upper).all() and np.isfinite(lower).all())
         upper = np.ascontiguousarray(np.broadcast_to(upper, shape))
         return upper, (None if symmetric
-                       else np.ascontiguousarray(np.broadcast_to(lower, shape)))
+                       else np.ascontiguousarray(np.broadcast_to(lower, shape))), closed
 
 
 def _reciprocal(bound, side):
