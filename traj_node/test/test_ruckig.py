@@ -591,10 +591,34 @@ def test_ruckig_failures_are_infeasible_errors_naming_the_code():
     with pytest.raises(InfeasibleError, match='result code -101.*stretch: still infeasible '
                                               'with every waypoint time scaled by 1.07374e'):
         plan(timed, stretch=True)
-    # A failed profile calculation ("error in step 1") is infeasible too, naming the joint.
+    # A failed profile calculation ("error in step 1") is infeasible too, naming the joint
+    # and the limit far too small for its distance (3.47e8 / 0.0965: 3.6e9 s at least).
     far = dict(request, waypoints=[start, {'positions': [3.4713074e8, 1.38167613e4]}],
                limits={'max_velocity': 0.09650197, 'max_acceleration': 0.14992462,
                        'max_jerk': 5.18458745})
-    with pytest.raises(InfeasibleError, match='ruckig found no trajectory: error in step 1, '
-                                              "joint 'a'"):
+    with pytest.raises(InfeasibleError, match=(
+            r"^ruckig found no trajectory: joint 'a' moves 3\.47131e\+08 under max_velocity "
+            r'0\.096502, max_acceleration 0\.149925 and max_jerk 5\.18459, which takes at '
+            r'least 3\.59714e\+09 s from rest to rest: more than the 7600 s ruckig plans \(a '
+            r"limit far too small for the motion\?\); ruckig: error in step 1, joint 'a'")):
         plan(far)
+
+
+@pytest.mark.parametrize('limits, message', [
+    ({'max_velocity': [1e-300], 'max_acceleration': [1.0], 'max_jerk': [10.0]},
+     "joint 'j' moves 1 under max_velocity 1e-300, max_acceleration 1 and max_jerk 10, which "
+     'takes at least 1e+300 s from rest to rest'),
+    ({'max_velocity': [1.0], 'max_acceleration': [1e-300], 'max_jerk': [1.0]},
+     "joint 'j' moves 1 under max_velocity 1, max_acceleration 1e-300 and max_jerk 1, which "
+     'takes at least 2e+150 s from rest to rest'),
+    ({'max_velocity': [1e300], 'max_acceleration': [1e300], 'max_jerk': [1e300]},
+     'its profile calculation failed on magnitudes far apart (limits far too large for the '
+     'motion, or too small; give realistic limits)'),
+])
+def test_limits_ruckig_cannot_plan_with_are_explained(limits, message):
+    request = {'method': 'ruckig', 'joint_names': ['j'],
+               'waypoints': [{'positions': [0.0]}, {'positions': [1.0]}], 'limits': limits}
+    with pytest.raises(InfeasibleError) as error:
+        plan(request)
+    assert str(error.value).startswith(f'ruckig found no trajectory: {message}')
+    assert '; ruckig: error in step 1' in str(error.value)

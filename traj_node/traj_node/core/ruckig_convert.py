@@ -257,6 +257,7 @@ class RuckigProblem:
             self.input.duration_discretization = ruckig.DurationDiscretization.Discrete
         if minimum_duration is not None:
             self.input.minimum_duration = float(minimum_duration)
+        self.velocity_interface = bool(velocity_interface)
         if velocity_interface:
             self.input.control_interface = ruckig.ControlInterface.Velocity
         self._screen = None
@@ -301,7 +302,8 @@ class RuckigProblem:
             if text.startswith('error in step'):
                 # A failed profile calculation (step 1: per-DoF times, step 2: synchronised
                 # profiles), not a malformed input: typically magnitudes far apart.
-                raise InfeasibleError(f'ruckig found no trajectory{where}: {text}') from None
+                raise InfeasibleError(f'ruckig found no trajectory{where}: '
+                                      f'{self._step_failure(start, target, text)}') from None
             raise InvalidInputError(f'ruckig rejected the input{where}: {text}') from None
         except ValueError as error:
             code = unknown_result_code(error)
@@ -344,6 +346,37 @@ class RuckigProblem:
             return f'{text} (its minimum duration is {minimum:.6g} s)'
         return (f'{text} (every joint alone needs at most {needs[j]:.6g} s: synchronising '
                 'the joints or rounding to the control period lengthens it)')
+
+    def _step_failure(self, start, target, text):
+        """
+        Explain a failed profile calculation, with ruckig's own ``text`` after it.
+
+        A joint whose distance, travelled from rest to rest, would outlast
+        :data:`RUCKIG_MAX_DURATION_S` under its limits (at least ``max(d / v, 2 sqrt(d / a),
+        (32 d / j)^(1/3))`` for a distance d) has a limit far too small for it, and the
+        explanation names it (not for a velocity-interface problem, which has no distance).
+        Otherwise the magnitudes are far apart the other way (every limit of a joint above
+        1e17 for a 1 m motion fails, one alone does not).
+        """
+        if self.velocity_interface:
+            return text
+        distance = np.abs(np.asarray(target[0], float) - np.asarray(start[0], float))
+        vmax, vmin, amax, amin, jmax = (np.asarray(bound, float) for bound in self.bounds)
+        velocity = np.where(np.asarray(target[0]) >= np.asarray(start[0]), vmax, -vmin)
+        acceleration = np.minimum(amax, -amin)
+        with np.errstate(divide='ignore', over='ignore', invalid='ignore'):
+            needs = np.maximum.reduce([distance / velocity,
+                                       2 * np.sqrt(distance / acceleration),
+                                       np.cbrt(32 * distance / jmax)])
+        j = int(np.argmax(needs))
+        if needs[j] > RUCKIG_MAX_DURATION_S:
+            return (f"joint '{self.joint_names[j]}' moves {distance[j]:.6g} under max_velocity "
+                    f'{velocity[j]:.6g}, max_acceleration {acceleration[j]:.6g} and max_jerk '
+                    f'{jmax[j]:.6g}, which takes at least {needs[j]:.6g} s from rest to rest: '
+                    f'more than the {RUCKIG_MAX_DURATION_S:g} s ruckig plans (a limit far too '
+                    f'small for the motion?); ruckig: {text}')
+        return (f'its profile calculation failed on magnitudes far apart (limits far too large '
+                f'for the motion, or too small; give realistic limits); ruckig: {text}')
 
     def _named(self, error):
         text = ' '.join(str(error).replace('[ruckig]', '').split())
