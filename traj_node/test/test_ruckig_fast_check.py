@@ -564,17 +564,28 @@ def test_a_reused_problem_plans_what_a_fresh_one_plans(monkeypatch):
             assert_same_plan(reused, fresh_plan(request, monkeypatch))
 
 
-def test_limit_values_changed_in_place_are_planned_with(monkeypatch):
+def test_limit_values_cannot_change_in_place_and_new_limits_are_planned_with(monkeypatch):
+    # The checks derive their bounds once per Limits (Limits.derived): its arrays are its own
+    # and read-only, so that what they derived stays true. New values are a new Limits.
+    import dataclasses
+
     rng = np.random.default_rng(12)
     names = [f'j{i}' for i in range(4)]
-    request = moving_request(rng, names, {'max_velocity': np.full(4, 2.0),
+    velocity = np.full(4, 2.0)
+    request = moving_request(rng, names, {'max_velocity': velocity,
                                           'max_acceleration': np.full(4, 4.0),
                                           'max_jerk': np.full(4, 30.0)})
     before = plan(request)
-    request.limits.max_velocity[:] = 1.0       # the same Limits object, new values
-    after = plan(request)
+    with pytest.raises(ValueError, match='read-only'):
+        request.limits.max_velocity[:] = 1.0
+    velocity[:] = 1.0                      # the caller's array is not the Limits' own
+    assert_array_equal(request.limits.max_velocity, 2.0)
+    assert_same_plan(plan(request), before)
+    slower = dataclasses.replace(request, limits=Limits.create(
+        names, max_velocity=1.0, max_acceleration=4.0, max_jerk=30.0))
+    after = plan(slower)
     assert after.duration > before.duration
-    assert_same_plan(after, fresh_plan(request, monkeypatch))
+    assert_same_plan(after, fresh_plan(slower, monkeypatch))
 
 
 def test_threads_plan_with_problems_of_their_own():

@@ -100,7 +100,12 @@ class Limits:
             min_position=lower,
             max_position=upper,
         )
-        # Checked here for these joints: the planners need not check the arrays again.
+        # Checked here for these joints: the planners need not check the arrays again, and
+        # what the checks derive from them once (:meth:`derived`) stays true: the arrays are
+        # the Limits' own and read-only.
+        for value in limits.__dict__.values():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
         object.__setattr__(limits, 'checked_for', len(names))
         return limits
 
@@ -227,7 +232,7 @@ def _position_bounds(min_position, max_position, names):
             j = int(np.argmax(np.isnan(array)))
             raise InvalidInputError(f"{name} of joint '{names[j]}' is NaN: must be a number "
                                     '(inf for no bound)')
-        bounds.append(array)
+        bounds.append(np.array(array, dtype=float))  # the Limits' own (made read-only)
     lower, upper = bounds
     if (lower > upper).any():
         j = int(np.argmax(lower > upper))
