@@ -518,3 +518,7 @@ def test_a_path_of_many_blended_segments_is_the_sum_of_its_segments():
                       (state.third_derivatives, third), (state.angular_rates, angular)]:
         assert_allclose(got, want, atol=1e-12, rtol=0)
     assert_allclose(state.s, clipped, atol=0)
+    # A NaN parameter (sorted after every other) gives NaN, as the sum does, not the path's end.
+    unknown = path.state(np.array([0.1, np.nan, 0.2]))
+    assert np.isnan(unknown.positions[1]).all() and np.isnan(unknown.rotations[1]).all()
+    assert np.isfinite(unknown.positions[[0, 2]]).all()

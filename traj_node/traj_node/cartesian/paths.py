@@ -386,8 +386,14 @@ class Path:
                                                              seg.rotation_angle * u)
         back = np.empty(count, dtype=int)
         back[order] = np.arange(count)
-        return PathState(s, positions[back], rotation[back], tangents[back], curvatures[back],
-                         angular[back], third[back])
+        state = PathState(s, positions[back], rotation[back], tangents[back], curvatures[back],
+                          angular[back], third[back])
+        unknown = np.isnan(s)
+        if unknown.any():  # sorted last, as if past every span: NaN, as the sum would give
+            for values in (state.positions, state.rotations, state.tangents, state.curvatures,
+                           state.angular_rates, state.third_derivatives):
+                values[unknown] = np.nan
+        return state
 
     def window_parameters(self, count=None):
         r"""
