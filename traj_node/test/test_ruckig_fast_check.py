@@ -656,3 +656,45 @@ def test_a_bound_the_screen_narrows_past_zero_passes_nothing_and_numpy_does_not_
     assert exact_violations(trajectory, request.limits) == []
     assert trajectory.duration > 0.2  # 1e-13 rad at 5e-13 rad/s at most
     assert trajectory(trajectory.end_time) == pytest.approx([1e-13], abs=1e-16)
+
+
+def test_a_piece_pulled_back_by_the_sequential_merge_is_left_to_the_exact_check():
+    """
+    Check the screen's extension where the sequential merge gives a piece a later phase.
+
+    Three joints' switches at b, b + 5e-14 (merged with it) and b + 1.04e-12, where joint c
+    starts ramping its acceleration down from the limit: the last is a new break (more than
+    1e-12 after b) but within the tolerance of the run's last switch, so the piece from b
+    follows c's ramp 1.04e-12 s before it starts and reaches 1 + 9.4e-9 times
+    max_acceleration there (jerk 9000). The run itself is 5e-14 wide; the screen must judge
+    the plan by the pull-back instead (and leave it to the exact check, which refuses it).
+    """
+    from types import SimpleNamespace
+
+    def profile(durations, jerks):
+        p, v, a = [0.0], [0.0], [0.0]
+        for t, j in zip(durations, jerks):   # ruckig's integration of each phase
+            p.append(p[-1] + t * (v[-1] + t * (a[-1] / 2 + t * j / 6)))
+            v.append(v[-1] + t * (a[-1] + t * j / 2))
+            a.append(a[-1] + t * j)
+        return SimpleNamespace(t=list(durations), j=list(jerks), p=p, v=v, a=a,
+                               brake=SimpleNamespace(duration=0.0))
+
+    amax, jmax, end = 1.0, 9000.0, 2.0
+    ramp = amax / jmax
+    ramping = [1.0 - ramp, ramp, ramp, end - 1.0 - ramp, 0.0, 0.0, 0.0]
+    c = profile(ramping, [0.0, jmax, -jmax, 0.0, 0.0, 0.0, 0.0])
+    b = 1.0 - 1.04e-12           # 1.04e-12 before c's ramp down starts
+    a_ = profile([b, end - b, 0, 0, 0, 0, 0], [0.0] * 7)
+    b_ = profile([b + 5e-14, end - b - 5e-14, 0, 0, 0, 0, 0], [0.0] * 7)
+    names = ['a', 'b', 'c']
+    limits = Limits.create(names, max_velocity=1.0, max_acceleration=amax, max_jerk=jmax)
+    table, brakes = rc._phase_table([a_, b_, c])
+    trajectory = rc.trajectory_from_phases(table, brakes, end, names, limits=limits,
+                                           screen=rc._screen_of(limits))
+    fresh = Trajectory(trajectory.breaks, trajectory.coefficients, names)
+    (worst,) = [ratio for ratio, _, _ in exact_violations(fresh, limits)]
+    assert 1 + 5e-9 < worst < 1 + 2e-8
+    assert 'violations' not in trajectory._cache    # not recorded as within the limits
+    with pytest.raises(LimitViolationError, match="^acceleration of joint 'c' reaches 1 at"):
+        check_limits(trajectory, limits)

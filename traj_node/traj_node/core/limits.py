@@ -437,8 +437,9 @@ def _screen_reciprocals(limits, pieces, n):
 # How far (s) the pieces of a plan made of constant-jerk phases may run beyond the phases
 # they follow, for each layout of a PhaseScreen: the first allowing a plan's extension judges
 # it (plans from 0 lasting up to two minutes whose switches merged only where they repeat:
-# the first, whose bounds are narrowed by parts in 1e12 at most; longer plans or merged
-# switches: the second). A plan beyond the last is left to the exact check.
+# the first, whose bounds are narrowed by 1e-13 s of acceleration or jerk, parts in 1e12 for
+# limit ratios of about ten; longer plans, to 16384 s on the clock, or merged switches: the
+# second). A plan beyond the last is left to the exact check.
 PHASE_SCREEN_EXTENSIONS_S = (1e-13, 1e-11)
 # Limits up to this magnitude are moderate: a plan of at most a few hours within them has
 # no term of its polynomials anywhere near overflowing a double.
@@ -549,9 +550,9 @@ def record_within_limits(trajectory, limits):
     Record that ``trajectory`` meets the velocity, acceleration and jerk ``limits``.
 
     For a planner that screened the plan as it built it (:func:`within_limits_screen` on
-    every piece and joint, the plan's limits applying from its start): :func:`violations`
-    for these limits then finds nothing without computing it again. Positions are still
-    checked.
+    every piece and joint, or :class:`PhaseScreen` on the phases the pieces follow, the
+    plan's limits applying from its start): :func:`violations` for these limits then finds
+    nothing without computing it again. Positions are still checked.
     """
     trajectory._cache['violations'] = (limits, [])
 

@@ -571,9 +571,18 @@ def _merged_switches(padded, start_time):
 
 
 def _with_spread(merged):
-    """Return ``(breaks, phase_times, spread)`` of ``merged``, ``(breaks, phase_times)``."""
+    """
+    Return ``(breaks, phase_times, spread)`` of the sequential merge's ``(breaks, phase_times)``.
+
+    There a run is measured from its first switch, so the next break may come within the
+    tolerance of the run's last switch, and the phase lookup (phases starting up to the
+    tolerance after a piece's phase time) may then give the piece before it the phase of that
+    next break: the piece runs up to twice the tolerance before its phase, whatever the width
+    of its own run. The spread counts that.
+    """
     breaks, phase_times = merged
-    return breaks, phase_times, float((phase_times - breaks).max())
+    return breaks, phase_times, max(float((phase_times - breaks).max()),
+                                    2 * MERGE_TOLERANCE_S)
 
 
 def _distinct_switches_sequential(switches, start_time):
@@ -749,7 +758,7 @@ def trajectory_from_phases(table, brakes, duration, joint_names, *, method='ruck
     # coefficients are then finite too: the values of its pieces and their terms are bounded
     # by moderate limits over a clock of a few hours at most.
     within = None
-    if screen is not None and brakes is None:
+    if screen is not None and brakes is None and limits is not None:
         extension = spread + CLOCK_ULPS * math.ulp(abs(start_time) + end)
         allowed = screen.allowance(extension)
         if allowed is not None:
