@@ -404,6 +404,29 @@ def test_plan_cartesian_starts_where_the_goal_would_from_fresh_joint_states(ros)
     np.testing.assert_allclose(named.trajectory.points[0].positions, [0.3, 1.25], atol=1e-12)
 
 
+def test_plan_cartesian_before_any_commanded_state_starts_at_fresh_joint_states(ros):
+    # Without initial_positions a goal's first start is the measured state: the plan's too.
+    from sensor_msgs.msg import JointState
+
+    Harness(ros, initial_positions=None, scale_infeasible_timing=True)
+    x, y, _ = tip(*START)
+    line = [segment(CartesianSegment.LIN, x - 0.05, y)]
+    blind = ros.call(PlanCartesian, 'traj_node/plan_cartesian', plan_request(line), timeout=15)
+    assert (blind.success, blind.error_code) == (False, Result.INVALID)
+    assert blind.message == ('start is empty and there is no commanded state or fresh '
+                             'joint_states yet: name every joint (alpha, beta)')
+    driver = ros.client.create_publisher(JointState, 'joint_states', 10)
+    message = JointState(name=['alpha', 'beta'], position=[0.35, 1.2])
+    ros.spin_until(lambda: (driver.publish(message),
+                            ros.node.runner.measured_positions is not None)[1],
+                   what='the reading')
+    response = ros.call(PlanCartesian, 'traj_node/plan_cartesian', plan_request(line),
+                        timeout=15)
+    assert response.success, response.message
+    np.testing.assert_allclose(response.trajectory.points[0].positions, [0.35, 1.2],
+                               atol=1e-12)
+
+
 def test_plan_cartesian_failures_answer_with_their_codes(ros):
     Harness(ros)
     x, y, _ = tip(*START)

@@ -357,14 +357,15 @@ class CartesianActionServer(GoalActionServer):
 
         Where a goal sent now would start: the commanded state, at rest re-synchronised to
         fresh joint_states beyond ``min_resync_distance`` (refused beyond
-        ``max_resync_distance``, as the goal would be), with the positions ``start`` names
+        ``max_resync_distance``, as the goal would be), or before any commanded state the
+        fresh joint_states, with the positions ``start`` names
         (velocities ignored: a named start is at rest; the named joints' measured gaps do not
         count).
         """
         config = self.node.config
         runner = self.node.runner
         names, positions = list(start.name), list(start.position)
-        commanded, _ = runner.commanded_and_measured()
+        commanded, measured = runner.commanded_and_measured()
         if names and len(positions) != len(names):
             raise InvalidInputError(f'start.position has {len(positions)} values: expected '
                                     f'{len(names)} (one per start.name)')
@@ -378,11 +379,16 @@ class CartesianActionServer(GoalActionServer):
                 raise InvalidInputError(f'start.position[{j}] is {positions[j]:g}: must be '
                                         'finite')
         if commanded is None:
-            if set(names) != set(config.joint_names):
+            # Before any commanded state a goal starts at the measured one, when it is fresh.
+            if measured is not None:
+                commanded = State.at_rest(np.array(measured[0], dtype=float))
+            elif set(names) != set(config.joint_names):
                 raise InvalidInputError(
-                    'start names only some joints and there is no commanded state yet: name '
-                    f"every joint ({', '.join(config.joint_names)})")
-            commanded = State.at_rest(np.zeros(len(config.joint_names)))
+                    f"start {'is empty' if not names else 'names only some joints'} and there "
+                    'is no commanded state or fresh joint_states yet: name every joint '
+                    f"({', '.join(config.joint_names)})")
+            else:
+                commanded = State.at_rest(np.zeros(len(config.joint_names)))
         else:
             named = np.isin(config.joint_names, names)
             with runner.lock:

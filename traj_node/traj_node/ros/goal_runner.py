@@ -140,7 +140,8 @@ class _PausedGoal(_Waypoints):
     "joint" or "cartesian" (re-planned through its ``poses`` by ``plan_poses``); ``times``
     (M,), for a timed joint goal, are the waypoints' times after the resume's start (None:
     the planner times them). ``start_stamp`` is the ROS time a joint goal's ``header.stamp``
-    asked it to start at, when it was paused before then: the resume waits for it too.
+    asked it to start at, when it was paused before it had started (waiting for its stamp or
+    for its switch): the resume starts there too, or at once when that time has passed.
     """
 
     goal_id: str
