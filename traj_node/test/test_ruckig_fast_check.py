@@ -230,8 +230,8 @@ def random_moving_problem(rng, joints):
     amax = rng.uniform(1, 6, joints) * scale * 10.0 ** rng.uniform(-1, 1)
     jmax = rng.uniform(5, 50, joints) * amax * 10.0 ** rng.uniform(-1, 1)
     asymmetric = rng.random() < 0.3
-    vmin = -vmax * rng.uniform(0.5, 1.5, joints) if asymmetric else -vmax
-    amin = -amax * rng.uniform(0.5, 1.5, joints) if asymmetric else -amax
+    vmin = -vmax * 10.0 ** rng.uniform(-1, 1, joints) if asymmetric else -vmax
+    amin = -amax * 10.0 ** rng.uniform(-1, 1, joints) if asymmetric else -amax
     kind = rng.choice(['inside', 'boundary', 'outside'], p=[0.5, 0.35, 0.15])
     a0 = rng.uniform(amin, amax) * (0.5 if kind == 'inside' else 1.0)
     v0 = rng.uniform(vmin, vmax) * 0.5
@@ -261,12 +261,13 @@ def test_the_phase_screen_passes_only_plans_the_exact_check_passes(monkeypatch):
     """
     Check the conversion's phase screen against the exact check, on 3000 random plans.
 
-    Random moving states inside, on and beyond the limits, every synchronisation; each plan
-    judged under its own limits (ruckig plans at them) and, for a share, under limits at its
-    own peaks and just around them (the tolerance's edge). A plan the screen records has no
+    Random moving states inside, on and beyond the limits (asymmetric by up to 10x), every
+    synchronisation, a third of the plans far along the clock (to 2e4 s); each plan judged
+    under its own limits (ruckig plans at them) and, for a share, under limits at its own
+    peaks and just around them (the tolerance's edge). A plan the screen records has no
     violation (the exact extrema) and passes the cubic screen of check_limits on the
-    finished plan; and under its own limits the screen decides nearly every plan the cubic
-    screen passes (not all: its bounds are narrowed by the drift of pieces beyond their
+    finished plan; and under its own limits, from 0, the screen decides nearly every plan the
+    cubic screen passes (not all: its bounds are narrowed by the drift of pieces beyond their
     phases, which the cubic screen judges exactly).
     """
     rng = np.random.default_rng(2024)
@@ -294,8 +295,11 @@ def test_the_phase_screen_passes_only_plans_the_exact_check_passes(monkeypatch):
                     names, max_velocity=found['velocity'] * factor,
                     max_acceleration=found['acceleration'] * factor,
                     max_jerk=found['jerk'] * factor), None))
+        # A third of the plans far along the clock (to 2e4 s: beyond 16384 s none is screened).
+        start_time = float(rng.uniform(0, 2e4)) if k % 3 == 1 else 0.0
         for limits, layout in judged:
-            screened = rc.to_trajectory(result, names, limits=limits, screen=layout)
+            screened = rc.to_trajectory(result, names, limits=limits, screen=layout,
+                                        start_time=start_time)
             recorded = 'violations' in screened._cache
             fresh = Trajectory(screened.breaks, screened.coefficients, names,
                                limits_hold_from=screened.limits_hold_from)
@@ -306,11 +310,11 @@ def test_the_phase_screen_passes_only_plans_the_exact_check_passes(monkeypatch):
                 assert_same_outcome(outcome(screened, limits),
                                     general_outcome(fresh, limits, monkeypatch))
             braking = any(profile.brake.duration > 0 for profile in result.profiles[0])
-            if limits is own and not braking:
+            if limits is own and not braking and not start_time:
                 recorded_count += recorded
                 passed_count += cubic
-    assert passed_count > 1500
-    assert recorded_count >= 0.99 * passed_count
+    assert passed_count > 1000
+    assert recorded_count >= 0.99 * passed_count, (recorded_count, passed_count)
 
 
 def test_limits_pickle_without_the_bounds_their_checks_derived():
