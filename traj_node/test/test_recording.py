@@ -534,3 +534,36 @@ def test_csv_refuses_joint_names_it_cannot_hold_and_compare_reads_any_csv_name(t
         (tmp_path / name).write_text(content)
         with pytest.raises(InvalidInputError, match=match):
             load_motion(tmp_path / name)
+
+
+def test_the_buffer_keeps_a_sample_in_a_few_bytes_a_value_and_records_on_after_a_read():
+    # 20 000 samples of 7 joints with velocities (a 1 kHz recording of 20 s): 8 bytes a stamp
+    # and 8 a value, so about 2.4 MB; as Python objects (an array per field and an int per
+    # stamp) it took about three times as much.
+    import tracemalloc
+
+    names = [f'j{k}' for k in range(7)]
+    rng = np.random.default_rng(5)
+    positions, velocities = rng.normal(size=(20_000, 7)), rng.normal(size=(20_000, 7))
+    rows = [(p.tolist(), v.tolist()) for p, v in zip(positions, velocities)]
+    buffer = RecordingBuffer(names)
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    for k, (p, v) in enumerate(rows[:10_000]):
+        assert buffer.add(1_000_000 * (k + 1), names, p, v) == 'kept'
+    first = buffer.recording()          # read while recording goes on
+    for k, (p, v) in enumerate(rows[10_000:], start=10_000):
+        assert buffer.add(1_000_000 * (k + 1), names, p, v) == 'kept'
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    assert first.positions.shape == (10_000, 7)
+    assert grown - first.positions.nbytes - first.velocities.nbytes - first.times.nbytes \
+        < 20_000 * (8 + 2 * 7 * 8) * 1.3
+    recording = buffer.recording()
+    assert_array_equal(recording.positions, positions)
+    assert_array_equal(recording.velocities, velocities)
+    assert_allclose(recording.times, 1e-3 * np.arange(20_000), atol=1e-12, rtol=0)
+    # A sample without velocities: the recording has none, and keeps every position.
+    assert buffer.add(1_000_000 * 20_001, names, positions[0].tolist()) == 'kept'
+    recording = buffer.recording()
+    assert recording.velocities is None and recording.positions.shape == (20_001, 7)

@@ -45,6 +45,7 @@ coefficients, which for uniform knots is proportional to the integral of the squ
   the finest one is the common break grid of the section's :class:`Trajectory`.
 """
 
+from array import array
 from dataclasses import dataclass, field
 import math
 
@@ -569,9 +570,11 @@ class RecordingBuffer:
         self.units = _units(units)
         self.counts = dict.fromkeys(COUNT_KEYS, 0)
         self.problems = {}
-        self._stamps = []
-        self._positions = []
-        self._velocities = []
+        # Kept samples packed row after row (8 bytes a value: a long recording at 1 kHz must
+        # not cost a Python object per value); velocities until a sample comes without them.
+        self._stamps = array('q')
+        self._positions = array('d')
+        self._velocities = array('d')
         self._index = None
         self._names_seen = None
 
@@ -648,8 +651,12 @@ class RecordingBuffer:
                        'their positions only, and the recording has no velocities')
             v = None
         self._stamps.append(stamp)
-        self._positions.append(p)
-        self._velocities.append(v)
+        self._positions.frombytes(p.tobytes())
+        if self._velocities is not None:
+            if v is None:
+                self._velocities = None   # the recording has no velocities
+            else:
+                self._velocities.frombytes(v.tobytes())
         self.counts['kept'] += 1
         return 'kept'
 
@@ -697,13 +704,14 @@ class RecordingBuffer:
                 f'the recording has {len(self._stamps)} sample'
                 f"{'s' if len(self._stamps) != 1 else ''}: a replay needs at least 2 "
                 f'({self.summary()})')
-        stamps = np.array(self._stamps, dtype=np.int64)
+        n = len(self.joint_names)
+        stamps = np.frombuffer(self._stamps, dtype=np.int64).copy()
         start = int(stamps[0])
-        velocities = None
-        if all(v is not None for v in self._velocities):
-            velocities = np.array(self._velocities)
+        positions = np.frombuffer(self._positions, dtype=float).reshape(-1, n).copy()
+        velocities = (None if self._velocities is None
+                      else np.frombuffer(self._velocities, dtype=float).reshape(-1, n).copy())
         return Recording.create(
-            self.joint_names, (stamps - start) * 1e-9, np.array(self._positions), velocities,
+            self.joint_names, (stamps - start) * 1e-9, positions, velocities,
             start_stamp_ns=start, source_topic=self.source_topic, units=self.units,
             gap_threshold=self.gap_threshold, counts=self.counts, limits=limits, replay=replay)
 
