@@ -63,7 +63,13 @@ from .poses import (
     unit_quaternion,
 )
 from .speed_profile import velocity_profile
-from .timelaw import CARTESIAN_TIME_LAWS, law_continuity, plan_time_law, VELOCITY_PROFILE
+from .timelaw import (
+    CARTESIAN_TIME_LAWS,
+    law_continuity,
+    plan_time_law,
+    reach_times,
+    VELOCITY_PROFILE,
+)
 from ..core import (
     check_limits,
     finite_array,
@@ -254,13 +260,9 @@ def _tool_jerk_ratio(path, law, limits):
     """
     grid, _ = path._grid(400)
     start, end = float(law.start_time), float(law.end_time)
-    low, high = np.full(len(grid), start), np.full(len(grid), end)
-    for _ in range(60):
-        middle = 0.5 * (low + high)
-        below = law.sample(middle).positions[:, 0] < grid
-        low, high = np.where(below, middle, low), np.where(below, high, middle)
     eps = 1e-9 * max(end - start, 1e-9)
-    t = np.clip(np.concatenate([np.linspace(start, end, JERK_CHECK_SAMPLES), high,
+    t = np.clip(np.concatenate([np.linspace(start, end, JERK_CHECK_SAMPLES),
+                                reach_times(law, grid),
                                 law.breaks - eps, law.breaks + eps]), start, end)
     sample = law.sample(t)
     s, v, a, j = (x[:, 0] for x in (sample.positions, sample.velocities,
@@ -550,14 +552,7 @@ def segment_end_times(timing, iterations=64):
     times = []
     for path, law, offset, end in zip(timing.paths, timing.laws, timing.offsets[:-1],
                                       timing.offsets[1:]):
-        inner = path.breaks[1:-1]
-        low = np.full(len(inner), float(law.start_time))
-        high = np.full(len(inner), float(law.end_time))
-        for _ in range(iterations if len(inner) else 0):
-            middle = 0.5 * (low + high)
-            below = law.sample(middle).positions[:, 0] < inner
-            low, high = np.where(below, middle, low), np.where(below, high, middle)
-        times.extend(offset + high)
+        times.extend(offset + reach_times(law, path.breaks[1:-1], iterations))
         times.append(end)
     return np.array(times, dtype=float)
 

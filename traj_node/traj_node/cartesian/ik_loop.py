@@ -21,6 +21,7 @@ import numpy as np
 
 from .ik import pose_error, solve_dls
 from .poses import quaternion
+from .timelaw import reach_times
 from ..core import InvalidInputError, KinematicsError, Limits
 
 IK_POSITION_TOLERANCE = 1e-9   # task-error norm accepted as "on the path"
@@ -73,15 +74,9 @@ class Timing:
         times = [np.zeros(0)]
         for path, law, offset in zip(self.paths, self.laws, self.offsets[:-1]):
             edges = path.window_edges()
-            if not len(edges):
-                continue
-            low = np.full(len(edges), float(law.start_time))
-            high = np.full(len(edges), float(law.end_time))
-            for _ in range(iterations):
-                middle = 0.5 * (low + high)
-                below = law.sample(middle).positions[:, 0] < edges
-                low, high = np.where(below, middle, low), np.where(below, high, middle)
-            times.append(offset + high - float(law.start_time))
+            if len(edges):
+                times.append(offset + reach_times(law, edges, iterations)
+                             - float(law.start_time))
         return np.sort(np.concatenate(times))
 
     def states(self, t, delta=1e-6):

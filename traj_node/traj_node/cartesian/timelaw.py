@@ -127,3 +127,21 @@ def _monotone(trajectory):
     """Return True when the path velocity never goes negative (no travelling backwards)."""
     low = extrema(trajectory, 'velocity')[0]
     return bool(low[0] >= -1e-9)
+
+
+def reach_times(law, positions, iterations=64):
+    """
+    Return the earliest times (M,) at which ``law`` reaches each of ``positions`` (M,).
+
+    By bisection between the law's start and end, which a time law's position never goes
+    back over: the least time, to the clock's resolution, whose position is at least the
+    target (a target beyond the end gives the end).
+    """
+    positions = np.asarray(positions, dtype=float)
+    low = np.full(len(positions), float(law.start_time))
+    high = np.full(len(positions), float(law.end_time))
+    for _ in range(iterations if len(positions) else 0):
+        middle = 0.5 * (low + high)
+        below = law.sample(middle).positions[:, 0] < positions
+        low, high = np.where(below, middle, low), np.where(below, high, middle)
+    return high
