@@ -355,12 +355,11 @@ class CartesianActionServer(GoalActionServer):
         """
         Return the state a plan starts from.
 
-        Where a goal sent now would start: the commanded state, at rest re-synchronised to
-        fresh joint_states beyond ``min_resync_distance`` (refused beyond
-        ``max_resync_distance``, as the goal would be), or before any commanded state the
-        fresh joint_states, with the positions ``start`` names
-        (velocities ignored: a named start is at rest; the named joints' measured gaps do not
-        count).
+        Where a goal sent now would start (the commanded state, at rest re-synchronised to
+        fresh joint_states beyond ``min_resync_distance``, refused beyond
+        ``max_resync_distance`` as the goal would be; before any commanded state the fresh
+        joint_states), with the positions ``start`` names (velocities ignored: a named start
+        is at rest; the named joints' measured gaps do not count).
         """
         config = self.node.config
         runner = self.node.runner
