@@ -334,6 +334,26 @@ class Path:
                          right_continuous=k + 1 < len(self.segments))
         return [(a[order] - b[order]) / self.lengths[k] for order in range(4)]
 
+    def _whole_segments(self):
+        """
+        Return each segment's whole displacement (K, 3) and the rotations before each (K + 1).
+
+        ``rotations_before[k]`` is the orientation once segments 0 .. k-1 are travelled
+        (``[0]`` the start's, ``[K]`` the end's). Made on first use and kept.
+        """
+        found = self.__dict__.get('_wholes')
+        if found is None:
+            wholes = np.array([seg.curve.point(np.ones(1))[0][0] - seg.curve.start
+                               for seg in self.segments])
+            rotations = np.empty((len(self.segments) + 1, 3, 3))
+            rotations[0] = self.start_rotation
+            for k, seg in enumerate(self.segments):
+                whole = (rotation_about_axis(seg.rotation_axis, seg.rotation_angle)
+                         if seg.rotation_angle > 0 else np.eye(3))
+                rotations[k + 1] = rotations[k] @ whole
+            found = self._wholes = (wholes, rotations)
+        return found
+
     def state(self, s):
         r"""
         :class:`PathState` at s (T,) (clipped to [0, length]).
@@ -346,22 +366,24 @@ class Path:
         """
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         count = len(s)
-        order = np.argsort(s, kind='stable')
-        ordered = s[order]
-        first = np.searchsorted(ordered, self.breaks[:-1] - self.windows[:-1], 'left')
-        after = np.searchsorted(ordered, self.breaks[1:] + self.windows[1:], 'right')
-        # After its span a segment adds its whole displacement and its whole rotation.
-        displacement = np.zeros((count + 1, 3))
-        rotations_before = np.empty((len(self.segments) + 1, 3, 3))
-        rotations_before[0] = self.start_rotation
-        for k, seg in enumerate(self.segments):
-            displacement[after[k]] += seg.curve.point(np.ones(1))[0][0] - seg.curve.start
-            whole = (rotation_about_axis(seg.rotation_axis, seg.rotation_angle)
-                     if seg.rotation_angle > 0 else np.eye(3))
-            rotations_before[k + 1] = rotations_before[k] @ whole
-        positions = self.start_position + np.cumsum(displacement, axis=0)[:count]
-        # At each sample: the rotation of the segments it is past (the spans are in order).
-        rotation = rotations_before[np.searchsorted(after, np.arange(count), 'right')]
+        # One segment spans the whole path: nothing to sort, nothing is past it.
+        spans = len(self.segments) > 1
+        if spans:
+            order = np.argsort(s, kind='stable')
+            ordered = s[order]
+            first = np.searchsorted(ordered, self.breaks[:-1] - self.windows[:-1], 'left')
+            after = np.searchsorted(ordered, self.breaks[1:] + self.windows[1:], 'right')
+            # After its span a segment adds its whole displacement and its whole rotation.
+            wholes, rotations_before = self._whole_segments()
+            displacement = np.zeros((count + 1, 3))
+            np.add.at(displacement, after, wholes)
+            positions = self.start_position + np.cumsum(displacement, axis=0)[:count]
+            # At each sample: the rotation of the segments it is past (spans are in order).
+            rotation = rotations_before[np.searchsorted(after, np.arange(count), 'right')]
+        else:
+            ordered, first, after = s, (0,), (count,)
+            positions = np.tile(self.start_position, (count, 1))
+            rotation = np.tile(self.start_rotation, (count, 1, 1))
         tangents = np.zeros((count, 3))
         curvatures = np.zeros((count, 3))
         third = np.zeros((count, 3))
@@ -384,6 +406,8 @@ class Path:
                 angular[i:j] += (before @ seg.rotation_axis) * (seg.rotation_angle * du)[:, None]
                 rotation[i:j] = before @ rotation_about_axis(seg.rotation_axis,
                                                              seg.rotation_angle * u)
+        if not spans:
+            return PathState(s, positions, rotation, tangents, curvatures, angular, third)
         back = np.empty(count, dtype=int)
         back[order] = np.arange(count)
         state = PathState(s, positions[back], rotation[back], tangents[back], curvatures[back],
