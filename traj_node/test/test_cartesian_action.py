@@ -535,6 +535,40 @@ def test_pause_resumes_a_line_and_refuses_to_resume_an_arc_it_interrupted(ros):
         Result.ABORTED, 'stopped: stop requested')
 
 
+def test_a_goal_the_execute_callback_refuses_is_on_status_and_aborted(ros):
+    # Two segments accepted, then max_goal_points lowered to 1 before the execute callback
+    # checks the goal again (it is held until then): refused there, and on ~/status.
+    from action_msgs.msg import GoalStatus
+    from conftest import spun_in_thread
+    from rclpy.parameter import Parameter
+
+    h = Harness(ros)
+    server = ros.node.cartesian_action
+    check = server.prepare
+    lowered = []
+
+    def held_check(request, record):
+        lowered.append(ros.node.set_parameters([Parameter('max_goal_points', value=1)])[0])
+        return check(request, record)
+
+    server.prepare = held_check
+    x, y, _ = tip(*START)
+    with spun_in_thread(ros.node, ros.context, 2.0):
+        handle = h.send(goal([segment(CartesianSegment.LIN, x + 0.05, y),
+                              segment(CartesianSegment.LIN, x + 0.05, y + 0.05)]))
+        assert handle.accepted
+        done = h.result(handle)
+    assert lowered[0].successful, lowered[0].reason
+    assert done.status == GoalStatus.STATUS_ABORTED
+    refusal = 'segments has 2 segments: at most max_goal_points = 1'
+    assert (done.result.error_code, done.result.error_string) == (Result.INVALID,
+                                                                   f'rejected: {refusal}')
+    ros.spin_until(lambda: any(s['state'] == 'rejected' for s in ros.statuses),
+                   what='the rejection on ~/status')
+    assert [s['reason'] for s in ros.statuses if s['state'] == 'rejected'] == [
+        f'ExecuteCartesian goal: INVALID: {refusal}']
+
+
 def test_a_cancel_right_after_acceptance_is_accepted_and_ends_the_goal_canceled(ros):
     """
     Check that a cancel sent as soon as a goal is accepted always ends it CANCELED.
