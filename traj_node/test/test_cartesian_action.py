@@ -561,8 +561,8 @@ def test_a_goal_the_execute_callback_refuses_is_on_status_and_aborted(ros):
     assert lowered[0].successful, lowered[0].reason
     assert done.status == GoalStatus.STATUS_ABORTED
     refusal = 'segments has 2 segments: at most max_goal_points = 1'
-    assert (done.result.error_code, done.result.error_string) == (Result.INVALID,
-                                                                   f'rejected: {refusal}')
+    assert done.result.error_code == Result.INVALID
+    assert done.result.error_string == f'rejected: {refusal}'
     ros.spin_until(lambda: any(s['state'] == 'rejected' for s in ros.statuses),
                    what='the rejection on ~/status')
     assert [s['reason'] for s in ros.statuses if s['state'] == 'rejected'] == [
