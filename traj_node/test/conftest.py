@@ -289,6 +289,23 @@ def cancel_right_after_acceptance(ros, harness, goal):
             done.result.error_string)
 
 
+def publish_reading(ros, driver, names, positions, until=None, what=None):
+    """
+    Publish a JointState of ``positions`` on ``driver`` until the node under test measures them.
+
+    In the node's joint order, when ``names`` are its joints in order. ``until`` (a callable)
+    must hold too, and ``what`` names the wait; the reading is published all along, so it
+    stays fresh.
+    """
+    import numpy as np
+    from sensor_msgs.msg import JointState
+
+    reading = JointState(name=list(names), position=[float(p) for p in positions])
+    ros.spin_until(lambda: (driver.publish(reading), np.array_equal(
+        ros.node.runner.measured_positions, positions) and (until is None or until()))[1],
+        what=what or f'the reading {list(positions)}')
+
+
 def joint_goal(names, points, times=None, velocities=None, stamp=None):
     """Build a JointTrajectory from plain lists; ``times`` in seconds (None: all zero)."""
     from traj_node.ros.conversions import seconds_to_duration, seconds_to_time

@@ -11,7 +11,7 @@ a continuous stream, and planning without moving.
 import math
 from pathlib import Path
 
-from conftest import joint_goal, send_msg_examples
+from conftest import joint_goal, publish_reading, send_msg_examples
 import numpy as np
 import pytest
 
@@ -383,9 +383,7 @@ def test_plan_cartesian_starts_where_the_goal_would_from_fresh_joint_states(ros)
     line = [segment(CartesianSegment.LIN, x - 0.05, y)]
 
     def reading(positions, start=None):
-        message = JointState(name=['alpha', 'beta'], position=positions)
-        ros.spin_until(lambda: (driver.publish(message), np.array_equal(
-            ros.node.runner.measured_positions, positions))[1], what=f'the reading {positions}')
+        publish_reading(ros, driver, ['alpha', 'beta'], positions)
         return ros.call(PlanCartesian, 'traj_node/plan_cartesian',
                         plan_request(line, start=start), timeout=15)
 
@@ -416,10 +414,7 @@ def test_plan_cartesian_before_any_commanded_state_starts_at_fresh_joint_states(
     assert blind.message == ('start is empty and there is no commanded state or fresh '
                              'joint_states yet: name every joint (alpha, beta)')
     driver = ros.client.create_publisher(JointState, 'joint_states', 10)
-    message = JointState(name=['alpha', 'beta'], position=[0.35, 1.2])
-    ros.spin_until(lambda: (driver.publish(message),
-                            ros.node.runner.measured_positions is not None)[1],
-                   what='the reading')
+    publish_reading(ros, driver, ['alpha', 'beta'], [0.35, 1.2])
     response = ros.call(PlanCartesian, 'traj_node/plan_cartesian', plan_request(line),
                         timeout=15)
     assert response.success, response.message

@@ -6,7 +6,7 @@ in the worker process is cancelled by a stop at once, and implausible joint_stat
 become the start state.
 """
 
-from conftest import joint_goal, JOINTS
+from conftest import joint_goal, JOINTS, publish_reading
 import numpy as np
 import pytest
 from test_node import assert_continuous, stream
@@ -124,9 +124,7 @@ def test_joint_states_beyond_max_resync_distance_refuse_the_goal_and_the_command
     driver = ros.client.create_publisher(JointState, 'joint_states', 10)
 
     def feed(positions):
-        reading = JointState(name=JOINTS, position=positions)
-        ros.spin_until(lambda: (driver.publish(reading), np.array_equal(
-            ros.node.runner.measured_positions, positions))[1], what=f'reading {positions}')
+        publish_reading(ros, driver, JOINTS, positions)
 
     feed([0.0, 0.3, 0.0])   # within the limits, 0.3 rad off
     verdict = ros.next_status(ros.send(joint_goal(JOINTS, [[0.1, 0.1, 0.1]])))

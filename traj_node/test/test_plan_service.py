@@ -7,7 +7,7 @@ the method asked for; bad requests say which field; nothing moves.
 
 import math
 
-from conftest import joint_goal, JOINTS, LIMITS
+from conftest import joint_goal, JOINTS, LIMITS, publish_reading
 import numpy as np
 import pytest
 
@@ -121,13 +121,11 @@ def test_the_plan_starts_where_the_goal_would_from_fresh_joint_states(ros):
     """
     from sensor_msgs.msg import JointState
 
-    node = ros.start_node()
+    ros.start_node()
     driver = ros.client.create_publisher(JointState, 'joint_states', 10)
 
     def reading(positions):
-        message = JointState(name=JOINTS, position=positions)
-        ros.spin_until(lambda: (driver.publish(message), np.array_equal(
-            node.runner.measured_positions, positions))[1], what=f'the reading {positions}')
+        publish_reading(ros, driver, JOINTS, positions)
         return ros.call(PlanTrajectory, 'traj_node/plan', request(
             joint_goal(JOINTS, [[0.5, -0.2, 0.3]]), method='quintic'))
 

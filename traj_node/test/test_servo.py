@@ -11,7 +11,7 @@ far from the robot that moves and jumps, so every target changes the motion).
 import threading
 import time
 
-from conftest import joint_goal, JOINTS, LIMITS, spun_in_thread
+from conftest import joint_goal, JOINTS, LIMITS, publish_reading, spun_in_thread
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -280,10 +280,8 @@ def test_at_rest_a_servo_target_starts_where_a_goal_starts_and_is_refused_as_it_
     publisher = servo_publisher(ros)
 
     def reading_in(positions, condition, what):
-        reading = JointState(name=JOINTS, position=positions)
         # Published all along: the reading stays fresh (a stale one is no start state).
-        ros.spin_until(lambda: (driver.publish(reading), np.array_equal(
-            node.runner.measured_positions, positions) and condition())[1], what=what)
+        publish_reading(ros, driver, JOINTS, positions, until=condition, what=what)
 
     reading_in([0.0, 0.3, 0.0], lambda: True, 'the reading 0.3 rad off')
     for k in range(3):
