@@ -29,6 +29,11 @@ def fk_rates(chain, trajectory, t, dt):
     return [np.linalg.norm(np.diff(p, k, axis=0), axis=1) / dt ** k for k in (1, 2, 3)]
 
 
+def motion_rates(chain, trajectory, dt):
+    """:func:`fk_rates` over the whole motion, every ``dt`` from its start."""
+    return fk_rates(chain, trajectory, np.arange(0, trajectory.duration, dt), dt)
+
+
 def test_a_blend_narrower_than_the_grid_is_sampled(arm6):
     # 0.1 mm window on 0.2 m segments: the 400-point grid per segment (0.5 mm apart) falls
     # outside it, so only the window's own points see its curvature.
@@ -98,9 +103,7 @@ def test_the_jerk_limit_holds_on_an_arc(arm6, law):
                  'position': (p0 + [radius, radius, 0]).tolist()}]
     result = plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=limits,
                                  time_law=law)
-    dt = 5e-4
-    t = np.arange(0, result.trajectory.duration, dt)
-    _, acceleration, jerk = fk_rates(arm6, result.trajectory, t, dt)
+    _, acceleration, jerk = motion_rates(arm6, result.trajectory, 5e-4)
     # ruckig was at 1.91 m/s^3: the curvature terms 3 p'' s' s'' + p''' s'^3 were unbounded.
     assert jerk.max() <= limits['max_linear_jerk'] * (1 + 2e-3)
     assert jerk.max() > 0.9 * limits['max_linear_jerk']     # and it is used
@@ -113,9 +116,7 @@ def test_the_jerk_limit_holds_through_a_blend(arm6, law, radius):
     _, segments = corner(arm6, 0.15, radius)
     result = plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=limits,
                                  time_law=law)
-    dt = 2e-4
-    t = np.arange(0, result.trajectory.duration, dt)
-    _, acceleration, jerk = fk_rates(arm6, result.trajectory, t, dt)
+    _, acceleration, jerk = motion_rates(arm6, result.trajectory, 2e-4)
     assert jerk.max() <= limits['max_linear_jerk'] * (1 + 2e-3)
     assert acceleration.max() <= limits['max_linear_acceleration'] * (1 + 1e-3)
     # Inside the Hermite pieces (quintic, 1 mm: 1.029 x the limit, between the points the
