@@ -190,22 +190,17 @@ def _plan_spline(request, *, quintic):
                             lowest_scale=shortest_scale(times, positions, request.limits))
 
 
-def limit_usage(trajectory, limits):
+def _usage_and_ratio(trajectory, limits):
     r"""
-    Return the uniform time scale s at which the plan would just touch its tightest limit.
+    Return ``(usage, ratio)``: the plan's limit usage and its largest peak / limit ratio.
+
+    The usage is the uniform time scale s at which the plan would just touch its tightest
+    limit,
 
     .. math:: s = \max_{\text{quantity}, j} (|\text{peak}_j| / \text{limit}_j)^{1/r}
 
     with r = 1, 2, 3 for velocity, acceleration, jerk (a uniform stretch by s divides the
-    r-th derivative by :math:`s^r`). Below 1 the plan is slower than it needs to be.
-    """
-    return _usage_and_ratio(trajectory, limits)[0]
-
-
-def _usage_and_ratio(trajectory, limits):
-    """
-    Return ``(usage, ratio)``: :func:`limit_usage` and the largest peak / limit ratio.
-
+    r-th derivative by :math:`s^r`); below 1 the plan is slower than it needs to be.
     The plan meets its limits exactly when the ratio itself is at most 1 +
     RELATIVE_TOLERANCE, the planner's check; the usage (a root of a ratio) would pass an
     acceleration ratio of up to 1 + 2 RELATIVE_TOLERANCE.
@@ -292,7 +287,7 @@ def retime_to_limits(build, times, limits, method, *, scales_exactly, monotone=T
     ``build(times')`` for the smallest uniform stretch s of ``times`` found to meet the limits.
 
     When the whole plan scales with the timing (via velocities computed from it, ends at
-    rest), one step of :func:`limit_usage` is exact. With fixed velocities only
+    rest), one step of the usage of :func:`_usage_and_ratio` is exact. With fixed velocities only
     (``monotone``) a peak changes more slowly than the estimate — a term like :math:`v_0 / T`
     in the acceleration scales as 1/s, not 1/s² — so s is bracketed between a failing and a
     passing stretch (stepping by :math:`u^3`, u the usage) and bisected to a relative 1e-6,
@@ -315,14 +310,18 @@ def retime_to_limits(build, times, limits, method, *, scales_exactly, monotone=T
     too_long = MAX_MAGNITUDE / span[-1]
     largest = min(RETIME_SCAN_MAX_SCALE, too_long)
 
-    def attempt(scale):
-        """(plan, its usage, whether it meets the limits) at stretch ``scale``."""
-        trajectory = build(start + span * scale)
-        usage, ratio = _usage_and_ratio(trajectory, limits)
-        return trajectory, usage, ratio <= 1.0 + RELATIVE_TOLERANCE
-
     def build_at(scale):
         return build(start + span * scale)
+
+    def judge(trajectory):
+        """Return (the plan's usage, whether it meets the limits)."""
+        usage, ratio = _usage_and_ratio(trajectory, limits)
+        return usage, ratio <= 1.0 + RELATIVE_TOLERANCE
+
+    def attempt(scale):
+        """(plan, its usage, whether it meets the limits) at stretch ``scale``."""
+        trajectory = build_at(scale)
+        return (trajectory, *judge(trajectory))
 
     if monotone:
         found = _bracketed(build_at, attempt, scales_exactly, too_long)
@@ -332,7 +331,7 @@ def retime_to_limits(build, times, limits, method, *, scales_exactly, monotone=T
         lowest_scale = largest / RETIME_SCAN_MAX_SCALE
     if lowest_scale >= too_long:
         return build_at(lowest_scale)
-    return _scanned(build_at, attempt, limits, method, lowest_scale, largest)
+    return _scanned(build_at, judge, attempt, limits, method, lowest_scale, largest)
 
 
 def _bracketed(build_at, attempt, scales_exactly, too_long):
@@ -373,8 +372,13 @@ def _bracketed(build_at, attempt, scales_exactly, too_long):
     return _bisected(attempt, low, high, passing)
 
 
-def _scanned(build_at, attempt, limits, method, lowest, largest):
-    """Retime by a scan from ``lowest`` upward, then bisection (:func:`retime_to_limits`)."""
+def _scanned(build_at, judge, attempt, limits, method, lowest, largest):
+    """
+    Retime by a scan from ``lowest`` upward, then bisection (:func:`retime_to_limits`).
+
+    Each scanned plan is built once and judged as built (``judge``); the bisection builds
+    its own (``attempt``).
+    """
     steps = int(np.ceil(np.log(largest / lowest) / np.log(RETIME_SCAN_STEP)))
     previous = None  # the last scanned scale, which failed
     for k in range(steps + 1):
@@ -382,8 +386,7 @@ def _scanned(build_at, attempt, limits, method, lowest, largest):
         trajectory = build_at(scale)
         # The screen first (exact extrema only where the samples pass).
         if _sampled_ratio(trajectory, limits) <= 1.0 + RELATIVE_TOLERANCE + SCREEN_SLACK:
-            trajectory, _, passes = attempt(scale)
-            if passes:
+            if judge(trajectory)[1]:
                 break
         previous = scale
     else:
