@@ -409,24 +409,15 @@ class Trajectory:
         ``limits_hold_from`` may still be any form the constructor takes: a fresh finite
         (n,) float array is kept (made read-only), anything else goes through its check.
         """
-        self = cls.__new__(cls)
-        self.joint_names = joint_names
-        self.breaks = breaks
-        self.coefficients = coefficients
-        self.method = method
-        self.waypoint_times = breaks.copy() if waypoint_times is None else waypoint_times
-        if limits_hold_from is None:
-            self._limits_hold_from = None
-        elif (type(limits_hold_from) is np.ndarray and limits_hold_from.dtype == float
-              and limits_hold_from.shape == (len(joint_names),)
-              and np.isfinite(limits_hold_from).all()):
-            # A planner's own fresh (n,) times: kept, read-only like any other.
-            limits_hold_from.flags.writeable = False
-            self._limits_hold_from = limits_hold_from
-        else:
-            self._limits_hold_from = hold_times(limits_hold_from, joint_names)
-        self._cache = {}
-        return self
+        if limits_hold_from is not None and not (
+                type(limits_hold_from) is np.ndarray and limits_hold_from.dtype == float
+                and limits_hold_from.shape == (len(joint_names),)
+                and np.isfinite(limits_hold_from).all()):
+            # Not a planner's own fresh (n,) times (kept, read-only like any other): checked.
+            limits_hold_from = hold_times(limits_hold_from, joint_names)
+        return cls._of_parts(breaks, coefficients, joint_names, method,
+                             breaks.copy() if waypoint_times is None else waypoint_times,
+                             limits_hold_from)
 
     @classmethod
     def _of_parts(cls, breaks, coefficients, joint_names, method, waypoint_times,
@@ -437,7 +428,9 @@ class Trajectory:
         For a converter that builds strictly increasing float ``breaks``, finite ``(K, n,
         d + 1)`` coefficients, the ``waypoint_times`` array and finite ``(n,)`` float
         ``limits_hold_from`` that nothing else changes (or None) from a checked request,
-        and says so: nothing is checked or copied, the hold times are made read-only.
+        and says so: nothing is checked or copied, the hold times are made read-only. (The
+        ruckig method builds its plans so: :meth:`_assembled`'s check of the hold times
+        alone would cost it microseconds a plan.)
         """
         self = cls.__new__(cls)
         self.joint_names = joint_names
