@@ -530,10 +530,6 @@ class Path:
             radius = np.where(inside, radii[k], radius)
         return corner, radius
 
-    def window_widths(self, s):
-        """(T,): the blend radius of the window containing each s, 0 outside the windows."""
-        return self._windows_at(np.asarray(s, float))[1]
-
     def angular_derivatives(self, s):
         r"""
         Return :math:`\theta', \theta'', \theta'''` at s (T,), each (T, 3) in the base frame.
