@@ -389,9 +389,7 @@ class CartesianActionServer(GoalActionServer):
             else:
                 commanded = State.at_rest(np.zeros(len(config.joint_names)))
         else:
-            named = np.isin(config.joint_names, names)
-            with runner.lock:
-                resync = None if named.all() else runner.resync_positions(~named)
+            resync = runner.resync_unnamed(names)
             if resync is not None:
                 commanded = State.at_rest(resync)
         if not names:

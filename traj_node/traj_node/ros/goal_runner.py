@@ -372,6 +372,20 @@ class GoalRunner:
                 return None  # a tracking error: the stream goes on from the commanded state
         return self.measured_positions.copy()
 
+    def resync_unnamed(self, names):
+        """
+        Return :meth:`resync_positions` for the joints ``names`` does not name, or None.
+
+        None as well when ``names`` names every joint, or before any commanded state. For a
+        plan service whose request gives some joints' start: the others start where a goal
+        would. Takes the lock.
+        """
+        named = np.isin(self.config.joint_names, list(names))
+        if named.all():
+            return None
+        with self.lock:
+            return None if self.generator is None else self.resync_positions(~named)
+
     def _start_state(self):
         """
         Return the commanded state, at rest re-synchronised to fresh, plausible joint_states.

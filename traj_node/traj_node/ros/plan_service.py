@@ -93,13 +93,10 @@ class PlanService:
         runner = self.node.runner
         commanded, measured = runner.commanded_and_measured()
         n = len(config.joint_names)
-        named = np.isin(config.joint_names, list(start.name))
-        with runner.lock:
-            # At rest a goal starts from fresh joint_states (re-synchronised, or refused
-            # beyond max_resync_distance): the plan starts where the goal would, for the
-            # joints start does not name.
-            resync = (runner.resync_positions(~named)
-                      if commanded is not None and not named.all() else None)
+        # At rest a goal starts from fresh joint_states (re-synchronised, or refused beyond
+        # max_resync_distance): the plan starts where the goal would, for the joints start
+        # does not name.
+        resync = None if commanded is None else runner.resync_unnamed(start.name)
         if resync is not None:
             p, v, a = resync, np.zeros(n), np.zeros(n)
         elif commanded is not None:
