@@ -174,9 +174,9 @@ class OnlineGenerator:
         self._pending = kept + [(at_time, shifted)]
         self.working = True
         carried = self._jerk_above(limits)
-        if carried is not None and self._carried_jerk is not None:
-            carried = np.maximum(carried, self._carried_jerk)
-        self._carried_jerk = carried if carried is not None else self._carried_jerk
+        if carried is not None:
+            self._carried_jerk = (carried if self._carried_jerk is None
+                                  else np.maximum(carried, self._carried_jerk))
         return shifted
 
     @property
