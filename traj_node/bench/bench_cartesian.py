@@ -83,6 +83,7 @@ def main():
           f'FK + Jacobian {1e6 * scalar:.1f} us, warm-started DLS '
           f'{1e6 * ik / len(walk):.1f} us/sample ({iterations / len(walk):.2f} iterations)')
     blended_poses(chain, q0, [25, 100] if args.quick else [50, 200, 800])
+    narrow_blends(chain, q0, [1e-3, 5e-2] if args.quick else [1e-4, 1e-3, 5e-3, 5e-2])
 
 
 def blended_poses(chain, q0, counts):
@@ -113,6 +114,47 @@ def blended_poses(chain, q0, counts):
         seconds = time.perf_counter() - start
         print(f'| {count} | {seconds:.2f} | {1e3 * seconds / count:.1f} | '
               f'{result.trajectory.duration:.2f} |')
+
+
+def narrow_blends(chain, q0, radii):
+    """
+    Print the durations of a blended right-angle corner with one speed and with zones.
+
+    Two 0.2 m lines, the corner blended with each radius, ``ruckig`` (one speed, the blend's)
+    against ``jerk_limited_profile`` (full speed on the lines), jerk limits 10 m/s^3 and
+    40 rad/s^3; the peak tool jerk by FK differences (2e-4 s) over its limit.
+    """
+    from traj_node.cartesian.goal import plan_cartesian_path
+    from traj_node.cartesian.timelaw import CARTESIAN_TIME_LAWS
+
+    if 'jerk_limited_profile' not in CARTESIAN_TIME_LAWS:
+        print('\njerk_limited_profile: n/a (this version has no such time law)')
+        return
+    limits = {'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
+              'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0,
+              'max_linear_jerk': 10.0, 'max_angular_jerk': 40.0}
+    start = chain.forward(q0)[:3, 3]
+    print()
+    print('| blend radius (m) | ruckig duration (s) | jerk_limited_profile duration (s) | '
+          'ratio | its plan time (s) | its peak tool jerk / limit |')
+    print('|---:|---:|---:|---:|---:|---:|')
+    for radius in radii:
+        segments = [{'position': (start + [0, 0.2, 0]).tolist(), 'blend_radius': radius},
+                    {'position': (start + [0.2, 0.2, 0]).tolist()}]
+        one_speed = plan_cartesian_path(chain, q0, segments, cartesian_limits=limits,
+                                        time_law='ruckig')
+        began = time.perf_counter()
+        zones = plan_cartesian_path(chain, q0, segments, cartesian_limits=limits,
+                                    time_law='jerk_limited_profile')
+        seconds = time.perf_counter() - began
+        dt = 2e-4
+        tips = chain.forward(zones.trajectory(np.arange(0.0, zones.trajectory.duration,
+                                                        dt)))[:, :3, 3]
+        jerk = np.linalg.norm(np.diff(tips, 3, axis=0), axis=1).max() / dt ** 3
+        print(f'| {radius:g} | {one_speed.trajectory.duration:.2f} | '
+              f'{zones.trajectory.duration:.2f} | '
+              f'{zones.trajectory.duration / one_speed.trajectory.duration:.3f} | '
+              f'{seconds:.3f} | {jerk / limits["max_linear_jerk"]:.4f} |')
 
 
 if __name__ == '__main__':

@@ -50,7 +50,7 @@ PARALLEL_MODULES = {
     'test_cli', 'test_collision', 'test_collision_cli', 'test_collision_free', 'test_composite',
     'test_conversions', 'test_doc_tables', 'test_fast_paths', 'test_flake8', 'test_goal_endings',
     'test_goal_state',
-    'test_kinematics', 'test_layers',
+    'test_jerk_profile', 'test_kinematics', 'test_layers',
     'test_limits', 'test_lspb', 'test_package', 'test_paths', 'test_pep257', 'test_poses',
     'test_recording', 'test_request', 'test_robot_model', 'test_speed_profile', 'test_splines',
     'test_ruckig_fast_check', 'test_state',

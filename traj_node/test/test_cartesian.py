@@ -168,7 +168,8 @@ def test_unblended_corners_stop(arm6):
     assert_allclose(v, 0.0, atol=1e-9)
 
 
-@pytest.mark.parametrize('law', ['cubic', 'quintic', 'lspb', 'ruckig', 'velocity_profile'])
+@pytest.mark.parametrize('law', ['cubic', 'quintic', 'lspb', 'ruckig', 'velocity_profile',
+                                 'jerk_limited_profile'])
 def test_every_time_law_plans_the_line(arm6, law):
     if law == 'lspb' and importlib.util.find_spec('traj_node.core.lspb') is None:
         pytest.skip('core lspb method not installed yet')

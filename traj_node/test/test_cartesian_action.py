@@ -233,7 +233,8 @@ def test_scaling_slows_the_goal_and_an_all_zero_orientation_keeps_the_previous_o
      'acceleration_scaling is -0.5: must be in (0, 1] (0 means 1)'),
     (lambda: goal([segment(0, 0.6, 0.3)], time_law='lspb'),
      "time_law is 'lspb': its path acceleration jumps where the motion starts and stops, "
-     'which the stream (continuous in acceleration) cannot play; use quintic or ruckig'),
+     'which the stream (continuous in acceleration) cannot play; use quintic, ruckig or '
+     'jerk_limited_profile'),
     (lambda: goal([segment(0, 0.6, 0.3)], time_law='warp'),
      "time_law is 'warp': must be empty (the node's cartesian_time_law) or one of "),
 ])
@@ -442,13 +443,55 @@ def test_plan_cartesian_failures_answer_with_their_codes(ros):
             (plan_request([segment(0, 0.6, 0.3)], time_law='velocity_profile'),
              "time_law is 'velocity_profile': its path acceleration jumps where the motion "
              'starts and stops, which the stream (continuous in acceleration) cannot play; use '
-             'quintic or ruckig'),
+             'quintic, ruckig or jerk_limited_profile'),
             (plan_request([segment(0, 0.6, 0.3, blend=0.1)]),
              'segments[0].blend_radius is 0.1: the last segment has no corner to blend')]:
         response = ros.call(PlanCartesian, 'traj_node/plan_cartesian', request, timeout=15)
         assert (response.success, response.error_code, response.message,
                 response.sample_index) == (False, Result.INVALID, message, -1)
     assert not ros.node.runner.moving
+
+
+def narrow_corner(blend):
+    """Return two 0.2 m LIN segments at a right angle from the start tip, blended by ``blend``."""
+    x, y, _ = tip(*START)
+    return [segment(CartesianSegment.LIN, x - 0.2, y, blend=blend),
+            segment(CartesianSegment.LIN, x - 0.2, y - 0.2)]
+
+
+def test_a_narrow_blend_runs_at_full_speed_with_the_jerk_limited_profile(ros):
+    h = Harness(ros, max_linear_jerk=20.0)
+    durations = {}
+    for law in ('ruckig', 'jerk_limited_profile'):
+        response = ros.call(PlanCartesian, 'traj_node/plan_cartesian',
+                            plan_request(narrow_corner(1e-3), time_law=law), timeout=30)
+        assert response.success, response.message
+        durations[law] = response.duration
+    # One speed for the whole motion, the blend's, against full speed on the lines.
+    assert durations['jerk_limited_profile'] < 0.25 * durations['ruckig'], durations
+    handle = h.send(goal(narrow_corner(1e-3), time_law='jerk_limited_profile'))
+    assert handle.accepted
+    done = h.result(handle)
+    assert done.result.error_code == Result.SUCCESSFUL, done.result.error_string
+    ros.spin_until(lambda: any(s['state'] == 'accepted' for s in ros.statuses),
+                   what='the accepted status')
+    accepted = next(s for s in ros.statuses if s['state'] == 'accepted')
+    assert float(accepted['duration']) == pytest.approx(
+        durations['jerk_limited_profile'], rel=1e-6)
+    x, y, _ = tip(*START)
+    ros.spin_until(lambda: np.allclose(forward(h.positions()[-1]), [x - 0.2, y - 0.2],
+                                       atol=1e-6, rtol=0), what='the stream at the goal pose')
+    assert_continuous(ros)
+
+
+def test_a_jerk_limited_law_without_the_jerk_limit_is_refused_naming_it(ros):
+    Harness(ros)
+    response = ros.call(PlanCartesian, 'traj_node/plan_cartesian',
+                        plan_request(narrow_corner(1e-3), time_law='jerk_limited_profile'),
+                        timeout=15)
+    assert (response.success, response.error_code, response.message) == (
+        False, Result.INVALID, 'limits.max_linear_jerk is missing: time_law '
+        "'jerk_limited_profile' needs it (the tip moves on this path)")
 
 
 def test_without_the_robot_model_there_is_no_server_and_a_warning_says_why(ros):

@@ -53,6 +53,7 @@ import numpy as np
 
 from .ik import ALL_ROWS, POSITION_ROWS
 from .ik_loop import joint_speed_limits, solve_samples, Timing
+from .jerk_profile import jerk_limited_profile
 from .paths import Arc, Line, make_segment, Path
 from .poses import (
     axis_angle,
@@ -65,6 +66,7 @@ from .poses import (
 from .speed_profile import velocity_profile
 from .timelaw import (
     CARTESIAN_TIME_LAWS,
+    JERK_LIMITED_PROFILE,
     law_continuity,
     plan_time_law,
     reach_times,
@@ -376,9 +378,9 @@ def _commanded_time_scale(chain, trajectory, limits, angular, smooth):
     return factor
 
 
-def _require_jerk_limits(path, limits):
+def _require_jerk_limits(path, limits, time_law):
     """
-    Raise InvalidInputError unless the jerk limits a ``ruckig`` time law needs are given.
+    Raise InvalidInputError unless the jerk limits ``time_law`` (a jerk-limited one) needs.
 
     The path jerk bound comes from max_linear_jerk where the tip moves and max_angular_jerk
     where it rotates (:func:`_path_limits`); each is needed when that motion is present.
@@ -388,7 +390,7 @@ def _require_jerk_limits(path, limits):
                                ('max_angular_jerk', r1, 'rotates')):
         if rate > 0 and limits[name] is None:
             raise InvalidInputError(
-                f"limits.{name} is missing: time_law 'ruckig' needs it (the tip {motion} "
+                f"limits.{name} is missing: time_law '{time_law}' needs it (the tip {motion} "
                 'on this path)')
 
 
@@ -450,13 +452,19 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
             # Grid intervals of about one period at full speed: few knots for the sampler.
             laws.append(velocity_profile(path, limits, limits['max_linear_velocity'] * period_s))
             continue
-        if time_law == 'ruckig':
-            _require_jerk_limits(path, limits)
+        if time_law in ('ruckig', JERK_LIMITED_PROFILE):
+            _require_jerk_limits(path, limits, time_law)
         v, a, j = _path_limits(path, limits)
         law = plan_time_law(path.length, max_velocity=v, max_acceleration=a, max_jerk=j,
-                            law=time_law)
+                            law='ruckig' if time_law == JERK_LIMITED_PROFILE else time_law)
         if j is not None and law_continuity(time_law) == 'C2':
             law = _jerk_limited(path, law, limits)
+        if time_law == JERK_LIMITED_PROFILE:
+            # The zones' law, unless the one-speed ruckig law is faster: where every zone is
+            # short (poses a few mm apart), crossing each junction without acceleration costs
+            # more than the higher speeds between the corners gain.
+            profile = _jerk_limited(path, jerk_limited_profile(path, limits), limits)
+            law = profile if profile.duration <= law.duration else law
         laws.append(law)
     speed_limits = joint_speed_limits(chain, joint_limits)
     timing = _timing(paths, laws)

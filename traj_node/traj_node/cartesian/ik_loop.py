@@ -28,6 +28,11 @@ IK_POSITION_TOLERANCE = 1e-9   # task-error norm accepted as "on the path"
 # Used for the branch-flip test when neither the request nor the URDF limits a joint's speed.
 DEFAULT_JOINT_SPEED = np.pi    # rad/s (or m/s)
 MAX_SAMPLES = 1_000_000
+# Time-law breaks closer than this (s) to the next one are one knot: a ruckig profile can have
+# phases of nanoseconds (a speed met to the last digit), and a Hermite piece that short
+# would amplify the IK residual into its jerk; the jerk such a phase carries moves the
+# acceleration by nothing measurable.
+MIN_KNOT_GAP_S = 1e-6
 
 
 @dataclass
@@ -48,8 +53,9 @@ class Timing:
             raise InvalidInputError(
                 f'period_s = {period} over {self.duration:.6g} s gives {count + 1} samples: '
                 f'at most {MAX_SAMPLES}')
-        # The stops and the time laws' own breaks are samples too, so an acceleration switch
-        # (lspb, ruckig) falls on a knot of the joint trajectory, not inside a Hermite segment;
+        # The stops and the time laws' own breaks are samples too (but one of breaks within
+        # MIN_KNOT_GAP_S), so an acceleration switch (lspb, ruckig) falls on a knot of the
+        # joint trajectory, not inside a Hermite segment;
         # so are the blend windows' edges, where the tool jerk jumps (:func:`_with_edges`);
         # grid samples closer than a quarter period to one of them are dropped (a sliver
         # segment would make the Hermite interpolation stiff).
@@ -57,6 +63,8 @@ class Timing:
                       for law, offset in zip(self.laws, self.offsets[:-1])]
         knots = np.unique(np.clip(np.concatenate([self.offsets] + law_breaks), 0.0,
                                   self.duration))
+        # Of two knots within MIN_KNOT_GAP_S the later stays (the end among them).
+        knots = knots[np.concatenate([np.diff(knots) > MIN_KNOT_GAP_S, [True]])]
         knots = _with_edges(knots, self.window_edge_times(), 0.25 * period)
         grid = period * np.arange(count + 1)
         nearest = np.searchsorted(knots, grid).clip(1, len(knots) - 1)

@@ -38,7 +38,10 @@ TIME_LAWS = ('cubic', 'quintic', 'lspb', 'ruckig')
 # ... and the Cartesian law that is not a joint-space method: the fastest s(t) under the
 # path's own velocity and acceleration bounds (traj_node.cartesian.speed_profile).
 VELOCITY_PROFILE = 'velocity_profile'
-CARTESIAN_TIME_LAWS = TIME_LAWS + (VELOCITY_PROFILE,)
+# ... and the jerk-limited law whose speed varies along the path
+# (traj_node.cartesian.jerk_profile).
+JERK_LIMITED_PROFILE = 'jerk_limited_profile'
+CARTESIAN_TIME_LAWS = TIME_LAWS + (VELOCITY_PROFILE, JERK_LIMITED_PROFILE)
 PATH_JOINT = 's'
 MAX_RETIMING = 30
 
@@ -51,6 +54,8 @@ def law_continuity(law):
     """
     if law == VELOCITY_PROFILE:
         return 'C1'
+    if law == JERK_LIMITED_PROFILE:
+        return 'C2'
     return get_method(law).capabilities.continuity
 
 

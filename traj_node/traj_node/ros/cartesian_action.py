@@ -136,8 +136,8 @@ def goal_from_msg(msg, config, segment_type):
     if msg.time_law in UNSTREAMABLE_TIME_LAWS:
         raise InvalidInputError(
             f"time_law is '{msg.time_law}': its path acceleration jumps where the motion starts "
-            'and stops, which the stream (continuous in acceleration) cannot play; use quintic '
-            'or ruckig')
+            'and stops, which the stream (continuous in acceleration) cannot play; use quintic, '
+            'ruckig or jerk_limited_profile')
     scalings = [_scaling(getattr(msg, name), name)
                 for name in ('velocity_scaling', 'acceleration_scaling')]
     segments = [_segment(segment, f'segments[{k}]', segment_type)

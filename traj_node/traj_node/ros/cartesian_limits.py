@@ -9,6 +9,8 @@ Pilz (``cartesian_limits.*``)       the node's name (an alias)       default
 ``max_trans_dec`` (< 0, as Pilz)    (none)                           (none)
 ``max_rot_vel``                     ``max_angular_velocity``         1.0 rad/s
 (none)                              ``max_angular_acceleration``     4.0 rad/s²
+(none)                              ``max_linear_jerk``              (none)
+(none)                              ``max_angular_jerk``             (none)
 ==================================  ===============================  =========
 
 A limit set under both names must have the same value under both. The Cartesian time laws are
@@ -34,6 +36,8 @@ DEFAULTS = {
     'max_angular_velocity': 1.0,
     'max_angular_acceleration': 4.0,
 }
+# Limits that have no default: a jerk limit applies only when it is set.
+OPTIONAL = ('max_linear_jerk', 'max_angular_jerk')
 
 
 def _number(value, name):
@@ -53,7 +57,8 @@ def resolve(params):
     Resolve the Cartesian limits in ``params`` by the table of the module docstring.
 
     Returns ``{max_linear_velocity, max_linear_acceleration, max_angular_velocity,
-    max_angular_acceleration}`` (floats) from ``params`` (``{name: value}``, None = not set);
+    max_angular_acceleration}`` (floats), with ``max_linear_jerk`` and ``max_angular_jerk``
+    where they are set, from ``params`` (``{name: value}``, None = not set);
     InvalidInputError naming the parameter.
     """
     limits = {}
@@ -79,4 +84,8 @@ def resolve(params):
                 "Pilz's cartesian_limits.yaml)")
         limits['max_linear_acceleration'] = min(limits['max_linear_acceleration'],
                                                 -deceleration)
+    for name in OPTIONAL:
+        value = params.get(name)
+        if value is not None:
+            limits[name] = _positive(_number(value, name), name)
     return limits

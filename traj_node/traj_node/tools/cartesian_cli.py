@@ -12,6 +12,7 @@ Request (docs/cartesian.md)::
     limits: {max_linear_velocity, max_linear_acceleration, max_angular_velocity,
              max_angular_acceleration, [max_linear_jerk, max_angular_jerk]}
     time_law: quintic                       # cubic | quintic | lspb | ruckig | velocity_profile
+                                            # | jerk_limited_profile
     period_s: 0.01                          # optional: IK sample period
     joint_limits: {max_velocity: [...], max_acceleration: [...]}    # optional, per joint
     track_orientation: true                 # optional (default: chains with >= 6 joints)
