@@ -5,6 +5,7 @@ Parsing, errors naming the field, precedence (node parameters, joint_limits para
 joint_limits_file, URDF), and the node planning with them.
 """
 
+import math
 import os
 
 from conftest import FIXTURES
@@ -241,6 +242,11 @@ def test_pilz_names_map_onto_the_node_limits_and_the_old_names_stay_aliases():
     # The same value under both names is fine.
     assert cartesian_limits.resolve({'cartesian_limits.max_trans_vel': 0.3,
                                      'max_linear_velocity': 0.3})['max_linear_velocity'] == 0.3
+    # The jerk limits have no default: there only when set.
+    assert cartesian_limits.resolve({'max_linear_jerk': 20, 'max_angular_jerk': 50.0}) == {
+        'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
+        'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0,
+        'max_linear_jerk': 20.0, 'max_angular_jerk': 50.0}
 
 
 @pytest.mark.parametrize('params, message', [
@@ -249,6 +255,9 @@ def test_pilz_names_map_onto_the_node_limits_and_the_old_names_stay_aliases():
     ({'cartesian_limits.max_trans_dec': 1.0},
      'cartesian_limits.max_trans_dec is 1: must be < 0'),
     ({'cartesian_limits.max_rot_vel': 0.0}, 'cartesian_limits.max_rot_vel is 0: must be > 0'),
+    ({'max_linear_jerk': -1.0}, 'max_linear_jerk is -1: must be > 0'),
+    ({'max_angular_jerk': math.inf}, 'max_angular_jerk is inf: must be > 0'),
+    ({'max_angular_jerk': 'fast'}, "max_angular_jerk is 'fast': must be a number"),
 ])
 def test_bad_cartesian_limits_name_the_parameter(params, message):
     with pytest.raises(InvalidInputError) as error:
