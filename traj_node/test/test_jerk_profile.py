@@ -6,16 +6,17 @@ from types import SimpleNamespace
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
-from test_cartesian_limits import corner, motion_rates, Q_START
+from test_cartesian_limits import corner, motion_rates, piece_jerks, Q_START, turning_blend
 from traj_node.cartesian.chain import KinematicChain
 from traj_node.cartesian.goal import build_paths, plan_cartesian_goal, plan_cartesian_path
 from traj_node.cartesian.ik_loop import MIN_KNOT_GAP_S, Timing
 from traj_node.cartesian.jerk_profile import (
     change_distance,
-    CRUISE_LENGTH,
     DISTANCE_MARGIN,
     jerk_limited_profile,
     junction_speeds,
+    MARGIN_FLOOR,
+    merged_zones,
     reachable_speed,
     zone_edges,
     zone_limits,
@@ -66,17 +67,28 @@ def test_junction_speeds_are_the_fastest_every_zone_can_reach_and_leave():
     speeds = junction_speeds(np.array([1.0, 0.001, 1.0]), np.array([1.0, 0.1, 1.0]), ones,
                              10 * ones)
     assert_allclose(speeds, [0.0, 0.1, 0.1, 0.0], rtol=0, atol=0)
-    # A first zone of 0.01 m reaches 0.1 m/s at most (less its margin).
+    # A first zone of 0.01 m reaches 0.1 m/s at most, less its margin: 1e-8 m of 0.01 m.
     speeds = junction_speeds(np.array([0.01, 1.0]), np.ones(2), np.ones(2), 10 * np.ones(2))
-    assert speeds[1] == pytest.approx(0.1 * (1 - DISTANCE_MARGIN) ** (2 / 3), rel=1e-9)
-    assert speeds[1] < 0.1
+    assert speeds[1] == pytest.approx(0.1 * (1 - MARGIN_FLOOR / 0.01) ** (2 / 3), rel=1e-9)
+    assert change_distance(0.0, speeds[1], 1.0, 10.0) <= 0.01 - MARGIN_FLOOR
     # The backward pass: the last zone of 0.01 m must brake to rest from its start.
     speeds = junction_speeds(np.array([1.0, 0.01]), np.ones(2), np.ones(2), 10 * np.ones(2))
-    assert speeds[1] == pytest.approx(0.1, rel=1e-8) and speeds[2] == 0.0
-    # A zone too short for ruckig is crossed at one speed.
-    speeds = junction_speeds(np.array([1.0, CRUISE_LENGTH / 2, 1.0]), np.array([1.0, 1.0, 0.5]),
-                             ones, 10 * ones)
-    assert speeds[1] == speeds[2] == 0.5
+    assert speeds[1] == pytest.approx(0.1, rel=1e-5) and speeds[2] == 0.0
+    # A long zone keeps its relative margin.
+    speeds = junction_speeds(np.array([100.0, 100.0]), 100 * np.ones(2), np.ones(2),
+                             10 * np.ones(2))
+    assert change_distance(0.0, speeds[1], 1.0, 10.0) == pytest.approx(
+        100.0 * (1 - DISTANCE_MARGIN), rel=1e-12)
+
+
+def test_a_zone_shorter_than_a_micrometre_joins_its_neighbour():
+    edges = np.array([0.0, 0.5e-6, 0.1, 0.1 + 0.3e-6, 0.2, 0.2 + 1e-7])
+    bounds = [np.array([1.0, 5.0, 2.0, 7.0, 3.0]), np.array([0.0, 1.0, 0.0, 4.0, 0.5])]
+    merged, (first, second) = merged_zones(edges, bounds)
+    # The first joins the one after it, the others the one before (which then ends where
+    # they ended), with the larger bounds.
+    assert_allclose(merged, [0.0, 0.1 + 0.3e-6, 0.2 + 1e-7], rtol=0, atol=0)
+    assert first.tolist() == [5.0, 7.0] and second.tolist() == [1.0, 4.0]
 
 
 def test_a_narrow_blend_is_crossed_at_its_own_speed_and_the_lines_at_full_speed(arm6):
@@ -191,6 +203,75 @@ def test_the_law_is_never_slower_than_one_speed_and_keeps_it_where_every_zone_is
             assert profile == one_speed
 
 
+def zigzag(arm6, blend, tail=0.01):
+    """Return lines of 10 mm turning 90 and then 45 degrees, both corners blended by blend."""
+    p0 = arm6.forward(Q_START)[:3, 3]
+    second = p0 + [0.01, 0.01, 0]
+    return [{'position': (p0 + [0, 0.01, 0]).tolist(), 'blend_radius': blend},
+            {'position': second.tolist(), 'blend_radius': blend},
+            {'position': (second + tail * np.array([np.sqrt(0.5), np.sqrt(0.5), 0])).tolist()}]
+
+
+# Five lines in space from the arm's start tip, blended from 0.5 um to 10 mm: the straight
+# part between the 4th and 5th blends is 10 um long.
+SHORT_STRAIGHT = [
+    ([-0.6350204360548839, -0.11494567731151764, 0.33878637803580475], 5.000000000000111e-07),
+    ([-0.635963991443312, -0.11512975434841202, 0.33906173030737086], 5.000000000000111e-05),
+    ([-0.624809155045867, -0.13117393771351635, 0.3433224585424437], 0.009999999999999997),
+    ([-0.6183243126621917, -0.14934612778420978, 0.3485872783203164], 0.009989999999999997),
+    ([-0.635846829478601, -0.1480773193734767, 0.35814507773417226], 0.009999999999999998),
+    ([-0.6948374368995961, -0.22732379578753675, 0.342649781284673], 0.0)]
+
+
+def test_a_short_straight_part_between_two_blends_is_planned_forward(arm6):
+    # 10 um between two blends of different speeds: with only a relative margin the passes
+    # left the zone 1e-14 m to spare, and ruckig overshot it by 3.5 mm and came back.
+    segments = [{'position': p, 'blend_radius': r} if r else {'position': p}
+                for p, r in SHORT_STRAIGHT]
+    path = build_paths(arm6.forward(Q_START), segments, 0.25)[0]
+    law = jerk_limited_profile(path, LIMITS)
+    assert extrema(law, 'velocity')[0][0] >= 0.0
+    assert law.at_time(law.end_time)[0][0] == pytest.approx(path.length, abs=1e-8)
+    assert law.duration < 3.0   # (2.49 s; the one-speed law takes 1688 s)
+
+
+def test_a_short_straight_part_between_two_corners_keeps_the_limits(arm6):
+    # 5 um between a 90 and a 45 degree blend.
+    segments = zigzag(arm6, 0.005 - 2.5e-6)
+    law = jerk_limited_profile(build_paths(arm6.forward(Q_START), segments, 0.25)[0], LIMITS)
+    result = plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=LIMITS,
+                                 time_law='jerk_limited_profile')
+    # The zones' law, slowed by 0.03 % for the interpolation between the IK samples.
+    assert law.duration <= result.trajectory.duration < 1.001 * law.duration
+    _, tool_acceleration, tool_jerk = motion_rates(arm6, result.trajectory, 2e-4)
+    assert tool_acceleration.max() <= 1.0 * (1 + 1e-3)
+    assert tool_jerk.max() <= 10.0 * (1 + 2e-3)
+
+
+def test_a_tail_shorter_than_a_micrometre_joins_the_blend_before_it(arm6):
+    # The last line leaves 0.5 um after the blend: a zone of its own, it forced a stop
+    # before it and was then crossed at the 1e-17 m/s left of the stop (a law of 5e9 s).
+    segments = zigzag(arm6, 0.005 - 2.5e-7, tail=0.005)
+    path = build_paths(arm6.forward(Q_START), segments, 0.25)[0]
+    law = jerk_limited_profile(path, LIMITS)
+    longer = jerk_limited_profile(build_paths(arm6.forward(Q_START), zigzag(
+        arm6, 0.005 - 2.5e-7, tail=0.005 + 5e-6), 0.25)[0], LIMITS)
+    # Braking in the blend instead of within 5 um after it: 0.856 s against 0.869 s.
+    assert law.duration < longer.duration < 1.0
+
+
+def test_the_angular_jerk_limit_holds_through_a_blend_that_turns_the_tool(arm6):
+    limits = dict(LIMITS, max_linear_jerk=1000.0, max_angular_jerk=20.0)
+    result = plan_cartesian_path(arm6, Q_START, turning_blend(arm6, 0.002),
+                                 cartesian_limits=limits, time_law='jerk_limited_profile')
+    one_speed = plan_cartesian_path(arm6, Q_START, turning_blend(arm6, 0.002),
+                                    cartesian_limits=limits, time_law='ruckig')
+    # 2.09 s against 12.90 s with one speed.
+    assert result.trajectory.duration < 0.2 * one_speed.trajectory.duration
+    _, angular = piece_jerks(arm6, result.trajectory)
+    assert 0.95 * 20.0 < angular <= 20.0 * (1 + 2e-3)
+
+
 def test_the_law_needs_the_jerk_limits_of_the_motion(arm6):
     start, segments = corner(arm6, 0.2, 1e-3)
     limits = dict(LIMITS, max_linear_jerk=None)
@@ -209,5 +290,16 @@ def test_law_breaks_nanoseconds_apart_are_one_sample():
     no_windows = SimpleNamespace(window_edges=lambda: np.zeros(0))
     times = Timing([no_windows], [law], np.array([0.0, 1.0])).sample_times(0.1)
     assert np.diff(times).min() > MIN_KNOT_GAP_S
-    assert 0.5 + 1e-8 in times and 0.5 not in times
+    assert 0.5 in times and 0.5 + 1e-8 not in times
     assert times[0] == 0.0 and times[-1] == 1.0
+
+
+def test_stops_and_the_start_stay_samples_beside_a_break_within_a_microsecond():
+    # Breaks 0.5 us after the start and after the stop between two motions: the start and
+    # the stop stay, the breaks go.
+    law = Trajectory([0.0, 5e-7, 0.5, 1.0], np.zeros((3, 1, 4)), ['s'])
+    no_windows = SimpleNamespace(window_edges=lambda: np.zeros(0))
+    times = Timing([no_windows] * 2, [law, law], np.array([0.0, 1.0, 2.0])).sample_times(0.1)
+    assert times[0] == 0.0 and 1.0 in times and times[-1] == 2.0
+    assert 5e-7 not in times and 1.0 + 5e-7 not in times
+    assert np.diff(times).min() > MIN_KNOT_GAP_S

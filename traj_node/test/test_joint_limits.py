@@ -258,6 +258,7 @@ def test_pilz_names_map_onto_the_node_limits_and_the_old_names_stay_aliases():
     ({'max_linear_jerk': -1.0}, 'max_linear_jerk is -1: must be > 0'),
     ({'max_angular_jerk': math.inf}, 'max_angular_jerk is inf: must be > 0'),
     ({'max_angular_jerk': 'fast'}, "max_angular_jerk is 'fast': must be a number"),
+    ({'max_linear_jerk': 1e12}, 'max_linear_jerk is 1e+12: must be in [1e-09, 1e+09]'),
 ])
 def test_bad_cartesian_limits_name_the_parameter(params, message):
     with pytest.raises(InvalidInputError) as error:

@@ -75,6 +75,7 @@ from .timelaw import (
 from ..core import (
     check_limits,
     finite_array,
+    InfeasibleError,
     InvalidInputError,
     LIMIT_FIELDS,
     Limits,
@@ -460,11 +461,16 @@ def plan_cartesian_path(chain, start_positions, segments, *, cartesian_limits,
         if j is not None and law_continuity(time_law) == 'C2':
             law = _jerk_limited(path, law, limits)
         if time_law == JERK_LIMITED_PROFILE:
-            # The zones' law, unless the one-speed ruckig law is faster: where every zone is
-            # short (poses a few mm apart), crossing each junction without acceleration costs
-            # more than the higher speeds between the corners gain.
-            profile = _jerk_limited(path, jerk_limited_profile(path, limits), limits)
-            law = profile if profile.duration <= law.duration else law
+            # The zones' law, unless the one-speed ruckig law is faster (where every zone is
+            # short, poses a few mm apart, crossing each junction without acceleration costs
+            # more than the higher speeds between the corners gain) or the zones' cannot be
+            # planned.
+            try:
+                profile = _jerk_limited(path, jerk_limited_profile(path, limits), limits)
+            except InfeasibleError:
+                profile = None   # no forward motion found in some zone: one speed
+            if profile is not None and profile.duration <= law.duration:
+                law = profile
         laws.append(law)
     speed_limits = joint_speed_limits(chain, joint_limits)
     timing = _timing(paths, laws)

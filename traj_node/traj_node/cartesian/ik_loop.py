@@ -21,14 +21,14 @@ import numpy as np
 
 from .ik import pose_error, solve_dls
 from .poses import quaternion
-from .timelaw import reach_times
+from .timelaw import JERK_LIMITED_PROFILE, reach_times
 from ..core import InvalidInputError, KinematicsError, Limits
 
 IK_POSITION_TOLERANCE = 1e-9   # task-error norm accepted as "on the path"
 # Used for the branch-flip test when neither the request nor the URDF limits a joint's speed.
 DEFAULT_JOINT_SPEED = np.pi    # rad/s (or m/s)
 MAX_SAMPLES = 1_000_000
-# Time-law breaks closer than this (s) to the next one are one knot: a ruckig profile can have
+# Time-law breaks closer than this (s) to the one before are one knot: a ruckig profile can have
 # phases of nanoseconds (a speed met to the last digit), and a Hermite piece that short
 # would amplify the IK residual into its jerk; the jerk such a phase carries moves the
 # acceleration by nothing measurable.
@@ -59,12 +59,16 @@ class Timing:
         # so are the blend windows' edges, where the tool jerk jumps (:func:`_with_edges`);
         # grid samples closer than a quarter period to one of them are dropped (a sliver
         # segment would make the Hermite interpolation stiff).
-        law_breaks = [law.breaks - law.breaks[0] + offset
+        # A jerk_limited_profile law has seven phases in each zone, some far shorter than a
+        # period (the margin a zone keeps, at a blend's speed): its breaks keep the quarter
+        # period between them that the edges keep; its joins are continuous in acceleration.
+        law_breaks = [_spaced(law.breaks, 0.25 * period) - law.breaks[0] + offset
+                      if law.method == JERK_LIMITED_PROFILE else
+                      law.breaks - law.breaks[0] + offset
                       for law, offset in zip(self.laws, self.offsets[:-1])]
         knots = np.unique(np.clip(np.concatenate([self.offsets] + law_breaks), 0.0,
                                   self.duration))
-        # Of two knots within MIN_KNOT_GAP_S the later stays (the end among them).
-        knots = knots[np.concatenate([np.diff(knots) > MIN_KNOT_GAP_S, [True]])]
+        knots = _without_slivers(knots, np.clip(self.offsets, 0.0, self.duration))
         knots = _with_edges(knots, self.window_edge_times(), 0.25 * period)
         grid = period * np.arange(count + 1)
         nearest = np.searchsorted(knots, grid).clip(1, len(knots) - 1)
@@ -112,6 +116,35 @@ class Timing:
             twist_rate[mask, 3:] = angular_second * sd[:, None] ** 2 + \
                 st.angular_rates * sdd[:, None]
         return positions, rotations, twist, twist_rate
+
+
+def _spaced(breaks, spacing):
+    """Return the first and last of ``breaks`` and the inner ones ``spacing`` from the kept."""
+    kept = [breaks[0]]
+    for value in breaks[1:-1]:
+        if value - kept[-1] >= spacing and breaks[-1] - value >= spacing:
+            kept.append(value)
+    kept.append(breaks[-1])
+    return np.array(kept)
+
+
+def _without_slivers(knots, kept):
+    """
+    Return the sorted ``knots`` without those within :data:`MIN_KNOT_GAP_S` of another.
+
+    Every knot in ``kept`` (the motions' starts and the end) stays; of two other knots that
+    close the earlier stays, and one that close to a kept knot goes.
+    """
+    result = []
+    for knot in knots:
+        fixed = knot in kept
+        if result and knot - result[-1] <= MIN_KNOT_GAP_S:
+            if not fixed:
+                continue
+            if result[-1] not in kept:
+                result.pop()
+        result.append(knot)
+    return np.array(result)
 
 
 def _with_edges(knots, edges, spacing):

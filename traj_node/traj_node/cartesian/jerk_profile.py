@@ -38,14 +38,16 @@ time-optimal path parameterisation).
 
 **Motion.** Within each zone, ruckig plans the time-optimal motion from the state the last
 zone ended in to the next junction's speed at zero acceleration, under the zone's limits.
-With the distance the passes left it, no zone travels backwards, and the parts join with
-continuous position, velocity and acceleration.
+With the distance the passes left it (a margin above ruckig's tolerance) no zone needs to go
+back, which is checked; the parts join with continuous position, velocity and acceleration.
+Zones shorter than a micrometre join a neighbour.
 """
 
 import math
 
 import numpy as np
 
+from .paths import WINDOW_SAMPLES
 from .timelaw import JERK_LIMITED_PROFILE, PATH_JOINT
 from ..core import extrema, InfeasibleError, Limits, plan, PlanRequest, Trajectory
 
@@ -55,18 +57,18 @@ from ..core import extrema, InfeasibleError, Limits, plan, PlanRequest, Trajecto
 PART_SAMPLES = 9
 # Curvatures below this are zero (as for the one-speed laws' path limits).
 CURVED = 1e-12
-# The passes leave each zone this fraction of its length to spare, so that ruckig's profile
-# between two junction speeds never needs more than the zone has (far above the rounding of
-# the distances, and short: the spare distance is crossed within a microsecond).
+# The passes leave each zone this fraction of its length, and at least MARGIN_FLOOR (m), to
+# spare: ruckig finds a forward profile between two junction speeds only when the zone is
+# longer than the least distance by more than its own tolerance (about 1e-8 m is its
+# position precision); on a zone of 10 um a relative margin alone left 1e-14 m, and ruckig
+# overshot the zone and came back.
 DISTANCE_MARGIN = 1e-9
-# Zones shorter than this (m, relative to the path length above 1 m) are the rounding of
-# two windows that touch: no zone.
-MIN_ZONE = 1e-12
+MARGIN_FLOOR = 1e-8
 BISECTIONS = 60
-# A zone shorter than this (m) is crossed at one speed, without ruckig: ruckig ends within
-# 1e-8 m of a target position, which on a zone this short could start the next one beyond
-# its end.
-CRUISE_LENGTH = 1e-6
+# A zone shorter than this (m) joins its neighbour (with the larger of their rate bounds):
+# ruckig ends within 1e-8 m of a target position, which on a zone this short could start the
+# next one beyond its end.
+MIN_ZONE_LENGTH = 1e-6
 # Speeds this close (relative) are one: a zone entered and left at its speed limit is
 # crossed at that speed (ruckig would add phases of nanoseconds to meet the position exactly).
 SAME_SPEED = 1e-9
@@ -77,28 +79,45 @@ def zone_edges(path):
     Return the zone edges (Z + 1,) of ``path``: 0, every blend window's edges, the length.
 
     Zone i is ``[edges[i], edges[i + 1]]``; ``windows`` (Z,) bool says which are blend
-    windows.
+    windows. (A path has blend windows at all its inner corners: an unblended corner ends
+    a path.) Two windows that touch share an edge.
     """
     corners, radii = path.breaks[1:-1], path.windows[1:-1]
-    blended = radii > 0
     length = path.length
-    edges = np.unique(np.concatenate([[0.0, length], corners[blended] - radii[blended],
-                                      corners[blended] + radii[blended],
-                                      corners[~blended]]))
-    keep = np.concatenate([[True], np.diff(edges) > MIN_ZONE * max(1.0, length)])
-    edges = edges[keep]
-    edges[-1] = length
+    edges = np.unique(np.concatenate([[0.0, length], corners - radii, corners + radii]))
     middles = 0.5 * (edges[:-1] + edges[1:])
     windows = np.zeros(len(middles), dtype=bool)
-    for corner, radius in zip(corners[blended], radii[blended]):
+    for corner, radius in zip(corners, radii):
         windows |= np.abs(middles - corner) < radius
     return edges, windows
+
+
+def merged_zones(edges, bounds):
+    """
+    Return ``(edges, bounds)`` with every zone shorter than :data:`MIN_ZONE_LENGTH` merged.
+
+    Into the zone before it (the first into the one after it), taking the larger of each
+    rate bound; a path shorter than that is one zone.
+    """
+    edges, bounds = list(edges), [list(b) for b in bounds]
+    i = 0
+    while len(edges) > 2 and i < len(edges) - 1:
+        if edges[i + 1] - edges[i] >= MIN_ZONE_LENGTH:
+            i += 1
+            continue
+        other = i - 1 if i > 0 else i + 1   # the neighbour it joins
+        for bound in bounds:
+            bound[other] = max(bound[other], bound[i])
+            del bound[i]
+        del edges[i + 1 if i == 0 else i]
+        i = max(i - 1, 0)
+    return np.array(edges), [np.array(b) for b in bounds]
 
 
 def _zone_points(edges, windows):
     """Return the sample points of every zone, zone after zone, and each zone's first index."""
     part = np.linspace(0.0, 1.0, PART_SAMPLES)
-    window = np.linspace(0.0, 1.0, 65)
+    window = np.linspace(0.0, 1.0, WINDOW_SAMPLES)
     for fractions in (part, window):
         fractions[[0, -1]] = [1e-9, 1.0 - 1e-9]
     points, starts = [], []
@@ -204,21 +223,18 @@ def junction_speeds(lengths, speed, acceleration, jerk):
     Return the speeds (Z + 1,) at which the law crosses the zone edges, from and to rest.
 
     Each within the speed limits of both zones it joins, then lowered by the forward and the
-    backward pass (module docstring), each zone keeping :data:`DISTANCE_MARGIN` of its length.
-    A zone shorter than :data:`CRUISE_LENGTH` gets the same speed at both its ends.
+    backward pass (module docstring), each zone keeping :data:`DISTANCE_MARGIN` of its length
+    (at least :data:`MARGIN_FLOOR`) to spare.
     """
     junctions = np.zeros(len(lengths) + 1)
     junctions[1:-1] = np.minimum(speed[:-1], speed[1:])
-    usable = lengths * (1.0 - DISTANCE_MARGIN)
-    cruise = lengths < CRUISE_LENGTH
+    usable = lengths - np.maximum(lengths * DISTANCE_MARGIN, MARGIN_FLOOR)
     for i in range(len(lengths)):
-        junctions[i + 1] = (min(junctions[i + 1], junctions[i]) if cruise[i] else
-                            reachable_speed(junctions[i], junctions[i + 1], usable[i],
-                                            acceleration[i], jerk[i]))
+        junctions[i + 1] = reachable_speed(junctions[i], junctions[i + 1], usable[i],
+                                           acceleration[i], jerk[i])
     for i in range(len(lengths) - 1, -1, -1):
-        junctions[i] = (min(junctions[i], junctions[i + 1]) if cruise[i] else
-                        reachable_speed(junctions[i + 1], junctions[i], usable[i],
-                                        acceleration[i], jerk[i]))
+        junctions[i] = reachable_speed(junctions[i + 1], junctions[i], usable[i],
+                                       acceleration[i], jerk[i])
     return junctions
 
 
@@ -228,11 +244,13 @@ def jerk_limited_profile(path, limits):
 
     From rest at 0 to rest at the path's length (to ruckig's precision, 1e-8), C2, within each
     zone's path limits (module docstring). ``limits`` is the Cartesian limits dict (of
-    :mod:`.goal`), with the jerk limits of the motions the path has.
+    :mod:`.goal`), with the jerk limits of the motions the path has. Raises InfeasibleError
+    if the path speed would go negative (ruckig found no forward motion within a zone).
     """
     edges, windows = zone_edges(path)
+    edges, bounds = merged_zones(edges, zone_rate_bounds(path, edges, windows))
     lengths = np.diff(edges)
-    speed, acceleration, jerk = zone_limits(zone_rate_bounds(path, edges, windows), limits)
+    speed, acceleration, jerk = zone_limits(bounds, limits)
     junctions = junction_speeds(lengths, speed, acceleration, jerk)
     parts = []
     state = (0.0, 0.0, 0.0)
@@ -240,11 +258,10 @@ def jerk_limited_profile(path, limits):
     for i in range(len(speed)):
         position, velocity, accel = state
         target = float(junctions[i + 1])
-        if velocity > 0 and (lengths[i] < CRUISE_LENGTH or (
-                abs(target - velocity) <= SAME_SPEED * velocity
-                and velocity >= speed[i] * (1.0 - SAME_SPEED))):
-            # At the zone's speed limit on both ends (or on a zone too short for ruckig):
-            # constant speed to the zone's end, from where the last zone really ended.
+        if (velocity > 0 and abs(target - velocity) <= SAME_SPEED * velocity
+                and velocity >= speed[i] * (1.0 - SAME_SPEED)):
+            # At the zone's speed limit on both ends: constant speed to the zone's end, from
+            # where the last zone really ended.
             remaining = float(edges[i + 1]) - position
             if remaining <= 0:
                 continue

@@ -36,8 +36,10 @@ DEFAULTS = {
     'max_angular_velocity': 1.0,
     'max_angular_acceleration': 4.0,
 }
-# Limits that have no default: a jerk limit applies only when it is set.
+# Limits that have no default: a jerk limit applies only when it is set, within the range
+# the Cartesian planner takes (traj_node.cartesian.goal.CARTESIAN_LIMIT_RANGE).
 OPTIONAL = ('max_linear_jerk', 'max_angular_jerk')
+JERK_RANGE = (1e-9, 1e9)
 
 
 def _number(value, name):
@@ -87,5 +89,9 @@ def resolve(params):
     for name in OPTIONAL:
         value = params.get(name)
         if value is not None:
-            limits[name] = _positive(_number(value, name), name)
+            value = _positive(_number(value, name), name)
+            if not JERK_RANGE[0] <= value <= JERK_RANGE[1]:
+                raise InvalidInputError(f'{name} is {value:g}: must be in [{JERK_RANGE[0]:g}, '
+                                        f'{JERK_RANGE[1]:g}] (a Cartesian plan refuses others)')
+            limits[name] = value
     return limits

@@ -280,11 +280,11 @@ SCHEMA = (
           'max_angular_velocity, rad/s.', **_derived('cartesian_limits')),
     _spec('max_angular_acceleration', DOUBLE, 4.0, 'Cartesian goals: angular acceleration '
           'limit, rad/s^2.', bounds=Range(1e-6, 1000.0), **_derived('cartesian_limits')),
-    _spec('max_linear_jerk', NUMBER, NO_DEFAULT, 'Cartesian goals: tip jerk limit, m/s^3 '
-          '(unset: none; the ruckig and jerk_limited_profile time laws need it).',
-          **_derived('cartesian_limits')),
+    _spec('max_linear_jerk', NUMBER, NO_DEFAULT, 'Cartesian goals: tip jerk limit, m/s^3, in '
+          '[1e-9, 1e9] (unset: none; the ruckig and jerk_limited_profile time laws need it, '
+          'and a quintic law keeps it too).', **_derived('cartesian_limits')),
     _spec('max_angular_jerk', NUMBER, NO_DEFAULT, 'Cartesian goals: tip angular jerk limit, '
-          'rad/s^3 (unset: none; those laws need it where the tool turns).',
+          'rad/s^3, in [1e-9, 1e9] (unset: none; those laws need it where the tool turns).',
           **_derived('cartesian_limits')),
     _spec('blend_radius', DOUBLE, 0.0, 'Cartesian goals: corner blend radius, m.',
           bounds=Range(0.0, 10.0)),
