@@ -60,8 +60,8 @@ CURVED = 1e-12
 # The passes leave each zone this fraction of its length, and at least MARGIN_FLOOR (m), to
 # spare: ruckig finds a forward profile between two junction speeds only when the zone is
 # longer than the least distance by more than its own tolerance (about 1e-8 m is its
-# position precision); on a zone of 10 um a relative margin alone left 1e-14 m, and ruckig
-# overshot the zone and came back.
+# position precision): a relative margin alone leaves a zone of 10 um 1e-14 m, and ruckig
+# then overshoots the zone and comes back.
 DISTANCE_MARGIN = 1e-9
 MARGIN_FLOOR = 1e-8
 BISECTIONS = 60
