@@ -48,7 +48,7 @@ import math
 import numpy as np
 
 from .paths import WINDOW_SAMPLES
-from .timelaw import JERK_LIMITED_PROFILE, PATH_JOINT
+from .timelaw import JERK_LIMITED_PROFILE, monotone, PATH_JOINT
 from ..core import extrema, InfeasibleError, Limits, plan, PlanRequest, Trajectory
 
 # Points per zone at which its rate bounds are taken: a straight or circular zone has
@@ -82,14 +82,9 @@ def zone_edges(path):
     windows. (A path has blend windows at all its inner corners: an unblended corner ends
     a path.) Two windows that touch share an edge.
     """
-    corners, radii = path.breaks[1:-1], path.windows[1:-1]
-    length = path.length
-    edges = np.unique(np.concatenate([[0.0, length], corners - radii, corners + radii]))
-    middles = 0.5 * (edges[:-1] + edges[1:])
-    windows = np.zeros(len(middles), dtype=bool)
-    for corner, radius in zip(corners, radii):
-        windows |= np.abs(middles - corner) < radius
-    return edges, windows
+    edges = np.unique(np.concatenate([[0.0, path.length], path.window_edges()]))
+    _, radius = path._windows_at(0.5 * (edges[:-1] + edges[1:]))
+    return edges, radius > 0
 
 
 def merged_zones(edges, bounds):
@@ -281,8 +276,8 @@ def jerk_limited_profile(path, limits):
         state = tuple(float(x[0]) for x in part.at_time(clock)[:3])
         parts.append(part)
     law = Trajectory.concatenate(parts, method=JERK_LIMITED_PROFILE)
-    low = float(extrema(law, 'velocity')[0][0])
-    if low < -1e-9:
+    if not monotone(law):
+        low = float(extrema(law, 'velocity')[0][0])
         raise InfeasibleError(
             f'time_law {JERK_LIMITED_PROFILE}: the path speed falls to {low:.3g} m/s (a zone '
             'travelled backwards)')

@@ -121,14 +121,14 @@ def plan_time_law(length, *, max_velocity, max_acceleration, max_jerk=None, law=
         trajectory = get_method(law).plan(_polynomial_request(
             law, length, start_velocity, duration, limits))
         factor = required_time_scale(trajectory, limits)
-        if factor <= 1.0 and _monotone(trajectory):
+        if factor <= 1.0 and monotone(trajectory):
             return trajectory
         duration *= max(factor, 1.05) * (1 + 1e-9)
     check_limits(trajectory, limits)
     return trajectory
 
 
-def _monotone(trajectory):
+def monotone(trajectory):
     """Return True when the path velocity never goes negative (no travelling backwards)."""
     low = extrema(trajectory, 'velocity')[0]
     return bool(low[0] >= -1e-9)
