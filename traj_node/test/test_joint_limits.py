@@ -247,6 +247,13 @@ def test_pilz_names_map_onto_the_node_limits_and_the_old_names_stay_aliases():
         'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
         'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0,
         'max_linear_jerk': 20.0, 'max_angular_jerk': 50.0}
+    # The ends of the range are limits a Cartesian plan takes.
+    assert cartesian_limits.resolve({
+        'max_linear_velocity': 1e9, 'cartesian_limits.max_trans_acc': 1e-9,
+        'cartesian_limits.max_trans_dec': -1e9, 'max_angular_jerk': 1e-9}) == {
+        'max_linear_velocity': 1e9, 'max_linear_acceleration': 1e-9,
+        'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0,
+        'max_angular_jerk': 1e-9}
 
 
 @pytest.mark.parametrize('params, message', [
@@ -259,6 +266,15 @@ def test_pilz_names_map_onto_the_node_limits_and_the_old_names_stay_aliases():
     ({'max_angular_jerk': math.inf}, 'max_angular_jerk is inf: must be > 0'),
     ({'max_angular_jerk': 'fast'}, "max_angular_jerk is 'fast': must be a number"),
     ({'max_linear_jerk': 1e12}, 'max_linear_jerk is 1e+12: must be in [1e-09, 1e+09]'),
+    # Every limit has the range a Cartesian plan takes, refused when set, not when planned.
+    ({'max_linear_velocity': 1e10}, 'max_linear_velocity is 1e+10: must be in [1e-09, 1e+09]'),
+    ({'cartesian_limits.max_trans_acc': 1e-10},
+     'cartesian_limits.max_trans_acc is 1e-10: must be in [1e-09, 1e+09]'),
+    ({'max_angular_velocity': 2e9}, 'max_angular_velocity is 2e+09: must be in [1e-09, 1e+09]'),
+    ({'max_angular_acceleration': 1e-12},
+     'max_angular_acceleration is 1e-12: must be in [1e-09, 1e+09]'),
+    ({'cartesian_limits.max_trans_dec': -1e-10},
+     'cartesian_limits.max_trans_dec is -1e-10: must be in [-1e+09, -1e-09]'),
 ])
 def test_bad_cartesian_limits_name_the_parameter(params, message):
     with pytest.raises(InvalidInputError) as error:
@@ -300,6 +316,10 @@ def test_the_node_plans_within_joint_limits_given_as_parameters_and_file(ros, tm
     result = node.set_parameters([Parameter('joint_limits.j1.max_velocity', value=-1.0)])[0]
     assert not result.successful
     assert 'joint_limits.j1.max_velocity is -1: must be > 0' in result.reason
+    # So is a Cartesian limit outside the range a Cartesian plan takes, when it is set.
+    result = node.set_parameters([Parameter('max_linear_velocity', value=1e10)])[0]
+    assert not result.successful
+    assert 'max_linear_velocity is 1e+10: must be in [1e-09, 1e+09]' in result.reason
 
 
 def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):

@@ -15,7 +15,10 @@ Pilz (``cartesian_limits.*``)       the node's name (an alias)       default
 
 A limit set under both names must have the same value under both. The Cartesian time laws are
 symmetric (they accelerate and brake alike), so with ``max_trans_dec`` the linear acceleration
-limit is the smaller of ``max_trans_acc`` and ``|max_trans_dec|``. Pure Python.
+limit is the smaller of ``max_trans_acc`` and ``|max_trans_dec|``. Every limit (and
+``|max_trans_dec|``) must lie in :data:`LIMIT_RANGE`, the range a Cartesian plan takes: a
+value outside it is refused when the parameter is set, not when a goal is planned. Pure
+Python.
 """
 
 import math
@@ -36,10 +39,12 @@ DEFAULTS = {
     'max_angular_velocity': 1.0,
     'max_angular_acceleration': 4.0,
 }
-# Limits that have no default: a jerk limit applies only when it is set, within the range
-# the Cartesian planner takes (traj_node.cartesian.goal.CARTESIAN_LIMIT_RANGE).
+# Limits that have no default: a jerk limit applies only when it is set.
 OPTIONAL = ('max_linear_jerk', 'max_angular_jerk')
-JERK_RANGE = (1e-9, 1e9)
+# The range of every limit: the one the Cartesian planner takes
+# (traj_node.cartesian.goal.CARTESIAN_LIMIT_RANGE; beyond it the time laws' durations and
+# rates leave double precision).
+LIMIT_RANGE = (1e-9, 1e9)
 
 
 def _number(value, name):
@@ -48,9 +53,14 @@ def _number(value, name):
     return float(value)
 
 
-def _positive(value, name):
+def _limit(value, name):
+    """Return ``value`` (a float) checked > 0 and within :data:`LIMIT_RANGE`."""
     if not (math.isfinite(value) and value > 0):
         raise InvalidInputError(f'{name} is {value:g}: must be > 0')
+    low, high = LIMIT_RANGE
+    if not low <= value <= high:
+        raise InvalidInputError(f'{name} is {value:g}: must be in [{low:g}, {high:g}] (a '
+                                'Cartesian plan refuses others)')
     return float(value)
 
 
@@ -75,8 +85,8 @@ def resolve(params):
                 f'{pilz} = {float(theirs):g} and its alias {ours} = {float(mine):g} differ: '
                 'set one of them (or both to the same value)')
         value = theirs if theirs is not None else mine
-        limits[ours] = _positive(float(default if value is None else value),
-                                 pilz if theirs is not None else ours)
+        limits[ours] = _limit(float(default if value is None else value),
+                              pilz if theirs is not None else ours)
     deceleration = params.get(DECELERATION)
     if deceleration is not None:
         deceleration = _number(deceleration, DECELERATION)
@@ -84,14 +94,15 @@ def resolve(params):
             raise InvalidInputError(
                 f'{DECELERATION} is {deceleration:g}: must be < 0 (a deceleration, as in '
                 "Pilz's cartesian_limits.yaml)")
+        low, high = LIMIT_RANGE
+        if not low <= -deceleration <= high:
+            raise InvalidInputError(
+                f'{DECELERATION} is {deceleration:g}: must be in [{-high:g}, {-low:g}] (a '
+                'Cartesian plan refuses others)')
         limits['max_linear_acceleration'] = min(limits['max_linear_acceleration'],
                                                 -deceleration)
     for name in OPTIONAL:
         value = params.get(name)
         if value is not None:
-            value = _positive(_number(value, name), name)
-            if not JERK_RANGE[0] <= value <= JERK_RANGE[1]:
-                raise InvalidInputError(f'{name} is {value:g}: must be in [{JERK_RANGE[0]:g}, '
-                                        f'{JERK_RANGE[1]:g}] (a Cartesian plan refuses others)')
-            limits[name] = value
+            limits[name] = _limit(_number(value, name), name)
     return limits

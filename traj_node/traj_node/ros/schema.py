@@ -260,22 +260,22 @@ SCHEMA = (
     # that a value given under both names can be checked; the defaults apply in
     # cartesian_limits.resolve. Dynamically typed: a parameter declared with a type and no
     # value makes rclpy's get_parameters service answer nothing for the whole request.
-    _spec('max_linear_velocity', NUMBER, NO_DEFAULT, 'Cartesian goals: tip speed limit, m/s '
-          '(default 0.25; alias of cartesian_limits.max_trans_vel).',
+    _spec('max_linear_velocity', NUMBER, NO_DEFAULT, 'Cartesian goals: tip speed limit, m/s, '
+          'in [1e-9, 1e9] (default 0.25; alias of cartesian_limits.max_trans_vel).',
           **_derived('cartesian_limits')),
     _spec('max_linear_acceleration', NUMBER, NO_DEFAULT, 'Cartesian goals: tip acceleration '
-          'limit, m/s^2 (default 1.0; alias of cartesian_limits.max_trans_acc).',
+          'limit, m/s^2, in [1e-9, 1e9] (default 1.0; alias of cartesian_limits.max_trans_acc).',
           **_derived('cartesian_limits')),
     _spec('max_angular_velocity', NUMBER, NO_DEFAULT, 'Cartesian goals: tip angular speed '
-          'limit, rad/s (default 1.0; alias of cartesian_limits.max_rot_vel).',
+          'limit, rad/s, in [1e-9, 1e9] (default 1.0; alias of cartesian_limits.max_rot_vel).',
           **_derived('cartesian_limits')),
     _spec('cartesian_limits.max_trans_vel', NUMBER, NO_DEFAULT, 'Pilz name of '
           'max_linear_velocity, m/s.', **_derived('cartesian_limits')),
     _spec('cartesian_limits.max_trans_acc', NUMBER, NO_DEFAULT, 'Pilz name of '
           'max_linear_acceleration, m/s^2.', **_derived('cartesian_limits')),
     _spec('cartesian_limits.max_trans_dec', NUMBER, NO_DEFAULT, "Pilz's deceleration limit "
-          '(< 0), m/s^2: the linear acceleration limit is the smaller of it (in magnitude) and '
-          'max_trans_acc.', **_derived('cartesian_limits')),
+          '(< 0, magnitude in [1e-9, 1e9]), m/s^2: the linear acceleration limit is the '
+          'smaller of it (in magnitude) and max_trans_acc.', **_derived('cartesian_limits')),
     _spec('cartesian_limits.max_rot_vel', NUMBER, NO_DEFAULT, 'Pilz name of '
           'max_angular_velocity, rad/s.', **_derived('cartesian_limits')),
     _spec('max_angular_acceleration', DOUBLE, 4.0, 'Cartesian goals: angular acceleration '
