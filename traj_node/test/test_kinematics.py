@@ -7,7 +7,7 @@ from numpy.testing import assert_allclose
 import pytest
 from scipy.spatial.transform import Rotation
 from traj_node.cartesian.chain import KinematicChain
-from traj_node.cartesian.ik import planar_2r_ik, POSITION_ROWS, solve_dls
+from traj_node.cartesian.ik import ALL_ROWS, planar_2r_ik, pose_error, POSITION_ROWS, solve_dls
 from traj_node.core.errors import InvalidInputError, KinematicsError
 
 FIXTURES = os.path.join(os.path.dirname(__file__), os.pardir, 'urdf')
@@ -85,6 +85,76 @@ def test_ik_round_trips_from_perturbed_seeds(arm6):
         solution = solve_dls(arm6, target, q + rng.normal(scale=0.1, size=6))
         assert solution.residual < 1e-10
         assert_allclose(arm6.forward(solution.positions), target, atol=1e-10)
+
+
+def reference_dls(chain, target, seed, rows, tolerance=1e-11, damping=1e-4):
+    r"""
+    Damped least squares as the module docstring writes it, one numpy call per step.
+
+    The Levenberg-Marquardt damping, the clipping to the position limits and the LU solve of
+    :math:`(J J^T + \lambda^2 I) x = e`, on the chain's batched FK and Jacobian.
+    """
+    lower, upper = chain.position_limits.T
+    q = np.clip(np.asarray(seed, float), lower, upper)
+
+    def error_of(q):
+        return pose_error(chain, q, target, rows)
+
+    error, lam = error_of(q), damping
+    for iteration in range(1, 201):
+        if np.linalg.norm(error) < tolerance:
+            return q, iteration - 1
+        J = chain.jacobian(q)[rows]
+        step = J.T @ np.linalg.solve(J @ J.T + lam ** 2 * np.eye(len(rows)), error)
+        candidate = np.clip(q + step, lower, upper)
+        candidate_error = error_of(candidate)
+        if np.linalg.norm(candidate_error) < np.linalg.norm(error):
+            q, error, lam = candidate, candidate_error, max(lam * 0.3, 1e-9)
+        else:
+            lam *= 5.0
+    return q, 200
+
+
+@pytest.mark.parametrize('rows', [ALL_ROWS, POSITION_ROWS, np.array([0, 1, 2, 5])],
+                         ids=['pose', 'position', 'position and yaw'])
+def test_ik_steps_are_the_reference_steps(arm6, rows):
+    """
+    Check that the solver takes the steps of the plain damped least squares.
+
+    The scalar kernel, the Cholesky solve and the row shortcuts give the reference's
+    positions to 1e-12 rad, in as many iterations, from seeds near and far.
+    """
+    rng = np.random.default_rng(31)
+    for scale in (1e-3, 0.1, 0.5):
+        for _ in range(10):
+            q = rng.uniform(-2.0, 2.0, 6)
+            target = arm6.forward(q)
+            seed = q + rng.normal(scale=scale, size=6)
+            solution = solve_dls(arm6, target, seed, rows=rows)
+            positions, iterations = reference_dls(arm6, target, seed, rows)
+            assert solution.iterations == iterations
+            assert_allclose(solution.positions, positions, rtol=0, atol=1e-12)
+
+
+def test_ik_solves_by_lu_where_cholesky_fails(arm6, monkeypatch):
+    """A system that Cholesky finds not positive definite is solved by LU, to the same q."""
+    from traj_node.cartesian import ik
+
+    q = np.array([0.3, -1.1, 1.4, -1.8, -1.5, 0.2])
+    target, seed = arm6.forward(q), q + 0.05
+    expected = solve_dls(arm6, target, seed)
+    calls = []
+
+    def failing(system, error):
+        calls.append(system.shape)
+        return None, None, 1   # LAPACK's info > 0: a leading minor is not positive
+
+    monkeypatch.setattr(ik, '_cholesky_solve', failing)
+    solution = solve_dls(arm6, target, seed)
+    assert calls and all(shape == (6, 6) for shape in calls)
+    assert solution.iterations == expected.iterations
+    assert solution.residual < 1e-11
+    assert_allclose(solution.positions, expected.positions, rtol=0, atol=1e-12)
 
 
 def test_ik_respects_joint_limits(rrp):

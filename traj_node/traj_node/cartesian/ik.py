@@ -15,8 +15,10 @@ does not converge and is reported unreachable.
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _cholesky_solve
 
 from .kernel import pose_error as kernel_pose_error
 from .kernel import transform12
@@ -46,7 +48,7 @@ def pose_error(chain, q, target, rows=ALL_ROWS):
 
 def solve_dls(chain, target, seed, *, rows=ALL_ROWS, tolerance=1e-11, max_iterations=200,
               damping=1e-4):
-    """
+    r"""
     Damped-least-squares IK for the (4, 4) ``target`` from ``seed`` (n,).
 
     :param rows: task rows to track (0-2 position, 3-5 orientation); position only for
@@ -55,34 +57,44 @@ def solve_dls(chain, target, seed, *, rows=ALL_ROWS, tolerance=1e-11, max_iterat
 
     FK and the Jacobian come together from the chain's scalar kernel (:mod:`.kernel`): the
     evaluation that measures a candidate's error also gives the Jacobian of the next step, so
-    an iteration costs one kinematics pass and one small linear solve.
+    an iteration costs one kinematics pass and one small linear solve. The solve is a
+    Cholesky one (:math:`J J^T + \lambda^2 I` is symmetric positive definite), with an LU
+    solve where rounding leaves it not numerically positive definite.
     """
     lower, upper = chain.position_limits[:, 0], chain.position_limits[:, 1]
-    rows = np.asarray(rows)
-    orientation = bool((rows >= 3).any())
+    if rows is ALL_ROWS:
+        orientation, every_row = True, True
+    else:
+        rows = np.asarray(rows)
+        orientation = bool((rows >= 3).any())
+        every_row = orientation and len(rows) == 6
     goal = transform12(target)
     kernel = chain.kernel
-    q = np.clip(np.asarray(seed, dtype=float), lower, upper)
+    q = np.minimum(np.maximum(np.asarray(seed, dtype=float), lower), upper)
 
     def evaluate(positions):
         tip, columns = kernel.forward_jacobian(positions.tolist())
-        error = np.array(kernel_pose_error(tip, goal, orientation))
-        if not orientation or len(rows) != 6:
-            error = error[rows]
-        return error, columns
+        error = kernel_pose_error(tip, goal, orientation)
+        if not every_row:
+            error = [error[i] for i in rows]
+        return np.array(error), math.hypot(*error), columns
 
-    error, columns = evaluate(q)
-    norm = float(np.sqrt(error @ error))
+    error, norm, columns = evaluate(q)
     lam = damping
-    identity = np.eye(len(rows))
+    diagonal = slice(None, None, len(error) + 1)   # the diagonal of the flat J J^T
     for iteration in range(1, max_iterations + 1):
         if norm < tolerance:
             return IKSolution(q, norm, iteration - 1)
-        J = np.array(columns).T[rows]
-        step = J.T @ np.linalg.solve(J @ J.T + lam ** 2 * identity, error)
-        candidate = np.clip(q + step, lower, upper)
-        candidate_error, candidate_columns = evaluate(candidate)
-        candidate_norm = float(np.sqrt(candidate_error @ candidate_error))
+        J = np.array(columns).T
+        if not every_row:
+            J = J[rows]
+        system = J @ J.T
+        system.flat[diagonal] += lam * lam
+        _, solved, info = _cholesky_solve(system, error)
+        if info != 0:
+            solved = np.linalg.solve(system, error)
+        candidate = np.minimum(np.maximum(q + J.T @ solved, lower), upper)
+        candidate_error, candidate_norm, candidate_columns = evaluate(candidate)
         if candidate_norm < norm:
             q, error, norm, columns = candidate, candidate_error, candidate_norm, \
                 candidate_columns
