@@ -125,6 +125,28 @@ def test_the_jerk_limit_holds_through_a_blend(arm6, law, radius):
     assert linear <= limits['max_linear_jerk'] * (1 + 2e-3)
 
 
+@pytest.mark.parametrize('chunk', [1, 7, 100])
+def test_the_commanded_rates_checked_in_chunks_give_the_same_factor(arm6, monkeypatch, chunk):
+    """
+    Check that checking the pieces a chunk at a time finds the factor of checking them at once.
+
+    On a 1 mm blend's plan run 25 % fast (every rate above its limit somewhere), with chunks
+    of one piece, of a few and of more than the plan has, against one chunk of every piece.
+    """
+    from traj_node.cartesian import goal
+
+    limits = goal.cartesian_limit_values(dict(LIMITS, max_linear_jerk=10.0,
+                                              max_angular_jerk=40.0))
+    _, segments = corner(arm6, 0.15, 0.001)
+    fast = plan_cartesian_path(arm6, Q_START, segments, cartesian_limits=limits,
+                               time_law='quintic').trajectory.time_scaled(0.8)
+    monkeypatch.setattr(goal, 'RATE_CHUNK', len(fast.breaks))
+    whole = goal._commanded_time_scale(arm6, fast, limits, True, True)
+    monkeypatch.setattr(goal, 'RATE_CHUNK', chunk)
+    assert goal._commanded_time_scale(arm6, fast, limits, True, True) == whole
+    assert whole > 1.2   # the jerk, 1 / 0.8^3 = 1.95 x as high: 1.25 x slower at least
+
+
 def slow_arm(continuous_wrist):
     """arm6 with every URDF velocity limit 0.05 rad/s, wrist 3 continuous without <limit>."""
     text = open(URDF, encoding='utf-8').read().replace('velocity="3.1416"', 'velocity="0.05"')

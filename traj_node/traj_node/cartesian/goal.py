@@ -319,6 +319,8 @@ PEAK_BOUND = float(np.max(np.abs(PEAK_INTERPOLATION).sum(axis=1)))
 # Commanded rates within this fraction above a limit are not slowed (the interpolation between
 # IK samples of a path run at its limits overshoots them by parts in 1e4).
 RATE_TOLERANCE = 1e-3
+# Pieces whose commanded rates are checked together (a few megabytes of Jacobians).
+RATE_CHUNK = 2048
 
 
 def _commanded_time_scale(chain, trajectory, limits, angular, smooth):
@@ -338,8 +340,21 @@ def _commanded_time_scale(chain, trajectory, limits, angular, smooth):
     where the path acceleration or jerk changes within a period (a narrow blend window).
     Slowing by a factor divides the velocity, acceleration and jerk by it, its square and its
     cube.
+
+    The pieces are checked :data:`RATE_CHUNK` at a time: the Jacobians and their derivatives
+    at five points of every piece of a long plan are hundreds of megabytes at once.
     """
-    start, width = trajectory.breaks[:-1], np.diff(trajectory.breaks)
+    breaks = trajectory.breaks
+    factor = 1.0
+    for first in range(0, len(breaks) - 1, RATE_CHUNK):
+        factor = max(factor, _pieces_time_scale(
+            chain, trajectory, breaks[first:first + RATE_CHUNK + 1], limits, angular, smooth))
+    return factor
+
+
+def _pieces_time_scale(chain, trajectory, breaks, limits, angular, smooth):
+    """Return :func:`_commanded_time_scale` over the pieces between ``breaks``."""
+    start, width = breaks[:-1], np.diff(breaks)
     sample = trajectory.sample((start[:, None] + width[:, None] * PIECE_FRACTIONS).ravel())
     q, qd, qdd = sample.positions, sample.velocities, sample.accelerations
     J = chain.jacobian(q)

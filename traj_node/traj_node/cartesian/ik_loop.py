@@ -98,22 +98,26 @@ class Timing:
         T = len(t)
         positions, rotations = np.zeros((T, 3)), np.zeros((T, 3, 3))
         twist, twist_rate = np.zeros((T, 6)), np.zeros((T, 6))
+        # Each motion's samples, in the order given, found by one sort (not one comparison
+        # of every sample per motion: a goal of thousands of stops has thousands of motions).
+        order = np.argsort(group, kind='stable')
+        bounds = np.searchsorted(group[order], np.arange(len(self.paths) + 1))
         for g, (path, law) in enumerate(zip(self.paths, self.laws)):
-            mask = group == g
-            if not mask.any():
+            index = order[bounds[g]:bounds[g + 1]]
+            if not len(index):
                 continue
-            sample = law.sample(t[mask] - self.offsets[g])
+            sample = law.sample(t[index] - self.offsets[g])
             s, sd, sdd = (x[:, 0] for x in (sample.positions, sample.velocities,
                                             sample.accelerations))
             st = path.state(s)
             lo, hi = path.state(s - delta), path.state(s + delta)
             ds = (hi.s - lo.s)[:, None]
             angular_second = (hi.angular_rates - lo.angular_rates) / np.where(ds > 0, ds, 1.0)
-            positions[mask], rotations[mask] = st.positions, st.rotations
-            twist[mask, :3] = st.tangents * sd[:, None]
-            twist[mask, 3:] = st.angular_rates * sd[:, None]
-            twist_rate[mask, :3] = st.curvatures * sd[:, None] ** 2 + st.tangents * sdd[:, None]
-            twist_rate[mask, 3:] = angular_second * sd[:, None] ** 2 + \
+            positions[index], rotations[index] = st.positions, st.rotations
+            twist[index, :3] = st.tangents * sd[:, None]
+            twist[index, 3:] = st.angular_rates * sd[:, None]
+            twist_rate[index, :3] = st.curvatures * sd[:, None] ** 2 + st.tangents * sdd[:, None]
+            twist_rate[index, 3:] = angular_second * sd[:, None] ** 2 + \
                 st.angular_rates * sdd[:, None]
         return positions, rotations, twist, twist_rate
 
