@@ -320,3 +320,27 @@ def test_warm_started_ik_converges_in_at_most_two_steps(arm6):
 def test_link_names_that_are_not_strings_are_refused(base, tip, message):
     with pytest.raises(InvalidInputError, match=message):
         KinematicChain.from_urdf(ARM6, base, tip)
+
+
+@pytest.mark.parametrize('shape', [(6, 6), (3, 6), (4, 6), (6, 3)], ids=str)
+def test_the_pseudo_inverse_from_one_svd_is_numpys(shape):
+    """
+    Check that the IK loop's pseudo-inverse from the SVD it also takes is np.linalg.pinv's.
+
+    Full rank, rank-deficient (a repeated row or column) and with a singular value below the
+    cut-off: the same numbers (the same operations on the same decomposition).
+    """
+    from traj_node.cartesian.ik_loop import pseudo_inverse
+
+    rng = np.random.default_rng(17)
+    matrices = rng.normal(size=(40, *shape))
+    matrices[10:20, -1] = matrices[10:20, 0]          # a repeated row: rank-deficient
+    matrices[20:30, :, -1] = matrices[20:30, :, 0]    # a repeated column
+    u, s, vt = np.linalg.svd(matrices[30:], full_matrices=False)
+    s[:, -1] = s[:, 0] * 1e-16                        # below numpy's cut-off (1e-15)
+    matrices[30:] = u @ (s[..., None] * vt)
+    u, s, vt = np.linalg.svd(matrices, full_matrices=False)
+    ours = pseudo_inverse(u, s, vt)
+    expected = np.linalg.pinv(matrices)
+    assert ours.shape == expected.shape == (40, shape[1], shape[0])
+    assert np.array_equal(ours, expected)

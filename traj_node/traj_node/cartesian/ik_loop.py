@@ -230,6 +230,25 @@ def _solve_positions(chain, q, t, start, stop, target_of, rows, ik):
     return None, 0.0
 
 
+# Singular values below this fraction of the largest are dropped from a pseudo-inverse (numpy's
+# pinv default).
+PINV_RCOND = 1e-15
+
+
+def pseudo_inverse(u, singular_values, vt):
+    """
+    Return the pseudo-inverses (T, n, m) of matrices from their SVDs ``u, singular_values, vt``.
+
+    As ``np.linalg.pinv`` computes them from the same decomposition (singular values up to
+    :data:`PINV_RCOND` times the largest dropped), so that a caller that needs the singular
+    values too decomposes once.
+    """
+    large = singular_values > PINV_RCOND * singular_values.max(axis=-1, keepdims=True)
+    inverse = np.divide(1.0, singular_values, where=large,
+                        out=np.zeros_like(singular_values))
+    return np.matmul(np.swapaxes(vt, -1, -2), inverse[..., None] * np.swapaxes(u, -1, -2))
+
+
 def _rates(chain, q, twist, twist_rate, rows):
     r"""
     Compute the joint rates of a twist and the smallest singular value of J.
@@ -238,8 +257,9 @@ def _rates(chain, q, twist, twist_rate, rows):
     and the smallest singular value of J, for q (T, n).
     """
     J = chain.jacobian(q)[:, rows]
-    sigma = np.linalg.svd(J, compute_uv=False).min(axis=1)
-    J_pinv = np.linalg.pinv(J)
+    u, singular_values, vt = np.linalg.svd(J, full_matrices=False)
+    sigma = singular_values.min(axis=1)
+    J_pinv = pseudo_inverse(u, singular_values, vt)
     qd = np.einsum('tij,tj->ti', J_pinv, twist[:, rows])
     h = 1e-6
     # J-dot q-dot as the derivative of J along q-dot (central difference).
