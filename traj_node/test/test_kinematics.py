@@ -344,3 +344,19 @@ def test_the_pseudo_inverse_from_one_svd_is_numpys(shape):
     expected = np.linalg.pinv(matrices)
     assert ours.shape == expected.shape == (40, shape[1], shape[0])
     assert np.array_equal(ours, expected)
+
+
+@pytest.mark.parametrize('count', [1, 6, 7, 8, 20])
+def test_batched_kinematics_in_blocks_are_the_same_numbers(arm6, monkeypatch, count):
+    """Many samples' FK and Jacobians taken in blocks of 7 are those of one batch, bit for bit."""
+    from traj_node.cartesian import chain
+
+    q = np.random.default_rng(3).uniform(-2.0, 2.0, (count, 6))
+    whole = arm6.forward(q), arm6.jacobian(q)
+    monkeypatch.setattr(chain, 'BATCH', 7)
+    blocks = arm6.forward(q), arm6.jacobian(q)
+    assert blocks[0].shape == (count, 4, 4) and blocks[1].shape == (count, 6, 6)
+    assert np.array_equal(blocks[0], whole[0]) and np.array_equal(blocks[1], whole[1])
+    # One configuration alone: its (4, 4) and (6, n), as the rows of the batch.
+    assert np.array_equal(arm6.forward(q[-1]), whole[0][-1])
+    assert np.array_equal(arm6.jacobian(q[-1]), whole[1][-1])

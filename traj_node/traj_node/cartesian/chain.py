@@ -25,6 +25,10 @@ from .poses import origin_transform, rotation_about_axis
 from .robot_model import RobotModel
 from ..core import finite_array, InvalidInputError
 
+# Samples whose batched FK or Jacobian is computed at once: their joint frames are a few
+# megabytes, and stay in the caches.
+BATCH = 4096
+
 REVOLUTE, PRISMATIC = 'revolute', 'prismatic'
 
 
@@ -205,18 +209,42 @@ class KinematicChain:
         return joint_frames, T
 
     def forward(self, q):
-        """Tip transform (4, 4) for q (n,), or (T, 4, 4) for q (T, n)."""
+        """
+        Tip transform (4, 4) for q (n,), or (T, 4, 4) for q (T, n).
+
+        Many samples are taken :data:`BATCH` at a time (the same numbers): the joint frames
+        of all of them at once would be the tips' size times the joint count.
+        """
         q = np.asarray(q, dtype=float)
-        tip = self.frames(q)[1]
-        return tip[0] if q.ndim == 1 else tip
+        if q.ndim == 1:
+            return self.frames(q)[1][0]
+        return self._batched(q, lambda block: self.frames(block)[1], (4, 4))
 
     def jacobian(self, q):
-        """Geometric Jacobian (6, n) in the base frame, linear rows first (or (T, 6, n))."""
+        """
+        Geometric Jacobian (6, n) in the base frame, linear rows first (or (T, 6, n)).
+
+        Many samples are taken :data:`BATCH` at a time, as by :meth:`forward`.
+        """
         q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            return self._jacobian(q)[0]
+        return self._batched(q, self._jacobian, (6, self.n_joints))
+
+    def _batched(self, q, function, shape):
+        """Return ``function`` of the samples q (T, n), :data:`BATCH` at a time, (T, *shape)."""
+        if len(q) <= BATCH:
+            return function(q)
+        result = np.empty((len(q), *shape))
+        for start in range(0, len(q), BATCH):
+            result[start:start + BATCH] = function(q[start:start + BATCH])
+        return result
+
+    def _jacobian(self, q):
+        """Return the Jacobians (T, 6, n) of q (n,) or (T, n)."""
         joint_frames, tip = self.frames(q)
         z = np.einsum('tnij,nj->tni', joint_frames[:, :, :3, :3], self.axes)
         lever = tip[:, None, :3, 3] - joint_frames[:, :, :3, 3]
         linear = np.where(self.is_prismatic[None, :, None], z, np.cross(z, lever))
         angular = np.where(self.is_prismatic[None, :, None], 0.0, z)
-        J = np.concatenate([linear, angular], axis=2).transpose(0, 2, 1)
-        return J[0] if q.ndim == 1 else J
+        return np.concatenate([linear, angular], axis=2).transpose(0, 2, 1)
