@@ -83,6 +83,7 @@ def main():
           f'FK + Jacobian {1e6 * scalar:.1f} us, warm-started DLS '
           f'{1e6 * ik / len(walk):.1f} us/sample ({iterations / len(walk):.2f} iterations)')
     blended_poses(chain, q0, [25, 100] if args.quick else [50, 200, 800])
+    poses_with_stops(chain, q0, [50] if args.quick else [200, 1000])
     narrow_blends(chain, q0, [1e-3, 5e-2] if args.quick else [1e-4, 1e-3, 5e-3, 5e-2])
 
 
@@ -95,25 +96,57 @@ def blended_poses(chain, q0, counts):
     limits alone; milliseconds per pose alongside.
     """
     from traj_node.cartesian.goal import plan_cartesian_goal
-    from traj_node.cartesian.poses import pose
 
-    centre, quaternion = pose(chain.forward(q0))
     limits = {'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
               'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0}
     print()
     print('| blended poses | plan time (s) | ms per pose | duration (s) |')
     print('|---:|---:|---:|---:|')
     for count in counts:
-        angles = np.arange(1, count + 1) * 2 * np.pi / 200
-        circle = np.asarray(centre) + 0.05 * np.stack(
-            [np.cos(angles) - 1, np.sin(angles), np.zeros(count)], axis=1)
         start = time.perf_counter()
-        result = plan_cartesian_goal(chain, q0, [(p, quaternion) for p in circle],
+        result = plan_cartesian_goal(chain, q0, circle_poses(chain, q0, count),
                                      cartesian_limits=limits, blend_radius=5e-4,
                                      scale_infeasible_timing=True)
         seconds = time.perf_counter() - start
         print(f'| {count} | {seconds:.2f} | {1e3 * seconds / count:.1f} | '
               f'{result.trajectory.duration:.2f} |')
+
+
+def circle_poses(chain, q0, count):
+    """Return ``count`` poses 1.6 mm apart on a 5 cm circle through the tool's start position."""
+    from traj_node.cartesian.poses import pose
+
+    centre, quaternion = pose(chain.forward(q0))
+    angles = np.arange(1, count + 1) * 2 * np.pi / 200
+    circle = np.asarray(centre) + 0.05 * np.stack(
+        [np.cos(angles) - 1, np.sin(angles), np.zeros(count)], axis=1)
+    return [(p, quaternion) for p in circle]
+
+
+def poses_with_stops(chain, q0, counts):
+    """
+    Print the plan time of many poses the tool stops at: it should grow with their number.
+
+    The circle's poses without blends (a motion of its own to each, from rest to rest), the
+    quintic law, 2 ms knots, the Cartesian limits and the arm's joint velocity limits; every
+    motion's samples are IK-solved and checked, so the time per sample is the figure.
+    """
+    from traj_node.cartesian.goal import plan_cartesian_goal
+
+    limits = {'max_linear_velocity': 0.25, 'max_linear_acceleration': 1.0,
+              'max_angular_velocity': 1.0, 'max_angular_acceleration': 4.0}
+    print()
+    print('| poses with stops | plan time (s) | ms per pose | samples | us per sample | '
+          'duration (s) |')
+    print('|---:|---:|---:|---:|---:|---:|')
+    for count in counts:
+        start = time.perf_counter()
+        result = plan_cartesian_goal(chain, q0, circle_poses(chain, q0, count),
+                                     cartesian_limits=limits, period_s=0.002,
+                                     scale_infeasible_timing=True)
+        seconds = time.perf_counter() - start
+        print(f'| {count} | {seconds:.2f} | {1e3 * seconds / count:.1f} | {len(result.t)} | '
+              f'{1e6 * seconds / len(result.t):.0f} | {result.trajectory.duration:.2f} |')
 
 
 def narrow_blends(chain, q0, radii):
