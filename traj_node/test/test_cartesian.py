@@ -240,6 +240,22 @@ def test_branch_flip_is_rejected(planar):
     assert (copy.kind, copy.sample, str(copy)) == ('branch_flip', 10, str(info.value))
 
 
+def test_a_solver_that_answers_nan_is_an_unreachable_sample(planar):
+    """A custom IK that returns NaN (no solution) stops the plan there, named unreachable."""
+    q_a = np.radians([20.0, 30.0])
+    goal = poses.pose(planar.forward(np.radians([40.0, 80.0])))
+
+    def failing_ik(target, seed, sample):
+        if sample < 5:
+            return planar_2r_ik(target[0, 3], target[1, 3], 0.5, 0.5)
+        return np.full(2, np.nan)
+
+    with pytest.raises(KinematicsError, match=r'sample 5 .* is unreachable: .*IK residual '
+                                              r'nan') as info:
+        plan_cartesian_goal(planar, q_a, [goal], cartesian_limits=LIMITS, ik=failing_ik)
+    assert (info.value.kind, info.value.sample) == ('unreachable', 5)
+
+
 def test_joint_limits_reject_or_stretch(arm6):
     start, q = start_pose(arm6, Q_START)
     goal = [(start + [0.12, -0.15, -0.08], q)]

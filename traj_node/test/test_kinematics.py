@@ -157,6 +157,24 @@ def test_ik_solves_by_lu_where_cholesky_fails(arm6, monkeypatch):
     assert_allclose(solution.positions, expected.positions, rtol=0, atol=1e-12)
 
 
+def test_ik_at_a_singular_pose_damps_instead_of_failing(arm6):
+    """
+    Check that an exactly singular step system is a rejected step, not a LinAlgError.
+
+    The target has the elbow straight and the wrist's axes aligned (q3 = q5 = 0); from this
+    far seed a step's system came out exactly singular once the damping had shrunk to
+    1e-9 (its square lost in rounding), and LU raised "Singular matrix". Damped more,
+    the solver reaches the pose.
+    """
+    q = np.array([-1.3335034745516756, -2.3987031195215405, 0.0, -1.5573563303904465, 0.0,
+                  0.19279512895780027])
+    seed = [-0.9846917698926294, -0.43246902298154266, -0.6466430785455639,
+            -0.28150756774539243, 1.6116768376174528, 0.14235553552618985]
+    solution = solve_dls(arm6, arm6.forward(q), seed)
+    assert solution.residual < 1e-11
+    assert_allclose(arm6.forward(solution.positions), arm6.forward(q), atol=1e-10)
+
+
 def test_ik_respects_joint_limits(rrp):
     # d3 is limited to [0.05, 0.5]: a point 0.7 m away is out of reach.
     target = rrp.forward([0.3, 0.4, 0.3])
@@ -344,6 +362,19 @@ def test_the_pseudo_inverse_from_one_svd_is_numpys(shape):
     expected = np.linalg.pinv(matrices)
     assert ours.shape == expected.shape == (40, shape[1], shape[0])
     assert np.array_equal(ours, expected)
+
+
+def test_the_pseudo_inverse_drops_singular_values_below_1e_15_of_the_largest():
+    """Of singular values 1.5e-15 and 0.5e-15 of the largest, only the first is inverted."""
+    from traj_node.cartesian.ik_loop import pseudo_inverse
+
+    rng = np.random.default_rng(23)
+    u = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+    vt = np.linalg.qr(rng.normal(size=(6, 6)))[0].T
+    singular_values = np.array([2.0, 1.0, 0.5, 0.1, 3e-15, 1e-15])   # the largest 2
+    inverse = np.array([0.5, 1.0, 2.0, 10.0, 1 / 3e-15, 0.0])
+    ours = pseudo_inverse(u[None], singular_values[None], vt[None])[0]
+    assert_allclose(ours, vt.T @ np.diag(inverse) @ u.T, rtol=1e-12, atol=0)
 
 
 @pytest.mark.parametrize('count', [1, 6, 7, 8, 20])

@@ -216,8 +216,9 @@ class KinematicChain:
         of all of them at once would be the tips' size times the joint count.
         """
         q = np.asarray(q, dtype=float)
-        if q.ndim == 1:
-            return self.frames(q)[1][0]
+        if q.ndim != 2:
+            tip = self.frames(q)[1]
+            return tip[0] if q.ndim == 1 else tip
         return self._batched(q, lambda block: self.frames(block)[1], (4, 4))
 
     def jacobian(self, q):
@@ -227,8 +228,9 @@ class KinematicChain:
         Many samples are taken :data:`BATCH` at a time, as by :meth:`forward`.
         """
         q = np.asarray(q, dtype=float)
-        if q.ndim == 1:
-            return self._jacobian(q)[0]
+        if q.ndim != 2:
+            J = self._jacobian(q)
+            return J[0] if q.ndim == 1 else J
         return self._batched(q, self._jacobian, (6, self.n_joints))
 
     def _batched(self, q, function, shape):

@@ -59,7 +59,9 @@ def solve_dls(chain, target, seed, *, rows=ALL_ROWS, tolerance=1e-11, max_iterat
     evaluation that measures a candidate's error also gives the Jacobian of the next step, so
     an iteration costs one kinematics pass and one small linear solve. The solve is a
     Cholesky one (:math:`J J^T + \lambda^2 I` is symmetric positive definite), with an LU
-    solve where rounding leaves it not numerically positive definite.
+    solve where rounding leaves it not numerically positive definite; a system that is
+    exactly singular even so (a damping too small to count at a singular pose) is a rejected
+    step: the damping grows.
     """
     lower, upper = chain.position_limits[:, 0], chain.position_limits[:, 1]
     if rows is ALL_ROWS:
@@ -92,7 +94,15 @@ def solve_dls(chain, target, seed, *, rows=ALL_ROWS, tolerance=1e-11, max_iterat
         system.flat[diagonal] += lam * lam
         _, solved, info = _cholesky_solve(system, error)
         if info != 0:
-            solved = np.linalg.solve(system, error)
+            try:
+                solved = np.linalg.solve(system, error)
+            except np.linalg.LinAlgError:
+                # Exactly singular (the damping lost in rounding at a singular pose): a
+                # rejected step, damped more.
+                lam *= 5.0
+                if lam > 1e6:
+                    break
+                continue
         candidate = np.minimum(np.maximum(q + J.T @ solved, lower), upper)
         candidate_error, candidate_norm, candidate_columns = evaluate(candidate)
         if candidate_norm < norm:

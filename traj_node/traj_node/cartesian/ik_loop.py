@@ -224,8 +224,10 @@ def _solve_positions(chain, q, t, start, stop, target_of, rows, ik):
             q[k], residual = solution.positions, solution.residual
         else:
             q[k] = ik(target, seed, k)
-            residual = float(np.linalg.norm(pose_error(chain, q[k], target, rows)))
-        if residual > IK_POSITION_TOLERANCE:
+            # A solver's non-finite answer (NaN: no solution) has no pose error to measure.
+            residual = (float(np.linalg.norm(pose_error(chain, q[k], target, rows)))
+                        if np.isfinite(q[k]).all() else float('nan'))
+        if not residual <= IK_POSITION_TOLERANCE:   # a NaN residual is no solution either
             return k, residual
     return None, 0.0
 

@@ -17,8 +17,9 @@ A limit set under both names must have the same value under both. The Cartesian 
 symmetric (they accelerate and brake alike), so with ``max_trans_dec`` the linear acceleration
 limit is the smaller of ``max_trans_acc`` and ``|max_trans_dec|``. Every limit (and
 ``|max_trans_dec|``) must lie in :data:`LIMIT_RANGE`, the range a Cartesian plan takes: a
-value outside it is refused when the parameter is set, not when a goal is planned. Pure
-Python.
+value outside it is refused when the parameter is set, not when a goal is planned (a goal's
+velocity or acceleration scaling below 1 can still take a limit near the range's low end
+below it, and that goal is refused by the plan, naming the scaled limit). Pure Python.
 """
 
 import math
