@@ -642,6 +642,49 @@ def test_limits_are_checked_at_start_and_never_cost_the_recording(ros, tmp_path)
                                                      'max_jerk': [50.0, 50.0, 50.0]}
 
 
+def test_limits_that_do_not_fit_the_first_message_are_warned_then_left_out(ros, tmp_path):
+    """
+    Check limits checked at the first message, through the topic, ~/record and /rosout.
+
+    Without joint_names the joint count comes with the first message: two max_velocity values
+    for three joints are warned about on /rosout as that message arrives, before the stop;
+    the recording is kept whole and saved without them, the reason in the stop's answer.
+    """
+    from rcl_interfaces.msg import Log
+    from std_srvs.srv import SetBool
+    from traj_node.tools.recording_files import load_recording
+
+    out = tmp_path / 'late.yaml'
+    node = teach_node(ros, 'rec_topic_late', joint_states_topic='js_late', output=str(out),
+                      max_velocity=[1.0, 1.0], max_jerk=[50.0])
+    logs = []
+    ros.client.create_subscription(Log, '/rosout', logs.append, 1000)
+    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), 'js_late', 100)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, 'the subscription')
+    service = f'{ros.namespace}/rec_topic_late/record'
+    assert ros.call(SetBool, service, SetBool.Request(data=True)).success
+    publisher.publish(joint_state(('a', 'b', 'c'), [0.0] * 3, 5_000_000_000))
+
+    def warned():
+        return [log.msg for log in logs if log.name.endswith('rec_topic_late')
+                and log.level == Log.WARN and 'saved without its limits' in log.msg]
+
+    ros.spin_until(warned, 30.0, 'the warning of the first message')
+    assert 'max_velocity has 2 values: expected 3' in warned()[0]
+    for k in range(1, 40):
+        publisher.publish(joint_state(('a', 'b', 'c'), [0.001 * k] * 3,
+                                      5_000_000_000 + k * 5_000_000))
+        ros.spin_for(0.002)
+    ros.spin_until(lambda: len(node.buffer) == 40, 30.0, 'every sample at the recorder')
+    response = ros.call(SetBool, service, SetBool.Request(data=False))
+    assert response.success, response.message
+    assert 'saved without limits: max_velocity has 2 values: expected 3' in response.message
+    recording = load_recording(out)
+    assert recording.limits is None and recording.joint_names == ['a', 'b', 'c']
+    assert recording.n_samples == 40, response.message
+    assert len(warned()) == 1   # once, when the first message came
+
+
 def test_a_failed_save_keeps_the_recording_for_a_retry(ros, tmp_path, monkeypatch, capsys):
     from std_srvs.srv import SetBool
     from traj_node.ros.teach_node import _save_elsewhere
