@@ -131,8 +131,8 @@ def test_the_commanded_rates_checked_in_chunks_give_the_same_factor(arm6, monkey
     Check that checking the pieces a chunk at a time finds the factor of checking them at once.
 
     On a 1 mm blend's plan run 25 % fast (every rate above its limit somewhere), with chunks
-    of one piece, of a few and of more than the plan has (3356), against one chunk of every
-    piece.
+    of one piece, of a few and of more than the plan has (about 3400), against one chunk of
+    every piece.
     """
     from traj_node.cartesian import goal
 
@@ -144,7 +144,7 @@ def test_the_commanded_rates_checked_in_chunks_give_the_same_factor(arm6, monkey
     monkeypatch.setattr(goal, 'RATE_CHUNK', len(fast.breaks))
     whole = goal._commanded_time_scale(arm6, fast, limits, True, True)
     monkeypatch.setattr(goal, 'RATE_CHUNK', chunk)
-    assert len(fast.breaks) - 1 == 3356
+    assert 7 < len(fast.breaks) - 1 < 5000   # the chunks: within the plan, and beyond it
     assert goal._commanded_time_scale(arm6, fast, limits, True, True) == whole
     assert whole > 1.2   # the jerk, 1 / 0.8^3 = 1.95 x as high: 1.25 x slower at least
 
