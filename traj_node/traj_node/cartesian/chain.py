@@ -215,11 +215,8 @@ class KinematicChain:
         Many samples are taken :data:`BATCH` at a time (the same numbers): the joint frames
         of all of them at once would be the tips' size times the joint count.
         """
-        q = np.asarray(q, dtype=float)
-        if q.ndim != 2:
-            tip = self.frames(q)[1]
-            return tip[0] if q.ndim == 1 else tip
-        return self._batched(q, lambda block: self.frames(block)[1], (4, 4))
+        return self._batched(np.asarray(q, dtype=float), lambda block: self.frames(block)[1],
+                             (4, 4))
 
     def jacobian(self, q):
         """
@@ -227,14 +224,18 @@ class KinematicChain:
 
         Many samples are taken :data:`BATCH` at a time, as by :meth:`forward`.
         """
-        q = np.asarray(q, dtype=float)
-        if q.ndim != 2:
-            J = self._jacobian(q)
-            return J[0] if q.ndim == 1 else J
-        return self._batched(q, self._jacobian, (6, self.n_joints))
+        return self._batched(np.asarray(q, dtype=float), self._jacobian, (6, self.n_joints))
 
     def _batched(self, q, function, shape):
-        """Return ``function`` of the samples q (T, n), :data:`BATCH` at a time, (T, *shape)."""
+        """
+        Return ``function`` of the samples q (T, n), :data:`BATCH` at a time, (T, *shape).
+
+        One configuration q (n,) gives its ``shape`` result; any other input is handed to
+        ``function`` as it is (a 0-d q of a one-joint chain: a batch of one).
+        """
+        if q.ndim != 2:
+            result = function(q)
+            return result[0] if q.ndim == 1 else result
         if len(q) <= BATCH:
             return function(q)
         result = np.empty((len(q), *shape))

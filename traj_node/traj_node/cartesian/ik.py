@@ -97,14 +97,14 @@ def solve_dls(chain, target, seed, *, rows=ALL_ROWS, tolerance=1e-11, max_iterat
             try:
                 solved = np.linalg.solve(system, error)
             except np.linalg.LinAlgError:
-                # Exactly singular (the damping lost in rounding at a singular pose): a
-                # rejected step, damped more.
-                lam *= 5.0
-                if lam > 1e6:
-                    break
-                continue
-        candidate = np.minimum(np.maximum(q + J.T @ solved, lower), upper)
-        candidate_error, candidate_norm, candidate_columns = evaluate(candidate)
+                solved = None
+        if solved is None:
+            # Exactly singular (the damping lost in rounding at a singular pose): no step,
+            # rejected below, damped more.
+            candidate_norm = math.inf
+        else:
+            candidate = np.minimum(np.maximum(q + J.T @ solved, lower), upper)
+            candidate_error, candidate_norm, candidate_columns = evaluate(candidate)
         if candidate_norm < norm:
             q, error, norm, columns = candidate, candidate_error, candidate_norm, \
                 candidate_columns
