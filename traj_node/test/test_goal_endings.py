@@ -334,3 +334,95 @@ def test_goals_enqueued_while_refused_are_rejected_with_the_reason():
         assert states(statuses, taken) == ['accepted']
     finally:
         runner.close()
+
+
+class LateCancelExecutor(ParkedExecutor):
+    """A ParkedExecutor whose worker answers a cancel only when the test delivers it."""
+
+    def __init__(self):
+        super().__init__()
+        self._delivered = threading.Event()
+
+    def run(self, function, *args, wanted=None):
+        if wanted is not None and not wanted():
+            raise PlanCancelled('cancelled before it was planned')
+        self.jobs += 1
+        self.running.set()
+        try:
+            while not self._released.wait(0.001):
+                if self._delivered.is_set():
+                    self._delivered.clear()
+                    raise PlanCancelled('cancelled while planning')
+            self._released.clear()
+            return function(*args)
+        finally:
+            self.running.clear()
+
+    def cancel(self):
+        self.cancels += 1   # asked; the worker's answer comes later (deliver_cancel)
+
+    def deliver_cancel(self):
+        self._delivered.set()
+
+
+def test_a_resume_while_a_cancelled_resume_is_still_unwinding_is_refused_and_pause_still_works():
+    runner, statuses = make_runner()
+    executor = runner.executor = LateCancelExecutor()
+    goal_id = paused_goal(runner, statuses, executor)
+    first, first_result = in_thread(runner.resume)
+    wait_for(executor.running.is_set)
+    assert runner.pause() == (True, f'goal {goal_id} stays paused: its resume was being planned')
+    # The first resume's plan has not come back yet: a second resume is refused.
+    refused, refused_result = in_thread(runner.resume)
+    refused.join(TIMEOUT_S)
+    assert refused_result == [(False, f'cannot resume goal {goal_id}: its previous resume is '
+                                      'still being cancelled; resume again in a moment')]
+    executor.deliver_cancel()
+    first.join(TIMEOUT_S)
+    assert first_result[0][0] is False
+    # Now it resumes, and a pause during that resume's plan reaches it.
+    second, second_result = in_thread(runner.resume)
+    wait_for(executor.running.is_set)
+    assert runner.pause() == (True, f'goal {goal_id} stays paused: its resume was being planned')
+    executor.deliver_cancel()
+    second.join(TIMEOUT_S)
+    third, third_result = in_thread(runner.resume)
+    wait_for(executor.running.is_set)
+    executor.release()
+    third.join(TIMEOUT_S)
+    assert third_result[0][0] is True, third_result
+    step_for(runner, 3.0)
+    assert not runner.moving
+    np.testing.assert_allclose(runner.generator.state.positions, [1.0, 0.5, 0.2], atol=1e-8)
+    assert states(statuses, goal_id) == ['accepted', 'executing', 'paused', 'resumed',
+                                         'executing', 'succeeded']
+
+
+def test_a_goal_overtaken_while_its_message_is_converted_is_superseded_and_never_planned():
+    runner, statuses = make_runner()
+    planned = []
+    runner.start()
+    try:
+        converting, converted = threading.Event(), threading.Event()
+
+        def slow_conversion():   # a large message, converted on the planning thread
+            converting.set()
+            converted.wait(TIMEOUT_S)
+            return joint_goal(0.5, 0.5, 0.5)
+
+        first = runner.enqueue_joint_goal(slow_conversion, listener=planned.append)
+        wait_for(converting.is_set)
+        second = runner.enqueue_joint_goal(joint_goal(-0.5, -0.5, -0.5))
+        converted.set()
+        wait_for(lambda: states(statuses, second))
+        assert [(s.state, s.reason) for s in statuses if s.goal_id == first] == [
+            ('superseded', f'goal {second} arrived before it was planned')]
+        assert [s.state for s in planned] == ['superseded']
+        assert states(statuses, second) == ['accepted']
+        step_for(runner, 3.0)
+        assert states(statuses, second) == ['accepted', 'executing', 'succeeded']
+        np.testing.assert_allclose(runner.generator.state.positions, [-0.5, -0.5, -0.5],
+                                   atol=1e-8)
+        assert_one_first_and_one_final(statuses, [first, second])
+    finally:
+        runner.close()

@@ -466,7 +466,9 @@ class GoalRunner:
         Run the planning thread, which plans the newest valid goal of those received.
 
         It takes every goal received, converts them (a malformed one is rejected), supersedes
-        all but the newest valid one, plans that one; again.
+        all but the newest valid one, plans that one; again. When more goals came in during
+        the conversion, the newest valid one is kept and converted with them first, so a goal
+        overtaken before it was planned is never planned.
         """
         while True:
             with self.lock:
@@ -495,6 +497,12 @@ class GoalRunner:
                 for older in valid[:-1]:
                     self._fire(older, GoalEvent.SUPERSEDE,
                                f'goal {goal.goal_id} arrived before it was planned')
+                if self._intake:
+                    # Newer goals came in while these were converted: the newest valid one of
+                    # them all is planned. This one goes back ahead of them (its conversion is
+                    # kept: converting it again returns it as it is).
+                    self._intake.insert(0, goal)
+                    continue
                 # In the same section: a stop from now on finds it among the plans.
                 self._take_for_planning(goal)
             if goal.kind == 'joint':
@@ -1005,7 +1013,8 @@ class GoalRunner:
         or singular refuses the resume with the reason; the goal stays paused.
 
         Planned like a new goal (outside the lock); reported ``resumed`` under its own id.
-        One resume at a time: another while one is planned is refused at once.
+        One resume at a time: another while one is planned, or while a cancelled one has not
+        yet come back from the planner, is refused at once.
         """
         with self.lock:
             goal = self.paused_goal
@@ -1018,6 +1027,11 @@ class GoalRunner:
                                'here)')
             if goal.state is GoalState.RESUMING:
                 return False, f'goal {goal.goal_id} is already being resumed'
+            if goal in self._plans:
+                # A resume that a pause cancelled and whose plan has not yet come back: its
+                # planning thread still owns the goal's place among the plans.
+                return False, (f'cannot resume goal {goal.goal_id}: its previous resume is '
+                               'still being cancelled; resume again in a moment')
             goal.fire(GoalEvent.RESUME)
             self._take_for_planning(goal)
         try:
