@@ -255,8 +255,9 @@ def test_a_goal_the_execute_callback_refuses_is_on_status_and_ends_by_its_cancel
         done = h.result(handle)
     assert done.status == (GoalStatus.STATUS_CANCELED if cancel else GoalStatus.STATUS_ABORTED)
     assert done.result.error_code == Result.INVALID_GOAL
-    stale = ("tolerances are asked for but no fresh joint_states arrive on 'joint_states': "
-             'they cannot be checked')
+    stale = ("position tolerances are to be checked (the goal's or the constraints.* "
+             "defaults) but no fresh joint_states arrive on 'joint_states': they cannot be "
+             'checked')
     assert done.result.error_string == f'rejected: {stale}'
     ros.spin_until(lambda: any(s['state'] == 'rejected' for s in ros.statuses),
                    what='the rejection on ~/status')

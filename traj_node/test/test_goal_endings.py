@@ -16,7 +16,7 @@ interleaving is forced by the order of events, never by timing.
 import math
 import threading
 
-from conftest import JOINTS
+from conftest import JOINTS, LIMITS
 import numpy as np
 import pytest
 from test_node_concurrency import make_runner, ProbedLock, serve_once_after, states
@@ -396,6 +396,40 @@ def test_a_resume_while_a_cancelled_resume_is_still_unwinding_is_refused_and_pau
     np.testing.assert_allclose(runner.generator.state.positions, [1.0, 0.5, 0.2], atol=1e-8)
     assert states(statuses, goal_id) == ['accepted', 'executing', 'paused', 'resumed',
                                          'executing', 'succeeded']
+
+
+def test_a_path_violation_of_a_goal_a_newer_goal_replaces_aborts_it_alone():
+    runner, statuses = make_runner()
+    runner.update_measured(JOINTS, [0.0, 0.0, 0.0])
+    path = Tolerances.defaults(JOINTS, trajectory=[0.05] * 3)
+    old = runner.submit_joint_goal(joint_goal(0.8, -0.6, 0.5, tolerances=path)).goal_id
+    for _ in range(40):
+        setpoint = runner.step(0.0)
+        runner.update_measured(JOINTS, list(setpoint.positions))
+    stuck = list(setpoint.positions)
+    stamp = runner.generator.time + 1.0 + runner.clock_offset
+    new = runner.submit_joint_goal(joint_goal(0.0, 0.0, 0.0, stamp=stamp,
+                                              tolerances=Tolerances.defaults(JOINTS))).goal_id
+    assert states(statuses, new) == ['accepted']
+    step_for(runner, 0.5, measured=stuck)   # the robot sticks while the old goal still plays
+    assert states(statuses, old) == ['accepted', 'executing', 'aborted']
+    assert statuses[-1].reason.startswith('PATH_TOLERANCE_VIOLATED: ')
+    assert statuses[-1].reason.endswith(f'; goal {new} takes over at its switch time')
+    assert states(statuses, new) == ['accepted']
+    # The newer goal plays from the commanded state to its target, continuous.
+    period = runner.config.period_s
+    v_step = np.array(LIMITS['max_velocity']) * period + 1e-12
+    a_step = np.array(LIMITS['max_acceleration']) * period + 1e-12
+    previous = runner.step(0.0)
+    for _ in range(int(4.0 / period)):
+        setpoint = runner.step(0.0)
+        runner.update_measured(JOINTS, list(setpoint.positions))
+        assert (np.abs(setpoint.positions - previous.positions) <= v_step).all()
+        assert (np.abs(setpoint.velocities - previous.velocities) <= a_step).all()
+        previous = setpoint
+    assert states(statuses, new) == ['accepted', 'executing', 'settling', 'succeeded']
+    np.testing.assert_allclose(runner.generator.state.positions, [0.0, 0.0, 0.0], atol=1e-8)
+    assert_one_first_and_one_final(statuses, [old, new])
 
 
 def test_a_goal_overtaken_while_its_message_is_converted_is_superseded_and_never_planned():

@@ -5,6 +5,7 @@ The JTC rules for defaults and goal overrides, the messages, and how the runner 
 (path abort with a jerk-limited stop, settling within the goal tolerance, goal time, cancel).
 """
 
+import re
 import types
 
 from conftest import JOINTS, LIMITS
@@ -108,6 +109,7 @@ def measure(runner, positions, velocities=None):
 
 def test_a_path_violation_aborts_the_goal_and_the_motion_stops_jerk_limited():
     runner, statuses = make_runner()
+    measure(runner, [0.0, 0.0, 0.0])   # the robot's state, fresh, as the goal is accepted
     tol = Tolerances.defaults(JOINTS, trajectory=[0.05] * 3)
     status = submit(runner, checked_goal([0.8, -0.6, 0.5], tol))
     assert status.state == 'accepted'
@@ -231,3 +233,48 @@ def test_one_slow_plan_does_not_push_the_next_switch_seconds_ahead():
     assert second.state == 'accepted'
     switch = runner.generator.pending_switch_times[0]
     assert now < switch <= now + goal_runner.MAX_FIRST_LEAD_S + 1e-9
+
+
+def test_joint_states_going_stale_abort_a_goal_with_a_path_tolerance_and_stop_the_motion():
+    runner, statuses = make_runner()
+    measure(runner, [0.0, 0.0, 0.0])   # the robot's state, fresh, as the goal is accepted
+    tol = Tolerances.defaults(JOINTS, trajectory=[0.05] * 3)
+    status = submit(runner, checked_goal([0.8, -0.6, 0.5], tol))
+    for _ in range(20):
+        setpoint = runner.step(0.0)
+        measure(runner, setpoint.positions)
+    assert states(statuses, status.goal_id) == ['accepted', 'executing']
+    # The driver's last reading is now older than the freshness bound (its stamp says so).
+    runner.update_measured(JOINTS, list(setpoint.positions), age_s=1.0)
+    runner.step(0.0)
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'aborted']
+    assert re.fullmatch(
+        r"PATH_TOLERANCE_VIOLATED: no fresh joint_states on 'joint_states' to check the path "
+        r'tolerance \(the last one is 1(\.\d+)? s old, at most 0\.5 s\)', statuses[-1].reason)
+    for _ in range(400):
+        if not runner.step(0.0).working:
+            break
+    assert not runner.moving
+    assert abs(runner.generator.state.positions[0] - 0.8) > 0.3   # stopped on the way
+
+
+@pytest.mark.parametrize('goal_time', [0.0, 0.25])
+def test_a_goal_tolerance_without_fresh_joint_states_aborts_instead_of_waiting_for_ever(
+        goal_time):
+    runner, statuses = make_runner()
+    tol = Tolerances.defaults(JOINTS, goal=[0.01] * 3, goal_time=goal_time)
+    status = submit(runner, checked_goal([0.3, 0.2, -0.1], tol))
+    end_time = None
+    for _ in range(2000):
+        setpoint = runner.step(0.0)
+        if end_time is None and not setpoint.working:
+            end_time = setpoint.time
+        if 'aborted' in states(statuses, status.goal_id):
+            break
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'settling', 'aborted']
+    # No time limit: at once when the motion ends; else once the goal time has passed.
+    assert setpoint.time == pytest.approx(end_time + goal_time, abs=runner.config.period_s * 1.01)
+    within = f' within goal_time_tolerance {goal_time:g} s' if goal_time else ''
+    assert statuses[-1].reason == (
+        "GOAL_TOLERANCE_VIOLATED: no fresh joint_states on 'joint_states' to check the goal "
+        f'tolerance{within} (none plausible received)')

@@ -141,7 +141,8 @@ class FollowTrajectoryServer(GoalActionServer):
                                f'{allowed:g} s (goal_time_tolerance, header_age_tolerance)')
         if tolerances.checked and self.node.runner.commanded_and_measured()[1] is None:
             raise _Refused(Result.INVALID_GOAL,
-                           'tolerances are asked for but no fresh joint_states arrive on '
+                           "position tolerances are to be checked (the goal's or the "
+                           'constraints.* defaults) but no fresh joint_states arrive on '
                            f"'{config.joint_states_topic}': they cannot be checked")
         return joint_goal, tolerances
 

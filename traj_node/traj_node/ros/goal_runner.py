@@ -1135,9 +1135,24 @@ class GoalRunner:
             return None
         return self.measured_positions, self.measured_velocities, None
 
+    def _no_fresh_state(self, purpose):
+        """Say, under the lock, that no fresh joint_states arrive to check ``purpose``."""
+        if self.measured_positions is None:
+            heard = 'none plausible received'
+        else:
+            heard = (f'the last one is {time.monotonic() - self.measured_at:.3g} s old, at '
+                     f'most {JOINT_STATES_FRESH_S:g} s')
+        return (f"no fresh joint_states on '{self.config.joint_states_topic}' to check "
+                f'{purpose} ({heard})')
+
     def _check_path(self, goal, setpoint):
         actual = self._measured()
         if actual is None:
+            # A goal accepted with a path tolerance (fresh joint_states then) whose robot
+            # state is lost: its path can no longer be watched, so it is not played blind.
+            if (goal.tolerances.path[0] > 0).any():
+                self._abort(goal, 'PATH_TOLERANCE_VIOLATED: '
+                            + self._no_fresh_state('the path tolerance'))
             return
         desired = (setpoint.positions, setpoint.velocities, setpoint.accelerations)
         violation = goal.tolerances.path_violation(desired, actual)
@@ -1149,7 +1164,9 @@ class GoalRunner:
         Check a goal whose motion ended against its goal tolerance.
 
         The goal succeeds once the measured state is within its goal tolerance of the
-        commanded rest; past ``goal_time`` it is aborted.
+        commanded rest; past ``goal_time`` it is aborted. Without fresh joint_states a goal
+        with a position goal tolerance is aborted past ``goal_time``, or at once when it has
+        no time limit (it would otherwise wait for ever for a state that does not come).
         """
         tolerances = goal.tolerances
         actual = self._measured()
@@ -1160,11 +1177,12 @@ class GoalRunner:
                 self.settling.remove(goal)
                 self._fire(goal, GoalEvent.SETTLED, 'goal tolerance not checked: no fresh '
                            f"joint_states on '{self.config.joint_states_topic}'")
-            elif late:
+            elif late or tolerances.goal_time <= 0:
                 self.settling.remove(goal)
-                self._fire(goal, GoalEvent.ABORT, 'GOAL_TOLERANCE_VIOLATED: no fresh '
-                           f"joint_states on '{self.config.joint_states_topic}' to check the "
-                           f'goal tolerance within goal_time_tolerance {tolerances.goal_time:g} s')
+                within = (f' within goal_time_tolerance {tolerances.goal_time:g} s' if late
+                          else '')
+                self._fire(goal, GoalEvent.ABORT, 'GOAL_TOLERANCE_VIOLATED: '
+                           + self._no_fresh_state('the goal tolerance' + within))
             return
         rest = np.zeros_like(setpoint.positions)
         violation = tolerances.goal_violation((setpoint.positions, rest, rest), actual)
@@ -1179,10 +1197,18 @@ class GoalRunner:
 
     def _abort(self, goal, reason):
         """
-        Stop jerk-limited and end ``goal`` aborted, under the lock.
+        End ``goal`` aborted, under the lock.
 
-        The goals scheduled after it are stopped.
+        The motion stops jerk-limited, and so do the goals scheduled after it; but a goal
+        that a newer goal already replaces at a later switch ends alone, and the motion goes
+        on into the newer one (accepted with its own tolerances, as a
+        joint_trajectory_controller's new goal replaces the old goal's tolerances).
         """
+        newest = next((g for g in reversed(self.scheduled) if not g.state.final), None)
+        if newest is not None and goal is not newest:
+            self._fire(goal, GoalEvent.ABORT,
+                       f'{reason}; goal {newest.goal_id} takes over at its switch time')
+            return
         replaced = self._take_over()
         self._epoch += 1
         if self.generator.working:
