@@ -6,10 +6,11 @@ ruckig's duration limit named by ruckig_convert.
 """
 
 import re
+import warnings
 
 import numpy as np
 import pytest
-from traj_node.core.errors import InfeasibleError, InvalidInputError
+from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
 from traj_node.core.planner import plan
 from traj_node.core.request import (
     Limits,
@@ -193,6 +194,84 @@ def test_an_overflow_inside_a_method_is_infeasible_naming_it():
                                               'request is too extreme'):
         plan(one_joint([{'positions': [0.0]}, {'positions': [1.0]}], 'lspb',
                        {'max_velocity': 1e-300, 'max_acceleration': 1.0}))
+
+
+LIMITS_VAJ = {'max_velocity': 2.0, 'max_acceleration': 5.0, 'max_jerk': 50.0}
+
+
+def timed(method, positions, times, limits=None):
+    return one_joint([{'positions': [p], 'time': t} for p, t in zip(positions, times)],
+                     method, limits)
+
+
+@pytest.mark.parametrize('request_, message', [
+    # Waypoint times 1e-100 s apart: powers of the durations underflow, their inverses overflow.
+    (timed('poly434', [0, 0.4, 0.7, 1], [0, 1e-100, 2e-100, 3e-100]),
+     r"^method 'poly434' failed in its linear algebra \(Singular matrix\): waypoint times or "
+     r'values too extreme for double precision \(times far too close together\?\)$'),
+    (timed('poly353', [0, 0.4, 0.7, 1], [0, 1e-100, 2e-100, 3e-100]),
+     r"^method 'poly353' failed in its linear algebra"),
+    (timed('quintic', [0, 1], [0, 1e-100]),
+     r"^method 'quintic' failed in its arithmetic \(FloatingPointError: overflow encountered "
+     r'in power\): a value or limit of the request is too extreme for double precision$'),
+    (timed('cubic', [0, 1], [0, 1e-150]), r"^method 'cubic' failed in its arithmetic"),
+    (timed('polynomial', [0, 1], [0, 1e-100]), r"^method 'polynomial' failed in its arithmetic"),
+    (timed('bangbang', [0, 1], [0, 1e-200]), r"^method 'bangbang' failed in its arithmetic"),
+    (timed('lspb', [0, 1], [0, 1e-200], LIMITS_VAJ), r"^method 'lspb' failed in its arithmetic"),
+    # Limits far beyond any motion: their squares overflow.
+    (one_joint([{'positions': [0]}, {'positions': [1]}], 'quintic',
+               dict.fromkeys(LIMITS_VAJ, 1e300)), r"^method 'quintic' failed in its arithmetic"),
+    (one_joint([{'positions': [0]}, {'positions': [1]}], 'lspb',
+               dict(LIMITS_VAJ, max_velocity=1e300)), r"^method 'lspb' failed in its arithmetic"),
+    (one_joint([{'positions': [p]} for p in (0, 0.4, 0.7, 1)], 'ruckig',
+               dict.fromkeys(LIMITS_VAJ, 1e300)), r"^method 'ruckig' failed in its arithmetic"),
+    (one_joint([{'positions': [0]}, {'positions': [1]}], 'topp',
+               dict(LIMITS_VAJ, max_velocity=1e-300)), r"^method 'topp' failed in its arithmetic"),
+])
+def test_arithmetic_beyond_double_precision_is_infeasible_naming_the_method_without_warnings(
+        request_, message):
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')   # a RuntimeWarning on the way fails the test
+        with pytest.raises(InfeasibleError, match=message):
+            plan(request_)
+
+
+@pytest.mark.parametrize('method, positions, limits', [
+    ('lspb', [0, 1], dict(LIMITS_VAJ, max_velocity=1e-300)),
+    ('cubic', [0, 1], dict(LIMITS_VAJ, max_velocity=1e-300)),
+    ('poly434', [0, 0.4, 0.7, 1], dict(LIMITS_VAJ, max_acceleration=1e-300)),
+    ('lspb_via', [0, 0.4, 0.7, 1], dict(LIMITS_VAJ, max_velocity=1e-300)),
+])
+def test_a_stretch_beyond_the_longest_motion_is_infeasible_with_the_scale_it_needs(
+        method, positions, limits):
+    request_ = timed(method, positions, np.arange(len(positions), dtype=float), limits)
+    with pytest.raises(LimitViolationError):
+        plan(request_)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        with pytest.raises(InfeasibleError, match=(
+                r'^stretch: meeting the limits needs every waypoint time scaled by \S+, a '
+                r'motion of \S+ s: more than 1e\+09 s \(a limit far too small for the '
+                r'motion\?\)$')) as raised:
+            plan(request_, stretch=True)
+    found = re.findall(r'by (\S+), a motion of (\S+) s', str(raised.value))
+    scale, duration = (float(x) for x in found[0])
+    assert scale > 1e9 and duration == pytest.approx(scale * (len(positions) - 1), rel=1e-2)
+
+
+@pytest.mark.parametrize('method, options, message', [
+    ('cubic', {'via_velocity': np.array(['a', 'b'])},
+     r"^options\.via_velocity is array\(\['a', 'b'\], dtype='<U1'\): must be one of "),
+    ('ruckig', {'synchronization': ['time']}, r"^options\.synchronization is \['time'\]: must "
+                                              'be one of '),
+    ('ruckig', {'control_period': '0.002'},
+     r"^options\.control_period is '0\.002': must be a number"),
+])
+def test_option_values_of_the_wrong_type_are_named(method, options, message):
+    request_ = one_joint([{'positions': [0]}, {'positions': [1]}], method, LIMITS_VAJ)
+    request_['options'] = options
+    with pytest.raises(InvalidInputError, match=message):
+        plan(request_)
 
 
 def test_a_stretch_with_a_waypoint_beyond_its_position_bounds_is_refused_at_once():

@@ -34,6 +34,8 @@ doublings, may be missed).
 
 import math
 
+import numpy as np
+
 from .errors import InfeasibleError, InvalidInputError, LimitViolationError
 from .limits import check_limits, required_time_scale
 from .methods import get_method
@@ -61,11 +63,17 @@ def _bounded(function, name):
     """
     def bounded(request):
         try:
-            trajectory = function(request)
-        except (OverflowError, ZeroDivisionError) as error:
+            with np.errstate(over='raise', divide='raise', invalid='raise'):
+                trajectory = function(request)
+        except (OverflowError, ZeroDivisionError, FloatingPointError) as error:
             raise InfeasibleError(
                 f"method '{name}' failed in its arithmetic ({type(error).__name__}: {error}): "
                 'a value or limit of the request is too extreme for double precision'
+            ) from None
+        except np.linalg.LinAlgError as error:
+            raise InfeasibleError(
+                f"method '{name}' failed in its linear algebra ({error}): waypoint times or "
+                'values too extreme for double precision (times far too close together?)'
             ) from None
         duration = trajectory.duration
         if not duration <= MAX_MAGNITUDE:
@@ -78,7 +86,26 @@ def _bounded(function, name):
     return bounded
 
 
+def _too_long(request, factor):
+    """
+    Return the InfeasibleError of scaling ``request``'s times by ``factor``, or None.
+
+    A scale is refused when the stretched motion would last more than :data:`MAX_MAGNITUDE`
+    seconds (or the scale is not finite), as a method's plan that long is.
+    """
+    span = (request.waypoints[-1].time - request.waypoints[0].time) * factor
+    if math.isfinite(span) and span <= MAX_MAGNITUDE:
+        return None
+    return InfeasibleError(
+        f'stretch: meeting the limits needs every waypoint time scaled by {factor:.3g}, a '
+        f'motion of {span:.3g} s: more than {MAX_MAGNITUDE:.0e} s (a limit far too small for '
+        'the motion?)')
+
+
 def _with_scaled_times(request, factor):
+    too_long = _too_long(request, factor)
+    if too_long is not None:
+        raise too_long
     t0 = request.waypoints[0].time
     waypoints = tuple(
         Waypoint(w.positions, w.velocities, w.accelerations, t0 + (w.time - t0) * factor)
@@ -184,6 +211,9 @@ def _stretched(function, request, trajectory):
         factor = failing * required_time_scale(trajectory, request.limits) * (1 + 1e-9)
         if factor <= failing:  # only a position breaks its bound, which no scale changes
             factor = failing * (1 + STRETCH_RELATIVE_TOLERANCE)
+        too_long = _too_long(request, factor)
+        if too_long is not None:
+            raise too_long
         try:
             trajectory = function(_with_scaled_times(request, factor))
             check_limits(trajectory, request.limits)

@@ -39,7 +39,7 @@ class Choice(Rule):
         self.text = ' | '.join(choices)
 
     def check(self, value, name, joint_names):
-        if value not in self.choices:
+        if not isinstance(value, str) or value not in self.choices:
             raise InvalidInputError(
                 f"options.{name} is {value!r}: must be one of {', '.join(self.choices)}")
         return value
@@ -60,6 +60,8 @@ class Number(Rule):
     def check(self, value, name, joint_names):
         of = f' of {self.unit}' if self.unit else ''
         try:
+            if isinstance(value, (str, bytes)):
+                raise TypeError  # '1' is text, not a number (as for the per-joint options)
             number = float(value)
         except (TypeError, ValueError):
             raise InvalidInputError(f'options.{name} is {value!r}: must be a number{of}') from None
