@@ -2,6 +2,8 @@
 
 import gc
 import os
+import platform
+import subprocess
 import sys
 import threading
 import time
@@ -236,3 +238,49 @@ def test_frozen_startup_objects_are_out_of_the_collectors_reach():
 def test_period_must_be_positive():
     with pytest.raises(ValueError, match='period_s is 0: must be > 0'):
         Streamer(0, lambda: None)
+
+
+# Frees 40 blocks of 1 MB below a block still in use, after a large block was freed (which
+# raises glibc's dynamic mmap threshold above 1 MB): prints the MB still resident, and the
+# settings bound_heap_growth applied.
+HEAP_PROBE = """
+import ctypes, os, sys
+from traj_node.ros.streamer import bound_heap_growth
+def rss_mb():
+    with open('/proc/self/statm') as f:
+        return int(f.read().split()[1]) * os.sysconf('SC_PAGE_SIZE') / 2 ** 20
+applied = bound_heap_growth() if sys.argv[1] == 'bounded' else []
+libc = ctypes.CDLL(None)
+libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+libc.free.argtypes = [ctypes.c_void_p]
+large = libc.malloc(8 << 20)
+ctypes.memset(large, 1, 8 << 20)
+libc.free(large)
+before = rss_mb()
+blocks = []
+for _ in range(40):
+    blocks.append(libc.malloc(1 << 20))
+    ctypes.memset(blocks[-1], 1, 1 << 20)
+in_use = libc.malloc(200 << 10)
+for block in blocks:
+    libc.free(block)
+print(rss_mb() - before, ','.join(applied))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux') or platform.libc_ver()[0] != 'glibc',
+                    reason='glibc malloc only')
+def test_bound_heap_growth_gives_freed_blocks_back_and_leaves_environment_settings_alone():
+    def probe(mode, **env):
+        out = subprocess.run([sys.executable, '-c', HEAP_PROBE, mode], check=True,
+                             capture_output=True, text=True,
+                             env={**os.environ, **env}).stdout.split()
+        return float(out[0]), out[1:]
+
+    retained, applied = probe('default')
+    assert retained > 30.0 and applied == []   # glibc's own tuning keeps the 40 MB
+    retained, applied = probe('bounded')
+    assert retained < 2.0
+    assert applied == ['MALLOC_ARENA_MAX,MALLOC_MMAP_THRESHOLD_,MALLOC_TRIM_THRESHOLD_']
+    _, applied = probe('bounded', MALLOC_ARENA_MAX='4')
+    assert applied == ['MALLOC_MMAP_THRESHOLD_,MALLOC_TRIM_THRESHOLD_']

@@ -78,7 +78,7 @@ from .raw_publish import publish_serialized
 from .robot_description import RobotDescriptionTopic
 from .servo import SERVO_TOPIC, ServoInput
 from .sim_time import make_streamer
-from .streamer import freeze_startup_objects
+from .streamer import bound_heap_growth, freeze_startup_objects
 from ..core import get_method, InvalidInputError, TrajectoryError
 
 # The endpoints' QoS (chosen and documented in .qos; each accepts qos_overrides).
@@ -663,6 +663,7 @@ def main(args=None, node_class=None):
         from .sim import main as sim_main
 
         return sim_main([argv[0]] + argv[2:])
+    bound_heap_growth()  # before rclpy and the node start their threads
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop_requested = threading.Event()
     previous = {signum: signal.signal(signum, lambda *_: stop_requested.set())

@@ -68,6 +68,41 @@ def request_slice(slice_s):
     return runtime * 1e-9 if runtime else None
 
 
+# glibc malloc's tuning for a long-running node (mallopt parameters of <malloc.h>): the
+# environment variable glibc reads at start, the parameter, its value here.
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -3, -8
+HEAP_SETTINGS = (
+    ('MALLOC_ARENA_MAX', M_ARENA_MAX, 2),
+    ('MALLOC_MMAP_THRESHOLD_', M_MMAP_THRESHOLD, 128 * 1024),
+    ('MALLOC_TRIM_THRESHOLD_', M_TRIM_THRESHOLD, 256 * 1024),
+)
+
+
+def bound_heap_growth():
+    """
+    Keep the process's heap near its working size over hours (glibc malloc; else nothing).
+
+    glibc raises its mmap threshold to the size of each large block freed (up to 32 MB), so
+    after a while the goal messages and plans of a few hundred KB come from the heap, where
+    freed blocks below one still in use are not given back; and every thread that meets
+    another in malloc may get an arena of its own (up to eight per core). A fixed threshold of
+    128 KB (larger blocks mapped and unmapped), a trim threshold of 256 KB and two arenas keep
+    the heap near what is in use. Call it before the node starts its threads. A setting given
+    in the environment (glibc reads ``MALLOC_*`` at start) is left as it is. Returns the names
+    of the settings applied.
+    """
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (AttributeError, OSError):
+        return []
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    applied = []
+    for name, parameter, value in HEAP_SETTINGS:
+        if name not in os.environ and mallopt(parameter, value) == 1:
+            applied.append(name)
+    return applied
+
+
 def freeze_startup_objects():
     """
     Move every object alive now out of the garbage collector's reach (``gc.freeze``).
