@@ -338,3 +338,17 @@ def test_limits_check_their_scalings(scaling):
     with pytest.raises(InvalidInputError, match=r'^velocity_scaling is .*: must be a number in '
                                                 r'\(0, 1\]$'):
         Limits.create(['a'], max_velocity=1.0, scaling_velocity=scaling)
+
+
+@pytest.mark.parametrize('request_, message', [
+    (one_joint([{'positions': [0]}, {'positions': [1]}], 'cubic',
+               {'max_velocity': float('nan'), 'max_acceleration': 1}),
+     'max_velocity is nan: must be finite (no NaN or inf)'),
+    (one_joint([{'positions': [0], 'velocities': [1.0]}, {'positions': [1]}], 'topp'),
+     "waypoints[0].velocities is [1.0]: method 'topp' plans rest to rest along the path and "
+     'does not take waypoint velocities/accelerations'),
+])
+def test_messages_print_a_scalar_field_and_its_values_plainly(request_, message):
+    with pytest.raises(InvalidInputError) as raised:
+        plan(request_)
+    assert str(raised.value) == message

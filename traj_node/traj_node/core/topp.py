@@ -51,7 +51,7 @@ def _check_rest_to_rest(request):
             value = getattr(w, field)
             if value is not None and np.any(value != 0):
                 raise InvalidInputError(
-                    f"waypoints[{i}].{field} is {list(value)}: method 'topp' plans rest to "
+                    f"waypoints[{i}].{field} is {value.tolist()}: method 'topp' plans rest to "
                     'rest along the path and does not take waypoint velocities/accelerations')
 
 

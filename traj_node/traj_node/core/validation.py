@@ -57,9 +57,9 @@ def finite_array(value, field, *, shape=None, ndim=None):
     bad = ~np.isfinite(array)
     if bad.any():
         where = tuple(int(i) for i in np.argwhere(bad)[0])
-        index = where[0] if len(where) == 1 else where
+        index = '' if not where else f'[{where[0] if len(where) == 1 else where}]'
         raise InvalidInputError(
-            f'{field}[{index}] is {array[where]}: must be finite (no NaN or inf)'
+            f'{field}{index} is {array[where]}: must be finite (no NaN or inf)'
         )
     return array
 
