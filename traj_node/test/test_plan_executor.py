@@ -878,3 +878,54 @@ def test_workers_forked_after_set_warm_up_call_the_new_warm_up(tmp_path):
         assert second.read_text().split() == [str(new_pid)]
     finally:
         worker.close()
+
+
+@pytest.mark.parametrize('cancelled', [False, True])
+def test_a_cancel_never_waits_for_the_fork_of_a_new_worker(monkeypatch, cancelled):
+    executor = ProcessExecutor(spare=False).start()
+    forking, release = threading.Event(), threading.Event()
+    try:
+        with pytest.raises(InfeasibleError, match='planning worker ended unexpectedly'):
+            executor.run(os._exit, 3)   # the next plan needs a new worker
+        fork = executor._fork
+
+        forks = []
+
+        def held_fork():   # a fork server slow to answer (a loaded machine)
+            forks.append(1)
+            forking.set()
+            release.wait(30.0)
+            return fork()
+
+        monkeypatch.setattr(executor, '_fork', held_fork)
+        wanted = threading.Event()
+        wanted.set()
+        result = []
+
+        def plan():
+            try:
+                result.append(executor.run(math.hypot, 8.0, 15.0, wanted=wanted.is_set))
+            except PlanCancelled as error:
+                result.append(error)
+
+        planner = threading.Thread(target=plan, daemon=True)
+        planner.start()
+        assert forking.wait(30.0)
+        if cancelled:
+            wanted.clear()   # the goal was stopped: its job is no longer wanted
+        canceller = threading.Thread(target=executor.cancel, daemon=True)
+        canceller.start()
+        canceller.join(30.0)
+        assert not canceller.is_alive() and not release.is_set()   # done during the fork
+        release.set()
+        planner.join(30.0)
+        if cancelled:
+            assert isinstance(result[0], PlanCancelled)
+        else:
+            assert result == [17.0]
+        # The worker forked then plans the next job (cancelled or not): no second fork.
+        assert executor.run(math.hypot, 3.0, 4.0) == 5.0
+        assert len(forks) == 1
+    finally:
+        release.set()
+        executor.close()

@@ -323,6 +323,12 @@ def _import_modules(modules):
             importlib.import_module(module)
 
 
+def _drop(worker):
+    """Kill a worker ``(process, connection, marks)`` no one will use, and close its pipe."""
+    worker[0].kill()
+    worker[1].close()
+
+
 def _serve(connection, marks, modules=(), warm_up=None):
     """
     Serve jobs: ``(number, function, args, modules)`` in, ``(True, result)`` or ``(False, error)``.
@@ -566,19 +572,35 @@ class ProcessExecutor:
             if self._spare is None and not self._closed:
                 self._spare, spare = spare, None
         if spare is not None:  # closed or refilled meanwhile
-            spare[0].kill()
-            spare[1].close()
+            _drop(spare)
 
-    def _ensure_worker(self):
-        """Return a live worker's connection, the spare's if the worker died (under the lock)."""
+    def _needs_fork(self):
+        """Return True when neither the worker nor the spare is alive (under the lock)."""
+        return ((self._process is None or not self._process.is_alive())
+                and (self._spare is None or not self._spare[0].is_alive()))
+
+    def _ensure_worker(self, fresh=None):
+        """
+        Return a live worker's connection, the spare's if the worker died (under the lock).
+
+        ``fresh``: a worker forked outside the lock for this run; it becomes the worker, or
+        the spare when the worker or the spare is alive after all (else it is dropped).
+        """
         if self._process is None or not self._process.is_alive():
             if self._connection is not None:
                 self._connection.close()
             if self._spare is not None and self._spare[0].is_alive():
                 (self._process, self._connection, self._marks), self._spare = self._spare, None
-                self._refill_after_run = True
+                self._refill_after_run = fresh is None
+            elif fresh is not None:
+                (self._process, self._connection, self._marks), fresh = fresh, None
             else:
                 self._process, self._connection, self._marks = self._fork()
+        if fresh is not None:
+            if self._spare is None and self._keep_spare:
+                self._spare, fresh = fresh, None
+            else:
+                _drop(fresh)
         return self._connection
 
     def run(self, function, *args, wanted=None):
@@ -595,7 +617,19 @@ class ProcessExecutor:
                 raise PlanCancelled('the planning worker is closed')
             if wanted is not None and not wanted():
                 raise PlanCancelled('cancelled before it was planned')
-            connection = self._ensure_worker()
+            fork = self._needs_fork()
+        # A fork waits for the fork server (milliseconds, tens under load): outside the lock,
+        # so that a cancel (which the node calls under its own lock, one the stream needs)
+        # never waits for it. The checks above are made again once it is there.
+        fresh = self._fork() if fork else None
+        with self._lock:
+            if self._closed:
+                if fresh is not None:
+                    _drop(fresh)
+                raise PlanCancelled('the planning worker is closed')
+            connection = self._ensure_worker(fresh)  # kept for the next job if cancelled
+            if wanted is not None and not wanted():
+                raise PlanCancelled('cancelled before it was planned')
             process = self._process
             self._busy, self._cancelled = True, False
             self._job += 1
