@@ -80,14 +80,14 @@ HEAP_SETTINGS = (
 
 def bound_heap_growth():
     """
-    Keep the process's heap near its working size over hours (glibc malloc; else nothing).
+    Let the process give freed large blocks back to the system (glibc malloc; else nothing).
 
     glibc raises its mmap threshold to the size of each large block freed (up to 32 MB), so
     after a while the goal messages and plans of a few hundred KB come from the heap, where
     freed blocks below one still in use are not given back; and every thread that meets
     another in malloc may get an arena of its own (up to eight per core). A fixed threshold of
     128 KB (larger blocks mapped and unmapped), a trim threshold of 256 KB and two arenas keep
-    the heap near what is in use. Call it before the node starts its threads. A setting given
+    the heap closer to what is in use. Call it before the node starts its threads. A setting given
     in the environment (glibc reads ``MALLOC_*`` at start) is left as it is. Returns the names
     of the settings applied.
     """
