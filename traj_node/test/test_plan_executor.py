@@ -456,7 +456,8 @@ def test_with_a_spare_the_plan_after_a_kill_runs_in_the_worker_forked_ahead(tmp_
             time.sleep(0.005)
         caller.join()
         assert result['pid'] == spare_pid
-        assert spares_seen == {None}
+        # No other spare until the plan is back (the spare itself is listed until taken).
+        assert spares_seen <= {None, spare_pid}
         deadline = time.monotonic() + 5.0
         while worker.spare_pid is None and time.monotonic() < deadline:  # refilled behind
             time.sleep(0.01)
