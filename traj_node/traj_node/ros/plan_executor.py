@@ -56,7 +56,7 @@ import time
 
 import numpy as np
 
-from .streamer import bound_heap_growth
+from .streamer import bound_heap_growth, WORKER_MMAP_THRESHOLD
 from ..core import InfeasibleError, methods
 
 # Imported once by the fork server, so that every worker starts with them loaded: a fresh
@@ -355,7 +355,7 @@ def _serve(connection, marks, modules=(), warm_up=None):
         os.nice(WORKER_NICENESS)
     except OSError:  # not permitted here: plan at the node's priority
         pass
-    bound_heap_growth()  # a big plan's arrays go back to the system once freed
+    bound_heap_growth(WORKER_MMAP_THRESHOLD)  # what a big plan held goes back once freed
     try:
         _import_modules(modules)
         if warm_up is not None:

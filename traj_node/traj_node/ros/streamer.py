@@ -68,28 +68,27 @@ def request_slice(slice_s):
     return runtime * 1e-9 if runtime else None
 
 
-# glibc malloc's tuning for a long-running node (mallopt parameters of <malloc.h>): the
-# environment variable glibc reads at start, the parameter, its value here.
+# glibc malloc's tuning for a long-running node (mallopt parameters of <malloc.h>).
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -3, -8
-HEAP_SETTINGS = (
-    ('MALLOC_ARENA_MAX', M_ARENA_MAX, 2),
-    ('MALLOC_MMAP_THRESHOLD_', M_MMAP_THRESHOLD, 128 * 1024),
-    ('MALLOC_TRIM_THRESHOLD_', M_TRIM_THRESHOLD, 256 * 1024),
-)
+HEAP_ARENAS = 2
+NODE_MMAP_THRESHOLD = 128 * 1024
+# A planning worker keeps blocks up to a few MB on its heap: mapping each of a big plan's
+# arrays anew costs a 600-pose Cartesian plan 30 % in page faults at 128 KB, nothing at 4 MB.
+WORKER_MMAP_THRESHOLD = 4 * 1024 * 1024
 
 
-def bound_heap_growth():
+def bound_heap_growth(mmap_threshold=NODE_MMAP_THRESHOLD):
     """
     Let the process give freed large blocks back to the system (glibc malloc; else nothing).
 
     glibc raises its mmap threshold to the size of each large block freed (up to 32 MB), so
     after a while the goal messages and plans of a few hundred KB come from the heap, where
     freed blocks below one still in use are not given back; and every thread that meets
-    another in malloc may get an arena of its own (up to eight per core). A fixed threshold of
-    128 KB (larger blocks mapped and unmapped), a trim threshold of 256 KB and two arenas keep
-    the heap closer to what is in use. Call it before the node starts its threads. A setting given
-    in the environment (glibc reads ``MALLOC_*`` at start) is left as it is. Returns the names
-    of the settings applied.
+    another in malloc may get an arena of its own (up to eight per core). A fixed
+    ``mmap_threshold`` (larger blocks mapped and unmapped; 128 KB for the node), a trim
+    threshold of twice that and two arenas keep the heap closer to what is in use. Call it
+    before the process starts its threads. A setting given in the environment (glibc reads
+    ``MALLOC_*`` at start) is left as it is. Returns the names of the settings applied.
     """
     try:
         mallopt = ctypes.CDLL(None).mallopt
@@ -97,7 +96,10 @@ def bound_heap_growth():
         return []
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
     applied = []
-    for name, parameter, value in HEAP_SETTINGS:
+    settings = (('MALLOC_ARENA_MAX', M_ARENA_MAX, HEAP_ARENAS),
+                ('MALLOC_MMAP_THRESHOLD_', M_MMAP_THRESHOLD, mmap_threshold),
+                ('MALLOC_TRIM_THRESHOLD_', M_TRIM_THRESHOLD, 2 * mmap_threshold))
+    for name, parameter, value in settings:
         if name not in os.environ and mallopt(parameter, value) == 1:
             applied.append(name)
     return applied
