@@ -457,7 +457,7 @@ def test_bad_arguments_of_the_generator_are_named():
         OnlineGenerator(NAMES, {'max_velocity': 1.0}, PERIOD, [0.0, 0.0, 0.0])
     with pytest.raises(InvalidInputError, match='^limits must be a Limits .*got NoneType$'):
         gen.set_limits(None)
-    with pytest.raises(InvalidInputError, match=r'^time\[\(\)\] is nan: must be finite'):
+    with pytest.raises(InvalidInputError, match=r'^time is nan: must be finite'):
         gen.state_at(float('nan'))
     with pytest.raises(InvalidInputError, match="^time must be numbers, got 'x'$"):
         gen.state_at('x')

@@ -252,7 +252,9 @@ def test_a_stretch_beyond_the_longest_motion_is_infeasible_with_the_scale_it_nee
         with pytest.raises(InfeasibleError, match=(
                 r'^stretch: meeting the limits needs every waypoint time scaled by \S+, a '
                 r'motion of \S+ s: more than 1e\+09 s \(a limit far too small for the '
-                r'motion\?\)$')) as raised:
+                r'motion\?\) \(stretch: still infeasible with every waypoint time scaled by '
+                r'\S+; scales from 1 to \S+ tried: scanned up to \S+, then doubling from '
+                r'\S+\)$')) as raised:
             plan(request_, stretch=True)
     found = re.findall(r'by (\S+), a motion of (\S+) s', str(raised.value))
     scale, duration = (float(x) for x in found[0])

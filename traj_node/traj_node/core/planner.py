@@ -86,6 +86,11 @@ def _bounded(function, name):
     return bounded
 
 
+def _span(request):
+    """Return the time (s) from ``request``'s first waypoint to its last."""
+    return request.waypoints[-1].time - request.waypoints[0].time
+
+
 def _too_long(request, factor):
     """
     Return the InfeasibleError of scaling ``request``'s times by ``factor``, or None.
@@ -93,7 +98,7 @@ def _too_long(request, factor):
     A scale is refused when the stretched motion would last more than :data:`MAX_MAGNITUDE`
     seconds (or the scale is not finite), as a method's plan that long is.
     """
-    span = (request.waypoints[-1].time - request.waypoints[0].time) * factor
+    span = _span(request) * factor
     if math.isfinite(span) and span <= MAX_MAGNITUDE:
         return None
     return InfeasibleError(
@@ -213,7 +218,10 @@ def _stretched(function, request, trajectory):
             factor = failing * (1 + STRETCH_RELATIVE_TOLERANCE)
         too_long = _too_long(request, factor)
         if too_long is not None:
-            raise too_long
+            # Beyond the longest plan: search the scales up to the largest one allowed instead.
+            error = too_long
+            factor = min(factor, MAX_MAGNITUDE / _span(request))
+            break
         try:
             trajectory = function(_with_scaled_times(request, factor))
             check_limits(trajectory, request.limits)
