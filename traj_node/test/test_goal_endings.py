@@ -339,30 +339,11 @@ def test_goals_enqueued_while_refused_are_rejected_with_the_reason():
 class LateCancelExecutor(ParkedExecutor):
     """A ParkedExecutor whose worker answers a cancel only when the test delivers it."""
 
-    def __init__(self):
-        super().__init__()
-        self._delivered = threading.Event()
-
-    def run(self, function, *args, wanted=None):
-        if wanted is not None and not wanted():
-            raise PlanCancelled('cancelled before it was planned')
-        self.jobs += 1
-        self.running.set()
-        try:
-            while not self._released.wait(0.001):
-                if self._delivered.is_set():
-                    self._delivered.clear()
-                    raise PlanCancelled('cancelled while planning')
-            self._released.clear()
-            return function(*args)
-        finally:
-            self.running.clear()
-
     def cancel(self):
         self.cancels += 1   # asked; the worker's answer comes later (deliver_cancel)
 
     def deliver_cancel(self):
-        self._delivered.set()
+        self._cancelled.set()
 
 
 def test_a_resume_while_a_cancelled_resume_is_still_unwinding_is_refused_and_pause_still_works():

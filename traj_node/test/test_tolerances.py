@@ -107,6 +107,25 @@ def measure(runner, positions, velocities=None):
     runner.update_measured(JOINTS, list(positions), velocities=velocities)
 
 
+def step_until_aborted(runner, statuses, goal_id, measured=None):
+    """
+    Step until ``goal_id`` is aborted (2000 ticks at most).
+
+    After each tick the robot measures ``measured(setpoint)`` when given. Returns the last
+    setpoint and the time the commanded motion ended.
+    """
+    end_time = None
+    for _ in range(2000):
+        setpoint = runner.step(0.0)
+        if end_time is None and not setpoint.working:
+            end_time = setpoint.time
+        if measured is not None:
+            measure(runner, measured(setpoint))
+        if 'aborted' in states(statuses, goal_id):
+            break
+    return setpoint, end_time
+
+
 def test_a_path_violation_aborts_the_goal_and_the_motion_stops_jerk_limited():
     runner, statuses = make_runner()
     measure(runner, [0.0, 0.0, 0.0])   # the robot's state, fresh, as the goal is accepted
@@ -158,14 +177,9 @@ def test_a_robot_that_never_arrives_aborts_after_the_goal_time():
     runner, statuses = make_runner()
     tol = Tolerances.defaults(JOINTS, goal=[0.01] * 3, goal_time=0.25)
     status = submit(runner, checked_goal([0.3, 0.2, -0.1], tol))
-    end_time = None
-    for _ in range(2000):
-        setpoint = runner.step(0.0)
-        if end_time is None and not setpoint.working:
-            end_time = setpoint.time
-        measure(runner, setpoint.positions - [0.05, 0.0, 0.0])
-        if 'aborted' in states(statuses, status.goal_id):
-            break
+    setpoint, end_time = step_until_aborted(
+        runner, statuses, status.goal_id,
+        measured=lambda setpoint: setpoint.positions - [0.05, 0.0, 0.0])
     assert states(statuses, status.goal_id) == ['accepted', 'executing', 'settling', 'aborted']
     assert setpoint.time == pytest.approx(end_time + 0.25, abs=runner.config.period_s * 1.01)
     assert statuses[-1].reason == (
@@ -264,13 +278,7 @@ def test_a_goal_tolerance_without_fresh_joint_states_aborts_instead_of_waiting_f
     runner, statuses = make_runner()
     tol = Tolerances.defaults(JOINTS, goal=[0.01] * 3, goal_time=goal_time)
     status = submit(runner, checked_goal([0.3, 0.2, -0.1], tol))
-    end_time = None
-    for _ in range(2000):
-        setpoint = runner.step(0.0)
-        if end_time is None and not setpoint.working:
-            end_time = setpoint.time
-        if 'aborted' in states(statuses, status.goal_id):
-            break
+    setpoint, end_time = step_until_aborted(runner, statuses, status.goal_id)
     assert states(statuses, status.goal_id) == ['accepted', 'executing', 'settling', 'aborted']
     # No time limit: at once when the motion ends; else once the goal time has passed.
     assert setpoint.time == pytest.approx(end_time + goal_time, abs=runner.config.period_s * 1.01)
