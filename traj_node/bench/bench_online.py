@@ -25,10 +25,12 @@ SERVO_PERIOD_S = 0.002
 TARGET_US = 100.0
 
 
-def limits(rng):
+def limits(rng, positions=False):
+    """Return random limits; with ``positions``, bounds of +-1 rad (the targets reach 0.8)."""
+    bounds = {'min_position': [-1.0] * N_JOINTS, 'max_position': [1.0] * N_JOINTS}
     return Limits.create(NAMES, max_velocity=rng.uniform(1, 2, N_JOINTS),
                          max_acceleration=rng.uniform(2, 6, N_JOINTS),
-                         max_jerk=rng.uniform(10, 40, N_JOINTS))
+                         max_jerk=rng.uniform(10, 40, N_JOINTS), **(bounds if positions else {}))
 
 
 def raw_calculate(problem, output):
@@ -67,14 +69,16 @@ def streaming(rng, cycles):
             np.array(stop_us), np.array(stop_raw))
 
 
-def servo(rng, cycles):
+def servo(rng, cycles, positions=False):
     """
     Time a servo client: a retarget and a step every 2 ms period.
 
-    The target moves smoothly (a teleoperated tool). Returns (retarget + step, raw calculate)
-    in µs per period.
+    The target moves smoothly (a teleoperated tool). With ``positions`` the limits have
+    position bounds, and every retarget's motion is checked against them. Returns
+    (retarget + step, raw calculate) in µs per period.
     """
-    generator = OnlineGenerator(NAMES, limits(rng), SERVO_PERIOD_S, np.zeros(N_JOINTS))
+    generator = OnlineGenerator(NAMES, limits(rng, positions), SERVO_PERIOD_S,
+                                np.zeros(N_JOINTS))
     output = ruckig.Trajectory(N_JOINTS)
     phase = rng.uniform(0, 2 * np.pi, N_JOINTS)
     ours, raw = [], []
@@ -100,6 +104,7 @@ def main():
     cycles = 10_000 if args.quick else 40_000
     step_us, retarget_us, retarget_raw, stop_us, stop_raw = streaming(rng, cycles)
     servo_us, servo_raw = servo(rng, cycles // 8)
+    bounded_us, bounded_raw = servo(rng, cycles // 8, positions=True)
     print(f'{N_JOINTS} joints, period {PERIOD_S * 1e3:g} ms, {len(step_us)} steps, '
           f'{len(retarget_us)} retargets, {len(stop_us)} stops (medians; raw = Ruckig.calculate '
           'on the same input, right after)\n')
@@ -108,7 +113,9 @@ def main():
     for label, ours, raw in (('retarget()', retarget_us, retarget_raw),
                              ('stop()', stop_us, stop_raw),
                              (f'servo: retarget() + step() every {SERVO_PERIOD_S * 1e3:g} ms',
-                              servo_us, servo_raw)):
+                              servo_us, servo_raw),
+                             ('servo, with position limits (each motion checked)',
+                              bounded_us, bounded_raw)):
         median = float(np.median(ours))
         print(f'| {label} | {median:.1f} | {np.median(raw):.1f} | '
               f'{np.median(ours / raw):.1f} | <= {TARGET_US:g} µs | '

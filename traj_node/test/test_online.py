@@ -7,7 +7,7 @@ from numpy.testing import assert_allclose
 import pytest
 import ruckig
 from traj_node.core.errors import InfeasibleError, InvalidInputError
-from traj_node.core.limits import check_limits, extrema
+from traj_node.core.limits import check_limits, extrema, position_violation
 from traj_node.core.online import OnlineGenerator, Setpoint, State
 from traj_node.core.request import Limits
 from traj_node.core.trajectory import Trajectory
@@ -671,3 +671,83 @@ def test_the_carried_jerk_is_that_of_the_motion_played_since_rest():
     follow_from_rest(gen, 1.0)
     speed_up(gen, 3.0, 0.6)
     assert brake_jerk(gen.stop()) == pytest.approx(20.0, rel=1e-12)
+
+
+def bounded_generator(lower, upper, start=(0.0, 0.0, 0.0)):
+    bounded = Limits.create(NAMES, max_velocity=VMAX, max_acceleration=AMAX, max_jerk=JMAX,
+                            min_position=lower, max_position=upper)
+    return OnlineGenerator(NAMES, bounded, PERIOD, np.array(start))
+
+
+def test_a_target_passed_moving_whose_stop_leaves_the_position_limits_is_refused():
+    gen = bounded_generator([-1.0] * 3, [1.0] * 3)
+    # Passing a = 0.99 at 0.8 rad/s, its stop (a: v 1, a 3, j 20) ends beyond 1.
+    with pytest.raises(InfeasibleError, match=re.escape(
+            "target.velocities of joint 'a' leave no room to stop after the target within "
+            'its position limits: the motion reaches 1.')) as caught:
+        gen.retarget([0.99, 0.0, 0.0], velocities=[0.8, 0.0, 0.0])
+    assert 'beyond its position limit 1' in str(caught.value)
+    assert not gen.working  # nothing was loaded: the stream holds
+    assert_allclose(run(gen, 3)[-1].positions, 0.0)
+    # Passed slowly enough, the stop ends within the limit: taken.
+    motion = gen.retarget([0.9, 0.0, 0.0], velocities=[0.3, 0.0, 0.0])
+    setpoints = run(gen, int(motion.duration / PERIOD) + 5)
+    assert max(s.positions[0] for s in setpoints) <= 1.0
+    assert not setpoints[-1].working
+
+
+def test_a_target_overshot_from_a_fast_motion_beyond_the_limit_is_refused_and_the_motion_goes_on():
+    gen = bounded_generator([-2.0] * 3, [2.0] * 3)
+    motion = gen.retarget([1.9, 0.0, 0.0])
+    before = run(gen, 1)
+    while before[-1].positions[0] < 0.8:
+        before.append(gen.step())
+    assert before[-1].velocities[0] == pytest.approx(VMAX[0])
+    # The upper bound of a lowered to 1 (the motion being played keeps its plan): from 0.8
+    # at 1 rad/s any way back to 0.5 overshoots past 1. Refused, naming the positions.
+    gen.set_limits(Limits.create(NAMES, max_velocity=VMAX, max_acceleration=AMAX,
+                                 max_jerk=JMAX, min_position=[-2.0] * 3,
+                                 max_position=[1.0, 2.0, 2.0]))
+    with pytest.raises(InfeasibleError, match=re.escape(
+            "target.positions of joint 'a' cannot be reached within its position limits "
+            'from the motion in progress: the motion reaches 1.')):
+        gen.retarget([0.5, 0.0, 0.0])
+    # The motion in progress goes on as planned.
+    after = run(gen, int((motion.end_time - gen.time) / PERIOD) + 5)
+    assert_continuous(before + after)
+    assert_allclose(after[-1].positions, [1.9, 0.0, 0.0], atol=1e-8)
+
+
+def test_a_joint_starting_beyond_its_position_limit_may_be_brought_back():
+    gen = bounded_generator([-1.0] * 3, [1.0] * 3, start=(1.2, 0.0, 0.0))
+    motion = gen.retarget([0.5, 0.0, 0.0])
+    setpoints = run(gen, int(motion.duration / PERIOD) + 5)
+    assert max(s.positions[0] for s in setpoints) <= 1.2 + 1e-12
+    assert_allclose(setpoints[-1].positions, [0.5, 0.0, 0.0], atol=1e-8)
+
+
+def test_the_retarget_excursion_check_agrees_with_the_exact_position_check():
+    """Refused exactly when the converted motion leaves the bounds (random moving states)."""
+    rng = np.random.default_rng(7)
+    lower, upper = np.array([-1.0, -0.8, -1.2]), np.array([1.0, 0.9, 0.7])
+    position_limits = Limits(min_position=lower, max_position=upper)
+    refused = taken = 0
+    for _ in range(150):
+        gen = bounded_generator(lower, upper)
+        gen.retarget(rng.uniform(lower, upper) * 0.9)
+        run(gen, int(rng.integers(1, 300)))
+        target = rng.uniform(lower, upper)
+        velocities = rng.uniform(-0.5, 0.5, 3) * VMAX
+        free = generator()  # the same motion without position limits, for the exact check
+        free.state, free.time = gen.state, gen.time
+        motion = free.retarget(target, velocities=velocities)
+        expected = position_violation(motion.trajectory, position_limits)
+        try:
+            gen.retarget(target, velocities=velocities)
+        except InfeasibleError as error:
+            refused += 1
+            assert expected is not None, str(error)
+        else:
+            taken += 1
+            assert expected is None, expected
+    assert refused > 20 and taken > 20

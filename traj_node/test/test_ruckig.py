@@ -10,10 +10,11 @@ from numpy.testing import assert_allclose
 import pytest
 import ruckig
 from traj_node.core.errors import InfeasibleError, InvalidInputError, LimitViolationError
-from traj_node.core.limits import check_limits, checked_part, violations
+from traj_node.core.limits import check_limits, checked_part, extrema, violations
 from traj_node.core.planner import plan
 from traj_node.core.request import Limits, PlanRequest
-from traj_node.core.ruckig_convert import RUCKIG_POSITION_PRECISION, to_trajectory
+from traj_node.core.ruckig_convert import (
+    phases_of, position_extrema, RUCKIG_POSITION_PRECISION, to_trajectory)
 from traj_node.core.ruckig_method import plan_ruckig
 
 N = 7
@@ -622,3 +623,32 @@ def test_limits_ruckig_cannot_plan_with_are_explained(limits, message):
         plan(request)
     assert str(error.value).startswith(f'ruckig found no trajectory: {message}')
     assert '; ruckig: error in step 1' in str(error.value)
+
+
+@pytest.mark.parametrize('sync', ['time', 'none'])
+@pytest.mark.parametrize('braking', [False, True])
+def test_position_extrema_of_the_phase_table_are_the_trajectorys_exact_extrema(sync, braking):
+    """Equal to the converted trajectory's exact extrema: brakes, tails, turning joints."""
+    rng = np.random.default_rng(11)
+    turned = 0
+    for _ in range(60):
+        problem = random_problem(rng)
+        if braking:  # some joints start beyond their velocity limit: a brake pre-profile
+            problem['v0'] = problem['v0'] + np.where(rng.uniform(size=N) < 0.5,
+                                                     2.5 * problem['vmax'], 0.0)
+        reference = ruckig_reference(problem, sync=sync, target_velocity=(
+            rng.uniform(-0.3, 0.3, N) * problem['vmax']))
+        table, brakes, duration = phases_of(reference)
+        assert (brakes is not None) == braking
+        lows, highs, low_times, high_times = position_extrema(table, duration)
+        trajectory = to_trajectory(reference, NAMES)
+        expected_lows, expected_low_times, expected_highs, expected_high_times = extrema(
+            trajectory, 'position')
+        assert_allclose(lows, expected_lows, atol=1e-12, rtol=1e-12)
+        assert_allclose(highs, expected_highs, atol=1e-12, rtol=1e-12)
+        # The times: where the trajectory takes those values (a flat extremum has many).
+        assert_allclose(trajectory(low_times)[np.arange(N), np.arange(N)], lows, atol=1e-12)
+        assert_allclose(trajectory(high_times)[np.arange(N), np.arange(N)], highs, atol=1e-12)
+        ends = np.maximum(np.abs(trajectory(0.0)), np.abs(trajectory(duration)))
+        turned += int((np.maximum(np.abs(lows), np.abs(highs)) > ends + 1e-6).sum())
+    assert turned > 50  # extrema inside the motion, not only its ends, were compared

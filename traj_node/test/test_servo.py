@@ -454,3 +454,44 @@ def test_the_plain_path_reads_what_the_goal_conversion_reads(velocities):
                                   (['j1'], [float('nan')], None), (['j1'], [2e4], None),
                                   (['j1'], [0.1], [float('inf')]), ([], [], None)):
         assert _plain_target(servo_target(names, values, speeds), index) is None
+
+
+def test_a_servo_motion_that_would_leave_the_position_limits_is_refused_at_the_tick():
+    """
+    Check the motion a target asks for against the position limits, not the target alone.
+
+    j1 is limited to [-1, 1]: passing 0.99 at 1 rad/s, the stop after it ends at 1.165. The
+    target is refused naming its velocities, the stream holds within the limit, and a goal
+    after it is accepted (the robot is not left beyond a limit that every goal would refuse).
+    """
+    from traj_node.ros.goal_runner import GoalRunner
+    from traj_node.ros.parameters import make_config
+    from traj_node.ros.servo import ServoInput
+    from traj_node.ros.conversions import joint_goal_from_msg
+
+    parameters = {'joint_names': JOINTS, **LIMITS, **J1_WITHIN_1,
+                  'initial_positions': [0.0, 0.0, 0.0], 'control_rate': RATE_HZ,
+                  'planning_process': False}
+    statuses = []
+    runner = GoalRunner(make_config(parameters), statuses.append)
+    servo = runner.servo = ServoInput(runner)
+    assert servo.offer(servo_target(JOINTS, [0.99, 0.0, 0.0], [1.0, 0.0, 0.0]))
+    now, commanded = 0.0, []
+    for _ in range(int(2 * RATE_HZ)):
+        now += PERIOD
+        commanded.append(runner.step(now).positions.copy())
+    assert_allclose(commanded, 0.0, atol=0.0)  # nothing moved
+    assert (servo.taken, servo.refused) == (0, 1)
+    assert statuses[-1].state == 'refused'
+    assert statuses[-1].reason.startswith(
+        "servo target refused: points[0].velocities of joint 'j1' leave no room to stop after "
+        'the target within its position limits: the motion reaches 1.165')
+    # Passed at 0.3 rad/s it stops within the limit: taken, and the stream stays within it.
+    assert servo.offer(servo_target(JOINTS, [0.9, 0.0, 0.0], [0.3, 0.0, 0.0]))
+    for _ in range(int(2 * RATE_HZ)):
+        now += PERIOD
+        commanded.append(runner.step(now).positions.copy())
+    assert servo.taken == 1
+    assert max(c[0] for c in commanded) <= 1.0
+    runner.submit_joint_goal(joint_goal_from_msg(servo_target(JOINTS, [0.5, 0.0, 0.0]), 100))
+    assert statuses[-1].state == 'accepted', statuses[-1]

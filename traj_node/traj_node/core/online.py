@@ -31,8 +31,10 @@ import math
 import numpy as np
 
 from .errors import InfeasibleError, InvalidInputError
+from .request import POSITION_TOLERANCE
 from .ruckig_convert import (
-    check_limits_for_ruckig, check_state, check_target, RuckigProblem, to_trajectory)
+    check_limits_for_ruckig, check_state, check_target, phases_of, position_extrema,
+    RuckigProblem, to_trajectory)
 from .ruckig_motion import RuckigMotion
 from .state import State
 from .trajectory import derivative_table, Trajectory
@@ -73,6 +75,7 @@ class OnlineGenerator:
         self.n_joints = len(self.joint_names)
         self.bounds = check_limits_for_ruckig(limits, self.joint_names)
         self.limits = limits
+        self._position_bounds = _position_bounds(limits)
         period = float(finite_array(period_s, 'period_s', ndim=0))
         if period <= 0:
             raise InvalidInputError(f'period_s is {period}: must be > 0')
@@ -198,7 +201,9 @@ class OnlineGenerator:
         ``start_time``, ``end_time``, ``duration``, ``at_time``; its ``trajectory`` is the
         exact core Trajectory). A target with a velocity or acceleration is followed by a
         jerk-limited stop (:meth:`ending_at_rest`); one at rest needs none: ruckig ends
-        exactly in the target state.
+        exactly in the target state. With position limits, a motion that would take a joint
+        beyond them (an overshoot on the way, or the stop after a target passed moving) is
+        refused with an InfeasibleError naming the joint; the motion in progress goes on.
         """
         target = check_target(positions, velocities, accelerations, self.bounds,
                               self.joint_names, 'target')
@@ -209,8 +214,50 @@ class OnlineGenerator:
         motion = RuckigMotion(result, self.joint_names, method='ruckig', start_time=self.time)
         if velocities is not None or accelerations is not None:
             motion = self._motion_ending_at_rest(motion)
+        if self._position_bounds is not None:
+            self._check_excursion(motion, start[0], target[1])
         self._load(motion)
         return motion
+
+    def _check_excursion(self, motion, start_positions, target_velocities):
+        """
+        Raise InfeasibleError when ``motion`` takes a joint beyond its position limits.
+
+        Ruckig is not given position limits: from a fast motion the way to a target may
+        overshoot it, and a target passed with a velocity is followed by a stop beyond it.
+        Each section's exact position extrema (:func:`~.ruckig_convert.position_extrema`)
+        are compared with the bounds, widened to the start position of a joint that starts
+        beyond one (a motion may bring it back, not take it further). The error names the
+        target's field: its positions for an overshoot on the way, its velocities (or
+        accelerations, when the joint passes the target at rest) for the stop after it.
+        """
+        bounds = self._position_bounds
+        start = np.asarray(start_positions, dtype=float)
+        lower = np.minimum(bounds[0], start) - POSITION_TOLERANCE
+        upper = np.maximum(bounds[1], start) + POSITION_TOLERANCE
+        section = motion
+        while section is not None:
+            table, _, duration = phases_of(section.ruckig_trajectory)
+            lows, highs, low_times, high_times = position_extrema(table, duration)
+            beyond = (lows < lower) | (highs > upper)
+            if beyond.any():
+                j = int(np.argmax(beyond))
+                low = lows[j] < lower[j]
+                value, local = (lows[j], low_times[j]) if low else (highs[j], high_times[j])
+                bound = bounds[0 if low else 1][j]
+                at = section.start_time - motion.start_time + local
+                name = self.joint_names[j]
+                if section is motion:
+                    cause = (f"target.positions of joint '{name}' cannot be reached within "
+                             'its position limits from the motion in progress')
+                else:
+                    field = 'velocities' if target_velocities[j] else 'accelerations'
+                    cause = (f"target.{field} of joint '{name}' leave no room to stop after "
+                             'the target within its position limits')
+                raise InfeasibleError(
+                    f'{cause}: the motion reaches {value:.6g} at t = {at:.3f} s, beyond its '
+                    f'position limit {bound:.6g}')
+            section = section.tail
 
     def stop(self):
         """
@@ -266,6 +313,7 @@ class OnlineGenerator:
         self._carried_jerk = carried
         self.bounds = bounds
         self.limits = limits
+        self._position_bounds = _position_bounds(limits)
         self._problems = _Problems(self.joint_names, self.bounds)
 
     def limits_from(self, state):
@@ -472,6 +520,14 @@ class OnlineGenerator:
         self._end = motion.end_time
         self._motion = motion
         self.working = True
+
+
+def _position_bounds(limits):
+    """Return ``(lower, upper)`` (n,) of ``limits`` with a finite position bound, else None."""
+    if not limits.has_positions:
+        return None
+    return (np.asarray(limits.min_position, dtype=float),
+            np.asarray(limits.max_position, dtype=float))
 
 
 class _Problems:

@@ -653,6 +653,81 @@ def phases_of(ruckig_trajectory):
     return table, brakes, float(ruckig_trajectory.duration)
 
 
+def position_extrema(table, end):
+    r"""
+    Return each DoF's exact position extrema over a phase table: ``(lows, highs, t_low, t_high)``.
+
+    ``table`` and the local ``end`` (s) as :func:`phases_of` gives them; each result is (n,),
+    the times local. The position is monotonic on a phase whose velocity keeps its sign, so
+    its extrema are at the phase ends, which are the table's phase starts and the end. Inside
+    a phase the velocity :math:`v + a\tau + j\tau^2/2` can vanish only where it changes
+    sign between the phase's ends or where the acceleration changes sign (the velocity's
+    vertex): only those phases are solved, root by root. Ruckig's own ``position_extrema``
+    is not used: its community edition misses an extremum inside a constant-acceleration
+    phase (a joint that turns back there).
+    """
+    t0, p, v, a, j = table[:5]
+    n, count = t0.shape
+    with np.errstate(invalid='ignore'):  # -inf - -inf: a brake phase that does not exist
+        h = np.empty_like(t0)
+        np.subtract(t0[:, 1:], t0[:, :-1], out=h[:, :-1])
+        np.subtract(end, t0[:, -1], out=h[:, -1])
+    real = h > 0.0  # False for NaN: the phases that do not exist, and zero-width ones
+    tail = h[:, -1]
+    np.maximum(tail, 0.0, out=tail)
+    # The end state of each phase: the next phase's start, and the tail's end.
+    final = p[:, -1] + tail * (v[:, -1] + tail * (0.5 * a[:, -1]))
+    # A phase turns where its velocity changes sign between its ends, or where its
+    # acceleration does (then j != 0) and the velocity at the vertex, v - a^2 / (2 j), has
+    # the other sign than at the start.
+    turning = np.zeros((n, count), dtype=bool)
+    head_v, head_a = v[:, :-1], a[:, :-1]
+    np.less(head_v * v[:, 1:], 0.0, out=turning[:, :-1])
+    with np.errstate(invalid='ignore', divide='ignore'):
+        vertex = head_a * head_a
+        vertex /= j[:, :-1]
+        vertex *= -0.5
+        vertex += head_v
+        vertex *= head_v
+        turning[:, :-1] |= (vertex < 0.0) & (head_a * a[:, 1:] < 0.0)
+    turning[:, -1] = v[:, -1] * (v[:, -1] + a[:, -1] * tail) < 0.0
+    turning &= real
+    # The candidates: each phase start that exists (the start of a DoF's motion exists, so a
+    # missing brake phase takes the start of its profile), the end, then the roots.
+    rows = np.arange(n)
+    if count == PROFILE_PHASES:  # no brake phases: every phase start exists
+        starts = p
+        lowest, highest = starts.argmin(axis=1), starts.argmax(axis=1)
+        lows, highs = starts[rows, lowest], starts[rows, highest]
+        low_times, high_times = t0[rows, lowest], t0[rows, highest]
+    else:
+        starts = np.where(np.isfinite(t0), p, p[:, -PROFILE_PHASES, None])
+        lowest, highest = starts.argmin(axis=1), starts.argmax(axis=1)
+        lows, highs = starts[rows, lowest], starts[rows, highest]
+        clock = np.where(np.isfinite(t0), t0, 0.0)
+        low_times, high_times = clock[rows, lowest], clock[rows, highest]
+    below, above = final < lows, final > highs
+    lows = np.where(below, final, lows)
+    highs = np.where(above, final, highs)
+    low_times[below] = end
+    high_times[above] = end
+    for d, k in zip(*np.nonzero(turning)):
+        pk, vk, ak, jk, hk = (float(x[d, k]) for x in (p, v, a, j, h))
+        if jk:
+            root = math.sqrt(max(ak * ak - 2.0 * jk * vk, 0.0))
+            roots = ((-ak + root) / jk, (-ak - root) / jk)
+        else:
+            roots = (-vk / ak,)
+        for tau in roots:
+            if 0.0 < tau < hk:
+                value = pk + tau * (vk + tau * (0.5 * ak + tau * (jk / 6.0)))
+                if value < lows[d]:
+                    lows[d], low_times[d] = value, t0[d, k] + tau
+                if value > highs[d]:
+                    highs[d], high_times[d] = value, t0[d, k] + tau
+    return lows, highs, low_times, high_times
+
+
 @functools.lru_cache(maxsize=512)
 def _piece_queries(n, pieces):
     """
