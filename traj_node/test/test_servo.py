@@ -456,6 +456,20 @@ def test_the_plain_path_reads_what_the_goal_conversion_reads(velocities):
         assert _plain_target(servo_target(names, values, speeds), index) is None
 
 
+def servo_runner(**parameters):
+    """Return ``(runner, servo, statuses)``: a runner at rest at 0 with its servo input."""
+    from traj_node.ros.goal_runner import GoalRunner
+    from traj_node.ros.parameters import make_config
+    from traj_node.ros.servo import ServoInput
+
+    parameters = {'joint_names': JOINTS, **LIMITS, 'initial_positions': [0.0, 0.0, 0.0],
+                  'control_rate': RATE_HZ, 'planning_process': False, **parameters}
+    statuses = []
+    runner = GoalRunner(make_config(parameters), statuses.append)
+    runner.servo = ServoInput(runner)
+    return runner, runner.servo, statuses
+
+
 def test_a_servo_motion_that_would_leave_the_position_limits_is_refused_at_the_tick():
     """
     Check the motion a target asks for against the position limits, not the target alone.
@@ -464,17 +478,9 @@ def test_a_servo_motion_that_would_leave_the_position_limits_is_refused_at_the_t
     target is refused naming its velocities, the stream holds within the limit, and a goal
     after it is accepted (the robot is not left beyond a limit that every goal would refuse).
     """
-    from traj_node.ros.goal_runner import GoalRunner
-    from traj_node.ros.parameters import make_config
-    from traj_node.ros.servo import ServoInput
     from traj_node.ros.conversions import joint_goal_from_msg
 
-    parameters = {'joint_names': JOINTS, **LIMITS, **J1_WITHIN_1,
-                  'initial_positions': [0.0, 0.0, 0.0], 'control_rate': RATE_HZ,
-                  'planning_process': False}
-    statuses = []
-    runner = GoalRunner(make_config(parameters), statuses.append)
-    servo = runner.servo = ServoInput(runner)
+    runner, servo, statuses = servo_runner(**J1_WITHIN_1)
     assert servo.offer(servo_target(JOINTS, [0.99, 0.0, 0.0], [1.0, 0.0, 0.0]))
     now, commanded = 0.0, []
     for _ in range(int(2 * RATE_HZ)):
@@ -495,3 +501,65 @@ def test_a_servo_motion_that_would_leave_the_position_limits_is_refused_at_the_t
     assert max(c[0] for c in commanded) <= 1.0
     runner.submit_joint_goal(joint_goal_from_msg(servo_target(JOINTS, [0.5, 0.0, 0.0]), 100))
     assert statuses[-1].state == 'accepted', statuses[-1]
+
+
+def test_a_stop_of_a_servo_motion_says_it_stops_the_motion():
+    runner, servo, _ = servo_runner()
+    assert servo.offer(servo_target(JOINTS, [0.5, 0.5, 0.5]))
+    now = 0.0
+    for _ in range(100):
+        now += PERIOD
+        runner.step(now)
+    assert runner.moving
+    assert runner.stop() == (True, 'stopping the motion in progress (no goal was running)')
+    assert runner.stop() == (True, 'stopping the motion in progress (no goal was running)')
+    for _ in range(1000):
+        now += PERIOD
+        if not runner.step(now).working:
+            break
+    assert runner.stop() == (True, 'at rest: nothing was running')
+
+
+def test_a_target_converted_across_a_stop_is_dropped_and_the_stop_holds():
+    """
+    Check that a target received before a stop, and stored after it, is never taken.
+
+    The subscription converts a target while ``~/stop`` clears the slot and stops: the
+    target belongs before the stop, so the stream comes to rest short of it.
+    """
+    runner, servo, _ = servo_runner()
+    assert servo.offer(servo_target(JOINTS, [0.5, 0.5, 0.5]))
+    now = 0.0
+    for _ in range(100):
+        now += PERIOD
+        runner.step(now)
+    converting, release = threading.Event(), threading.Event()
+    convert = servo._convert
+
+    def held_convert(msg):  # the intake thread, held between its conversion and the slot
+        converted = convert(msg)
+        converting.set()
+        assert release.wait(5.0)
+        return converted
+
+    servo._convert = held_convert
+    offered = []
+    intake = threading.Thread(
+        target=lambda: offered.append(servo.offer(servo_target(JOINTS, [0.9, 0.9, 0.9]))))
+    intake.start()
+    assert converting.wait(5.0)
+    servo.clear()  # what ~/stop does: clear the slot, then stop
+    runner.stop()
+    release.set()
+    intake.join(5.0)
+    assert offered == [False]
+    for _ in range(1000):
+        now += PERIOD
+        setpoint = runner.step(now)
+        if not setpoint.working:
+            break
+    assert not setpoint.working
+    assert (setpoint.positions < 0.5).all()  # stopped short of 0.5, never driven on to 0.9
+    assert servo.taken == 1
+    servo._convert = convert
+    assert servo.offer(servo_target(JOINTS, [0.2, 0.2, 0.2]))  # sent after it: servos again

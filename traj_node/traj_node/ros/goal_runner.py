@@ -918,10 +918,12 @@ class GoalRunner:
         """
         with self.lock:
             replaced = []
+            braking = False
             if self.generator is not None:
                 replaced = self._take_over()
                 self._epoch += 1
-                if self.generator.working:
+                braking = self.generator.working
+                if braking:
                     self.generator.stop()  # also cancels the motions spliced in for later
             for previous in replaced:
                 if previous not in self._plans:  # a resume being planned: reported below
@@ -932,6 +934,9 @@ class GoalRunner:
         notes = [f"stopping goal {', '.join(g.goal_id for g in replaced)}"] if replaced else []
         notes += [f'goal {g.goal_id} was being planned: cancelled' for g in cancelled
                   if g not in replaced]
+        if braking and not replaced:
+            # A motion of no goal: servo targets, or the brake after a cancel or a stop.
+            notes.append('stopping the motion in progress (no goal was running)')
         return True, '; '.join(notes) if notes else 'at rest: nothing was running'
 
     def pause(self):

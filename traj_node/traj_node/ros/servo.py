@@ -119,6 +119,8 @@ class ServoInput:
         self.runner = runner
         self._lock = threading.Lock()
         self._target = None        # (columns, positions, velocities, accelerations) or None
+        # Counts the stops and pauses (clear): a target converted across one is dropped.
+        self._generation = 0
         self._reported = None      # the kind last reported refused, "" once servoing
         self.received = self.taken = self.refused = 0
         self._taken_at = None  # the ROS time (s) of the tick that took the last target
@@ -155,6 +157,7 @@ class ServoInput:
         leaves a target not yet taken in place.
         """
         self.received += 1
+        generation = self._generation  # a stop or pause from now on drops this target
         refusing = self.runner._refusing
         if refusing:  # a lifecycle node that is not active takes no target
             with self.runner.lock:
@@ -167,13 +170,20 @@ class ServoInput:
                 self._refuse(str(error))
             return False
         with self._lock:
+            if generation != self._generation:
+                return False  # received before a stop or pause that came while converting
             self._target = target
         return True
 
     def clear(self):
-        """Drop the target not yet taken (a stop or pause came)."""
+        """
+        Drop the target not yet taken (a stop or pause came).
+
+        A target still being converted (received before) is dropped too, when it is done.
+        """
         with self._lock:
             self._target = None
+            self._generation += 1
 
     def _convert(self, msg):
         if len(msg.points) != 1:
