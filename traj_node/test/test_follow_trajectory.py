@@ -8,7 +8,7 @@ stream, and tolerance aborts against the lagging and the stuck simulated robot.
 import math
 import re
 
-from conftest import JOINTS, send_msg_examples
+from conftest import joint_goal, JOINTS, send_msg_examples
 import numpy as np
 import pytest
 
@@ -412,6 +412,40 @@ def test_a_canceled_goal_ends_when_a_newer_goal_takes_over_its_stop(ros):
         Result.SUCCESSFUL, 'canceled: canceled by its client')
     assert not later.done()
     ros.spin_until(lambda: 'executing' in ros.states('2'), what='the second goal executing')
+    assert ros.states('1') == ['accepted', 'executing', 'canceled']
+
+
+def test_a_canceled_goal_ends_when_servo_targets_take_over_its_stop(ros):
+    """
+    Check that a canceled goal's result comes when servo targets take over its stop.
+
+    Servo targets replace the cancel's stop with motions of no goal: the result comes then,
+    while the targets keep the robot moving, not once they stop.
+    """
+    import time
+
+    from action_msgs.msg import GoalStatus
+    from trajectory_msgs.msg import JointTrajectory
+
+    h = ActionHarness(ros)
+    first = h.send(trajectory_goal([[0.9, -0.9, 0.9]]))
+    publisher = ros.client.create_publisher(JointTrajectory, 'traj_node/servo_goal', 10)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what='servo subscriber')
+    cancel_once_moving(ros, h, first)
+    result = first.get_result_async()
+    start = time.monotonic()
+
+    def servo_until_result():
+        phase = 2.0 * (time.monotonic() - start)  # a target circling at 1 rad/s
+        publisher.publish(joint_goal(JOINTS, [[0.3 * math.sin(phase), 0.3 * math.cos(phase),
+                                               0.0]]))
+        return result.done()
+
+    ros.spin_until(servo_until_result, timeout=3.0, what='the result while servo targets come')
+    assert ros.node.runner.moving  # the targets still move the robot
+    assert result.result().status == GoalStatus.STATUS_CANCELED
+    assert result.result().result.error_string == 'canceled: canceled by its client'
+    ros.spin_until(lambda: 'canceled' in ros.states('1'), what='the canceled status')
     assert ros.states('1') == ['accepted', 'executing', 'canceled']
 
 

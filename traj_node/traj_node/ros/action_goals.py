@@ -46,6 +46,7 @@ class ActionGoal:
         # A done callback makes completing the Future wake the executor at once.
         self.final.add_done_callback(lambda _: None)
         self.due = None  # a canceled goal's wait for its result (see outcome)
+        self.stop_epoch = None  # the runner's motion epoch when the goal ended canceled
         self.executing = False
         self.in_motion = False  # accepted (scheduled, playing or paused), not settling
         self.cancel_pending = False
@@ -67,10 +68,12 @@ class ActionGoal:
 
         A canceled goal's result waits for rclpy to have taken the cancel (the handle is
         canceling: only then can it end CANCELED) and, when the cancel stopped the motion the
-        goal was in, for that stop to be over: at rest, or a newer goal has taken over the
-        motion. The feedback timer's :meth:`wants_feedback` sees both.
+        goal was in, for that stop to be over: at rest, or something else has taken over the
+        motion (a newer goal, servo targets, another stop). The feedback timer's
+        :meth:`wants_feedback` sees both.
         """
         final = await self.final
+        self.stop_epoch = runner.motion_epoch
         if final.state == 'canceled' and not self._result_due(runner):
             self.due = Future(executor=executor)
             self.due.add_done_callback(lambda _: None)
@@ -83,8 +86,10 @@ class ActionGoal:
             return False
         # A cancel that stops the motion clears its goals (no goal is active while it brakes):
         # an active goal is a newer one that took over, or one the motion still plays (the
-        # canceled goal was replaced at a later switch: no stop to wait for).
-        return not self.in_motion or not runner.moving or runner.active is not None
+        # canceled goal was replaced at a later switch: no stop to wait for). A servo target
+        # takes over with no goal: the motion epoch moves on.
+        return (not self.in_motion or not runner.moving or runner.active is not None
+                or runner.motion_epoch != self.stop_epoch)
 
     def wants_feedback(self, runner, commanded):
         """

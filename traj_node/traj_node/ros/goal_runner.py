@@ -227,6 +227,16 @@ class GoalRunner:
         return self.generator is not None and self.generator.working
 
     @property
+    def motion_epoch(self):
+        """
+        Return a count that every change of what the generator plays raises.
+
+        A new plan, a stop or pause, a servo target: a client of one motion (a canceled
+        goal waiting for its stop) sees with it that the motion was replaced.
+        """
+        return self._epoch
+
+    @property
     def idle(self):
         """
         Return True between goals.
