@@ -2,6 +2,7 @@
 
 import importlib.util
 import pickle
+import re
 
 import numpy as np
 from numpy.testing import assert_allclose
@@ -539,3 +540,35 @@ def test_a_path_of_many_blended_segments_is_the_sum_of_its_segments():
     unknown = path.state(np.array([0.1, np.nan, 0.2]))
     assert np.isnan(unknown.positions[1]).all() and np.isnan(unknown.rotations[1]).all()
     assert np.isfinite(unknown.positions[[0, 2]]).all()
+
+
+def test_far_coordinates_are_refused_by_field_and_an_axis_of_any_length_is_its_direction():
+    from traj_node.cartesian.goal import build_paths, MAX_COORDINATE_M
+
+    start = np.eye(4)
+    start[:3, 3] = [0.4, 0.1, 0.0]
+    for spec, field in (({'position': [1e6, 0.0, 0.0]}, 'segments[0].pose.position.x'),
+                        ({'position': [0.4, 1e155, 0.0]}, 'segments[0].pose.position.y'),
+                        ({'type': 'circle', 'position': [0.5, 0.1, 0.0],
+                          'interim': [0.0, 0.0, -1e200]}, 'segments[0].interim.z'),
+                        ({'type': 'circle', 'position': [0.5, 0.1, 0.0],
+                          'centre': [2e4, 0.0, 0.0], 'axis': [0, 0, 1]},
+                         'segments[0].centre.x')):
+        with pytest.raises(InvalidInputError, match=re.escape(field) + r' is .* m: must be '
+                           'within 10000 m of the base frame'):
+            build_paths(start, [spec], 0.2)
+    (at_bound,) = build_paths(start, [{'position': [MAX_COORDINATE_M, 0.1, 0.0]}], 0.2)
+    assert at_bound.length == pytest.approx(MAX_COORDINATE_M - 0.4, rel=1e-15)
+    # A half circle about (0.5, 0.1, 0) and +z: the same arc whatever the axis's length.
+    arcs = [build_paths(start, [{'type': 'circle', 'position': [0.6, 0.1, 0.0],
+                                 'centre': [0.5, 0.1, 0.0], 'axis': [0.0, 0.0, scale]}],
+                        0.2)[0] for scale in (1.0, 1e-160, 1e160)]
+    s = np.linspace(0.0, arcs[0].length, 7)
+    for arc in arcs[1:]:
+        assert arc.length == arcs[0].length
+        assert_allclose(arc.state(s).positions, arcs[0].state(s).positions, atol=1e-15)
+    assert arcs[0].length == pytest.approx(np.pi * 0.1, rel=1e-12)
+    with pytest.raises(InvalidInputError, match=re.escape('segments[0].axis is [0.0, 0.0, 0.0]:'
+                                                          ' must be non-zero')):
+        build_paths(start, [{'type': 'circle', 'position': [0.6, 0.1, 0.0],
+                             'centre': [0.5, 0.1, 0.0], 'axis': [0.0, 0.0, 0.0]}], 0.2)

@@ -403,6 +403,46 @@ def test_plan_cartesian_starts_where_the_goal_would_from_fresh_joint_states(ros)
     np.testing.assert_allclose(named.trajectory.points[0].positions, [0.3, 1.25], atol=1e-12)
 
 
+def test_plan_cartesian_while_moving_starts_the_joints_not_named_where_their_stop_ends(ros):
+    """
+    Check that, while the robot moves, the joints ``start`` does not name start after the stop.
+
+    A goal sent now would stop the motion first: its unnamed joints start where the stop
+    of the commanded state ends, not where they are (moving) when the request comes. That
+    stop is computed here from each published setpoint: the plan's beta is one of them.
+    """
+    from traj_node.core import OnlineGenerator, State
+    from traj_node.core.request import Limits
+
+    Harness(ros, scale_infeasible_timing=True)
+    ros.send(joint_goal(['alpha', 'beta'], [[0.3, 0.6]]))
+    ros.spin_until(lambda: ros.setpoints and abs(ros.setpoints[-1].points[0].velocities[1]) > 0.5,
+                   what='beta moving')
+    first = len(ros.setpoints) - 1
+    x, y, _ = tip(0.3, 0.9)
+    response = ros.call(PlanCartesian, 'traj_node/plan_cartesian', plan_request(
+        [segment(CartesianSegment.LIN, x, y)], start={'alpha': 0.3}), timeout=15)
+    assert response.success, response.message
+    # The setpoint the request started from may arrive after the response: a few more.
+    count = len(ros.setpoints)
+    ros.spin_until(lambda: len(ros.setpoints) > count + 3, what='the setpoints meanwhile')
+    start = response.trajectory.points[0].positions
+    assert start[0] == pytest.approx(0.3, abs=1e-12)
+    limits = Limits.create(['alpha', 'beta'], max_velocity=[2.0, 2.0],
+                           max_acceleration=[8.0, 8.0], max_jerk=[80.0, 80.0])
+    stopper = OnlineGenerator(['alpha', 'beta'], limits, PERIOD, START)
+    ends, betas = [], []
+    for msg in ros.setpoints[first:]:
+        point = msg.points[0]
+        stop = stopper.stopping_trajectory(State(np.array(point.positions),
+                                                 np.array(point.velocities),
+                                                 np.array(point.accelerations)))
+        ends.append(stop.at_time(stop.end_time)[0][1])
+        betas.append(point.positions[1])
+    assert np.min(np.abs(np.array(ends) - start[1])) < 1e-9, (start[1], ends)
+    assert np.min(np.abs(np.array(betas) - start[1])) > 1e-3  # not where beta was
+
+
 def test_plan_cartesian_before_any_commanded_state_starts_at_fresh_joint_states(ros):
     # Without initial_positions a goal's first start is the measured state: the plan's too.
     from sensor_msgs.msg import JointState

@@ -286,3 +286,23 @@ def test_the_obstacles_subscription_takes_qos_overrides(ros):
     get = ros.client.get_subscriptions_info_by_topic
     ros.spin_until(lambda: len(get(name)) == 1, what='the obstacles subscription')
     assert get(name)[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+
+
+def test_a_cartesian_plan_through_the_block_is_refused_with_invalid_naming_the_obstacle(ros):
+    """A refused plan, like every other refusal: INVALID (-1), not ABORTED (a stop's code)."""
+    pytest.importorskip('traj_node_interfaces.srv')
+    from traj_node_interfaces.action import ExecuteCartesian
+    from traj_node_interfaces.msg import CartesianSegment
+    from traj_node_interfaces.srv import PlanCartesian
+
+    start_2r(ros, tip_link='tool', max_linear_velocity=0.5, max_linear_acceleration=2.0,
+             scale_infeasible_timing=True)
+    line = CartesianSegment(type=CartesianSegment.LIN)
+    # From the tool at START (0.594, -0.748) to (0.8, 0.4): the line crosses y = 0 at
+    # x = 0.728, inside the block.
+    line.pose.position.x, line.pose.position.y = 0.8, 0.4
+    response = ros.call(PlanCartesian, 'traj_node/plan_cartesian',
+                        PlanCartesian.Request(segments=[line]), timeout=15)
+    assert not response.success
+    assert response.error_code == ExecuteCartesian.Result.INVALID == -1
+    assert re.search(collides('block'), response.message), response.message

@@ -149,8 +149,25 @@ def cartesian_limit_values(limits):
 CARTESIAN_LIMIT_RANGE = (1e-9, 1e9)
 
 
+# A pose's coordinates are within this (m) of the base: far beyond any arm's reach, and small
+# enough that lengths, their squares and the sample counts of a path stay exact floats.
+MAX_COORDINATE_M = 1e4
+
+
 def _vector(value, field, size=3):
     return finite_array(value, field, shape=(size,))
+
+
+def _point(value, field):
+    """Return a (3,) point (m), each coordinate finite and within MAX_COORDINATE_M."""
+    point = finite_array(value, field, shape=(3,))
+    far = np.abs(point) > MAX_COORDINATE_M
+    if far.any():
+        name = 'xyz'[int(np.argmax(far))]
+        raise InvalidInputError(
+            f'{field}.{name} is {point[int(np.argmax(far))]:g} m: must be within '
+            f'{MAX_COORDINATE_M:g} m of the base frame')
+    return point
 
 
 SEGMENT_FIELDS = {'type', 'position', 'orientation', 'interim', 'centre', 'axis',
@@ -181,7 +198,7 @@ def build_paths(start_transform, segments, rotation_scale):
         kind = spec.get('type', 'line')
         if kind not in ('line', 'circle'):
             raise InvalidInputError(f"{field}.type is {kind!r}: must be 'line' or 'circle'")
-        end = _vector(spec.get('position'), f'{field}.pose.position')
+        end = _point(spec.get('position'), f'{field}.pose.position')
         end_rotation = rotation if spec.get('orientation') is None else rotation_matrix(
             unit_quaternion(spec['orientation'], f'{field}.pose.orientation'))
         if kind == 'line':
@@ -190,13 +207,13 @@ def build_paths(start_transform, segments, rotation_scale):
             if spec.get('interim') is not None:
                 if spec.get('centre') is not None:
                     raise InvalidInputError(f'{field}: give interim or centre, not both')
-                curve = Arc.through(position, _vector(spec['interim'], f'{field}.interim'),
+                curve = Arc.through(position, _point(spec['interim'], f'{field}.interim'),
                                     end, field)
             elif spec.get('centre') is not None:
                 if spec.get('axis') is None:
                     raise InvalidInputError(f'{field}.axis is missing: a circle about a centre '
                                             'needs the axis (right-hand rule)')
-                curve = Arc.about(position, _vector(spec['centre'], f'{field}.centre'),
+                curve = Arc.about(position, _point(spec['centre'], f'{field}.centre'),
                                   _vector(spec['axis'], f'{field}.axis'), end, field)
             else:
                 raise InvalidInputError(f'{field}: a circle needs interim or centre + axis')

@@ -167,8 +167,12 @@ class Arc:
         ``end`` equal to ``start`` is a full circle.
         """
         start, centre, end, axis = (np.asarray(x, float) for x in (start, centre, end, axis))
-        if np.linalg.norm(axis) < GEOMETRY_EPSILON:
+        # Only the direction counts: scaled by its largest component first, an axis of any
+        # finite length (1e-160 or 1e160) has a norm between 1 and sqrt(3).
+        largest = float(np.abs(axis).max())
+        if largest == 0.0:
             raise InvalidInputError(f'{field}.axis is {axis.tolist()}: must be non-zero')
+        axis = axis / largest
         axis = axis / np.linalg.norm(axis)
         radial_start = start - centre
         radial_start = radial_start - np.dot(radial_start, axis) * axis

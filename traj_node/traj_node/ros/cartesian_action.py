@@ -57,7 +57,6 @@ from . import plan_jobs
 from .action_goals import ActionGoal, GoalActionServer, Rejected
 from .plan_executor import InlineExecutor, ProcessExecutor
 from ..core import (
-    CollisionError,
     InvalidInputError,
     KinematicsError,
     LimitViolationError,
@@ -205,9 +204,9 @@ def error_code(error, codes):
         return getattr(codes, KINDS.get(getattr(error, 'kind', None), 'UNREACHABLE'))
     if isinstance(error, LimitViolationError):  # a joint's position, velocity, ... limit
         return codes.JOINT_LIMIT
-    if isinstance(error, CollisionError) or error is None:
+    if error is None:
         return codes.ABORTED
-    return codes.INVALID
+    return codes.INVALID  # a malformed field, an infeasible limit, a collision
 
 
 def fill_failure(target, error):
@@ -359,7 +358,8 @@ class CartesianActionServer(GoalActionServer):
         fresh joint_states beyond ``min_resync_distance``, refused beyond
         ``max_resync_distance`` as the goal would be; before any commanded state the fresh
         joint_states), with the positions ``start`` names (velocities ignored: a named start
-        is at rest; the named joints' measured gaps do not count).
+        is at rest; the named joints' measured gaps do not count). While moving, the joints
+        ``start`` does not name start where the stop of the commanded state ends.
         """
         config = self.node.config
         runner = self.node.runner
@@ -393,8 +393,16 @@ class CartesianActionServer(GoalActionServer):
             if resync is not None:
                 commanded = State.at_rest(resync)
         if not names:
-            return commanded
+            return commanded  # plan_from_rest stops a moving state first
         p = commanded.positions.copy()
+        if max(np.abs(commanded.velocities).max(), np.abs(commanded.accelerations).max()) > 1e-9:
+            # Moving: the joints not named start where a goal would, where its stop ends (a
+            # generator of its own: the planning thread may use the planner's at once).
+            from ..core import OnlineGenerator
+
+            stop = OnlineGenerator(config.joint_names, config.limits, config.period_s,
+                                   p).stopping_trajectory(commanded)
+            p = stop.at_time(stop.end_time)[0].copy()
         for name, value in zip(names, positions):
             p[config.joint_names.index(name)] = value
         return State.at_rest(p)
