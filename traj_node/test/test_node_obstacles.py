@@ -306,3 +306,31 @@ def test_a_cartesian_plan_through_the_block_is_refused_with_invalid_naming_the_o
     assert not response.success
     assert response.error_code == ExecuteCartesian.Result.INVALID == -1
     assert re.search(collides('block'), response.message), response.message
+
+
+def test_a_servo_target_whose_motion_collides_is_refused_and_one_clear_of_the_block_taken(ros):
+    """
+    Check servo targets against the scene as goals are.
+
+    The motion to ACROSS passes the block (the joint goal to it is rejected): as a servo
+    target it is refused naming the link and obstacle, and the stream holds; a target clear
+    of the block is taken and reached.
+    """
+    from trajectory_msgs.msg import JointTrajectory
+
+    start_2r(ros)
+    publisher = ros.client.create_publisher(JointTrajectory, 'traj_node/servo_goal', 10)
+    ros.spin_until(lambda: publisher.get_subscription_count() > 0, what='the servo subscriber')
+    publisher.publish(joint_goal(JOINTS, [ACROSS]))
+    ros.spin_until(lambda: any(s['goal_id'] == 'servo' for s in ros.statuses),
+                   what='the servo refusal')
+    refused = next(s for s in ros.statuses if s['goal_id'] == 'servo')
+    assert refused['state'] == 'refused'
+    assert re.search(r'servo target refused: points\[0\]: the motion to the target collides '
+                     + collides('block'), refused['reason']), refused['reason']
+    ros.spin_for(0.2)
+    assert np.abs(np.array(ros.setpoints[-1].position) - START).max() == 0.0
+    publisher.publish(joint_goal(JOINTS, [FOLDED]))  # START -> FOLDED is clear of the block
+    ros.wait_final(FOLDED, timeout=10)
+    assert [s['state'] for s in ros.statuses if s['goal_id'] == 'servo'] == [
+        'refused', 'servoing']

@@ -751,3 +751,22 @@ def test_the_retarget_excursion_check_agrees_with_the_exact_position_check():
             taken += 1
             assert expected is None, expected
     assert refused > 20 and taken > 20
+
+
+def test_motion_to_is_the_motion_retarget_plays_and_plays_nothing():
+    gen = generator()
+    gen.retarget([0.5, -0.5, 0.5])
+    run(gen, 120)
+    state = gen.state.copy()
+    later = gen.state_at(gen.time + 0.1)
+    ahead = gen.motion_to(state, [0.1, 0.2, 0.3], velocities=[0.2, 0.0, -0.1])
+    after = gen.state_at(gen.time + 0.1)  # the motion in progress plays on, unchanged
+    assert_allclose(after.positions, later.positions, atol=0.0)
+    assert_allclose(after.velocities, later.velocities, atol=0.0)
+    played = gen.retarget([0.1, 0.2, 0.3], velocities=[0.2, 0.0, -0.1])
+    assert ahead.duration == played.duration
+    times = np.linspace(0.0, ahead.duration, 9)
+    assert_allclose(ahead.trajectory(times), played.trajectory(times + played.start_time),
+                    atol=1e-12)
+    with pytest.raises(InvalidInputError, match='state must be a State, got list'):
+        gen.motion_to([0.0, 0.0, 0.0], [0.1, 0.2, 0.3])

@@ -205,18 +205,39 @@ class OnlineGenerator:
         beyond them (an overshoot on the way, or the stop after a target passed moving) is
         refused with an InfeasibleError naming the joint; the motion in progress goes on.
         """
+        motion = self._motion_to(self._commanded(), self.time, positions, velocities,
+                                 accelerations, settle=True)
+        self._load(motion)
+        return motion
+
+    def motion_to(self, state, positions, velocities=None, accelerations=None):
+        """
+        Return the motion :meth:`retarget` would play from ``state`` (any State), not played.
+
+        Pure look-ahead, like :meth:`stopping_trajectory`: what the generator plays does not
+        change. The RuckigMotion starts at time 0, with the tail and the position-limit check
+        of :meth:`retarget`. Not thread-safe with the generator's own commands (the two share
+        ruckig's input objects): a thread that looks ahead keeps a generator of its own.
+        """
+        if not isinstance(state, State):
+            raise InvalidInputError(f'state must be a State, got {type(state).__name__}')
+        start = check_state(state.positions, state.velocities, state.accelerations,
+                            self.joint_names, 'state')
+        return self._motion_to(start, 0.0, positions, velocities, accelerations)
+
+    def _motion_to(self, start, start_time, positions, velocities, accelerations,
+                   settle=False):
+        """Plan the motion of :meth:`retarget` from ``start`` ((p, v, a)) at ``start_time``."""
         target = check_target(positions, velocities, accelerations, self.bounds,
                               self.joint_names, 'target')
-        start = self._commanded()
-        problems = self._problems_from(start, settle=True)
+        problems = self._problems_from(start, settle=settle)
         result = problems.target.calculate(start, target,
                                            output=self._ruckig.Trajectory(self.n_joints))
-        motion = RuckigMotion(result, self.joint_names, method='ruckig', start_time=self.time)
+        motion = RuckigMotion(result, self.joint_names, method='ruckig', start_time=start_time)
         if velocities is not None or accelerations is not None:
             motion = self._motion_ending_at_rest(motion)
         if self._position_bounds is not None:
             self._check_excursion(motion, start[0], target[1])
-        self._load(motion)
         return motion
 
     def _check_excursion(self, motion, start_positions, target_velocities):

@@ -9,7 +9,8 @@ the message does not name keep their commanded positions as their target.
 
 Each message is checked when it arrives (one point, known joints, finite values, positions
 within the position limits, velocities and accelerations within the limits the generator plans
-with now) and put in a single slot, replacing a target not yet taken: only the newest matters;
+with now; with a collision scene, its motion from the commanded state clear of the obstacles)
+and put in a single slot, replacing a target not yet taken: only the newest matters;
 a refused message leaves the slot as it was. At every control tick the streaming thread takes
 the slot and retargets the online generator from the commanded state
 (:meth:`~traj_node.core.online.OnlineGenerator.retarget`, ruckig's jerk-limited time-optimal
@@ -125,6 +126,7 @@ class ServoInput:
         self.received = self.taken = self.refused = 0
         self._taken_at = None  # the ROS time (s) of the tick that took the last target
         self._names = self._index = None  # the node's joints and their columns
+        self._lookahead = None  # an OnlineGenerator planning targets on arrival (a scene)
 
     def attach(self, node, qos_overriding_options=None, topic=SERVO_TOPIC, logger=None):
         """
@@ -223,7 +225,54 @@ class ServoInput:
             check_target(positions, velocities, accelerations,
                          tuple(bound[columns] for bound in bounds),
                          [names[c] for c in columns], 'points[0]', checked=True)
+        if getattr(config, 'scene', None) is not None:
+            self._check_scene(config, columns, positions, velocities, accelerations)
         return columns, positions, velocities, accelerations
+
+    def _check_scene(self, config, columns, positions, velocities, accelerations):
+        """
+        Refuse a target whose motion collides with the scene, planned when it arrives.
+
+        The motion is the one the tick would play from the commanded state now (ruckig's,
+        with the stop after a target passed moving), checked as a goal's plan is
+        (:func:`~traj_node.collision.find_collision`). The tick plans it from the state at
+        most a period later; before any commanded state, from fresh joint_states. A
+        generator of the subscription's own plans it (the streaming thread's is not shared).
+        """
+        from ..core import CollisionError, OnlineGenerator, State
+        from ..collision.check import collision_error, find_collision
+
+        commanded, measured = self.runner.commanded_and_measured()
+        if commanded is None:
+            if measured is None:
+                return  # the tick refuses it: no start state yet
+            commanded = State.at_rest(np.asarray(measured[0], dtype=float))
+        generator = self.runner.generator
+        limits = config.limits if generator is None else generator.limits
+        lookahead = self._lookahead
+        if (lookahead is None or lookahead.limits is not limits
+                or lookahead.joint_names != config.joint_names):
+            lookahead = self._lookahead = OnlineGenerator(
+                config.joint_names, limits, config.period_s, commanded.positions)
+        n = len(config.joint_names)
+        full = commanded.positions.copy()
+        full[columns] = positions
+        v = a = None
+        if velocities is not None:
+            v = np.zeros(n)
+            v[columns] = velocities
+        if accelerations is not None:
+            a = np.zeros(n)
+            a[columns] = accelerations
+        try:
+            motion = lookahead.motion_to(commanded, full, v, a)
+        except TrajectoryError as error:
+            raise type(error)(str(error).replace('target.', 'points[0].')) from None
+        hit = find_collision(motion.trajectory, config.scene)
+        if hit is not None:
+            error = collision_error(*hit, prefix='the motion to the target collides ')
+            raise CollisionError(f'points[0]: {error}', time=error.time, link=error.link,
+                                 obstacle=error.obstacle, other_link=error.other_link)
 
     # -- the streaming thread's side (runner lock held) -------------------------------------
     def apply_locked(self, now=None):
