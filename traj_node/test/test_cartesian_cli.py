@@ -142,6 +142,15 @@ def test_bad_requests_exit_2_naming_the_field(fixture_dir, capsys, change, messa
     assert re.search(message, err), err
 
 
+def test_a_robot_file_that_is_not_utf8_exits_2_naming_it(fixture_dir, capsys):
+    (fixture_dir / 'binary.urdf').write_bytes(b'<robot name="x">\xff\xfe</robot>')
+    request = line_request(urdf='binary.urdf')
+    status, out, err = run(['cartesian', write_request(fixture_dir, request)], capsys)
+    assert status == 2 and out == ''
+    assert err == (f"traj-plan: error: robot.urdf is '{fixture_dir / 'binary.urdf'}': the file "
+                   'is not UTF-8 text (byte 16: invalid start byte)\n')
+
+
 def test_examples_plan_and_plot(tmp_path, capsys):
     for name in ('cartesian_line.yaml', 'cartesian_arc.yaml', 'cartesian_blended.yaml',
                  'cartesian_blended_profile.yaml'):

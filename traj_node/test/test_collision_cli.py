@@ -94,6 +94,14 @@ def test_bad_collision_requests_are_one_line_errors(tmp_path, changes, argv, pat
     assert_one_line_error(*run_script('plan', write_request(tmp_path, data), *argv), pattern)
 
 
+def test_a_robot_file_that_is_not_utf8_is_a_one_line_error(tmp_path):
+    binary = tmp_path / 'robot.urdf'
+    binary.write_bytes(b'<robot name="x">\xff\xfe</robot>')
+    data = dict(STRAIGHT, robot={'urdf': str(binary), 'base_link': 'base_link'})
+    assert_one_line_error(*run_script('plan', write_request(tmp_path, data)), re.escape(
+        f"robot.urdf is '{binary}': the file is not UTF-8 text (byte 16: invalid start byte)"))
+
+
 def test_collision_plots_need_a_scene(tmp_path):
     data = {k: v for k, v in STRAIGHT.items() if k not in ('robot', 'scene')}
     assert_one_line_error(

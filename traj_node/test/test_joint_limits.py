@@ -202,6 +202,32 @@ def test_bad_files_are_named(tmp_path):
         'has_position_limits, ')
 
 
+def test_a_file_that_is_not_utf8_is_refused_naming_the_file(tmp_path):
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'joint_limits:\n  j1: {max_jerk: \xff\xfe}\n')
+    with pytest.raises(InvalidInputError) as error:
+        make(joint_limits_file=str(binary))
+    assert str(error.value) == (f"joint_limits_file '{binary}' cannot be read: it is not "
+                                'UTF-8 text (byte 31: invalid start byte)')
+
+
+def test_bad_yaml_in_the_file_names_the_line_column_and_problem(tmp_path):
+    with pytest.raises(InvalidInputError) as error:
+        make(joint_limits_file=write(tmp_path, 'joint_limits:\n  j1: {max_jerk: [1.0}\n'))
+    assert str(error.value).endswith(
+        "cannot be read: not valid YAML at line 2, column 22: expected ',' or ']', but got '}'")
+
+
+def test_numbers_with_an_exponent_in_the_file_are_numbers_as_in_a_params_file(tmp_path):
+    # YAML 1.1 (yaml.safe_load) reads 1e3 as a string; a --params-file reads it as 1000.0.
+    path = write(tmp_path, 'joint_limits:\n' + ''.join(
+        f'  {joint}: {{has_acceleration_limits: true, max_acceleration: 5E0, '
+        f'has_jerk_limits: true, max_jerk: 1e3}}\n' for joint in JOINTS))
+    config = make(max_velocity=[1.0], joint_limits_file=path)
+    assert config.limits.max_jerk.tolist() == [1000.0, 1000.0]
+    assert config.limits.max_acceleration.tolist() == [5.0, 5.0]
+
+
 def test_the_shipped_ur_like_example_is_complete():
     path = os.path.join(os.path.dirname(FIXTURES), 'config', 'ur_joint_limits.yaml')
     names = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
@@ -356,3 +382,18 @@ def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):
     assert_allclose(config.limits.max_velocity, [0.5, 0.6, 0.7])
     assert_allclose(config.limits.max_acceleration, [2.0, 3.0, 4.0])
     assert_allclose(config.limits.max_jerk, [20.0, 30.0, 40.0])
+
+
+def test_a_joint_limits_file_that_is_not_utf8_at_start_up_is_one_line_and_exit_2(tmp_path):
+    import subprocess
+    import sys
+
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'joint_limits:\n  j1: {max_jerk: \xff\xfe}\n')
+    done = subprocess.run(
+        [sys.executable, '-m', 'traj_node.ros.node', '--ros-args', '-p', 'joint_names:=[j1]',
+         '-p', 'planning_process:=false', '-p', f'joint_limits_file:={binary}'],
+        capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == (f"traj_node: InvalidInputError: joint_limits_file '{binary}' cannot "
+                           'be read: it is not UTF-8 text (byte 31: invalid start byte)\n')

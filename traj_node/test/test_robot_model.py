@@ -139,3 +139,12 @@ def test_bad_descriptions_are_refused_naming_the_field(urdf, field, message):
     """Check that a missing file or malformed XML raises InvalidInputError naming the field."""
     with pytest.raises(InvalidInputError, match=message):
         RobotModel.from_urdf(urdf, field)
+
+
+def test_a_file_that_is_not_utf8_is_refused_naming_the_field_and_the_file(tmp_path):
+    binary = tmp_path / 'robot.urdf'
+    binary.write_bytes(b'<robot name="x">\xff\xfe</robot>')
+    with pytest.raises(InvalidInputError) as error:
+        RobotModel.from_urdf(str(binary), 'robot.urdf')
+    assert str(error.value) == (f"robot.urdf is '{binary}': the file is not UTF-8 text "
+                                '(byte 16: invalid start byte)')

@@ -48,7 +48,8 @@ def _text_and_directory(urdf, field):
     Return ``(text, directory)`` of ``urdf`` (XML text or a file path).
 
     The directory, where the URDF's relative paths start, is the file's, or the working
-    directory for XML text.
+    directory for XML text. InvalidInputError names ``field`` and the file when it is missing,
+    unreadable or not UTF-8 text.
     """
     text, directory = str(urdf), os.getcwd()
     if not text.lstrip().startswith('<'):
@@ -56,8 +57,18 @@ def _text_and_directory(urdf, field):
             raise InvalidInputError(
                 f"{field} is '{text}': neither URDF XML text nor an existing file")
         directory = os.path.dirname(os.path.abspath(text))
-        with open(text, encoding='utf-8') as stream:
-            text = stream.read()
+        path = text
+        try:
+            with open(path, encoding='utf-8') as stream:
+                text = stream.read()
+        except OSError as error:
+            raise InvalidInputError(
+                f"{field} is '{path}': the file cannot be read: {error.strerror or error}"
+            ) from None
+        except UnicodeDecodeError as error:
+            raise InvalidInputError(
+                f"{field} is '{path}': the file is not UTF-8 text (byte {error.start}: "
+                f'{error.reason})') from None
     return text, directory
 
 

@@ -93,16 +93,31 @@ def load_file(path):
     """
     Load a ``joint_limits.yaml`` as ``{joint: {field: value}}``.
 
-    InvalidInputError names the file and the reason.
+    The YAML is read as ``traj-plan`` reads a request and ROS reads a parameter file: numbers
+    with an exponent (``1e3``) are numbers. InvalidInputError names the file and the reason
+    (missing, unreadable, not UTF-8, not valid YAML, not the format).
     """
+    from ..tools.cli import yaml_error_text, yaml_loader
+
     where = f"joint_limits_file '{path}'"
     if not os.path.isfile(path):
         raise InvalidInputError(f'{where} does not exist')
     try:
         with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as error:
-        raise InvalidInputError(f'{where} cannot be read: {error}') from None
+            text = stream.read()
+    except OSError as error:
+        raise InvalidInputError(
+            f'{where} cannot be read: {error.strerror or error}') from None
+    except UnicodeDecodeError as error:
+        raise InvalidInputError(
+            f'{where} cannot be read: it is not UTF-8 text (byte {error.start}: '
+            f'{error.reason})') from None
+    try:
+        # Numbers with an exponent (1e3) are numbers, as in a --params-file.
+        data = yaml.load(text, Loader=yaml_loader())
+    except yaml.YAMLError as error:
+        raise InvalidInputError(
+            f'{where} cannot be read: not valid YAML{yaml_error_text(error)}') from None
     if isinstance(data, dict) and 'joint_limits' not in data:
         # A ROS parameter file: <node name or /**>: {ros__parameters: {joint_limits: ...}}
         for section in data.values():

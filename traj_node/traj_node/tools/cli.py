@@ -196,6 +196,18 @@ def yaml_loader():
     return _LOADER[0]
 
 
+def yaml_error_text(error):
+    """
+    Return where and why PyYAML failed, on one line, to follow a file's name.
+
+    ``' at line L, column C: problem'`` from the error's ``problem_mark`` (1-based here) and
+    ``problem``; ``': error'`` for an error without them.
+    """
+    mark = getattr(error, 'problem_mark', None)
+    where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+    return f"{where}: {_one_line(getattr(error, 'problem', None) or error)}"
+
+
 def load_request_file(path):
     """
     Load the request mapping from the YAML or JSON file ``path``.
@@ -228,11 +240,8 @@ def load_request_file(path):
         try:
             data = yaml.load(text, Loader=yaml_loader())
         except yaml.YAMLError as error:
-            mark = getattr(error, 'problem_mark', None)
-            where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-            problem = getattr(error, 'problem', None) or error
             raise InvalidInputError(
-                f"request file '{path}' is not valid YAML/JSON{where}: {_one_line(problem)}"
+                f"request file '{path}' is not valid YAML/JSON{yaml_error_text(error)}"
             ) from None
     if not isinstance(data, dict):
         kind = 'empty' if data is None else f'a {type(data).__name__}'
