@@ -195,6 +195,22 @@ class RosHarness:
         self.spin_until(future.done, timeout, what=f'{name} response')
         return future.result()
 
+    def set_parameters(self, node_name='traj_node', timeout=5.0, **values):
+        """
+        Set parameters through the node's ``~/set_parameters`` service, as ``ros2 param set``.
+
+        Returns the SetParametersResult of each, in the order given. A name with dots is
+        passed with ``__`` for each dot (``joint_limits__j1__max_velocity``).
+        """
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        request = SetParameters.Request(parameters=[
+            Parameter(name.replace('__', '.'), value=value).to_parameter_msg()
+            for name, value in values.items()])
+        return self.call(SetParameters, f'{node_name}/set_parameters', request,
+                         timeout=timeout).results
+
     def close(self):
         for node in self.nodes:
             node.destroy_node()

@@ -384,6 +384,42 @@ def test_traj_teach_reads_the_node_limits_given_in_the_joint_limits_format(ros):
     assert_allclose(config.limits.max_jerk, [20.0, 30.0, 40.0])
 
 
+def test_a_set_that_fails_is_refused_and_the_node_stays_up(ros, tmp_path, monkeypatch):
+    """
+    Check that no parameter set through ~/set_parameters takes the node down.
+
+    A joint_limits_file that is not UTF-8 is refused naming the file; an unexpected error in
+    building the configuration (a bug) is refused with its name. The node keeps streaming
+    and plans the next goal.
+    """
+    from conftest import joint_goal
+    from traj_node.ros import parameters
+
+    node = ros.start_node()
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'joint_limits:\n  j1: {max_jerk: \xff\xfe}\n')
+    result, = ros.set_parameters(joint_limits_file=str(binary))
+    assert not result.successful
+    assert result.reason == (f"joint_limits_file '{binary}' cannot be read: it is not UTF-8 "
+                             'text (byte 31: invalid start byte)')
+
+    def broken(params):
+        raise ZeroDivisionError('float division by zero')
+
+    monkeypatch.setattr(parameters, 'make_config', broken)
+    result, = ros.set_parameters(velocity_scaling=0.5)
+    assert not result.successful
+    assert result.reason == 'internal error: ZeroDivisionError: float division by zero'
+    monkeypatch.undo()
+    assert node.get_parameter('velocity_scaling').value == 1.0
+    assert parameters.values(node)['velocity_scaling'] == 1.0
+    count = len(ros.setpoints)
+    ros.spin_until(lambda: len(ros.setpoints) > count + 10, what='the stream going on')
+    accepted = ros.next_status(ros.send(joint_goal(['j1', 'j2', 'j3'], [[0.2, 0.1, 0.1]])))
+    assert accepted['state'] == 'accepted', accepted
+    ros.wait_state(accepted['goal_id'], 'succeeded', timeout=float(accepted['duration']) + 3)
+
+
 def test_a_joint_limits_file_that_is_not_utf8_at_start_up_is_one_line_and_exit_2(tmp_path):
     import subprocess
     import sys

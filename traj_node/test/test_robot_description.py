@@ -119,6 +119,42 @@ def test_a_bad_description_is_refused_and_the_model_stays(ros):
     assert beyond['state'] == 'rejected' and 'alpha' in beyond['reason'], beyond
 
 
+def test_a_description_that_fails_to_apply_is_refused_the_node_stays_up(ros, tmp_path,
+                                                                        monkeypatch):
+    """
+    Check that no description on the topic takes the node down.
+
+    A path to a file that is not UTF-8 is refused naming it; an unexpected error in building
+    the configuration (a bug) is refused with its name. The model in use stays either way.
+    """
+    from traj_node.ros import parameters
+
+    start(ros, robot_description=planar(1.5))
+    binary = tmp_path / 'robot.urdf'
+    binary.write_bytes(b'<robot name="x">\xff\xfe</robot>')
+    publisher = publish_description(ros, str(binary))
+    ros.spin_until(lambda: description_states(ros), timeout=5, what='a verdict')
+    assert description_states(ros) == [('refused', (
+        f"robot_description is '{binary}': the file is not UTF-8 text (byte 16: invalid start "
+        'byte); the model in use stays'))]
+
+    def broken(params):
+        raise ZeroDivisionError('float division by zero')
+
+    monkeypatch.setattr(parameters, 'make_config', broken)
+    from std_msgs.msg import String
+
+    publisher.publish(String(data=planar(1.0)))
+    ros.spin_until(lambda: len(description_states(ros)) == 2, timeout=5, what='a verdict')
+    assert description_states(ros)[1] == ('refused', 'internal error: ZeroDivisionError: float '
+                                          'division by zero; the model in use stays')
+    monkeypatch.undo()
+    beyond = goal(ros, [1.6, 0.0])
+    assert beyond['state'] == 'rejected' and 'alpha' in beyond['reason'], beyond
+    within = goal(ros, [1.4, 0.0])
+    assert within['state'] == 'accepted', within
+
+
 def test_a_parameter_change_built_before_a_description_keeps_both(ros):
     """
     A parameter change that read the description in use before a new one was applied.

@@ -13,6 +13,8 @@ rate of the streaming thread, the message type of the setpoint publisher, the ro
 Limits, scalings and methods may change at run time; they apply to the next goal.
 """
 
+import threading
+
 import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -130,6 +132,27 @@ def values(node):
 
 # The node attribute holding the parameter values on_set_callback accepted, {name: value}.
 ACCEPTED_VALUES = 'accepted_parameter_values'
+_ACCEPTED_LOCK = threading.Lock()
+
+
+def _accept(node, given):
+    with _ACCEPTED_LOCK:
+        accepted = node.__dict__.setdefault(ACCEPTED_VALUES, {})
+        previous = {name: accepted[name] for name in given if name in accepted}
+        accepted.update(given)
+    return previous
+
+
+def _withdraw(node, given, previous):
+    """Undo :func:`_accept` of ``given`` (its values only: a later set's stay)."""
+    with _ACCEPTED_LOCK:
+        accepted = node.__dict__.get(ACCEPTED_VALUES, {})
+        for name, value in given.items():
+            if accepted.get(name) is value:
+                if name in previous:
+                    accepted[name] = previous[name]
+                else:
+                    del accepted[name]
 
 
 def _joint_array(value, name, joint_names):
@@ -230,20 +253,30 @@ def on_set_callback(node, apply, overrides=dict):
     ``overrides()`` returns values that replace the parameters' (e.g. the robot_description
     topic's). Returns SetParametersResult(successful=False, reason=...) with the config error
     otherwise. The accepted values count for :func:`values` from before ``apply`` on.
+
+    Any other exception, in building the config or in ``apply``, refuses the change too (the
+    reason names the exception; it is logged): no parameter set ends the node.
     """
     def callback(changed):
         if all(p.name.startswith('qos_overrides.') for p in changed):
             return SetParametersResult(successful=True)  # read by rclpy, not by the config
         given = {p.name: p.value for p in changed}
-        params = values(node)
-        params.update(overrides())
-        params.update(given)
+        previous = None
         try:
+            params = values(node)
+            params.update(overrides())
+            params.update(given)
             config = make_config(params)
-        except InvalidInputError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        node.__dict__.setdefault(ACCEPTED_VALUES, {}).update(given)
-        apply(config)
+            previous = _accept(node, given)
+            apply(config)
+        except Exception as error:  # an input or a bug: refused, and the node stays up
+            if previous is not None:
+                _withdraw(node, given, previous)
+            if isinstance(error, InvalidInputError):
+                return SetParametersResult(successful=False, reason=str(error))
+            reason = f'internal error: {type(error).__name__}: {error}'
+            node.get_logger().error(f"setting {', '.join(given)} refused: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     return callback

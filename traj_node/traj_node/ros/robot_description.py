@@ -13,7 +13,9 @@ obstacles that ``~/obstacles`` markers left stay, now checked against the new ge
 
 Each description gets statuses on ``~/status`` with goal_id ``robot_description``: ``deferred``
 when it has to wait for the motion to end, then ``applied``, or ``refused`` with the reason
-(e.g. a joint of ``joint_names`` missing from it), in which case the model in use stays.
+(e.g. a joint of ``joint_names`` missing from it, or a file that is not UTF-8 text), in which
+case the model in use stays. An unexpected error in applying it refuses it the same way (its
+reason says ``internal error``, and it is logged): no description ends the node.
 """
 
 from functools import partial
@@ -104,7 +106,10 @@ class RobotDescriptionTopic:
         applied = []
         try:
             self.apply(partial(self._configured, *pending, applied))
-        except InvalidInputError as error:
+        except Exception as error:  # an input or a bug: refused, and the node stays up
+            if not isinstance(error, InvalidInputError):
+                error = f'internal error: {type(error).__name__}: {error}'
+                self.node.get_logger().error(f'robot_description refused: {error}')
             self.emit(GoalStatus(STATUS_ID, 'refused', WARN,
                                  reason=f'{error}; the model in use stays'))
             return True
