@@ -156,6 +156,29 @@ def test_bad_parameters_fail_configure_and_leave_it_unconfigured(ros):
     ros.wait_final([0.2, 0.2, 0.2])
 
 
+def test_configure_reads_the_values_set_while_unconfigured(ros):
+    """
+    Check that configure builds on the parameters as they are, not on values set earlier.
+
+    velocity_scaling set while configured, then again after cleanup (when no set callback
+    runs), then configure: the limits are scaled by the later value. So for a second round.
+    """
+    from lifecycle_msgs.msg import Transition
+    from traj_node.ros import parameters
+
+    node = start_lifecycle(ros)
+    velocity = np.array(LIMITS['max_velocity'])
+    assert change(ros, Transition.TRANSITION_CONFIGURE)
+    for configured, unconfigured in ((0.5, 0.3), (0.8, 0.6)):
+        assert ros.set_parameters(velocity_scaling=configured)[0].successful
+        assert_allclose(node.config.limits.max_velocity, velocity * configured)
+        assert change(ros, Transition.TRANSITION_CLEANUP)
+        assert ros.set_parameters(velocity_scaling=unconfigured)[0].successful
+        assert change(ros, Transition.TRANSITION_CONFIGURE)
+        assert_allclose(node.config.limits.max_velocity, velocity * unconfigured)
+        assert parameters.values(node)['velocity_scaling'] == unconfigured
+
+
 def test_configure_reads_a_description_latched_before_it(ros):
     from lifecycle_msgs.msg import Transition
     from std_msgs.msg import String

@@ -151,6 +151,12 @@ class LifecycleTrajNode(LifecycleNodeMixin, node_module.TrajNode):
         if hasattr(self, '_parameters_callback'):
             self.remove_on_set_parameters_callback(self._parameters_callback)
             del self._parameters_callback
+        if hasattr(self, '_parameters_stored'):
+            self.remove_post_set_parameters_callback(self._parameters_stored)
+            del self._parameters_stored
+        # Values set from now on are stored without a callback: the next configure reads the
+        # parameters as they are then.
+        parameters.forget_accepted(self)
         for kind, entities in self._entities().items():
             destroy = getattr(self, 'destroy_' + kind[:-1])
             for entity in entities:

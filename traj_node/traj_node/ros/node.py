@@ -183,6 +183,8 @@ class TrajNode(Node):
         self._parameters_callback = parameters.on_set_callback(
             self, self._apply_config, lambda: self._description_overrides())
         self.add_on_set_parameters_callback(self._parameters_callback)
+        self._parameters_stored = parameters.on_stored_callback(self)
+        self.add_post_set_parameters_callback(self._parameters_stored)
         self._outbox = queue.SimpleQueue()  # statuses and plans, for the status thread
         self._plan_lock = threading.Lock()
         self._latest_plan = None  # (trajectory, clock offset) waiting to be published

@@ -116,7 +116,8 @@ def values(node):
 
     A value that :func:`on_set_callback` has accepted counts at once, although rclpy stores
     it only once every set callback has returned: a configuration built meanwhile on another
-    thread (a robot_description applied) sees it.
+    thread (a robot_description applied) sees it. Once stored it is the parameter's own
+    (:func:`on_stored_callback` drops it), so a value set later by any means is never hidden.
     """
     result = {}
     for name in list(schema.BY_NAME) + joint_limits.parameter_names(_joint_names(node)):
@@ -130,7 +131,8 @@ def values(node):
     return result
 
 
-# The node attribute holding the parameter values on_set_callback accepted, {name: value}.
+# The node attribute holding the parameter values on_set_callback accepted and rclpy has not
+# stored yet, {name: value}.
 ACCEPTED_VALUES = 'accepted_parameter_values'
 _ACCEPTED_LOCK = threading.Lock()
 
@@ -153,6 +155,29 @@ def _withdraw(node, given, previous):
                     accepted[name] = previous[name]
                 else:
                     del accepted[name]
+
+
+def forget_accepted(node):
+    """Drop every accepted value not stored yet (the callbacks are gone: none will be)."""
+    with _ACCEPTED_LOCK:
+        node.__dict__.pop(ACCEPTED_VALUES, None)
+
+
+def on_stored_callback(node):
+    """
+    Return a post-set-parameters callback dropping the accepted values rclpy has stored.
+
+    From then on :func:`values` reads them from the parameters, as it reads a value set
+    while no set callback runs (a lifecycle node's while unconfigured).
+    """
+    def callback(stored):
+        with _ACCEPTED_LOCK:
+            accepted = node.__dict__.get(ACCEPTED_VALUES, {})
+            for parameter in stored:
+                if parameter.name in accepted and accepted[parameter.name] is parameter.value:
+                    del accepted[parameter.name]
+
+    return callback
 
 
 def _joint_array(value, name, joint_names):
