@@ -228,6 +228,37 @@ def test_numbers_with_an_exponent_in_the_file_are_numbers_as_in_a_params_file(tm
     assert config.limits.max_acceleration.tolist() == [5.0, 5.0]
 
 
+def test_limits_outside_the_range_are_refused_from_every_source(tmp_path):
+    base = {'max_velocity': [1.0], 'max_acceleration': [4.0], 'max_jerk': [40.0]}
+    for overrides, message in (
+            ({'max_acceleration': [4.0, 1e300]},
+             "max_acceleration of joint 'j2' is 1e+300: must be in [1e-09, 1e+09]"),
+            ({'max_jerk': [1e-300]},
+             "max_jerk of joint 'j1' is 1e-300: must be in [1e-09, 1e+09]"),
+            ({'max_velocity': [2e9]},
+             "max_velocity of joint 'j1' is 2e+09: must be in [1e-09, 1e+09]"),
+            ({'max_jerk': None, **{f'joint_limits.{j}.{field}': value for j in JOINTS
+                                   for field, value in (('has_jerk_limits', True),
+                                                        ('max_jerk', 1e12))}},
+             'joint_limits.j1.max_jerk is 1e+12: must be in [1e-09, 1e+09]'),
+            ({'max_acceleration': None, 'joint_limits_file': write(
+                tmp_path, 'joint_limits:\n' + ''.join(
+                    f'  {j}: {{has_acceleration_limits: true, max_acceleration: {a}}}\n'
+                    for j, a in zip(JOINTS, ('4.0', '1e-10'))))},
+             'joint_limits_file: joint_limits.j2.max_acceleration is 1e-10: must be in '
+             '[1e-09, 1e+09]'),
+            ({'max_velocity': None, 'robot_description': URDF.replace(
+                'velocity="2.5"', 'velocity="1e300"')},
+             "robot_description: <limit velocity> of joint 'j2' is 1e+300: must be in "
+             '[1e-09, 1e+09]')):
+        with pytest.raises(InvalidInputError) as error:
+            make(**{**base, **overrides})
+        assert str(error.value) == message
+    # The ends of the range are limits.
+    config = make(max_velocity=[1e-9], max_acceleration=[1e9], max_jerk=[1e9])
+    assert config.limits.max_velocity.tolist() == [1e-9, 1e-9]
+
+
 def test_the_shipped_ur_like_example_is_complete():
     path = os.path.join(os.path.dirname(FIXTURES), 'config', 'ur_joint_limits.yaml')
     names = ['shoulder_pan_joint', 'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint',
@@ -389,8 +420,8 @@ def test_a_set_that_fails_is_refused_and_the_node_stays_up(ros, tmp_path, monkey
     Check that no parameter set through ~/set_parameters takes the node down.
 
     A joint_limits_file that is not UTF-8 is refused naming the file; an unexpected error in
-    building the configuration (a bug) is refused with its name. The node keeps streaming
-    and plans the next goal.
+    building the configuration (a bug) is refused with its name. The node keeps streaming,
+    with its limits, and plans the next goal.
     """
     from conftest import joint_goal
     from traj_node.ros import parameters
@@ -413,6 +444,11 @@ def test_a_set_that_fails_is_refused_and_the_node_stays_up(ros, tmp_path, monkey
     monkeypatch.undo()
     assert node.get_parameter('velocity_scaling').value == 1.0
     assert parameters.values(node)['velocity_scaling'] == 1.0
+    # Limits out of range through the service are refused by name.
+    huge, tiny = ros.set_parameters(max_acceleration=[1e300], max_jerk=[1e-300])
+    assert not huge.successful and not tiny.successful
+    assert huge.reason == "max_acceleration of joint 'j1' is 1e+300: must be in [1e-09, 1e+09]"
+    assert tiny.reason == "max_jerk of joint 'j1' is 1e-300: must be in [1e-09, 1e+09]"
     count = len(ros.setpoints)
     ros.spin_until(lambda: len(ros.setpoints) > count + 10, what='the stream going on')
     accepted = ros.next_status(ros.send(joint_goal(['j1', 'j2', 'j3'], [[0.2, 0.1, 0.1]])))

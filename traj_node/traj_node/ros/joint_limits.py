@@ -23,6 +23,11 @@ Precedence, per joint and quantity (the first that gives one, or removes it, win
 3. the ``joint_limits_file``;
 4. the URDF (``robot_description``: position range and ``<limit velocity>``).
 
+Every velocity, acceleration and jerk limit, whatever its source, must lie in
+:data:`LIMIT_RANGE` (:func:`check_range`): beyond it the planners' durations and rates leave
+double precision, and every goal would fail in the planner instead of the value being refused
+when it is set.
+
 Everything here but :func:`declare` is pure Python.
 """
 
@@ -49,6 +54,9 @@ UNUSED = ('has_deceleration_limits', 'max_deceleration', 'has_effort_limits', 'm
           'angle_wraparound', 'has_soft_limits', 'k_position', 'k_velocity',
           'soft_lower_limit', 'soft_upper_limit')
 FIELDS = FLAGS + VALUES
+# The range of a joint's max_velocity, max_acceleration and max_jerk (rad or m based units, per
+# second^k): the one of the Cartesian limits (cartesian_limits.LIMIT_RANGE).
+LIMIT_RANGE = (1e-9, 1e9)
 
 
 def declare(node, joint_names):
@@ -269,3 +277,31 @@ def resolve(joint_names, explicit, parameter_limits, file_limits, urdf):
                 positions[j] = (-np.inf, np.inf) if given is None else given
                 break
     return arrays, positions, sources
+
+
+def check_range(arrays, sources, joint_names):
+    """
+    Refuse a limit of :func:`resolve`'s ``arrays`` outside :data:`LIMIT_RANGE`.
+
+    The InvalidInputError names the value as its source gives it (the ``max_*`` parameter,
+    the ``joint_limits.<joint>.*`` parameter, the ``joint_limits_file`` entry or the URDF's
+    ``<limit velocity>``), the value and the range. Values <= 0 are left to the checks that
+    say they must be > 0.
+    """
+    low, high = LIMIT_RANGE
+    for key, values in arrays.items():
+        if values is None:
+            continue
+        for j, value in enumerate(values):
+            if not 0 < value or low <= value <= high:
+                continue
+            joint, source = joint_names[j], sources[key][j]
+            if source == 'joint_limits parameters':
+                name = f'{PREFIX}{joint}.{key}'
+            elif source == 'joint_limits_file':
+                name = f'joint_limits_file: joint_limits.{joint}.{key}'
+            elif source == 'URDF':
+                name = f"robot_description: <limit velocity> of joint '{joint}'"
+            else:
+                name = f"{key} of joint '{joint}'"
+            raise InvalidInputError(f'{name} is {value:g}: must be in [{low:g}, {high:g}]')

@@ -204,8 +204,8 @@ def make_config(params):
     Every value is checked by its schema entry (type, range, choices); the direct fields are
     the schema's. Joint limits come from the node's ``max_*`` parameters, then
     ``joint_limits.*`` parameters, then ``joint_limits_file``, then ``robot_description``
-    (:mod:`.joint_limits`); Cartesian limits under Pilz's names or the node's
-    (:mod:`.cartesian_limits`).
+    (:mod:`.joint_limits`), each within :data:`.joint_limits.LIMIT_RANGE` whatever its
+    source; Cartesian limits under Pilz's names or the node's (:mod:`.cartesian_limits`).
     """
     names = list(params.get('joint_names') or [])
     if not names:
@@ -224,8 +224,9 @@ def make_config(params):
                 for name in ('max_velocity', 'max_acceleration', 'max_jerk')}
     file_limits = (joint_limits.load_file(value['joint_limits_file'])
                    if value['joint_limits_file'] else None)
-    arrays, position_limits, _ = joint_limits.resolve(
+    arrays, position_limits, sources = joint_limits.resolve(
         names, explicit, joint_limits.from_parameters(params, names), file_limits, urdf)
+    joint_limits.check_range(arrays, sources, names)
     for name, array in arrays.items():
         if array is None:
             urdf_too = ', or a <limit velocity> in robot_description' \

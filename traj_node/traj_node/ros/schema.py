@@ -201,11 +201,14 @@ SCHEMA = (
     _spec('timed_method', STRING, 'quintic', 'Planner method for goals with time_from_start.',
           choices=method_names),
     _spec('max_velocity', DOUBLE_ARRAY, NO_DEFAULT, 'Per-joint velocity limit (one value = '
-          'every joint); overrides joint_limits.* and the URDF.', **_derived('limits')),
+          'every joint, each in [1e-9, 1e9]); overrides joint_limits.* and the URDF.',
+          **_derived('limits')),
     _spec('max_acceleration', DOUBLE_ARRAY, NO_DEFAULT, 'Per-joint acceleration limit (here '
-          'or in joint_limits.*); overrides joint_limits.*.', **_derived('limits')),
+          'or in joint_limits.*; each in [1e-9, 1e9]); overrides joint_limits.*.',
+          **_derived('limits')),
     _spec('max_jerk', DOUBLE_ARRAY, NO_DEFAULT, 'Per-joint jerk limit (here or in '
-          'joint_limits.*); overrides joint_limits.*.', **_derived('limits')),
+          'joint_limits.*; each in [1e-9, 1e9]); overrides joint_limits.*.',
+          **_derived('limits')),
     _spec('joint_limits_file', STRING, '', 'A joint_limits.yaml (ros2_control / MoveIt '
           'format); below the joint_limits.<joint>.* parameters, above the URDF.',
           **_derived('limits')),
