@@ -179,6 +179,28 @@ def test_configure_reads_the_values_set_while_unconfigured(ros):
         assert parameters.values(node)['velocity_scaling'] == unconfigured
 
 
+def test_read_only_parameters_are_refused_while_unconfigured_and_the_docs_list_them(ros):
+    from pathlib import Path
+
+    from lifecycle_msgs.msg import Transition
+    from traj_node.ros import schema
+
+    node = start_lifecycle(ros, max_jerk=None)
+    assert not change(ros, Transition.TRANSITION_CONFIGURE)
+    assert state(ros) == 'unconfigured'
+    control_rate, joint_names = ros.set_parameters(control_rate=50.0, joint_names=['a'])
+    assert not control_rate.successful and 'read-only' in control_rate.reason
+    assert not joint_names.successful and 'read-only' in joint_names.reason
+    assert node.get_parameter('control_rate').value == 200.0
+    # docs/ros2_control.md's unconfigured row names every one of them.
+    docs = Path(__file__).resolve().parents[2] / 'docs' / 'ros2_control.md'
+    row = next(line for line in docs.read_text().splitlines()
+               if line.startswith('| (unconfigured) |'))
+    read_only = [spec.name for spec in schema.SCHEMA if spec.read_only]
+    assert [name for name in read_only if f'`{name}`' not in row] == []
+    assert 'restarting the node' in row
+
+
 def test_configure_reads_a_description_latched_before_it(ros):
     from lifecycle_msgs.msg import Transition
     from std_msgs.msg import String

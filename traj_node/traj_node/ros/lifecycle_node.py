@@ -5,8 +5,13 @@ The same node as :class:`~.node.TrajNode`, driven by the lifecycle_msgs services
 (``~/change_state``, ``~/get_state``, ...), as a launch file's LifecycleNode or nav2's
 lifecycle manager drive it:
 
-- **unconfigured**: parameters may be set freely (they are checked on configure); the
-  ``robot_description`` topic is already listened to, so a latched description is there
+- **unconfigured**: the parameters that may change at run time (limits, scalings, methods,
+  ...) may be set freely; they are checked on configure, which uses their values then. The
+  read-only ones (``joint_names``, ``control_rate``, ``robot_description``, ``setpoint_type``
+  and the others :data:`.schema.SCHEMA` marks read-only) are refused by rclpy in every state,
+  this one too: they change only by restarting the node (one rule for every state; and
+  ``joint_names`` decides which ``joint_limits.*`` parameters are declared).
+  The ``robot_description`` topic is already listened to, so a latched description is there
   when configure comes;
 - **configure** reads the robot and the limits (parameters, ``joint_limits``, the URDF of the
   topic or the parameter) and creates the runner, its workers and the endpoints. Bad
