@@ -230,6 +230,10 @@ def test_plain_waypoints_equal_the_checked_ones(count, fields):
     [{'positions': [0.0, 1.0], 'speed': 1}, {'positions': [1.0, 2.0]}],
     [{'positions': [0.0, 1.0], 'time': [0.0]}, {'positions': [1.0, 2.0], 'time': [1.0]}],
     [{'positions': None}, {'positions': [1.0, 2.0]}],
+    [{'positions': [0.0, 1.0]}, {'positions': [True, 2.0]}],
+    [{'positions': [0.0, 1.0], 'time': 0}, {'positions': [1.0, 2.0], 'time': True}],
+    [{'positions': [0.0, 1.0], 'time': 0.0}, {'positions': [1.0, np.False_], 'time': 1.0}],
+    [{'positions': np.zeros(2)}, {'positions': np.ones(2, dtype=bool)}],
 ])
 def test_anything_unusual_leaves_the_plain_path_for_the_checks(waypoints):
     from traj_node.core.request import _checked_waypoints, _plain_waypoints, PlanRequest

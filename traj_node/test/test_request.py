@@ -313,6 +313,15 @@ def test_a_stretch_does_not_judge_a_via_that_a_blend_passes_inside_the_bounds():
     (lambda r: r['waypoints'][1].update(time='2'),
      r"^waypoints\[1\].time must be numbers, got '2'$"),
     (lambda r: r['limits'].update(max_velocity=True), '^max_velocity must be numbers, got True$'),
+    # Booleans among numbers: numpy would make them numbers (the plain path must not).
+    (lambda r: r['waypoints'][1].update(positions=[True]),
+     r'^waypoints\[1\].positions must be numbers, got \[True\]$'),
+    (lambda r: r['waypoints'][0].update(positions=[False]),
+     r'^waypoints\[0\].positions must be numbers, got \[False\]$'),
+    (lambda r: r['waypoints'][1].update(time=True),
+     r'^waypoints\[1\].time must be numbers, got True$'),
+    (lambda r: [w.update(velocities=[v]) for w, v in zip(r['waypoints'], (0.0, False))],
+     r'^waypoints\[1\].velocities must be numbers, got \[False\]$'),
     (lambda r: r['limits'].update(max_velocity=None, max_acceleration=[[1.0]]),
      r"^max_acceleration has shape \(1, 1\): expected 1 \(one per joint of \['a'\]\)$"),
     (lambda r: r.update(options='abc'), "^options must be a mapping, got 'abc'$"),
@@ -323,6 +332,22 @@ def test_strings_booleans_and_shapes_are_not_taken_for_numbers(change, message):
     with pytest.raises(InvalidInputError, match=message):
         PlanRequest.create(request['method'], request['joint_names'], request['waypoints'],
                            request['limits'], request.get('options'))
+
+
+def test_a_boolean_beside_numbers_is_refused_on_every_path():
+    for waypoints, message in (
+            ([{'positions': [0.0, True]}, {'positions': [1.0, 2.0]}],
+             r'^waypoints\[0\].positions must be numbers, got \[0.0, True\]$'),
+            ([{'positions': [0.0, 1.0], 'time': 0}, {'positions': [1.0, np.True_], 'time': 2}],
+             r'^waypoints\[1\].positions must be numbers, got \[1.0, np.True_\]$'),
+            ([{'positions': [0.0, 0.0], 'time': 0}, {'positions': [True, True], 'time': True}],
+             r'^waypoints\[1\].time must be numbers, got True$')):
+        with pytest.raises(InvalidInputError, match=message):
+            plan({'method': 'cubic', 'joint_names': ['a', 'b'], 'waypoints': waypoints})
+    # Arrays of booleans in the waypoints too.
+    with pytest.raises(InvalidInputError, match=r'^waypoints\[1\].positions must be numbers'):
+        PlanRequest.create('cubic', ['a', 'b'], [{'positions': np.zeros(2)},
+                                                 {'positions': np.ones(2, dtype=bool)}])
 
 
 @pytest.mark.parametrize('names, message', [

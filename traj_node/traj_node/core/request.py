@@ -442,7 +442,8 @@ def _plain_waypoints(waypoints, n):
     stacking to (N, n) (times to (N,), strictly increasing) of finite values within
     MAX_MAGNITUDE. Anything else returns None and :func:`_checked_waypoints` checks field
     by field, naming the culprit: this path accepts only what that one accepts, with the
-    same values.
+    same values. A boolean anywhere is not a number (numpy would make one of it among
+    numbers): it leaves this path too, for the checks to refuse it.
     """
     count = len(waypoints)
     given = set()
@@ -473,7 +474,10 @@ def _plain_waypoints(waypoints, n):
         for key in given:
             if key in columns:
                 continue
-            array = np.asarray([w.get(key) for w in waypoints])
+            rows = [w.get(key) for w in waypoints]
+            if _holds_bool(rows, key == 'time'):
+                return None  # the checks refuse it, naming the waypoint and the field
+            array = np.asarray(rows)
             if array.dtype.kind not in 'fiu':
                 return None  # strings, booleans, None among them: the checks say which
             array = array.astype(float, copy=False)
@@ -495,6 +499,27 @@ def _plain_waypoints(waypoints, n):
     return [_waypoint(positions[i], None if velocities is None else velocities[i],
                       None if accelerations is None else accelerations[i],
                       None if times is None else times[i]) for i in range(count)]
+
+
+_BOOLS = frozenset((bool, np.bool_))
+
+
+def _holds_bool(rows, scalars):
+    """
+    Return whether ``rows`` (one field of every waypoint) hold a boolean.
+
+    ``scalars``: each row is one value (``time``), else a vector. Raises TypeError for a
+    row that is neither a vector nor an array (the caller leaves the plain path then).
+    """
+    if scalars:
+        return not _BOOLS.isdisjoint(map(type, rows))
+    for row in rows:
+        if type(row) is np.ndarray:
+            if row.dtype.kind == 'b':
+                return True
+        elif not _BOOLS.isdisjoint(map(type, row)):
+            return True
+    return False
 
 
 def _waypoint(positions, velocities, accelerations, time):
@@ -533,6 +558,9 @@ def _checked_waypoints(waypoints, names):
             value = w.get(key)
             if value is None:
                 return None
+            if isinstance(value, (list, tuple)) and not _BOOLS.isdisjoint(map(type, value)):
+                # numpy makes a boolean among numbers a number: refused as one alone is
+                raise InvalidInputError(f'waypoints[{i}].{key} must be numbers, got {value!r}')
             array = finite_array(value, f'waypoints[{i}].{key}', ndim=1)
             if array.shape != (n,):
                 raise InvalidInputError(
