@@ -102,3 +102,71 @@ def test_numbers_with_an_exponent_are_numbers(tmp_path, capsys):
     assert 'wrong type' not in capsys.readouterr().err
     msg, _ = message_from_yaml(yaml.load(good.read_text(), Loader=yaml_loader()))
     assert list(msg.points[0].positions) == [1e-3, 2e-3, 5.0]
+
+
+@pytest.mark.parametrize('option, value', [('--timeout', 'nan'), ('--timeout', '-1'),
+                                           ('--result-timeout', 'inf'),
+                                           ('--result-timeout', '-0.5')])
+def test_a_timeout_that_is_not_a_finite_duration_is_one_line_exit_2(
+        tmp_path, capsys, option, value):
+    good = tmp_path / 'goal.yaml'
+    good.write_text('joint_names: [j1]\npoints:\n  - {positions: [0.1]}\n')
+    assert main([str(good), option, value]) == 2
+    err = capsys.readouterr().err
+    assert err == (f'traj-send: error: {option} is {float(value):g}: must be a finite number of '
+                   'seconds >= 0\n')
+
+
+def test_an_accepted_goal_without_a_result_in_time_is_no_result_exit_1(
+        tmp_path, capsys, monkeypatch):
+    from traj_node.ros import send
+
+    calls = []
+
+    def no_result(goal, action_type, name, **kwargs):
+        calls.append(kwargs)
+        return True, 4, None  # what send_goal returns when no result came in time
+
+    monkeypatch.setattr(send, 'send_goal', no_result)
+    goal = tmp_path / 'goal.yaml'
+    goal.write_text('trajectory:\n  joint_names: [j1]\n  points:\n    - {positions: [0.3], '
+                    'time_from_start: {sec: 1, nanosec: 0}}\n')
+    assert main([str(goal), '--result-timeout', '2.5', '--timeout', '0.1']) == 1
+    assert calls == [{'timeout': 0.1, 'result_timeout': 2.5}]
+    assert capsys.readouterr().out == ('traj-send: /traj_node/follow_joint_trajectory: goal '
+                                       'accepted, 4 feedback message(s); no result within '
+                                       '2.5 s\n')
+
+
+def test_send_goal_returns_no_result_when_the_motion_outlasts_its_result_timeout(ros):
+    import threading
+    import time
+
+    from builtin_interfaces.msg import Duration
+    from control_msgs.action import FollowJointTrajectory
+    from conftest import JOINTS
+    from traj_node.ros.send import send_goal
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    ros.start_node()
+    goal = FollowJointTrajectory.Goal()
+    goal.trajectory.joint_names = JOINTS
+    goal.trajectory.points = [JointTrajectoryPoint(positions=[0.5, 0.5, 0.5],
+                                                   time_from_start=Duration(sec=4))]
+    outcome = []
+
+    def run():
+        started = time.monotonic()
+        outcome.append(send_goal(goal, FollowJointTrajectory,
+                                 f'{ros.namespace}/traj_node/follow_joint_trajectory',
+                                 context=ros.context, result_timeout=0.5))
+        outcome.append(time.monotonic() - started)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    ros.spin_until(lambda: not thread.is_alive(), timeout=10, what='send_goal')
+    (accepted, feedback, result), waited = outcome
+    assert accepted and result is None
+    assert 0.5 <= waited < 3.0  # it returned at its result timeout, before the motion's end
+    accepted = next(s for s in ros.statuses if s['state'] == 'accepted')
+    ros.wait_state(accepted['goal_id'], 'succeeded', timeout=8)  # the goal itself went on

@@ -1,6 +1,10 @@
 """
 ``traj-send FILE.yaml [--topic T] [--namespace NS]``: send one msg_examples goal.
 
+``--timeout S`` bounds the wait for a subscriber, action server or service, ``--result-timeout
+S`` the wait for an action's result or a service's response (an accepted goal without a result
+by then: ``no result within S s``, exit status 1).
+
 The YAML holds the message fields exactly as ``ros2 topic pub``, ``ros2 action send_goal`` or
 ``ros2 service call`` take them on a real install (time_from_start as ``{sec, nanosec}``).
 What it is follows from the fields:
@@ -20,6 +24,7 @@ There is no ros2 CLI in a plain venv; this is its ``topic pub --once``, ``action
 
 import argparse
 import importlib
+import math
 import sys
 import time
 
@@ -31,6 +36,8 @@ import yaml
 from ..tools.cli import yaml_loader
 
 KINDS = {'points': (JointTrajectory, 'joint_goal'), 'poses': (PoseArray, 'cartesian_goal')}
+# How long an action goal's result (or a service's response) is waited for by default, s.
+RESULT_TIMEOUT_S = 300.0
 
 
 def _message_class(slot_type):
@@ -182,11 +189,13 @@ def interface_from_yaml(data):
     return None
 
 
-def send_goal(goal, action_type, name, *, context=None, timeout=5.0, result_timeout=300.0):
+def send_goal(goal, action_type, name, *, context=None, timeout=5.0,
+              result_timeout=RESULT_TIMEOUT_S):
     """
     Send an action goal and wait for its result.
 
-    Returns ``(accepted, feedback count, result or None)``.
+    Returns ``(accepted, feedback count, result or None)``: None when the goal was accepted
+    but no result came within ``result_timeout`` s.
     """
     import rclpy
     from rclpy.action import ActionClient
@@ -214,7 +223,7 @@ def send_goal(goal, action_type, name, *, context=None, timeout=5.0, result_time
 
 
 def call_service(request, service_type, name, *, context=None, timeout=5.0,
-                 response_timeout=300.0):
+                 response_timeout=RESULT_TIMEOUT_S):
     """Call a service once: its response, or None when no server answered."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -244,17 +253,24 @@ def _send_interface(data, kind, interface, suffix, options, namespace):
     try:
         if kind == 'action':
             accepted, feedback, result = send_goal(message, interface, name,
-                                                   timeout=options.timeout)
+                                                   timeout=options.timeout,
+                                                   result_timeout=options.result_timeout)
             if not accepted:
                 print(f'traj-send: {name}: goal not accepted (rejected, or no server; the '
                       'reason is on traj_node/status)')
                 return 1
+            if result is None:
+                print(f'traj-send: {name}: goal accepted, {feedback} feedback message(s); no '
+                      f'result within {options.result_timeout:g} s')
+                return 1
             print(f'traj-send: {name}: {feedback} feedback message(s); result error_code '
                   f'{result.error_code}: {result.error_string}')
             return 0 if result.error_code == 0 else 1
-        response = call_service(message, interface, name, timeout=options.timeout)
+        response = call_service(message, interface, name, timeout=options.timeout,
+                                response_timeout=options.result_timeout)
         if response is None:
-            print(f'traj-send: {name}: no service answered')
+            print(f'traj-send: {name}: no service answered (none within {options.timeout:g} '
+                  f's, or no response within {options.result_timeout:g} s)')
             return 1
         points = len(response.trajectory.points)
         print(f'traj-send: {name}: success {response.success}: {response.message} '
@@ -293,8 +309,18 @@ def main(args=None):
                         "file's fields: traj_node/joint_goal, cartesian_goal, "
                         'follow_joint_trajectory, execute_cartesian, plan, plan_cartesian)')
     parser.add_argument('--namespace', default='', help='namespace of the traj_node node')
-    parser.add_argument('--timeout', type=float, default=5.0, help='wait for a subscriber, s')
+    parser.add_argument('--timeout', type=float, default=5.0,
+                        help='wait for a subscriber, action server or service, s')
+    parser.add_argument('--result-timeout', type=float, default=RESULT_TIMEOUT_S,
+                        help="wait for an action goal's result or a service's response, s "
+                        '(default %(default)g)')
     options = parser.parse_args(args)
+    for option, value in (('--timeout', options.timeout),
+                          ('--result-timeout', options.result_timeout)):
+        if not (math.isfinite(value) and value >= 0):
+            print(f'traj-send: error: {option} is {value:g}: must be a finite number of '
+                  'seconds >= 0', file=sys.stderr)
+            return 2
     namespace = '/' + options.namespace.strip('/') if options.namespace.strip('/') else ''
     try:
         with open(options.file) as stream:
