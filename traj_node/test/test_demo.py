@@ -99,3 +99,14 @@ def test_bad_examples_or_out_are_one_line_exit_2_before_the_run(tmp_path, capsys
     assert demo.main(['--out', str(tmp_path / 'demo.png'), *argv]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and message.format(tmp=tmp_path) in err, err
+
+
+def test_an_example_that_is_not_valid_yaml_names_the_line_column_and_problem(tmp_path, capsys):
+    for name in demo.GOALS:
+        (tmp_path / f'{name}.yaml').write_text(
+            (demo.EXAMPLES / f'{name}.yaml').read_text())
+    (tmp_path / 'joint_goal_multi.yaml').write_text('joint_names: [j1, j2\npoints: []\n')
+    assert demo.main(['--out', str(tmp_path / 'demo.png'), '--examples', str(tmp_path)]) == 2
+    assert capsys.readouterr().err == (
+        f"traj-demo: error: --examples: '{tmp_path}/joint_goal_multi.yaml' cannot be used: "
+        "not valid YAML at line 2, column 7: expected ',' or ']', but got ':'\n")

@@ -170,3 +170,11 @@ def test_send_goal_returns_no_result_when_the_motion_outlasts_its_result_timeout
     assert 0.5 <= waited < 3.0  # it returned at its result timeout, before the motion's end
     accepted = next(s for s in ros.statuses if s['state'] == 'accepted')
     ros.wait_state(accepted['goal_id'], 'succeeded', timeout=8)  # the goal itself went on
+
+
+def test_a_file_that_is_not_valid_yaml_names_the_line_column_and_problem(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('joint_names: [j1]\npoints:\n  - {positions: [0.1}\n')
+    assert main([str(bad), '--timeout', '0.1']) == 2
+    assert capsys.readouterr().err == (f'traj-send: {bad}: not valid YAML at line 3, column 21: '
+                                       "expected ',' or ']', but got '}'\n")

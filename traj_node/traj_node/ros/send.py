@@ -33,7 +33,7 @@ from rosidl_parser import definition
 from trajectory_msgs.msg import JointTrajectory
 import yaml
 
-from ..tools.cli import yaml_loader
+from ..tools.cli import yaml_error_text, yaml_loader
 
 KINDS = {'points': (JointTrajectory, 'joint_goal'), 'poses': (PoseArray, 'cartesian_goal')}
 # How long an action goal's result (or a service's response) is waited for by default, s.
@@ -323,7 +323,7 @@ def main(args=None):
             return 2
     namespace = '/' + options.namespace.strip('/') if options.namespace.strip('/') else ''
     try:
-        with open(options.file) as stream:
+        with open(options.file, encoding='utf-8') as stream:
             data = yaml.load(stream, Loader=yaml_loader())  # 1e-3 is a number too
         interface = interface_from_yaml(data)
         if interface is not None:
@@ -342,7 +342,10 @@ def main(args=None):
             raise TypeError(f'a field has a value of the wrong type ({error})') from None
     except (OSError, ValueError, TypeError, AssertionError, SystemError, OverflowError,
             yaml.YAMLError) as error:
-        text = str(error).splitlines()[0] if str(error) else type(error).__name__
+        if isinstance(error, yaml.YAMLError):  # where and why, as traj-plan says it
+            text = 'not valid YAML' + yaml_error_text(error)
+        else:
+            text = str(error).splitlines()[0] if str(error) else type(error).__name__
         print(f'traj-send: {options.file}: {text}', file=sys.stderr)
         return 2
     if interface is not None:

@@ -28,7 +28,7 @@ import uuid
 import numpy as np
 import yaml
 
-from .cli import yaml_loader
+from .cli import yaml_error_text, yaml_loader
 
 
 def examples_folder():
@@ -73,9 +73,12 @@ def check_examples(folder):
         try:
             message_from_yaml(yaml.load(path.read_text(), Loader=yaml_loader()))
         except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError, TypeError) as error:
-            reason = getattr(error, 'strerror', None) or str(error) or type(error).__name__
-            raise ValueError(f"--examples: '{path}' cannot be used: "
-                             f'{reason.splitlines()[0]}') from None
+            if isinstance(error, yaml.YAMLError):  # where and why, as traj-plan says it
+                reason = 'not valid YAML' + yaml_error_text(error)
+            else:
+                reason = getattr(error, 'strerror', None) or str(error) or type(error).__name__
+                reason = reason.splitlines()[0]
+            raise ValueError(f"--examples: '{path}' cannot be used: {reason}") from None
 
 
 class Demo:
