@@ -110,3 +110,12 @@ def test_an_example_that_is_not_valid_yaml_names_the_line_column_and_problem(tmp
     assert capsys.readouterr().err == (
         f"traj-demo: error: --examples: '{tmp_path}/joint_goal_multi.yaml' cannot be used: "
         "not valid YAML at line 2, column 7: expected ',' or ']', but got ':'\n")
+
+
+def test_an_unsupported_out_format_is_refused_before_its_folders_are_made(tmp_path, capsys):
+    out = tmp_path / 'new' / 'dir' / 'demo.foo'
+    assert demo.main(['--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"traj-demo: error: --out '{out}' cannot be written: format 'foo' is "
+                          'not supported (supported: ') and err.count('\n') == 1, err
+    assert not (tmp_path / 'new').exists()

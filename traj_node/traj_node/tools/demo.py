@@ -288,6 +288,7 @@ def main(args=None):
     out = Path(options.out)
     try:  # before the run, so that a bad --out or --examples costs nothing
         check_examples(options.examples)
+        check_plot_path(out, '--out', folder=False)  # the format, before a folder is made
         out.parent.mkdir(parents=True, exist_ok=True)
         check_plot_path(out, '--out')
     except OSError as error:  # the folder of --out cannot be made

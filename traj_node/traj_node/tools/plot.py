@@ -53,14 +53,15 @@ def _limit(limits, name, n):
     return None if value is None else np.broadcast_to(np.asarray(value, dtype=float), (n,))
 
 
-def check_plot_path(path, option='--plot'):
+def check_plot_path(path, option='--plot', folder=True):
     """
     Raise InvalidInputError naming ``option`` when no figure can be written to ``path``.
 
     The reasons: matplotlib is missing, the name's format (its suffix) is not one matplotlib
     writes (the message lists those it does; no suffix means PNG), or the folder does not
-    exist. Checked before anything is planned or drawn, so a bad name costs nothing and leaves
-    no other output half written.
+    exist (checked only with ``folder``: a caller that makes the folder checks the rest
+    first). Checked before anything is planned or drawn, so a bad name costs nothing and
+    leaves no other output half written.
     """
     try:
         import matplotlib
@@ -75,10 +76,10 @@ def check_plot_path(path, option='--plot'):
         raise InvalidInputError(
             f"{option} '{path}' cannot be written: format '{suffix}' is not supported "
             f"(supported: {', '.join(sorted(formats))})")
-    folder = os.path.dirname(os.path.abspath(str(path)))
-    if not os.path.isdir(folder):
+    directory = os.path.dirname(os.path.abspath(str(path)))
+    if folder and not os.path.isdir(directory):
         raise InvalidInputError(
-            f"{option} '{path}' cannot be written: directory '{folder}' does not exist")
+            f"{option} '{path}' cannot be written: directory '{directory}' does not exist")
 
 
 def save_figure(figure, path, option='--plot', **kwargs):
