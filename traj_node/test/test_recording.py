@@ -567,3 +567,56 @@ def test_the_buffer_keeps_a_sample_in_a_few_bytes_a_value_and_records_on_after_a
     assert buffer.add(1_000_000 * 20_001, names, positions[0].tolist()) == 'kept'
     recording = buffer.recording()
     assert recording.velocities is None and recording.positions.shape == (20_001, 7)
+
+
+# -- files cut short, malformed fields, large files -------------------------------------------
+def test_a_cut_short_csv_is_refused_naming_the_cut(tmp_path):
+    t = np.arange(10) * 0.01
+    recording = Recording.create(['j1', 'j2'], t, np.stack([t * 12.345678, -t], 1))
+    text = recording_csv(recording)
+    end_of_row_3 = text.index('-0.03\n') + len('-0.03\n')
+    # Cut inside row 3's last number: the row has its cells, its last value is wrong.
+    (tmp_path / 'mid_number.csv').write_text(text[:end_of_row_3 - 2])
+    with pytest.raises(InvalidInputError, match=r"'.*mid_number.csv': the last line \(line "
+                                                r'\d+\) has no line break at its end: the '
+                                                'file was cut short'):
+        load_recording(tmp_path / 'mid_number.csv')
+    # Cut after a whole row: 4 of the 10 samples the header counts.
+    (tmp_path / 'rows.csv').write_text(text[:end_of_row_3])
+    with pytest.raises(InvalidInputError, match=r"'.*rows.csv': counts.kept is 10 but the file "
+                                                'holds 4 samples: it was cut short or edited'):
+        load_recording(tmp_path / 'rows.csv')
+    # The same rule for YAML; samples removed by hand load with their counts.kept.
+    data = recording.to_dict()
+    data['samples'] = {key: value[:4] for key, value in data['samples'].items()}
+    with pytest.raises(InvalidInputError, match='counts.kept is 10 but the file holds 4'):
+        Recording.from_dict(data)
+    data['counts']['kept'] = 4
+    assert_array_equal(Recording.from_dict(data).positions, recording.positions[:4])
+
+
+@pytest.mark.parametrize('old, new, match', [
+    ('counts: {received: 10, kept: 10, duplicate: 0, out_of_order: 0, missing_joint: 0, '
+     'non_finite: 0, malformed: 0}', 'counts: [10, 10, 0, 0, 0, 0, 0]',
+     r'counts is \[10, 10, 0, 0, 0, 0, 0\]: must be a mapping of received, kept, .* '
+     r'\(integers >= 0\)'),
+    ('start_stamp: {sec: 3, nanosec: 5}', 'start_stamp: {sec: .inf, nanosec: 5}',
+     'start_stamp.sec is inf: must be an integer'),
+    ('start_stamp: {sec: 3, nanosec: 5}', 'start_stamp: {sec: 1.7, nanosec: 5}',
+     'start_stamp.sec is 1.7: must be an integer'),
+    ('start_stamp: {sec: 3, nanosec: 5}', 'start_stamp: {sec: 3, nanosec: 5.0}',
+     'start_stamp.nanosec is 5.0: must be an integer'),
+    ('start_stamp: {sec: 3, nanosec: 5}', 'start_stamp: {sec: 3, nanosec: 1000000000}',
+     r'start_stamp.nanosec is 1000000000: must be in \[0, 999999999\]'),
+    ('start_stamp: {sec: 3, nanosec: 5}', 'start_stamp: {sec: 3}',
+     r'start_stamp is \{.sec.: 3\}: must be \{sec: int, nanosec: int\}'),
+])
+def test_malformed_header_fields_are_refused_naming_the_field(tmp_path, old, new, match):
+    t = np.arange(10) * 0.01
+    recording = Recording.create(['j1'], t, t[:, None], start_stamp_ns=3_000_000_005)
+    path = save_recording(recording, tmp_path / 'motion.yaml')
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new))
+    with pytest.raises(InvalidInputError, match=match):
+        load_recording(path)

@@ -337,8 +337,10 @@ class Recording:
         Raises
         ------
         InvalidInputError
-            Not a recording mapping, a wrong ``format``/``version``, unknown keys, or any
-            problem :meth:`create` reports.
+            Not a recording mapping, a wrong ``format``/``version``, unknown keys, a
+            ``start_stamp`` that is not whole ``sec`` and ``nanosec``, a ``counts.kept`` other
+            than the number of samples (a file cut short), or any problem :meth:`create`
+            reports.
 
         """
         if not isinstance(data, dict):
@@ -369,18 +371,44 @@ class Recording:
         for key in ('t', 'positions'):
             if key not in samples:
                 raise InvalidInputError(f'{source}: samples.{key} is missing')
-        stamp = data.get('start_stamp') or {'sec': 0, 'nanosec': 0}
-        try:
-            start_ns = int(stamp['sec']) * 1_000_000_000 + int(stamp['nanosec'])
-        except (KeyError, TypeError, ValueError):
-            raise InvalidInputError(
-                f'{source}: start_stamp is {stamp!r}: must be {{sec: int, nanosec: int}}'
-            ) from None
-        return cls.create(
+        start_ns = _start_stamp_ns(data.get('start_stamp'), source)
+        recording = cls.create(
             data['joint_names'], samples['t'], samples['positions'], samples.get('velocities'),
             start_stamp_ns=start_ns, source_topic=data.get('source_topic', ''),
             units=data.get('units'), gap_threshold=data.get('gap_threshold'),
             counts=data.get('counts'), limits=data.get('limits'), replay=data.get('replay'))
+        # The recorder writes the number of samples it kept: a file that holds another number
+        # was cut short (an interrupted copy) or edited, and its samples are not the recording.
+        kept = recording.counts['kept']
+        if kept != recording.n_samples:
+            raise InvalidInputError(
+                f'{source}: counts.kept is {kept} but the file holds {recording.n_samples} '
+                'samples: it was cut short or edited (a file with other samples needs its '
+                'counts.kept to match them)')
+        return recording
+
+
+def _start_stamp_ns(stamp, source):
+    """
+    Return the ns of a file's ``start_stamp``, ``{sec: int, nanosec: int}`` (0 when absent).
+
+    Both fields are integers (a float would be truncated to another stamp), ``nanosec`` in
+    [0, 999999999] as in builtin_interfaces/Time.
+    """
+    if stamp is None:
+        return 0
+    if not isinstance(stamp, dict) or sorted(stamp) != ['nanosec', 'sec']:
+        raise InvalidInputError(
+            f'{source}: start_stamp is {_short(stamp)}: must be {{sec: int, nanosec: int}}')
+    for key in ('sec', 'nanosec'):
+        value = stamp[key]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise InvalidInputError(
+                f'{source}: start_stamp.{key} is {value!r}: must be an integer')
+    if not 0 <= stamp['nanosec'] < 1_000_000_000:
+        raise InvalidInputError(
+            f"{source}: start_stamp.nanosec is {stamp['nanosec']}: must be in [0, 999999999]")
+    return int(stamp['sec']) * 1_000_000_000 + int(stamp['nanosec'])
 
 
 DEFAULT_UNITS = {'time': 's', 'position': 'rad', 'velocity': 'rad/s'}
@@ -478,6 +506,10 @@ def _positive(value, name):
 def _counts(counts, kept):
     result = dict.fromkeys(COUNT_KEYS, 0)
     result['received'] = result['kept'] = kept
+    if counts is not None and not isinstance(counts, dict):
+        raise InvalidInputError(
+            f"counts is {_short(counts)}: must be a mapping of {', '.join(COUNT_KEYS)} "
+            '(integers >= 0)')
     for key, value in (counts or {}).items():
         if key not in COUNT_KEYS:
             raise InvalidInputError(

@@ -197,7 +197,15 @@ def _parse_csv(text, source):
     import yaml
 
     header, rows, columns = [], [], None
-    for number, line in enumerate(text.splitlines(), start=1):
+    lines = text.splitlines()
+    tail = text.rsplit('\n', 1)[-1]
+    if tail.strip() and not tail.startswith('#'):
+        # Every line the writer writes ends with a line break: a last line without one is
+        # the end of a file cut short, possibly in the middle of a number.
+        raise InvalidInputError(
+            f'{source}: the last line (line {len(lines)}) has no line break at its end: the '
+            'file was cut short (an interrupted copy or save)')
+    for number, line in enumerate(lines, start=1):
         if not line.strip():
             continue
         if line.startswith('#'):
