@@ -620,3 +620,33 @@ def test_malformed_header_fields_are_refused_naming_the_field(tmp_path, old, new
     path.write_text(text.replace(old, new))
     with pytest.raises(InvalidInputError, match=match):
         load_recording(path)
+
+
+def test_compare_refuses_traj_plan_json_of_the_wrong_shape(tmp_path, capsys):
+    import re
+
+    from traj_node.ros.teach_node import main as traj_teach
+
+    t = np.arange(0.0, 2.0, 0.01)
+    q = np.stack([0.3 * np.sin(t), 0.2 * np.cos(t)], 1)
+    recording = save_recording(Recording.create(['j1', 'j2'], t, q), tmp_path / 'rec.yaml')
+    base = {'joint_names': ['j1', 'j2'], 't': t.tolist(), 'positions': q.tolist()}
+    cases = {
+        'empty': ({**base, 't': [], 'positions': []},
+                  r't has shape \(0,\): a motion needs a list of at least 2 times'),
+        'column': ({**base, 'positions': q[:, :1].tolist()},
+                   r'positions has shape \(200, 1\): expected \(200, 2\), one row per time and '
+                   r"one column per joint of \['j1', 'j2'\]"),
+        'velocities': ({**base, 'velocities': q[:-1].tolist()},
+                       r'velocities has shape \(199, 2\): expected \(200, 2\)'),
+        'names': ({**base, 'joint_names': 'j1j2'}, 'joint_names must be a list of names'),
+    }
+    for name, (data, match) in cases.items():
+        path = tmp_path / f'{name}.json'
+        path.write_text(json.dumps(data))
+        assert traj_teach(['compare', str(recording), str(path)]) == 2, name
+        err = capsys.readouterr().err
+        assert f"motion file '{path}'" in err, err
+        assert len(err.strip().splitlines()) == 1, err      # one line, no traceback
+        assert re.search(match, err), (name, err)
+    assert traj_teach(['compare', str(recording), str(recording)]) == 0

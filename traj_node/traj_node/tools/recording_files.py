@@ -301,14 +301,31 @@ def load_motion(path):
         try:
             data = json.loads(text)
             velocities = data.get('velocities')
-            return (list(data['joint_names']), np.asarray(data['t'], dtype=float),
-                    np.asarray(data['positions'], dtype=float),
-                    None if velocities is None else np.asarray(velocities, dtype=float), None)
-        except (ValueError, KeyError, TypeError) as error:
+            names, t, positions = (data['joint_names'], np.asarray(data['t'], dtype=float),
+                                   np.asarray(data['positions'], dtype=float))
+            velocities = None if velocities is None else np.asarray(velocities, dtype=float)
+        except (ValueError, KeyError, TypeError, AttributeError) as error:
             raise InvalidInputError(
                 f'{source} is not traj-plan JSON output (t, joint_names, positions): '
                 f'{error}') from None
+        return _motion_arrays(names, t, positions, velocities, source)
     return _motion_csv(text, source)
+
+
+def _motion_arrays(names, t, positions, velocities, source):
+    """Return the motion of ``traj-plan`` JSON output, its shapes checked field by field."""
+    from ..core import joint_names_list
+
+    names = joint_names_list(names, f'{source}: joint_names')
+    if t.ndim != 1 or len(t) < 2:
+        raise InvalidInputError(
+            f'{source}: t has shape {t.shape}: a motion needs a list of at least 2 times')
+    for field, array in (('positions', positions), ('velocities', velocities)):
+        if array is not None and array.shape != (len(t), len(names)):
+            raise InvalidInputError(
+                f'{source}: {field} has shape {array.shape}: expected ({len(t)}, {len(names)}), '
+                f'one row per time and one column per joint of {names}')
+    return names, t, positions, velocities, None
 
 
 def _motion_csv(text, source):
