@@ -650,3 +650,46 @@ def test_compare_refuses_traj_plan_json_of_the_wrong_shape(tmp_path, capsys):
         assert len(err.strip().splitlines()) == 1, err      # one line, no traceback
         assert re.search(match, err), (name, err)
     assert traj_teach(['compare', str(recording), str(recording)]) == 0
+
+
+def test_files_are_written_from_the_arrays_and_read_back_bit_for_bit(tmp_path, monkeypatch):
+    import yaml
+
+    t = np.array([0.0, 1e-05, 0.30000000000000004, 0.5, 1.0])
+    q = np.array([[5e-324, -0.0], [1e+16, 1.7976931348623157e+308], [0.1, -1e-07],
+                  [2.5, 3.0], [1 / 3, -2 / 3]])
+    # Names and a topic that read as numbers with an exponent (as request files read them).
+    recording = Recording.create(['1e3', 'b'], t, q, q * 0.5, source_topic='2e5',
+                                 start_stamp_ns=1_700_000_000_123_456_789,
+                                 limits={'max_velocity': [1e3, 2.5]})
+
+    def no_lists(self):
+        raise AssertionError('the files are written from the arrays, not from to_dict()')
+
+    monkeypatch.setattr(Recording, 'to_dict', no_lists)
+    loaders = []
+    real_load = yaml.load
+
+    def load(stream, Loader):   # noqa: N803 (yaml's argument name)
+        loaders.append(Loader)
+        return real_load(stream, Loader=Loader)
+
+    monkeypatch.setattr(yaml, 'load', load)
+    for suffix in ('yaml', 'csv'):
+        loaders.clear()
+        loaded = load_recording(save_recording(recording, tmp_path / f'm.{suffix}'))
+        for name in ('times', 'positions', 'velocities'):
+            assert getattr(loaded, name).tobytes() == getattr(recording, name).tobytes(), name
+        for name in ('joint_names', 'source_topic', 'start_stamp_ns', 'limits', 'counts'):
+            assert getattr(loaded, name) == getattr(recording, name), name
+        assert loaders, suffix
+        if yaml.__with_libyaml__:
+            assert all(issubclass(loader, yaml.CSafeLoader) for loader in loaders), loaders
+    # Hand-written numbers with an exponent are numbers, as in the request files.
+    text = (tmp_path / 'm.yaml').read_text()
+    text = text.replace('limits: {max_velocity: [1000.0, 2.5]}',
+                        'limits: {max_velocity: [1e3, 25e-1]}')
+    text = text.replace('gap_threshold: ', 'gap_threshold: 5e-1 #')
+    (tmp_path / 'hand.yaml').write_text(text)
+    hand = load_recording(tmp_path / 'hand.yaml')
+    assert hand.limits == {'max_velocity': [1000.0, 2.5]} and hand.gap_threshold == 0.5

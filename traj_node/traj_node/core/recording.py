@@ -303,6 +303,20 @@ class Recording:
 
         It is what the recording files hold (see :mod:`traj_node.tools.recording_files`).
         """
+        data = self.header_dict()
+        samples = {'t': [float(x) for x in self.times],
+                   'positions': [[float(x) for x in row] for row in self.positions]}
+        if self.velocities is not None:
+            samples['velocities'] = [[float(x) for x in row] for row in self.velocities]
+        data['samples'] = samples
+        return data
+
+    def header_dict(self):
+        """
+        Return the mapping form without its ``samples``: every other field, in file order.
+
+        The files write the samples themselves, row by row; this leaves them as arrays.
+        """
         data = {
             'format': RECORDING_FORMAT,
             'version': RECORDING_VERSION,
@@ -322,11 +336,6 @@ class Recording:
             data['limits'] = {key: list(value) for key, value in self.limits.items()}
         if self.replay:
             data['replay'] = dict(self.replay)
-        samples = {'t': [float(x) for x in self.times],
-                   'positions': [[float(x) for x in row] for row in self.positions]}
-        if self.velocities is not None:
-            samples['velocities'] = [[float(x) for x in row] for row in self.velocities]
-        data['samples'] = samples
         return data
 
     @classmethod

@@ -179,21 +179,51 @@ def build_parser():
 # A number with an exponent (1e-05, 1e3, 1.5e3, as JSON writers write them): YAML 1.1's float
 # pattern wants a dot and a signed exponent, so yaml.safe_load reads these as strings.
 _EXPONENT_FLOAT = re.compile(r'^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$')
-_LOADER = []
+_LOADER = {}
+_DUMPER = []
 
 
-def yaml_loader():
-    """Return a yaml.SafeLoader reading numbers with an exponent (YAML 1.2, JSON) as floats."""
+def _with_exponent_floats(cls):
+    """Register the exponent float pattern on ``cls`` (a loader or dumper class); return it."""
+    cls.add_implicit_resolver('tag:yaml.org,2002:float', _EXPONENT_FLOAT, list('-+0123456789'))
+    return cls
+
+
+def yaml_loader(fast=False):
+    """
+    Return a yaml.SafeLoader reading numbers with an exponent (YAML 1.2, JSON) as floats.
+
+    ``fast``: built on libyaml's CSafeLoader when PyYAML has it, for large files (recordings):
+    the same values, scanned and parsed in C; else on the pure-Python SafeLoader. The default
+    stays pure Python, whose error messages the request errors quote.
+    """
     import yaml
 
-    if not _LOADER:
-        class RequestLoader(yaml.SafeLoader):
+    base = yaml.SafeLoader
+    if fast and getattr(yaml, '__with_libyaml__', False):
+        base = yaml.CSafeLoader
+    if base not in _LOADER:
+        class RequestLoader(base):
             pass
 
-        RequestLoader.add_implicit_resolver('tag:yaml.org,2002:float', _EXPONENT_FLOAT,
-                                            list('-+0123456789'))
-        _LOADER.append(RequestLoader)
-    return _LOADER[0]
+        _LOADER[base] = _with_exponent_floats(RequestLoader)
+    return _LOADER[base]
+
+
+def yaml_dumper():
+    """
+    Return a yaml.SafeDumper that quotes strings :func:`yaml_loader` would read as numbers.
+
+    A joint named ``1e3`` is written ``'1e3'``, so that it reads back as that name.
+    """
+    import yaml
+
+    if not _DUMPER:
+        class RequestDumper(yaml.SafeDumper):
+            pass
+
+        _DUMPER.append(_with_exponent_floats(RequestDumper))
+    return _DUMPER[0]
 
 
 def yaml_error_text(error):

@@ -26,7 +26,11 @@ from its suffix on writing (``.csv`` or YAML) and from its content on reading. A
 with a comma or a line break cannot be a CSV column name: such a recording is refused as CSV
 (YAML holds any name).
 
-Numbers are written with Python's shortest round-trip repr, so a file reads back exactly.
+Numbers are written with Python's shortest round-trip repr, so a file reads back exactly. The
+header is built from the recording's fields and the samples are written from its arrays, row by
+row. YAML (and the CSV header) is read as the request files are (a number with an exponent, such
+as ``1e-3``, is a number; a string that would read as one is quoted when written), with libyaml's
+C parser when PyYAML has it.
 """
 
 import csv
@@ -109,19 +113,32 @@ def free_path(path):
     return f'{stem}-{number}{suffix}'
 
 
-def _header_fields(recording):
-    data = recording.to_dict()
-    data.pop('samples')
-    return data
-
-
 def _flow(value):
-    """One-line YAML of ``value`` (a scalar dumped alone would get a document end marker)."""
+    """
+    One-line YAML of ``value`` (a scalar dumped alone would get a document end marker).
+
+    Strings that the reader's loader takes for numbers (``1e3``) are quoted.
+    """
     import yaml
 
-    text = yaml.safe_dump([value], default_flow_style=True, sort_keys=False,
-                          width=1 << 30).strip()
+    from .cli import yaml_dumper
+
+    text = yaml.dump([value], Dumper=yaml_dumper(), default_flow_style=True,
+                     sort_keys=False, width=1 << 30).strip()
     return text[1:-1]
+
+
+def _yaml_data(text):
+    """
+    Parse YAML ``text`` as the request files are read (``1e-3`` is a number).
+
+    With libyaml's C parser when PyYAML has it: a long recording is mostly sample rows.
+    """
+    import yaml
+
+    from .cli import yaml_loader
+
+    return yaml.load(text, Loader=yaml_loader(fast=True))
 
 
 def _row(values):
@@ -132,7 +149,7 @@ def recording_yaml(recording):
     """YAML text of a recording: header fields in block style, one flow row per sample."""
     lines = ['# Continuous joint recording (traj-teach record --continuous).',
              '# Replay: traj-teach play FILE; offline: traj-plan plan FILE --plot OUT.png']
-    for key, value in _header_fields(recording).items():
+    for key, value in recording.header_dict().items():
         lines.append(f'{key}: {_flow(value)}')
     lines.append('samples:')
     lines.append(f'  t: {_row(recording.times)}')
@@ -153,7 +170,7 @@ def recording_csv(recording):
             raise InvalidInputError(
                 f'joint name {name!r} has a comma or a line break: it cannot be a CSV column '
                 'name (save the recording as YAML)')
-    lines = [f'# {key}: {_flow(value)}' for key, value in _header_fields(recording).items()]
+    lines = [f'# {key}: {_flow(value)}' for key, value in recording.header_dict().items()]
     columns = ['t'] + [f'{j}_pos' for j in names]
     if recording.velocities is not None:
         columns += [f'{j}_vel' for j in names]
@@ -185,7 +202,7 @@ def load_recording(path):
     import yaml
 
     try:
-        data = yaml.safe_load(text)
+        data = _yaml_data(text)
     except yaml.YAMLError as error:
         mark = getattr(error, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark else ''
@@ -217,7 +234,7 @@ def _parse_csv(text, source):
             continue
         rows.append(_number_row(line.split(','), columns, number, source))
     try:
-        data = yaml.safe_load('\n'.join(header)) or {}
+        data = _yaml_data('\n'.join(header)) or {}
     except yaml.YAMLError:
         raise InvalidInputError(f"{source}: the '# key: value' header is not valid YAML") \
             from None
