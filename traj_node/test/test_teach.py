@@ -728,6 +728,101 @@ def test_a_failed_save_keeps_the_recording_for_a_retry(ros, tmp_path, monkeypatc
     assert not node.recording
 
 
+def test_names_csv_cannot_hold_refuse_the_start_or_are_saved_as_yaml(ros, tmp_path,
+                                                                     monkeypatch):
+    from std_srvs.srv import SetBool
+    from traj_node.tools import recording_files
+
+    # Known joints: a CSV output refuses the start, with the reason.
+    known = tmp_path / 'known.csv'
+    node = teach_node(ros, 'rec_csv_known', joint_names=['arm,1', 'b'], output=str(known))
+    started, message = node.start()
+    assert not started, message
+    assert (f"not started: output '{known}' is CSV, but joint name 'arm,1' has a comma or a "
+            'line break: it cannot be a CSV column name (give a .yaml output)') in message
+    # Joints from the first message: warned as it arrives; ~/record false saves the recording
+    # as YAML beside the CSV name.
+    out = tmp_path / 'motion.csv'
+    node = teach_node(ros, 'rec_csv_late', output=str(out))
+    assert node.start()[0]
+    feed(node, 0, 100, names=('arm,1', 'b'))
+    (warning,) = node.warnings
+    assert (f"saved as YAML ({tmp_path / 'motion.yaml'} or the next free name), not as CSV: "
+            "joint name 'arm,1' has a comma") in warning, warning
+    response = node._on_record(SetBool.Request(data=False), SetBool.Response())
+    assert response.success, response.message
+    assert f"wrote 100 samples (0.495 s) to {tmp_path / 'motion.yaml'}" in response.message
+    assert f'saved as YAML, not as {out}: joint name' in response.message
+    recording = recording_files.load_recording(tmp_path / 'motion.yaml')
+    assert recording.joint_names == ['arm,1', 'b']
+    assert_allclose(recording.positions[:, 0], 0.001 * np.arange(100))
+    assert not out.exists() and node.saved_as_yaml == [str(tmp_path / 'motion.yaml')]
+    # Any refusal of the writer is a failed save: the recording is kept for the next stop.
+    assert node.start()[0]
+    feed(node, 0, 10, names=('arm,1', 'b'))
+
+    def refuse(recording, path):
+        raise InvalidInputError('refused')
+
+    monkeypatch.setattr(recording_files, 'save_recording', refuse)
+    response = node._on_record(SetBool.Request(data=False), SetBool.Response())
+    assert not response.success
+    assert response.message == (f"not saved: {tmp_path / 'motion-2.yaml'}: refused; the "
+                                'recording is kept and goes on: ~/record false saves it again')
+    assert node.recording and len(node.buffer) == 10
+
+
+def test_record_continuous_refuses_a_csv_out_for_names_csv_cannot_hold(tmp_path):
+    out = tmp_path / 'motion.csv'
+    done = subprocess.run(
+        teach_command('record', '--continuous', '--out', str(out), '--joints', 'a\nb,c',
+                      '--node-name', 'rec_' + os.urandom(3).hex()),
+        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120,
+        env=dict(os.environ))
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert (f"--out: output '{out}' is CSV, but joint name 'a\\nb' has a comma or a line "
+            'break') in done.stderr, done.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_csv_recording_of_names_csv_cannot_hold_is_saved_as_yaml_at_exit(ros, tmp_path):
+    out = tmp_path / 'motion.csv'
+    topic = f'{ros.namespace}/joint_states'
+    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), topic, 100)
+    process = subprocess.Popen(
+        [teach_script(), 'record', '--continuous', '--out', str(out), '--joint-states-topic',
+         topic, '--node-name', 'rec_' + os.urandom(3).hex()],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ))
+    lines = []
+    collect_lines(process.stdout, lines)
+    try:
+        ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, 'the recorder')
+        ros.spin_until(lambda: any('recording' in line for line in lines), 30.0, 'its start')
+        for k in range(201):     # 200 Hz stamps: the last at 1 s
+            publisher.publish(joint_state(['arm,1', 'b'], [0.001 * k, 0.0],
+                                          7_000_000_000 + k * 5_000_000))
+            ros.spin_for(0.001)
+        # The recorder reports each whole second recorded: at 1 s it holds the last message.
+        ros.spin_until(lambda: any('samples, 1 s' in line for line in lines), 30.0,
+                       'the last message at the recorder')
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=30)
+        err = process.stderr.read()
+    finally:
+        process.kill()
+    assert process.returncode == 1, (err, lines)
+    saved = tmp_path / 'motion.yaml'
+    assert (f'{out} could not be written (CSV cannot hold the joint names): the recording is '
+            f'saved as YAML to {saved} instead') in err, err
+    from traj_node.tools.recording_files import load_recording
+
+    recording = load_recording(saved)
+    assert recording.joint_names == ['arm,1', 'b'] and recording.n_samples == 201
+    assert_allclose(recording.positions[:, 0], 0.001 * np.arange(201))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['motion.yaml']
+
+
 def test_a_new_session_never_writes_over_an_earlier_recording(ros, tmp_path):
     out = tmp_path / 'motion.yaml'
     out.write_text('an earlier session')

@@ -25,8 +25,9 @@ if one comes within ``--status-timeout`` seconds (0: do not wait). ROS arguments
 ``record --continuous`` runs a :class:`TeachNode`: every joint-state message is kept with its
 stamp (see :class:`~traj_node.core.recording.RecordingBuffer`) from the start (or from a
 ``~/record`` true with ``--wait``) until Ctrl-C, SIGTERM, Ctrl-D on a terminal, or
-``~/record`` false, and saved (YAML, or CSV for a ``.csv`` name) under the first free name
-(``motion.yaml``, else ``motion-2.yaml`` ...). A save that fails keeps the recording: the
+``~/record`` false, and saved (YAML, or CSV for a ``.csv`` name; YAML under the ``.yaml`` name
+when CSV cannot hold the joint names) under the first free name (``motion.yaml``, else
+``motion-2.yaml`` ...). A save that fails keeps the recording: the
 service reports it and the next stop saves again; at exit it is saved in the working
 directory, else the temporary directory, and the path printed. ``play`` of such a
 recording reads the node's limits (its parameters; ``--max-*`` override them) and its current
@@ -599,7 +600,10 @@ def _make_teach_node_class():
         so none overwrites another), and optional ``max_velocity``, ``max_acceleration``,
         ``max_jerk`` (written into the file for an offline replay; checked at start, and
         against the joint count at the first message: limits that do not fit are left out
-        of the file, with the reason, never the recording).
+        of the file, with the reason, never the recording). A CSV ``output`` with
+        ``joint_names`` that CSV cannot hold (a comma or a line break in a name) refuses
+        the start; when such names come with the first message, a warning says so then, and
+        the recording is saved as YAML under the ``.yaml`` name beside the output.
 
         A message stamped 0 is stamped with the node's clock when it arrives. The first
         message of each kind of refusal (and the first with non-finite velocities) is
@@ -624,20 +628,37 @@ def _make_teach_node_class():
             # Why the max_* parameters cannot be a recording's limits, as far as known before
             # the first message (None: fine so far): start() refuses to record then.
             self.limits_error = self._limits_problem(self.joint_names)
+            # Why the output cannot hold a recording of joint_names (CSV and a name with a
+            # comma), None when fine or the joints come with the first message.
+            problem = self._csv_problem(self.output, self.joint_names)
+            self.format_error = problem and (f"output '{self.output}' is CSV, but {problem} "
+                                             '(give a .yaml output)')
             self.buffer = None
             self.saved = []
+            # The saved recordings written as YAML because CSV cannot hold their joint names.
+            self.saved_as_yaml = []
             # The warnings logged for the current recording (the first message of each kind
             # of refusal, limits that will not be saved).
             self.warnings = []
             self._warned = set()
             self._limits_note = None
             self._limits_checked = False
+            self._names_checked = False
             self.create_subscription(JointState, self.topic, self._on_joint_state, 1000)
             self.create_service(SetBool, '~/record', self._on_record)
 
         @property
         def recording(self):
             return self.buffer is not None
+
+        @staticmethod
+        def _csv_problem(path, joint_names):
+            """Return why a recording of ``joint_names`` cannot be CSV at ``path``, or None."""
+            from ..tools.recording_files import csv_name_problem, is_csv_path
+
+            if joint_names is None or not is_csv_path(path):
+                return None
+            return csv_name_problem(joint_names)
 
         def _limits_problem(self, joint_names):
             """Return why the max_* parameters are no limits for ``joint_names``, or None."""
@@ -671,12 +692,15 @@ def _make_teach_node_class():
                                '~/record false stops and saves it')
             if self.limits_error:
                 return False, f'not started: bad max_* limits: {self.limits_error}'
+            if self.format_error:
+                return False, f'not started: {self.format_error}'
             self.buffer = RecordingBuffer(self.joint_names, gap_threshold=self.gap_threshold,
                                           source_topic=self.resolve_topic_name(self.topic))
             self.warnings = []
             self._warned = set()
             self._limits_note = None
             self._limits_checked = not self.limit_values
+            self._names_checked = self.joint_names is not None   # checked at construction
             return True, f'recording {self.resolve_topic_name(self.topic)}'
 
         def stop(self, path=None):
@@ -686,7 +710,8 @@ def _make_teach_node_class():
             The recording is kept until its file is written (to ``path``, default the next
             free name of ``output``): after a failed save it goes on, and the next stop
             saves again. Limits that do not fit the recorded joints are left out of the
-            file, never the recording.
+            file, never the recording; a CSV name for joints that CSV cannot hold (a comma in
+            a name) becomes the free ``.yaml`` name beside it, and the file YAML.
             """
             buffer = self.buffer
             if buffer is None:
@@ -704,26 +729,34 @@ def _make_teach_node_class():
             except InvalidInputError as error:
                 self.buffer = None
                 return None, f'nothing saved: {error}'
-            from ..tools.recording_files import free_path, save_recording
+            from ..tools.recording_files import free_path, save_recording, yaml_path
 
-            target = path or free_path(self.output)
+            planned = path or free_path(self.output)
+            target, as_yaml = planned, self._csv_problem(planned, buffer.joint_names)
+            if as_yaml:
+                target = free_path(yaml_path(planned))
+            failed = 'the recording is kept and goes on: ~/record false saves it again'
             try:
                 save_recording(recording, target)
             except OSError as error:
                 return None, (f'not saved: {target} cannot be written '
-                              f'({error.strerror or error}); the recording is kept and goes '
-                              'on: ~/record false saves it again')
+                              f'({error.strerror or error}); {failed}')
+            except InvalidInputError as error:   # the writer refused what it was given
+                return None, f'not saved: {target}: {error}; {failed}'
             self.buffer = None
             first = not self.saved
             self.saved.append(target)
+            if as_yaml:
+                self.saved_as_yaml.append(target)
             gaps = recording.gaps
             return target, (
                 f'wrote {recording.n_samples} samples ({recording.duration:.4g} s) to {target}'
                 + (f' ({self.output} exists)' if first and path is None
-                   and target != self.output else '')
+                   and planned != self.output else '')
                 + f': {buffer.summary()}; {len(gaps)} gap'
                 f"{'s' if len(gaps) != 1 else ''} longer than {recording.gap_threshold:g} s"
-                + (f'; saved without limits: {note}' if note else ''))
+                + (f'; saved without limits: {note}' if note else '')
+                + (f'; saved as YAML, not as {planned}: {as_yaml}' if as_yaml else ''))
 
         def _on_joint_state(self, msg):
             buffer = self.buffer
@@ -733,6 +766,14 @@ def _make_teach_node_class():
             if stamp == 0:
                 stamp = self.get_clock().now().nanoseconds
             verdict = buffer.add(stamp, msg.name, msg.position, msg.velocity)
+            if not self._names_checked and buffer.joint_names is not None:
+                self._names_checked = True
+                problem = self._csv_problem(self.output, buffer.joint_names)
+                if problem:
+                    from ..tools.recording_files import yaml_path
+
+                    self._warn(f'the recording will be saved as YAML ({yaml_path(self.output)} '
+                               f'or the next free name), not as CSV: {problem}')
             if not self._limits_checked and buffer.joint_names is not None:
                 self._limits_checked = True
                 problem = self._limits_problem(buffer.joint_names)
@@ -813,6 +854,8 @@ def run_record_continuous(args):
                                   parameter_overrides=overrides)
         if node.limits_error:
             raise InvalidInputError(f'--max-*: {node.limits_error}')
+        if node.format_error:
+            raise InvalidInputError(f'--out: {node.format_error}')
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         if sys.stdin is not None and sys.stdin.isatty():
@@ -842,6 +885,11 @@ def run_record_continuous(args):
             return _save_elsewhere(node, args.out)
         if not node.saved:
             print(f'{PROG}: no recording saved', file=sys.stderr)
+            return 1
+        if node.saved_as_yaml:
+            print(f'{PROG}: {args.out} could not be written (CSV cannot hold the joint names): '
+                  f"the recording is saved as YAML to {', '.join(node.saved_as_yaml)} instead",
+                  file=sys.stderr)
             return 1
         return 0
     finally:

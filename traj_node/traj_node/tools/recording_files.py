@@ -72,6 +72,25 @@ def is_recording_file(path):
                if not line.startswith((' ', '\t')))
 
 
+def is_csv_path(path):
+    """Return whether a recording saved to ``path`` is written as CSV (its suffix)."""
+    return str(path).lower().endswith(CSV_SUFFIXES)
+
+
+def csv_name_problem(joint_names):
+    """Return why ``joint_names`` cannot be CSV column names (a comma, a line break), or None."""
+    for name in joint_names:
+        if any(mark in name for mark in (',', '\n', '\r')):
+            return (f'joint name {name!r} has a comma or a line break: it cannot be a CSV '
+                    'column name')
+    return None
+
+
+def yaml_path(path):
+    """Return ``path`` with a ``.yaml`` suffix in place of its own (``motion.csv``: ``.yaml``)."""
+    return os.path.splitext(str(path))[0] + '.yaml'
+
+
 def save_recording(recording, path):
     """
     Write ``recording`` to ``path``: CSV for a ``.csv`` suffix, else YAML. Returns path.
@@ -80,8 +99,7 @@ def save_recording(recording, path):
     interrupted or failed save never leaves half a file (a failed one removes its partial
     file and raises the OSError).
     """
-    text = (recording_csv(recording) if str(path).lower().endswith(CSV_SUFFIXES)
-            else recording_yaml(recording))
+    text = recording_csv(recording) if is_csv_path(path) else recording_yaml(recording)
     directory = os.path.dirname(os.path.abspath(str(path)))
     partial = os.path.join(directory, f'.{os.path.basename(str(path))}.partial')
     try:
@@ -165,11 +183,9 @@ def recording_yaml(recording):
 def recording_csv(recording):
     """CSV text of a recording: ``# key: value`` header lines, a column row, the samples."""
     names = recording.joint_names
-    for name in names:
-        if any(mark in name for mark in (',', '\n', '\r')):
-            raise InvalidInputError(
-                f'joint name {name!r} has a comma or a line break: it cannot be a CSV column '
-                'name (save the recording as YAML)')
+    problem = csv_name_problem(names)
+    if problem:
+        raise InvalidInputError(f'{problem} (save the recording as YAML)')
     lines = [f'# {key}: {_flow(value)}' for key, value in recording.header_dict().items()]
     columns = ['t'] + [f'{j}_pos' for j in names]
     if recording.velocities is not None:
@@ -410,5 +426,6 @@ def run_recording_plan(args, stdout):
     return 0
 
 
-__all__ = ['free_path', 'is_recording_file', 'load_motion', 'load_recording', 'recording_csv',
-           'recording_yaml', 'run_recording_plan', 'save_recording']
+__all__ = ['csv_name_problem', 'free_path', 'is_csv_path', 'is_recording_file', 'load_motion',
+           'load_recording', 'recording_csv', 'recording_yaml', 'run_recording_plan',
+           'save_recording', 'yaml_path']
