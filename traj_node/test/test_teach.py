@@ -298,22 +298,25 @@ def test_play_without_a_node_fails_after_the_timeout(tmp_path, capsys):
     assert 'does not exist' in capsys.readouterr().err
 
 
-def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros, tmp_path):
+def teach_poses(ros, poses, *args, cwd=None):
+    """
+    Start ``traj-teach record ARGS`` and teach ``poses`` (j1, j2) with Enter, one by one.
+
+    The joint states list an extra joint, in another order. Returns the running process (its
+    stdin open) and the lines of its output so far (still collected).
+    """
     from sensor_msgs.msg import JointState
 
-    out_path = tmp_path / 'taught.yaml'
     topic = f'{ros.namespace}/joint_states'
     publisher = ros.client.create_publisher(JointState, topic, 10)
     process = subprocess.Popen(
-        teach_command('record', '--out', str(out_path), '--joint-states-topic', topic,
-                      '--joints', 'j2,j1', '--max-velocity', '1', '--max-acceleration', '2'),
+        teach_command('record', '--joint-states-topic', topic, *args),
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=dict(os.environ))
+        env=dict(os.environ), cwd=cwd)
     lines = []
     collect_lines(process.stdout, lines)
     try:
-        # The message lists an extra joint, in another order: the recorder picks j2, j1.
-        for k, (j1, j2) in enumerate(((0.25, -0.5), (1.0, 0.75))):
+        for k, (j1, j2) in enumerate(poses):
             msg = JointState(name=['j1', 'extra', 'j2'], position=[j1, 9.0, j2])
 
             def recorded():
@@ -336,16 +339,56 @@ def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros,
                 wait_until = time.monotonic() + 0.5
                 while time.monotonic() < wait_until and not recorded():
                     ros.spin_for(0.02)
-        process.stdin.close()   # Ctrl-D: save and quit
+    except BaseException:
+        process.kill()
+        raise
+    return process, lines
+
+
+def finish(process, signal_number=None):
+    """End a ``teach_poses`` recorder: Ctrl-D (``None``) or a signal; returns its stderr."""
+    try:
+        if signal_number is None:
+            process.stdin.close()
+        else:
+            process.send_signal(signal_number)
         process.wait(timeout=20)
-        err = process.stderr.read()
+        return process.stderr.read()
     finally:
         process.kill()
+
+
+def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros, tmp_path):
+    out_path = tmp_path / 'taught.yaml'
+    # The message lists an extra joint, in another order: the recorder picks j2, j1.
+    process, _ = teach_poses(ros, ((0.25, -0.5), (1.0, 0.75)), '--out', str(out_path),
+                             '--joints', 'j2,j1', '--max-velocity', '1',
+                             '--max-acceleration', '2')
+    err = finish(process)   # Ctrl-D: save and quit
     assert process.returncode == 0, err
     taught = TeachRecorder.load(out_path)
     assert taught.joint_names == ['j2', 'j1']
     assert_array_equal(taught.positions, [[-0.5, 0.25], [0.75, 1.0]])
     assert playback(str(out_path)).duration > 0
+
+
+def test_max_jerk_is_written_and_the_taught_file_plans_within_it(ros, tmp_path, capsys):
+    from traj_node.tools.cli import main as traj_plan
+
+    out_path = tmp_path / 'taught.yaml'
+    process, _ = teach_poses(ros, ((0.0, 0.0), (0.5, -0.5)), '--out', str(out_path),
+                             '--joints', 'j1,j2', '--method', 'ruckig', '--max-velocity', '1',
+                             '--max-acceleration', '2', '--max-jerk', '5')
+    err = finish(process)
+    assert process.returncode == 0, err
+    assert yaml.safe_load(out_path.read_text())['limits'] == {
+        'max_velocity': [1.0, 1.0], 'max_acceleration': [2.0, 2.0], 'max_jerk': [5.0, 5.0]}
+    assert traj_plan(['plan', str(out_path), '--dt', '0.01']) == 0
+    assert capsys.readouterr().out.startswith('{')
+    trajectory = playback(str(out_path))
+    assert trajectory.method == 'ruckig'
+    check_limits(trajectory, Limits.create(['j1', 'j2'], max_velocity=1.0,
+                                           max_acceleration=2.0, max_jerk=5.0))
 
 
 def test_play_to_the_node_reports_the_goal_accepted(ros, tmp_path):

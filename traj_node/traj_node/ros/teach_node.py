@@ -5,7 +5,7 @@ Usage::
 
     traj-teach record --out taught.yaml [--auto] [--joint-states-topic joint_states]
                       [--joints j1,j2,...] [--method cubic]
-                      [--max-velocity V] [--max-acceleration A]
+                      [--max-velocity V] [--max-acceleration A] [--max-jerk J]
     traj-teach record --continuous --out motion.yaml|motion.csv [--joints j1,j2,...]
                       [--gap-threshold S] [--wait] [--max-velocity V ...]
     traj-teach play FILE [--namespace /traj_node] [--timeout 10] [--status-timeout 2]
@@ -15,9 +15,10 @@ Usage::
 ``record`` subscribes to sensor_msgs/JointState and stores the current pose on every Enter
 (``--auto``: whenever the arm has been still, see :mod:`traj_node.tools.teach`); Ctrl-D or
 Ctrl-C writes the file, a ``traj-plan`` request (``traj-plan plan taught.yaml`` plans it
-offline when it has limits). ``play`` publishes the taught poses as ONE
-trajectory_msgs/JointTrajectory goal on ``<namespace>/joint_goal`` with every
-``time_from_start`` zero (the node times it from its limits, starting from its current state),
+offline when it has limits, ``--max-*`` written into it). ``play``
+publishes the taught poses as ONE trajectory_msgs/JointTrajectory goal on
+``<namespace>/joint_goal`` with every ``time_from_start`` zero (the node times it from its limits,
+starting from its current state),
 after waiting for the node's subscription; it then prints the node's accepted/rejected status
 if one comes within ``--status-timeout`` seconds (0: do not wait). ROS arguments
 (``--ros-args -p use_sim_time:=true ...``) go to rclpy.
@@ -106,8 +107,7 @@ def build_parser():
     record.add_argument('--max-velocity', type=_values_argument,
                         help='limit for every joint (or one per joint), in the file')
     record.add_argument('--max-acceleration', type=_values_argument, help='as --max-velocity')
-    record.add_argument('--max-jerk', type=_values_argument,
-                        help='as --max-velocity (--continuous)')
+    record.add_argument('--max-jerk', type=_values_argument, help='as --max-velocity')
     record.add_argument('--still-velocity', type=float, default=DEFAULT_STILL_VELOCITY)
     record.add_argument('--still-time', type=float, default=DEFAULT_STILL_TIME_S)
     record.add_argument('--min-separation', type=float, default=DEFAULT_MIN_SEPARATION)
@@ -481,9 +481,9 @@ def run_record(args):
     settings = {'still_velocity': args.still_velocity, 'still_time_s': args.still_time,
                 'min_separation': args.min_separation, 'auto': args.auto}
     wanted = [j.strip() for j in args.joints.split(',')] if args.joints else None
-    limits = {name: value for name, value in (('max_velocity', args.max_velocity),
-                                              ('max_acceleration', args.max_acceleration))
-              if value is not None} or None
+    limits = {name: getattr(args, name) for name in ('max_velocity', 'max_acceleration',
+                                                     'max_jerk')
+              if getattr(args, name) is not None} or None
     # Everything that can refuse the file is checked before the poses are taught: the
     # settings, the limits (once the joints are known) and the output directory.
     if wanted is not None:
