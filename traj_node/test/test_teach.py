@@ -372,6 +372,18 @@ def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros,
     assert playback(str(out_path)).duration > 0
 
 
+@pytest.mark.parametrize('signal_number', [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_saves_the_taught_poses(ros, tmp_path, signal_number):
+    out_path = tmp_path / 'taught.yaml'
+    process, lines = teach_poses(ros, ((0.25, -0.5), (1.0, 0.75)), '--out', str(out_path))
+    err = finish(process, signal_number)
+    assert process.returncode == 0, (err, lines)
+    assert any(f'wrote 2 poses to {out_path}' in line for line in lines), lines
+    taught = TeachRecorder.load(out_path)
+    assert taught.joint_names == ['j1', 'extra', 'j2']
+    assert_array_equal(taught.positions, [[0.25, 9.0, -0.5], [1.0, 9.0, 0.75]])
+
+
 def test_max_jerk_is_written_and_the_taught_file_plans_within_it(ros, tmp_path, capsys):
     from traj_node.tools.cli import main as traj_plan
 

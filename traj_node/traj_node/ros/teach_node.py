@@ -13,9 +13,9 @@ Usage::
     traj-teach compare RECORDING REPLAY_FILE [--plot OUT.png] [--tolerance T]
 
 ``record`` subscribes to sensor_msgs/JointState and stores the current pose on every Enter
-(``--auto``: whenever the arm has been still, see :mod:`traj_node.tools.teach`); Ctrl-D or
-Ctrl-C writes the file, a ``traj-plan`` request (``traj-plan plan taught.yaml`` plans it
-offline when it has limits, ``--max-*`` written into it). ``play``
+(``--auto``: whenever the arm has been still, see :mod:`traj_node.tools.teach`); Ctrl-D,
+Ctrl-C or SIGTERM writes the file, a ``traj-plan`` request (``traj-plan plan taught.yaml`` plans
+it offline when it has limits, ``--max-*`` written into it). ``play``
 publishes the taught poses as ONE trajectory_msgs/JointTrajectory goal on
 ``<namespace>/joint_goal`` with every ``time_from_start`` zero (the node times it from its limits,
 starting from its current state),
@@ -535,10 +535,16 @@ def run_record(args):
     ros.node.create_subscription(JointState, args.joint_states_topic, on_joint_state, 100)
     commands = queue.Queue()
     threading.Thread(target=_read_commands, args=(commands,), daemon=True).start()
+    # SIGINT and SIGTERM only set the flag: the loop ends within one wait and the poses are
+    # saved outside any callback.
+    stop = threading.Event()
+    previous = {number: signal.signal(number, lambda *_: stop.set())
+                for number in (signal.SIGINT, signal.SIGTERM)}
     print(f'{PROG}: listening on {args.joint_states_topic}; Enter records a pose'
-          + (' (auto mode on)' if args.auto else '') + '; Ctrl-D or Ctrl-C saves and quits')
+          + (' (auto mode on)' if args.auto else '')
+          + '; Ctrl-D, Ctrl-C or SIGTERM saves and quits', flush=True)
     try:
-        while True:
+        while not stop.is_set():
             ros.executor.spin_once(timeout_sec=0.02)
             try:
                 command = commands.get_nowait()
@@ -554,10 +560,10 @@ def run_record(args):
                 _report(taught['recorder'], 'manual')
             except TrajectoryError as error:
                 print(f'{PROG}: {error}')
-    except KeyboardInterrupt:
-        pass
     finally:
         ros.close()
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     recorder = taught['recorder']
     if recorder is None or not recorder.poses:
         print(f'{PROG}: no pose recorded; {args.out} not written', file=sys.stderr)
