@@ -403,6 +403,40 @@ def test_max_jerk_is_written_and_the_taught_file_plans_within_it(ros, tmp_path, 
                                            max_acceleration=2.0, max_jerk=5.0))
 
 
+def test_a_failed_write_saves_the_taught_poses_elsewhere(ros, tmp_path):
+    stick, work = tmp_path / 'stick', tmp_path / 'work'
+    stick.mkdir()
+    work.mkdir()
+    (work / 'taught.yaml').write_text('an earlier file')
+    out_path = stick / 'taught.yaml'
+    process, lines = teach_poses(ros, ((0.25, -0.5), (1.0, 0.75)), '--out', str(out_path),
+                                 '--joints', 'j1,j2', cwd=str(work))
+    stick.rmdir()           # e.g. the drive was unplugged
+    err = finish(process)
+    assert process.returncode == 1, (err, lines)
+    saved = work / 'taught-2.yaml'
+    assert (f'{out_path} could not be written (No such file or directory): the poses are '
+            f'saved to {saved} instead') in err, err
+    assert_array_equal(TeachRecorder.load(saved).positions, [[0.25, -0.5], [1.0, 0.75]])
+    assert (work / 'taught.yaml').read_text() == 'an earlier file'
+
+
+@pytest.mark.parametrize('continuous', [False, True])
+def test_record_refuses_an_out_that_is_a_directory_before_recording(tmp_path, continuous):
+    folder = tmp_path / 'taught'
+    folder.mkdir()
+    mode = ['--continuous'] if continuous else []
+    done = subprocess.run(
+        teach_command('record', '--out', str(folder), *mode),
+        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120,
+        env=dict(os.environ))
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    example = folder / ('motion.yaml' if continuous else 'taught.yaml')
+    assert f"--out '{folder}' is a directory: give a file name, e.g. '{example}'" in \
+        done.stderr, done.stderr
+    assert list(folder.iterdir()) == []
+
+
 def test_play_to_the_node_reports_the_goal_accepted(ros, tmp_path):
     ros.start_node()   # TrajNode in ros.namespace, joints j1..j3
     path = manual_recorder([[0.2, -0.1, 0.1], [0.4, 0.2, -0.2]]).save(tmp_path / 't.yaml')

@@ -15,7 +15,10 @@ Usage::
 ``record`` subscribes to sensor_msgs/JointState and stores the current pose on every Enter
 (``--auto``: whenever the arm has been still, see :mod:`traj_node.tools.teach`); Ctrl-D,
 Ctrl-C or SIGTERM writes the file, a ``traj-plan`` request (``traj-plan plan taught.yaml`` plans
-it offline when it has limits, ``--max-*`` written into it). ``play``
+it offline when it has limits, ``--max-*`` written into it). An ``--out`` that is a directory
+or cannot be written is refused before any pose is taught; when the write fails at the end,
+the poses are saved in the working directory, else the temporary directory, and the path
+printed. ``play``
 publishes the taught poses as ONE trajectory_msgs/JointTrajectory goal on
 ``<namespace>/joint_goal`` with every ``time_from_start`` zero (the node times it from its limits,
 starting from its current state),
@@ -485,12 +488,10 @@ def run_record(args):
                                                      'max_jerk')
               if getattr(args, name) is not None} or None
     # Everything that can refuse the file is checked before the poses are taught: the
-    # settings, the limits (once the joints are known) and the output directory.
+    # settings, the limits (once the joints are known) and the output.
     if wanted is not None:
         TeachRecorder(wanted, **settings).limits_mapping(limits)
-    directory = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(directory):
-        raise InvalidInputError(f"--out '{args.out}': directory '{directory}' does not exist")
+    _check_out(args.out, 'taught.yaml', replaced=True)
     ros = _Ros('traj_teach_record', getattr(args, 'ros_args', None))
     taught = {'recorder': None, 'warned': set(), 'limits': limits}
 
@@ -568,16 +569,89 @@ def run_record(args):
     if recorder is None or not recorder.poses:
         print(f'{PROG}: no pose recorded; {args.out} not written', file=sys.stderr)
         return 1
+    limits = taught['limits']
+    if limits:
+        try:
+            recorder.to_request(args.method, limits=limits)
+        except InvalidInputError as error:
+            # The poses are never lost for their limits: written without them.
+            limits = None
+            print(f'{PROG}: written without --max-*: {error}', file=sys.stderr)
+
+    def write(path):
+        recorder.save(path, args.method, limits=limits)
+        print(f'{PROG}: wrote {len(recorder.poses)} poses to {path}', flush=True)
+
     try:
-        recorder.save(args.out, args.method, limits=taught['limits'])
-    except InvalidInputError as error:
-        if not taught['limits']:
-            raise
-        # The poses are never lost for their limits: written without them.
-        recorder.save(args.out, args.method)
-        print(f'{PROG}: written without --max-*: {error}', file=sys.stderr)
-    print(f'{PROG}: wrote {len(recorder.poses)} poses to {args.out}')
+        write(args.out)
+    except OSError as error:
+        return _save_poses_elsewhere(write, args.out, error)
     return 0
+
+
+def _check_out(out, example, *, replaced):
+    """
+    Refuse an ``--out`` that cannot be written, before anything is recorded.
+
+    ``replaced``: the file at ``out`` is written over (taught poses; it needs to be writable
+    when it exists, else its directory); otherwise a new file is written beside it (a
+    recording, under a free name: the directory must be writable). ``example`` is the file
+    name suggested for a directory. Run as root, every permission passes.
+    """
+    path = os.path.abspath(out)
+    directory = os.path.dirname(path)
+    if not os.path.isdir(directory):
+        raise InvalidInputError(f"--out '{out}': directory '{directory}' does not exist")
+    if os.path.isdir(path):
+        raise InvalidInputError(
+            f"--out '{out}' is a directory: give a file name, e.g. "
+            f"'{os.path.join(out, example)}'")
+    if replaced and os.path.exists(path):
+        if not os.access(path, os.W_OK):
+            raise InvalidInputError(f"--out '{out}' exists and is not writable")
+    elif not os.access(directory, os.W_OK | os.X_OK):
+        raise InvalidInputError(
+            f"--out '{out}': directory '{directory}' is not writable")
+
+
+def _fallback_paths(out, default_name):
+    """
+    Yield where to save what could not be written to ``out``.
+
+    The first free name of ``out``'s file name in the working directory, then in the
+    temporary directory (skipping ``out``'s own directory).
+    """
+    import tempfile
+
+    from ..tools.recording_files import free_path
+
+    name = os.path.basename(out) or default_name
+    for directory in (os.getcwd(), tempfile.gettempdir()):
+        if os.path.abspath(directory) != os.path.dirname(os.path.abspath(out)):
+            yield free_path(os.path.join(directory, name))
+
+
+def _save_poses_elsewhere(write, out, error):
+    """
+    Write the taught poses whose write to ``out`` failed; returns the exit status (1).
+
+    ``write(path)`` writes them (raising OSError); the file goes to the first of
+    :func:`_fallback_paths` that takes it, so that the poses are not lost when the
+    process ends.
+    """
+    tried = [f'{out}: {error.strerror or error}']
+    for path in _fallback_paths(out, 'taught.yaml'):
+        try:
+            write(path)
+        except OSError as failure:
+            tried.append(f'{path}: {failure.strerror or failure}')
+            continue
+        print(f'{PROG}: {out} could not be written ({error.strerror or error}): the poses are '
+              f'saved to {path} instead', file=sys.stderr)
+        return 1
+    print(f'{PROG}: the taught poses could not be saved anywhere: ' + '; '.join(tried),
+          file=sys.stderr)
+    return 1
 
 
 # -- continuous recording --------------------------------------------------------------------
@@ -844,9 +918,7 @@ def run_record_continuous(args):
         value = getattr(args, name)
         if value is not None:
             overrides.append(Parameter(name, value=[float(x) for x in np.atleast_1d(value)]))
-    directory = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(directory):
-        raise InvalidInputError(f"--out '{args.out}': directory '{directory}' does not exist")
+    _check_out(args.out, 'motion.yaml', replaced=False)
     stop = threading.Event()
     # SIGINT and SIGTERM only set the flag: the spin returns within one wait and the
     # recording is saved outside any callback; a second signal changes nothing.
@@ -915,16 +987,9 @@ def _save_elsewhere(node, out):
     It goes to the first free name of ``out``'s file name in the working directory, else in
     the temporary directory, so that the recording is not lost when the process ends.
     """
-    import tempfile
-
-    from ..tools.recording_files import free_path
-
-    name = os.path.basename(out) or 'recording.yaml'
     tried = []
-    for directory in (os.getcwd(), tempfile.gettempdir()):
-        if os.path.abspath(directory) == os.path.dirname(os.path.abspath(out)):
-            continue
-        path, message = node.stop(path=free_path(os.path.join(directory, name)))
+    for target in _fallback_paths(out, 'recording.yaml'):
+        path, message = node.stop(path=target)
         if path is not None:
             print(f'{PROG}: {message}', flush=True)
             print(f'{PROG}: {out} could not be written: the recording is saved to {path} '
