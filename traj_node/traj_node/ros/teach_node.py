@@ -596,7 +596,9 @@ def _check_out(out, example, *, replaced):
     ``replaced``: the file at ``out`` is written over (taught poses; it needs to be writable
     when it exists, else its directory); otherwise a new file is written beside it (a
     recording, under a free name: the directory must be writable). ``example`` is the file
-    name suggested for a directory. Run as root, every permission passes.
+    name suggested for a directory. The permissions are those of :func:`os.access` (for root
+    every one passes: the write at the end can still fail, and the data is then saved
+    elsewhere).
     """
     path = os.path.abspath(out)
     directory = os.path.dirname(path)
