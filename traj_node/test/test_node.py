@@ -282,6 +282,56 @@ def test_future_stamped_goal_during_motion_takes_over_at_its_stamp(ros):
     assert_allclose(positions[-1], [-0.2, 0.3, 0.0], atol=1e-9)
 
 
+@pytest.mark.parametrize('stamped', [False, True], ids=['now', 'future-stamp'])
+def test_a_goal_naming_some_joints_during_motion_lets_the_others_stop_never_turn_back(
+        ros, stamped):
+    """
+    Check that the joints a goal does not name hold where they come to rest.
+
+    j1 moves toward 0.9 when a goal naming only j2 comes (now, or stamped 0.3 s ahead): from
+    the switch j1 brakes to rest where its stop ends, and never turns back to where it was
+    when the goal came.
+    """
+    node = ros.start_node(setpoint_type='joint_trajectory')
+    start = len(ros.setpoints)
+    first = ros.next_status(ros.send(joint_goal(JOINTS, [[0.9, 0.0, 0.0]])))
+    assert first['state'] == 'accepted', first
+    ros.spin_until(lambda: ros.setpoints[-1].points[0].velocities[0] > 0.5, what='j1 moving')
+    stamp = node.get_clock().now().nanoseconds * 1e-9 + 0.3 if stamped else None
+    second = ros.next_status(ros.send(joint_goal(['j2'], [[0.4]], stamp=stamp)))
+    assert second['state'] == 'accepted', second
+    ros.wait_state(second['goal_id'], 'succeeded', timeout=5)
+    positions, velocities, accelerations, stamps = stream(ros, start)
+    assert (np.diff(positions[:, 0]) >= -1e-12).all(), 'j1 turned back'
+    assert positions[-1, 1] == pytest.approx(0.4, abs=1e-8)
+    assert positions[-1, 0] < 0.9  # stopped short of the first goal's target, at rest
+    assert abs(velocities[-1, 0]) < 1e-9
+    assert_continuous(positions, velocities, accelerations, stamps)
+
+
+def test_a_timed_goal_naming_some_joints_with_a_start_point_is_checked_on_those_joints(ros):
+    """
+    Check a start point at time 0 against the joints the goal names only.
+
+    While j1 moves a timed goal for j2 starts with j2's own position at 0: accepted, though
+    j1 is filled in where its stop ends, away from where it is; a j2 start point away from j2
+    is refused naming j2.
+    """
+    # j1's stop (from about 0.2 rad/s) ends further than max_resync_distance from it
+    ros.start_node(setpoint_type='joint_trajectory', max_resync_distance=0.002)
+    first = ros.next_status(ros.send(joint_goal(JOINTS, [[0.9, 0.0, 0.0]], times=[4.0])))
+    assert first['state'] == 'accepted', first
+    ros.spin_until(lambda: ros.setpoints[-1].points[0].velocities[0] > 0.2, what='j1 moving')
+    wrong = ros.next_status(ros.send(joint_goal(['j2'], [[0.3], [0.4]], times=[0.0, 2.0])))
+    assert wrong['state'] == 'rejected', wrong
+    assert wrong['reason'].startswith('points[0] is at time_from_start 0 (the start state), '
+                                      "but joint 'j2' is at 0.3 there"), wrong
+    second = ros.next_status(ros.send(joint_goal(['j2'], [[0.0], [0.4]], times=[0.0, 2.0])))
+    assert second['state'] == 'accepted', second
+    ros.wait_state(second['goal_id'], 'succeeded', timeout=5)
+    assert ros.setpoints[-1].points[0].positions[1] == pytest.approx(0.4, abs=1e-8)
+
+
 def test_multi_point_goal_timed_by_the_planner(ros):
     ros.start_node()
     goal = ros.next_status(ros.send(joint_goal(JOINTS, [[0.3, 0.0, 0.1], [0.0, 0.3, -0.1]])))

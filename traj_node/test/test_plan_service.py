@@ -112,6 +112,46 @@ def test_a_bad_start_names_its_field(ros):
                                 'entry) or none')
 
 
+def test_a_start_naming_a_joint_twice_and_a_stamp_an_hour_ahead_are_refused_as_goals_are(ros):
+    from sensor_msgs.msg import JointState
+
+    node = ros.start_node()
+    twice = ros.call(PlanTrajectory, 'traj_node/plan', request(
+        joint_goal(JOINTS, [[0.1, 0.2, 0.3]]),
+        start=JointState(name=['j1', 'j1'], position=[0.1, 0.3])))
+    assert (twice.success, twice.message) == (
+        False, "start.name has 'j1' twice: names must be unique")
+    stamp = node.get_clock().now().nanoseconds * 1e-9 + 7200.0
+    goal = joint_goal(JOINTS, [[0.1, 0.2, 0.3]], stamp=stamp)
+    late = ros.call(PlanTrajectory, 'traj_node/plan', request(goal))
+    assert not late.success
+    assert late.message.startswith('header.stamp is 7200 s in the future: at most 3600 s'), (
+        late.message)
+    executed = ros.next_status(ros.send(goal))  # the goal itself: the same refusal
+    assert (executed['state'], executed['reason']) == ('rejected', late.message)
+
+
+def test_a_plan_naming_some_joints_while_moving_holds_the_others_where_they_stop(ros):
+    """The joints the goal does not name end where the stop of the start state ends."""
+    from sensor_msgs.msg import JointState
+    from traj_node.core import OnlineGenerator, State
+    from traj_node.core.request import Limits
+
+    ros.start_node()
+    start = JointState(name=JOINTS, position=[0.2, 0.0, 0.0], velocity=[0.8, 0.0, 0.0])
+    response = ros.call(PlanTrajectory, 'traj_node/plan', request(
+        joint_goal(['j2'], [[0.4]]), method='ruckig', start=start))
+    assert response.success, response.message
+    stopper = OnlineGenerator(JOINTS, Limits.create(JOINTS, **LIMITS), 0.005, [0.2, 0, 0])
+    stop = stopper.stopping_trajectory(State(np.array([0.2, 0.0, 0.0]),
+                                             np.array([0.8, 0.0, 0.0]), np.zeros(3)))
+    rest = stop.at_time(stop.end_time)[0]
+    _, p, v, _ = knots(response)
+    np.testing.assert_allclose(p[-1], [rest[0], 0.4, 0.0], atol=1e-8)
+    assert (np.diff(p[:, 0]) >= -1e-12).all()  # j1 never turns back
+    assert rest[0] > 0.25
+
+
 def test_the_plan_starts_where_the_goal_would_from_fresh_joint_states(ros):
     """
     Check the start of an empty ``start`` against the topic's rule.

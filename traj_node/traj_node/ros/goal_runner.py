@@ -554,9 +554,7 @@ class GoalRunner:
         outside.
         """
         def prepare(state):
-            points = self._full_points(request, state.positions)
-            return self._start_time(request.start_stamp), without_start_point(
-                request.times, points, state.positions, self.config)
+            return self.start_time(request.start_stamp), self.goal_points(request, state)
 
         def build(state, config, payload):
             (positions, velocities, accelerations), times = payload
@@ -574,7 +572,8 @@ class GoalRunner:
         """
         Plan outside the lock, splice in under it (see the module docstring).
 
-        ``prepare(state)`` runs under the lock with the commanded state and returns
+        ``prepare(state)`` runs under the lock with the commanded state, and again with the
+        state at the switch time when moving (the state the plan starts from), and returns
         ``(start_time or None, payload)``; ``build(state, config, payload)`` runs outside it
         from the state the motion will start from and returns ``(trajectory (at rest at its
         end, checked), waypoints (a _Waypoints of N), waypoint_times (N,) on the trajectory's
@@ -638,6 +637,7 @@ class GoalRunner:
                     if start_time is not None and start_time > switch_time:
                         switch_time = start_time
                     state = self.generator.state_at(switch_time)
+                    payload = prepare(state)[1]  # the goal's points from where the plan starts
                 epoch, config = self._epoch, self.config
                 if switch_time is not None:
                     # After limits lowered mid-motion, a state they must brake back within is
@@ -750,6 +750,30 @@ class GoalRunner:
             goal = Goal(goal_id or self._new_id())
             return self._fire(goal, GoalEvent.FAIL, reason)
 
+    def goal_points(self, goal, state):
+        """
+        Return ``(points, times)`` of a joint goal planned from ``state``, over every joint.
+
+        ``points`` are (positions, velocities, accelerations) (N, n), without the goal's
+        start point (:func:`without_start_point`, checked on the joints it names). The joints
+        the goal does not name hold where they come to rest: at ``state``'s positions when it
+        is at rest, else where the jerk-limited stop from it ends (not where they were when
+        the goal came, which they would turn back to). Call under the lock: a moving state's
+        stop is planned with the generator's limits.
+        """
+        hold = state.positions
+        if max(np.abs(state.velocities).max(), np.abs(state.accelerations).max()) > 1e-9:
+            from ..core import OnlineGenerator  # a stop before any generator: one of its own
+
+            stopper = self.generator or OnlineGenerator(
+                self.config.joint_names, self.config.limits, self.config.period_s,
+                state.positions)
+            stop = stopper.stopping_trajectory(state)
+            hold = stop.at_time(stop.end_time)[0]
+        points = self._full_points(goal, hold)
+        named = np.isin(self.config.joint_names, list(goal.joint_names))
+        return without_start_point(goal.times, points, state.positions, self.config, named)
+
     def _full_points(self, goal, start_positions):
         """Return (N, n) positions/velocities/accelerations over every joint; others hold."""
         names = self.config.joint_names
@@ -786,8 +810,12 @@ class GoalRunner:
 
         return positions, full(goal.velocities), full(goal.accelerations)
 
-    def _start_time(self, stamp):
-        """Return the generator-clock start time of a future header stamp, else None (now)."""
+    def start_time(self, stamp):
+        """
+        Return the generator-clock start time of a future header stamp, else None (now).
+
+        InvalidInputError for a stamp more than MAX_START_DELAY_S ahead. Call under the lock.
+        """
         if not stamp:
             return None
         start = stamp - self.clock_offset
@@ -1337,7 +1365,7 @@ def _parse(goal):
         return None, f'internal error: {type(error).__name__}: {error}'
 
 
-def without_start_point(times, points, start_positions, config):
+def without_start_point(times, points, start_positions, config, named=None):
     """
     Return ``(points, times)`` of a goal without its start point, if it gives one.
 
@@ -1347,12 +1375,15 @@ def without_start_point(times, points, start_positions, config):
     and the motion starts from the commanded state. ``points`` are the goal's
     (positions, velocities, accelerations) over every joint, ``times`` its (N,) times or None.
     InvalidInputError when a joint of that point is further from the commanded state than
-    ``max_resync_distance`` (no motion can be at two places at 0).
+    ``max_resync_distance`` (no motion can be at two places at 0). ``named``: (n,) bool, the
+    joints the goal gives (default all); only those are checked, the others were filled in.
     """
     if times is None or times[0] > 0 or len(times) < 2:
         return points, times  # (a lone point at 0 is refused by the planner: no time to move)
     positions, velocities, accelerations = points
     gap = np.abs(positions[0] - start_positions)
+    if named is not None:
+        gap = np.where(named, gap, 0.0)
     j = int(np.argmax(gap))
     if gap[j] > config.max_resync_distance:
         raise InvalidInputError(

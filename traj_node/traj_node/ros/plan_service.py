@@ -22,7 +22,7 @@ import threading
 import numpy as np
 
 from .conversions import joint_goal_from_msg, trajectory_to_msg
-from .goal_runner import _plan_joint_job, without_start_point
+from .goal_runner import _plan_joint_job
 from .plan_executor import ProcessExecutor
 from ..core import InvalidInputError, State, TrajectoryError
 
@@ -71,8 +71,10 @@ class PlanService:
         goal = joint_goal_from_msg(request.goal, config.max_goal_points)
         state = self._start_state(request.start)
         runner = self.node.runner
-        points, times = without_start_point(
-            goal.times, runner._full_points(goal, state.positions), state.positions, config)
+        with runner.lock:
+            if runner.generator is not None:
+                runner.start_time(goal.start_stamp)  # refused as the goal would be
+            points, times = runner.goal_points(goal, state)
         method = request.method or (config.method if times is None else config.timed_method)
         positions, velocities, accelerations = points
         trajectory, _ = self._worker().run(_plan_joint_job, method, state, positions,
@@ -124,6 +126,8 @@ class PlanService:
                 raise InvalidInputError(
                     f"start.name[{k}] '{name}' is not a joint of this node (known: "
                     f"{', '.join(config.joint_names)})")
+            if names.count(name) > 1:
+                raise InvalidInputError(f"start.name has '{name}' twice: names must be unique")
             j = index[name]
             p[j] = start.position[k]
             v[j] = start.velocity[k] if len(start.velocity) else 0.0
