@@ -226,3 +226,35 @@ def test_diagnostics_measure_the_stream_on_simulated_time(ros):
     ros.spin_until(lambda: later(paused + 1.1), timeout=3, what='a report while paused')
     status, values = stream_status([m for t, m in reports if t > paused + 1.1][0])
     assert status.level == b'\x00' and status.message.startswith('streaming'), values
+
+
+def test_a_paused_simulation_ages_no_joint_states(ros):
+    """
+    Check that joint_states age in simulated time: /diagnostics calls them fresh while paused.
+
+    A reading arrives, then the simulation pauses (no /clock, no joint_states) for more than
+    the 0.5 s a reading stays fresh, of wall time: it is still as old as the simulated time
+    since it came, about 0, as the stream, the tolerance checks and the start state see it.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from conftest import publish_reading
+    from sensor_msgs.msg import JointState
+
+    node = start_sim_time_node(ros)
+    reports = []
+    ros.client.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: reports.append(
+        (time.monotonic(), msg)) if msg.status and msg.status[0].hardware_id
+        == node.get_fully_qualified_name() else None, 10)
+    clock = SimClock(ros, 100.0)
+    clock.run(0.1)
+    driver = ros.client.create_publisher(JointState, 'joint_states', 10)
+    publish_reading(ros, driver, JOINTS, [0.0, 0.0, 0.0])
+    clock.run(0.1)
+    paused = time.monotonic()
+    ros.spin_until(lambda: any(t > paused + 1.5 for t, _ in reports), timeout=4,
+                   what='a report 1.5 s into the pause')
+    msg = next(m for t, m in reports if t > paused + 1.5)
+    status = next(s for s in msg.status if s.name.endswith(': joint_states'))
+    values = {kv.key: kv.value for kv in status.values}
+    assert (status.level, status.message) == (b'\x00', 'fresh'), values
+    assert float(values['age (s)']) < 0.2, values

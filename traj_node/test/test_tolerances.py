@@ -6,6 +6,7 @@ The JTC rules for defaults and goal overrides, the messages, and how the runner 
 """
 
 import re
+import time
 import types
 
 from conftest import JOINTS, LIMITS
@@ -270,6 +271,36 @@ def test_joint_states_going_stale_abort_a_goal_with_a_path_tolerance_and_stop_th
             break
     assert not runner.moving
     assert abs(runner.generator.state.positions[0] - 0.8) > 0.3   # stopped on the way
+
+
+def test_joint_states_age_on_the_runners_clock_a_paused_simulation_aborts_nothing():
+    """
+    Check that freshness is judged on ``clock_s`` (simulated time under use_sim_time).
+
+    The clock stands still while the simulation is paused: readings taken before it are as
+    fresh after it, however much wall time passed, and the path-tolerance goal goes on to
+    succeed. Once that clock moves 0.6 s on without a reading, the goal is aborted.
+    """
+    runner, statuses = make_runner()
+    simulated = [100.0]
+    runner.clock_s = lambda: simulated[0]
+    measure(runner, [0.0, 0.0, 0.0])
+    tol = Tolerances.defaults(JOINTS, trajectory=[0.05] * 3)
+    status = submit(runner, checked_goal([0.8, -0.6, 0.5], tol))
+    for _ in range(20):
+        simulated[0] += runner.config.period_s
+        measure(runner, runner.step(0.0).positions)
+    paused = time.monotonic()
+    while time.monotonic() < paused + 0.6:  # 0.6 s of wall time, none of the simulation's
+        time.sleep(0.05)
+    simulated[0] += runner.config.period_s
+    setpoint = runner.step(0.0)
+    assert states(statuses, status.goal_id) == ['accepted', 'executing']
+    measure(runner, setpoint.positions)
+    simulated[0] += 0.6  # the simulation runs on, and no reading comes
+    runner.step(0.0)
+    assert states(statuses, status.goal_id) == ['accepted', 'executing', 'aborted']
+    assert 'the last one is 0.6' in statuses[-1].reason, statuses[-1].reason
 
 
 @pytest.mark.parametrize('goal_time', [0.0, 0.25])

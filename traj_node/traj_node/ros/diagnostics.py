@@ -219,7 +219,7 @@ class Diagnostics:
             running=running, streaming=self.streaming(),
             active_goal=None if active is None else active.goal_id,
             plan_times=tuple(t for end, t in list(runner.plan_times) if end > when),
-            joint_states_age=None if measured_at is None else now - measured_at,
+            joint_states_age=None if measured_at is None else runner.clock_s() - measured_at,
             joint_states_problem=runner.measurement_problem)
 
     def publish(self):

@@ -178,7 +178,11 @@ class GoalRunner:
         self.generator = None
         self.measured_positions = None   # (n,) last plausible joint_states, in config order
         self.measured_velocities = None  # (n,) their velocities, or None when not given
-        self.measured_at = None          # time.monotonic() when they arrived
+        self.measured_at = None          # clock_s() when they arrived
+        # The clock joint_states age on (s): the monotonic clock, or with simulated time the
+        # stream's own (ClockStreamer.clock_s: it stands still while the simulation is paused,
+        # as the readings and the motion do).
+        self.clock_s = time.monotonic
         self.measurement_problem = None  # why the last joint_states were refused, or None
         self._plausible = None           # (config, lower, upper): the plausible positions
         self._measurement_kind = None    # its (joint, rule): what is reported on a change
@@ -312,7 +316,7 @@ class GoalRunner:
             if problem is None:
                 self.measured_positions = measured
                 self.measured_velocities = speeds
-                self.measured_at = time.monotonic() - max(0.0, age_s)
+                self.measured_at = self.clock_s() - max(0.0, age_s)
             # Reported once per kind of problem (joint and rule), not once per message.
             changed = kind != self._measurement_kind
             self.measurement_problem, self._measurement_kind = problem, kind
@@ -362,7 +366,7 @@ class GoalRunner:
         not count). Changes nothing; call under the lock.
         """
         fresh = self.measured_positions is not None and (
-            time.monotonic() - self.measured_at <= JOINT_STATES_FRESH_S)
+            self.clock_s() - self.measured_at <= JOINT_STATES_FRESH_S)
         if self.moving or not fresh:
             return None
         if self.generator is not None:
@@ -414,7 +418,7 @@ class GoalRunner:
                 heard = ('nothing received' if self.measurement_problem is None else
                          f'nothing plausible received ({self.measurement_problem})')
             else:
-                heard = (f'the last message is {time.monotonic() - self.measured_at:.3g} s old '
+                heard = (f'the last message is {self.clock_s() - self.measured_at:.3g} s old '
                          f'(at most {JOINT_STATES_FRESH_S:g} s)')
             raise InvalidInputError(
                 f"no start state: {heard} on '{topic}' and initial_positions is not set")
@@ -1174,7 +1178,7 @@ class GoalRunner:
         Called under the lock; None when there are none (stale, refused or never received).
         """
         if self.measured_positions is None or (
-                time.monotonic() - self.measured_at > JOINT_STATES_FRESH_S):
+                self.clock_s() - self.measured_at > JOINT_STATES_FRESH_S):
             return None
         return self.measured_positions, self.measured_velocities, None
 
@@ -1183,7 +1187,7 @@ class GoalRunner:
         if self.measured_positions is None:
             heard = 'none plausible received'
         else:
-            heard = (f'the last one is {time.monotonic() - self.measured_at:.3g} s old, at '
+            heard = (f'the last one is {self.clock_s() - self.measured_at:.3g} s old, at '
                      f'most {JOINT_STATES_FRESH_S:g} s')
         return (f"no fresh joint_states on '{self.config.joint_states_topic}' to check "
                 f'{purpose} ({heard})')

@@ -254,6 +254,9 @@ class TrajNode(Node):
         # On /clock with use_sim_time (.sim_time), else on absolute monotonic deadlines.
         self.streamer = make_streamer(self, self.config.period_s, self._tick,
                                       self._on_tick_error, self.config.realtime_priority)
+        if getattr(self.streamer, 'ros_time', False):
+            # joint_states age in simulated time: a paused simulation ages none of them.
+            self.runner.clock_s = self.streamer.clock_s
         self.streamer.start()
         if self.streamer.scheduling_error:
             self.get_logger().warning(
