@@ -6,6 +6,7 @@ the method asked for; bad requests say which field; nothing moves.
 """
 
 import math
+import re
 
 from conftest import joint_goal, JOINTS, LIMITS, publish_reading
 import numpy as np
@@ -125,10 +126,13 @@ def test_a_start_naming_a_joint_twice_and_a_stamp_an_hour_ahead_are_refused_as_g
     goal = joint_goal(JOINTS, [[0.1, 0.2, 0.3]], stamp=stamp)
     late = ros.call(PlanTrajectory, 'traj_node/plan', request(goal))
     assert not late.success
-    assert late.message.startswith('header.stamp is 7200 s in the future: at most 3600 s'), (
-        late.message)
+    # 7200 s less the milliseconds since the stamp was taken
+    refusal = (r'header\.stamp is 7(200|199\.\d+) s in the future: at most 3600 s \(a stamp in '
+               r'another clock\?\)')
+    assert re.fullmatch(refusal, late.message), late.message
     executed = ros.next_status(ros.send(goal))  # the goal itself: the same refusal
-    assert (executed['state'], executed['reason']) == ('rejected', late.message)
+    assert executed['state'] == 'rejected'
+    assert re.fullmatch(refusal, executed['reason']), executed
 
 
 def test_a_plan_naming_some_joints_while_moving_holds_the_others_where_they_stop(ros):
