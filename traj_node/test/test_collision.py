@@ -196,6 +196,20 @@ def test_bad_scenes_are_rejected_naming_the_field(robot2, data, message):
         load_scene(data, robot2)
 
 
+@pytest.mark.parametrize('entry', [5, None, 'link1', {'link1': 'link2', 'base_link': 'x'}])
+def test_a_disable_collisions_entry_that_is_no_list_is_refused_naming_it(robot2, entry):
+    rule = 'must be a pair of names [a, b]: two links, or a link and an obstacle'
+    with pytest.raises(InvalidInputError, match=re.escape(
+            f'scene.disable_collisions[1] is {entry!r}: {rule}')):
+        load_scene({'disable_collisions': [['link1', 'base_link'], entry]}, robot2)
+    with pytest.raises(InvalidInputError, match=re.escape(
+            f'disable_collisions[0] is {entry!r}: {rule}')):
+        Scene(robot2, [], disable_collisions=[entry])
+    # a list and a tuple of two names are pairs
+    assert Scene(robot2, [], disable_collisions=[('link1', 'x')]).disable_collisions == {
+        frozenset(('link1', 'x'))}
+
+
 def _arm_along_x_with_ball(robot2, gap, padding):
     """
     Return the scene of the 2R arm and a ball ``gap`` beyond its tip.

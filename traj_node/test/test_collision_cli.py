@@ -84,6 +84,11 @@ def test_the_scene_file_is_relative_to_the_request(tmp_path):
     ({'robot': {'urdf': ROBOT['urdf']}}, [], 'robot.base_link is missing'),
     ({'scene': {'obstacles': [{'name': 'b', 'type': 'box'}]}}, [],
      r'scene\.obstacles\[0\]\.size is missing'),
+    ({'scene': {'disable_collisions': [5]}}, [],
+     re.escape('scene.disable_collisions[0] is 5: must be a pair of names [a, b]: two links, '
+               'or a link and an obstacle')),
+    ({'scene': {'disable_collisions': [None]}}, [],
+     re.escape('scene.disable_collisions[0] is None: must be a pair of names')),
     ({'method': 'collision_free', 'waypoints': [{'positions': [-1.2, 0.6]},
                                                 {'positions': [0.0, 0.0]}]}, [],
      r"waypoints\[1\] \(the goal\) is in collision: link 'link2' collides with obstacle "

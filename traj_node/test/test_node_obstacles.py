@@ -184,6 +184,30 @@ def test_a_scene_needs_the_robot_model():
         make_config(values)
 
 
+def test_a_node_whose_scene_file_has_a_bad_disable_collisions_entry_exits_2_naming_it(tmp_path):
+    import subprocess
+    import sys
+
+    import yaml
+
+    scene = tmp_path / 'scene.yaml'
+    scene.write_text('disable_collisions:\n  - 5\nobstacles:\n  - {name: block, type: box, '
+                     'size: [0.2, 0.2, 0.5], position: [0.75, 0.0, 0.0]}\n')
+    with open(URDF, encoding='utf-8') as stream:
+        urdf = stream.read()
+    parameters = tmp_path / 'parameters.yaml'
+    parameters.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'joint_names': JOINTS, 'initial_positions': START, 'robot_description': urdf,
+        'base_link': 'base_link', 'scene_file': str(scene), 'max_velocity': [2.0, 2.0],
+        'max_acceleration': [4.0, 4.0], 'max_jerk': [20.0, 20.0]}}}))
+    done = subprocess.run([sys.executable, '-m', 'traj_node.ros.node', '--ros-args',
+                           '--params-file', str(parameters)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert 'Traceback' not in done.stderr and done.stderr.strip().count('\n') == 0, done.stderr
+    assert 'scene.disable_collisions[0] is 5: must be a pair of names [a, b]' in done.stderr
+
+
 # A straight-down configuration, clear of the block; reached from START away from it.
 DOWN = [-1.5708, 0.0]
 

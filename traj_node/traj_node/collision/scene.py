@@ -209,6 +209,28 @@ def _non_negative(value, field):
     return number
 
 
+def disabled_pair(pair, robot, field):
+    """
+    Return the frozenset of a ``disable_collisions`` entry; raise InvalidInputError if bad.
+
+    An entry is a list (or tuple) of two names, at least one of them a link of ``robot``
+    (the other a link or an obstacle). ``field`` names the entry in the message.
+    """
+    rule = 'must be a pair of names [a, b]: two links, or a link and an obstacle'
+    # A bare name, a number, null or a mapping is no pair (list() of a mapping would take
+    # its keys, of a string its letters).
+    if not isinstance(pair, (list, tuple)):
+        raise InvalidInputError(f'{field} is {pair!r}: {rule}')
+    names = list(pair)
+    if len(names) != 2 or not all(isinstance(n, str) for n in names):
+        raise InvalidInputError(f'{field} is {pair!r}: {rule}')
+    if not any(robot.has_link(n) for n in names):
+        raise InvalidInputError(
+            f'{field} is {names}: at least one must be a robot link '
+            f"(links: {', '.join(robot.link_names)})")
+    return frozenset(names)
+
+
 class Scene:
     """
     The robot's geometry, the obstacles and the check settings (immutable).
@@ -241,18 +263,9 @@ class Scene:
                     'differ so that errors say which one collides')
             by_name[obstacle.name] = obstacle
         self._obstacles = by_name
-        pairs = []
-        for k, pair in enumerate(disable_collisions):
-            names = list(pair) if not isinstance(pair, str) else [pair]
-            if len(names) != 2 or not all(isinstance(n, str) for n in names):
-                raise InvalidInputError(
-                    f'disable_collisions[{k}] is {pair!r}: must be a pair of names [a, b]')
-            if not any(robot.has_link(n) for n in names):
-                raise InvalidInputError(
-                    f'disable_collisions[{k}] is {names}: at least one must be a robot link '
-                    f"(links: {', '.join(robot.link_names)})")
-            pairs.append(frozenset(names))
-        self.disable_collisions = frozenset(pairs)
+        self.disable_collisions = frozenset(
+            disabled_pair(pair, robot, f'disable_collisions[{k}]')
+            for k, pair in enumerate(disable_collisions))
         self._key = None
 
     # -- plain data ------------------------------------------------------------------------
@@ -441,6 +454,8 @@ def load_scene(source, robot, *, directory=None):
     disabled = data.get('disable_collisions') or []
     if not isinstance(disabled, list):
         raise InvalidInputError(f'scene.disable_collisions must be a list, got {disabled!r}')
+    for k, pair in enumerate(disabled):
+        disabled_pair(pair, robot, f'scene.disable_collisions[{k}]')
     return Scene(
         robot, [Obstacle.from_dict(o, f'scene.obstacles[{k}]', directory)
                 for k, o in enumerate(obstacles)],
