@@ -378,6 +378,70 @@ def test_a_resolution_finer_than_a_tenth_of_a_millimetre_is_refused(robot2, reso
     assert Scene(robot2, [], resolution=1e-4).resolution == 1e-4
 
 
+@pytest.mark.parametrize('obstacle, message', [
+    ({'type': 'sphere', 'radius': 0.1, 'position': [1e200, 0, 0]},
+     r'scene.obstacles[1].position[0] is 1e+200: every coordinate must be within +-1e+06 m'),
+    ({'type': 'box', 'size': [0.1, 2e6, 0.1]},
+     r'scene.obstacles[1].size[1] is 2e+06: must be at most 1e+06 m'),
+    ({'type': 'sphere', 'radius': 1e300}, 'scene.obstacles[1].radius[0] is 1e+300: must be at '
+                                          'most 1e+06 m'),
+    ({'type': 'cylinder', 'radius': 0.1, 'length': 1e7},
+     'scene.obstacles[1].length[0] is 1e+07: must be at most 1e+06 m'),
+])
+def test_obstacles_beyond_a_million_metres_are_refused_naming_the_field(robot2, obstacle,
+                                                                        message):
+    block = {'name': 'block', 'type': 'box', 'size': [0.2, 0.2, 0.5], 'position': [0.75, 0, 0]}
+    with pytest.raises(InvalidInputError, match=re.escape(message)):
+        load_scene({'obstacles': [block, dict(obstacle, name='far')]}, robot2)
+
+
+def test_norms_of_one_off_sizes_do_not_overflow():
+    vectors = np.array([[3e200, 4e200, 0.0], [0.0, 0.0, 0.0], [-3.0, 0.0, 4.0]])
+    assert_allclose(geometry.norm(vectors), [5e200, 0.0, 5.0], rtol=1e-15)
+    with np.errstate(over='ignore'):
+        assert np.isinf(np.linalg.norm(vectors[0]))  # what the squares of the components give
+
+
+def test_mesh_vertices_and_obstacle_poses_beyond_a_million_metres_are_refused(robot2, tmp_path):
+    trimesh = pytest.importorskip('trimesh')
+    trimesh.creation.box((0.2, 0.2, 0.5)).export(tmp_path / 'block.stl')
+    with pytest.raises(InvalidInputError, match=re.escape(
+            'scene.obstacles[0].scale[0] is 1e+08: must be at most 1e+06 m')):
+        load_scene({'obstacles': [{'name': 'm', 'type': 'mesh', 'file': 'block.stl',
+                                   'scale': [1e8, 1, 1]}]}, robot2, directory=str(tmp_path))
+    # a scale within the bound that carries the vertices beyond it
+    moved = trimesh.creation.box((0.2, 0.2, 0.5))
+    moved.apply_translation([5.0, 0, 0])
+    moved.export(tmp_path / 'moved.stl')
+    with pytest.raises(InvalidInputError, match=re.escape(
+            'scene.obstacles[0].file (' + str(tmp_path / 'moved.stl') + ') has vertex ')) as error:
+        load_scene({'obstacles': [{'name': 'm', 'type': 'mesh', 'file': 'moved.stl',
+                                   'scale': [1e6, 1, 1]}]}, robot2, directory=str(tmp_path))
+    assert 'every vertex coordinate must be within +-1e+06 m' in str(error.value)
+    far = np.eye(4)
+    far[0, 3] = -2e6
+    with pytest.raises(InvalidInputError, match=re.escape(
+            "obstacle 'ball' position[0] is -2e+06: every coordinate must be within +-1e+06 m")):
+        Obstacle('ball', geometry.sphere(0.1), far)
+
+
+def test_an_obstacle_a_million_metres_away_leaves_planning_and_checks_exact(robot2):
+    """At the bound the squared distances stay finite under the planner's raised FP errors."""
+    block = {'name': 'block', 'type': 'box', 'size': [0.2, 0.2, 0.5], 'position': [0.75, 0, 0]}
+    far = {'name': 'far', 'type': 'sphere', 'radius': 0.1, 'position': [-1e6, 1e6, 1e6]}
+    scene = load_scene({'obstacles': [block, far]}, robot2)
+    alone = load_scene({'obstacles': [block]}, robot2)
+    trajectory = plan(PlanRequest.create(
+        'collision_free', ['alpha', 'beta'], [{'positions': [-1.2, 0.6]},
+                                              {'positions': [1.2, -0.6]}],
+        LIMITS_2R, {'scene': scene, 'seed': 1}))
+    assert min_clearance(trajectory, scene).value > 0
+    with pytest.raises(CollisionError, match="link 'link2' collides with obstacle 'block'"):
+        check_collisions(straight_2r(), scene)
+    q = np.random.default_rng(2).uniform(-3, 3, (50, 2))
+    assert (scene.in_collision(q) == alone.in_collision(q)).all()
+
+
 # -- prismatic travel and the sweep bound -------------------------------------------------------
 def slider_urdf(upper):
     """Return a URDF: a yaw joint carrying a slider (travel 0 .. ``upper`` m), a 0.1 m bar."""

@@ -21,6 +21,10 @@ import numpy as np
 from ..core import finite_array, InvalidInputError
 
 SHAPE_KINDS = ('box', 'sphere', 'cylinder', 'mesh')
+# The largest size, and the largest |coordinate| of a mesh vertex, obstacle position or
+# padding, m: far beyond any robot's workspace, and small enough that the squared distances
+# of the checks stay finite (beyond ~1e154 m they overflow to inf).
+MAX_EXTENT = 1e6
 
 
 def require_fcl():
@@ -87,14 +91,14 @@ class Shape:
     def bounding_sphere(self):
         """``(centre (3,), radius)`` of a sphere that contains the shape, in its frame."""
         if self.kind == 'box':
-            return np.zeros(3), 0.5 * float(np.linalg.norm(self.dimensions))
+            return np.zeros(3), 0.5 * float(norm(self.dimensions))
         if self.kind == 'sphere':
             return np.zeros(3), self.dimensions[0]
         if self.kind == 'cylinder':
             radius, length = self.dimensions
             return np.zeros(3), float(np.hypot(radius, 0.5 * length))
         centre = 0.5 * (self.vertices.min(axis=0) + self.vertices.max(axis=0))
-        return centre, float(np.linalg.norm(self.vertices - centre, axis=1).max())
+        return centre, float(norm(self.vertices - centre).max())
 
     def covering_spheres(self, max_spheres=8):
         r"""
@@ -165,6 +169,38 @@ class Shape:
         return model
 
 
+def norm(vectors):
+    """
+    Return the Euclidean norms of ``vectors`` (..., 3) without overflow.
+
+    ``np.linalg.norm`` squares the components: beyond ~1e154 its result is inf. Here each
+    vector is first divided by its largest |component|. For one-off sizes, not the checks'
+    inner loops: there every coordinate is within :data:`MAX_EXTENT` of the base.
+    """
+    vectors = np.asarray(vectors, dtype=float)
+    scale = np.abs(vectors).max(axis=-1, keepdims=True)
+    unit = np.divide(vectors, scale, out=np.zeros_like(vectors), where=scale > 0)
+    return scale[..., 0] * np.sqrt(np.einsum('...i,...i->...', unit, unit))
+
+
+def within_extent(values, field, what='coordinate'):
+    """
+    Return ``values`` (a float array); raise InvalidInputError if one exceeds MAX_EXTENT.
+
+    The message names ``field``, the index, the value and the bound, e.g.
+    ``scene.obstacles[1].position[0] is 1e+200: every coordinate must be within +-1e+06 m``.
+    """
+    array = np.asarray(values, dtype=float)
+    beyond = ~(np.abs(array) <= MAX_EXTENT)
+    if beyond.any():
+        index = np.unravel_index(int(np.argmax(beyond)), array.shape) if array.ndim else ()
+        where = ''.join(f'[{k}]' for k in index)
+        raise InvalidInputError(
+            f'{field}{where} is {float(array[index]):g}: every {what} must be within '
+            f'+-{MAX_EXTENT:g} m')
+    return array
+
+
 def _positive(values, field, count):
     array = finite_array(values, field)
     if array.ndim == 0:
@@ -174,6 +210,10 @@ def _positive(values, field, count):
     if (array <= 0).any():
         k = int(np.argmax(array <= 0))
         raise InvalidInputError(f'{field}[{k}] is {array[k]}: must be > 0 (m)')
+    if (array > MAX_EXTENT).any():
+        k = int(np.argmax(array > MAX_EXTENT))
+        raise InvalidInputError(
+            f'{field}[{k}] is {array[k]:g}: must be at most {MAX_EXTENT:g} m')
     return array
 
 
@@ -196,6 +236,12 @@ def cylinder(radius, length, field='cylinder'):
 def mesh(vertices, triangles, source='', field='mesh'):
     """Return a triangle mesh: ``vertices`` (V, 3) m and ``triangles`` (F, 3) indices."""
     vertices = finite_array(vertices, f'{field}.vertices', shape=(None, 3))
+    beyond = ~(np.abs(vertices) <= MAX_EXTENT).all(axis=1)
+    if beyond.any():
+        k = int(np.argmax(beyond))
+        raise InvalidInputError(
+            f"{field} ({source or 'inline'}) has vertex {k} at {vertices[k].tolist()} m: "
+            f'every vertex coordinate must be within +-{MAX_EXTENT:g} m (is the scale right?)')
     triangles = np.asarray(triangles)
     if triangles.ndim != 2 or triangles.shape[1] != 3 or len(triangles) == 0:
         raise InvalidInputError(
@@ -207,8 +253,13 @@ def mesh(vertices, triangles, source='', field='mesh'):
     return Shape('mesh', (), vertices, triangles.astype(np.int64), source)
 
 
-def mesh_from_file(path, scale=(1.0, 1.0, 1.0), field='mesh'):
-    """Return a mesh read by ``trimesh`` from ``path`` (STL, OBJ, PLY, ...), scaled per axis."""
+def mesh_from_file(path, scale=(1.0, 1.0, 1.0), field='mesh', scale_field=None):
+    """
+    Return a mesh read by ``trimesh`` from ``path`` (STL, OBJ, PLY, ...), scaled per axis.
+
+    Messages name the file as ``field`` and the scale as ``scale_field`` (default
+    ``<field>.scale``).
+    """
     try:
         import trimesh
     except ImportError:
@@ -225,5 +276,5 @@ def mesh_from_file(path, scale=(1.0, 1.0, 1.0), field='mesh'):
         raise InvalidInputError(f"{field} file '{path}' holds no triangles")
     if np.ndim(scale) == 0:
         scale = [scale] * 3
-    factors = _positive(scale, f'{field}.scale', 3)
+    factors = _positive(scale, scale_field or f'{field}.scale', 3)
     return mesh(np.asarray(loaded.vertices) * factors, np.asarray(loaded.faces), path, field)

@@ -80,7 +80,7 @@ def _shape_of(urdf_geometry, link, directory):
     if isinstance(urdf_geometry, model.Mesh):
         path = resolve_mesh_path(urdf_geometry.filename, directory, link)
         scale = urdf_geometry.scale if urdf_geometry.scale is not None else 1.0
-        return geometry.mesh_from_file(path, scale, f'{field} mesh')
+        return geometry.mesh_from_file(path, scale, f'{field} mesh', f'{field} mesh scale')
     raise InvalidInputError(
         f'{field} has geometry {type(urdf_geometry).__name__}: only box, sphere, cylinder '
         'and mesh are supported')

@@ -39,7 +39,8 @@ Scene YAML (:func:`load_scene`; every key optional)::
       - {name: part, type: mesh, file: part.stl, scale: [0.001, 0.001, 0.001]}
 
 Shapes are centred on their pose (a cylinder's axis is its z); a mesh file is relative to
-the scene file and needs ``trimesh``.
+the scene file and needs ``trimesh``. Sizes and every coordinate of a position
+or a mesh vertex are at most :data:`~.geometry.MAX_EXTENT` (1e6 m) in magnitude.
 
 A :class:`Scene` is immutable and pickles as plain data (no fcl objects), so it crosses into
 the node's planning worker; its fcl objects are built on first use and kept per process,
@@ -113,6 +114,9 @@ class Obstacle:
         self.name = name
         self.shape = shape
         self.pose = np.eye(4) if pose is None else np.asarray(pose, dtype=float)
+        if self.pose.shape != (4, 4) or not np.isfinite(self.pose).all():
+            raise InvalidInputError(f"obstacle '{name}' has a pose that is not a finite (4, 4)")
+        geometry.within_extent(self.pose[:3, 3], f"obstacle '{name}' position")
 
     def __getstate__(self):
         return self.name, self.shape, self.pose
@@ -155,7 +159,8 @@ class Obstacle:
             path = str(data['file'])
             if not os.path.isabs(path):
                 path = os.path.join(directory or os.getcwd(), path)
-            shape = geometry.mesh_from_file(path, data.get('scale', 1.0), f'{field}.file')
+            shape = geometry.mesh_from_file(path, data.get('scale', 1.0), f'{field}.file',
+                                            f'{field}.scale')
         return cls(name, shape, pose_from_dict(data, field))
 
     def to_dict(self):
@@ -182,7 +187,9 @@ def pose_from_dict(data, field):
 
     T = np.eye(4)
     if data.get('position') is not None:
-        T[:3, 3] = finite_array(data['position'], f'{field}.position', shape=(3,))
+        T[:3, 3] = geometry.within_extent(
+            finite_array(data['position'], f'{field}.position', shape=(3,)),
+            f'{field}.position')
     if data.get('orientation') is not None and data.get('rpy') is not None:
         raise InvalidInputError(f'{field} gives orientation and rpy: give one of them')
     if data.get('orientation') is not None:
