@@ -378,6 +378,32 @@ def test_a_resolution_finer_than_a_tenth_of_a_millimetre_is_refused(robot2, reso
     assert Scene(robot2, [], resolution=1e-4).resolution == 1e-4
 
 
+@pytest.mark.parametrize('resolution', [0.11, 5])
+def test_a_resolution_coarser_than_a_tenth_of_a_metre_is_refused(robot2, resolution):
+    # 5 (meant as 5 mm) would check the straight 2R line through the block in 10 checks and
+    # pass it
+    with pytest.raises(InvalidInputError, match=re.escape(
+            f'resolution is {resolution:g}: must be at most 0.1 m (the largest move of any '
+            'robot point between two checks, in metres: 5 mm is 0.005)')):
+        load_scene({'resolution': resolution}, robot2)
+    assert Scene(robot2, [], resolution=0.1).resolution == 0.1
+
+
+def test_too_many_checks_from_a_huge_padding_name_the_padding(robot2):
+    # link2 folded over the base is the only self pair: ignored, nothing collides
+    scene = Scene(robot2, [], padding=5000.0, disable_collisions=[['base_link', 'link2']])
+    with pytest.raises(InvalidInputError, match=(
+            r'^the trajectory needs 4\.2\d+e\+06 collision checks at resolution 0\.005 m \(more '
+            r'than 2000000\): its robot points travel up to 2\.11\d+e\+04 m, 3\.5\d+ m without '
+            r'the padding: padding 5000 m is too large \(it lengthens the lever arm of every '
+            r'joint by as much\)$')):
+        check_times(straight_2r(), scene)
+    # without the padding the same motion needs few checks
+    assert len(check_times(straight_2r(), Scene(robot2, []))) < 2000
+    with pytest.raises(InvalidInputError, match=r'^padding is 1e\+07: must be at most 1e\+06 m$'):
+        Scene(robot2, [], padding=1e7)
+
+
 @pytest.mark.parametrize('obstacle, message', [
     ({'type': 'sphere', 'radius': 0.1, 'position': [1e200, 0, 0]},
      r'scene.obstacles[1].position[0] is 1e+200: every coordinate must be within +-1e+06 m'),

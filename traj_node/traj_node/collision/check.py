@@ -108,22 +108,43 @@ def check_times(trajectory, scene, resolution=None, joint_names=None):
     columns = _columns(trajectory, scene)
     engine = scene.engine
     speeds = speed_bounds(trajectory)
-    arms = engine.lever_arms
+    arms, travel = engine.lever_arms, None
     if engine.has_prismatic:  # the travel the trajectory really has, beyond the URDF's too
-        arms = engine.lever_arms_within(position_bounds(trajectory, speeds)[columns])
+        travel = position_bounds(trajectory, speeds)[columns]
+        arms = engine.lever_arms_within(travel)
     sweep_rate = speeds[:, columns] @ arms                                   # (K,) m/s
     h = np.diff(trajectory.breaks)
-    steps = np.maximum(1, np.ceil(h * sweep_rate / resolution)).astype(np.int64)
-    total = int(steps.sum()) + 1
-    if total > MAX_SAMPLES:
-        raise InvalidInputError(
-            f'the trajectory needs {total} collision checks at resolution {resolution} m '
-            f'(more than {MAX_SAMPLES}): use a coarser resolution')
+    sweeps = h * sweep_rate                                                  # (K,) m
+    steps = np.maximum(1.0, np.ceil(sweeps / resolution))
+    total = float(steps.sum()) + 1.0  # a float first: an inf or huge count has no int64
+    if not total <= MAX_SAMPLES:
+        raise InvalidInputError(_too_many_checks(
+            total, resolution, float(sweeps.sum()),
+            float((h * (speeds[:, columns] @ scene.robot.lever_arms(0.0, travel))).sum()),
+            scene.padding))
+    steps = steps.astype(np.int64)
+    total = int(total)
     segment = np.repeat(np.arange(len(h)), steps)
     first = np.repeat(np.cumsum(steps) - steps, steps)
     fraction = (np.arange(total - 1) - first) / steps[segment]
     times = trajectory.breaks[segment] + fraction * h[segment]
     return np.append(times, trajectory.breaks[-1])
+
+
+def _too_many_checks(total, resolution, sweep, unpadded, padding):
+    """
+    Return why a trajectory needs more than :data:`MAX_SAMPLES` checks, naming the cause.
+
+    ``sweep`` (m) bounds how far the robot's points travel along it, ``unpadded`` the same
+    without the padding. Where the padding makes most of the sweep (it lengthens every lever
+    arm), the padding is what is too large, not the resolution too fine.
+    """
+    head = (f'the trajectory needs {total:.4g} collision checks at resolution {resolution:g} m '
+            f'(more than {MAX_SAMPLES}): its robot points travel up to {sweep:.4g} m')
+    if sweep - unpadded > unpadded:
+        return (f'{head}, {unpadded:.4g} m without the padding: padding {padding:g} m is too '
+                'large (it lengthens the lever arm of every joint by as much)')
+    return f'{head}: use a coarser resolution, or split the motion'
 
 
 def _columns(trajectory, scene):

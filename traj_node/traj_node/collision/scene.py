@@ -25,6 +25,7 @@ Scene YAML (:func:`load_scene`; every key optional)::
     frame: base_link            # obstacles are in the robot's base_link (checked when given)
     padding: 0.01               # m, grows every robot collision shape (default 0)
     resolution: 0.005           # m, largest move of any robot point between two checks
+                                # (1e-4 to 0.1)
     disable_collisions:         # pairs never checked: two links, or a link and an obstacle
       - [link1, link3]
       - [base_link, table]
@@ -39,7 +40,7 @@ Scene YAML (:func:`load_scene`; every key optional)::
       - {name: part, type: mesh, file: part.stl, scale: [0.001, 0.001, 0.001]}
 
 Shapes are centred on their pose (a cylinder's axis is its z); a mesh file is relative to
-the scene file and needs ``trimesh``. Sizes and every coordinate of a position
+the scene file and needs ``trimesh``. Sizes, the padding and every coordinate of a position
 or a mesh vertex are at most :data:`~.geometry.MAX_EXTENT` (1e6 m) in magnitude.
 
 A :class:`Scene` is immutable and pickles as plain data (no fcl objects), so it crosses into
@@ -63,6 +64,9 @@ DEFAULT_RESOLUTION = 0.005
 # The finest resolution a scene takes, m: a C-space segment of a metre is then checked in
 # 1e4 steps (a resolution of 1e-9 m made one segment check take hours).
 MIN_RESOLUTION = 1e-4
+# The coarsest, m: between two checks 0.1 m of any robot point's travel goes unseen already
+# (a resolution of 5, meant as 5 mm, let a trajectory through an obstacle pass in 10 checks).
+MAX_RESOLUTION = 0.1
 # A scene source ending so is a file name (else YAML text, unless such a file exists).
 SCENE_SUFFIXES = ('.yaml', '.yml', '.json')
 SCENE_KEYS = ('frame', 'padding', 'resolution', 'disable_collisions', 'obstacles')
@@ -203,7 +207,7 @@ def pose_from_dict(data, field):
     return T
 
 
-def _non_negative(value, field):
+def _non_negative(value, field, upper):
     # YAML's true / false are no lengths (float() would take them as 1 and 0), nor text.
     if isinstance(value, (bool, np.bool_, str, bytes)):
         raise InvalidInputError(f'{field} is {value!r}: must be a number (m)')
@@ -213,6 +217,8 @@ def _non_negative(value, field):
         raise InvalidInputError(f'{field} is {value!r}: must be a number (m)') from None
     if not math.isfinite(number) or number < 0:
         raise InvalidInputError(f'{field} is {value!r}: must be a finite number >= 0 (m)')
+    if number > upper:
+        raise InvalidInputError(f'{field} is {number:g}: must be at most {upper:g} m')
     return number
 
 
@@ -244,9 +250,10 @@ class Scene:
 
     :param robot: a :class:`~traj_node.collision.robot.RobotGeometry`.
     :param obstacles: :class:`Obstacle` s with unique names.
-    :param padding: m >= 0 grown onto every robot shape.
-    :param resolution: m >= :data:`MIN_RESOLUTION`, the largest move of any robot point
-        between two checks of a trajectory or a C-space segment.
+    :param padding: m >= 0 grown onto every robot shape, at most
+        :data:`~.geometry.MAX_EXTENT`.
+    :param resolution: m from :data:`MIN_RESOLUTION` to :data:`MAX_RESOLUTION`, the largest
+        move of any robot point between two checks of a trajectory or a C-space segment.
     :param disable_collisions: pairs ``(a, b)`` never checked: two link names, or a link
         and an obstacle name (the obstacle need not exist yet: markers may add it later).
     """
@@ -254,11 +261,16 @@ class Scene:
     def __init__(self, robot, obstacles=(), *, padding=0.0, resolution=DEFAULT_RESOLUTION,
                  disable_collisions=()):
         self.robot = robot
-        self.padding = _non_negative(padding, 'padding')
-        self.resolution = _non_negative(resolution, 'resolution')
+        self.padding = _non_negative(padding, 'padding', geometry.MAX_EXTENT)
+        self.resolution = _non_negative(resolution, 'resolution', math.inf)
         if self.resolution < MIN_RESOLUTION:
             raise InvalidInputError(f'resolution is {self.resolution:g}: must be at least '
                                     f'{MIN_RESOLUTION:g} m')
+        if self.resolution > MAX_RESOLUTION:
+            raise InvalidInputError(
+                f'resolution is {self.resolution:g}: must be at most {MAX_RESOLUTION:g} m '
+                '(the largest move of any robot point between two checks, in metres: 5 mm '
+                'is 0.005)')
         by_name = OrderedDict()
         for obstacle in obstacles:
             if obstacle.name in by_name:
