@@ -468,6 +468,65 @@ def test_an_obstacle_a_million_metres_away_leaves_planning_and_checks_exact(robo
     assert (scene.in_collision(q) == alone.in_collision(q)).all()
 
 
+def _far_spheres(count):
+    """``count`` 5 mm spheres on the x axis from 5 m out, beyond the 2R arm's reach."""
+    obstacles = []
+    for i in range(count):
+        pose = np.eye(4)
+        pose[0, 3] = 5.0 + 0.01 * i
+        obstacles.append(Obstacle(f'm/{i}', geometry.sphere(0.005), pose))
+    return obstacles
+
+
+def test_a_thousand_obstacles_check_in_bounded_memory(robot2):
+    """One check of 1520 configurations: its broad phase goes in batches of ~16 MB tables."""
+    import tracemalloc
+
+    from traj_node.collision.engine import BATCH_FLOATS
+
+    # link2 folded over the base ignored: the nearest pair is a link and a sphere
+    scene = Scene(robot2, _far_spheres(1000), disable_collisions=[['base_link', 'link2']])
+    engine = scene.engine
+    assert engine.batch * (engine.n_elements * 1000 + 3 * engine.n_pairs) <= BATCH_FLOATS
+    trajectory = plan(PlanRequest.create(
+        'ruckig', ['alpha', 'beta'], [{'positions': [-2.5, 2.0]}, {'positions': [2.5, -2.0]}],
+        LIMITS_2R))
+    tracemalloc.start()
+    try:
+        assert check_collisions(trajectory, scene) == 1520
+        nearest = min_clearance(trajectory, scene)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert 3.9 < nearest.value < 4.0 and nearest.contact.obstacle == 'm/0'
+    # one pass over the 1520 configurations held 150 MB of tables
+    assert peak < 50e6, f'{peak / 1e6:.0f} MB'
+
+
+def test_batches_of_configurations_give_the_results_of_one_pass(scene6):
+    engine = scene6.engine
+    q = np.random.default_rng(4).uniform(-np.pi, np.pi, (300, 6))
+    batch = engine.batch
+    assert batch >= len(q)  # the arm's table scene: one batch
+    whole = (engine.first_collision(q), engine.collision_mask(q), engine.clearances(q),
+             engine.clearances(q, scaled=True, cap=0.05), engine.lower_bounds(q),
+             engine.all_clear(q[:40], 0.01), engine.all_clear(q[~engine.collision_mask(q)], 0.0))
+    try:
+        engine.batch = 7
+        batched = (engine.first_collision(q), engine.collision_mask(q), engine.clearances(q),
+                   engine.clearances(q, scaled=True, cap=0.05), engine.lower_bounds(q),
+                   engine.all_clear(q[:40], 0.01),
+                   engine.all_clear(q[~engine.collision_mask(q)], 0.0))
+    finally:
+        engine.batch = batch
+    assert whole[0] == batched[0] and whole[0] is not None
+    assert (whole[1] == batched[1]).all() and 0 < whole[1].sum() < len(q)
+    for k in (2, 3):
+        assert (whole[k][0] == batched[k][0]).all() and whole[k][1] == batched[k][1]
+    assert (whole[4] == batched[4]).all()
+    assert whole[5:] == batched[5:] == (False, True)
+
+
 # -- prismatic travel and the sweep bound -------------------------------------------------------
 def slider_urdf(upper):
     """Return a URDF: a yaw joint carrying a slider (travel 0 .. ``upper`` m), a 0.1 m bar."""

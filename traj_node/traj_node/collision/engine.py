@@ -21,6 +21,12 @@ touch; fcl's exact distance is asked only for the others, in the order of their 
 only as far as the question needs (any contact; the smallest clearance; a clearance above
 a cap).
 
+**Memory.** The broad phase's tables are (configurations x pairs): with :math:`E` robot
+elements and :math:`O` obstacles a configuration costs about :math:`E \cdot O` floats (4000
+obstacles made one check of 2048 configurations take over 500 MB). The queries therefore go
+through the configurations in batches of :attr:`Engine.batch` rows, sized so that a batch's
+tables hold about :data:`BATCH_FLOATS` floats; the results are those of one pass.
+
 **Threads.** fcl measures a pair at the poses its objects were last moved to, so each thread
 has its own robot objects (:meth:`Engine._placement`; the geometries and the obstacles, which
 never move, are shared): two threads checking with one engine, e.g. a plan in the node's
@@ -33,6 +39,9 @@ import numpy as np
 
 from . import geometry
 from ..core import InvalidInputError
+
+# Floats of broad-phase tables per batch of configurations (8 bytes each: 16 MB).
+BATCH_FLOATS = 1 << 21
 
 
 class _Placement:
@@ -133,6 +142,13 @@ class Engine:
         self.combo_start = np.array(starts, dtype=int)
         self.combo_radii = self.sphere_radii[self.combo_s] + self.sphere_radii[self.combo_u]
         self._request = fcl.DistanceRequest()
+        # Floats per configuration of the broad phase: element poses (16 per sphere), sphere
+        # centres, the element x obstacle table, the pair bounds (three arrays) and the
+        # sphere pairs of the link pairs.
+        per_row = (16 * self.n_elements + 19 * len(self.sphere_radii)
+                   + self.n_elements * len(obstacles) + 3 * len(self.first)
+                   + 4 * len(self.combo_s))
+        self.batch = max(1, BATCH_FLOATS // max(1, per_row))
         arms = robot.lever_arms(scene.padding)
         if not np.isfinite(arms).all():
             j = int(np.argmax(~np.isfinite(arms)))
@@ -239,6 +255,12 @@ class Engine:
     def _transforms(self, q):
         return self.robot.element_transforms(np.atleast_2d(q))
 
+    def _batches(self, q):
+        """Yield ``(first row, element transforms)`` of ``q`` (T, n) in :attr:`batch` rows."""
+        q = np.atleast_2d(q)
+        for start in range(0, len(q), self.batch):
+            yield start, self._transforms(q[start:start + self.batch])
+
     def _collisions(self, q):
         """
         Yield ``(sample index, pair, clearance)`` of each colliding configuration of ``q``.
@@ -249,16 +271,16 @@ class Engine:
         """
         if self.n_pairs == 0:
             return
-        transforms = self._transforms(q)
-        bounds = self.bounds(transforms)
-        placed = self._placement()
-        for t in np.flatnonzero((bounds <= 0).any(axis=1)):
-            candidates = np.flatnonzero(bounds[t] <= 0)
-            for k in candidates[np.argsort(bounds[t, candidates])]:
-                clearance = self._clearance(transforms, t, k, placed)
-                if clearance <= 0:
-                    yield int(t), k, clearance
-                    break
+        for start, transforms in self._batches(q):
+            bounds = self.bounds(transforms)
+            placed = self._placement()
+            for t in np.flatnonzero((bounds <= 0).any(axis=1)):
+                candidates = np.flatnonzero(bounds[t] <= 0)
+                for k in candidates[np.argsort(bounds[t, candidates])]:
+                    clearance = self._clearance(transforms, t, k, placed)
+                    if clearance <= 0:
+                        yield start + int(t), k, clearance
+                        break
 
     def first_collision(self, q):
         """
@@ -291,15 +313,16 @@ class Engine:
         contacts = [None] * count
         if self.n_pairs == 0:
             return values, contacts
-        transforms = self._transforms(q)
         scale = self.movers if scaled else np.ones(self.n_pairs)
-        bounds = self.bounds(transforms) / scale
-        order = np.argsort(bounds, axis=1)
-        placed = self._placement()
-        for t in range(count):
-            best, pair = self._smallest(transforms, t, bounds[t], order[t], scale, cap, placed)
-            values[t] = best
-            contacts[t] = self.pair_contact(pair, best * scale[pair])
+        for start, transforms in self._batches(q):
+            bounds = self.bounds(transforms) / scale
+            order = np.argsort(bounds, axis=1)
+            placed = self._placement()
+            for t in range(len(transforms)):
+                best, pair = self._smallest(transforms, t, bounds[t], order[t], scale, cap,
+                                            placed)
+                values[start + t] = best
+                contacts[start + t] = self.pair_contact(pair, best * scale[pair])
         return values, contacts
 
     def _smallest(self, transforms, t, bounds, order, scale, cap, placed):
@@ -357,25 +380,26 @@ class Engine:
         """
         Return whether every configuration of ``q`` (T, n) clears ``margin``.
 
-        Each must have a (scaled) clearance above ``margin``: one broad phase for all of them,
-        then fcl on the undecided (sample, pair) candidates, the most doubtful (smallest
-        bound) first, stopping at the first that fails.
+        Each must have a (scaled) clearance above ``margin``: one broad phase for all of them
+        (per batch of :attr:`batch` rows), then fcl on the undecided (sample, pair)
+        candidates, the most doubtful (smallest bound) first, stopping at the first that
+        fails.
         """
         if self.n_pairs == 0:
             return True
-        transforms = self._transforms(q)
-        bounds = self.bounds(transforms)
         scale = self.movers if scaled else np.ones(self.n_pairs)
-        if scaled:
-            bounds = bounds / scale
-        rows, pairs = np.nonzero(bounds <= margin)
-        if len(rows) == 0:
-            return True
-        placed = self._placement()
-        for k in np.argsort(bounds[rows, pairs], kind='stable'):
-            t, pair = int(rows[k]), int(pairs[k])
-            if self._clearance(transforms, t, pair, placed) / scale[pair] <= margin:
-                return False
+        for _, transforms in self._batches(q):
+            bounds = self.bounds(transforms)
+            if scaled:
+                bounds = bounds / scale
+            rows, pairs = np.nonzero(bounds <= margin)
+            if len(rows) == 0:
+                continue
+            placed = self._placement()
+            for k in np.argsort(bounds[rows, pairs], kind='stable'):
+                t, pair = int(rows[k]), int(pairs[k])
+                if self._clearance(transforms, t, pair, placed) / scale[pair] <= margin:
+                    return False
         return True
 
     def lower_bounds(self, q, scaled=True):
@@ -386,7 +410,10 @@ class Engine:
         """
         if self.n_pairs == 0:
             return np.full(len(np.atleast_2d(q)), np.inf)
-        bounds = self.bounds(self._transforms(q))
-        if scaled:
-            bounds = bounds / self.movers
-        return bounds.min(axis=1)
+        lowest = []
+        for _, transforms in self._batches(q):
+            bounds = self.bounds(transforms)
+            if scaled:
+                bounds = bounds / self.movers
+            lowest.append(bounds.min(axis=1))
+        return np.concatenate(lowest)
