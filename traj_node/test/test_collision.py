@@ -478,6 +478,22 @@ def _far_spheres(count):
     return obstacles
 
 
+def test_a_scene_holds_at_most_a_thousand_obstacles(robot2):
+    from traj_node.collision.scene import MAX_OBSTACLES
+
+    assert MAX_OBSTACLES == 1000
+    assert len(Scene(robot2, _far_spheres(1000)).obstacles) == 1000
+    with pytest.raises(InvalidInputError, match=re.escape(
+            'the scene has 1001 obstacles: at most 1000 (every check compares each robot '
+            'shape with each obstacle)')):
+        Scene(robot2, _far_spheres(1001))
+    entries = [{'name': f'b{i}', 'type': 'sphere', 'radius': 0.01, 'position': [5, 0, i]}
+               for i in range(1001)]
+    with pytest.raises(InvalidInputError, match=re.escape(
+            'scene.obstacles has 1001 entries: at most 1000')):
+        load_scene({'obstacles': entries}, robot2)
+
+
 def test_a_thousand_obstacles_check_in_bounded_memory(robot2):
     """One check of 1520 configurations: its broad phase goes in batches of ~16 MB tables."""
     import tracemalloc

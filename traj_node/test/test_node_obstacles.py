@@ -112,6 +112,70 @@ def test_markers_change_what_the_node_accepts(ros):
     ros.wait_state(home['goal_id'], 'succeeded', timeout=10)
 
 
+def marker(ns, marker_id, position, quaternion=(0.0, 0.0, 0.0, 1.0), scale=(0.1, 0.1, 0.1),
+           kind=1):
+    """Return an ADD marker in base_link: a CUBE unless ``kind`` says otherwise."""
+    from visualization_msgs.msg import Marker
+
+    message = Marker(action=Marker.ADD, ns=ns, id=marker_id, type=kind)
+    message.header.frame_id = 'base_link'
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = position
+    orientation = message.pose.orientation
+    orientation.x, orientation.y, orientation.z, orientation.w = quaternion
+    message.scale.x, message.scale.y, message.scale.z = scale
+    return message
+
+
+def test_a_marker_that_fails_in_any_other_way_is_refused_by_name_alone():
+    """apply_markers: a marker whose fields break the conversion is one refusal."""
+    from types import SimpleNamespace
+
+    from traj_node.collision import load_scene, RobotGeometry
+    from traj_node.ros.obstacles import apply_markers
+
+    scene = load_scene(SCENE, RobotGeometry.from_urdf(URDF, 'base_link', JOINTS))
+    broken = SimpleNamespace(ns='m', id=2, action=0, type=1, header=marker('m', 2, (0, 0, 0)).header,
+                             scale=SimpleNamespace(x='wide', y=0.1, z=0.1))
+    changed, refusals = apply_markers(
+        scene, [marker('m', 1, (0.5, 0, 0)), broken, marker('m', 3, (-0.5, 0, 0))], 'base_link')
+    assert changed.obstacle_names == ['block', 'm/1', 'm/3']
+    assert refusals == ["marker 'm/2' cannot be applied: ValueError: could not convert string "
+                        "to float: 'wide'"]
+
+
+def test_one_marker_array_builds_one_scene_and_the_obstacle_count_is_capped(monkeypatch):
+    from traj_node.collision import load_scene, RobotGeometry, Scene
+    from traj_node.ros.obstacles import apply_markers
+    from visualization_msgs.msg import Marker
+
+    scene = load_scene(SCENE, RobotGeometry.from_urdf(URDF, 'base_link', JOINTS))
+    builds = []
+    init = Scene.__init__
+
+    def counted(self, *args, **kwargs):
+        builds.append(1)
+        init(self, *args, **kwargs)
+
+    monkeypatch.setattr(Scene, '__init__', counted)
+    array = [marker('m', i, (5.0 + 0.01 * i, 0.0, 0.0)) for i in range(1001)]
+    delete = Marker(action=Marker.DELETE, ns='m', id=3)
+    changed, refusals = apply_markers(scene, array + [delete, marker('m', 1001, (4, 0, 0))],
+                                      'base_link')
+    assert len(builds) == 1
+    # the block and 999 markers make 1000; m/999 and m/1000 are refused, then DELETE m/3
+    # frees a place for m/1001
+    names = changed.obstacle_names
+    assert len(names) == 1000 and names[:3] == ['block', 'm/0', 'm/1'] and names[-1] == 'm/1001'
+    assert 'm/3' not in names and 'm/999' not in names
+    assert refusals == [
+        f"marker 'm/{i}' would be obstacle 1001: the scene holds at most 1000 (delete some "
+        'first)' for i in (999, 1000)]
+    # an array that changes nothing keeps the scene
+    builds.clear()
+    same, refusals = apply_markers(changed, [marker('m', 5000, (1e7, 0, 0))], 'base_link')
+    assert same is changed and builds == [] and len(refusals) == 1
+
+
 def test_a_colliding_goal_is_rejected_while_the_motion_goes_on(ros):
     start_2r(ros)
     running = verdict(ros, FOLDED)

@@ -67,6 +67,9 @@ MIN_RESOLUTION = 1e-4
 # The coarsest, m: between two checks 0.1 m of any robot point's travel goes unseen already
 # (a resolution of 5, meant as 5 mm, let a trajectory through an obstacle pass in 10 checks).
 MAX_RESOLUTION = 0.1
+# The most obstacles a scene holds (scene file and markers together): the broad phase
+# compares every robot element with every obstacle, so its cost grows with their number.
+MAX_OBSTACLES = 1000
 # A scene source ending so is a file name (else YAML text, unless such a file exists).
 SCENE_SUFFIXES = ('.yaml', '.yml', '.json')
 SCENE_KEYS = ('frame', 'padding', 'resolution', 'disable_collisions', 'obstacles')
@@ -249,7 +252,7 @@ class Scene:
     The robot's geometry, the obstacles and the check settings (immutable).
 
     :param robot: a :class:`~traj_node.collision.robot.RobotGeometry`.
-    :param obstacles: :class:`Obstacle` s with unique names.
+    :param obstacles: :class:`Obstacle` s with unique names, at most :data:`MAX_OBSTACLES`.
     :param padding: m >= 0 grown onto every robot shape, at most
         :data:`~.geometry.MAX_EXTENT`.
     :param resolution: m from :data:`MIN_RESOLUTION` to :data:`MAX_RESOLUTION`, the largest
@@ -271,6 +274,11 @@ class Scene:
                 f'resolution is {self.resolution:g}: must be at most {MAX_RESOLUTION:g} m '
                 '(the largest move of any robot point between two checks, in metres: 5 mm '
                 'is 0.005)')
+        obstacles = list(obstacles)
+        if len(obstacles) > MAX_OBSTACLES:
+            raise InvalidInputError(
+                f'the scene has {len(obstacles)} obstacles: at most {MAX_OBSTACLES} '
+                '(every check compares each robot shape with each obstacle)')
         by_name = OrderedDict()
         for obstacle in obstacles:
             if obstacle.name in by_name:
@@ -470,6 +478,10 @@ def load_scene(source, robot, *, directory=None):
     obstacles = data.get('obstacles') or []
     if not isinstance(obstacles, list):
         raise InvalidInputError(f'scene.obstacles must be a list, got {obstacles!r}')
+    if len(obstacles) > MAX_OBSTACLES:
+        raise InvalidInputError(
+            f'scene.obstacles has {len(obstacles)} entries: at most {MAX_OBSTACLES} (every '
+            'check compares each robot shape with each obstacle)')
     disabled = data.get('disable_collisions') or []
     if not isinstance(disabled, list):
         raise InvalidInputError(f'scene.disable_collisions must be a list, got {disabled!r}')

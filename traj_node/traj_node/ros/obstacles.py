@@ -22,14 +22,18 @@ keep their timing and are only checked.
 - ``DELETEALL`` removes every obstacle in ``ns``, or, with an empty ``ns``, every obstacle
   (those of the scene file too).
 
-Other marker types, frames and non-positive scales are refused, marker by marker, with a
-reason (the others of the array apply). The lifetime is ignored: an obstacle stays until it
-is deleted. A change applies to the goals planned after it.
+Other marker types, frames, non-positive scales and an ADD that would make more than
+:data:`~traj_node.collision.scene.MAX_OBSTACLES` obstacles are refused, marker by marker,
+with a reason naming the marker (the others of the array apply); so is a marker that fails in
+any other way. The lifetime is ignored: an obstacle stays until it is deleted. A change
+applies to the goals planned after it; one array is one change (one new scene, however many
+markers it holds).
 
 The obstacles outlive a new ``robot_description``: the scene is rebuilt on the new URDF's
 collision geometry with the obstacles the markers left, so the checks use the new robot.
 """
 
+from collections import OrderedDict
 from dataclasses import replace
 from functools import partial
 import os
@@ -118,31 +122,57 @@ def _marker_obstacle(marker, base_link):
     return Obstacle(name, shape, pose)
 
 
+def _apply_marker(obstacles, marker, robot, base_link):
+    """Apply one marker to ``obstacles`` (name -> Obstacle); raise InvalidInputError if refused."""
+    from ..collision.scene import MAX_OBSTACLES
+
+    name = marker_name(marker.ns, marker.id)
+    if marker.action == DELETEALL:
+        prefix = f'{marker.ns}/' if marker.ns else ''
+        for existing in [n for n in obstacles if n.startswith(prefix)]:
+            del obstacles[existing]
+    elif marker.action == DELETE:
+        obstacles.pop(name, None)
+    elif marker.action == ADD:
+        if name not in obstacles and len(obstacles) >= MAX_OBSTACLES:
+            raise InvalidInputError(
+                f"marker '{name}' would be obstacle {len(obstacles) + 1}: the scene holds at "
+                f'most {MAX_OBSTACLES} (delete some first)')
+        if robot.has_link(name):
+            raise InvalidInputError(
+                f"marker '{name}' has the name of a robot link: names must differ so that "
+                'errors say which one collides')
+        obstacles[name] = _marker_obstacle(marker, base_link)  # an existing name keeps its place
+    else:
+        raise InvalidInputError(f"marker '{name}' has action {marker.action}: only ADD (0), "
+                                'DELETE (2) and DELETEALL (3)')
+
+
 def apply_markers(scene, markers, base_link):
     """
     Apply ``markers`` (in order) to ``scene``.
 
     Returns ``(new scene, refusals)``: ``scene`` changed by ``markers``, and one reason per
-    refused marker.
+    refused marker, naming it; the others apply. The new scene is built once, whatever the
+    number of markers (``scene`` itself when none changed anything).
     """
+    obstacles = OrderedDict((o.name, o) for o in scene.obstacles)
+    before = list(obstacles.items())
     refusals = []
     for marker in markers:
-        name = marker_name(marker.ns, marker.id)
-        if marker.action == DELETEALL:
-            prefix = f'{marker.ns}/' if marker.ns else ''
-            scene = scene.without_obstacles(
-                [n for n in scene.obstacle_names if n.startswith(prefix)])
-        elif marker.action == DELETE:
-            scene = scene.without_obstacles([name])
-        elif marker.action == ADD:
-            try:
-                scene = scene.with_obstacles([_marker_obstacle(marker, base_link)])
-            except InvalidInputError as error:
-                refusals.append(str(error))
-        else:
-            refusals.append(f"marker '{name}' has action {marker.action}: only ADD (0), "
-                            'DELETE (2) and DELETEALL (3)')
-    return scene, refusals
+        try:
+            _apply_marker(obstacles, marker, scene.robot, base_link)
+        except InvalidInputError as error:
+            refusals.append(str(error))
+        except Exception as error:  # whatever one marker holds, it alone is refused
+            name = marker_name(getattr(marker, 'ns', ''), getattr(marker, 'id', '?'))
+            refusals.append(f"marker '{name}' cannot be applied: "
+                            f'{type(error).__name__}: {error}')
+    after = list(obstacles.items())
+    if len(after) == len(before) and all(
+            a[0] == b[0] and a[1] is b[1] for a, b in zip(after, before)):
+        return scene, refusals
+    return scene.with_obstacle_set(obstacles.values()), refusals
 
 
 class ObstacleTopic:
