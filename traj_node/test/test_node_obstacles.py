@@ -126,6 +126,38 @@ def marker(ns, marker_id, position, quaternion=(0.0, 0.0, 0.0, 1.0), scale=(0.1,
     return message
 
 
+def test_each_bad_marker_is_refused_by_name_and_the_others_of_its_array_apply(ros):
+    """
+    Refuse bad markers one by one: the rest of the array applies.
+
+    A quaternion of components 1e160 (its plain norm overflows to inf) is the rotation it
+    stands for; a marker beyond 1e6 m or larger than 1e6 m is refused by name.
+    """
+    from visualization_msgs.msg import MarkerArray
+
+    node = start_2r(ros)
+    array = MarkerArray(markers=[
+        marker('m', 1, (0.5, 0.0, 0.0)),
+        marker('m', 2, (-0.5, 0.5, 0.0), (1e160, 0.0, 0.0, 1e160), (0.1, 0.2, 0.4)),
+        marker('m', 3, (1e200, 0.0, 0.0)),
+        marker('m', 4, (0.0, 0.5, 0.0), scale=(2e6, 0.1, 0.1)),
+        marker('m', 5, (-0.5, -0.5, 0.0), (0.0, 0.0, 1e-200, 0.0)),
+        marker('m', 6, (0.0, -0.5, 0.0))])
+    publish_markers(ros, node, array, ['block', 'm/1', 'm/2', 'm/5', 'm/6'])
+    scene = node.obstacles.scene
+    # 90 degrees about x: y onto z
+    np.testing.assert_allclose(scene.obstacle('m/2').pose[:3, :3],
+                               [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-12)
+    # 180 degrees about z
+    np.testing.assert_allclose(scene.obstacle('m/5').pose[:3, :3], np.diag([-1.0, -1.0, 1.0]),
+                               atol=1e-12)
+    assert node.obstacles.refusals == [
+        "marker 'm/3' has position [1e+200, 0.0, 0.0]: every coordinate must be within "
+        "+-1e+06 m of 'base_link'",
+        "marker 'm/4' has scale [2000000.0, 0.1, 0.1]: every component must be at most "
+        '1e+06 m']
+
+
 def test_a_marker_that_fails_in_any_other_way_is_refused_by_name_alone():
     """apply_markers: a marker whose fields break the conversion is one refusal."""
     from types import SimpleNamespace

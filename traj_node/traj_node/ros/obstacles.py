@@ -22,12 +22,14 @@ keep their timing and are only checked.
 - ``DELETEALL`` removes every obstacle in ``ns``, or, with an empty ``ns``, every obstacle
   (those of the scene file too).
 
-Other marker types, frames, non-positive scales and an ADD that would make more than
-:data:`~traj_node.collision.scene.MAX_OBSTACLES` obstacles are refused, marker by marker,
+Other marker types, frames, non-positive scales, scales above 1e6 m, coordinates beyond
+±1e6 m (:data:`~traj_node.collision.geometry.MAX_EXTENT`) and an ADD that would make more
+than :data:`~traj_node.collision.scene.MAX_OBSTACLES` obstacles are refused, marker by marker,
 with a reason naming the marker (the others of the array apply); so is a marker that fails in
-any other way. The lifetime is ignored: an obstacle stays until it is deleted. A change
-applies to the goals planned after it; one array is one change (one new scene, however many
-markers it holds).
+any other way. The orientation is normalised (an all-zero one is the identity, as RViz takes
+it; any finite magnitude is taken). The lifetime is ignored: an obstacle stays until it is
+deleted. A change applies to the goals planned after it; one array is one change (one new
+scene, however many markers it holds).
 
 The obstacles outlive a new ``robot_description``: the scene is rebuilt on the new URDF's
 collision geometry with the obstacles the markers left, so the checks use the new robot.
@@ -103,6 +105,10 @@ def _marker_obstacle(marker, base_link):
     if not (np.isfinite(scale).all() and (scale > 0).all()):
         raise InvalidInputError(
             f"marker '{name}' has scale {scale.tolist()}: every component must be > 0")
+    if (scale > geometry.MAX_EXTENT).any():
+        raise InvalidInputError(
+            f"marker '{name}' has scale {scale.tolist()}: every component must be at most "
+            f'{geometry.MAX_EXTENT:g} m')
     if marker.type == CUBE:
         shape = geometry.box(scale)
     elif marker.type == SPHERE:
@@ -115,10 +121,17 @@ def _marker_obstacle(marker, base_link):
     quaternion = np.array([o.x, o.y, o.z, o.w], dtype=float)
     if not np.isfinite(np.concatenate([pose[:3, 3], quaternion])).all():
         raise InvalidInputError(f"marker '{name}' has a pose that is not finite")
-    norm = np.linalg.norm(quaternion)
+    if not (np.abs(pose[:3, 3]) <= geometry.MAX_EXTENT).all():
+        raise InvalidInputError(
+            f"marker '{name}' has position {pose[:3, 3].tolist()}: every coordinate must be "
+            f"within +-{geometry.MAX_EXTENT:g} m of '{base_link}'")
+    # Divided by its largest |component| first: the norm of the raw quaternion overflows to
+    # inf from components of ~1e154 (and a tiny one's underflows to 0).
+    largest = np.abs(quaternion).max()
     # An all-zero orientation is the message default: the identity, as RViz takes it.
-    if norm > 0:
-        pose[:3, :3] = rotation_matrix(quaternion / norm)
+    if largest > 0:
+        quaternion = quaternion / largest
+        pose[:3, :3] = rotation_matrix(quaternion / np.linalg.norm(quaternion))
     return Obstacle(name, shape, pose)
 
 
