@@ -132,6 +132,22 @@ def test_the_c_space_grid_shades_the_block_and_the_folded_arm():
     assert re.match(r'^-?\d', f'{alpha[0]:.3f}')
 
 
+@pytest.mark.parametrize('plane', [(0, 1), (1, 2), (0, 2)])
+def test_a_sphere_is_drawn_as_a_circle_of_its_radius_in_every_view(plane):
+    from traj_node.collision import geometry
+    from traj_node.tools.collision_plot import _footprint
+
+    pose = np.eye(4)
+    pose[:3, :3] = [[0, 0, 1], [1, 0, 0], [0, 1, 0]]  # rotated: a sphere looks the same
+    pose[:3, 3] = [0.3, -0.2, 0.5]
+    outline = _footprint(geometry.sphere(0.1), pose, plane)
+    centre = pose[list(plane), 3]
+    distances = np.linalg.norm(outline - centre, axis=1)
+    assert np.allclose(distances, 0.1)
+    # the polygon spans the diameter both ways (the flat outline spanned 0 m in y-z)
+    assert np.ptp(outline[:, 0]) > 0.199 and np.ptp(outline[:, 1]) > 0.199
+
+
 def test_a_scene_plot_of_an_unsupported_format_is_a_one_line_error(tmp_path):
     scene = tmp_path / 'scene.txt'
     assert_one_line_error(

@@ -5,7 +5,8 @@ PNGs of collision-free motion: the robot among its obstacles, and the C-space pi
   the trajectory (light to dark as time goes on), with the path of the last link's origin,
   seen from above (x-y) and, when the robot leaves its base plane, from the front (y-z).
   Each shape is drawn as the convex hull of its outline points projected on the view's
-  plane, which is exact for the planar arm's boxes and a faithful footprint for the others.
+  plane, which is exact for boxes and a faithful footprint for the others; a sphere is the
+  circle of its radius about its projected centre, in every view.
 - :func:`plot_cspace`: for two joints, the configuration space on a grid, the cells whose
   configuration collides shaded (the C-obstacles :math:`\mathcal{QO}`, Spong ch. 5), the
   planned (timed) path over them, and the straight joint-space line from start to goal
@@ -20,22 +21,22 @@ FRAMES = 7
 GRID = 181
 
 
+def _circle(radius, count=48):
+    """(count, 2) points on a circle of ``radius`` about the origin."""
+    angle = np.linspace(0, 2 * np.pi, count, endpoint=False)
+    return radius * np.column_stack([np.cos(angle), np.sin(angle)])
+
+
 def _outline(shape, count=24):
     """(m, 3) points whose convex hull is the shape (box corners, cylinder rims)."""
     if shape.kind == 'box':
         half = 0.5 * np.asarray(shape.dimensions)
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
         return signs * half
-    angle = np.linspace(0, 2 * np.pi, count, endpoint=False)
     if shape.kind == 'cylinder':
         radius, length = shape.dimensions
-        ring = np.column_stack([radius * np.cos(angle), radius * np.sin(angle),
-                                np.zeros(count)])
+        ring = np.column_stack([_circle(radius, count), np.zeros(count)])
         return np.concatenate([ring + [0, 0, -0.5 * length], ring + [0, 0, 0.5 * length]])
-    if shape.kind == 'sphere':
-        radius = shape.dimensions[0]
-        return np.concatenate([np.column_stack([radius * np.cos(angle),
-                                                radius * np.sin(angle), np.zeros(count)])])
     return shape.vertices
 
 
@@ -43,10 +44,13 @@ def _footprint(shape, pose, plane=(0, 1)):
     """
     Return the (k, 2) convex polygon of the shape at ``pose`` (4, 4) projected on a plane.
 
-    The plane is that of the two base axes ``plane`` (0 = x, 1 = y, 2 = z).
+    The plane is that of the two base axes ``plane`` (0 = x, 1 = y, 2 = z). A sphere projects
+    onto the circle of its radius about its projected centre, whatever the view and pose.
     """
     from scipy.spatial import ConvexHull
 
+    if shape.kind == 'sphere':
+        return pose[list(plane), 3] + _circle(shape.dimensions[0])
     points = (_outline(shape) @ pose[:3, :3].T + pose[:3, 3])[:, list(plane)]
     try:
         hull = ConvexHull(points)
