@@ -273,6 +273,35 @@ def test_mesh_obstacles_load_with_trimesh(robot2, tmp_path):
         assert meshed.clearance(q[k])[0] == pytest.approx(same.clearance(q[k])[0], abs=1e-6)
 
 
+def test_a_mesh_is_a_surface_a_robot_inside_it_is_clear(robot2, tmp_path):
+    """
+    A robot inside a mesh obstacle does not collide with it (fcl measures to its triangles).
+
+    The same 3 m cube around the whole arm: as a box primitive (a solid) every link collides;
+    as a mesh the clearance is the distance to the nearest face (the tip face of link2 at
+    x = 1.0 m, the cube's face at 1.5 m). A link that crosses the faces collides with both.
+    """
+    trimesh = pytest.importorskip('trimesh')
+    trimesh.creation.box((3.0, 3.0, 3.0)).export(tmp_path / 'cube.stl')
+    ignore_self = [['base_link', 'link2']]
+    solid = load_scene({'disable_collisions': ignore_self, 'obstacles': [
+        {'name': 'cube', 'type': 'box', 'size': [3.0, 3.0, 3.0]}]}, robot2)
+    surface = load_scene({'disable_collisions': ignore_self, 'obstacles': [
+        {'name': 'cube', 'type': 'mesh', 'file': str(tmp_path / 'cube.stl')}]}, robot2)
+    q = np.zeros((1, 2))
+    assert solid.in_collision(q)[0] and solid.clearance(q[0])[0] == 0.0
+    assert not surface.in_collision(q)[0]
+    value, contact = surface.clearance(q[0])
+    assert value == pytest.approx(0.5, abs=1e-6) and (contact.link, contact.obstacle) == (
+        'link2', 'cube')
+    # moved so that its face at x = 0.75 m cuts link2: both collide
+    for scene in (solid, surface):
+        moved = scene.with_obstacles([Obstacle('cube', scene.obstacle('cube').shape,
+                                               np.array([[1, 0, 0, 2.25], [0, 1, 0, 0],
+                                                         [0, 0, 1, 0], [0, 0, 0, 1.0]]))])
+        assert moved.contact(q[0]).obstacle == 'cube'
+
+
 # -- checks along trajectories ----------------------------------------------------------------
 def straight_2r(method='ruckig'):
     return plan(PlanRequest.create(method, ['alpha', 'beta'],
