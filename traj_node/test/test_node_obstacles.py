@@ -166,7 +166,8 @@ def test_a_marker_that_fails_in_any_other_way_is_refused_by_name_alone():
     from traj_node.ros.obstacles import apply_markers
 
     scene = load_scene(SCENE, RobotGeometry.from_urdf(URDF, 'base_link', JOINTS))
-    broken = SimpleNamespace(ns='m', id=2, action=0, type=1, header=marker('m', 2, (0, 0, 0)).header,
+    broken = SimpleNamespace(ns='m', id=2, action=0, type=1,
+                             header=marker('m', 2, (0, 0, 0)).header,
                              scale=SimpleNamespace(x='wide', y=0.1, z=0.1))
     changed, refusals = apply_markers(
         scene, [marker('m', 1, (0.5, 0, 0)), broken, marker('m', 3, (-0.5, 0, 0))], 'base_link')
