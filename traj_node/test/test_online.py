@@ -770,3 +770,33 @@ def test_motion_to_is_the_motion_retarget_plays_and_plays_nothing():
                     atol=1e-12)
     with pytest.raises(InvalidInputError, match='state must be a State, got list'):
         gen.motion_to([0.0, 0.0, 0.0], [0.1, 0.2, 0.3])
+
+
+def test_a_refused_retarget_changes_nothing_the_stop_after_it_included():
+    """
+    Check that a retarget refused for the position limits leaves the generator as it was.
+
+    Limits lowered just after the start (jerk 40 to 4, a position bound at 0.3): the motion
+    planned at jerk 40 brakes at that jerk once it needs to. A retarget refused for the bound
+    must not forget it: the stop after it is the stop without it, setpoint for setpoint.
+    """
+    def lowered():
+        gen = generator()
+        gen.retarget([1.5, 0.0, 0.0])
+        run(gen, 2)  # barely started: nothing to brake under the lower jerk yet
+        gen.set_limits(Limits.create(NAMES, max_velocity=VMAX, max_acceleration=AMAX,
+                                     max_jerk=JMAX / 10, min_position=[-2.0] * 3,
+                                     max_position=[0.3, 2.0, 2.0]))
+        return gen
+
+    plain, refused = lowered(), lowered()
+    with pytest.raises(InfeasibleError, match='beyond its position limit 0.3'):
+        refused.retarget([0.25, 0.0, 0.0], velocities=[0.9, 0.0, 0.0])
+    # The motion planned at jerk 40 plays on into its full acceleration, then stops.
+    for gen in (plain, refused):
+        run(gen, 60)
+        gen.stop()
+    expected, got = run(plain, 600), run(refused, 600)
+    assert_allclose([s.positions for s in got], [s.positions for s in expected], atol=0.0)
+    assert_allclose([s.velocities for s in got], [s.velocities for s in expected], atol=0.0)
+    assert max(abs(s.velocities[0]) for s in got) <= VMAX[0] * (1 + 1e-9)

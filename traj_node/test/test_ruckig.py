@@ -652,3 +652,56 @@ def test_position_extrema_of_the_phase_table_are_the_trajectorys_exact_extrema(s
         ends = np.maximum(np.abs(trajectory(0.0)), np.abs(trajectory(duration)))
         turned += int((np.maximum(np.abs(lows), np.abs(highs)) > ends + 1e-6).sum())
     assert turned > 50  # extrema inside the motion, not only its ends, were compared
+
+
+def one_phase_table(p, v, a, j, h):
+    """Return the phase table of one DoF: one phase of (p, v, a, j) lasting h, then nothing."""
+    from traj_node.core.ruckig_convert import PROFILE_PHASES, TABLE_ROWS
+
+    table = np.zeros((TABLE_ROWS, 1, PROFILE_PHASES))
+    end = (p + v * h + a * h * h / 2 + j * h ** 3 / 6, v + a * h + j * h * h / 2, a + j * h)
+    table[0, 0] = [0.0] + [h] * 7
+    for row, start, after in ((1, p, end[0]), (2, v, end[1]), (3, a, end[2])):
+        table[row, 0] = [start] + [after] * 7
+    table[4, 0, 0] = j
+    return table
+
+
+@pytest.mark.parametrize('v, a, j, h, expected_low, expected_high', [
+    # From rest in velocity, accelerating up and jerking back: turns at tau = 2, p = 2/3.
+    (0.0, 1.0, -1.0, 3.0, 0.0, 2.0 / 3.0),
+    # A jerk of 1e-17: the root at tau = 1 (p = -0.5) is not lost to cancellation.
+    (-1.0, 1.0, 1e-17, 2.0, -0.5, 0.0),
+    # Constant acceleration turning back inside the phase: p = v^2 / (2 a) at tau = 0.5.
+    (1.0, -2.0, 0.0, 2.0, -2.0, 0.25),
+])
+def test_position_extrema_find_a_turn_inside_a_phase_from_any_start(v, a, j, h, expected_low,
+                                                                    expected_high):
+    lows, highs, _, _ = position_extrema(one_phase_table(0.0, v, a, j, h), h)
+    end = v * h + a * h * h / 2 + j * h ** 3 / 6
+    assert lows[0] == pytest.approx(min(expected_low, end), abs=1e-12)
+    assert highs[0] == pytest.approx(max(expected_high, 0.0), abs=1e-12)
+
+
+def test_position_extrema_of_a_one_phase_brake_use_no_unset_state():
+    """
+    Check a brake of one phase (its second phase unset by ruckig: zeros) and the turn in it.
+
+    The start's acceleration is beyond its limit: ruckig brakes in one phase, and the joint
+    turns back inside it (from -0.2 rad/s at 3 rad/s^2). The extrema equal the converted
+    trajectory's, though the unset phase says position 0.
+    """
+    problem = {'p0': np.array([1.0, 0.0]), 'v0': np.array([-0.2, 0.0]),
+               'a0': np.array([3.0, 0.0]), 'p1': np.array([2.0, 0.0]),
+               'vmax': np.array([1.0, 1.0]), 'amax': np.array([2.0, 2.0]),
+               'jmax': np.array([10.0, 10.0])}
+    reference = ruckig_reference(problem)
+    brake = reference.profiles[0][0].brake
+    assert brake.duration > 0 and brake.t[1] == 0.0 and brake.p[1] == 0.0
+    table, brakes, duration = phases_of(reference)
+    lows, highs, _, _ = position_extrema(table, duration)
+    expected_lows, _, expected_highs, _ = extrema(to_trajectory(reference, NAMES[:2]),
+                                                  'position')
+    assert_allclose(lows, expected_lows, atol=1e-12)
+    assert_allclose(highs, expected_highs, atol=1e-12)
+    assert lows[0] == pytest.approx(1.0 - 0.2 ** 2 / (2 * 3.0), abs=2e-3)  # turned near 0.993

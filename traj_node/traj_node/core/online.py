@@ -230,7 +230,7 @@ class OnlineGenerator:
         """Plan the motion of :meth:`retarget` from ``start`` ((p, v, a)) at ``start_time``."""
         target = check_target(positions, velocities, accelerations, self.bounds,
                               self.joint_names, 'target')
-        problems = self._problems_from(start, settle=settle)
+        problems = self._problems_from(start)
         result = problems.target.calculate(start, target,
                                            output=self._ruckig.Trajectory(self.n_joints))
         motion = RuckigMotion(result, self.joint_names, method='ruckig', start_time=start_time)
@@ -238,6 +238,8 @@ class OnlineGenerator:
             motion = self._motion_ending_at_rest(motion)
         if self._position_bounds is not None:
             self._check_excursion(motion, start[0], target[1])
+        if settle:  # played: a carried jerk the new motion no longer needs is dropped
+            self._problems_from(start, settle=True)
         return motion
 
     def _check_excursion(self, motion, start_positions, target_velocities):

@@ -658,13 +658,16 @@ def position_extrema(table, end):
     Return each DoF's exact position extrema over a phase table: ``(lows, highs, t_low, t_high)``.
 
     ``table`` and the local ``end`` (s) as :func:`phases_of` gives them; each result is (n,),
-    the times local. The position is monotonic on a phase whose velocity keeps its sign, so
-    its extrema are at the phase ends, which are the table's phase starts and the end. Inside
-    a phase the velocity :math:`v + a\tau + j\tau^2/2` can vanish only where it changes
-    sign between the phase's ends or where the acceleration changes sign (the velocity's
-    vertex): only those phases are solved, root by root. Ruckig's own ``position_extrema``
-    is not used: its community edition misses an extremum inside a constant-acceleration
-    phase (a joint that turns back there).
+    the times local. Only phases of positive duration count, each on its own cubic (a phase
+    of zero duration may carry no state: ruckig leaves a brake's unused second phase unset).
+    The position is monotonic on a phase whose velocity keeps its sign, so its extrema are
+    at the phase's ends. Inside a phase the velocity :math:`v + a\tau + j\tau^2/2` can
+    vanish only where it changes sign between the start (its sign just after the start: that
+    of v, else of a, else of j) and the end, or where the acceleration changes sign and the
+    velocity at that vertex, :math:`v - a^2 / (2 j)`, has the other sign: only those phases
+    are solved, root by root (the numerically stable quadratic formula). Ruckig's own
+    ``position_extrema`` is not used: its community edition misses an extremum inside a
+    constant-acceleration phase (a joint that turns back there).
     """
     t0, p, v, a, j = table[:5]
     n, count = t0.shape
@@ -672,50 +675,39 @@ def position_extrema(table, end):
         h = np.empty_like(t0)
         np.subtract(t0[:, 1:], t0[:, :-1], out=h[:, :-1])
         np.subtract(end, t0[:, -1], out=h[:, -1])
-    real = h > 0.0  # False for NaN: the phases that do not exist, and zero-width ones
-    tail = h[:, -1]
-    np.maximum(tail, 0.0, out=tail)
-    # The end state of each phase: the next phase's start, and the tail's end.
-    final = p[:, -1] + tail * (v[:, -1] + tail * (0.5 * a[:, -1]))
-    # A phase turns where its velocity changes sign between its ends, or where its
-    # acceleration does (then j != 0) and the velocity at the vertex, v - a^2 / (2 j), has
-    # the other sign than at the start.
-    turning = np.zeros((n, count), dtype=bool)
-    head_v, head_a = v[:, :-1], a[:, :-1]
-    np.less(head_v * v[:, 1:], 0.0, out=turning[:, :-1])
+    # The phases that last: not those of zero width, nor a brake phase of a DoF that does
+    # not brake (it starts at -inf: a width of NaN, or of inf for the second).
+    real = (h > 0.0) & np.isfinite(t0)
+    h = np.where(real, h, 0.0)
+    # Each phase's end state on its own cubic.
+    half_a, sixth_j = 0.5 * a, j / 6.0
+    p_end = p + h * (v + h * (half_a + h * sixth_j))  # (a phase that does not last: its start)
+    v_end = v + h * (a + h * (0.5 * j))
+    a_end = a + h * j
+    direction = np.where(v != 0.0, v, np.where(a != 0.0, a, j))
     with np.errstate(invalid='ignore', divide='ignore'):
-        vertex = head_a * head_a
-        vertex /= j[:, :-1]
-        vertex *= -0.5
-        vertex += head_v
-        vertex *= head_v
-        turning[:, :-1] |= (vertex < 0.0) & (head_a * a[:, 1:] < 0.0)
-    turning[:, -1] = v[:, -1] * (v[:, -1] + a[:, -1] * tail) < 0.0
+        vertex = v - a * a / (2.0 * j)
+    turning = (direction * v_end < 0.0) | ((direction * vertex < 0.0) & (a * a_end < 0.0))
     turning &= real
-    # The candidates: each phase start that exists (the start of a DoF's motion exists, so a
-    # missing brake phase takes the start of its profile), the end, then the roots.
+    # The candidates: the start and end of every phase that lasts, and the profile's start
+    # (after any brake; a DoF whose phases all last 0 is there throughout).
     rows = np.arange(n)
-    if count == PROFILE_PHASES:  # no brake phases: every phase start exists
-        starts = p
-        lowest, highest = starts.argmin(axis=1), starts.argmax(axis=1)
-        lows, highs = starts[rows, lowest], starts[rows, highest]
-        low_times, high_times = t0[rows, lowest], t0[rows, highest]
-    else:
-        starts = np.where(np.isfinite(t0), p, p[:, -PROFILE_PHASES, None])
-        lowest, highest = starts.argmin(axis=1), starts.argmax(axis=1)
-        lows, highs = starts[rows, lowest], starts[rows, highest]
-        clock = np.where(np.isfinite(t0), t0, 0.0)
-        low_times, high_times = clock[rows, lowest], clock[rows, highest]
-    below, above = final < lows, final > highs
-    lows = np.where(below, final, lows)
-    highs = np.where(above, final, highs)
-    low_times[below] = end
-    high_times[above] = end
+    clock = np.where(real, t0, 0.0)
+    starts, ends = np.where(real, p, np.nan), np.where(real, p_end, np.nan)
+    values = np.concatenate((starts, ends, p[:, -PROFILE_PHASES, None]), axis=1)
+    times = np.concatenate((clock, clock + h, np.where(
+        np.isfinite(t0[:, -PROFILE_PHASES, None]), t0[:, -PROFILE_PHASES, None], 0.0)),
+        axis=1)
+    lowest, highest = np.nanargmin(values, axis=1), np.nanargmax(values, axis=1)
+    lows, highs = values[rows, lowest], values[rows, highest]
+    low_times, high_times = times[rows, lowest], times[rows, highest]
     for d, k in zip(*np.nonzero(turning)):
         pk, vk, ak, jk, hk = (float(x[d, k]) for x in (p, v, a, j, h))
         if jk:
-            root = math.sqrt(max(ak * ak - 2.0 * jk * vk, 0.0))
-            roots = ((-ak + root) / jk, (-ak - root) / jk)
+            # Roots of (j/2) tau^2 + a tau + v: q = -(a + sign(a) sqrt(a^2 - 2 j v)) / 2,
+            # the roots 2 q / j and v / q (no cancellation between a and the root).
+            q = -0.5 * (ak + math.copysign(math.sqrt(max(ak * ak - 2.0 * jk * vk, 0.0)), ak))
+            roots = (2.0 * q / jk, vk / q) if q else (0.0,)
         else:
             roots = (-vk / ak,)
         for tau in roots:
