@@ -135,6 +135,22 @@ def test_a_start_naming_a_joint_twice_and_a_stamp_an_hour_ahead_are_refused_as_g
     assert re.fullmatch(refusal, executed['reason']), executed
 
 
+def test_a_stamp_an_hour_ahead_is_refused_before_any_commanded_state_too(ros):
+    from sensor_msgs.msg import JointState
+
+    node = ros.start_node(initial_positions=None)
+    stamp = node.get_clock().now().nanoseconds * 1e-9 + 7200.0
+    start = JointState(name=JOINTS, position=[0.0, 0.0, 0.0])
+    late = ros.call(PlanTrajectory, 'traj_node/plan', request(
+        joint_goal(JOINTS, [[0.1, 0.2, 0.3]], stamp=stamp), start=start))
+    assert not late.success
+    assert re.fullmatch(r'header\.stamp is 7(200|199\.\d+) s in the future: at most 3600 s '
+                        r'\(a stamp in another clock\?\)', late.message), late.message
+    soon = ros.call(PlanTrajectory, 'traj_node/plan', request(
+        joint_goal(JOINTS, [[0.1, 0.2, 0.3]], stamp=stamp - 7000.0), start=start))
+    assert soon.success, soon.message
+
+
 def test_a_plan_naming_some_joints_while_moving_holds_the_others_where_they_stop(ros):
     """The joints the goal does not name end where the stop of the start state ends."""
     from sensor_msgs.msg import JointState

@@ -283,7 +283,7 @@ def test_joint_states_age_on_the_runners_clock_a_paused_simulation_aborts_nothin
     """
     runner, statuses = make_runner()
     simulated = [100.0]
-    runner.clock_s = lambda: simulated[0]
+    runner.use_clock(lambda: simulated[0])
     measure(runner, [0.0, 0.0, 0.0])
     tol = Tolerances.defaults(JOINTS, trajectory=[0.05] * 3)
     status = submit(runner, checked_goal([0.8, -0.6, 0.5], tol))
@@ -301,6 +301,21 @@ def test_joint_states_age_on_the_runners_clock_a_paused_simulation_aborts_nothin
     runner.step(0.0)
     assert states(statuses, status.goal_id) == ['accepted', 'executing', 'aborted']
     assert 'the last one is 0.6' in statuses[-1].reason, statuses[-1].reason
+
+
+@pytest.mark.parametrize('age', [0.1, 1.0])
+def test_a_reading_keeps_its_age_when_the_runner_changes_clocks(age):
+    """
+    Check a reading across a change of clock (a lifecycle node activated on simulated time).
+
+    Taken on the monotonic clock ``age`` s ago, it is as old on the new clock, whose origin
+    is elsewhere (a new simulated-time stream starts at 0): fresh stays fresh, stale stale.
+    """
+    runner, statuses = make_runner()
+    runner.update_measured(JOINTS, [0.0, 0.0, 0.0], age_s=age)
+    runner.use_clock(lambda: 0.0)
+    fresh = runner.commanded_and_measured()[1] is not None
+    assert fresh == (age < goal_runner.JOINT_STATES_FRESH_S)
 
 
 @pytest.mark.parametrize('goal_time', [0.0, 0.25])

@@ -230,6 +230,20 @@ class GoalRunner:
     def moving(self):
         return self.generator is not None and self.generator.working
 
+    def use_clock(self, clock_s):
+        """
+        Age joint_states on ``clock_s`` (s) from now on, keeping the age of the reading held.
+
+        A reading taken on the previous clock keeps the age it had there (the clocks' origins
+        differ: a new simulated-time stream starts at 0), so it neither turns fresh nor
+        ages at once.
+        """
+        with self.lock:
+            if self.measured_at is not None:
+                age = max(0.0, self.clock_s() - self.measured_at)
+                self.measured_at = clock_s() - age
+            self.clock_s = clock_s
+
     @property
     def motion_epoch(self):
         """
@@ -557,8 +571,9 @@ class GoalRunner:
         Its points over every joint are checked under the lock, the executor plans it
         outside.
         """
-        def prepare(state):
-            return self.start_time(request.start_stamp), self.goal_points(request, state)
+        def prepare():
+            return (self.start_time(request.start_stamp),
+                    lambda state: self.goal_points(request, state))
 
         def build(state, config, payload):
             (positions, velocities, accelerations), times = payload
@@ -576,15 +591,16 @@ class GoalRunner:
         """
         Plan outside the lock, splice in under it (see the module docstring).
 
-        ``prepare(state)`` runs under the lock with the commanded state, and again with the
-        state at the switch time when moving (the state the plan starts from), and returns
-        ``(start_time or None, payload)``; ``build(state, config, payload)`` runs outside it
-        from the state the motion will start from and returns ``(trajectory (at rest at its
-        end, checked), waypoints (a _Waypoints of N), waypoint_times (N,) on the trajectory's
-        clock)``. ``goal`` is RECEIVED (a new goal) or RESUMING (a paused goal re-planned).
-        Raises TrajectoryError for a goal that cannot run. A stop or pause while it plans
-        cancels it: the status they set (already emitted by them) is returned, nothing is
-        started.
+        ``prepare()`` runs under the lock once the start state is known and returns
+        ``(start_time or None, payload_from)``; ``payload_from(state)``, under the lock too, is
+        given the state the plan starts from (the commanded state, or the state at the switch
+        time when moving) and returns the payload; ``build(state, config, payload)`` runs
+        outside it from the state the motion will start from and returns ``(trajectory (at
+        rest at its end, checked), waypoints (a _Waypoints of N), waypoint_times (N,) on the
+        trajectory's clock)``. ``goal`` is RECEIVED (a new goal) or RESUMING (a paused goal
+        re-planned). Raises TrajectoryError for a goal that cannot run. A stop or pause while
+        it plans cancels it: the status they set (already emitted by them) is returned,
+        nothing is started.
         """
         with self.lock:
             if self._closed:
@@ -627,7 +643,7 @@ class GoalRunner:
                 if self._cancelled(goal):
                     return goal.outcome or goal.status
                 state = self._start_state()
-                start_time, payload = prepare(state)
+                start_time, payload_from = prepare()
                 if lead is None:
                     lead = max(MIN_LEAD_PERIODS * self.config.period_s,
                                min(LEAD_PLAN_TIME_FACTOR * self._plan_time_s,
@@ -641,7 +657,7 @@ class GoalRunner:
                     if start_time is not None and start_time > switch_time:
                         switch_time = start_time
                     state = self.generator.state_at(switch_time)
-                    payload = prepare(state)[1]  # the goal's points from where the plan starts
+                payload = payload_from(state)  # the goal's points from where the plan starts
                 epoch, config = self._epoch, self.config
                 if switch_time is not None:
                     # After limits lowered mid-motion, a state they must brake back within is
@@ -818,17 +834,21 @@ class GoalRunner:
         """
         Return the generator-clock start time of a future header stamp, else None (now).
 
-        InvalidInputError for a stamp more than MAX_START_DELAY_S ahead. Call under the lock.
+        InvalidInputError for a stamp more than MAX_START_DELAY_S ahead (before any
+        generator: ahead of the ROS time now, and None). Call under the lock.
         """
         if not stamp:
+            return None
+        if self.generator is None:
+            # Before any generator (a plan asked for, no commanded state yet): the stamp's
+            # delay from the ROS time now, refused as it will be once a goal starts.
+            if self.ros_now is not None:
+                _check_start_delay(stamp - self.ros_now())
             return None
         start = stamp - self.clock_offset
         if start <= self.generator.time + self.config.period_s:
             return None
-        if start - self.generator.time > MAX_START_DELAY_S:
-            raise InvalidInputError(
-                f'header.stamp is {start - self.generator.time:.6g} s in the future: at most '
-                f'{MAX_START_DELAY_S:g} s (a stamp in another clock?)')
+        _check_start_delay(start - self.generator.time)
         return start
 
     def _activate(self, goal, trajectory, waypoints, waypoint_times, switch_time=None):
@@ -929,7 +949,7 @@ class GoalRunner:
                 return full, _Waypoints(positions), times
             return full, _Waypoints(positions, poses=poses, plan_poses=plan_poses), times
 
-        return self._plan_outside_lock(goal, lambda state: (None, None), build)
+        return self._plan_outside_lock(goal, lambda: (None, lambda state: None), build)
 
     # -- services ---------------------------------------------------------------------------
     def close(self):
@@ -1367,6 +1387,14 @@ def _parse(goal):
         return None, str(error)
     except Exception as error:  # a bug must not take the node down; say what happened
         return None, f'internal error: {type(error).__name__}: {error}'
+
+
+def _check_start_delay(delay):
+    """Refuse a header stamp ``delay`` s ahead beyond MAX_START_DELAY_S."""
+    if delay > MAX_START_DELAY_S:
+        raise InvalidInputError(
+            f'header.stamp is {delay:.6g} s in the future: at most {MAX_START_DELAY_S:g} s '
+            '(a stamp in another clock?)')
 
 
 def without_start_point(times, points, start_positions, config, named=None):

@@ -256,7 +256,7 @@ class TrajNode(Node):
                                       self._on_tick_error, self.config.realtime_priority)
         if getattr(self.streamer, 'ros_time', False):
             # joint_states age in simulated time: a paused simulation ages none of them.
-            self.runner.clock_s = self.streamer.clock_s
+            self.runner.use_clock(self.streamer.clock_s)
         self.streamer.start()
         if self.streamer.scheduling_error:
             self.get_logger().warning(

@@ -125,9 +125,9 @@ def values(node):
             result[name] = node.get_parameter(name).value
         except ParameterUninitializedException:
             result[name] = None
-    accepted = node.__dict__.get(ACCEPTED_VALUES)
-    if accepted:
-        result.update({name: value for name, value in accepted.items() if name in result})
+    with _ACCEPTED_LOCK:  # the post-set callback drops entries from another thread
+        accepted = dict(node.__dict__.get(ACCEPTED_VALUES) or {})
+    result.update({name: value for name, value in accepted.items() if name in result})
     return result
 
 

@@ -72,8 +72,7 @@ class PlanService:
         state = self._start_state(request.start)
         runner = self.node.runner
         with runner.lock:
-            if runner.generator is not None:
-                runner.start_time(goal.start_stamp)  # refused as the goal would be
+            runner.start_time(goal.start_stamp)  # a stamp refused as the goal's would be
             points, times = runner.goal_points(goal, state)
         method = request.method or (config.method if times is None else config.timed_method)
         positions, velocities, accelerations = points
