@@ -47,6 +47,7 @@ class ActionGoal:
         self.final.add_done_callback(lambda _: None)
         self.due = None  # a canceled goal's wait for its result (see outcome)
         self.stop_epoch = None  # the runner's motion epoch when the goal ended canceled
+        self.runner = None  # the runner the goal is enqueued in (set before it is)
         self.executing = False
         self.in_motion = False  # accepted (scheduled, playing or paused), not settling
         self.cancel_pending = False
@@ -60,6 +61,10 @@ class ActionGoal:
         if status.state in ('executing', 'settling'):
             self.executing = True
         if status.final and not self.final.done():
+            if status.state == 'canceled' and self.runner is not None:
+                # Emitted under the runner's lock, right after the cancel's stop: the epoch
+                # of that stop, before anything else can replace it.
+                self.stop_epoch = self.runner.motion_epoch
             self.final.set_result(status)
 
     async def outcome(self, runner, executor):
@@ -73,7 +78,8 @@ class ActionGoal:
         :meth:`wants_feedback` sees both.
         """
         final = await self.final
-        self.stop_epoch = runner.motion_epoch
+        if self.stop_epoch is None:
+            self.stop_epoch = runner.motion_epoch
         if final.state == 'canceled' and not self._result_due(runner):
             self.due = Future(executor=executor)
             self.due.add_done_callback(lambda _: None)
@@ -258,6 +264,7 @@ class GoalActionServer:
             self.goals.drop(handle)
             return rejected.result
         runner = self.node.runner
+        record.runner = runner
         record.started(enqueue(runner, record.listen), runner)
         final = await record.outcome(runner, self.node.executor)
         result = self.result(handle, final)
