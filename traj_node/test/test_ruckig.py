@@ -14,7 +14,7 @@ from traj_node.core.limits import check_limits, checked_part, extrema, violation
 from traj_node.core.planner import plan
 from traj_node.core.request import Limits, PlanRequest
 from traj_node.core.ruckig_convert import (
-    phases_of, position_extrema, RUCKIG_POSITION_PRECISION, to_trajectory)
+    phases_of, position_extrema, position_range, RUCKIG_POSITION_PRECISION, to_trajectory)
 from traj_node.core.ruckig_method import plan_ruckig
 
 N = 7
@@ -641,6 +641,7 @@ def test_position_extrema_of_the_phase_table_are_the_trajectorys_exact_extrema(s
         table, brakes, duration = phases_of(reference)
         assert (brakes is not None) == braking
         lows, highs, low_times, high_times = position_extrema(table, duration)
+        assert_allclose(position_range(table, duration), (lows, highs), atol=0.0)
         trajectory = to_trajectory(reference, NAMES)
         expected_lows, expected_low_times, expected_highs, expected_high_times = extrema(
             trajectory, 'position')
@@ -677,7 +678,9 @@ def one_phase_table(p, v, a, j, h):
 ])
 def test_position_extrema_find_a_turn_inside_a_phase_from_any_start(v, a, j, h, expected_low,
                                                                     expected_high):
-    lows, highs, _, _ = position_extrema(one_phase_table(0.0, v, a, j, h), h)
+    table = one_phase_table(0.0, v, a, j, h)
+    lows, highs, _, _ = position_extrema(table, h)
+    assert_allclose(position_range(table, h), (lows, highs), atol=1e-15)
     end = v * h + a * h * h / 2 + j * h ** 3 / 6
     assert lows[0] == pytest.approx(min(expected_low, end), abs=1e-12)
     assert highs[0] == pytest.approx(max(expected_high, 0.0), abs=1e-12)
@@ -700,6 +703,7 @@ def test_position_extrema_of_a_one_phase_brake_use_no_unset_state():
     assert brake.duration > 0 and brake.t[1] == 0.0 and brake.p[1] == 0.0
     table, brakes, duration = phases_of(reference)
     lows, highs, _, _ = position_extrema(table, duration)
+    assert_allclose(position_range(table, duration), (lows, highs), atol=0.0)
     expected_lows, _, expected_highs, _ = extrema(to_trajectory(reference, NAMES[:2]),
                                                   'position')
     assert_allclose(lows, expected_lows, atol=1e-12)

@@ -34,7 +34,7 @@ from .errors import InfeasibleError, InvalidInputError
 from .request import POSITION_TOLERANCE
 from .ruckig_convert import (
     check_limits_for_ruckig, check_state, check_target, phases_of, position_extrema,
-    RuckigProblem, to_trajectory)
+    position_range, RuckigProblem, to_trajectory)
 from .ruckig_motion import RuckigMotion
 from .state import State
 from .trajectory import derivative_table, Trajectory
@@ -261,9 +261,10 @@ class OnlineGenerator:
         section = motion
         while section is not None:
             table, _, duration = phases_of(section.ruckig_trajectory)
-            lows, highs, low_times, high_times = position_extrema(table, duration)
+            lows, highs = position_range(table, duration)
             beyond = (lows < lower) | (highs > upper)
             if beyond.any():
+                lows, highs, low_times, high_times = position_extrema(table, duration)
                 j = int(np.argmax(beyond))
                 low = lows[j] < lower[j]
                 value, local = (lows[j], low_times[j]) if low else (highs[j], high_times[j])

@@ -653,6 +653,84 @@ def phases_of(ruckig_trajectory):
     return table, brakes, float(ruckig_trajectory.duration)
 
 
+def _phase_widths(t0, end):
+    """
+    Return ``(h, real)`` (n, P): each phase's duration (0 if it does not last), and if it does.
+
+    Not a phase of zero width, nor a brake phase of a DoF that does not brake (it starts at
+    -inf: a width of NaN, or of inf for the second).
+    """
+    with np.errstate(invalid='ignore'):
+        h = np.empty_like(t0)
+        np.subtract(t0[:, 1:], t0[:, :-1], out=h[:, :-1])
+        np.subtract(end, t0[:, -1], out=h[:, -1])
+    real = (h > 0.0) & np.isfinite(t0)
+    return np.where(real, h, 0.0), real
+
+
+def position_range(table, end):
+    """
+    Return ``(lows, highs)`` (n,): :func:`position_extrema` without the times, in fewer steps.
+
+    The phase starts that last, the profile's start, the tail's start and end bound the
+    positions unless a phase turns (see :func:`position_extrema`); only the phases that turn
+    are solved. For the position-limit check of every retarget (its times are asked for
+    only when a bound is crossed).
+    """
+    t0, p, v, a, j = table[:5]
+    h, real = _phase_widths(t0, end)
+    tail = h[:, -1]
+    final = p[:, -1] + tail * (v[:, -1] + tail * (0.5 * a[:, -1]))
+    edges = np.stack((p[:, -PROFILE_PHASES], p[:, -1], final), axis=1)
+    lows = np.minimum(np.where(real, p, np.inf).min(axis=1), edges.min(axis=1))
+    highs = np.maximum(np.where(real, p, -np.inf).max(axis=1), edges.max(axis=1))
+    turning = _turning(p, v, a, j, h, real)
+    if turning is not None:
+        for d, k in zip(*np.nonzero(turning)):
+            for value, _ in _turns(*(float(x[d, k]) for x in (p, v, a, j, h))):
+                lows[d] = min(lows[d], value)
+                highs[d] = max(highs[d], value)
+    return lows, highs
+
+
+def _turning(p, v, a, j, h, real):
+    """
+    Return (n, P) bool of the phases whose velocity may vanish inside them, or None if none.
+
+    Its velocity changes sign between the start (its sign just after the start: that of v,
+    else of a, else of j) and the end, or the acceleration changes sign and the velocity at
+    that vertex, ``v - a^2 / (2 j)``, has the other sign.
+    """
+    v_end = j * (0.5 * h)
+    v_end += a
+    v_end *= h
+    v_end += v
+    direction = np.where(v != 0.0, v, np.where(a != 0.0, a, j))
+    turning = direction * v_end < 0.0
+    across = a * (a + h * j) < 0.0
+    across &= real
+    if across.any():
+        with np.errstate(invalid='ignore', divide='ignore'):
+            vertex = v - a * a / (2.0 * j)
+        turning |= across & (direction * vertex < 0.0)
+    turning &= real
+    return turning if turning.any() else None
+
+
+def _turns(p, v, a, j, h):
+    """Yield ``(position, tau)`` where the velocity of one phase vanishes inside it."""
+    if j:
+        # Roots of (j/2) tau^2 + a tau + v: q = -(a + sign(a) sqrt(a^2 - 2 j v)) / 2,
+        # the roots 2 q / j and v / q (no cancellation between a and the root).
+        q = -0.5 * (a + math.copysign(math.sqrt(max(a * a - 2.0 * j * v, 0.0)), a))
+        roots = (2.0 * q / j, v / q) if q else (0.0,)
+    else:
+        roots = (-v / a,)
+    for tau in roots:
+        if 0.0 < tau < h:
+            yield p + tau * (v + tau * (0.5 * a + tau * (j / 6.0))), tau
+
+
 def position_extrema(table, end):
     r"""
     Return each DoF's exact position extrema over a phase table: ``(lows, highs, t_low, t_high)``.
@@ -671,24 +749,11 @@ def position_extrema(table, end):
     """
     t0, p, v, a, j = table[:5]
     n, count = t0.shape
-    with np.errstate(invalid='ignore'):  # -inf - -inf: a brake phase that does not exist
-        h = np.empty_like(t0)
-        np.subtract(t0[:, 1:], t0[:, :-1], out=h[:, :-1])
-        np.subtract(end, t0[:, -1], out=h[:, -1])
-    # The phases that last: not those of zero width, nor a brake phase of a DoF that does
-    # not brake (it starts at -inf: a width of NaN, or of inf for the second).
-    real = (h > 0.0) & np.isfinite(t0)
-    h = np.where(real, h, 0.0)
+    h, real = _phase_widths(t0, end)
     # Each phase's end state on its own cubic.
     half_a, sixth_j = 0.5 * a, j / 6.0
     p_end = p + h * (v + h * (half_a + h * sixth_j))  # (a phase that does not last: its start)
-    v_end = v + h * (a + h * (0.5 * j))
-    a_end = a + h * j
-    direction = np.where(v != 0.0, v, np.where(a != 0.0, a, j))
-    with np.errstate(invalid='ignore', divide='ignore'):
-        vertex = v - a * a / (2.0 * j)
-    turning = (direction * v_end < 0.0) | ((direction * vertex < 0.0) & (a * a_end < 0.0))
-    turning &= real
+    turning = _turning(p, v, a, j, h, real)
     # The candidates: the start and end of every phase that lasts, and the profile's start
     # (after any brake; a DoF whose phases all last 0 is there throughout).
     rows = np.arange(n)
@@ -701,18 +766,9 @@ def position_extrema(table, end):
     lowest, highest = np.nanargmin(values, axis=1), np.nanargmax(values, axis=1)
     lows, highs = values[rows, lowest], values[rows, highest]
     low_times, high_times = times[rows, lowest], times[rows, highest]
-    for d, k in zip(*np.nonzero(turning)):
-        pk, vk, ak, jk, hk = (float(x[d, k]) for x in (p, v, a, j, h))
-        if jk:
-            # Roots of (j/2) tau^2 + a tau + v: q = -(a + sign(a) sqrt(a^2 - 2 j v)) / 2,
-            # the roots 2 q / j and v / q (no cancellation between a and the root).
-            q = -0.5 * (ak + math.copysign(math.sqrt(max(ak * ak - 2.0 * jk * vk, 0.0)), ak))
-            roots = (2.0 * q / jk, vk / q) if q else (0.0,)
-        else:
-            roots = (-vk / ak,)
-        for tau in roots:
-            if 0.0 < tau < hk:
-                value = pk + tau * (vk + tau * (0.5 * ak + tau * (jk / 6.0)))
+    if turning is not None:
+        for d, k in zip(*np.nonzero(turning)):
+            for value, tau in _turns(*(float(x[d, k]) for x in (p, v, a, j, h))):
                 if value < lows[d]:
                     lows[d], low_times[d] = value, t0[d, k] + tau
                 if value > highs[d]:
