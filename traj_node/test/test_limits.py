@@ -5,6 +5,7 @@ import re
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+from traj_node.core import plan
 from traj_node.core.errors import InvalidInputError, LimitViolationError
 from traj_node.core.limits import (
     check_limits,
@@ -414,3 +415,57 @@ def test_stretching_never_hides_a_position_overshoot():
     with pytest.raises(LimitViolationError) as raised:
         plan(request, stretch=True)
     assert raised.value.quantity == 'position' and raised.value.limit == 1.0
+
+
+def test_a_polynomial_over_a_minute_keeps_its_top_coefficients_in_the_exact_check():
+    """
+    Check extrema of one long polynomial piece, whose top coefficients are tiny in seconds.
+
+    The ``polynomial`` method through 10 waypoints over 60 s is one piece of degree 9:
+    c_9 is about 1e-16 of c_0, yet its term over the piece, c_9 60^9, is of the order of the
+    others. The velocity's minimum (-0.2046 at 48.42 s, by 200 001 samples) is found, and a
+    plan with min_velocity -0.1 is refused for it.
+    """
+    times = np.linspace(0.0, 60.0, 10)
+    positions = np.sin(1.3 * np.arange(10))
+    request = {'method': 'polynomial', 'joint_names': ['j1'],
+               'waypoints': [{'positions': [p], 'time': t} for p, t in zip(positions, times)]}
+    trajectory = plan(request)
+    lows, low_times, _, _ = extrema(trajectory, 'velocity')
+    samples = np.linspace(0.0, 60.0, 200001)
+    sampled = trajectory.sample(samples).velocities[:, 0]
+    assert lows[0] == pytest.approx(sampled.min(), abs=1e-6)
+    assert lows[0] == pytest.approx(-0.2046, abs=1e-4)
+    assert low_times[0] == pytest.approx(48.42, abs=0.01)
+    request['limits'] = {'max_velocity': [0.3], 'min_velocity': [-0.1],
+                         'max_acceleration': [1.0]}
+    with pytest.raises(LimitViolationError, match=r"velocity of joint 'j1' reaches -0\.2046"):
+        plan(request)
+
+
+def test_a_nearly_quartic_quintic_has_its_velocity_peak_found():
+    """
+    Check a cubic acceleration whose cubic term is tiny: the closed form would lose a root.
+
+    A quintic through the states of the quartic with acceleration -30 (t - 0.2)(t - 0.8),
+    its end position raised by 1e-9 (so c_5 is about 1e-7 of the others): the velocity peaks
+    at 1.64 at t = 0.8, which a plan with max_velocity 1.3 must be refused for.
+    """
+    acceleration = -30.0 * np.polynomial.polynomial.polymul([-0.2, 1.0], [-0.8, 1.0])
+    velocity = np.concatenate([[1.0], acceleration / np.arange(1, 4)])
+    position = np.concatenate([[0.0], velocity / np.arange(1, 5)])
+    at = np.polynomial.polynomial.polyval
+    request = {'method': 'quintic', 'joint_names': ['j'], 'options': {'via_velocity': 'given'},
+               'waypoints': [{'positions': [0.0], 'velocities': [1.0],
+                              'accelerations': [acceleration[0]], 'time': 0.0},
+                             {'positions': [at(1.0, position) + 1e-9],
+                              'velocities': [at(1.0, velocity)],
+                              'accelerations': [at(1.0, acceleration)], 'time': 1.0}]}
+    trajectory = plan(request)
+    _, _, highs, high_times = extrema(trajectory, 'velocity')
+    assert highs[0] == pytest.approx(1.64, abs=1e-6)
+    assert high_times[0] == pytest.approx(0.8, abs=1e-6)
+    request['limits'] = {'max_velocity': [1.3], 'max_acceleration': [100.0]}
+    with pytest.raises(LimitViolationError, match=r"velocity of joint 'j' reaches 1\.64 at "
+                                                  r't = 0\.8 s'):
+        plan(request)

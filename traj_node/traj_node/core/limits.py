@@ -39,10 +39,31 @@ class Extremum:
     value: float
 
 
-def _effective_degrees(coefficients):
-    """Per row, the index of the highest coefficient that is not negligible (0 for constants)."""
-    scale = np.max(np.abs(coefficients), axis=-1, keepdims=True)
-    significant = np.abs(coefficients) > 1e-14 * np.maximum(scale, 1e-300)
+# A coefficient whose term over its piece, |c_k| h^k, is below this times the largest term
+# is rounding: it does not raise the piece's degree.
+NEGLIGIBLE_TERM = 1e-14
+# A cubic whose top term over its piece is below this times its largest term is solved by
+# its companion matrix: the closed form's monic division by c3 loses the smaller roots.
+CUBIC_CLOSED_FORM_MIN = 1e-4
+
+
+def _term_magnitudes(coefficients, widths):
+    """Return (M, m + 1) log |c_k| h^k of each row's terms over its piece (-inf for 0)."""
+    powers = np.arange(coefficients.shape[-1])
+    with np.errstate(divide='ignore', over='ignore', invalid='ignore'):
+        return np.log(np.abs(coefficients)) + powers * np.log(widths)[:, None]
+
+
+def _effective_degrees(coefficients, widths):
+    """
+    Per row, the index of the highest coefficient that is not negligible (0 for constants).
+
+    Judged on the terms over the piece, |c_k| h^k (a polynomial over a minute has its top
+    coefficients far below the others, and they still count): a term counts when it is above
+    NEGLIGIBLE_TERM times the largest. In logarithms, so that no power of h overflows.
+    """
+    logs = _term_magnitudes(coefficients, widths)
+    significant = logs > logs.max(axis=-1, keepdims=True) + np.log(NEGLIGIBLE_TERM)
     powers = np.arange(coefficients.shape[-1])
     return np.max(np.where(significant, powers, 0), axis=-1)
 
@@ -57,7 +78,7 @@ def _interior_critical_points(derivative, widths):
     eigenvalues of the companion matrices above (:func:`companion_roots`). Returns
     (rows, taus): flat arrays of the row index and local time of every root found.
     """
-    degrees = _effective_degrees(derivative)
+    degrees = _effective_degrees(derivative, widths)
     rows_out, taus_out = [], []
     for degree in np.unique(degrees):
         if degree < 1:
@@ -75,8 +96,14 @@ def _interior_critical_points(derivative, widths):
                 roots = np.stack([q / a, np.where(q != 0, c0 / q, 0.0)], axis=1)
             real = np.repeat((discriminant >= 0)[:, None], 2, axis=1) & np.isfinite(roots)
         elif degree == 3:    # closed form (the velocity of quintic pieces, as topp makes)
-            roots = cubic_roots(c)
+            logs = _term_magnitudes(c[:, :4], widths[rows])
+            steep = logs[:, 3] < logs.max(axis=1) + np.log(CUBIC_CLOSED_FORM_MIN)
+            roots = np.full((len(c), 3), np.nan)
+            if (~steep).any():
+                roots[~steep] = cubic_roots(c[~steep])
             real = np.isfinite(roots)
+            if steep.any():  # a nearly quadratic cubic: its large root spoils the closed form
+                roots[steep], real[steep] = companion_roots(c[steep], 3)
         else:
             roots, real = companion_roots(c, degree)
         h = widths[rows, None]
