@@ -107,6 +107,25 @@ def _plain_target(msg, index):
     return (np.array([index[name] for name in names]), *fields)
 
 
+def _full_target(held, columns, positions, velocities, accelerations):
+    """
+    Return a target's ``(positions, velocities, accelerations)`` over every joint.
+
+    The joints it does not name (not in ``columns``) keep ``held``'s positions, at rest;
+    velocities and accelerations stay None when the target gives none.
+    """
+    full = np.array(held, dtype=float)
+    full[columns] = positions
+    rates = []
+    for values in (velocities, accelerations):
+        if values is None:
+            rates.append(None)
+        else:
+            rates.append(np.zeros(len(full)))
+            rates[-1][columns] = values
+    return full, *rates
+
+
 class ServoInput:
     """
     The servo slot between the ``~/servo_goal`` subscription and the runner's step.
@@ -254,18 +273,10 @@ class ServoInput:
                 or lookahead.joint_names != config.joint_names):
             lookahead = self._lookahead = OnlineGenerator(
                 config.joint_names, limits, config.period_s, commanded.positions)
-        n = len(config.joint_names)
-        full = commanded.positions.copy()
-        full[columns] = positions
-        v = a = None
-        if velocities is not None:
-            v = np.zeros(n)
-            v[columns] = velocities
-        if accelerations is not None:
-            a = np.zeros(n)
-            a[columns] = accelerations
         try:
-            motion = lookahead.motion_to(commanded, full, v, a)
+            motion = lookahead.motion_to(
+                commanded, *_full_target(commanded.positions, columns, positions, velocities,
+                                         accelerations))
         except TrajectoryError as error:
             raise type(error)(str(error).replace('target.', 'points[0].')) from None
         hit = find_collision(motion.trajectory, config.scene)
@@ -307,18 +318,7 @@ class ServoInput:
                 # max_resync_distance (else refused).
                 runner._start_state()
             generator = runner.generator
-            columns, positions, velocities, accelerations = target
-            n = generator.n_joints
-            full = generator.state.positions.copy()
-            full[columns] = positions
-            v = a = None
-            if velocities is not None:
-                v = np.zeros(n)
-                v[columns] = velocities
-            if accelerations is not None:
-                a = np.zeros(n)
-                a[columns] = accelerations
-            generator.retarget(full, v, a)
+            generator.retarget(*_full_target(generator.state.positions, *target))
         except TrajectoryError as error:
             self._refuse(str(error).replace('target.', 'points[0].'))
             return
