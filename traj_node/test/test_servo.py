@@ -503,13 +503,19 @@ def test_a_servo_motion_that_would_leave_the_position_limits_is_refused_at_the_t
     assert statuses[-1].state == 'accepted', statuses[-1]
 
 
-def test_a_stop_of_a_servo_motion_says_it_stops_the_motion():
+def servoing():
+    """Return ``(runner, servo, now)``: 100 ticks into the servo motion to 0.5 on every joint."""
     runner, servo, _ = servo_runner()
     assert servo.offer(servo_target(JOINTS, [0.5, 0.5, 0.5]))
     now = 0.0
     for _ in range(100):
         now += PERIOD
         runner.step(now)
+    return runner, servo, now
+
+
+def test_a_stop_of_a_servo_motion_says_it_stops_the_motion():
+    runner, servo, now = servoing()
     assert runner.moving
     assert runner.stop() == (True, 'stopping the motion in progress (no goal was running)')
     assert runner.stop() == (True, 'stopping the motion in progress (no goal was running)')
@@ -527,12 +533,7 @@ def test_a_target_converted_across_a_stop_is_dropped_and_the_stop_holds():
     The subscription converts a target while ``~/stop`` clears the slot and stops: the
     target belongs before the stop, so the stream comes to rest short of it.
     """
-    runner, servo, _ = servo_runner()
-    assert servo.offer(servo_target(JOINTS, [0.5, 0.5, 0.5]))
-    now = 0.0
-    for _ in range(100):
-        now += PERIOD
-        runner.step(now)
+    runner, servo, now = servoing()
     converting, release = threading.Event(), threading.Event()
     convert = servo._convert
 

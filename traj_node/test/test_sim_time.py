@@ -192,6 +192,17 @@ def stream_status(msg):
     return status, {kv.key: kv.value for kv in status.values}
 
 
+def diagnostics_of(ros, node):
+    """Return the list that ``(arrival time, DiagnosticArray)`` of ``node``'s reports fill."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    reports = []
+    ros.client.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: reports.append(
+        (time.monotonic(), msg)) if msg.status and msg.status[0].hardware_id
+        == node.get_fully_qualified_name() else None, 10)
+    return reports
+
+
 def test_diagnostics_measure_the_stream_on_simulated_time(ros):
     """
     Check /diagnostics on a simulation at half real time, and while it stands still.
@@ -200,12 +211,8 @@ def test_diagnostics_measure_the_stream_on_simulated_time(ros):
     setpoint in simulated time too, so a stream at control_rate of its clock is OK whatever
     the wall time and the simulated time read, and a paused simulation is no stall.
     """
-    from diagnostic_msgs.msg import DiagnosticArray
     node = start_sim_time_node(ros)
-    reports = []
-    ros.client.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: reports.append(
-        (time.monotonic(), msg)) if msg.status and msg.status[0].hardware_id
-        == node.get_fully_qualified_name() else None, 10)
+    reports = diagnostics_of(ros, node)
     clock = SimClock(ros, 100.0)
     started = time.monotonic()
 
@@ -236,15 +243,11 @@ def test_a_paused_simulation_ages_no_joint_states(ros):
     the 0.5 s a reading stays fresh, of wall time: it is still as old as the simulated time
     since it came, about 0, as the stream, the tolerance checks and the start state see it.
     """
-    from diagnostic_msgs.msg import DiagnosticArray
     from conftest import publish_reading
     from sensor_msgs.msg import JointState
 
     node = start_sim_time_node(ros)
-    reports = []
-    ros.client.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: reports.append(
-        (time.monotonic(), msg)) if msg.status and msg.status[0].hardware_id
-        == node.get_fully_qualified_name() else None, 10)
+    reports = diagnostics_of(ros, node)
     clock = SimClock(ros, 100.0)
     clock.run(0.1)
     driver = ros.client.create_publisher(JointState, 'joint_states', 10)

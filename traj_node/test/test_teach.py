@@ -372,6 +372,32 @@ def test_record_stores_a_pose_per_enter_and_writes_the_file_at_end_of_input(ros,
     assert playback(str(out_path)).duration > 0
 
 
+def start_continuous_recorder(ros, out, *arguments):
+    """
+    Start ``traj-teach record --continuous --out OUT`` on the test's joint_states topic.
+
+    Returns ``(process, publisher, lines)`` once it is recording: the publisher of that
+    topic, and the list its stdout lines are collected into.
+    """
+    topic = f'{ros.namespace}/joint_states'
+    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), topic, 100)
+    process = subprocess.Popen(
+        [teach_script(), 'record', '--continuous', '--out', str(out), *arguments,
+         '--joint-states-topic', topic, '--node-name', 'rec_' + os.urandom(3).hex()],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ))
+    lines = []
+    collect_lines(process.stdout, lines)
+    try:
+        ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, 'the recorder')
+        ros.spin_until(lambda: any('recording' in line for line in lines), 30.0, 'its start')
+    except BaseException:
+        process.kill()
+        process.wait()
+        raise
+    return process, publisher, lines
+
+
 @pytest.mark.parametrize('signal_number', [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_saves_the_taught_poses(ros, tmp_path, signal_number):
     out_path = tmp_path / 'taught.yaml'
@@ -560,18 +586,8 @@ def teach_script():
 @pytest.mark.parametrize('signal_number', [signal.SIGTERM, signal.SIGINT])
 def test_an_interrupted_continuous_recording_is_saved(ros, tmp_path, signal_number):
     out = tmp_path / 'motion.yaml'
-    topic = f'{ros.namespace}/joint_states'
-    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), topic, 100)
-    process = subprocess.Popen(
-        [teach_script(), 'record', '--continuous', '--out', str(out), '--joints', 'a,b',
-         '--joint-states-topic', topic, '--node-name', 'rec_' + os.urandom(3).hex()],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=dict(os.environ))
-    lines = []
-    collect_lines(process.stdout, lines)
+    process, publisher, lines = start_continuous_recorder(ros, out, '--joints', 'a,b')
     try:
-        ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, 'the recorder')
-        ros.spin_until(lambda: any('recording' in line for line in lines), 30.0, 'its start')
         published = []
         deadline = time.monotonic() + 60.0
         # 200 Hz stamps; the recorder prints a line per second recorded: publish until it
@@ -876,18 +892,8 @@ def test_record_continuous_refuses_a_csv_out_for_names_csv_cannot_hold(tmp_path)
 
 def test_a_csv_recording_of_names_csv_cannot_hold_is_saved_as_yaml_at_exit(ros, tmp_path):
     out = tmp_path / 'motion.csv'
-    topic = f'{ros.namespace}/joint_states'
-    publisher = ros.client.create_publisher(type(joint_state([], [], 0)), topic, 100)
-    process = subprocess.Popen(
-        [teach_script(), 'record', '--continuous', '--out', str(out), '--joint-states-topic',
-         topic, '--node-name', 'rec_' + os.urandom(3).hex()],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=dict(os.environ))
-    lines = []
-    collect_lines(process.stdout, lines)
+    process, publisher, lines = start_continuous_recorder(ros, out)
     try:
-        ros.spin_until(lambda: publisher.get_subscription_count() > 0, 30.0, 'the recorder')
-        ros.spin_until(lambda: any('recording' in line for line in lines), 30.0, 'its start')
         for k in range(201):     # 200 Hz stamps: the last at 1 s
             publisher.publish(joint_state(['arm,1', 'b'], [0.001 * k, 0.0],
                                           7_000_000_000 + k * 5_000_000))
