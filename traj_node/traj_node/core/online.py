@@ -248,8 +248,9 @@ class OnlineGenerator:
 
         Ruckig is not given position limits: from a fast motion the way to a target may
         overshoot it, and a target passed with a velocity is followed by a stop beyond it.
-        Each section's exact position extrema (:func:`~.ruckig_convert.position_extrema`)
-        are compared with the bounds, widened to the start position of a joint that starts
+        Each section's exact position range (:func:`~.ruckig_convert.position_range`; the
+        extrema's times, :func:`~.ruckig_convert.position_extrema`, only for the message) is
+        compared with the bounds, widened to the start position of a joint that starts
         beyond one (a motion may bring it back, not take it further). The error names the
         target's field: its positions for an overshoot on the way, its velocities (or
         accelerations, when the joint passes the target at rest) for the stop after it.
