@@ -379,9 +379,7 @@ class GoalRunner:
         boolean mask of the joints the start is taken for (default all; the others' gaps do
         not count). Changes nothing; call under the lock.
         """
-        fresh = self.measured_positions is not None and (
-            self.clock_s() - self.measured_at <= JOINT_STATES_FRESH_S)
-        if self.moving or not fresh:
+        if self.moving or self._measured() is None:  # moving, or no fresh reading
             return None
         if self.generator is not None:
             gap = np.abs(self.measured_positions - self.generator.state.positions)
